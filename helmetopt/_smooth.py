@@ -1,0 +1,34 @@
+"""Smooth stand-ins for kinks, so that adaptive solvers and gradients behave.
+
+REFERENCE section 9: kinks in the vector field (max(v, 0), a hard wall) break adaptive
+stepping, so every one-sided quantity in helmetopt goes through these helpers.
+"""
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+
+def positive_part_squared(x: ArrayLike) -> Float[Array, "..."]:
+    """``max(x, 0)**2``: continuous with a continuous first derivative (C1)."""
+    x = jnp.asarray(x)
+    return jnp.where(x > 0, x, 0.0) ** 2
+
+
+def smooth_max_pair(a: ArrayLike, b: ArrayLike, width: ArrayLike) -> Float[Array, "..."]:
+    """C-infinity ``max(a, b)`` that deviates by at most ``width/2`` near ``a == b``."""
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    return 0.5 * (a + b + jnp.sqrt((a - b) ** 2 + jnp.asarray(width) ** 2))
+
+
+def smooth_max(values: Float[Array, " n"], sharpness: float = 200.0) -> Float[Array, ""]:
+    """Differentiable upper aggregate of ``values`` (log-mean-exp), never above the max.
+
+    The temperature is ``max|values| / sharpness``, so the result is within about
+    ``log(n) / sharpness`` (relative) of the exact maximum for a sharp peak and much
+    closer for a broad one.
+    """
+    peak = jax.lax.stop_gradient(jnp.max(values))
+    scale = jax.lax.stop_gradient(jnp.maximum(jnp.max(jnp.abs(values)), 1e-30))
+    beta = sharpness / scale
+    return peak + jnp.log(jnp.mean(jnp.exp(beta * (values - peak)))) / beta

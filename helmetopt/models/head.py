@@ -1,0 +1,217 @@
+"""Head models: a rigid head and THIM, the Translational Head Injury Model.
+
+Coordinates: one axis along the impact line, positive into the pad, origin at first
+contact. A pad force ``F >= 0`` [N] pushes the skull back (towards negative x).
+"""
+
+import abc
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+HYBRID_III_HEAD_MASS_KG = 4.54
+"""Hybrid III 50th-percentile head mass [kg]; equals THIM's 0.45 + 4.09 kg (paper)."""
+
+
+def _as_array(value: ArrayLike) -> Float[Array, ""]:
+    return jnp.asarray(value, dtype=float)
+
+
+class AbstractHead(eqx.Module):
+    """A head that a pad force acts on through its skull.
+
+    Subclasses define the state layout; everything downstream (scenarios, metrics,
+    energy bookkeeping) talks to the head only through these methods.
+    """
+
+    @abc.abstractmethod
+    def initial_state(self, speed_m_s: ArrayLike) -> Float[Array, " n"]:
+        """State at first contact, every part moving at ``speed_m_s`` [m/s] into the pad."""
+
+    @abc.abstractmethod
+    def vector_field(self, state: Float[Array, " n"], pad_force_N: ArrayLike) -> Float[Array, " n"]:
+        """Time derivative of the state under the pad force [N] on the skull."""
+
+    @property
+    @abc.abstractmethod
+    def total_mass_kg(self) -> Float[Array, ""]:
+        """Whole-head mass [kg]."""
+
+    @abc.abstractmethod
+    def skull_position_m(self, state: Float[Array, " n"]) -> Float[Array, ""]:
+        """Skull displacement [m] into the pad: the pad's stroke."""
+
+    @abc.abstractmethod
+    def skull_velocity_m_s(self, state: Float[Array, " n"]) -> Float[Array, ""]:
+        """Skull velocity [m/s] into the pad: the pad's stroke rate."""
+
+    @abc.abstractmethod
+    def centre_of_mass_velocity_m_s(self, state: Float[Array, " n"]) -> Float[Array, ""]:
+        """Velocity of the head's centre of mass [m/s]; only the pad force changes it."""
+
+    @abc.abstractmethod
+    def relative_displacement_m(self, state: Float[Array, " n"]) -> Float[Array, ""]:
+        """Brain minus skull displacement [m] (THIM's MPS proxy); zero for a rigid head."""
+
+    @abc.abstractmethod
+    def spring_deflection_m(self, state: Float[Array, " n"]) -> Float[Array, ""]:
+        """Elastic deflection [m] of the skull-brain spring; zero for a rigid head."""
+
+    @abc.abstractmethod
+    def mechanical_energy_J(self, state: Float[Array, " n"]) -> Float[Array, ""]:
+        """Kinetic plus stored elastic energy [J]."""
+
+    @abc.abstractmethod
+    def dissipation_power_W(self, state: Float[Array, " n"]) -> Float[Array, ""]:
+        """Power [W] dissipated inside the head (THIM's dashpots c1, c2)."""
+
+
+class RigidHead(AbstractHead):
+    """A single rigid mass. State ``[x, v]`` in [m, m/s]."""
+
+    mass_kg: Float[Array, ""]
+
+    def __init__(self, mass_kg: ArrayLike = HYBRID_III_HEAD_MASS_KG):
+        self.mass_kg = _as_array(mass_kg)
+
+    @property
+    def total_mass_kg(self):
+        return self.mass_kg
+
+    def initial_state(self, speed_m_s):
+        return jnp.stack([jnp.zeros(()), _as_array(speed_m_s)])
+
+    def vector_field(self, state, pad_force_N):
+        return jnp.stack([state[1], -pad_force_N / self.mass_kg])
+
+    def skull_position_m(self, state):
+        return state[0]
+
+    def skull_velocity_m_s(self, state):
+        return state[1]
+
+    def centre_of_mass_velocity_m_s(self, state):
+        return state[1]
+
+    def relative_displacement_m(self, state):
+        return jnp.zeros_like(state[0])
+
+    def spring_deflection_m(self, state):
+        return jnp.zeros_like(state[0])
+
+    def mechanical_energy_J(self, state):
+        return 0.5 * self.mass_kg * state[1] ** 2
+
+    def dissipation_power_W(self, state):
+        return jnp.zeros_like(state[0])
+
+
+# Provisional THIM coupling, used until the calibration of the optimal-control issue
+# replaces it: the paper does not publish k1, c1, c2 (REFERENCE section 2).
+PROVISIONAL_K1_N_M = 1.0e7
+PROVISIONAL_C1_N_S_M = 2.0e4
+PROVISIONAL_C2_N_S_M = 1.0e3
+
+
+class THIM(AbstractHead):
+    """Two-mass head (skull and brain) with a spring-dashpot (k1, c1) branch in series
+    and a parallel dashpot c2, after Stalnaker et al.; paper eq. 1 with its two typos
+    corrected (REFERENCE section 2)::
+
+        M_s a_s = -F + k1 (x_1 - x_s) + c2 (v_b - v_s)
+        M_b a_b =    - k1 (x_1 - x_s) - c2 (v_b - v_s)
+        dx_1/dt = v_b - (k1 / c1) (x_1 - x_s)
+
+    State ``[x_s, x_b, x_1, v_s, v_b]`` in [m, m, m, m/s, m/s]. Masses are the paper's
+    (citing Willinger et al.); k1, c1, c2 are NOT published: the defaults are
+    provisional values, not the paper's.
+    """
+
+    skull_mass_kg: Float[Array, ""]
+    brain_mass_kg: Float[Array, ""]
+    k1_N_m: Float[Array, ""]
+    c1_N_s_m: Float[Array, ""]
+    c2_N_s_m: Float[Array, ""]
+
+    def __init__(
+        self,
+        skull_mass_kg: ArrayLike,
+        brain_mass_kg: ArrayLike,
+        k1_N_m: ArrayLike = PROVISIONAL_K1_N_M,
+        c1_N_s_m: ArrayLike = PROVISIONAL_C1_N_S_M,
+        c2_N_s_m: ArrayLike = PROVISIONAL_C2_N_S_M,
+    ):
+        self.skull_mass_kg = _as_array(skull_mass_kg)
+        self.brain_mass_kg = _as_array(brain_mass_kg)
+        self.k1_N_m = _as_array(k1_N_m)
+        self.c1_N_s_m = _as_array(c1_N_s_m)
+        self.c2_N_s_m = _as_array(c2_N_s_m)
+
+    @classmethod
+    def anterior_posterior(cls, **coupling) -> "THIM":
+        """Front (A-P) impacts: M_s = 0.45 kg, M_b = 4.09 kg (paper, after Willinger)."""
+        return cls(0.45, 4.09, **coupling)
+
+    @classmethod
+    def lateral(cls, **coupling) -> "THIM":
+        """Side (L-R) impacts: M_s = 0.25 kg, M_b = 4.09 kg (paper, after Willinger)."""
+        return cls(0.25, 4.09, **coupling)
+
+    @property
+    def total_mass_kg(self):
+        return self.skull_mass_kg + self.brain_mass_kg
+
+    def initial_state(self, speed_m_s):
+        speed = _as_array(speed_m_s)
+        zero = jnp.zeros_like(speed)
+        return jnp.stack([zero, zero, zero, speed, speed])
+
+    def state_matrices(self) -> tuple[Float[Array, "5 5"], Float[Array, " 5"]]:
+        """``(A, b)`` of the linear model ``dx/dt = A x + b F`` with F [N] on the skull."""
+        m_s, m_b = self.skull_mass_kg, self.brain_mass_kg
+        k1, c1, c2 = self.k1_N_m, self.c1_N_s_m, self.c2_N_s_m
+        zero = jnp.zeros(())
+        a = jnp.array(
+            [
+                [zero, zero, zero, 1.0, zero],
+                [zero, zero, zero, zero, 1.0],
+                [k1 / c1, zero, -k1 / c1, zero, 1.0],
+                [-k1 / m_s, zero, k1 / m_s, -c2 / m_s, c2 / m_s],
+                [k1 / m_b, zero, -k1 / m_b, c2 / m_b, -c2 / m_b],
+            ]
+        )
+        b = jnp.array([zero, zero, zero, -1.0 / m_s, zero])
+        return a, b
+
+    def vector_field(self, state, pad_force_N):
+        a, b = self.state_matrices()
+        return a @ state + b * pad_force_N
+
+    def skull_position_m(self, state):
+        return state[0]
+
+    def skull_velocity_m_s(self, state):
+        return state[3]
+
+    def centre_of_mass_velocity_m_s(self, state):
+        return (self.skull_mass_kg * state[3] + self.brain_mass_kg * state[4]) / self.total_mass_kg
+
+    def relative_displacement_m(self, state):
+        return state[1] - state[0]
+
+    def spring_deflection_m(self, state):
+        return state[2] - state[0]
+
+    def mechanical_energy_J(self, state):
+        kinetic = 0.5 * (self.skull_mass_kg * state[3] ** 2 + self.brain_mass_kg * state[4] ** 2)
+        return kinetic + 0.5 * self.k1_N_m * (state[2] - state[0]) ** 2
+
+    def dissipation_power_W(self, state):
+        branch_force = self.k1_N_m * (state[2] - state[0])
+        return branch_force**2 / self.c1_N_s_m + self.c2_N_s_m * (state[4] - state[3]) ** 2
+
+    def creep_bound_m(self, speed_m_s: ArrayLike) -> Float[Array, ""]:
+        """Permanent brain-skull offset ``M_b v0 / (c1 + c2)`` [m] once the head has
+        stopped: a lower bound on max |x_b - x_s| for any force (REFERENCE 2.1)."""
+        return self.brain_mass_kg * _as_array(speed_m_s) / (self.c1_N_s_m + self.c2_N_s_m)

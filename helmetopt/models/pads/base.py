@@ -1,0 +1,43 @@
+"""The pad interface and the bottoming-out contact shared by every pad."""
+
+import abc
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+
+class AbstractPad(eqx.Module):
+    """An energy absorber loaded along its axis, compression only.
+
+    ``force_N(stroke, rate)`` is the pad's own force [N] (>= 0, pushing the head back)
+    at stroke [m] (0 = first contact) and stroke rate [m/s] (> 0 = compressing).
+    It excludes bottoming out: :class:`BottomingContact` adds that past ``max_stroke_m``.
+    """
+
+    max_stroke_m: eqx.AbstractVar[Float[Array, ""]]
+
+    @abc.abstractmethod
+    def force_N(self, stroke_m: ArrayLike, stroke_rate_m_s: ArrayLike) -> Float[Array, ""]:
+        """Pad force [N] at this stroke [m] and stroke rate [m/s]."""
+
+
+class BottomingContact(eqx.Module):
+    """Smooth, very stiff contact once the pad is crushed past its stroke.
+
+    ``F = k p^2 / (p + w)`` for penetration ``p > 0`` past the stroke, else 0: zero force
+    and slope at onset (C1, no kink for the adaptive solver), stiffness ``k`` [N/m] once
+    ``p >> w`` [m]. Elastic, so a bottomed head rebounds instead of stopping forever.
+    """
+
+    stiffness_N_m: Float[Array, ""]
+    onset_width_m: Float[Array, ""]
+
+    def __init__(self, stiffness_N_m: ArrayLike = 1.0e8, onset_width_m: ArrayLike = 2.0e-4):
+        self.stiffness_N_m = jnp.asarray(stiffness_N_m, dtype=float)
+        self.onset_width_m = jnp.asarray(onset_width_m, dtype=float)
+
+    def force_N(self, penetration_m: ArrayLike) -> Float[Array, ""]:
+        """Contact force [N] at this penetration [m] past the pad's stroke."""
+        p = jnp.maximum(jnp.asarray(penetration_m), 0.0)
+        return self.stiffness_N_m * p**2 / (p + self.onset_width_m)

@@ -1,0 +1,77 @@
+"""The fluid (hydraulic) damper of the paper (eqs. 6-7; LS-DYNA MAT_070)."""
+
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from ..._smooth import positive_part_squared
+from ..._validate import require_positive
+from .base import AbstractPad
+from .orifice import AbstractOrifice, ConstantForceOrifice
+
+OIL_DENSITY_KG_M3 = 870.0
+"""Hydraulic oil density [kg/m^3]: a typical mineral oil; assumed, not from the paper."""
+DISCHARGE_COEFFICIENT = 0.7
+"""Sharp-edged orifice discharge coefficient [-]: textbook value, assumed."""
+DEFAULT_PISTON_AREA_M2 = 1.2566e-3
+"""Equivalent piston area [m^2] (40 mm bore) lumping the helmet's dampers on the impact
+line into one: assumed, not from the paper (its 25 dampers are not dimensioned)."""
+
+
+def hydraulic_constant_from_geometry(
+    piston_area_m2: ArrayLike,
+    density_kg_m3: ArrayLike = OIL_DENSITY_KG_M3,
+    discharge_coefficient: ArrayLike = DISCHARGE_COEFFICIENT,
+) -> Float[Array, ""]:
+    """``k_h = rho A_p^3 / (2 C_d^2)`` [N s^2 m^2] for incompressible orifice flow
+    (our derivation; REFERENCE section 3), so that ``F = k_h (v / A_o)^2``."""
+    return density_kg_m3 * jnp.asarray(piston_area_m2) ** 3 / (2.0 * discharge_coefficient**2)
+
+
+DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 = float(hydraulic_constant_from_geometry(DEFAULT_PISTON_AREA_M2))
+
+
+class FluidDamper(AbstractPad):
+    """Hydraulic damper ``F = k_h (v / A_o(s))^2`` while compressing (v > 0), else 0.
+
+    Paper eq. 6; LS-DYNA MAT_070 with the gas terms off (REFERENCE section 3).
+    ``hydraulic_constant_N_s2_m2`` is KH [N s^2 m^2 = kg m^3]; the orifice schedule gives
+    ``A_o(s)`` [m^2]; ``max_stroke_m`` is the stroke D [m] before bottoming out.
+    """
+
+    hydraulic_constant_N_s2_m2: Float[Array, ""]
+    orifice: AbstractOrifice
+    max_stroke_m: Float[Array, ""]
+
+    def __init__(
+        self,
+        orifice: AbstractOrifice,
+        max_stroke_m: ArrayLike,
+        hydraulic_constant_N_s2_m2: ArrayLike = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2,
+    ):
+        require_positive("stroke [m]", max_stroke_m, "give the damper's travel, e.g. 0.04")
+        require_positive("hydraulic constant k_h [N s^2 m^2]", hydraulic_constant_N_s2_m2)
+        self.orifice = orifice
+        self.max_stroke_m = jnp.asarray(max_stroke_m, dtype=float)
+        self.hydraulic_constant_N_s2_m2 = jnp.asarray(hydraulic_constant_N_s2_m2, dtype=float)
+
+    @classmethod
+    def constant_force(
+        cls,
+        head_mass_kg: ArrayLike,
+        max_stroke_m: ArrayLike,
+        hydraulic_constant_N_s2_m2: ArrayLike = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2,
+    ) -> "FluidDamper":
+        """The paper's damper: constant force ``M v0^2 / (2D)`` on a rigid head of this
+        mass [kg] at every impact speed (eq. 7), with a floor area near full stroke."""
+        require_positive("head mass [kg]", head_mass_kg, "the Hybrid III head is 4.54")
+        require_positive("stroke [m]", max_stroke_m, "give the damper's travel, e.g. 0.04")
+        orifice = ConstantForceOrifice.for_head(head_mass_kg, hydraulic_constant_N_s2_m2, max_stroke_m)
+        return cls(orifice, max_stroke_m, hydraulic_constant_N_s2_m2)
+
+    def area_m2(self, stroke_m: ArrayLike) -> Float[Array, ""]:
+        """Orifice area [m^2] at this stroke [m]."""
+        return self.orifice.area_m2(stroke_m, self.max_stroke_m)
+
+    def force_N(self, stroke_m, stroke_rate_m_s):
+        area = self.area_m2(stroke_m)
+        return self.hydraulic_constant_N_s2_m2 * positive_part_squared(stroke_rate_m_s) / area**2

@@ -1,0 +1,164 @@
+"""Orifice-area schedules ``A_o(s)`` [m^2] for the fluid damper.
+
+Each schedule is written in the stroke fraction ``s / D`` so that the same design scales
+with the damper's stroke ``D`` [m], and gradients with respect to ``D`` flow through it.
+"""
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from ..._smooth import smooth_max_pair
+from ..._validate import require_positive
+
+
+class AbstractOrifice(eqx.Module):
+    """Orifice area as a function of stroke; positive everywhere."""
+
+    @abc.abstractmethod
+    def area_m2(self, stroke_m: ArrayLike, max_stroke_m: ArrayLike) -> Float[Array, ""]:
+        """Orifice area [m^2] at stroke [m] for a damper of stroke ``max_stroke_m`` [m]."""
+
+
+DEFAULT_FLOOR_GAP_FRACTION = 1.0e-4
+"""Closed-form schedule: the area stops shrinking this fraction of D before its zero."""
+DEFAULT_DESIGN_MARGIN_FRACTION = 2.5e-3
+"""Closed-form schedule: its zero sits this fraction of D short of the pad's stroke."""
+
+
+class ConstantForceOrifice(AbstractOrifice):
+    """The paper's constant-force schedule (eq. 7; REFERENCE section 3) with a floor.
+
+    ``A_o(s) = A_0 sqrt(g(s) / g(0))`` with gap ``g(s) = smoothmax(Z - s, eps Z)`` and
+    design zero ``Z = D (1 - margin)``. With ``A_0 = sqrt(2 k_h Z / M)`` a rigid head of
+    mass M [kg] feels the constant force ``M v0^2 / (2 Z)`` at every speed v0.
+
+    The exact law closes the orifice (A -> 0) at full stroke; a real orifice needs a
+    floor, and with a floor the head only creeps to rest. So the area levels off at
+    ``eps Z`` before ``Z``, and ``Z`` sits a margin short of ``D``, which lets the head
+    come to rest (and creep on through a 20 ms free response) just short of bottoming
+    out. The defaults (eps = 1e-4, floor area 1 % of A_0; margin = 2.5e-3) are our
+    choice, not the paper's: they raise the plateau force by 0.25 % over M v0^2 / (2D).
+    """
+
+    full_area_m2: Float[Array, ""]
+    floor_gap_fraction: Float[Array, ""]
+    design_margin_fraction: Float[Array, ""]
+
+    def __init__(
+        self,
+        full_area_m2: ArrayLike,
+        floor_gap_fraction: ArrayLike = DEFAULT_FLOOR_GAP_FRACTION,
+        design_margin_fraction: ArrayLike = DEFAULT_DESIGN_MARGIN_FRACTION,
+    ):
+        self.full_area_m2 = jnp.asarray(full_area_m2, dtype=float)
+        self.floor_gap_fraction = jnp.asarray(floor_gap_fraction, dtype=float)
+        self.design_margin_fraction = jnp.asarray(design_margin_fraction, dtype=float)
+
+    @classmethod
+    def for_head(
+        cls,
+        head_mass_kg: ArrayLike,
+        hydraulic_constant_N_s2_m2: ArrayLike,
+        max_stroke_m: ArrayLike,
+        **fractions,
+    ) -> "ConstantForceOrifice":
+        """Schedule that gives a rigid head of this mass [kg] a constant force."""
+        margin = fractions.get("design_margin_fraction", DEFAULT_DESIGN_MARGIN_FRACTION)
+        zero_stroke_m = jnp.asarray(max_stroke_m) * (1.0 - margin)
+        full_area = jnp.sqrt(2.0 * hydraulic_constant_N_s2_m2 * zero_stroke_m / head_mass_kg)
+        return cls(full_area, **fractions)
+
+    def area_m2(self, stroke_m, max_stroke_m):
+        zero_stroke = 1.0 - self.design_margin_fraction
+        floor = self.floor_gap_fraction * zero_stroke
+        fraction = jnp.asarray(stroke_m) / max_stroke_m
+        gap = smooth_max_pair(zero_stroke - fraction, floor, 0.25 * floor)
+        return self.full_area_m2 * jnp.sqrt(gap / zero_stroke)
+
+
+def _monotone_cubic(
+    x_knots: Float[Array, " n"], y_knots: Float[Array, " n"], x: ArrayLike
+) -> Float[Array, ""]:
+    """Fritsch-Carlson monotone cubic Hermite interpolation (C1), constant outside."""
+    secants = jnp.diff(y_knots) / jnp.diff(x_knots)
+    # Harmonic-mean slopes keep the interpolant monotone; every secant here is strictly
+    # negative by construction, so the harmonic mean never divides by zero.
+    interior = 2.0 / (1.0 / secants[:-1] + 1.0 / secants[1:])
+    slopes = jnp.concatenate([secants[:1], interior, secants[-1:]])
+    x = jnp.clip(jnp.asarray(x), x_knots[0], x_knots[-1])
+    i = jnp.clip(jnp.searchsorted(x_knots, x, side="right") - 1, 0, x_knots.shape[0] - 2)
+    h = x_knots[i + 1] - x_knots[i]
+    t = (x - x_knots[i]) / h
+    h00 = (1 + 2 * t) * (1 - t) ** 2
+    h10 = t * (1 - t) ** 2
+    h01 = t**2 * (3 - 2 * t)
+    h11 = t**2 * (t - 1)
+    return h00 * y_knots[i] + h10 * h * slopes[i] + h01 * y_knots[i + 1] + h11 * h * slopes[i + 1]
+
+
+def default_knot_fractions(num_knots: int) -> np.ndarray:
+    """Knot positions as fractions of the stroke, clustered towards full stroke where
+    the constant-force law ``sqrt(D - s)`` bends fastest."""
+    u = np.linspace(0.0, 1.0, num_knots)
+    return 1.0 - (1.0 - u) ** 2
+
+
+class KnotOrifice(AbstractOrifice):
+    """Learnable schedule on N knots: positive, monotone non-increasing, with a floor.
+
+    ``log A_{N-1} = log_floor_area``; ``log A_i = log A_{i+1} + softplus(raw_i)``, so
+    every real parameter vector gives a physical, monotone schedule. Between knots
+    ``log A`` follows a monotone cubic in ``s / D``; past the last knot it stays at the
+    floor.
+    """
+
+    knot_fractions: Float[Array, " n"]
+    raw_log_area_steps: Float[Array, " n-1"]
+    log_floor_area_m2: Float[Array, ""]
+
+    def __init__(
+        self,
+        knot_fractions: ArrayLike,
+        raw_log_area_steps: ArrayLike,
+        log_floor_area_m2: ArrayLike,
+    ):
+        self.knot_fractions = jnp.asarray(knot_fractions, dtype=float)
+        self.raw_log_area_steps = jnp.asarray(raw_log_area_steps, dtype=float)
+        self.log_floor_area_m2 = jnp.asarray(log_floor_area_m2, dtype=float)
+        if self.raw_log_area_steps.shape[-1] != self.knot_fractions.shape[-1] - 1:
+            raise ValueError(
+                f"KnotOrifice needs one raw step fewer than knots: got "
+                f"{self.raw_log_area_steps.shape[-1]} steps for {self.knot_fractions.shape[-1]} knots"
+            )
+
+    @classmethod
+    def from_areas(cls, knot_fractions: ArrayLike, areas_m2: ArrayLike) -> "KnotOrifice":
+        """Schedule through given knot areas [m^2] (strictly decreasing, positive)."""
+        areas = np.asarray(areas_m2, dtype=float)
+        require_positive("orifice area [m^2]", areas, "use a floor area > 0 near full stroke")
+        steps = -np.diff(np.log(areas))
+        if np.any(steps <= 0):
+            raise ValueError(
+                "orifice areas must strictly decrease with stroke (the schedule is "
+                f"monotone non-increasing with a floor); got {areas.tolist()}"
+            )
+        raw = np.log(np.expm1(steps))
+        return cls(knot_fractions, raw, np.log(areas[-1]))
+
+    def knot_areas_m2(self) -> Float[Array, " n"]:
+        """Orifice area [m^2] at each knot."""
+        steps = jax.nn.softplus(self.raw_log_area_steps)
+        log_areas = self.log_floor_area_m2 + jnp.concatenate(
+            [jnp.cumsum(steps[::-1])[::-1], jnp.zeros(1)]
+        )
+        return jnp.exp(log_areas)
+
+    def area_m2(self, stroke_m, max_stroke_m):
+        log_areas = jnp.log(self.knot_areas_m2())
+        fraction = jnp.asarray(stroke_m) / max_stroke_m
+        return jnp.exp(_monotone_cubic(self.knot_fractions, log_areas, fraction))

@@ -1,0 +1,3 @@
+"""Impact scenarios: a head, a pad and a test condition."""
+
+from .drop import DropImpact, DropTrajectory

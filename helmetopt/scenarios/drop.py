@@ -1,0 +1,161 @@
+"""Drop impact: a head at speed v0 onto a pad backed by a rigid wall (paper Fig. 6-7).
+
+The impact phase ends by an event when the head's centre of mass stops or rebounds
+(its velocity falls to ``stop_speed_fraction * v0``); a free-response window follows
+with the pad still in contact (compression only), so that a brain-skull peak after the
+head has stopped is not missed. Energy is tracked by integrating the pad's work and
+the head's internal dissipation alongside the state.
+"""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+from jaxtyping import Array, ArrayLike, Bool, Float
+
+from .._validate import require_positive
+from ..models.head import AbstractHead
+from ..models.pads.base import AbstractPad, BottomingContact
+
+STANDARD_GRAVITY_M_S2 = 9.80665
+
+
+class DropTrajectory(eqx.Module):
+    """Time histories of one drop impact on a uniform grid, plus end-of-run energies.
+
+    Forces [N] and accelerations [g] are magnitudes (positive while decelerating).
+    ``head_accel_g`` is the centre-of-mass deceleration F/M (what a rigid-head
+    accelerometer reads); ``skull_accel_g`` is THIM's struck mass alone.
+    """
+
+    time_s: Float[Array, " t"]
+    force_N: Float[Array, " t"]
+    stroke_m: Float[Array, " t"]
+    stroke_rate_m_s: Float[Array, " t"]
+    head_velocity_m_s: Float[Array, " t"]
+    relative_displacement_m: Float[Array, " t"]
+    spring_deflection_m: Float[Array, " t"]
+    head_accel_g: Float[Array, " t"]
+    skull_accel_g: Float[Array, " t"]
+    impact_duration_s: Float[Array, ""]
+    initial_energy_J: Float[Array, ""]
+    pad_work_J: Float[Array, ""]
+    brain_dissipated_J: Float[Array, ""]
+    residual_energy_J: Float[Array, ""]
+    stroke_used_m: Float[Array, ""]
+    bottomed_out: Bool[Array, ""]
+    solver_succeeded: Bool[Array, ""]
+    impact_ended: Bool[Array, ""]
+
+
+def _skull_acceleration_m_s2(head: AbstractHead, state, force_N) -> Float[Array, ""]:
+    """d(skull velocity)/dt [m/s^2] along the head's own vector field."""
+    return jax.jvp(head.skull_velocity_m_s, (state,), (head.vector_field(state, force_N),))[1]
+
+
+class DropImpact(eqx.Module):
+    """A head, a pad and a rigid wall behind it, solved with Diffrax (Tsit5, PID).
+
+    ``num_samples`` points cover impact and free response uniformly; tolerances are
+    relative/absolute on the state [m, m/s, J].
+    """
+
+    head: AbstractHead
+    pad: AbstractPad
+    bottoming: BottomingContact = BottomingContact()
+    free_response_s: float = eqx.field(static=True, default=0.02)
+    stop_speed_fraction: float = eqx.field(static=True, default=1e-3)
+    horizon_s: float = eqx.field(static=True, default=1.0)
+    num_samples: int = eqx.field(static=True, default=2048)
+    rtol: float = eqx.field(static=True, default=1e-9)
+    atol: float = eqx.field(static=True, default=1e-12)
+    max_steps: int = eqx.field(static=True, default=65536)
+
+    def _pad_force_N(self, head_state):
+        stroke = self.head.skull_position_m(head_state)
+        rate = self.head.skull_velocity_m_s(head_state)
+        return self.pad.force_N(stroke, rate) + self.bottoming.force_N(stroke - self.pad.max_stroke_m)
+
+    def _vector_field(self, t, y, args):
+        head_state, _, _ = y
+        force = self._pad_force_N(head_state)
+        return (
+            self.head.vector_field(head_state, force),
+            force * self.head.skull_velocity_m_s(head_state),
+            self.head.dissipation_power_W(head_state),
+        )
+
+    def _solve(self, t0, t1, y0, event):
+        return diffrax.diffeqsolve(
+            diffrax.ODETerm(self._vector_field),
+            diffrax.Tsit5(),
+            t0=t0,
+            t1=t1,
+            dt0=None,
+            y0=y0,
+            stepsize_controller=diffrax.PIDController(rtol=self.rtol, atol=self.atol),
+            saveat=diffrax.SaveAt(t1=True, dense=True),
+            event=event,
+            max_steps=self.max_steps,
+            throw=False,
+        )
+
+    def simulate(self, speed_m_s: ArrayLike) -> DropTrajectory:
+        """Simulate an impact at ``speed_m_s`` [m/s] (> 0)."""
+        require_positive("impact speed [m/s]", speed_m_s, "drop tests use 3-10 m/s")
+        speed = jnp.asarray(speed_m_s, dtype=float)
+        head = self.head
+        zero = jnp.zeros_like(speed)
+        y0 = (head.initial_state(speed), zero, zero)
+        stop_speed = self.stop_speed_fraction * speed
+
+        def stopped(t, y, args, **kwargs):
+            return head.centre_of_mass_velocity_m_s(y[0]) - stop_speed
+
+        event = diffrax.Event(stopped, root_finder=optx.Newton(rtol=1e-10, atol=1e-12), direction=False)
+        impact = self._solve(0.0, self.horizon_s, y0, event)
+        t_end_impact = impact.ts[-1]
+        y_end_impact = jax.tree.map(lambda leaf: leaf[-1], impact.ys)
+        free = self._solve(t_end_impact, t_end_impact + self.free_response_s, y_end_impact, None)
+
+        time = jnp.linspace(0.0, t_end_impact + self.free_response_s, self.num_samples)
+
+        def state_at(t):
+            during = impact.evaluate(jnp.minimum(t, t_end_impact))
+            after = free.evaluate(jnp.maximum(t, t_end_impact))
+            return jax.tree.map(lambda a, b: jnp.where(t <= t_end_impact, a, b), during, after)
+
+        head_states = jax.vmap(lambda t: state_at(t)[0])(time)
+        force = jax.vmap(self._pad_force_N)(head_states)
+        skull_velocity = jax.vmap(head.skull_velocity_m_s)(head_states)
+        skull_decel = jax.vmap(lambda s, f: -_skull_acceleration_m_s2(head, s, f))(head_states, force)
+        y_final = jax.tree.map(lambda leaf: leaf[-1], free.ys)
+        # A terminating event is diffrax's "event_occurred" result; reaching the horizon
+        # without it means the head never stopped (reported, never returned as numbers).
+        impact_ended = impact.result == diffrax.RESULTS.event_occurred
+        ok = (impact_ended | (impact.result == diffrax.RESULTS.successful)) & (
+            free.result == diffrax.RESULTS.successful
+        )
+        stroke = jax.vmap(head.skull_position_m)(head_states)
+        g = STANDARD_GRAVITY_M_S2
+        return DropTrajectory(
+            time_s=time,
+            force_N=force,
+            stroke_m=stroke,
+            stroke_rate_m_s=skull_velocity,
+            head_velocity_m_s=jax.vmap(head.centre_of_mass_velocity_m_s)(head_states),
+            relative_displacement_m=jax.vmap(head.relative_displacement_m)(head_states),
+            spring_deflection_m=jax.vmap(head.spring_deflection_m)(head_states),
+            head_accel_g=force / (head.total_mass_kg * g),
+            skull_accel_g=skull_decel / g,
+            impact_duration_s=t_end_impact,
+            initial_energy_J=head.mechanical_energy_J(y0[0]),
+            pad_work_J=y_final[1],
+            brain_dissipated_J=y_final[2],
+            residual_energy_J=head.mechanical_energy_J(y_final[0]),
+            stroke_used_m=jnp.max(stroke),
+            bottomed_out=jnp.max(stroke) > self.pad.max_stroke_m,
+            solver_succeeded=ok,
+            impact_ended=impact_ended,
+        )
