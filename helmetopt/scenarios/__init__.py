@@ -1,3 +1,3 @@
 """Impact scenarios: a head, a pad and a test condition."""
 
-from .drop import DropImpact, DropTrajectory
+from .drop import DropImpact, DropSummary, DropTrajectory, summarise

@@ -14,7 +14,9 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Bool, Float
 
+from .._smooth import smooth_max
 from .._validate import require_positive
+from ..metrics.kinematics import hic15, hic36
 from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad, BottomingContact
 
@@ -159,3 +161,48 @@ class DropImpact(eqx.Module):
             solver_succeeded=ok,
             impact_ended=impact_ended,
         )
+
+
+class DropSummary(eqx.Module):
+    """Scalar results of one drop impact (SI units, accelerations in g)."""
+
+    peak_force_N: Float[Array, ""]
+    peak_accel_g: Float[Array, ""]
+    stroke_used_m: Float[Array, ""]
+    duration_s: Float[Array, ""]
+    max_relative_displacement_m: Float[Array, ""]
+    smooth_max_relative_displacement_m: Float[Array, ""]
+    max_spring_deflection_m: Float[Array, ""]
+    hic15: Float[Array, ""]
+    hic36: Float[Array, ""]
+    initial_energy_J: Float[Array, ""]
+    pad_work_J: Float[Array, ""]
+    brain_dissipated_J: Float[Array, ""]
+    residual_energy_J: Float[Array, ""]
+    bottomed_out: Bool[Array, ""]
+    solver_succeeded: Bool[Array, ""]
+    impact_ended: Bool[Array, ""]
+
+
+def summarise(trajectory: DropTrajectory) -> DropSummary:
+    """Peaks, HIC15/36 of the head-CG deceleration, and the exact and smooth (for
+    gradients) maximum of |x_b - x_s| over impact and free response."""
+    relative = jnp.abs(trajectory.relative_displacement_m)
+    return DropSummary(
+        peak_force_N=jnp.max(trajectory.force_N),
+        peak_accel_g=jnp.max(trajectory.head_accel_g),
+        stroke_used_m=trajectory.stroke_used_m,
+        duration_s=trajectory.impact_duration_s,
+        max_relative_displacement_m=jnp.max(relative),
+        smooth_max_relative_displacement_m=smooth_max(relative),
+        max_spring_deflection_m=jnp.max(jnp.abs(trajectory.spring_deflection_m)),
+        hic15=hic15(trajectory.time_s, trajectory.head_accel_g),
+        hic36=hic36(trajectory.time_s, trajectory.head_accel_g),
+        initial_energy_J=trajectory.initial_energy_J,
+        pad_work_J=trajectory.pad_work_J,
+        brain_dissipated_J=trajectory.brain_dissipated_J,
+        residual_energy_J=trajectory.residual_energy_J,
+        bottomed_out=trajectory.bottomed_out,
+        solver_succeeded=trajectory.solver_succeeded,
+        impact_ended=trajectory.impact_ended,
+    )
