@@ -29,6 +29,8 @@ class DropTrajectory(eqx.Module):
     Forces [N] and accelerations [g] are magnitudes (positive while decelerating).
     ``head_accel_g`` is the centre-of-mass deceleration F/M (what a rigid-head
     accelerometer reads); ``skull_accel_g`` is THIM's struck mass alone.
+    ``max_relative_displacement_m`` is max |x_b - x_s| located between samples by
+    Newton's method on the dense solution (see :func:`_refined_peak_magnitude`).
     """
 
     time_s: Float[Array, " t"]
@@ -37,6 +39,7 @@ class DropTrajectory(eqx.Module):
     stroke_rate_m_s: Float[Array, " t"]
     head_velocity_m_s: Float[Array, " t"]
     relative_displacement_m: Float[Array, " t"]
+    max_relative_displacement_m: Float[Array, ""]
     spring_deflection_m: Float[Array, " t"]
     head_accel_g: Float[Array, " t"]
     skull_accel_g: Float[Array, " t"]
@@ -49,6 +52,31 @@ class DropTrajectory(eqx.Module):
     bottomed_out: Bool[Array, ""]
     solver_succeeded: Bool[Array, ""]
     impact_ended: Bool[Array, ""]
+
+
+def _refined_peak_magnitude(signal_at, time_s: Float[Array, " t"], samples: Float[Array, " t"]) -> Float[Array, ""]:
+    """max_t |signal(t)|, refined from the best sample by two Newton steps on d/dt = 0.
+
+    The sample grid moves with the impact duration, so a plain max over samples would
+    carry a gradient from the grid sliding under the peak (a sampling artefact of
+    ~1e-3 relative). At an interior peak the envelope theorem says the derivative of
+    the max is the signal's own derivative at a fixed peak time, so the refined time is
+    held constant under differentiation. A peak at the end of the window keeps its
+    time's dependence on the parameters, as it should.
+    """
+    magnitude = jnp.abs(samples)
+    index = jnp.argmax(magnitude)
+    rate = jax.grad(signal_at)
+    curvature = jax.grad(rate)
+    lower = time_s[jnp.maximum(index - 1, 0)]
+    upper = time_s[jnp.minimum(index + 1, time_s.shape[0] - 1)]
+    peak_time = time_s[index]
+    for _ in range(2):
+        step = rate(peak_time) / jnp.where(curvature(peak_time) == 0, 1.0, curvature(peak_time))
+        peak_time = jnp.clip(peak_time - step, lower, upper)
+    interior = (index > 0) & (index < time_s.shape[0] - 1)
+    peak_time = jnp.where(interior, jax.lax.stop_gradient(peak_time), time_s[index])
+    return jnp.abs(signal_at(peak_time))
 
 
 def _skull_acceleration_m_s2(head: AbstractHead, state, force_N) -> Float[Array, ""]:
@@ -129,6 +157,8 @@ class DropImpact(eqx.Module):
             return jax.tree.map(lambda a, b: jnp.where(t <= t_end_impact, a, b), during, after)
 
         head_states = jax.vmap(lambda t: state_at(t)[0])(time)
+        relative = jax.vmap(head.relative_displacement_m)(head_states)
+        peak_relative = _refined_peak_magnitude(lambda t: head.relative_displacement_m(state_at(t)[0]), time, relative)
         force = jax.vmap(self._pad_force_N)(head_states)
         skull_velocity = jax.vmap(head.skull_velocity_m_s)(head_states)
         skull_decel = jax.vmap(lambda s, f: -_skull_acceleration_m_s2(head, s, f))(head_states, force)
@@ -147,7 +177,8 @@ class DropImpact(eqx.Module):
             stroke_m=stroke,
             stroke_rate_m_s=skull_velocity,
             head_velocity_m_s=jax.vmap(head.centre_of_mass_velocity_m_s)(head_states),
-            relative_displacement_m=jax.vmap(head.relative_displacement_m)(head_states),
+            relative_displacement_m=relative,
+            max_relative_displacement_m=peak_relative,
             spring_deflection_m=jax.vmap(head.spring_deflection_m)(head_states),
             head_accel_g=force / (head.total_mass_kg * g),
             skull_accel_g=skull_decel / g,
@@ -193,7 +224,7 @@ def summarise(trajectory: DropTrajectory) -> DropSummary:
         peak_accel_g=jnp.max(trajectory.head_accel_g),
         stroke_used_m=trajectory.stroke_used_m,
         duration_s=trajectory.impact_duration_s,
-        max_relative_displacement_m=jnp.max(relative),
+        max_relative_displacement_m=trajectory.max_relative_displacement_m,
         smooth_max_relative_displacement_m=smooth_max(relative),
         max_spring_deflection_m=jnp.max(jnp.abs(trajectory.spring_deflection_m)),
         hic15=hic15(trajectory.time_s, trajectory.head_accel_g),

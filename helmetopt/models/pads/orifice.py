@@ -13,7 +13,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ..._smooth import smooth_max_pair
-from ..._validate import require_positive
+from ..._validate import InputError, require_positive
 
 
 class AbstractOrifice(eqx.Module):
@@ -131,7 +131,7 @@ class KnotOrifice(AbstractOrifice):
         self.raw_log_area_steps = jnp.asarray(raw_log_area_steps, dtype=float)
         self.log_floor_area_m2 = jnp.asarray(log_floor_area_m2, dtype=float)
         if self.raw_log_area_steps.shape[-1] != self.knot_fractions.shape[-1] - 1:
-            raise ValueError(
+            raise InputError(
                 f"KnotOrifice needs one raw step fewer than knots: got "
                 f"{self.raw_log_area_steps.shape[-1]} steps for {self.knot_fractions.shape[-1]} knots"
             )
@@ -143,7 +143,7 @@ class KnotOrifice(AbstractOrifice):
         require_positive("orifice area [m^2]", areas, "use a floor area > 0 near full stroke")
         steps = -np.diff(np.log(areas))
         if np.any(steps <= 0):
-            raise ValueError(
+            raise InputError(
                 "orifice areas must strictly decrease with stroke (the schedule is "
                 f"monotone non-increasing with a floor); got {areas.tolist()}"
             )

@@ -1,0 +1,29 @@
+"""Energy balance of THIM drops: KE0 = pad work + c1/c2 dissipation + residual energy."""
+
+import equinox as eqx
+import pytest
+
+import helmetopt as ho
+
+
+@pytest.mark.parametrize("head", [ho.THIM.anterior_posterior(), ho.THIM.lateral()], ids=["ap", "lr"])
+@pytest.mark.parametrize("speed_m_s", [5.5, 9.3])
+def test_energy_is_conserved(head, speed_m_s):
+    pad = ho.FluidDamper.constant_force(head.total_mass_kg, 0.035)
+    t = eqx.filter_jit(ho.DropImpact(head, pad).simulate)(speed_m_s)
+    initial = 0.5 * float(head.total_mass_kg) * speed_m_s**2
+    assert float(t.initial_energy_J) == pytest.approx(initial, rel=1e-12)
+    accounted = float(t.pad_work_J + t.brain_dissipated_J + t.residual_energy_J)
+    assert accounted == pytest.approx(initial, rel=1e-6)
+    # Every term is a real share of the budget: the brain dampers do dissipate.
+    assert 0 < float(t.brain_dissipated_J) < 0.2 * initial
+    assert float(t.pad_work_J) > 0.8 * initial
+
+
+def test_centre_of_mass_stops_when_pad_work_equals_kinetic_energy_for_rigid_head():
+    head = ho.RigidHead(4.54)
+    pad = ho.FluidDamper.constant_force(4.54, 0.04)
+    t = eqx.filter_jit(ho.DropImpact(head, pad).simulate)(7.4)
+    assert float(t.brain_dissipated_J) == 0.0
+    assert float(t.pad_work_J + t.residual_energy_J) == pytest.approx(float(t.initial_energy_J), rel=1e-6)
+    assert float(t.residual_energy_J) < 1e-5 * float(t.initial_energy_J)

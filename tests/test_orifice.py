@@ -1,0 +1,55 @@
+"""Orifice schedules: every parameter value is physical; the closed form is eq. 7."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import helmetopt as ho
+from helmetopt.models.pads import default_knot_fractions
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    raw=st.lists(st.floats(-20, 5), min_size=5, max_size=5),
+    log_floor=st.floats(-16, -6),
+)
+def test_any_knot_parameters_give_positive_monotone_schedule_with_floor(raw, log_floor):
+    orifice = ho.KnotOrifice(default_knot_fractions(6), raw, log_floor)
+    fractions = np.linspace(-0.1, 1.1, 241)
+    areas = np.asarray(orifice.area_m2(fractions * 0.04, 0.04))
+    assert np.all(areas > 0)
+    assert np.all(np.diff(areas) <= 1e-12 * areas[:-1])
+    assert areas.min() == pytest.approx(np.exp(log_floor), rel=1e-9)
+
+
+def test_knot_schedule_passes_through_given_areas():
+    fractions = default_knot_fractions(5)
+    areas = np.array([2e-4, 1.5e-4, 9e-5, 4e-5, 1e-5])
+    orifice = ho.KnotOrifice.from_areas(fractions, areas)
+    np.testing.assert_allclose(orifice.knot_areas_m2(), areas, rtol=1e-12)
+    np.testing.assert_allclose(orifice.area_m2(fractions * 0.03, 0.03), areas, rtol=1e-12)
+
+
+@pytest.mark.parametrize("areas", [[1e-4, 1e-4, 5e-5], [1e-4, 0.0, -1e-5], [1e-4, float("nan"), 1e-5]])
+def test_non_physical_knot_areas_are_rejected(areas):
+    with pytest.raises(ho.InputError, match="orifice area"):
+        ho.KnotOrifice.from_areas([0.0, 0.5, 1.0], areas)
+
+
+def test_closed_form_area_is_sqrt_of_remaining_stroke():
+    """A_o(s)^2 = 2 k_h (Z - s) / M away from the floor (paper eq. 7)."""
+    mass, stroke, kh = 4.54, 0.04, 2e-6
+    damper = ho.FluidDamper.constant_force(mass, stroke, kh)
+    margin = float(damper.orifice.design_margin_fraction)
+    zero = stroke * (1 - margin)
+    s = jnp.linspace(0.0, 0.95 * zero, 50)
+    areas = np.asarray(damper.area_m2(s))
+    np.testing.assert_allclose(areas**2, 2 * kh * (zero - np.asarray(s)) / mass, rtol=1e-6)
+
+
+@pytest.mark.parametrize("stroke", [0.0, -0.01, float("nan")])
+def test_bad_stroke_is_rejected(stroke):
+    with pytest.raises(ho.InputError, match="stroke"):
+        ho.FluidDamper.constant_force(4.54, stroke)
