@@ -1,0 +1,140 @@
+"""Rotational brain injury metrics: BrIC (Takhounts et al. 2013) and DAMAGE (Gabler,
+Crandall, Panzer 2019)."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg
+from jaxtyping import Array, ArrayLike, Float
+
+from .._validate import InputError, require_choice
+from .kinematics import resultant
+from .sampling import uniform_sample_interval_s
+
+BRIC_CRITICAL_ANGULAR_VELOCITY_RAD_S = (66.25, 56.45, 42.87)
+"""Takhounts et al., Stapp Car Crash J 57 (2013): critical wx, wy, wz, averaged over the
+CSDM- and MPS-based values."""
+
+BRIC_WEIBULL_SHAPE = 2.84
+BRIC_WEIBULL_SCALE = {"AIS1+": 0.120, "AIS2+": 0.602}
+"""Takhounts et al. 2013, MPS-based risk ``P = 1 - exp(-(BrIC / scale)^2.84)``."""
+
+
+def brain_injury_criterion(
+    angular_velocity_rad_s: Float[ArrayLike, "t 3"],
+    critical_rad_s: tuple[float, float, float] = BRIC_CRITICAL_ANGULAR_VELOCITY_RAD_S,
+) -> Float[Array, ""]:
+    """BrIC = ``sqrt(sum_i (max_t |w_i| / w_iC)^2)`` (Takhounts et al. 2013), dimensionless.
+
+    ``angular_velocity_rad_s`` is [t, 3] about the head's x, y, z axes in rad/s.
+    """
+    omega = jnp.asarray(angular_velocity_rad_s, dtype=float)
+    if omega.ndim != 2 or omega.shape[1] != 3:
+        raise InputError(f"angular_velocity_rad_s must have shape [t, 3], got {omega.shape}")
+    return resultant(jnp.max(jnp.abs(omega), axis=0) / jnp.asarray(critical_rad_s))
+
+
+def bric_risk(bric: Float[ArrayLike, "*n"], level: str = "AIS2+") -> Float[Array, "*n"]:
+    """Probability of a brain injury of ``level`` (AIS1+ or AIS2+) from BrIC.
+
+    Weibull ``1 - exp(-(BrIC / scale)^2.84)``, scale 0.120 (AIS1+) or 0.602 (AIS2+)
+    (Takhounts et al. 2013).
+    """
+    require_choice("BrIC risk level", level, BRIC_WEIBULL_SCALE)
+    ratio = jnp.maximum(jnp.asarray(bric, dtype=float), 0.0) / BRIC_WEIBULL_SCALE[level]
+    return -jnp.expm1(-(ratio**BRIC_WEIBULL_SHAPE))
+
+
+def coupled_stiffness_matrix(kxx, kyy, kzz, kxy, kyz, kxz) -> Float[Array, "3 3"]:
+    """Stiffness matrix of three unit masses coupled by springs (Gabler et al. 2019)."""
+    return jnp.array(
+        [
+            [kxx + kxy + kxz, -kxy, -kxz],
+            [-kxy, kxy + kyy + kyz, -kyz],
+            [-kxz, -kyz, kxz + kyz + kzz],
+        ],
+        dtype=float,
+    )
+
+
+class DamageModel(eqx.Module):
+    """DAMAGE: ``delta'' + C delta' + K delta = alpha(t)``, ``C = a1 K``, unit masses.
+
+    Gabler, Crandall, Panzer, Ann Biomed Eng 47 (2019), doi 10.1007/s10439-018-02179-9:
+    kxx 32142, kyy 23493, kzz 16935, kxz 1636.3, kxy = kyz = 0 [N/m with m = 1 kg, i.e.
+    1/s^2], a1 0.0059148 s, DAMAGE = 2.9903 max_t |delta(t)|, a predictor of MPS.
+    ``alpha`` is the head's angular acceleration [rad/s^2] about x, y, z; the system
+    starts at rest.
+    """
+
+    stiffness_per_s2: Float[Array, "3 3"]
+    damping_per_stiffness_s: Float[Array, ""]
+    displacement_to_damage: Float[Array, ""]
+
+    def __init__(
+        self,
+        kxx: float = 32142.0,
+        kyy: float = 23493.0,
+        kzz: float = 16935.0,
+        kxy: float = 0.0,
+        kyz: float = 0.0,
+        kxz: float = 1636.3,
+        a1_s: float = 0.0059148,
+        beta: float = 2.9903,
+    ):
+        self.stiffness_per_s2 = coupled_stiffness_matrix(kxx, kyy, kzz, kxy, kyz, kxz)
+        self.damping_per_stiffness_s = jnp.asarray(a1_s, dtype=float)
+        self.displacement_to_damage = jnp.asarray(beta, dtype=float)
+
+    def step_matrices(self, sample_interval_s: ArrayLike):
+        """Exact first-order-hold step of the state ``[delta, delta']``.
+
+        For ``alpha`` linear between samples, ``z[k+1] = Phi z[k] + G0 alpha[k] +
+        G1 (alpha[k+1] - alpha[k])`` with the blocks of ``expm(h [[A, B, 0], [0, 0, I],
+        [0, 0, 0]])``: the extra states carry the input and its constant slope.
+        """
+        h = jnp.asarray(sample_interval_s, dtype=float)
+        eye, zero = jnp.eye(3), jnp.zeros((3, 3))
+        damping = self.damping_per_stiffness_s * self.stiffness_per_s2
+        augmented = jnp.block(
+            [
+                [zero, eye, zero, zero],
+                [-self.stiffness_per_s2, -damping, eye, zero],
+                [zero, zero, zero, eye],
+                [zero, zero, zero, zero],
+            ]
+        )
+        exponential = jax.scipy.linalg.expm(h * augmented)
+        return exponential[:6, :6], exponential[:6, 6:9], exponential[:6, 9:] / h
+
+    def displacement(
+        self, sample_interval_s: ArrayLike, angular_accel_rad_s2: Float[ArrayLike, "t 3"]
+    ) -> Float[Array, "t 3"]:
+        """``delta`` at every sample of a uniform grid, exact for piecewise-linear ``alpha``."""
+        alpha = jnp.asarray(angular_accel_rad_s2, dtype=float)
+        if alpha.ndim != 2 or alpha.shape[1] != 3:
+            raise InputError(f"angular_accel_rad_s2 must have shape [t, 3], got {alpha.shape}")
+        transition, hold, ramp = self.step_matrices(sample_interval_s)
+
+        def step(state, inputs):
+            now, later = inputs
+            state = transition @ state + hold @ now + ramp @ (later - now)
+            return state, state[:3]
+
+        _, later_displacements = jax.lax.scan(step, jnp.zeros(6), (alpha[:-1], alpha[1:]))
+        return jnp.concatenate([jnp.zeros((1, 3)), later_displacements])
+
+    def __call__(
+        self, time_s: Float[ArrayLike, " t"], angular_accel_rad_s2: Float[ArrayLike, "t 3"]
+    ) -> Float[Array, ""]:
+        """DAMAGE (dimensionless, predicts MPS): ``beta max |delta|`` over the samples.
+
+        ``time_s`` must be uniform (see :func:`uniform_sample_interval_s`).
+        """
+        delta = self.displacement(uniform_sample_interval_s(time_s), angular_accel_rad_s2)
+        return self.displacement_to_damage * jnp.max(resultant(delta))
+
+
+def damage(time_s: Float[ArrayLike, " t"], angular_accel_rad_s2: Float[ArrayLike, "t 3"]) -> Float[Array, ""]:
+    """DAMAGE with the published Gabler et al. 2019 coefficients (see :class:`DamageModel`)."""
+    return DamageModel()(time_s, angular_accel_rad_s2)
