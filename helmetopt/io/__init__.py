@@ -1,0 +1,3 @@
+"""Reading measured data."""
+
+from .signals import MeasuredSignal, read_signal_csv

@@ -1,0 +1,30 @@
+"""Injury metrics of head kinematics, concussion risk functions and signal filters."""
+
+from .brain import (
+    BRIC_CRITICAL_ANGULAR_VELOCITY_RAD_S,
+    DamageModel,
+    brain_injury_criterion,
+    bric_risk,
+    coupled_stiffness_matrix,
+    damage,
+)
+from .filters import LowPassBiquad, butterworth_lowpass, cfc_filter
+from .kinematics import (
+    angular_acceleration,
+    head_injury_criterion,
+    hic15,
+    hic36,
+    peak_resultant,
+    resultant,
+    smooth_head_injury_criterion,
+)
+from .risk import (
+    RISK_FUNCTIONS,
+    AbstractRisk,
+    BricWeibullRisk,
+    ExpectedConcussions,
+    LogisticRisk,
+    combined_metric,
+    expected_concussions,
+)
+from .sampling import uniform_sample_interval_s
