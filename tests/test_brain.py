@@ -1,0 +1,115 @@
+"""BrIC and DAMAGE against hand values and an independent ODE integration."""
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import helmetopt  # noqa: F401  (float64)
+from helmetopt._validate import InputError
+from helmetopt.metrics.brain import DamageModel, brain_injury_criterion, bric_risk, damage
+
+BETA = 2.9903
+
+
+def test_bric_of_pulses_with_known_peaks():
+    time_s = np.linspace(0.0, 0.04, 401)
+    pulse = np.sin(np.pi * time_s / 0.04)  # peak 1 at the middle sample
+    omega = np.stack([30.0 * pulse, -45.0 * pulse, 10.0 * pulse**2], axis=1)
+    expected = np.sqrt((30 / 66.25) ** 2 + (45 / 56.45) ** 2 + (10 / 42.87) ** 2)
+    assert float(brain_injury_criterion(omega)) == pytest.approx(expected, rel=1e-14)
+    on_one_axis = np.zeros((5, 3))
+    on_one_axis[2, 2] = -42.87
+    assert float(brain_injury_criterion(on_one_axis)) == pytest.approx(1.0, rel=1e-15)
+
+
+@pytest.mark.parametrize("level, scale", [("AIS1+", 0.120), ("AIS2+", 0.602)])
+def test_bric_risk_is_one_minus_1_over_e_at_the_weibull_scale(level, scale):
+    assert float(bric_risk(scale, level)) == pytest.approx(1 - np.exp(-1), rel=1e-14)
+    assert float(bric_risk(0.0, level)) == 0.0
+    # Weibull with shape 2.84: halving BrIC multiplies -log(1 - P) by 2^-2.84.
+    ratio = np.log1p(-float(bric_risk(scale / 2, level))) / np.log1p(-float(bric_risk(scale, level)))
+    assert ratio == pytest.approx(2**-2.84, rel=1e-12)
+
+
+def test_bric_risk_rejects_an_unknown_level():
+    with pytest.raises(InputError, match="AIS3"):
+        bric_risk(0.5, "AIS3+")
+
+
+def test_slowly_applied_constant_acceleration_gives_the_static_deflection():
+    model = DamageModel()
+    time_s = np.arange(3001) * 1e-3  # 3 s; the discretisation is exact at any step
+    alpha = np.array([3000.0, -2000.0, 5000.0])
+    # Quintic smootherstep rise over 2 s, then hold: the dynamic lag beyond the static
+    # deflection is of order (jerk of the rise) / omega^3 ~ 1e-6 relative.
+    x = np.clip(time_s / 2.0, 0.0, 1.0)
+    history = (6 * x**5 - 15 * x**4 + 10 * x**3)[:, None] * alpha
+    static = np.linalg.solve(np.asarray(model.stiffness_per_s2), alpha)
+    delta = np.asarray(model.displacement(1e-3, history))
+    np.testing.assert_allclose(delta[-1], static, rtol=1e-9)
+    assert float(damage(time_s, history)) == pytest.approx(BETA * np.linalg.norm(static), rel=1e-5)
+
+
+def test_step_on_the_uncoupled_axis_overshoots_like_a_damped_oscillator():
+    # kxy = kyz = 0 leaves y alone: delta_y'' + a1 kyy delta_y' + kyy delta_y = alpha_y.
+    kyy, a1 = 23493.0, 0.0059148
+    zeta = a1 * np.sqrt(kyy) / 2
+    time_s = np.arange(5001) * 1e-5
+    history = np.zeros((time_s.size, 3))
+    history[:, 1] = 4000.0  # a step at t = 0: constant from the first sample
+    overshoot = np.exp(-zeta * np.pi / np.sqrt(1 - zeta**2))
+    expected = BETA * 4000.0 / kyy * (1 + overshoot)
+    assert float(damage(time_s, history)) == pytest.approx(expected, rel=1e-6)
+
+
+def test_first_order_hold_is_exact_against_a_tight_reference_integration():
+    model = DamageModel()
+    step_s = 1e-3  # coarse on purpose: the discretisation is exact for piecewise-linear input
+    ts = np.arange(41) * step_s
+    rng = np.random.default_rng(1)
+    alpha = rng.normal(scale=3000.0, size=(ts.size, 3)) * np.sin(np.pi * ts / ts[-1])[:, None]
+    ours = np.asarray(model.displacement(step_s, alpha))
+
+    stiffness = model.stiffness_per_s2
+    damping = model.damping_per_stiffness_s * stiffness
+    drive = diffrax.LinearInterpolation(ts=jnp.asarray(ts), ys=jnp.asarray(alpha))
+
+    def field(t, state, args):
+        delta, rate = state[:3], state[3:]
+        return jnp.concatenate([rate, drive.evaluate(t) - damping @ rate - stiffness @ delta])
+
+    solution = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        diffrax.Dopri8(),
+        t0=ts[0],
+        t1=ts[-1],
+        dt0=1e-5,
+        y0=jnp.zeros(6),
+        saveat=diffrax.SaveAt(ts=jnp.asarray(ts)),
+        stepsize_controller=diffrax.ClipStepSizeController(
+            diffrax.PIDController(rtol=1e-13, atol=1e-16), jump_ts=jnp.asarray(ts)
+        ),
+        max_steps=100_000,
+    )
+    reference = np.asarray(solution.ys)[:, :3]
+    scale = np.max(np.abs(reference))
+    assert np.max(np.abs(ours - reference)) <= 1e-8 * scale
+
+
+def test_damage_is_jittable_and_its_gradient_matches_finite_differences():
+    time_s = np.arange(301) * 1e-4
+    rng = np.random.default_rng(2)
+    alpha = rng.normal(scale=2000.0, size=(time_s.size, 3)) * np.sin(np.pi * time_s / time_s[-1])[:, None]
+    direction = rng.normal(size=alpha.shape)
+    gradient = jax.jit(jax.grad(lambda a: damage(time_s, a)))(jnp.asarray(alpha))
+    step = 1e-3
+    finite = (damage(time_s, alpha + step * direction) - damage(time_s, alpha - step * direction)) / (2 * step)
+    assert float(jnp.vdot(gradient, direction)) == pytest.approx(float(finite), rel=1e-6)
+
+
+def test_damage_rejects_non_uniform_sampling():
+    time_s = np.array([0.0, 1e-4, 2e-4, 4e-4])
+    with pytest.raises(InputError, match="not uniform"):
+        damage(time_s, np.zeros((4, 3)))

@@ -1,0 +1,89 @@
+"""Resultant peaks, angular acceleration by differences, exact and smooth HIC."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import helmetopt  # noqa: F401  (float64)
+from helmetopt.metrics.kinematics import (
+    angular_acceleration,
+    head_injury_criterion,
+    hic15,
+    peak_resultant,
+    smooth_head_injury_criterion,
+)
+
+
+def half_sine(amplitude_g=100.0, duration_s=0.010, sample_rate_hz=10_000.0, record_s=0.030):
+    time_s = np.arange(round(record_s * sample_rate_hz) + 1) / sample_rate_hz
+    return time_s, np.where(time_s <= duration_s, amplitude_g * np.sin(np.pi * time_s / duration_s), 0.0)
+
+
+def half_sine_hic_continuous(amplitude_g, duration_s):
+    """Continuous HIC of a half-sine (window shorter than 15 ms): symmetric windows of
+    width w give w^-1.5 (2 A T / pi sin(pi w / 2T))^2.5; maximised on a fine grid."""
+    width = np.linspace(1e-5, duration_s, 200_001)
+    area = 2 * amplitude_g * duration_s / np.pi * np.sin(np.pi * width / (2 * duration_s))
+    return np.max(width**-1.5 * area**2.5)
+
+
+def test_peak_resultant_is_the_largest_norm_and_has_finite_gradient_at_rest():
+    vectors = np.array([[3.0, 4.0, 0.0], [1.0, 1.0, 1.0], [0.0, 0.0, -6.0], [0.0, 0.0, 0.0]])
+    assert float(peak_resultant(vectors)) == pytest.approx(6.0, rel=1e-15)
+    gradient = jax.grad(peak_resultant)(jnp.zeros((4, 3)))
+    assert np.all(np.isfinite(gradient))
+
+
+def test_central_differences_are_exact_for_a_quadratic_on_a_uniform_grid():
+    time_s = np.linspace(0.0, 0.02, 41)
+    c, d = np.array([2e5, -1e5, 3e4]), np.array([10.0, 0.0, -4.0])
+    omega = time_s[:, None] ** 2 * c + time_s[:, None] * d
+    alpha = np.asarray(angular_acceleration(time_s, omega))
+    np.testing.assert_allclose(alpha[1:-1], 2 * time_s[1:-1, None] * c + d, rtol=1e-10, atol=1e-8)
+    step = time_s[1] - time_s[0]
+    # Ends: one-sided first differences, (w1 - w0)/h = c (2 t0 + h) + d.
+    np.testing.assert_allclose(alpha[0], c * (2 * time_s[0] + step) + d, rtol=1e-10)
+    np.testing.assert_allclose(alpha[-1], c * (2 * time_s[-1] - step) + d, rtol=1e-10)
+
+
+def test_central_differences_converge_at_second_order():
+    errors = []
+    for n in (101, 201):
+        time_s = np.linspace(0.0, 0.05, n)
+        omega = np.stack([np.sin(100 * time_s)] * 3, axis=1)
+        alpha = np.asarray(angular_acceleration(time_s, omega))[1:-1, 0]
+        errors.append(np.max(np.abs(alpha - 100 * np.cos(100 * time_s[1:-1]))))
+    assert errors[0] / errors[1] == pytest.approx(4.0, rel=0.02)
+
+
+def test_exact_hic_of_a_half_sine_matches_the_continuous_optimum():
+    time_s, accel_g = half_sine(sample_rate_hz=50_000.0)
+    expected = half_sine_hic_continuous(100.0, 0.010)
+    assert expected == pytest.approx(414.6, abs=0.1)  # REFERENCE section 6 check value
+    assert float(hic15(time_s, accel_g)) == pytest.approx(expected, rel=1e-4)
+
+
+def test_smooth_hic_lies_within_the_log_sum_exp_bound_of_the_exact_one():
+    time_s, accel_g = half_sine()
+    sharpness = 1000.0
+    exact = float(head_injury_criterion(time_s, accel_g))
+    smooth = float(smooth_head_injury_criterion(time_s, accel_g, sharpness=sharpness))
+    windows = time_s.size * 151  # at most one window per start sample and lag (15 ms at 10 kHz)
+    assert exact <= smooth <= exact * (1 + np.log(windows) / sharpness)
+    assert smooth == pytest.approx(exact, rel=0.01)  # the stated objective tolerance
+
+
+def test_hic_gradients_follow_the_power_law_in_amplitude():
+    # HIC(s a) = s^2.5 HIC(a); the smooth gradient averages near-optimal windows, so it
+    # is held to 1%, the exact one (a single window) to round-off.
+    time_s, accel_g = half_sine()
+
+    def scaled(function):
+        return lambda scale: function(time_s, scale * jnp.asarray(accel_g))
+
+    exact_gradient = jax.grad(scaled(head_injury_criterion))(1.0)
+    smooth_gradient = jax.grad(scaled(smooth_head_injury_criterion))(1.0)
+    exact = float(head_injury_criterion(time_s, accel_g))
+    assert float(exact_gradient) == pytest.approx(2.5 * exact, rel=1e-10)
+    assert float(smooth_gradient) == pytest.approx(2.5 * exact, rel=0.01)
