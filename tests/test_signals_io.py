@@ -1,0 +1,60 @@
+"""Measured-signal CSV reader: values and one-line errors that name the fault."""
+
+import numpy as np
+import pytest
+
+import helmetopt  # noqa: F401
+from helmetopt._validate import InputError
+from helmetopt.io.signals import read_signal_csv
+
+HEADER = "time_s,ax_g,ay_g,az_g"
+ROWS = ["0.000,1,2,3", "0.001,4,5,6", "0.002,7,8,9"]
+
+
+def write(tmp_path, lines, name="record.csv"):
+    path = tmp_path / name
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_reads_linear_only_record(tmp_path):
+    signal = read_signal_csv(write(tmp_path, [HEADER, *ROWS, ""]))
+    np.testing.assert_array_equal(signal.time_s, [0.0, 0.001, 0.002])
+    np.testing.assert_array_equal(signal.linear_accel_g, [[1, 2, 3], [4, 5, 6], [7, 8, 9]])
+    assert signal.angular_velocity_rad_s is None
+
+
+def test_reads_angular_velocity_in_any_column_order_and_ignores_extras(tmp_path):
+    lines = [
+        "wz_rad_s, time_s, note, ax_g, ay_g, az_g, wx_rad_s, wy_rad_s",
+        "3,0.0,a,1,0,0,1,2",
+        "6,0.1,b,2,0,0,4,5",
+        "9,0.2,c,3,0,0,7,8",
+    ]
+    signal = read_signal_csv(write(tmp_path, lines))
+    np.testing.assert_array_equal(signal.angular_velocity_rad_s, [[1, 2, 3], [4, 5, 6], [7, 8, 9]])
+    np.testing.assert_array_equal(signal.linear_accel_g[:, 0], [1, 2, 3])
+
+
+@pytest.mark.parametrize(
+    "lines, message",
+    [
+        (["time_s,ax_g,az_g", "0,1,2", "1,1,2", "2,1,2"], r"missing column\(s\) ay_g; required: time_s, ax_g, ay_g, az_g"),
+        ([HEADER + ",wx_rad_s", "0,1,2,3,4", "1,1,2,3,4", "2,1,2,3,4"], "missing wy_rad_s, wz_rad_s"),
+        ([HEADER, "0,1,2,3", "0.001,1,nan,3", "0.002,1,2,3"], "line 3, column ay_g: 'nan' is not a finite number"),
+        ([HEADER, "0,1,2,3", "0.001,1,2,abc", "0.002,1,2,3"], "line 3, column az_g: 'abc' is not a finite number"),
+        ([HEADER, "0,1,2,3", "0.001,1,2", "0.002,1,2,3"], "line 3, column az_g: '' is not a finite number"),
+        ([HEADER, *ROWS, "0.002,1,2,3"], "line 5: time_s 0.002 is not after the previous time 0.002"),
+        ([HEADER, "0.0,1,2,3", "0.002,1,2,3", "0.001,1,2,3"], "line 4: time_s 0.001 is not after the previous time 0.002"),
+        ([HEADER, *ROWS[:2]], r"2 data row\(s\); at least 3 are needed"),
+    ],
+)
+def test_bad_files_give_one_line_errors(tmp_path, lines, message):
+    with pytest.raises(InputError, match=message) as error:
+        read_signal_csv(write(tmp_path, lines))
+    assert "\n" not in str(error.value)
+
+
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(InputError, match="absent.csv' not found"):
+        read_signal_csv(tmp_path / "absent.csv")
