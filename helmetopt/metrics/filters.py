@@ -3,9 +3,9 @@
 Both filters are cascades of Butterworth biquads run forward and then backward over the
 record with ``jax.lax.scan``, so they are jit-able and differentiable and have no phase
 lag. Each pass starts at rest on its first sample (every section has DC gain 1, so
-``x = y = first sample`` is its steady state): a constant record passes unchanged. SAE
-J211/1 does not prescribe this start-up; it is the choice of ``scipy.signal.filtfilt``
-with ``padtype=None``.
+``x = y = first sample`` is its steady state): a constant record passes unchanged. The
+start-up is not part of the J211/1 recursion; this one is also what
+``scipy.signal.sosfiltfilt`` does with ``padtype=None``.
 """
 
 import equinox as eqx
