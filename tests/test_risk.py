@@ -46,7 +46,7 @@ def test_hand_values(name, metrics, expected):
 def test_only_the_single_metric_fits_with_a_published_se_have_a_ci():
     with_ci = {name for name, risk in RISK_FUNCTIONS.items() if risk.supports_ci95}
     assert with_ci == {"rowson_duma2013_linear", "rowson_duma2013_rotational", "rowson_duma2013_hic15"}
-    with pytest.raises(InputError, match="not published"):
+    with pytest.raises(InputError, match="no parameter uncertainty"):
         RISK_FUNCTIONS["rowson2012_rotational"].ci95({"peak_angular_accel_rad_s2": 5000.0})
 
 

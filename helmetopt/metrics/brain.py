@@ -45,7 +45,9 @@ def bric_risk(bric: Float[ArrayLike, "*n"], level: str = "AIS2+") -> Float[Array
     return -jnp.expm1(-(ratio**BRIC_WEIBULL_SHAPE))
 
 
-def coupled_stiffness_matrix(kxx, kyy, kzz, kxy, kyz, kxz) -> Float[Array, "3 3"]:
+def coupled_stiffness_matrix(
+    kxx: float, kyy: float, kzz: float, kxy: float, kyz: float, kxz: float
+) -> Float[Array, "3 3"]:
     """Stiffness matrix of three unit masses coupled by springs (Gabler et al. 2019)."""
     return jnp.array(
         [

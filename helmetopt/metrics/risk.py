@@ -1,12 +1,13 @@
 """Concussion risk functions, expected concussions and the Combined Metric.
 
-Risk functions (paper eqs. 9-12, REFERENCE section 7) are small Equinox modules in
-:data:`RISK_FUNCTIONS`, keyed by name. Each reads the per-test metrics it needs from a
-mapping (names as in :data:`METRIC_NAMES`) and returns one probability per test.
+Risk functions (paper eqs. 9-12) are small Equinox modules in :data:`RISK_FUNCTIONS`,
+keyed by name. Each reads the per-test metrics it needs from a mapping
+(``peak_linear_accel_g``, ``peak_angular_accel_rad_s2``, ``hic15``, ``bric``) and returns
+one probability per test.
 
 Omitted: the Laksari et al. (Stanford) risk functions on the angular-acceleration
 vector, the angular-velocity vector and the brain angle, which the paper also uses:
-their coefficients are not published in any source reachable here.
+their coefficients were not found in any source available here.
 """
 
 import abc
@@ -19,8 +20,6 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .._validate import InputError
 from .brain import bric_risk
-
-METRIC_NAMES = ("peak_linear_accel_g", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15", "bric")
 
 Z_95 = 1.96
 """Two-sided 95% normal quantile."""
@@ -47,7 +46,7 @@ class AbstractRisk(eqx.Module):
 
     def ci95(self, metrics: Mapping[str, ArrayLike]) -> tuple[Float[Array, "*n"], Float[Array, "*n"]]:
         """95% band (lower, upper) of the probability."""
-        raise InputError(f"no 95% CI for {self.source}: its parameter uncertainty is not published")
+        raise InputError(f"no 95% CI for {self.source}: no parameter uncertainty (SE or covariance) is available for it")
 
     def _metric(self, metrics: Mapping[str, ArrayLike], name: str) -> Float[Array, "*n"]:
         if name not in metrics:
