@@ -131,7 +131,9 @@ class DamageModel(eqx.Module):
     ) -> Float[Array, ""]:
         """DAMAGE (dimensionless, predicts MPS): ``beta max |delta|`` over the samples.
 
-        ``time_s`` must be uniform (see :func:`uniform_sample_interval_s`).
+        ``time_s`` must be uniform (see :func:`uniform_sample_interval_s`). The peak of
+        ``|delta|`` between samples can exceed the sampled one by about
+        ``(omega_n h)^2 / 8`` relative (natural frequencies up to 184 rad/s): 4e-5 at 0.1 ms.
         """
         delta = self.displacement(uniform_sample_interval_s(time_s), angular_accel_rad_s2)
         return self.displacement_to_damage * jnp.max(resultant(delta))

@@ -18,7 +18,9 @@ def _max_lag(time_s: Float[Array, " t"], window_s: float) -> int:
     return int(min(n - 1, np.ceil(window_s / steps.min()) + 1))
 
 
-def _window_scan(time_s, accel_g, window_s, reduce, initial):
+def _window_scan(
+    time_s: Float[ArrayLike, " t"], accel_g: Float[ArrayLike, " t"], window_s: float, reduce, initial: Float[Array, ""]
+) -> Float[Array, ""]:
     """Fold ``reduce(carry, values, valid)`` over index lags; ``values`` are the HIC of
     every window that starts at a sample and spans ``lag`` samples."""
     time_s = jnp.asarray(time_s, dtype=float)
