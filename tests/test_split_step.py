@@ -1,0 +1,101 @@
+"""The fixed-step split solver: second-order convergence and agreement with Diffrax."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.scipy.linalg import expm as _expm
+
+import helmetopt as ho
+from helmetopt.solvers import LinearContactSystem, SplitStepSolver
+
+HORIZON_S = 0.02
+
+
+def expm(matrix):
+    return _expm(matrix, max_squarings=48)
+
+
+def _thim_on_linear_pad(stiffness_N_m, damping_N_s_m):
+    """THIM on a linear spring-damper pad (no compression-only clipping), whose exact
+    solution is one matrix exponential of the combined linear system."""
+    head = ho.THIM.lateral()
+    system, _ = LinearContactSystem.from_dynamics(
+        head.vector_field,
+        head.skull_position_m,
+        head.skull_velocity_m_s,
+        lambda s, w: stiffness_N_m * s + damping_N_s_m * w,
+        head.initial_state(1.0),
+    )
+    combined = system.state_matrix + jnp.outer(
+        system.impulse_vector, stiffness_N_m * system.stroke_vector + damping_N_s_m * system.rate_vector
+    )
+    return head, system, combined
+
+
+def test_linear_pad_matches_exact_solution_with_second_order_convergence():
+    head, system, combined = _thim_on_linear_pad(2.0e5, 300.0)
+    y0 = head.initial_state(6.0)
+    exact = expm(combined * HORIZON_S) @ y0
+    errors = []
+    for steps in [200, 400, 800]:
+        solver = SplitStepSolver(step_s=HORIZON_S / steps, num_steps=steps, save_every=1)
+        final, _, _ = solver.integrate(system, y0, lambda y, f: f)
+        errors.append(float(jnp.linalg.norm(final - exact) / jnp.linalg.norm(exact)))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert errors[-1] < 3e-3  # 25 us steps: 0.17 % after 20 ms of ringing
+    np.testing.assert_allclose(orders, 2.0, atol=0.15)
+
+
+def test_observations_are_states_at_mid_step_times():
+    head, system, combined = _thim_on_linear_pad(2.0e5, 300.0)
+    y0 = head.initial_state(6.0)
+    solver = SplitStepSolver(step_s=HORIZON_S / 1600, num_steps=1600, save_every=8)
+    _, samples, _ = solver.integrate(system, y0, lambda y, f: y[0])
+    times = np.asarray(solver.sample_times_s())
+    exact = np.array([float((expm(combined * t) @ y0)[0]) for t in times[::20]])
+    np.testing.assert_allclose(np.asarray(samples)[::20], exact, atol=1e-4 * np.abs(exact).max())
+
+
+@pytest.mark.parametrize("speed_m_s", [5.5, 9.3])
+def test_closed_form_damper_peaks_match_tight_adaptive_reference(speed_m_s):
+    head = ho.THIM.anterior_posterior()
+    pad = ho.FluidDamper.constant_force(head.total_mass_kg, 0.04)
+    drop = ho.DropImpact(head, pad, rtol=1e-10, atol=1e-13)
+    reference = eqx.filter_jit(drop.simulate)(speed_m_s)
+    system, _ = LinearContactSystem.from_dynamics(
+        head.vector_field,
+        head.skull_position_m,
+        head.skull_velocity_m_s,
+        lambda s, w: pad.force_N(s, w) + drop.bottoming.force_N(s - pad.max_stroke_m),
+        head.initial_state(speed_m_s),
+    )
+    _, _, maxima = SplitStepSolver().integrate(
+        system, head.initial_state(speed_m_s), lambda y, f: (jnp.abs(head.relative_displacement_m(y)), f)
+    )
+    displacement, force = (jnp.max(leaf) for leaf in maxima)
+    assert float(displacement) == pytest.approx(float(reference.max_relative_displacement_m), rel=2e-3)
+    assert float(force) == pytest.approx(float(jnp.max(reference.force_N)), rel=2e-3)
+
+
+def test_gradient_through_split_solver_matches_finite_differences():
+    head = ho.THIM.anterior_posterior()
+    solver = SplitStepSolver(num_steps=800, save_every=4)
+
+    def peak_displacement(pad):
+        system, _ = LinearContactSystem.from_dynamics(
+            head.vector_field, head.skull_position_m, head.skull_velocity_m_s, pad.force_N, head.initial_state(7.4)
+        )
+        _, _, maxima = solver.integrate(system, head.initial_state(7.4), lambda y, f: head.relative_displacement_m(y))
+        return jnp.max(maxima)
+
+    pad = ho.FluidDamper.constant_force(4.54, 0.04)
+    gradient = eqx.filter_grad(peak_displacement)(pad)
+    value = eqx.filter_jit(peak_displacement)
+    kh = float(pad.hydraulic_constant_N_s2_m2)
+    step = 1e-5 * kh
+    plus = eqx.tree_at(lambda p: p.hydraulic_constant_N_s2_m2, pad, kh + step)
+    minus = eqx.tree_at(lambda p: p.hydraulic_constant_N_s2_m2, pad, kh - step)
+    fd = float(value(plus) - value(minus)) / (2 * step)
+    assert float(gradient.hydraulic_constant_N_s2_m2) == pytest.approx(fd, rel=1e-5)
