@@ -32,3 +32,16 @@ def smooth_max(values: Float[Array, " n"], sharpness: float = 200.0) -> Float[Ar
     scale = jax.lax.stop_gradient(jnp.maximum(jnp.max(jnp.abs(values)), 1e-30))
     beta = sharpness / scale
     return peak + jnp.log(jnp.mean(jnp.exp(beta * (values - peak)))) / beta
+
+
+def soft_ramp(x: ArrayLike, width: ArrayLike) -> Float[Array, "..."]:
+    """``x^2 / (x + width)`` for ``x > 0``, else 0: a C1 ``max(x, 0)`` that is zero with
+    zero slope at the origin and tends to ``x - width`` for ``x >> width``."""
+    x = jnp.asarray(x)
+    positive = jnp.where(x > 0, x, 0.0)
+    return positive**2 / (positive + width)
+
+
+def smooth_step(x: ArrayLike, width: ArrayLike) -> Float[Array, "..."]:
+    """C-infinity step from 0 (``x << -width``) to 1 (``x >> width``); 1/2 at 0."""
+    return jax.nn.sigmoid(jnp.asarray(x) / width)

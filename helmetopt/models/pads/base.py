@@ -6,6 +6,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from ..._smooth import soft_ramp
+
 
 class AbstractPad(eqx.Module):
     """An energy absorber loaded along its axis, compression only.
@@ -39,5 +41,4 @@ class BottomingContact(eqx.Module):
 
     def force_N(self, penetration_m: ArrayLike) -> Float[Array, ""]:
         """Contact force [N] at this penetration [m] past the pad's stroke."""
-        p = jnp.maximum(jnp.asarray(penetration_m), 0.0)
-        return self.stiffness_N_m * p**2 / (p + self.onset_width_m)
+        return self.stiffness_N_m * soft_ramp(penetration_m, self.onset_width_m)

@@ -1,0 +1,61 @@
+"""Air damper: a vented air chamber (polytropic gas spring plus orifice)."""
+
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from ..._smooth import positive_part_squared
+from ..._validate import require_greater, require_positive
+from .base import AbstractPad
+from .crush import stroke_fraction
+
+ATMOSPHERIC_PRESSURE_PA = 101325.0
+"""Standard atmosphere [Pa]: the chamber's absolute pressure at first contact."""
+MAX_COLUMN_COMPRESSION = 0.98
+"""The gas law is evaluated no further than this fraction of the air column, so a
+bottomed-out pad (held by the bottoming contact) never reaches the gas singularity."""
+
+
+class AirDamper(AbstractPad):
+    """Air chamber of area ``A`` [m^2] and column length ``L = r D`` (``r > 1``):
+
+        F = A [ p0 ((L / (L - s))^n - 1) + c_v (v+)^2 ]
+
+    The polytropic gas spring (exponent n; 1 isothermal, 1.4 adiabatic) stiffens
+    steeply as the column closes; the vent adds a quadratic orifice pressure drop
+    ``c_v v^2`` [Pa s^2/m^2] (Bernoulli) while compressing. Quasi-static chamber
+    (no vented-mass state): an assumed reduced model, not the paper's FE pad.
+    Monotone in stroke at a fixed rate; 0 at zero stroke.
+    """
+
+    area_m2: Float[Array, ""]
+    column_ratio: Float[Array, ""]
+    polytropic_exponent: Float[Array, ""]
+    initial_pressure_Pa: Float[Array, ""]
+    vent_coefficient_Pa_s2_m2: Float[Array, ""]
+    max_stroke_m: Float[Array, ""]
+
+    def __init__(
+        self,
+        area_m2: ArrayLike,
+        max_stroke_m: ArrayLike,
+        column_ratio: ArrayLike = 1.15,
+        polytropic_exponent: ArrayLike = 1.4,
+        initial_pressure_Pa: ArrayLike = ATMOSPHERIC_PRESSURE_PA,
+        vent_coefficient_Pa_s2_m2: ArrayLike = 3.0e3,
+    ):
+        require_positive("air damper area [m^2]", area_m2)
+        require_positive("air damper stroke [m]", max_stroke_m, "give the chamber's travel, e.g. 0.035")
+        require_positive("air chamber initial pressure [Pa]", initial_pressure_Pa)
+        require_greater("air column ratio L/D", column_ratio, 1.0, "the air column must outlast the stroke")
+        self.area_m2 = jnp.asarray(area_m2, dtype=float)
+        self.max_stroke_m = jnp.asarray(max_stroke_m, dtype=float)
+        self.column_ratio = jnp.asarray(column_ratio, dtype=float)
+        self.polytropic_exponent = jnp.asarray(polytropic_exponent, dtype=float)
+        self.initial_pressure_Pa = jnp.asarray(initial_pressure_Pa, dtype=float)
+        self.vent_coefficient_Pa_s2_m2 = jnp.asarray(vent_coefficient_Pa_s2_m2, dtype=float)
+
+    def force_N(self, stroke_m, stroke_rate_m_s):
+        closed = jnp.minimum(stroke_fraction(stroke_m, self.max_stroke_m) / self.column_ratio, MAX_COLUMN_COMPRESSION)
+        gas = self.initial_pressure_Pa * ((1.0 - closed) ** (-self.polytropic_exponent) - 1.0)
+        vent = self.vent_coefficient_Pa_s2_m2 * positive_part_squared(stroke_rate_m_s)
+        return self.area_m2 * (gas + vent)
