@@ -1,3 +1,7 @@
 """Impact scenarios: a head, a pad and a test condition."""
 
 from .drop import DropImpact, DropSummary, DropTrajectory, summarise
+from .helmets import CONVENTIONAL_HELMETS, HELMETS, helmet_pads, single_pad
+from .impactor import ImpactorRig, ImpactorState, LinearImpactor
+from .impactor_solve import ImpactorSolver, ImpactTrajectory, simulate_impact
+from .matrix import MatrixMetrics, TestMatrix, evaluate_matrix, evaluate_test, load_test_matrix, pad_for_test

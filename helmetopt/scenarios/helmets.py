@@ -1,0 +1,76 @@
+"""The five helmet technologies of the paper as batched pads over a test matrix.
+
+Each conventional helmet is one pad law (helmetopt.models.pads) with a stress law
+calibrated to the paper's drop-test findings (experiments/drop_pads.py; REFERENCE
+section 4: no curves are published, only that all three real pads peak well above the
+constant-force level and the air damper highest), loaded over the matrix's engaged
+liner area. The liquid helmet is the paper's closed-form constant-force damper
+(eq. 7) at each test's stroke, designed for the 4.54 kg Hybrid III head.
+"""
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+from .._validate import require_choice
+from ..models.head import HYBRID_III_HEAD_MASS_KG
+from ..models.pads import AbstractPad, AirDamper, BucklingBeam, BucklingCone, FluidDamper, FoamPad
+from .matrix import TestMatrix
+
+# Stress-law parameters per technology. ASSUMED orders of magnitude for helmet liners,
+# then CALIBRATED to the drop-test findings above; none is the paper's.
+FOAM_PLATEAU_STRESS_PA = 4.0e5
+CONE_PLATEAU_STRESS_PA = 4.0e5
+BEAM_PLATEAU_STRESS_PA = 3.6e5
+AIR_VENT_COEFFICIENT_PA_S2_M2 = 3.0e3
+
+
+def _foam(area_m2, stroke_m) -> AbstractPad:
+    return FoamPad(area_m2, FOAM_PLATEAU_STRESS_PA, stroke_m)
+
+
+def _cone(area_m2, stroke_m) -> AbstractPad:
+    return BucklingCone(area_m2, CONE_PLATEAU_STRESS_PA, stroke_m)
+
+
+def _air(area_m2, stroke_m) -> AbstractPad:
+    return AirDamper(area_m2, stroke_m, vent_coefficient_Pa_s2_m2=AIR_VENT_COEFFICIENT_PA_S2_M2)
+
+
+def _beam(area_m2, stroke_m) -> AbstractPad:
+    return BucklingBeam(area_m2, BEAM_PLATEAU_STRESS_PA, stroke_m)
+
+
+def _liquid(area_m2, stroke_m) -> AbstractPad:
+    del area_m2  # the damper's force is set by its orifice schedule, not a liner area
+    return FluidDamper.constant_force(HYBRID_III_HEAD_MASS_KG, stroke_m)
+
+
+PAD_BUILDERS: dict[str, Callable[..., AbstractPad]] = {
+    "foam": _foam,
+    "cone": _cone,
+    "air": _air,
+    "beam": _beam,
+    "liquid": _liquid,
+}
+"""Helmet name -> ``builder(area_m2, stroke_m)`` for one pad; order as in the paper."""
+HELMETS = tuple(PAD_BUILDERS)
+CONVENTIONAL_HELMETS = ("foam", "cone", "air", "beam")
+
+HELMET_MASS_KG = {"foam": 2.052, "cone": 1.728, "air": 1.889, "beam": 2.134, "liquid": 2.014}
+"""Helmet masses (paper); reported only, the planar model has no shell mass."""
+
+
+def single_pad(name: str, area_m2, stroke_m) -> AbstractPad:
+    """One pad of helmet ``name`` with this loaded area [m^2] and stroke [m]."""
+    require_choice("helmet", name, HELMETS)
+    return PAD_BUILDERS[name](area_m2, stroke_m)
+
+
+def helmet_pads(name: str, matrix: TestMatrix) -> AbstractPad:
+    """Pads of helmet ``name`` (foam, cone, air, beam, liquid), one per test: every array
+    leaf leads with n_tests; test i's pad has that location's stroke."""
+    require_choice("helmet", name, HELMETS)
+    areas = jnp.full(matrix.num_tests, matrix.engaged_area_m2)
+    return jax.vmap(PAD_BUILDERS[name])(areas, matrix.max_stroke_m)

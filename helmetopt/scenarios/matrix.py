@@ -1,0 +1,236 @@
+"""The NFL linear-impactor test matrix: 8 locations x 3 speeds = 24 impacts.
+
+:func:`load_test_matrix` reads ``helmetopt/data/nfl_test_matrix.toml`` (provenance of
+every value is in that file) into a :class:`TestMatrix` whose arrays lead with the 24
+tests, ordered location-major (A at 5.5, 7.4, 9.3 m/s, then AP, ...).
+:func:`evaluate_matrix` runs all 24 impacts as one vmapped, jit-able, differentiable
+call and scores each with the injury metrics.
+"""
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+from .._smooth import smooth_max
+from .._validate import InputError
+from ..metrics.brain import DamageModel, brain_injury_criterion
+from ..metrics.kinematics import hic15, resultant, smooth_head_injury_criterion
+from ..models.facemask import FacemaskPath
+from ..models.head import THIM
+from ..models.pads.base import AbstractPad
+from .drop import STANDARD_GRAVITY_M_S2
+from .impactor import ImpactorRig, LinearImpactor
+from .impactor_solve import ImpactorSolver, ImpactTrajectory, simulate_impact
+
+AP_SKULL_MASS_KG = 0.45
+LR_SKULL_MASS_KG = 0.25
+BRAIN_MASS_KG = 4.09
+"""THIM masses (paper, after Willinger et al.; REFERENCE section 2)."""
+
+
+class TestMatrix(eqx.Module):
+    """The 24 tests (leading axis) and the rig shared by all of them.
+
+    Per test: location index into ``location_names``, ram speed [m/s], the pad's stroke
+    at that location [m], the impact line's eccentricity about the head CG [m], the
+    facemask's share of the ram footprint [-], the lateral share of THIM's skull mass
+    [-] (0 = A-P set, 1 = L-R set) and the unit rotation axis in the head frame.
+    """
+
+    __test__ = False  # a data class, not a pytest test case
+
+    location_names: tuple[str, ...] = eqx.field(static=True)
+    location_regions: tuple[str, ...] = eqx.field(static=True)
+    location_index: Int[Array, " n"]
+    speed_m_s: Float[Array, " n"]
+    max_stroke_m: Float[Array, " n"]
+    eccentricity_m: Float[Array, " n"]
+    facemask_fraction: Float[Array, " n"]
+    lateral_share: Float[Array, " n"]
+    rotation_axis: Float[Array, "n 3"]
+    engaged_area_m2: Float[Array, ""]
+    rig: ImpactorRig
+    facemask: FacemaskPath
+
+    @property
+    def num_tests(self) -> int:
+        return self.speed_m_s.shape[0]
+
+    def test_labels(self) -> list[str]:
+        """``"<location> @ <speed> m/s"`` for each test, in order."""
+        speeds = np.asarray(self.speed_m_s)
+        return [f"{self.location_names[i]} @ {v:g} m/s" for i, v in zip(np.asarray(self.location_index), speeds)]
+
+
+DEFAULT_MATRIX_FILE = "nfl_test_matrix.toml"
+
+
+def _read_matrix_file(path: str | Path | None) -> dict:
+    if path is None:
+        return tomllib.loads(resources.files("helmetopt.data").joinpath(DEFAULT_MATRIX_FILE).read_text())
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"test-matrix file {str(path)!r} not found; omit it to use the built-in NFL matrix") from None
+    except tomllib.TOMLDecodeError as error:
+        raise InputError(f"test-matrix file {str(path)!r} is not valid TOML: {error}") from None
+
+
+def load_test_matrix(path: str | Path | None = None) -> TestMatrix:
+    """Read a test-matrix TOML (default: the built-in NFL matrix) into a TestMatrix."""
+    data = _read_matrix_file(path)
+    locations = data["location"]
+    speeds = [float(v) for v in data["speeds_m_s"]]
+    scale = float(data["geometry"]["eccentricity_scale"])
+    rows = [(i, loc, v) for i, loc in enumerate(locations) for v in speeds]
+
+    def column(key):
+        return jnp.asarray([float(loc[key]) for _, loc, _ in rows])
+
+    axes = np.asarray([loc["rotation_axis"] for _, loc, _ in rows], dtype=float)
+    azimuth = np.radians([float(loc["azimuth_deg"]) for _, loc, _ in rows])
+    return TestMatrix(
+        location_names=tuple(loc["name"] for loc in locations),
+        location_regions=tuple(loc["region"] for loc in locations),
+        location_index=jnp.asarray([i for i, _, _ in rows]),
+        speed_m_s=jnp.asarray([v for _, _, v in rows]),
+        max_stroke_m=column("max_stroke_m"),
+        eccentricity_m=scale * column("base_eccentricity_m"),
+        facemask_fraction=column("facemask_fraction"),
+        lateral_share=jnp.asarray(np.sin(azimuth) ** 2),
+        rotation_axis=jnp.asarray(axes / np.linalg.norm(axes, axis=1, keepdims=True)),
+        engaged_area_m2=jnp.asarray(float(data["pads"]["engaged_area_m2"])),
+        rig=ImpactorRig(**{key: jnp.asarray(float(value)) for key, value in data["rig"].items()}),
+        facemask=FacemaskPath(**data["facemask"]),
+    )
+
+
+class MatrixMetrics(eqx.Module):
+    """Injury metrics per test (leading axis n_tests; a scalar each for one test).
+
+    Exact values for reporting; ``smooth_*`` differentiable stand-ins for objectives
+    (upper log-sum-exp aggregates, within ~1% of the exact values).
+    """
+
+    peak_linear_accel_g: Float[Array, "*n"]
+    hic15: Float[Array, "*n"]
+    peak_angular_accel_rad_s2: Float[Array, "*n"]
+    peak_angular_velocity_rad_s: Float[Array, "*n"]
+    bric: Float[Array, "*n"]
+    damage: Float[Array, "*n"]
+    max_relative_displacement_m: Float[Array, "*n"]
+    smooth_hic15: Float[Array, "*n"]
+    smooth_peak_angular_accel_rad_s2: Float[Array, "*n"]
+    smooth_damage: Float[Array, "*n"]
+    smooth_max_relative_displacement_m: Float[Array, "*n"]
+    peak_contact_force_N: Float[Array, "*n"]
+    stroke_used_m: Float[Array, "*n"]
+    bottomed_out: Bool[Array, "*n"]
+    solver_succeeded: Bool[Array, "*n"]
+
+
+def score_impact(
+    trajectory: ImpactTrajectory, rotation_axis: Float[Array, " 3"], max_stroke_m, bottoming_onset_m
+) -> MatrixMetrics:
+    """Metrics of one impact. Linear acceleration is the head-CG acceleration along the
+    impact line (the resultant, as the model is planar); rotation is about
+    ``rotation_axis`` (unit, head frame) for BrIC and DAMAGE."""
+    time = trajectory.time_s
+    accel_g = jnp.abs(trajectory.head_accel_m_s2) / STANDARD_GRAVITY_M_S2
+    alpha = trajectory.angular_accel_rad_s2
+    damage_model = DamageModel()
+    step = time[1] - time[0]
+    damage_displacement = resultant(damage_model.displacement(step, alpha[:, None] * rotation_axis))
+    relative = jnp.abs(trajectory.relative_displacement_m)
+    beta = damage_model.displacement_to_damage
+    stroke_used = jnp.max(trajectory.stroke_m)
+    return MatrixMetrics(
+        peak_linear_accel_g=jnp.max(accel_g),
+        hic15=hic15(time, accel_g),
+        peak_angular_accel_rad_s2=jnp.max(jnp.abs(alpha)),
+        peak_angular_velocity_rad_s=jnp.max(jnp.abs(trajectory.angular_velocity_rad_s)),
+        bric=brain_injury_criterion(trajectory.angular_velocity_rad_s[:, None] * rotation_axis),
+        damage=beta * jnp.max(damage_displacement),
+        max_relative_displacement_m=jnp.max(relative),
+        smooth_hic15=smooth_head_injury_criterion(time, accel_g, 0.015),
+        smooth_peak_angular_accel_rad_s2=smooth_max(jnp.abs(alpha)),
+        smooth_damage=beta * smooth_max(damage_displacement),
+        smooth_max_relative_displacement_m=smooth_max(relative),
+        peak_contact_force_N=jnp.max(trajectory.contact_force_N),
+        stroke_used_m=stroke_used,
+        # Past the stroke by more than the contact's onset width: the stiff end stop is
+        # carrying load, not just touching.
+        bottomed_out=stroke_used > max_stroke_m + bottoming_onset_m,
+        solver_succeeded=trajectory.solver_succeeded,
+    )
+
+
+def impactor_for_test(matrix: TestMatrix, index, pad: AbstractPad) -> LinearImpactor:
+    """The impact model of test ``index`` with this (unbatched) pad."""
+    lateral = matrix.lateral_share[index]
+    skull = (1.0 - lateral) * AP_SKULL_MASS_KG + lateral * LR_SKULL_MASS_KG
+    return LinearImpactor(
+        rig=matrix.rig,
+        head=THIM(skull, BRAIN_MASS_KG),
+        pad=pad,
+        facemask=matrix.facemask,
+        eccentricity_m=matrix.eccentricity_m[index],
+        facemask_fraction=matrix.facemask_fraction[index],
+    )
+
+
+def evaluate_test(
+    matrix: TestMatrix, index, pad: AbstractPad, solver: ImpactorSolver = ImpactorSolver()
+) -> MatrixMetrics:
+    """Simulate and score test ``index`` with one (unbatched) pad."""
+    impactor = impactor_for_test(matrix, index, pad)
+    trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
+    return score_impact(
+        trajectory, matrix.rotation_axis[index], pad.max_stroke_m, impactor.bottoming.onset_width_m
+    )
+
+
+def _require_batched(matrix: TestMatrix, pads: AbstractPad) -> None:
+    for leaf in jax.tree.leaves(eqx.filter(pads, eqx.is_array)):
+        if leaf.ndim == 0 or leaf.shape[0] != matrix.num_tests:
+            raise InputError(
+                f"pads must carry one pad per test (leading axis {matrix.num_tests}); got a leaf of "
+                f"shape {tuple(leaf.shape)}: build them with helmet_pads or jax.vmap"
+            )
+
+
+def evaluate_matrix(
+    matrix: TestMatrix, pads: AbstractPad, solver: ImpactorSolver = ImpactorSolver()
+) -> MatrixMetrics:
+    """All tests in one vmapped call; ``pads`` has a leading axis of n_tests on every
+    array leaf (test i uses pad i). Jit-able and differentiable in the pads' leaves."""
+    _require_batched(matrix, pads)
+    pad_arrays, pad_static = eqx.partition(pads, eqx.is_array)
+
+    def one(index, pad_leaves):
+        return evaluate_test(matrix, index, eqx.combine(pad_leaves, pad_static), solver)
+
+    return jax.vmap(one)(jnp.arange(matrix.num_tests), pad_arrays)
+
+
+def pad_for_test(pads: AbstractPad, index: int) -> AbstractPad:
+    """Pad ``index`` of a batched pad pytree."""
+    return jax.tree.map(lambda leaf: leaf[index] if eqx.is_array(leaf) else leaf, pads)
+
+
+__all__ = [
+    "MatrixMetrics",
+    "TestMatrix",
+    "evaluate_matrix",
+    "evaluate_test",
+    "impactor_for_test",
+    "load_test_matrix",
+    "pad_for_test",
+    "score_impact",
+]
