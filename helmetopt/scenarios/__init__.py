@@ -5,3 +5,4 @@ from .helmets import CONVENTIONAL_HELMETS, HELMETS, helmet_pads, single_pad
 from .impactor import ImpactorRig, ImpactorState, LinearImpactor
 from .impactor_solve import ImpactorSolver, ImpactTrajectory, simulate_impact
 from .matrix import MatrixMetrics, TestMatrix, evaluate_matrix, evaluate_test, load_test_matrix, pad_for_test
+from .scoring import HelmetScore, score_helmet

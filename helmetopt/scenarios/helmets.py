@@ -20,10 +20,13 @@ from .matrix import TestMatrix
 
 # Stress-law parameters per technology. ASSUMED orders of magnitude for helmet liners,
 # then CALIBRATED to the drop-test findings above; none is the paper's.
+# Drop-test result (experiments/drop_pads.py): peak over constant-force level at 3.2 /
+# 4.2 / 5.5 m/s: foam 2.2/1.9/2.7, cone 2.5/2.2/3.2, beam 2.5/2.4/3.2, air 3.6 at all
+# three (highest), none bottoming out.
 FOAM_PLATEAU_STRESS_PA = 4.0e5
-CONE_PLATEAU_STRESS_PA = 4.0e5
-BEAM_PLATEAU_STRESS_PA = 3.6e5
-AIR_VENT_COEFFICIENT_PA_S2_M2 = 3.0e3
+CONE_PLATEAU_STRESS_PA = 4.5e5
+BEAM_PLATEAU_STRESS_PA = 4.2e5
+AIR_VENT_COEFFICIENT_PA_S2_M2 = 1.2e5
 
 
 def _foam(area_m2, stroke_m) -> AbstractPad:

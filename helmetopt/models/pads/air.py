@@ -18,12 +18,14 @@ bottomed-out pad (held by the bottoming contact) never reaches the gas singulari
 class AirDamper(AbstractPad):
     """Air chamber of area ``A`` [m^2] and column length ``L = r D`` (``r > 1``):
 
-        F = A [ p0 ((L / (L - s))^n - 1) + c_v (v+)^2 ]
+        F = A [ p0 ((L / (L - s))^n - 1) + c_v (v+)^2 tanh(u / u_v) ]
 
     The polytropic gas spring (exponent n; 1 isothermal, 1.4 adiabatic) stiffens
     steeply as the column closes; the vent adds a quadratic orifice pressure drop
-    ``c_v v^2`` [Pa s^2/m^2] (Bernoulli) while compressing. Quasi-static chamber
-    (no vented-mass state): an assumed reduced model, not the paper's FE pad.
+    ``c_v v^2`` [Pa s^2/m^2] (Bernoulli) while compressing. The vent's pressure builds
+    up over the first stroke fraction ``u_v`` (``u = s/D``): the quasi-static stand-in
+    for the chamber's pressure dynamics (no pressure state). An assumed reduced model,
+    not the paper's FE pad.
     Monotone in stroke at a fixed rate; 0 at zero stroke.
     """
 
@@ -32,16 +34,18 @@ class AirDamper(AbstractPad):
     polytropic_exponent: Float[Array, ""]
     initial_pressure_Pa: Float[Array, ""]
     vent_coefficient_Pa_s2_m2: Float[Array, ""]
+    vent_onset_fraction: Float[Array, ""]
     max_stroke_m: Float[Array, ""]
 
     def __init__(
         self,
         area_m2: ArrayLike,
         max_stroke_m: ArrayLike,
-        column_ratio: ArrayLike = 1.15,
+        column_ratio: ArrayLike = 1.25,
         polytropic_exponent: ArrayLike = 1.4,
         initial_pressure_Pa: ArrayLike = ATMOSPHERIC_PRESSURE_PA,
-        vent_coefficient_Pa_s2_m2: ArrayLike = 3.0e3,
+        vent_coefficient_Pa_s2_m2: ArrayLike = 1.2e5,
+        vent_onset_fraction: ArrayLike = 0.1,
     ):
         require_positive("air damper area [m^2]", area_m2)
         require_positive("air damper stroke [m]", max_stroke_m, "give the chamber's travel, e.g. 0.035")
@@ -53,9 +57,12 @@ class AirDamper(AbstractPad):
         self.polytropic_exponent = jnp.asarray(polytropic_exponent, dtype=float)
         self.initial_pressure_Pa = jnp.asarray(initial_pressure_Pa, dtype=float)
         self.vent_coefficient_Pa_s2_m2 = jnp.asarray(vent_coefficient_Pa_s2_m2, dtype=float)
+        self.vent_onset_fraction = jnp.asarray(vent_onset_fraction, dtype=float)
 
     def force_N(self, stroke_m, stroke_rate_m_s):
-        closed = jnp.minimum(stroke_fraction(stroke_m, self.max_stroke_m) / self.column_ratio, MAX_COLUMN_COMPRESSION)
+        u = stroke_fraction(stroke_m, self.max_stroke_m)
+        closed = jnp.minimum(u / self.column_ratio, MAX_COLUMN_COMPRESSION)
         gas = self.initial_pressure_Pa * ((1.0 - closed) ** (-self.polytropic_exponent) - 1.0)
-        vent = self.vent_coefficient_Pa_s2_m2 * positive_part_squared(stroke_rate_m_s)
+        vent_build_up = jnp.tanh(u / self.vent_onset_fraction)
+        vent = self.vent_coefficient_Pa_s2_m2 * positive_part_squared(stroke_rate_m_s) * vent_build_up
         return self.area_m2 * (gas + vent)

@@ -62,11 +62,11 @@ class BucklingCone(AbstractBucklingPad):
         area_m2: ArrayLike,
         plateau_stress_Pa: ArrayLike,
         max_stroke_m: ArrayLike,
-        rise_fraction: ArrayLike = 0.03,
+        rise_fraction: ArrayLike = 0.02,
         overshoot: ArrayLike = 0.3,
-        softening_fraction: ArrayLike = 0.1,
-        densification_ratio: ArrayLike = 3.0,
-        densification_exponent: ArrayLike = 8.0,
+        softening_fraction: ArrayLike = 0.12,
+        densification_ratio: ArrayLike = 6.0,
+        densification_exponent: ArrayLike = 6.0,
         return_fraction: ArrayLike = 0.3,
     ):
         _require_common(area_m2, plateau_stress_Pa, max_stroke_m)
@@ -106,8 +106,8 @@ class BucklingBeam(AbstractBucklingPad):
         max_stroke_m: ArrayLike,
         rise_fraction: ArrayLike = 0.06,
         hardening: ArrayLike = 0.3,
-        densification_ratio: ArrayLike = 3.0,
-        densification_exponent: ArrayLike = 8.0,
+        densification_ratio: ArrayLike = 6.0,
+        densification_exponent: ArrayLike = 6.0,
         return_fraction: ArrayLike = 0.3,
     ):
         _require_common(area_m2, plateau_stress_Pa, max_stroke_m)

@@ -1,0 +1,45 @@
+"""The paper's pad drop test (Fig. 7; REFERENCE section 4): a piece of helmet pad on a
+5 kg mass dropped onto a rigid force plate from 50, 100 and 150 cm (~3.2, 4.2,
+5.5 m/s). The piece's area and stroke are ASSUMED (the paper does not dimension them).
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ..models.head import RigidHead
+from ..models.pads import FluidDamper
+from .drop import DropImpact, DropSummary, summarise
+from .helmets import single_pad
+
+DROP_MASS_KG = 5.0
+"""Dropped mass [kg] (paper)."""
+DROP_SPEEDS_M_S = (3.2, 4.2, 5.5)
+"""Impact speeds [m/s] of the 50/100/150 cm drops (paper)."""
+DROP_PIECE_AREA_M2 = 3.6e-3
+"""ASSUMED: a 60 x 60 mm piece cut from the side of a helmet."""
+DROP_PIECE_STROKE_M = 0.035
+"""ASSUMED: usable crush of that piece, within the helmet's 35-40 mm."""
+
+
+def drop_pad(name: str):
+    """The drop-test piece of helmet ``name``; the liquid piece is the closed-form
+    constant-force damper for the 5 kg mass."""
+    if name == "liquid":
+        return FluidDamper.constant_force(DROP_MASS_KG, DROP_PIECE_STROKE_M)
+    return single_pad(name, DROP_PIECE_AREA_M2, DROP_PIECE_STROKE_M)
+
+
+def constant_force_level_N(speed_m_s: float) -> float:
+    """The ideal constant force ``m v0^2 / (2 D)`` [N] that stops the mass in the stroke."""
+    return DROP_MASS_KG * speed_m_s**2 / (2.0 * DROP_PIECE_STROKE_M)
+
+
+@eqx.filter_jit
+def _drop_summary(impact: DropImpact, speed_m_s) -> DropSummary:
+    return summarise(impact.simulate(speed_m_s))
+
+
+def simulate_pad_drop(pad, speed_m_s: float, num_samples: int = 1024) -> DropSummary:
+    """Drop the 5 kg mass carrying ``pad`` (see :func:`drop_pad`) at ``speed_m_s`` [m/s]."""
+    impact = DropImpact(RigidHead(DROP_MASS_KG), pad, num_samples=num_samples, rtol=1e-7, atol=1e-10)
+    return _drop_summary(impact, jnp.asarray(speed_m_s, dtype=float))
