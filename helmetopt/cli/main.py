@@ -4,10 +4,10 @@ import argparse
 import sys
 
 from .._validate import InputError
-from . import drop, metrics, optimize
+from . import drop, evaluate, metrics, optimize
 from ._common import fail
 
-COMMANDS = [drop, metrics, optimize]
+COMMANDS = [drop, evaluate, metrics, optimize]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,90 @@
+"""``helmetopt evaluate``: one helmet over the 24-test NFL linear-impactor matrix."""
+
+import equinox as eqx
+import numpy as np
+
+from .._validate import require_choice
+from ..io.design import design_pads, read_design
+from ..metrics.risk import RISK_FUNCTIONS
+from ..scenarios.helmets import HELMET_MASS_KG, HELMETS, helmet_pads
+from ..scenarios.matrix import evaluate_matrix, load_test_matrix
+from ..scenarios.scoring import score_helmet
+from ._common import EXIT_SOLVER_FAILURE, emit, fail
+
+ROW_METRICS = (
+    "peak_linear_accel_g",
+    "hic15",
+    "peak_angular_accel_rad_s2",
+    "peak_angular_velocity_rad_s",
+    "bric",
+    "damage",
+    "max_relative_displacement_m",
+    "stroke_used_m",
+    "bottomed_out",
+)
+
+
+def register(commands) -> None:
+    parser = commands.add_parser("evaluate", help="score a helmet over the NFL linear-impactor test matrix")
+    parser.add_argument("--helmet", required=True, help=f"helmet technology: {', '.join(HELMETS)}")
+    parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
+    parser.add_argument("--location", action="append", help="print only these locations (repeatable); scores use all 24 tests")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(run=run)
+
+
+def run(args) -> int:
+    require_choice("helmet", args.helmet, HELMETS)
+    matrix = load_test_matrix()
+    for name in args.location or []:
+        require_choice("location", name, matrix.location_names)
+    if args.design is not None and args.helmet != "liquid":
+        fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
+    pads = helmet_pads(args.helmet, matrix) if args.design is None else design_pads(read_design(args.design), matrix)
+    metrics = eqx.filter_jit(evaluate_matrix)(matrix, pads)
+    if not bool(np.all(metrics.solver_succeeded)):
+        failed = [label for label, ok in zip(matrix.test_labels(), np.asarray(metrics.solver_succeeded)) if not ok]
+        fail(f"the ODE solver failed for {', '.join(failed)}; no result was produced", EXIT_SOLVER_FAILURE)
+    score = score_helmet(metrics)
+    shown = set(args.location or matrix.location_names)
+    rows = [
+        {
+            "location": matrix.location_names[int(loc)],
+            "speed_m_s": float(speed),
+            **{name: getattr(metrics, name)[i] for name in ROW_METRICS},
+        }
+        for i, (loc, speed) in enumerate(zip(np.asarray(matrix.location_index), np.asarray(matrix.speed_m_s)))
+        if matrix.location_names[int(loc)] in shown
+    ]
+    expected = {}
+    for name, value in score.expected_concussions.items():
+        band = None if value.lower is None else [value.lower, value.upper]
+        expected[name] = {"expected": value.expected, "ci95": band, "source": RISK_FUNCTIONS[name].source}
+    payload = {
+        "helmet": args.helmet,
+        "design_file": args.design,
+        "helmet_mass_kg": HELMET_MASS_KG[args.helmet] if args.design is None else None,
+        "tests": rows,
+        "combined_metric": score.combined_metric,
+        "expected_concussions": expected,
+        "note": "planar reduced-order model of the NFL linear-impactor test; assumed geometry calibrated to the paper's CM normalisers",
+    }
+    emit(payload, args.json, _render)
+    return 0
+
+
+def _render(p: dict) -> str:
+    header = f"{'loc':>4} {'v [m/s]':>7} {'a [g]':>7} {'HIC15':>7} {'alpha [rad/s2]':>14} {'omega [rad/s]':>13} {'BrIC':>6} {'DAMAGE':>7} {'dTHIM [mm]':>10}"
+    lines = [f"evaluate: {p['helmet']} helmet" + (f" (design {p['design_file']})" if p["design_file"] else ""), header]
+    for r in p["tests"]:
+        lines.append(
+            f"{r['location']:>4} {r['speed_m_s']:7.1f} {r['peak_linear_accel_g']:7.1f} {r['hic15']:7.1f} "
+            f"{r['peak_angular_accel_rad_s2']:14.0f} {r['peak_angular_velocity_rad_s']:13.2f} {r['bric']:6.3f} "
+            f"{r['damage']:7.3f} {r['max_relative_displacement_m'] * 1e3:10.3f}" + ("  BOTTOMED OUT" if r["bottomed_out"] else "")
+        )
+    lines.append(f"combined metric (paper eq. 8): {p['combined_metric']:.3f}")
+    lines.append("expected concussions over the 24 tests:")
+    for name, e in p["expected_concussions"].items():
+        band = "no CI published" if e["ci95"] is None else f"95% CI {e['ci95'][0]:.3f} - {e['ci95'][1]:.3f}"
+        lines.append(f"  {name:28s} {e['expected']:.3f}  ({band})")
+    return "\n".join(lines)
