@@ -7,9 +7,9 @@ grows without bound as the head comes to rest, so explicit Runge-Kutta needs ste
 few microseconds near the stop. Splitting the two removes that limit:
 
 - the linear flow ``dy/dt = A y`` is propagated exactly, ``y <- expm(A h) y``;
-- the pad acts as an impulse ``J = h F(s, w_mid)`` along ``b`` (``y <- y + b J``) with
-  the contact rate ``w`` solved implicitly at the step midpoint by Newton's method
-  (implicit midpoint: A-stable, second order, no step limit from the damper).
+- the pad acts as an impulse ``J`` along ``b`` (``y <- y + b J``), with the contact
+  rate ``w`` advanced by an L-stable implicit scheme (SDIRK2, Newton per stage):
+  second order, no step limit from the damper, no chatter at the stop.
 
 Strang's symmetric ordering (half linear step, kick, half linear step) makes the
 scheme second order; ``benchmarks/bench_accuracy.py`` measures the error against an
@@ -22,6 +22,7 @@ from collections.abc import Callable
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.scipy.linalg import expm
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float, PyTree
@@ -71,6 +72,9 @@ class LinearContactSystem(eqx.Module):
         return system, unflatten
 
 
+_SDIRK_GAMMA = 1.0 - 2.0**-0.5
+
+
 class SplitStepSolver(eqx.Module):
     """Strang splitting with ``num_steps`` fixed steps of ``step_s`` [s].
 
@@ -82,37 +86,60 @@ class SplitStepSolver(eqx.Module):
     step_s: float = eqx.field(static=True, default=2.5e-5)
     num_steps: int = eqx.field(static=True, default=1600)
     save_every: int = eqx.field(static=True, default=4)
-    newton_iterations: int = eqx.field(static=True, default=3)
+    newton_iterations: int = eqx.field(static=True, default=6)
 
     @property
     def horizon_s(self) -> float:
         """Simulated time [s]."""
         return self.step_s * self.num_steps
 
-    def sample_times_s(self) -> Float[Array, " k"]:
-        """Times [s] of the observations returned by :meth:`integrate`."""
-        steps = jnp.arange(self.num_steps // self.save_every) * self.save_every
+    def sample_times_s(self) -> np.ndarray:
+        """Times [s] of the observations returned by :meth:`integrate`.
+
+        A NumPy array on purpose: it stays a compile-time constant under ``jit``, so
+        metrics such as HIC can bound their window search by the known spacing.
+        """
+        steps = np.arange(self.num_steps // self.save_every) * self.save_every
         return (steps + 0.5) * self.step_s
 
     def _kick(self, system: LinearContactSystem, y):
-        """Implicit-midpoint contact impulse; returns the new state and the force [N]."""
+        """Contact impulse over one step; returns the new state and the mean force [N].
+
+        With the stroke frozen, the contact rate obeys the scalar ODE ``dw/dt = r F(s, w)``
+        (``r = c_w . b < 0``). It is solved by the two-stage, L-stable, stiffly accurate
+        SDIRK2 (Alexander 1977), each stage by Newton's method. L-stability matters: near
+        the stop the damper's rate constant ``|r| dF/dw`` reaches 1e6 1/s, where the
+        (merely A-stable) implicit midpoint rule flips the sign of ``w`` every step and
+        the force chatters. The impulse ``(w1 - w0) / r`` is exact for the computed rate.
+        """
         stroke = system.stroke_vector @ y
         rate_before = system.rate_vector @ y
         rate_per_impulse = system.rate_vector @ system.impulse_vector
         h = self.step_s
 
-        def residual(rate_after):
-            midpoint = 0.5 * (rate_before + rate_after)
-            return rate_after - rate_before - rate_per_impulse * h * system.contact_force_N(stroke, midpoint)
+        def slope(rate):
+            return rate_per_impulse * system.contact_force_N(stroke, rate)
 
-        # Explicit-Euler guess, then Newton on the scalar residual (monotone for any pad
-        # whose force grows with compression rate, so it converges from either side).
-        rate_after = rate_before + rate_per_impulse * h * system.contact_force_N(stroke, rate_before)
-        for _ in range(self.newton_iterations):
-            value, slope = jax.jvp(residual, (rate_after,), (jnp.ones_like(rate_after),))
-            rate_after = rate_after - value / slope
-        force = system.contact_force_N(stroke, 0.5 * (rate_before + rate_after))
-        return y + system.impulse_vector * (h * force), force
+        def stage(base):
+            # Newton on g(w) = w - base - gamma h slope(w); g' >= 1 because the pad's
+            # force never falls as the compression rate rises.
+            def newton_step(rate):
+                value, derivative = jax.jvp(
+                    lambda w: w - base - _SDIRK_GAMMA * h * slope(w), (rate,), (jnp.ones_like(rate),)
+                )
+                return rate - value / derivative
+
+            rate = jax.lax.stop_gradient(base + _SDIRK_GAMMA * h * slope(base))
+            for _ in range(self.newton_iterations - 1):
+                rate = jax.lax.stop_gradient(newton_step(rate))
+            # The last step from the (gradient-free) converged root carries the implicit-
+            # function-theorem derivative, so reverse mode skips the Newton iterations.
+            return newton_step(rate)
+
+        first = stage(rate_before)
+        rate_after = stage(rate_before + (1.0 - _SDIRK_GAMMA) * h * slope(first))
+        impulse = (rate_after - rate_before) / rate_per_impulse
+        return y + system.impulse_vector * impulse, impulse / h
 
     def integrate(
         self,
