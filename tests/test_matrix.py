@@ -1,0 +1,141 @@
+"""The 24-test matrix: data, vmapped evaluation against a loop, gradients, scoring."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import helmetopt  # noqa: F401
+from helmetopt._validate import InputError
+from helmetopt.metrics.risk import RISK_FUNCTIONS, combined_metric
+from helmetopt.scenarios import (
+    HELMETS,
+    ImpactorSolver,
+    MatrixMetrics,
+    evaluate_matrix,
+    evaluate_test,
+    helmet_pads,
+    load_test_matrix,
+    pad_for_test,
+    score_helmet,
+)
+
+LOCATIONS = ("A", "AP", "B", "C", "D", "F", "R", "UT")
+
+
+@pytest.fixture(scope="module")
+def matrix():
+    return load_test_matrix()
+
+
+def test_matrix_layout_follows_the_protocol(matrix):
+    assert matrix.location_names == LOCATIONS
+    assert matrix.num_tests == 24
+    np.testing.assert_array_equal(np.asarray(matrix.speed_m_s), np.tile([5.5, 7.4, 9.3], 8))
+    np.testing.assert_array_equal(np.asarray(matrix.location_index), np.repeat(np.arange(8), 3))
+    strokes = np.asarray(matrix.max_stroke_m)
+    assert np.all((strokes >= 0.035) & (strokes <= 0.040))  # published range
+    np.testing.assert_allclose(np.linalg.norm(np.asarray(matrix.rotation_axis), axis=1), 1.0, rtol=1e-12)
+
+
+def test_facemask_path_only_at_facemask_locations(matrix):
+    fraction = dict(zip(LOCATIONS, np.asarray(matrix.facemask_fraction)[::3]))
+    assert all(fraction[loc] == 0.0 for loc in ("R", "C", "D", "F"))  # shell (paper)
+    assert all(0.0 < fraction[loc] < 1.0 for loc in ("A", "AP", "B", "UT"))  # facemask (paper)
+
+
+@pytest.mark.parametrize("name", HELMETS)
+def test_helmet_pads_carry_one_pad_per_test(matrix, name):
+    pads = helmet_pads(name, matrix)
+    for leaf in jax.tree.leaves(eqx.filter(pads, eqx.is_array)):
+        assert leaf.shape[0] == 24
+    np.testing.assert_array_equal(np.asarray(pads.max_stroke_m), np.asarray(matrix.max_stroke_m))
+
+
+def test_unknown_helmet_is_rejected_with_the_choices(matrix):
+    with pytest.raises(InputError, match="unknown helmet 'steel'; choose one of: foam, cone, air, beam, liquid"):
+        helmet_pads("steel", matrix)
+
+
+def test_unbatched_pad_is_rejected(matrix):
+    one = pad_for_test(helmet_pads("foam", matrix), 0)
+    with pytest.raises(InputError, match="one pad per test"):
+        evaluate_matrix(matrix, one)
+
+
+@pytest.fixture(scope="module")
+def foam(matrix):
+    return eqx.filter_jit(evaluate_matrix)(matrix, helmet_pads("foam", matrix))
+
+
+def test_vmapped_matrix_matches_a_loop_over_tests(matrix, foam):
+    pads = helmet_pads("foam", matrix)
+    single = eqx.filter_jit(evaluate_test)
+    for i in range(matrix.num_tests):
+        expected = single(matrix, jnp.asarray(i), pad_for_test(pads, i))
+        for name in MatrixMetrics.__dataclass_fields__:
+            np.testing.assert_allclose(getattr(foam, name)[i], getattr(expected, name), rtol=1e-10, atol=1e-12, err_msg=name)
+
+
+def test_every_test_is_solved_without_bottoming_out(foam):
+    assert bool(jnp.all(foam.solver_succeeded))
+    assert not bool(jnp.any(foam.bottomed_out))
+
+
+def test_smooth_metrics_bracket_the_exact_ones(foam):
+    # Log-sum-exp HIC lies above the exact value, log-mean-exp peaks below; both within 2%.
+    assert np.all(foam.smooth_hic15 >= foam.hic15) and np.all(foam.smooth_hic15 <= 1.02 * foam.hic15)
+    for smooth, exact in [
+        (foam.smooth_peak_angular_accel_rad_s2, foam.peak_angular_accel_rad_s2),
+        (foam.smooth_damage, foam.damage),
+        (foam.smooth_max_relative_displacement_m, foam.max_relative_displacement_m),
+    ]:
+        assert np.all(smooth <= exact * (1 + 1e-12)) and np.all(smooth >= 0.97 * exact)
+
+
+def test_metrics_rise_with_impact_speed_at_every_location(foam):
+    for name in ("hic15", "peak_angular_velocity_rad_s", "damage", "max_relative_displacement_m"):
+        per_location = np.asarray(getattr(foam, name)).reshape(8, 3)
+        assert np.all(np.diff(per_location, axis=1) > 0), name
+
+
+def test_gradient_through_one_test_matches_finite_differences(matrix):
+    """d HIC15 / d log(plateau stress), reverse mode vs central differences. Exact HIC:
+    the smooth versions hold their temperature out of the gradient (by design), so their
+    gradient is not exactly the derivative of their value. Tight tolerances keep the
+    adaptive solver's error (~rtol * HIC / h) well below the check."""
+    pads = helmet_pads("foam", matrix)
+    index = 17  # F at 9.3 m/s
+    tight = ImpactorSolver(rtol=1e-11, atol=1e-14, max_steps=100_000)
+
+    def objective(log_stress):
+        pad = eqx.tree_at(lambda p: p.plateau_stress_Pa, pad_for_test(pads, index), jnp.exp(log_stress))
+        return evaluate_test(matrix, index, pad, tight).hic15
+
+    x = jnp.log(pad_for_test(pads, index).plateau_stress_Pa)
+    grad = jax.jit(jax.grad(objective))(x)
+    h = 1e-3
+    central = (jax.jit(objective)(x + h) - jax.jit(objective)(x - h)) / (2 * h)
+    # Central differences err by O(h^2) ~ 1e-6 relative here; 5e-4 leaves room.
+    assert float(grad) == pytest.approx(float(central), rel=5e-4)
+
+
+def test_normaliser_helmet_has_combined_metric_three():
+    n = 24
+    assert float(combined_metric(jnp.full(n, 4127.0), jnp.full(n, 38.0), jnp.full(n, 208.0))) == pytest.approx(3.0, rel=1e-15)
+
+
+def test_expected_concussions_are_sums_of_per_test_risks(foam):
+    score = score_helmet(foam)
+    inputs = {name: getattr(foam, name) for name in MatrixMetrics.__dataclass_fields__}
+    for name, function in RISK_FUNCTIONS.items():
+        risk = np.asarray(function.probability(inputs))
+        assert float(score.expected_concussions[name].expected) == pytest.approx(risk.sum(), rel=1e-12)
+        if function.supports_ci95:
+            e = score.expected_concussions[name]
+            assert float(e.lower) <= float(e.expected) <= float(e.upper)
+    # Hand check of one point: Rowson 2012 at the first test's peak angular acceleration.
+    alpha = float(foam.peak_angular_accel_rad_s2[0])
+    hand = 1.0 / (1.0 + np.exp(-(-12.531 + 0.0020 * alpha)))
+    assert float(score.risk["rowson2012_rotational"][0]) == pytest.approx(hand, rel=1e-12)
