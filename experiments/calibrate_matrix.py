@@ -1,11 +1,13 @@
 """Calibrate the test matrix's assumed geometry to the paper's CM normalisers.
 
-Knobs (all ASSUMED in helmetopt/data/nfl_test_matrix.toml): the engaged liner area,
-the common eccentricity scale and the neck's rotational stiffness. Targets: the four
-conventional helmets' grand averages over the 24 tests of peak rotational acceleration
-4127 rad/s^2, peak rotational velocity 38.0 rad/s and HIC15 208 (paper eq. 8).
-Gauss-Newton in log space with forward-difference Jacobians; writes
-experiments/out/calibration.json. Run: python experiments/calibrate_matrix.py
+Knobs (all ASSUMED in helmetopt/data/nfl_test_matrix.toml): the common eccentricity
+scale and the neck's rotational stiffness, fitted by Gauss-Newton in log space
+(forward-difference Jacobians) to the four conventional helmets' grand averages over
+the 24 tests of peak rotational acceleration 4127 rad/s^2 and peak rotational velocity
+38.0 rad/s (paper eq. 8). HIC15 (target 208) depends on the engaged liner area, which
+is scanned first; the area with the lowest HIC is kept, because no area reaches 208
+(see the README). Writes experiments/out/calibration.json.
+Run: python experiments/calibrate_matrix.py
 """
 
 import json
@@ -41,29 +43,37 @@ def grand_averages(matrix) -> np.ndarray:
     return np.asarray(rows, dtype=float).mean(axis=0)
 
 
+AREA_SCAN_M2 = (6.0e-3, 8.0e-3, 1.0e-2)
+
+
 def main(iterations: int = 6) -> None:
     base = load_test_matrix()
-    knobs = np.log([float(base.engaged_area_m2), 1.0, float(base.rig.neck_rotational_stiffness_N_m_rad)])
+    k_rot = float(base.rig.neck_rotational_stiffness_N_m_rad)
+    scan = {area: grand_averages(with_knobs(base, area, 1.0, k_rot))[2] for area in AREA_SCAN_M2}
+    print("HIC15 grand average by engaged area:", scan)
+    area = min(scan, key=scan.get)
+    knobs = np.log([1.0, k_rot])
     history = []
     for it in range(iterations):
-        value = grand_averages(with_knobs(base, *np.exp(knobs)))
-        residual = np.log(value / TARGETS)
+        value = grand_averages(with_knobs(base, area, *np.exp(knobs)))
+        residual = np.log(value[:2] / TARGETS[:2])
         history.append({"knobs": np.exp(knobs).tolist(), "averages": value.tolist()})
-        print(it, np.exp(knobs), value, residual)
-        if np.max(np.abs(residual)) < 0.01:
+        print(it, np.exp(knobs), value, residual, flush=True)
+        if np.max(np.abs(residual)) < 0.005:
             break
-        jac = np.empty((3, 3))
-        for j in range(3):
-            step = np.zeros(3)
+        jac = np.empty((2, 2))
+        for j in range(2):
+            step = np.zeros(2)
             step[j] = 0.05
-            jac[:, j] = (np.log(grand_averages(with_knobs(base, *np.exp(knobs + step))) / TARGETS) - residual) / 0.05
-        update = np.linalg.lstsq(jac, -residual, rcond=None)[0]
-        knobs = knobs + np.clip(update, -0.5, 0.5)
+            shifted = grand_averages(with_knobs(base, area, *np.exp(knobs + step)))
+            jac[:, j] = (np.log(shifted[:2] / TARGETS[:2]) - residual) / 0.05
+        knobs = knobs + np.clip(np.linalg.solve(jac, -residual), -0.7, 0.7)
     OUT.mkdir(exist_ok=True)
     result = {
-        "engaged_area_m2": float(np.exp(knobs[0])),
-        "eccentricity_scale": float(np.exp(knobs[1])),
-        "neck_rotational_stiffness_N_m_rad": float(np.exp(knobs[2])),
+        "hic15_by_engaged_area_m2": {str(a): float(h) for a, h in scan.items()},
+        "engaged_area_m2": area,
+        "eccentricity_scale": float(np.exp(knobs[0])),
+        "neck_rotational_stiffness_N_m_rad": float(np.exp(knobs[1])),
         "grand_averages": dict(zip(["peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15"], value.tolist())),
         "targets": dict(zip(["peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15"], TARGETS.tolist())),
         "relative_error": (value / TARGETS - 1).tolist(),

@@ -5,6 +5,8 @@ import equinox as eqx
 from ..models.head import HYBRID_III_HEAD_MASS_KG, THIM, RigidHead
 from ..models.pads.fluid import FluidDamper
 from ..scenarios.drop import DropImpact, summarise
+from ..scenarios.helmets import single_pad
+from ..scenarios.pad_drop import DROP_PIECE_AREA_M2
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
 HEADS = {
@@ -12,7 +14,13 @@ HEADS = {
     "thim-ap": "THIM, front/back masses 0.45 + 4.09 kg",
     "thim-lr": "THIM, side masses 0.25 + 4.09 kg",
 }
-PADS = {"liquid": "fluid damper with the paper's constant-force orifice schedule"}
+PADS = {
+    "liquid": "fluid damper with the paper's constant-force orifice schedule",
+    "foam": "crushable foam (rate-dependent, densifying)",
+    "cone": "buckling cones",
+    "air": "vented air damper",
+    "beam": "buckling beams",
+}
 
 
 def register(commands) -> None:
@@ -22,6 +30,11 @@ def register(commands) -> None:
     parser.add_argument("--speed", type=positive_float("speed", "m/s"), required=True, help="impact speed [m/s]")
     parser.add_argument("--stroke", type=positive_float("stroke", "m"), required=True, help="pad stroke D [m]")
     parser.add_argument("--mass", type=positive_float("mass", "kg"), help="rigid head mass [kg] (default 4.54)")
+    parser.add_argument(
+        "--area",
+        type=positive_float("area", "m^2"),
+        help=f"loaded area of a conventional pad [m^2] (default {DROP_PIECE_AREA_M2}, the drop-test piece)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
 
@@ -49,7 +62,12 @@ def head_parameters(head) -> dict:
 
 def run(args) -> int:
     head = build_head(args.head, args.mass)
-    pad = FluidDamper.constant_force(head.total_mass_kg, args.stroke)
+    if args.pad == "liquid":
+        if args.area is not None:
+            fail("--area applies to the conventional pads; the liquid damper's force is set by its orifice")
+        pad = FluidDamper.constant_force(head.total_mass_kg, args.stroke)
+    else:
+        pad = single_pad(args.pad, DROP_PIECE_AREA_M2 if args.area is None else args.area, args.stroke)
     summary = eqx.filter_jit(lambda sim, v: summarise(sim.simulate(v)))(DropImpact(head, pad), args.speed)
     if not bool(summary.solver_succeeded):
         fail("the ODE solver failed (step limit reached); no result was produced", EXIT_SOLVER_FAILURE)
@@ -76,10 +94,15 @@ def run(args) -> int:
             "residual": summary.residual_energy_J,
         },
         "head": {**head_parameters(head), "model": args.head},
-        "pad": {"model": args.pad, "max_stroke_m": args.stroke, "hydraulic_constant_N_s2_m2": pad.hydraulic_constant_N_s2_m2},
+        "pad": {"model": args.pad, **_pad_parameters(pad)},
     }
     emit(payload, args.json, _render)
     return 0
+
+
+def _pad_parameters(pad) -> dict:
+    """The pad's scalar parameters by field name (units in the names)."""
+    return {name: value for name, value in vars(pad).items() if hasattr(value, "shape") and value.shape == ()}
 
 
 def _render(p: dict) -> str:

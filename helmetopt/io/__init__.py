@@ -2,3 +2,4 @@
 
 from .signals import MeasuredSignal, read_signal_csv
 from .design import design_pads, read_design
+from .drop_csv import DropRecord, read_drop_csv, reconstruct_drop

@@ -1,0 +1,81 @@
+"""Read a measured pad drop test from CSV and reconstruct the pad's stroke.
+
+Columns ``time_s, accel_m_s2, force_N``: time [s] from first contact, the dropped
+mass's deceleration [m/s^2] (positive while the pad pushes it back) and the plate force
+[N]. As in the paper (REFERENCE section 4): a 4th-order Butterworth low-pass at 300 Hz,
+zero phase, then the acceleration integrated twice from the impact speed v0 to the
+stroke (trapezoids). Numpy and the standard library only, plus helmetopt's filters.
+"""
+
+import csv
+from pathlib import Path
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .._validate import InputError, require_positive
+from ..metrics.filters import butterworth_lowpass
+from ..metrics.sampling import uniform_sample_interval_s
+
+COLUMNS = ("time_s", "accel_m_s2", "force_N")
+PAPER_CUTOFF_HZ = 300.0
+PAPER_FILTER_ORDER = 4
+
+
+class DropRecord(eqx.Module):
+    """A filtered drop record with the reconstructed stroke [m] and stroke rate [m/s],
+    and the low-pass filter it went through (sample rate and cutoff [Hz])."""
+
+    time_s: Float[Array, " t"]
+    force_N: Float[Array, " t"]
+    stroke_m: Float[Array, " t"]
+    stroke_rate_m_s: Float[Array, " t"]
+    sample_rate_hz: Float[Array, ""]
+    cutoff_hz: float = eqx.field(static=True)
+
+    def filtered(self, signal: Float[Array, " t"]) -> Float[Array, " t"]:
+        """``signal`` through the same zero-phase Butterworth as the record."""
+        return butterworth_lowpass(signal, self.sample_rate_hz, self.cutoff_hz, PAPER_FILTER_ORDER)
+
+
+def read_drop_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three columns of a drop-test CSV; one-line :class:`InputError` on bad input."""
+    try:
+        with Path(path).open(newline="") as handle:
+            rows = list(csv.reader(handle))
+    except (OSError, UnicodeDecodeError) as error:
+        raise InputError(f"cannot read drop-test file {str(path)!r}: {error}") from None
+    header = [name.strip() for name in rows[0]] if rows else []
+    missing = [name for name in COLUMNS if name not in header]
+    if missing:
+        raise InputError(f"{path}: missing column(s) {', '.join(missing)}; required: {', '.join(COLUMNS)}")
+    index = [header.index(name) for name in COLUMNS]
+    try:
+        values = np.asarray([[float(row[i]) for i in index] for row in rows[1:] if row], dtype=float)
+    except (ValueError, IndexError):
+        raise InputError(f"{path}: every row needs numbers in {', '.join(COLUMNS)}") from None
+    if values.shape[0] < 8:
+        raise InputError(f"{path}: only {values.shape[0]} rows; a drop record needs many samples (the paper used 10 kHz)")
+    return values[:, 0], values[:, 1], values[:, 2]
+
+
+def reconstruct_drop(
+    time_s, accel_m_s2, force_N, impact_speed_m_s: float, cutoff_hz: float = PAPER_CUTOFF_HZ
+) -> DropRecord:
+    """Filter both signals and integrate the deceleration from ``impact_speed_m_s``
+    [m/s] to the stroke rate and the stroke."""
+    require_positive("impact speed [m/s]", impact_speed_m_s, "give the speed at first contact, sqrt(2 g h)")
+    time = jnp.asarray(time_s, dtype=float)
+    step = uniform_sample_interval_s(time)
+    rate_hz = 1.0 / step
+    unfiltered = DropRecord(time, jnp.asarray(force_N, dtype=float), time, time, rate_hz, float(cutoff_hz))
+    accel = unfiltered.filtered(jnp.asarray(accel_m_s2, dtype=float))
+    rate = impact_speed_m_s - _cumulative_trapezoid(accel, step)
+    stroke = _cumulative_trapezoid(rate, step)
+    return DropRecord(time, unfiltered.filtered(unfiltered.force_N), stroke, rate, rate_hz, float(cutoff_hz))
+
+
+def _cumulative_trapezoid(values: Float[Array, " t"], step) -> Float[Array, " t"]:
+    return jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (values[1:] + values[:-1]) * step)])

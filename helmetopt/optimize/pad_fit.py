@@ -1,0 +1,91 @@
+"""Fit a pad model's parameters to measured drop tests by gradient descent.
+
+The reconstructed stroke and stroke rate of each record (helmetopt.io.drop_csv) are
+fed to the pad's force law; the model force goes through the record's own low-pass
+filter (so the 300 Hz filter's smearing of a fast rise biases neither side) and the
+chosen parameters minimise the normalised squared force error over all records. A
+direct regression on the force law: no re-simulation, the measured kinematics are used
+as they are. Chosen parameters must be
+positive: they are optimised as logarithms (REFERENCE section 9: no bounded L-BFGS).
+Adam warms up, L-BFGS with a zoom line search finishes.
+"""
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optax
+from jaxtyping import Array, Float
+
+from .._validate import InputError
+from ..io.drop_csv import DropRecord
+from ..models.pads.base import AbstractPad
+
+
+class PadFit(eqx.Module):
+    """The fitted pad, the fitted values by name and the final normalised loss [-]."""
+
+    pad: AbstractPad
+    values: dict[str, Float[Array, ""]]
+    loss: Float[Array, ""]
+
+
+def _with(pad: AbstractPad, names: Sequence[str], log_values: Float[Array, " k"]) -> AbstractPad:
+    return eqx.tree_at(lambda p: [getattr(p, name) for name in names], pad, list(jnp.exp(log_values)))
+
+
+def force_error(pad: AbstractPad, records: Sequence[DropRecord]) -> Float[Array, ""]:
+    """``sum (filter(F_model) - F)^2 / sum F^2`` over every sample of every record."""
+    squared, scale = 0.0, 0.0
+    for record in records:
+        model = record.filtered(jax.vmap(pad.force_N)(record.stroke_m, record.stroke_rate_m_s))
+        squared = squared + jnp.sum((model - record.force_N) ** 2)
+        scale = scale + jnp.sum(record.force_N**2)
+    return squared / scale
+
+
+def fit_pad(
+    pad: AbstractPad,
+    records: Sequence[DropRecord],
+    parameters: Sequence[str],
+    adam_steps: int = 200,
+    lbfgs_steps: int = 200,
+    learning_rate: float = 0.05,
+) -> PadFit:
+    """Fit ``parameters`` (names of positive scalar fields of ``pad``) to the records,
+    starting from the pad's current values."""
+    for name in parameters:
+        if not hasattr(pad, name):
+            raise InputError(f"{type(pad).__name__} has no parameter {name!r}")
+    names = tuple(parameters)
+    x0 = jnp.log(jnp.stack([jnp.asarray(getattr(pad, name), dtype=float) for name in names]))
+    loss = jax.jit(lambda x: force_error(_with(pad, names, x), records))
+    value_and_grad = jax.jit(jax.value_and_grad(loss))
+
+    adam = optax.adam(learning_rate)
+
+    @jax.jit
+    def adam_step(x, state):
+        _, grad = value_and_grad(x)
+        updates, state = adam.update(grad, state, x)
+        return optax.apply_updates(x, updates), state
+
+    x, state = x0, adam.init(x0)
+    for _ in range(adam_steps):
+        x, state = adam_step(x, state)
+
+    lbfgs = optax.lbfgs()
+    lbfgs_value_and_grad = optax.value_and_grad_from_state(loss)
+
+    @jax.jit
+    def lbfgs_step(x, state):
+        value, grad = lbfgs_value_and_grad(x, state=state)
+        updates, state = lbfgs.update(grad, state, x, value=value, grad=grad, value_fn=loss)
+        return optax.apply_updates(x, updates), state
+
+    state = lbfgs.init(x)
+    for _ in range(lbfgs_steps):
+        x, state = lbfgs_step(x, state)
+    fitted = _with(pad, names, x)
+    return PadFit(fitted, {name: jnp.exp(value) for name, value in zip(names, x)}, loss(x))

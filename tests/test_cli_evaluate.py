@@ -1,0 +1,85 @@
+"""``helmetopt evaluate``: output consistent with the metrics, one-line errors."""
+
+import json
+
+import numpy as np
+import pytest
+
+from helmetopt.cli import main
+
+
+def run_cli(capsys, *argv):
+    try:
+        code = main(list(argv))
+    except SystemExit as exit_:
+        code = exit_.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line_error(code, err, *fragments):
+    assert code == 2
+    assert "Traceback" not in err and err.count("\n") == 1 and err.startswith("helmetopt: error: ")
+    for fragment in fragments:
+        assert fragment in err
+
+
+@pytest.fixture(scope="module")
+def beam_json():
+    import contextlib
+    import io
+
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        assert main(["evaluate", "--helmet", "beam", "--json"]) == 0
+    return json.loads(buffer.getvalue())
+
+
+def test_json_has_one_row_per_test_and_a_consistent_combined_metric(beam_json):
+    rows = beam_json["tests"]
+    assert len(rows) == 24
+    assert [r["location"] for r in rows[::3]] == ["A", "AP", "B", "C", "D", "F", "R", "UT"]
+    assert [r["speed_m_s"] for r in rows[:3]] == [5.5, 7.4, 9.3]
+    for key in ("peak_linear_accel_g", "hic15", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "bric", "damage", "max_relative_displacement_m"):
+        assert all(np.isfinite(r[key]) and r[key] > 0 for r in rows), key
+    cm = np.mean([r["peak_angular_accel_rad_s2"] / 4127 + r["peak_angular_velocity_rad_s"] / 38.0 + r["hic15"] / 208 for r in rows])
+    assert beam_json["combined_metric"] == pytest.approx(cm, rel=1e-12)
+
+
+def test_json_expected_concussions_carry_bands_only_where_published(beam_json):
+    expected = beam_json["expected_concussions"]
+    assert expected["rowson2012_rotational"]["ci95"] is None  # covariance not published
+    for name in ("rowson_duma2013_linear", "rowson_duma2013_rotational", "rowson_duma2013_hic15"):
+        low, high = expected[name]["ci95"]
+        assert low <= expected[name]["expected"] <= high
+    hand = sum(1 / (1 + np.exp(-(-12.531 + 0.0020 * r["peak_angular_accel_rad_s2"]))) for r in beam_json["tests"])
+    assert expected["rowson2012_rotational"]["expected"] == pytest.approx(hand, rel=1e-12)
+
+
+def test_unknown_helmet(capsys):
+    code, _, err = run_cli(capsys, "evaluate", "--helmet", "kevlar")
+    assert_one_line_error(code, err, "unknown helmet 'kevlar'", "foam, cone, air, beam, liquid")
+
+
+def test_unknown_location(capsys):
+    code, _, err = run_cli(capsys, "evaluate", "--helmet", "foam", "--location", "Z")
+    assert_one_line_error(code, err, "unknown location 'Z'", "A, AP, B, C, D, F, R, UT")
+
+
+def test_design_file_of_the_wrong_shape(capsys, tmp_path):
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps({"knot_stroke_m": [[0.0, 0.02, 0.035]] * 3, "area_m2": [[3e-5, 2e-5, 1e-6]] * 3, "k_h": 0.002, "max_stroke_m": 0.035}))
+    code, _, err = run_cli(capsys, "evaluate", "--helmet", "liquid", "--design", str(path))
+    assert_one_line_error(code, err, "knot_stroke_m has shape [3, 3]", "[8 locations, n_knots]")
+
+
+def test_design_file_missing_keys(capsys, tmp_path):
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps({"k_h": 0.002}))
+    code, _, err = run_cli(capsys, "evaluate", "--helmet", "liquid", "--design", str(path))
+    assert_one_line_error(code, err, "lacks knot_stroke_m, area_m2, max_stroke_m")
+
+
+def test_design_file_with_a_conventional_helmet(capsys, tmp_path):
+    code, _, err = run_cli(capsys, "evaluate", "--helmet", "foam", "--design", str(tmp_path / "x.json"))
+    assert_one_line_error(code, err, "use it with --helmet liquid")

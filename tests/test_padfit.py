@@ -1,0 +1,77 @@
+"""Pad fitting from drop-test CSV: synthetic records from known parameters plus noise,
+written to CSV, read back, filtered and integrated as in the paper, then fitted."""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import helmetopt  # noqa: F401
+from helmetopt._validate import InputError
+from helmetopt.io.drop_csv import read_drop_csv, reconstruct_drop
+from helmetopt.models.head import RigidHead
+from helmetopt.models.pads import FoamPad
+from helmetopt.optimize.pad_fit import fit_pad
+from helmetopt.scenarios.drop import STANDARD_GRAVITY_M_S2, DropImpact
+
+TRUE = {"plateau_stress_Pa": 4.0e5, "yield_fraction": 0.05, "densification_ratio": 4.0, "return_fraction": 0.2}
+START = {"plateau_stress_Pa": 5.5e5, "yield_fraction": 0.08, "densification_ratio": 2.5, "return_fraction": 0.35}
+SPEEDS = (3.2, 4.2, 5.5)
+NOISE = 0.01  # Gaussian noise, 1% of each signal's peak
+
+
+def foam(values):
+    return FoamPad(3.6e-3, values["plateau_stress_Pa"], 0.035, **{k: v for k, v in values.items() if k != "plateau_stress_Pa"})
+
+
+@pytest.fixture(scope="module")
+def records(tmp_path_factory):
+    rng = np.random.default_rng(0)
+    impact = DropImpact(RigidHead(5.0), foam(TRUE), num_samples=400, free_response_s=0.01, rtol=1e-8, atol=1e-11)
+    simulate = eqx.filter_jit(lambda model, v: model.simulate(v))
+    out = []
+    for speed in SPEEDS:
+        trajectory = simulate(impact, jnp.asarray(speed))
+        time = np.asarray(trajectory.time_s)
+        accel = np.asarray(trajectory.head_accel_g) * STANDARD_GRAVITY_M_S2
+        force = np.asarray(trajectory.force_N)
+        accel = accel + NOISE * accel.max() * rng.standard_normal(accel.shape)
+        force = force + NOISE * force.max() * rng.standard_normal(force.shape)
+        path = tmp_path_factory.mktemp("drop") / f"drop_{speed}.csv"
+        np.savetxt(path, np.column_stack([time, accel, force]), delimiter=",", header="time_s,accel_m_s2,force_N", comments="")
+        out.append(reconstruct_drop(*read_drop_csv(path), impact_speed_m_s=speed))
+    return out
+
+
+def test_reconstructed_stroke_matches_the_simulated_one(records):
+    # Double integration of the filtered, noisy deceleration: the stroke at peak force
+    # within 2% of the pad's travel (noise integrates to a random walk, filter lag is 0).
+    record = records[-1]
+    assert float(jnp.max(record.stroke_m)) == pytest.approx(0.0334, rel=0.03)
+    assert float(record.stroke_rate_m_s[0]) == pytest.approx(5.5, rel=1e-12)
+
+
+def test_fit_recovers_known_parameters_from_noisy_drops(records):
+    fit = fit_pad(foam(START), records, list(TRUE))
+    recovered = {name: float(value) for name, value in fit.values.items()}
+    # Plateau and onset shape every sample; the unloading branch is short and noisy;
+    # densification shows only in the last millimetres of the 5.5 m/s drop.
+    tolerance = {"plateau_stress_Pa": 0.03, "yield_fraction": 0.1, "return_fraction": 0.1, "densification_ratio": 0.2}
+    for name, true in TRUE.items():
+        assert recovered[name] == pytest.approx(true, rel=tolerance[name]), name
+    # The starting guess was off by 30-60%: the fit moved every parameter towards the truth.
+    for name, true in TRUE.items():
+        assert abs(recovered[name] - true) < 0.5 * abs(START[name] - true), name
+    assert float(fit.loss) < 0.01
+
+
+def test_unknown_parameter_name_is_rejected(records):
+    with pytest.raises(InputError, match="has no parameter 'stiffness'"):
+        fit_pad(foam(START), records, ["stiffness"])
+
+
+def test_csv_without_the_force_column_is_rejected(tmp_path):
+    path = tmp_path / "bad.csv"
+    path.write_text("time_s,accel_m_s2\n0,1\n")
+    with pytest.raises(InputError, match="missing column\\(s\\) force_N"):
+        read_drop_csv(path)
