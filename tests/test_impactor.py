@@ -5,23 +5,24 @@ import jax.numpy as jnp
 import pytest
 
 import helmetopt  # noqa: F401
-from helmetopt.models.facemask import FacemaskPath
+from helmetopt.models.lossy_spring import LossySpring
 from helmetopt.models.head import THIM
 from helmetopt.models.pads import FoamPad
 from helmetopt.scenarios.impactor import ImpactorRig, LinearImpactor
 from helmetopt.scenarios.impactor_solve import ImpactorSolver, simulate_impact
 
 TIGHT = ImpactorSolver(rtol=1e-10, atol=1e-13, num_samples=301, max_steps=200_000)
-RAM_KG, SPEED = 14.2, 9.3
+RAM_KG, SHELL_KG, SPEED = 14.2, 0.5, 9.3
 
 
 def make_impactor(rotational_stiffness=60.0, rotational_damping=1.0, eccentricity=0.04, facemask_fraction=0.5):
-    rig = ImpactorRig(*map(jnp.asarray, [RAM_KG, 17.7, 5e4, 200.0, rotational_stiffness, rotational_damping, 0.022]))
+    rig = ImpactorRig(*map(jnp.asarray, [RAM_KG, SHELL_KG, 17.7, 5e4, 200.0, rotational_stiffness, rotational_damping, 0.022]))
     return LinearImpactor(
         rig,
         THIM.anterior_posterior(),
         FoamPad(8e-3, 4e5, 0.038),
-        FacemaskPath(2e5, 0.3),
+        LossySpring(3e5, 0.5),
+        LossySpring(2e5, 0.3),
         jnp.asarray(eccentricity),
         jnp.asarray(facemask_fraction),
     )
@@ -60,11 +61,12 @@ def test_energy_balance_closes(run):
 
 
 def test_angular_impulse_equals_moment_of_the_contact_impulse():
-    """Free rotation (no neck torque): I w(T) = -e * integral F dt = -e m_r (v_r(T) - v_r(0))."""
+    """Free rotation (no neck torque): I w(T) = -e * integral F dt, where the impulse on
+    the head is the momentum the ram and shell lost: m_r (v_r(T) + v0) + m_h v_h(T)."""
     impactor = make_impactor(rotational_stiffness=0.0, rotational_damping=0.0)
     trajectory = eqx.filter_jit(simulate_impact)(impactor, SPEED, TIGHT)
     y = trajectory.final_state
-    contact_impulse = RAM_KG * (y.ram_velocity_m_s + SPEED)
+    contact_impulse = RAM_KG * (y.ram_velocity_m_s + SPEED) + SHELL_KG * y.shell_velocity_m_s
     expected = -0.04 * contact_impulse / 0.022
     assert float(y.angular_velocity_rad_s) == pytest.approx(float(expected), rel=1e-8)
 

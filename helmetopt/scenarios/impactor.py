@@ -2,20 +2,23 @@
 
 Along the impact line, in the head's frame (coordinate ``y`` positive towards the
 ram, so that THIM's "into the pad" is +y): a ram of mass ``m_r`` arrives at speed v0
-and compresses the helmet pad against the skull; THIM (skull and brain masses) carries
-the head's translation; the neck joins the head (THIM's brain mass, the bulk of the
-head) to a carriage of 17.7 kg sliding on the table. The head also rotates rigidly by
-``theta`` about its centre of gravity: the impact line passes an eccentricity ``e``
-[m] from the CG, so the contact force gives a torque ``-e F`` and the contact point
-moves by ``e theta``. At facemask locations a share ``f`` of the ram's footprint lands
-on the facemask, which bypasses the absorber::
+and strikes the helmet shell (struck mass ``m_h``) through a lossy spring (the ram cap
+and the shell's bending); the shell compresses the helmet pad against the skull; THIM
+(skull and brain masses) carries the head's translation; the neck joins the head
+(THIM's brain mass, the bulk of the head) to a carriage of 17.7 kg sliding on the
+table. The head also rotates rigidly by ``theta`` about its centre of gravity: the
+impact line passes an eccentricity ``e`` [m] from the CG, so the force on the head
+gives a torque ``-e F`` and the contact point moves by ``e theta``. At facemask
+locations a share ``f`` of the ram's footprint lands on the facemask, which bypasses
+the shell and the absorber and loads the head straight from the ram::
 
-    s      = y_s + e theta - y_r                  (stroke; rate s')
-    F      = (1 - f) F_pad(s, s') + f F_mask(s, s') + F_bottom(s - D)
-    m_r y_r'' = F
-    THIM(F) on the skull, plus the neck force N on the brain mass
-    N      = -k_n (y_b - y_c) - c_n (v_b - v_c);     m_c y_c'' = -N
-    I theta'' = -e F - k_t theta - c_t theta'
+    s_p = y_s + e theta - y_h     (pad stroke)      s_h = y_h - y_r   (shell spring)
+    s_m = y_s + e theta - y_r     (facemask path)
+    F_p = (1 - f) F_pad(s_p, s_p') + F_bottom(s_p - D);   F_m = f F_mask(s_m, s_m')
+    m_r y_r'' = F_shell(s_h, s_h') + F_m;   m_h y_h'' = F_p - F_shell
+    THIM(F_p + F_m) on the skull, plus the neck force N on the brain mass
+    N = -k_n (y_b - y_c) - c_n (v_b - v_c);   m_c y_c'' = -N
+    I theta'' = -e (F_p + F_m) - k_t theta - c_t theta'
 
 Small rotations: the lever arm stays ``e``, which keeps the model's energy and
 momentum bookkeeping exact (linear kinematics). What it is not: no 3-D head kinematics,
@@ -27,7 +30,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from ..models.facemask import FacemaskPath
+from ..models.lossy_spring import LossySpring
 from ..models.head import THIM
 from ..models.pads.base import AbstractPad, BottomingContact
 
@@ -38,13 +41,14 @@ THIM_BRAIN_STATE = 4
 class ImpactorRig(eqx.Module):
     """The rig's bodies and the Hybrid III neck, shared by every test.
 
-    Ram and carriage masses [kg]; neck translational stiffness [N/m] and damping
-    [N s/m] along the impact line; neck rotational stiffness [N m/rad] and damping
-    [N m s/rad]; head moment of inertia [kg m^2] about the rotation axis. Provenance
-    of each value: ``helmetopt/data/nfl_test_matrix.toml``.
+    Ram, struck-shell and carriage masses [kg]; neck translational stiffness [N/m] and
+    damping [N s/m] along the impact line; neck rotational stiffness [N m/rad] and
+    damping [N m s/rad]; head moment of inertia [kg m^2] about the rotation axis.
+    Provenance of each value: ``helmetopt/data/nfl_test_matrix.toml``.
     """
 
     ram_mass_kg: Float[Array, ""]
+    shell_mass_kg: Float[Array, ""]
     carriage_mass_kg: Float[Array, ""]
     neck_stiffness_N_m: Float[Array, ""]
     neck_damping_N_s_m: Float[Array, ""]
@@ -54,12 +58,14 @@ class ImpactorRig(eqx.Module):
 
 
 class ImpactorState(eqx.Module):
-    """ODE state: THIM's five, ram, carriage and head rotation, and running energies
-    [J] (work done on the contact, dissipated in the neck and in the brain dashpots)."""
+    """ODE state: THIM's five, ram, shell, carriage and head rotation, and running
+    energies [J] (work done on the contacts, dissipated in the neck and in the brain)."""
 
     head: Float[Array, " 5"]
     ram_position_m: Float[Array, ""]
     ram_velocity_m_s: Float[Array, ""]
+    shell_position_m: Float[Array, ""]
+    shell_velocity_m_s: Float[Array, ""]
     carriage_position_m: Float[Array, ""]
     carriage_velocity_m_s: Float[Array, ""]
     rotation_rad: Float[Array, ""]
@@ -79,7 +85,8 @@ class LinearImpactor(eqx.Module):
     rig: ImpactorRig
     head: THIM
     pad: AbstractPad
-    facemask: FacemaskPath
+    shell: LossySpring
+    facemask: LossySpring
     eccentricity_m: Float[Array, ""]
     facemask_fraction: Float[Array, ""]
     bottoming: BottomingContact = BottomingContact()
@@ -88,26 +95,44 @@ class LinearImpactor(eqx.Module):
         """Everything at rest at first contact except the ram, at ``speed_m_s`` [m/s]."""
         speed = jnp.asarray(speed_m_s, dtype=float)
         zero = jnp.zeros_like(speed)
-        return ImpactorState(jnp.zeros(5), zero, -speed, zero, zero, zero, zero, zero, zero, zero)
+        return ImpactorState(jnp.zeros(5), zero, -speed, zero, zero, zero, zero, zero, zero, zero, zero, zero)
+
+    def _contact_point(self, y: ImpactorState) -> tuple[Float[Array, ""], Float[Array, ""]]:
+        """Position [m] and velocity [m/s] of the head's point on the impact line."""
+        e = self.eccentricity_m
+        return (
+            self.head.skull_position_m(y.head) + e * y.rotation_rad,
+            self.head.skull_velocity_m_s(y.head) + e * y.angular_velocity_rad_s,
+        )
 
     def stroke_m(self, y: ImpactorState) -> Float[Array, ""]:
-        """Pad compression [m]: skull contact point minus ram face."""
-        return self.head.skull_position_m(y.head) + self.eccentricity_m * y.rotation_rad - y.ram_position_m
+        """Pad compression [m]: head contact point minus shell."""
+        return self._contact_point(y)[0] - y.shell_position_m
 
     def stroke_rate_m_s(self, y: ImpactorState) -> Float[Array, ""]:
         """Rate of pad compression [m/s]."""
-        contact_velocity = self.head.skull_velocity_m_s(y.head) + self.eccentricity_m * y.angular_velocity_rad_s
-        return contact_velocity - y.ram_velocity_m_s
+        return self._contact_point(y)[1] - y.shell_velocity_m_s
+
+    def _shell_spring(self, y: ImpactorState) -> tuple[Float[Array, ""], Float[Array, ""], Float[Array, ""]]:
+        """Ram-shell spring: force [N], compression [m], compression rate [m/s]."""
+        stroke, rate = y.shell_position_m - y.ram_position_m, y.shell_velocity_m_s - y.ram_velocity_m_s
+        return self.shell.force_N(stroke, rate), stroke, rate
+
+    def _facemask(self, y: ImpactorState) -> tuple[Float[Array, ""], Float[Array, ""]]:
+        """Facemask path: force [N] and its compression rate [m/s]."""
+        position, velocity = self._contact_point(y)
+        rate = velocity - y.ram_velocity_m_s
+        return self.facemask_fraction * self.facemask.force_N(position - y.ram_position_m, rate), rate
 
     def pad_force_N(self, y: ImpactorState) -> Float[Array, ""]:
-        """Force [N] through the absorber's share of the footprint."""
-        return (1.0 - self.facemask_fraction) * self.pad.force_N(self.stroke_m(y), self.stroke_rate_m_s(y))
+        """Force [N] through the absorber's share of the footprint, with bottoming out."""
+        stroke = self.stroke_m(y)
+        pad = (1.0 - self.facemask_fraction) * self.pad.force_N(stroke, self.stroke_rate_m_s(y))
+        return pad + self.bottoming.force_N(stroke - self.pad.max_stroke_m)
 
     def contact_force_N(self, y: ImpactorState) -> Float[Array, ""]:
-        """Total ram-head force [N]: absorber, facemask path and bottoming out."""
-        stroke, rate = self.stroke_m(y), self.stroke_rate_m_s(y)
-        mask = self.facemask_fraction * self.facemask.force_N(stroke, rate)
-        return self.pad_force_N(y) + mask + self.bottoming.force_N(stroke - self.pad.max_stroke_m)
+        """Total force on the head [N]: through the pad and through the facemask."""
+        return self.pad_force_N(y) + self._facemask(y)[0]
 
     def neck_force_N(self, y: ImpactorState) -> Float[Array, ""]:
         """Neck force [N] on the head, along +y (the carriage feels the opposite)."""
@@ -123,7 +148,10 @@ class LinearImpactor(eqx.Module):
     def vector_field(self, t, y: ImpactorState, args) -> ImpactorState:
         """Time derivative of the state (the equations in the module docstring)."""
         rig = self.rig
-        force = self.contact_force_N(y)
+        pad = self.pad_force_N(y)
+        mask, mask_rate = self._facemask(y)
+        shell, _, shell_rate = self._shell_spring(y)
+        force = pad + mask
         neck = self.neck_force_N(y)
         head_rate = self.head.vector_field(y.head, force)
         head_rate = head_rate.at[THIM_BRAIN_STATE].add(neck / self.head.brain_mass_kg)
@@ -136,12 +164,14 @@ class LinearImpactor(eqx.Module):
         return ImpactorState(
             head=head_rate,
             ram_position_m=y.ram_velocity_m_s,
-            ram_velocity_m_s=force / rig.ram_mass_kg,
+            ram_velocity_m_s=(shell + mask) / rig.ram_mass_kg,
+            shell_position_m=y.shell_velocity_m_s,
+            shell_velocity_m_s=(pad - shell) / rig.shell_mass_kg,
             carriage_position_m=y.carriage_velocity_m_s,
             carriage_velocity_m_s=-neck / rig.carriage_mass_kg,
             rotation_rad=y.angular_velocity_rad_s,
             angular_velocity_rad_s=torque / rig.head_inertia_kg_m2,
-            contact_work_J=force * self.stroke_rate_m_s(y),
+            contact_work_J=pad * self.stroke_rate_m_s(y) + mask * mask_rate + shell * shell_rate,
             neck_dissipated_J=neck_power,
             brain_dissipated_J=self.head.dissipation_power_W(y.head),
         )
@@ -161,6 +191,7 @@ class LinearImpactor(eqx.Module):
         head = self.head
         return (
             self.rig.ram_mass_kg * y.ram_velocity_m_s
+            + self.rig.shell_mass_kg * y.shell_velocity_m_s
             + head.total_mass_kg * head.centre_of_mass_velocity_m_s(y.head)
             + self.rig.carriage_mass_kg * y.carriage_velocity_m_s
         )
@@ -172,6 +203,7 @@ class LinearImpactor(eqx.Module):
         rig = self.rig
         kinetic = 0.5 * (
             rig.ram_mass_kg * y.ram_velocity_m_s**2
+            + rig.shell_mass_kg * y.shell_velocity_m_s**2
             + rig.carriage_mass_kg * y.carriage_velocity_m_s**2
             + rig.head_inertia_kg_m2 * y.angular_velocity_rad_s**2
         )

@@ -21,7 +21,7 @@ from .._smooth import smooth_max
 from .._validate import InputError
 from ..metrics.brain import DamageModel, brain_injury_criterion
 from ..metrics.kinematics import hic15, resultant, smooth_head_injury_criterion
-from ..models.facemask import FacemaskPath
+from ..models.lossy_spring import LossySpring
 from ..models.head import THIM
 from ..models.pads.base import AbstractPad
 from .drop import STANDARD_GRAVITY_M_S2
@@ -35,7 +35,7 @@ BRAIN_MASS_KG = 4.09
 
 
 class TestMatrix(eqx.Module):
-    """The 24 tests (leading axis) and the rig shared by all of them.
+    """The 24 tests (leading axis) and the rig, shell and facemask shared by all of them.
 
     Per test: location index into ``location_names``, ram speed [m/s], the pad's stroke
     at that location [m], the impact line's eccentricity about the head CG [m], the
@@ -56,7 +56,8 @@ class TestMatrix(eqx.Module):
     rotation_axis: Float[Array, "n 3"]
     engaged_area_m2: Float[Array, ""]
     rig: ImpactorRig
-    facemask: FacemaskPath
+    shell: LossySpring
+    facemask: LossySpring
 
     @property
     def num_tests(self) -> int:
@@ -107,7 +108,8 @@ def load_test_matrix(path: str | Path | None = None) -> TestMatrix:
         rotation_axis=jnp.asarray(axes / np.linalg.norm(axes, axis=1, keepdims=True)),
         engaged_area_m2=jnp.asarray(float(data["pads"]["engaged_area_m2"])),
         rig=ImpactorRig(**{key: jnp.asarray(float(value)) for key, value in data["rig"].items()}),
-        facemask=FacemaskPath(**data["facemask"]),
+        shell=LossySpring(**data["shell"]),
+        facemask=LossySpring(**data["facemask"]),
     )
 
 
@@ -179,6 +181,7 @@ def impactor_for_test(matrix: TestMatrix, index, pad: AbstractPad) -> LinearImpa
         rig=matrix.rig,
         head=THIM(skull, BRAIN_MASS_KG),
         pad=pad,
+        shell=matrix.shell,
         facemask=matrix.facemask,
         eccentricity_m=matrix.eccentricity_m[index],
         facemask_fraction=matrix.facemask_fraction[index],

@@ -1,4 +1,4 @@
-"""The facemask / chinstrap load path that bypasses the helmet's absorber."""
+"""A compression-only, lossy spring: the facemask path and the shell's compliance."""
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -8,14 +8,14 @@ from .._smooth import soft_ramp
 from .pads.crush import CONTACT_ONSET_M, unloading_factor
 
 
-class FacemaskPath(eqx.Module):
-    """Facemask bars and chinstrap as one stiff, lossy spring between ram and head:
-    ``F = k soft_ramp(s) * unloading(rate, r)`` [N] at stroke ``s`` [m].
+class LossySpring(eqx.Module):
+    """``F = k soft_ramp(s) * unloading(rate, r)`` [N] at compression ``s`` [m]: elastic
+    stiffness ``k`` [N/m] while loading, a share ``r`` of it returned while unloading
+    (the gap is the energy lost). Zero in tension, C1 at first contact.
 
-    A steel-wire, polymer-coated cage deflects elastically and hands the ram's load to
-    the chin and face through the straps; the return fraction ``r`` < 1 stands for the
-    coating and strap losses. Both parameters are assumed (no published facemask
-    stiffness was found) and calibrated with the test matrix; see the data file.
+    Used for the facemask bars and chinstrap (the load path that bypasses the absorber)
+    and for the ram cap plus shell bending in series with the pad. Parameter values are
+    assumed or calibrated; see ``helmetopt/data/nfl_test_matrix.toml``.
     """
 
     stiffness_N_m: Float[Array, ""]
@@ -26,6 +26,6 @@ class FacemaskPath(eqx.Module):
         self.return_fraction = jnp.asarray(return_fraction, dtype=float)
 
     def force_N(self, stroke_m: ArrayLike, stroke_rate_m_s: ArrayLike) -> Float[Array, ""]:
-        """Facemask force [N] (>= 0) at this stroke [m] and stroke rate [m/s]."""
+        """Spring force [N] (>= 0) at this compression [m] and compression rate [m/s]."""
         spring = self.stiffness_N_m * soft_ramp(stroke_m, CONTACT_ONSET_M)
         return spring * unloading_factor(stroke_rate_m_s, self.return_fraction)
