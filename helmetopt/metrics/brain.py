@@ -45,7 +45,9 @@ def bric_risk(bric: Float[ArrayLike, "*n"], level: str = "AIS2+") -> Float[Array
     return -jnp.expm1(-(ratio**BRIC_WEIBULL_SHAPE))
 
 
-def coupled_stiffness_matrix(kxx, kyy, kzz, kxy, kyz, kxz) -> Float[Array, "3 3"]:
+def coupled_stiffness_matrix(
+    kxx: float, kyy: float, kzz: float, kxy: float, kyz: float, kxz: float
+) -> Float[Array, "3 3"]:
     """Stiffness matrix of three unit masses coupled by springs (Gabler et al. 2019)."""
     return jnp.array(
         [
@@ -129,7 +131,9 @@ class DamageModel(eqx.Module):
     ) -> Float[Array, ""]:
         """DAMAGE (dimensionless, predicts MPS): ``beta max |delta|`` over the samples.
 
-        ``time_s`` must be uniform (see :func:`uniform_sample_interval_s`).
+        ``time_s`` must be uniform (see :func:`uniform_sample_interval_s`). The peak of
+        ``|delta|`` between samples can exceed the sampled one by about
+        ``(omega_n h)^2 / 8`` relative (natural frequencies up to 184 rad/s): 4e-5 at 0.1 ms.
         """
         delta = self.displacement(uniform_sample_interval_s(time_s), angular_accel_rad_s2)
         return self.displacement_to_damage * jnp.max(resultant(delta))
