@@ -1,15 +1,16 @@
-"""Fixed-step Strang splitting for a linear body with one stiff nonlinear contact.
+"""Fixed-step Strang splitting for a linear body with a few stiff nonlinear contacts.
 
 Every impact model in helmetopt is linear (THIM, rigid bodies, neck springs and
-dampers) except the pad force, and the pad is what makes explicit schemes crawl: a
-velocity-squared damper on a 0.25-0.45 kg skull has a damping rate ``2F / (m v)`` that
-grows without bound as the head comes to rest, so explicit Runge-Kutta needs steps of a
-few microseconds near the stop. Splitting the two removes that limit:
+dampers) except its contacts (pads, shell springs, facemask), and the pad is what makes
+explicit schemes crawl: a velocity-squared damper on a 0.25-0.45 kg skull has a damping
+rate ``2F / (m v)`` that grows without bound as the head comes to rest, so explicit
+Runge-Kutta needs steps of a few microseconds near the stop. Splitting removes that:
 
 - the linear flow ``dy/dt = A y`` is propagated exactly, ``y <- expm(A h) y``;
-- the pad acts as an impulse ``J`` along ``b`` (``y <- y + b J``), with the contact
-  rate ``w`` advanced by an L-stable implicit scheme (SDIRK2, Newton per stage):
-  second order, no step limit from the damper, no chatter at the stop.
+- the contacts act as impulses ``J`` along the columns of ``B`` (``y <- y + B J``),
+  with their rates ``w = C_w y`` advanced by an L-stable implicit scheme (SDIRK2,
+  Newton per stage) at frozen strokes: second order, no step limit from the dampers,
+  no chatter at the stop.
 
 Strang's symmetric ordering (half linear step, kick, half linear step) makes the
 scheme second order; ``benchmarks/bench_accuracy.py`` measures the error against an
@@ -23,64 +24,70 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.linalg import expm
 from jax.flatten_util import ravel_pytree
+from jax.scipy.linalg import expm
 from jaxtyping import Array, Float, PyTree
+
+_SDIRK_GAMMA = 1.0 - 2.0**-0.5
+"""Alexander's two-stage SDIRK (1977): L-stable, stiffly accurate, second order."""
 
 
 class LinearContactSystem(eqx.Module):
-    """``dy/dt = A y + b F(s, w)`` with stroke ``s = c_s . y`` and rate ``w = c_w . y``.
+    """``dy/dt = A y + B F(s, w)`` with strokes ``s = C_s y`` and rates ``w = C_w y``.
 
-    ``contact_force_N(s, w)`` [N] is the pad's compression-only force, bottoming
-    included; ``b`` is the state change per unit impulse [state units / (N s)], so
-    ``c_w . b < 0`` (the pad slows its own compression).
+    ``contact_forces_N(s, w)`` gives the K contacts' forces [N] (each compression only,
+    bottoming included); column k of ``B`` is the state change per unit impulse of
+    contact k [state units / (N s)].
     """
 
     state_matrix: Float[Array, "n n"]
-    impulse_vector: Float[Array, " n"]
-    stroke_vector: Float[Array, " n"]
-    rate_vector: Float[Array, " n"]
-    contact_force_N: Callable[[Array, Array], Array]
+    impulse_matrix: Float[Array, "n k"]
+    stroke_matrix: Float[Array, "k n"]
+    rate_matrix: Float[Array, "k n"]
+    contact_forces_N: Callable[[Array, Array], Array]
 
     @classmethod
     def from_dynamics(
         cls,
         dynamics: Callable[[PyTree, Array], PyTree],
-        stroke_m: Callable[[PyTree], Array],
-        stroke_rate_m_s: Callable[[PyTree], Array],
-        contact_force_N: Callable[[Array, Array], Array],
+        strokes_m: Callable[[PyTree], Array],
+        stroke_rates_m_s: Callable[[PyTree], Array],
+        contact_forces_N: Callable[[Array, Array], Array],
         example_state: PyTree,
+        num_contacts: int,
     ) -> tuple["LinearContactSystem", Callable[[Array], PyTree]]:
-        """Read ``A``, ``b``, ``c_s``, ``c_w`` off a model written as ``dynamics(y, F)``.
+        """Read ``A``, ``B``, ``C_s``, ``C_w`` off a model written as ``dynamics(y, F)``.
 
-        ``dynamics`` must be linear in the state and in the contact force ``F`` [N]
+        ``dynamics`` must be linear in the state and in the K contact forces ``F`` [N]
         (every helmetopt head and rig is); its exact Jacobians are those matrices, so
         the split solver runs the very equations the adaptive solver runs. Returns the
         system on the flattened state and the function that unflattens a state.
         """
         flat, unflatten = ravel_pytree(example_state)
         zero_state = jnp.zeros_like(flat)
+        zero_forces = jnp.zeros(num_contacts)
 
-        def flat_dynamics(y, force):
-            return ravel_pytree(dynamics(unflatten(y), force))[0]
+        def flat_dynamics(y, forces):
+            return ravel_pytree(dynamics(unflatten(y), forces))[0]
 
-        state_matrix = jax.jacfwd(flat_dynamics)(zero_state, jnp.zeros(()))
-        impulse_vector = jax.jacfwd(flat_dynamics, argnums=1)(zero_state, jnp.zeros(()))
-        stroke_vector = jax.grad(lambda y: stroke_m(unflatten(y)))(zero_state)
-        rate_vector = jax.grad(lambda y: stroke_rate_m_s(unflatten(y)))(zero_state)
-        system = cls(state_matrix, impulse_vector, stroke_vector, rate_vector, contact_force_N)
-        return system, unflatten
-
-
-_SDIRK_GAMMA = 1.0 - 2.0**-0.5
+        return (
+            cls(
+                state_matrix=jax.jacfwd(flat_dynamics)(zero_state, zero_forces),
+                impulse_matrix=jax.jacfwd(flat_dynamics, argnums=1)(zero_state, zero_forces),
+                stroke_matrix=jax.jacfwd(lambda y: strokes_m(unflatten(y)))(zero_state),
+                rate_matrix=jax.jacfwd(lambda y: stroke_rates_m_s(unflatten(y)))(zero_state),
+                contact_forces_N=contact_forces_N,
+            ),
+            unflatten,
+        )
 
 
 class SplitStepSolver(eqx.Module):
     """Strang splitting with ``num_steps`` fixed steps of ``step_s`` [s].
 
-    Defaults: 25 us steps (max |x_b - x_s| within ~0.1 % of an rtol 1e-10 reference at
-    9.3 m/s on the closed-form damper, see ``benchmarks/bench_accuracy.py``) over 40 ms;
-    observations every 4 steps (10 kHz, ample for HIC and DAMAGE).
+    Defaults: 25 us steps over 40 ms; observations every 4 steps (10 kHz, the SAE J211
+    minimum for head acceleration); Newton iterations per SDIRK stage (the last one
+    carries the gradient, so more iterations cost forward time only).
     """
 
     step_s: float = eqx.field(static=True, default=2.5e-5)
@@ -103,43 +110,40 @@ class SplitStepSolver(eqx.Module):
         return (steps + 0.5) * self.step_s
 
     def _kick(self, system: LinearContactSystem, y):
-        """Contact impulse over one step; returns the new state and the mean force [N].
+        """Contact impulses over one step; returns the new state and mean forces [N].
 
-        With the stroke frozen, the contact rate obeys the scalar ODE ``dw/dt = r F(s, w)``
-        (``r = c_w . b < 0``). It is solved by the two-stage, L-stable, stiffly accurate
-        SDIRK2 (Alexander 1977), each stage by Newton's method. L-stability matters: near
-        the stop the damper's rate constant ``|r| dF/dw`` reaches 1e6 1/s, where the
-        (merely A-stable) implicit midpoint rule flips the sign of ``w`` every step and
-        the force chatters. The impulse ``(w1 - w0) / r`` is exact for the computed rate.
+        With the strokes frozen, the contact rates obey ``dw/dt = R F(s, w)`` with
+        ``R = C_w B``, solved by SDIRK2. L-stability matters: near the stop the damper's
+        rate constant reaches 1e6 1/s, where the (merely A-stable) implicit midpoint
+        rule flips the sign of ``w`` every step and the force chatters.
         """
-        stroke = system.stroke_vector @ y
-        rate_before = system.rate_vector @ y
-        rate_per_impulse = system.rate_vector @ system.impulse_vector
+        strokes = system.stroke_matrix @ y
+        rates_before = system.rate_matrix @ y
+        coupling = system.rate_matrix @ system.impulse_matrix
         h = self.step_s
 
-        def slope(rate):
-            return rate_per_impulse * system.contact_force_N(stroke, rate)
+        def forces_at(rates):
+            return system.contact_forces_N(strokes, rates)
 
         def stage(base):
-            # Newton on g(w) = w - base - gamma h slope(w); g' >= 1 because the pad's
-            # force never falls as the compression rate rises.
-            def newton_step(rate):
-                value, derivative = jax.jvp(
-                    lambda w: w - base - _SDIRK_GAMMA * h * slope(w), (rate,), (jnp.ones_like(rate),)
-                )
-                return rate - value / derivative
+            def residual(rates):
+                return rates - base - _SDIRK_GAMMA * h * coupling @ forces_at(rates)
 
-            rate = jax.lax.stop_gradient(base + _SDIRK_GAMMA * h * slope(base))
+            def newton_step(rates):
+                return rates - jnp.linalg.solve(jax.jacfwd(residual)(rates), residual(rates))
+
+            rates = jax.lax.stop_gradient(base + _SDIRK_GAMMA * h * coupling @ forces_at(base))
             for _ in range(self.newton_iterations - 1):
-                rate = jax.lax.stop_gradient(newton_step(rate))
+                rates = jax.lax.stop_gradient(newton_step(rates))
             # The last step from the (gradient-free) converged root carries the implicit-
             # function-theorem derivative, so reverse mode skips the Newton iterations.
-            return newton_step(rate)
+            return newton_step(rates)
 
-        first = stage(rate_before)
-        rate_after = stage(rate_before + (1.0 - _SDIRK_GAMMA) * h * slope(first))
-        impulse = (rate_after - rate_before) / rate_per_impulse
-        return y + system.impulse_vector * impulse, impulse / h
+        first = stage(rates_before)
+        first_forces = forces_at(first)
+        second = stage(rates_before + (1.0 - _SDIRK_GAMMA) * h * coupling @ first_forces)
+        mean_forces = (1.0 - _SDIRK_GAMMA) * first_forces + _SDIRK_GAMMA * forces_at(second)
+        return y + system.impulse_matrix @ (h * mean_forces), mean_forces
 
     def integrate(
         self,
@@ -147,22 +151,21 @@ class SplitStepSolver(eqx.Module):
         y0: Float[Array, " n"],
         observe: Callable[[Array, Array], PyTree],
     ) -> tuple[Float[Array, " n"], PyTree, PyTree]:
-        """Integrate from ``y0``; ``observe(y, force_N)`` is a pytree of scalars.
+        """Integrate from ``y0``; ``observe(y, forces_N)`` is a pytree of scalars.
 
         Returns the final state, ``observe`` at every ``save_every``-th step (times
         :meth:`sample_times_s`), and the maximum of each observed scalar over every step
         of each block, so that peaks keep the full step resolution.
         """
-        # Merged Strang steps: z = expm(A h/2) y is the state just before each kick,
-        # and z <- expm(A h) K(z) advances it by one full step.
-        # JAX's default cap of 16 squarings returns NaN once |A h| exceeds ~3e5 (stiff
-        # custom heads); more squarings cost nothing at ordinary stiffness.
+        # Merged Strang steps: z = expm(A h/2) y is the state just before each kick, and
+        # z <- expm(A h) K(z) advances it by one step. JAX's default cap of 16
+        # squarings returns NaN once |A h| exceeds ~3e5; more cost nothing here.
         half = expm(system.state_matrix * (0.5 * self.step_s), max_squarings=48)
         full = half @ half
 
         def one_step(z, _):
-            kicked, force = self._kick(system, z)
-            return full @ kicked, (z, force)
+            kicked, forces = self._kick(system, z)
+            return full @ kicked, (z, forces)
 
         def saved_block(z, _):
             z, (zs, forces) = jax.lax.scan(one_step, z, None, length=self.save_every)
