@@ -113,26 +113,40 @@ class LinearImpactor(eqx.Module):
         """Rate of pad compression [m/s]."""
         return self._contact_point(y)[1] - y.shell_velocity_m_s
 
-    def _shell_spring(self, y: ImpactorState) -> tuple[Float[Array, ""], Float[Array, ""], Float[Array, ""]]:
-        """Ram-shell spring: force [N], compression [m], compression rate [m/s]."""
-        stroke, rate = y.shell_position_m - y.ram_position_m, y.shell_velocity_m_s - y.ram_velocity_m_s
-        return self.shell.force_N(stroke, rate), stroke, rate
+    def contact_strokes_m(self, y: ImpactorState) -> Float[Array, " 3"]:
+        """Compressions [m] of the three contacts: pad (head point minus shell), facemask
+        path (head point minus ram) and ram-shell spring (shell minus ram)."""
+        point = self._contact_point(y)[0]
+        return jnp.stack([point - y.shell_position_m, point - y.ram_position_m, y.shell_position_m - y.ram_position_m])
 
-    def _facemask(self, y: ImpactorState) -> tuple[Float[Array, ""], Float[Array, ""]]:
-        """Facemask path: force [N] and its compression rate [m/s]."""
-        position, velocity = self._contact_point(y)
-        rate = velocity - y.ram_velocity_m_s
-        return self.facemask_fraction * self.facemask.force_N(position - y.ram_position_m, rate), rate
+    def contact_rates_m_s(self, y: ImpactorState) -> Float[Array, " 3"]:
+        """Compression rates [m/s] of the three contacts, in the order of the strokes."""
+        point = self._contact_point(y)[1]
+        return jnp.stack(
+            [point - y.shell_velocity_m_s, point - y.ram_velocity_m_s, y.shell_velocity_m_s - y.ram_velocity_m_s]
+        )
+
+    def contact_forces_N(self, strokes_m: Float[Array, " 3"], rates_m_s: Float[Array, " 3"]) -> Float[Array, " 3"]:
+        """Forces [N] of the pad (absorber share plus bottoming out), the facemask path
+        (its share of the footprint) and the ram-shell spring: the model's only
+        nonlinearity, a function of each contact's own stroke and rate."""
+        f = self.facemask_fraction
+        pad = (1.0 - f) * self.pad.force_N(strokes_m[0], rates_m_s[0])
+        pad = pad + self.bottoming.force_N(strokes_m[0] - self.pad.max_stroke_m)
+        mask = f * self.facemask.force_N(strokes_m[1], rates_m_s[1])
+        return jnp.stack([pad, mask, self.shell.force_N(strokes_m[2], rates_m_s[2])])
+
+    def _forces(self, y: ImpactorState) -> Float[Array, " 3"]:
+        return self.contact_forces_N(self.contact_strokes_m(y), self.contact_rates_m_s(y))
 
     def pad_force_N(self, y: ImpactorState) -> Float[Array, ""]:
         """Force [N] through the absorber's share of the footprint, with bottoming out."""
-        stroke = self.stroke_m(y)
-        pad = (1.0 - self.facemask_fraction) * self.pad.force_N(stroke, self.stroke_rate_m_s(y))
-        return pad + self.bottoming.force_N(stroke - self.pad.max_stroke_m)
+        return self._forces(y)[0]
 
     def contact_force_N(self, y: ImpactorState) -> Float[Array, ""]:
         """Total force on the head [N]: through the pad and through the facemask."""
-        return self.pad_force_N(y) + self._facemask(y)[0]
+        forces = self._forces(y)
+        return forces[0] + forces[1]
 
     def neck_force_N(self, y: ImpactorState) -> Float[Array, ""]:
         """Neck force [N] on the head, along +y (the carriage feels the opposite)."""
@@ -147,10 +161,14 @@ class LinearImpactor(eqx.Module):
 
     def vector_field(self, t, y: ImpactorState, args) -> ImpactorState:
         """Time derivative of the state (the equations in the module docstring)."""
+        return self.dynamics(y, self._forces(y))
+
+    def dynamics(self, y: ImpactorState, forces_N: Float[Array, " 3"]) -> ImpactorState:
+        """Time derivative under given contact forces [N] (pad, facemask, shell spring):
+        linear in the mechanical state and the forces, the form the split-step solver
+        reads its matrices from. The energy accumulators are the only nonlinear part."""
         rig = self.rig
-        pad = self.pad_force_N(y)
-        mask, mask_rate = self._facemask(y)
-        shell, _, shell_rate = self._shell_spring(y)
+        pad, mask, shell = forces_N[0], forces_N[1], forces_N[2]
         force = pad + mask
         neck = self.neck_force_N(y)
         head_rate = self.head.vector_field(y.head, force)
@@ -171,7 +189,7 @@ class LinearImpactor(eqx.Module):
             carriage_velocity_m_s=-neck / rig.carriage_mass_kg,
             rotation_rad=y.angular_velocity_rad_s,
             angular_velocity_rad_s=torque / rig.head_inertia_kg_m2,
-            contact_work_J=pad * self.stroke_rate_m_s(y) + mask * mask_rate + shell * shell_rate,
+            contact_work_J=forces_N @ self.contact_rates_m_s(y),
             neck_dissipated_J=neck_power,
             brain_dissipated_J=self.head.dissipation_power_W(y.head),
         )

@@ -26,6 +26,8 @@ from ..models.head import THIM
 from ..models.pads.base import AbstractPad
 from .drop import STANDARD_GRAVITY_M_S2
 from .impactor import ImpactorRig, LinearImpactor
+from ..solvers import SplitStepSolver
+from .impactor_fast import simulate_impact_split_step
 from .impactor_solve import ImpactorSolver, ImpactTrajectory, simulate_impact
 
 AP_SKULL_MASS_KG = 0.45
@@ -113,6 +115,13 @@ def load_test_matrix(path: str | Path | None = None) -> TestMatrix:
     )
 
 
+MatrixSolver = ImpactorSolver | SplitStepSolver
+BATCH_SOLVER = SplitStepSolver(step_s=2.5e-5, num_steps=1200, save_every=4)
+"""Default for matrix evaluation: 30 ms in 25 us split steps, sampled at 10 kHz (the
+SAE J211 minimum for head acceleration). ``ImpactorSolver()`` (adaptive Diffrax) is the
+reference it is checked against (``benchmarks/bench_accuracy.py``)."""
+
+
 class MatrixMetrics(eqx.Module):
     """Injury metrics per test (leading axis n_tests; a scalar each for one test).
 
@@ -189,11 +198,14 @@ def impactor_for_test(matrix: TestMatrix, index, pad: AbstractPad) -> LinearImpa
 
 
 def evaluate_test(
-    matrix: TestMatrix, index, pad: AbstractPad, solver: ImpactorSolver = ImpactorSolver()
+    matrix: TestMatrix, index, pad: AbstractPad, solver: MatrixSolver = BATCH_SOLVER
 ) -> MatrixMetrics:
     """Simulate and score test ``index`` with one (unbatched) pad."""
     impactor = impactor_for_test(matrix, index, pad)
-    trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
+    if isinstance(solver, SplitStepSolver):
+        trajectory = simulate_impact_split_step(impactor, matrix.speed_m_s[index], solver)
+    else:
+        trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
     return score_impact(
         trajectory, matrix.rotation_axis[index], pad.max_stroke_m, impactor.bottoming.onset_width_m
     )
@@ -209,7 +221,7 @@ def _require_batched(matrix: TestMatrix, pads: AbstractPad) -> None:
 
 
 def evaluate_matrix(
-    matrix: TestMatrix, pads: AbstractPad, solver: ImpactorSolver = ImpactorSolver()
+    matrix: TestMatrix, pads: AbstractPad, solver: MatrixSolver = BATCH_SOLVER
 ) -> MatrixMetrics:
     """All tests in one vmapped call; ``pads`` has a leading axis of n_tests on every
     array leaf (test i uses pad i). Jit-able and differentiable in the pads' leaves."""

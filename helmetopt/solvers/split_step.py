@@ -32,12 +32,33 @@ _SDIRK_GAMMA = 1.0 - 2.0**-0.5
 """Alexander's two-stage SDIRK (1977): L-stable, stiffly accurate, second order."""
 
 
+def _solve_small(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[Array, " k"]:
+    """Gaussian elimination unrolled for a tiny K x K system, without pivoting.
+
+    LAPACK calls under ``vmap`` cost far more than the arithmetic at K <= 3. No
+    pivoting is needed here: the kick's Jacobian is ``I + G D`` with ``G = C M^-1 C^T``
+    symmetric positive semi-definite and ``D >= 0`` diagonal, whose leading principal
+    minors ``det(I + G_k D_k)`` are all >= 1.
+    """
+    k = rhs.shape[0]
+    a, b = matrix, rhs
+    for pivot in range(k):
+        factors = a[:, pivot] / a[pivot, pivot]
+        below = jnp.arange(k) > pivot
+        a = a - jnp.where(below[:, None], factors[:, None] * a[pivot][None, :], 0.0)
+        b = b - jnp.where(below, factors * b[pivot], 0.0)
+    x = jnp.zeros_like(b)
+    for row in reversed(range(k)):
+        x = x.at[row].set((b[row] - a[row] @ x) / a[row, row])
+    return x
+
+
 class LinearContactSystem(eqx.Module):
     """``dy/dt = A y + B F(s, w)`` with strokes ``s = C_s y`` and rates ``w = C_w y``.
 
     ``contact_forces_N(s, w)`` gives the K contacts' forces [N] (each compression only,
-    bottoming included); column k of ``B`` is the state change per unit impulse of
-    contact k [state units / (N s)].
+    bottoming included), contact k's depending on its own ``s_k, w_k`` only; column k
+    of ``B`` is the state change per unit impulse of contact k [state units / (N s)].
     """
 
     state_matrix: Float[Array, "n n"]
@@ -126,11 +147,13 @@ class SplitStepSolver(eqx.Module):
             return system.contact_forces_N(strokes, rates)
 
         def stage(base):
-            def residual(rates):
-                return rates - base - _SDIRK_GAMMA * h * coupling @ forces_at(rates)
-
             def newton_step(rates):
-                return rates - jnp.linalg.solve(jax.jacfwd(residual)(rates), residual(rates))
+                # Each contact's force depends on its own rate only, so one JVP gives
+                # the diagonal of dF/dw and the Jacobian is I - gamma h R diag(F').
+                value, slopes = jax.jvp(forces_at, (rates,), (jnp.ones_like(rates),))
+                residual_value = rates - base - _SDIRK_GAMMA * h * coupling @ value
+                jacobian = jnp.eye(rates.shape[0]) - _SDIRK_GAMMA * h * coupling * slopes[None, :]
+                return rates - _solve_small(jacobian, residual_value)
 
             rates = jax.lax.stop_gradient(base + _SDIRK_GAMMA * h * coupling @ forces_at(base))
             for _ in range(self.newton_iterations - 1):
