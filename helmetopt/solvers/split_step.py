@@ -114,7 +114,7 @@ class SplitStepSolver(eqx.Module):
     step_s: float = eqx.field(static=True, default=2.5e-5)
     num_steps: int = eqx.field(static=True, default=1600)
     save_every: int = eqx.field(static=True, default=4)
-    newton_iterations: int = eqx.field(static=True, default=6)
+    newton_iterations: int = eqx.field(static=True, default=5)
 
     @property
     def horizon_s(self) -> float:
@@ -152,10 +152,17 @@ class SplitStepSolver(eqx.Module):
                 # the diagonal of dF/dw and the Jacobian is I - gamma h R diag(F').
                 value, slopes = jax.jvp(forces_at, (rates,), (jnp.ones_like(rates),))
                 residual_value = rates - base - _SDIRK_GAMMA * h * coupling @ value
-                jacobian = jnp.eye(rates.shape[0]) - _SDIRK_GAMMA * h * coupling * slopes[None, :]
+                # At the root the derivative of the Jacobian drops out (it multiplies a
+                # zero residual), so it is held constant: no second derivatives in reverse.
+                jacobian = jax.lax.stop_gradient(
+                    jnp.eye(rates.shape[0]) - _SDIRK_GAMMA * h * coupling * slopes[None, :]
+                )
                 return rates - _solve_small(jacobian, residual_value)
 
-            rates = jax.lax.stop_gradient(base + _SDIRK_GAMMA * h * coupling @ forces_at(base))
+            # Start from no change: the residual is convex and increasing in each rate,
+            # so Newton from the right descends onto the root without crossing into the
+            # pad's zero-force (unloaded) region.
+            rates = jax.lax.stop_gradient(base)
             for _ in range(self.newton_iterations - 1):
                 rates = jax.lax.stop_gradient(newton_step(rates))
             # The last step from the (gradient-free) converged root carries the implicit-
