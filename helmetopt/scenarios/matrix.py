@@ -19,6 +19,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from .._smooth import smooth_max
 from .._validate import InputError
+from ..parallel import shard_batch
 from ..metrics.brain import DamageModel, brain_injury_criterion
 from ..metrics.kinematics import hic15, resultant, smooth_head_injury_criterion
 from ..models.lossy_spring import LossySpring
@@ -224,14 +225,17 @@ def evaluate_matrix(
     matrix: TestMatrix, pads: AbstractPad, solver: MatrixSolver = BATCH_SOLVER
 ) -> MatrixMetrics:
     """All tests in one vmapped call; ``pads`` has a leading axis of n_tests on every
-    array leaf (test i uses pad i). Jit-able and differentiable in the pads' leaves."""
+    array leaf (test i uses pad i). Jit-able and differentiable in the pads' leaves;
+    sharded over all devices when there are several."""
     _require_batched(matrix, pads)
     pad_arrays, pad_static = eqx.partition(pads, eqx.is_array)
 
     def one(index, pad_leaves):
         return evaluate_test(matrix, index, eqx.combine(pad_leaves, pad_static), solver)
 
-    return jax.vmap(one)(jnp.arange(matrix.num_tests), pad_arrays)
+    # With several devices the tests are split across them (helmetopt.parallel).
+    indices, pad_arrays = shard_batch((jnp.arange(matrix.num_tests), pad_arrays), matrix.num_tests)
+    return jax.vmap(one)(indices, pad_arrays)
 
 
 def pad_for_test(pads: AbstractPad, index: int) -> AbstractPad:

@@ -1,0 +1,50 @@
+"""Sharded evaluation over two (emulated) devices equals the single-device result.
+
+The device count is fixed when JAX starts, so the check runs in a fresh interpreter
+with ``XLA_FLAGS=--xla_force_host_platform_device_count=2``.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+
+SCRIPT = textwrap.dedent(
+    """
+    import json, sys
+    import equinox as eqx, jax, numpy as np
+    import helmetopt
+    from helmetopt.scenarios.helmets import helmet_pads
+    from helmetopt.scenarios.matrix import evaluate_matrix, load_test_matrix
+
+    matrix = load_test_matrix()
+    metrics = eqx.filter_jit(evaluate_matrix)(matrix, helmet_pads("foam", matrix))
+    print(json.dumps({
+        "devices": jax.device_count(),
+        "output_devices": len(metrics.hic15.sharding.device_set),
+        "hic15": np.asarray(metrics.hic15).tolist(),
+        "damage": np.asarray(metrics.damage).tolist(),
+        "max_relative_displacement_m": np.asarray(metrics.max_relative_displacement_m).tolist(),
+    }))
+    """
+)
+
+
+def _run(device_count: int) -> dict:
+    env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={device_count}"}
+    root = Path(__file__).resolve().parents[1]
+    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")])
+    out = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_two_device_sharding_matches_one_device():
+    single, sharded = _run(1), _run(2)
+    assert single["devices"] == 1 and sharded["devices"] == 2
+    assert sharded["output_devices"] == 2  # the work really was split
+    for key in ["hic15", "damage", "max_relative_displacement_m"]:
+        np.testing.assert_allclose(sharded[key], single[key], rtol=1e-12)
