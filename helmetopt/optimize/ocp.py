@@ -1,0 +1,240 @@
+"""Optimal control of the pad force on THIM (paper sec. 2, Fig. 6; Vahid Alizadeh et al.).
+
+Direct transcription: the force is held constant over ``N`` equal intervals of a free
+final time ``t_f`` and the linear THIM is stepped exactly (:mod:`.zoh`); a force-free
+window of at least 20 ms follows ``t_f`` and is stepped exactly too.
+
+Formulations:
+
+* ``paper`` -- the paper's statement: skull velocity zero at ``t_f``, stroke in
+  ``[0, D]``, max taken over ``[0, t_f]`` only. Ill-posed: an impulsive force stops the
+  light skull in well under a millisecond while the brain keeps its momentum, and the
+  peak comes after ``t_f``, where nothing constrains it. :class:`OCPSolution` reports
+  this degeneracy instead of hiding it.
+* ``wellposed`` -- the head's centre-of-mass velocity is zero at ``t_f`` (all momentum
+  absorbed), stroke in ``[0, D]``, the max is taken over ``t_f`` plus the free window,
+  and ``F <= force_limit_factor * M v0^2 / (2 D)``. The cap is a pad-design bound:
+  without it a ``delta``-optimal profile may stop the head with an arbitrarily sharp
+  spike (the value is force-shape independent at the creep bound), which no
+  crushable or fluid pad delivers and the ZOH grid cannot resolve.
+
+Objectives: ``delta`` = max |x_b - x_s| (the paper's); ``elastic`` = max |x_1 - x_s|,
+the spring deflection that the force shape controls. ``delta`` is bounded below by the
+creep offset ``M_b v0 / (c1 + c2)`` for every force profile (THIM has no restoring
+spring between skull and brain), so its optimum value is well defined but its profile
+is not; ``elastic`` has a well-defined optimal profile.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Bool, Float
+
+from .._validate import InputError, require_choice, require_positive
+from ..models.head import THIM
+from .auglag import AugmentedLagrangian
+from .zoh import EnergyPartition, constant_force_N, energy_partition, free_response_map, simulate_zoh
+
+FORMULATIONS = ("paper", "wellposed")
+OBJECTIVES = ("delta", "elastic")
+PAPER_SPEEDS_M_S = (5.5, 7.4, 9.3)
+PAPER_STROKES_M = (0.05, 0.03)
+DIRECTIONS = {"ap": THIM.anterior_posterior, "lr": THIM.lateral}
+
+# Degeneracy thresholds of the ``paper`` formulation (the collapse reported by the issue
+# and REFERENCE 2.1: t_f below 1 ms, forces of hundreds of kN, brain still moving).
+COLLAPSED_FINAL_TIME_S = 1e-3
+FORCE_SPIKE_FACTOR = 10.0
+LEFT_MOMENTUM_FRACTION = 0.1
+
+
+class ImpactCase(eqx.Module):
+    """One head at ``speed_m_s`` [m/s] onto a pad of stroke ``stroke_m`` [m]."""
+
+    head: THIM
+    speed_m_s: Float[Array, ""]
+    stroke_m: Float[Array, ""]
+
+    def __init__(self, head: THIM, speed_m_s: ArrayLike, stroke_m: ArrayLike):
+        require_positive("impact speed [m/s]", speed_m_s)
+        require_positive("stroke [m]", stroke_m)
+        self.head = head
+        self.speed_m_s = jnp.asarray(speed_m_s, dtype=float)
+        self.stroke_m = jnp.asarray(stroke_m, dtype=float)
+
+    @property
+    def constant_force_N(self) -> Float[Array, ""]:
+        return constant_force_N(self.head, self.speed_m_s, self.stroke_m)
+
+    @property
+    def stopping_time_s(self) -> Float[Array, ""]:
+        """``2 D / v0`` [s]: when the constant force stops the head."""
+        return 2 * self.stroke_m / self.speed_m_s
+
+
+def paper_cases(directions=("ap", "lr"), **coupling) -> ImpactCase:
+    """The paper's cases v0 in {5.5, 7.4, 9.3} m/s x D in {50, 30} mm for each direction,
+    stacked on a leading axis (``len(directions) * 6`` cases), directions outermost."""
+    cases = [
+        ImpactCase(DIRECTIONS[d](**coupling), v, stroke)
+        for d in directions
+        for stroke in PAPER_STROKES_M
+        for v in PAPER_SPEEDS_M_S
+    ]
+    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *cases)
+
+
+class OCPSolution(eqx.Module):
+    """Optimum of one case (SI units). ``objective_m`` is the optimised quantity;
+    both maxima are over the impact nodes and the free window, whatever the formulation."""
+
+    force_N: Float[Array, " n"]
+    time_s: Float[Array, " n+1"]
+    states: Float[Array, "n+1 5"]
+    free_time_s: Float[Array, " m"]
+    free_states: Float[Array, "m 5"]
+    final_time_s: Float[Array, ""]
+    objective_m: Float[Array, ""]
+    max_relative_displacement_m: Float[Array, ""]
+    max_spring_deflection_m: Float[Array, ""]
+    creep_bound_m: Float[Array, ""]
+    energy: EnergyPartition
+    constant_force_objective_m: Float[Array, ""]
+    max_violation: Float[Array, ""]
+    converged: Bool[Array, ""]
+    brain_momentum_fraction: Float[Array, ""]
+    final_time_collapsed: Bool[Array, ""]
+    force_spike: Bool[Array, ""]
+    degenerate: Bool[Array, ""]
+
+
+class ForceOCP(eqx.Module):
+    """The transcribed problem; :meth:`solve` / :meth:`solve_batch` run the JAX solver.
+
+    Decision vector (scaled): forces ``F / F_c = softplus(u)`` with ``F_c = M v0^2/(2D)``,
+    ``t_f / (2D/v0) = exp(theta)``, and the epigraph variable ``s`` (objective over its
+    constant-force value), so every quantity the solver sees is of order one.
+    """
+
+    formulation: str = eqx.field(static=True, default="wellposed")
+    objective: str = eqx.field(static=True, default="elastic")
+    num_intervals: int = eqx.field(static=True, default=40)
+    free_response_s: float = eqx.field(static=True, default=0.02)
+    free_samples: int = eqx.field(static=True, default=100)
+    force_limit_factor: float = eqx.field(static=True, default=3.0)
+    final_time_bounds: tuple[float, float] = eqx.field(static=True, default=(1e-3, 4.0))
+    solver: AugmentedLagrangian = AugmentedLagrangian()
+    converged_violation: float = eqx.field(static=True, default=1e-5)
+
+    def __post_init__(self):
+        require_choice("formulation", self.formulation, FORMULATIONS)
+        require_choice("objective", self.objective, OBJECTIVES)
+        if not isinstance(self.num_intervals, int) or self.num_intervals < 1:
+            raise InputError(f"number of force intervals must be a positive integer, got {self.num_intervals!r}")
+        if self.free_response_s < 0.02:
+            raise InputError(f"free-response window must be >= 0.02 s, got {self.free_response_s}")
+        require_positive("force limit factor", self.force_limit_factor)
+
+    # -- transcription -------------------------------------------------------------
+    def _measure(self, head: THIM, states: Float[Array, "k 5"]) -> Float[Array, " k"]:
+        quantity = head.relative_displacement_m if self.objective == "delta" else head.spring_deflection_m
+        return jax.vmap(quantity)(states)
+
+    def _free_map(self, case: ImpactCase) -> Float[Array, "m 5 5"]:
+        return free_response_map(case.head, self.free_response_s, self.free_samples)
+
+    def _trajectory(self, case: ImpactCase, force_N, final_time_s, free_map=None):
+        states = simulate_zoh(case.head, case.speed_m_s, force_N, final_time_s)
+        free_map = self._free_map(case) if free_map is None else free_map
+        return states, free_map @ states[-1]
+
+    def _objective_samples(self, case, states, free):
+        """Where the formulation takes its max: [0, t_f] (paper) or through the window."""
+        if self.formulation == "paper":
+            return self._measure(case.head, states)
+        return self._measure(case.head, jnp.concatenate([states, free]))
+
+    def evaluate_objective_m(self, case: ImpactCase, force_N, final_time_s) -> Float[Array, ""]:
+        """The formulation's objective [m] for a given force history and ``t_f``."""
+        states, free = self._trajectory(case, force_N, final_time_s)
+        return jnp.max(jnp.abs(self._objective_samples(case, states, free)))
+
+    def constant_force_objective_m(self, case: ImpactCase) -> Float[Array, ""]:
+        """The objective [m] under ``F = M v0^2/(2D)`` held until the head stops."""
+        force = jnp.full(self.num_intervals, case.constant_force_N)
+        return self.evaluate_objective_m(case, force, case.stopping_time_s)
+
+    def _unpack(self, case: ImpactCase, z):
+        force = case.constant_force_N * jax.nn.softplus(z[: self.num_intervals])
+        final_time = case.stopping_time_s * jnp.exp(z[self.num_intervals])
+        return force, final_time
+
+    def _constraints(self, case: ImpactCase, reference_m, free_map, z):
+        force, final_time = self._unpack(case, z)
+        states, free = self._trajectory(case, force, final_time, free_map)
+        head, speed = case.head, case.speed_m_s
+        stopped = head.skull_velocity_m_s if self.formulation == "paper" else head.centre_of_mass_velocity_m_s
+        equalities = stopped(states[-1])[None] / speed
+        stroke = states[1:, 0] / case.stroke_m
+        samples = self._objective_samples(case, states, free) / reference_m
+        scaled_time = final_time / case.stopping_time_s
+        low, high = self.final_time_bounds
+        parts = [stroke - 1.0, -stroke, samples - z[-1], -samples - z[-1], jnp.stack([scaled_time - high, low - scaled_time])]
+        if self.formulation == "wellposed":
+            parts.append(force / case.constant_force_N - self.force_limit_factor)
+        return equalities, jnp.concatenate(parts)
+
+    # -- solving --------------------------------------------------------------------
+    def solve(self, case: ImpactCase) -> OCPSolution:
+        """Solve one case from the constant-force guess."""
+        reference = self.constant_force_objective_m(case)
+        free_map = self._free_map(case)
+        softplus_inverse_one = jnp.log(jnp.expm1(1.0))
+        z0 = jnp.concatenate([jnp.full(self.num_intervals, softplus_inverse_one), jnp.array([0.0, 1.0])])
+        result = self.solver.minimise(
+            lambda z: z[-1],
+            lambda z: self._constraints(case, reference, free_map, z),
+            z0,
+        )
+        force, final_time = self._unpack(case, result.z)
+        return self.summarise(case, force, final_time, result.max_violation)
+
+    def solve_batch(self, cases: ImpactCase) -> OCPSolution:
+        """Solve cases stacked on a leading axis in one vmapped, jitted call."""
+        return _solve_batch(self, cases)
+
+    def summarise(self, case: ImpactCase, force_N, final_time_s, max_violation) -> OCPSolution:
+        """Every reported quantity of a force history (shared with the CasADi reference)."""
+        head = case.head
+        states, free = self._trajectory(case, force_N, final_time_s)
+        everything = jnp.concatenate([states, free])
+        brain_momentum = head.brain_mass_kg * states[-1, 4] / (head.total_mass_kg * case.speed_m_s)
+        collapsed = final_time_s < COLLAPSED_FINAL_TIME_S
+        spike = jnp.max(force_N) > FORCE_SPIKE_FACTOR * case.constant_force_N
+        left = jnp.abs(brain_momentum) > LEFT_MOMENTUM_FRACTION
+        num = self.num_intervals
+        return OCPSolution(
+            force_N=force_N,
+            time_s=jnp.linspace(0.0, final_time_s, num + 1),
+            states=states,
+            free_time_s=final_time_s + self.free_response_s * jnp.arange(1, self.free_samples + 1) / self.free_samples,
+            free_states=free,
+            final_time_s=final_time_s,
+            objective_m=jnp.max(jnp.abs(self._objective_samples(case, states, free))),
+            max_relative_displacement_m=jnp.max(jnp.abs(jax.vmap(head.relative_displacement_m)(everything))),
+            max_spring_deflection_m=jnp.max(jnp.abs(jax.vmap(head.spring_deflection_m)(everything))),
+            creep_bound_m=head.creep_bound_m(case.speed_m_s),
+            energy=energy_partition(head, states, force_N),
+            constant_force_objective_m=self.constant_force_objective_m(case),
+            max_violation=max_violation,
+            converged=max_violation < self.converged_violation,
+            brain_momentum_fraction=brain_momentum,
+            final_time_collapsed=collapsed,
+            force_spike=spike,
+            degenerate=collapsed | spike | left,
+        )
+
+
+@eqx.filter_jit
+def _solve_batch(problem: ForceOCP, cases: ImpactCase) -> OCPSolution:
+    return jax.vmap(problem.solve)(cases)
