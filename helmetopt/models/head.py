@@ -107,11 +107,12 @@ class RigidHead(AbstractHead):
         return jnp.zeros_like(state[0])
 
 
-# Provisional THIM coupling, used until the calibration of the optimal-control issue
-# replaces it: the paper does not publish k1, c1, c2 (REFERENCE section 2).
-PROVISIONAL_K1_N_M = 1.0e7
-PROVISIONAL_C1_N_S_M = 2.0e4
-PROVISIONAL_C2_N_S_M = 1.0e3
+# THIM coupling calibrated, not published: the paper gives no k1, c1, c2, so they are
+# fitted by gradient descent to its energy partition under the constant optimal force
+# (experiments/calibrate_thim.py; fit and provenance in helmetopt/data/thim_calibration.json).
+CALIBRATED_K1_N_M = 1.0744e7
+CALIBRATED_C1_N_S_M = 2.2344e4
+CALIBRATED_C2_N_S_M = 1.0855e3
 
 
 class THIM(AbstractHead):
@@ -124,8 +125,11 @@ class THIM(AbstractHead):
         dx_1/dt = v_b - (k1 / c1) (x_1 - x_s)
 
     State ``[x_s, x_b, x_1, v_s, v_b]`` in [m, m, m, m/s, m/s]. Masses are the paper's
-    (citing Willinger et al.); k1, c1, c2 are NOT published: the defaults are
-    provisional values, not the paper's.
+    (citing Willinger et al.); k1, c1, c2 are NOT published: the defaults are calibrated,
+    not the paper's. They were fitted (Adam on log-parameters through the exact ZOH
+    step) so that F = M v0^2/(2D) held until the head stops reproduces the paper's
+    energy partition over its 6 cases (force 96.24 %, brain dampers 3.42 %, residual
+    0.34 %, means; fitted means within 0.02 points, sds 1.59/1.35/0.24 vs 1.90/1.67/0.23).
     """
 
     skull_mass_kg: Float[Array, ""]
@@ -138,9 +142,9 @@ class THIM(AbstractHead):
         self,
         skull_mass_kg: ArrayLike,
         brain_mass_kg: ArrayLike,
-        k1_N_m: ArrayLike = PROVISIONAL_K1_N_M,
-        c1_N_s_m: ArrayLike = PROVISIONAL_C1_N_S_M,
-        c2_N_s_m: ArrayLike = PROVISIONAL_C2_N_S_M,
+        k1_N_m: ArrayLike = CALIBRATED_K1_N_M,
+        c1_N_s_m: ArrayLike = CALIBRATED_C1_N_S_M,
+        c2_N_s_m: ArrayLike = CALIBRATED_C2_N_S_M,
     ):
         self.skull_mass_kg = _as_array(skull_mass_kg)
         self.brain_mass_kg = _as_array(brain_mass_kg)

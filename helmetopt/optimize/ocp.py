@@ -169,20 +169,28 @@ class ForceOCP(eqx.Module):
         final_time = case.stopping_time_s * jnp.exp(z[self.num_intervals])
         return force, final_time
 
-    def _constraints(self, case: ImpactCase, reference_m, free_map, z):
-        force, final_time = self._unpack(case, z)
-        states, free = self._trajectory(case, force, final_time, free_map)
-        head, speed = case.head, case.speed_m_s
+    def _constraints(self, case: ImpactCase, reference_m, free_map, force_N, final_time_s, bound):
+        """Scaled ``(h, g)`` with ``h = 0``, ``g <= 0``; ``bound`` is the epigraph variable
+        (objective over ``reference_m``)."""
+        states, free = self._trajectory(case, force_N, final_time_s, free_map)
+        head = case.head
         stopped = head.skull_velocity_m_s if self.formulation == "paper" else head.centre_of_mass_velocity_m_s
-        equalities = stopped(states[-1])[None] / speed
+        equalities = stopped(states[-1])[None] / case.speed_m_s
         stroke = states[1:, 0] / case.stroke_m
         samples = self._objective_samples(case, states, free) / reference_m
-        scaled_time = final_time / case.stopping_time_s
+        scaled_time = final_time_s / case.stopping_time_s
         low, high = self.final_time_bounds
-        parts = [stroke - 1.0, -stroke, samples - z[-1], -samples - z[-1], jnp.stack([scaled_time - high, low - scaled_time])]
+        parts = [stroke - 1.0, -stroke, samples - bound, -samples - bound, jnp.stack([scaled_time - high, low - scaled_time])]
         if self.formulation == "wellposed":
-            parts.append(force / case.constant_force_N - self.force_limit_factor)
+            parts.append(force_N / case.constant_force_N - self.force_limit_factor)
         return equalities, jnp.concatenate(parts)
+
+    def max_violation(self, case: ImpactCase, force_N, final_time_s) -> Float[Array, ""]:
+        """Largest scaled constraint violation of a force history (epigraph at its value)."""
+        reference = self.constant_force_objective_m(case)
+        bound = self.evaluate_objective_m(case, force_N, final_time_s) / reference
+        h, g = self._constraints(case, reference, self._free_map(case), force_N, final_time_s, bound)
+        return jnp.maximum(jnp.max(jnp.abs(h)), jnp.max(jnp.maximum(g, 0.0)))
 
     # -- solving --------------------------------------------------------------------
     def solve(self, case: ImpactCase) -> OCPSolution:
@@ -193,17 +201,16 @@ class ForceOCP(eqx.Module):
         z0 = jnp.concatenate([jnp.full(self.num_intervals, softplus_inverse_one), jnp.array([0.0, 1.0])])
         result = self.solver.minimise(
             lambda z: z[-1],
-            lambda z: self._constraints(case, reference, free_map, z),
+            lambda z: self._constraints(case, reference, free_map, *self._unpack(case, z), z[-1]),
             z0,
         )
-        force, final_time = self._unpack(case, result.z)
-        return self.summarise(case, force, final_time, result.max_violation)
+        return self.summarise(case, *self._unpack(case, result.z))
 
     def solve_batch(self, cases: ImpactCase) -> OCPSolution:
         """Solve cases stacked on a leading axis in one vmapped, jitted call."""
         return _solve_batch(self, cases)
 
-    def summarise(self, case: ImpactCase, force_N, final_time_s, max_violation) -> OCPSolution:
+    def summarise(self, case: ImpactCase, force_N, final_time_s) -> OCPSolution:
         """Every reported quantity of a force history (shared with the CasADi reference)."""
         head = case.head
         states, free = self._trajectory(case, force_N, final_time_s)
@@ -213,6 +220,7 @@ class ForceOCP(eqx.Module):
         spike = jnp.max(force_N) > FORCE_SPIKE_FACTOR * case.constant_force_N
         left = jnp.abs(brain_momentum) > LEFT_MOMENTUM_FRACTION
         num = self.num_intervals
+        max_violation = self.max_violation(case, force_N, final_time_s)
         return OCPSolution(
             force_N=force_N,
             time_s=jnp.linspace(0.0, final_time_s, num + 1),

@@ -1,0 +1,114 @@
+"""CasADi/IPOPT reference for :class:`~helmetopt.optimize.ocp.ForceOCP` (extra ``[casadi]``).
+
+The same transcription as the JAX solver: ZOH forces over ``N`` intervals of a free
+``t_f`` (``T = opti.variable()``, ``dt = T / N``), the exact THIM step, the same free
+window, an epigraph variable for the max, and the same scaling. The step
+``expm(M dt)`` with symbolic ``dt`` is a scaling-and-squaring Taylor polynomial of the
+balanced augmented matrix, accurate to rounding for every ``dt`` within the time bounds
+(Moler & Van Loan, SIAM Rev. 45(1), 2003, method 3). Opti stack, IPOPT, ``expand``.
+"""
+
+import math
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from .._validate import InputError
+from .ocp import ForceOCP, ImpactCase, OCPSolution
+from .zoh import _velocity_scaling, free_response_map, simulate_zoh
+
+TAYLOR_ORDER = 14
+TAYLOR_NORM = 0.25  # ||M dt|| / 2^s after scaling: truncation error ~ 0.25^15 / 15!
+
+
+def _casadi():
+    try:
+        import casadi
+    except ImportError:
+        raise InputError("--solver casadi needs CasADi: pip install 'helmetopt[casadi]'") from None
+    return casadi
+
+
+def _symbolic_expm(ca, matrix: np.ndarray, dt, dt_max: float):
+    """``expm(matrix * dt)`` for a numeric matrix and a symbolic ``dt <= dt_max``."""
+    squarings = max(0, math.ceil(math.log2(np.linalg.norm(matrix, 1) * dt_max / TAYLOR_NORM)))
+    scaled = matrix / 2.0**squarings
+    term = np.eye(matrix.shape[0])
+    result = ca.DM(term)
+    for order in range(1, TAYLOR_ORDER + 1):
+        term = term @ scaled / order
+        result = result + ca.DM(term) * dt**order
+    for _ in range(squarings):
+        result = ca.mtimes(result, result)
+    return result
+
+
+def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None = None) -> OCPSolution:
+    """Solve one (unbatched) case with IPOPT from the constant-force guess."""
+    ca = _casadi()
+    head = case.head
+    n = problem.num_intervals
+    speed, stroke = float(case.speed_m_s), float(case.stroke_m)
+    force_scale, time_scale = float(case.constant_force_N), float(case.stopping_time_s)
+    reference = float(problem.constant_force_objective_m(case))
+    state_scale = np.array([stroke, stroke, stroke, speed, speed])
+    low, high = problem.final_time_bounds
+
+    a, b = (np.asarray(m) for m in head.state_matrices())
+    t = np.asarray(_velocity_scaling(head))
+    augmented = np.zeros((6, 6))
+    augmented[:5, :5] = a * t[:, None] / t[None, :]
+    augmented[:5, 5] = t * b
+
+    opti = ca.Opti()
+    force = opti.variable(n)  # F / F_c
+    final_time = opti.variable()  # t_f / (2 D / v0)
+    bound = opti.variable()  # epigraph: objective / its constant-force value
+    states = opti.variable(5, n + 1)  # state / [D, D, D, v0, v0]
+
+    step = _symbolic_expm(ca, augmented, final_time * time_scale / n, high * time_scale / n)
+    # Back from balanced to scaled-state coordinates: x_scaled = diag(1/scale) diag(1/t) x_balanced.
+    to_scaled = 1.0 / (state_scale * t)
+    a_d = ca.diag(ca.DM(to_scaled)) @ step[:5, :5] @ ca.diag(ca.DM(1.0 / to_scaled))
+    b_d = ca.diag(ca.DM(to_scaled)) @ step[:5, 5] * force_scale
+
+    opti.subject_to(states[:, 0] == np.asarray(head.initial_state(speed)) / state_scale)
+    for k in range(n):
+        opti.subject_to(states[:, k + 1] == a_d @ states[:, k] + b_d * force[k])
+
+    measure_row = np.array([-1.0, 1.0, 0, 0, 0]) if problem.objective == "delta" else np.array([-1.0, 0, 1.0, 0, 0])
+    node_samples = ca.mtimes(ca.DM((measure_row * state_scale)[None, :]), states) / reference
+    samples = [node_samples.T]
+    if problem.formulation == "wellposed":
+        free_map = np.asarray(free_response_map(head, problem.free_response_s, problem.free_samples))
+        free_rows = np.einsum("i,mij,j->mj", measure_row, free_map, state_scale)
+        samples.append(ca.mtimes(ca.DM(free_rows), states[:, n]) / reference)
+        m_s, m_b = float(head.skull_mass_kg), float(head.brain_mass_kg)
+        opti.subject_to((m_s * states[3, n] + m_b * states[4, n]) == 0)
+        opti.subject_to(opti.bounded(0, force, problem.force_limit_factor))
+    else:
+        opti.subject_to(states[3, n] == 0)
+        opti.subject_to(force >= 0)
+    samples = ca.vertcat(*samples)
+    opti.subject_to(opti.bounded(-bound, samples, bound))
+    opti.subject_to(opti.bounded(0, states[0, 1:], 1))
+    opti.subject_to(opti.bounded(low, final_time, high))
+    opti.minimize(bound)
+
+    guess = np.asarray(simulate_zoh(head, speed, np.full(n, force_scale), time_scale))
+    opti.set_initial(force, np.ones(n))
+    opti.set_initial(final_time, 1.0)
+    opti.set_initial(bound, 1.0)
+    opti.set_initial(states, (guess / state_scale).T)
+    options = {"print_level": 0, "max_iter": 3000, "tol": 1e-10, **(ipopt_options or {})}
+    opti.solver("ipopt", {"expand": True, "print_time": False}, options)
+    try:
+        solution = opti.solve()
+        succeeded = True
+    except RuntimeError:  # IPOPT did not converge: report its last iterate, flagged
+        solution = opti.debug
+        succeeded = False
+    force_N = np.asarray(solution.value(force)).reshape(n) * force_scale
+    result = problem.summarise(case, jax.numpy.asarray(force_N), solution.value(final_time) * time_scale)
+    return eqx.tree_at(lambda r: r.converged, result, result.converged & succeeded)
