@@ -2,8 +2,8 @@
 
 Minimises ``f(z)`` subject to ``h(z) = 0`` and ``g(z) <= 0`` (Nocedal & Wright,
 Numerical Optimization, 2nd ed., sec. 17.4, with the inequality form of Rockafellar's
-shifted penalty). Every loop has a fixed trip count, so the solver vmaps over cases
-without the slowest case holding the others in a data-dependent while loop.
+shifted penalty). The outer loop has a fixed trip count; the inner loop stops on a small
+gradient, so a converged case costs one gradient per outer iteration.
 """
 
 from collections.abc import Callable
@@ -38,6 +38,7 @@ class AugmentedLagrangian(eqx.Module):
     initial_penalty: float = eqx.field(static=True, default=10.0)
     penalty_growth: float = eqx.field(static=True, default=4.0)
     max_penalty: float = eqx.field(static=True, default=1e7)
+    gradient_tolerance: float = eqx.field(static=True, default=1e-10)
 
     def minimise(
         self,
@@ -74,16 +75,24 @@ class AugmentedLagrangian(eqx.Module):
         return ConstrainedResult(z, lam, mu, violation(z))
 
     def _inner(self, fun, z):
+        """L-BFGS (zoom line search) until the gradient norm is below ``gradient_tolerance``
+        or ``inner_iterations`` steps; a vmapped call stops with its slowest case."""
         optimiser = optax.lbfgs()
         value_and_grad = optax.value_and_grad_from_state(fun)
 
-        def step(carry, _):
+        def step(carry):
             z, state = carry
             value, grad = value_and_grad(z, state=state)
             updates, state = optimiser.update(grad, state, z, value=value, grad=grad, value_fn=fun)
             following = optax.apply_updates(z, updates)
             # A converged line search can return non-finite steps; keep the last good point.
-            return (jnp.where(jnp.all(jnp.isfinite(following)), following, z), state), None
+            return jnp.where(jnp.all(jnp.isfinite(following)), following, z), state
 
-        (z, _), _ = jax.lax.scan(step, (z, optimiser.init(z)), None, length=self.inner_iterations)
+        def running(carry):
+            _, state = carry
+            count = optax.tree_utils.tree_get(state, "count")
+            gradient = optax.tree_utils.tree_norm(optax.tree_utils.tree_get(state, "grad"))
+            return (count == 0) | ((count < self.inner_iterations) & (gradient >= self.gradient_tolerance))
+
+        z, _ = jax.lax.while_loop(running, step, (z, optimiser.init(z)))
         return z

@@ -16,10 +16,7 @@ import numpy as np
 
 from .._validate import InputError
 from .ocp import ForceOCP, ImpactCase, OCPSolution
-from .zoh import _velocity_scaling, free_response_map, simulate_zoh
-
-TAYLOR_ORDER = 14
-TAYLOR_NORM = 0.25  # ||M dt|| / 2^s after scaling: truncation error ~ 0.25^15 / 15!
+from .zoh import TAYLOR_NORM, TAYLOR_ORDER, _velocity_scaling, free_response_map, simulate_zoh
 
 
 def _casadi():

@@ -4,7 +4,9 @@ With the force held constant over each interval, ``x_{k+1} = A_d x_k + B_d F_k``
 ``[[A_d, B_d], [0, 1]] = expm([[A, b], [0, 0]] dt)`` (Van Loan's augmented exponential):
 no integration error enters the transcription. The velocities are scaled by the skull
 natural frequency ``sqrt(k1/M_s)`` before the exponential, so that the matrix is
-balanced and the scaling-and-squaring Pade approximant stays accurate.
+balanced; the exponential is a scaling-and-squaring Taylor polynomial (Moler & Van
+Loan, SIAM Rev. 45(1), 2003, method 3) accurate to rounding, with fixed trip counts so
+that it compiles small and differentiates in reverse mode.
 """
 
 import equinox as eqx
@@ -13,6 +15,27 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..models.head import THIM
+
+
+TAYLOR_ORDER = 14
+TAYLOR_NORM = 0.25  # ||M|| / 2^s before the series: truncation error ~ 0.25^15 / 15!
+MAX_SQUARINGS = 40
+
+
+def expm(matrix: Float[Array, "n n"]) -> Float[Array, "n n"]:
+    """Matrix exponential for ``||matrix||_1 <= TAYLOR_NORM * 2^MAX_SQUARINGS``."""
+    norm = jnp.max(jnp.sum(jnp.abs(matrix), axis=0))
+    squarings = jnp.clip(jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / TAYLOR_NORM)), 0, MAX_SQUARINGS)
+    scaled = matrix / 2.0**squarings
+    term = result = jnp.eye(matrix.shape[0])
+    for order in range(1, TAYLOR_ORDER + 1):
+        term = term @ scaled / order
+        result = result + term
+
+    def square(index, current):
+        return jnp.where(index < squarings, current @ current, current)
+
+    return jax.lax.fori_loop(0, MAX_SQUARINGS, square, result)
 
 
 def _velocity_scaling(head: THIM) -> Float[Array, " 5"]:
@@ -28,7 +51,7 @@ def zoh_matrices(head: THIM, dt_s: ArrayLike) -> tuple[Float[Array, "5 5"], Floa
     t = _velocity_scaling(head)
     a_scaled = a * t[:, None] / t[None, :]
     augmented = jnp.zeros((6, 6)).at[:5, :5].set(a_scaled).at[:5, 5].set(t * b)
-    exp = jax.scipy.linalg.expm(augmented * dt_s)
+    exp = expm(augmented * dt_s)
     a_d = exp[:5, :5] * t[None, :] / t[:, None]
     b_d = exp[:5, 5] / t
     return a_d, b_d

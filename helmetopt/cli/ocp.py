@@ -1,0 +1,101 @@
+"""``helmetopt ocp``: the force that minimises brain-skull motion in THIM (paper Fig. 6)."""
+
+import argparse
+import time
+
+import jax
+
+from ..optimize.ocp import DIRECTIONS, FORMULATIONS, OBJECTIVES, ForceOCP, ImpactCase
+from ._common import emit, positive_float
+from .drop import head_parameters
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"nodes must be a whole number of force intervals, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"nodes must be > 0, got {value}")
+    return value
+
+
+def register(commands) -> None:
+    parser = commands.add_parser("ocp", help="optimal impact force on THIM (paper claim 1)")
+    parser.add_argument("--direction", choices=sorted(DIRECTIONS), required=True, help="ap: front 0.45 kg skull; lr: side 0.25 kg")
+    parser.add_argument("--speed", type=positive_float("speed", "m/s"), required=True, help="impact speed v0 [m/s]")
+    parser.add_argument("--stroke", type=positive_float("stroke", "m"), required=True, help="pad stroke D [m]")
+    parser.add_argument("--nodes", type=_positive_int, default=40, help="force intervals N (default 40)")
+    parser.add_argument("--formulation", choices=FORMULATIONS, default="wellposed", help="paper (ill-posed) or wellposed")
+    parser.add_argument("--objective", choices=OBJECTIVES, default="elastic", help="delta: max |x_b-x_s|; elastic: max |x_1-x_s|")
+    parser.add_argument("--solver", choices=("jax", "casadi"), default="jax", help="JAX augmented Lagrangian or CasADi/IPOPT")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(run=run)
+
+
+def run(args) -> int:
+    problem = ForceOCP(formulation=args.formulation, objective=args.objective, num_intervals=args.nodes)
+    case = ImpactCase(DIRECTIONS[args.direction](), args.speed, args.stroke)
+    start = time.perf_counter()
+    if args.solver == "casadi":
+        from ..optimize.casadi_ref import solve_casadi
+
+        solution = solve_casadi(problem, case)
+    else:
+        solution = jax.block_until_ready(problem.solve_batch(jax.tree.map(lambda leaf: leaf[None], case)))
+        solution = jax.tree.map(lambda leaf: leaf[0], solution)
+    payload = {
+        "direction": args.direction,
+        "speed_m_s": args.speed,
+        "stroke_m": args.stroke,
+        "formulation": args.formulation,
+        "objective": args.objective,
+        "solver": args.solver,
+        "objective_m": solution.objective_m,
+        "max_relative_displacement_m": solution.max_relative_displacement_m,
+        "max_spring_deflection_m": solution.max_spring_deflection_m,
+        "creep_bound_m": solution.creep_bound_m,
+        "t_f_s": solution.final_time_s,
+        "force_N": solution.force_N,
+        "time_s": solution.time_s,
+        "energy_fraction": {
+            "force": solution.energy.force,
+            "brain_dampers": solution.energy.brain_dampers,
+            "residual": solution.energy.residual,
+        },
+        "constant_force_N": case.constant_force_N,
+        "constant_force_objective_m": solution.constant_force_objective_m,
+        "solve_time_s": time.perf_counter() - start,
+        "converged": solution.converged,
+        "max_violation": solution.max_violation,
+        "degenerate": solution.degenerate,
+        "degeneracy": {
+            "final_time_collapsed": solution.final_time_collapsed,
+            "force_spike": solution.force_spike,
+            "brain_momentum_fraction_at_t_f": solution.brain_momentum_fraction,
+        },
+        "head": {**head_parameters(case.head), "model": f"thim-{args.direction}"},
+    }
+    emit(payload, args.json, _render)
+    return 0
+
+
+def _render(p: dict) -> str:
+    lines = [
+        f"ocp: THIM {p['direction']} at {p['speed_m_s']} m/s, stroke {p['stroke_m']} m, "
+        f"{p['formulation']} formulation, {p['objective']} objective, {p['solver']} solver",
+        f"  objective             {p['objective_m'] * 1e3:.4f} mm  (constant force: {p['constant_force_objective_m'] * 1e3:.4f} mm)",
+        f"  max brain-skull disp. {p['max_relative_displacement_m'] * 1e3:.4f} mm  (creep bound {p['creep_bound_m'] * 1e3:.4f} mm)",
+        f"  max spring deflection {p['max_spring_deflection_m'] * 1e3:.4f} mm",
+        f"  t_f                   {p['t_f_s'] * 1e3:.3f} ms, peak force {max(p['force_N']):.1f} N (constant {p['constant_force_N']:.1f} N)",
+        f"  energy                force {100 * p['energy_fraction']['force']:.2f} %, brain dampers "
+        f"{100 * p['energy_fraction']['brain_dampers']:.2f} %, residual {100 * p['energy_fraction']['residual']:.2f} %",
+        f"  solved in {p['solve_time_s']:.1f} s, converged: {p['converged']}",
+    ]
+    if p["degenerate"]:
+        d = p["degeneracy"]
+        lines.append(
+            f"  DEGENERATE: t_f collapsed {d['final_time_collapsed']}, force spike {d['force_spike']}, "
+            f"brain momentum left at t_f {100 * d['brain_momentum_fraction_at_t_f']:.0f} %"
+        )
+    return "\n".join(lines)
