@@ -48,7 +48,7 @@ def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None
     n = problem.num_intervals
     speed, stroke = float(case.speed_m_s), float(case.stroke_m)
     force_scale, time_scale = float(case.constant_force_N), float(case.stopping_time_s)
-    reference = float(problem.constant_force_objective_m(case))
+    reference = float(_constant_force_objective_m(problem, case))
     state_scale = np.array([stroke, stroke, stroke, speed, speed])
     low, high = problem.final_time_bounds
 
@@ -107,5 +107,15 @@ def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None
         solution = opti.debug
         succeeded = False
     force_N = np.asarray(solution.value(force)).reshape(n) * force_scale
-    result = problem.summarise(case, jax.numpy.asarray(force_N), solution.value(final_time) * time_scale)
+    result = _summarise(problem, case, jax.numpy.asarray(force_N), solution.value(final_time) * time_scale)
     return eqx.tree_at(lambda r: r.converged, result, result.converged & succeeded)
+
+
+@eqx.filter_jit
+def _summarise(problem: ForceOCP, case: ImpactCase, force_N, final_time_s) -> OCPSolution:
+    return problem.summarise(case, force_N, final_time_s)
+
+
+@eqx.filter_jit
+def _constant_force_objective_m(problem: ForceOCP, case: ImpactCase):
+    return problem.constant_force_objective_m(case)

@@ -1,0 +1,170 @@
+"""Reproduce the paper's Fig. 6 a-f and test its claim 1 (the optimal force is ~constant).
+
+Solves the ``wellposed`` force OCP for the paper's cases (both objectives), compares each
+optimum with the constant force M v0^2/(2D) held until the head stops, tabulates the
+energy partition next to the paper's, and sweeps c1 and k1 to show when constant force
+is near-optimal. Writes experiments/out/ocp_fig6.png and experiments/out/ocp_summary.md
+(reading benchmarks/out/bench_ocp.json, if present, for the JAX-vs-CasADi and ``paper``
+formulation lines).
+
+Run: python experiments/ocp_fig6.py
+"""
+
+import json
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+import helmetopt  # noqa: E402, F401  (float64)
+from helmetopt.models.head import CALIBRATED_C1_N_S_M, CALIBRATED_K1_N_M, THIM  # noqa: E402
+from helmetopt.optimize.ocp import PAPER_SPEEDS_M_S, PAPER_STROKES_M, ForceOCP, ImpactCase, paper_cases  # noqa: E402
+from helmetopt.optimize.zoh import constant_force_partition  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+OUT = ROOT / "experiments" / "out"
+BENCH = ROOT / "benchmarks" / "out" / "bench_ocp.json"
+PAPER_PARTITION = {"force": (96.24, 1.90), "brain_dampers": (3.42, 1.67), "residual": (0.34, 0.23)}
+SWEEP_FACTORS = (0.25, 1.0, 4.0)
+SWEEP_CASE = (7.4, 0.05)
+LABELS = [f"{d} {v} m/s {int(s * 1e3)} mm" for d in ("ap", "lr") for s in PAPER_STROKES_M for v in PAPER_SPEEDS_M_S]
+
+
+def _take(tree, i):
+    return jax.tree.map(lambda leaf: leaf[i], tree)
+
+
+def _gap_pct(solution, i):
+    return 100 * (float(solution.constant_force_objective_m[i]) / float(solution.objective_m[i]) - 1)
+
+
+def plot(cases, elastic, delta, constant):
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
+    for panel, stroke in zip(axes[0, :2], PAPER_STROKES_M):
+        for j, speed in enumerate(PAPER_SPEEDS_M_S):
+            i = PAPER_STROKES_M.index(stroke) * 3 + j
+            colour = f"C{j}"
+            for solution, style, name in ((elastic, "-", "elastic opt."), (delta, "--", "delta opt.")):
+                s = _take(solution, i)
+                panel.step(1e3 * s.time_s[:-1], 1e-3 * s.force_N, style, where="post", color=colour,
+                           label=f"{speed} m/s {name}")
+            panel.hlines(1e-3 * float(cases.constant_force_N[i]), 0, 1e3 * float(cases.stopping_time_s[i]), colors=colour,
+                         linestyles=":")
+        panel.set(title=f"({'ab'[PAPER_STROKES_M.index(stroke)]}) optimal force, D = {int(stroke * 1e3)} mm "
+                  "(dotted: M v0^2/2D)", xlabel="t [ms]", ylabel="F [kN]", xlim=(0, 40))
+        panel.legend(fontsize=7)
+    levels = np.array([float(jnp.mean(elastic.force_N[i])) for i in range(6)]).reshape(2, 3)
+    speeds = np.linspace(4, 10, 50)
+    mass = float(cases.head.total_mass_kg[0])
+    ax = axes[0, 2]
+    for k, stroke in enumerate(PAPER_STROKES_M):
+        ax.plot(PAPER_SPEEDS_M_S, 1e-3 * levels[k], "o", color=f"C{k}", label=f"elastic optimum mean, D = {int(stroke * 1e3)} mm")
+        ax.plot(speeds, 1e-3 * mass * speeds**2 / (2 * stroke), color=f"C{k}", label="M v0^2 / 2D")
+    ax.set(title="(c) optimal constant force vs v0", xlabel="v0 [m/s]", ylabel="F [kN]")
+    ax.legend(fontsize=7)
+    ax = axes[1, 0]
+    strokes = np.linspace(0.025, 0.06, 50)
+    for j, speed in enumerate(PAPER_SPEEDS_M_S):
+        ax.plot(1e3 * np.array(PAPER_STROKES_M), 1e-3 * levels[:, j], "o", color=f"C{j}", label=f"elastic optimum, {speed} m/s")
+        ax.plot(1e3 * strokes, 1e-3 * mass * speed**2 / (2 * strokes), color=f"C{j}")
+    ax.set(title="(d) optimal constant force vs D (lines: M v0^2/2D)", xlabel="D [mm]", ylabel="F [kN]")
+    ax.legend(fontsize=7)
+    i = PAPER_SPEEDS_M_S.index(SWEEP_CASE[0])
+    for solution, style, name in ((elastic, "-", "elastic opt."), (delta, "--", "delta opt."), (constant, ":", "constant F")):
+        s = _take(solution, i)
+        t = 1e3 * np.concatenate([s.time_s, s.free_time_s])
+        states = np.concatenate([s.states, s.free_states])
+        axes[1, 1].plot(t, states[:, 3], style, color="C0", label=f"skull, {name}")
+        axes[1, 1].plot(t, states[:, 4], style, color="C1", label=f"brain, {name}")
+        axes[1, 2].plot(t, 1e3 * (states[:, 1] - states[:, 0]), style, color="C2", label=f"x_b - x_s, {name}")
+        axes[1, 2].plot(t, 1e3 * (states[:, 2] - states[:, 0]), style, color="C3", label=f"x_1 - x_s, {name}")
+    axes[1, 2].axhline(1e3 * float(elastic.creep_bound_m[i]), color="k", lw=0.8, label="creep bound M_b v0/(c1+c2)")
+    axes[1, 1].set(title=f"(e) velocities, A-P {SWEEP_CASE[0]} m/s, 50 mm", xlabel="t [ms]", ylabel="v [m/s]")
+    axes[1, 2].set(title="(f) relative displacement", xlabel="t [ms]", ylabel="[mm]")
+    axes[1, 1].legend(fontsize=7)
+    axes[1, 2].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(OUT / "ocp_fig6.png", dpi=110)
+
+
+def constant_solution(problem, cases):
+    """Constant force held until the head stops, reported like an optimum."""
+    force = jax.vmap(lambda c: jnp.full(problem.num_intervals, c.constant_force_N))(cases)
+    return jax.jit(jax.vmap(problem.summarise))(cases, force, cases.stopping_time_s)
+
+
+def sweep():
+    heads = [THIM.anterior_posterior(k1_N_m=kf * CALIBRATED_K1_N_M, c1_N_s_m=cf * CALIBRATED_C1_N_S_M) for kf in SWEEP_FACTORS for cf in SWEEP_FACTORS]
+    batch = jax.tree.map(lambda *leaves: jnp.stack(leaves), *[ImpactCase(h, *SWEEP_CASE) for h in heads])
+    return {objective: ForceOCP(objective=objective).solve_batch(batch) for objective in ("elastic", "delta")}
+
+
+def summary(cases, elastic, delta, constant, swept) -> str:
+    ap = paper_cases(("ap",))
+    parts = jax.vmap(lambda c: constant_force_partition(c.head, c.speed_m_s, c.stroke_m))(ap)
+    lines = ["# Optimal control of the impact force: results next to the paper's", "",
+             "Generated by `python experiments/ocp_fig6.py` (figure: `ocp_fig6.png`). THIM k1, c1, c2 are calibrated, "
+             "not published (`helmetopt/data/thim_calibration.json`). Formulation `wellposed`, N = 40 intervals, "
+             "20 ms free window, force cap 3 M v0^2/(2D).", "",
+             "## Energy partition, constant force M v0^2/(2D) until the head stops (A-P, 6 cases)", "",
+             "| share | paper mean +- sd [%] | helmetopt mean +- sd [%] |", "|---|---|---|"]
+    for name, (mean, sd) in PAPER_PARTITION.items():
+        values = 100 * np.asarray(getattr(parts, name))
+        lines.append(f"| {name} | {mean:.2f} +- {sd:.2f} | {values.mean():.2f} +- {values.std(ddof=1):.2f} |")
+    lines += ["", "Same partition at the `elastic` optimum (A-P, 6 cases): " + ", ".join(
+        f"{name} {100 * np.mean(np.asarray(getattr(elastic.energy, name))[:6]):.2f} %" for name in PAPER_PARTITION), "",
+        "## Claim 1: optimum vs constant force (gap = constant / optimum - 1)", "",
+        "The paper: optimal force ~constant, F_opt = M v0^2/(2D), t_f = 2D/v0. `delta` also lists the creep bound "
+        "M_b v0/(c1+c2), which no force profile can beat.", "",
+        "| case | F_c [N] | 2D/v0 [ms] | elastic opt [mm] | elastic const [mm] | gap [%] | elastic t_f [ms] | "
+        "delta opt [mm] | delta const [mm] | gap [%] | creep bound [mm] | delta t_f [ms] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for i, label in enumerate(LABELS):
+        lines.append(
+            f"| {label} | {float(cases.constant_force_N[i]):.0f} | {1e3 * float(cases.stopping_time_s[i]):.2f} | "
+            f"{1e3 * float(elastic.objective_m[i]):.4f} | {1e3 * float(elastic.constant_force_objective_m[i]):.4f} | "
+            f"{_gap_pct(elastic, i):.1f} | {1e3 * float(elastic.final_time_s[i]):.2f} | "
+            f"{1e3 * float(delta.objective_m[i]):.4f} | {1e3 * float(delta.constant_force_objective_m[i]):.4f} | "
+            f"{_gap_pct(delta, i):.1f} | {1e3 * float(delta.creep_bound_m[i]):.4f} | {1e3 * float(delta.final_time_s[i]):.2f} |")
+    shape = [float(jnp.std(elastic.force_N[i]) / jnp.mean(elastic.force_N[i])) for i in range(12)]
+    lines += ["", f"Elastic optimum force: coefficient of variation over [0, t_f] {100 * min(shape):.1f}-{100 * max(shape):.1f} % "
+              "(a short ramp at the start, then flat: the paper's 'about constant' holds for the shape-dependent part).", "",
+              f"## Sweep of c1 and k1 (A-P, {SWEEP_CASE[0]} m/s, {int(SWEEP_CASE[1] * 1e3)} mm; factors on the calibrated values)", "",
+              "| k1 factor | c1 factor | elastic gap [%] | delta gap [%] | delta opt / creep bound |", "|---|---|---|---|---|"]
+    for n, (kf, cf) in enumerate((kf, cf) for kf in SWEEP_FACTORS for cf in SWEEP_FACTORS):
+        e, d = swept["elastic"], swept["delta"]
+        lines.append(f"| {kf} | {cf} | {_gap_pct(e, n):.1f} | {_gap_pct(d, n):.1f} | "
+                     f"{float(d.objective_m[n] / d.creep_bound_m[n]):.3f} |")
+    if BENCH.exists():
+        bench = json.loads(BENCH.read_text())
+        lines += ["", "## JAX vs CasADi and the `paper` formulation (from `benchmarks/out/bench_ocp.json`)", ""]
+        for run in bench["runs"]:
+            lines.append(f"- {run['formulation']} / {run['objective']}: max |objective difference| "
+                         f"{100 * run['max_abs_objective_rel_diff']:.3f} %, max force L2 difference "
+                         f"{100 * run['max_force_rel_l2_diff']:.2f} %, degenerate (JAX, CasADi): "
+                         f"{sum(r['jax_degenerate'] for r in run['cases'])}/12, {sum(r['casadi_degenerate'] for r in run['cases'])}/12")
+        paper = next(run for run in bench["runs"] if run["formulation"] == "paper")
+        lines.append(f"- `paper` t_f range (CasADi): {1e3 * min(r['casadi_t_f_s'] for r in paper['cases']):.3f}-"
+                     f"{1e3 * max(r['casadi_t_f_s'] for r in paper['cases']):.3f} ms vs the paper's 2D/v0 = 6.5-18.2 ms: "
+                     "the literal formulation collapses and is reported as degenerate.")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    OUT.mkdir(exist_ok=True)
+    cases = paper_cases()
+    elastic = ForceOCP(objective="elastic").solve_batch(cases)
+    delta = ForceOCP(objective="delta").solve_batch(cases)
+    constant = constant_solution(ForceOCP(objective="delta"), cases)
+    plot(cases, elastic, delta, constant)
+    (OUT / "ocp_summary.md").write_text(summary(cases, elastic, delta, constant, sweep()))
+    print((OUT / "ocp_summary.md").read_text())
+
+
+if __name__ == "__main__":
+    main()
