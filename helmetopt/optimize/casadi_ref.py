@@ -16,7 +16,7 @@ import numpy as np
 
 from .._validate import InputError
 from .ocp import ForceOCP, ImpactCase, OCPSolution
-from .zoh import TAYLOR_NORM, TAYLOR_ORDER, _velocity_scaling, free_response_map, simulate_zoh
+from .zoh import TAYLOR_NORM, TAYLOR_ORDER, balanced_augmented_matrix, free_response_map, simulate_zoh
 
 
 def _casadi():
@@ -52,11 +52,7 @@ def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None
     state_scale = np.array([stroke, stroke, stroke, speed, speed])
     low, high = problem.final_time_bounds
 
-    a, b = (np.asarray(m) for m in head.state_matrices())
-    t = np.asarray(_velocity_scaling(head))
-    augmented = np.zeros((6, 6))
-    augmented[:5, :5] = a * t[:, None] / t[None, :]
-    augmented[:5, 5] = t * b
+    augmented, t = (np.asarray(m) for m in balanced_augmented_matrix(head))
 
     opti = ca.Opti()
     force = opti.variable(n)  # F / F_c

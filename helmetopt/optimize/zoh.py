@@ -6,7 +6,8 @@ no integration error enters the transcription. The velocities are scaled by the 
 natural frequency ``sqrt(k1/M_s)`` before the exponential, so that the matrix is
 balanced; the exponential is a scaling-and-squaring Taylor polynomial (Moler & Van
 Loan, SIAM Rev. 45(1), 2003, method 3) accurate to rounding, with fixed trip counts so
-that it compiles small and differentiates in reverse mode.
+that it vmaps and differentiates in reverse mode; the CasADi reference expands the
+same polynomial symbolically.
 """
 
 import equinox as eqx
@@ -15,7 +16,6 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..models.head import THIM
-
 
 TAYLOR_ORDER = 14
 TAYLOR_NORM = 0.25  # ||M|| / 2^s before the series: truncation error ~ 0.25^15 / 15!
@@ -38,23 +38,22 @@ def expm(matrix: Float[Array, "n n"]) -> Float[Array, "n n"]:
     return jax.lax.fori_loop(0, MAX_SQUARINGS, square, result)
 
 
-def _velocity_scaling(head: THIM) -> Float[Array, " 5"]:
-    """Diagonal T with x_scaled = T x: velocities in units of skull frequency [1/s]."""
+def balanced_augmented_matrix(head: THIM) -> tuple[Float[Array, "6 6"], Float[Array, " 5"]]:
+    """``(M, T)``: Van Loan's ``[[A, b], [0, 0]]`` in balanced coordinates ``T x`` with
+    velocities in units of the skull frequency ``sqrt(k1/M_s)`` [1/s]."""
+    a, b = head.state_matrices()
     omega = jnp.sqrt(head.k1_N_m / head.skull_mass_kg)
     one = jnp.ones(())
-    return jnp.stack([one, one, one, 1.0 / omega, 1.0 / omega])
+    t = jnp.stack([one, one, one, 1.0 / omega, 1.0 / omega])
+    augmented = jnp.zeros((6, 6)).at[:5, :5].set(a * t[:, None] / t[None, :]).at[:5, 5].set(t * b)
+    return augmented, t
 
 
 def zoh_matrices(head: THIM, dt_s: ArrayLike) -> tuple[Float[Array, "5 5"], Float[Array, " 5"]]:
     """``(A_d, B_d)`` of the exact ZOH map over one interval of ``dt_s`` [s]."""
-    a, b = head.state_matrices()
-    t = _velocity_scaling(head)
-    a_scaled = a * t[:, None] / t[None, :]
-    augmented = jnp.zeros((6, 6)).at[:5, :5].set(a_scaled).at[:5, 5].set(t * b)
+    augmented, t = balanced_augmented_matrix(head)
     exp = expm(augmented * dt_s)
-    a_d = exp[:5, :5] * t[None, :] / t[:, None]
-    b_d = exp[:5, 5] / t
-    return a_d, b_d
+    return exp[:5, :5] * t[None, :] / t[:, None], exp[:5, 5] / t
 
 
 def simulate_zoh(
