@@ -39,8 +39,10 @@ class TestMatrix(eqx.Module):
 
     Per test: location index into ``location_names``, ram speed [m/s], the pad's stroke
     at that location [m], the impact line's eccentricity about the head CG [m], the
-    facemask's share of the ram footprint [-], the lateral share of THIM's skull mass
-    [-] (0 = A-P set, 1 = L-R set) and the unit rotation axis in the head frame.
+    facemask's share of the ram footprint [-], the ram's direction in the head's
+    horizontal plane [rad] (0 = striking the front), the lateral share of THIM's skull
+    mass [-] (sin^2 of that angle: 0 = A-P set, 1 = L-R set) and the unit rotation axis
+    in the head frame.
     """
 
     __test__ = False  # a data class, not a pytest test case
@@ -52,6 +54,7 @@ class TestMatrix(eqx.Module):
     max_stroke_m: Float[Array, " n"]
     eccentricity_m: Float[Array, " n"]
     facemask_fraction: Float[Array, " n"]
+    impact_azimuth_rad: Float[Array, " n"]
     lateral_share: Float[Array, " n"]
     rotation_axis: Float[Array, "n 3"]
     engaged_area_m2: Float[Array, ""]
@@ -104,6 +107,7 @@ def load_test_matrix(path: str | Path | None = None) -> TestMatrix:
         max_stroke_m=column("max_stroke_m"),
         eccentricity_m=scale * column("base_eccentricity_m"),
         facemask_fraction=column("facemask_fraction"),
+        impact_azimuth_rad=jnp.asarray(azimuth),
         lateral_share=jnp.asarray(np.sin(azimuth) ** 2),
         rotation_axis=jnp.asarray(axes / np.linalg.norm(axes, axis=1, keepdims=True)),
         engaged_area_m2=jnp.asarray(float(data["pads"]["engaged_area_m2"])),

@@ -1,0 +1,245 @@
+"""Five helmets over the 24-test NFL matrix and the pad drop test: plots and a summary
+table of our numbers next to the paper's (REFERENCE section 8).
+
+Writes to experiments/out/: nfl_summary.md, nfl_results.json and the figures
+fig02_locations.png, fig07_drop_force_displacement.png, fig08_pad_force_laws.png,
+fig10_time_histories.png, fig11_kinematics_by_location.png,
+fig12_strain_proxies_by_location.png, fig13_expected_concussions.png,
+fig14_metric_correlations.png. The paper's figures are FE results; the numbering says
+which of its figures each plot stands next to (by content), not a copy of them.
+Run: python experiments/nfl_summary.py   (about two minutes on two cores)
+"""
+
+import json
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+import helmetopt  # noqa: E402,F401
+from helmetopt.metrics.risk import RISK_FUNCTIONS  # noqa: E402
+from helmetopt.models.head import RigidHead  # noqa: E402
+from helmetopt.scenarios import (  # noqa: E402
+    CONVENTIONAL_HELMETS,
+    HELMETS,
+    evaluate_matrix,
+    helmet_pads,
+    load_test_matrix,
+    pad_for_test,
+    score_helmet,
+    simulate_impact,
+)
+from helmetopt.scenarios.drop import DropImpact  # noqa: E402
+from helmetopt.scenarios.matrix import impactor_for_test  # noqa: E402
+from helmetopt.scenarios.pad_drop import (  # noqa: E402
+    DROP_MASS_KG,
+    DROP_PIECE_STROKE_M,
+    DROP_SPEEDS_M_S,
+    constant_force_level_N,
+    drop_pad,
+)
+
+OUT = Path(__file__).parent / "out"
+SHELL = ("C", "D", "F", "R")
+KINEMATIC = ("peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
+PROXIES = ("damage", "max_relative_displacement_m")
+
+
+def evaluate_all(matrix):
+    evaluate = eqx.filter_jit(evaluate_matrix)
+    results = {name: evaluate(matrix, helmet_pads(name, matrix)) for name in HELMETS}
+    return {name: jax.tree.map(np.asarray, r) for name, r in results.items()}
+
+
+def fig02_locations(matrix):
+    fig, ax = plt.subplots(figsize=(5, 5))
+    ax.add_patch(plt.Circle((0, 0), 1.0, fill=False))
+    seen: dict[float, int] = {}
+    for name, angle in zip(matrix.location_names, np.asarray(matrix.impact_azimuth_rad)[::3]):
+        # The ram arrives from outside the head, heading in the azimuth's direction.
+        x, y = -np.cos(angle), -np.sin(angle)
+        stack = seen[float(angle)] = seen.get(float(angle), -1) + 1  # labels of shared lines stack
+        ax.annotate(name, xy=(x, y), xytext=((1.5 + 0.3 * stack) * x, (1.5 + 0.3 * stack) * y + 0.15 * stack),
+                    arrowprops={"arrowstyle": "->"}, ha="center")
+    ax.set_xlim(-2, 2), ax.set_ylim(-2, 2), ax.set_aspect("equal")
+    ax.set_title("Impact lines (top view, face towards -x); assumed, see data file")
+    fig.savefig(OUT / "fig02_locations.png", dpi=120), plt.close(fig)
+
+
+def fig07_08_drop():
+    simulate = eqx.filter_jit(lambda impact, v: impact.simulate(v))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
+    peaks = {}
+    for name in HELMETS:
+        impact = DropImpact(RigidHead(DROP_MASS_KG), drop_pad(name), num_samples=1024, rtol=1e-7, atol=1e-10)
+        peaks[name] = []
+        for ax, speed in zip(axes, DROP_SPEEDS_M_S):
+            trajectory = simulate(impact, jnp.asarray(speed))
+            ax.plot(1e3 * np.asarray(trajectory.stroke_m), np.asarray(trajectory.force_N) / 1e3, label=name)
+            peaks[name].append(float(np.max(trajectory.force_N)) / constant_force_level_N(speed))
+    for ax, speed in zip(axes, DROP_SPEEDS_M_S):
+        ax.axhline(constant_force_level_N(speed) / 1e3, color="k", ls=":", label="constant force")
+        ax.set_title(f"{speed} m/s"), ax.set_xlabel("displacement [mm]")
+    axes[0].set_ylabel("force [kN]"), axes[0].legend()
+    fig.suptitle("Drop test: 5 kg mass, pad piece 60 x 60 mm (assumed), rigid plate")
+    fig.savefig(OUT / "fig07_drop_force_displacement.png", dpi=120), plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    strokes = jnp.linspace(0.0, DROP_PIECE_STROKE_M, 300)
+    for name in CONVENTIONAL_HELMETS:
+        pad = drop_pad(name)
+        ax.plot(1e3 * strokes, jax.vmap(lambda s: pad.force_N(s, 4.0))(strokes) / 1e3, label=name)
+    ax.set_xlabel("stroke [mm]"), ax.set_ylabel("force at 4 m/s stroke rate [kN]"), ax.legend()
+    ax.set_title("Pad force laws (drop-test piece)")
+    fig.savefig(OUT / "fig08_pad_force_laws.png", dpi=120), plt.close(fig)
+    return peaks
+
+
+def fig10_time_histories(matrix):
+    index = matrix.location_names.index("F") * 3 + 2
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    for name in HELMETS:
+        pad = pad_for_test(helmet_pads(name, matrix), index)
+        trajectory = simulate_impact(impactor_for_test(matrix, index, pad), matrix.speed_m_s[index])
+        t = 1e3 * np.asarray(trajectory.time_s)
+        axes[0].plot(t, -np.asarray(trajectory.head_accel_m_s2) / 9.80665, label=name)
+        axes[1].plot(t, np.asarray(trajectory.angular_velocity_rad_s), label=name)
+        axes[2].plot(t, 1e3 * np.asarray(trajectory.relative_displacement_m), label=name)
+    for ax, label in zip(axes, ["head CG acceleration [g]", "angular velocity [rad/s]", "THIM brain-skull displacement [mm]"]):
+        ax.set_xlabel("time [ms]"), ax.set_ylabel(label)
+    axes[0].legend(), fig.suptitle("Front (F) at 9.3 m/s")
+    fig.savefig(OUT / "fig10_time_histories.png", dpi=120), plt.close(fig)
+
+
+def _bars(ax, results, matrix, key, scale=1.0):
+    width = 0.16
+    x = np.arange(len(matrix.location_names))
+    for k, name in enumerate(HELMETS):
+        ax.bar(x + (k - 2) * width, scale * results[name][key][2::3], width, label=name)
+    ax.set_xticks(x, matrix.location_names)
+
+
+def fig11_12_by_location(results, matrix):
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    for ax, key in zip(axes, KINEMATIC):
+        _bars(ax, results, matrix, key)
+        ax.set_title(f"{key} at 9.3 m/s")
+    axes[0].legend()
+    fig.savefig(OUT / "fig11_kinematics_by_location.png", dpi=120), plt.close(fig)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    _bars(axes[0], results, matrix, "damage")
+    _bars(axes[1], results, matrix, "max_relative_displacement_m", 1e3)
+    axes[0].set_title("DAMAGE (MPS predictor) at 9.3 m/s"), axes[1].set_title("THIM max displacement [mm] at 9.3 m/s")
+    axes[0].legend()
+    fig.savefig(OUT / "fig12_strain_proxies_by_location.png", dpi=120), plt.close(fig)
+
+
+def fig13_expected(scores):
+    fig, ax = plt.subplots(figsize=(12, 4))
+    width = 0.16
+    x = np.arange(len(RISK_FUNCTIONS))
+    for k, name in enumerate(HELMETS):
+        values = [float(scores[name].expected_concussions[f].expected) for f in RISK_FUNCTIONS]
+        ax.bar(x + (k - 2) * width, values, width, label=name)
+    ax.set_xticks(x, list(RISK_FUNCTIONS), rotation=20, fontsize=7), ax.set_ylabel("expected concussions / 24 tests")
+    ax.legend(), fig.tight_layout()
+    fig.savefig(OUT / "fig13_expected_concussions.png", dpi=120), plt.close(fig)
+
+
+def correlations(results):
+    stacked = {key: np.concatenate([results[n][key] for n in HELMETS]) for key in KINEMATIC + PROXIES}
+    return {p: {k: float(np.corrcoef(stacked[k], stacked[p])[0, 1]) for k in KINEMATIC} for p in PROXIES}, stacked
+
+
+def fig14_correlations(stacked, corr):
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    for ax, key in zip(axes, KINEMATIC):
+        ax.scatter(stacked[key], stacked["damage"], s=8)
+        ax.set_xlabel(key), ax.set_ylabel("DAMAGE"), ax.set_title(f"r = {corr['damage'][key]:.2f}")
+    fig.savefig(OUT / "fig14_metric_correlations.png", dpi=120), plt.close(fig)
+
+
+def reduction_at_top_speed(results, matrix, key, locations):
+    """Per location at 9.3 m/s: 1 - liquid / mean of the four conventional helmets."""
+    picks = [matrix.location_names.index(loc) * 3 + 2 for loc in locations]
+    conventional = np.mean([results[n][key][picks] for n in CONVENTIONAL_HELMETS], axis=0)
+    reduction = 100 * (1 - results["liquid"][key][picks] / conventional)
+    return float(reduction.mean()), float(reduction.std(ddof=1))
+
+
+def lowest_count(results, key):
+    values = np.stack([results[n][key] for n in HELMETS])
+    return int(np.sum(np.argmin(values, axis=0) == HELMETS.index("liquid")))
+
+
+def summary_markdown(results, scores, matrix, drop_peaks, corr) -> str:
+    all_red = {k: reduction_at_top_speed(results, matrix, k, matrix.location_names) for k in PROXIES}
+    shell_red = {k: reduction_at_top_speed(results, matrix, k, SHELL) for k in PROXIES}
+    cm = {n: float(scores[n].combined_metric) for n in HELMETS}
+    lines = [
+        "# NFL linear-impactor test: helmetopt vs the paper",
+        "",
+        "Our numbers come from a planar reduced-order model (helmetopt.scenarios.impactor) with",
+        "assumed, calibrated geometry; the paper's from LS-DYNA FE helmets and the KTH brain model.",
+        "MPS is not computed here: DAMAGE (Gabler et al. 2019, an MPS predictor) and THIM's",
+        "brain-skull displacement stand in for it. Reduction = 1 - liquid / mean of the four",
+        "conventional helmets, per location at 9.3 m/s, mean +- sd over locations.",
+        "",
+        "| quantity | paper | helmetopt |",
+        "|---|---|---|",
+        f"| strain reduction at 9.3 m/s, all 8 locations | 27.6% +- 9.3 (95th-pct MPS) | DAMAGE {all_red['damage'][0]:.1f}% +- {all_red['damage'][1]:.1f}; THIM {all_red['max_relative_displacement_m'][0]:.1f}% +- {all_red['max_relative_displacement_m'][1]:.1f} |",
+        f"| strain reduction at 9.3 m/s, shell R, C, D, F | 35.7% +- 8.3 | DAMAGE {shell_red['damage'][0]:.1f}% +- {shell_red['damage'][1]:.1f}; THIM {shell_red['max_relative_displacement_m'][0]:.1f}% +- {shell_red['max_relative_displacement_m'][1]:.1f} |",
+        "| CM ranking (low = better) | fluid lowest | " + " < ".join(f"{n} {cm[n]:.2f}" for n in sorted(cm, key=cm.get)) + " |",
+    ]
+    for f in RISK_FUNCTIONS:
+        e = {n: float(scores[n].expected_concussions[f].expected) for n in HELMETS}
+        lines.append(
+            f"| expected concussions, {f} | fluid < 1, beam 2nd, foam worst | "
+            + " < ".join(f"{n} {e[n]:.2f}" for n in sorted(e, key=e.get))
+            + " |"
+        )
+    for key in ("peak_angular_velocity_rad_s", "peak_angular_accel_rad_s2", "hic15", "damage"):
+        lines.append(f"| liquid lowest of 5, {key} | nearly all of 24 | {lowest_count(results, key)} of 24 |")
+    for p in PROXIES:
+        order = sorted(corr[p], key=corr[p].get, reverse=True)
+        lines.append(
+            f"| correlation with {p} (Pearson r, 120 tests) | alpha > omega > HIC (with MPS) | "
+            + " > ".join(f"{k} {corr[p][k]:.2f}" for k in order)
+            + " |"
+        )
+    lines.append(
+        "| drop test: peak / constant-force level at 3.2, 4.2, 5.5 m/s | all well above 1, air highest | "
+        + "; ".join(f"{n} " + "/".join(f"{v:.2f}" for v in drop_peaks[n]) for n in HELMETS)
+        + " |"
+    )
+    lines += ["", "## Why ours differ", ""]
+    return "\n".join(lines) + "\n"
+
+
+def main():
+    OUT.mkdir(exist_ok=True)
+    matrix = load_test_matrix()
+    results = evaluate_all(matrix)
+    scores = {name: score_helmet(jax.tree.map(jnp.asarray, r)) for name, r in results.items()}
+    fig02_locations(matrix)
+    drop_peaks = fig07_08_drop()
+    fig10_time_histories(matrix)
+    fig11_12_by_location(results, matrix)
+    fig13_expected(scores)
+    corr, stacked = correlations(results)
+    fig14_correlations(stacked, corr)
+    (OUT / "nfl_summary.md").write_text(summary_markdown(results, scores, matrix, drop_peaks, corr))
+    dump = {n: {k: np.asarray(v).tolist() for k, v in vars(r).items()} for n, r in results.items()}
+    dump["combined_metric"] = {n: float(scores[n].combined_metric) for n in HELMETS}
+    (OUT / "nfl_results.json").write_text(json.dumps(dump))
+    print((OUT / "nfl_summary.md").read_text())
+
+
+if __name__ == "__main__":
+    main()
