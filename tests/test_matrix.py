@@ -64,16 +64,23 @@ def test_unbatched_pad_is_rejected(matrix):
         evaluate_matrix(matrix, one)
 
 
+# Batched and single-test code round differently (~1e-16). An adaptive step accepted in
+# one and rejected in the other turns that into a difference of the order of the
+# solver's error: up to ~1e-10 relative at the default rtol 1e-7. At rtol 1e-9 it stays
+# well inside the 1e-10 the comparison demands.
+EQUALITY_SOLVER = ImpactorSolver(rtol=1e-9, atol=1e-12)
+
+
 @pytest.fixture(scope="module")
 def foam(matrix):
-    return eqx.filter_jit(evaluate_matrix)(matrix, helmet_pads("foam", matrix))
+    return eqx.filter_jit(evaluate_matrix)(matrix, helmet_pads("foam", matrix), EQUALITY_SOLVER)
 
 
 def test_vmapped_matrix_matches_a_loop_over_tests(matrix, foam):
     pads = helmet_pads("foam", matrix)
     single = eqx.filter_jit(evaluate_test)
     for i in range(matrix.num_tests):
-        expected = single(matrix, jnp.asarray(i), pad_for_test(pads, i))
+        expected = single(matrix, jnp.asarray(i), pad_for_test(pads, i), EQUALITY_SOLVER)
         for name in MatrixMetrics.__dataclass_fields__:
             np.testing.assert_allclose(getattr(foam, name)[i], getattr(expected, name), rtol=1e-10, atol=1e-12, err_msg=name)
 
