@@ -1,11 +1,10 @@
 """A compression-only, lossy spring: the facemask path and the shell's compliance."""
 
 import equinox as eqx
-import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from .._smooth import soft_ramp
-from .pads.crush import CONTACT_ONSET_M, unloading_factor
+from .pads.crush import CONTACT_ONSET_M, parameter, unloading_factor
 
 
 class LossySpring(eqx.Module):
@@ -18,12 +17,8 @@ class LossySpring(eqx.Module):
     assumed or calibrated; see ``helmetopt/data/nfl_test_matrix.toml``.
     """
 
-    stiffness_N_m: Float[Array, ""]
-    return_fraction: Float[Array, ""]
-
-    def __init__(self, stiffness_N_m: ArrayLike, return_fraction: ArrayLike):
-        self.stiffness_N_m = jnp.asarray(stiffness_N_m, dtype=float)
-        self.return_fraction = jnp.asarray(return_fraction, dtype=float)
+    stiffness_N_m: Float[Array, ""] = parameter()
+    return_fraction: Float[Array, ""] = parameter()
 
     def force_N(self, stroke_m: ArrayLike, stroke_rate_m_s: ArrayLike) -> Float[Array, ""]:
         """Spring force [N] (>= 0) at this compression [m] and compression rate [m/s]."""

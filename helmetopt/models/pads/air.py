@@ -1,12 +1,12 @@
 """Air damper: a vented air chamber (polytropic gas spring plus orifice)."""
 
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, Float
 
 from ..._smooth import positive_part_squared
 from ..._validate import require_greater, require_positive
 from .base import AbstractPad
-from .crush import stroke_fraction
+from .crush import parameter, stroke_fraction
 
 ATMOSPHERIC_PRESSURE_PA = 101325.0
 """Standard atmosphere [Pa]: the chamber's absolute pressure at first contact."""
@@ -29,35 +29,19 @@ class AirDamper(AbstractPad):
     Monotone in stroke at a fixed rate; 0 at zero stroke.
     """
 
-    area_m2: Float[Array, ""]
-    column_ratio: Float[Array, ""]
-    polytropic_exponent: Float[Array, ""]
-    initial_pressure_Pa: Float[Array, ""]
-    vent_coefficient_Pa_s2_m2: Float[Array, ""]
-    vent_onset_fraction: Float[Array, ""]
-    max_stroke_m: Float[Array, ""]
+    area_m2: Float[Array, ""] = parameter()
+    max_stroke_m: Float[Array, ""] = parameter()
+    column_ratio: Float[Array, ""] = parameter(1.25)
+    polytropic_exponent: Float[Array, ""] = parameter(1.4)
+    initial_pressure_Pa: Float[Array, ""] = parameter(ATMOSPHERIC_PRESSURE_PA)
+    vent_coefficient_Pa_s2_m2: Float[Array, ""] = parameter(1.2e5)
+    vent_onset_fraction: Float[Array, ""] = parameter(0.1)
 
-    def __init__(
-        self,
-        area_m2: ArrayLike,
-        max_stroke_m: ArrayLike,
-        column_ratio: ArrayLike = 1.25,
-        polytropic_exponent: ArrayLike = 1.4,
-        initial_pressure_Pa: ArrayLike = ATMOSPHERIC_PRESSURE_PA,
-        vent_coefficient_Pa_s2_m2: ArrayLike = 1.2e5,
-        vent_onset_fraction: ArrayLike = 0.1,
-    ):
-        require_positive("air damper area [m^2]", area_m2)
-        require_positive("air damper stroke [m]", max_stroke_m, "give the chamber's travel, e.g. 0.035")
-        require_positive("air chamber initial pressure [Pa]", initial_pressure_Pa)
-        require_greater("air column ratio L/D", column_ratio, 1.0, "the air column must outlast the stroke")
-        self.area_m2 = jnp.asarray(area_m2, dtype=float)
-        self.max_stroke_m = jnp.asarray(max_stroke_m, dtype=float)
-        self.column_ratio = jnp.asarray(column_ratio, dtype=float)
-        self.polytropic_exponent = jnp.asarray(polytropic_exponent, dtype=float)
-        self.initial_pressure_Pa = jnp.asarray(initial_pressure_Pa, dtype=float)
-        self.vent_coefficient_Pa_s2_m2 = jnp.asarray(vent_coefficient_Pa_s2_m2, dtype=float)
-        self.vent_onset_fraction = jnp.asarray(vent_onset_fraction, dtype=float)
+    def __check_init__(self):
+        require_positive("air damper area [m^2]", self.area_m2)
+        require_positive("air damper stroke [m]", self.max_stroke_m, "give the chamber's travel, e.g. 0.035")
+        require_positive("air chamber initial pressure [Pa]", self.initial_pressure_Pa)
+        require_greater("air column ratio L/D", self.column_ratio, 1.0, "the air column must outlast the stroke")
 
     def force_N(self, stroke_m, stroke_rate_m_s):
         u = stroke_fraction(stroke_m, self.max_stroke_m)

@@ -2,7 +2,7 @@
 
 Both rise fast to a plateau and densify at the end of the stroke; they differ in what
 the walls do after buckling. Laws are phenomenological (no curves are published to fit;
-REFERENCE section 4); parameters are assumed or calibrated, not the paper's.
+REFERENCE section 4); defaults are assumed, not the paper's.
 """
 
 import abc
@@ -13,13 +13,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ..._validate import require_positive
 from .base import AbstractPad
-from .crush import densification, stroke_fraction, unloading_factor
-
-
-def _require_common(area_m2, plateau_stress_Pa, max_stroke_m) -> None:
-    require_positive("buckling pad area [m^2]", area_m2)
-    require_positive("buckling plateau stress [Pa]", plateau_stress_Pa)
-    require_positive("buckling pad stroke [m]", max_stroke_m, "give the usable crush, e.g. 0.035")
+from .crush import densification, parameter, stroke_fraction, unloading_factor
 
 
 class AbstractBucklingPad(AbstractPad):
@@ -31,6 +25,11 @@ class AbstractBucklingPad(AbstractPad):
     densification_ratio: eqx.AbstractVar[Float[Array, ""]]
     densification_exponent: eqx.AbstractVar[Float[Array, ""]]
     return_fraction: eqx.AbstractVar[Float[Array, ""]]
+
+    def __check_init__(self):
+        require_positive("buckling pad area [m^2]", self.area_m2)
+        require_positive("buckling plateau stress [Pa]", self.plateau_stress_Pa)
+        require_positive("buckling pad stroke [m]", self.max_stroke_m, "give the usable crush, e.g. 0.035")
 
     @abc.abstractmethod
     def plateau_shape(self, u: ArrayLike) -> Float[Array, ""]:
@@ -47,38 +46,15 @@ class BucklingCone(AbstractBucklingPad):
     the plateau reached within ``u_r``, softening over ``u_s`` to the post-buckling
     plateau: ``shape = (1 - exp(-u/u_r)) (1 + a exp(-u/u_s))``. Monotone if a = 0."""
 
-    area_m2: Float[Array, ""]
-    plateau_stress_Pa: Float[Array, ""]
-    rise_fraction: Float[Array, ""]
-    overshoot: Float[Array, ""]
-    softening_fraction: Float[Array, ""]
-    densification_ratio: Float[Array, ""]
-    densification_exponent: Float[Array, ""]
-    return_fraction: Float[Array, ""]
-    max_stroke_m: Float[Array, ""]
-
-    def __init__(
-        self,
-        area_m2: ArrayLike,
-        plateau_stress_Pa: ArrayLike,
-        max_stroke_m: ArrayLike,
-        rise_fraction: ArrayLike = 0.02,
-        overshoot: ArrayLike = 0.3,
-        softening_fraction: ArrayLike = 0.12,
-        densification_ratio: ArrayLike = 6.0,
-        densification_exponent: ArrayLike = 6.0,
-        return_fraction: ArrayLike = 0.3,
-    ):
-        _require_common(area_m2, plateau_stress_Pa, max_stroke_m)
-        self.area_m2 = jnp.asarray(area_m2, dtype=float)
-        self.plateau_stress_Pa = jnp.asarray(plateau_stress_Pa, dtype=float)
-        self.max_stroke_m = jnp.asarray(max_stroke_m, dtype=float)
-        self.rise_fraction = jnp.asarray(rise_fraction, dtype=float)
-        self.overshoot = jnp.asarray(overshoot, dtype=float)
-        self.softening_fraction = jnp.asarray(softening_fraction, dtype=float)
-        self.densification_ratio = jnp.asarray(densification_ratio, dtype=float)
-        self.densification_exponent = jnp.asarray(densification_exponent, dtype=float)
-        self.return_fraction = jnp.asarray(return_fraction, dtype=float)
+    area_m2: Float[Array, ""] = parameter()
+    plateau_stress_Pa: Float[Array, ""] = parameter()
+    max_stroke_m: Float[Array, ""] = parameter()
+    rise_fraction: Float[Array, ""] = parameter(0.02)
+    overshoot: Float[Array, ""] = parameter(0.3)
+    softening_fraction: Float[Array, ""] = parameter(0.12)
+    densification_ratio: Float[Array, ""] = parameter(6.0)
+    densification_exponent: Float[Array, ""] = parameter(6.0)
+    return_fraction: Float[Array, ""] = parameter(0.3)
 
     def plateau_shape(self, u):
         rise = -jnp.expm1(-u / self.rise_fraction)
@@ -90,35 +66,14 @@ class BucklingBeam(AbstractBucklingPad):
     over ``u_r`` to the plateau, which then hardens linearly as the beams wrap,
     ``shape = tanh(u/u_r) + h u``. Monotone in stroke."""
 
-    area_m2: Float[Array, ""]
-    plateau_stress_Pa: Float[Array, ""]
-    rise_fraction: Float[Array, ""]
-    hardening: Float[Array, ""]
-    densification_ratio: Float[Array, ""]
-    densification_exponent: Float[Array, ""]
-    return_fraction: Float[Array, ""]
-    max_stroke_m: Float[Array, ""]
-
-    def __init__(
-        self,
-        area_m2: ArrayLike,
-        plateau_stress_Pa: ArrayLike,
-        max_stroke_m: ArrayLike,
-        rise_fraction: ArrayLike = 0.06,
-        hardening: ArrayLike = 0.3,
-        densification_ratio: ArrayLike = 6.0,
-        densification_exponent: ArrayLike = 6.0,
-        return_fraction: ArrayLike = 0.3,
-    ):
-        _require_common(area_m2, plateau_stress_Pa, max_stroke_m)
-        self.area_m2 = jnp.asarray(area_m2, dtype=float)
-        self.plateau_stress_Pa = jnp.asarray(plateau_stress_Pa, dtype=float)
-        self.max_stroke_m = jnp.asarray(max_stroke_m, dtype=float)
-        self.rise_fraction = jnp.asarray(rise_fraction, dtype=float)
-        self.hardening = jnp.asarray(hardening, dtype=float)
-        self.densification_ratio = jnp.asarray(densification_ratio, dtype=float)
-        self.densification_exponent = jnp.asarray(densification_exponent, dtype=float)
-        self.return_fraction = jnp.asarray(return_fraction, dtype=float)
+    area_m2: Float[Array, ""] = parameter()
+    plateau_stress_Pa: Float[Array, ""] = parameter()
+    max_stroke_m: Float[Array, ""] = parameter()
+    rise_fraction: Float[Array, ""] = parameter(0.06)
+    hardening: Float[Array, ""] = parameter(0.3)
+    densification_ratio: Float[Array, ""] = parameter(6.0)
+    densification_exponent: Float[Array, ""] = parameter(6.0)
+    return_fraction: Float[Array, ""] = parameter(0.3)
 
     def plateau_shape(self, u):
         return jnp.tanh(u / self.rise_fraction) + self.hardening * u
