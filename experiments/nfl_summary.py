@@ -52,9 +52,11 @@ PROXIES = ("damage", "max_relative_displacement_m")
 
 
 def evaluate_all(matrix):
+    """Per helmet: its MatrixMetrics and the same as a dict of numpy arrays."""
     evaluate = eqx.filter_jit(evaluate_matrix)
-    results = {name: evaluate(matrix, helmet_pads(name, matrix)) for name in HELMETS}
-    return {name: jax.tree.map(np.asarray, r) for name, r in results.items()}
+    metrics = {name: evaluate(matrix, helmet_pads(name, matrix)) for name in HELMETS}
+    arrays = {name: {k: np.asarray(v) for k, v in vars(m).items()} for name, m in metrics.items()}
+    return metrics, arrays
 
 
 def fig02_locations(matrix):
@@ -178,6 +180,32 @@ def lowest_count(results, key):
     return int(np.sum(np.argmin(values, axis=0) == HELMETS.index("liquid")))
 
 
+WHY_OURS_DIFFER = """\
+- **Strain reduction is far smaller than the paper's.** In this planar model the head's
+  rotation is driven by the impulse the ram hands over times the eccentricity, and the
+  impulse is fixed by momentum exchange (ram, shell, head, carriage), not by the shape
+  of the force. A constant-force pad lowers the peaks (alpha, HIC15: liquid lowest in
+  24 of 24) but barely the angular velocity, and DAMAGE follows the angular velocity
+  (r = 0.95). THIM's displacement is likewise bounded below by the momentum the brain
+  loses (M_b v0 / (c1 + c2), REFERENCE 2.1), whatever the force shape. The paper's FE
+  brain responds to the full 3-D kinematics and to how fast the rotation builds up,
+  which a lumped planar model cannot show; its 95th-percentile MPS is not DAMAGE.
+- **Expected concussions.** The liquid helmet is lowest for every risk function, but
+  not below 1 for the rotational-acceleration functions, and the order of the
+  conventional helmets differs (air and foam, not beam, come second): the pads are
+  calibrated only to the drop-test findings (no published curves) and share one
+  engaged area, so their differences are ours, not the real helmets'. BrIC risks sit
+  near saturation (BrIC > 0.12 in every test, so AIS1+ is 24 of 24 for all helmets):
+  BrIC from peak angular velocity inherits the point above.
+- **Correlations.** With DAMAGE, angular velocity and acceleration correlate about
+  equally (0.95, 0.93) and HIC less (0.65), close to the paper's order (alpha first);
+  THIM's displacement is a translational proxy and follows HIC instead.
+- **Calibration is by construction.** Three assumed knobs (eccentricity scale, neck
+  rotational stiffness, shell spring) were tuned to the paper's three normalisers, so
+  the CM of the conventional helmets near 3 is an input, not a finding.
+"""
+
+
 def summary_markdown(results, scores, matrix, drop_peaks, corr) -> str:
     all_red = {k: reduction_at_top_speed(results, matrix, k, matrix.location_names) for k in PROXIES}
     shell_red = {k: reduction_at_top_speed(results, matrix, k, SHELL) for k in PROXIES}
@@ -218,15 +246,15 @@ def summary_markdown(results, scores, matrix, drop_peaks, corr) -> str:
         + "; ".join(f"{n} " + "/".join(f"{v:.2f}" for v in drop_peaks[n]) for n in HELMETS)
         + " |"
     )
-    lines += ["", "## Why ours differ", ""]
+    lines += ["", "## Why ours differ", "", WHY_OURS_DIFFER]
     return "\n".join(lines) + "\n"
 
 
 def main():
     OUT.mkdir(exist_ok=True)
     matrix = load_test_matrix()
-    results = evaluate_all(matrix)
-    scores = {name: score_helmet(jax.tree.map(jnp.asarray, r)) for name, r in results.items()}
+    metrics, results = evaluate_all(matrix)
+    scores = {name: score_helmet(m) for name, m in metrics.items()}
     fig02_locations(matrix)
     drop_peaks = fig07_08_drop()
     fig10_time_histories(matrix)
@@ -235,7 +263,7 @@ def main():
     corr, stacked = correlations(results)
     fig14_correlations(stacked, corr)
     (OUT / "nfl_summary.md").write_text(summary_markdown(results, scores, matrix, drop_peaks, corr))
-    dump = {n: {k: np.asarray(v).tolist() for k, v in vars(r).items()} for n, r in results.items()}
+    dump = {n: {k: v.tolist() for k, v in r.items()} for n, r in results.items()}
     dump["combined_metric"] = {n: float(scores[n].combined_metric) for n in HELMETS}
     (OUT / "nfl_results.json").write_text(json.dumps(dump))
     print((OUT / "nfl_summary.md").read_text())
