@@ -191,7 +191,8 @@ WHY_OURS_DIFFER = """\
   brain responds to the full 3-D kinematics and to how fast the rotation builds up,
   which a lumped planar model cannot show; its 95th-percentile MPS is not DAMAGE.
 - **Expected concussions.** The liquid helmet is lowest for every risk function, but
-  not below 1 for the rotational-acceleration functions, and the order of the
+  not below 1 for Rowson 2012 and the combined probability, its reduction against the
+  next best is far from 3/4, and the order of the
   conventional helmets differs (air and foam, not beam, come second): the pads are
   calibrated only to the drop-test findings (no published curves) and share one
   engaged area, so their differences are ours, not the real helmets'. BrIC risks sit

@@ -77,7 +77,7 @@ DEFAULT_MATRIX_FILE = "nfl_test_matrix.toml"
 
 def _read_matrix_file(path: str | Path | None) -> dict:
     if path is None:
-        return tomllib.loads(resources.files("helmetopt.data").joinpath(DEFAULT_MATRIX_FILE).read_text())
+        return tomllib.loads(resources.files("helmetopt").joinpath("data", DEFAULT_MATRIX_FILE).read_text())
     try:
         return tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
@@ -89,6 +89,16 @@ def _read_matrix_file(path: str | Path | None) -> dict:
 def load_test_matrix(path: str | Path | None = None) -> TestMatrix:
     """Read a test-matrix TOML (default: the built-in NFL matrix) into a TestMatrix."""
     data = _read_matrix_file(path)
+    try:
+        return _matrix_from(data)
+    except (KeyError, TypeError, ValueError) as error:
+        raise InputError(
+            f"test-matrix file {str(path)!r} is malformed ({type(error).__name__}: {error}); "
+            f"follow the layout of helmetopt/data/{DEFAULT_MATRIX_FILE}"
+        ) from None
+
+
+def _matrix_from(data: dict) -> TestMatrix:
     locations = data["location"]
     speeds = [float(v) for v in data["speeds_m_s"]]
     scale = float(data["geometry"]["eccentricity_scale"])
