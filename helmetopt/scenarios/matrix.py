@@ -42,8 +42,10 @@ class TestMatrix(eqx.Module):
 
     Per test: location index into ``location_names``, ram speed [m/s], the pad's stroke
     at that location [m], the impact line's eccentricity about the head CG [m], the
-    facemask's share of the ram footprint [-], the lateral share of THIM's skull mass
-    [-] (0 = A-P set, 1 = L-R set) and the unit rotation axis in the head frame.
+    facemask's share of the ram footprint [-], the ram's direction in the head's
+    horizontal plane [rad] (0 = striking the front), the lateral share of THIM's skull
+    mass [-] (sin^2 of that angle: 0 = A-P set, 1 = L-R set) and the unit rotation axis
+    in the head frame.
     """
 
     __test__ = False  # a data class, not a pytest test case
@@ -55,6 +57,7 @@ class TestMatrix(eqx.Module):
     max_stroke_m: Float[Array, " n"]
     eccentricity_m: Float[Array, " n"]
     facemask_fraction: Float[Array, " n"]
+    impact_azimuth_rad: Float[Array, " n"]
     lateral_share: Float[Array, " n"]
     rotation_axis: Float[Array, "n 3"]
     engaged_area_m2: Float[Array, ""]
@@ -77,7 +80,7 @@ DEFAULT_MATRIX_FILE = "nfl_test_matrix.toml"
 
 def _read_matrix_file(path: str | Path | None) -> dict:
     if path is None:
-        return tomllib.loads(resources.files("helmetopt.data").joinpath(DEFAULT_MATRIX_FILE).read_text())
+        return tomllib.loads(resources.files("helmetopt").joinpath("data", DEFAULT_MATRIX_FILE).read_text())
     try:
         return tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
@@ -89,6 +92,16 @@ def _read_matrix_file(path: str | Path | None) -> dict:
 def load_test_matrix(path: str | Path | None = None) -> TestMatrix:
     """Read a test-matrix TOML (default: the built-in NFL matrix) into a TestMatrix."""
     data = _read_matrix_file(path)
+    try:
+        return _matrix_from(data)
+    except (KeyError, TypeError, ValueError) as error:
+        raise InputError(
+            f"test-matrix file {str(path)!r} is malformed ({type(error).__name__}: {error}); "
+            f"follow the layout of helmetopt/data/{DEFAULT_MATRIX_FILE}"
+        ) from None
+
+
+def _matrix_from(data: dict) -> TestMatrix:
     locations = data["location"]
     speeds = [float(v) for v in data["speeds_m_s"]]
     scale = float(data["geometry"]["eccentricity_scale"])
@@ -107,6 +120,7 @@ def load_test_matrix(path: str | Path | None = None) -> TestMatrix:
         max_stroke_m=column("max_stroke_m"),
         eccentricity_m=scale * column("base_eccentricity_m"),
         facemask_fraction=column("facemask_fraction"),
+        impact_azimuth_rad=jnp.asarray(azimuth),
         lateral_share=jnp.asarray(np.sin(azimuth) ** 2),
         rotation_axis=jnp.asarray(axes / np.linalg.norm(axes, axis=1, keepdims=True)),
         engaged_area_m2=jnp.asarray(float(data["pads"]["engaged_area_m2"])),
