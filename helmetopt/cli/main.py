@@ -4,10 +4,10 @@ import argparse
 import sys
 
 from .._validate import InputError
-from . import drop, evaluate, metrics, ocp, optimize
+from . import drop, evaluate, metrics, ocp, optimize, sweep
 from ._common import fail
 
-COMMANDS = [drop, evaluate, metrics, ocp, optimize]
+COMMANDS = [drop, evaluate, metrics, ocp, optimize, sweep]
 
 
 class _Parser(argparse.ArgumentParser):

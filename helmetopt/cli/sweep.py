@@ -1,0 +1,112 @@
+"""``helmetopt sweep``: Monte Carlo over random impact conditions, in bounded memory."""
+
+import json
+import resource
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (after choosing the headless backend)
+import numpy as np  # noqa: E402
+
+from ..io.design import design_pads, read_design  # noqa: E402
+from ..parallel import initialize_distributed  # noqa: E402
+from ..scenarios.helmets import HELMETS, helmet_pads  # noqa: E402
+from ..scenarios.matrix import load_test_matrix  # noqa: E402
+from ..scenarios.sampling import ImpactDistribution  # noqa: E402
+from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, run_sweep  # noqa: E402
+from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float  # noqa: E402
+
+
+def _positive_int(text: str) -> int:
+    value = positive_float("count", "")(text)
+    if value != int(value):
+        fail(f"expected a whole number, got {text}")
+    return int(value)
+
+
+def register(commands) -> None:
+    parser = commands.add_parser("sweep", help="Monte Carlo over random impact speeds and locations")
+    parser.add_argument("--samples", type=_positive_int, required=True, help="number of random impacts")
+    parser.add_argument("--helmet", choices=HELMETS, default="liquid", help="helmet technology")
+    parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
+    parser.add_argument("--chunk", type=_positive_int, default=4096, help="impacts per compiled batch (memory bound)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument("--median-speed", type=positive_float("median speed", "m/s"), default=6.5, help="[m/s]")
+    parser.add_argument("--speed-log-sd", type=positive_float("log-speed sd", ""), default=0.25, help="[-]")
+    parser.add_argument("--min-speed", type=positive_float("minimum speed", "m/s"), default=3.0, help="[m/s]")
+    parser.add_argument("--max-speed", type=positive_float("maximum speed", "m/s"), default=11.0, help="[m/s]")
+    parser.add_argument("--out", default="results/sweep", help="output folder (summary JSON, histogram PNG)")
+    parser.add_argument("--distributed", action="store_true", help="call jax.distributed.initialize() first")
+    parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    parser.set_defaults(run=run)
+
+
+def run(args) -> int:
+    if args.distributed:
+        initialize_distributed()
+    distribution = ImpactDistribution(args.median_speed, args.speed_log_sd, args.min_speed, args.max_speed)
+    matrix = load_test_matrix()
+    if args.design is not None and args.helmet != "liquid":
+        fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
+    design = None if args.design is None else read_design(args.design)
+
+    def pads_for(batch):
+        return helmet_pads(args.helmet, batch) if design is None else design_pads(design, batch)
+
+    try:
+        stats = run_sweep(matrix, pads_for, args.samples, args.chunk, args.seed, distribution, progress=True)
+    except RuntimeError as error:
+        fail(str(error), EXIT_SOLVER_FAILURE)
+    summary = {
+        "helmet": args.helmet,
+        "design_file": args.design,
+        "seed": args.seed,
+        "chunk": args.chunk,
+        "distribution": {
+            "note": "ASSUMED distribution, not fitted to on-field data",
+            "median_speed_m_s": args.median_speed,
+            "log_speed_sd": args.speed_log_sd,
+            "min_speed_m_s": args.min_speed,
+            "max_speed_m_s": args.max_speed,
+            "locations": "uniform over " + ", ".join(matrix.location_names),
+        },
+        **stats.summary(),
+        "peak_memory_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep_summary.json").write_text(json.dumps(summary, indent=2))
+    _plot_histograms(stats, out / "sweep_histograms.png", summary["samples"])
+    summary["summary_file"] = str(out / "sweep_summary.json")
+    emit(summary, args.json, _render)
+    return 0
+
+
+def _plot_histograms(stats, path: Path, samples: int) -> None:
+    figure, axes = plt.subplots(2, 4, figsize=(14, 6))
+    for axis, (name, upper) in zip(axes.flat, HISTOGRAM_RANGES.items()):
+        edges = np.linspace(0.0, upper, HISTOGRAM_BINS + 1)
+        axis.stairs(stats.histograms[name] / samples, edges, fill=True)
+        axis.set_xlabel(name)
+        axis.set_ylabel("fraction of impacts")
+    axes.flat[-1].axis("off")
+    figure.suptitle(f"Monte Carlo sweep, {samples} impacts")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def _render(s: dict) -> str:
+    lines = [f"sweep: {s['samples']} impacts, helmet {s['helmet']}, bottomed out {100 * s['bottomed_out_fraction']:.2f} %"]
+    lines.append(f"  {'metric':<30} {'mean':>10} {'sd':>10} {'p5':>10} {'p50':>10} {'p95':>10} {'max':>10}")
+    for name, m in s["metrics"].items():
+        lines.append(
+            f"  {name:<30} {m['mean']:10.4g} {m['sd']:10.4g} {m['p5']:10.4g} {m['p50']:10.4g} {m['p95']:10.4g} {m['max']:10.4g}"
+        )
+    lines.append("  mean concussion risk per impact:")
+    for name, value in s["mean_concussion_risk_per_impact"].items():
+        lines.append(f"    {name:<32} {value:.4g}")
+    lines.append(f"  peak memory {s['peak_memory_MiB']:.0f} MiB; summary in {s['summary_file']}")
+    return "\n".join(lines)

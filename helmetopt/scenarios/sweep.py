@@ -1,0 +1,165 @@
+"""Monte Carlo sweep: one design over many random impacts, in bounded memory.
+
+Impacts are drawn, simulated and scored one fixed-size chunk at a time (one compiled
+function for every chunk; the last is padded and its padding masked out). Only
+streaming statistics survive a chunk: count, sum, sum of squares, min, max and a
+fixed-bin histogram per metric, and the summed concussion risk per risk function.
+They merge by addition, which is how processes of a multi-host run combine theirs.
+"""
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import equinox as eqx
+import jax
+import numpy as np
+from jax.experimental import multihost_utils
+
+from ..metrics.risk import RISK_FUNCTIONS
+from ..models.pads.base import AbstractPad
+from .matrix import TestMatrix, evaluate_matrix
+from .sampling import ImpactDistribution, sample_impacts
+
+HISTOGRAM_RANGES = {
+    "peak_linear_accel_g": 400.0,
+    "hic15": 2000.0,
+    "peak_angular_accel_rad_s2": 20000.0,
+    "peak_angular_velocity_rad_s": 100.0,
+    "bric": 2.0,
+    "damage": 1.0,
+    "max_relative_displacement_m": 0.02,
+}
+"""Upper edge of each metric's histogram (lower edge 0); larger values fall in the last
+bin, and the exact maximum is kept separately."""
+HISTOGRAM_BINS = 200
+SWEEP_FIELDS = tuple(
+    sorted(
+        set(HISTOGRAM_RANGES)
+        | {name for function in RISK_FUNCTIONS.values() for name in function.inputs}
+        | {"bottomed_out", "solver_succeeded"}
+    )
+)
+"""The metrics a sweep keeps; the rest (smooth stand-ins for objectives) is never
+computed, as XLA drops outputs nobody returns."""
+
+
+def _sweep_metrics(batch: TestMatrix, pads: AbstractPad) -> dict:
+    metrics = evaluate_matrix(batch, pads)
+    return {name: getattr(metrics, name) for name in SWEEP_FIELDS}
+
+
+@dataclass
+class StreamingStatistics:
+    """Mergeable running statistics of the per-impact metrics and risks."""
+
+    count: int = 0
+    sums: dict = field(default_factory=lambda: {name: 0.0 for name in HISTOGRAM_RANGES})
+    squares: dict = field(default_factory=lambda: {name: 0.0 for name in HISTOGRAM_RANGES})
+    minima: dict = field(default_factory=lambda: {name: np.inf for name in HISTOGRAM_RANGES})
+    maxima: dict = field(default_factory=lambda: {name: -np.inf for name in HISTOGRAM_RANGES})
+    histograms: dict = field(default_factory=lambda: {name: np.zeros(HISTOGRAM_BINS) for name in HISTOGRAM_RANGES})
+    risk_sums: dict = field(default_factory=lambda: {name: 0.0 for name in RISK_FUNCTIONS})
+    bottomed_out: int = 0
+
+    def add(self, metrics: dict, valid: np.ndarray) -> None:
+        """Fold in one chunk's metrics (:data:`SWEEP_FIELDS`); ``valid`` masks padding."""
+        self.count += int(valid.sum())
+        self.bottomed_out += int(np.asarray(metrics["bottomed_out"])[valid].sum())
+        for name, upper in HISTOGRAM_RANGES.items():
+            values = np.asarray(metrics[name])[valid]
+            self.sums[name] += float(values.sum())
+            self.squares[name] += float((values**2).sum())
+            self.minima[name] = min(self.minima[name], float(values.min()))
+            self.maxima[name] = max(self.maxima[name], float(values.max()))
+            bins = np.clip((values / upper * HISTOGRAM_BINS).astype(int), 0, HISTOGRAM_BINS - 1)
+            self.histograms[name] += np.bincount(bins, minlength=HISTOGRAM_BINS)
+        inputs = {name: np.asarray(values)[valid] for name, values in metrics.items()}
+        for name, function in RISK_FUNCTIONS.items():
+            self.risk_sums[name] += float(np.sum(function.probability(inputs)))
+
+    def merged_across_processes(self) -> "StreamingStatistics":
+        """The statistics of every process of a multi-host run, summed (a no-op alone)."""
+        if jax.process_count() == 1:
+            return self
+
+        def total(value, reduce=np.sum):
+            return reduce(multihost_utils.process_allgather(np.asarray(value)), axis=0)
+
+        merged = StreamingStatistics(count=int(total(self.count)), bottomed_out=int(total(self.bottomed_out)))
+        for name in HISTOGRAM_RANGES:
+            merged.sums[name] = float(total(self.sums[name]))
+            merged.squares[name] = float(total(self.squares[name]))
+            merged.minima[name] = float(total(self.minima[name], np.min))
+            merged.maxima[name] = float(total(self.maxima[name], np.max))
+            merged.histograms[name] = total(self.histograms[name])
+        for name in RISK_FUNCTIONS:
+            merged.risk_sums[name] = float(total(self.risk_sums[name]))
+        return merged
+
+    def summary(self) -> dict:
+        """Mean, standard deviation, min, max and 5/50/95th percentiles (from the
+        histogram, to one bin width) per metric; mean risk per impact per function."""
+        metrics = {}
+        for name, upper in HISTOGRAM_RANGES.items():
+            mean = self.sums[name] / self.count
+            variance = max(self.squares[name] / self.count - mean**2, 0.0)
+            cumulative = np.cumsum(self.histograms[name]) / self.count
+            edges = np.linspace(0.0, upper, HISTOGRAM_BINS + 1)
+            percentiles = {
+                f"p{q}": float(np.interp(q / 100, np.concatenate([[0.0], cumulative]), edges)) for q in (5, 50, 95)
+            }
+            metrics[name] = {
+                "mean": mean,
+                "sd": variance**0.5,
+                "min": self.minima[name],
+                "max": self.maxima[name],
+                **percentiles,
+                "percentile_resolution": upper / HISTOGRAM_BINS,
+            }
+        return {
+            "samples": self.count,
+            "bottomed_out_fraction": self.bottomed_out / self.count,
+            "metrics": metrics,
+            "mean_concussion_risk_per_impact": {name: total / self.count for name, total in self.risk_sums.items()},
+        }
+
+
+def run_sweep(
+    matrix: TestMatrix,
+    pads_for: Callable[[TestMatrix], AbstractPad],
+    num_samples: int,
+    chunk_size: int = 4096,
+    seed: int = 0,
+    distribution: ImpactDistribution = ImpactDistribution(),
+    progress: bool = True,
+) -> StreamingStatistics:
+    """Evaluate the design ``pads_for(batch)`` over ``num_samples`` random impacts.
+
+    Deterministic for a given seed and chunk size: chunk k draws from its own
+    generator seeded ``(seed, k)``. Chunks are shared round-robin among processes.
+    """
+    evaluate = eqx.filter_jit(_sweep_metrics)
+    stats = StreamingStatistics()
+    chunks = -(-num_samples // chunk_size)
+    mine = range(jax.process_index(), chunks, jax.process_count())
+    start = time.perf_counter()
+    for done, chunk in enumerate(mine, start=1):
+        size = min(chunk_size, num_samples - chunk * chunk_size)
+        batch = sample_impacts(matrix, chunk_size, np.random.default_rng((seed, chunk)), distribution)
+        metrics = evaluate(batch, pads_for(batch))
+        if not bool(np.all(np.asarray(metrics["solver_succeeded"]))):
+            raise RuntimeError(f"the solver failed in sweep chunk {chunk}; no statistics were produced")
+        stats.add(metrics, np.arange(chunk_size) < size)
+        if progress:
+            elapsed = time.perf_counter() - start
+            rate = stats.count / elapsed
+            remaining = (num_samples / jax.process_count() - stats.count) / rate
+            sys.stderr.write(
+                f"\rsweep: {stats.count}/{num_samples} impacts ({100 * done / len(mine):.0f} %), "
+                f"{rate:,.0f} impacts/s, {remaining:.0f} s left "
+            )
+    if progress:
+        sys.stderr.write("\n")
+    return stats.merged_across_processes()
