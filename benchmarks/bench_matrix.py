@@ -1,0 +1,89 @@
+"""24-test matrix: forward and value+grad, split-step solver vs naive Diffrax vs scipy.
+
+Run: ``python benchmarks/bench_matrix.py`` (writes benchmarks/out/bench_matrix.json).
+
+- scipy: ``solve_ivp`` (RK45, rtol 1e-8, atol 1e-10) test by test, on the same linear
+  system and contact forces (the right-hand side is NumPy matrices plus the jitted
+  contact-force law, one ~10 us dispatch per evaluation); trajectories only, no metrics, which
+  flatters the baseline.
+- naive Diffrax: ``ImpactorSolver()`` (Tsit5, PID, rtol 1e-7), vmapped, with metrics.
+- split: ``BATCH_SOLVER`` (helmetopt's default), vmapped, with metrics.
+Value+grad is that of the mean smooth DAMAGE over the 24 tests, with respect to the
+liquid helmet's damper parameters.
+"""
+
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+from scipy.integrate import solve_ivp
+
+import helmetopt  # noqa: F401
+from _common import best_time_s, first_call_s, write
+from helmetopt.scenarios.helmets import helmet_pads
+from helmetopt.scenarios.impactor_solve import ImpactorSolver
+from helmetopt.scenarios.matrix import BATCH_SOLVER, evaluate_matrix, impactor_for_test, load_test_matrix, pad_for_test
+from helmetopt.solvers import LinearContactSystem
+
+
+def scipy_loop_s(matrix, pads) -> float:
+    """Wall time [s] of 24 scipy solves over the 30 ms horizon."""
+    problems = []
+    for index in range(matrix.num_tests):
+        impactor = impactor_for_test(matrix, index, pad_for_test(pads, index))
+        y0 = impactor.initial_state(matrix.speed_m_s[index])
+        system, _ = LinearContactSystem.from_dynamics(
+            impactor.dynamics, impactor.contact_strokes_m, impactor.contact_rates_m_s, impactor.contact_forces_N, y0, 3
+        )
+        forces = jax.jit(lambda s, w, impactor=impactor: impactor.contact_forces_N(s, w))
+        matrices = [np.asarray(m) for m in (system.state_matrix, system.impulse_matrix, system.stroke_matrix, system.rate_matrix)]
+        forces(jnp.zeros(3), jnp.zeros(3))
+        problems.append((matrices, forces, np.asarray(ravel_pytree(y0)[0])))
+    start = time.perf_counter()
+    for (a, b, c_s, c_w), forces, y0 in problems:
+        rhs = lambda t, y, a=a, b=b, c_s=c_s, c_w=c_w, forces=forces: a @ y + b @ np.asarray(forces(c_s @ y, c_w @ y))  # noqa: E731
+        solution = solve_ivp(rhs, (0.0, BATCH_SOLVER.horizon_s), y0, method="RK45", rtol=1e-8, atol=1e-10,
+                             t_eval=BATCH_SOLVER.sample_times_s())
+        assert solution.success, solution.message
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    matrix = load_test_matrix()
+    pads = helmet_pads("liquid", matrix)
+    results = {}
+    for name, solver in [("split", BATCH_SOLVER), ("diffrax", ImpactorSolver())]:
+        forward = eqx.filter_jit(lambda p, s=solver: evaluate_matrix(matrix, p, s))
+        objective = eqx.filter_jit(
+            eqx.filter_value_and_grad(lambda p, s=solver: jnp.mean(evaluate_matrix(matrix, p, s).smooth_damage))
+        )
+        results[name] = {
+            "forward_compile_s": first_call_s(forward, pads),
+            "forward_s": best_time_s(forward, pads),
+            "value_and_grad_compile_s": first_call_s(objective, pads),
+            "value_and_grad_s": best_time_s(objective, pads),
+        }
+        print(name, results[name], flush=True)
+    results["scipy_rk45_loop_s"] = scipy_loop_s(matrix, pads)
+    split = results["split"]
+    results["ratios"] = {
+        "scipy_over_split_forward": results["scipy_rk45_loop_s"] / split["forward_s"],
+        "diffrax_over_split_forward": results["diffrax"]["forward_s"] / split["forward_s"],
+        "split_value_and_grad_over_forward": split["value_and_grad_s"] / split["forward_s"],
+        "diffrax_value_and_grad_over_split": results["diffrax"]["value_and_grad_s"] / split["value_and_grad_s"],
+    }
+    path = write("bench_matrix", results)
+    print(f"{'':28}{'split':>12}{'diffrax':>12}")
+    for key in ["forward_compile_s", "forward_s", "value_and_grad_compile_s", "value_and_grad_s"]:
+        print(f"{key:28}{results['split'][key]:12.4f}{results['diffrax'][key]:12.4f}")
+    print(f"scipy RK45 loop (24 tests)  {results['scipy_rk45_loop_s']:.3f} s")
+    for key, value in results["ratios"].items():
+        print(f"{key:40} {value:10.1f}")
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
