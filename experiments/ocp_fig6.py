@@ -7,11 +7,13 @@ is near-optimal. Writes experiments/out/ocp_fig6.png and experiments/out/ocp_sum
 (reading benchmarks/out/bench_ocp.json, if present, for the JAX-vs-CasADi and ``paper``
 formulation lines).
 
-Run: python experiments/ocp_fig6.py
+Run: python experiments/ocp_fig6.py  (then ``--bench-only`` appends the benchmark lines
+to the summary if the benchmark finished later)
 """
 
 import json
 import pathlib
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -140,29 +142,38 @@ def summary(cases, elastic, delta, constant, swept) -> str:
         e, d = swept["elastic"], swept["delta"]
         lines.append(f"| {kf} | {cf} | {_gap_pct(e, n):.1f} | {_gap_pct(d, n):.1f} | "
                      f"{float(d.objective_m[n] / d.creep_bound_m[n]):.3f} |")
-    if BENCH.exists():
-        bench = json.loads(BENCH.read_text())
-        lines += ["", "## JAX vs CasADi and the `paper` formulation (from `benchmarks/out/bench_ocp.json`)", ""]
-        for run in bench["runs"]:
-            lines.append(f"- {run['formulation']} / {run['objective']}: max |objective difference| "
-                         f"{100 * run['max_abs_objective_rel_diff']:.3f} %, max force L2 difference "
-                         f"{100 * run['max_force_rel_l2_diff']:.2f} %, degenerate (JAX, CasADi): "
-                         f"{sum(r['jax_degenerate'] for r in run['cases'])}/12, {sum(r['casadi_degenerate'] for r in run['cases'])}/12")
-        paper = next(run for run in bench["runs"] if run["formulation"] == "paper")
-        lines.append(f"- `paper` t_f range (CasADi): {1e3 * min(r['casadi_t_f_s'] for r in paper['cases']):.3f}-"
-                     f"{1e3 * max(r['casadi_t_f_s'] for r in paper['cases']):.3f} ms vs the paper's 2D/v0 = 6.5-18.2 ms: "
-                     "the literal formulation collapses and is reported as degenerate.")
+    return "\n".join(lines) + "\n"
+
+
+def bench_section() -> str:
+    """JAX-vs-CasADi agreement and the ``paper`` collapse, from the benchmark's JSON."""
+    bench = json.loads(BENCH.read_text())
+    lines = ["", "## JAX vs CasADi and the `paper` formulation (from `benchmarks/out/bench_ocp.json`)", ""]
+    for run in bench["runs"]:
+        lines.append(f"- {run['formulation']} / {run['objective']}: max |objective difference| "
+                     f"{100 * run['max_abs_objective_rel_diff']:.3f} %, max force L2 difference "
+                     f"{100 * run['max_force_rel_l2_diff']:.2f} %, degenerate (JAX, CasADi): "
+                     f"{sum(r['jax_degenerate'] for r in run['cases'])}/12, {sum(r['casadi_degenerate'] for r in run['cases'])}/12")
+    paper = next(run for run in bench["runs"] if run["formulation"] == "paper")
+    lines.append(f"- `paper` t_f range (CasADi): {1e3 * min(r['casadi_t_f_s'] for r in paper['cases']):.3f}-"
+                 f"{1e3 * max(r['casadi_t_f_s'] for r in paper['cases']):.3f} ms vs the paper's 2D/v0 = 6.5-18.2 ms: "
+                 "the literal formulation collapses and is reported as degenerate.")
     return "\n".join(lines) + "\n"
 
 
 def main() -> None:
+    if sys.argv[1:] == ["--bench-only"]:  # the benchmark finished after the solves below
+        with open(OUT / "ocp_summary.md", "a") as summary_file:
+            summary_file.write(bench_section() + "\n")
+        return
     OUT.mkdir(exist_ok=True)
     cases = paper_cases()
     elastic = ForceOCP(objective="elastic").solve_batch(cases)
     delta = ForceOCP(objective="delta").solve_batch(cases)
     constant = constant_solution(ForceOCP(objective="delta"), cases)
     plot(cases, elastic, delta, constant)
-    (OUT / "ocp_summary.md").write_text(summary(cases, elastic, delta, constant, sweep()))
+    text = summary(cases, elastic, delta, constant, sweep())
+    (OUT / "ocp_summary.md").write_text(text + (bench_section() + "\n" if BENCH.exists() else ""))
     print((OUT / "ocp_summary.md").read_text())
 
 

@@ -86,7 +86,11 @@ def paper_cases(directions=("ap", "lr"), **coupling) -> ImpactCase:
 
 class OCPSolution(eqx.Module):
     """Optimum of one case (SI units). ``objective_m`` is the optimised quantity;
-    both maxima are over the impact nodes and the free window, whatever the formulation."""
+    both maxima are over the impact nodes and the free window, whatever the formulation.
+    ``converged``: constraints met to ``converged_violation`` (scaled); optimality is not
+    certified (the CasADi reference checks it). ``degenerate``: t_f below 1 ms, a force
+    above ten times ``M v0^2/(2D)``, or more than 10 % of the head's momentum still in
+    the brain at t_f (``brain_momentum_fraction``)."""
 
     force_N: Float[Array, " n"]
     time_s: Float[Array, " n+1"]
