@@ -135,7 +135,12 @@ def summary(cases, elastic, delta, constant, swept) -> str:
             f"{_gap_pct(delta, i):.1f} | {1e3 * float(delta.creep_bound_m[i]):.4f} | {1e3 * float(delta.final_time_s[i]):.2f} |")
     shape = [float(jnp.std(elastic.force_N[i]) / jnp.mean(elastic.force_N[i])) for i in range(12)]
     lines += ["", f"Elastic optimum force: coefficient of variation over [0, t_f] {100 * min(shape):.1f}-{100 * max(shape):.1f} % "
-              "(a short ramp at the start, then flat: the paper's 'about constant' holds for the shape-dependent part).", "",
+              "(IPOPT finds the same profile): over the first ~3 ms the held force alternates, cancelling at the nodes the "
+              "skull-brain ringing that a force step excites, then it is flat at ~0.97 M v0^2/(2D) with t_f 1-6 % above "
+              "2D/v0. So the optimum is about constant as the paper says, but the constant force itself is 15-44 % worse in "
+              "`elastic` and 11-30 % worse in `delta` (whose optimum sits on the creep bound with a decaying force and a "
+              "long t_f). The alternation is a feature of the node-sampled ZOH problem; a force-rate limit would smooth it "
+              "(not added).", "",
               f"## Sweep of c1 and k1 (A-P, {SWEEP_CASE[0]} m/s, {int(SWEEP_CASE[1] * 1e3)} mm; factors on the calibrated values)", "",
               "| k1 factor | c1 factor | elastic gap [%] | delta gap [%] | delta opt / creep bound |", "|---|---|---|---|---|"]
     for n, (kf, cf) in enumerate((kf, cf) for kf in SWEEP_FACTORS for cf in SWEEP_FACTORS):
