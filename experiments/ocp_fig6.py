@@ -136,7 +136,7 @@ def summary(cases, elastic, delta, constant, swept) -> str:
     shape = [float(jnp.std(elastic.force_N[i]) / jnp.mean(elastic.force_N[i])) for i in range(12)]
     lines += ["", f"Elastic optimum force: coefficient of variation over [0, t_f] {100 * min(shape):.1f}-{100 * max(shape):.1f} % "
               "(IPOPT finds the same profile): over the first ~3 ms the held force alternates, cancelling at the nodes the "
-              "skull-brain ringing that a force step excites, then it is flat at ~0.97 M v0^2/(2D) with t_f 1-6 % above "
+              "skull-brain ringing that a force step excites, then it is flat near M v0^2/(2D) (0.97 of it for A-P 9.3 m/s, 50 mm) with t_f 1-6 % above "
               "2D/v0. So the optimum is about constant as the paper says, but the constant force itself is 15-44 % worse in "
               "`elastic` and 11-30 % worse in `delta` (whose optimum sits on the creep bound with a decaying force and a "
               "long t_f). The alternation is a feature of the node-sampled ZOH problem; a force-rate limit would smooth it "
