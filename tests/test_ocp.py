@@ -105,9 +105,9 @@ def test_paper_formulation_collapses_under_ipopt_and_is_reported():
     assert float(solution.max_relative_displacement_m) > 5 * float(solution.objective_m)
 
 
-# One front and one side case, at the extremes of the paper's stopping times; the
-# benchmark checks all 12 cases (benchmarks/bench_ocp.py).
-AGREEMENT_CASES = [("ap", 9.3, 0.03), ("lr", 5.5, 0.05)]
+# The paper's shortest stop (front head, 9.3 m/s, 30 mm) keeps the suite short; the
+# benchmark checks all 12 cases at N = 40 (benchmarks/bench_ocp.py, RESULTS.md).
+AGREEMENT_CASES = [("ap", 9.3, 0.03)]
 NODES = 20
 
 
