@@ -4,6 +4,7 @@ import json
 import sys
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -87,11 +88,12 @@ def test_bad_input_is_rejected_with_one_line_errors():
 def test_impulsive_stop_is_flagged_degenerate_and_constant_force_is_not():
     case = ImpactCase(HEAD, 7.4, 0.05)
     problem = ForceOCP(formulation="paper", objective="delta", num_intervals=1)
+    summarise = eqx.filter_jit(problem.summarise)
     dt = 1e-4  # stop the 0.45 kg skull alone in 0.1 ms: the paper formulation's optimum
-    impulsive = problem.summarise(case, jnp.array([float(HEAD.skull_mass_kg) * 7.4 / dt]), dt)
+    impulsive = summarise(case, jnp.array([float(HEAD.skull_mass_kg) * 7.4 / dt]), dt)
     assert bool(impulsive.degenerate) and bool(impulsive.final_time_collapsed) and bool(impulsive.force_spike)
     assert float(impulsive.brain_momentum_fraction) > 0.8
-    steady = problem.summarise(case, jnp.array([float(case.constant_force_N)]), float(case.stopping_time_s))
+    steady = summarise(case, jnp.array([float(case.constant_force_N)]), float(case.stopping_time_s))
     assert not bool(steady.degenerate)
 
 
