@@ -5,6 +5,7 @@ import time
 
 import jax
 
+from ..optimize.casadi_ref import solve_casadi
 from ..optimize.ocp import DIRECTIONS, FORMULATIONS, OBJECTIVES, ForceOCP, ImpactCase
 from ._common import emit, positive_float
 from .drop import head_parameters
@@ -38,8 +39,6 @@ def run(args) -> int:
     case = ImpactCase(DIRECTIONS[args.direction](), args.speed, args.stroke)
     start = time.perf_counter()
     if args.solver == "casadi":
-        from ..optimize.casadi_ref import solve_casadi
-
         solution = solve_casadi(problem, case)
     else:
         solution = jax.block_until_ready(problem.solve_batch(jax.tree.map(lambda leaf: leaf[None], case)))
