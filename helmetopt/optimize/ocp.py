@@ -20,7 +20,7 @@ Formulations:
 
 Objectives: ``delta`` = max |x_b - x_s| (the paper's); ``elastic`` = max |x_1 - x_s|,
 the spring deflection that the force shape controls. ``delta`` is bounded below by the
-creep offset ``M_b v0 / (c1 + c2)`` for every force profile (THIM has no restoring
+creep offset ``M_b v0 / (c1 + c2)`` for every force that stops the head (THIM has no restoring
 spring between skull and brain), so its optimum value is well defined but its profile
 is not; ``elastic`` has a well-defined optimal profile.
 """
