@@ -217,5 +217,5 @@ class THIM(AbstractHead):
 
     def creep_bound_m(self, speed_m_s: ArrayLike) -> Float[Array, ""]:
         """Permanent brain-skull offset ``M_b v0 / (c1 + c2)`` [m] once the head has
-        stopped: a lower bound on max |x_b - x_s| for any force (REFERENCE 2.1)."""
+        stopped: a lower bound on max |x_b - x_s| for any force that stops the head."""
         return self.brain_mass_kg * _as_array(speed_m_s) / (self.c1_N_s_m + self.c2_N_s_m)

@@ -41,8 +41,8 @@ PAPER_SPEEDS_M_S = (5.5, 7.4, 9.3)
 PAPER_STROKES_M = (0.05, 0.03)
 DIRECTIONS = {"ap": THIM.anterior_posterior, "lr": THIM.lateral}
 
-# Degeneracy thresholds of the ``paper`` formulation (the collapse reported by the issue
-# and REFERENCE 2.1: t_f below 1 ms, forces of hundreds of kN, brain still moving).
+# Degeneracy thresholds of the ``paper`` formulation (the collapse IPOPT shows on the
+# paper's literal statement: t_f below 1 ms, forces of tens to hundreds of kN, brain moving).
 COLLAPSED_FINAL_TIME_S = 1e-3
 FORCE_SPIKE_FACTOR = 10.0
 LEFT_MOMENTUM_FRACTION = 0.1
