@@ -4,6 +4,7 @@ import json
 import sys
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -87,11 +88,12 @@ def test_bad_input_is_rejected_with_one_line_errors():
 def test_impulsive_stop_is_flagged_degenerate_and_constant_force_is_not():
     case = ImpactCase(HEAD, 7.4, 0.05)
     problem = ForceOCP(formulation="paper", objective="delta", num_intervals=1)
+    summarise = eqx.filter_jit(problem.summarise)
     dt = 1e-4  # stop the 0.45 kg skull alone in 0.1 ms: the paper formulation's optimum
-    impulsive = problem.summarise(case, jnp.array([float(HEAD.skull_mass_kg) * 7.4 / dt]), dt)
+    impulsive = summarise(case, jnp.array([float(HEAD.skull_mass_kg) * 7.4 / dt]), dt)
     assert bool(impulsive.degenerate) and bool(impulsive.final_time_collapsed) and bool(impulsive.force_spike)
     assert float(impulsive.brain_momentum_fraction) > 0.8
-    steady = problem.summarise(case, jnp.array([float(case.constant_force_N)]), float(case.stopping_time_s))
+    steady = summarise(case, jnp.array([float(case.constant_force_N)]), float(case.stopping_time_s))
     assert not bool(steady.degenerate)
 
 
@@ -105,9 +107,9 @@ def test_paper_formulation_collapses_under_ipopt_and_is_reported():
     assert float(solution.max_relative_displacement_m) > 5 * float(solution.objective_m)
 
 
-# One front and one side case, at the extremes of the paper's stopping times; the
-# benchmark checks all 12 cases (benchmarks/bench_ocp.py).
-AGREEMENT_CASES = [("ap", 9.3, 0.03), ("lr", 5.5, 0.05)]
+# The paper's shortest stop (front head, 9.3 m/s, 30 mm) keeps the suite short; the
+# benchmark checks all 12 cases at N = 40 (benchmarks/bench_ocp.py, RESULTS.md).
+AGREEMENT_CASES = [("ap", 9.3, 0.03)]
 NODES = 20
 
 

@@ -20,7 +20,7 @@ Formulations:
 
 Objectives: ``delta`` = max |x_b - x_s| (the paper's); ``elastic`` = max |x_1 - x_s|,
 the spring deflection that the force shape controls. ``delta`` is bounded below by the
-creep offset ``M_b v0 / (c1 + c2)`` for every force profile (THIM has no restoring
+creep offset ``M_b v0 / (c1 + c2)`` for every force that stops the head (THIM has no restoring
 spring between skull and brain), so its optimum value is well defined but its profile
 is not; ``elastic`` has a well-defined optimal profile.
 """
@@ -41,8 +41,8 @@ PAPER_SPEEDS_M_S = (5.5, 7.4, 9.3)
 PAPER_STROKES_M = (0.05, 0.03)
 DIRECTIONS = {"ap": THIM.anterior_posterior, "lr": THIM.lateral}
 
-# Degeneracy thresholds of the ``paper`` formulation (the collapse reported by the issue
-# and REFERENCE 2.1: t_f below 1 ms, forces of hundreds of kN, brain still moving).
+# Degeneracy thresholds of the ``paper`` formulation (the collapse IPOPT shows on the
+# paper's literal statement: t_f below 1 ms, forces of tens to hundreds of kN, brain moving).
 COLLAPSED_FINAL_TIME_S = 1e-3
 FORCE_SPIKE_FACTOR = 10.0
 LEFT_MOMENTUM_FRACTION = 0.1
@@ -86,7 +86,11 @@ def paper_cases(directions=("ap", "lr"), **coupling) -> ImpactCase:
 
 class OCPSolution(eqx.Module):
     """Optimum of one case (SI units). ``objective_m`` is the optimised quantity;
-    both maxima are over the impact nodes and the free window, whatever the formulation."""
+    both maxima are over the impact nodes and the free window, whatever the formulation.
+    ``converged``: constraints met to ``converged_violation`` (scaled); optimality is not
+    certified (the CasADi reference checks it). ``degenerate``: t_f below 1 ms, a force
+    above ten times ``M v0^2/(2D)``, or more than 10 % of the head's momentum still in
+    the brain at t_f (``brain_momentum_fraction``)."""
 
     force_N: Float[Array, " n"]
     time_s: Float[Array, " n+1"]
