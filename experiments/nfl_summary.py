@@ -70,7 +70,7 @@ def fig02_locations(matrix):
         ax.annotate(name, xy=(x, y), xytext=((1.5 + 0.3 * stack) * x, (1.5 + 0.3 * stack) * y + 0.15 * stack),
                     arrowprops={"arrowstyle": "->"}, ha="center")
     ax.set_xlim(-2, 2), ax.set_ylim(-2, 2), ax.set_aspect("equal")
-    ax.set_title("Impact lines (top view, face towards -x); assumed, see data file")
+    ax.set_title("Impact lines, top view, face towards -x (assumed; see data file)", fontsize=9)
     fig.savefig(OUT / "fig02_locations.png", dpi=120), plt.close(fig)
 
 

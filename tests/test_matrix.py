@@ -146,3 +146,10 @@ def test_expected_concussions_are_sums_of_per_test_risks(foam):
     alpha = float(foam.peak_angular_accel_rad_s2[0])
     hand = 1.0 / (1.0 + np.exp(-(-12.531 + 0.0020 * alpha)))
     assert float(score.risk["rowson2012_rotational"][0]) == pytest.approx(hand, rel=1e-12)
+
+
+def test_malformed_matrix_file_gives_one_line_error(tmp_path):
+    path = tmp_path / "matrix.toml"
+    path.write_text("speeds_m_s = [5.5]\n")
+    with pytest.raises(InputError, match="malformed \\(KeyError: 'location'\\)"):
+        load_test_matrix(path)
