@@ -52,7 +52,7 @@ def test_reconstructed_stroke_matches_the_simulated_one(records):
 
 
 def test_fit_recovers_known_parameters_from_noisy_drops(records):
-    fit = fit_pad(foam(START), records, list(TRUE))
+    fit = fit_pad(foam(START), records, list(TRUE), adam_steps=100, lbfgs_steps=60)
     recovered = {name: float(value) for name, value in fit.values.items()}
     # Plateau and onset shape every sample; the unloading branch is short and noisy;
     # densification shows only in the last millimetres of the 5.5 m/s drop.

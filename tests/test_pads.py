@@ -2,6 +2,7 @@
 monotone where the docstring claims it, smooth (C1) at contact, and the drop-test
 finding the conventional pads are calibrated to."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -10,7 +11,9 @@ import pytest
 import helmetopt  # noqa: F401
 from helmetopt._validate import InputError
 from helmetopt.models.pads import AirDamper, BucklingBeam, BucklingCone, FluidDamper, FoamPad
-from helmetopt.scenarios.pad_drop import DROP_SPEEDS_M_S, constant_force_level_N, drop_pad, simulate_pad_drop
+from helmetopt.models.head import RigidHead
+from helmetopt.scenarios.drop import DropImpact
+from helmetopt.scenarios.pad_drop import DROP_MASS_KG, DROP_SPEEDS_M_S, constant_force_level_N, drop_pad
 
 AREA, STROKE = 3.6e-3, 0.035
 PADS = {
@@ -99,17 +102,19 @@ def test_air_column_shorter_than_stroke_is_rejected():
 
 @pytest.fixture(scope="module")
 def drop_peaks():
-    return {
-        name: [float(simulate_pad_drop(drop_pad(name), v).peak_force_N) / constant_force_level_N(v) for v in DROP_SPEEDS_M_S]
-        for name in ["foam", "cone", "air", "beam", "liquid"]
-    }
+    """Peak force over the constant-force level, per helmet pad and drop speed."""
+    simulate = eqx.filter_jit(lambda impact, v: jnp.max(impact.simulate(v).force_N))
+    peaks = {}
+    for name in ["foam", "cone", "air", "beam"]:
+        impact = DropImpact(RigidHead(DROP_MASS_KG), drop_pad(name), num_samples=512, rtol=1e-7, atol=1e-10)
+        peaks[name] = [float(simulate(impact, jnp.asarray(v))) / constant_force_level_N(v) for v in DROP_SPEEDS_M_S]
+    return peaks
 
 
 def test_drop_test_conventional_pads_peak_well_above_constant_force(drop_peaks):
+    # (The liquid damper's constant force is checked in test_drop_closed_form.py.)
     for name in ["foam", "cone", "air", "beam"]:
         assert min(drop_peaks[name]) > 1.5, name
-    # The closed-form liquid damper holds the constant force (0.25% design margin).
-    assert drop_peaks["liquid"] == pytest.approx([1.0, 1.0, 1.0], abs=0.01)
 
 
 def test_drop_test_air_damper_peaks_highest(drop_peaks):
