@@ -36,8 +36,11 @@ def _window_scan(
         valid = (index + lag < n) & (duration <= window_s * (1 + 1e-12)) & (duration > 0)
         safe_duration = jnp.where(valid, duration, 1.0)
         mean = jnp.maximum((jnp.roll(integral, -lag) - integral) / safe_duration, 0.0)
-        # mean**2.5 as mean^2 sqrt(mean): same value, a fraction of pow's cost.
-        values = jnp.where(valid, safe_duration * mean**2 * jnp.sqrt(mean), 0.0)
+        # mean**2.5 as mean^2 sqrt(mean): same value, a fraction of pow's cost. The sqrt
+        # takes a floored argument: sqrt's infinite slope at 0 times mean^2 = 0 would
+        # otherwise make the gradient NaN for every window with zero mean.
+        root = jnp.sqrt(jnp.maximum(mean, jnp.finfo(mean.dtype).tiny))
+        values = jnp.where(valid, safe_duration * mean**2 * root, 0.0)
         return reduce(carry, values, valid), None
 
     lags = jnp.arange(1, _max_lag(time_s, window_s) + 1)
