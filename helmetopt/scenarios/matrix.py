@@ -132,9 +132,12 @@ def _matrix_from(data: dict) -> TestMatrix:
 
 MatrixSolver = ImpactorSolver | SplitStepSolver
 BATCH_SOLVER = SplitStepSolver(step_s=2.5e-5, num_steps=1200, save_every=4)
-"""Default for matrix evaluation: 30 ms in 25 us split steps, sampled at 10 kHz (the
-SAE J211 minimum for head acceleration). ``ImpactorSolver()`` (adaptive Diffrax) is the
-reference it is checked against (``benchmarks/bench_accuracy.py``)."""
+"""Default for matrix evaluation, design optimisation and sweeps: 30 ms in 25 us split
+steps, sampled at 10 kHz (the SAE J211 minimum for head acceleration). Peak metrics are
+within ~1 % of an rtol 1e-10 adaptive reference (``benchmarks/bench_accuracy.py``)."""
+REPORTING_SOLVER = SplitStepSolver(step_s=6.25e-6, num_steps=4800, save_every=16)
+"""For reported numbers (``helmetopt evaluate``): 6.25 us steps, 4x the work, within
+~0.1 %: the scheme is second order, so the error falls 4x per halving of the step."""
 
 
 class MatrixMetrics(eqx.Module):
