@@ -17,17 +17,10 @@ from _common import write
 from helmetopt.scenarios.helmets import HELMETS, helmet_pads
 from helmetopt.scenarios.impactor_solve import ImpactorSolver
 from helmetopt.scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER, evaluate_matrix, load_test_matrix
+from helmetopt.scenarios.sweep import HISTOGRAM_RANGES
 from helmetopt.solvers import SplitStepSolver
 
-METRICS = (
-    "peak_linear_accel_g",
-    "hic15",
-    "peak_angular_accel_rad_s2",
-    "peak_angular_velocity_rad_s",
-    "bric",
-    "damage",
-    "max_relative_displacement_m",
-)
+METRICS = tuple(HISTOGRAM_RANGES)
 REFERENCE = ImpactorSolver(num_samples=12001, rtol=1e-10, atol=1e-13, max_steps=400_000)
 EVERY_STEP = SplitStepSolver(step_s=BATCH_SOLVER.step_s, num_steps=BATCH_SOLVER.num_steps, save_every=1)
 
