@@ -4,10 +4,10 @@ import argparse
 import sys
 
 from .._validate import InputError
-from . import drop, optimize
+from . import drop, export, optimize
 from ._common import fail
 
-COMMANDS = [drop, optimize]
+COMMANDS = [drop, optimize, export]
 
 
 class _Parser(argparse.ArgumentParser):

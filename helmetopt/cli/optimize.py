@@ -1,12 +1,115 @@
-"""``helmetopt optimize``: the design optimiser (issue: design optimiser, not yet built)."""
+"""``helmetopt optimize``: gradient-based design of the fluid damper's orifice schedule
+and stroke (config reference: :mod:`helmetopt.io.config`)."""
 
-from ._common import fail
+import dataclasses
+import sys
+from pathlib import Path
+
+import equinox as eqx
+import numpy as np
+
+from ..io.config import load_config
+from ..io.plots import plot_force_stroke, plot_history, plot_metrics, plot_schedule
+from ..io.results import design_locations, write_design, write_history
+from ..optimize.loop import optimize
+from ..optimize.objectives import evaluate_design
+from ..optimize.problem import build_problem
+from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
+
+REPORTED_METRICS = ("peak_force_N", "hic15", "max_relative_displacement_m", "stroke_used_m")
 
 
 def register(commands) -> None:
-    parser = commands.add_parser("optimize", help="optimise a fluid-damper design (not yet available)")
+    parser = commands.add_parser("optimize", help="optimise a fluid-damper design (orifice schedule, stroke)")
+    parser.add_argument("--config", type=Path, help="TOML configuration (default: built-in)")
+    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results/)")
+    parser.add_argument("--head", choices=["rigid", "thim-ap", "thim-lr"], help="override [scenario] head")
+    parser.add_argument("--iterations", type=int, help="override [optimizer] adam_iterations")
+    parser.add_argument("--stroke", type=positive_float("stroke", "m"), help="fix the stroke D [m] (both bounds)")
+    parser.add_argument("--no-resume", action="store_true", help="ignore and overwrite an existing checkpoint")
+    parser.add_argument("--json", action="store_true", help="print one JSON summary object")
     parser.set_defaults(run=run)
 
 
+def _overridden(config, args):
+    """The configuration with the command-line overrides applied."""
+    if args.head:
+        config = dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, head=args.head))
+    if args.iterations is not None:
+        if args.iterations < 0:
+            fail(f"--iterations must be >= 0, got {args.iterations}")
+        config = dataclasses.replace(config, optimizer=dataclasses.replace(config.optimizer, adam_iterations=args.iterations))
+    if args.stroke:
+        design = dataclasses.replace(config.design, min_stroke_m=args.stroke, max_stroke_m=args.stroke, initial_stroke_m=args.stroke)
+        config = dataclasses.replace(config, design=design)
+    return config
+
+
+def _metrics_table(metrics: dict) -> dict:
+    return {name: np.asarray(metrics[name]).tolist() for name in REPORTED_METRICS if name in metrics}
+
+
 def run(args) -> int:
-    fail("'helmetopt optimize' is not available yet: the design optimiser is still being built", code=1)
+    config = _overridden(load_config(args.config), args)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    checkpoint = out / "checkpoint.npz" if config.output.checkpoint else None
+    if checkpoint is not None and args.no_resume and checkpoint.exists():
+        checkpoint.unlink()
+    problem = build_problem(config)
+    progress = (lambda line: sys.stderr.write(line + "\n")) if not args.json else (lambda line: None)
+    result = optimize(problem.design, problem.spec, problem.objective, problem.batch, config.optimizer,
+                      checkpoint, config.fingerprint(), progress)
+    before = evaluate_design(problem.design, problem.batch)
+    after = evaluate_design(result.design, problem.batch)
+    if not bool(np.all(after["solver_succeeded"])):
+        fail("the ODE solver failed on the optimised design; no design was written", EXIT_SOLVER_FAILURE)
+    objective = problem.objective
+    locations = design_locations(result.design, problem.batch.location_names)
+    summary = {
+        "objective_initial": float(objective.value(before, problem.design, problem.batch)),
+        "objective_final": float(objective.value(after, result.design, problem.batch)),
+        "objective_terms": list(objective.names),
+        "objective_terms_initial": np.asarray(objective.aggregated(before, problem.design, problem.batch)).tolist(),
+        "objective_terms_final": np.asarray(objective.aggregated(after, result.design, problem.batch)).tolist(),
+        "iterations": result.iterations,
+        "stop_reason": result.stop_reason,
+        "tests": {"speed_m_s": np.asarray(problem.batch.speed_m_s).tolist(),
+                  "location": [problem.batch.location_names[i] for i in np.asarray(problem.batch.location_index)]},
+        "metrics_initial": _metrics_table(before),
+        "metrics_final": _metrics_table(after),
+    }
+    design_file = out / "design.json"
+    write_design(design_file, locations, summary, config.as_dict())
+    write_history(out / "history.csv", result.history)
+    if config.output.plots:
+        _plots(out, problem, result, summary)
+    emit({**summary, "design_file": str(design_file), "output_dir": str(out)}, args.json, _render)
+    return 0
+
+
+def _plots(out: Path, problem, result, summary: dict) -> None:
+    batch = problem.batch
+    curves = {}
+    for label, design in (("initial", problem.design), ("optimised", result.design)):
+        stroke = np.linspace(0.0, float(design.max_stroke_m()[0]), 200)
+        curves[label] = (stroke, np.asarray(design.location_area_m2(0, stroke)))
+    trajectories = eqx.filter_jit(batch.trajectories)(result.design.pads(batch.location_index))
+    traces = {}
+    for t, speed in enumerate(np.asarray(batch.speed_m_s)):
+        impact = np.asarray(trajectories.time_s[t]) <= float(trajectories.impact_duration_s[t])
+        traces[f"{speed:g} m/s"] = (np.asarray(trajectories.stroke_m[t])[impact], np.asarray(trajectories.force_N[t])[impact])
+    plot_schedule(out / "orifice_schedule.png", curves)
+    plot_force_stroke(out / "force_stroke.png", traces)
+    plot_history(out / "objective_history.png", result.history)
+    labels = [f"{loc} {v:g}" for loc, v in zip(summary["tests"]["location"], summary["tests"]["speed_m_s"])]
+    plot_metrics(out / "metrics.png", labels, summary["metrics_initial"], summary["metrics_final"])
+
+
+def _render(p: dict) -> str:
+    return "\n".join([
+        f"optimize: {p['iterations']} iterations ({p['stop_reason']})",
+        f"  objective  {p['objective_initial']:.6g} -> {p['objective_final']:.6g}",
+        *(f"  {name:22s} {a:.6g} -> {b:.6g}" for name, a, b in zip(p["objective_terms"], p["objective_terms_initial"], p["objective_terms_final"])),
+        f"  design     {p['design_file']}",
+    ])

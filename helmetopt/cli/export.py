@@ -1,0 +1,21 @@
+"""``helmetopt export-lsdyna``: a design.json as LS-DYNA MAT_070 cards and curves."""
+
+from pathlib import Path
+
+from ..io.lsdyna import UNIT_SYSTEMS, keyword_text
+from ..io.results import read_design_locations
+
+
+def register(commands) -> None:
+    parser = commands.add_parser("export-lsdyna", help="write a design as an LS-DYNA keyword file (MAT_070)")
+    parser.add_argument("design", type=Path, help="design.json written by 'helmetopt optimize'")
+    parser.add_argument("-o", "--output", type=Path, required=True, help="keyword file to write, e.g. damper.k")
+    parser.add_argument("--units", choices=list(UNIT_SYSTEMS), default="SI", help="unit system (default SI)")
+    parser.set_defaults(run=run)
+
+
+def run(args) -> int:
+    locations = read_design_locations(args.design)
+    args.output.write_text(keyword_text(locations, args.units))
+    print(f"wrote {args.output} ({len(locations)} damper(s), units {args.units})")
+    return 0

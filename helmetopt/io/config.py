@@ -1,0 +1,234 @@
+"""TOML configuration of ``helmetopt optimize``: every option, its default, and checks.
+
+Sections ``[scenario]``, ``[design]``, ``[objective]``, ``[optimizer]``, ``[output]``; a
+missing key takes the default below. Any bad entry (unknown key, wrong type, D_min >
+D_max, non-positive area, unknown objective) raises a one-line
+:class:`~helmetopt._validate.InputError` that names the key.
+"""
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+import typing
+from pathlib import Path
+
+from .._validate import InputError
+from ..models.head import HYBRID_III_HEAD_MASS_KG
+from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
+from ..optimize.batches import PAPER_SPEEDS_M_S
+from ..optimize.loop import OptimizerSettings
+from ..optimize.objectives import AGGREGATES, TERMS
+from ..optimize.parameters import TRAINABLE_GROUPS
+
+SCENARIOS = ("drop",)
+HEADS = ("rigid", "thim-ap", "thim-lr")
+INITIAL_SCHEDULES = ("near_constant", "closed_form")
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenarioConfig:
+    """Which impacts score the design. ``drop``: the head at each speed [m/s] onto the
+    pad backed by a rigid wall; ``num_samples``, ``rtol``, ``atol`` go to the solver;
+    ``peak_sharpness`` is the smooth peak force's sharpness."""
+
+    kind: str = "drop"
+    head: str = "thim-ap"
+    rigid_mass_kg: float = HYBRID_III_HEAD_MASS_KG
+    speeds_m_s: tuple[float, ...] = PAPER_SPEEDS_M_S
+    num_samples: int = 1024
+    rtol: float = 1e-8
+    atol: float = 1e-11
+    peak_sharpness: float = 200.0
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignConfig:
+    """The starting design and its bounds.
+
+    ``near_constant``: areas ``A_0 exp(-taper s/D)`` on the knots, with ``A_0`` (or
+    ``initial_area_m2``) the constant area that stops a rigid head of the scenario's mass
+    at ``initial_stop_fraction`` of the stroke, and the last knot at
+    ``floor_fraction * A_0``. ``closed_form``: paper eq. 7 sampled at the knots.
+    ``per_region``: one schedule and k_h per location instead of one for the helmet.
+    ``train``: the parameter groups the optimiser may change.
+    """
+
+    num_knots: int = 8
+    initial: str = "near_constant"
+    initial_area_m2: float = 0.0
+    initial_stop_fraction: float = 0.8
+    taper: float = 0.05
+    floor_fraction: float = 0.02
+    hydraulic_constant_N_s2_m2: float = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
+    min_stroke_m: float = 0.035
+    max_stroke_m: float = 0.040
+    initial_stroke_m: float = 0.0
+    per_region: bool = False
+    train: tuple[str, ...] = ("schedule", "floor", "stroke")
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectiveConfig:
+    """``terms``: objective name -> weight. ``aggregate``: mean, worst (smooth max with
+    ``worst_case_sharpness``) or exposure (mean weighted by ``location_weights`` [one per
+    location] times ``speed_weights`` [one per speed])."""
+
+    terms: dict = dataclasses.field(default_factory=lambda: {"relative_displacement": 1.0, "stroke": 0.05})
+    aggregate: str = "mean"
+    worst_case_sharpness: float = 50.0
+    location_weights: tuple[float, ...] = ()
+    speed_weights: tuple[float, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class OutputConfig:
+    """``checkpoint``: save and resume ``checkpoint.npz`` in the output directory;
+    ``plots``: write the PNG figures."""
+
+    checkpoint: bool = True
+    plots: bool = True
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    scenario: ScenarioConfig = ScenarioConfig()
+    design: DesignConfig = DesignConfig()
+    objective: ObjectiveConfig = ObjectiveConfig()
+    optimizer: OptimizerSettings = OptimizerSettings()
+    output: OutputConfig = OutputConfig()
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def fingerprint(self) -> str:
+        """Hash of everything that changes the optimisation (not the output options)."""
+        relevant = {k: v for k, v in self.as_dict().items() if k != "output"}
+        return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _coerce(key: str, value, kind):
+    """``value`` as the field type ``kind``, or an error naming ``key``."""
+    origin = typing.get_origin(kind)
+    if origin is tuple:
+        if not isinstance(value, list):
+            raise InputError(f"config {key} must be a list, got {value!r}")
+        item = typing.get_args(kind)[0]
+        return tuple(_coerce(f"{key}[{i}]", v, item) for i, v in enumerate(value))
+    if kind is dict:
+        if not isinstance(value, dict):
+            raise InputError(f"config {key} must be a table, e.g. {{name = 1.0}}, got {value!r}")
+        return {name: _coerce(f"{key}.{name}", weight, float) for name, weight in value.items()}
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise InputError(f"config {key} must be true or false, got {value!r}")
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(f"config {key} must be an integer, got {value!r}")
+        return value
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise InputError(f"config {key} must be a finite number, got {value!r}")
+        return float(value)
+    if not isinstance(value, str):
+        raise InputError(f"config {key} must be a string, got {value!r}")
+    return value
+
+
+def _section_values(cls, name: str, table) -> dict:
+    if not isinstance(table, dict):
+        raise InputError(f"config [{name}] must be a table, got {table!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    hints = typing.get_type_hints(cls)
+    for key in table:
+        if key not in fields:
+            raise InputError(f"unknown config key [{name}] {key}; allowed: {', '.join(fields)}")
+    return {key: _coerce(f"[{name}] {key}", value, hints[key]) for key, value in table.items()}
+
+
+def _require(condition: bool, key: str, message: str) -> None:
+    if not condition:
+        raise InputError(f"config {key} {message}")
+
+
+def _choice(key: str, value, allowed) -> None:
+    _require(value in allowed, key, f"is {value!r}; choose one of: {', '.join(allowed)}")
+
+
+def validate(config: Config) -> Config:
+    """Check ranges and choices; return ``config`` unchanged if all is well."""
+    s, d, o, p = config.scenario, config.design, config.objective, config.optimizer
+    _choice("[scenario] kind", s.kind, SCENARIOS)
+    _choice("[scenario] head", s.head, HEADS)
+    for key in ("rigid_mass_kg", "rtol", "atol", "peak_sharpness"):
+        _require(getattr(s, key) > 0, f"[scenario] {key}", f"must be > 0, got {getattr(s, key)}")
+    _require(len(s.speeds_m_s) > 0 and min(s.speeds_m_s) > 0, "[scenario] speeds_m_s", f"must be speeds > 0 [m/s], got {list(s.speeds_m_s)}")
+    _require(s.num_samples >= 64, "[scenario] num_samples", f"must be >= 64, got {s.num_samples}")
+    _require(d.num_knots >= 3, "[design] num_knots", f"must be >= 3, got {d.num_knots}")
+    _choice("[design] initial", d.initial, INITIAL_SCHEDULES)
+    _require(d.initial_area_m2 >= 0, "[design] initial_area_m2", f"must be an area > 0 [m^2] (or 0 for automatic), got {d.initial_area_m2}")
+    _require(0 < d.floor_fraction < 1, "[design] floor_fraction", f"must be an area ratio in (0, 1), got {d.floor_fraction}")
+    _require(0 < d.initial_stop_fraction <= 1, "[design] initial_stop_fraction", f"must be in (0, 1], got {d.initial_stop_fraction}")
+    _require(d.taper > 0, "[design] taper", f"must be > 0 (areas strictly decrease), got {d.taper}")
+    _require(d.hydraulic_constant_N_s2_m2 > 0, "[design] hydraulic_constant_N_s2_m2", f"must be > 0, got {d.hydraulic_constant_N_s2_m2}")
+    _require(d.min_stroke_m > 0, "[design] min_stroke_m", f"must be > 0 [m], got {d.min_stroke_m}")
+    _require(d.min_stroke_m <= d.max_stroke_m, "[design] min_stroke_m",
+             f"= {d.min_stroke_m} exceeds max_stroke_m = {d.max_stroke_m}; give D_min <= D_max [m]")
+    if d.initial_stroke_m:
+        _require(d.min_stroke_m < d.initial_stroke_m < d.max_stroke_m or d.min_stroke_m == d.max_stroke_m,
+                 "[design] initial_stroke_m", f"= {d.initial_stroke_m} must lie strictly inside [min_stroke_m, max_stroke_m]")
+    for group in d.train:
+        _choice("[design] train", group, TRAINABLE_GROUPS)
+    _require(len(o.terms) > 0, "[objective] terms", "is empty; give at least one, e.g. {relative_displacement = 1.0}")
+    for name, weight in o.terms.items():
+        _choice("[objective] terms", name, TERMS)
+        _require(weight >= 0, f"[objective] terms.{name}", f"weight must be >= 0, got {weight}")
+    _choice("[objective] aggregate", o.aggregate, AGGREGATES)
+    _require(o.worst_case_sharpness > 0, "[objective] worst_case_sharpness", f"must be > 0, got {o.worst_case_sharpness}")
+    if o.aggregate == "exposure":
+        _require(len(o.speed_weights) == len(s.speeds_m_s), "[objective] speed_weights",
+                 f"needs one weight per speed ({len(s.speeds_m_s)}), got {len(o.speed_weights)}")
+    for key in ("location_weights", "speed_weights"):
+        _require(all(w >= 0 for w in getattr(o, key)), f"[objective] {key}", "weights must be >= 0")
+    for key in ("adam_iterations", "lbfgs_iterations", "warmup_iterations"):
+        _require(getattr(p, key) >= 0, f"[optimizer] {key}", f"must be >= 0, got {getattr(p, key)}")
+    for key in ("learning_rate", "final_learning_fraction", "tolerance", "patience", "log_every", "checkpoint_every"):
+        _require(getattr(p, key) > 0, f"[optimizer] {key}", f"must be > 0, got {getattr(p, key)}")
+    return config
+
+
+SECTIONS = {
+    "scenario": ScenarioConfig,
+    "design": DesignConfig,
+    "objective": ObjectiveConfig,
+    "optimizer": OptimizerSettings,
+    "output": OutputConfig,
+}
+
+
+def config_from_dict(table: dict) -> Config:
+    """A validated :class:`Config` from a parsed TOML table (missing keys: defaults)."""
+    for name in table:
+        if name not in SECTIONS:
+            raise InputError(f"unknown config section [{name}]; allowed: {', '.join(SECTIONS)}")
+    defaults = Config()
+    sections = {
+        name: dataclasses.replace(getattr(defaults, name), **_section_values(cls, name, table.get(name, {})))
+        for name, cls in SECTIONS.items()
+    }
+    return validate(Config(**sections))
+
+
+def load_config(path: Path | None) -> Config:
+    """The configuration in the TOML file at ``path``, or the built-in default."""
+    if path is None:
+        return validate(Config())
+    try:
+        table = tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"config file {path} not found") from None
+    except tomllib.TOMLDecodeError as error:
+        raise InputError(f"config file {path} is not valid TOML: {error}") from None
+    return config_from_dict(table)

@@ -1,0 +1,61 @@
+"""PNG figures of an optimisation: schedule, force vs stroke, history, per-test metrics."""
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only: no display on servers and CI
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def plot_schedule(path: Path, curves: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
+    """Orifice area [mm^2] vs stroke [mm] for each labelled (stroke m, area m^2) curve."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, (stroke, area) in curves.items():
+        ax.plot(1e3 * np.asarray(stroke), 1e6 * np.asarray(area), label=label)
+    ax.set(xlabel="stroke s [mm]", ylabel="orifice area A_o [mm^2]", title="Orifice schedule")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_force_stroke(path: Path, traces: dict[str, tuple[np.ndarray, np.ndarray]], levels: dict[str, float] = {}) -> None:
+    """Pad force [kN] vs stroke [mm] per labelled trace; dashed lines at ``levels`` [N]."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, (stroke, force) in traces.items():
+        ax.plot(1e3 * np.asarray(stroke), 1e-3 * np.asarray(force), label=label)
+    for label, level in levels.items():
+        ax.axhline(1e-3 * level, linestyle="--", linewidth=0.8, color="grey")
+    ax.set(xlabel="stroke s [mm]", ylabel="force [kN]", title="Force vs stroke")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_history(path: Path, history: list[dict]) -> None:
+    """Objective (log scale) vs iteration."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.semilogy([row["iteration"] for row in history], [row["objective"] for row in history])
+    ax.set(xlabel="iteration", ylabel="objective J", title="Objective history")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_metrics(path: Path, labels: list[str], before: dict, after: dict) -> None:
+    """One panel per metric: per-test bars before and after optimisation."""
+    names = list(before)
+    fig, axes = plt.subplots(len(names), 1, figsize=(max(6, 0.4 * len(labels)), 2.2 * len(names)), squeeze=False)
+    x = np.arange(len(labels))
+    for ax, name in zip(axes[:, 0], names):
+        ax.bar(x - 0.2, before[name], width=0.4, label="initial")
+        ax.bar(x + 0.2, after[name], width=0.4, label="optimised")
+        ax.set_ylabel(name, fontsize=8)
+        ax.set_xticks(x, labels, fontsize=7)
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,93 @@
+"""Batches of impacts that score a design: each returns per-test metric arrays.
+
+The objective layer only sees ``evaluate(pads) -> {metric name: array [T]}``, so the
+drop scenario (one location, several speeds) and the 24-test NFL matrix plug in alike.
+"""
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int
+
+from .._smooth import smooth_max
+from ..models.head import AbstractHead
+from ..models.pads.base import AbstractPad
+from ..scenarios.drop import DropImpact, DropTrajectory, summarise
+
+PAPER_SPEEDS_M_S = (5.5, 7.4, 9.3)
+"""The paper's impact speeds [m/s] (NFL linear impactor; REFERENCE section 5)."""
+
+
+class AbstractImpactBatch(eqx.Module):
+    """T impacts at L locations; test ``t`` hits location ``location_index[t]``."""
+
+    location_index: eqx.AbstractVar[Int[Array, " t"]]
+    speed_m_s: eqx.AbstractVar[Float[Array, " t"]]
+    location_names: eqx.AbstractVar[tuple[str, ...]]
+
+    @abc.abstractmethod
+    def evaluate(self, pads: AbstractPad) -> dict[str, Float[Array, " t"]]:
+        """Per-test metrics for pads stacked along a leading test axis [T]."""
+
+    @property
+    def num_tests(self) -> int:
+        return self.speed_m_s.shape[0]
+
+
+class DropBatch(AbstractImpactBatch):
+    """A head dropped at each speed onto the pad of one location (rigid wall behind).
+
+    Metrics: ``peak_force_N`` and its smooth stand-in ``smooth_peak_force_N``,
+    ``hic15`` (also as ``smooth_hic15``), ``max_relative_displacement_m`` and ``smooth_...`` (THIM), ``stroke_used_m``,
+    ``bottomed_out``, ``solver_succeeded``. ``peak_sharpness`` sets the smooth peak's temperature (see
+    :func:`~helmetopt._smooth.smooth_max`); ``num_samples``, ``rtol`` and ``atol`` are the
+    drop simulation's (see :class:`~helmetopt.scenarios.drop.DropImpact`).
+    """
+
+    head: AbstractHead
+    speed_m_s: Float[Array, " t"]
+    location_index: Int[Array, " t"]
+    location_names: tuple[str, ...] = eqx.field(static=True)
+    num_samples: int = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    peak_sharpness: float = eqx.field(static=True)
+
+    def __init__(self, head, speeds_m_s=PAPER_SPEEDS_M_S, num_samples=1024, rtol=1e-8, atol=1e-11,
+                 peak_sharpness=200.0):
+        self.head = head
+        self.speed_m_s = jnp.asarray(speeds_m_s, dtype=float)
+        self.location_index = jnp.zeros(self.speed_m_s.shape, dtype=int)
+        self.location_names = ("drop",)
+        self.num_samples = num_samples
+        self.rtol = rtol
+        self.atol = atol
+        self.peak_sharpness = peak_sharpness
+
+    def _impact(self, pad: AbstractPad) -> DropImpact:
+        return DropImpact(self.head, pad, num_samples=self.num_samples, rtol=self.rtol, atol=self.atol)
+
+    def trajectories(self, pads: AbstractPad) -> DropTrajectory:
+        """Full drop trajectories per test (for plots), stacked along the test axis."""
+        return jax.vmap(lambda pad, speed: self._impact(pad).simulate(speed))(pads, self.speed_m_s)
+
+    def evaluate(self, pads):
+        return jax.vmap(lambda t: _drop_metrics(t, self.peak_sharpness))(self.trajectories(pads))
+
+
+def _drop_metrics(trajectory: DropTrajectory, peak_sharpness: float) -> dict[str, Float[Array, ""]]:
+    summary = summarise(trajectory)
+    return {
+        "peak_force_N": summary.peak_force_N,
+        "smooth_peak_force_N": smooth_max(trajectory.force_N, peak_sharpness),
+        "hic15": summary.hic15,
+        # The exact HIC over samples is already differentiable almost everywhere.
+        "smooth_hic15": summary.hic15,
+        "max_relative_displacement_m": summary.max_relative_displacement_m,
+        "smooth_max_relative_displacement_m": summary.smooth_max_relative_displacement_m,
+        "stroke_used_m": summary.stroke_used_m,
+        "bottomed_out": summary.bottomed_out,
+        "solver_succeeded": summary.solver_succeeded & summary.impact_ended,
+    }

@@ -1,0 +1,109 @@
+"""From a configuration to a design problem: batch, starting design, trainable subset,
+calibrated objective."""
+
+import dataclasses
+
+import equinox as eqx
+import numpy as np
+
+from .._validate import InputError
+from ..models.head import THIM, RigidHead
+from ..models.pads.orifice import ConstantForceOrifice, default_knot_fractions
+from .batches import AbstractImpactBatch, DropBatch
+from .objectives import DesignObjective
+from .parameters import DamperDesign, trainable_filter
+
+STOP_SPEED_RATIO = 1.0e-3
+"""The drop scenario ends the impact at this fraction of v0 (DropImpact's default)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignProblem:
+    """Everything :func:`~helmetopt.optimize.loop.optimize` needs."""
+
+    batch: AbstractImpactBatch
+    design: DamperDesign
+    spec: DamperDesign
+    objective: DesignObjective
+
+
+def build_head(scenario):
+    """The head model a ``[scenario]`` section names."""
+    if scenario.head == "rigid":
+        return RigidHead(scenario.rigid_mass_kg)
+    return THIM.anterior_posterior() if scenario.head == "thim-ap" else THIM.lateral()
+
+
+def build_batch(scenario) -> AbstractImpactBatch:
+    return DropBatch(build_head(scenario), scenario.speeds_m_s, scenario.num_samples, scenario.rtol,
+                     scenario.atol, scenario.peak_sharpness)
+
+
+def near_constant_areas(design_config, head_mass_kg: float, stroke_m: float, fractions: np.ndarray) -> np.ndarray:
+    """Knot areas [m^2] ``A_0 exp(-taper s/D)`` with a floor at the last knot.
+
+    A constant area A stops a rigid mass M at ``s = M A^2 ln(1/r) / k_h`` (velocity ratio
+    r; REFERENCE section 3: ``v/v0 = exp(-(k_h/M) s / A^2)``); ``A_0`` puts that stop at
+    ``initial_stop_fraction`` of the stroke unless ``initial_area_m2`` is given.
+    """
+    k_h = design_config.hydraulic_constant_N_s2_m2
+    stop = design_config.initial_stop_fraction * stroke_m
+    full = design_config.initial_area_m2 or np.sqrt(k_h * stop / (head_mass_kg * np.log(1 / STOP_SPEED_RATIO)))
+    areas = full * np.exp(-design_config.taper * fractions)
+    areas[-1] = design_config.floor_fraction * full
+    return areas
+
+
+def closed_form_areas(design_config, head_mass_kg: float, stroke_m: float, fractions: np.ndarray) -> np.ndarray:
+    """Paper eq. 7 (constant force on a rigid head of this mass) sampled at the knots."""
+    orifice = ConstantForceOrifice.for_head(head_mass_kg, design_config.hydraulic_constant_N_s2_m2, stroke_m)
+    return np.asarray([float(orifice.area_m2(f * stroke_m, stroke_m)) for f in fractions])
+
+
+INITIAL_AREAS = {"near_constant": near_constant_areas, "closed_form": closed_form_areas}
+
+
+def initial_design(config, batch: AbstractImpactBatch, head_mass_kg: float) -> DamperDesign:
+    d = config.design
+    num_locations = len(batch.location_names)
+    stroke = d.initial_stroke_m or 0.5 * (d.min_stroke_m + d.max_stroke_m)
+    fractions = default_knot_fractions(d.num_knots)
+    areas = INITIAL_AREAS[d.initial](d, head_mass_kg, stroke, fractions)
+    regions = np.arange(num_locations) if d.per_region else np.zeros(num_locations, dtype=int)
+    num_regions = num_locations if d.per_region else 1
+    return DamperDesign.from_knot_areas(
+        fractions,
+        np.tile(areas, (num_regions, 1)),
+        d.hydraulic_constant_N_s2_m2,
+        np.full(num_locations, stroke),
+        (d.min_stroke_m, d.max_stroke_m),
+        regions,
+    )
+
+
+def test_weights(objective_config, batch: AbstractImpactBatch) -> np.ndarray:
+    """Per-test exposure weights: location weight times speed weight (ones for ``mean``)."""
+    if objective_config.aggregate != "exposure":
+        return np.ones(batch.num_tests)
+    speeds = np.unique(np.asarray(batch.speed_m_s))
+    location = np.asarray(objective_config.location_weights or np.ones(len(batch.location_names)))
+    if location.shape[0] != len(batch.location_names):
+        raise InputError(
+            f"config [objective] location_weights needs one weight per location ({len(batch.location_names)}), "
+            f"got {location.shape[0]}"
+        )
+    speed_index = np.searchsorted(speeds, np.asarray(batch.speed_m_s))
+    return location[np.asarray(batch.location_index)] * np.asarray(objective_config.speed_weights)[speed_index]
+
+
+def build_problem(config) -> DesignProblem:
+    """Batch, starting design, trainable filter and initial-value-scaled objective."""
+    batch = build_batch(config.scenario)
+    head_mass = float(build_head(config.scenario).total_mass_kg)
+    design = initial_design(config, batch, head_mass)
+    spec = trainable_filter(design, config.design.train)
+    o = config.objective
+    objective = DesignObjective(o.terms, test_weights(o, batch), o.aggregate, o.worst_case_sharpness)
+    objective.check_batch(eqx.filter_eval_shape(batch.evaluate, design.pads(batch.location_index)))
+    return DesignProblem(batch, design, spec, objective.calibrated(design, batch))
+
