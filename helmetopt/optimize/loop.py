@@ -8,6 +8,7 @@ uninterrupted one step for step.
 """
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -44,7 +45,10 @@ class OptimizerSettings:
     log_every: int = 10
     checkpoint_every: int = 10
 
+    @functools.cache
     def optimizer(self, phase: str) -> optax.GradientTransformationExtraArgs:
+        """The phase's Optax transformation; cached, so that equal settings give the same
+        object and the jitted step (which holds it as static) is not traced again."""
         if phase == "lbfgs":
             return optax.lbfgs()
         schedule = optax.warmup_cosine_decay_schedule(

@@ -1,0 +1,60 @@
+"""Config loading: defaults, overrides, and one-line errors that name the bad key."""
+
+import pytest
+
+from helmetopt import InputError
+from helmetopt.io.config import Config, config_from_dict, load_config
+
+
+def test_missing_sections_take_the_defaults_and_given_keys_override_them():
+    config = config_from_dict({"design": {"num_knots": 6}, "optimizer": {"learning_rate": 0.01}})
+    assert config.design.num_knots == 6
+    assert config.optimizer.learning_rate == 0.01
+    assert config.design.min_stroke_m == Config().design.min_stroke_m == 0.035
+    assert config.design.max_stroke_m == 0.040
+    assert config.optimizer.adam_iterations == Config().optimizer.adam_iterations
+
+
+def test_fingerprint_changes_with_the_problem_but_not_with_output_options():
+    base = config_from_dict({})
+    assert base.fingerprint() == config_from_dict({"output": {"plots": False}}).fingerprint()
+    assert base.fingerprint() != config_from_dict({"design": {"num_knots": 5}}).fingerprint()
+
+
+@pytest.mark.parametrize(
+    "table, key",
+    [
+        ({"design": {"num_knot": 6}}, "num_knot"),
+        ({"solver": {}}, "[solver]"),
+        ({"design": {"min_stroke_m": 0.05, "max_stroke_m": 0.04}}, "min_stroke_m"),
+        ({"design": {"initial_area_m2": -1e-5}}, "initial_area_m2"),
+        ({"design": {"floor_fraction": 0.0}}, "floor_fraction"),
+        ({"design": {"hydraulic_constant_N_s2_m2": 0.0}}, "hydraulic_constant_N_s2_m2"),
+        ({"objective": {"terms": {"comfort": 1.0}}}, "terms"),
+        ({"objective": {"aggregate": "median"}}, "aggregate"),
+        ({"objective": {"aggregate": "exposure", "speed_weights": [1.0]}}, "speed_weights"),
+        ({"design": {"train": ["everything"]}}, "train"),
+        ({"optimizer": {"adam_iterations": "ten"}}, "adam_iterations"),
+        ({"scenario": {"speeds_m_s": [5.5, -1.0]}}, "speeds_m_s"),
+    ],
+)
+def test_bad_entries_give_one_line_errors_naming_the_key(table, key):
+    with pytest.raises(InputError) as error:
+        config_from_dict(table)
+    message = str(error.value)
+    assert key in message
+    assert "\n" not in message
+
+
+def test_toml_file_round_trip_and_bad_toml(tmp_path):
+    good = tmp_path / "good.toml"
+    good.write_text('[scenario]\nhead = "rigid"\n[objective]\nterms = {peak_force = 1.0}\n')
+    config = load_config(good)
+    assert config.scenario.head == "rigid"
+    assert config.objective.terms == {"peak_force": 1.0}
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scenario\n")
+    with pytest.raises(InputError, match="not valid TOML"):
+        load_config(bad)
+    with pytest.raises(InputError, match="not found"):
+        load_config(tmp_path / "missing.toml")
