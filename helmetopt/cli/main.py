@@ -4,10 +4,10 @@ import argparse
 import sys
 
 from .._validate import InputError
-from . import drop, export, optimize
+from . import drop, evaluate, export, metrics, optimize
 from ._common import fail
 
-COMMANDS = [drop, optimize, export]
+COMMANDS = [drop, evaluate, metrics, optimize, export]
 
 
 class _Parser(argparse.ArgumentParser):
