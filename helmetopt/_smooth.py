@@ -26,10 +26,12 @@ def smooth_max(values: Float[Array, " n"], sharpness: float = 200.0) -> Float[Ar
 
     The temperature is ``max|values| / sharpness``, so the result is within about
     ``log(n) / sharpness`` (relative) of the exact maximum for a sharp peak and much
-    closer for a broad one.
+    closer for a broad one. The temperature follows the values (no stop_gradient on
+    it), so the gradient is that of the function itself and matches finite
+    differences; only the shift by the peak, which cancels exactly, is held constant.
     """
     peak = jax.lax.stop_gradient(jnp.max(values))
-    scale = jax.lax.stop_gradient(jnp.maximum(jnp.max(jnp.abs(values)), 1e-30))
+    scale = jnp.maximum(jnp.max(jnp.abs(values)), 1e-30)
     beta = sharpness / scale
     return peak + jnp.log(jnp.mean(jnp.exp(beta * (values - peak)))) / beta
 

@@ -10,13 +10,16 @@ import numpy as np
 
 from ..io.config import load_config
 from ..io.plots import plot_force_stroke, plot_history, plot_metrics, plot_schedule
-from ..io.results import design_locations, write_design, write_history
+from ..io.results import design_record, write_design, write_history
+from ..models.head import RigidHead
+from ..optimize.batches import DropBatch
 from ..optimize.loop import optimize
 from ..optimize.objectives import evaluate_design
 from ..optimize.problem import build_problem
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
-REPORTED_METRICS = ("peak_force_N", "hic15", "max_relative_displacement_m", "stroke_used_m")
+REPORTED_METRICS = ("peak_force_N", "hic15", "max_relative_displacement_m", "damage", "peak_angular_accel_rad_s2",
+                    "combined_metric", "concussion_risk", "stroke_used_m")
 
 
 def register(commands) -> None:
@@ -65,7 +68,6 @@ def run(args) -> int:
     if not bool(np.all(after["solver_succeeded"])):
         fail("the ODE solver failed on the optimised design; no design was written", EXIT_SOLVER_FAILURE)
     objective = problem.objective
-    locations = design_locations(result.design, problem.batch.location_names)
     summary = {
         "objective_initial": float(objective.value(before, problem.design, problem.batch)),
         "objective_final": float(objective.value(after, result.design, problem.batch)),
@@ -80,7 +82,7 @@ def run(args) -> int:
         "metrics_final": _metrics_table(after),
     }
     design_file = out / "design.json"
-    write_design(design_file, locations, summary, config.as_dict())
+    write_design(design_file, design_record(result.design, problem.batch.location_names), summary, config.as_dict())
     write_history(out / "history.csv", result.history)
     if config.output.plots:
         _plots(out, problem, result, summary)
@@ -94,9 +96,12 @@ def _plots(out: Path, problem, result, summary: dict) -> None:
     for label, design in (("initial", problem.design), ("optimised", result.design)):
         stroke = np.linspace(0.0, float(design.max_stroke_m()[0]), 200)
         curves[label] = (stroke, np.asarray(design.location_area_m2(0, stroke)))
-    trajectories = eqx.filter_jit(batch.trajectories)(result.design.pads(batch.location_index))
+    # Force vs stroke of the first location's damper in the drop scenario (the matrix's
+    # head is not a rigid mass on a wall, so its force-stroke curve mixes in the rig).
+    drop = batch if isinstance(batch, DropBatch) else DropBatch(RigidHead())
+    trajectories = eqx.filter_jit(drop.trajectories)(result.design.pads(np.zeros(drop.num_tests, dtype=int)))
     traces = {}
-    for t, speed in enumerate(np.asarray(batch.speed_m_s)):
+    for t, speed in enumerate(np.asarray(drop.speed_m_s)):
         impact = np.asarray(trajectories.time_s[t]) <= float(trajectories.impact_duration_s[t])
         traces[f"{speed:g} m/s"] = (np.asarray(trajectories.stroke_m[t])[impact], np.asarray(trajectories.force_N[t])[impact])
     plot_schedule(out / "orifice_schedule.png", curves)

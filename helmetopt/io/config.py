@@ -15,6 +15,7 @@ import typing
 from pathlib import Path
 
 from .._validate import InputError
+from ..metrics.risk import RISK_FUNCTIONS
 from ..models.head import HYBRID_III_HEAD_MASS_KG
 from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
 from ..optimize.batches import PAPER_SPEEDS_M_S
@@ -22,18 +23,19 @@ from ..optimize.loop import OptimizerSettings
 from ..optimize.objectives import AGGREGATES, TERMS
 from ..optimize.parameters import TRAINABLE_GROUPS
 
-SCENARIOS = ("drop",)
+SCENARIOS = ("drop", "matrix")
 HEADS = ("rigid", "thim-ap", "thim-lr")
 INITIAL_SCHEDULES = ("near_constant", "closed_form")
 
 
 @dataclasses.dataclass(frozen=True)
 class ScenarioConfig:
-    """Which impacts score the design. ``drop``: the head at each speed [m/s] onto the
-    pad backed by a rigid wall; ``num_samples``, ``rtol``, ``atol`` go to the solver;
-    ``peak_sharpness`` is the smooth peak force's sharpness."""
+    """Which impacts score the design. ``matrix``: the 24-test NFL linear-impactor
+    matrix (8 locations x 3 speeds, THIM head). ``drop``: ``head`` at each speed [m/s]
+    onto the pad backed by a rigid wall; ``num_samples``, ``rtol``, ``atol`` go to its
+    solver; ``peak_sharpness`` is the smooth peak force's sharpness."""
 
-    kind: str = "drop"
+    kind: str = "matrix"
     head: str = "thim-ap"
     rigid_mass_kg: float = HYBRID_III_HEAD_MASS_KG
     speeds_m_s: tuple[float, ...] = PAPER_SPEEDS_M_S
@@ -56,7 +58,7 @@ class DesignConfig:
     """
 
     num_knots: int = 8
-    initial: str = "near_constant"
+    initial: str = "closed_form"
     initial_area_m2: float = 0.0
     initial_stop_fraction: float = 0.8
     taper: float = 0.05
@@ -73,10 +75,12 @@ class DesignConfig:
 class ObjectiveConfig:
     """``terms``: objective name -> weight. ``aggregate``: mean, worst (smooth max with
     ``worst_case_sharpness``) or exposure (mean weighted by ``location_weights`` [one per
-    location] times ``speed_weights`` [one per speed])."""
+    location] times ``speed_weights`` [one per distinct speed, increasing]).
+    ``risk_function``: the risk curve of ``expected_concussions`` (matrix only)."""
 
-    terms: dict = dataclasses.field(default_factory=lambda: {"relative_displacement": 1.0, "stroke": 0.05})
+    terms: dict = dataclasses.field(default_factory=lambda: {"damage": 1.0})
     aggregate: str = "mean"
+    risk_function: str = "rowson2012_rotational"
     worst_case_sharpness: float = 50.0
     location_weights: tuple[float, ...] = ()
     speed_weights: tuple[float, ...] = ()
@@ -186,10 +190,12 @@ def validate(config: Config) -> Config:
         _choice("[objective] terms", name, TERMS)
         _require(weight >= 0, f"[objective] terms.{name}", f"weight must be >= 0, got {weight}")
     _choice("[objective] aggregate", o.aggregate, AGGREGATES)
+    _choice("[objective] risk_function", o.risk_function, RISK_FUNCTIONS)
     _require(o.worst_case_sharpness > 0, "[objective] worst_case_sharpness", f"must be > 0, got {o.worst_case_sharpness}")
     if o.aggregate == "exposure":
-        _require(len(o.speed_weights) == len(s.speeds_m_s), "[objective] speed_weights",
-                 f"needs one weight per speed ({len(s.speeds_m_s)}), got {len(o.speed_weights)}")
+        speeds = len(set(s.speeds_m_s))
+        _require(len(o.speed_weights) == speeds, "[objective] speed_weights",
+                 f"needs one weight per distinct speed ({speeds}), got {len(o.speed_weights)}")
     for key in ("location_weights", "speed_weights"):
         _require(all(w >= 0 for w in getattr(o, key)), f"[objective] {key}", "weights must be >= 0")
     for key in ("adam_iterations", "lbfgs_iterations", "warmup_iterations"):

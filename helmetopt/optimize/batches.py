@@ -12,9 +12,12 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from .._smooth import smooth_max
+from .._validate import require_choice
+from ..metrics.risk import RISK_FUNCTIONS, combined_metric
 from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad
 from ..scenarios.drop import DropImpact, DropTrajectory, summarise
+from ..scenarios.matrix import MatrixMetrics, TestMatrix, evaluate_matrix
 
 PAPER_SPEEDS_M_S = (5.5, 7.4, 9.3)
 """The paper's impact speeds [m/s] (NFL linear impactor; REFERENCE section 5)."""
@@ -91,3 +94,49 @@ def _drop_metrics(trajectory: DropTrajectory, peak_sharpness: float) -> dict[str
         "bottomed_out": summary.bottomed_out,
         "solver_succeeded": summary.solver_succeeded & summary.impact_ended,
     }
+
+
+class MatrixBatch(AbstractImpactBatch):
+    """The NFL linear-impactor matrix (24 tests; :mod:`helmetopt.scenarios.matrix`).
+
+    Metrics: every :class:`~helmetopt.scenarios.matrix.MatrixMetrics` field, plus per
+    test the Combined Metric term ``alpha/4127 + omega/38 + HIC15/208`` (paper eq. 8; its
+    mean over the tests is CM) and the concussion risk under ``risk_function`` (a key of
+    :data:`~helmetopt.metrics.risk.RISK_FUNCTIONS`), each exact and ``smooth_`` (built
+    from the smooth peaks, for gradients).
+    """
+
+    matrix: TestMatrix
+    risk_function: str = eqx.field(static=True)
+
+    def __init__(self, matrix: TestMatrix, risk_function: str = "rowson2012_rotational"):
+        require_choice("risk function", risk_function, RISK_FUNCTIONS)
+        self.matrix = matrix
+        self.risk_function = risk_function
+
+    @property
+    def location_index(self):
+        return self.matrix.location_index
+
+    @property
+    def speed_m_s(self):
+        return self.matrix.speed_m_s
+
+    @property
+    def location_names(self):
+        return self.matrix.location_names
+
+    def evaluate(self, pads):
+        metrics = evaluate_matrix(self.matrix, pads)
+        exact = {name: getattr(metrics, name) for name in MatrixMetrics.__dataclass_fields__}
+        smooth = exact | {
+            "peak_angular_accel_rad_s2": metrics.smooth_peak_angular_accel_rad_s2,
+            "hic15": metrics.smooth_hic15,
+        }
+        risk = RISK_FUNCTIONS[self.risk_function]
+        for prefix, values in (("", exact), ("smooth_", smooth)):
+            exact[prefix + "combined_metric"] = jax.vmap(combined_metric)(
+                values["peak_angular_accel_rad_s2"], values["peak_angular_velocity_rad_s"], values["hic15"]
+            )
+            exact[prefix + "concussion_risk"] = risk.probability(values)
+        return exact

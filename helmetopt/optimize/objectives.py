@@ -22,6 +22,8 @@ TERM_METRICS: dict[str, str] = {
     "angular_acceleration": "smooth_peak_angular_accel_rad_s2",
     "hic15": "smooth_hic15",
     "peak_force": "smooth_peak_force_N",
+    "expected_concussions": "smooth_concussion_risk",
+    "combined_metric": "smooth_combined_metric",
 }
 """Objective term name -> the smooth per-test metric of the batch it reads."""
 

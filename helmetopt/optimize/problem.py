@@ -7,9 +7,10 @@ import equinox as eqx
 import numpy as np
 
 from .._validate import InputError
-from ..models.head import THIM, RigidHead
+from ..models.head import HYBRID_III_HEAD_MASS_KG, THIM, RigidHead
 from ..models.pads.orifice import ConstantForceOrifice, default_knot_fractions
-from .batches import AbstractImpactBatch, DropBatch
+from ..scenarios.matrix import load_test_matrix
+from .batches import AbstractImpactBatch, DropBatch, MatrixBatch
 from .objectives import DesignObjective
 from .parameters import DamperDesign, trainable_filter
 
@@ -34,9 +35,18 @@ def build_head(scenario):
     return THIM.anterior_posterior() if scenario.head == "thim-ap" else THIM.lateral()
 
 
-def build_batch(scenario) -> AbstractImpactBatch:
-    return DropBatch(build_head(scenario), scenario.speeds_m_s, scenario.num_samples, scenario.rtol,
-                     scenario.atol, scenario.peak_sharpness)
+def build_batch(config) -> AbstractImpactBatch:
+    """The drop batch or the 24-test matrix the ``[scenario]`` section names."""
+    s = config.scenario
+    if s.kind == "matrix":
+        return MatrixBatch(load_test_matrix(), config.objective.risk_function)
+    return DropBatch(build_head(s), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
+
+
+def design_head_mass_kg(scenario) -> float:
+    """Mass [kg] the starting schedules are sized for: the drop head, or the Hybrid III
+    head on the matrix (as the paper's liquid helmet)."""
+    return float(build_head(scenario).total_mass_kg) if scenario.kind == "drop" else HYBRID_III_HEAD_MASS_KG
 
 
 def near_constant_areas(design_config, head_mass_kg: float, stroke_m: float, fractions: np.ndarray) -> np.ndarray:
@@ -98,9 +108,8 @@ def test_weights(objective_config, batch: AbstractImpactBatch) -> np.ndarray:
 
 def build_problem(config) -> DesignProblem:
     """Batch, starting design, trainable filter and initial-value-scaled objective."""
-    batch = build_batch(config.scenario)
-    head_mass = float(build_head(config.scenario).total_mass_kg)
-    design = initial_design(config, batch, head_mass)
+    batch = build_batch(config)
+    design = initial_design(config, batch, design_head_mass_kg(config.scenario))
     spec = trainable_filter(design, config.design.train)
     o = config.objective
     objective = DesignObjective(o.terms, test_weights(o, batch), o.aggregate, o.worst_case_sharpness)

@@ -1,0 +1,83 @@
+"""``helmetopt optimize`` and ``helmetopt export-lsdyna`` end to end, in process."""
+
+import json
+
+import pytest
+
+from helmetopt.cli.main import main
+from helmetopt.io.lsdyna import parse_keyword_text
+
+# Same problem as tests/design_problem.py, so the compiled step is shared.
+CONFIG = """
+[scenario]
+kind = "drop"
+head = "rigid"
+num_samples = 256
+rtol = 1e-9
+atol = 1e-12
+peak_sharpness = 20.0
+[design]
+num_knots = 5
+initial_area_m2 = 6e-5
+taper = 1.0
+floor_fraction = 0.0333333333
+[objective]
+terms = {peak_force = 1.0, stroke = 0.1}
+[optimizer]
+adam_iterations = 8
+learning_rate = 0.05
+warmup_iterations = 2
+log_every = 1
+checkpoint_every = 3
+"""
+
+
+def test_optimize_writes_design_history_plots_and_exports(tmp_path, capsys):
+    config = tmp_path / "config.toml"
+    config.write_text(CONFIG)
+    out = tmp_path / "out"
+    assert main(["optimize", "--config", str(config), "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["iterations"] == 8
+    assert summary["objective_initial"] == pytest.approx(1.1, rel=1e-9)
+    assert summary["objective_final"] < summary["objective_initial"]
+    design = json.loads((out / "design.json").read_text())
+    assert summary["design_file"] == str(out / "design.json")
+    assert design["config"]["design"]["num_knots"] == 5 and "jax" in design["software"]
+    assert len(design["knot_stroke_m"]) == len(design["area_m2"]) == 5
+    assert 0.035 <= design["max_stroke_m"] <= 0.040
+    assert design["knot_stroke_m"][-1] == pytest.approx(design["max_stroke_m"])
+    assert all(a > b for a, b in zip(design["area_m2"], design["area_m2"][1:]))
+    history = (out / "history.csv").read_text().splitlines()
+    assert history[0] == "iteration,phase,objective,grad_norm,time_s" and len(history) == 9
+    for name in ("orifice_schedule", "force_stroke", "objective_history", "metrics"):
+        assert (out / f"{name}.png").stat().st_size > 1000
+
+    for units, length in (("SI", 1.0), ("mm-ms-kg", 1e3)):
+        keyword = tmp_path / f"damper_{units}.k"
+        assert main(["export-lsdyna", str(out / "design.json"), "-o", str(keyword), "--units", units]) == 0
+        (material,) = parse_keyword_text(keyword.read_text())
+        assert material["kh"] == pytest.approx(design["k_h"] * length**3, rel=1e-5)
+        assert material["area"][0] == pytest.approx(design["area_m2"][0] * length**2, rel=1e-9)
+        assert material["deflection"][100] == pytest.approx(design["max_stroke_m"] * length, rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [("[design]\nmin_stroke_m = 0.05\n", "min_stroke_m"), ("[objective]\nterms = {fun = 1.0}\n", "terms")],
+)
+def test_bad_config_exits_2_with_one_line(tmp_path, capsys, text, key):
+    config = tmp_path / "bad.toml"
+    config.write_text(text)
+    with pytest.raises(SystemExit) as exit_:
+        main(["optimize", "--config", str(config), "--out", str(tmp_path / "o")])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert key in err and "\n" not in err
+
+
+def test_export_of_a_missing_design_is_a_one_line_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["export-lsdyna", str(tmp_path / "none.json"), "-o", str(tmp_path / "x.k")])
+    assert exit_.value.code == 2
+    assert "not found" in capsys.readouterr().err

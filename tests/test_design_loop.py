@@ -1,0 +1,78 @@
+"""The optimisation loop: one trace of the step, progress, checkpoint resume, errors."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from design_problem import SETTINGS, small_problem
+from helmetopt import InputError
+from helmetopt.optimize.loop import optimize, step_trace_count
+
+
+def _run(problem, settings=SETTINGS, **kwargs):
+    design, spec, objective, batch = problem
+    return optimize(design, spec, objective, batch, settings, **kwargs)
+
+
+def test_step_is_traced_once_and_objective_decreases():
+    problem = small_problem()
+    before = step_trace_count()
+    lines = []
+    first = _run(problem, progress=lines.append)
+    after_first = step_trace_count()
+    # Another start point of the same shapes (a different stroke) must reuse the trace.
+    design, spec, objective, batch = problem
+    shifted = dataclasses.replace(design, stroke_logit=design.stroke_logit + 0.3)
+    _run((shifted, spec, objective, batch))
+    assert after_first - before <= 1
+    assert step_trace_count() == after_first
+    assert first.iterations == SETTINGS.adam_iterations
+    values = [row["objective"] for row in first.history]
+    assert values[0] == pytest.approx(1.1, rel=1e-12)  # calibrated: sum of the weights
+    assert first.objective_final < 0.9 * values[0]
+    assert first.objective_final == min(values)
+    assert len(lines) == SETTINGS.adam_iterations and "objective" in lines[0] and "|grad|" in lines[0]
+    # Every design the optimiser reaches stays inside the stroke bounds.
+    stroke = float(first.design.max_stroke_m()[0])
+    assert 0.035 <= stroke <= 0.040
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def test_resumed_run_equals_uninterrupted_run(tmp_path):
+    problem = small_problem()
+    reference = _run(problem)
+    checkpoint = tmp_path / "checkpoint.npz"
+
+    def interrupt_after_five(line):
+        if line.startswith("adam iter    4"):
+            raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        _run(problem, checkpoint=checkpoint, fingerprint="abc", progress=interrupt_after_five)
+    assert checkpoint.exists()  # saved at iteration 3
+    lines = []
+    resumed = _run(problem, checkpoint=checkpoint, fingerprint="abc", progress=lines.append)
+    assert lines[0].startswith("resumed") and "iteration 3" in lines[0]
+    assert [r["objective"] for r in resumed.history] == [r["objective"] for r in reference.history]
+    np.testing.assert_array_equal(resumed.design.raw_log_area_steps, reference.design.raw_log_area_steps)
+    np.testing.assert_array_equal(resumed.design.stroke_logit, reference.design.stroke_logit)
+
+
+def test_corrupt_or_foreign_checkpoint_is_an_error(tmp_path):
+    problem = small_problem()
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(b"not a checkpoint")
+    with pytest.raises(InputError, match="corrupt"):
+        _run(problem, checkpoint=corrupt)
+    good = tmp_path / "good.npz"
+    _run(problem, dataclasses.replace(SETTINGS, adam_iterations=1), checkpoint=good, fingerprint="one")
+    with pytest.raises(InputError, match="another configuration"):
+        _run(problem, checkpoint=good, fingerprint="two")
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(good.read_bytes()[:200])
+    with pytest.raises(InputError, match="corrupt"):
+        _run(problem, checkpoint=truncated, fingerprint="one")
