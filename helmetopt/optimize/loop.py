@@ -85,7 +85,7 @@ def _step(trainable, opt_state, frozen, objective, batch, optimizer):
         grad, opt_state, trainable, value=value, grad=grad,
         value_fn=lambda p: _loss(p, frozen, objective, batch),
     )
-    return eqx.apply_updates(trainable, updates), opt_state, value, optax.global_norm(grad)
+    return eqx.apply_updates(trainable, updates), opt_state, value, optax.tree.norm(grad)
 
 
 @dataclasses.dataclass

@@ -1,0 +1,40 @@
+"""Closed-form check of an optimised design: a rigid head on the drop scenario should
+get the constant force ``M v0^2 / (2D)`` over its whole stroke at every speed, which the
+orifice ``A_o(s) = sqrt(2 k_h (D - s) / M)`` gives (paper eq. 7; REFERENCE section 3)."""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ..models.head import RigidHead
+from .batches import DropBatch
+from .parameters import DamperDesign
+
+
+def constant_force_errors(design: DamperDesign, batch: DropBatch, window=(0.1, 0.9)) -> dict:
+    """Per speed: ``flatness`` = (max - min) / mean of the force over the stroke
+    ``window`` (fractions of D) during the impact, ``peak_ratio`` = exact peak force over
+    ``M v0^2 / (2D)``; and ``schedule_ratio`` = knot areas over the closed form
+    ``sqrt(2 k_h (D - s) / M)`` (all but the floor knot), normalised by its first."""
+    if not isinstance(batch.head, RigidHead):
+        raise ValueError("the closed-form check needs a rigid head")
+    pads = design.pads(batch.location_index)
+    trajectories = eqx.filter_jit(batch.trajectories)(pads)
+    stroke_m = float(design.max_stroke_m()[0])
+    mass = float(batch.head.mass_kg)
+    flatness, peak_ratio = [], []
+    for t, speed in enumerate(np.asarray(batch.speed_m_s)):
+        stroke = np.asarray(trajectories.stroke_m[t])
+        force = np.asarray(trajectories.force_N[t])
+        during = np.asarray(trajectories.time_s[t]) <= float(trajectories.impact_duration_s[t])
+        inside = during & (stroke >= window[0] * stroke_m) & (stroke <= window[1] * stroke_m)
+        flatness.append(float((force[inside].max() - force[inside].min()) / force[inside].mean()))
+        peak_ratio.append(float(force.max() / (mass * speed**2 / (2 * stroke_m))))
+    fractions = np.asarray(design.knot_fractions)[:-1]
+    areas = np.asarray(design.knot_areas_m2())[0, :-1]
+    k_h = float(design.hydraulic_constant_N_s2_m2()[0])
+    closed = np.sqrt(2 * k_h * stroke_m * (1 - fractions) / mass)
+    ratio = areas / closed
+    return {"speed_m_s": np.asarray(batch.speed_m_s).tolist(), "flatness": flatness, "peak_ratio": peak_ratio,
+            "knot_fractions": fractions.tolist(), "schedule_ratio": (ratio / ratio[0]).tolist(),
+            "stroke_used_m": np.asarray(jnp.max(trajectories.stroke_m, axis=1)).tolist()}
