@@ -19,38 +19,22 @@ from pathlib import Path
 import numpy as np
 
 import helmetopt  # noqa: F401  (float64)
-from helmetopt.io.config import config_from_dict
 from helmetopt.io.plots import plot_force_stroke, plot_schedule
 from helmetopt.optimize.loop import optimize
 from helmetopt.optimize.problem import build_problem
-from helmetopt.optimize.validation import constant_force_errors
+from helmetopt.optimize.validation import STROKE_M, closed_form_config, constant_force_errors
 
 OUT = Path(__file__).parent / "out"
-STROKE_M = 0.04
-
-
-def validation_config(knots: int, iterations: int, sharpness: float, learning_rate: float):
-    """The validation problem as a helmetopt configuration."""
-    return config_from_dict({
-        "scenario": {"kind": "drop", "head": "rigid", "num_samples": 512, "rtol": 1e-9, "atol": 1e-12,
-                     "peak_sharpness": sharpness},
-        "design": {"num_knots": knots, "initial": "near_constant", "taper": 1.0, "min_stroke_m": STROKE_M,
-                   "max_stroke_m": STROKE_M, "initial_stroke_m": STROKE_M, "train": ["schedule", "floor"]},
-        "objective": {"terms": {"peak_force": 1.0}, "aggregate": "worst"},
-        "optimizer": {"adam_iterations": iterations, "learning_rate": learning_rate, "warmup_iterations": 5,
-                      "final_learning_fraction": 0.1, "patience": 10**6, "log_every": 25},
-        "output": {"checkpoint": False},
-    })
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--iterations", type=int, default=400)
+    parser.add_argument("--iterations", type=int, default=600)
     parser.add_argument("--knots", type=int, default=10)
-    parser.add_argument("--sharpness", type=float, default=20.0)
+    parser.add_argument("--sharpness", type=float, default=200.0)
     parser.add_argument("--learning-rate", type=float, default=0.05)
     args = parser.parse_args()
-    config = validation_config(args.knots, args.iterations, args.sharpness, args.learning_rate)
+    config = closed_form_config(args.knots, args.iterations, args.sharpness, args.learning_rate)
     problem = build_problem(config)
     start = time.perf_counter()
     result = optimize(problem.design, problem.spec, problem.objective, problem.batch, config.optimizer,

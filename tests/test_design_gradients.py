@@ -16,7 +16,7 @@ def test_gradient_matches_central_differences():
     checks = [
         ("raw_log_area_steps", (0, 0), gradient.raw_log_area_steps[0, 0]),
         ("raw_log_area_steps", (0, 2), gradient.raw_log_area_steps[0, 2]),
-        ("log_floor_area_m2", (0,), gradient.log_floor_area_m2[0]),
+        ("log_full_area_m2", (0,), gradient.log_full_area_m2[0]),
         ("stroke_logit", (0,), gradient.stroke_logit[0]),
     ]
     for field, index, analytic in checks:

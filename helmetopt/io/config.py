@@ -68,7 +68,7 @@ class DesignConfig:
     max_stroke_m: float = 0.040
     initial_stroke_m: float = 0.0
     per_region: bool = False
-    train: tuple[str, ...] = ("schedule", "floor", "stroke")
+    train: tuple[str, ...] = ("schedule", "area_scale", "stroke")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -56,7 +56,7 @@ class DropBatch(AbstractImpactBatch):
     num_samples: int = eqx.field(static=True)
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
-    peak_sharpness: float = eqx.field(static=True)
+    peak_sharpness: Float[Array, ""]
 
     def __init__(self, head, speeds_m_s=PAPER_SPEEDS_M_S, num_samples=1024, rtol=1e-8, atol=1e-11,
                  peak_sharpness=200.0):
@@ -67,7 +67,8 @@ class DropBatch(AbstractImpactBatch):
         self.num_samples = num_samples
         self.rtol = rtol
         self.atol = atol
-        self.peak_sharpness = peak_sharpness
+        # An array, not static: a sharpness continuation reuses the compiled step.
+        self.peak_sharpness = jnp.asarray(peak_sharpness, dtype=float)
 
     def _impact(self, pad: AbstractPad) -> DropImpact:
         return DropImpact(self.head, pad, num_samples=self.num_samples, rtol=self.rtol, atol=self.atol)
@@ -80,7 +81,7 @@ class DropBatch(AbstractImpactBatch):
         return jax.vmap(lambda t: _drop_metrics(t, self.peak_sharpness))(self.trajectories(pads))
 
 
-def _drop_metrics(trajectory: DropTrajectory, peak_sharpness: float) -> dict[str, Float[Array, ""]]:
+def _drop_metrics(trajectory: DropTrajectory, peak_sharpness: Float[Array, ""]) -> dict[str, Float[Array, ""]]:
     summary = summarise(trajectory)
     return {
         "peak_force_N": summary.peak_force_N,

@@ -2,8 +2,13 @@
 the optimiser can reach is a physical design (REFERENCE sections 3 and 9: no bounded
 L-BFGS, so positivity, monotonicity and bounds live in the parameterisation).
 
-- orifice schedule: :class:`~helmetopt.models.pads.orifice.KnotOrifice` raw log-area
-  steps (softplus keeps them monotone non-increasing) above a log floor area;
+- orifice schedule: the log area at full opening (first knot) and raw log-area steps
+  down from it (softplus keeps them positive, so the schedule is monotone
+  non-increasing and ends at a positive floor); mapped onto
+  :class:`~helmetopt.models.pads.orifice.KnotOrifice`. Anchoring the chain at the first
+  knot rather than at the floor matters for Adam: with the floor as anchor, a step near
+  full stroke moves every area above it, and sign-like Adam updates pile up at the
+  first knot (measured: 2-3x slower convergence on the closed-form check);
 - hydraulic constant k_h [N s^2 m^2] through its log;
 - stroke D [m] per location through a sigmoid into ``[min_stroke_m, max_stroke_m]``;
 - one schedule and k_h per head region (``region_index`` maps locations to regions).
@@ -23,7 +28,8 @@ from ..models.pads.orifice import KnotOrifice
 class DamperDesign(eqx.Module):
     """A helmet of fluid dampers: R region schedules on N knots, L location strokes.
 
-    Array shapes: ``raw_log_area_steps`` [R, N-1], ``log_floor_area_m2`` [R],
+    Array shapes: ``raw_log_area_steps`` [R, N-1], ``log_full_area_m2`` [R] (log of the
+    area [m^2] at the first knot),
     ``log_hydraulic_constant`` [R] (log of k_h in N s^2 m^2), ``stroke_logit`` [L],
     ``region_index`` [L] (integers, never trained). ``knot_fractions`` [N] and the stroke
     bounds [m] are fixed by the configuration.
@@ -31,7 +37,7 @@ class DamperDesign(eqx.Module):
 
     knot_fractions: Float[Array, " n"]
     raw_log_area_steps: Float[Array, "r n-1"]
-    log_floor_area_m2: Float[Array, " r"]
+    log_full_area_m2: Float[Array, " r"]
     log_hydraulic_constant: Float[Array, " r"]
     stroke_logit: Float[Array, " l"]
     min_stroke_m: Float[Array, ""]
@@ -66,7 +72,7 @@ class DamperDesign(eqx.Module):
         return cls(
             knot_fractions=jnp.asarray(knot_fractions, dtype=float),
             raw_log_area_steps=jnp.stack([o.raw_log_area_steps for o in orifices]),
-            log_floor_area_m2=jnp.stack([o.log_floor_area_m2 for o in orifices]),
+            log_full_area_m2=jnp.log(jnp.asarray(areas[:, 0])),
             log_hydraulic_constant=jnp.log(jnp.asarray(k_h)),
             stroke_logit=_stroke_logit(stroke, low, high),
             min_stroke_m=jnp.asarray(low),
@@ -76,7 +82,7 @@ class DamperDesign(eqx.Module):
 
     @property
     def num_regions(self) -> int:
-        return self.log_floor_area_m2.shape[0]
+        return self.log_full_area_m2.shape[0]
 
     @property
     def num_locations(self) -> int:
@@ -85,7 +91,8 @@ class DamperDesign(eqx.Module):
     def orifices(self) -> KnotOrifice:
         """The R region schedules as one KnotOrifice with a leading region axis."""
         fractions = jnp.broadcast_to(self.knot_fractions, (self.num_regions, self.knot_fractions.shape[0]))
-        return KnotOrifice(fractions, self.raw_log_area_steps, self.log_floor_area_m2)
+        log_floor = self.log_full_area_m2 - jnp.sum(jax.nn.softplus(self.raw_log_area_steps), axis=-1)
+        return KnotOrifice(fractions, self.raw_log_area_steps, log_floor)
 
     def knot_areas_m2(self) -> Float[Array, "r n"]:
         """Orifice area [m^2] at each knot of each region."""
@@ -131,12 +138,12 @@ def _stroke_logit(stroke_m: np.ndarray, low: float, high: float) -> Float[Array,
     return jnp.asarray(np.log(unit) - np.log1p(-unit))
 
 
-TRAINABLE_GROUPS = ("schedule", "floor", "hydraulic_constant", "stroke")
+TRAINABLE_GROUPS = ("schedule", "area_scale", "hydraulic_constant", "stroke")
 """Names of the parameter groups a configuration can train or freeze."""
 
 _GROUP_FIELDS = {
     "schedule": "raw_log_area_steps",
-    "floor": "log_floor_area_m2",
+    "area_scale": "log_full_area_m2",
     "hydraulic_constant": "log_hydraulic_constant",
     "stroke": "stroke_logit",
 }

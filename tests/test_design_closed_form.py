@@ -1,0 +1,29 @@
+"""Closed-form validation: from a near-constant orifice, minimising the peak force on a
+rigid head at 5.5/7.4/9.3 m/s with D fixed recovers the constant-force optimum
+``A_o ~ sqrt(D - s)``, ``F = M v0^2 / (2D)`` (paper eq. 7).
+
+Reduced for the suite (8 knots, 256 samples, 300 iterations) against the experiment's
+10 knots, 512 samples, 600 iterations; the asserted tolerances are the issue's.
+"""
+
+import numpy as np
+
+from helmetopt.optimize.loop import optimize
+from helmetopt.optimize.problem import build_problem
+from helmetopt.optimize.validation import closed_form_config, constant_force_errors
+
+
+def test_optimiser_recovers_the_constant_force_schedule():
+    config = closed_form_config(knots=8, iterations=300, num_samples=256)
+    problem = build_problem(config)
+    start = constant_force_errors(problem.design, problem.batch)
+    assert min(start["peak_ratio"]) > 5  # the near-constant start is far from the optimum
+    result = optimize(problem.design, problem.spec, problem.objective, problem.batch, config.optimizer)
+    errors = constant_force_errors(result.design, problem.batch)
+    assert max(errors["flatness"]) < 0.03  # flat within 3% over 10-90% of the stroke
+    np.testing.assert_allclose(errors["peak_ratio"], 1.0, atol=0.02)  # M v0^2 / (2D) within 2%
+    # The schedule's shape is sqrt(D - s): knot areas over the closed form stay within
+    # 10% of one another up to 90% of the stroke (the floor region is the designer's).
+    fractions = np.asarray(errors["knot_fractions"])
+    ratio = np.asarray(errors["schedule_ratio"])[fractions <= 0.9]
+    assert np.ptp(ratio) < 0.10
