@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import equinox as eqx
 import numpy as np
 
 import helmetopt  # noqa: F401  (float64)
@@ -42,7 +43,8 @@ def main() -> None:
     errors = constant_force_errors(result.design, problem.batch)
     report = {"iterations": result.iterations, "wall_s": time.perf_counter() - start,
               "objective_initial": result.objective_initial, "objective_final": result.objective_final,
-              **errors, "config": dataclasses.asdict(config)}
+              **errors, "knot_areas_m2": np.asarray(result.design.knot_areas_m2())[0].tolist(),
+              "config": dataclasses.asdict(config)}
     OUT.mkdir(exist_ok=True)
     (OUT / "closed_form_validation.json").write_text(json.dumps(report, indent=2) + "\n")
     stroke = np.linspace(0, STROKE_M, 200)
@@ -53,7 +55,7 @@ def main() -> None:
         "closed form sqrt(2 k_h (D-s)/M)": (stroke, np.sqrt(2 * k_h * (STROKE_M - stroke) / mass)),
     })
     batch = problem.batch
-    trajectories = batch.trajectories(result.design.pads(batch.location_index))
+    trajectories = eqx.filter_jit(batch.trajectories)(result.design.pads(batch.location_index))
     traces, levels = {}, {}
     for t, speed in enumerate(np.asarray(batch.speed_m_s)):
         during = np.asarray(trajectories.time_s[t]) <= float(trajectories.impact_duration_s[t])

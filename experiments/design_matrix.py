@@ -103,7 +103,7 @@ def main() -> None:
         _log(f"pareto D = {stroke * 1e3:.0f} mm done at {time.perf_counter() - start:.0f} s")
 
     objective, batch, design = problem.objective, problem.batch, result.design
-    value = float(objective(design, batch))
+    value = float(eqx.filter_jit(objective.__call__)(design, batch))
     grad_batch = eqx.filter_jit(eqx.filter_grad(lambda b: objective(design, b)))(batch)
     rig_fields = [f.name for f in dataclasses.fields(matrix.rig)]
     names = {f"rig.{f}": (lambda t, f=f: getattr(t.matrix.rig, f)) for f in rig_fields}
