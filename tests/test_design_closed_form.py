@@ -2,8 +2,9 @@
 rigid head at 5.5/7.4/9.3 m/s with D fixed recovers the constant-force optimum
 ``A_o ~ sqrt(D - s)``, ``F = M v0^2 / (2D)`` (paper eq. 7).
 
-Reduced for the suite (8 knots, 256 samples, 350 iterations at a higher learning rate) against the experiment's
-10 knots, 512 samples, 600 iterations; the asserted tolerances are the issue's.
+Same settings as ``experiments/closed_form_validation.py`` (10 knots, 512 samples, 600
+Adam iterations): the reductions tried (8 knots, 256 samples, 300-350 iterations) left
+the force 3-12% uneven, so this is the suite's slowest test (about 1-2 min alone).
 """
 
 import numpy as np
@@ -14,7 +15,7 @@ from helmetopt.optimize.validation import closed_form_config, constant_force_err
 
 
 def test_optimiser_recovers_the_constant_force_schedule():
-    config = closed_form_config(knots=8, iterations=350, learning_rate=0.08, num_samples=256)
+    config = closed_form_config(knots=10, iterations=600)
     problem = build_problem(config)
     start = constant_force_errors(problem.design, problem.batch)
     assert min(start["peak_ratio"]) > 5  # the near-constant start is far from the optimum

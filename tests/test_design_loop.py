@@ -7,6 +7,8 @@ import pytest
 
 from design_problem import SETTINGS, small_problem
 from helmetopt import InputError
+from helmetopt.io.config import config_from_dict
+from helmetopt.optimize.problem import build_problem
 from helmetopt.optimize.loop import optimize, step_trace_count
 
 
@@ -76,3 +78,10 @@ def test_corrupt_or_foreign_checkpoint_is_an_error(tmp_path):
     truncated.write_bytes(good.read_bytes()[:200])
     with pytest.raises(InputError, match="corrupt"):
         _run(problem, checkpoint=truncated, fingerprint="one")
+
+
+def test_objective_term_the_scenario_cannot_compute_is_an_error():
+    config = config_from_dict({"scenario": {"kind": "drop", "head": "thim-ap", "num_samples": 256},
+                               "objective": {"terms": {"damage": 1.0}}})
+    with pytest.raises(InputError, match="'damage'"):
+        build_problem(config)

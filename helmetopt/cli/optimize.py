@@ -61,8 +61,11 @@ def run(args) -> int:
         checkpoint.unlink()
     problem = build_problem(config)
     progress = (lambda line: sys.stderr.write(line + "\n")) if not args.json else (lambda line: None)
-    result = optimize(problem.design, problem.spec, problem.objective, problem.batch, config.optimizer,
-                      checkpoint, config.fingerprint(), progress)
+    try:
+        result = optimize(problem.design, problem.spec, problem.objective, problem.batch, config.optimizer,
+                          checkpoint, config.fingerprint(), progress)
+    except FloatingPointError as error:
+        fail(str(error), EXIT_SOLVER_FAILURE)
     before = evaluate_design(problem.design, problem.batch)
     after = evaluate_design(result.design, problem.batch)
     if not bool(np.all(after["solver_succeeded"])):

@@ -9,12 +9,12 @@ uninterrupted one step for step.
 
 import dataclasses
 import functools
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import equinox as eqx
-import jax.numpy as jnp
 import optax
 
 from .batches import AbstractImpactBatch
@@ -166,7 +166,7 @@ def optimize(
                 state.trainable, state.opt_state, frozen, objective, batch, optimizer
             )
             value, grad_norm = float(value), float(grad_norm)
-            if not jnp.isfinite(value):
+            if not math.isfinite(value):
                 raise FloatingPointError(
                     f"objective became {value} at {state.phase} iteration {state.iteration}; "
                     "lower [optimizer] learning_rate"
