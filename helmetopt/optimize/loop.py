@@ -35,7 +35,7 @@ class OptimizerSettings:
     (relative) over the last ``patience`` iterations.
     """
 
-    adam_iterations: int = 80
+    adam_iterations: int = 50
     learning_rate: float = 0.05
     warmup_iterations: int = 10
     final_learning_fraction: float = 0.05
