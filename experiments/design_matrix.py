@@ -79,7 +79,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, default=60)
     parser.add_argument("--pareto-iterations", type=int, default=30)
+    parser.add_argument("--report-only", action="store_true", help="rewrite design_summary.md from design_matrix.json")
     args = parser.parse_args()
+    if args.report_only:
+        report = json.loads((OUT / "design_matrix.json").read_text())
+        (OUT / "design_summary.md").write_text(summary_markdown(report))
+        return
     start = time.perf_counter()
     base = {"optimizer": {"adam_iterations": args.iterations, "log_every": 10}, "output": {"checkpoint": False}}
     problem, result = run_design(base)
@@ -132,6 +137,23 @@ def main() -> None:
     _log(f"done in {report['wall_s']:.0f} s")
 
 
+def _trade_off_lines(r: dict, risks: list[str]) -> list[str]:
+    """What the DAMAGE design trades, and how the expected-concussion design at 40 mm
+    compares with the conventional helmets."""
+    opt, closed = r["helmets"]["optimised liquid (DAMAGE)"], r["helmets"]["closed-form liquid (start)"]
+    at_40 = next(p["optimised"] for p in r["pareto"] if abs(p["stroke_m"] - 0.040) < 1e-9)
+    conventional = [r["helmets"][name] for name in CONVENTIONAL]
+    beats = [k for k in risks if all(at_40["expected_concussions"][k] < h["expected_concussions"][k] for h in conventional)]
+    return [
+        f"- Trade-off: lowering DAMAGE moved peak angular acceleration {closed['mean_peak_angular_accel_rad_s2']:.0f} -> "
+        f"{opt['mean_peak_angular_accel_rad_s2']:.0f} rad/s^2 and HIC15 {closed['mean_hic15']:.1f} -> {opt['mean_hic15']:.1f}, "
+        "so the DAMAGE design is worse than the closed form on CM and on the acceleration-based risks.",
+        f"- The expected-concussion design at D = 40 mm (Pareto sweep) has CM {at_40['combined_metric']:.3f} "
+        f"(beats every conventional helmet: {'yes' if all(at_40['combined_metric'] < h['combined_metric'] for h in conventional) else 'NO'}) "
+        f"and beats every conventional helmet on E under: {', '.join(beats) or 'none'}.",
+    ]
+
+
 def summary_markdown(r: dict) -> str:
     risks = list(RISK_FUNCTIONS)
     lines = [
@@ -168,6 +190,7 @@ def summary_markdown(r: dict) -> str:
         f"- Optimised beats every conventional helmet on CM: {'yes' if beats_cm else 'NO'}; "
         f"on expected concussions under every risk function: {'yes' if beats_e else 'NO'}.",
         "- Optimised strokes [mm]: " + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in r["optimised_stroke_m"].items()),
+        *_trade_off_lines(r, risks),
         "",
         "## Pareto sweep: stroke D vs expected concussions (rowson2012_rotational)",
         "",
