@@ -44,17 +44,19 @@ class _Interrupt(Exception):
     pass
 
 
+def _interrupt_after_five(line):
+    """Progress callback that stops the run after iteration 4 (checkpoint at 3)."""
+    if line.startswith("adam iter    4"):
+        raise _Interrupt
+
+
 def test_resumed_run_equals_uninterrupted_run(tmp_path):
     problem = small_problem()
     reference = _run(problem)
     checkpoint = tmp_path / "checkpoint.npz"
 
-    def interrupt_after_five(line):
-        if line.startswith("adam iter    4"):
-            raise _Interrupt
-
     with pytest.raises(_Interrupt):
-        _run(problem, checkpoint=checkpoint, fingerprint="abc", progress=interrupt_after_five)
+        _run(problem, checkpoint=checkpoint, fingerprint="abc", progress=_interrupt_after_five)
     assert checkpoint.exists()  # saved at iteration 3
     lines = []
     resumed = _run(problem, checkpoint=checkpoint, fingerprint="abc", progress=lines.append)
@@ -71,7 +73,8 @@ def test_corrupt_or_foreign_checkpoint_is_an_error(tmp_path):
     with pytest.raises(InputError, match="corrupt"):
         _run(problem, checkpoint=corrupt)
     good = tmp_path / "good.npz"
-    _run(problem, dataclasses.replace(SETTINGS, adam_iterations=1), checkpoint=good, fingerprint="one")
+    with pytest.raises(_Interrupt):  # same settings as the other tests: no new trace
+        _run(problem, checkpoint=good, fingerprint="one", progress=_interrupt_after_five)
     with pytest.raises(InputError, match="another configuration"):
         _run(problem, checkpoint=good, fingerprint="two")
     truncated = tmp_path / "truncated.npz"
