@@ -61,7 +61,7 @@ class DesignConfig:
     initial: str = "closed_form"
     initial_area_m2: float = 0.0
     initial_stop_fraction: float = 0.8
-    taper: float = 0.05
+    taper: float = 1.0
     floor_fraction: float = 0.02
     hydraulic_constant_N_s2_m2: float = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
     min_stroke_m: float = 0.035
