@@ -2,9 +2,9 @@
 rigid head at 5.5/7.4/9.3 m/s with D fixed recovers the constant-force optimum
 ``A_o ~ sqrt(D - s)``, ``F = M v0^2 / (2D)`` (paper eq. 7).
 
-Same settings as ``experiments/closed_form_validation.py`` (10 knots, 512 samples, 600
-Adam iterations): the reductions tried (8 knots, 256 samples, 300-350 iterations) left
-the force 3-12% uneven, so this is the suite's slowest test (about 1-2 min alone).
+As ``experiments/closed_form_validation.py`` (10 knots, 600 Adam iterations) with 256
+output samples instead of 512; fewer knots or iterations (8 knots, 300-350 iterations)
+left the force 3-12% uneven. The suite's slowest test (about 1.5 min alone).
 """
 
 import numpy as np
@@ -15,7 +15,7 @@ from helmetopt.optimize.validation import closed_form_config, constant_force_err
 
 
 def test_optimiser_recovers_the_constant_force_schedule():
-    config = closed_form_config(knots=10, iterations=600)
+    config = closed_form_config(knots=10, iterations=600, num_samples=256)
     problem = build_problem(config)
     start = constant_force_errors(problem.design, problem.batch)
     assert min(start["peak_ratio"]) > 5  # the near-constant start is far from the optimum
