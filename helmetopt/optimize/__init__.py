@@ -1,9 +1,17 @@
-"""Optimisation: the force optimal-control problem on THIM and its solvers.
+"""Optimisation: the damper design optimiser (``helmetopt optimize``) and the force
+optimal-control problem on THIM.
 
-``casadi_ref.solve_casadi`` (the IPOPT reference) needs the ``[casadi]`` extra and is
-imported from :mod:`helmetopt.optimize.casadi_ref` directly.
+Design: reparameterised damper designs, batches of impacts, weighted objectives and the
+jitted Adam/L-BFGS loop. Optimal control: exact ZOH transcription, augmented-Lagrangian
+JAX solver; ``casadi_ref.solve_casadi`` (the IPOPT reference) needs the ``[casadi]``
+extra and is imported from :mod:`helmetopt.optimize.casadi_ref` directly.
 """
 
 from .auglag import AugmentedLagrangian, ConstrainedResult
+from .batches import AbstractImpactBatch, DropBatch, MatrixBatch
+from .loop import OptimizationResult, OptimizerSettings, objective_gradient, optimize, step_trace_count
+from .objectives import DesignObjective, evaluate_design
 from .ocp import FORMULATIONS, OBJECTIVES, ForceOCP, ImpactCase, OCPSolution, paper_cases
+from .parameters import DamperDesign, trainable_filter
+from .problem import DesignProblem, build_problem
 from .zoh import EnergyPartition, constant_force_N, constant_force_partition, energy_partition, simulate_zoh, zoh_matrices
