@@ -40,7 +40,8 @@ def main() -> None:
         rows.append({"batch": batch_size, "compile_s": compile_s, "seconds": seconds, "simulations_per_s": rate,
                      "fraction_of_floor": rate / FLOOR_SIMULATIONS_PER_S})
         print(rows[-1], flush=True)
-    path = write("bench_throughput", {"rows": rows, "floor_simulations_per_s": FLOOR_SIMULATIONS_PER_S})
+        # Written after every batch size, so a run stopped at a large batch keeps the rest.
+        path = write("bench_throughput", {"rows": rows, "floor_simulations_per_s": FLOOR_SIMULATIONS_PER_S})
     print(f"{'batch':>8}{'s/call':>10}{'sims/s':>12}{'of floor':>10}")
     for row in rows:
         print(f"{row['batch']:8d}{row['seconds']:10.4f}{row['simulations_per_s']:12.0f}{row['fraction_of_floor']:10.2f}")
