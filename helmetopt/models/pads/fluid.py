@@ -36,6 +36,8 @@ class FluidDamper(AbstractPad):
     Paper eq. 6; LS-DYNA MAT_070 with the gas terms off (REFERENCE section 3).
     ``hydraulic_constant_N_s2_m2`` is KH [N s^2 m^2 = kg m^3]; the orifice schedule gives
     ``A_o(s)`` [m^2]; ``max_stroke_m`` is the stroke D [m] before bottoming out.
+    The damper has no state of its own: if the skull separates and comes back, it meets
+    the orifice area of its current position, not of the deepest compression so far.
     """
 
     hydraulic_constant_N_s2_m2: Float[Array, ""]
