@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 import helmetopt  # noqa: F401  (float64)
+from helmetopt._validate import InputError
 from helmetopt.metrics.kinematics import (
     angular_acceleration,
+    head_injury_criteria,
     head_injury_criterion,
     hic15,
     peak_resultant,
@@ -64,19 +66,19 @@ def test_exact_hic_of_a_half_sine_matches_the_continuous_optimum():
     assert float(hic15(time_s, accel_g)) == pytest.approx(expected, rel=1e-4)
 
 
-def test_smooth_hic_lies_within_the_log_sum_exp_bound_of_the_exact_one():
+def test_smooth_hic_lies_within_the_p_norm_bound_of_the_exact_one():
     time_s, accel_g = half_sine()
-    sharpness = 1000.0
+    sharpness = 1024
     exact = float(head_injury_criterion(time_s, accel_g))
     smooth = float(smooth_head_injury_criterion(time_s, accel_g, sharpness=sharpness))
     windows = time_s.size * 151  # at most one window per start sample and lag (15 ms at 10 kHz)
-    assert exact <= smooth <= exact * (1 + np.log(windows) / sharpness)
+    assert exact <= smooth <= exact * windows ** (1 / sharpness)
     assert smooth == pytest.approx(exact, rel=0.01)  # the stated objective tolerance
 
 
 def test_hic_gradients_follow_the_power_law_in_amplitude():
-    # HIC(s a) = s^2.5 HIC(a); the smooth gradient averages near-optimal windows, so it
-    # is held to 1%, the exact one (a single window) to round-off.
+    # HIC(s a) = s^2.5 HIC(a), exactly for both (the p-norm is homogeneous too); the
+    # smooth value is within 1 % of the exact one, so its gradient is held to 1 %.
     time_s, accel_g = half_sine()
 
     def scaled(function):
@@ -87,3 +89,29 @@ def test_hic_gradients_follow_the_power_law_in_amplitude():
     exact = float(head_injury_criterion(time_s, accel_g))
     assert float(exact_gradient) == pytest.approx(2.5 * exact, rel=1e-10)
     assert float(smooth_gradient) == pytest.approx(2.5 * exact, rel=0.01)
+    smooth = float(smooth_head_injury_criterion(time_s, accel_g))
+    assert float(smooth_gradient) == pytest.approx(2.5 * smooth, rel=1e-9)
+
+
+def test_one_pass_hic_pair_equals_the_exact_hic_and_a_direct_p_norm():
+    # Two pulses, the later one larger: the running maximum rises mid-scan, so the
+    # online rescaling of the p-norm sum is exercised.
+    time_s = np.arange(301) / 10_000.0
+    accel_g = np.where(time_s < 0.008, 60 * np.sin(np.pi * time_s / 0.008), 0.0)
+    accel_g += np.where((time_s > 0.012) & (time_s < 0.024), 90 * np.sin(np.pi * (time_s - 0.012) / 0.012), 0.0)
+    exact, smooth = (float(value) for value in head_injury_criteria(time_s, accel_g, 0.015, 1024))
+    assert exact == pytest.approx(float(head_injury_criterion(time_s, accel_g)), rel=1e-14)
+    integral = np.concatenate([[0.0], np.cumsum(0.5 * (accel_g[1:] + accel_g[:-1]) * np.diff(time_s))])
+    start, end = np.triu_indices(time_s.size, k=1)
+    duration = time_s[end] - time_s[start]
+    inside = duration <= 0.015 * (1 + 1e-12)
+    hic_w = duration[inside] * np.maximum((integral[end] - integral[start])[inside] / duration[inside], 0) ** 2.5
+    direct = hic_w.max() * np.sum((hic_w / hic_w.max()) ** 1024.0) ** (1 / 1024)
+    assert exact == pytest.approx(hic_w.max(), rel=1e-12)
+    assert smooth == pytest.approx(direct, rel=1e-12)
+
+
+def test_smooth_hic_rejects_a_sharpness_that_is_not_a_power_of_two():
+    time_s, accel_g = half_sine()
+    with pytest.raises(InputError, match="power of two"):
+        smooth_head_injury_criterion(time_s, accel_g, sharpness=1000)

@@ -11,6 +11,7 @@ from .brain import (
 from .filters import LowPassBiquad, butterworth_lowpass, cfc_filter
 from .kinematics import (
     angular_acceleration,
+    head_injury_criteria,
     head_injury_criterion,
     hic15,
     hic36,

@@ -117,10 +117,13 @@ class DamageModel(eqx.Module):
         if alpha.ndim != 2 or alpha.shape[1] != 3:
             raise InputError(f"angular_accel_rad_s2 must have shape [t, 3], got {alpha.shape}")
         transition, hold, ramp = self.step_matrices(sample_interval_s)
+        # One product per sample, [Phi, G0 - G1, G1] @ [z, alpha_k, alpha_k+1]: a scan
+        # step costs a kernel launch per product, which dominates at 6 states.
+        step_matrix = jnp.concatenate([transition, hold - ramp, ramp], axis=1)
 
         def step(state, inputs):
             now, later = inputs
-            state = transition @ state + hold @ now + ramp @ (later - now)
+            state = step_matrix @ jnp.concatenate([state, now, later])
             return state, state[:3]
 
         _, later_displacements = jax.lax.scan(step, jnp.zeros(6), (alpha[:-1], alpha[1:]))

@@ -63,27 +63,59 @@ def head_injury_criterion(
     )
 
 
+def head_injury_criteria(
+    time_s: Float[ArrayLike, " t"],
+    accel_g: Float[ArrayLike, " t"],
+    window_s: float = 0.015,
+    sharpness: int = 1024,
+) -> tuple[Float[Array, ""], Float[Array, ""]]:
+    """HIC and its smooth stand-in (:func:`smooth_head_injury_criterion`) in one scan.
+
+    The p-norm is accumulated online against the running maximum (a block that raises
+    the maximum rescales the sum by ``(old / new)^p``), so the exact HIC comes out of
+    the same pass.
+    """
+    squarings = int(np.log2(sharpness))
+    if 2**squarings != sharpness:
+        raise InputError(f"smooth HIC sharpness must be a power of two (e.g. 1024), got {sharpness}")
+    # Ratios below the floor contribute < 1e-200 each; the floor keeps every power a
+    # normal float (subnormals run ~100x slower on x86).
+    floor = 10.0 ** (-200.0 / sharpness)
+
+    def power(ratio):
+        ratio = jnp.maximum(ratio, floor)
+        for _ in range(squarings):
+            ratio = ratio * ratio
+        return ratio
+
+    def add(carry, values, valid):
+        peak, total = carry
+        raised = jnp.maximum(peak, jnp.max(values))
+        # The scales cancel in the result, so they stay out of the gradient.
+        scale = jax.lax.stop_gradient(jnp.maximum(raised, 1e-30))
+        rescale = power(jax.lax.stop_gradient(jnp.maximum(peak, 1e-30)) / scale)
+        total = total * rescale + jnp.sum(jnp.where(valid, power(values * (1.0 / scale)), 0.0))
+        return raised, total
+
+    peak, total = _window_scan(time_s, accel_g, window_s, add, (jnp.zeros(()), jnp.zeros(())))
+    return peak, jax.lax.stop_gradient(jnp.maximum(peak, 1e-30)) * total ** (1.0 / sharpness)
+
+
 def smooth_head_injury_criterion(
     time_s: Float[ArrayLike, " t"],
     accel_g: Float[ArrayLike, " t"],
     window_s: float = 0.015,
-    sharpness: float = 1000.0,
+    sharpness: int = 1024,
 ) -> Float[Array, ""]:
-    """HIC with the window max replaced by a log-sum-exp, for gradient-based objectives.
+    """HIC with the window max replaced by a p-norm, for gradient-based objectives.
 
-    ``HIC_s = HIC + log(sum_windows exp(beta (h_w - HIC))) / beta`` with
-    ``beta = sharpness / HIC`` (``HIC`` the exact value, held out of the gradient). The
-    log-sum-exp bound gives ``HIC <= HIC_s <= HIC (1 + ln(n_windows) / sharpness)``;
-    the gradient spreads over all near-maximal windows instead of one. Costs two scans.
+    ``HIC_s = (sum_windows h_w^p)^(1/p)`` with ``p = sharpness`` (a power of two), so
+    ``HIC <= HIC_s <= HIC n_windows^(1/p)`` (1.05 % for 45,000 windows at p = 1024) and
+    the gradient spreads over all near-maximal windows instead of one. Like HIC it is
+    homogeneous of degree 2.5 in the acceleration. The p-th power is taken by repeated
+    squaring of ``h_w / HIC``: no ``exp``, no overflow.
     """
-    exact = jax.lax.stop_gradient(head_injury_criterion(time_s, accel_g, window_s))
-    scale = jnp.maximum(exact, 1e-30)
-    beta = sharpness / scale
-
-    def add(total, values, valid):
-        return total + jnp.sum(jnp.where(valid, jnp.exp(beta * (values - scale)), 0.0))
-
-    return scale + jnp.log(_window_scan(time_s, accel_g, window_s, add, jnp.zeros(()))) / beta
+    return head_injury_criteria(time_s, accel_g, window_s, sharpness)[1]
 
 
 def hic15(time_s, accel_g) -> Float[Array, ""]:

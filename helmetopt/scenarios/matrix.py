@@ -21,7 +21,7 @@ from .._smooth import smooth_max
 from .._validate import InputError
 from ..parallel import shard_batch
 from ..metrics.brain import DamageModel, brain_injury_criterion
-from ..metrics.kinematics import hic15, resultant, smooth_head_injury_criterion
+from ..metrics.kinematics import head_injury_criteria, resultant
 from ..models.lossy_spring import LossySpring
 from ..models.head import THIM
 from ..models.pads.base import AbstractPad
@@ -144,7 +144,7 @@ class MatrixMetrics(eqx.Module):
     """Injury metrics per test (leading axis n_tests; a scalar each for one test).
 
     Exact values for reporting; ``smooth_*`` differentiable stand-ins for objectives
-    (upper log-sum-exp aggregates, within ~1% of the exact values).
+    (upper log-mean-exp or p-norm aggregates, within ~1% of the exact values).
     """
 
     peak_linear_accel_g: Float[Array, "*n"]
@@ -179,15 +179,16 @@ def score_impact(
     relative = jnp.abs(trajectory.relative_displacement_m)
     beta = damage_model.displacement_to_damage
     stroke_used = jnp.max(trajectory.stroke_m)
+    hic, smooth_hic = head_injury_criteria(time, accel_g, 0.015)
     return MatrixMetrics(
         peak_linear_accel_g=jnp.max(accel_g),
-        hic15=hic15(time, accel_g),
+        hic15=hic,
         peak_angular_accel_rad_s2=jnp.max(jnp.abs(alpha)),
         peak_angular_velocity_rad_s=jnp.max(jnp.abs(trajectory.angular_velocity_rad_s)),
         bric=brain_injury_criterion(trajectory.angular_velocity_rad_s[:, None] * rotation_axis),
         damage=beta * jnp.max(damage_displacement),
         max_relative_displacement_m=jnp.max(relative),
-        smooth_hic15=smooth_head_injury_criterion(time, accel_g, 0.015),
+        smooth_hic15=smooth_hic,
         smooth_peak_angular_accel_rad_s2=smooth_max(jnp.abs(alpha)),
         smooth_damage=beta * smooth_max(damage_displacement),
         smooth_max_relative_displacement_m=smooth_max(relative),

@@ -41,16 +41,26 @@ def _solve_small(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[
     minors ``det(I + G_k D_k)`` are all >= 1.
     """
     k = rhs.shape[0]
-    a, b = matrix, rhs
+    # Scalar entries rather than row updates: under vmap every operation below is then
+    # elementwise over the batch, which XLA fuses into a few loops.
+    a = [[matrix[i, j] for j in range(k)] for i in range(k)]
+    b = [rhs[i] for i in range(k)]
     for pivot in range(k):
-        factors = a[:, pivot] / a[pivot, pivot]
-        below = jnp.arange(k) > pivot
-        a = a - jnp.where(below[:, None], factors[:, None] * a[pivot][None, :], 0.0)
-        b = b - jnp.where(below, factors * b[pivot], 0.0)
-    x = jnp.zeros_like(b)
+        for row in range(pivot + 1, k):
+            factor = a[row][pivot] / a[pivot][pivot]
+            a[row] = [a[row][j] - factor * a[pivot][j] for j in range(k)]
+            b[row] = b[row] - factor * b[pivot]
+    x = [None] * k
     for row in reversed(range(k)):
-        x = x.at[row].set((b[row] - a[row] @ x) / a[row, row])
-    return x
+        x[row] = (b[row] - sum(a[row][j] * x[j] for j in range(row + 1, k))) / a[row][row]
+    return jnp.stack(x)
+
+
+def _fused_matvec(matrix: Float[Array, "m n"], vector: Float[Array, " n"]) -> Float[Array, " m"]:
+    """``matrix @ vector`` as a broadcast product and sum: under ``vmap`` a batched
+    ``dot`` of a few rows is one library call per use, while this fuses with its
+    neighbours (the kick's small products then cost a fraction of a kernel each)."""
+    return jnp.sum(matrix * vector[None, :], axis=1)
 
 
 class LinearContactSystem(eqx.Module):
@@ -107,14 +117,15 @@ class SplitStepSolver(eqx.Module):
     """Strang splitting with ``num_steps`` fixed steps of ``step_s`` [s].
 
     Defaults: 25 us steps over 40 ms; observations every 4 steps (10 kHz, the SAE J211
-    minimum for head acceleration); Newton iterations per SDIRK stage (the last one
-    carries the gradient, so more iterations cost forward time only).
+    minimum for head acceleration); three Newton iterations per SDIRK stage (the last one
+    carries the gradient, so more iterations cost forward time only), started from the
+    previous step's rate changes.
     """
 
     step_s: float = eqx.field(static=True, default=2.5e-5)
     num_steps: int = eqx.field(static=True, default=1600)
     save_every: int = eqx.field(static=True, default=4)
-    newton_iterations: int = eqx.field(static=True, default=5)
+    newton_iterations: int = eqx.field(static=True, default=3)
 
     @property
     def horizon_s(self) -> float:
@@ -130,28 +141,32 @@ class SplitStepSolver(eqx.Module):
         steps = np.arange(self.num_steps // self.save_every) * self.save_every
         return (steps + 0.5) * self.step_s
 
-    def _kick(self, system: LinearContactSystem, y):
-        """Contact impulses over one step; returns the new state and mean forces [N].
+    def _kick(self, system: LinearContactSystem, y, predicted_changes):
+        """Contact impulses over one step from the state ``y`` before it.
 
         With the strokes frozen, the contact rates obey ``dw/dt = R F(s, w)`` with
         ``R = C_w B``, solved by SDIRK2. L-stability matters: near the stop the damper's
         rate constant reaches 1e6 1/s, where the (merely A-stable) implicit midpoint
         rule flips the sign of ``w`` every step and the force chatters.
+
+        ``predicted_changes`` are the two stages' rate changes of the previous step,
+        Newton's starting guesses. Returns the new state, the step's mean forces [N] and
+        this step's stage rate changes (the next step's guesses).
         """
-        strokes = system.stroke_matrix @ y
-        rates_before = system.rate_matrix @ y
+        strokes = _fused_matvec(system.stroke_matrix, y)
+        rates_before = _fused_matvec(system.rate_matrix, y)
         coupling = system.rate_matrix @ system.impulse_matrix
         h = self.step_s
 
         def forces_at(rates):
             return system.contact_forces_N(strokes, rates)
 
-        def stage(base):
+        def stage(base, predicted_change):
             def newton_step(rates):
                 # Each contact's force depends on its own rate only, so one JVP gives
                 # the diagonal of dF/dw and the Jacobian is I - gamma h R diag(F').
                 value, slopes = jax.jvp(forces_at, (rates,), (jnp.ones_like(rates),))
-                residual_value = rates - base - _SDIRK_GAMMA * h * coupling @ value
+                residual_value = rates - base - _SDIRK_GAMMA * h * _fused_matvec(coupling, value)
                 # At the root the derivative of the Jacobian drops out (it multiplies a
                 # zero residual), so it is held constant: no second derivatives in reverse.
                 jacobian = jax.lax.stop_gradient(
@@ -159,21 +174,30 @@ class SplitStepSolver(eqx.Module):
                 )
                 return rates - _solve_small(jacobian, residual_value)
 
-            # Start from no change: the residual is convex and increasing in each rate,
-            # so Newton from the right descends onto the root without crossing into the
-            # pad's zero-force (unloaded) region.
-            rates = jax.lax.stop_gradient(base)
+            # The rates change smoothly from step to step, so the last step's change is
+            # a close guess. From it, on the 24-test matrix and all five helmets, three
+            # iterations match ten from a cold start to 4e-11 in every peak metric (two:
+            # 6e-6, enough for the value but not for a gradient that matches finite
+            # differences to 1e-5); a cold start needs five, as the stiff damper near its
+            # stop converges slowly from afar. A guess that overshoots into the
+            # unloaded region (zero force and slope) is harmless: the next iterate is
+            # the unloaded solution, to the right of the root, where the residual is
+            # convex and increasing and Newton descends monotonically.
+            rates = jax.lax.stop_gradient(base + predicted_change)
             for _ in range(self.newton_iterations - 1):
                 rates = jax.lax.stop_gradient(newton_step(rates))
             # The last step from the (gradient-free) converged root carries the implicit-
             # function-theorem derivative, so reverse mode skips the Newton iterations.
-            return newton_step(rates)
+            rates = newton_step(rates)
+            return rates, jax.lax.stop_gradient(rates - base)
 
-        first = stage(rates_before)
+        first, first_change = stage(rates_before, predicted_changes[0])
         first_forces = forces_at(first)
-        second = stage(rates_before + (1.0 - _SDIRK_GAMMA) * h * coupling @ first_forces)
+        second, second_change = stage(
+            rates_before + (1.0 - _SDIRK_GAMMA) * h * _fused_matvec(coupling, first_forces), predicted_changes[1]
+        )
         mean_forces = (1.0 - _SDIRK_GAMMA) * first_forces + _SDIRK_GAMMA * forces_at(second)
-        return y + system.impulse_matrix @ (h * mean_forces), mean_forces
+        return y + _fused_matvec(system.impulse_matrix, h * mean_forces), mean_forces, (first_change, second_change)
 
     def integrate(
         self,
@@ -193,16 +217,20 @@ class SplitStepSolver(eqx.Module):
         half = expm(system.state_matrix * (0.5 * self.step_s), max_squarings=48)
         full = half @ half
 
-        def one_step(z, _):
-            kicked, forces = self._kick(system, z)
-            return full @ kicked, (z, forces)
+        def one_step(carry, _):
+            z, predicted_changes = carry
+            kicked, forces, changes = self._kick(system, z, predicted_changes)
+            return (full @ kicked, changes), (z, forces)
 
-        def saved_block(z, _):
-            z, (zs, forces) = jax.lax.scan(one_step, z, None, length=self.save_every)
+        def saved_block(carry, _):
+            carry, (zs, forces) = jax.lax.scan(one_step, carry, None, length=self.save_every, unroll=True)
             observed = jax.vmap(observe)(zs, forces)
             first = jax.tree.map(lambda leaf: leaf[0], observed)
-            return z, (first, jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), observed))
+            return carry, (first, jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), observed))
 
         blocks = self.num_steps // self.save_every
-        z, (samples, block_maxima) = jax.lax.scan(saved_block, half @ y0, None, length=blocks)
+        no_change = jnp.zeros(system.impulse_matrix.shape[1], dtype=y0.dtype)
+        (z, _), (samples, block_maxima) = jax.lax.scan(
+            saved_block, (half @ y0, (no_change, no_change)), None, length=blocks
+        )
         return jnp.linalg.solve(half, z), samples, block_maxima
