@@ -102,10 +102,13 @@ class DropImpact(eqx.Module):
     atol: float = eqx.field(static=True, default=1e-12)
     max_steps: int = eqx.field(static=True, default=65536)
 
+    def contact_force_N(self, stroke_m: ArrayLike, stroke_rate_m_s: ArrayLike) -> Float[Array, ""]:
+        """Force [N] on the skull at pad compression ``stroke_m`` [m] and its rate
+        [m/s]: the pad plus its bottoming-out contact."""
+        return self.pad.force_N(stroke_m, stroke_rate_m_s) + self.bottoming.force_N(stroke_m - self.pad.max_stroke_m)
+
     def _pad_force_N(self, head_state):
-        stroke = self.head.skull_position_m(head_state)
-        rate = self.head.skull_velocity_m_s(head_state)
-        return self.pad.force_N(stroke, rate) + self.bottoming.force_N(stroke - self.pad.max_stroke_m)
+        return self.contact_force_N(self.head.skull_position_m(head_state), self.head.skull_velocity_m_s(head_state))
 
     def _vector_field(self, t, y, args):
         head_state, _, _ = y

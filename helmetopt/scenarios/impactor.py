@@ -145,8 +145,7 @@ class LinearImpactor(eqx.Module):
 
     def contact_force_N(self, y: ImpactorState) -> Float[Array, ""]:
         """Total force on the head [N]: through the pad and through the facemask."""
-        forces = self._forces(y)
-        return forces[0] + forces[1]
+        return self._force_on_head_N(y, None)
 
     def neck_force_N(self, y: ImpactorState) -> Float[Array, ""]:
         """Neck force [N] on the head, along +y (the carriage feels the opposite)."""
@@ -194,14 +193,20 @@ class LinearImpactor(eqx.Module):
             brain_dissipated_J=self.head.dissipation_power_W(y.head),
         )
 
-    def head_accel_m_s2(self, y: ImpactorState) -> Float[Array, ""]:
-        """Head-CG acceleration [m/s^2] along +y: contact plus neck force over the head
-        mass (what the Hybrid III's CG accelerometer reads along the impact line)."""
-        return (self.neck_force_N(y) - self.contact_force_N(y)) / self.head.total_mass_kg
+    def _force_on_head_N(self, y: ImpactorState, forces_N: Float[Array, " 3"] | None) -> Float[Array, ""]:
+        forces = self._forces(y) if forces_N is None else forces_N
+        return forces[0] + forces[1]
 
-    def angular_accel_rad_s2(self, y: ImpactorState) -> Float[Array, ""]:
-        """Head angular acceleration [rad/s^2]."""
-        torque = -self.eccentricity_m * self.contact_force_N(y) + self.neck_torque_N_m(y)
+    def head_accel_m_s2(self, y: ImpactorState, forces_N: Float[Array, " 3"] | None = None) -> Float[Array, ""]:
+        """Head-CG acceleration [m/s^2] along +y: contact plus neck force over the head
+        mass (what the Hybrid III's CG accelerometer reads along the impact line).
+        ``forces_N``: the three contact forces [N] if the solver has them (the split
+        solver's step means), else they are evaluated at ``y``."""
+        return (self.neck_force_N(y) - self._force_on_head_N(y, forces_N)) / self.head.total_mass_kg
+
+    def angular_accel_rad_s2(self, y: ImpactorState, forces_N: Float[Array, " 3"] | None = None) -> Float[Array, ""]:
+        """Head angular acceleration [rad/s^2]; ``forces_N`` as for :meth:`head_accel_m_s2`."""
+        torque = -self.eccentricity_m * self._force_on_head_N(y, forces_N) + self.neck_torque_N_m(y)
         return torque / self.rig.head_inertia_kg_m2
 
     def momentum_kg_m_s(self, y: ImpactorState) -> Float[Array, ""]:

@@ -35,20 +35,17 @@ def simulate_impact_split_step(
         y0,
         num_contacts=3,
     )
-    head = impactor.head
 
     def observe(flat_state, forces):
         y = unflatten(flat_state)
-        on_head = forces[0] + forces[1]
         return {
             "stroke_m": impactor.stroke_m(y),
-            "contact_force_N": on_head,
+            "contact_force_N": forces[0] + forces[1],
             "pad_force_N": forces[0],
-            "head_accel_m_s2": (impactor.neck_force_N(y) - on_head) / head.total_mass_kg,
+            "head_accel_m_s2": impactor.head_accel_m_s2(y, forces),
             "angular_velocity_rad_s": y.angular_velocity_rad_s,
-            "angular_accel_rad_s2": (impactor.neck_torque_N_m(y) - impactor.eccentricity_m * on_head)
-            / impactor.rig.head_inertia_kg_m2,
-            "relative_displacement_m": head.relative_displacement_m(y.head),
+            "angular_accel_rad_s2": impactor.angular_accel_rad_s2(y, forces),
+            "relative_displacement_m": impactor.head.relative_displacement_m(y.head),
         }
 
     final, samples, _ = solver.integrate(system, ravel_pytree(y0)[0], observe)

@@ -19,10 +19,15 @@ from .impactor import ImpactorState, LinearImpactor
 
 
 class ImpactorSolver(eqx.Module):
-    """Integration settings: horizon [s], output samples, tolerances, step budget."""
+    """Integration settings: horizon [s], output samples, tolerances, step budget.
+
+    Outputs are ``num_samples`` uniform samples from ``first_sample_s`` [s] to the
+    horizon ``duration_s`` [s] (integration always starts at first contact, t = 0).
+    """
 
     duration_s: float = eqx.field(static=True, default=0.03)
     num_samples: int = eqx.field(static=True, default=1201)
+    first_sample_s: float = eqx.field(static=True, default=0.0)
     rtol: float = eqx.field(static=True, default=1e-7)
     atol: float = eqx.field(static=True, default=1e-10)
     initial_step_s: float = eqx.field(static=True, default=1e-6)
@@ -54,7 +59,7 @@ def simulate_impact(
 ) -> ImpactTrajectory:
     """Integrate one impact at ram speed ``speed_m_s`` [m/s] over the solver's horizon."""
     y0 = impactor.initial_state(speed_m_s)
-    times = jnp.linspace(0.0, solver.duration_s, solver.num_samples)
+    times = jnp.linspace(solver.first_sample_s, solver.duration_s, solver.num_samples)
     solution = diffrax.diffeqsolve(
         diffrax.ODETerm(impactor.vector_field),
         diffrax.Tsit5(),

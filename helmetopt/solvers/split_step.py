@@ -223,7 +223,9 @@ class SplitStepSolver(eqx.Module):
             return (full @ kicked, changes), (z, forces)
 
         def saved_block(carry, _):
-            carry, (zs, forces) = jax.lax.scan(one_step, carry, None, length=self.save_every, unroll=True)
+            # Unrolling a few steps lets XLA fuse across step boundaries; more only grows
+            # the compiled code.
+            carry, (zs, forces) = jax.lax.scan(one_step, carry, None, length=self.save_every, unroll=min(self.save_every, 4))
             observed = jax.vmap(observe)(zs, forces)
             first = jax.tree.map(lambda leaf: leaf[0], observed)
             return carry, (first, jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), observed))

@@ -75,5 +75,7 @@ class FluidDamper(AbstractPad):
         return self.orifice.area_m2(stroke_m, self.max_stroke_m)
 
     def force_N(self, stroke_m, stroke_rate_m_s):
-        area = self.area_m2(stroke_m)
-        return self.hydraulic_constant_N_s2_m2 * positive_part_squared(stroke_rate_m_s) / area**2
+        # The stroke-only factor first: a solver that holds the stroke fixed while it
+        # iterates on the rate (the split solver's kick) then divides once per step.
+        resistance = self.hydraulic_constant_N_s2_m2 / self.area_m2(stroke_m) ** 2
+        return resistance * positive_part_squared(stroke_rate_m_s)

@@ -1,0 +1,66 @@
+"""The drop impact on the fixed-step split solver: peaks of many drops in one call.
+
+Same equations as :meth:`DropImpact.simulate` (the head's linear ``vector_field`` and
+the pad plus bottoming-out force), over a fixed horizon instead of an event plus a free
+response, with every step's peaks kept (``SplitStepSolver.integrate``'s block maxima).
+For sweeps over speeds, heads and pads; the adaptive path stays the reference
+(``tests/test_drop_fast.py`` compares the two).
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Bool, Float
+
+from ..solvers import LinearContactSystem, SplitStepSolver
+from .drop import DropImpact
+
+DROP_BATCH_SOLVER = SplitStepSolver(step_s=2.5e-5, num_steps=1400, save_every=4)
+"""35 ms in 25 us steps: a constant-force stop at 5.5 m/s on 40 mm (14.5 ms) plus the
+20 ms free response of :class:`DropImpact`. Peaks are over every step."""
+
+
+class DropPeaks(eqx.Module):
+    """Peak results of one drop (scalars; a leading axis for a batch)."""
+
+    max_relative_displacement_m: Float[Array, "*n"]
+    max_spring_deflection_m: Float[Array, "*n"]
+    peak_force_N: Float[Array, "*n"]
+    stroke_used_m: Float[Array, "*n"]
+    bottomed_out: Bool[Array, "*n"]
+    solver_succeeded: Bool[Array, "*n"]
+
+
+def drop_peaks_split_step(
+    drop: DropImpact, speed_m_s: ArrayLike, solver: SplitStepSolver = DROP_BATCH_SOLVER
+) -> DropPeaks:
+    """Peaks of a drop at ``speed_m_s`` [m/s] over ``solver.horizon_s``; vmap it over
+    speeds (and over the head's or pad's array leaves) for a batch."""
+    head = drop.head
+    y0 = head.initial_state(speed_m_s)
+    system, _ = LinearContactSystem.from_dynamics(
+        lambda y, forces: head.vector_field(y, forces[0]),
+        lambda y: head.skull_position_m(y)[None],
+        lambda y: head.skull_velocity_m_s(y)[None],
+        lambda strokes, rates: drop.contact_force_N(strokes[0], rates[0])[None],
+        y0,
+        num_contacts=1,
+    )
+
+    def observe(y, forces):
+        return (
+            jnp.abs(head.relative_displacement_m(y)),
+            jnp.abs(head.spring_deflection_m(y)),
+            forces[0],
+            head.skull_position_m(y),
+        )
+
+    final, _, maxima = solver.integrate(system, y0, observe)
+    relative, spring, force, stroke = (jnp.max(leaf) for leaf in maxima)
+    return DropPeaks(
+        max_relative_displacement_m=relative,
+        max_spring_deflection_m=spring,
+        peak_force_N=force,
+        stroke_used_m=stroke,
+        bottomed_out=stroke > drop.pad.max_stroke_m,
+        solver_succeeded=jnp.all(jnp.isfinite(final)),
+    )

@@ -1,0 +1,44 @@
+"""The batch drop path (split solver) against the adaptive drop it replaces in sweeps."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import helmetopt as ho
+from helmetopt.scenarios import drop_peaks_split_step
+from helmetopt.solvers import SplitStepSolver
+
+
+@pytest.mark.parametrize("speed_m_s", [5.5, 9.3])
+def test_drop_peaks_converge_at_second_order_to_the_tight_adaptive_drop(speed_m_s):
+    # The lateral THIM (0.25 kg skull, ~1 ms ringing period) is the stiffer of the two.
+    head = ho.THIM.lateral()
+    drop = ho.DropImpact(head, ho.FluidDamper.constant_force(head.total_mass_kg, 0.04), rtol=1e-10, atol=1e-13)
+    reference = eqx.filter_jit(drop.simulate)(speed_m_s)
+    window_s = float(reference.time_s[-1])  # the same window: the brain-skull offset creeps
+    spring_errors = []
+    for step_s in [2.5e-5, 1.25e-5]:
+        steps = int(round(window_s / step_s)) // 4 * 4
+        peaks = drop_peaks_split_step(drop, speed_m_s, SplitStepSolver(window_s / steps, steps, 4))
+        spring_errors.append(float(peaks.max_spring_deflection_m) / float(jnp.max(jnp.abs(reference.spring_deflection_m))) - 1)
+        relative_error = float(peaks.max_relative_displacement_m) / float(reference.max_relative_displacement_m) - 1
+        assert abs(relative_error) < 6e-3  # the batch solver's ~1 % budget (bench_accuracy)
+        assert float(peaks.stroke_used_m) == pytest.approx(float(reference.stroke_used_m), rel=1e-3)
+    assert abs(spring_errors[0]) < 5e-3
+    assert spring_errors[0] / spring_errors[1] == pytest.approx(4.0, rel=0.15)  # second order
+
+
+def test_batched_rigid_head_feels_the_closed_form_constant_force_at_every_speed():
+    # Paper claim 2 in one vmapped call: A_o ~ sqrt(D - s) gives F = M v0^2 / (2 D) at
+    # every speed (0.25 % above it by the schedule's design margin, our choice).
+    head = ho.RigidHead(4.54)
+    drop = ho.DropImpact(head, ho.FluidDamper.constant_force(head.total_mass_kg, 0.04))
+    speeds = jnp.linspace(4.0, 9.3, 6)
+    peaks = eqx.filter_jit(jax.vmap(lambda v: drop_peaks_split_step(drop, v)))(speeds)
+    expected = 4.54 * np.asarray(speeds) ** 2 / (2 * 0.04 * (1 - 2.5e-3))
+    np.testing.assert_allclose(np.asarray(peaks.peak_force_N), expected, rtol=2e-3)
+    np.testing.assert_allclose(np.asarray(peaks.stroke_used_m), 0.04, rtol=5e-3)
+    assert not bool(np.any(np.asarray(peaks.bottomed_out)))
+    assert bool(np.all(np.asarray(peaks.solver_succeeded)))
