@@ -5,7 +5,7 @@ benchmarks/out/bench_throughput.json). Two workloads, batch sizes 1 to 100,000:
 
 - ``drop``: the issue's unit of work, a THIM + fluid-damper drop (A-P THIM, the
   closed-form damper of 40 mm, speeds uniform in 3-10 m/s), peaks over every step
-  (:func:`helmetopt.scenarios.drop_peaks_split_step`); baseline: scipy ``solve_ivp``
+  (:func:`helmetopt.scenarios.drop_peaks_batch`); baseline: scipy ``solve_ivp``
   (RK45, rtol 1e-8, atol 1e-10) on the same equations, drop by drop;
 - ``impactor``: the NFL linear-impactor model (16 states, three contacts) on random
   impacts from the sweep's distribution, liquid helmet, with the sweep's metrics
@@ -26,7 +26,7 @@ from scipy.integrate import solve_ivp
 
 import helmetopt as ho
 from _common import best_time_s, first_call_s, write
-from helmetopt.scenarios import DROP_BATCH_SOLVER, drop_peaks_split_step
+from helmetopt.scenarios import DROP_BATCH_SOLVER, drop_peaks_batch
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.matrix import load_test_matrix
 from helmetopt.scenarios.sampling import ImpactDistribution, sample_impacts
@@ -48,7 +48,7 @@ def scipy_drop_s(drop: ho.DropImpact, speeds_m_s: np.ndarray) -> tuple[float, fl
     mean number of right-hand-side calls per drop. The contact law is the jitted model
     function (~10 us of dispatch per call), as in ``bench_matrix.py``."""
     a, b = (np.asarray(m) for m in drop.head.state_matrices())
-    force = jax.jit(drop.contact_force_N)
+    force = jax.jit(lambda stroke, rate: drop.contact_force_N(stroke, rate))
     force(0.0, 0.0)
 
     def rhs(t, y):
@@ -66,7 +66,7 @@ def scipy_drop_s(drop: ho.DropImpact, speeds_m_s: np.ndarray) -> tuple[float, fl
 
 def drop_rows(max_batch: int) -> list[dict]:
     drop = _drop()
-    evaluate = eqx.filter_jit(jax.vmap(lambda v: drop_peaks_split_step(drop, v)))
+    evaluate = eqx.filter_jit(lambda speeds: drop_peaks_batch(drop, speeds))
     rows = []
     for batch_size in [n for n in BATCH_SIZES if n <= max_batch]:
         speeds = jnp.asarray(np.random.default_rng(batch_size).uniform(*SPEED_RANGE_M_S, batch_size))

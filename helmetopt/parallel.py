@@ -1,9 +1,9 @@
 """Spreading a batch of impacts over every device JAX can see.
 
 Single host: all local devices (GPUs, or CPU devices made with
-``XLA_FLAGS=--xla_force_host_platform_device_count=N``) form a one-axis mesh, and the
-leading (test) axis of a batch is split over it with a ``NamedSharding``; inside
-``jit`` the SPMD partitioner then runs each device's share of the vmapped simulations.
+``XLA_FLAGS=--xla_force_host_platform_device_count=N``) form a one-axis mesh, and
+:func:`map_batch` splits the leading (test) axis of a batch over it with ``shard_map``;
+each device runs its share in cache-sized chunks.
 Multi-host: call :func:`initialize_distributed` first in every process (it wraps
 ``jax.distributed.initialize``, which reads the cluster's environment on SLURM, or
 takes the coordinator address explicitly); ``jax.devices()`` is then global, and the
@@ -11,7 +11,8 @@ Monte Carlo sweep gives each process its own share of the chunks and merges the
 streaming statistics with ``process_allgather``.
 """
 
-import equinox as eqx
+from collections.abc import Callable
+
 import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
@@ -28,22 +29,33 @@ def batch_sharding() -> NamedSharding | None:
     return NamedSharding(Mesh(np.asarray(devices), (BATCH_AXIS,)), PartitionSpec(BATCH_AXIS))
 
 
-def shard_batch(tree: PyTree, batch_size: int) -> PyTree:
-    """Constrain every array leaf whose leading axis is ``batch_size`` to be split over
-    the devices (a no-op on one device, or when the batch does not divide evenly).
+def map_batch(function: Callable[[PyTree], PyTree], inputs: PyTree, chunk_size: int) -> PyTree:
+    """``jax.vmap(function)(inputs)``, computed ``chunk_size`` items at a time on every
+    device, with the leading axis split over all devices.
 
-    Works inside ``jit`` (a sharding constraint) and outside (a device placement).
+    Chunks keep a fixed-step solver's working set in cache: every step touches each
+    state array of the batch dozens of times, and a 10,000-wide batch runs those passes
+    from L2/L3 instead of L1 (on the 2-core development CPU the batch drop runs 2.3x
+    faster in chunks of 512, the impactor 2.2x in chunks of 64; benchmarks/RESULTS.md).
+    With several devices (and a batch that divides evenly) each one maps over its own
+    share inside ``shard_map``; arrays the function closes over are replicated.
+    Differentiable: the chunks are a scan, the device split is ``shard_map``.
     """
+    size = jax.tree.leaves(inputs)[0].shape[0]
     sharding = batch_sharding()
-    if sharding is None or batch_size % len(sharding.mesh.devices) != 0:
-        return tree
+    devices = 1 if sharding is None or size % len(sharding.mesh.devices) != 0 else len(sharding.mesh.devices)
 
-    def place(leaf):
-        if eqx.is_array(leaf) and leaf.ndim >= 1 and leaf.shape[0] == batch_size:
-            return jax.lax.with_sharding_constraint(leaf, sharding)
-        return leaf
+    def chunked(tree):
+        if size // devices <= chunk_size:
+            return jax.vmap(function)(tree)
+        return jax.lax.map(function, tree, batch_size=chunk_size)
 
-    return jax.tree.map(place, tree)
+    if devices == 1:
+        return chunked(inputs)
+    spec = PartitionSpec(BATCH_AXIS)
+    # No collectives run inside, so the varying-across-devices type check has nothing
+    # to protect; it would reject the solvers' scans, whose carries start as constants.
+    return jax.shard_map(chunked, mesh=sharding.mesh, in_specs=(spec,), out_specs=spec, check_vma=False)(inputs)
 
 
 def initialize_distributed(**kwargs) -> None:

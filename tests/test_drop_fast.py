@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import helmetopt as ho
-from helmetopt.scenarios import drop_peaks_split_step
+from helmetopt.scenarios import drop_peaks_batch, drop_peaks_split_step
 from helmetopt.solvers import SplitStepSolver
 
 
@@ -36,7 +36,7 @@ def test_batched_rigid_head_feels_the_closed_form_constant_force_at_every_speed(
     head = ho.RigidHead(4.54)
     drop = ho.DropImpact(head, ho.FluidDamper.constant_force(head.total_mass_kg, 0.04))
     speeds = jnp.linspace(4.0, 9.3, 6)
-    peaks = eqx.filter_jit(jax.vmap(lambda v: drop_peaks_split_step(drop, v)))(speeds)
+    peaks = eqx.filter_jit(drop_peaks_batch)(drop, speeds)
     expected = 4.54 * np.asarray(speeds) ** 2 / (2 * 0.04 * (1 - 2.5e-3))
     np.testing.assert_allclose(np.asarray(peaks.peak_force_N), expected, rtol=2e-3)
     np.testing.assert_allclose(np.asarray(peaks.stroke_used_m), 0.04, rtol=5e-3)

@@ -16,14 +16,17 @@ import numpy as np
 SCRIPT = textwrap.dedent(
     """
     import json, sys
-    import equinox as eqx, jax, numpy as np
+    import equinox as eqx, jax, jax.flatten_util, numpy as np
     import helmetopt
     from helmetopt.scenarios.helmets import helmet_pads
     from helmetopt.scenarios.matrix import evaluate_matrix, load_test_matrix
 
     matrix = load_test_matrix()
-    metrics = eqx.filter_jit(evaluate_matrix)(matrix, helmet_pads("foam", matrix))
+    pads = helmet_pads("liquid", matrix)
+    metrics = eqx.filter_jit(evaluate_matrix)(matrix, pads)
+    gradient = eqx.filter_jit(eqx.filter_grad(lambda p: evaluate_matrix(matrix, p).smooth_damage.mean()))(pads)
     print(json.dumps({
+        "gradient": np.asarray(jax.flatten_util.ravel_pytree(eqx.filter(gradient, eqx.is_array))[0]).tolist(),
         "devices": jax.device_count(),
         "output_devices": len(metrics.hic15.sharding.device_set),
         "hic15": np.asarray(metrics.hic15).tolist(),
@@ -48,3 +51,5 @@ def test_two_device_sharding_matches_one_device():
     assert sharded["output_devices"] == 2  # the work really was split
     for key in ["hic15", "damage", "max_relative_displacement_m"]:
         np.testing.assert_allclose(sharded[key], single[key], rtol=1e-12)
+    # The design objective's gradient too (reverse mode through shard_map).
+    np.testing.assert_allclose(sharded["gradient"], single["gradient"], rtol=1e-10, atol=1e-14 * np.max(np.abs(single["gradient"])))

@@ -11,12 +11,16 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
+from ..parallel import map_batch
 from ..solvers import LinearContactSystem, SplitStepSolver
 from .drop import DropImpact
 
 DROP_BATCH_SOLVER = SplitStepSolver(step_s=2.5e-5, num_steps=1400, save_every=4)
 """35 ms in 25 us steps: a constant-force stop at 5.5 m/s on 40 mm (14.5 ms) plus the
 20 ms free response of :class:`DropImpact`. Peaks are over every step."""
+DROP_CHUNK = 512
+"""Drops evaluated together per device (:func:`helmetopt.parallel.map_batch`): the
+fastest chunk on the development CPU."""
 
 
 class DropPeaks(eqx.Module):
@@ -64,3 +68,11 @@ def drop_peaks_split_step(
         bottomed_out=stroke > drop.pad.max_stroke_m,
         solver_succeeded=jnp.all(jnp.isfinite(final)),
     )
+
+
+def drop_peaks_batch(
+    drop: DropImpact, speeds_m_s: Float[ArrayLike, " n"], solver: SplitStepSolver = DROP_BATCH_SOLVER
+) -> DropPeaks:
+    """:func:`drop_peaks_split_step` at every speed [m/s] (leading axis), chunked and
+    split over all devices."""
+    return map_batch(lambda speed: drop_peaks_split_step(drop, speed, solver), jnp.asarray(speeds_m_s, dtype=float), DROP_CHUNK)

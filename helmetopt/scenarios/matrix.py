@@ -19,7 +19,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from .._smooth import smooth_max
 from .._validate import InputError
-from ..parallel import shard_batch
+from ..parallel import map_batch
 from ..metrics.brain import DamageModel, brain_injury_criterion
 from ..metrics.kinematics import head_injury_criteria, resultant
 from ..models.lossy_spring import LossySpring
@@ -140,6 +140,11 @@ REPORTING_SOLVER = SplitStepSolver(step_s=6.25e-6, num_steps=4800, save_every=16
 ~0.1 %: the scheme is second order, so the error falls 4x per halving of the step."""
 
 
+MATRIX_CHUNK = 64
+"""Impacts evaluated together per device (see :func:`helmetopt.parallel.map_batch`):
+the fastest chunk on the development CPU; the 24-test matrix is one chunk."""
+
+
 class MatrixMetrics(eqx.Module):
     """Injury metrics per test (leading axis n_tests; a scalar each for one test).
 
@@ -242,18 +247,17 @@ def _require_batched(matrix: TestMatrix, pads: AbstractPad) -> None:
 def evaluate_matrix(
     matrix: TestMatrix, pads: AbstractPad, solver: MatrixSolver = BATCH_SOLVER
 ) -> MatrixMetrics:
-    """All tests in one vmapped call; ``pads`` has a leading axis of n_tests on every
+    """All tests in one batched call; ``pads`` has a leading axis of n_tests on every
     array leaf (test i uses pad i). Jit-able and differentiable in the pads' leaves;
-    sharded over all devices when there are several."""
+    chunked, and split over all devices when there are several."""
     _require_batched(matrix, pads)
     pad_arrays, pad_static = eqx.partition(pads, eqx.is_array)
 
-    def one(index, pad_leaves):
+    def one(inputs):
+        index, pad_leaves = inputs
         return evaluate_test(matrix, index, eqx.combine(pad_leaves, pad_static), solver)
 
-    # With several devices the tests are split across them (helmetopt.parallel).
-    indices, pad_arrays = shard_batch((jnp.arange(matrix.num_tests), pad_arrays), matrix.num_tests)
-    return jax.vmap(one)(indices, pad_arrays)
+    return map_batch(one, (jnp.arange(matrix.num_tests), pad_arrays), MATRIX_CHUNK)
 
 
 def pad_for_test(pads: AbstractPad, index: int) -> AbstractPad:
