@@ -1,6 +1,8 @@
 """24-test matrix: forward and value+grad, split-step solver vs naive Diffrax vs scipy.
 
-Run: ``python benchmarks/bench_matrix.py`` (writes benchmarks/out/bench_matrix.json).
+Run: ``python benchmarks/bench_matrix.py [--host-devices N]`` (writes
+benchmarks/out/bench_matrix_<N>dev.json; N defaults to the number of CPU cores, and the
+24 tests are split over the N devices).
 
 - scipy: ``solve_ivp`` (RK45, rtol 1e-8, atol 1e-10) test by test, on the same linear
   system and contact forces (the right-hand side is NumPy matrices plus the jitted
@@ -11,6 +13,8 @@ Run: ``python benchmarks/bench_matrix.py`` (writes benchmarks/out/bench_matrix.j
 Value+grad is that of the mean smooth DAMAGE over the 24 tests, with respect to the
 liquid helmet's damper parameters.
 """
+
+import _host_devices  # noqa: F401, I001  (first: the CPU device count is fixed when JAX starts)
 
 import time
 
@@ -75,7 +79,7 @@ def main() -> None:
         "split_value_and_grad_over_forward": split["value_and_grad_s"] / split["forward_s"],
         "diffrax_value_and_grad_over_split": results["diffrax"]["value_and_grad_s"] / split["value_and_grad_s"],
     }
-    path = write("bench_matrix", results)
+    path = write(f"bench_matrix_{jax.device_count()}dev", results)
     print(f"{'':28}{'split':>12}{'diffrax':>12}")
     for key in ["forward_compile_s", "forward_s", "value_and_grad_compile_s", "value_and_grad_s"]:
         print(f"{key:28}{results['split'][key]:12.4f}{results['diffrax'][key]:12.4f}")

@@ -1,7 +1,8 @@
 """Batch throughput of the split-step solver: simulations per second vs batch size.
 
-Run: ``python benchmarks/bench_throughput.py [--max-batch N]`` (writes
-benchmarks/out/bench_throughput.json). Two workloads, batch sizes 1 to 100,000:
+Run: ``python benchmarks/bench_throughput.py [--max-batch N] [--host-devices N]``
+(writes benchmarks/out/bench_throughput_<N>dev.json; N devices default to the number of
+CPU cores, each batch split over them). Two workloads, batch sizes 1 to 100,000:
 
 - ``drop``: the issue's unit of work, a THIM + fluid-damper drop (A-P THIM, the
   closed-form damper of 40 mm, speeds uniform in 3-10 m/s), peaks over every step
@@ -14,6 +15,8 @@ benchmarks/out/bench_throughput.json). Two workloads, batch sizes 1 to 100,000:
 The floor quoted for comparison is the issue's estimate of ~50,000 simulations/s for a
 fixed-step explicit scheme on the drop.
 """
+
+import _host_devices  # noqa: F401, I001  (first: the CPU device count is fixed when JAX starts)
 
 import argparse
 import time
@@ -105,7 +108,7 @@ def main() -> None:
     for make_rows in (drop_rows, impactor_rows):
         rows += make_rows(args.max_batch)
         # Written after each workload, so a run stopped at a large batch keeps the rest.
-        path = write("bench_throughput", {"rows": rows, "floor_simulations_per_s": FLOOR_SIMULATIONS_PER_S,
+        path = write(f"bench_throughput_{jax.device_count()}dev", {"rows": rows, "floor_simulations_per_s": FLOOR_SIMULATIONS_PER_S,
                                           "scipy_rk45_seconds_per_drop": scipy_s,
                                           "scipy_rk45_rhs_calls_per_drop": scipy_calls})
     print(f"{'workload':>9}{'batch':>8}{'s/call':>10}{'sims/s':>12}{'of floor':>10}{'x scipy':>10}")
