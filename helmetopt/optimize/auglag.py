@@ -1,9 +1,15 @@
-"""Augmented Lagrangian method with an L-BFGS inner solver (optax), in pure JAX.
+"""Augmented Lagrangian method with a damped Newton inner solver, in pure JAX.
 
 Minimises ``f(z)`` subject to ``h(z) = 0`` and ``g(z) <= 0`` (Nocedal & Wright,
 Numerical Optimization, 2nd ed., sec. 17.4, with the inequality form of Rockafellar's
-shifted penalty). The outer loop has a fixed trip count; the inner loop stops on a small
-gradient, so a converged case costs one gradient per outer iteration.
+shifted penalty). It is meant for small problems (tens of variables, e.g. the force
+OCP's 42): the inner loop forms the exact Hessian of the augmented Lagrangian and takes
+Newton steps. A first-order inner solver is a poor fit there: near the optimum many
+epigraph and bound constraints are active at once, the penalty term ``rho J^T J`` makes
+the augmented Lagrangian stiff and piecewise quadratic, and L-BFGS still had gradient
+norms of ~1e-3 after 200 steps, so the multiplier updates stalled. Newton settles each
+active set in a few steps. Both loops stop on convergence, so a converged case costs one
+Hessian per outer iteration, and a vmapped batch runs until its slowest case stops.
 """
 
 from collections.abc import Callable
@@ -11,7 +17,6 @@ from collections.abc import Callable
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import optax
 from jaxtyping import Array, Float
 
 from .._smooth import positive_part_squared
@@ -27,18 +32,28 @@ class ConstrainedResult(eqx.Module):
 
 
 class AugmentedLagrangian(eqx.Module):
-    """Outer multiplier updates around ``inner_iterations`` L-BFGS steps.
+    """Outer multiplier updates around up to ``inner_iterations`` damped Newton steps.
 
     The penalty grows by ``penalty_growth`` whenever the violation has not shrunk to a
-    quarter of its previous value (Nocedal & Wright, Framework 17.3).
+    quarter of its previous value (Nocedal & Wright, Framework 17.3), unless it is
+    already below ``violation_tolerance``: raising it further only stiffens the inner
+    problem. The method stops after ``outer_iterations``, or once the violation is below
+    ``violation_tolerance`` and the inner loop has converged (Newton decrement
+    ``g^T H^-1 g`` below ``decrement_tolerance``, in the units of ``f``), which is the
+    first-order optimality test of N&W Algorithm 17.4. The tolerances suit problems
+    scaled so that ``f``, ``z`` and the constraints are of order one.
     """
 
     outer_iterations: int = eqx.field(static=True, default=30)
-    inner_iterations: int = eqx.field(static=True, default=200)
+    inner_iterations: int = eqx.field(static=True, default=50)
     initial_penalty: float = eqx.field(static=True, default=10.0)
     penalty_growth: float = eqx.field(static=True, default=4.0)
     max_penalty: float = eqx.field(static=True, default=1e7)
-    gradient_tolerance: float = eqx.field(static=True, default=1e-10)
+    violation_tolerance: float = eqx.field(static=True, default=1e-9)
+    decrement_tolerance: float = eqx.field(static=True, default=1e-12)
+    # Eigenvalues below this fraction of the largest count as this in the decrement, so
+    # that a direction in which f is flat does not keep a converged loop running.
+    curvature_floor: float = eqx.field(static=True, default=1e-10)
 
     def minimise(
         self,
@@ -48,51 +63,69 @@ class AugmentedLagrangian(eqx.Module):
     ) -> ConstrainedResult:
         """Run the method from ``z0``; ``constraints(z)`` returns the vectors ``(h, g)``."""
         h0, g0 = constraints(z0)
-        lam, mu = jnp.zeros_like(h0), jnp.zeros_like(g0)
 
         def violation(z):
             h, g = constraints(z)
             return jnp.maximum(jnp.max(jnp.abs(h)), jnp.max(jnp.maximum(g, 0.0)))
 
-        def outer(carry, _):
-            z, lam, mu, rho, previous = carry
+        def outer(carry):
+            z, lam, mu, rho, previous, count, _ = carry
 
             def lagrangian(z):
                 h, g = constraints(z)
                 shifted = positive_part_squared(g + mu / rho) - (mu / rho) ** 2
                 return objective(z) + lam @ h + 0.5 * rho * (h @ h) + 0.5 * rho * jnp.sum(shifted)
 
-            z = self._inner(lagrangian, z)
+            z, decrement = self._inner(lagrangian, z)
             h, g = constraints(z)
             lam = lam + rho * h
             mu = jnp.maximum(mu + rho * g, 0.0)
-            current = jnp.maximum(jnp.max(jnp.abs(h)), jnp.max(jnp.maximum(g, 0.0)))
-            rho = jnp.where(current > 0.25 * previous, jnp.minimum(rho * self.penalty_growth, self.max_penalty), rho)
-            return (z, lam, mu, rho, current), None
+            current = violation(z)
+            stalled = (current > 0.25 * previous) & (current > self.violation_tolerance)
+            rho = jnp.where(stalled, jnp.minimum(rho * self.penalty_growth, self.max_penalty), rho)
+            done = (current <= self.violation_tolerance) & (decrement <= self.decrement_tolerance)
+            return z, lam, mu, rho, current, count + 1, done
 
-        start = (z0, lam, mu, jnp.asarray(self.initial_penalty), violation(z0))
-        (z, lam, mu, _, _), _ = jax.lax.scan(outer, start, None, length=self.outer_iterations)
+        def running(carry):
+            *_, count, done = carry
+            return (count < self.outer_iterations) & ~done
+
+        start = (z0, jnp.zeros_like(h0), jnp.zeros_like(g0), jnp.asarray(self.initial_penalty), violation(z0), 0,
+                 jnp.asarray(False))
+        z, lam, mu, *_ = jax.lax.while_loop(running, outer, start)
         return ConstrainedResult(z, lam, mu, violation(z))
 
     def _inner(self, fun, z):
-        """L-BFGS (zoom line search) until the gradient norm is below ``gradient_tolerance``
-        or ``inner_iterations`` steps; a vmapped call stops with its slowest case."""
-        optimiser = optax.lbfgs()
-        value_and_grad = optax.value_and_grad_from_state(fun)
+        """Modified Newton (N&W sec. 3.4: the Hessian's eigenvalues by magnitude, so a
+        saddle is left, not approached) with Levenberg-Marquardt damping in place of a
+        line search: a step that fails the Armijo test is retried with 16x the damping,
+        an accepted one quarters it. Returns the point and its last Newton decrement."""
+        value_and_grad = jax.value_and_grad(fun)
+        hessian = jax.hessian(fun)
 
         def step(carry):
-            z, state = carry
-            value, grad = value_and_grad(z, state=state)
-            updates, state = optimiser.update(grad, state, z, value=value, grad=grad, value_fn=fun)
-            following = optax.apply_updates(z, updates)
-            # A converged line search can return non-finite steps; keep the last good point.
-            return jnp.where(jnp.all(jnp.isfinite(following)), following, z), state
+            z, value, damping, count, _ = carry
+            _, grad = value_and_grad(z)
+            curvature, basis = jnp.linalg.eigh(hessian(z))
+            curvature = jnp.abs(curvature)
+            largest = jnp.max(curvature)
+            projected = basis.T @ grad
+            decrement = jnp.sum(projected**2 / jnp.maximum(curvature, self.curvature_floor * largest))
+            direction = -basis @ (projected / (curvature + damping * largest))
+            trial = fun(z + direction)
+            # Written so that a non-finite trial (t_f overflowing, say) is rejected.
+            accepted = trial <= value + 1e-4 * (grad @ direction)
+            return (
+                jnp.where(accepted, z + direction, z),
+                jnp.where(accepted, trial, value),
+                jnp.where(accepted, jnp.maximum(damping / 4, 1e-12), 16 * damping),
+                count + 1,
+                decrement,
+            )
 
         def running(carry):
-            _, state = carry
-            count = optax.tree_utils.tree_get(state, "count")
-            gradient = optax.tree_utils.tree_norm(optax.tree_utils.tree_get(state, "grad"))
-            return (count == 0) | ((count < self.inner_iterations) & (gradient >= self.gradient_tolerance))
+            *_, count, decrement = carry
+            return (count < self.inner_iterations) & (decrement > self.decrement_tolerance)
 
-        z, _ = jax.lax.while_loop(running, step, (z, optimiser.init(z)))
-        return z
+        z, _, _, _, decrement = jax.lax.while_loop(running, step, (z, fun(z), jnp.asarray(1e-6), 0, jnp.asarray(jnp.inf)))
+        return z, decrement

@@ -115,9 +115,12 @@ class OCPSolution(eqx.Module):
 class ForceOCP(eqx.Module):
     """The transcribed problem; :meth:`solve` / :meth:`solve_batch` run the JAX solver.
 
-    Decision vector (scaled): forces ``F / F_c = softplus(u)`` with ``F_c = M v0^2/(2D)``,
+    Decision vector (scaled): forces ``F / F_c`` with ``F_c = M v0^2/(2D)``,
     ``t_f / (2D/v0) = exp(theta)``, and the epigraph variable ``s`` (objective over its
-    constant-force value), so every quantity the solver sees is of order one.
+    constant-force value), so every quantity the solver sees is of order one. ``F >= 0``
+    is a constraint, not a reparameterisation: the ``elastic`` optimum puts the force on
+    zero at the start of the short stops, which ``F = F_c softplus(u)`` reaches only as
+    ``u -> -inf``, with a vanishing gradient.
     """
 
     formulation: str = eqx.field(static=True, default="wellposed")
@@ -169,7 +172,7 @@ class ForceOCP(eqx.Module):
         return self.evaluate_objective_m(case, force, case.stopping_time_s)
 
     def _unpack(self, case: ImpactCase, z):
-        force = case.constant_force_N * jax.nn.softplus(z[: self.num_intervals])
+        force = case.constant_force_N * z[: self.num_intervals]
         final_time = case.stopping_time_s * jnp.exp(z[self.num_intervals])
         return force, final_time
 
@@ -184,9 +187,11 @@ class ForceOCP(eqx.Module):
         samples = self._objective_samples(case, states, free) / reference_m
         scaled_time = final_time_s / case.stopping_time_s
         low, high = self.final_time_bounds
-        parts = [stroke - 1.0, -stroke, samples - bound, -samples - bound, jnp.stack([scaled_time - high, low - scaled_time])]
+        scaled_force = force_N / case.constant_force_N
+        parts = [stroke - 1.0, -stroke, samples - bound, -samples - bound, jnp.stack([scaled_time - high, low - scaled_time]),
+                 -scaled_force]
         if self.formulation == "wellposed":
-            parts.append(force_N / case.constant_force_N - self.force_limit_factor)
+            parts.append(scaled_force - self.force_limit_factor)
         return equalities, jnp.concatenate(parts)
 
     def max_violation(self, case: ImpactCase, force_N, final_time_s) -> Float[Array, ""]:
@@ -201,8 +206,7 @@ class ForceOCP(eqx.Module):
         """Solve one case from the constant-force guess."""
         reference = self.constant_force_objective_m(case)
         free_map = self._free_map(case)
-        softplus_inverse_one = jnp.log(jnp.expm1(1.0))
-        z0 = jnp.concatenate([jnp.full(self.num_intervals, softplus_inverse_one), jnp.array([0.0, 1.0])])
+        z0 = jnp.concatenate([jnp.ones(self.num_intervals), jnp.array([0.0, 1.0])])
         result = self.solver.minimise(
             lambda z: z[-1],
             lambda z: self._constraints(case, reference, free_map, *self._unpack(case, z), z[-1]),
