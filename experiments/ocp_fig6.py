@@ -47,18 +47,21 @@ def _gap_pct(solution, i):
 
 def plot(cases, elastic, delta, constant):
     fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
+    # The delta optima stop the head late (t_f up to ~35 ms): the axis follows the data.
+    horizon_ms = 5 * np.ceil(1e3 * max(float(jnp.max(s.final_time_s[:6])) for s in (elastic, delta)) / 5)
     for panel, stroke in zip(axes[0, :2], PAPER_STROKES_M):
         for j, speed in enumerate(PAPER_SPEEDS_M_S):
             i = PAPER_STROKES_M.index(stroke) * 3 + j
             colour = f"C{j}"
             for solution, style, name in ((elastic, "-", "elastic opt."), (delta, "--", "delta opt.")):
                 s = _take(solution, i)
-                panel.step(1e3 * s.time_s[:-1], 1e-3 * s.force_N, style, where="post", color=colour,
-                           label=f"{speed} m/s {name}")
+                # The last force repeated at t_f, so that the last interval is drawn too.
+                panel.step(1e3 * s.time_s, 1e-3 * jnp.append(s.force_N, s.force_N[-1]), style, where="post",
+                           color=colour, label=f"{speed} m/s {name}")
             panel.hlines(1e-3 * float(cases.constant_force_N[i]), 0, 1e3 * float(cases.stopping_time_s[i]), colors=colour,
                          linestyles=":")
         panel.set(title=f"({'ab'[PAPER_STROKES_M.index(stroke)]}) optimal force, D = {int(stroke * 1e3)} mm "
-                  "(dotted: M v0^2/2D)", xlabel="t [ms]", ylabel="F [kN]", xlim=(0, 40))
+                  "(dotted: M v0^2/2D)", xlabel="t [ms]", ylabel="F [kN]", xlim=(0, horizon_ms))
         panel.legend(fontsize=7)
     levels = np.array([float(jnp.mean(elastic.force_N[i])) for i in range(6)]).reshape(2, 3)
     speeds = np.linspace(4, 10, 50)
@@ -134,13 +137,21 @@ def summary(cases, elastic, delta, constant, swept) -> str:
             f"{1e3 * float(delta.objective_m[i]):.4f} | {1e3 * float(delta.constant_force_objective_m[i]):.4f} | "
             f"{_gap_pct(delta, i):.1f} | {1e3 * float(delta.creep_bound_m[i]):.4f} | {1e3 * float(delta.final_time_s[i]):.2f} |")
     shape = [float(jnp.std(elastic.force_N[i]) / jnp.mean(elastic.force_N[i])) for i in range(12)]
+    late = 100 * (np.asarray(elastic.final_time_s / cases.stopping_time_s) - 1)
+    flat = float(elastic.force_N[2, -1] / cases.constant_force_N[2])  # A-P 9.3 m/s, 50 mm
+
+    def gaps(solution):
+        values = [_gap_pct(solution, i) for i in range(12)]
+        return f"{min(values):.0f}-{max(values):.0f} %"
+
     lines += ["", f"Elastic optimum force: coefficient of variation over [0, t_f] {100 * min(shape):.1f}-{100 * max(shape):.1f} % "
-              "(IPOPT finds the same profile): over the first ~3 ms the held force alternates, cancelling at the nodes the "
-              "skull-brain ringing that a force step excites, then it is flat near M v0^2/(2D) (0.97 of it for A-P 9.3 m/s, 50 mm) with t_f 1-6 % above "
-              "2D/v0. So the optimum is about constant as the paper says, but the constant force itself is 15-44 % worse in "
-              "`elastic` and 11-30 % worse in `delta` (whose optimum sits on the creep bound with a decaying force and a "
-              "long t_f). The alternation is a feature of the node-sampled ZOH problem; a force-rate limit would smooth it "
-              "(not added).", "",
+              "(IPOPT finds the same profile): over the first ~3 ms the held force alternates (down to zero in the shortest "
+              "stops), cancelling at the nodes the skull-brain ringing that a force step excites, then it is flat near "
+              f"M v0^2/(2D) ({flat:.2f} of it for A-P 9.3 m/s, 50 mm) with t_f {late.min():.0f}-{late.max():.0f} % above "
+              f"2D/v0. So the optimum is about constant as the paper says, but the constant force itself is {gaps(elastic)} "
+              f"worse in `elastic` and {gaps(delta)} worse in `delta` (whose optimum sits on the creep bound with a decaying "
+              "force and a long t_f). The alternation is a feature of the node-sampled ZOH problem; a force-rate limit would "
+              "smooth it (not added).", "",
               f"## Sweep of c1 and k1 (A-P, {SWEEP_CASE[0]} m/s, {int(SWEEP_CASE[1] * 1e3)} mm; factors on the calibrated values)", "",
               "| k1 factor | c1 factor | elastic gap [%] | delta gap [%] | delta opt / creep bound |", "|---|---|---|---|---|"]
     for n, (kf, cf) in enumerate((kf, cf) for kf in SWEEP_FACTORS for cf in SWEEP_FACTORS):

@@ -15,6 +15,7 @@ import helmetopt  # noqa: F401  (float64)
 from helmetopt import InputError
 from helmetopt.cli.main import main
 from helmetopt.models.head import THIM
+from helmetopt.optimize.auglag import AugmentedLagrangian
 from helmetopt.optimize.ocp import ForceOCP, ImpactCase, paper_cases
 from helmetopt.optimize.zoh import constant_force_N, energy_partition, free_response_map, simulate_zoh
 
@@ -74,6 +75,20 @@ def test_energy_partition_closes_and_matches_dissipation_integral():
     assert parts.brain_dampers == pytest.approx(float(dissipated), rel=1e-4)
 
 
+def test_augmented_lagrangian_finds_an_active_bound_and_its_multipliers():
+    # min (z0 - 2)^2 + (z1 + 1)^2 s.t. z0 + z1 = 2, z1 >= 0: the line's minimum z1 = -0.5
+    # is cut off, so z = (2, 0) with KKT multipliers lambda = 0, mu = 2.
+    result = eqx.filter_jit(AugmentedLagrangian().minimise)(
+        lambda z: (z[0] - 2) ** 2 + (z[1] + 1) ** 2,
+        lambda z: (jnp.stack([z[0] + z[1] - 2]), jnp.stack([-z[1]])),
+        jnp.array([0.0, 1.0]),
+    )
+    np.testing.assert_allclose(result.z, [2.0, 0.0], atol=1e-8)
+    np.testing.assert_allclose(result.equality_multipliers, [0.0], atol=1e-6)
+    np.testing.assert_allclose(result.inequality_multipliers, [2.0], rtol=1e-6)
+    assert float(result.max_violation) < 1e-9
+
+
 def test_bad_input_is_rejected_with_one_line_errors():
     with pytest.raises(InputError, match="impact speed"):
         ImpactCase(HEAD, -1.0, 0.05)
@@ -107,10 +122,11 @@ def test_paper_formulation_collapses_under_ipopt_and_is_reported():
     assert float(solution.max_relative_displacement_m) > 5 * float(solution.objective_m)
 
 
-# The paper's shortest stop (front head, 9.3 m/s, 30 mm) keeps the suite short; the
-# benchmark checks all 12 cases at N = 40 (benchmarks/bench_ocp.py, RESULTS.md).
+# One case keeps the suite short: the paper's shortest stop (front head, 9.3 m/s, 30 mm) at
+# the benchmark's N = 40, whose elastic optimum holds the force at zero in the second
+# interval. The benchmark checks all 12 cases (benchmarks/bench_ocp.py, RESULTS.md).
 AGREEMENT_CASES = [("ap", 9.3, 0.03)]
-NODES = 20
+NODES = 40
 
 
 @pytest.fixture(scope="module")
@@ -142,7 +158,9 @@ def test_jax_and_casadi_optima_agree(agreement, objective):
 def test_elastic_force_profiles_agree(agreement):
     for ours, reference in agreement["elastic"]:
         difference = jnp.linalg.norm(ours.force_N - reference.force_N) / jnp.linalg.norm(reference.force_N)
-        assert float(difference) < 0.05
+        # The bar is 5 %; the solvers agree to ~1e-8 here, and 0.1 % still catches a
+        # force that has not reached its zero bound (the softplus parameterisation was 6 % off).
+        assert float(difference) < 1e-3
 
 
 def test_delta_optimum_sits_on_the_creep_bound(agreement):

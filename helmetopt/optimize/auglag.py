@@ -100,12 +100,11 @@ class AugmentedLagrangian(eqx.Module):
         saddle is left, not approached) with Levenberg-Marquardt damping in place of a
         line search: a step that fails the Armijo test is retried with 16x the damping,
         an accepted one quarters it. Returns the point and its last Newton decrement."""
-        value_and_grad = jax.value_and_grad(fun)
-        hessian = jax.hessian(fun)
+        gradient, hessian = jax.grad(fun), jax.hessian(fun)
 
         def step(carry):
             z, value, damping, count, _ = carry
-            _, grad = value_and_grad(z)
+            grad = gradient(z)
             curvature, basis = jnp.linalg.eigh(hessian(z))
             curvature = jnp.abs(curvature)
             largest = jnp.max(curvature)
@@ -127,5 +126,7 @@ class AugmentedLagrangian(eqx.Module):
             *_, count, decrement = carry
             return (count < self.inner_iterations) & (decrement > self.decrement_tolerance)
 
-        z, _, _, _, decrement = jax.lax.while_loop(running, step, (z, fun(z), jnp.asarray(1e-6), 0, jnp.asarray(jnp.inf)))
+        # The damping is relative to the largest curvature: 1e-6 starts as almost pure Newton.
+        start = (z, fun(z), jnp.asarray(1e-6), 0, jnp.asarray(jnp.inf))
+        z, _, _, _, decrement = jax.lax.while_loop(running, step, start)
         return z, decrement

@@ -19,7 +19,7 @@ from ..models.head import THIM
 
 TAYLOR_ORDER = 14
 TAYLOR_NORM = 0.25  # ||M|| / 2^s before the series: truncation error ~ 0.25^15 / 15!
-MAX_SQUARINGS = 40
+MAX_SQUARINGS = 24  # ||matrix||_1 <= 4e6: THIM steps of up to ~4 min; every derivative pays for each one
 
 
 def expm(matrix: Float[Array, "n n"]) -> Float[Array, "n n"]:
