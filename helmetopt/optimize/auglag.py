@@ -8,8 +8,8 @@ Newton steps. A first-order inner solver is a poor fit there: near the optimum m
 epigraph and bound constraints are active at once, the penalty term ``rho J^T J`` makes
 the augmented Lagrangian stiff and piecewise quadratic, and L-BFGS still had gradient
 norms of ~1e-3 after 200 steps, so the multiplier updates stalled. Newton settles each
-active set in a few steps. Both loops stop on convergence, so a converged case costs one
-Hessian per outer iteration, and a vmapped batch runs until its slowest case stops.
+active set in a few steps. Both loops stop on convergence; a vmapped batch runs until its
+slowest case stops.
 """
 
 from collections.abc import Callable
@@ -39,8 +39,8 @@ class AugmentedLagrangian(eqx.Module):
     already below ``violation_tolerance``: raising it further only stiffens the inner
     problem. The method stops after ``outer_iterations``, or once the violation is below
     ``violation_tolerance`` and the inner loop has converged (Newton decrement
-    ``g^T H^-1 g`` below ``decrement_tolerance``, in the units of ``f``), which is the
-    first-order optimality test of N&W Algorithm 17.4. The tolerances suit problems
+    ``g^T H^-1 g`` below ``decrement_tolerance``, in the units of ``f``): the test of N&W
+    Algorithm 17.4, with the decrement for the gradient norm. The tolerances suit problems
     scaled so that ``f``, ``z`` and the constraints are of order one.
     """
 
@@ -64,8 +64,7 @@ class AugmentedLagrangian(eqx.Module):
         """Run the method from ``z0``; ``constraints(z)`` returns the vectors ``(h, g)``."""
         h0, g0 = constraints(z0)
 
-        def violation(z):
-            h, g = constraints(z)
+        def violation(h, g):
             return jnp.maximum(jnp.max(jnp.abs(h)), jnp.max(jnp.maximum(g, 0.0)))
 
         def outer(carry):
@@ -80,7 +79,7 @@ class AugmentedLagrangian(eqx.Module):
             h, g = constraints(z)
             lam = lam + rho * h
             mu = jnp.maximum(mu + rho * g, 0.0)
-            current = violation(z)
+            current = violation(h, g)
             stalled = (current > 0.25 * previous) & (current > self.violation_tolerance)
             rho = jnp.where(stalled, jnp.minimum(rho * self.penalty_growth, self.max_penalty), rho)
             done = (current <= self.violation_tolerance) & (decrement <= self.decrement_tolerance)
@@ -90,10 +89,10 @@ class AugmentedLagrangian(eqx.Module):
             *_, count, done = carry
             return (count < self.outer_iterations) & ~done
 
-        start = (z0, jnp.zeros_like(h0), jnp.zeros_like(g0), jnp.asarray(self.initial_penalty), violation(z0), 0,
+        start = (z0, jnp.zeros_like(h0), jnp.zeros_like(g0), jnp.asarray(self.initial_penalty), violation(h0, g0), 0,
                  jnp.asarray(False))
         z, lam, mu, *_ = jax.lax.while_loop(running, outer, start)
-        return ConstrainedResult(z, lam, mu, violation(z))
+        return ConstrainedResult(z, lam, mu, violation(*constraints(z)))
 
     def _inner(self, fun, z):
         """Modified Newton (N&W sec. 3.4: the Hessian's eigenvalues by magnitude, so a
