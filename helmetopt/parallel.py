@@ -2,8 +2,9 @@
 
 Single host: all local devices (GPUs, or CPU devices made with
 ``XLA_FLAGS=--xla_force_host_platform_device_count=N``) form a one-axis mesh, and
-:func:`map_batch` splits the leading (test) axis of a batch over it with ``shard_map``;
-each device runs its share in cache-sized chunks.
+:func:`map_batch` splits the leading (test) axis of a batch over it with a
+``NamedSharding``; inside ``jit`` the SPMD partitioner runs each device's share, in
+cache-sized chunks.
 Multi-host: call :func:`initialize_distributed` first in every process (it wraps
 ``jax.distributed.initialize``, which reads the cluster's environment on SLURM, or
 takes the coordinator address explicitly); ``jax.devices()`` is then global, and the
@@ -37,25 +38,26 @@ def map_batch(function: Callable[[PyTree], PyTree], inputs: PyTree, chunk_size: 
     state array of the batch dozens of times, and a 10,000-wide batch runs those passes
     from L2/L3 instead of L1 (on the 2-core development CPU the batch drop runs 2.3x
     faster in chunks of 512, the impactor 2.2x in chunks of 64; benchmarks/RESULTS.md).
-    With several devices (and a batch that divides evenly) each one maps over its own
-    share inside ``shard_map``; arrays the function closes over are replicated.
-    Differentiable: the chunks are a scan, the device split is ``shard_map``.
+    With several devices (and a batch that divides evenly) the batch is reshaped to
+    [devices, share] with the first axis sharded, so the SPMD partitioner gives each
+    device its own share to chunk through. Differentiable (the chunks are a scan).
     """
     size = jax.tree.leaves(inputs)[0].shape[0]
     sharding = batch_sharding()
     devices = 1 if sharding is None or size % len(sharding.mesh.devices) != 0 else len(sharding.mesh.devices)
+    share = size // devices
 
     def chunked(tree):
-        if size // devices <= chunk_size:
+        if share <= chunk_size:
             return jax.vmap(function)(tree)
         return jax.lax.map(function, tree, batch_size=chunk_size)
 
     if devices == 1:
         return chunked(inputs)
-    spec = PartitionSpec(BATCH_AXIS)
-    # No collectives run inside, so the varying-across-devices type check has nothing
-    # to protect; it would reject the solvers' scans, whose carries start as constants.
-    return jax.shard_map(chunked, mesh=sharding.mesh, in_specs=(spec,), out_specs=spec, check_vma=False)(inputs)
+    split = jax.tree.map(
+        lambda leaf: jax.lax.with_sharding_constraint(leaf.reshape(devices, share, *leaf.shape[1:]), sharding), inputs
+    )
+    return jax.tree.map(lambda leaf: leaf.reshape(size, *leaf.shape[2:]), jax.vmap(chunked)(split))
 
 
 def initialize_distributed(**kwargs) -> None:
