@@ -1,8 +1,8 @@
-"""One XLA CPU device per core (or ``--host-devices N``), set before JAX starts.
+"""``--host-devices N``: N emulated XLA CPU devices, set before JAX starts (default 1).
 
-XLA's CPU client is one device by default, and a batched fixed-step scan runs on one
-thread of it; with one device per core, :func:`helmetopt.parallel.map_batch` gives
-each core its share of the batch. Import this module before anything imports JAX.
+With several, :func:`helmetopt.parallel.map_batch` splits each batch over them, one
+share per device (``benchmarks/RESULTS.md`` records what that did on a 2-core CPU).
+Import this module before anything imports JAX.
 """
 
 import os
@@ -18,7 +18,7 @@ def _requested_devices() -> int:
         count = int(sys.argv[position + 1])
         del sys.argv[position : position + 2]
         return count
-    return os.cpu_count() or 1
+    return 1
 
 
 HOST_DEVICES = _requested_devices()

@@ -1,8 +1,8 @@
 """24-test matrix: forward and value+grad, split-step solver vs naive Diffrax vs scipy.
 
 Run: ``python benchmarks/bench_matrix.py [--host-devices N]`` (writes
-benchmarks/out/bench_matrix_<N>dev.json; N defaults to the number of CPU cores, and the
-24 tests are split over the N devices).
+benchmarks/out/bench_matrix_<N>dev.json; with N > 1 emulated CPU devices the 24 tests
+are split over them).
 
 - scipy: ``solve_ivp`` (RK45, rtol 1e-8, atol 1e-10) test by test, on the same linear
   system and contact forces (the right-hand side is NumPy matrices plus the jitted
@@ -14,7 +14,7 @@ Value+grad is that of the mean smooth DAMAGE over the 24 tests, with respect to 
 liquid helmet's damper parameters.
 """
 
-import _host_devices  # noqa: F401, I001  (first: the CPU device count is fixed when JAX starts)
+import _host_devices  # noqa: F401, I001  (first: the device count is fixed when JAX starts)
 
 import time
 

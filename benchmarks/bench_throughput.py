@@ -1,8 +1,8 @@
 """Batch throughput of the split-step solver: simulations per second vs batch size.
 
 Run: ``python benchmarks/bench_throughput.py [--max-batch N] [--host-devices N]``
-(writes benchmarks/out/bench_throughput_<N>dev.json; N devices default to the number of
-CPU cores, each batch split over them). Two workloads, batch sizes 1 to 100,000:
+(writes benchmarks/out/bench_throughput_<N>dev.json; with N > 1 emulated CPU devices
+each batch is split over them). Two workloads, batch sizes 1 to 100,000:
 
 - ``drop``: the issue's unit of work, a THIM + fluid-damper drop (A-P THIM, the
   closed-form damper of 40 mm, speeds uniform in 3-10 m/s), peaks over every step
@@ -16,7 +16,7 @@ The floor quoted for comparison is the issue's estimate of ~50,000 simulations/s
 fixed-step explicit scheme on the drop.
 """
 
-import _host_devices  # noqa: F401, I001  (first: the CPU device count is fixed when JAX starts)
+import _host_devices  # noqa: F401, I001  (first: the device count is fixed when JAX starts)
 
 import argparse
 import time

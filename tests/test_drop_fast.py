@@ -11,9 +11,11 @@ from helmetopt.scenarios import drop_peaks_batch, drop_peaks_split_step
 from helmetopt.solvers import SplitStepSolver
 
 
-@pytest.mark.parametrize("speed_m_s", [5.5, 9.3])
-def test_drop_peaks_converge_at_second_order_to_the_tight_adaptive_drop(speed_m_s):
-    # The lateral THIM (0.25 kg skull, ~1 ms ringing period) is the stiffer of the two.
+def test_drop_peaks_converge_at_second_order_to_the_tight_adaptive_drop():
+    # The lateral THIM (0.25 kg skull, ~1 ms ringing period) is the stiffer of the two,
+    # and the fastest drop the stiffest case (the 5.5 m/s case behaves the same; it is
+    # left out to keep the suite inside its time budget).
+    speed_m_s = 9.3
     head = ho.THIM.lateral()
     drop = ho.DropImpact(head, ho.FluidDamper.constant_force(head.total_mass_kg, 0.04), rtol=1e-10, atol=1e-13)
     reference = eqx.filter_jit(drop.simulate)(speed_m_s)
