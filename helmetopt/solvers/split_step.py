@@ -141,7 +141,7 @@ class SplitStepSolver(eqx.Module):
         steps = np.arange(self.num_steps // self.save_every) * self.save_every
         return (steps + 0.5) * self.step_s
 
-    def _kick(self, system: LinearContactSystem, y, predicted_changes):
+    def _kick(self, system: LinearContactSystem, coupling: Float[Array, "k k"], y, predicted_changes):
         """Contact impulses over one step from the state ``y`` before it.
 
         With the strokes frozen, the contact rates obey ``dw/dt = R F(s, w)`` with
@@ -149,13 +149,13 @@ class SplitStepSolver(eqx.Module):
         rate constant reaches 1e6 1/s, where the (merely A-stable) implicit midpoint
         rule flips the sign of ``w`` every step and the force chatters.
 
+        ``coupling`` is ``R`` (constant, so computed once per integration).
         ``predicted_changes`` are the two stages' rate changes of the previous step,
         Newton's starting guesses. Returns the new state, the step's mean forces [N] and
         this step's stage rate changes (the next step's guesses).
         """
         strokes = _fused_matvec(system.stroke_matrix, y)
         rates_before = _fused_matvec(system.rate_matrix, y)
-        coupling = system.rate_matrix @ system.impulse_matrix
         h = self.step_s
 
         def forces_at(rates):
@@ -216,10 +216,11 @@ class SplitStepSolver(eqx.Module):
         # squarings returns NaN once |A h| exceeds ~3e5; more cost nothing here.
         half = expm(system.state_matrix * (0.5 * self.step_s), max_squarings=48)
         full = half @ half
+        coupling = system.rate_matrix @ system.impulse_matrix
 
         def one_step(carry, _):
             z, predicted_changes = carry
-            kicked, forces, changes = self._kick(system, z, predicted_changes)
+            kicked, forces, changes = self._kick(system, coupling, z, predicted_changes)
             return (full @ kicked, changes), (z, forces)
 
         def saved_block(carry, _):
