@@ -8,7 +8,8 @@ import pytest
 from jax.scipy.linalg import expm as _expm
 
 import helmetopt as ho
-from helmetopt.solvers import LinearContactSystem, SplitStepSolver
+from helmetopt.scenarios.drop_fast import head_on_pad_system
+from helmetopt.solvers import SplitStepSolver
 
 HORIZON_S = 0.02
 
@@ -17,24 +18,11 @@ def expm(matrix):
     return _expm(matrix, max_squarings=48)
 
 
-def _single_contact(head, force_N):
-    """The head against one pad; the pad's force acts on the skull."""
-    system, _ = LinearContactSystem.from_dynamics(
-        lambda y, forces: head.vector_field(y, forces[0]),
-        lambda y: head.skull_position_m(y)[None],
-        lambda y: head.skull_velocity_m_s(y)[None],
-        lambda s, w: force_N(s[0], w[0])[None],
-        head.initial_state(1.0),
-        num_contacts=1,
-    )
-    return system
-
-
 def _thim_on_linear_pad(stiffness_N_m, damping_N_s_m):
     """THIM on a linear spring-damper pad (no compression-only clipping), whose exact
     solution is one matrix exponential of the combined linear system."""
     head = ho.THIM.lateral()
-    system = _single_contact(head, lambda s, w: stiffness_N_m * s + damping_N_s_m * w)
+    system = head_on_pad_system(head, lambda s, w: stiffness_N_m * s + damping_N_s_m * w)
     combined = system.state_matrix + system.impulse_matrix @ (
         stiffness_N_m * system.stroke_matrix + damping_N_s_m * system.rate_matrix
     )
@@ -71,7 +59,7 @@ def test_closed_form_damper_peaks_match_tight_adaptive_reference(speed_m_s):
     pad = ho.FluidDamper.constant_force(head.total_mass_kg, 0.04)
     drop = ho.DropImpact(head, pad, rtol=1e-10, atol=1e-13)
     reference = eqx.filter_jit(drop.simulate)(speed_m_s)
-    system = _single_contact(head, lambda s, w: pad.force_N(s, w) + drop.bottoming.force_N(s - pad.max_stroke_m))
+    system = head_on_pad_system(head, lambda s, w: pad.force_N(s, w) + drop.bottoming.force_N(s - pad.max_stroke_m))
     _, _, maxima = SplitStepSolver().integrate(
         system, head.initial_state(speed_m_s), lambda y, f: (jnp.abs(head.relative_displacement_m(y)), f[0])
     )
@@ -85,7 +73,7 @@ def test_gradient_through_split_solver_matches_finite_differences():
     solver = SplitStepSolver(num_steps=800, save_every=4)
 
     def peak_displacement(pad):
-        system = _single_contact(head, pad.force_N)
+        system = head_on_pad_system(head, pad.force_N)
         _, _, maxima = solver.integrate(system, head.initial_state(7.4), lambda y, f: head.relative_displacement_m(y))
         return jnp.max(maxima)
 

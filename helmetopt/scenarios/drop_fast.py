@@ -7,10 +7,13 @@ For sweeps over speeds, heads and pads; the adaptive path stays the reference
 (``tests/test_drop_fast.py`` compares the two).
 """
 
+from collections.abc import Callable
+
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
+from ..models.head import AbstractHead
 from ..parallel import map_batch
 from ..solvers import LinearContactSystem, SplitStepSolver
 from .drop import DropImpact
@@ -34,6 +37,19 @@ class DropPeaks(eqx.Module):
     solver_succeeded: Bool[Array, "*n"]
 
 
+def head_on_pad_system(head: AbstractHead, contact_force_N: Callable[[Array, Array], Array]) -> LinearContactSystem:
+    """The head against one contact acting on the skull, ``contact_force_N(stroke_m,
+    rate_m_s)`` [N] of the skull's position and velocity, as a split-solver system."""
+    return LinearContactSystem.from_dynamics(
+        lambda y, forces: head.vector_field(y, forces[0]),
+        lambda y: head.skull_position_m(y)[None],
+        lambda y: head.skull_velocity_m_s(y)[None],
+        lambda strokes, rates: contact_force_N(strokes[0], rates[0])[None],
+        head.initial_state(0.0),
+        num_contacts=1,
+    )[0]
+
+
 def drop_peaks_split_step(
     drop: DropImpact, speed_m_s: ArrayLike, solver: SplitStepSolver = DROP_BATCH_SOLVER
 ) -> DropPeaks:
@@ -41,14 +57,7 @@ def drop_peaks_split_step(
     speeds (and over the head's or pad's array leaves) for a batch."""
     head = drop.head
     y0 = head.initial_state(speed_m_s)
-    system, _ = LinearContactSystem.from_dynamics(
-        lambda y, forces: head.vector_field(y, forces[0]),
-        lambda y: head.skull_position_m(y)[None],
-        lambda y: head.skull_velocity_m_s(y)[None],
-        lambda strokes, rates: drop.contact_force_N(strokes[0], rates[0])[None],
-        y0,
-        num_contacts=1,
-    )
+    system = head_on_pad_system(head, drop.contact_force_N)
 
     def observe(y, forces):
         return (
