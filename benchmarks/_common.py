@@ -7,6 +7,8 @@ import time
 from pathlib import Path
 
 import jax
+import numpy as np
+from scipy.integrate import solve_ivp
 
 OUT = Path(__file__).resolve().parent / "out"
 
@@ -55,3 +57,28 @@ def write(name: str, payload: dict) -> Path:
     path = OUT / f"{name}.json"
     path.write_text(json.dumps({"machine": machine(), **payload}, indent=2))
     return path
+
+
+def scipy_rk45(problems, horizon_s: float, t_eval=None) -> tuple[float, int]:
+    """The scipy baseline: ``solve_ivp`` (RK45, rtol 1e-8, atol 1e-10) over
+    ``[0, horizon_s]`` for each ``(LinearContactSystem, y0)``, one after the other, with
+    the right-hand side ``A y + B F(C_s y, C_w y)`` from NumPy matrices and the jitted
+    contact law (~10 us of dispatch per call). Returns the wall time [s] of the loop
+    (not of building it) and the total number of right-hand-side calls."""
+    prepared = []
+    for system, y0 in problems:
+        forces = jax.jit(lambda s, w, system=system: system.contact_forces_N(s, w))
+        k = system.impulse_matrix.shape[1]
+        forces(np.zeros(k), np.zeros(k))
+        matrices = [np.asarray(m) for m in (system.state_matrix, system.impulse_matrix, system.stroke_matrix, system.rate_matrix)]
+        prepared.append((matrices, forces, np.asarray(y0)))
+    calls = 0
+    start = time.perf_counter()
+    for (a, b, c_s, c_w), forces, y0 in prepared:
+        def rhs(t, y, a=a, b=b, c_s=c_s, c_w=c_w, forces=forces):
+            return a @ y + b @ np.asarray(forces(c_s @ y, c_w @ y))
+
+        solution = solve_ivp(rhs, (0.0, horizon_s), y0, method="RK45", rtol=1e-8, atol=1e-10, t_eval=t_eval)
+        assert solution.success, solution.message
+        calls += solution.nfev
+    return time.perf_counter() - start, calls

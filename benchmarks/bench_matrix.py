@@ -16,17 +16,13 @@ liquid helmet's damper parameters.
 
 import _host_devices  # noqa: F401, I001  (first: the device count is fixed when JAX starts)
 
-import time
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax.flatten_util import ravel_pytree
-from scipy.integrate import solve_ivp
 
 import helmetopt  # noqa: F401
-from _common import best_time_s, first_call_s, write
+from _common import best_time_s, first_call_s, scipy_rk45, write
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.impactor_solve import ImpactorSolver
 from helmetopt.scenarios.matrix import BATCH_SOLVER, evaluate_matrix, impactor_for_test, load_test_matrix, pad_for_test
@@ -42,17 +38,8 @@ def scipy_loop_s(matrix, pads) -> float:
         system, _ = LinearContactSystem.from_dynamics(
             impactor.dynamics, impactor.contact_strokes_m, impactor.contact_rates_m_s, impactor.contact_forces_N, y0, 3
         )
-        forces = jax.jit(lambda s, w, impactor=impactor: impactor.contact_forces_N(s, w))
-        matrices = [np.asarray(m) for m in (system.state_matrix, system.impulse_matrix, system.stroke_matrix, system.rate_matrix)]
-        forces(jnp.zeros(3), jnp.zeros(3))
-        problems.append((matrices, forces, np.asarray(ravel_pytree(y0)[0])))
-    start = time.perf_counter()
-    for (a, b, c_s, c_w), forces, y0 in problems:
-        rhs = lambda t, y, a=a, b=b, c_s=c_s, c_w=c_w, forces=forces: a @ y + b @ np.asarray(forces(c_s @ y, c_w @ y))  # noqa: E731
-        solution = solve_ivp(rhs, (0.0, BATCH_SOLVER.horizon_s), y0, method="RK45", rtol=1e-8, atol=1e-10,
-                             t_eval=BATCH_SOLVER.sample_times_s())
-        assert solution.success, solution.message
-    return time.perf_counter() - start
+        problems.append((system, ravel_pytree(y0)[0]))
+    return scipy_rk45(problems, BATCH_SOLVER.horizon_s, t_eval=BATCH_SOLVER.sample_times_s())[0]
 
 
 def main() -> None:

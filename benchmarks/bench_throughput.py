@@ -19,17 +19,16 @@ fixed-step explicit scheme on the drop.
 import _host_devices  # noqa: F401, I001  (first: the device count is fixed when JAX starts)
 
 import argparse
-import time
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.integrate import solve_ivp
 
 import helmetopt as ho
-from _common import best_time_s, first_call_s, write
+from _common import best_time_s, first_call_s, scipy_rk45, write
 from helmetopt.scenarios import DROP_BATCH_SOLVER, drop_peaks_batch
+from helmetopt.scenarios.drop_fast import head_on_pad_system
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.matrix import load_test_matrix
 from helmetopt.scenarios.sampling import ImpactDistribution, sample_impacts
@@ -48,23 +47,11 @@ def _drop() -> ho.DropImpact:
 
 def scipy_drop_s(drop: ho.DropImpact, speeds_m_s: np.ndarray) -> tuple[float, float]:
     """Wall time [s] per drop of scipy RK45 over the batch solver's horizon, and the
-    mean number of right-hand-side calls per drop. The contact law is the jitted model
-    function (~10 us of dispatch per call), as in ``bench_matrix.py``."""
-    a, b = (np.asarray(m) for m in drop.head.state_matrices())
-    force = jax.jit(lambda stroke, rate: drop.contact_force_N(stroke, rate))
-    force(0.0, 0.0)
-
-    def rhs(t, y):
-        return a @ y + b * float(force(y[0], y[3]))
-
-    calls = 0
-    start = time.perf_counter()
-    for speed in speeds_m_s:
-        solution = solve_ivp(rhs, (0.0, DROP_BATCH_SOLVER.horizon_s), np.asarray(drop.head.initial_state(speed)),
-                             method="RK45", rtol=1e-8, atol=1e-10)
-        assert solution.success, solution.message
-        calls += solution.nfev
-    return (time.perf_counter() - start) / len(speeds_m_s), calls / len(speeds_m_s)
+    mean number of right-hand-side calls per drop (``_common.scipy_rk45``)."""
+    system = head_on_pad_system(drop.head, drop.contact_force_N)
+    problems = [(system, drop.head.initial_state(speed)) for speed in speeds_m_s]
+    seconds, calls = scipy_rk45(problems, DROP_BATCH_SOLVER.horizon_s)
+    return seconds / len(speeds_m_s), calls / len(speeds_m_s)
 
 
 def drop_rows(max_batch: int) -> list[dict]:
