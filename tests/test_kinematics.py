@@ -93,22 +93,48 @@ def test_hic_gradients_follow_the_power_law_in_amplitude():
     assert float(smooth_gradient) == pytest.approx(2.5 * smooth, rel=1e-9)
 
 
-def test_one_pass_hic_pair_equals_the_exact_hic_and_a_direct_p_norm():
-    # Two pulses, the later one larger: the running maximum rises mid-scan, so the
-    # online rescaling of the p-norm sum is exercised.
-    time_s = np.arange(301) / 10_000.0
+def two_pulses(time_s):
+    """The later pulse is larger, so the running maximum of a lag scan rises mid-scan."""
     accel_g = np.where(time_s < 0.008, 60 * np.sin(np.pi * time_s / 0.008), 0.0)
-    accel_g += np.where((time_s > 0.012) & (time_s < 0.024), 90 * np.sin(np.pi * (time_s - 0.012) / 0.012), 0.0)
-    exact, smooth = (float(value) for value in head_injury_criteria(time_s, accel_g, 0.015, 1024))
-    assert exact == pytest.approx(float(head_injury_criterion(time_s, accel_g)), rel=1e-14)
+    return accel_g + np.where((time_s > 0.012) & (time_s < 0.024), 90 * np.sin(np.pi * (time_s - 0.012) / 0.012), 0.0)
+
+
+def windows_hic_by_brute_force(time_s, accel_g, window_s=0.015):
+    """HIC of every sample pair within the window, from its definition (NumPy)."""
     integral = np.concatenate([[0.0], np.cumsum(0.5 * (accel_g[1:] + accel_g[:-1]) * np.diff(time_s))])
     start, end = np.triu_indices(time_s.size, k=1)
     duration = time_s[end] - time_s[start]
-    inside = duration <= 0.015 * (1 + 1e-12)
-    hic_w = duration[inside] * np.maximum((integral[end] - integral[start])[inside] / duration[inside], 0) ** 2.5
+    inside = duration <= window_s * (1 + 1e-12)
+    return duration[inside] * np.maximum((integral[end] - integral[start])[inside] / duration[inside], 0) ** 2.5
+
+
+def test_one_pass_hic_pair_equals_the_exact_hic_and_a_direct_p_norm():
+    time_s = np.arange(301) / 10_000.0
+    accel_g = two_pulses(time_s)
+    exact, smooth = (float(value) for value in head_injury_criteria(time_s, accel_g, 0.015, 1024))
+    assert exact == pytest.approx(float(head_injury_criterion(time_s, accel_g)), rel=1e-14)
+    hic_w = windows_hic_by_brute_force(time_s, accel_g)
     direct = hic_w.max() * np.sum((hic_w / hic_w.max()) ** 1024.0) ** (1 / 1024)
     assert exact == pytest.approx(hic_w.max(), rel=1e-12)
     assert smooth == pytest.approx(direct, rel=1e-12)
+
+
+def test_hic_on_a_non_uniform_grid_and_with_traced_times_matches_brute_force():
+    # A uniform grid takes the per-lag constant path; jittered or traced times take the
+    # per-window one. All three must search the same windows. On the rippled plateau
+    # the longest window wins, so a window even one sample too long would show.
+    rng = np.random.default_rng(7)
+    uniform = np.arange(241) / 8_000.0
+    jittered = uniform + rng.uniform(-0.3, 0.3, uniform.size) / 8_000.0
+    plateau = lambda t: np.where((t > 0.002) & (t < 0.028), 50 + 5 * np.sin(900 * t), 0.0)  # noqa: E731
+    for time_s, accel_g in [(t, signal(t)) for t in (uniform, jittered) for signal in (two_pulses, plateau)]:
+        hic_w = windows_hic_by_brute_force(time_s, accel_g)
+        direct = hic_w.max() * np.sum((hic_w / hic_w.max()) ** 64.0) ** (1 / 64)
+        concrete = head_injury_criteria(time_s, accel_g, 0.015, 64)
+        traced = jax.jit(lambda t, a: head_injury_criteria(t, a, 0.015, 64))(time_s, accel_g)
+        for exact, smooth in (concrete, traced):
+            assert float(exact) == pytest.approx(hic_w.max(), rel=1e-12)
+            assert float(smooth) == pytest.approx(direct, rel=1e-11)
 
 
 def test_smooth_hic_rejects_a_sharpness_that_is_not_a_power_of_two():

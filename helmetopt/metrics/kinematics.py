@@ -9,42 +9,66 @@ from jaxtyping import Array, ArrayLike, Float
 from .._validate import InputError
 
 
-def _max_lag(time_s: Float[Array, " t"], window_s: float) -> int:
-    """Largest index lag that can fit in the window; all lags when times are traced."""
-    n = time_s.shape[0]
-    if isinstance(time_s, jax.core.Tracer):
-        return n - 1
-    steps = np.diff(np.asarray(time_s))
-    return int(min(n - 1, np.ceil(window_s / steps.min()) + 1))
+LAG_BLOCK = 16
+"""Window lags evaluated together per scan step of the HIC search: on the development
+CPU 16 beat 8 and 32-160 (the larger blocks fall out of L1 under a 24-test vmap)."""
 
 
-def _window_scan(
-    time_s: Float[ArrayLike, " t"], accel_g: Float[ArrayLike, " t"], window_s: float, reduce, initial: Float[Array, ""]
-) -> Float[Array, ""]:
-    """Fold ``reduce(carry, values, valid)`` over index lags; ``values`` are the HIC of
-    every window that starts at a sample and spans ``lag`` samples."""
+def _uniform_step_s(times: np.ndarray) -> float | None:
+    """The step [s] of a uniform grid (steps equal to 1e-9 relative), else ``None``."""
+    steps = np.diff(times)
+    mean = (times[-1] - times[0]) / (times.size - 1)
+    return float(mean) if np.max(np.abs(steps - mean)) <= 1e-9 * mean else None
+
+
+def _window_roots_scan(
+    time_s: Float[ArrayLike, " t"], accel_g: Float[ArrayLike, " t"], window_s: float, reduce, initial
+):
+    """Fold ``reduce(carry, roots)`` over blocks of index lags.
+
+    ``roots[j, i] = HIC_w^(2/5) = max(I(t_i+l) - I(t_i), 0) (t_i+l - t_i)^-0.6`` for the
+    window that starts at sample ``i`` and spans ``l`` samples (the j-th lag of the
+    block), zero where that window leaves the record or exceeds ``window_s``; ``I`` is
+    the cumulative trapezoid of ``accel_g``. ``HIC_w = duration mean^2.5 = dI^2.5
+    duration^-1.5``, so its 2/5-th power needs no divide or square root per window, and
+    on a uniform grid (concrete times) each lag's ``duration^-0.6`` is a constant.
+    """
+    concrete = not isinstance(time_s, jax.core.Tracer)
+    times = np.asarray(time_s, dtype=float) if concrete else None
     time_s = jnp.asarray(time_s, dtype=float)
     accel_g = jnp.asarray(accel_g, dtype=float)
     n = time_s.shape[0]
     integral = jnp.concatenate(
         [jnp.zeros(1), jnp.cumsum(0.5 * (accel_g[1:] + accel_g[:-1]) * jnp.diff(time_s))]
     )
+    # Lags past the window are never searched when the spacing is known.
+    max_lag = int(min(n - 1, np.ceil(window_s / np.diff(times).min()) + 1)) if concrete else n - 1
+    block = min(LAG_BLOCK, max_lag)
+    blocks = -(-max_lag // block)
+    lags = np.arange(1, blocks * block + 1).reshape(blocks, block)
+    step_s = _uniform_step_s(times) if concrete else None
+    if step_s is not None:
+        duration = lags * step_s
+        lag_scale = np.where((lags <= max_lag) & (duration <= window_s * (1 + 1e-12)), duration**-0.6, 0.0)
+    else:
+        lag_scale = np.zeros(lags.shape)  # unused: computed per window below
     index = jnp.arange(n)
 
-    def at_lag(carry, lag):
-        duration = jnp.roll(time_s, -lag) - time_s
-        valid = (index + lag < n) & (duration <= window_s * (1 + 1e-12)) & (duration > 0)
-        safe_duration = jnp.where(valid, duration, 1.0)
-        mean = jnp.maximum((jnp.roll(integral, -lag) - integral) / safe_duration, 0.0)
-        # mean**2.5 as mean^2 sqrt(mean): same value, a fraction of pow's cost. The sqrt
-        # takes a floored argument: sqrt's infinite slope at 0 times mean^2 = 0 would
-        # otherwise make the gradient NaN for every window with zero mean.
-        root = jnp.sqrt(jnp.maximum(mean, jnp.finfo(mean.dtype).tiny))
-        values = jnp.where(valid, safe_duration * mean**2 * root, 0.0)
-        return reduce(carry, values, valid), None
+    def at_lags(carry, inputs):
+        lag, scale = inputs
+        later = index[None, :] + lag[:, None]
+        inside = later < n
+        later = jnp.minimum(later, n - 1)
+        if step_s is not None:
+            scale = jnp.where(inside, scale[:, None], 0.0)
+        else:
+            duration = time_s[later] - time_s[None, :]
+            valid = inside & (duration <= window_s * (1 + 1e-12)) & (duration > 0)
+            scale = jnp.where(valid, jnp.where(valid, duration, 1.0) ** -0.6, 0.0)
+        roots = jnp.maximum(integral[later] - integral[None, :], 0.0) * scale
+        return reduce(carry, roots), None
 
-    lags = jnp.arange(1, _max_lag(time_s, window_s) + 1)
-    carry, _ = jax.lax.scan(at_lag, initial, lags)
+    carry, _ = jax.lax.scan(at_lags, initial, (jnp.asarray(lags), jnp.asarray(lag_scale)))
     return carry
 
 
@@ -58,9 +82,37 @@ def head_injury_criterion(
     the integral is a cumulative trapezoid and every sample pair inside the window is
     searched, O(N W) (REFERENCE section 6). Differentiable almost everywhere.
     """
-    return _window_scan(
-        time_s, accel_g, window_s, lambda best, values, valid: jnp.maximum(best, jnp.max(values)), jnp.zeros(())
+    root = _window_roots_scan(
+        time_s, accel_g, window_s, lambda best, roots: jnp.maximum(best, jnp.max(roots)), jnp.zeros(())
     )
+    return root**2.5
+
+
+def _ratio_power(sharpness: int):
+    """``ratio -> ratio^(2.5 p)`` for ``p = sharpness`` (a power of two >= 2), by
+    repeated squaring: ``r^(p/2)`` then ``r^(2.5p) = r^(p/2) (r^(p/2))^4``.
+
+    Its derivative is ``2.5 p out / ratio`` (a custom JVP): reverse mode then stores one
+    array per window instead of every squaring.
+    """
+    squarings = int(np.log2(sharpness)) - 1
+    exponent = 2.5 * sharpness
+
+    @jax.custom_jvp
+    def power(ratio):
+        half = ratio
+        for _ in range(squarings):
+            half = half * half
+        quarter_squared = half * half
+        return half * quarter_squared * quarter_squared
+
+    @power.defjvp
+    def _(primals, tangents):
+        (ratio,), (ratio_dot,) = primals, tangents
+        out = power(ratio)
+        return out, exponent * out / ratio * ratio_dot
+
+    return power
 
 
 def head_injury_criteria(
@@ -73,32 +125,28 @@ def head_injury_criteria(
 
     The p-norm is accumulated online against the running maximum (a block that raises
     the maximum rescales the sum by ``(old / new)^p``), so the exact HIC comes out of
-    the same pass.
+    the same pass. Both are computed from the windows' ``HIC_w^(2/5)``
+    (:func:`_window_roots_scan`); ``(h_w / h_max)^p = (root_w / root_max)^(2.5 p)``.
     """
-    squarings = int(np.log2(sharpness))
-    if 2**squarings != sharpness:
-        raise InputError(f"smooth HIC sharpness must be a power of two (e.g. 1024), got {sharpness}")
+    squarings = int(np.log2(sharpness)) if sharpness >= 2 else 0
+    if sharpness < 2 or 2**squarings != sharpness:
+        raise InputError(f"smooth HIC sharpness must be a power of two >= 2 (e.g. 1024), got {sharpness}")
+    power = _ratio_power(sharpness)
     # Ratios below the floor contribute < 1e-200 each; the floor keeps every power a
-    # normal float (subnormals run ~100x slower on x86).
-    floor = 10.0 ** (-200.0 / sharpness)
+    # normal float (subnormals run ~100x slower on x86) and the JVP's divide finite.
+    floor = 10.0 ** (-200.0 / (2.5 * sharpness))
 
-    def power(ratio):
-        ratio = jnp.maximum(ratio, floor)
-        for _ in range(squarings):
-            ratio = ratio * ratio
-        return ratio
-
-    def add(carry, values, valid):
+    def add(carry, roots):
         peak, total = carry
-        raised = jnp.maximum(peak, jnp.max(values))
+        raised = jnp.maximum(peak, jnp.max(roots))
         # The scales cancel in the result, so they stay out of the gradient.
         scale = jax.lax.stop_gradient(jnp.maximum(raised, 1e-30))
-        rescale = power(jax.lax.stop_gradient(jnp.maximum(peak, 1e-30)) / scale)
-        total = total * rescale + jnp.sum(jnp.where(valid, power(values * (1.0 / scale)), 0.0))
+        rescale = power(jnp.maximum(jax.lax.stop_gradient(jnp.maximum(peak, 1e-30)) / scale, floor))
+        total = total * rescale + jnp.sum(power(jnp.maximum(roots * (1.0 / scale), floor)))
         return raised, total
 
-    peak, total = _window_scan(time_s, accel_g, window_s, add, (jnp.zeros(()), jnp.zeros(())))
-    return peak, jax.lax.stop_gradient(jnp.maximum(peak, 1e-30)) * total ** (1.0 / sharpness)
+    peak, total = _window_roots_scan(time_s, accel_g, window_s, add, (jnp.zeros(()), jnp.zeros(())))
+    return peak**2.5, jax.lax.stop_gradient(jnp.maximum(peak, 1e-30)) ** 2.5 * total ** (1.0 / sharpness)
 
 
 def smooth_head_injury_criterion(
