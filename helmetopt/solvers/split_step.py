@@ -32,28 +32,37 @@ _SDIRK_GAMMA = 1.0 - 2.0**-0.5
 """Alexander's two-stage SDIRK (1977): L-stable, stiffly accurate, second order."""
 
 
-def _solve_small(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[Array, " k"]:
-    """Gaussian elimination unrolled for a tiny K x K system, without pivoting.
+def _determinant(entries: list[list]) -> Array:
+    """Laplace expansion along the first row (K <= 3 here: at most 6 products)."""
+    if len(entries) == 1:
+        return entries[0][0]
+    return sum(
+        (-1) ** j * entries[0][j] * _determinant([row[:j] + row[j + 1 :] for row in entries[1:]])
+        for j in range(len(entries))
+    )
 
-    LAPACK calls under ``vmap`` cost far more than the arithmetic at K <= 3. No
-    pivoting is needed here: the kick's Jacobian is ``I + G D`` with ``G = C M^-1 C^T``
-    symmetric positive semi-definite and ``D >= 0`` diagonal, whose leading principal
-    minors ``det(I + G_k D_k)`` are all >= 1.
+
+def _solve_small(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[Array, " k"]:
+    """Cramer's rule on scalar entries, ``x = adj(M) b / det(M)``, for a tiny K x K system.
+
+    LAPACK calls under ``vmap`` cost far more than the arithmetic at K <= 3, and on
+    scalar entries everything is elementwise over the batch. One divide in all: XLA
+    keeps a divide with several users as a kernel of its own, so Gaussian elimination's
+    2K divides split a step into dozens of small kernels. The kick's matrix is
+    ``I + G D`` with ``G = C M^-1 C^T`` symmetric positive semi-definite and ``D >= 0``
+    diagonal, so ``det = det(I + G D) >= 1``: no division by a small number.
     """
     k = rhs.shape[0]
-    # Scalar entries rather than row updates: under vmap every operation below is then
-    # elementwise over the batch, which XLA fuses into a few loops.
     a = [[matrix[i, j] for j in range(k)] for i in range(k)]
-    b = [rhs[i] for i in range(k)]
-    for pivot in range(k):
-        for row in range(pivot + 1, k):
-            factor = a[row][pivot] / a[pivot][pivot]
-            a[row] = [a[row][j] - factor * a[pivot][j] for j in range(k)]
-            b[row] = b[row] - factor * b[pivot]
-    x = [None] * k
-    for row in reversed(range(k)):
-        x[row] = (b[row] - sum(a[row][j] * x[j] for j in range(row + 1, k))) / a[row][row]
-    return jnp.stack(x)
+
+    def minor(row, column):
+        return [r[:column] + r[column + 1 :] for i, r in enumerate(a) if i != row]
+
+    cofactor_sums = [
+        sum((-1) ** (i + j) * (_determinant(minor(j, i)) if k > 1 else 1.0) * rhs[j] for j in range(k))
+        for i in range(k)
+    ]
+    return jnp.stack(cofactor_sums) / _determinant(a)
 
 
 def _fused_matvec(matrix: Float[Array, "m n"], vector: Float[Array, " n"]) -> Float[Array, " m"]:
@@ -126,6 +135,7 @@ class SplitStepSolver(eqx.Module):
     num_steps: int = eqx.field(static=True, default=1600)
     save_every: int = eqx.field(static=True, default=4)
     newton_iterations: int = eqx.field(static=True, default=3)
+    rosenbrock: bool = eqx.field(static=True, default=False)
 
     @property
     def horizon_s(self) -> float:
@@ -199,6 +209,25 @@ class SplitStepSolver(eqx.Module):
         mean_forces = (1.0 - _SDIRK_GAMMA) * first_forces + _SDIRK_GAMMA * forces_at(second)
         return y + _fused_matvec(system.impulse_matrix, h * mean_forces), mean_forces, (first_change, second_change)
 
+    def _kick_ros2(self, system, coupling, y, predicted_changes):
+        strokes = _fused_matvec(system.stroke_matrix, y)
+        rates = _fused_matvec(system.rate_matrix, y)
+        h = self.step_s
+        gamma = 1.0 + 2.0**-0.5
+
+        def forces_at(rates):
+            return system.contact_forces_N(strokes, rates)
+
+        forces, slopes = jax.jvp(forces_at, (rates,), (jnp.ones_like(rates),))
+        matrix = jnp.eye(rates.shape[0]) - gamma * h * coupling * slopes[None, :]
+        first = _solve_small(matrix, _fused_matvec(coupling, forces))
+        first_impulse = forces + gamma * h * slopes * first
+        later_forces = forces_at(rates + h * first)
+        second = _solve_small(matrix, _fused_matvec(coupling, later_forces) - 2.0 * first)
+        second_impulse = later_forces - 2.0 * first_impulse + gamma * h * slopes * second
+        mean_forces = 1.5 * first_impulse + 0.5 * second_impulse
+        return y + _fused_matvec(system.impulse_matrix, h * mean_forces), mean_forces, predicted_changes
+
     def integrate(
         self,
         system: LinearContactSystem,
@@ -220,7 +249,7 @@ class SplitStepSolver(eqx.Module):
 
         def one_step(carry, _):
             z, predicted_changes = carry
-            kicked, forces, changes = self._kick(system, coupling, z, predicted_changes)
+            kicked, forces, changes = (self._kick_ros2 if self.rosenbrock else self._kick)(system, coupling, z, predicted_changes)
             return (full @ kicked, changes), (z, forces)
 
         def saved_block(carry, _):
