@@ -69,20 +69,27 @@ def test_closed_form_damper_peaks_match_tight_adaptive_reference(speed_m_s):
 
 
 def test_gradient_through_split_solver_matches_finite_differences():
+    # The gradient is the implicit-function-theorem derivative at the last Newton
+    # iterate, checked against central differences of a converged solve. The default
+    # two iterations leave the stages ~1e-6 short of convergence, which moves the
+    # gradient by ~2e-5 relative (5e-5 allowed) and the value by less (1e-5 allowed);
+    # a wrong derivative anywhere in the chain shows up at order one.
     head = ho.THIM.anterior_posterior()
-    solver = SplitStepSolver(num_steps=800, save_every=4)
+    default = SplitStepSolver(num_steps=800, save_every=4)
+    converged = SplitStepSolver(num_steps=800, save_every=4, newton_iterations=8)
 
-    def peak_displacement(pad):
+    def peak_displacement(pad, solver):
         system = head_on_pad_system(head, pad.force_N)
         _, _, maxima = solver.integrate(system, head.initial_state(7.4), lambda y, f: head.relative_displacement_m(y))
         return jnp.max(maxima)
 
     pad = ho.FluidDamper.constant_force(4.54, 0.04)
-    gradient = eqx.filter_grad(peak_displacement)(pad)
+    gradient = eqx.filter_grad(peak_displacement)(pad, default)
     value = eqx.filter_jit(peak_displacement)
     kh = float(pad.hydraulic_constant_N_s2_m2)
     step = 1e-5 * kh
     plus = eqx.tree_at(lambda p: p.hydraulic_constant_N_s2_m2, pad, kh + step)
     minus = eqx.tree_at(lambda p: p.hydraulic_constant_N_s2_m2, pad, kh - step)
-    fd = float(value(plus) - value(minus)) / (2 * step)
-    assert float(gradient.hydraulic_constant_N_s2_m2) == pytest.approx(fd, rel=1e-5)
+    fd = float(value(plus, converged) - value(minus, converged)) / (2 * step)
+    assert float(gradient.hydraulic_constant_N_s2_m2) == pytest.approx(fd, rel=5e-5)
+    assert float(value(pad, default)) == pytest.approx(float(value(pad, converged)), rel=1e-5)

@@ -126,16 +126,15 @@ class SplitStepSolver(eqx.Module):
     """Strang splitting with ``num_steps`` fixed steps of ``step_s`` [s].
 
     Defaults: 25 us steps over 40 ms; observations every 4 steps (10 kHz, the SAE J211
-    minimum for head acceleration); three Newton iterations per SDIRK stage (the last one
-    carries the gradient, so more iterations cost forward time only), started from the
-    previous step's rate changes.
+    minimum for head acceleration); two Newton iterations per SDIRK stage, started from
+    the previous step's rate changes. Only the last iteration is differentiated (the
+    implicit-function-theorem derivative), so more iterations cost forward time only.
     """
 
     step_s: float = eqx.field(static=True, default=2.5e-5)
     num_steps: int = eqx.field(static=True, default=1600)
     save_every: int = eqx.field(static=True, default=4)
-    newton_iterations: int = eqx.field(static=True, default=3)
-    rosenbrock: bool = eqx.field(static=True, default=False)
+    newton_iterations: int = eqx.field(static=True, default=2)
 
     @property
     def horizon_s(self) -> float:
@@ -185,19 +184,21 @@ class SplitStepSolver(eqx.Module):
                 return rates - _solve_small(jacobian, residual_value)
 
             # The rates change smoothly from step to step, so the last step's change is
-            # a close guess. From it, on the 24-test matrix and all five helmets, three
-            # iterations match ten from a cold start to 4e-11 in every peak metric (two:
-            # 6e-6, enough for the value but not for a gradient that matches finite
-            # differences to 1e-5); a cold start needs five, as the stiff damper near its
-            # stop converges slowly from afar. A guess that overshoots into the
-            # unloaded region (zero force and slope) is harmless: the next iterate is
-            # the unloaded solution, to the right of the root, where the residual is
-            # convex and increasing and Newton descends monotonically.
+            # a close guess. From it, on the 24-test matrix and all five helmets, two
+            # iterations match ten to 5.6e-6 in every peak metric (three: 4e-11), far
+            # below the 25 us discretisation error of ~1e-2, and the gradient is within
+            # ~2e-5 of the converged stages' (three iterations: 3e-8, at ~20 % more
+            # forward time); a cold start needs five, as the stiff damper near its stop
+            # converges slowly from afar. A guess that overshoots into the unloaded
+            # region (zero force and slope) is harmless: the next iterate is the
+            # unloaded solution, to the right of the root, where the residual is convex
+            # and increasing and Newton descends monotonically.
             rates = jax.lax.stop_gradient(base + predicted_change)
             for _ in range(self.newton_iterations - 1):
                 rates = jax.lax.stop_gradient(newton_step(rates))
-            # The last step from the (gradient-free) converged root carries the implicit-
-            # function-theorem derivative, so reverse mode skips the Newton iterations.
+            # The last step from the (gradient-free) near-converged root carries the
+            # implicit-function-theorem derivative, so reverse mode skips the earlier
+            # iterations.
             rates = newton_step(rates)
             return rates, jax.lax.stop_gradient(rates - base)
 
@@ -208,25 +209,6 @@ class SplitStepSolver(eqx.Module):
         )
         mean_forces = (1.0 - _SDIRK_GAMMA) * first_forces + _SDIRK_GAMMA * forces_at(second)
         return y + _fused_matvec(system.impulse_matrix, h * mean_forces), mean_forces, (first_change, second_change)
-
-    def _kick_ros2(self, system, coupling, y, predicted_changes):
-        strokes = _fused_matvec(system.stroke_matrix, y)
-        rates = _fused_matvec(system.rate_matrix, y)
-        h = self.step_s
-        gamma = 1.0 + 2.0**-0.5
-
-        def forces_at(rates):
-            return system.contact_forces_N(strokes, rates)
-
-        forces, slopes = jax.jvp(forces_at, (rates,), (jnp.ones_like(rates),))
-        matrix = jnp.eye(rates.shape[0]) - gamma * h * coupling * slopes[None, :]
-        first = _solve_small(matrix, _fused_matvec(coupling, forces))
-        first_impulse = forces + gamma * h * slopes * first
-        later_forces = forces_at(rates + h * first)
-        second = _solve_small(matrix, _fused_matvec(coupling, later_forces) - 2.0 * first)
-        second_impulse = later_forces - 2.0 * first_impulse + gamma * h * slopes * second
-        mean_forces = 1.5 * first_impulse + 0.5 * second_impulse
-        return y + _fused_matvec(system.impulse_matrix, h * mean_forces), mean_forces, predicted_changes
 
     def integrate(
         self,
@@ -249,7 +231,7 @@ class SplitStepSolver(eqx.Module):
 
         def one_step(carry, _):
             z, predicted_changes = carry
-            kicked, forces, changes = (self._kick_ros2 if self.rosenbrock else self._kick)(system, coupling, z, predicted_changes)
+            kicked, forces, changes = self._kick(system, coupling, z, predicted_changes)
             return (full @ kicked, changes), (z, forces)
 
         def saved_block(carry, _):
