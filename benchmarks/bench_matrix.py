@@ -10,8 +10,11 @@ are split over them).
   flatters the baseline.
 - naive Diffrax: ``ImpactorSolver()`` (Tsit5, PID, rtol 1e-7), vmapped, with metrics.
 - split: ``BATCH_SOLVER`` (helmetopt's default), vmapped, with metrics.
-Value+grad is that of the mean smooth DAMAGE over the 24 tests, with respect to the
-liquid helmet's damper parameters.
+"Forward" returns the reported metrics (every :class:`MatrixMetrics` field but the
+``smooth_*`` stand-ins, which only objectives use and XLA then never computes: the
+sweep's path); "forward with smooth" returns all of them. Value+grad is that of the
+mean smooth DAMAGE over the 24 tests, with respect to the liquid helmet's damper
+parameters. For equal resources run it on one core (``taskset -c 1``): scipy uses one.
 """
 
 import _host_devices  # noqa: F401, I001  (first: the device count is fixed when JAX starts)
@@ -25,7 +28,16 @@ import helmetopt  # noqa: F401
 from _common import best_time_s, first_call_s, scipy_rk45, write
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.impactor_solve import ImpactorSolver
-from helmetopt.scenarios.matrix import BATCH_SOLVER, evaluate_matrix, impactor_for_test, load_test_matrix, pad_for_test
+from helmetopt.scenarios.matrix import (
+    BATCH_SOLVER,
+    MatrixMetrics,
+    evaluate_matrix,
+    impactor_for_test,
+    load_test_matrix,
+    pad_for_test,
+)
+
+REPORTED = tuple(name for name in MatrixMetrics.__dataclass_fields__ if not name.startswith("smooth_"))
 from helmetopt.solvers import LinearContactSystem
 
 
@@ -47,28 +59,35 @@ def main() -> None:
     pads = helmet_pads("liquid", matrix)
     results = {}
     for name, solver in [("split", BATCH_SOLVER), ("diffrax", ImpactorSolver())]:
-        forward = eqx.filter_jit(lambda p, s=solver: evaluate_matrix(matrix, p, s))
+        def reported(p, s=solver):
+            metrics = evaluate_matrix(matrix, p, s)
+            return {name: getattr(metrics, name) for name in REPORTED}
+
+        forward = eqx.filter_jit(reported)
+        forward_all = eqx.filter_jit(lambda p, s=solver: evaluate_matrix(matrix, p, s))
         objective = eqx.filter_jit(
             eqx.filter_value_and_grad(lambda p, s=solver: jnp.mean(evaluate_matrix(matrix, p, s).smooth_damage))
         )
         results[name] = {
             "forward_compile_s": first_call_s(forward, pads),
-            "forward_s": best_time_s(forward, pads),
+            "forward_s": best_time_s(forward, pads, repeats=20),
+            "forward_with_smooth_s": best_time_s(forward_all, pads, repeats=20),
             "value_and_grad_compile_s": first_call_s(objective, pads),
-            "value_and_grad_s": best_time_s(objective, pads),
+            "value_and_grad_s": best_time_s(objective, pads, repeats=20),
         }
         print(name, results[name], flush=True)
     results["scipy_rk45_loop_s"] = scipy_loop_s(matrix, pads)
     split = results["split"]
     results["ratios"] = {
         "scipy_over_split_forward": results["scipy_rk45_loop_s"] / split["forward_s"],
+        "scipy_over_split_forward_with_smooth": results["scipy_rk45_loop_s"] / split["forward_with_smooth_s"],
         "diffrax_over_split_forward": results["diffrax"]["forward_s"] / split["forward_s"],
         "split_value_and_grad_over_forward": split["value_and_grad_s"] / split["forward_s"],
         "diffrax_value_and_grad_over_split": results["diffrax"]["value_and_grad_s"] / split["value_and_grad_s"],
     }
     path = write(f"bench_matrix_{jax.device_count()}dev", results)
     print(f"{'':28}{'split':>12}{'diffrax':>12}")
-    for key in ["forward_compile_s", "forward_s", "value_and_grad_compile_s", "value_and_grad_s"]:
+    for key in ["forward_compile_s", "forward_s", "forward_with_smooth_s", "value_and_grad_compile_s", "value_and_grad_s"]:
         print(f"{key:28}{results['split'][key]:12.4f}{results['diffrax'][key]:12.4f}")
     print(f"scipy RK45 loop (24 tests)  {results['scipy_rk45_loop_s']:.3f} s")
     for key, value in results["ratios"].items():
