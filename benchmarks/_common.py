@@ -59,12 +59,13 @@ def write(name: str, payload: dict) -> Path:
     return path
 
 
-def scipy_rk45(problems, horizon_s: float, t_eval=None) -> tuple[float, int]:
+def scipy_rk45(problems, horizon_s: float, t_eval=None, repeats: int = 1) -> tuple[float, int]:
     """The scipy baseline: ``solve_ivp`` (RK45, rtol 1e-8, atol 1e-10) over
     ``[0, horizon_s]`` for each ``(LinearContactSystem, y0)``, one after the other, with
     the right-hand side ``A y + B F(C_s y, C_w y)`` from NumPy matrices and the jitted
-    contact law (~10 us of dispatch per call). Returns the wall time [s] of the loop
-    (not of building it) and the total number of right-hand-side calls."""
+    contact law (~10 us of dispatch per call). Returns the best wall time [s] of the
+    loop over ``repeats`` runs (not of building it) and the total number of
+    right-hand-side calls of one run."""
     prepared = []
     for system, y0 in problems:
         forces = jax.jit(lambda s, w, system=system: system.contact_forces_N(s, w))
@@ -72,13 +73,16 @@ def scipy_rk45(problems, horizon_s: float, t_eval=None) -> tuple[float, int]:
         forces(np.zeros(k), np.zeros(k))
         matrices = [np.asarray(m) for m in (system.state_matrix, system.impulse_matrix, system.stroke_matrix, system.rate_matrix)]
         prepared.append((matrices, forces, np.asarray(y0)))
-    calls = 0
-    start = time.perf_counter()
-    for (a, b, c_s, c_w), forces, y0 in prepared:
-        def rhs(t, y, a=a, b=b, c_s=c_s, c_w=c_w, forces=forces):
-            return a @ y + b @ np.asarray(forces(c_s @ y, c_w @ y))
+    best = float("inf")
+    for _ in range(repeats):
+        calls = 0
+        start = time.perf_counter()
+        for (a, b, c_s, c_w), forces, y0 in prepared:
+            def rhs(t, y, a=a, b=b, c_s=c_s, c_w=c_w, forces=forces):
+                return a @ y + b @ np.asarray(forces(c_s @ y, c_w @ y))
 
-        solution = solve_ivp(rhs, (0.0, horizon_s), y0, method="RK45", rtol=1e-8, atol=1e-10, t_eval=t_eval)
-        assert solution.success, solution.message
-        calls += solution.nfev
-    return time.perf_counter() - start, calls
+            solution = solve_ivp(rhs, (0.0, horizon_s), y0, method="RK45", rtol=1e-8, atol=1e-10, t_eval=t_eval)
+            assert solution.success, solution.message
+            calls += solution.nfev
+        best = min(best, time.perf_counter() - start)
+    return best, calls

@@ -9,7 +9,9 @@ are split over them).
   contact-force law, one ~10 us dispatch per evaluation); trajectories only, no metrics, which
   flatters the baseline.
 - naive Diffrax: ``ImpactorSolver()`` (Tsit5, PID, rtol 1e-7), vmapped, with metrics.
-- split: ``BATCH_SOLVER`` (helmetopt's default), vmapped, with metrics.
+- split: ``BATCH_SOLVER`` (helmetopt's default), vmapped, with metrics;
+- split_reporting: ``REPORTING_SOLVER`` (6.25 us steps, the setting that meets 0.1 %
+  against the rtol 1e-10 reference: ``bench_accuracy.py``), the same way.
 "Forward" returns the reported metrics (every :class:`MatrixMetrics` field but the
 ``smooth_*`` stand-ins, which only objectives use and XLA then never computes: the
 sweep's path); "forward with smooth" returns all of them. Value+grad is that of the
@@ -30,6 +32,7 @@ from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.impactor_solve import ImpactorSolver
 from helmetopt.scenarios.matrix import (
     BATCH_SOLVER,
+    REPORTING_SOLVER,
     MatrixMetrics,
     evaluate_matrix,
     impactor_for_test,
@@ -42,7 +45,7 @@ from helmetopt.solvers import LinearContactSystem
 
 
 def scipy_loop_s(matrix, pads) -> float:
-    """Wall time [s] of 24 scipy solves over the 30 ms horizon."""
+    """Best wall time [s] of 24 scipy solves over the 30 ms horizon, of three runs."""
     problems = []
     for index in range(matrix.num_tests):
         impactor = impactor_for_test(matrix, index, pad_for_test(pads, index))
@@ -51,14 +54,14 @@ def scipy_loop_s(matrix, pads) -> float:
             impactor.dynamics, impactor.contact_strokes_m, impactor.contact_rates_m_s, impactor.contact_forces_N, y0, 3
         )
         problems.append((system, ravel_pytree(y0)[0]))
-    return scipy_rk45(problems, BATCH_SOLVER.horizon_s, t_eval=BATCH_SOLVER.sample_times_s())[0]
+    return scipy_rk45(problems, BATCH_SOLVER.horizon_s, t_eval=BATCH_SOLVER.sample_times_s(), repeats=3)[0]
 
 
 def main() -> None:
     matrix = load_test_matrix()
     pads = helmet_pads("liquid", matrix)
     results = {}
-    for name, solver in [("split", BATCH_SOLVER), ("diffrax", ImpactorSolver())]:
+    for name, solver in [("split", BATCH_SOLVER), ("split_reporting", REPORTING_SOLVER), ("diffrax", ImpactorSolver())]:
         def reported(p, s=solver):
             metrics = evaluate_matrix(matrix, p, s)
             return {name: getattr(metrics, name) for name in REPORTED}
@@ -81,14 +84,15 @@ def main() -> None:
     results["ratios"] = {
         "scipy_over_split_forward": results["scipy_rk45_loop_s"] / split["forward_s"],
         "scipy_over_split_forward_with_smooth": results["scipy_rk45_loop_s"] / split["forward_with_smooth_s"],
+        "scipy_over_split_reporting_forward": results["scipy_rk45_loop_s"] / results["split_reporting"]["forward_s"],
         "diffrax_over_split_forward": results["diffrax"]["forward_s"] / split["forward_s"],
         "split_value_and_grad_over_forward": split["value_and_grad_s"] / split["forward_s"],
         "diffrax_value_and_grad_over_split": results["diffrax"]["value_and_grad_s"] / split["value_and_grad_s"],
     }
     path = write(f"bench_matrix_{jax.device_count()}dev", results)
-    print(f"{'':28}{'split':>12}{'diffrax':>12}")
+    print(f"{'':28}{'split':>12}{'reporting':>12}{'diffrax':>12}")
     for key in ["forward_compile_s", "forward_s", "forward_with_smooth_s", "value_and_grad_compile_s", "value_and_grad_s"]:
-        print(f"{key:28}{results['split'][key]:12.4f}{results['diffrax'][key]:12.4f}")
+        print(f"{key:28}" + "".join(f"{results[name][key]:12.4f}" for name in ("split", "split_reporting", "diffrax")))
     print(f"scipy RK45 loop (24 tests)  {results['scipy_rk45_loop_s']:.3f} s")
     for key, value in results["ratios"].items():
         print(f"{key:40} {value:10.1f}")
