@@ -90,7 +90,7 @@ def head_injury_criterion(
 
 def _ratio_power(sharpness: int):
     """``ratio -> ratio^(2.5 p)`` for ``p = sharpness`` (a power of two >= 2), by
-    repeated squaring: ``r^(p/2)`` then ``r^(2.5p) = r^(p/2) (r^(p/2))^4``.
+    repeated squaring: ``r^(p/2)``, ``r^p``, then ``r^(2.5p) = r^(p/2) (r^p)^2``.
 
     Its derivative is ``2.5 p out / ratio`` (a custom JVP): reverse mode then stores one
     array per window instead of every squaring.
@@ -103,8 +103,8 @@ def _ratio_power(sharpness: int):
         half = ratio
         for _ in range(squarings):
             half = half * half
-        quarter_squared = half * half
-        return half * quarter_squared * quarter_squared
+        full = half * half
+        return half * full * full
 
     @power.defjvp
     def _(primals, tangents):
