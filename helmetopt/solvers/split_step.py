@@ -33,9 +33,10 @@ _SDIRK_GAMMA = 1.0 - 2.0**-0.5
 
 
 def _determinant(entries: list[list]) -> Array:
-    """Laplace expansion along the first row (K <= 3 here: at most 6 products)."""
-    if len(entries) == 1:
-        return entries[0][0]
+    """Laplace expansion along the first row (K <= 3 here: at most 6 products); the
+    empty matrix's determinant is 1, so a 1 x 1 system's cofactor needs no special case."""
+    if not entries:
+        return 1.0
     return sum(
         (-1) ** j * entries[0][j] * _determinant([row[:j] + row[j + 1 :] for row in entries[1:]])
         for j in range(len(entries))
@@ -59,7 +60,7 @@ def _solve_small(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[
         return [r[:column] + r[column + 1 :] for i, r in enumerate(a) if i != row]
 
     cofactor_sums = [
-        sum((-1) ** (i + j) * (_determinant(minor(j, i)) if k > 1 else 1.0) * rhs[j] for j in range(k))
+        sum((-1) ** (i + j) * _determinant(minor(j, i)) * rhs[j] for j in range(k))
         for i in range(k)
     ]
     return jnp.stack(cofactor_sums) / _determinant(a)
