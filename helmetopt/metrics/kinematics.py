@@ -48,19 +48,18 @@ def _window_roots_scan(
     lags = np.arange(1, blocks * block + 1).reshape(blocks, block)
     step_s = _uniform_step_s(times) if concrete else None
     if step_s is not None:
-        duration = lags * step_s
-        lag_scale = np.where((lags <= max_lag) & (duration <= window_s * (1 + 1e-12)), duration**-0.6, 0.0)
-    else:
-        lag_scale = np.zeros(lags.shape)  # unused: computed per window below
+        # duration^-0.6 of every lag, indexed by lag (0 for lag 0 and past the window).
+        duration = np.arange(1, max_lag + 1) * step_s
+        lag_scale = np.zeros(blocks * block + 1)
+        lag_scale[1 : max_lag + 1] = np.where(duration <= window_s * (1 + 1e-12), duration**-0.6, 0.0)
     index = jnp.arange(n)
 
-    def at_lags(carry, inputs):
-        lag, scale = inputs
+    def at_lags(carry, lag):
         later = index[None, :] + lag[:, None]
         inside = later < n
         later = jnp.minimum(later, n - 1)
         if step_s is not None:
-            scale = jnp.where(inside, scale[:, None], 0.0)
+            scale = jnp.where(inside, jnp.asarray(lag_scale)[lag][:, None], 0.0)
         else:
             duration = time_s[later] - time_s[None, :]
             valid = inside & (duration <= window_s * (1 + 1e-12)) & (duration > 0)
@@ -68,7 +67,7 @@ def _window_roots_scan(
         roots = jnp.maximum(integral[later] - integral[None, :], 0.0) * scale
         return reduce(carry, roots), None
 
-    carry, _ = jax.lax.scan(at_lags, initial, (jnp.asarray(lags), jnp.asarray(lag_scale)))
+    carry, _ = jax.lax.scan(at_lags, initial, jnp.asarray(lags))
     return carry
 
 
@@ -128,8 +127,7 @@ def head_injury_criteria(
     the same pass. Both are computed from the windows' ``HIC_w^(2/5)``
     (:func:`_window_roots_scan`); ``(h_w / h_max)^p = (root_w / root_max)^(2.5 p)``.
     """
-    squarings = int(np.log2(sharpness)) if sharpness >= 2 else 0
-    if sharpness < 2 or 2**squarings != sharpness:
+    if sharpness < 2 or 2 ** int(np.log2(sharpness)) != sharpness:
         raise InputError(f"smooth HIC sharpness must be a power of two >= 2 (e.g. 1024), got {sharpness}")
     power = _ratio_power(sharpness)
     # Ratios below the floor contribute < 1e-200 each; the floor keeps every power a
