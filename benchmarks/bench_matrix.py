@@ -64,7 +64,7 @@ def main() -> None:
     for name, solver in [("split", BATCH_SOLVER), ("split_reporting", REPORTING_SOLVER), ("diffrax", ImpactorSolver())]:
         def reported(p, s=solver):
             metrics = evaluate_matrix(matrix, p, s)
-            return {name: getattr(metrics, name) for name in REPORTED}
+            return {field: getattr(metrics, field) for field in REPORTED}
 
         forward = eqx.filter_jit(reported)
         forward_all = eqx.filter_jit(lambda p, s=solver: evaluate_matrix(matrix, p, s))
