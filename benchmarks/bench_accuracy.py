@@ -1,4 +1,4 @@
-"""Accuracy of the split-step batch solver against a tight adaptive reference.
+"""Accuracy of the fixed-step batch solver against a tight adaptive reference.
 
 Run: ``python benchmarks/bench_accuracy.py`` (writes benchmarks/out/bench_accuracy.json).
 
@@ -7,7 +7,7 @@ helmets over the 24 tests, the worst relative error of each peak metric of
 ``BATCH_SOLVER`` (25 us steps, 10 kHz output: optimisation and sweeps) and
 ``REPORTING_SOLVER`` (6.25 us steps, 10 kHz output: ``helmetopt evaluate``):
 
-- ``same_grid``: the reference is output at the split solver's own sample times, so
+- ``same_grid``: the reference is output at the fixed-step solver's own sample times, so
   both feed identical metric code on identical grids and the difference is the
   integration error alone;
 - ``dense_reference``: the reference is output every 2.5 us, so the difference adds

@@ -1,4 +1,4 @@
-"""24-test matrix: forward and value+grad, split-step solver vs naive Diffrax vs scipy.
+"""24-test matrix: forward and value+grad, fixed-step solver vs naive Diffrax vs scipy.
 
 Run: ``python benchmarks/bench_matrix.py [--host-devices N]`` (writes
 benchmarks/out/bench_matrix_<N>dev.json; with N > 1 emulated CPU devices the 24 tests

@@ -1,4 +1,4 @@
-"""Batch throughput of the split-step solver: simulations per second vs batch size.
+"""Batch throughput of the fixed-step solver: simulations per second vs batch size.
 
 Run: ``python benchmarks/bench_throughput.py [--max-batch N] [--host-devices N]``
 (writes benchmarks/out/bench_throughput_<N>dev.json; with N > 1 emulated CPU devices

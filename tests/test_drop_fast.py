@@ -1,4 +1,4 @@
-"""The batch drop path (split solver) against the adaptive drop it replaces in sweeps."""
+"""The batch drop path (fixed-step solver) against the adaptive drop it replaces in sweeps."""
 
 import equinox as eqx
 import jax
@@ -7,29 +7,31 @@ import numpy as np
 import pytest
 
 import helmetopt as ho
-from helmetopt.scenarios import drop_peaks_batch, drop_peaks_split_step
-from helmetopt.solvers import SplitStepSolver
+from helmetopt.scenarios import drop_peaks_batch, drop_peaks_fixed_step
+from helmetopt.solvers import ExponentialDIRKSolver
 
 
-def test_drop_peaks_converge_at_second_order_to_the_tight_adaptive_drop():
+def test_drop_peaks_converge_at_least_at_second_order_to_the_tight_adaptive_drop():
     # The lateral THIM (0.25 kg skull, ~1 ms ringing period) is the stiffer of the two,
     # and the fastest drop the stiffest case (the 5.5 m/s case behaves the same; it is
-    # left out to keep the suite inside its time budget).
+    # left out to keep the suite inside its time budget). Peaks over the step grid also
+    # carry the grid's own sampling error (a ringing peak between two steps), so the
+    # ratio of errors per halving is not a clean 4: at least 3.5 is asked.
     speed_m_s = 9.3
     head = ho.THIM.lateral()
     drop = ho.DropImpact(head, ho.FluidDamper.constant_force(head.total_mass_kg, 0.04), rtol=1e-10, atol=1e-13)
     reference = eqx.filter_jit(drop.simulate)(speed_m_s)
     window_s = float(reference.time_s[-1])  # the same window: the brain-skull offset creeps
     spring_errors = []
-    for step_s in [2.5e-5, 1.25e-5]:
-        steps = int(round(window_s / step_s)) // 4 * 4
-        peaks = drop_peaks_split_step(drop, speed_m_s, SplitStepSolver(window_s / steps, steps, 4))
+    for step_s in [5.0e-5, 2.5e-5]:  # the batch default, and half of it
+        steps = int(round(window_s / step_s)) // 2 * 2
+        peaks = drop_peaks_fixed_step(drop, speed_m_s, ExponentialDIRKSolver(window_s / steps, steps, 2))
         spring_errors.append(float(peaks.max_spring_deflection_m) / float(jnp.max(jnp.abs(reference.spring_deflection_m))) - 1)
         relative_error = float(peaks.max_relative_displacement_m) / float(reference.max_relative_displacement_m) - 1
-        assert abs(relative_error) < 6e-3  # the batch solver's ~1 % budget (bench_accuracy)
-        assert float(peaks.stroke_used_m) == pytest.approx(float(reference.stroke_used_m), rel=1e-3)
-    assert abs(spring_errors[0]) < 5e-3
-    assert spring_errors[0] / spring_errors[1] == pytest.approx(4.0, rel=0.15)  # second order
+        assert abs(relative_error) < 1e-3  # the batch solver's 0.1 % budget (bench_accuracy)
+        assert float(peaks.stroke_used_m) == pytest.approx(float(reference.stroke_used_m), rel=1e-4)
+    assert abs(spring_errors[0]) < 1e-3
+    assert abs(spring_errors[0] / spring_errors[1]) > 3.5
 
 
 def test_batched_rigid_head_feels_the_closed_form_constant_force_at_every_speed():

@@ -1,7 +1,7 @@
 """Impact scenarios: a head, a pad and a test condition."""
 
 from .drop import DropImpact, DropSummary, DropTrajectory, summarise
-from .drop_fast import DROP_BATCH_SOLVER, DropPeaks, drop_peaks_batch, drop_peaks_split_step
+from .drop_fast import DROP_BATCH_SOLVER, DropPeaks, drop_peaks_batch, drop_peaks_fixed_step
 from .helmets import CONVENTIONAL_HELMETS, HELMETS, helmet_pads, single_pad
 from .impactor import ImpactorRig, ImpactorState, LinearImpactor
 from .impactor_solve import ImpactorSolver, ImpactTrajectory, simulate_impact

@@ -1,8 +1,8 @@
-"""The drop impact on the fixed-step split solver: peaks of many drops in one call.
+"""The drop impact on the fixed-step exponential DIRK solver: peaks of many drops in one call.
 
 Same equations as :meth:`DropImpact.simulate` (the head's linear ``vector_field`` and
 the pad plus bottoming-out force), over a fixed horizon instead of an event plus a free
-response, with every step's peaks kept (``SplitStepSolver.integrate``'s block maxima).
+response, with every step's peaks kept (``ExponentialDIRKSolver.integrate``'s block maxima).
 For sweeps over speeds, heads and pads; the adaptive path stays the reference
 (``tests/test_drop_fast.py`` compares the two).
 """
@@ -15,11 +15,11 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..models.head import AbstractHead
 from ..parallel import map_batch
-from ..solvers import LinearContactSystem, SplitStepSolver
+from ..solvers import LinearContactSystem, ExponentialDIRKSolver
 from .drop import DropImpact
 
-DROP_BATCH_SOLVER = SplitStepSolver(step_s=2.5e-5, num_steps=1400, save_every=4)
-"""35 ms in 25 us steps: a constant-force stop at 5.5 m/s on 40 mm (14.5 ms) plus the
+DROP_BATCH_SOLVER = ExponentialDIRKSolver(step_s=5.0e-5, num_steps=700, save_every=2)
+"""35 ms in 50 us steps: a constant-force stop at 5.5 m/s on 40 mm (14.5 ms) plus the
 20 ms free response of :class:`DropImpact`. Peaks are over every step."""
 DROP_CHUNK = 512
 """Drops evaluated together per device (:func:`helmetopt.parallel.map_batch`): the
@@ -39,7 +39,7 @@ class DropPeaks(eqx.Module):
 
 def head_on_pad_system(head: AbstractHead, contact_force_N: Callable[[Array, Array], Array]) -> LinearContactSystem:
     """The head against one contact acting on the skull, ``contact_force_N(stroke_m,
-    rate_m_s)`` [N] of the skull's position and velocity, as a split-solver system."""
+    rate_m_s)`` [N] of the skull's position and velocity, as a fixed-step solver's system."""
     return LinearContactSystem.from_dynamics(
         lambda y, forces: head.vector_field(y, forces[0]),
         lambda y: head.skull_position_m(y)[None],
@@ -50,8 +50,8 @@ def head_on_pad_system(head: AbstractHead, contact_force_N: Callable[[Array, Arr
     )[0]
 
 
-def drop_peaks_split_step(
-    drop: DropImpact, speed_m_s: ArrayLike, solver: SplitStepSolver = DROP_BATCH_SOLVER
+def drop_peaks_fixed_step(
+    drop: DropImpact, speed_m_s: ArrayLike, solver: ExponentialDIRKSolver = DROP_BATCH_SOLVER
 ) -> DropPeaks:
     """Peaks of a drop at ``speed_m_s`` [m/s] over ``solver.horizon_s``; vmap it over
     speeds (and over the head's or pad's array leaves) for a batch."""
@@ -80,8 +80,8 @@ def drop_peaks_split_step(
 
 
 def drop_peaks_batch(
-    drop: DropImpact, speeds_m_s: Float[ArrayLike, " n"], solver: SplitStepSolver = DROP_BATCH_SOLVER
+    drop: DropImpact, speeds_m_s: Float[ArrayLike, " n"], solver: ExponentialDIRKSolver = DROP_BATCH_SOLVER
 ) -> DropPeaks:
-    """:func:`drop_peaks_split_step` at every speed [m/s] (leading axis), chunked and
+    """:func:`drop_peaks_fixed_step` at every speed [m/s] (leading axis), chunked and
     split over all devices."""
-    return map_batch(lambda speed: drop_peaks_split_step(drop, speed, solver), jnp.asarray(speeds_m_s, dtype=float), DROP_CHUNK)
+    return map_batch(lambda speed: drop_peaks_fixed_step(drop, speed, solver), jnp.asarray(speeds_m_s, dtype=float), DROP_CHUNK)

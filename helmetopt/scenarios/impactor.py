@@ -164,7 +164,7 @@ class LinearImpactor(eqx.Module):
 
     def dynamics(self, y: ImpactorState, forces_N: Float[Array, " 3"]) -> ImpactorState:
         """Time derivative under given contact forces [N] (pad, facemask, shell spring):
-        linear in the mechanical state and the forces, the form the split-step solver
+        linear in the mechanical state and the forces, the form the fixed-step solver
         reads its matrices from. The energy accumulators are the only nonlinear part."""
         rig = self.rig
         pad, mask, shell = forces_N[0], forces_N[1], forces_N[2]
@@ -200,7 +200,7 @@ class LinearImpactor(eqx.Module):
     def head_accel_m_s2(self, y: ImpactorState, forces_N: Float[Array, " 3"] | None = None) -> Float[Array, ""]:
         """Head-CG acceleration [m/s^2] along +y: contact plus neck force over the head
         mass (what the Hybrid III's CG accelerometer reads along the impact line).
-        ``forces_N``: the three contact forces [N] if the solver has them (the split
+        ``forces_N``: the three contact forces [N] if the solver has them (the fixed-step
         solver's step means), else they are evaluated at ``y``."""
         return (self.neck_force_N(y) - self._force_on_head_N(y, forces_N)) / self.head.total_mass_kg
 

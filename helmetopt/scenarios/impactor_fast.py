@@ -1,8 +1,8 @@
-"""The linear-impactor model on the fixed-step split solver (batch evaluation path).
+"""The linear-impactor model on the fixed-step exponential DIRK solver (batch evaluation path).
 
 Same equations as :func:`simulate_impact`: the rig's ``dynamics`` is linear in the
-state and its three contact forces, and its Jacobians are the split solver's matrices.
-:class:`~helmetopt.solvers.SplitStepSolver` has no adaptive step control and no step
+state and its three contact forces, and its Jacobians are the fixed-step solver's matrices.
+:class:`~helmetopt.solvers.ExponentialDIRKSolver` has no adaptive step control and no step
 limit from the stiff pad, and does identical work per test, so a vmapped batch and its
 gradient are cheap. Accuracy against the adaptive reference: ``benchmarks/bench_accuracy.py``.
 """
@@ -12,13 +12,13 @@ import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 from jaxtyping import ArrayLike
 
-from ..solvers import LinearContactSystem, SplitStepSolver
+from ..solvers import LinearContactSystem, ExponentialDIRKSolver
 from .impactor import LinearImpactor
 from .impactor_solve import ImpactTrajectory
 
 
-def simulate_impact_split_step(
-    impactor: LinearImpactor, speed_m_s: ArrayLike, solver: SplitStepSolver
+def simulate_impact_fixed_step(
+    impactor: LinearImpactor, speed_m_s: ArrayLike, solver: ExponentialDIRKSolver
 ) -> ImpactTrajectory:
     """One impact at ram speed ``speed_m_s`` [m/s] over ``solver.horizon_s``.
 

@@ -27,8 +27,8 @@ from ..models.head import THIM
 from ..models.pads.base import AbstractPad
 from .drop import STANDARD_GRAVITY_M_S2
 from .impactor import ImpactorRig, LinearImpactor
-from ..solvers import SplitStepSolver
-from .impactor_fast import simulate_impact_split_step
+from ..solvers import ExponentialDIRKSolver
+from .impactor_fast import simulate_impact_fixed_step
 from .impactor_solve import ImpactorSolver, ImpactTrajectory, simulate_impact
 
 AP_SKULL_MASS_KG = 0.45
@@ -130,14 +130,14 @@ def _matrix_from(data: dict) -> TestMatrix:
     )
 
 
-MatrixSolver = ImpactorSolver | SplitStepSolver
-BATCH_SOLVER = SplitStepSolver(step_s=2.5e-5, num_steps=1200, save_every=4)
-"""Default for matrix evaluation, design optimisation and sweeps: 30 ms in 25 us split
-steps, sampled at 10 kHz (the SAE J211 minimum for head acceleration). Peak metrics are
-within ~1 % of an rtol 1e-10 adaptive reference (``benchmarks/bench_accuracy.py``)."""
-REPORTING_SOLVER = SplitStepSolver(step_s=6.25e-6, num_steps=4800, save_every=16)
-"""For reported numbers (``helmetopt evaluate``): 6.25 us steps, 4x the work, within
-~0.1 %: the scheme is second order, so the error falls 4x per halving of the step."""
+MatrixSolver = ImpactorSolver | ExponentialDIRKSolver
+BATCH_SOLVER = ExponentialDIRKSolver(step_s=5.0e-5, num_steps=600, save_every=2)
+"""Default for matrix evaluation, design optimisation and sweeps: 30 ms in 50 us steps,
+sampled at 10 kHz (the SAE J211 minimum for head acceleration). Peak metrics are within
+0.1 % of an rtol 1e-10 adaptive reference (``benchmarks/bench_accuracy.py``)."""
+REPORTING_SOLVER = ExponentialDIRKSolver(step_s=1.25e-5, num_steps=2400, save_every=8)
+"""For reported numbers (``helmetopt evaluate``): 12.5 us steps, 4x the work: the scheme
+is second order, so the error falls ~16x (``benchmarks/bench_accuracy.py``)."""
 
 
 MATRIX_CHUNK = 64
@@ -226,8 +226,8 @@ def evaluate_test(
 ) -> MatrixMetrics:
     """Simulate and score test ``index`` with one (unbatched) pad."""
     impactor = impactor_for_test(matrix, index, pad)
-    if isinstance(solver, SplitStepSolver):
-        trajectory = simulate_impact_split_step(impactor, matrix.speed_m_s[index], solver)
+    if isinstance(solver, ExponentialDIRKSolver):
+        trajectory = simulate_impact_fixed_step(impactor, matrix.speed_m_s[index], solver)
     else:
         trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
     return score_impact(

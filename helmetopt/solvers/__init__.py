@@ -1,3 +1,3 @@
 """Time integrators for batched impact simulation."""
 
-from .split_step import LinearContactSystem, SplitStepSolver
+from .exponential_dirk import LinearContactSystem, ExponentialDIRKSolver

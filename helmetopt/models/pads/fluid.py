@@ -75,9 +75,8 @@ class FluidDamper(AbstractPad):
         return self.orifice.area_m2(stroke_m, self.max_stroke_m)
 
     def force_N(self, stroke_m, stroke_rate_m_s):
-        # The stroke-only factor first, as one subexpression of the stroke: the split
-        # solver's kick holds the stroke fixed while it iterates on the rate, so XLA
-        # can share it between those evaluations (on the impactor it still recomputes
-        # it once per Newton iteration).
+        # The stroke-only factor first, as one subexpression of the stroke: the
+        # fixed-step solver holds a stage's stroke fixed while it iterates on the
+        # rate, so XLA can share it between those evaluations.
         resistance = self.hydraulic_constant_N_s2_m2 / self.area_m2(stroke_m) ** 2
         return resistance * positive_part_squared(stroke_rate_m_s)

@@ -1,4 +1,4 @@
-"""The fixed-step split solver: second-order convergence and agreement with Diffrax."""
+"""The fixed-step exponential DIRK solver: second-order convergence and agreement with Diffrax."""
 
 import equinox as eqx
 import jax
@@ -9,7 +9,7 @@ from jax.scipy.linalg import expm as _expm
 
 import helmetopt as ho
 from helmetopt.scenarios.drop_fast import head_on_pad_system
-from helmetopt.solvers import SplitStepSolver
+from helmetopt.solvers import ExponentialDIRKSolver
 
 HORIZON_S = 0.02
 
@@ -35,7 +35,7 @@ def test_linear_pad_matches_exact_solution_with_second_order_convergence():
     exact = expm(combined * HORIZON_S) @ y0
     errors = []
     for steps in [200, 400, 800]:
-        solver = SplitStepSolver(step_s=HORIZON_S / steps, num_steps=steps, save_every=1)
+        solver = ExponentialDIRKSolver(step_s=HORIZON_S / steps, num_steps=steps, save_every=1)
         final, _, _ = solver.integrate(system, y0, lambda y, f: f)
         errors.append(float(jnp.linalg.norm(final - exact) / jnp.linalg.norm(exact)))
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
@@ -43,10 +43,10 @@ def test_linear_pad_matches_exact_solution_with_second_order_convergence():
     np.testing.assert_allclose(orders, 2.0, atol=0.15)
 
 
-def test_observations_are_states_at_mid_step_times():
+def test_observations_are_states_at_step_ends():
     head, system, combined = _thim_on_linear_pad(2.0e5, 300.0)
     y0 = head.initial_state(6.0)
-    solver = SplitStepSolver(step_s=HORIZON_S / 1600, num_steps=1600, save_every=8)
+    solver = ExponentialDIRKSolver(step_s=HORIZON_S / 800, num_steps=800, save_every=4)
     _, samples, _ = solver.integrate(system, y0, lambda y, f: y[0])
     times = np.asarray(solver.sample_times_s())
     exact = np.array([float((expm(combined * t) @ y0)[0]) for t in times[::20]])
@@ -60,7 +60,7 @@ def test_closed_form_damper_peaks_match_tight_adaptive_reference(speed_m_s):
     drop = ho.DropImpact(head, pad, rtol=1e-10, atol=1e-13)
     reference = eqx.filter_jit(drop.simulate)(speed_m_s)
     system = head_on_pad_system(head, lambda s, w: pad.force_N(s, w) + drop.bottoming.force_N(s - pad.max_stroke_m))
-    _, _, maxima = SplitStepSolver().integrate(
+    _, _, maxima = ExponentialDIRKSolver().integrate(
         system, head.initial_state(speed_m_s), lambda y, f: (jnp.abs(head.relative_displacement_m(y)), f[0])
     )
     displacement, force = (jnp.max(leaf) for leaf in maxima)
@@ -68,15 +68,17 @@ def test_closed_form_damper_peaks_match_tight_adaptive_reference(speed_m_s):
     assert float(force) == pytest.approx(float(jnp.max(reference.force_N)), rel=2e-3)
 
 
-def test_gradient_through_split_solver_matches_finite_differences():
+def test_gradient_through_fixed_step_solver_matches_finite_differences():
     # The gradient is the implicit-function-theorem derivative at the last Newton
-    # iterate, checked against central differences of a converged solve. The default
-    # two iterations leave the stages ~1e-6 short of convergence, which moves the
-    # gradient by ~2e-5 relative (5e-5 allowed) and the value by less (1e-5 allowed);
-    # a wrong derivative anywhere in the chain shows up at order one.
+    # iterate, checked against central differences of a converged solve. Two parts keep
+    # it from being exact: the default two iterations leave the stages short of
+    # convergence (~6e-5 relative in the gradient, far less in the value, 1e-5 allowed),
+    # and the held Newton matrix omits the rate derivative of the linearised stroke term
+    # (~3e-5, measured with eight iterations). 1.5e-4 is allowed; a wrong derivative
+    # anywhere in the chain shows up at order one.
     head = ho.THIM.anterior_posterior()
-    default = SplitStepSolver(num_steps=800, save_every=4)
-    converged = SplitStepSolver(num_steps=800, save_every=4, newton_iterations=8)
+    default = ExponentialDIRKSolver(num_steps=800, save_every=4)
+    converged = ExponentialDIRKSolver(num_steps=800, save_every=4, newton_iterations=8)
 
     def peak_displacement(pad, solver):
         system = head_on_pad_system(head, pad.force_N)
@@ -91,5 +93,5 @@ def test_gradient_through_split_solver_matches_finite_differences():
     plus = eqx.tree_at(lambda p: p.hydraulic_constant_N_s2_m2, pad, kh + step)
     minus = eqx.tree_at(lambda p: p.hydraulic_constant_N_s2_m2, pad, kh - step)
     fd = float(value(plus, converged) - value(minus, converged)) / (2 * step)
-    assert float(gradient.hydraulic_constant_N_s2_m2) == pytest.approx(fd, rel=5e-5)
+    assert float(gradient.hydraulic_constant_N_s2_m2) == pytest.approx(fd, rel=1.5e-4)
     assert float(value(pad, default)) == pytest.approx(float(value(pad, converged)), rel=1e-5)

@@ -1,0 +1,295 @@
+"""Fixed-step exponential DIRK for a linear body with a few stiff nonlinear contacts.
+
+Every impact model in helmetopt is linear (THIM, rigid bodies, neck springs and
+dampers) except its contacts (pads, shell springs, facemask), and the pad is what makes
+explicit schemes crawl: a velocity-squared damper on a 0.25-0.45 kg skull has a damping
+rate ``2F / (m v)`` that grows without bound as the head comes to rest, so explicit
+Runge-Kutta needs steps of a few microseconds near the stop.
+
+The scheme treats the linear part exactly and the contact forces implicitly. By the
+variation-of-constants formula, ``y(t + h) = e^{hA} y(t) + int_0^h e^{(h - r)A} B F dr``;
+approximating ``F`` by its values at two stage times gives an exponential Runge-Kutta
+method (Hochbruck and Ostermann, Acta Numerica 19, 2010, sec. 2). Here the stages are
+those of Alexander's SDIRK2 (SIAM J. Numer. Anal. 14, 1977): ``c = (gamma, 1)``,
+``gamma = 1 - 1/sqrt(2)``, each stage implicit in its own contact forces::
+
+    Y1 = e^{gamma h A} y + gamma h phi1(gamma h A) B F1,     F1 = F(C Y1)
+    y+ = e^{hA} y + h (b1(hA) B F1 + b2(hA) B F2),           F2 = F(C y+)
+    b1 = (phi1 - phi2) / (1 - gamma),  b2 = (phi2 - gamma phi1) / (1 - gamma)
+
+``b1 + b2 = phi1`` and ``gamma b1 + b2 = phi2`` are the stiff order-2 conditions
+(ibid., sec. 2.3), and the scheme reduces to SDIRK2 as ``A -> 0``: L-stable and stiffly
+accurate in the contacts, so the stiff damper neither limits the step nor chatters at
+the stop. Unlike Strang splitting (this module's previous scheme), the body's motion
+and the contact forces are solved together within each stage, so there is no splitting
+error between them: on the NFL matrix that error was ~100x the rest at 25 us steps
+(``benchmarks/bench_accuracy.py``). The step count is fixed, so a vmapped batch does
+the same work for every case and reverse-mode autodiff is a plain scan.
+"""
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+from jax.scipy.linalg import expm
+from jaxtyping import Array, Float, PyTree
+
+_SDIRK_GAMMA = 1.0 - 2.0**-0.5
+"""Alexander's two-stage SDIRK (1977): L-stable, stiffly accurate, second order."""
+
+_MAX_SQUARINGS = 16
+"""Scaling-and-squaring cap of the propagators' exponentials. Under ``vmap`` every one of
+them is computed (the cap, not the need, sets the cost); the NFL matrix needs 6-8 at 50
+us steps, and 16 covers norms ~200x larger. Past the cap the exponential is NaN, which
+the simulations report as ``solver_succeeded = False``."""
+
+
+def _determinant(entries: list[list]) -> Array:
+    """Laplace expansion along the first row (K <= 3 here: at most 6 products); the
+    empty matrix's determinant is 1, so a 1 x 1 system's cofactor needs no special case."""
+    if not entries:
+        return 1.0
+    return sum(
+        (-1) ** j * entries[0][j] * _determinant([row[:j] + row[j + 1 :] for row in entries[1:]])
+        for j in range(len(entries))
+    )
+
+
+def _solve_small(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[Array, " k"]:
+    """Cramer's rule on scalar entries, ``x = adj(M) b / det(M)``, for a tiny K x K system.
+
+    LAPACK calls under ``vmap`` cost far more than the arithmetic at K <= 3, and on
+    scalar entries everything is elementwise over the batch. One divide in all: XLA
+    keeps a divide with several users as a kernel of its own, so Gaussian elimination's
+    2K divides split a step into dozens of small kernels. A stage's Newton matrix is
+    ``I + D G`` to first order in the step, with ``G ~ c h C M^-1 C^T`` symmetric positive
+    semi-definite and ``D = df/dw >= 0`` diagonal, so ``det >= 1`` up to the small
+    stroke terms: no division by a small number.
+    """
+    k = rhs.shape[0]
+    a = [[matrix[i, j] for j in range(k)] for i in range(k)]
+
+    def minor(row, column):
+        return [r[:column] + r[column + 1 :] for i, r in enumerate(a) if i != row]
+
+    cofactor_sums = [
+        sum((-1) ** (i + j) * _determinant(minor(j, i)) * rhs[j] for j in range(k))
+        for i in range(k)
+    ]
+    return jnp.stack(cofactor_sums) / _determinant(a)
+
+
+def _fused_matvec(matrix: Float[Array, "m n"], vector: Float[Array, " n"]) -> Float[Array, " m"]:
+    """``matrix @ vector`` as a broadcast product and sum: under ``vmap`` a batched
+    ``dot`` of a few rows is one library call per use, while this fuses with its
+    neighbours (a stage's small products then cost a fraction of a kernel each)."""
+    return jnp.sum(matrix * vector[None, :], axis=1)
+
+
+class LinearContactSystem(eqx.Module):
+    """``dy/dt = A y + B F(s, w)`` with strokes ``s = C_s y`` and rates ``w = C_w y``.
+
+    ``contact_forces_N(s, w)`` gives the K contacts' forces [N] (each compression only,
+    bottoming included), contact k's depending on its own ``s_k, w_k`` only; column k
+    of ``B`` is the state change per unit impulse of contact k [state units / (N s)].
+    """
+
+    state_matrix: Float[Array, "n n"]
+    impulse_matrix: Float[Array, "n k"]
+    stroke_matrix: Float[Array, "k n"]
+    rate_matrix: Float[Array, "k n"]
+    contact_forces_N: Callable[[Array, Array], Array]
+
+    @classmethod
+    def from_dynamics(
+        cls,
+        dynamics: Callable[[PyTree, Array], PyTree],
+        strokes_m: Callable[[PyTree], Array],
+        stroke_rates_m_s: Callable[[PyTree], Array],
+        contact_forces_N: Callable[[Array, Array], Array],
+        example_state: PyTree,
+        num_contacts: int,
+    ) -> tuple["LinearContactSystem", Callable[[Array], PyTree]]:
+        """Read ``A``, ``B``, ``C_s``, ``C_w`` off a model written as ``dynamics(y, F)``.
+
+        ``dynamics`` must be linear in the state and in the K contact forces ``F`` [N]
+        (every helmetopt head and rig is); its exact Jacobians are those matrices, so
+        the fixed-step solver runs the very equations the adaptive solver runs. Returns the
+        system on the flattened state and the function that unflattens a state.
+        """
+        flat, unflatten = ravel_pytree(example_state)
+        zero_state = jnp.zeros_like(flat)
+        zero_forces = jnp.zeros(num_contacts)
+
+        def flat_dynamics(y, forces):
+            return ravel_pytree(dynamics(unflatten(y), forces))[0]
+
+        return (
+            cls(
+                state_matrix=jax.jacfwd(flat_dynamics)(zero_state, zero_forces),
+                impulse_matrix=jax.jacfwd(flat_dynamics, argnums=1)(zero_state, zero_forces),
+                stroke_matrix=jax.jacfwd(lambda y: strokes_m(unflatten(y)))(zero_state),
+                rate_matrix=jax.jacfwd(lambda y: stroke_rates_m_s(unflatten(y)))(zero_state),
+                contact_forces_N=contact_forces_N,
+            ),
+            unflatten,
+        )
+
+
+def _augmented_exponential(state_matrix, impulse_matrix, tau_s: float, with_phi2: bool, after=None):
+    """``e^{tau A}``, ``tau phi1(tau A) B`` and (``with_phi2``) ``tau phi2(tau A) B`` from one
+    exponential of an augmented matrix (Higham, Functions of Matrices, 2008, thm. 10.11
+    and sec. 10.7.4): ``expm([[tA, tB, 0], [0, 0, I], [0, 0, 0]])`` holds all three.
+
+    ``after``: an array this exponential must wait for. On the CPU backend the two
+    propagators' LAPACK calls, left free to run concurrently, deadlocked in about half of
+    the runs (jax 0.10.2, 2-core guest); adding ``0 * after`` (which XLA keeps: it is not
+    zero for a NaN) orders them.
+    """
+    n, k = impulse_matrix.shape
+    size = n + (2 * k if with_phi2 else k)
+    augmented = jnp.zeros((size, size), dtype=state_matrix.dtype)
+    augmented = augmented.at[:n, :n].set(state_matrix * tau_s).at[:n, n : n + k].set(impulse_matrix * tau_s)
+    if with_phi2:
+        augmented = augmented.at[n : n + k, n + k :].set(jnp.eye(k))
+    if after is not None:
+        augmented = augmented.at[0, 0].add(0.0 * after)
+    exponential = expm(augmented, max_squarings=_MAX_SQUARINGS)
+    blocks = (exponential[:n, :n], exponential[:n, n : n + k])
+    return blocks + ((exponential[:n, n + k :],) if with_phi2 else ())
+
+
+class ExponentialDIRKSolver(eqx.Module):
+    """The exponential SDIRK2 scheme (module docstring) with ``num_steps`` fixed steps of
+    ``step_s`` [s].
+
+    Defaults: 50 us steps over 40 ms; observations every 2 steps (10 kHz, the SAE J211
+    minimum for head acceleration); two Newton iterations per stage, started from the
+    previous step's stage forces. Only the last iteration is differentiated (the
+    implicit-function-theorem derivative), so more iterations cost forward time only.
+    """
+
+    step_s: float = eqx.field(static=True, default=5.0e-5)
+    num_steps: int = eqx.field(static=True, default=800)
+    save_every: int = eqx.field(static=True, default=2)
+    newton_iterations: int = eqx.field(static=True, default=2)
+
+    @property
+    def horizon_s(self) -> float:
+        """Simulated time [s]."""
+        return self.step_s * self.num_steps
+
+    def sample_times_s(self) -> np.ndarray:
+        """Times [s] of the observations returned by :meth:`integrate`: the end of the
+        first step of each block of ``save_every``.
+
+        A NumPy array on purpose: it stays a compile-time constant under ``jit``, so
+        metrics such as HIC can bound their window search by the known spacing.
+        """
+        steps = np.arange(self.num_steps // self.save_every) * self.save_every
+        return (steps + 1.0) * self.step_s
+
+    def _stage_forces(self, system: LinearContactSystem, strokes_m, rates_m_s, stroke_gain, rate_gain, guess_N):
+        """Solve ``F = f(s0 + P_s F, w0 + P_w F)`` for one stage's K contact forces [N].
+
+        ``strokes_m``, ``rates_m_s`` are the stage's strokes and rates without its own
+        forces, ``stroke_gain`` and ``rate_gain`` (``P_s``, ``P_w``, K x K) their response
+        per newton of the stage's forces. The stroke response is tiny (``~h^2 / 2m``), so
+        the strokes are taken at the guess and the force's stroke dependence is
+        linearised about it: the stroke-only parts of the force laws (the orifice area,
+        the contact onsets) are then evaluated once per stage instead of once per
+        iteration, at a cost of ``f_ss (P_s dF)^2 / 2``, far below the step's error.
+        """
+        guess = jax.lax.stop_gradient(guess_N)
+        strokes = strokes_m + _fused_matvec(stroke_gain, guess)
+        ones, zeros = jnp.ones_like(strokes), jnp.zeros_like(strokes)
+
+        def newton_step(forces):
+            rates = rates_m_s + _fused_matvec(rate_gain, forces)
+            # Each contact's force depends on its own stroke and rate only, so two JVPs
+            # give the diagonals of df/ds and df/dw.
+            value, by_stroke = jax.jvp(system.contact_forces_N, (strokes, rates), (ones, zeros))
+            _, by_rate = jax.jvp(system.contact_forces_N, (strokes, rates), (zeros, ones))
+            model = value + by_stroke * _fused_matvec(stroke_gain, forces - guess)
+            # At the root the derivative of the Jacobian drops out (it multiplies a zero
+            # residual), so it is held constant: no second derivatives in reverse.
+            jacobian = jax.lax.stop_gradient(
+                jnp.eye(forces.shape[0]) - by_stroke[:, None] * stroke_gain - by_rate[:, None] * rate_gain
+            )
+            return forces - _solve_small(jacobian, forces - model)
+
+        # From the previous step's stage forces, on the 24-test matrix and all five
+        # helmets at 50 us, two iterations match eight to 2.3e-6 in every peak metric
+        # (one: 3.1e-4, three: 2e-9). The residual is concave and increasing in a
+        # damper's force, so after the first iterate Newton climbs to the root
+        # monotonically; a guess that overshoots into the unloaded region (zero force
+        # and slope) is sent back to zero force in one step.
+        forces = guess
+        for _ in range(self.newton_iterations - 1):
+            forces = jax.lax.stop_gradient(newton_step(forces))
+        # The last step from the (gradient-free) near-converged root carries the
+        # implicit-function-theorem derivative, so reverse mode skips the earlier ones.
+        return newton_step(forces)
+
+    def integrate(
+        self,
+        system: LinearContactSystem,
+        y0: Float[Array, " n"],
+        observe: Callable[[Array, Array], PyTree],
+    ) -> tuple[Float[Array, " n"], PyTree, PyTree]:
+        """Integrate from ``y0``; ``observe(y, forces_N)`` is a pytree of scalars of the
+        state at a step's end and the contact forces there.
+
+        Returns the final state, ``observe`` at the end of every ``save_every``-th step
+        (times :meth:`sample_times_s`), and the maximum of each observed scalar over every
+        step of each block, so that peaks keep the full step resolution.
+        """
+        h = self.step_s
+        gamma = _SDIRK_GAMMA
+        state, impulse = system.state_matrix, system.impulse_matrix
+        stage_propagator, stage_impulse = _augmented_exponential(state, impulse, gamma * h, with_phi2=False)
+        propagator, phi1_impulse, phi2_impulse = _augmented_exponential(
+            state, impulse, h, with_phi2=True, after=stage_propagator[0, 0]
+        )
+        first_weight = (phi1_impulse - phi2_impulse) / (1.0 - gamma)
+        second_weight = (phi2_impulse - gamma * phi1_impulse) / (1.0 - gamma)
+        strokes, rates = system.stroke_matrix, system.rate_matrix
+        # The contacts see the state only through C_s and C_w: fold them into the
+        # propagators once, so a stage reads its strokes and rates off y directly.
+        stage_strokes, stage_rates = strokes @ stage_propagator, rates @ stage_propagator
+        end_strokes, end_rates = strokes @ propagator, rates @ propagator
+        first_gains = (strokes @ stage_impulse, rates @ stage_impulse)
+        carried_gains = (strokes @ first_weight, rates @ first_weight)
+        second_gains = (strokes @ second_weight, rates @ second_weight)
+
+        def one_step(carry, _):
+            y, (first_guess, second_guess) = carry
+            first = self._stage_forces(
+                system, _fused_matvec(stage_strokes, y), _fused_matvec(stage_rates, y), *first_gains, first_guess
+            )
+            second = self._stage_forces(
+                system,
+                _fused_matvec(end_strokes, y) + _fused_matvec(carried_gains[0], first),
+                _fused_matvec(end_rates, y) + _fused_matvec(carried_gains[1], first),
+                *second_gains,
+                second_guess,
+            )
+            y_next = _fused_matvec(propagator, y) + _fused_matvec(first_weight, first) + _fused_matvec(second_weight, second)
+            guesses = (jax.lax.stop_gradient(first), jax.lax.stop_gradient(second))
+            # Stiffly accurate: the second stage is the step's end, so its forces are
+            # the contact forces at the observed state.
+            return (y_next, guesses), (y_next, second)
+
+        def saved_block(carry, _):
+            carry, (ys, forces) = jax.lax.scan(one_step, carry, None, length=self.save_every, unroll=min(self.save_every, 2))
+            observed = jax.vmap(observe)(ys, forces)
+            first = jax.tree.map(lambda leaf: leaf[0], observed)
+            return carry, (first, jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), observed))
+
+        blocks = self.num_steps // self.save_every
+        no_force = jnp.zeros(impulse.shape[1], dtype=y0.dtype)
+        (y, _), (samples, block_maxima) = jax.lax.scan(saved_block, (y0, (no_force, no_force)), None, length=blocks)
+        return y, samples, block_maxima
