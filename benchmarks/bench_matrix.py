@@ -9,9 +9,9 @@ are split over them).
   contact-force law, one ~10 us dispatch per evaluation); trajectories only, no metrics, which
   flatters the baseline.
 - naive Diffrax: ``ImpactorSolver()`` (Tsit5, PID, rtol 1e-7), vmapped, with metrics.
-- split: ``BATCH_SOLVER`` (helmetopt's default), vmapped, with metrics;
-- split_reporting: ``REPORTING_SOLVER`` (6.25 us steps, the setting that meets 0.1 %
-  against the rtol 1e-10 reference: ``bench_accuracy.py``), the same way.
+- fixed: ``BATCH_SOLVER`` (helmetopt's default, exponential DIRK, 50 us steps), vmapped,
+  with metrics;
+- fixed_reporting: ``REPORTING_SOLVER`` (12.5 us steps), the same way.
 "Forward" returns the reported metrics (every :class:`MatrixMetrics` field but the
 ``smooth_*`` stand-ins, which only objectives use and XLA then never computes: the
 sweep's path); "forward with smooth" returns all of them. Value+grad is that of the
@@ -61,7 +61,7 @@ def main() -> None:
     matrix = load_test_matrix()
     pads = helmet_pads("liquid", matrix)
     results = {}
-    for name, solver in [("split", BATCH_SOLVER), ("split_reporting", REPORTING_SOLVER), ("diffrax", ImpactorSolver())]:
+    for name, solver in [("fixed", BATCH_SOLVER), ("fixed_reporting", REPORTING_SOLVER), ("diffrax", ImpactorSolver())]:
         def reported(p, s=solver):
             metrics = evaluate_matrix(matrix, p, s)
             return {field: getattr(metrics, field) for field in REPORTED}
@@ -80,19 +80,19 @@ def main() -> None:
         }
         print(name, results[name], flush=True)
     results["scipy_rk45_loop_s"] = scipy_loop_s(matrix, pads)
-    split = results["split"]
+    fixed = results["fixed"]
     results["ratios"] = {
-        "scipy_over_split_forward": results["scipy_rk45_loop_s"] / split["forward_s"],
-        "scipy_over_split_forward_with_smooth": results["scipy_rk45_loop_s"] / split["forward_with_smooth_s"],
-        "scipy_over_split_reporting_forward": results["scipy_rk45_loop_s"] / results["split_reporting"]["forward_s"],
-        "diffrax_over_split_forward": results["diffrax"]["forward_s"] / split["forward_s"],
-        "split_value_and_grad_over_forward": split["value_and_grad_s"] / split["forward_s"],
-        "diffrax_value_and_grad_over_split": results["diffrax"]["value_and_grad_s"] / split["value_and_grad_s"],
+        "scipy_over_fixed_forward": results["scipy_rk45_loop_s"] / fixed["forward_s"],
+        "scipy_over_fixed_forward_with_smooth": results["scipy_rk45_loop_s"] / fixed["forward_with_smooth_s"],
+        "scipy_over_fixed_reporting_forward": results["scipy_rk45_loop_s"] / results["fixed_reporting"]["forward_s"],
+        "diffrax_over_fixed_forward": results["diffrax"]["forward_s"] / fixed["forward_s"],
+        "fixed_value_and_grad_over_forward": fixed["value_and_grad_s"] / fixed["forward_s"],
+        "diffrax_value_and_grad_over_fixed": results["diffrax"]["value_and_grad_s"] / fixed["value_and_grad_s"],
     }
     path = write(f"bench_matrix_{jax.device_count()}dev", results)
-    print(f"{'':28}{'split':>12}{'reporting':>12}{'diffrax':>12}")
+    print(f"{'':28}{'fixed':>12}{'reporting':>12}{'diffrax':>12}")
     for key in ["forward_compile_s", "forward_s", "forward_with_smooth_s", "value_and_grad_compile_s", "value_and_grad_s"]:
-        print(f"{key:28}" + "".join(f"{results[name][key]:12.4f}" for name in ("split", "split_reporting", "diffrax")))
+        print(f"{key:28}" + "".join(f"{results[name][key]:12.4f}" for name in ("fixed", "fixed_reporting", "diffrax")))
     print(f"scipy RK45 loop (24 tests)  {results['scipy_rk45_loop_s']:.3f} s")
     for key, value in results["ratios"].items():
         print(f"{key:40} {value:10.1f}")
