@@ -21,7 +21,7 @@ from .drop import DropImpact
 DROP_BATCH_SOLVER = ExponentialDIRKSolver(step_s=5.0e-5, num_steps=700, save_every=2)
 """35 ms in 50 us steps: a constant-force stop at 5.5 m/s on 40 mm (14.5 ms) plus the
 20 ms free response of :class:`DropImpact`. Peaks are over every step."""
-DROP_CHUNK = 512
+DROP_CHUNK = 128
 """Drops evaluated together per device (:func:`helmetopt.parallel.map_batch`): the
 fastest chunk on the development CPU."""
 

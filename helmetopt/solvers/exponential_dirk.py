@@ -34,17 +34,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
-from jax.scipy.linalg import expm
 from jaxtyping import Array, Float, PyTree
 
 _SDIRK_GAMMA = 1.0 - 2.0**-0.5
 """Alexander's two-stage SDIRK (1977): L-stable, stiffly accurate, second order."""
 
-_MAX_SQUARINGS = 16
-"""Scaling-and-squaring cap of the propagators' exponentials. Under ``vmap`` every one of
-them is computed (the cap, not the need, sets the cost); the NFL matrix needs 6-8 at 50
-us steps, and 16 covers norms ~200x larger. Past the cap the exponential is NaN, which
-the simulations report as ``solver_succeeded = False``."""
+_SQUARINGS = 20
+_TAYLOR_DEGREE = 12
+_SCALED_NORM_LIMIT = 0.5
+"""The propagators' exponentials: a degree-12 Taylor polynomial of ``M / 2^20``, squared 20
+times (Higham, Functions of Matrices, 2008, sec. 10.3). The truncation error is below
+``0.5^13 / 13! ~ 2e-14`` while ``||M / 2^20||_1 <= 0.5`` (norms to 5e5; the NFL matrix has
+400-1700 at 50 us steps); beyond it the result is NaN, which the simulations report as
+``solver_succeeded = False``. Squaring more often than a norm needs costs ~2^20 eps ~ 2e-10
+in rounding, far below the step's error. Only matrix products: ``jax.scipy.linalg.expm``
+computes every Pade order and all capped squarings under ``vmap`` anyway, and its batched
+LU (a LAPACK call that splits the batch over XLA's thread pool) deadlocked on the CPU
+backend in about half of the runs (jax 0.10.2, 2-core guest; seen waiting in
+``jax::ParallelBatchMap`` under ``LuDecomposition``)."""
 
 
 def _determinant(entries: list[list]) -> Array:
@@ -139,25 +146,30 @@ class LinearContactSystem(eqx.Module):
         )
 
 
-def _augmented_exponential(state_matrix, impulse_matrix, tau_s: float, with_phi2: bool, after=None):
+def _exponential(matrix: Float[Array, "m m"]) -> Float[Array, "m m"]:
+    """``expm(matrix)`` by scaling, Taylor and squaring (constants above)."""
+    scaled = matrix / 2.0**_SQUARINGS
+    identity = jnp.eye(matrix.shape[0], dtype=matrix.dtype)
+    result = identity
+    for order in range(_TAYLOR_DEGREE, 0, -1):
+        result = identity + scaled @ result / order
+    for _ in range(_SQUARINGS):
+        result = result @ result
+    within_limit = jnp.max(jnp.sum(jnp.abs(scaled), axis=0)) <= _SCALED_NORM_LIMIT
+    return jnp.where(within_limit, result, jnp.nan)
+
+
+def _augmented_exponential(state_matrix, impulse_matrix, tau_s: float, with_phi2: bool):
     """``e^{tau A}``, ``tau phi1(tau A) B`` and (``with_phi2``) ``tau phi2(tau A) B`` from one
     exponential of an augmented matrix (Higham, Functions of Matrices, 2008, thm. 10.11
-    and sec. 10.7.4): ``expm([[tA, tB, 0], [0, 0, I], [0, 0, 0]])`` holds all three.
-
-    ``after``: an array this exponential must wait for. On the CPU backend the two
-    propagators' LAPACK calls, left free to run concurrently, deadlocked in about half of
-    the runs (jax 0.10.2, 2-core guest); adding ``0 * after`` (which XLA keeps: it is not
-    zero for a NaN) orders them.
-    """
+    and sec. 10.7.4): ``expm([[tA, tB, 0], [0, 0, I], [0, 0, 0]])`` holds all three."""
     n, k = impulse_matrix.shape
     size = n + (2 * k if with_phi2 else k)
     augmented = jnp.zeros((size, size), dtype=state_matrix.dtype)
     augmented = augmented.at[:n, :n].set(state_matrix * tau_s).at[:n, n : n + k].set(impulse_matrix * tau_s)
     if with_phi2:
         augmented = augmented.at[n : n + k, n + k :].set(jnp.eye(k))
-    if after is not None:
-        augmented = augmented.at[0, 0].add(0.0 * after)
-    exponential = expm(augmented, max_squarings=_MAX_SQUARINGS)
+    exponential = _exponential(augmented)
     blocks = (exponential[:n, :n], exponential[:n, n : n + k])
     return blocks + ((exponential[:n, n + k :],) if with_phi2 else ())
 
@@ -251,9 +263,7 @@ class ExponentialDIRKSolver(eqx.Module):
         gamma = _SDIRK_GAMMA
         state, impulse = system.state_matrix, system.impulse_matrix
         stage_propagator, stage_impulse = _augmented_exponential(state, impulse, gamma * h, with_phi2=False)
-        propagator, phi1_impulse, phi2_impulse = _augmented_exponential(
-            state, impulse, h, with_phi2=True, after=stage_propagator[0, 0]
-        )
+        propagator, phi1_impulse, phi2_impulse = _augmented_exponential(state, impulse, h, with_phi2=True)
         first_weight = (phi1_impulse - phi2_impulse) / (1.0 - gamma)
         second_weight = (phi2_impulse - gamma * phi1_impulse) / (1.0 - gamma)
         strokes, rates = system.stroke_matrix, system.rate_matrix
