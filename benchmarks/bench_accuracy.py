@@ -4,8 +4,8 @@ Run: ``python benchmarks/bench_accuracy.py`` (writes benchmarks/out/bench_accura
 
 Reference: Diffrax Tsit5 with a PID controller at rtol 1e-10, atol 1e-13. For the five
 helmets over the 24 tests, the worst relative error of each peak metric of
-``BATCH_SOLVER`` (25 us steps, 10 kHz output: optimisation and sweeps) and
-``REPORTING_SOLVER`` (6.25 us steps, 10 kHz output: ``helmetopt evaluate``):
+``BATCH_SOLVER`` (50 us steps, 10 kHz output: optimisation and sweeps) and
+``REPORTING_SOLVER`` (12.5 us steps, 10 kHz output: ``helmetopt evaluate``):
 
 - ``same_grid``: the reference is output at the fixed-step solver's own sample times, so
   both feed identical metric code on identical grids and the difference is the

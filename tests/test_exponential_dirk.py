@@ -39,7 +39,7 @@ def test_linear_pad_matches_exact_solution_with_second_order_convergence():
         final, _, _ = solver.integrate(system, y0, lambda y, f: f)
         errors.append(float(jnp.linalg.norm(final - exact) / jnp.linalg.norm(exact)))
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
-    assert errors[-1] < 3e-3  # 25 us steps: 0.17 % after 20 ms of ringing
+    assert errors[-1] < 3e-3  # 25 us steps: 2.7e-6 after 20 ms of ringing (Strang splitting: 0.17 %)
     np.testing.assert_allclose(orders, 2.0, atol=0.15)
 
 

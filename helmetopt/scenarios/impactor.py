@@ -201,7 +201,7 @@ class LinearImpactor(eqx.Module):
         """Head-CG acceleration [m/s^2] along +y: contact plus neck force over the head
         mass (what the Hybrid III's CG accelerometer reads along the impact line).
         ``forces_N``: the three contact forces [N] if the solver has them (the fixed-step
-        solver's step means), else they are evaluated at ``y``."""
+        solver's, at the step's end), else they are evaluated at ``y``."""
         return (self.neck_force_N(y) - self._force_on_head_N(y, forces_N)) / self.head.total_mass_kg
 
     def angular_accel_rad_s2(self, y: ImpactorState, forces_N: Float[Array, " 3"] | None = None) -> Float[Array, ""]:

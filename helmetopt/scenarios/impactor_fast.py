@@ -22,7 +22,7 @@ def simulate_impact_fixed_step(
 ) -> ImpactTrajectory:
     """One impact at ram speed ``speed_m_s`` [m/s] over ``solver.horizon_s``.
 
-    Contact forces are each step's mean (the impulse over the step divided by it). The
+    Contact forces are those at each step's end (the scheme is stiffly accurate). The
     energy accumulators are not integrated on this path (they are not linear in the
     state): ``final_state`` carries NaN there rather than a wrong number.
     """

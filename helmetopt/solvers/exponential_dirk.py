@@ -161,8 +161,8 @@ def _exponential(matrix: Float[Array, "m m"]) -> Float[Array, "m m"]:
 
 def _augmented_exponential(state_matrix, impulse_matrix, tau_s: float, with_phi2: bool):
     """``e^{tau A}``, ``tau phi1(tau A) B`` and (``with_phi2``) ``tau phi2(tau A) B`` from one
-    exponential of an augmented matrix (Higham, Functions of Matrices, 2008, thm. 10.11
-    and sec. 10.7.4): ``expm([[tA, tB, 0], [0, 0, I], [0, 0, 0]])`` holds all three."""
+    exponential of an augmented matrix (Al-Mohy and Higham, SIAM J. Sci. Comput. 33,
+    2011, thm. 2.1): ``expm([[tA, tB, 0], [0, 0, I], [0, 0, 0]])`` holds all three."""
     n, k = impulse_matrix.shape
     size = n + (2 * k if with_phi2 else k)
     augmented = jnp.zeros((size, size), dtype=state_matrix.dtype)
@@ -288,10 +288,9 @@ class ExponentialDIRKSolver(eqx.Module):
                 second_guess,
             )
             y_next = _fused_matvec(propagator, y) + _fused_matvec(first_weight, first) + _fused_matvec(second_weight, second)
-            guesses = (jax.lax.stop_gradient(first), jax.lax.stop_gradient(second))
             # Stiffly accurate: the second stage is the step's end, so its forces are
             # the contact forces at the observed state.
-            return (y_next, guesses), (y_next, second)
+            return (y_next, (first, second)), (y_next, second)
 
         def saved_block(carry, _):
             carry, (ys, forces) = jax.lax.scan(one_step, carry, None, length=self.save_every, unroll=min(self.save_every, 2))
