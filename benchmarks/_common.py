@@ -13,6 +13,31 @@ from scipy.integrate import solve_ivp
 OUT = Path(__file__).resolve().parent / "out"
 
 
+def speed_probe() -> dict:
+    """Fixed reference workloads timed now (best of 3, seconds): a pure-Python loop of
+    3e6 additions and ten 300 x 300 float64 NumPy matmuls. The development guest's host
+    is shared, and on busy days both run several times slower; these say which kind of
+    day a JSON's figures come from."""
+    def best_of_three(work) -> float:
+        times = []
+        for _ in range(3):
+            start = time.perf_counter()
+            work()
+            times.append(time.perf_counter() - start)
+        return min(times)
+
+    def python_loop():
+        total = 0
+        for i in range(3_000_000):
+            total += i
+
+    matrix = np.random.default_rng(0).random((300, 300))
+    return {
+        "python_loop_3e6_adds_s": best_of_three(python_loop),
+        "numpy_10_matmuls_300_s": best_of_three(lambda: [matrix @ matrix for _ in range(10)]),
+    }
+
+
 def machine() -> dict:
     """What the numbers were measured on."""
     cpu = "unknown"
@@ -27,6 +52,7 @@ def machine() -> dict:
         "cpu": cpu,
         "cores": os.cpu_count(),
         "load_average_1min": os.getloadavg()[0],
+        "speed_probe": speed_probe(),
         "python": platform.python_version(),
         "jax": jax.__version__,
         "backend": jax.default_backend(),
@@ -59,13 +85,13 @@ def write(name: str, payload: dict) -> Path:
     return path
 
 
-def scipy_rk45(problems, horizon_s: float, t_eval=None, repeats: int = 1) -> tuple[float, int]:
-    """The scipy baseline: ``solve_ivp`` (RK45, rtol 1e-8, atol 1e-10) over
+def scipy_rk45_loop(problems, horizon_s: float, t_eval=None):
+    """The scipy baseline, prepared: ``solve_ivp`` (RK45, rtol 1e-8, atol 1e-10) over
     ``[0, horizon_s]`` for each ``(LinearContactSystem, y0)``, one after the other, with
     the right-hand side ``A y + B F(C_s y, C_w y)`` from NumPy matrices and the jitted
-    contact law (~10 us of dispatch per call). Returns the best wall time [s] of the
-    loop over ``repeats`` runs (not of building it) and the total number of
-    right-hand-side calls of one run."""
+    contact law (~10 us of dispatch per call). Returns a function that runs the loop
+    once and returns its wall time [s] (not that of building it) and the total number
+    of right-hand-side calls."""
     prepared = []
     for system, y0 in problems:
         forces = jax.jit(lambda s, w, system=system: system.contact_forces_N(s, w))
@@ -73,8 +99,8 @@ def scipy_rk45(problems, horizon_s: float, t_eval=None, repeats: int = 1) -> tup
         forces(np.zeros(k), np.zeros(k))
         matrices = [np.asarray(m) for m in (system.state_matrix, system.impulse_matrix, system.stroke_matrix, system.rate_matrix)]
         prepared.append((matrices, forces, np.asarray(y0)))
-    best = float("inf")
-    for _ in range(repeats):
+
+    def run_once() -> tuple[float, int]:
         calls = 0
         start = time.perf_counter()
         for (a, b, c_s, c_w), forces, y0 in prepared:
@@ -84,5 +110,14 @@ def scipy_rk45(problems, horizon_s: float, t_eval=None, repeats: int = 1) -> tup
             solution = solve_ivp(rhs, (0.0, horizon_s), y0, method="RK45", rtol=1e-8, atol=1e-10, t_eval=t_eval)
             assert solution.success, solution.message
             calls += solution.nfev
-        best = min(best, time.perf_counter() - start)
-    return best, calls
+        return time.perf_counter() - start, calls
+
+    return run_once
+
+
+def scipy_rk45(problems, horizon_s: float, t_eval=None, repeats: int = 1) -> tuple[float, int]:
+    """Best wall time [s] of :func:`scipy_rk45_loop` over ``repeats`` runs, and the
+    number of right-hand-side calls of one run."""
+    run_once = scipy_rk45_loop(problems, horizon_s, t_eval)
+    runs = [run_once() for _ in range(repeats)]
+    return min(seconds for seconds, _ in runs), runs[0][1]

@@ -7,7 +7,9 @@ are split over them).
 - scipy: ``solve_ivp`` (RK45, rtol 1e-8, atol 1e-10) test by test, on the same linear
   system and contact forces (the right-hand side is NumPy matrices plus the jitted
   contact-force law, one ~10 us dispatch per evaluation); trajectories only, no metrics, which
-  flatters the baseline.
+  flatters the baseline. Its loops are interleaved with the fixed-step forward
+  (:data:`SCIPY_ROUNDS` rounds), so that a shared machine's slow spells hit both; the
+  JSON keeps every round's pair and ratio as well as the best of each.
 - naive Diffrax: ``ImpactorSolver()`` (Tsit5, PID, rtol 1e-7), vmapped, with metrics.
 - fixed: ``BATCH_SOLVER`` (helmetopt's default, exponential DIRK, 50 us steps), vmapped,
   with metrics;
@@ -27,7 +29,7 @@ import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
 import helmetopt  # noqa: F401
-from _common import best_time_s, first_call_s, scipy_rk45, write
+from _common import best_time_s, first_call_s, scipy_rk45_loop, write
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.impactor_solve import ImpactorSolver
 from helmetopt.scenarios.matrix import (
@@ -44,8 +46,14 @@ REPORTED = tuple(name for name in MatrixMetrics.__dataclass_fields__ if not name
 from helmetopt.solvers import LinearContactSystem
 
 
-def scipy_loop_s(matrix, pads) -> float:
-    """Best wall time [s] of 24 scipy solves over the 30 ms horizon, of three runs."""
+SCIPY_ROUNDS = 5
+"""Rounds of (one scipy loop, best of ``ROUND_CALLS`` fixed-step forwards), interleaved so
+that both see the same state of a shared machine."""
+ROUND_CALLS = 10
+
+
+def scipy_loop(matrix, pads):
+    """One run of 24 scipy solves over the 30 ms horizon (``_common.scipy_rk45_loop``)."""
     problems = []
     for index in range(matrix.num_tests):
         impactor = impactor_for_test(matrix, index, pad_for_test(pads, index))
@@ -54,13 +62,26 @@ def scipy_loop_s(matrix, pads) -> float:
             impactor.dynamics, impactor.contact_strokes_m, impactor.contact_rates_m_s, impactor.contact_forces_N, y0, 3
         )
         problems.append((system, ravel_pytree(y0)[0]))
-    return scipy_rk45(problems, BATCH_SOLVER.horizon_s, t_eval=BATCH_SOLVER.sample_times_s(), repeats=3)[0]
+    return scipy_rk45_loop(problems, BATCH_SOLVER.horizon_s, t_eval=BATCH_SOLVER.sample_times_s())
+
+
+def interleaved_rounds(run_scipy, forward, pads) -> list[dict]:
+    """Per round: the scipy loop's time [s], the best fixed-step forward [s] right after
+    it, and their ratio."""
+    rounds = []
+    for _ in range(SCIPY_ROUNDS):
+        scipy_s = run_scipy()[0]
+        forward_s = best_time_s(forward, pads, repeats=ROUND_CALLS)
+        rounds.append({"scipy_rk45_loop_s": scipy_s, "fixed_forward_s": forward_s, "ratio": scipy_s / forward_s})
+        print(rounds[-1], flush=True)
+    return rounds
 
 
 def main() -> None:
     matrix = load_test_matrix()
     pads = helmet_pads("liquid", matrix)
     results = {}
+    forwards = {}
     for name, solver in [("fixed", BATCH_SOLVER), ("fixed_reporting", REPORTING_SOLVER), ("diffrax", ImpactorSolver())]:
         def reported(p, s=solver):
             metrics = evaluate_matrix(matrix, p, s)
@@ -71,6 +92,7 @@ def main() -> None:
         objective = eqx.filter_jit(
             eqx.filter_value_and_grad(lambda p, s=solver: jnp.mean(evaluate_matrix(matrix, p, s).smooth_damage))
         )
+        forwards[name] = forward
         results[name] = {
             "forward_compile_s": first_call_s(forward, pads),
             "forward_s": best_time_s(forward, pads, repeats=20),
@@ -79,10 +101,16 @@ def main() -> None:
             "value_and_grad_s": best_time_s(objective, pads, repeats=20),
         }
         print(name, results[name], flush=True)
-    results["scipy_rk45_loop_s"] = scipy_loop_s(matrix, pads)
+    rounds = interleaved_rounds(scipy_loop(matrix, pads), forwards["fixed"], pads)
+    ratios = sorted(r["ratio"] for r in rounds)
+    results["interleaved_rounds"] = rounds
+    results["scipy_rk45_loop_s"] = min(r["scipy_rk45_loop_s"] for r in rounds)
     fixed = results["fixed"]
+    fixed["forward_s"] = min([fixed["forward_s"]] + [r["fixed_forward_s"] for r in rounds])
     results["ratios"] = {
         "scipy_over_fixed_forward": results["scipy_rk45_loop_s"] / fixed["forward_s"],
+        "scipy_over_fixed_forward_per_round_min": ratios[0],
+        "scipy_over_fixed_forward_per_round_median": ratios[len(ratios) // 2],
         "scipy_over_fixed_forward_with_smooth": results["scipy_rk45_loop_s"] / fixed["forward_with_smooth_s"],
         "scipy_over_fixed_reporting_forward": results["scipy_rk45_loop_s"] / results["fixed_reporting"]["forward_s"],
         "diffrax_over_fixed_forward": results["diffrax"]["forward_s"] / fixed["forward_s"],
@@ -93,7 +121,7 @@ def main() -> None:
     print(f"{'':28}{'fixed':>12}{'reporting':>12}{'diffrax':>12}")
     for key in ["forward_compile_s", "forward_s", "forward_with_smooth_s", "value_and_grad_compile_s", "value_and_grad_s"]:
         print(f"{key:28}" + "".join(f"{results[name][key]:12.4f}" for name in ("fixed", "fixed_reporting", "diffrax")))
-    print(f"scipy RK45 loop (24 tests)  {results['scipy_rk45_loop_s']:.3f} s")
+    print(f"scipy RK45 loop (24 tests)  {results['scipy_rk45_loop_s']:.3f} s (best of {SCIPY_ROUNDS} interleaved rounds)")
     for key, value in results["ratios"].items():
         print(f"{key:40} {value:10.1f}")
     print(f"wrote {path}")
