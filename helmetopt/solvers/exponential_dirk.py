@@ -90,9 +90,9 @@ def _solve_small(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[
 
 
 def _fused_matvec(matrix: Float[Array, "m n"], vector: Float[Array, " n"]) -> Float[Array, " m"]:
-    """``matrix @ vector`` as a broadcast product and sum: under ``vmap`` a batched
-    ``dot`` of a few rows is one library call per use, while this fuses with its
-    neighbours (a stage's small products then cost a fraction of a kernel each)."""
+    """``matrix @ vector`` as a broadcast product and sum, for a Newton iteration's
+    K x K products: under ``vmap`` a batched ``dot`` is one library call per use, while
+    this fuses with its neighbours (each product then costs a fraction of a kernel)."""
     return jnp.sum(matrix * vector[None, :], axis=1)
 
 
@@ -266,28 +266,32 @@ class ExponentialDIRKSolver(eqx.Module):
         propagator, phi1_impulse, phi2_impulse = _augmented_exponential(state, impulse, h, with_phi2=True)
         first_weight = (phi1_impulse - phi2_impulse) / (1.0 - gamma)
         second_weight = (phi2_impulse - gamma * phi1_impulse) / (1.0 - gamma)
-        strokes, rates = system.stroke_matrix, system.rate_matrix
+        n, k = impulse.shape
+        contacts = jnp.concatenate([system.stroke_matrix, system.rate_matrix])
         # The contacts see the state only through C_s and C_w: fold them into the
-        # propagators once, so a stage reads its strokes and rates off y directly.
-        stage_strokes, stage_rates = strokes @ stage_propagator, rates @ stage_propagator
-        end_strokes, end_rates = strokes @ propagator, rates @ propagator
-        first_gains = (strokes @ stage_impulse, rates @ stage_impulse)
-        carried_gains = (strokes @ first_weight, rates @ first_weight)
-        second_gains = (strokes @ second_weight, rates @ second_weight)
+        # propagators once, so a stage reads its strokes and rates off y directly. The
+        # products with y, with the first stage's forces and with both stages' forces
+        # are stacked into one matrix each: three batched dots per step, the 16 x 16
+        # propagator's included (on the 24-test matrix ~20 % faster than broadcast
+        # sums, whose reduction runs across the 16 columns; benchmarks/RESULTS.md).
+        from_state = jnp.concatenate([propagator, contacts @ stage_propagator, contacts @ propagator])
+        first_gains = contacts @ stage_impulse
+        carried_gains = contacts @ first_weight
+        second_gains = contacts @ second_weight
+        from_forces = jnp.concatenate([first_weight, second_weight], axis=1)
 
         def one_step(carry, _):
             y, (first_guess, second_guess) = carry
+            from_y = from_state @ y
+            first_contacts, end_contacts = from_y[n : n + 2 * k], from_y[n + 2 * k :]
             first = self._stage_forces(
-                system, _fused_matvec(stage_strokes, y), _fused_matvec(stage_rates, y), *first_gains, first_guess
+                system, first_contacts[:k], first_contacts[k:], first_gains[:k], first_gains[k:], first_guess
             )
+            end_contacts = end_contacts + carried_gains @ first
             second = self._stage_forces(
-                system,
-                _fused_matvec(end_strokes, y) + _fused_matvec(carried_gains[0], first),
-                _fused_matvec(end_rates, y) + _fused_matvec(carried_gains[1], first),
-                *second_gains,
-                second_guess,
+                system, end_contacts[:k], end_contacts[k:], second_gains[:k], second_gains[k:], second_guess
             )
-            y_next = _fused_matvec(propagator, y) + _fused_matvec(first_weight, first) + _fused_matvec(second_weight, second)
+            y_next = from_y[:n] + from_forces @ jnp.concatenate([first, second])
             # Stiffly accurate: the second stage is the step's end, so its forces are
             # the contact forces at the observed state.
             return (y_next, (first, second)), (y_next, second)
@@ -299,6 +303,6 @@ class ExponentialDIRKSolver(eqx.Module):
             return carry, (first, jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), observed))
 
         blocks = self.num_steps // self.save_every
-        no_force = jnp.zeros(impulse.shape[1], dtype=y0.dtype)
+        no_force = jnp.zeros(k, dtype=y0.dtype)
         (y, _), (samples, block_maxima) = jax.lax.scan(saved_block, (y0, (no_force, no_force)), None, length=blocks)
         return y, samples, block_maxima
