@@ -271,9 +271,10 @@ class ExponentialDIRKSolver(eqx.Module):
         # The contacts see the state only through C_s and C_w: fold them into the
         # propagators once, so a stage reads its strokes and rates off y directly. The
         # products with y, with the first stage's forces and with both stages' forces
-        # are stacked into one matrix each: three batched dots per step, the 16 x 16
-        # propagator's included (on the 24-test matrix ~20 % faster than broadcast
-        # sums, whose reduction runs across the 16 columns; benchmarks/RESULTS.md).
+        # are stacked into one matrix each: three batched dots per step. On the
+        # development CPU that made the 16-state impactor's 24-test forward ~15 %
+        # faster than broadcast sums (whose reduction runs across the 16 columns) and
+        # the 5-state drop batch up to ~15 % slower (benchmarks/RESULTS.md).
         from_state = jnp.concatenate([propagator, contacts @ stage_propagator, contacts @ propagator])
         first_gains = contacts @ stage_impulse
         carried_gains = contacts @ first_weight
