@@ -14,18 +14,10 @@ OUT = Path(__file__).resolve().parent / "out"
 
 
 def speed_probe() -> dict:
-    """Fixed reference workloads timed now (best of 3, seconds): a pure-Python loop of
-    3e6 additions and ten 300 x 300 float64 NumPy matmuls. The development guest's host
-    is shared, and on busy days both run several times slower; these say which kind of
-    day a JSON's figures come from."""
-    def best_of_three(work) -> float:
-        times = []
-        for _ in range(3):
-            start = time.perf_counter()
-            work()
-            times.append(time.perf_counter() - start)
-        return min(times)
-
+    """Fixed reference workloads timed now (:func:`best_time_s`, 3 runs, seconds): a
+    pure-Python loop of 3e6 additions and ten 300 x 300 float64 NumPy matmuls. The
+    development guest's host is shared, and on busy days both run several times slower;
+    these say which kind of day a JSON's figures come from."""
     def python_loop():
         total = 0
         for i in range(3_000_000):
@@ -33,8 +25,8 @@ def speed_probe() -> dict:
 
     matrix = np.random.default_rng(0).random((300, 300))
     return {
-        "python_loop_3e6_adds_s": best_of_three(python_loop),
-        "numpy_10_matmuls_300_s": best_of_three(lambda: [matrix @ matrix for _ in range(10)]),
+        "python_loop_3e6_adds_s": best_time_s(python_loop, repeats=3),
+        "numpy_10_matmuls_300_s": best_time_s(lambda: [matrix @ matrix for _ in range(10)], repeats=3),
     }
 
 
