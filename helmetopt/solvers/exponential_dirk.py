@@ -65,28 +65,50 @@ def _determinant(entries: list[list]) -> Array:
     )
 
 
-def _solve_small(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[Array, " k"]:
-    """Cramer's rule on scalar entries, ``x = adj(M) b / det(M)``, for a tiny K x K system.
-
-    LAPACK calls under ``vmap`` cost far more than the arithmetic at K <= 3, and on
-    scalar entries everything is elementwise over the batch. One divide in all: XLA
-    keeps a divide with several users as a kernel of its own, so Gaussian elimination's
-    2K divides split a step into dozens of small kernels. A stage's Newton matrix is
-    ``I + D G`` to first order in the step, with ``G ~ c h C M^-1 C^T`` symmetric positive
-    semi-definite and ``D = df/dw >= 0`` diagonal, so ``det >= 1`` up to the small
-    stroke terms: no division by a small number.
-    """
-    k = rhs.shape[0]
+def _adjugate_entries(matrix: Float[Array, "k k"]) -> tuple[list[list], list[list]]:
+    """``adj(M)`` and ``M`` of a tiny K x K matrix (K <= 3) as nested lists of scalar
+    entries, each entry of the adjugate a signed cofactor."""
+    k = matrix.shape[0]
     a = [[matrix[i, j] for j in range(k)] for i in range(k)]
 
     def minor(row, column):
         return [r[:column] + r[column + 1 :] for i, r in enumerate(a) if i != row]
 
-    cofactor_sums = [
-        sum((-1) ** (i + j) * _determinant(minor(j, i)) * rhs[j] for j in range(k))
-        for i in range(k)
-    ]
-    return jnp.stack(cofactor_sums) / _determinant(a)
+    return [[(-1) ** (i + j) * _determinant(minor(j, i)) for j in range(k)] for i in range(k)], a
+
+
+@jax.custom_jvp
+def _solve_held(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[Array, " k"]:
+    """``stop_gradient(M)^-1 b`` for a tiny K x K system: the matrix is held constant in
+    derivatives (a Newton step's Jacobian: at the root its derivative multiplies a zero
+    residual), the right-hand side is not.
+
+    Cramer's rule on scalar entries, ``x = adj(M) b / det(M)``: LAPACK calls under
+    ``vmap`` cost far more than the arithmetic at K <= 3, and on scalar entries
+    everything is elementwise over the batch. One divide in all: XLA keeps a divide with
+    several users as a kernel of its own, so Gaussian elimination's 2K divides split a
+    step into dozens of small kernels. A stage's Newton matrix is ``I + D G`` to first
+    order in the step, with ``G ~ c h C M^-1 C^T`` symmetric positive semi-definite and
+    ``D = df/dw >= 0`` diagonal, so ``det >= 1`` up to the small stroke terms: no
+    division by a small number.
+    """
+    adjugate, entries = _adjugate_entries(matrix)
+    k = rhs.shape[0]
+    return jnp.stack([sum(adjugate[i][j] * rhs[j] for j in range(k)) for i in range(k)]) / _determinant(entries)
+
+
+@_solve_held.defjvp
+def _solve_held_jvp(primals, tangents):
+    # Under differentiation the inverse is formed once and both the value and the
+    # tangent are products with it, so reverse mode transposes one K x K product per
+    # solve instead of Cramer's rule on scalar entries: on the 24-test objective that
+    # made value+grad ~12 % faster and its compile ~3 s shorter (benchmarks/RESULTS.md).
+    # The matrix's tangent is dropped: the function holds it constant by definition.
+    matrix, rhs = primals
+    _, rhs_tangent = tangents
+    adjugate, entries = _adjugate_entries(jax.lax.stop_gradient(matrix))
+    inverse = jnp.stack([jnp.stack(row) for row in adjugate]) / _determinant(entries)
+    return _fused_matvec(inverse, rhs), _fused_matvec(inverse, rhs_tangent)
 
 
 def _fused_matvec(matrix: Float[Array, "m n"], vector: Float[Array, " n"]) -> Float[Array, " m"]:
@@ -227,11 +249,9 @@ class ExponentialDIRKSolver(eqx.Module):
             _, by_rate = jax.jvp(system.contact_forces_N, (strokes, rates), (zeros, ones))
             model = value + by_stroke * _fused_matvec(stroke_gain, forces - guess)
             # At the root the derivative of the Jacobian drops out (it multiplies a zero
-            # residual), so it is held constant: no second derivatives in reverse.
-            jacobian = jax.lax.stop_gradient(
-                jnp.eye(forces.shape[0]) - by_stroke[:, None] * stroke_gain - by_rate[:, None] * rate_gain
-            )
-            return forces - _solve_small(jacobian, forces - model)
+            # residual), so the solve holds it constant: no second derivatives in reverse.
+            jacobian = jnp.eye(forces.shape[0]) - by_stroke[:, None] * stroke_gain - by_rate[:, None] * rate_gain
+            return forces - _solve_held(jacobian, forces - model)
 
         # From the previous step's stage forces, on the 24-test matrix and all five
         # helmets at 50 us, two iterations match eight to 2.3e-6 in every peak metric
