@@ -36,8 +36,10 @@ def map_batch(function: Callable[[PyTree], PyTree], inputs: PyTree, chunk_size: 
 
     Chunks keep a fixed-step solver's working set in cache: every step touches each
     state array of the batch dozens of times, and a 10,000-wide batch runs those passes
-    from L2/L3 instead of L1 (on the 2-core development CPU the batch drop runs 2.3x
-    faster in chunks of 512, the impactor 2.2x in chunks of 64; benchmarks/RESULTS.md).
+    from L2/L3 instead of L1. Too small a chunk pays each step's kernel launches for
+    few items instead. The best size depends on the model: chunks of 64 for the
+    impactor, whose per-impact matrices are large, and 1024 for the drop, whose matrices
+    are shared (``MATRIX_CHUNK``, ``DROP_CHUNK``; benchmarks/RESULTS.md).
     With several devices (and a batch that divides evenly) the batch is reshaped to
     [devices, share] with the first axis sharded, so the SPMD partitioner gives each
     device its own share to chunk through. Differentiable (the chunks are a scan).
