@@ -239,14 +239,17 @@ class ExponentialDIRKSolver(eqx.Module):
         """
         guess = jax.lax.stop_gradient(guess_N)
         strokes = strokes_m + _fused_matvec(stroke_gain, guess)
-        ones, zeros = jnp.ones_like(strokes), jnp.zeros_like(strokes)
+        ones = jnp.ones_like(strokes)
 
         def newton_step(forces):
             rates = rates_m_s + _fused_matvec(rate_gain, forces)
             # Each contact's force depends on its own stroke and rate only, so two JVPs
-            # give the diagonals of df/ds and df/dw.
-            value, by_stroke = jax.jvp(system.contact_forces_N, (strokes, rates), (ones, zeros))
-            _, by_rate = jax.jvp(system.contact_forces_N, (strokes, rates), (zeros, ones))
+            # give the diagonals of df/ds and df/dw. Each differentiates one argument
+            # only: a zero tangent passed as an array would be pushed through the other
+            # argument's branch of every force law (XLA keeps float products with zero),
+            # about doubling the Newton iteration's arithmetic.
+            value, by_stroke = jax.jvp(lambda s: system.contact_forces_N(s, rates), (strokes,), (ones,))
+            _, by_rate = jax.jvp(lambda w: system.contact_forces_N(strokes, w), (rates,), (ones,))
             model = value + by_stroke * _fused_matvec(stroke_gain, forces - guess)
             # At the root the derivative of the Jacobian drops out (it multiplies a zero
             # residual), so the solve holds it constant: no second derivatives in reverse.
