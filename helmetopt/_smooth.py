@@ -36,14 +36,30 @@ def smooth_max(values: Float[Array, " n"], sharpness: float = 200.0) -> Float[Ar
     return peak + jnp.log(jnp.mean(jnp.exp(beta * (values - peak)))) / beta
 
 
+@jax.custom_jvp
 def soft_ramp(x: ArrayLike, width: ArrayLike) -> Float[Array, "..."]:
     """``x^2 / (x + width)`` for ``x > 0``, else 0: a C1 ``max(x, 0)`` that is zero with
     zero slope at the origin and tends to ``x - width`` for ``x >> width``."""
-    x = jnp.asarray(x)
-    positive = jnp.where(x > 0, x, 0.0)
+    positive = jnp.where(jnp.asarray(x) > 0, x, 0.0)
     return positive**2 / (positive + width)
+
+
+@soft_ramp.defjvp
+def _soft_ramp_jvp(primals, tangents):
+    # Value and both slopes from one reciprocal: the fixed-step solver evaluates this
+    # in every contact law at every stage, and XLA gives each divide that has several
+    # users a kernel of its own (autodiff of the quotient makes two).
+    x, width = primals
+    x_tangent, width_tangent = tangents
+    positive = jnp.where(jnp.asarray(x) > 0, x, 0.0)
+    reciprocal = 1.0 / (positive + width)
+    value = positive**2 * reciprocal
+    slope = positive * (positive + 2.0 * width) * reciprocal**2
+    return value, slope * x_tangent - value * reciprocal * width_tangent
 
 
 def smooth_step(x: ArrayLike, width: ArrayLike) -> Float[Array, "..."]:
     """C-infinity step from 0 (``x << -width``) to 1 (``x >> width``); 1/2 at 0."""
-    return jax.nn.sigmoid(jnp.asarray(x) / width)
+    # A product with the reciprocal, which XLA folds for a constant width, instead of
+    # a divide, which would be a kernel of its own in every Newton iteration.
+    return jax.nn.sigmoid(jnp.asarray(x) * (1.0 / jnp.asarray(width)))

@@ -24,6 +24,13 @@ class AbstractOrifice(eqx.Module):
         """Orifice area [m^2] at stroke [m] for a damper of stroke ``max_stroke_m`` [m]."""
 
 
+def _stroke_fraction(stroke_m: ArrayLike, max_stroke_m: ArrayLike) -> Float[Array, "..."]:
+    """``s / D`` [-] as a product with ``1 / D``: in the fixed-step solver the reciprocal
+    is loop-invariant, so XLA hoists it and the product fuses with its neighbours, where
+    a divide would be a kernel of its own at every stage."""
+    return jnp.asarray(stroke_m) * (1.0 / jnp.asarray(max_stroke_m))
+
+
 DEFAULT_FLOOR_GAP_FRACTION = 1.0e-4
 """Closed-form schedule: the area stops shrinking this fraction of D before its zero."""
 DEFAULT_DESIGN_MARGIN_FRACTION = 2.5e-3
@@ -76,9 +83,8 @@ class ConstantForceOrifice(AbstractOrifice):
     def area_m2(self, stroke_m, max_stroke_m):
         zero_stroke = 1.0 - self.design_margin_fraction
         floor = self.floor_gap_fraction * zero_stroke
-        fraction = jnp.asarray(stroke_m) / max_stroke_m
-        gap = smooth_max_pair(zero_stroke - fraction, floor, 0.25 * floor)
-        return self.full_area_m2 * jnp.sqrt(gap / zero_stroke)
+        gap = smooth_max_pair(zero_stroke - _stroke_fraction(stroke_m, max_stroke_m), floor, 0.25 * floor)
+        return self.full_area_m2 * jnp.sqrt(gap * (1.0 / zero_stroke))
 
 
 def _monotone_cubic(
@@ -160,5 +166,4 @@ class KnotOrifice(AbstractOrifice):
 
     def area_m2(self, stroke_m, max_stroke_m):
         log_areas = jnp.log(self.knot_areas_m2())
-        fraction = jnp.asarray(stroke_m) / max_stroke_m
-        return jnp.exp(_monotone_cubic(self.knot_fractions, log_areas, fraction))
+        return jnp.exp(_monotone_cubic(self.knot_fractions, log_areas, _stroke_fraction(stroke_m, max_stroke_m)))
