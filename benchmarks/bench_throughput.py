@@ -76,7 +76,9 @@ def impactor_rows(max_batch: int) -> list[dict]:
 
 def _row(workload: str, batch_size: int, function, *args) -> dict:
     compile_s = first_call_s(function, *args)
-    seconds = best_time_s(function, *args, repeats=3 if batch_size < 10_000 else 1)
+    # The drop's largest batch takes seconds, the impactor's minutes: the best of five
+    # for every drop row, so that one slow spell of a shared machine does not set a row.
+    seconds = best_time_s(function, *args, repeats=5 if workload == "drop" or batch_size < 10_000 else 1)
     rate = batch_size / seconds
     row = {"workload": workload, "batch": batch_size, "compile_s": compile_s, "seconds": seconds,
            "simulations_per_s": rate, "fraction_of_floor": rate / FLOOR_SIMULATIONS_PER_S}
