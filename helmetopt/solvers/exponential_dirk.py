@@ -102,7 +102,7 @@ def _solve_held_jvp(primals, tangents):
     # Under differentiation the inverse is formed once and both the value and the
     # tangent are products with it, so reverse mode transposes one K x K product per
     # solve instead of Cramer's rule on scalar entries: on the 24-test objective that
-    # made value+grad ~12 % faster and its compile ~3 s shorter (benchmarks/RESULTS.md).
+    # made value+grad ~12 % faster and its compile 1-3 s shorter (benchmarks/RESULTS.md).
     # The matrix's tangent is dropped: the function holds it constant by definition.
     matrix, rhs = primals
     _, rhs_tangent = tangents
@@ -246,8 +246,8 @@ class ExponentialDIRKSolver(eqx.Module):
             # Each contact's force depends on its own stroke and rate only, so two JVPs
             # give the diagonals of df/ds and df/dw. Each differentiates one argument
             # only: a zero tangent passed as an array would be pushed through the other
-            # argument's branch of every force law (XLA keeps float products with zero),
-            # about doubling the Newton iteration's arithmetic.
+            # argument's branch of every force law (XLA keeps float products with zero):
+            # ~7 % of the 24-test forward and ~9 % of the drop batch (benchmarks/RESULTS.md).
             value, by_stroke = jax.jvp(lambda s: system.contact_forces_N(s, rates), (strokes,), (ones,))
             _, by_rate = jax.jvp(lambda w: system.contact_forces_N(strokes, w), (rates,), (ones,))
             model = value + by_stroke * _fused_matvec(stroke_gain, forces - guess)
