@@ -105,11 +105,3 @@ def scipy_rk45_loop(problems, horizon_s: float, t_eval=None):
         return time.perf_counter() - start, calls
 
     return run_once
-
-
-def scipy_rk45(problems, horizon_s: float, t_eval=None, repeats: int = 1) -> tuple[float, int]:
-    """Best wall time [s] of :func:`scipy_rk45_loop` over ``repeats`` runs, and the
-    number of right-hand-side calls of one run."""
-    run_once = scipy_rk45_loop(problems, horizon_s, t_eval)
-    runs = [run_once() for _ in range(repeats)]
-    return min(seconds for seconds, _ in runs), runs[0][1]

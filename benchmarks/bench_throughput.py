@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import helmetopt as ho
-from _common import best_time_s, first_call_s, scipy_rk45, write
+from _common import best_time_s, first_call_s, scipy_rk45_loop, write
 from helmetopt.scenarios import DROP_BATCH_SOLVER, drop_peaks_batch
 from helmetopt.scenarios.drop_fast import head_on_pad_system
 from helmetopt.scenarios.helmets import helmet_pads
@@ -47,10 +47,10 @@ def _drop() -> ho.DropImpact:
 
 def scipy_drop_s(drop: ho.DropImpact, speeds_m_s: np.ndarray) -> tuple[float, float]:
     """Wall time [s] per drop of scipy RK45 over the batch solver's horizon, and the
-    mean number of right-hand-side calls per drop (``_common.scipy_rk45``)."""
+    mean number of right-hand-side calls per drop (``_common.scipy_rk45_loop``, one run)."""
     system = head_on_pad_system(drop.head, drop.contact_force_N)
     problems = [(system, drop.head.initial_state(speed)) for speed in speeds_m_s]
-    seconds, calls = scipy_rk45(problems, DROP_BATCH_SOLVER.horizon_s)
+    seconds, calls = scipy_rk45_loop(problems, DROP_BATCH_SOLVER.horizon_s)()
     return seconds / len(speeds_m_s), calls / len(speeds_m_s)
 
 
