@@ -35,6 +35,14 @@ def require_positive(name: str, value: ArrayLike, hint: str = "") -> None:
         raise InputError(f"{name} must be > 0, got {_show(array)}" + (f"; {hint}" if hint else ""))
 
 
+def require_nonnegative(name: str, value: ArrayLike, hint: str = "") -> None:
+    """Raise :class:`InputError` unless every entry is finite and >= 0."""
+    require_finite(name, value)
+    array = _concrete(value)
+    if array is not None and not np.all(array >= 0):
+        raise InputError(f"{name} must be >= 0, got {_show(array)}" + (f"; {hint}" if hint else ""))
+
+
 def require_greater(name: str, value: ArrayLike, bound: float, hint: str = "") -> None:
     """Raise :class:`InputError` unless every entry is finite and > ``bound``."""
     require_finite(name, value)

@@ -8,18 +8,27 @@ import helmetopt  # noqa: F401
 from helmetopt.models.lossy_spring import LossySpring
 from helmetopt.models.head import THIM
 from helmetopt.models.pads import FoamPad
+from helmetopt.models.neck import HybridIIIHeadNeck, NeckBendingLaw, PlanarNeck, SagittalNeck
 from helmetopt.scenarios.impactor import ImpactorRig, LinearImpactor
 from helmetopt.scenarios.impactor_solve import ImpactorSolver, simulate_impact
 
 TIGHT = ImpactorSolver(rtol=1e-10, atol=1e-13, num_samples=301, max_steps=200_000)
-RAM_KG, SHELL_KG, SPEED = 14.2, 0.5, 9.3
+RAM_KG, SHELL_KG, CARRIAGE_KG, SPEED, INERTIA = 14.2, 0.5, 17.7, 9.3, 0.022
+HYBRID_III = HybridIIIHeadNeck.from_toml()
 
 
-def make_impactor(rotational_stiffness=60.0, rotational_damping=1.0, eccentricity=0.04, facemask_fraction=0.5):
-    rig = ImpactorRig(*map(jnp.asarray, [RAM_KG, SHELL_KG, 17.7, 5e4, 200.0, rotational_stiffness, rotational_damping, 0.022]))
+def free_joint_neck(oc_lever_m: float) -> HybridIIIHeadNeck:
+    """The Hybrid III head-neck with no bending resistance and the OC at this lever."""
+    free = NeckBendingLaw(0.0, 0.0, 0.0, 1.0)
+    neck = eqx.tree_at(lambda h: (h.sagittal, h.lateral), HYBRID_III, (SagittalNeck(free, free), free))
+    return eqx.tree_at(lambda h: h.oc_below_cg_m, neck, jnp.asarray(oc_lever_m))
+
+
+def make_impactor(head_neck=HYBRID_III, eccentricity=0.04, facemask_fraction=0.5, flexion_sign=-1.0):
     return LinearImpactor(
-        rig,
+        ImpactorRig(RAM_KG, SHELL_KG, CARRIAGE_KG),
         THIM.anterior_posterior(),
+        PlanarNeck(head_neck, 0.0, flexion_sign),
         FoamPad(8e-3, 4e5, 0.038),
         LossySpring(3e5, 0.5),
         LossySpring(2e5, 0.3),
@@ -60,18 +69,30 @@ def test_energy_balance_closes(run):
     assert float(y.neck_dissipated_J) > 0 and float(y.brain_dissipated_J) > 0 and float(y.contact_work_J) > 0
 
 
-def test_angular_impulse_equals_moment_of_the_contact_impulse():
-    """Free rotation (no neck torque): I w(T) = -e * integral F dt, where the impulse on
-    the head is the momentum the ram and shell lost: m_r (v_r(T) + v0) + m_h v_h(T)."""
-    impactor = make_impactor(rotational_stiffness=0.0, rotational_damping=0.0)
+@pytest.mark.parametrize("oc_lever_m", [0.0, 0.065])
+def test_angular_impulse_equals_moments_of_the_contact_and_neck_impulses(oc_lever_m):
+    """Free bending joint: I w(T) = -e J_contact + L J_neck. The contact impulse on the
+    head is the momentum the ram and shell lost, m_r (v_r(T) + v0) + m_h v_h(T); the
+    neck's is minus the momentum the carriage gained, -m_c v_c(T)."""
+    impactor = make_impactor(free_joint_neck(oc_lever_m))
     trajectory = eqx.filter_jit(simulate_impact)(impactor, SPEED, TIGHT)
     y = trajectory.final_state
     contact_impulse = RAM_KG * (y.ram_velocity_m_s + SPEED) + SHELL_KG * y.shell_velocity_m_s
-    expected = -0.04 * contact_impulse / 0.022
+    neck_impulse = -CARRIAGE_KG * y.carriage_velocity_m_s
+    expected = (-0.04 * contact_impulse + oc_lever_m * neck_impulse) / INERTIA
     assert float(y.angular_velocity_rad_s) == pytest.approx(float(expected), rel=1e-8)
+    if oc_lever_m:
+        assert abs(float(oc_lever_m * neck_impulse)) > 0.1 * abs(float(0.04 * contact_impulse))
 
 
-def test_centric_impact_does_not_rotate_the_head():
-    impactor = make_impactor(eccentricity=0.0)
-    trajectory = eqx.filter_jit(simulate_impact)(impactor, SPEED, ImpactorSolver(num_samples=101))
+def test_centric_impact_rotates_the_head_only_through_the_oc_lever():
+    """With the line through the CG, the head turns only because the neck holds it
+    below the CG: not at all with the OC at the CG, and top-away-from-the-ram (theta
+    > 0, the neck's shear force pulls the OC towards the ram) with it below."""
+    at_cg = make_impactor(free_joint_neck(0.0), eccentricity=0.0)
+    trajectory = eqx.filter_jit(simulate_impact)(at_cg, SPEED, ImpactorSolver(num_samples=101))
     assert float(jnp.max(jnp.abs(trajectory.angular_velocity_rad_s))) == 0.0
+    below = make_impactor(eccentricity=0.0)
+    trajectory = eqx.filter_jit(simulate_impact)(below, SPEED, ImpactorSolver(num_samples=101))
+    omega = trajectory.angular_velocity_rad_s
+    assert float(jnp.max(omega)) > 5.0 and float(jnp.max(omega)) > 10 * float(jnp.max(-omega))

@@ -4,10 +4,10 @@ import argparse
 import sys
 
 from .._validate import InputError
-from . import drop, evaluate, export, metrics, ocp, optimize, sweep
+from . import drop, evaluate, export, metrics, neck, ocp, optimize, sweep
 from ._common import fail
 
-COMMANDS = [drop, evaluate, metrics, ocp, optimize, export, sweep]
+COMMANDS = [drop, evaluate, metrics, ocp, optimize, export, sweep, neck]
 
 
 class _Parser(argparse.ArgumentParser):

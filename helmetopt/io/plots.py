@@ -59,3 +59,35 @@ def plot_metrics(path: Path, labels: list[str], before: dict, after: dict) -> No
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_neck_certification(path: Path, reports: list[dict]) -> None:
+    """Head rotation [deg] and OC moment [N m] against time [ms] for each mode's
+    pendulum test, with the 49 CFR 572.33 peak corridors drawn as boxes (value range
+    over time window) and the return-through-zero windows as bars on the axis."""
+    fig, axes = plt.subplots(2, len(reports), figsize=(5.5 * len(reports), 6.5), squeeze=False)
+    for column, report in enumerate(reports):
+        response, corridor = report["response"], report["corridor"]
+        time_ms = 1e3 * np.asarray(response.time_s)
+        panels = (
+            (np.degrees(np.asarray(response.rotation_rad)), "head rotation [deg]", "peak_rotation_deg",
+             "peak_rotation_time_ms", "rotation_zero_time_ms"),
+            (np.asarray(response.oc_moment_N_m), "moment about the OC [N m]", "peak_moment_N_m",
+             "peak_moment_time_ms", "moment_zero_time_ms"),
+        )
+        for row, (signal, label, value_key, time_key, zero_key) in enumerate(panels):
+            ax = axes[row][column]
+            ax.plot(time_ms, signal, color="C0", label="helmetopt")
+            (low, high), (t0, t1) = corridor[value_key], corridor[time_key]
+            ax.add_patch(plt.Rectangle((t0, low), t1 - t0, high - low, color="C1", alpha=0.35, label="peak corridor"))
+            z0, z1 = corridor[zero_key]
+            ax.plot([z0, z1], [0, 0], color="C3", linewidth=5, alpha=0.6, label="return through zero")
+            ax.axhline(0.0, color="grey", linewidth=0.5)
+            ax.set(xlabel="time [ms]", ylabel=label, xlim=(0, 200))
+            ax.set_title(f"{report['mode']} at {report['pendulum_speed_m_s']} m/s "
+                         f"({'inside' if report['inside_corridor'] else 'OUTSIDE'} corridors)", fontsize=10)
+            ax.legend(fontsize=8, loc="upper right")
+    fig.suptitle("Hybrid III neck pendulum test (49 CFR 572.33)", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -30,8 +30,19 @@ class AbstractHead(eqx.Module):
         """State at first contact, every part moving at ``speed_m_s`` [m/s] into the pad."""
 
     @abc.abstractmethod
-    def vector_field(self, state: Float[Array, " n"], pad_force_N: ArrayLike) -> Float[Array, " n"]:
-        """Time derivative of the state under the pad force [N] on the skull."""
+    def vector_field(
+        self, state: Float[Array, " n"], pad_force_N: ArrayLike, bulk_force_N: ArrayLike = 0.0
+    ) -> Float[Array, " n"]:
+        """Time derivative of the state under the pad force [N] on the skull (pushing
+        it back, towards -x) and a force [N] along +x on the head's bulk (the neck's)."""
+
+    @abc.abstractmethod
+    def bulk_position_m(self, state: Float[Array, " n"]) -> Float[Array, ""]:
+        """Displacement [m] of the head's bulk, where the neck holds it."""
+
+    @abc.abstractmethod
+    def bulk_velocity_m_s(self, state: Float[Array, " n"]) -> Float[Array, ""]:
+        """Velocity [m/s] of the head's bulk."""
 
     @property
     @abc.abstractmethod
@@ -82,8 +93,14 @@ class RigidHead(AbstractHead):
     def initial_state(self, speed_m_s):
         return jnp.stack([jnp.zeros(()), _as_array(speed_m_s)])
 
-    def vector_field(self, state, pad_force_N):
-        return jnp.stack([state[1], -pad_force_N / self.mass_kg])
+    def vector_field(self, state, pad_force_N, bulk_force_N=0.0):
+        return jnp.stack([state[1], (bulk_force_N - pad_force_N) / self.mass_kg])
+
+    def bulk_position_m(self, state):
+        return state[0]
+
+    def bulk_velocity_m_s(self, state):
+        return state[1]
 
     def skull_position_m(self, state):
         return state[0]
@@ -188,9 +205,17 @@ class THIM(AbstractHead):
         b = jnp.array([zero, zero, zero, -1.0 / m_s, zero])
         return a, b
 
-    def vector_field(self, state, pad_force_N):
+    def vector_field(self, state, pad_force_N, bulk_force_N=0.0):
         a, b = self.state_matrices()
-        return a @ state + b * pad_force_N
+        bulk = jnp.zeros(5).at[4].set(1.0 / self.brain_mass_kg)
+        return a @ state + b * pad_force_N + bulk * bulk_force_N
+
+    def bulk_position_m(self, state):
+        """The brain mass (4.09 of 4.54 kg) is the head's bulk: the neck holds it."""
+        return state[1]
+
+    def bulk_velocity_m_s(self, state):
+        return state[4]
 
     def skull_position_m(self, state):
         return state[0]

@@ -33,7 +33,7 @@ def simulate_impact_fixed_step(
         impactor.contact_rates_m_s,
         impactor.contact_forces_N,
         y0,
-        num_contacts=3,
+        num_contacts=4,
     )
 
     def observe(flat_state, forces):

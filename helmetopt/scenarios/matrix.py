@@ -24,6 +24,7 @@ from ..metrics.brain import DamageModel, brain_injury_criterion
 from ..metrics.kinematics import head_injury_criteria, resultant
 from ..models.lossy_spring import LossySpring
 from ..models.head import THIM
+from ..models.neck import HybridIIIHeadNeck, PlanarNeck
 from ..models.pads.base import AbstractPad
 from .drop import STANDARD_GRAVITY_M_S2
 from .impactor import ImpactorRig, LinearImpactor
@@ -44,8 +45,10 @@ class TestMatrix(eqx.Module):
     at that location [m], the impact line's eccentricity about the head CG [m], the
     facemask's share of the ram footprint [-], the ram's direction in the head's
     horizontal plane [rad] (0 = striking the front), the lateral share of THIM's skull
-    mass [-] (sin^2 of that angle: 0 = A-P set, 1 = L-R set) and the unit rotation axis
-    in the head frame.
+    mass and of the neck's bending [-] (sin^2 of that angle: 0 = A-P set, 1 = L-R
+    set), the sign that turns the impactor's rotation into neck flexion (-1 for frontal
+    impacts, which extend the neck, +1 for rear and side ones) and the unit rotation
+    axis in the head frame. ``head_neck``: the Hybrid III head inertia, OC and neck.
     """
 
     __test__ = False  # a data class, not a pytest test case
@@ -59,11 +62,13 @@ class TestMatrix(eqx.Module):
     facemask_fraction: Float[Array, " n"]
     impact_azimuth_rad: Float[Array, " n"]
     lateral_share: Float[Array, " n"]
+    flexion_sign: Float[Array, " n"]
     rotation_axis: Float[Array, "n 3"]
     engaged_area_m2: Float[Array, ""]
     rig: ImpactorRig
     shell: LossySpring
     facemask: LossySpring
+    head_neck: HybridIIIHeadNeck
 
     @property
     def num_tests(self) -> int:
@@ -122,11 +127,14 @@ def _matrix_from(data: dict) -> TestMatrix:
         facemask_fraction=column("facemask_fraction"),
         impact_azimuth_rad=jnp.asarray(azimuth),
         lateral_share=jnp.asarray(np.sin(azimuth) ** 2),
+        # Numerically zero cosines (side impacts) bend the neck laterally only.
+        flexion_sign=jnp.asarray(np.where(np.cos(azimuth) > 1e-9, -1.0, 1.0)),
         rotation_axis=jnp.asarray(axes / np.linalg.norm(axes, axis=1, keepdims=True)),
         engaged_area_m2=jnp.asarray(float(data["pads"]["engaged_area_m2"])),
         rig=ImpactorRig(**{key: jnp.asarray(float(value)) for key, value in data["rig"].items()}),
         shell=LossySpring(**data["shell"]),
         facemask=LossySpring(**data["facemask"]),
+        head_neck=HybridIIIHeadNeck.from_toml(),
     )
 
 
@@ -213,6 +221,7 @@ def impactor_for_test(matrix: TestMatrix, index, pad: AbstractPad) -> LinearImpa
     return LinearImpactor(
         rig=matrix.rig,
         head=THIM(skull, BRAIN_MASS_KG),
+        neck=PlanarNeck(matrix.head_neck, lateral, matrix.flexion_sign[index]),
         pad=pad,
         shell=matrix.shell,
         facemask=matrix.facemask,
