@@ -15,6 +15,13 @@ class LossySpring(eqx.Module):
     Used for the facemask bars and chinstrap (the load path that bypasses the absorber)
     and for the ram cap plus shell bending in series with the pad. Parameter values are
     assumed or calibrated; see ``helmetopt/data/nfl_test_matrix.toml``.
+
+    Unloading (rate < 0): ``r k s``, i.e. ``r`` of the stored energy comes back and a
+    mass on this spring alone rebounds with restitution ~ ``sqrt(r)``. There is no
+    default ``r``; the data file's values are ASSUMED, none measured: shell 0.5 (the
+    shell and ram cap bend almost elastically, the comfort padding in series is lossy;
+    prior 0.3-0.8), facemask 0.3 (steel bars nearly elastic, coating and chinstrap
+    lossy; prior 0.2-0.7).
     """
 
     stiffness_N_m: Float[Array, ""] = parameter()

@@ -27,6 +27,13 @@ class AirDamper(AbstractPad):
     for the chamber's pressure dynamics (no pressure state). An assumed reduced model,
     not the paper's FE pad.
     Monotone in stroke at a fixed rate; 0 at zero stroke.
+
+    Unloading (stroke rate < 0): the gas spring returns its stored energy elastically
+    (the polytropic law is reversible and counts no air lost through the vent) and the
+    vent term is 0 (``v+``). Both ASSUMED: a real chamber loses air and heat while
+    loaded and draws air back through the vent as it re-extends, both of which would
+    lower the return; here all of the loss is the vent's work on the way in.
+    (5 kg pad drop, 3.2/4.2/5.5 m/s: restitution 0.35/0.30/0.26.)
     """
 
     area_m2: Float[Array, ""] = parameter()

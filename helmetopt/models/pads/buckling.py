@@ -18,7 +18,16 @@ from .crush import densification, parameter, stroke_fraction, unloading_factor
 
 class AbstractBucklingPad(AbstractPad):
     """``F = A sigma_p [shape(u) + d u^m] * unloading``: a buckling plateau ``sigma_p``
-    [Pa] over loaded area ``A`` [m^2], densification ``d u^m``, ``u = s / D``."""
+    [Pa] over loaded area ``A`` [m^2], densification ``d u^m``, ``u = s / D``.
+
+    Unloading (stroke rate < 0): ``return_fraction`` times the loading force at the same
+    stroke, so the pad returns ``r`` of the work put in (rate-independent law) and a
+    mass bouncing off it alone has a coefficient of restitution ~ ``sqrt(r)``.
+    ``return_fraction = 0.3`` is ASSUMED for cones and beams alike: no unloading curve
+    is published (REFERENCE section 4); thin-walled elastomer cells and columns
+    recover their shape, but the post-buckled walls unload along a much lower path than
+    they buckled on. Prior range 0.2-0.5. (5 kg pad drop: restitution 0.548.)
+    """
 
     area_m2: eqx.AbstractVar[Float[Array, ""]]
     plateau_stress_Pa: eqx.AbstractVar[Float[Array, ""]]

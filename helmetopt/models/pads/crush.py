@@ -32,8 +32,11 @@ def compression_rate_m_s(stroke_rate_m_s: ArrayLike) -> Float[Array, "..."]:
 
 def unloading_factor(stroke_rate_m_s: ArrayLike, return_fraction: ArrayLike) -> Float[Array, "..."]:
     """Share of the loading force a crushed pad pushes back with: 1 while compressing,
-    ``return_fraction`` while it recovers. The gap between the two is the hysteresis
-    that dissipates the impact energy (crushable liners return little of it)."""
+    ``return_fraction`` ``r`` while it recovers (stroke rate < 0), switching over
+    ``UNLOADING_RATE_WIDTH_M_S``. The gap between the two is the hysteresis that
+    dissipates the impact energy. Unloading follows the loading curve scaled by ``r``, so
+    a rate-independent pad returns ``r`` of the work done on it and a mass bouncing off
+    it alone has a coefficient of restitution ~ ``sqrt(r)``."""
     loading = smooth_step(stroke_rate_m_s, UNLOADING_RATE_WIDTH_M_S)
     return return_fraction + (1.0 - return_fraction) * loading
 

@@ -38,6 +38,12 @@ class FluidDamper(AbstractPad):
     ``A_o(s)`` [m^2]; ``max_stroke_m`` is the stroke D [m] before bottoming out.
     The damper has no state of its own: if the skull separates and comes back, it meets
     the orifice area of its current position, not of the deepest compression so far.
+
+    Unloading: the damper returns NOTHING itself, ``F = 0`` for ``v <= 0`` (paper eq. 6
+    acts in compression; MAT_070's gas spring is off). ASSUMED: no reset spring, which a
+    real damper needs to re-extend and which would push back a little. On a rigid head
+    the restitution is 0 unless the head bottoms out (the bottoming contact is elastic);
+    on THIM the brain-skull spring pushes the skull off the damper (~0.02 at 5.5 m/s).
     """
 
     hydraulic_constant_N_s2_m2: Float[Array, ""]

@@ -20,6 +20,14 @@ class FoamPad(AbstractPad):
     ``return_fraction`` the share of the force kept while unloading. Monotone in
     stroke at a fixed rate. Defaults are assumed (helmetopt.scenarios.helmets sets the
     calibrated plateau), not published.
+
+    Unloading (stroke rate < 0): ``return_fraction`` times the rate-free loading stress
+    at the same stroke (the rate term is 1 while unloading), so the foam returns less
+    than ``r`` of the work put in. ``return_fraction = 0.2`` is ASSUMED, not measured:
+    no unloading curve of the paper's liner is published, and crushable liner foams
+    return little (EPS keeps most of its crush; vinyl nitrile and EPP are viscoelastic
+    and recover partly, along a wide hysteresis loop). Prior range 0.1-0.4.
+    (5 kg pad drop, 3.2-5.5 m/s: restitution 0.42-0.43.)
     """
 
     area_m2: Float[Array, ""] = parameter()
