@@ -87,6 +87,10 @@ def run(args) -> int:
         "max_relative_displacement_m": None if rigid else summary.max_relative_displacement_m,
         "max_spring_deflection_m": None if rigid else summary.max_spring_deflection_m,
         "bottomed_out": summary.bottomed_out,
+        "restitution": summary.restitution,
+        "rebound_speed_m_s": summary.rebound_speed_m_s,
+        "separated": summary.separated,
+        "rebound_end_s": summary.rebound_end_s,
         "energy_J": {
             "initial": summary.initial_energy_J,
             "pad": summary.pad_work_J,
@@ -105,6 +109,19 @@ def _pad_parameters(pad) -> dict:
     return {name: value for name, value in vars(pad).items() if hasattr(value, "shape") and value.shape == ()}
 
 
+def _restitution_line(p: dict) -> str:
+    if p["restitution"] is None:
+        return "  restitution           n/a (the rebound solve failed)"
+    rebound = f"rebound {p['rebound_speed_m_s']:.3f} m/s, {_rebound_when(p)}"
+    return f"  restitution           {p['restitution']:.4f}  ({rebound})"
+
+
+def _rebound_when(p: dict) -> str:
+    if p["separated"]:
+        return f"separated at {p['rebound_end_s'] * 1e3:.2f} ms"
+    return f"never separated: speed at the end of the run, {p['rebound_end_s'] * 1e3:.0f} ms"
+
+
 def _render(p: dict) -> str:
     lines = [
         f"drop: {p['head']['model']} head at {p['speed_m_s']} m/s onto {p['pad']['model']} pad, stroke {p['max_stroke_m']} m",
@@ -113,6 +130,7 @@ def _render(p: dict) -> str:
         f"  stroke used           {p['stroke_used_m'] * 1e3:.2f} mm{'  BOTTOMED OUT' if p['bottomed_out'] else ''}",
         f"  impact duration       {p['duration_s'] * 1e3:.2f} ms",
         f"  HIC15 / HIC36         {p['hic15']:.1f} / {p['hic36']:.1f}",
+        _restitution_line(p),
     ]
     if p["max_relative_displacement_m"] is not None:
         lines.append(f"  max brain-skull disp. {p['max_relative_displacement_m'] * 1e3:.3f} mm")

@@ -5,6 +5,13 @@ The impact phase ends by an event when the head's centre of mass stops or reboun
 with the pad still in contact (compression only), so that a brain-skull peak after the
 head has stopped is not missed. Energy is tracked by integrating the pad's work and
 the head's internal dissipation alongside the state.
+
+The rebound is a third solve, from the stop event on, that ends when the skull leaves
+the pad (its stroke returns to 0, after which every pad's force is 0) or at
+``rebound_horizon_s`` after the stop if it never does. The coefficient of restitution
+is the head's centre-of-mass speed away from the pad at that moment over the impact
+speed. The sampled histories (impact plus free response) do not depend on it. No
+gravity acts in this model, during contact or after it.
 """
 
 import diffrax
@@ -31,6 +38,11 @@ class DropTrajectory(eqx.Module):
     accelerometer reads); ``skull_accel_g`` is THIM's struck mass alone.
     ``max_relative_displacement_m`` is max |x_b - x_s| located between samples by
     Newton's method on the dense solution (see :func:`_refined_peak_magnitude`).
+    Rebound (its own solve, after the samples' window): ``rebound_speed_m_s`` is the
+    centre of mass's speed away from the pad [m/s] at ``rebound_end_s`` [s], the time the
+    skull left the pad if ``separated``, else the end of ``rebound_horizon_s``;
+    ``restitution`` is that speed over the impact speed (in [0, 1] by energy, up to the
+    solver's tolerance). Both are NaN if the rebound solve failed (step limit).
     """
 
     time_s: Float[Array, " t"]
@@ -52,6 +64,10 @@ class DropTrajectory(eqx.Module):
     bottomed_out: Bool[Array, ""]
     solver_succeeded: Bool[Array, ""]
     impact_ended: Bool[Array, ""]
+    rebound_speed_m_s: Float[Array, ""]
+    restitution: Float[Array, ""]
+    separated: Bool[Array, ""]
+    rebound_end_s: Float[Array, ""]
 
 
 def _refined_peak_magnitude(signal_at, time_s: Float[Array, " t"], samples: Float[Array, " t"]) -> Float[Array, ""]:
@@ -88,7 +104,8 @@ class DropImpact(eqx.Module):
     """A head, a pad and a rigid wall behind it, solved with Diffrax (Tsit5, PID).
 
     ``num_samples`` points cover impact and free response uniformly; tolerances are
-    relative/absolute on the state [m, m/s, J].
+    relative/absolute on the state [m, m/s, J]. ``rebound_horizon_s`` [s] caps the
+    rebound solve after the stop (see the module docstring).
     """
 
     head: AbstractHead
@@ -101,6 +118,7 @@ class DropImpact(eqx.Module):
     rtol: float = eqx.field(static=True, default=1e-9)
     atol: float = eqx.field(static=True, default=1e-12)
     max_steps: int = eqx.field(static=True, default=65536)
+    rebound_horizon_s: float = eqx.field(static=True, default=0.5)
 
     def contact_force_N(self, stroke_m: ArrayLike, stroke_rate_m_s: ArrayLike) -> Float[Array, ""]:
         """Force [N] on the skull at pad compression ``stroke_m`` [m] and its rate
@@ -152,6 +170,18 @@ class DropImpact(eqx.Module):
         y_end_impact = jax.tree.map(lambda leaf: leaf[-1], impact.ys)
         free = self._solve(t_end_impact, t_end_impact + self.free_response_s, y_end_impact, None)
 
+        def separated(t, y, args, **kwargs):
+            return head.skull_position_m(y[0])
+
+        # From the stop, not from the free response's end, so that a separation within
+        # the free-response window is found too.
+        leave = diffrax.Event(separated, root_finder=optx.Newton(rtol=1e-10, atol=1e-12), direction=False)
+        rebound = self._solve(t_end_impact, t_end_impact + self.rebound_horizon_s, y_end_impact, leave)
+        y_rebound = jax.tree.map(lambda leaf: leaf[-1], rebound.ys)
+        # The pad only pushes, so the centre of mass's velocity never rises again: its
+        # speed away from the pad at separation is the rebound speed.
+        rebound_speed = jnp.maximum(-head.centre_of_mass_velocity_m_s(y_rebound[0]), 0.0)
+
         time = jnp.linspace(0.0, t_end_impact + self.free_response_s, self.num_samples)
 
         def state_at(t):
@@ -172,6 +202,11 @@ class DropImpact(eqx.Module):
         ok = (impact_ended | (impact.result == diffrax.RESULTS.successful)) & (
             free.result == diffrax.RESULTS.successful
         )
+        # Kept out of ``ok``, so that callers that never read the rebound (the optimiser's
+        # drop batch) never run its solve: XLA drops it as dead code.
+        separated_pad = rebound.result == diffrax.RESULTS.event_occurred
+        rebound_ok = separated_pad | (rebound.result == diffrax.RESULTS.successful)
+        rebound_speed = jnp.where(rebound_ok, rebound_speed, jnp.nan)
         stroke = jax.vmap(head.skull_position_m)(head_states)
         g = STANDARD_GRAVITY_M_S2
         return DropTrajectory(
@@ -194,6 +229,10 @@ class DropImpact(eqx.Module):
             bottomed_out=jnp.max(stroke) > self.pad.max_stroke_m,
             solver_succeeded=ok,
             impact_ended=impact_ended,
+            rebound_speed_m_s=rebound_speed,
+            restitution=rebound_speed / speed,
+            separated=separated_pad,
+            rebound_end_s=rebound.ts[-1],
         )
 
 
@@ -216,6 +255,10 @@ class DropSummary(eqx.Module):
     bottomed_out: Bool[Array, ""]
     solver_succeeded: Bool[Array, ""]
     impact_ended: Bool[Array, ""]
+    rebound_speed_m_s: Float[Array, ""]
+    restitution: Float[Array, ""]
+    separated: Bool[Array, ""]
+    rebound_end_s: Float[Array, ""]
 
 
 def summarise(trajectory: DropTrajectory) -> DropSummary:
@@ -239,4 +282,8 @@ def summarise(trajectory: DropTrajectory) -> DropSummary:
         bottomed_out=trajectory.bottomed_out,
         solver_succeeded=trajectory.solver_succeeded,
         impact_ended=trajectory.impact_ended,
+        rebound_speed_m_s=trajectory.rebound_speed_m_s,
+        restitution=trajectory.restitution,
+        separated=trajectory.separated,
+        rebound_end_s=trajectory.rebound_end_s,
     )

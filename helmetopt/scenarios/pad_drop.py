@@ -3,13 +3,15 @@
 5.5 m/s). The piece's area and stroke are ASSUMED (the paper does not dimension them).
 """
 
+from collections.abc import Sequence
+
 import equinox as eqx
 import jax.numpy as jnp
 
 from ..models.head import RigidHead
 from ..models.pads import FluidDamper
 from .drop import DropImpact, DropSummary, summarise
-from .helmets import single_pad
+from .helmets import HELMETS, single_pad
 
 DROP_MASS_KG = 5.0
 """Dropped mass [kg] (paper)."""
@@ -43,3 +45,29 @@ def simulate_pad_drop(pad, speed_m_s: float, num_samples: int = 1024) -> DropSum
     """Drop the 5 kg mass carrying ``pad`` (see :func:`drop_pad`) at ``speed_m_s`` [m/s]."""
     impact = DropImpact(RigidHead(DROP_MASS_KG), pad, num_samples=num_samples, rtol=1e-7, atol=1e-10)
     return _drop_summary(impact, jnp.asarray(speed_m_s, dtype=float))
+
+
+def pad_drop_restitution(
+    names: Sequence[str] = HELMETS, speeds_m_s: Sequence[float] = DROP_SPEEDS_M_S
+) -> dict[str, tuple[float, ...]]:
+    """Coefficient of restitution [-] of each pad technology's drop-test piece (see
+    :func:`drop_pad`) at each impact speed [m/s]: ``{name: (e at speeds_m_s[0], ...)}``.
+
+    ``e`` is the mass's rebound speed over its impact speed, taken when the mass leaves
+    the pad, or 0.5 s after it stopped if it never does (the liquid piece: it returns
+    no force, so e = 0). No gravity during contact (see
+    :mod:`helmetopt.scenarios.drop`). Raises RuntimeError for a drop that failed.
+    """
+    result = {}
+    for name in names:
+        pad = drop_pad(name)
+        values = []
+        for speed in speeds_m_s:
+            summary = simulate_pad_drop(pad, speed, num_samples=256)
+            if not (bool(summary.solver_succeeded) and bool(summary.impact_ended)) or not jnp.isfinite(
+                summary.restitution
+            ):
+                raise RuntimeError(f"pad drop of {name!r} at {speed} m/s failed; no restitution")
+            values.append(float(summary.restitution))
+        result[name] = tuple(values)
+    return result
