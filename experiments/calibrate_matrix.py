@@ -53,21 +53,34 @@ def grand_averages(matrix) -> np.ndarray:
     return np.mean(list(helmet_averages(matrix, CONVENTIONAL_HELMETS).values()), axis=0)
 
 
-def calibrate(base, iterations: int = 10, log=print) -> tuple[dict, list[dict]]:
+def calibrate(
+    base, iterations: int = 10, log=print, grand=grand_averages, start_scale=None, jacobian=None
+) -> tuple[dict, list[dict]]:
     """Fit the two knobs on ``base`` (whose eccentricities are the unscaled ones) by
-    Levenberg-Marquardt on the log residuals; returns the best knobs and the history
-    of every accepted iterate."""
-    x = np.array([1.0, np.log(float(base.shell.stiffness_N_m))])
+    Levenberg-Marquardt on the log residuals, from ``start_scale`` (default 1) and the
+    base's shell stiffness; ``grand(matrix)`` gives the three grand averages. With a
+    given ``jacobian`` (3 x 2, of the log residuals in (scale, log stiffness)) the
+    iterations are Gauss-Newton steps with that fixed Jacobian instead, one evaluation
+    each (for many nearby models, e.g. prior draws). Returns the best knobs and the
+    history of every accepted iterate."""
+    x = np.array([1.0 if start_scale is None else start_scale, np.log(float(base.shell.stiffness_N_m))])
     steps = np.array([0.05, 0.1])
 
     def knobs(x):
         return float(x[0]), float(np.exp(x[1]))
 
     def residual(x):
-        return np.log(grand_averages(with_knobs(base, *knobs(x))) / TARGETS)
+        return np.log(grand(with_knobs(base, *knobs(x))) / TARGETS)
 
     r = residual(x)
     history = [{"knobs": dict(zip(KNOBS, knobs(x))), "log_residual": r.tolist()}]
+    if jacobian is not None:
+        for _ in range(iterations):
+            x = x + np.clip(np.linalg.lstsq(jacobian, -r, rcond=None)[0], -0.5, 0.5)
+            r = residual(x)
+            history.append({"knobs": dict(zip(KNOBS, knobs(x))), "log_residual": r.tolist()})
+        best = min(history, key=lambda h: float(np.sum(np.square(h["log_residual"]))))
+        return best["knobs"], history
     damping = 1e-2
     for it in range(iterations):
         log(f"calibration {it}: knobs {knobs(x)} log residuals {np.round(r, 4).tolist()}")
@@ -76,6 +89,7 @@ def calibrate(base, iterations: int = 10, log=print) -> tuple[dict, list[dict]]:
             shifted = x.copy()
             shifted[j] += steps[j]
             jacobian[:, j] = (residual(shifted) - r) / steps[j]
+        history[-1]["jacobian"] = jacobian.tolist()
         normal = jacobian.T @ jacobian
         for _ in range(6):
             update = np.linalg.solve(normal + damping * np.diag(np.diag(normal)), -jacobian.T @ r)

@@ -1,5 +1,5 @@
 """Five helmets over the 24-test NFL matrix and the pad drop test: plots and a summary
-table of our numbers next to the paper's (REFERENCE section 8).
+table of our numbers next to the paper's (docs/model.md section 8).
 
 Writes to experiments/out/: nfl_summary.md, nfl_results.json and the figures
 fig02_locations.png, fig07_drop_force_displacement.png, fig08_pad_force_laws.png,
@@ -7,10 +7,11 @@ fig10_time_histories.png, fig11_kinematics_by_location.png,
 fig12_strain_proxies_by_location.png, fig13_expected_concussions.png,
 fig14_metric_correlations.png. The paper's figures are FE results; the numbering says
 which of its figures each plot stands next to (by content), not a copy of them.
-Run: python experiments/nfl_summary.py   (about two minutes on two cores)
+Run: python experiments/nfl_summary.py   (about three minutes on two cores)
 """
 
 import json
+import sys
 from pathlib import Path
 
 import equinox as eqx
@@ -43,6 +44,7 @@ from helmetopt.scenarios.pad_drop import (  # noqa: E402
     DROP_SPEEDS_M_S,
     constant_force_level_N,
     drop_pad,
+    pad_drop_restitution,
 )
 
 OUT = Path(__file__).parent / "out"
@@ -181,33 +183,35 @@ def lowest_count(results, key):
 
 
 WHY_OURS_DIFFER = """\
-- **Strain reduction is far smaller than the paper's.** In this planar model the head's
-  rotation is driven by the impulse the ram hands over times the eccentricity, and the
-  impulse is fixed by momentum exchange (ram, shell, head, carriage), not by the shape
-  of the force. A constant-force pad lowers the peaks (alpha, HIC15: liquid lowest in
-  24 of 24) but barely the angular velocity, and DAMAGE follows the angular velocity
-  (r = 0.95). THIM's displacement is likewise bounded below by the momentum the brain
-  loses (M_b v0 / (c1 + c2), REFERENCE 2.1), whatever the force shape. The paper's FE
-  brain responds to the full 3-D kinematics and to how fast the rotation builds up,
-  which a lumped planar model cannot show; its 95th-percentile MPS is not DAMAGE.
-- **Expected concussions.** The liquid helmet is lowest for every risk function, but
-  not below 1 for Rowson 2012 and the combined probability, its reduction against the
-  next best is far from 3/4, and the order of the
-  conventional helmets differs (air and foam, not beam, come second): the pads are
-  calibrated only to the drop-test findings (no published curves) and share one
-  engaged area, so their differences are ours, not the real helmets'. BrIC risks sit
-  near saturation (BrIC > 0.12 in every test, so AIS1+ is 24 of 24 for all helmets):
-  BrIC from peak angular velocity inherits the point above.
-- **Correlations.** With DAMAGE, angular velocity and acceleration correlate about
-  equally (0.95, 0.93) and HIC less (0.65), close to the paper's order (alpha first);
-  THIM's displacement is a translational proxy and follows HIC instead.
-- **Calibration is by construction.** Three assumed knobs (eccentricity scale, neck
-  rotational stiffness, shell spring) were tuned to the paper's three normalisers, so
-  the CM of the conventional helmets near 3 is an input, not a finding.
+- **Strain reduction is far smaller than the paper's**, and the Hybrid III head-neck
+  (docs/model.md section 12: OC joint fitted to the 49 CFR 572.33 corridors, OC below
+  the CG) did not close the gap: `experiments/out/strain_gap.md` decomposes it feature
+  by feature and gives the band over every assumed prior. In this planar model the
+  head's rotation is driven by the impulse the ram hands over, through two lever arms
+  (the impact line's eccentricity and the neck's pull at the OC), and that impulse is
+  fixed by momentum exchange (ram, shell, head, carriage), not by the shape of the
+  force. The neck's shear force follows the head's displacement, which is also set by
+  the impulse. A constant-force pad lowers the peaks (HIC15 above all) but barely the
+  angular velocity that DAMAGE follows. THIM's displacement is likewise bounded below by
+  the momentum the brain loses (M_b v0 / (c1 + c2), docs/model.md section 2.1). The
+  paper's FE brain responds to the full 3-D kinematics; its 95th-percentile MPS is not
+  DAMAGE.
+- **Expected concussions.** The pads are calibrated only to the drop-test findings (no
+  published curves) and share one engaged area, so the conventional helmets'
+  differences are ours, not the real helmets'. Risk functions of rotation saturate where
+  the model's rotation runs above the normalisers (next point).
+- **Calibration misses.** The neck is fixed by its certification corridors; the two
+  remaining knobs (eccentricity scale, shell spring) cannot bring the conventional
+  helmets' rotation down to the paper's normalisers without losing HIC15 (residuals in
+  `experiments/out/calibration.json`), so the Combined Metric of the conventional
+  helmets sits away from 3. Reported, not hidden by re-opening the neck.
+- **Rebound.** The restitution row is a model output of assumed unloading branches
+  (return fractions tagged ASSUMED in the pad docstrings); the liquid damper returns
+  nothing itself.
 """
 
 
-def summary_markdown(results, scores, matrix, drop_peaks, corr) -> str:
+def summary_markdown(results, scores, matrix, drop_peaks, corr, restitution) -> str:
     all_red = {k: reduction_at_top_speed(results, matrix, k, matrix.location_names) for k in PROXIES}
     shell_red = {k: reduction_at_top_speed(results, matrix, k, SHELL) for k in PROXIES}
     cm = {n: float(scores[n].combined_metric) for n in HELMETS}
@@ -247,25 +251,39 @@ def summary_markdown(results, scores, matrix, drop_peaks, corr) -> str:
         + "; ".join(f"{n} " + "/".join(f"{v:.2f}" for v in drop_peaks[n]) for n in HELMETS)
         + " |"
     )
+    lines.append(
+        "| drop test: coefficient of restitution at 3.2, 4.2, 5.5 m/s | not reported | "
+        + "; ".join(f"{n} " + "/".join(f"{v:.2f}" for v in restitution[n]) for n in HELMETS)
+        + " |"
+    )
     lines += ["", "## Why ours differ", "", WHY_OURS_DIFFER]
     return "\n".join(lines) + "\n"
+
+
+def _log(message: str) -> None:
+    print(f"[nfl_summary] {message}", file=sys.stderr, flush=True)
 
 
 def main():
     OUT.mkdir(exist_ok=True)
     matrix = load_test_matrix()
+    _log("evaluating five helmets over the 24 tests (compiles each pad law on the first run)")
     metrics, results = evaluate_all(matrix)
     scores = {name: score_helmet(m) for name, m in metrics.items()}
     fig02_locations(matrix)
+    _log("pad drop tests (peaks and restitution)")
     drop_peaks = fig07_08_drop()
+    restitution = pad_drop_restitution()
+    _log("time histories (adaptive solver)")
     fig10_time_histories(matrix)
     fig11_12_by_location(results, matrix)
     fig13_expected(scores)
     corr, stacked = correlations(results)
     fig14_correlations(stacked, corr)
-    (OUT / "nfl_summary.md").write_text(summary_markdown(results, scores, matrix, drop_peaks, corr))
+    (OUT / "nfl_summary.md").write_text(summary_markdown(results, scores, matrix, drop_peaks, corr, restitution))
     dump = {n: {k: v.tolist() for k, v in r.items()} for n, r in results.items()}
     dump["combined_metric"] = {n: float(scores[n].combined_metric) for n in HELMETS}
+    dump["drop_restitution"] = {n: list(v) for n, v in restitution.items()}
     (OUT / "nfl_results.json").write_text(json.dumps(dump))
     print((OUT / "nfl_summary.md").read_text())
 

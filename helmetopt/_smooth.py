@@ -1,6 +1,6 @@
 """Smooth stand-ins for kinks, so that adaptive solvers and gradients behave.
 
-REFERENCE section 9: kinks in the vector field (max(v, 0), a hard wall) break adaptive
+docs/model.md section 9: kinks in the vector field (max(v, 0), a hard wall) break adaptive
 stepping, so every one-sided quantity in helmetopt goes through these helpers.
 """
 

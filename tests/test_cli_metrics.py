@@ -8,7 +8,7 @@ import pytest
 from helmetopt.cli import main
 
 SAMPLE_RATE_HZ = 10_000.0
-HALF_SINE_HIC15 = 414.6  # 100 g, 10 ms half-sine (REFERENCE section 6)
+HALF_SINE_HIC15 = 414.6  # 100 g, 10 ms half-sine (docs/model.md section 6)
 
 
 def write_record(tmp_path, angular=True, time_s=None, name="record.csv"):

@@ -33,7 +33,7 @@ def test_constant_force_at_every_speed(simulate, speed_m_s):
 
 
 def test_velocity_follows_sqrt_law(simulate):
-    """v(s) = v0 sqrt(1 - s/D) under constant deceleration (REFERENCE section 3)."""
+    """v(s) = v0 sqrt(1 - s/D) under constant deceleration (docs/model.md section 3)."""
     speed = 7.4
     trajectory = simulate(speed)
     stroke = np.asarray(trajectory.stroke_m)

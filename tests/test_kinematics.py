@@ -62,7 +62,7 @@ def test_central_differences_converge_at_second_order():
 def test_exact_hic_of_a_half_sine_matches_the_continuous_optimum():
     time_s, accel_g = half_sine(sample_rate_hz=50_000.0)
     expected = half_sine_hic_continuous(100.0, 0.010)
-    assert expected == pytest.approx(414.6, abs=0.1)  # REFERENCE section 6 check value
+    assert expected == pytest.approx(414.6, abs=0.1)  # docs/model.md section 6 check value
     assert float(hic15(time_s, accel_g)) == pytest.approx(expected, rel=1e-4)
 
 

@@ -66,9 +66,10 @@ def test_unbatched_pad_is_rejected(matrix):
 
 # Batched and single-test code round differently (~1e-16). An adaptive step accepted in
 # one and rejected in the other turns that into a difference of the order of the
-# solver's error: up to ~1e-10 relative at the default rtol 1e-7. At rtol 1e-9 it stays
-# well inside the 1e-10 the comparison demands.
-EQUALITY_SOLVER = ImpactorSolver(rtol=1e-9, atol=1e-12)
+# solver's error. The neck's unloading switch (a steep but smooth change of the bending
+# moment as the rotation reverses) makes that show at 5e-10 relative at rtol 1e-9, so
+# the comparison runs at rtol 1e-10, where it stays inside the 1e-10 it demands.
+EQUALITY_SOLVER = ImpactorSolver(rtol=1e-10, atol=1e-13, max_steps=65536)
 
 
 @pytest.fixture(scope="module")
@@ -122,9 +123,11 @@ def test_gradient_through_one_test_matches_finite_differences(matrix):
 
     x = jnp.log(pad_for_test(pads, index).plateau_stress_Pa)
     grad = jax.jit(jax.grad(objective))(x)
-    h = 1e-3
+    # h = 1e-4: HIC15 bends sharply within 1e-3 of this stress (central differences at
+    # h = 3e-3, 1e-3, 3e-4, 1e-4 gave 86.53, 86.56, 86.93, 86.99 against the gradient's
+    # 86.99); at 1e-4 the solver's noise is ~rtol HIC / (h dHIC) ~ 2e-5 relative.
+    h = 1e-4
     central = (jax.jit(objective)(x + h) - jax.jit(objective)(x - h)) / (2 * h)
-    # Central differences err by O(h^2) ~ 1e-6 relative here; 5e-4 leaves room.
     assert float(grad) == pytest.approx(float(central), rel=5e-4)
 
 

@@ -2,7 +2,7 @@
 
 Columns ``time_s, accel_m_s2, force_N``: time [s] from first contact, the dropped
 mass's deceleration [m/s^2] (positive while the pad pushes it back) and the plate force
-[N]. As in the paper (REFERENCE section 4): a 4th-order Butterworth low-pass at 300 Hz,
+[N]. As in the paper (docs/model.md section 4): a 4th-order Butterworth low-pass at 300 Hz,
 zero phase, then the acceleration integrated twice from the impact speed v0 to the
 stroke (trapezoids). Numpy and the standard library only, plus helmetopt's filters.
 """

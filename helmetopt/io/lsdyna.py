@@ -2,7 +2,7 @@
 
 For each location: ``*MAT_HYDRAULIC_GAS_DAMPER_DISCRETE_BEAM`` with card 1
 ``MID RO CO N P0 PA AP KH`` and card 2 ``LCID FR SCLF CLEAR`` in 10-character fields,
-and ``*DEFINE_CURVE`` of orifice area a0 vs element deflection S (REFERENCE section 3;
+and ``*DEFINE_CURVE`` of orifice area a0 vs element deflection S (docs/model.md section 3;
 LS-DYNA Theory Manual eq. 19.70.1, ``F = SCLF {KH (V/a0)^2 + [P0 (CO/(CO-S))^N - PA] AP}``;
 field layout as in ansys/pydyna). The gas terms are off: ``P0 = PA = 0``.
 """

@@ -89,7 +89,7 @@ def cfc_filter(
     """SAE J211/1 channel frequency class filter, run forward then backward.
 
     ``wd = 2 pi CFC 2.0775``, ``wa = tan(wd T / 2)``, one 2-pole Butterworth section with
-    the J211/1 coefficients (REFERENCE section 6). Typical classes: CFC1000 for head
+    the J211/1 coefficients (docs/model.md section 6). Typical classes: CFC1000 for head
     linear acceleration, CFC60 for angular velocity. ``signal`` is [t] or [t, k] (each
     column filtered alone); its unit is kept. ``cfc_class`` is a plain number (static).
     """
@@ -110,7 +110,7 @@ def butterworth_lowpass(
     Designed by the bilinear transform with prewarping (the -3 dB point of one pass stays
     at ``cutoff_hz``) as ``order/2`` biquads with ``Q_k = 1 / (2 sin((2k+1) pi / (2 order)))``.
     The forward-backward response is the one-pass magnitude squared (-6 dB at the cutoff).
-    The paper low-passes its drop-test signals with order 4 at 300 Hz (REFERENCE section 4).
+    The paper low-passes its drop-test signals with order 4 at 300 Hz (docs/model.md section 4).
     """
     if not isinstance(order, int) or order < 2 or order % 2:
         raise InputError(f"order must be an even integer >= 2, got {order!r}; the default is 4")

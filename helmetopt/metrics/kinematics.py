@@ -79,7 +79,7 @@ def head_injury_criterion(
     49 CFR 571.208 S6.2; ``accel_g`` is the resultant head-CG acceleration in g and
     ``time_s`` in seconds (strictly increasing, any spacing). Exact over the samples:
     the integral is a cumulative trapezoid and every sample pair inside the window is
-    searched, O(N W) (REFERENCE section 6). Differentiable almost everywhere.
+    searched, O(N W) (docs/model.md section 6). Differentiable almost everywhere.
     """
     root = _window_roots_scan(
         time_s, accel_g, window_s, lambda best, roots: jnp.maximum(best, jnp.max(roots)), jnp.zeros(())

@@ -154,7 +154,7 @@ def expected_concussions(
     probabilities: Float[ArrayLike, " n"],
     ci95: tuple[Float[ArrayLike, " n"], Float[ArrayLike, " n"]] | None = None,
 ) -> ExpectedConcussions:
-    """``E = sum_i p_i`` over the tests; the band sums the per-test bounds (REFERENCE 7).
+    """``E = sum_i p_i`` over the tests; the band sums the per-test bounds (docs/model.md section 7).
 
     Summing the bounds treats the tests' errors as fully correlated, which they are: one
     fitted coefficient drives them all.

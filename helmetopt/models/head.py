@@ -135,7 +135,7 @@ CALIBRATED_C2_N_S_M = 1.0855e3
 class THIM(AbstractHead):
     """Two-mass head (skull and brain) with a spring-dashpot (k1, c1) branch in series
     and a parallel dashpot c2, after Stalnaker et al.; paper eq. 1 with its two typos
-    corrected (REFERENCE section 2)::
+    corrected (docs/model.md section 2)::
 
         M_s a_s = -F + k1 (x_1 - x_s) + c2 (v_b - v_s)
         M_b a_b =    - k1 (x_1 - x_s) - c2 (v_b - v_s)

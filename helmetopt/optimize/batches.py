@@ -20,7 +20,7 @@ from ..scenarios.drop import DropImpact, DropTrajectory, summarise
 from ..scenarios.matrix import MatrixMetrics, TestMatrix, evaluate_matrix
 
 PAPER_SPEEDS_M_S = (5.5, 7.4, 9.3)
-"""The paper's impact speeds [m/s] (NFL linear impactor; REFERENCE section 5)."""
+"""The paper's impact speeds [m/s] (NFL linear impactor; docs/model.md section 5)."""
 
 
 class AbstractImpactBatch(eqx.Module):

@@ -1,7 +1,7 @@
 """The optimisation loop: Adam with a warmup-cosine schedule, then optionally L-BFGS.
 
 One ``eqx.filter_jit`` step per phase does value, gradient and update; only the
-trainable half of :func:`equinox.partition` is differentiated (REFERENCE section 9).
+trainable half of :func:`equinox.partition` is differentiated (docs/model.md section 9).
 The step is traced once per phase and reused (``step_trace_count`` counts traces).
 Runs are deterministic: no randomness anywhere, so a resumed run repeats an
 uninterrupted one step for step.

@@ -6,7 +6,7 @@ filter (so the 300 Hz filter's smearing of a fast rise biases neither side) and 
 chosen parameters minimise the normalised squared force error over all records. A
 direct regression on the force law: no re-simulation, the measured kinematics are used
 as they are. Chosen parameters must be
-positive: they are optimised as logarithms (REFERENCE section 9: no bounded L-BFGS).
+positive: they are optimised as logarithms (docs/model.md section 9: no bounded L-BFGS).
 Adam warms up, L-BFGS with a zoom line search finishes.
 """
 

@@ -1,5 +1,5 @@
 """Design parameters of a fluid-damper helmet, reparameterised so that every real vector
-the optimiser can reach is a physical design (REFERENCE sections 3 and 9: no bounded
+the optimiser can reach is a physical design (docs/model.md sections 3 and 9: no bounded
 L-BFGS, so positivity, monotonicity and bounds live in the parameterisation).
 
 - orifice schedule: the log area at full opening (first knot) and raw log-area steps

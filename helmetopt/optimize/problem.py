@@ -53,7 +53,7 @@ def near_constant_areas(design_config, head_mass_kg: float, stroke_m: float, fra
     """Knot areas [m^2] ``A_0 exp(-taper s/D)`` with a floor at the last knot.
 
     A constant area A stops a rigid mass M at ``s = M A^2 ln(1/r) / k_h`` (velocity ratio
-    r; REFERENCE section 3: ``v/v0 = exp(-(k_h/M) s / A^2)``); ``A_0`` puts that stop at
+    r; docs/model.md section 3: ``v/v0 = exp(-(k_h/M) s / A^2)``); ``A_0`` puts that stop at
     ``initial_stop_fraction`` of the stroke unless ``initial_area_m2`` is given.
     """
     k_h = design_config.hydraulic_constant_N_s2_m2

@@ -1,6 +1,6 @@
 """Closed-form check of an optimised design: a rigid head on the drop scenario should
 get the constant force ``M v0^2 / (2D)`` over its whole stroke at every speed, which the
-orifice ``A_o(s) = sqrt(2 k_h (D - s) / M)`` gives (paper eq. 7; REFERENCE section 3)."""
+orifice ``A_o(s) = sqrt(2 k_h (D - s) / M)`` gives (paper eq. 7; docs/model.md section 3)."""
 
 import equinox as eqx
 import jax.numpy as jnp

@@ -1,8 +1,8 @@
 """The five helmet technologies of the paper as batched pads over a test matrix.
 
 Each conventional helmet is one pad law (helmetopt.models.pads) with a stress law
-calibrated to the paper's drop-test findings (experiments/drop_pads.py; REFERENCE
-section 4: no curves are published, only that all three real pads peak well above the
+calibrated to the paper's drop-test findings (by hand, no fitting script is kept;
+docs/model.md section 4: no curves are published, only that all three real pads peak well above the
 constant-force level and the air damper highest), loaded over the matrix's engaged
 liner area. The liquid helmet is the paper's closed-form constant-force damper
 (eq. 7) at each test's stroke, designed for the 4.54 kg Hybrid III head.
@@ -20,7 +20,7 @@ from .matrix import TestMatrix
 
 # Stress-law parameters per technology. ASSUMED orders of magnitude for helmet liners,
 # then CALIBRATED to the drop-test findings above; none is the paper's.
-# Drop-test result (experiments/drop_pads.py): peak over constant-force level at 3.2 /
+# Drop-test result (experiments/nfl_summary.py, fig. 7): peak over constant-force level at 3.2 /
 # 4.2 / 5.5 m/s: foam 2.2/1.9/2.7, cone 2.5/2.2/3.2, beam 2.5/2.4/3.2, air 3.6 at all
 # three (highest), none bottoming out.
 FOAM_PLATEAU_STRESS_PA = 4.0e5

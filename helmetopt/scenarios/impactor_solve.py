@@ -1,6 +1,6 @@
 """Solving the linear-impactor model: solver settings kept apart from the physics.
 
-Choice (REFERENCE section 9): a fixed horizon with no events, Tsit5 with a PID step
+Choice (docs/model.md section 9): a fixed horizon with no events, Tsit5 with a PID step
 controller and outputs on a fixed uniform grid. Without events every test runs the same
 span, so a vmapped batch of 24 tests wastes no iterations waiting on a terminating
 root find, and each test keeps its own adaptive step (the batched while-loop masks the

@@ -35,7 +35,7 @@ from .impactor_solve import ImpactorSolver, ImpactTrajectory, simulate_impact
 AP_SKULL_MASS_KG = 0.45
 LR_SKULL_MASS_KG = 0.25
 BRAIN_MASS_KG = 4.09
-"""THIM masses (paper, after Willinger et al.; REFERENCE section 2)."""
+"""THIM masses (paper, after Willinger et al.; docs/model.md section 2)."""
 
 
 class TestMatrix(eqx.Module):

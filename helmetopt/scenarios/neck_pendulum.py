@@ -99,9 +99,10 @@ def pulse_inside_corridor(test: PendulumTest) -> bool:
 
 class PendulumResponse(eqx.Module):
     """Time histories of the pendulum test: head rotation relative to the pendulum
-    [rad] (positive in the test's own bending direction), OC moment [N m] (the neck's
-    moment against that bending), OC shear force on the neck [N] and the upper-neck
-    load cell's moment [N m] (``M_y = M_OC + d F_x``)."""
+    [rad] (positive in the test's own bending direction: flexion in the flexion test,
+    extension in the extension test), OC moment [N m] (the neck's moment against that
+    rotation), the shear force [N] the head puts on the neck at the OC along the travel
+    and the upper-neck load cell's moment [N m] (``M_y = M_OC + d F_x``)."""
 
     time_s: jax.Array
     rotation_rad: jax.Array
@@ -147,11 +148,11 @@ def simulate_pendulum(head_neck: HybridIIIHeadNeck, test: PendulumTest) -> Pendu
         throw=False,
     )
     u, theta, du, dtheta = solution.ys.T
-    moment = sign * oc_moment(theta, dtheta)
-    shear = sign * (k_s * u + c_s * du)
+    moment = oc_moment(theta, dtheta)
+    shear = k_s * u + c_s * du
     return PendulumResponse(
         time_s=times,
-        rotation_rad=sign * theta,
+        rotation_rad=theta,
         oc_moment_N_m=moment,
         shear_force_N=shear,
         load_cell_moment_N_m=moment + head_neck.load_cell_to_oc_m * shear,

@@ -1,4 +1,4 @@
-"""The paper's pad drop test (Fig. 7; REFERENCE section 4): a piece of helmet pad on a
+"""The paper's pad drop test (Fig. 7; docs/model.md section 4): a piece of helmet pad on a
 5 kg mass dropped onto a rigid force plate from 50, 100 and 150 cm (~3.2, 4.2,
 5.5 m/s). The piece's area and stroke are ASSUMED (the paper does not dimension them).
 """

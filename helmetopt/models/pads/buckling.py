@@ -2,7 +2,7 @@
 
 Both rise fast to a plateau and densify at the end of the stroke; they differ in what
 the walls do after buckling. Laws are phenomenological (no curves are published to fit;
-REFERENCE section 4); defaults are assumed, not the paper's.
+docs/model.md section 4); defaults are assumed, not the paper's.
 """
 
 import abc
@@ -24,7 +24,7 @@ class AbstractBucklingPad(AbstractPad):
     stroke, so the pad returns ``r`` of the work put in (rate-independent law) and a
     mass bouncing off it alone has a coefficient of restitution ~ ``sqrt(r)``.
     ``return_fraction = 0.3`` is ASSUMED for cones and beams alike: no unloading curve
-    is published (REFERENCE section 4); thin-walled elastomer cells and columns
+    is published (docs/model.md section 4); thin-walled elastomer cells and columns
     recover their shape, but the post-buckled walls unload along a much lower path than
     they buckled on. Prior range 0.2-0.5. (5 kg pad drop: restitution 0.548.)
     """

@@ -3,7 +3,7 @@
 Every conventional pad is written as a stress [Pa] over its loaded area [m^2] in the
 stroke fraction ``u = s / D`` (D = ``max_stroke_m``), so one design scales with the
 location's stroke. Helmet pads are neither published as curves nor dimensioned in the
-paper (REFERENCE section 4): these laws are phenomenological, not fitted to its data.
+paper (docs/model.md section 4): these laws are phenomenological, not fitted to its data.
 """
 
 import dataclasses
@@ -15,7 +15,7 @@ from jaxtyping import Array, ArrayLike, Float
 from ..._smooth import smooth_step, soft_ramp
 
 CONTACT_ONSET_M = 2.0e-4
-"""Stroke [m] over which contact engages smoothly (C1 at first touch; REFERENCE 9)."""
+"""Stroke [m] over which contact engages smoothly (C1 at first touch; docs/model.md section 9)."""
 UNLOADING_RATE_WIDTH_M_S = 0.05
 """Stroke rate [m/s] over which a pad switches smoothly from loading to unloading."""
 

@@ -23,7 +23,7 @@ def hydraulic_constant_from_geometry(
     discharge_coefficient: ArrayLike = DISCHARGE_COEFFICIENT,
 ) -> Float[Array, ""]:
     """``k_h = rho A_p^3 / (2 C_d^2)`` [N s^2 m^2] for incompressible orifice flow
-    (our derivation; REFERENCE section 3), so that ``F = k_h (v / A_o)^2``."""
+    (our derivation; docs/model.md section 3), so that ``F = k_h (v / A_o)^2``."""
     return density_kg_m3 * jnp.asarray(piston_area_m2) ** 3 / (2.0 * discharge_coefficient**2)
 
 
@@ -33,7 +33,7 @@ DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 = float(hydraulic_constant_from_geometry(DEFA
 class FluidDamper(AbstractPad):
     """Hydraulic damper ``F = k_h (v / A_o(s))^2`` while compressing (v > 0), else 0.
 
-    Paper eq. 6; LS-DYNA MAT_070 with the gas terms off (REFERENCE section 3).
+    Paper eq. 6; LS-DYNA MAT_070 with the gas terms off (docs/model.md section 3).
     ``hydraulic_constant_N_s2_m2`` is KH [N s^2 m^2 = kg m^3]; the orifice schedule gives
     ``A_o(s)`` [m^2]; ``max_stroke_m`` is the stroke D [m] before bottoming out.
     The damper has no state of its own: if the skull separates and comes back, it meets

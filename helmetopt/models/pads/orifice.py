@@ -38,7 +38,7 @@ DEFAULT_DESIGN_MARGIN_FRACTION = 2.5e-3
 
 
 class ConstantForceOrifice(AbstractOrifice):
-    """The paper's constant-force schedule (eq. 7; REFERENCE section 3) with a floor.
+    """The paper's constant-force schedule (eq. 7; docs/model.md section 3) with a floor.
 
     ``A_o(s) = A_0 sqrt(g(s) / g(0))`` with gap ``g(s) = smoothmax(Z - s, eps Z)`` and
     design zero ``Z = D (1 - margin)``. With ``A_0 = sqrt(2 k_h Z / M)`` a rigid head of
