@@ -5,7 +5,8 @@
    conventional helmets (Combined Metric, expected concussions per risk function).
 2. Pareto sweep: stroke D fixed at several values, expected concussions optimised.
 3. Sensitivities from autodiff: elasticities d ln J / d ln p of the optimised objective
-   with respect to the rig (ram mass, neck, head inertia) and each location's geometry
+   with respect to the rig (ram, shell and carriage masses), the head-neck (inertia, OC
+   offset, shear spring) and each location's geometry
    (eccentricity, facemask share), and of the drop-scenario THIM objective with respect
    to THIM's parameters (THIM's k1, c1, c2 are fixed inside the matrix model).
 
@@ -112,6 +113,8 @@ def main() -> None:
     grad_batch = eqx.filter_jit(eqx.filter_grad(lambda b: objective(design, b)))(batch)
     rig_fields = [f.name for f in dataclasses.fields(matrix.rig)]
     names = {f"rig.{f}": (lambda t, f=f: getattr(t.matrix.rig, f)) for f in rig_fields}
+    for f in ("head_inertia_kg_m2", "oc_below_cg_m", "shear_stiffness_N_m", "shear_damping_N_s_m"):
+        names[f"head_neck.{f}"] = lambda t, f=f: getattr(t.matrix.head_neck, f)
     for i, loc in enumerate(matrix.location_names):
         tests = np.asarray(index) == i
         names[f"{loc}: eccentricity_m"] = lambda t, tests=tests: np.asarray(t.matrix.eccentricity_m)[tests]

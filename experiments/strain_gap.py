@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from calibrate_matrix import calibrate, evaluate, with_knobs  # noqa: E402
+from calibrate_matrix import TARGETS, calibrate, evaluate, with_knobs  # noqa: E402
 
 import helmetopt  # noqa: E402,F401
 from helmetopt.models.neck import NeckBendingLaw, SagittalNeck  # noqa: E402
@@ -259,9 +259,14 @@ def percentiles(values) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--draws", type=int, default=200)
+    parser.add_argument("--report-only", action="store_true", help="rewrite strain_gap.md from strain_gap.json")
     parser.add_argument("--iterations", type=int, default=2,
                         help="Gauss-Newton steps per draw, with the nominal model's Jacobian")
     args = parser.parse_args()
+    if args.report_only:
+        result = json.loads((OUT / "strain_gap.json").read_text())
+        (OUT / "strain_gap.md").write_text(render(result, result["nominal"]))
+        return
     base = unscaled(load_test_matrix())
     _log("decomposition (each step recalibrated; first calls compile, about a minute)")
     rows, new_model, jacobian = decomposition(base, iterations=8)
@@ -278,7 +283,7 @@ def main() -> None:
     expected = {risk: percentiles([d["expected_concussions"][risk]["reduction_pct"] for d in draws])
                 for risk in RISK_FUNCTIONS_COMPARED}
     order_share = float(np.mean([d["order_alpha_omega_hic"] for d in draws]))
-    result = {**groups, "draws": len(draws), "priors": {k: list(v) for k, v in PRIORS.items()},
+    result = {**groups, "draws": len(draws), "priors": {k: list(v) for k, v in PRIORS.items()}, "nominal": new_model,
               "decomposition": [{"feature": r["feature"], "all_pct": r["all_pct"], "shell_pct": r["shell_pct"],
                                  "all_sd_pct": r["all_sd_pct"], "shell_sd_pct": r["shell_sd_pct"],
                                  "knobs": r["knobs"], "expected_concussions": r["expected_concussions"],
@@ -293,6 +298,20 @@ def main() -> None:
     (OUT / "strain_gap.json").write_text(json.dumps(result, indent=2) + "\n")
     (OUT / "strain_gap.md").write_text(render(result, new_model))
     print(json.dumps({k: result[k] for k in ("all", "shell", "draws")}, indent=2))
+
+
+def rank_correlations(per_draw: list[dict]) -> dict[str, tuple[float, float]]:
+    """Spearman correlation of each sampled value with the draws' two reductions."""
+
+    def rank(values):
+        return np.argsort(np.argsort(np.asarray(values)))
+
+    outcomes = [rank([d[f"{group}_pct"] for d in per_draw]) for group in ("all", "shell")]
+    columns = {k: [d["sample"][k] for d in per_draw] for k in per_draw[0]["sample"] if k != "eccentricity_factors"}
+    out = {}
+    for name, values in columns.items():
+        out[name] = tuple(float(np.corrcoef(rank(values), outcome)[0, 1]) for outcome in outcomes)
+    return out
 
 
 def render(r: dict, new_model: dict) -> str:
@@ -327,6 +346,15 @@ def render(r: dict, new_model: dict) -> str:
     order = " > ".join(f"{k} {v:.2f}" for k, v in sorted(corr.items(), key=lambda kv: -kv[1]))
     lines.append(f"| correlation with strain | alpha > omega > HIC | nominal: {order}; order alpha > omega > HIC "
                  f"in {100 * r['share_of_draws_with_order_alpha_omega_hic']:.0f} % of draws |")
+    lines += ["", "## What moves the band (Spearman rank correlation with the draw's reduction)", "",
+              "| ASSUMED value | all | shell |", "|---|---|---|"]
+    for name, (all_rho, shell_rho) in rank_correlations(r["per_draw"]).items():
+        lines.append(f"| {name} | {all_rho:+.2f} | {shell_rho:+.2f} |")
+    residual = np.percentile([np.max(np.abs(d["calibration_log_residual"])) for d in r["per_draw"]], [5, 50, 95])
+    lines += ["", f"Calibration per draw: worst |log residual| over the three normalisers {residual[0]:.2f} / "
+              f"{residual[1]:.2f} / {residual[2]:.2f} (5th / 50th / 95th percentile); the nominal model's is "
+              f"{np.max(np.abs(np.log(np.asarray(new_model['conventional_grand_averages']) / TARGETS))):.2f}: "
+              "no draw meets the normalisers, as no setting of the nominal model does."]
     inside = [g for g in ("all", "shell") if r[g]["paper_inside_band"]]
     lines += ["", "## Verdict", "",
               ("The paper's reduction lies inside the band for: " + ", ".join(inside) + ".") if inside else
