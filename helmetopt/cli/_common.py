@@ -5,7 +5,7 @@ import json
 import math
 import sys
 
-import numpy as np
+from ..io.jsonable import to_jsonable
 
 EXIT_BAD_INPUT = 2
 EXIT_SOLVER_FAILURE = 3
@@ -24,22 +24,6 @@ def positive_float(name: str, unit: str):
         return value
 
     return parse
-
-
-def to_jsonable(value):
-    """Convert arrays and numpy scalars to plain JSON types (NaN/inf become null)."""
-    if isinstance(value, dict):
-        return {key: to_jsonable(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_jsonable(item) for item in value]
-    if hasattr(value, "shape") or isinstance(value, np.generic):
-        array = np.asarray(value)
-        if array.dtype == bool:
-            return array.tolist()
-        return to_jsonable(array.tolist())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def emit(payload: dict, as_json: bool, render) -> None:

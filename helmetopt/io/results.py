@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from .._validate import InputError
-from .design import read_design
-from ..cli._common import to_jsonable
 from ..models.pads.fluid import DEFAULT_PISTON_AREA_M2
 from ..optimize.parameters import DamperDesign
+from .design import read_design
+from .jsonable import to_jsonable
 
 DESIGN_FORMAT = "helmetopt-design/1"
 
