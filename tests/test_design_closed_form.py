@@ -11,7 +11,7 @@ import numpy as np
 
 from helmetopt.optimize.loop import optimize
 from helmetopt.optimize.problem import build_problem
-from helmetopt.optimize.validation import closed_form_config, constant_force_errors
+from helmetopt.io.validation import closed_form_config, constant_force_errors
 
 
 def test_optimiser_recovers_the_constant_force_schedule():

@@ -1,15 +1,18 @@
 """Closed-form check of an optimised design: a rigid head on the drop scenario should
 get the constant force ``M v0^2 / (2D)`` over its whole stroke at every speed, which the
-orifice ``A_o(s) = sqrt(2 k_h (D - s) / M)`` gives (paper eq. 7; docs/model.md section 3)."""
+orifice ``A_o(s) = sqrt(2 k_h (D - s) / M)`` gives (paper eq. 7; docs/model.md section 3).
+
+It lives in ``io`` because the check is stated as a configuration (:mod:`helmetopt.io.config`);
+it was ``helmetopt.optimize.validation``, which imported io from below it."""
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ..io.config import Config, config_from_dict
 from ..models.head import RigidHead
-from .batches import DropBatch
-from .parameters import DamperDesign
+from ..optimize.batches import DropBatch
+from ..optimize.parameters import DamperDesign
+from .config import Config, config_from_dict
 
 STROKE_M = 0.04
 """Fixed stroke D [m] of the closed-form check."""
