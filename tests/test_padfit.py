@@ -52,7 +52,7 @@ def test_reconstructed_stroke_matches_the_simulated_one(records):
 
 
 def test_fit_recovers_known_parameters_from_noisy_drops(records):
-    fit = fit_pad(foam(START), records, list(TRUE), adam_steps=100, lbfgs_steps=60)
+    fit = fit_pad(foam(START), [record.force_samples() for record in records], list(TRUE), adam_steps=100, lbfgs_steps=60)
     recovered = {name: float(value) for name, value in fit.values.items()}
     # Plateau and onset shape every sample; the unloading branch is short and noisy;
     # densification shows only in the last millimetres of the 5.5 m/s drop.
@@ -67,7 +67,12 @@ def test_fit_recovers_known_parameters_from_noisy_drops(records):
 
 def test_unknown_parameter_name_is_rejected(records):
     with pytest.raises(InputError, match="has no parameter 'stiffness'"):
-        fit_pad(foam(START), records, ["stiffness"])
+        fit_pad(foam(START), [records[0].force_samples()], ["stiffness"])
+
+
+def test_a_drop_record_is_not_taken_for_its_arrays(records):
+    with pytest.raises(InputError, match="takes ForceSamples, got DropRecord"):
+        fit_pad(foam(START), records, ["plateau_stress_Pa"])
 
 
 def test_csv_without_the_force_column_is_rejected(tmp_path):

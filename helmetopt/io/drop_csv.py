@@ -18,6 +18,7 @@ from jaxtyping import Array, Float
 from .._validate import InputError, require_positive
 from ..metrics.filters import butterworth_lowpass
 from ..metrics.sampling import uniform_sample_interval_s
+from ..optimize.pad_fit import ForceSamples
 
 COLUMNS = ("time_s", "accel_m_s2", "force_N")
 PAPER_CUTOFF_HZ = 300.0
@@ -38,6 +39,11 @@ class DropRecord(eqx.Module):
     def filtered(self, signal: Float[Array, " t"]) -> Float[Array, " t"]:
         """``signal`` through the same zero-phase Butterworth as the record."""
         return butterworth_lowpass(signal, self.sample_rate_hz, self.cutoff_hz, PAPER_FILTER_ORDER)
+
+    def force_samples(self) -> ForceSamples:
+        """The arrays :func:`helmetopt.optimize.pad_fit.fit_pad` fits to."""
+        return ForceSamples(self.stroke_m, self.stroke_rate_m_s, self.force_N, self.sample_rate_hz, self.cutoff_hz,
+                            PAPER_FILTER_ORDER)
 
 
 def read_drop_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

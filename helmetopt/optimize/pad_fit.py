@@ -1,7 +1,8 @@
 """Fit a pad model's parameters to measured drop tests by gradient descent.
 
-The reconstructed stroke and stroke rate of each record (helmetopt.io.drop_csv) are
-fed to the pad's force law; the model force goes through the record's own low-pass
+Each test comes as arrays (:class:`ForceSamples`; ``helmetopt.io.drop_csv`` makes them
+from a CSV with ``DropRecord.force_samples()``). The stroke and stroke rate are
+fed to the pad's force law; the model force goes through the test's own low-pass
 filter (so the 300 Hz filter's smearing of a fast rise biases neither side) and the
 chosen parameters minimise the normalised squared force error over all records. A
 direct regression on the force law: no re-simulation, the measured kinematics are used
@@ -19,8 +20,27 @@ import optax
 from jaxtyping import Array, Float
 
 from .._validate import InputError
-from ..io.drop_csv import DropRecord
+from ..metrics.filters import butterworth_lowpass
 from ..models.pads.base import AbstractPad
+from ..models.pads.crush import parameter
+
+
+class ForceSamples(eqx.Module):
+    """One measured test as arrays at the same instants: the pad's stroke [m], stroke
+    rate [m/s] and force [N], and the zero-phase Butterworth low-pass the force went
+    through (sample rate [Hz], cutoff [Hz], even order), which the model force is put
+    through too before the two are compared."""
+
+    stroke_m: Float[Array, " t"] = parameter()
+    stroke_rate_m_s: Float[Array, " t"] = parameter()
+    force_N: Float[Array, " t"] = parameter()
+    sample_rate_hz: Float[Array, ""] = parameter()
+    cutoff_hz: float = eqx.field(static=True, converter=float)
+    filter_order: int = eqx.field(static=True, default=4)
+
+    def filtered(self, signal: Float[Array, " t"]) -> Float[Array, " t"]:
+        """``signal`` through the same low-pass as the measured force."""
+        return butterworth_lowpass(signal, self.sample_rate_hz, self.cutoff_hz, self.filter_order)
 
 
 class PadFit(eqx.Module):
@@ -35,8 +55,8 @@ def _with(pad: AbstractPad, names: Sequence[str], log_values: Float[Array, " k"]
     return eqx.tree_at(lambda p: [getattr(p, name) for name in names], pad, list(jnp.exp(log_values)))
 
 
-def force_error(pad: AbstractPad, records: Sequence[DropRecord]) -> Float[Array, ""]:
-    """``sum (filter(F_model) - F)^2 / sum F^2`` over every sample of every record."""
+def force_error(pad: AbstractPad, records: Sequence[ForceSamples]) -> Float[Array, ""]:
+    """``sum (filter(F_model) - F)^2 / sum F^2`` over every sample of every test."""
     squared, scale = 0.0, 0.0
     for record in records:
         model = record.filtered(jax.vmap(pad.force_N)(record.stroke_m, record.stroke_rate_m_s))
@@ -47,14 +67,18 @@ def force_error(pad: AbstractPad, records: Sequence[DropRecord]) -> Float[Array,
 
 def fit_pad(
     pad: AbstractPad,
-    records: Sequence[DropRecord],
+    records: Sequence[ForceSamples],
     parameters: Sequence[str],
     adam_steps: int = 200,
     lbfgs_steps: int = 200,
     learning_rate: float = 0.05,
 ) -> PadFit:
-    """Fit ``parameters`` (names of positive scalar fields of ``pad``) to the records,
+    """Fit ``parameters`` (names of positive scalar fields of ``pad``) to the tests,
     starting from the pad's current values."""
+    for record in records:
+        if not isinstance(record, ForceSamples):
+            raise InputError(f"fit_pad takes ForceSamples, got {type(record).__name__}; "
+                             "a DropRecord gives them with .force_samples()")
     for name in parameters:
         if not hasattr(pad, name):
             raise InputError(f"{type(pad).__name__} has no parameter {name!r}")
