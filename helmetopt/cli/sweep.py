@@ -4,19 +4,16 @@ import json
 import resource
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402  (after choosing the headless backend)
-import numpy as np  # noqa: E402
-
-from ..io.design import design_pads, read_design  # noqa: E402
-from ..parallel import initialize_distributed  # noqa: E402
-from ..scenarios.helmets import HELMETS, helmet_pads  # noqa: E402
-from ..scenarios.matrix import load_test_matrix  # noqa: E402
-from ..scenarios.sampling import ImpactDistribution  # noqa: E402
-from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, run_sweep  # noqa: E402
-from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float  # noqa: E402
+from ..io.design import design_pads, read_design
+from ..parallel import initialize_distributed
+from ..scenarios.helmets import HELMETS, helmet_pads
+from ..scenarios.matrix import load_test_matrix
+from ..scenarios.sampling import ImpactDistribution
+from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, run_sweep
+from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
 
 def _positive_int(text: str) -> int:
@@ -85,7 +82,8 @@ def run(args) -> int:
 
 
 def _plot_histograms(stats, path: Path, samples: int) -> None:
-    figure, axes = plt.subplots(2, 4, figsize=(14, 6))
+    figure = Figure(figsize=(14, 6))  # object API: no pyplot backend chosen or changed
+    axes = figure.subplots(2, 4)
     for axis, (name, upper) in zip(axes.flat, HISTOGRAM_RANGES.items()):
         edges = np.linspace(0.0, upper, HISTOGRAM_BINS + 1)
         axis.stairs(stats.histograms[name] / samples, edges, fill=True)
@@ -95,7 +93,6 @@ def _plot_histograms(stats, path: Path, samples: int) -> None:
     figure.suptitle(f"Monte Carlo sweep, {samples} impacts")
     figure.tight_layout()
     figure.savefig(path, dpi=110)
-    plt.close(figure)
 
 
 def _render(s: dict) -> str:

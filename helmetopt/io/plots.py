@@ -1,29 +1,33 @@
-"""PNG figures of an optimisation: schedule, force vs stroke, history, per-test metrics."""
+"""PNG figures of an optimisation: schedule, force vs stroke, history, per-test metrics.
+
+Figures are built with matplotlib's object API (:class:`matplotlib.figure.Figure`), which
+renders files without pyplot: importing this module leaves matplotlib's backend, and
+any figure a caller's pyplot holds, as they were.
+"""
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only: no display on servers and CI
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
 
 def plot_schedule(path: Path, curves: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
     """Orifice area [mm^2] vs stroke [mm] for each labelled (stroke m, area m^2) curve."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
     for label, (stroke, area) in curves.items():
         ax.plot(1e3 * np.asarray(stroke), 1e6 * np.asarray(area), label=label)
     ax.set(xlabel="stroke s [mm]", ylabel="orifice area A_o [mm^2]", title="Orifice schedule")
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def plot_force_stroke(path: Path, traces: dict[str, tuple[np.ndarray, np.ndarray]], levels: dict[str, float] = {}) -> None:
     """Pad force [kN] vs stroke [mm] per labelled trace; dashed lines at ``levels`` [N]."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
     for label, (stroke, force) in traces.items():
         ax.plot(1e3 * np.asarray(stroke), 1e-3 * np.asarray(force), label=label)
     for label, level in levels.items():
@@ -32,23 +36,23 @@ def plot_force_stroke(path: Path, traces: dict[str, tuple[np.ndarray, np.ndarray
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def plot_history(path: Path, history: list[dict]) -> None:
     """Objective (log scale) vs iteration."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
     ax.semilogy([row["iteration"] for row in history], [row["objective"] for row in history])
     ax.set(xlabel="iteration", ylabel="objective J", title="Objective history")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def plot_metrics(path: Path, labels: list[str], before: dict, after: dict) -> None:
     """One panel per metric: per-test bars before and after optimisation."""
     names = list(before)
-    fig, axes = plt.subplots(len(names), 1, figsize=(max(6, 0.4 * len(labels)), 2.2 * len(names)), squeeze=False)
+    fig = Figure(figsize=(max(6, 0.4 * len(labels)), 2.2 * len(names)))
+    axes = fig.subplots(len(names), 1, squeeze=False)
     x = np.arange(len(labels))
     for ax, name in zip(axes[:, 0], names):
         ax.bar(x - 0.2, before[name], width=0.4, label="initial")
@@ -58,14 +62,14 @@ def plot_metrics(path: Path, labels: list[str], before: dict, after: dict) -> No
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def plot_neck_certification(path: Path, reports: list[dict]) -> None:
     """Head rotation [deg] and OC moment [N m] against time [ms] for each mode's
     pendulum test, with the 49 CFR 572.33 peak corridors drawn as boxes (value range
     over time window) and the return-through-zero windows as bars on the axis."""
-    fig, axes = plt.subplots(2, len(reports), figsize=(5.5 * len(reports), 6.5), squeeze=False)
+    fig = Figure(figsize=(5.5 * len(reports), 6.5))
+    axes = fig.subplots(2, len(reports), squeeze=False)
     for column, report in enumerate(reports):
         response, corridor = report["response"], report["corridor"]
         time_ms = 1e3 * np.asarray(response.time_s)
@@ -79,7 +83,7 @@ def plot_neck_certification(path: Path, reports: list[dict]) -> None:
             ax = axes[row][column]
             ax.plot(time_ms, signal, color="C0", label="helmetopt")
             (low, high), (t0, t1) = corridor[value_key], corridor[time_key]
-            ax.add_patch(plt.Rectangle((t0, low), t1 - t0, high - low, color="C1", alpha=0.35, label="peak corridor"))
+            ax.add_patch(Rectangle((t0, low), t1 - t0, high - low, color="C1", alpha=0.35, label="peak corridor"))
             z0, z1 = corridor[zero_key]
             ax.plot([z0, z1], [0, 0], color="C3", linewidth=5, alpha=0.6, label="return through zero")
             ax.axhline(0.0, color="grey", linewidth=0.5)
@@ -90,4 +94,3 @@ def plot_neck_certification(path: Path, reports: list[dict]) -> None:
     fig.suptitle("Hybrid III neck pendulum test (49 CFR 572.33)", fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
