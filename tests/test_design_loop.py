@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import equinox as eqx
 import numpy as np
 import pytest
 
@@ -10,6 +11,7 @@ from helmetopt import InputError
 from helmetopt.io.config import config_from_dict
 from helmetopt.optimize.problem import build_problem
 from helmetopt.optimize.loop import optimize, step_trace_count
+from helmetopt.optimize.objectives import DesignObjective
 
 
 def _run(problem, settings=SETTINGS, **kwargs):
@@ -17,18 +19,37 @@ def _run(problem, settings=SETTINGS, **kwargs):
     return optimize(design, spec, objective, batch, settings, **kwargs)
 
 
+class _Counter:
+    """Hashed by identity: as a static field it keys its own entry in the step's jit cache."""
+
+    def __init__(self):
+        self.traces = 0
+
+
+class _CountingObjective(eqx.Module):
+    """The objective, counting the step's traces: the step calls it once per trace (Adam
+    never calls ``value_fn``), and a traced call runs this Python body only while tracing."""
+
+    inner: DesignObjective
+    counter: _Counter = eqx.field(static=True)
+
+    def __call__(self, design, batch):
+        self.counter.traces += 1
+        return self.inner(design, batch)
+
+
 def test_step_is_traced_once_and_objective_decreases():
-    problem = small_problem()
-    before = step_trace_count()
+    design, spec, objective, batch = small_problem()
+    counting = _CountingObjective(objective, _Counter())  # a step no other test has traced
     lines = []
-    first = _run(problem, progress=lines.append)
-    after_first = step_trace_count()
+    first = _run((design, spec, counting, batch), progress=lines.append)
+    assert counting.counter.traces == 1  # eight Adam iterations, one trace
+    compiled = step_trace_count()
     # Another start point of the same shapes (a different stroke) must reuse the trace.
-    design, spec, objective, batch = problem
     shifted = dataclasses.replace(design, stroke_logit=design.stroke_logit + 0.3)
-    _run((shifted, spec, objective, batch))
-    assert after_first - before <= 1
-    assert step_trace_count() == after_first
+    _run((shifted, spec, counting, batch))
+    assert counting.counter.traces == 1
+    assert step_trace_count() == compiled
     assert first.iterations == SETTINGS.adam_iterations
     values = [row["objective"] for row in first.history]
     assert values[0] == pytest.approx(1.1, rel=1e-12)  # calibrated: sum of the weights

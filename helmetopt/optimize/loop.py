@@ -2,7 +2,8 @@
 
 One ``eqx.filter_jit`` step per phase does value, gradient and update; only the
 trainable half of :func:`equinox.partition` is differentiated (docs/model.md section 9).
-The step is traced once per phase and reused (``step_trace_count`` counts traces).
+The step is traced once per phase and reused (``step_trace_count`` reports its compiled
+specialisations).
 Runs are deterministic: no randomness anywhere, so a resumed run repeats an
 uninterrupted one step for step.
 """
@@ -64,12 +65,12 @@ class OptimizerSettings:
         return self.adam_iterations if phase == "adam" else self.lbfgs_iterations
 
 
-_TRACES = {"count": 0}
-
-
 def step_trace_count() -> int:
-    """How many times the optimisation step has been traced in this process."""
-    return _TRACES["count"]
+    """How many specialisations of the optimisation step this process holds compiled:
+    the size of the step's jit cache, one entry per distinct (shapes, static settings)
+    that traced it; equal settings and shapes reuse an entry. Read from JAX's cache
+    (``jax.clear_caches`` empties it), so the module keeps no counter of its own."""
+    return _step._cached._cache_size()
 
 
 def _loss(trainable, frozen, objective, batch):
@@ -79,7 +80,6 @@ def _loss(trainable, frozen, objective, batch):
 @eqx.filter_jit
 def _step(trainable, opt_state, frozen, objective, batch, optimizer):
     """Objective and gradient norm at ``trainable``, and the updated parameters."""
-    _TRACES["count"] += 1  # runs at trace time only: counts (re)compilations
     value, grad = eqx.filter_value_and_grad(_loss)(trainable, frozen, objective, batch)
     updates, opt_state = optimizer.update(
         grad, opt_state, trainable, value=value, grad=grad,
