@@ -11,6 +11,7 @@ import pytest
 import helmetopt  # noqa: F401
 from helmetopt._validate import InputError
 from helmetopt.models.pads import AirDamper, BucklingBeam, BucklingCone, FluidDamper, FoamPad
+from helmetopt.models.pads.crush import CONTACT_ONSET_M
 from helmetopt.models.head import RigidHead
 from helmetopt.scenarios.drop import DropImpact
 from helmetopt.scenarios.pad_drop import DROP_MASS_KG, DROP_SPEEDS_M_S, constant_force_level_N, drop_pad
@@ -74,11 +75,59 @@ def test_unloading_returns_less_force_than_loading(name):
     assert 0.0 < float(unloading) < float(loading)
 
 
+def _c1_onset_defects(force, onset_m: float) -> list[str]:
+    """What keeps ``force(s)`` from being C1 through first contact at ``s = 0``, judged
+    by finite differences on both sides and against the autodiff slope.
+
+    Left of 0 there is no contact: force and slope are exactly 0. Right of it the onset
+    is quadratic (``soft_ramp``: ``s^2 / (s + w)``), so the one-sided difference quotient
+    ``D+(h) = (F(h) - F(0)) / h`` must fall to 0 linearly, ``D+(h) / h -> F''(0+) / 2``,
+    and the autodiff slope must follow it, ``F'(h) -> 2 D+(h)``: then the slopes from the
+    left (0) and from the right (``lim D+ = 0``) meet, and ``F'(h) -> 0 = F'(0)``. Both
+    limits hold to O(h / w); at ``h <= 1e-3 w`` that is <= 0.1 %, checked at 1 %. A kink
+    instead leaves ``D+(h) -> F'(0+) != 0``, so ``D+(h) / h`` grows like 1/h and misses by
+    orders of magnitude. Away from 0 the autodiff slope must equal the central difference
+    with step ``1e-3 |s|``, whose truncation error ``(1e-3 s)^2 |F'''| / (6 |F'|)`` is
+    ~1e-6 relative for these laws (measured up to 2e-6, at s = 10 w): checked at 1e-5.
+    """
+    slope = jax.grad(force)
+    defects = []
+    for s in (-onset_m, -0.1 * onset_m, -1e-3 * onset_m, 0.0):
+        if float(force(s)) != 0.0 or float(slope(s)) != 0.0:
+            defects.append(f"force {float(force(s))} / slope {float(slope(s))} at s = {s} before contact")
+    f0 = float(force(0.0))
+    steps = onset_m * np.array([1e-3, 1e-4, 1e-5])
+    left = [(f0 - float(force(-h))) / h for h in steps]
+    right = [(float(force(h)) - f0) / h for h in steps]
+    if any(value != 0.0 for value in left):
+        defects.append(f"left difference quotients {left} are not 0")
+    curvature = [quotient / h for quotient, h in zip(right, steps)]
+    if not all(c > 0 for c in curvature) or max(curvature) > 1.01 * min(curvature):
+        defects.append(f"right quotient over h, {curvature}, does not settle: the slope jumps at contact")
+    for quotient, h in zip(right, steps):
+        if abs(float(slope(h)) - 2 * quotient) > 0.01 * abs(2 * quotient):
+            defects.append(f"autodiff slope {float(slope(h))} at h = {h} is not twice the quotient {quotient}")
+    for s in onset_m * np.array([0.01, 0.1, 1.0, 3.0, 10.0]):
+        delta = 1e-3 * s
+        central = (float(force(s + delta)) - float(force(s - delta))) / (2 * delta)
+        if abs(float(slope(s)) - central) > 1e-5 * abs(central):
+            defects.append(f"autodiff slope {float(slope(s))} at s = {s} against central difference {central}")
+    return defects
+
+
+@pytest.mark.parametrize("rate", [0.0, 3.0])
 @pytest.mark.parametrize("name", ["foam", "cone", "beam", "air"])
-def test_force_is_c1_at_first_contact(name):
-    slope = jax.grad(lambda s: PADS[name].force_N(s, 0.0))
-    assert abs(float(slope(0.0))) == 0.0
-    assert np.isfinite(float(slope(1e-4)))
+def test_force_is_c1_through_contact_onset(name, rate):
+    force = jax.jit(lambda s: PADS[name].force_N(s, rate))
+    assert _c1_onset_defects(force, CONTACT_ONSET_M) == []
+
+
+def test_the_c1_check_rejects_a_kink_at_contact():
+    # The foam law behind a linear (C0) onset: slope 1e4 N/m from the first touch.
+    foam = PADS["foam"]
+    kinked = jax.jit(lambda s: foam.force_N(s, 0.0) + 1e4 * jnp.maximum(s, 0.0))
+    defects = _c1_onset_defects(kinked, CONTACT_ONSET_M)
+    assert any("does not settle" in defect for defect in defects), defects
 
 
 def test_foam_rate_dependence_stiffens_faster_crush():
