@@ -5,12 +5,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 import helmetopt  # noqa: F401  (float64)
 from helmetopt._validate import InputError
-from helmetopt.metrics.brain import DamageModel, brain_injury_criterion, bric_risk, damage
+from helmetopt.metrics.brain import DAMAGE_J211_SIGNS, DamageModel, brain_injury_criterion, bric_risk, damage
 
 BETA = 2.9903
+REFERENCE_SIGNS = np.array([1.0, 1.0, -1.0])
+"""UVA-CAB/DAMAGE v2.0 integrates ``(x, y, -z)`` of its J211 input (its damage.py)."""
 
 
 def test_bric_of_pulses_with_known_peaks():
@@ -46,7 +49,7 @@ def test_slowly_applied_constant_acceleration_gives_the_static_deflection():
     # deflection is of order (jerk of the rise) / omega^3 ~ 1e-6 relative.
     x = np.clip(time_s / 2.0, 0.0, 1.0)
     history = (6 * x**5 - 15 * x**4 + 10 * x**3)[:, None] * alpha
-    static = np.linalg.solve(np.asarray(model.stiffness_per_s2), alpha)
+    static = np.linalg.solve(np.asarray(model.stiffness_per_s2), REFERENCE_SIGNS * alpha)
     delta = np.asarray(model.displacement(1e-3, history))
     np.testing.assert_allclose(delta[-1], static, rtol=1e-9)
     assert float(damage(time_s, history)) == pytest.approx(BETA * np.linalg.norm(static), rel=1e-5)
@@ -78,7 +81,7 @@ def test_first_order_hold_is_exact_against_a_tight_reference_integration():
 
     def field(t, state, args):
         delta, rate = state[:3], state[3:]
-        return jnp.concatenate([rate, drive.evaluate(t) - damping @ rate - stiffness @ delta])
+        return jnp.concatenate([rate, REFERENCE_SIGNS * drive.evaluate(t) - damping @ rate - stiffness @ delta])
 
     solution = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
@@ -96,6 +99,76 @@ def test_first_order_hold_is_exact_against_a_tight_reference_integration():
     reference = np.asarray(solution.ys)[:, :3]
     scale = np.max(np.abs(reference))
     assert np.max(np.abs(ours - reference)) <= 1e-8 * scale
+
+
+def _published_stiffness_per_s2():
+    """Gabler et al. 2019's K written out here, not taken from DamageModel."""
+    kxx, kyy, kzz, kxz = 32142.0, 23493.0, 16935.0, 1636.3
+    return np.array([[kxx + kxz, 0.0, -kxz], [0.0, kyy, 0.0], [-kxz, 0.0, kzz + kxz]])
+
+
+def _independent_damage(time_s, pulse, duration_s, signs):
+    """DAMAGE of ``a(t) = pulse(t) * (1, 0, 1)`` (J211) by scipy's DOP853 on
+    ``x'' + C x' + K x = -signs * a(t)``, ``C = a1 K``, unit masses, sampled where
+    ``time_s`` is. The forcing's overall sign (inertial loading here; the reference
+    code uses +) flips ``x`` and leaves ``|x|`` as it is; ``signs`` sets the relative
+    sign of z and x, which is what kxz couples. Two solves, split at the end of the
+    pulse, so that no step straddles the kink in ``a'``."""
+    stiffness = _published_stiffness_per_s2()
+    damping = 0.0059148 * stiffness
+    direction = signs * np.array([1.0, 0.0, 1.0])
+
+    def field(t, state):
+        x, rate = state[:3], state[3:]
+        return np.concatenate([rate, -direction * pulse(t) - damping @ rate - stiffness @ x])
+
+    during, after = time_s[time_s <= duration_s], time_s[time_s > duration_s]
+    first = solve_ivp(field, (0.0, duration_s), np.zeros(6), method="DOP853", t_eval=during, dense_output=True,
+                      rtol=1e-12, atol=1e-15)
+    second = solve_ivp(field, (duration_s, time_s[-1]), first.sol(duration_s), method="DOP853", t_eval=after,
+                       rtol=1e-12, atol=1e-15)
+    displacement = np.concatenate([first.y[:3], second.y[:3]], axis=1)
+    assert first.success and second.success
+    return BETA * np.max(np.linalg.norm(displacement, axis=0))
+
+
+def test_damage_of_a_combined_x_z_pulse_follows_the_reference_implementation():
+    """5000 rad/s^2, 10 ms half-sine on x and z together (J211 axes), 50 ms sampled at
+    0.01 ms. damage() against an independent solve with the reference code's sign
+    convention (z negated). damage() is exact for the piecewise-linear interpolant of
+    the samples; the half-sine departs from it by at most ``h^2 / 8 |a''|``, i.e.
+    ``(pi h / T)^2 / 8 = 1.2e-6`` of the amplitude, and DOP853 at rtol 1e-12 adds
+    nothing visible: agreement to 1e-5 leaves an eightfold margin."""
+    duration_s, amplitude = 0.010, 5000.0
+    time_s = np.arange(5001) * 1e-5
+
+    def pulse(t):
+        return amplitude * np.sin(np.pi * t / duration_s) if t <= duration_s else 0.0
+
+    samples = np.array([pulse(t) for t in time_s])
+    alpha = np.stack([samples, np.zeros_like(samples), samples], axis=1)
+    ours = float(damage(time_s, alpha))
+    reference = _independent_damage(time_s, pulse, duration_s, REFERENCE_SIGNS)
+    assert ours == pytest.approx(reference, rel=1e-5)
+    assert ours == pytest.approx(0.4431, abs=1e-4)
+    # Keeping z as it is (helmetopt before it followed the reference) gives ~11 % more:
+    # the sign convention is not a detail for combined x/z input.
+    unnegated = _independent_damage(time_s, pulse, duration_s, np.ones(3))
+    assert unnegated / reference - 1 == pytest.approx(0.106, abs=0.005)
+    assert float(DamageModel()(time_s, alpha * REFERENCE_SIGNS)) == pytest.approx(unnegated, rel=1e-5)
+    assert DAMAGE_J211_SIGNS == tuple(REFERENCE_SIGNS)
+
+
+def test_damage_ignores_the_sign_of_one_uncoupled_axis_or_of_all_three():
+    """With kxy = kyz = 0, flipping y, or x and z together, or all three axes, gives
+    the same |delta|: only the relative sign of x and z matters."""
+    time_s = np.arange(2001) * 1e-5
+    rng = np.random.default_rng(3)
+    alpha = rng.normal(scale=3000.0, size=(time_s.size, 3)) * np.sin(np.pi * time_s / time_s[-1])[:, None]
+    value = float(damage(time_s, alpha))
+    for signs in ([1, -1, 1], [-1, 1, -1], [-1, -1, -1]):
+        assert float(damage(time_s, alpha * np.array(signs, dtype=float))) == pytest.approx(value, rel=1e-12)
+    assert abs(float(damage(time_s, alpha * np.array([1.0, 1.0, -1.0]))) / value - 1) > 1e-3
 
 
 def test_damage_is_jittable_and_its_gradient_matches_finite_differences():

@@ -6,6 +6,10 @@ the differentiation of angular velocity and DAMAGE all assume one step, and sile
 interpolation would move the peaks. With ``--cfc CLASS`` the linear acceleration is
 filtered at that class and the angular velocity at CFC60 (SAE J211/1 practice for
 angular velocity, as used for BrIC); without it no channel is filtered.
+
+The record's vectors are in the SAE J211 head frame (x forward, y right, z down), as
+laboratories report head kinematics; DAMAGE then matches the DAMAGE authors' reference
+implementation (:func:`helmetopt.metrics.brain.damage`).
 """
 
 import numpy as np
@@ -25,7 +29,7 @@ ANGULAR_VELOCITY_CFC = 60
 def register(commands) -> None:
     parser = commands.add_parser("metrics", help="injury metrics and concussion risk of a measured CSV record")
     parser.add_argument(
-        "--csv", required=True, metavar="FILE", help="columns time_s,ax_g,ay_g,az_g [,wx_rad_s,wy_rad_s,wz_rad_s]"
+        "--csv", required=True, metavar="FILE", help="columns time_s,ax_g,ay_g,az_g [,wx_rad_s,wy_rad_s,wz_rad_s], SAE J211 head axes (x forward, y right, z down)"
     )
     parser.add_argument(
         "--cfc", type=int, choices=J211_CLASSES, metavar="CLASS", help="SAE J211 class for linear acceleration (60, 180, 600, 1000)"

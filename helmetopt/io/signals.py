@@ -1,7 +1,9 @@
 """Read a measured head-kinematics record from CSV (numpy and the standard library only).
 
 Header columns: ``time_s, ax_g, ay_g, az_g`` (linear acceleration of the head CG in g)
-and, optionally, all of ``wx_rad_s, wy_rad_s, wz_rad_s`` (angular velocity in rad/s).
+and, optionally, all of ``wx_rad_s, wy_rad_s, wz_rad_s`` (angular velocity in rad/s),
+each vector in the SAE J211 head frame (x forward, y right, z down), which the metrics
+expect; nothing is converted on reading.
 Other columns are ignored. Line numbers in errors count the header as line 1.
 """
 

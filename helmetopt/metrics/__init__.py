@@ -1,4 +1,8 @@
-"""Injury metrics of head kinematics, concussion risk functions and signal filters."""
+"""Injury metrics of head kinematics, concussion risk functions and signal filters.
+
+Every vector input (linear acceleration, angular velocity, angular acceleration) is in
+the SAE J211 head frame: origin at the head CG, x forward, y right, z down.
+"""
 
 from .brain import (
     BRIC_CRITICAL_ANGULAR_VELOCITY_RAD_S,

@@ -1,5 +1,14 @@
 """Rotational brain injury metrics: BrIC (Takhounts et al. 2013) and DAMAGE (Gabler,
-Crandall, Panzer 2019)."""
+Crandall, Panzer 2019).
+
+Axes: every vector input is in the SAE J211 head frame, origin at the head's centre of
+gravity, x forward (out of the face), y to the head's right, z down (towards the neck),
+right-handed, as measured head kinematics are reported. BrIC takes ``|w_i|`` per axis
+and is blind to the signs; DAMAGE is not (its xz spring couples the two axes) and
+follows the DAMAGE authors' reference implementation, which negates z of J211 input
+before integrating (:data:`DAMAGE_J211_SIGNS`). Data in another frame must be turned
+into J211 first; e.g. a frame with x forward, y left, z up is J211 with y and z negated.
+"""
 
 import equinox as eqx
 import jax
@@ -12,8 +21,16 @@ from .kinematics import resultant
 from .sampling import uniform_sample_interval_s
 
 BRIC_CRITICAL_ANGULAR_VELOCITY_RAD_S = (66.25, 56.45, 42.87)
-"""Takhounts et al., Stapp Car Crash J 57 (2013): critical wx, wy, wz, averaged over the
-CSDM- and MPS-based values."""
+"""Takhounts et al., Stapp Car Crash J 57 (2013): critical wx, wy, wz (J211 axes),
+averaged over the CSDM- and MPS-based values."""
+
+DAMAGE_J211_SIGNS = (1.0, 1.0, -1.0)
+"""Signs applied to J211 angular acceleration before the DAMAGE system is integrated:
+the DAMAGE authors' reference implementation (UVA-CAB/DAMAGE v2.0, ``damage.py``)
+integrates ``(x, y, -z)`` of its J211 input. The kxz spring couples x and z, so this
+relative sign changes DAMAGE for any input with both (a 5000 rad/s^2, 10 ms half-sine
+on x and z together: 0.443, against 0.490 with z kept); y is uncoupled and its sign
+never matters."""
 
 BRIC_WEIBULL_SHAPE = 2.84
 BRIC_WEIBULL_SCALE = {"AIS1+": 0.120, "AIS2+": 0.602}
@@ -26,7 +43,9 @@ def brain_injury_criterion(
 ) -> Float[Array, ""]:
     """BrIC = ``sqrt(sum_i (max_t |w_i| / w_iC)^2)`` (Takhounts et al. 2013), dimensionless.
 
-    ``angular_velocity_rad_s`` is [t, 3] about the head's x, y, z axes in rad/s.
+    ``angular_velocity_rad_s`` is [t, 3] in rad/s about the J211 head axes (x forward,
+    y right, z down); each axis enters by its peak magnitude, so the signs (and hence a
+    frame that only flips axes) do not matter, but the axis order does.
     """
     omega = jnp.asarray(angular_velocity_rad_s, dtype=float)
     if omega.ndim != 2 or omega.shape[1] != 3:
@@ -60,13 +79,17 @@ def coupled_stiffness_matrix(
 
 
 class DamageModel(eqx.Module):
-    """DAMAGE: ``delta'' + C delta' + K delta = alpha(t)``, ``C = a1 K``, unit masses.
+    """DAMAGE: ``delta'' + C delta' + K delta = S alpha(t)``, ``C = a1 K``, unit masses.
 
     Gabler, Crandall, Panzer, Ann Biomed Eng 47 (2019), doi 10.1007/s10439-018-02179-9:
     kxx 32142, kyy 23493, kzz 16935, kxz 1636.3, kxy = kyz = 0 [N/m with m = 1 kg, i.e.
     1/s^2], a1 0.0059148 s, DAMAGE = 2.9903 max_t |delta(t)|, a predictor of MPS.
-    ``alpha`` is the head's angular acceleration [rad/s^2] about x, y, z; the system
-    starts at rest.
+    ``alpha`` is the head's angular acceleration [rad/s^2] in SAE J211 head axes (x
+    forward, y right, z down) and ``S = diag(1, 1, -1)`` (:data:`DAMAGE_J211_SIGNS`), as in
+    the authors' reference implementation; ``delta`` is in the axes it integrates in (J211
+    x, y and -z). The system starts at rest. The reference steps Newmark's average
+    acceleration on the data's samples; this class integrates the same system exactly
+    for piecewise-linear ``alpha`` (:meth:`step_matrices`).
     """
 
     stiffness_per_s2: Float[Array, "3 3"]
@@ -112,10 +135,12 @@ class DamageModel(eqx.Module):
     def displacement(
         self, sample_interval_s: ArrayLike, angular_accel_rad_s2: Float[ArrayLike, "t 3"]
     ) -> Float[Array, "t 3"]:
-        """``delta`` at every sample of a uniform grid, exact for piecewise-linear ``alpha``."""
+        """``delta`` at every sample of a uniform grid, exact for piecewise-linear ``alpha``
+        (J211 axes in; ``delta`` in J211 x, y, -z, see the class docstring)."""
         alpha = jnp.asarray(angular_accel_rad_s2, dtype=float)
         if alpha.ndim != 2 or alpha.shape[1] != 3:
             raise InputError(f"angular_accel_rad_s2 must have shape [t, 3], got {alpha.shape}")
+        alpha = alpha * jnp.asarray(DAMAGE_J211_SIGNS)
         transition, hold, ramp = self.step_matrices(sample_interval_s)
         # One product per sample, [Phi, G0 - G1, G1] @ [z, alpha_k, alpha_k+1]: a scan
         # step costs a kernel launch per product, which dominates at 6 states.
@@ -134,6 +159,7 @@ class DamageModel(eqx.Module):
     ) -> Float[Array, ""]:
         """DAMAGE (dimensionless, predicts MPS): ``beta max |delta|`` over the samples.
 
+        ``angular_accel_rad_s2`` [t, 3] is in J211 head axes (x forward, y right, z down).
         ``time_s`` must be uniform (see :func:`uniform_sample_interval_s`). The peak of
         ``|delta|`` between samples can exceed the sampled one by about
         ``(omega_n h)^2 / 8`` relative (natural frequencies up to 184 rad/s): 4e-5 at 0.1 ms.
@@ -143,5 +169,10 @@ class DamageModel(eqx.Module):
 
 
 def damage(time_s: Float[ArrayLike, " t"], angular_accel_rad_s2: Float[ArrayLike, "t 3"]) -> Float[Array, ""]:
-    """DAMAGE with the published Gabler et al. 2019 coefficients (see :class:`DamageModel`)."""
+    """DAMAGE with the published Gabler et al. 2019 coefficients (see :class:`DamageModel`).
+
+    ``angular_accel_rad_s2`` [t, 3] in rad/s^2 is in SAE J211 head axes (x forward, y
+    right, z down); z is negated before integrating, as the authors' reference
+    implementation (UVA-CAB/DAMAGE v2.0) does, so the two agree on J211 data.
+    """
     return DamageModel()(time_s, angular_accel_rad_s2)

@@ -1,5 +1,10 @@
 """Kinematic injury metrics of head motion: HIC (exact and smooth), resultant peaks,
-angular acceleration from angular velocity."""
+angular acceleration from angular velocity.
+
+Vector inputs are [t, 3] in the SAE J211 head frame (origin at the head CG, x forward,
+y right, z down). HIC and the peaks use resultants, which no change of axes alters;
+:func:`angular_acceleration` keeps the axes of its input.
+"""
 
 import jax
 import jax.numpy as jnp
@@ -175,21 +180,23 @@ def hic36(time_s, accel_g) -> Float[Array, ""]:
 
 
 def resultant(vectors: Float[ArrayLike, "t 3"]) -> Float[Array, " t"]:
-    """Euclidean norm of each row; its gradient is 0 (not NaN) at a zero vector."""
+    """Euclidean norm of each row (J211 x, y, z components; any orthonormal axes give the
+    same); its gradient is 0 (not NaN) at a zero vector."""
     squared = jnp.sum(jnp.asarray(vectors, dtype=float) ** 2, axis=-1)
     nonzero = squared > 0
     return jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, squared, 1.0)), 0.0)
 
 
 def peak_resultant(vectors: Float[ArrayLike, "t 3"]) -> Float[Array, ""]:
-    """``max_t |v(t)|`` over the samples, in the unit of ``vectors``."""
+    """``max_t |v(t)|`` over the samples of [t, 3] J211-axis ``vectors``, in their unit."""
     return jnp.max(resultant(vectors))
 
 
 def angular_acceleration(
     time_s: Float[ArrayLike, " t"], angular_velocity_rad_s: Float[ArrayLike, "t 3"]
 ) -> Float[Array, "t 3"]:
-    """Angular acceleration [rad/s^2] by differences on the sample grid.
+    """Angular acceleration [rad/s^2] by differences on the sample grid, about the same
+    axes as ``angular_velocity_rad_s`` [t, 3] (J211: x forward, y right, z down).
 
     Interior samples: central difference ``(w[i+1] - w[i-1]) / (t[i+1] - t[i-1])``,
     second-order accurate on a uniform grid (exact for a quadratic ``w``); the two end

@@ -3,7 +3,9 @@
 Risk functions (paper eqs. 9-12) are small Equinox modules in :data:`RISK_FUNCTIONS`,
 keyed by name. Each reads the per-test metrics it needs from a mapping
 (``peak_linear_accel_g``, ``peak_angular_accel_rad_s2``, ``hic15``, ``bric``) and returns
-one probability per test.
+one probability per test. These are scalars per test: resultant peaks and BrIC, computed
+from J211 head-frame kinematics (:mod:`helmetopt.metrics.kinematics`,
+:mod:`helmetopt.metrics.brain`); no axis enters here.
 
 Omitted: the Laksari et al. (Stanford) risk functions on the angular-acceleration
 vector, the angular-velocity vector and the brain angle, which the paper also uses:
