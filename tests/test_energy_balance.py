@@ -1,6 +1,7 @@
 """Energy balance of THIM drops: KE0 = pad work + c1/c2 dissipation + residual energy."""
 
 import equinox as eqx
+import numpy as np
 import pytest
 
 import helmetopt as ho
@@ -12,7 +13,13 @@ def test_energy_is_conserved(head, speed_m_s):
     pad = ho.FluidDamper.constant_force(head.total_mass_kg, 0.035)
     t = eqx.filter_jit(ho.DropImpact(head, pad).simulate)(speed_m_s)
     initial = 0.5 * float(head.total_mass_kg) * speed_m_s**2
-    assert float(t.initial_energy_J) == pytest.approx(initial, rel=1e-12)
+    # The pad work integrated alongside the state is the work the pad's force does on
+    # the skull, the area under the sampled force-stroke curve: so the balance below is
+    # physics, not the solver's bookkeeping agreeing with itself. Trapezoids over the
+    # 2048 samples err at second order in the step (measured 4e-6 to 1.4e-5 here); a
+    # wrong force, sign or missing phase would be off by O(1).
+    area = np.trapezoid(np.asarray(t.force_N), np.asarray(t.stroke_m))
+    assert float(t.pad_work_J) == pytest.approx(area, rel=1e-4)
     accounted = float(t.pad_work_J + t.brain_dissipated_J + t.residual_energy_J)
     assert accounted == pytest.approx(initial, rel=1e-6)
     # Every term is a real share of the budget: the brain dampers do dissipate.

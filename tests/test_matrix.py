@@ -131,9 +131,24 @@ def test_gradient_through_one_test_matches_finite_differences(matrix):
     assert float(grad) == pytest.approx(float(central), rel=5e-4)
 
 
-def test_normaliser_helmet_has_combined_metric_three():
-    n = 24
-    assert float(combined_metric(jnp.full(n, 4127.0), jnp.full(n, 38.0), jnp.full(n, 208.0))) == pytest.approx(3.0, rel=1e-15)
+def test_a_conventional_helmet_scores_like_the_helmets_that_set_the_normalisers(foam):
+    """The CM normalisers (4127 rad/s^2, 38 rad/s, HIC15 208) are the grand averages over
+    the helmets the paper tested, so a helmet like those scores about 3. The matrix is
+    calibrated to them with the conventional helmets (data/nfl_test_matrix.toml: their
+    grand averages miss by +32 %, +26 %, -14 %), so the foam helmet's mean of each
+    metric must lie within a factor 2 of its normaliser (it is at 1.34, 1.28, 0.85).
+    A unit slip (g for m/s^2: x9.81; degrees: x57; HIC of m/s^2: x300) or a swapped
+    metric lands far outside; calibration drift does not. Its CM is the mean over the
+    tests of the three ratios, with the published normalisers written out here."""
+    ratios = [
+        float(np.mean(foam.peak_angular_accel_rad_s2)) / 4127.0,
+        float(np.mean(foam.peak_angular_velocity_rad_s)) / 38.0,
+        float(np.mean(foam.hic15)) / 208.0,
+    ]
+    assert all(0.5 < ratio < 2.0 for ratio in ratios), ratios
+    assert float(score_helmet(foam).combined_metric) == pytest.approx(sum(ratios), rel=1e-12)
+    assert float(combined_metric(foam.peak_angular_accel_rad_s2, foam.peak_angular_velocity_rad_s,
+                                 foam.hic15)) == pytest.approx(sum(ratios), rel=1e-12)
 
 
 def test_expected_concussions_are_sums_of_per_test_risks(foam):
