@@ -9,9 +9,9 @@ left the force 3-12% uneven. The suite's slowest test (about 1.5 min alone).
 
 import numpy as np
 
+from helmetopt.io.validation import closed_form_config, constant_force_errors
 from helmetopt.optimize.loop import optimize
 from helmetopt.optimize.problem import build_problem
-from helmetopt.io.validation import closed_form_config, constant_force_errors
 
 
 def test_optimiser_recovers_the_constant_force_schedule():

@@ -5,13 +5,13 @@ import dataclasses
 import equinox as eqx
 import numpy as np
 import pytest
-
 from design_problem import SETTINGS, small_problem
+
 from helmetopt import InputError
 from helmetopt.io.config import config_from_dict
-from helmetopt.optimize.problem import build_problem
 from helmetopt.optimize.loop import optimize, step_trace_count
 from helmetopt.optimize.objectives import DesignObjective
+from helmetopt.optimize.problem import build_problem
 
 
 def _run(problem, settings=SETTINGS, **kwargs):

@@ -83,7 +83,9 @@ def test_vmapped_matrix_matches_a_loop_over_tests(matrix, foam):
     for i in range(matrix.num_tests):
         expected = single(matrix, jnp.asarray(i), pad_for_test(pads, i), EQUALITY_SOLVER)
         for name in MatrixMetrics.__dataclass_fields__:
-            np.testing.assert_allclose(getattr(foam, name)[i], getattr(expected, name), rtol=1e-10, atol=1e-12, err_msg=name)
+            np.testing.assert_allclose(
+                getattr(foam, name)[i], getattr(expected, name), rtol=1e-10, atol=1e-12, err_msg=name
+            )
 
 
 def test_every_test_is_solved_without_bottoming_out(foam):

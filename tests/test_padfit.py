@@ -21,7 +21,8 @@ NOISE = 0.01  # Gaussian noise, 1% of each signal's peak
 
 
 def foam(values):
-    return FoamPad(3.6e-3, values["plateau_stress_Pa"], 0.035, **{k: v for k, v in values.items() if k != "plateau_stress_Pa"})
+    rest = {k: v for k, v in values.items() if k != "plateau_stress_Pa"}
+    return FoamPad(3.6e-3, values["plateau_stress_Pa"], 0.035, **rest)
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +39,9 @@ def records(tmp_path_factory):
         accel = accel + NOISE * accel.max() * rng.standard_normal(accel.shape)
         force = force + NOISE * force.max() * rng.standard_normal(force.shape)
         path = tmp_path_factory.mktemp("drop") / f"drop_{speed}.csv"
-        np.savetxt(path, np.column_stack([time, accel, force]), delimiter=",", header="time_s,accel_m_s2,force_N", comments="")
+        np.savetxt(
+            path, np.column_stack([time, accel, force]), delimiter=",", header="time_s,accel_m_s2,force_N", comments=""
+        )
         out.append(reconstruct_drop(*read_drop_csv(path), impact_speed_m_s=speed))
     return out
 
@@ -52,7 +55,8 @@ def test_reconstructed_stroke_matches_the_simulated_one(records):
 
 
 def test_fit_recovers_known_parameters_from_noisy_drops(records):
-    fit = fit_pad(foam(START), [record.force_samples() for record in records], list(TRUE), adam_steps=100, lbfgs_steps=60)
+    samples = [record.force_samples() for record in records]
+    fit = fit_pad(foam(START), samples, list(TRUE), adam_steps=100, lbfgs_steps=60)
     recovered = {name: float(value) for name, value in fit.values.items()}
     # Plateau and onset shape every sample; the unloading branch is short and noisy;
     # densification shows only in the last millimetres of the 5.5 m/s drop.

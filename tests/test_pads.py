@@ -10,9 +10,9 @@ import pytest
 
 import helmetopt  # noqa: F401
 from helmetopt._validate import InputError
+from helmetopt.models.head import RigidHead
 from helmetopt.models.pads import AirDamper, BucklingBeam, BucklingCone, FluidDamper, FoamPad
 from helmetopt.models.pads.crush import CONTACT_ONSET_M
-from helmetopt.models.head import RigidHead
 from helmetopt.scenarios.drop import DropImpact
 from helmetopt.scenarios.pad_drop import DROP_MASS_KG, DROP_SPEEDS_M_S, constant_force_level_N, drop_pad
 

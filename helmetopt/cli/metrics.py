@@ -12,7 +12,6 @@ laboratories report head kinematics; DAMAGE then matches the DAMAGE authors' ref
 implementation (:func:`helmetopt.metrics.brain.damage`).
 """
 
-import numpy as np
 
 from ..io.signals import read_signal_csv
 from ..metrics.brain import brain_injury_criterion, damage
@@ -29,10 +28,18 @@ ANGULAR_VELOCITY_CFC = 60
 def register(commands) -> None:
     parser = commands.add_parser("metrics", help="injury metrics and concussion risk of a measured CSV record")
     parser.add_argument(
-        "--csv", required=True, metavar="FILE", help="columns time_s,ax_g,ay_g,az_g [,wx_rad_s,wy_rad_s,wz_rad_s], SAE J211 head axes (x forward, y right, z down)"
+        "--csv",
+        required=True,
+        metavar="FILE",
+        help="columns time_s,ax_g,ay_g,az_g [,wx_rad_s,wy_rad_s,wz_rad_s], SAE J211 head axes (x forward, y right, "
+        "z down)",
     )
     parser.add_argument(
-        "--cfc", type=int, choices=J211_CLASSES, metavar="CLASS", help="SAE J211 class for linear acceleration (60, 180, 600, 1000)"
+        "--cfc",
+        type=int,
+        choices=J211_CLASSES,
+        metavar="CLASS",
+        help="SAE J211 class for linear acceleration (60, 180, 600, 1000)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
@@ -42,7 +49,9 @@ def measure(signal, cfc_class: int | None) -> dict:
     """Every metric the record supports, keyed with units in the names."""
     time_s = signal.time_s
     sample_rate_hz = 1.0 / float(uniform_sample_interval_s(time_s))
-    accel_g = signal.linear_accel_g if cfc_class is None else cfc_filter(signal.linear_accel_g, sample_rate_hz, cfc_class)
+    accel_g = signal.linear_accel_g
+    if cfc_class is not None:
+        accel_g = cfc_filter(accel_g, sample_rate_hz, cfc_class)
     resultant_g = resultant(accel_g)
     metrics = {
         "n_samples": int(time_s.size),
@@ -82,7 +91,9 @@ def run(args) -> int:
 
 
 def _render(p: dict) -> str:
-    filtering = "unfiltered" if p["cfc_class"] is None else f"linear CFC{p['cfc_class']}, angular CFC{ANGULAR_VELOCITY_CFC}"
+    filtering = (
+        "unfiltered" if p["cfc_class"] is None else f"linear CFC{p['cfc_class']}, angular CFC{ANGULAR_VELOCITY_CFC}"
+    )
     lines = [
         f"metrics: {p['csv']} ({p['n_samples']} samples at {p['sample_rate_hz']:.6g} Hz, {filtering})",
         f"  peak linear accel     {p['peak_linear_accel_g']:.2f} g",

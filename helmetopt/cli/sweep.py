@@ -96,11 +96,13 @@ def _plot_histograms(stats, path: Path, samples: int) -> None:
 
 
 def _render(s: dict) -> str:
-    lines = [f"sweep: {s['samples']} impacts, helmet {s['helmet']}, bottomed out {100 * s['bottomed_out_fraction']:.2f} %"]
+    bottomed = 100 * s["bottomed_out_fraction"]
+    lines = [f"sweep: {s['samples']} impacts, helmet {s['helmet']}, bottomed out {bottomed:.2f} %"]
     lines.append(f"  {'metric':<30} {'mean':>10} {'sd':>10} {'p5':>10} {'p50':>10} {'p95':>10} {'max':>10}")
     for name, m in s["metrics"].items():
         lines.append(
-            f"  {name:<30} {m['mean']:10.4g} {m['sd']:10.4g} {m['p5']:10.4g} {m['p50']:10.4g} {m['p95']:10.4g} {m['max']:10.4g}"
+            f"  {name:<30} {m['mean']:10.4g} {m['sd']:10.4g} {m['p5']:10.4g} {m['p50']:10.4g} {m['p95']:10.4g} "
+            f"{m['max']:10.4g}"
         )
     lines.append("  mean concussion risk per impact:")
     for name, value in s["mean_concussion_risk_per_impact"].items():

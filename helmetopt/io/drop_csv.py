@@ -63,7 +63,9 @@ def read_drop_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     except (ValueError, IndexError):
         raise InputError(f"{path}: every row needs numbers in {', '.join(COLUMNS)}") from None
     if values.shape[0] < 8:
-        raise InputError(f"{path}: only {values.shape[0]} rows; a drop record needs many samples (the paper used 10 kHz)")
+        raise InputError(
+            f"{path}: only {values.shape[0]} rows; a drop record needs many samples (the paper used 10 kHz)"
+        )
     return values[:, 0], values[:, 1], values[:, 2]
 
 

@@ -24,7 +24,9 @@ def plot_schedule(path: Path, curves: dict[str, tuple[np.ndarray, np.ndarray]]) 
     fig.savefig(path, dpi=120)
 
 
-def plot_force_stroke(path: Path, traces: dict[str, tuple[np.ndarray, np.ndarray]], levels: dict[str, float] = {}) -> None:
+def plot_force_stroke(
+    path: Path, traces: dict[str, tuple[np.ndarray, np.ndarray]], levels: dict[str, float] = {}
+) -> None:
     """Pad force [kN] vs stroke [mm] per labelled trace; dashed lines at ``levels`` [N]."""
     fig = Figure(figsize=(6, 4))
     ax = fig.subplots()

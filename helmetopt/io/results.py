@@ -74,7 +74,10 @@ def read_design_locations(path: Path) -> list[dict]:
     names = record.get("location_names") or ["all"]
     n = len(names)
     strokes = record["max_stroke_m"]
-    strokes = [strokes[name] for name in names] if isinstance(strokes, dict) else np.broadcast_to(strokes, (n,)).tolist()
+    if isinstance(strokes, dict):
+        strokes = [strokes[name] for name in names]
+    else:
+        strokes = np.broadcast_to(strokes, (n,)).tolist()
     knots, areas = (np.asarray(record[key], dtype=float) for key in ("knot_stroke_m", "area_m2"))
     knots, areas = (np.broadcast_to(a, (n, a.shape[-1])) if a.ndim == 1 else a for a in (knots, areas))
     k_h = np.broadcast_to(np.asarray(record["k_h"], dtype=float), (n,))

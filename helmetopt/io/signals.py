@@ -54,7 +54,9 @@ def read_signal_csv(path: str | Path) -> MeasuredSignal:
     angular = [name for name in ANGULAR_VELOCITY_COLUMNS if name in header]
     if angular and len(angular) != len(ANGULAR_VELOCITY_COLUMNS):
         absent = [name for name in ANGULAR_VELOCITY_COLUMNS if name not in header]
-        raise InputError(f"{path}: angular velocity needs all of {', '.join(ANGULAR_VELOCITY_COLUMNS)}; missing {', '.join(absent)}")
+        raise InputError(
+            f"{path}: angular velocity needs all of {', '.join(ANGULAR_VELOCITY_COLUMNS)}; missing {', '.join(absent)}"
+        )
     columns = [*REQUIRED_COLUMNS, *angular]
     lines, values = _parse_rows(path, header, columns, rows[1:])
     _require_increasing_time(path, lines, values[:, 0])
@@ -70,7 +72,10 @@ def _parse_rows(path: Path, header: list[str], columns: list[str], rows: list[li
             continue  # a blank line (e.g. a trailing newline) carries no sample
         lines.append(line)
         values.append(
-            [_number(path, line, name, row[position] if position < len(row) else "") for name, position in zip(columns, positions)]
+            [
+                _number(path, line, name, row[position] if position < len(row) else "")
+                for name, position in zip(columns, positions)
+            ]
         )
     if len(values) < MINIMUM_ROWS:
         raise InputError(f"{path}: {len(values)} data row(s); at least {MINIMUM_ROWS} are needed")

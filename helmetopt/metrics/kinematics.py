@@ -13,7 +13,6 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .._validate import InputError
 
-
 LAG_BLOCK = 16
 """Window lags evaluated together per scan step of the HIC search: on the development
 CPU 16 beat 8 and 32-160 (the larger blocks fall out of L1 under a 24-test vmap)."""

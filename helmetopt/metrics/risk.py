@@ -48,7 +48,9 @@ class AbstractRisk(eqx.Module):
 
     def ci95(self, metrics: Mapping[str, ArrayLike]) -> tuple[Float[Array, "*n"], Float[Array, "*n"]]:
         """95% band (lower, upper) of the probability."""
-        raise InputError(f"no 95% CI for {self.source}: no parameter uncertainty (SE or covariance) is available for it")
+        raise InputError(
+            f"no 95% CI for {self.source}: no parameter uncertainty (SE or covariance) is available for it"
+        )
 
     def _metric(self, metrics: Mapping[str, ArrayLike], name: str) -> Float[Array, "*n"]:
         if name not in metrics:
@@ -134,7 +136,9 @@ RISK_FUNCTIONS: dict[str, AbstractRisk] = {
         ((_ACCEL,), (_ROTATION,), (_ACCEL, _ROTATION)),
         "Rowson & Duma, Ann Biomed Eng 41 (2013), combined probability",
     ),
-    "rowson_duma2013_linear": LogisticRisk(-10.028, (0.0509,), ((_ACCEL,),), _SINGLE_FIT + ", linear acceleration", 0.00279),
+    "rowson_duma2013_linear": LogisticRisk(
+        -10.028, (0.0509,), ((_ACCEL,),), _SINGLE_FIT + ", linear acceleration", 0.00279
+    ),
     "rowson_duma2013_rotational": LogisticRisk(
         -8.942, (0.0008,), ((_ROTATION,),), _SINGLE_FIT + ", rotational acceleration", 0.00005
     ),
@@ -165,7 +169,9 @@ def expected_concussions(
     if ci95 is None:
         return ExpectedConcussions(expected)
     lower, upper = ci95
-    return ExpectedConcussions(expected, jnp.sum(jnp.asarray(lower, dtype=float)), jnp.sum(jnp.asarray(upper, dtype=float)))
+    return ExpectedConcussions(
+        expected, jnp.sum(jnp.asarray(lower, dtype=float)), jnp.sum(jnp.asarray(upper, dtype=float))
+    )
 
 
 # Combined Metric normalisers: grand averages over all helmets the paper tested (eq. 8).

@@ -161,7 +161,8 @@ def optimize(
     stop_reason = "iterations"
     while state is not None:
         optimizer = settings.optimizer(state.phase)
-        while state.iteration < settings.iterations(state.phase) and not _converged(state.history, state.phase, settings):
+        iterations = settings.iterations(state.phase)
+        while state.iteration < iterations and not _converged(state.history, state.phase, settings):
             trainable, opt_state, value, grad_norm = _step(
                 state.trainable, state.opt_state, frozen, objective, batch, optimizer
             )
