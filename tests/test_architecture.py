@@ -48,16 +48,12 @@ def module_names(package: Path = PACKAGE) -> dict[str, Path]:
     return names
 
 
-def _is_package(name: str, path: Path) -> bool:
-    return path.name == "__init__.py"
-
-
 def imported_modules(name: str, path: Path, known: set[str]) -> set[str]:
     """The package's modules that ``name`` imports anywhere in its source (function
     bodies included), each relative import resolved, ``from pkg import sub`` counted as
     an import of ``pkg.sub`` when ``sub`` is a module."""
     tree = ast.parse(path.read_text(), filename=str(path))
-    here = name if _is_package(name, path) else name.rpartition(".")[0]
+    here = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
