@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from .._validate import InputError
-from .design import read_design
-from ..cli._common import to_jsonable
 from ..models.pads.fluid import DEFAULT_PISTON_AREA_M2
 from ..optimize.parameters import DamperDesign
+from .design import read_design
+from .jsonable import to_jsonable
 
 DESIGN_FORMAT = "helmetopt-design/1"
 
@@ -74,7 +74,10 @@ def read_design_locations(path: Path) -> list[dict]:
     names = record.get("location_names") or ["all"]
     n = len(names)
     strokes = record["max_stroke_m"]
-    strokes = [strokes[name] for name in names] if isinstance(strokes, dict) else np.broadcast_to(strokes, (n,)).tolist()
+    if isinstance(strokes, dict):
+        strokes = [strokes[name] for name in names]
+    else:
+        strokes = np.broadcast_to(strokes, (n,)).tolist()
     knots, areas = (np.asarray(record[key], dtype=float) for key in ("knot_stroke_m", "area_m2"))
     knots, areas = (np.broadcast_to(a, (n, a.shape[-1])) if a.ndim == 1 else a for a in (knots, areas))
     k_h = np.broadcast_to(np.asarray(record["k_h"], dtype=float), (n,))

@@ -3,7 +3,9 @@
 Risk functions (paper eqs. 9-12) are small Equinox modules in :data:`RISK_FUNCTIONS`,
 keyed by name. Each reads the per-test metrics it needs from a mapping
 (``peak_linear_accel_g``, ``peak_angular_accel_rad_s2``, ``hic15``, ``bric``) and returns
-one probability per test.
+one probability per test. These are scalars per test: resultant peaks and BrIC, computed
+from J211 head-frame kinematics (:mod:`helmetopt.metrics.kinematics`,
+:mod:`helmetopt.metrics.brain`); no axis enters here.
 
 Omitted: the Laksari et al. (Stanford) risk functions on the angular-acceleration
 vector, the angular-velocity vector and the brain angle, which the paper also uses:
@@ -46,7 +48,9 @@ class AbstractRisk(eqx.Module):
 
     def ci95(self, metrics: Mapping[str, ArrayLike]) -> tuple[Float[Array, "*n"], Float[Array, "*n"]]:
         """95% band (lower, upper) of the probability."""
-        raise InputError(f"no 95% CI for {self.source}: no parameter uncertainty (SE or covariance) is available for it")
+        raise InputError(
+            f"no 95% CI for {self.source}: no parameter uncertainty (SE or covariance) is available for it"
+        )
 
     def _metric(self, metrics: Mapping[str, ArrayLike], name: str) -> Float[Array, "*n"]:
         if name not in metrics:
@@ -132,7 +136,9 @@ RISK_FUNCTIONS: dict[str, AbstractRisk] = {
         ((_ACCEL,), (_ROTATION,), (_ACCEL, _ROTATION)),
         "Rowson & Duma, Ann Biomed Eng 41 (2013), combined probability",
     ),
-    "rowson_duma2013_linear": LogisticRisk(-10.028, (0.0509,), ((_ACCEL,),), _SINGLE_FIT + ", linear acceleration", 0.00279),
+    "rowson_duma2013_linear": LogisticRisk(
+        -10.028, (0.0509,), ((_ACCEL,),), _SINGLE_FIT + ", linear acceleration", 0.00279
+    ),
     "rowson_duma2013_rotational": LogisticRisk(
         -8.942, (0.0008,), ((_ROTATION,),), _SINGLE_FIT + ", rotational acceleration", 0.00005
     ),
@@ -163,7 +169,9 @@ def expected_concussions(
     if ci95 is None:
         return ExpectedConcussions(expected)
     lower, upper = ci95
-    return ExpectedConcussions(expected, jnp.sum(jnp.asarray(lower, dtype=float)), jnp.sum(jnp.asarray(upper, dtype=float)))
+    return ExpectedConcussions(
+        expected, jnp.sum(jnp.asarray(lower, dtype=float)), jnp.sum(jnp.asarray(upper, dtype=float))
+    )
 
 
 # Combined Metric normalisers: grand averages over all helmets the paper tested (eq. 8).
