@@ -23,7 +23,7 @@ import helmetopt  # noqa: F401  (float64)
 from helmetopt.io.plots import plot_force_stroke, plot_schedule
 from helmetopt.optimize.loop import optimize
 from helmetopt.optimize.problem import build_problem
-from helmetopt.optimize.validation import STROKE_M, closed_form_config, constant_force_errors
+from helmetopt.io.validation import STROKE_M, closed_form_config, constant_force_errors
 
 OUT = Path(__file__).parent / "out"
 

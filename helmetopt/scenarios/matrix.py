@@ -138,6 +138,9 @@ def _matrix_from(data: dict) -> TestMatrix:
     )
 
 
+MATRIX_TO_J211_SIGNS = (1.0, -1.0, -1.0)
+"""The matrix's head frame (x forward, y left, z up) in SAE J211 axes (y right, z down)."""
+
 MatrixSolver = ImpactorSolver | ExponentialDIRKSolver
 BATCH_SOLVER = ExponentialDIRKSolver(step_s=5.0e-5, num_steps=600, save_every=2)
 """Default for matrix evaluation, design optimisation and sweeps: 30 ms in 50 us steps,
@@ -182,13 +185,15 @@ def score_impact(
 ) -> MatrixMetrics:
     """Metrics of one impact. Linear acceleration is the head-CG acceleration along the
     impact line (the resultant, as the model is planar); rotation is about
-    ``rotation_axis`` (unit, head frame) for BrIC and DAMAGE."""
+    ``rotation_axis`` (unit, in the matrix's head frame: x forward, y left, z up) for
+    BrIC and DAMAGE, which take SAE J211 axes (x forward, y right, z down)."""
     time = trajectory.time_s
     accel_g = jnp.abs(trajectory.head_accel_m_s2) / STANDARD_GRAVITY_M_S2
     alpha = trajectory.angular_accel_rad_s2
     damage_model = DamageModel()
     step = time[1] - time[0]
-    damage_displacement = resultant(damage_model.displacement(step, alpha[:, None] * rotation_axis))
+    axis_j211 = rotation_axis * jnp.asarray(MATRIX_TO_J211_SIGNS)
+    damage_displacement = resultant(damage_model.displacement(step, alpha[:, None] * axis_j211))
     relative = jnp.abs(trajectory.relative_displacement_m)
     beta = damage_model.displacement_to_damage
     stroke_used = jnp.max(trajectory.stroke_m)
@@ -198,7 +203,7 @@ def score_impact(
         hic15=hic,
         peak_angular_accel_rad_s2=jnp.max(jnp.abs(alpha)),
         peak_angular_velocity_rad_s=jnp.max(jnp.abs(trajectory.angular_velocity_rad_s)),
-        bric=brain_injury_criterion(trajectory.angular_velocity_rad_s[:, None] * rotation_axis),
+        bric=brain_injury_criterion(trajectory.angular_velocity_rad_s[:, None] * axis_j211),
         damage=beta * jnp.max(damage_displacement),
         max_relative_displacement_m=jnp.max(relative),
         smooth_hic15=smooth_hic,
