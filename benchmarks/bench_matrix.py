@@ -43,7 +43,7 @@ from helmetopt.scenarios.matrix import (
 )
 
 REPORTED = tuple(name for name in MatrixMetrics.__dataclass_fields__ if not name.startswith("smooth_"))
-from helmetopt.solvers import LinearContactSystem
+from helmetopt.scenarios.impactor_fast import impactor_system
 
 
 SCIPY_ROUNDS = 5
@@ -58,9 +58,7 @@ def scipy_loop(matrix, pads):
     for index in range(matrix.num_tests):
         impactor = impactor_for_test(matrix, index, pad_for_test(pads, index))
         y0 = impactor.initial_state(matrix.speed_m_s[index])
-        system, _ = LinearContactSystem.from_dynamics(
-            impactor.dynamics, impactor.contact_strokes_m, impactor.contact_rates_m_s, impactor.contact_forces_N, y0, 3
-        )
+        system, _ = impactor_system(impactor, y0)
         problems.append((system, ravel_pytree(y0)[0]))
     return scipy_rk45_loop(problems, BATCH_SOLVER.horizon_s, t_eval=BATCH_SOLVER.sample_times_s())
 

@@ -7,6 +7,8 @@ limit from the stiff pad, and does identical work per test, so a vmapped batch a
 gradient are cheap. Accuracy against the adaptive reference: ``benchmarks/bench_accuracy.py``.
 """
 
+from collections.abc import Callable
+
 import equinox as eqx
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
@@ -15,6 +17,19 @@ from jaxtyping import ArrayLike
 from ..solvers import LinearContactSystem, ExponentialDIRKSolver
 from .impactor import LinearImpactor
 from .impactor_solve import ImpactTrajectory
+
+
+def impactor_system(impactor: LinearImpactor, y0) -> tuple[LinearContactSystem, Callable]:
+    """The impactor as the fixed-step solver's linear system with four nonlinear laws
+    (pad, facemask, shell spring, neck bending), and the unflattening of its state."""
+    return LinearContactSystem.from_dynamics(
+        impactor.dynamics,
+        impactor.contact_strokes_m,
+        impactor.contact_rates_m_s,
+        impactor.contact_forces_N,
+        y0,
+        num_contacts=4,
+    )
 
 
 def simulate_impact_fixed_step(
@@ -27,14 +42,7 @@ def simulate_impact_fixed_step(
     state): ``final_state`` carries NaN there rather than a wrong number.
     """
     y0 = impactor.initial_state(speed_m_s)
-    system, unflatten = LinearContactSystem.from_dynamics(
-        impactor.dynamics,
-        impactor.contact_strokes_m,
-        impactor.contact_rates_m_s,
-        impactor.contact_forces_N,
-        y0,
-        num_contacts=4,
-    )
+    system, unflatten = impactor_system(impactor, y0)
 
     def observe(flat_state, forces):
         y = unflatten(flat_state)
