@@ -19,6 +19,11 @@ def test_fingerprint_changes_with_the_problem_but_not_with_output_options():
     base = config_from_dict({})
     assert base.fingerprint() == config_from_dict({"output": {"plots": False}}).fingerprint()
     assert base.fingerprint() != config_from_dict({"design": {"num_knots": 5}}).fingerprint()
+    # How far to run and how often to report do not change where the run goes, so a
+    # checkpoint can be resumed with more iterations.
+    longer = {"adam_iterations": 200, "lbfgs_iterations": 5, "log_every": 1, "checkpoint_every": 7}
+    assert base.fingerprint() == config_from_dict({"optimizer": longer}).fingerprint()
+    assert base.fingerprint() != config_from_dict({"optimizer": {"learning_rate": 0.01}}).fingerprint()
 
 
 @pytest.mark.parametrize(

@@ -66,6 +66,33 @@ def test_resumed_run_equals_uninterrupted_run(tmp_path):
     np.testing.assert_array_equal(resumed.design.stroke_logit, reference.design.stroke_logit)
 
 
+def test_more_iterations_extend_a_checkpoint(tmp_path):
+    """A run resumed with more iterations continues from its checkpoint: the first 8
+    rows are the 8-iteration run's, 4 more follow, and Adam's schedule stays the one of
+    the run that started (so an interrupted run and a finished one extend alike)."""
+    problem = small_problem()
+    finished, interrupted = tmp_path / "finished.npz", tmp_path / "interrupted.npz"
+    short = _run(problem, checkpoint=finished, fingerprint="abc")
+    with pytest.raises(_Interrupt):
+        _run(problem, checkpoint=interrupted, fingerprint="abc", progress=_interrupt_after_five)
+    longer = dataclasses.replace(SETTINGS, adam_iterations=12)
+    lines = []
+    extended = _run(problem, longer, checkpoint=finished, fingerprint="abc", progress=lines.append)
+    assert lines[0].startswith("resumed") and "iteration 8" in lines[0] and "4 more to run" in lines[0]
+    assert extended.iterations == 12 and [r["iteration"] for r in extended.history] == list(range(12))
+    assert [r["objective"] for r in extended.history[:8]] == [r["objective"] for r in short.history]
+    assert extended.objective_final <= short.objective_final
+    from_interrupted = _run(problem, longer, checkpoint=interrupted, fingerprint="abc")
+    assert [r["objective"] for r in from_interrupted.history] == [r["objective"] for r in extended.history]
+    np.testing.assert_array_equal(from_interrupted.design.raw_log_area_steps, extended.design.raw_log_area_steps)
+    # Resuming the same count again runs nothing and returns the same result.
+    again = _run(problem, longer, checkpoint=finished, fingerprint="abc")
+    assert again.history == extended.history
+    # Fewer iterations than the checkpoint has run is an error, not a silent longer result.
+    with pytest.raises(InputError, match="past adam_iterations .* = 5; ask for at least 12"):
+        _run(problem, dataclasses.replace(SETTINGS, adam_iterations=5), checkpoint=finished, fingerprint="abc")
+
+
 def test_corrupt_or_foreign_checkpoint_is_an_error(tmp_path):
     problem = small_problem()
     corrupt = tmp_path / "corrupt.npz"

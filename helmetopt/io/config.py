@@ -107,9 +107,18 @@ class Config:
         return dataclasses.asdict(self)
 
     def fingerprint(self) -> str:
-        """Hash of everything that changes the optimisation (not the output options)."""
+        """Hash of everything that changes the path of the optimisation: not the output
+        options, and not the iteration counts or the log and checkpoint periods
+        (:data:`RESUMABLE_KEYS`), so that a checkpoint can be resumed with more
+        iterations (see :mod:`helmetopt.optimize.loop`)."""
         relevant = {k: v for k, v in self.as_dict().items() if k != "output"}
+        relevant["optimizer"] = {k: v for k, v in relevant["optimizer"].items() if k not in RESUMABLE_KEYS}
         return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
+
+
+RESUMABLE_KEYS = ("adam_iterations", "lbfgs_iterations", "log_every", "checkpoint_every")
+"""``[optimizer]`` keys that a resumed run may change: they say how far to run and how
+often to report, not where the run goes."""
 
 
 def _coerce(key: str, value, kind):

@@ -1,5 +1,6 @@
 """Checkpoint files of the optimisation loop: one ``.npz`` with every array leaf of the
-loop state and a JSON header (phase, iteration, history, config fingerprint).
+loop state and a JSON header (phase, iteration, history, config fingerprint, Adam's
+schedule horizon and the ``adam_iterations`` the run was asked for).
 
 A checkpoint that cannot be read, or that belongs to another configuration, raises
 :class:`~helmetopt._validate.InputError`: it is never silently ignored or overwritten.
@@ -17,7 +18,7 @@ import numpy as np
 
 from .._validate import InputError
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 def _arrays(state) -> tuple:
@@ -35,6 +36,8 @@ def save_checkpoint(path: Path, state, fingerprint: str) -> None:
         "iteration": state.iteration,
         "best_value": state.best_value,
         "history": state.history,
+        "schedule_iterations": state.schedule_iterations,
+        "adam_iterations": state.adam_iterations,
     }
     path = Path(path)
     temporary = path.with_name(path.name + ".tmp")
@@ -52,7 +55,10 @@ def load_checkpoint(path: Path, template, settings, fingerprint: str):
             stored = [np.asarray(data[f"leaf_{i}"]) for i in range(len(data.files) - 1)]
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as error:
         raise InputError(f"checkpoint {path} is corrupt ({type(error).__name__}); delete it to start afresh") from None
-    if header.get("format_version") != FORMAT_VERSION or header.get("fingerprint") != fingerprint:
+    if header.get("format_version") != FORMAT_VERSION:
+        raise InputError(f"checkpoint {path} has format {header.get('format_version')}, not {FORMAT_VERSION} "
+                         "(written by another helmetopt version); delete it or use --no-resume")
+    if header.get("fingerprint") != fingerprint:
         raise InputError(f"checkpoint {path} belongs to another configuration; delete it or use another --out")
     if header["phase"] != template.phase:
         opt_state = settings.optimizer(header["phase"]).init(template.trainable)
@@ -71,4 +77,6 @@ def load_checkpoint(path: Path, template, settings, fingerprint: str):
         best_trainable=best,
         best_value=float(header["best_value"]),
         history=list(header["history"]),
+        schedule_iterations=int(header["schedule_iterations"]),
+        adam_iterations=int(header["adam_iterations"]),
     )

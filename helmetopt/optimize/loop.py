@@ -5,6 +5,14 @@ trainable half of :func:`equinox.partition` is differentiated (docs/model.md sec
 The step is traced once per phase and reused (``step_trace_count`` counts traces).
 Runs are deterministic: no randomness anywhere, so a resumed run repeats an
 uninterrupted one step for step.
+
+A checkpoint may be resumed with more iterations than the run that wrote it (an
+extended run): it continues from the saved state and runs the extra ones. Adam's
+learning-rate schedule belongs to the run that started the checkpoint (its
+``adam_iterations`` is saved as ``schedule_iterations``), so extra Adam iterations past
+that horizon run at the schedule's final rate (``final_learning_fraction`` of the peak)
+instead of restarting the cosine; to restart it, start a new run from the design
+(``helmetopt optimize --init design.json``).
 """
 
 import dataclasses
@@ -17,6 +25,7 @@ from pathlib import Path
 import equinox as eqx
 import optax
 
+from .._validate import InputError
 from .batches import AbstractImpactBatch
 from .checkpoint import load_checkpoint, save_checkpoint
 from .objectives import DesignObjective
@@ -63,6 +72,11 @@ class OptimizerSettings:
     def iterations(self, phase: str) -> int:
         return self.adam_iterations if phase == "adam" else self.lbfgs_iterations
 
+    def scheduled_optimizer(self, phase: str, schedule_iterations: int) -> optax.GradientTransformationExtraArgs:
+        """:meth:`optimizer` with Adam's schedule decaying over ``schedule_iterations``
+        (the horizon of the run that started, which an extended run keeps)."""
+        return dataclasses.replace(self, adam_iterations=schedule_iterations).optimizer(phase)
+
 
 _TRACES = {"count": 0}
 
@@ -90,7 +104,9 @@ def _step(trainable, opt_state, frozen, objective, batch, optimizer):
 
 @dataclasses.dataclass
 class LoopState:
-    """Everything a resumed run needs: where it is, the parameters, optimiser state."""
+    """Everything a resumed run needs: where it is, the parameters, optimiser state,
+    Adam's schedule horizon (``schedule_iterations``) and the ``adam_iterations`` the
+    run was asked for when the state was saved."""
 
     phase: str
     iteration: int
@@ -99,6 +115,8 @@ class LoopState:
     best_trainable: DamperDesign
     best_value: float
     history: list[dict]
+    schedule_iterations: int
+    adam_iterations: int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,7 +144,27 @@ def _initial_state(design, spec, settings) -> LoopState:
     trainable, _ = eqx.partition(design, spec)
     phase = "adam" if settings.adam_iterations > 0 else "lbfgs"
     opt_state = settings.optimizer(phase).init(trainable)
-    return LoopState(phase, 0, trainable, opt_state, trainable, float("inf"), [])
+    return LoopState(phase, 0, trainable, opt_state, trainable, float("inf"), [],
+                     settings.adam_iterations, settings.adam_iterations)
+
+
+def _check_extension(state: LoopState, settings: OptimizerSettings, checkpoint: Path) -> LoopState:
+    """A resumed state may run more iterations than it was saved with, never fewer, and
+    cannot go back to Adam once it has moved on to L-BFGS."""
+    if state.phase == "lbfgs" and settings.adam_iterations != state.adam_iterations:
+        raise InputError(
+            f"checkpoint {checkpoint} has finished its Adam phase ({state.adam_iterations} iterations) and is in "
+            f"L-BFGS, so adam_iterations = {settings.adam_iterations} cannot change it; extend lbfgs_iterations "
+            "instead, or use --no-resume"
+        )
+    wanted = settings.iterations(state.phase)
+    if state.iteration > wanted:
+        key = "adam_iterations (--iterations)" if state.phase == "adam" else "lbfgs_iterations"
+        raise InputError(
+            f"checkpoint {checkpoint} is at {state.phase} iteration {state.iteration}, past {key} = {wanted}; "
+            f"ask for at least {state.iteration}, or use --no-resume to start afresh"
+        )
+    return dataclasses.replace(state, adam_iterations=settings.adam_iterations)
 
 
 def _next_phase(state: LoopState, settings: OptimizerSettings) -> LoopState | None:
@@ -150,17 +188,22 @@ def optimize(
     """Minimise ``objective`` over the leaves of ``design`` that ``spec`` marks True.
 
     With ``checkpoint`` the state is saved every ``checkpoint_every`` iterations and
-    at the end; an existing checkpoint with the same ``fingerprint`` is resumed.
+    at the end; an existing checkpoint with the same ``fingerprint`` is resumed, and
+    extended if ``settings`` asks for more iterations than it has run (see the module
+    docstring for the learning-rate schedule of the extra ones). The fingerprint should
+    leave out the iteration counts (:meth:`helmetopt.io.config.Config.fingerprint`).
     """
     _, frozen = eqx.partition(design, spec)
     state = _initial_state(design, spec, settings)
     if checkpoint is not None and checkpoint.exists():
-        state = load_checkpoint(checkpoint, state, settings, fingerprint)
-        progress(f"resumed from {checkpoint} at {state.phase} iteration {state.iteration}")
+        state = _check_extension(load_checkpoint(checkpoint, state, settings, fingerprint), settings, checkpoint)
+        extra = settings.iterations(state.phase) - state.iteration
+        progress(f"resumed from {checkpoint} at {state.phase} iteration {state.iteration}"
+                 + (f"; {extra} more to run" if extra else ""))
     start = time.perf_counter() - (state.history[-1]["time_s"] if state.history else 0.0)
     stop_reason = "iterations"
     while state is not None:
-        optimizer = settings.optimizer(state.phase)
+        optimizer = settings.scheduled_optimizer(state.phase, state.schedule_iterations)
         while state.iteration < settings.iterations(state.phase) and not _converged(state.history, state.phase, settings):
             trainable, opt_state, value, grad_norm = _step(
                 state.trainable, state.opt_state, frozen, objective, batch, optimizer
