@@ -4,7 +4,7 @@ import equinox as eqx
 import numpy as np
 
 from .._validate import require_choice
-from ..io.design import design_pads, read_design
+from ..io.design import read_design
 from ..metrics.risk import RISK_FUNCTIONS
 from ..scenarios.helmets import HELMET_MASS_KG, HELMETS, helmet_pads
 from ..scenarios.matrix import REPORTING_SOLVER, evaluate_matrix, load_test_matrix
@@ -40,7 +40,7 @@ def run(args) -> int:
         require_choice("location", name, matrix.location_names)
     if args.design is not None and args.helmet != "liquid":
         fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
-    pads = helmet_pads(args.helmet, matrix) if args.design is None else design_pads(read_design(args.design), matrix)
+    pads = helmet_pads(args.helmet, matrix) if args.design is None else read_design(args.design).pads(matrix)
     metrics = eqx.filter_jit(evaluate_matrix)(matrix, pads, REPORTING_SOLVER)
     if not bool(np.all(metrics.solver_succeeded)):
         failed = [label for label, ok in zip(matrix.test_labels(), np.asarray(metrics.solver_succeeded)) if not ok]

@@ -3,7 +3,7 @@
 from pathlib import Path
 
 from ..io.lsdyna import UNIT_SYSTEMS, keyword_text
-from ..io.results import read_design_locations
+from ..io.design import read_design
 
 
 def register(commands) -> None:
@@ -15,7 +15,7 @@ def register(commands) -> None:
 
 
 def run(args) -> int:
-    locations = read_design_locations(args.design)
+    locations = read_design(args.design).locations()
     args.output.write_text(keyword_text(locations, args.units))
     print(f"wrote {args.output} ({len(locations)} damper(s), units {args.units})")
     return 0

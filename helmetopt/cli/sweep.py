@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the headless backend)
 import numpy as np  # noqa: E402
 
-from ..io.design import design_pads, read_design  # noqa: E402
+from ..io.design import read_design  # noqa: E402
 from ..parallel import initialize_distributed  # noqa: E402
 from ..scenarios.helmets import HELMETS, helmet_pads  # noqa: E402
 from ..scenarios.matrix import load_test_matrix  # noqa: E402
@@ -53,7 +53,7 @@ def run(args) -> int:
     design = None if args.design is None else read_design(args.design)
 
     def pads_for(batch):
-        return helmet_pads(args.helmet, batch) if design is None else design_pads(design, batch)
+        return helmet_pads(args.helmet, batch) if design is None else design.pads(batch)
 
     try:
         stats = run_sweep(matrix, pads_for, args.samples, args.chunk, args.seed, distribution, progress=True)

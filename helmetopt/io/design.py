@@ -1,44 +1,196 @@
-"""Read a fluid-damper design file (``design.json`` of ``helmetopt optimize``) into pads.
+"""Read a fluid-damper design file (``design.json`` of ``helmetopt optimize``) into a design.
 
 Keys: ``knot_stroke_m`` (knot strokes [m]: one list for every location, or one list
 per location), ``area_m2`` (orifice area [m^2] at each knot, same shape, strictly
-decreasing), ``k_h`` (hydraulic constant [N s^2 m^2]) and ``max_stroke_m`` (one value,
-one per location in the matrix's order, or a mapping location -> value [m]).
+decreasing), ``k_h`` (hydraulic constant [N s^2 m^2]: one value, one per location or a
+mapping location -> value) and ``max_stroke_m`` (one value, one per location, or a
+mapping location -> value [m]). Optional: ``location_names`` (the locations the lists
+follow; without it, per-location lists follow the NFL matrix's order, and flat lists
+and scalars make one design for every location), ``region_index`` (locations that
+share a schedule and k_h; without it each location is its own region),
+``stroke_bounds_m`` ([D_min, D_max] of the run that wrote it), ``piston_area_m2`` (for
+the LS-DYNA export). Every other key (objective, metrics, solver, config, software) is
+kept as :attr:`DesignFile.metadata`.
+
+:func:`read_design` returns a :class:`DesignFile`: its ``design`` is the
+:class:`~helmetopt.optimize.parameters.DamperDesign` that the optimiser works on, and
+:meth:`DesignFile.pads` gives the pads that ``helmetopt evaluate``, ``helmetopt sweep``
+and :func:`~helmetopt.scenarios.matrix.evaluate_matrix` take. All knots of a design
+sit at the same fractions of each location's stroke (as every design ``optimize``
+writes); a file whose fractions differ between locations is rejected.
 """
 
+import dataclasses
 import json
 from pathlib import Path
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._validate import InputError, require_positive
-from ..models.pads import FluidDamper, KnotOrifice
-from ..scenarios.matrix import TestMatrix
+from ..models.pads import FluidDamper
+from ..models.pads.fluid import DEFAULT_PISTON_AREA_M2
+from ..optimize.parameters import DamperDesign
+from ..scenarios.matrix import TestMatrix, load_test_matrix
 
 REQUIRED_KEYS = ("knot_stroke_m", "area_m2", "k_h", "max_stroke_m")
+DESIGN_KEYS = (*REQUIRED_KEYS, "format", "location_names", "region_index", "stroke_bounds_m", "piston_area_m2")
+"""Keys that describe the design; the rest of a design file is metadata."""
+DESIGN_FORMAT = "helmetopt-design/1"
+SHARED_LOCATION = "all"
+"""Name of the single location of a design that applies to every location."""
 
 
-def read_design(path: str | Path) -> dict:
-    """The design file's JSON object; one-line :class:`InputError` if unreadable."""
+@dataclasses.dataclass(frozen=True)
+class DesignFile:
+    """A design read from a file: the damper design, its locations, and the rest.
+
+    ``design`` has one stroke per entry of ``location_names``; a design with a single
+    location (a drop-scenario design, or flat lists) applies to every location it is
+    asked for. ``metadata`` holds the file's other keys; ``source`` names the file.
+    """
+
+    design: DamperDesign
+    location_names: tuple[str, ...]
+    piston_area_m2: float = DEFAULT_PISTON_AREA_M2
+    metadata: dict = dataclasses.field(default_factory=dict)
+    source: str = ""
+
+    def location_rows(self, names) -> np.ndarray:
+        """For each of ``names``, the design's location that serves it."""
+        names = tuple(names)
+        if len(self.location_names) == 1:
+            return np.zeros(len(names), dtype=int)
+        unknown = [name for name in names if name not in self.location_names]
+        if unknown:
+            raise InputError(
+                f"design {self.source!r} has locations {', '.join(self.location_names)}, not "
+                f"{', '.join(unknown)}; give a design for these locations or one shared by all"
+            )
+        return np.asarray([self.location_names.index(name) for name in names])
+
+    def pads(self, matrix: TestMatrix) -> FluidDamper:
+        """One fluid damper per test of ``matrix`` (stacked along a leading axis)."""
+        rows = jnp.asarray(self.location_rows(matrix.location_names))
+        return self.design.pads(rows[matrix.location_index])
+
+    def starting_design(self, names, stroke_bounds_m: tuple[float, float]) -> DamperDesign:
+        """This design on the locations ``names`` (in that order), with the stroke
+        bounds [m] of a new run: the start of ``helmetopt optimize --init``. Regions
+        that none of ``names`` uses are dropped; the strokes must lie strictly inside
+        the bounds (or equal them both, for a fixed stroke)."""
+        rows = self.location_rows(names)
+        regions = np.asarray(self.design.region_index)[rows]
+        used, new_regions = np.unique(regions, return_inverse=True)
+        try:
+            return DamperDesign.from_knot_areas(
+                np.asarray(self.design.knot_fractions),
+                np.asarray(self.design.knot_areas_m2())[used],
+                np.asarray(self.design.hydraulic_constant_N_s2_m2())[used],
+                np.asarray(self.design.max_stroke_m())[rows],
+                stroke_bounds_m,
+                new_regions,
+            )
+        except (InputError, ValueError) as error:
+            raise InputError(f"starting design {self.source!r}: {error}") from None
+
+    def locations(self) -> list[dict]:
+        """Per-location dictionaries (``name``, ``region``, ``max_stroke_m``,
+        ``knot_stroke_m``, ``area_m2``, ``k_h``, ``piston_area_m2``), as the LS-DYNA
+        export (:func:`helmetopt.io.lsdyna.keyword_text`) takes them."""
+        design = self.design
+        fractions = np.asarray(design.knot_fractions)
+        areas = np.asarray(design.knot_areas_m2())
+        k_h = np.asarray(design.hydraulic_constant_N_s2_m2())
+        strokes = np.asarray(design.max_stroke_m())
+        regions = np.asarray(design.region_index)
+        return [
+            {"name": name, "region": int(regions[i]), "max_stroke_m": float(strokes[i]),
+             "knot_stroke_m": (fractions * strokes[i]).tolist(), "area_m2": areas[regions[i]].tolist(),
+             "k_h": float(k_h[regions[i]]), "piston_area_m2": self.piston_area_m2}
+            for i, name in enumerate(self.location_names)
+        ]
+
+
+def read_design(path: str | Path) -> DesignFile:
+    """The design in a design file; a one-line :class:`InputError` if the file is
+    missing, is not JSON, lacks a required key or describes no valid damper."""
     try:
-        design = json.loads(Path(path).read_text())
+        record = json.loads(Path(path).read_text())
     except FileNotFoundError:
         raise InputError(f"design file {str(path)!r} not found") from None
-    except (OSError, json.JSONDecodeError) as error:
-        raise InputError(f"cannot read design file {str(path)!r}: {error}") from None
-    if not isinstance(design, dict):
-        raise InputError(f"design file {str(path)!r} must hold a JSON object with keys {', '.join(REQUIRED_KEYS)}")
-    missing = [key for key in REQUIRED_KEYS if key not in design]
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise InputError(f"cannot read design file {str(path)!r}: {error}".replace("\n", " ")) from None
+    return design_from_record(record, str(path))
+
+
+def design_from_record(record, source: str = "design") -> DesignFile:
+    """A :class:`DesignFile` from a design file's parsed JSON object."""
+    if not isinstance(record, dict):
+        raise InputError(f"design file {source!r} must hold a JSON object with keys {', '.join(REQUIRED_KEYS)}")
+    missing = [key for key in REQUIRED_KEYS if key not in record]
     if missing:
-        raise InputError(f"design file {str(path)!r} lacks {', '.join(missing)}; it needs {', '.join(REQUIRED_KEYS)}")
-    return design
+        raise InputError(f"design file {source!r} lacks {', '.join(missing)}; it needs {', '.join(REQUIRED_KEYS)}")
+    if "format" in record and record["format"] != DESIGN_FORMAT:
+        raise InputError(f"design file {source!r} has format {record['format']!r}; this helmetopt reads {DESIGN_FORMAT!r}")
+    names = _location_names(record)
+    knots = _schedule("knot_stroke_m", record["knot_stroke_m"], names)
+    areas = _schedule("area_m2", record["area_m2"], names)
+    if knots.shape != areas.shape:
+        raise InputError(f"design knot_stroke_m {list(knots.shape)} and area_m2 {list(areas.shape)} must match in shape")
+    strokes = _one_per_location("max_stroke_m", record["max_stroke_m"], names)
+    require_positive("design max_stroke_m [m]", strokes)
+    k_h = _one_per_location("k_h", record["k_h"], names)
+    require_positive("design k_h [N s^2 m^2]", k_h)
+    fractions = knots / strokes[:, None]
+    if np.any(np.diff(fractions, axis=1) <= 0) or np.any(fractions < 0) or np.any(fractions > 1 + 1e-9):
+        raise InputError("design knot_stroke_m must increase from 0 up to at most max_stroke_m at every location")
+    if not np.allclose(fractions, fractions[0], rtol=0, atol=1e-9):
+        raise InputError("design knot_stroke_m must sit at the same fractions of max_stroke_m at every location")
+    regions = _regions(record.get("region_index"), len(names))
+    first = [int(np.flatnonzero(regions == r)[0]) for r in range(regions.max() + 1)]
+    for i, r in enumerate(regions):
+        if not (np.allclose(areas[i], areas[first[r]], rtol=1e-12, atol=0) and np.isclose(k_h[i], k_h[first[r]], rtol=1e-12)):
+            raise InputError(f"design locations {names[first[r]]} and {names[i]} share region {r} "
+                             "but differ in area_m2 or k_h")
+    try:
+        design = DamperDesign.from_knot_areas(
+            fractions[0], areas[first], k_h[first], strokes, _stroke_bounds(record, strokes), regions
+        )
+    except (InputError, ValueError) as error:
+        raise InputError(f"design area_m2: {error}") from None
+    piston = float(record.get("piston_area_m2", DEFAULT_PISTON_AREA_M2))
+    require_positive("design piston_area_m2 [m^2]", piston)
+    metadata = {key: value for key, value in record.items() if key not in DESIGN_KEYS}
+    return DesignFile(design, names, piston, metadata, source)
+
+
+def design_pads(design, matrix: TestMatrix) -> FluidDamper:
+    """Batched fluid-damper pads (one per test) from a :class:`DesignFile` or a design
+    file's parsed JSON object."""
+    if not isinstance(design, DesignFile):
+        design = design_from_record(design)
+    return design.pads(matrix)
+
+
+def _location_names(record: dict) -> tuple[str, ...]:
+    """The file's locations: ``location_names``, else the mapping's keys, else one
+    shared location for flat lists and scalars, else the NFL matrix's order."""
+    names = record.get("location_names")
+    if names is not None:
+        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names) \
+                or len(set(names)) != len(names):
+            raise InputError(f"design location_names must be a list of distinct names, got {names!r}")
+        return tuple(names)
+    shaped = [np.ndim(record[key]) for key in ("knot_stroke_m", "area_m2") if not isinstance(record[key], dict)]
+    per_location = [record[key] for key in ("max_stroke_m", "k_h") if isinstance(record[key], (dict, list))]
+    if all(n <= 1 for n in shaped) and not per_location:
+        return (SHARED_LOCATION,)
+    return load_test_matrix().location_names
 
 
 def _per_location(name: str, value, locations: tuple[str, ...]) -> np.ndarray:
-    """A [n_locations, ...] array from one shared value, a per-location list or a mapping."""
-    n = len(locations)
+    """An array from one shared value, a per-location list or a location mapping."""
     if isinstance(value, dict):
         unknown = sorted(set(value) - set(locations))
         absent = [loc for loc in locations if loc not in value]
@@ -47,12 +199,10 @@ def _per_location(name: str, value, locations: tuple[str, ...]) -> np.ndarray:
                 f"design {name}: unknown location(s) {unknown} / missing {absent}; locations are {', '.join(locations)}"
             )
         value = [value[loc] for loc in locations]
-        return np.asarray(value, dtype=float)
     try:
-        array = np.asarray(value, dtype=float)
-    except ValueError:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
         raise InputError(f"design {name} must be numbers (a ragged or non-numeric list was given)") from None
-    return array
 
 
 def _schedule(name: str, value, locations) -> np.ndarray:
@@ -67,28 +217,36 @@ def _schedule(name: str, value, locations) -> np.ndarray:
     return array
 
 
-def design_pads(design: dict, matrix: TestMatrix):
-    """Batched fluid-damper pads (one per test) from a design dictionary."""
-    locations = matrix.location_names
-    knots = _schedule("knot_stroke_m", design["knot_stroke_m"], locations)
-    areas = _schedule("area_m2", design["area_m2"], locations)
-    if knots.shape != areas.shape:
-        raise InputError(f"design knot_stroke_m {list(knots.shape)} and area_m2 {list(areas.shape)} must match in shape")
-    strokes = _per_location("max_stroke_m", design["max_stroke_m"], locations)
-    strokes = np.broadcast_to(strokes, (len(locations),)) if strokes.ndim == 0 else strokes
-    if strokes.shape != (len(locations),):
-        raise InputError(f"design max_stroke_m has shape {list(strokes.shape)}; give one value or {len(locations)}")
-    require_positive("design max_stroke_m [m]", strokes)
-    require_positive("design k_h [N s^2 m^2]", design["k_h"])
-    fractions = knots / strokes[:, None]
-    if np.any(np.diff(fractions, axis=1) <= 0) or np.any(fractions < 0) or np.any(fractions > 1 + 1e-9):
-        raise InputError("design knot_stroke_m must increase from 0 up to at most max_stroke_m at every location")
-    try:
-        per_location = [
-            FluidDamper(KnotOrifice.from_areas(fractions[i], areas[i]), strokes[i], design["k_h"])
-            for i in range(len(locations))
-        ]
-    except ValueError as error:
-        raise InputError(f"design area_m2: {error}") from None
-    index = np.asarray(matrix.location_index)
-    return jax.tree.map(lambda *leaves: jnp.stack(leaves)[index], *per_location)
+def _one_per_location(name: str, value, locations) -> np.ndarray:
+    array = _per_location(name, value, locations)
+    array = np.broadcast_to(array, (len(locations),)) if array.ndim == 0 else array
+    if array.shape != (len(locations),):
+        raise InputError(f"design {name} has shape {list(array.shape)}; give one value or {len(locations)}")
+    return np.array(array)
+
+
+def _regions(value, num_locations: int) -> np.ndarray:
+    if value is None:
+        return np.arange(num_locations)
+    regions = np.asarray(value)
+    if regions.shape != (num_locations,) or not np.issubdtype(regions.dtype, np.integer) or regions.min() < 0 \
+            or set(regions.tolist()) != set(range(regions.max() + 1)):
+        raise InputError(f"design region_index must give each of the {num_locations} location(s) a region "
+                         f"numbered 0, 1, ... with none skipped, got {value!r}")
+    return regions
+
+
+def _stroke_bounds(record: dict, strokes: np.ndarray) -> tuple[float, float]:
+    """The design's stroke bounds [m]: the file's ``stroke_bounds_m``, else those of its
+    configuration echo, when they hold every stroke (strictly inside, or equal to both);
+    else bounds around the strokes. They shape only a continued optimisation."""
+    config = (record.get("config") or {}).get("design", {}) if isinstance(record.get("config"), dict) else {}
+    for bounds in (record.get("stroke_bounds_m"), (config.get("min_stroke_m"), config.get("max_stroke_m"))):
+        try:
+            low, high = (float(b) for b in bounds)
+        except (TypeError, ValueError):
+            continue
+        if 0 < low == high and np.all(strokes == low) or 0 < low < high and np.all((low < strokes) & (strokes < high)):
+            return low, high
+    low, high = float(strokes.min()), float(strokes.max())
+    return (low, high) if low == high else (0.5 * low, 2.0 * high)

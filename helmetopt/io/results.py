@@ -15,13 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validate import InputError
-from .design import read_design
+from .design import DESIGN_FORMAT, read_design
 from ..cli._common import to_jsonable
 from ..models.pads.fluid import DEFAULT_PISTON_AREA_M2
 from ..optimize.parameters import DamperDesign
-
-DESIGN_FORMAT = "helmetopt-design/1"
 
 
 def software_versions() -> dict[str, str]:
@@ -39,17 +36,18 @@ def design_record(design: DamperDesign, location_names: tuple[str, ...]) -> dict
     """The design's keys of design.json, in the layout ``helmetopt evaluate --design``
     reads (:mod:`helmetopt.io.design`): one location gives flat lists and scalars, which
     apply to every location of the matrix; several give per-location lists and a
-    location -> stroke mapping."""
+    location -> stroke mapping. ``stroke_bounds_m`` are the run's [D_min, D_max] [m]."""
     areas = np.asarray(design.knot_areas_m2())
     k_h = np.asarray(design.hydraulic_constant_N_s2_m2())
     strokes = np.asarray(design.max_stroke_m())
     regions = np.asarray(design.region_index)
     knots = np.asarray(design.knot_fractions)[None, :] * strokes[:, None]
+    bounds = [float(design.min_stroke_m), float(design.max_stroke_bound_m)]
     if len(location_names) == 1:
         return {"location_names": list(location_names), "knot_stroke_m": knots[0].tolist(),
                 "area_m2": areas[regions[0]].tolist(), "k_h": float(k_h[regions[0]]),
                 "max_stroke_m": float(strokes[0]), "region_index": regions.tolist(),
-                "piston_area_m2": DEFAULT_PISTON_AREA_M2}
+                "stroke_bounds_m": bounds, "piston_area_m2": DEFAULT_PISTON_AREA_M2}
     return {
         "location_names": list(location_names),
         "knot_stroke_m": knots.tolist(),
@@ -58,6 +56,7 @@ def design_record(design: DamperDesign, location_names: tuple[str, ...]) -> dict
         "k_h": float(k_h[0]) if np.all(k_h == k_h[0]) else k_h[regions].tolist(),
         "max_stroke_m": dict(zip(location_names, strokes.tolist())),
         "region_index": regions.tolist(),
+        "stroke_bounds_m": bounds,
         "piston_area_m2": DEFAULT_PISTON_AREA_M2,
     }
 
@@ -69,25 +68,9 @@ def write_design(path: Path, record: dict, summary: dict, config: dict) -> None:
 
 def read_design_locations(path: Path) -> list[dict]:
     """Per-location dictionaries (``name``, ``region``, ``max_stroke_m``,
-    ``knot_stroke_m``, ``area_m2``, ``k_h``, ``piston_area_m2``) of a design.json."""
-    record = read_design(path)
-    names = record.get("location_names") or ["all"]
-    n = len(names)
-    strokes = record["max_stroke_m"]
-    strokes = [strokes[name] for name in names] if isinstance(strokes, dict) else np.broadcast_to(strokes, (n,)).tolist()
-    knots, areas = (np.asarray(record[key], dtype=float) for key in ("knot_stroke_m", "area_m2"))
-    knots, areas = (np.broadcast_to(a, (n, a.shape[-1])) if a.ndim == 1 else a for a in (knots, areas))
-    k_h = np.broadcast_to(np.asarray(record["k_h"], dtype=float), (n,))
-    regions = record.get("region_index") or list(range(n))
-    if knots.shape != areas.shape or knots.shape[0] != n:
-        raise InputError(f"design file {path}: knot_stroke_m {list(knots.shape)} and area_m2 {list(areas.shape)} "
-                         f"must both give {n} location(s)")
-    return [
-        {"name": name, "region": int(regions[i]), "max_stroke_m": float(strokes[i]),
-         "knot_stroke_m": knots[i].tolist(), "area_m2": areas[i].tolist(), "k_h": float(k_h[i]),
-         "piston_area_m2": float(record.get("piston_area_m2", DEFAULT_PISTON_AREA_M2))}
-        for i, name in enumerate(names)
-    ]
+    ``knot_stroke_m``, ``area_m2``, ``k_h``, ``piston_area_m2``) of a design.json
+    (:meth:`helmetopt.io.design.DesignFile.locations`)."""
+    return read_design(path).locations()
 
 
 def write_history(path: Path, history: list[dict]) -> None:

@@ -1,0 +1,124 @@
+"""design.json round trip: read_design gives back the DamperDesign that was written,
+and unreadable design files stop every command with one line and exit 2."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from design_problem import SETTINGS, small_problem
+from helmetopt import InputError
+from helmetopt.cli import main
+from helmetopt.io.design import DesignFile, read_design
+from helmetopt.io.results import design_record, write_design
+from helmetopt.models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
+from helmetopt.models.pads.orifice import default_knot_fractions
+from helmetopt.optimize.loop import optimize
+from helmetopt.optimize.parameters import DamperDesign
+from helmetopt.scenarios.matrix import load_test_matrix
+
+
+def _assert_same_pads(a, b, rtol=1e-12):
+    leaves_a, tree_a = jax.tree.flatten(a)
+    leaves_b, tree_b = jax.tree.flatten(b)
+    assert tree_a == tree_b
+    for x, y in zip(leaves_a, leaves_b):
+        np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=rtol, atol=0)
+
+
+def _per_region_design(seed=0):
+    """Eight locations, each its own region, strokes inside [35, 40] mm."""
+    rng = np.random.default_rng(seed)
+    fractions = default_knot_fractions(6)
+    areas = np.sort(rng.uniform(2e-6, 2e-4, size=(8, 6)), axis=1)[:, ::-1]
+    k_h = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 * rng.uniform(0.8, 1.2, size=8)
+    return DamperDesign.from_knot_areas(fractions, areas, k_h, rng.uniform(0.036, 0.039, 8), (0.035, 0.040), np.arange(8))
+
+
+def test_optimised_design_round_trips_through_design_json(tmp_path):
+    design, spec, objective, batch = small_problem()
+    result = optimize(design, spec, objective, batch, SETTINGS)
+    path = tmp_path / "design.json"
+    write_design(path, design_record(result.design, batch.location_names), {"objective_final": 1.0}, {})
+    read = read_design(path)
+    assert isinstance(read, DesignFile) and isinstance(read.design, DamperDesign)
+    assert read.location_names == ("drop",) and read.metadata["objective_final"] == 1.0
+    _assert_same_pads(result.design.pads(batch.location_index), read.design.pads(batch.location_index))
+    # The same design serves every location of the matrix (one design for the helmet).
+    matrix = load_test_matrix()
+    _assert_same_pads(result.design.pads(np.zeros(matrix.num_tests, dtype=int)), read.pads(matrix))
+    # As the start of a new run with the same bounds it is the same design again.
+    start = read.starting_design(("drop",), (0.035, 0.040))
+    _assert_same_pads(result.design.pads(batch.location_index), start.pads(batch.location_index))
+
+
+def test_per_region_matrix_design_round_trips_by_location(tmp_path):
+    matrix = load_test_matrix()
+    design = _per_region_design()
+    path = tmp_path / "design.json"
+    write_design(path, design_record(design, matrix.location_names), {}, {})
+    read = read_design(path)
+    assert read.location_names == matrix.location_names
+    _assert_same_pads(design.pads(matrix.location_index), read.pads(matrix))
+    np.testing.assert_array_equal(read.design.region_index, np.arange(8))
+    # Locations are matched by name, not by position.
+    record = json.loads(path.read_text())
+    order = [7, 3, 0, 1, 2, 4, 6, 5]
+    shuffled = {**record, "location_names": [record["location_names"][i] for i in order],
+                "knot_stroke_m": [record["knot_stroke_m"][i] for i in order],
+                "area_m2": [record["area_m2"][i] for i in order],
+                "k_h": [record["k_h"][i] for i in order], "region_index": list(range(8))}
+    path.write_text(json.dumps(shuffled))
+    _assert_same_pads(design.pads(matrix.location_index), read_design(path).pads(matrix))
+    # The LS-DYNA view gives each location its own schedule and k_h.
+    locations = read.locations()
+    assert [loc["name"] for loc in locations] == list(matrix.location_names)
+    np.testing.assert_allclose(locations[3]["area_m2"], np.asarray(design.knot_areas_m2())[3], rtol=1e-12)
+    assert locations[3]["k_h"] == pytest.approx(float(design.hydraulic_constant_N_s2_m2()[3]), rel=1e-12)
+
+
+def test_starting_design_checks_the_new_bounds(tmp_path):
+    matrix = load_test_matrix()
+    path = tmp_path / "design.json"
+    write_design(path, design_record(_per_region_design(), matrix.location_names), {}, {})
+    with pytest.raises(InputError, match="starting design .* strictly inside the bounds"):
+        read_design(path).starting_design(matrix.location_names, (0.030, 0.036))
+    with pytest.raises(InputError, match="has locations A, AP, .* not drop"):
+        read_design(path).starting_design(("drop",), (0.035, 0.040))
+
+
+@pytest.mark.parametrize(
+    "content, fragment",
+    [
+        (None, "not found"),
+        ("{not json", "cannot read design file"),
+        (b"\xff\xfe\x00binary", "cannot read design file"),
+        ("[1, 2]", "must hold a JSON object"),
+        (json.dumps({"k_h": 0.002, "area_m2": [1e-5, 1e-6]}), "lacks knot_stroke_m, max_stroke_m"),
+        (json.dumps({"knot_stroke_m": [0, 0.02], "area_m2": [1e-6, 1e-5], "k_h": 1e-6, "max_stroke_m": 0.04}),
+         "strictly decrease"),
+        (json.dumps({"knot_stroke_m": [0, "x"], "area_m2": [1e-5, 1e-6], "k_h": 1e-6, "max_stroke_m": 0.04}),
+         "must be numbers"),
+    ],
+)
+def test_unreadable_design_files_exit_2_with_one_line_in_every_command(tmp_path, capsys, content, fragment):
+    path = tmp_path / "design.json"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    elif content is not None:
+        path.write_text(content)
+    with pytest.raises(InputError, match=fragment):
+        read_design(path)
+    commands = [
+        ["evaluate", "--helmet", "liquid", "--design", str(path)],
+        ["export-lsdyna", str(path), "-o", str(tmp_path / "x.k")],
+        ["sweep", "--samples", "10", "--design", str(path), "--out", str(tmp_path / "s")],
+    ]
+    for argv in commands:
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        err = capsys.readouterr().err
+        assert exit_.value.code == 2, argv
+        assert err.startswith("helmetopt: error: ") and err.count("\n") == 1 and "Traceback" not in err, argv
+        assert fragment in err, argv
