@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from helmetopt.cli.main import main
@@ -81,3 +82,42 @@ def test_export_of_a_missing_design_is_a_one_line_error(tmp_path, capsys):
         main(["export-lsdyna", str(tmp_path / "none.json"), "-o", str(tmp_path / "x.k")])
     assert exit_.value.code == 2
     assert "not found" in capsys.readouterr().err
+
+
+def _optimize_json(capsys, *argv):
+    assert main(["optimize", *argv, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_more_iterations_extend_the_run_and_init_starts_from_a_design(tmp_path, capsys):
+    config = tmp_path / "config.toml"
+    config.write_text(CONFIG + "[output]\nplots = false\n")
+    out = tmp_path / "out"
+    first = _optimize_json(capsys, "--config", str(config), "--out", str(out), "--iterations", "8")
+    assert first["iterations"] == 8
+    # Same --out, more iterations: the checkpoint is continued, not refused.
+    extended = _optimize_json(capsys, "--config", str(config), "--out", str(out), "--iterations", "12")
+    assert extended["iterations"] == 12
+    rows = (out / "history.csv").read_text().splitlines()[1:]
+    assert len(rows) == 12
+    assert extended["objective_initial"] == first["objective_initial"]
+    assert extended["objective_final"] <= first["objective_final"]
+    # Fewer iterations than the checkpoint holds: one line, exit 2.
+    with pytest.raises(SystemExit) as exit_:
+        main(["optimize", "--config", str(config), "--out", str(out), "--iterations", "5"])
+    assert exit_.value.code == 2 and "ask for at least 12" in capsys.readouterr().err
+    # A new run from the saved design starts where the first one ended.
+    again = _optimize_json(capsys, "--config", str(config), "--out", str(tmp_path / "again"),
+                           "--init", str(out / "design.json"), "--iterations", "2")
+    for name, values in extended["metrics_final"].items():
+        np.testing.assert_allclose(again["metrics_initial"][name], values, rtol=1e-9, err_msg=name)
+    assert again["objective_initial"] == pytest.approx(1.1, rel=1e-9)  # re-calibrated at the new start
+    assert json.loads((tmp_path / "again" / "design.json").read_text())["config"]["design"]["init"] == str(out / "design.json")
+    # The starting design is part of the checkpoint's configuration.
+    other = tmp_path / "other.json"
+    record = json.loads((out / "design.json").read_text())
+    other.write_text(json.dumps({**record, "max_stroke_m": 0.037, "knot_stroke_m": [0.037 * f for f in (0, 0.4375, 0.75, 0.9375, 1)]}))
+    with pytest.raises(SystemExit) as exit_:
+        main(["optimize", "--config", str(config), "--out", str(tmp_path / "again"), "--init", str(other),
+              "--iterations", "2"])
+    assert exit_.value.code == 2 and "another configuration" in capsys.readouterr().err

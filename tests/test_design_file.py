@@ -110,9 +110,12 @@ def test_unreadable_design_files_exit_2_with_one_line_in_every_command(tmp_path,
         path.write_text(content)
     with pytest.raises(InputError, match=fragment):
         read_design(path)
+    config = tmp_path / "c.toml"
+    config.write_text('[scenario]\nkind = "drop"\nhead = "rigid"\nnum_samples = 256\n')
     commands = [
         ["evaluate", "--helmet", "liquid", "--design", str(path)],
         ["export-lsdyna", str(path), "-o", str(tmp_path / "x.k")],
+        ["optimize", "--config", str(config), "--init", str(path), "--out", str(tmp_path / "o")],
         ["sweep", "--samples", "10", "--design", str(path), "--out", str(tmp_path / "s")],
     ]
     for argv in commands:
@@ -122,3 +125,4 @@ def test_unreadable_design_files_exit_2_with_one_line_in_every_command(tmp_path,
         assert exit_.value.code == 2, argv
         assert err.startswith("helmetopt: error: ") and err.count("\n") == 1 and "Traceback" not in err, argv
         assert fragment in err, argv
+    assert not (tmp_path / "o").exists()  # nothing written for a bad start

@@ -9,6 +9,7 @@ import equinox as eqx
 import numpy as np
 
 from ..io.config import load_config
+from ..io.design import read_design
 from ..io.plots import plot_force_stroke, plot_history, plot_metrics, plot_schedule
 from ..io.results import design_record, write_design, write_history
 from ..models.head import RigidHead
@@ -27,7 +28,10 @@ def register(commands) -> None:
     parser.add_argument("--config", type=Path, help="TOML configuration (default: built-in)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results/)")
     parser.add_argument("--head", choices=["rigid", "thim-ap", "thim-lr"], help="override [scenario] head")
-    parser.add_argument("--iterations", type=int, help="override [optimizer] adam_iterations")
+    parser.add_argument("--iterations", type=int,
+                        help="override [optimizer] adam_iterations; more than a checkpoint in --out has run extends it")
+    parser.add_argument("--init", type=Path, metavar="DESIGN.json",
+                        help="start from a saved design (overrides [design] init)")
     parser.add_argument("--stroke", type=positive_float("stroke", "m"), help="fix the stroke D [m] (both bounds)")
     parser.add_argument("--no-resume", action="store_true", help="ignore and overwrite an existing checkpoint")
     parser.add_argument("--json", action="store_true", help="print one JSON summary object")
@@ -45,6 +49,8 @@ def _overridden(config, args):
     if args.stroke:
         design = dataclasses.replace(config.design, min_stroke_m=args.stroke, max_stroke_m=args.stroke, initial_stroke_m=args.stroke)
         config = dataclasses.replace(config, design=design)
+    if args.init is not None:
+        config = dataclasses.replace(config, design=dataclasses.replace(config.design, init=str(args.init)))
     return config
 
 
@@ -54,12 +60,13 @@ def _metrics_table(metrics: dict) -> dict:
 
 def run(args) -> int:
     config = _overridden(load_config(args.config), args)
+    start = read_design(config.design.init).starting_design if config.design.init else None
+    problem = build_problem(config, start)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     checkpoint = out / "checkpoint.npz" if config.output.checkpoint else None
     if checkpoint is not None and args.no_resume and checkpoint.exists():
         checkpoint.unlink()
-    problem = build_problem(config)
     progress = (lambda line: sys.stderr.write(line + "\n")) if not args.json else (lambda line: None)
     try:
         result = optimize(problem.design, problem.spec, problem.objective, problem.batch, config.optimizer,

@@ -55,6 +55,12 @@ class DesignConfig:
     ``floor_fraction * A_0``. ``closed_form``: paper eq. 7 sampled at the knots.
     ``per_region``: one schedule and k_h per location instead of one for the helmet.
     ``train``: the parameter groups the optimiser may change.
+    ``init``: a design file (``design.json`` of an earlier run, or any file
+    :func:`helmetopt.io.design.read_design` reads) to start from instead; its knots,
+    regions, k_h, areas and strokes replace ``num_knots``, ``initial``,
+    ``initial_area_m2``, ``initial_stop_fraction``, ``taper``, ``floor_fraction``,
+    ``hydraulic_constant_N_s2_m2``, ``initial_stroke_m`` and ``per_region``, and its
+    strokes must lie inside the bounds. ``helmetopt optimize --init FILE`` sets it.
     """
 
     num_knots: int = 8
@@ -69,6 +75,7 @@ class DesignConfig:
     initial_stroke_m: float = 0.0
     per_region: bool = False
     train: tuple[str, ...] = ("schedule", "area_scale", "stroke")
+    init: str = ""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,6 +120,11 @@ class Config:
         iterations (see :mod:`helmetopt.optimize.loop`)."""
         relevant = {k: v for k, v in self.as_dict().items() if k != "output"}
         relevant["optimizer"] = {k: v for k, v in relevant["optimizer"].items() if k not in RESUMABLE_KEYS}
+        if self.design.init:  # the starting design's contents, not only its file name
+            try:
+                relevant["init_sha256"] = hashlib.sha256(Path(self.design.init).read_bytes()).hexdigest()
+            except OSError:
+                relevant["init_sha256"] = None
         return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -2,6 +2,7 @@
 calibrated objective."""
 
 import dataclasses
+from collections.abc import Callable
 
 import equinox as eqx
 import numpy as np
@@ -106,10 +107,23 @@ def test_weights(objective_config, batch: AbstractImpactBatch) -> np.ndarray:
     return location[np.asarray(batch.location_index)] * np.asarray(objective_config.speed_weights)[speed_index]
 
 
-def build_problem(config) -> DesignProblem:
-    """Batch, starting design, trainable filter and initial-value-scaled objective."""
+def build_problem(config, start: Callable[[tuple[str, ...], tuple[float, float]], DamperDesign] | None = None
+                  ) -> DesignProblem:
+    """Batch, starting design, trainable filter and initial-value-scaled objective.
+
+    ``start(location_names, stroke_bounds_m)`` gives the starting design instead of the
+    configured one; it is required when the config names a design file (``[design]
+    init``): ``start = read_design(path).starting_design`` (:mod:`helmetopt.io.design`).
+    """
     batch = build_batch(config)
-    design = initial_design(config, batch, design_head_mass_kg(config.scenario))
+    d = config.design
+    if start is not None:
+        design = start(batch.location_names, (d.min_stroke_m, d.max_stroke_m))
+    elif d.init:
+        raise InputError(f"config [design] init = {d.init!r} names a starting design: pass "
+                         "start=helmetopt.io.design.read_design(path).starting_design to build_problem")
+    else:
+        design = initial_design(config, batch, design_head_mass_kg(config.scenario))
     spec = trainable_filter(design, config.design.train)
     o = config.objective
     objective = DesignObjective(o.terms, test_weights(o, batch), o.aggregate, o.worst_case_sharpness)
