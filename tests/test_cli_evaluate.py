@@ -44,6 +44,8 @@ def test_json_has_one_row_per_test_and_a_consistent_combined_metric(beam_json):
         assert all(np.isfinite(r[key]) and r[key] > 0 for r in rows), key
     cm = np.mean([r["peak_angular_accel_rad_s2"] / 4127 + r["peak_angular_velocity_rad_s"] / 38.0 + r["hic15"] / 208 for r in rows])
     assert beam_json["combined_metric"] == pytest.approx(cm, rel=1e-12)
+    # The reporting solver, named with its step.
+    assert beam_json["solver"]["name"] == "ExponentialDIRKSolver" and beam_json["solver"]["step_s"] == 1.25e-5
 
 
 def test_json_expected_concussions_carry_bands_only_where_published(beam_json):
@@ -83,3 +85,14 @@ def test_design_file_missing_keys(capsys, tmp_path):
 def test_design_file_with_a_conventional_helmet(capsys, tmp_path):
     code, _, err = run_cli(capsys, "evaluate", "--helmet", "foam", "--design", str(tmp_path / "x.json"))
     assert_one_line_error(code, err, "use it with --helmet liquid")
+
+
+def test_solver_record_names_fixed_step_and_adaptive_solvers():
+    from helmetopt.scenarios.impactor_solve import ImpactorSolver
+    from helmetopt.scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER
+    from helmetopt.solvers import solver_record
+
+    assert solver_record(BATCH_SOLVER)["step_s"] == 5e-5 and solver_record(REPORTING_SOLVER)["step_s"] == 1.25e-5
+    adaptive = solver_record(ImpactorSolver(rtol=1e-10))
+    assert adaptive["name"] == "ImpactorSolver (Tsit5, adaptive)" and adaptive["step_s"] is None
+    assert adaptive["rtol"] == 1e-10

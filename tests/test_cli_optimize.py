@@ -45,6 +45,8 @@ def test_optimize_writes_design_history_plots_and_exports(tmp_path, capsys):
     design = json.loads((out / "design.json").read_text())
     assert summary["design_file"] == str(out / "design.json")
     assert design["config"]["design"]["num_knots"] == 5 and "jax" in design["software"]
+    assert summary["solver"] == design["solver"] == {"name": "DropImpact (Tsit5, adaptive)", "step_s": None,
+                                                     "rtol": 1e-9, "atol": 1e-12}
     assert len(design["knot_stroke_m"]) == len(design["area_m2"]) == 5
     assert 0.035 <= design["max_stroke_m"] <= 0.040
     assert design["knot_stroke_m"][-1] == pytest.approx(design["max_stroke_m"])
@@ -121,3 +123,40 @@ def test_more_iterations_extend_the_run_and_init_starts_from_a_design(tmp_path, 
         main(["optimize", "--config", str(config), "--out", str(tmp_path / "again"), "--init", str(other),
               "--iterations", "2"])
     assert exit_.value.code == 2 and "another configuration" in capsys.readouterr().err
+
+
+MATRIX_CONFIG = """
+[optimizer]
+adam_iterations = 2
+warmup_iterations = 1
+[output]
+checkpoint = false
+plots = false
+"""
+
+
+def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, capsys):
+    """One number per quantity: optimize's final metrics are those of evaluate --design
+    on the design.json it writes (same solver), and both name that solver."""
+    config = tmp_path / "matrix.toml"
+    config.write_text(MATRIX_CONFIG)
+    out = tmp_path / "out"
+    summary = _optimize_json(capsys, "--config", str(config), "--out", str(out))
+    assert summary["solver"]["name"] == "ExponentialDIRKSolver" and summary["solver"]["step_s"] == 1.25e-5
+    assert summary["objective_solver"]["name"] == "ExponentialDIRKSolver"
+    assert summary["objective_solver"]["step_s"] == 5e-5
+    design = json.loads((out / "design.json").read_text())
+    assert design["solver"] == summary["solver"] and design["score_final"] == summary["score_final"]
+    assert main(["evaluate", "--helmet", "liquid", "--design", str(out / "design.json"), "--json"]) == 0
+    evaluated = json.loads(capsys.readouterr().out)
+    assert evaluated["solver"] == summary["solver"]
+    final = summary["score_final"]
+    assert final["combined_metric"] == pytest.approx(evaluated["combined_metric"], rel=1e-3)
+    assert final["mean_damage"] == pytest.approx(np.mean([r["damage"] for r in evaluated["tests"]]), rel=1e-3)
+    assert final["combined_metric"] == pytest.approx(np.mean(summary["metrics_final"]["combined_metric"]), rel=1e-12)
+    # Same solver and the same damper, so per test they agree to round-off, not only 0.1 %.
+    for name in ("hic15", "damage", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "bric"):
+        np.testing.assert_allclose(summary["metrics_final"][name], [r[name] for r in evaluated["tests"]],
+                                   rtol=1e-9, err_msg=name)
+    for name, value in evaluated["expected_concussions"].items():
+        assert final["expected_concussions"][name] == pytest.approx(value["expected"], rel=1e-9), name

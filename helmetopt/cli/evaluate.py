@@ -9,6 +9,7 @@ from ..metrics.risk import RISK_FUNCTIONS
 from ..scenarios.helmets import HELMET_MASS_KG, HELMETS, helmet_pads
 from ..scenarios.matrix import REPORTING_SOLVER, evaluate_matrix, load_test_matrix
 from ..scenarios.scoring import score_helmet
+from ..solvers import solver_record
 from ._common import EXIT_SOLVER_FAILURE, emit, fail
 
 ROW_METRICS = (
@@ -64,6 +65,7 @@ def run(args) -> int:
         "helmet": args.helmet,
         "design_file": args.design,
         "helmet_mass_kg": HELMET_MASS_KG[args.helmet] if args.design is None else None,
+        "solver": solver_record(REPORTING_SOLVER),
         "tests": rows,
         "combined_metric": score.combined_metric,
         "expected_concussions": expected,
@@ -83,8 +85,16 @@ def _render(p: dict) -> str:
             f"{r['damage']:7.3f} {r['max_relative_displacement_m'] * 1e3:10.3f}" + ("  BOTTOMED OUT" if r["bottomed_out"] else "")
         )
     lines.append(f"combined metric (paper eq. 8): {p['combined_metric']:.3f}")
+    lines.append(f"solver: {_solver_text(p['solver'])}")
     lines.append("expected concussions over the 24 tests:")
     for name, e in p["expected_concussions"].items():
         band = "no CI published" if e["ci95"] is None else f"95% CI {e['ci95'][0]:.3f} - {e['ci95'][1]:.3f}"
         lines.append(f"  {name:28s} {e['expected']:.3f}  ({band})")
     return "\n".join(lines)
+
+
+def _solver_text(record: dict) -> str:
+    """``ExponentialDIRKSolver, 12.5 us steps`` or ``... (Tsit5, adaptive), rtol 1e-07``."""
+    if record["step_s"] is None:
+        return f"{record['name']}, rtol {record['rtol']:g}"
+    return f"{record['name']}, {1e6 * record['step_s']:g} us steps"

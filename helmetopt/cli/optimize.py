@@ -17,10 +17,13 @@ from ..optimize.batches import DropBatch
 from ..optimize.loop import optimize
 from ..optimize.objectives import evaluate_design
 from ..optimize.problem import build_problem
+from ..scenarios.scoring import score_helmet
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
 REPORTED_METRICS = ("peak_force_N", "hic15", "max_relative_displacement_m", "damage", "peak_angular_accel_rad_s2",
-                    "combined_metric", "concussion_risk", "stroke_used_m")
+                    "peak_angular_velocity_rad_s", "peak_linear_accel_g", "bric", "combined_metric", "concussion_risk",
+                    "stroke_used_m")
+"""Per-test metrics of the summary (those the scenario computes)."""
 
 
 def register(commands) -> None:
@@ -58,6 +61,19 @@ def _metrics_table(metrics: dict) -> dict:
     return {name: np.asarray(metrics[name]).tolist() for name in REPORTED_METRICS if name in metrics}
 
 
+def _score(metrics: dict) -> dict | None:
+    """The matrix's headline numbers, as ``helmetopt evaluate`` computes them: Combined
+    Metric, means over the tests, expected concussions per risk function (None on a
+    drop scenario)."""
+    if "peak_angular_velocity_rad_s" not in metrics:
+        return None
+    score = score_helmet(metrics)
+    means = {f"mean_{name}": float(np.mean(metrics[name]))
+             for name in ("damage", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")}
+    return {"combined_metric": float(score.combined_metric), **means,
+            "expected_concussions": {name: float(e.expected) for name, e in score.expected_concussions.items()}}
+
+
 def run(args) -> int:
     config = _overridden(load_config(args.config), args)
     start = read_design(config.design.init).starting_design if config.design.init else None
@@ -73,24 +89,34 @@ def run(args) -> int:
                           checkpoint, config.fingerprint(), progress)
     except FloatingPointError as error:
         fail(str(error), EXIT_SOLVER_FAILURE)
-    before = evaluate_design(problem.design, problem.batch)
-    after = evaluate_design(result.design, problem.batch)
+    # The objective is what the optimiser minimised (its solver); the metrics and scores
+    # are simulated as helmetopt evaluate simulates them (the reporting solver), so that
+    # both commands give one number per quantity.
+    trained_before = evaluate_design(problem.design, problem.batch)
+    trained_after = evaluate_design(result.design, problem.batch)
+    report = problem.batch.for_reporting()
+    before, after = ((trained_before, trained_after) if report is problem.batch else
+                     (evaluate_design(problem.design, report), evaluate_design(result.design, report)))
     if not bool(np.all(after["solver_succeeded"])):
         fail("the ODE solver failed on the optimised design; no design was written", EXIT_SOLVER_FAILURE)
     objective = problem.objective
     summary = {
-        "objective_initial": float(objective.value(before, problem.design, problem.batch)),
-        "objective_final": float(objective.value(after, result.design, problem.batch)),
+        "objective_initial": float(objective.value(trained_before, problem.design, problem.batch)),
+        "objective_final": float(objective.value(trained_after, result.design, problem.batch)),
         "objective_terms": list(objective.names),
-        "objective_terms_initial": np.asarray(objective.aggregated(before, problem.design, problem.batch)).tolist(),
-        "objective_terms_final": np.asarray(objective.aggregated(after, result.design, problem.batch)).tolist(),
+        "objective_terms_initial": np.asarray(objective.aggregated(trained_before, problem.design, problem.batch)).tolist(),
+        "objective_terms_final": np.asarray(objective.aggregated(trained_after, result.design, problem.batch)).tolist(),
+        "objective_solver": problem.batch.solver_record(),
         "iterations": result.iterations,
         "stop_reason": result.stop_reason,
+        "solver": report.solver_record(),
         "tests": {"speed_m_s": np.asarray(problem.batch.speed_m_s).tolist(),
                   "location": [problem.batch.location_names[i] for i in np.asarray(problem.batch.location_index)]},
         "metrics_initial": _metrics_table(before),
         "metrics_final": _metrics_table(after),
     }
+    if (score_initial := _score(before)) is not None:
+        summary |= {"score_initial": score_initial, "score_final": _score(after)}
     design_file = out / "design.json"
     write_design(design_file, design_record(result.design, problem.batch.location_names), summary, config.as_dict())
     write_history(out / "history.csv", result.history)
@@ -126,5 +152,9 @@ def _render(p: dict) -> str:
         f"optimize: {p['iterations']} iterations ({p['stop_reason']})",
         f"  objective  {p['objective_initial']:.6g} -> {p['objective_final']:.6g}",
         *(f"  {name:22s} {a:.6g} -> {b:.6g}" for name, a, b in zip(p["objective_terms"], p["objective_terms_initial"], p["objective_terms_final"])),
+        *([f"  combined metric {p['score_initial']['combined_metric']:.4f} -> {p['score_final']['combined_metric']:.4f}, "
+           f"mean DAMAGE {p['score_initial']['mean_damage']:.4f} -> {p['score_final']['mean_damage']:.4f}"]
+          if "score_final" in p else []),
+        f"  metrics by {p['solver']['name']}" + (f", {1e6 * p['solver']['step_s']:g} us steps" if p["solver"]["step_s"] else ""),
         f"  design     {p['design_file']}",
     ])

@@ -15,7 +15,8 @@ from ..parallel import initialize_distributed  # noqa: E402
 from ..scenarios.helmets import HELMETS, helmet_pads  # noqa: E402
 from ..scenarios.matrix import load_test_matrix  # noqa: E402
 from ..scenarios.sampling import ImpactDistribution  # noqa: E402
-from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, run_sweep  # noqa: E402
+from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, SWEEP_SOLVER, run_sweep  # noqa: E402
+from ..solvers import solver_record  # noqa: E402
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float  # noqa: E402
 
 
@@ -72,6 +73,7 @@ def run(args) -> int:
             "max_speed_m_s": args.max_speed,
             "locations": "uniform over " + ", ".join(matrix.location_names),
         },
+        "solver": solver_record(SWEEP_SOLVER),
         **stats.summary(),
         "peak_memory_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
@@ -108,5 +110,6 @@ def _render(s: dict) -> str:
     lines.append("  mean concussion risk per impact:")
     for name, value in s["mean_concussion_risk_per_impact"].items():
         lines.append(f"    {name:<32} {value:.4g}")
+    lines.append(f"  solver {s['solver']['name']}, {1e6 * s['solver']['step_s']:g} us steps")
     lines.append(f"  peak memory {s['peak_memory_MiB']:.0f} MiB; summary in {s['summary_file']}")
     return "\n".join(lines)

@@ -17,7 +17,8 @@ from ..metrics.risk import RISK_FUNCTIONS, combined_metric
 from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad
 from ..scenarios.drop import DropImpact, DropTrajectory, summarise
-from ..scenarios.matrix import MatrixMetrics, TestMatrix, evaluate_matrix
+from ..scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER, MatrixMetrics, MatrixSolver, TestMatrix, evaluate_matrix
+from ..solvers import solver_record
 
 PAPER_SPEEDS_M_S = (5.5, 7.4, 9.3)
 """The paper's impact speeds [m/s] (NFL linear impactor; docs/model.md section 5)."""
@@ -33,6 +34,14 @@ class AbstractImpactBatch(eqx.Module):
     @abc.abstractmethod
     def evaluate(self, pads: AbstractPad) -> dict[str, Float[Array, " t"]]:
         """Per-test metrics for pads stacked along a leading test axis [T]."""
+
+    @abc.abstractmethod
+    def for_reporting(self) -> "AbstractImpactBatch":
+        """The same impacts simulated as reported numbers are (``helmetopt evaluate``)."""
+
+    @abc.abstractmethod
+    def solver_record(self) -> dict:
+        """``{"name", "step_s", ...}`` of the solver behind :meth:`evaluate`."""
 
     @property
     def num_tests(self) -> int:
@@ -80,6 +89,12 @@ class DropBatch(AbstractImpactBatch):
     def evaluate(self, pads):
         return jax.vmap(lambda t: _drop_metrics(t, self.peak_sharpness))(self.trajectories(pads))
 
+    def for_reporting(self):
+        return self  # one adaptive solver, at the configured tolerances
+
+    def solver_record(self):
+        return {"name": "DropImpact (Tsit5, adaptive)", "step_s": None, "rtol": self.rtol, "atol": self.atol}
+
 
 def _drop_metrics(trajectory: DropTrajectory, peak_sharpness: Float[Array, ""]) -> dict[str, Float[Array, ""]]:
     summary = summarise(trajectory)
@@ -104,16 +119,21 @@ class MatrixBatch(AbstractImpactBatch):
     test the Combined Metric term ``alpha/4127 + omega/38 + HIC15/208`` (paper eq. 8; its
     mean over the tests is CM) and the concussion risk under ``risk_function`` (a key of
     :data:`~helmetopt.metrics.risk.RISK_FUNCTIONS`), each exact and ``smooth_`` (built
-    from the smooth peaks, for gradients).
+    from the smooth peaks, for gradients). ``solver``: the matrix's integrator
+    (:data:`~helmetopt.scenarios.matrix.BATCH_SOLVER` for optimisation;
+    :meth:`for_reporting` swaps in ``REPORTING_SOLVER``, which ``helmetopt evaluate`` uses).
     """
 
     matrix: TestMatrix
     risk_function: str = eqx.field(static=True)
+    solver: MatrixSolver
 
-    def __init__(self, matrix: TestMatrix, risk_function: str = "rowson2012_rotational"):
+    def __init__(self, matrix: TestMatrix, risk_function: str = "rowson2012_rotational",
+                 solver: MatrixSolver = BATCH_SOLVER):
         require_choice("risk function", risk_function, RISK_FUNCTIONS)
         self.matrix = matrix
         self.risk_function = risk_function
+        self.solver = solver
 
     @property
     def location_index(self):
@@ -127,8 +147,14 @@ class MatrixBatch(AbstractImpactBatch):
     def location_names(self):
         return self.matrix.location_names
 
+    def for_reporting(self):
+        return MatrixBatch(self.matrix, self.risk_function, REPORTING_SOLVER)
+
+    def solver_record(self):
+        return solver_record(self.solver)
+
     def evaluate(self, pads):
-        metrics = evaluate_matrix(self.matrix, pads)
+        metrics = evaluate_matrix(self.matrix, pads, self.solver)
         exact = {name: getattr(metrics, name) for name in MatrixMetrics.__dataclass_fields__}
         smooth = exact | {
             "peak_angular_accel_rad_s2": metrics.smooth_peak_angular_accel_rad_s2,

@@ -23,13 +23,17 @@ class HelmetScore(eqx.Module):
     expected_concussions: dict[str, ExpectedConcussions]
 
 
-def score_helmet(metrics: MatrixMetrics) -> HelmetScore:
-    """Score the per-test metrics of one helmet (fields as in :class:`MatrixMetrics`)."""
-    inputs = {name: getattr(metrics, name) for name in MatrixMetrics.__dataclass_fields__}
+def score_helmet(metrics: MatrixMetrics | dict) -> HelmetScore:
+    """Score the per-test metrics of one helmet (:class:`MatrixMetrics`, or a mapping
+    with its fields, as :class:`~helmetopt.optimize.batches.MatrixBatch` returns)."""
+    if isinstance(metrics, dict):
+        inputs = {name: metrics[name] for name in MatrixMetrics.__dataclass_fields__}
+    else:
+        inputs = {name: getattr(metrics, name) for name in MatrixMetrics.__dataclass_fields__}
     risk, expected = {}, {}
     for name, function in RISK_FUNCTIONS.items():
         risk[name] = function.probability(inputs)
         band = function.ci95(inputs) if function.supports_ci95 else None
         expected[name] = expected_concussions(risk[name], band)
-    cm = combined_metric(metrics.peak_angular_accel_rad_s2, metrics.peak_angular_velocity_rad_s, metrics.hic15)
+    cm = combined_metric(inputs["peak_angular_accel_rad_s2"], inputs["peak_angular_velocity_rad_s"], inputs["hic15"])
     return HelmetScore(cm, risk, expected)

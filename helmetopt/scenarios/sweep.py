@@ -19,7 +19,7 @@ from jax.experimental import multihost_utils
 
 from ..metrics.risk import RISK_FUNCTIONS
 from ..models.pads.base import AbstractPad
-from .matrix import TestMatrix, evaluate_matrix
+from .matrix import BATCH_SOLVER, TestMatrix, evaluate_matrix
 from .sampling import ImpactDistribution, sample_impacts
 
 HISTOGRAM_RANGES = {
@@ -45,8 +45,12 @@ SWEEP_FIELDS = tuple(
 computed, as XLA drops outputs nobody returns."""
 
 
+SWEEP_SOLVER = BATCH_SOLVER
+"""The sweep's integrator (named in its JSON output)."""
+
+
 def _sweep_metrics(batch: TestMatrix, pads: AbstractPad) -> dict:
-    metrics = evaluate_matrix(batch, pads)
+    metrics = evaluate_matrix(batch, pads, SWEEP_SOLVER)
     return {name: getattr(metrics, name) for name in SWEEP_FIELDS}
 
 
