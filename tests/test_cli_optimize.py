@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from helmetopt.cli.main import main
+from helmetopt.cli.optimize import force_stroke_drop
+from helmetopt.io.design import read_design
 from helmetopt.io.lsdyna import parse_keyword_text
 
 # Same problem as tests/design_problem.py, so the compiled step is shared.
@@ -55,6 +57,7 @@ def test_optimize_writes_design_history_plots_and_exports(tmp_path, capsys):
     assert history[0] == "iteration,phase,objective,grad_norm,time_s" and len(history) == 9
     for name in ("orifice_schedule", "force_stroke", "objective_history", "metrics"):
         assert (out / f"{name}.png").stat().st_size > 1000
+    _check_orifice_schedule_csv(out)
 
     for units, length in (("SI", 1.0), ("mm-ms-kg", 1e3)):
         keyword = tmp_path / f"damper_{units}.k"
@@ -63,6 +66,39 @@ def test_optimize_writes_design_history_plots_and_exports(tmp_path, capsys):
         assert material["kh"] == pytest.approx(design["k_h"] * length**3, rel=1e-5)
         assert material["area"][0] == pytest.approx(design["area_m2"][0] * length**2, rel=1e-9)
         assert material["deflection"][100] == pytest.approx(design["max_stroke_m"] * length, rel=1e-9)
+
+
+def _check_orifice_schedule_csv(out):
+    """orifice_schedule.csv parses; per location it runs every 0.25 mm from 0 to the
+    stroke (last row within 1 um of D), with positive areas that never grow with
+    stroke and equal the design's own schedule at those strokes to 1e-9."""
+    import csv
+
+    design = read_design(out / "design.json")
+    with open(out / "orifice_schedule.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert list(rows[0]) == ["location", "stroke_mm", "orifice_area_mm2"]
+    assert [name for name in dict.fromkeys(r["location"] for r in rows)] == list(design.location_names)
+    strokes_mm = 1e3 * np.asarray(design.design.max_stroke_m())
+    for i, name in enumerate(design.location_names):
+        stroke = np.asarray([float(r["stroke_mm"]) for r in rows if r["location"] == name])
+        area = np.asarray([float(r["orifice_area_mm2"]) for r in rows if r["location"] == name])
+        assert stroke[0] == 0.0 and np.allclose(np.diff(stroke)[:-1], 0.25, rtol=0, atol=1e-12)
+        assert 0 < np.diff(stroke)[-1] <= 0.25 and strokes_mm[i] - 1e-3 <= stroke[-1] <= strokes_mm[i]
+        assert np.all(area > 0) and np.all(np.diff(area) <= 0)
+        expected = 1e6 * np.asarray(design.design.location_area_m2(i, 1e-3 * stroke))
+        np.testing.assert_allclose(area, expected, rtol=1e-9, atol=0)
+
+
+def test_force_stroke_of_a_matrix_design_uses_the_thim_ap_head():
+    from helmetopt.io.config import config_from_dict
+    from helmetopt.optimize.problem import build_batch
+
+    config = config_from_dict({})
+    drop, head = force_stroke_drop(build_batch(config), config.scenario)
+    assert float(drop.head.total_mass_kg) == pytest.approx(4.54) and float(drop.head.skull_mass_kg) == 0.45
+    assert np.asarray(drop.speed_m_s).tolist() == [5.5, 7.4, 9.3]
+    assert head == "THIM A-P head (0.45 + 4.09 = 4.54 kg, the matrix design's sizing head)"
 
 
 @pytest.mark.parametrize(
@@ -160,3 +196,4 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
                                    rtol=1e-9, err_msg=name)
     for name, value in evaluated["expected_concussions"].items():
         assert final["expected_concussions"][name] == pytest.approx(value["expected"], rel=1e-9), name
+    _check_orifice_schedule_csv(out)  # eight locations

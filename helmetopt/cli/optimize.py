@@ -10,13 +10,14 @@ import numpy as np
 
 from ..io.config import load_config
 from ..io.design import read_design
-from ..io.plots import plot_force_stroke, plot_history, plot_metrics, plot_schedule
-from ..io.results import design_record, write_design, write_history
-from ..models.head import RigidHead
+from ..io.plots import plot_force_stroke_designs, plot_history, plot_location_schedules, plot_metrics
+from ..io.results import design_record, write_design, write_history, write_orifice_schedule
+from ..models.head import THIM
 from ..optimize.batches import DropBatch
 from ..optimize.loop import optimize
 from ..optimize.objectives import evaluate_design
 from ..optimize.problem import build_problem
+from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
 from ..scenarios.scoring import score_helmet
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
@@ -120,31 +121,54 @@ def run(args) -> int:
     design_file = out / "design.json"
     write_design(design_file, design_record(result.design, problem.batch.location_names), summary, config.as_dict())
     write_history(out / "history.csv", result.history)
+    write_orifice_schedule(out / "orifice_schedule.csv", result.design, problem.batch.location_names)
     if config.output.plots:
-        _plots(out, problem, result, summary)
+        _plots(out, problem, result, summary, config)
     emit({**summary, "design_file": str(design_file), "output_dir": str(out)}, args.json, _render)
     return 0
 
 
-def _plots(out: Path, problem, result, summary: dict) -> None:
+def _plots(out: Path, problem, result, summary: dict, config) -> None:
     batch = problem.batch
-    curves = {}
-    for label, design in (("initial", problem.design), ("optimised", result.design)):
-        stroke = np.linspace(0.0, float(design.max_stroke_m()[0]), 200)
-        curves[label] = (stroke, np.asarray(design.location_area_m2(0, stroke)))
-    # Force vs stroke of the first location's damper in the drop scenario (the matrix's
-    # head is not a rigid mass on a wall, so its force-stroke curve mixes in the rig).
-    drop = batch if isinstance(batch, DropBatch) else DropBatch(RigidHead())
-    trajectories = eqx.filter_jit(drop.trajectories)(result.design.pads(np.zeros(drop.num_tests, dtype=int)))
+    designs = {"start": problem.design, "optimised": result.design}
+    schedules = {}
+    for label, design in designs.items():
+        schedules[label] = {}
+        for i, name in enumerate(batch.location_names):
+            stroke = np.linspace(0.0, float(design.max_stroke_m()[i]), 200)
+            schedules[label][name] = (stroke, np.asarray(design.location_area_m2(i, stroke)))
+    plot_location_schedules(out / "orifice_schedule.png", schedules["optimised"], schedules["start"])
+    drop, head = force_stroke_drop(batch, config.scenario)
+    trajectories = eqx.filter_jit(drop.trajectories)
     traces = {}
-    for t, speed in enumerate(np.asarray(drop.speed_m_s)):
-        impact = np.asarray(trajectories.time_s[t]) <= float(trajectories.impact_duration_s[t])
-        traces[f"{speed:g} m/s"] = (np.asarray(trajectories.stroke_m[t])[impact], np.asarray(trajectories.force_N[t])[impact])
-    plot_schedule(out / "orifice_schedule.png", curves)
-    plot_force_stroke(out / "force_stroke.png", traces)
+    for label, design in designs.items():
+        run = trajectories(design.pads(np.zeros(drop.num_tests, dtype=int)))
+        traces[label] = {}
+        for t, speed in enumerate(np.asarray(drop.speed_m_s)):
+            impact = np.asarray(run.time_s[t]) <= float(run.impact_duration_s[t])
+            traces[label][f"{speed:g} m/s"] = (np.asarray(run.stroke_m[t])[impact], np.asarray(run.force_N[t])[impact])
+    where = "the damper" if isinstance(batch, DropBatch) else f"location {batch.location_names[0]}'s damper"
+    title = f"Force vs stroke, {head}\ndropped onto {where} (solid: optimised, dashed: start)"
+    plot_force_stroke_designs(out / "force_stroke.png", traces["optimised"], traces["start"], title)
     plot_history(out / "objective_history.png", result.history)
     labels = [f"{loc} {v:g}" for loc, v in zip(summary["tests"]["location"], summary["tests"]["speed_m_s"])]
     plot_metrics(out / "metrics.png", labels, summary["metrics_initial"], summary["metrics_final"])
+
+
+def force_stroke_drop(batch, scenario) -> tuple[DropBatch, str]:
+    """The drop behind force_stroke.png and the head it uses, in words: the drop
+    scenario itself, or for the matrix the THIM A-P head (0.45 + 4.09 = 4.54 kg, the
+    mass the matrix's designs are sized for) at the matrix's speeds. The matrix's own
+    impacts are not a head on a wall: their force-stroke curve mixes in the rig."""
+    drop = batch if isinstance(batch, DropBatch) else DropBatch(THIM.anterior_posterior(), np.unique(np.asarray(batch.speed_m_s)))
+    head = drop.head
+    sizing = "" if isinstance(batch, DropBatch) else f", the {scenario.kind} design's sizing head"
+    if isinstance(head, THIM):
+        skull = float(head.skull_mass_kg)
+        side = {AP_SKULL_MASS_KG: "A-P ", LR_SKULL_MASS_KG: "L-R "}.get(skull, "")
+        return drop, (f"THIM {side}head ({skull:g} + {float(head.brain_mass_kg):g} = "
+                      f"{float(head.total_mass_kg):.3g} kg{sizing})")
+    return drop, f"rigid head ({float(head.total_mass_kg):.3g} kg{sizing})"
 
 
 def _render(p: dict) -> str:

@@ -7,6 +7,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only: no display on servers and CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402  (new figures: no pyplot state)
 
 
 def plot_schedule(path: Path, curves: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
@@ -33,6 +34,49 @@ def plot_force_stroke(path: Path, traces: dict[str, tuple[np.ndarray, np.ndarray
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_location_schedules(path: Path, optimised: dict[str, tuple[np.ndarray, np.ndarray]],
+                            start: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
+    """Orifice area [mm^2] vs stroke [mm] of every location (one colour each) for the
+    optimised design (solid) and the starting design (dashed; one grey curve if the
+    start is the same at every location), from (stroke m, area m^2) curves."""
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.subplots()
+    colours = [f"C{i % 10}" for i in range(len(optimised))]
+    for colour, (name, (stroke, area)) in zip(colours, optimised.items()):
+        ax.plot(1e3 * np.asarray(stroke), 1e6 * np.asarray(area), color=colour, label=name)
+    curves = list(start.values())
+    shared = all(np.array_equal(c[0], curves[0][0]) and np.array_equal(c[1], curves[0][1]) for c in curves)
+    for colour, (name, (stroke, area)) in zip(colours, start.items()):
+        ax.plot(1e3 * np.asarray(stroke), 1e6 * np.asarray(area), linestyle="--", linewidth=1.0,
+                color="grey" if shared else colour, label="start" if shared else f"{name} start")
+        if shared:
+            break
+    ax.set(xlabel="stroke s [mm]", ylabel="orifice area A_o [mm^2]",
+           title="Orifice schedule per location (solid: optimised, dashed: start)")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def plot_force_stroke_designs(path: Path, optimised: dict[str, tuple[np.ndarray, np.ndarray]],
+                              start: dict[str, tuple[np.ndarray, np.ndarray]], title: str) -> None:
+    """Pad force [kN] vs stroke [mm] per labelled trace (e.g. one per speed; stroke m,
+    force N) of the optimised design (solid) and the starting design (dashed, same
+    colour)."""
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.subplots()
+    for i, label in enumerate(optimised):
+        for traces, style, suffix in ((optimised, "-", ""), (start, "--", " start")):
+            stroke, force = traces[label]
+            ax.plot(1e3 * np.asarray(stroke), 1e-3 * np.asarray(force), linestyle=style, color=f"C{i % 10}",
+                    linewidth=1.5 if style == "-" else 1.0, label=label + suffix)
+    ax.set(xlabel="stroke s [mm]", ylabel="force [kN]")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
 
 
 def plot_history(path: Path, history: list[dict]) -> None:

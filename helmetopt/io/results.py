@@ -1,10 +1,11 @@
-"""Outputs of ``helmetopt optimize``: design.json, history.csv and PNG plots.
+"""Outputs of ``helmetopt optimize``: design.json, history.csv, orifice_schedule.csv.
 
 design.json holds the knot strokes ``knot_stroke_m`` [m], knot areas ``area_m2`` [m^2],
 ``k_h`` [N s^2 m^2] and strokes ``max_stroke_m`` [m] per location (what
 ``helmetopt export-lsdyna`` and ``helmetopt evaluate --design`` read), the objective
-before and after, per-test metrics before and after, the configuration echo and the
-software versions.
+before and after, per-test metrics and scores before and after with the solver that
+produced them, the configuration echo and the software versions. orifice_schedule.csv
+is the machining table: per location, orifice area [mm^2] every 0.25 mm of stroke.
 """
 
 import csv
@@ -71,6 +72,42 @@ def read_design_locations(path: Path) -> list[dict]:
     ``knot_stroke_m``, ``area_m2``, ``k_h``, ``piston_area_m2``) of a design.json
     (:meth:`helmetopt.io.design.DesignFile.locations`)."""
     return read_design(path).locations()
+
+
+ORIFICE_SCHEDULE_STEP_MM = 0.25
+"""Stroke spacing [mm] of orifice_schedule.csv: a machining resolution, and finer than
+the knots (the last knot interval of an 8-knot 40 mm schedule is 0.8 mm long)."""
+
+
+def orifice_schedule_rows(design: DamperDesign, location_names: tuple[str, ...],
+                          step_mm: float = ORIFICE_SCHEDULE_STEP_MM) -> list[dict]:
+    """Per location, the orifice area [mm^2] every ``step_mm`` of stroke from 0 to the
+    location's stroke D (D itself, to 1 um below, as the last row), from the same
+    monotone cubic the simulation uses: rows ``location``, ``stroke_mm``,
+    ``orifice_area_mm2``. The CSV writes each stroke exactly (``repr``), so a reader
+    gets the design's area at the stroke it reads."""
+    strokes_mm = 1e3 * np.asarray(design.max_stroke_m())
+    rows = []
+    for i, name in enumerate(location_names):
+        full_mm = np.floor(strokes_mm[i] * 1e3) / 1e3
+        grid = [k * step_mm for k in range(int(np.floor(full_mm / step_mm + 1e-9)) + 1)]
+        if full_mm - grid[-1] > 1e-9:
+            grid.append(float(full_mm))
+        stroke_mm = np.asarray(grid, dtype=float)
+        area_mm2 = 1e6 * np.asarray(design.location_area_m2(i, 1e-3 * stroke_mm))
+        rows += [{"location": name, "stroke_mm": float(s), "orifice_area_mm2": float(a)}
+                 for s, a in zip(stroke_mm, area_mm2)]
+    return rows
+
+
+def write_orifice_schedule(path: Path, design: DamperDesign, location_names: tuple[str, ...]) -> None:
+    """orifice_schedule.csv: ``location,stroke_mm,orifice_area_mm2`` (see
+    :func:`orifice_schedule_rows`), areas to 12 significant digits."""
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["location", "stroke_mm", "orifice_area_mm2"])
+        for row in orifice_schedule_rows(design, location_names):
+            writer.writerow([row["location"], repr(row["stroke_mm"]), f"{row['orifice_area_mm2']:.12g}"])
 
 
 def write_history(path: Path, history: list[dict]) -> None:
