@@ -2,9 +2,12 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from helmetopt.cli.main import main
+from helmetopt.cli.optimize import force_stroke_drop
+from helmetopt.io.design import read_design
 from helmetopt.io.lsdyna import parse_keyword_text
 
 # Same problem as tests/design_problem.py, so the compiled step is shared.
@@ -44,6 +47,8 @@ def test_optimize_writes_design_history_plots_and_exports(tmp_path, capsys):
     design = json.loads((out / "design.json").read_text())
     assert summary["design_file"] == str(out / "design.json")
     assert design["config"]["design"]["num_knots"] == 5 and "jax" in design["software"]
+    assert summary["solver"] == design["solver"] == {"name": "DropImpact (Tsit5, adaptive)", "step_s": None,
+                                                     "rtol": 1e-9, "atol": 1e-12}
     assert len(design["knot_stroke_m"]) == len(design["area_m2"]) == 5
     assert 0.035 <= design["max_stroke_m"] <= 0.040
     assert design["knot_stroke_m"][-1] == pytest.approx(design["max_stroke_m"])
@@ -52,6 +57,7 @@ def test_optimize_writes_design_history_plots_and_exports(tmp_path, capsys):
     assert history[0] == "iteration,phase,objective,grad_norm,time_s" and len(history) == 9
     for name in ("orifice_schedule", "force_stroke", "objective_history", "metrics"):
         assert (out / f"{name}.png").stat().st_size > 1000
+    _check_orifice_schedule_csv(out)
 
     for units, length in (("SI", 1.0), ("mm-ms-kg", 1e3)):
         keyword = tmp_path / f"damper_{units}.k"
@@ -60,6 +66,39 @@ def test_optimize_writes_design_history_plots_and_exports(tmp_path, capsys):
         assert material["kh"] == pytest.approx(design["k_h"] * length**3, rel=1e-5)
         assert material["area"][0] == pytest.approx(design["area_m2"][0] * length**2, rel=1e-9)
         assert material["deflection"][100] == pytest.approx(design["max_stroke_m"] * length, rel=1e-9)
+
+
+def _check_orifice_schedule_csv(out):
+    """orifice_schedule.csv parses; per location it runs every 0.25 mm from 0 to the
+    stroke (last row within 1 um of D), with positive areas that never grow with
+    stroke and equal the design's own schedule at those strokes to 1e-9."""
+    import csv
+
+    design = read_design(out / "design.json")
+    with open(out / "orifice_schedule.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert list(rows[0]) == ["location", "stroke_mm", "orifice_area_mm2"]
+    assert [name for name in dict.fromkeys(r["location"] for r in rows)] == list(design.location_names)
+    strokes_mm = 1e3 * np.asarray(design.design.max_stroke_m())
+    for i, name in enumerate(design.location_names):
+        stroke = np.asarray([float(r["stroke_mm"]) for r in rows if r["location"] == name])
+        area = np.asarray([float(r["orifice_area_mm2"]) for r in rows if r["location"] == name])
+        assert stroke[0] == 0.0 and np.allclose(np.diff(stroke)[:-1], 0.25, rtol=0, atol=1e-12)
+        assert 0 < np.diff(stroke)[-1] <= 0.25 and strokes_mm[i] - 1e-3 <= stroke[-1] <= strokes_mm[i]
+        assert np.all(area > 0) and np.all(np.diff(area) <= 0)
+        expected = 1e6 * np.asarray(design.design.location_area_m2(i, 1e-3 * stroke))
+        np.testing.assert_allclose(area, expected, rtol=1e-9, atol=0)
+
+
+def test_force_stroke_of_a_matrix_design_uses_the_thim_ap_head():
+    from helmetopt.io.config import config_from_dict
+    from helmetopt.optimize.problem import build_batch
+
+    config = config_from_dict({})
+    drop, head = force_stroke_drop(build_batch(config), config.scenario)
+    assert float(drop.head.total_mass_kg) == pytest.approx(4.54) and float(drop.head.skull_mass_kg) == 0.45
+    assert np.asarray(drop.speed_m_s).tolist() == [5.5, 7.4, 9.3]
+    assert head == "THIM A-P head (0.45 + 4.09 = 4.54 kg, the matrix design's sizing head)"
 
 
 @pytest.mark.parametrize(
@@ -81,3 +120,80 @@ def test_export_of_a_missing_design_is_a_one_line_error(tmp_path, capsys):
         main(["export-lsdyna", str(tmp_path / "none.json"), "-o", str(tmp_path / "x.k")])
     assert exit_.value.code == 2
     assert "not found" in capsys.readouterr().err
+
+
+def _optimize_json(capsys, *argv):
+    assert main(["optimize", *argv, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_more_iterations_extend_the_run_and_init_starts_from_a_design(tmp_path, capsys):
+    config = tmp_path / "config.toml"
+    config.write_text(CONFIG + "[output]\nplots = false\n")
+    out = tmp_path / "out"
+    first = _optimize_json(capsys, "--config", str(config), "--out", str(out), "--iterations", "8")
+    assert first["iterations"] == 8
+    # Same --out, more iterations: the checkpoint is continued, not refused.
+    extended = _optimize_json(capsys, "--config", str(config), "--out", str(out), "--iterations", "12")
+    assert extended["iterations"] == 12
+    rows = (out / "history.csv").read_text().splitlines()[1:]
+    assert len(rows) == 12
+    assert extended["objective_initial"] == first["objective_initial"]
+    assert extended["objective_final"] <= first["objective_final"]
+    # Fewer iterations than the checkpoint holds: one line, exit 2.
+    with pytest.raises(SystemExit) as exit_:
+        main(["optimize", "--config", str(config), "--out", str(out), "--iterations", "5"])
+    assert exit_.value.code == 2 and "ask for at least 12" in capsys.readouterr().err
+    # A new run from the saved design starts where the first one ended.
+    again = _optimize_json(capsys, "--config", str(config), "--out", str(tmp_path / "again"),
+                           "--init", str(out / "design.json"), "--iterations", "2")
+    for name, values in extended["metrics_final"].items():
+        np.testing.assert_allclose(again["metrics_initial"][name], values, rtol=1e-9, err_msg=name)
+    assert again["objective_initial"] == pytest.approx(1.1, rel=1e-9)  # re-calibrated at the new start
+    assert json.loads((tmp_path / "again" / "design.json").read_text())["config"]["design"]["init"] == str(out / "design.json")
+    # The starting design is part of the checkpoint's configuration.
+    other = tmp_path / "other.json"
+    record = json.loads((out / "design.json").read_text())
+    other.write_text(json.dumps({**record, "max_stroke_m": 0.037, "knot_stroke_m": [0.037 * f for f in (0, 0.4375, 0.75, 0.9375, 1)]}))
+    with pytest.raises(SystemExit) as exit_:
+        main(["optimize", "--config", str(config), "--out", str(tmp_path / "again"), "--init", str(other),
+              "--iterations", "2"])
+    assert exit_.value.code == 2 and "another configuration" in capsys.readouterr().err
+
+
+MATRIX_CONFIG = """
+[optimizer]
+adam_iterations = 2
+warmup_iterations = 1
+[output]
+checkpoint = false
+plots = false
+"""
+
+
+def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, capsys):
+    """One number per quantity: optimize's final metrics are those of evaluate --design
+    on the design.json it writes (same solver), and both name that solver."""
+    config = tmp_path / "matrix.toml"
+    config.write_text(MATRIX_CONFIG)
+    out = tmp_path / "out"
+    summary = _optimize_json(capsys, "--config", str(config), "--out", str(out))
+    assert summary["solver"]["name"] == "ExponentialDIRKSolver" and summary["solver"]["step_s"] == 1.25e-5
+    assert summary["objective_solver"]["name"] == "ExponentialDIRKSolver"
+    assert summary["objective_solver"]["step_s"] == 5e-5
+    design = json.loads((out / "design.json").read_text())
+    assert design["solver"] == summary["solver"] and design["score_final"] == summary["score_final"]
+    assert main(["evaluate", "--helmet", "liquid", "--design", str(out / "design.json"), "--json"]) == 0
+    evaluated = json.loads(capsys.readouterr().out)
+    assert evaluated["solver"] == summary["solver"]
+    final = summary["score_final"]
+    assert final["combined_metric"] == pytest.approx(evaluated["combined_metric"], rel=1e-3)
+    assert final["mean_damage"] == pytest.approx(np.mean([r["damage"] for r in evaluated["tests"]]), rel=1e-3)
+    assert final["combined_metric"] == pytest.approx(np.mean(summary["metrics_final"]["combined_metric"]), rel=1e-12)
+    # Same solver and the same damper, so per test they agree to round-off, not only 0.1 %.
+    for name in ("hic15", "damage", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "bric"):
+        np.testing.assert_allclose(summary["metrics_final"][name], [r[name] for r in evaluated["tests"]],
+                                   rtol=1e-9, err_msg=name)
+    for name, value in evaluated["expected_concussions"].items():
+        assert final["expected_concussions"][name] == pytest.approx(value["expected"], rel=1e-9), name
+    _check_orifice_schedule_csv(out)  # eight locations

@@ -4,11 +4,12 @@ import equinox as eqx
 import numpy as np
 
 from .._validate import require_choice
-from ..io.design import design_pads, read_design
+from ..io.design import read_design
 from ..metrics.risk import RISK_FUNCTIONS
 from ..scenarios.helmets import HELMET_MASS_KG, HELMETS, helmet_pads
 from ..scenarios.matrix import REPORTING_SOLVER, evaluate_matrix, load_test_matrix
 from ..scenarios.scoring import score_helmet
+from ..solvers import solver_record
 from ._common import EXIT_SOLVER_FAILURE, emit, fail
 
 ROW_METRICS = (
@@ -40,7 +41,7 @@ def run(args) -> int:
         require_choice("location", name, matrix.location_names)
     if args.design is not None and args.helmet != "liquid":
         fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
-    pads = helmet_pads(args.helmet, matrix) if args.design is None else design_pads(read_design(args.design), matrix)
+    pads = helmet_pads(args.helmet, matrix) if args.design is None else read_design(args.design).pads(matrix)
     metrics = eqx.filter_jit(evaluate_matrix)(matrix, pads, REPORTING_SOLVER)
     if not bool(np.all(metrics.solver_succeeded)):
         failed = [label for label, ok in zip(matrix.test_labels(), np.asarray(metrics.solver_succeeded)) if not ok]
@@ -64,6 +65,7 @@ def run(args) -> int:
         "helmet": args.helmet,
         "design_file": args.design,
         "helmet_mass_kg": HELMET_MASS_KG[args.helmet] if args.design is None else None,
+        "solver": solver_record(REPORTING_SOLVER),
         "tests": rows,
         "combined_metric": score.combined_metric,
         "expected_concussions": expected,
@@ -83,8 +85,16 @@ def _render(p: dict) -> str:
             f"{r['damage']:7.3f} {r['max_relative_displacement_m'] * 1e3:10.3f}" + ("  BOTTOMED OUT" if r["bottomed_out"] else "")
         )
     lines.append(f"combined metric (paper eq. 8): {p['combined_metric']:.3f}")
+    lines.append(f"solver: {_solver_text(p['solver'])}")
     lines.append("expected concussions over the 24 tests:")
     for name, e in p["expected_concussions"].items():
         band = "no CI published" if e["ci95"] is None else f"95% CI {e['ci95'][0]:.3f} - {e['ci95'][1]:.3f}"
         lines.append(f"  {name:28s} {e['expected']:.3f}  ({band})")
     return "\n".join(lines)
+
+
+def _solver_text(record: dict) -> str:
+    """``ExponentialDIRKSolver, 12.5 us steps`` or ``... (Tsit5, adaptive), rtol 1e-07``."""
+    if record["step_s"] is None:
+        return f"{record['name']}, rtol {record['rtol']:g}"
+    return f"{record['name']}, {1e6 * record['step_s']:g} us steps"

@@ -7,12 +7,13 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..io.design import design_pads, read_design
+from ..io.design import read_design
 from ..parallel import initialize_distributed
 from ..scenarios.helmets import HELMETS, helmet_pads
 from ..scenarios.matrix import load_test_matrix
 from ..scenarios.sampling import ImpactDistribution
-from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, run_sweep
+from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, SWEEP_SOLVER, run_sweep
+from ..solvers import solver_record
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
 
@@ -50,7 +51,7 @@ def run(args) -> int:
     design = None if args.design is None else read_design(args.design)
 
     def pads_for(batch):
-        return helmet_pads(args.helmet, batch) if design is None else design_pads(design, batch)
+        return helmet_pads(args.helmet, batch) if design is None else design.pads(batch)
 
     try:
         stats = run_sweep(matrix, pads_for, args.samples, args.chunk, args.seed, distribution, progress=True)
@@ -69,6 +70,7 @@ def run(args) -> int:
             "max_speed_m_s": args.max_speed,
             "locations": "uniform over " + ", ".join(matrix.location_names),
         },
+        "solver": solver_record(SWEEP_SOLVER),
         **stats.summary(),
         "peak_memory_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
@@ -107,5 +109,6 @@ def _render(s: dict) -> str:
     lines.append("  mean concussion risk per impact:")
     for name, value in s["mean_concussion_risk_per_impact"].items():
         lines.append(f"    {name:<32} {value:.4g}")
+    lines.append(f"  solver {s['solver']['name']}, {1e6 * s['solver']['step_s']:g} us steps")
     lines.append(f"  peak memory {s['peak_memory_MiB']:.0f} MiB; summary in {s['summary_file']}")
     return "\n".join(lines)

@@ -1,10 +1,11 @@
-"""Outputs of ``helmetopt optimize``: design.json, history.csv and PNG plots.
+"""Outputs of ``helmetopt optimize``: design.json, history.csv, orifice_schedule.csv.
 
 design.json holds the knot strokes ``knot_stroke_m`` [m], knot areas ``area_m2`` [m^2],
 ``k_h`` [N s^2 m^2] and strokes ``max_stroke_m`` [m] per location (what
 ``helmetopt export-lsdyna`` and ``helmetopt evaluate --design`` read), the objective
-before and after, per-test metrics before and after, the configuration echo and the
-software versions.
+before and after, per-test metrics and scores before and after with the solver that
+produced them, the configuration echo and the software versions. orifice_schedule.csv
+is the machining table: per location, orifice area [mm^2] every 0.25 mm of stroke.
 """
 
 import csv
@@ -15,13 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validate import InputError
 from ..models.pads.fluid import DEFAULT_PISTON_AREA_M2
 from ..optimize.parameters import DamperDesign
-from .design import read_design
+from .design import DESIGN_FORMAT, read_design
 from .jsonable import to_jsonable
-
-DESIGN_FORMAT = "helmetopt-design/1"
 
 
 def software_versions() -> dict[str, str]:
@@ -39,17 +37,18 @@ def design_record(design: DamperDesign, location_names: tuple[str, ...]) -> dict
     """The design's keys of design.json, in the layout ``helmetopt evaluate --design``
     reads (:mod:`helmetopt.io.design`): one location gives flat lists and scalars, which
     apply to every location of the matrix; several give per-location lists and a
-    location -> stroke mapping."""
+    location -> stroke mapping. ``stroke_bounds_m`` are the run's [D_min, D_max] [m]."""
     areas = np.asarray(design.knot_areas_m2())
     k_h = np.asarray(design.hydraulic_constant_N_s2_m2())
     strokes = np.asarray(design.max_stroke_m())
     regions = np.asarray(design.region_index)
     knots = np.asarray(design.knot_fractions)[None, :] * strokes[:, None]
+    bounds = [float(design.min_stroke_m), float(design.max_stroke_bound_m)]
     if len(location_names) == 1:
         return {"location_names": list(location_names), "knot_stroke_m": knots[0].tolist(),
                 "area_m2": areas[regions[0]].tolist(), "k_h": float(k_h[regions[0]]),
                 "max_stroke_m": float(strokes[0]), "region_index": regions.tolist(),
-                "piston_area_m2": DEFAULT_PISTON_AREA_M2}
+                "stroke_bounds_m": bounds, "piston_area_m2": DEFAULT_PISTON_AREA_M2}
     return {
         "location_names": list(location_names),
         "knot_stroke_m": knots.tolist(),
@@ -58,6 +57,7 @@ def design_record(design: DamperDesign, location_names: tuple[str, ...]) -> dict
         "k_h": float(k_h[0]) if np.all(k_h == k_h[0]) else k_h[regions].tolist(),
         "max_stroke_m": dict(zip(location_names, strokes.tolist())),
         "region_index": regions.tolist(),
+        "stroke_bounds_m": bounds,
         "piston_area_m2": DEFAULT_PISTON_AREA_M2,
     }
 
@@ -69,28 +69,45 @@ def write_design(path: Path, record: dict, summary: dict, config: dict) -> None:
 
 def read_design_locations(path: Path) -> list[dict]:
     """Per-location dictionaries (``name``, ``region``, ``max_stroke_m``,
-    ``knot_stroke_m``, ``area_m2``, ``k_h``, ``piston_area_m2``) of a design.json."""
-    record = read_design(path)
-    names = record.get("location_names") or ["all"]
-    n = len(names)
-    strokes = record["max_stroke_m"]
-    if isinstance(strokes, dict):
-        strokes = [strokes[name] for name in names]
-    else:
-        strokes = np.broadcast_to(strokes, (n,)).tolist()
-    knots, areas = (np.asarray(record[key], dtype=float) for key in ("knot_stroke_m", "area_m2"))
-    knots, areas = (np.broadcast_to(a, (n, a.shape[-1])) if a.ndim == 1 else a for a in (knots, areas))
-    k_h = np.broadcast_to(np.asarray(record["k_h"], dtype=float), (n,))
-    regions = record.get("region_index") or list(range(n))
-    if knots.shape != areas.shape or knots.shape[0] != n:
-        raise InputError(f"design file {path}: knot_stroke_m {list(knots.shape)} and area_m2 {list(areas.shape)} "
-                         f"must both give {n} location(s)")
-    return [
-        {"name": name, "region": int(regions[i]), "max_stroke_m": float(strokes[i]),
-         "knot_stroke_m": knots[i].tolist(), "area_m2": areas[i].tolist(), "k_h": float(k_h[i]),
-         "piston_area_m2": float(record.get("piston_area_m2", DEFAULT_PISTON_AREA_M2))}
-        for i, name in enumerate(names)
-    ]
+    ``knot_stroke_m``, ``area_m2``, ``k_h``, ``piston_area_m2``) of a design.json
+    (:meth:`helmetopt.io.design.DesignFile.locations`)."""
+    return read_design(path).locations()
+
+
+ORIFICE_SCHEDULE_STEP_MM = 0.25
+"""Stroke spacing [mm] of orifice_schedule.csv: a machining resolution, and finer than
+the knots (the last knot interval of an 8-knot 40 mm schedule is 0.8 mm long)."""
+
+
+def orifice_schedule_rows(design: DamperDesign, location_names: tuple[str, ...],
+                          step_mm: float = ORIFICE_SCHEDULE_STEP_MM) -> list[dict]:
+    """Per location, the orifice area [mm^2] every ``step_mm`` of stroke from 0 to the
+    location's stroke D (D itself, to 1 um below, as the last row), from the same
+    monotone cubic the simulation uses: rows ``location``, ``stroke_mm``,
+    ``orifice_area_mm2``. The CSV writes each stroke exactly (``repr``), so a reader
+    gets the design's area at the stroke it reads."""
+    strokes_mm = 1e3 * np.asarray(design.max_stroke_m())
+    rows = []
+    for i, name in enumerate(location_names):
+        full_mm = np.floor(strokes_mm[i] * 1e3) / 1e3
+        grid = [k * step_mm for k in range(int(np.floor(full_mm / step_mm + 1e-9)) + 1)]
+        if full_mm - grid[-1] > 1e-9:
+            grid.append(float(full_mm))
+        stroke_mm = np.asarray(grid, dtype=float)
+        area_mm2 = 1e6 * np.asarray(design.location_area_m2(i, 1e-3 * stroke_mm))
+        rows += [{"location": name, "stroke_mm": float(s), "orifice_area_mm2": float(a)}
+                 for s, a in zip(stroke_mm, area_mm2)]
+    return rows
+
+
+def write_orifice_schedule(path: Path, design: DamperDesign, location_names: tuple[str, ...]) -> None:
+    """orifice_schedule.csv: ``location,stroke_mm,orifice_area_mm2`` (see
+    :func:`orifice_schedule_rows`), areas to 12 significant digits."""
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["location", "stroke_mm", "orifice_area_mm2"])
+        for row in orifice_schedule_rows(design, location_names):
+            writer.writerow([row["location"], repr(row["stroke_mm"]), f"{row['orifice_area_mm2']:.12g}"])
 
 
 def write_history(path: Path, history: list[dict]) -> None:
