@@ -18,6 +18,7 @@ def speed_probe() -> dict:
     pure-Python loop of 3e6 additions and ten 300 x 300 float64 NumPy matmuls. The
     development guest's host is shared, and on busy days both run several times slower;
     these say which kind of day a JSON's figures come from."""
+
     def python_loop():
         total = 0
         for i in range(3_000_000):
@@ -89,13 +90,17 @@ def scipy_rk45_loop(problems, horizon_s: float, t_eval=None):
         forces = jax.jit(lambda s, w, system=system: system.contact_forces_N(s, w))
         k = system.impulse_matrix.shape[1]
         forces(np.zeros(k), np.zeros(k))
-        matrices = [np.asarray(m) for m in (system.state_matrix, system.impulse_matrix, system.stroke_matrix, system.rate_matrix)]
+        matrices = [
+            np.asarray(m)
+            for m in (system.state_matrix, system.impulse_matrix, system.stroke_matrix, system.rate_matrix)
+        ]
         prepared.append((matrices, forces, np.asarray(y0)))
 
     def run_once() -> tuple[float, int]:
         calls = 0
         start = time.perf_counter()
         for (a, b, c_s, c_w), forces, y0 in prepared:
+
             def rhs(t, y, a=a, b=b, c_s=c_s, c_w=c_w, forces=forces):
                 return a @ y + b @ np.asarray(forces(c_s @ y, c_w @ y))
 

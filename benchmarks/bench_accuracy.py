@@ -17,9 +17,9 @@ helmets over the 24 tests, the worst relative error of each peak metric of
 
 import equinox as eqx
 import numpy as np
+from _common import write
 
 import helmetopt  # noqa: F401
-from _common import write
 from helmetopt.scenarios.helmets import HELMETS, helmet_pads
 from helmetopt.scenarios.impactor_solve import ImpactorSolver
 from helmetopt.scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER, evaluate_matrix, load_test_matrix

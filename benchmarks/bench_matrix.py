@@ -31,6 +31,7 @@ from jax.flatten_util import ravel_pytree
 import helmetopt  # noqa: F401
 from _common import best_time_s, first_call_s, scipy_rk45_loop, write
 from helmetopt.scenarios.helmets import helmet_pads
+from helmetopt.scenarios.impactor_fast import impactor_system
 from helmetopt.scenarios.impactor_solve import ImpactorSolver
 from helmetopt.scenarios.matrix import (
     BATCH_SOLVER,
@@ -43,8 +44,6 @@ from helmetopt.scenarios.matrix import (
 )
 
 REPORTED = tuple(name for name in MatrixMetrics.__dataclass_fields__ if not name.startswith("smooth_"))
-from helmetopt.scenarios.impactor_fast import impactor_system
-
 
 SCIPY_ROUNDS = 5
 """Rounds of (one scipy loop, best of ``ROUND_CALLS`` fixed-step forwards), interleaved so
@@ -81,6 +80,7 @@ def main() -> None:
     results = {}
     forwards = {}
     for name, solver in [("fixed", BATCH_SOLVER), ("fixed_reporting", REPORTING_SOLVER), ("diffrax", ImpactorSolver())]:
+
         def reported(p, s=solver):
             metrics = evaluate_matrix(matrix, p, s)
             return {field: getattr(metrics, field) for field in REPORTED}
@@ -117,9 +117,17 @@ def main() -> None:
     }
     path = write(f"bench_matrix_{jax.device_count()}dev", results)
     print(f"{'':28}{'fixed':>12}{'reporting':>12}{'diffrax':>12}")
-    for key in ["forward_compile_s", "forward_s", "forward_with_smooth_s", "value_and_grad_compile_s", "value_and_grad_s"]:
+    for key in [
+        "forward_compile_s",
+        "forward_s",
+        "forward_with_smooth_s",
+        "value_and_grad_compile_s",
+        "value_and_grad_s",
+    ]:
         print(f"{key:28}" + "".join(f"{results[name][key]:12.4f}" for name in ("fixed", "fixed_reporting", "diffrax")))
-    print(f"scipy RK45 loop (24 tests)  {results['scipy_rk45_loop_s']:.3f} s (best of {SCIPY_ROUNDS} interleaved rounds)")
+    print(
+        f"scipy RK45 loop (24 tests)  {results['scipy_rk45_loop_s']:.3f} s (best of {SCIPY_ROUNDS} interleaved rounds)"
+    )
     for key, value in results["ratios"].items():
         print(f"{key:40} {value:10.1f}")
     print(f"wrote {path}")

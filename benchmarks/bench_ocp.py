@@ -42,21 +42,23 @@ def compare(problem: ForceOCP, cases) -> dict:
     for i, label in enumerate(LABELS):
         reference = theirs[i]
         force_l2 = np.linalg.norm(ours.force_N[i] - reference.force_N) / np.linalg.norm(reference.force_N)
-        rows.append({
-            "case": label,
-            "jax_objective_m": ours.objective_m[i],
-            "casadi_objective_m": reference.objective_m,
-            "objective_rel_diff": ours.objective_m[i] / reference.objective_m - 1,
-            "jax_t_f_s": ours.final_time_s[i],
-            "casadi_t_f_s": reference.final_time_s,
-            "force_rel_l2_diff": force_l2,
-            "creep_bound_m": reference.creep_bound_m,
-            "constant_force_objective_m": reference.constant_force_objective_m,
-            "jax_converged": ours.converged[i],
-            "casadi_converged": reference.converged,
-            "jax_degenerate": ours.degenerate[i],
-            "casadi_degenerate": reference.degenerate,
-        })
+        rows.append(
+            {
+                "case": label,
+                "jax_objective_m": ours.objective_m[i],
+                "casadi_objective_m": reference.objective_m,
+                "objective_rel_diff": ours.objective_m[i] / reference.objective_m - 1,
+                "jax_t_f_s": ours.final_time_s[i],
+                "casadi_t_f_s": reference.final_time_s,
+                "force_rel_l2_diff": force_l2,
+                "creep_bound_m": reference.creep_bound_m,
+                "constant_force_objective_m": reference.constant_force_objective_m,
+                "jax_converged": ours.converged[i],
+                "casadi_converged": reference.converged,
+                "jax_degenerate": ours.degenerate[i],
+                "casadi_degenerate": reference.degenerate,
+            }
+        )
     return {
         "formulation": problem.formulation,
         "objective": problem.objective,
@@ -80,17 +82,24 @@ def main() -> None:
     ]
     record = {
         "nodes": args.nodes,
-        "machine": {"platform": platform.platform(), "python": platform.python_version(), "jax": jax.__version__,
-                    "device": str(jax.devices()[0])},
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "jax": jax.__version__,
+            "device": str(jax.devices()[0]),
+        },
         "runs": runs,
     }
     OUT.parent.mkdir(exist_ok=True)
     OUT.write_text(json.dumps(to_jsonable(record), indent=2) + "\n")
     for run in runs:
-        print(f"{run['formulation']:9s} {run['objective']:7s} JAX batched {run['jax_batched_s']:.1f} s "
-              f"(first call {run['jax_batched_first_call_s']:.1f} s), CasADi sequential {run['casadi_sequential_s']:.1f} s, "
-              f"max |objective diff| {100 * run['max_abs_objective_rel_diff']:.3f} %, "
-              f"max force L2 diff {100 * run['max_force_rel_l2_diff']:.2f} %")
+        print(
+            f"{run['formulation']:9s} {run['objective']:7s} JAX batched {run['jax_batched_s']:.1f} s "
+            f"(first call {run['jax_batched_first_call_s']:.1f} s), "
+            f"CasADi sequential {run['casadi_sequential_s']:.1f} s, "
+            f"max |objective diff| {100 * run['max_abs_objective_rel_diff']:.3f} %, "
+            f"max force L2 diff {100 * run['max_force_rel_l2_diff']:.2f} %"
+        )
 
 
 if __name__ == "__main__":

@@ -80,8 +80,14 @@ def _row(workload: str, batch_size: int, function, *args) -> dict:
     # for every drop row, so that one slow spell of a shared machine does not set a row.
     seconds = best_time_s(function, *args, repeats=5 if workload == "drop" or batch_size < 10_000 else 1)
     rate = batch_size / seconds
-    row = {"workload": workload, "batch": batch_size, "compile_s": compile_s, "seconds": seconds,
-           "simulations_per_s": rate, "fraction_of_floor": rate / FLOOR_SIMULATIONS_PER_S}
+    row = {
+        "workload": workload,
+        "batch": batch_size,
+        "compile_s": compile_s,
+        "seconds": seconds,
+        "simulations_per_s": rate,
+        "fraction_of_floor": rate / FLOOR_SIMULATIONS_PER_S,
+    }
     print(row, flush=True)
     return row
 
@@ -97,14 +103,22 @@ def main() -> None:
     for make_rows in (drop_rows, impactor_rows):
         rows += make_rows(args.max_batch)
         # Written after each workload, so a run stopped at a large batch keeps the rest.
-        path = write(f"bench_throughput_{jax.device_count()}dev", {"rows": rows, "floor_simulations_per_s": FLOOR_SIMULATIONS_PER_S,
-                                          "scipy_rk45_seconds_per_drop": scipy_s,
-                                          "scipy_rk45_rhs_calls_per_drop": scipy_calls})
+        path = write(
+            f"bench_throughput_{jax.device_count()}dev",
+            {
+                "rows": rows,
+                "floor_simulations_per_s": FLOOR_SIMULATIONS_PER_S,
+                "scipy_rk45_seconds_per_drop": scipy_s,
+                "scipy_rk45_rhs_calls_per_drop": scipy_calls,
+            },
+        )
     print(f"{'workload':>9}{'batch':>8}{'s/call':>10}{'sims/s':>12}{'of floor':>10}{'x scipy':>10}")
     for row in rows:
         speedup = row["simulations_per_s"] * scipy_s if row["workload"] == "drop" else float("nan")
-        print(f"{row['workload']:>9}{row['batch']:8d}{row['seconds']:10.4f}{row['simulations_per_s']:12.0f}"
-              f"{row['fraction_of_floor']:10.2f}{speedup:10.0f}")
+        print(
+            f"{row['workload']:>9}{row['batch']:8d}{row['seconds']:10.4f}{row['simulations_per_s']:12.0f}"
+            f"{row['fraction_of_floor']:10.2f}{speedup:10.0f}"
+        )
     print(f"wrote {path}")
 
 

@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 
 import equinox as eqx
-import jax
 import numpy as np
 
 import helmetopt  # noqa: F401  (float64)
@@ -51,13 +50,15 @@ def score(pads, matrix) -> dict:
     """CM and expected concussions (all risk functions) of batched pads on the matrix."""
     metrics = eqx.filter_jit(evaluate_matrix)(matrix, pads)
     s = score_helmet(metrics)
-    return {"combined_metric": float(s.combined_metric),
-            "expected_concussions": {name: float(e.expected) for name, e in s.expected_concussions.items()},
-            "mean_damage": float(np.mean(metrics.damage)),
-            "mean_peak_angular_accel_rad_s2": float(np.mean(metrics.peak_angular_accel_rad_s2)),
-            "mean_hic15": float(np.mean(metrics.hic15)),
-            "bottomed_out": int(np.sum(metrics.bottomed_out)),
-            "solver_failures": int(np.sum(~np.asarray(metrics.solver_succeeded)))}
+    return {
+        "combined_metric": float(s.combined_metric),
+        "expected_concussions": {name: float(e.expected) for name, e in s.expected_concussions.items()},
+        "mean_damage": float(np.mean(metrics.damage)),
+        "mean_peak_angular_accel_rad_s2": float(np.mean(metrics.peak_angular_accel_rad_s2)),
+        "mean_hic15": float(np.mean(metrics.hic15)),
+        "bottomed_out": int(np.sum(metrics.bottomed_out)),
+        "solver_failures": int(np.sum(~np.asarray(metrics.solver_succeeded))),
+    }
 
 
 def run_design(table: dict, log=_log):
@@ -100,12 +101,20 @@ def main() -> None:
 
     pareto = []
     for stroke in PARETO_STROKES_M:
-        table = {**base, "optimizer": {"adam_iterations": args.pareto_iterations, "log_every": 10},
-                 "design": {"min_stroke_m": stroke, "max_stroke_m": stroke, "initial_stroke_m": stroke},
-                 "objective": {"terms": {"expected_concussions": 1.0}}}
+        table = {
+            **base,
+            "optimizer": {"adam_iterations": args.pareto_iterations, "log_every": 10},
+            "design": {"min_stroke_m": stroke, "max_stroke_m": stroke, "initial_stroke_m": stroke},
+            "objective": {"terms": {"expected_concussions": 1.0}},
+        }
         p, r = run_design(table, log=lambda line: None)
-        pareto.append({"stroke_m": stroke, "closed_form": score(p.design.pads(index), matrix),
-                       "optimised": score(r.design.pads(index), matrix)})
+        pareto.append(
+            {
+                "stroke_m": stroke,
+                "closed_form": score(p.design.pads(index), matrix),
+                "optimised": score(r.design.pads(index), matrix),
+            }
+        )
         _log(f"pareto D = {stroke * 1e3:.0f} mm done at {time.perf_counter() - start:.0f} s")
 
     objective, batch, design = problem.objective, problem.batch, result.design
@@ -125,15 +134,23 @@ def main() -> None:
     drop_objective = DesignObjective({"relative_displacement": 1.0}, np.ones(drop.num_tests))
     drop_value = float(eqx.filter_jit(drop_objective.__call__)(design, drop))
     grad_drop = eqx.filter_jit(eqx.filter_grad(lambda b: drop_objective(design, b)))(drop)
-    thim_names = {f"THIM {f}": (lambda t, f=f: getattr(t.head, f)) for f in
-                  ("skull_mass_kg", "brain_mass_kg", "k1_N_m", "c1_N_s_m", "c2_N_s_m")}
+    thim_names = {
+        f"THIM {f}": (lambda t, f=f: getattr(t.head, f))
+        for f in ("skull_mass_kg", "brain_mass_kg", "k1_N_m", "c1_N_s_m", "c2_N_s_m")
+    }
     thim_sensitivity = elasticities(grad_drop, drop, drop_value, thim_names)
 
-    report = {"iterations": result.iterations, "objective_initial": result.objective_initial,
-              "objective_final": result.objective_final, "helmets": rows, "pareto": pareto,
-              "matrix_sensitivity": matrix_sensitivity, "thim_sensitivity": thim_sensitivity,
-              "optimised_stroke_m": dict(zip(matrix.location_names, np.asarray(design.max_stroke_m()).tolist())),
-              "wall_s": time.perf_counter() - start}
+    report = {
+        "iterations": result.iterations,
+        "objective_initial": result.objective_initial,
+        "objective_final": result.objective_final,
+        "helmets": rows,
+        "pareto": pareto,
+        "matrix_sensitivity": matrix_sensitivity,
+        "thim_sensitivity": thim_sensitivity,
+        "optimised_stroke_m": dict(zip(matrix.location_names, np.asarray(design.max_stroke_m()).tolist())),
+        "wall_s": time.perf_counter() - start,
+    }
     OUT.mkdir(exist_ok=True)
     (OUT / "design_matrix.json").write_text(json.dumps(report, indent=2) + "\n")
     (OUT / "design_summary.md").write_text(summary_markdown(report))
@@ -146,13 +163,18 @@ def _trade_off_lines(r: dict, risks: list[str]) -> list[str]:
     opt, closed = r["helmets"]["optimised liquid (DAMAGE)"], r["helmets"]["closed-form liquid (start)"]
     at_40 = next(p["optimised"] for p in r["pareto"] if abs(p["stroke_m"] - 0.040) < 1e-9)
     conventional = [r["helmets"][name] for name in CONVENTIONAL]
-    beats = [k for k in risks if all(at_40["expected_concussions"][k] < h["expected_concussions"][k] for h in conventional)]
+    beats = [
+        k for k in risks if all(at_40["expected_concussions"][k] < h["expected_concussions"][k] for h in conventional)
+    ]
     return [
-        f"- Trade-off: lowering DAMAGE moved peak angular acceleration {closed['mean_peak_angular_accel_rad_s2']:.0f} -> "
-        f"{opt['mean_peak_angular_accel_rad_s2']:.0f} rad/s^2 and HIC15 {closed['mean_hic15']:.1f} -> {opt['mean_hic15']:.1f}, "
+        "- Trade-off: lowering DAMAGE moved peak angular acceleration "
+        f"{closed['mean_peak_angular_accel_rad_s2']:.0f} -> "
+        f"{opt['mean_peak_angular_accel_rad_s2']:.0f} rad/s^2 and "
+        f"HIC15 {closed['mean_hic15']:.1f} -> {opt['mean_hic15']:.1f}, "
         "so the DAMAGE design is worse than the closed form on CM and on the acceleration-based risks.",
         f"- The expected-concussion design at D = 40 mm (Pareto sweep) has CM {at_40['combined_metric']:.3f} "
-        f"(beats every conventional helmet: {'yes' if all(at_40['combined_metric'] < h['combined_metric'] for h in conventional) else 'NO'}) "
+        "(beats every conventional helmet: "
+        f"{'yes' if all(at_40['combined_metric'] < h['combined_metric'] for h in conventional) else 'NO'}) "
         f"and beats every conventional helmet on E under: {', '.join(beats) or 'none'}.",
     ]
 
@@ -171,14 +193,16 @@ def summary_markdown(r: dict) -> str:
         "## Optimised vs closed-form vs conventional helmets",
         "",
         "| helmet | CM | mean DAMAGE | mean peak alpha [rad/s^2] | mean HIC15 | bottomed | "
-        + " | ".join(f"E[{name}]" for name in risks) + " |",
+        + " | ".join(f"E[{name}]" for name in risks)
+        + " |",
         "| --- " * (6 + len(risks)) + "|",
     ]
     for name, row in r["helmets"].items():
         lines.append(
             f"| {name} | {row['combined_metric']:.3f} | {row['mean_damage']:.4f} | "
             f"{row['mean_peak_angular_accel_rad_s2']:.0f} | {row['mean_hic15']:.1f} | {row['bottomed_out']} | "
-            + " | ".join(f"{row['expected_concussions'][k]:.3f}" for k in risks) + " |"
+            + " | ".join(f"{row['expected_concussions'][k]:.3f}" for k in risks)
+            + " |"
         )
     opt = r["helmets"]["optimised liquid (DAMAGE)"]
     others = {k: v for k, v in r["helmets"].items() if k in CONVENTIONAL}
@@ -204,9 +228,11 @@ def summary_markdown(r: dict) -> str:
         "| --- | --- | --- | --- |",
     ]
     for p in r["pareto"]:
-        lines.append(f"| {p['stroke_m'] * 1e3:.0f} | {p['closed_form']['expected_concussions']['rowson2012_rotational']:.4f} | "
-                     f"{p['optimised']['expected_concussions']['rowson2012_rotational']:.4f} | "
-                     f"{p['optimised']['combined_metric']:.3f} |")
+        lines.append(
+            f"| {p['stroke_m'] * 1e3:.0f} | {p['closed_form']['expected_concussions']['rowson2012_rotational']:.4f} | "
+            f"{p['optimised']['expected_concussions']['rowson2012_rotational']:.4f} | "
+            f"{p['optimised']['combined_metric']:.3f} |"
+        )
     lines += [
         "",
         "## Sensitivities (autodiff elasticities d ln J / d ln p of the optimised objective)",
@@ -216,7 +242,10 @@ def summary_markdown(r: dict) -> str:
         "| input | elasticity |",
         "| --- | --- |",
     ]
-    combined = {**r["matrix_sensitivity"], **{f"{k} (drop, THIM-AP displacement)": v for k, v in r["thim_sensitivity"].items()}}
+    combined = {
+        **r["matrix_sensitivity"],
+        **{f"{k} (drop, THIM-AP displacement)": v for k, v in r["thim_sensitivity"].items()},
+    }
     for name, value in sorted(combined.items(), key=lambda kv: -abs(kv[1])):
         lines.append(f"| {name} | {value:+.3f} |")
     return "\n".join(lines) + "\n"

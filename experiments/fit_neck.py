@@ -36,7 +36,13 @@ KEYS = (
     "peak_moment_time_ms",
     "moment_zero_time_ms",
 )
-STARTS = ((15.0, 45.0, 0.2, 0.45), (25.0, 43.0, 0.27, 0.5), (30.0, 40.0, 0.3, 0.55), (40.0, 10.0, 0.3, 0.3), (40.0, 10.0, 1.5, 0.7))
+STARTS = (
+    (15.0, 45.0, 0.2, 0.45),
+    (25.0, 43.0, 0.27, 0.5),
+    (30.0, 40.0, 0.3, 0.55),
+    (40.0, 10.0, 0.3, 0.3),
+    (40.0, 10.0, 1.5, 0.7),
+)
 """Starting points (k, q, c, r); each fit also starts from the branch it replaces."""
 
 
@@ -68,8 +74,7 @@ def fit_branch(head_neck: HybridIIIHeadNeck, mode: str) -> tuple[NeckBendingLaw,
 
     current = head_neck.sagittal.flexion if mode == "flexion" else head_neck.sagittal.extension
     here = tuple(
-        float(v)
-        for v in (current.stiffness_N_m_rad, current.cubic_stiffness_N_m_rad3, current.damping_N_m_s_rad)
+        float(v) for v in (current.stiffness_N_m_rad, current.cubic_stiffness_N_m_rad3, current.damping_N_m_s_rad)
     ) + (float(current.return_fraction),)
     best = None
     for k, q, c, r in (here, *STARTS):

@@ -69,8 +69,13 @@ def fig02_locations(matrix):
         # The ram arrives from outside the head, heading in the azimuth's direction.
         x, y = -np.cos(angle), -np.sin(angle)
         stack = seen[float(angle)] = seen.get(float(angle), -1) + 1  # labels of shared lines stack
-        ax.annotate(name, xy=(x, y), xytext=((1.5 + 0.3 * stack) * x, (1.5 + 0.3 * stack) * y + 0.15 * stack),
-                    arrowprops={"arrowstyle": "->"}, ha="center")
+        ax.annotate(
+            name,
+            xy=(x, y),
+            xytext=((1.5 + 0.3 * stack) * x, (1.5 + 0.3 * stack) * y + 0.15 * stack),
+            arrowprops={"arrowstyle": "->"},
+            ha="center",
+        )
     ax.set_xlim(-2, 2), ax.set_ylim(-2, 2), ax.set_aspect("equal")
     ax.set_title("Impact lines, top view, face towards -x (assumed; see data file)", fontsize=9)
     fig.savefig(OUT / "fig02_locations.png", dpi=120), plt.close(fig)
@@ -115,7 +120,9 @@ def fig10_time_histories(matrix):
         axes[0].plot(t, -np.asarray(trajectory.head_accel_m_s2) / 9.80665, label=name)
         axes[1].plot(t, np.asarray(trajectory.angular_velocity_rad_s), label=name)
         axes[2].plot(t, 1e3 * np.asarray(trajectory.relative_displacement_m), label=name)
-    for ax, label in zip(axes, ["head CG acceleration [g]", "angular velocity [rad/s]", "THIM brain-skull displacement [mm]"]):
+    for ax, label in zip(
+        axes, ["head CG acceleration [g]", "angular velocity [rad/s]", "THIM brain-skull displacement [mm]"]
+    ):
         ax.set_xlabel("time [ms]"), ax.set_ylabel(label)
     axes[0].legend(), fig.suptitle("Front (F) at 9.3 m/s")
     fig.savefig(OUT / "fig10_time_histories.png", dpi=120), plt.close(fig)
@@ -211,6 +218,11 @@ WHY_OURS_DIFFER = """\
 """
 
 
+def _reduction_cell(reduction: dict) -> str:
+    damage, thim = reduction["damage"], reduction["max_relative_displacement_m"]
+    return f"DAMAGE {damage[0]:.1f}% +- {damage[1]:.1f}; THIM {thim[0]:.1f}% +- {thim[1]:.1f}"
+
+
 def summary_markdown(results, scores, matrix, drop_peaks, corr, restitution) -> str:
     all_red = {k: reduction_at_top_speed(results, matrix, k, matrix.location_names) for k in PROXIES}
     shell_red = {k: reduction_at_top_speed(results, matrix, k, SHELL) for k in PROXIES}
@@ -226,9 +238,13 @@ def summary_markdown(results, scores, matrix, drop_peaks, corr, restitution) -> 
         "",
         "| quantity | paper | helmetopt |",
         "|---|---|---|",
-        f"| strain reduction at 9.3 m/s, all 8 locations | 27.6% +- 9.3 (95th-pct MPS) | DAMAGE {all_red['damage'][0]:.1f}% +- {all_red['damage'][1]:.1f}; THIM {all_red['max_relative_displacement_m'][0]:.1f}% +- {all_red['max_relative_displacement_m'][1]:.1f} |",
-        f"| strain reduction at 9.3 m/s, shell R, C, D, F | 35.7% +- 8.3 | DAMAGE {shell_red['damage'][0]:.1f}% +- {shell_red['damage'][1]:.1f}; THIM {shell_red['max_relative_displacement_m'][0]:.1f}% +- {shell_red['max_relative_displacement_m'][1]:.1f} |",
-        "| CM ranking (low = better) | fluid lowest | " + " < ".join(f"{n} {cm[n]:.2f}" for n in sorted(cm, key=cm.get)) + " |",
+        "| strain reduction at 9.3 m/s, all 8 locations | 27.6% +- 9.3 (95th-pct MPS) | "
+        + _reduction_cell(all_red)
+        + " |",
+        "| strain reduction at 9.3 m/s, shell R, C, D, F | 35.7% +- 8.3 | " + _reduction_cell(shell_red) + " |",
+        "| CM ranking (low = better) | fluid lowest | "
+        + " < ".join(f"{n} {cm[n]:.2f}" for n in sorted(cm, key=cm.get))
+        + " |",
     ]
     for f in RISK_FUNCTIONS:
         e = {n: float(scores[n].expected_concussions[f].expected) for n in HELMETS}

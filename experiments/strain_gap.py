@@ -126,49 +126,83 @@ def summarise(variant: Variant, knobs: dict) -> dict:
     for risk in RISK_FUNCTIONS_COMPARED:
         counts = {n: float(score_helmet(metrics[n]).expected_concussions[risk].expected) for n in HELMETS}
         next_best = min(counts[n] for n in CONVENTIONAL_HELMETS)
-        expected[risk] = {"liquid": counts["liquid"], "next_best": next_best,
-                          "reduction_pct": 100 * (1 - counts["liquid"] / next_best)}
-    stacked = {k: np.concatenate([np.asarray(getattr(metrics[n], k)) for n in HELMETS])
-               for k in ("damage", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")}
-    correlation = {k: float(np.corrcoef(stacked[k], stacked["damage"])[0, 1])
-                   for k in ("peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")}
+        expected[risk] = {
+            "liquid": counts["liquid"],
+            "next_best": next_best,
+            "reduction_pct": 100 * (1 - counts["liquid"] / next_best),
+        }
+    stacked = {
+        k: np.concatenate([np.asarray(getattr(metrics[n], k)) for n in HELMETS])
+        for k in ("damage", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
+    }
+    correlation = {
+        k: float(np.corrcoef(stacked[k], stacked["damage"])[0, 1])
+        for k in ("peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
+    }
     keys = ("peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
     conventional = np.mean([[float(getattr(metrics[n], k).mean()) for k in keys] for n in CONVENTIONAL_HELMETS], 0)
     all_mean, all_sd = reduction(matrix.location_names)
     shell_mean, shell_sd = reduction(SHELL)
-    return {"all_pct": all_mean, "all_sd_pct": all_sd, "shell_pct": shell_mean, "shell_sd_pct": shell_sd,
-            "expected_concussions": expected, "correlation_with_damage": correlation,
-            "order_alpha_omega_hic": bool(correlation["peak_angular_accel_rad_s2"]
-                                          > correlation["peak_angular_velocity_rad_s"] > correlation["hic15"]),
-            "knobs": knobs, "conventional_grand_averages": conventional.tolist()}
+    return {
+        "all_pct": all_mean,
+        "all_sd_pct": all_sd,
+        "shell_pct": shell_mean,
+        "shell_sd_pct": shell_sd,
+        "expected_concussions": expected,
+        "correlation_with_damage": correlation,
+        "order_alpha_omega_hic": bool(
+            correlation["peak_angular_accel_rad_s2"] > correlation["peak_angular_velocity_rad_s"] > correlation["hic15"]
+        ),
+        "knobs": knobs,
+        "conventional_grand_averages": conventional.tolist(),
+    }
 
 
 def calibrated(variant: Variant, iterations: int, start=None, jacobian=None) -> tuple[dict, list]:
     base = variant.matrix
     if start is not None:
         base = eqx.tree_at(lambda m: m.shell.stiffness_N_m, base, jnp.asarray(start["shell_stiffness_N_m"]))
-    return calibrate(base, iterations, log=lambda line: None, grand=variant.grand,
-                     start_scale=None if start is None else start["eccentricity_scale"], jacobian=jacobian)
+    return calibrate(
+        base,
+        iterations,
+        log=lambda line: None,
+        grand=variant.grand,
+        start_scale=None if start is None else start["eccentricity_scale"],
+        jacobian=jacobian,
+    )
 
 
 def decomposition(base, iterations: int) -> tuple[list[dict], dict]:
     legacy_matrix = legacy_neck(base, 0.0)
     rows = []
-    legacy_knobs = {"eccentricity_scale": LEGACY["eccentricity_scale"], "shell_stiffness_N_m": LEGACY["shell_stiffness_N_m"]}
+    legacy_knobs = {
+        "eccentricity_scale": LEGACY["eccentricity_scale"],
+        "shell_stiffness_N_m": LEGACY["shell_stiffness_N_m"],
+    }
     steps = [
         ("today's model (commit c2012db: neck at the CG, 3.81 N m/rad)", Variant(legacy_matrix), legacy_knobs),
-        ("+ OC pivot (65 mm below the CG), recalibrated", Variant(legacy_neck(base, float(base.head_neck.oc_below_cg_m))), None),
+        (
+            "+ OC pivot (65 mm below the CG), recalibrated",
+            Variant(legacy_neck(base, float(base.head_neck.oc_below_cg_m))),
+            None,
+        ),
         ("+ corridor neck (the new model), recalibrated", Variant(base), None),
         ("new model, rebound at the low end of its prior (return fractions 0.05)", None, None),
         ("new model, shell mass from each helmet's published mass", Variant(base, shell_mass=True), None),
-        ("new model, no facemask share", Variant(eqx.tree_at(lambda m: m.facemask_fraction, base,
-                                                             jnp.zeros_like(base.facemask_fraction))), None),
+        (
+            "new model, no facemask share",
+            Variant(eqx.tree_at(lambda m: m.facemask_fraction, base, jnp.zeros_like(base.facemask_fraction))),
+            None,
+        ),
     ]
     new_model, jacobian = None, None
     for label, variant, knobs in steps:
         if variant is None:
-            low = eqx.tree_at(lambda m: (m.shell.return_fraction, m.facemask.return_fraction), base,
-                              (jnp.asarray(0.05), jnp.asarray(0.05)))
+            low = eqx.tree_at(
+                lambda m: (m.shell.return_fraction, m.facemask.return_fraction),
+                base,
+                (jnp.asarray(0.05), jnp.asarray(0.05)),
+            )
             variant = Variant(low, pad_return=0.05)
         if knobs is None:
             knobs, history = calibrated(variant, iterations)
@@ -212,22 +246,45 @@ def draw(base, rng: np.random.Generator, fits: list[dict]) -> tuple[object, dict
     sample = {k: float(rng.uniform(*v)) for k, v in PRIORS.items() if k != "eccentricity_factor_per_location"}
     factors = rng.uniform(*PRIORS["eccentricity_factor_per_location"], size=len(base.location_names))
     sagittal = neck_laws_at(sample["oc_below_cg_m"], fits)
-    lateral = NeckBendingLaw(*[0.5 * (getattr(sagittal.flexion, k) + getattr(sagittal.extension, k)) for k in (
-        "stiffness_N_m_rad", "cubic_stiffness_N_m_rad3", "damping_N_m_s_rad", "return_fraction")])
+    lateral = NeckBendingLaw(
+        *[
+            0.5 * (getattr(sagittal.flexion, k) + getattr(sagittal.extension, k))
+            for k in ("stiffness_N_m_rad", "cubic_stiffness_N_m_rad3", "damping_N_m_s_rad", "return_fraction")
+        ]
+    )
     index = np.asarray(base.location_index)
     m = eqx.tree_at(
-        lambda m: (m.rig.ram_mass_kg, m.rig.shell_mass_kg, m.head_neck.head_inertia_kg_m2, m.head_neck.oc_below_cg_m,
-                   m.head_neck.shear_stiffness_N_m, m.head_neck.sagittal, m.head_neck.lateral,
-                   m.facemask.stiffness_N_m, m.facemask.return_fraction, m.shell.return_fraction,
-                   m.facemask_fraction, m.engaged_area_m2, m.eccentricity_m),
+        lambda m: (
+            m.rig.ram_mass_kg,
+            m.rig.shell_mass_kg,
+            m.head_neck.head_inertia_kg_m2,
+            m.head_neck.oc_below_cg_m,
+            m.head_neck.shear_stiffness_N_m,
+            m.head_neck.sagittal,
+            m.head_neck.lateral,
+            m.facemask.stiffness_N_m,
+            m.facemask.return_fraction,
+            m.shell.return_fraction,
+            m.facemask_fraction,
+            m.engaged_area_m2,
+            m.eccentricity_m,
+        ),
         base,
-        (jnp.asarray(sample["ram_mass_kg"]), jnp.asarray(sample["shell_mass_kg"]),
-         jnp.asarray(sample["head_inertia_kg_m2"]), jnp.asarray(sample["oc_below_cg_m"]),
-         jnp.asarray(sample["neck_shear_stiffness_N_m"]), sagittal, lateral,
-         jnp.asarray(sample["facemask_stiffness_N_m"]), jnp.asarray(sample["facemask_return_fraction"]),
-         jnp.asarray(sample["shell_return_fraction"]),
-         jnp.clip(base.facemask_fraction * sample["facemask_fraction_factor"], 0.0, 0.9),
-         jnp.asarray(sample["engaged_area_m2"]), base.eccentricity_m * jnp.asarray(factors[index])),
+        (
+            jnp.asarray(sample["ram_mass_kg"]),
+            jnp.asarray(sample["shell_mass_kg"]),
+            jnp.asarray(sample["head_inertia_kg_m2"]),
+            jnp.asarray(sample["oc_below_cg_m"]),
+            jnp.asarray(sample["neck_shear_stiffness_N_m"]),
+            sagittal,
+            lateral,
+            jnp.asarray(sample["facemask_stiffness_N_m"]),
+            jnp.asarray(sample["facemask_return_fraction"]),
+            jnp.asarray(sample["shell_return_fraction"]),
+            jnp.clip(base.facemask_fraction * sample["facemask_fraction_factor"], 0.0, 0.9),
+            jnp.asarray(sample["engaged_area_m2"]),
+            base.eccentricity_m * jnp.asarray(factors[index]),
+        ),
     )
     sample["eccentricity_factors"] = factors.tolist()
     return m, sample
@@ -246,8 +303,10 @@ def band(base, draws: int, iterations: int, start: dict, jacobian, seed: int = 2
         samples.append(sample)
         if (i + 1) % 10 == 0 or i == 0:
             elapsed = time.perf_counter() - began
-            _log(f"draw {i + 1}/{draws}: all {rows[-1]['all_pct']:.1f} %, shell {rows[-1]['shell_pct']:.1f} % "
-                 f"({elapsed:.0f} s, about {elapsed / (i + 1) * (draws - i - 1):.0f} s left)")
+            _log(
+                f"draw {i + 1}/{draws}: all {rows[-1]['all_pct']:.1f} %, shell {rows[-1]['shell_pct']:.1f} % "
+                f"({elapsed:.0f} s, about {elapsed / (i + 1) * (draws - i - 1):.0f} s left)"
+            )
     return rows, samples
 
 
@@ -260,8 +319,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--draws", type=int, default=200)
     parser.add_argument("--report-only", action="store_true", help="rewrite strain_gap.md from strain_gap.json")
-    parser.add_argument("--iterations", type=int, default=2,
-                        help="Gauss-Newton steps per draw, with the nominal model's Jacobian")
+    parser.add_argument(
+        "--iterations", type=int, default=2, help="Gauss-Newton steps per draw, with the nominal model's Jacobian"
+    )
     args = parser.parse_args()
     if args.report_only:
         result = json.loads((OUT / "strain_gap.json").read_text())
@@ -275,25 +335,52 @@ def main() -> None:
     groups = {}
     for group in ("all", "shell"):
         stats = percentiles([d[f"{group}_pct"] for d in draws])
-        groups[group] = {"reduction_median_pct": stats["median"], "reduction_p5_pct": stats["p5"],
-                         "reduction_p95_pct": stats["p95"], "paper_pct": PAPER[group],
-                         "paper_sd_pct": PAPER[f"{group}_sd"],
-                         "paper_inside_band": bool(stats["p5"] <= PAPER[group] <= stats["p95"]),
-                         "nominal_pct": new_model[f"{group}_pct"]}
-    expected = {risk: percentiles([d["expected_concussions"][risk]["reduction_pct"] for d in draws])
-                for risk in RISK_FUNCTIONS_COMPARED}
+        groups[group] = {
+            "reduction_median_pct": stats["median"],
+            "reduction_p5_pct": stats["p5"],
+            "reduction_p95_pct": stats["p95"],
+            "paper_pct": PAPER[group],
+            "paper_sd_pct": PAPER[f"{group}_sd"],
+            "paper_inside_band": bool(stats["p5"] <= PAPER[group] <= stats["p95"]),
+            "nominal_pct": new_model[f"{group}_pct"],
+        }
+    expected = {
+        risk: percentiles([d["expected_concussions"][risk]["reduction_pct"] for d in draws])
+        for risk in RISK_FUNCTIONS_COMPARED
+    }
     order_share = float(np.mean([d["order_alpha_omega_hic"] for d in draws]))
-    result = {**groups, "draws": len(draws), "priors": {k: list(v) for k, v in PRIORS.items()}, "nominal": new_model,
-              "decomposition": [{"feature": r["feature"], "all_pct": r["all_pct"], "shell_pct": r["shell_pct"],
-                                 "all_sd_pct": r["all_sd_pct"], "shell_sd_pct": r["shell_sd_pct"],
-                                 "knobs": r["knobs"], "expected_concussions": r["expected_concussions"],
-                                 "correlation_with_damage": r["correlation_with_damage"]} for r in rows],
-              "expected_concussion_reduction_vs_next_best_pct": expected,
-              "paper_expected_concussion_reduction_pct": 75.0,
-              "share_of_draws_with_order_alpha_omega_hic": order_share,
-              "per_draw": [{"sample": s, "all_pct": d["all_pct"], "shell_pct": d["shell_pct"], "knobs": d["knobs"],
-                  "calibration_log_residual": d["calibration_log_residual"]}
-                           for s, d in zip(samples, draws)]}
+    result = {
+        **groups,
+        "draws": len(draws),
+        "priors": {k: list(v) for k, v in PRIORS.items()},
+        "nominal": new_model,
+        "decomposition": [
+            {
+                "feature": r["feature"],
+                "all_pct": r["all_pct"],
+                "shell_pct": r["shell_pct"],
+                "all_sd_pct": r["all_sd_pct"],
+                "shell_sd_pct": r["shell_sd_pct"],
+                "knobs": r["knobs"],
+                "expected_concussions": r["expected_concussions"],
+                "correlation_with_damage": r["correlation_with_damage"],
+            }
+            for r in rows
+        ],
+        "expected_concussion_reduction_vs_next_best_pct": expected,
+        "paper_expected_concussion_reduction_pct": 75.0,
+        "share_of_draws_with_order_alpha_omega_hic": order_share,
+        "per_draw": [
+            {
+                "sample": s,
+                "all_pct": d["all_pct"],
+                "shell_pct": d["shell_pct"],
+                "knobs": d["knobs"],
+                "calibration_log_residual": d["calibration_log_residual"],
+            }
+            for s, d in zip(samples, draws)
+        ],
+    }
     OUT.mkdir(exist_ok=True)
     (OUT / "strain_gap.json").write_text(json.dumps(result, indent=2) + "\n")
     (OUT / "strain_gap.md").write_text(render(result, new_model))
@@ -328,38 +415,70 @@ def render(r: dict, new_model: dict) -> str:
         "|---|---|---|",
     ]
     for row in r["decomposition"]:
-        lines.append(f"| {row['feature']} | {row['all_pct']:.1f} % +- {row['all_sd_pct']:.1f} | "
-                     f"{row['shell_pct']:.1f} % +- {row['shell_sd_pct']:.1f} |")
-    lines += ["", f"## Band over the ASSUMED priors ({r['draws']} draws, each recalibrated)", "",
-              "| group | median | 5th-95th percentile | paper | paper inside the band |", "|---|---|---|---|---|"]
+        lines.append(
+            f"| {row['feature']} | {row['all_pct']:.1f} % +- {row['all_sd_pct']:.1f} | "
+            f"{row['shell_pct']:.1f} % +- {row['shell_sd_pct']:.1f} |"
+        )
+    lines += [
+        "",
+        f"## Band over the ASSUMED priors ({r['draws']} draws, each recalibrated)",
+        "",
+        "| group | median | 5th-95th percentile | paper | paper inside the band |",
+        "|---|---|---|---|---|",
+    ]
     for group in ("all", "shell"):
         g = r[group]
-        lines.append(f"| {group} | {g['reduction_median_pct']:.1f} % | {g['reduction_p5_pct']:.1f} to "
-                     f"{g['reduction_p95_pct']:.1f} % | {g['paper_pct']} +- {g['paper_sd_pct']} % | "
-                     f"{'yes' if g['paper_inside_band'] else 'no'} |")
-    lines += ["", "## Expected concussions and correlations", "",
-              "| quantity | paper | helmetopt band (median, 5th-95th) |", "|---|---|---|"]
+        lines.append(
+            f"| {group} | {g['reduction_median_pct']:.1f} % | {g['reduction_p5_pct']:.1f} to "
+            f"{g['reduction_p95_pct']:.1f} % | {g['paper_pct']} +- {g['paper_sd_pct']} % | "
+            f"{'yes' if g['paper_inside_band'] else 'no'} |"
+        )
+    lines += [
+        "",
+        "## Expected concussions and correlations",
+        "",
+        "| quantity | paper | helmetopt band (median, 5th-95th) |",
+        "|---|---|---|",
+    ]
     for risk, stats in r["expected_concussion_reduction_vs_next_best_pct"].items():
-        lines.append(f"| expected-concussion reduction vs next best, {risk} | >= 75 % | {stats['median']:.1f} % "
-                     f"({stats['p5']:.1f} to {stats['p95']:.1f}) |")
+        lines.append(
+            f"| expected-concussion reduction vs next best, {risk} | >= 75 % | {stats['median']:.1f} % "
+            f"({stats['p5']:.1f} to {stats['p95']:.1f}) |"
+        )
     corr = new_model["correlation_with_damage"]
     order = " > ".join(f"{k} {v:.2f}" for k, v in sorted(corr.items(), key=lambda kv: -kv[1]))
-    lines.append(f"| correlation with strain | alpha > omega > HIC | nominal: {order}; order alpha > omega > HIC "
-                 f"in {100 * r['share_of_draws_with_order_alpha_omega_hic']:.0f} % of draws |")
-    lines += ["", "## What moves the band (Spearman rank correlation with the draw's reduction)", "",
-              "| ASSUMED value | all | shell |", "|---|---|---|"]
+    lines.append(
+        f"| correlation with strain | alpha > omega > HIC | nominal: {order}; order alpha > omega > HIC "
+        f"in {100 * r['share_of_draws_with_order_alpha_omega_hic']:.0f} % of draws |"
+    )
+    lines += [
+        "",
+        "## What moves the band (Spearman rank correlation with the draw's reduction)",
+        "",
+        "| ASSUMED value | all | shell |",
+        "|---|---|---|",
+    ]
     for name, (all_rho, shell_rho) in rank_correlations(r["per_draw"]).items():
         lines.append(f"| {name} | {all_rho:+.2f} | {shell_rho:+.2f} |")
     residual = np.percentile([np.max(np.abs(d["calibration_log_residual"])) for d in r["per_draw"]], [5, 50, 95])
-    lines += ["", f"Calibration per draw: worst |log residual| over the three normalisers {residual[0]:.2f} / "
-              f"{residual[1]:.2f} / {residual[2]:.2f} (5th / 50th / 95th percentile); the nominal model's is "
-              f"{np.max(np.abs(np.log(np.asarray(new_model['conventional_grand_averages']) / TARGETS))):.2f}: "
-              "no draw meets the normalisers, as no setting of the nominal model does."]
+    lines += [
+        "",
+        f"Calibration per draw: worst |log residual| over the three normalisers {residual[0]:.2f} / "
+        f"{residual[1]:.2f} / {residual[2]:.2f} (5th / 50th / 95th percentile); the nominal model's is "
+        f"{np.max(np.abs(np.log(np.asarray(new_model['conventional_grand_averages']) / TARGETS))):.2f}: "
+        "no draw meets the normalisers, as no setting of the nominal model does.",
+    ]
     inside = [g for g in ("all", "shell") if r[g]["paper_inside_band"]]
-    lines += ["", "## Verdict", "",
-              ("The paper's reduction lies inside the band for: " + ", ".join(inside) + ".") if inside else
-              "The paper's reductions (27.6 % and 35.7 %) lie outside the band: over the whole prior, this planar "
-              "model does not reproduce them. No knob was tuned towards them.", ""]
+    lines += [
+        "",
+        "## Verdict",
+        "",
+        ("The paper's reduction lies inside the band for: " + ", ".join(inside) + ".")
+        if inside
+        else "The paper's reductions (27.6 % and 35.7 %) lie outside the band: over the whole prior, this planar "
+        "model does not reproduce them. No knob was tuned towards them.",
+        "",
+    ]
     return "\n".join(lines)
 
 

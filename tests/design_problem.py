@@ -20,10 +20,14 @@ def small_problem(stroke_bounds_m=(0.035, 0.040)):
     areas = 6e-5 * np.exp(-1.0 * fractions)
     areas[-1] = 2e-6
     stroke = 0.5 * sum(stroke_bounds_m)
-    design = DamperDesign.from_knot_areas(fractions, areas, DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2, [stroke], stroke_bounds_m, [0])
+    design = DamperDesign.from_knot_areas(
+        fractions, areas, DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2, [stroke], stroke_bounds_m, [0]
+    )
     spec = trainable_filter(design, ("schedule", "area_scale", "stroke"))
     objective = DesignObjective({"peak_force": 1.0, "stroke": 0.1}, np.ones(3)).calibrated(design, batch)
     return design, spec, objective, batch
 
 
-SETTINGS = OptimizerSettings(adam_iterations=8, learning_rate=0.05, warmup_iterations=2, log_every=1, checkpoint_every=3)
+SETTINGS = OptimizerSettings(
+    adam_iterations=8, learning_rate=0.05, warmup_iterations=2, log_every=1, checkpoint_every=3
+)

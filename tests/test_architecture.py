@@ -207,8 +207,10 @@ def test_the_checks_catch_an_upward_import_and_a_cycle(tmp_path):
     )
     edges = import_edges(module_names(package))
     assert "helmetopt.cli" in edges["helmetopt.io.results"]  # the package __init__ runs too
-    assert layer_violations(edges) == ["helmetopt.io.results (floor 5) imports helmetopt.cli (floor 6)",
-                                       "helmetopt.io.results (floor 5) imports helmetopt.cli._common (floor 6)"]
+    assert layer_violations(edges) == [
+        "helmetopt.io.results (floor 5) imports helmetopt.cli (floor 6)",
+        "helmetopt.io.results (floor 5) imports helmetopt.cli._common (floor 6)",
+    ]
     assert cycles(edges) == [["helmetopt.cli", "helmetopt.cli.export", "helmetopt.cli.main", "helmetopt.io.results"]]
 
 
@@ -256,7 +258,11 @@ def _standalone_import_failures(names: list[str], pythonpath: Path) -> tuple[lis
     env = dict(os.environ, PYTHONPATH=str(pythonpath), JAX_PLATFORMS="cpu")
     result = subprocess.run(
         [sys.executable, "-c", _FORK_SERVER, *names],
-        capture_output=True, text=True, env=env, timeout=240, cwd=pythonpath,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=240,
+        cwd=pythonpath,
     )
     assert result.returncode == 0, result.stderr
     line = result.stdout.strip().splitlines()[-1]
@@ -295,6 +301,10 @@ def test_main_module_runs():
     """``helmetopt/__main__.py`` runs the CLI, so it is imported by running it."""
     result = subprocess.run(
         [sys.executable, "-m", "helmetopt", "--help"],
-        capture_output=True, text=True, timeout=120, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
     )
     assert result.returncode == 0, result.stderr

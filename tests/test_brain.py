@@ -123,10 +123,12 @@ def _independent_damage(time_s, pulse, duration_s, signs):
         return np.concatenate([rate, -direction * pulse(t) - damping @ rate - stiffness @ x])
 
     during, after = time_s[time_s <= duration_s], time_s[time_s > duration_s]
-    first = solve_ivp(field, (0.0, duration_s), np.zeros(6), method="DOP853", t_eval=during, dense_output=True,
-                      rtol=1e-12, atol=1e-15)
-    second = solve_ivp(field, (duration_s, time_s[-1]), first.sol(duration_s), method="DOP853", t_eval=after,
-                       rtol=1e-12, atol=1e-15)
+    first = solve_ivp(
+        field, (0.0, duration_s), np.zeros(6), method="DOP853", t_eval=during, dense_output=True, rtol=1e-12, atol=1e-15
+    )
+    second = solve_ivp(
+        field, (duration_s, time_s[-1]), first.sol(duration_s), method="DOP853", t_eval=after, rtol=1e-12, atol=1e-15
+    )
     displacement = np.concatenate([first.y[:3], second.y[:3]], axis=1)
     assert first.success and second.success
     return BETA * np.max(np.linalg.norm(displacement, axis=0))

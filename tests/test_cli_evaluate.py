@@ -40,9 +40,22 @@ def test_json_has_one_row_per_test_and_a_consistent_combined_metric(beam_json):
     assert len(rows) == 24
     assert [r["location"] for r in rows[::3]] == ["A", "AP", "B", "C", "D", "F", "R", "UT"]
     assert [r["speed_m_s"] for r in rows[:3]] == [5.5, 7.4, 9.3]
-    for key in ("peak_linear_accel_g", "hic15", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "bric", "damage", "max_relative_displacement_m"):
+    for key in (
+        "peak_linear_accel_g",
+        "hic15",
+        "peak_angular_accel_rad_s2",
+        "peak_angular_velocity_rad_s",
+        "bric",
+        "damage",
+        "max_relative_displacement_m",
+    ):
         assert all(np.isfinite(r[key]) and r[key] > 0 for r in rows), key
-    cm = np.mean([r["peak_angular_accel_rad_s2"] / 4127 + r["peak_angular_velocity_rad_s"] / 38.0 + r["hic15"] / 208 for r in rows])
+    cm = np.mean(
+        [
+            r["peak_angular_accel_rad_s2"] / 4127 + r["peak_angular_velocity_rad_s"] / 38.0 + r["hic15"] / 208
+            for r in rows
+        ]
+    )
     assert beam_json["combined_metric"] == pytest.approx(cm, rel=1e-12)
     # The reporting solver, named with its step.
     assert beam_json["solver"]["name"] == "ExponentialDIRKSolver" and beam_json["solver"]["step_s"] == 1.25e-5
@@ -70,7 +83,16 @@ def test_unknown_location(capsys):
 
 def test_design_file_of_the_wrong_shape(capsys, tmp_path):
     path = tmp_path / "design.json"
-    path.write_text(json.dumps({"knot_stroke_m": [[0.0, 0.02, 0.035]] * 3, "area_m2": [[3e-5, 2e-5, 1e-6]] * 3, "k_h": 0.002, "max_stroke_m": 0.035}))
+    path.write_text(
+        json.dumps(
+            {
+                "knot_stroke_m": [[0.0, 0.02, 0.035]] * 3,
+                "area_m2": [[3e-5, 2e-5, 1e-6]] * 3,
+                "k_h": 0.002,
+                "max_stroke_m": 0.035,
+            }
+        )
+    )
     code, _, err = run_cli(capsys, "evaluate", "--helmet", "liquid", "--design", str(path))
     assert_one_line_error(code, err, "knot_stroke_m has shape [3, 3]", "[8 locations, n_knots]")
 

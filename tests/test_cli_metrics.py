@@ -91,7 +91,10 @@ def test_bad_options_exit_2_without_traceback(tmp_path, capsys, extra, message):
 def test_missing_and_non_uniform_files_exit_2(tmp_path, capsys):
     for path, message in [
         (str(tmp_path / "absent.csv"), "not found"),
-        (write_record(tmp_path, time_s=np.concatenate([np.arange(50), 50.5 + np.arange(50)]) / SAMPLE_RATE_HZ), "not uniform"),
+        (
+            write_record(tmp_path, time_s=np.concatenate([np.arange(50), 50.5 + np.arange(50)]) / SAMPLE_RATE_HZ),
+            "not uniform",
+        ),
     ]:
         with pytest.raises(SystemExit) as exit_info:
             main(["metrics", "--csv", path])

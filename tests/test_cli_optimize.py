@@ -47,8 +47,11 @@ def test_optimize_writes_design_history_plots_and_exports(tmp_path, capsys):
     design = json.loads((out / "design.json").read_text())
     assert summary["design_file"] == str(out / "design.json")
     assert design["config"]["design"]["num_knots"] == 5 and "jax" in design["software"]
-    assert summary["solver"] == design["solver"] == {"name": "DropImpact (Tsit5, adaptive)", "step_s": None,
-                                                     "rtol": 1e-9, "atol": 1e-12}
+    assert (
+        summary["solver"]
+        == design["solver"]
+        == {"name": "DropImpact (Tsit5, adaptive)", "step_s": None, "rtol": 1e-9, "atol": 1e-12}
+    )
     assert len(design["knot_stroke_m"]) == len(design["area_m2"]) == 5
     assert 0.035 <= design["max_stroke_m"] <= 0.040
     assert design["knot_stroke_m"][-1] == pytest.approx(design["max_stroke_m"])
@@ -145,19 +148,45 @@ def test_more_iterations_extend_the_run_and_init_starts_from_a_design(tmp_path, 
         main(["optimize", "--config", str(config), "--out", str(out), "--iterations", "5"])
     assert exit_.value.code == 2 and "ask for at least 12" in capsys.readouterr().err
     # A new run from the saved design starts where the first one ended.
-    again = _optimize_json(capsys, "--config", str(config), "--out", str(tmp_path / "again"),
-                           "--init", str(out / "design.json"), "--iterations", "2")
+    again = _optimize_json(
+        capsys,
+        "--config",
+        str(config),
+        "--out",
+        str(tmp_path / "again"),
+        "--init",
+        str(out / "design.json"),
+        "--iterations",
+        "2",
+    )
     for name, values in extended["metrics_final"].items():
         np.testing.assert_allclose(again["metrics_initial"][name], values, rtol=1e-9, err_msg=name)
     assert again["objective_initial"] == pytest.approx(1.1, rel=1e-9)  # re-calibrated at the new start
-    assert json.loads((tmp_path / "again" / "design.json").read_text())["config"]["design"]["init"] == str(out / "design.json")
+    assert json.loads((tmp_path / "again" / "design.json").read_text())["config"]["design"]["init"] == str(
+        out / "design.json"
+    )
     # The starting design is part of the checkpoint's configuration.
     other = tmp_path / "other.json"
     record = json.loads((out / "design.json").read_text())
-    other.write_text(json.dumps({**record, "max_stroke_m": 0.037, "knot_stroke_m": [0.037 * f for f in (0, 0.4375, 0.75, 0.9375, 1)]}))
+    other.write_text(
+        json.dumps(
+            {**record, "max_stroke_m": 0.037, "knot_stroke_m": [0.037 * f for f in (0, 0.4375, 0.75, 0.9375, 1)]}
+        )
+    )
     with pytest.raises(SystemExit) as exit_:
-        main(["optimize", "--config", str(config), "--out", str(tmp_path / "again"), "--init", str(other),
-              "--iterations", "2"])
+        main(
+            [
+                "optimize",
+                "--config",
+                str(config),
+                "--out",
+                str(tmp_path / "again"),
+                "--init",
+                str(other),
+                "--iterations",
+                "2",
+            ]
+        )
     assert exit_.value.code == 2 and "another configuration" in capsys.readouterr().err
 
 
@@ -192,8 +221,9 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
     assert final["combined_metric"] == pytest.approx(np.mean(summary["metrics_final"]["combined_metric"]), rel=1e-12)
     # Same solver and the same damper, so per test they agree to round-off, not only 0.1 %.
     for name in ("hic15", "damage", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "bric"):
-        np.testing.assert_allclose(summary["metrics_final"][name], [r[name] for r in evaluated["tests"]],
-                                   rtol=1e-9, err_msg=name)
+        np.testing.assert_allclose(
+            summary["metrics_final"][name], [r[name] for r in evaluated["tests"]], rtol=1e-9, err_msg=name
+        )
     for name, value in evaluated["expected_concussions"].items():
         assert final["expected_concussions"][name] == pytest.approx(value["expected"], rel=1e-9), name
     _check_orifice_schedule_csv(out)  # eight locations

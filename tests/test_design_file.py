@@ -6,8 +6,8 @@ import json
 import jax
 import numpy as np
 import pytest
-
 from design_problem import SETTINGS, small_problem
+
 from helmetopt import InputError
 from helmetopt.cli import main
 from helmetopt.io.design import DesignFile, read_design
@@ -33,7 +33,9 @@ def _per_region_design(seed=0):
     fractions = default_knot_fractions(6)
     areas = np.sort(rng.uniform(2e-6, 2e-4, size=(8, 6)), axis=1)[:, ::-1]
     k_h = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 * rng.uniform(0.8, 1.2, size=8)
-    return DamperDesign.from_knot_areas(fractions, areas, k_h, rng.uniform(0.036, 0.039, 8), (0.035, 0.040), np.arange(8))
+    return DamperDesign.from_knot_areas(
+        fractions, areas, k_h, rng.uniform(0.036, 0.039, 8), (0.035, 0.040), np.arange(8)
+    )
 
 
 def test_optimised_design_round_trips_through_design_json(tmp_path):
@@ -65,10 +67,14 @@ def test_per_region_matrix_design_round_trips_by_location(tmp_path):
     # Locations are matched by name, not by position.
     record = json.loads(path.read_text())
     order = [7, 3, 0, 1, 2, 4, 6, 5]
-    shuffled = {**record, "location_names": [record["location_names"][i] for i in order],
-                "knot_stroke_m": [record["knot_stroke_m"][i] for i in order],
-                "area_m2": [record["area_m2"][i] for i in order],
-                "k_h": [record["k_h"][i] for i in order], "region_index": list(range(8))}
+    shuffled = {
+        **record,
+        "location_names": [record["location_names"][i] for i in order],
+        "knot_stroke_m": [record["knot_stroke_m"][i] for i in order],
+        "area_m2": [record["area_m2"][i] for i in order],
+        "k_h": [record["k_h"][i] for i in order],
+        "region_index": list(range(8)),
+    }
     path.write_text(json.dumps(shuffled))
     _assert_same_pads(design.pads(matrix.location_index), read_design(path).pads(matrix))
     # The LS-DYNA view gives each location its own schedule and k_h.
@@ -96,10 +102,14 @@ def test_starting_design_checks_the_new_bounds(tmp_path):
         (b"\xff\xfe\x00binary", "cannot read design file"),
         ("[1, 2]", "must hold a JSON object"),
         (json.dumps({"k_h": 0.002, "area_m2": [1e-5, 1e-6]}), "lacks knot_stroke_m, max_stroke_m"),
-        (json.dumps({"knot_stroke_m": [0, 0.02], "area_m2": [1e-6, 1e-5], "k_h": 1e-6, "max_stroke_m": 0.04}),
-         "strictly decrease"),
-        (json.dumps({"knot_stroke_m": [0, "x"], "area_m2": [1e-5, 1e-6], "k_h": 1e-6, "max_stroke_m": 0.04}),
-         "must be numbers"),
+        (
+            json.dumps({"knot_stroke_m": [0, 0.02], "area_m2": [1e-6, 1e-5], "k_h": 1e-6, "max_stroke_m": 0.04}),
+            "strictly decrease",
+        ),
+        (
+            json.dumps({"knot_stroke_m": [0, "x"], "area_m2": [1e-5, 1e-6], "k_h": 1e-6, "max_stroke_m": 0.04}),
+            "must be numbers",
+        ),
     ],
 )
 def test_unreadable_design_files_exit_2_with_one_line_in_every_command(tmp_path, capsys, content, fragment):

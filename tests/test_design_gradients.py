@@ -1,10 +1,9 @@
 """Autodiff gradients of the design objective against central finite differences."""
 
 import equinox as eqx
-import numpy as np
 import pytest
-
 from design_problem import small_problem
+
 from helmetopt.optimize.loop import objective_gradient
 
 
@@ -20,6 +19,7 @@ def test_gradient_matches_central_differences():
         ("stroke_logit", (0,), gradient.stroke_logit[0]),
     ]
     for field, index, analytic in checks:
+
         def shifted(delta, field=field, index=index):
             leaf = getattr(design, field)
             return eqx.tree_at(lambda d: getattr(d, field), design, leaf.at[index].add(delta))

@@ -132,7 +132,8 @@ def test_corrupt_or_foreign_checkpoint_is_an_error(tmp_path):
 
 
 def test_objective_term_the_scenario_cannot_compute_is_an_error():
-    config = config_from_dict({"scenario": {"kind": "drop", "head": "thim-ap", "num_samples": 256},
-                               "objective": {"terms": {"damage": 1.0}}})
+    config = config_from_dict(
+        {"scenario": {"kind": "drop", "head": "thim-ap", "num_samples": 256}, "objective": {"terms": {"damage": 1.0}}}
+    )
     with pytest.raises(InputError, match="'damage'"):
         build_problem(config)

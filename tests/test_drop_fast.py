@@ -1,7 +1,6 @@
 """The batch drop path (fixed-step solver) against the adaptive drop it replaces in sweeps."""
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -26,7 +25,9 @@ def test_drop_peaks_converge_at_least_at_second_order_to_the_tight_adaptive_drop
     for step_s in [5.0e-5, 2.5e-5]:  # the batch default, and half of it
         steps = int(round(window_s / step_s)) // 2 * 2
         peaks = drop_peaks_fixed_step(drop, speed_m_s, ExponentialDIRKSolver(window_s / steps, steps, 2))
-        spring_errors.append(float(peaks.max_spring_deflection_m) / float(jnp.max(jnp.abs(reference.spring_deflection_m))) - 1)
+        spring_errors.append(
+            float(peaks.max_spring_deflection_m) / float(jnp.max(jnp.abs(reference.spring_deflection_m))) - 1
+        )
         relative_error = float(peaks.max_relative_displacement_m) / float(reference.max_relative_displacement_m) - 1
         assert abs(relative_error) < 1e-3  # the batch solver's 0.1 % budget (bench_accuracy)
         assert float(peaks.stroke_used_m) == pytest.approx(float(reference.stroke_used_m), rel=1e-4)

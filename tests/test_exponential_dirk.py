@@ -1,7 +1,6 @@
 """The fixed-step exponential DIRK solver: second-order convergence and agreement with Diffrax."""
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest

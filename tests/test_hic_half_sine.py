@@ -22,7 +22,12 @@ def _hic_by_symmetric_window(peak_g, duration_s, window_s):
     widths = np.linspace(1e-6, min(window_s, duration_s), 200_001)
     half = widths / 2
     mid = duration_s / 2
-    integral = peak_g * duration_s / np.pi * (np.cos(np.pi * (mid - half) / duration_s) - np.cos(np.pi * (mid + half) / duration_s))
+    integral = (
+        peak_g
+        * duration_s
+        / np.pi
+        * (np.cos(np.pi * (mid - half) / duration_s) - np.cos(np.pi * (mid + half) / duration_s))
+    )
     return np.max(widths * (integral / widths) ** 2.5)
 
 

@@ -5,10 +5,10 @@ import jax.numpy as jnp
 import pytest
 
 import helmetopt  # noqa: F401
-from helmetopt.models.lossy_spring import LossySpring
 from helmetopt.models.head import THIM
-from helmetopt.models.pads import FoamPad
+from helmetopt.models.lossy_spring import LossySpring
 from helmetopt.models.neck import HybridIIIHeadNeck, NeckBendingLaw, PlanarNeck, SagittalNeck
+from helmetopt.models.pads import FoamPad
 from helmetopt.scenarios.impactor import ImpactorRig, LinearImpactor
 from helmetopt.scenarios.impactor_solve import ImpactorSolver, simulate_impact
 

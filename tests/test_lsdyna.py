@@ -15,8 +15,15 @@ PISTON_M2 = 1.2566e-3
 def _location(name="front"):
     fractions = default_knot_fractions(6)
     areas = 4e-5 * np.sqrt(1.0 - 0.98 * fractions)
-    return {"name": name, "region": 0, "max_stroke_m": STROKE_M, "knot_stroke_m": (fractions * STROKE_M).tolist(),
-            "area_m2": areas.tolist(), "k_h": K_H, "piston_area_m2": PISTON_M2}
+    return {
+        "name": name,
+        "region": 0,
+        "max_stroke_m": STROKE_M,
+        "knot_stroke_m": (fractions * STROKE_M).tolist(),
+        "area_m2": areas.tolist(),
+        "k_h": K_H,
+        "piston_area_m2": PISTON_M2,
+    }
 
 
 @pytest.mark.parametrize("units, length", [("SI", 1.0), ("mm-ms-kg", 1e3)])

@@ -149,8 +149,9 @@ def test_a_conventional_helmet_scores_like_the_helmets_that_set_the_normalisers(
     ]
     assert all(0.5 < ratio < 2.0 for ratio in ratios), ratios
     assert float(score_helmet(foam).combined_metric) == pytest.approx(sum(ratios), rel=1e-12)
-    assert float(combined_metric(foam.peak_angular_accel_rad_s2, foam.peak_angular_velocity_rad_s,
-                                 foam.hic15)) == pytest.approx(sum(ratios), rel=1e-12)
+    assert float(
+        combined_metric(foam.peak_angular_accel_rad_s2, foam.peak_angular_velocity_rad_s, foam.hic15)
+    ) == pytest.approx(sum(ratios), rel=1e-12)
 
 
 def test_expected_concussions_are_sums_of_per_test_risks(foam):

@@ -16,7 +16,7 @@ from helmetopt import InputError
 from helmetopt.cli.main import main
 from helmetopt.models.head import THIM
 from helmetopt.optimize.auglag import AugmentedLagrangian
-from helmetopt.optimize.ocp import ForceOCP, ImpactCase, paper_cases
+from helmetopt.optimize.ocp import ForceOCP, ImpactCase
 from helmetopt.optimize.zoh import constant_force_N, energy_partition, free_response_map, simulate_zoh
 
 HEAD = THIM.anterior_posterior()
@@ -32,8 +32,15 @@ def _diffrax_zoh(head, speed, forces, final_time):
 
     controller = diffrax.PIDController(rtol=1e-12, atol=1e-15, jump_ts=nodes)
     solution = diffrax.diffeqsolve(
-        diffrax.ODETerm(field), diffrax.Tsit5(), 0.0, final_time, final_time / 1000,
-        head.initial_state(speed), saveat=diffrax.SaveAt(ts=nodes), stepsize_controller=controller, max_steps=100000,
+        diffrax.ODETerm(field),
+        diffrax.Tsit5(),
+        0.0,
+        final_time,
+        final_time / 1000,
+        head.initial_state(speed),
+        saveat=diffrax.SaveAt(ts=nodes),
+        stepsize_controller=controller,
+        max_steps=100000,
     )
     return solution.ys
 
@@ -115,8 +122,9 @@ def test_impulsive_stop_is_flagged_degenerate_and_constant_force_is_not():
 def test_paper_formulation_collapses_under_ipopt_and_is_reported():
     casadi_ref = pytest.importorskip("helmetopt.optimize.casadi_ref")
     pytest.importorskip("casadi")
-    solution = casadi_ref.solve_casadi(ForceOCP(formulation="paper", objective="delta", num_intervals=20),
-                                       ImpactCase(HEAD, 5.5, 0.05))
+    solution = casadi_ref.solve_casadi(
+        ForceOCP(formulation="paper", objective="delta", num_intervals=20), ImpactCase(HEAD, 5.5, 0.05)
+    )
     assert bool(solution.degenerate) and bool(solution.final_time_collapsed)
     # The max over [0, t_f] hides the brain-skull motion after t_f, where nothing constrains it.
     assert float(solution.max_relative_displacement_m) > 5 * float(solution.objective_m)
@@ -133,7 +141,9 @@ NODES = 40
 def agreement():
     casadi_ref = pytest.importorskip("helmetopt.optimize.casadi_ref")
     pytest.importorskip("casadi")
-    cases = [ImpactCase(THIM.anterior_posterior() if d == "ap" else THIM.lateral(), v, s) for d, v, s in AGREEMENT_CASES]
+    cases = [
+        ImpactCase(THIM.anterior_posterior() if d == "ap" else THIM.lateral(), v, s) for d, v, s in AGREEMENT_CASES
+    ]
     results = {}
     for objective in ("delta", "elastic"):
         problem = ForceOCP(objective=objective, num_intervals=NODES)
@@ -170,10 +180,24 @@ def test_delta_optimum_sits_on_the_creep_bound(agreement):
 
 
 def test_cli_json_keys(capsys):
-    assert main(["ocp", "--direction", "lr", "--speed", "5.5", "--stroke", "0.05", "--nodes", str(NODES), "--json"]) == 0
+    assert (
+        main(["ocp", "--direction", "lr", "--speed", "5.5", "--stroke", "0.05", "--nodes", str(NODES), "--json"]) == 0
+    )
     payload = json.loads(capsys.readouterr().out)
-    for key in ["objective_m", "max_relative_displacement_m", "max_spring_deflection_m", "creep_bound_m", "t_f_s",
-                "force_N", "time_s", "energy_fraction", "constant_force_objective_m", "solve_time_s", "converged", "head"]:
+    for key in [
+        "objective_m",
+        "max_relative_displacement_m",
+        "max_spring_deflection_m",
+        "creep_bound_m",
+        "t_f_s",
+        "force_N",
+        "time_s",
+        "energy_fraction",
+        "constant_force_objective_m",
+        "solve_time_s",
+        "converged",
+        "head",
+    ]:
         assert key in payload
     assert set(payload["energy_fraction"]) == {"force", "brain_dampers", "residual"}
     assert set(payload["head"]) >= {"skull_mass_kg", "brain_mass_kg", "k1_N_m", "c1_N_s_m", "c2_N_s_m", "model"}

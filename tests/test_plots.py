@@ -27,10 +27,18 @@ def test_every_plot_writes_a_png(tmp_path):
     plot_metrics(tmp_path / "metrics.png", ["t1", "t2"], {"hic": [1.0, 2.0]}, {"hic": [0.5, 1.0]})
     time_s = np.linspace(0.0, 0.2, 50)
     response = SimpleNamespace(time_s=time_s, rotation_rad=np.sin(20 * time_s), oc_moment_N_m=50 * np.sin(20 * time_s))
-    corridor = {"peak_rotation_deg": (60, 80), "peak_rotation_time_ms": (50, 70), "rotation_zero_time_ms": (110, 140),
-                "peak_moment_N_m": (40, 60), "peak_moment_time_ms": (50, 70), "moment_zero_time_ms": (110, 140)}
-    reports = [{"response": response, "corridor": corridor, "mode": mode, "pendulum_speed_m_s": 7.0,
-                "inside_corridor": True} for mode in ("flexion", "extension")]
+    corridor = {
+        "peak_rotation_deg": (60, 80),
+        "peak_rotation_time_ms": (50, 70),
+        "rotation_zero_time_ms": (110, 140),
+        "peak_moment_N_m": (40, 60),
+        "peak_moment_time_ms": (50, 70),
+        "moment_zero_time_ms": (110, 140),
+    }
+    reports = [
+        {"response": response, "corridor": corridor, "mode": mode, "pendulum_speed_m_s": 7.0, "inside_corridor": True}
+        for mode in ("flexion", "extension")
+    ]
     plot_neck_certification(tmp_path / "neck.png", reports)
     for name in ("schedule", "force", "history", "metrics", "neck"):
         assert _is_png(tmp_path / f"{name}.png"), name

@@ -28,7 +28,11 @@ def test_rowson_2012_is_even_odds_at_12531_over_0002():
 # Hand values: 1 / (1 + exp(-z)) with z worked out from the published coefficients.
 HAND_VALUES = [
     ("rowson2012_rotational", {"peak_angular_accel_rad_s2": 5000.0}, 0.0737133),  # z = -2.531
-    ("rowson_duma2013_combined", {"peak_linear_accel_g": 0.0, "peak_angular_accel_rad_s2": 0.0}, 3.71689e-5),  # z = -10.2
+    (
+        "rowson_duma2013_combined",
+        {"peak_linear_accel_g": 0.0, "peak_angular_accel_rad_s2": 0.0},
+        3.71689e-5,
+    ),  # z = -10.2
     # z = -10.2 + 4.33 + 4.365 - 0.46 = -1.965
     ("rowson_duma2013_combined", {"peak_linear_accel_g": 100.0, "peak_angular_accel_rad_s2": 5000.0}, 0.122927),
     ("rowson_duma2013_hic15", {"hic15": 300.0}, 0.00413140),  # z = -5.485

@@ -56,4 +56,6 @@ def test_two_device_sharding_matches_one_device():
     # The design objective's gradient too (reverse mode through the split batch). The
     # round-off above reaches it through stiff, nearly singular Newton Jacobians (seen:
     # 5e-8); 1e-6 is still far inside the 1e-5 at which gradients meet finite differences.
-    np.testing.assert_allclose(sharded["gradient"], single["gradient"], rtol=1e-6, atol=1e-12 * np.max(np.abs(single["gradient"])))
+    np.testing.assert_allclose(
+        sharded["gradient"], single["gradient"], rtol=1e-6, atol=1e-12 * np.max(np.abs(single["gradient"]))
+    )

@@ -39,13 +39,19 @@ def test_reads_angular_velocity_in_any_column_order_and_ignores_extras(tmp_path)
 @pytest.mark.parametrize(
     "lines, message",
     [
-        (["time_s,ax_g,az_g", "0,1,2", "1,1,2", "2,1,2"], r"missing column\(s\) ay_g; required: time_s, ax_g, ay_g, az_g"),
+        (
+            ["time_s,ax_g,az_g", "0,1,2", "1,1,2", "2,1,2"],
+            r"missing column\(s\) ay_g; required: time_s, ax_g, ay_g, az_g",
+        ),
         ([HEADER + ",wx_rad_s", "0,1,2,3,4", "1,1,2,3,4", "2,1,2,3,4"], "missing wy_rad_s, wz_rad_s"),
         ([HEADER, "0,1,2,3", "0.001,1,nan,3", "0.002,1,2,3"], "line 3, column ay_g: 'nan' is not a finite number"),
         ([HEADER, "0,1,2,3", "0.001,1,2,abc", "0.002,1,2,3"], "line 3, column az_g: 'abc' is not a finite number"),
         ([HEADER, "0,1,2,3", "0.001,1,2", "0.002,1,2,3"], "line 3, column az_g: '' is not a finite number"),
         ([HEADER, *ROWS, "0.002,1,2,3"], "line 5: time_s 0.002 is not after the previous time 0.002"),
-        ([HEADER, "0.0,1,2,3", "0.002,1,2,3", "0.001,1,2,3"], "line 4: time_s 0.001 is not after the previous time 0.002"),
+        (
+            [HEADER, "0.0,1,2,3", "0.002,1,2,3", "0.001,1,2,3"],
+            "line 4: time_s 0.001 is not after the previous time 0.002",
+        ),
         ([HEADER, *ROWS[:2]], r"2 data row\(s\); at least 3 are needed"),
     ],
 )

@@ -63,8 +63,11 @@ def test_sweep_cli_writes_summary_and_histogram(tmp_path, capsys):
     assert printed["samples"] == saved["samples"] == 20
     assert (out / "sweep_histograms.png").stat().st_size > 1000
     assert 0 <= saved["mean_concussion_risk_per_impact"]["rowson2012_rotational"] <= 1
-    assert printed["solver"] == saved["solver"] == {"name": "ExponentialDIRKSolver", "step_s": 5e-5,
-                                                    "num_steps": 600, "horizon_s": pytest.approx(0.03)}
+    assert (
+        printed["solver"]
+        == saved["solver"]
+        == {"name": "ExponentialDIRKSolver", "step_s": 5e-5, "num_steps": 600, "horizon_s": pytest.approx(0.03)}
+    )
 
 
 @pytest.mark.parametrize(

@@ -124,7 +124,8 @@ def _rebound_when(p: dict) -> str:
 
 def _render(p: dict) -> str:
     lines = [
-        f"drop: {p['head']['model']} head at {p['speed_m_s']} m/s onto {p['pad']['model']} pad, stroke {p['max_stroke_m']} m",
+        f"drop: {p['head']['model']} head at {p['speed_m_s']} m/s "
+        f"onto {p['pad']['model']} pad, stroke {p['max_stroke_m']} m",
         f"  peak force            {p['peak_force_N']:.1f} N  (constant-force level {p['constant_force_N']:.1f} N)",
         f"  peak acceleration     {p['peak_accel_g']:.2f} g",
         f"  stroke used           {p['stroke_used_m'] * 1e3:.2f} mm{'  BOTTOMED OUT' if p['bottomed_out'] else ''}",
@@ -136,6 +137,7 @@ def _render(p: dict) -> str:
         lines.append(f"  max brain-skull disp. {p['max_relative_displacement_m'] * 1e3:.3f} mm")
     e = p["energy_J"]
     lines.append(
-        f"  energy [J]            initial {e['initial']:.2f} = pad {e['pad']:.2f} + brain {e['brain_dissipated']:.3f} + residual {e['residual']:.3f}"
+        f"  energy [J]            initial {e['initial']:.2f} = pad {e['pad']:.2f} "
+        f"+ brain {e['brain_dissipated']:.3f} + residual {e['residual']:.3f}"
     )
     return "\n".join(lines)

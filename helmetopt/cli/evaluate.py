@@ -29,7 +29,9 @@ def register(commands) -> None:
     parser = commands.add_parser("evaluate", help="score a helmet over the NFL linear-impactor test matrix")
     parser.add_argument("--helmet", required=True, help=f"helmet technology: {', '.join(HELMETS)}")
     parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
-    parser.add_argument("--location", action="append", help="print only these locations (repeatable); scores use all 24 tests")
+    parser.add_argument(
+        "--location", action="append", help="print only these locations (repeatable); scores use all 24 tests"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
 
@@ -69,20 +71,27 @@ def run(args) -> int:
         "tests": rows,
         "combined_metric": score.combined_metric,
         "expected_concussions": expected,
-        "note": "planar reduced-order model of the NFL linear-impactor test; assumed geometry calibrated to the paper's CM normalisers",
+        "note": (
+            "planar reduced-order model of the NFL linear-impactor test; assumed geometry calibrated "
+            "towards the paper's CM normalisers (docs/model.md section 5.2)"
+        ),
     }
     emit(payload, args.json, _render)
     return 0
 
 
 def _render(p: dict) -> str:
-    header = f"{'loc':>4} {'v [m/s]':>7} {'a [g]':>7} {'HIC15':>7} {'alpha [rad/s2]':>14} {'omega [rad/s]':>13} {'BrIC':>6} {'DAMAGE':>7} {'dTHIM [mm]':>10}"
+    header = (
+        f"{'loc':>4} {'v [m/s]':>7} {'a [g]':>7} {'HIC15':>7} {'alpha [rad/s2]':>14} "
+        f"{'omega [rad/s]':>13} {'BrIC':>6} {'DAMAGE':>7} {'dTHIM [mm]':>10}"
+    )
     lines = [f"evaluate: {p['helmet']} helmet" + (f" (design {p['design_file']})" if p["design_file"] else ""), header]
     for r in p["tests"]:
         lines.append(
             f"{r['location']:>4} {r['speed_m_s']:7.1f} {r['peak_linear_accel_g']:7.1f} {r['hic15']:7.1f} "
             f"{r['peak_angular_accel_rad_s2']:14.0f} {r['peak_angular_velocity_rad_s']:13.2f} {r['bric']:6.3f} "
-            f"{r['damage']:7.3f} {r['max_relative_displacement_m'] * 1e3:10.3f}" + ("  BOTTOMED OUT" if r["bottomed_out"] else "")
+            f"{r['damage']:7.3f} {r['max_relative_displacement_m'] * 1e3:10.3f}"
+            + ("  BOTTOMED OUT" if r["bottomed_out"] else "")
         )
     lines.append(f"combined metric (paper eq. 8): {p['combined_metric']:.3f}")
     lines.append(f"solver: {_solver_text(p['solver'])}")

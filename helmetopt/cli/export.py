@@ -2,8 +2,8 @@
 
 from pathlib import Path
 
-from ..io.lsdyna import UNIT_SYSTEMS, keyword_text
 from ..io.design import read_design
+from ..io.lsdyna import UNIT_SYSTEMS, keyword_text
 
 
 def register(commands) -> None:

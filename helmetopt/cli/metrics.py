@@ -12,7 +12,6 @@ laboratories report head kinematics; DAMAGE then matches the DAMAGE authors' ref
 implementation (:func:`helmetopt.metrics.brain.damage`).
 """
 
-
 from ..io.signals import read_signal_csv
 from ..metrics.brain import brain_injury_criterion, damage
 from ..metrics.filters import cfc_filter

@@ -46,8 +46,11 @@ def run(args) -> int:
 
         plot_neck_certification(plot, reports)
     results = [{key: report[key] for key in REPORTED} for report in reports]
-    payload = results[0] if len(results) == 1 else {"modes": results, "inside_corridor": all(
-        r["inside_corridor"] for r in results)}
+    payload = (
+        results[0]
+        if len(results) == 1
+        else {"modes": results, "inside_corridor": all(r["inside_corridor"] for r in results)}
+    )
     emit(payload, args.json, _render)
     return 0
 

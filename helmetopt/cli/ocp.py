@@ -23,13 +23,21 @@ def _positive_int(text: str) -> int:
 
 def register(commands) -> None:
     parser = commands.add_parser("ocp", help="optimal impact force on THIM (paper claim 1)")
-    parser.add_argument("--direction", choices=sorted(DIRECTIONS), required=True, help="ap: front 0.45 kg skull; lr: side 0.25 kg")
+    parser.add_argument(
+        "--direction", choices=sorted(DIRECTIONS), required=True, help="ap: front 0.45 kg skull; lr: side 0.25 kg"
+    )
     parser.add_argument("--speed", type=positive_float("speed", "m/s"), required=True, help="impact speed v0 [m/s]")
     parser.add_argument("--stroke", type=positive_float("stroke", "m"), required=True, help="pad stroke D [m]")
     parser.add_argument("--nodes", type=_positive_int, default=40, help="force intervals N (default 40)")
-    parser.add_argument("--formulation", choices=FORMULATIONS, default="wellposed", help="paper (ill-posed) or wellposed")
-    parser.add_argument("--objective", choices=OBJECTIVES, default="elastic", help="delta: max |x_b-x_s|; elastic: max |x_1-x_s|")
-    parser.add_argument("--solver", choices=("jax", "casadi"), default="jax", help="JAX augmented Lagrangian or CasADi/IPOPT")
+    parser.add_argument(
+        "--formulation", choices=FORMULATIONS, default="wellposed", help="paper (ill-posed) or wellposed"
+    )
+    parser.add_argument(
+        "--objective", choices=OBJECTIVES, default="elastic", help="delta: max |x_b-x_s|; elastic: max |x_1-x_s|"
+    )
+    parser.add_argument(
+        "--solver", choices=("jax", "casadi"), default="jax", help="JAX augmented Lagrangian or CasADi/IPOPT"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
 
@@ -83,10 +91,13 @@ def _render(p: dict) -> str:
     lines = [
         f"ocp: THIM {p['direction']} at {p['speed_m_s']} m/s, stroke {p['stroke_m']} m, "
         f"{p['formulation']} formulation, {p['objective']} objective, {p['solver']} solver",
-        f"  objective             {p['objective_m'] * 1e3:.4f} mm  (constant force: {p['constant_force_objective_m'] * 1e3:.4f} mm)",
-        f"  max brain-skull disp. {p['max_relative_displacement_m'] * 1e3:.4f} mm  (creep bound {p['creep_bound_m'] * 1e3:.4f} mm)",
+        f"  objective             {p['objective_m'] * 1e3:.4f} mm  "
+        f"(constant force: {p['constant_force_objective_m'] * 1e3:.4f} mm)",
+        f"  max brain-skull disp. {p['max_relative_displacement_m'] * 1e3:.4f} "
+        f"mm  (creep bound {p['creep_bound_m'] * 1e3:.4f} mm)",
         f"  max spring deflection {p['max_spring_deflection_m'] * 1e3:.4f} mm",
-        f"  t_f                   {p['t_f_s'] * 1e3:.3f} ms, peak force {max(p['force_N']):.1f} N (constant {p['constant_force_N']:.1f} N)",
+        f"  t_f                   {p['t_f_s'] * 1e3:.3f} ms, peak force "
+        f"{max(p['force_N']):.1f} N (constant {p['constant_force_N']:.1f} N)",
         f"  energy                force {100 * p['energy_fraction']['force']:.2f} %, brain dampers "
         f"{100 * p['energy_fraction']['brain_dampers']:.2f} %, residual {100 * p['energy_fraction']['residual']:.2f} %",
         f"  solved in {p['solve_time_s']:.1f} s, converged: {p['converged']}",

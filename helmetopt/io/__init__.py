@@ -1,5 +1,5 @@
 """Reading measured data."""
 
-from .signals import MeasuredSignal, read_signal_csv
 from .design import DesignFile, design_pads, read_design
 from .drop_csv import DropRecord, read_drop_csv, reconstruct_drop
+from .signals import MeasuredSignal, read_signal_csv

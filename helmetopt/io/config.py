@@ -189,21 +189,45 @@ def validate(config: Config) -> Config:
     _choice("[scenario] head", s.head, HEADS)
     for key in ("rigid_mass_kg", "rtol", "atol", "peak_sharpness"):
         _require(getattr(s, key) > 0, f"[scenario] {key}", f"must be > 0, got {getattr(s, key)}")
-    _require(len(s.speeds_m_s) > 0 and min(s.speeds_m_s) > 0, "[scenario] speeds_m_s", f"must be speeds > 0 [m/s], got {list(s.speeds_m_s)}")
+    _require(
+        len(s.speeds_m_s) > 0 and min(s.speeds_m_s) > 0,
+        "[scenario] speeds_m_s",
+        f"must be speeds > 0 [m/s], got {list(s.speeds_m_s)}",
+    )
     _require(s.num_samples >= 64, "[scenario] num_samples", f"must be >= 64, got {s.num_samples}")
     _require(d.num_knots >= 3, "[design] num_knots", f"must be >= 3, got {d.num_knots}")
     _choice("[design] initial", d.initial, INITIAL_SCHEDULES)
-    _require(d.initial_area_m2 >= 0, "[design] initial_area_m2", f"must be an area > 0 [m^2] (or 0 for automatic), got {d.initial_area_m2}")
-    _require(0 < d.floor_fraction < 1, "[design] floor_fraction", f"must be an area ratio in (0, 1), got {d.floor_fraction}")
-    _require(0 < d.initial_stop_fraction <= 1, "[design] initial_stop_fraction", f"must be in (0, 1], got {d.initial_stop_fraction}")
+    _require(
+        d.initial_area_m2 >= 0,
+        "[design] initial_area_m2",
+        f"must be an area > 0 [m^2] (or 0 for automatic), got {d.initial_area_m2}",
+    )
+    _require(
+        0 < d.floor_fraction < 1, "[design] floor_fraction", f"must be an area ratio in (0, 1), got {d.floor_fraction}"
+    )
+    _require(
+        0 < d.initial_stop_fraction <= 1,
+        "[design] initial_stop_fraction",
+        f"must be in (0, 1], got {d.initial_stop_fraction}",
+    )
     _require(d.taper > 0, "[design] taper", f"must be > 0 (areas strictly decrease), got {d.taper}")
-    _require(d.hydraulic_constant_N_s2_m2 > 0, "[design] hydraulic_constant_N_s2_m2", f"must be > 0, got {d.hydraulic_constant_N_s2_m2}")
+    _require(
+        d.hydraulic_constant_N_s2_m2 > 0,
+        "[design] hydraulic_constant_N_s2_m2",
+        f"must be > 0, got {d.hydraulic_constant_N_s2_m2}",
+    )
     _require(d.min_stroke_m > 0, "[design] min_stroke_m", f"must be > 0 [m], got {d.min_stroke_m}")
-    _require(d.min_stroke_m <= d.max_stroke_m, "[design] min_stroke_m",
-             f"= {d.min_stroke_m} exceeds max_stroke_m = {d.max_stroke_m}; give D_min <= D_max [m]")
+    _require(
+        d.min_stroke_m <= d.max_stroke_m,
+        "[design] min_stroke_m",
+        f"= {d.min_stroke_m} exceeds max_stroke_m = {d.max_stroke_m}; give D_min <= D_max [m]",
+    )
     if d.initial_stroke_m:
-        _require(d.min_stroke_m < d.initial_stroke_m < d.max_stroke_m or d.min_stroke_m == d.max_stroke_m,
-                 "[design] initial_stroke_m", f"= {d.initial_stroke_m} must lie strictly inside [min_stroke_m, max_stroke_m]")
+        _require(
+            d.min_stroke_m < d.initial_stroke_m < d.max_stroke_m or d.min_stroke_m == d.max_stroke_m,
+            "[design] initial_stroke_m",
+            f"= {d.initial_stroke_m} must lie strictly inside [min_stroke_m, max_stroke_m]",
+        )
     for group in d.train:
         _choice("[design] train", group, TRAINABLE_GROUPS)
     _require(len(o.terms) > 0, "[objective] terms", "is empty; give at least one, e.g. {relative_displacement = 1.0}")
@@ -212,11 +236,16 @@ def validate(config: Config) -> Config:
         _require(weight >= 0, f"[objective] terms.{name}", f"weight must be >= 0, got {weight}")
     _choice("[objective] aggregate", o.aggregate, AGGREGATES)
     _choice("[objective] risk_function", o.risk_function, RISK_FUNCTIONS)
-    _require(o.worst_case_sharpness > 0, "[objective] worst_case_sharpness", f"must be > 0, got {o.worst_case_sharpness}")
+    _require(
+        o.worst_case_sharpness > 0, "[objective] worst_case_sharpness", f"must be > 0, got {o.worst_case_sharpness}"
+    )
     if o.aggregate == "exposure":
         speeds = len(set(s.speeds_m_s))
-        _require(len(o.speed_weights) == speeds, "[objective] speed_weights",
-                 f"needs one weight per distinct speed ({speeds}), got {len(o.speed_weights)}")
+        _require(
+            len(o.speed_weights) == speeds,
+            "[objective] speed_weights",
+            f"needs one weight per distinct speed ({speeds}), got {len(o.speed_weights)}",
+        )
     for key in ("location_weights", "speed_weights"):
         _require(all(w >= 0 for w in getattr(o, key)), f"[objective] {key}", "weights must be >= 0")
     for key in ("adam_iterations", "lbfgs_iterations", "warmup_iterations"):

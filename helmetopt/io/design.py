@@ -105,9 +105,15 @@ class DesignFile:
         strokes = np.asarray(design.max_stroke_m())
         regions = np.asarray(design.region_index)
         return [
-            {"name": name, "region": int(regions[i]), "max_stroke_m": float(strokes[i]),
-             "knot_stroke_m": (fractions * strokes[i]).tolist(), "area_m2": areas[regions[i]].tolist(),
-             "k_h": float(k_h[regions[i]]), "piston_area_m2": self.piston_area_m2}
+            {
+                "name": name,
+                "region": int(regions[i]),
+                "max_stroke_m": float(strokes[i]),
+                "knot_stroke_m": (fractions * strokes[i]).tolist(),
+                "area_m2": areas[regions[i]].tolist(),
+                "k_h": float(k_h[regions[i]]),
+                "piston_area_m2": self.piston_area_m2,
+            }
             for i, name in enumerate(self.location_names)
         ]
 
@@ -132,12 +138,16 @@ def design_from_record(record, source: str = "design") -> DesignFile:
     if missing:
         raise InputError(f"design file {source!r} lacks {', '.join(missing)}; it needs {', '.join(REQUIRED_KEYS)}")
     if "format" in record and record["format"] != DESIGN_FORMAT:
-        raise InputError(f"design file {source!r} has format {record['format']!r}; this helmetopt reads {DESIGN_FORMAT!r}")
+        raise InputError(
+            f"design file {source!r} has format {record['format']!r}; this helmetopt reads {DESIGN_FORMAT!r}"
+        )
     names = _location_names(record)
     knots = _schedule("knot_stroke_m", record["knot_stroke_m"], names)
     areas = _schedule("area_m2", record["area_m2"], names)
     if knots.shape != areas.shape:
-        raise InputError(f"design knot_stroke_m {list(knots.shape)} and area_m2 {list(areas.shape)} must match in shape")
+        raise InputError(
+            f"design knot_stroke_m {list(knots.shape)} and area_m2 {list(areas.shape)} must match in shape"
+        )
     strokes = _one_per_location("max_stroke_m", record["max_stroke_m"], names)
     require_positive("design max_stroke_m [m]", strokes)
     k_h = _one_per_location("k_h", record["k_h"], names)
@@ -150,9 +160,12 @@ def design_from_record(record, source: str = "design") -> DesignFile:
     regions = _regions(record.get("region_index"), len(names))
     first = [int(np.flatnonzero(regions == r)[0]) for r in range(regions.max() + 1)]
     for i, r in enumerate(regions):
-        if not (np.allclose(areas[i], areas[first[r]], rtol=1e-12, atol=0) and np.isclose(k_h[i], k_h[first[r]], rtol=1e-12)):
-            raise InputError(f"design locations {names[first[r]]} and {names[i]} share region {r} "
-                             "but differ in area_m2 or k_h")
+        if not (
+            np.allclose(areas[i], areas[first[r]], rtol=1e-12, atol=0) and np.isclose(k_h[i], k_h[first[r]], rtol=1e-12)
+        ):
+            raise InputError(
+                f"design locations {names[first[r]]} and {names[i]} share region {r} but differ in area_m2 or k_h"
+            )
     try:
         design = DamperDesign.from_knot_areas(
             fractions[0], areas[first], k_h[first], strokes, _stroke_bounds(record, strokes), regions
@@ -178,8 +191,12 @@ def _location_names(record: dict) -> tuple[str, ...]:
     shared location for flat lists and scalars, else the NFL matrix's order."""
     names = record.get("location_names")
     if names is not None:
-        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names) \
-                or len(set(names)) != len(names):
+        if (
+            not isinstance(names, list)
+            or not names
+            or not all(isinstance(n, str) for n in names)
+            or len(set(names)) != len(names)
+        ):
             raise InputError(f"design location_names must be a list of distinct names, got {names!r}")
         return tuple(names)
     shaped = [np.ndim(record[key]) for key in ("knot_stroke_m", "area_m2") if not isinstance(record[key], dict)]
@@ -229,10 +246,16 @@ def _regions(value, num_locations: int) -> np.ndarray:
     if value is None:
         return np.arange(num_locations)
     regions = np.asarray(value)
-    if regions.shape != (num_locations,) or not np.issubdtype(regions.dtype, np.integer) or regions.min() < 0 \
-            or set(regions.tolist()) != set(range(regions.max() + 1)):
-        raise InputError(f"design region_index must give each of the {num_locations} location(s) a region "
-                         f"numbered 0, 1, ... with none skipped, got {value!r}")
+    if (
+        regions.shape != (num_locations,)
+        or not np.issubdtype(regions.dtype, np.integer)
+        or regions.min() < 0
+        or set(regions.tolist()) != set(range(regions.max() + 1))
+    ):
+        raise InputError(
+            f"design region_index must give each of the {num_locations} location(s) a region "
+            f"numbered 0, 1, ... with none skipped, got {value!r}"
+        )
     return regions
 
 

@@ -42,8 +42,9 @@ class DropRecord(eqx.Module):
 
     def force_samples(self) -> ForceSamples:
         """The arrays :func:`helmetopt.optimize.pad_fit.fit_pad` fits to."""
-        return ForceSamples(self.stroke_m, self.stroke_rate_m_s, self.force_N, self.sample_rate_hz, self.cutoff_hz,
-                            PAPER_FILTER_ORDER)
+        return ForceSamples(
+            self.stroke_m, self.stroke_rate_m_s, self.force_N, self.sample_rate_hz, self.cutoff_hz, PAPER_FILTER_ORDER
+        )
 
 
 def read_drop_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

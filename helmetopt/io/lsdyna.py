@@ -91,8 +91,18 @@ def keyword_text(locations: list[dict], units: str = "SI") -> str:
             "$#     MID        RO        CO         N        P0        PA        AP        KH",
             # CO (gas column length) only scales the gas term, which P0 = PA = 0 switches
             # off; it is set past the stroke so that CO - S never vanishes.
-            _card([number, float(u.density(OIL_DENSITY_KG_M3)), 10.0 * stroke, 1.0, 0.0, 0.0,
-                   float(u.area(location["piston_area_m2"])), float(u.hydraulic_constant(location["k_h"]))]),
+            _card(
+                [
+                    number,
+                    float(u.density(OIL_DENSITY_KG_M3)),
+                    10.0 * stroke,
+                    1.0,
+                    0.0,
+                    0.0,
+                    float(u.area(location["piston_area_m2"])),
+                    float(u.hydraulic_constant(location["k_h"])),
+                ]
+            ),
             "$#    LCID        FR      SCLF     CLEAR",
             _card([number, 1.0, 1.0, 0.0]),
             "*DEFINE_CURVE",
@@ -114,9 +124,22 @@ def parse_keyword_text(text: str) -> list[dict]:
     while i < len(cards):
         if cards[i] == "*MAT_HYDRAULIC_GAS_DAMPER_DISCRETE_BEAM":
             one, two = (_split_fixed(cards[i + k]) for k in (1, 2))
-            materials.append({"mid": int(one[0]), "ro": one[1], "co": one[2], "n": one[3], "p0": one[4],
-                              "pa": one[5], "ap": one[6], "kh": one[7], "lcid": int(two[0]), "fr": two[1],
-                              "sclf": two[2], "clear": two[3]})
+            materials.append(
+                {
+                    "mid": int(one[0]),
+                    "ro": one[1],
+                    "co": one[2],
+                    "n": one[3],
+                    "p0": one[4],
+                    "pa": one[5],
+                    "ap": one[6],
+                    "kh": one[7],
+                    "lcid": int(two[0]),
+                    "fr": two[1],
+                    "sclf": two[2],
+                    "clear": two[3],
+                }
+            )
             i += 3
         elif cards[i] == "*DEFINE_CURVE":
             lcid = int(_split_fixed(cards[i + 1])[0])

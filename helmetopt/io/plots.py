@@ -40,8 +40,9 @@ def plot_force_stroke(
     fig.savefig(path, dpi=120)
 
 
-def plot_location_schedules(path: Path, optimised: dict[str, tuple[np.ndarray, np.ndarray]],
-                            start: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
+def plot_location_schedules(
+    path: Path, optimised: dict[str, tuple[np.ndarray, np.ndarray]], start: dict[str, tuple[np.ndarray, np.ndarray]]
+) -> None:
     """Orifice area [mm^2] vs stroke [mm] of every location (one colour each) for the
     optimised design (solid) and the starting design (dashed; one grey curve if the
     start is the same at every location), from (stroke m, area m^2) curves."""
@@ -53,19 +54,32 @@ def plot_location_schedules(path: Path, optimised: dict[str, tuple[np.ndarray, n
     curves = list(start.values())
     shared = all(np.array_equal(c[0], curves[0][0]) and np.array_equal(c[1], curves[0][1]) for c in curves)
     for colour, (name, (stroke, area)) in zip(colours, start.items()):
-        ax.plot(1e3 * np.asarray(stroke), 1e6 * np.asarray(area), linestyle="--", linewidth=1.0,
-                color="grey" if shared else colour, label="start" if shared else f"{name} start")
+        ax.plot(
+            1e3 * np.asarray(stroke),
+            1e6 * np.asarray(area),
+            linestyle="--",
+            linewidth=1.0,
+            color="grey" if shared else colour,
+            label="start" if shared else f"{name} start",
+        )
         if shared:
             break
-    ax.set(xlabel="stroke s [mm]", ylabel="orifice area A_o [mm^2]",
-           title="Orifice schedule per location (solid: optimised, dashed: start)")
+    ax.set(
+        xlabel="stroke s [mm]",
+        ylabel="orifice area A_o [mm^2]",
+        title="Orifice schedule per location (solid: optimised, dashed: start)",
+    )
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
 
-def plot_force_stroke_designs(path: Path, optimised: dict[str, tuple[np.ndarray, np.ndarray]],
-                              start: dict[str, tuple[np.ndarray, np.ndarray]], title: str) -> None:
+def plot_force_stroke_designs(
+    path: Path,
+    optimised: dict[str, tuple[np.ndarray, np.ndarray]],
+    start: dict[str, tuple[np.ndarray, np.ndarray]],
+    title: str,
+) -> None:
     """Pad force [kN] vs stroke [mm] per labelled trace (e.g. one per speed; stroke m,
     force N) of the optimised design (solid) and the starting design (dashed, same
     colour)."""
@@ -74,8 +88,14 @@ def plot_force_stroke_designs(path: Path, optimised: dict[str, tuple[np.ndarray,
     for i, label in enumerate(optimised):
         for traces, style, suffix in ((optimised, "-", ""), (start, "--", " start")):
             stroke, force = traces[label]
-            ax.plot(1e3 * np.asarray(stroke), 1e-3 * np.asarray(force), linestyle=style, color=f"C{i % 10}",
-                    linewidth=1.5 if style == "-" else 1.0, label=label + suffix)
+            ax.plot(
+                1e3 * np.asarray(stroke),
+                1e-3 * np.asarray(force),
+                linestyle=style,
+                color=f"C{i % 10}",
+                linewidth=1.5 if style == "-" else 1.0,
+                label=label + suffix,
+            )
     ax.set(xlabel="stroke s [mm]", ylabel="force [kN]")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8, ncol=2)
@@ -119,10 +139,20 @@ def plot_neck_certification(path: Path, reports: list[dict]) -> None:
         response, corridor = report["response"], report["corridor"]
         time_ms = 1e3 * np.asarray(response.time_s)
         panels = (
-            (np.degrees(np.asarray(response.rotation_rad)), "head rotation [deg]", "peak_rotation_deg",
-             "peak_rotation_time_ms", "rotation_zero_time_ms"),
-            (np.asarray(response.oc_moment_N_m), "moment about the OC [N m]", "peak_moment_N_m",
-             "peak_moment_time_ms", "moment_zero_time_ms"),
+            (
+                np.degrees(np.asarray(response.rotation_rad)),
+                "head rotation [deg]",
+                "peak_rotation_deg",
+                "peak_rotation_time_ms",
+                "rotation_zero_time_ms",
+            ),
+            (
+                np.asarray(response.oc_moment_N_m),
+                "moment about the OC [N m]",
+                "peak_moment_N_m",
+                "peak_moment_time_ms",
+                "moment_zero_time_ms",
+            ),
         )
         for row, (signal, label, value_key, time_key, zero_key) in enumerate(panels):
             ax = axes[row][column]
@@ -133,8 +163,11 @@ def plot_neck_certification(path: Path, reports: list[dict]) -> None:
             ax.plot([z0, z1], [0, 0], color="C3", linewidth=5, alpha=0.6, label="return through zero")
             ax.axhline(0.0, color="grey", linewidth=0.5)
             ax.set(xlabel="time [ms]", ylabel=label, xlim=(0, 200))
-            ax.set_title(f"{report['mode']} at {report['pendulum_speed_m_s']} m/s "
-                         f"({'inside' if report['inside_corridor'] else 'OUTSIDE'} corridors)", fontsize=10)
+            ax.set_title(
+                f"{report['mode']} at {report['pendulum_speed_m_s']} m/s "
+                f"({'inside' if report['inside_corridor'] else 'OUTSIDE'} corridors)",
+                fontsize=10,
+            )
             ax.legend(fontsize=8, loc="upper right")
     fig.suptitle("Hybrid III neck pendulum test (49 CFR 572.33)", fontsize=11)
     fig.tight_layout()

@@ -45,10 +45,16 @@ def design_record(design: DamperDesign, location_names: tuple[str, ...]) -> dict
     knots = np.asarray(design.knot_fractions)[None, :] * strokes[:, None]
     bounds = [float(design.min_stroke_m), float(design.max_stroke_bound_m)]
     if len(location_names) == 1:
-        return {"location_names": list(location_names), "knot_stroke_m": knots[0].tolist(),
-                "area_m2": areas[regions[0]].tolist(), "k_h": float(k_h[regions[0]]),
-                "max_stroke_m": float(strokes[0]), "region_index": regions.tolist(),
-                "stroke_bounds_m": bounds, "piston_area_m2": DEFAULT_PISTON_AREA_M2}
+        return {
+            "location_names": list(location_names),
+            "knot_stroke_m": knots[0].tolist(),
+            "area_m2": areas[regions[0]].tolist(),
+            "k_h": float(k_h[regions[0]]),
+            "max_stroke_m": float(strokes[0]),
+            "region_index": regions.tolist(),
+            "stroke_bounds_m": bounds,
+            "piston_area_m2": DEFAULT_PISTON_AREA_M2,
+        }
     return {
         "location_names": list(location_names),
         "knot_stroke_m": knots.tolist(),
@@ -79,8 +85,9 @@ ORIFICE_SCHEDULE_STEP_MM = 0.25
 the knots (the last knot interval of an 8-knot 40 mm schedule is 0.8 mm long)."""
 
 
-def orifice_schedule_rows(design: DamperDesign, location_names: tuple[str, ...],
-                          step_mm: float = ORIFICE_SCHEDULE_STEP_MM) -> list[dict]:
+def orifice_schedule_rows(
+    design: DamperDesign, location_names: tuple[str, ...], step_mm: float = ORIFICE_SCHEDULE_STEP_MM
+) -> list[dict]:
     """Per location, the orifice area [mm^2] every ``step_mm`` of stroke from 0 to the
     location's stroke D (D itself, to 1 um below, as the last row), from the same
     monotone cubic the simulation uses: rows ``location``, ``stroke_mm``,
@@ -95,8 +102,9 @@ def orifice_schedule_rows(design: DamperDesign, location_names: tuple[str, ...],
             grid.append(float(full_mm))
         stroke_mm = np.asarray(grid, dtype=float)
         area_mm2 = 1e6 * np.asarray(design.location_area_m2(i, 1e-3 * stroke_mm))
-        rows += [{"location": name, "stroke_mm": float(s), "orifice_area_mm2": float(a)}
-                 for s, a in zip(stroke_mm, area_mm2)]
+        rows += [
+            {"location": name, "stroke_mm": float(s), "orifice_area_mm2": float(a)} for s, a in zip(stroke_mm, area_mm2)
+        ]
     return rows
 
 

@@ -18,21 +18,43 @@ STROKE_M = 0.04
 """Fixed stroke D [m] of the closed-form check."""
 
 
-def closed_form_config(knots: int, iterations: int, sharpness: float = 200.0, learning_rate: float = 0.05,
-                       num_samples: int = 512) -> Config:
+def closed_form_config(
+    knots: int, iterations: int, sharpness: float = 200.0, learning_rate: float = 0.05, num_samples: int = 512
+) -> Config:
     """The check as a configuration: rigid 4.54 kg head, drop at 5.5/7.4/9.3 m/s, fixed
     D, objective the worst smooth peak force over the speeds, no stroke penalty, start
     from a near-constant orifice (log area falling by ``taper = 1`` over the stroke)."""
-    return config_from_dict({
-        "scenario": {"kind": "drop", "head": "rigid", "num_samples": num_samples, "rtol": 1e-9, "atol": 1e-12,
-                     "peak_sharpness": sharpness},
-        "design": {"num_knots": knots, "initial": "near_constant", "taper": 1.0, "min_stroke_m": STROKE_M,
-                   "max_stroke_m": STROKE_M, "initial_stroke_m": STROKE_M, "train": ["schedule", "area_scale"]},
-        "objective": {"terms": {"peak_force": 1.0}, "aggregate": "worst"},
-        "optimizer": {"adam_iterations": iterations, "learning_rate": learning_rate, "warmup_iterations": 5,
-                      "final_learning_fraction": 0.1, "patience": 10**6, "log_every": 25},
-        "output": {"checkpoint": False},
-    })
+    return config_from_dict(
+        {
+            "scenario": {
+                "kind": "drop",
+                "head": "rigid",
+                "num_samples": num_samples,
+                "rtol": 1e-9,
+                "atol": 1e-12,
+                "peak_sharpness": sharpness,
+            },
+            "design": {
+                "num_knots": knots,
+                "initial": "near_constant",
+                "taper": 1.0,
+                "min_stroke_m": STROKE_M,
+                "max_stroke_m": STROKE_M,
+                "initial_stroke_m": STROKE_M,
+                "train": ["schedule", "area_scale"],
+            },
+            "objective": {"terms": {"peak_force": 1.0}, "aggregate": "worst"},
+            "optimizer": {
+                "adam_iterations": iterations,
+                "learning_rate": learning_rate,
+                "warmup_iterations": 5,
+                "final_learning_fraction": 0.1,
+                "patience": 10**6,
+                "log_every": 25,
+            },
+            "output": {"checkpoint": False},
+        }
+    )
 
 
 def constant_force_errors(design: DamperDesign, batch: DropBatch, window=(0.1, 0.9)) -> dict:
@@ -59,6 +81,11 @@ def constant_force_errors(design: DamperDesign, batch: DropBatch, window=(0.1, 0
     k_h = float(design.hydraulic_constant_N_s2_m2()[0])
     closed = np.sqrt(2 * k_h * stroke_m * (1 - fractions) / mass)
     ratio = areas / closed
-    return {"speed_m_s": np.asarray(batch.speed_m_s).tolist(), "flatness": flatness, "peak_ratio": peak_ratio,
-            "knot_fractions": fractions.tolist(), "schedule_ratio": (ratio / ratio[0]).tolist(),
-            "stroke_used_m": np.asarray(jnp.max(trajectories.stroke_m, axis=1)).tolist()}
+    return {
+        "speed_m_s": np.asarray(batch.speed_m_s).tolist(),
+        "flatness": flatness,
+        "peak_ratio": peak_ratio,
+        "knot_fractions": fractions.tolist(),
+        "schedule_ratio": (ratio / ratio[0]).tolist(),
+        "stroke_used_m": np.asarray(jnp.max(trajectories.stroke_m, axis=1)).tolist(),
+    }

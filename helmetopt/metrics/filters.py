@@ -41,7 +41,7 @@ class LowPassBiquad(eqx.Module):
         a0 = k**2 / denominator
         return cls(a0, 2 * a0, a0, -2 * (k**2 - 1) / denominator, (-1 + k / quality_factor - k**2) / denominator)
 
-    def run(self, signal: Float[Array, "t *k"], reverse: bool = False) -> Float[Array, "t *k"]:
+    def run(self, signal: Float[Array, " t *k"], reverse: bool = False) -> Float[Array, " t *k"]:
         """One pass over the time axis (backwards when ``reverse``), started at rest."""
         first = signal[-1] if reverse else signal[0]
 
@@ -54,7 +54,7 @@ class LowPassBiquad(eqx.Module):
         return filtered
 
 
-def _zero_phase(signal: Float[Array, "t *k"], sections: list[LowPassBiquad]) -> Float[Array, "t *k"]:
+def _zero_phase(signal: Float[Array, " t *k"], sections: list[LowPassBiquad]) -> Float[Array, " t *k"]:
     for section in sections:
         signal = section.run(signal)
     for section in sections:
@@ -62,7 +62,7 @@ def _zero_phase(signal: Float[Array, "t *k"], sections: list[LowPassBiquad]) -> 
     return signal
 
 
-def _checked_signal(signal: Float[ArrayLike, "t *k"]) -> Float[Array, "t *k"]:
+def _checked_signal(signal: Float[ArrayLike, " t *k"]) -> Float[Array, " t *k"]:
     shape = np.shape(signal)
     if len(shape) not in (1, 2) or shape[0] < 1:
         raise InputError(f"signal must have shape [t] or [t, k] with t >= 1, got shape {shape}")
@@ -83,9 +83,7 @@ def _prewarped_frequency(name: str, frequency_hz: ArrayLike, sample_rate_hz: Arr
     return jnp.tan(jnp.pi * jnp.asarray(frequency_hz, dtype=float) / jnp.asarray(sample_rate_hz, dtype=float))
 
 
-def cfc_filter(
-    signal: Float[ArrayLike, "t *k"], sample_rate_hz: ArrayLike, cfc_class: float
-) -> Float[Array, "t *k"]:
+def cfc_filter(signal: Float[ArrayLike, " t *k"], sample_rate_hz: ArrayLike, cfc_class: float) -> Float[Array, " t *k"]:
     """SAE J211/1 channel frequency class filter, run forward then backward.
 
     ``wd = 2 pi CFC 2.0775``, ``wa = tan(wd T / 2)``, one 2-pole Butterworth section with
@@ -103,8 +101,8 @@ def cfc_filter(
 
 
 def butterworth_lowpass(
-    signal: Float[ArrayLike, "t *k"], sample_rate_hz: ArrayLike, cutoff_hz: ArrayLike, order: int = 4
-) -> Float[Array, "t *k"]:
+    signal: Float[ArrayLike, " t *k"], sample_rate_hz: ArrayLike, cutoff_hz: ArrayLike, order: int = 4
+) -> Float[Array, " t *k"]:
     """Butterworth low-pass of even ``order``, zero phase (forward-backward), no scipy.
 
     Designed by the bilinear transform with prewarping (the -3 dB point of one pass stays

@@ -42,9 +42,7 @@ def _window_roots_scan(
     time_s = jnp.asarray(time_s, dtype=float)
     accel_g = jnp.asarray(accel_g, dtype=float)
     n = time_s.shape[0]
-    integral = jnp.concatenate(
-        [jnp.zeros(1), jnp.cumsum(0.5 * (accel_g[1:] + accel_g[:-1]) * jnp.diff(time_s))]
-    )
+    integral = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (accel_g[1:] + accel_g[:-1]) * jnp.diff(time_s))])
     # Lags past the window are never searched when the spacing is known.
     max_lag = int(min(n - 1, np.ceil(window_s / np.diff(times).min()) + 1)) if concrete else n - 1
     block = min(LAG_BLOCK, max_lag)

@@ -14,4 +14,11 @@ from .objectives import DesignObjective, evaluate_design
 from .ocp import FORMULATIONS, OBJECTIVES, ForceOCP, ImpactCase, OCPSolution, paper_cases
 from .parameters import DamperDesign, trainable_filter
 from .problem import DesignProblem, build_problem
-from .zoh import EnergyPartition, constant_force_N, constant_force_partition, energy_partition, simulate_zoh, zoh_matrices
+from .zoh import (
+    EnergyPartition,
+    constant_force_N,
+    constant_force_partition,
+    energy_partition,
+    simulate_zoh,
+    zoh_matrices,
+)

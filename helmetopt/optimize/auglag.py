@@ -89,8 +89,15 @@ class AugmentedLagrangian(eqx.Module):
             *_, count, done = carry
             return (count < self.outer_iterations) & ~done
 
-        start = (z0, jnp.zeros_like(h0), jnp.zeros_like(g0), jnp.asarray(self.initial_penalty), violation(h0, g0), 0,
-                 jnp.asarray(False))
+        start = (
+            z0,
+            jnp.zeros_like(h0),
+            jnp.zeros_like(g0),
+            jnp.asarray(self.initial_penalty),
+            violation(h0, g0),
+            0,
+            jnp.asarray(False),
+        )
         z, lam, mu, *_ = jax.lax.while_loop(running, outer, start)
         return ConstrainedResult(z, lam, mu, violation(*constraints(z)))
 

@@ -67,8 +67,9 @@ class DropBatch(AbstractImpactBatch):
     atol: float = eqx.field(static=True)
     peak_sharpness: Float[Array, ""]
 
-    def __init__(self, head, speeds_m_s=PAPER_SPEEDS_M_S, num_samples=1024, rtol=1e-8, atol=1e-11,
-                 peak_sharpness=200.0):
+    def __init__(
+        self, head, speeds_m_s=PAPER_SPEEDS_M_S, num_samples=1024, rtol=1e-8, atol=1e-11, peak_sharpness=200.0
+    ):
         self.head = head
         self.speed_m_s = jnp.asarray(speeds_m_s, dtype=float)
         self.location_index = jnp.zeros(self.speed_m_s.shape, dtype=int)
@@ -128,8 +129,9 @@ class MatrixBatch(AbstractImpactBatch):
     risk_function: str = eqx.field(static=True)
     solver: MatrixSolver
 
-    def __init__(self, matrix: TestMatrix, risk_function: str = "rowson2012_rotational",
-                 solver: MatrixSolver = BATCH_SOLVER):
+    def __init__(
+        self, matrix: TestMatrix, risk_function: str = "rowson2012_rotational", solver: MatrixSolver = BATCH_SOLVER
+    ):
         require_choice("risk function", risk_function, RISK_FUNCTIONS)
         self.matrix = matrix
         self.risk_function = risk_function

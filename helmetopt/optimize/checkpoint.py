@@ -42,7 +42,9 @@ def save_checkpoint(path: Path, state, fingerprint: str) -> None:
     path = Path(path)
     temporary = path.with_name(path.name + ".tmp")
     with open(temporary, "wb") as handle:
-        np.savez(handle, header=np.asarray(json.dumps(header)), **{f"leaf_{i}": np.asarray(x) for i, x in enumerate(leaves)})
+        np.savez(
+            handle, header=np.asarray(json.dumps(header)), **{f"leaf_{i}": np.asarray(x) for i, x in enumerate(leaves)}
+        )
     os.replace(temporary, path)
 
 
@@ -56,8 +58,10 @@ def load_checkpoint(path: Path, template, settings, fingerprint: str):
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as error:
         raise InputError(f"checkpoint {path} is corrupt ({type(error).__name__}); delete it to start afresh") from None
     if header.get("format_version") != FORMAT_VERSION:
-        raise InputError(f"checkpoint {path} has format {header.get('format_version')}, not {FORMAT_VERSION} "
-                         "(written by another helmetopt version); delete it or use --no-resume")
+        raise InputError(
+            f"checkpoint {path} has format {header.get('format_version')}, not {FORMAT_VERSION} "
+            "(written by another helmetopt version); delete it or use --no-resume"
+        )
     if header.get("fingerprint") != fingerprint:
         raise InputError(f"checkpoint {path} belongs to another configuration; delete it or use another --out")
     if header["phase"] != template.phase:

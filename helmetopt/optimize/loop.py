@@ -96,7 +96,11 @@ def _step(trainable, opt_state, frozen, objective, batch, optimizer):
     """Objective and gradient norm at ``trainable``, and the updated parameters."""
     value, grad = eqx.filter_value_and_grad(_loss)(trainable, frozen, objective, batch)
     updates, opt_state = optimizer.update(
-        grad, opt_state, trainable, value=value, grad=grad,
+        grad,
+        opt_state,
+        trainable,
+        value=value,
+        grad=grad,
         value_fn=lambda p: _loss(p, frozen, objective, batch),
     )
     return eqx.apply_updates(trainable, updates), opt_state, value, optax.tree.norm(grad)
@@ -144,8 +148,9 @@ def _initial_state(design, spec, settings) -> LoopState:
     trainable, _ = eqx.partition(design, spec)
     phase = "adam" if settings.adam_iterations > 0 else "lbfgs"
     opt_state = settings.optimizer(phase).init(trainable)
-    return LoopState(phase, 0, trainable, opt_state, trainable, float("inf"), [],
-                     settings.adam_iterations, settings.adam_iterations)
+    return LoopState(
+        phase, 0, trainable, opt_state, trainable, float("inf"), [], settings.adam_iterations, settings.adam_iterations
+    )
 
 
 def _check_extension(state: LoopState, settings: OptimizerSettings, checkpoint: Path) -> LoopState:
@@ -198,8 +203,10 @@ def optimize(
     if checkpoint is not None and checkpoint.exists():
         state = _check_extension(load_checkpoint(checkpoint, state, settings, fingerprint), settings, checkpoint)
         extra = settings.iterations(state.phase) - state.iteration
-        progress(f"resumed from {checkpoint} at {state.phase} iteration {state.iteration}"
-                 + (f"; {extra} more to run" if extra else ""))
+        progress(
+            f"resumed from {checkpoint} at {state.phase} iteration {state.iteration}"
+            + (f"; {extra} more to run" if extra else "")
+        )
     start = time.perf_counter() - (state.history[-1]["time_s"] if state.history else 0.0)
     stop_reason = "iterations"
     while state is not None:
@@ -217,14 +224,21 @@ def optimize(
                 )
             if value < state.best_value:
                 state.best_value, state.best_trainable = value, state.trainable
-            row = {"iteration": len(state.history), "phase": state.phase, "objective": value,
-                   "grad_norm": grad_norm, "time_s": time.perf_counter() - start}
+            row = {
+                "iteration": len(state.history),
+                "phase": state.phase,
+                "objective": value,
+                "grad_norm": grad_norm,
+                "time_s": time.perf_counter() - start,
+            }
             state.history.append(row)
             state.trainable, state.opt_state = trainable, opt_state
             state.iteration += 1
             if state.iteration % settings.log_every == 0 or state.iteration == 1:
-                progress(f"{state.phase} iter {row['iteration']:4d}  objective {value:.6g}  "
-                         f"|grad| {grad_norm:.3e}  time {row['time_s']:.1f} s")
+                progress(
+                    f"{state.phase} iter {row['iteration']:4d}  objective {value:.6g}  "
+                    f"|grad| {grad_norm:.3e}  time {row['time_s']:.1f} s"
+                )
             if checkpoint is not None and state.iteration % settings.checkpoint_every == 0:
                 save_checkpoint(checkpoint, state, fingerprint)
         stop_reason = "tolerance" if _converged(state.history, state.phase, settings) else "iterations"
@@ -248,4 +262,3 @@ def objective_gradient(design: DamperDesign, spec: DamperDesign, objective, batc
     """Gradient of the objective with respect to the trainable leaves (None elsewhere)."""
     trainable, frozen = eqx.partition(design, spec)
     return eqx.filter_jit(eqx.filter_grad(_loss))(trainable, frozen, objective, batch)
-

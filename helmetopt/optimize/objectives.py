@@ -15,7 +15,6 @@ from .._validate import InputError, require_choice
 from .batches import AbstractImpactBatch
 from .parameters import DamperDesign
 
-
 TERM_METRICS: dict[str, str] = {
     "relative_displacement": "smooth_max_relative_displacement_m",
     "damage": "smooth_damage",
@@ -60,8 +59,14 @@ class DesignObjective(eqx.Module):
     test_weights: Float[Array, " t"]
     scales: Float[Array, " k"]
 
-    def __init__(self, weights: dict[str, float], test_weights: ArrayLike, aggregate="mean",
-                 worst_case_sharpness=50.0, scales=None):
+    def __init__(
+        self,
+        weights: dict[str, float],
+        test_weights: ArrayLike,
+        aggregate="mean",
+        worst_case_sharpness=50.0,
+        scales=None,
+    ):
         for name in weights:
             require_choice("objective term", name, TERMS)
         require_choice("aggregate", aggregate, AGGREGATES)
@@ -79,7 +84,9 @@ class DesignObjective(eqx.Module):
         for name in self.names:
             needed = TERM_METRICS.get(name)
             if needed is not None and needed not in metric_names:
-                raise InputError(f"objective term {name!r} needs metric {needed!r}, which this scenario does not compute")
+                raise InputError(
+                    f"objective term {name!r} needs metric {needed!r}, which this scenario does not compute"
+                )
 
     def per_test(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, "k t"]:
         """Each term's per-test quantity."""

@@ -188,8 +188,14 @@ class ForceOCP(eqx.Module):
         scaled_time = final_time_s / case.stopping_time_s
         low, high = self.final_time_bounds
         scaled_force = force_N / case.constant_force_N
-        parts = [stroke - 1.0, -stroke, samples - bound, -samples - bound, jnp.stack([scaled_time - high, low - scaled_time]),
-                 -scaled_force]
+        parts = [
+            stroke - 1.0,
+            -stroke,
+            samples - bound,
+            -samples - bound,
+            jnp.stack([scaled_time - high, low - scaled_time]),
+            -scaled_force,
+        ]
         if self.formulation == "wellposed":
             parts.append(scaled_force - self.force_limit_factor)
         return equalities, jnp.concatenate(parts)

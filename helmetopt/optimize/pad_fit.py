@@ -77,8 +77,10 @@ def fit_pad(
     starting from the pad's current values."""
     for record in records:
         if not isinstance(record, ForceSamples):
-            raise InputError(f"fit_pad takes ForceSamples, got {type(record).__name__}; "
-                             "a DropRecord gives them with .force_samples()")
+            raise InputError(
+                f"fit_pad takes ForceSamples, got {type(record).__name__}; "
+                "a DropRecord gives them with .force_samples()"
+            )
     for name in parameters:
         if not hasattr(pad, name):
             raise InputError(f"{type(pad).__name__} has no parameter {name!r}")

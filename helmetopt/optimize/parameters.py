@@ -132,9 +132,7 @@ def _stroke_logit(stroke_m: np.ndarray, low: float, high: float) -> Float[Array,
         return jnp.zeros(stroke_m.shape)
     unit = (stroke_m - low) / (high - low)
     if np.any(unit <= 0) or np.any(unit >= 1):
-        raise InputError(
-            f"initial stroke {stroke_m.tolist()} m must lie strictly inside the bounds [{low}, {high}] m"
-        )
+        raise InputError(f"initial stroke {stroke_m.tolist()} m must lie strictly inside the bounds [{low}, {high}] m")
     return jnp.asarray(np.log(unit) - np.log1p(-unit))
 
 

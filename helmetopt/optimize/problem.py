@@ -107,8 +107,9 @@ def test_weights(objective_config, batch: AbstractImpactBatch) -> np.ndarray:
     return location[np.asarray(batch.location_index)] * np.asarray(objective_config.speed_weights)[speed_index]
 
 
-def build_problem(config, start: Callable[[tuple[str, ...], tuple[float, float]], DamperDesign] | None = None
-                  ) -> DesignProblem:
+def build_problem(
+    config, start: Callable[[tuple[str, ...], tuple[float, float]], DamperDesign] | None = None
+) -> DesignProblem:
     """Batch, starting design, trainable filter and initial-value-scaled objective.
 
     ``start(location_names, stroke_bounds_m)`` gives the starting design instead of the
@@ -120,8 +121,10 @@ def build_problem(config, start: Callable[[tuple[str, ...], tuple[float, float]]
     if start is not None:
         design = start(batch.location_names, (d.min_stroke_m, d.max_stroke_m))
     elif d.init:
-        raise InputError(f"config [design] init = {d.init!r} names a starting design: pass "
-                         "start=helmetopt.io.design.read_design(path).starting_design to build_problem")
+        raise InputError(
+            f"config [design] init = {d.init!r} names a starting design: pass "
+            "start=helmetopt.io.design.read_design(path).starting_design to build_problem"
+        )
     else:
         design = initial_design(config, batch, design_head_mass_kg(config.scenario))
     spec = trainable_filter(design, config.design.train)
@@ -129,4 +132,3 @@ def build_problem(config, start: Callable[[tuple[str, ...], tuple[float, float]]
     objective = DesignObjective(o.terms, test_weights(o, batch), o.aggregate, o.worst_case_sharpness)
     objective.check_batch(eqx.filter_eval_shape(batch.evaluate, design.pads(batch.location_index)))
     return DesignProblem(batch, design, spec, objective.calibrated(design, batch))
-

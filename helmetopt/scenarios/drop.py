@@ -22,8 +22,8 @@ import optimistix as optx
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from .._smooth import smooth_max
-from ..constants import STANDARD_GRAVITY_M_S2  # noqa: F401  (re-exported)
 from .._validate import require_positive
+from ..constants import STANDARD_GRAVITY_M_S2  # noqa: F401  (re-exported)
 from ..metrics.kinematics import hic15, hic36
 from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad, BottomingContact

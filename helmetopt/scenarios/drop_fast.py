@@ -15,7 +15,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..models.head import AbstractHead
 from ..parallel import map_batch
-from ..solvers import LinearContactSystem, ExponentialDIRKSolver
+from ..solvers import ExponentialDIRKSolver, LinearContactSystem
 from .drop import DropImpact
 
 DROP_BATCH_SOLVER = ExponentialDIRKSolver(step_s=5.0e-5, num_steps=700, save_every=2)
@@ -87,4 +87,6 @@ def drop_peaks_batch(
 ) -> DropPeaks:
     """:func:`drop_peaks_fixed_step` at every speed [m/s] (leading axis), chunked and
     split over all devices."""
-    return map_batch(lambda speed: drop_peaks_fixed_step(drop, speed, solver), jnp.asarray(speeds_m_s, dtype=float), DROP_CHUNK)
+    return map_batch(
+        lambda speed: drop_peaks_fixed_step(drop, speed, solver), jnp.asarray(speeds_m_s, dtype=float), DROP_CHUNK
+    )

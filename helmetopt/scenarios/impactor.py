@@ -121,7 +121,12 @@ class LinearImpactor(eqx.Module):
         neck's bending, the head rotation [rad]."""
         point = self._contact_point(y)[0]
         return jnp.stack(
-            [point - y.shell_position_m, point - y.ram_position_m, y.shell_position_m - y.ram_position_m, y.rotation_rad]
+            [
+                point - y.shell_position_m,
+                point - y.ram_position_m,
+                y.shell_position_m - y.ram_position_m,
+                y.rotation_rad,
+            ]
         )
 
     def contact_rates_m_s(self, y: ImpactorState) -> Float[Array, " 4"]:

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 from jaxtyping import ArrayLike
 
-from ..solvers import LinearContactSystem, ExponentialDIRKSolver
+from ..solvers import ExponentialDIRKSolver, LinearContactSystem
 from .impactor import LinearImpactor
 from .impactor_solve import ImpactTrajectory
 

@@ -19,16 +19,16 @@ from jaxtyping import Array, Bool, Float, Int
 
 from .._smooth import smooth_max
 from .._validate import InputError
-from ..parallel import map_batch
 from ..metrics.brain import DamageModel, brain_injury_criterion
 from ..metrics.kinematics import head_injury_criteria, resultant
-from ..models.lossy_spring import LossySpring
 from ..models.head import THIM
+from ..models.lossy_spring import LossySpring
 from ..models.neck import HybridIIIHeadNeck, PlanarNeck
 from ..models.pads.base import AbstractPad
+from ..parallel import map_batch
+from ..solvers import ExponentialDIRKSolver
 from .drop import STANDARD_GRAVITY_M_S2
 from .impactor import ImpactorRig, LinearImpactor
-from ..solvers import ExponentialDIRKSolver
 from .impactor_fast import simulate_impact_fixed_step
 from .impactor_solve import ImpactorSolver, ImpactTrajectory, simulate_impact
 
@@ -235,18 +235,14 @@ def impactor_for_test(matrix: TestMatrix, index, pad: AbstractPad) -> LinearImpa
     )
 
 
-def evaluate_test(
-    matrix: TestMatrix, index, pad: AbstractPad, solver: MatrixSolver = BATCH_SOLVER
-) -> MatrixMetrics:
+def evaluate_test(matrix: TestMatrix, index, pad: AbstractPad, solver: MatrixSolver = BATCH_SOLVER) -> MatrixMetrics:
     """Simulate and score test ``index`` with one (unbatched) pad."""
     impactor = impactor_for_test(matrix, index, pad)
     if isinstance(solver, ExponentialDIRKSolver):
         trajectory = simulate_impact_fixed_step(impactor, matrix.speed_m_s[index], solver)
     else:
         trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
-    return score_impact(
-        trajectory, matrix.rotation_axis[index], pad.max_stroke_m, impactor.bottoming.onset_width_m
-    )
+    return score_impact(trajectory, matrix.rotation_axis[index], pad.max_stroke_m, impactor.bottoming.onset_width_m)
 
 
 def _require_batched(matrix: TestMatrix, pads: AbstractPad) -> None:
@@ -258,9 +254,7 @@ def _require_batched(matrix: TestMatrix, pads: AbstractPad) -> None:
             )
 
 
-def evaluate_matrix(
-    matrix: TestMatrix, pads: AbstractPad, solver: MatrixSolver = BATCH_SOLVER
-) -> MatrixMetrics:
+def evaluate_matrix(matrix: TestMatrix, pads: AbstractPad, solver: MatrixSolver = BATCH_SOLVER) -> MatrixMetrics:
     """All tests in one batched call; ``pads`` has a leading axis of n_tests on every
     array leaf (test i uses pad i). Jit-able and differentiable in the pads' leaves;
     chunked, and split over all devices when there are several."""

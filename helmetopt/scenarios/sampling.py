@@ -65,7 +65,9 @@ def sample_impacts(
     locations = len(matrix.location_names)
     weights = np.ones(locations) if distribution.location_weights is None else np.asarray(distribution.location_weights)
     if weights.shape != (locations,):
-        raise InputError(f"give {locations} location weights (one per {', '.join(matrix.location_names)}), got {weights.size}")
+        raise InputError(
+            f"give {locations} location weights (one per {', '.join(matrix.location_names)}), got {weights.size}"
+        )
     chosen = rng.choice(locations, size=num_samples, p=weights / weights.sum())
     log_low = np.log(distribution.min_speed_m_s / distribution.median_speed_m_s) / distribution.log_speed_sd
     log_high = np.log(distribution.max_speed_m_s / distribution.median_speed_m_s) / distribution.log_speed_sd
@@ -74,4 +76,3 @@ def sample_impacts(
     speeds = distribution.median_speed_m_s * np.exp(distribution.log_speed_sd * np.asarray(ndtri(uniform)))
     batch = take_tests(matrix, _first_row_of_each_location(matrix)[chosen])
     return eqx.tree_at(lambda m: m.speed_m_s, batch, jnp.asarray(speeds))
-

@@ -14,6 +14,10 @@ def solver_record(solver) -> dict:
     """
     name = type(solver).__name__
     if hasattr(solver, "step_s"):
-        return {"name": name, "step_s": float(solver.step_s), "num_steps": int(solver.num_steps),
-                "horizon_s": float(f"{solver.step_s * solver.num_steps:.12g}")}
+        return {
+            "name": name,
+            "step_s": float(solver.step_s),
+            "num_steps": int(solver.num_steps),
+            "horizon_s": float(f"{solver.step_s * solver.num_steps:.12g}"),
+        }
     return {"name": f"{name} (Tsit5, adaptive)", "step_s": None, "rtol": float(solver.rtol), "atol": float(solver.atol)}

@@ -321,7 +321,9 @@ class ExponentialDIRKSolver(eqx.Module):
             return (y_next, (first, second)), (y_next, second)
 
         def saved_block(carry, _):
-            carry, (ys, forces) = jax.lax.scan(one_step, carry, None, length=self.save_every, unroll=min(self.save_every, 2))
+            carry, (ys, forces) = jax.lax.scan(
+                one_step, carry, None, length=self.save_every, unroll=min(self.save_every, 2)
+            )
             observed = jax.vmap(observe)(ys, forces)
             first = jax.tree.map(lambda leaf: leaf[0], observed)
             return carry, (first, jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), observed))

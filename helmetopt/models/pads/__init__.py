@@ -1,8 +1,8 @@
 """Pads: the abstract interface, the bottoming contact, and concrete absorbers."""
 
-from .base import AbstractPad, BottomingContact
-from .fluid import FluidDamper, hydraulic_constant_from_geometry
-from .orifice import AbstractOrifice, ConstantForceOrifice, KnotOrifice, default_knot_fractions
 from .air import AirDamper
+from .base import AbstractPad, BottomingContact
 from .buckling import AbstractBucklingPad, BucklingBeam, BucklingCone
+from .fluid import FluidDamper, hydraulic_constant_from_geometry
 from .foam import FoamPad
+from .orifice import AbstractOrifice, ConstantForceOrifice, KnotOrifice, default_knot_fractions

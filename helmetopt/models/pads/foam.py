@@ -50,8 +50,6 @@ class FoamPad(AbstractPad):
         shape = jnp.tanh(u / self.yield_fraction) + densification(
             u, self.densification_ratio, self.densification_exponent
         )
-        rate = 1.0 + self.rate_sensitivity * jnp.log1p(
-            compression_rate_m_s(stroke_rate_m_s) / self.reference_rate_m_s
-        )
+        rate = 1.0 + self.rate_sensitivity * jnp.log1p(compression_rate_m_s(stroke_rate_m_s) / self.reference_rate_m_s)
         stress = self.plateau_stress_Pa * shape * rate * unloading_factor(stroke_rate_m_s, self.return_fraction)
         return self.area_m2 * stress

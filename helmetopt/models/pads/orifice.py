@@ -87,9 +87,7 @@ class ConstantForceOrifice(AbstractOrifice):
         return self.full_area_m2 * jnp.sqrt(gap * (1.0 / zero_stroke))
 
 
-def _monotone_cubic(
-    x_knots: Float[Array, " n"], y_knots: Float[Array, " n"], x: ArrayLike
-) -> Float[Array, ""]:
+def _monotone_cubic(x_knots: Float[Array, " n"], y_knots: Float[Array, " n"], x: ArrayLike) -> Float[Array, ""]:
     """Fritsch-Carlson monotone cubic Hermite interpolation (C1), constant outside."""
     secants = jnp.diff(y_knots) / jnp.diff(x_knots)
     # Harmonic-mean slopes keep the interpolant monotone; every secant here is strictly
@@ -159,9 +157,7 @@ class KnotOrifice(AbstractOrifice):
     def knot_areas_m2(self) -> Float[Array, " n"]:
         """Orifice area [m^2] at each knot."""
         steps = jax.nn.softplus(self.raw_log_area_steps)
-        log_areas = self.log_floor_area_m2 + jnp.concatenate(
-            [jnp.cumsum(steps[::-1])[::-1], jnp.zeros(1)]
-        )
+        log_areas = self.log_floor_area_m2 + jnp.concatenate([jnp.cumsum(steps[::-1])[::-1], jnp.zeros(1)])
         return jnp.exp(log_areas)
 
     def area_m2(self, stroke_m, max_stroke_m):
