@@ -78,6 +78,16 @@ class DesignConfig:
     init: str = ""
 
 
+DEFAULT_OBJECTIVE_TERMS = {"expected_concussions": 1.0, "damage": 4.0, "combined_metric": 1.0}
+"""The main job's objective, a product decision (README, *Designing a damper*): expected
+concussions (Rowson 2012, rotational acceleration), mean DAMAGE (the NFL's strain
+predictor) and the paper's Combined Metric, each scaled by its closed-form value.
+DAMAGE weighs 4 because it is the hardest of the headline measures to move: with
+weights 1, 1, 1 the design beat the air helmet's mean DAMAGE by 0.06 %, with 1, 4, 1 by
+0.12 % (2026-12-16, Hybrid III head-neck model), while CM, peak alpha and every
+unsaturated expected-concussion count improve as much either way."""
+
+
 @dataclasses.dataclass(frozen=True)
 class ObjectiveConfig:
     """``terms``: objective name -> weight. ``aggregate``: mean, worst (smooth max with
@@ -85,7 +95,7 @@ class ObjectiveConfig:
     location] times ``speed_weights`` [one per distinct speed, increasing]).
     ``risk_function``: the risk curve of ``expected_concussions`` (matrix only)."""
 
-    terms: dict = dataclasses.field(default_factory=lambda: {"damage": 1.0})
+    terms: dict = dataclasses.field(default_factory=lambda: dict(DEFAULT_OBJECTIVE_TERMS))
     aggregate: str = "mean"
     risk_function: str = "rowson2012_rotational"
     worst_case_sharpness: float = 50.0
