@@ -24,18 +24,11 @@ from scipy.optimize import least_squares
 
 import helmetopt  # noqa: F401  (float64)
 from helmetopt.models.neck import HybridIIIHeadNeck, NeckBendingLaw, SagittalNeck
-from helmetopt.scenarios.neck_pendulum import MODES, certification_report, load_pendulum_test
+from helmetopt.scenarios.neck_pendulum import CORRIDOR_KEYS, MODES, certification_report, load_pendulum_test
 
 OUT = Path(__file__).parent / "out"
 OFFSETS_M = (0.05, 0.0575, 0.065, 0.0725, 0.08)
-KEYS = (
-    "peak_rotation_deg",
-    "peak_rotation_time_ms",
-    "rotation_zero_time_ms",
-    "peak_moment_N_m",
-    "peak_moment_time_ms",
-    "moment_zero_time_ms",
-)
+KEYS = CORRIDOR_KEYS
 STARTS = (
     (15.0, 45.0, 0.2, 0.45),
     (25.0, 43.0, 0.27, 0.5),
@@ -58,8 +51,7 @@ def with_branch(head_neck: HybridIIIHeadNeck, mode: str, law: NeckBendingLaw) ->
 
 
 def measured(report: dict) -> np.ndarray:
-    times = {"peak_rotation_time_ms", "rotation_zero_time_ms", "peak_moment_time_ms", "moment_zero_time_ms"}
-    return np.array([report[k.replace("_ms", "_s")] * 1e3 if k in times else report[k] for k in KEYS])
+    return np.array([report["measured"][k] for k in KEYS])
 
 
 def fit_branch(head_neck: HybridIIIHeadNeck, mode: str) -> tuple[NeckBendingLaw, dict]:

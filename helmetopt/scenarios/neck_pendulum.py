@@ -33,6 +33,15 @@ MODES = ("flexion", "extension")
 HORIZON_S = 0.25
 """Simulated time [s]: past the latest corridor event (extension's return through zero
 by 174 ms)."""
+CORRIDOR_KEYS = (
+    "peak_rotation_deg",
+    "peak_rotation_time_ms",
+    "rotation_zero_time_ms",
+    "peak_moment_N_m",
+    "peak_moment_time_ms",
+    "moment_zero_time_ms",
+)
+"""The 572.33 corridor quantities checked (times in ms, angles in degrees, N m)."""
 NUM_SAMPLES = 2501
 """Output samples (every 0.1 ms) for the peaks and zero crossings."""
 
@@ -62,15 +71,7 @@ def load_pendulum_test(mode: str, text: str | None = None) -> PendulumTest:
     times = np.asarray(table["pulse_time_ms"], dtype=float) * 1e-3
     accel = np.asarray(table["pulse_g"], dtype=float) * STANDARD_GRAVITY_M_S2
     accel = accel * float(table["speed_m_s"]) / np.trapezoid(accel, times)
-    keys = (
-        "peak_rotation_deg",
-        "peak_rotation_time_ms",
-        "rotation_zero_time_ms",
-        "peak_moment_N_m",
-        "peak_moment_time_ms",
-        "moment_zero_time_ms",
-    )
-    corridor = {key: tuple(float(v) for v in table[key]) for key in keys}
+    corridor = {key: tuple(float(v) for v in table[key]) for key in CORRIDOR_KEYS}
     corridor["pulse"] = {
         "time_ms": list(table["pulse_corridor_time_ms"]),
         "low_g": list(table["pulse_corridor_low_g"]),
@@ -197,6 +198,7 @@ def certification_report(head_neck: HybridIIIHeadNeck, test: PendulumTest) -> di
             **{key: list(test.corridor[key]) for key in measured},
             "source": "49 CFR 572.33 (Hybrid III 50th neck, pendulum test)",
         },
+        "measured": measured,
         "checks": checks,
         "pulse_inside_corridor": pulse_inside_corridor(test),
         "solver_succeeded": bool(response.succeeded),
