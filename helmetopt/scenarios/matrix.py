@@ -42,7 +42,7 @@ class TestMatrix(eqx.Module):
     """The 24 tests (leading axis) and the rig, shell and facemask shared by all of them.
 
     Per test: location index into ``location_names``, ram speed [m/s], the pad's stroke
-    at that location [m], the impact line's eccentricity about the head CG [m], the
+    at that location [m], the impact line's eccentricity below the head CG [m], the
     facemask's share of the ram footprint [-], the ram's direction in the head's
     horizontal plane [rad] (0 = striking the front), the lateral share of THIM's skull
     mass and of the neck's bending [-] (sin^2 of that angle: 0 = A-P set, 1 = L-R
@@ -95,7 +95,10 @@ def _read_matrix_file(path: str | Path | None) -> dict:
 
 
 def load_test_matrix(path: str | Path | None = None) -> TestMatrix:
-    """Read a test-matrix TOML (default: the built-in NFL matrix) into a TestMatrix."""
+    """Read a test-matrix TOML (default: the built-in NFL matrix) into a TestMatrix.
+
+    The head-neck (inertia, OC, neck laws) is the built-in Hybrid III one,
+    ``helmetopt/data/hybrid3_neck.toml``, whatever the matrix file."""
     data = _read_matrix_file(path)
     try:
         return _matrix_from(data)
