@@ -165,9 +165,7 @@ class HybridIIIHeadNeck(eqx.Module):
     @classmethod
     def from_toml(cls, text: str | None = None) -> "HybridIIIHeadNeck":
         """Read a neck file (default: the built-in ``helmetopt/data/hybrid3_neck.toml``)."""
-        if text is None:
-            text = resources.files("helmetopt").joinpath("data", NECK_FILE).read_text()
-        data = tomllib.loads(text)
+        data = tomllib.loads(builtin_neck_file_text() if text is None else text)
         head, neck = data["head"], data["neck"]
 
         def law(table):
@@ -189,6 +187,12 @@ class HybridIIIHeadNeck(eqx.Module):
 NECK_FILE = "hybrid3_neck.toml"
 
 
+def builtin_neck_file_text() -> str:
+    """The built-in ``helmetopt/data/hybrid3_neck.toml`` (head-neck values and the
+    572.33 pendulum tests)."""
+    return resources.files("helmetopt").joinpath("data", NECK_FILE).read_text()
+
+
 class PlanarNeck(eqx.Module):
     """The neck's bending seen by the impactor's single planar rotation ``theta``.
 
@@ -203,29 +207,28 @@ class PlanarNeck(eqx.Module):
     lateral_share: Float[Array, ""] = parameter()
     flexion_sign: Float[Array, ""] = parameter()
 
+    def _mix(self, sagittal, lateral):
+        return (1.0 - self.lateral_share) * sagittal + self.lateral_share * lateral
+
     def moment_N_m(self, theta_rad: ArrayLike, rate_rad_s: ArrayLike) -> Float[Array, ""]:
         """Moment [N m] against ``theta`` at ``rate_rad_s``."""
         s = self.flexion_sign
         sagittal = s * self.head_neck.sagittal.moment_N_m(s * theta_rad, s * rate_rad_s)
-        lateral = self.head_neck.lateral.moment_N_m(theta_rad, rate_rad_s)
-        return (1.0 - self.lateral_share) * sagittal + self.lateral_share * lateral
+        return self._mix(sagittal, self.head_neck.lateral.moment_N_m(theta_rad, rate_rad_s))
 
     def elastic_moment_N_m(self, theta_rad: ArrayLike) -> Float[Array, ""]:
         """Moment [N m] on the loading path, ``dE/dtheta``."""
         s = self.flexion_sign
         sagittal = s * self.head_neck.sagittal.elastic_moment_N_m(s * theta_rad)
-        lateral = self.head_neck.lateral.elastic_moment_N_m(theta_rad)
-        return (1.0 - self.lateral_share) * sagittal + self.lateral_share * lateral
+        return self._mix(sagittal, self.head_neck.lateral.elastic_moment_N_m(theta_rad))
 
     def elastic_energy_J(self, theta_rad: ArrayLike) -> Float[Array, ""]:
         """Elastic energy [J] stored in the bent neck."""
         sagittal = self.head_neck.sagittal.elastic_energy_J(self.flexion_sign * theta_rad)
-        lateral = self.head_neck.lateral.elastic_energy_J(theta_rad)
-        return (1.0 - self.lateral_share) * sagittal + self.lateral_share * lateral
+        return self._mix(sagittal, self.head_neck.lateral.elastic_energy_J(theta_rad))
 
     def dissipation_power_W(self, theta_rad: ArrayLike, rate_rad_s: ArrayLike) -> Float[Array, ""]:
         """Power [W] lost in the bending joint."""
         s = self.flexion_sign
         sagittal = self.head_neck.sagittal.dissipation_power_W(s * theta_rad, s * rate_rad_s)
-        lateral = self.head_neck.lateral.dissipation_power_W(theta_rad, rate_rad_s)
-        return (1.0 - self.lateral_share) * sagittal + self.lateral_share * lateral
+        return self._mix(sagittal, self.head_neck.lateral.dissipation_power_W(theta_rad, rate_rad_s))

@@ -17,7 +17,6 @@ left out (its moment about the OC is ~2 N m against corridor moments of 53-108 N
 """
 
 import tomllib
-from importlib import resources
 
 import diffrax
 import equinox as eqx
@@ -27,7 +26,7 @@ import numpy as np
 
 from .._validate import require_choice
 from ..constants import STANDARD_GRAVITY_M_S2
-from ..models.neck import NECK_FILE, HybridIIIHeadNeck
+from ..models.neck import HybridIIIHeadNeck, builtin_neck_file_text
 
 MODES = ("flexion", "extension")
 HORIZON_S = 0.25
@@ -66,7 +65,7 @@ def load_pendulum_test(mode: str, text: str | None = None) -> PendulumTest:
     knots are scaled so that its integral equals the pendulum's speed."""
     require_choice("neck-certification mode", mode, MODES)
     if text is None:
-        text = resources.files("helmetopt").joinpath("data", NECK_FILE).read_text()
+        text = builtin_neck_file_text()
     table = tomllib.loads(text)["pendulum"][mode]
     times = np.asarray(table["pulse_time_ms"], dtype=float) * 1e-3
     accel = np.asarray(table["pulse_g"], dtype=float) * STANDARD_GRAVITY_M_S2
