@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from calibrate_matrix import TARGETS, calibrate, evaluate, with_knobs  # noqa: E402
+from calibrate_matrix import NAMES, TARGETS, calibrate, evaluate, with_knobs  # noqa: E402
 
 import helmetopt  # noqa: E402,F401
 from helmetopt.models.neck import NeckBendingLaw, SagittalNeck  # noqa: E402
@@ -90,6 +90,11 @@ def helmet_pads_with(name, matrix, return_fraction: float | None):
     return eqx.tree_at(lambda p: p.return_fraction, pads, jnp.full(matrix.num_tests, return_fraction))
 
 
+def conventional_averages(metrics: dict) -> np.ndarray:
+    """The four conventional helmets' grand averages of the three CM inputs."""
+    return np.mean([[float(getattr(metrics[n], k).mean()) for k in NAMES] for n in CONVENTIONAL_HELMETS], axis=0)
+
+
 class Variant(eqx.Module):
     """One model state: the unscaled matrix and the per-helmet switches."""
 
@@ -102,9 +107,7 @@ class Variant(eqx.Module):
         return evaluate(m, helmet_pads_with(name, m, self.pad_return))
 
     def grand(self, matrix) -> np.ndarray:
-        keys = ("peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
-        values = [[float(getattr(self.metrics(matrix, n), k).mean()) for k in keys] for n in CONVENTIONAL_HELMETS]
-        return np.mean(values, axis=0)
+        return conventional_averages({n: self.metrics(matrix, n) for n in CONVENTIONAL_HELMETS})
 
 
 def summarise(variant: Variant, knobs: dict) -> dict:
@@ -139,8 +142,7 @@ def summarise(variant: Variant, knobs: dict) -> dict:
         k: float(np.corrcoef(stacked[k], stacked["damage"])[0, 1])
         for k in ("peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
     }
-    keys = ("peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
-    conventional = np.mean([[float(getattr(metrics[n], k).mean()) for k in keys] for n in CONVENTIONAL_HELMETS], 0)
+    conventional = conventional_averages(metrics)
     all_mean, all_sd = reduction(matrix.location_names)
     shell_mean, shell_sd = reduction(SHELL)
     return {
