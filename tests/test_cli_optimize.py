@@ -57,7 +57,7 @@ def test_optimize_writes_design_history_plots_and_exports(tmp_path, capsys):
     assert design["knot_stroke_m"][-1] == pytest.approx(design["max_stroke_m"])
     assert all(a > b for a, b in zip(design["area_m2"], design["area_m2"][1:]))
     history = (out / "history.csv").read_text().splitlines()
-    assert history[0] == "iteration,phase,objective,grad_norm,time_s" and len(history) == 9
+    assert history[0] == "iteration,phase,objective,max_violation,grad_norm,time_s" and len(history) == 9
     for name in ("orifice_schedule", "force_stroke", "objective_history", "metrics"):
         assert (out / f"{name}.png").stat().st_size > 1000
     _check_orifice_schedule_csv(out)

@@ -33,9 +33,9 @@ class _CountingObjective(eqx.Module):
     inner: DesignObjective
     counter: _Counter = eqx.field(static=True)
 
-    def __call__(self, design, batch):
+    def value(self, metrics, design, batch):
         self.counter.traces += 1
-        return self.inner(design, batch)
+        return self.inner.value(metrics, design, batch)
 
 
 def test_step_is_traced_once_and_objective_decreases():

@@ -11,7 +11,7 @@ from helmetopt.cli import main
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.matrix import evaluate_matrix, load_test_matrix
 from helmetopt.scenarios.sampling import ImpactDistribution, sample_impacts
-from helmetopt.scenarios.sweep import HISTOGRAM_RANGES, run_sweep
+from helmetopt.scenarios.sweep import HISTOGRAM_RANGES, run_sweep, sweep_metrics_for
 
 
 def test_sampled_speeds_follow_the_truncated_log_normal():
@@ -35,7 +35,9 @@ def test_streaming_statistics_match_one_batch_with_padding():
     matrix = load_test_matrix()
     distribution = ImpactDistribution()
     samples, chunk = 40, 16  # three chunks, the last one padded
-    stats = run_sweep(matrix, lambda b: helmet_pads("foam", b), samples, chunk, seed=3, progress=False)
+    stats = run_sweep(
+        matrix, sweep_metrics_for(lambda b: helmet_pads("foam", b)), samples, chunk, seed=3, progress=False
+    )
     # The same impacts, drawn chunk by chunk with the same generators, in one batch.
     pieces = [sample_impacts(matrix, chunk, np.random.default_rng((3, k)), distribution) for k in range(3)]
     values = {name: [] for name in HISTOGRAM_RANGES}

@@ -9,6 +9,9 @@ from ..io.jsonable import to_jsonable
 
 EXIT_BAD_INPUT = 2
 EXIT_SOLVER_FAILURE = 3
+EXIT_INFEASIBLE = 4
+"""``optimize`` found no design that meets every constraint (it writes the least
+infeasible one to ``design_infeasible.json``)."""
 
 
 def positive_float(name: str, unit: str):

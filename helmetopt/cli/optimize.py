@@ -14,27 +14,9 @@ from ..io.plots import plot_force_stroke_designs, plot_history, plot_location_sc
 from ..io.results import design_record, write_design, write_history, write_orifice_schedule
 from ..models.head import THIM
 from ..optimize.batches import DropBatch
-from ..optimize.loop import optimize
-from ..optimize.objectives import evaluate_design
-from ..optimize.problem import build_problem
+from ..optimize.study import SolverFailure, run_study
 from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
-from ..scenarios.scoring import score_helmet
-from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
-
-REPORTED_METRICS = (
-    "peak_force_N",
-    "hic15",
-    "max_relative_displacement_m",
-    "damage",
-    "peak_angular_accel_rad_s2",
-    "peak_angular_velocity_rad_s",
-    "peak_linear_accel_g",
-    "bric",
-    "combined_metric",
-    "concussion_risk",
-    "stroke_used_m",
-)
-"""Per-test metrics of the summary (those the scenario computes)."""
+from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
 
 def register(commands) -> None:
@@ -76,32 +58,9 @@ def _overridden(config, args):
     return config
 
 
-def _metrics_table(metrics: dict) -> dict:
-    return {name: np.asarray(metrics[name]).tolist() for name in REPORTED_METRICS if name in metrics}
-
-
-def _score(metrics: dict) -> dict | None:
-    """The matrix's headline numbers, as ``helmetopt evaluate`` computes them: Combined
-    Metric, means over the tests, expected concussions per risk function (None on a
-    drop scenario)."""
-    if "peak_angular_velocity_rad_s" not in metrics:
-        return None
-    score = score_helmet(metrics)
-    means = {
-        f"mean_{name}": float(np.mean(metrics[name]))
-        for name in ("damage", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
-    }
-    return {
-        "combined_metric": float(score.combined_metric),
-        **means,
-        "expected_concussions": {name: float(e.expected) for name, e in score.expected_concussions.items()},
-    }
-
-
 def run(args) -> int:
     config = _overridden(load_config(args.config), args)
     start = read_design(config.design.init).starting_design if config.design.init else None
-    problem = build_problem(config, start)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     checkpoint = out / "checkpoint.npz" if config.output.checkpoint else None
@@ -109,61 +68,41 @@ def run(args) -> int:
         checkpoint.unlink()
     progress = (lambda line: sys.stderr.write(line + "\n")) if not args.json else (lambda line: None)
     try:
-        result = optimize(
-            problem.design,
-            problem.spec,
-            problem.objective,
-            problem.batch,
-            config.optimizer,
-            checkpoint,
-            config.fingerprint(),
-            progress,
-        )
-    except FloatingPointError as error:
+        study = run_study(config, start, checkpoint, progress)
+    except (FloatingPointError, SolverFailure) as error:
         fail(str(error), EXIT_SOLVER_FAILURE)
-    # The objective is what the optimiser minimised (its solver); the metrics and scores
-    # are simulated as helmetopt evaluate simulates them (the reporting solver), so that
-    # both commands give one number per quantity.
-    trained_before = evaluate_design(problem.design, problem.batch)
-    trained_after = evaluate_design(result.design, problem.batch)
-    report = problem.batch.for_reporting()
-    before, after = (
-        (trained_before, trained_after)
-        if report is problem.batch
-        else (evaluate_design(problem.design, report), evaluate_design(result.design, report))
-    )
-    if not bool(np.all(after["solver_succeeded"])):
-        fail("the ODE solver failed on the optimised design; no design was written", EXIT_SOLVER_FAILURE)
-    objective = problem.objective
-    summary = {
-        "objective_initial": float(objective.value(trained_before, problem.design, problem.batch)),
-        "objective_final": float(objective.value(trained_after, result.design, problem.batch)),
-        "objective_terms": list(objective.names),
-        "objective_terms_initial": np.asarray(
-            objective.aggregated(trained_before, problem.design, problem.batch)
-        ).tolist(),
-        "objective_terms_final": np.asarray(objective.aggregated(trained_after, result.design, problem.batch)).tolist(),
-        "objective_solver": problem.batch.solver_record(),
-        "iterations": result.iterations,
-        "stop_reason": result.stop_reason,
-        "solver": report.solver_record(),
-        "tests": {
-            "speed_m_s": np.asarray(problem.batch.speed_m_s).tolist(),
-            "location": [problem.batch.location_names[i] for i in np.asarray(problem.batch.location_index)],
-        },
-        "metrics_initial": _metrics_table(before),
-        "metrics_final": _metrics_table(after),
-    }
-    if (score_initial := _score(before)) is not None:
-        summary |= {"score_initial": score_initial, "score_final": _score(after)}
-    design_file = out / "design.json"
-    write_design(design_file, design_record(result.design, problem.batch.location_names), summary, config.as_dict())
+    problem, result, summary = study.problem, study.result, study.summary
+    names = problem.batch.location_names
+    design_file = out / ("design.json" if study.feasible else "design_infeasible.json")
+    write_design(design_file, design_record(result.design, names), summary, config.as_dict())
     write_history(out / "history.csv", result.history)
-    write_orifice_schedule(out / "orifice_schedule.csv", result.design, problem.batch.location_names)
+    if study.feasible:
+        write_orifice_schedule(out / "orifice_schedule.csv", result.design, names)
     if config.output.plots:
+        progress("plotting")
         _plots(out, problem, result, summary, config)
     emit({**summary, "design_file": str(design_file), "output_dir": str(out)}, args.json, _render)
+    if not study.feasible:
+        worst = summary["worst_violation"]
+        fail(
+            f"no feasible design found: {worst['name']} is {_constraint_value(worst)} against the limit "
+            f"{_constraint_limit(worst)}; the least infeasible design is in {design_file}. Relax the limit, "
+            "widen [design] min_stroke_m/max_stroke_m, or run more --iterations",
+            EXIT_INFEASIBLE,
+        )
     return 0
+
+
+def _constraint_value(row: dict) -> str:
+    if row["kind"] == "bounds":
+        return str(row["value"])
+    return f"{row['value']:.6g} {row['unit']}".strip()
+
+
+def _constraint_limit(row: dict) -> str:
+    if row["kind"] == "bounds":
+        return str(row["limit"])
+    return f"{'<=' if row['kind'] == 'max' else '>='} {row['limit']:.6g} {row['unit']}".strip()
 
 
 def _plots(out: Path, problem, result, summary: dict, config) -> None:
@@ -232,8 +171,42 @@ def _render(p: dict) -> str:
                 if "score_final" in p
                 else []
             ),
+            *_render_constraints(p["constraints"]),
+            *_render_validation(p),
             f"  metrics by {p['solver']['name']}"
             + (f", {1e6 * p['solver']['step_s']:g} us steps" if p["solver"]["step_s"] else ""),
             f"  design     {p['design_file']}",
         ]
     )
+
+
+def _render_constraints(rows: list[dict]) -> list[str]:
+    lines = ["  constraints:"]
+    for row in rows:
+        state = ("active" if row["active"] else "inactive") + ("" if row["feasible"] else ", VIOLATED")
+        multiplier = f", multiplier {row['max_multiplier']:.3g}" if "max_multiplier" in row else ""
+        if row["kind"] == "bounds":
+            low, high = row["limit"]
+            strokes = ", ".join(f"{1e3 * v:.2f}" for v in row["value"])
+            lines.append(f"    stroke in [{1e3 * low:g}, {1e3 * high:g}] mm: {strokes} mm ({state})")
+        else:
+            lines.append(
+                f"    {row['name']:<17} {_constraint_value(row)} {_constraint_limit(row)} ({state}{multiplier})"
+            )
+    return lines
+
+
+def _render_validation(p: dict) -> list[str]:
+    if "validation" not in p:
+        return []
+    v = p["validation"]
+    final, closed = v["designs"]["final"], v["designs"]["closed_form"]
+    lines = [
+        f"  held out ({v['samples']} random impacts, seed {v['seed']}):  optimised  closed form",
+        f"    mean DAMAGE                   {final['metrics']['damage']['mean']:9.4f}  "
+        f"{closed['metrics']['damage']['mean']:11.4f}",
+    ]
+    for name, value in final["expected_concussions_per_1000_impacts"].items():
+        other = closed["expected_concussions_per_1000_impacts"][name]
+        lines.append(f"    concussions/1000 {name[:12]:<12} {value:9.3f}  {other:11.3f}")
+    return lines

@@ -12,7 +12,7 @@ from ..parallel import initialize_distributed
 from ..scenarios.helmets import HELMETS, helmet_pads
 from ..scenarios.matrix import load_test_matrix
 from ..scenarios.sampling import ImpactDistribution
-from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, SWEEP_SOLVER, run_sweep
+from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, SWEEP_SOLVER, run_sweep, sweep_metrics_for
 from ..solvers import solver_record
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
@@ -54,7 +54,9 @@ def run(args) -> int:
         return helmet_pads(args.helmet, batch) if design is None else design.pads(batch)
 
     try:
-        stats = run_sweep(matrix, pads_for, args.samples, args.chunk, args.seed, distribution, progress=True)
+        stats = run_sweep(
+            matrix, sweep_metrics_for(pads_for), args.samples, args.chunk, args.seed, distribution, progress=True
+        )
     except RuntimeError as error:
         fail(str(error), EXIT_SOLVER_FAILURE)
     summary = {
@@ -106,8 +108,8 @@ def _render(s: dict) -> str:
             f"  {name:<30} {m['mean']:10.4g} {m['sd']:10.4g} {m['p5']:10.4g} {m['p50']:10.4g} {m['p95']:10.4g} "
             f"{m['max']:10.4g}"
         )
-    lines.append("  mean concussion risk per impact:")
-    for name, value in s["mean_concussion_risk_per_impact"].items():
+    lines.append("  expected concussions per 1000 impacts:")
+    for name, value in s["expected_concussions_per_1000_impacts"].items():
         lines.append(f"    {name:<32} {value:.4g}")
     lines.append(f"  solver {s['solver']['name']}, {1e6 * s['solver']['step_s']:g} us steps")
     lines.append(f"  peak memory {s['peak_memory_MiB']:.0f} MiB; summary in {s['summary_file']}")

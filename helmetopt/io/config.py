@@ -1,7 +1,7 @@
 """TOML configuration of ``helmetopt optimize``: every option, its default, and checks.
 
-Sections ``[scenario]``, ``[design]``, ``[objective]``, ``[optimizer]``, ``[output]``; a
-missing key takes the default below. Any bad entry (unknown key, wrong type, D_min >
+Sections ``[scenario]``, ``[design]``, ``[objective]``, ``[constraints]``, ``[robust]``,
+``[optimizer]``, ``[output]``; a missing key takes the default below. Any bad entry (unknown key, wrong type, D_min >
 D_max, non-positive area, unknown objective) raises a one-line
 :class:`~helmetopt._validate.InputError` that names the key.
 """
@@ -19,9 +19,12 @@ from ..metrics.risk import RISK_FUNCTIONS
 from ..models.head import HYBRID_III_HEAD_MASS_KG
 from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
 from ..optimize.batches import PAPER_SPEEDS_M_S
+from ..optimize.constraints import DesignConstraints
 from ..optimize.loop import OptimizerSettings
 from ..optimize.objectives import AGGREGATES, TERMS
 from ..optimize.parameters import TRAINABLE_GROUPS
+from ..optimize.problem import build_head
+from ..scenarios.sampling import ImpactDistribution
 
 SCENARIOS = ("drop", "matrix")
 HEADS = ("rigid", "thim-ap", "thim-lr")
@@ -104,6 +107,57 @@ class ObjectiveConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ConstraintsConfig:
+    """Limits on the design; 0 switches one off. ``hic15_max``: HIC15 ceiling on every
+    training impact; ``peak_force_max_N``: ceiling on the peak force on the head [N];
+    ``min_orifice_area_mm2``: smallest orifice area a machinist can make [mm^2], on
+    every region's schedule; ``solver_margin``: how far inside the ceilings training
+    keeps them (relative), to cover the optimiser's solver against the reporting one
+    (:mod:`helmetopt.optimize.constraints`). The stroke bounds are ``[design]
+    min_stroke_m`` and ``max_stroke_m``."""
+
+    hic15_max: float = 0.0
+    peak_force_max_N: float = 0.0
+    min_orifice_area_mm2: float = 0.0
+    solver_margin: float = DesignConstraints.solver_margin
+
+    def build(self) -> DesignConstraints:
+        return DesignConstraints(
+            self.hic15_max or None,
+            self.peak_force_max_N or None,
+            self.min_orifice_area_mm2 * 1e-6 or None,
+            self.solver_margin,
+        )
+
+
+_DISTRIBUTION = ImpactDistribution()
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustConfig:
+    """Impacts beyond the 24 tests (matrix scenario only). ``samples`` random impacts,
+    drawn with ``seed`` from the sweep's distribution (log-normal speed with
+    ``median_speed_m_s`` and ``log_speed_sd``, truncated to ``[min_speed_m_s,
+    max_speed_m_s]``; locations uniform; :mod:`helmetopt.scenarios.sampling`), join the
+    training set (0: train on the 24 tests only). ``validation_samples`` impacts drawn
+    with ``validation_seed`` (another seed, so none is a training impact) score the
+    optimised and the closed-form designs after the run (0: no validation; a drop
+    study has none)."""
+
+    samples: int = 0
+    seed: int = 1
+    validation_samples: int = 1200
+    validation_seed: int = 2
+    median_speed_m_s: float = _DISTRIBUTION.median_speed_m_s
+    log_speed_sd: float = _DISTRIBUTION.log_speed_sd
+    min_speed_m_s: float = _DISTRIBUTION.min_speed_m_s
+    max_speed_m_s: float = _DISTRIBUTION.max_speed_m_s
+
+    def distribution(self) -> ImpactDistribution:
+        return ImpactDistribution(self.median_speed_m_s, self.log_speed_sd, self.min_speed_m_s, self.max_speed_m_s)
+
+
+@dataclasses.dataclass(frozen=True)
 class OutputConfig:
     """``checkpoint``: save and resume ``checkpoint.npz`` in the output directory;
     ``plots``: write the PNG figures."""
@@ -117,6 +171,8 @@ class Config:
     scenario: ScenarioConfig = ScenarioConfig()
     design: DesignConfig = DesignConfig()
     objective: ObjectiveConfig = ObjectiveConfig()
+    constraints: ConstraintsConfig = ConstraintsConfig()
+    robust: RobustConfig = RobustConfig()
     optimizer: OptimizerSettings = OptimizerSettings()
     output: OutputConfig = OutputConfig()
 
@@ -258,17 +314,70 @@ def validate(config: Config) -> Config:
         )
     for key in ("location_weights", "speed_weights"):
         _require(all(w >= 0 for w in getattr(o, key)), f"[objective] {key}", "weights must be >= 0")
+    c, r = config.constraints, config.robust
+    for key in ("hic15_max", "peak_force_max_N", "min_orifice_area_mm2"):
+        _require(getattr(c, key) >= 0, f"[constraints] {key}", f"must be >= 0 (0: off), got {getattr(c, key)}")
+    _require(0 <= c.solver_margin < 0.5, "[constraints] solver_margin", f"must be in [0, 0.5), got {c.solver_margin}")
+    if s.kind == "drop" and c.peak_force_max_N:
+        # A force F stops a mass m from v within D only if F D >= m v^2 / 2, whatever the damper.
+        needed = design_energy_force_N(s, d)
+        _require(
+            c.peak_force_max_N >= needed,
+            "[constraints] peak_force_max_N",
+            f"= {c.peak_force_max_N:g} N cannot stop the {s.head} head from {max(s.speeds_m_s):g} m/s within "
+            f"max_stroke_m = {d.max_stroke_m:g} m: any damper needs at least m v^2 / (2 D) = {needed:.4g} N; "
+            "raise the ceiling or the stroke",
+        )
+    for key in ("samples", "validation_samples"):
+        _require(getattr(r, key) >= 0, f"[robust] {key}", f"must be >= 0, got {getattr(r, key)}")
+    _require(
+        s.kind == "matrix" or r.samples == 0,
+        "[robust] samples",
+        f"= {r.samples} needs the matrix scenario (random impacts are drawn over its locations); set it to 0",
+    )
+    _require(
+        r.samples == 0 or r.seed != r.validation_seed,
+        "[robust] validation_seed",
+        f"= {r.validation_seed} equals seed: the held-out set must be drawn with another seed",
+    )
+    for key in ("median_speed_m_s", "log_speed_sd", "min_speed_m_s", "max_speed_m_s"):
+        _require(getattr(r, key) > 0, f"[robust] {key}", f"must be > 0, got {getattr(r, key)}")
+    _require(
+        r.min_speed_m_s < r.max_speed_m_s,
+        "[robust] min_speed_m_s",
+        f"= {r.min_speed_m_s} must be below max_speed_m_s = {r.max_speed_m_s} [m/s]",
+    )
     for key in ("adam_iterations", "lbfgs_iterations", "warmup_iterations"):
         _require(getattr(p, key) >= 0, f"[optimizer] {key}", f"must be >= 0, got {getattr(p, key)}")
-    for key in ("learning_rate", "final_learning_fraction", "tolerance", "patience", "log_every", "checkpoint_every"):
+    for key in (
+        "learning_rate",
+        "final_learning_fraction",
+        "tolerance",
+        "patience",
+        "log_every",
+        "checkpoint_every",
+        "constraint_penalty",
+        "max_penalty",
+        "multiplier_every",
+    ):
         _require(getattr(p, key) > 0, f"[optimizer] {key}", f"must be > 0, got {getattr(p, key)}")
+    _require(p.penalty_growth >= 1, "[optimizer] penalty_growth", f"must be >= 1, got {p.penalty_growth}")
     return config
+
+
+def design_energy_force_N(scenario, design) -> float:
+    """The least peak force [N] that stops the drop scenario's head from its fastest
+    speed within the largest stroke: ``m v^2 / (2 D_max)``, met only by a constant force."""
+    mass = float(build_head(scenario).total_mass_kg)
+    return mass * max(scenario.speeds_m_s) ** 2 / (2 * design.max_stroke_m)
 
 
 SECTIONS = {
     "scenario": ScenarioConfig,
     "design": DesignConfig,
     "objective": ObjectiveConfig,
+    "constraints": ConstraintsConfig,
+    "robust": RobustConfig,
     "optimizer": OptimizerSettings,
     "output": OutputConfig,
 }

@@ -119,8 +119,10 @@ def write_orifice_schedule(path: Path, design: DamperDesign, location_names: tup
 
 
 def write_history(path: Path, history: list[dict]) -> None:
-    """history.csv: iteration, phase, objective, grad_norm, time_s."""
+    """history.csv: iteration, phase, objective, max_violation (the worst constraint
+    residual, <= 0 when feasible; 0 without constraints), grad_norm, time_s."""
     with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=["iteration", "phase", "objective", "grad_norm", "time_s"])
+        fields = ["iteration", "phase", "objective", "max_violation", "grad_norm", "time_s"]
+        writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
         writer.writerows(history)

@@ -17,9 +17,27 @@ from collections.abc import Callable
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from .._smooth import positive_part_squared
+
+
+def inequality_penalty(
+    residuals: Float[Array, " q"], multipliers: Float[Array, " q"], penalty: Float[ArrayLike, ""]
+) -> Float[Array, ""]:
+    """The augmented Lagrangian's term for ``g <= 0`` (Rockafellar's shifted penalty;
+    N&W sec. 17.4): ``(rho/2) sum(max(0, g + mu/rho)^2 - (mu/rho)^2)``. C1 in ``g``;
+    zero at ``g = 0`` for any ``mu``; its gradient is ``max(0, mu + rho g)``, the
+    multiplier estimate that :func:`updated_multipliers` keeps."""
+    shift = multipliers / penalty
+    return 0.5 * penalty * jnp.sum(positive_part_squared(residuals + shift) - shift**2)
+
+
+def updated_multipliers(
+    residuals: Float[Array, " q"], multipliers: Float[Array, " q"], penalty: Float[ArrayLike, ""]
+) -> Float[Array, " q"]:
+    """First-order multiplier update for ``g <= 0`` (N&W sec. 17.4): ``max(0, mu + rho g)``."""
+    return jnp.maximum(multipliers + penalty * residuals, 0.0)
 
 
 class ConstrainedResult(eqx.Module):
@@ -72,13 +90,12 @@ class AugmentedLagrangian(eqx.Module):
 
             def lagrangian(z):
                 h, g = constraints(z)
-                shifted = positive_part_squared(g + mu / rho) - (mu / rho) ** 2
-                return objective(z) + lam @ h + 0.5 * rho * (h @ h) + 0.5 * rho * jnp.sum(shifted)
+                return objective(z) + lam @ h + 0.5 * rho * (h @ h) + inequality_penalty(g, mu, rho)
 
             z, decrement = self._inner(lagrangian, z)
             h, g = constraints(z)
             lam = lam + rho * h
-            mu = jnp.maximum(mu + rho * g, 0.0)
+            mu = updated_multipliers(g, mu, rho)
             current = violation(h, g)
             stalled = (current > 0.25 * previous) & (current > self.violation_tolerance)
             rho = jnp.where(stalled, jnp.minimum(rho * self.penalty_growth, self.max_penalty), rho)

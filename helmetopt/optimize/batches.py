@@ -158,6 +158,7 @@ class MatrixBatch(AbstractImpactBatch):
     def evaluate(self, pads):
         metrics = evaluate_matrix(self.matrix, pads, self.solver)
         exact = {name: getattr(metrics, name) for name in MatrixMetrics.__dataclass_fields__}
+        exact["peak_force_N"] = metrics.peak_contact_force_N  # the drop batch's name, for ceilings
         smooth = exact | {
             "peak_angular_accel_rad_s2": metrics.smooth_peak_angular_accel_rad_s2,
             "hic15": metrics.smooth_hic15,

@@ -1,6 +1,8 @@
 """Checkpoint files of the optimisation loop: one ``.npz`` with every array leaf of the
-loop state and a JSON header (phase, iteration, history, config fingerprint, Adam's
-schedule horizon and the ``adam_iterations`` the run was asked for).
+loop state (with the augmented Lagrangian's multipliers) and a JSON header (phase,
+iteration, history, config fingerprint, Adam's schedule horizon, the
+``adam_iterations`` the run was asked for, the penalty and the violations the loop
+tracks).
 
 A checkpoint that cannot be read, or that belongs to another configuration, raises
 :class:`~helmetopt._validate.InputError`: it is never silently ignored or overwritten.
@@ -18,11 +20,11 @@ import numpy as np
 
 from .._validate import InputError
 
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 
 
 def _arrays(state) -> tuple:
-    return (state.trainable, state.opt_state, state.best_trainable)
+    return (state.trainable, state.opt_state, state.best_trainable, np.asarray(state.multipliers))
 
 
 def save_checkpoint(path: Path, state, fingerprint: str) -> None:
@@ -38,6 +40,9 @@ def save_checkpoint(path: Path, state, fingerprint: str) -> None:
         "history": state.history,
         "schedule_iterations": state.schedule_iterations,
         "adam_iterations": state.adam_iterations,
+        "penalty": state.penalty,
+        "best_violation": state.best_violation,
+        "update_violation": state.update_violation,
     }
     path = Path(path)
     temporary = path.with_name(path.name + ".tmp")
@@ -70,7 +75,7 @@ def load_checkpoint(path: Path, template, settings, fingerprint: str):
     leaves, treedef = jax.tree.flatten(_arrays(template))
     if len(leaves) != len(stored) or any(np.shape(a) != b.shape for a, b in zip(leaves, stored)):
         raise InputError(f"checkpoint {path} is corrupt (its arrays do not match the design); delete it")
-    trainable, opt_state, best = jax.tree.unflatten(
+    trainable, opt_state, best, multipliers = jax.tree.unflatten(
         treedef, [jnp.asarray(b, dtype=jnp.asarray(a).dtype) for a, b in zip(leaves, stored)]
     )
     return dataclasses.replace(
@@ -83,4 +88,8 @@ def load_checkpoint(path: Path, template, settings, fingerprint: str):
         history=list(header["history"]),
         schedule_iterations=int(header["schedule_iterations"]),
         adam_iterations=int(header["adam_iterations"]),
+        multipliers=np.asarray(multipliers),
+        penalty=float(header["penalty"]),
+        best_violation=float(header["best_violation"]),
+        update_violation=float(header["update_violation"]),
     )

@@ -1,4 +1,5 @@
-"""The optimisation loop: Adam with a warmup-cosine schedule, then optionally L-BFGS.
+"""The optimisation loop: Adam with a warmup-cosine schedule, then optionally L-BFGS,
+on an augmented Lagrangian when the study has constraints.
 
 One ``eqx.filter_jit`` step per phase does value, gradient and update; only the
 trainable half of :func:`equinox.partition` is differentiated (docs/model.md section 9).
@@ -14,6 +15,17 @@ learning-rate schedule belongs to the run that started the checkpoint (its
 that horizon run at the schedule's final rate (``final_learning_fraction`` of the peak)
 instead of restarting the cosine; to restart it, start a new run from the design
 (``helmetopt optimize --init design.json``).
+
+Constraints (:class:`~helmetopt.optimize.constraints.DesignConstraints`) enter as the
+augmented Lagrangian ``J + (rho/2) sum(max(0, g + mu/rho)^2 - (mu/rho)^2)``: the step
+minimises it for fixed multipliers ``mu`` and penalty ``rho``, and every
+``multiplier_every`` Adam iterations the loop updates ``mu <- max(0, mu + rho g)`` and
+multiplies ``rho`` by ``penalty_growth`` if the worst violation has not fallen to a
+quarter of its value at the previous update (N&W sec. 17.4, Framework 17.3, with a fixed
+number of inner steps in place of an inner tolerance). ``mu`` and ``rho`` are arrays,
+not static, so updating them reuses the compiled step. L-BFGS keeps them fixed: its
+line search assumes one function. The best design is the lowest objective among
+feasible iterates (every residual ``<= 0``), or the least infeasible if none is.
 """
 
 import dataclasses
@@ -24,11 +36,16 @@ from collections.abc import Callable
 from pathlib import Path
 
 import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
 import optax
+from jaxtyping import Array
 
 from .._validate import InputError
+from .auglag import inequality_penalty, updated_multipliers
 from .batches import AbstractImpactBatch
 from .checkpoint import load_checkpoint, save_checkpoint
+from .constraints import DesignConstraints
 from .objectives import DesignObjective
 from .parameters import DamperDesign
 
@@ -42,7 +59,10 @@ class OptimizerSettings:
     ``learning_rate`` is Adam's peak rate on the raw parameters, reached after
     ``warmup_iterations`` and decayed by a cosine to ``final_learning_fraction`` of it.
     A phase stops early once the objective changed by less than ``tolerance``
-    (relative) over the last ``patience`` iterations.
+    (relative) over the last ``patience`` iterations (and, with constraints, every
+    residual is feasible). ``constraint_penalty``, ``penalty_growth``,
+    ``max_penalty`` and ``multiplier_every`` set the augmented Lagrangian (module
+    docstring); they matter only when the study has constraints.
     """
 
     adam_iterations: int = 50
@@ -54,6 +74,10 @@ class OptimizerSettings:
     patience: int = 20
     log_every: int = 10
     checkpoint_every: int = 10
+    constraint_penalty: float = 10.0
+    penalty_growth: float = 2.0
+    max_penalty: float = 1.0e4
+    multiplier_every: int = 10
 
     @functools.cache
     def optimizer(self, phase: str) -> optax.GradientTransformationExtraArgs:
@@ -91,26 +115,50 @@ def _loss(trainable, frozen, objective, batch):
     return objective(eqx.combine(trainable, frozen), batch)
 
 
+def _merit(trainable, frozen, objective, constraints, multipliers, penalty, batch):
+    """Augmented Lagrangian, with the objective and the residuals as auxiliaries."""
+    design = eqx.combine(trainable, frozen)
+    metrics = batch.evaluate(design.pads(batch.location_index))
+    value = objective.value(metrics, design, batch)
+    residuals = constraints.residuals(metrics, design)
+    return value + inequality_penalty(residuals, multipliers, penalty), (value, residuals)
+
+
+class StepResult(eqx.Module):
+    """One step's output: the updated parameters and optimiser state, and at the
+    parameters it started from the objective, the constraint residuals and the norm of
+    the augmented Lagrangian's gradient."""
+
+    trainable: DamperDesign
+    opt_state: optax.OptState
+    objective: Array
+    residuals: Array
+    grad_norm: Array
+
+
 @eqx.filter_jit
-def _step(trainable, opt_state, frozen, objective, batch, optimizer):
-    """Objective and gradient norm at ``trainable``, and the updated parameters."""
-    value, grad = eqx.filter_value_and_grad(_loss)(trainable, frozen, objective, batch)
+def _step(trainable, opt_state, frozen, objective, constraints, multipliers, penalty, batch, optimizer):
+    (merit, (value, residuals)), grad = eqx.filter_value_and_grad(_merit, has_aux=True)(
+        trainable, frozen, objective, constraints, multipliers, penalty, batch
+    )
     updates, opt_state = optimizer.update(
         grad,
         opt_state,
         trainable,
-        value=value,
+        value=merit,
         grad=grad,
-        value_fn=lambda p: _loss(p, frozen, objective, batch),
+        value_fn=lambda p: _merit(p, frozen, objective, constraints, multipliers, penalty, batch)[0],
     )
-    return eqx.apply_updates(trainable, updates), opt_state, value, optax.tree.norm(grad)
+    return StepResult(eqx.apply_updates(trainable, updates), opt_state, value, residuals, optax.tree.norm(grad))
 
 
 @dataclasses.dataclass
 class LoopState:
     """Everything a resumed run needs: where it is, the parameters, optimiser state,
-    Adam's schedule horizon (``schedule_iterations``) and the ``adam_iterations`` the
-    run was asked for when the state was saved."""
+    Adam's schedule horizon (``schedule_iterations``), the ``adam_iterations`` the run
+    was asked for when the state was saved, and the augmented Lagrangian's
+    ``multipliers`` [C], ``penalty`` and the worst violation at its last update.
+    ``best_violation`` is the worst residual of the best iterate (``<= 0``: feasible)."""
 
     phase: str
     iteration: int
@@ -121,12 +169,18 @@ class LoopState:
     history: list[dict]
     schedule_iterations: int
     adam_iterations: int
+    multipliers: np.ndarray
+    penalty: float
+    best_violation: float = math.inf
+    update_violation: float = math.inf
 
 
 @dataclasses.dataclass(frozen=True)
 class OptimizationResult:
     """The best design found and the per-iteration history (iteration, phase,
-    objective, grad_norm, time_s)."""
+    objective, max_violation, grad_norm, time_s), with the final multipliers [C] and
+    penalty of the augmented Lagrangian (empty without constraints) and the best
+    design's worst residual (``max_violation``, ``<= 0`` when feasible)."""
 
     design: DamperDesign
     history: list[dict]
@@ -134,23 +188,45 @@ class OptimizationResult:
     objective_initial: float
     objective_final: float
     stop_reason: str
+    multipliers: np.ndarray
+    penalty: float
+    max_violation: float
 
 
 def _converged(history: list[dict], phase: str, settings: OptimizerSettings) -> bool:
     values = [row["objective"] for row in history if row["phase"] == phase]
-    if len(values) <= settings.patience:
+    if len(values) <= settings.patience or history[-1]["max_violation"] > 0:
         return False
     old, new = values[-1 - settings.patience], values[-1]
     return abs(old - new) <= settings.tolerance * abs(new)
 
 
-def _initial_state(design, spec, settings) -> LoopState:
+def _initial_state(design, spec, settings, num_constraints: int) -> LoopState:
     trainable, _ = eqx.partition(design, spec)
     phase = "adam" if settings.adam_iterations > 0 else "lbfgs"
     opt_state = settings.optimizer(phase).init(trainable)
     return LoopState(
-        phase, 0, trainable, opt_state, trainable, float("inf"), [], settings.adam_iterations, settings.adam_iterations
+        phase,
+        0,
+        trainable,
+        opt_state,
+        trainable,
+        math.inf,
+        [],
+        settings.adam_iterations,
+        settings.adam_iterations,
+        np.zeros(num_constraints),
+        settings.constraint_penalty,
+        math.inf,
     )
+
+
+def _is_better(value: float, violation: float, best_value: float, best_violation: float) -> bool:
+    """Feasible beats infeasible; among feasible the lower objective, among infeasible
+    the smaller worst violation."""
+    if violation <= 0:
+        return best_violation > 0 or value < best_value
+    return best_violation > 0 and violation < best_violation
 
 
 def _check_extension(state: LoopState, settings: OptimizerSettings, checkpoint: Path) -> LoopState:
@@ -180,6 +256,15 @@ def _next_phase(state: LoopState, settings: OptimizerSettings) -> LoopState | No
     return dataclasses.replace(state, phase="lbfgs", iteration=0, trainable=state.best_trainable, opt_state=opt_state)
 
 
+def _update_multipliers(state: LoopState, residuals: np.ndarray, settings: OptimizerSettings) -> None:
+    """The outer step of the augmented Lagrangian (module docstring), in place."""
+    violation = float(np.max(residuals, initial=-math.inf))
+    state.multipliers = np.asarray(updated_multipliers(residuals, state.multipliers, state.penalty))
+    if violation > 0 and violation > 0.25 * state.update_violation:
+        state.penalty = min(state.penalty * settings.penalty_growth, settings.max_penalty)
+    state.update_violation = max(violation, 0.0)
+
+
 def optimize(
     design: DamperDesign,
     spec: DamperDesign,
@@ -189,8 +274,10 @@ def optimize(
     checkpoint: Path | None = None,
     fingerprint: str = "",
     progress: Callable[[str], None] = lambda line: None,
+    constraints: DesignConstraints = DesignConstraints(),
 ) -> OptimizationResult:
-    """Minimise ``objective`` over the leaves of ``design`` that ``spec`` marks True.
+    """Minimise ``objective`` over the leaves of ``design`` that ``spec`` marks True,
+    subject to ``constraints``.
 
     With ``checkpoint`` the state is saved every ``checkpoint_every`` iterations and
     at the end; an existing checkpoint with the same ``fingerprint`` is resumed, and
@@ -199,7 +286,7 @@ def optimize(
     leave out the iteration counts (:meth:`helmetopt.io.config.Config.fingerprint`).
     """
     _, frozen = eqx.partition(design, spec)
-    state = _initial_state(design, spec, settings)
+    state = _initial_state(design, spec, settings, constraints.count(batch.num_tests, design.num_regions))
     if checkpoint is not None and checkpoint.exists():
         state = _check_extension(load_checkpoint(checkpoint, state, settings, fingerprint), settings, checkpoint)
         extra = settings.iterations(state.phase) - state.iteration
@@ -209,35 +296,50 @@ def optimize(
         )
     start = time.perf_counter() - (state.history[-1]["time_s"] if state.history else 0.0)
     stop_reason = "iterations"
+    constrained = not constraints.is_empty
     while state is not None:
         optimizer = settings.scheduled_optimizer(state.phase, state.schedule_iterations)
         iterations = settings.iterations(state.phase)
         while state.iteration < iterations and not _converged(state.history, state.phase, settings):
-            trainable, opt_state, value, grad_norm = _step(
-                state.trainable, state.opt_state, frozen, objective, batch, optimizer
+            step = _step(
+                state.trainable,
+                state.opt_state,
+                frozen,
+                objective,
+                constraints,
+                jnp.asarray(state.multipliers),
+                jnp.asarray(state.penalty),
+                batch,
+                optimizer,
             )
-            value, grad_norm = float(value), float(grad_norm)
-            if not math.isfinite(value):
+            value, grad_norm = float(step.objective), float(step.grad_norm)
+            residuals = np.asarray(step.residuals)
+            violation = float(np.max(residuals, initial=-math.inf))
+            if not (math.isfinite(value) and math.isfinite(grad_norm) and np.all(np.isfinite(residuals))):
                 raise FloatingPointError(
-                    f"objective became {value} at {state.phase} iteration {state.iteration}; "
+                    f"objective became {value} (|grad| {grad_norm}) at {state.phase} iteration {state.iteration}; "
                     "lower [optimizer] learning_rate"
                 )
-            if value < state.best_value:
-                state.best_value, state.best_trainable = value, state.trainable
+            if _is_better(value, violation, state.best_value, state.best_violation):
+                state.best_value, state.best_violation, state.best_trainable = value, violation, state.trainable
             row = {
                 "iteration": len(state.history),
                 "phase": state.phase,
                 "objective": value,
+                "max_violation": violation if constrained else 0.0,
                 "grad_norm": grad_norm,
                 "time_s": time.perf_counter() - start,
             }
             state.history.append(row)
-            state.trainable, state.opt_state = trainable, opt_state
+            state.trainable, state.opt_state = step.trainable, step.opt_state
             state.iteration += 1
+            if constrained and state.phase == "adam" and state.iteration % settings.multiplier_every == 0:
+                _update_multipliers(state, residuals, settings)
             if state.iteration % settings.log_every == 0 or state.iteration == 1:
                 progress(
                     f"{state.phase} iter {row['iteration']:4d}  objective {value:.6g}  "
-                    f"|grad| {grad_norm:.3e}  time {row['time_s']:.1f} s"
+                    + (f"violation {max(violation, 0.0):.2e}  " if constrained else "")
+                    + f"|grad| {grad_norm:.3e}  time {row['time_s']:.1f} s"
                 )
             if checkpoint is not None and state.iteration % settings.checkpoint_every == 0:
                 save_checkpoint(checkpoint, state, fingerprint)
@@ -252,9 +354,12 @@ def optimize(
         design=best,
         history=history,
         iterations=len(history),
-        objective_initial=history[0]["objective"] if history else float("nan"),
+        objective_initial=history[0]["objective"] if history else math.nan,
         objective_final=final_state.best_value,
         stop_reason=stop_reason,
+        multipliers=np.asarray(final_state.multipliers),
+        penalty=float(final_state.penalty),
+        max_violation=float(final_state.best_violation) if constrained else 0.0,
     )
 
 

@@ -1,5 +1,5 @@
 """From a configuration to a design problem: batch, starting design, trainable subset,
-calibrated objective."""
+calibrated objective, constraints, and the closed-form design to compare against."""
 
 import dataclasses
 from collections.abc import Callable
@@ -11,7 +11,9 @@ from .._validate import InputError
 from ..models.head import HYBRID_III_HEAD_MASS_KG, THIM, RigidHead
 from ..models.pads.orifice import ConstantForceOrifice, default_knot_fractions
 from ..scenarios.matrix import load_test_matrix
+from ..scenarios.sampling import with_random_impacts
 from .batches import AbstractImpactBatch, DropBatch, MatrixBatch
+from .constraints import DesignConstraints
 from .objectives import DesignObjective
 from .parameters import DamperDesign, trainable_filter
 
@@ -21,12 +23,15 @@ STOP_SPEED_RATIO = 1.0e-3
 
 @dataclasses.dataclass(frozen=True)
 class DesignProblem:
-    """Everything :func:`~helmetopt.optimize.loop.optimize` needs."""
+    """Everything :func:`~helmetopt.optimize.loop.optimize` needs, and the paper's
+    closed-form design (eq. 7 on the same knots and strokes) as the reference."""
 
     batch: AbstractImpactBatch
     design: DamperDesign
     spec: DamperDesign
     objective: DesignObjective
+    constraints: DesignConstraints
+    closed_form: DamperDesign
 
 
 def build_head(scenario):
@@ -37,10 +42,14 @@ def build_head(scenario):
 
 
 def build_batch(config) -> AbstractImpactBatch:
-    """The drop batch or the 24-test matrix the ``[scenario]`` section names."""
-    s = config.scenario
+    """The drop batch, or the 24-test matrix (followed by ``[robust] samples`` random
+    impacts) the ``[scenario]`` section names."""
+    s, r = config.scenario, config.robust
     if s.kind == "matrix":
-        return MatrixBatch(load_test_matrix(), config.objective.risk_function)
+        matrix = load_test_matrix()
+        if r.samples:
+            matrix = with_random_impacts(matrix, r.samples, np.random.default_rng(r.seed), r.distribution())
+        return MatrixBatch(matrix, config.objective.risk_function)
     return DropBatch(build_head(s), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
 
 
@@ -75,6 +84,7 @@ INITIAL_AREAS = {"near_constant": near_constant_areas, "closed_form": closed_for
 
 
 def initial_design(config, batch: AbstractImpactBatch, head_mass_kg: float) -> DamperDesign:
+    """The configured starting design (``[design] initial``)."""
     d = config.design
     num_locations = len(batch.location_names)
     stroke = d.initial_stroke_m or 0.5 * (d.min_stroke_m + d.max_stroke_m)
@@ -131,4 +141,10 @@ def build_problem(
     o = config.objective
     objective = DesignObjective(o.terms, test_weights(o, batch), o.aggregate, o.worst_case_sharpness)
     objective.check_batch(eqx.filter_eval_shape(batch.evaluate, design.pads(batch.location_index)))
-    return DesignProblem(batch, design, spec, objective.calibrated(design, batch))
+    closed_form = initial_design(
+        dataclasses.replace(config, design=dataclasses.replace(d, initial="closed_form", per_region=False)),
+        batch,
+        design_head_mass_kg(config.scenario),
+    )
+    constraints = config.constraints.build()
+    return DesignProblem(batch, design, spec, objective.calibrated(design, batch), constraints, closed_form)

@@ -57,11 +57,10 @@ def take_tests(matrix: TestMatrix, rows: np.ndarray) -> TestMatrix:
     return jax.tree.map(take, matrix)
 
 
-def sample_impacts(
+def _draw(
     matrix: TestMatrix, num_samples: int, rng: np.random.Generator, distribution: ImpactDistribution
-) -> TestMatrix:
-    """``num_samples`` impacts: each a location of ``matrix`` with its geometry and a
-    random speed, as a :class:`TestMatrix` that :func:`evaluate_matrix` accepts."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``matrix`` carrying each drawn location's geometry, and the drawn speeds."""
     locations = len(matrix.location_names)
     weights = np.ones(locations) if distribution.location_weights is None else np.asarray(distribution.location_weights)
     if weights.shape != (locations,):
@@ -74,5 +73,23 @@ def sample_impacts(
     # Inverse-CDF sampling of the truncated normal in log-speed: exact, no rejection loop.
     uniform = rng.uniform(float(ndtr(log_low)), float(ndtr(log_high)), size=num_samples)
     speeds = distribution.median_speed_m_s * np.exp(distribution.log_speed_sd * np.asarray(ndtri(uniform)))
-    batch = take_tests(matrix, _first_row_of_each_location(matrix)[chosen])
-    return eqx.tree_at(lambda m: m.speed_m_s, batch, jnp.asarray(speeds))
+    return _first_row_of_each_location(matrix)[chosen], speeds
+
+
+def sample_impacts(
+    matrix: TestMatrix, num_samples: int, rng: np.random.Generator, distribution: ImpactDistribution
+) -> TestMatrix:
+    """``num_samples`` impacts: each a location of ``matrix`` with its geometry and a
+    random speed, as a :class:`TestMatrix` that :func:`evaluate_matrix` accepts."""
+    rows, speeds = _draw(matrix, num_samples, rng, distribution)
+    return eqx.tree_at(lambda m: m.speed_m_s, take_tests(matrix, rows), jnp.asarray(speeds))
+
+
+def with_random_impacts(
+    matrix: TestMatrix, num_samples: int, rng: np.random.Generator, distribution: ImpactDistribution
+) -> TestMatrix:
+    """``matrix``'s own tests followed by ``num_samples`` random impacts (as
+    :func:`sample_impacts` draws them): the training set of a robust design."""
+    rows, speeds = _draw(matrix, num_samples, rng, distribution)
+    joined = take_tests(matrix, np.concatenate([np.arange(matrix.num_tests), rows]))
+    return eqx.tree_at(lambda m: m.speed_m_s, joined, jnp.concatenate([matrix.speed_m_s, jnp.asarray(speeds)]))

@@ -54,6 +54,13 @@ def _sweep_metrics(batch: TestMatrix, pads: AbstractPad) -> dict:
     return {name: getattr(metrics, name) for name in SWEEP_FIELDS}
 
 
+def sweep_metrics_for(pads_for: Callable[[TestMatrix], AbstractPad]) -> Callable[[TestMatrix], dict]:
+    """The sweep's per-impact metrics of the design ``pads_for(batch)`` (one compiled
+    function for every chunk)."""
+    evaluate = eqx.filter_jit(_sweep_metrics)
+    return lambda batch: evaluate(batch, pads_for(batch))
+
+
 @dataclass
 class StreamingStatistics:
     """Mergeable running statistics of the per-impact metrics and risks."""
@@ -127,24 +134,28 @@ class StreamingStatistics:
             "bottomed_out_fraction": self.bottomed_out / self.count,
             "metrics": metrics,
             "mean_concussion_risk_per_impact": {name: total / self.count for name, total in self.risk_sums.items()},
+            "expected_concussions_per_1000_impacts": {
+                name: 1000 * total / self.count for name, total in self.risk_sums.items()
+            },
         }
 
 
 def run_sweep(
     matrix: TestMatrix,
-    pads_for: Callable[[TestMatrix], AbstractPad],
+    metrics_for: Callable[[TestMatrix], dict],
     num_samples: int,
     chunk_size: int = 4096,
     seed: int = 0,
     distribution: ImpactDistribution = ImpactDistribution(),
     progress: bool = True,
 ) -> StreamingStatistics:
-    """Evaluate the design ``pads_for(batch)`` over ``num_samples`` random impacts.
+    """Statistics of ``metrics_for(batch)`` (per-impact metrics with at least
+    :data:`SWEEP_FIELDS`, e.g. :func:`sweep_metrics_for`) over ``num_samples`` random
+    impacts.
 
     Deterministic for a given seed and chunk size: chunk k draws from its own
     generator seeded ``(seed, k)``. Chunks are shared round-robin among processes.
     """
-    evaluate = eqx.filter_jit(_sweep_metrics)
     stats = StreamingStatistics()
     chunks = -(-num_samples // chunk_size)
     mine = range(jax.process_index(), chunks, jax.process_count())
@@ -152,7 +163,7 @@ def run_sweep(
     for done, chunk in enumerate(mine, start=1):
         size = min(chunk_size, num_samples - chunk * chunk_size)
         batch = sample_impacts(matrix, chunk_size, np.random.default_rng((seed, chunk)), distribution)
-        metrics = evaluate(batch, pads_for(batch))
+        metrics = metrics_for(batch)
         if not bool(np.all(np.asarray(metrics["solver_succeeded"]))):
             raise RuntimeError(f"the solver failed in sweep chunk {chunk}; no statistics were produced")
         stats.add(metrics, np.arange(chunk_size) < size)

@@ -1,0 +1,183 @@
+"""Design constraints: ceilings on every test and a manufacturing floor on the orifice.
+
+Each constraint is a residual ``g <= 0``, dimensionless (scaled by its limit) so that one
+penalty weight suits them all (docs/model.md section 9.3):
+
+- ``hic15``: the HIC15 of each test at most ``hic15_ceiling``:
+  ``g_t = HIC15_t / ceiling - 1 + solver_margin``;
+- ``peak_force``: the peak force on the head of each test at most
+  ``peak_force_ceiling_N``: ``g_t = F_t / ceiling - 1 + solver_margin``;
+- ``min_orifice_area``: the smallest orifice area of each region's schedule (its floor,
+  the last knot: the schedule never rises) at least ``min_orifice_area_m2``:
+  ``g_r = 1 - A_floor,r / A_min``.
+
+``solver_margin`` keeps the simulated ceilings a little inside their limits while
+training, because the optimiser's solver and the reporting solver differ by up to about
+0.1 % in peak metrics (``benchmarks/bench_accuracy.py``); the area is exact, so it has
+none. The per-location stroke bounds ``[D_min, D_max]`` hold by construction (the
+stroke is a sigmoid between them, :mod:`helmetopt.optimize.parameters`); they are
+reported beside the others, never violated.
+
+The optimiser enforces the residuals with an augmented Lagrangian
+(:func:`~helmetopt.optimize.auglag.inequality_penalty`, multipliers updated in
+:mod:`helmetopt.optimize.loop`).
+"""
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .._validate import InputError
+from .parameters import DamperDesign
+
+CEILING_METRICS = {"hic15": "hic15", "peak_force": "peak_force_N"}
+"""Ceiling constraint name -> the exact per-test metric it bounds (every batch has both)."""
+
+CEILING_UNITS = {"hic15": "", "peak_force": "N"}
+
+ACTIVE_TOLERANCE = 0.01
+"""A constraint is reported active when its value is within this fraction of its limit
+(on the scale of the solver margin, so that a ceiling the optimiser pressed against
+counts) or its multiplier is positive."""
+
+
+class DesignConstraints(eqx.Module):
+    """Limits of a design study; ``None`` switches a constraint off.
+
+    ``hic15_ceiling`` [-] and ``peak_force_ceiling_N`` [N] bound every test;
+    ``min_orifice_area_m2`` [m^2] bounds every region's smallest orifice area.
+    """
+
+    hic15_ceiling: float | None = eqx.field(static=True, default=None)
+    peak_force_ceiling_N: float | None = eqx.field(static=True, default=None)
+    min_orifice_area_m2: float | None = eqx.field(static=True, default=None)
+    solver_margin: float = eqx.field(static=True, default=0.005)
+
+    def __check_init__(self):
+        for name in ("hic15_ceiling", "peak_force_ceiling_N", "min_orifice_area_m2"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise InputError(f"constraint {name} must be a finite number > 0 (or absent), got {value}")
+        if not 0 <= self.solver_margin < 0.5:
+            raise InputError(f"constraint solver_margin must be in [0, 0.5), got {self.solver_margin}")
+
+    def ceilings(self) -> dict[str, float]:
+        """Active ceiling name -> limit (in the metric's unit)."""
+        limits = {"hic15": self.hic15_ceiling, "peak_force": self.peak_force_ceiling_N}
+        return {name: limit for name, limit in limits.items() if limit is not None}
+
+    @property
+    def is_empty(self) -> bool:
+        return not self.ceilings() and self.min_orifice_area_m2 is None
+
+    def residuals(self, metrics: dict, design: DamperDesign) -> Float[Array, " c"]:
+        """Every residual, in the order of :meth:`layout` (empty without constraints)."""
+        parts = [
+            metrics[CEILING_METRICS[name]] / limit - 1.0 + self.solver_margin for name, limit in self.ceilings().items()
+        ]
+        if self.min_orifice_area_m2 is not None:
+            parts.append(1.0 - design.knot_areas_m2()[:, -1] / self.min_orifice_area_m2)
+        return jnp.concatenate(parts) if parts else jnp.zeros(0)
+
+    def layout(self, num_tests: int, num_regions: int) -> dict[str, slice]:
+        """Constraint name -> its slice of :meth:`residuals`."""
+        sizes = {name: num_tests for name in self.ceilings()}
+        if self.min_orifice_area_m2 is not None:
+            sizes["min_orifice_area"] = num_regions
+        layout, start = {}, 0
+        for name, size in sizes.items():
+            layout[name] = slice(start, start + size)
+            start += size
+        return layout
+
+    def count(self, num_tests: int, num_regions: int) -> int:
+        return sum(s.stop - s.start for s in self.layout(num_tests, num_regions).values())
+
+    def report(self, metrics: dict, design: DamperDesign, multipliers: np.ndarray | None = None) -> list[dict]:
+        """One row per constraint: the worst value over its tests or regions, the
+        limit, feasibility (``value`` within the limit, without the solver margin) and
+        whether it is active; with ``multipliers`` (the optimiser's, one per residual),
+        their largest and the index of the binding test or region. ``metrics`` are the
+        reported (exact) ones; the stroke bounds come first."""
+        rows = [self._stroke_row(design)]
+        num_tests = int(np.asarray(metrics[CEILING_METRICS["hic15"]]).shape[0])
+        layout = self.layout(num_tests, design.num_regions)
+        for name, limit in self.ceilings().items():
+            values = np.asarray(metrics[CEILING_METRICS[name]])
+            worst = int(np.argmax(values))
+            rows.append(
+                _row(name, float(values[worst]), limit, "max", CEILING_UNITS[name], worst, multipliers, layout[name])
+            )
+        if self.min_orifice_area_m2 is not None:
+            floors = np.asarray(design.knot_areas_m2()[:, -1])
+            worst = int(np.argmin(floors))
+            rows.append(
+                _row(
+                    "min_orifice_area",
+                    float(floors[worst]),
+                    self.min_orifice_area_m2,
+                    "min",
+                    "m2",
+                    worst,
+                    multipliers,
+                    layout["min_orifice_area"],
+                )
+            )
+        return rows
+
+    @staticmethod
+    def _stroke_row(design: DamperDesign) -> dict:
+        stroke = np.asarray(design.max_stroke_m())
+        low, high = float(design.min_stroke_m), float(design.max_stroke_bound_m)
+        span = max(high - low, 1e-12)
+        at_bound = (stroke - low <= ACTIVE_TOLERANCE * span) | (high - stroke <= ACTIVE_TOLERANCE * span)
+        return {
+            "name": "stroke",
+            "kind": "bounds",
+            "unit": "m",
+            "value": stroke.tolist(),
+            "limit": [low, high],
+            "feasible": bool(np.all((stroke >= low) & (stroke <= high))),
+            "active": bool(np.any(at_bound)) and high > low,
+            "active_locations": np.flatnonzero(at_bound).tolist() if high > low else [],
+            "enforced_by": "reparameterisation (sigmoid between the bounds)",
+        }
+
+
+def _row(name, value, limit, kind, unit, worst, multipliers, where: slice) -> dict:
+    feasible = value <= limit if kind == "max" else value >= limit
+    near = abs(value - limit) <= ACTIVE_TOLERANCE * limit
+    row = {
+        "name": name,
+        "kind": kind,
+        "unit": unit,
+        "value": value,
+        "limit": limit,
+        "feasible": bool(feasible),
+        "worst_index": worst,
+        "enforced_by": "augmented Lagrangian",
+    }
+    if multipliers is not None:
+        mine = np.asarray(multipliers)[where]
+        row["multipliers"] = mine.tolist()
+        row["max_multiplier"] = float(mine.max()) if mine.size else 0.0
+        near = near or row["max_multiplier"] > 0
+    row["active"] = bool(near)
+    return row
+
+
+def worst_violation(rows: list[dict]) -> dict | None:
+    """The infeasible row with the largest relative violation, or None if all hold."""
+    infeasible = [r for r in rows if not r["feasible"]]
+    if not infeasible:
+        return None
+
+    def relative(r):
+        if r["kind"] == "bounds":
+            return 1.0
+        return abs(r["value"] - r["limit"]) / r["limit"]
+
+    return max(infeasible, key=relative)

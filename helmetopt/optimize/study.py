@@ -1,0 +1,187 @@
+"""A design study from start to finish: build the problem, optimise, then score the
+starting, optimised and closed-form designs as ``helmetopt evaluate`` and ``helmetopt
+sweep`` score them (the CLI only reads the config and writes the files).
+
+The reported figures come from the reporting solver, so they equal ``helmetopt evaluate
+--design`` on the written file; the objective is the optimiser's own (its solver is
+named beside it). Matrix studies report the 24 NFL tests' scores, the training set's
+figures when ``[robust] samples`` adds random impacts, and a held-out Monte Carlo set
+drawn with ``[robust] validation_seed``, reproducible with ``helmetopt sweep --design
+design.json --samples M --seed S --chunk C`` (the summary gives M, S and C).
+"""
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ..scenarios.scoring import score_helmet
+from ..scenarios.sweep import SWEEP_SOLVER, run_sweep
+from ..solvers import solver_record
+from .batches import MatrixBatch
+from .constraints import worst_violation
+from .loop import OptimizationResult, optimize
+from .objectives import evaluate_design
+from .parameters import DamperDesign
+from .problem import DesignProblem, build_problem
+
+REPORTED_METRICS = (
+    "peak_force_N",
+    "hic15",
+    "max_relative_displacement_m",
+    "damage",
+    "peak_angular_accel_rad_s2",
+    "peak_angular_velocity_rad_s",
+    "peak_linear_accel_g",
+    "bric",
+    "combined_metric",
+    "concussion_risk",
+    "stroke_used_m",
+)
+"""Per-test metrics of the summary (those the scenario computes)."""
+
+HEADLINE_MEANS = ("damage", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
+"""Metrics whose mean over the tests the score reports (as ``mean_<name>``)."""
+
+
+class SolverFailure(RuntimeError):
+    """The ODE solver failed on a design the study reports."""
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignStudy:
+    """The problem, the optimiser's result, and the summary (a JSON-ready dict)."""
+
+    problem: DesignProblem
+    result: OptimizationResult
+    summary: dict
+
+    @property
+    def feasible(self) -> bool:
+        return self.summary["constraints_feasible"]
+
+
+def metrics_table(metrics: dict) -> dict:
+    """The summary's per-test lists of :data:`REPORTED_METRICS`."""
+    return {name: np.asarray(metrics[name]).tolist() for name in REPORTED_METRICS if name in metrics}
+
+
+def headline_score(metrics: dict) -> dict | None:
+    """The matrix's headline numbers as ``helmetopt evaluate`` computes them: Combined
+    Metric, means over the tests and expected concussions per risk function (None for
+    a drop)."""
+    if "peak_angular_velocity_rad_s" not in metrics:
+        return None
+    score = score_helmet(metrics)
+    return {
+        "combined_metric": float(score.combined_metric),
+        **{f"mean_{name}": float(np.mean(metrics[name])) for name in HEADLINE_MEANS},
+        "expected_concussions": {name: float(e.expected) for name, e in score.expected_concussions.items()},
+    }
+
+
+def _rows(metrics: dict, rows: slice) -> dict:
+    return {name: np.asarray(values)[rows] for name, values in metrics.items()}
+
+
+def held_out_summary(design: DamperDesign, problem: DesignProblem, config) -> dict:
+    """The sweep statistics of ``design`` on ``[robust] validation_samples`` random
+    impacts, in chunks the size of the training batch (so the optimiser's compiled
+    forward pass is reused) with the sweep's solver."""
+    r = config.robust
+    batch = problem.batch
+
+    def metrics_for(matrix):
+        return evaluate_design(design, MatrixBatch(matrix, batch.risk_function, SWEEP_SOLVER))
+
+    stats = run_sweep(
+        batch.matrix, metrics_for, r.validation_samples, batch.num_tests, r.validation_seed, r.distribution(), False
+    )
+    return stats.summary()
+
+
+def run_study(
+    config,
+    start: Callable | None = None,
+    checkpoint: Path | None = None,
+    progress: Callable[[str], None] = lambda line: None,
+) -> DesignStudy:
+    """Optimise the design ``config`` (:class:`helmetopt.io.config.Config`) describes
+    and score it; ``start`` as in :func:`~helmetopt.optimize.problem.build_problem`.
+    Raises :class:`SolverFailure` if the reporting solver fails on the result."""
+    problem = build_problem(config, start)
+    result = optimize(
+        problem.design,
+        problem.spec,
+        problem.objective,
+        problem.batch,
+        config.optimizer,
+        checkpoint,
+        config.fingerprint(),
+        progress,
+        problem.constraints,
+    )
+    progress("scoring the start, optimised and closed-form designs with the reporting solver")
+    batch, objective = problem.batch, problem.objective
+    trained = {"initial": evaluate_design(problem.design, batch), "final": evaluate_design(result.design, batch)}
+    report = batch.for_reporting()
+    designs = {"initial": problem.design, "final": result.design, "closed_form": problem.closed_form}
+    reported = {label: evaluate_design(design, report) for label, design in designs.items()}
+    if not bool(np.all(reported["final"]["solver_succeeded"])):
+        raise SolverFailure("the ODE solver failed on the optimised design; no design was written")
+    constraint_rows = problem.constraints.report(reported["final"], result.design, result.multipliers)
+    violation = worst_violation(constraint_rows)
+    summary = {
+        "objective_initial": float(objective.value(trained["initial"], problem.design, batch)),
+        "objective_final": float(objective.value(trained["final"], result.design, batch)),
+        "objective_terms": list(objective.names),
+        "objective_terms_initial": np.asarray(objective.aggregated(trained["initial"], problem.design, batch)).tolist(),
+        "objective_terms_final": np.asarray(objective.aggregated(trained["final"], result.design, batch)).tolist(),
+        "objective_solver": batch.solver_record(),
+        "iterations": result.iterations,
+        "stop_reason": result.stop_reason,
+        "solver": report.solver_record(),
+        "tests": {
+            "speed_m_s": np.asarray(batch.speed_m_s).tolist(),
+            "location": [batch.location_names[i] for i in np.asarray(batch.location_index)],
+        },
+        "metrics_initial": metrics_table(reported["initial"]),
+        "metrics_final": metrics_table(reported["final"]),
+        "constraints": constraint_rows,
+        "constraints_feasible": violation is None,
+        "worst_violation": violation,
+        "augmented_lagrangian": {
+            "penalty": result.penalty,
+            "training_max_residual": result.max_violation,
+            "solver_margin": problem.constraints.solver_margin,
+        },
+    }
+    if isinstance(batch, MatrixBatch):
+        summary |= _matrix_scores(problem, result, reported, config, progress)
+    return DesignStudy(problem, result, summary)
+
+
+def _matrix_scores(problem, result, reported: dict, config, progress) -> dict:
+    """Scores on the 24 NFL tests, on the whole training set, and held out."""
+    r = config.robust
+    nfl_tests = problem.batch.num_tests - r.samples  # the matrix's own tests come first
+    scores = {f"score_{label}": headline_score(_rows(m, slice(0, nfl_tests))) for label, m in reported.items()}
+    out = scores | {
+        "training_set": {"nfl_tests": nfl_tests, "random_impacts": r.samples, "seed": r.seed if r.samples else None}
+    }
+    if r.samples:
+        out["score_training_set"] = {
+            label: headline_score(reported[label]) for label in ("final", "closed_form", "initial")
+        }
+    if r.validation_samples:
+        progress(f"held-out check: {r.validation_samples} random impacts (seed {r.validation_seed}) per design")
+        designs = {"final": result.design, "closed_form": problem.closed_form}
+        out["validation"] = {
+            "samples": r.validation_samples,
+            "seed": r.validation_seed,
+            "chunk": problem.batch.num_tests,
+            "solver": solver_record(SWEEP_SOLVER),
+            "designs": {label: held_out_summary(design, problem, config) for label, design in designs.items()},
+        }
+    return out
