@@ -4,10 +4,10 @@ import argparse
 import sys
 
 from .._validate import InputError
-from . import drop, evaluate, export, metrics, neck, ocp, optimize, sweep
+from . import drop, evaluate, export, metrics, neck, ocp, optimize, pareto, sweep
 from ._common import fail
 
-COMMANDS = [drop, evaluate, metrics, ocp, optimize, export, sweep, neck]
+COMMANDS = [drop, evaluate, metrics, ocp, optimize, pareto, export, sweep, neck]
 
 
 class _Parser(argparse.ArgumentParser):

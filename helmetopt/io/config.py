@@ -81,14 +81,14 @@ class DesignConfig:
     init: str = ""
 
 
-DEFAULT_OBJECTIVE_TERMS = {"expected_concussions": 1.0, "damage": 4.0, "combined_metric": 1.0}
-"""The main job's objective, a product decision (README, *Designing a damper*): expected
-concussions (Rowson 2012, rotational acceleration), mean DAMAGE (the NFL's strain
-predictor) and the paper's Combined Metric, each scaled by its closed-form value.
-DAMAGE weighs 4 because it is the hardest of the headline measures to move: with
-weights 1, 1, 1 the design beat the air helmet's mean DAMAGE by 0.06 %, with 1, 4, 1 by
-0.12 % (2026-12-16, Hybrid III head-neck model), while CM, peak alpha and every
-unsaturated expected-concussion count improve as much either way."""
+DEFAULT_OBJECTIVE_TERMS = {"expected_concussions": 1.0, "damage": 4.0, "combined_metric": 1.0, "hic15": 1.0}
+"""The main job's objective, a product decision (README, *The default objective*):
+expected concussions (Rowson 2012, rotational acceleration), mean DAMAGE (the NFL's
+strain predictor), the paper's Combined Metric and mean HIC15, each scaled by its
+closed-form value. DAMAGE weighs 4 because it is the hardest headline measure to move;
+HIC15 is there because without it the rotational terms buy their gains with a little
+HIC15, and the HIC15 risk function would rise above the closed form's (docs/model.md
+section 9.3 gives the measured trade-offs)."""
 
 
 @dataclasses.dataclass(frozen=True)

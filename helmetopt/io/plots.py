@@ -172,3 +172,23 @@ def plot_neck_certification(path: Path, reports: list[dict]) -> None:
     fig.suptitle("Hybrid III neck pendulum test (49 CFR 572.33)", fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
+
+
+def plot_pareto(path: Path, points: list[dict], x_label: str, y_label: str, x_scale: float = 1.0) -> None:
+    """A Pareto front: ``y_mean`` against ``x`` (times ``x_scale``) per point; the
+    non-dominated feasible points joined, dominated ones hollow, infeasible ones crossed."""
+    fig = Figure(figsize=(6, 4.2))
+    ax = fig.subplots()
+    front = sorted((p for p in points if p["non_dominated"]), key=lambda p: p["x"])
+    ax.plot([x_scale * p["x"] for p in front], [p["y_mean"] for p in front], "o-", label="front")
+    others = [p for p in points if p["feasible"] and not p["non_dominated"]]
+    if others:
+        ax.plot([x_scale * p["x"] for p in others], [p["y_mean"] for p in others], "o", mfc="none", label="dominated")
+    infeasible = [p for p in points if not p["feasible"]]
+    if infeasible:
+        ax.plot([x_scale * p["x"] for p in infeasible], [p["y_mean"] for p in infeasible], "x", label="infeasible")
+    ax.set(xlabel=x_label, ylabel=y_label, title="Pareto front (epsilon-constraint)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)

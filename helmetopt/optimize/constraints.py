@@ -44,27 +44,33 @@ ACTIVE_TOLERANCE = 0.01
 counts) or its multiplier is positive."""
 
 
+def _optional_limit(value) -> Float[Array, ""] | None:
+    return None if value is None else jnp.asarray(value, dtype=float)
+
+
 class DesignConstraints(eqx.Module):
     """Limits of a design study; ``None`` switches a constraint off.
 
     ``hic15_ceiling`` [-] and ``peak_force_ceiling_N`` [N] bound every test;
-    ``min_orifice_area_m2`` [m^2] bounds every region's smallest orifice area.
+    ``min_orifice_area_m2`` [m^2] bounds every region's smallest orifice area. The
+    limits are arrays, so that a study that moves one (a Pareto front) reuses the
+    compiled step; which constraints are on is part of the structure.
     """
 
-    hic15_ceiling: float | None = eqx.field(static=True, default=None)
-    peak_force_ceiling_N: float | None = eqx.field(static=True, default=None)
-    min_orifice_area_m2: float | None = eqx.field(static=True, default=None)
+    hic15_ceiling: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
+    peak_force_ceiling_N: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
+    min_orifice_area_m2: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
     solver_margin: float = eqx.field(static=True, default=0.005)
 
     def __check_init__(self):
         for name in ("hic15_ceiling", "peak_force_ceiling_N", "min_orifice_area_m2"):
             value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value > 0):
-                raise InputError(f"constraint {name} must be a finite number > 0 (or absent), got {value}")
+            if value is not None and not (math.isfinite(float(value)) and float(value) > 0):
+                raise InputError(f"constraint {name} must be a finite number > 0 (or absent), got {float(value)}")
         if not 0 <= self.solver_margin < 0.5:
             raise InputError(f"constraint solver_margin must be in [0, 0.5), got {self.solver_margin}")
 
-    def ceilings(self) -> dict[str, float]:
+    def ceilings(self) -> dict[str, Float[Array, ""]]:
         """Active ceiling name -> limit (in the metric's unit)."""
         limits = {"hic15": self.hic15_ceiling, "peak_force": self.peak_force_ceiling_N}
         return {name: limit for name, limit in limits.items() if limit is not None}
@@ -109,7 +115,16 @@ class DesignConstraints(eqx.Module):
             values = np.asarray(metrics[CEILING_METRICS[name]])
             worst = int(np.argmax(values))
             rows.append(
-                _row(name, float(values[worst]), limit, "max", CEILING_UNITS[name], worst, multipliers, layout[name])
+                _row(
+                    name,
+                    float(values[worst]),
+                    float(limit),
+                    "max",
+                    CEILING_UNITS[name],
+                    worst,
+                    multipliers,
+                    layout[name],
+                )
             )
         if self.min_orifice_area_m2 is not None:
             floors = np.asarray(design.knot_areas_m2()[:, -1])
@@ -118,7 +133,7 @@ class DesignConstraints(eqx.Module):
                 _row(
                     "min_orifice_area",
                     float(floors[worst]),
-                    self.min_orifice_area_m2,
+                    float(self.min_orifice_area_m2),
                     "min",
                     "m2",
                     worst,

@@ -1,0 +1,139 @@
+"""``helmetopt pareto``: a Pareto front of one objective term against the stroke or a
+ceiling (:mod:`helmetopt.optimize.pareto`), written as JSON, CSV, PNG and one design
+file per point."""
+
+import csv
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..io.config import load_config
+from ..io.design import read_design
+from ..io.jsonable import to_jsonable
+from ..io.plots import plot_pareto
+from ..io.results import design_record, write_design
+from ..optimize.pareto import PARETO_X, PARETO_Y, X_UNITS, exact_metric, pareto_front
+from ..optimize.study import SolverFailure
+from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
+
+X_DISPLAY = {
+    "stroke": ("stroke D [mm]", 1e3),
+    "hic15": ("HIC15 ceiling on every impact", 1.0),
+    "peak_force": ("peak force ceiling [kN]", 1e-3),
+}
+"""Axis label and the factor from SI to the plotted unit, per x."""
+
+PLAUSIBLE_STROKE_M = (0.005, 0.2)
+"""A helmet damper's stroke lies within 5-200 mm: outside, the value is a unit slip."""
+
+
+def register(commands) -> None:
+    parser = commands.add_parser("pareto", help="Pareto front of an objective term against stroke or a ceiling")
+    parser.add_argument("--config", type=Path, help="TOML configuration (default: built-in)")
+    parser.add_argument("--x", choices=PARETO_X, default="stroke", help="held fixed (stroke) or bounded (ceilings)")
+    parser.add_argument("--y", choices=PARETO_Y, default="expected_concussions", help="objective term to minimise")
+    parser.add_argument("--points", type=int, default=5, help="number of points (>= 2, default 5)")
+    parser.add_argument(
+        "--from", dest="start", type=positive_float("--from", "[m or N or -]"), help="loosest x (stroke: largest)"
+    )
+    parser.add_argument("--to", dest="stop", type=positive_float("--to", "[m or N or -]"), help="tightest x")
+    parser.add_argument("--iterations", type=int, help="Adam iterations per point (default: [optimizer])")
+    parser.add_argument("--init", type=Path, metavar="DESIGN.json", help="start the first point from a design")
+    parser.add_argument("--out", type=Path, default=Path("results/pareto"), help="output directory")
+    parser.add_argument("--json", action="store_true", help="print one JSON summary object")
+    parser.set_defaults(run=run)
+
+
+def _values(args, config) -> list[float]:
+    """The x values, loosest first (each point warm-starts the next, tighter one)."""
+    if args.points < 2:
+        fail(f"--points must be >= 2, got {args.points}")
+    start, stop = args.start, args.stop
+    if args.x == "stroke" and start is None and stop is None:
+        start, stop = config.design.max_stroke_m, config.design.min_stroke_m
+    if start is None or stop is None:
+        fail(f"--x {args.x} needs --from and --to (the loosest and the tightest ceiling)")
+    low, high = PLAUSIBLE_STROKE_M
+    if args.x == "stroke" and not low <= min(start, stop) <= max(start, stop) <= high:
+        fail(f"stroke --from {start} --to {stop} must be in metres ({1e3 * low:g}-{1e3 * high:g} mm), e.g. 0.045 0.030")
+    if start == stop:
+        fail(f"--from and --to are both {start}: a front needs two different values")
+    return np.linspace(start, stop, args.points).tolist()
+
+
+def _configured(config, args):
+    if args.iterations is not None:
+        if args.iterations < 1:
+            fail(f"--iterations must be >= 1, got {args.iterations}")
+        config = dataclasses.replace(
+            config, optimizer=dataclasses.replace(config.optimizer, adam_iterations=args.iterations)
+        )
+    if args.init is not None:
+        config = dataclasses.replace(config, design=dataclasses.replace(config.design, init=str(args.init)))
+    return config
+
+
+def run(args) -> int:
+    config = _configured(load_config(args.config), args)
+    values = _values(args, config)
+    start = read_design(config.design.init).starting_design if config.design.init else None
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    progress = (lambda line: None) if args.json else (lambda line: sys.stderr.write(line + "\n"))
+    try:
+        points, studies = pareto_front(config, args.x, args.y, values, progress, start)
+    except (FloatingPointError, SolverFailure) as error:
+        fail(str(error), EXIT_SOLVER_FAILURE)
+    for i, (point, study) in enumerate(zip(points, studies)):
+        path = out / f"design_point_{i}.json"
+        record = design_record(study.result.design, study.problem.batch.location_names)
+        write_design(path, record, study.summary, config.as_dict())
+        point["design_file"] = str(path)
+    x_label, x_scale = X_DISPLAY[args.x]
+    y_label = f"mean {exact_metric(args.y)} per impact"
+    plot_pareto(out / "pareto.png", points, x_label, y_label, x_scale)
+    _write_csv(out / "pareto.csv", points)
+    summary = {
+        "x": args.x,
+        "x_unit": X_UNITS[args.x],
+        "y": args.y,
+        "y_metric": exact_metric(args.y),
+        "solver": studies[0].summary["solver"],
+        "points": points,
+        "plot": str(out / "pareto.png"),
+        "table": str(out / "pareto.csv"),
+    }
+    (out / "pareto.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
+    emit(summary, args.json, _render)
+    return 0
+
+
+def _write_csv(path: Path, points: list[dict]) -> None:
+    """One row per point: x, y_mean, feasibility, dominance, and the headline scores."""
+    scored = [p for p in points if "score" in p]
+    risks = sorted(scored[0]["score"]["expected_concussions"]) if scored else []
+    fields = ["x", "y_mean", "feasible", "non_dominated", "combined_metric", "mean_damage", *risks]
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow([*fields[:6], *(f"expected_concussions_{name}" for name in risks)])
+        for p in points:
+            score = p.get("score", {})
+            writer.writerow(
+                [p["x"], p["y_mean"], p["feasible"], p["non_dominated"]]
+                + [score.get("combined_metric", ""), score.get("mean_damage", "")]
+                + [score["expected_concussions"][name] for name in risks]
+            )
+
+
+def _render(s: dict) -> str:
+    label, scale = X_DISPLAY[s["x"]]
+    lines = [f"pareto: {s['y']} against {s['x']}, {len(s['points'])} points", f"  {label:>30}  mean {s['y_metric']}"]
+    for p in s["points"]:
+        flag = "" if p["feasible"] else "  infeasible"
+        flag += "" if p["non_dominated"] or not p["feasible"] else "  dominated"
+        lines.append(f"  {scale * p['x']:30.4g}  {p['y_mean']:.6g}{flag}")
+    lines.append(f"  plot {s['plot']}; table {s['table']}")
+    return "\n".join(lines)

@@ -1,0 +1,136 @@
+"""Design constraints: the augmented Lagrangian's penalty, the residuals and the report,
+and on a rigid-head drop the constrained optimum against the energy bound
+``F D >= M v^2 / 2`` (no damper stops a mass from v within D under a lower peak force)."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from helmetopt.cli.main import main
+from helmetopt.models.head import HYBRID_III_HEAD_MASS_KG
+from helmetopt.optimize.auglag import inequality_penalty, updated_multipliers
+from helmetopt.optimize.constraints import DesignConstraints, worst_violation
+from helmetopt.optimize.parameters import DamperDesign
+
+SPEEDS_M_S = (5.5, 7.4)
+MIN_STROKE_M, MAX_STROKE_M = 0.030, 0.040
+
+
+def test_penalty_gradient_is_the_updated_multiplier():
+    residuals = jnp.asarray([-0.3, -0.01, 0.0, 0.02, 0.5])
+    multipliers = jnp.asarray([0.0, 2.0, 1.0, 0.0, 3.0])
+    penalty = 10.0
+    gradient = jax.grad(inequality_penalty)(residuals, multipliers, penalty)
+    np.testing.assert_allclose(gradient, updated_multipliers(residuals, multipliers, penalty), rtol=1e-12)
+    step = 1e-6  # central differences of a piecewise quadratic: exact up to rounding
+    for i in range(residuals.shape[0]):
+        e = jnp.zeros_like(residuals).at[i].set(step)
+        fd = (
+            inequality_penalty(residuals + e, multipliers, penalty)
+            - inequality_penalty(residuals - e, multipliers, penalty)
+        ) / (2 * step)
+        assert float(fd) == pytest.approx(float(gradient[i]), abs=1e-6)
+    # On the boundary the term vanishes whatever the multiplier: it changes no feasible optimum's value.
+    assert float(inequality_penalty(jnp.zeros(3), jnp.asarray([0.0, 1.0, 5.0]), penalty)) == 0.0
+
+
+def _design(floor_m2: float) -> DamperDesign:
+    fractions = np.asarray([0.0, 0.5, 0.8, 1.0])
+    areas = np.asarray([[6e-5, 3e-5, 1e-5, floor_m2]])
+    return DamperDesign.from_knot_areas(fractions, areas, 2e3, [0.03502, 0.036], (0.035, 0.040), [0, 0])
+
+
+def test_residuals_are_the_limits_relative_distance_and_the_report_names_the_worst():
+    constraints = DesignConstraints(hic15_ceiling=200.0, peak_force_ceiling_N=4000.0, min_orifice_area_m2=3e-6)
+    metrics = {"hic15": jnp.asarray([150.0, 210.0]), "peak_force_N": jnp.asarray([4400.0, 3000.0])}
+    design = _design(2e-6)
+    residuals = np.asarray(constraints.residuals(metrics, design))
+    margin = constraints.solver_margin
+    expected = [150 / 200 - 1 + margin, 210 / 200 - 1 + margin, 4400 / 4000 - 1 + margin, 3000 / 4000 - 1 + margin]
+    np.testing.assert_allclose(residuals, [*expected, 1 - 2 / 3], rtol=1e-12)
+    rows = {r["name"]: r for r in constraints.report(metrics, design, np.asarray([0, 1.5, 2.0, 0, 0.7]))}
+    assert rows["hic15"]["value"] == 210.0 and rows["hic15"]["worst_index"] == 1 and not rows["hic15"]["feasible"]
+    assert rows["peak_force"]["max_multiplier"] == 2.0 and rows["peak_force"]["multipliers"] == [2.0, 0.0]
+    assert rows["min_orifice_area"]["value"] == pytest.approx(2e-6) and not rows["min_orifice_area"]["feasible"]
+    # One stroke sits on its lower bound: the bounds are active there, and never violated.
+    assert rows["stroke"]["active"] and rows["stroke"]["active_locations"] == [0] and rows["stroke"]["feasible"]
+    # The area misses its limit by a third, the force by 10 %, HIC15 by 5 %.
+    assert worst_violation(list(rows.values()))["name"] == "min_orifice_area"
+    assert DesignConstraints().residuals(metrics, design).shape == (0,)
+
+
+def _energy_bound_force_N(stroke_m: float) -> float:
+    return HYBRID_III_HEAD_MASS_KG * max(SPEEDS_M_S) ** 2 / (2 * stroke_m)
+
+
+def _config(tmp_path, peak_force_max_N: float, iterations: int):
+    path = tmp_path / f"constrained_{iterations}.toml"
+    path.write_text(
+        f"""
+[scenario]
+kind = "drop"
+head = "rigid"
+speeds_m_s = {list(SPEEDS_M_S)}
+num_samples = 256
+[design]
+num_knots = 5
+min_stroke_m = {MIN_STROKE_M}
+max_stroke_m = {MAX_STROKE_M}
+[objective]
+terms = {{stroke = 1.0}}
+[constraints]
+peak_force_max_N = {peak_force_max_N}
+[optimizer]
+adam_iterations = {iterations}
+learning_rate = 0.03
+warmup_iterations = 5
+log_every = 20
+[output]
+plots = false
+checkpoint = false
+"""
+    )
+    return path
+
+
+def test_ceiling_below_the_energy_bound_is_refused_before_any_work(tmp_path, capsys):
+    ceiling = 0.95 * _energy_bound_force_N(MAX_STROKE_M)
+    with pytest.raises(SystemExit) as stop:
+        main(["optimize", "--config", str(_config(tmp_path, ceiling, 5)), "--out", str(tmp_path / "out")])
+    assert stop.value.code == 2
+    error = capsys.readouterr().err.strip()
+    assert "\n" not in error and "peak_force_max_N" in error and "m v^2 / (2 D)" in error
+
+
+def test_thinnest_damper_under_a_force_ceiling_approaches_the_energy_bound(tmp_path, capsys):
+    """Minimising the stroke under a peak-force ceiling F: the optimum is a constant
+    force F at the fastest speed, D* = M v^2 / (2 F). The optimiser must end feasible
+    (checked with the reporting solver), with the ceiling active, a positive
+    multiplier, and D between D* and D* plus 6 % (a 5-knot schedule is not exactly
+    flat); unconstrained it would go to D_min, below D*."""
+    ceiling = 3900.0
+    bound_m = HYBRID_III_HEAD_MASS_KG * max(SPEEDS_M_S) ** 2 / (2 * ceiling)
+    assert MIN_STROKE_M < bound_m < 0.035  # the ceiling binds between D_min and the start
+    out = tmp_path / "feasible"
+    assert main(["optimize", "--config", str(_config(tmp_path, ceiling, 80)), "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    rows = {r["name"]: r for r in summary["constraints"]}
+    force = rows["peak_force"]
+    assert summary["constraints_feasible"] and force["feasible"] and force["value"] <= ceiling
+    assert force["active"] and force["max_multiplier"] > 0
+    stroke = json.loads((out / "design.json").read_text())["max_stroke_m"]
+    assert bound_m <= stroke <= 1.06 * bound_m
+    # An unreachable ceiling (1 % above the bound at D_max, few iterations): exit 4,
+    # the least infeasible design kept apart, the violated constraint named.
+    out = tmp_path / "infeasible"
+    config = _config(tmp_path, 1.01 * _energy_bound_force_N(MAX_STROKE_M), 3)
+    with pytest.raises(SystemExit) as stop:
+        main(["optimize", "--config", str(config), "--out", str(out), "--json"])
+    assert stop.value.code == 4
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["constraints_feasible"] is False
+    assert "no feasible design" in captured.err and "peak_force" in captured.err
+    assert (out / "design_infeasible.json").exists() and not (out / "design.json").exists()
