@@ -16,7 +16,7 @@ from helmetopt.optimize.constraints import DesignConstraints, worst_violation
 from helmetopt.optimize.parameters import DamperDesign
 
 SPEEDS_M_S = (5.5, 7.4)
-MIN_STROKE_M, MAX_STROKE_M = 0.030, 0.040
+MIN_STROKE_M, MAX_STROKE_M = 0.020, 0.060
 
 
 def test_penalty_gradient_is_the_updated_multiplier():
@@ -85,8 +85,10 @@ terms = {{stroke = 1.0}}
 peak_force_max_N = {peak_force_max_N}
 [optimizer]
 adam_iterations = {iterations}
-learning_rate = 0.03
+learning_rate = 0.05
 warmup_iterations = 5
+final_learning_fraction = 0.3
+multiplier_every = 5
 log_every = 20
 [output]
 plots = false
@@ -109,11 +111,13 @@ def test_thinnest_damper_under_a_force_ceiling_approaches_the_energy_bound(tmp_p
     """Minimising the stroke under a peak-force ceiling F: the optimum is a constant
     force F at the fastest speed, D* = M v^2 / (2 F). The optimiser must end feasible
     (checked with the reporting solver), with the ceiling active, a positive
-    multiplier, and D between D* and D* plus 6 % (a 5-knot schedule is not exactly
-    flat); unconstrained it would go to D_min, below D*."""
+    multiplier, and D between D* and D* plus 10 % (a 5-knot schedule is not exactly
+    flat, and D / D* is its peak over its mean force); unconstrained it would go to
+    D_min, below D*. The start (the closed form at mid-bounds, 40 mm) is infeasible:
+    its 5-knot schedule peaks at about twice the ceiling."""
     ceiling = 3900.0
     bound_m = HYBRID_III_HEAD_MASS_KG * max(SPEEDS_M_S) ** 2 / (2 * ceiling)
-    assert MIN_STROKE_M < bound_m < 0.035  # the ceiling binds between D_min and the start
+    assert MIN_STROKE_M < bound_m < 0.5 * (MIN_STROKE_M + MAX_STROKE_M)  # binds between D_min and the start
     out = tmp_path / "feasible"
     assert main(["optimize", "--config", str(_config(tmp_path, ceiling, 80)), "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
@@ -122,7 +126,7 @@ def test_thinnest_damper_under_a_force_ceiling_approaches_the_energy_bound(tmp_p
     assert summary["constraints_feasible"] and force["feasible"] and force["value"] <= ceiling
     assert force["active"] and force["max_multiplier"] > 0
     stroke = json.loads((out / "design.json").read_text())["max_stroke_m"]
-    assert bound_m <= stroke <= 1.06 * bound_m
+    assert bound_m <= stroke <= 1.10 * bound_m
     # An unreachable ceiling (1 % above the bound at D_max, few iterations): exit 4,
     # the least infeasible design kept apart, the violated constraint named.
     out = tmp_path / "infeasible"

@@ -75,6 +75,7 @@ def run(args) -> int:
     names = problem.batch.location_names
     design_file = out / ("design.json" if study.feasible else "design_infeasible.json")
     write_design(design_file, design_record(result.design, names), summary, config.as_dict())
+    write_design(out / "closed_form.json", design_record(problem.closed_form, names), {}, config.as_dict())
     write_history(out / "history.csv", result.history)
     if study.feasible:
         write_orifice_schedule(out / "orifice_schedule.csv", result.design, names)

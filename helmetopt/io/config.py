@@ -88,7 +88,7 @@ strain predictor), the paper's Combined Metric and mean HIC15, each scaled by it
 closed-form value. DAMAGE weighs 4 because it is the hardest headline measure to move;
 HIC15 is there because without it the rotational terms buy their gains with a little
 HIC15, and the HIC15 risk function would rise above the closed form's (docs/model.md
-section 9.3 gives the measured trade-offs)."""
+section 14 gives the measured trade-offs)."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Design constraints: ceilings on every test and a manufacturing floor on the orifice.
 
 Each constraint is a residual ``g <= 0``, dimensionless (scaled by its limit) so that one
-penalty weight suits them all (docs/model.md section 9.3):
+penalty weight suits them all (docs/model.md section 14):
 
 - ``hic15``: the HIC15 of each test at most ``hic15_ceiling``:
   ``g_t = HIC15_t / ceiling - 1 + solver_margin``;

@@ -22,7 +22,8 @@ minimises it for fixed multipliers ``mu`` and penalty ``rho``, and every
 ``multiplier_every`` Adam iterations the loop updates ``mu <- max(0, mu + rho g)`` and
 multiplies ``rho`` by ``penalty_growth`` if the worst violation has not fallen to a
 quarter of its value at the previous update (N&W sec. 17.4, Framework 17.3, with a fixed
-number of inner steps in place of an inner tolerance). ``mu`` and ``rho`` are arrays,
+number of inner steps in place of an inner tolerance; each outer step restarts Adam's
+moment estimates, as a new inner problem). ``mu`` and ``rho`` are arrays,
 not static, so updating them reuses the compiled step. L-BFGS keeps them fixed: its
 line search assumes one function. The best design is the lowest objective among
 feasible iterates (every residual ``<= 0``), or the least infeasible if none is.
@@ -36,6 +37,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
@@ -256,13 +258,30 @@ def _next_phase(state: LoopState, settings: OptimizerSettings) -> LoopState | No
     return dataclasses.replace(state, phase="lbfgs", iteration=0, trainable=state.best_trainable, opt_state=opt_state)
 
 
+def _restarted_moments(opt_state: optax.OptState) -> optax.OptState:
+    """``opt_state`` with Adam's moment estimates (and their bias-correction count)
+    reset, its learning-rate schedule kept."""
+
+    def restart(node):
+        if isinstance(node, optax.ScaleByAdamState):
+            zeros = jax.tree.map(jnp.zeros_like, node.mu)
+            return optax.ScaleByAdamState(jnp.zeros_like(node.count), zeros, jax.tree.map(jnp.zeros_like, node.nu))
+        return node
+
+    return jax.tree.map(restart, opt_state, is_leaf=lambda node: isinstance(node, optax.ScaleByAdamState))
+
+
 def _update_multipliers(state: LoopState, residuals: np.ndarray, settings: OptimizerSettings) -> None:
-    """The outer step of the augmented Lagrangian (module docstring), in place."""
+    """The outer step of the augmented Lagrangian (module docstring), in place. Each
+    outer step starts a new inner problem, so Adam's moments restart with it: moments
+    carried over from a steeper penalty (a start far from feasible) would keep the
+    steps small for hundreds of iterations, as the second moment forgets slowly."""
     violation = float(np.max(residuals, initial=-math.inf))
     state.multipliers = np.asarray(updated_multipliers(residuals, state.multipliers, state.penalty))
     if violation > 0 and violation > 0.25 * state.update_violation:
         state.penalty = min(state.penalty * settings.penalty_growth, settings.max_penalty)
     state.update_violation = max(violation, 0.0)
+    state.opt_state = _restarted_moments(state.opt_state)
 
 
 def optimize(
