@@ -191,6 +191,9 @@ def test_more_iterations_extend_the_run_and_init_starts_from_a_design(tmp_path, 
 
 
 MATRIX_CONFIG = """
+[robust]
+samples = 8
+validation_samples = 40
 [optimizer]
 adam_iterations = 2
 warmup_iterations = 1
@@ -202,7 +205,10 @@ plots = false
 
 def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, capsys):
     """One number per quantity: optimize's final metrics are those of evaluate --design
-    on the design.json it writes (same solver), and both name that solver."""
+    on the design.json it writes (same solver), and both name that solver; trained on
+    the 24 tests plus 8 random impacts, its NFL scores are still the 24 tests' alone;
+    its held-out figures are what sweep --design gives with the seed and chunk it
+    names."""
     config = tmp_path / "matrix.toml"
     config.write_text(MATRIX_CONFIG)
     out = tmp_path / "out"
@@ -227,3 +233,23 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
     for name, value in evaluated["expected_concussions"].items():
         assert final["expected_concussions"][name] == pytest.approx(value["expected"], rel=1e-9), name
     _check_orifice_schedule_csv(out)  # eight locations
+    assert summary["training_set"] == {"nfl_tests": 24, "random_impacts": 8, "seed": 1}
+    assert len(summary["metrics_final"]["hic15"]) == 32
+    assert summary["score_training_set"]["final"]["mean_hic15"] == pytest.approx(
+        np.mean(summary["metrics_final"]["hic15"]), rel=1e-12
+    )
+    held_out = summary["validation"]
+    assert (held_out["samples"], held_out["seed"], held_out["chunk"]) == (40, 2, 32)
+    sweep = ["sweep", "--design", str(out / "design.json"), "--samples", "40", "--seed", "2", "--chunk", "32"]
+    assert main([*sweep, "--out", str(tmp_path / "sweep"), "--json"]) == 0
+    swept = json.loads(capsys.readouterr().out)
+    assert swept["solver"] == held_out["solver"]
+    mine = held_out["designs"]["final"]
+    for name in ("damage", "hic15", "peak_angular_accel_rad_s2"):
+        assert mine["metrics"][name]["mean"] == pytest.approx(swept["metrics"][name]["mean"], rel=1e-9), name
+    for name, value in swept["expected_concussions_per_1000_impacts"].items():
+        assert mine["expected_concussions_per_1000_impacts"][name] == pytest.approx(value, rel=1e-9), name
+    # The closed-form design optimize writes beside the result is the one it scored.
+    assert main(["evaluate", "--helmet", "liquid", "--design", str(out / "closed_form.json"), "--json"]) == 0
+    closed = json.loads(capsys.readouterr().out)
+    assert summary["score_closed_form"]["combined_metric"] == pytest.approx(closed["combined_metric"], rel=1e-9)

@@ -163,15 +163,7 @@ def _render(p: dict) -> str:
                 f"  {name:22s} {a:.6g} -> {b:.6g}"
                 for name, a, b in zip(p["objective_terms"], p["objective_terms_initial"], p["objective_terms_final"])
             ),
-            *(
-                [
-                    f"  combined metric {p['score_initial']['combined_metric']:.4f} "
-                    f"-> {p['score_final']['combined_metric']:.4f}, "
-                    f"mean DAMAGE {p['score_initial']['mean_damage']:.4f} -> {p['score_final']['mean_damage']:.4f}"
-                ]
-                if "score_final" in p
-                else []
-            ),
+            *_render_scores(p),
             *_render_constraints(p["constraints"]),
             *_render_validation(p),
             f"  metrics by {p['solver']['name']}"
@@ -179,6 +171,32 @@ def _render(p: dict) -> str:
             f"  design     {p['design_file']}",
         ]
     )
+
+
+def _score_rows(scores: dict[str, dict]) -> list[str]:
+    """Headline measures, one column per labelled score."""
+    labels = list(scores)
+    lines = ["    " + " " * 34 + "".join(f"{label:>13}" for label in labels)]
+    keys = {"combined metric": "combined_metric", "mean DAMAGE": "mean_damage"}
+    keys |= {"mean peak alpha [rad/s^2]": "mean_peak_angular_accel_rad_s2", "mean HIC15": "mean_hic15"}
+    for text, key in keys.items():
+        lines.append(f"    {text:<34}" + "".join(f"{scores[label][key]:13.5g}" for label in labels))
+    for name in scores[labels[0]]["expected_concussions"]:
+        values = "".join(f"{scores[label]['expected_concussions'][name]:13.4g}" for label in labels)
+        lines.append(f"    {'E ' + name:<34}" + values)
+    return lines
+
+
+def _render_scores(p: dict) -> list[str]:
+    if "score_final" not in p:
+        return []
+    lines = [f"  the {p['training_set']['nfl_tests']} NFL tests (reporting solver):"]
+    lines += _score_rows({"optimised": p["score_final"], "closed form": p["score_closed_form"]})
+    if "score_training_set" in p:
+        lines.append(f"  training set (the tests and {p['training_set']['random_impacts']} random impacts):")
+        training = p["score_training_set"]
+        lines += _score_rows({"optimised": training["final"], "closed form": training["closed_form"]})
+    return lines
 
 
 def _render_constraints(rows: list[dict]) -> list[str]:
