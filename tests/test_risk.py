@@ -8,10 +8,13 @@ from helmetopt._validate import InputError
 from helmetopt.metrics.risk import RISK_FUNCTIONS, combined_metric, expected_concussions
 
 
-def test_combined_metric_is_three_when_every_test_sits_at_the_normalisers():
-    tests = 24
-    cm = combined_metric(np.full(tests, 4127.0), np.full(tests, 38.0), np.full(tests, 208.0))
-    assert float(cm) == 3.0
+def test_combined_metric_is_paper_eq8_with_the_published_normalisers():
+    """Recomputed term by term in plain Python from paper eq. 8 (normalisers 4127 rad/s^2,
+    38.0 rad/s and HIC15 208, the paper's grand averages) on 24 unequal tests."""
+    rng = np.random.default_rng(8)
+    alpha, omega, hic = rng.uniform(1e3, 9e3, 24), rng.uniform(10.0, 60.0, 24), rng.uniform(50.0, 500.0, 24)
+    expected = sum(a / 4127.0 + w / 38.0 + h / 208.0 for a, w, h in zip(alpha, omega, hic)) / 24
+    assert float(combined_metric(alpha, omega, hic)) == pytest.approx(expected, rel=1e-14)
 
 
 def test_combined_metric_is_the_mean_over_tests():
