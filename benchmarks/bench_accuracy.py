@@ -21,9 +21,9 @@ from _common import write
 
 import helmetopt  # noqa: F401
 from helmetopt.scenarios.helmets import HELMETS, helmet_pads
-from helmetopt.scenarios.impactor_solve import ImpactorSolver
 from helmetopt.scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER, evaluate_matrix, load_test_matrix
 from helmetopt.scenarios.sweep import HISTOGRAM_RANGES
+from helmetopt.solvers import ImpactorSolver
 
 METRICS = tuple(HISTOGRAM_RANGES)
 TIGHT = {"rtol": 1e-10, "atol": 1e-13, "max_steps": 400_000}

@@ -31,8 +31,7 @@ from jax.flatten_util import ravel_pytree
 import helmetopt  # noqa: F401
 from _common import best_time_s, first_call_s, scipy_rk45_loop, write
 from helmetopt.scenarios.helmets import helmet_pads
-from helmetopt.scenarios.impactor_fast import impactor_system
-from helmetopt.scenarios.impactor_solve import ImpactorSolver
+from helmetopt.solvers import ImpactorSolver, LinearContactSystem
 from helmetopt.scenarios.matrix import (
     BATCH_SOLVER,
     REPORTING_SOLVER,
@@ -57,7 +56,7 @@ def scipy_loop(matrix, pads):
     for index in range(matrix.num_tests):
         impactor = impactor_for_test(matrix, index, pad_for_test(pads, index))
         y0 = impactor.initial_state(matrix.speed_m_s[index])
-        system, _ = impactor_system(impactor, y0)
+        system, _ = LinearContactSystem.from_model(impactor, y0)
         problems.append((system, ravel_pytree(y0)[0]))
     return scipy_rk45_loop(problems, BATCH_SOLVER.horizon_s, t_eval=BATCH_SOLVER.sample_times_s())
 

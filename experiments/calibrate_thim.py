@@ -22,8 +22,9 @@ import jax.numpy as jnp
 import optax
 
 import helmetopt  # noqa: F401  (float64)
+from helmetopt.constants import PAPER_SPEEDS_M_S
 from helmetopt.models.head import THIM
-from helmetopt.optimize.ocp import PAPER_SPEEDS_M_S, PAPER_STROKES_M
+from helmetopt.optimize.ocp import PAPER_STROKES_M
 from helmetopt.optimize.zoh import constant_force_partition
 
 TARGET_MEAN_PCT = jnp.array([96.24, 3.42, 0.34])

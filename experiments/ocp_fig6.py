@@ -24,8 +24,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import helmetopt  # noqa: E402, F401  (float64)
+from helmetopt.constants import PAPER_SPEEDS_M_S  # noqa: E402
 from helmetopt.models.head import CALIBRATED_C1_N_S_M, CALIBRATED_K1_N_M, THIM  # noqa: E402
-from helmetopt.optimize.ocp import PAPER_SPEEDS_M_S, PAPER_STROKES_M, ForceOCP, ImpactCase, paper_cases  # noqa: E402
+from helmetopt.optimize.ocp import PAPER_STROKES_M, ForceOCP, ImpactCase, paper_cases  # noqa: E402
 from helmetopt.optimize.zoh import constant_force_partition  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

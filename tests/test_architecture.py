@@ -24,6 +24,7 @@ FLOORS = {
     "helmetopt._smooth": 0,
     "helmetopt._x64": 0,
     "helmetopt.parallel": 0,
+    "helmetopt.data_files": 0,
     "helmetopt.solvers": 1,
     "helmetopt.models": 2,
     "helmetopt.metrics": 2,

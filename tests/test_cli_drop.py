@@ -40,6 +40,7 @@ def test_rigid_drop_peak_accel_matches_closed_form(capsys):
         (["--speed", "nan", "--stroke", "0.04"], "speed must be > 0"),
         (["--speed", "5", "--stroke", "0.04", "--mass", "-1"], "mass must be > 0"),
         (["--speed", "5", "--stroke", "0.04", "--head", "gorilla"], "invalid choice: 'gorilla'"),
+        (["--speed", "5", "--stroke", "0.04", "--head", "thim-ap", "--mass", "5"], "applies to --head rigid only"),
         (["--speed", "5", "--stroke", "0.04", "--pad", "jelly"], "invalid choice: 'jelly'"),
         (["--speed", "fast", "--stroke", "0.04"], "speed must be a number"),
     ],
@@ -52,3 +53,18 @@ def test_bad_input_exits_2_with_one_line(capsys, args, needle):
     assert needle in err
     assert len(err.strip().splitlines()) == 1
     assert "Traceback" not in err
+
+
+def test_head_registry_builds_the_published_heads_and_names_the_choices():
+    from helmetopt._validate import InputError
+    from helmetopt.models.head import HEADS, build_head
+
+    lateral = build_head("thim-lr")
+    assert (float(lateral.skull_mass_kg), float(lateral.brain_mass_kg)) == (0.25, 4.09)  # paper, after Willinger
+    assert float(build_head("rigid").total_mass_kg) == 4.54  # Hybrid III 50th head
+    assert float(build_head("rigid", 5.0).total_mass_kg) == 5.0
+    with pytest.raises(InputError, match="unknown head 'gorilla'; choose one of: rigid, thim-ap, thim-lr"):
+        build_head("gorilla")
+    with pytest.raises(InputError, match="rigid head only"):
+        build_head("thim-ap", 5.0)
+    assert tuple(HEADS) == ("rigid", "thim-ap", "thim-lr")

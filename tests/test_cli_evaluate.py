@@ -110,9 +110,8 @@ def test_design_file_with_a_conventional_helmet(capsys, tmp_path):
 
 
 def test_solver_record_names_fixed_step_and_adaptive_solvers():
-    from helmetopt.scenarios.impactor_solve import ImpactorSolver
     from helmetopt.scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER
-    from helmetopt.solvers import solver_record
+    from helmetopt.solvers import ImpactorSolver, solver_record
 
     assert solver_record(BATCH_SOLVER)["step_s"] == 5e-5 and solver_record(REPORTING_SOLVER)["step_s"] == 1.25e-5
     adaptive = solver_record(ImpactorSolver(rtol=1e-10))

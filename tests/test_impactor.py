@@ -10,7 +10,8 @@ from helmetopt.models.lossy_spring import LossySpring
 from helmetopt.models.neck import HybridIIIHeadNeck, NeckBendingLaw, PlanarNeck, SagittalNeck
 from helmetopt.models.pads import FoamPad
 from helmetopt.scenarios.impactor import ImpactorRig, LinearImpactor
-from helmetopt.scenarios.impactor_solve import ImpactorSolver, simulate_impact
+from helmetopt.scenarios.impactor_solve import simulate_impact
+from helmetopt.solvers import ImpactorSolver
 
 TIGHT = ImpactorSolver(rtol=1e-10, atol=1e-13, num_samples=301, max_steps=200_000)
 RAM_KG, SHELL_KG, CARRIAGE_KG, SPEED, INERTIA = 14.2, 0.5, 17.7, 9.3, 0.022

@@ -2,18 +2,13 @@
 
 import equinox as eqx
 
-from ..models.head import HYBRID_III_HEAD_MASS_KG, THIM, RigidHead
+from ..models.head import HEADS, RigidHead, build_head
 from ..models.pads.fluid import FluidDamper
 from ..scenarios.drop import DropImpact, summarise
 from ..scenarios.helmets import single_pad
 from ..scenarios.pad_drop import DROP_PIECE_AREA_M2
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
-HEADS = {
-    "rigid": "rigid 4.54 kg head (Hybrid III 50th), or --mass",
-    "thim-ap": "THIM, front/back masses 0.45 + 4.09 kg",
-    "thim-lr": "THIM, side masses 0.25 + 4.09 kg",
-}
 PADS = {
     "liquid": "fluid damper with the paper's constant-force orifice schedule",
     "foam": "crushable foam (rate-dependent, densifying)",
@@ -39,14 +34,6 @@ def register(commands) -> None:
     parser.set_defaults(run=run)
 
 
-def build_head(name: str, mass_kg: float | None):
-    if name == "rigid":
-        return RigidHead(HYBRID_III_HEAD_MASS_KG if mass_kg is None else mass_kg)
-    if mass_kg is not None:
-        fail(f"--mass {mass_kg} applies to --head rigid only; THIM uses its published masses")
-    return THIM.anterior_posterior() if name == "thim-ap" else THIM.lateral()
-
-
 def head_parameters(head) -> dict:
     """The parameters used, with units in their names, so a result can be reproduced."""
     if isinstance(head, RigidHead):
@@ -61,6 +48,8 @@ def head_parameters(head) -> dict:
 
 
 def run(args) -> int:
+    if args.mass is not None and args.head != "rigid":
+        fail(f"--mass {args.mass} applies to --head rigid only; THIM uses its published masses")
     head = build_head(args.head, args.mass)
     if args.pad == "liquid":
         if args.area is not None:

@@ -15,10 +15,10 @@ import typing
 from pathlib import Path
 
 from .._validate import InputError
+from ..constants import PAPER_SPEEDS_M_S
 from ..metrics.risk import RISK_FUNCTIONS
 from ..models.head import HYBRID_III_HEAD_MASS_KG
 from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
-from ..optimize.batches import PAPER_SPEEDS_M_S
 from ..optimize.loop import OptimizerSettings
 from ..optimize.objectives import AGGREGATES, TERMS
 from ..optimize.parameters import TRAINABLE_GROUPS

@@ -10,8 +10,13 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from .._validate import InputError, require_positive
+from ..constants import AP_SKULL_MASS_KG, BRAIN_MASS_KG, LR_SKULL_MASS_KG
+from .pads.crush import parameter
+
 HYBRID_III_HEAD_MASS_KG = 4.54
-"""Hybrid III 50th-percentile head mass [kg]; equals THIM's 0.45 + 4.09 kg (paper)."""
+"""Hybrid III 50th-percentile head mass [kg]; equals THIM's A-P skull plus brain,
+0.45 + 4.09 kg (paper)."""
 
 
 def _as_array(value: ArrayLike) -> Float[Array, ""]:
@@ -81,10 +86,10 @@ class AbstractHead(eqx.Module):
 class RigidHead(AbstractHead):
     """A single rigid mass. State ``[x, v]`` in [m, m/s]."""
 
-    mass_kg: Float[Array, ""]
+    mass_kg: Float[Array, ""] = parameter(HYBRID_III_HEAD_MASS_KG)
 
-    def __init__(self, mass_kg: ArrayLike = HYBRID_III_HEAD_MASS_KG):
-        self.mass_kg = _as_array(mass_kg)
+    def __check_init__(self):
+        require_positive("head mass [kg]", self.mass_kg, f"the Hybrid III head is {HYBRID_III_HEAD_MASS_KG}")
 
     @property
     def total_mass_kg(self):
@@ -149,35 +154,28 @@ class THIM(AbstractHead):
     0.34 %, means; fitted means within 0.02 points, sds 1.59/1.35/0.24 vs 1.90/1.67/0.23).
     """
 
-    skull_mass_kg: Float[Array, ""]
-    brain_mass_kg: Float[Array, ""]
-    k1_N_m: Float[Array, ""]
-    c1_N_s_m: Float[Array, ""]
-    c2_N_s_m: Float[Array, ""]
+    skull_mass_kg: Float[Array, ""] = parameter()
+    brain_mass_kg: Float[Array, ""] = parameter()
+    k1_N_m: Float[Array, ""] = parameter(CALIBRATED_K1_N_M)
+    c1_N_s_m: Float[Array, ""] = parameter(CALIBRATED_C1_N_S_M)
+    c2_N_s_m: Float[Array, ""] = parameter(CALIBRATED_C2_N_S_M)
 
-    def __init__(
-        self,
-        skull_mass_kg: ArrayLike,
-        brain_mass_kg: ArrayLike,
-        k1_N_m: ArrayLike = CALIBRATED_K1_N_M,
-        c1_N_s_m: ArrayLike = CALIBRATED_C1_N_S_M,
-        c2_N_s_m: ArrayLike = CALIBRATED_C2_N_S_M,
-    ):
-        self.skull_mass_kg = _as_array(skull_mass_kg)
-        self.brain_mass_kg = _as_array(brain_mass_kg)
-        self.k1_N_m = _as_array(k1_N_m)
-        self.c1_N_s_m = _as_array(c1_N_s_m)
-        self.c2_N_s_m = _as_array(c2_N_s_m)
+    def __check_init__(self):
+        require_positive("THIM skull mass [kg]", self.skull_mass_kg, f"the paper's A-P skull is {AP_SKULL_MASS_KG}")
+        require_positive("THIM brain mass [kg]", self.brain_mass_kg, f"the paper's brain is {BRAIN_MASS_KG}")
+        require_positive("THIM k1 [N/m]", self.k1_N_m)
+        require_positive("THIM c1 [N s/m]", self.c1_N_s_m)
+        require_positive("THIM c2 [N s/m]", self.c2_N_s_m)
 
     @classmethod
     def anterior_posterior(cls, **coupling) -> "THIM":
         """Front (A-P) impacts: M_s = 0.45 kg, M_b = 4.09 kg (paper, after Willinger)."""
-        return cls(0.45, 4.09, **coupling)
+        return cls(AP_SKULL_MASS_KG, BRAIN_MASS_KG, **coupling)
 
     @classmethod
     def lateral(cls, **coupling) -> "THIM":
         """Side (L-R) impacts: M_s = 0.25 kg, M_b = 4.09 kg (paper, after Willinger)."""
-        return cls(0.25, 4.09, **coupling)
+        return cls(LR_SKULL_MASS_KG, BRAIN_MASS_KG, **coupling)
 
     @property
     def total_mass_kg(self):
@@ -244,3 +242,27 @@ class THIM(AbstractHead):
         """Permanent brain-skull offset ``M_b v0 / (c1 + c2)`` [m] once the head has
         stopped: a lower bound on max |x_b - x_s| for any force that stops the head."""
         return self.brain_mass_kg * _as_array(speed_m_s) / (self.c1_N_s_m + self.c2_N_s_m)
+
+
+HEADS = {
+    "rigid": f"rigid {HYBRID_III_HEAD_MASS_KG} kg head (Hybrid III 50th), or a given mass",
+    "thim-ap": f"THIM, front/back masses {AP_SKULL_MASS_KG} + {BRAIN_MASS_KG} kg",
+    "thim-lr": f"THIM, side masses {LR_SKULL_MASS_KG} + {BRAIN_MASS_KG} kg",
+}
+"""The head models by name (the CLI's ``--head`` and the config's ``[scenario] head``),
+each with a one-line description; :func:`build_head` builds them."""
+
+
+def build_head(name: str, rigid_mass_kg: ArrayLike | None = None) -> AbstractHead:
+    """The head model called ``name`` (a key of :data:`HEADS`); ``rigid_mass_kg`` [kg]
+    sets the rigid head's mass (default the Hybrid III's) and is refused for THIM, whose
+    masses are the published ones."""
+    if name not in HEADS:
+        raise InputError(f"unknown head {name!r}; choose one of: {', '.join(HEADS)}")
+    if name == "rigid":
+        return RigidHead(HYBRID_III_HEAD_MASS_KG if rigid_mass_kg is None else rigid_mass_kg)
+    if rigid_mass_kg is not None:
+        raise InputError(
+            f"a head mass ({rigid_mass_kg} kg) applies to the rigid head only; THIM uses its published masses"
+        )
+    return THIM.anterior_posterior() if name == "thim-ap" else THIM.lateral()

@@ -12,14 +12,12 @@ the chest) and negative in extension; a law returns the moment [N m] the neck ex
 against that bending, so it has the sign of ``phi`` while loading.
 """
 
-import tomllib
-from importlib import resources
-
 import equinox as eqx
 from jaxtyping import Array, ArrayLike, Float
 
 from .._smooth import smooth_step, soft_ramp
 from .._validate import require_finite, require_nonnegative, require_positive
+from ..data_files import builtin_text, parse_toml
 from .pads.crush import parameter
 
 BRANCH_WIDTH_RAD = 0.02
@@ -165,7 +163,7 @@ class HybridIIIHeadNeck(eqx.Module):
     @classmethod
     def from_toml(cls, text: str | None = None) -> "HybridIIIHeadNeck":
         """Read a neck file (default: the built-in ``helmetopt/data/hybrid3_neck.toml``)."""
-        data = tomllib.loads(builtin_neck_file_text() if text is None else text)
+        data = parse_toml(builtin_neck_file_text() if text is None else text, "neck file")
         head, neck = data["head"], data["neck"]
 
         def law(table):
@@ -190,7 +188,7 @@ NECK_FILE = "hybrid3_neck.toml"
 def builtin_neck_file_text() -> str:
     """The built-in ``helmetopt/data/hybrid3_neck.toml`` (head-neck values and the
     572.33 pendulum tests)."""
-    return resources.files("helmetopt").joinpath("data", NECK_FILE).read_text()
+    return builtin_text(NECK_FILE)
 
 
 class PlanarNeck(eqx.Module):

@@ -13,15 +13,13 @@ from jaxtyping import Array, Float, Int
 
 from .._smooth import smooth_max
 from .._validate import require_choice
+from ..constants import PAPER_SPEEDS_M_S
 from ..metrics.risk import RISK_FUNCTIONS, combined_metric
 from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad
 from ..scenarios.drop import DropImpact, DropTrajectory, summarise
 from ..scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER, MatrixMetrics, MatrixSolver, TestMatrix, evaluate_matrix
 from ..solvers import solver_record
-
-PAPER_SPEEDS_M_S = (5.5, 7.4, 9.3)
-"""The paper's impact speeds [m/s] (NFL linear impactor; docs/model.md section 5)."""
 
 
 class AbstractImpactBatch(eqx.Module):

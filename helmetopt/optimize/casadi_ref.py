@@ -15,8 +15,9 @@ import jax
 import numpy as np
 
 from .._validate import InputError
+from ..solvers.matrix_exponential import TAYLOR_NORM, TAYLOR_ORDER
 from .ocp import ForceOCP, ImpactCase, OCPSolution
-from .zoh import TAYLOR_NORM, TAYLOR_ORDER, balanced_augmented_matrix, free_response_map, simulate_zoh
+from .zoh import balanced_augmented_matrix, free_response_map, simulate_zoh
 
 
 def _casadi():

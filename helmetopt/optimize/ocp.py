@@ -31,13 +31,13 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from .._validate import InputError, require_choice, require_positive
+from ..constants import PAPER_SPEEDS_M_S
 from ..models.head import THIM
 from .auglag import AugmentedLagrangian
 from .zoh import EnergyPartition, constant_force_N, energy_partition, free_response_map, simulate_zoh
 
 FORMULATIONS = ("paper", "wellposed")
 OBJECTIVES = ("delta", "elastic")
-PAPER_SPEEDS_M_S = (5.5, 7.4, 9.3)
 PAPER_STROKES_M = (0.05, 0.03)
 DIRECTIONS = {"ap": THIM.anterior_posterior, "lr": THIM.lateral}
 
@@ -133,7 +133,7 @@ class ForceOCP(eqx.Module):
     solver: AugmentedLagrangian = AugmentedLagrangian()
     converged_violation: float = eqx.field(static=True, default=1e-5)
 
-    def __post_init__(self):
+    def __check_init__(self):
         require_choice("formulation", self.formulation, FORMULATIONS)
         require_choice("objective", self.objective, OBJECTIVES)
         if not isinstance(self.num_intervals, int) or self.num_intervals < 1:
@@ -183,7 +183,7 @@ class ForceOCP(eqx.Module):
         head = case.head
         stopped = head.skull_velocity_m_s if self.formulation == "paper" else head.centre_of_mass_velocity_m_s
         equalities = stopped(states[-1])[None] / case.speed_m_s
-        stroke = states[1:, 0] / case.stroke_m
+        stroke = jax.vmap(head.skull_position_m)(states[1:]) / case.stroke_m
         samples = self._objective_samples(case, states, free) / reference_m
         scaled_time = final_time_s / case.stopping_time_s
         low, high = self.final_time_bounds
@@ -229,7 +229,9 @@ class ForceOCP(eqx.Module):
         head = case.head
         states, free = self._trajectory(case, force_N, final_time_s)
         everything = jnp.concatenate([states, free])
-        brain_momentum = head.brain_mass_kg * states[-1, 4] / (head.total_mass_kg * case.speed_m_s)
+        # THIM's bulk, the mass the neck holds, is its brain.
+        brain_velocity = head.bulk_velocity_m_s(states[-1])
+        brain_momentum = head.brain_mass_kg * brain_velocity / (head.total_mass_kg * case.speed_m_s)
         collapsed = final_time_s < COLLAPSED_FINAL_TIME_S
         spike = jnp.max(force_N) > FORCE_SPIKE_FACTOR * case.constant_force_N
         left = jnp.abs(brain_momentum) > LEFT_MOMENTUM_FRACTION

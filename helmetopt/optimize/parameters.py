@@ -8,7 +8,7 @@ L-BFGS, so positivity, monotonicity and bounds live in the parameterisation).
   :class:`~helmetopt.models.pads.orifice.KnotOrifice`. Anchoring the chain at the first
   knot rather than at the floor matters for Adam: with the floor as anchor, a step near
   full stroke moves every area above it, and sign-like Adam updates pile up at the
-  first knot (measured: 2-3x slower convergence on the closed-form check);
+  first knot, which slows convergence on the closed-form check (docs/model.md section 9);
 - hydraulic constant k_h [N s^2 m^2] through its log;
 - stroke D [m] per location through a sigmoid into ``[min_stroke_m, max_stroke_m]``;
 - one schedule and k_h per head region (``region_index`` maps locations to regions).

@@ -4,10 +4,8 @@ With the force held constant over each interval, ``x_{k+1} = A_d x_k + B_d F_k``
 ``[[A_d, B_d], [0, 1]] = expm([[A, b], [0, 0]] dt)`` (Van Loan's augmented exponential):
 no integration error enters the transcription. The velocities are scaled by the skull
 natural frequency ``sqrt(k1/M_s)`` before the exponential, so that the matrix is
-balanced; the exponential is a scaling-and-squaring Taylor polynomial (Moler & Van
-Loan, SIAM Rev. 45(1), 2003, method 3) accurate to rounding, with fixed trip counts so
-that it vmaps and differentiates in reverse mode; the CasADi reference expands the
-same polynomial symbolically.
+balanced; the exponential is :func:`helmetopt.solvers.matrix_exponential.expm_scaled`,
+accurate to rounding, which the CasADi reference expands symbolically.
 """
 
 import equinox as eqx
@@ -16,44 +14,32 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..models.head import THIM
-
-TAYLOR_ORDER = 14
-TAYLOR_NORM = 0.25  # ||M|| / 2^s before the series: truncation error ~ 0.25^15 / 15!
-MAX_SQUARINGS = 24  # ||matrix||_1 <= 4e6: THIM steps of up to ~4 min; every derivative pays for each one
+from ..solvers.matrix_exponential import augmented_exponential, expm_scaled
 
 
-def expm(matrix: Float[Array, "n n"]) -> Float[Array, "n n"]:
-    """Matrix exponential for ``||matrix||_1 <= TAYLOR_NORM * 2^MAX_SQUARINGS``."""
-    norm = jnp.max(jnp.sum(jnp.abs(matrix), axis=0))
-    squarings = jnp.clip(jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / TAYLOR_NORM)), 0, MAX_SQUARINGS)
-    scaled = matrix / 2.0**squarings
-    term = result = jnp.eye(matrix.shape[0])
-    for order in range(1, TAYLOR_ORDER + 1):
-        term = term @ scaled / order
-        result = result + term
-
-    def square(index, current):
-        return jnp.where(index < squarings, current @ current, current)
-
-    return jax.lax.fori_loop(0, MAX_SQUARINGS, square, result)
-
-
-def balanced_augmented_matrix(head: THIM) -> tuple[Float[Array, "6 6"], Float[Array, " 5"]]:
-    """``(M, T)``: Van Loan's ``[[A, b], [0, 0]]`` in balanced coordinates ``T x`` with
+def _balanced_state_matrices(head: THIM) -> tuple[Float[Array, "5 5"], Float[Array, " 5"], Float[Array, " 5"]]:
+    """``(T A T^-1, T b, T)``: THIM's linear model in balanced coordinates ``T x`` with
     velocities in units of the skull frequency ``sqrt(k1/M_s)`` [1/s]."""
     a, b = head.state_matrices()
     omega = jnp.sqrt(head.k1_N_m / head.skull_mass_kg)
     one = jnp.ones(())
     t = jnp.stack([one, one, one, 1.0 / omega, 1.0 / omega])
-    augmented = jnp.zeros((6, 6)).at[:5, :5].set(a * t[:, None] / t[None, :]).at[:5, 5].set(t * b)
-    return augmented, t
+    return a * t[:, None] / t[None, :], t * b, t
+
+
+def balanced_augmented_matrix(head: THIM) -> tuple[Float[Array, "6 6"], Float[Array, " 5"]]:
+    """``(M, T)``: Van Loan's ``[[A, b], [0, 0]]`` in balanced coordinates (for the CasADi
+    reference's symbolic exponential)."""
+    a, b, t = _balanced_state_matrices(head)
+    return jnp.zeros((6, 6)).at[:5, :5].set(a).at[:5, 5].set(b), t
 
 
 def zoh_matrices(head: THIM, dt_s: ArrayLike) -> tuple[Float[Array, "5 5"], Float[Array, " 5"]]:
-    """``(A_d, B_d)`` of the exact ZOH map over one interval of ``dt_s`` [s]."""
-    augmented, t = balanced_augmented_matrix(head)
-    exp = expm(augmented * dt_s)
-    return exp[:5, :5] * t[None, :] / t[:, None], exp[:5, 5] / t
+    """``(A_d, B_d)`` of the exact ZOH map over one interval of ``dt_s`` [s]:
+    ``A_d = e^{A dt}``, ``B_d = dt phi1(A dt) b``."""
+    a, b, t = _balanced_state_matrices(head)
+    propagator, impulse = augmented_exponential(a, b[:, None], dt_s, with_phi2=False, exponential=expm_scaled)
+    return propagator * t[None, :] / t[:, None], impulse[:, 0] / t
 
 
 def simulate_zoh(
@@ -102,7 +88,7 @@ def energy_partition(head: THIM, states: Float[Array, "n+1 5"], force_N: Float[A
     """Exact partition for ZOH forces: the work of a held force over an interval is the
     force times the skull's travel; dissipation closes the balance."""
     initial = head.mechanical_energy_J(states[0])
-    work = jnp.sum(force_N * jnp.diff(states[:, 0]))
+    work = jnp.sum(force_N * jnp.diff(jax.vmap(head.skull_position_m)(states)))
     residual = head.mechanical_energy_J(states[-1])
     return EnergyPartition(
         force=work / initial,

@@ -24,9 +24,8 @@ DROP_BATCH_SOLVER = ExponentialDIRKSolver(step_s=5.0e-5, num_steps=700, save_eve
 DROP_CHUNK = 1024
 """Drops evaluated together per device (:func:`helmetopt.parallel.map_batch`). The drop
 shares one head, so the solver's matrices are the same for the whole chunk and a large
-chunk spreads each step's kernel launches over more drops: on the development CPU 128 /
-1024 / 2048 per chunk ran 10,000 drops at 17,100 / 24,100 / 24,900 per second and
-100,000 at 15,500 / 23,600 / 23,700 (benchmarks/RESULTS.md)."""
+chunk spreads each step's kernel launches over more drops; past 1024 the gain is small
+(benchmarks/RESULTS.md, throughput)."""
 
 
 class DropPeaks(eqx.Module):

@@ -7,8 +7,6 @@ tests, ordered location-major (A at 5.5, 7.4, 9.3 m/s, then AP, ...).
 call and scores each with the injury metrics.
 """
 
-import tomllib
-from importlib import resources
 from pathlib import Path
 
 import equinox as eqx
@@ -19,6 +17,8 @@ from jaxtyping import Array, Bool, Float, Int
 
 from .._smooth import smooth_max
 from .._validate import InputError
+from ..constants import AP_SKULL_MASS_KG, BRAIN_MASS_KG, LR_SKULL_MASS_KG, STANDARD_GRAVITY_M_S2
+from ..data_files import read_toml
 from ..metrics.brain import DamageModel, brain_injury_criterion
 from ..metrics.kinematics import head_injury_criteria, resultant
 from ..models.head import THIM
@@ -26,16 +26,9 @@ from ..models.lossy_spring import LossySpring
 from ..models.neck import HybridIIIHeadNeck, PlanarNeck
 from ..models.pads.base import AbstractPad
 from ..parallel import map_batch
-from ..solvers import ExponentialDIRKSolver
-from .drop import STANDARD_GRAVITY_M_S2
+from ..solvers import AbstractImpactSolver, ExponentialDIRKSolver
 from .impactor import ImpactorRig, LinearImpactor
-from .impactor_fast import simulate_impact_fixed_step
-from .impactor_solve import ImpactorSolver, ImpactTrajectory, simulate_impact
-
-AP_SKULL_MASS_KG = 0.45
-LR_SKULL_MASS_KG = 0.25
-BRAIN_MASS_KG = 4.09
-"""THIM masses (paper, after Willinger et al.; docs/model.md section 2)."""
+from .impactor_solve import ImpactTrajectory, simulate_impact
 
 
 class TestMatrix(eqx.Module):
@@ -83,25 +76,14 @@ class TestMatrix(eqx.Module):
 DEFAULT_MATRIX_FILE = "nfl_test_matrix.toml"
 
 
-def _read_matrix_file(path: str | Path | None) -> dict:
-    if path is None:
-        return tomllib.loads(resources.files("helmetopt").joinpath("data", DEFAULT_MATRIX_FILE).read_text())
-    try:
-        return tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"test-matrix file {str(path)!r} not found; omit it to use the built-in NFL matrix") from None
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(f"test-matrix file {str(path)!r} is not valid TOML: {error}") from None
-
-
 def load_test_matrix(path: str | Path | None = None) -> TestMatrix:
     """Read a test-matrix TOML (default: the built-in NFL matrix) into a TestMatrix.
 
     The head-neck (inertia, OC, neck laws) is the built-in Hybrid III one,
     ``helmetopt/data/hybrid3_neck.toml``, whatever the matrix file."""
-    data = _read_matrix_file(path)
+    data = read_toml(path, DEFAULT_MATRIX_FILE, "test-matrix file", "omit it to use the built-in NFL matrix")
     try:
-        return _matrix_from(data)
+        return matrix_from_tables(data)
     except (KeyError, TypeError, ValueError) as error:
         raise InputError(
             f"test-matrix file {str(path)!r} is malformed ({type(error).__name__}: {error}); "
@@ -109,7 +91,9 @@ def load_test_matrix(path: str | Path | None = None) -> TestMatrix:
         ) from None
 
 
-def _matrix_from(data: dict) -> TestMatrix:
+def matrix_from_tables(data: dict) -> TestMatrix:
+    """The TestMatrix of a test-matrix file's parsed tables (the layout of
+    ``helmetopt/data/nfl_test_matrix.toml``)."""
     locations = data["location"]
     speeds = [float(v) for v in data["speeds_m_s"]]
     scale = float(data["geometry"]["eccentricity_scale"])
@@ -134,7 +118,7 @@ def _matrix_from(data: dict) -> TestMatrix:
         flexion_sign=jnp.asarray(np.where(np.cos(azimuth) > 1e-9, -1.0, 1.0)),
         rotation_axis=jnp.asarray(axes / np.linalg.norm(axes, axis=1, keepdims=True)),
         engaged_area_m2=jnp.asarray(float(data["pads"]["engaged_area_m2"])),
-        rig=ImpactorRig(**{key: jnp.asarray(float(value)) for key, value in data["rig"].items()}),
+        rig=ImpactorRig(**{key: float(value) for key, value in data["rig"].items()}),
         shell=LossySpring(**data["shell"]),
         facemask=LossySpring(**data["facemask"]),
         head_neck=HybridIIIHeadNeck.from_toml(),
@@ -144,7 +128,8 @@ def _matrix_from(data: dict) -> TestMatrix:
 MATRIX_TO_J211_SIGNS = (1.0, -1.0, -1.0)
 """The matrix's head frame (x forward, y left, z up) in SAE J211 axes (y right, z down)."""
 
-MatrixSolver = ImpactorSolver | ExponentialDIRKSolver
+MatrixSolver = AbstractImpactSolver
+"""Any impact solver: the fixed-step batch path or the adaptive reference."""
 BATCH_SOLVER = ExponentialDIRKSolver(step_s=5.0e-5, num_steps=600, save_every=2)
 """Default for matrix evaluation, design optimisation and sweeps: 30 ms in 50 us steps,
 sampled at 10 kHz (the SAE J211 minimum for head acceleration). Peak metrics are within
@@ -156,7 +141,7 @@ is second order, so the error falls ~16x (``benchmarks/bench_accuracy.py``)."""
 
 MATRIX_CHUNK = 64
 """Impacts evaluated together per device (see :func:`helmetopt.parallel.map_batch`):
-the fastest chunk on the development CPU; the 24-test matrix is one chunk."""
+the fastest chunk in benchmarks/RESULTS.md's throughput runs; the 24-test matrix is one chunk."""
 
 
 class MatrixMetrics(eqx.Module):
@@ -216,7 +201,7 @@ def score_impact(
         peak_contact_force_N=jnp.max(trajectory.contact_force_N),
         stroke_used_m=stroke_used,
         # Past the stroke by more than the contact's onset width: the stiff end stop is
-        # carrying load, not just touching.
+        # carrying load, not just touching (docs/model.md section 3, bottoming out).
         bottomed_out=stroke_used > max_stroke_m + bottoming_onset_m,
         solver_succeeded=trajectory.solver_succeeded,
     )
@@ -241,10 +226,7 @@ def impactor_for_test(matrix: TestMatrix, index, pad: AbstractPad) -> LinearImpa
 def evaluate_test(matrix: TestMatrix, index, pad: AbstractPad, solver: MatrixSolver = BATCH_SOLVER) -> MatrixMetrics:
     """Simulate and score test ``index`` with one (unbatched) pad."""
     impactor = impactor_for_test(matrix, index, pad)
-    if isinstance(solver, ExponentialDIRKSolver):
-        trajectory = simulate_impact_fixed_step(impactor, matrix.speed_m_s[index], solver)
-    else:
-        trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
+    trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
     return score_impact(trajectory, matrix.rotation_axis[index], pad.max_stroke_m, impactor.bottoming.onset_width_m)
 
 

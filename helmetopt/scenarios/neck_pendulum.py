@@ -16,8 +16,6 @@ with ``r^2 = r_ant^2 + r_sup^2`` and ``M`` the neck's moment about the OC. Gravi
 left out (its moment about the OC is ~2 N m against corridor moments of 53-108 N m).
 """
 
-import tomllib
-
 import diffrax
 import equinox as eqx
 import jax
@@ -26,6 +24,7 @@ import numpy as np
 
 from .._validate import require_choice
 from ..constants import STANDARD_GRAVITY_M_S2
+from ..data_files import parse_toml
 from ..models.neck import HybridIIIHeadNeck, builtin_neck_file_text
 
 MODES = ("flexion", "extension")
@@ -64,9 +63,8 @@ def load_pendulum_test(mode: str, text: str | None = None) -> PendulumTest:
     """The 572.33 test of ``mode`` from the neck file (default: built-in). The pulse's
     knots are scaled so that its integral equals the pendulum's speed."""
     require_choice("neck-certification mode", mode, MODES)
-    if text is None:
-        text = builtin_neck_file_text()
-    table = tomllib.loads(text)["pendulum"][mode]
+    tables = parse_toml(builtin_neck_file_text() if text is None else text, "neck file")
+    table = tables["pendulum"][mode]
     times = np.asarray(table["pulse_time_ms"], dtype=float) * 1e-3
     accel = np.asarray(table["pulse_g"], dtype=float) * STANDARD_GRAVITY_M_S2
     accel = accel * float(table["speed_m_s"]) / np.trapezoid(accel, times)

@@ -20,10 +20,9 @@ those of Alexander's SDIRK2 (SIAM J. Numer. Anal. 14, 1977): ``c = (gamma, 1)``,
 ``b1 + b2 = phi1`` and ``gamma b1 + b2 = phi2`` are the stiff order-2 conditions
 (ibid., sec. 2.3), and the scheme reduces to SDIRK2 as ``A -> 0``: L-stable and stiffly
 accurate in the contacts, so the stiff damper neither limits the step nor chatters at
-the stop. Unlike Strang splitting (this module's previous scheme), the body's motion
-and the contact forces are solved together within each stage, so there is no splitting
-error between them: on the NFL matrix that error was ~100x the rest at 25 us steps
-(``benchmarks/bench_accuracy.py``). The step count is fixed, so a vmapped batch does
+the stop. Unlike a splitting of the body's motion from the contacts (Strang), the two
+are solved together within each stage, so there is no splitting error between them
+(which dominated on the NFL matrix: benchmarks/RESULTS.md, accuracy). The step count is fixed, so a vmapped batch does
 the same work for every case and reverse-mode autodiff is a plain scan.
 """
 
@@ -36,22 +35,11 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float, PyTree
 
+from .base import AbstractImpactSolver, ImpactSolution
+from .matrix_exponential import augmented_exponential
+
 _SDIRK_GAMMA = 1.0 - 2.0**-0.5
 """Alexander's two-stage SDIRK (1977): L-stable, stiffly accurate, second order."""
-
-_SQUARINGS = 20
-_TAYLOR_DEGREE = 12
-_SCALED_NORM_LIMIT = 0.5
-"""The propagators' exponentials: a degree-12 Taylor polynomial of ``M / 2^20``, squared 20
-times (Higham, Functions of Matrices, 2008, sec. 10.3). The truncation error is below
-``0.5^13 / 13! ~ 2e-14`` while ``||M / 2^20||_1 <= 0.5`` (norms to 5e5; the NFL matrix has
-400-1700 at 50 us steps); beyond it the result is NaN, which the simulations report as
-``solver_succeeded = False``. Squaring more often than a norm needs costs ~2^20 eps ~ 2e-10
-in rounding, far below the step's error. Only matrix products: ``jax.scipy.linalg.expm``
-computes every Pade order and all capped squarings under ``vmap`` anyway, and its batched
-LU (a LAPACK call that splits the batch over XLA's thread pool) deadlocked on the CPU
-backend in about half of the runs (jax 0.10.2, 2-core guest; seen waiting in
-``jax::ParallelBatchMap`` under ``LuDecomposition``)."""
 
 
 def _determinant(entries: list[list]) -> Array:
@@ -101,8 +89,8 @@ def _solve_held(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[A
 def _solve_held_jvp(primals, tangents):
     # Under differentiation the inverse is formed once and both the value and the
     # tangent are products with it, so reverse mode transposes one K x K product per
-    # solve instead of Cramer's rule on scalar entries: on the 24-test objective that
-    # made value+grad ~12 % faster and its compile 1-3 s shorter (benchmarks/RESULTS.md).
+    # solve instead of Cramer's rule on scalar entries, which is cheaper to run and to
+    # compile (benchmarks/RESULTS.md).
     # The matrix's tangent is dropped: the function holds it constant by definition.
     matrix, rhs = primals
     _, rhs_tangent = tangents
@@ -167,36 +155,21 @@ class LinearContactSystem(eqx.Module):
             unflatten,
         )
 
-
-def _exponential(matrix: Float[Array, "m m"]) -> Float[Array, "m m"]:
-    """``expm(matrix)`` by scaling, Taylor and squaring (constants above)."""
-    scaled = matrix / 2.0**_SQUARINGS
-    identity = jnp.eye(matrix.shape[0], dtype=matrix.dtype)
-    result = identity
-    for order in range(_TAYLOR_DEGREE, 0, -1):
-        result = identity + scaled @ result / order
-    for _ in range(_SQUARINGS):
-        result = result @ result
-    within_limit = jnp.max(jnp.sum(jnp.abs(scaled), axis=0)) <= _SCALED_NORM_LIMIT
-    return jnp.where(within_limit, result, jnp.nan)
-
-
-def _augmented_exponential(state_matrix, impulse_matrix, tau_s: float, with_phi2: bool):
-    """``e^{tau A}``, ``tau phi1(tau A) B`` and (``with_phi2``) ``tau phi2(tau A) B`` from one
-    exponential of an augmented matrix (Al-Mohy and Higham, SIAM J. Sci. Comput. 33,
-    2011, thm. 2.1): ``expm([[tA, tB, 0], [0, 0, I], [0, 0, 0]])`` holds all three."""
-    n, k = impulse_matrix.shape
-    size = n + (2 * k if with_phi2 else k)
-    augmented = jnp.zeros((size, size), dtype=state_matrix.dtype)
-    augmented = augmented.at[:n, :n].set(state_matrix * tau_s).at[:n, n : n + k].set(impulse_matrix * tau_s)
-    if with_phi2:
-        augmented = augmented.at[n : n + k, n + k :].set(jnp.eye(k))
-    exponential = _exponential(augmented)
-    blocks = (exponential[:n, :n], exponential[:n, n : n + k])
-    return blocks + ((exponential[:n, n + k :],) if with_phi2 else ())
+    @classmethod
+    def from_model(cls, model, example_state: PyTree) -> tuple["LinearContactSystem", Callable[[Array], PyTree]]:
+        """:meth:`from_dynamics` of a contact model (:mod:`helmetopt.solvers.base`)."""
+        num_contacts = jax.eval_shape(model.contact_strokes_m, example_state).shape[0]
+        return cls.from_dynamics(
+            model.dynamics,
+            model.contact_strokes_m,
+            model.contact_rates_m_s,
+            model.contact_forces_N,
+            example_state,
+            num_contacts=num_contacts,
+        )
 
 
-class ExponentialDIRKSolver(eqx.Module):
+class ExponentialDIRKSolver(AbstractImpactSolver):
     """The exponential SDIRK2 scheme (module docstring) with ``num_steps`` fixed steps of
     ``step_s`` [s].
 
@@ -246,8 +219,7 @@ class ExponentialDIRKSolver(eqx.Module):
             # Each contact's force depends on its own stroke and rate only, so two JVPs
             # give the diagonals of df/ds and df/dw. Each differentiates one argument
             # only: a zero tangent passed as an array would be pushed through the other
-            # argument's branch of every force law (XLA keeps float products with zero):
-            # ~7 % of the 24-test forward and ~9 % of the drop batch (benchmarks/RESULTS.md).
+            # argument's branch of every force law (XLA keeps float products with zero).
             value, by_stroke = jax.jvp(lambda s: system.contact_forces_N(s, rates), (strokes,), (ones,))
             _, by_rate = jax.jvp(lambda w: system.contact_forces_N(strokes, w), (rates,), (ones,))
             model = value + by_stroke * _fused_matvec(stroke_gain, forces - guess)
@@ -256,12 +228,11 @@ class ExponentialDIRKSolver(eqx.Module):
             jacobian = jnp.eye(forces.shape[0]) - by_stroke[:, None] * stroke_gain - by_rate[:, None] * rate_gain
             return forces - _solve_held(jacobian, forces - model)
 
-        # From the previous step's stage forces, on the 24-test matrix and all five
-        # helmets at 50 us, two iterations match eight to 2.3e-6 in every peak metric
-        # (one: 3.1e-4, three: 2e-9). The residual is concave and increasing in a
-        # damper's force, so after the first iterate Newton climbs to the root
-        # monotonically; a guess that overshoots into the unloaded region (zero force
-        # and slope) is sent back to zero force in one step.
+        # Started from the previous step's stage forces, two iterations are converged
+        # far below the step's error (docs/model.md section 9). The residual is concave
+        # and increasing in a damper's force, so after the first iterate Newton climbs
+        # to the root monotonically; a guess that overshoots into the unloaded region
+        # (zero force and slope) is sent back to zero force in one step.
         forces = guess
         for _ in range(self.newton_iterations - 1):
             forces = jax.lax.stop_gradient(newton_step(forces))
@@ -285,8 +256,8 @@ class ExponentialDIRKSolver(eqx.Module):
         h = self.step_s
         gamma = _SDIRK_GAMMA
         state, impulse = system.state_matrix, system.impulse_matrix
-        stage_propagator, stage_impulse = _augmented_exponential(state, impulse, gamma * h, with_phi2=False)
-        propagator, phi1_impulse, phi2_impulse = _augmented_exponential(state, impulse, h, with_phi2=True)
+        stage_propagator, stage_impulse = augmented_exponential(state, impulse, gamma * h, with_phi2=False)
+        propagator, phi1_impulse, phi2_impulse = augmented_exponential(state, impulse, h, with_phi2=True)
         first_weight = (phi1_impulse - phi2_impulse) / (1.0 - gamma)
         second_weight = (phi2_impulse - gamma * phi1_impulse) / (1.0 - gamma)
         n, k = impulse.shape
@@ -294,10 +265,9 @@ class ExponentialDIRKSolver(eqx.Module):
         # The contacts see the state only through C_s and C_w: fold them into the
         # propagators once, so a stage reads its strokes and rates off y directly. The
         # products with y, with the first stage's forces and with both stages' forces
-        # are stacked into one matrix each: three batched dots per step. On the
-        # development CPU that made the 16-state impactor's 24-test forward ~15 %
-        # faster than broadcast sums (whose reduction runs across the 16 columns) and
-        # the 5-state drop batch up to ~15 % slower (benchmarks/RESULTS.md).
+        # are stacked into one matrix each: three batched dots per step, which beat
+        # broadcast sums on the 16-state impactor, the batch path's main user, though
+        # not on the 5-state drop (benchmarks/RESULTS.md).
         from_state = jnp.concatenate([propagator, contacts @ stage_propagator, contacts @ propagator])
         first_gains = contacts @ stage_impulse
         carried_gains = contacts @ first_weight
@@ -332,3 +302,15 @@ class ExponentialDIRKSolver(eqx.Module):
         no_force = jnp.zeros(k, dtype=y0.dtype)
         (y, _), (samples, block_maxima) = jax.lax.scan(saved_block, (y0, (no_force, no_force)), None, length=blocks)
         return y, samples, block_maxima
+
+    def solve(self, model, y0, observe):
+        """:meth:`integrate` on a contact model's pytree state. Contact forces are those
+        at each step's end (the scheme is stiffly accurate). The energy accumulators are
+        not integrated (they are not linear in the state): ``final_state`` carries NaN
+        there rather than a wrong number."""
+        system, unflatten = LinearContactSystem.from_model(model, y0)
+        final, samples, _ = self.integrate(system, ravel_pytree(y0)[0], lambda y, forces: observe(unflatten(y), forces))
+        final_state = unflatten(final)
+        not_integrated = jax.tree.map(lambda leaf: jnp.full_like(leaf, jnp.nan), model.energy_accumulators(final_state))
+        final_state = eqx.tree_at(model.energy_accumulators, final_state, not_integrated)
+        return ImpactSolution(final_state=final_state, samples=samples, succeeded=jnp.all(jnp.isfinite(final)))

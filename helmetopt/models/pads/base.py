@@ -3,10 +3,10 @@
 import abc
 
 import equinox as eqx
-import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..._smooth import soft_ramp
+from .crush import parameter
 
 
 class AbstractPad(eqx.Module):
@@ -32,12 +32,8 @@ class BottomingContact(eqx.Module):
     ``p >> w`` [m]. Elastic, so a bottomed head rebounds instead of stopping forever.
     """
 
-    stiffness_N_m: Float[Array, ""]
-    onset_width_m: Float[Array, ""]
-
-    def __init__(self, stiffness_N_m: ArrayLike = 1.0e8, onset_width_m: ArrayLike = 2.0e-4):
-        self.stiffness_N_m = jnp.asarray(stiffness_N_m, dtype=float)
-        self.onset_width_m = jnp.asarray(onset_width_m, dtype=float)
+    stiffness_N_m: Float[Array, ""] = parameter(1.0e8)
+    onset_width_m: Float[Array, ""] = parameter(2.0e-4)
 
     def force_N(self, penetration_m: ArrayLike) -> Float[Array, ""]:
         """Contact force [N] at this penetration [m] past the pad's stroke."""
