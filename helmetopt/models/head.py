@@ -12,7 +12,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .._validate import InputError, require_positive
 from ..constants import AP_SKULL_MASS_KG, BRAIN_MASS_KG, LR_SKULL_MASS_KG
-from .pads.crush import parameter
+from .fields import parameter
 
 HYBRID_III_HEAD_MASS_KG = 4.54
 """Hybrid III 50th-percentile head mass [kg]; equals THIM's A-P skull plus brain,

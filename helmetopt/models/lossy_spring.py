@@ -4,7 +4,8 @@ import equinox as eqx
 from jaxtyping import Array, ArrayLike, Float
 
 from .._smooth import soft_ramp
-from .pads.crush import CONTACT_ONSET_M, parameter, unloading_factor
+from .fields import parameter
+from .pads.crush import CONTACT_ONSET_M, unloading_factor
 
 
 class LossySpring(eqx.Module):

@@ -18,7 +18,7 @@ from jaxtyping import Array, ArrayLike, Float
 from .._smooth import smooth_step, soft_ramp
 from .._validate import require_finite, require_nonnegative, require_positive
 from ..data_files import builtin_text, parse_toml
-from .pads.crush import parameter
+from .fields import parameter
 
 BRANCH_WIDTH_RAD = 0.02
 """Angle [rad] over which the sagittal law blends from its extension to its flexion

@@ -21,8 +21,8 @@ from jaxtyping import Array, Float
 
 from .._validate import InputError
 from ..metrics.filters import butterworth_lowpass
+from ..models.fields import parameter
 from ..models.pads.base import AbstractPad
-from ..models.pads.crush import parameter
 
 
 class ForceSamples(eqx.Module):

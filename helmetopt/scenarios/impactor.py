@@ -35,11 +35,11 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from .._validate import require_positive
+from ..models.fields import parameter
 from ..models.head import THIM
 from ..models.lossy_spring import LossySpring
 from ..models.neck import PlanarNeck
 from ..models.pads.base import AbstractPad, BottomingContact
-from ..models.pads.crush import parameter
 
 
 class ImpactorRig(eqx.Module):

@@ -5,8 +5,9 @@ from jaxtyping import Array, Float
 
 from ..._smooth import positive_part_squared
 from ..._validate import require_greater, require_positive
+from ..fields import parameter
 from .base import AbstractPad
-from .crush import parameter, stroke_fraction
+from .crush import stroke_fraction
 
 ATMOSPHERIC_PRESSURE_PA = 101325.0
 """Standard atmosphere [Pa]: the chamber's absolute pressure at first contact."""

@@ -6,7 +6,7 @@ import equinox as eqx
 from jaxtyping import Array, ArrayLike, Float
 
 from ..._smooth import soft_ramp
-from .crush import parameter
+from ..fields import parameter
 
 
 class AbstractPad(eqx.Module):

@@ -12,8 +12,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..._validate import require_positive
+from ..fields import parameter
 from .base import AbstractPad
-from .crush import densification, parameter, stroke_fraction, unloading_factor
+from .crush import densification, stroke_fraction, unloading_factor
 
 
 class AbstractBucklingPad(AbstractPad):

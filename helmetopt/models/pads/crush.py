@@ -6,9 +6,6 @@ location's stroke. Helmet pads are neither published as curves nor dimensioned i
 paper (docs/model.md section 4): these laws are phenomenological, not fitted to its data.
 """
 
-import dataclasses
-
-import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
@@ -45,13 +42,3 @@ def densification(u: ArrayLike, ratio: ArrayLike, exponent: ArrayLike) -> Float[
     """Densification stress over the plateau stress: ``ratio * u^exponent``, so it
     reaches ``ratio`` times the plateau at full stroke (smooth, monotone, 0 at u = 0)."""
     return ratio * jnp.asarray(u) ** exponent
-
-
-def _float_array(value: ArrayLike) -> Float[Array, "..."]:
-    return jnp.asarray(value, dtype=float)
-
-
-def parameter(default=dataclasses.MISSING):
-    """A pad-parameter field stored as a float64 array (plain numbers convert on
-    construction; pytree operations such as vmap bypass the conversion)."""
-    return eqx.field(converter=_float_array, default=default)

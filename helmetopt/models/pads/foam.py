@@ -4,8 +4,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..._validate import require_positive
+from ..fields import parameter
 from .base import AbstractPad
-from .crush import compression_rate_m_s, densification, parameter, stroke_fraction, unloading_factor
+from .crush import compression_rate_m_s, densification, stroke_fraction, unloading_factor
 
 
 class FoamPad(AbstractPad):

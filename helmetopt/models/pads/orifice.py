@@ -14,6 +14,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ..._smooth import smooth_max_pair
 from ..._validate import InputError, require_positive
+from ..fields import parameter
 
 
 class AbstractOrifice(eqx.Module):
@@ -52,19 +53,9 @@ class ConstantForceOrifice(AbstractOrifice):
     choice, not the paper's: they raise the plateau force by 0.25 % over M v0^2 / (2D).
     """
 
-    full_area_m2: Float[Array, ""]
-    floor_gap_fraction: Float[Array, ""]
-    design_margin_fraction: Float[Array, ""]
-
-    def __init__(
-        self,
-        full_area_m2: ArrayLike,
-        floor_gap_fraction: ArrayLike = DEFAULT_FLOOR_GAP_FRACTION,
-        design_margin_fraction: ArrayLike = DEFAULT_DESIGN_MARGIN_FRACTION,
-    ):
-        self.full_area_m2 = jnp.asarray(full_area_m2, dtype=float)
-        self.floor_gap_fraction = jnp.asarray(floor_gap_fraction, dtype=float)
-        self.design_margin_fraction = jnp.asarray(design_margin_fraction, dtype=float)
+    full_area_m2: Float[Array, ""] = parameter()
+    floor_gap_fraction: Float[Array, ""] = parameter(DEFAULT_FLOOR_GAP_FRACTION)
+    design_margin_fraction: Float[Array, ""] = parameter(DEFAULT_DESIGN_MARGIN_FRACTION)
 
     @classmethod
     def for_head(
@@ -121,19 +112,11 @@ class KnotOrifice(AbstractOrifice):
     floor.
     """
 
-    knot_fractions: Float[Array, " n"]
-    raw_log_area_steps: Float[Array, " n-1"]
-    log_floor_area_m2: Float[Array, ""]
+    knot_fractions: Float[Array, " n"] = parameter()
+    raw_log_area_steps: Float[Array, " n-1"] = parameter()
+    log_floor_area_m2: Float[Array, ""] = parameter()
 
-    def __init__(
-        self,
-        knot_fractions: ArrayLike,
-        raw_log_area_steps: ArrayLike,
-        log_floor_area_m2: ArrayLike,
-    ):
-        self.knot_fractions = jnp.asarray(knot_fractions, dtype=float)
-        self.raw_log_area_steps = jnp.asarray(raw_log_area_steps, dtype=float)
-        self.log_floor_area_m2 = jnp.asarray(log_floor_area_m2, dtype=float)
+    def __check_init__(self):
         if self.raw_log_area_steps.shape[-1] != self.knot_fractions.shape[-1] - 1:
             raise InputError(
                 f"KnotOrifice needs one raw step fewer than knots: got "
