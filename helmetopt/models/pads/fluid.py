@@ -5,6 +5,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ..._smooth import positive_part_squared
 from ..._validate import require_positive
+from ..fields import parameter
 from .base import AbstractPad
 from .orifice import AbstractOrifice, ConstantForceOrifice
 
@@ -46,21 +47,13 @@ class FluidDamper(AbstractPad):
     on THIM the brain-skull spring pushes the skull off the damper (~0.02 at 5.5 m/s).
     """
 
-    hydraulic_constant_N_s2_m2: Float[Array, ""]
     orifice: AbstractOrifice
-    max_stroke_m: Float[Array, ""]
+    max_stroke_m: Float[Array, ""] = parameter()
+    hydraulic_constant_N_s2_m2: Float[Array, ""] = parameter(DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2)
 
-    def __init__(
-        self,
-        orifice: AbstractOrifice,
-        max_stroke_m: ArrayLike,
-        hydraulic_constant_N_s2_m2: ArrayLike = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2,
-    ):
-        require_positive("stroke [m]", max_stroke_m, "give the damper's travel, e.g. 0.04")
-        require_positive("hydraulic constant k_h [N s^2 m^2]", hydraulic_constant_N_s2_m2)
-        self.orifice = orifice
-        self.max_stroke_m = jnp.asarray(max_stroke_m, dtype=float)
-        self.hydraulic_constant_N_s2_m2 = jnp.asarray(hydraulic_constant_N_s2_m2, dtype=float)
+    def __check_init__(self):
+        require_positive("stroke [m]", self.max_stroke_m, "give the damper's travel, e.g. 0.04")
+        require_positive("hydraulic constant k_h [N s^2 m^2]", self.hydraulic_constant_N_s2_m2)
 
     @classmethod
     def constant_force(
