@@ -12,7 +12,7 @@ from ..io.config import load_config
 from ..io.design import read_design
 from ..io.plots import plot_force_stroke_designs, plot_history, plot_location_schedules, plot_metrics
 from ..io.results import design_record, write_design, write_history, write_orifice_schedule
-from ..models.head import THIM
+from ..models.head import HEADS, THIM
 from ..optimize.batches import DropBatch
 from ..optimize.study import SolverFailure, run_study
 from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
@@ -23,7 +23,7 @@ def register(commands) -> None:
     parser = commands.add_parser("optimize", help="optimise a fluid-damper design (orifice schedule, stroke)")
     parser.add_argument("--config", type=Path, help="TOML configuration (default: built-in)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results/)")
-    parser.add_argument("--head", choices=["rigid", "thim-ap", "thim-lr"], help="override [scenario] head")
+    parser.add_argument("--head", choices=list(HEADS), help="override [scenario] head")
     parser.add_argument(
         "--iterations",
         type=int,

@@ -15,19 +15,18 @@ import typing
 from pathlib import Path
 
 from .._validate import InputError
+from ..constants import PAPER_SPEEDS_M_S
 from ..metrics.risk import RISK_FUNCTIONS
-from ..models.head import HYBRID_III_HEAD_MASS_KG
+from ..models.head import HEADS, HYBRID_III_HEAD_MASS_KG
 from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
-from ..optimize.batches import PAPER_SPEEDS_M_S
 from ..optimize.constraints import DesignConstraints
 from ..optimize.loop import OptimizerSettings
 from ..optimize.objectives import AGGREGATES, TERMS
 from ..optimize.parameters import TRAINABLE_GROUPS
-from ..optimize.problem import build_head
+from ..optimize.problem import scenario_head
 from ..scenarios.sampling import ImpactDistribution
 
 SCENARIOS = ("drop", "matrix")
-HEADS = ("rigid", "thim-ap", "thim-lr")
 INITIAL_SCHEDULES = ("near_constant", "closed_form")
 
 
@@ -368,7 +367,7 @@ def validate(config: Config) -> Config:
 def design_energy_force_N(scenario, design) -> float:
     """The least peak force [N] that stops the drop scenario's head from its fastest
     speed within the largest stroke: ``m v^2 / (2 D_max)``, met only by a constant force."""
-    mass = float(build_head(scenario).total_mass_kg)
+    mass = float(scenario_head(scenario).total_mass_kg)
     return mass * max(scenario.speeds_m_s) ** 2 / (2 * design.max_stroke_m)
 
 

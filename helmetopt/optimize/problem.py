@@ -8,7 +8,7 @@ import equinox as eqx
 import numpy as np
 
 from .._validate import InputError
-from ..models.head import HYBRID_III_HEAD_MASS_KG, THIM, RigidHead
+from ..models.head import HYBRID_III_HEAD_MASS_KG, build_head
 from ..models.pads.orifice import ConstantForceOrifice, default_knot_fractions
 from ..scenarios.matrix import load_test_matrix
 from ..scenarios.sampling import with_random_impacts
@@ -34,11 +34,9 @@ class DesignProblem:
     closed_form: DamperDesign
 
 
-def build_head(scenario):
-    """The head model a ``[scenario]`` section names."""
-    if scenario.head == "rigid":
-        return RigidHead(scenario.rigid_mass_kg)
-    return THIM.anterior_posterior() if scenario.head == "thim-ap" else THIM.lateral()
+def scenario_head(scenario):
+    """The head model a ``[scenario]`` section names (its mass for the rigid head)."""
+    return build_head(scenario.head, scenario.rigid_mass_kg if scenario.head == "rigid" else None)
 
 
 def build_batch(config) -> AbstractImpactBatch:
@@ -50,13 +48,13 @@ def build_batch(config) -> AbstractImpactBatch:
         if r.samples:
             matrix = with_random_impacts(matrix, r.samples, np.random.default_rng(r.seed), r.distribution())
         return MatrixBatch(matrix, config.objective.risk_function)
-    return DropBatch(build_head(s), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
+    return DropBatch(scenario_head(s), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
 
 
 def design_head_mass_kg(scenario) -> float:
     """Mass [kg] the starting schedules are sized for: the drop head, or the Hybrid III
     head on the matrix (as the paper's liquid helmet)."""
-    return float(build_head(scenario).total_mass_kg) if scenario.kind == "drop" else HYBRID_III_HEAD_MASS_KG
+    return float(scenario_head(scenario).total_mass_kg) if scenario.kind == "drop" else HYBRID_III_HEAD_MASS_KG
 
 
 def near_constant_areas(design_config, head_mass_kg: float, stroke_m: float, fractions: np.ndarray) -> np.ndarray:
