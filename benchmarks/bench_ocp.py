@@ -18,7 +18,7 @@ import jax
 import numpy as np
 
 import helmetopt  # noqa: F401  (float64)
-from helmetopt.cli._common import to_jsonable
+from helmetopt.io.jsonable import to_jsonable
 from helmetopt.optimize.casadi_ref import solve_casadi
 from helmetopt.optimize.ocp import ForceOCP, paper_cases
 

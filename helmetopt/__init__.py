@@ -1,22 +1,46 @@
 """helmetopt: a differentiable JAX optimizer for helmet energy absorbers.
 
-Importing the package switches JAX to float64 (see ``helmetopt/_x64.py``).
+Importing the package switches JAX to float64 (see ``helmetopt/_x64.py``). The names
+below are loaded on first use, so that the command line starts without importing JAX.
 """
 
 from . import _x64  # noqa: F401  (must run before any array is created)
-from ._validate import InputError
-from .models import (
-    HYBRID_III_HEAD_MASS_KG,
-    THIM,
-    AbstractHead,
-    AbstractOrifice,
-    AbstractPad,
-    BottomingContact,
-    ConstantForceOrifice,
-    FluidDamper,
-    KnotOrifice,
-    RigidHead,
-)
-from .scenarios import DropImpact, DropTrajectory
+from ._errors import InputError
 
-__version__ = "0.1.0"
+_LAZY = {
+    "HYBRID_III_HEAD_MASS_KG": "models",
+    "THIM": "models",
+    "AbstractHead": "models",
+    "AbstractOrifice": "models",
+    "AbstractPad": "models",
+    "BottomingContact": "models",
+    "ConstantForceOrifice": "models",
+    "FluidDamper": "models",
+    "KnotOrifice": "models",
+    "RigidHead": "models",
+    "DropImpact": "scenarios",
+    "DropTrajectory": "scenarios",
+}
+
+__all__ = ["InputError", "__version__", *_LAZY]
+
+
+def __getattr__(name: str):
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return version("helmetopt")
+        except PackageNotFoundError:  # a source tree that was never installed
+            return "unknown"
+    if name in _LAZY:
+        from importlib import import_module
+
+        value = getattr(import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

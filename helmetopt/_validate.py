@@ -9,9 +9,7 @@ import jax
 import numpy as np
 from jaxtyping import ArrayLike
 
-
-class InputError(ValueError):
-    """Bad user input; the message says what was given and what is allowed."""
+from ._errors import InputError
 
 
 def _concrete(value: ArrayLike) -> np.ndarray | None:

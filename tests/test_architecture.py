@@ -21,6 +21,8 @@ PACKAGE = ROOT / "helmetopt"
 FLOORS = {
     "helmetopt.constants": 0,
     "helmetopt._validate": 0,
+    "helmetopt._errors": 0,
+    "helmetopt._plausibility": 0,
     "helmetopt._smooth": 0,
     "helmetopt._x64": 0,
     "helmetopt.parallel": 0,

@@ -52,3 +52,49 @@ def test_bad_input_exits_2_with_one_line(capsys, args, needle):
     assert needle in err
     assert len(err.strip().splitlines()) == 1
     assert "Traceback" not in err
+
+
+def _two_location_design(tmp_path, strokes_m=(0.035, 0.040)):
+    """A design whose locations differ in stroke, with a tapering schedule sized for a
+    4.54 kg head (constant force at the first knot: A_0 = sqrt(2 D k_h / m))."""
+    from helmetopt.models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 as K_H
+
+    fractions = [0.0, 0.5, 0.9]
+    area_0 = (2 * max(strokes_m) * K_H / 4.54) ** 0.5
+    record = {
+        "location_names": ["front", "side"],
+        "knot_stroke_m": [[f * d for f in fractions] for d in strokes_m],
+        "area_m2": [[area_0 * (1 - f) ** 0.5 for f in fractions]] * 2,
+        "k_h": K_H,
+        "max_stroke_m": list(strokes_m),
+    }
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps(record))
+    return path
+
+
+def test_drop_onto_a_design_uses_the_chosen_location_s_damper(capsys, tmp_path):
+    design = _two_location_design(tmp_path)
+    out = _run_json(capsys, "--design", str(design), "--location", "side", "--speed", "4.0")
+    assert out["design"] == {"file": str(design), "location": "side"}
+    assert out["max_stroke_m"] == pytest.approx(0.040, rel=1e-12) == out["pad"]["max_stroke_m"]
+    assert out["stroke_used_m"] > 0.5 * out["max_stroke_m"]  # the damper took the impact
+    energy = out["energy_J"]
+    assert energy["initial"] == pytest.approx(0.5 * 4.54 * 4.0**2, rel=1e-12)
+    assert energy["pad"] + energy["residual"] == pytest.approx(energy["initial"], rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        ([], "has locations front, side; choose one with --location"),
+        (["--location", "side", "--stroke", "0.04"], "--stroke 0.04 does not apply with --design"),
+        (["--location", "top"], "not top"),
+    ],
+)
+def test_drop_design_errors_name_the_fix(capsys, tmp_path, args, needle):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["drop", "--speed", "4", "--design", str(_two_location_design(tmp_path)), *args])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1

@@ -118,3 +118,32 @@ def test_solver_record_names_fixed_step_and_adaptive_solvers():
     adaptive = solver_record(ImpactorSolver(rtol=1e-10))
     assert adaptive["name"] == "ImpactorSolver (Tsit5, adaptive)" and adaptive["step_s"] is None
     assert adaptive["rtol"] == 1e-10
+
+
+def test_compare_reports_evaluate_s_numbers_and_their_differences(beam_json, capsys):
+    code, out, _ = run_cli(capsys, "compare", "beam", "beam", "--json")
+    assert code == 0
+    compared = json.loads(out)
+    assert compared["designs"] == ["beam", "beam (2)"]
+    summary = compared["summary"]["beam"]
+    assert summary["combined_metric"] == beam_json["combined_metric"]
+    assert summary["mean_damage"] == pytest.approx(np.mean([row["damage"] for row in beam_json["tests"]]), rel=1e-12)
+    assert summary["mean_hic15"] == pytest.approx(np.mean([row["hic15"] for row in beam_json["tests"]]), rel=1e-12)
+    for risk, value in summary["expected_concussions"].items():
+        assert value == beam_json["expected_concussions"][risk]["expected"]
+    difference = compared["difference_percent"]["beam (2)"]
+    assert difference["combined_metric"] == 0.0 and set(difference["expected_concussions"].values()) <= {0.0, None}
+    assert len(compared["tests"]) == 24
+
+
+def test_compare_difference_is_relative_to_the_first():
+    from helmetopt.cli.compare import difference_percent
+
+    assert difference_percent(3.0, 2.0) == pytest.approx(50.0)
+    assert difference_percent(-1.0, -2.0) == pytest.approx(50.0)  # closer to zero from below: an increase
+    assert difference_percent(1.0, 0.0) is None
+
+
+def test_compare_rejects_an_entry_that_is_neither_file_nor_helmet(capsys):
+    code, _, err = run_cli(capsys, "compare", "beam", "no_such_design.json")
+    assert_one_line_error(code, err, "'no_such_design.json' is neither a design file nor a built-in helmet")

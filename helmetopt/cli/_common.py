@@ -1,18 +1,29 @@
-"""Shared CLI plumbing: argument types that reject bad input, JSON output, exit codes."""
+"""Shared CLI plumbing: argument types that reject bad input, JSON output, exit codes.
+
+Nothing here imports JAX, NumPy or Matplotlib at module import: every command module
+builds its parser from these, and ``helmetopt --help`` must not pay for them.
+"""
 
 import argparse
+import contextlib
+import ctypes
+import importlib
 import json
 import math
+import os
 import sys
-
-from ..io.jsonable import to_jsonable
+from collections.abc import Sequence
 
 EXIT_BAD_INPUT = 2
 EXIT_SOLVER_FAILURE = 3
 
 
-def positive_float(name: str, unit: str):
-    """argparse type: a finite float > 0, with an error naming ``name`` and ``unit``."""
+def positive_float(name: str, unit: str, quantity: str | None = None):
+    """argparse type: a finite float > 0, with an error naming ``name`` and ``unit``.
+
+    With ``quantity`` (a key of :data:`helmetopt._plausibility.RANGES`, such as
+    ``"stroke_m"``) the value must also be plausible, which catches a unit slip such as
+    a stroke in millimetres given as metres."""
 
     def parse(text: str) -> float:
         try:
@@ -21,18 +32,73 @@ def positive_float(name: str, unit: str):
             raise argparse.ArgumentTypeError(f"{name} must be a number in {unit}, got {text!r}") from None
         if not math.isfinite(value) or value <= 0:
             raise argparse.ArgumentTypeError(f"{name} must be > 0 {unit}, got {text}")
+        if quantity is not None:
+            from .._plausibility import implausible
+
+            if (message := implausible(quantity, value)) is not None:
+                raise argparse.ArgumentTypeError(message)
         return value
 
     return parse
 
 
+class LazyChoices(Sequence):
+    """argparse ``choices`` read from ``module.attribute`` on first use, so that building
+    the parser imports nothing heavy; checking a value or printing the command's help
+    loads the module (which running the command loads anyway). Give the argument a
+    ``metavar``: argparse lists the choices of one without it while adding it; name
+    them in the help with ``%(choices)s``."""
+
+    def __init__(self, module: str, attribute: str, sort: bool = False, extra: tuple = ()):
+        self._where = (module, attribute, sort, extra)
+        self._names = None
+
+    def _load(self) -> tuple:
+        if self._names is None:
+            module, attribute, sort, extra = self._where
+            names = getattr(importlib.import_module(module), attribute)
+            self._names = (*(sorted(names) if sort else names), *extra)
+        return self._names
+
+    def __getitem__(self, index):
+        return self._load()[index]
+
+    def __len__(self) -> int:
+        return len(self._load())
+
+    def __contains__(self, value) -> bool:
+        return value in self._load()
+
+    def __iter__(self):
+        return iter(self._load())
+
+
 def emit(payload: dict, as_json: bool, render) -> None:
     """Print ``payload`` as one JSON object, or the readable text ``render(payload)``."""
+    from ..io.jsonable import to_jsonable
+
     if as_json:
         json.dump(to_jsonable(payload), sys.stdout)
         sys.stdout.write("\n")
     else:
         sys.stdout.write(render(to_jsonable(payload)) + "\n")
+
+
+@contextlib.contextmanager
+def stdout_to_stderr():
+    """Send everything written to file descriptor 1 (C libraries included, such as
+    IPOPT's banner) to stderr while the block runs, so that ``--json`` keeps stdout to
+    the one JSON object."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        ctypes.CDLL(None).fflush(None)  # C's stdout buffer, or it would reach stdout later
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def fail(message: str, code: int = EXIT_BAD_INPUT) -> None:

@@ -1,12 +1,7 @@
-"""``helmetopt drop``: one head dropped onto one pad."""
+"""``helmetopt drop``: one head dropped onto one pad (a built-in pad, or the damper of a
+saved design at one of its locations)."""
 
-import equinox as eqx
-
-from ..models.head import HYBRID_III_HEAD_MASS_KG, THIM, RigidHead
-from ..models.pads.fluid import FluidDamper
-from ..scenarios.drop import DropImpact, summarise
-from ..scenarios.helmets import single_pad
-from ..scenarios.pad_drop import DROP_PIECE_AREA_M2
+from . import _cache, _progress
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
 HEADS = {
@@ -27,19 +22,31 @@ def register(commands) -> None:
     parser = commands.add_parser("drop", help="simulate a head dropped onto a pad")
     parser.add_argument("--head", choices=sorted(HEADS), default="rigid", help="head model")
     parser.add_argument("--pad", choices=sorted(PADS), default="liquid", help="pad model")
-    parser.add_argument("--speed", type=positive_float("speed", "m/s"), required=True, help="impact speed [m/s]")
-    parser.add_argument("--stroke", type=positive_float("stroke", "m"), required=True, help="pad stroke D [m]")
-    parser.add_argument("--mass", type=positive_float("mass", "kg"), help="rigid head mass [kg] (default 4.54)")
+    parser.add_argument(
+        "--speed", type=positive_float("speed", "m/s", "speed_m_s"), required=True, help="impact speed [m/s]"
+    )
+    parser.add_argument(
+        "--stroke", type=positive_float("stroke", "m", "stroke_m"), help="pad stroke D [m] (required without --design)"
+    )
+    parser.add_argument(
+        "--mass", type=positive_float("mass", "kg", "mass_kg"), help="rigid head mass [kg] (default 4.54)"
+    )
     parser.add_argument(
         "--area",
-        type=positive_float("area", "m^2"),
-        help=f"loaded area of a conventional pad [m^2] (default {DROP_PIECE_AREA_M2}, the drop-test piece)",
+        type=positive_float("area", "m^2", "pad_area_m2"),
+        help="loaded area of a conventional pad [m^2] (default: the drop-test piece, 3.6e-3)",
     )
+    parser.add_argument(
+        "--design", metavar="DESIGN.json", help="drop onto this saved design's damper (its stroke and schedule)"
+    )
+    parser.add_argument("--location", help="the design's location to drop onto (needed when it has several)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
 
 
 def build_head(name: str, mass_kg: float | None):
+    from ..models.head import HYBRID_III_HEAD_MASS_KG, THIM, RigidHead
+
     if name == "rigid":
         return RigidHead(HYBRID_III_HEAD_MASS_KG if mass_kg is None else mass_kg)
     if mass_kg is not None:
@@ -49,6 +56,8 @@ def build_head(name: str, mass_kg: float | None):
 
 def head_parameters(head) -> dict:
     """The parameters used, with units in their names, so a result can be reproduced."""
+    from ..models.head import RigidHead
+
     if isinstance(head, RigidHead):
         return {"skull_mass_kg": head.mass_kg, "brain_mass_kg": 0.0}
     return {
@@ -60,25 +69,75 @@ def head_parameters(head) -> dict:
     }
 
 
-def run(args) -> int:
-    head = build_head(args.head, args.mass)
+def _drop_summary(sim, speed_m_s) -> dict:
+    """The drop's summary fields (one function, so that repeat calls share a compile)."""
+    from ..scenarios.drop import summarise
+
+    return _cache.fields(summarise(sim.simulate(speed_m_s)))
+
+
+def _design_pad(args):
+    """The fluid damper of ``--design`` at ``--location``, and that location's name."""
+    from ..io.design import read_design
+    from ..scenarios.matrix import pad_for_test
+
+    for flag, value in (("--stroke", args.stroke), ("--area", args.area)):
+        if value is not None:
+            fail(f"{flag} {value:g} does not apply with --design: the design sets the damper")
+    if args.pad != "liquid":
+        fail(f"--design describes a fluid damper: use it with --pad liquid (the default), not {args.pad!r}")
+    design = read_design(args.design)
+    names = design.location_names
+    location = args.location if args.location is not None else (names[0] if len(names) == 1 else None)
+    if location is None:
+        fail(f"design {args.design!r} has locations {', '.join(names)}; choose one with --location")
+    rows = design.location_rows([location])
+    return pad_for_test(design.design.pads(rows), 0), location
+
+
+def _pad(args, head):
+    """The pad ``args`` describe, and the design location it comes from (or None)."""
+    from ..models.pads.fluid import FluidDamper
+    from ..scenarios.helmets import single_pad
+    from ..scenarios.pad_drop import DROP_PIECE_AREA_M2
+
+    if args.design is not None:
+        return _design_pad(args)
+    if args.location is not None:
+        fail("--location picks a location of --design; give --design DESIGN.json")
+    if args.stroke is None:
+        fail("--stroke is required (the pad's stroke D [m]), unless --design gives the damper")
     if args.pad == "liquid":
         if args.area is not None:
             fail("--area applies to the conventional pads; the liquid damper's force is set by its orifice")
-        pad = FluidDamper.constant_force(head.total_mass_kg, args.stroke)
-    else:
-        pad = single_pad(args.pad, DROP_PIECE_AREA_M2 if args.area is None else args.area, args.stroke)
-    summary = eqx.filter_jit(lambda sim, v: summarise(sim.simulate(v)))(DropImpact(head, pad), args.speed)
-    if not bool(summary.solver_succeeded):
+        return FluidDamper.constant_force(head.total_mass_kg, args.stroke), None
+    return single_pad(args.pad, DROP_PIECE_AREA_M2 if args.area is None else args.area, args.stroke), None
+
+
+def run(args) -> int:
+    import jax.numpy as jnp
+
+    from ..models.head import RigidHead
+    from ..scenarios.drop import DropImpact
+
+    head = build_head(args.head, args.mass)
+    pad, location = _pad(args, head)
+    stroke_m = float(pad.max_stroke_m)
+    with _progress.phase(f"drop: simulating {args.speed:g} m/s", compiles=f"drop-{args.head}-{args.pad}"):
+        simulate = _cache.cached_jit("drop", _drop_summary)
+        # The speed as an array: one compiled program serves every speed.
+        summary = simulate(DropImpact(head, pad), jnp.asarray(args.speed, dtype=float))
+        succeeded, ended = bool(summary.solver_succeeded), bool(summary.impact_ended)
+    if not succeeded:
         fail("the ODE solver failed (step limit reached); no result was produced", EXIT_SOLVER_FAILURE)
-    if not bool(summary.impact_ended):
+    if not ended:
         fail("the head did not stop within the 1 s horizon; no result was produced", EXIT_SOLVER_FAILURE)
     rigid = isinstance(head, RigidHead)
     payload = {
         "speed_m_s": args.speed,
-        "max_stroke_m": args.stroke,
+        "max_stroke_m": stroke_m,
         "peak_force_N": summary.peak_force_N,
-        "constant_force_N": head.total_mass_kg * args.speed**2 / (2 * args.stroke),
+        "constant_force_N": head.total_mass_kg * args.speed**2 / (2 * stroke_m),
         "peak_accel_g": summary.peak_accel_g,
         "stroke_used_m": summary.stroke_used_m,
         "duration_s": summary.duration_s,
@@ -99,6 +158,7 @@ def run(args) -> int:
         },
         "head": {**head_parameters(head), "model": args.head},
         "pad": {"model": args.pad, **_pad_parameters(pad)},
+        "design": None if args.design is None else {"file": args.design, "location": location},
     }
     emit(payload, args.json, _render)
     return 0
@@ -107,6 +167,12 @@ def run(args) -> int:
 def _pad_parameters(pad) -> dict:
     """The pad's scalar parameters by field name (units in the names)."""
     return {name: value for name, value in vars(pad).items() if hasattr(value, "shape") and value.shape == ()}
+
+
+def _pad_words(p: dict) -> str:
+    if p["design"] is None:
+        return f"{p['pad']['model']} pad"
+    return f"design {p['design']['file']} at location {p['design']['location']}"
 
 
 def _restitution_line(p: dict) -> str:
@@ -124,8 +190,7 @@ def _rebound_when(p: dict) -> str:
 
 def _render(p: dict) -> str:
     lines = [
-        f"drop: {p['head']['model']} head at {p['speed_m_s']} m/s "
-        f"onto {p['pad']['model']} pad, stroke {p['max_stroke_m']} m",
+        f"drop: {p['head']['model']} head at {p['speed_m_s']} m/s onto {_pad_words(p)}, stroke {p['max_stroke_m']:g} m",
         f"  peak force            {p['peak_force_N']:.1f} N  (constant-force level {p['constant_force_N']:.1f} N)",
         f"  peak acceleration     {p['peak_accel_g']:.2f} g",
         f"  stroke used           {p['stroke_used_m'] * 1e3:.2f} mm{'  BOTTOMED OUT' if p['bottomed_out'] else ''}",

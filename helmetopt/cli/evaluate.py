@@ -1,16 +1,23 @@
 """``helmetopt evaluate``: one helmet over the 24-test NFL linear-impactor matrix."""
 
-import equinox as eqx
-import numpy as np
+import argparse
 
-from .._validate import require_choice
-from ..io.design import read_design
-from ..metrics.risk import RISK_FUNCTIONS
-from ..scenarios.helmets import HELMET_MASS_KG, HELMETS, helmet_pads
-from ..scenarios.matrix import REPORTING_SOLVER, evaluate_matrix, load_test_matrix
-from ..scenarios.scoring import score_helmet
-from ..solvers import solver_record
-from ._common import EXIT_SOLVER_FAILURE, emit, fail
+from . import _cache, _progress
+from ._common import EXIT_SOLVER_FAILURE, LazyChoices, emit, fail
+
+HELMETS = LazyChoices("helmetopt.scenarios.helmets", "HELMETS")
+
+
+def helmet_name(text: str) -> str:
+    """argparse type: a built-in helmet, or the error that lists them."""
+    from .._validate import InputError, require_choice
+
+    try:
+        require_choice("helmet", text, HELMETS)
+    except InputError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+    return text
+
 
 ROW_METRICS = (
     "peak_linear_accel_g",
@@ -27,7 +34,14 @@ ROW_METRICS = (
 
 def register(commands) -> None:
     parser = commands.add_parser("evaluate", help="score a helmet over the NFL linear-impactor test matrix")
-    parser.add_argument("--helmet", required=True, help=f"helmet technology: {', '.join(HELMETS)}")
+    parser.add_argument(
+        "--helmet",
+        required=True,
+        type=helmet_name,
+        choices=HELMETS,
+        metavar="HELMET",
+        help="helmet technology: %(choices)s",
+    )
     parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
     parser.add_argument(
         "--location", action="append", help="print only these locations (repeatable); scores use all 24 tests"
@@ -36,19 +50,63 @@ def register(commands) -> None:
     parser.set_defaults(run=run)
 
 
-def run(args) -> int:
-    require_choice("helmet", args.helmet, HELMETS)
+def _matrix_metrics(matrix, pads, solver) -> dict:
+    """The matrix's per-test metrics by name (one function, so that calls share a compile)."""
+    from ..scenarios.matrix import evaluate_matrix
+
+    return _cache.fields(evaluate_matrix(matrix, pads, solver))
+
+
+def evaluate_helmet(helmet: str, design_file: str | None = None):
+    """``(matrix, metrics, score)`` of helmet ``helmet`` (or, with ``design_file``, of that
+    fluid-damper design) over the 24-test matrix, simulated by the reporting solver.
+    Exits with the solver-failure code if any test fails."""
+    import numpy as np
+
+    from ..io.design import read_design
+    from ..scenarios.helmets import helmet_pads
+    from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
+    from ..scenarios.scoring import score_helmet
+
     matrix = load_test_matrix()
+    pads = helmet_pads(helmet, matrix) if design_file is None else read_design(design_file).pads(matrix)
+    label = helmet if design_file is None else design_file
+    with _progress.phase(
+        f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix", compiles="evaluate-matrix"
+    ):
+        metrics = _cache.cached_jit("evaluate", _matrix_metrics)(matrix, pads, REPORTING_SOLVER)
+        succeeded = np.asarray(metrics.solver_succeeded)
+    if not bool(np.all(succeeded)):
+        failed = [label for label, ok in zip(matrix.test_labels(), succeeded) if not ok]
+        fail(f"the ODE solver failed for {', '.join(failed)}; no result was produced", EXIT_SOLVER_FAILURE)
+    return matrix, metrics, score_helmet(metrics)
+
+
+def expected_concussions(score) -> dict:
+    """Risk function -> expected concussions over the tests, its 95 % band and source."""
+    from ..metrics.risk import RISK_FUNCTIONS
+
+    expected = {}
+    for name, value in score.expected_concussions.items():
+        band = None if value.lower is None else [value.lower, value.upper]
+        expected[name] = {"expected": value.expected, "ci95": band, "source": RISK_FUNCTIONS[name].source}
+    return expected
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from .._validate import require_choice
+    from ..scenarios.helmets import HELMET_MASS_KG
+    from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
+    from ..solvers import solver_record
+
+    names = load_test_matrix().location_names
     for name in args.location or []:
-        require_choice("location", name, matrix.location_names)
+        require_choice("location", name, names)
     if args.design is not None and args.helmet != "liquid":
         fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
-    pads = helmet_pads(args.helmet, matrix) if args.design is None else read_design(args.design).pads(matrix)
-    metrics = eqx.filter_jit(evaluate_matrix)(matrix, pads, REPORTING_SOLVER)
-    if not bool(np.all(metrics.solver_succeeded)):
-        failed = [label for label, ok in zip(matrix.test_labels(), np.asarray(metrics.solver_succeeded)) if not ok]
-        fail(f"the ODE solver failed for {', '.join(failed)}; no result was produced", EXIT_SOLVER_FAILURE)
-    score = score_helmet(metrics)
+    matrix, metrics, score = evaluate_helmet(args.helmet, args.design)
     shown = set(args.location or matrix.location_names)
     rows = [
         {
@@ -59,10 +117,6 @@ def run(args) -> int:
         for i, (loc, speed) in enumerate(zip(np.asarray(matrix.location_index), np.asarray(matrix.speed_m_s)))
         if matrix.location_names[int(loc)] in shown
     ]
-    expected = {}
-    for name, value in score.expected_concussions.items():
-        band = None if value.lower is None else [value.lower, value.upper]
-        expected[name] = {"expected": value.expected, "ci95": band, "source": RISK_FUNCTIONS[name].source}
     payload = {
         "helmet": args.helmet,
         "design_file": args.design,
@@ -70,7 +124,7 @@ def run(args) -> int:
         "solver": solver_record(REPORTING_SOLVER),
         "tests": rows,
         "combined_metric": score.combined_metric,
-        "expected_concussions": expected,
+        "expected_concussions": expected_concussions(score),
         "note": (
             "planar reduced-order model of the NFL linear-impactor test; assumed geometry calibrated "
             "towards the paper's CM normalisers (docs/model.md section 5.2)"

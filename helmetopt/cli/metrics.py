@@ -12,12 +12,6 @@ laboratories report head kinematics; DAMAGE then matches the DAMAGE authors' ref
 implementation (:func:`helmetopt.metrics.brain.damage`).
 """
 
-from ..io.signals import read_signal_csv
-from ..metrics.brain import brain_injury_criterion, damage
-from ..metrics.filters import cfc_filter
-from ..metrics.kinematics import angular_acceleration, hic15, hic36, peak_resultant, resultant
-from ..metrics.risk import RISK_FUNCTIONS
-from ..metrics.sampling import uniform_sample_interval_s
 from ._common import emit
 
 J211_CLASSES = (60, 180, 600, 1000)
@@ -46,6 +40,12 @@ def register(commands) -> None:
 
 def measure(signal, cfc_class: int | None) -> dict:
     """Every metric the record supports, keyed with units in the names."""
+    from ..metrics.brain import brain_injury_criterion, damage
+    from ..metrics.filters import cfc_filter
+    from ..metrics.kinematics import angular_acceleration, hic15, hic36, peak_resultant, resultant
+    from ..metrics.risk import RISK_FUNCTIONS
+    from ..metrics.sampling import uniform_sample_interval_s
+
     time_s = signal.time_s
     sample_rate_hz = 1.0 / float(uniform_sample_interval_s(time_s))
     accel_g = signal.linear_accel_g
@@ -84,6 +84,8 @@ def measure(signal, cfc_class: int | None) -> dict:
 
 
 def run(args) -> int:
+    from ..io.signals import read_signal_csv
+
     metrics = measure(read_signal_csv(args.csv), args.cfc)
     emit({"csv": args.csv, **metrics}, args.json, _render)
     return 0

@@ -2,9 +2,10 @@
 
 from pathlib import Path
 
-from ..models.neck import HybridIIIHeadNeck
-from ..scenarios.neck_pendulum import MODES, certification_report, load_pendulum_test
-from ._common import EXIT_SOLVER_FAILURE, emit, fail
+from . import _progress
+from ._common import EXIT_SOLVER_FAILURE, LazyChoices, emit, fail
+
+MODES = LazyChoices("helmetopt.scenarios.neck_pendulum", "MODES", extra=("both",))
 
 REPORTED = (
     "mode",
@@ -26,19 +27,23 @@ def register(commands) -> None:
     parser = commands.add_parser(
         "neck-certification", help="simulate the Hybrid III neck pendulum test (49 CFR 572.33)"
     )
-    parser.add_argument("--mode", choices=MODES + ("both",), default="both", help="test mode [both]")
+    parser.add_argument("--mode", choices=MODES, default="both", metavar="MODE", help="test mode: %(choices)s [both]")
     parser.add_argument("--plot", metavar="FILE", help="write the rotation and moment histories to this PNG")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
 
 
 def run(args) -> int:
+    from ..models.neck import HybridIIIHeadNeck
+    from ..scenarios.neck_pendulum import MODES, certification_report, load_pendulum_test
+
     plot = Path(args.plot) if args.plot else None
     if plot is not None and (plot.is_dir() or not plot.parent.is_dir()):
         fail(f"--plot {args.plot}: give a PNG file path in an existing folder")
     head_neck = HybridIIIHeadNeck.from_toml()
     modes = MODES if args.mode == "both" else (args.mode,)
-    reports = [certification_report(head_neck, load_pendulum_test(mode)) for mode in modes]
+    with _progress.phase(f"neck-certification: simulating {', '.join(modes)}", compiles="neck-certification"):
+        reports = [certification_report(head_neck, load_pendulum_test(mode)) for mode in modes]
     if any(not report["solver_succeeded"] for report in reports):
         fail("the pendulum simulation did not converge", EXIT_SOLVER_FAILURE)
     if plot is not None:

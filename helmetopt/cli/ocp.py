@@ -3,12 +3,11 @@
 import argparse
 import time
 
-import jax
-
-from ..optimize.casadi_ref import solve_casadi
-from ..optimize.ocp import DIRECTIONS, FORMULATIONS, OBJECTIVES, ForceOCP, ImpactCase
-from ._common import emit, positive_float
+from . import _progress
+from ._common import LazyChoices, emit, positive_float, stdout_to_stderr
 from .drop import head_parameters
+
+_OCP = "helmetopt.optimize.ocp"
 
 
 def _positive_int(text: str) -> int:
@@ -24,16 +23,32 @@ def _positive_int(text: str) -> int:
 def register(commands) -> None:
     parser = commands.add_parser("ocp", help="optimal impact force on THIM (paper claim 1)")
     parser.add_argument(
-        "--direction", choices=sorted(DIRECTIONS), required=True, help="ap: front 0.45 kg skull; lr: side 0.25 kg"
+        "--direction",
+        choices=LazyChoices(_OCP, "DIRECTIONS", sort=True),
+        metavar="DIRECTION",
+        required=True,
+        help="%(choices)s; ap: front 0.45 kg skull, lr: side 0.25 kg",
     )
-    parser.add_argument("--speed", type=positive_float("speed", "m/s"), required=True, help="impact speed v0 [m/s]")
-    parser.add_argument("--stroke", type=positive_float("stroke", "m"), required=True, help="pad stroke D [m]")
+    parser.add_argument(
+        "--speed", type=positive_float("speed", "m/s", "speed_m_s"), required=True, help="impact speed v0 [m/s]"
+    )
+    parser.add_argument(
+        "--stroke", type=positive_float("stroke", "m", "stroke_m"), required=True, help="pad stroke D [m]"
+    )
     parser.add_argument("--nodes", type=_positive_int, default=40, help="force intervals N (default 40)")
     parser.add_argument(
-        "--formulation", choices=FORMULATIONS, default="wellposed", help="paper (ill-posed) or wellposed"
+        "--formulation",
+        choices=LazyChoices(_OCP, "FORMULATIONS"),
+        metavar="FORMULATION",
+        default="wellposed",
+        help="%(choices)s: paper (ill-posed) or wellposed [wellposed]",
     )
     parser.add_argument(
-        "--objective", choices=OBJECTIVES, default="elastic", help="delta: max |x_b-x_s|; elastic: max |x_1-x_s|"
+        "--objective",
+        choices=LazyChoices(_OCP, "OBJECTIVES"),
+        metavar="OBJECTIVE",
+        default="elastic",
+        help="%(choices)s; delta: max |x_b-x_s|, elastic: max |x_1-x_s| [elastic]",
     )
     parser.add_argument(
         "--solver", choices=("jax", "casadi"), default="jax", help="JAX augmented Lagrangian or CasADi/IPOPT"
@@ -43,14 +58,23 @@ def register(commands) -> None:
 
 
 def run(args) -> int:
+    import jax
+
+    from ..optimize.ocp import DIRECTIONS, ForceOCP, ImpactCase
+
     problem = ForceOCP(formulation=args.formulation, objective=args.objective, num_intervals=args.nodes)
     case = ImpactCase(DIRECTIONS[args.direction](), args.speed, args.stroke)
     start = time.perf_counter()
     if args.solver == "casadi":
-        solution = solve_casadi(problem, case)
+        from ..optimize.casadi_ref import solve_casadi
+
+        # IPOPT writes to file descriptor 1 from C; stdout carries only the result.
+        with _progress.phase(f"ocp: solving with IPOPT, {args.nodes} intervals"), stdout_to_stderr():
+            solution = solve_casadi(problem, case)
     else:
-        solution = jax.block_until_ready(problem.solve_batch(jax.tree.map(lambda leaf: leaf[None], case)))
-        solution = jax.tree.map(lambda leaf: leaf[0], solution)
+        with _progress.phase(f"ocp: solving, {args.nodes} intervals", compiles=f"ocp-{args.nodes}"):
+            solution = jax.block_until_ready(problem.solve_batch(jax.tree.map(lambda leaf: leaf[None], case)))
+            solution = jax.tree.map(lambda leaf: leaf[0], solution)
     payload = {
         "direction": args.direction,
         "speed_m_s": args.speed,

@@ -2,7 +2,6 @@
 and stroke (config reference: :mod:`helmetopt.io.config`)."""
 
 import dataclasses
-import sys
 from pathlib import Path
 
 import equinox as eqx
@@ -19,6 +18,7 @@ from ..optimize.objectives import evaluate_design
 from ..optimize.problem import build_problem
 from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
 from ..scenarios.scoring import score_helmet
+from . import _progress
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
 REPORTED_METRICS = (
@@ -50,7 +50,9 @@ def register(commands) -> None:
     parser.add_argument(
         "--init", type=Path, metavar="DESIGN.json", help="start from a saved design (overrides [design] init)"
     )
-    parser.add_argument("--stroke", type=positive_float("stroke", "m"), help="fix the stroke D [m] (both bounds)")
+    parser.add_argument(
+        "--stroke", type=positive_float("stroke", "m", "stroke_m"), help="fix the stroke D [m] (both bounds)"
+    )
     parser.add_argument("--no-resume", action="store_true", help="ignore and overwrite an existing checkpoint")
     parser.add_argument("--json", action="store_true", help="print one JSON summary object")
     parser.set_defaults(run=run)
@@ -107,7 +109,7 @@ def run(args) -> int:
     checkpoint = out / "checkpoint.npz" if config.output.checkpoint else None
     if checkpoint is not None and args.no_resume and checkpoint.exists():
         checkpoint.unlink()
-    progress = (lambda line: sys.stderr.write(line + "\n")) if not args.json else (lambda line: None)
+    progress = _progress.say
     try:
         result = optimize(
             problem.design,

@@ -14,6 +14,7 @@ from ..scenarios.matrix import load_test_matrix
 from ..scenarios.sampling import ImpactDistribution
 from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, SWEEP_SOLVER, run_sweep
 from ..solvers import solver_record
+from . import _progress
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
 
@@ -31,10 +32,16 @@ def register(commands) -> None:
     parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
     parser.add_argument("--chunk", type=_positive_int, default=4096, help="impacts per compiled batch (memory bound)")
     parser.add_argument("--seed", type=int, default=0, help="random seed")
-    parser.add_argument("--median-speed", type=positive_float("median speed", "m/s"), default=6.5, help="[m/s]")
+    parser.add_argument(
+        "--median-speed", type=positive_float("median speed", "m/s", "speed_m_s"), default=6.5, help="[m/s]"
+    )
     parser.add_argument("--speed-log-sd", type=positive_float("log-speed sd", ""), default=0.25, help="[-]")
-    parser.add_argument("--min-speed", type=positive_float("minimum speed", "m/s"), default=3.0, help="[m/s]")
-    parser.add_argument("--max-speed", type=positive_float("maximum speed", "m/s"), default=11.0, help="[m/s]")
+    parser.add_argument(
+        "--min-speed", type=positive_float("minimum speed", "m/s", "speed_m_s"), default=3.0, help="[m/s]"
+    )
+    parser.add_argument(
+        "--max-speed", type=positive_float("maximum speed", "m/s", "speed_m_s"), default=11.0, help="[m/s]"
+    )
     parser.add_argument("--out", default="results/sweep", help="output folder (summary JSON, histogram PNG)")
     parser.add_argument("--distributed", action="store_true", help="call jax.distributed.initialize() first")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
@@ -54,7 +61,9 @@ def run(args) -> int:
         return helmet_pads(args.helmet, batch) if design is None else design.pads(batch)
 
     try:
-        stats = run_sweep(matrix, pads_for, args.samples, args.chunk, args.seed, distribution, progress=True)
+        stats = run_sweep(
+            matrix, pads_for, args.samples, args.chunk, args.seed, distribution, progress=_progress.enabled()
+        )
     except RuntimeError as error:
         fail(str(error), EXIT_SOLVER_FAILURE)
     summary = {

@@ -14,6 +14,7 @@ import tomllib
 import typing
 from pathlib import Path
 
+from .._plausibility import implausible_config
 from .._validate import InputError
 from ..metrics.risk import RISK_FUNCTIONS
 from ..models.head import HYBRID_III_HEAD_MASS_KG
@@ -227,6 +228,8 @@ def validate(config: Config) -> Config:
         f"must be > 0, got {d.hydraulic_constant_N_s2_m2}",
     )
     _require(d.min_stroke_m > 0, "[design] min_stroke_m", f"must be > 0 [m], got {d.min_stroke_m}")
+    for key, message in implausible_config(config):  # unit slips, e.g. a stroke in mm
+        _require(False, key, message)
     _require(
         d.min_stroke_m <= d.max_stroke_m,
         "[design] min_stroke_m",

@@ -94,7 +94,7 @@ def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None
     opti.set_initial(final_time, 1.0)
     opti.set_initial(bound, 1.0)
     opti.set_initial(states, (guess / state_scale).T)
-    options = {"print_level": 0, "max_iter": 3000, "tol": 1e-10, **(ipopt_options or {})}
+    options = {"print_level": 0, "sb": "yes", "max_iter": 3000, "tol": 1e-10, **(ipopt_options or {})}
     opti.solver("ipopt", {"expand": True, "print_time": False}, options)
     try:
         solution = opti.solve()

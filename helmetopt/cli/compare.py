@@ -1,0 +1,139 @@
+"""``helmetopt compare``: designs (or built-in helmets) side by side on the 24-test
+matrix, simulated as ``helmetopt evaluate`` simulates them."""
+
+from . import _progress
+from ._common import emit, fail
+from .evaluate import evaluate_helmet, expected_concussions
+
+MEAN_METRICS = {
+    "mean_damage": ("damage", "mean DAMAGE"),
+    "mean_peak_angular_accel_rad_s2": ("peak_angular_accel_rad_s2", "mean peak alpha [rad/s^2]"),
+    "mean_peak_angular_velocity_rad_s": ("peak_angular_velocity_rad_s", "mean peak omega [rad/s]"),
+    "mean_hic15": ("hic15", "mean HIC15"),
+    "mean_peak_linear_accel_g": ("peak_linear_accel_g", "mean peak accel [g]"),
+}
+"""Summary key -> (per-test metric it averages, label in the table)."""
+PER_TEST = ("damage", "peak_angular_accel_rad_s2", "hic15")
+
+
+def register(commands) -> None:
+    parser = commands.add_parser(
+        "compare", help="compare designs or helmets on the 24-test matrix (CM, DAMAGE, HIC15, concussions)"
+    )
+    parser.add_argument(
+        "designs",
+        nargs="+",
+        metavar="DESIGN",
+        help="a design.json, or a built-in helmet (foam, cone, air, beam, liquid); differences are against the first",
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(run=run)
+
+
+def difference_percent(value: float, reference: float) -> float | None:
+    """``100 (value - reference) / |reference|``; None where the reference is 0."""
+    return None if reference == 0 else 100.0 * (value - reference) / abs(reference)
+
+
+def _entry(name: str) -> tuple[str, str | None]:
+    """``(helmet, design file)`` of a command-line entry."""
+    from pathlib import Path
+
+    from ..scenarios.helmets import HELMETS
+
+    if name in HELMETS:
+        return name, None
+    if not Path(name).is_file():
+        fail(f"{name!r} is neither a design file nor a built-in helmet ({', '.join(HELMETS)})")
+    return "liquid", name
+
+
+def _labels(names: list[str]) -> list[str]:
+    """The entries as given, a repeated one numbered (``beam``, ``beam (2)``)."""
+    labels = []
+    for name in names:
+        count = sum(1 for given in names[: len(labels)] if given == name)
+        labels.append(name if count == 0 else f"{name} ({count + 1})")
+    return labels
+
+
+def summarise(metrics, score) -> dict:
+    """The headline numbers of one helmet over the matrix."""
+    import numpy as np
+
+    return {
+        "combined_metric": float(score.combined_metric),
+        **{key: float(np.mean(getattr(metrics, metric))) for key, (metric, _) in MEAN_METRICS.items()},
+        "expected_concussions": {name: e["expected"] for name, e in expected_concussions(score).items()},
+    }
+
+
+def run(args) -> int:
+    import numpy as np
+
+    if len(args.designs) < 2:
+        fail("give at least two designs or helmets to compare")
+    entries = [_entry(name) for name in args.designs]
+    names = _labels(args.designs)
+    results = []
+    for i, ((helmet, design), name) in enumerate(zip(entries, names), start=1):
+        _progress.say(f"compare: {i}/{len(entries)} {name}")
+        results.append(evaluate_helmet(helmet, design))
+    matrix = results[0][0]
+    summaries = {name: summarise(metrics, score) for name, (_, metrics, score) in zip(names, results)}
+    reference = summaries[names[0]]
+    differences = {}
+    for name, summary in list(summaries.items())[1:]:
+        scalars = {key: value for key, value in summary.items() if key != "expected_concussions"}
+        differences[name] = {key: difference_percent(value, reference[key]) for key, value in scalars.items()}
+        differences[name]["expected_concussions"] = {
+            risk: difference_percent(value, reference["expected_concussions"][risk])
+            for risk, value in summary["expected_concussions"].items()
+        }
+    tests = [
+        {
+            "test": label,
+            **{
+                name: {metric: float(np.asarray(getattr(metrics, metric))[t]) for metric in PER_TEST}
+                for name, (_, metrics, _) in zip(names, results)
+            },
+        }
+        for t, label in enumerate(matrix.test_labels())
+    ]
+    payload = {
+        "designs": names,
+        "reference": names[0],
+        "summary": summaries,
+        "difference_percent": differences,
+        "tests": tests,
+    }
+    emit(payload, args.json, _render)
+    return 0
+
+
+def _percent(value) -> str:
+    return "n/a" if value is None else f"{value:+.2f} %"
+
+
+def _render(p: dict) -> str:
+    names = p["designs"]
+    width = max(14, *(len(name) for name in names))
+    lines = [
+        f"compare: {', '.join(names)} on the 24-test matrix (differences against {p['reference']})",
+        f"  {'':30}"
+        + "".join(f" {name:>{width}}" for name in names)
+        + "".join(f" {'vs ' + name:>{width}}" for name in names[1:]),
+    ]
+    rows = [("combined_metric", "combined metric (eq. 8)")] + [(key, label) for key, (_, label) in MEAN_METRICS.items()]
+    for key, label in rows:
+        values = "".join(f" {p['summary'][name][key]:>{width}.4g}" for name in names)
+        diffs = "".join(f" {_percent(p['difference_percent'][name][key]):>{width}}" for name in names[1:])
+        lines.append(f"  {label:30}{values}{diffs}")
+    lines.append("  expected concussions over the 24 tests:")
+    for risk in p["summary"][names[0]]["expected_concussions"]:
+        values = "".join(f" {p['summary'][name]['expected_concussions'][risk]:>{width}.4g}" for name in names)
+        diffs = "".join(
+            f" {_percent(p['difference_percent'][name]['expected_concussions'][risk]):>{width}}" for name in names[1:]
+        )
+        lines.append(f"    {risk:28}{values}{diffs}")
+    return "\n".join(lines)
