@@ -11,6 +11,7 @@ from helmetopt._validate import InputError
 from helmetopt.io.drop_csv import read_drop_csv, reconstruct_drop
 from helmetopt.models.head import RigidHead
 from helmetopt.models.pads import FoamPad
+from helmetopt.optimize.fit_uncertainty import fit_uncertainty
 from helmetopt.optimize.pad_fit import fit_pad
 from helmetopt.scenarios.drop import STANDARD_GRAVITY_M_S2, DropImpact
 
@@ -43,7 +44,18 @@ def records(tmp_path_factory):
             path, np.column_stack([time, accel, force]), delimiter=",", header="time_s,accel_m_s2,force_N", comments=""
         )
         out.append(reconstruct_drop(*read_drop_csv(path), impact_speed_m_s=speed))
+        CSV_PATHS.append(path)
     return out
+
+
+CSV_PATHS = []
+"""The records' CSV files, as the fixture wrote them (for the command-line test)."""
+
+
+@pytest.fixture(scope="module")
+def fit(records):
+    samples = [record.force_samples() for record in records]
+    return fit_pad(foam(START), samples, list(TRUE), adam_steps=100, lbfgs_steps=60)
 
 
 def test_reconstructed_stroke_matches_the_simulated_one(records):
@@ -54,9 +66,7 @@ def test_reconstructed_stroke_matches_the_simulated_one(records):
     assert float(record.stroke_rate_m_s[0]) == pytest.approx(5.5, rel=1e-12)
 
 
-def test_fit_recovers_known_parameters_from_noisy_drops(records):
-    samples = [record.force_samples() for record in records]
-    fit = fit_pad(foam(START), samples, list(TRUE), adam_steps=100, lbfgs_steps=60)
+def test_fit_recovers_known_parameters_from_noisy_drops(fit):
     recovered = {name: float(value) for name, value in fit.values.items()}
     # Plateau and onset shape every sample; the unloading branch is short and noisy;
     # densification shows only in the last millimetres of the 5.5 m/s drop.
@@ -84,3 +94,47 @@ def test_csv_without_the_force_column_is_rejected(tmp_path):
     path.write_text("time_s,accel_m_s2\n0,1\n")
     with pytest.raises(InputError, match="missing column\\(s\\) force_N"):
         read_drop_csv(path)
+
+
+def test_standard_errors_cover_the_truth_and_rank_the_parameters(fit, records):
+    uncertainty = fit_uncertainty(fit, [record.force_samples() for record in records])
+    error = dict(zip(uncertainty.names, uncertainty.standard_error))
+    # Noise in the force is what the errors describe: the three parameters the whole
+    # record shapes lie within 4 of them. Densification shows only in the last
+    # millimetres, where the doubly integrated stroke has drifted (a bias the errors do
+    # not hold; the module docstring says so), so it is not checked here.
+    for name in ("plateau_stress_Pa", "yield_fraction", "return_fraction"):
+        assert abs(float(fit.values[name]) - TRUE[name]) < 4 * error[name], name
+    relative = dict(zip(uncertainty.names, uncertainty.relative_error))
+    # The plateau shapes every sample; densification shows only in the last millimetres.
+    assert relative["plateau_stress_Pa"] < relative["densification_ratio"]
+    corr = uncertainty.correlation
+    assert np.allclose(np.diag(corr), 1.0) and np.allclose(corr, corr.T) and np.all(np.abs(corr) <= 1 + 1e-9)
+
+
+def test_fit_pad_cli_writes_the_fit_its_errors_and_a_plot(records, tmp_path, capsys):
+    import json
+
+    from helmetopt.cli import main
+    from helmetopt.scenarios.helmets import single_pad
+
+    args = ["fit-pad", *map(str, CSV_PATHS), "--pad", "foam", "--stroke", "0.035", "--area", "3.6e-3"]
+    args += ["--speed", *map(str, SPEEDS), "--adam-steps", "0", "--lbfgs-steps", "0", "--out", str(tmp_path), "--json"]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    start = single_pad("foam", 3.6e-3, 0.035)
+    for name, entry in out["fitted"].items():  # no steps: the fit stays at the built-in foam
+        assert entry["value"] == pytest.approx(float(getattr(start, name)), rel=1e-12)
+        assert 0 < entry["standard_error"] < entry["value"]
+    assert json.loads((tmp_path / "fit.json").read_text())["fitted"] == out["fitted"]
+    assert (tmp_path / "fit.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_csv_columns_are_mapped_and_a_bad_row_is_named(tmp_path):
+    path = tmp_path / "renamed.csv"
+    path.write_text("t,a,F\n" + "".join(f"{i},{i},{i}\n" for i in range(9)) + "9,x,9\n")
+    with pytest.raises(InputError, match="row 11 needs numbers in t, a, F"):
+        read_drop_csv(path, {"time_s": "t", "accel_m_s2": "a", "force_N": "F"})
+    path.write_text("t,a,F\n" + "".join(f"{i},{2 * i},{3 * i}\n" for i in range(9)))
+    time, accel, force = read_drop_csv(path, {"time_s": "t", "accel_m_s2": "a", "force_N": "F"})
+    assert time.tolist() == list(range(9)) and accel[-1] == 16 and force[-1] == 24

@@ -12,7 +12,7 @@ from .._errors import InputError
 from . import _cache, _progress
 from ._common import fail
 
-COMMANDS = ("drop", "evaluate", "compare", "metrics", "ocp", "optimize", "export", "sweep", "neck")
+COMMANDS = ("drop", "evaluate", "compare", "metrics", "ocp", "optimize", "export", "sweep", "neck", "fit_pad")
 """Command modules, in the order ``--help`` lists them."""
 
 DEFERRED = {

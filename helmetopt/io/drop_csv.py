@@ -47,22 +47,33 @@ class DropRecord(eqx.Module):
         )
 
 
-def read_drop_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The three columns of a drop-test CSV; one-line :class:`InputError` on bad input."""
+def read_drop_csv(path: str | Path, columns: dict[str, str] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three columns of a drop-test CSV; one-line :class:`InputError` on bad input.
+    ``columns`` maps a name of :data:`COLUMNS` to the file's header for it (e.g.
+    ``{"time_s": "t"}``); the values are read as they are, in the units the names say."""
     try:
         with Path(path).open(newline="") as handle:
             rows = list(csv.reader(handle))
     except (OSError, UnicodeDecodeError) as error:
         raise InputError(f"cannot read drop-test file {str(path)!r}: {error}") from None
     header = [name.strip() for name in rows[0]] if rows else []
-    missing = [name for name in COLUMNS if name not in header]
+    wanted = [(columns or {}).get(name, name) for name in COLUMNS]
+    missing = [name for name in wanted if name not in header]
     if missing:
-        raise InputError(f"{path}: missing column(s) {', '.join(missing)}; required: {', '.join(COLUMNS)}")
-    index = [header.index(name) for name in COLUMNS]
-    try:
-        values = np.asarray([[float(row[i]) for i in index] for row in rows[1:] if row], dtype=float)
-    except (ValueError, IndexError):
-        raise InputError(f"{path}: every row needs numbers in {', '.join(COLUMNS)}") from None
+        raise InputError(
+            f"{path}: missing column(s) {', '.join(missing)}; required: {', '.join(wanted)} "
+            f"(the file has {', '.join(header) or 'no header'})"
+        )
+    index = [header.index(name) for name in wanted]
+    values = []
+    for number, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue
+        try:
+            values.append([float(row[i]) for i in index])
+        except (ValueError, IndexError):
+            raise InputError(f"{path}: row {number} needs numbers in {', '.join(wanted)}, got {row}") from None
+    values = np.asarray(values, dtype=float).reshape(-1, len(COLUMNS))
     if values.shape[0] < 8:
         raise InputError(
             f"{path}: only {values.shape[0]} rows; a drop record needs many samples (the paper used 10 kHz)"

@@ -172,3 +172,21 @@ def plot_neck_certification(path: Path, reports: list[dict]) -> None:
     fig.suptitle("Hybrid III neck pendulum test (49 CFR 572.33)", fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
+
+
+def plot_pad_fit(path: Path, traces: list[tuple], pad: str) -> None:
+    """Measured (solid) against fitted (dashed) force, against stroke and against time:
+    ``traces`` holds ``(time_s, stroke_m, measured_force_N, fitted_force_N)`` per drop."""
+    fig = Figure(figsize=(10, 4))
+    by_stroke, by_time = fig.subplots(1, 2)
+    for i, (time_s, stroke_m, measured, fitted) in enumerate(traces):
+        colour = f"C{i % 10}"
+        by_stroke.plot(1e3 * stroke_m, measured, color=colour, label=f"drop {i + 1} measured")
+        by_stroke.plot(1e3 * stroke_m, fitted, "--", color=colour, label=f"drop {i + 1} fitted")
+        by_time.plot(1e3 * time_s, measured, color=colour)
+        by_time.plot(1e3 * time_s, fitted, "--", color=colour)
+    by_stroke.set(xlabel="stroke [mm]", ylabel="force [N]", title=f"{pad} pad: force vs stroke")
+    by_time.set(xlabel="time from contact [ms]", ylabel="force [N]", title="force vs time")
+    by_stroke.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
