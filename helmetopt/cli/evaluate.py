@@ -57,6 +57,13 @@ def _matrix_metrics(matrix, pads, solver) -> dict:
     return _cache.fields(evaluate_matrix(matrix, pads, solver))
 
 
+def _helmet_metrics(matrix, helmet: str, solver) -> dict:
+    """:func:`_matrix_metrics` of a built-in helmet's pads."""
+    from ..scenarios.helmets import helmet_pads
+
+    return _matrix_metrics(matrix, helmet_pads(helmet, matrix), solver)
+
+
 def evaluate_helmet(helmet: str, design_file: str | None = None):
     """``(matrix, metrics, score)`` of helmet ``helmet`` (or, with ``design_file``, of that
     fluid-damper design) over the 24-test matrix, simulated by the reporting solver.
@@ -64,17 +71,19 @@ def evaluate_helmet(helmet: str, design_file: str | None = None):
     import numpy as np
 
     from ..io.design import read_design
-    from ..scenarios.helmets import helmet_pads
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
     from ..scenarios.scoring import score_helmet
 
     matrix = load_test_matrix()
-    pads = helmet_pads(helmet, matrix) if design_file is None else read_design(design_file).pads(matrix)
     label = helmet if design_file is None else design_file
+    pads = None if design_file is None else read_design(design_file).pads(matrix)
     with _progress.phase(
         f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix", compiles="evaluate-matrix"
     ):
-        metrics = _cache.cached_jit("evaluate", _matrix_metrics)(matrix, pads, REPORTING_SOLVER)
+        if pads is None:  # a built-in helmet's pads are built inside the program: no eager compiles
+            metrics = _cache.cached_jit("evaluate-helmet", _helmet_metrics)(matrix, helmet, REPORTING_SOLVER)
+        else:
+            metrics = _cache.cached_jit("evaluate", _matrix_metrics)(matrix, pads, REPORTING_SOLVER)
         succeeded = np.asarray(metrics.solver_succeeded)
     if not bool(np.all(succeeded)):
         failed = [label for label, ok in zip(matrix.test_labels(), succeeded) if not ok]
