@@ -66,8 +66,9 @@ def run(args) -> int:
     case = ImpactCase(DIRECTIONS[args.direction](), args.speed, args.stroke)
     start = time.perf_counter()
     if args.solver == "casadi":
-        from ..optimize.casadi_ref import solve_casadi
+        from ..optimize.casadi_ref import _casadi, solve_casadi
 
+        _casadi()  # a missing CasADi is one line of error, before any progress line
         # IPOPT writes to file descriptor 1 from C; stdout carries only the result.
         with _progress.phase(f"ocp: solving with IPOPT, {args.nodes} intervals"), stdout_to_stderr():
             solution = solve_casadi(problem, case)
