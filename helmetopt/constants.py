@@ -11,3 +11,16 @@ LR_SKULL_MASS_KG = 0.25
 BRAIN_MASS_KG = 4.09
 """THIM's skull mass for front/back (A-P) and side (L-R) impacts and its brain mass [kg]
 (the paper, after Willinger et al.; docs/model.md section 2)."""
+
+HYBRID_III_HEAD_MASS_KG = 4.54
+"""Hybrid III 50th-percentile head mass [kg]; equals THIM's A-P skull plus brain,
+0.45 + 4.09 kg (paper)."""
+
+HEADS = {
+    "rigid": f"rigid {HYBRID_III_HEAD_MASS_KG} kg head (Hybrid III 50th), or a given mass",
+    "thim-ap": f"THIM, front/back masses {AP_SKULL_MASS_KG} + {BRAIN_MASS_KG} kg",
+    "thim-lr": f"THIM, side masses {LR_SKULL_MASS_KG} + {BRAIN_MASS_KG} kg",
+}
+"""The head models by name (the CLI's ``--head`` and the config's ``[scenario] head``),
+each with a one-line description; :func:`helmetopt.models.head.build_head` builds them.
+Here, not in the models, so that the command line can list them without importing JAX."""

@@ -2,7 +2,6 @@
 and stroke (config reference: :mod:`helmetopt.io.config`)."""
 
 import dataclasses
-import sys
 from pathlib import Path
 
 import equinox as eqx
@@ -16,6 +15,7 @@ from ..models.head import HEADS, THIM
 from ..optimize.batches import DropBatch
 from ..optimize.study import SolverFailure, run_study
 from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
+from . import _progress
 from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
 
@@ -32,7 +32,9 @@ def register(commands) -> None:
     parser.add_argument(
         "--init", type=Path, metavar="DESIGN.json", help="start from a saved design (overrides [design] init)"
     )
-    parser.add_argument("--stroke", type=positive_float("stroke", "m"), help="fix the stroke D [m] (both bounds)")
+    parser.add_argument(
+        "--stroke", type=positive_float("stroke", "m", "stroke_m"), help="fix the stroke D [m] (both bounds)"
+    )
     parser.add_argument("--no-resume", action="store_true", help="ignore and overwrite an existing checkpoint")
     parser.add_argument("--json", action="store_true", help="print one JSON summary object")
     parser.set_defaults(run=run)
@@ -66,7 +68,7 @@ def run(args) -> int:
     checkpoint = out / "checkpoint.npz" if config.output.checkpoint else None
     if checkpoint is not None and args.no_resume and checkpoint.exists():
         checkpoint.unlink()
-    progress = (lambda line: sys.stderr.write(line + "\n")) if not args.json else (lambda line: None)
+    progress = _progress.say
     try:
         study = run_study(config, start, checkpoint, progress)
     except (FloatingPointError, SolverFailure) as error:

@@ -5,7 +5,6 @@ file per point."""
 import csv
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +16,7 @@ from ..io.plots import plot_pareto
 from ..io.results import design_record, write_design
 from ..optimize.pareto import PARETO_X, PARETO_Y, X_UNITS, exact_metric, pareto_front
 from ..optimize.study import SolverFailure
+from . import _progress
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 
 X_DISPLAY = {
@@ -82,7 +82,7 @@ def run(args) -> int:
     start = read_design(config.design.init).starting_design if config.design.init else None
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    progress = (lambda line: None) if args.json else (lambda line: sys.stderr.write(line + "\n"))
+    progress = _progress.say
     try:
         points, studies = pareto_front(config, args.x, args.y, values, progress, start)
     except (FloatingPointError, SolverFailure) as error:

@@ -11,12 +11,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from .._validate import InputError, require_positive
-from ..constants import AP_SKULL_MASS_KG, BRAIN_MASS_KG, LR_SKULL_MASS_KG
+from ..constants import AP_SKULL_MASS_KG, BRAIN_MASS_KG, HEADS, HYBRID_III_HEAD_MASS_KG, LR_SKULL_MASS_KG  # noqa: F401
 from .fields import parameter
-
-HYBRID_III_HEAD_MASS_KG = 4.54
-"""Hybrid III 50th-percentile head mass [kg]; equals THIM's A-P skull plus brain,
-0.45 + 4.09 kg (paper)."""
 
 
 def _as_array(value: ArrayLike) -> Float[Array, ""]:
@@ -242,15 +238,6 @@ class THIM(AbstractHead):
         """Permanent brain-skull offset ``M_b v0 / (c1 + c2)`` [m] once the head has
         stopped: a lower bound on max |x_b - x_s| for any force that stops the head."""
         return self.brain_mass_kg * _as_array(speed_m_s) / (self.c1_N_s_m + self.c2_N_s_m)
-
-
-HEADS = {
-    "rigid": f"rigid {HYBRID_III_HEAD_MASS_KG} kg head (Hybrid III 50th), or a given mass",
-    "thim-ap": f"THIM, front/back masses {AP_SKULL_MASS_KG} + {BRAIN_MASS_KG} kg",
-    "thim-lr": f"THIM, side masses {LR_SKULL_MASS_KG} + {BRAIN_MASS_KG} kg",
-}
-"""The head models by name (the CLI's ``--head`` and the config's ``[scenario] head``),
-each with a one-line description; :func:`build_head` builds them."""
 
 
 def build_head(name: str, rigid_mass_kg: ArrayLike | None = None) -> AbstractHead:
