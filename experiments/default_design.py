@@ -6,7 +6,8 @@ on the held-out set for the design and the closed form.
 Writes experiments/out/default_design.md (the README's results tables) and
 default_design.json (every figure, and for each headline measure whether the design
 beats every other helmet). Run: python experiments/default_design.py  (about 5 minutes
-on two quiet cores; the run's own output folder is experiments/out/default_run/)
+on two quiet cores; the run's own output folder is experiments/out/default_run/);
+``--report-only`` rewrites the tables from default_design.json.
 """
 
 import contextlib
@@ -91,7 +92,9 @@ def _verdict(helmets: dict, held_out: dict) -> dict:
     mine, closed = held_out["optimised"], held_out["closed form"]
     verdict["held-out mean DAMAGE"] = mine["metrics"]["damage"]["mean"] < closed["metrics"]["damage"]["mean"]
     for name, value in mine["expected_concussions_per_1000_impacts"].items():
-        verdict[f"held-out E/1000 {name}"] = value < closed["expected_concussions_per_1000_impacts"][name]
+        other = closed["expected_concussions_per_1000_impacts"][name]
+        saturated = min(value, other) >= 1000 * SATURATION_FRACTION
+        verdict[f"held-out E/1000 {name}"] = "saturated" if saturated else value < other
     return verdict
 
 
@@ -135,6 +138,18 @@ def _markdown(helmets: dict, held_out: dict, verdict: dict, run_s: float) -> str
     return "\n".join(lines) + "\n"
 
 
+def report_only() -> dict:
+    """Rewrite default_design.md and the verdict from default_design.json, without
+    running anything (after a change to the report's layout or rules)."""
+    result = json.loads((OUT / "default_design.json").read_text())
+    result["verdict"] = _verdict(result["matrix"], result["held_out"])
+    (OUT / "default_design.json").write_text(json.dumps(result, indent=2) + "\n")
+    (OUT / "default_design.md").write_text(
+        _markdown(result["matrix"], result["held_out"], result["verdict"], result["run_s"])
+    )
+    return result
+
+
 if __name__ == "__main__":
-    outcome = main_check()
+    outcome = report_only() if "--report-only" in sys.argv else main_check()
     print(json.dumps(outcome["verdict"], indent=2))

@@ -224,7 +224,8 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
     final = summary["score_final"]
     assert final["combined_metric"] == pytest.approx(evaluated["combined_metric"], rel=1e-3)
     assert final["mean_damage"] == pytest.approx(np.mean([r["damage"] for r in evaluated["tests"]]), rel=1e-3)
-    assert final["combined_metric"] == pytest.approx(np.mean(summary["metrics_final"]["combined_metric"]), rel=1e-12)
+    nfl = summary["metrics_final"]["combined_metric"][:24]  # the matrix tests come first
+    assert final["combined_metric"] == pytest.approx(np.mean(nfl), rel=1e-12)
     # Same solver and the same damper, so per test they agree to round-off, not only 0.1 %.
     for name in ("hic15", "damage", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "bric"):
         np.testing.assert_allclose(
