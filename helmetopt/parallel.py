@@ -66,3 +66,9 @@ def initialize_distributed(**kwargs) -> None:
     """``jax.distributed.initialize(**kwargs)`` for multi-host runs (call once per
     process, before anything else touches JAX devices)."""
     jax.distributed.initialize(**kwargs)
+
+
+def is_primary_process() -> bool:
+    """Whether this is process 0 of a multi-host run (or the only process): the one that
+    writes the run's files, so that processes sharing a folder do not race on them."""
+    return jax.process_index() == 0

@@ -22,6 +22,7 @@ FLOORS = {
     "helmetopt.constants": 0,
     "helmetopt._validate": 0,
     "helmetopt._smooth": 0,
+    "helmetopt._atomic": 0,
     "helmetopt._x64": 0,
     "helmetopt.parallel": 0,
     "helmetopt.solvers": 1,

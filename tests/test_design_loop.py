@@ -1,6 +1,7 @@
 """The optimisation loop: one trace of the step, progress, checkpoint resume, errors."""
 
 import dataclasses
+import json
 
 import equinox as eqx
 import numpy as np
@@ -9,6 +10,7 @@ from design_problem import SETTINGS, small_problem
 
 from helmetopt import InputError
 from helmetopt.io.config import config_from_dict
+from helmetopt.optimize.checkpoint import OptimizationInterrupted
 from helmetopt.optimize.loop import optimize, step_trace_count
 from helmetopt.optimize.objectives import DesignObjective
 from helmetopt.optimize.problem import build_problem
@@ -129,6 +131,63 @@ def test_corrupt_or_foreign_checkpoint_is_an_error(tmp_path):
     truncated.write_bytes(good.read_bytes()[:200])
     with pytest.raises(InputError, match="corrupt"):
         _run(problem, checkpoint=truncated, fingerprint="one")
+
+
+def _ctrl_c_after_five(line):
+    """Progress callback that presses Ctrl-C after iteration 4 (the fifth)."""
+    if line.startswith("adam iter    4"):
+        raise KeyboardInterrupt
+
+
+def test_ctrl_c_saves_the_last_completed_iteration_and_a_resume_repeats_the_run(tmp_path):
+    problem = small_problem()
+    reference = _run(problem)
+    checkpoint = tmp_path / "checkpoint.npz"
+    with pytest.raises(OptimizationInterrupted) as stop:
+        _run(problem, checkpoint=checkpoint, fingerprint="abc", progress=_ctrl_c_after_five)
+    assert stop.value.iteration == 5 and stop.value.checkpoint == checkpoint
+    lines = []
+    resumed = _run(problem, checkpoint=checkpoint, fingerprint="abc", progress=lines.append)
+    assert lines[0].startswith("resumed") and "iteration 5;" in lines[0]  # not the periodic save at 3
+    assert [r["objective"] for r in resumed.history] == [r["objective"] for r in reference.history]
+    np.testing.assert_array_equal(resumed.design.raw_log_area_steps, reference.design.raw_log_area_steps)
+    with pytest.raises(OptimizationInterrupted) as stop:  # without a checkpoint it says so
+        _run(problem, progress=_ctrl_c_after_five)
+    assert stop.value.iteration == 5 and stop.value.checkpoint is None
+
+
+@pytest.mark.parametrize(
+    "change, named",
+    [
+        (lambda header: "{not json", "JSONDecodeError"),
+        (lambda header: [1, 2], "not a JSON object"),
+        (lambda header: {**header, "phase": "sgd"}, "header phase = 'sgd'"),
+        (lambda header: {**header, "iteration": "3"}, "header iteration = '3'"),
+        (lambda header: {**header, "adam_iterations": -1}, "header adam_iterations = -1"),
+        (lambda header: {**header, "best_value": None}, "header best_value = None"),
+        (lambda header: {**header, "history": [{"iteration": 0}]}, "header history"),
+        (None, "NaN or infinite parameters"),
+    ],
+)
+def test_checkpoint_header_and_parameters_are_checked_field_by_field(tmp_path, change, named):
+    good = tmp_path / "good.npz"
+    with pytest.raises(OptimizationInterrupted):
+        _run(small_problem(), checkpoint=good, fingerprint="abc", progress=_ctrl_c_after_five)
+    with np.load(good) as data:
+        arrays = dict(data)
+    header = json.loads(str(arrays["header"]))
+    if change is None:
+        arrays["leaf_0"] = np.full_like(arrays["leaf_0"], np.nan)
+    else:
+        changed = change(header)
+        arrays["header"] = np.asarray(changed if isinstance(changed, str) else json.dumps(changed))
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **arrays)
+    before = bad.read_bytes()
+    with pytest.raises(InputError, match=f"checkpoint {bad} is corrupt") as error:
+        _run(small_problem(), checkpoint=bad, fingerprint="abc")
+    assert named in str(error.value) and str(error.value).endswith("delete it or use --no-resume")
+    assert "\n" not in str(error.value) and bad.read_bytes() == before  # refused, left unchanged
 
 
 def test_objective_term_the_scenario_cannot_compute_is_an_error():

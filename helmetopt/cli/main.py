@@ -3,9 +3,8 @@
 import argparse
 import sys
 
-from .._validate import InputError
 from . import drop, evaluate, export, metrics, neck, ocp, optimize, sweep
-from ._common import fail
+from ._common import fail, run_command
 
 COMMANDS = [drop, evaluate, metrics, ocp, optimize, export, sweep, neck]
 
@@ -25,7 +24,4 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
-    try:
-        return args.run(args) or 0
-    except InputError as error:
-        fail(str(error))
+    return run_command(args)

@@ -19,7 +19,7 @@ from ..optimize.objectives import evaluate_design
 from ..optimize.problem import build_problem
 from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
 from ..scenarios.scoring import score_helmet
-from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
+from ._common import EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
 
 REPORTED_METRICS = (
     "peak_force_N",
@@ -101,9 +101,8 @@ def _score(metrics: dict) -> dict | None:
 def run(args) -> int:
     config = _overridden(load_config(args.config), args)
     start = read_design(config.design.init).starting_design if config.design.init else None
+    out = hold_out(args.out, ("design.json", "history.csv", "orifice_schedule.csv", "checkpoint.npz"))
     problem = build_problem(config, start)
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
     checkpoint = out / "checkpoint.npz" if config.output.checkpoint else None
     if checkpoint is not None and args.no_resume and checkpoint.exists():
         checkpoint.unlink()

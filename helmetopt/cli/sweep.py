@@ -1,5 +1,6 @@
 """``helmetopt sweep``: Monte Carlo over random impact conditions, in bounded memory."""
 
+import argparse
 import json
 import resource
 from pathlib import Path
@@ -7,21 +8,36 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from .._atomic import write_text_atomic
 from ..io.design import read_design
-from ..parallel import initialize_distributed
+from ..io.plots import save_figure
+from ..parallel import initialize_distributed, is_primary_process
 from ..scenarios.helmets import HELMETS, helmet_pads
 from ..scenarios.matrix import load_test_matrix
 from ..scenarios.sampling import ImpactDistribution
 from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, SWEEP_SOLVER, run_sweep
 from ..solvers import solver_record
-from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
+from ._common import EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
+
+MAX_SAMPLES = 10**9
+"""Most impacts ``--samples`` and ``--chunk`` take (a run of days on one device)."""
 
 
 def _positive_int(text: str) -> int:
     value = positive_float("count", "")(text)
-    if value != int(value):
-        fail(f"expected a whole number, got {text}")
+    if value != int(value) or value > MAX_SAMPLES:
+        raise argparse.ArgumentTypeError(f"expected a whole number in 1..{MAX_SAMPLES}, got {text}")
     return int(value)
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be a whole number, got {text!r}") from None
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(f"seed must be in 0..{2**32 - 1}, got {value}")
+    return value
 
 
 def register(commands) -> None:
@@ -30,7 +46,7 @@ def register(commands) -> None:
     parser.add_argument("--helmet", choices=HELMETS, default="liquid", help="helmet technology")
     parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
     parser.add_argument("--chunk", type=_positive_int, default=4096, help="impacts per compiled batch (memory bound)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument("--seed", type=_seed, default=0, help="random seed (0 .. 2^32 - 1)")
     parser.add_argument("--median-speed", type=positive_float("median speed", "m/s"), default=6.5, help="[m/s]")
     parser.add_argument("--speed-log-sd", type=positive_float("log-speed sd", ""), default=0.25, help="[-]")
     parser.add_argument("--min-speed", type=positive_float("minimum speed", "m/s"), default=3.0, help="[m/s]")
@@ -49,6 +65,8 @@ def run(args) -> int:
     if args.design is not None and args.helmet != "liquid":
         fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
     design = None if args.design is None else read_design(args.design)
+    primary = is_primary_process()
+    out = hold_out(args.out, ("sweep_summary.json", "sweep_histograms.png")) if primary else Path(args.out)
 
     def pads_for(batch):
         return helmet_pads(args.helmet, batch) if design is None else design.pads(batch)
@@ -74,10 +92,9 @@ def run(args) -> int:
         **stats.summary(),
         "peak_memory_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep_summary.json").write_text(json.dumps(summary, indent=2))
-    _plot_histograms(stats, out / "sweep_histograms.png", summary["samples"])
+    if primary:
+        write_text_atomic(out / "sweep_summary.json", json.dumps(summary, indent=2))
+        _plot_histograms(stats, out / "sweep_histograms.png", summary["samples"])
     summary["summary_file"] = str(out / "sweep_summary.json")
     emit(summary, args.json, _render)
     return 0
@@ -94,7 +111,7 @@ def _plot_histograms(stats, path: Path, samples: int) -> None:
     axes.flat[-1].axis("off")
     figure.suptitle(f"Monte Carlo sweep, {samples} impacts")
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
 
 
 def _render(s: dict) -> str:

@@ -11,6 +11,16 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from .._atomic import atomic_path
+
+DPI = 120
+
+
+def save_figure(figure: Figure, path: Path, dpi: int = DPI) -> None:
+    """Write ``figure`` to ``path`` (format from its suffix) atomically."""
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, dpi=dpi)
+
 
 def plot_schedule(path: Path, curves: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
     """Orifice area [mm^2] vs stroke [mm] for each labelled (stroke m, area m^2) curve."""
@@ -21,7 +31,7 @@ def plot_schedule(path: Path, curves: dict[str, tuple[np.ndarray, np.ndarray]]) 
     ax.set(xlabel="stroke s [mm]", ylabel="orifice area A_o [mm^2]", title="Orifice schedule")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
 
 
 def plot_force_stroke(
@@ -37,7 +47,7 @@ def plot_force_stroke(
     ax.set(xlabel="stroke s [mm]", ylabel="force [kN]", title="Force vs stroke")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
 
 
 def plot_location_schedules(
@@ -71,7 +81,7 @@ def plot_location_schedules(
     )
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
 
 
 def plot_force_stroke_designs(
@@ -100,7 +110,7 @@ def plot_force_stroke_designs(
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
 
 
 def plot_history(path: Path, history: list[dict]) -> None:
@@ -110,7 +120,7 @@ def plot_history(path: Path, history: list[dict]) -> None:
     ax.semilogy([row["iteration"] for row in history], [row["objective"] for row in history])
     ax.set(xlabel="iteration", ylabel="objective J", title="Objective history")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
 
 
 def plot_metrics(path: Path, labels: list[str], before: dict, after: dict) -> None:
@@ -126,7 +136,7 @@ def plot_metrics(path: Path, labels: list[str], before: dict, after: dict) -> No
         ax.set_xticks(x, labels, fontsize=7)
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
 
 
 def plot_neck_certification(path: Path, reports: list[dict]) -> None:
@@ -171,4 +181,4 @@ def plot_neck_certification(path: Path, reports: list[dict]) -> None:
             ax.legend(fontsize=8, loc="upper right")
     fig.suptitle("Hybrid III neck pendulum test (49 CFR 572.33)", fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_open, write_text_atomic
 from ..models.pads.fluid import DEFAULT_PISTON_AREA_M2
 from ..optimize.parameters import DamperDesign
 from .design import DESIGN_FORMAT, read_design
@@ -70,7 +71,7 @@ def design_record(design: DamperDesign, location_names: tuple[str, ...]) -> dict
 
 def write_design(path: Path, record: dict, summary: dict, config: dict) -> None:
     payload = {"format": DESIGN_FORMAT, **record, **summary, "config": config, "software": software_versions()}
-    Path(path).write_text(json.dumps(to_jsonable(payload), indent=2) + "\n")
+    write_text_atomic(path, json.dumps(to_jsonable(payload), indent=2) + "\n")
 
 
 def read_design_locations(path: Path) -> list[dict]:
@@ -111,7 +112,7 @@ def orifice_schedule_rows(
 def write_orifice_schedule(path: Path, design: DamperDesign, location_names: tuple[str, ...]) -> None:
     """orifice_schedule.csv: ``location,stroke_mm,orifice_area_mm2`` (see
     :func:`orifice_schedule_rows`), areas to 12 significant digits."""
-    with open(path, "w", newline="") as handle:
+    with atomic_open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["location", "stroke_mm", "orifice_area_mm2"])
         for row in orifice_schedule_rows(design, location_names):
@@ -120,7 +121,7 @@ def write_orifice_schedule(path: Path, design: DamperDesign, location_names: tup
 
 def write_history(path: Path, history: list[dict]) -> None:
     """history.csv: iteration, phase, objective, grad_norm, time_s."""
-    with open(path, "w", newline="") as handle:
+    with atomic_open(path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=["iteration", "phase", "objective", "grad_norm", "time_s"])
         writer.writeheader()
         writer.writerows(history)

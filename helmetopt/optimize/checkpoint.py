@@ -8,7 +8,7 @@ A checkpoint that cannot be read, or that belongs to another configuration, rais
 
 import dataclasses
 import json
-import os
+import math
 import zipfile
 from pathlib import Path
 
@@ -16,9 +16,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._atomic import atomic_open
 from .._validate import InputError
 
 FORMAT_VERSION = 2
+PHASES = ("adam", "lbfgs")
+"""The optimisation loop's phases, in order."""
+
+
+class OptimizationInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped the optimisation after ``iteration`` completed iterations; the
+    state was saved to ``checkpoint`` (None: the run had no checkpoint)."""
+
+    def __init__(self, iteration: int, checkpoint: Path | None):
+        super().__init__(iteration, checkpoint)
+        self.iteration = iteration
+        self.checkpoint = checkpoint
 
 
 def _arrays(state) -> tuple:
@@ -39,13 +52,10 @@ def save_checkpoint(path: Path, state, fingerprint: str) -> None:
         "schedule_iterations": state.schedule_iterations,
         "adam_iterations": state.adam_iterations,
     }
-    path = Path(path)
-    temporary = path.with_name(path.name + ".tmp")
-    with open(temporary, "wb") as handle:
+    with atomic_open(path, "wb") as handle:
         np.savez(
             handle, header=np.asarray(json.dumps(header)), **{f"leaf_{i}": np.asarray(x) for i, x in enumerate(leaves)}
         )
-    os.replace(temporary, path)
 
 
 def load_checkpoint(path: Path, template, settings, fingerprint: str):
@@ -56,7 +66,9 @@ def load_checkpoint(path: Path, template, settings, fingerprint: str):
             header = json.loads(str(data["header"]))
             stored = [np.asarray(data[f"leaf_{i}"]) for i in range(len(data.files) - 1)]
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as error:
-        raise InputError(f"checkpoint {path} is corrupt ({type(error).__name__}); delete it to start afresh") from None
+        raise _corrupt(path, type(error).__name__) from None
+    if not isinstance(header, dict):
+        raise _corrupt(path, "its header is not a JSON object")
     if header.get("format_version") != FORMAT_VERSION:
         raise InputError(
             f"checkpoint {path} has format {header.get('format_version')}, not {FORMAT_VERSION} "
@@ -64,6 +76,7 @@ def load_checkpoint(path: Path, template, settings, fingerprint: str):
         )
     if header.get("fingerprint") != fingerprint:
         raise InputError(f"checkpoint {path} belongs to another configuration; delete it or use another --out")
+    _check_header(path, header)
     if header["phase"] != template.phase:
         opt_state = settings.optimizer(header["phase"]).init(template.trainable)
         template = dataclasses.replace(template, phase=header["phase"], opt_state=opt_state)
@@ -73,6 +86,10 @@ def load_checkpoint(path: Path, template, settings, fingerprint: str):
     trainable, opt_state, best = jax.tree.unflatten(
         treedef, [jnp.asarray(b, dtype=jnp.asarray(a).dtype) for a, b in zip(leaves, stored)]
     )
+    # The loop never saves a non-finite design (it stops first), so one is damage to
+    # the file, not a learning rate to lower.
+    if not all(bool(jnp.all(jnp.isfinite(leaf))) for leaf in jax.tree.leaves((trainable, best))):
+        raise _corrupt(path, "NaN or infinite parameters")
     return dataclasses.replace(
         template,
         iteration=int(header["iteration"]),
@@ -84,3 +101,31 @@ def load_checkpoint(path: Path, template, settings, fingerprint: str):
         schedule_iterations=int(header["schedule_iterations"]),
         adam_iterations=int(header["adam_iterations"]),
     )
+
+
+def _check_header(path: Path, header: dict) -> None:
+    """Each header field has the type and range that :func:`save_checkpoint` writes."""
+
+    def bad(key: str, expected: str):
+        raise _corrupt(path, f"header {key} = {header.get(key)!r}, expected {expected}")
+
+    def count(key: str) -> None:
+        value = header.get(key)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            bad(key, "a whole number >= 0")
+
+    if header.get("phase") not in PHASES:
+        bad("phase", " or ".join(map(repr, PHASES)))
+    for key in ("iteration", "schedule_iterations", "adam_iterations"):
+        count(key)
+    best = header.get("best_value")
+    if not isinstance(best, (int, float)) or isinstance(best, bool) or math.isnan(best):
+        bad("best_value", "a number")
+    history = header.get("history")
+    columns = {"iteration", "phase", "objective", "grad_norm", "time_s"}
+    if not isinstance(history, list) or not all(isinstance(row, dict) and columns <= set(row) for row in history):
+        bad("history", f"a list of rows with {', '.join(sorted(columns))}")
+
+
+def _corrupt(path: Path, why: str) -> InputError:
+    return InputError(f"checkpoint {path} is corrupt ({why}); delete it or use --no-resume")

@@ -28,11 +28,9 @@ import optax
 
 from .._validate import InputError
 from .batches import AbstractImpactBatch
-from .checkpoint import load_checkpoint, save_checkpoint
+from .checkpoint import PHASES, OptimizationInterrupted, load_checkpoint, save_checkpoint  # noqa: F401
 from .objectives import DesignObjective
 from .parameters import DamperDesign
-
-PHASES = ("adam", "lbfgs")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,6 +195,8 @@ def optimize(
     extended if ``settings`` asks for more iterations than it has run (see the module
     docstring for the learning-rate schedule of the extra ones). The fingerprint should
     leave out the iteration counts (:meth:`helmetopt.io.config.Config.fingerprint`).
+    Ctrl-C saves the checkpoint of the last completed iteration and raises
+    :class:`~helmetopt.optimize.checkpoint.OptimizationInterrupted`.
     """
     _, frozen = eqx.partition(design, spec)
     state = _initial_state(design, spec, settings)
@@ -209,41 +209,56 @@ def optimize(
         )
     start = time.perf_counter() - (state.history[-1]["time_s"] if state.history else 0.0)
     stop_reason = "iterations"
-    while state is not None:
-        optimizer = settings.scheduled_optimizer(state.phase, state.schedule_iterations)
-        iterations = settings.iterations(state.phase)
-        while state.iteration < iterations and not _converged(state.history, state.phase, settings):
-            trainable, opt_state, value, grad_norm = _step(
-                state.trainable, state.opt_state, frozen, objective, batch, optimizer
-            )
-            value, grad_norm = float(value), float(grad_norm)
-            if not math.isfinite(value):
-                raise FloatingPointError(
-                    f"objective became {value} at {state.phase} iteration {state.iteration}; "
-                    "lower [optimizer] learning_rate"
+    final_state = state
+    try:
+        while state is not None:
+            optimizer = settings.scheduled_optimizer(state.phase, state.schedule_iterations)
+            iterations = settings.iterations(state.phase)
+            while state.iteration < iterations and not _converged(state.history, state.phase, settings):
+                trainable, opt_state, value, grad_norm = _step(
+                    state.trainable, state.opt_state, frozen, objective, batch, optimizer
                 )
-            if value < state.best_value:
-                state.best_value, state.best_trainable = value, state.trainable
-            row = {
-                "iteration": len(state.history),
-                "phase": state.phase,
-                "objective": value,
-                "grad_norm": grad_norm,
-                "time_s": time.perf_counter() - start,
-            }
-            state.history.append(row)
-            state.trainable, state.opt_state = trainable, opt_state
-            state.iteration += 1
-            if state.iteration % settings.log_every == 0 or state.iteration == 1:
-                progress(
-                    f"{state.phase} iter {row['iteration']:4d}  objective {value:.6g}  "
-                    f"|grad| {grad_norm:.3e}  time {row['time_s']:.1f} s"
+                value, grad_norm = float(value), float(grad_norm)
+                if not math.isfinite(value):
+                    raise FloatingPointError(
+                        f"objective became {value} at {state.phase} iteration {state.iteration}; "
+                        "lower [optimizer] learning_rate"
+                    )
+                row = {
+                    "iteration": len(state.history),
+                    "phase": state.phase,
+                    "objective": value,
+                    "grad_norm": grad_norm,
+                    "time_s": time.perf_counter() - start,
+                }
+                improved = value < state.best_value
+                best = (value, state.trainable) if improved else (state.best_value, state.best_trainable)
+                # One assignment commits the iteration: a Ctrl-C finds the state before it
+                # or after it, never half of it, and saves that.
+                state = dataclasses.replace(
+                    state,
+                    iteration=state.iteration + 1,
+                    trainable=trainable,
+                    opt_state=opt_state,
+                    best_value=best[0],
+                    best_trainable=best[1],
+                    history=[*state.history, row],
                 )
-            if checkpoint is not None and state.iteration % settings.checkpoint_every == 0:
-                save_checkpoint(checkpoint, state, fingerprint)
-        stop_reason = "tolerance" if _converged(state.history, state.phase, settings) else "iterations"
-        final_state = state
-        state = _next_phase(state, settings)
+                if state.iteration % settings.log_every == 0 or state.iteration == 1:
+                    progress(
+                        f"{state.phase} iter {row['iteration']:4d}  objective {value:.6g}  "
+                        f"|grad| {grad_norm:.3e}  time {row['time_s']:.1f} s"
+                    )
+                if checkpoint is not None and state.iteration % settings.checkpoint_every == 0:
+                    save_checkpoint(checkpoint, state, fingerprint)
+            stop_reason = "tolerance" if _converged(state.history, state.phase, settings) else "iterations"
+            final_state = state
+            state = _next_phase(state, settings)
+    except KeyboardInterrupt:
+        interrupted = final_state if state is None else state
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, interrupted, fingerprint)
+        raise OptimizationInterrupted(len(interrupted.history), checkpoint) from None
     if checkpoint is not None:
         save_checkpoint(checkpoint, final_state, fingerprint)
     history = final_state.history
