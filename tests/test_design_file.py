@@ -84,6 +84,24 @@ def test_per_region_matrix_design_round_trips_by_location(tmp_path):
     assert locations[3]["k_h"] == pytest.approx(float(design.hydraulic_constant_N_s2_m2()[3]), rel=1e-12)
 
 
+def test_regions_shared_by_locations_with_k_h_per_region_round_trip(tmp_path):
+    """Four regions over the eight locations, k_h trained per region: design.json lists
+    k_h per location (a list), and it reads back as four regions with their k_h."""
+    matrix = load_test_matrix()
+    fractions = default_knot_fractions(5)
+    areas = np.outer([1.0, 0.9, 0.8, 0.7], 6e-5 * np.exp(-fractions))
+    k_h = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 * np.asarray([0.8, 0.9, 1.1, 1.2])
+    regions = [0, 0, 1, 1, 2, 2, 3, 3]
+    design = DamperDesign.from_knot_areas(fractions, areas, k_h, np.full(8, 0.038), (0.035, 0.040), regions)
+    path = tmp_path / "design.json"
+    write_design(path, design_record(design, matrix.location_names), {}, {})
+    assert isinstance(json.loads(path.read_text())["k_h"], list)
+    read = read_design(path)
+    np.testing.assert_array_equal(read.design.region_index, regions)
+    np.testing.assert_allclose(read.design.hydraulic_constant_N_s2_m2(), k_h, rtol=1e-12)
+    _assert_same_pads(design.pads(matrix.location_index), read.pads(matrix))
+
+
 def test_starting_design_checks_the_new_bounds(tmp_path):
     matrix = load_test_matrix()
     path = tmp_path / "design.json"

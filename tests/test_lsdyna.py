@@ -4,7 +4,8 @@ orifice curve and KH through the file in both unit systems."""
 import numpy as np
 import pytest
 
-from helmetopt.io.lsdyna import keyword_text, parse_keyword_text, schedule_curve
+from helmetopt import InputError
+from helmetopt.io.lsdyna import MAX_ID, keyword_text, parse_keyword_text, schedule_curve
 from helmetopt.models.pads.orifice import KnotOrifice, default_knot_fractions
 
 STROKE_M = 0.038
@@ -26,40 +27,70 @@ def _location(name="front"):
     }
 
 
+def _read_deck(text: str) -> dict[str, list[list[list[str]]]]:
+    """An independent reader of a keyword deck: per keyword name (without ``+``), its
+    blocks, each a list of cards split into fixed-width fields (20 characters after a
+    ``*NAME+`` line, else 10; the points of ``*DEFINE_CURVE`` are 20 wide)."""
+    deck, name = {}, None
+    for line in text.splitlines():
+        if line.startswith("$"):
+            continue
+        if line.startswith("*"):
+            name, width = line[1:].rstrip("+"), 20 if line.endswith("+") else 10
+            deck.setdefault(name, []).append([])
+            continue
+        block = deck[name][-1]
+        step = 20 if name == "DEFINE_CURVE" and block else width
+        block.append([line[k : k + step] for k in range(0, len(line), step)])
+    return deck
+
+
 @pytest.mark.parametrize("units, length", [("SI", 1.0), ("mm-ms-kg", 1e3)])
-def test_round_trip_recovers_curve_and_kh(units, length):
-    location = _location()
-    text = keyword_text([location, _location("side")], units)
-    lines = text.splitlines()
-    assert lines[0] == "*KEYWORD" and lines[-1] == "*END"
-    assert any(line.startswith("$ units") and units in line for line in lines)
-    materials = parse_keyword_text(text)
-    assert [m["mid"] for m in materials] == [1, 2] and [m["lcid"] for m in materials] == [1, 2]
-    material = materials[0]
-    # KH [kg m^3] -> kg mm^3 is 1e9; mass and time units do not enter (F = KH (V/a0)^2).
-    assert material["kh"] == pytest.approx(K_H * length**3, rel=1e-5)
-    assert material["ap"] == pytest.approx(PISTON_M2 * length**2, rel=1e-5)
-    assert material["p0"] == 0.0 and material["pa"] == 0.0
-    assert material["sclf"] == 1.0 and material["fr"] == 1.0
-    assert material["co"] > STROKE_M * length  # CO - S never vanishes over the stroke
-    # The curve is the simulated schedule: knots are hit exactly, in the file's units.
-    orifice = KnotOrifice.from_areas(np.asarray(location["knot_stroke_m"]) / STROKE_M, location["area_m2"])
-    deflection = material["deflection"] / length
-    expected = np.asarray([float(orifice.area_m2(min(s, STROKE_M), STROKE_M)) for s in deflection])
-    np.testing.assert_allclose(material["area"] / length**2, expected, rtol=1e-9)
-    assert deflection[0] == 0.0 and deflection[-1] == pytest.approx(2 * STROKE_M)
-    assert np.all(np.diff(material["area"]) <= 0)
+def test_deck_is_self_contained_and_its_numbers_round_trip(units, length):
+    """Parts, sections, materials and curves reference each other by IDs from
+    --first-id on; every field is separated from the next; KH, AP and the curve come
+    back to 1e-9 relative (they are written to 12 digits)."""
+    k_h = 1.7634528193746e-6  # more digits than a 10-character field can hold
+    locations = [{**_location("front"), "k_h": k_h}, {**_location("side"), "k_h": 2.1e-6, "region": 1}]
+    text = keyword_text(locations, units, first_id=1000)
+    assert text.startswith("*KEYWORD\n") and text.endswith("*END\n")
+    deck = _read_deck(text)
+    for name, blocks in deck.items():
+        for block in blocks:
+            for card in block[1:] if name == "PART" else block:  # a part's first card is its title
+                assert all(f[0] == " " and f.strip() for f in card), (name, card)
+    parts = [block[1] for block in deck["PART"]]
+    sections = {int(block[0][0]): block for block in deck["SECTION_BEAM"]}
+    materials = {int(block[0][0]): block for block in deck["MAT_HYDRAULIC_GAS_DAMPER_DISCRETE_BEAM"]}
+    curves = {int(block[0][0]): block for block in deck["DEFINE_CURVE"]}
+    assert [int(p[0]) for p in parts] == [1000, 1001]
+    for part in parts:
+        assert int(part[1]) in sections and int(part[2]) in materials
+        assert int(sections[int(part[1])][0][1]) == 6  # ELFORM 6: discrete beam
+    for mid, block in materials.items():
+        assert int(block[1][0]) in curves
+    for location, mid in zip(locations, (1000, 1001)):
+        card1, card2 = ([float(f) for f in card] for card in materials[mid])
+        assert card1[7] == pytest.approx(location["k_h"] * length**3, rel=1e-9)
+        assert card1[6] == pytest.approx(PISTON_M2 * length**2, rel=1e-9)
+        assert card1[4] == card1[5] == 0.0 and card1[2] > STROKE_M * length  # gas off; CO - S > 0
+        assert card2[1:] == [1.0, 1.0, 0.0]
+        points = np.asarray([[float(f) for f in card] for card in curves[int(card2[0])][1:]])
+        deflection, area = (points / [length, length**2]).T
+        orifice = KnotOrifice.from_areas(np.asarray(location["knot_stroke_m"]) / STROKE_M, location["area_m2"])
+        expected = np.asarray([float(orifice.area_m2(min(s, STROKE_M), STROKE_M)) for s in deflection])
+        np.testing.assert_allclose(area, expected, rtol=1e-9)
+        assert deflection[0] == 0.0 and deflection[-1] == pytest.approx(2 * STROKE_M, rel=1e-12)
+    # The package's own reader agrees with the independent one.
+    ours = parse_keyword_text(text)
+    assert [m["mid"] for m in ours] == [1000, 1001] and ours[0]["kh"] == pytest.approx(k_h * length**3, rel=1e-9)
 
 
-def test_cards_are_fixed_width_fields():
-    text = keyword_text([_location()], "mm-ms-kg")
-    lines = text.splitlines()
-    card1 = lines[lines.index("*MAT_HYDRAULIC_GAS_DAMPER_DISCRETE_BEAM") + 2]
-    card2 = lines[lines.index("*MAT_HYDRAULIC_GAS_DAMPER_DISCRETE_BEAM") + 4]
-    assert len(card1) == 80 and len(card2) == 40
-    fields = [card1[i : i + 10] for i in range(0, 80, 10)]
-    assert all(field.strip() and field == field.rjust(10) for field in fields)
-    assert float(fields[7]) == pytest.approx(K_H * 1e9, rel=1e-5)
+def test_ids_must_fit_the_fields():
+    with pytest.raises(InputError, match="first ID"):
+        keyword_text([_location()], first_id=0)
+    with pytest.raises(InputError, match="first ID"):
+        keyword_text([_location(), _location()], first_id=MAX_ID)
 
 
 def test_schedule_curve_matches_the_knots():

@@ -1,9 +1,12 @@
-"""``helmetopt export-lsdyna``: a design.json as LS-DYNA MAT_070 cards and curves."""
+"""``helmetopt export-lsdyna``: a design.json as a self-contained LS-DYNA include of
+MAT_070 discrete-beam parts and their orifice curves."""
 
 from pathlib import Path
 
+from .._atomic import write_text_atomic
 from ..io.design import read_design
-from ..io.lsdyna import UNIT_SYSTEMS, keyword_text
+from ..io.lsdyna import MAX_ID, UNIT_SYSTEMS, keyword_text
+from ._common import fail
 
 
 def register(commands) -> None:
@@ -11,11 +14,28 @@ def register(commands) -> None:
     parser.add_argument("design", type=Path, help="design.json written by 'helmetopt optimize'")
     parser.add_argument("-o", "--output", type=Path, required=True, help="keyword file to write, e.g. damper.k")
     parser.add_argument("--units", choices=list(UNIT_SYSTEMS), default="SI", help="unit system (default SI)")
+    parser.add_argument(
+        "--first-id",
+        type=int,
+        default=1,
+        help=f"PID = SECID = MID = LCID of the first location; the others follow (default 1, at most {MAX_ID})",
+    )
+    parser.add_argument("--force", action="store_true", help="overwrite an existing output file")
     parser.set_defaults(run=run)
 
 
 def run(args) -> int:
+    output = args.output
+    if output.exists() and args.design.exists() and output.resolve() == args.design.resolve():
+        fail(f"-o {output} is the design file itself; give another output path")
+    if output.is_dir():
+        fail(f"-o {output} is a folder; give a file path such as {output / 'damper.k'}")
+    if output.exists() and not args.force:
+        fail(f"{output} exists; use --force to overwrite it, or give another -o")
+    if not output.parent.is_dir():
+        fail(f"-o {output}: folder {output.parent} does not exist; create it first")
     locations = read_design(args.design).locations()
-    args.output.write_text(keyword_text(locations, args.units))
-    print(f"wrote {args.output} ({len(locations)} damper(s), units {args.units})")
+    write_text_atomic(output, keyword_text(locations, args.units, args.first_id))
+    last = args.first_id + len(locations) - 1
+    print(f"wrote {output} ({len(locations)} damper(s), IDs {args.first_id}..{last}, units {args.units})")
     return 0

@@ -27,7 +27,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .._validate import InputError, require_positive
+from .._validate import InputError, require_finite, require_positive
 from ..models.pads import FluidDamper
 from ..models.pads.fluid import DEFAULT_PISTON_AREA_M2
 from ..optimize.parameters import DamperDesign
@@ -144,6 +144,8 @@ def design_from_record(record, source: str = "design") -> DesignFile:
     names = _location_names(record)
     knots = _schedule("knot_stroke_m", record["knot_stroke_m"], names)
     areas = _schedule("area_m2", record["area_m2"], names)
+    require_finite("design knot_stroke_m [m]", knots)
+    require_finite("design area_m2 [m^2]", areas)
     if knots.shape != areas.shape:
         raise InputError(
             f"design knot_stroke_m {list(knots.shape)} and area_m2 {list(areas.shape)} must match in shape"
@@ -172,8 +174,11 @@ def design_from_record(record, source: str = "design") -> DesignFile:
         )
     except (InputError, ValueError) as error:
         raise InputError(f"design area_m2: {error}") from None
-    piston = float(record.get("piston_area_m2", DEFAULT_PISTON_AREA_M2))
+    piston = _numbers("piston_area_m2", record.get("piston_area_m2", DEFAULT_PISTON_AREA_M2))
+    if piston.ndim != 0:
+        raise InputError(f"design piston_area_m2 must be one number [m^2], got shape {list(piston.shape)}")
     require_positive("design piston_area_m2 [m^2]", piston)
+    piston = float(piston)
     metadata = {key: value for key, value in record.items() if key not in DESIGN_KEYS}
     return DesignFile(design, names, piston, metadata, source)
 
@@ -199,7 +204,8 @@ def _location_names(record: dict) -> tuple[str, ...]:
         ):
             raise InputError(f"design location_names must be a list of distinct names, got {names!r}")
         return tuple(names)
-    shaped = [np.ndim(record[key]) for key in ("knot_stroke_m", "area_m2") if not isinstance(record[key], dict)]
+    lists = [key for key in ("knot_stroke_m", "area_m2") if not isinstance(record[key], dict)]
+    shaped = [_numbers(key, record[key]).ndim for key in lists]
     per_location = [record[key] for key in ("max_stroke_m", "k_h") if isinstance(record[key], (dict, list))]
     if all(n <= 1 for n in shaped) and not per_location:
         return (SHARED_LOCATION,)
@@ -216,10 +222,26 @@ def _per_location(name: str, value, locations: tuple[str, ...]) -> np.ndarray:
                 f"design {name}: unknown location(s) {unknown} / missing {absent}; locations are {', '.join(locations)}"
             )
         value = [value[loc] for loc in locations]
+    return _numbers(name, value)
+
+
+def _numbers(name: str, value) -> np.ndarray:
+    """``value`` (a number or nested lists of them) as a float array; booleans, nulls,
+    strings and ragged lists are refused rather than read as 1, NaN or an object."""
+
+    def check(item):
+        if isinstance(item, list):
+            for entry in item:
+                check(entry)
+        elif isinstance(item, bool) or not isinstance(item, (int, float)):
+            shown = json.dumps(item) if isinstance(item, (bool, type(None), str)) else repr(item)
+            raise InputError(f"design {name} must be numbers, got {shown}")
+
+    check(value)
     try:
         return np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"design {name} must be numbers (a ragged or non-numeric list was given)") from None
+    except ValueError:
+        raise InputError(f"design {name} must be numbers in a regular layout (a ragged list was given)") from None
 
 
 def _schedule(name: str, value, locations) -> np.ndarray:
@@ -245,18 +267,13 @@ def _one_per_location(name: str, value, locations) -> np.ndarray:
 def _regions(value, num_locations: int) -> np.ndarray:
     if value is None:
         return np.arange(num_locations)
-    regions = np.asarray(value)
-    if (
-        regions.shape != (num_locations,)
-        or not np.issubdtype(regions.dtype, np.integer)
-        or regions.min() < 0
-        or set(regions.tolist()) != set(range(regions.max() + 1))
-    ):
+    whole = isinstance(value, list) and all(isinstance(r, int) and not isinstance(r, bool) for r in value)
+    if not whole or len(value) != num_locations or min(value) < 0 or set(value) != set(range(max(value) + 1)):
         raise InputError(
             f"design region_index must give each of the {num_locations} location(s) a region "
             f"numbered 0, 1, ... with none skipped, got {value!r}"
         )
-    return regions
+    return np.asarray(value, dtype=int)
 
 
 def _stroke_bounds(record: dict, strokes: np.ndarray) -> tuple[float, float]:

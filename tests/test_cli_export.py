@@ -1,0 +1,94 @@
+"""``helmetopt export-lsdyna``: the design is validated as ``evaluate`` validates it,
+nothing is overwritten unasked (its own input never), and path errors are one line."""
+
+import json
+
+import numpy as np
+import pytest
+
+from helmetopt.cli import main
+from helmetopt.io.lsdyna import parse_keyword_text
+
+DESIGN = {
+    "format": "helmetopt-design/1",
+    "knot_stroke_m": [0.0, 0.01, 0.02, 0.04],
+    "area_m2": [4e-5, 3e-5, 2e-5, 1e-6],
+    "k_h": 1.7634528193746e-6,
+    "max_stroke_m": 0.04,
+}
+
+
+def _write(tmp_path, **changes):
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps({**DESIGN, **changes}))
+    return path
+
+
+def _exit_2_one_line(capsys, argv):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2, err
+    assert err.startswith("helmetopt: error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+@pytest.mark.parametrize(
+    "changes, fragment",
+    [
+        ({"k_h": float("nan")}, "k_h [N s^2 m^2] must be finite"),
+        ({"k_h": 0.0}, "k_h [N s^2 m^2] must be > 0"),
+        ({"k_h": -1e-6}, "k_h [N s^2 m^2] must be > 0"),
+        ({"k_h": float("inf")}, "k_h [N s^2 m^2] must be finite"),
+        ({"k_h": True}, "k_h must be numbers, got true"),
+        ({"max_stroke_m": float("nan")}, "max_stroke_m [m] must be finite"),
+        ({"max_stroke_m": -0.04}, "max_stroke_m [m] must be > 0"),
+        ({"knot_stroke_m": [0.0, None, 0.02, 0.04]}, "knot_stroke_m must be numbers, got null"),
+        ({"area_m2": [[4e-5, 3e-5], [2e-5]]}, "ragged"),
+        ({"area_m2": ["a", 3e-5, 2e-5, 1e-6]}, 'area_m2 must be numbers, got "a"'),
+        ({"area_m2": [4e-5, float("nan"), 2e-5, 1e-6]}, "area_m2 [m^2] must be finite"),
+        ({"k_h": [1e-6, 2e-6, 3e-6]}, "k_h has shape [3]; give one value or 8"),  # no location names
+        ({"piston_area_m2": "big"}, 'piston_area_m2 must be numbers, got "big"'),
+    ],
+)
+def test_invalid_designs_are_refused_as_evaluate_refuses_them(tmp_path, capsys, changes, fragment):
+    path = _write(tmp_path, **changes)
+    deck = tmp_path / "deck.k"
+    assert fragment in _exit_2_one_line(capsys, ["export-lsdyna", str(path), "-o", str(deck)])
+    assert not deck.exists()
+    evaluate = _exit_2_one_line(capsys, ["evaluate", "--helmet", "liquid", "--design", str(path)])
+    assert fragment in evaluate
+
+
+def test_nothing_is_overwritten_unasked(tmp_path, capsys):
+    path = _write(tmp_path)
+    original = path.read_text()
+    err = _exit_2_one_line(capsys, ["export-lsdyna", str(path), "-o", str(path)])
+    assert "is the design file itself" in err and path.read_text() == original
+    err = _exit_2_one_line(capsys, ["export-lsdyna", str(path), "-o", str(path), "--force"])
+    assert "is the design file itself" in err and path.read_text() == original
+    deck = tmp_path / "deck.k"
+    deck.write_text("keep me")
+    err = _exit_2_one_line(capsys, ["export-lsdyna", str(path), "-o", str(deck)])
+    assert f"{deck} exists; use --force" in err and deck.read_text() == "keep me"
+    assert main(["export-lsdyna", str(path), "-o", str(deck), "--force", "--first-id", "41"]) == 0
+    assert "IDs 41..41" in capsys.readouterr().out
+    (material,) = parse_keyword_text(deck.read_text())
+    assert material["mid"] == material["lcid"] == 41
+    assert material["kh"] == pytest.approx(DESIGN["k_h"], rel=1e-9)
+    np.testing.assert_allclose(material["area"][0], DESIGN["area_m2"][0], rtol=1e-12)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["deck.k", "design.json"]  # no temporary left
+
+
+def test_output_path_problems_are_one_line_errors(tmp_path, capsys):
+    path = _write(tmp_path)
+    err = _exit_2_one_line(capsys, ["export-lsdyna", str(path), "-o", str(tmp_path / "none" / "deck.k")])
+    assert f"folder {tmp_path / 'none'} does not exist" in err
+    err = _exit_2_one_line(capsys, ["export-lsdyna", str(path), "-o", str(tmp_path)])
+    assert f"-o {tmp_path} is a folder" in err
+    err = _exit_2_one_line(capsys, ["export-lsdyna", str(path), "-o", str(tmp_path / "d.k"), "--first-id", "0"])
+    assert "first ID must be a whole number" in err
+    directory = tmp_path / "dir.json"
+    directory.mkdir()
+    err = _exit_2_one_line(capsys, ["export-lsdyna", str(directory), "-o", str(tmp_path / "d.k")])
+    assert f"cannot read design file {str(directory)!r}" in err
