@@ -28,8 +28,8 @@ def test_reads_angular_velocity_in_any_column_order_and_ignores_extras(tmp_path)
     lines = [
         "wz_rad_s, time_s, note, ax_g, ay_g, az_g, wx_rad_s, wy_rad_s",
         "3,0.0,a,1,0,0,1,2",
-        "6,0.1,b,2,0,0,4,5",
-        "9,0.2,c,3,0,0,7,8",
+        "6,0.0001,b,2,0,0,4,5",
+        "9,0.0002,c,3,0,0,7,8",
     ]
     signal = read_signal_csv(write(tmp_path, lines))
     np.testing.assert_array_equal(signal.angular_velocity_rad_s, [[1, 2, 3], [4, 5, 6], [7, 8, 9]])
@@ -40,10 +40,14 @@ def test_reads_angular_velocity_in_any_column_order_and_ignores_extras(tmp_path)
     "lines, message",
     [
         (
-            ["time_s,ax_g,az_g", "0,1,2", "1,1,2", "2,1,2"],
+            ["time_s,ax_g,az_g", "0,1,2", "0.001,1,2", "0.002,1,2"],
             r"missing column\(s\) ay_g; required: time_s, ax_g, ay_g, az_g",
         ),
-        ([HEADER + ",wx_rad_s", "0,1,2,3,4", "1,1,2,3,4", "2,1,2,3,4"], "missing wy_rad_s, wz_rad_s"),
+        ([HEADER + ",wx_rad_s", "0,1,2,3,4", "1e-3,1,2,3,4", "2e-3,1,2,3,4"], "missing wy_rad_s, wz_rad_s"),
+        ([HEADER, "0,1,2,3", "0.001,1e300,2,3", "0.002,1,2,3"], "line 3, column ax_g: 1e300 is beyond 100000 in"),
+        ([HEADER, "0,1,2,3", "0.001,1,2,3,4", "0.002,1,2,3"], "line 3 has 5 fields, the header 4"),
+        ([HEADER, "0,1,2,3", "1,1,2,3", "2,1,2,3", "3,1,2,3"], "sampled at 1 Hz, below 1000 Hz; time_s must be in sec"),
+        ([HEADER, "0,1,2,3", "0.001,1,2,3", "0.0021,1,2,3", "0.003,1,2,3"], r"line 4: sampling is not uniform"),
         ([HEADER, "0,1,2,3", "0.001,1,nan,3", "0.002,1,2,3"], "line 3, column ay_g: 'nan' is not a finite number"),
         ([HEADER, "0,1,2,3", "0.001,1,2,abc", "0.002,1,2,3"], "line 3, column az_g: 'abc' is not a finite number"),
         ([HEADER, "0,1,2,3", "0.001,1,2", "0.002,1,2,3"], "line 3, column az_g: '' is not a finite number"),
@@ -59,6 +63,12 @@ def test_bad_files_give_one_line_errors(tmp_path, lines, message):
     with pytest.raises(InputError, match=message) as error:
         read_signal_csv(write(tmp_path, lines))
     assert "\n" not in str(error.value)
+
+
+def test_a_byte_order_mark_is_skipped(tmp_path):
+    path = tmp_path / "excel.csv"
+    path.write_bytes(("\ufeff" + "\n".join([HEADER, *ROWS]) + "\n").encode("utf-8"))
+    np.testing.assert_array_equal(read_signal_csv(path).time_s, [0.0, 0.001, 0.002])
 
 
 def test_missing_file_is_named(tmp_path):

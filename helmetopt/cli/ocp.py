@@ -4,11 +4,16 @@ import argparse
 import time
 
 import jax
+import numpy as np
 
 from ..optimize.casadi_ref import solve_casadi
 from ..optimize.ocp import DIRECTIONS, FORMULATIONS, OBJECTIVES, ForceOCP, ImpactCase
-from ._common import emit, positive_float
+from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
 from .drop import head_parameters
+
+MAX_NODES = 2000
+"""Most force intervals ``--nodes`` takes: the solver's matrices grow as the square of
+the nodes, and past a few thousand they outgrow a workstation's memory."""
 
 
 def _positive_int(text: str) -> int:
@@ -16,8 +21,10 @@ def _positive_int(text: str) -> int:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"nodes must be a whole number of force intervals, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"nodes must be > 0, got {value}")
+    if not 0 < value <= MAX_NODES:
+        raise argparse.ArgumentTypeError(
+            f"nodes must be in 1..{MAX_NODES}, got {value} (memory grows as the square of the nodes)"
+        )
     return value
 
 
@@ -83,6 +90,13 @@ def run(args) -> int:
         },
         "head": {**head_parameters(case.head), "model": f"thim-{args.direction}"},
     }
+    values = (solution.objective_m, solution.max_relative_displacement_m, solution.final_time_s, solution.force_N)
+    if not all(np.all(np.isfinite(np.asarray(v))) for v in values):
+        fail(
+            f"the OCP solver produced non-finite values at {args.speed:g} m/s and stroke {args.stroke:g} m "
+            "(overflow or divergence); no result was produced",
+            EXIT_SOLVER_FAILURE,
+        )
     emit(payload, args.json, _render)
     return 0
 

@@ -297,4 +297,7 @@ def load_config(path: Path | None) -> Config:
         raise InputError(f"config file {path} not found") from None
     except tomllib.TOMLDecodeError as error:
         raise InputError(f"config file {path} is not valid TOML: {error}") from None
+    except (OSError, UnicodeDecodeError) as error:
+        reason = "not UTF-8 text" if isinstance(error, UnicodeDecodeError) else error.strerror
+        raise InputError(f"cannot read config file {path}: {reason}") from None
     return config_from_dict(table)
