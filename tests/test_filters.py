@@ -120,3 +120,5 @@ def test_bad_parameters_are_rejected_with_the_fix():
         butterworth_lowpass(np.zeros(10), SAMPLE_RATE_HZ, 300.0, order=3)
     with pytest.raises(InputError, match="cfc_class"):
         cfc_filter(np.zeros(10), SAMPLE_RATE_HZ, -60)
+    with pytest.raises(InputError, match="cfc_class must be an SAE J211 class, one of 60, 180, 600, 1000; got 7"):
+        cfc_filter(np.zeros(10), SAMPLE_RATE_HZ, 7)

@@ -141,3 +141,25 @@ def test_smooth_hic_rejects_a_sharpness_that_is_not_a_power_of_two():
     time_s, accel_g = half_sine()
     with pytest.raises(InputError, match="power of two"):
         smooth_head_injury_criterion(time_s, accel_g, sharpness=1000)
+
+
+def test_bad_records_are_input_errors_not_zero():
+    time_s, accel_g = half_sine()
+    cases = [
+        ((time_s, accel_g, 0.0), r"HIC window_s \[s\] must be > 0"),
+        ((time_s, accel_g, -0.015), r"HIC window_s \[s\] must be > 0"),
+        ((time_s, accel_g[:-1], 0.015), "same length >= 2"),
+        ((time_s, np.stack([accel_g] * 3, axis=1), 0.015), "resultant of"),
+        ((time_s[::-1], accel_g, 0.015), "strictly increase"),
+        ((np.zeros(0), np.zeros(0), 0.015), "same length >= 2"),
+    ]
+    for arguments, message in cases:
+        with pytest.raises(InputError, match=message):
+            head_injury_criterion(*arguments)
+    assert np.isnan(float(hic15(time_s, np.full_like(accel_g, np.nan))))  # not 0
+    assert np.isnan(float(hic15(time_s, np.where(time_s > 0.005, np.nan, accel_g))))
+    for vectors in (np.array([3.0, 4.0, 0.0]), np.zeros((0, 3)), np.zeros((4, 2))):
+        with pytest.raises(InputError, match=r"peak_resultant needs \[t >= 1, 3\]"):
+            peak_resultant(vectors)
+    # Inside jit the checks are shape checks only, and the value is unchanged.
+    assert float(jax.jit(hic15)(time_s, accel_g)) == pytest.approx(float(hic15(time_s, accel_g)), rel=1e-12)

@@ -83,7 +83,7 @@ def run_command(args) -> int:
             )
             fail(f"interrupted at iteration {stop.iteration}; {where}", EXIT_INTERRUPTED)
         except KeyboardInterrupt:
-            fail("interrupted; nothing was written after the last file it reported", EXIT_INTERRUPTED)
+            fail("interrupted; the files it wrote are whole (each is written whole or not at all)", EXIT_INTERRUPTED)
         except BrokenPipeError:
             _silence_stdout()
             raise SystemExit(EXIT_BROKEN_PIPE) from None

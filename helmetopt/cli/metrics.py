@@ -14,13 +14,12 @@ implementation (:func:`helmetopt.metrics.brain.damage`).
 
 from ..io.signals import read_signal_csv
 from ..metrics.brain import brain_injury_criterion, damage
-from ..metrics.filters import cfc_filter
+from ..metrics.filters import J211_CLASSES, cfc_filter
 from ..metrics.kinematics import angular_acceleration, hic15, hic36, peak_resultant, resultant
 from ..metrics.risk import RISK_FUNCTIONS
 from ..metrics.sampling import uniform_sample_interval_s
 from ._common import emit
 
-J211_CLASSES = (60, 180, 600, 1000)
 ANGULAR_VELOCITY_CFC = 60
 
 

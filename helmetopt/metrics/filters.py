@@ -83,6 +83,10 @@ def _prewarped_frequency(name: str, frequency_hz: ArrayLike, sample_rate_hz: Arr
     return jnp.tan(jnp.pi * jnp.asarray(frequency_hz, dtype=float) / jnp.asarray(sample_rate_hz, dtype=float))
 
 
+J211_CLASSES = (60, 180, 600, 1000)
+"""The channel frequency classes SAE J211/1 defines."""
+
+
 def cfc_filter(signal: Float[ArrayLike, " t *k"], sample_rate_hz: ArrayLike, cfc_class: float) -> Float[Array, " t *k"]:
     """SAE J211/1 channel frequency class filter, run forward then backward.
 
@@ -91,7 +95,9 @@ def cfc_filter(signal: Float[ArrayLike, " t *k"], sample_rate_hz: ArrayLike, cfc
     linear acceleration, CFC60 for angular velocity. ``signal`` is [t] or [t, k] (each
     column filtered alone); its unit is kept. ``cfc_class`` is a plain number (static).
     """
-    require_positive("cfc_class", cfc_class, "use a J211 class such as 60, 180, 600 or 1000")
+    if cfc_class not in J211_CLASSES:
+        classes = ", ".join(map(str, J211_CLASSES))
+        raise InputError(f"cfc_class must be an SAE J211 class, one of {classes}; got {cfc_class!r}")
     wa = _prewarped_frequency(
         f"the CFC{float(cfc_class):g} design frequency (2.0775 x CFC)",
         CFC_DESIGN_FACTOR * float(cfc_class),

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .._validate import InputError
+from .._validate import InputError, require_finite, require_positive
 
 LAG_BLOCK = 16
 """Window lags evaluated together per scan step of the HIC search: on the development
@@ -37,6 +37,7 @@ def _window_roots_scan(
     duration^-1.5``, so its 2/5-th power needs no divide or square root per window, and
     on a uniform grid (concrete times) each lag's ``duration^-0.6`` is a constant.
     """
+    _check_record(time_s, accel_g, window_s)
     concrete = not isinstance(time_s, jax.core.Tracer)
     times = np.asarray(time_s, dtype=float) if concrete else None
     time_s = jnp.asarray(time_s, dtype=float)
@@ -79,14 +80,32 @@ def head_injury_criterion(
     """HIC: max over t1 < t2 with t2 - t1 <= window of ``(t2-t1) [mean a]^2.5``.
 
     49 CFR 571.208 S6.2; ``accel_g`` is the resultant head-CG acceleration in g and
-    ``time_s`` in seconds (strictly increasing, any spacing). Exact over the samples:
+    ``time_s`` in seconds (strictly increasing, any spacing); NaN if ``accel_g`` is not
+    finite. Exact over the samples:
     the integral is a cumulative trapezoid and every sample pair inside the window is
     searched, O(N W) (docs/model.md section 6). Differentiable almost everywhere.
     """
     root = _window_roots_scan(
         time_s, accel_g, window_s, lambda best, roots: jnp.maximum(best, jnp.max(roots)), jnp.zeros(())
     )
-    return root**2.5
+    # The windows' max(., 0) would turn a NaN record into HIC 0; a NaN record has no HIC.
+    return jnp.where(jnp.all(jnp.isfinite(jnp.asarray(accel_g))), root**2.5, jnp.nan)
+
+
+def _check_record(time_s, accel_g, window_s) -> None:
+    """HIC's inputs: a window > 0 [s], and times [s] and a resultant [g] of one length
+    >= 2, the times finite and strictly increasing (value checks on concrete values
+    only). A non-finite acceleration is no input error: a failed simulation gives one."""
+    require_positive("HIC window_s [s]", window_s, "HIC15 uses 0.015 s, HIC36 0.036 s")
+    shape_t, shape_a = jnp.shape(time_s), jnp.shape(accel_g)
+    if len(shape_t) != 1 or shape_t != shape_a or shape_t[0] < 2:
+        raise InputError(
+            f"HIC needs time_s [t] and a resultant accel_g [t] of the same length >= 2, got shapes "
+            f"{list(shape_t)} and {list(shape_a)}; take the resultant of [t, 3] components first"
+        )
+    require_finite("HIC time_s", time_s)
+    if not isinstance(time_s, jax.core.Tracer) and not np.all(np.diff(np.asarray(time_s, dtype=float)) > 0):
+        raise InputError("HIC time_s must strictly increase")
 
 
 def _ratio_power(sharpness: int):
@@ -186,6 +205,9 @@ def resultant(vectors: Float[ArrayLike, "t 3"]) -> Float[Array, " t"]:
 
 def peak_resultant(vectors: Float[ArrayLike, "t 3"]) -> Float[Array, ""]:
     """``max_t |v(t)|`` over the samples of [t, 3] J211-axis ``vectors``, in their unit."""
+    shape = jnp.shape(vectors)
+    if len(shape) != 2 or shape[1] != 3 or shape[0] < 1:
+        raise InputError(f"peak_resultant needs [t >= 1, 3] vectors (x, y, z per sample), got shape {list(shape)}")
     return jnp.max(resultant(vectors))
 
 
