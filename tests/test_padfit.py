@@ -84,3 +84,28 @@ def test_csv_without_the_force_column_is_rejected(tmp_path):
     path.write_text("time_s,accel_m_s2\n0,1\n")
     with pytest.raises(InputError, match="missing column\\(s\\) force_N"):
         read_drop_csv(path)
+
+
+@pytest.mark.parametrize(
+    "row, message",
+    [
+        ("0.0005,1e300,3", "line 7: .* non-finite or implausibly large"),
+        ("0.0005,nan,3", "line 7: .* non-finite or implausibly large"),
+        ("0.0005,x,3", "line 7: every row needs numbers"),
+        ("0.0005,1,3,4", "line 7 has 4 fields, the header 3"),
+    ],
+)
+def test_bad_drop_rows_name_the_line(tmp_path, row, message):
+    rows = [f"{i * 1e-4},{i},{i}" for i in range(5)] + [row] + [f"{i * 1e-4},{i},{i}" for i in range(6, 12)]
+    path = tmp_path / "drop.csv"
+    path.write_bytes(("\ufefftime_s,accel_m_s2,force_N\n" + "\n".join(rows) + "\n").encode())
+    with pytest.raises(InputError, match=message):
+        read_drop_csv(path)
+
+
+def test_a_byte_order_mark_is_skipped_in_drop_records(tmp_path):
+    path = tmp_path / "drop.csv"
+    rows = [f"{i * 1e-4},{i},{2 * i}" for i in range(10)]
+    path.write_bytes(("\ufefftime_s,accel_m_s2,force_N\n" + "\n".join(rows) + "\n").encode())
+    time_s, accel, force = read_drop_csv(path)
+    np.testing.assert_array_equal(force, 2 * np.arange(10))

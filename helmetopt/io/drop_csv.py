@@ -1,6 +1,7 @@
 """Read a measured pad drop test from CSV and reconstruct the pad's stroke.
 
-Columns ``time_s, accel_m_s2, force_N``: time [s] from first contact, the dropped
+Columns ``time_s, accel_m_s2, force_N`` (a UTF-8 byte-order mark is skipped; errors
+name the line, the header being line 1): time [s] from first contact, the dropped
 mass's deceleration [m/s^2] (positive while the pad pushes it back) and the plate force
 [N]. As in the paper (docs/model.md section 4): a 4th-order Butterworth low-pass at 300 Hz,
 zero phase, then the acceleration integrated twice from the impact speed v0 to the
@@ -23,6 +24,9 @@ from ..optimize.pad_fit import ForceSamples
 COLUMNS = ("time_s", "accel_m_s2", "force_N")
 PAPER_CUTOFF_HZ = 300.0
 PAPER_FILTER_ORDER = 4
+PLAUSIBLE_MAGNITUDE = 1e9
+"""Largest magnitude taken in any column (s, m/s^2, N): beyond any drop test, short of
+where filtering and integrating overflow."""
 
 
 class DropRecord(eqx.Module):
@@ -50,7 +54,7 @@ class DropRecord(eqx.Module):
 def read_drop_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The three columns of a drop-test CSV; one-line :class:`InputError` on bad input."""
     try:
-        with Path(path).open(newline="") as handle:
+        with Path(path).open(newline="", encoding="utf-8-sig") as handle:
             rows = list(csv.reader(handle))
     except (OSError, UnicodeDecodeError) as error:
         raise InputError(f"cannot read drop-test file {str(path)!r}: {error}") from None
@@ -59,10 +63,20 @@ def read_drop_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     if missing:
         raise InputError(f"{path}: missing column(s) {', '.join(missing)}; required: {', '.join(COLUMNS)}")
     index = [header.index(name) for name in COLUMNS]
-    try:
-        values = np.asarray([[float(row[i]) for i in index] for row in rows[1:] if row], dtype=float)
-    except (ValueError, IndexError):
-        raise InputError(f"{path}: every row needs numbers in {', '.join(COLUMNS)}") from None
+    values = []
+    for line, row in enumerate(rows[1:], start=2):
+        if not any(field.strip() for field in row):
+            continue
+        if len(row) > len(header):
+            raise InputError(f"{path}: line {line} has {len(row)} fields, the header {len(header)}")
+        try:
+            numbers = [float(row[i]) for i in index]
+        except (ValueError, IndexError):
+            raise InputError(f"{path}: line {line}: every row needs numbers in {', '.join(COLUMNS)}") from None
+        if not all(np.isfinite(numbers)) or max(map(abs, numbers)) > PLAUSIBLE_MAGNITUDE:
+            raise InputError(f"{path}: line {line}: {row} holds a non-finite or implausibly large value")
+        values.append(numbers)
+    values = np.asarray(values, dtype=float).reshape(-1, len(COLUMNS))
     if values.shape[0] < 8:
         raise InputError(
             f"{path}: only {values.shape[0]} rows; a drop record needs many samples (the paper used 10 kHz)"
