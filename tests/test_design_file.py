@@ -154,3 +154,21 @@ def test_unreadable_design_files_exit_2_with_one_line_in_every_command(tmp_path,
         assert err.startswith("helmetopt: error: ") and err.count("\n") == 1 and "Traceback" not in err, argv
         assert fragment in err, argv
     assert not (tmp_path / "o").exists()  # nothing written for a bad start
+
+
+def test_design_pads_takes_a_callers_numpy_arrays_but_no_booleans():
+    from helmetopt.io.design import design_pads
+
+    record = {
+        "knot_stroke_m": np.array([0.0, 0.01, 0.02, 0.04]),
+        "area_m2": (4e-5, 3e-5, 2e-5, 1e-6),
+        "k_h": np.float64(1.7e-6),
+        "max_stroke_m": 0.04,
+        "region_index": np.array([0]),
+    }
+    matrix = load_test_matrix()
+    twin = {**record, "knot_stroke_m": [0.0, 0.01, 0.02, 0.04], "k_h": 1.7e-6, "region_index": [0]}
+    json_pads = design_pads(json.loads(json.dumps(twin)), matrix)
+    _assert_same_pads(json_pads, design_pads(record, matrix))
+    with pytest.raises(InputError, match="k_h must be numbers"):
+        design_pads({**record, "k_h": np.bool_(True)}, matrix)

@@ -230,10 +230,12 @@ def _numbers(name: str, value) -> np.ndarray:
     strings and ragged lists are refused rather than read as 1, NaN or an object."""
 
     def check(item):
-        if isinstance(item, list):
+        if isinstance(item, (list, tuple)):
             for entry in item:
                 check(entry)
-        elif isinstance(item, bool) or not isinstance(item, (int, float)):
+        elif isinstance(item, np.ndarray) and item.dtype.kind in "iuf":
+            return  # a caller's own arrays (design_pads takes Python objects too)
+        elif isinstance(item, (bool, np.bool_)) or not isinstance(item, (int, float, np.integer, np.floating)):
             shown = json.dumps(item) if isinstance(item, (bool, type(None), str)) else repr(item)
             raise InputError(f"design {name} must be numbers, got {shown}")
 
@@ -267,7 +269,9 @@ def _one_per_location(name: str, value, locations) -> np.ndarray:
 def _regions(value, num_locations: int) -> np.ndarray:
     if value is None:
         return np.arange(num_locations)
-    whole = isinstance(value, list) and all(isinstance(r, int) and not isinstance(r, bool) for r in value)
+    if isinstance(value, np.ndarray) and value.dtype.kind in "iu":
+        value = value.tolist()
+    whole = isinstance(value, (list, tuple)) and all(isinstance(r, int) and not isinstance(r, bool) for r in value)
     if not whole or len(value) != num_locations or min(value) < 0 or set(value) != set(range(max(value) + 1)):
         raise InputError(
             f"design region_index must give each of the {num_locations} location(s) a region "
