@@ -84,6 +84,24 @@ def test_per_region_matrix_design_round_trips_by_location(tmp_path):
     assert locations[3]["k_h"] == pytest.approx(float(design.hydraulic_constant_N_s2_m2()[3]), rel=1e-12)
 
 
+def test_regions_shared_by_locations_with_k_h_per_region_round_trip(tmp_path):
+    """Four regions over the eight locations, k_h trained per region: design.json lists
+    k_h per location (a list), and it reads back as four regions with their k_h."""
+    matrix = load_test_matrix()
+    fractions = default_knot_fractions(5)
+    areas = np.outer([1.0, 0.9, 0.8, 0.7], 6e-5 * np.exp(-fractions))
+    k_h = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 * np.asarray([0.8, 0.9, 1.1, 1.2])
+    regions = [0, 0, 1, 1, 2, 2, 3, 3]
+    design = DamperDesign.from_knot_areas(fractions, areas, k_h, np.full(8, 0.038), (0.035, 0.040), regions)
+    path = tmp_path / "design.json"
+    write_design(path, design_record(design, matrix.location_names), {}, {})
+    assert isinstance(json.loads(path.read_text())["k_h"], list)
+    read = read_design(path)
+    np.testing.assert_array_equal(read.design.region_index, regions)
+    np.testing.assert_allclose(read.design.hydraulic_constant_N_s2_m2(), k_h, rtol=1e-12)
+    _assert_same_pads(design.pads(matrix.location_index), read.pads(matrix))
+
+
 def test_starting_design_checks_the_new_bounds(tmp_path):
     matrix = load_test_matrix()
     path = tmp_path / "design.json"
@@ -136,3 +154,21 @@ def test_unreadable_design_files_exit_2_with_one_line_in_every_command(tmp_path,
         assert err.startswith("helmetopt: error: ") and err.count("\n") == 1 and "Traceback" not in err, argv
         assert fragment in err, argv
     assert not (tmp_path / "o").exists()  # nothing written for a bad start
+
+
+def test_design_pads_takes_a_callers_numpy_arrays_but_no_booleans():
+    from helmetopt.io.design import design_pads
+
+    record = {
+        "knot_stroke_m": np.array([0.0, 0.01, 0.02, 0.04]),
+        "area_m2": (4e-5, 3e-5, 2e-5, 1e-6),
+        "k_h": np.float64(1.7e-6),
+        "max_stroke_m": 0.04,
+        "region_index": np.array([0]),
+    }
+    matrix = load_test_matrix()
+    twin = {**record, "knot_stroke_m": [0.0, 0.01, 0.02, 0.04], "k_h": 1.7e-6, "region_index": [0]}
+    json_pads = design_pads(json.loads(json.dumps(twin)), matrix)
+    _assert_same_pads(json_pads, design_pads(record, matrix))
+    with pytest.raises(InputError, match="k_h must be numbers"):
+        design_pads({**record, "k_h": np.bool_(True)}, matrix)

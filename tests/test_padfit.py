@@ -133,8 +133,33 @@ def test_fit_pad_cli_writes_the_fit_its_errors_and_a_plot(records, tmp_path, cap
 def test_csv_columns_are_mapped_and_a_bad_row_is_named(tmp_path):
     path = tmp_path / "renamed.csv"
     path.write_text("t,a,F\n" + "".join(f"{i},{i},{i}\n" for i in range(9)) + "9,x,9\n")
-    with pytest.raises(InputError, match="row 11 needs numbers in t, a, F"):
+    with pytest.raises(InputError, match="line 11: every row needs numbers in t, a, F"):
         read_drop_csv(path, {"time_s": "t", "accel_m_s2": "a", "force_N": "F"})
     path.write_text("t,a,F\n" + "".join(f"{i},{2 * i},{3 * i}\n" for i in range(9)))
     time, accel, force = read_drop_csv(path, {"time_s": "t", "accel_m_s2": "a", "force_N": "F"})
     assert time.tolist() == list(range(9)) and accel[-1] == 16 and force[-1] == 24
+
+
+@pytest.mark.parametrize(
+    "row, message",
+    [
+        ("0.0005,1e300,3", "line 7: .* non-finite or implausibly large"),
+        ("0.0005,nan,3", "line 7: .* non-finite or implausibly large"),
+        ("0.0005,x,3", "line 7: every row needs numbers"),
+        ("0.0005,1,3,4", "line 7 has 4 fields, the header 3"),
+    ],
+)
+def test_bad_drop_rows_name_the_line(tmp_path, row, message):
+    rows = [f"{i * 1e-4},{i},{i}" for i in range(5)] + [row] + [f"{i * 1e-4},{i},{i}" for i in range(6, 12)]
+    path = tmp_path / "drop.csv"
+    path.write_bytes(("\ufefftime_s,accel_m_s2,force_N\n" + "\n".join(rows) + "\n").encode())
+    with pytest.raises(InputError, match=message):
+        read_drop_csv(path)
+
+
+def test_a_byte_order_mark_is_skipped_in_drop_records(tmp_path):
+    path = tmp_path / "drop.csv"
+    rows = [f"{i * 1e-4},{i},{2 * i}" for i in range(10)]
+    path.write_bytes(("\ufefftime_s,accel_m_s2,force_N\n" + "\n".join(rows) + "\n").encode())
+    time_s, accel, force = read_drop_csv(path)
+    np.testing.assert_array_equal(force, 2 * np.arange(10))

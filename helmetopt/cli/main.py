@@ -8,9 +8,8 @@ import argparse
 import importlib
 import sys
 
-from .._errors import InputError
 from . import _cache, _progress
-from ._common import fail
+from ._common import fail, run_command
 
 COMMANDS = (
     "drop",
@@ -97,7 +96,4 @@ def main(argv: list[str] | None = None) -> int:
     _progress.set_quiet(args.quiet)
     if not (args.no_cache or _cache.disabled_by_environment()):
         _cache.enable()
-    try:
-        return args.run(args) or 0
-    except InputError as error:
-        fail(str(error))
+    return run_command(args)

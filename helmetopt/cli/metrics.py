@@ -12,9 +12,8 @@ laboratories report head kinematics; DAMAGE then matches the DAMAGE authors' ref
 implementation (:func:`helmetopt.metrics.brain.damage`).
 """
 
-from ._common import emit
+from ._common import LazyChoices, emit
 
-J211_CLASSES = (60, 180, 600, 1000)
 ANGULAR_VELOCITY_CFC = 60
 
 
@@ -30,7 +29,7 @@ def register(commands) -> None:
     parser.add_argument(
         "--cfc",
         type=int,
-        choices=J211_CLASSES,
+        choices=LazyChoices("helmetopt.metrics.filters", "J211_CLASSES"),
         metavar="CLASS",
         help="SAE J211 class for linear acceleration (60, 180, 600, 1000)",
     )

@@ -16,7 +16,7 @@ from ..optimize.batches import DropBatch
 from ..optimize.study import SolverFailure, run_study
 from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
 from . import _progress
-from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, positive_float
+from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
 
 
 def register(commands) -> None:
@@ -63,8 +63,8 @@ def _overridden(config, args):
 def run(args) -> int:
     config = _overridden(load_config(args.config), args)
     start = read_design(config.design.init).starting_design if config.design.init else None
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    outputs = ("design.json", "design_infeasible.json", "closed_form.json", "history.csv", "orifice_schedule.csv")
+    out = hold_out(args.out, (*outputs, "checkpoint.npz"))
     checkpoint = out / "checkpoint.npz" if config.output.checkpoint else None
     if checkpoint is not None and args.no_resume and checkpoint.exists():
         checkpoint.unlink()

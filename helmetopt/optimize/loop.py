@@ -46,12 +46,10 @@ from jaxtyping import Array
 from .._validate import InputError
 from .auglag import inequality_penalty, updated_multipliers
 from .batches import AbstractImpactBatch
-from .checkpoint import load_checkpoint, save_checkpoint
+from .checkpoint import PHASES, OptimizationInterrupted, load_checkpoint, save_checkpoint  # noqa: F401
 from .constraints import DesignConstraints
 from .objectives import DesignObjective
 from .parameters import DamperDesign
-
-PHASES = ("adam", "lbfgs")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -271,17 +269,78 @@ def _restarted_moments(opt_state: optax.OptState) -> optax.OptState:
     return jax.tree.map(restart, opt_state, is_leaf=lambda node: isinstance(node, optax.ScaleByAdamState))
 
 
-def _update_multipliers(state: LoopState, residuals: np.ndarray, settings: OptimizerSettings) -> None:
-    """The outer step of the augmented Lagrangian (module docstring), in place. Each
-    outer step starts a new inner problem, so Adam's moments restart with it: moments
-    carried over from a steeper penalty (a start far from feasible) would keep the
-    steps small for hundreds of iterations, as the second moment forgets slowly."""
+def _with_updated_multipliers(state: LoopState, residuals: np.ndarray, settings: OptimizerSettings) -> LoopState:
+    """The outer step of the augmented Lagrangian (module docstring). Each outer step
+    starts a new inner problem, so Adam's moments restart with it: moments carried over
+    from a steeper penalty (a start far from feasible) would keep the steps small for
+    hundreds of iterations, as the second moment forgets slowly."""
     violation = float(np.max(residuals, initial=-math.inf))
-    state.multipliers = np.asarray(updated_multipliers(residuals, state.multipliers, state.penalty))
+    penalty = state.penalty
     if violation > 0 and violation > 0.25 * state.update_violation:
-        state.penalty = min(state.penalty * settings.penalty_growth, settings.max_penalty)
-    state.update_violation = max(violation, 0.0)
-    state.opt_state = _restarted_moments(state.opt_state)
+        penalty = min(penalty * settings.penalty_growth, settings.max_penalty)
+    return dataclasses.replace(
+        state,
+        multipliers=np.asarray(updated_multipliers(residuals, state.multipliers, state.penalty)),
+        penalty=penalty,
+        update_violation=max(violation, 0.0),
+        opt_state=_restarted_moments(state.opt_state),
+    )
+
+
+def _iterate(state, frozen, objective, constraints, batch, optimizer, settings, start, progress) -> LoopState:
+    """One optimisation step, returned as a new state: one assignment by the caller
+    commits the iteration, so a Ctrl-C finds the state before it or after it, never
+    half of it, and saves that."""
+    step = _step(
+        state.trainable,
+        state.opt_state,
+        frozen,
+        objective,
+        constraints,
+        jnp.asarray(state.multipliers),
+        jnp.asarray(state.penalty),
+        batch,
+        optimizer,
+    )
+    value, grad_norm = float(step.objective), float(step.grad_norm)
+    residuals = np.asarray(step.residuals)
+    violation = float(np.max(residuals, initial=-math.inf))
+    if not (math.isfinite(value) and math.isfinite(grad_norm) and np.all(np.isfinite(residuals))):
+        raise FloatingPointError(
+            f"objective became {value} (|grad| {grad_norm}) at {state.phase} iteration {state.iteration}; "
+            "lower [optimizer] learning_rate"
+        )
+    constrained = not constraints.is_empty
+    row = {
+        "iteration": len(state.history),
+        "phase": state.phase,
+        "objective": value,
+        "max_violation": violation if constrained else 0.0,
+        "grad_norm": grad_norm,
+        "time_s": time.perf_counter() - start,
+    }
+    best = (state.best_value, state.best_violation, state.best_trainable)
+    if _is_better(value, violation, state.best_value, state.best_violation):
+        best = (value, violation, state.trainable)
+    new = dataclasses.replace(
+        state,
+        iteration=state.iteration + 1,
+        trainable=step.trainable,
+        opt_state=step.opt_state,
+        best_value=best[0],
+        best_violation=best[1],
+        best_trainable=best[2],
+        history=[*state.history, row],
+    )
+    if constrained and new.phase == "adam" and new.iteration % settings.multiplier_every == 0:
+        new = _with_updated_multipliers(new, residuals, settings)
+    if new.iteration % settings.log_every == 0 or new.iteration == 1:
+        progress(
+            f"{new.phase} iter {row['iteration']:4d}  objective {value:.6g}  "
+            + (f"violation {max(violation, 0.0):.2e}  " if constrained else "")
+            + f"|grad| {grad_norm:.3e}  time {row['time_s']:.1f} s"
+        )
+    return new
 
 
 def optimize(
@@ -303,6 +362,8 @@ def optimize(
     extended if ``settings`` asks for more iterations than it has run (see the module
     docstring for the learning-rate schedule of the extra ones). The fingerprint should
     leave out the iteration counts (:meth:`helmetopt.io.config.Config.fingerprint`).
+    Ctrl-C saves the checkpoint of the last completed iteration and raises
+    :class:`~helmetopt.optimize.checkpoint.OptimizationInterrupted`.
     """
     _, frozen = eqx.partition(design, spec)
     state = _initial_state(design, spec, settings, constraints.count(batch.num_tests, design.num_regions))
@@ -316,55 +377,23 @@ def optimize(
     start = time.perf_counter() - (state.history[-1]["time_s"] if state.history else 0.0)
     stop_reason = "iterations"
     constrained = not constraints.is_empty
-    while state is not None:
-        optimizer = settings.scheduled_optimizer(state.phase, state.schedule_iterations)
-        iterations = settings.iterations(state.phase)
-        while state.iteration < iterations and not _converged(state.history, state.phase, settings):
-            step = _step(
-                state.trainable,
-                state.opt_state,
-                frozen,
-                objective,
-                constraints,
-                jnp.asarray(state.multipliers),
-                jnp.asarray(state.penalty),
-                batch,
-                optimizer,
-            )
-            value, grad_norm = float(step.objective), float(step.grad_norm)
-            residuals = np.asarray(step.residuals)
-            violation = float(np.max(residuals, initial=-math.inf))
-            if not (math.isfinite(value) and math.isfinite(grad_norm) and np.all(np.isfinite(residuals))):
-                raise FloatingPointError(
-                    f"objective became {value} (|grad| {grad_norm}) at {state.phase} iteration {state.iteration}; "
-                    "lower [optimizer] learning_rate"
-                )
-            if _is_better(value, violation, state.best_value, state.best_violation):
-                state.best_value, state.best_violation, state.best_trainable = value, violation, state.trainable
-            row = {
-                "iteration": len(state.history),
-                "phase": state.phase,
-                "objective": value,
-                "max_violation": violation if constrained else 0.0,
-                "grad_norm": grad_norm,
-                "time_s": time.perf_counter() - start,
-            }
-            state.history.append(row)
-            state.trainable, state.opt_state = step.trainable, step.opt_state
-            state.iteration += 1
-            if constrained and state.phase == "adam" and state.iteration % settings.multiplier_every == 0:
-                _update_multipliers(state, residuals, settings)
-            if state.iteration % settings.log_every == 0 or state.iteration == 1:
-                progress(
-                    f"{state.phase} iter {row['iteration']:4d}  objective {value:.6g}  "
-                    + (f"violation {max(violation, 0.0):.2e}  " if constrained else "")
-                    + f"|grad| {grad_norm:.3e}  time {row['time_s']:.1f} s"
-                )
-            if checkpoint is not None and state.iteration % settings.checkpoint_every == 0:
-                save_checkpoint(checkpoint, state, fingerprint)
-        stop_reason = "tolerance" if _converged(state.history, state.phase, settings) else "iterations"
-        final_state = state
-        state = _next_phase(state, settings)
+    final_state = state
+    try:
+        while state is not None:
+            optimizer = settings.scheduled_optimizer(state.phase, state.schedule_iterations)
+            iterations = settings.iterations(state.phase)
+            while state.iteration < iterations and not _converged(state.history, state.phase, settings):
+                state = _iterate(state, frozen, objective, constraints, batch, optimizer, settings, start, progress)
+                if checkpoint is not None and state.iteration % settings.checkpoint_every == 0:
+                    save_checkpoint(checkpoint, state, fingerprint)
+            stop_reason = "tolerance" if _converged(state.history, state.phase, settings) else "iterations"
+            final_state = state
+            state = _next_phase(state, settings)
+    except KeyboardInterrupt:
+        interrupted = final_state if state is None else state
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, interrupted, fingerprint)
+        raise OptimizationInterrupted(len(interrupted.history), checkpoint) from None
     if checkpoint is not None:
         save_checkpoint(checkpoint, final_state, fingerprint)
     history = final_state.history
