@@ -3,6 +3,9 @@
 STANDARD_GRAVITY_M_S2 = 9.80665
 """Standard gravity [m/s^2]: injury metrics express accelerations in g."""
 
+J211_CLASSES = (60, 180, 600, 1000)
+"""The channel frequency classes SAE J211/1 defines (PUBLISHED)."""
+
 PAPER_SPEEDS_M_S = (5.5, 7.4, 9.3)
 """The paper's impact speeds [m/s], those of the NFL linear-impactor protocol (docs/model.md section 5)."""
 

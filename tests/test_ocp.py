@@ -221,4 +221,5 @@ def test_cli_rejects_non_positive_input(flag, value, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["ocp", *[item for pair in args.items() for item in pair]])
     assert exit_info.value.code == 2
-    assert "must be > 0" in capsys.readouterr().err
+    expected = "nodes must be in 1..2000" if flag == "--nodes" else "must be > 0"
+    assert expected in capsys.readouterr().err

@@ -12,7 +12,8 @@ laboratories report head kinematics; DAMAGE then matches the DAMAGE authors' ref
 implementation (:func:`helmetopt.metrics.brain.damage`).
 """
 
-from ._common import LazyChoices, emit
+from ..constants import J211_CLASSES
+from ._common import emit
 
 ANGULAR_VELOCITY_CFC = 60
 
@@ -29,7 +30,7 @@ def register(commands) -> None:
     parser.add_argument(
         "--cfc",
         type=int,
-        choices=LazyChoices("helmetopt.metrics.filters", "J211_CLASSES"),
+        choices=J211_CLASSES,
         metavar="CLASS",
         help="SAE J211 class for linear acceleration (60, 180, 600, 1000)",
     )

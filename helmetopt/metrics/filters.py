@@ -15,6 +15,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .._validate import InputError, _concrete, require_finite, require_positive
+from ..constants import J211_CLASSES
 
 CFC_DESIGN_FACTOR = 2.0775
 """SAE J211/1: the filter is designed at ``2.0775 * CFC`` Hz (wd = 2 pi CFC 2.0775)."""
@@ -81,10 +82,6 @@ def _prewarped_frequency(name: str, frequency_hz: ArrayLike, sample_rate_hz: Arr
             "sample faster or lower the cutoff"
         )
     return jnp.tan(jnp.pi * jnp.asarray(frequency_hz, dtype=float) / jnp.asarray(sample_rate_hz, dtype=float))
-
-
-J211_CLASSES = (60, 180, 600, 1000)
-"""The channel frequency classes SAE J211/1 defines."""
 
 
 def cfc_filter(signal: Float[ArrayLike, " t *k"], sample_rate_hz: ArrayLike, cfc_class: float) -> Float[Array, " t *k"]:

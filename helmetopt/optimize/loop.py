@@ -287,7 +287,7 @@ def _with_updated_multipliers(state: LoopState, residuals: np.ndarray, settings:
     )
 
 
-def _iterate(state, frozen, objective, constraints, batch, optimizer, settings, start, progress) -> LoopState:
+def _iterate(state, frozen, objective, constraints, batch, optimizer, settings, start) -> LoopState:
     """One optimisation step, returned as a new state: one assignment by the caller
     commits the iteration, so a Ctrl-C finds the state before it or after it, never
     half of it, and saves that."""
@@ -334,13 +334,18 @@ def _iterate(state, frozen, objective, constraints, batch, optimizer, settings, 
     )
     if constrained and new.phase == "adam" and new.iteration % settings.multiplier_every == 0:
         new = _with_updated_multipliers(new, residuals, settings)
-    if new.iteration % settings.log_every == 0 or new.iteration == 1:
-        progress(
-            f"{new.phase} iter {row['iteration']:4d}  objective {value:.6g}  "
-            + (f"violation {max(violation, 0.0):.2e}  " if constrained else "")
-            + f"|grad| {grad_norm:.3e}  time {row['time_s']:.1f} s"
-        )
     return new
+
+
+def _report(state: LoopState, constrained: bool, settings: OptimizerSettings, progress) -> None:
+    """The progress line of the iteration ``state`` has just committed."""
+    row = state.history[-1]
+    if state.iteration % settings.log_every == 0 or state.iteration == 1:
+        progress(
+            f"{state.phase} iter {row['iteration']:4d}  objective {row['objective']:.6g}  "
+            + (f"violation {max(row['max_violation'], 0.0):.2e}  " if constrained else "")
+            + f"|grad| {row['grad_norm']:.3e}  time {row['time_s']:.1f} s"
+        )
 
 
 def optimize(
@@ -383,7 +388,8 @@ def optimize(
             optimizer = settings.scheduled_optimizer(state.phase, state.schedule_iterations)
             iterations = settings.iterations(state.phase)
             while state.iteration < iterations and not _converged(state.history, state.phase, settings):
-                state = _iterate(state, frozen, objective, constraints, batch, optimizer, settings, start, progress)
+                state = _iterate(state, frozen, objective, constraints, batch, optimizer, settings, start)
+                _report(state, constrained, settings, progress)
                 if checkpoint is not None and state.iteration % settings.checkpoint_every == 0:
                     save_checkpoint(checkpoint, state, fingerprint)
             stop_reason = "tolerance" if _converged(state.history, state.phase, settings) else "iterations"
