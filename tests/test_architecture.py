@@ -275,6 +275,7 @@ def _standalone_import_failures(names: list[str], pythonpath: Path) -> tuple[lis
     return failed, result.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
 def test_every_module_imports_standalone():
     names = [name for name in module_names() if name != "helmetopt.__main__"]

@@ -12,6 +12,7 @@ def _run_json(capsys, *args):
     return json.loads(capsys.readouterr().out)
 
 
+@pytest.mark.slow
 def test_thim_drop_json_reports_reproducible_parameters_and_balanced_energy(capsys):
     out = _run_json(capsys, "--head", "thim-lr", "--speed", "7.4", "--stroke", "0.035")
     for key in ["peak_force_N", "peak_accel_g", "stroke_used_m", "duration_s", "hic15", "bottomed_out"]:
@@ -24,6 +25,7 @@ def test_thim_drop_json_reports_reproducible_parameters_and_balanced_energy(caps
     assert energy["pad"] + energy["brain_dissipated"] + energy["residual"] == pytest.approx(energy["initial"], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_rigid_drop_peak_accel_matches_closed_form(capsys):
     out = _run_json(capsys, "--head", "rigid", "--mass", "5.0", "--speed", "5.5", "--stroke", "0.04")
     assert out["max_relative_displacement_m"] is None
@@ -89,6 +91,7 @@ def _two_location_design(tmp_path, strokes_m=(0.035, 0.040)):
     return path
 
 
+@pytest.mark.slow
 def test_drop_onto_a_design_uses_the_chosen_location_s_damper(capsys, tmp_path):
     design = _two_location_design(tmp_path)
     out = _run_json(capsys, "--design", str(design), "--location", "side", "--speed", "4.0")

@@ -35,6 +35,7 @@ def beam_json():
     return json.loads(buffer.getvalue())
 
 
+@pytest.mark.slow
 def test_json_has_one_row_per_test_and_a_consistent_combined_metric(beam_json):
     rows = beam_json["tests"]
     assert len(rows) == 24

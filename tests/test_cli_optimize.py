@@ -35,6 +35,7 @@ checkpoint_every = 3
 """
 
 
+@pytest.mark.slow
 def test_optimize_writes_design_history_plots_and_exports(tmp_path, capsys):
     config = tmp_path / "config.toml"
     config.write_text(CONFIG)
@@ -130,6 +131,7 @@ def _optimize_json(capsys, *argv):
     return json.loads(capsys.readouterr().out)
 
 
+@pytest.mark.slow
 def test_more_iterations_extend_the_run_and_init_starts_from_a_design(tmp_path, capsys):
     config = tmp_path / "config.toml"
     config.write_text(CONFIG + "[output]\nplots = false\n")
@@ -203,6 +205,7 @@ plots = false
 """
 
 
+@pytest.mark.slow
 def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, capsys):
     """One number per quantity: optimize's final metrics are those of evaluate --design
     on the design.json it writes (same solver), and both name that solver; trained on

@@ -38,6 +38,7 @@ def _per_region_design(seed=0):
     )
 
 
+@pytest.mark.slow
 def test_optimised_design_round_trips_through_design_json(tmp_path):
     design, spec, objective, batch = small_problem()
     result = optimize(design, spec, objective, batch, SETTINGS)

@@ -7,6 +7,7 @@ from design_problem import small_problem
 from helmetopt.optimize.loop import objective_gradient
 
 
+@pytest.mark.slow
 def test_gradient_matches_central_differences():
     design, spec, objective, batch = small_problem()
     gradient = objective_gradient(design, spec, objective, batch)

@@ -40,6 +40,7 @@ class _CountingObjective(eqx.Module):
         return self.inner.value(metrics, design, batch)
 
 
+@pytest.mark.slow
 def test_step_is_traced_once_and_objective_decreases():
     design, spec, objective, batch = small_problem()
     counting = _CountingObjective(objective, _Counter())  # a step no other test has traced
@@ -73,6 +74,7 @@ def _interrupt_after_five(line):
         raise _Interrupt
 
 
+@pytest.mark.slow
 def test_resumed_run_equals_uninterrupted_run(tmp_path):
     problem = small_problem()
     reference = _run(problem)

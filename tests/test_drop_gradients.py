@@ -43,6 +43,7 @@ def _central_difference(value, pad, where, step):
     return float(value(plus) - value(minus)) / (2 * float(jnp.max(jnp.abs(step))))
 
 
+@pytest.mark.slow
 def test_gradient_wrt_orifice_knots(setup):
     pad, value, gradient = setup
     raw = pad.orifice.raw_log_area_steps

@@ -7,6 +7,7 @@ import pytest
 import helmetopt as ho
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("head", [ho.THIM.anterior_posterior(), ho.THIM.lateral()], ids=["ap", "lr"])
 @pytest.mark.parametrize("speed_m_s", [5.5, 9.3])
 def test_energy_is_conserved(head, speed_m_s):

@@ -67,6 +67,7 @@ def test_closed_form_damper_peaks_match_tight_adaptive_reference(speed_m_s):
     assert float(force) == pytest.approx(float(jnp.max(reference.force_N)), rel=2e-3)
 
 
+@pytest.mark.slow
 def test_gradient_through_fixed_step_solver_matches_finite_differences():
     # The gradient is the implicit-function-theorem derivative at the last Newton
     # iterate, checked against central differences of a converged solve. Two parts keep

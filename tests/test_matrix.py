@@ -110,6 +110,7 @@ def test_metrics_rise_with_impact_speed_at_every_location(foam):
         assert np.all(np.diff(per_location, axis=1) > 0), name
 
 
+@pytest.mark.slow
 def test_gradient_through_one_test_matches_finite_differences(matrix):
     """d HIC15 / d log(plateau stress), reverse mode vs central differences. Exact HIC:
     the smooth versions hold their temperature out of the gradient (by design), so their

@@ -157,6 +157,7 @@ def _solve_one(problem, case):
     return jax.tree.map(lambda leaf: leaf[0], solution)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("objective", ["delta", "elastic"])
 def test_jax_and_casadi_optima_agree(agreement, objective):
     for ours, reference in agreement[objective]:

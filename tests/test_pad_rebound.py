@@ -85,6 +85,7 @@ def test_rigid_mass_on_fluid_damper_does_not_rebound():
         assert not bool(summary.separated)
 
 
+@pytest.mark.slow
 def test_thim_on_fluid_damper_rebounds_only_with_energy_left_in_the_head():
     # The damper only dissipates; what pushes the head back is the energy its
     # brain-skull coupling still holds, so the rebound's kinetic energy cannot exceed
@@ -98,6 +99,7 @@ def test_thim_on_fluid_damper_rebounds_only_with_energy_left_in_the_head():
     assert rebound_energy <= float(summary.residual_energy_J) * (1 + 1e-6)
 
 
+@pytest.mark.slow
 def test_elastic_spring_returns_all_the_impact_energy():
     k, speed = 1.0e5, 5.0
     summary = drop(RigidHead(MASS_KG), spring_pad(k, 1.0), speed)
@@ -109,6 +111,7 @@ def test_elastic_spring_returns_all_the_impact_energy():
     assert float(summary.rebound_end_s) < float(summary.duration_s) + 0.02
 
 
+@pytest.mark.slow
 def test_bottoming_contact_alone_is_elastic():
     summary = drop(RigidHead(MASS_KG), NoPad(jnp.asarray(0.01)), 3.0)
     assert bool(summary.bottomed_out) and bool(summary.separated)
@@ -127,6 +130,7 @@ def test_lossy_spring_restitution_is_sqrt_of_return_fraction(r, speed):
     assert e**2 - r == pytest.approx(correction, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_pad_drop_restitution_per_technology():
     result = pad_drop_restitution(("cone", "liquid"))
     assert set(result) == {"cone", "liquid"}
@@ -144,6 +148,7 @@ def _run_json(capsys, *args):
     return json.loads(out)
 
 
+@pytest.mark.slow
 def test_cli_json_reports_restitution(capsys):
     foam = _run_json(capsys, "--pad", "foam", "--speed", "5.5", "--stroke", "0.035")
     # Foam unloads at 0.2 of its rate-free loading stress and loads at least at it:
@@ -155,6 +160,7 @@ def test_cli_json_reports_restitution(capsys):
     assert 0.0 <= liquid["restitution"] < 1e-6 and liquid["separated"] is False
 
 
+@pytest.mark.slow
 def test_cli_text_reports_restitution(capsys):
     assert main(["drop", "--pad", "cone", "--speed", "4.2", "--stroke", "0.035"]) == 0
     line = next(line for line in capsys.readouterr().out.splitlines() if "restitution" in line)

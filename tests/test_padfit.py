@@ -58,6 +58,7 @@ def fit(records):
     return fit_pad(foam(START), samples, list(TRUE), adam_steps=100, lbfgs_steps=60)
 
 
+@pytest.mark.slow
 def test_reconstructed_stroke_matches_the_simulated_one(records):
     # Double integration of the filtered, noisy deceleration: the stroke at peak force
     # within 2% of the pad's travel (noise integrates to a random walk, filter lag is 0).
@@ -66,6 +67,7 @@ def test_reconstructed_stroke_matches_the_simulated_one(records):
     assert float(record.stroke_rate_m_s[0]) == pytest.approx(5.5, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_fit_recovers_known_parameters_from_noisy_drops(fit):
     recovered = {name: float(value) for name, value in fit.values.items()}
     # Plateau and onset shape every sample; the unloading branch is short and noisy;
@@ -112,6 +114,7 @@ def test_standard_errors_cover_the_truth_and_rank_the_parameters(fit, records):
     assert np.allclose(np.diag(corr), 1.0) and np.allclose(corr, corr.T) and np.all(np.abs(corr) <= 1 + 1e-9)
 
 
+@pytest.mark.slow
 def test_fit_pad_cli_writes_the_fit_its_errors_and_a_plot(records, tmp_path, capsys):
     import json
 

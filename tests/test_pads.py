@@ -160,6 +160,7 @@ def drop_peaks():
     return peaks
 
 
+@pytest.mark.slow
 def test_drop_test_conventional_pads_peak_well_above_constant_force(drop_peaks):
     # (The liquid damper's constant force is checked in test_drop_closed_form.py.)
     for name in ["foam", "cone", "air", "beam"]:

@@ -26,6 +26,7 @@ def test_non_dominated_points_are_those_no_feasible_point_beats_on_both_axes():
     assert non_dominated(points) == [True, True, False, False, True]
 
 
+@pytest.mark.slow
 def test_stroke_front_obeys_the_energy_bound_and_reuses_the_compiled_step(tmp_path, capsys):
     config = tmp_path / "front.toml"
     config.write_text(

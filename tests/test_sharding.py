@@ -12,6 +12,7 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 SCRIPT = textwrap.dedent(
     """
@@ -45,6 +46,7 @@ def _run(device_count: int) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_two_device_sharding_matches_one_device():
     single, sharded = _run(1), _run(2)
     assert single["devices"] == 1 and sharded["devices"] == 2

@@ -31,6 +31,7 @@ def test_sampled_speeds_follow_the_truncated_log_normal():
         np.testing.assert_array_equal(np.asarray(getattr(batch, name)), expected)
 
 
+@pytest.mark.slow
 def test_streaming_statistics_match_one_batch_with_padding():
     matrix = load_test_matrix()
     distribution = ImpactDistribution()
@@ -57,6 +58,7 @@ def test_streaming_statistics_match_one_batch_with_padding():
         assert abs(summary["metrics"][name]["p50"] - np.median(joined)) <= 2 * width
 
 
+@pytest.mark.slow
 def test_sweep_cli_writes_summary_and_histogram(tmp_path, capsys):
     out = tmp_path / "sweep"
     assert main(["sweep", "--samples", "20", "--chunk", "8", "--helmet", "beam", "--out", str(out), "--json"]) == 0
