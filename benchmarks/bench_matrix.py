@@ -30,7 +30,8 @@ mean smooth DAMAGE over the 24 tests, with respect to the liquid helmet's damper
 parameters. For equal resources run it on one core (``taskset -c 1``): scipy uses one.
 
 ``--quick`` checks that the benchmark runs: the fixed-step solver only (no reporting
-solver, no value+grad), the Kvaerno5 ladder cut to one rung, two rounds of three calls.
+solver, no value+grad), the Kvaerno5 ladder cut to one rung (rtol 1e-4), two rounds of
+three calls.
 """
 
 import _host_devices  # noqa: F401, I001  (first: the device count is fixed when JAX starts)
@@ -67,8 +68,10 @@ SCIPY_ROUNDS = 5
 """Rounds of (each scipy method's loop, best of ``ROUND_CALLS`` fixed-step forwards),
 interleaved so that every side sees the same state of a shared machine."""
 ROUND_CALLS = 10
-KVAERNO_LADDER = RTOL_LADDER[2:-1]
-"""Kvaerno5's rtols (each a compile of its own): from 1e-5 to 1e-8."""
+KVAERNO_LADDER = RTOL_LADDER[:-1]
+"""Kvaerno5's rtols, loosest first (each a compile of its own): 1e-3 to 1e-8."""
+QUICK_KVAERNO_LADDER = (1e-4,)
+"""``--quick``'s one rung: loose, as the solve's time grows fast with the tolerance."""
 
 
 def scipy_problems(matrix, pads) -> list:
@@ -176,7 +179,7 @@ def main() -> None:
         method: scipy_ladder(problems, BATCH_SOLVER.horizon_s, t_eval, score, reference, fixed_error, method)
         for method in SCIPY_METHODS
     }
-    kvaerno_rtols = KVAERNO_LADDER[-1:] if args.quick else KVAERNO_LADDER
+    kvaerno_rtols = QUICK_KVAERNO_LADDER if args.quick else KVAERNO_LADDER
     kvaerno = kvaerno_ladder(matrix, pads, reference, fixed_error, kvaerno_rtols)
 
     results = {
@@ -196,13 +199,14 @@ def main() -> None:
     forwards = {}
     for name, solver in solvers:
         # Kvaerno5's forward was compiled (and its first call timed) by its ladder.
-        forward = kvaerno["forward"] if name == "diffrax_kvaerno5" else reported_forward(matrix, solver)
+        slow = name == "diffrax_kvaerno5"
+        forward = kvaerno["forward"] if slow else reported_forward(matrix, solver)
         forwards[name] = forward
         results[name] = {
             "forward_compile_s": kvaerno["forward_compile_s"]
             if name == "diffrax_kvaerno5"
             else first_call_s(forward, pads),
-            "forward_s": best_time_s(forward, pads, repeats=3 if args.quick else 20),
+            "forward_s": best_time_s(forward, pads, repeats=(1 if slow else 3) if args.quick else (3 if slow else 20)),
         }
         # Kvaerno5 is a forward baseline only: its value+grad would be a compile of minutes.
         if not args.quick and name != "diffrax_kvaerno5":
