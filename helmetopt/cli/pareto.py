@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_open, write_text_atomic
 from ..io.config import load_config
 from ..io.design import read_design
 from ..io.jsonable import to_jsonable
@@ -17,7 +18,7 @@ from ..io.results import design_record, write_design
 from ..optimize.pareto import PARETO_X, PARETO_Y, X_UNITS, exact_metric, pareto_front
 from ..optimize.study import SolverFailure
 from . import _progress
-from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
+from ._common import EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
 
 X_DISPLAY = {
     "stroke": ("stroke D [mm]", 1e3),
@@ -80,15 +81,15 @@ def run(args) -> int:
     config = _configured(load_config(args.config), args)
     values = _values(args, config)
     start = read_design(config.design.init).starting_design if config.design.init else None
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    names = [f"design_point_{i}.json" for i in range(len(values))]
+    out = hold_out(args.out, ("pareto.json", "pareto.csv", "pareto.png", *names))
     progress = _progress.say
     try:
         points, studies = pareto_front(config, args.x, args.y, values, progress, start)
     except (FloatingPointError, SolverFailure) as error:
         fail(str(error), EXIT_SOLVER_FAILURE)
-    for i, (point, study) in enumerate(zip(points, studies)):
-        path = out / f"design_point_{i}.json"
+    for name, point, study in zip(names, points, studies):
+        path = out / name
         record = design_record(study.result.design, study.problem.batch.location_names)
         write_design(path, record, study.summary, config.as_dict())
         point["design_file"] = str(path)
@@ -106,7 +107,7 @@ def run(args) -> int:
         "plot": str(out / "pareto.png"),
         "table": str(out / "pareto.csv"),
     }
-    (out / "pareto.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
+    write_text_atomic(out / "pareto.json", json.dumps(to_jsonable(summary), indent=2) + "\n")
     emit(summary, args.json, _render)
     return 0
 
@@ -115,10 +116,10 @@ def _write_csv(path: Path, points: list[dict]) -> None:
     """One row per point: x, y_mean, feasibility, dominance, and the headline scores."""
     scored = [p for p in points if "score" in p]
     risks = sorted(scored[0]["score"]["expected_concussions"]) if scored else []
-    fields = ["x", "y_mean", "feasible", "non_dominated", "combined_metric", "mean_damage", *risks]
-    with open(path, "w", newline="") as handle:
+    header = ["x", "y_mean", "feasible", "non_dominated", "combined_metric", "mean_damage"]
+    with atomic_open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
-        writer.writerow([*fields[:6], *(f"expected_concussions_{name}" for name in risks)])
+        writer.writerow([*header, *(f"expected_concussions_{name}" for name in risks)])
         for p in points:
             score = p.get("score", {})
             writer.writerow(

@@ -269,12 +269,14 @@ def _restarted_moments(opt_state: optax.OptState) -> optax.OptState:
     return jax.tree.map(restart, opt_state, is_leaf=lambda node: isinstance(node, optax.ScaleByAdamState))
 
 
-def _with_updated_multipliers(state: LoopState, residuals: np.ndarray, settings: OptimizerSettings) -> LoopState:
+def _with_updated_multipliers(
+    state: LoopState, residuals: np.ndarray, violation: float, settings: OptimizerSettings
+) -> LoopState:
     """The outer step of the augmented Lagrangian (module docstring). Each outer step
     starts a new inner problem, so Adam's moments restart with it: moments carried over
     from a steeper penalty (a start far from feasible) would keep the steps small for
-    hundreds of iterations, as the second moment forgets slowly."""
-    violation = float(np.max(residuals, initial=-math.inf))
+    hundreds of iterations, as the second moment forgets slowly. ``violation`` is the
+    largest of ``residuals``."""
     penalty = state.penalty
     if violation > 0 and violation > 0.25 * state.update_violation:
         penalty = min(penalty * settings.penalty_growth, settings.max_penalty)
@@ -333,7 +335,7 @@ def _iterate(state, frozen, objective, constraints, batch, optimizer, settings, 
         history=[*state.history, row],
     )
     if constrained and new.phase == "adam" and new.iteration % settings.multiplier_every == 0:
-        new = _with_updated_multipliers(new, residuals, settings)
+        new = _with_updated_multipliers(new, residuals, violation, settings)
     return new
 
 
