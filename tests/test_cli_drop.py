@@ -12,9 +12,34 @@ def _run_json(capsys, *args):
     return json.loads(capsys.readouterr().out)
 
 
+@pytest.fixture(scope="module")
+def thim_drop(tmp_path_factory):
+    """``drop --json --plot`` of THIM L-R: the JSON, the plot folder and the arrays the
+    command handed to :func:`helmetopt.io.plots.plot_drop` (which still draws)."""
+    import contextlib
+    import io
+    from unittest import mock
+
+    from helmetopt.io import plots
+
+    folder = tmp_path_factory.mktemp("drop_plot")
+    drawn = {}
+
+    def record(path, *arrays):
+        drawn.update(zip(("time_s", "force_N", "head_accel_g", "stroke_m", "relative_displacement_m"), arrays))
+        return real(path, *arrays)
+
+    real = plots.plot_drop
+    buffer = io.StringIO()
+    args = ["drop", "--head", "thim-lr", "--speed", "7.4", "--stroke", "0.035", "--plot", str(folder), "--json"]
+    with mock.patch.object(plots, "plot_drop", record), contextlib.redirect_stdout(buffer):
+        assert main(args) == 0
+    return json.loads(buffer.getvalue()), folder, drawn
+
+
 @pytest.mark.slow
-def test_thim_drop_json_reports_reproducible_parameters_and_balanced_energy(capsys):
-    out = _run_json(capsys, "--head", "thim-lr", "--speed", "7.4", "--stroke", "0.035")
+def test_thim_drop_json_reports_reproducible_parameters_and_balanced_energy(thim_drop):
+    out = thim_drop[0]
     for key in ["peak_force_N", "peak_accel_g", "stroke_used_m", "duration_s", "hic15", "bottomed_out"]:
         assert key in out
     assert out["head"]["skull_mass_kg"] == 0.25 and out["head"]["brain_mass_kg"] == 4.09
@@ -26,9 +51,34 @@ def test_thim_drop_json_reports_reproducible_parameters_and_balanced_energy(caps
 
 
 @pytest.mark.slow
-def test_rigid_drop_peak_accel_matches_closed_form(capsys):
-    out = _run_json(capsys, "--head", "rigid", "--mass", "5.0", "--speed", "5.5", "--stroke", "0.04")
+def test_drop_plot_draws_the_simulated_histories(thim_drop):
+    import numpy as np
+
+    out, folder, drawn = thim_drop
+    png = folder / "drop.png"
+    assert out["plot_file"] == str(png)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    time, force, stroke = drawn["time_s"], drawn["force_N"], drawn["stroke_m"]
+    # The same samples the summary reduces: its peaks are their maxima, exactly.
+    assert force.max() == out["peak_force_N"] and stroke.max() == out["stroke_used_m"]
+    assert drawn["head_accel_g"].max() == out["peak_accel_g"]
+    assert time[0] == 0.0 and time[-1] == pytest.approx(out["duration_s"] + 0.02, rel=1e-12)
+    # The force-stroke curve is the pad's: its area is the work the pad absorbed.
+    work = np.sum(0.5 * (force[1:] + force[:-1]) * np.diff(stroke))
+    assert work == pytest.approx(out["energy_J"]["pad"], rel=2e-3)
+    # THIM's brain-skull displacement, whose exact peak lies between two samples.
+    relative = np.abs(drawn["relative_displacement_m"])
+    assert relative.max() == pytest.approx(out["max_relative_displacement_m"], rel=1e-3)
+    assert relative.max() <= out["max_relative_displacement_m"] * (1 + 1e-12)
+
+
+@pytest.mark.slow
+def test_rigid_drop_peak_accel_matches_closed_form(capsys, tmp_path):
+    out = _run_json(
+        capsys, "--head", "rigid", "--mass", "5.0", "--speed", "5.5", "--stroke", "0.04", "--plot", str(tmp_path)
+    )
     assert out["max_relative_displacement_m"] is None
+    assert (tmp_path / "drop.png").read_bytes()[:4] == b"\x89PNG"  # three panels: no brain-skull motion
     expected_g = 5.5**2 / (2 * 0.04) / 9.80665
     assert out["peak_accel_g"] == pytest.approx(expected_g, rel=0.01)
     assert out["head"]["skull_mass_kg"] == 5.0

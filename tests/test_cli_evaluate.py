@@ -25,14 +25,76 @@ def assert_one_line_error(code, err, *fragments):
 
 
 @pytest.fixture(scope="module")
-def beam_json():
+def beam_run(tmp_path_factory):
+    """``evaluate --helmet beam --json --plot DIR --against beam``: the JSON, the plot
+    folder and what the command handed to :func:`helmetopt.io.plots.plot_location_bars`
+    (which still draws). ``--against beam`` reuses the one compiled helmet."""
     import contextlib
     import io
+    from unittest import mock
 
+    from helmetopt.io import plots
+
+    folder = tmp_path_factory.mktemp("evaluate_plot")
+    drawn = {}
+
+    def record(path, ticks, series, metrics, title):
+        drawn.update(ticks=ticks, series=series, metrics=metrics)
+        real(path, ticks, series, metrics, title)
+
+    real = plots.plot_location_bars
     buffer = io.StringIO()
-    with contextlib.redirect_stdout(buffer):
-        assert main(["evaluate", "--helmet", "beam", "--json"]) == 0
-    return json.loads(buffer.getvalue())
+    argv = ["evaluate", "--helmet", "beam", "--json", "--plot", str(folder), "--against", "beam"]
+    with mock.patch.object(plots, "plot_location_bars", record), contextlib.redirect_stdout(buffer):
+        assert main(argv) == 0
+    return json.loads(buffer.getvalue()), folder, drawn
+
+
+@pytest.fixture(scope="module")
+def beam_json(beam_run):
+    return beam_run[0]
+
+
+def _location_means(rows, metric):
+    """Per location, in order of first appearance, the mean of ``metric`` over its rows."""
+    locations = list(dict.fromkeys(row["location"] for row in rows))
+    return [np.mean([row[metric] for row in rows if row["location"] == name]) for name in locations]
+
+
+@pytest.mark.slow
+def test_plot_draws_per_location_means_of_the_reported_tests(beam_run):
+    payload, folder, drawn = beam_run
+    png = folder / "evaluate.png"
+    assert payload["plot_file"] == str(png)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert drawn["ticks"] == [
+        "A (facemask)",
+        "AP (facemask)",
+        "B (facemask)",
+        "C (shell)",
+        "D (shell)",
+        "F (shell)",
+        "R (shell)",
+        "UT (facemask)",
+    ]
+    assert list(drawn["series"]) == ["beam", "beam (2)"]
+    assert drawn["metrics"] == ["damage", "peak_angular_accel_rad_s2", "hic15"]
+    for metric in drawn["metrics"]:
+        expected = _location_means(payload["tests"], metric)
+        for name in drawn["series"]:
+            np.testing.assert_allclose(drawn["series"][name][metric], expected, rtol=1e-12)
+
+
+def test_plot_labels_name_the_metric_with_its_unit():
+    from helmetopt.io.plots import metric_label
+
+    assert metric_label("peak_angular_accel_rad_s2") == "peak angular accel. [rad/s$^2$]"
+    assert metric_label("hic15") == "HIC15 [-]" and metric_label("new_metric") == "new metric"
+
+
+def test_against_without_plot_is_refused(capsys):
+    code, _, err = run_cli(capsys, "evaluate", "--helmet", "beam", "--against", "foam")
+    assert_one_line_error(code, err, "--against names the helmets of the plot; give --plot DIR")
 
 
 @pytest.mark.slow
@@ -120,10 +182,12 @@ def test_solver_record_names_fixed_step_and_adaptive_solvers():
     assert adaptive["rtol"] == 1e-10
 
 
-def test_compare_reports_evaluate_s_numbers_and_their_differences(beam_json, capsys):
-    code, out, _ = run_cli(capsys, "compare", "beam", "beam", "--json")
+def test_compare_reports_evaluate_s_numbers_and_their_differences(beam_json, capsys, tmp_path):
+    code, out, _ = run_cli(capsys, "compare", "beam", "beam", "--json", "--plot", str(tmp_path))
     assert code == 0
     compared = json.loads(out)
+    png = tmp_path / "compare.png"
+    assert compared["plot_file"] == str(png) and png.read_bytes()[:4] == b"\x89PNG"
     assert compared["designs"] == ["beam", "beam (2)"]
     summary = compared["summary"]["beam"]
     assert summary["combined_metric"] == beam_json["combined_metric"]

@@ -180,11 +180,27 @@ def test_delta_optimum_sits_on_the_creep_bound(agreement):
         assert float(ours.objective_m) == pytest.approx(float(ours.creep_bound_m), rel=5e-3)
 
 
-def test_cli_json_keys(capsys):
-    assert (
-        main(["ocp", "--direction", "lr", "--speed", "5.5", "--stroke", "0.05", "--nodes", str(NODES), "--json"]) == 0
-    )
+def test_cli_json_keys_and_plot(capsys, tmp_path, monkeypatch):
+    from helmetopt.io import plots
+
+    drawn = {}
+
+    def record(path, time_s, force_N, constant_force_N, stopping_time_s, title):
+        drawn.update(time_s=time_s, force_N=force_N, constant_force_N=constant_force_N, stop_s=stopping_time_s)
+        real(path, time_s, force_N, constant_force_N, stopping_time_s, title)
+
+    real = plots.plot_ocp_force
+    monkeypatch.setattr(plots, "plot_ocp_force", record)
+    argv = ["ocp", "--direction", "lr", "--speed", "5.5", "--stroke", "0.05", "--nodes", str(NODES), "--json"]
+    assert main([*argv, "--plot", str(tmp_path)]) == 0
     payload = json.loads(capsys.readouterr().out)
+    png = tmp_path / "ocp_force.png"
+    assert payload["plot_file"] == str(png)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    # The profile drawn is the one reported, against M v0^2 / (2D) held for 2D / v0.
+    assert drawn["force_N"].tolist() == payload["force_N"] and drawn["time_s"].tolist() == payload["time_s"]
+    assert drawn["constant_force_N"] == pytest.approx((0.25 + 4.09) * 5.5**2 / (2 * 0.05), rel=1e-12)
+    assert drawn["stop_s"] == pytest.approx(2 * 0.05 / 5.5, rel=1e-12)
     for key in [
         "objective_m",
         "max_relative_displacement_m",

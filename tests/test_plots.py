@@ -9,7 +9,16 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from helmetopt.io.plots import plot_force_stroke, plot_history, plot_metrics, plot_neck_certification, plot_schedule
+from helmetopt.io.plots import (
+    plot_drop,
+    plot_force_stroke,
+    plot_history,
+    plot_location_bars,
+    plot_metrics,
+    plot_neck_certification,
+    plot_ocp_force,
+    plot_schedule,
+)
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 ROOT = Path(__file__).resolve().parent.parent
@@ -40,7 +49,12 @@ def test_every_plot_writes_a_png(tmp_path):
         for mode in ("flexion", "extension")
     ]
     plot_neck_certification(tmp_path / "neck.png", reports)
-    for name in ("schedule", "force", "history", "metrics", "neck"):
+    pulse = np.sin(np.pi * np.minimum(time_s / 0.01, 1.0))
+    plot_drop(tmp_path / "rigid_drop.png", time_s, 3e3 * pulse, 60 * pulse, 0.04 * pulse, None, 3e3, "rigid")
+    bars = {"a": {"damage": [0.5, 0.4]}, "b": {"damage": [0.6, 0.3]}}
+    plot_location_bars(tmp_path / "bars.png", ["A (facemask)", "C (shell)"], bars, ["damage"], "bars")
+    plot_ocp_force(tmp_path / "ocp.png", np.linspace(0, 0.01, 5), [1e3, 2e3, 2e3, 1e3], 1.5e3, 0.011, "ocp")
+    for name in ("schedule", "force", "history", "metrics", "neck", "rigid_drop", "bars", "ocp"):
         assert _is_png(tmp_path / f"{name}.png"), name
 
 

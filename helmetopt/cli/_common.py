@@ -131,6 +131,15 @@ def hold_out(folder, outputs=(), flag: str = "--out"):
     return _HELD[-1].enter_context(hold_output_folder(folder, outputs, flag))
 
 
+def plot_folder(folder: str | None, outputs: tuple[str, ...]):
+    """The ``--plot DIR`` folder as a Path (None without the flag), checked up front: it
+    is, or can be, a folder, and none of the ``outputs`` (PNG names) is a folder. It is
+    created when the plots are written."""
+    from ..io.lock import check_output_folder
+
+    return None if folder is None else check_output_folder(folder, outputs, "--plot")
+
+
 def run_command(args) -> int:
     """``args.run(args)``, with every way it can end as one line and an exit code: bad
     input or an OS error on a path (2), Ctrl-C (130; an interrupted optimisation says

@@ -2,8 +2,8 @@
 matrix, simulated as ``helmetopt evaluate`` simulates them."""
 
 from . import _progress
-from ._common import emit, fail
-from .evaluate import evaluate_helmet, expected_concussions
+from ._common import emit, fail, plot_folder
+from .evaluate import LOCATION_METRICS, evaluate_helmet, expected_concussions, labels, plot_locations
 
 MEAN_METRICS = {
     "mean_damage": ("damage", "mean DAMAGE"),
@@ -13,7 +13,9 @@ MEAN_METRICS = {
     "mean_peak_linear_accel_g": ("peak_linear_accel_g", "mean peak accel [g]"),
 }
 """Summary key -> (per-test metric it averages, label in the table)."""
-PER_TEST = ("damage", "peak_angular_accel_rad_s2", "hic15")
+PER_TEST = LOCATION_METRICS
+"""Per-test metrics in the table (and, averaged per location, in the bar plot)."""
+PLOT_FILE = "compare.png"
 
 
 def register(commands) -> None:
@@ -26,6 +28,7 @@ def register(commands) -> None:
         metavar="DESIGN",
         help="a design.json, or a built-in helmet (foam, cone, air, beam, liquid); differences are against the first",
     )
+    parser.add_argument("--plot", metavar="DIR", help=f"write {PLOT_FILE} (per-location bars of each entry) here")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
 
@@ -48,15 +51,6 @@ def _entry(name: str) -> tuple[str, str | None]:
     return "liquid", name
 
 
-def _labels(names: list[str]) -> list[str]:
-    """The entries as given, a repeated one numbered (``beam``, ``beam (2)``)."""
-    labels = []
-    for name in names:
-        count = sum(1 for given in names[: len(labels)] if given == name)
-        labels.append(name if count == 0 else f"{name} ({count + 1})")
-    return labels
-
-
 def summarise(metrics, score) -> dict:
     """The headline numbers of one helmet over the matrix."""
     import numpy as np
@@ -74,7 +68,8 @@ def run(args) -> int:
     if len(args.designs) < 2:
         fail("give at least two designs or helmets to compare")
     entries = [_entry(name) for name in args.designs]
-    names = _labels(args.designs)
+    folder = plot_folder(args.plot, (PLOT_FILE,))
+    names = labels(args.designs)
     results = []
     for i, ((helmet, design), name) in enumerate(zip(entries, names), start=1):
         _progress.say(f"compare: {i}/{len(entries)} {name}")
@@ -106,7 +101,11 @@ def run(args) -> int:
         "summary": summaries,
         "difference_percent": differences,
         "tests": tests,
+        "plot_file": None,
     }
+    if folder is not None:
+        by_name = {name: metrics for name, (_, metrics, _) in zip(names, results)}
+        payload["plot_file"] = str(plot_locations(folder / PLOT_FILE, matrix, by_name))
     emit(payload, args.json, _render)
     return 0
 

@@ -3,7 +3,7 @@ saved design at one of its locations)."""
 
 from ..constants import HEADS
 from . import _cache, _progress
-from ._common import EXIT_SOLVER_FAILURE, emit, fail, positive_float
+from ._common import EXIT_SOLVER_FAILURE, emit, fail, plot_folder, positive_float
 
 PADS = {
     "liquid": "fluid damper with the paper's constant-force orifice schedule",
@@ -12,6 +12,10 @@ PADS = {
     "air": "vented air damper",
     "beam": "buckling beams",
 }
+
+PLOT_FILE = "drop.png"
+HISTORIES = ("time_s", "force_N", "head_accel_g", "stroke_m", "relative_displacement_m")
+"""The drop's time histories that ``--plot`` draws (fields of ``DropTrajectory``)."""
 
 
 def register(commands) -> None:
@@ -36,6 +40,9 @@ def register(commands) -> None:
         "--design", metavar="DESIGN.json", help="drop onto this saved design's damper (its stroke and schedule)"
     )
     parser.add_argument("--location", help="the design's location to drop onto (needed when it has several)")
+    parser.add_argument(
+        "--plot", metavar="DIR", help=f"write {PLOT_FILE} (force, deceleration, brain-skull motion, force-stroke) here"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
 
@@ -56,10 +63,12 @@ def head_parameters(head) -> dict:
 
 
 def _drop_summary(sim, speed_m_s) -> dict:
-    """The drop's summary fields (one function, so that repeat calls share a compile)."""
+    """The drop's summary fields and, under ``history``, its :data:`HISTORIES` (one
+    function, so that repeat calls share a compile)."""
     from ..scenarios.drop import summarise
 
-    return _cache.fields(summarise(sim.simulate(speed_m_s)))
+    trajectory = sim.simulate(speed_m_s)
+    return {**_cache.fields(summarise(trajectory)), "history": {name: getattr(trajectory, name) for name in HISTORIES}}
 
 
 def _design_pad(args):
@@ -110,6 +119,7 @@ def run(args) -> int:
         fail(f"--mass {args.mass} applies to --head rigid only; THIM uses its published masses")
     head = build_head(args.head, args.mass)
     pad, location = _pad(args, head)
+    folder = plot_folder(args.plot, (PLOT_FILE,))
     stroke_m = float(pad.max_stroke_m)
     with _progress.phase(f"drop: simulating {args.speed:g} m/s", compiles=f"drop-{args.head}-{args.pad}"):
         simulate = _cache.cached_jit("drop", _drop_summary)
@@ -147,9 +157,35 @@ def run(args) -> int:
         "head": {**head_parameters(head), "model": args.head},
         "pad": {"model": args.pad, **_pad_parameters(pad)},
         "design": None if args.design is None else {"file": args.design, "location": location},
+        "plot_file": None,
     }
+    if folder is not None:
+        payload["plot_file"] = str(_plot(folder, summary.history, payload, rigid))
     emit(payload, args.json, _render)
     return 0
+
+
+def _plot(folder, history: dict, p: dict, rigid: bool):
+    """Draw the drop into ``folder``/:data:`PLOT_FILE`; returns the file's path."""
+    import numpy as np
+
+    from ..io.plots import plot_drop
+
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / PLOT_FILE
+    series = {name: np.asarray(values) for name, values in history.items()}
+    plot_drop(
+        path,
+        series["time_s"],
+        series["force_N"],
+        series["head_accel_g"],
+        series["stroke_m"],
+        None if rigid else series["relative_displacement_m"],
+        p["constant_force_N"],
+        f"{p['head']['model']} head at {p['speed_m_s']:g} m/s onto {_pad_words(p)}, "
+        f"stroke {1e3 * p['max_stroke_m']:g} mm",
+    )
+    return path
 
 
 def _pad_parameters(pad) -> dict:

@@ -3,9 +3,12 @@
 import argparse
 
 from . import _cache, _progress
-from ._common import EXIT_SOLVER_FAILURE, LazyChoices, emit, fail
+from ._common import EXIT_SOLVER_FAILURE, LazyChoices, emit, fail, plot_folder
 
 HELMETS = LazyChoices("helmetopt.scenarios.helmets", "HELMETS")
+PLOT_FILE = "evaluate.png"
+LOCATION_METRICS = ("damage", "peak_angular_accel_rad_s2", "hic15")
+"""Metrics of the per-location bar plot (``evaluate --plot``, ``compare --plot``)."""
 
 
 def helmet_name(text: str) -> str:
@@ -45,6 +48,16 @@ def register(commands) -> None:
     parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
     parser.add_argument(
         "--location", action="append", help="print only these locations (repeatable); scores use all 24 tests"
+    )
+    parser.add_argument(
+        "--plot", metavar="DIR", help=f"write {PLOT_FILE} (per-location bars against the --against helmets) here"
+    )
+    parser.add_argument(
+        "--against",
+        nargs="+",
+        type=helmet_name,
+        metavar="HELMET",
+        help="helmets drawn next to it with --plot (default: the conventional ones, foam, cone, air, beam, but itself)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
@@ -115,6 +128,9 @@ def run(args) -> int:
         require_choice("location", name, names)
     if args.design is not None and args.helmet != "liquid":
         fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
+    if args.against is not None and args.plot is None:
+        fail("--against names the helmets of the plot; give --plot DIR too")
+    folder = plot_folder(args.plot, (PLOT_FILE,))
     matrix, metrics, score = evaluate_helmet(args.helmet, args.design)
     shown = set(args.location or matrix.location_names)
     rows = [
@@ -138,9 +154,66 @@ def run(args) -> int:
             "planar reduced-order model of the NFL linear-impactor test; assumed geometry calibrated "
             "towards the paper's CM normalisers (docs/model.md section 5.2)"
         ),
+        "plot_file": None,
     }
+    if folder is not None:
+        payload["plot_file"] = str(_plot(folder / PLOT_FILE, args, matrix, metrics))
     emit(payload, args.json, _render)
     return 0
+
+
+def _plot(path, args, matrix, metrics):
+    """Per-location bars of the helmet and the ``--against`` helmets (each evaluated as
+    this command evaluates one); returns ``path``."""
+    from ..scenarios.helmets import CONVENTIONAL_HELMETS
+
+    against = args.against or [name for name in CONVENTIONAL_HELMETS if args.design is not None or name != args.helmet]
+    names = labels([args.helmet if args.design is None else args.design, *against])
+    results = {names[0]: metrics}
+    for i, (name, helmet) in enumerate(zip(names[1:], against), start=1):
+        _progress.say(f"evaluate: plot reference {i}/{len(against)} {helmet}")
+        results[name] = evaluate_helmet(helmet)[1]
+    return plot_locations(path, matrix, results)
+
+
+def labels(names: list[str]) -> list[str]:
+    """The entries as given, a repeated one numbered (``beam``, ``beam (2)``)."""
+    numbered = []
+    for name in names:
+        count = sum(1 for given in names[: len(numbered)] if given == name)
+        numbered.append(name if count == 0 else f"{name} ({count + 1})")
+    return numbered
+
+
+def location_means(matrix, metrics) -> dict:
+    """Each :data:`LOCATION_METRICS` metric averaged over the speeds of each location (one
+    value per location, in ``matrix.location_names`` order)."""
+    import numpy as np
+
+    index = np.asarray(matrix.location_index)
+    return {
+        metric: np.array(
+            [np.mean(np.asarray(getattr(metrics, metric))[index == k]) for k in range(len(matrix.location_names))]
+        )
+        for metric in LOCATION_METRICS
+    }
+
+
+def plot_locations(path, matrix, results: dict):
+    """Per-location bars of each entry's metrics (``results``: label -> MatrixMetrics)
+    at ``path``, its folder created if need be; returns ``path``."""
+    import numpy as np
+
+    from ..io.plots import plot_location_bars
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ticks = [f"{name} ({region})" for name, region in zip(matrix.location_names, matrix.location_regions)]
+    speeds = ", ".join(f"{v:g}" for v in np.unique(np.asarray(matrix.speed_m_s)))
+    series = {label: location_means(matrix, metrics) for label, metrics in results.items()}
+    plot_location_bars(
+        path, ticks, series, list(LOCATION_METRICS), f"Mean over the speeds of each location ({speeds} m/s)"
+    )
+    return path
 
 
 def _render(p: dict) -> str:

@@ -4,11 +4,12 @@ import argparse
 import time
 
 from . import _progress
-from ._common import EXIT_SOLVER_FAILURE, LazyChoices, emit, fail, positive_float, stdout_to_stderr
+from ._common import EXIT_SOLVER_FAILURE, LazyChoices, emit, fail, plot_folder, positive_float, stdout_to_stderr
 from .drop import head_parameters
 
 _OCP = "helmetopt.optimize.ocp"
 
+PLOT_FILE = "ocp_force.png"
 MAX_NODES = 2000
 """Most force intervals ``--nodes`` takes: the solver's matrices grow as the square of
 the nodes, and past a few thousand they outgrow a workstation's memory."""
@@ -59,6 +60,9 @@ def register(commands) -> None:
     parser.add_argument(
         "--solver", choices=("jax", "casadi"), default="jax", help="JAX augmented Lagrangian or CasADi/IPOPT"
     )
+    parser.add_argument(
+        "--plot", metavar="DIR", help=f"write {PLOT_FILE} (the force profile against the constant force) here"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
 
@@ -69,6 +73,7 @@ def run(args) -> int:
 
     from ..optimize.ocp import DIRECTIONS, ForceOCP, ImpactCase
 
+    folder = plot_folder(args.plot, (PLOT_FILE,))
     problem = ForceOCP(formulation=args.formulation, objective=args.objective, num_intervals=args.nodes)
     case = ImpactCase(DIRECTIONS[args.direction](), args.speed, args.stroke)
     start = time.perf_counter()
@@ -114,6 +119,7 @@ def run(args) -> int:
             "brain_momentum_fraction_at_t_f": solution.brain_momentum_fraction,
         },
         "head": {**head_parameters(case.head), "model": f"thim-{args.direction}"},
+        "plot_file": None,
     }
     values = (solution.objective_m, solution.max_relative_displacement_m, solution.final_time_s, solution.force_N)
     if not all(np.all(np.isfinite(np.asarray(v))) for v in values):
@@ -122,8 +128,29 @@ def run(args) -> int:
             "(overflow or divergence); no result was produced",
             EXIT_SOLVER_FAILURE,
         )
+    if folder is not None:
+        payload["plot_file"] = str(_plot(folder / PLOT_FILE, solution, case, args))
     emit(payload, args.json, _render)
     return 0
+
+
+def _plot(path, solution, case, args):
+    """Draw the solution's force profile at ``path`` (its folder created); returns it."""
+    import numpy as np
+
+    from ..io.plots import plot_ocp_force
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    plot_ocp_force(
+        path,
+        np.asarray(solution.time_s),
+        np.asarray(solution.force_N),
+        float(case.constant_force_N),
+        float(case.stopping_time_s),
+        f"THIM {args.direction.upper()} at {args.speed:g} m/s, stroke {1e3 * args.stroke:g} mm: "
+        f"{args.formulation} formulation, {args.objective} objective ({args.solver})",
+    )
+    return path
 
 
 def _render(p: dict) -> str:

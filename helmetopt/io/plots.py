@@ -1,4 +1,5 @@
-"""PNG figures of an optimisation: schedule, force vs stroke, history, per-test metrics.
+"""PNG figures: an optimisation's schedule, force vs stroke, history and per-test metrics;
+a drop's time histories; per-location bars of helmets; an optimal force profile.
 
 Figures are built with matplotlib's object API (:class:`matplotlib.figure.Figure`), which
 renders files without pyplot: importing this module leaves matplotlib's backend, and
@@ -123,18 +124,127 @@ def plot_history(path: Path, history: list[dict]) -> None:
     save_figure(fig, path)
 
 
+METRIC_LABELS = {
+    "peak_force_N": "peak force [N]",
+    "hic15": "HIC15 [-]",
+    "max_relative_displacement_m": "max brain-skull disp. [m]",
+    "damage": "DAMAGE [-]",
+    "peak_angular_accel_rad_s2": "peak angular accel. [rad/s$^2$]",
+    "peak_angular_velocity_rad_s": "peak angular vel. [rad/s]",
+    "peak_linear_accel_g": "peak linear accel. [g]",
+    "bric": "BrIC [-]",
+    "combined_metric": "combined metric [-]",
+    "concussion_risk": "concussion risk [-]",
+    "stroke_used_m": "stroke used [m]",
+}
+"""Axis labels, with units, of the per-test metrics by key."""
+
+
+def metric_label(key: str) -> str:
+    """The axis label of metric ``key`` (the key itself, underscores as spaces, if unknown)."""
+    return METRIC_LABELS.get(key, key.replace("_", " "))
+
+
+def _bar_panels(
+    path: Path, labels: list[str], series: dict[str, dict[str, np.ndarray]], metrics: list[str], title: str
+) -> None:
+    """One panel per metric key, a group of bars per label, one bar per series (in a
+    colour each); ticks turned so that long labels do not overlap."""
+    names = list(series)
+    width = 0.8 / len(names)
+    fig = Figure(figsize=(max(6.0, 0.25 * len(labels) * len(names) + 2.0), 2.3 * len(metrics) + 0.8))
+    axes = fig.subplots(len(metrics), 1, squeeze=False, sharex=True)
+    x = np.arange(len(labels))
+    for ax, metric in zip(axes[:, 0], metrics):
+        for i, name in enumerate(names):
+            offset = (i - (len(names) - 1) / 2) * width
+            ax.bar(x + offset, np.asarray(series[name][metric]), width=width, color=f"C{i % 10}", label=name)
+        ax.set_ylabel(metric_label(metric), fontsize=8)
+        ax.tick_params(axis="y", labelsize=7)
+        ax.grid(axis="y", alpha=0.3)
+    bottom = axes[-1, 0]
+    bottom.set_xticks(x, labels, fontsize=7, rotation=45 if max(map(len, labels)) > 3 else 0, ha="right")
+    # Above the top panel, where no bar can hide under it.
+    axes[0, 0].legend(fontsize=7, ncol=min(len(names), 6), loc="lower left", bbox_to_anchor=(0.0, 1.0), frameon=False)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
 def plot_metrics(path: Path, labels: list[str], before: dict, after: dict) -> None:
     """One panel per metric: per-test bars before and after optimisation."""
-    names = list(before)
-    fig = Figure(figsize=(max(6, 0.4 * len(labels)), 2.2 * len(names)))
-    axes = fig.subplots(len(names), 1, squeeze=False)
-    x = np.arange(len(labels))
-    for ax, name in zip(axes[:, 0], names):
-        ax.bar(x - 0.2, before[name], width=0.4, label="initial")
-        ax.bar(x + 0.2, after[name], width=0.4, label="optimised")
-        ax.set_ylabel(name, fontsize=8)
-        ax.set_xticks(x, labels, fontsize=7)
-    axes[0, 0].legend(fontsize=8)
+    _bar_panels(path, labels, {"initial": before, "optimised": after}, list(before), "Per-test metrics")
+
+
+def plot_location_bars(
+    path: Path, location_labels: list[str], series: dict[str, dict[str, np.ndarray]], metrics: list[str], title: str
+) -> None:
+    """Per-location bars of each labelled helmet or design: ``series[name][metric]``
+    holds one value per location (``location_labels``), one panel per metric key."""
+    _bar_panels(path, location_labels, series, metrics, title)
+
+
+def plot_drop(
+    path: Path,
+    time_s: np.ndarray,
+    force_N: np.ndarray,
+    head_accel_g: np.ndarray,
+    stroke_m: np.ndarray,
+    relative_displacement_m: np.ndarray | None,
+    constant_force_N: float,
+    title: str,
+) -> None:
+    """A drop's force [kN], head-CG deceleration [g] and (THIM only: ``None`` for a rigid
+    head) brain-skull displacement x_b - x_s [mm] against time [ms], and force against
+    stroke [mm], with the constant-force level M v0^2 / (2D) dashed."""
+    panels = 4 if relative_displacement_m is not None else 3
+    fig = Figure(figsize=(10, 7) if panels == 4 else (13, 3.8))
+    axes = fig.subplots(2, 2).ravel() if panels == 4 else fig.subplots(1, 3)
+    time_ms, force_kN = 1e3 * np.asarray(time_s), 1e-3 * np.asarray(force_N)
+    level_kN = 1e-3 * constant_force_N
+    by_time = [
+        (force_kN, "pad force [kN]"),
+        (np.asarray(head_accel_g), "head-CG deceleration [g]"),
+    ]
+    if relative_displacement_m is not None:
+        by_time.append((1e3 * np.asarray(relative_displacement_m), "brain-skull disp. $x_b - x_s$ [mm]"))
+    for ax, (signal, label) in zip(axes, by_time):
+        ax.plot(time_ms, signal, color="C0")
+        ax.set(xlabel="time [ms]", ylabel=label)
+        ax.grid(alpha=0.3)
+    axes[0].axhline(level_kN, linestyle="--", color="grey", linewidth=0.8, label="constant-force level")
+    axes[0].legend(fontsize=7)
+    stroke_ax = axes[len(by_time)]
+    stroke_ax.plot(1e3 * np.asarray(stroke_m), force_kN, color="C1")
+    stroke_ax.axhline(level_kN, linestyle="--", color="grey", linewidth=0.8)
+    stroke_ax.set(xlabel="stroke [mm]", ylabel="pad force [kN]", title="force vs stroke")
+    stroke_ax.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def plot_ocp_force(
+    path: Path, time_s: np.ndarray, force_N: np.ndarray, constant_force_N: float, stopping_time_s: float, title: str
+) -> None:
+    """The optimal force [kN], held constant over each interval between ``time_s``
+    [s] (one edge more than forces), against time [ms], next to the constant force
+    M v0^2 / (2D) held for the rigid stop 2D / v0 (dashed)."""
+    fig = Figure(figsize=(6.5, 4))
+    ax = fig.subplots()
+    ax.stairs(1e-3 * np.asarray(force_N), 1e3 * np.asarray(time_s), color="C0", linewidth=1.5, label="optimal force")
+    ax.stairs(
+        [1e-3 * constant_force_N],
+        [0.0, 1e3 * stopping_time_s],
+        color="grey",
+        linestyle="--",
+        linewidth=1.0,
+        label="constant force $M v_0^2 / 2D$",
+    )
+    ax.set(xlabel="time [ms]", ylabel="force on the skull [kN]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, path)
 
