@@ -211,3 +211,59 @@ def test_compare_difference_is_relative_to_the_first():
 def test_compare_rejects_an_entry_that_is_neither_file_nor_helmet(capsys):
     code, _, err = run_cli(capsys, "compare", "beam", "no_such_design.json")
     assert_one_line_error(code, err, "'no_such_design.json' is neither a design file nor a built-in helmet")
+
+
+def _user_matrix(tmp_path, speeds="[9.3]", locations=("C", "F"), edit=lambda text: text):
+    """The built-in matrix file cut down as a user would edit a copy: ``speeds`` and the
+    ``[[location]]`` blocks of ``locations`` only, then ``edit`` applied to the text."""
+    from helmetopt.data_files import builtin_text
+
+    head, *blocks = builtin_text("nfl_test_matrix.toml").split("[[location]]\n")
+    head = head.replace("speeds_m_s = [5.5, 7.4, 9.3]", f"speeds_m_s = {speeds}")
+    kept = [block for block in blocks if block.startswith(tuple(f'name = "{name}"\n' for name in locations))]
+    path = tmp_path / "matrix.toml"
+    path.write_text(edit(head + "".join(f"[[location]]\n{block}" for block in kept)))
+    return path
+
+
+@pytest.mark.slow
+def test_a_user_matrix_gives_the_built_in_numbers_for_its_tests(beam_json, capsys, tmp_path):
+    from helmetopt.cli.evaluate import ROW_METRICS
+
+    path = _user_matrix(tmp_path)
+    code, out, _ = run_cli(capsys, "evaluate", "--helmet", "beam", "--matrix", str(path), "--json")
+    assert code == 0
+    payload = json.loads(out)
+    assert payload["matrix_file"] == str(path) and payload["num_tests"] == 2
+    assert [(r["location"], r["speed_m_s"]) for r in payload["tests"]] == [("C", 9.3), ("F", 9.3)]
+    built_in = {(r["location"], r["speed_m_s"]): r for r in beam_json["tests"]}
+    for row in payload["tests"]:
+        reference = built_in[(row["location"], row["speed_m_s"])]
+        for metric in ROW_METRICS:
+            assert row[metric] == pytest.approx(reference[metric], rel=1e-9, abs=1e-12), (row["location"], metric)
+
+
+@pytest.mark.parametrize(
+    "edit,fragments",
+    [
+        (lambda t: t.replace("speeds_m_s = [9.3]", "speeds_m_s = [9.3, 0.0]"), ["speeds_m_s must be > 0, got 0.0"]),
+        (lambda t: t.replace("speeds_m_s = [9.3]", "speeds_m_s = [33]"), ["speeds_m_s 33 m/s is not a plausible"]),
+        (lambda t: t.replace("ram_mass_kg", "ram_kg"), ["[rig] key 'ram_kg' is unknown (keys: ram_mass_kg"]),
+        (lambda t: t.replace("max_stroke_m = 0.040", "#"), ["[[location]] 1 (C) key 'max_stroke_m' is missing"]),
+        (lambda t: t.replace("max_stroke_m = 0.040", "max_stroke_m = 40"), ["(C) max_stroke_m 40 m is not"]),
+        (lambda t: t.replace('region = "shell"', 'region = "visor"', 1), ["region must be one of shell, facemask"]),
+        (lambda t: t.replace('name = "F"', 'name = "C"'), ["name must differ between locations"]),
+        (lambda t: t.replace("return_fraction = 0.5", "return_fraction = 1.5"), ["[shell] return_fraction is a share"]),
+        (lambda t: t + "\nspeed = 3\n", ["key 'speed' is unknown"]),
+        (lambda t: t.replace("[9.3]", "[9.3"), ["is not valid TOML"]),
+    ],
+)
+def test_a_bad_matrix_file_is_one_line_naming_the_entry(capsys, tmp_path, edit, fragments):
+    path = _user_matrix(tmp_path, edit=edit)
+    code, _, err = run_cli(capsys, "evaluate", "--helmet", "beam", "--matrix", str(path))
+    assert_one_line_error(code, err, str(path), *fragments)
+
+
+def test_a_missing_matrix_file_is_one_line(capsys, tmp_path):
+    code, _, err = run_cli(capsys, "evaluate", "--helmet", "beam", "--matrix", str(tmp_path / "none.toml"))
+    assert_one_line_error(code, err, "none.toml' not found")

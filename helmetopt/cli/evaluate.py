@@ -47,7 +47,13 @@ def register(commands) -> None:
     )
     parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
     parser.add_argument(
-        "--location", action="append", help="print only these locations (repeatable); scores use all 24 tests"
+        "--matrix",
+        metavar="FILE.toml",
+        help="own speeds, locations or geometry, in the layout of helmetopt/data/nfl_test_matrix.toml "
+        "(default: that file's 24 tests)",
+    )
+    parser.add_argument(
+        "--location", action="append", help="print only these locations (repeatable); scores use every test"
     )
     parser.add_argument(
         "--plot", metavar="DIR", help=f"write {PLOT_FILE} (per-location bars against the --against helmets) here"
@@ -77,17 +83,17 @@ def _helmet_metrics(matrix, helmet: str, solver) -> dict:
     return _matrix_metrics(matrix, helmet_pads(helmet, matrix), solver)
 
 
-def evaluate_helmet(helmet: str, design_file: str | None = None):
+def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
     """``(matrix, metrics, score)`` of helmet ``helmet`` (or, with ``design_file``, of that
-    fluid-damper design) over the 24-test matrix, simulated by the reporting solver.
-    Exits with the solver-failure code if any test fails."""
+    fluid-damper design) over ``matrix`` (a TestMatrix; default the built-in 24 tests),
+    simulated by the reporting solver. Exits with the solver-failure code if any test fails."""
     import numpy as np
 
     from ..io.design import read_design
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
     from ..scenarios.scoring import score_helmet
 
-    matrix = load_test_matrix()
+    matrix = load_test_matrix() if matrix is None else matrix
     label = helmet if design_file is None else design_file
     pads = None if design_file is None else read_design(design_file).pads(matrix)
     with _progress.phase(
@@ -123,7 +129,8 @@ def run(args) -> int:
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
     from ..solvers import solver_record
 
-    names = load_test_matrix().location_names
+    matrix = load_test_matrix(args.matrix)
+    names = matrix.location_names
     for name in args.location or []:
         require_choice("location", name, names)
     if args.design is not None and args.helmet != "liquid":
@@ -131,7 +138,7 @@ def run(args) -> int:
     if args.against is not None and args.plot is None:
         fail("--against names the helmets of the plot; give --plot DIR too")
     folder = plot_folder(args.plot, (PLOT_FILE,))
-    matrix, metrics, score = evaluate_helmet(args.helmet, args.design)
+    matrix, metrics, score = evaluate_helmet(args.helmet, args.design, matrix)
     shown = set(args.location or matrix.location_names)
     rows = [
         {
@@ -145,6 +152,8 @@ def run(args) -> int:
     payload = {
         "helmet": args.helmet,
         "design_file": args.design,
+        "matrix_file": args.matrix,
+        "num_tests": matrix.num_tests,
         "helmet_mass_kg": HELMET_MASS_KG[args.helmet] if args.design is None else None,
         "solver": solver_record(REPORTING_SOLVER),
         "tests": rows,
@@ -172,7 +181,7 @@ def _plot(path, args, matrix, metrics):
     results = {names[0]: metrics}
     for i, (name, helmet) in enumerate(zip(names[1:], against), start=1):
         _progress.say(f"evaluate: plot reference {i}/{len(against)} {helmet}")
-        results[name] = evaluate_helmet(helmet)[1]
+        results[name] = evaluate_helmet(helmet, matrix=matrix)[1]
     return plot_locations(path, matrix, results)
 
 
@@ -231,7 +240,7 @@ def _render(p: dict) -> str:
         )
     lines.append(f"combined metric (paper eq. 8): {p['combined_metric']:.3f}")
     lines.append(f"solver: {_solver_text(p['solver'])}")
-    lines.append("expected concussions over the 24 tests:")
+    lines.append(f"expected concussions over the {p['num_tests']} tests:")
     for name, e in p["expected_concussions"].items():
         band = "no CI published" if e["ci95"] is None else f"95% CI {e['ci95'][0]:.3f} - {e['ci95'][1]:.3f}"
         lines.append(f"  {name:28s} {e['expected']:.3f}  ({band})")

@@ -29,6 +29,7 @@ from ..parallel import map_batch
 from ..solvers import AbstractImpactSolver, ExponentialDIRKSolver
 from .impactor import ImpactorRig, LinearImpactor
 from .impactor_solve import ImpactTrajectory, simulate_impact
+from .matrix_schema import check_matrix_tables
 
 
 class TestMatrix(eqx.Module):
@@ -77,11 +78,13 @@ DEFAULT_MATRIX_FILE = "nfl_test_matrix.toml"
 
 
 def load_test_matrix(path: str | Path | None = None) -> TestMatrix:
-    """Read a test-matrix TOML (default: the built-in NFL matrix) into a TestMatrix.
+    """Read a test-matrix TOML (default: the built-in NFL matrix) into a TestMatrix,
+    after :func:`~helmetopt.scenarios.matrix_schema.check_matrix_tables`.
 
     The head-neck (inertia, OC, neck laws) is the built-in Hybrid III one,
     ``helmetopt/data/hybrid3_neck.toml``, whatever the matrix file."""
     data = read_toml(path, DEFAULT_MATRIX_FILE, "test-matrix file", "omit it to use the built-in NFL matrix")
+    check_matrix_tables(data, f"built-in {DEFAULT_MATRIX_FILE}" if path is None else f"test-matrix file {str(path)!r}")
     try:
         return matrix_from_tables(data)
     except (KeyError, TypeError, ValueError) as error:
