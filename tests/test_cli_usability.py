@@ -154,3 +154,61 @@ def test_the_readme_command_reference_is_the_parser_s():
     readme = (ROOT / "README.md").read_text()
     start, end = readme.index(BEGIN), readme.index(END) + len(END)
     assert readme[start:end] == reference_markdown(), "regenerate: python -m helmetopt.cli.reference"
+
+
+def _json_commands() -> set[str]:
+    """The commands whose parser has a ``--json`` flag."""
+    import argparse
+
+    from helmetopt.cli.main import build_parser
+
+    (commands,) = [a for a in build_parser(everything=True)._actions if isinstance(a, argparse._SubParsersAction)]
+    return {
+        name
+        for name, parser in commands.choices.items()
+        if any("--json" in action.option_strings for action in parser._actions)
+    }
+
+
+def _json_parsing_functions() -> dict[str, set[str]]:
+    """``file::function`` -> the words it gives a command line, for every function in
+    the tests that passes ``"--json"`` and parses what it reads with ``json.loads``, or
+    calls a helper of its file that does (the in-process runs whose stdout must be
+    exactly one JSON object). A command line's words: the first item of a list literal
+    and the string arguments of a call."""
+    import ast
+
+    def strings(node):
+        return {n.value for n in ast.walk(node) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
+
+    def command_words(node):
+        words = set()
+        for n in ast.walk(node):
+            if isinstance(n, ast.List) and n.elts and isinstance(n.elts[0], ast.Constant):
+                words.add(n.elts[0].value)
+            if isinstance(n, ast.Call):
+                words |= {a.value for a in n.args if isinstance(a, ast.Constant) and isinstance(a.value, str)}
+        return words
+
+    def calls(node):
+        return {ast.unparse(n.func) for n in ast.walk(node) if isinstance(n, ast.Call)}
+
+    found = {}
+    for path in sorted((ROOT / "tests").glob("test_*.py")):
+        functions = [n for n in ast.walk(ast.parse(path.read_text())) if isinstance(n, ast.FunctionDef)]
+        parsing = {f.name for f in functions if "--json" in strings(f) and "json.loads" in calls(f)}
+        for function in functions:
+            if function.name in parsing or calls(function) & parsing:
+                found[f"{path.name}::{function.name}"] = command_words(function)
+    return found
+
+
+def test_every_command_s_json_output_is_parsed_by_a_test():
+    """Each test named here runs its command with ``--json`` and ``json.loads`` its
+    stdout (extra text before or after the object fails the parse) and checks its keys;
+    a new command with ``--json`` needs one."""
+    functions = _json_parsing_functions()
+    commands = _json_commands()
+    assert {"drop", "evaluate", "compare", "metrics", "ocp", "optimize", "pareto", "sweep", "fit-pad"} <= commands
+    uncovered = sorted(c for c in commands if not any(c in strings for strings in functions.values()))
+    assert uncovered == [], f"no test runs these commands with --json and parses their stdout: {uncovered}"
