@@ -136,7 +136,7 @@ def test_fit_pad_cli_writes_the_fit_its_errors_and_a_plot(records, tmp_path, cap
 def test_csv_columns_are_mapped_and_a_bad_row_is_named(tmp_path):
     path = tmp_path / "renamed.csv"
     path.write_text("t,a,F\n" + "".join(f"{i},{i},{i}\n" for i in range(9)) + "9,x,9\n")
-    with pytest.raises(InputError, match="line 11: every row needs numbers in t, a, F"):
+    with pytest.raises(InputError, match="line 11, column a: 'x' is not a finite number"):
         read_drop_csv(path, {"time_s": "t", "accel_m_s2": "a", "force_N": "F"})
     path.write_text("t,a,F\n" + "".join(f"{i},{2 * i},{3 * i}\n" for i in range(9)))
     time, accel, force = read_drop_csv(path, {"time_s": "t", "accel_m_s2": "a", "force_N": "F"})
@@ -146,9 +146,10 @@ def test_csv_columns_are_mapped_and_a_bad_row_is_named(tmp_path):
 @pytest.mark.parametrize(
     "row, message",
     [
-        ("0.0005,1e300,3", "line 7: .* non-finite or implausibly large"),
-        ("0.0005,nan,3", "line 7: .* non-finite or implausibly large"),
-        ("0.0005,x,3", "line 7: every row needs numbers"),
+        ("0.0005,1e300,3", "line 7, column accel_m_s2: 1e300 is beyond 1e\\+09 in magnitude; check the units"),
+        ("0.0005,nan,3", "line 7, column accel_m_s2: 'nan' is not a finite number"),
+        ("0.0005,x,3", "line 7, column accel_m_s2: 'x' is not a finite number"),
+        ("0.0005,1", "line 7, column force_N: '' is not a finite number"),
         ("0.0005,1,3,4", "line 7 has 4 fields, the header 3"),
     ],
 )

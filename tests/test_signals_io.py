@@ -74,3 +74,17 @@ def test_a_byte_order_mark_is_skipped(tmp_path):
 def test_missing_file_is_named(tmp_path):
     with pytest.raises(InputError, match="absent.csv' not found"):
         read_signal_csv(tmp_path / "absent.csv")
+
+
+def test_both_record_readers_share_one_reader_and_its_errors(tmp_path):
+    from helmetopt.io.drop_csv import read_drop_csv
+
+    kinematics = write(tmp_path, [HEADER, "0,1,2,3", "0.001,1,2,abc", "0.002,1,2,3"])
+    with pytest.raises(InputError, match=r"line 3, column az_g: 'abc' is not a finite number"):
+        read_signal_csv(kinematics)
+    drop = tmp_path / "drop.csv"
+    drop.write_bytes(("\ufeff time_s ,accel_m_s2,force_N\n" + "0,1,abc\n" * 9).encode())
+    with pytest.raises(InputError, match=r"line 2, column force_N: 'abc' is not a finite number"):
+        read_drop_csv(drop)
+    with pytest.raises(InputError, match="drop-test file '.*absent.csv' not found; give the path of a CSV file"):
+        read_drop_csv(tmp_path / "absent.csv")

@@ -1,14 +1,14 @@
 """Read a measured pad drop test from CSV and reconstruct the pad's stroke.
 
-Columns ``time_s, accel_m_s2, force_N`` (a UTF-8 byte-order mark is skipped; errors
-name the line, the header being line 1): time [s] from first contact, the dropped
-mass's deceleration [m/s^2] (positive while the pad pushes it back) and the plate force
-[N]. As in the paper (docs/model.md section 4): a 4th-order Butterworth low-pass at 300 Hz,
-zero phase, then the acceleration integrated twice from the impact speed v0 to the
-stroke (trapezoids). Numpy and the standard library only, plus helmetopt's filters.
+Columns ``time_s, accel_m_s2, force_N`` (read by :mod:`helmetopt.io.csv_table`: a
+byte-order mark is skipped; errors name the line, the header being line 1, and the
+column): time [s] from first contact, the dropped mass's deceleration [m/s^2] (positive
+while the pad pushes it back) and the plate force [N]. As in the paper (docs/model.md
+section 4): a 4th-order Butterworth low-pass at 300 Hz, zero phase, then the
+acceleration integrated twice from the impact speed v0 to the stroke (trapezoids).
+Numpy and the standard library only, plus helmetopt's filters.
 """
 
-import csv
 from pathlib import Path
 
 import equinox as eqx
@@ -20,6 +20,7 @@ from .._validate import InputError, require_positive
 from ..metrics.filters import butterworth_lowpass
 from ..metrics.sampling import uniform_sample_interval_s
 from ..optimize.pad_fit import ForceSamples
+from .csv_table import column_values, missing_columns, read_rows
 
 COLUMNS = ("time_s", "accel_m_s2", "force_N")
 PAPER_CUTOFF_HZ = 300.0
@@ -55,39 +56,28 @@ def read_drop_csv(path: str | Path, columns: dict[str, str] | None = None) -> tu
     """The three columns of a drop-test CSV; one-line :class:`InputError` on bad input.
     ``columns`` maps a name of :data:`COLUMNS` to the file's header for it (e.g.
     ``{"time_s": "t"}``); the values are read as they are, in the units the names say."""
-    try:
-        with Path(path).open(newline="", encoding="utf-8-sig") as handle:
-            rows = list(csv.reader(handle))
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"cannot read drop-test file {str(path)!r}: {error}") from None
-    header = [name.strip() for name in rows[0]] if rows else []
+    header, rows = read_rows(path, "drop-test file")
     wanted = [(columns or {}).get(name, name) for name in COLUMNS]
-    missing = [name for name in wanted if name not in header]
+    missing = missing_columns(header, wanted)
     if missing:
         raise InputError(
             f"{path}: missing column(s) {', '.join(missing)}; required: {', '.join(wanted)} "
             f"(the file has {', '.join(header) or 'no header'})"
         )
-    index = [header.index(name) for name in wanted]
-    values = []
-    for line, row in enumerate(rows[1:], start=2):
-        if not any(field.strip() for field in row):
-            continue
-        if len(row) > len(header):
-            raise InputError(f"{path}: line {line} has {len(row)} fields, the header {len(header)}")
-        try:
-            numbers = [float(row[i]) for i in index]
-        except (ValueError, IndexError):
-            raise InputError(f"{path}: line {line}: every row needs numbers in {', '.join(wanted)}") from None
-        if not all(np.isfinite(numbers)) or max(map(abs, numbers)) > PLAUSIBLE_MAGNITUDE:
-            raise InputError(f"{path}: line {line}: {row} holds a non-finite or implausibly large value")
-        values.append(numbers)
-    values = np.asarray(values, dtype=float).reshape(-1, len(COLUMNS))
+    values = column_values(path, header, rows, wanted, _implausible)
     if values.shape[0] < 8:
         raise InputError(
             f"{path}: only {values.shape[0]} rows; a drop record needs many samples (the paper used 10 kHz)"
         )
     return values[:, 0], values[:, 1], values[:, 2]
+
+
+def _implausible(column: str, value: float) -> str | None:
+    return (
+        None
+        if abs(value) <= PLAUSIBLE_MAGNITUDE
+        else f"is beyond {PLAUSIBLE_MAGNITUDE:g} in magnitude; check the units"
+    )
 
 
 def reconstruct_drop(

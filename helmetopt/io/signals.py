@@ -7,12 +7,10 @@ expect; nothing is converted on reading.
 Other columns are ignored; a row with more fields than the header is an error, and so
 is a value outside :data:`PLAUSIBLE_MAGNITUDE` (1e300 is no measurement) or a sampling
 rate below :data:`MINIMUM_SAMPLE_RATE_HZ` (times in ms, most likely). The sampling must
-be uniform (:mod:`helmetopt.metrics.sampling`). A UTF-8 byte-order mark is skipped. Line
-numbers in errors count the header as line 1.
+be uniform (:mod:`helmetopt.metrics.sampling`). Read by :mod:`helmetopt.io.csv_table`
+(byte-order mark skipped; errors name the line, the header being line 1, and the column).
 """
 
-import csv
-import math
 from pathlib import Path
 
 import equinox as eqx
@@ -21,6 +19,7 @@ from jaxtyping import Float
 
 from .._validate import InputError
 from ..metrics.sampling import nonuniform_message, nonuniform_step
+from .csv_table import column_values, missing_columns, read_rows
 
 TIME_COLUMN = "time_s"
 LINEAR_ACCEL_COLUMNS = ("ax_g", "ay_g", "az_g")
@@ -51,17 +50,10 @@ class MeasuredSignal(eqx.Module):
 def read_signal_csv(path: str | Path) -> MeasuredSignal:
     """Parse ``path``; raise a one-line :class:`InputError` naming the bad file, line or column."""
     path = Path(path)
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as handle:
-            rows = list(csv.reader(handle))
-    except FileNotFoundError:
-        raise InputError(f"signal file {str(path)!r} not found; give the path of a CSV file") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"cannot read signal file {str(path)!r}: {error}") from None
-    if not rows:
+    header, rows = read_rows(path, "signal file")
+    if not header:
         raise InputError(f"{path}: the file is empty; it needs a header {','.join(REQUIRED_COLUMNS)}")
-    header = [name.strip() for name in rows[0]]
-    missing = [name for name in REQUIRED_COLUMNS if name not in header]
+    missing = missing_columns(header, REQUIRED_COLUMNS)
     if missing:
         raise InputError(
             f"{path}: missing column(s) {', '.join(missing)}; required: {', '.join(REQUIRED_COLUMNS)} "
@@ -69,56 +61,24 @@ def read_signal_csv(path: str | Path) -> MeasuredSignal:
         )
     angular = [name for name in ANGULAR_VELOCITY_COLUMNS if name in header]
     if angular and len(angular) != len(ANGULAR_VELOCITY_COLUMNS):
-        absent = [name for name in ANGULAR_VELOCITY_COLUMNS if name not in header]
+        absent = missing_columns(header, ANGULAR_VELOCITY_COLUMNS)
         raise InputError(
             f"{path}: angular velocity needs all of {', '.join(ANGULAR_VELOCITY_COLUMNS)}; missing {', '.join(absent)}"
         )
-    columns = [*REQUIRED_COLUMNS, *angular]
-    lines, values = _parse_rows(path, header, columns, rows[1:])
+    values = column_values(path, header, rows, [*REQUIRED_COLUMNS, *angular], _implausible)
+    if len(values) < MINIMUM_ROWS:
+        raise InputError(f"{path}: {len(values)} data row(s); at least {MINIMUM_ROWS} are needed")
+    lines = [line for line, _ in rows]
     _require_increasing_time(path, lines, values[:, 0])
     _require_uniform_sampling(path, lines, values[:, 0])
     return MeasuredSignal(values[:, 0], values[:, 1:4], values[:, 4:7] if angular else None)
 
 
-def _parse_rows(path: Path, header: list[str], columns: list[str], rows: list[list[str]]):
-    """File line numbers and the values of ``columns`` of every non-blank data row."""
-    positions = [header.index(name) for name in columns]
-    lines, values = [], []
-    for line, row in enumerate(rows, start=2):
-        if not any(field.strip() for field in row):
-            continue  # a blank line (e.g. a trailing newline) carries no sample
-        if len(row) > len(header):
-            raise InputError(
-                f"{path}: line {line} has {len(row)} fields, the header {len(header)}; "
-                "a stray comma or a shifted column?"
-            )
-        lines.append(line)
-        values.append(
-            [
-                _number(path, line, name, row[position] if position < len(row) else "")
-                for name, position in zip(columns, positions)
-            ]
-        )
-    if len(values) < MINIMUM_ROWS:
-        raise InputError(f"{path}: {len(values)} data row(s); at least {MINIMUM_ROWS} are needed")
-    return lines, np.array(values, dtype=float)
-
-
-def _number(path: Path, line: int, column: str, text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not math.isfinite(value):
-        raise InputError(f"{path}: line {line}, column {column}: {text.strip()!r} is not a finite number")
+def _implausible(column: str, value: float) -> str | None:
     suffix = next(key for key in PLAUSIBLE_MAGNITUDE if column.endswith(key))
-    if abs(value) > PLAUSIBLE_MAGNITUDE[suffix]:
-        hint = UNIT_HINTS.get(suffix, "check the units")
-        raise InputError(
-            f"{path}: line {line}, column {column}: {text.strip()} is beyond {PLAUSIBLE_MAGNITUDE[suffix]:g} "
-            f"in magnitude; {hint}"
-        )
-    return value
+    if abs(value) <= PLAUSIBLE_MAGNITUDE[suffix]:
+        return None
+    return f"is beyond {PLAUSIBLE_MAGNITUDE[suffix]:g} in magnitude; {UNIT_HINTS.get(suffix, 'check the units')}"
 
 
 def _require_increasing_time(path: Path, lines: list[int], time_s: np.ndarray) -> None:
