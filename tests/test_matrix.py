@@ -173,5 +173,5 @@ def test_expected_concussions_are_sums_of_per_test_risks(foam):
 def test_malformed_matrix_file_gives_one_line_error(tmp_path):
     path = tmp_path / "matrix.toml"
     path.write_text("speeds_m_s = [5.5]\n")
-    with pytest.raises(InputError, match="key 'rig' is missing; follow the layout of helmetopt/data/nfl_test_matrix"):
+    with pytest.raises(InputError, match=r"\[rig\] is missing; follow the layout of helmetopt/data/nfl_test_matrix"):
         load_test_matrix(path)

@@ -83,7 +83,8 @@ def _known(prefix: str, table: dict, required: tuple, optional: tuple, fail) -> 
         fail(f"{prefix}key {unknown[0]!r}", f"is unknown (keys: {', '.join(required + optional)})")
     missing = [key for key in required if key not in table]
     if missing:
-        fail(f"{prefix}key {missing[0]!r}", "is missing")
+        name = missing[0]
+        fail(f"[{name}]" if not prefix and name in SECTIONS else f"{prefix}key {name!r}", "is missing")
 
 
 def _location(label: str, location: dict, fail) -> None:
