@@ -21,6 +21,7 @@ import helmetopt  # noqa: F401  (float64)
 from helmetopt.io.jsonable import to_jsonable
 from helmetopt.optimize.casadi_ref import solve_casadi
 from helmetopt.optimize.ocp import ForceOCP, paper_cases
+from helmetopt.optimize.ocp_variants import Delta, Elastic, Paper, WellPosed
 
 OUT = pathlib.Path(__file__).resolve().parent / "out" / "bench_ocp.json"
 LABELS = [f"{d} {v} m/s {int(s * 1e3)} mm" for d in ("ap", "lr") for s in (0.05, 0.03) for v in (5.5, 7.4, 9.3)]
@@ -60,8 +61,8 @@ def compare(problem: ForceOCP, cases) -> dict:
             }
         )
     return {
-        "formulation": problem.formulation,
-        "objective": problem.objective,
+        "formulation": problem.formulation.name,
+        "objective": problem.objective.name,
         "jax_batched_first_call_s": first_s,
         "jax_batched_s": jax_s,
         "casadi_sequential_s": casadi_s,
@@ -78,7 +79,7 @@ def main() -> None:
     cases = paper_cases()
     runs = [
         compare(ForceOCP(formulation=formulation, objective=objective, num_intervals=args.nodes), cases)
-        for formulation, objective in [("wellposed", "elastic"), ("wellposed", "delta"), ("paper", "delta")]
+        for formulation, objective in [(WellPosed(), Elastic()), (WellPosed(), Delta()), (Paper(), Delta())]
     ]
     record = {
         "nodes": args.nodes,

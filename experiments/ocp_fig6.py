@@ -27,6 +27,7 @@ import helmetopt  # noqa: E402, F401  (float64)
 from helmetopt.constants import PAPER_SPEEDS_M_S  # noqa: E402
 from helmetopt.models.head import CALIBRATED_C1_N_S_M, CALIBRATED_K1_N_M, THIM  # noqa: E402
 from helmetopt.optimize.ocp import PAPER_STROKES_M, ForceOCP, ImpactCase, paper_cases  # noqa: E402
+from helmetopt.optimize.ocp_variants import Delta, Elastic  # noqa: E402
 from helmetopt.optimize.zoh import constant_force_partition  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -143,7 +144,7 @@ def sweep():
         for cf in SWEEP_FACTORS
     ]
     batch = jax.tree.map(lambda *leaves: jnp.stack(leaves), *[ImpactCase(h, *SWEEP_CASE) for h in heads])
-    return {objective: ForceOCP(objective=objective).solve_batch(batch) for objective in ("elastic", "delta")}
+    return {objective.name: ForceOCP(objective=objective).solve_batch(batch) for objective in (Elastic(), Delta())}
 
 
 def summary(cases, elastic, delta, constant, swept) -> str:
@@ -252,9 +253,9 @@ def main() -> None:
         return
     OUT.mkdir(exist_ok=True)
     cases = paper_cases()
-    elastic = ForceOCP(objective="elastic").solve_batch(cases)
-    delta = ForceOCP(objective="delta").solve_batch(cases)
-    constant = constant_solution(ForceOCP(objective="delta"), cases)
+    elastic = ForceOCP(objective=Elastic()).solve_batch(cases)
+    delta = ForceOCP(objective=Delta()).solve_batch(cases)
+    constant = constant_solution(ForceOCP(objective=Delta()), cases)
     plot(cases, elastic, delta, constant)
     text = summary(cases, elastic, delta, constant, sweep())
     (OUT / "ocp_summary.md").write_text(text + (bench_section() + "\n" if BENCH.exists() else ""))

@@ -17,6 +17,7 @@ from helmetopt.cli.main import main
 from helmetopt.models.head import THIM
 from helmetopt.optimize.auglag import AugmentedLagrangian
 from helmetopt.optimize.ocp import ForceOCP, ImpactCase
+from helmetopt.optimize.ocp_variants import OBJECTIVES, Delta, Paper
 from helmetopt.optimize.zoh import constant_force_N, energy_partition, free_response_map, simulate_zoh
 
 HEAD = THIM.anterior_posterior()
@@ -109,7 +110,7 @@ def test_bad_input_is_rejected_with_one_line_errors():
 
 def test_impulsive_stop_is_flagged_degenerate_and_constant_force_is_not():
     case = ImpactCase(HEAD, 7.4, 0.05)
-    problem = ForceOCP(formulation="paper", objective="delta", num_intervals=1)
+    problem = ForceOCP(formulation=Paper(), objective=Delta(), num_intervals=1)
     summarise = eqx.filter_jit(problem.summarise)
     dt = 1e-4  # stop the 0.45 kg skull alone in 0.1 ms: the paper formulation's optimum
     impulsive = summarise(case, jnp.array([float(HEAD.skull_mass_kg) * 7.4 / dt]), dt)
@@ -123,7 +124,7 @@ def test_paper_formulation_collapses_under_ipopt_and_is_reported():
     casadi_ref = pytest.importorskip("helmetopt.optimize.casadi_ref")
     pytest.importorskip("casadi")
     solution = casadi_ref.solve_casadi(
-        ForceOCP(formulation="paper", objective="delta", num_intervals=20), ImpactCase(HEAD, 5.5, 0.05)
+        ForceOCP(formulation=Paper(), objective=Delta(), num_intervals=20), ImpactCase(HEAD, 5.5, 0.05)
     )
     assert bool(solution.degenerate) and bool(solution.final_time_collapsed)
     # The max over [0, t_f] hides the brain-skull motion after t_f, where nothing constrains it.
@@ -146,7 +147,7 @@ def agreement():
     ]
     results = {}
     for objective in ("delta", "elastic"):
-        problem = ForceOCP(objective=objective, num_intervals=NODES)
+        problem = ForceOCP(objective=OBJECTIVES[objective](), num_intervals=NODES)
         # Batches of one share one compilation with the CLI test below.
         results[objective] = [(_solve_one(problem, case), casadi_ref.solve_casadi(problem, case)) for case in cases]
     return results

@@ -7,7 +7,7 @@ from . import _progress
 from ._common import EXIT_SOLVER_FAILURE, LazyChoices, emit, fail, positive_float, stdout_to_stderr
 from .drop import head_parameters
 
-_OCP = "helmetopt.optimize.ocp"
+_OCP = "helmetopt.optimize.ocp_variants"
 
 MAX_NODES = 2000
 """Most force intervals ``--nodes`` takes: the solver's matrices grow as the square of
@@ -30,7 +30,7 @@ def register(commands) -> None:
     parser = commands.add_parser("ocp", help="optimal impact force on THIM (paper claim 1)")
     parser.add_argument(
         "--direction",
-        choices=LazyChoices(_OCP, "DIRECTIONS", sort=True),
+        choices=LazyChoices("helmetopt.optimize.ocp", "DIRECTIONS", sort=True),
         metavar="DIRECTION",
         required=True,
         help="%(choices)s; ap: front 0.45 kg skull, lr: side 0.25 kg",
@@ -68,8 +68,10 @@ def run(args) -> int:
     import numpy as np
 
     from ..optimize.ocp import DIRECTIONS, ForceOCP, ImpactCase
+    from ..optimize.ocp_variants import FORMULATIONS, OBJECTIVES
 
-    problem = ForceOCP(formulation=args.formulation, objective=args.objective, num_intervals=args.nodes)
+    formulation, objective = FORMULATIONS[args.formulation](), OBJECTIVES[args.objective]()
+    problem = ForceOCP(formulation=formulation, objective=objective, num_intervals=args.nodes)
     case = ImpactCase(DIRECTIONS[args.direction](), args.speed, args.stroke)
     start = time.perf_counter()
     if args.solver == "casadi":
@@ -87,8 +89,8 @@ def run(args) -> int:
         "direction": args.direction,
         "speed_m_s": args.speed,
         "stroke_m": args.stroke,
-        "formulation": args.formulation,
-        "objective": args.objective,
+        "formulation": formulation.name,
+        "objective": objective.name,
         "solver": args.solver,
         "objective_m": solution.objective_m,
         "max_relative_displacement_m": solution.max_relative_displacement_m,

@@ -22,7 +22,7 @@ from ..models.head import HEADS, HYBRID_III_HEAD_MASS_KG
 from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
 from ..optimize.constraints import DesignConstraints
 from ..optimize.loop import OptimizerSettings
-from ..optimize.objectives import AGGREGATES, TERMS
+from ..optimize.objectives import AGGREGATIONS, TERMS, AbstractAggregation, Exposure
 from ..optimize.parameters import TRAINABLE_GROUPS
 from ..optimize.problem import scenario_head
 from ..scenarios.sampling import ImpactDistribution
@@ -104,6 +104,11 @@ class ObjectiveConfig:
     worst_case_sharpness: float = 50.0
     location_weights: tuple[float, ...] = ()
     speed_weights: tuple[float, ...] = ()
+
+    def aggregation(self) -> AbstractAggregation:
+        """The aggregation ``aggregate`` names, with this section's options (the one
+        place the name is parsed)."""
+        return AGGREGATIONS[self.aggregate].from_config(self)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -302,12 +307,12 @@ def validate(config: Config) -> Config:
     for name, weight in o.terms.items():
         _choice("[objective] terms", name, TERMS)
         _require(weight >= 0, f"[objective] terms.{name}", f"weight must be >= 0, got {weight}")
-    _choice("[objective] aggregate", o.aggregate, AGGREGATES)
+    _choice("[objective] aggregate", o.aggregate, AGGREGATIONS)
     _choice("[objective] risk_function", o.risk_function, RISK_FUNCTIONS)
     _require(
         o.worst_case_sharpness > 0, "[objective] worst_case_sharpness", f"must be > 0, got {o.worst_case_sharpness}"
     )
-    if o.aggregate == "exposure":
+    if isinstance(o.aggregation(), Exposure):
         speeds = len(set(s.speeds_m_s))
         _require(
             len(o.speed_weights) == speeds,

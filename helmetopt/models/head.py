@@ -5,8 +5,10 @@ contact. A pad force ``F >= 0`` [N] pushes the skull back (towards negative x).
 """
 
 import abc
+from collections.abc import Callable
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
@@ -77,6 +79,13 @@ class AbstractHead(eqx.Module):
     @abc.abstractmethod
     def dissipation_power_W(self, state: Float[Array, " n"]) -> Float[Array, ""]:
         """Power [W] dissipated inside the head (THIM's dashpots c1, c2)."""
+
+    def linear_row(self, quantity: Callable[[Float[Array, " n"]], Float[Array, ""]]) -> Float[Array, " n"]:
+        """Coefficients ``r`` with ``quantity(state) == r @ state``, for a quantity linear
+        in the state (a position, a velocity, a displacement between parts): the quantity
+        at each unit state. Code that cannot call the methods on its states (CasADi's
+        symbolic variables) reads the state layout through this instead of indexing it."""
+        return jax.vmap(quantity)(jnp.eye(self.initial_state(0.0).shape[0]))
 
 
 class RigidHead(AbstractHead):

@@ -11,7 +11,8 @@ from .auglag import AugmentedLagrangian, ConstrainedResult
 from .batches import AbstractImpactBatch, DropBatch, MatrixBatch
 from .loop import OptimizationResult, OptimizerSettings, objective_gradient, optimize, step_trace_count
 from .objectives import DesignObjective, evaluate_design
-from .ocp import FORMULATIONS, OBJECTIVES, ForceOCP, ImpactCase, OCPSolution, paper_cases
+from .ocp import ForceOCP, ImpactCase, OCPSolution, paper_cases
+from .ocp_variants import FORMULATIONS, OBJECTIVES, Delta, Elastic, Paper, WellPosed
 from .parameters import DamperDesign, trainable_filter
 from .problem import DesignProblem, build_problem
 from .zoh import (

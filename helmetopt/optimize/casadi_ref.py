@@ -71,19 +71,16 @@ def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None
     for k in range(n):
         opti.subject_to(states[:, k + 1] == a_d @ states[:, k] + b_d * force[k])
 
-    measure_row = np.array([-1.0, 1.0, 0, 0, 0]) if problem.objective == "delta" else np.array([-1.0, 0, 1.0, 0, 0])
+    measure_row = np.asarray(head.linear_row(lambda state: problem.objective.measure_m(head, state)))
     node_samples = ca.mtimes(ca.DM((measure_row * state_scale)[None, :]), states) / reference
-    samples = [node_samples.T]
-    if problem.formulation == "wellposed":
-        free_map = np.asarray(free_response_map(head, problem.free_response_s, problem.free_samples))
-        free_rows = np.einsum("i,mij,j->mj", measure_row, free_map, state_scale)
-        samples.append(ca.mtimes(ca.DM(free_rows), states[:, n]) / reference)
-        m_s, m_b = float(head.skull_mass_kg), float(head.brain_mass_kg)
-        opti.subject_to((m_s * states[3, n] + m_b * states[4, n]) == 0)
-        opti.subject_to(opti.bounded(0, force, problem.force_limit_factor))
-    else:
-        opti.subject_to(states[3, n] == 0)
-        opti.subject_to(force >= 0)
+    free_map = np.asarray(free_response_map(head, problem.free_response_s, problem.free_samples))
+    free_rows = np.einsum("i,mij,j->mj", measure_row, free_map, state_scale)
+    free_samples = ca.mtimes(ca.DM(free_rows), states[:, n]) / reference
+    samples = problem.formulation.sampled(node_samples.T, free_samples)
+    stopped_row = np.asarray(head.linear_row(lambda state: problem.formulation.stopped_velocity_m_s(head, state)))
+    opti.subject_to(ca.mtimes(ca.DM((stopped_row * state_scale / speed)[None, :]), states[:, n]) == 0)
+    for constraint in problem.formulation.force_constraints(force):
+        opti.subject_to(constraint <= 0)
     samples = ca.vertcat(*samples)
     opti.subject_to(opti.bounded(-bound, samples, bound))
     opti.subject_to(opti.bounded(0, states[0, 1:], 1))

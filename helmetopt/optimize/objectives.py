@@ -2,12 +2,17 @@
 
 ``J = sum_k w_k agg(q_k) / agg(q_k at the initial design)``: each term is scaled by its
 value at the starting design, so weights are dimensionless and the initial J equals
-the sum of the weights. Aggregates: ``mean`` (optionally exposure-weighted per test) and
-``worst`` (a smooth maximum over tests, for gradients).
+the sum of the weights. The aggregation is a typed object: :class:`Mean`,
+:class:`Exposure` (a mean weighted per test) or :class:`Worst` (a smooth maximum over
+tests, for gradients); a configuration names one of :data:`AGGREGATIONS`.
 """
+
+import abc
+from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .._smooth import smooth_max
@@ -41,20 +46,94 @@ def evaluate_design(design: DamperDesign, batch: AbstractImpactBatch) -> dict[st
     return batch.evaluate(design.pads(batch.location_index))
 
 
-AGGREGATES = ("mean", "worst", "exposure")
+class AbstractAggregation(eqx.Module):
+    """How the per-test values of each term become one number per term."""
+
+    name: ClassVar[str]
+
+    @classmethod
+    def from_config(cls, objective_config) -> "AbstractAggregation":
+        """This aggregation with the options an ``[objective]`` section gives it."""
+        return cls()
+
+    def test_weights(self, batch: AbstractImpactBatch) -> np.ndarray:
+        """Per-test weights [T]: ones unless the aggregation weighs exposures."""
+        return np.ones(batch.num_tests)
+
+    @abc.abstractmethod
+    def __call__(self, values: Float[Array, "k t"], test_weights: Float[Array, " t"]) -> Float[Array, " k"]:
+        """Each row of ``values`` aggregated over the tests."""
+
+
+def _weighted_mean(values: Float[Array, "k t"], test_weights: Float[Array, " t"]) -> Float[Array, " k"]:
+    return values @ test_weights / jnp.sum(test_weights)
+
+
+class Mean(AbstractAggregation):
+    """The mean over the tests, each counted once."""
+
+    name: ClassVar[str] = "mean"
+
+    def __call__(self, values, test_weights):
+        return _weighted_mean(values, test_weights)
+
+
+class Worst(AbstractAggregation):
+    """A smooth maximum over the tests (:func:`~helmetopt._smooth.smooth_max`, whose
+    temperature ``sharpness`` sets), so that the worst test has a gradient."""
+
+    name: ClassVar[str] = "worst"
+    sharpness: float = eqx.field(static=True, default=50.0)
+
+    @classmethod
+    def from_config(cls, objective_config):
+        return cls(float(objective_config.worst_case_sharpness))
+
+    def __call__(self, values, test_weights):
+        return jnp.stack([smooth_max(row, self.sharpness) for row in values])
+
+
+class Exposure(AbstractAggregation):
+    """The mean weighted by exposure: a test's weight is its location's weight times its
+    speed's (``location_weights``: one per location, empty for ones; ``speed_weights``:
+    one per distinct speed of the batch, in increasing order of speed)."""
+
+    name: ClassVar[str] = "exposure"
+    location_weights: tuple[float, ...] = eqx.field(static=True, default=())
+    speed_weights: tuple[float, ...] = eqx.field(static=True, default=())
+
+    @classmethod
+    def from_config(cls, objective_config):
+        return cls(tuple(objective_config.location_weights), tuple(objective_config.speed_weights))
+
+    def test_weights(self, batch):
+        speeds = np.unique(np.asarray(batch.speed_m_s))
+        location = np.asarray(self.location_weights or np.ones(len(batch.location_names)))
+        if location.shape[0] != len(batch.location_names):
+            raise InputError(
+                f"config [objective] location_weights needs one weight per location ({len(batch.location_names)}), "
+                f"got {location.shape[0]}"
+            )
+        speed_index = np.searchsorted(speeds, np.asarray(batch.speed_m_s))
+        return location[np.asarray(batch.location_index)] * np.asarray(self.speed_weights)[speed_index]
+
+    def __call__(self, values, test_weights):
+        return _weighted_mean(values, test_weights)
+
+
+AGGREGATIONS: dict[str, type[AbstractAggregation]] = {cls.name: cls for cls in (Mean, Worst, Exposure)}
+"""Aggregation name (the config's ``[objective] aggregate``) -> class."""
 
 
 class DesignObjective(eqx.Module):
     """``J(design, batch)``: weighted, initial-value-scaled sum of aggregated terms.
 
-    ``test_weights`` [T] are the exposure weights (uniform for ``mean``);
-    ``worst_case_sharpness`` sets the smooth maximum's temperature (see
-    :func:`~helmetopt._smooth.smooth_max`). ``scales`` [K] come from :meth:`calibrated`.
+    ``test_weights`` [T] weigh the tests (``aggregation.test_weights(batch)``; uniform
+    but for :class:`Exposure`). ``scales`` [K] come from :meth:`calibrated`.
     """
 
     names: tuple[str, ...] = eqx.field(static=True)
-    aggregate: str = eqx.field(static=True)
-    worst_case_sharpness: float = eqx.field(static=True)
+    aggregation: AbstractAggregation
     weights: Float[Array, " k"]
     test_weights: Float[Array, " t"]
     scales: Float[Array, " k"]
@@ -63,18 +142,20 @@ class DesignObjective(eqx.Module):
         self,
         weights: dict[str, float],
         test_weights: ArrayLike,
-        aggregate="mean",
-        worst_case_sharpness=50.0,
+        aggregation: AbstractAggregation = Mean(),
         scales=None,
     ):
         for name in weights:
             require_choice("objective term", name, TERMS)
-        require_choice("aggregate", aggregate, AGGREGATES)
+        if not isinstance(aggregation, AbstractAggregation):
+            raise InputError(
+                f"aggregation must be one of {', '.join(f'{c.__name__}()' for c in AGGREGATIONS.values())} "
+                f"(parse a name with AGGREGATIONS[name]), got {aggregation!r}"
+            )
         if not weights:
             raise InputError("objective needs at least one term, e.g. terms = {peak_force = 1.0}")
         self.names = tuple(weights)
-        self.aggregate = aggregate
-        self.worst_case_sharpness = float(worst_case_sharpness)
+        self.aggregation = aggregation
         self.weights = jnp.asarray([weights[n] for n in self.names], dtype=float)
         self.test_weights = jnp.asarray(test_weights, dtype=float)
         self.scales = jnp.ones(len(self.names)) if scales is None else jnp.asarray(scales, dtype=float)
@@ -95,10 +176,7 @@ class DesignObjective(eqx.Module):
 
     def aggregated(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, " k"]:
         """Each term aggregated over the tests, unscaled (in the metric's own units)."""
-        values = self.per_test(metrics, design, batch)
-        if self.aggregate == "worst":
-            return jnp.stack([smooth_max(row, self.worst_case_sharpness) for row in values])
-        return values @ self.test_weights / jnp.sum(self.test_weights)
+        return self.aggregation(self.per_test(metrics, design, batch), self.test_weights)
 
     def value(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, ""]:
         """J from already evaluated metrics."""
@@ -117,4 +195,4 @@ class DesignObjective(eqx.Module):
                     "(e.g. relative_displacement on a rigid head); remove it or change the head"
                 )
         weights = dict(zip(self.names, self.weights.tolist()))
-        return DesignObjective(weights, self.test_weights, self.aggregate, self.worst_case_sharpness, terms)
+        return DesignObjective(weights, self.test_weights, self.aggregation, terms)

@@ -4,25 +4,11 @@ Direct transcription: the force is held constant over ``N`` equal intervals of a
 final time ``t_f`` and the linear THIM is stepped exactly (:mod:`.zoh`); a force-free
 window of at least 20 ms follows ``t_f`` and is stepped exactly too.
 
-Formulations:
-
-* ``paper`` -- the paper's statement: skull velocity zero at ``t_f``, stroke in
-  ``[0, D]``, max taken over ``[0, t_f]`` only. Ill-posed: an impulsive force stops the
-  light skull in well under a millisecond while the brain keeps its momentum, and the
-  peak comes after ``t_f``, where nothing constrains it. :class:`OCPSolution` reports
-  this degeneracy instead of hiding it.
-* ``wellposed`` -- the head's centre-of-mass velocity is zero at ``t_f`` (all momentum
-  absorbed), stroke in ``[0, D]``, the max is taken over ``t_f`` plus the free window,
-  and ``F <= force_limit_factor * M v0^2 / (2 D)``. The cap is a pad-design bound:
-  without it a ``delta``-optimal profile may stop the head with an arbitrarily sharp
-  spike (the value is force-shape independent at the creep bound), which no
-  crushable or fluid pad delivers and the ZOH grid cannot resolve.
-
-Objectives: ``delta`` = max |x_b - x_s| (the paper's); ``elastic`` = max |x_1 - x_s|,
-the spring deflection that the force shape controls. ``delta`` is bounded below by the
-creep offset ``M_b v0 / (c1 + c2)`` for every force that stops the head (THIM has no restoring
-spring between skull and brain), so its optimum value is well defined but its profile
-is not; ``elastic`` has a well-defined optimal profile.
+The formulation (:class:`~.ocp_variants.Paper`, :class:`~.ocp_variants.WellPosed`) and
+the objective (:class:`~.ocp_variants.Delta`, :class:`~.ocp_variants.Elastic`) are typed
+objects (:mod:`.ocp_variants`). ``paper`` is the paper's literal statement, ill-posed:
+:class:`OCPSolution` reports its degeneracy instead of hiding it. ``wellposed`` stops the
+whole head and caps the force.
 """
 
 import equinox as eqx
@@ -30,14 +16,13 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from .._validate import InputError, require_choice, require_positive
+from .._validate import InputError, require_positive
 from ..constants import PAPER_SPEEDS_M_S
 from ..models.head import THIM
 from .auglag import AugmentedLagrangian
+from .ocp_variants import FORMULATIONS, OBJECTIVES, AbstractFormulation, AbstractOCPObjective, Elastic, WellPosed
 from .zoh import EnergyPartition, constant_force_N, energy_partition, free_response_map, simulate_zoh
 
-FORMULATIONS = ("paper", "wellposed")
-OBJECTIVES = ("delta", "elastic")
 PAPER_STROKES_M = (0.05, 0.03)
 DIRECTIONS = {"ap": THIM.anterior_posterior, "lr": THIM.lateral}
 
@@ -123,29 +108,26 @@ class ForceOCP(eqx.Module):
     ``u -> -inf``, with a vanishing gradient.
     """
 
-    formulation: str = eqx.field(static=True, default="wellposed")
-    objective: str = eqx.field(static=True, default="elastic")
+    formulation: AbstractFormulation = WellPosed()
+    objective: AbstractOCPObjective = Elastic()
     num_intervals: int = eqx.field(static=True, default=40)
     free_response_s: float = eqx.field(static=True, default=0.02)
     free_samples: int = eqx.field(static=True, default=100)
-    force_limit_factor: float = eqx.field(static=True, default=3.0)
     final_time_bounds: tuple[float, float] = eqx.field(static=True, default=(1e-3, 4.0))
     solver: AugmentedLagrangian = AugmentedLagrangian()
     converged_violation: float = eqx.field(static=True, default=1e-5)
 
     def __check_init__(self):
-        require_choice("formulation", self.formulation, FORMULATIONS)
-        require_choice("objective", self.objective, OBJECTIVES)
+        _require_variant("formulation", self.formulation, AbstractFormulation, FORMULATIONS)
+        _require_variant("objective", self.objective, AbstractOCPObjective, OBJECTIVES)
         if not isinstance(self.num_intervals, int) or self.num_intervals < 1:
             raise InputError(f"number of force intervals must be a positive integer, got {self.num_intervals!r}")
         if self.free_response_s < 0.02:
             raise InputError(f"free-response window must be >= 0.02 s, got {self.free_response_s}")
-        require_positive("force limit factor", self.force_limit_factor)
 
     # -- transcription -------------------------------------------------------------
     def _measure(self, head: THIM, states: Float[Array, "k 5"]) -> Float[Array, " k"]:
-        quantity = head.relative_displacement_m if self.objective == "delta" else head.spring_deflection_m
-        return jax.vmap(quantity)(states)
+        return jax.vmap(lambda state: self.objective.measure_m(head, state))(states)
 
     def _free_map(self, case: ImpactCase) -> Float[Array, "m 5 5"]:
         return free_response_map(case.head, self.free_response_s, self.free_samples)
@@ -156,10 +138,8 @@ class ForceOCP(eqx.Module):
         return states, free_map @ states[-1]
 
     def _objective_samples(self, case, states, free):
-        """Where the formulation takes its max: [0, t_f] (paper) or through the window."""
-        if self.formulation == "paper":
-            return self._measure(case.head, states)
-        return self._measure(case.head, jnp.concatenate([states, free]))
+        """The objective where the formulation takes its max."""
+        return self._measure(case.head, jnp.concatenate(self.formulation.sampled(states, free)))
 
     def evaluate_objective_m(self, case: ImpactCase, force_N, final_time_s) -> Float[Array, ""]:
         """The formulation's objective [m] for a given force history and ``t_f``."""
@@ -181,8 +161,7 @@ class ForceOCP(eqx.Module):
         (objective over ``reference_m``)."""
         states, free = self._trajectory(case, force_N, final_time_s, free_map)
         head = case.head
-        stopped = head.skull_velocity_m_s if self.formulation == "paper" else head.centre_of_mass_velocity_m_s
-        equalities = stopped(states[-1])[None] / case.speed_m_s
+        equalities = self.formulation.stopped_velocity_m_s(head, states[-1])[None] / case.speed_m_s
         stroke = jax.vmap(head.skull_position_m)(states[1:]) / case.stroke_m
         samples = self._objective_samples(case, states, free) / reference_m
         scaled_time = final_time_s / case.stopping_time_s
@@ -194,10 +173,8 @@ class ForceOCP(eqx.Module):
             samples - bound,
             -samples - bound,
             jnp.stack([scaled_time - high, low - scaled_time]),
-            -scaled_force,
+            *self.formulation.force_constraints(scaled_force),
         ]
-        if self.formulation == "wellposed":
-            parts.append(scaled_force - self.force_limit_factor)
         return equalities, jnp.concatenate(parts)
 
     def max_violation(self, case: ImpactCase, force_N, final_time_s) -> Float[Array, ""]:
@@ -257,6 +234,12 @@ class ForceOCP(eqx.Module):
             force_spike=spike,
             degenerate=collapsed | spike | left,
         )
+
+
+def _require_variant(what: str, value, kind: type, registry: dict) -> None:
+    if not isinstance(value, kind):
+        choices = ", ".join(f"{cls.__name__}()" for cls in registry.values())
+        raise InputError(f"{what} must be one of {choices} (parse a name with {what.upper()}S[name]), got {value!r}")
 
 
 @eqx.filter_jit

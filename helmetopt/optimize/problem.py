@@ -100,21 +100,6 @@ def initial_design(config, batch: AbstractImpactBatch, head_mass_kg: float) -> D
     )
 
 
-def test_weights(objective_config, batch: AbstractImpactBatch) -> np.ndarray:
-    """Per-test exposure weights: location weight times speed weight (ones for ``mean``)."""
-    if objective_config.aggregate != "exposure":
-        return np.ones(batch.num_tests)
-    speeds = np.unique(np.asarray(batch.speed_m_s))
-    location = np.asarray(objective_config.location_weights or np.ones(len(batch.location_names)))
-    if location.shape[0] != len(batch.location_names):
-        raise InputError(
-            f"config [objective] location_weights needs one weight per location ({len(batch.location_names)}), "
-            f"got {location.shape[0]}"
-        )
-    speed_index = np.searchsorted(speeds, np.asarray(batch.speed_m_s))
-    return location[np.asarray(batch.location_index)] * np.asarray(objective_config.speed_weights)[speed_index]
-
-
 def build_problem(
     config, start: Callable[[tuple[str, ...], tuple[float, float]], DamperDesign] | None = None
 ) -> DesignProblem:
@@ -137,7 +122,8 @@ def build_problem(
         design = initial_design(config, batch, design_head_mass_kg(config.scenario))
     spec = trainable_filter(design, config.design.train)
     o = config.objective
-    objective = DesignObjective(o.terms, test_weights(o, batch), o.aggregate, o.worst_case_sharpness)
+    aggregation = config.objective.aggregation()
+    objective = DesignObjective(o.terms, aggregation.test_weights(batch), aggregation)
     objective.check_batch(eqx.filter_eval_shape(batch.evaluate, design.pads(batch.location_index)))
     closed_form = initial_design(
         dataclasses.replace(config, design=dataclasses.replace(d, initial="closed_form", per_region=False)),
