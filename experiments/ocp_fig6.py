@@ -43,6 +43,11 @@ def _take(tree, i):
     return jax.tree.map(lambda leaf: leaf[i], tree)
 
 
+def _along(states, quantity):
+    """A head quantity at each state (the head's methods, not its state layout)."""
+    return np.asarray(jax.vmap(quantity)(states))
+
+
 def _gap_pct(solution, i):
     return 100 * (float(solution.constant_force_objective_m[i]) / float(solution.objective_m[i]) - 1)
 
@@ -110,6 +115,7 @@ def plot(cases, elastic, delta, constant):
     ax.set(title="(d) optimal constant force vs D (lines: M v0^2/2D)", xlabel="D [mm]", ylabel="F [kN]")
     ax.legend(fontsize=7)
     i = PAPER_SPEEDS_M_S.index(SWEEP_CASE[0])
+    head = _take(cases, i).head
     for solution, style, name in (
         (elastic, "-", "elastic opt."),
         (delta, "--", "delta opt."),
@@ -117,11 +123,13 @@ def plot(cases, elastic, delta, constant):
     ):
         s = _take(solution, i)
         t = 1e3 * np.concatenate([s.time_s, s.free_time_s])
-        states = np.concatenate([s.states, s.free_states])
-        axes[1, 1].plot(t, states[:, 3], style, color="C0", label=f"skull, {name}")
-        axes[1, 1].plot(t, states[:, 4], style, color="C1", label=f"brain, {name}")
-        axes[1, 2].plot(t, 1e3 * (states[:, 1] - states[:, 0]), style, color="C2", label=f"x_b - x_s, {name}")
-        axes[1, 2].plot(t, 1e3 * (states[:, 2] - states[:, 0]), style, color="C3", label=f"x_1 - x_s, {name}")
+        states = jnp.concatenate([s.states, s.free_states])
+        axes[1, 1].plot(t, _along(states, head.skull_velocity_m_s), style, color="C0", label=f"skull, {name}")
+        axes[1, 1].plot(t, _along(states, head.bulk_velocity_m_s), style, color="C1", label=f"brain, {name}")
+        relative_mm = 1e3 * _along(states, head.relative_displacement_m)
+        deflection_mm = 1e3 * _along(states, head.spring_deflection_m)
+        axes[1, 2].plot(t, relative_mm, style, color="C2", label=f"x_b - x_s, {name}")
+        axes[1, 2].plot(t, deflection_mm, style, color="C3", label=f"x_1 - x_s, {name}")
     axes[1, 2].axhline(1e3 * float(elastic.creep_bound_m[i]), color="k", lw=0.8, label="creep bound M_b v0/(c1+c2)")
     axes[1, 1].set(title=f"(e) velocities, A-P {SWEEP_CASE[0]} m/s, 50 mm", xlabel="t [ms]", ylabel="v [m/s]")
     axes[1, 2].set(title="(f) relative displacement", xlabel="t [ms]", ylabel="[mm]")

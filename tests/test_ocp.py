@@ -14,7 +14,7 @@ import scipy.linalg
 import helmetopt  # noqa: F401  (float64)
 from helmetopt import InputError
 from helmetopt.cli.main import main
-from helmetopt.models.head import THIM
+from helmetopt.models.head import THIM, RigidHead
 from helmetopt.optimize.auglag import AugmentedLagrangian
 from helmetopt.optimize.ocp import ForceOCP, ImpactCase
 from helmetopt.optimize.ocp_variants import OBJECTIVES, Delta, Paper
@@ -52,6 +52,25 @@ def test_zoh_step_matches_adaptive_integration():
     reference = _diffrax_zoh(HEAD, 7.4, forces, 0.012)
     scale = jnp.array([0.05, 0.05, 0.05, 7.4, 7.4])
     assert jnp.max(jnp.abs(exact - reference) / scale) < 1e-9
+
+
+@pytest.mark.parametrize("head", [HEAD, RigidHead(4.54)], ids=["thim", "rigid"])
+def test_linear_rows_and_state_scale_follow_the_head_methods(head):
+    """What the CasADi reference reads instead of indexing states: each row reproduces
+    its method on an arbitrary state, and the scale puts velocities where the head
+    keeps them (first contact at v over the scale (1 m, v) is first contact at 1 m/s)."""
+    state = jnp.asarray(np.random.default_rng(0).normal(size=head.state_size))
+    for quantity in (
+        head.skull_position_m,
+        head.skull_velocity_m_s,
+        head.bulk_velocity_m_s,
+        head.centre_of_mass_velocity_m_s,
+        head.relative_displacement_m,
+        head.spring_deflection_m,
+    ):
+        assert float(head.linear_row(quantity) @ state) == pytest.approx(float(quantity(state)), rel=1e-14, abs=1e-15)
+    np.testing.assert_array_equal(head.initial_state(7.4) / head.state_scale(1.0, 7.4), head.initial_state(1.0))
+    assert float(head.skull_position_m(head.state_scale(0.03, 7.4))) == 0.03
 
 
 def test_free_response_map_is_the_matrix_exponential():

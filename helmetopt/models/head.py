@@ -80,12 +80,22 @@ class AbstractHead(eqx.Module):
     def dissipation_power_W(self, state: Float[Array, " n"]) -> Float[Array, ""]:
         """Power [W] dissipated inside the head (THIM's dashpots c1, c2)."""
 
+    @abc.abstractmethod
+    def state_scale(self, position_m: ArrayLike, velocity_m_s: ArrayLike) -> Float[Array, " n"]:
+        """A state-shaped vector with ``position_m`` [m] at every position and
+        ``velocity_m_s`` [m/s] at every velocity: the units to make a state dimensionless."""
+
+    @property
+    def state_size(self) -> int:
+        """Number of entries of the state."""
+        return self.initial_state(0.0).shape[0]
+
     def linear_row(self, quantity: Callable[[Float[Array, " n"]], Float[Array, ""]]) -> Float[Array, " n"]:
         """Coefficients ``r`` with ``quantity(state) == r @ state``, for a quantity linear
         in the state (a position, a velocity, a displacement between parts): the quantity
         at each unit state. Code that cannot call the methods on its states (CasADi's
         symbolic variables) reads the state layout through this instead of indexing it."""
-        return jax.vmap(quantity)(jnp.eye(self.initial_state(0.0).shape[0]))
+        return jax.vmap(quantity)(jnp.eye(self.state_size))
 
 
 class RigidHead(AbstractHead):
@@ -102,6 +112,9 @@ class RigidHead(AbstractHead):
 
     def initial_state(self, speed_m_s):
         return jnp.stack([jnp.zeros(()), _as_array(speed_m_s)])
+
+    def state_scale(self, position_m, velocity_m_s):
+        return jnp.stack([_as_array(position_m), _as_array(velocity_m_s)])
 
     def vector_field(self, state, pad_force_N, bulk_force_N=0.0):
         return jnp.stack([state[1], (bulk_force_N - pad_force_N) / self.mass_kg])
@@ -190,6 +203,10 @@ class THIM(AbstractHead):
         speed = _as_array(speed_m_s)
         zero = jnp.zeros_like(speed)
         return jnp.stack([zero, zero, zero, speed, speed])
+
+    def state_scale(self, position_m, velocity_m_s):
+        position, velocity = _as_array(position_m), _as_array(velocity_m_s)
+        return jnp.stack([position, position, position, velocity, velocity])
 
     def state_matrices(self) -> tuple[Float[Array, "5 5"], Float[Array, " 5"]]:
         """``(A, b)`` of the linear model ``dx/dt = A x + b F`` with F [N] on the skull."""

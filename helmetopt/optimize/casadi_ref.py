@@ -50,7 +50,8 @@ def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None
     speed, stroke = float(case.speed_m_s), float(case.stroke_m)
     force_scale, time_scale = float(case.constant_force_N), float(case.stopping_time_s)
     reference = float(_constant_force_objective_m(problem, case))
-    state_scale = np.array([stroke, stroke, stroke, speed, speed])
+    state_scale = np.asarray(head.state_scale(stroke, speed))
+    size = head.state_size
     low, high = problem.final_time_bounds
 
     augmented, t = (np.asarray(m) for m in balanced_augmented_matrix(head))
@@ -59,13 +60,13 @@ def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None
     force = opti.variable(n)  # F / F_c
     final_time = opti.variable()  # t_f / (2 D / v0)
     bound = opti.variable()  # epigraph: objective / its constant-force value
-    states = opti.variable(5, n + 1)  # state / [D, D, D, v0, v0]
+    states = opti.variable(size, n + 1)  # state / state_scale(D, v0)
 
     step = _symbolic_expm(ca, augmented, final_time * time_scale / n, high * time_scale / n)
     # Back from balanced to scaled-state coordinates: x_scaled = diag(1/scale) diag(1/t) x_balanced.
     to_scaled = 1.0 / (state_scale * t)
-    a_d = ca.diag(ca.DM(to_scaled)) @ step[:5, :5] @ ca.diag(ca.DM(1.0 / to_scaled))
-    b_d = ca.diag(ca.DM(to_scaled)) @ step[:5, 5] * force_scale
+    a_d = ca.diag(ca.DM(to_scaled)) @ step[:size, :size] @ ca.diag(ca.DM(1.0 / to_scaled))
+    b_d = ca.diag(ca.DM(to_scaled)) @ step[:size, size] * force_scale
 
     opti.subject_to(states[:, 0] == np.asarray(head.initial_state(speed)) / state_scale)
     for k in range(n):
@@ -83,7 +84,8 @@ def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None
         opti.subject_to(constraint <= 0)
     samples = ca.vertcat(*samples)
     opti.subject_to(opti.bounded(-bound, samples, bound))
-    opti.subject_to(opti.bounded(0, states[0, 1:], 1))
+    stroke_row = np.asarray(head.linear_row(head.skull_position_m)) * state_scale / stroke
+    opti.subject_to(opti.bounded(0, ca.mtimes(ca.DM(stroke_row[None, :]), states[:, 1:]), 1))
     opti.subject_to(opti.bounded(low, final_time, high))
     opti.minimize(bound)
 

@@ -22,8 +22,7 @@ def _balanced_state_matrices(head: THIM) -> tuple[Float[Array, "5 5"], Float[Arr
     velocities in units of the skull frequency ``sqrt(k1/M_s)`` [1/s]."""
     a, b = head.state_matrices()
     omega = jnp.sqrt(head.k1_N_m / head.skull_mass_kg)
-    one = jnp.ones(())
-    t = jnp.stack([one, one, one, 1.0 / omega, 1.0 / omega])
+    t = 1.0 / head.state_scale(1.0, omega)
     return a * t[:, None] / t[None, :], t * b, t
 
 
@@ -31,7 +30,8 @@ def balanced_augmented_matrix(head: THIM) -> tuple[Float[Array, "6 6"], Float[Ar
     """``(M, T)``: Van Loan's ``[[A, b], [0, 0]]`` in balanced coordinates (for the CasADi
     reference's symbolic exponential)."""
     a, b, t = _balanced_state_matrices(head)
-    return jnp.zeros((6, 6)).at[:5, :5].set(a).at[:5, 5].set(b), t
+    n = head.state_size
+    return jnp.zeros((n + 1, n + 1)).at[:n, :n].set(a).at[:n, n].set(b), t
 
 
 def zoh_matrices(head: THIM, dt_s: ArrayLike) -> tuple[Float[Array, "5 5"], Float[Array, " 5"]]:
@@ -68,7 +68,7 @@ def free_response_map(head: THIM, window_s: float, num_samples: int) -> Float[Ar
         following = a_d @ power
         return following, following
 
-    _, powers = jax.lax.scan(step, jnp.eye(5), None, length=num_samples)
+    _, powers = jax.lax.scan(step, jnp.eye(head.state_size), None, length=num_samples)
     return powers
 
 

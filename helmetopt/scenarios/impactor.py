@@ -97,7 +97,8 @@ class LinearImpactor(eqx.Module):
         """Everything at rest at first contact except the ram, at ``speed_m_s`` [m/s]."""
         speed = jnp.asarray(speed_m_s, dtype=float)
         zero = jnp.zeros_like(speed)
-        return ImpactorState(jnp.zeros(5), zero, -speed, zero, zero, zero, zero, zero, zero, zero, zero, zero)
+        head_at_rest = self.head.initial_state(0.0)
+        return ImpactorState(head_at_rest, zero, -speed, zero, zero, zero, zero, zero, zero, zero, zero, zero)
 
     def _contact_point(self, y: ImpactorState) -> tuple[Float[Array, ""], Float[Array, ""]]:
         """Position [m] and velocity [m/s] of the head's point on the impact line."""
