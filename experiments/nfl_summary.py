@@ -25,7 +25,6 @@ import numpy as np  # noqa: E402
 
 import helmetopt  # noqa: E402,F401
 from helmetopt.metrics.risk import RISK_FUNCTIONS  # noqa: E402
-from helmetopt.models.head import RigidHead  # noqa: E402
 from helmetopt.scenarios import (  # noqa: E402
     CONVENTIONAL_HELMETS,
     HELMETS,
@@ -36,15 +35,14 @@ from helmetopt.scenarios import (  # noqa: E402
     score_helmet,
     simulate_impact,
 )
-from helmetopt.scenarios.drop import DropImpact  # noqa: E402
 from helmetopt.scenarios.matrix import impactor_for_test  # noqa: E402
 from helmetopt.scenarios.pad_drop import (  # noqa: E402
-    DROP_MASS_KG,
     DROP_PIECE_STROKE_M,
     DROP_SPEEDS_M_S,
     constant_force_level_N,
     drop_pad,
     pad_drop_restitution,
+    pad_piece_drop,
 )
 
 OUT = Path(__file__).parent / "out"
@@ -86,7 +84,7 @@ def fig07_08_drop():
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
     peaks = {}
     for name in HELMETS:
-        impact = DropImpact(RigidHead(DROP_MASS_KG), drop_pad(name), num_samples=1024, rtol=1e-7, atol=1e-10)
+        impact = pad_piece_drop(drop_pad(name))
         peaks[name] = []
         for ax, speed in zip(axes, DROP_SPEEDS_M_S):
             trajectory = simulate(impact, jnp.asarray(speed))

@@ -10,11 +10,9 @@ import pytest
 
 import helmetopt  # noqa: F401
 from helmetopt._validate import InputError
-from helmetopt.models.head import RigidHead
 from helmetopt.models.pads import AirDamper, BucklingBeam, BucklingCone, FluidDamper, FoamPad
 from helmetopt.models.pads.crush import CONTACT_ONSET_M
-from helmetopt.scenarios.drop import DropImpact
-from helmetopt.scenarios.pad_drop import DROP_MASS_KG, DROP_SPEEDS_M_S, constant_force_level_N, drop_pad
+from helmetopt.scenarios.pad_drop import DROP_SPEEDS_M_S, constant_force_level_N, drop_pad, pad_piece_drop
 
 AREA, STROKE = 3.6e-3, 0.035
 PADS = {
@@ -155,7 +153,7 @@ def drop_peaks():
     simulate = eqx.filter_jit(lambda impact, v: jnp.max(impact.simulate(v).force_N))
     peaks = {}
     for name in ["foam", "cone", "air", "beam"]:
-        impact = DropImpact(RigidHead(DROP_MASS_KG), drop_pad(name), num_samples=512, rtol=1e-7, atol=1e-10)
+        impact = pad_piece_drop(drop_pad(name), num_samples=512)
         peaks[name] = [float(simulate(impact, jnp.asarray(v))) / constant_force_level_N(v) for v in DROP_SPEEDS_M_S]
     return peaks
 

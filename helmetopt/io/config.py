@@ -25,6 +25,7 @@ from ..optimize.loop import OptimizerSettings
 from ..optimize.objectives import AGGREGATIONS, TERMS, AbstractAggregation, Exposure
 from ..optimize.parameters import TRAINABLE_GROUPS
 from ..optimize.problem import scenario_head
+from ..scenarios.drop import TRAINING_DROP_SETTINGS
 from ..scenarios.sampling import ImpactDistribution
 
 SCENARIOS = ("drop", "matrix")
@@ -42,9 +43,9 @@ class ScenarioConfig:
     head: str = "thim-ap"
     rigid_mass_kg: float = HYBRID_III_HEAD_MASS_KG
     speeds_m_s: tuple[float, ...] = PAPER_SPEEDS_M_S
-    num_samples: int = 1024
-    rtol: float = 1e-8
-    atol: float = 1e-11
+    num_samples: int = TRAINING_DROP_SETTINGS.num_samples
+    rtol: float = TRAINING_DROP_SETTINGS.rtol
+    atol: float = TRAINING_DROP_SETTINGS.atol
     peak_sharpness: float = 200.0
 
 

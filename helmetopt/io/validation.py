@@ -12,6 +12,7 @@ import numpy as np
 from ..models.head import RigidHead
 from ..optimize.batches import DropBatch
 from ..optimize.parameters import DamperDesign
+from ..scenarios.drop import REPORTING_DROP_SETTINGS
 from .config import Config, config_from_dict
 
 STROKE_M = 0.04
@@ -30,8 +31,9 @@ def closed_form_config(
                 "kind": "drop",
                 "head": "rigid",
                 "num_samples": num_samples,
-                "rtol": 1e-9,
-                "atol": 1e-12,
+                # The check compares against a closed form: the reporting tolerances.
+                "rtol": REPORTING_DROP_SETTINGS.rtol,
+                "atol": REPORTING_DROP_SETTINGS.atol,
                 "peak_sharpness": sharpness,
             },
             "design": {

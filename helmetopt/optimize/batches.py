@@ -17,7 +17,7 @@ from ..constants import PAPER_SPEEDS_M_S
 from ..metrics.risk import RISK_FUNCTIONS, combined_metric
 from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad
-from ..scenarios.drop import DropImpact, DropTrajectory, summarise
+from ..scenarios.drop import TRAINING_DROP_SETTINGS, DropImpact, DropTrajectory, summarise
 from ..scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER, MatrixMetrics, MatrixSolver, TestMatrix, evaluate_matrix
 from ..solvers import solver_record
 
@@ -66,7 +66,13 @@ class DropBatch(AbstractImpactBatch):
     peak_sharpness: Float[Array, ""]
 
     def __init__(
-        self, head, speeds_m_s=PAPER_SPEEDS_M_S, num_samples=1024, rtol=1e-8, atol=1e-11, peak_sharpness=200.0
+        self,
+        head,
+        speeds_m_s=PAPER_SPEEDS_M_S,
+        num_samples=TRAINING_DROP_SETTINGS.num_samples,
+        rtol=TRAINING_DROP_SETTINGS.rtol,
+        atol=TRAINING_DROP_SETTINGS.atol,
+        peak_sharpness=200.0,
     ):
         self.head = head
         self.speed_m_s = jnp.asarray(speeds_m_s, dtype=float)

@@ -14,6 +14,8 @@ speed. The sampled histories (impact plus free response) do not depend on it. No
 gravity acts in this model, during contact or after it.
 """
 
+from typing import NamedTuple
+
 import diffrax
 import equinox as eqx
 import jax
@@ -27,6 +29,29 @@ from ..constants import STANDARD_GRAVITY_M_S2  # noqa: F401  (re-exported)
 from ..metrics.kinematics import hic15, hic36
 from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad, BottomingContact
+
+
+class DropSolverSettings(NamedTuple):
+    """Output samples and the solver's relative/absolute tolerances [m, m/s, J] of a drop."""
+
+    num_samples: int
+    rtol: float
+    atol: float
+
+
+REPORTING_DROP_SETTINGS = DropSolverSettings(num_samples=2048, rtol=1e-9, atol=1e-12)
+"""For a drop that is solved once and reported (:class:`DropImpact`'s defaults,
+``helmetopt drop``): tight, since it costs one forward solve."""
+
+TRAINING_DROP_SETTINGS = DropSolverSettings(num_samples=1024, rtol=1e-8, atol=1e-11)
+"""For the design optimiser's drops (:class:`~helmetopt.optimize.batches.DropBatch`, the
+config's ``[scenario]``), each solved and differentiated at every step: looser, for
+speed. The two sets are not interchangeable; docs/model.md section 9 gives the
+difference they make to the metrics."""
+
+PAD_PIECE_DROP_SETTINGS = DropSolverSettings(num_samples=1024, rtol=1e-7, atol=1e-10)
+"""For the pad pieces' drop tests (:mod:`~helmetopt.scenarios.pad_drop`, paper Figs. 7-8),
+which compare pad technologies' force-stroke curves and restitution."""
 
 
 class DropTrajectory(eqx.Module):
@@ -113,9 +138,9 @@ class DropImpact(eqx.Module):
     free_response_s: float = eqx.field(static=True, default=0.02)
     stop_speed_fraction: float = eqx.field(static=True, default=1e-3)
     horizon_s: float = eqx.field(static=True, default=1.0)
-    num_samples: int = eqx.field(static=True, default=2048)
-    rtol: float = eqx.field(static=True, default=1e-9)
-    atol: float = eqx.field(static=True, default=1e-12)
+    num_samples: int = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.num_samples)
+    rtol: float = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.rtol)
+    atol: float = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.atol)
     max_steps: int = eqx.field(static=True, default=65536)
     rebound_horizon_s: float = eqx.field(static=True, default=0.5)
 

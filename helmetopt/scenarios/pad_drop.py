@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from ..models.head import RigidHead
 from ..models.pads import FluidDamper
-from .drop import DropImpact, DropSummary, summarise
+from .drop import PAD_PIECE_DROP_SETTINGS, DropImpact, DropSummary, summarise
 from .helmets import HELMETS, single_pad
 
 DROP_MASS_KG = 5.0
@@ -41,9 +41,15 @@ def _drop_summary(impact: DropImpact, speed_m_s) -> DropSummary:
     return summarise(impact.simulate(speed_m_s))
 
 
-def simulate_pad_drop(pad, speed_m_s: float, num_samples: int = 1024) -> DropSummary:
+def pad_piece_drop(pad, num_samples: int = PAD_PIECE_DROP_SETTINGS.num_samples) -> DropImpact:
+    """The 5 kg mass carrying ``pad`` (see :func:`drop_pad`) onto the force plate."""
+    settings = PAD_PIECE_DROP_SETTINGS._replace(num_samples=num_samples)
+    return DropImpact(RigidHead(DROP_MASS_KG), pad, **settings._asdict())
+
+
+def simulate_pad_drop(pad, speed_m_s: float, num_samples: int = PAD_PIECE_DROP_SETTINGS.num_samples) -> DropSummary:
     """Drop the 5 kg mass carrying ``pad`` (see :func:`drop_pad`) at ``speed_m_s`` [m/s]."""
-    impact = DropImpact(RigidHead(DROP_MASS_KG), pad, num_samples=num_samples, rtol=1e-7, atol=1e-10)
+    impact = pad_piece_drop(pad, num_samples)
     return _drop_summary(impact, jnp.asarray(speed_m_s, dtype=float))
 
 
