@@ -10,8 +10,11 @@ import pytest
 
 import helmetopt  # noqa: F401
 from helmetopt._validate import InputError
+from helmetopt.models.head import RigidHead
 from helmetopt.models.pads import AirDamper, BucklingBeam, BucklingCone, FluidDamper, FoamPad
 from helmetopt.models.pads.crush import CONTACT_ONSET_M
+from helmetopt.scenarios.drop import DropImpact
+from helmetopt.scenarios.matrix import impactor_for_test, load_test_matrix
 from helmetopt.scenarios.pad_drop import DROP_SPEEDS_M_S, constant_force_level_N, drop_pad, pad_piece_drop
 
 AREA, STROKE = 3.6e-3, 0.035
@@ -168,3 +171,19 @@ def test_drop_test_conventional_pads_peak_well_above_constant_force(drop_peaks):
 def test_drop_test_air_damper_peaks_highest(drop_peaks):
     for i in range(len(DROP_SPEEDS_M_S)):
         assert drop_peaks["air"][i] == max(row[i] for row in drop_peaks.values())
+
+
+def test_bottomed_out_rule_at_its_boundary_on_the_drop_and_matrix_paths():
+    """One rule, each path with its onset allowance: the drop flags any stroke used past
+    D, the matrix only past D + w (its end stop's onset width). Exactly at the allowance
+    is not bottomed out; the next float above is."""
+    pad = FluidDamper.constant_force(5.0, STROKE)
+    drop = DropImpact(RigidHead(5.0), pad)
+    impactor = impactor_for_test(load_test_matrix(), 0, pad)
+    onset_width = float(impactor.bottoming.onset_width_m)
+    for model, allowance in ((drop, 0.0), (impactor, onset_width)):
+        boundary = STROKE + allowance
+        assert not bool(model.bottomed_out(jnp.asarray(boundary)))
+        assert bool(model.bottomed_out(jnp.asarray(np.nextafter(boundary, 1.0))))
+    halfway = jnp.asarray(STROKE + 0.5 * onset_width)
+    assert bool(drop.bottomed_out(halfway)) and not bool(impactor.bottomed_out(halfway))

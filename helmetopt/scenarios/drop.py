@@ -28,7 +28,7 @@ from .._validate import require_positive
 from ..constants import STANDARD_GRAVITY_M_S2  # noqa: F401  (re-exported)
 from ..metrics.kinematics import hic15, hic36
 from ..models.head import AbstractHead
-from ..models.pads.base import AbstractPad, BottomingContact
+from ..models.pads.base import AbstractPad, BottomingContact, pad_bottomed_out
 
 
 class DropSolverSettings(NamedTuple):
@@ -149,6 +149,13 @@ class DropImpact(eqx.Module):
         [m/s]: the pad plus its bottoming-out contact."""
         return self.pad.force_N(stroke_m, stroke_rate_m_s) + self.bottoming.force_N(stroke_m - self.pad.max_stroke_m)
 
+    def bottomed_out(self, stroke_used_m: ArrayLike) -> Bool[Array, "*n"]:
+        """Whether the pad bottomed out at this stroke used [m]: any use of the end stop
+        counts (no onset allowance), since a drop damper too small for its head stops it
+        micrometres past the stroke at a large force, its orifice closing (docs/model.md
+        section 3)."""
+        return pad_bottomed_out(stroke_used_m, self.pad.max_stroke_m, onset_allowance_m=0.0)
+
     def _pad_force_N(self, head_state):
         return self.contact_force_N(self.head.skull_position_m(head_state), self.head.skull_velocity_m_s(head_state))
 
@@ -250,7 +257,7 @@ class DropImpact(eqx.Module):
             brain_dissipated_J=y_final[2],
             residual_energy_J=head.mechanical_energy_J(y_final[0]),
             stroke_used_m=jnp.max(stroke),
-            bottomed_out=jnp.max(stroke) > self.pad.max_stroke_m,
+            bottomed_out=self.bottomed_out(jnp.max(stroke)),
             solver_succeeded=ok,
             impact_ended=impact_ended,
             rebound_speed_m_s=rebound_speed,

@@ -76,7 +76,7 @@ def drop_peaks_fixed_step(
         max_spring_deflection_m=spring,
         peak_force_N=force,
         stroke_used_m=stroke,
-        bottomed_out=stroke > drop.pad.max_stroke_m,
+        bottomed_out=drop.bottomed_out(stroke),
         solver_succeeded=jnp.all(jnp.isfinite(final)),
     )
 

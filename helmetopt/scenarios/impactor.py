@@ -32,14 +32,14 @@ the ram or the carriage; a ranking tool next to the paper's LS-DYNA FE.
 
 import equinox as eqx
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, ArrayLike, Bool, Float
 
 from .._validate import require_positive
 from ..models.fields import parameter
 from ..models.head import THIM
 from ..models.lossy_spring import LossySpring
 from ..models.neck import PlanarNeck
-from ..models.pads.base import AbstractPad, BottomingContact
+from ..models.pads.base import AbstractPad, BottomingContact, pad_bottomed_out
 
 
 class ImpactorRig(eqx.Module):
@@ -99,6 +99,13 @@ class LinearImpactor(eqx.Module):
         zero = jnp.zeros_like(speed)
         head_at_rest = self.head.initial_state(0.0)
         return ImpactorState(head_at_rest, zero, -speed, zero, zero, zero, zero, zero, zero, zero, zero, zero)
+
+    def bottomed_out(self, stroke_used_m: ArrayLike) -> Bool[Array, "*n"]:
+        """Whether the pad bottomed out at this stroke used [m]: past the stroke by more
+        than the end stop's onset width, so that the stop is carrying load, not just
+        touching (the fixed-step solver leaves the closed-form liquid helmet micrometres
+        past the stroke with the stop carrying little; docs/model.md section 3)."""
+        return pad_bottomed_out(stroke_used_m, self.pad.max_stroke_m, self.bottoming.onset_width_m)
 
     def _contact_point(self, y: ImpactorState) -> tuple[Float[Array, ""], Float[Array, ""]]:
         """Position [m] and velocity [m/s] of the head's point on the impact line."""

@@ -169,12 +169,13 @@ class MatrixMetrics(eqx.Module):
 
 
 def score_impact(
-    trajectory: ImpactTrajectory, rotation_axis: Float[Array, " 3"], max_stroke_m, bottoming_onset_m
+    trajectory: ImpactTrajectory, rotation_axis: Float[Array, " 3"], impactor: LinearImpactor
 ) -> MatrixMetrics:
     """Metrics of one impact. Linear acceleration is the head-CG acceleration along the
     impact line (the resultant, as the model is planar); rotation is about
     ``rotation_axis`` (unit, in the matrix's head frame: x forward, y left, z up) for
-    BrIC and DAMAGE, which take SAE J211 axes (x forward, y right, z down)."""
+    BrIC and DAMAGE, which take SAE J211 axes (x forward, y right, z down).
+    ``bottomed_out`` is ``impactor``'s rule (:meth:`LinearImpactor.bottomed_out`)."""
     time = trajectory.time_s
     accel_g = jnp.abs(trajectory.head_accel_m_s2) / STANDARD_GRAVITY_M_S2
     alpha = trajectory.angular_accel_rad_s2
@@ -200,9 +201,7 @@ def score_impact(
         smooth_max_relative_displacement_m=smooth_max(relative),
         peak_contact_force_N=jnp.max(trajectory.contact_force_N),
         stroke_used_m=stroke_used,
-        # Past the stroke by more than the contact's onset width: the stiff end stop is
-        # carrying load, not just touching (docs/model.md section 3, bottoming out).
-        bottomed_out=stroke_used > max_stroke_m + bottoming_onset_m,
+        bottomed_out=impactor.bottomed_out(stroke_used),
         solver_succeeded=trajectory.solver_succeeded,
     )
 
@@ -227,7 +226,7 @@ def evaluate_test(matrix: TestMatrix, index, pad: AbstractPad, solver: MatrixSol
     """Simulate and score test ``index`` with one (unbatched) pad."""
     impactor = impactor_for_test(matrix, index, pad)
     trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
-    return score_impact(trajectory, matrix.rotation_axis[index], pad.max_stroke_m, impactor.bottoming.onset_width_m)
+    return score_impact(trajectory, matrix.rotation_axis[index], impactor)
 
 
 def _require_batched(matrix: TestMatrix, pads: AbstractPad) -> None:

@@ -3,7 +3,7 @@
 import abc
 
 import equinox as eqx
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..._smooth import soft_ramp
 from ..fields import parameter
@@ -22,6 +22,21 @@ class AbstractPad(eqx.Module):
     @abc.abstractmethod
     def force_N(self, stroke_m: ArrayLike, stroke_rate_m_s: ArrayLike) -> Float[Array, ""]:
         """Pad force [N] at this stroke [m] and stroke rate [m/s]."""
+
+
+def pad_bottomed_out(
+    stroke_used_m: ArrayLike, max_stroke_m: ArrayLike, onset_allowance_m: ArrayLike
+) -> Bool[Array, "*n"]:
+    """Whether a pad bottomed out: the stroke used [m] went past the pad's stroke
+    ``max_stroke_m`` [m] by more than ``onset_allowance_m`` [m].
+
+    The onset allowance is how far the head may press into the end stop
+    (:class:`BottomingContact`) and still count as only touching it. A scenario whose heads
+    end a few micrometres past the stroke with the end stop carrying little passes the
+    contact's onset width ``w``, where it carries ``k w / 2``; one that must flag any use
+    of the end stop passes 0 (docs/model.md section 3 says which scenario does which, and why).
+    """
+    return stroke_used_m > max_stroke_m + onset_allowance_m
 
 
 class BottomingContact(eqx.Module):
