@@ -42,20 +42,18 @@ def register(commands) -> None:
         "--stroke", type=positive_float("stroke", "m", "stroke_m"), required=True, help="pad stroke D [m]"
     )
     parser.add_argument("--nodes", type=_positive_int, default=40, help="force intervals N (default 40)")
-    parser.add_argument(
-        "--formulation",
-        choices=LazyChoices(_OCP, "FORMULATIONS"),
-        metavar="FORMULATION",
-        default="wellposed",
-        help="%(choices)s: paper (ill-posed) or wellposed [wellposed]",
-    )
-    parser.add_argument(
-        "--objective",
-        choices=LazyChoices(_OCP, "OBJECTIVES"),
-        metavar="OBJECTIVE",
-        default="elastic",
-        help="%(choices)s; delta: max |x_b-x_s|, elastic: max |x_1-x_s| [elastic]",
-    )
+    for name, default, meaning in (
+        ("formulation", "wellposed", ": paper (ill-posed) or wellposed"),
+        ("objective", "elastic", "; delta: max |x_b-x_s|, elastic: max |x_1-x_s|"),
+    ):
+        # The registry that run() parses the name with gives the choices.
+        parser.add_argument(
+            f"--{name}",
+            choices=LazyChoices(_OCP, f"{name.upper()}S"),
+            metavar=name.upper(),
+            default=default,
+            help=f"%(choices)s{meaning} [{default}]",
+        )
     parser.add_argument(
         "--solver", choices=("jax", "casadi"), default="jax", help="JAX augmented Lagrangian or CasADi/IPOPT"
     )
