@@ -8,6 +8,7 @@ tests, for gradients); a configuration names one of :data:`AGGREGATIONS`.
 """
 
 import abc
+from collections.abc import Callable
 from typing import ClassVar
 
 import equinox as eqx
@@ -31,13 +32,20 @@ TERM_METRICS: dict[str, str] = {
 }
 """Objective term name -> the smooth per-test metric of the batch it reads."""
 
-TERMS = (*TERM_METRICS, "stroke")
-"""Every objective term; ``stroke`` (helmet thickness) is the stroke D [m] of the
-location each test hits."""
+DESIGN_TERMS: dict[str, Callable[[DamperDesign, AbstractImpactBatch], Float[Array, " t"]]] = {
+    "stroke": lambda design, batch: design.max_stroke_m()[batch.location_index],
+}
+"""Objective terms read from the design, not from the batch's metrics: ``stroke`` (helmet
+thickness) is the stroke D [m] of the location each test hits."""
+
+TERMS = (*TERM_METRICS, *DESIGN_TERMS)
+"""Every objective term."""
 
 
-def _term_per_test(name: str, metrics: dict, stroke_m: Float[Array, " t"]) -> Float[Array, " t"]:
-    return stroke_m if name == "stroke" else metrics[TERM_METRICS[name]]
+def _term_per_test(name: str, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, " t"]:
+    if name in DESIGN_TERMS:
+        return DESIGN_TERMS[name](design, batch)
+    return metrics[TERM_METRICS[name]]
 
 
 @eqx.filter_jit
@@ -171,8 +179,7 @@ class DesignObjective(eqx.Module):
 
     def per_test(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, "k t"]:
         """Each term's per-test quantity."""
-        stroke = design.max_stroke_m()[batch.location_index]
-        return jnp.stack([_term_per_test(name, metrics, stroke) for name in self.names])
+        return jnp.stack([_term_per_test(name, metrics, design, batch) for name in self.names])
 
     def aggregated(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, " k"]:
         """Each term aggregated over the tests, unscaled (in the metric's own units)."""
