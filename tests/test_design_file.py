@@ -1,12 +1,12 @@
 """design.json round trip: read_design gives back the DamperDesign that was written,
 and unreadable design files stop every command with one line and exit 2."""
 
+import dataclasses
 import json
 
 import jax
 import numpy as np
 import pytest
-from design_problem import SETTINGS, small_problem
 
 from helmetopt import InputError
 from helmetopt.cli import main
@@ -14,7 +14,6 @@ from helmetopt.io.design import DesignFile, read_design
 from helmetopt.io.results import design_record, write_design
 from helmetopt.models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
 from helmetopt.models.pads.orifice import default_knot_fractions
-from helmetopt.optimize.loop import optimize
 from helmetopt.optimize.parameters import DamperDesign
 from helmetopt.scenarios.matrix import load_test_matrix
 
@@ -38,22 +37,31 @@ def _per_region_design(seed=0):
     )
 
 
-@pytest.mark.slow
-def test_optimised_design_round_trips_through_design_json(tmp_path):
-    design, spec, objective, batch = small_problem()
-    result = optimize(design, spec, objective, batch, SETTINGS)
+def test_single_location_design_round_trips_through_design_json(tmp_path):
+    """Any design the optimiser can reach: every trained leaf moved off the starting
+    design by a random amount (an optimised design adds nothing a round trip can see)."""
+    fractions = default_knot_fractions(5)
+    design = DamperDesign.from_knot_areas(
+        fractions, 6e-5 * np.exp(-fractions), DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2, [0.0375], (0.035, 0.040), [0]
+    )
+    rng = np.random.default_rng(3)
+    trained = ("raw_log_area_steps", "log_full_area_m2", "log_hydraulic_constant", "stroke_logit")
+    moved = dataclasses.replace(
+        design, **{name: getattr(design, name) + rng.normal(0.0, 0.3, getattr(design, name).shape) for name in trained}
+    )
+    location_index = np.zeros(3, dtype=int)  # the drop's three speeds
     path = tmp_path / "design.json"
-    write_design(path, design_record(result.design, batch.location_names), {"objective_final": 1.0}, {})
+    write_design(path, design_record(moved, ("drop",)), {"objective_final": 1.0}, {})
     read = read_design(path)
     assert isinstance(read, DesignFile) and isinstance(read.design, DamperDesign)
     assert read.location_names == ("drop",) and read.metadata["objective_final"] == 1.0
-    _assert_same_pads(result.design.pads(batch.location_index), read.design.pads(batch.location_index))
+    _assert_same_pads(moved.pads(location_index), read.design.pads(location_index))
     # The same design serves every location of the matrix (one design for the helmet).
     matrix = load_test_matrix()
-    _assert_same_pads(result.design.pads(np.zeros(matrix.num_tests, dtype=int)), read.pads(matrix))
+    _assert_same_pads(moved.pads(np.zeros(matrix.num_tests, dtype=int)), read.pads(matrix))
     # As the start of a new run with the same bounds it is the same design again.
     start = read.starting_design(("drop",), (0.035, 0.040))
-    _assert_same_pads(result.design.pads(batch.location_index), start.pads(batch.location_index))
+    _assert_same_pads(moved.pads(location_index), start.pads(location_index))
 
 
 def test_per_region_matrix_design_round_trips_by_location(tmp_path):

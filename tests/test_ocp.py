@@ -14,9 +14,10 @@ import scipy.linalg
 import helmetopt  # noqa: F401  (float64)
 from helmetopt import InputError
 from helmetopt.cli.main import main
-from helmetopt.models.head import THIM
+from helmetopt.models.head import THIM, RigidHead
 from helmetopt.optimize.auglag import AugmentedLagrangian
 from helmetopt.optimize.ocp import ForceOCP, ImpactCase
+from helmetopt.optimize.ocp_variants import OBJECTIVES, Delta, Paper
 from helmetopt.optimize.zoh import constant_force_N, energy_partition, free_response_map, simulate_zoh
 
 HEAD = THIM.anterior_posterior()
@@ -51,6 +52,25 @@ def test_zoh_step_matches_adaptive_integration():
     reference = _diffrax_zoh(HEAD, 7.4, forces, 0.012)
     scale = jnp.array([0.05, 0.05, 0.05, 7.4, 7.4])
     assert jnp.max(jnp.abs(exact - reference) / scale) < 1e-9
+
+
+@pytest.mark.parametrize("head", [HEAD, RigidHead(4.54)], ids=["thim", "rigid"])
+def test_linear_rows_and_state_scale_follow_the_head_methods(head):
+    """What the CasADi reference reads instead of indexing states: each row reproduces
+    its method on an arbitrary state, and the scale puts velocities where the head
+    keeps them (first contact at v over the scale (1 m, v) is first contact at 1 m/s)."""
+    state = jnp.asarray(np.random.default_rng(0).normal(size=head.state_size))
+    for quantity in (
+        head.skull_position_m,
+        head.skull_velocity_m_s,
+        head.bulk_velocity_m_s,
+        head.centre_of_mass_velocity_m_s,
+        head.relative_displacement_m,
+        head.spring_deflection_m,
+    ):
+        assert float(head.linear_row(quantity) @ state) == pytest.approx(float(quantity(state)), rel=1e-14, abs=1e-15)
+    np.testing.assert_array_equal(head.initial_state(7.4) / head.state_scale(1.0, 7.4), head.initial_state(1.0))
+    assert float(head.skull_position_m(head.state_scale(0.03, 7.4))) == 0.03
 
 
 def test_free_response_map_is_the_matrix_exponential():
@@ -109,7 +129,7 @@ def test_bad_input_is_rejected_with_one_line_errors():
 
 def test_impulsive_stop_is_flagged_degenerate_and_constant_force_is_not():
     case = ImpactCase(HEAD, 7.4, 0.05)
-    problem = ForceOCP(formulation="paper", objective="delta", num_intervals=1)
+    problem = ForceOCP(formulation=Paper(), objective=Delta(), num_intervals=1)
     summarise = eqx.filter_jit(problem.summarise)
     dt = 1e-4  # stop the 0.45 kg skull alone in 0.1 ms: the paper formulation's optimum
     impulsive = summarise(case, jnp.array([float(HEAD.skull_mass_kg) * 7.4 / dt]), dt)
@@ -123,7 +143,7 @@ def test_paper_formulation_collapses_under_ipopt_and_is_reported():
     casadi_ref = pytest.importorskip("helmetopt.optimize.casadi_ref")
     pytest.importorskip("casadi")
     solution = casadi_ref.solve_casadi(
-        ForceOCP(formulation="paper", objective="delta", num_intervals=20), ImpactCase(HEAD, 5.5, 0.05)
+        ForceOCP(formulation=Paper(), objective=Delta(), num_intervals=20), ImpactCase(HEAD, 5.5, 0.05)
     )
     assert bool(solution.degenerate) and bool(solution.final_time_collapsed)
     # The max over [0, t_f] hides the brain-skull motion after t_f, where nothing constrains it.
@@ -146,7 +166,7 @@ def agreement():
     ]
     results = {}
     for objective in ("delta", "elastic"):
-        problem = ForceOCP(objective=objective, num_intervals=NODES)
+        problem = ForceOCP(objective=OBJECTIVES[objective](), num_intervals=NODES)
         # Batches of one share one compilation with the CLI test below.
         results[objective] = [(_solve_one(problem, case), casadi_ref.solve_casadi(problem, case)) for case in cases]
     return results

@@ -7,7 +7,7 @@ from . import _progress
 from ._common import EXIT_SOLVER_FAILURE, LazyChoices, emit, fail, plot_folder, positive_float, stdout_to_stderr
 from .drop import head_parameters
 
-_OCP = "helmetopt.optimize.ocp"
+_OCP = "helmetopt.optimize.ocp_variants"
 
 PLOT_FILE = "ocp_force.png"
 MAX_NODES = 2000
@@ -31,7 +31,7 @@ def register(commands) -> None:
     parser = commands.add_parser("ocp", help="optimal impact force on THIM (paper claim 1)")
     parser.add_argument(
         "--direction",
-        choices=LazyChoices(_OCP, "DIRECTIONS", sort=True),
+        choices=LazyChoices("helmetopt.optimize.ocp", "DIRECTIONS", sort=True),
         metavar="DIRECTION",
         required=True,
         help="%(choices)s; ap: front 0.45 kg skull, lr: side 0.25 kg",
@@ -43,20 +43,18 @@ def register(commands) -> None:
         "--stroke", type=positive_float("stroke", "m", "stroke_m"), required=True, help="pad stroke D [m]"
     )
     parser.add_argument("--nodes", type=_positive_int, default=40, help="force intervals N (default 40)")
-    parser.add_argument(
-        "--formulation",
-        choices=LazyChoices(_OCP, "FORMULATIONS"),
-        metavar="FORMULATION",
-        default="wellposed",
-        help="%(choices)s: paper (ill-posed) or wellposed [wellposed]",
-    )
-    parser.add_argument(
-        "--objective",
-        choices=LazyChoices(_OCP, "OBJECTIVES"),
-        metavar="OBJECTIVE",
-        default="elastic",
-        help="%(choices)s; delta: max |x_b-x_s|, elastic: max |x_1-x_s| [elastic]",
-    )
+    for name, default, meaning in (
+        ("formulation", "wellposed", ": paper (ill-posed) or wellposed"),
+        ("objective", "elastic", "; delta: max |x_b-x_s|, elastic: max |x_1-x_s|"),
+    ):
+        # The registry that run() parses the name with gives the choices.
+        parser.add_argument(
+            f"--{name}",
+            choices=LazyChoices(_OCP, f"{name.upper()}S"),
+            metavar=name.upper(),
+            default=default,
+            help=f"%(choices)s{meaning} [{default}]",
+        )
     parser.add_argument(
         "--solver", choices=("jax", "casadi"), default="jax", help="JAX augmented Lagrangian or CasADi/IPOPT"
     )
@@ -72,9 +70,11 @@ def run(args) -> int:
     import numpy as np
 
     from ..optimize.ocp import DIRECTIONS, ForceOCP, ImpactCase
+    from ..optimize.ocp_variants import FORMULATIONS, OBJECTIVES
 
     folder = plot_folder(args.plot, (PLOT_FILE,))
-    problem = ForceOCP(formulation=args.formulation, objective=args.objective, num_intervals=args.nodes)
+    formulation, objective = FORMULATIONS[args.formulation](), OBJECTIVES[args.objective]()
+    problem = ForceOCP(formulation=formulation, objective=objective, num_intervals=args.nodes)
     case = ImpactCase(DIRECTIONS[args.direction](), args.speed, args.stroke)
     start = time.perf_counter()
     if args.solver == "casadi":
@@ -92,8 +92,8 @@ def run(args) -> int:
         "direction": args.direction,
         "speed_m_s": args.speed,
         "stroke_m": args.stroke,
-        "formulation": args.formulation,
-        "objective": args.objective,
+        "formulation": formulation.name,
+        "objective": objective.name,
         "solver": args.solver,
         "objective_m": solution.objective_m,
         "max_relative_displacement_m": solution.max_relative_displacement_m,

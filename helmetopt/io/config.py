@@ -22,9 +22,10 @@ from ..models.head import HEADS, HYBRID_III_HEAD_MASS_KG
 from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
 from ..optimize.constraints import DesignConstraints
 from ..optimize.loop import OptimizerSettings
-from ..optimize.objectives import AGGREGATES, TERMS
+from ..optimize.objectives import AGGREGATIONS, TERMS, AbstractAggregation, Exposure
 from ..optimize.parameters import TRAINABLE_GROUPS
 from ..optimize.problem import scenario_head
+from ..scenarios.drop import TRAINING_DROP_SETTINGS
 from ..scenarios.sampling import ImpactDistribution
 
 SCENARIOS = ("drop", "matrix")
@@ -42,9 +43,9 @@ class ScenarioConfig:
     head: str = "thim-ap"
     rigid_mass_kg: float = HYBRID_III_HEAD_MASS_KG
     speeds_m_s: tuple[float, ...] = PAPER_SPEEDS_M_S
-    num_samples: int = 1024
-    rtol: float = 1e-8
-    atol: float = 1e-11
+    num_samples: int = TRAINING_DROP_SETTINGS.num_samples
+    rtol: float = TRAINING_DROP_SETTINGS.rtol
+    atol: float = TRAINING_DROP_SETTINGS.atol
     peak_sharpness: float = 200.0
 
 
@@ -104,6 +105,11 @@ class ObjectiveConfig:
     worst_case_sharpness: float = 50.0
     location_weights: tuple[float, ...] = ()
     speed_weights: tuple[float, ...] = ()
+
+    def aggregation(self) -> AbstractAggregation:
+        """The aggregation ``aggregate`` names, with this section's options (the one
+        place the name is parsed)."""
+        return AGGREGATIONS[self.aggregate].from_config(self)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -302,12 +308,12 @@ def validate(config: Config) -> Config:
     for name, weight in o.terms.items():
         _choice("[objective] terms", name, TERMS)
         _require(weight >= 0, f"[objective] terms.{name}", f"weight must be >= 0, got {weight}")
-    _choice("[objective] aggregate", o.aggregate, AGGREGATES)
+    _choice("[objective] aggregate", o.aggregate, AGGREGATIONS)
     _choice("[objective] risk_function", o.risk_function, RISK_FUNCTIONS)
     _require(
         o.worst_case_sharpness > 0, "[objective] worst_case_sharpness", f"must be > 0, got {o.worst_case_sharpness}"
     )
-    if o.aggregate == "exposure":
+    if isinstance(o.aggregation(), Exposure):
         speeds = len(set(s.speeds_m_s))
         _require(
             len(o.speed_weights) == speeds,

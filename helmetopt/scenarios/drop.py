@@ -14,6 +14,8 @@ speed. The sampled histories (impact plus free response) do not depend on it. No
 gravity acts in this model, during contact or after it.
 """
 
+from typing import NamedTuple
+
 import diffrax
 import equinox as eqx
 import jax
@@ -26,7 +28,30 @@ from .._validate import require_positive
 from ..constants import STANDARD_GRAVITY_M_S2  # noqa: F401  (re-exported)
 from ..metrics.kinematics import hic15, hic36
 from ..models.head import AbstractHead
-from ..models.pads.base import AbstractPad, BottomingContact
+from ..models.pads.base import AbstractPad, BottomingContact, pad_bottomed_out
+
+
+class DropSolverSettings(NamedTuple):
+    """Output samples and the solver's relative/absolute tolerances [m, m/s, J] of a drop."""
+
+    num_samples: int
+    rtol: float
+    atol: float
+
+
+REPORTING_DROP_SETTINGS = DropSolverSettings(num_samples=2048, rtol=1e-9, atol=1e-12)
+"""For a drop that is solved once and reported (:class:`DropImpact`'s defaults,
+``helmetopt drop``): tight, since it costs one forward solve."""
+
+TRAINING_DROP_SETTINGS = DropSolverSettings(num_samples=1024, rtol=1e-8, atol=1e-11)
+"""For the design optimiser's drops (:class:`~helmetopt.optimize.batches.DropBatch`, the
+config's ``[scenario]``), each solved and differentiated at every step: looser, for
+speed. The two sets are not interchangeable; docs/model.md section 9 gives the
+difference they make to the metrics."""
+
+PAD_PIECE_DROP_SETTINGS = DropSolverSettings(num_samples=1024, rtol=1e-7, atol=1e-10)
+"""For the pad pieces' drop tests (:mod:`~helmetopt.scenarios.pad_drop`, paper Figs. 7-8),
+which compare pad technologies' force-stroke curves and restitution."""
 
 
 class DropTrajectory(eqx.Module):
@@ -113,9 +138,9 @@ class DropImpact(eqx.Module):
     free_response_s: float = eqx.field(static=True, default=0.02)
     stop_speed_fraction: float = eqx.field(static=True, default=1e-3)
     horizon_s: float = eqx.field(static=True, default=1.0)
-    num_samples: int = eqx.field(static=True, default=2048)
-    rtol: float = eqx.field(static=True, default=1e-9)
-    atol: float = eqx.field(static=True, default=1e-12)
+    num_samples: int = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.num_samples)
+    rtol: float = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.rtol)
+    atol: float = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.atol)
     max_steps: int = eqx.field(static=True, default=65536)
     rebound_horizon_s: float = eqx.field(static=True, default=0.5)
 
@@ -123,6 +148,13 @@ class DropImpact(eqx.Module):
         """Force [N] on the skull at pad compression ``stroke_m`` [m] and its rate
         [m/s]: the pad plus its bottoming-out contact."""
         return self.pad.force_N(stroke_m, stroke_rate_m_s) + self.bottoming.force_N(stroke_m - self.pad.max_stroke_m)
+
+    def bottomed_out(self, stroke_used_m: ArrayLike) -> Bool[Array, "*n"]:
+        """Whether the pad bottomed out at this stroke used [m]: any use of the end stop
+        counts (no onset allowance), since a drop damper too small for its head stops it
+        micrometres past the stroke at a large force, its orifice closing (docs/model.md
+        section 3)."""
+        return pad_bottomed_out(stroke_used_m, self.pad.max_stroke_m, onset_allowance_m=0.0)
 
     def _pad_force_N(self, head_state):
         return self.contact_force_N(self.head.skull_position_m(head_state), self.head.skull_velocity_m_s(head_state))
@@ -225,7 +257,7 @@ class DropImpact(eqx.Module):
             brain_dissipated_J=y_final[2],
             residual_energy_J=head.mechanical_energy_J(y_final[0]),
             stroke_used_m=jnp.max(stroke),
-            bottomed_out=jnp.max(stroke) > self.pad.max_stroke_m,
+            bottomed_out=self.bottomed_out(jnp.max(stroke)),
             solver_succeeded=ok,
             impact_ended=impact_ended,
             rebound_speed_m_s=rebound_speed,
