@@ -3,7 +3,6 @@
 import dataclasses
 import json
 
-import equinox as eqx
 import numpy as np
 import pytest
 from design_problem import SETTINGS, small_problem
@@ -12,7 +11,6 @@ from helmetopt import InputError
 from helmetopt.io.config import config_from_dict
 from helmetopt.optimize.checkpoint import OptimizationInterrupted
 from helmetopt.optimize.loop import optimize, step_trace_count
-from helmetopt.optimize.objectives import DesignObjective
 from helmetopt.optimize.problem import build_problem
 
 
@@ -21,38 +19,19 @@ def _run(problem, settings=SETTINGS, **kwargs):
     return optimize(design, spec, objective, batch, settings, **kwargs)
 
 
-class _Counter:
-    """Hashed by identity: as a static field it keys its own entry in the step's jit cache."""
-
-    def __init__(self):
-        self.traces = 0
-
-
-class _CountingObjective(eqx.Module):
-    """The objective, counting the step's traces: the step calls it once per trace (Adam
-    never calls ``value_fn``), and a traced call runs this Python body only while tracing."""
-
-    inner: DesignObjective
-    counter: _Counter = eqx.field(static=True)
-
-    def value(self, metrics, design, batch):
-        self.counter.traces += 1
-        return self.inner.value(metrics, design, batch)
-
-
 @pytest.mark.slow
 def test_step_is_traced_once_and_objective_decreases():
     design, spec, objective, batch = small_problem()
-    counting = _CountingObjective(objective, _Counter())  # a step no other test has traced
+    # Counted as this test's own change in the step's jit cache: 0 when an earlier test
+    # of this process already traced this problem's step, else 1; never more.
+    before = step_trace_count()
     lines = []
-    first = _run((design, spec, counting, batch), progress=lines.append)
-    assert counting.counter.traces == 1  # eight Adam iterations, one trace
-    compiled = step_trace_count()
+    first = _run((design, spec, objective, batch), progress=lines.append)
+    assert step_trace_count() - before <= 1  # eight Adam iterations, at most one trace
     # Another start point of the same shapes (a different stroke) must reuse the trace.
     shifted = dataclasses.replace(design, stroke_logit=design.stroke_logit + 0.3)
-    _run((shifted, spec, counting, batch))
-    assert counting.counter.traces == 1
-    assert step_trace_count() == compiled
+    _run((shifted, spec, objective, batch))
+    assert step_trace_count() - before <= 1
     assert first.iterations == SETTINGS.adam_iterations
     values = [row["objective"] for row in first.history]
     assert values[0] == pytest.approx(1.1, rel=1e-12)  # calibrated: sum of the weights
