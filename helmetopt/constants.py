@@ -27,3 +27,8 @@ HEADS = {
 """The head models by name (the CLI's ``--head`` and the config's ``[scenario] head``),
 each with a one-line description; :func:`helmetopt.models.head.build_head` builds them.
 Here, not in the models, so that the command line can list them without importing JAX."""
+
+HELMETS = ("foam", "cone", "air", "beam", "liquid")
+"""The helmets by name, in the paper's order (the CLI's ``--helmet``);
+:data:`helmetopt.scenarios.helmets.PAD_BUILDERS` builds their pads. Here, not in the
+scenarios, so that the command line can check a name without importing JAX."""

@@ -1,12 +1,19 @@
 """Monte Carlo sweep: sampling follows its distribution, streaming statistics equal the
-batch statistics, and the CLI writes its summary."""
+batch statistics, the CLI writes its summary, and two processes under jax.distributed
+give the statistics of one."""
 
 import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import equinox as eqx
 import numpy as np
 import pytest
 
+from helmetopt import InputError
 from helmetopt.cli import main
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.matrix import evaluate_matrix, load_test_matrix
@@ -88,3 +95,94 @@ def test_sweep_bad_input_is_one_line(args, needle, capsys):
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1
+
+
+def _sweep_processes(tmp_path, *args, timeout_s=300):
+    """``helmetopt sweep --processes ...`` in a fresh interpreter (its processes start
+    their own JAX), with stdout, stderr and the exit code."""
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+    command = [sys.executable, "-m", "helmetopt", "sweep", *args]
+    return subprocess.run(command, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=timeout_s)
+
+
+@pytest.mark.slow
+def test_two_processes_merge_to_the_single_process_statistics(tmp_path):
+    samples, chunk, seed = 32, 16, 3  # one chunk per process, the shape of the test above
+    result = _sweep_processes(
+        tmp_path, "--processes", "2", "--samples", str(samples), "--chunk", str(chunk), "--seed", str(seed),
+        "--helmet", "foam", "--out", "out", "--json",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    merged = json.loads(result.stdout)  # stdout is the one JSON object (Gloo's banner goes to stderr)
+    assert merged["processes"] == 2 and merged["samples"] == samples
+    assert json.loads((tmp_path / "out" / "sweep_summary.json").read_text())["metrics"] == merged["metrics"]
+    single = run_sweep(
+        load_test_matrix(), sweep_metrics_for(lambda b: helmet_pads("foam", b)), samples, chunk, seed, progress=False
+    ).summary()
+    # Each process evaluates whole chunks, drawn from the same per-chunk generators and
+    # run by the same compiled function as one process would, so every per-impact value
+    # is the same; only the order of the floating-point sums differs (each process adds
+    # its chunks, then the processes' sums are added), which moves a mean or risk by a
+    # few ulps: 1e-12 relative allows that and nothing else. Counts, histograms (hence
+    # the percentiles), minima and maxima do not depend on the order at all.
+    assert merged["bottomed_out_fraction"] == single["bottomed_out_fraction"]
+    for name, stats in single["metrics"].items():
+        for key in ("min", "max", "p5", "p50", "p95"):
+            assert merged["metrics"][name][key] == stats[key], (name, key)
+        assert merged["metrics"][name]["mean"] == pytest.approx(stats["mean"], rel=1e-12, abs=0)
+        # sd = sqrt(E[x^2] - mean^2): the cancellation can amplify the sums' round-off.
+        assert merged["metrics"][name]["sd"] == pytest.approx(stats["sd"], rel=1e-9, abs=0)
+    for name, risk in single["mean_concussion_risk_per_impact"].items():
+        assert merged["mean_concussion_risk_per_impact"][name] == pytest.approx(risk, rel=1e-12, abs=0)
+
+
+@pytest.mark.slow
+def test_a_failing_process_stops_the_others_with_one_line(tmp_path):
+    from helmetopt.io.lock import hold_output_folder
+
+    start = time.perf_counter()
+    with hold_output_folder(tmp_path / "out"):  # process 0 cannot take the folder; process 1 would wait for it
+        result = _sweep_processes(tmp_path, "--processes", "2", "--samples", "32", "--chunk", "16", "--out", "out")
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("helmetopt: error: process 0 of 2: ")
+    assert f"in use by PID {os.getpid()}" in lines[0]
+    assert result.stdout == ""
+    # Process 1 was stopped, not left to time out in the merge (jax's heartbeat: 100 s).
+    assert time.perf_counter() - start < 90
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--processes", "4", "--samples", "16", "--chunk", "8"], "needs at least 4 chunks"),
+        (["--processes", "2", "--distributed", "--samples", "16"], "leave out --distributed"),
+        (["--processes", "0", "--samples", "16"], "count must be > 0"),
+        (["--processes", "65", "--samples", "16"], "expected 1..64 local processes"),
+    ],
+)
+def test_processes_bad_input_is_one_line_before_any_process_starts(args, needle, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["sweep", *args])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "env,needle",
+    [
+        ({"JAX_NUM_PROCESSES": "two", "JAX_PROCESS_ID": "0"}, "$JAX_NUM_PROCESSES must be a whole number, got 'two'"),
+        ({"JAX_NUM_PROCESSES": "2", "JAX_PROCESS_ID": "2"}, "$JAX_PROCESS_ID must be in 0..1, got 2"),
+        ({"JAX_NUM_PROCESSES": "0", "JAX_PROCESS_ID": "0"}, "$JAX_NUM_PROCESSES must be at least 1, got 0"),
+    ],
+)
+def test_bad_process_variables_are_refused_before_jax_is_asked(env, needle, monkeypatch):
+    from helmetopt.parallel import initialize_distributed
+
+    for name, value in env.items():
+        monkeypatch.setenv(name, value)
+    with pytest.raises(InputError) as error:
+        initialize_distributed()
+    assert needle in str(error.value)

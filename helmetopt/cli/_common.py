@@ -29,6 +29,7 @@ EXIT_BROKEN_PIPE = 141
 """128 + SIGPIPE, as a shell reports a command whose reader went away (``| head``)."""
 
 _HELD: list[contextlib.ExitStack] = []
+_leave_at_once = False
 
 
 def positive_float(name: str, unit: str, quantity: str | None = None):
@@ -131,10 +132,43 @@ def hold_out(folder, outputs=(), flag: str = "--out"):
     return _HELD[-1].enter_context(hold_output_folder(folder, outputs, flag))
 
 
+def leave_at_once_on_failure() -> None:
+    """From now on, a command that fails ends its process at once, skipping the
+    interpreter's exit handlers. For one process of a distributed run: JAX's exit
+    handler waits in a shutdown barrier (up to 5 min) for the other processes, which
+    wait for this one's statistics, so a failed process would hold the whole run."""
+    global _leave_at_once
+    _leave_at_once = True
+
+
 def run_command(args) -> int:
     """``args.run(args)``, with every way it can end as one line and an exit code: bad
     input or an OS error on a path (2), Ctrl-C (130; an interrupted optimisation says
     where its checkpoint is), a reader that closed stdout (141, silently)."""
+    try:
+        return _run_command(args)
+    except SystemExit as stop:
+        if _leave_at_once and stop.code not in (0, None):
+            _exit_now(stop.code if isinstance(stop.code, int) else 1)
+        raise
+    except BaseException:
+        if _leave_at_once:
+            import traceback
+
+            traceback.print_exc()
+            _exit_now(1)
+        raise
+
+
+def _exit_now(code: int) -> None:
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+    with contextlib.suppress(Exception):
+        sys.stderr.flush()
+    os._exit(code)
+
+
+def _run_command(args) -> int:
     with contextlib.ExitStack() as held:
         _HELD.append(held)
         try:

@@ -29,7 +29,6 @@ COMMANDS = (
 DEFERRED = {
     "optimize": "optimise a fluid-damper design (orifice schedule, stroke)",
     "pareto": "Pareto front of an objective term against stroke or a ceiling",
-    "sweep": "Monte Carlo over random impact speeds and locations",
 }
 """Command modules that still import JAX at module import, with their one-line help:
 they are imported only when their command is given (or the whole parser is asked for)."""

@@ -1,24 +1,28 @@
-"""``helmetopt sweep``: Monte Carlo over random impact conditions, in bounded memory."""
+"""``helmetopt sweep``: Monte Carlo over random impact conditions, in bounded memory.
+
+JAX and the models are imported when the command runs, after ``--distributed`` has
+called ``jax.distributed.initialize``: importing the models builds default modules,
+which starts JAX's backend, and a backend started first cannot join a distributed run.
+"""
 
 import argparse
+import contextlib
 import json
 import resource
 from pathlib import Path
 
-import numpy as np
-from matplotlib.figure import Figure
-
-from .._atomic import write_text_atomic
-from ..io.design import read_design
-from ..io.plots import save_figure
-from ..parallel import initialize_distributed, is_primary_process
-from ..scenarios.helmets import HELMETS, helmet_pads
-from ..scenarios.matrix import load_test_matrix
-from ..scenarios.sampling import ImpactDistribution
-from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES, SWEEP_SOLVER, run_sweep, sweep_metrics_for
-from ..solvers import solver_record
+from ..constants import HELMETS
 from . import _progress
-from ._common import EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
+from ._common import (
+    EXIT_SOLVER_FAILURE,
+    emit,
+    fail,
+    hold_out,
+    leave_at_once_on_failure,
+    positive_float,
+    stdout_to_stderr,
+)
+from ._launch import run_local_processes
 
 MAX_SAMPLES = 10**9
 """Most impacts ``--samples`` and ``--chunk`` take (a run of days on one device)."""
@@ -41,6 +45,17 @@ def _seed(text: str) -> int:
     return value
 
 
+def _process_count(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_LOCAL_PROCESSES:
+        raise argparse.ArgumentTypeError(f"expected 1..{MAX_LOCAL_PROCESSES} local processes, got {value}")
+    return value
+
+
+MAX_LOCAL_PROCESSES = 64
+"""Most processes ``--processes`` starts on one host."""
+
+
 def register(commands) -> None:
     parser = commands.add_parser("sweep", help="Monte Carlo over random impact speeds and locations")
     parser.add_argument("--samples", type=_positive_int, required=True, help="number of random impacts")
@@ -59,14 +74,41 @@ def register(commands) -> None:
         "--max-speed", type=positive_float("maximum speed", "m/s", "speed_m_s"), default=11.0, help="[m/s]"
     )
     parser.add_argument("--out", default="results/sweep", help="output folder (summary JSON, histogram PNG)")
-    parser.add_argument("--distributed", action="store_true", help="call jax.distributed.initialize() first")
+    parser.add_argument(
+        "--distributed",
+        action="store_true",
+        help="one process of a multi-process run: call jax.distributed.initialize() first (SLURM's srun, or "
+        "$JAX_COORDINATOR_ADDRESS, $JAX_NUM_PROCESSES and $JAX_PROCESS_ID)",
+    )
+    parser.add_argument(
+        "--processes",
+        type=_process_count,
+        help="run as this many local processes under jax.distributed (127.0.0.1, one CPU device each) and merge "
+        "their statistics",
+    )
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     parser.set_defaults(run=run)
 
 
 def run(args) -> int:
+    if args.processes is not None:
+        return _run_local_processes(args)
     if args.distributed:
+        from ..parallel import initialize_distributed
+
+        leave_at_once_on_failure()
         initialize_distributed()
+    import jax
+
+    from .._atomic import write_text_atomic
+    from ..io.design import read_design
+    from ..parallel import is_primary_process
+    from ..scenarios.helmets import helmet_pads
+    from ..scenarios.matrix import load_test_matrix
+    from ..scenarios.sampling import ImpactDistribution
+    from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
+    from ..solvers import solver_record
+
     distribution = ImpactDistribution(args.median_speed, args.speed_log_sd, args.min_speed, args.max_speed)
     matrix = load_test_matrix()
     if args.design is not None and args.helmet != "liquid":
@@ -78,12 +120,22 @@ def run(args) -> int:
     def pads_for(batch):
         return helmet_pads(args.helmet, batch) if design is None else design.pads(batch)
 
-    try:
-        stats = run_sweep(
-            matrix, sweep_metrics_for(pads_for), args.samples, args.chunk, args.seed, distribution, _progress.enabled()
-        )
-    except RuntimeError as error:
-        fail(str(error), EXIT_SOLVER_FAILURE)
+    # Gloo announces its connections on the C stdout: keep stdout for the result.
+    with stdout_to_stderr() if args.distributed else contextlib.nullcontext():
+        try:
+            stats = run_sweep(
+                matrix,
+                sweep_metrics_for(pads_for),
+                args.samples,
+                args.chunk,
+                args.seed,
+                distribution,
+                _progress.enabled() and primary,
+            )
+        except RuntimeError as error:
+            fail(str(error), EXIT_SOLVER_FAILURE)
+    if not primary:
+        return 0  # process 0 writes and prints the merged result
     summary = {
         "helmet": args.helmet,
         "design_file": args.design,
@@ -98,18 +150,55 @@ def run(args) -> int:
             "locations": "uniform over " + ", ".join(matrix.location_names),
         },
         "solver": solver_record(SWEEP_SOLVER),
+        "processes": jax.process_count(),
         **stats.summary(),
         "peak_memory_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
-    if primary:
-        write_text_atomic(out / "sweep_summary.json", json.dumps(summary, indent=2))
-        _plot_histograms(stats, out / "sweep_histograms.png", summary["samples"])
+    write_text_atomic(out / "sweep_summary.json", json.dumps(summary, indent=2))
+    _plot_histograms(stats, out / "sweep_histograms.png", summary["samples"])
     summary["summary_file"] = str(out / "sweep_summary.json")
     emit(summary, args.json, _render)
     return 0
 
 
+def _child_arguments(args) -> list[str]:
+    """The command line of one process of ``args``'s run (``--processes`` left out)."""
+    words = ["sweep", "--distributed", "--samples", str(args.samples), "--helmet", args.helmet]
+    words += ["--chunk", str(args.chunk), "--seed", str(args.seed), "--out", args.out]
+    words += ["--median-speed", repr(args.median_speed), "--speed-log-sd", repr(args.speed_log_sd)]
+    words += ["--min-speed", repr(args.min_speed), "--max-speed", repr(args.max_speed)]
+    words += [] if args.design is None else ["--design", args.design]
+    words += ["--json"] if args.json else []
+    return words + (["--quiet"] if args.quiet else []) + (["--no-cache"] if args.no_cache else [])
+
+
+def _run_local_processes(args) -> int:
+    """``--processes N``: the same sweep as N local processes; process 0's output is the
+    run's. Checks what it can before starting them (each pays a JAX start-up)."""
+    if args.distributed:
+        fail("--processes starts its own distributed run: leave out --distributed")
+    chunks = -(-args.samples // args.chunk)
+    if chunks < args.processes:
+        fail(
+            f"--processes {args.processes} needs at least {args.processes} chunks, but {args.samples} samples in "
+            f"chunks of {args.chunk} make {chunks}: give a --chunk of at most {args.samples // args.processes} "
+            f"or fewer processes"
+        )
+    if args.design is not None and args.helmet != "liquid":
+        fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
+    from ..io.lock import check_output_folder
+
+    check_output_folder(args.out, ("sweep_summary.json", "sweep_histograms.png"))
+    return run_local_processes(_child_arguments(args), args.processes)
+
+
 def _plot_histograms(stats, path: Path, samples: int) -> None:
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from ..io.plots import save_figure
+    from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES
+
     figure = Figure(figsize=(14, 6))  # object API: no pyplot backend chosen or changed
     axes = figure.subplots(2, 4)
     for axis, (name, upper) in zip(axes.flat, HISTOGRAM_RANGES.items()):

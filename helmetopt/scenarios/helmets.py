@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from .._validate import require_choice
+from ..constants import HELMETS
 from ..models.head import HYBRID_III_HEAD_MASS_KG
 from ..models.pads import AbstractPad, AirDamper, BucklingBeam, BucklingCone, FluidDamper, FoamPad
 from .matrix import TestMatrix
@@ -58,7 +59,8 @@ PAD_BUILDERS: dict[str, Callable[..., AbstractPad]] = {
     "liquid": _liquid,
 }
 """Helmet name -> ``builder(area_m2, stroke_m)`` for one pad; order as in the paper."""
-HELMETS = tuple(PAD_BUILDERS)
+if tuple(PAD_BUILDERS) != HELMETS:
+    raise ImportError(f"PAD_BUILDERS {tuple(PAD_BUILDERS)} and constants.HELMETS {HELMETS} must name the same helmets")
 CONVENTIONAL_HELMETS = ("foam", "cone", "air", "beam")
 
 HELMET_MASS_KG = {"foam": 2.052, "cone": 1.728, "air": 1.889, "beam": 2.134, "liquid": 2.014}

@@ -91,23 +91,35 @@ class StreamingStatistics:
             self.risk_sums[name] += float(np.sum(function.probability(inputs)))
 
     def merged_across_processes(self) -> "StreamingStatistics":
-        """The statistics of every process of a multi-host run, summed (a no-op alone)."""
+        """The statistics of every process of a multi-host run, summed (a no-op alone):
+        one ``process_allgather`` of every field, then the same sums, minima and maxima
+        that :meth:`add` takes, so the merge does not depend on how chunks were shared."""
         if jax.process_count() == 1:
             return self
-
-        def total(value, reduce=np.sum):
-            return reduce(multihost_utils.process_allgather(np.asarray(value)), axis=0)
-
-        merged = StreamingStatistics(count=int(total(self.count)), bottomed_out=int(total(self.bottomed_out)))
-        for name in HISTOGRAM_RANGES:
-            merged.sums[name] = float(total(self.sums[name]))
-            merged.squares[name] = float(total(self.squares[name]))
-            merged.minima[name] = float(total(self.minima[name], np.min))
-            merged.maxima[name] = float(total(self.maxima[name], np.max))
-            merged.histograms[name] = total(self.histograms[name])
-        for name in RISK_FUNCTIONS:
-            merged.risk_sums[name] = float(total(self.risk_sums[name]))
-        return merged
+        fields = {
+            "count": np.int64(self.count),
+            "bottomed_out": np.int64(self.bottomed_out),
+            "sums": self.sums,
+            "squares": self.squares,
+            "minima": self.minima,
+            "maxima": self.maxima,
+            "histograms": self.histograms,
+            "risk_sums": self.risk_sums,
+        }
+        gathered = multihost_utils.process_allgather(jax.tree.map(np.asarray, fields))
+        reduce = {"minima": np.min, "maxima": np.max}
+        merged = {
+            key: jax.tree.map(lambda stacked, r=reduce.get(key, np.sum): r(stacked, axis=0), value)
+            for key, value in gathered.items()
+        }
+        floats = ("sums", "squares", "minima", "maxima", "risk_sums")
+        scalars = {key: jax.tree.map(float, merged[key]) for key in floats}
+        return StreamingStatistics(
+            count=int(merged["count"]),
+            bottomed_out=int(merged["bottomed_out"]),
+            histograms={name: np.asarray(value) for name, value in merged["histograms"].items()},
+            **scalars,
+        )
 
     def summary(self) -> dict:
         """Mean, standard deviation, min, max and 5/50/95th percentiles (from the
@@ -159,6 +171,8 @@ def run_sweep(
     stats = StreamingStatistics()
     chunks = -(-num_samples // chunk_size)
     mine = range(jax.process_index(), chunks, jax.process_count())
+    share = sum(min(chunk_size, num_samples - chunk * chunk_size) for chunk in mine)
+    whose = "" if jax.process_count() == 1 else f" (process {jax.process_index()}'s share of {num_samples})"
     start = time.perf_counter()
     for done, chunk in enumerate(mine, start=1):
         size = min(chunk_size, num_samples - chunk * chunk_size)
@@ -170,10 +184,9 @@ def run_sweep(
         if progress:
             elapsed = time.perf_counter() - start
             rate = stats.count / elapsed
-            remaining = (num_samples / jax.process_count() - stats.count) / rate
             sys.stderr.write(
-                f"\rsweep: {stats.count}/{num_samples} impacts ({100 * done / len(mine):.0f} %), "
-                f"{rate:,.0f} impacts/s, {remaining:.0f} s left "
+                f"\rsweep: {stats.count}/{share} impacts{whose} ({100 * done / len(mine):.0f} %), "
+                f"{rate:,.0f} impacts/s, {(share - stats.count) / rate:.0f} s left "
             )
     if progress:
         sys.stderr.write("\n")
