@@ -11,8 +11,9 @@ checks allow (``helmetopt.io.design``, ``helmetopt._plausibility.RANGES``):
   start at 0 and strictly increase to at most 1 (the last one uniform in (0, 1]);
 - orifice areas: log-uniform over the plausible 1e-9 to 1e-3 m^2, sorted strictly
   decreasing (the validator's monotone schedule);
-- k_h: ``rho A_p^3 / (2 C_d^2)`` of a piston area log-uniform over the plausible pad
-  areas, 1e-5 to 0.1 m^2 (k_h 8.9e-13 to 0.89 N s^2 m^2; the default is 1.8e-6);
+- k_h: log-uniform over the plausible 1e-13 to 10 N s^2 m^2 (``rho A_p^3 / (2 C_d^2)``
+  of oils and water through pistons of 1e-5 to 0.1 m^2, with margin; the default is
+  1.8e-6);
 - stroke D: log-uniform over the plausible 2 to 150 mm.
 
 Impacts come from the sweep's sampler (:func:`helmetopt.scenarios.sampling.sample_impacts`):
@@ -40,7 +41,7 @@ import helmetopt  # noqa: F401  (float64)
 from _common import write
 from helmetopt._plausibility import RANGES
 from helmetopt.io.design import design_from_record
-from helmetopt.models.pads.fluid import FluidDamper, hydraulic_constant_from_geometry
+from helmetopt.models.pads.fluid import FluidDamper
 from helmetopt.models.pads.orifice import KnotOrifice
 from helmetopt.scenarios.matrix import evaluate_matrix, load_test_matrix
 from helmetopt.scenarios.sampling import ImpactDistribution, sample_impacts
@@ -58,7 +59,8 @@ CHECKED_BY_VALIDATOR = 50
 
 def _log_uniform(rng: np.random.Generator, quantity: str, size) -> np.ndarray:
     bounds = RANGES[quantity]
-    return np.exp(rng.uniform(np.log(bounds.low), np.log(bounds.high), size=size))
+    draw = np.exp(rng.uniform(np.log(bounds.low), np.log(bounds.high), size=size))
+    return np.clip(draw, bounds.low, bounds.high)  # exp(log(x)) may round past a bound by an ulp
 
 
 def draw_designs(rng: np.random.Generator, count: int, knots: int) -> dict:
@@ -77,7 +79,7 @@ def draw_designs(rng: np.random.Generator, count: int, knots: int) -> dict:
     return {
         "fractions": fractions,
         "areas_m2": areas,
-        "k_h": hydraulic_constant_from_geometry(_log_uniform(rng, "pad_area_m2", count)),
+        "k_h": _log_uniform(rng, "hydraulic_constant_N_s2_m2", count),
         "stroke_m": _log_uniform(rng, "stroke_m", count),
     }
 

@@ -62,6 +62,22 @@ RANGES = {
         "a fluid damper's orifices are a few mm^2 (about 1e-5 m^2)",
         (("mm^2", 1e-6),),
     ),
+    "hydraulic_constant_N_s2_m2": PlausibleRange(
+        "fluid-damper hydraulic constant k_h",
+        "N s^2 m^2",
+        1e-13,
+        10.0,
+        "k_h = rho A_p^3 / (2 C_d^2) is 4e-13 to 1.4 for oils and water (800-1000 kg/m^3, C_d 0.6-1) through "
+        "pistons of 1e-5 to 0.1 m^2; the default, a 40 mm bore, is 1.8e-6",
+    ),
+    "log_speed_sd": PlausibleRange(
+        "log-speed standard deviation",
+        "[-]",
+        1e-6,
+        5.0,
+        "5 spreads speeds by a factor of 150 per standard deviation, past any sport's range; below 1e-6 every "
+        "speed is the median",
+    ),
 }
 """Quantity -> its plausible range; CLI options and config keys name their quantity."""
 
@@ -86,6 +102,11 @@ CONFIG_KEYS = {
     ("design", "max_stroke_m"): "stroke_m",
     ("design", "initial_stroke_m"): "stroke_m",
     ("design", "initial_area_m2"): "orifice_area_m2",
+    ("design", "hydraulic_constant_N_s2_m2"): "hydraulic_constant_N_s2_m2",
+    ("robust", "median_speed_m_s"): "speed_m_s",
+    ("robust", "min_speed_m_s"): "speed_m_s",
+    ("robust", "max_speed_m_s"): "speed_m_s",
+    ("robust", "log_speed_sd"): "log_speed_sd",
 }
 """``helmetopt optimize`` config keys ``(section, key)`` -> their quantity. An
 ``initial_*`` value of 0 means "automatic" and is not checked."""

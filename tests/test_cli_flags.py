@@ -12,6 +12,8 @@ from helmetopt.cli import main
         (["sweep", "--samples", "10", "--chunk", "2.5"], "expected a whole number"),
         (["sweep", "--samples", "10", "--seed", "-1"], "seed must be in 0..4294967295, got -1"),
         (["sweep", "--samples", "10", "--seed", "x"], "seed must be a whole number, got 'x'"),
+        (["sweep", "--samples", "10", "--speed-log-sd", "1e300"], "is not a plausible log-speed standard deviation"),
+        (["sweep", "--samples", "10", "--speed-log-sd", "1e-300"], "is not a plausible log-speed standard deviation"),
         (
             ["ocp", "--direction", "ap", "--speed", "5", "--stroke", "0.04", "--nodes", "100000"],
             "nodes must be in 1..2000, got 100000",

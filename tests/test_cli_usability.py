@@ -85,6 +85,20 @@ def test_the_defaults_are_plausible_and_a_config_stroke_in_mm_is_not(tmp_path):
         load_config(path)
 
 
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        ("log_speed_sd = 1e300", r"\[robust\] log_speed_sd = 1e\+300: .*not a plausible log-speed standard deviation"),
+        ("max_speed_m_s = 110", r"\[robust\] max_speed_m_s = 110: .*not a plausible head impact speed"),
+    ],
+)
+def test_implausible_robust_distribution_is_refused(tmp_path, line, message):
+    path = tmp_path / "robust.toml"
+    path.write_text(f"[robust]\n{line}\n")
+    with pytest.raises(InputError, match=message):
+        load_config(path)
+
+
 def test_c_level_output_goes_to_stderr_inside_the_redirect(capfd):
     libc = ctypes.CDLL(None)
     with stdout_to_stderr():

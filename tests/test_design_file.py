@@ -2,6 +2,7 @@
 and unreadable design files stop every command with one line and exit 2."""
 
 import json
+import re
 
 import jax
 import numpy as np
@@ -129,6 +130,19 @@ def test_starting_design_checks_the_new_bounds(tmp_path):
             json.dumps({"knot_stroke_m": [0, "x"], "area_m2": [1e-5, 1e-6], "k_h": 1e-6, "max_stroke_m": 0.04}),
             "must be numbers",
         ),
+        # Implausible values (found by experiments/fuzz_cli.py: they were computed, exit 0).
+        (
+            json.dumps({"knot_stroke_m": [0, 20, 40], "area_m2": [1e-5, 5e-6, 1e-6], "k_h": 1e-6, "max_stroke_m": 40}),
+            "design max_stroke_m = 40: 40 m is not a plausible helmet pad stroke",
+        ),
+        (
+            json.dumps({"knot_stroke_m": [0, 0.04], "area_m2": [1e-5, 1e-6], "k_h": 1e300, "max_stroke_m": 0.04}),
+            "design k_h = 1e.300: .* is not a plausible fluid-damper hydraulic constant",
+        ),
+        (
+            json.dumps({"knot_stroke_m": [0, 0.04], "area_m2": [2.0, 1.0], "k_h": 1e-6, "max_stroke_m": 0.04}),
+            "design area_m2 = 1: 1 m.2 is not a plausible damper orifice area",
+        ),
     ],
 )
 def test_unreadable_design_files_exit_2_with_one_line_in_every_command(tmp_path, capsys, content, fragment):
@@ -153,7 +167,7 @@ def test_unreadable_design_files_exit_2_with_one_line_in_every_command(tmp_path,
         err = capsys.readouterr().err
         assert exit_.value.code == 2, argv
         assert err.startswith("helmetopt: error: ") and err.count("\n") == 1 and "Traceback" not in err, argv
-        assert fragment in err, argv
+        assert re.search(fragment, err), argv
     assert not (tmp_path / "o").exists()  # nothing written for a bad start
 
 

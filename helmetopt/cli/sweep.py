@@ -66,7 +66,9 @@ def register(commands) -> None:
     parser.add_argument(
         "--median-speed", type=positive_float("median speed", "m/s", "speed_m_s"), default=6.5, help="[m/s]"
     )
-    parser.add_argument("--speed-log-sd", type=positive_float("log-speed sd", ""), default=0.25, help="[-]")
+    parser.add_argument(
+        "--speed-log-sd", type=positive_float("log-speed sd", "", "log_speed_sd"), default=0.25, help="[-]"
+    )
     parser.add_argument(
         "--min-speed", type=positive_float("minimum speed", "m/s", "speed_m_s"), default=3.0, help="[m/s]"
     )

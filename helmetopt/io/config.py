@@ -194,6 +194,14 @@ class Config:
         return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
 
 
+MAX_KNOTS = 64
+"""Most knots of an orifice schedule: far more than a smooth monotone schedule needs,
+and each adds a trained parameter per region."""
+MAX_SAMPLES = 100_000
+"""Most output samples of an adaptive drop (memory grows with them)."""
+MAX_ITERATIONS = 10**7
+"""Most optimiser iterations (days of compute at the default problem size)."""
+
 RESUMABLE_KEYS = ("adam_iterations", "lbfgs_iterations", "log_every", "checkpoint_every")
 """``[optimizer]`` keys that a resumed run may change: they say how far to run and how
 often to report, not where the run goes."""
@@ -260,8 +268,12 @@ def validate(config: Config) -> Config:
         "[scenario] speeds_m_s",
         f"must be speeds > 0 [m/s], got {list(s.speeds_m_s)}",
     )
-    _require(s.num_samples >= 64, "[scenario] num_samples", f"must be >= 64, got {s.num_samples}")
-    _require(d.num_knots >= 3, "[design] num_knots", f"must be >= 3, got {d.num_knots}")
+    _require(
+        64 <= s.num_samples <= MAX_SAMPLES,
+        "[scenario] num_samples",
+        f"must be in 64..{MAX_SAMPLES}, got {s.num_samples}",
+    )
+    _require(3 <= d.num_knots <= MAX_KNOTS, "[design] num_knots", f"must be in 3..{MAX_KNOTS}, got {d.num_knots}")
     _choice("[design] initial", d.initial, INITIAL_SCHEDULES)
     _require(
         d.initial_area_m2 >= 0,
@@ -350,7 +362,8 @@ def validate(config: Config) -> Config:
         f"= {r.min_speed_m_s} must be below max_speed_m_s = {r.max_speed_m_s} [m/s]",
     )
     for key in ("adam_iterations", "lbfgs_iterations", "warmup_iterations"):
-        _require(getattr(p, key) >= 0, f"[optimizer] {key}", f"must be >= 0, got {getattr(p, key)}")
+        value = getattr(p, key)
+        _require(0 <= value <= MAX_ITERATIONS, f"[optimizer] {key}", f"must be in 0..{MAX_ITERATIONS}, got {value}")
     for key in (
         "learning_rate",
         "final_learning_fraction",

@@ -27,6 +27,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
+from .._plausibility import implausible
 from .._validate import InputError, require_finite, require_positive
 from ..models.pads import FluidDamper
 from ..models.pads.fluid import DEFAULT_PISTON_AREA_M2
@@ -152,8 +153,10 @@ def design_from_record(record, source: str = "design") -> DesignFile:
         )
     strokes = _one_per_location("max_stroke_m", record["max_stroke_m"], names)
     require_positive("design max_stroke_m [m]", strokes)
+    _require_plausible("max_stroke_m", strokes, "stroke_m")
     k_h = _one_per_location("k_h", record["k_h"], names)
     require_positive("design k_h [N s^2 m^2]", k_h)
+    _require_plausible("k_h", k_h, "hydraulic_constant_N_s2_m2")
     fractions = knots / strokes[:, None]
     if np.any(np.diff(fractions, axis=1) <= 0) or np.any(fractions < 0) or np.any(fractions > 1 + 1e-9):
         raise InputError("design knot_stroke_m must increase from 0 up to at most max_stroke_m at every location")
@@ -174,6 +177,7 @@ def design_from_record(record, source: str = "design") -> DesignFile:
         )
     except (InputError, ValueError) as error:
         raise InputError(f"design area_m2: {error}") from None
+    _require_plausible("area_m2", areas, "orifice_area_m2")
     piston = _numbers("piston_area_m2", record.get("piston_area_m2", DEFAULT_PISTON_AREA_M2))
     if piston.ndim != 0:
         raise InputError(f"design piston_area_m2 must be one number [m^2], got shape {list(piston.shape)}")
@@ -189,6 +193,14 @@ def design_pads(design, matrix: TestMatrix) -> FluidDamper:
     if not isinstance(design, DesignFile):
         design = design_from_record(design)
     return design.pads(matrix)
+
+
+def _require_plausible(name: str, values: np.ndarray, quantity: str) -> None:
+    """One-line InputError naming the design field whose value is implausible (a unit
+    slip such as a stroke in mm, or a number no damper has)."""
+    for value in np.unique(values):
+        if (message := implausible(quantity, float(value))) is not None:
+            raise InputError(f"design {name} = {float(value):g}: {message}")
 
 
 def _location_names(record: dict) -> tuple[str, ...]:

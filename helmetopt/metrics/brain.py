@@ -14,9 +14,10 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import jax.scipy.linalg
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .._validate import InputError, require_choice
+from .._validate import InputError, require_choice, require_positive
 from .kinematics import resultant
 from .sampling import uniform_sample_interval_s
 
@@ -50,6 +51,9 @@ def brain_injury_criterion(
     omega = jnp.asarray(angular_velocity_rad_s, dtype=float)
     if omega.ndim != 2 or omega.shape[1] != 3:
         raise InputError(f"angular_velocity_rad_s must have shape [t, 3], got {omega.shape}")
+    if np.shape(critical_rad_s) != (3,):
+        raise InputError(f"critical_rad_s must give 3 critical angular velocities [rad/s], got {critical_rad_s!r}")
+    require_positive("BrIC critical angular velocities critical_rad_s [rad/s]", critical_rad_s)
     return resultant(jnp.max(jnp.abs(omega), axis=0) / jnp.asarray(critical_rad_s))
 
 
@@ -164,6 +168,12 @@ class DamageModel(eqx.Module):
         ``|delta|`` between samples can exceed the sampled one by about
         ``(omega_n h)^2 / 8`` relative (natural frequencies up to 184 rad/s): 4e-5 at 0.1 ms.
         """
+        shape_t, shape_a = jnp.shape(time_s), jnp.shape(angular_accel_rad_s2)
+        if len(shape_t) != 1 or shape_a != (*shape_t, 3):
+            raise InputError(
+                f"DAMAGE needs time_s [t] and angular_accel_rad_s2 [t, 3] of one length, got shapes {list(shape_t)} "
+                f"and {list(shape_a)}"
+            )
         delta = self.displacement(uniform_sample_interval_s(time_s), angular_accel_rad_s2)
         return self.displacement_to_damage * jnp.max(resultant(delta))
 

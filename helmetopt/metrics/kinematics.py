@@ -197,7 +197,10 @@ def hic36(time_s, accel_g) -> Float[Array, ""]:
 
 def resultant(vectors: Float[ArrayLike, "t 3"]) -> Float[Array, " t"]:
     """Euclidean norm of each row (J211 x, y, z components; any orthonormal axes give the
-    same); its gradient is 0 (not NaN) at a zero vector."""
+    same); its gradient is 0 (not NaN) at a zero vector. ``vectors`` is [3] or [..., 3]."""
+    shape = jnp.shape(vectors)
+    if len(shape) == 0 or shape[-1] != 3:
+        raise InputError(f"resultant needs x, y, z on the last axis ([3] or [t, 3]), got shape {list(shape)}")
     squared = jnp.sum(jnp.asarray(vectors, dtype=float) ** 2, axis=-1)
     nonzero = squared > 0
     return jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, squared, 1.0)), 0.0)

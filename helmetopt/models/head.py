@@ -85,6 +85,8 @@ class RigidHead(AbstractHead):
     mass_kg: Float[Array, ""] = parameter(HYBRID_III_HEAD_MASS_KG)
 
     def __check_init__(self):
+        if jnp.ndim(self.mass_kg) != 0:
+            raise InputError(f"head mass [kg] must be one number, got shape {list(jnp.shape(self.mass_kg))}")
         require_positive("head mass [kg]", self.mass_kg, f"the Hybrid III head is {HYBRID_III_HEAD_MASS_KG}")
 
     @property

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from .._smooth import smooth_max
-from .._validate import require_choice
+from .._validate import InputError, require_choice, require_positive
 from ..constants import PAPER_SPEEDS_M_S
 from ..metrics.risk import RISK_FUNCTIONS, combined_metric
 from ..models.head import AbstractHead
@@ -70,6 +70,10 @@ class DropBatch(AbstractImpactBatch):
     ):
         self.head = head
         self.speed_m_s = jnp.asarray(speeds_m_s, dtype=float)
+        if self.speed_m_s.ndim != 1 or self.speed_m_s.shape[0] == 0:
+            shape = list(self.speed_m_s.shape)
+            raise InputError(f"DropBatch needs one or more speeds [m/s] in a list, got shape {shape}")
+        require_positive("DropBatch speeds_m_s [m/s]", self.speed_m_s)
         self.location_index = jnp.zeros(self.speed_m_s.shape, dtype=int)
         self.location_names = ("drop",)
         self.num_samples = num_samples

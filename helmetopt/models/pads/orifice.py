@@ -127,6 +127,12 @@ class KnotOrifice(AbstractOrifice):
     def from_areas(cls, knot_fractions: ArrayLike, areas_m2: ArrayLike) -> "KnotOrifice":
         """Schedule through given knot areas [m^2] (strictly decreasing, positive)."""
         areas = np.asarray(areas_m2, dtype=float)
+        fractions_shape = np.shape(knot_fractions)
+        if areas.ndim != 1 or areas.shape[0] < 2 or fractions_shape != areas.shape:
+            raise InputError(
+                f"a knot schedule needs one area per knot fraction, at least 2 of each; got {list(areas.shape)} areas "
+                f"for {list(fractions_shape)} fractions"
+            )
         require_positive("orifice area [m^2]", areas, "use a floor area > 0 near full stroke")
         steps = -np.diff(np.log(areas))
         if np.any(steps <= 0):

@@ -1,0 +1,647 @@
+"""Hostile and careless input against the CLI (in process) and the public API, counted
+by the categories of issue 18: traceback, raw API exception, silently wrong answer,
+data lost.
+
+Run: ``python experiments/fuzz_cli.py`` (writes experiments/out/fuzz_cli.json; a few
+minutes, most of it the few inputs that are accepted and computed).
+
+Each case says whether the input must be refused (or that either answer is right: random
+words, or a unit slip no bound can tell from a real value). A CLI case runs
+``helmetopt.cli.main(argv)`` in a scratch folder with stdout and stderr captured:
+
+- traceback: an exception other than SystemExit escapes, or stderr shows a traceback;
+- silently wrong answer: an input that must be refused exits 0, or an accepted one
+  prints a non-finite number or ``null`` in its JSON;
+- messy refusal: a nonzero exit whose stderr is not one ``helmetopt: error:`` line;
+- data lost: a file the case must leave alone (its input, an existing output, a held
+  folder's contents) changed or vanished.
+
+An API case calls a constructor or metric with a bad argument: a one-line ValueError
+is right, another exception is a raw API exception, no exception a silently wrong
+answer.
+"""
+
+import contextlib
+import hashlib
+import io
+import json
+import math
+import os
+import signal
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import helmetopt  # noqa: F401  (float64)
+from helmetopt.cli import main
+
+OUT = Path(__file__).resolve().parent / "out" / "fuzz_cli.json"
+BUDGET_S = 150
+"""Longest a case may run (an accepted input that starts an optimisation is cut off)."""
+
+VALID_DESIGN = {
+    "knot_stroke_m": [0.0, 0.01, 0.02, 0.04],
+    "area_m2": [4e-5, 3e-5, 2e-5, 1e-6],
+    "k_h": 1.7e-6,
+    "max_stroke_m": 0.04,
+}
+HOSTILE_NUMBERS = ["nan", "inf", "-inf", "-1", "0", "1e300", "-1e300", "1e-300", "", "abc", "0x10", "1,5", "5e", "--"]
+
+
+class OverBudget(BaseException):
+    """A case ran past :data:`BUDGET_S` (raised from SIGALRM)."""
+
+
+def _alarm(signum, frame):
+    raise OverBudget
+
+
+def _digest(path: Path):
+    if path.is_dir():
+        return {p.name: _digest(p) for p in sorted(path.iterdir())}
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else None
+
+
+OPTIONAL_KEYS = {"design_file", "cfc_class", "angular_velocity_cfc_class", "ci95"}
+"""JSON keys whose ``null`` means "none given" (no design file, no CFC class, a risk
+function published without a confidence interval), not a failed number."""
+
+
+def _non_finite(value) -> bool:
+    if value is None:
+        return True
+    if isinstance(value, float):
+        return not math.isfinite(value)
+    if isinstance(value, dict):
+        return any(_non_finite(v) for k, v in value.items() if not (k in OPTIONAL_KEYS and v is None))
+    if isinstance(value, list):
+        return any(_non_finite(v) for v in value)
+    return False
+
+
+def run_cli(argv, refuse: bool, keep=()) -> tuple[str, str]:
+    """(outcome, detail) of ``helmetopt argv``; ``keep`` are paths that must not change."""
+    before = {str(p): _digest(Path(p)) for p in keep}
+    out, err = io.StringIO(), io.StringIO()
+    code, escaped = None, None
+    signal.alarm(BUDGET_S)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(list(argv))
+    except SystemExit as stop:
+        code = stop.code
+    except OverBudget:
+        code = "over budget"
+    except BaseException as error:  # noqa: BLE001  (what the fuzzing looks for)
+        escaped = f"{type(error).__name__}: {error}".splitlines()[0][:300]
+    finally:
+        signal.alarm(0)
+    lost = [p for p, digest in before.items() if _digest(Path(p)) != digest]
+    stderr = err.getvalue()
+    lines = [line for line in stderr.strip().splitlines() if line.strip()]
+    error_lines = [line for line in lines if line.startswith("helmetopt: error:")]
+    if lost:
+        return "data lost", f"changed: {lost}; exit {code}; {stderr.strip()[:200]}"
+    if escaped is not None:
+        return "traceback", escaped
+    if "Traceback (most recent call last)" in stderr:
+        return "traceback", stderr.strip().splitlines()[-1][:300]
+    if code == "over budget":
+        return ("silently wrong answer" if refuse else "ok"), f"accepted, ran past {BUDGET_S} s"
+    if code in (0, None):
+        if refuse:
+            return "silently wrong answer", f"exit 0: {out.getvalue().strip()[:200]}"
+        if "--json" in argv:
+            try:
+                payload = json.loads(out.getvalue())
+            except ValueError:
+                return "silently wrong answer", f"--json output is not one JSON object: {out.getvalue()[:200]!r}"
+            if _non_finite(payload):
+                return "silently wrong answer", "a non-finite number or null in the JSON"
+        return "ok", "accepted"
+    if len(error_lines) != 1 or len([line for line in lines if not line.startswith("\r")]) > len(error_lines) + 8:
+        return "messy refusal", f"exit {code}: {stderr.strip()[-300:]}"
+    if not refuse:
+        return "refused a valid input", f"exit {code}: {error_lines[0][:300]}"
+    return "ok", f"exit {code}: {error_lines[0][:200]}"
+
+
+def run_api(call, refuse: bool = True) -> tuple[str, str]:
+    expect_nan = refuse == "nan"
+    try:
+        result = call()
+        if hasattr(result, "block_until_ready"):
+            result.block_until_ready()
+    except ValueError as error:
+        text = str(error)
+        if "\n" in text.strip() or not text:
+            return "raw API exception", f"multi-line or empty ValueError: {text[:200]!r}"
+        return "ok", text[:200]
+    except Exception as error:  # noqa: BLE001
+        return "raw API exception", f"{type(error).__name__}: {str(error).splitlines()[0][:200] if str(error) else ''}"
+    if expect_nan:
+        value = float(np.asarray(result))
+        return ("ok", "NaN") if math.isnan(value) else ("silently wrong answer", f"returned {value} for NaN input")
+    if refuse:
+        shown = np.asarray(result).tolist() if hasattr(result, "shape") else repr(result)[:100]
+        return "silently wrong answer", f"no error; returned {shown!s:.150}"
+    return "ok", "accepted"
+
+
+# --- cases -------------------------------------------------------------------------------
+
+FIT = ["fit-pad", "drop.csv", "--pad", "foam", "--speed", "3", "--stroke", "0.02"]
+FLAG_CASES = {
+    # command argv with {} where the hostile value goes, and values that are legitimately accepted
+    "drop --speed": (["drop", "--speed", "{}", "--stroke", "0.04", "--json"], set()),
+    "drop --stroke": (["drop", "--speed", "5", "--stroke", "{}", "--json"], set()),
+    "drop --mass": (["drop", "--speed", "5", "--stroke", "0.04", "--pad", "foam", "--mass", "{}", "--json"], set()),
+    "drop --area": (["drop", "--speed", "5", "--stroke", "0.04", "--pad", "foam", "--area", "{}", "--json"], set()),
+    "ocp --speed": (["ocp", "--direction", "ap", "--speed", "{}", "--stroke", "0.04", "--json"], set()),
+    "ocp --stroke": (["ocp", "--direction", "ap", "--speed", "5", "--stroke", "{}", "--json"], set()),
+    "ocp --nodes": (["ocp", "--direction", "ap", "--speed", "5", "--stroke", "0.04", "--nodes", "{}", "--json"], set()),
+    "sweep --samples": (["sweep", "--samples", "{}", "--chunk", "8", "--out", "sw", "--json"], set()),
+    "sweep --chunk": (["sweep", "--samples", "8", "--chunk", "{}", "--out", "sw", "--json"], set()),
+    "sweep --seed": (["sweep", "--samples", "8", "--chunk", "8", "--seed", "{}", "--out", "sw", "--json"], {"0"}),
+    "sweep --median-speed": (["sweep", "--samples", "8", "--chunk", "8", "--median-speed", "{}", "--out", "sw"], set()),
+    "sweep --speed-log-sd": (["sweep", "--samples", "8", "--chunk", "8", "--speed-log-sd", "{}", "--out", "sw"], set()),
+    "sweep --min-speed": (["sweep", "--samples", "8", "--chunk", "8", "--min-speed", "{}", "--out", "sw"], set()),
+    "sweep --max-speed": (["sweep", "--samples", "8", "--chunk", "8", "--max-speed", "{}", "--out", "sw"], set()),
+    "sweep --processes": (["sweep", "--samples", "8", "--chunk", "8", "--processes", "{}", "--out", "sw"], set()),
+    "optimize --iterations": (["optimize", "--iterations", "{}", "--out", "opt", "--json"], {"0"}),
+    "optimize --stroke": (["optimize", "--stroke", "{}", "--iterations", "1", "--out", "opt", "--json"], set()),
+    "pareto --points": (["pareto", "--points", "{}", "--iterations", "1", "--out", "par"], set()),
+    "pareto --from": (["pareto", "--from", "{}", "--iterations", "1", "--out", "par"], set()),
+    "pareto --to": (["pareto", "--to", "{}", "--iterations", "1", "--out", "par"], set()),
+    "pareto --iterations": (["pareto", "--iterations", "{}", "--out", "par"], set()),
+    "export-lsdyna --first-id": (["export-lsdyna", "valid.json", "-o", "ids.k", "--force", "--first-id", "{}"], set()),
+    "fit-pad --speed": (["fit-pad", "drop.csv", "--pad", "foam", "--speed", "{}", "--stroke", "0.02"], set()),
+    "fit-pad --stroke": (["fit-pad", "drop.csv", "--pad", "foam", "--speed", "3", "--stroke", "{}"], set()),
+    "fit-pad --area": ([*FIT, "--area", "{}"], set()),
+    "fit-pad --adam-steps": ([*FIT, "--adam-steps", "{}"], {"0"}),
+    "fit-pad --lbfgs-steps": ([*FIT, "--lbfgs-steps", "{}"], {"0"}),
+    "metrics --cfc": (["metrics", "--csv", "record.csv", "--cfc", "{}", "--json"], set()),
+}  # fmt: skip
+
+HEADER = "time_s,ax_g,ay_g,az_g,wx_rad_s,wy_rad_s,wz_rad_s\n"
+
+
+def _record_rows(n=400, step_s=1e-4, scale=1.0, time_scale=1.0) -> str:
+    t = np.arange(n) * step_s
+    a = 80 * np.sin(np.pi * np.clip(t / 0.01, 0, 1)) * scale
+    w = 20 * np.sin(np.pi * np.clip(t / 0.01, 0, 1))
+    return "".join(
+        f"{ti * time_scale},{ai},0.0,0.0,0.0,{wi},0.0\n" for ti, ai, wi in zip(t.tolist(), a.tolist(), w.tolist())
+    )
+
+
+def _with_cell(rows: list[str], text: str) -> str:
+    """The record with row 100's linear acceleration replaced by ``text``."""
+    cells = rows[100].split(",")
+    return "".join(rows[:100]) + ",".join([cells[0], text, *cells[2:]]) + "".join(rows[101:])
+
+
+def csv_cases(rng) -> dict:
+    good = HEADER + _record_rows()
+    rows = good.splitlines(keepends=True)
+    cases = {
+        "valid record": (good, False),
+        "CRLF line ends": (good.replace("\n", "\r\n"), False),
+        "UTF-8 BOM header": ("\ufeff" + good, False),
+        "empty": ("", True),
+        "header only": (HEADER, True),
+        "two rows": ("".join(rows[:3]), True),
+        "time in ms": (HEADER + _record_rows(time_scale=1e3), True),
+        "a cell of 1e300": (_with_cell(rows, "1e300"), True),
+        "a NaN cell": (_with_cell(rows, "nan"), True),
+        "an inf cell": (_with_cell(rows, "inf"), True),
+        "a text cell": (_with_cell(rows, "abc"), True),
+        "a short row": ("".join(rows[:100]) + "0.5,1\n" + "".join(rows[101:]), True),
+        "an extra field": ("".join(rows[:100]) + rows[100].rstrip("\n") + ",7\n" + "".join(rows[101:]), True),
+        "non-uniform time": (HEADER + "".join(r for i, r in enumerate(rows[1:]) if i % 7 != 3), True),
+        "decreasing time": (HEADER + "".join(reversed(rows[1:])), True),
+        "semicolons": (good.replace(",", ";"), True),
+        # An 80 g pulse written in m/s^2 peaks at 785 "g": a severe but possible impact, so no
+        # magnitude bound can tell the slip (the reader refuses beyond 1e5 g); either answer is right.
+        "accel in m/s^2 as g": (HEADER + _record_rows(scale=9.80665), None),
+        "accel of 1e6 g": (HEADER + _record_rows(scale=1e6 / 80), True),
+        "missing column": (good.replace("az_g", "zz"), True),
+    }  # fmt: skip
+    for k in range(12):
+        cases[f"random bytes {k}"] = (bytes(rng.integers(0, 256, size=int(rng.integers(1, 400)), dtype=np.uint8)), True)
+    return cases
+
+
+def design_cases() -> dict:
+    def changed(**changes):
+        record = dict(VALID_DESIGN)
+        for key, value in changes.items():
+            if value is ...:
+                record.pop(key)
+            else:
+                record[key] = value
+        return json.dumps(record)
+
+    return {
+        "valid": (json.dumps(VALID_DESIGN), False),
+        "k_h NaN": (changed(k_h=float("nan")), True),
+        "k_h inf": (changed(k_h=float("inf")), True),
+        "k_h 0": (changed(k_h=0), True),
+        "k_h true": (changed(k_h=True), True),
+        "k_h string": (changed(k_h="1e-6"), True),
+        "k_h 1e300": (changed(k_h=1e300), True),
+        "stroke negative": (changed(max_stroke_m=-0.04, knot_stroke_m=[0.0, -0.01, -0.02, -0.04]), True),
+        "stroke NaN": (changed(max_stroke_m=float("nan")), True),
+        "stroke in mm": (changed(max_stroke_m=40, knot_stroke_m=[0, 10, 20, 40]), True),
+        "stroke 1e-300": (changed(max_stroke_m=1e-300, knot_stroke_m=[0, 2.5e-301, 5e-301, 1e-300]), True),
+        "knots null": (changed(knot_stroke_m=None), True),
+        "knots past the stroke": (changed(knot_stroke_m=[0.0, 0.01, 0.02, 0.08]), True),
+        "knots not increasing": (changed(knot_stroke_m=[0.0, 0.02, 0.01, 0.04]), True),
+        "areas increasing": (changed(area_m2=[1e-6, 2e-5, 3e-5, 4e-5]), True),
+        "areas negative": (changed(area_m2=[4e-5, 3e-5, 2e-5, -1e-6]), True),
+        "area 1 m^2": (changed(area_m2=[4.0, 3.0, 2.0, 1.0]), True),
+        "areas ragged": (changed(area_m2=[[4e-5, 3e-5], [2e-5]]), True),
+        "area and knot counts differ": (changed(area_m2=[4e-5, 3e-5, 2e-5]), True),
+        "no k_h": (changed(k_h=...), True),
+        "no areas": (changed(area_m2=...), True),
+        "empty object": ("{}", True),
+        "a list": ("[1, 2, 3]", True),
+        "not JSON": ("k_h = 1", True),
+        "binary": (b"\x89PNG\r\n\x1a\n\x00\x00\xff\xfe", True),
+        "empty file": ("", True),
+        "future format": (changed(format="helmetopt-design/99"), True),
+        "unknown location": (changed(max_stroke_m={"ZZ": 0.04}), True),
+        "bad region_index": (changed(region_index=[3]), True),
+        "piston negative": (changed(piston_area_m2=-1.0), True),
+    }
+
+
+def toml_cases() -> dict:
+    return {
+        "syntax error": ("[design\nnum_knots = 8", True),
+        "unknown section": ("[desing]\nnum_knots = 8\n", True),
+        "unknown key": ("[design]\nnum_knot = 8\n", True),
+        "string for a number": ('[design]\nnum_knots = "eight"\n', True),
+        "NaN stroke": ("[design]\nmax_stroke_m = nan\n", True),
+        "1e300 stroke": ("[design]\nmax_stroke_m = 1e300\n", True),
+        "stroke in mm": ("[design]\nmin_stroke_m = 35\nmax_stroke_m = 40\n", True),
+        "negative stroke": ("[design]\nmin_stroke_m = -0.04\n", True),
+        "min above max stroke": ("[design]\nmin_stroke_m = 0.05\nmax_stroke_m = 0.04\n", True),
+        "one knot": ("[design]\nnum_knots = 1\n", True),
+        "negative iterations": ("[optimizer]\nadam_iterations = -5\n", True),
+        "binary": (b"\x00\xff\xfe[design]\x00", True),
+        "a table for a number": ("[design]\nnum_knots = {a = 1}\n", True),
+        "boolean for a number": ("[design]\nnum_knots = true\n", True),
+        "huge integer": ("[design]\nnum_knots = 99999999999999999999\n", True),
+    }
+
+
+def api_cases() -> dict:
+    import jax.numpy as jnp
+
+    from helmetopt.metrics.brain import brain_injury_criterion, bric_risk, damage
+    from helmetopt.metrics.filters import butterworth_lowpass, cfc_filter
+    from helmetopt.metrics.kinematics import head_injury_criterion, hic15, peak_resultant, resultant
+    from helmetopt.models.head import THIM, RigidHead
+    from helmetopt.models.pads.fluid import FluidDamper
+    from helmetopt.models.pads.orifice import KnotOrifice
+    from helmetopt.optimize.batches import DropBatch
+    from helmetopt.scenarios.sampling import ImpactDistribution
+
+    t = np.arange(200) * 1e-4
+    a = 50 * np.sin(np.pi * t / t[-1])
+    nan = float("nan")
+    return {
+        "RigidHead(-4.54)": lambda: RigidHead(-4.54),
+        "RigidHead(nan)": lambda: RigidHead(nan),
+        "RigidHead(inf)": lambda: RigidHead(float("inf")),
+        "RigidHead(0)": lambda: RigidHead(0.0),
+        "RigidHead(None)": lambda: RigidHead(None),
+        "RigidHead('heavy')": lambda: RigidHead("heavy"),
+        "RigidHead([4.5, 5])": lambda: RigidHead([4.5, 5.0]),
+        "THIM.anterior_posterior(k1_N_m=-1)": lambda: THIM.anterior_posterior(k1_N_m=-1.0),
+        "THIM.anterior_posterior(c1_N_s_m=nan)": lambda: THIM.anterior_posterior(c1_N_s_m=nan),
+        "THIM.lateral(c2_N_s_m=0)": lambda: THIM.lateral(c2_N_s_m=0.0),
+        "FluidDamper.constant_force(-4.5, 0.04)": lambda: FluidDamper.constant_force(-4.5, 0.04),
+        "FluidDamper.constant_force(4.5, -0.04)": lambda: FluidDamper.constant_force(4.5, -0.04),
+        "FluidDamper.constant_force(4.5, nan)": lambda: FluidDamper.constant_force(4.5, nan),
+        "KnotOrifice.from_areas increasing": lambda: KnotOrifice.from_areas([0, 0.5, 1], [1e-6, 2e-5, 3e-5]),
+        "KnotOrifice.from_areas NaN": lambda: KnotOrifice.from_areas([0, 1], [nan, 1e-6]),
+        "KnotOrifice.from_areas zero": lambda: KnotOrifice.from_areas([0, 1], [1e-5, 0.0]),
+        "KnotOrifice.from_areas shape mismatch": lambda: KnotOrifice.from_areas([0, 0.5, 1], [2e-5, 1e-5]),
+        "KnotOrifice.from_areas empty": lambda: KnotOrifice.from_areas([], []),
+        "hic15 all NaN": lambda: hic15(t, np.full_like(t, nan)),
+        "hic15 one NaN": lambda: hic15(t, np.where(np.arange(t.size) == 50, nan, a)),
+        "hic15 empty": lambda: hic15(np.array([]), np.array([])),
+        "hic15 one sample": lambda: hic15(t[:1], a[:1]),
+        "hic15 lengths differ": lambda: hic15(t, a[:-1]),
+        "hic15 2-D accel": lambda: hic15(t, np.stack([a, a, a], axis=1)),
+        "hic15 None": lambda: hic15(None, None),
+        "hic15 time decreasing": lambda: hic15(t[::-1], a),
+        "HIC window 0": lambda: head_injury_criterion(t, a, 0.0),
+        "HIC window -0.015": lambda: head_injury_criterion(t, a, -0.015),
+        "HIC window nan": lambda: head_injury_criterion(t, a, nan),
+        "peak_resultant 1-D": lambda: peak_resultant(a),
+        "peak_resultant empty": lambda: peak_resultant(np.zeros((0, 3))),
+        "peak_resultant width 2": lambda: peak_resultant(np.ones((5, 2))),
+        "resultant 1-D": lambda: resultant(a),
+        "cfc_filter class 7": lambda: cfc_filter(a, 10_000.0, 7),
+        "cfc_filter rate -1": lambda: cfc_filter(a, -1.0, 60),
+        "cfc_filter rate nan": lambda: cfc_filter(a, nan, 60),
+        "cfc_filter empty": lambda: cfc_filter(np.array([]), 10_000.0, 60),
+        "cfc_filter None": lambda: cfc_filter(None, 10_000.0, 60),
+        "butterworth cutoff above Nyquist": lambda: butterworth_lowpass(a, 10_000.0, 6_000.0),
+        "butterworth odd order": lambda: butterworth_lowpass(a, 10_000.0, 100.0, order=3),
+        "butterworth cutoff 0": lambda: butterworth_lowpass(a, 10_000.0, 0.0),
+        "BrIC 1-D": lambda: brain_injury_criterion(a),
+        "BrIC empty": lambda: brain_injury_criterion(np.zeros((0, 3))),
+        "BrIC critical values negative": lambda: brain_injury_criterion(np.ones((5, 3)), (-1.0, 1.0, 1.0)),
+        "bric_risk level AIS9": lambda: bric_risk(1.0, "AIS9"),
+        "DAMAGE 1-D alpha": lambda: damage(t, a),
+        "DAMAGE empty": lambda: damage(np.array([]), np.zeros((0, 3))),
+        "DAMAGE lengths differ": lambda: damage(t, np.zeros((t.size - 1, 3))),
+        "DropBatch speed -5": lambda: DropBatch(RigidHead(4.54), [-5.0]),
+        "DropBatch speed nan": lambda: DropBatch(RigidHead(4.54), [nan]),
+        "DropBatch no speeds": lambda: DropBatch(RigidHead(4.54), []),
+        "ImpactDistribution median -1": lambda: ImpactDistribution(median_speed_m_s=-1.0),
+        "ImpactDistribution min above max": lambda: ImpactDistribution(min_speed_m_s=12.0, max_speed_m_s=4.0),
+        "ImpactDistribution sd nan": lambda: ImpactDistribution(log_speed_sd=nan),
+        "ImpactDistribution weights negative": lambda: ImpactDistribution(location_weights=(-1.0,) * 8),
+        "jnp input to RigidHead(-1)": lambda: RigidHead(jnp.asarray(-1.0)),
+    }
+
+
+def cases(work: Path, rng):
+    """(group, name, kind, payload, refuse, keep) for every case; files made in ``work``."""
+    (work / "valid.json").write_text(json.dumps(VALID_DESIGN))
+    (work / "record.csv").write_text(HEADER + _record_rows())
+    t = np.arange(300) * 1e-4
+    (work / "drop.csv").write_text(
+        "time_s,accel_m_s2,force_N\n"
+        + "".join(f"{ti},{400 * np.sin(np.pi * ti / 0.01)},{1600 * np.sin(np.pi * ti / 0.01)}\n" for ti in t.tolist())
+    )
+    for name, (argv, accepted) in FLAG_CASES.items():
+        for value in HOSTILE_NUMBERS:
+            if value in accepted:
+                continue  # a legitimate value (seed 0, zero optimiser steps): nothing to find
+            yield "flags", f"{name} {value!r}", "cli", [a.replace("{}", value) for a in argv], value not in accepted, ()
+    for index, (name, (content, refuse)) in enumerate(csv_cases(rng).items()):
+        path = work / f"record{index}.csv"
+        path.write_bytes(content if isinstance(content, bytes) else content.encode("utf-8", "surrogatepass"))
+        yield "metrics CSV", name, "cli", ["metrics", "--csv", str(path), "--json"], refuse, (path,)
+    for path, what in ((work / "nothing.csv", "missing"), (work, "a directory")):
+        yield "metrics CSV", what, "cli", ["metrics", "--csv", str(path), "--json"], True, ()
+        yield (
+            "fit-pad CSV",
+            what,
+            "cli",
+            ["fit-pad", str(path), "--pad", "foam", "--speed", "3", "--stroke", "0.02"],
+            True,
+            (),
+        )
+    for index, (name, (content, refuse)) in enumerate(design_cases().items()):
+        path = work / f"design{index}.json"
+        path.write_bytes(content if isinstance(content, bytes) else content.encode())
+        output = work / f"design{index}.k"
+        yield (
+            "design JSON",
+            f"export-lsdyna: {name}",
+            "cli",
+            ["export-lsdyna", str(path), "-o", str(output)],
+            refuse,
+            (path,),
+        )
+        if refuse:  # the accepted one would compute the matrix in every command: once is enough
+            for command in (
+                ["evaluate", "--helmet", "liquid", "--design"],
+                ["sweep", "--samples", "8", "--chunk", "8", "--design"],
+                ["drop", "--speed", "5", "--design"],
+                ["compare"],
+                ["optimize", "--iterations", "1", "--init"],
+            ):
+                argv = [
+                    *command,
+                    str(path),
+                    *(["--out", str(work / "o")] if command[0] in ("sweep", "optimize") else []),
+                ]
+                yield "design JSON", f"{command[0]}: {name}", "cli", argv, True, (path,)
+    for path, what in ((work / "nothing.json", "missing"), (work, "a directory")):
+        yield (
+            "design JSON",
+            f"evaluate: {what}",
+            "cli",
+            ["evaluate", "--helmet", "liquid", "--design", str(path)],
+            True,
+            (),
+        )
+        yield (
+            "design JSON",
+            f"export-lsdyna: {what}",
+            "cli",
+            ["export-lsdyna", str(path), "-o", str(work / "x.k")],
+            True,
+            (),
+        )
+    for index, (name, (content, refuse)) in enumerate(toml_cases().items()):
+        path = work / f"config{index}.toml"
+        path.write_bytes(content if isinstance(content, bytes) else content.encode())
+        yield (
+            "TOML config",
+            name,
+            "cli",
+            ["optimize", "--config", str(path), "--out", str(work / "opt"), "--json"],
+            refuse,
+            (path,),
+        )
+    for path, what in ((work / "nothing.toml", "missing"), (work, "a directory")):
+        yield "TOML config", what, "cli", ["optimize", "--config", str(path), "--out", str(work / "opt")], True, ()
+    yield from output_cases(work)
+    for name, call in api_cases().items():
+        # NaN in, NaN out is HIC's contract (a failed simulation gives a NaN, never a 0).
+        yield "API", name, "api", call, "nan" if "NaN" in name and name.startswith("hic15") else True, ()
+    # Random junk as flags: whatever words, never a traceback.
+    words = [
+        "--speed",
+        "--stroke",
+        "--json",
+        "--out",
+        "5",
+        "-1",
+        "nan",
+        "drop",
+        "sweep",
+        "x",
+        "--",
+        "-",
+        "=",
+        "\x00",
+        "é",
+    ]
+    for k in range(40):
+        argv = [str(w) for w in rng.choice(words, size=int(rng.integers(1, 6)))]
+        yield "random argv", " ".join(argv), "cli", argv, None, ()  # exit 0 or a clean refusal are both fine
+
+
+def output_cases(work: Path):
+    """Output paths: the input itself, an existing file, a folder in use, impossible paths."""
+    existing = work / "existing.k"
+    existing.write_text("keep me\n")
+    design = work / "valid.json"
+    a_file = work / "a_file"
+    a_file.write_text("keep me too\n")
+    held = work / "held"
+    held.mkdir(exist_ok=True)
+    (held / "design.json").write_text(json.dumps(VALID_DESIGN))
+    (held / "sweep_summary.json").write_text("{}")
+    yield (
+        "output paths",
+        "export onto its input",
+        "cli",
+        ["export-lsdyna", str(design), "-o", str(design)],
+        True,
+        (design,),
+    )
+    yield (
+        "output paths",
+        "export onto an existing file",
+        "cli",
+        ["export-lsdyna", str(design), "-o", str(existing)],
+        True,
+        (existing,),
+    )
+    yield (
+        "output paths",
+        "export into a missing folder",
+        "cli",
+        ["export-lsdyna", str(design), "-o", str(work / "no" / "x.k")],
+        True,
+        (),
+    )
+    yield "output paths", "export onto a folder", "cli", ["export-lsdyna", str(design), "-o", str(held)], True, (held,)
+    if Path("/dev/full").exists():
+        yield (
+            "output paths",
+            "export onto a full device",
+            "cli",
+            ["export-lsdyna", str(design), "-o", "/dev/full", "--force"],
+            True,
+            (),
+        )
+    for command in (
+        ["sweep", "--samples", "8", "--chunk", "8"],
+        ["optimize", "--iterations", "1"],
+        ["pareto", "--iterations", "1"],
+    ):
+        name = command[0]
+        yield "output paths", f"{name} --out a file", "cli", [*command, "--out", str(a_file)], True, (a_file,)
+        yield "output paths", f"{name} --out /dev/null", "cli", [*command, "--out", "/dev/null"], True, ()
+        yield "output paths", f"{name} --out a folder in use", "cli", [*command, "--out", str(held)], True, (held,)
+        yield (
+            "output paths",
+            f"{name} --out under a file",
+            "cli",
+            [*command, "--out", str(a_file / "x")],
+            True,
+            (a_file,),
+        )
+    fit = [
+        "fit-pad",
+        str(work / "drop.csv"),
+        "--pad",
+        "foam",
+        "--speed",
+        "3",
+        "--stroke",
+        "0.02",
+        "--adam-steps",
+        "2",
+        "--lbfgs-steps",
+        "2",
+    ]
+    yield "output paths", "fit-pad --out a file", "cli", [*fit, "--out", str(a_file)], True, (a_file,)
+    yield "output paths", "neck --plot a folder", "cli", ["neck-certification", "--plot", str(held)], True, (held,)
+    yield (
+        "output paths",
+        "neck --plot in a missing folder",
+        "cli",
+        ["neck-certification", "--plot", str(work / "no" / "n.png")],
+        True,
+        (),
+    )
+    yield (
+        "output paths",
+        "metrics --csv onto nothing, --json",
+        "cli",
+        ["metrics", "--csv", str(work / "record.csv"), "--json"],
+        False,
+        (work / "record.csv",),
+    )
+
+
+def run() -> dict:
+    rng = np.random.default_rng(18)
+    signal.signal(signal.SIGALRM, _alarm)
+    results = []
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="helmetopt-fuzz-") as folder:
+        work = Path(folder)
+        old = Path.cwd()
+        os.chdir(work)
+        try:
+            from helmetopt.io.lock import hold_output_folder
+
+            with hold_output_folder(work / "held"):  # the "folder in use" of output_cases
+                for group, name, kind, payload, refuse, keep in cases(work, rng):
+                    begun = time.perf_counter()
+                    if kind == "api":
+                        outcome, detail = run_api(payload, refuse)
+                    else:
+                        outcome, detail = run_cli(payload, bool(refuse), keep)
+                        if refuse is None and outcome in ("silently wrong answer", "refused a valid input"):
+                            outcome = "ok"  # random words: exit 0 or one clean line are both right
+                    results.append(
+                        {
+                            "group": group,
+                            "case": name,
+                            "outcome": outcome,
+                            "detail": detail.replace(folder, "<tmp>"),
+                            "seconds": round(time.perf_counter() - begun, 2),
+                        }
+                    )
+                    if outcome != "ok":
+                        print(f"{outcome:>22} | {group} | {name} | {detail.replace(folder, '<tmp>')[:160]}", flush=True)
+        finally:
+            os.chdir(old)
+    categories = [
+        "traceback",
+        "raw API exception",
+        "silently wrong answer",
+        "data lost",
+        "messy refusal",
+        "refused a valid input",
+    ]
+    table = {group: {c: 0 for c in ["cases", *categories]} for group in dict.fromkeys(r["group"] for r in results)}
+    for r in results:
+        table[r["group"]]["cases"] += 1
+        if r["outcome"] != "ok":
+            table[r["group"]][r["outcome"]] += 1
+    totals = {c: sum(row[c] for row in table.values()) for c in ["cases", *categories]}
+    return {
+        "command": "python experiments/fuzz_cli.py",
+        "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+        "runtime_s": round(time.perf_counter() - start, 1),
+        "totals": totals,
+        "by_group": table,
+        "failures": [r for r in results if r["outcome"] != "ok"],
+        "cases": results,
+    }
+
+
+if __name__ == "__main__":
+    report = run()
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps(report, indent=1))
+    print(json.dumps({"totals": report["totals"], "by_group": report["by_group"]}, indent=1))
+    print(OUT)
