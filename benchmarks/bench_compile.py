@@ -38,7 +38,7 @@ def step_arguments(problem, settings) -> tuple:
         jnp.asarray(state.multipliers),
         jnp.asarray(state.penalty),
         problem.batch,
-        settings.scheduled_optimizer(state.phase, state.schedule_iterations),
+        settings.optimizer(state.phase),
     )
 
 

@@ -32,6 +32,10 @@ def test_step_is_traced_once_and_objective_decreases():
     shifted = dataclasses.replace(design, stroke_logit=design.stroke_logit + 0.3)
     _run((shifted, spec, objective, batch))
     assert step_trace_count() - before <= 1
+    # So must another learning rate, warmup and iteration count: the rate is an array.
+    other = dataclasses.replace(SETTINGS, adam_iterations=2, learning_rate=0.02, warmup_iterations=1)
+    _run((design, spec, objective, batch), other)
+    assert step_trace_count() - before <= 1
     assert first.iterations == SETTINGS.adam_iterations
     values = [row["objective"] for row in first.history]
     assert values[0] == pytest.approx(1.1, rel=1e-12)  # calibrated: sum of the weights
@@ -41,6 +45,22 @@ def test_step_is_traced_once_and_objective_decreases():
     # Every design the optimiser reaches stays inside the stroke bounds.
     stroke = float(first.design.max_stroke_m()[0])
     assert 0.035 <= stroke <= 0.040
+
+
+def test_learning_rate_warms_up_then_decays_by_a_cosine_to_its_floor():
+    """Warmup from the floor (final_learning_fraction of the peak) to the peak over
+    warmup_iterations, then 0.5 (1 + cos(pi k / K)) of the span down to the floor at the
+    schedule's horizon, and flat past it (an extended run)."""
+    settings = dataclasses.replace(SETTINGS, learning_rate=0.1, warmup_iterations=4, final_learning_fraction=0.1)
+    floor, peak, horizon = 0.01, 0.1, 20
+    assert settings.learning_rate_at(0, horizon) == pytest.approx(floor, rel=1e-12)
+    assert settings.learning_rate_at(2, horizon) == pytest.approx(0.5 * (floor + peak), rel=1e-12)
+    assert settings.learning_rate_at(4, horizon) == pytest.approx(peak, rel=1e-12)
+    k, span = 8 - 4, horizon - 4
+    expected = floor + (peak - floor) * 0.5 * (1 + np.cos(np.pi * k / span))
+    assert settings.learning_rate_at(8, horizon) == pytest.approx(expected, rel=1e-12)
+    assert settings.learning_rate_at(horizon, horizon) == pytest.approx(floor, rel=1e-12)
+    assert settings.learning_rate_at(horizon + 7, horizon) == pytest.approx(floor, rel=1e-12)
 
 
 class _Interrupt(Exception):

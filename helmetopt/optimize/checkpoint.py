@@ -22,7 +22,7 @@ from .._atomic import atomic_open
 from .._errors import OptimizationInterrupted  # noqa: F401  (raised by the loop)
 from .._validate import InputError
 
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 PHASES = ("adam", "lbfgs")
 """The optimisation loop's phases, in order."""
 

@@ -30,7 +30,6 @@ feasible iterates (every residual ``<= 0``), or the least infeasible if none is.
 """
 
 import dataclasses
-import functools
 import math
 import time
 from collections.abc import Callable
@@ -79,28 +78,41 @@ class OptimizerSettings:
     max_penalty: float = 1.0e4
     multiplier_every: int = 10
 
-    @functools.cache
     def optimizer(self, phase: str) -> optax.GradientTransformationExtraArgs:
-        """The phase's Optax transformation; cached, so that equal settings give the same
-        object and the jitted step (which holds it as static) is not traced again."""
-        if phase == "lbfgs":
-            return optax.lbfgs()
-        schedule = optax.warmup_cosine_decay_schedule(
-            init_value=self.learning_rate * self.final_learning_fraction,
-            peak_value=self.learning_rate,
-            warmup_steps=max(self.warmup_iterations, 1),
-            decay_steps=max(self.adam_iterations, self.warmup_iterations + 1),
-            end_value=self.learning_rate * self.final_learning_fraction,
-        )
-        return optax.chain(optax.adam(schedule))
+        """The phase's Optax transformation. The same object for every setting: Adam's
+        learning rate is an array in its state (:meth:`learning_rate_at`, set by the loop
+        before each step), so a run with another rate, warmup or iteration count reuses
+        the compiled step, here and in the persistent compilation cache."""
+        return _LBFGS if phase == "lbfgs" else _ADAM
 
     def iterations(self, phase: str) -> int:
         return self.adam_iterations if phase == "adam" else self.lbfgs_iterations
 
-    def scheduled_optimizer(self, phase: str, schedule_iterations: int) -> optax.GradientTransformationExtraArgs:
-        """:meth:`optimizer` with Adam's schedule decaying over ``schedule_iterations``
-        (the horizon of the run that started, which an extended run keeps)."""
-        return dataclasses.replace(self, adam_iterations=schedule_iterations).optimizer(phase)
+    def learning_rate_at(self, iteration: int, schedule_iterations: int) -> float:
+        """Adam's rate at ``iteration`` (0-based, within the phase): warmup from
+        ``final_learning_fraction`` of the peak to ``learning_rate`` over
+        ``warmup_iterations``, then a cosine back down to that fraction at
+        ``schedule_iterations`` (the horizon of the run that started, which an extended
+        run keeps), and flat after it (Optax's ``warmup_cosine_decay_schedule``)."""
+        floor = self.learning_rate * self.final_learning_fraction
+        schedule = optax.warmup_cosine_decay_schedule(
+            init_value=floor,
+            peak_value=self.learning_rate,
+            warmup_steps=max(self.warmup_iterations, 1),
+            decay_steps=max(schedule_iterations, self.warmup_iterations + 1),
+            end_value=floor,
+        )
+        return float(schedule(iteration))
+
+
+_ADAM = optax.inject_hyperparams(optax.adam)(learning_rate=1.0)
+_LBFGS = optax.lbfgs()
+
+
+def _with_learning_rate(opt_state: optax.OptState, learning_rate: float) -> optax.OptState:
+    """Adam's state with its injected learning rate set to ``learning_rate``."""
+    hyperparams = {**opt_state.hyperparams, "learning_rate": jnp.asarray(learning_rate, dtype=float)}
+    return opt_state._replace(hyperparams=hyperparams)
 
 
 def step_trace_count() -> int:
@@ -258,7 +270,7 @@ def _next_phase(state: LoopState, settings: OptimizerSettings) -> LoopState | No
 
 def _restarted_moments(opt_state: optax.OptState) -> optax.OptState:
     """``opt_state`` with Adam's moment estimates (and their bias-correction count)
-    reset, its learning-rate schedule kept."""
+    reset, its injected learning rate kept."""
 
     def restart(node):
         if isinstance(node, optax.ScaleByAdamState):
@@ -293,9 +305,13 @@ def _iterate(state, frozen, objective, constraints, batch, optimizer, settings, 
     """One optimisation step, returned as a new state: one assignment by the caller
     commits the iteration, so a Ctrl-C finds the state before it or after it, never
     half of it, and saves that."""
+    opt_state = state.opt_state
+    if state.phase == "adam":
+        rate = settings.learning_rate_at(state.iteration, state.schedule_iterations)
+        opt_state = _with_learning_rate(opt_state, rate)
     step = _step(
         state.trainable,
-        state.opt_state,
+        opt_state,
         frozen,
         objective,
         constraints,
@@ -387,7 +403,7 @@ def optimize(
     final_state = state
     try:
         while state is not None:
-            optimizer = settings.scheduled_optimizer(state.phase, state.schedule_iterations)
+            optimizer = settings.optimizer(state.phase)
             iterations = settings.iterations(state.phase)
             while state.iteration < iterations and not _converged(state.history, state.phase, settings):
                 state = _iterate(state, frozen, objective, constraints, batch, optimizer, settings, start)
