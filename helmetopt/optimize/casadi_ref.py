@@ -12,6 +12,7 @@ import math
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .._validate import InputError
@@ -49,12 +50,12 @@ def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None
     n = problem.num_intervals
     speed, stroke = float(case.speed_m_s), float(case.stroke_m)
     force_scale, time_scale = float(case.constant_force_N), float(case.stopping_time_s)
-    reference = float(_constant_force_objective_m(problem, case))
-    state_scale = np.asarray(head.state_scale(stroke, speed))
+    numeric = {name: np.asarray(value) for name, value in _numeric_inputs(problem, case).items()}
+    reference = float(numeric["reference_m"])
+    state_scale = numeric["state_scale"]
     size = head.state_size
     low, high = problem.final_time_bounds
-
-    augmented, t = (np.asarray(m) for m in balanced_augmented_matrix(head))
+    augmented, t = numeric["augmented"], numeric["balancing"]
 
     opti = ca.Opti()
     force = opti.variable(n)  # F / F_c
@@ -68,28 +69,27 @@ def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None
     a_d = ca.diag(ca.DM(to_scaled)) @ step[:size, :size] @ ca.diag(ca.DM(1.0 / to_scaled))
     b_d = ca.diag(ca.DM(to_scaled)) @ step[:size, size] * force_scale
 
-    opti.subject_to(states[:, 0] == np.asarray(head.initial_state(speed)) / state_scale)
+    opti.subject_to(states[:, 0] == numeric["initial_state"] / state_scale)
     for k in range(n):
         opti.subject_to(states[:, k + 1] == a_d @ states[:, k] + b_d * force[k])
 
-    measure_row = np.asarray(head.linear_row(lambda state: problem.objective.measure_m(head, state)))
+    measure_row = numeric["measure_row"]
     node_samples = ca.mtimes(ca.DM((measure_row * state_scale)[None, :]), states) / reference
-    free_map = np.asarray(free_response_map(head, problem.free_response_s, problem.free_samples))
-    free_rows = np.einsum("i,mij,j->mj", measure_row, free_map, state_scale)
+    free_rows = np.einsum("i,mij,j->mj", measure_row, numeric["free_map"], state_scale)
     free_samples = ca.mtimes(ca.DM(free_rows), states[:, n]) / reference
     samples = problem.formulation.sampled(node_samples.T, free_samples)
-    stopped_row = np.asarray(head.linear_row(lambda state: problem.formulation.stopped_velocity_m_s(head, state)))
+    stopped_row = numeric["stopped_row"]
     opti.subject_to(ca.mtimes(ca.DM((stopped_row * state_scale / speed)[None, :]), states[:, n]) == 0)
     for constraint in problem.formulation.force_constraints(force):
         opti.subject_to(constraint <= 0)
     samples = ca.vertcat(*samples)
     opti.subject_to(opti.bounded(-bound, samples, bound))
-    stroke_row = np.asarray(head.linear_row(head.skull_position_m)) * state_scale / stroke
+    stroke_row = numeric["stroke_row"] * state_scale / stroke
     opti.subject_to(opti.bounded(0, ca.mtimes(ca.DM(stroke_row[None, :]), states[:, 1:]), 1))
     opti.subject_to(opti.bounded(low, final_time, high))
     opti.minimize(bound)
 
-    guess = np.asarray(simulate_zoh(head, speed, np.full(n, force_scale), time_scale))
+    guess = numeric["guess"]
     opti.set_initial(force, np.ones(n))
     opti.set_initial(final_time, 1.0)
     opti.set_initial(bound, 1.0)
@@ -113,5 +113,21 @@ def _summarise(problem: ForceOCP, case: ImpactCase, force_N, final_time_s) -> OC
 
 
 @eqx.filter_jit
-def _constant_force_objective_m(problem: ForceOCP, case: ImpactCase):
-    return problem.constant_force_objective_m(case)
+def _numeric_inputs(problem: ForceOCP, case: ImpactCase) -> dict:
+    """Every numeric array the transcription needs, in one compiled call (computed op by
+    op, each small JAX operation would compile on its own)."""
+    head = case.head
+    augmented, balancing = balanced_augmented_matrix(head)
+    n = problem.num_intervals
+    return {
+        "reference_m": problem.constant_force_objective_m(case),
+        "state_scale": head.state_scale(case.stroke_m, case.speed_m_s),
+        "augmented": augmented,
+        "balancing": balancing,
+        "initial_state": head.initial_state(case.speed_m_s),
+        "measure_row": head.linear_row(lambda state: problem.objective.measure_m(head, state)),
+        "free_map": free_response_map(head, problem.free_response_s, problem.free_samples),
+        "stopped_row": head.linear_row(lambda state: problem.formulation.stopped_velocity_m_s(head, state)),
+        "stroke_row": head.linear_row(head.skull_position_m),
+        "guess": simulate_zoh(head, case.speed_m_s, jnp.full(n, case.constant_force_N), case.stopping_time_s),
+    }
