@@ -99,9 +99,14 @@ def test_sweep_bad_input_is_one_line(args, needle, capsys):
 
 def _sweep_processes(tmp_path, *args, timeout_s=300):
     """``helmetopt sweep --processes ...`` in a fresh interpreter (its processes start
-    their own JAX), with stdout, stderr and the exit code."""
+    their own JAX), with stdout, stderr and the exit code. The processes use this run's
+    compilation cache (tests/conftest.py), so they load what this process compiled."""
+    import jax
+
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+    if jax.config.jax_compilation_cache_dir is not None:
+        env.update(HELMETOPT_NO_CACHE="0", HELMETOPT_CACHE_DIR=jax.config.jax_compilation_cache_dir)
     command = [sys.executable, "-m", "helmetopt", "sweep", *args]
     return subprocess.run(command, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=timeout_s)
 
@@ -109,6 +114,9 @@ def _sweep_processes(tmp_path, *args, timeout_s=300):
 @pytest.mark.slow
 def test_two_processes_merge_to_the_single_process_statistics(tmp_path):
     samples, chunk, seed = 32, 16, 3  # one chunk per process, the shape of the test above
+    single = run_sweep(
+        load_test_matrix(), sweep_metrics_for(lambda b: helmet_pads("foam", b)), samples, chunk, seed, progress=False
+    ).summary()
     result = _sweep_processes(
         tmp_path, "--processes", "2", "--samples", str(samples), "--chunk", str(chunk), "--seed", str(seed),
         "--helmet", "foam", "--out", "out", "--json",
@@ -117,9 +125,6 @@ def test_two_processes_merge_to_the_single_process_statistics(tmp_path):
     merged = json.loads(result.stdout)  # stdout is the one JSON object (Gloo's banner goes to stderr)
     assert merged["processes"] == 2 and merged["samples"] == samples
     assert json.loads((tmp_path / "out" / "sweep_summary.json").read_text())["metrics"] == merged["metrics"]
-    single = run_sweep(
-        load_test_matrix(), sweep_metrics_for(lambda b: helmet_pads("foam", b)), samples, chunk, seed, progress=False
-    ).summary()
     # Each process evaluates whole chunks, drawn from the same per-chunk generators and
     # run by the same compiled function as one process would, so every per-impact value
     # is the same; only the order of the floating-point sums differs (each process adds
