@@ -45,15 +45,6 @@ class SpringPad(AbstractPad):
         return self.spring.force_N(stroke_m, stroke_rate_m_s)
 
 
-class NoPad(AbstractPad):
-    """No pad force at all: only the (elastic) bottoming contact past the stroke."""
-
-    max_stroke_m: Float[Array, ""]
-
-    def force_N(self, stroke_m, stroke_rate_m_s):
-        return jnp.zeros_like(jnp.asarray(stroke_m, dtype=float))
-
-
 _drop = eqx.filter_jit(lambda impact, v: summarise(impact.simulate(v)))
 
 
@@ -113,7 +104,9 @@ def test_elastic_spring_returns_all_the_impact_energy():
 
 @pytest.mark.slow
 def test_bottoming_contact_alone_is_elastic():
-    summary = drop(RigidHead(MASS_KG), NoPad(jnp.asarray(0.01)), 3.0)
+    # A spring pad of zero stiffness: no pad force, and the same compiled drop as the
+    # spring pads above.
+    summary = drop(RigidHead(MASS_KG), SpringPad(LossySpring(0.0, 1.0), jnp.asarray(0.01)), 3.0)
     assert bool(summary.bottomed_out) and bool(summary.separated)
     assert float(summary.restitution) ** 2 == pytest.approx(1.0, abs=1e-6)
 
