@@ -125,12 +125,13 @@ def test_gradient_through_one_test_matches_finite_differences(matrix):
         return evaluate_test(matrix, index, pad, tight).hic15
 
     x = jnp.log(pad_for_test(pads, index).plateau_stress_Pa)
-    grad = jax.jit(jax.grad(objective))(x)
+    value_and_grad = jax.jit(jax.value_and_grad(objective))  # one compile for both sides
+    grad = value_and_grad(x)[1]
     # h = 1e-4: HIC15 bends sharply within 1e-3 of this stress (central differences at
     # h = 3e-3, 1e-3, 3e-4, 1e-4 gave 86.53, 86.56, 86.93, 86.99 against the gradient's
     # 86.99); at 1e-4 the solver's noise is ~rtol HIC / (h dHIC) ~ 2e-5 relative.
     h = 1e-4
-    central = (jax.jit(objective)(x + h) - jax.jit(objective)(x - h)) / (2 * h)
+    central = (value_and_grad(x + h)[0] - value_and_grad(x - h)[0]) / (2 * h)
     assert float(grad) == pytest.approx(float(central), rel=5e-4)
 
 
