@@ -41,6 +41,7 @@ def test_bric_risk_rejects_an_unknown_level():
         bric_risk(0.5, "AIS3+")
 
 
+@pytest.mark.slow
 def test_slowly_applied_constant_acceleration_gives_the_static_deflection():
     model = DamageModel()
     time_s = np.arange(3001) * 1e-3  # 3 s; the discretisation is exact at any step
@@ -67,6 +68,7 @@ def test_step_on_the_uncoupled_axis_overshoots_like_a_damped_oscillator():
     assert float(damage(time_s, history)) == pytest.approx(expected, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_first_order_hold_is_exact_against_a_tight_reference_integration():
     model = DamageModel()
     step_s = 1e-3  # coarse on purpose: the discretisation is exact for piecewise-linear input
@@ -173,6 +175,7 @@ def test_damage_ignores_the_sign_of_one_uncoupled_axis_or_of_all_three():
     assert abs(float(damage(time_s, alpha * np.array([1.0, 1.0, -1.0]))) / value - 1) > 1e-3
 
 
+@pytest.mark.slow
 def test_damage_is_jittable_and_its_gradient_matches_finite_differences():
     time_s = np.arange(301) * 1e-4
     rng = np.random.default_rng(2)

@@ -60,6 +60,7 @@ def test_invalid_designs_are_refused_as_evaluate_refuses_them(tmp_path, capsys, 
     assert fragment in evaluate
 
 
+@pytest.mark.slow
 def test_nothing_is_overwritten_unasked(tmp_path, capsys):
     path = _write(tmp_path)
     original = path.read_text()

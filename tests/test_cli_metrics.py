@@ -30,6 +30,7 @@ def run_json(argv, capsys):
     return json.loads(capsys.readouterr().out)
 
 
+@pytest.mark.slow
 def test_json_of_a_known_pulse(tmp_path, capsys):
     result = run_json(["metrics", "--csv", write_record(tmp_path)], capsys)
     assert result["peak_linear_accel_g"] == pytest.approx(100.0, rel=1e-12)

@@ -191,6 +191,7 @@ def test_checkpoint_header_and_parameters_are_checked_field_by_field(tmp_path, c
     assert "\n" not in str(error.value) and bad.read_bytes() == before  # refused, left unchanged
 
 
+@pytest.mark.slow
 def test_objective_term_the_scenario_cannot_compute_is_an_error():
     config = config_from_dict(
         {"scenario": {"kind": "drop", "head": "thim-ap", "num_samples": 256}, "objective": {"terms": {"damage": 1.0}}}

@@ -16,6 +16,7 @@ def simulate():
     return eqx.filter_jit(ho.DropImpact(ho.RigidHead(MASS_KG), pad).simulate)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("speed_m_s", [5.5, 7.4, 9.3])
 def test_constant_force_at_every_speed(simulate, speed_m_s):
     trajectory = simulate(speed_m_s)

@@ -10,6 +10,7 @@ from helmetopt.scenarios import drop_peaks_batch, drop_peaks_fixed_step
 from helmetopt.solvers import ExponentialDIRKSolver
 
 
+@pytest.mark.slow
 def test_drop_peaks_converge_at_least_at_second_order_to_the_tight_adaptive_drop():
     # The lateral THIM (0.25 kg skull, ~1 ms ringing period) is the stiffer of the two,
     # and the fastest drop the stiffest case (the 5.5 m/s case behaves the same; it is

@@ -28,6 +28,7 @@ def _thim_on_linear_pad(stiffness_N_m, damping_N_s_m):
     return head, system, combined
 
 
+@pytest.mark.slow
 def test_linear_pad_matches_exact_solution_with_second_order_convergence():
     head, system, combined = _thim_on_linear_pad(2.0e5, 300.0)
     y0 = head.initial_state(6.0)
@@ -52,6 +53,7 @@ def test_observations_are_states_at_step_ends():
     np.testing.assert_allclose(np.asarray(samples)[::20], exact, atol=1e-4 * np.abs(exact).max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("speed_m_s", [5.5, 9.3])
 def test_closed_form_damper_peaks_match_tight_adaptive_reference(speed_m_s):
     head = ho.THIM.anterior_posterior()

@@ -86,6 +86,7 @@ def test_angular_impulse_equals_moments_of_the_contact_and_neck_impulses(oc_leve
         assert abs(float(oc_lever_m * neck_impulse)) > 0.1 * abs(float(0.04 * contact_impulse))
 
 
+@pytest.mark.slow
 def test_centric_impact_rotates_the_head_only_through_the_oc_lever():
     """With the line through the CG, the head turns only because the neck holds it
     below the CG: not at all with the OC at the CG, and top-away-from-the-ram (theta

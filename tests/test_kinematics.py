@@ -76,6 +76,7 @@ def test_smooth_hic_lies_within_the_p_norm_bound_of_the_exact_one():
     assert smooth == pytest.approx(exact, rel=0.01)  # the stated objective tolerance
 
 
+@pytest.mark.slow
 def test_hic_gradients_follow_the_power_law_in_amplitude():
     # HIC(s a) = s^2.5 HIC(a), exactly for both (the p-norm is homogeneous too); the
     # smooth value is within 1 % of the exact one, so its gradient is held to 1 %.

@@ -45,6 +45,7 @@ def _read_deck(text: str) -> dict[str, list[list[list[str]]]]:
     return deck
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("units, length", [("SI", 1.0), ("mm-ms-kg", 1e3)])
 def test_deck_is_self_contained_and_its_numbers_round_trip(units, length):
     """Parts, sections, materials and curves reference each other by IDs from

@@ -51,6 +51,7 @@ def test_load_cell_moment_carries_the_shear_force_over_the_published_lever(repor
     assert float(jnp.max(jnp.abs(lever * response.shear_force_N))) > 1.0
 
 
+@pytest.mark.slow
 def test_a_neck_outside_the_corridor_fails_the_check():
     stiff = eqx.tree_at(lambda h: h.sagittal.flexion.stiffness_N_m_rad, HEAD_NECK, jnp.asarray(200.0))
     report = certification_report(stiff, load_pendulum_test("flexion"))

@@ -46,6 +46,7 @@ def _diffrax_zoh(head, speed, forces, final_time):
     return solution.ys
 
 
+@pytest.mark.slow
 def test_zoh_step_matches_adaptive_integration():
     forces = jnp.array([800.0, 2500.0, 0.0, 4000.0, 1200.0])
     exact = simulate_zoh(HEAD, 7.4, forces, 0.012)

@@ -15,6 +15,7 @@ from helmetopt.models.pads import default_knot_fractions
     raw=st.lists(st.floats(-20, 5), min_size=5, max_size=5),
     log_floor=st.floats(-16, -6),
 )
+@pytest.mark.slow
 def test_any_knot_parameters_give_positive_monotone_schedule_with_floor(raw, log_floor):
     orifice = ho.KnotOrifice(default_knot_fractions(6), raw, log_floor)
     fractions = np.linspace(-0.1, 1.1, 241)

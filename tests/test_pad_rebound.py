@@ -67,6 +67,7 @@ def predicted_restitution_squared(r, speed_m_s, width_m_s=UNLOADING_RATE_WIDTH_M
     return r + 2 * (1 - r) * (width_m_s / speed_m_s) ** 2 * (r * i_load + i_unload)
 
 
+@pytest.mark.slow
 def test_rigid_mass_on_fluid_damper_does_not_rebound():
     # F = 0 for v <= 0: nothing pushes the mass back, so it never leaves the damper.
     for speed in (3.2, 5.5):

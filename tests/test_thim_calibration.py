@@ -15,6 +15,7 @@ from helmetopt.optimize.zoh import constant_force_partition
 PAPER_MEAN_PCT = {"force": 96.24, "brain_dampers": 3.42, "residual": 0.34}
 
 
+@pytest.mark.slow
 def test_calibrated_partition_means_within_0_3_points():
     cases = paper_cases(("ap",))
     parts = jax.vmap(lambda c: constant_force_partition(c.head, c.speed_m_s, c.stroke_m))(cases)
