@@ -42,27 +42,44 @@ _SDIRK_GAMMA = 1.0 - 2.0**-0.5
 """Alexander's two-stage SDIRK (1977): L-stable, stiffly accurate, second order."""
 
 
-def _determinant(entries: list[list]) -> Array:
-    """Laplace expansion along the first row (K <= 3 here: at most 6 products); the
-    empty matrix's determinant is 1, so a 1 x 1 system's cofactor needs no special case."""
-    if not entries:
-        return 1.0
-    return sum(
-        (-1) ** j * entries[0][j] * _determinant([row[:j] + row[j + 1 :] for row in entries[1:]])
-        for j in range(len(entries))
-    )
+def _minor_determinants(entries: list[list]) -> Callable[[tuple[int, ...], tuple[int, ...]], Array]:
+    """``det(rows, columns)``: the determinant of the square submatrix of ``entries`` (a
+    K x K matrix as nested lists of scalars) on those rows and columns, by Laplace
+    expansion along its first row; the empty matrix's determinant is 1, so a 1 x 1
+    system's cofactor needs no special case.
+
+    Each minor is expanded once and reused: the determinant and the K^2 cofactors of the
+    adjugate share most of their minors, and expanding each afresh traces ~K! products
+    per cofactor (thousands of operations per solve at K = 4), which XLA would merge
+    again only after paying to trace, lower and optimise them.
+    """
+    cache = {}
+
+    def det(rows: tuple[int, ...], columns: tuple[int, ...]):
+        if not rows:
+            return 1.0
+        if (rows, columns) not in cache:
+            cache[rows, columns] = sum(
+                (-1) ** j * entries[rows[0]][column] * det(rows[1:], columns[:j] + columns[j + 1 :])
+                for j, column in enumerate(columns)
+            )
+        return cache[rows, columns]
+
+    return det
 
 
-def _adjugate_entries(matrix: Float[Array, "k k"]) -> tuple[list[list], list[list]]:
-    """``adj(M)`` and ``M`` of a tiny K x K matrix (K <= 3) as nested lists of scalar
-    entries, each entry of the adjugate a signed cofactor."""
+def _adjugate_and_determinant(matrix: Float[Array, "k k"]) -> tuple[list[list], Array]:
+    """``adj(M)`` of a tiny K x K matrix as nested lists of scalar entries, each a signed
+    cofactor, and ``det(M)``."""
     k = matrix.shape[0]
-    a = [[matrix[i, j] for j in range(k)] for i in range(k)]
+    det = _minor_determinants([[matrix[i, j] for j in range(k)] for i in range(k)])
+    every = tuple(range(k))
 
-    def minor(row, column):
-        return [r[:column] + r[column + 1 :] for i, r in enumerate(a) if i != row]
+    def without(index):
+        return every[:index] + every[index + 1 :]
 
-    return [[(-1) ** (i + j) * _determinant(minor(j, i)) for j in range(k)] for i in range(k)], a
+    adjugate = [[(-1) ** (i + j) * det(without(j), without(i)) for j in range(k)] for i in range(k)]
+    return adjugate, det(every, every)
 
 
 @jax.custom_jvp
@@ -72,7 +89,7 @@ def _solve_held(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[A
     residual), the right-hand side is not.
 
     Cramer's rule on scalar entries, ``x = adj(M) b / det(M)``: LAPACK calls under
-    ``vmap`` cost far more than the arithmetic at K <= 3, and on scalar entries
+    ``vmap`` cost far more than the arithmetic at K <= 4, and on scalar entries
     everything is elementwise over the batch. One divide in all: XLA keeps a divide with
     several users as a kernel of its own, so Gaussian elimination's 2K divides split a
     step into dozens of small kernels. A stage's Newton matrix is ``I + D G`` to first
@@ -80,9 +97,9 @@ def _solve_held(matrix: Float[Array, "k k"], rhs: Float[Array, " k"]) -> Float[A
     ``D = df/dw >= 0`` diagonal, so ``det >= 1`` up to the small stroke terms: no
     division by a small number.
     """
-    adjugate, entries = _adjugate_entries(matrix)
+    adjugate, determinant = _adjugate_and_determinant(matrix)
     k = rhs.shape[0]
-    return jnp.stack([sum(adjugate[i][j] * rhs[j] for j in range(k)) for i in range(k)]) / _determinant(entries)
+    return jnp.stack([sum(adjugate[i][j] * rhs[j] for j in range(k)) for i in range(k)]) / determinant
 
 
 @_solve_held.defjvp
@@ -94,8 +111,8 @@ def _solve_held_jvp(primals, tangents):
     # The matrix's tangent is dropped: the function holds it constant by definition.
     matrix, rhs = primals
     _, rhs_tangent = tangents
-    adjugate, entries = _adjugate_entries(jax.lax.stop_gradient(matrix))
-    inverse = jnp.stack([jnp.stack(row) for row in adjugate]) / _determinant(entries)
+    adjugate, determinant = _adjugate_and_determinant(jax.lax.stop_gradient(matrix))
+    inverse = jnp.stack([jnp.stack(row) for row in adjugate]) / determinant
     return _fused_matvec(inverse, rhs), _fused_matvec(inverse, rhs_tangent)
 
 
