@@ -1,26 +1,30 @@
 """Compile time of the optimisation step, split into tracing + lowering and XLA compile.
 
-Run: ``python benchmarks/bench_compile.py [--no-cache-check]`` (writes
-benchmarks/out/bench_compile.json). The step is :func:`helmetopt.optimize.loop._step`
-(the augmented Lagrangian's value and gradient over the batch, and the Adam update) on
-the problem of the default config (:func:`helmetopt.optimize.problem.build_problem` of
-``load_config(None)``: the 24-test matrix). ``_step.lower(...)`` traces the Python and
-lowers the jaxpr to StableHLO; ``.compile()`` is XLA's optimisation and code
-generation. The persistent compilation cache is not used here (JAX's default: off), so
-both are cold; a second ``lower`` of the same arguments shows how much of the tracing
-Equinox's own cache saves within one process.
+Run: ``python benchmarks/bench_compile.py`` (writes benchmarks/out/bench_compile.json).
+The step is :func:`helmetopt.optimize.loop._step` on the problem of the default config
+(:func:`helmetopt.optimize.problem.build_problem` of ``load_config(None)``: the 24-test
+matrix): :func:`~helmetopt.optimize.loop.evaluate_merit` (the augmented Lagrangian's
+metrics, value and gradient over the batch), the expensive program, then the Adam update
+in a small compiled call of its own. ``build_problem`` calibrates the objective with
+``evaluate_merit`` itself, so it holds that program's compile; the step's lowering and
+compile are timed here on a cleared cache (``jax.clear_caches()`` after
+``build_problem``) so that they are cold, and ``first_run_s`` is the first step after
+``build_problem`` as :func:`~helmetopt.optimize.loop.optimize` sees it (the cache kept).
+``evaluate_merit.lower(...)`` traces the Python and lowers the jaxpr to StableHLO;
+``.compile()`` is XLA's optimisation and code generation. The persistent compilation
+cache is not used here (JAX's default: off); a second ``lower`` of the same arguments
+shows how much of the tracing Equinox's own cache saves within one process.
 """
 
 import time
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 from _common import write
 
 import helmetopt  # noqa: F401
 from helmetopt.io.config import load_config
-from helmetopt.optimize.loop import _initial_state, _step
+from helmetopt.optimize.loop import _initial_state, _step, evaluate_merit, merit_inputs
 from helmetopt.optimize.problem import build_problem
 
 
@@ -35,8 +39,7 @@ def step_arguments(problem, settings) -> tuple:
         frozen,
         problem.objective,
         problem.constraints,
-        jnp.asarray(state.multipliers),
-        jnp.asarray(state.penalty),
+        *merit_inputs(state.multipliers, state.penalty),
         problem.batch,
         settings.scheduled_optimizer(state.phase, state.schedule_iterations),
     )
@@ -52,18 +55,21 @@ def main() -> None:
     config = load_config(None)
     (problem, build_s) = timed(lambda: build_problem(config))
     args = step_arguments(problem, config.optimizer)
-    lowered, lower_s = timed(lambda: _step.lower(*args))
-    _, relower_s = timed(lambda: _step.lower(*args))
-    compiled, compile_s = timed(lowered.compile)
+    result, first_run_s = timed(lambda: jax.block_until_ready(_step(*args)))
+    _, warm_run_s = timed(lambda: jax.block_until_ready(_step(*args)))
+    jax.clear_caches()
+    merit_args = (args[0], args[2], args[3], args[4], args[5], args[6], args[7])
+    lowered, lower_s = timed(lambda: evaluate_merit.lower(*merit_args))
+    _, relower_s = timed(lambda: evaluate_merit.lower(*merit_args))
+    _, compile_s = timed(lowered.compile)
     text = lowered.as_text()
-    result, first_run_s = timed(lambda: jax.block_until_ready(compiled(*args)))
-    _, warm_run_s = timed(lambda: jax.block_until_ready(compiled(*args)))
     payload = {
         "build_problem_s": build_s,
+        "first_run_s": first_run_s,
+        "to_iteration_0_s": build_s + first_run_s,
         "trace_and_lower_s": lower_s,
         "trace_and_lower_again_s": relower_s,
         "xla_compile_s": compile_s,
-        "first_run_s": first_run_s,
         "warm_step_s": warm_run_s,
         "stablehlo_chars": len(text),
         "stablehlo_lines": text.count("\n"),

@@ -6,7 +6,8 @@ from helmetopt.models.head import RigidHead
 from helmetopt.models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
 from helmetopt.models.pads.orifice import default_knot_fractions
 from helmetopt.optimize.batches import DropBatch
-from helmetopt.optimize.loop import OptimizerSettings
+from helmetopt.optimize.constraints import DesignConstraints
+from helmetopt.optimize.loop import OptimizerSettings, design_metrics
 from helmetopt.optimize.objectives import DesignObjective
 from helmetopt.optimize.parameters import DamperDesign, trainable_filter
 
@@ -24,7 +25,8 @@ def small_problem(stroke_bounds_m=(0.035, 0.040)):
         fractions, areas, DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2, [stroke], stroke_bounds_m, [0]
     )
     spec = trainable_filter(design, ("schedule", "area_scale", "stroke"))
-    objective = DesignObjective({"peak_force": 1.0, "stroke": 0.1}, np.ones(3)).calibrated(design, batch)
+    objective = DesignObjective({"peak_force": 1.0, "stroke": 0.1}, np.ones(3))
+    objective = objective.calibrated(design_metrics(design, spec, objective, DesignConstraints(), batch), design, batch)
     return design, spec, objective, batch
 
 

@@ -1,10 +1,14 @@
 """The optimisation loop: Adam with a warmup-cosine schedule, then optionally L-BFGS,
 on an augmented Lagrangian when the study has constraints.
 
-One ``eqx.filter_jit`` step per phase does value, gradient and update; only the
-trainable half of :func:`equinox.partition` is differentiated (docs/model.md section 9).
-The step is traced once per phase and reused (``step_trace_count`` reports its compiled
-specialisations).
+Each step is two compiled calls: :func:`evaluate_merit` (the metrics, objective, residuals
+and gradient at the current design; only the trainable half of :func:`equinox.partition`
+is differentiated, docs/model.md section 9) and the optimiser's update. The evaluation is
+the expensive program, so it is the one compiled program for a problem's shapes:
+:func:`design_metrics` reads the batch's metrics off it for calibrating the objective
+(:func:`~helmetopt.optimize.problem.build_problem`) and for scoring designs with the
+training batch, so neither compiles a forward pass of its own; it is traced once and
+reused (``step_trace_count`` reports its compiled specialisations).
 Runs are deterministic: no randomness anywhere, so a resumed run repeats an
 uninterrupted one step for step.
 
@@ -104,24 +108,62 @@ class OptimizerSettings:
 
 
 def step_trace_count() -> int:
-    """How many specialisations of the optimisation step this process holds compiled:
-    the size of the step's jit cache, one entry per distinct (shapes, static settings)
-    that traced it; equal settings and shapes reuse an entry. Read from JAX's cache
-    (``jax.clear_caches`` empties it), so the module keeps no counter of its own."""
-    return _step._cached._cache_size()
-
-
-def _loss(trainable, frozen, objective, batch):
-    return objective(eqx.combine(trainable, frozen), batch)
+    """How many specialisations of the optimisation step's evaluation this process holds
+    compiled: the size of :func:`evaluate_merit`'s jit cache, one entry per distinct
+    (shapes, static settings) that traced it; equal settings and shapes reuse an entry.
+    Read from JAX's cache (``jax.clear_caches`` empties it), so the module keeps no
+    counter of its own."""
+    return evaluate_merit._cached._cache_size()
 
 
 def _merit(trainable, frozen, objective, constraints, multipliers, penalty, batch):
-    """Augmented Lagrangian, with the objective and the residuals as auxiliaries."""
+    """Augmented Lagrangian, with the objective, the residuals and the metrics as auxiliaries."""
     design = eqx.combine(trainable, frozen)
     metrics = batch.evaluate(design.pads(batch.location_index))
     value = objective.value(metrics, design, batch)
     residuals = constraints.residuals(metrics, design)
-    return value + inequality_penalty(residuals, multipliers, penalty), (value, residuals)
+    return value + inequality_penalty(residuals, multipliers, penalty), (value, residuals, metrics)
+
+
+class MeritEvaluation(eqx.Module):
+    """The augmented Lagrangian at one design: its value ``merit``, the ``objective``, the
+    constraint ``residuals``, the batch's per-test ``metrics`` and the merit's gradient in
+    the trainable leaves."""
+
+    merit: Array
+    objective: Array
+    residuals: Array
+    metrics: dict[str, Array]
+    grad: DamperDesign
+
+
+@eqx.filter_jit
+def evaluate_merit(trainable, frozen, objective, constraints, multipliers, penalty, batch) -> MeritEvaluation:
+    """:class:`MeritEvaluation` at ``combine(trainable, frozen)``; ``multipliers`` [C] and
+    ``penalty`` as :func:`merit_inputs` makes them, so that every caller shares one
+    compiled program."""
+    (merit, (value, residuals, metrics)), grad = eqx.filter_value_and_grad(_merit, has_aux=True)(
+        trainable, frozen, objective, constraints, multipliers, penalty, batch
+    )
+    return MeritEvaluation(merit, value, residuals, metrics, grad)
+
+
+def merit_inputs(multipliers, penalty) -> tuple[Array, Array]:
+    """The augmented Lagrangian's multipliers [C] and penalty as :func:`evaluate_merit`
+    takes them: float64 arrays, never weakly typed, so a Python float and an array give
+    the same compiled program."""
+    return jnp.asarray(multipliers, dtype=float), jnp.asarray(penalty, dtype=float)
+
+
+def design_metrics(
+    design: DamperDesign, spec: DamperDesign, objective, constraints: DesignConstraints, batch: AbstractImpactBatch
+) -> dict[str, Array]:
+    """The batch's per-test metrics of ``design``, from the optimisation step's own compiled
+    evaluation (its gradient is computed and dropped: cheaper than compiling a forward pass
+    for a few calls)."""
+    trainable, frozen = eqx.partition(design, spec)
+    multipliers, penalty = merit_inputs(np.zeros(constraints.count(batch.num_tests, design.num_regions)), 1.0)
+    return evaluate_merit(trainable, frozen, objective, constraints, multipliers, penalty, batch).metrics
 
 
 class StepResult(eqx.Module):
@@ -137,19 +179,32 @@ class StepResult(eqx.Module):
 
 
 @eqx.filter_jit
-def _step(trainable, opt_state, frozen, objective, constraints, multipliers, penalty, batch, optimizer):
-    (merit, (value, residuals)), grad = eqx.filter_value_and_grad(_merit, has_aux=True)(
-        trainable, frozen, objective, constraints, multipliers, penalty, batch
-    )
+def _update(evaluation, trainable, opt_state, frozen, objective, constraints, multipliers, penalty, batch, optimizer):
+    grad = evaluation.grad
     updates, opt_state = optimizer.update(
         grad,
         opt_state,
         trainable,
-        value=merit,
+        value=evaluation.merit,
         grad=grad,
         value_fn=lambda p: _merit(p, frozen, objective, constraints, multipliers, penalty, batch)[0],
     )
-    return StepResult(eqx.apply_updates(trainable, updates), opt_state, value, residuals, optax.tree.norm(grad))
+    return StepResult(
+        eqx.apply_updates(trainable, updates),
+        opt_state,
+        evaluation.objective,
+        evaluation.residuals,
+        optax.tree.norm(grad),
+    )
+
+
+def _step(trainable, opt_state, frozen, objective, constraints, multipliers, penalty, batch, optimizer) -> StepResult:
+    """Value, gradient and update: :func:`evaluate_merit`, then the optimiser's update in
+    a compiled call of its own (small: Adam never calls ``value_fn``)."""
+    evaluation = evaluate_merit(trainable, frozen, objective, constraints, multipliers, penalty, batch)
+    return _update(
+        evaluation, trainable, opt_state, frozen, objective, constraints, multipliers, penalty, batch, optimizer
+    )
 
 
 @dataclasses.dataclass
@@ -299,8 +354,7 @@ def _iterate(state, frozen, objective, constraints, batch, optimizer, settings, 
         frozen,
         objective,
         constraints,
-        jnp.asarray(state.multipliers),
-        jnp.asarray(state.penalty),
+        *merit_inputs(state.multipliers, state.penalty),
         batch,
         optimizer,
     )
@@ -420,6 +474,9 @@ def optimize(
 
 
 def objective_gradient(design: DamperDesign, spec: DamperDesign, objective, batch) -> DamperDesign:
-    """Gradient of the objective with respect to the trainable leaves (None elsewhere)."""
+    """Gradient of the objective with respect to the trainable leaves (None elsewhere),
+    from the optimisation step's compiled evaluation without constraints."""
     trainable, frozen = eqx.partition(design, spec)
-    return eqx.filter_jit(eqx.filter_grad(_loss))(trainable, frozen, objective, batch)
+    constraints = DesignConstraints()
+    multipliers, penalty = merit_inputs(np.zeros(0), 1.0)
+    return evaluate_merit(trainable, frozen, objective, constraints, multipliers, penalty, batch).grad

@@ -43,9 +43,14 @@ TERMS = (*TERM_METRICS, *DESIGN_TERMS)
 
 
 def _term_per_test(name: str, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, " t"]:
+    """The term's per-test quantity; :class:`InputError` if it needs a metric the batch
+    does not compute (raised while the objective is traced, before anything runs)."""
     if name in DESIGN_TERMS:
         return DESIGN_TERMS[name](design, batch)
-    return metrics[TERM_METRICS[name]]
+    needed = TERM_METRICS[name]
+    if needed not in metrics:
+        raise InputError(f"objective term {name!r} needs metric {needed!r}, which this scenario does not compute")
+    return metrics[needed]
 
 
 @eqx.filter_jit
@@ -168,15 +173,6 @@ class DesignObjective(eqx.Module):
         self.test_weights = jnp.asarray(test_weights, dtype=float)
         self.scales = jnp.ones(len(self.names)) if scales is None else jnp.asarray(scales, dtype=float)
 
-    def check_batch(self, metric_names) -> None:
-        """Raise :class:`InputError` if a term needs a metric the scenario lacks."""
-        for name in self.names:
-            needed = TERM_METRICS.get(name)
-            if needed is not None and needed not in metric_names:
-                raise InputError(
-                    f"objective term {name!r} needs metric {needed!r}, which this scenario does not compute"
-                )
-
     def per_test(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, "k t"]:
         """Each term's per-test quantity."""
         return jnp.stack([_term_per_test(name, metrics, design, batch) for name in self.names])
@@ -192,9 +188,10 @@ class DesignObjective(eqx.Module):
     def __call__(self, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, ""]:
         return self.value(batch.evaluate(design.pads(batch.location_index)), design, batch)
 
-    def calibrated(self, design: DamperDesign, batch: AbstractImpactBatch) -> "DesignObjective":
-        """This objective with each term scaled by its value at ``design``."""
-        terms = self.aggregated(evaluate_design(design, batch), design, batch)
+    def calibrated(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> "DesignObjective":
+        """This objective with each term scaled by its value at ``design``, whose per-test
+        ``metrics`` on ``batch`` are given (e.g. :func:`~helmetopt.optimize.loop.design_metrics`)."""
+        terms = self.aggregated(metrics, design, batch)
         for name, term in zip(self.names, terms.tolist()):
             if not term > 0 or not jnp.isfinite(term):
                 raise InputError(

@@ -4,7 +4,6 @@ calibrated objective, constraints, and the closed-form design to compare against
 import dataclasses
 from collections.abc import Callable
 
-import equinox as eqx
 import numpy as np
 
 from .._validate import InputError
@@ -14,6 +13,7 @@ from ..scenarios.matrix import load_test_matrix
 from ..scenarios.sampling import with_random_impacts
 from .batches import AbstractImpactBatch, DropBatch, MatrixBatch
 from .constraints import DesignConstraints
+from .loop import design_metrics
 from .objectives import DesignObjective
 from .parameters import DamperDesign, trainable_filter
 
@@ -124,11 +124,13 @@ def build_problem(
     o = config.objective
     aggregation = config.objective.aggregation()
     objective = DesignObjective(o.terms, aggregation.test_weights(batch), aggregation)
-    objective.check_batch(eqx.filter_eval_shape(batch.evaluate, design.pads(batch.location_index)))
+    constraints = config.constraints.build()
+    # The optimisation step's own compiled evaluation, so that calibrating compiles
+    # nothing the first iteration does not reuse.
+    objective = objective.calibrated(design_metrics(design, spec, objective, constraints, batch), design, batch)
     closed_form = initial_design(
         dataclasses.replace(config, design=dataclasses.replace(d, initial="closed_form", per_region=False)),
         batch,
         design_head_mass_kg(config.scenario),
     )
-    constraints = config.constraints.build()
-    return DesignProblem(batch, design, spec, objective.calibrated(design, batch), constraints, closed_form)
+    return DesignProblem(batch, design, spec, objective, constraints, closed_form)

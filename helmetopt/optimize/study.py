@@ -21,7 +21,7 @@ from ..scenarios.sweep import SWEEP_SOLVER, run_sweep
 from ..solvers import solver_record
 from .batches import MatrixBatch
 from .constraints import worst_violation
-from .loop import OptimizationResult, optimize
+from .loop import OptimizationResult, design_metrics, optimize
 from .objectives import evaluate_design
 from .parameters import DamperDesign
 from .problem import DesignProblem, build_problem
@@ -124,7 +124,10 @@ def run_study(
     )
     progress("scoring the start, optimised and closed-form designs with the reporting solver")
     batch, objective = problem.batch, problem.objective
-    trained = {"initial": evaluate_design(problem.design, batch), "final": evaluate_design(result.design, batch)}
+    trained = {
+        label: design_metrics(design, problem.spec, objective, problem.constraints, batch)
+        for label, design in (("initial", problem.design), ("final", result.design))
+    }
     report = batch.for_reporting()
     designs = {"initial": problem.design, "final": result.design, "closed_form": problem.closed_form}
     reported = {label: evaluate_design(design, report) for label, design in designs.items()}
