@@ -307,17 +307,18 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
             # the contact forces at the observed state.
             return (y_next, (first, second)), (y_next, second)
 
-        def saved_block(carry, _):
-            carry, (ys, forces) = jax.lax.scan(
-                one_step, carry, None, length=self.save_every, unroll=min(self.save_every, 2)
-            )
-            observed = jax.vmap(observe)(ys, forces)
-            first = jax.tree.map(lambda leaf: leaf[0], observed)
-            return carry, (first, jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), observed))
-
+        # One scan over every step, observed afterwards: a scan of blocks around an
+        # unrolled scan of steps hands XLA the step body (the bulk of the program) once
+        # per unrolled step and again in reverse mode, and observing inside the loop
+        # runs the observation once per step instead of vectorised over all steps.
         blocks = self.num_steps // self.save_every
         no_force = jnp.zeros(k, dtype=y0.dtype)
-        (y, _), (samples, block_maxima) = jax.lax.scan(saved_block, (y0, (no_force, no_force)), None, length=blocks)
+        (y, _), (ys, forces) = jax.lax.scan(one_step, (y0, (no_force, no_force)), None, length=blocks * self.save_every)
+        observed = jax.tree.map(
+            lambda leaf: leaf.reshape(blocks, self.save_every, *leaf.shape[1:]), jax.vmap(observe)(ys, forces)
+        )
+        samples = jax.tree.map(lambda leaf: leaf[:, 0], observed)
+        block_maxima = jax.tree.map(lambda leaf: jnp.max(leaf, axis=1), observed)
         return y, samples, block_maxima
 
     def solve(self, model, y0, observe):
