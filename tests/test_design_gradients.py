@@ -1,17 +1,25 @@
 """Autodiff gradients of the design objective against central finite differences."""
 
 import equinox as eqx
+import numpy as np
 import pytest
 from design_problem import small_problem
 
-from helmetopt.optimize.loop import objective_gradient
+from helmetopt.optimize.constraints import DesignConstraints
+from helmetopt.optimize.loop import evaluate_merit, merit_inputs, objective_gradient
 
 
 @pytest.mark.slow
 def test_gradient_matches_central_differences():
     design, spec, objective, batch = small_problem()
     gradient = objective_gradient(design, spec, objective, batch)
-    value = eqx.filter_jit(lambda d: objective(d, batch))
+    multipliers, penalty = merit_inputs(np.zeros(0), 1.0)
+
+    def value(d):
+        """The objective from the same compiled evaluation as the gradient (no second compile)."""
+        trainable, frozen = eqx.partition(d, spec)
+        return evaluate_merit(trainable, frozen, objective, DesignConstraints(), multipliers, penalty, batch).objective
+
     h = 1e-5
     checks = [
         ("raw_log_area_steps", (0, 0), gradient.raw_log_area_steps[0, 0]),
