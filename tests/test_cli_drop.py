@@ -3,6 +3,7 @@
 import json
 
 import pytest
+from png_file import is_png
 
 from helmetopt.cli import main
 
@@ -57,7 +58,7 @@ def test_drop_plot_draws_the_simulated_histories(thim_drop):
     out, folder, drawn = thim_drop
     png = folder / "drop.png"
     assert out["plot_file"] == str(png)
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert is_png(png, min_bytes=20_000)
     time, force, stroke = drawn["time_s"], drawn["force_N"], drawn["stroke_m"]
     # The same samples the summary reduces: its peaks are their maxima, exactly.
     assert force.max() == out["peak_force_N"] and stroke.max() == out["stroke_used_m"]
@@ -78,7 +79,7 @@ def test_rigid_drop_peak_accel_matches_closed_form(capsys, tmp_path):
         capsys, "--head", "rigid", "--mass", "5.0", "--speed", "5.5", "--stroke", "0.04", "--plot", str(tmp_path)
     )
     assert out["max_relative_displacement_m"] is None
-    assert (tmp_path / "drop.png").read_bytes()[:4] == b"\x89PNG"  # three panels: no brain-skull motion
+    assert is_png(tmp_path / "drop.png")  # three panels: no brain-skull motion
     expected_g = 5.5**2 / (2 * 0.04) / 9.80665
     assert out["peak_accel_g"] == pytest.approx(expected_g, rel=0.01)
     assert out["head"]["skull_mass_kg"] == 5.0

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from png_file import is_png
 
 from helmetopt.cli import main
 
@@ -66,7 +67,7 @@ def test_plot_draws_per_location_means_of_the_reported_tests(beam_run):
     payload, folder, drawn = beam_run
     png = folder / "evaluate.png"
     assert payload["plot_file"] == str(png)
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert is_png(png, min_bytes=20_000)
     assert drawn["ticks"] == [
         "A (facemask)",
         "AP (facemask)",
@@ -187,7 +188,7 @@ def test_compare_reports_evaluate_s_numbers_and_their_differences(beam_json, cap
     assert code == 0
     compared = json.loads(out)
     png = tmp_path / "compare.png"
-    assert compared["plot_file"] == str(png) and png.read_bytes()[:4] == b"\x89PNG"
+    assert compared["plot_file"] == str(png) and is_png(png)
     assert compared["designs"] == ["beam", "beam (2)"]
     summary = compared["summary"]["beam"]
     assert summary["combined_metric"] == beam_json["combined_metric"]

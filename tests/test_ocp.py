@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
+from png_file import is_png
 
 import helmetopt  # noqa: F401  (float64)
 from helmetopt import InputError
@@ -217,7 +218,7 @@ def test_cli_json_keys_and_plot(capsys, tmp_path, monkeypatch):
     payload = json.loads(capsys.readouterr().out)
     png = tmp_path / "ocp_force.png"
     assert payload["plot_file"] == str(png)
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    assert is_png(png, min_bytes=10_000)
     # The profile drawn is the one reported, against M v0^2 / (2D) held for 2D / v0.
     assert drawn["force_N"].tolist() == payload["force_N"] and drawn["time_s"].tolist() == payload["time_s"]
     assert drawn["constant_force_N"] == pytest.approx((0.25 + 4.09) * 5.5**2 / (2 * 0.05), rel=1e-12)

@@ -5,6 +5,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from png_file import is_png
 
 import helmetopt  # noqa: F401
 from helmetopt._validate import InputError
@@ -130,7 +131,7 @@ def test_fit_pad_cli_writes_the_fit_its_errors_and_a_plot(records, tmp_path, cap
         assert entry["value"] == pytest.approx(float(getattr(start, name)), rel=1e-12)
         assert 0 < entry["standard_error"] < entry["value"]
     assert json.loads((tmp_path / "fit.json").read_text())["fitted"] == out["fitted"]
-    assert (tmp_path / "fit.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert is_png(tmp_path / "fit.png")
 
 
 def test_csv_columns_are_mapped_and_a_bad_row_is_named(tmp_path):

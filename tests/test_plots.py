@@ -8,6 +8,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+from png_file import is_png
 
 from helmetopt.io.plots import (
     plot_drop,
@@ -20,12 +21,7 @@ from helmetopt.io.plots import (
     plot_schedule,
 )
 
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def _is_png(path: Path) -> bool:
-    return path.read_bytes()[:8] == PNG_SIGNATURE and path.stat().st_size > 1000
 
 
 def test_every_plot_writes_a_png(tmp_path):
@@ -55,7 +51,7 @@ def test_every_plot_writes_a_png(tmp_path):
     plot_location_bars(tmp_path / "bars.png", ["A (facemask)", "C (shell)"], bars, ["damage"], "bars")
     plot_ocp_force(tmp_path / "ocp.png", np.linspace(0, 0.01, 5), [1e3, 2e3, 2e3, 1e3], 1.5e3, 0.011, "ocp")
     for name in ("schedule", "force", "history", "metrics", "neck", "rigid_drop", "bars", "ocp"):
-        assert _is_png(tmp_path / f"{name}.png"), name
+        assert is_png(tmp_path / f"{name}.png"), name
 
 
 def test_importing_the_package_sets_no_matplotlib_state():
