@@ -1,3 +1,4 @@
+import collections
 import os
 import tempfile
 from pathlib import Path
@@ -27,3 +28,14 @@ def _share_compilations_between_workers() -> None:
 
 
 _share_compilations_between_workers()
+
+
+def pytest_collection_modifyitems(config, items):
+    """Files with the most slow tests first. pytest-xdist (``--dist loadfile
+    --no-loadscope-reorder``, pyproject.toml) hands out whole files in this order, so
+    the long files start first and the quick ones fill in at the end (longest first);
+    its default order, by number of tests, sends the files of one long optimisation
+    last, and one worker then runs them while the other idles."""
+    slow = collections.Counter(item.path for item in items if item.get_closest_marker("slow"))
+    collected = {path: i for i, path in enumerate(dict.fromkeys(item.path for item in items))}
+    items.sort(key=lambda item: (-slow[item.path], collected[item.path]))
