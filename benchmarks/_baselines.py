@@ -14,7 +14,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from _common import RTOL_LADDER, matched_rtol, scipy_loop, worst_relative_error
+from _common import RTOL_LADDER, ladder_result, scipy_loop, worst_relative_error
 from jaxtyping import Array, Float
 
 from helmetopt.solvers import AbstractImpactSolver, ExponentialDIRKSolver, ImpactSolution, LinearContactSystem
@@ -96,12 +96,10 @@ def scipy_ladder(
         print(f"{method} rtol {rtol:.0e}: worst peak-metric error {errors[rtol]:.2e}", flush=True)
         if errors[rtol] <= target_error:
             break
-    rtol, matched = matched_rtol(errors, target_error)
+    result = ladder_result(errors, target_error)
+    rtol = result["rtol"]
     return {
-        "errors_by_rtol": {f"{r:.0e}": e for r, e in errors.items()},
-        "rtol": rtol,
-        "worst_error": errors[rtol],
-        "matched": matched,
+        **result,
         # Matched at the loosest rung: a looser tolerance might match too.
         "loosest_rung": rtol == max(ladder),
         "loop": loop if rtol == list(errors)[-1] else scipy_loop(problems, horizon_s, t_eval, method, rtol),

@@ -144,6 +144,18 @@ def matched_rtol(errors_by_rtol: dict[float, float], target_error: float) -> tup
     return min(errors_by_rtol), False
 
 
+def ladder_result(errors_by_rtol: dict[float, float], target_error: float) -> dict:
+    """A tolerance ladder's record: every error tried (by rtol), the chosen rtol
+    (:func:`matched_rtol`), its worst error and whether it matched the target."""
+    rtol, matched = matched_rtol(errors_by_rtol, target_error)
+    return {
+        "errors_by_rtol": {f"{r:.0e}": e for r, e in errors_by_rtol.items()},
+        "rtol": rtol,
+        "worst_error": errors_by_rtol[rtol],
+        "matched": matched,
+    }
+
+
 def worst_relative_error(values: dict, reference: dict) -> float:
     """Largest ``|value / reference - 1|`` over every entry of every named array."""
     return max(float(np.max(np.abs(np.asarray(values[k]) / np.asarray(reference[k]) - 1))) for k in reference)

@@ -47,7 +47,7 @@ from jax.flatten_util import ravel_pytree
 
 import helmetopt  # noqa: F401
 from _baselines import Kvaerno5Solver, TabulatedSolver, scipy_ladder
-from _common import RTOL_LADDER, SCIPY_METHODS, best_time_s, first_call_s, matched_rtol, worst_relative_error, write
+from _common import RTOL_LADDER, SCIPY_METHODS, best_time_s, first_call_s, ladder_result, worst_relative_error, write
 from bench_accuracy import METRICS, same_grid_reference
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.solvers import ImpactorSolver, LinearContactSystem
@@ -121,15 +121,8 @@ def kvaerno_ladder(matrix, pads, reference: dict, target_error: float, ladder) -
         print(f"Kvaerno5 rtol {rtol:.0e}: worst peak-metric error {errors[rtol]:.2e}", flush=True)
         if errors[rtol] <= target_error:
             break
-    rtol, matched = matched_rtol(errors, target_error)
-    return {
-        "errors_by_rtol": {f"{r:.0e}": e for r, e in errors.items()},
-        "rtol": rtol,
-        "worst_error": errors[rtol],
-        "matched": matched,
-        "forward": forwards[rtol],
-        "forward_compile_s": compile_s[rtol],
-    }
+    result = ladder_result(errors, target_error)
+    return {**result, "forward": forwards[result["rtol"]], "forward_compile_s": compile_s[result["rtol"]]}
 
 
 def reported_forward(matrix, solver):
