@@ -1,24 +1,21 @@
 """Autodiff gradients of the design objective against central finite differences."""
 
 import equinox as eqx
-import numpy as np
 import pytest
 from design_problem import small_problem
 
 from helmetopt.optimize.constraints import DesignConstraints
-from helmetopt.optimize.loop import evaluate_merit, merit_inputs, objective_gradient
+from helmetopt.optimize.loop import design_metrics, objective_gradient
 
 
 @pytest.mark.slow
 def test_gradient_matches_central_differences():
     design, spec, objective, batch = small_problem()
     gradient = objective_gradient(design, spec, objective, batch)
-    multipliers, penalty = merit_inputs(np.zeros(0), 1.0)
 
     def value(d):
         """The objective from the same compiled evaluation as the gradient (no second compile)."""
-        trainable, frozen = eqx.partition(d, spec)
-        return evaluate_merit(trainable, frozen, objective, DesignConstraints(), multipliers, penalty, batch).objective
+        return objective.value(design_metrics(d, spec, objective, DesignConstraints(), batch), d, batch)
 
     h = 1e-5
     checks = [
