@@ -92,6 +92,16 @@ def test_thim_on_fluid_damper_rebounds_only_with_energy_left_in_the_head():
     assert 0.0 < e < 1.0
     assert float(summary.rebound_end_s) > float(summary.duration_s) + 0.02
     assert rebound_energy <= float(summary.residual_energy_J) * (1 + 1e-6)
+    # Without its rebound solve (the optimiser's drops) the drop is the same up to the
+    # stop and through the free response, and says it has no rebound.
+    pad = FluidDamper.constant_force(head.total_mass_kg, 0.035)
+    alone = _drop(DropImpact(head, pad, num_samples=256, solve_rebound=False), jnp.asarray(speed))
+    rebound = {"rebound_speed_m_s", "restitution", "separated", "rebound_end_s"}
+    for name, value in vars(summary).items():
+        if name not in rebound:
+            np.testing.assert_allclose(getattr(alone, name), value, rtol=1e-12, atol=0, err_msg=name)
+    assert np.isnan([alone.restitution, alone.rebound_speed_m_s, alone.rebound_end_s]).all()
+    assert not bool(alone.separated)
 
 
 @pytest.mark.slow

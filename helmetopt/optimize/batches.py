@@ -89,7 +89,10 @@ class DropBatch(AbstractImpactBatch):
         self.peak_sharpness = jnp.asarray(peak_sharpness, dtype=float)
 
     def _impact(self, pad: AbstractPad) -> DropImpact:
-        return DropImpact(self.head, pad, num_samples=self.num_samples, rtol=self.rtol, atol=self.atol)
+        # The optimiser's metrics never read the rebound (see DropImpact.solve_rebound).
+        return DropImpact(
+            self.head, pad, num_samples=self.num_samples, rtol=self.rtol, atol=self.atol, solve_rebound=False
+        )
 
     def trajectories(self, pads: AbstractPad) -> DropTrajectory:
         """Full drop trajectories per test (for plots), stacked along the test axis."""

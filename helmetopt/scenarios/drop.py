@@ -129,7 +129,10 @@ class DropImpact(eqx.Module):
 
     ``num_samples`` points cover impact and free response uniformly; tolerances are
     relative/absolute on the state [m, m/s, J]. ``rebound_horizon_s`` [s] caps the
-    rebound solve after the stop (see the module docstring).
+    rebound solve after the stop (see the module docstring). With ``solve_rebound``
+    false the rebound is not solved and its fields are NaN (``separated`` false): for
+    callers that never read it, such as the design optimiser, since differentiating
+    the drop traces every solve in it even where XLA later drops the unused one.
     """
 
     head: AbstractHead
@@ -143,6 +146,7 @@ class DropImpact(eqx.Module):
     atol: float = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.atol)
     max_steps: int = eqx.field(static=True, default=65536)
     rebound_horizon_s: float = eqx.field(static=True, default=0.5)
+    solve_rebound: bool = eqx.field(static=True, default=True)
 
     def contact_force_N(self, stroke_m: ArrayLike, stroke_rate_m_s: ArrayLike) -> Float[Array, ""]:
         """Force [N] on the skull at pad compression ``stroke_m`` [m] and its rate
@@ -204,14 +208,22 @@ class DropImpact(eqx.Module):
         def separated(t, y, args, **kwargs):
             return head.skull_position_m(y[0])
 
-        # From the stop, not from the free response's end, so that a separation within
-        # the free-response window is found too.
-        leave = diffrax.Event(separated, root_finder=optx.Newton(rtol=1e-10, atol=1e-12), direction=False)
-        rebound = self._solve(t_end_impact, t_end_impact + self.rebound_horizon_s, y_end_impact, leave)
-        y_rebound = jax.tree.map(lambda leaf: leaf[-1], rebound.ys)
-        # The pad only pushes, so the centre of mass's velocity never rises again: its
-        # speed away from the pad at separation is the rebound speed.
-        rebound_speed = jnp.maximum(-head.centre_of_mass_velocity_m_s(y_rebound[0]), 0.0)
+        if self.solve_rebound:
+            # From the stop, not from the free response's end, so that a separation
+            # within the free-response window is found too.
+            leave = diffrax.Event(separated, root_finder=optx.Newton(rtol=1e-10, atol=1e-12), direction=False)
+            rebound = self._solve(t_end_impact, t_end_impact + self.rebound_horizon_s, y_end_impact, leave)
+            y_rebound = jax.tree.map(lambda leaf: leaf[-1], rebound.ys)
+            # The pad only pushes, so the centre of mass's velocity never rises again:
+            # its speed away from the pad at separation is the rebound speed.
+            rebound_speed = jnp.maximum(-head.centre_of_mass_velocity_m_s(y_rebound[0]), 0.0)
+            separated_pad = rebound.result == diffrax.RESULTS.event_occurred
+            rebound_ok = separated_pad | (rebound.result == diffrax.RESULTS.successful)
+            rebound_speed = jnp.where(rebound_ok, rebound_speed, jnp.nan)
+            rebound_end = rebound.ts[-1]
+        else:
+            rebound_speed = rebound_end = jnp.full_like(speed, jnp.nan)
+            separated_pad = jnp.zeros_like(speed, dtype=bool)
 
         time = jnp.linspace(0.0, t_end_impact + self.free_response_s, self.num_samples)
 
@@ -233,11 +245,8 @@ class DropImpact(eqx.Module):
         ok = (impact_ended | (impact.result == diffrax.RESULTS.successful)) & (
             free.result == diffrax.RESULTS.successful
         )
-        # Kept out of ``ok``, so that callers that never read the rebound (the optimiser's
-        # drop batch) never run its solve: XLA drops it as dead code.
-        separated_pad = rebound.result == diffrax.RESULTS.event_occurred
-        rebound_ok = separated_pad | (rebound.result == diffrax.RESULTS.successful)
-        rebound_speed = jnp.where(rebound_ok, rebound_speed, jnp.nan)
+        # The rebound is kept out of ``ok``, so that a forward caller that never reads it
+        # never runs its solve: XLA drops it as dead code.
         stroke = jax.vmap(head.skull_position_m)(head_states)
         g = STANDARD_GRAVITY_M_S2
         return DropTrajectory(
@@ -263,7 +272,7 @@ class DropImpact(eqx.Module):
             rebound_speed_m_s=rebound_speed,
             restitution=rebound_speed / speed,
             separated=separated_pad,
-            rebound_end_s=rebound.ts[-1],
+            rebound_end_s=rebound_end,
         )
 
 
