@@ -1,6 +1,7 @@
 """Rigid head on the paper's constant-force fluid damper: F = M v0^2 / (2D) (eq. 7)."""
 
 import equinox as eqx
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -10,10 +11,19 @@ STROKE_M = 0.040
 MASS_KG = ho.HYBRID_III_HEAD_MASS_KG
 
 
+_simulate = eqx.filter_jit(lambda impact, speed_m_s: impact.simulate(speed_m_s))
+"""One compile for every speed and pad here: the speed is an array (a Python float would be
+a static argument, compiled once per value) and the pad an argument."""
+
+
+def _drop(pad, speed_m_s):
+    return _simulate(ho.DropImpact(ho.RigidHead(MASS_KG), pad), jnp.asarray(speed_m_s, dtype=float))
+
+
 @pytest.fixture(scope="module")
 def simulate():
     pad = ho.FluidDamper.constant_force(MASS_KG, STROKE_M)
-    return eqx.filter_jit(ho.DropImpact(ho.RigidHead(MASS_KG), pad).simulate)
+    return lambda speed_m_s: _drop(pad, speed_m_s)
 
 
 @pytest.mark.slow
@@ -50,7 +60,7 @@ def test_undersized_orifice_schedule_bottoms_out_without_nan():
     """A damper sized for half the head mass cannot stop it: it bottoms out, and the
     stiff contact still gives finite numbers and a flag."""
     pad = ho.FluidDamper.constant_force(0.5 * MASS_KG, STROKE_M)
-    trajectory = eqx.filter_jit(ho.DropImpact(ho.RigidHead(MASS_KG), pad).simulate)(9.3)
+    trajectory = _drop(pad, 9.3)
     assert bool(trajectory.solver_succeeded)
     assert bool(trajectory.bottomed_out)
     assert np.all(np.isfinite(np.asarray(trajectory.force_N)))

@@ -34,7 +34,9 @@ def test_energy_is_conserved(head, speed_m_s):
 def test_centre_of_mass_stops_when_pad_work_equals_kinetic_energy_for_rigid_head():
     head = ho.RigidHead(4.54)
     pad = ho.FluidDamper.constant_force(4.54, 0.04)
-    t = eqx.filter_jit(ho.DropImpact(head, pad).simulate)(7.4)
+    # The drop of tests/test_drop_closed_form.py, written the same way (the speed an
+    # array): the run's shared XLA cache then serves its compilation.
+    t = eqx.filter_jit(lambda impact, speed_m_s: impact.simulate(speed_m_s))(ho.DropImpact(head, pad), jnp.asarray(7.4))
     assert float(t.brain_dissipated_J) == 0.0
     assert float(t.pad_work_J + t.residual_energy_J) == pytest.approx(float(t.initial_energy_J), rel=1e-6)
     assert float(t.residual_energy_J) < 1e-5 * float(t.initial_energy_J)

@@ -91,7 +91,13 @@ class DropBatch(AbstractImpactBatch):
     def _impact(self, pad: AbstractPad) -> DropImpact:
         # The optimiser's metrics never read the rebound (see DropImpact.solve_rebound).
         return DropImpact(
-            self.head, pad, num_samples=self.num_samples, rtol=self.rtol, atol=self.atol, solve_rebound=False
+            self.head,
+            pad,
+            num_samples=self.num_samples,
+            rtol=self.rtol,
+            atol=self.atol,
+            max_steps=TRAINING_DROP_SETTINGS.max_steps,
+            solve_rebound=False,
         )
 
     def trajectories(self, pads: AbstractPad) -> DropTrajectory:

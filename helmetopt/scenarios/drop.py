@@ -32,22 +32,27 @@ from ..models.pads.base import AbstractPad, BottomingContact, pad_bottomed_out
 
 
 class DropSolverSettings(NamedTuple):
-    """Output samples and the solver's relative/absolute tolerances [m, m/s, J] of a drop."""
+    """Output samples, the solver's relative/absolute tolerances [m, m/s, J] and its step
+    limit per solve of a drop (a solve that reaches it reports a solver failure)."""
 
     num_samples: int
     rtol: float
     atol: float
+    max_steps: int = 65536
 
 
 REPORTING_DROP_SETTINGS = DropSolverSettings(num_samples=2048, rtol=1e-9, atol=1e-12)
 """For a drop that is solved once and reported (:class:`DropImpact`'s defaults,
 ``helmetopt drop``): tight, since it costs one forward solve."""
 
-TRAINING_DROP_SETTINGS = DropSolverSettings(num_samples=1024, rtol=1e-8, atol=1e-11)
+TRAINING_DROP_SETTINGS = DropSolverSettings(num_samples=1024, rtol=1e-8, atol=1e-11, max_steps=4096)
 """For the design optimiser's drops (:class:`~helmetopt.optimize.batches.DropBatch`, the
 config's ``[scenario]``), each solved and differentiated at every step: looser, for
 speed. The two sets are not interchangeable; docs/model.md section 9 gives the
-difference they make to the metrics."""
+difference they make to the metrics. The step limit is lower because the reverse pass
+carries dense-output buffers of ``max_steps`` entries per solve, so the limit, not the
+steps taken, sets the cost of a gradient; docs/model.md section 9 gives the step counts
+it covers."""
 
 PAD_PIECE_DROP_SETTINGS = DropSolverSettings(num_samples=1024, rtol=1e-7, atol=1e-10)
 """For the pad pieces' drop tests (:mod:`~helmetopt.scenarios.pad_drop`, paper Figs. 7-8),
@@ -144,7 +149,7 @@ class DropImpact(eqx.Module):
     num_samples: int = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.num_samples)
     rtol: float = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.rtol)
     atol: float = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.atol)
-    max_steps: int = eqx.field(static=True, default=65536)
+    max_steps: int = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.max_steps)
     rebound_horizon_s: float = eqx.field(static=True, default=0.5)
     solve_rebound: bool = eqx.field(static=True, default=True)
 
