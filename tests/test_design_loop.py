@@ -195,10 +195,33 @@ def test_checkpoint_header_and_parameters_are_checked_field_by_field(tmp_path, c
     assert "\n" not in str(error.value) and bad.read_bytes() == before  # refused, left unchanged
 
 
-@pytest.mark.slow
 def test_objective_term_the_scenario_cannot_compute_is_an_error():
+    """Refused from the batch's declared metric names, before the drop is traced (this
+    took ~9 s of tracing when the error came from the traced objective)."""
     config = config_from_dict(
         {"scenario": {"kind": "drop", "head": "thim-ap", "num_samples": 256}, "objective": {"terms": {"damage": 1.0}}}
     )
-    with pytest.raises(InputError, match="'damage'"):
+    with pytest.raises(InputError, match="'damage' needs metric 'smooth_damage'"):
         build_problem(config)
+
+
+@pytest.mark.parametrize("kind", ["drop", "matrix"])
+def test_a_batch_declares_the_metrics_it_evaluates(kind):
+    """``metric_names`` are exactly the keys ``evaluate`` returns (its shapes, from a trace
+    that runs nothing), and hold every smooth metric an objective term reads there."""
+    import equinox as eqx
+    import jax
+
+    from helmetopt.optimize.objectives import TERM_METRICS
+    from helmetopt.optimize.problem import build_batch, design_head_mass_kg, initial_design
+
+    config = config_from_dict({"scenario": {"kind": kind, "head": "rigid"}} if kind == "drop" else {})
+    batch = build_batch(config)
+    design = initial_design(config, batch, design_head_mass_kg(config.scenario))
+    shapes = eqx.filter_eval_shape(batch.evaluate, design.pads(batch.location_index))
+    assert sorted(shapes) == sorted(batch.metric_names)
+    assert all(leaf.shape == (batch.num_tests,) for leaf in jax.tree.leaves(shapes))
+    readable = {"drop": {"peak_force", "hic15", "relative_displacement"}, "matrix": set(TERM_METRICS) - {"peak_force"}}[
+        kind
+    ]
+    assert {term for term, metric in TERM_METRICS.items() if metric in batch.metric_names} == readable

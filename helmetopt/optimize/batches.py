@@ -33,6 +33,13 @@ class AbstractImpactBatch(eqx.Module):
     def evaluate(self, pads: AbstractPad) -> dict[str, Float[Array, " t"]]:
         """Per-test metrics for pads stacked along a leading test axis [T]."""
 
+    @property
+    @abc.abstractmethod
+    def metric_names(self) -> tuple[str, ...]:
+        """The keys of :meth:`evaluate`'s result, known without simulating anything (so
+        that an objective or a constraint on a metric the batch lacks is refused before
+        a slow trace)."""
+
     @abc.abstractmethod
     def for_reporting(self) -> "AbstractImpactBatch":
         """The same impacts simulated as reported numbers are (``helmetopt evaluate``)."""
@@ -107,6 +114,10 @@ class DropBatch(AbstractImpactBatch):
     def evaluate(self, pads):
         return jax.vmap(lambda t: _drop_metrics(t, self.peak_sharpness))(self.trajectories(pads))
 
+    @property
+    def metric_names(self):
+        return tuple(_DROP_METRICS)
+
     def for_reporting(self):
         return self  # one adaptive solver, at the configured tolerances
 
@@ -114,20 +125,27 @@ class DropBatch(AbstractImpactBatch):
         return {"name": "DropImpact (Tsit5, adaptive)", "step_s": None, "rtol": self.rtol, "atol": self.atol}
 
 
+_DROP_METRICS = {
+    "peak_force_N": lambda summary, trajectory, sharpness: summary.peak_force_N,
+    "smooth_peak_force_N": lambda summary, trajectory, sharpness: smooth_max(trajectory.force_N, sharpness),
+    "hic15": lambda summary, trajectory, sharpness: summary.hic15,
+    # The exact HIC over samples is already differentiable almost everywhere.
+    "smooth_hic15": lambda summary, trajectory, sharpness: summary.hic15,
+    "max_relative_displacement_m": lambda summary, trajectory, sharpness: summary.max_relative_displacement_m,
+    "smooth_max_relative_displacement_m": (
+        lambda summary, trajectory, sharpness: summary.smooth_max_relative_displacement_m
+    ),
+    "stroke_used_m": lambda summary, trajectory, sharpness: summary.stroke_used_m,
+    "bottomed_out": lambda summary, trajectory, sharpness: summary.bottomed_out,
+    "solver_succeeded": lambda summary, trajectory, sharpness: summary.solver_succeeded & summary.impact_ended,
+}
+"""A drop batch's metrics: name -> its value from the drop's summary, trajectory and
+smooth-peak sharpness."""
+
+
 def _drop_metrics(trajectory: DropTrajectory, peak_sharpness: Float[Array, ""]) -> dict[str, Float[Array, ""]]:
     summary = summarise(trajectory)
-    return {
-        "peak_force_N": summary.peak_force_N,
-        "smooth_peak_force_N": smooth_max(trajectory.force_N, peak_sharpness),
-        "hic15": summary.hic15,
-        # The exact HIC over samples is already differentiable almost everywhere.
-        "smooth_hic15": summary.hic15,
-        "max_relative_displacement_m": summary.max_relative_displacement_m,
-        "smooth_max_relative_displacement_m": summary.smooth_max_relative_displacement_m,
-        "stroke_used_m": summary.stroke_used_m,
-        "bottomed_out": summary.bottomed_out,
-        "solver_succeeded": summary.solver_succeeded & summary.impact_ended,
-    }
+    return {name: metric(summary, trajectory, peak_sharpness) for name, metric in _DROP_METRICS.items()}
 
 
 class MatrixBatch(AbstractImpactBatch):
@@ -175,15 +193,27 @@ class MatrixBatch(AbstractImpactBatch):
     def evaluate(self, pads):
         metrics = evaluate_matrix(self.matrix, pads, self.solver)
         exact = {name: getattr(metrics, name) for name in MatrixMetrics.__dataclass_fields__}
-        exact["peak_force_N"] = metrics.peak_contact_force_N  # the drop batch's name, for ceilings
+        exact |= {alias: getattr(metrics, name) for alias, name in _MATRIX_ALIASES.items()}
         smooth = exact | {
             "peak_angular_accel_rad_s2": metrics.smooth_peak_angular_accel_rad_s2,
             "hic15": metrics.smooth_hic15,
         }
         risk = RISK_FUNCTIONS[self.risk_function]
-        for prefix, values in (("", exact), ("smooth_", smooth)):
+        for prefix, values in zip(_MATRIX_SCORE_PREFIXES, (exact, smooth)):
             exact[prefix + "combined_metric"] = jax.vmap(combined_metric)(
                 values["peak_angular_accel_rad_s2"], values["peak_angular_velocity_rad_s"], values["hic15"]
             )
             exact[prefix + "concussion_risk"] = risk.probability(values)
         return exact
+
+    @property
+    def metric_names(self):
+        scores = [prefix + name for prefix in _MATRIX_SCORE_PREFIXES for name in ("combined_metric", "concussion_risk")]
+        return (*MatrixMetrics.__dataclass_fields__, *_MATRIX_ALIASES, *scores)
+
+
+_MATRIX_ALIASES = {"peak_force_N": "peak_contact_force_N"}
+"""Matrix metrics also given under the drop batch's name (for the force ceiling)."""
+
+_MATRIX_SCORE_PREFIXES = ("", "smooth_")
+"""The per-test Combined Metric and concussion risk, from the exact and the smooth peaks."""

@@ -43,14 +43,11 @@ TERMS = (*TERM_METRICS, *DESIGN_TERMS)
 
 
 def _term_per_test(name: str, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, " t"]:
-    """The term's per-test quantity; :class:`InputError` if it needs a metric the batch
-    does not compute (raised while the objective is traced, before anything runs)."""
+    """The term's per-test quantity (:meth:`DesignObjective.require_computable` has
+    checked that ``metrics`` holds it)."""
     if name in DESIGN_TERMS:
         return DESIGN_TERMS[name](design, batch)
-    needed = TERM_METRICS[name]
-    if needed not in metrics:
-        raise InputError(f"objective term {name!r} needs metric {needed!r}, which this scenario does not compute")
-    return metrics[needed]
+    return metrics[TERM_METRICS[name]]
 
 
 @eqx.filter_jit
@@ -173,8 +170,19 @@ class DesignObjective(eqx.Module):
         self.test_weights = jnp.asarray(test_weights, dtype=float)
         self.scales = jnp.ones(len(self.names)) if scales is None else jnp.asarray(scales, dtype=float)
 
+    def require_computable(self, batch: AbstractImpactBatch) -> None:
+        """:class:`InputError` naming the first term that needs a metric ``batch`` does not
+        compute (from its :attr:`~AbstractImpactBatch.metric_names`, before anything is traced)."""
+        for name in self.names:
+            needed = TERM_METRICS.get(name)
+            if needed is not None and needed not in batch.metric_names:
+                raise InputError(
+                    f"objective term {name!r} needs metric {needed!r}, which this scenario does not compute"
+                )
+
     def per_test(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, "k t"]:
         """Each term's per-test quantity."""
+        self.require_computable(batch)  # for callers that skipped build_problem's check
         return jnp.stack([_term_per_test(name, metrics, design, batch) for name in self.names])
 
     def aggregated(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, " k"]:

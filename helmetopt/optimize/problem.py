@@ -124,6 +124,7 @@ def build_problem(
     o = config.objective
     aggregation = config.objective.aggregation()
     objective = DesignObjective(o.terms, aggregation.test_weights(batch), aggregation)
+    objective.require_computable(batch)  # before the slow trace below
     constraints = config.constraints.build()
     # The optimisation step's own compiled evaluation, so that calibrating compiles
     # nothing the first iteration does not reuse.
