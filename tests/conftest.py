@@ -32,11 +32,16 @@ def _share_compilations_between_workers() -> None:
 _share_compilations_between_workers()
 
 
-SHARED_COMPILES = dict.fromkeys(
-    ("test_design_loop.py", "test_design_gradients.py", "test_cli_optimize.py"), "the small drop design problem"
-) | dict.fromkeys(("test_pads.py", "test_pad_rebound.py"), "the pad-piece drops")
+SHARED_COMPILES = (
+    dict.fromkeys(
+        ("test_design_loop.py", "test_design_gradients.py", "test_cli_optimize.py"), "the small drop design problem"
+    )
+    | dict.fromkeys(("test_pads.py", "test_pad_rebound.py"), "the pad-piece drops")
+    | dict.fromkeys(("test_constraints.py", "test_pareto.py"), "the thinnest damper under a force ceiling")
+)
 """Test files that compile the same program (tests/design_problem.py's step, whose
-tracing alone takes tens of seconds; scenarios.pad_drop's drops), by file name: one pytest-xdist worker runs each
+tracing alone takes tens of seconds; scenarios.pad_drop's drops; tests/ceiling_problem.py's
+step), by file name: one pytest-xdist worker runs each
 group, so the program is traced and compiled once. The run's shared XLA cache
 (above) saves only XLA's part of a compile, not tracing."""
 

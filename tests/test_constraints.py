@@ -8,15 +8,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from ceiling_problem import (
+    MAX_STROKE_M,
+    MIN_STROKE_M,
+    ceiling_config,
+    energy_bound_force_N,
+    energy_bound_stroke_m,
+)
 
 from helmetopt.cli.main import main
-from helmetopt.models.head import HYBRID_III_HEAD_MASS_KG
 from helmetopt.optimize.auglag import inequality_penalty, updated_multipliers
 from helmetopt.optimize.constraints import DesignConstraints, worst_violation
 from helmetopt.optimize.parameters import DamperDesign
-
-SPEEDS_M_S = (5.5, 7.4)
-MIN_STROKE_M, MAX_STROKE_M = 0.020, 0.060
 
 
 def test_penalty_gradient_is_the_updated_multiplier():
@@ -62,46 +65,10 @@ def test_residuals_are_the_limits_relative_distance_and_the_report_names_the_wor
     assert DesignConstraints().residuals(metrics, design).shape == (0,)
 
 
-def _energy_bound_force_N(stroke_m: float) -> float:
-    return HYBRID_III_HEAD_MASS_KG * max(SPEEDS_M_S) ** 2 / (2 * stroke_m)
-
-
-def _config(tmp_path, peak_force_max_N: float, iterations: int):
-    path = tmp_path / f"constrained_{iterations}.toml"
-    path.write_text(
-        f"""
-[scenario]
-kind = "drop"
-head = "rigid"
-speeds_m_s = {list(SPEEDS_M_S)}
-num_samples = 256
-[design]
-num_knots = 5
-min_stroke_m = {MIN_STROKE_M}
-max_stroke_m = {MAX_STROKE_M}
-[objective]
-terms = {{stroke = 1.0}}
-[constraints]
-peak_force_max_N = {peak_force_max_N}
-[optimizer]
-adam_iterations = {iterations}
-learning_rate = 0.05
-warmup_iterations = 5
-final_learning_fraction = 0.3
-multiplier_every = 5
-log_every = 20
-[output]
-plots = false
-checkpoint = false
-"""
-    )
-    return path
-
-
 def test_ceiling_below_the_energy_bound_is_refused_before_any_work(tmp_path, capsys):
-    ceiling = 0.95 * _energy_bound_force_N(MAX_STROKE_M)
+    ceiling = 0.95 * energy_bound_force_N(MAX_STROKE_M)
     with pytest.raises(SystemExit) as stop:
-        main(["optimize", "--config", str(_config(tmp_path, ceiling, 5)), "--out", str(tmp_path / "out")])
+        main(["optimize", "--config", str(ceiling_config(tmp_path, ceiling, 5)), "--out", str(tmp_path / "out")])
     assert stop.value.code == 2
     error = capsys.readouterr().err.strip()
     assert "\n" not in error and "peak_force_max_N" in error and "m v^2 / (2 D)" in error
@@ -117,10 +84,10 @@ def test_thinnest_damper_under_a_force_ceiling_approaches_the_energy_bound(tmp_p
     D_min, below D*. The start (the closed form at mid-bounds, 40 mm) is infeasible:
     its 5-knot schedule peaks at about twice the ceiling."""
     ceiling = 3900.0
-    bound_m = HYBRID_III_HEAD_MASS_KG * max(SPEEDS_M_S) ** 2 / (2 * ceiling)
+    bound_m = energy_bound_stroke_m(ceiling)
     assert MIN_STROKE_M < bound_m < 0.5 * (MIN_STROKE_M + MAX_STROKE_M)  # binds between D_min and the start
     out = tmp_path / "feasible"
-    assert main(["optimize", "--config", str(_config(tmp_path, ceiling, 80)), "--out", str(out), "--json"]) == 0
+    assert main(["optimize", "--config", str(ceiling_config(tmp_path, ceiling, 80)), "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     rows = {r["name"]: r for r in summary["constraints"]}
     force = rows["peak_force"]
@@ -135,7 +102,7 @@ def test_thinnest_damper_under_a_force_ceiling_approaches_the_energy_bound(tmp_p
     # An unreachable ceiling (1 % above the bound at D_max, few iterations): exit 4,
     # the least infeasible design kept apart, the violated constraint named.
     out = tmp_path / "infeasible"
-    config = _config(tmp_path, 1.01 * _energy_bound_force_N(MAX_STROKE_M), 3)
+    config = ceiling_config(tmp_path, 1.01 * energy_bound_force_N(MAX_STROKE_M), 3)
     with pytest.raises(SystemExit) as stop:
         main(["optimize", "--config", str(config), "--out", str(out), "--json"])
     assert stop.value.code == 4

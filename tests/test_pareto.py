@@ -1,18 +1,15 @@
 """Pareto fronts by the epsilon-constraint method on a rigid-head drop: every point
-respects the energy bound ``F >= M v^2 / (2 D)``, thicker dampers give lower forces,
-and the whole front reuses one compiled optimisation step."""
+respects the energy bound ``F D >= M v^2 / 2``, lower force ceilings need thicker
+dampers, and the whole front reuses one compiled optimisation step."""
 
 import json
 
-import numpy as np
 import pytest
+from ceiling_problem import ceiling_config, energy_bound_stroke_m
 
 from helmetopt.cli.main import main
-from helmetopt.models.head import HYBRID_III_HEAD_MASS_KG
 from helmetopt.optimize.loop import step_trace_count
 from helmetopt.optimize.pareto import non_dominated
-
-SPEEDS_M_S = (5.5, 7.4)
 
 
 def test_non_dominated_points_are_those_no_feasible_point_beats_on_both_axes():
@@ -27,48 +24,53 @@ def test_non_dominated_points_are_those_no_feasible_point_beats_on_both_axes():
 
 
 @pytest.mark.slow
-def test_stroke_front_obeys_the_energy_bound_and_reuses_the_compiled_step(tmp_path, capsys):
-    config = tmp_path / "front.toml"
-    config.write_text(
-        f"""
-[scenario]
-kind = "drop"
-head = "rigid"
-speeds_m_s = {list(SPEEDS_M_S)}
-num_samples = 256
-[design]
-num_knots = 5
-[optimizer]
-adam_iterations = 12
-warmup_iterations = 3
-log_every = 50
-[output]
-plots = false
-checkpoint = false
-"""
-    )
+def test_force_ceiling_front_obeys_the_energy_bound_and_reuses_the_compiled_step(tmp_path, capsys):
+    """The thinnest damper under each of three force ceilings F (tests/ceiling_problem.py,
+    whose compiled step tests/test_constraints.py shares): each point is feasible, its
+    stroke D at least the energy bound D* = M v^2 / (2 F) and within 10 % of it (a 5-knot
+    schedule is nearly flat), tighter ceilings need thicker dampers, and the three
+    points trace the step once at most."""
+    ceilings = [5000.0, 4250.0, 3500.0]  # loosest first; D* = 24.8, 29.2, 35.4 mm
+    config = ceiling_config(tmp_path, ceilings[0], 80)
     out = tmp_path / "front"
-    args = ["pareto", "--config", str(config), "--x", "stroke", "--y", "peak_force", "--points", "3"]
-    args += ["--from", "0.045", "--to", "0.030", "--out", str(out), "--json"]
+    args = ["pareto", "--config", str(config), "--x", "peak_force", "--y", "stroke", "--points", "3"]
+    args += ["--from", str(ceilings[0]), "--to", str(ceilings[-1]), "--out", str(out), "--json"]
     before = step_trace_count()
     assert main(args) == 0
     assert step_trace_count() - before <= 1  # three points, one trace of the step
     summary = json.loads(capsys.readouterr().out)
-    strokes = [p["x"] for p in summary["points"]]
-    assert strokes == pytest.approx([0.045, 0.0375, 0.030])
+    assert [p["x"] for p in summary["points"]] == pytest.approx(ceilings)
+    strokes = []
     for point in summary["points"]:
-        assert point["max_stroke_m"] == pytest.approx([point["x"]])  # the point's stroke is held fixed
-        bound = np.mean([HYBRID_III_HEAD_MASS_KG * v**2 / (2 * point["x"]) for v in SPEEDS_M_S])
-        assert point["y_mean"] >= bound  # no damper beats a constant force
-        assert point["y_mean"] <= 1.5 * bound  # and the optimiser gets near it
-    forces = [p["y_mean"] for p in summary["points"]]
-    assert forces[0] < forces[1] < forces[2]  # thinner dampers, higher forces
+        (stroke,) = point["max_stroke_m"]
+        rows = {r["name"]: r for r in point["constraints"]}
+        assert point["feasible"] and rows["peak_force"]["value"] <= point["x"]
+        assert point["y_mean"] == pytest.approx(stroke)  # y is the stroke itself
+        bound = energy_bound_stroke_m(point["x"])
+        assert bound <= stroke <= 1.10 * bound  # no damper beats a constant force, and it gets near
+        strokes.append(stroke)
+    assert strokes[0] < strokes[1] < strokes[2]  # lower ceilings, thicker dampers
     assert all(p["non_dominated"] for p in summary["points"])
     on_disk = json.loads((out / "pareto.json").read_text())
     assert on_disk["points"][1]["y_mean"] == summary["points"][1]["y_mean"]
     assert (out / "pareto.png").stat().st_size > 0 and len((out / "pareto.csv").read_text().splitlines()) == 4
     design = json.loads((out / "design_point_2.json").read_text())
-    assert design["max_stroke_m"] == pytest.approx(0.030)
+    assert design["max_stroke_m"] == pytest.approx(strokes[2])
+
+
+def test_a_stroke_point_holds_the_stroke_at_its_value():
+    """``--x stroke``: both stroke bounds and the start at the point's value, the objective
+    the y term alone, and no held-out set."""
+    from helmetopt.io.config import config_from_dict
+    from helmetopt.optimize.pareto import point_config
+
+    config = point_config(
+        config_from_dict({"scenario": {"kind": "drop", "head": "rigid"}}), "stroke", 0.0375, "peak_force"
+    )
+    design = config.design
+    assert design.min_stroke_m == design.max_stroke_m == design.initial_stroke_m == 0.0375
+    assert config.objective.terms == {"peak_force": 1.0} and config.robust.validation_samples == 0
+    assert config.constraints.peak_force_max_N == 0.0
 
 
 def test_stroke_given_in_millimetres_is_refused(tmp_path, capsys):

@@ -20,14 +20,18 @@ from collections.abc import Callable
 import numpy as np
 
 from .._validate import InputError, require_choice
-from .objectives import TERM_METRICS
+from .objectives import DESIGN_TERMS, TERM_METRICS, TERMS
 from .study import DesignStudy, run_study
 
 PARETO_X = ("stroke", "hic15", "peak_force")
 """What a front can hold fixed (stroke) or bound (the ceilings)."""
 
-PARETO_Y = tuple(TERM_METRICS)
-"""Objective terms a front can minimise."""
+PARETO_Y = TERMS
+"""Objective terms a front can minimise: a metric's, or the stroke (the thinnest damper
+under each ceiling)."""
+
+_DESIGN_Y = {"stroke": "stroke_m"}
+"""A design term's reported name (the stroke D of the location each test hits [m])."""
 
 _CEILING_KEYS = {"hic15": "hic15_max", "peak_force": "peak_force_max_N"}
 X_UNITS = {"stroke": "m", "hic15": "", "peak_force": "N"}
@@ -35,6 +39,8 @@ X_UNITS = {"stroke": "m", "hic15": "", "peak_force": "N"}
 
 def exact_metric(term: str) -> str:
     """The reported (exact) per-test metric behind objective term ``term``."""
+    if term in _DESIGN_Y:
+        return _DESIGN_Y[term]
     return TERM_METRICS[term].removeprefix("smooth_")
 
 
@@ -43,6 +49,8 @@ def point_config(config, x: str, value: float, y: str):
     (a front's points are compared on the training impacts)."""
     require_choice("pareto x", x, PARETO_X)
     require_choice("pareto y", y, PARETO_Y)
+    if x == "stroke" and y in DESIGN_TERMS:
+        raise InputError(f"pareto --y {y} needs --x hic15 or peak_force: with the stroke held fixed it cannot move")
     if not np.isfinite(value) or value <= 0:
         raise InputError(f"pareto {x} value must be a finite number > 0 {X_UNITS[x]}, got {value}")
     objective = dataclasses.replace(config.objective, terms={y: 1.0})
@@ -99,7 +107,10 @@ def pareto_point(study: DesignStudy, x: str, value: float, y: str) -> dict:
     impacts; for ``expected_concussions`` also the sum, the expected count) and the
     headline scores."""
     summary = study.summary
-    per_test = np.asarray(summary["metrics_final"][exact_metric(y)])
+    if y in DESIGN_TERMS:
+        per_test = np.asarray(DESIGN_TERMS[y](study.result.design, study.problem.batch))
+    else:
+        per_test = np.asarray(summary["metrics_final"][exact_metric(y)])
     point = {
         "x": value,
         "y_mean": float(per_test.mean()),
