@@ -75,18 +75,26 @@ def add_matrix_argument(parser) -> None:
     )
 
 
-def _matrix_metrics(matrix, pads, solver) -> dict:
-    """The matrix's per-test metrics by name (one function, so that calls share a compile)."""
+def _helmet_metrics(matrix, helmet: str, solver) -> dict:
+    """The matrix's per-test metrics by name for a built-in helmet's pads."""
+    from ..scenarios.helmets import helmet_pads
     from ..scenarios.matrix import evaluate_matrix
 
-    return _cache.fields(evaluate_matrix(matrix, pads, solver))
+    return _cache.fields(evaluate_matrix(matrix, helmet_pads(helmet, matrix), solver))
 
 
-def _helmet_metrics(matrix, helmet: str, solver) -> dict:
-    """:func:`_matrix_metrics` of a built-in helmet's pads."""
-    from ..scenarios.helmets import helmet_pads
+def _design_metrics(design, matrix):
+    """A fluid-damper design's per-test metrics (attributes named as MatrixMetrics'
+    fields), from the program that scores an optimisation's designs (the same
+    reporting batch), so that ``optimize`` and ``evaluate --design`` share one compile."""
+    import types
 
-    return _matrix_metrics(matrix, helmet_pads(helmet, matrix), solver)
+    from ..optimize.batches import MatrixBatch
+    from ..optimize.objectives import evaluate_design
+    from ..scenarios.matrix import REPORTING_SOLVER, MatrixMetrics
+
+    metrics = evaluate_design(design, MatrixBatch(matrix, solver=REPORTING_SOLVER))
+    return types.SimpleNamespace(**{name: metrics[name] for name in MatrixMetrics.__dataclass_fields__})
 
 
 def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
@@ -101,14 +109,14 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
 
     matrix = load_test_matrix() if matrix is None else matrix
     label = helmet if design_file is None else design_file
-    pads = None if design_file is None else read_design(design_file).pads(matrix)
+    design = None if design_file is None else read_design(design_file).design_for(matrix.location_names)
     with _progress.phase(
         f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix", compiles="evaluate-matrix"
     ):
-        if pads is None:  # a built-in helmet's pads are built inside the program: no eager compiles
+        if design is None:  # a built-in helmet's pads are built inside the program: no eager compiles
             metrics = _cache.cached_jit("evaluate-helmet", _helmet_metrics)(matrix, helmet, REPORTING_SOLVER)
         else:
-            metrics = _cache.cached_jit("evaluate", _matrix_metrics)(matrix, pads, REPORTING_SOLVER)
+            metrics = _design_metrics(design, matrix)
         succeeded = np.asarray(metrics.solver_succeeded)
     if not bool(np.all(succeeded)):
         failed = [label for label, ok in zip(matrix.test_labels(), succeeded) if not ok]

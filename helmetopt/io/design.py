@@ -70,6 +70,22 @@ class DesignFile:
             )
         return np.asarray([self.location_names.index(name) for name in names])
 
+    def design_for(self, names) -> DamperDesign:
+        """This design with one stroke per location of ``names`` (in that order), its
+        regions and bounds kept: the design itself when ``names`` are its locations."""
+        rows = self.location_rows(names)
+        if tuple(names) == self.location_names:
+            return self.design
+        design = self.design
+        return DamperDesign.from_knot_areas(
+            np.asarray(design.knot_fractions),
+            np.asarray(design.knot_areas_m2()),
+            np.asarray(design.hydraulic_constant_N_s2_m2()),
+            np.asarray(design.max_stroke_m())[rows],
+            (float(design.min_stroke_m), float(design.max_stroke_bound_m)),
+            np.asarray(design.region_index)[rows],
+        )
+
     def pads(self, matrix: TestMatrix) -> FluidDamper:
         """One fluid damper per test of ``matrix`` (stacked along a leading axis)."""
         rows = jnp.asarray(self.location_rows(matrix.location_names))

@@ -8,6 +8,7 @@ tests, for gradients); a configuration names one of :data:`AGGREGATIONS`.
 """
 
 import abc
+import functools
 from collections.abc import Callable
 from typing import ClassVar
 
@@ -16,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .._programs import stored_jit
 from .._smooth import smooth_max
 from .._validate import InputError, require_choice
 from .batches import AbstractImpactBatch
@@ -50,9 +52,11 @@ def _term_per_test(name: str, metrics: dict, design: DamperDesign, batch: Abstra
     return metrics[TERM_METRICS[name]]
 
 
-@eqx.filter_jit
+@functools.partial(stored_jit, "evaluate-design")
 def evaluate_design(design: DamperDesign, batch: AbstractImpactBatch) -> dict[str, Float[Array, " t"]]:
-    """Per-test metrics of ``design`` on ``batch`` (compiled once per batch shape)."""
+    """Per-test metrics of ``design`` on ``batch`` (compiled once per batch shape): the
+    reported scores of a study and of ``helmetopt evaluate --design``, one program for
+    both (its traced program kept where the command line keeps programs)."""
     return batch.evaluate(design.pads(batch.location_index))
 
 
