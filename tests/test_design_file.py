@@ -112,6 +112,32 @@ def test_regions_shared_by_locations_with_k_h_per_region_round_trip(tmp_path):
     _assert_same_pads(design.pads(matrix.location_index), read.pads(matrix))
 
 
+def test_a_design_put_on_a_matrix_s_locations_gives_that_matrix_its_pads(tmp_path):
+    """``design_for`` (how evaluate --design scores a file): a design written for the
+    locations in another order, with regions shared, gives each test of the matrix the
+    damper its location has in the file; in the file's own order it is the design itself."""
+    matrix = load_test_matrix()
+    shuffled = ("F", "C", "A", "AP", "B", "D", "UT", "R")
+    fractions = default_knot_fractions(5)
+    areas = np.outer([1.0, 0.9, 0.8, 0.7], 6e-5 * np.exp(-fractions))
+    design = DamperDesign.from_knot_areas(
+        fractions,
+        areas,
+        DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2,
+        np.linspace(0.036, 0.039, 8),
+        (0.035, 0.040),
+        [3, 0, 1, 1, 2, 0, 3, 2],
+    )
+    path = tmp_path / "design.json"
+    write_design(path, design_record(design, shuffled), {}, {})
+    read = read_design(path)
+    placed = read.design_for(matrix.location_names)
+    _assert_same_pads(read.pads(matrix), placed.pads(matrix.location_index))
+    assert read.design_for(shuffled) is read.design
+    stroke_of = dict(zip(shuffled, np.asarray(design.max_stroke_m())))
+    np.testing.assert_allclose(placed.max_stroke_m(), [stroke_of[n] for n in matrix.location_names], rtol=1e-12)
+
+
 def test_starting_design_checks_the_new_bounds(tmp_path):
     matrix = load_test_matrix()
     path = tmp_path / "design.json"
