@@ -1,8 +1,16 @@
 """The README's ``helmetopt`` commands, and how a test runs one: in-process, in the
-current folder, as a user would type it. ``tests/test_readme.py`` runs the quick ones;
-a test that already compiles a command's program runs that command beside its own
-work (``test_readme.RUN_ELSEWHERE`` names it), so the README's example costs no
-compile of its own."""
+current folder, as a user would type it but for its size. ``tests/test_readme.py`` runs
+the quick ones; a test that already compiles a command's program runs that command
+beside its own work (:data:`RUN_ELSEWHERE` names it), so the README's example
+costs no compile of its own.
+
+How big a run is (a million impacts, fifty Adam iterations) is the user's choice, not
+what the example shows; the test checks that the command as written parses, runs,
+writes what the README says it writes and, under ``--json``, prints one JSON object.
+So :data:`SIZES` sets the size flags of a command to small values, given or not
+(the sweep's default chunk of 4096 impacts is a size too); every other word runs as
+the README has it.
+"""
 
 import json
 import re
@@ -36,14 +44,90 @@ def _commands() -> list[str]:
 
 COMMANDS = _commands()
 
+SIZES = {
+    "sweep": {"--samples": "64", "--chunk": "32"},
+    "optimize": {"--iterations": "2"},
+}
+"""Command -> size flag -> the value a test runs it with: two chunks of 32 impacts (two
+processes need two chunks; 32 is the chunk of the held-out validation in
+``tests/test_cli_optimize.py``, so the README's design sweep reuses its program) and
+two Adam iterations."""
+
+
+RUN_ELSEWHERE = {
+    "helmetopt optimize": "test_readme.py::test_the_readme_s_main_job_writes_its_results",
+    "helmetopt optimize --config my.toml": (
+        "test_cli_optimize.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
+    ),
+    "helmetopt drop --head thim-ap": "test_cli_drop.py::test_the_readme_s_thim_drops_run",
+    "helmetopt drop --design": "test_cli_drop.py::test_the_readme_s_design_drop_runs",
+    "helmetopt drop --pad foam": "test_pad_rebound.py::test_the_readme_s_foam_drop_runs",
+    "helmetopt compare results/design.json air": (
+        "test_cli_optimize.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
+    ),
+    "helmetopt compare foam air --matrix": "test_cli_evaluate.py::test_the_readme_s_evaluations_run",
+    "helmetopt evaluate --helmet beam": "test_cli_evaluate.py::test_the_readme_s_evaluations_run",
+    "helmetopt evaluate --helmet liquid": "test_cli_evaluate.py::test_the_readme_s_evaluations_run",
+    "helmetopt evaluate --helmet liquid --design": (
+        "test_cli_optimize.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
+    ),
+    "helmetopt ocp --direction ap --speed 7.4": "test_ocp.py::test_the_readme_s_jax_ocps_run",
+    "helmetopt export-lsdyna run1/design.json -o drop.k": "test_lsdyna_drop.py::test_the_readme_s_drop_deck_runs",
+    "helmetopt fit-pad": "test_padfit.py::test_the_readme_s_fit_finds_the_foam_of_the_drops",
+    "helmetopt sweep --samples 100000 --helmet liquid": (
+        "test_sweep.py::test_two_processes_merge_to_the_single_process_statistics"
+    ),
+    "helmetopt sweep --samples 1000000 --processes 2": (
+        "test_sweep.py::test_two_processes_merge_to_the_single_process_statistics"
+    ),
+    "helmetopt sweep --samples 1000000 --design": (
+        "test_cli_optimize.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
+    ),
+}
+"""Command prefix -> the test (``file::function``) that runs those commands with
+:func:`run_commands` (or :func:`scaled_commands`), sharing its compiled programs; a
+command belongs to the longest prefix it starts with (:func:`owner`).
+``tests/test_readme.py`` runs the commands no prefix names."""
+
+
+def owner(command: str) -> str | None:
+    """The longest :data:`RUN_ELSEWHERE` prefix ``command`` starts with (None: none)."""
+    prefixes = [prefix for prefix in RUN_ELSEWHERE if command == prefix or command.startswith(prefix + " ")]
+    return max(prefixes, key=len, default=None)
+
+
+def scaled(command: str) -> list[str]:
+    """The words of ``command`` after ``helmetopt``, with :data:`SIZES` applied: a size
+    flag's value replaced where it is given, the flag added where it is not."""
+    words = shlex.split(command)[1:]
+    for flag, value in SIZES.get(words[0], {}).items():
+        if flag in words:
+            words[words.index(flag) + 1] = value
+        else:
+            words += [flag, value]
+    return words
+
+
+def _owned(prefix: str) -> list[str]:
+    """The README's commands that :data:`RUN_ELSEWHERE` ``prefix`` owns (at least one
+    must), each once, in README order."""
+    commands = [command for command in dict.fromkeys(COMMANDS) if owner(command) == prefix]
+    assert commands, f"the README has no command that {prefix!r} owns"
+    return commands
+
+
+def scaled_commands(prefix: str) -> list[list[str]]:
+    """:func:`scaled` of every command ``prefix`` owns (:func:`_owned`)."""
+    return [scaled(command) for command in _owned(prefix)]
+
 
 def run_command(command: str, capture) -> str:
-    """Run ``command`` (``helmetopt ...``) with :func:`helmetopt.cli.main`; it must exit 0,
-    print one JSON object under ``--json`` and hold its :data:`OUTPUT` text. ``capture``
-    is pytest's ``capfd`` or ``capsys``; returns the command's stdout."""
+    """Run ``command`` (``helmetopt ...``, :func:`scaled`) with :func:`helmetopt.cli.main`;
+    it must exit 0, print one JSON object under ``--json`` and hold its :data:`OUTPUT`
+    text. ``capture`` is pytest's ``capfd`` or ``capsys``; returns the command's stdout."""
     from helmetopt.cli import main
 
-    words = shlex.split(command)[1:]
+    words = scaled(command)
     capture.readouterr()  # what ran before is not this command's output
     try:
         code = main(words)
@@ -60,8 +144,5 @@ def run_command(command: str, capture) -> str:
 
 
 def run_commands(prefix: str, capture) -> list[str]:
-    """Run every README command that starts with ``prefix`` (at least one must); their
-    stdouts, in README order."""
-    commands = [command for command in COMMANDS if command.startswith(prefix)]
-    assert commands, f"the README has no command starting {prefix!r}"
-    return [run_command(command, capture) for command in commands]
+    """Run every command ``prefix`` owns (:func:`_owned`); their stdouts, in README order."""
+    return [run_command(command, capture) for command in _owned(prefix)]

@@ -1,6 +1,7 @@
 """``helmetopt optimize`` and ``helmetopt export-lsdyna`` end to end, in process."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -212,11 +213,14 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
     on the design.json it writes (same solver), and both name that solver; trained on
     the 24 tests plus 8 random impacts, its NFL scores are still the 24 tests' alone;
     its held-out figures are what sweep --design gives with the seed and chunk it
-    names."""
-    config = tmp_path / "matrix.toml"
-    config.write_text(MATRIX_CONFIG)
-    out = tmp_path / "out"
-    summary = _optimize_json(capsys, "--config", str(config), "--out", str(out))
+    names. The README's matrix run is this run (``my.toml``), and its design sweep
+    and comparison run on this design's compiled programs."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "my.toml").write_text(MATRIX_CONFIG)
+    (printed,) = run_commands("helmetopt optimize --config my.toml", capsys)
+    summary = json.loads(printed)
+    out = tmp_path / "run1"
+    assert summary["iterations"] == 2 and summary["design_file"] == str(Path("run1") / "design.json")
     assert summary["solver"]["name"] == "ExponentialDIRKSolver" and summary["solver"]["step_s"] == 1.25e-5
     assert summary["objective_solver"]["name"] == "ExponentialDIRKSolver"
     assert summary["objective_solver"]["step_s"] == 5e-5
@@ -249,6 +253,12 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
     assert main([*sweep, "--out", str(tmp_path / "sweep"), "--json"]) == 0
     swept = json.loads(capsys.readouterr().out)
     assert swept["solver"] == held_out["solver"]
+    # The README's design sweep, at the tests' size: the held-out check's chunk, so its program.
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "design.json").write_text((out / "design.json").read_text())
+    (readme_sweep,) = map(json.loads, run_commands("helmetopt sweep --samples 1000000 --design", capsys))
+    assert (readme_sweep["chunk"], readme_sweep["design_file"]) == (held_out["chunk"], "results/design.json")
+    assert readme_sweep["solver"] == held_out["solver"] and readme_sweep["samples"] > held_out["chunk"]
     mine = held_out["designs"]["final"]
     for name in ("damage", "hic15", "peak_angular_accel_rad_s2"):
         assert mine["metrics"][name]["mean"] == pytest.approx(swept["metrics"][name]["mean"], rel=1e-9), name
@@ -258,9 +268,10 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
     assert main(["evaluate", "--helmet", "liquid", "--design", str(out / "closed_form.json"), "--json"]) == 0
     closed = json.loads(capsys.readouterr().out)
     assert summary["score_closed_form"]["combined_metric"] == pytest.approx(closed["combined_metric"], rel=1e-9)
-    # The README's evaluate of a saved design, on this design's compiled program.
-    (tmp_path / "results").mkdir()
-    (tmp_path / "results" / "design.json").write_text((out / "design.json").read_text())
-    monkeypatch.chdir(tmp_path)
+    # The README's evaluate of a saved design and its comparison with the air helmet, on
+    # this design's compiled program.
     (readable,) = run_commands("helmetopt evaluate --helmet liquid --design", capsys)
     assert f"combined metric (paper eq. 8): {evaluated['combined_metric']:.3f}" in readable
+    (compared,) = map(json.loads, run_commands("helmetopt compare results/design.json air", capsys))
+    assert compared["designs"] == ["results/design.json", "air"]
+    assert compared["summary"]["results/design.json"]["combined_metric"] == evaluated["combined_metric"]

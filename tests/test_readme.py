@@ -2,15 +2,15 @@
 
 Every ``helmetopt`` command in a ```bash block is parsed by the real parser (a renamed
 flag, a dropped choice or a bad value fails here) and run in-process in a temporary
-folder, here or, where :data:`RUN_ELSEWHERE` names a test, beside a test that already
-compiles the command's program (so that the example adds no compile of its own).
-:data:`NOT_RUN` names the rest with the reason and the test that covers their kind:
-each would compile a program no test shares (10-40 s) or run for minutes. The input
-files the examples name (``record.csv``, ``run1/design.json``) are written first, as a
-user would have them. Other programs in the blocks (``pip``, ``python -m pytest``) are
-not run: ``.ci/run`` runs those lines. Every ```python block runs with ``exec`` in the
-temporary folder, and a ``# -> text`` comment on a line that prints is the output it
-must print.
+folder at a test's size (:data:`readme_examples.SIZES`: fewer impacts and iterations):
+here, or, where :data:`readme_examples.RUN_ELSEWHERE` names a test, beside a test that
+already compiles the command's programs (so that the example adds no compile of its
+own); the README's main job, ``helmetopt optimize``, has a test of its own here. The
+input files the examples name (``record.csv``, ``run1/design.json``) are written
+first, as a user would have them. Other programs in the blocks (``pip``, ``python -m
+pytest``) are not run: ``.ci/run`` runs those lines. Every ```python block runs with
+``exec`` in the temporary folder, and a ``# -> text`` comment on a line that prints is
+the output it must print.
 """
 
 import ast
@@ -21,34 +21,12 @@ import shlex
 from pathlib import Path
 
 import pytest
-from readme_examples import COMMANDS, README, ROOT, blocks, run_command
-
-RUN_ELSEWHERE = {
-    "helmetopt drop --head thim-ap": "test_cli_drop.py::test_the_readme_s_thim_drops_run",
-    "helmetopt drop --design": "test_cli_drop.py::test_the_readme_s_design_drop_runs",
-    "helmetopt drop --pad foam": "test_pad_rebound.py::test_the_readme_s_foam_drop_runs",
-    "helmetopt evaluate --helmet beam": "test_cli_evaluate.py::test_the_readme_s_beam_evaluations_run",
-    "helmetopt evaluate --helmet liquid --design": (
-        "test_cli_optimize.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
-    ),
-    "helmetopt ocp --direction ap --speed 7.4": "test_ocp.py::test_the_readme_s_jax_ocps_run",
-    "helmetopt export-lsdyna run1/design.json -o drop.k": "test_lsdyna_drop.py::test_the_readme_s_drop_deck_runs",
-}
-"""Command prefix -> the test (``file::function``) that runs those commands with
-:func:`readme_examples.run_commands`, sharing its compiled program."""
-
-NOT_RUN = {
-    "helmetopt optimize": "minutes of optimisation (tests/test_cli_optimize.py runs short ones)",
-    "helmetopt sweep": "1e5-1e6 impacts (tests/test_sweep.py runs 20)",
-    "helmetopt evaluate --helmet liquid": "the liquid helmet's 24-test program, 15-40 s (tests/test_cli_evaluate.py)",
-    "helmetopt compare": "matrix programs of foam and air, 15-40 s each (tests/test_cli_evaluate.py)",
-    "helmetopt fit-pad": "needs measured drop CSVs and fits for 400 steps (tests/test_padfit.py)",
-}
-"""Command prefix -> why it is parsed but not run, and which test runs its kind."""
+from png_file import is_png
+from readme_examples import COMMANDS, README, ROOT, RUN_ELSEWHERE, blocks, owner, run_command, run_commands
 
 
 def _elsewhere(command: str) -> bool:
-    return command.startswith(tuple(RUN_ELSEWHERE))
+    return owner(command) is not None
 
 
 def _record(folder: Path) -> None:
@@ -81,9 +59,8 @@ def _design(folder: Path) -> None:
 def test_the_readme_has_the_examples_this_test_reads():
     assert len(COMMANDS) >= 25 and blocks("python")
     assert any(c.startswith("helmetopt metrics") for c in COMMANDS)
-    stale = [prefix for prefix in RUN_ELSEWHERE if not any(c.startswith(prefix) for c in COMMANDS)]
-    stale += [prefix for prefix in NOT_RUN if not any(c.startswith(prefix) and not _elsewhere(c) for c in COMMANDS)]
-    assert stale == [], f"RUN_ELSEWHERE or NOT_RUN names commands the README no longer has: {stale}"
+    stale = [prefix for prefix in RUN_ELSEWHERE if not any(owner(c) == prefix for c in COMMANDS)]
+    assert stale == [], f"RUN_ELSEWHERE names commands the README no longer has: {stale}"
 
 
 def test_the_quickstart_is_the_two_commands_and_ci_runs_the_second():
@@ -97,15 +74,36 @@ def test_the_quickstart_is_the_two_commands_and_ci_runs_the_second():
     assert (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1] == lines[1]
 
 
+@pytest.mark.slow
+def test_the_readme_s_main_job_writes_its_results(tmp_path, monkeypatch, capfd):
+    """``helmetopt optimize`` (the quickstart's and *Designing a damper*'s, one command)
+    on the built-in defaults, two iterations: results/ holds a design the design reader
+    reads for the eight locations, the two iterations' history, the plots and the
+    checkpoint, and the summary scores the held-out impacts."""
+    from helmetopt.io.design import read_design
+
+    monkeypatch.chdir(tmp_path)
+    (printed,) = run_commands("helmetopt optimize", capfd)
+    results = tmp_path / "results"
+    assert len(read_design(results / "design.json").location_names) == 8
+    assert len((results / "history.csv").read_text().splitlines()) == 1 + 2
+    for name in ("orifice_schedule", "force_stroke", "objective_history", "metrics"):
+        assert is_png(results / f"{name}.png"), name
+    assert (results / "checkpoint.npz").stat().st_size > 0
+    assert printed.startswith("optimize: 2 iterations") and "held out (1200 random impacts, seed 2)" in printed
+    assert "design     results/design.json" in printed
+
+
 @pytest.mark.parametrize("prefix", RUN_ELSEWHERE)
 def test_commands_run_elsewhere_are_run_there(prefix):
     """The test named for ``prefix`` exists and hands that prefix to ``run_commands``."""
     file, name = RUN_ELSEWHERE[prefix].split("::")
     tree = ast.parse((ROOT / "tests" / file).read_text())
     (function,) = [n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == name]
-    calls = [n for n in ast.walk(function) if isinstance(n, ast.Call) and ast.unparse(n.func).endswith("run_commands")]
+    runners = ("run_commands", "scaled_commands")
+    calls = [n for n in ast.walk(function) if isinstance(n, ast.Call) and ast.unparse(n.func).endswith(runners)]
     given = {a.value for call in calls for a in call.args if isinstance(a, ast.Constant)}
-    assert prefix in given, f"{RUN_ELSEWHERE[prefix]} does not call run_commands({prefix!r}, ...)"
+    assert prefix in given, f"{RUN_ELSEWHERE[prefix]} does not call run_commands({prefix!r}, ...) or scaled_commands"
 
 
 @pytest.mark.parametrize("command", COMMANDS)
@@ -127,7 +125,7 @@ def test_the_readme_examples_run(tmp_path, monkeypatch, capfd):
     monkeypatch.chdir(tmp_path)
     _record(tmp_path)
     _design(tmp_path)
-    run = [c for c in COMMANDS if not _elsewhere(c) and not c.startswith(tuple(NOT_RUN))]
+    run = [c for c in COMMANDS if not _elsewhere(c)]
     assert any(c.startswith("helmetopt export-lsdyna") for c in run) and any("--json" in c for c in run)
     for command in run:
         if "--solver casadi" in command:

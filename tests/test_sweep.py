@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from readme_examples import run_commands, scaled_commands
 
 from helmetopt import InputError
 from helmetopt.cli import main
@@ -41,8 +42,8 @@ def test_sampled_speeds_follow_the_truncated_log_normal():
 def test_streaming_statistics_match_one_batch_with_padding():
     matrix = load_test_matrix()
     distribution = ImpactDistribution()
-    samples, chunk = 40, 16  # three chunks, the last one padded
-    metrics_for = sweep_metrics_for(lambda b: helmet_pads("foam", b))
+    samples, chunk = 80, 32  # three chunks, the last one padded; the README sweeps' chunk (readme_examples.SIZES)
+    metrics_for = sweep_metrics_for(lambda b: helmet_pads("liquid", b))
     stats = run_sweep(matrix, metrics_for, samples, chunk, seed=3, progress=False)
     # The same impacts, drawn chunk by chunk with the same generators, in one batch; the
     # statistics are under test, so the per-impact metrics come from the same compiled
@@ -69,7 +70,7 @@ def test_streaming_statistics_match_one_batch_with_padding():
 def test_sweep_cli_writes_summary_and_histogram(tmp_path, capsys):
     out = tmp_path / "sweep"
     # The streaming test's helmet and chunk: the same compiled sweep function.
-    assert main(["sweep", "--samples", "20", "--chunk", "16", "--helmet", "foam", "--out", str(out), "--json"]) == 0
+    assert main(["sweep", "--samples", "20", "--chunk", "32", "--helmet", "liquid", "--out", str(out), "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
     saved = json.loads((out / "sweep_summary.json").read_text())
     assert printed["samples"] == saved["samples"] == 20
@@ -113,19 +114,24 @@ def _sweep_processes(tmp_path, *args, timeout_s=300):
 
 
 @pytest.mark.slow
-def test_two_processes_merge_to_the_single_process_statistics(tmp_path):
-    samples, chunk, seed = 32, 16, 3  # one chunk per process, the shape of the test above
-    single = run_sweep(
-        load_test_matrix(), sweep_metrics_for(lambda b: helmet_pads("foam", b)), samples, chunk, seed, progress=False
-    ).summary()
-    result = _sweep_processes(
-        tmp_path, "--processes", "2", "--samples", str(samples), "--chunk", str(chunk), "--seed", str(seed),
-        "--helmet", "foam", "--out", "out", "--json",
-    )  # fmt: skip
+def test_two_processes_merge_to_the_single_process_statistics(tmp_path, monkeypatch, capsys):
+    """The README's sweeps at the tests' size (readme_examples.SIZES: two chunks, one per
+    process): ``--helmet liquid`` in this process, then ``--processes 2`` with the same
+    defaults (helmet liquid, seed 0), which must give its statistics."""
+    monkeypatch.chdir(tmp_path)
+    (printed,) = run_commands("helmetopt sweep --samples 100000 --helmet liquid", capsys)
+    single = json.loads((tmp_path / "results" / "sweep" / "sweep_summary.json").read_text())
+    assert printed.startswith(f"sweep: {single['samples']} impacts, helmet liquid")
+    ((_, *words),) = scaled_commands("helmetopt sweep --samples 1000000 --processes 2")
+    (tmp_path / "two").mkdir()
+    result = _sweep_processes(tmp_path / "two", *words)
     assert result.returncode == 0, result.stderr
-    merged = json.loads(result.stdout)  # stdout is the one JSON object (Gloo's banner goes to stderr)
-    assert merged["processes"] == 2 and merged["samples"] == samples
-    assert json.loads((tmp_path / "out" / "sweep_summary.json").read_text())["metrics"] == merged["metrics"]
+    # stdout is process 0's result alone (Gloo's banner goes to stderr).
+    assert result.stdout.startswith(f"sweep: {single['samples']} impacts, helmet liquid")
+    merged = json.loads((tmp_path / "two" / "results" / "sweep" / "sweep_summary.json").read_text())
+    assert merged["processes"] == 2 and single["processes"] == 1
+    assert (merged["samples"], merged["chunk"], merged["seed"]) == (single["samples"], single["chunk"], single["seed"])
+    assert -(-merged["samples"] // merged["chunk"]) == 2  # one chunk per process
     # Each process evaluates whole chunks, drawn from the same per-chunk generators and
     # run by the same compiled function as one process would, so every per-impact value
     # is the same; only the order of the floating-point sums differs (each process adds
