@@ -300,22 +300,34 @@ def test_compare_on_a_user_matrix_reports_evaluate_s_numbers_for_it(user_matrix_
 
 
 @pytest.mark.slow
-def test_the_readme_s_evaluations_run(beam_run, user_matrix_run, capsys, tmp_path, monkeypatch):
-    """The README's evaluations and its comparison on a user's matrix: beam on the
-    programs of the 24 tests (``beam_run``) and of the user matrix (``user_matrix_run``,
-    the file as ``my_matrix.toml``); liquid, drawn against the four conventional helmets
-    (beam's program is ``beam_run``'s); foam against air on ``my_matrix.toml``."""
+def test_the_readme_s_evaluations_run(beam_run, capsys, tmp_path, monkeypatch):
+    """The README's evaluations and its comparison on a user's matrix, ``my_matrix.toml``
+    the built-in file with the user's own speeds (same shape, so the same programs):
+    beam's on ``beam_run``'s program; liquid's, drawn against the four conventional
+    helmets, compile liquid, foam, cone and air; foam against air on the user's file
+    reuses those."""
+    from helmetopt.data_files import builtin_text
+
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "my_matrix.toml").write_text(user_matrix_run[0].read_text())
+    built_in = builtin_text("nfl_test_matrix.toml")
+    assert "speeds_m_s = [5.5, 7.4, 9.3]" in built_in
+    (tmp_path / "my_matrix.toml").write_text(built_in.replace("[5.5, 7.4, 9.3]", "[6.0, 8.0, 10.0]"))
     located, own = run_commands("helmetopt evaluate --helmet beam", capsys)
     assert [row["location"] for row in json.loads(located)["tests"]] == ["F"] * 3
-    assert "combined metric" in own
+    assert [_table_speeds(own).count(v) for v in ("6.0", "8.0", "10.0")] == [8, 8, 8]
     table, plotted = run_commands("helmetopt evaluate --helmet liquid", capsys)
-    assert table.startswith("evaluate: liquid helmet\n")
-    assert len([line for line in table.splitlines() if line.split()[1:2] in (["5.5"], ["7.4"], ["9.3"])]) == 24
+    assert table.startswith("evaluate: liquid helmet\n") and len(_table_speeds(table)) == 24
     assert plotted == table and is_png(tmp_path / "plots" / "evaluate.png", min_bytes=20_000)
     (compared,) = run_commands("helmetopt compare foam air --matrix", capsys)
-    assert compared.startswith("compare: foam, air on the 2-test matrix my_matrix.toml (differences against foam)")
+    assert compared.startswith("compare: foam, air on the 24-test matrix my_matrix.toml (differences against foam)")
+
+
+def _table_speeds(text: str) -> list[str]:
+    """The speed column of ``evaluate``'s table: the rows between its header and the
+    combined metric."""
+    lines = text.splitlines()
+    end = next(i for i, line in enumerate(lines) if line.startswith("combined metric"))
+    return [line.split()[1] for line in lines[2:end]]
 
 
 def test_compare_refuses_a_bad_matrix_file_with_one_line(capsys, tmp_path):
