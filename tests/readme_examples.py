@@ -47,11 +47,14 @@ COMMANDS = _commands()
 SIZES = {
     "sweep": {"--samples": "64", "--chunk": "32"},
     "optimize": {"--iterations": "2"},
+    "fit-pad": {"--adam-steps": "0", "--lbfgs-steps": "0"},
 }
 """Command -> size flag -> the value a test runs it with: two chunks of 32 impacts (two
 processes need two chunks; 32 is the chunk of the held-out validation in
-``tests/test_cli_optimize.py``, so the README's design sweep reuses its program) and
-two Adam iterations."""
+``tests/test_cli_optimize.py``, so the README's design sweep reuses its program), two
+Adam iterations, and a pad fit of no steps (it stays at its start and reports its
+standard errors; the fit's steps compile programs no other test shares, and
+``tests/test_padfit.py`` runs them through the library)."""
 
 
 RUN_ELSEWHERE = {
@@ -73,7 +76,7 @@ RUN_ELSEWHERE = {
     ),
     "helmetopt ocp --direction ap --speed 7.4": "test_ocp.py::test_the_readme_s_jax_ocps_run",
     "helmetopt export-lsdyna run1/design.json -o drop.k": "test_lsdyna_drop.py::test_the_readme_s_drop_deck_runs",
-    "helmetopt fit-pad": "test_padfit.py::test_the_readme_s_fit_finds_the_foam_of_the_drops",
+    "helmetopt fit-pad": "test_padfit.py::test_fit_pad_cli_writes_the_fit_its_errors_and_a_plot",
     "helmetopt sweep --samples 100000 --helmet liquid": (
         "test_sweep.py::test_two_processes_merge_to_the_single_process_statistics"
     ),
