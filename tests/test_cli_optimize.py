@@ -253,17 +253,17 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
     assert main([*sweep, "--out", str(tmp_path / "sweep"), "--json"]) == 0
     swept = json.loads(capsys.readouterr().out)
     assert swept["solver"] == held_out["solver"]
+    mine = held_out["designs"]["final"]
+    for name in ("damage", "hic15", "peak_angular_accel_rad_s2"):
+        assert mine["metrics"][name]["mean"] == pytest.approx(swept["metrics"][name]["mean"], rel=1e-9), name
+    for name, value in swept["expected_concussions_per_1000_impacts"].items():
+        assert mine["expected_concussions_per_1000_impacts"][name] == pytest.approx(value, rel=1e-9), name
     # The README's design sweep, at the tests' size: the held-out check's chunk, so its program.
     (tmp_path / "results").mkdir()
     (tmp_path / "results" / "design.json").write_text((out / "design.json").read_text())
     (readme_sweep,) = map(json.loads, run_commands("helmetopt sweep --samples 1000000 --design", capsys))
     assert (readme_sweep["chunk"], readme_sweep["design_file"]) == (held_out["chunk"], "results/design.json")
     assert readme_sweep["solver"] == held_out["solver"] and readme_sweep["samples"] > held_out["chunk"]
-    mine = held_out["designs"]["final"]
-    for name in ("damage", "hic15", "peak_angular_accel_rad_s2"):
-        assert mine["metrics"][name]["mean"] == pytest.approx(swept["metrics"][name]["mean"], rel=1e-9), name
-    for name, value in swept["expected_concussions_per_1000_impacts"].items():
-        assert mine["expected_concussions_per_1000_impacts"][name] == pytest.approx(value, rel=1e-9), name
     # The closed-form design optimize writes beside the result is the one it scored.
     assert main(["evaluate", "--helmet", "liquid", "--design", str(out / "closed_form.json"), "--json"]) == 0
     closed = json.loads(capsys.readouterr().out)
