@@ -45,20 +45,21 @@ def _commands() -> list[str]:
 COMMANDS = _commands()
 
 SIZES = {
-    "sweep": {"--samples": "64", "--chunk": "32"},
+    "sweep": {"--samples": "48", "--chunk": "24"},
     "optimize": {"--iterations": "2"},
     "fit-pad": {"--adam-steps": "0", "--lbfgs-steps": "0"},
 }
-"""Command -> size flag -> the value a test runs it with: two chunks of 32 impacts (two
-processes need two chunks; 32 is the chunk of the held-out validation in
-``tests/test_cli_optimize.py``, so the README's design sweep reuses its program), two
+"""Command -> size flag -> the value a test runs it with: two chunks of 24 impacts (two
+processes need two chunks; 24, the matrix's tests, is the chunk of the held-out
+validation in ``tests/test_cli_optimize.py``, so the README's design sweep reuses its
+program), two
 Adam iterations, and a pad fit of no steps (it stays at its start and reports its
 standard errors; the fit's steps compile programs no other test shares, and
 ``tests/test_padfit.py`` runs them through the library)."""
 
 
 RUN_ELSEWHERE = {
-    "helmetopt optimize": "test_readme.py::test_the_readme_s_main_job_writes_its_results",
+    "helmetopt optimize": "test_cli_optimize.py::test_the_readme_s_main_job_writes_its_results",
     "helmetopt optimize --config my.toml": (
         "test_cli_optimize.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
     ),

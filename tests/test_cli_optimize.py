@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from png_file import is_png
 from readme_examples import run_commands
 
 from helmetopt.cli.main import main
@@ -196,7 +197,6 @@ def test_more_iterations_extend_the_run_and_init_starts_from_a_design(tmp_path, 
 
 MATRIX_CONFIG = """
 [robust]
-samples = 8
 validation_samples = 40
 [optimizer]
 adam_iterations = 2
@@ -210,11 +210,12 @@ plots = false
 @pytest.mark.slow
 def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, capsys, monkeypatch):
     """One number per quantity: optimize's final metrics are those of evaluate --design
-    on the design.json it writes (same solver), and both name that solver; trained on
-    the 24 tests plus 8 random impacts, its NFL scores are still the 24 tests' alone;
-    its held-out figures are what sweep --design gives with the seed and chunk it
-    names. The README's matrix run is this run (``my.toml``), and its design sweep
-    and comparison run on this design's compiled programs."""
+    on the design.json it writes (same solver), and both name that solver; its
+    held-out figures are what sweep --design gives with the seed and chunk it names.
+    The README's matrix run is this run (``my.toml``), and its design sweep and
+    comparison run on this design's compiled programs. It trains on the 24 tests, as
+    the built-in default does, so that the README's default run below reuses its
+    compiled step (random training impacts: the test after it)."""
     monkeypatch.chdir(tmp_path)
     (tmp_path / "my.toml").write_text(MATRIX_CONFIG)
     (printed,) = run_commands("helmetopt optimize --config my.toml", capsys)
@@ -242,14 +243,10 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
     for name, value in evaluated["expected_concussions"].items():
         assert final["expected_concussions"][name] == pytest.approx(value["expected"], rel=1e-9), name
     _check_orifice_schedule_csv(out)  # eight locations
-    assert summary["training_set"] == {"nfl_tests": 24, "random_impacts": 8, "seed": 1}
-    assert len(summary["metrics_final"]["hic15"]) == 32
-    assert summary["score_training_set"]["final"]["mean_hic15"] == pytest.approx(
-        np.mean(summary["metrics_final"]["hic15"]), rel=1e-12
-    )
+    assert summary["training_set"] == {"nfl_tests": 24, "random_impacts": 0, "seed": None}
     held_out = summary["validation"]
-    assert (held_out["samples"], held_out["seed"], held_out["chunk"]) == (40, 2, 32)
-    sweep = ["sweep", "--design", str(out / "design.json"), "--samples", "40", "--seed", "2", "--chunk", "32"]
+    assert (held_out["samples"], held_out["seed"], held_out["chunk"]) == (40, 2, 24)
+    sweep = ["sweep", "--design", str(out / "design.json"), "--samples", "40", "--seed", "2", "--chunk", "24"]
     assert main([*sweep, "--out", str(tmp_path / "sweep"), "--json"]) == 0
     swept = json.loads(capsys.readouterr().out)
     assert swept["solver"] == held_out["solver"]
@@ -275,3 +272,52 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
     (compared,) = map(json.loads, run_commands("helmetopt compare results/design.json air", capsys))
     assert compared["designs"] == ["results/design.json", "air"]
     assert compared["summary"]["results/design.json"]["combined_metric"] == evaluated["combined_metric"]
+
+
+@pytest.mark.slow
+def test_the_readme_s_main_job_writes_its_results(tmp_path, monkeypatch, capfd):
+    """``helmetopt optimize`` (the quickstart's and *Designing a damper*'s, one command)
+    on the built-in defaults, two iterations: results/ holds a design the design reader
+    reads for the eight locations, the two iterations' history, the plots and the
+    checkpoint, and the summary scores the held-out impacts. Its step is the matrix
+    test's (same batch, same objective), which runs first in this file."""
+    monkeypatch.chdir(tmp_path)
+    (printed,) = run_commands("helmetopt optimize", capfd)
+    results = tmp_path / "results"
+    assert len(read_design(results / "design.json").location_names) == 8
+    assert len((results / "history.csv").read_text().splitlines()) == 1 + 2
+    for name in ("orifice_schedule", "force_stroke", "objective_history", "metrics"):
+        assert is_png(results / f"{name}.png"), name
+    assert (results / "checkpoint.npz").stat().st_size > 0
+    assert printed.startswith("optimize: 2 iterations") and "held out (1200 random impacts, seed 2)" in printed
+    assert "design     results/design.json" in printed
+
+
+def test_random_impacts_join_the_training_set_but_not_the_nfl_scores():
+    """``[robust] samples = 8``: the batch is the 24 tests followed by 8 impacts drawn
+    with ``seed``; the NFL scores average the 24 tests alone, the training-set scores
+    all 32 (on stand-in metrics: a compiled run needs a step of its own)."""
+    from types import SimpleNamespace
+
+    from helmetopt.io.config import config_from_dict
+    from helmetopt.optimize.problem import build_batch
+    from helmetopt.optimize.study import _matrix_scores
+    from helmetopt.scenarios.matrix import MatrixMetrics, load_test_matrix
+
+    config = config_from_dict({"robust": {"samples": 8, "validation_samples": 0}})
+    batch = build_batch(config)
+    nfl = load_test_matrix()
+    assert batch.num_tests == 32
+    np.testing.assert_array_equal(np.asarray(batch.speed_m_s)[:24], np.asarray(nfl.speed_m_s))
+    np.testing.assert_array_equal(np.asarray(batch.location_index)[:24], np.asarray(nfl.location_index))
+    assert len(set(np.asarray(batch.speed_m_s)[24:]) - {5.5, 7.4, 9.3}) == 8  # drawn, not the matrix's
+    metrics = {
+        name: np.r_[np.full(24, 1.0 + k), np.full(8, 50.0 + k)]
+        for k, name in enumerate(MatrixMetrics.__dataclass_fields__)
+    }
+    reported = dict.fromkeys(("initial", "final", "closed_form"), metrics)
+    scores = _matrix_scores(SimpleNamespace(batch=batch), None, reported, config, lambda line: None)
+    assert scores["training_set"] == {"nfl_tests": 24, "random_impacts": 8, "seed": 1}
+    assert scores["score_final"]["mean_hic15"] == pytest.approx(np.mean(metrics["hic15"][:24]), rel=1e-12)
+    assert scores["score_training_set"]["final"]["mean_hic15"] == pytest.approx(np.mean(metrics["hic15"]), rel=1e-12)
+    assert "validation" not in scores

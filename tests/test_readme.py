@@ -5,8 +5,7 @@ flag, a dropped choice or a bad value fails here) and run in-process in a tempor
 folder at a test's size (:data:`readme_examples.SIZES`: fewer impacts and iterations):
 here, or, where :data:`readme_examples.RUN_ELSEWHERE` names a test, beside a test that
 already compiles the command's programs (so that the example adds no compile of its
-own); the README's main job, ``helmetopt optimize``, has a test of its own here. The
-input files the examples name (``record.csv``, ``run1/design.json``) are written
+own). The input files the examples name (``record.csv``, ``run1/design.json``) are written
 first, as a user would have them. Other programs in the blocks (``pip``, ``python -m
 pytest``) are not run: ``.ci/run`` runs those lines. Every ```python block runs with
 ``exec`` in the temporary folder, and a ``# -> text`` comment on a line that prints is
@@ -21,8 +20,7 @@ import shlex
 from pathlib import Path
 
 import pytest
-from png_file import is_png
-from readme_examples import COMMANDS, README, ROOT, RUN_ELSEWHERE, blocks, owner, run_command, run_commands
+from readme_examples import COMMANDS, README, ROOT, RUN_ELSEWHERE, blocks, owner, run_command
 
 
 def _elsewhere(command: str) -> bool:
@@ -72,26 +70,6 @@ def test_the_quickstart_is_the_two_commands_and_ci_runs_the_second():
     lines = block.strip().splitlines()
     assert lines == ["pip install -e . && helmetopt optimize", "pip install -e '.[test,casadi]' && python -m pytest"]
     assert (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1] == lines[1]
-
-
-@pytest.mark.slow
-def test_the_readme_s_main_job_writes_its_results(tmp_path, monkeypatch, capfd):
-    """``helmetopt optimize`` (the quickstart's and *Designing a damper*'s, one command)
-    on the built-in defaults, two iterations: results/ holds a design the design reader
-    reads for the eight locations, the two iterations' history, the plots and the
-    checkpoint, and the summary scores the held-out impacts."""
-    from helmetopt.io.design import read_design
-
-    monkeypatch.chdir(tmp_path)
-    (printed,) = run_commands("helmetopt optimize", capfd)
-    results = tmp_path / "results"
-    assert len(read_design(results / "design.json").location_names) == 8
-    assert len((results / "history.csv").read_text().splitlines()) == 1 + 2
-    for name in ("orifice_schedule", "force_stroke", "objective_history", "metrics"):
-        assert is_png(results / f"{name}.png"), name
-    assert (results / "checkpoint.npz").stat().st_size > 0
-    assert printed.startswith("optimize: 2 iterations") and "held out (1200 random impacts, seed 2)" in printed
-    assert "design     results/design.json" in printed
 
 
 @pytest.mark.parametrize("prefix", RUN_ELSEWHERE)

@@ -42,7 +42,7 @@ def test_sampled_speeds_follow_the_truncated_log_normal():
 def test_streaming_statistics_match_one_batch_with_padding():
     matrix = load_test_matrix()
     distribution = ImpactDistribution()
-    samples, chunk = 80, 32  # three chunks, the last one padded; the README sweeps' chunk (readme_examples.SIZES)
+    samples, chunk = 60, 24  # three chunks, the last one padded; the README sweeps' chunk (readme_examples.SIZES)
     metrics_for = sweep_metrics_for(lambda b: helmet_pads("liquid", b))
     stats = run_sweep(matrix, metrics_for, samples, chunk, seed=3, progress=False)
     # The same impacts, drawn chunk by chunk with the same generators, in one batch; the
@@ -70,7 +70,7 @@ def test_streaming_statistics_match_one_batch_with_padding():
 def test_sweep_cli_writes_summary_and_histogram(tmp_path, capsys):
     out = tmp_path / "sweep"
     # The streaming test's helmet and chunk: the same compiled sweep function.
-    assert main(["sweep", "--samples", "20", "--chunk", "32", "--helmet", "liquid", "--out", str(out), "--json"]) == 0
+    assert main(["sweep", "--samples", "20", "--chunk", "24", "--helmet", "liquid", "--out", str(out), "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
     saved = json.loads((out / "sweep_summary.json").read_text())
     assert printed["samples"] == saved["samples"] == 20
