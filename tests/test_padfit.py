@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from png_file import is_png
+from readme_examples import run_commands
 
 import helmetopt  # noqa: F401
 from helmetopt._validate import InputError
@@ -119,7 +120,11 @@ def test_standard_errors_cover_the_truth_and_rank_the_parameters(fit, records):
 
 
 @pytest.mark.slow
-def test_fit_pad_cli_writes_the_fit_its_errors_and_a_plot(records, tmp_path, capsys):
+def test_fit_pad_cli_writes_the_fit_its_errors_and_a_plot(records, tmp_path, capsys, monkeypatch):
+    """With no steps the fit stays at the built-in foam, with its standard errors; the
+    README's fit-pad, on the same drops as a lab logs them (headers t, a, F, time in
+    ms: its ``--columns`` and ``--time-unit``), reads the same records, so it reports
+    the same errors (readme_examples.SIZES: no steps; the fit tests above run them)."""
     import json
 
     from helmetopt.cli import main
@@ -135,6 +140,19 @@ def test_fit_pad_cli_writes_the_fit_its_errors_and_a_plot(records, tmp_path, cap
         assert 0 < entry["standard_error"] < entry["value"]
     assert json.loads((tmp_path / "fit.json").read_text())["fitted"] == out["fitted"]
     assert is_png(tmp_path / "fit.png")
+
+    monkeypatch.chdir(tmp_path)
+    for path in CSV_PATHS:
+        time_s, accel, force = np.loadtxt(path, delimiter=",", skiprows=1, unpack=True)
+        rows = np.column_stack([1e3 * time_s, accel, force])
+        np.savetxt(tmp_path / path.name, rows, delimiter=",", header="t,a,F", comments="")
+    (printed,) = run_commands("helmetopt fit-pad", capsys)
+    fitted = json.loads((tmp_path / "fit" / "fit.json").read_text())["fitted"]
+    assert is_png(tmp_path / "fit" / "fit.png")
+    for name, entry in out["fitted"].items():
+        assert fitted[name]["value"] == entry["value"], name
+        assert fitted[name]["standard_error"] == pytest.approx(entry["standard_error"], rel=1e-9), name
+        assert name in printed
 
 
 def test_csv_columns_are_mapped_and_a_bad_row_is_named(tmp_path):
