@@ -65,3 +65,14 @@ def test_undersized_orifice_schedule_bottoms_out_without_nan():
     assert bool(trajectory.bottomed_out)
     assert np.all(np.isfinite(np.asarray(trajectory.force_N)))
     assert float(trajectory.stroke_used_m) > STROKE_M
+
+
+@pytest.mark.slow
+def test_a_drop_past_its_step_limit_reports_a_solver_failure():
+    """The step limit (lower for the optimiser's drops, TRAINING_DROP_SETTINGS) ends a
+    solve that needs more steps as a failure, not as a truncated result: this drop takes
+    176 steps to stop the head (docs/model.md section 9)."""
+    pad = ho.FluidDamper.constant_force(MASS_KG, STROKE_M)
+    limited = _simulate(ho.DropImpact(ho.RigidHead(MASS_KG), pad, max_steps=64), jnp.asarray(7.4))
+    assert not bool(limited.solver_succeeded)
+    assert bool(_drop(pad, 7.4).solver_succeeded)
