@@ -37,8 +37,8 @@ class AbstractImpactBatch(eqx.Module):
     @abc.abstractmethod
     def metric_names(self) -> tuple[str, ...]:
         """The keys of :meth:`evaluate`'s result, known without simulating anything (so
-        that an objective or a constraint on a metric the batch lacks is refused before
-        a slow trace)."""
+        that an objective term on a metric the batch lacks is refused before a slow
+        trace: :meth:`~helmetopt.optimize.objectives.DesignObjective.require_computable`)."""
 
     @abc.abstractmethod
     def for_reporting(self) -> "AbstractImpactBatch":
