@@ -40,9 +40,8 @@ def main():
     for limit in LIMITS:
         batches.TRAINING_DROP_SETTINGS = original._replace(max_steps=limit)
         value_and_grad = eqx.filter_value_and_grad(loop._merit, has_aux=True)
-        call = eqx.filter_jit(
-            lambda t, f=value_and_grad: f(t, frozen, problem.objective, constraints, multipliers, penalty, problem.batch)
-        )
+        arguments = (frozen, problem.objective, constraints, multipliers, penalty, problem.batch)
+        call = eqx.filter_jit(lambda t, f=value_and_grad: f(t, *arguments))
         start = time.perf_counter()
         (merit, _), grad = jax.block_until_ready(call(trainable))
         compile_s[limit] = time.perf_counter() - start
