@@ -91,9 +91,9 @@ def _design_metrics(design, matrix):
 
     from ..optimize.batches import MatrixBatch
     from ..optimize.objectives import evaluate_design
-    from ..scenarios.matrix import REPORTING_SOLVER, MatrixMetrics
+    from ..scenarios.matrix import MatrixMetrics
 
-    metrics = evaluate_design(design, MatrixBatch(matrix, solver=REPORTING_SOLVER))
+    metrics = evaluate_design(design, MatrixBatch(matrix).for_reporting())
     return types.SimpleNamespace(**{name: metrics[name] for name in MatrixMetrics.__dataclass_fields__})
 
 
