@@ -117,7 +117,8 @@ class ConstraintsConfig:
     """Limits on the design; 0 switches one off. ``hic15_max``: HIC15 ceiling on every
     training impact; ``peak_force_max_N``: ceiling on the peak force on the head [N];
     ``min_orifice_area_mm2``: smallest orifice area a machinist can make [mm^2], on
-    every region's schedule; ``solver_margin``: how far inside the ceilings training
+    every region's schedule; ``mps95_max``: ceiling on the brain strain MPS95 of every
+    training impact (the KTH-trained network; matrix only); ``solver_margin``: how far inside the ceilings training
     keeps them (relative), to cover the optimiser's solver against the reporting one
     (:mod:`helmetopt.optimize.constraints`). The stroke bounds are ``[design]
     min_stroke_m`` and ``max_stroke_m``."""
@@ -125,14 +126,16 @@ class ConstraintsConfig:
     hic15_max: float = 0.0
     peak_force_max_N: float = 0.0
     min_orifice_area_mm2: float = 0.0
+    mps95_max: float = 0.0
     solver_margin: float = DesignConstraints.solver_margin
 
     def build(self) -> DesignConstraints:
         return DesignConstraints(
-            self.hic15_max or None,
-            self.peak_force_max_N or None,
-            self.min_orifice_area_mm2 * 1e-6 or None,
-            self.solver_margin,
+            hic15_ceiling=self.hic15_max or None,
+            peak_force_ceiling_N=self.peak_force_max_N or None,
+            min_orifice_area_m2=self.min_orifice_area_mm2 * 1e-6 or None,
+            mps95_ceiling=self.mps95_max or None,
+            solver_margin=self.solver_margin,
         )
 
 
@@ -335,7 +338,7 @@ def validate(config: Config) -> Config:
     for key in ("location_weights", "speed_weights"):
         _require(all(w >= 0 for w in getattr(o, key)), f"[objective] {key}", "weights must be >= 0")
     c, r = config.constraints, config.robust
-    for key in ("hic15_max", "peak_force_max_N", "min_orifice_area_mm2"):
+    for key in ("hic15_max", "peak_force_max_N", "min_orifice_area_mm2", "mps95_max"):
         _require(getattr(c, key) >= 0, f"[constraints] {key}", f"must be >= 0 (0: off), got {getattr(c, key)}")
     _require(0 <= c.solver_margin < 0.5, "[constraints] solver_margin", f"must be in [0, 0.5), got {c.solver_margin}")
     if s.kind == "drop" and c.peak_force_max_N:

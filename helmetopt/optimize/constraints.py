@@ -7,6 +7,8 @@ penalty weight suits them all (docs/model.md section 14):
   ``g_t = HIC15_t / ceiling - 1 + solver_margin``;
 - ``peak_force``: the peak force on the head of each test at most
   ``peak_force_ceiling_N``: ``g_t = F_t / ceiling - 1 + solver_margin``;
+- ``mps95``: the brain strain (MPS95, the KTH-trained network) of each test at most
+  ``mps95_ceiling`` (matrix scenarios only): ``g_t = MPS95_t / ceiling - 1 + solver_margin``;
 - ``min_orifice_area``: the smallest orifice area of each region's schedule (its floor,
   the last knot: the schedule never rises) at least ``min_orifice_area_m2``:
   ``g_r = 1 - A_floor,r / A_min``.
@@ -33,10 +35,11 @@ from jaxtyping import Array, Float
 from .._validate import InputError
 from .parameters import DamperDesign
 
-CEILING_METRICS = {"hic15": "hic15", "peak_force": "peak_force_N"}
-"""Ceiling constraint name -> the exact per-test metric it bounds (every batch has both)."""
+CEILING_METRICS = {"hic15": "hic15", "peak_force": "peak_force_N", "mps95": "mps95"}
+"""Ceiling constraint name -> the exact per-test metric it bounds (every batch has HIC15
+and the peak force; MPS95 needs head rotation, so only the matrix has it)."""
 
-CEILING_UNITS = {"hic15": "", "peak_force": "N"}
+CEILING_UNITS = {"hic15": "", "peak_force": "N", "mps95": ""}
 
 ACTIVE_TOLERANCE = 0.01
 """A constraint is reported active when its value is within this fraction of its limit
@@ -51,7 +54,8 @@ def _optional_limit(value) -> Float[Array, ""] | None:
 class DesignConstraints(eqx.Module):
     """Limits of a design study; ``None`` switches a constraint off.
 
-    ``hic15_ceiling`` [-] and ``peak_force_ceiling_N`` [N] bound every test;
+    ``hic15_ceiling`` [-], ``peak_force_ceiling_N`` [N] and ``mps95_ceiling`` [strain]
+    bound every test;
     ``min_orifice_area_m2`` [m^2] bounds every region's smallest orifice area. The
     limits are arrays, so that a study that moves one (a Pareto front) reuses the
     compiled step; which constraints are on is part of the structure.
@@ -60,10 +64,11 @@ class DesignConstraints(eqx.Module):
     hic15_ceiling: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
     peak_force_ceiling_N: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
     min_orifice_area_m2: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
+    mps95_ceiling: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
     solver_margin: float = eqx.field(static=True, default=0.005)
 
     def __check_init__(self):
-        for name in ("hic15_ceiling", "peak_force_ceiling_N", "min_orifice_area_m2"):
+        for name in ("hic15_ceiling", "peak_force_ceiling_N", "min_orifice_area_m2", "mps95_ceiling"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(float(value)) and float(value) > 0):
                 raise InputError(f"constraint {name} must be a finite number > 0 (or absent), got {float(value)}")
@@ -72,12 +77,21 @@ class DesignConstraints(eqx.Module):
 
     def ceilings(self) -> dict[str, Float[Array, ""]]:
         """Active ceiling name -> limit (in the metric's unit)."""
-        limits = {"hic15": self.hic15_ceiling, "peak_force": self.peak_force_ceiling_N}
+        limits = {"hic15": self.hic15_ceiling, "peak_force": self.peak_force_ceiling_N, "mps95": self.mps95_ceiling}
         return {name: limit for name, limit in limits.items() if limit is not None}
 
     @property
     def is_empty(self) -> bool:
         return not self.ceilings() and self.min_orifice_area_m2 is None
+
+    def require_computable(self, metric_names: tuple[str, ...]) -> None:
+        """:class:`InputError` naming the first ceiling on a metric the scenario lacks."""
+        for name in self.ceilings():
+            if CEILING_METRICS[name] not in metric_names:
+                raise InputError(
+                    f"constraint {name!r} needs metric {CEILING_METRICS[name]!r}, which this scenario does not "
+                    "compute (MPS95 needs head rotation: use the matrix scenario)"
+                )
 
     def residuals(self, metrics: dict, design: DamperDesign) -> Float[Array, " c"]:
         """Every residual, in the order of :meth:`layout` (empty without constraints)."""

@@ -31,6 +31,8 @@ TERM_METRICS: dict[str, str] = {
     "peak_force": "smooth_peak_force_N",
     "expected_concussions": "smooth_concussion_risk",
     "combined_metric": "smooth_combined_metric",
+    "mps95": "smooth_mps95",
+    "csdm15": "smooth_csdm15",
 }
 """Objective term name -> the smooth per-test metric of the batch it reads."""
 

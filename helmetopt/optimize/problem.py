@@ -126,6 +126,7 @@ def build_problem(
     objective = DesignObjective(o.terms, aggregation.test_weights(batch), aggregation)
     objective.require_computable(batch)  # before the slow trace below
     constraints = config.constraints.build()
+    constraints.require_computable(batch.metric_names)
     # The optimisation step's own compiled evaluation, so that calibrating compiles
     # nothing the first iteration does not reuse.
     objective = objective.calibrated(design_metrics(design, spec, objective, constraints, batch), design, batch)

@@ -21,6 +21,7 @@ from ..constants import AP_SKULL_MASS_KG, BRAIN_MASS_KG, LR_SKULL_MASS_KG, STAND
 from ..data_files import read_toml
 from ..metrics.brain import DamageModel, brain_injury_criterion
 from ..metrics.kinematics import head_injury_criteria, resultant
+from ..metrics.strain import SMOOTH_SHARPNESS, KTHStrainNetwork
 from ..models.head import THIM
 from ..models.lossy_spring import LossySpring
 from ..models.neck import HybridIIIHeadNeck, PlanarNeck
@@ -153,6 +154,11 @@ class MatrixMetrics(eqx.Module):
 
     Exact values for reporting; ``smooth_*`` differentiable stand-ins for objectives
     (upper log-mean-exp or p-norm aggregates, within ~1% of the exact values).
+    ``mps95`` and ``csdm15``: the KTH-trained strain network's estimate of the brain's
+    95th-percentile maximum principal strain and the share of elements over 0.15
+    (:mod:`helmetopt.metrics.strain`), fed the record of :func:`head_rotation_j211`;
+    ``strain_out_of_distribution`` flags a record whose features lie outside the
+    network's training spread (``strain_max_abs_feature_z``, the largest |z-score|).
     """
 
     peak_linear_accel_g: Float[Array, "*n"]
@@ -166,10 +172,36 @@ class MatrixMetrics(eqx.Module):
     smooth_peak_angular_accel_rad_s2: Float[Array, "*n"]
     smooth_damage: Float[Array, "*n"]
     smooth_max_relative_displacement_m: Float[Array, "*n"]
+    mps95: Float[Array, "*n"]
+    csdm15: Float[Array, "*n"]
+    smooth_mps95: Float[Array, "*n"]
+    smooth_csdm15: Float[Array, "*n"]
+    strain_max_abs_feature_z: Float[Array, "*n"]
+    strain_out_of_distribution: Bool[Array, "*n"]
     peak_contact_force_N: Float[Array, "*n"]
     stroke_used_m: Float[Array, "*n"]
     bottomed_out: Bool[Array, "*n"]
     solver_succeeded: Bool[Array, "*n"]
+
+
+class HeadRotation(eqx.Module):
+    """A test's head rotation in SAE J211 head axes (x forward, y right, z down), on the
+    solver's sample times: the record the strain network and DAMAGE are fed."""
+
+    time_s: Float[Array, " t"]
+    angular_velocity_rad_s: Float[Array, "t 3"]
+    angular_accel_rad_s2: Float[Array, "t 3"]
+
+
+def head_rotation_j211(trajectory: ImpactTrajectory, rotation_axis: Float[Array, " 3"]) -> HeadRotation:
+    """The planar model's rotation about ``rotation_axis`` (unit, in the matrix's head
+    frame: x forward, y left, z up) as 3-D vectors in J211 axes."""
+    axis_j211 = rotation_axis * jnp.asarray(MATRIX_TO_J211_SIGNS)
+    return HeadRotation(
+        time_s=trajectory.time_s,
+        angular_velocity_rad_s=trajectory.angular_velocity_rad_s[:, None] * axis_j211,
+        angular_accel_rad_s2=trajectory.angular_accel_rad_s2[:, None] * axis_j211,
+    )
 
 
 def score_impact(
@@ -183,10 +215,14 @@ def score_impact(
     time = trajectory.time_s
     accel_g = jnp.abs(trajectory.head_accel_m_s2) / STANDARD_GRAVITY_M_S2
     alpha = trajectory.angular_accel_rad_s2
+    rotation = head_rotation_j211(trajectory, rotation_axis)
     damage_model = DamageModel()
     step = time[1] - time[0]
-    axis_j211 = rotation_axis * jnp.asarray(MATRIX_TO_J211_SIGNS)
-    damage_displacement = resultant(damage_model.displacement(step, alpha[:, None] * axis_j211))
+    damage_displacement = resultant(damage_model.displacement(step, rotation.angular_accel_rad_s2))
+    network = KTHStrainNetwork.shipped()
+    record = (rotation.time_s, rotation.angular_velocity_rad_s, rotation.angular_accel_rad_s2)
+    strain = network(*record)
+    smooth_strain = network(*record, sharpness=SMOOTH_SHARPNESS)
     relative = jnp.abs(trajectory.relative_displacement_m)
     beta = damage_model.displacement_to_damage
     stroke_used = jnp.max(trajectory.stroke_m)
@@ -196,13 +232,19 @@ def score_impact(
         hic15=hic,
         peak_angular_accel_rad_s2=jnp.max(jnp.abs(alpha)),
         peak_angular_velocity_rad_s=jnp.max(jnp.abs(trajectory.angular_velocity_rad_s)),
-        bric=brain_injury_criterion(trajectory.angular_velocity_rad_s[:, None] * axis_j211),
+        bric=brain_injury_criterion(rotation.angular_velocity_rad_s),
         damage=beta * jnp.max(damage_displacement),
         max_relative_displacement_m=jnp.max(relative),
         smooth_hic15=smooth_hic,
         smooth_peak_angular_accel_rad_s2=smooth_max(jnp.abs(alpha)),
         smooth_damage=beta * smooth_max(damage_displacement),
         smooth_max_relative_displacement_m=smooth_max(relative),
+        mps95=strain.mps95,
+        csdm15=strain.csdm15,
+        smooth_mps95=smooth_strain.mps95,
+        smooth_csdm15=smooth_strain.csdm15,
+        strain_max_abs_feature_z=strain.max_abs_feature_z,
+        strain_out_of_distribution=strain.out_of_distribution,
         peak_contact_force_N=jnp.max(trajectory.contact_force_N),
         stroke_used_m=stroke_used,
         bottomed_out=impactor.bottomed_out(stroke_used),
@@ -262,10 +304,12 @@ def pad_for_test(pads: AbstractPad, index: int) -> AbstractPad:
 
 
 __all__ = [
+    "HeadRotation",
     "MatrixMetrics",
     "TestMatrix",
     "evaluate_matrix",
     "evaluate_test",
+    "head_rotation_j211",
     "impactor_for_test",
     "load_test_matrix",
     "pad_for_test",
