@@ -14,6 +14,8 @@ from .evaluate import (
 
 MEAN_METRICS = {
     "mean_damage": ("damage", "mean DAMAGE"),
+    "mean_mps95": ("mps95", "mean MPS95"),
+    "mean_csdm15": ("csdm15", "mean CSDM15"),
     "mean_peak_angular_accel_rad_s2": ("peak_angular_accel_rad_s2", "mean peak alpha [rad/s^2]"),
     "mean_peak_angular_velocity_rad_s": ("peak_angular_velocity_rad_s", "mean peak omega [rad/s]"),
     "mean_hic15": ("hic15", "mean HIC15"),

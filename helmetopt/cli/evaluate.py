@@ -1,13 +1,14 @@
 """``helmetopt evaluate``: one helmet over the 24-test NFL linear-impactor matrix."""
 
 import argparse
+import sys
 
 from . import _cache, _progress
 from ._common import EXIT_SOLVER_FAILURE, LazyChoices, emit, fail, plot_folder
 
 HELMETS = LazyChoices("helmetopt.scenarios.helmets", "HELMETS")
 PLOT_FILE = "evaluate.png"
-LOCATION_METRICS = ("damage", "peak_angular_accel_rad_s2", "hic15")
+LOCATION_METRICS = ("mps95", "damage", "peak_angular_accel_rad_s2", "hic15")
 """Metrics of the per-location bar plot (``evaluate --plot``, ``compare --plot``)."""
 
 
@@ -29,6 +30,10 @@ ROW_METRICS = (
     "peak_angular_velocity_rad_s",
     "bric",
     "damage",
+    "mps95",
+    "csdm15",
+    "strain_max_abs_feature_z",
+    "strain_out_of_distribution",
     "max_relative_displacement_m",
     "stroke_used_m",
     "bottomed_out",
@@ -59,6 +64,13 @@ def register(commands) -> None:
         type=helmet_name,
         metavar="HELMET",
         help="helmets drawn next to it with --plot (default: the conventional ones, foam, cone, air, beam, but itself)",
+    )
+    parser.add_argument(
+        "--kinematics",
+        metavar="DIR",
+        help="write each test's head kinematics here as {location}_{speed}.csv (time_s, ax_g.. , wx_rad_s.., "
+        "alphax_rad_s2..; SAE J211 head axes): exactly the record the brain-strain network was fed, readable by "
+        "helmetopt metrics --csv and by an FE brain model",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
@@ -139,6 +151,7 @@ def run(args) -> int:
     import numpy as np
 
     from .._validate import require_choice
+    from ..io.lock import check_output_folder
     from ..scenarios.helmets import HELMET_MASS_KG
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
     from ..solvers import solver_record
@@ -152,6 +165,7 @@ def run(args) -> int:
     if args.against is not None and args.plot is None:
         fail("--against names the helmets of the plot; give --plot DIR too")
     folder = plot_folder(args.plot, (PLOT_FILE,))
+    kinematics_folder = None if args.kinematics is None else check_output_folder(args.kinematics, (), "--kinematics")
     matrix, metrics, score = evaluate_helmet(args.helmet, args.design, matrix)
     shown = set(args.location or matrix.location_names)
     rows = [
@@ -172,17 +186,74 @@ def run(args) -> int:
         "solver": solver_record(REPORTING_SOLVER),
         "tests": rows,
         "combined_metric": score.combined_metric,
+        **strain_summary(metrics),
         "expected_concussions": expected_concussions(score),
         "note": (
             "planar reduced-order model of the NFL linear-impactor test; assumed geometry calibrated "
             "towards the paper's CM normalisers (docs/model.md section 5.2)"
         ),
         "plot_file": None,
+        "kinematics_files": None,
     }
+    warn_strain_extrapolation(payload, args.design or args.helmet)
     if folder is not None:
         payload["plot_file"] = str(_plot(folder / PLOT_FILE, args, matrix, metrics))
+    if kinematics_folder is not None:
+        payload["kinematics_files"] = write_kinematics(kinematics_folder, args.helmet, args.design, matrix)
     emit(payload, args.json, _render)
     return 0
+
+
+def strain_summary(metrics) -> dict:
+    """Mean MPS95 and CSDM15 over the tests (the KTH-trained network) and how many tests'
+    records lie outside its training spread."""
+    import numpy as np
+
+    flags = np.asarray(metrics.strain_out_of_distribution)
+    return {
+        "mean_mps95": float(np.mean(np.asarray(metrics.mps95))),
+        "mean_csdm15": float(np.mean(np.asarray(metrics.csdm15))),
+        "strain_out_of_distribution_tests": int(flags.sum()),
+        "strain_max_abs_feature_z": float(np.max(np.asarray(metrics.strain_max_abs_feature_z))),
+    }
+
+
+def warn_strain_extrapolation(summary: dict, label: str) -> None:
+    """One stderr line when some tests' strains extrapolate the network."""
+    if summary["strain_out_of_distribution_tests"]:
+        from ..metrics.strain import extrapolation_warning
+
+        where = f"{summary['strain_out_of_distribution_tests']}/{summary['num_tests']} tests of {label}"
+        print(extrapolation_warning(summary["strain_max_abs_feature_z"], where), file=sys.stderr)
+
+
+def _kinematics_fields(matrix, pads, solver) -> dict:
+    from ..scenarios.matrix import matrix_kinematics
+
+    return _cache.fields(matrix_kinematics(matrix, pads, solver))
+
+
+def write_kinematics(folder, helmet: str, design_file: str | None, matrix) -> list[str]:
+    """Each test's J211 head kinematics, the strain network's record, as one CSV per
+    test in ``folder``; returns the paths written."""
+    from ..io.design import read_design
+    from ..io.kinematics_csv import kinematics_file_name, write_kinematics_csv
+    from ..scenarios.helmets import helmet_pads
+    from ..scenarios.matrix import REPORTING_SOLVER
+
+    if design_file is None:
+        pads = helmet_pads(helmet, matrix)
+    else:
+        pads = read_design(design_file).design_for(matrix.location_names).pads(matrix.location_index)
+    with _progress.phase(f"evaluate: head kinematics of the {matrix.num_tests} tests"):
+        records = _cache.cached_jit("matrix-kinematics", _kinematics_fields)(matrix, pads, REPORTING_SOLVER)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i, (location, speed) in enumerate(zip(matrix.location_index.tolist(), matrix.speed_m_s.tolist())):
+        path = folder / kinematics_file_name(matrix.location_names[location], speed)
+        write_kinematics_csv(path, records, i)
+        paths.append(str(path))
+    return paths
 
 
 def _plot(path, args, matrix, metrics):
@@ -242,17 +313,26 @@ def plot_locations(path, matrix, results: dict):
 def _render(p: dict) -> str:
     header = (
         f"{'loc':>4} {'v [m/s]':>7} {'a [g]':>7} {'HIC15':>7} {'alpha [rad/s2]':>14} "
-        f"{'omega [rad/s]':>13} {'BrIC':>6} {'DAMAGE':>7} {'dTHIM [mm]':>10}"
+        f"{'omega [rad/s]':>13} {'BrIC':>6} {'DAMAGE':>7} {'MPS95':>7} {'dTHIM [mm]':>10}"
     )
     lines = [f"evaluate: {p['helmet']} helmet" + (f" (design {p['design_file']})" if p["design_file"] else ""), header]
     for r in p["tests"]:
         lines.append(
             f"{r['location']:>4} {r['speed_m_s']:7.1f} {r['peak_linear_accel_g']:7.1f} {r['hic15']:7.1f} "
             f"{r['peak_angular_accel_rad_s2']:14.0f} {r['peak_angular_velocity_rad_s']:13.2f} {r['bric']:6.3f} "
-            f"{r['damage']:7.3f} {r['max_relative_displacement_m'] * 1e3:10.3f}"
+            f"{r['damage']:7.3f} {r['mps95']:7.4f} {r['max_relative_displacement_m'] * 1e3:10.3f}"
             + ("  BOTTOMED OUT" if r["bottomed_out"] else "")
+            + ("  strain extrapolated" if r["strain_out_of_distribution"] else "")
         )
     lines.append(f"combined metric (paper eq. 8): {p['combined_metric']:.3f}")
+    lines.append(
+        f"brain strain (KTH-trained network): mean MPS95 {p['mean_mps95']:.4f}, mean CSDM15 {p['mean_csdm15']:.4f}"
+        + (
+            f"; {p['strain_out_of_distribution_tests']} test(s) outside its training spread"
+            if p["strain_out_of_distribution_tests"]
+            else ""
+        )
+    )
     lines.append(f"solver: {_solver_text(p['solver'])}")
     lines.append(f"expected concussions over the {p['num_tests']} tests:")
     for name, e in p["expected_concussions"].items():

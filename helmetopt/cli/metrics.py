@@ -9,8 +9,17 @@ angular velocity, as used for BrIC); without it no channel is filtered.
 
 The record's vectors are in the SAE J211 head frame (x forward, y right, z down), as
 laboratories report head kinematics; DAMAGE then matches the DAMAGE authors' reference
-implementation (:func:`helmetopt.metrics.brain.damage`).
+implementation (:func:`helmetopt.metrics.brain.damage`). With angular velocity, brain
+strain (MPS95, CSDM15) comes from the KTH-trained network
+(:mod:`helmetopt.metrics.strain`), fed the record as it is (its window and rate; the
+network was trained on records of its own framing, docs/model.md section 11.1), with the
+angular acceleration columns when the file has them, else the angular velocity
+differentiated on the sample grid (central differences,
+:func:`~helmetopt.metrics.kinematics.angular_acceleration`). A record whose features lie
+outside the network's training spread is flagged, in the JSON and on stderr.
 """
+
+import sys
 
 from ..constants import J211_CLASSES
 from ._common import emit
@@ -24,8 +33,10 @@ def register(commands) -> None:
         "--csv",
         required=True,
         metavar="FILE",
-        help="columns time_s,ax_g,ay_g,az_g [,wx_rad_s,wy_rad_s,wz_rad_s], SAE J211 head axes (x forward, y right, "
-        "z down)",
+        help="columns time_s,ax_g,ay_g,az_g [,wx_rad_s,wy_rad_s,wz_rad_s "
+        "[,alphax_rad_s2,alphay_rad_s2,alphaz_rad_s2]], SAE J211 head axes (x forward, y right, z down); "
+        "without the alpha columns (or with --cfc) the angular velocity is differentiated (central differences); "
+        "with angular velocity, brain strain MPS95/CSDM15 from the KTH-trained network",
     )
     parser.add_argument(
         "--cfc",
@@ -45,6 +56,7 @@ def measure(signal, cfc_class: int | None) -> dict:
     from ..metrics.kinematics import angular_acceleration, hic15, hic36, peak_resultant, resultant
     from ..metrics.risk import RISK_FUNCTIONS
     from ..metrics.sampling import uniform_sample_interval_s
+    from ..metrics.strain import KTHStrainNetwork
 
     time_s = signal.time_s
     sample_rate_hz = 1.0 / float(uniform_sample_interval_s(time_s))
@@ -64,13 +76,20 @@ def measure(signal, cfc_class: int | None) -> dict:
     if omega is not None:
         if cfc_class is not None:
             omega = cfc_filter(omega, sample_rate_hz, ANGULAR_VELOCITY_CFC)
-        alpha = angular_acceleration(time_s, omega)
+        measured_alpha = signal.angular_accel_rad_s2 is not None and cfc_class is None
+        alpha = signal.angular_accel_rad_s2 if measured_alpha else angular_acceleration(time_s, omega)
+        strain = KTHStrainNetwork.shipped()(time_s, omega, alpha)
         metrics |= {
             "angular_velocity_cfc_class": None if cfc_class is None else ANGULAR_VELOCITY_CFC,
             "peak_angular_velocity_rad_s": peak_resultant(omega),
             "peak_angular_accel_rad_s2": peak_resultant(alpha),
             "bric": brain_injury_criterion(omega),
             "damage": damage(time_s, alpha),
+            "angular_accel_source": "measured" if measured_alpha else "differentiated angular velocity",
+            "mps95": strain.mps95,
+            "csdm15": strain.csdm15,
+            "strain_max_abs_feature_z": strain.max_abs_feature_z,
+            "strain_out_of_distribution": bool(strain.out_of_distribution),
         }
     metrics["concussion_risk"] = {
         name: {
@@ -87,6 +106,10 @@ def run(args) -> int:
     from ..io.signals import read_signal_csv
 
     metrics = measure(read_signal_csv(args.csv), args.cfc)
+    if metrics.get("strain_out_of_distribution"):
+        from ..metrics.strain import extrapolation_warning
+
+        print(extrapolation_warning(metrics["strain_max_abs_feature_z"], "this record"), file=sys.stderr)
     emit({"csv": args.csv, **metrics}, args.json, _render)
     return 0
 
@@ -105,6 +128,8 @@ def _render(p: dict) -> str:
             f"  peak angular velocity {p['peak_angular_velocity_rad_s']:.2f} rad/s",
             f"  peak angular accel    {p['peak_angular_accel_rad_s2']:.0f} rad/s^2",
             f"  BrIC / DAMAGE         {p['bric']:.3f} / {p['damage']:.3f}",
+            f"  MPS95 / CSDM15        {p['mps95']:.4f} / {p['csdm15']:.4f}"
+            + (" (outside the network's training spread)" if p["strain_out_of_distribution"] else ""),
         ]
     for name, risk in p["concussion_risk"].items():
         band = "" if risk["ci95"] is None else f"  (95% CI {risk['ci95'][0]:.3g} to {risk['ci95'][1]:.3g})"

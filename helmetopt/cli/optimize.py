@@ -182,7 +182,7 @@ def _score_rows(scores: dict[str, dict]) -> list[str]:
     """Headline measures, one column per labelled score."""
     labels = list(scores)
     lines = ["    " + " " * 34 + "".join(f"{label:>13}" for label in labels)]
-    keys = {"combined metric": "combined_metric", "mean DAMAGE": "mean_damage"}
+    keys = {"combined metric": "combined_metric", "mean DAMAGE": "mean_damage", "mean MPS95": "mean_mps95"}
     keys |= {"mean peak alpha [rad/s^2]": "mean_peak_angular_accel_rad_s2", "mean HIC15": "mean_hic15"}
     for text, key in keys.items():
         lines.append(f"    {text:<34}" + "".join(f"{scores[label][key]:13.5g}" for label in labels))
@@ -229,6 +229,8 @@ def _render_validation(p: dict) -> list[str]:
         f"  held out ({v['samples']} random impacts, seed {v['seed']}):  optimised  closed form",
         f"    mean DAMAGE                   {final['metrics']['damage']['mean']:9.4f}  "
         f"{closed['metrics']['damage']['mean']:11.4f}",
+        f"    mean MPS95                    {final['metrics']['mps95']['mean']:9.4f}  "
+        f"{closed['metrics']['mps95']['mean']:11.4f}",
     ]
     for name, value in final["expected_concussions_per_1000_impacts"].items():
         other = closed["expected_concussions_per_1000_impacts"][name]

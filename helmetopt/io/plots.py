@@ -133,6 +133,8 @@ METRIC_LABELS = {
     "peak_angular_velocity_rad_s": "peak angular vel. [rad/s]",
     "peak_linear_accel_g": "peak linear accel. [g]",
     "bric": "BrIC [-]",
+    "mps95": "MPS95 (KTH network) [-]",
+    "csdm15": "CSDM15 (KTH network) [-]",
     "combined_metric": "combined metric [-]",
     "concussion_risk": "concussion risk [-]",
     "stroke_used_m": "stroke used [m]",

@@ -1,8 +1,10 @@
 """Read a measured head-kinematics record from CSV (numpy and the standard library only).
 
 Header columns: ``time_s, ax_g, ay_g, az_g`` (linear acceleration of the head CG in g)
-and, optionally, all of ``wx_rad_s, wy_rad_s, wz_rad_s`` (angular velocity in rad/s),
-each vector in the SAE J211 head frame (x forward, y right, z down), which the metrics
+and, optionally, all of ``wx_rad_s, wy_rad_s, wz_rad_s`` (angular velocity in rad/s) and,
+with them, optionally all of ``alphax_rad_s2, alphay_rad_s2, alphaz_rad_s2`` (angular
+acceleration in rad/s^2; :func:`helmetopt.io.kinematics_csv.write_kinematics_csv` writes
+every column), each vector in the SAE J211 head frame (x forward, y right, z down), which the metrics
 expect; nothing is converted on reading.
 Other columns are ignored; a row with more fields than the header is an error, and so
 is a value outside :data:`PLAUSIBLE_MAGNITUDE` (1e300 is no measurement) or a sampling
@@ -24,27 +26,31 @@ from .csv_table import column_values, missing_columns, read_rows
 TIME_COLUMN = "time_s"
 LINEAR_ACCEL_COLUMNS = ("ax_g", "ay_g", "az_g")
 ANGULAR_VELOCITY_COLUMNS = ("wx_rad_s", "wy_rad_s", "wz_rad_s")
+ANGULAR_ACCEL_COLUMNS = ("alphax_rad_s2", "alphay_rad_s2", "alphaz_rad_s2")
 REQUIRED_COLUMNS = (TIME_COLUMN, *LINEAR_ACCEL_COLUMNS)
 MINIMUM_ROWS = 3
 MINIMUM_SAMPLE_RATE_HZ = 1000.0
 """Head-impact records are sampled at 10 kHz or more (SAE J211 CFC1000 needs it); below
 1 kHz the times are most likely in milliseconds."""
-PLAUSIBLE_MAGNITUDE = {"time_s": 1e4, "_g": 1e5, "_rad_s": 1e5}
+PLAUSIBLE_MAGNITUDE = {"time_s": 1e4, "_g": 1e5, "_rad_s": 1e5, "_rad_s2": 1e8}
 """Largest magnitude taken per column (by name or unit suffix): far beyond any impact,
 short of where squares and integrals overflow."""
 UNIT_HINTS = {
     "time_s": "times must be in seconds",
     "_g": "accelerations must be in g, not m/s^2",
     "_rad_s": "angular velocities must be in rad/s, not deg/s",
+    "_rad_s2": "angular accelerations must be in rad/s^2, not deg/s^2",
 }
 
 
 class MeasuredSignal(eqx.Module):
-    """One record: times [s], linear acceleration [g] and, if measured, angular velocity [rad/s]."""
+    """One record: times [s], linear acceleration [g] and, if measured, angular velocity
+    [rad/s] and angular acceleration [rad/s^2]."""
 
     time_s: Float[np.ndarray, " t"]
     linear_accel_g: Float[np.ndarray, "t 3"]
     angular_velocity_rad_s: Float[np.ndarray, "t 3"] | None
+    angular_accel_rad_s2: Float[np.ndarray, "t 3"] | None = None
 
 
 def read_signal_csv(path: str | Path) -> MeasuredSignal:
@@ -59,23 +65,35 @@ def read_signal_csv(path: str | Path) -> MeasuredSignal:
             f"{path}: missing column(s) {', '.join(missing)}; required: {', '.join(REQUIRED_COLUMNS)} "
             f"(optional: {', '.join(ANGULAR_VELOCITY_COLUMNS)})"
         )
-    angular = [name for name in ANGULAR_VELOCITY_COLUMNS if name in header]
-    if angular and len(angular) != len(ANGULAR_VELOCITY_COLUMNS):
-        absent = missing_columns(header, ANGULAR_VELOCITY_COLUMNS)
+    angular = _optional_group(path, header, ANGULAR_VELOCITY_COLUMNS, "angular velocity")
+    accel = _optional_group(path, header, ANGULAR_ACCEL_COLUMNS, "angular acceleration")
+    if accel and not angular:
         raise InputError(
-            f"{path}: angular velocity needs all of {', '.join(ANGULAR_VELOCITY_COLUMNS)}; missing {', '.join(absent)}"
+            f"{path}: angular acceleration columns need the angular velocity ones "
+            f"({', '.join(ANGULAR_VELOCITY_COLUMNS)})"
         )
-    values = column_values(path, header, rows, [*REQUIRED_COLUMNS, *angular], _implausible)
+    values = column_values(path, header, rows, [*REQUIRED_COLUMNS, *angular, *accel], _implausible)
     if len(values) < MINIMUM_ROWS:
         raise InputError(f"{path}: {len(values)} data row(s); at least {MINIMUM_ROWS} are needed")
     lines = [line for line, _ in rows]
     _require_increasing_time(path, lines, values[:, 0])
     _require_uniform_sampling(path, lines, values[:, 0])
-    return MeasuredSignal(values[:, 0], values[:, 1:4], values[:, 4:7] if angular else None)
+    return MeasuredSignal(
+        values[:, 0], values[:, 1:4], values[:, 4:7] if angular else None, values[:, 7:10] if accel else None
+    )
+
+
+def _optional_group(path: Path, header: list[str], columns: tuple[str, ...], what: str) -> list[str]:
+    present = [name for name in columns if name in header]
+    if present and len(present) != len(columns):
+        absent = missing_columns(header, columns)
+        raise InputError(f"{path}: {what} needs all of {', '.join(columns)}; missing {', '.join(absent)}")
+    return present
 
 
 def _implausible(column: str, value: float) -> str | None:
-    suffix = next(key for key in PLAUSIBLE_MAGNITUDE if column.endswith(key))
+    # The longest matching suffix: "_rad_s2" before "_rad_s".
+    suffix = max((key for key in PLAUSIBLE_MAGNITUDE if column.endswith(key)), key=len)
     if abs(value) <= PLAUSIBLE_MAGNITUDE[suffix]:
         return None
     return f"is beyond {PLAUSIBLE_MAGNITUDE[suffix]:g} in magnitude; {UNIT_HINTS.get(suffix, 'check the units')}"

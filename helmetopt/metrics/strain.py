@@ -184,6 +184,15 @@ def strain_features(
     )
 
 
+def extrapolation_warning(max_abs_feature_z: float, where: str) -> str:
+    """The one line a report prints when strains of ``where`` were estimated outside the
+    network's training spread (:data:`OUT_OF_DISTRIBUTION_Z`)."""
+    return (
+        f"warning: MPS95/CSDM15 of {where} extrapolate the strain network (a feature {max_abs_feature_z:.1f} "
+        f"standard deviations from its training mean, beyond {OUT_OF_DISTRIBUTION_Z:g}); treat them as indicative"
+    )
+
+
 def mps95(element_mps: Float[Array, "*b e"]) -> Float[Array, "*b"]:
     """The 95th percentile of element MPS, linearly interpolated (numpy's default)."""
     return jnp.percentile(element_mps, MPS_PERCENTILE, axis=-1)

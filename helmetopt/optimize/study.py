@@ -35,13 +35,16 @@ REPORTED_METRICS = (
     "peak_angular_velocity_rad_s",
     "peak_linear_accel_g",
     "bric",
+    "mps95",
+    "csdm15",
+    "strain_out_of_distribution",
     "combined_metric",
     "concussion_risk",
     "stroke_used_m",
 )
 """Per-test metrics of the summary (those the scenario computes)."""
 
-HEADLINE_MEANS = ("damage", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
+HEADLINE_MEANS = ("damage", "mps95", "csdm15", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
 """Metrics whose mean over the tests the score reports (as ``mean_<name>``)."""
 
 
@@ -77,6 +80,7 @@ def headline_score(metrics: dict) -> dict | None:
     return {
         "combined_metric": float(score.combined_metric),
         **{f"mean_{name}": float(np.mean(metrics[name])) for name in HEADLINE_MEANS},
+        "strain_out_of_distribution_tests": int(np.sum(metrics["strain_out_of_distribution"])),
         "expected_concussions": {name: float(e.expected) for name, e in score.expected_concussions.items()},
     }
 

@@ -204,6 +204,48 @@ def head_rotation_j211(trajectory: ImpactTrajectory, rotation_axis: Float[Array,
     )
 
 
+class HeadKinematics(eqx.Module):
+    """A test's head-CG kinematics in SAE J211 head axes (x forward, y right, z down) on
+    the solver's sample times: linear acceleration [g] along the impact line (the
+    planar model has no other), angular velocity [rad/s] and acceleration [rad/s^2]
+    about the location's rotation axis (:func:`head_rotation_j211`, the strain
+    network's record). Leading axes batch the tests."""
+
+    time_s: Float[Array, "*n t"]
+    linear_accel_g: Float[Array, "*n t 3"]
+    angular_velocity_rad_s: Float[Array, "*n t 3"]
+    angular_accel_rad_s2: Float[Array, "*n t 3"]
+
+
+def head_kinematics_j211(trajectory: ImpactTrajectory, matrix: TestMatrix, index) -> HeadKinematics:
+    """Test ``index``'s kinematics: the acceleration along the impact line, signed
+    towards the ram (its direction ``(cos a, sin a, 0)`` in the matrix's head frame for
+    the ram's azimuth ``a``), and the rotation of :func:`head_rotation_j211`."""
+    azimuth = matrix.impact_azimuth_rad[index]
+    towards_ram = jnp.stack([jnp.cos(azimuth), jnp.sin(azimuth), 0.0]) * jnp.asarray(MATRIX_TO_J211_SIGNS)
+    rotation = head_rotation_j211(trajectory, matrix.rotation_axis[index])
+    return HeadKinematics(
+        time_s=rotation.time_s,
+        linear_accel_g=trajectory.head_accel_m_s2[:, None] * towards_ram / STANDARD_GRAVITY_M_S2,
+        angular_velocity_rad_s=rotation.angular_velocity_rad_s,
+        angular_accel_rad_s2=rotation.angular_accel_rad_s2,
+    )
+
+
+def matrix_kinematics(matrix: TestMatrix, pads: AbstractPad, solver: MatrixSolver = BATCH_SOLVER) -> HeadKinematics:
+    """Every test's :class:`HeadKinematics` (leading axis n_tests), ``pads`` batched as
+    for :func:`evaluate_matrix`."""
+    _require_batched(matrix, pads)
+    pad_arrays, pad_static = eqx.partition(pads, eqx.is_array)
+
+    def one(inputs):
+        index, pad_leaves = inputs
+        impactor = impactor_for_test(matrix, index, eqx.combine(pad_leaves, pad_static))
+        return head_kinematics_j211(simulate_impact(impactor, matrix.speed_m_s[index], solver), matrix, index)
+
+    return map_batch(one, (jnp.arange(matrix.num_tests), pad_arrays), MATRIX_CHUNK)
+
+
 def score_impact(
     trajectory: ImpactTrajectory, rotation_axis: Float[Array, " 3"], impactor: LinearImpactor
 ) -> MatrixMetrics:
@@ -304,12 +346,15 @@ def pad_for_test(pads: AbstractPad, index: int) -> AbstractPad:
 
 
 __all__ = [
+    "HeadKinematics",
     "HeadRotation",
     "MatrixMetrics",
     "TestMatrix",
     "evaluate_matrix",
     "evaluate_test",
+    "head_kinematics_j211",
     "head_rotation_j211",
+    "matrix_kinematics",
     "impactor_for_test",
     "load_test_matrix",
     "pad_for_test",

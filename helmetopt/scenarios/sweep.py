@@ -30,6 +30,10 @@ HISTOGRAM_RANGES = {
     "bric": 2.0,
     "damage": 1.0,
     "max_relative_displacement_m": 0.02,
+    "mps95": 1.0,
+    "csdm15": 1.0,
+    # A flag: its mean is the share of impacts whose strains extrapolate the network.
+    "strain_out_of_distribution": 1.0,
 }
 """Upper edge of each metric's histogram (lower edge 0); larger values fall in the last
 bin, and the exact maximum is kept separately."""
@@ -144,6 +148,7 @@ class StreamingStatistics:
         return {
             "samples": self.count,
             "bottomed_out_fraction": self.bottomed_out / self.count,
+            "strain_out_of_distribution_fraction": self.sums["strain_out_of_distribution"] / self.count,
             "metrics": metrics,
             "mean_concussion_risk_per_impact": {name: total / self.count for name, total in self.risk_sums.items()},
             "expected_concussions_per_1000_impacts": {
