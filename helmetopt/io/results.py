@@ -38,7 +38,7 @@ def design_record(design: DamperDesign, location_names: tuple[str, ...]) -> dict
     """The design's keys of design.json, in the layout ``helmetopt evaluate --design``
     reads (:mod:`helmetopt.io.design`): one location gives flat lists and scalars, which
     apply to every location of the matrix; several give per-location lists and a
-    location -> stroke mapping. ``stroke_bounds_m`` are the run's [D_min, D_max] [m]."""
+    location -> stroke mapping. ``stroke_bounds_m`` are the run's ``[D_min, D_max]`` [m]."""
     areas = np.asarray(design.knot_areas_m2())
     k_h = np.asarray(design.hydraulic_constant_N_s2_m2())
     strokes = np.asarray(design.max_stroke_m())

@@ -55,7 +55,7 @@ class DamperDesign(eqx.Module):
         region_index: ArrayLike,
     ) -> "DamperDesign":
         """Design through given knot areas [m^2] ([R, N], strictly decreasing along N),
-        k_h [R] and strokes [L] [m] strictly inside the bounds (or equal to them both)."""
+        k_h ``[R]`` and strokes ``[L]`` [m] strictly inside the bounds (or equal to them both)."""
         low, high = (float(b) for b in stroke_bounds_m)
         if not 0 < low <= high:
             raise InputError(f"stroke bounds must satisfy 0 < min <= max [m], got min {low}, max {high}")
