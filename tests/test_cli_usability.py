@@ -164,12 +164,11 @@ def test_a_stored_program_serves_a_new_process_without_tracing(monkeypatch, tmp_
     assert len(list((tmp_path / "helmetopt-programs").iterdir())) == 2
 
 
-def test_the_readme_command_reference_is_the_parser_s():
-    from helmetopt.cli.reference import BEGIN, END, reference_markdown
+def test_the_docs_command_reference_is_the_parser_s():
+    from helmetopt.cli.reference import reference_markdown
 
-    readme = (ROOT / "README.md").read_text()
-    start, end = readme.index(BEGIN), readme.index(END) + len(END)
-    assert readme[start:end] == reference_markdown(), "regenerate: python -m helmetopt.cli.reference"
+    page = (ROOT / "docs" / "commands.md").read_text()
+    assert page == reference_markdown() + "\n", "regenerate: python -m helmetopt.cli.reference > docs/commands.md"
 
 
 def _json_commands() -> set[str]:

@@ -73,7 +73,7 @@ def _chosen_command(argv: list[str]) -> str | None:
 
 def build_parser(command: str | None = None, everything: bool = False) -> argparse.ArgumentParser:
     """The parser of every command: a deferred command's full arguments are registered
-    when it is ``command`` or with ``everything`` (the reference table in the README)."""
+    when it is ``command`` or with ``everything`` (the command reference, docs/commands.md)."""
     parser = _Parser(prog="helmetopt", description="Differentiable helmet energy-absorber design.")
     parser.add_argument("--version", action=_Version, help="print the version and exit")
     _global_flags(parser, False)

@@ -1,6 +1,6 @@
-"""The command reference of the README, generated from the parser: every command, every
-flag and its default. ``python -m helmetopt.cli.reference`` prints it; a test checks that
-the README holds exactly this text."""
+"""The command reference of the docs site, generated from the parser: every command, every
+flag and its default. ``python -m helmetopt.cli.reference > docs/commands.md`` writes the
+page; a test checks that docs/commands.md is exactly this text."""
 
 import argparse
 
@@ -34,19 +34,21 @@ def _help(action: argparse.Action) -> str:
 
 
 def reference_markdown() -> str:
-    """One table per command: flag, default, meaning."""
+    """The page: one section per command, with a table of its flags: flag, default, meaning."""
     from .main import build_parser
 
     parser = build_parser(everything=True)
     commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     helps = {choice.dest: choice.help for choice in commands._choices_actions}
-    lines = [BEGIN, ""]
+    lines = ["# Command reference", "", BEGIN, ""]
     lines.append("Global flags (before or after the command): `--quiet` (no progress on stderr), `--no-cache`")
     lines.append("(no persistent compilation cache), `--version`, `-h`/`--help` (on any command).")
     for name, subparser in commands.choices.items():
         lines += [
             "",
-            f"**`helmetopt {name}`**: {helps.get(name, '')}",
+            f"## `helmetopt {name}`",
+            "",
+            f"{helps.get(name, '')[:1].upper()}{helps.get(name, '')[1:]}.",
             "",
             "| flag | default | meaning |",
             "|---|---|---|",
