@@ -1,15 +1,15 @@
-"""The README's ``helmetopt`` commands, and how a test runs one: in-process, in the
-current folder, as a user would type it but for its size. ``tests/test_readme.py`` runs
-the quick ones; a test that already compiles a command's program runs that command
-beside its own work (:data:`RUN_ELSEWHERE` names it), so the README's example
-costs no compile of its own.
+"""The ``helmetopt`` commands of the user guide (the README and the docs site's pages,
+:data:`GUIDE`), and how a test runs one: in-process, in the current folder, as a user
+would type it but for its size. ``tests/test_readme.py`` runs the quick ones; a test that
+already compiles a command's program runs that command beside its own work
+(:data:`RUN_ELSEWHERE` names it), so the guide's example costs no compile of its own.
 
 How big a run is (a million impacts, fifty Adam iterations) is the user's choice, not
 what the example shows; the test checks that the command as written parses, runs,
-writes what the README says it writes and, under ``--json``, prints one JSON object.
+writes what the guide says it writes and, under ``--json``, prints one JSON object.
 So :data:`SIZES` sets the size flags of a command to small values, given or not
 (the sweep's default chunk of 4096 impacts is a size too); every other word runs as
-the README has it.
+the guide has it.
 """
 
 import json
@@ -19,19 +19,26 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
+GUIDE = {
+    path.relative_to(ROOT).as_posix(): path.read_text()
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+}
+"""Page (path from the repository root) -> text: the README, then every page of the docs
+site (``docs/``, built by mkdocs.yml), in that order; the tests treat their examples alike."""
 
 OUTPUT = {"--formulation paper": "DEGENERATE"}
-"""Command fragment -> text its output must hold (what the README's comment promises)."""
+"""Command fragment -> text its output must hold (what the guide's comment promises)."""
 
 
-def blocks(language: str, text: str = README) -> list[str]:
-    """The ```language code blocks of ``text`` (the README)."""
-    return re.findall(rf"```{language}\n(.*?)```", text, flags=re.S)
+def blocks(language: str, text: str | None = None) -> list[str]:
+    """The ```language code blocks of ``text``, or of every :data:`GUIDE` page in order."""
+    texts = list(GUIDE.values()) if text is None else [text]
+    return [block for page in texts for block in re.findall(rf"```{language}\n(.*?)```", page, flags=re.S)]
 
 
 def _commands() -> list[str]:
-    """Every ``helmetopt ...`` command of the bash blocks, comments dropped, continued
-    lines joined, ``&&`` chains split."""
+    """Every ``helmetopt ...`` command of the guide's bash blocks, comments dropped,
+    continued lines joined, ``&&`` chains split."""
     commands = []
     for block in blocks("bash"):
         for line in block.replace("\\\n", " ").splitlines():
@@ -51,7 +58,7 @@ SIZES = {
 }
 """Command -> size flag -> the value a test runs it with: two chunks of 24 impacts (two
 processes need two chunks; 24, the matrix's tests, is the chunk of the held-out
-validation in ``tests/test_cli_optimize.py``, so the README's design sweep reuses its
+validation in ``tests/test_cli_optimize.py``, so the guide's design sweep reuses its
 program), two
 Adam iterations, and a pad fit of no steps (it stays at its start and reports its
 standard errors; the fit's steps compile programs no other test shares, and
@@ -113,10 +120,10 @@ def scaled(command: str) -> list[str]:
 
 
 def _owned(prefix: str) -> list[str]:
-    """The README's commands that :data:`RUN_ELSEWHERE` ``prefix`` owns (at least one
-    must), each once, in README order."""
+    """The guide's commands that :data:`RUN_ELSEWHERE` ``prefix`` owns (at least one
+    must), each once, in the guide's order."""
     commands = [command for command in dict.fromkeys(COMMANDS) if owner(command) == prefix]
-    assert commands, f"the README has no command that {prefix!r} owns"
+    assert commands, f"the guide (README, docs/) has no command that {prefix!r} owns"
     return commands
 
 
@@ -148,5 +155,5 @@ def run_command(command: str, capture) -> str:
 
 
 def run_commands(prefix: str, capture) -> list[str]:
-    """Run every command ``prefix`` owns (:func:`_owned`); their stdouts, in README order."""
+    """Run every command ``prefix`` owns (:func:`_owned`); their stdouts, in the guide's order."""
     return [run_command(command, capture) for command in _owned(prefix)]

@@ -1,4 +1,5 @@
-"""The README's examples, so that the user guide cannot rot.
+"""The examples of the README and of the docs site's pages (:data:`readme_examples.GUIDE`),
+so that the user guide cannot rot.
 
 Every ``helmetopt`` command in a ```bash block is parsed by the real parser (a renamed
 flag, a dropped choice or a bad value fails here) and run in-process in a temporary
@@ -19,8 +20,9 @@ import json
 import shlex
 from pathlib import Path
 
+import numpy as np
 import pytest
-from readme_examples import COMMANDS, README, ROOT, RUN_ELSEWHERE, blocks, owner, run_command
+from readme_examples import COMMANDS, GUIDE, README, ROOT, RUN_ELSEWHERE, blocks, owner, run_command
 
 
 def _elsewhere(command: str) -> bool:
@@ -58,7 +60,22 @@ def test_the_readme_has_the_examples_this_test_reads():
     assert len(COMMANDS) >= 25 and blocks("python")
     assert any(c.startswith("helmetopt metrics") for c in COMMANDS)
     stale = [prefix for prefix in RUN_ELSEWHERE if not any(owner(c) == prefix for c in COMMANDS)]
-    assert stale == [], f"RUN_ELSEWHERE names commands the README no longer has: {stale}"
+    assert stale == [], f"RUN_ELSEWHERE names commands the guide (README, docs/) no longer has: {stale}"
+    # The README's own example: a gradient through a drop, checked where it prints.
+    (gradient_example,) = [b for b in blocks("python", README) if "jax.value_and_grad" in b]
+    assert "# -> True True" in gradient_example
+
+
+def test_the_guide_s_pages_are_the_site_s():
+    """Every page of docs/ is in mkdocs.yml's nav (so the commands parsed here from
+    docs/ are the ones the site shows), and the README links to pages that exist."""
+    import re
+
+    nav = set(re.findall(r":\s*(\S+\.md)\s*$", (ROOT / "mkdocs.yml").read_text(), flags=re.M))
+    pages = {page.removeprefix("docs/") for page in GUIDE if page.startswith("docs/")}
+    assert pages == nav
+    linked = re.findall(r"\]\((docs/[^)#]+\.md)", README)
+    assert linked and all((ROOT / page).is_file() for page in linked)
 
 
 def test_the_quickstart_is_the_two_commands_and_ci_runs_the_second():
@@ -110,9 +127,14 @@ def test_the_readme_examples_run(tmp_path, monkeypatch, capfd):
             pytest.importorskip("casadi")
         run_command(command, capfd)
     assert (tmp_path / "damper.k").read_text().startswith("*KEYWORD")
-    for block in blocks("python"):
-        expected = [line.split("# -> ", 1)[1].strip() for line in block.splitlines() if "# -> " in line]
-        printed = io.StringIO()
-        with contextlib.redirect_stdout(printed):
-            exec(compile(block, "README.md python block", "exec"), {})
-        assert printed.getvalue().split("\n")[: len(expected)] == expected
+    for page, text in GUIDE.items():
+        for block in blocks("python", text):
+            expected = [line.split("# -> ", 1)[1].strip() for line in block.splitlines() if "# -> " in line]
+            printed, namespace = io.StringIO(), {}
+            with contextlib.redirect_stdout(printed):
+                exec(compile(block, f"{page} python block", "exec"), namespace)
+            assert printed.getvalue().split("\n")[: len(expected)] == expected, page
+            if "jax.value_and_grad" in block:  # the README's gradient through a drop
+                gradient, norm, slope = (np.asarray(namespace[name]) for name in ("gradient", "norm", "slope"))
+                assert np.all(np.isfinite(gradient)) and norm > 0
+                assert slope == pytest.approx(norm, rel=1e-3)  # the central difference along it
