@@ -17,6 +17,7 @@ import ast
 import contextlib
 import io
 import json
+import re
 import shlex
 from pathlib import Path
 
@@ -69,8 +70,6 @@ def test_the_readme_has_the_examples_this_test_reads():
 def test_the_guide_s_pages_are_the_site_s():
     """Every page of docs/ is in mkdocs.yml's nav (so the commands parsed here from
     docs/ are the ones the site shows), and the README links to pages that exist."""
-    import re
-
     nav = set(re.findall(r":\s*(\S+\.md)\s*$", (ROOT / "mkdocs.yml").read_text(), flags=re.M))
     pages = {page.removeprefix("docs/") for page in GUIDE if page.startswith("docs/")}
     assert pages == nav
