@@ -3,7 +3,7 @@ built-in default), then ``helmetopt evaluate`` on its design, on the closed-form
 it writes beside it and on every conventional helmet, and ``helmetopt sweep --design``
 on the held-out set for the design and the closed form.
 
-Writes experiments/out/default_design.md (the README's results tables) and
+Writes experiments/out/default_design.md (the results tables of docs/validation.md) and
 default_design.json (every figure, and for each headline measure whether the design
 beats every other helmet). Run: python experiments/default_design.py  (about 5 minutes
 on two quiet cores; the run's own output folder is experiments/out/default_run/);
