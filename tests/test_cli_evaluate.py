@@ -1,6 +1,7 @@
 """``helmetopt evaluate``: output consistent with the metrics, one-line errors."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,9 +29,10 @@ def assert_one_line_error(code, err, *fragments):
 
 @pytest.fixture(scope="module")
 def beam_run(tmp_path_factory):
-    """``evaluate --helmet beam --json --plot DIR --against beam``: the JSON, the plot
-    folder and what the command handed to :func:`helmetopt.io.plots.plot_location_bars`
-    (which still draws). ``--against beam`` reuses the one compiled helmet."""
+    """``evaluate --helmet beam --json --plot DIR --against beam --kinematics DIR/kinematics``:
+    the JSON, the plot folder and what the command handed to
+    :func:`helmetopt.io.plots.plot_location_bars` (which still draws). ``--against beam``
+    reuses the one compiled helmet."""
     import contextlib
     import io
     from unittest import mock
@@ -47,6 +49,7 @@ def beam_run(tmp_path_factory):
     real = plots.plot_location_bars
     buffer = io.StringIO()
     argv = ["evaluate", "--helmet", "beam", "--json", "--plot", str(folder), "--against", "beam"]
+    argv += ["--kinematics", str(folder / "kinematics")]
     with mock.patch.object(plots, "plot_location_bars", record), contextlib.redirect_stdout(buffer):
         assert main(argv) == 0
     return json.loads(buffer.getvalue()), folder, drawn
@@ -61,6 +64,29 @@ def _location_means(rows, metric):
     """Per location, in order of first appearance, the mean of ``metric`` over its rows."""
     locations = list(dict.fromkeys(row["location"] for row in rows))
     return [np.mean([row[metric] for row in rows if row["location"] == name]) for name in locations]
+
+
+@pytest.mark.slow
+def test_kinematics_export_is_the_strain_network_s_record(beam_run, capsys):
+    """One J211 CSV per test, named {location}_{speed:g}.csv, that ``metrics --csv`` reads
+    back to the MPS95 ``evaluate`` reported for that test (the same record, window and
+    rate), with the angular acceleration columns it was fed."""
+    payload, folder, _ = beam_run
+    files = sorted(path.name for path in (folder / "kinematics").iterdir())
+    expected = sorted(f"{row['location']}_{row['speed_m_s']:g}.csv" for row in payload["tests"])
+    assert files == expected and len(files) == 24
+    assert sorted(Path(p).name for p in payload["kinematics_files"]) == expected
+    header = (folder / "kinematics" / "F_9.3.csv").read_text().splitlines()[0]
+    assert header == ("time_s,ax_g,ay_g,az_g,wx_rad_s,wy_rad_s,wz_rad_s,alphax_rad_s2,alphay_rad_s2,alphaz_rad_s2")
+    for location in ("F", "C"):
+        row = next(r for r in payload["tests"] if r["location"] == location and r["speed_m_s"] == 9.3)
+        assert main(["metrics", "--csv", str(folder / "kinematics" / f"{location}_9.3.csv"), "--json"]) == 0
+        measured = json.loads(capsys.readouterr().out)
+        assert measured["angular_accel_source"] == "measured"
+        assert measured["mps95"] == pytest.approx(row["mps95"], rel=1e-12)
+        assert measured["csdm15"] == pytest.approx(row["csdm15"], rel=1e-12)
+        assert measured["peak_angular_velocity_rad_s"] == pytest.approx(row["peak_angular_velocity_rad_s"], rel=1e-12)
+        assert measured["peak_linear_accel_g"] == pytest.approx(row["peak_linear_accel_g"], rel=1e-12)
 
 
 @pytest.mark.slow
@@ -80,7 +106,7 @@ def test_plot_draws_per_location_means_of_the_reported_tests(beam_run):
         "UT (facemask)",
     ]
     assert list(drawn["series"]) == ["beam", "beam (2)"]
-    assert drawn["metrics"] == ["damage", "peak_angular_accel_rad_s2", "hic15"]
+    assert drawn["metrics"] == ["mps95", "damage", "peak_angular_accel_rad_s2", "hic15"]
     for metric in drawn["metrics"]:
         expected = _location_means(payload["tests"], metric)
         for name in drawn["series"]:

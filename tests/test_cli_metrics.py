@@ -102,3 +102,72 @@ def test_missing_and_non_uniform_files_exit_2(tmp_path, capsys):
         assert exit_info.value.code == 2
         err = capsys.readouterr().err
         assert message in err and err.startswith("helmetopt: error:") and err.count("\n") == 1
+
+
+def _write_columns(path, columns: dict):
+    names = list(columns)
+    table = np.column_stack([columns[name] for name in names])
+    path.write_text(",".join(names) + "\n" + "\n".join(",".join(f"{v:.17g}" for v in row) for row in table) + "\n")
+    return str(path)
+
+
+def _example_record(impact=1):
+    from pathlib import Path
+
+    with np.load(Path(__file__).parent / "data" / "kth_mlhm_example.npz") as data:
+        t, w, a = (data[f"impact{impact}_{name}"] for name in ("t_s", "ang_vel_rad_s", "ang_acc_rad_s2"))
+    return t, w, a
+
+
+def test_brain_strain_of_a_record_with_angular_acceleration_is_the_network_s(tmp_path, capsys):
+    """The authors' worked example 1 as a CSV with its own alpha columns: the command's
+    MPS95 and CSDM15 are the network's on that record, flagged as it is (|z| 11 > 10)."""
+    from helmetopt.metrics.strain import KTHStrainNetwork
+
+    t, w, a = _example_record()
+    columns = {"time_s": t, "ax_g": 0 * t, "ay_g": 0 * t, "az_g": 0 * t}
+    columns |= {f"w{axis}_rad_s": w[:, i] for i, axis in enumerate("xyz")}
+    columns |= {f"alpha{axis}_rad_s2": a[:, i] for i, axis in enumerate("xyz")}
+    assert main(["metrics", "--csv", _write_columns(tmp_path / "example.csv", columns), "--json"]) == 0
+    captured = capsys.readouterr()
+    result = json.loads(captured.out)
+    expected = KTHStrainNetwork.shipped()(t, w, a)
+    assert result["angular_accel_source"] == "measured"
+    assert result["mps95"] == pytest.approx(float(expected.mps95), rel=1e-12)
+    assert result["mps95"] == pytest.approx(0.23002, abs=5e-6)  # the authors' figure for this record
+    assert result["csdm15"] == pytest.approx(float(expected.csdm15), rel=1e-12)
+    assert result["strain_out_of_distribution"] is True
+    assert "extrapolate the strain network" in captured.err and captured.err.count("\n") == 1
+
+
+def test_brain_strain_without_alpha_columns_differentiates_the_angular_velocity(tmp_path, capsys):
+    from helmetopt.metrics.kinematics import angular_acceleration
+    from helmetopt.metrics.strain import KTHStrainNetwork
+
+    path = write_record(tmp_path)
+    result = run_json(["metrics", "--csv", path], capsys)
+    t = np.arange(401) / SAMPLE_RATE_HZ
+    w = np.c_[0 * t, np.where(t <= 0.020, 20.0 * np.sin(np.pi * t / 0.020), 0.0), 0 * t]
+    expected = KTHStrainNetwork.shipped()(t, w, angular_acceleration(t, w))
+    assert result["angular_accel_source"] == "differentiated angular velocity"
+    assert result["mps95"] == pytest.approx(float(expected.mps95), rel=1e-9)
+    assert 0 < result["mps95"] < 1
+
+
+@pytest.mark.parametrize(
+    "drop, message",
+    [
+        (("alphaz_rad_s2",), "angular acceleration needs all of"),
+        (("wx_rad_s", "wy_rad_s", "wz_rad_s"), "need the angular velocity ones"),
+    ],
+)
+def test_incomplete_angular_acceleration_columns_are_one_line(tmp_path, capsys, drop, message):
+    t = np.arange(50) / SAMPLE_RATE_HZ
+    names = ["time_s", "ax_g", "ay_g", "az_g", "wx_rad_s", "wy_rad_s", "wz_rad_s"]
+    names += ["alphax_rad_s2", "alphay_rad_s2", "alphaz_rad_s2"]
+    columns = {name: (t if name == "time_s" else 0 * t) for name in names if name not in drop}
+    with pytest.raises(SystemExit) as exit_info:
+        main(["metrics", "--csv", _write_columns(tmp_path / "bad.csv", columns)])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and err.count("\n") == 1

@@ -6,10 +6,10 @@ head's angular kinematics to the maximum principal strain (MPS) of each of the 4
 brain elements of the KTH finite-element head model, the brain model of the founding
 paper. helmetopt ships its weights (``helmetopt/data/kth_mlhm/``, Apache-2.0, with the
 licence and a note on the source and the conversion); the features are computed here
-from the authors' description (docs/model.md section 5.4).
+from the authors' description (docs/model.md section 11.1).
 
 Inputs are in SAE J211 head axes (x forward, y right, z down), sampled uniformly; the
-record's window and rate matter (docs/model.md section 5.4 gives the convention
+record's window and rate matter (docs/model.md section 11.1 gives the convention
 helmetopt feeds the network and how MPS95 moves under other choices).
 
 Two variants share one code path:
@@ -34,7 +34,7 @@ from .._smooth import smooth_max, smooth_step
 from .._validate import InputError
 
 NUM_FEATURES = 160
-"""Features of one record (docs/model.md section 5.4)."""
+"""Features of one record (docs/model.md section 11.1)."""
 NUM_ELEMENTS = 4124
 """Brain elements of the KTH model whose MPS the network estimates."""
 CHANNELS = ("wx", "wy", "wz", "alphax", "alphay", "alphaz", "|w|", "|alpha|")
@@ -56,7 +56,7 @@ SMOOTH_SHARPNESS = 20000.0
 """The smooth variant's :func:`~helmetopt._smooth.smooth_max` parameter for every max and
 min over time: within ``log(t) / 20000`` (0.03 % for 300 samples) of the exact extremum.
 ASSUMED, prior 5000-50000: softer maxima move the network's operating point enough to
-turn its piecewise-linear gradient (docs/model.md section 5.4 gives the measured
+turn its piecewise-linear gradient (docs/model.md section 11.1 gives the measured
 agreement with finite differences of the exact estimator)."""
 SMOOTH_CSDM_WIDTH = 0.005
 """Width of the sigmoid standing in for CSDM15's step in the smooth variant [strain]
@@ -72,7 +72,7 @@ def _sample_rate_hz(time_s: Float[Array, " t"]) -> Float[Array, ""]:
 def _exponential_averages(
     derivative: Float[Array, "t c"], rate_hz: Float[Array, ""]
 ) -> tuple[Float[Array, "t c"], Float[Array, "t c"], Float[Array, "t c"]]:
-    """The three moving averages of the backward differences (docs/model.md 5.4 item 3).
+    """The three moving averages of the backward differences (docs/model.md section 11.1, item 3).
 
     ``y_i = (1 - s) y_{i-1} + s d_i`` from 0, in closed form ``y_i = s sum_k (1-s)^(i-k) d_k``
     (a cumulative sum: stable here, since ``(1-s)^-T`` stays near 1 for the tiny ``s``
@@ -118,7 +118,7 @@ def _ranked_peaks(values: Float[Array, " t"], mask: Bool[Array, " t"]) -> Float[
 
 def _peak_features(channels: Float[Array, "t c"]) -> Float[Array, " 80"]:
     """Per channel, positive maxima (largest first), then per channel negative minima
-    (most negative first): 5 numbers each (docs/model.md 5.4 item 4)."""
+    (most negative first): 5 numbers each (docs/model.md section 11.1, item 4)."""
 
     def one(signal):
         maxima, minima = _local_extrema(signal)
@@ -136,7 +136,7 @@ def strain_features(
     angular_accel_rad_s2: Float[ArrayLike, "t 3"],
     sharpness: float | None = None,
 ) -> Float[Array, " 160"]:
-    """The 160 network inputs of one record (docs/model.md section 5.4).
+    """The 160 network inputs of one record (docs/model.md section 11.1).
 
     ``time_s`` uniform [s] (at least 10 samples); angular velocity [rad/s] and angular
     acceleration [rad/s^2] in SAE J211 head axes. ``sharpness``: None for the exact
