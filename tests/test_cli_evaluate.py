@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from png_file import is_png
 from readme_examples import run_commands
+from user_matrix import user_matrix
 
 from helmetopt.cli import main
 
@@ -217,19 +218,6 @@ def test_compare_rejects_an_entry_that_is_neither_file_nor_helmet(capsys):
     assert_one_line_error(code, err, "'no_such_design.json' is neither a design file nor a built-in helmet")
 
 
-def _user_matrix(tmp_path, speeds="[9.3]", locations=("C", "F"), edit=lambda text: text):
-    """The built-in matrix file cut down as a user would edit a copy: ``speeds`` and the
-    ``[[location]]`` blocks of ``locations`` only, then ``edit`` applied to the text."""
-    from helmetopt.data_files import builtin_text
-
-    head, *blocks = builtin_text("nfl_test_matrix.toml").split("[[location]]\n")
-    head = head.replace("speeds_m_s = [5.5, 7.4, 9.3]", f"speeds_m_s = {speeds}")
-    kept = [block for block in blocks if block.startswith(tuple(f'name = "{name}"\n' for name in locations))]
-    path = tmp_path / "matrix.toml"
-    path.write_text(edit(head + "".join(f"[[location]]\n{block}" for block in kept)))
-    return path
-
-
 @pytest.fixture(scope="module")
 def user_matrix_run(tmp_path_factory):
     """``evaluate --helmet beam --matrix FILE --json`` on the built-in file cut to C and F
@@ -237,7 +225,7 @@ def user_matrix_run(tmp_path_factory):
     import contextlib
     import io
 
-    path = _user_matrix(tmp_path_factory.mktemp("user_matrix"))
+    path = user_matrix(tmp_path_factory.mktemp("user_matrix"))
     buffer = io.StringIO()
     with contextlib.redirect_stdout(buffer):
         assert main(["evaluate", "--helmet", "beam", "--matrix", str(path), "--json"]) == 0
@@ -274,7 +262,7 @@ def test_a_user_matrix_gives_the_built_in_numbers_for_its_tests(beam_json, user_
     ],
 )
 def test_a_bad_matrix_file_is_one_line_naming_the_entry(capsys, tmp_path, edit, fragments):
-    path = _user_matrix(tmp_path, edit=edit)
+    path = user_matrix(tmp_path, edit=edit)
     code, _, err = run_cli(capsys, "evaluate", "--helmet", "beam", "--matrix", str(path))
     assert_one_line_error(code, err, str(path), *fragments)
 
@@ -331,7 +319,7 @@ def _table_speeds(text: str) -> list[str]:
 
 
 def test_compare_refuses_a_bad_matrix_file_with_one_line(capsys, tmp_path):
-    path = _user_matrix(tmp_path, edit=lambda t: t.replace("ram_mass_kg", "ram_kg"))
+    path = user_matrix(tmp_path, edit=lambda t: t.replace("ram_mass_kg", "ram_kg"))
     code, _, err = run_cli(capsys, "compare", "beam", "foam", "--matrix", str(path))
     assert_one_line_error(code, err, str(path), "[rig] key 'ram_kg' is unknown")
 

@@ -321,3 +321,71 @@ def test_random_impacts_join_the_training_set_but_not_the_nfl_scores():
     assert scores["score_final"]["mean_hic15"] == pytest.approx(np.mean(metrics["hic15"][:24]), rel=1e-12)
     assert scores["score_training_set"]["final"]["mean_hic15"] == pytest.approx(np.mean(metrics["hic15"]), rel=1e-12)
     assert "validation" not in scores
+
+
+class _Stop(Exception):
+    """Ends ``optimize`` where its study would start (the test needs the problem only)."""
+
+
+def _configured_batch(monkeypatch, args: list[str]):
+    """The batch ``helmetopt optimize ARGS`` would train on, and the config it built:
+    the command runs up to the study, which is replaced by building the batch."""
+    from helmetopt.cli import optimize
+    from helmetopt.optimize.problem import build_batch
+
+    seen = {}
+
+    def study(config, *rest, **options):
+        seen["config"], seen["batch"] = config, build_batch(config)
+        raise _Stop
+
+    monkeypatch.setattr(optimize, "run_study", study)
+    with pytest.raises(_Stop):
+        main(["optimize", *args])
+    return seen["batch"], seen["config"]
+
+
+def test_optimize_matrix_trains_on_the_file_s_tests(tmp_path, monkeypatch):
+    """``--matrix FILE`` and ``[scenario] matrix`` (from the config's folder): the
+    training batch is the file's tests (its speeds and locations, not the 24 NFL
+    tests), and the file is in the config the design records."""
+    from user_matrix import user_matrix
+
+    path = user_matrix(tmp_path, speeds="[6.0, 8.0]", locations=("C", "F", "R"))
+    batch, config = _configured_batch(monkeypatch, ["--matrix", str(path), "--out", str(tmp_path / "a")])
+    assert batch.location_names == ("C", "F", "R") and batch.num_tests == 6
+    assert sorted(set(np.asarray(batch.speed_m_s).tolist())) == [6.0, 8.0]
+    assert config.scenario.matrix == str(path)
+
+    (tmp_path / "cfg").mkdir()
+    user_matrix(tmp_path / "cfg", speeds="[4.5]", locations=("D",), name="mine.toml")
+    (tmp_path / "cfg" / "run.toml").write_text('[scenario]\nmatrix = "mine.toml"\n')
+    batch, _ = _configured_batch(
+        monkeypatch, ["--config", str(tmp_path / "cfg" / "run.toml"), "--out", str(tmp_path / "b")]
+    )
+    assert batch.location_names == ("D",) and np.asarray(batch.speed_m_s).tolist() == [4.5]
+
+
+@pytest.mark.parametrize(
+    "text, flags, message",
+    [
+        (
+            '[scenario]\nkind = "matrix"\nspeeds_m_s = [6.0, 8.0]\n',
+            [],
+            '[scenario] speeds_m_s does not apply to kind = "matrix"',
+        ),
+        (
+            '[scenario]\nkind = "drop"\nhead = "rigid"\n',
+            ["--matrix", "m.toml"],
+            '--matrix m.toml does not apply to [scenario] kind = "drop"',
+        ),
+        ("", ["--head", "rigid"], '--head rigid does not apply to [scenario] kind = "matrix"'),
+    ],
+)
+def test_optimize_refuses_what_its_scenario_would_ignore(tmp_path, capsys, text, flags, message):
+    config = tmp_path / "c.toml"
+    config.write_text(text)
+    with pytest.raises(SystemExit) as exit_:
+        main(["optimize", "--config", str(config), "--out", str(tmp_path / "o"), *flags])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and message in err and err.count("\n") == 1

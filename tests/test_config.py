@@ -58,7 +58,7 @@ def test_bad_entries_give_one_line_errors_naming_the_key(table, key):
 
 def test_toml_file_round_trip_and_bad_toml(tmp_path):
     good = tmp_path / "good.toml"
-    good.write_text('[scenario]\nhead = "rigid"\n[objective]\nterms = {peak_force = 1.0}\n')
+    good.write_text('[scenario]\nkind = "drop"\nhead = "rigid"\n[objective]\nterms = {peak_force = 1.0}\n')
     config = load_config(good)
     assert config.scenario.head == "rigid"
     assert config.objective.terms == {"peak_force": 1.0}
@@ -68,3 +68,55 @@ def test_toml_file_round_trip_and_bad_toml(tmp_path):
         load_config(bad)
     with pytest.raises(InputError, match="not found"):
         load_config(tmp_path / "missing.toml")
+
+
+@pytest.mark.parametrize(
+    "table, refused",
+    [
+        # The case: the matrix reads its speeds from its file, so these were ignored.
+        (
+            {"scenario": {"kind": "matrix", "speeds_m_s": [6.0, 8.0]}},
+            '[scenario] speeds_m_s does not apply to kind = "matrix"',
+        ),
+        ({"scenario": {"head": "rigid"}}, '[scenario] head does not apply to kind = "matrix"'),
+        ({"scenario": {"kind": "drop", "matrix": "my.toml"}}, '[scenario] matrix does not apply to kind = "drop"'),
+        (
+            {"scenario": {"kind": "drop", "rigid_mass_kg": 5.0, "head": "thim-ap"}},
+            'rigid_mass_kg does not apply to head = "thim-ap"',
+        ),
+        (
+            {"scenario": {"kind": "drop"}, "robust": {"validation_seed": 3}},
+            '[robust] validation_seed does not apply to [scenario] kind = "drop"',
+        ),
+        (
+            {
+                "scenario": {"kind": "drop"},
+                "objective": {"terms": {"peak_force": 1.0}, "risk_function": "rowson2012_rotational"},
+            },
+            "[objective] risk_function does not apply",
+        ),
+    ],
+)
+def test_a_key_the_scenario_does_not_read_is_refused_not_ignored(table, refused):
+    with pytest.raises(InputError) as error:
+        config_from_dict(table)
+    message = str(error.value)
+    assert refused in message and "\n" not in message
+    kind = table["scenario"].get("kind", "matrix")
+    if "reads:" in message:  # the keys that do apply, named
+        assert message.endswith(
+            {
+                "matrix": "reads: kind, matrix",
+                "drop": "reads: kind, head, rigid_mass_kg, speeds_m_s, num_samples, rtol, atol, peak_sharpness",
+            }[kind]
+        )
+
+
+def test_the_keys_each_scenario_reads_are_accepted(tmp_path):
+    drop = {"kind": "drop", "head": "rigid", "rigid_mass_kg": 5.0, "speeds_m_s": [4.0], "num_samples": 256}
+    assert config_from_dict({"scenario": drop}).scenario.rigid_mass_kg == 5.0
+    # A relative matrix file is the config file's neighbour, wherever the command runs.
+    (tmp_path / "runs").mkdir()
+    path = tmp_path / "runs" / "config.toml"
+    path.write_text('[scenario]\nkind = "matrix"\nmatrix = "mine.toml"\n')
+    assert load_config(path).scenario.matrix == str(tmp_path / "runs" / "mine.toml")

@@ -20,8 +20,21 @@ HISTORIES = ("time_s", "force_N", "head_accel_g", "stroke_m", "relative_displace
 
 def register(commands) -> None:
     parser = commands.add_parser("drop", help="simulate a head dropped onto a pad")
-    parser.add_argument("--head", choices=sorted(HEADS), default="rigid", help="head model")
-    parser.add_argument("--pad", choices=sorted(PADS), default="liquid", help="pad model")
+    parser.add_argument(
+        "--head",
+        choices=sorted(HEADS),
+        help="head model (default: with --design, the head the design was optimised on, read from the config it "
+        "records: a drop design's [scenario] head, a matrix design's sizing head thim-ap; else rigid); the head "
+        "used is named on stderr and under 'head' in --json",
+    )
+    parser.add_argument(
+        "--pad",
+        type=pad_name,
+        default="liquid",
+        metavar="PAD",
+        help=f"pad model ({', '.join(sorted(PADS))}) or a fit.json of fit-pad (its fitted pad law; --stroke and "
+        "--area default to the tested piece's)",
+    )
     parser.add_argument(
         "--speed", type=positive_float("speed", "m/s", "speed_m_s"), required=True, help="impact speed [m/s]"
     )
@@ -45,6 +58,57 @@ def register(commands) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
+
+
+def pad_name(text: str) -> str:
+    """argparse type: a built-in pad, or an existing file (a fit.json, read when used)."""
+    import argparse
+    from pathlib import Path
+
+    if text in PADS or Path(text).is_file():
+        return text
+    raise argparse.ArgumentTypeError(
+        f"invalid choice: {text!r} (choose from {', '.join(sorted(PADS))}, or give a fit.json of fit-pad)"
+    )
+
+
+def design_head(metadata: dict) -> tuple[str, float | None, str]:
+    """``(head, rigid mass [kg] or None, why)``: the head a design was optimised on, from
+    the configuration its file records (``metadata["config"]``): a drop design's
+    ``[scenario] head`` (and mass), a matrix design's sizing head, THIM A-P (the head
+    ``optimize`` draws its force_stroke.png with); the rigid head when none is recorded."""
+    config = metadata.get("config")
+    scenario = config.get("scenario") if isinstance(config, dict) else None
+    if not isinstance(scenario, dict) or scenario.get("kind") not in ("drop", "matrix"):
+        return "rigid", None, "the design records no scenario; the default rigid head"
+    if scenario["kind"] == "matrix":
+        return "thim-ap", None, "the matrix design's sizing head (give --head thim-lr for a side impact)"
+    head = scenario.get("head")
+    if head not in HEADS:
+        return "rigid", None, f"the design's [scenario] head {head!r} is unknown; the default rigid head"
+    mass = scenario.get("rigid_mass_kg") if head == "rigid" else None
+    return head, mass, "the head the drop design was optimised on"
+
+
+def _head(args, design_metadata: dict | None):
+    """The head model, its name, and the record of how it was chosen (the JSON's
+    ``head`` entry adds its parameters)."""
+    from ..models.head import build_head
+
+    if args.head is not None:
+        name, mass, source, why = args.head, None, "--head", "given with --head"
+    elif design_metadata is not None:
+        name, mass, why = design_head(design_metadata)
+        source = "design"
+    else:
+        name, mass, source, why = "rigid", None, "default", "the default"
+    if args.mass is not None:
+        if name != "rigid":
+            fail(f"--mass {args.mass} applies to --head rigid only; THIM uses its published masses")
+        mass = args.mass
+    head = build_head(name, mass)
+    _progress.say(f"drop: head {name} ({float(head.total_mass_kg):.3g} kg): {why}")
+    return head, name, {"model": name, "source": source, "reason": why}
 
 
 def head_parameters(head) -> dict:
@@ -71,23 +135,30 @@ def _drop_summary(sim, speed_m_s) -> dict:
     return {**_cache.fields(summarise(trajectory)), "history": {name: getattr(trajectory, name) for name in HISTORIES}}
 
 
-def _design_pad(args):
-    """The fluid damper of ``--design`` at ``--location``, and that location's name."""
+def _design_pad(args, design):
+    """The fluid damper of ``--design`` (read: ``design``) at ``--location``, and that
+    location's name."""
     for flag, value in (("--stroke", args.stroke), ("--area", args.area)):
         if value is not None:
             fail(f"{flag} {value:g} does not apply with --design: the design sets the damper")
     if args.pad != "liquid":
         fail(f"--design describes a fluid damper: use it with --pad liquid (the default), not {args.pad!r}")
-    return design_pad(args.design, args.location)
+    return design_file_pad(design, args.location)
 
 
 def design_pad(design_file, location: str | None):
     """The fluid damper of a saved design at ``location`` (its only location if None),
     and that location's name: the pad ``drop --design`` drops onto."""
     from ..io.design import read_design
+
+    return design_file_pad(read_design(design_file), location)
+
+
+def design_file_pad(design, location: str | None):
+    """:func:`design_pad` of an already read :class:`~helmetopt.io.design.DesignFile`."""
     from ..scenarios.matrix import pad_for_test
 
-    design = read_design(design_file)
+    design_file = design.source
     names = design.location_names
     location = location if location is not None else (names[0] if len(names) == 1 else None)
     if location is None:
@@ -96,16 +167,19 @@ def design_pad(design_file, location: str | None):
     return pad_for_test(design.design.pads(rows), 0), location
 
 
-def _pad(args, head):
+def _pad(args, head, design):
     """The pad ``args`` describe, and the design location it comes from (or None)."""
+    from ..io.pad_fit_file import read_pad_fit
     from ..models.pads.fluid import FluidDamper
     from ..scenarios.helmets import single_pad
     from ..scenarios.pad_drop import DROP_PIECE_AREA_M2
 
-    if args.design is not None:
-        return _design_pad(args)
+    if design is not None:
+        return _design_pad(args, design)
     if args.location is not None:
         fail("--location picks a location of --design; give --design DESIGN.json")
+    if args.pad not in PADS:  # a fit-pad file: its pad law, on the tested piece unless told otherwise
+        return read_pad_fit(args.pad).pad(args.area, args.stroke), None
     if args.stroke is None:
         fail("--stroke is required (the pad's stroke D [m]), unless --design gives the damper")
     if args.pad == "liquid":
@@ -137,15 +211,19 @@ def simulate_drop(head, pad, speed_m_s: float, compiles: str):
 
 
 def run(args) -> int:
-    from ..models.head import RigidHead, build_head
+    from ..io.design import read_design
+    from ..models.head import RigidHead
 
-    if args.mass is not None and args.head != "rigid":
+    if args.mass is not None and args.head not in (None, "rigid"):
         fail(f"--mass {args.mass} applies to --head rigid only; THIM uses its published masses")
-    head = build_head(args.head, args.mass)
-    pad, location = _pad(args, head)
+    design = None if args.design is None else read_design(args.design)
+    head, head_name, head_choice = _head(args, None if design is None else design.metadata)
+    pad, location = _pad(args, head, design)
     folder = plot_folder(args.plot, (PLOT_FILE,))
     stroke_m = float(pad.max_stroke_m)
-    summary = simulate_drop(head, pad, args.speed, f"drop-{args.head}-{args.pad}")
+    pad_model = args.pad if args.pad in PADS else f"{type(pad).__name__} fitted in {args.pad}"
+    technology = args.pad if args.pad in PADS else "fitted"
+    summary = simulate_drop(head, pad, args.speed, f"drop-{head_name}-{technology}")
     rigid = isinstance(head, RigidHead)
     payload = {
         "speed_m_s": args.speed,
@@ -170,8 +248,8 @@ def run(args) -> int:
             "brain_dissipated": summary.brain_dissipated_J,
             "residual": summary.residual_energy_J,
         },
-        "head": {**head_parameters(head), "model": args.head},
-        "pad": {"model": args.pad, **_pad_parameters(pad)},
+        "head": {**head_parameters(head), **head_choice},
+        "pad": {"model": pad_model, **_pad_parameters(pad)},
         "design": None if args.design is None else {"file": args.design, "location": location},
         "plot_file": None,
     }

@@ -7,7 +7,7 @@ from pathlib import Path
 import equinox as eqx
 import numpy as np
 
-from ..io.config import load_config
+from ..io.config import SCENARIO_KEYS, load_config
 from ..io.design import read_design
 from ..io.results import design_record, write_design, write_history, write_orifice_schedule
 from ..models.head import HEADS, THIM
@@ -22,7 +22,15 @@ def register(commands) -> None:
     parser = commands.add_parser("optimize", help="optimise a fluid-damper design (orifice schedule, stroke)")
     parser.add_argument("--config", type=Path, help="TOML configuration (default: built-in)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results/)")
-    parser.add_argument("--head", choices=list(HEADS), help="override [scenario] head")
+    parser.add_argument("--head", choices=list(HEADS), help="override [scenario] head (drop scenario)")
+    parser.add_argument(
+        "--matrix",
+        metavar="FILE.toml",
+        help="train and report on this test matrix (own speeds, locations or geometry, in the layout of "
+        "helmetopt/data/nfl_test_matrix.toml; overrides [scenario] matrix, which is read from the config "
+        "file's folder); matrix scenario only. A [scenario] key the chosen kind does not read (such as "
+        "speeds_m_s with the matrix) is refused, not ignored",
+    )
     parser.add_argument(
         "--iterations",
         type=int,
@@ -40,7 +48,17 @@ def register(commands) -> None:
 
 
 def _overridden(config, args):
-    """The configuration with the command-line overrides applied."""
+    """The configuration with the command-line overrides applied; one that the
+    scenario would ignore exits 2."""
+    kind = config.scenario.kind
+    for flag, value in (("--head", args.head), ("--matrix", args.matrix)):
+        if value is not None and flag.lstrip("-") not in SCENARIO_KEYS[kind]:
+            fail(
+                f'{flag} {value} does not apply to [scenario] kind = "{kind}"; '
+                f"the {kind} scenario reads: {', '.join(SCENARIO_KEYS[kind])}"
+            )
+    if args.matrix is not None:
+        config = dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, matrix=args.matrix))
     if args.head:
         config = dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, head=args.head))
     if args.iterations is not None:
@@ -83,7 +101,9 @@ def run(args) -> int:
     if config.output.plots:
         progress("plotting")
         _plots(out, problem, result, summary, config)
-    emit({**summary, "design_file": str(design_file), "output_dir": str(out)}, args.json, _render)
+    matrix_file = (config.scenario.matrix or None) if config.scenario.kind == "matrix" else None
+    payload = {**summary, "matrix_file": matrix_file, "design_file": str(design_file), "output_dir": str(out)}
+    emit(payload, args.json, _render)
     if not study.feasible:
         worst = summary["worst_violation"]
         fail(
@@ -195,7 +215,9 @@ def _score_rows(scores: dict[str, dict]) -> list[str]:
 def _render_scores(p: dict) -> list[str]:
     if "score_final" not in p:
         return []
-    lines = [f"  the {p['training_set']['nfl_tests']} NFL tests (reporting solver):"]
+    tests = p["training_set"]["nfl_tests"]
+    where = "NFL tests" if p.get("matrix_file") is None else f"tests of {p['matrix_file']}"
+    lines = [f"  the {tests} {where} (reporting solver):"]
     lines += _score_rows({"optimised": p["score_final"], "closed form": p["score_closed_form"]})
     if "score_training_set" in p:
         lines.append(f"  training set (the tests and {p['training_set']['random_impacts']} random impacts):")

@@ -29,17 +29,31 @@ from ..scenarios.drop import TRAINING_DROP_SETTINGS
 from ..scenarios.sampling import ImpactDistribution
 
 SCENARIOS = ("drop", "matrix")
+SCENARIO_KEYS = {
+    "drop": ("kind", "head", "rigid_mass_kg", "speeds_m_s", "num_samples", "rtol", "atol", "peak_sharpness"),
+    "matrix": ("kind", "matrix"),
+}
+"""Scenario kind -> the ``[scenario]`` keys it reads; a config that gives another is
+refused, never ignored (the matrix reads its speeds, heads and solver from its file and
+the matrix solvers)."""
+MATRIX_ONLY = {"robust": None, "objective": ("risk_function",)}
+"""Keys only the matrix scenario reads, by section (None: the whole section)."""
 INITIAL_SCHEDULES = ("near_constant", "closed_form")
 
 
 @dataclasses.dataclass(frozen=True)
 class ScenarioConfig:
     """Which impacts score the design. ``matrix``: the 24-test NFL linear-impactor
-    matrix (8 locations x 3 speeds, THIM head). ``drop``: ``head`` at each speed [m/s]
-    onto the pad backed by a rigid wall; ``num_samples``, ``rtol``, ``atol`` go to its
-    solver; ``peak_sharpness`` is the smooth peak force's sharpness."""
+    matrix (8 locations x 3 speeds, THIM head), or the test-matrix file ``matrix``
+    names (the layout of ``helmetopt/data/nfl_test_matrix.toml``; a relative path is
+    taken from the config file's folder; ``optimize --matrix`` sets it). ``drop``:
+    ``head`` (of ``rigid_mass_kg`` when rigid) at each speed [m/s] onto the pad backed by
+    a rigid wall; ``num_samples``, ``rtol``, ``atol`` go to its solver;
+    ``peak_sharpness`` is the smooth peak force's sharpness. A key of the other kind is
+    refused (:data:`SCENARIO_KEYS`): the matrix's speeds are its file's."""
 
     kind: str = "matrix"
+    matrix: str = ""
     head: str = "thim-ap"
     rigid_mass_kg: float = HYBRID_III_HEAD_MASS_KG
     speeds_m_s: tuple[float, ...] = PAPER_SPEEDS_M_S
@@ -192,11 +206,13 @@ class Config:
         iterations (see :mod:`helmetopt.optimize.loop`)."""
         relevant = {k: v for k, v in self.as_dict().items() if k != "output"}
         relevant["optimizer"] = {k: v for k, v in relevant["optimizer"].items() if k not in RESUMABLE_KEYS}
-        if self.design.init:  # the starting design's contents, not only its file name
-            try:
-                relevant["init_sha256"] = hashlib.sha256(Path(self.design.init).read_bytes()).hexdigest()
-            except OSError:
-                relevant["init_sha256"] = None
+        # The starting design's and the test matrix's contents, not only their file names.
+        for key, path in (("init_sha256", self.design.init), ("matrix_sha256", self.scenario.matrix)):
+            if path:
+                try:
+                    relevant[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+                except OSError:
+                    relevant[key] = None
         return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -325,7 +341,7 @@ def validate(config: Config) -> Config:
     _require(
         o.worst_case_sharpness > 0, "[objective] worst_case_sharpness", f"must be > 0, got {o.worst_case_sharpness}"
     )
-    if isinstance(o.aggregation(), Exposure):
+    if isinstance(o.aggregation(), Exposure) and not s.matrix:  # a matrix file's speeds: checked on its batch
         speeds = len(set(s.speeds_m_s))
         _require(
             len(o.speed_weights) == speeds,
@@ -404,8 +420,38 @@ SECTIONS = {
 }
 
 
-def config_from_dict(table: dict) -> Config:
-    """A validated :class:`Config` from a parsed TOML table (missing keys: defaults)."""
+def refuse_inapplicable(table: dict, config: Config) -> None:
+    """:class:`InputError` on the first key given in ``table`` (a parsed TOML table) that
+    ``config``'s scenario does not read, naming the key, the kind and the keys that
+    apply: a key the run would ignore is refused, never ignored."""
+    kind = config.scenario.kind
+    applies = SCENARIO_KEYS[kind]
+    for key in table.get("scenario", {}):
+        if key not in applies:
+            hint = ' (its speeds are the file\'s: give matrix = "FILE.toml")' if key == "speeds_m_s" else ""
+            raise InputError(
+                f'config [scenario] {key} does not apply to kind = "{kind}"{hint}; '
+                f"the {kind} scenario reads: {', '.join(applies)}"
+            )
+    scenario = table.get("scenario", {})
+    if "rigid_mass_kg" in scenario and config.scenario.head != "rigid":
+        raise InputError(
+            f'config [scenario] rigid_mass_kg does not apply to head = "{config.scenario.head}" '
+            '(THIM heads have their published masses); it applies to head = "rigid"'
+        )
+    if kind != "matrix":
+        for section, keys in MATRIX_ONLY.items():
+            for key in table.get(section, {}):
+                if keys is None or key in keys:
+                    raise InputError(
+                        f'config [{section}] {key} does not apply to [scenario] kind = "{kind}"; '
+                        f"it applies to the matrix scenario only"
+                    )
+
+
+def config_from_dict(table: dict, folder: Path | None = None) -> Config:
+    """A validated :class:`Config` from a parsed TOML table (missing keys: defaults);
+    ``[scenario] matrix``, when relative, is taken from ``folder`` (the config file's)."""
     for name in table:
         if name not in SECTIONS:
             raise InputError(f"unknown config section [{name}]; allowed: {', '.join(SECTIONS)}")
@@ -414,7 +460,12 @@ def config_from_dict(table: dict) -> Config:
         name: dataclasses.replace(getattr(defaults, name), **_section_values(cls, name, table.get(name, {})))
         for name, cls in SECTIONS.items()
     }
-    return validate(Config(**sections))
+    matrix = sections["scenario"].matrix
+    if matrix and folder is not None and not Path(matrix).is_absolute():
+        sections["scenario"] = dataclasses.replace(sections["scenario"], matrix=str(folder / matrix))
+    config = validate(Config(**sections))
+    refuse_inapplicable(table, config)
+    return config
 
 
 def load_config(path: Path | None) -> Config:
@@ -430,4 +481,4 @@ def load_config(path: Path | None) -> Config:
     except (OSError, UnicodeDecodeError) as error:
         reason = "not UTF-8 text" if isinstance(error, UnicodeDecodeError) else error.strerror
         raise InputError(f"cannot read config file {path}: {reason}") from None
-    return config_from_dict(table)
+    return config_from_dict(table, Path(path).parent)

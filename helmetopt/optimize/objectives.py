@@ -128,6 +128,11 @@ class Exposure(AbstractAggregation):
                 f"config [objective] location_weights needs one weight per location ({len(batch.location_names)}), "
                 f"got {location.shape[0]}"
             )
+        if len(self.speed_weights) != speeds.shape[0]:
+            raise InputError(
+                f"config [objective] speed_weights needs one weight per distinct speed of the tests "
+                f"({speeds.shape[0]}: {', '.join(f'{v:g}' for v in speeds)} m/s), got {len(self.speed_weights)}"
+            )
         speed_index = np.searchsorted(speeds, np.asarray(batch.speed_m_s))
         return location[np.asarray(batch.location_index)] * np.asarray(self.speed_weights)[speed_index]
 

@@ -22,7 +22,7 @@ from jaxtyping import Array, Float
 from .._validate import InputError
 from ..metrics.filters import butterworth_lowpass
 from ..models.fields import parameter
-from ..models.pads.base import AbstractPad
+from ..models.pads.base import AbstractPad, replace_parameters
 
 
 class ForceSamples(eqx.Module):
@@ -52,7 +52,7 @@ class PadFit(eqx.Module):
 
 
 def _with(pad: AbstractPad, names: Sequence[str], log_values: Float[Array, " k"]) -> AbstractPad:
-    return eqx.tree_at(lambda p: [getattr(p, name) for name in names], pad, list(jnp.exp(log_values)))
+    return replace_parameters(pad, dict(zip(names, jnp.exp(log_values))))
 
 
 def force_error(pad: AbstractPad, records: Sequence[ForceSamples]) -> Float[Array, ""]:

@@ -40,11 +40,12 @@ def scenario_head(scenario):
 
 
 def build_batch(config) -> AbstractImpactBatch:
-    """The drop batch, or the 24-test matrix (followed by ``[robust] samples`` random
-    impacts) the ``[scenario]`` section names."""
+    """The drop batch, or the test matrix (the built-in 24 tests, or the file ``[scenario]
+    matrix`` names; followed by ``[robust] samples`` random impacts) the ``[scenario]``
+    section names."""
     s, r = config.scenario, config.robust
     if s.kind == "matrix":
-        matrix = load_test_matrix()
+        matrix = load_test_matrix(s.matrix or None)
         if r.samples:
             matrix = with_random_impacts(matrix, r.samples, np.random.default_rng(r.seed), r.distribution())
         return MatrixBatch(matrix, config.objective.risk_function)

@@ -8,7 +8,7 @@ liner area. The liquid helmet is the paper's closed-form constant-force damper
 (eq. 7) at each test's stroke, designed for the 4.54 kg Hybrid III head.
 """
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import jax
 import jax.numpy as jnp
@@ -17,6 +17,7 @@ from .._validate import require_choice
 from ..constants import HELMETS
 from ..models.head import HYBRID_III_HEAD_MASS_KG
 from ..models.pads import AbstractPad, AirDamper, BucklingBeam, BucklingCone, FluidDamper, FoamPad
+from ..models.pads.base import replace_parameters
 from .matrix import TestMatrix
 
 # Stress-law parameters per technology. ASSUMED orders of magnitude for helmet liners,
@@ -79,3 +80,14 @@ def helmet_pads(name: str, matrix: TestMatrix) -> AbstractPad:
     require_choice("helmet", name, HELMETS)
     areas = jnp.full(matrix.num_tests, matrix.engaged_area_m2)
     return jax.vmap(PAD_BUILDERS[name])(areas, matrix.max_stroke_m)
+
+
+def fitted_helmet_pads(technology: str, values: Mapping, matrix: TestMatrix) -> AbstractPad:
+    """Pads of a fitted pad law over ``matrix``, one per test: helmet ``technology``'s pad
+    over the matrix's engaged area at each test's stroke, with the fitted ``values``
+    (parameter name -> value, as ``helmetopt fit-pad`` writes them) in place of the
+    calibrated ones; the fitted stresses and stroke fractions carry over, the area and
+    the stroke are the matrix's."""
+    require_choice("helmet", technology, CONVENTIONAL_HELMETS)
+    areas = jnp.full(matrix.num_tests, matrix.engaged_area_m2)
+    return jax.vmap(lambda a, d: replace_parameters(PAD_BUILDERS[technology](a, d), values))(areas, matrix.max_stroke_m)

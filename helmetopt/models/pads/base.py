@@ -1,8 +1,10 @@
 """The pad interface and the bottoming-out contact shared by every pad."""
 
 import abc
+from collections.abc import Mapping
 
 import equinox as eqx
+import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..._smooth import soft_ramp
@@ -53,3 +55,12 @@ class BottomingContact(eqx.Module):
     def force_N(self, penetration_m: ArrayLike) -> Float[Array, ""]:
         """Contact force [N] at this penetration [m] past the pad's stroke."""
         return self.stiffness_N_m * soft_ramp(penetration_m, self.onset_width_m)
+
+
+def replace_parameters(pad: AbstractPad, values: Mapping[str, ArrayLike]) -> AbstractPad:
+    """``pad`` with the scalar parameters named in ``values`` set to those values (in the
+    fields' own units): how a fitted pad is made from its technology's pad."""
+    names = list(values)
+    return eqx.tree_at(
+        lambda p: [getattr(p, name) for name in names], pad, [jnp.asarray(values[name], dtype=float) for name in names]
+    )
