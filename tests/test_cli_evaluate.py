@@ -202,6 +202,7 @@ def test_compare_reports_evaluate_s_numbers_and_their_differences(beam_json, cap
         assert value == beam_json["expected_concussions"][risk]["expected"]
     difference = compared["difference_percent"]["beam (2)"]
     assert difference["combined_metric"] == 0.0 and set(difference["expected_concussions"].values()) <= {0.0, None}
+    assert compared["direction"]["beam (2)"]["combined_metric"] == "equal"
     assert len(compared["tests"]) == 24
 
 
@@ -215,7 +216,7 @@ def test_compare_difference_is_relative_to_the_first():
 
 def test_compare_rejects_an_entry_that_is_neither_file_nor_helmet(capsys):
     code, _, err = run_cli(capsys, "compare", "beam", "no_such_design.json")
-    assert_one_line_error(code, err, "'no_such_design.json' is neither a design file nor a built-in helmet")
+    assert_one_line_error(code, err, "'no_such_design.json' is neither a design file, a fit.json nor a built-in helmet")
 
 
 @pytest.fixture(scope="module")
@@ -327,3 +328,33 @@ def test_compare_refuses_a_bad_matrix_file_with_one_line(capsys, tmp_path):
 def test_a_missing_matrix_file_is_one_line(capsys, tmp_path):
     code, _, err = run_cli(capsys, "evaluate", "--helmet", "beam", "--matrix", str(tmp_path / "none.toml"))
     assert_one_line_error(code, err, "none.toml' not found")
+
+
+def test_compare_says_in_words_which_entry_is_lower():
+    """The issue's case: a design whose CM is 0.512 against air's 0.532. The percent is
+    air's difference from the design in % of the design's value, +3.9 %: air is higher,
+    which the table says in words (no bare sign), and the JSON's direction field too."""
+    from helmetopt.cli.compare import _render, direction, difference_percent
+
+    assert [direction(v) for v in (3.9, -0.1, 0.0, None)] == ["higher", "lower", "equal", None]
+    keys = ("combined_metric", "mean_damage", "mean_peak_angular_accel_rad_s2", "mean_peak_angular_velocity_rad_s")
+    keys += ("mean_hic15", "mean_peak_linear_accel_g")
+    design = dict.fromkeys(keys, 1.0) | {"combined_metric": 0.512, "expected_concussions": {"r": 2.0}}
+    air = dict.fromkeys(keys, 1.0) | {"combined_metric": 0.532, "expected_concussions": {"r": 1.5}}
+    diff = {key: difference_percent(air[key], design[key]) for key in keys}
+    payload = {
+        "designs": ["design.json", "air"],
+        "reference": "design.json",
+        "matrix_file": None,
+        "num_tests": 24,
+        "summary": {"design.json": design, "air": air},
+        "difference_percent": {"air": diff | {"expected_concussions": {"r": -25.0}}},
+    }
+    text = _render(payload)
+    assert "air vs design.json" in text and "in % of design.json's value" in text
+    (cm,) = [line for line in text.splitlines() if "combined metric" in line]
+    assert cm.split()[-4:] == ["0.532", "3.91", "%", "higher"] and "+" not in cm
+    (risk,) = [line for line in text.splitlines() if line.strip().startswith("r ")]
+    assert risk.endswith("25.00 % lower")
+    (mean_hic,) = [line for line in text.splitlines() if "mean HIC15" in line]
+    assert mean_hic.endswith("equal")

@@ -29,12 +29,19 @@ def register(commands) -> None:
     parser = commands.add_parser(
         "compare",
         help="compare designs or helmets on the 24-test matrix or a --matrix file (CM, DAMAGE, HIC15, concussions)",
+        description="Score each entry on the matrix and compare it with the first entry (the reference). A "
+        "difference is 100 (entry - reference) / |reference| in percent of the reference: positive where the "
+        "entry is higher, negative where it is lower (lower is better for every measure shown). The table says "
+        "'higher' or 'lower' in words; --json keeps the signed difference_percent and adds direction "
+        "('higher', 'lower', 'equal', or null where the reference is 0).",
     )
     parser.add_argument(
         "designs",
         nargs="+",
         metavar="DESIGN",
-        help="a design.json, or a built-in helmet (foam, cone, air, beam, liquid); differences are against the first",
+        help="a design.json, a fit.json of fit-pad (its fitted pad law over the matrix), or a built-in helmet "
+        "(foam, cone, air, beam, liquid); differences are against the first, 100 (entry - first) / |first| %: "
+        "positive (shown as 'higher') where the entry is higher",
     )
     add_matrix_argument(parser)
     parser.add_argument("--plot", metavar="DIR", help=f"write {PLOT_FILE} (per-location bars of each entry) here")
@@ -47,17 +54,25 @@ def difference_percent(value: float, reference: float) -> float | None:
     return None if reference == 0 else 100.0 * (value - reference) / abs(reference)
 
 
+def direction(percent: float | None) -> str | None:
+    """A difference in words: ``higher``, ``lower``, ``equal`` (None where the reference is 0)."""
+    if percent is None:
+        return None
+    return "higher" if percent > 0 else "lower" if percent < 0 else "equal"
+
+
 def _entry(name: str) -> tuple[str, str | None]:
-    """``(helmet, design file)`` of a command-line entry."""
+    """``(helmet, design file)`` of a command-line entry (a fit.json is a helmet)."""
     from pathlib import Path
 
+    from ..io.pad_fit_file import is_pad_fit_file
     from ..scenarios.helmets import HELMETS
 
     if name in HELMETS:
         return name, None
     if not Path(name).is_file():
-        fail(f"{name!r} is neither a design file nor a built-in helmet ({', '.join(HELMETS)})")
-    return "liquid", name
+        fail(f"{name!r} is neither a design file, a fit.json nor a built-in helmet ({', '.join(HELMETS)})")
+    return (name, None) if is_pad_fit_file(name) else ("liquid", name)
 
 
 def summarise(metrics, score) -> dict:
@@ -96,6 +111,13 @@ def run(args) -> int:
             risk: difference_percent(value, reference["expected_concussions"][risk])
             for risk, value in summary["expected_concussions"].items()
         }
+    directions = {
+        name: {
+            **{key: direction(value) for key, value in diffs.items() if key != "expected_concussions"},
+            "expected_concussions": {risk: direction(v) for risk, v in diffs["expected_concussions"].items()},
+        }
+        for name, diffs in differences.items()
+    }
     tests = [
         {
             "test": label,
@@ -113,6 +135,8 @@ def run(args) -> int:
         "num_tests": matrix.num_tests,
         "summary": summaries,
         "difference_percent": differences,
+        "difference_definition": "100 (entry - reference) / |reference|: positive where the entry is higher",
+        "direction": directions,
         "tests": tests,
         "plot_file": None,
     }
@@ -124,7 +148,10 @@ def run(args) -> int:
 
 
 def _percent(value) -> str:
-    return "n/a" if value is None else f"{value:+.2f} %"
+    """``3.80 % higher``, ``1.20 % lower``, ``equal`` or ``n/a`` (reference 0)."""
+    if value is None:
+        return "n/a"
+    return "equal" if value == 0 else f"{abs(value):.2f} % {direction(value)}"
 
 
 def _matrix_text(p: dict) -> str:
@@ -133,24 +160,28 @@ def _matrix_text(p: dict) -> str:
 
 
 def _render(p: dict) -> str:
-    names = p["designs"]
+    names, reference = p["designs"], p["reference"]
     width = max(14, *(len(name) for name in names))
+    headers = [f"{name} vs {reference}" for name in names[1:]]
+    diff_width = max(16, *(len(header) for header in headers)) if headers else 16
     lines = [
-        f"compare: {', '.join(names)} on the {_matrix_text(p)} (differences against {p['reference']})",
+        f"compare: {', '.join(names)} on the {_matrix_text(p)} (differences against {reference}, "
+        f"in % of {reference}'s value)",
         f"  {'':30}"
         + "".join(f" {name:>{width}}" for name in names)
-        + "".join(f" {'vs ' + name:>{width}}" for name in names[1:]),
+        + "".join(f" {header:>{diff_width}}" for header in headers),
     ]
     rows = [("combined_metric", "combined metric (eq. 8)")] + [(key, label) for key, (_, label) in MEAN_METRICS.items()]
     for key, label in rows:
         values = "".join(f" {p['summary'][name][key]:>{width}.4g}" for name in names)
-        diffs = "".join(f" {_percent(p['difference_percent'][name][key]):>{width}}" for name in names[1:])
+        diffs = "".join(f" {_percent(p['difference_percent'][name][key]):>{diff_width}}" for name in names[1:])
         lines.append(f"  {label:30}{values}{diffs}")
     lines.append(f"  expected concussions over the {p['num_tests']} tests:")
     for risk in p["summary"][names[0]]["expected_concussions"]:
         values = "".join(f" {p['summary'][name]['expected_concussions'][risk]:>{width}.4g}" for name in names)
         diffs = "".join(
-            f" {_percent(p['difference_percent'][name]['expected_concussions'][risk]):>{width}}" for name in names[1:]
+            f" {_percent(p['difference_percent'][name]['expected_concussions'][risk]):>{diff_width}}"
+            for name in names[1:]
         )
         lines.append(f"    {risk:28}{values}{diffs}")
     return "\n".join(lines)
