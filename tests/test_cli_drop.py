@@ -132,7 +132,7 @@ def test_head_registry_builds_the_published_heads_and_names_the_choices():
     assert tuple(HEADS) == ("rigid", "thim-ap", "thim-lr")
 
 
-def _two_location_design(tmp_path, strokes_m=(0.035, 0.040), names=("front", "side")):
+def _two_location_design(tmp_path, strokes_m=(0.035, 0.040), names=("front", "side"), config=None):
     """A design whose locations (``names``) differ in stroke, with a tapering schedule
     sized for a 4.54 kg head (constant force at the first knot: A_0 = sqrt(2 D k_h / m)),
     written to ``tmp_path/design.json``."""
@@ -147,6 +147,8 @@ def _two_location_design(tmp_path, strokes_m=(0.035, 0.040), names=("front", "si
         "k_h": K_H,
         "max_stroke_m": list(strokes_m),
     }
+    if config is not None:  # the configuration optimize records beside the design
+        record["config"] = config
     tmp_path.mkdir(exist_ok=True)
     path = tmp_path / "design.json"
     path.write_text(json.dumps(record))
@@ -189,3 +191,36 @@ def test_drop_design_errors_name_the_fix(capsys, tmp_path, args, needle):
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_head_a_design_was_optimised_on_is_read_from_its_config():
+    from helmetopt.cli.drop import design_head
+
+    drop = {"kind": "drop", "head": "thim-lr", "rigid_mass_kg": 4.54}
+    assert design_head({"config": {"scenario": drop}})[:2] == ("thim-lr", None)
+    rigid = {"kind": "drop", "head": "rigid", "rigid_mass_kg": 5.0}
+    assert design_head({"config": {"scenario": rigid}})[:2] == ("rigid", 5.0)
+    head, mass, why = design_head({"config": {"scenario": {"kind": "matrix", "head": "thim-ap"}}})
+    assert (head, mass) == ("thim-ap", None) and "matrix design's sizing head" in why
+    assert design_head({})[0] == "rigid" and "records no scenario" in design_head({})[2]
+
+
+@pytest.mark.slow
+def test_drop_onto_a_design_uses_its_head_and_says_so(capsys, tmp_path):
+    """A design optimised on a 5 kg rigid head is dropped with that head (the energy is
+    5 kg's), named on stderr and in the JSON; --head overrides it, and says so."""
+    config = {"scenario": {"kind": "drop", "head": "rigid", "rigid_mass_kg": 5.0}}
+    design = _two_location_design(tmp_path, config=config)
+    args = ["drop", "--design", str(design), "--location", "side", "--speed", "4.0", "--json"]
+    assert main(args) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert out["head"]["model"] == "rigid" and out["head"]["source"] == "design"
+    assert out["head"]["skull_mass_kg"] == 5.0
+    assert out["energy_J"]["initial"] == pytest.approx(0.5 * 5.0 * 4.0**2, rel=1e-12)
+    assert "drop: head rigid (5 kg): the head the drop design was optimised on" in captured.err
+    assert main([*args, "--head", "rigid"]) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert out["head"]["source"] == "--head" and out["head"]["skull_mass_kg"] == 4.54
+    assert "drop: head rigid (4.54 kg): given with --head" in captured.err

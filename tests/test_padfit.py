@@ -189,3 +189,158 @@ def test_a_byte_order_mark_is_skipped_in_drop_records(tmp_path):
     path.write_bytes(("\ufefftime_s,accel_m_s2,force_N\n" + "\n".join(rows) + "\n").encode())
     time_s, accel, force = read_drop_csv(path)
     np.testing.assert_array_equal(force, 2 * np.arange(10))
+
+
+def _half_sine_drop(folder, unit="m/s2", mass_kg=5.0, speed=5.5, stroke_m=0.03, share=0.7, name="pulse.csv"):
+    """A drop record with no simulation: a rigid ``mass_kg`` stopped by a half-sine
+    deceleration that stops it from ``speed`` within ``stroke_m`` (period ``T = 2 D / v``,
+    peak ``pi v / 2T``), logged for the first ``share`` of the pulse (the head still
+    compressing the pad: no unloading), with ``F = m a``; the deceleration in ``unit``."""
+    duration = 2 * stroke_m / speed
+    time = np.linspace(0.0, share * duration, 400)
+    accel = np.pi * speed / (2 * duration) * np.sin(np.pi * time / duration)
+    column = accel / STANDARD_GRAVITY_M_S2 if unit == "g" else accel
+    path = folder / name
+    rows = np.column_stack([time, column, mass_kg * accel])
+    np.savetxt(path, rows, delimiter=",", header="time_s,accel_m_s2,force_N", comments="")
+    return path
+
+
+@pytest.mark.parametrize(
+    "unit, flag, mass, fix",
+    [("g", "m/s2", 49.0, "give --accel-unit g"), ("m/s2", "g", 0.51, "give --accel-unit m/s2")],
+)
+def test_a_deceleration_in_the_wrong_unit_is_named_not_fitted(tmp_path, capsys, unit, flag, mass, fix):
+    """The issue's case (a g column read as m/s^2 ended in a traceback or a fit of 5e-32)
+    and its reverse: a 5 kg drop then implies a 49 kg (or 0.51 kg) head and a stroke far
+    past (or far short of) the pad's, which one exit-2 line names with the unit that fits."""
+    from helmetopt.cli import main
+
+    path = _half_sine_drop(tmp_path, unit)
+    with pytest.raises(SystemExit) as exit_:
+        main(["fit-pad", str(path), "--pad", "foam", "--speed", "5.5", "--stroke", "0.035", "--accel-unit", flag])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and "Traceback" not in err
+    implied = float(err.split("F/a = ")[1].split(" kg")[0])
+    assert implied == pytest.approx(mass, rel=0.02)  # 5 kg times or over g = 9.80665
+    assert fix in err and "implies a dropped mass" in err and "stroke of" in err
+
+
+def test_fit_flags_name_a_runaway_value_and_a_zero_error():
+    from helmetopt.cli.fit_pad import fit_flags
+
+    assert fit_flags(4.1, 4.0, 0.2) == []
+    assert "0 to round-off" in fit_flags(0.2, 0.2, 4.6e-16)[0]
+    (runaway, zero) = fit_flags(5e-32, 4.0, 0.0)  # the issue's densification ratio
+    assert "lower bound (0)" in runaway and "standard error is 0" in zero
+    assert "upper bound" in fit_flags(4e4, 4.0, 1.0)[0]
+    assert fit_flags(4.0, 4.0, float("nan")) == ["standard error is nan: these drops do not determine it"]
+
+
+@pytest.mark.slow
+def test_a_parameter_the_drops_do_not_show_is_flagged_and_the_fit_is_a_helmet(tmp_path, capsys):
+    """A record that never unloads holds no information on the return fraction: its
+    standard error is 0, which fit-pad flags on stderr and in the JSON (the text no
+    longer breaks on an undefined error). The fit.json it writes is then a pad: read
+    back, it is the built-in foam with the fitted values, over any area and stroke."""
+    import json
+
+    from helmetopt.cli import main
+    from helmetopt.io.pad_fit_file import read_pad_fit
+    from helmetopt.scenarios.helmets import single_pad
+
+    path = _half_sine_drop(tmp_path)
+    args = ["fit-pad", str(path), "--pad", "foam", "--speed", "5.5", "--stroke", "0.035", "--out", str(tmp_path)]
+    args += ["--parameters", "plateau_stress_Pa,return_fraction", "--adam-steps", "0", "--lbfgs-steps", "0"]
+    assert main([*args, "--json"]) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    # Zero but for the pseudo-inverse's round-off.
+    assert out["fitted"]["return_fraction"]["standard_error"] < 1e-12 and out["suspect"] is True
+    assert out["fitted"]["plateau_stress_Pa"]["flags"] == []
+    assert "warning: return_fraction standard error is 0 to round-off" in captured.err
+    fitted = read_pad_fit(tmp_path / "fit.json")
+    assert fitted.technology == "foam" and fitted.values == {k: v["value"] for k, v in out["fitted"].items()}
+    pad = fitted.pad(1e-3, 0.03)
+    built_in = single_pad("foam", 1e-3, 0.03)
+    for name in ("plateau_stress_Pa", "return_fraction"):
+        assert float(getattr(pad, name)) == out["fitted"][name]["value"]
+    assert float(pad.area_m2) == 1e-3 and float(pad.max_stroke_m) == 0.03
+    assert float(pad.yield_fraction) == float(built_in.yield_fraction)  # not fitted: the built-in value
+
+
+def _fit_file(folder, values: dict, name="fit.json", area_m2=3.6e-3, stroke_m=0.035):
+    """A fit.json as fit-pad writes it (the keys a fitted pad is read from)."""
+    import json
+
+    fitted = {key: {"value": value, "start": value, "standard_error": 0.01 * value} for key, value in values.items()}
+    record = {"format": "helmetopt-pad-fit/1", "pad": "foam", "fitted": fitted, "area_m2": area_m2}
+    path = folder / name
+    path.write_text(json.dumps(record | {"max_stroke_m": stroke_m}))
+    return path
+
+
+def test_a_broken_fit_file_is_a_one_line_error(tmp_path):
+    from helmetopt.io.pad_fit_file import read_pad_fit
+
+    good = {"plateau_stress_Pa": 4e5}
+    with pytest.raises(InputError, match="'stiffness' is not a parameter of the foam pad"):
+        read_pad_fit(_fit_file(tmp_path, {"stiffness": 1.0}))
+    with pytest.raises(InputError, match="max_stroke_m 35 m is not a plausible helmet pad stroke"):
+        read_pad_fit(_fit_file(tmp_path, good, stroke_m=35))
+    with pytest.raises(InputError, match="fitted plateau_stress_Pa value must be a finite number > 0"):
+        read_pad_fit(_fit_file(tmp_path, {"plateau_stress_Pa": -1.0}))
+
+
+@pytest.mark.slow
+def test_drop_onto_a_fit_file_drops_onto_its_fitted_pad(tmp_path, capsys):
+    """``drop --pad fit.json``: a fit that holds the built-in foam's values drops exactly as
+    ``--pad foam`` on the tested piece; one with another plateau stress is that pad (its
+    parameters in the JSON), and the head that stops on it does the pad's work."""
+    import json
+
+    from helmetopt.cli import main
+    from helmetopt.scenarios.helmets import single_pad
+
+    built_in = single_pad("foam", 3.6e-3, 0.035)
+    same = _fit_file(tmp_path, {name: float(getattr(built_in, name)) for name in TRUE}, "same.json")
+    stiffer = _fit_file(tmp_path, {"plateau_stress_Pa": 6e5}, "stiffer.json")
+    runs = {}
+    for label, pad in (("foam", "foam"), ("same", str(same)), ("stiffer", str(stiffer))):
+        stroke = ["--stroke", "0.035", "--area", "3.6e-3"] if pad == "foam" else []
+        assert main(["drop", "--pad", pad, "--speed", "4.0", "--mass", "5.0", *stroke, "--json"]) == 0
+        runs[label] = json.loads(capsys.readouterr().out)
+    assert runs["same"]["peak_force_N"] == pytest.approx(runs["foam"]["peak_force_N"], rel=1e-12)
+    assert runs["same"]["stroke_used_m"] == pytest.approx(runs["foam"]["stroke_used_m"], rel=1e-12)
+    assert runs["stiffer"]["pad"]["plateau_stress_Pa"] == 6e5 and runs["stiffer"]["max_stroke_m"] == 0.035
+    assert runs["stiffer"]["pad"]["model"] == f"FoamPad fitted in {stiffer}"
+    # A stiffer plateau stops the same head in less stroke, with the same energy.
+    assert runs["stiffer"]["stroke_used_m"] < runs["foam"]["stroke_used_m"]
+    energy = runs["stiffer"]["energy_J"]
+    assert energy["pad"] + energy["residual"] == pytest.approx(energy["initial"], rel=1e-6)
+
+
+@pytest.mark.slow
+def test_a_fit_file_is_a_helmet_for_compare_and_evaluate(tmp_path, capsys):
+    """``compare fit.json foam`` and ``evaluate --helmet fit.json`` on a one-test matrix:
+    a fit holding the built-in foam's stress law is the foam helmet (equal numbers,
+    direction 'equal'); evaluate gives compare's numbers for it."""
+    import json
+
+    from user_matrix import user_matrix
+
+    from helmetopt.cli import main
+    from helmetopt.scenarios.helmets import single_pad
+
+    built_in = single_pad("foam", 3.6e-3, 0.035)
+    fit = _fit_file(tmp_path, {name: float(getattr(built_in, name)) for name in TRUE})
+    matrix = user_matrix(tmp_path, locations=("C",))
+    assert main(["compare", str(fit), "foam", "--matrix", str(matrix), "--json"]) == 0
+    compared = json.loads(capsys.readouterr().out)
+    fitted, foam = compared["summary"][str(fit)], compared["summary"]["foam"]
+    assert fitted["combined_metric"] == pytest.approx(foam["combined_metric"], rel=1e-9)
+    assert fitted["mean_hic15"] == pytest.approx(foam["mean_hic15"], rel=1e-9)
+    assert abs(compared["difference_percent"]["foam"]["mean_damage"]) < 1e-7
+    assert main(["evaluate", "--helmet", str(fit), "--matrix", str(matrix), "--json"]) == 0
+    evaluated = json.loads(capsys.readouterr().out)
+    assert evaluated["combined_metric"] == fitted["combined_metric"] and evaluated["helmet_mass_kg"] is None

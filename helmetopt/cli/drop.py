@@ -106,9 +106,7 @@ def _head(args, design_metadata: dict | None):
         if name != "rigid":
             fail(f"--mass {args.mass} applies to --head rigid only; THIM uses its published masses")
         mass = args.mass
-    head = build_head(name, mass)
-    _progress.say(f"drop: head {name} ({float(head.total_mass_kg):.3g} kg): {why}")
-    return head, name, {"model": name, "source": source, "reason": why}
+    return build_head(name, mass), name, {"model": name, "source": source, "reason": why}
 
 
 def head_parameters(head) -> dict:
@@ -220,6 +218,8 @@ def run(args) -> int:
     head, head_name, head_choice = _head(args, None if design is None else design.metadata)
     pad, location = _pad(args, head, design)
     folder = plot_folder(args.plot, (PLOT_FILE,))
+    # After every check, so that bad input stays one line.
+    _progress.say(f"drop: head {head_name} ({float(head.total_mass_kg):.3g} kg): {head_choice['reason']}")
     stroke_m = float(pad.max_stroke_m)
     pad_model = args.pad if args.pad in PADS else f"{type(pad).__name__} fitted in {args.pad}"
     technology = args.pad if args.pad in PADS else "fitted"

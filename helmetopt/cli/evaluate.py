@@ -2,23 +2,28 @@
 
 import argparse
 
+from ..constants import HELMETS
 from . import _cache, _progress
-from ._common import EXIT_SOLVER_FAILURE, LazyChoices, emit, fail, plot_folder
+from ._common import EXIT_SOLVER_FAILURE, emit, fail, plot_folder
 
-HELMETS = LazyChoices("helmetopt.scenarios.helmets", "HELMETS")
 PLOT_FILE = "evaluate.png"
 LOCATION_METRICS = ("damage", "peak_angular_accel_rad_s2", "hic15")
 """Metrics of the per-location bar plot (``evaluate --plot``, ``compare --plot``)."""
 
 
 def helmet_name(text: str) -> str:
-    """argparse type: a built-in helmet, or the error that lists them."""
+    """argparse type: a built-in helmet or an existing file (a fit.json of fit-pad, read
+    when used), or the error that lists them."""
+    from pathlib import Path
+
     from .._validate import InputError, require_choice
 
+    if text not in HELMETS and Path(text).is_file():
+        return text
     try:
         require_choice("helmet", text, HELMETS)
     except InputError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
+        raise argparse.ArgumentTypeError(f"{error}, or a fit.json of fit-pad") from None
     return text
 
 
@@ -41,9 +46,9 @@ def register(commands) -> None:
         "--helmet",
         required=True,
         type=helmet_name,
-        choices=HELMETS,
         metavar="HELMET",
-        help="helmet technology: %(choices)s",
+        help=f"helmet technology: {', '.join(HELMETS)}; or a fit.json of fit-pad (its fitted pad law over the "
+        "matrix's engaged area and strokes)",
     )
     parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
     add_matrix_argument(parser)
@@ -83,6 +88,15 @@ def _helmet_metrics(matrix, helmet: str, solver) -> dict:
     return _cache.fields(evaluate_matrix(matrix, helmet_pads(helmet, matrix), solver))
 
 
+def _fitted_metrics(matrix, technology: str, values: dict, solver) -> dict:
+    """The matrix's per-test metrics by name for a fitted pad law (values as arrays, so
+    that one program serves every fit of a technology)."""
+    from ..scenarios.helmets import fitted_helmet_pads
+    from ..scenarios.matrix import evaluate_matrix
+
+    return _cache.fields(evaluate_matrix(matrix, fitted_helmet_pads(technology, values, matrix), solver))
+
+
 def _design_metrics(design, matrix):
     """A fluid-damper design's per-test metrics (attributes named as MatrixMetrics'
     fields), from the program that scores an optimisation's designs (the same
@@ -98,22 +112,33 @@ def _design_metrics(design, matrix):
 
 
 def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
-    """``(matrix, metrics, score)`` of helmet ``helmet`` (or, with ``design_file``, of that
-    fluid-damper design) over ``matrix`` (a TestMatrix; default the built-in 24 tests),
-    simulated by the reporting solver. Exits with the solver-failure code if any test fails."""
+    """``(matrix, metrics, score)`` of helmet ``helmet`` (a built-in name or a fit.json of
+    fit-pad; or, with ``design_file``, of that fluid-damper design) over ``matrix`` (a
+    TestMatrix; default the built-in 24 tests), simulated by the reporting solver. Exits
+    with the solver-failure code if any test fails."""
+    import jax.numpy as jnp
     import numpy as np
 
     from ..io.design import read_design
+    from ..io.pad_fit_file import read_pad_fit
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
     from ..scenarios.scoring import score_helmet
 
     matrix = load_test_matrix() if matrix is None else matrix
     label = helmet if design_file is None else design_file
     design = None if design_file is None else read_design(design_file).design_for(matrix.location_names)
+    fitted = read_pad_fit(helmet) if design_file is None and helmet not in HELMETS else None
+    if fitted is not None:
+        label = fitted.label()
     with _progress.phase(
         f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix", compiles="evaluate-matrix"
     ):
-        if design is None:  # a built-in helmet's pads are built inside the program: no eager compiles
+        if fitted is not None:
+            values = {name: jnp.asarray(value) for name, value in fitted.values.items()}
+            metrics = _cache.cached_jit("evaluate-fitted", _fitted_metrics)(
+                matrix, fitted.technology, values, REPORTING_SOLVER
+            )
+        elif design is None:  # a built-in helmet's pads are built inside the program: no eager compiles
             metrics = _cache.cached_jit("evaluate-helmet", _helmet_metrics)(matrix, helmet, REPORTING_SOLVER)
         else:
             metrics = _design_metrics(design, matrix)
@@ -168,7 +193,7 @@ def run(args) -> int:
         "design_file": args.design,
         "matrix_file": args.matrix,
         "num_tests": matrix.num_tests,
-        "helmet_mass_kg": HELMET_MASS_KG[args.helmet] if args.design is None else None,
+        "helmet_mass_kg": HELMET_MASS_KG.get(args.helmet) if args.design is None else None,
         "solver": solver_record(REPORTING_SOLVER),
         "tests": rows,
         "combined_metric": score.combined_metric,

@@ -22,6 +22,20 @@ FIT_PARAMETERS = {
 """Pad -> the parameters fitted by default (the ones a drop test's force shows)."""
 TIME_UNITS = {"s": 1.0, "ms": 1e-3}
 ACCEL_UNITS = {"m/s2": 1.0, "g": None}  # g: standard gravity, from helmetopt.constants
+DROPPED_MASS_KG = (1.0, 25.0)
+"""Plausible dropped mass [kg], implied by a record as ``F / a`` near its peak force:
+ASSUMED, headforms weigh 3-7 kg and a drop carriage adds a few; a deceleration in g read
+as m/s^2 (or the reverse) moves a 5 kg drop to 49 kg (or 0.51 kg), outside."""
+STROKE_OVERRUN = 1.5
+"""Most reconstructed stroke, as a multiple of the pad's ``--stroke``, that a record may
+imply: a pad crushed past its stroke meets its end stop and cannot go on much further;
+a deceleration too small (a unit slip) integrates to a head that never stops."""
+RUNAWAY_FACTOR = 1e3
+"""A fitted value this many times above or below its start ran to a bound of the log
+parameterisation (0 or infinity): the drops do not hold it."""
+ZERO_RELATIVE_ERROR = 1e-8
+"""A standard error below this share of its value is 0 to round-off (the Gauss-Newton
+pseudo-inverse's null direction), not a tight fit: no fit to measured drops is that tight."""
 
 
 def _whole(text: str) -> int:
@@ -71,10 +85,21 @@ def register(commands) -> None:
     parser.add_argument("--parameters", help="comma-separated parameters to fit (default: the pad's usual ones)")
     parser.add_argument("--columns", type=_columns, help="header names, e.g. time_s=t,accel_m_s2=a,force_N=F")
     parser.add_argument("--time-unit", choices=sorted(TIME_UNITS), default="s", help="unit of the time column")
-    parser.add_argument("--accel-unit", choices=sorted(ACCEL_UNITS), default="m/s2", help="unit of the deceleration")
+    parser.add_argument(
+        "--accel-unit",
+        choices=sorted(ACCEL_UNITS),
+        default="m/s2",
+        help="unit of the deceleration; a record whose implied dropped mass F/a (1-25 kg) or stroke (up to 1.5 "
+        "--stroke) is implausible is refused, naming the unit that fits. A fitted value that ran to 0 or infinity, "
+        "or whose standard error is 0 or undefined, is flagged (stderr, and 'flags' in the JSON)",
+    )
     parser.add_argument("--adam-steps", type=_whole, default=200, help="Adam warm-up steps")
     parser.add_argument("--lbfgs-steps", type=_whole, default=200, help="L-BFGS steps")
-    parser.add_argument("--out", help="folder for fit.json and fit.png")
+    parser.add_argument(
+        "--out",
+        help="folder for fit.json (usable wherever a helmet name is: drop --pad, compare, evaluate --helmet) "
+        "and fit.png",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
 
@@ -93,13 +118,70 @@ def _records(args) -> list:
     for path, speed in zip(args.csv, speeds):
         time, accel, force = read_drop_csv(path, args.columns)
         time = np.asarray(time) * TIME_UNITS[args.time_unit]
-        records.append(reconstruct_drop(time, np.asarray(accel) * accel_scale, force, impact_speed_m_s=speed))
+        accel = np.asarray(accel) * accel_scale
+        record = reconstruct_drop(time, accel, force, impact_speed_m_s=speed)
+        _require_plausible_drop(path, args, accel, np.asarray(force), float(np.max(record.stroke_m)))
+        records.append(record)
     return records
+
+
+def implied_mass_kg(accel_m_s2, force_N) -> float:
+    """The dropped mass [kg] a record implies, ``median(F / a)`` over the samples above
+    half the peak force (where both signals stand well above their noise)."""
+    import numpy as np
+
+    loaded = (force_N > 0.5 * np.max(force_N)) & (accel_m_s2 > 0)
+    return float(np.median(force_N[loaded] / accel_m_s2[loaded])) if np.any(loaded) else float("nan")
+
+
+def _require_plausible_drop(path, args, accel_m_s2, force_N, stroke_m: float) -> None:
+    """Exit 2 with one line if the record implies a dropped mass outside
+    :data:`DROPPED_MASS_KG` or a stroke beyond :data:`STROKE_OVERRUN` times the pad's:
+    a deceleration in the wrong unit, most likely (the line says which unit fits)."""
+    import math
+
+    from ..constants import STANDARD_GRAVITY_M_S2
+
+    low, high = DROPPED_MASS_KG
+    mass = implied_mass_kg(accel_m_s2, force_N)
+    if low <= mass <= high and stroke_m <= STROKE_OVERRUN * args.stroke:
+        return
+    other = "m/s2" if args.accel_unit == "g" else "g"
+    factor = STANDARD_GRAVITY_M_S2 if other == "m/s2" else 1 / STANDARD_GRAVITY_M_S2
+    hint = (
+        f"the deceleration looks like {other}: give --accel-unit {other}"
+        if math.isfinite(mass) and low <= mass * factor <= high
+        else "check the units of the deceleration and force columns and --stroke"
+    )
+    fail(
+        f"{path}: with --accel-unit {args.accel_unit} the record implies a dropped mass F/a = {mass:.3g} kg "
+        f"(plausible {low:g}-{high:g} kg) and a stroke of {1e3 * stroke_m:.3g} mm (the pad's is "
+        f"{1e3 * args.stroke:g} mm, at most {STROKE_OVERRUN:g} times that); {hint}"
+    )
+
+
+def fit_flags(value: float, start: float, standard_error: float) -> list[str]:
+    """What makes a fitted value suspect, in words (empty when nothing does): it ran to a
+    bound of the log parameterisation (0 or infinity, :data:`RUNAWAY_FACTOR` from its
+    start), or its standard error is 0 (to :data:`ZERO_RELATIVE_ERROR`) or undefined (the
+    drops do not determine it)."""
+    import math
+
+    flags = []
+    if not value / start <= RUNAWAY_FACTOR:
+        flags.append(f"ran to the upper bound (infinity): {value:.3g}, started at {start:.3g}")
+    elif not value / start >= 1 / RUNAWAY_FACTOR:
+        flags.append(f"ran to the lower bound (0): {value:.3g}, started at {start:.3g}")
+    if not (math.isfinite(standard_error) and standard_error > ZERO_RELATIVE_ERROR * abs(value)):
+        shown = f"{standard_error:g}" if not math.isfinite(standard_error) or standard_error == 0 else "0 to round-off"
+        flags.append(f"standard error is {shown}: these drops do not determine it")
+    return flags
 
 
 def run(args) -> int:
     import numpy as np
 
+    from ..io.pad_fit_file import FIT_FORMAT
     from ..optimize.fit_uncertainty import fit_uncertainty
     from ..optimize.pad_fit import fit_pad
     from ..scenarios.helmets import single_pad
@@ -115,18 +197,26 @@ def run(args) -> int:
     pairs = uncertainty.unidentifiable_pairs()
     for a, b, r in pairs:
         _progress.say(f"fit-pad: warning: {a} and {b} are nearly unidentifiable from these drops (r = {r:+.3f})")
+    fitted = {}
+    for i, name in enumerate(names):
+        value, first = float(fit.values[name]), float(getattr(start, name))
+        error = float(uncertainty.standard_error[i])
+        flags = fit_flags(value, first, error)
+        for flag in flags:
+            _progress.say(f"fit-pad: warning: {name} {flag}; fix it (leave it out of --parameters) or add drops")
+        fitted[name] = {
+            "value": value,
+            "start": first,
+            "standard_error": error,
+            "relative_error": float(uncertainty.relative_error[i]),
+            "flags": flags,
+        }
     payload = {
+        "format": FIT_FORMAT,
         "pad": args.pad,
         "csv": list(args.csv),
-        "fitted": {
-            name: {
-                "value": float(fit.values[name]),
-                "start": float(getattr(start, name)),
-                "standard_error": float(uncertainty.standard_error[i]),
-                "relative_error": float(uncertainty.relative_error[i]),
-            }
-            for i, name in enumerate(names)
-        },
+        "fitted": fitted,
+        "suspect": any(entry["flags"] for entry in fitted.values()),
         "correlation": np.asarray(uncertainty.correlation).tolist(),
         "nearly_unidentifiable": [{"a": a, "b": b, "r": r} for a, b, r in pairs],
         "loss": float(fit.loss),
@@ -164,10 +254,11 @@ def _write(out: str, payload: dict, records, pad) -> dict:
 def _render(p: dict) -> str:
     lines = [f"fit-pad: {p['pad']} pad on {len(p['csv'])} drop(s), normalised loss {p['loss']:.4g}"]
     for name, f in p["fitted"].items():
-        lines.append(
-            f"  {name:28s} {f['value']:.5g} +- {f['standard_error']:.2g} ({100 * f['relative_error']:.1f} %), "
-            f"start {f['start']:.5g}"
-        )
+        # A standard error JSON cannot hold (NaN, infinite) arrives as None.
+        error = "n/a" if f["standard_error"] is None else f"{f['standard_error']:.2g}"
+        relative = "n/a" if f["relative_error"] is None else f"{100 * f['relative_error']:.1f} %"
+        lines.append(f"  {name:28s} {f['value']:.5g} +- {error} ({relative}), start {f['start']:.5g}")
+        lines += [f"  SUSPECT: {name} {flag}" for flag in f["flags"]]
     for pair in p["nearly_unidentifiable"]:
         lines.append(f"  WARNING: {pair['a']} and {pair['b']} correlated r = {pair['r']:+.3f}")
     if "fit_file" in p:
