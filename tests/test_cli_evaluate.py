@@ -334,7 +334,7 @@ def test_compare_says_in_words_which_entry_is_lower():
     """The issue's case: a design whose CM is 0.512 against air's 0.532. The percent is
     air's difference from the design in % of the design's value, +3.9 %: air is higher,
     which the table says in words (no bare sign), and the JSON's direction field too."""
-    from helmetopt.cli.compare import _render, direction, difference_percent
+    from helmetopt.cli.compare import _render, difference_percent, direction
 
     assert [direction(v) for v in (3.9, -0.1, 0.0, None)] == ["higher", "lower", "equal", None]
     keys = ("combined_metric", "mean_damage", "mean_peak_angular_accel_rad_s2", "mean_peak_angular_velocity_rad_s")
