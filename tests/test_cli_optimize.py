@@ -389,3 +389,49 @@ def test_optimize_refuses_what_its_scenario_would_ignore(tmp_path, capsys, text,
         main(["optimize", "--config", str(config), "--out", str(tmp_path / "o"), *flags])
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and message in err and err.count("\n") == 1
+
+
+def test_objective_terms_and_report_rows_name_a_quantity_alike_and_name_their_solvers():
+    """``damage 0.469`` against ``mean DAMAGE 0.479`` (the issue): the objective's rows now
+    use the report's names, and each block names its solver (the objective's smooth
+    surrogates by the training solver, the report's exact metrics by the reporting one)."""
+    from helmetopt.cli.optimize import _render, objective_term_label
+
+    assert objective_term_label("damage", "mean") == "mean DAMAGE"
+    assert objective_term_label("combined_metric", "mean") == "combined metric"
+    assert objective_term_label("hic15", "worst") == "worst HIC15"
+    assert objective_term_label("expected_concussions", "mean", "r") == "mean concussion risk per test (r)"
+    terms = ["damage", "combined_metric"]
+    score = {"combined_metric": 0.6, "mean_damage": 0.479, "mean_peak_angular_accel_rad_s2": 4e3, "mean_hic15": 60.0}
+    score["expected_concussions"] = {"r": 1.0}
+    training = {"name": "ExponentialDIRKSolver", "step_s": 5e-5}
+    payload = {
+        "iterations": 2,
+        "stop_reason": "iterations",
+        "objective_initial": 5.0,
+        "objective_final": 4.9,
+        "objective_terms": terms,
+        "objective_term_labels": [objective_term_label(term, "mean") for term in terms],
+        "objective_terms_initial": [0.47, 0.61],
+        "objective_terms_final": [0.469, 0.6],
+        "objective_solver": training,
+        "solver": training | {"step_s": 1.25e-5},
+        "tests": {"speed_m_s": [5.5] * 24, "location": ["A"] * 24},
+        "training_set": {"nfl_tests": 24, "random_impacts": 0},
+        "score_final": score,
+        "score_closed_form": score,
+        "constraints": [],
+        "design_file": "design.json",
+    }
+    lines = _render(payload).splitlines()
+    objective = next(i for i, line in enumerate(lines) if "objective terms" in line)
+    report = next(i for i, line in enumerate(lines) if "the 24 NFL tests" in line)
+    assert "training solver (ExponentialDIRKSolver, 50 us steps)" in lines[objective]
+    assert "reporting solver, ExponentialDIRKSolver, 12.5 us steps" in lines[report]
+    for label in ("mean DAMAGE", "combined metric"):  # one name, in both blocks
+        assert (
+            lines[objective + 1 : report][terms.index("damage") if label == "mean DAMAGE" else 1].split()[0:2][0]
+            in label
+        )
+        assert any(line.strip().startswith(label) for line in lines[objective + 1 : report])
+        assert any(line.strip().startswith(label) for line in lines[report + 1 :])

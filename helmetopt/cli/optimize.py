@@ -102,7 +102,16 @@ def run(args) -> int:
         progress("plotting")
         _plots(out, problem, result, summary, config)
     matrix_file = (config.scenario.matrix or None) if config.scenario.kind == "matrix" else None
-    payload = {**summary, "matrix_file": matrix_file, "design_file": str(design_file), "output_dir": str(out)}
+    o = config.objective
+    labels = [objective_term_label(name, o.aggregate, o.risk_function) for name in summary["objective_terms"]]
+    payload = {
+        **summary,
+        "objective_aggregate": config.objective.aggregate,
+        "objective_term_labels": labels,
+        "matrix_file": matrix_file,
+        "design_file": str(design_file),
+        "output_dir": str(out),
+    }
     emit(payload, args.json, _render)
     if not study.feasible:
         worst = summary["worst_violation"]
@@ -179,20 +188,52 @@ def force_stroke_drop(batch, scenario) -> tuple[DropBatch, str]:
     return drop, f"rigid head ({float(head.total_mass_kg):.3g} kg{sizing})"
 
 
+TERM_LABELS = {
+    "damage": "DAMAGE",
+    "hic15": "HIC15",
+    "combined_metric": "combined metric",
+    "angular_acceleration": "peak alpha [rad/s^2]",
+    "relative_displacement": "max brain-skull disp. [m]",
+    "peak_force": "peak force [N]",
+    "expected_concussions": "concussion risk per test",
+    "stroke": "stroke [m]",
+}
+"""Objective term -> the quantity's name in the report, so that a term and the report
+row of the same quantity read alike (``mean DAMAGE`` in both)."""
+
+
+def objective_term_label(term: str, aggregate: str, risk_function: str = "") -> str:
+    """``mean DAMAGE``, ``worst HIC15``; the mean Combined Metric is the report's
+    ``combined metric`` (paper eq. 8 is that mean); the concussion term names its risk
+    function (the report's ``E <risk function>`` rows sum that risk over the tests)."""
+    if term == "combined_metric" and aggregate == "mean":
+        return TERM_LABELS[term]
+    label = f"{aggregate} {TERM_LABELS.get(term, term)}"
+    return f"{label} ({risk_function})" if term == "expected_concussions" and risk_function else label
+
+
+def _solver_words(record: dict) -> str:
+    return record["name"] + (f", {1e6 * record['step_s']:g} us steps" if record["step_s"] else "")
+
+
 def _render(p: dict) -> str:
     return "\n".join(
         [
             f"optimize: {p['iterations']} iterations ({p['stop_reason']})",
-            f"  objective  {p['objective_initial']:.6g} -> {p['objective_final']:.6g}",
+            f"  objective  {p['objective_initial']:.6g} -> {p['objective_final']:.6g}  (sum of the weighted terms, "
+            "each over its start's value)",
+            f"  objective terms: smooth surrogates (smooth peaks) over the {len(p['tests']['speed_m_s'])} "
+            f"training impacts, by the training solver ({_solver_words(p['objective_solver'])}):",
             *(
-                f"  {name:22s} {a:.6g} -> {b:.6g}"
-                for name, a, b in zip(p["objective_terms"], p["objective_terms_initial"], p["objective_terms_final"])
+                f"    {label:32s} {a:.6g} -> {b:.6g}"
+                for label, a, b in zip(
+                    p["objective_term_labels"], p["objective_terms_initial"], p["objective_terms_final"]
+                )
             ),
             *_render_scores(p),
             *_render_constraints(p["constraints"]),
             *_render_validation(p),
-            f"  metrics by {p['solver']['name']}"
-            + (f", {1e6 * p['solver']['step_s']:g} us steps" if p["solver"]["step_s"] else ""),
+            f"  metrics (exact, not smoothed) by the reporting solver, {_solver_words(p['solver'])}",
             f"  design     {p['design_file']}",
         ]
     )
@@ -202,8 +243,10 @@ def _score_rows(scores: dict[str, dict]) -> list[str]:
     """Headline measures, one column per labelled score."""
     labels = list(scores)
     lines = ["    " + " " * 34 + "".join(f"{label:>13}" for label in labels)]
-    keys = {"combined metric": "combined_metric", "mean DAMAGE": "mean_damage"}
-    keys |= {"mean peak alpha [rad/s^2]": "mean_peak_angular_accel_rad_s2", "mean HIC15": "mean_hic15"}
+    keys = {objective_term_label("combined_metric", "mean"): "combined_metric"}
+    keys[objective_term_label("damage", "mean")] = "mean_damage"
+    keys[objective_term_label("angular_acceleration", "mean")] = "mean_peak_angular_accel_rad_s2"
+    keys[objective_term_label("hic15", "mean")] = "mean_hic15"
     for text, key in keys.items():
         lines.append(f"    {text:<34}" + "".join(f"{scores[label][key]:13.5g}" for label in labels))
     for name in scores[labels[0]]["expected_concussions"]:
@@ -217,7 +260,7 @@ def _render_scores(p: dict) -> list[str]:
         return []
     tests = p["training_set"]["nfl_tests"]
     where = "NFL tests" if p.get("matrix_file") is None else f"tests of {p['matrix_file']}"
-    lines = [f"  the {tests} {where} (reporting solver):"]
+    lines = [f"  the {tests} {where} (exact metrics, by the reporting solver, {_solver_words(p['solver'])}):"]
     lines += _score_rows({"optimised": p["score_final"], "closed form": p["score_closed_form"]})
     if "score_training_set" in p:
         lines.append(f"  training set (the tests and {p['training_set']['random_impacts']} random impacts):")
