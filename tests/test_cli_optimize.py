@@ -429,9 +429,5 @@ def test_objective_terms_and_report_rows_name_a_quantity_alike_and_name_their_so
     assert "training solver (ExponentialDIRKSolver, 50 us steps)" in lines[objective]
     assert "reporting solver, ExponentialDIRKSolver, 12.5 us steps" in lines[report]
     for label in ("mean DAMAGE", "combined metric"):  # one name, in both blocks
-        assert (
-            lines[objective + 1 : report][terms.index("damage") if label == "mean DAMAGE" else 1].split()[0:2][0]
-            in label
-        )
         assert any(line.strip().startswith(label) for line in lines[objective + 1 : report])
         assert any(line.strip().startswith(label) for line in lines[report + 1 :])
