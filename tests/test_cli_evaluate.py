@@ -308,7 +308,9 @@ def test_the_readme_s_evaluations_run(beam_run, capsys, tmp_path, monkeypatch):
     assert table.startswith("evaluate: liquid helmet\n") and len(_table_speeds(table)) == 24
     assert plotted == table and is_png(tmp_path / "plots" / "evaluate.png", min_bytes=20_000)
     (compared,) = run_commands("helmetopt compare foam air --matrix", capsys)
-    assert compared.startswith("compare: foam, air on the 24-test matrix my_matrix.toml (differences against foam)")
+    assert compared.startswith(
+        "compare: foam, air on the 24-test matrix my_matrix.toml (differences against foam, in % of foam's value)"
+    )
 
 
 def _table_speeds(text: str) -> list[str]:
@@ -358,3 +360,6 @@ def test_compare_says_in_words_which_entry_is_lower():
     assert risk.endswith("25.00 % lower")
     (mean_hic,) = [line for line in text.splitlines() if "mean HIC15" in line]
     assert mean_hic.endswith("equal")
+    payload["difference_percent"]["air"]["mean_hic15"] = -1e-4  # rounds to 0.00, still said
+    (mean_hic,) = [line for line in _render(payload).splitlines() if "mean HIC15" in line]
+    assert mean_hic.endswith("<0.01 % lower")

@@ -148,10 +148,13 @@ def run(args) -> int:
 
 
 def _percent(value) -> str:
-    """``3.80 % higher``, ``1.20 % lower``, ``equal`` or ``n/a`` (reference 0)."""
+    """``3.80 % higher``, ``<0.01 % lower``, ``equal`` or ``n/a`` (reference 0)."""
     if value is None:
         return "n/a"
-    return "equal" if value == 0 else f"{abs(value):.2f} % {direction(value)}"
+    if value == 0:
+        return "equal"
+    size = "<0.01" if abs(value) < 0.005 else f"{abs(value):.2f}"  # never "0.00 % lower"
+    return f"{size} % {direction(value)}"
 
 
 def _matrix_text(p: dict) -> str:
