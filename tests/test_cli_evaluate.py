@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from png_file import is_png
 from readme_examples import run_commands
+from user_matrix import user_matrix
 
 from helmetopt.cli import main
 
@@ -227,6 +228,7 @@ def test_compare_reports_evaluate_s_numbers_and_their_differences(beam_json, cap
         assert value == beam_json["expected_concussions"][risk]["expected"]
     difference = compared["difference_percent"]["beam (2)"]
     assert difference["combined_metric"] == 0.0 and set(difference["expected_concussions"].values()) <= {0.0, None}
+    assert compared["direction"]["beam (2)"]["combined_metric"] == "equal"
     assert len(compared["tests"]) == 24
 
 
@@ -240,20 +242,7 @@ def test_compare_difference_is_relative_to_the_first():
 
 def test_compare_rejects_an_entry_that_is_neither_file_nor_helmet(capsys):
     code, _, err = run_cli(capsys, "compare", "beam", "no_such_design.json")
-    assert_one_line_error(code, err, "'no_such_design.json' is neither a design file nor a built-in helmet")
-
-
-def _user_matrix(tmp_path, speeds="[9.3]", locations=("C", "F"), edit=lambda text: text):
-    """The built-in matrix file cut down as a user would edit a copy: ``speeds`` and the
-    ``[[location]]`` blocks of ``locations`` only, then ``edit`` applied to the text."""
-    from helmetopt.data_files import builtin_text
-
-    head, *blocks = builtin_text("nfl_test_matrix.toml").split("[[location]]\n")
-    head = head.replace("speeds_m_s = [5.5, 7.4, 9.3]", f"speeds_m_s = {speeds}")
-    kept = [block for block in blocks if block.startswith(tuple(f'name = "{name}"\n' for name in locations))]
-    path = tmp_path / "matrix.toml"
-    path.write_text(edit(head + "".join(f"[[location]]\n{block}" for block in kept)))
-    return path
+    assert_one_line_error(code, err, "'no_such_design.json' is neither a design file, a fit.json nor a built-in helmet")
 
 
 @pytest.fixture(scope="module")
@@ -263,7 +252,7 @@ def user_matrix_run(tmp_path_factory):
     import contextlib
     import io
 
-    path = _user_matrix(tmp_path_factory.mktemp("user_matrix"))
+    path = user_matrix(tmp_path_factory.mktemp("user_matrix"))
     buffer = io.StringIO()
     with contextlib.redirect_stdout(buffer):
         assert main(["evaluate", "--helmet", "beam", "--matrix", str(path), "--json"]) == 0
@@ -300,7 +289,7 @@ def test_a_user_matrix_gives_the_built_in_numbers_for_its_tests(beam_json, user_
     ],
 )
 def test_a_bad_matrix_file_is_one_line_naming_the_entry(capsys, tmp_path, edit, fragments):
-    path = _user_matrix(tmp_path, edit=edit)
+    path = user_matrix(tmp_path, edit=edit)
     code, _, err = run_cli(capsys, "evaluate", "--helmet", "beam", "--matrix", str(path))
     assert_one_line_error(code, err, str(path), *fragments)
 
@@ -345,7 +334,9 @@ def test_the_readme_s_evaluations_run(beam_run, capsys, tmp_path, monkeypatch):
     assert table.startswith("evaluate: liquid helmet\n") and len(_table_speeds(table)) == 24
     assert plotted == table and is_png(tmp_path / "plots" / "evaluate.png", min_bytes=20_000)
     (compared,) = run_commands("helmetopt compare foam air --matrix", capsys)
-    assert compared.startswith("compare: foam, air on the 24-test matrix my_matrix.toml (differences against foam)")
+    assert compared.startswith(
+        "compare: foam, air on the 24-test matrix my_matrix.toml (differences against foam, in % of foam's value)"
+    )
 
 
 def _table_speeds(text: str) -> list[str]:
@@ -357,7 +348,7 @@ def _table_speeds(text: str) -> list[str]:
 
 
 def test_compare_refuses_a_bad_matrix_file_with_one_line(capsys, tmp_path):
-    path = _user_matrix(tmp_path, edit=lambda t: t.replace("ram_mass_kg", "ram_kg"))
+    path = user_matrix(tmp_path, edit=lambda t: t.replace("ram_mass_kg", "ram_kg"))
     code, _, err = run_cli(capsys, "compare", "beam", "foam", "--matrix", str(path))
     assert_one_line_error(code, err, str(path), "[rig] key 'ram_kg' is unknown")
 
@@ -365,3 +356,36 @@ def test_compare_refuses_a_bad_matrix_file_with_one_line(capsys, tmp_path):
 def test_a_missing_matrix_file_is_one_line(capsys, tmp_path):
     code, _, err = run_cli(capsys, "evaluate", "--helmet", "beam", "--matrix", str(tmp_path / "none.toml"))
     assert_one_line_error(code, err, "none.toml' not found")
+
+
+def test_compare_says_in_words_which_entry_is_lower():
+    """The issue's case: a design whose CM is 0.512 against air's 0.532. The percent is
+    air's difference from the design in % of the design's value, +3.9 %: air is higher,
+    which the table says in words (no bare sign), and the JSON's direction field too."""
+    from helmetopt.cli.compare import _render, difference_percent, direction
+
+    assert [direction(v) for v in (3.9, -0.1, 0.0, None)] == ["higher", "lower", "equal", None]
+    keys = ("combined_metric", "mean_damage", "mean_peak_angular_accel_rad_s2", "mean_peak_angular_velocity_rad_s")
+    keys += ("mean_hic15", "mean_peak_linear_accel_g")
+    design = dict.fromkeys(keys, 1.0) | {"combined_metric": 0.512, "expected_concussions": {"r": 2.0}}
+    air = dict.fromkeys(keys, 1.0) | {"combined_metric": 0.532, "expected_concussions": {"r": 1.5}}
+    diff = {key: difference_percent(air[key], design[key]) for key in keys}
+    payload = {
+        "designs": ["design.json", "air"],
+        "reference": "design.json",
+        "matrix_file": None,
+        "num_tests": 24,
+        "summary": {"design.json": design, "air": air},
+        "difference_percent": {"air": diff | {"expected_concussions": {"r": -25.0}}},
+    }
+    text = _render(payload)
+    assert "air vs design.json" in text and "in % of design.json's value" in text
+    (cm,) = [line for line in text.splitlines() if "combined metric" in line]
+    assert cm.split()[-4:] == ["0.532", "3.91", "%", "higher"] and "+" not in cm
+    (risk,) = [line for line in text.splitlines() if line.strip().startswith("r ")]
+    assert risk.endswith("25.00 % lower")
+    (mean_hic,) = [line for line in text.splitlines() if "mean HIC15" in line]
+    assert mean_hic.endswith("equal")
+    payload["difference_percent"]["air"]["mean_hic15"] = -1e-4  # rounds to 0.00, still said
+    (mean_hic,) = [line for line in _render(payload).splitlines() if "mean HIC15" in line]
+    assert mean_hic.endswith("<0.01 % lower")
