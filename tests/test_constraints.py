@@ -65,6 +65,22 @@ def test_residuals_are_the_limits_relative_distance_and_the_report_names_the_wor
     assert DesignConstraints().residuals(metrics, design).shape == (0,)
 
 
+def test_an_mps95_ceiling_bounds_every_test_and_needs_head_rotation():
+    from helmetopt.optimize.batches import DropBatch, MatrixBatch
+    from helmetopt.scenarios.matrix import load_test_matrix
+
+    constraints = DesignConstraints(mps95_ceiling=0.3)
+    metrics = {"hic15": jnp.asarray([150.0, 210.0]), "mps95": jnp.asarray([0.24, 0.36])}
+    margin = constraints.solver_margin
+    residuals = np.asarray(constraints.residuals(metrics, _design(4e-6)))
+    np.testing.assert_allclose(residuals, [0.24 / 0.3 - 1 + margin, 0.36 / 0.3 - 1 + margin], rtol=1e-12)
+    rows = {r["name"]: r for r in constraints.report(metrics, _design(4e-6))}
+    assert rows["mps95"]["worst_index"] == 1 and not rows["mps95"]["feasible"]
+    constraints.require_computable(MatrixBatch(load_test_matrix()).metric_names)
+    with pytest.raises(Exception, match="needs metric 'mps95'"):
+        constraints.require_computable(DropBatch(None, [5.5]).metric_names)
+
+
 def test_ceiling_below_the_energy_bound_is_refused_before_any_work(tmp_path, capsys):
     ceiling = 0.95 * energy_bound_force_N(MAX_STROKE_M)
     with pytest.raises(SystemExit) as stop:
