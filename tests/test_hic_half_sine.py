@@ -42,3 +42,19 @@ def test_hic_scales_with_amplitude_to_the_2_5():
     time, accel = _half_sine(100.0, 0.010, 5_000)
     ratio = float(head_injury_criterion(time, 2 * accel)) / float(head_injury_criterion(time, accel))
     assert ratio == pytest.approx(2**2.5, rel=1e-12)
+
+
+@pytest.mark.parametrize("peak_g, duration_s", [(100.0, 0.010), (40.0, 0.014), (220.0, 0.006)])
+def test_severity_index_of_a_half_sine_is_the_closed_form(peak_g, duration_s):
+    """SI = A^2.5 T Gamma(1.75) / (sqrt(pi) Gamma(2.25)) for a half-sine of peak A [g] and
+    duration T [s]; the trapezoid rule on 10 kHz samples is within 1e-4 of it (the pulse
+    is smooth inside and the 2.5 power is C1 at its ends), and zero padding adds nothing."""
+    from math import gamma, pi, sqrt
+
+    from helmetopt.metrics.kinematics import severity_index
+
+    time_s = np.arange(0.0, 0.05, 1e-5)
+    accel = np.where(time_s <= duration_s, peak_g * np.sin(np.pi * time_s / duration_s), 0.0)
+    expected = peak_g**2.5 * duration_s * gamma(1.75) / (sqrt(pi) * gamma(2.25))
+    assert float(severity_index(time_s, accel)) == pytest.approx(expected, rel=1e-4)
+    assert float(severity_index(time_s, -accel)) == pytest.approx(expected, rel=1e-4)  # |a|

@@ -127,7 +127,8 @@ def run(args) -> int:
 def _constraint_value(row: dict) -> str:
     if row["kind"] == "bounds":
         return str(row["value"])
-    return f"{row['value']:.6g} {row['unit']}".strip()
+    where = f" (worst: {row['worst_drop']})" if "worst_drop" in row else ""
+    return f"{row['value']:.6g} {row['unit']}".strip() + where
 
 
 def _constraint_limit(row: dict) -> str:
@@ -285,6 +286,10 @@ def _render_constraints(rows: list[dict]) -> list[str]:
             lines.append(
                 f"    {row['name']:<17} {_constraint_value(row)} {_constraint_limit(row)} ({state}{multiplier})"
             )
+        if "drops" in row:
+            failed = [drop["drop"] for drop in row["drops"] if not drop["passed"]]
+            verdict = "every drop passes" if not failed else f"FAILS on {len(failed)}: {', '.join(failed)}"
+            lines.append(f"      {len(row['drops'])} drops (heads x locations x speeds): {verdict}")
     return lines
 
 

@@ -25,6 +25,12 @@ from ..optimize.loop import OptimizerSettings
 from ..optimize.objectives import AGGREGATIONS, TERMS, AbstractAggregation, Exposure
 from ..optimize.parameters import TRAINABLE_GROUPS
 from ..optimize.problem import scenario_head
+from ..scenarios.certification import (
+    CERTIFICATION_HEADS,
+    CERTIFICATION_SPEEDS_M_S,
+    SEVERITY_INDEX_LIMIT,
+    DropCertification,
+)
 from ..scenarios.drop import TRAINING_DROP_SETTINGS
 from ..scenarios.sampling import ImpactDistribution
 
@@ -36,7 +42,13 @@ SCENARIO_KEYS = {
 """Scenario kind -> the ``[scenario]`` keys it reads; a config that gives another is
 refused, never ignored (the matrix reads its speeds, heads and solver from its file and
 the matrix solvers)."""
-MATRIX_ONLY = {"robust": None, "objective": ("risk_function",)}
+CERTIFICATION_KEYS = (
+    "certification_severity_index_max",
+    "certification_peak_accel_max_g",
+    "certification_heads",
+    "certification_speeds_m_s",
+)
+MATRIX_ONLY = {"robust": None, "objective": ("risk_function",), "constraints": CERTIFICATION_KEYS}
 """Keys only the matrix scenario reads, by section (None: the whole section)."""
 INITIAL_SCHEDULES = ("near_constant", "closed_form")
 
@@ -132,8 +144,14 @@ class ConstraintsConfig:
     training impact; ``peak_force_max_N``: ceiling on the peak force on the head [N];
     ``min_orifice_area_mm2``: smallest orifice area a machinist can make [mm^2], on
     every region's schedule; ``mps95_max``: ceiling on the brain strain MPS95 of every
-    training impact (the KTH-trained network; matrix only); ``solver_margin``: how far inside the ceilings training
-    keeps them (relative), to cover the optimiser's solver against the reporting one
+    training impact (the KTH-trained network; matrix only); drop certification (matrix
+    only, on by default; :mod:`helmetopt.scenarios.certification`): every location's
+    damper dropped on by each of ``certification_heads`` at each of
+    ``certification_speeds_m_s`` must keep its Gadd Severity Index within
+    ``certification_severity_index_max`` and, if > 0, its peak acceleration within
+    ``certification_peak_accel_max_g`` [g] (both 0: certification off);
+    ``solver_margin``: how far inside the ceilings training keeps them (relative), to
+    cover the optimiser's solver against the reporting one
     (:mod:`helmetopt.optimize.constraints`). The stroke bounds are ``[design]
     min_stroke_m`` and ``max_stroke_m``."""
 
@@ -141,14 +159,33 @@ class ConstraintsConfig:
     peak_force_max_N: float = 0.0
     min_orifice_area_mm2: float = 0.0
     mps95_max: float = 0.0
+    certification_severity_index_max: float = SEVERITY_INDEX_LIMIT
+    certification_peak_accel_max_g: float = 0.0
+    certification_heads: tuple[str, ...] = CERTIFICATION_HEADS
+    certification_speeds_m_s: tuple[float, ...] = CERTIFICATION_SPEEDS_M_S
     solver_margin: float = DesignConstraints.solver_margin
 
-    def build(self) -> DesignConstraints:
+    def certification(self, scenario_kind: str) -> DropCertification | None:
+        """The drop-certification protocol these keys give (the matrix scenario only: a
+        drop study is a certification drop already)."""
+        if scenario_kind != "matrix" or not (
+            self.certification_severity_index_max or self.certification_peak_accel_max_g
+        ):
+            return None
+        return DropCertification.standard(
+            self.certification_heads,
+            self.certification_speeds_m_s,
+            severity_index_limit=self.certification_severity_index_max or None,
+            peak_accel_limit_g=self.certification_peak_accel_max_g or None,
+        )
+
+    def build(self, scenario_kind: str = "matrix") -> DesignConstraints:
         return DesignConstraints(
             hic15_ceiling=self.hic15_max or None,
             peak_force_ceiling_N=self.peak_force_max_N or None,
             min_orifice_area_m2=self.min_orifice_area_mm2 * 1e-6 or None,
             mps95_ceiling=self.mps95_max or None,
+            certification=self.certification(scenario_kind),
             solver_margin=self.solver_margin,
         )
 
@@ -286,6 +323,20 @@ def validate(config: Config) -> Config:
     s, d, o, p = config.scenario, config.design, config.objective, config.optimizer
     _choice("[scenario] kind", s.kind, SCENARIOS)
     _choice("[scenario] head", s.head, HEADS)
+    for i, head in enumerate(config.constraints.certification_heads):
+        _choice(f"[constraints] certification_heads[{i}]", head, HEADS)
+    _require(
+        len(config.constraints.certification_heads) > 0,
+        "[constraints] certification_heads",
+        'needs at least one head, e.g. ["rigid"] (switch certification off with certification_severity_index_max = 0)',
+    )
+    for i, speed in enumerate(config.constraints.certification_speeds_m_s):
+        _require(speed > 0, f"[constraints] certification_speeds_m_s[{i}]", f"must be > 0 m/s, got {speed}")
+    _require(
+        len(config.constraints.certification_speeds_m_s) > 0,
+        "[constraints] certification_speeds_m_s",
+        "needs at least one speed [m/s]",
+    )
     for key in ("rigid_mass_kg", "rtol", "atol", "peak_sharpness"):
         _require(getattr(s, key) > 0, f"[scenario] {key}", f"must be > 0, got {getattr(s, key)}")
     _require(
@@ -354,7 +405,14 @@ def validate(config: Config) -> Config:
     for key in ("location_weights", "speed_weights"):
         _require(all(w >= 0 for w in getattr(o, key)), f"[objective] {key}", "weights must be >= 0")
     c, r = config.constraints, config.robust
-    for key in ("hic15_max", "peak_force_max_N", "min_orifice_area_mm2", "mps95_max"):
+    for key in (
+        "hic15_max",
+        "peak_force_max_N",
+        "min_orifice_area_mm2",
+        "mps95_max",
+        "certification_severity_index_max",
+        "certification_peak_accel_max_g",
+    ):
         _require(getattr(c, key) >= 0, f"[constraints] {key}", f"must be >= 0 (0: off), got {getattr(c, key)}")
     _require(0 <= c.solver_margin < 0.5, "[constraints] solver_margin", f"must be in [0, 0.5), got {c.solver_margin}")
     if s.kind == "drop" and c.peak_force_max_N:

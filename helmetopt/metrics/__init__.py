@@ -21,6 +21,7 @@ from .kinematics import (
     hic36,
     peak_resultant,
     resultant,
+    severity_index,
     smooth_head_injury_criterion,
 )
 from .risk import (
@@ -33,3 +34,4 @@ from .risk import (
     expected_concussions,
 )
 from .sampling import uniform_sample_interval_s
+from .strain import KTHStrainNetwork, StrainEstimate, csdm15, mps95, strain_features

@@ -195,6 +195,20 @@ def hic36(time_s, accel_g) -> Float[Array, ""]:
     return head_injury_criterion(time_s, accel_g, 0.036)
 
 
+def severity_index(time_s: Float[ArrayLike, " t"], accel_g: Float[ArrayLike, " t"]) -> Float[Array, ""]:
+    """Gadd Severity Index ``SI = integral |a(t)|^2.5 dt`` [s] with ``a`` in g over the
+    whole record (Gadd 1966; the drop-certification measure of helmet standards such as
+    NOCSAE's), by the trapezoidal rule on the samples. Smooth in the samples (the 2.5
+    power has a continuous derivative at 0), so it needs no smooth stand-in.
+    For a half-sine of peak ``A`` g and duration ``T`` s,
+    ``SI = A^2.5 T Gamma(1.75) / (sqrt(pi) Gamma(2.25))`` (docs/model.md section 6)."""
+    time = jnp.asarray(time_s, dtype=float)
+    accel = jnp.asarray(accel_g, dtype=float)
+    if time.ndim != 1 or accel.shape != time.shape or time.shape[0] < 2:
+        raise InputError(f"severity_index needs matching 1-D time and acceleration, got {time.shape}, {accel.shape}")
+    return jnp.trapezoid(jnp.abs(accel) ** 2.5, time)
+
+
 def resultant(vectors: Float[ArrayLike, "t 3"]) -> Float[Array, " t"]:
     """Euclidean norm of each row (J211 x, y, z components; any orthonormal axes give the
     same); its gradient is 0 (not NaN) at a zero vector. ``vectors`` is [3] or [..., 3]."""

@@ -109,11 +109,18 @@ def _local_extrema(signal: Float[Array, " t"]) -> tuple[Bool[Array, " t"], Bool[
 
 def _ranked_peaks(values: Float[Array, " t"], mask: Bool[Array, " t"]) -> Float[Array, " 5"]:
     """``[count, 2nd, 3rd, 4th, 5th largest]`` of ``values`` where ``mask`` (0 where fewer).
-    The count is a constant of the gradient; the ranking too (``top_k``'s gradient
-    flows to the chosen samples only)."""
-    ranked, _ = jax.lax.top_k(jnp.where(mask, values, -jnp.inf), RANKED_PEAKS)
+    The count is a constant of the gradient; so is the ranking (each pick is an argmax,
+    whose gradient flows to the chosen sample only). Five passes of max-and-remove: on
+    the CPU several times faster than ``lax.top_k``, which sorts."""
+    remaining = jnp.where(mask, values, -jnp.inf)
+    ranked = []
+    for _ in range(RANKED_PEAKS):
+        pick = jnp.argmax(remaining)
+        ranked.append(remaining[pick])
+        remaining = remaining.at[pick].set(-jnp.inf)
+    ranked = jnp.stack(ranked[1:])
     count = jax.lax.stop_gradient(jnp.sum(mask).astype(values.dtype))
-    return jnp.concatenate([count[None], jnp.where(jnp.isfinite(ranked[1:]), ranked[1:], 0.0)])
+    return jnp.concatenate([count[None], jnp.where(jnp.isfinite(ranked), ranked, 0.0)])
 
 
 def _peak_features(channels: Float[Array, "t c"]) -> Float[Array, " 80"]:
@@ -193,9 +200,47 @@ def extrapolation_warning(max_abs_feature_z: float, where: str) -> str:
     )
 
 
+def _order_statistics(values: Float[Array, " e"], rank: int) -> tuple[Float[Array, ""], Float[Array, ""]]:
+    """The ``rank``-th and ``rank + 1``-th smallest of ``values`` (0-based), each one of
+    the values itself (so the gradient flows to that element, as through a sort).
+
+    A bisection on the value (64 halvings, held out of the gradient) finds a threshold
+    with ``rank + 1`` values at or below it; the two order statistics are then the
+    largest value at or below it and the smallest above (or the same value again where
+    it is repeated). One pass of compares per halving: on the CPU about ten times faster
+    than sorting 4,124 elements."""
+    frozen = jax.lax.stop_gradient(values)
+
+    def halve(_, bracket):
+        low, high = bracket
+        middle = 0.5 * (low + high)
+        enough = jnp.sum(frozen <= middle) >= rank + 1
+        return jnp.where(enough, low, middle), jnp.where(enough, middle, high)
+
+    _, high = jax.lax.fori_loop(0, 64, halve, (jnp.min(frozen), jnp.max(frozen)))
+    below = frozen <= high
+    at_rank = jnp.max(jnp.where(below, values, -jnp.inf))
+    repeated = jnp.sum(frozen <= jax.lax.stop_gradient(at_rank)) >= rank + 2
+    above = jnp.min(jnp.where(frozen > jax.lax.stop_gradient(at_rank), values, jnp.inf))
+    return at_rank, jnp.where(repeated, at_rank, above)
+
+
 def mps95(element_mps: Float[Array, "*b e"]) -> Float[Array, "*b"]:
-    """The 95th percentile of element MPS, linearly interpolated (numpy's default)."""
-    return jnp.percentile(element_mps, MPS_PERCENTILE, axis=-1)
+    """The 95th percentile of element MPS, linearly interpolated (numpy's default):
+    ``(1 - f) x_(k) + f x_(k+1)`` with ``k + f = 0.95 (e - 1)``."""
+    count = element_mps.shape[-1]
+    position = MPS_PERCENTILE / 100.0 * (count - 1)
+    rank = int(np.floor(position))
+    fraction = position - rank
+    if rank + 1 >= count:
+        return jnp.max(element_mps, axis=-1)
+
+    def one(values):
+        lower, upper = _order_statistics(values, rank)
+        return (1.0 - fraction) * lower + fraction * upper
+
+    flat = element_mps.reshape(-1, count)
+    return jax.vmap(one)(flat).reshape(element_mps.shape[:-1])
 
 
 def csdm15(element_mps: Float[Array, "*b e"], smooth: bool = False) -> Float[Array, "*b"]:

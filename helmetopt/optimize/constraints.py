@@ -9,6 +9,11 @@ penalty weight suits them all (docs/model.md section 14):
   ``peak_force_ceiling_N``: ``g_t = F_t / ceiling - 1 + solver_margin``;
 - ``mps95``: the brain strain (MPS95, the KTH-trained network) of each test at most
   ``mps95_ceiling`` (matrix scenarios only): ``g_t = MPS95_t / ceiling - 1 + solver_margin``;
+- ``drop_certification_<limit>``: every drop of the drop-certification protocol
+  (:class:`~helmetopt.scenarios.certification.DropCertification`: each head at each speed
+  onto each location's damper) within the protocol's Severity Index (and, if set,
+  peak-acceleration) limit: ``g_d = value_d / limit - 1 + solver_margin``; the drops are
+  simulated from the design itself, beside the batch;
 - ``min_orifice_area``: the smallest orifice area of each region's schedule (its floor,
   the last knot: the schedule never rises) at least ``min_orifice_area_m2``:
   ``g_r = 1 - A_floor,r / A_min``.
@@ -33,6 +38,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._validate import InputError
+from ..scenarios.certification import DropCertification
 from .parameters import DamperDesign
 
 CEILING_METRICS = {"hic15": "hic15", "peak_force": "peak_force_N", "mps95": "mps95"}
@@ -65,6 +71,7 @@ class DesignConstraints(eqx.Module):
     peak_force_ceiling_N: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
     min_orifice_area_m2: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
     mps95_ceiling: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
+    certification: DropCertification | None = None
     solver_margin: float = eqx.field(static=True, default=0.005)
 
     def __check_init__(self):
@@ -82,7 +89,7 @@ class DesignConstraints(eqx.Module):
 
     @property
     def is_empty(self) -> bool:
-        return not self.ceilings() and self.min_orifice_area_m2 is None
+        return not self.ceilings() and self.min_orifice_area_m2 is None and self.certification is None
 
     def require_computable(self, metric_names: tuple[str, ...]) -> None:
         """:class:`InputError` naming the first ceiling on a metric the scenario lacks."""
@@ -100,31 +107,53 @@ class DesignConstraints(eqx.Module):
         ]
         if self.min_orifice_area_m2 is not None:
             parts.append(1.0 - design.knot_areas_m2()[:, -1] / self.min_orifice_area_m2)
+        if self.certification is not None:
+            drops = self.certification.evaluate(design.pads, design.num_locations)
+            parts += [ratio - 1.0 + self.solver_margin for ratio in self.certification.margins(drops).values()]
         return jnp.concatenate(parts) if parts else jnp.zeros(0)
 
-    def layout(self, num_tests: int, num_regions: int) -> dict[str, slice]:
-        """Constraint name -> its slice of :meth:`residuals`."""
+    def certification_names(self) -> list[str]:
+        """The drop-certification constraints' names, one per limit of the protocol."""
+        if self.certification is None:
+            return []
+        limits = {"severity_index": self.certification.severity_index_limit}
+        limits["peak_linear_accel_g"] = self.certification.peak_accel_limit_g
+        return [f"drop_certification_{name}" for name, limit in limits.items() if limit is not None]
+
+    def layout(self, num_tests: int, num_regions: int, num_locations: int = 0) -> dict[str, slice]:
+        """Constraint name -> its slice of :meth:`residuals` (``num_locations``: the
+        design's, for the drop-certification rows)."""
         sizes = {name: num_tests for name in self.ceilings()}
         if self.min_orifice_area_m2 is not None:
             sizes["min_orifice_area"] = num_regions
+        for name in self.certification_names():
+            sizes[name] = self.certification.num_drops(num_locations)
         layout, start = {}, 0
         for name, size in sizes.items():
             layout[name] = slice(start, start + size)
             start += size
         return layout
 
-    def count(self, num_tests: int, num_regions: int) -> int:
-        return sum(s.stop - s.start for s in self.layout(num_tests, num_regions).values())
+    def count(self, num_tests: int, num_regions: int, num_locations: int = 0) -> int:
+        return sum(s.stop - s.start for s in self.layout(num_tests, num_regions, num_locations).values())
 
-    def report(self, metrics: dict, design: DamperDesign, multipliers: np.ndarray | None = None) -> list[dict]:
+    def report(
+        self,
+        metrics: dict,
+        design: DamperDesign,
+        multipliers: np.ndarray | None = None,
+        location_names: tuple[str, ...] | None = None,
+    ) -> list[dict]:
         """One row per constraint: the worst value over its tests or regions, the
         limit, feasibility (``value`` within the limit, without the solver margin) and
         whether it is active; with ``multipliers`` (the optimiser's, one per residual),
         their largest and the index of the binding test or region. ``metrics`` are the
-        reported (exact) ones; the stroke bounds come first."""
+        reported (exact) ones; the stroke bounds come first. A drop-certification row
+        lists every drop (``drops``: label, value, limit, passed; labels from
+        ``location_names``)."""
         rows = [self._stroke_row(design)]
         num_tests = int(np.asarray(metrics[CEILING_METRICS["hic15"]]).shape[0])
-        layout = self.layout(num_tests, design.num_regions)
+        layout = self.layout(num_tests, design.num_regions, design.num_locations)
         for name, limit in self.ceilings().items():
             values = np.asarray(metrics[CEILING_METRICS[name]])
             worst = int(np.argmax(values))
@@ -140,6 +169,7 @@ class DesignConstraints(eqx.Module):
                     layout[name],
                 )
             )
+        rows += self._certification_rows(design, multipliers, layout, location_names)
         if self.min_orifice_area_m2 is not None:
             floors = np.asarray(design.knot_areas_m2()[:, -1])
             worst = int(np.argmin(floors))
@@ -155,6 +185,37 @@ class DesignConstraints(eqx.Module):
                     layout["min_orifice_area"],
                 )
             )
+        return rows
+
+    def _certification_rows(self, design, multipliers, layout, location_names) -> list[dict]:
+        if self.certification is None:
+            return []
+        drops = certification_metrics(self.certification, design)
+        names = location_names or tuple(f"location {i}" for i in range(design.num_locations))
+        labels = self.certification.labels(names)
+        limits = {"severity_index": self.certification.severity_index_limit}
+        limits["peak_linear_accel_g"] = self.certification.peak_accel_limit_g
+        rows = []
+        for name, ratio in self.certification.margins(drops).items():
+            values = np.asarray(getattr(drops, name))
+            worst = int(np.argmax(values))
+            limit = float(limits[name])
+            row = _row(
+                f"drop_certification_{name}",
+                float(values[worst]),
+                limit,
+                "max",
+                "",
+                worst,
+                multipliers,
+                layout[f"drop_certification_{name}"],
+            )
+            row["worst_drop"] = labels[worst]
+            row["drops"] = [
+                {"drop": label, "value": float(v), "limit": limit, "passed": bool(v <= limit)}
+                for label, v in zip(labels, values)
+            ]
+            rows.append(row)
         return rows
 
     @staticmethod
@@ -174,6 +235,12 @@ class DesignConstraints(eqx.Module):
             "active_locations": np.flatnonzero(at_bound).tolist() if high > low else [],
             "enforced_by": "reparameterisation (sigmoid between the bounds)",
         }
+
+
+@eqx.filter_jit
+def certification_metrics(certification: DropCertification, design: DamperDesign):
+    """Every certification drop of ``design`` (:meth:`DropCertification.evaluate`)."""
+    return certification.evaluate(design.pads, design.num_locations)
 
 
 def _row(name, value, limit, kind, unit, worst, multipliers, where: slice) -> dict:

@@ -186,7 +186,8 @@ def design_metrics(
     evaluation (its gradient is computed and dropped: cheaper than compiling a forward pass
     for a few calls)."""
     trainable, frozen = eqx.partition(design, spec)
-    multipliers, penalty = merit_inputs(np.zeros(constraints.count(batch.num_tests, design.num_regions)), 1.0)
+    count = constraints.count(batch.num_tests, design.num_regions, design.num_locations)
+    multipliers, penalty = merit_inputs(np.zeros(count), 1.0)
     return evaluate_merit(trainable, frozen, objective, constraints, multipliers, penalty, batch).metrics
 
 
@@ -455,7 +456,8 @@ def optimize(
     :class:`~helmetopt.optimize.checkpoint.OptimizationInterrupted`.
     """
     _, frozen = eqx.partition(design, spec)
-    state = _initial_state(design, spec, settings, constraints.count(batch.num_tests, design.num_regions))
+    count = constraints.count(batch.num_tests, design.num_regions, design.num_locations)
+    state = _initial_state(design, spec, settings, count)
     if checkpoint is not None and checkpoint.exists():
         state = _check_extension(load_checkpoint(checkpoint, state, settings, fingerprint), settings, checkpoint)
         extra = settings.iterations(state.phase) - state.iteration

@@ -126,7 +126,7 @@ def build_problem(
     aggregation = config.objective.aggregation()
     objective = DesignObjective(o.terms, aggregation.test_weights(batch), aggregation)
     objective.require_computable(batch)  # before the slow trace below
-    constraints = config.constraints.build()
+    constraints = config.constraints.build(config.scenario.kind)
     constraints.require_computable(batch.metric_names)
     # The optimisation step's own compiled evaluation, so that calibrating compiles
     # nothing the first iteration does not reuse.

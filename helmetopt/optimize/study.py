@@ -141,7 +141,9 @@ def run_study(
         reported = {label: evaluate_design(design, report) for label, design in designs.items()}
     if not bool(np.all(reported["final"]["solver_succeeded"])):
         raise SolverFailure("the ODE solver failed on the optimised design; no design was written")
-    constraint_rows = problem.constraints.report(reported["final"], result.design, result.multipliers)
+    constraint_rows = problem.constraints.report(
+        reported["final"], result.design, result.multipliers, problem.batch.location_names
+    )
     violation = worst_violation(constraint_rows)
     summary = {
         "objective_initial": float(objective.value(trained["initial"], problem.design, batch)),
