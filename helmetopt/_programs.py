@@ -8,18 +8,31 @@ gradient over the test matrix) costs far more than compiling it from the cache d
 """
 
 import functools
+import hashlib
 from pathlib import Path
 
 _folder: Path | None = None
+_notice = lambda line: None  # noqa: E731
+_DIGEST = hashlib.sha256
+
+PROGRAM_FOLDER = "helmetopt-programs"
+"""Where, inside the folder :func:`set_folder` names, the programs are kept."""
+PROGRAM_SUFFIX = ".jaxexport"
+"""A stored program's file: a SHA-256 digest of the rest, then :meth:`jax.export.Exported.serialize`'s bytes."""
 
 LIBRARIES = ("jax", "jaxlib", "equinox", "diffrax", "optimistix", "lineax", "optax", "numpy")
 """Their versions enter every program's key: an upgrade traces afresh."""
 
 
-def set_folder(folder: Path | None) -> None:
-    """Keep programs in ``folder/helmetopt-programs`` (None: off)."""
-    global _folder
+def set_folder(folder: Path | None, notice=None) -> None:
+    """Keep programs in ``folder/helmetopt-programs`` (None: off), and remove the temporary
+    files a killed run left there; ``notice(line)`` is told when an unreadable stored
+    program is removed (default: nothing said)."""
+    global _folder, _notice
     _folder = folder
+    _notice = notice or (lambda line: None)
+    if folder is not None:
+        remove_stale_temporaries(folder / PROGRAM_FOLDER)
 
 
 def stored_jit(name: str, fn):
@@ -27,7 +40,7 @@ def stored_jit(name: str, fn):
     with its traced program kept in the folder: a call with static arguments and array
     shapes seen before, in this process or an earlier one, skips tracing. ``fn`` returns
     plain containers (dicts, lists, tuples) of arrays: a stored program rebuilds those
-    only (an Equinox module's structure does not survive pickling).
+    only (:func:`jax.export.serialize` keeps no other PyTree).
 
     The program is keyed by ``name``, the arguments' structure, static values, shapes
     and dtypes, the source of helmetopt and the versions of :data:`LIBRARIES`, so an edit
@@ -52,7 +65,7 @@ def stored_jit(name: str, fn):
         if key is None:
             return plain(*args)
         if key not in loaded:
-            loaded[key] = _program(_folder / "helmetopt-programs" / key, fn, treedef, static, leaves)
+            loaded[key] = _program(_folder / PROGRAM_FOLDER / key, fn, treedef, static, leaves)
         return plain(*args) if loaded[key] is None else loaded[key](leaves)
 
     call.plain = plain
@@ -60,13 +73,13 @@ def stored_jit(name: str, fn):
 
 
 def _program(stem: Path, fn, treedef, static, leaves):
-    """The jitted call of the stored program, from ``stem.pickle``
-    or, if absent or unreadable, traced now and written there; None where the program
+    """The jitted call of the stored program, from ``stem.jaxexport`` (:func:`jax.export.deserialize`)
+    or, if absent, unreadable or not the user's, traced now and written there; None where the program
     cannot be exported (``stem.plain`` then records it, so later runs do not try)."""
     import equinox as eqx
     import jax
 
-    program, unexportable = stem.with_suffix(".pickle"), stem.with_suffix(".plain")
+    program, unexportable = stem.with_suffix(PROGRAM_SUFFIX), stem.with_suffix(".plain")
     if unexportable.exists():
         return None
     exported = _load(program)
@@ -82,7 +95,11 @@ def _program(stem: Path, fn, treedef, static, leaves):
             return None
         except Exception:  # anything else export refuses: the plain path runs (or raises) as without a folder
             return None
-        _store(program, exported)
+        try:
+            payload = bytes(exported.serialize())
+            _write(program, _DIGEST(payload).digest() + payload)
+        except Exception:  # not serialisable: kept for this process only, the next run traces again
+            pass
     if jax.device_count() > 1:
         return jax.jit(exported.call)
     # One sharding for every argument: an array that an earlier computation committed to
@@ -92,7 +109,6 @@ def _program(stem: Path, fn, treedef, static, leaves):
 
 
 def program_key(name: str, treedef, static, leaves) -> str | None:
-    import hashlib
     import importlib.metadata
 
     import jax
@@ -115,8 +131,6 @@ def program_key(name: str, treedef, static, leaves) -> str | None:
 @functools.cache
 def _source_digest() -> str:
     """A hash of helmetopt's code and data files: what a traced program depends on."""
-    import hashlib
-
     package = Path(__file__).resolve().parent
     h = hashlib.sha256()
     for path in sorted(package.rglob("*")):
@@ -127,36 +141,95 @@ def _source_digest() -> str:
 
 
 def _load(path: Path):
-    """The exported program at ``path``, or None (absent, or unreadable: traced afresh)."""
-    import pickle
+    """The exported program at ``path``, or None: absent, not a regular file the user owns
+    (ignored, never deserialised), or unreadable (its digest does not match: removed, so
+    the caller traces and writes it afresh, and :data:`_notice` says so)."""
+    import jax
 
-    try:
-        return pickle.loads(path.read_bytes())
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError):
+    data = read_owned(path)
+    if data is None:
         return None
+    digest, payload = data[: _DIGEST().digest_size], data[_DIGEST().digest_size :]
+    if payload and _DIGEST(payload).digest() == digest:
+        try:
+            return jax.export.deserialize(bytearray(payload))
+        except Exception:  # a program of another JAX's format that the key did not tell apart
+            pass
+    _remove(path)
+    _notice(f"removed an unreadable stored program {path} (a full disk or an interrupted write); traced again")
+    return None
 
 
-def _store(path: Path, exported) -> None:
-    import dataclasses
-    import pickle
+def read_owned(path: Path) -> bytes | None:
+    """The bytes of ``path`` if it is a regular file owned by this user, else None. Opened
+    without following a symbolic link and checked on the open file, so what is checked is
+    what is read."""
+    import os
+    import stat
 
     try:
-        # The VJP builder is a closure; forward calls do not need it.
-        _write(path, pickle.dumps(dataclasses.replace(exported, _get_vjp=None)))
-    except (pickle.PicklingError, TypeError, AttributeError):
-        pass  # not stored: the next run traces again
+        handle = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except OSError:
+        return None
+    with os.fdopen(handle, "rb") as file:
+        info = os.fstat(file.fileno())
+        if not stat.S_ISREG(info.st_mode) or info.st_uid != os.geteuid():
+            return None
+        try:
+            return file.read()
+        except OSError:
+            return None
+
+
+def _remove(path: Path) -> None:
+    try:
+        path.unlink(missing_ok=True)
+    except OSError:
+        pass
+
+
+TEMPORARY_SUFFIX = ".tmp"
+"""Of the files :func:`_write` writes before renaming them into place."""
 
 
 def _write(path: Path, data: bytes) -> None:
     """Write ``data`` atomically (a concurrent run reads a whole file or none); a folder
-    that cannot be written costs the next run a trace, not this run its result."""
+    that cannot be written (or a full disk) costs the next run a trace, not this run its
+    result, and leaves no temporary file behind."""
     import os
     import tempfile
 
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path.parent, delete=False) as handle:
+        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+        handle = tempfile.NamedTemporaryFile(
+            dir=path.parent, prefix=f".{path.name}.", suffix=TEMPORARY_SUFFIX, delete=False
+        )
+    except OSError:
+        return
+    try:
+        with handle:
             handle.write(data)
         os.replace(handle.name, path)
+    except BaseException as error:  # a full disk, or Ctrl-C between the write and the rename
+        _remove(Path(handle.name))
+        if not isinstance(error, OSError):
+            raise
+
+
+def remove_stale_temporaries(folder: Path, older_than_s: float = 600.0) -> None:
+    """Remove the temporary files of :func:`_write` that a killed run left in ``folder``
+    (older than ``older_than_s`` [s]: a younger one may be a concurrent run's)."""
+    import os
+    import time
+
+    try:
+        entries = list(os.scandir(folder))
     except OSError:
-        pass
+        return
+    cutoff = time.time() - older_than_s
+    for entry in entries:
+        try:
+            if entry.name.endswith(TEMPORARY_SUFFIX) and entry.stat(follow_symlinks=False).st_mtime < cutoff:
+                os.unlink(entry.path)
+        except OSError:
+            pass

@@ -22,12 +22,13 @@ def _run(problem, settings=SETTINGS, **kwargs):
 @pytest.mark.slow
 def test_step_is_traced_once_and_objective_decreases():
     design, spec, objective, batch = small_problem()
-    # Counted as this test's own change in the step's jit cache: 0 when an earlier test
-    # of this process already traced this problem's step, else 1; never more.
+    # This test's own traces of the step (counted by the traced function): 0 when an
+    # earlier test of this process already traced this problem's step, else 1; never more.
     before = step_trace_count()
     lines = []
     first = _run((design, spec, objective, batch), progress=lines.append)
     assert step_trace_count() - before <= 1  # eight Adam iterations, at most one trace
+    assert step_trace_count() >= 1  # and the count sees a trace: this process traced the step
     # Another start point of the same shapes (a different stroke) must reuse the trace.
     shifted = dataclasses.replace(design, stroke_logit=design.stroke_logit + 0.3)
     _run((shifted, spec, objective, batch))

@@ -8,7 +8,7 @@ the expensive program, so it is the one compiled program for a problem's shapes:
 :func:`design_metrics` reads the batch's metrics off it for calibrating the objective
 (:func:`~helmetopt.optimize.problem.build_problem`) and for scoring designs with the
 training batch, so neither compiles a forward pass of its own; it is traced once and
-reused (``step_trace_count`` reports its compiled specialisations).
+reused (``step_trace_count`` counts its traces).
 Runs are deterministic: no randomness anywhere, so a resumed run repeats an
 uninterrupted one step for step.
 
@@ -121,13 +121,15 @@ def _with_learning_rate(opt_state: optax.OptState, learning_rate: float) -> opta
     return opt_state._replace(hyperparams=hyperparams)
 
 
+_step_traces = 0
+
+
 def step_trace_count() -> int:
-    """How many specialisations of the optimisation step's evaluation this process holds
-    compiled: the size of :func:`evaluate_merit`'s jit cache, one entry per distinct
-    (shapes, static settings) that traced it; equal settings and shapes reuse an entry.
-    Read from JAX's cache (``jax.clear_caches`` empties it), so the module keeps no
-    counter of its own."""
-    return _merit_fields.plain._cached._cache_size()
+    """How many times this process has traced the optimisation step's evaluation
+    (:func:`evaluate_merit`): once per distinct (shapes, static settings), for the
+    compiled program or for a stored one; equal settings and shapes reuse the trace.
+    Counted by the traced function itself (Python runs only while JAX traces it)."""
+    return _step_traces
 
 
 def _merit(trainable, frozen, objective, constraints, multipliers, penalty, batch):
@@ -155,6 +157,8 @@ class MeritEvaluation(eqx.Module):
 def _merit_fields(trainable, frozen, objective, constraints, multipliers, penalty, batch) -> dict:
     """:class:`MeritEvaluation`'s fields in plain containers (the gradient as its leaves),
     so that :func:`~helmetopt._programs.stored_jit` can keep the traced program."""
+    global _step_traces
+    _step_traces += 1
     (merit, (value, residuals, metrics)), grad = eqx.filter_value_and_grad(_merit, has_aux=True)(
         trainable, frozen, objective, constraints, multipliers, penalty, batch
     )
