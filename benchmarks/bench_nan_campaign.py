@@ -130,7 +130,8 @@ def main() -> None:
             if batch_index == 0:
                 checked = range(min(CHECKED_BY_VALIDATOR, designs_per_batch))
                 totals["validator_checked"] += validator_accepts(designs, checked)
-            impacts = sample_impacts(matrix, designs_per_batch * args.impacts_per_design, rng, IMPACTS)
+            count = designs_per_batch * args.impacts_per_design
+            impacts = sample_impacts(matrix, count, args.seed, IMPACTS, first=totals["impacts"])
             per_impact = {key: np.repeat(value, args.impacts_per_design, axis=0) for key, value in designs.items()}
             metrics = jax.block_until_ready(evaluate(impacts, pads_of(per_impact)))
             totals["designs"] += designs_per_batch

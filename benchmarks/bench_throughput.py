@@ -139,7 +139,7 @@ def impactor_rows(sizes: list[int]) -> list[dict]:
     evaluate = eqx.filter_jit(_sweep_metrics)
     rows = []
     for batch_size in sizes:
-        batch = sample_impacts(matrix, batch_size, np.random.default_rng(batch_size), ImpactDistribution())
+        batch = sample_impacts(matrix, batch_size, batch_size, ImpactDistribution())
         rows.append(_row("impactor", batch_size, evaluate, batch, helmet_pads("liquid", batch)))
     return rows
 

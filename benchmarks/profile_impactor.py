@@ -21,7 +21,6 @@ import time
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from _common import best_time_s, write
 from jax.flatten_util import ravel_pytree
 
@@ -127,7 +126,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     matrix = load_test_matrix()
-    batch = sample_impacts(matrix, args.batch, np.random.default_rng(args.batch), ImpactDistribution())
+    batch = sample_impacts(matrix, args.batch, args.batch, ImpactDistribution())
     pads = helmet_pads("liquid", batch)
     arrays, static = eqx.partition((batch, pads), eqx.is_array)
 

@@ -17,14 +17,14 @@ from helmetopt import InputError
 from helmetopt.cli import main
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.matrix import load_test_matrix
-from helmetopt.scenarios.sampling import ImpactDistribution, sample_impacts
+from helmetopt.scenarios.sampling import ImpactDistribution, sample_impacts, with_random_impacts
 from helmetopt.scenarios.sweep import HISTOGRAM_RANGES, run_sweep, sweep_metrics_for
 
 
 def test_sampled_speeds_follow_the_truncated_log_normal():
     matrix = load_test_matrix()
     distribution = ImpactDistribution(median_speed_m_s=6.0, log_speed_sd=0.3, min_speed_m_s=4.0, max_speed_m_s=9.0)
-    batch = sample_impacts(matrix, 40_000, np.random.default_rng(1), distribution)
+    batch = sample_impacts(matrix, 40_000, 1, distribution)
     speeds = np.asarray(batch.speed_m_s)
     assert speeds.min() >= 4.0 and speeds.max() <= 9.0
     # The truncation is symmetric enough in log space that the median stays near 6.0.
@@ -38,6 +38,53 @@ def test_sampled_speeds_follow_the_truncated_log_normal():
         np.testing.assert_array_equal(np.asarray(getattr(batch, name)), expected)
 
 
+def test_an_impact_depends_on_its_seed_and_index_alone():
+    """Impacts 0..299 drawn at once, in chunks of 128 (the last one running past them),
+    and as a robust training set are the same impacts; another seed draws others."""
+    matrix = load_test_matrix()
+    distribution = ImpactDistribution()
+    whole = sample_impacts(matrix, 300, 31337, distribution)
+    pieces = [sample_impacts(matrix, 128, 31337, distribution, first=first) for first in (0, 128, 256)]
+    training = with_random_impacts(matrix, 300, 31337, distribution)
+    for name in ("speed_m_s", "location_index", "eccentricity_m"):
+        expected = np.asarray(getattr(whole, name))
+        np.testing.assert_array_equal(np.concatenate([np.asarray(getattr(p, name)) for p in pieces])[:300], expected)
+        np.testing.assert_array_equal(np.asarray(getattr(training, name))[matrix.num_tests :], expected)
+    other = sample_impacts(matrix, 300, 31338, distribution)
+    assert not np.any(np.asarray(other.speed_m_s) == np.asarray(whole.speed_m_s))
+
+
+def _stand_in_metrics(batch) -> dict:
+    """Per-impact values of every sweep field from the impact's speed and geometry, with
+    no simulation: the statistics and the draw are under test (the simulation's metrics
+    of one impact do not depend on its batch; the two-process test below runs it)."""
+    speed = np.asarray(batch.speed_m_s)
+    shape = 1.0 + np.asarray(batch.eccentricity_m) + np.asarray(batch.location_index) / 10
+    metrics = {name: 0.5 * upper * (speed / 11.0) ** 2 * shape / 1.7 for name, upper in HISTOGRAM_RANGES.items()}
+    return {**metrics, "bottomed_out": speed > 9.0, "solver_succeeded": np.ones(speed.shape, dtype=bool)}
+
+
+@pytest.mark.slow
+def test_the_chunk_changes_nothing_but_the_speed():
+    """``helmetopt sweep --samples 300 --seed 31337`` in chunks of 128 and of 4096 (one
+    padded chunk) gives the same statistics: impacts depend on their index, not on the
+    chunk; only the order of the floating-point sums differs (1e-12 allows that)."""
+    matrix = load_test_matrix()
+    runs = [run_sweep(matrix, _stand_in_metrics, 300, chunk, seed=31337, progress=False) for chunk in (128, 4096)]
+    reference = runs[0].summary()
+    for stats in runs[1:]:
+        summary = stats.summary()
+        assert summary["samples"] == 300 and summary["bottomed_out_fraction"] == reference["bottomed_out_fraction"]
+        for name, metric in reference["metrics"].items():
+            for key, value in metric.items():
+                assert summary["metrics"][name][key] == pytest.approx(value, rel=1e-12, abs=1e-300), (name, key)
+        for name, risk in reference["mean_concussion_risk_per_impact"].items():
+            assert summary["mean_concussion_risk_per_impact"][name] == pytest.approx(risk, rel=1e-12)
+    # Not a constant: the seed moves the statistics.
+    other = run_sweep(matrix, _stand_in_metrics, 300, 128, seed=0, progress=False).summary()
+    assert other["metrics"]["hic15"]["mean"] != pytest.approx(reference["metrics"]["hic15"]["mean"], rel=1e-6)
+
+
 @pytest.mark.slow
 def test_streaming_statistics_match_one_batch_with_padding():
     matrix = load_test_matrix()
@@ -45,10 +92,9 @@ def test_streaming_statistics_match_one_batch_with_padding():
     samples, chunk = 60, 24  # three chunks, the last one padded; the README sweeps' chunk (readme_examples.SIZES)
     metrics_for = sweep_metrics_for(lambda b: helmet_pads("liquid", b))
     stats = run_sweep(matrix, metrics_for, samples, chunk, seed=3, progress=False)
-    # The same impacts, drawn chunk by chunk with the same generators, in one batch; the
-    # statistics are under test, so the per-impact metrics come from the same compiled
-    # function.
-    pieces = [sample_impacts(matrix, chunk, np.random.default_rng((3, k)), distribution) for k in range(3)]
+    # The same impacts, drawn chunk by chunk, in one batch; the statistics are under
+    # test, so the per-impact metrics come from the same compiled function.
+    pieces = [sample_impacts(matrix, chunk, 3, distribution, first=k * chunk) for k in range(3)]
     values = {name: [] for name in HISTOGRAM_RANGES}
     for k, piece in enumerate(pieces):
         metrics = metrics_for(piece)
@@ -115,14 +161,17 @@ def _sweep_processes(tmp_path, *args, timeout_s=300):
 
 @pytest.mark.slow
 def test_two_processes_merge_to_the_single_process_statistics(tmp_path, monkeypatch, capsys):
-    """The README's sweeps at the tests' size (readme_examples.SIZES: two chunks, one per
-    process): ``--helmet liquid`` in this process, then ``--processes 2`` with the same
-    defaults (helmet liquid, seed 0), which must give its statistics."""
+    """The README's sweeps at the tests' size (readme_examples.SIZES: two chunks of 24):
+    ``--helmet liquid`` in this process, then ``--processes 2`` with the same defaults
+    (helmet liquid, seed 0) and no ``--chunk``, which must choose one that gives each
+    process a chunk (24, so the compiled sweep is shared) and give the statistics."""
     monkeypatch.chdir(tmp_path)
     (printed,) = run_commands("helmetopt sweep --samples 100000 --helmet liquid", capsys)
     single = json.loads((tmp_path / "results" / "sweep" / "sweep_summary.json").read_text())
     assert printed.startswith(f"sweep: {single['samples']} impacts, helmet liquid")
     ((_, *words),) = scaled_commands("helmetopt sweep --samples 1000000 --processes 2")
+    at = words.index("--chunk")
+    words = words[:at] + words[at + 2 :]
     (tmp_path / "two").mkdir()
     result = _sweep_processes(tmp_path / "two", *words)
     assert result.returncode == 0, result.stderr
@@ -132,8 +181,8 @@ def test_two_processes_merge_to_the_single_process_statistics(tmp_path, monkeypa
     assert merged["processes"] == 2 and single["processes"] == 1
     assert (merged["samples"], merged["chunk"], merged["seed"]) == (single["samples"], single["chunk"], single["seed"])
     assert -(-merged["samples"] // merged["chunk"]) == 2  # one chunk per process
-    # Each process evaluates whole chunks, drawn from the same per-chunk generators and
-    # run by the same compiled function as one process would, so every per-impact value
+    # Each process evaluates whole chunks of the same impacts (each drawn from its own
+    # index), run by the same compiled function as one process would, so every per-impact value
     # is the same; only the order of the floating-point sums differs (each process adds
     # its chunks, then the processes' sums are added), which moves a mean or risk by a
     # few ulps: 1e-12 relative allows that and nothing else. Counts, histograms (hence

@@ -55,13 +55,28 @@ def _process_count(text: str) -> int:
 MAX_LOCAL_PROCESSES = 64
 """Most processes ``--processes`` starts on one host."""
 
+DEFAULT_CHUNK = 4096
+"""Impacts per compiled batch when ``--chunk`` is not given (benchmarks/RESULTS.md)."""
+
+
+def default_chunk(samples: int, processes: int) -> int:
+    """``--chunk`` when not given: :data:`DEFAULT_CHUNK`, or less so that each of
+    ``processes`` gets at least one chunk of the ``samples`` impacts (the impacts do not
+    depend on the chunk: only the speed does)."""
+    return max(1, min(DEFAULT_CHUNK, -(-samples // processes)))
+
 
 def register(commands) -> None:
     parser = commands.add_parser("sweep", help="Monte Carlo over random impact speeds and locations")
     parser.add_argument("--samples", type=_positive_int, required=True, help="number of random impacts")
     parser.add_argument("--helmet", choices=HELMETS, default="liquid", help="helmet technology")
     parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
-    parser.add_argument("--chunk", type=_positive_int, default=4096, help="impacts per compiled batch (memory bound)")
+    parser.add_argument(
+        "--chunk",
+        type=_positive_int,
+        help="impacts per compiled batch (memory bound; speed only, not the result; default 4096, or less so that "
+        "every process gets a chunk)",
+    )
     parser.add_argument("--seed", type=_seed, default=0, help="random seed (0 .. 2^32 - 1)")
     parser.add_argument(
         "--median-speed", type=positive_float("median speed", "m/s", "speed_m_s"), default=6.5, help="[m/s]"
@@ -111,6 +126,8 @@ def run(args) -> int:
     from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
     from ..solvers import solver_record
 
+    chunk = args.chunk if args.chunk is not None else default_chunk(args.samples, jax.process_count())
+
     distribution = ImpactDistribution(args.median_speed, args.speed_log_sd, args.min_speed, args.max_speed)
     matrix = load_test_matrix()
     if args.design is not None and args.helmet != "liquid":
@@ -129,7 +146,7 @@ def run(args) -> int:
                 matrix,
                 sweep_metrics_for(pads_for),
                 args.samples,
-                args.chunk,
+                chunk,
                 args.seed,
                 distribution,
                 _progress.enabled() and primary,
@@ -142,7 +159,7 @@ def run(args) -> int:
         "helmet": args.helmet,
         "design_file": args.design,
         "seed": args.seed,
-        "chunk": args.chunk,
+        "chunk": chunk,
         "distribution": {
             "note": "ASSUMED distribution, not fitted to on-field data",
             "median_speed_m_s": args.median_speed,
@@ -179,6 +196,8 @@ def _run_local_processes(args) -> int:
     run's. Checks what it can before starting them (each pays a JAX start-up)."""
     if args.distributed:
         fail("--processes starts its own distributed run: leave out --distributed")
+    if args.chunk is None:
+        args.chunk = default_chunk(args.samples, args.processes)
     chunks = -(-args.samples // args.chunk)
     if chunks < args.processes:
         fail(

@@ -46,7 +46,7 @@ def build_batch(config) -> AbstractImpactBatch:
     if s.kind == "matrix":
         matrix = load_test_matrix()
         if r.samples:
-            matrix = with_random_impacts(matrix, r.samples, np.random.default_rng(r.seed), r.distribution())
+            matrix = with_random_impacts(matrix, r.samples, r.seed, r.distribution())
         return MatrixBatch(matrix, config.objective.risk_function)
     return DropBatch(scenario_head(s), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
 

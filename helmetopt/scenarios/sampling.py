@@ -1,4 +1,10 @@
-"""Random impact conditions for Monte Carlo sweeps over the test matrix's locations."""
+"""Random impact conditions for Monte Carlo sweeps over the test matrix's locations.
+
+Impact ``i`` of a seed is drawn from its own key, ``jax.random.fold_in(key(seed), i)``,
+so it depends on the seed and its index alone: a sweep's chunk size and process count,
+and the size of a robust training set, change which impacts are drawn together, never
+what they are (impacts ``0 .. N-1`` of a seed are the same in every draw of them).
+"""
 
 from dataclasses import dataclass
 
@@ -51,45 +57,83 @@ def take_tests(matrix: TestMatrix, rows: np.ndarray) -> TestMatrix:
 
     def take(leaf):
         if eqx.is_array(leaf) and leaf.ndim >= 1 and leaf.shape[0] == n:
-            return leaf[jnp.asarray(rows)]
+            return jnp.asarray(np.asarray(leaf)[rows])  # on the host: no gather compiled per shape
         return leaf
 
     return jax.tree.map(take, matrix)
 
 
+MAX_IMPACTS = 2**32
+"""Impact indices are folded into the key as ``uint32``."""
+DRAW_BLOCK = 1024
+"""Impacts per call of the compiled draw: one shape for every request, so one compile."""
+
+
+@jax.jit
+def _draw_block(seed, first, cumulative_weights, median_speed_m_s, log_speed_sd, log_low, log_high):
+    """Location (an index into ``cumulative_weights``) and speed [m/s] of impacts
+    ``first .. first + DRAW_BLOCK - 1``, each from its own key ``fold_in(key(seed), index)``."""
+    indices = first + jnp.arange(DRAW_BLOCK, dtype=jnp.uint32)
+    keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(jax.random.key(seed), indices)
+    uniforms = jax.vmap(lambda key: jax.random.uniform(key, (2,), dtype=jnp.float64))(keys)
+    chosen = jnp.minimum(
+        jnp.searchsorted(cumulative_weights, uniforms[:, 0], side="right"), len(cumulative_weights) - 1
+    )
+    # Inverse-CDF sampling of the truncated normal in log-speed: exact, no rejection loop.
+    low, high = ndtr(log_low), ndtr(log_high)
+    speeds = median_speed_m_s * jnp.exp(log_speed_sd * ndtri(low + (high - low) * uniforms[:, 1]))
+    return chosen, speeds
+
+
 def _draw(
-    matrix: TestMatrix, num_samples: int, rng: np.random.Generator, distribution: ImpactDistribution
+    matrix: TestMatrix, num_samples: int, seed: int, distribution: ImpactDistribution, first: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of ``matrix`` carrying each drawn location's geometry, and the drawn speeds."""
+    """Rows of ``matrix`` carrying each drawn location's geometry, and the drawn speeds,
+    of impacts ``first .. first + num_samples - 1`` of ``seed``."""
     locations = len(matrix.location_names)
     weights = np.ones(locations) if distribution.location_weights is None else np.asarray(distribution.location_weights)
     if weights.shape != (locations,):
         raise InputError(
             f"give {locations} location weights (one per {', '.join(matrix.location_names)}), got {weights.size}"
         )
-    chosen = rng.choice(locations, size=num_samples, p=weights / weights.sum())
-    log_low = np.log(distribution.min_speed_m_s / distribution.median_speed_m_s) / distribution.log_speed_sd
-    log_high = np.log(distribution.max_speed_m_s / distribution.median_speed_m_s) / distribution.log_speed_sd
-    # Inverse-CDF sampling of the truncated normal in log-speed: exact, no rejection loop.
-    uniform = rng.uniform(float(ndtr(log_low)), float(ndtr(log_high)), size=num_samples)
-    speeds = distribution.median_speed_m_s * np.exp(distribution.log_speed_sd * np.asarray(ndtri(uniform)))
+    if not 0 <= seed < 2**32:
+        raise InputError(f"seed must be in 0..{2**32 - 1}, got {seed}")
+    if not (0 <= first and first + num_samples <= MAX_IMPACTS):
+        raise InputError(f"impacts {first}..{first + num_samples - 1} are outside 0..{MAX_IMPACTS - 1}")
+    parameters = (
+        np.cumsum(weights) / weights.sum(),
+        np.float64(distribution.median_speed_m_s),
+        np.float64(distribution.log_speed_sd),
+        np.log(distribution.min_speed_m_s / distribution.median_speed_m_s) / distribution.log_speed_sd,
+        np.log(distribution.max_speed_m_s / distribution.median_speed_m_s) / distribution.log_speed_sd,
+    )
+    # Whole blocks from the block that holds impact ``first``; indices past 2^32 - 1 wrap
+    # in a block's tail, which is cut off.
+    start = first - first % DRAW_BLOCK
+    blocks = [
+        _draw_block(np.uint32(seed), np.uint32(at), *parameters) for at in range(start, first + num_samples, DRAW_BLOCK)
+    ]
+    chosen = np.concatenate([np.asarray(c) for c, _ in blocks])[first - start :][:num_samples]
+    speeds = np.concatenate([np.asarray(v) for _, v in blocks])[first - start :][:num_samples]
     return _first_row_of_each_location(matrix)[chosen], speeds
 
 
 def sample_impacts(
-    matrix: TestMatrix, num_samples: int, rng: np.random.Generator, distribution: ImpactDistribution
+    matrix: TestMatrix, num_samples: int, seed: int, distribution: ImpactDistribution, first: int = 0
 ) -> TestMatrix:
-    """``num_samples`` impacts: each a location of ``matrix`` with its geometry and a
-    random speed, as a :class:`TestMatrix` that :func:`evaluate_matrix` accepts."""
-    rows, speeds = _draw(matrix, num_samples, rng, distribution)
+    """Impacts ``first .. first + num_samples - 1`` of ``seed`` (0 .. 2^32 - 1): each a
+    location of ``matrix`` with its geometry and a random speed, as a
+    :class:`TestMatrix` that :func:`evaluate_matrix` accepts. Impact ``i`` depends on
+    ``seed`` and ``i`` only (module docstring)."""
+    rows, speeds = _draw(matrix, num_samples, seed, distribution, first)
     return eqx.tree_at(lambda m: m.speed_m_s, take_tests(matrix, rows), jnp.asarray(speeds))
 
 
 def with_random_impacts(
-    matrix: TestMatrix, num_samples: int, rng: np.random.Generator, distribution: ImpactDistribution
+    matrix: TestMatrix, num_samples: int, seed: int, distribution: ImpactDistribution
 ) -> TestMatrix:
-    """``matrix``'s own tests followed by ``num_samples`` random impacts (as
+    """``matrix``'s own tests followed by impacts ``0 .. num_samples - 1`` of ``seed`` (as
     :func:`sample_impacts` draws them): the training set of a robust design."""
-    rows, speeds = _draw(matrix, num_samples, rng, distribution)
+    rows, speeds = _draw(matrix, num_samples, seed, distribution)
     joined = take_tests(matrix, np.concatenate([np.arange(matrix.num_tests), rows]))
     return eqx.tree_at(lambda m: m.speed_m_s, joined, jnp.concatenate([matrix.speed_m_s, jnp.asarray(speeds)]))

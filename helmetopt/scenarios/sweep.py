@@ -86,9 +86,11 @@ class StreamingStatistics:
             self.maxima[name] = max(self.maxima[name], float(values.max()))
             bins = np.clip((values / upper * HISTOGRAM_BINS).astype(int), 0, HISTOGRAM_BINS - 1)
             self.histograms[name] += np.bincount(bins, minlength=HISTOGRAM_BINS)
-        inputs = {name: np.asarray(values)[valid] for name, values in metrics.items()}
+        # Over the whole chunk, padding included (drawn impacts too), then masked: one
+        # shape for every chunk, so the risk functions' array operations compile once.
+        inputs = {name: np.asarray(values) for name, values in metrics.items()}
         for name, function in RISK_FUNCTIONS.items():
-            self.risk_sums[name] += float(np.sum(function.probability(inputs)))
+            self.risk_sums[name] += float(np.sum(np.asarray(function.probability(inputs))[valid]))
 
     def merged_across_processes(self) -> "StreamingStatistics":
         """The statistics of every process of a multi-host run, summed (a no-op alone):
@@ -165,8 +167,10 @@ def run_sweep(
     :data:`SWEEP_FIELDS`, e.g. :func:`sweep_metrics_for`) over ``num_samples`` random
     impacts.
 
-    Deterministic for a given seed and chunk size: chunk k draws from its own
-    generator seeded ``(seed, k)``. Chunks are shared round-robin among processes.
+    Impact ``i`` is impact ``i`` of ``seed`` (:func:`sample_impacts`), whatever the chunk
+    size and the number of processes, so those change the speed only (and a mean by the
+    order of its floating-point sums: ulps). Chunks are shared round-robin among
+    processes.
     """
     stats = StreamingStatistics()
     chunks = -(-num_samples // chunk_size)
@@ -176,7 +180,7 @@ def run_sweep(
     start = time.perf_counter()
     for done, chunk in enumerate(mine, start=1):
         size = min(chunk_size, num_samples - chunk * chunk_size)
-        batch = sample_impacts(matrix, chunk_size, np.random.default_rng((seed, chunk)), distribution)
+        batch = sample_impacts(matrix, chunk_size, seed, distribution, first=chunk * chunk_size)
         metrics = metrics_for(batch)
         if not bool(np.all(np.asarray(metrics["solver_succeeded"]))):
             raise RuntimeError(f"the solver failed in sweep chunk {chunk}; no statistics were produced")
