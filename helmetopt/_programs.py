@@ -173,12 +173,20 @@ def read_owned(path: Path) -> bytes | None:
         return None
     with os.fdopen(handle, "rb") as file:
         info = os.fstat(file.fileno())
-        if not stat.S_ISREG(info.st_mode) or info.st_uid != os.geteuid():
+        if not stat.S_ISREG(info.st_mode) or not owned_by_user(info):
             return None
         try:
             return file.read()
         except OSError:
             return None
+
+
+def owned_by_user(info) -> bool:
+    """Whether the file of ``info`` (an ``os.stat_result``) is this user's (always, where
+    the system has no user ids)."""
+    import os
+
+    return not hasattr(os, "geteuid") or info.st_uid == os.geteuid()
 
 
 def _remove(path: Path) -> None:

@@ -83,10 +83,6 @@ def notice(line: str) -> None:
         sys.stderr.flush()
 
 
-def _owned_by_user(info: os.stat_result) -> bool:
-    return info.st_uid == os.geteuid()
-
-
 def prepare_folder(folder: Path) -> str | None:
     """Make ``folder`` fit for a compilation cache: create it (and missing parents)
     private to the user, make a folder of the user's that others may write private, and
@@ -98,7 +94,7 @@ def prepare_folder(folder: Path) -> str | None:
         info = folder.stat(follow_symlinks=False)
     except OSError as error:
         return f"cannot create the cache folder {folder} ({error.strerror or error})"
-    if not _owned_by_user(info):
+    if not _programs.owned_by_user(info):
         return f"the cache folder {folder} belongs to another user (uid {info.st_uid}); set ${CACHE_DIR_ENV}"
     if info.st_mode & 0o022:
         try:
@@ -137,7 +133,11 @@ def _remove_unloadable(folder: Path) -> int:
             info = entry.stat(follow_symlinks=False)
             if entry.is_dir(follow_symlinks=False):
                 continue
-            if entry.is_symlink() or not _owned_by_user(info) or (info.st_size == 0 and entry.name.endswith("-cache")):
+            if (
+                entry.is_symlink()
+                or not _programs.owned_by_user(info)
+                or (info.st_size == 0 and entry.name.endswith("-cache"))
+            ):
                 os.unlink(entry.path)
                 removed += 1
         except OSError:
