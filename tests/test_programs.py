@@ -136,6 +136,7 @@ def test_the_cache_folder_is_private_and_holds_only_the_user_s_loadable_entries(
     good, empty, foreign = (folder / f"{name}-cache" for name in ("jit_a-1", "jit_b-2", "jit_c-3"))
     good.write_bytes(b"entry")
     empty.write_bytes(b"")  # what a full disk leaves: JAX warns on every read and never rewrites it
+    os.utime(empty, (1.0e9, 1.0e9))  # not one another process is writing now
     foreign.write_bytes(b"planted")
     os.chown(foreign, 12345, 12345)
     (folder / "jit_d-4-cache").symlink_to(good)
@@ -176,6 +177,7 @@ def test_broken_jax_cache_entries_cost_one_line_and_one_compile(tmp_path):
     assert len(entries) >= 2
     for k, entry in enumerate(entries):
         entry.write_bytes(b"" if k % 2 else entry.read_bytes()[:100])
+        os.utime(entry, (1.0e9, 1.0e9))  # left by an earlier run, not one another process is writing
     again, err = run()
     assert again == first and len(err) == 1 and err[0].startswith("helmetopt: removed "), err
     third, err = run()

@@ -37,7 +37,7 @@ _active: Path | None = None
 
 
 def cache_dir() -> Path:
-    """The folder the cache uses (created on first write)."""
+    """The folder the cache uses (created, private, by :func:`enable`)."""
     if os.environ.get(CACHE_DIR_ENV):
         return Path(os.environ[CACHE_DIR_ENV]).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
@@ -118,26 +118,31 @@ def _make_private(folder: Path) -> None:
         path.mkdir(mode=0o700, exist_ok=True)
 
 
+EMPTY_ENTRY_AGE_S = 60.0
+"""A zero-byte entry younger than this may be one another process is writing (JAX
+writes in place): left alone."""
+
+
 def _remove_unloadable(folder: Path) -> int:
     """Remove what JAX could load from ``folder`` but must not: entries of another user,
     symbolic links (JAX follows them), and zero-byte entries (a full disk's; JAX warns
     on every read and never rewrites them). One ``scandir``: milliseconds for thousands
     of entries."""
+    import time
+
     removed = 0
     try:
         entries = list(os.scandir(folder))
     except OSError:
         return 0
+    settled = time.time() - EMPTY_ENTRY_AGE_S
     for entry in entries:
         try:
             info = entry.stat(follow_symlinks=False)
             if entry.is_dir(follow_symlinks=False):
                 continue
-            if (
-                entry.is_symlink()
-                or not _programs.owned_by_user(info)
-                or (info.st_size == 0 and entry.name.endswith("-cache"))
-            ):
+            empty = info.st_size == 0 and entry.name.endswith("-cache") and info.st_mtime < settled
+            if entry.is_symlink() or not _programs.owned_by_user(info) or empty:
                 os.unlink(entry.path)
                 removed += 1
         except OSError:
