@@ -170,6 +170,10 @@ def main() -> None:
 
     results = {"speed_probe_at_start": speed_probe()}
     with tempfile.TemporaryDirectory() as folder:
+        # A neutral working folder: ``python -m`` puts the working folder first on
+        # sys.path, so run from a checkout it would import that checkout's helmetopt
+        # whatever PYTHONPATH says.
+        os.chdir(folder)
         caches = {name: Path(folder) / name for name in variants}
         envs = {}
         for name, extra in variants.items():
