@@ -291,6 +291,34 @@ def test_the_readme_s_main_job_writes_its_results(tmp_path, monkeypatch, capfd):
     assert (results / "checkpoint.npz").stat().st_size > 0
     assert printed.startswith("optimize: 2 iterations") and "held out (1200 random impacts, seed 2)" in printed
     assert "design     results/design.json" in printed
+    # Drop certification is part of the main job: 2 heads x 8 locations x 4 speeds, all passed.
+    assert "64 drops (heads x locations x speeds): every drop passes" in printed
+
+
+@pytest.mark.slow
+def test_a_design_that_cannot_pass_drop_certification_is_exit_4_naming_the_worst_drop(tmp_path, capsys):
+    """A Severity Index limit of 100, below what the starting dampers give at 5.47 m/s
+    (about 150): two iterations cannot reach it, so the run ends infeasible (exit 4),
+    names the certification constraint and its worst drop, and keeps the least
+    infeasible design apart. Same step as the main job above (the limit is an array)."""
+    config = tmp_path / "strict.toml"
+    config.write_text(
+        "[constraints]\ncertification_severity_index_max = 100.0\n[robust]\nvalidation_samples = 0\n"
+        "[output]\ncheckpoint = false\nplots = false\n"
+    )
+    out = tmp_path / "strict"
+    with pytest.raises(SystemExit) as stop:
+        main(["optimize", "--config", str(config), "--out", str(out), "--iterations", "2", "--json"])
+    assert stop.value.code == 4
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    (row,) = [r for r in summary["constraints"] if r["name"] == "drop_certification_severity_index"]
+    assert not row["feasible"] and row["value"] > 100.0 and len(row["drops"]) == 64
+    worst = max(row["drops"], key=lambda drop: drop["value"])
+    assert row["worst_drop"] == worst["drop"] and worst["drop"].split(", ")[0].endswith("5.47 m/s")
+    assert "no feasible design" in captured.err and "drop_certification_severity_index" in captured.err
+    assert worst["drop"] in captured.err
+    assert (out / "design_infeasible.json").exists() and not (out / "design.json").exists()
 
 
 def test_random_impacts_join_the_training_set_but_not_the_nfl_scores():
