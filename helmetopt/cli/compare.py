@@ -10,6 +10,8 @@ from .evaluate import (
     expected_concussions,
     labels,
     plot_locations,
+    strain_summary,
+    warn_strain_extrapolation,
 )
 
 MEAN_METRICS = {
@@ -23,6 +25,8 @@ MEAN_METRICS = {
 }
 """Summary key -> (per-test metric it averages, label in the table)."""
 PER_TEST = LOCATION_METRICS
+STRAIN_VALIDITY_KEYS = ("strain_out_of_distribution_tests", "strain_max_abs_feature_z")
+"""Per entry: how many tests' strains extrapolate the network, and the largest |z|."""
 """Per-test metrics in the table (and, averaged per location, in the bar plot)."""
 PLOT_FILE = "compare.png"
 
@@ -140,11 +144,16 @@ def run(args) -> int:
         "difference_definition": "100 (entry - reference) / |reference|: positive where the entry is higher",
         "direction": directions,
         "tests": tests,
+        "strain_validity": {},
         "plot_file": None,
     }
     if folder is not None:
         by_name = {name: metrics for name, (_, metrics, _) in zip(names, results)}
         payload["plot_file"] = str(plot_locations(folder / PLOT_FILE, matrix, by_name))
+    for name, (_, metrics, _) in zip(names, results):
+        flags = strain_summary(metrics)
+        payload["strain_validity"][name] = {key: flags[key] for key in STRAIN_VALIDITY_KEYS}
+        warn_strain_extrapolation({**flags, "num_tests": matrix.num_tests}, name)
     emit(payload, args.json, _render)
     return 0
 

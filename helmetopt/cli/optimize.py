@@ -2,6 +2,7 @@
 and stroke (config reference: :mod:`helmetopt.io.config`)."""
 
 import dataclasses
+import sys
 from pathlib import Path
 
 import equinox as eqx
@@ -112,6 +113,12 @@ def run(args) -> int:
         "design_file": str(design_file),
         "output_dir": str(out),
     }
+    flagged = (payload.get("score_final") or {}).get("strain_out_of_distribution_tests", 0)
+    if flagged:
+        from ..metrics.strain import extrapolation_warning
+
+        z = max(payload["metrics_final"]["strain_max_abs_feature_z"])
+        print(extrapolation_warning(z, f"{flagged} NFL tests of the optimised design"), file=sys.stderr)
     emit(payload, args.json, _render)
     if not study.feasible:
         worst = summary["worst_violation"]

@@ -9,6 +9,7 @@ import argparse
 import contextlib
 import json
 import resource
+import sys
 from pathlib import Path
 
 from ..constants import HELMETS
@@ -176,6 +177,12 @@ def run(args) -> int:
     write_text_atomic(out / "sweep_summary.json", json.dumps(summary, indent=2))
     _plot_histograms(stats, out / "sweep_histograms.png", summary["samples"])
     summary["summary_file"] = str(out / "sweep_summary.json")
+    if summary["strain_out_of_distribution_fraction"] > 0:
+        from ..metrics.strain import extrapolation_warning
+
+        share = f"{100 * summary['strain_out_of_distribution_fraction']:.2f} % of the impacts"
+        z = summary["metrics"]["strain_max_abs_feature_z"]["max"]
+        print(extrapolation_warning(z, share), file=sys.stderr)
     emit(summary, args.json, _render)
     return 0
 
@@ -220,14 +227,16 @@ def _plot_histograms(stats, path: Path, samples: int) -> None:
     from ..io.plots import save_figure
     from ..scenarios.sweep import HISTOGRAM_BINS, HISTOGRAM_RANGES
 
-    figure = Figure(figsize=(14, 6))  # object API: no pyplot backend chosen or changed
-    axes = figure.subplots(2, 4)
+    rows = -(-len(HISTOGRAM_RANGES) // 4)
+    figure = Figure(figsize=(14, 3 * rows))  # object API: no pyplot backend chosen or changed
+    axes = figure.subplots(rows, 4)
     for axis, (name, upper) in zip(axes.flat, HISTOGRAM_RANGES.items()):
         edges = np.linspace(0.0, upper, HISTOGRAM_BINS + 1)
         axis.stairs(stats.histograms[name] / samples, edges, fill=True)
         axis.set_xlabel(name)
         axis.set_ylabel("fraction of impacts")
-    axes.flat[-1].axis("off")
+    for axis in axes.flat[len(HISTOGRAM_RANGES) :]:
+        axis.axis("off")
     figure.suptitle(f"Monte Carlo sweep, {samples} impacts")
     figure.tight_layout()
     save_figure(figure, path, dpi=110)
@@ -236,6 +245,8 @@ def _plot_histograms(stats, path: Path, samples: int) -> None:
 def _render(s: dict) -> str:
     bottomed = 100 * s["bottomed_out_fraction"]
     lines = [f"sweep: {s['samples']} impacts, helmet {s['helmet']}, bottomed out {bottomed:.2f} %"]
+    extrapolated = 100 * s["strain_out_of_distribution_fraction"]
+    lines.append(f"  MPS95/CSDM15 (KTH-trained network) outside its training spread on {extrapolated:.2f} % of impacts")
     lines.append(f"  {'metric':<30} {'mean':>10} {'sd':>10} {'p5':>10} {'p50':>10} {'p95':>10} {'max':>10}")
     for name, m in s["metrics"].items():
         lines.append(

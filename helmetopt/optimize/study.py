@@ -38,6 +38,7 @@ REPORTED_METRICS = (
     "mps95",
     "csdm15",
     "strain_out_of_distribution",
+    "strain_max_abs_feature_z",
     "combined_metric",
     "concussion_risk",
     "stroke_used_m",

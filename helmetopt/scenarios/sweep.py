@@ -34,6 +34,7 @@ HISTOGRAM_RANGES = {
     "csdm15": 1.0,
     # A flag: its mean is the share of impacts whose strains extrapolate the network.
     "strain_out_of_distribution": 1.0,
+    "strain_max_abs_feature_z": 50.0,
 }
 """Upper edge of each metric's histogram (lower edge 0); larger values fall in the last
 bin, and the exact maximum is kept separately."""
