@@ -7,6 +7,8 @@ fig10_time_histories.png, fig11_kinematics_by_location.png,
 fig12_strain_proxies_by_location.png, fig13_expected_concussions.png,
 fig14_metric_correlations.png. The paper's figures are FE results; the numbering says
 which of its figures each plot stands next to (by content), not a copy of them.
+Strain: MPS95 (and CSDM15) from the KTH-trained network (helmetopt.metrics.strain),
+beside DAMAGE and THIM's displacement; fig12 and fig14 show MPS95 and DAMAGE.
 Run: python experiments/nfl_summary.py   (about three minutes on two cores)
 """
 
@@ -48,7 +50,10 @@ from helmetopt.scenarios.pad_drop import (  # noqa: E402
 OUT = Path(__file__).parent / "out"
 SHELL = ("C", "D", "F", "R")
 KINEMATIC = ("peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
-PROXIES = ("damage", "max_relative_displacement_m")
+PROXIES = ("mps95", "damage", "max_relative_displacement_m")
+"""Strain measures: the KTH-trained network's MPS95 (the paper's measure, estimated), DAMAGE and THIM's
+displacement (stand-ins). CSDM15 is reported as means: no element exceeds 0.15 in the conventional helmets
+at some locations, where a per-location reduction is undefined."""
 
 
 def evaluate_all(matrix):
@@ -141,10 +146,13 @@ def fig11_12_by_location(results, matrix):
         ax.set_title(f"{key} at 9.3 m/s")
     axes[0].legend()
     fig.savefig(OUT / "fig11_kinematics_by_location.png", dpi=120), plt.close(fig)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    _bars(axes[0], results, matrix, "damage")
-    _bars(axes[1], results, matrix, "max_relative_displacement_m", 1e3)
-    axes[0].set_title("DAMAGE (MPS predictor) at 9.3 m/s"), axes[1].set_title("THIM max displacement [mm] at 9.3 m/s")
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4))
+    _bars(axes[0], results, matrix, "mps95")
+    _bars(axes[1], results, matrix, "damage")
+    _bars(axes[2], results, matrix, "max_relative_displacement_m", 1e3)
+    axes[0].set_title("MPS95 (KTH-trained network) at 9.3 m/s", fontsize=9)
+    axes[1].set_title("DAMAGE (MPS predictor) at 9.3 m/s", fontsize=9)
+    axes[2].set_title("THIM max displacement [mm] at 9.3 m/s", fontsize=9)
     axes[0].legend()
     fig.savefig(OUT / "fig12_strain_proxies_by_location.png", dpi=120), plt.close(fig)
 
@@ -167,10 +175,11 @@ def correlations(results):
 
 
 def fig14_correlations(stacked, corr):
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
-    for ax, key in zip(axes, KINEMATIC):
-        ax.scatter(stacked[key], stacked["damage"], s=8)
-        ax.set_xlabel(key), ax.set_ylabel("DAMAGE"), ax.set_title(f"r = {corr['damage'][key]:.2f}")
+    fig, axes = plt.subplots(2, 3, figsize=(14, 8), constrained_layout=True)
+    for row, (proxy, label) in zip(axes, (("mps95", "MPS95"), ("damage", "DAMAGE"))):
+        for ax, key in zip(row, KINEMATIC):
+            ax.scatter(stacked[key], stacked[proxy], s=8)
+            ax.set_xlabel(key), ax.set_ylabel(label), ax.set_title(f"r = {corr[proxy][key]:.2f}")
     fig.savefig(OUT / "fig14_metric_correlations.png", dpi=120), plt.close(fig)
 
 
@@ -199,8 +208,10 @@ WHY_OURS_DIFFER = """\
   the impulse. A constant-force pad lowers the peaks (HIC15 above all) but barely the
   angular velocity that DAMAGE follows. THIM's displacement is likewise bounded below by
   the momentum the brain loses (M_b v0 / (c1 + c2), docs/model.md section 2.1). The
-  paper's FE brain responds to the full 3-D kinematics; its 95th-percentile MPS is not
-  DAMAGE.
+  KTH-trained network's MPS95, the paper's own measure, falls only a little more than
+  DAMAGE (table above): the paper's FE brain was driven by the FE helmets' full 3-D
+  kinematics, while the network here sees the planar model's single-axis rotation,
+  partly outside the spread it was trained on (the flag counts above).
 - **Expected concussions.** The pads are calibrated only to the drop-test findings (no
   published curves) and share one engaged area, so the conventional helmets'
   differences are ours, not the real helmets'. Risk functions of rotation saturate where
@@ -216,9 +227,22 @@ WHY_OURS_DIFFER = """\
 """
 
 
+PROXY_LABELS = {"mps95": "MPS95", "damage": "DAMAGE", "max_relative_displacement_m": "THIM"}
+
+
 def _reduction_cell(reduction: dict) -> str:
-    damage, thim = reduction["damage"], reduction["max_relative_displacement_m"]
-    return f"DAMAGE {damage[0]:.1f}% +- {damage[1]:.1f}; THIM {thim[0]:.1f}% +- {thim[1]:.1f}"
+    return "; ".join(f"{PROXY_LABELS[k]} {reduction[k][0]:.1f}% +- {reduction[k][1]:.1f}" for k in PROXIES)
+
+
+def out_of_distribution_line(results) -> str:
+    flagged = {n: int(np.sum(results[n]["strain_out_of_distribution"])) for n in HELMETS}
+    worst = max(float(np.max(results[n]["strain_max_abs_feature_z"])) for n in HELMETS)
+    return (
+        f"MPS95 and CSDM15 are extrapolations here: {sum(flagged.values())} of the 120 records are flagged out of "
+        f"the network's training spread (a feature's |z| > 10; largest |z| {worst:.1f}; per helmet "
+        + ", ".join(f"{n} {flagged[n]}" for n in HELMETS)
+        + ")."
+    )
 
 
 def summary_markdown(results, scores, matrix, drop_peaks, corr, restitution) -> str:
@@ -230,9 +254,13 @@ def summary_markdown(results, scores, matrix, drop_peaks, corr, restitution) -> 
         "",
         "Our numbers come from a planar reduced-order model (helmetopt.scenarios.impactor) with",
         "assumed, calibrated geometry; the paper's from LS-DYNA FE helmets and the KTH brain model.",
-        "MPS is not computed here: DAMAGE (Gabler et al. 2019, an MPS predictor) and THIM's",
-        "brain-skull displacement stand in for it. Reduction = 1 - liquid / mean of the four",
-        "conventional helmets, per location at 9.3 m/s, mean +- sd over locations.",
+        "MPS95 and CSDM15 here are the KTH-trained strain network's estimate (Zhan et al. 2021,",
+        "helmetopt.metrics.strain) of the paper's measure, fed the planar model's rotation in SAE J211",
+        "head axes, 30 ms from first contact at 10 kHz (the BATCH_SOLVER's record; conventions and how",
+        "MPS95 moves under others: experiments/out/strain_conventions.md); DAMAGE (Gabler et al. 2019,",
+        "an MPS predictor) and THIM's brain-skull displacement are reported beside them. Reduction =",
+        "1 - liquid / mean of the four conventional helmets, per location at 9.3 m/s, mean +- sd over",
+        "locations. " + out_of_distribution_line(results),
         "",
         "| quantity | paper | helmetopt |",
         "|---|---|---|",
@@ -244,6 +272,12 @@ def summary_markdown(results, scores, matrix, drop_peaks, corr, restitution) -> 
         + " < ".join(f"{n} {cm[n]:.2f}" for n in sorted(cm, key=cm.get))
         + " |",
     ]
+    csdm = {n: float(results[n]["csdm15"][2::3].mean()) for n in HELMETS}
+    lines.append(
+        "| mean CSDM15 at 9.3 m/s, 8 locations | not reported | "
+        + " < ".join(f"{n} {csdm[n]:.3f}" for n in sorted(csdm, key=csdm.get))
+        + " |"
+    )
     for f in RISK_FUNCTIONS:
         e = {n: float(scores[n].expected_concussions[f].expected) for n in HELMETS}
         lines.append(
@@ -251,7 +285,7 @@ def summary_markdown(results, scores, matrix, drop_peaks, corr, restitution) -> 
             + " < ".join(f"{n} {e[n]:.2f}" for n in sorted(e, key=e.get))
             + " |"
         )
-    for key in ("peak_angular_velocity_rad_s", "peak_angular_accel_rad_s2", "hic15", "damage"):
+    for key in ("peak_angular_velocity_rad_s", "peak_angular_accel_rad_s2", "hic15", "mps95", "damage"):
         lines.append(f"| liquid lowest of 5, {key} | nearly all of 24 | {lowest_count(results, key)} of 24 |")
     for p in PROXIES:
         order = sorted(corr[p], key=corr[p].get, reverse=True)
