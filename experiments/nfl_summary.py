@@ -52,8 +52,9 @@ SHELL = ("C", "D", "F", "R")
 KINEMATIC = ("peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
 PROXIES = ("mps95", "damage", "max_relative_displacement_m")
 """Strain measures: the KTH-trained network's MPS95 (the paper's measure, estimated), DAMAGE and THIM's
-displacement (stand-ins). CSDM15 is reported as means: no element exceeds 0.15 in the conventional helmets
-at some locations, where a per-location reduction is undefined."""
+displacement (stand-ins). CSDM15 is reported as means: a per-location reduction is undefined where
+the conventional helmets' CSDM15 is 0 (it is at a location in experiments/strain_gap.py's
+legacy-model row)."""
 
 
 def evaluate_all(matrix):

@@ -1,9 +1,11 @@
 """The gap between helmetopt's and the paper's brain-strain reduction, quantified.
 
 Reduction = 1 - liquid / mean of the four conventional helmets, per location at
-9.3 m/s, of DAMAGE (Gabler et al. 2019, an MPS predictor; the paper's figure is the
-95th-percentile MPS of the KTH FE brain), averaged over all 8 locations and over the
-shell locations R, C, D, F. Three parts (docs/model.md section 12):
+9.3 m/s, averaged over all 8 locations and over the shell locations R, C, D, F, of
+two strain measures: MPS95 (the paper's own measure, the 95th-percentile MPS of the
+KTH FE brain, as the KTH-trained network of Zhan et al. 2021 estimates it from the
+BATCH_SOLVER's record: helmetopt.metrics.strain) and DAMAGE (Gabler et al. 2019, an
+MPS predictor). Three parts (docs/model.md section 12):
 
 1. Decomposition. Today's model as of commit c2012db (neck at the CG, linear
    3.81 N m/rad neck, its own calibration), then the OC pivot and the corridor neck
@@ -21,7 +23,7 @@ shell locations R, C, D, F. Three parts (docs/model.md section 12):
    5th-95th percentiles.
 3. The same band for the expected-concussion reduction against the next best helmet
    (paper: at least 3/4) and the correlation order of alpha, omega and HIC15 with
-   DAMAGE over the 120 tests (paper: alpha > omega > HIC with MPS).
+   MPS95 and with DAMAGE over the 120 tests (paper: alpha > omega > HIC with MPS).
 
 Nothing here is tuned to the paper's numbers. Writes experiments/out/strain_gap.md and
 strain_gap.json. Run: python experiments/strain_gap.py [--draws N]  (about 15 minutes
@@ -110,6 +112,24 @@ class Variant(eqx.Module):
         return conventional_averages({n: self.metrics(matrix, n) for n in CONVENTIONAL_HELMETS})
 
 
+STRAIN_MEASURES = ("damage", "mps95")
+"""Strain measures the kinematic metrics are correlated with (the paper's Fig. 14 uses MPS95)."""
+KINEMATIC = ("peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
+
+
+MEASURE_REDUCTION_KEYS = tuple(f"mps95_{group}{sd}_pct" for group in ("all", "shell") for sd in ("", "_sd"))
+"""The MPS95 reductions (and their sd over locations) each summary carries. CSDM15's is
+left out: the per-location ratio is undefined where the conventional helmets' CSDM15 is
+0, as it is at a location in the legacy-model row (experiments/nfl_summary.py reports
+CSDM15's means)."""
+
+
+def _alpha_omega_hic(correlation: dict) -> bool:
+    return bool(
+        correlation["peak_angular_accel_rad_s2"] > correlation["peak_angular_velocity_rad_s"] > correlation["hic15"]
+    )
+
+
 def summarise(variant: Variant, knobs: dict) -> dict:
     """Reductions, expected concussions and correlations of a calibrated variant."""
     matrix = with_knobs(variant.matrix, *knobs.values())
@@ -118,10 +138,10 @@ def summarise(variant: Variant, knobs: dict) -> dict:
     index = np.asarray(matrix.location_index)
     top = speeds == speeds.max()
 
-    def reduction(locations):
+    def reduction(locations, key="damage"):
         picks = [np.flatnonzero(top & (index == matrix.location_names.index(loc)))[0] for loc in locations]
-        liquid = np.asarray(metrics["liquid"].damage)[picks]
-        conventional = np.mean([np.asarray(metrics[n].damage)[picks] for n in CONVENTIONAL_HELMETS], axis=0)
+        liquid = np.asarray(getattr(metrics["liquid"], key))[picks]
+        conventional = np.mean([np.asarray(getattr(metrics[n], key))[picks] for n in CONVENTIONAL_HELMETS], axis=0)
         per_location = 100 * (1 - liquid / conventional)
         return float(per_location.mean()), float(per_location.std(ddof=1))
 
@@ -135,26 +155,35 @@ def summarise(variant: Variant, knobs: dict) -> dict:
             "reduction_pct": 100 * (1 - counts["liquid"] / next_best),
         }
     stacked = {
-        k: np.concatenate([np.asarray(getattr(metrics[n], k)) for n in HELMETS])
-        for k in ("damage", "peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
+        k: np.concatenate([np.asarray(getattr(metrics[n], k)) for n in HELMETS]) for k in STRAIN_MEASURES + KINEMATIC
     }
     correlation = {
-        k: float(np.corrcoef(stacked[k], stacked["damage"])[0, 1])
-        for k in ("peak_angular_accel_rad_s2", "peak_angular_velocity_rad_s", "hic15")
+        measure: {k: float(np.corrcoef(stacked[k], stacked[measure])[0, 1]) for k in KINEMATIC}
+        for measure in STRAIN_MEASURES
     }
     conventional = conventional_averages(metrics)
     all_mean, all_sd = reduction(matrix.location_names)
     shell_mean, shell_sd = reduction(SHELL)
+    by_measure = {}
+    for measure in ("mps95",):
+        for group, locations in (("all", matrix.location_names), ("shell", SHELL)):
+            mean, sd = reduction(locations, measure)
+            by_measure[f"{measure}_{group}_pct"] = mean
+            by_measure[f"{measure}_{group}_sd_pct"] = sd
     return {
         "all_pct": all_mean,
         "all_sd_pct": all_sd,
         "shell_pct": shell_mean,
         "shell_sd_pct": shell_sd,
-        "expected_concussions": expected,
-        "correlation_with_damage": correlation,
-        "order_alpha_omega_hic": bool(
-            correlation["peak_angular_accel_rad_s2"] > correlation["peak_angular_velocity_rad_s"] > correlation["hic15"]
+        **by_measure,
+        "mps95_out_of_distribution_tests": int(
+            sum(np.sum(np.asarray(metrics[n].strain_out_of_distribution)) for n in HELMETS)
         ),
+        "expected_concussions": expected,
+        "correlation_with_damage": correlation["damage"],
+        "correlation_with_mps95": correlation["mps95"],
+        "order_alpha_omega_hic": _alpha_omega_hic(correlation["damage"]),
+        "order_alpha_omega_hic_mps95": _alpha_omega_hic(correlation["mps95"]),
         "knobs": knobs,
         "conventional_grand_averages": conventional.tolist(),
     }
@@ -213,7 +242,10 @@ def decomposition(base, iterations: int) -> tuple[list[dict], dict]:
             new_model = row
             jacobian = np.asarray([h for h in history if "jacobian" in h][-1]["jacobian"])
         rows.append(row)
-        _log(f"{label}: all {row['all_pct']:.1f} %, shell {row['shell_pct']:.1f} %")
+        _log(
+            f"{label}: DAMAGE all {row['all_pct']:.1f} %, shell {row['shell_pct']:.1f} %; "
+            f"MPS95 all {row['mps95_all_pct']:.1f} %, shell {row['mps95_shell_pct']:.1f} %"
+        )
     return rows, new_model, jacobian
 
 
@@ -306,7 +338,8 @@ def band(base, draws: int, iterations: int, start: dict, jacobian, seed: int = 2
         if (i + 1) % 10 == 0 or i == 0:
             elapsed = time.perf_counter() - began
             _log(
-                f"draw {i + 1}/{draws}: all {rows[-1]['all_pct']:.1f} %, shell {rows[-1]['shell_pct']:.1f} % "
+                f"draw {i + 1}/{draws}: DAMAGE all {rows[-1]['all_pct']:.1f} %, shell {rows[-1]['shell_pct']:.1f} %; "
+                f"MPS95 all {rows[-1]['mps95_all_pct']:.1f} %, shell {rows[-1]['mps95_shell_pct']:.1f} % "
                 f"({elapsed:.0f} s, about {elapsed / (i + 1) * (draws - i - 1):.0f} s left)"
             )
     return rows, samples
@@ -334,18 +367,23 @@ def main() -> None:
     rows, new_model, jacobian = decomposition(base, iterations=8)
     _log(f"band: {args.draws} draws")
     draws, samples = band(base, args.draws, args.iterations, new_model["knobs"], jacobian)
-    groups = {}
-    for group in ("all", "shell"):
-        stats = percentiles([d[f"{group}_pct"] for d in draws])
-        groups[group] = {
-            "reduction_median_pct": stats["median"],
-            "reduction_p5_pct": stats["p5"],
-            "reduction_p95_pct": stats["p95"],
-            "paper_pct": PAPER[group],
-            "paper_sd_pct": PAPER[f"{group}_sd"],
-            "paper_inside_band": bool(stats["p5"] <= PAPER[group] <= stats["p95"]),
-            "nominal_pct": new_model[f"{group}_pct"],
-        }
+
+    def band_of(prefix: str) -> dict:
+        out = {}
+        for group in ("all", "shell"):
+            stats = percentiles([d[f"{prefix}{group}_pct"] for d in draws])
+            out[group] = {
+                "reduction_median_pct": stats["median"],
+                "reduction_p5_pct": stats["p5"],
+                "reduction_p95_pct": stats["p95"],
+                "paper_pct": PAPER[group],
+                "paper_sd_pct": PAPER[f"{group}_sd"],
+                "paper_inside_band": bool(stats["p5"] <= PAPER[group] <= stats["p95"]),
+                "nominal_pct": new_model[f"{prefix}{group}_pct"],
+            }
+        return out
+
+    groups = band_of("")
     expected = {
         risk: percentiles([d["expected_concussions"][risk]["reduction_pct"] for d in draws])
         for risk in RISK_FUNCTIONS_COMPARED
@@ -353,6 +391,7 @@ def main() -> None:
     order_share = float(np.mean([d["order_alpha_omega_hic"] for d in draws]))
     result = {
         **groups,
+        "mps95": band_of("mps95_"),
         "draws": len(draws),
         "priors": {k: list(v) for k, v in PRIORS.items()},
         "nominal": new_model,
@@ -366,17 +405,26 @@ def main() -> None:
                 "knobs": r["knobs"],
                 "expected_concussions": r["expected_concussions"],
                 "correlation_with_damage": r["correlation_with_damage"],
+                "correlation_with_mps95": r["correlation_with_mps95"],
+                "mps95_out_of_distribution_tests": r["mps95_out_of_distribution_tests"],
+                **{k: r[k] for k in MEASURE_REDUCTION_KEYS},
             }
             for r in rows
         ],
         "expected_concussion_reduction_vs_next_best_pct": expected,
         "paper_expected_concussion_reduction_pct": 75.0,
         "share_of_draws_with_order_alpha_omega_hic": order_share,
+        "share_of_draws_with_order_alpha_omega_hic_mps95": float(
+            np.mean([d["order_alpha_omega_hic_mps95"] for d in draws])
+        ),
         "per_draw": [
             {
                 "sample": s,
                 "all_pct": d["all_pct"],
                 "shell_pct": d["shell_pct"],
+                **{k: d[k] for k in MEASURE_REDUCTION_KEYS},
+                "mps95_out_of_distribution_tests": d["mps95_out_of_distribution_tests"],
+                "correlation_with_mps95": d["correlation_with_mps95"],
                 "knobs": d["knobs"],
                 "calibration_log_residual": d["calibration_log_residual"],
             }
@@ -386,16 +434,17 @@ def main() -> None:
     OUT.mkdir(exist_ok=True)
     (OUT / "strain_gap.json").write_text(json.dumps(result, indent=2) + "\n")
     (OUT / "strain_gap.md").write_text(render(result, new_model))
-    print(json.dumps({k: result[k] for k in ("all", "shell", "draws")}, indent=2))
+    print(json.dumps({k: result[k] for k in ("all", "shell", "mps95", "draws")}, indent=2))
 
 
-def rank_correlations(per_draw: list[dict]) -> dict[str, tuple[float, float]]:
-    """Spearman correlation of each sampled value with the draws' two reductions."""
+def rank_correlations(per_draw: list[dict], prefix: str = "") -> dict[str, tuple[float, float]]:
+    """Spearman correlation of each sampled value with the draws' two reductions
+    (DAMAGE's; ``prefix`` "mps95_" for MPS95's)."""
 
     def rank(values):
         return np.argsort(np.argsort(np.asarray(values)))
 
-    outcomes = [rank([d[f"{group}_pct"] for d in per_draw]) for group in ("all", "shell")]
+    outcomes = [rank([d[f"{prefix}{group}_pct"] for d in per_draw]) for group in ("all", "shell")]
     columns = {k: [d["sample"][k] for d in per_draw] for k in per_draw[0]["sample"] if k != "eccentricity_factors"}
     out = {}
     for name, values in columns.items():
@@ -403,39 +452,67 @@ def rank_correlations(per_draw: list[dict]) -> dict[str, tuple[float, float]]:
     return out
 
 
+MEASURES = (("DAMAGE", ""), ("MPS95", "mps95_"))
+"""The strain measures whose reductions the report tabulates, and their keys' prefixes."""
+
+
+def _order(correlation: dict) -> str:
+    return " > ".join(f"{k} {v:.2f}" for k, v in sorted(correlation.items(), key=lambda kv: -kv[1]))
+
+
+def _verdict(measure: str, band: dict) -> str:
+    inside = [g for g in ("all", "shell") if band[g]["paper_inside_band"]]
+    if inside:
+        return f"{measure}: the paper's reduction lies inside the band for: " + ", ".join(inside) + "."
+    return (
+        f"{measure}: the paper's reductions (27.6 % and 35.7 %) lie outside the band: over the whole prior, this "
+        "planar model does not reproduce them. No knob was tuned towards them."
+    )
+
+
 def render(r: dict, new_model: dict) -> str:
+    bands = {"DAMAGE": {g: r[g] for g in ("all", "shell")}, "MPS95": r["mps95"]}
     lines = [
         "# The strain-reduction gap (experiments/strain_gap.py)",
         "",
-        "DAMAGE reduction of the liquid helmet against the mean of the four conventional helmets at "
-        "9.3 m/s (mean over locations). The paper's figure is the 95th-percentile MPS of an FE brain; "
-        "DAMAGE is an MPS predictor, not the same measure.",
+        "Reduction of the liquid helmet against the mean of the four conventional helmets at 9.3 m/s (mean "
+        "+- sd over locations) of two strain measures: MPS95, the KTH-trained strain network's "
+        "estimate of the paper's own measure (Zhan et al. 2021; helmetopt.metrics.strain, fed the "
+        "BATCH_SOLVER's 30 ms record at 10 kHz in J211 head axes), and DAMAGE (Gabler et al. 2019, an MPS "
+        "predictor). The paper's figure is the 95th-percentile MPS of the KTH FE brain (27.6 % +- 9.3 over "
+        "all 8 locations, 35.7 % +- 8.3 over the shell locations). The network is fed planar kinematics "
+        "that lie outside its training spread (see the flag counts), so its MPS95 is an extrapolation.",
         "",
         "## Decomposition (each row recalibrated unless it is today's model)",
         "",
-        "| model | all 8 locations | shell R, C, D, F |",
-        "|---|---|---|",
+        "| model | DAMAGE, all 8 | DAMAGE, shell R, C, D, F | MPS95, all 8 | MPS95, shell | MPS95 flagged (of 120) |",
+        "|---|---|---|---|---|---|",
     ]
     for row in r["decomposition"]:
-        lines.append(
-            f"| {row['feature']} | {row['all_pct']:.1f} % +- {row['all_sd_pct']:.1f} | "
-            f"{row['shell_pct']:.1f} % +- {row['shell_sd_pct']:.1f} |"
-        )
+        cells = [
+            f"{row[f'{p}{g}_pct']:.1f} % +- {row[f'{p}{g}_sd_pct']:.1f}" for _, p in MEASURES for g in ("all", "shell")
+        ]
+        lines.append(f"| {row['feature']} | " + " | ".join(cells) + f" | {row['mps95_out_of_distribution_tests']} |")
     lines += [
         "",
         f"## Band over the ASSUMED priors ({r['draws']} draws, each recalibrated)",
         "",
-        "| group | median | 5th-95th percentile | paper | paper inside the band |",
-        "|---|---|---|---|---|",
+        "| measure | group | nominal | median | 5th-95th percentile | paper (MPS95) | paper inside the band |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for group in ("all", "shell"):
-        g = r[group]
-        lines.append(
-            f"| {group} | {g['reduction_median_pct']:.1f} % | {g['reduction_p5_pct']:.1f} to "
-            f"{g['reduction_p95_pct']:.1f} % | {g['paper_pct']} +- {g['paper_sd_pct']} % | "
-            f"{'yes' if g['paper_inside_band'] else 'no'} |"
-        )
+    for measure, band in bands.items():
+        for group in ("all", "shell"):
+            g = band[group]
+            lines.append(
+                f"| {measure} | {group} | {g['nominal_pct']:.1f} % | {g['reduction_median_pct']:.1f} % | "
+                f"{g['reduction_p5_pct']:.1f} to {g['reduction_p95_pct']:.1f} % | {g['paper_pct']} +- "
+                f"{g['paper_sd_pct']} % | {'yes' if g['paper_inside_band'] else 'no'} |"
+            )
+    flagged = np.percentile([d["mps95_out_of_distribution_tests"] for d in r["per_draw"]], [5, 50, 95])
     lines += [
+        "",
+        f"MPS95 out-of-distribution flags per draw (of 120 tests): {flagged[0]:.0f} / {flagged[1]:.0f} / "
+        f"{flagged[2]:.0f} (5th / 50th / 95th percentile); nominal {new_model['mps95_out_of_distribution_tests']}.",
         "",
         "## Expected concussions and correlations",
         "",
@@ -447,21 +524,24 @@ def render(r: dict, new_model: dict) -> str:
             f"| expected-concussion reduction vs next best, {risk} | >= 75 % | {stats['median']:.1f} % "
             f"({stats['p5']:.1f} to {stats['p95']:.1f}) |"
         )
-    corr = new_model["correlation_with_damage"]
-    order = " > ".join(f"{k} {v:.2f}" for k, v in sorted(corr.items(), key=lambda kv: -kv[1]))
-    lines.append(
-        f"| correlation with strain | alpha > omega > HIC | nominal: {order}; order alpha > omega > HIC "
-        f"in {100 * r['share_of_draws_with_order_alpha_omega_hic']:.0f} % of draws |"
-    )
-    lines += [
-        "",
-        "## What moves the band (Spearman rank correlation with the draw's reduction)",
-        "",
-        "| ASSUMED value | all | shell |",
-        "|---|---|---|",
-    ]
-    for name, (all_rho, shell_rho) in rank_correlations(r["per_draw"]).items():
-        lines.append(f"| {name} | {all_rho:+.2f} | {shell_rho:+.2f} |")
+    for measure, key, share in (
+        ("MPS95", "correlation_with_mps95", "share_of_draws_with_order_alpha_omega_hic_mps95"),
+        ("DAMAGE", "correlation_with_damage", "share_of_draws_with_order_alpha_omega_hic"),
+    ):
+        lines.append(
+            f"| correlation with {measure} (Pearson r, 120 tests) | alpha > omega > HIC (with MPS) | nominal: "
+            f"{_order(new_model[key])}; order alpha > omega > HIC in {100 * r[share]:.0f} % of draws |"
+        )
+    for measure, prefix in MEASURES[:2]:
+        lines += [
+            "",
+            f"## What moves the {measure} band (Spearman rank correlation with the draw's reduction)",
+            "",
+            "| ASSUMED value | all | shell |",
+            "|---|---|---|",
+        ]
+        for name, (all_rho, shell_rho) in rank_correlations(r["per_draw"], prefix).items():
+            lines.append(f"| {name} | {all_rho:+.2f} | {shell_rho:+.2f} |")
     residual = np.percentile([np.max(np.abs(d["calibration_log_residual"])) for d in r["per_draw"]], [5, 50, 95])
     lines += [
         "",
@@ -469,16 +549,12 @@ def render(r: dict, new_model: dict) -> str:
         f"{residual[1]:.2f} / {residual[2]:.2f} (5th / 50th / 95th percentile); the nominal model's is "
         f"{np.max(np.abs(np.log(np.asarray(new_model['conventional_grand_averages']) / TARGETS))):.2f}: "
         "no draw meets the normalisers, as no setting of the nominal model does.",
-    ]
-    inside = [g for g in ("all", "shell") if r[g]["paper_inside_band"]]
-    lines += [
         "",
         "## Verdict",
         "",
-        ("The paper's reduction lies inside the band for: " + ", ".join(inside) + ".")
-        if inside
-        else "The paper's reductions (27.6 % and 35.7 %) lie outside the band: over the whole prior, this planar "
-        "model does not reproduce them. No knob was tuned towards them.",
+        _verdict("MPS95", r["mps95"]),
+        "",
+        _verdict("DAMAGE", bands["DAMAGE"]),
         "",
     ]
     return "\n".join(lines)
