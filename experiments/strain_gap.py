@@ -27,7 +27,7 @@ MPS predictor). Three parts (docs/model.md section 12):
 
 Nothing here is tuned to the paper's numbers. Writes experiments/out/strain_gap.md and
 strain_gap.json. Run: python experiments/strain_gap.py [--draws N]  (about 15 minutes
-for 200 draws on two cores)
+for 200 draws on two quiet cores, 22 on a busy host)
 """
 
 import argparse
@@ -165,11 +165,8 @@ def summarise(variant: Variant, knobs: dict) -> dict:
     all_mean, all_sd = reduction(matrix.location_names)
     shell_mean, shell_sd = reduction(SHELL)
     by_measure = {}
-    for measure in ("mps95",):
-        for group, locations in (("all", matrix.location_names), ("shell", SHELL)):
-            mean, sd = reduction(locations, measure)
-            by_measure[f"{measure}_{group}_pct"] = mean
-            by_measure[f"{measure}_{group}_sd_pct"] = sd
+    for group, locations in (("all", matrix.location_names), ("shell", SHELL)):
+        by_measure[f"mps95_{group}_pct"], by_measure[f"mps95_{group}_sd_pct"] = reduction(locations, "mps95")
     return {
         "all_pct": all_mean,
         "all_sd_pct": all_sd,
