@@ -30,7 +30,9 @@ nav:
       - Configuration: configuration.md
       - Commands: commands.md
       - Model reference: model.md
-  - Validation: validation.md
+  - Validation:
+      - Closed forms, calibration and the matrix: validation.md
+      - Brain strain (MPS95) results: strain_results.md
   - Performance: performance.md
   - API:
       - helmetopt: api/index.md
