@@ -10,8 +10,8 @@ Run: ``python benchmarks/bench_strain.py`` (writes benchmarks/out/bench_strain.j
 2. Step: the optimisation step's program (:func:`helmetopt.optimize.loop._merit_fields`,
    value and gradient of the augmented Lagrangian with the metrics as auxiliaries) on the
    default design, with the objective ``{damage = 1}`` and ``{damage = 1, mps95 = 1}``
-   (issue target: <= 1.30). Both report the exact MPS95 among their metrics; the second
-   differentiates the smooth one.
+   (issue target: <= 1.30), with the default constraints (drop certification). Both
+   report the exact MPS95 among their metrics; the second differentiates the smooth one.
 
 Calls are timed warm and interleaved over rounds (best of each round, best round).
 """
@@ -52,8 +52,9 @@ def step_calls():
     config = Config(objective=ObjectiveConfig(terms={"damage": 1.0}), robust=RobustConfig(validation_samples=0))
     problem = build_problem(config)
     trainable, frozen = eqx.partition(problem.design, problem.spec)
-    multipliers, penalty = loop.merit_inputs(np.zeros(0), 1.0)
     batch, design = problem.batch, problem.design
+    count = problem.constraints.count(batch.num_tests, design.num_regions, design.num_locations)
+    multipliers, penalty = loop.merit_inputs(np.zeros(count), 1.0)
     metrics = loop.design_metrics(design, problem.spec, problem.objective, problem.constraints, batch)
     with_mps95 = DesignObjective({"damage": 1.0, "mps95": 1.0}, problem.objective.test_weights)
     with_mps95 = with_mps95.calibrated(metrics, design, batch)

@@ -362,11 +362,10 @@ def test_compare_says_in_words_which_entry_is_lower():
     """The issue's case: a design whose CM is 0.512 against air's 0.532. The percent is
     air's difference from the design in % of the design's value, +3.9 %: air is higher,
     which the table says in words (no bare sign), and the JSON's direction field too."""
-    from helmetopt.cli.compare import _render, difference_percent, direction
+    from helmetopt.cli.compare import MEAN_METRICS, _render, difference_percent, direction
 
     assert [direction(v) for v in (3.9, -0.1, 0.0, None)] == ["higher", "lower", "equal", None]
-    keys = ("combined_metric", "mean_damage", "mean_peak_angular_accel_rad_s2", "mean_peak_angular_velocity_rad_s")
-    keys += ("mean_hic15", "mean_peak_linear_accel_g")
+    keys = ("combined_metric", *MEAN_METRICS)
     design = dict.fromkeys(keys, 1.0) | {"combined_metric": 0.512, "expected_concussions": {"r": 2.0}}
     air = dict.fromkeys(keys, 1.0) | {"combined_metric": 0.532, "expected_concussions": {"r": 1.5}}
     diff = {key: difference_percent(air[key], design[key]) for key in keys}

@@ -430,7 +430,13 @@ def test_objective_terms_and_report_rows_name_a_quantity_alike_and_name_their_so
     assert objective_term_label("hic15", "worst") == "worst HIC15"
     assert objective_term_label("expected_concussions", "mean", "r") == "mean concussion risk per test (r)"
     terms = ["damage", "combined_metric"]
-    score = {"combined_metric": 0.6, "mean_damage": 0.479, "mean_peak_angular_accel_rad_s2": 4e3, "mean_hic15": 60.0}
+    score = {
+        "combined_metric": 0.6,
+        "mean_damage": 0.479,
+        "mean_mps95": 0.25,
+        "mean_peak_angular_accel_rad_s2": 4e3,
+        "mean_hic15": 60.0,
+    }
     score["expected_concussions"] = {"r": 1.0}
     training = {"name": "ExponentialDIRKSolver", "step_s": 5e-5}
     payload = {
