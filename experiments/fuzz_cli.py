@@ -590,7 +590,7 @@ def run() -> dict:
         old = Path.cwd()
         os.chdir(work)
         try:
-            from helmetopt.io.lock import hold_output_folder
+            from helmetopt.cli._lock import hold_output_folder
 
             with hold_output_folder(work / "held"):  # the "folder in use" of output_cases
                 for group, name, kind, payload, refuse, keep in cases(work, rng):

@@ -17,7 +17,7 @@ from helmetopt import InputError
 from helmetopt._atomic import atomic_open, write_text_atomic
 from helmetopt.cli import main
 from helmetopt.cli._common import run_command
-from helmetopt.io.lock import LOCK_NAME, hold_output_folder
+from helmetopt.cli._lock import LOCK_NAME, hold_output_folder
 from helmetopt.optimize.checkpoint import OptimizationInterrupted
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 HOLDER = textwrap.dedent(
     """
     import sys
-    from helmetopt.io.lock import hold_output_folder
+    from helmetopt.cli._lock import hold_output_folder
     with hold_output_folder(sys.argv[1]):
         print("held", flush=True)
         sys.stdin.read()

@@ -200,7 +200,7 @@ def test_two_processes_merge_to_the_single_process_statistics(tmp_path, monkeypa
 
 @pytest.mark.slow
 def test_a_failing_process_stops_the_others_with_one_line(tmp_path):
-    from helmetopt.io.lock import hold_output_folder
+    from helmetopt.cli._lock import hold_output_folder
 
     start = time.perf_counter()
     with hold_output_folder(tmp_path / "out"):  # process 0 cannot take the folder; process 1 would wait for it

@@ -125,7 +125,7 @@ def hold_out(folder, outputs=(), flag: str = "--out"):
     """Hold the output ``folder`` for the rest of the command (:func:`run_command`
     releases it), after checking it and the ``outputs`` it will hold up front; a folder
     in use by another run stops the command with exit 2. Returns the folder's Path."""
-    from ..io.lock import hold_output_folder
+    from ._lock import hold_output_folder
 
     if not _HELD:
         raise RuntimeError("hold_out works inside run_command")
@@ -136,7 +136,7 @@ def plot_folder(folder: str | None, outputs: tuple[str, ...]):
     """The ``--plot DIR`` folder as a Path (None without the flag), checked up front: it
     is, or can be, a folder, and none of the ``outputs`` (PNG names) is a folder. It is
     created when the plots are written."""
-    from ..io.lock import check_output_folder
+    from ._lock import check_output_folder
 
     return None if folder is None else check_output_folder(folder, outputs, "--plot")
 

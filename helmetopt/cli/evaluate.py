@@ -176,10 +176,10 @@ def run(args) -> int:
     import numpy as np
 
     from .._validate import require_choice
-    from ..io.lock import check_output_folder
     from ..scenarios.helmets import HELMET_MASS_KG
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
     from ..solvers import solver_record
+    from ._lock import check_output_folder
 
     matrix = load_test_matrix(args.matrix)
     names = matrix.location_names

@@ -207,7 +207,7 @@ def _run_local_processes(args) -> int:
         )
     if args.design is not None and args.helmet != "liquid":
         fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
-    from ..io.lock import check_output_folder
+    from ._lock import check_output_folder
 
     check_output_folder(args.out, ("sweep_summary.json", "sweep_histograms.png"))
     return run_local_processes(_child_arguments(args), args.processes)
