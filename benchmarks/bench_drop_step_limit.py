@@ -2,7 +2,7 @@
 
 Run: ``python benchmarks/bench_drop_step_limit.py`` (writes
 benchmarks/out/bench_drop_step_limit.json). The problem is the closed-form check's
-(:func:`helmetopt.io.validation.closed_form_config`: rigid head at 5.5/7.4/9.3 m/s, 10
+(:func:`helmetopt.optimize.closed_form_check.closed_form_settings`: rigid head at 5.5/7.4/9.3 m/s, 10
 knots, 256 samples, the reporting tolerances); the timed call is the optimisation step's
 merit value and gradient (:func:`helmetopt.optimize.loop._merit` under
 ``eqx.filter_value_and_grad``), compiled once per step limit and timed warm, the limits
@@ -21,8 +21,8 @@ from _common import best_time_s, write
 
 import helmetopt  # noqa: F401
 import helmetopt.optimize.batches as batches
-from helmetopt.io.validation import closed_form_config
 from helmetopt.optimize import loop
+from helmetopt.optimize.closed_form_check import closed_form_settings
 from helmetopt.optimize.constraints import DesignConstraints
 from helmetopt.optimize.problem import build_problem
 
@@ -31,7 +31,7 @@ ROUNDS = 3
 
 
 def main():
-    problem = build_problem(closed_form_config(knots=10, iterations=1, num_samples=256))
+    problem = build_problem(closed_form_settings(knots=10, iterations=1, num_samples=256))
     trainable, frozen = eqx.partition(problem.design, problem.spec)
     constraints = DesignConstraints()
     multipliers, penalty = loop.merit_inputs(np.zeros(0), 1.0)

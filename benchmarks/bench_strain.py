@@ -22,10 +22,10 @@ import numpy as np
 from _common import best_time_s, machine, write
 
 import helmetopt  # noqa: F401
-from helmetopt.io.config import Config, ObjectiveConfig, RobustConfig
 from helmetopt.optimize import loop
 from helmetopt.optimize.objectives import DesignObjective
 from helmetopt.optimize.problem import build_problem
+from helmetopt.optimize.settings import ObjectiveSettings, RobustSettings, StudySettings
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.matrix import BATCH_SOLVER, MatrixMetrics, evaluate_matrix, load_test_matrix
 
@@ -49,7 +49,8 @@ def forward_calls():
 
 
 def step_calls():
-    config = Config(objective=ObjectiveConfig(terms={"damage": 1.0}), robust=RobustConfig(validation_samples=0))
+    objective, robust = ObjectiveSettings(terms={"damage": 1.0}), RobustSettings(validation_samples=0)
+    config = StudySettings(objective=objective, robust=robust)
     problem = build_problem(config)
     trainable, frozen = eqx.partition(problem.design, problem.spec)
     multipliers, penalty = loop.merit_inputs(np.zeros(0), 1.0)

@@ -21,7 +21,7 @@ import numpy as np
 
 import helmetopt  # noqa: F401  (float64)
 from helmetopt.io.plots import plot_force_stroke, plot_schedule
-from helmetopt.io.validation import STROKE_M, closed_form_config, constant_force_errors
+from helmetopt.optimize.closed_form_check import STROKE_M, closed_form_settings, constant_force_errors
 from helmetopt.optimize.loop import optimize
 from helmetopt.optimize.problem import build_problem
 
@@ -35,7 +35,7 @@ def main() -> None:
     parser.add_argument("--sharpness", type=float, default=200.0)
     parser.add_argument("--learning-rate", type=float, default=0.05)
     args = parser.parse_args()
-    config = closed_form_config(args.knots, args.iterations, args.sharpness, args.learning_rate)
+    config = closed_form_settings(args.knots, args.iterations, args.sharpness, args.learning_rate)
     problem = build_problem(config)
     start = time.perf_counter()
     result = optimize(

@@ -114,7 +114,7 @@ CONFIG_KEYS = {
 
 def implausible_config(config) -> list[tuple[str, str]]:
     """``("[section] key", message)`` for every entry of :data:`CONFIG_KEYS` in
-    ``config`` (a :class:`helmetopt.io.config.Config`) that is not plausible."""
+    ``config`` (a :class:`helmetopt.optimize.settings.StudySettings`) that is not plausible."""
     problems = []
     for (section, key), quantity in CONFIG_KEYS.items():
         value = getattr(getattr(config, section), key)

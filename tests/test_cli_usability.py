@@ -17,7 +17,8 @@ from helmetopt import InputError
 from helmetopt._plausibility import RANGES, implausible, implausible_config
 from helmetopt.cli import _cache, _progress, main
 from helmetopt.cli._common import stdout_to_stderr
-from helmetopt.io.config import Config, load_config
+from helmetopt.io.config import load_config
+from helmetopt.optimize.settings import StudySettings
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -76,7 +77,7 @@ def test_the_defaults_are_plausible_and_a_config_stroke_in_mm_is_not(tmp_path):
     from helmetopt.models.head import HYBRID_III_HEAD_MASS_KG
     from helmetopt.scenarios.pad_drop import DROP_PIECE_AREA_M2
 
-    assert implausible_config(Config()) == []
+    assert implausible_config(StudySettings()) == []
     assert implausible("mass_kg", HYBRID_III_HEAD_MASS_KG) is None
     assert implausible("pad_area_m2", DROP_PIECE_AREA_M2) is None
     path = tmp_path / "mm.toml"

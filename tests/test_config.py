@@ -3,16 +3,18 @@
 import pytest
 
 from helmetopt import InputError
-from helmetopt.io.config import Config, config_from_dict, load_config
+from helmetopt.io.config import config_from_dict, load_config, validate
+from helmetopt.optimize.closed_form_check import closed_form_settings
+from helmetopt.optimize.settings import StudySettings
 
 
 def test_missing_sections_take_the_defaults_and_given_keys_override_them():
     config = config_from_dict({"design": {"num_knots": 6}, "optimizer": {"learning_rate": 0.01}})
     assert config.design.num_knots == 6
     assert config.optimizer.learning_rate == 0.01
-    assert config.design.min_stroke_m == Config().design.min_stroke_m == 0.035
+    assert config.design.min_stroke_m == StudySettings().design.min_stroke_m == 0.035
     assert config.design.max_stroke_m == 0.040
-    assert config.optimizer.adam_iterations == Config().optimizer.adam_iterations
+    assert config.optimizer.adam_iterations == StudySettings().optimizer.adam_iterations
 
 
 def test_fingerprint_changes_with_the_problem_but_not_with_output_options():
@@ -24,6 +26,16 @@ def test_fingerprint_changes_with_the_problem_but_not_with_output_options():
     longer = {"adam_iterations": 200, "lbfgs_iterations": 5, "log_every": 1, "checkpoint_every": 7}
     assert base.fingerprint() == config_from_dict({"optimizer": longer}).fingerprint()
     assert base.fingerprint() != config_from_dict({"optimizer": {"learning_rate": 0.01}}).fingerprint()
+
+
+def test_settings_built_in_python_pass_the_config_checks():
+    """The closed-form check builds its study's settings without a file: they must be
+    settings a config file could give (every value in range, of the parsed types)."""
+    settings = closed_form_settings(knots=10, iterations=600, num_samples=256)
+    assert validate(settings) is settings
+    assert settings.scenario.kind == "drop" and settings.design.min_stroke_m == settings.design.max_stroke_m
+    with pytest.raises(InputError, match=r"\[design\] num_knots must be in 3..64"):
+        validate(closed_form_settings(knots=2, iterations=1))
 
 
 @pytest.mark.parametrize(

@@ -10,14 +10,14 @@ left the force 3-12% uneven. The suite's slowest test (about 1.5 min alone).
 import numpy as np
 import pytest
 
-from helmetopt.io.validation import closed_form_config, constant_force_errors
+from helmetopt.optimize.closed_form_check import closed_form_settings, constant_force_errors
 from helmetopt.optimize.loop import optimize
 from helmetopt.optimize.problem import build_problem
 
 
 @pytest.mark.slow
 def test_optimiser_recovers_the_constant_force_schedule():
-    config = closed_form_config(knots=10, iterations=600, num_samples=256)
+    config = closed_form_settings(knots=10, iterations=600, num_samples=256)
     problem = build_problem(config)
     start = constant_force_errors(problem.design, problem.batch)
     assert min(start["peak_ratio"]) > 5  # the near-constant start is far from the optimum

@@ -218,7 +218,7 @@ def test_a_batch_declares_the_metrics_it_evaluates(kind):
 
     config = config_from_dict({"scenario": {"kind": kind, "head": "rigid"}} if kind == "drop" else {})
     batch = build_batch(config)
-    design = initial_design(config, batch, design_head_mass_kg(config.scenario))
+    design = initial_design(config.design, batch, design_head_mass_kg(config.scenario))
     shapes = eqx.filter_eval_shape(batch.evaluate, design.pads(batch.location_index))
     assert sorted(shapes) == sorted(batch.metric_names)
     assert all(leaf.shape == (batch.num_tests,) for leaf in jax.tree.leaves(shapes))

@@ -62,9 +62,9 @@ def test_a_stroke_point_holds_the_stroke_at_its_value():
     """``--x stroke``: both stroke bounds and the start at the point's value, the objective
     the y term alone, and no held-out set."""
     from helmetopt.io.config import config_from_dict
-    from helmetopt.optimize.pareto import point_config
+    from helmetopt.optimize.pareto import point_settings
 
-    config = point_config(
+    config = point_settings(
         config_from_dict({"scenario": {"kind": "drop", "head": "rigid"}}), "stroke", 0.0375, "peak_force"
     )
     design = config.design

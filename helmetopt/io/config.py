@@ -1,14 +1,15 @@
-"""TOML configuration of ``helmetopt optimize``: every option, its default, and checks.
+"""TOML configuration of ``helmetopt optimize``: parsing and checking only.
 
 Sections ``[scenario]``, ``[design]``, ``[objective]``, ``[constraints]``, ``[robust]``,
-``[optimizer]``, ``[output]``; a missing key takes the default below. Any bad entry (unknown key, wrong type, D_min >
-D_max, non-positive area, unknown objective) raises a one-line
-:class:`~helmetopt._validate.InputError` that names the key.
+``[optimizer]``, ``[output]``, each parsed into the settings type of the layer that reads
+it (:class:`~helmetopt.scenarios.settings.ScenarioSettings`, the others in
+:mod:`helmetopt.optimize.settings`, which gives every key's meaning and default), together a
+:class:`~helmetopt.optimize.settings.StudySettings`; a missing key takes the default. Any
+bad entry (unknown key, wrong type, D_min > D_max, non-positive area, unknown objective)
+raises a one-line :class:`~helmetopt._validate.InputError` that names the key.
 """
 
 import dataclasses
-import hashlib
-import json
 import math
 import tomllib
 import typing
@@ -16,23 +17,12 @@ from pathlib import Path
 
 from .._plausibility import implausible_config
 from .._validate import InputError
-from ..constants import PAPER_SPEEDS_M_S
 from ..metrics.risk import RISK_FUNCTIONS
-from ..models.head import HEADS, HYBRID_III_HEAD_MASS_KG
-from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
-from ..optimize.constraints import DesignConstraints
-from ..optimize.loop import OptimizerSettings
-from ..optimize.objectives import AGGREGATIONS, TERMS, AbstractAggregation, Exposure
+from ..models.head import HEADS
+from ..optimize.objectives import AGGREGATIONS, TERMS, Exposure
 from ..optimize.parameters import TRAINABLE_GROUPS
-from ..optimize.problem import scenario_head
-from ..scenarios.certification import (
-    CERTIFICATION_HEADS,
-    CERTIFICATION_SPEEDS_M_S,
-    SEVERITY_INDEX_LIMIT,
-    DropCertification,
-)
-from ..scenarios.drop import TRAINING_DROP_SETTINGS
-from ..scenarios.sampling import ImpactDistribution
+from ..optimize.settings import DesignSettings, StudySettings
+from ..scenarios.settings import ScenarioSettings
 
 SCENARIOS = ("drop", "matrix")
 SCENARIO_KEYS = {
@@ -52,210 +42,6 @@ MATRIX_ONLY = {"robust": None, "objective": ("risk_function",), "constraints": C
 """Keys only the matrix scenario reads, by section (None: the whole section)."""
 INITIAL_SCHEDULES = ("near_constant", "closed_form")
 
-
-@dataclasses.dataclass(frozen=True)
-class ScenarioConfig:
-    """Which impacts score the design. ``matrix``: the 24-test NFL linear-impactor
-    matrix (8 locations x 3 speeds, THIM head), or the test-matrix file ``matrix``
-    names (the layout of ``helmetopt/data/nfl_test_matrix.toml``; a relative path is
-    taken from the config file's folder; ``optimize --matrix`` sets it). ``drop``:
-    ``head`` (of ``rigid_mass_kg`` when rigid) at each speed [m/s] onto the pad backed by
-    a rigid wall; ``num_samples``, ``rtol``, ``atol`` go to its solver;
-    ``peak_sharpness`` is the smooth peak force's sharpness. A key of the other kind is
-    refused (:data:`SCENARIO_KEYS`): the matrix's speeds are its file's."""
-
-    kind: str = "matrix"
-    matrix: str = ""
-    head: str = "thim-ap"
-    rigid_mass_kg: float = HYBRID_III_HEAD_MASS_KG
-    speeds_m_s: tuple[float, ...] = PAPER_SPEEDS_M_S
-    num_samples: int = TRAINING_DROP_SETTINGS.num_samples
-    rtol: float = TRAINING_DROP_SETTINGS.rtol
-    atol: float = TRAINING_DROP_SETTINGS.atol
-    peak_sharpness: float = 200.0
-
-
-@dataclasses.dataclass(frozen=True)
-class DesignConfig:
-    """The starting design and its bounds.
-
-    ``near_constant``: areas ``A_0 exp(-taper s/D)`` on the knots, with ``A_0`` (or
-    ``initial_area_m2``) the constant area that stops a rigid head of the scenario's mass
-    at ``initial_stop_fraction`` of the stroke, and the last knot at
-    ``floor_fraction * A_0``. ``closed_form``: paper eq. 7 sampled at the knots.
-    ``per_region``: one schedule and k_h per location instead of one for the helmet.
-    ``train``: the parameter groups the optimiser may change.
-    ``init``: a design file (``design.json`` of an earlier run, or any file
-    :func:`helmetopt.io.design.read_design` reads) to start from instead; its knots,
-    regions, k_h, areas and strokes replace ``num_knots``, ``initial``,
-    ``initial_area_m2``, ``initial_stop_fraction``, ``taper``, ``floor_fraction``,
-    ``hydraulic_constant_N_s2_m2``, ``initial_stroke_m`` and ``per_region``, and its
-    strokes must lie inside the bounds. ``helmetopt optimize --init FILE`` sets it.
-    """
-
-    num_knots: int = 8
-    initial: str = "closed_form"
-    initial_area_m2: float = 0.0
-    initial_stop_fraction: float = 0.8
-    taper: float = 1.0
-    floor_fraction: float = 0.02
-    hydraulic_constant_N_s2_m2: float = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
-    min_stroke_m: float = 0.035
-    max_stroke_m: float = 0.040
-    initial_stroke_m: float = 0.0
-    per_region: bool = False
-    train: tuple[str, ...] = ("schedule", "area_scale", "stroke")
-    init: str = ""
-
-
-DEFAULT_OBJECTIVE_TERMS = {"expected_concussions": 1.0, "damage": 4.0, "combined_metric": 1.0, "hic15": 1.0}
-"""The main job's objective, a product decision (README, *The default objective*):
-expected concussions (Rowson 2012, rotational acceleration), mean DAMAGE (the NFL's
-strain predictor), the paper's Combined Metric and mean HIC15, each scaled by its
-closed-form value. DAMAGE weighs 4 because it is the hardest headline measure to move;
-HIC15 is there because without it the rotational terms buy their gains with a little
-HIC15, and the HIC15 risk function would rise above the closed form's (docs/model.md
-section 14 gives the measured trade-offs)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class ObjectiveConfig:
-    """``terms``: objective name -> weight. ``aggregate``: mean, worst (smooth max with
-    ``worst_case_sharpness``) or exposure (mean weighted by ``location_weights`` [one per
-    location] times ``speed_weights`` [one per distinct speed, increasing]).
-    ``risk_function``: the risk curve of ``expected_concussions`` (matrix only)."""
-
-    terms: dict = dataclasses.field(default_factory=lambda: dict(DEFAULT_OBJECTIVE_TERMS))
-    aggregate: str = "mean"
-    risk_function: str = "rowson2012_rotational"
-    worst_case_sharpness: float = 50.0
-    location_weights: tuple[float, ...] = ()
-    speed_weights: tuple[float, ...] = ()
-
-    def aggregation(self) -> AbstractAggregation:
-        """The aggregation ``aggregate`` names, with this section's options (the one
-        place the name is parsed)."""
-        return AGGREGATIONS[self.aggregate].from_config(self)
-
-
-@dataclasses.dataclass(frozen=True)
-class ConstraintsConfig:
-    """Limits on the design; 0 switches one off. ``hic15_max``: HIC15 ceiling on every
-    training impact; ``peak_force_max_N``: ceiling on the peak force on the head [N];
-    ``min_orifice_area_mm2``: smallest orifice area a machinist can make [mm^2], on
-    every region's schedule; ``mps95_max``: ceiling on the brain strain MPS95 of every
-    training impact (the KTH-trained network; matrix only); drop certification (matrix
-    only, on by default; :mod:`helmetopt.scenarios.certification`): every location's
-    damper dropped on by each of ``certification_heads`` at each of
-    ``certification_speeds_m_s`` must keep its Gadd Severity Index within
-    ``certification_severity_index_max`` and, if > 0, its peak acceleration within
-    ``certification_peak_accel_max_g`` [g] (both 0: certification off);
-    ``solver_margin``: how far inside the ceilings training keeps them (relative), to
-    cover the optimiser's solver against the reporting one
-    (:mod:`helmetopt.optimize.constraints`). The stroke bounds are ``[design]
-    min_stroke_m`` and ``max_stroke_m``."""
-
-    hic15_max: float = 0.0
-    peak_force_max_N: float = 0.0
-    min_orifice_area_mm2: float = 0.0
-    mps95_max: float = 0.0
-    certification_severity_index_max: float = SEVERITY_INDEX_LIMIT
-    certification_peak_accel_max_g: float = 0.0
-    certification_heads: tuple[str, ...] = CERTIFICATION_HEADS
-    certification_speeds_m_s: tuple[float, ...] = CERTIFICATION_SPEEDS_M_S
-    solver_margin: float = DesignConstraints.solver_margin
-
-    def certification(self, scenario_kind: str) -> DropCertification | None:
-        """The drop-certification protocol these keys give (the matrix scenario only: a
-        drop study is a certification drop already)."""
-        if scenario_kind != "matrix" or not (
-            self.certification_severity_index_max or self.certification_peak_accel_max_g
-        ):
-            return None
-        return DropCertification.standard(
-            self.certification_heads,
-            self.certification_speeds_m_s,
-            severity_index_limit=self.certification_severity_index_max or None,
-            peak_accel_limit_g=self.certification_peak_accel_max_g or None,
-        )
-
-    def build(self, scenario_kind: str = "matrix") -> DesignConstraints:
-        return DesignConstraints(
-            hic15_ceiling=self.hic15_max or None,
-            peak_force_ceiling_N=self.peak_force_max_N or None,
-            min_orifice_area_m2=self.min_orifice_area_mm2 * 1e-6 or None,
-            mps95_ceiling=self.mps95_max or None,
-            certification=self.certification(scenario_kind),
-            solver_margin=self.solver_margin,
-        )
-
-
-_DISTRIBUTION = ImpactDistribution()
-
-
-@dataclasses.dataclass(frozen=True)
-class RobustConfig:
-    """Impacts beyond the 24 tests (matrix scenario only). ``samples`` random impacts,
-    drawn with ``seed`` from the sweep's distribution (log-normal speed with
-    ``median_speed_m_s`` and ``log_speed_sd``, truncated to ``[min_speed_m_s,
-    max_speed_m_s]``; locations uniform; :mod:`helmetopt.scenarios.sampling`), join the
-    training set (0: train on the 24 tests only). ``validation_samples`` impacts drawn
-    with ``validation_seed`` (another seed, so none is a training impact) score the
-    optimised and the closed-form designs after the run (0: no validation; a drop
-    study has none)."""
-
-    samples: int = 0
-    seed: int = 1
-    validation_samples: int = 1200
-    validation_seed: int = 2
-    median_speed_m_s: float = _DISTRIBUTION.median_speed_m_s
-    log_speed_sd: float = _DISTRIBUTION.log_speed_sd
-    min_speed_m_s: float = _DISTRIBUTION.min_speed_m_s
-    max_speed_m_s: float = _DISTRIBUTION.max_speed_m_s
-
-    def distribution(self) -> ImpactDistribution:
-        return ImpactDistribution(self.median_speed_m_s, self.log_speed_sd, self.min_speed_m_s, self.max_speed_m_s)
-
-
-@dataclasses.dataclass(frozen=True)
-class OutputConfig:
-    """``checkpoint``: save and resume ``checkpoint.npz`` in the output directory;
-    ``plots``: write the PNG figures."""
-
-    checkpoint: bool = True
-    plots: bool = True
-
-
-@dataclasses.dataclass(frozen=True)
-class Config:
-    scenario: ScenarioConfig = ScenarioConfig()
-    design: DesignConfig = DesignConfig()
-    objective: ObjectiveConfig = ObjectiveConfig()
-    constraints: ConstraintsConfig = ConstraintsConfig()
-    robust: RobustConfig = RobustConfig()
-    optimizer: OptimizerSettings = OptimizerSettings()
-    output: OutputConfig = OutputConfig()
-
-    def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-    def fingerprint(self) -> str:
-        """Hash of everything that changes the path of the optimisation: not the output
-        options, and not the iteration counts or the log and checkpoint periods
-        (:data:`RESUMABLE_KEYS`), so that a checkpoint can be resumed with more
-        iterations (see :mod:`helmetopt.optimize.loop`)."""
-        relevant = {k: v for k, v in self.as_dict().items() if k != "output"}
-        relevant["optimizer"] = {k: v for k, v in relevant["optimizer"].items() if k not in RESUMABLE_KEYS}
-        # The starting design's and the test matrix's contents, not only their file names.
-        for key, path in (("init_sha256", self.design.init), ("matrix_sha256", self.scenario.matrix)):
-            if path:
-                try:
-                    relevant[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
-                except OSError:
-                    relevant[key] = None
-        return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
-
-
 MAX_KNOTS = 64
 """Most knots of an orifice schedule: far more than a smooth monotone schedule needs,
 and each adds a trained parameter per region."""
@@ -263,10 +49,6 @@ MAX_SAMPLES = 100_000
 """Most output samples of an adaptive drop (memory grows with them)."""
 MAX_ITERATIONS = 10**7
 """Most optimiser iterations (days of compute at the default problem size)."""
-
-RESUMABLE_KEYS = ("adam_iterations", "lbfgs_iterations", "log_every", "checkpoint_every")
-"""``[optimizer]`` keys that a resumed run may change: they say how far to run and how
-often to report, not where the run goes."""
 
 
 def _coerce(key: str, value, kind):
@@ -277,10 +59,10 @@ def _coerce(key: str, value, kind):
             raise InputError(f"config {key} must be a list, got {value!r}")
         item = typing.get_args(kind)[0]
         return tuple(_coerce(f"{key}[{i}]", v, item) for i, v in enumerate(value))
-    if kind is dict:
+    if origin is dict:
         if not isinstance(value, dict):
             raise InputError(f"config {key} must be a table, e.g. {{name = 1.0}}, got {value!r}")
-        return {name: _coerce(f"{key}.{name}", weight, float) for name, weight in value.items()}
+        return {name: _coerce(f"{key}.{name}", weight, typing.get_args(kind)[1]) for name, weight in value.items()}
     if kind is bool:
         if not isinstance(value, bool):
             raise InputError(f"config {key} must be true or false, got {value!r}")
@@ -318,7 +100,7 @@ def _choice(key: str, value, allowed) -> None:
     _require(value in allowed, key, f"is {value!r}; choose one of: {', '.join(allowed)}")
 
 
-def validate(config: Config) -> Config:
+def validate(config: StudySettings) -> StudySettings:
     """Check ranges and choices; return ``config`` unchanged if all is well."""
     s, d, o, p = config.scenario, config.design, config.objective, config.optimizer
     _choice("[scenario] kind", s.kind, SCENARIOS)
@@ -463,25 +245,19 @@ def validate(config: Config) -> Config:
     return config
 
 
-def design_energy_force_N(scenario, design) -> float:
+def design_energy_force_N(scenario: ScenarioSettings, design: DesignSettings) -> float:
     """The least peak force [N] that stops the drop scenario's head from its fastest
     speed within the largest stroke: ``m v^2 / (2 D_max)``, met only by a constant force."""
-    mass = float(scenario_head(scenario).total_mass_kg)
+    mass = float(scenario.head_model().total_mass_kg)
     return mass * max(scenario.speeds_m_s) ** 2 / (2 * design.max_stroke_m)
 
 
-SECTIONS = {
-    "scenario": ScenarioConfig,
-    "design": DesignConfig,
-    "objective": ObjectiveConfig,
-    "constraints": ConstraintsConfig,
-    "robust": RobustConfig,
-    "optimizer": OptimizerSettings,
-    "output": OutputConfig,
-}
+SECTIONS = typing.get_type_hints(StudySettings)
+"""Section name -> the settings type it is parsed into: the fields of
+:class:`~helmetopt.optimize.settings.StudySettings`, in their order."""
 
 
-def refuse_inapplicable(table: dict, config: Config) -> None:
+def refuse_inapplicable(table: dict, config: StudySettings) -> None:
     """:class:`InputError` on the first key given in ``table`` (a parsed TOML table) that
     ``config``'s scenario does not read, naming the key, the kind and the keys that
     apply: a key the run would ignore is refused, never ignored."""
@@ -510,13 +286,13 @@ def refuse_inapplicable(table: dict, config: Config) -> None:
                     )
 
 
-def config_from_dict(table: dict, folder: Path | None = None) -> Config:
-    """A validated :class:`Config` from a parsed TOML table (missing keys: defaults);
+def config_from_dict(table: dict, folder: Path | None = None) -> StudySettings:
+    """Validated :class:`StudySettings` from a parsed TOML table (missing keys: defaults);
     ``[scenario] matrix``, when relative, is taken from ``folder`` (the config file's)."""
     for name in table:
         if name not in SECTIONS:
             raise InputError(f"unknown config section [{name}]; allowed: {', '.join(SECTIONS)}")
-    defaults = Config()
+    defaults = StudySettings()
     sections = {
         name: dataclasses.replace(getattr(defaults, name), **_section_values(cls, name, table.get(name, {})))
         for name, cls in SECTIONS.items()
@@ -524,15 +300,15 @@ def config_from_dict(table: dict, folder: Path | None = None) -> Config:
     matrix = sections["scenario"].matrix
     if matrix and folder is not None and not Path(matrix).is_absolute():
         sections["scenario"] = dataclasses.replace(sections["scenario"], matrix=str(folder / matrix))
-    config = validate(Config(**sections))
+    config = validate(StudySettings(**sections))
     refuse_inapplicable(table, config)
     return config
 
 
-def load_config(path: Path | None) -> Config:
-    """The configuration in the TOML file at ``path``, or the built-in default."""
+def load_config(path: Path | None) -> StudySettings:
+    """The settings in the TOML file at ``path``, or the built-in default."""
     if path is None:
-        return validate(Config())
+        return validate(StudySettings())
     try:
         table = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:

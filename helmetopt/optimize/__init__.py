@@ -15,6 +15,14 @@ from .ocp import ForceOCP, ImpactCase, OCPSolution, paper_cases
 from .ocp_variants import FORMULATIONS, OBJECTIVES, Delta, Elastic, Paper, WellPosed
 from .parameters import DamperDesign, trainable_filter
 from .problem import DesignProblem, build_problem
+from .settings import (
+    ConstraintSettings,
+    DesignSettings,
+    ObjectiveSettings,
+    OutputSettings,
+    RobustSettings,
+    StudySettings,
+)
 from .zoh import (
     EnergyPartition,
     constant_force_N,

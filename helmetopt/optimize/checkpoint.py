@@ -12,11 +12,13 @@ import dataclasses
 import json
 import math
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 from .._atomic import atomic_open
 from .._errors import OptimizationInterrupted  # noqa: F401  (raised by the loop)
@@ -54,9 +56,10 @@ def save_checkpoint(path: Path, state, fingerprint: str) -> None:
         )
 
 
-def load_checkpoint(path: Path, template, settings, fingerprint: str):
+def load_checkpoint(path: Path, template, optimizer: Callable[[str], optax.GradientTransformation], fingerprint: str):
     """The loop state saved in ``path``, shaped like ``template`` (a fresh state of the
-    same configuration; its phase's optimiser state is rebuilt when they differ)."""
+    same configuration; its phase's optimiser state is rebuilt, with ``optimizer(phase)``,
+    when they differ)."""
     try:
         with np.load(path, allow_pickle=False) as data:
             header = json.loads(str(data["header"]))
@@ -74,7 +77,7 @@ def load_checkpoint(path: Path, template, settings, fingerprint: str):
         raise InputError(f"checkpoint {path} belongs to another configuration; delete it or use another --out")
     _check_header(path, header)
     if header["phase"] != template.phase:
-        opt_state = settings.optimizer(header["phase"]).init(template.trainable)
+        opt_state = optimizer(header["phase"]).init(template.trainable)
         template = dataclasses.replace(template, phase=header["phase"], opt_state=opt_state)
     leaves, treedef = jax.tree.flatten(_arrays(template))
     if len(leaves) != len(stored) or any(np.shape(a) != b.shape for a, b in zip(leaves, stored)):

@@ -285,7 +285,7 @@ def _converged(history: list[dict], phase: str, settings: OptimizerSettings) -> 
     return abs(old - new) <= settings.tolerance * abs(new)
 
 
-def _initial_state(design, spec, settings, num_constraints: int) -> LoopState:
+def _initial_state(design, spec, settings: OptimizerSettings, num_constraints: int) -> LoopState:
     trainable, _ = eqx.partition(design, spec)
     phase = "adam" if settings.adam_iterations > 0 else "lbfgs"
     opt_state = settings.optimizer(phase).init(trainable)
@@ -373,7 +373,7 @@ def _with_updated_multipliers(
     )
 
 
-def _iterate(state, frozen, objective, constraints, batch, optimizer, settings, start) -> LoopState:
+def _iterate(state, frozen, objective, constraints, batch, optimizer, settings: OptimizerSettings, start) -> LoopState:
     """One optimisation step, returned as a new state: one assignment by the caller
     commits the iteration, so a Ctrl-C finds the state before it or after it, never
     half of it, and saves that."""
@@ -455,7 +455,7 @@ def optimize(
     at the end; an existing checkpoint with the same ``fingerprint`` is resumed, and
     extended if ``settings`` asks for more iterations than it has run (see the module
     docstring for the learning-rate schedule of the extra ones). The fingerprint should
-    leave out the iteration counts (:meth:`helmetopt.io.config.Config.fingerprint`).
+    leave out the iteration counts (:meth:`helmetopt.optimize.settings.StudySettings.fingerprint`).
     Ctrl-C saves the checkpoint of the last completed iteration and raises
     :class:`~helmetopt.optimize.checkpoint.OptimizationInterrupted`.
     """
@@ -463,7 +463,9 @@ def optimize(
     count = constraints.count(batch.num_tests, design.num_regions, design.num_locations)
     state = _initial_state(design, spec, settings, count)
     if checkpoint is not None and checkpoint.exists():
-        state = _check_extension(load_checkpoint(checkpoint, state, settings, fingerprint), settings, checkpoint)
+        state = _check_extension(
+            load_checkpoint(checkpoint, state, settings.optimizer, fingerprint), settings, checkpoint
+        )
         extra = settings.iterations(state.phase) - state.iteration
         progress(
             f"resumed from {checkpoint} at {state.phase} iteration {state.iteration}"

@@ -68,8 +68,11 @@ class AbstractAggregation(eqx.Module):
     name: ClassVar[str]
 
     @classmethod
-    def from_config(cls, objective_config) -> "AbstractAggregation":
-        """This aggregation with the options an ``[objective]`` section gives it."""
+    def from_options(
+        cls, *, worst_case_sharpness: float, location_weights: tuple[float, ...], speed_weights: tuple[float, ...]
+    ) -> "AbstractAggregation":
+        """This aggregation with the options of the ``[objective]`` settings
+        (:class:`~helmetopt.optimize.settings.ObjectiveSettings`) it reads."""
         return cls()
 
     def test_weights(self, batch: AbstractImpactBatch) -> np.ndarray:
@@ -102,8 +105,8 @@ class Worst(AbstractAggregation):
     sharpness: float = eqx.field(static=True, default=50.0)
 
     @classmethod
-    def from_config(cls, objective_config):
-        return cls(float(objective_config.worst_case_sharpness))
+    def from_options(cls, *, worst_case_sharpness, **unused):
+        return cls(float(worst_case_sharpness))
 
     def __call__(self, values, test_weights):
         return jnp.stack([smooth_max(row, self.sharpness) for row in values])
@@ -119,8 +122,8 @@ class Exposure(AbstractAggregation):
     speed_weights: tuple[float, ...] = eqx.field(static=True, default=())
 
     @classmethod
-    def from_config(cls, objective_config):
-        return cls(tuple(objective_config.location_weights), tuple(objective_config.speed_weights))
+    def from_options(cls, *, location_weights, speed_weights, **unused):
+        return cls(tuple(location_weights), tuple(speed_weights))
 
     def test_weights(self, batch):
         speeds = np.unique(np.asarray(batch.speed_m_s))

@@ -21,6 +21,7 @@ import numpy as np
 
 from .._validate import InputError, require_choice
 from .objectives import DESIGN_TERMS, TERM_METRICS, TERMS
+from .settings import StudySettings
 from .study import DesignStudy, run_study
 
 PARETO_X = ("stroke", "hic15", "peak_force")
@@ -44,8 +45,8 @@ def exact_metric(term: str) -> str:
     return TERM_METRICS[term].removeprefix("smooth_")
 
 
-def point_config(config, x: str, value: float, y: str):
-    """``config`` minimising ``y`` alone with ``x`` at ``value``, and no held-out set
+def point_settings(settings: StudySettings, x: str, value: float, y: str) -> StudySettings:
+    """``settings`` minimising ``y`` alone with ``x`` at ``value``, and no held-out set
     (a front's points are compared on the training impacts)."""
     require_choice("pareto x", x, PARETO_X)
     require_choice("pareto y", y, PARETO_Y)
@@ -53,16 +54,16 @@ def point_config(config, x: str, value: float, y: str):
         raise InputError(f"pareto --y {y} needs --x hic15 or peak_force: with the stroke held fixed it cannot move")
     if not np.isfinite(value) or value <= 0:
         raise InputError(f"pareto {x} value must be a finite number > 0 {X_UNITS[x]}, got {value}")
-    objective = dataclasses.replace(config.objective, terms={y: 1.0})
-    robust = dataclasses.replace(config.robust, validation_samples=0)
+    objective = dataclasses.replace(settings.objective, terms={y: 1.0})
+    robust = dataclasses.replace(settings.robust, validation_samples=0)
     changes = {"objective": objective, "robust": robust}
     if x == "stroke":
         changes["design"] = dataclasses.replace(
-            config.design, min_stroke_m=value, max_stroke_m=value, initial_stroke_m=value
+            settings.design, min_stroke_m=value, max_stroke_m=value, initial_stroke_m=value
         )
     else:
-        changes["constraints"] = dataclasses.replace(config.constraints, **{_CEILING_KEYS[x]: value})
-    return dataclasses.replace(config, **changes)
+        changes["constraints"] = dataclasses.replace(settings.constraints, **{_CEILING_KEYS[x]: value})
+    return dataclasses.replace(settings, **changes)
 
 
 def _rebounded(start: Callable | None) -> Callable | None:
@@ -144,7 +145,7 @@ def non_dominated(points: list[dict]) -> list[bool]:
 
 
 def pareto_front(
-    config,
+    settings: StudySettings,
     x: str,
     y: str,
     values: list[float],
@@ -160,7 +161,7 @@ def pareto_front(
     for i, value in enumerate(values):
         progress(f"pareto point {i + 1}/{len(values)}: {x} = {value:g} {X_UNITS[x]}".rstrip())
         begin = _warm_start(previous) if previous is not None else _rebounded(start)
-        study = run_study(point_config(config, x, value, y), begin, None, progress)
+        study = run_study(point_settings(settings, x, value, y), begin, None, progress)
         points.append(pareto_point(study, x, value, y))
         studies.append(study)
         previous = study

@@ -1,4 +1,4 @@
-"""From a configuration to a design problem: batch, starting design, trainable subset,
+"""From a study's settings to a design problem: batch, starting design, trainable subset,
 calibrated objective, constraints, and the closed-form design to compare against."""
 
 import dataclasses
@@ -7,15 +7,17 @@ from collections.abc import Callable
 import numpy as np
 
 from .._validate import InputError
-from ..models.head import HYBRID_III_HEAD_MASS_KG, build_head
+from ..models.head import HYBRID_III_HEAD_MASS_KG
 from ..models.pads.orifice import ConstantForceOrifice, default_knot_fractions, sampled_area_m2
 from ..scenarios.matrix import load_test_matrix
 from ..scenarios.sampling import with_random_impacts
+from ..scenarios.settings import ScenarioSettings
 from .batches import AbstractImpactBatch, DropBatch, MatrixBatch
 from .constraints import DesignConstraints
 from .loop import design_metrics
 from .objectives import DesignObjective
 from .parameters import DamperDesign, trainable_filter
+from .settings import DesignSettings, StudySettings
 
 STOP_SPEED_RATIO = 1.0e-3
 """The drop scenario ends the impact at this fraction of v0 (DropImpact's default)."""
@@ -34,57 +36,55 @@ class DesignProblem:
     closed_form: DamperDesign
 
 
-def scenario_head(scenario):
-    """The head model a ``[scenario]`` section names (its mass for the rigid head)."""
-    return build_head(scenario.head, scenario.rigid_mass_kg if scenario.head == "rigid" else None)
-
-
-def build_batch(config) -> AbstractImpactBatch:
+def build_batch(settings: StudySettings) -> AbstractImpactBatch:
     """The drop batch, or the test matrix (the built-in 24 tests, or the file ``[scenario]
     matrix`` names; followed by ``[robust] samples`` random impacts) the ``[scenario]``
     section names."""
-    s, r = config.scenario, config.robust
+    s, r = settings.scenario, settings.robust
     if s.kind == "matrix":
         matrix = load_test_matrix(s.matrix or None)
         if r.samples:
             matrix = with_random_impacts(matrix, r.samples, r.seed, r.distribution())
-        return MatrixBatch(matrix, config.objective.risk_function)
-    return DropBatch(scenario_head(s), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
+        return MatrixBatch(matrix, settings.objective.risk_function)
+    return DropBatch(s.head_model(), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
 
 
-def design_head_mass_kg(scenario) -> float:
+def design_head_mass_kg(scenario: ScenarioSettings) -> float:
     """Mass [kg] the starting schedules are sized for: the drop head, or the Hybrid III
     head on the matrix (as the paper's liquid helmet)."""
-    return float(scenario_head(scenario).total_mass_kg) if scenario.kind == "drop" else HYBRID_III_HEAD_MASS_KG
+    return float(scenario.head_model().total_mass_kg) if scenario.kind == "drop" else HYBRID_III_HEAD_MASS_KG
 
 
-def near_constant_areas(design_config, head_mass_kg: float, stroke_m: float, fractions: np.ndarray) -> np.ndarray:
+def near_constant_areas(
+    design_settings: DesignSettings, head_mass_kg: float, stroke_m: float, fractions: np.ndarray
+) -> np.ndarray:
     """Knot areas [m^2] ``A_0 exp(-taper s/D)`` with a floor at the last knot.
 
     A constant area A stops a rigid mass M at ``s = M A^2 ln(1/r) / k_h`` (velocity ratio
     r; docs/model.md section 3: ``v/v0 = exp(-(k_h/M) s / A^2)``); ``A_0`` puts that stop at
     ``initial_stop_fraction`` of the stroke unless ``initial_area_m2`` is given.
     """
-    k_h = design_config.hydraulic_constant_N_s2_m2
-    stop = design_config.initial_stop_fraction * stroke_m
-    full = design_config.initial_area_m2 or np.sqrt(k_h * stop / (head_mass_kg * np.log(1 / STOP_SPEED_RATIO)))
-    areas = full * np.exp(-design_config.taper * fractions)
-    areas[-1] = design_config.floor_fraction * full
+    k_h = design_settings.hydraulic_constant_N_s2_m2
+    stop = design_settings.initial_stop_fraction * stroke_m
+    full = design_settings.initial_area_m2 or np.sqrt(k_h * stop / (head_mass_kg * np.log(1 / STOP_SPEED_RATIO)))
+    areas = full * np.exp(-design_settings.taper * fractions)
+    areas[-1] = design_settings.floor_fraction * full
     return areas
 
 
-def closed_form_areas(design_config, head_mass_kg: float, stroke_m: float, fractions: np.ndarray) -> np.ndarray:
+def closed_form_areas(
+    design_settings: DesignSettings, head_mass_kg: float, stroke_m: float, fractions: np.ndarray
+) -> np.ndarray:
     """Paper eq. 7 (constant force on a rigid head of this mass) sampled at the knots."""
-    orifice = ConstantForceOrifice.for_head(head_mass_kg, design_config.hydraulic_constant_N_s2_m2, stroke_m)
+    orifice = ConstantForceOrifice.for_head(head_mass_kg, design_settings.hydraulic_constant_N_s2_m2, stroke_m)
     return np.asarray(sampled_area_m2(orifice, np.asarray(fractions) * stroke_m, stroke_m))
 
 
 INITIAL_AREAS = {"near_constant": near_constant_areas, "closed_form": closed_form_areas}
 
 
-def initial_design(config, batch: AbstractImpactBatch, head_mass_kg: float) -> DamperDesign:
-    """The configured starting design (``[design] initial``)."""
-    d = config.design
+def initial_design(d: DesignSettings, batch: AbstractImpactBatch, head_mass_kg: float) -> DamperDesign:
+    """The starting design the ``[design]`` settings ``d`` describe (``initial``)."""
     num_locations = len(batch.location_names)
     stroke = d.initial_stroke_m or 0.5 * (d.min_stroke_m + d.max_stroke_m)
     fractions = default_knot_fractions(d.num_knots)
@@ -102,16 +102,16 @@ def initial_design(config, batch: AbstractImpactBatch, head_mass_kg: float) -> D
 
 
 def build_problem(
-    config, start: Callable[[tuple[str, ...], tuple[float, float]], DamperDesign] | None = None
+    settings: StudySettings, start: Callable[[tuple[str, ...], tuple[float, float]], DamperDesign] | None = None
 ) -> DesignProblem:
     """Batch, starting design, trainable filter and initial-value-scaled objective.
 
     ``start(location_names, stroke_bounds_m)`` gives the starting design instead of the
-    configured one; it is required when the config names a design file (``[design]
+    configured one; it is required when the settings name a design file (``[design]
     init``): ``start = read_design(path).starting_design`` (:mod:`helmetopt.io.design`).
     """
-    batch = build_batch(config)
-    d = config.design
+    batch = build_batch(settings)
+    d = settings.design
     if start is not None:
         design = start(batch.location_names, (d.min_stroke_m, d.max_stroke_m))
     elif d.init:
@@ -120,20 +120,18 @@ def build_problem(
             "start=helmetopt.io.design.read_design(path).starting_design to build_problem"
         )
     else:
-        design = initial_design(config, batch, design_head_mass_kg(config.scenario))
-    spec = trainable_filter(design, config.design.train)
-    o = config.objective
-    aggregation = config.objective.aggregation()
+        design = initial_design(d, batch, design_head_mass_kg(settings.scenario))
+    spec = trainable_filter(design, d.train)
+    o = settings.objective
+    aggregation = o.aggregation()
     objective = DesignObjective(o.terms, aggregation.test_weights(batch), aggregation)
     objective.require_computable(batch)  # before the slow trace below
-    constraints = config.constraints.build(config.scenario.kind)
+    constraints = settings.constraints.build(settings.scenario.kind)
     constraints.require_computable(batch.metric_names)
     # The optimisation step's own compiled evaluation, so that calibrating compiles
     # nothing the first iteration does not reuse.
     objective = objective.calibrated(design_metrics(design, spec, objective, constraints, batch), design, batch)
     closed_form = initial_design(
-        dataclasses.replace(config, design=dataclasses.replace(d, initial="closed_form", per_region=False)),
-        batch,
-        design_head_mass_kg(config.scenario),
+        dataclasses.replace(d, initial="closed_form", per_region=False), batch, design_head_mass_kg(settings.scenario)
     )
     return DesignProblem(batch, design, spec, objective, constraints, closed_form)

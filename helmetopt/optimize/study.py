@@ -1,6 +1,6 @@
 """A design study from start to finish: build the problem, optimise, then score the
 starting, optimised and closed-form designs as ``helmetopt evaluate`` and ``helmetopt
-sweep`` score them (the CLI only reads the config and writes the files).
+sweep`` score them (the CLI only reads the settings from a config file and writes the files).
 
 The reported figures come from the reporting solver, so they equal ``helmetopt evaluate
 --design`` on the written file; the objective is the optimiser's own (its solver is
@@ -25,6 +25,7 @@ from .loop import OptimizationResult, design_metrics, optimize
 from .objectives import evaluate_design
 from .parameters import DamperDesign
 from .problem import DesignProblem, build_problem
+from .settings import RobustSettings, StudySettings
 
 REPORTED_METRICS = (
     "peak_force_N",
@@ -89,11 +90,11 @@ def _rows(metrics: dict, rows: slice) -> dict:
     return {name: np.asarray(values)[rows] for name, values in metrics.items()}
 
 
-def held_out_summary(design: DamperDesign, problem: DesignProblem, config) -> dict:
+def held_out_summary(design: DamperDesign, problem: DesignProblem, robust: RobustSettings) -> dict:
     """The sweep statistics of ``design`` on ``[robust] validation_samples`` random
     impacts, in chunks the size of the training batch, by the compiled function of
     ``helmetopt sweep --design`` (the sweep's solver and metrics)."""
-    r = config.robust
+    r = robust
     batch = problem.batch
     metrics_for = sweep_metrics_for(lambda matrix: design.pads(matrix.location_index))
     stats = run_sweep(
@@ -103,24 +104,24 @@ def held_out_summary(design: DamperDesign, problem: DesignProblem, config) -> di
 
 
 def run_study(
-    config,
+    settings: StudySettings,
     start: Callable | None = None,
     checkpoint: Path | None = None,
     progress: Callable[[str], None] = lambda line: None,
 ) -> DesignStudy:
-    """Optimise the design ``config`` (:class:`helmetopt.io.config.Config`) describes
-    and score it; ``start`` as in :func:`~helmetopt.optimize.problem.build_problem`.
-    Raises :class:`SolverFailure` if the reporting solver fails on the result."""
+    """Optimise the design ``settings`` describe and score it; ``start`` as in
+    :func:`~helmetopt.optimize.problem.build_problem`. Raises :class:`SolverFailure`
+    if the reporting solver fails on the result."""
     progress("optimize: scoring the starting design (the first run compiles the step; later runs load it)")
-    problem = build_problem(config, start)
+    problem = build_problem(settings, start)
     result = optimize(
         problem.design,
         problem.spec,
         problem.objective,
         problem.batch,
-        config.optimizer,
+        settings.optimizer,
         checkpoint,
-        config.fingerprint(),
+        settings.fingerprint(),
         progress,
         problem.constraints,
     )
@@ -171,13 +172,12 @@ def run_study(
         },
     }
     if isinstance(batch, MatrixBatch):
-        summary |= _matrix_scores(problem, result, reported, config, progress)
+        summary |= _matrix_scores(problem, result, reported, settings.robust, progress)
     return DesignStudy(problem, result, summary)
 
 
-def _matrix_scores(problem, result, reported: dict, config, progress) -> dict:
+def _matrix_scores(problem, result, reported: dict, r: RobustSettings, progress) -> dict:
     """Scores on the 24 NFL tests, on the whole training set, and held out."""
-    r = config.robust
     nfl_tests = problem.batch.num_tests - r.samples  # the matrix's own tests come first
     scores = {f"score_{label}": headline_score(_rows(m, slice(0, nfl_tests))) for label, m in reported.items()}
     out = scores | {
@@ -195,6 +195,6 @@ def _matrix_scores(problem, result, reported: dict, config, progress) -> dict:
             "seed": r.validation_seed,
             "chunk": problem.batch.num_tests,
             "solver": solver_record(SWEEP_SOLVER),
-            "designs": {label: held_out_summary(design, problem, config) for label, design in designs.items()},
+            "designs": {label: held_out_summary(design, problem, r) for label, design in designs.items()},
         }
     return out

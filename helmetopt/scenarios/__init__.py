@@ -8,3 +8,4 @@ from .impactor import ImpactorRig, ImpactorState, LinearImpactor
 from .impactor_solve import ImpactTrajectory, simulate_impact
 from .matrix import MatrixMetrics, TestMatrix, evaluate_matrix, evaluate_test, load_test_matrix, pad_for_test
 from .scoring import HelmetScore, score_helmet
+from .settings import ScenarioSettings

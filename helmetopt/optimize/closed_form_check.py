@@ -2,60 +2,62 @@
 get the constant force ``M v0^2 / (2D)`` over its whole stroke at every speed, which the
 orifice ``A_o(s) = sqrt(2 k_h (D - s) / M)`` gives (paper eq. 7; docs/model.md section 3).
 
-It lives in ``io`` because the check is stated as a configuration (:mod:`helmetopt.io.config`);
-it was ``helmetopt.optimize.validation``, which imported io from below it."""
+The check is a design study like any other: :func:`closed_form_settings` gives its
+settings, :func:`~helmetopt.optimize.study.run_study` or
+:func:`~helmetopt.optimize.problem.build_problem` runs them, and
+:func:`constant_force_errors` measures how far the result is from the closed form."""
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
 from ..models.head import RigidHead
-from ..optimize.batches import DropBatch
-from ..optimize.parameters import DamperDesign
 from ..scenarios.drop import REPORTING_DROP_SETTINGS
-from .config import Config, config_from_dict
+from ..scenarios.settings import ScenarioSettings
+from .batches import DropBatch
+from .loop import OptimizerSettings
+from .parameters import DamperDesign
+from .settings import DesignSettings, ObjectiveSettings, OutputSettings, StudySettings
 
 STROKE_M = 0.04
 """Fixed stroke D [m] of the closed-form check."""
 
 
-def closed_form_config(
+def closed_form_settings(
     knots: int, iterations: int, sharpness: float = 200.0, learning_rate: float = 0.05, num_samples: int = 512
-) -> Config:
-    """The check as a configuration: rigid 4.54 kg head, drop at 5.5/7.4/9.3 m/s, fixed
-    D, objective the worst smooth peak force over the speeds, no stroke penalty, start
-    from a near-constant orifice (log area falling by ``taper = 1`` over the stroke)."""
-    return config_from_dict(
-        {
-            "scenario": {
-                "kind": "drop",
-                "head": "rigid",
-                "num_samples": num_samples,
-                # The check compares against a closed form: the reporting tolerances.
-                "rtol": REPORTING_DROP_SETTINGS.rtol,
-                "atol": REPORTING_DROP_SETTINGS.atol,
-                "peak_sharpness": sharpness,
-            },
-            "design": {
-                "num_knots": knots,
-                "initial": "near_constant",
-                "taper": 1.0,
-                "min_stroke_m": STROKE_M,
-                "max_stroke_m": STROKE_M,
-                "initial_stroke_m": STROKE_M,
-                "train": ["schedule", "area_scale"],
-            },
-            "objective": {"terms": {"peak_force": 1.0}, "aggregate": "worst"},
-            "optimizer": {
-                "adam_iterations": iterations,
-                "learning_rate": learning_rate,
-                "warmup_iterations": 5,
-                "final_learning_fraction": 0.1,
-                "patience": 10**6,
-                "log_every": 25,
-            },
-            "output": {"checkpoint": False},
-        }
+) -> StudySettings:
+    """The check's study: rigid 4.54 kg head, drop at 5.5/7.4/9.3 m/s, fixed D,
+    objective the worst smooth peak force over the speeds, no stroke penalty, start from
+    a near-constant orifice (log area falling by ``taper = 1`` over the stroke)."""
+    return StudySettings(
+        scenario=ScenarioSettings(
+            kind="drop",
+            head="rigid",
+            num_samples=int(num_samples),
+            # The check compares against a closed form: the reporting tolerances.
+            rtol=REPORTING_DROP_SETTINGS.rtol,
+            atol=REPORTING_DROP_SETTINGS.atol,
+            peak_sharpness=float(sharpness),
+        ),
+        design=DesignSettings(
+            num_knots=int(knots),
+            initial="near_constant",
+            taper=1.0,
+            min_stroke_m=STROKE_M,
+            max_stroke_m=STROKE_M,
+            initial_stroke_m=STROKE_M,
+            train=("schedule", "area_scale"),
+        ),
+        objective=ObjectiveSettings(terms={"peak_force": 1.0}, aggregate="worst"),
+        optimizer=OptimizerSettings(
+            adam_iterations=int(iterations),
+            learning_rate=float(learning_rate),
+            warmup_iterations=5,
+            final_learning_fraction=0.1,
+            patience=10**6,
+            log_every=25,
+        ),
+        output=OutputSettings(checkpoint=False),
     )
 
 

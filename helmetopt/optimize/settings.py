@@ -1,0 +1,221 @@
+"""The settings of a design study, one frozen dataclass per concern, as
+:func:`~helmetopt.optimize.problem.build_problem` and
+:func:`~helmetopt.optimize.study.run_study` consume them.
+
+Each is plain data with its defaults; :mod:`helmetopt.io.config` parses a TOML file's
+sections (``[scenario]``, ``[design]``, ``[objective]``, ``[constraints]``,
+``[robust]``, ``[optimizer]``, ``[output]``) into them and checks every value, so
+settings built here by hand are checked only as far as the code that reads them checks.
+"""
+
+import dataclasses
+import hashlib
+import json
+from pathlib import Path
+
+from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
+from ..scenarios.certification import (
+    CERTIFICATION_HEADS,
+    CERTIFICATION_SPEEDS_M_S,
+    SEVERITY_INDEX_LIMIT,
+    DropCertification,
+)
+from ..scenarios.sampling import ImpactDistribution
+from ..scenarios.settings import ScenarioSettings
+from .constraints import DesignConstraints
+from .loop import OptimizerSettings
+from .objectives import AGGREGATIONS, AbstractAggregation
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignSettings:
+    """The starting design and its bounds.
+
+    ``near_constant``: areas ``A_0 exp(-taper s/D)`` on the knots, with ``A_0`` (or
+    ``initial_area_m2``) the constant area that stops a rigid head of the scenario's mass
+    at ``initial_stop_fraction`` of the stroke, and the last knot at
+    ``floor_fraction * A_0``. ``closed_form``: paper eq. 7 sampled at the knots.
+    ``per_region``: one schedule and k_h per location instead of one for the helmet.
+    ``train``: the parameter groups the optimiser may change.
+    ``init``: a design file (``design.json`` of an earlier run, or any file
+    :func:`helmetopt.io.design.read_design` reads) to start from instead; its knots,
+    regions, k_h, areas and strokes replace ``num_knots``, ``initial``,
+    ``initial_area_m2``, ``initial_stop_fraction``, ``taper``, ``floor_fraction``,
+    ``hydraulic_constant_N_s2_m2``, ``initial_stroke_m`` and ``per_region``, and its
+    strokes must lie inside the bounds. ``helmetopt optimize --init FILE`` sets it.
+    """
+
+    num_knots: int = 8
+    initial: str = "closed_form"
+    initial_area_m2: float = 0.0
+    initial_stop_fraction: float = 0.8
+    taper: float = 1.0
+    floor_fraction: float = 0.02
+    hydraulic_constant_N_s2_m2: float = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
+    min_stroke_m: float = 0.035
+    max_stroke_m: float = 0.040
+    initial_stroke_m: float = 0.0
+    per_region: bool = False
+    train: tuple[str, ...] = ("schedule", "area_scale", "stroke")
+    init: str = ""
+
+
+DEFAULT_OBJECTIVE_TERMS = {"expected_concussions": 1.0, "damage": 4.0, "combined_metric": 1.0, "hic15": 1.0}
+"""The main job's objective, a product decision (README, *The default objective*):
+expected concussions (Rowson 2012, rotational acceleration), mean DAMAGE (the NFL's
+strain predictor), the paper's Combined Metric and mean HIC15, each scaled by its
+closed-form value. DAMAGE weighs 4 because it is the hardest headline measure to move;
+HIC15 is there because without it the rotational terms buy their gains with a little
+HIC15, and the HIC15 risk function would rise above the closed form's (docs/model.md
+section 14 gives the measured trade-offs)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectiveSettings:
+    """``terms``: objective name -> weight. ``aggregate``: mean, worst (smooth max with
+    ``worst_case_sharpness``) or exposure (mean weighted by ``location_weights`` [one per
+    location] times ``speed_weights`` [one per distinct speed, increasing]).
+    ``risk_function``: the risk curve of ``expected_concussions`` (matrix only)."""
+
+    terms: dict[str, float] = dataclasses.field(default_factory=lambda: dict(DEFAULT_OBJECTIVE_TERMS))
+    aggregate: str = "mean"
+    risk_function: str = "rowson2012_rotational"
+    worst_case_sharpness: float = 50.0
+    location_weights: tuple[float, ...] = ()
+    speed_weights: tuple[float, ...] = ()
+
+    def aggregation(self) -> AbstractAggregation:
+        """The aggregation ``aggregate`` names, with these options (the one place the
+        name is parsed)."""
+        return AGGREGATIONS[self.aggregate].from_options(
+            worst_case_sharpness=self.worst_case_sharpness,
+            location_weights=self.location_weights,
+            speed_weights=self.speed_weights,
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class ConstraintSettings:
+    """Limits on the design; 0 switches one off. ``hic15_max``: HIC15 ceiling on every
+    training impact; ``peak_force_max_N``: ceiling on the peak force on the head [N];
+    ``min_orifice_area_mm2``: smallest orifice area a machinist can make [mm^2], on
+    every region's schedule; ``mps95_max``: ceiling on the brain strain MPS95 of every
+    training impact (the KTH-trained network; matrix only); drop certification (matrix
+    only, on by default; :mod:`helmetopt.scenarios.certification`): every location's
+    damper dropped on by each of ``certification_heads`` at each of
+    ``certification_speeds_m_s`` must keep its Gadd Severity Index within
+    ``certification_severity_index_max`` and, if > 0, its peak acceleration within
+    ``certification_peak_accel_max_g`` [g] (both 0: certification off);
+    ``solver_margin``: how far inside the ceilings training keeps them (relative), to
+    cover the optimiser's solver against the reporting one
+    (:mod:`helmetopt.optimize.constraints`). The stroke bounds are ``[design]
+    min_stroke_m`` and ``max_stroke_m``."""
+
+    hic15_max: float = 0.0
+    peak_force_max_N: float = 0.0
+    min_orifice_area_mm2: float = 0.0
+    mps95_max: float = 0.0
+    certification_severity_index_max: float = SEVERITY_INDEX_LIMIT
+    certification_peak_accel_max_g: float = 0.0
+    certification_heads: tuple[str, ...] = CERTIFICATION_HEADS
+    certification_speeds_m_s: tuple[float, ...] = CERTIFICATION_SPEEDS_M_S
+    solver_margin: float = DesignConstraints.solver_margin
+
+    def certification(self, scenario_kind: str) -> DropCertification | None:
+        """The drop-certification protocol these keys give (the matrix scenario only: a
+        drop study is a certification drop already)."""
+        if scenario_kind != "matrix" or not (
+            self.certification_severity_index_max or self.certification_peak_accel_max_g
+        ):
+            return None
+        return DropCertification.standard(
+            self.certification_heads,
+            self.certification_speeds_m_s,
+            severity_index_limit=self.certification_severity_index_max or None,
+            peak_accel_limit_g=self.certification_peak_accel_max_g or None,
+        )
+
+    def build(self, scenario_kind: str = "matrix") -> DesignConstraints:
+        return DesignConstraints(
+            hic15_ceiling=self.hic15_max or None,
+            peak_force_ceiling_N=self.peak_force_max_N or None,
+            min_orifice_area_m2=self.min_orifice_area_mm2 * 1e-6 or None,
+            mps95_ceiling=self.mps95_max or None,
+            certification=self.certification(scenario_kind),
+            solver_margin=self.solver_margin,
+        )
+
+
+_DISTRIBUTION = ImpactDistribution()
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustSettings:
+    """Impacts beyond the 24 tests (matrix scenario only). ``samples`` random impacts,
+    drawn with ``seed`` from the sweep's distribution (log-normal speed with
+    ``median_speed_m_s`` and ``log_speed_sd``, truncated to ``[min_speed_m_s,
+    max_speed_m_s]``; locations uniform; :mod:`helmetopt.scenarios.sampling`), join the
+    training set (0: train on the 24 tests only). ``validation_samples`` impacts drawn
+    with ``validation_seed`` (another seed, so none is a training impact) score the
+    optimised and the closed-form designs after the run (0: no validation; a drop
+    study has none)."""
+
+    samples: int = 0
+    seed: int = 1
+    validation_samples: int = 1200
+    validation_seed: int = 2
+    median_speed_m_s: float = _DISTRIBUTION.median_speed_m_s
+    log_speed_sd: float = _DISTRIBUTION.log_speed_sd
+    min_speed_m_s: float = _DISTRIBUTION.min_speed_m_s
+    max_speed_m_s: float = _DISTRIBUTION.max_speed_m_s
+
+    def distribution(self) -> ImpactDistribution:
+        return ImpactDistribution(self.median_speed_m_s, self.log_speed_sd, self.min_speed_m_s, self.max_speed_m_s)
+
+
+@dataclasses.dataclass(frozen=True)
+class OutputSettings:
+    """``checkpoint``: save and resume ``checkpoint.npz`` in the output directory;
+    ``plots``: write the PNG figures."""
+
+    checkpoint: bool = True
+    plots: bool = True
+
+
+RESUMABLE_KEYS = ("adam_iterations", "lbfgs_iterations", "log_every", "checkpoint_every")
+"""``[optimizer]`` keys that a resumed run may change: they say how far to run and how
+often to report, not where the run goes."""
+
+
+@dataclasses.dataclass(frozen=True)
+class StudySettings:
+    """Everything a design study reads, by section."""
+
+    scenario: ScenarioSettings = ScenarioSettings()
+    design: DesignSettings = DesignSettings()
+    objective: ObjectiveSettings = ObjectiveSettings()
+    constraints: ConstraintSettings = ConstraintSettings()
+    robust: RobustSettings = RobustSettings()
+    optimizer: OptimizerSettings = OptimizerSettings()
+    output: OutputSettings = OutputSettings()
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def fingerprint(self) -> str:
+        """Hash of everything that changes the path of the optimisation: not the output
+        options, and not the iteration counts or the log and checkpoint periods
+        (:data:`RESUMABLE_KEYS`), so that a checkpoint can be resumed with more
+        iterations (see :mod:`helmetopt.optimize.loop`). It hashes the section and key
+        names and values, not the class names, so the same settings keep their
+        fingerprint however the classes are named."""
+        relevant = {k: v for k, v in self.as_dict().items() if k != "output"}
+        relevant["optimizer"] = {k: v for k, v in relevant["optimizer"].items() if k not in RESUMABLE_KEYS}
+        # The starting design's and the test matrix's contents, not only their file names.
+        for key, path in (("init_sha256", self.design.init), ("matrix_sha256", self.scenario.matrix)):
+            if path:
+                try:
+                    relevant[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+                except OSError:
+                    relevant[key] = None
+        return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
