@@ -187,6 +187,55 @@ def test_no_module_cycles():
     assert cycles(import_edges(module_names())) == []
 
 
+SETTINGS_CONSUMERS = (
+    "helmetopt.solvers",
+    "helmetopt.models",
+    "helmetopt.metrics",
+    "helmetopt.scenarios",
+    "helmetopt.optimize",
+)
+"""The layers below io: each reads settings typed by its own floor or one below, never a
+config object io built (the import checks cannot see a value passed down untyped)."""
+
+
+def untyped_settings_parameters(names: dict[str, Path]) -> list[str]:
+    """``module.function(parameter)`` for every parameter named ``config``,
+    ``settings`` or ``*_config`` / ``*_settings`` in :data:`SETTINGS_CONSUMERS` that has
+    no type annotation."""
+    found = []
+    for name, path in sorted(names.items()):
+        if component(name) not in SETTINGS_CONSUMERS:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            arguments = node.args
+            for argument in arguments.posonlyargs + arguments.args + arguments.kwonlyargs:
+                settings_like = argument.arg in ("config", "settings") or argument.arg.endswith(
+                    ("_config", "_settings")
+                )
+                if settings_like and argument.annotation is None:
+                    found.append(f"{name}.{node.name}({argument.arg})")
+    return found
+
+
+def test_settings_pass_down_typed():
+    assert untyped_settings_parameters(module_names()) == []
+
+
+def test_the_settings_check_catches_a_duck_typed_config(tmp_path):
+    package = _write_package(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "optimize/__init__.py": "",
+            "optimize/problem.py": "def build(config):\n    return config.design\n"
+            "def typed(settings: int, other_settings: str):\n    pass\n",
+        },
+    )
+    assert untyped_settings_parameters(module_names(package)) == ["helmetopt.optimize.problem.build(config)"]
+
+
 def _write_package(root: Path, files: dict[str, str]) -> Path:
     for relative, text in files.items():
         path = root / "helmetopt" / relative
