@@ -172,12 +172,13 @@ def run_study(
         },
     }
     if isinstance(batch, MatrixBatch):
-        summary |= _matrix_scores(problem, result, reported, settings.robust, progress)
+        summary |= _matrix_scores(problem, result, reported, settings, progress)
     return DesignStudy(problem, result, summary)
 
 
-def _matrix_scores(problem, result, reported: dict, r: RobustSettings, progress) -> dict:
+def _matrix_scores(problem, result, reported: dict, settings: StudySettings, progress) -> dict:
     """Scores on the 24 NFL tests, on the whole training set, and held out."""
+    r = settings.robust
     nfl_tests = problem.batch.num_tests - r.samples  # the matrix's own tests come first
     scores = {f"score_{label}": headline_score(_rows(m, slice(0, nfl_tests))) for label, m in reported.items()}
     out = scores | {
