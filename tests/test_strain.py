@@ -131,6 +131,11 @@ def test_smooth_variant_is_close_and_flags_follow_the_training_spread(examples, 
         smooth = network(*record(examples, impact), sharpness=SMOOTH_SHARPNESS)
         assert float(smooth.mps95) == pytest.approx(float(exact.mps95), rel=0.01)
         assert float(smooth.csdm15) == pytest.approx(float(exact.csdm15), abs=0.02)
+        # The one-pass pair (what the matrix computes) is the two estimates.
+        pair = network.exact_and_smooth(*record(examples, impact), sharpness=SMOOTH_SHARPNESS)
+        assert float(pair[0].mps95) == pytest.approx(float(exact.mps95), rel=1e-12)
+        assert float(pair[1].mps95) == pytest.approx(float(smooth.mps95), rel=1e-12)
+        assert float(pair[1].csdm15) == pytest.approx(float(smooth.csdm15), rel=1e-12)
         z = np.abs(np.asarray(network.feature_z(strain_features(*record(examples, impact)))))
         assert float(exact.max_abs_feature_z) == pytest.approx(z.max(), rel=1e-12)
         assert bool(exact.out_of_distribution) == (z.max() > OUT_OF_DISTRIBUTION_Z)

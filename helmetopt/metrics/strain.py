@@ -137,6 +137,43 @@ def _peak_features(channels: Float[Array, "t c"]) -> Float[Array, " 80"]:
     return jnp.concatenate([positive.reshape(-1), negative.reshape(-1)])
 
 
+def _record_parts(time_s, angular_velocity_rad_s, angular_accel_rad_s2):
+    """What every feature is taken from: the 8 channels and their three moving averages
+    (each [t, 8]), the 16 integrals and the 80 peak features of one record."""
+    time = jnp.asarray(time_s, dtype=float)
+    omega = jnp.asarray(angular_velocity_rad_s, dtype=float)
+    alpha = jnp.asarray(angular_accel_rad_s2, dtype=float)
+    if time.ndim != 1 or time.shape[0] < 10 or omega.shape != (time.shape[0], 3) or alpha.shape != omega.shape:
+        raise InputError(
+            f"strain features need time [t >= 10], angular velocity and acceleration [t, 3]; got shapes "
+            f"{tuple(time.shape)}, {tuple(omega.shape)}, {tuple(alpha.shape)}"
+        )
+    channels = jnp.concatenate(
+        [omega, alpha, jnp.linalg.norm(omega, axis=1, keepdims=True), jnp.linalg.norm(alpha, axis=1, keepdims=True)],
+        axis=1,
+    )
+    interval = jnp.diff(time)[:, None]
+    derivative = jnp.concatenate([jnp.zeros_like(channels[:1]), jnp.diff(channels, axis=0) / interval], axis=0)
+    y1, y2, y3 = _exponential_averages(derivative, _sample_rate_hz(time))
+    integrals = jnp.concatenate([jnp.trapezoid(channels, time, axis=0), jnp.trapezoid(jnp.abs(channels), time, axis=0)])
+    return (channels, y1, y2, y3), integrals, _peak_features(channels)
+
+
+def _assemble(parts, sharpness: float | None) -> Float[Array, " 160"]:
+    """The feature vector from :func:`_record_parts`, with exact or smooth extrema."""
+    (channels, y1, y2, y3), integrals, peaks = parts
+
+    def top(x):  # [t, c] -> [c]
+        if sharpness is None:
+            return jnp.max(x, axis=0)
+        return jax.vmap(lambda column: smooth_max(column, sharpness), in_axes=1)(x)
+
+    def extrema(x):
+        return [top(x), -top(-x)]
+
+    return jnp.concatenate([*extrema(channels), integrals, *extrema(y1), *extrema(y2), *extrema(y3), peaks])
+
+
 def strain_features(
     time_s: Float[ArrayLike, " t"],
     angular_velocity_rad_s: Float[ArrayLike, "t 3"],
@@ -150,45 +187,19 @@ def strain_features(
     features, else the temperature parameter of :func:`~helmetopt._smooth.smooth_max`
     applied to every max and min over time (the smooth variant, for gradients).
     """
-    time = jnp.asarray(time_s, dtype=float)
-    omega = jnp.asarray(angular_velocity_rad_s, dtype=float)
-    alpha = jnp.asarray(angular_accel_rad_s2, dtype=float)
-    if time.ndim != 1 or time.shape[0] < 10 or omega.shape != (time.shape[0], 3) or alpha.shape != omega.shape:
-        raise InputError(
-            f"strain features need time [t >= 10], angular velocity and acceleration [t, 3]; got shapes "
-            f"{tuple(time.shape)}, {tuple(omega.shape)}, {tuple(alpha.shape)}"
-        )
-    channels = jnp.concatenate(
-        [omega, alpha, jnp.linalg.norm(omega, axis=1, keepdims=True), jnp.linalg.norm(alpha, axis=1, keepdims=True)],
-        axis=1,
-    )
+    return _assemble(_record_parts(time_s, angular_velocity_rad_s, angular_accel_rad_s2), sharpness)
 
-    def top(x):  # [t, c] -> [c]
-        if sharpness is None:
-            return jnp.max(x, axis=0)
-        return jax.vmap(lambda column: smooth_max(column, sharpness), in_axes=1)(x)
 
-    def bottom(x):
-        return -top(-x)
-
-    interval = jnp.diff(time)[:, None]
-    derivative = jnp.concatenate([jnp.zeros_like(channels[:1]), jnp.diff(channels, axis=0) / interval], axis=0)
-    y1, y2, y3 = _exponential_averages(derivative, _sample_rate_hz(time))
-    return jnp.concatenate(
-        [
-            top(channels),
-            bottom(channels),
-            jnp.trapezoid(channels, time, axis=0),
-            jnp.trapezoid(jnp.abs(channels), time, axis=0),
-            top(y1),
-            bottom(y1),
-            top(y2),
-            bottom(y2),
-            top(y3),
-            bottom(y3),
-            _peak_features(channels),
-        ]
-    )
+def exact_and_smooth_features(
+    time_s: Float[ArrayLike, " t"],
+    angular_velocity_rad_s: Float[ArrayLike, "t 3"],
+    angular_accel_rad_s2: Float[ArrayLike, "t 3"],
+    sharpness: float = SMOOTH_SHARPNESS,
+) -> tuple[Float[Array, " 160"], Float[Array, " 160"]]:
+    """:func:`strain_features` exact and smooth, from one pass over the record (the
+    integrals, moving averages and peaks are the same in both)."""
+    parts = _record_parts(time_s, angular_velocity_rad_s, angular_accel_rad_s2)
+    return _assemble(parts, None), _assemble(parts, sharpness)
 
 
 def extrapolation_warning(max_abs_feature_z: float, where: str) -> str:
@@ -334,6 +345,18 @@ class KTHStrainNetwork(eqx.Module):
             max_abs_feature_z=jax.lax.stop_gradient(worst_z),
             out_of_distribution=worst_z > OUT_OF_DISTRIBUTION_Z,
         )
+
+    def exact_and_smooth(
+        self,
+        time_s: Float[ArrayLike, " t"],
+        angular_velocity_rad_s: Float[ArrayLike, "t 3"],
+        angular_accel_rad_s2: Float[ArrayLike, "t 3"],
+        sharpness: float = SMOOTH_SHARPNESS,
+    ) -> tuple[StrainEstimate, StrainEstimate]:
+        """The exact estimate and the smooth one (for gradients) of one record, its
+        features computed in one pass (:func:`exact_and_smooth_features`)."""
+        exact, smooth = exact_and_smooth_features(time_s, angular_velocity_rad_s, angular_accel_rad_s2, sharpness)
+        return self.estimate_from_features(exact), self.estimate_from_features(smooth, smooth=True)
 
     def __call__(
         self,

@@ -263,8 +263,7 @@ def score_impact(
     damage_displacement = resultant(damage_model.displacement(step, rotation.angular_accel_rad_s2))
     network = KTHStrainNetwork.shipped()
     record = (rotation.time_s, rotation.angular_velocity_rad_s, rotation.angular_accel_rad_s2)
-    strain = network(*record)
-    smooth_strain = network(*record, sharpness=SMOOTH_SHARPNESS)
+    strain, smooth_strain = network.exact_and_smooth(*record, sharpness=SMOOTH_SHARPNESS)
     relative = jnp.abs(trajectory.relative_displacement_m)
     beta = damage_model.displacement_to_damage
     stroke_used = jnp.max(trajectory.stroke_m)
