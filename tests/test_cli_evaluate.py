@@ -204,12 +204,12 @@ def test_design_file_with_a_conventional_helmet(capsys, tmp_path):
 
 def test_solver_record_names_fixed_step_and_adaptive_solvers():
     from helmetopt.scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER
-    from helmetopt.solvers import ImpactorSolver, solver_record
+    from helmetopt.solvers import ImpactorSolver
 
-    assert solver_record(BATCH_SOLVER)["step_s"] == 5e-5 and solver_record(REPORTING_SOLVER)["step_s"] == 1.25e-5
-    adaptive = solver_record(ImpactorSolver(rtol=1e-10))
-    assert adaptive["name"] == "ImpactorSolver (Tsit5, adaptive)" and adaptive["step_s"] is None
-    assert adaptive["rtol"] == 1e-10
+    assert BATCH_SOLVER.record()["step_s"] == 5e-5 and REPORTING_SOLVER.record()["step_s"] == 1.25e-5
+    adaptive = ImpactorSolver(rtol=1e-10).record()
+    assert adaptive["name"] == "ImpactorSolver" and adaptive["scheme"] == "Tsit5, adaptive"
+    assert adaptive["step_s"] is None and adaptive["rtol"] == 1e-10
 
 
 @pytest.mark.slow

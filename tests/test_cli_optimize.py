@@ -12,6 +12,8 @@ from helmetopt.cli.main import main
 from helmetopt.cli.optimize import force_stroke_drop
 from helmetopt.io.design import read_design
 from helmetopt.io.lsdyna import parse_keyword_text
+from helmetopt.scenarios.drop import TRAINING_DROP_SETTINGS
+from helmetopt.solvers import solver_from_record
 
 # Same problem as tests/design_problem.py, so the compiled step is shared.
 CONFIG = """
@@ -51,10 +53,12 @@ def test_optimize_writes_design_history_plots_and_exports(tmp_path, capsys):
     design = json.loads((out / "design.json").read_text())
     assert summary["design_file"] == str(out / "design.json")
     assert design["config"]["design"]["num_knots"] == 5 and "jax" in design["software"]
+    assert summary["solver"] == design["solver"] and design["solver"]["step_s"] is None
+    # The drops' solver, rebuilt from the record: the config's tolerances and samples,
+    # the optimiser's step limit.
     assert (
-        summary["solver"]
-        == design["solver"]
-        == {"name": "DropImpact (Tsit5, adaptive)", "step_s": None, "rtol": 1e-9, "atol": 1e-12}
+        solver_from_record(design["solver"])
+        == TRAINING_DROP_SETTINGS._replace(num_samples=256, rtol=1e-9, atol=1e-12).solver()
     )
     assert len(design["knot_stroke_m"]) == len(design["area_m2"]) == 5
     assert 0.035 <= design["max_stroke_m"] <= 0.040

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import helmetopt as ho
+from helmetopt.scenarios.drop import REPORTING_DROP_SETTINGS
 
 STROKE_M = 0.040
 MASS_KG = ho.HYBRID_III_HEAD_MASS_KG
@@ -73,6 +74,9 @@ def test_a_drop_past_its_step_limit_reports_a_solver_failure():
     solve that needs more steps as a failure, not as a truncated result: this drop takes
     176 steps to stop the head (docs/model.md section 9)."""
     pad = ho.FluidDamper.constant_force(MASS_KG, STROKE_M)
-    limited = _simulate(ho.DropImpact(ho.RigidHead(MASS_KG), pad, max_steps=64), jnp.asarray(7.4))
+    limited = _simulate(
+        ho.DropImpact(ho.RigidHead(MASS_KG), pad, solver=REPORTING_DROP_SETTINGS._replace(max_steps=64).solver()),
+        jnp.asarray(7.4),
+    )
     assert not bool(limited.solver_succeeded)
     assert bool(_drop(pad, 7.4).solver_succeeded)

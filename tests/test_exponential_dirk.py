@@ -7,6 +7,7 @@ import pytest
 from jax.scipy.linalg import expm as _expm
 
 import helmetopt as ho
+from helmetopt.scenarios.drop import REPORTING_DROP_SETTINGS
 from helmetopt.scenarios.drop_fast import head_on_pad_system
 from helmetopt.solvers import ExponentialDIRKSolver
 
@@ -70,7 +71,7 @@ def _fixed_step_peaks(drop, speed_m_s):
 def test_closed_form_damper_peaks_match_tight_adaptive_reference(speed_m_s):
     head = ho.THIM.anterior_posterior()
     pad = ho.FluidDamper.constant_force(head.total_mass_kg, 0.04)
-    drop = ho.DropImpact(head, pad, rtol=1e-10, atol=1e-13)
+    drop = ho.DropImpact(head, pad, solver=REPORTING_DROP_SETTINGS._replace(rtol=1e-10, atol=1e-13).solver())
     # The speed as an array: both speeds share each compiled program.
     reference = eqx.filter_jit(drop.simulate)(jnp.asarray(speed_m_s))
     displacement, force = _fixed_step_peaks(drop, jnp.asarray(speed_m_s))

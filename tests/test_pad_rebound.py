@@ -30,8 +30,11 @@ from helmetopt.models.head import THIM, RigidHead
 from helmetopt.models.lossy_spring import LossySpring
 from helmetopt.models.pads import AbstractPad, FluidDamper
 from helmetopt.models.pads.crush import UNLOADING_RATE_WIDTH_M_S
-from helmetopt.scenarios.drop import DropImpact, summarise
+from helmetopt.scenarios.drop import REPORTING_DROP_SETTINGS, DropImpact, summarise
 from helmetopt.scenarios.pad_drop import DROP_SPEEDS_M_S, drop_pad, pad_drop_restitution, simulate_pad_drop
+
+SAMPLES_256 = REPORTING_DROP_SETTINGS._replace(num_samples=256).solver()
+"""The drop's default solver with 256 samples: the rebound needs no finer grid."""
 
 MASS_KG = 5.0
 
@@ -50,7 +53,7 @@ _drop = eqx.filter_jit(lambda impact, v: summarise(impact.simulate(v)))
 
 
 def drop(head, pad, speed_m_s):
-    summary = _drop(DropImpact(head, pad, num_samples=256), jnp.asarray(speed_m_s, dtype=float))
+    summary = _drop(DropImpact(head, pad, solver=SAMPLES_256), jnp.asarray(speed_m_s, dtype=float))
     assert bool(summary.solver_succeeded) and bool(summary.impact_ended)
     return summary
 
@@ -95,7 +98,7 @@ def test_thim_on_fluid_damper_rebounds_only_with_energy_left_in_the_head():
     # Without its rebound solve (the optimiser's drops) the drop is the same up to the
     # stop and through the free response, and says it has no rebound.
     pad = FluidDamper.constant_force(head.total_mass_kg, 0.035)
-    alone = _drop(DropImpact(head, pad, num_samples=256, solve_rebound=False), jnp.asarray(speed))
+    alone = _drop(DropImpact(head, pad, solver=SAMPLES_256, solve_rebound=False), jnp.asarray(speed))
     rebound = {"rebound_speed_m_s", "restitution", "separated", "rebound_end_s"}
     for name, value in vars(summary).items():
         if name not in rebound:

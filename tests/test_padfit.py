@@ -15,12 +15,13 @@ from helmetopt.models.head import RigidHead
 from helmetopt.models.pads import FoamPad
 from helmetopt.optimize.fit_uncertainty import fit_uncertainty
 from helmetopt.optimize.pad_fit import fit_pad
-from helmetopt.scenarios.drop import STANDARD_GRAVITY_M_S2, DropImpact
+from helmetopt.scenarios.drop import REPORTING_DROP_SETTINGS, STANDARD_GRAVITY_M_S2, DropImpact
 
 TRUE = {"plateau_stress_Pa": 4.0e5, "yield_fraction": 0.05, "densification_ratio": 4.0, "return_fraction": 0.2}
 START = {"plateau_stress_Pa": 5.5e5, "yield_fraction": 0.08, "densification_ratio": 2.5, "return_fraction": 0.35}
 SPEEDS = (3.2, 4.2, 5.5)
 NOISE = 0.01  # Gaussian noise, 1% of each signal's peak
+DROP_SOLVER = REPORTING_DROP_SETTINGS._replace(num_samples=400, rtol=1e-8, atol=1e-11).solver()
 
 
 def foam(values):
@@ -31,7 +32,7 @@ def foam(values):
 @pytest.fixture(scope="module")
 def records(tmp_path_factory):
     rng = np.random.default_rng(0)
-    impact = DropImpact(RigidHead(5.0), foam(TRUE), num_samples=400, free_response_s=0.01, rtol=1e-8, atol=1e-11)
+    impact = DropImpact(RigidHead(5.0), foam(TRUE), free_response_s=0.01, solver=DROP_SOLVER)
     simulate = eqx.filter_jit(lambda model, v: model.simulate(v))
     out = []
     for speed in SPEEDS:

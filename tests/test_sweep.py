@@ -18,7 +18,8 @@ from helmetopt.cli import main
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.matrix import load_test_matrix
 from helmetopt.scenarios.sampling import ImpactDistribution, sample_impacts, with_random_impacts
-from helmetopt.scenarios.sweep import HISTOGRAM_RANGES, run_sweep, sweep_metrics_for
+from helmetopt.scenarios.sweep import HISTOGRAM_RANGES, SWEEP_SOLVER, run_sweep, sweep_metrics_for
+from helmetopt.solvers import solver_from_record
 
 
 def test_sampled_speeds_follow_the_truncated_log_normal():
@@ -122,11 +123,8 @@ def test_sweep_cli_writes_summary_and_histogram(tmp_path, capsys):
     assert printed["samples"] == saved["samples"] == 20
     assert (out / "sweep_histograms.png").stat().st_size > 1000
     assert 0 <= saved["mean_concussion_risk_per_impact"]["rowson2012_rotational"] <= 1
-    assert (
-        printed["solver"]
-        == saved["solver"]
-        == {"name": "ExponentialDIRKSolver", "step_s": 5e-5, "num_steps": 600, "horizon_s": pytest.approx(0.03)}
-    )
+    assert printed["solver"] == saved["solver"]
+    assert solver_from_record(saved["solver"]) == SWEEP_SOLVER and saved["solver"]["step_s"] == 5e-5
 
 
 @pytest.mark.parametrize(

@@ -179,7 +179,6 @@ def run(args) -> int:
     from ..io.lock import check_output_folder
     from ..scenarios.helmets import HELMET_MASS_KG
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
-    from ..solvers import solver_record
 
     matrix = load_test_matrix(args.matrix)
     names = matrix.location_names
@@ -208,7 +207,7 @@ def run(args) -> int:
         "matrix_file": args.matrix,
         "num_tests": matrix.num_tests,
         "helmet_mass_kg": HELMET_MASS_KG.get(args.helmet) if args.design is None else None,
-        "solver": solver_record(REPORTING_SOLVER),
+        "solver": REPORTING_SOLVER.record(),
         "tests": rows,
         "combined_metric": score.combined_metric,
         **strain_summary(metrics),

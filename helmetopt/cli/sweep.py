@@ -124,7 +124,6 @@ def run(args) -> int:
     from ..scenarios.matrix import load_test_matrix
     from ..scenarios.sampling import ImpactDistribution
     from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
-    from ..solvers import solver_record
 
     chunk = args.chunk if args.chunk is not None else default_chunk(args.samples, jax.process_count())
 
@@ -168,7 +167,7 @@ def run(args) -> int:
             "max_speed_m_s": args.max_speed,
             "locations": "uniform over " + ", ".join(matrix.location_names),
         },
-        "solver": solver_record(SWEEP_SOLVER),
+        "solver": SWEEP_SOLVER.record(),
         "processes": jax.process_count(),
         **stats.summary(),
         "peak_memory_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,

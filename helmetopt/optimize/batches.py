@@ -19,7 +19,7 @@ from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad
 from ..scenarios.drop import TRAINING_DROP_SETTINGS, DropImpact, DropTrajectory, summarise
 from ..scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER, MatrixMetrics, MatrixSolver, TestMatrix, evaluate_matrix
-from ..solvers import solver_record
+from ..solvers import AbstractImpactSolver
 
 
 class AbstractImpactBatch(eqx.Module):
@@ -28,6 +28,8 @@ class AbstractImpactBatch(eqx.Module):
     location_index: eqx.AbstractVar[Int[Array, " t"]]
     speed_m_s: eqx.AbstractVar[Float[Array, " t"]]
     location_names: eqx.AbstractVar[tuple[str, ...]]
+    solver: eqx.AbstractVar[AbstractImpactSolver]
+    """The solver behind :meth:`evaluate`; its ``record()`` is what outputs report."""
 
     @abc.abstractmethod
     def evaluate(self, pads: AbstractPad) -> dict[str, Float[Array, " t"]]:
@@ -44,10 +46,6 @@ class AbstractImpactBatch(eqx.Module):
     def for_reporting(self) -> "AbstractImpactBatch":
         """The same impacts simulated as reported numbers are (``helmetopt evaluate``)."""
 
-    @abc.abstractmethod
-    def solver_record(self) -> dict:
-        """``{"name", "step_s", ...}`` of the solver behind :meth:`evaluate`."""
-
     @property
     def num_tests(self) -> int:
         return self.speed_m_s.shape[0]
@@ -60,7 +58,8 @@ class DropBatch(AbstractImpactBatch):
     ``hic15`` (also as ``smooth_hic15``), ``max_relative_displacement_m`` and ``smooth_...`` (THIM), ``stroke_used_m``,
     ``bottomed_out``, ``solver_succeeded``. ``peak_sharpness`` sets the smooth peak's temperature (see
     :func:`~helmetopt._smooth.smooth_max`); ``num_samples``, ``rtol`` and ``atol`` are the
-    drop simulation's (see :class:`~helmetopt.scenarios.drop.DropImpact`).
+    drop simulation's (see :class:`~helmetopt.scenarios.drop.DropImpact`; ``solver`` is
+    the adaptive solver they and the training step limit make).
     """
 
     head: AbstractHead
@@ -71,6 +70,7 @@ class DropBatch(AbstractImpactBatch):
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
     peak_sharpness: Float[Array, ""]
+    solver: AbstractImpactSolver
 
     def __init__(
         self,
@@ -92,20 +92,13 @@ class DropBatch(AbstractImpactBatch):
         self.num_samples = num_samples
         self.rtol = rtol
         self.atol = atol
+        self.solver = TRAINING_DROP_SETTINGS._replace(num_samples=num_samples, rtol=rtol, atol=atol).solver()
         # An array, not static: a sharpness continuation reuses the compiled step.
         self.peak_sharpness = jnp.asarray(peak_sharpness, dtype=float)
 
     def _impact(self, pad: AbstractPad) -> DropImpact:
         # The optimiser's metrics never read the rebound (see DropImpact.solve_rebound).
-        return DropImpact(
-            self.head,
-            pad,
-            num_samples=self.num_samples,
-            rtol=self.rtol,
-            atol=self.atol,
-            max_steps=TRAINING_DROP_SETTINGS.max_steps,
-            solve_rebound=False,
-        )
+        return DropImpact(self.head, pad, solver=self.solver, solve_rebound=False)
 
     def trajectories(self, pads: AbstractPad) -> DropTrajectory:
         """Full drop trajectories per test (for plots), stacked along the test axis."""
@@ -120,9 +113,6 @@ class DropBatch(AbstractImpactBatch):
 
     def for_reporting(self):
         return self  # one adaptive solver, at the configured tolerances
-
-    def solver_record(self):
-        return {"name": "DropImpact (Tsit5, adaptive)", "step_s": None, "rtol": self.rtol, "atol": self.atol}
 
 
 _DROP_METRICS = {
@@ -186,9 +176,6 @@ class MatrixBatch(AbstractImpactBatch):
 
     def for_reporting(self):
         return MatrixBatch(self.matrix, self.risk_function, REPORTING_SOLVER)
-
-    def solver_record(self):
-        return solver_record(self.solver)
 
     def evaluate(self, pads):
         metrics = evaluate_matrix(self.matrix, pads, self.solver)

@@ -18,7 +18,6 @@ import numpy as np
 
 from ..scenarios.scoring import score_helmet
 from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
-from ..solvers import solver_record
 from .batches import MatrixBatch
 from .constraints import worst_violation
 from .loop import OptimizationResult, design_metrics, optimize
@@ -151,10 +150,10 @@ def run_study(
         "objective_terms": list(objective.names),
         "objective_terms_initial": np.asarray(objective.aggregated(trained["initial"], problem.design, batch)).tolist(),
         "objective_terms_final": np.asarray(objective.aggregated(trained["final"], result.design, batch)).tolist(),
-        "objective_solver": batch.solver_record(),
+        "objective_solver": batch.solver.record(),
         "iterations": result.iterations,
         "stop_reason": result.stop_reason,
-        "solver": report.solver_record(),
+        "solver": report.solver.record(),
         "tests": {
             "speed_m_s": np.asarray(batch.speed_m_s).tolist(),
             "location": [batch.location_names[i] for i in np.asarray(batch.location_index)],
@@ -194,7 +193,7 @@ def _matrix_scores(problem, result, reported: dict, config, progress) -> dict:
             "samples": r.validation_samples,
             "seed": r.validation_seed,
             "chunk": problem.batch.num_tests,
-            "solver": solver_record(SWEEP_SOLVER),
+            "solver": SWEEP_SOLVER.record(),
             "designs": {label: held_out_summary(design, problem, config) for label, design in designs.items()},
         }
     return out

@@ -16,11 +16,9 @@ gravity acts in this model, during contact or after it.
 
 from typing import NamedTuple
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import optimistix as optx
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from .._smooth import smooth_max
@@ -29,6 +27,11 @@ from ..constants import STANDARD_GRAVITY_M_S2  # noqa: F401  (re-exported)
 from ..metrics.kinematics import hic15, hic36
 from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad, BottomingContact, pad_bottomed_out
+from ..solvers import AbstractAdaptiveImpactSolver, ImpactorSolver
+
+DROP_HORIZON_S = 1.0
+"""The longest an impact phase may run [s] before the drop reports that the head never
+stopped: far beyond any helmet's stop (tens of milliseconds)."""
 
 
 class DropSolverSettings(NamedTuple):
@@ -39,6 +42,19 @@ class DropSolverSettings(NamedTuple):
     rtol: float
     atol: float
     max_steps: int = 65536
+
+    def solver(self) -> ImpactorSolver:
+        """The adaptive solver of these settings for :class:`DropImpact`: horizon
+        :data:`DROP_HORIZON_S`, its segments started from diffrax's own first-step
+        estimate."""
+        return ImpactorSolver(
+            duration_s=DROP_HORIZON_S,
+            num_samples=self.num_samples,
+            rtol=self.rtol,
+            atol=self.atol,
+            initial_step_s=None,
+            max_steps=self.max_steps,
+        )
 
 
 REPORTING_DROP_SETTINGS = DropSolverSettings(num_samples=2048, rtol=1e-9, atol=1e-12)
@@ -130,14 +146,23 @@ def _skull_acceleration_m_s2(head: AbstractHead, state, force_N) -> Float[Array,
 
 
 class DropImpact(eqx.Module):
-    """A head, a pad and a rigid wall behind it, solved with Diffrax (Tsit5, PID).
+    """A head, a pad and a rigid wall behind it, solved by an adaptive impact solver.
 
-    ``num_samples`` points cover impact and free response uniformly; tolerances are
-    relative/absolute on the state [m, m/s, J]. ``rebound_horizon_s`` [s] caps the
+    ``solver`` integrates every phase
+    (:meth:`~helmetopt.solvers.AbstractAdaptiveImpactSolver.solve_segment`: its
+    tolerances on the state [m, m/s, J], step limit per phase and first step); its
+    ``num_samples`` points cover impact and free response uniformly from its
+    ``first_sample_s``, and its ``duration_s`` caps the impact phase (the settings'
+    :meth:`DropSolverSettings.solver` makes one). ``rebound_horizon_s`` [s] caps the
     rebound solve after the stop (see the module docstring). With ``solve_rebound``
     false the rebound is not solved and its fields are NaN (``separated`` false): for
-    callers that never read it, such as the design optimiser, since differentiating
-    the drop traces every solve in it even where XLA later drops the unused one.
+    callers that never read it, such as the design optimiser, since differentiating the
+    drop traces every solve in it even where XLA later drops the unused one.
+
+    The drop is also a contact model (:mod:`helmetopt.solvers.base`): state
+    ``(head state, pad work [J], brain dissipation [J])``, one contact (the pad and its
+    bottoming out on the skull), so any impact solver integrates it
+    (:mod:`~helmetopt.scenarios.drop_fast` gives it to the fixed-step one).
     """
 
     head: AbstractHead
@@ -145,15 +170,11 @@ class DropImpact(eqx.Module):
     bottoming: BottomingContact = BottomingContact()
     free_response_s: float = eqx.field(static=True, default=0.02)
     stop_speed_fraction: float = eqx.field(static=True, default=1e-3)
-    horizon_s: float = eqx.field(static=True, default=1.0)
-    num_samples: int = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.num_samples)
-    rtol: float = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.rtol)
-    atol: float = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.atol)
-    max_steps: int = eqx.field(static=True, default=REPORTING_DROP_SETTINGS.max_steps)
+    solver: AbstractAdaptiveImpactSolver = REPORTING_DROP_SETTINGS.solver()
     rebound_horizon_s: float = eqx.field(static=True, default=0.5)
     solve_rebound: bool = eqx.field(static=True, default=True)
 
-    def contact_force_N(self, stroke_m: ArrayLike, stroke_rate_m_s: ArrayLike) -> Float[Array, ""]:
+    def contact_force_N(self, stroke_m: ArrayLike, stroke_rate_m_s: ArrayLike) -> Float[Array, "*n"]:
         """Force [N] on the skull at pad compression ``stroke_m`` [m] and its rate
         [m/s]: the pad plus its bottoming-out contact."""
         return self.pad.force_N(stroke_m, stroke_rate_m_s) + self.bottoming.force_N(stroke_m - self.pad.max_stroke_m)
@@ -168,73 +189,85 @@ class DropImpact(eqx.Module):
     def _pad_force_N(self, head_state):
         return self.contact_force_N(self.head.skull_position_m(head_state), self.head.skull_velocity_m_s(head_state))
 
-    def _vector_field(self, t, y, args):
+    # The contact model (helmetopt.solvers.base).
+
+    def vector_field(self, t, y, args):
+        """Time derivative of ``(head state, pad work, brain dissipation)``."""
+        return self.dynamics(y, self.contact_forces_N(self.contact_strokes_m(y), self.contact_rates_m_s(y)))
+
+    def dynamics(self, y, forces_N: Float[Array, " 1"]):
+        """The derivative under a given pad force [N]: linear in the head's state and
+        the force; the energies' rates are the only nonlinear part."""
         head_state, _, _ = y
-        force = self._pad_force_N(head_state)
+        force = forces_N[0]
         return (
             self.head.vector_field(head_state, force),
             force * self.head.skull_velocity_m_s(head_state),
             self.head.dissipation_power_W(head_state),
         )
 
-    def _solve(self, t0, t1, y0, event):
-        return diffrax.diffeqsolve(
-            diffrax.ODETerm(self._vector_field),
-            diffrax.Tsit5(),
-            t0=t0,
-            t1=t1,
-            dt0=None,
-            y0=y0,
-            stepsize_controller=diffrax.PIDController(rtol=self.rtol, atol=self.atol),
-            saveat=diffrax.SaveAt(t1=True, dense=True),
-            event=event,
-            max_steps=self.max_steps,
-            throw=False,
-        )
+    def contact_strokes_m(self, y) -> Float[Array, " 1"]:
+        """The pad's stroke [m]: the skull's position."""
+        return self.head.skull_position_m(y[0])[None]
+
+    def contact_rates_m_s(self, y) -> Float[Array, " 1"]:
+        """The pad's stroke rate [m/s]: the skull's velocity."""
+        return self.head.skull_velocity_m_s(y[0])[None]
+
+    def contact_forces_N(self, strokes_m: Float[Array, " 1"], rates_m_s: Float[Array, " 1"]) -> Float[Array, " 1"]:
+        """The pad's force [N] with its bottoming out (:meth:`contact_force_N`)."""
+        return self.contact_force_N(strokes_m[0], rates_m_s[0])[None]
+
+    def energy_accumulators(self, y) -> tuple[Float[ArrayLike, ""], Float[ArrayLike, ""]]:
+        """The pad's work and the brain's dissipation [J]."""
+        return y[1], y[2]
+
+    def initial_state(self, speed_m_s: ArrayLike):
+        """The state at first contact at ``speed_m_s`` [m/s]: no energy spent yet."""
+        speed = jnp.asarray(speed_m_s, dtype=float)
+        zero = jnp.zeros_like(speed)
+        return (self.head.initial_state(speed), zero, zero)
 
     def simulate(self, speed_m_s: ArrayLike) -> DropTrajectory:
         """Simulate an impact at ``speed_m_s`` [m/s] (> 0)."""
         require_positive("impact speed [m/s]", speed_m_s, "drop tests use 3-10 m/s")
         speed = jnp.asarray(speed_m_s, dtype=float)
         head = self.head
-        zero = jnp.zeros_like(speed)
-        y0 = (head.initial_state(speed), zero, zero)
+        y0 = self.initial_state(speed)
         stop_speed = self.stop_speed_fraction * speed
 
-        def stopped(t, y, args, **kwargs):
+        def still_closing(y):
             return head.centre_of_mass_velocity_m_s(y[0]) - stop_speed
 
-        event = diffrax.Event(stopped, root_finder=optx.Newton(rtol=1e-10, atol=1e-12), direction=False)
-        impact = self._solve(0.0, self.horizon_s, y0, event)
-        t_end_impact = impact.ts[-1]
-        y_end_impact = jax.tree.map(lambda leaf: leaf[-1], impact.ys)
-        free = self._solve(t_end_impact, t_end_impact + self.free_response_s, y_end_impact, None)
+        impact = self.solver.solve_segment(self, y0, 0.0, self.solver.duration_s, still_closing)
+        t_end_impact = impact.end_time_s
+        y_end_impact = impact.final_state
+        free = self.solver.solve_segment(self, y_end_impact, t_end_impact, t_end_impact + self.free_response_s)
 
-        def separated(t, y, args, **kwargs):
+        def in_contact(y):
             return head.skull_position_m(y[0])
 
         if self.solve_rebound:
             # From the stop, not from the free response's end, so that a separation
             # within the free-response window is found too.
-            leave = diffrax.Event(separated, root_finder=optx.Newton(rtol=1e-10, atol=1e-12), direction=False)
-            rebound = self._solve(t_end_impact, t_end_impact + self.rebound_horizon_s, y_end_impact, leave)
-            y_rebound = jax.tree.map(lambda leaf: leaf[-1], rebound.ys)
+            rebound = self.solver.solve_segment(
+                self, y_end_impact, t_end_impact, t_end_impact + self.rebound_horizon_s, in_contact
+            )
             # The pad only pushes, so the centre of mass's velocity never rises again:
             # its speed away from the pad at separation is the rebound speed.
-            rebound_speed = jnp.maximum(-head.centre_of_mass_velocity_m_s(y_rebound[0]), 0.0)
-            separated_pad = rebound.result == diffrax.RESULTS.event_occurred
-            rebound_ok = separated_pad | (rebound.result == diffrax.RESULTS.successful)
-            rebound_speed = jnp.where(rebound_ok, rebound_speed, jnp.nan)
-            rebound_end = rebound.ts[-1]
+            rebound_speed = jnp.maximum(-head.centre_of_mass_velocity_m_s(rebound.final_state[0]), 0.0)
+            separated_pad = rebound.stopped
+            rebound_speed = jnp.where(rebound.succeeded, rebound_speed, jnp.nan)
+            rebound_end = rebound.end_time_s
         else:
             rebound_speed = rebound_end = jnp.full_like(speed, jnp.nan)
             separated_pad = jnp.zeros_like(speed, dtype=bool)
 
-        time = jnp.linspace(0.0, t_end_impact + self.free_response_s, self.num_samples)
+        time = jnp.linspace(self.solver.first_sample_s, t_end_impact + self.free_response_s, self.solver.num_samples)
 
         def state_at(t):
-            during = impact.evaluate(jnp.minimum(t, t_end_impact))
-            after = free.evaluate(jnp.maximum(t, t_end_impact))
+            during = impact.state_at(jnp.minimum(t, t_end_impact))
+            after = free.state_at(jnp.maximum(t, t_end_impact))
             return jax.tree.map(lambda a, b: jnp.where(t <= t_end_impact, a, b), during, after)
 
         head_states = jax.vmap(lambda t: state_at(t)[0])(time)
@@ -243,13 +276,11 @@ class DropImpact(eqx.Module):
         force = jax.vmap(self._pad_force_N)(head_states)
         skull_velocity = jax.vmap(head.skull_velocity_m_s)(head_states)
         skull_decel = jax.vmap(lambda s, f: -_skull_acceleration_m_s2(head, s, f))(head_states, force)
-        y_final = jax.tree.map(lambda leaf: leaf[-1], free.ys)
-        # A terminating event is diffrax's "event_occurred" result; reaching the horizon
-        # without it means the head never stopped (reported, never returned as numbers).
-        impact_ended = impact.result == diffrax.RESULTS.event_occurred
-        ok = (impact_ended | (impact.result == diffrax.RESULTS.successful)) & (
-            free.result == diffrax.RESULTS.successful
-        )
+        y_final = free.final_state
+        # A terminating event ends the impact; reaching the horizon without it means
+        # the head never stopped (reported, never returned as numbers).
+        impact_ended = impact.stopped
+        ok = impact.succeeded & free.succeeded
         # The rebound is kept out of ``ok``, so that a forward caller that never reads it
         # never runs its solve: XLA drops it as dead code.
         stroke = jax.vmap(head.skull_position_m)(head_states)

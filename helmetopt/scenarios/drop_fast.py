@@ -1,8 +1,9 @@
 """The drop impact on the fixed-step exponential DIRK solver: peaks of many drops in one call.
 
-Same equations as :meth:`DropImpact.simulate` (the head's linear ``vector_field`` and
-the pad plus bottoming-out force), over a fixed horizon instead of an event plus a free
-response, with every step's peaks kept (``ExponentialDIRKSolver.integrate_maxima``).
+Same equations as :meth:`DropImpact.simulate` (the drop is itself the contact model),
+over a fixed horizon instead of an event plus a free response, with every step's peaks
+kept (:meth:`~helmetopt.solvers.AbstractImpactSolver.peaks`, whose fixed-step solver
+sees every step).
 For sweeps over speeds, heads and pads; the adaptive path stays the reference
 (``tests/test_drop_fast.py`` compares the two).
 """
@@ -16,7 +17,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..models.head import AbstractHead
 from ..parallel import map_batch
-from ..solvers import ExponentialDIRKSolver, LinearContactSystem
+from ..solvers import AbstractImpactSolver, ExponentialDIRKSolver, ImpactPeaks, LinearContactSystem
 from .drop import DropImpact
 
 DROP_BATCH_SOLVER = ExponentialDIRKSolver(step_s=5.0e-5, num_steps=700, save_every=2, newton_iterations=1)
@@ -57,8 +58,9 @@ def head_on_pad_system(head: AbstractHead, contact_force_N: Callable[[Array, Arr
 
 
 def peak_observations(head: AbstractHead) -> Callable[[Array, Array], tuple[Array, Array, Array, Array]]:
-    """``observe(y, forces_N)`` of the quantities whose peaks :class:`DropPeaks` keeps:
-    |x_b - x_s| [m], |spring deflection| [m], the pad force [N] and the stroke [m]."""
+    """``observe(y, forces_N)`` of the head's state ``y`` and the contact forces: the
+    quantities whose peaks :class:`DropPeaks` keeps, |x_b - x_s| [m], |spring deflection|
+    [m], the pad force [N] and the stroke [m]."""
 
     def observe(y, forces):
         return (
@@ -71,40 +73,43 @@ def peak_observations(head: AbstractHead) -> Callable[[Array, Array], tuple[Arra
     return observe
 
 
-def _peaks(drop: DropImpact, y0: Array, solver: ExponentialDIRKSolver) -> DropPeaks:
-    """Peaks over every step's end from the head's state ``y0``, one drop ``[n]`` or a
-    batch ``[n, N]`` of drops on the last axis (:meth:`ExponentialDIRKSolver.integrate_maxima`)."""
-    system = head_on_pad_system(drop.head, drop.contact_force_N)
-    final, (relative, spring, force, stroke) = solver.integrate_maxima(system, y0, peak_observations(drop.head))
+def _drop_peaks(drop: DropImpact, peaks: ImpactPeaks) -> DropPeaks:
+    relative, spring, force, stroke = peaks.maxima
     return DropPeaks(
         max_relative_displacement_m=relative,
         max_spring_deflection_m=spring,
         peak_force_N=force,
         stroke_used_m=stroke,
         bottomed_out=drop.bottomed_out(stroke),
-        solver_succeeded=jnp.all(jnp.isfinite(final), axis=0),
+        solver_succeeded=peaks.succeeded,
     )
 
 
+def _observe_head(drop: DropImpact) -> Callable[[tuple, Array], tuple[Array, Array, Array, Array]]:
+    """:func:`peak_observations` of the drop's state ``(head state, energies)``."""
+    observe = peak_observations(drop.head)
+    return lambda y, forces: observe(y[0], forces)
+
+
 def drop_peaks_fixed_step(
-    drop: DropImpact, speed_m_s: ArrayLike, solver: ExponentialDIRKSolver = DROP_BATCH_SOLVER
+    drop: DropImpact, speed_m_s: ArrayLike, solver: AbstractImpactSolver = DROP_BATCH_SOLVER
 ) -> DropPeaks:
-    """Peaks of a drop at ``speed_m_s`` [m/s] over ``solver.horizon_s``; vmap it over
+    """Peaks of a drop at ``speed_m_s`` [m/s] over the solver's horizon; vmap it over
     speeds (and over the head's or pad's array leaves) for a batch."""
-    return _peaks(drop, drop.head.initial_state(speed_m_s), solver)
+    return _drop_peaks(drop, solver.peaks(drop, drop.initial_state(speed_m_s), _observe_head(drop)))
 
 
 def drop_peaks_batch(
-    drop: DropImpact, speeds_m_s: Float[ArrayLike, " n"], solver: ExponentialDIRKSolver = DROP_BATCH_SOLVER
+    drop: DropImpact, speeds_m_s: Float[ArrayLike, " n"], solver: AbstractImpactSolver = DROP_BATCH_SOLVER
 ) -> DropPeaks:
     """:func:`drop_peaks_fixed_step` at every speed [m/s] (leading axis), chunked and
     split over all devices.
 
-    The drops share one head and pad, so each chunk runs as one batch of states with
-    the drops on the last axis: every elementwise operation of a step then runs along
-    contiguous memory, and the matrices are applied to the whole chunk at once."""
+    The drops share one head and pad, so each chunk is one batch of a shared model
+    (:meth:`~helmetopt.solvers.AbstractImpactSolver.batch_peaks`; the fixed-step solver
+    runs it with the drops on the last axis)."""
 
     def chunk_peaks(speeds):
-        return _peaks(drop, jax.vmap(drop.head.initial_state, out_axes=-1)(speeds), solver)
+        return _drop_peaks(drop, solver.batch_peaks(drop, jax.vmap(drop.initial_state)(speeds), _observe_head(drop)))
 
     return map_batch(chunk_peaks, jnp.asarray(speeds_m_s, dtype=float), DROP_CHUNK, vectorized=True)

@@ -161,7 +161,7 @@ class LinearImpactor(eqx.Module):
         shell = self.shell.force_N(strokes_m[2], rates_m_s[2])
         return jnp.stack([pad, mask, shell, self.neck.moment_N_m(strokes_m[3], rates_m_s[3])])
 
-    def energy_accumulators(self, y: ImpactorState) -> tuple[Float[Array, ""], ...]:
+    def energy_accumulators(self, y: ImpactorState) -> tuple[Float[ArrayLike, ""], ...]:
         """The running energies [J]: integrals of nonlinear powers, which a solver of the
         linear part (:class:`~helmetopt.solvers.ExponentialDIRKSolver`) does not integrate."""
         return y.contact_work_J, y.neck_dissipated_J, y.brain_dissipated_J

@@ -43,8 +43,9 @@ def _drop_summary(impact: DropImpact, speed_m_s) -> DropSummary:
 
 def pad_piece_drop(pad, num_samples: int = PAD_PIECE_DROP_SETTINGS.num_samples) -> DropImpact:
     """The 5 kg mass carrying ``pad`` (see :func:`drop_pad`) onto the force plate."""
-    settings = PAD_PIECE_DROP_SETTINGS._replace(num_samples=num_samples)
-    return DropImpact(RigidHead(DROP_MASS_KG), pad, **settings._asdict())
+    return DropImpact(
+        RigidHead(DROP_MASS_KG), pad, solver=PAD_PIECE_DROP_SETTINGS._replace(num_samples=num_samples).solver()
+    )
 
 
 def simulate_pad_drop(pad, speed_m_s: float, num_samples: int = PAD_PIECE_DROP_SETTINGS.num_samples) -> DropSummary:

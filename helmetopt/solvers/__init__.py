@@ -1,6 +1,6 @@
 """Time integrators for batched impact simulation."""
 
 from .adaptive import ImpactorSolver
-from .base import AbstractImpactSolver, ImpactSolution
-from .describe import solver_record
+from .base import AbstractAdaptiveImpactSolver, AbstractImpactSolver, ImpactPeaks, ImpactSegment, ImpactSolution
+from .describe import SOLVERS, solver_from_record
 from .exponential_dirk import ExponentialDIRKSolver, LinearContactSystem

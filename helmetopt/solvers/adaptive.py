@@ -6,48 +6,83 @@ no iterations waiting on a terminating root find, and each case keeps its own ad
 step (the batched while-loop masks the finished ones). Every force law is C1, so the
 controller takes no kink-induced steps. The default tolerances (rtol 1e-7, atol 1e-10 on
 m, m/s, J) hold energy and momentum to ~1e-6 relative; tests tighten them to check the
-model itself.
+model itself. A scenario whose span depends on the solution (the drop, which stops when
+the head does) solves segments ending at events instead (:meth:`ImpactorSolver.solve_segment`).
 """
+
+from typing import ClassVar
 
 import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import optimistix as optx
+from jaxtyping import Array, Float
 
-from .base import AbstractImpactSolver, ImpactSolution
+from .._validate import InputError, require_nonnegative, require_positive
+from .base import AbstractAdaptiveImpactSolver, ImpactSegment, ImpactSolution, require_count
+
+EVENT_ROOT_FINDER = optx.Newton(rtol=1e-10, atol=1e-12)
+"""Locates a stop event within a step of the dense solution: far tighter than the
+solver's own error, so an event's time carries no error of its own."""
 
 
-class ImpactorSolver(AbstractImpactSolver):
-    """Integration settings: horizon [s], output samples, tolerances, step budget.
+class ImpactorSolver(AbstractAdaptiveImpactSolver):
+    """Tsit5 with a PID controller: the output grid, tolerances, step budget and first
+    step.
 
-    Outputs are ``num_samples`` uniform samples from ``first_sample_s`` [s] to the
-    horizon ``duration_s`` [s] (integration always starts at first contact, t = 0).
+    :meth:`solve` gives ``num_samples`` uniform samples from ``first_sample_s`` [s] to
+    the horizon ``duration_s`` [s] (integration always starts at first contact, t = 0).
+    :meth:`solve_segment` takes its span from the caller and gives a dense solution
+    instead; it reads ``rtol``, ``atol``, ``initial_step_s`` (None: diffrax's own
+    first-step estimate) and ``max_steps`` (per segment). A solve that reaches
+    ``max_steps`` reports a failure (``succeeded`` false), never an exception.
     """
 
+    scheme: ClassVar[str] = "Tsit5, adaptive"
     duration_s: float = eqx.field(static=True, default=0.03)
     num_samples: int = eqx.field(static=True, default=1201)
     first_sample_s: float = eqx.field(static=True, default=0.0)
     rtol: float = eqx.field(static=True, default=1e-7)
     atol: float = eqx.field(static=True, default=1e-10)
-    initial_step_s: float = eqx.field(static=True, default=1e-6)
+    initial_step_s: float | None = eqx.field(static=True, default=1e-6)
     max_steps: int = eqx.field(static=True, default=16384)
 
-    def sample_times_s(self):
+    def __check_init__(self):
+        require_positive("ImpactorSolver duration_s [s]", self.duration_s)
+        require_count("ImpactorSolver num_samples", self.num_samples)
+        require_nonnegative("ImpactorSolver first_sample_s [s]", self.first_sample_s)
+        if self.first_sample_s > self.duration_s:
+            raise InputError(
+                f"ImpactorSolver first_sample_s {self.first_sample_s!r} s is past duration_s {self.duration_s!r} s; "
+                "sample inside the horizon"
+            )
+        require_positive("ImpactorSolver rtol", self.rtol, "1e-7 is the default")
+        require_positive("ImpactorSolver atol", self.atol, "1e-10 is the default")
+        if self.initial_step_s is not None:
+            require_positive("ImpactorSolver initial_step_s [s]", self.initial_step_s, "or None for diffrax's estimate")
+        require_count("ImpactorSolver max_steps", self.max_steps)
+
+    def sample_times_s(self) -> Float[Array, " t"]:
         return jnp.linspace(self.first_sample_s, self.duration_s, self.num_samples)
 
-    def solve(self, model, y0, observe):
-        solution = diffrax.diffeqsolve(
+    def _diffeqsolve(self, model, y0, t0_s, t1_s, saveat: diffrax.SaveAt, event: diffrax.Event | None):
+        return diffrax.diffeqsolve(
             diffrax.ODETerm(model.vector_field),
             diffrax.Tsit5(),
-            t0=0.0,
-            t1=self.duration_s,
+            t0=t0_s,
+            t1=t1_s,
             dt0=self.initial_step_s,
             y0=y0,
             stepsize_controller=diffrax.PIDController(rtol=self.rtol, atol=self.atol),
-            saveat=diffrax.SaveAt(ts=self.sample_times_s()),
+            saveat=saveat,
+            event=event,
             max_steps=self.max_steps,
             throw=False,
         )
+
+    def solve(self, model, y0, observe):
+        solution = self._diffeqsolve(model, y0, 0.0, self.duration_s, diffrax.SaveAt(ts=self.sample_times_s()), None)
         states = solution.ys
 
         def observed(y):
@@ -57,4 +92,19 @@ class ImpactorSolver(AbstractImpactSolver):
             final_state=jax.tree.map(lambda leaf: leaf[-1], states),
             samples=jax.vmap(observed)(states),
             succeeded=solution.result == diffrax.RESULTS.successful,
+        )
+
+    def solve_segment(self, model, y0, t0_s, t1_s, stop=None):
+        event = None
+        if stop is not None:
+            # direction=False: only a crossing from above ends the segment.
+            event = diffrax.Event(lambda t, y, args, **kwargs: stop(y), root_finder=EVENT_ROOT_FINDER, direction=False)
+        solution = self._diffeqsolve(model, y0, t0_s, t1_s, diffrax.SaveAt(t1=True, dense=True), event)
+        stopped = solution.result == diffrax.RESULTS.event_occurred
+        return ImpactSegment(
+            end_time_s=solution.ts[-1],
+            final_state=jax.tree.map(lambda leaf: leaf[-1], solution.ys),
+            succeeded=stopped | (solution.result == diffrax.RESULTS.successful),
+            stopped=stopped,
+            dense=solution,
         )

@@ -1,23 +1,26 @@
-"""What produced a number: the ``"solver"`` record of every JSON output that reports
-simulated metrics (``{"name": ..., "step_s": ...}``; ``step_s`` is null for an
-adaptive solver, which gives its tolerances instead)."""
+"""What produced a number, and back: a solver from its ``"solver"`` record
+(:meth:`~helmetopt.solvers.AbstractImpactSolver.record`)."""
+
+import dataclasses
+
+from .._validate import InputError, require_choice
+from .adaptive import ImpactorSolver
+from .base import AbstractImpactSolver
+from .exponential_dirk import ExponentialDIRKSolver
+
+SOLVERS = {cls.__name__: cls for cls in (ExponentialDIRKSolver, ImpactorSolver)}
+"""The final solver classes, by the ``name`` their records carry."""
 
 
-def solver_record(solver) -> dict:
-    """``{"name", "step_s", ...}`` of a matrix or drop solver.
-
-    Fixed-step solvers (:class:`~helmetopt.solvers.ExponentialDIRKSolver`) give their
-    step [s], step count and simulated horizon [s]; adaptive ones (the Tsit5 reference
-    :class:`~helmetopt.solvers.ImpactorSolver`, the drop scenario's
-    :class:`~helmetopt.scenarios.drop.DropImpact`) give ``step_s`` null and their
-    relative and absolute tolerances.
-    """
-    name = type(solver).__name__
-    if hasattr(solver, "step_s"):
-        return {
-            "name": name,
-            "step_s": float(solver.step_s),
-            "num_steps": int(solver.num_steps),
-            "horizon_s": float(f"{solver.step_s * solver.num_steps:.12g}"),
-        }
-    return {"name": f"{name} (Tsit5, adaptive)", "step_s": None, "rtol": float(solver.rtol), "atol": float(solver.atol)}
+def solver_from_record(record: dict) -> AbstractImpactSolver:
+    """The solver whose :meth:`~helmetopt.solvers.AbstractImpactSolver.record` is
+    ``record`` (a JSON output's ``"solver"``): its class by ``name``, every setting by
+    its field's name. Raises :class:`~helmetopt.InputError` for an unknown name or a
+    missing setting."""
+    require_choice("solver", record.get("name"), SOLVERS)
+    cls = SOLVERS[record["name"]]
+    names = [field.name for field in dataclasses.fields(cls)]
+    missing = [name for name in names if name not in record]
+    if missing:
+        raise InputError(f"solver record of {record['name']} lacks {', '.join(missing)}; write it with record()")
+    return cls(**{name: record[name] for name in names})

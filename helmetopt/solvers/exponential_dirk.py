@@ -28,6 +28,7 @@ the same work for every case and reverse-mode autodiff is a plain scan.
 
 import functools
 from collections.abc import Callable
+from typing import ClassVar
 
 import equinox as eqx
 import jax
@@ -36,7 +37,8 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float, PyTree
 
-from .base import AbstractImpactSolver, ImpactSolution
+from .._validate import InputError, require_positive
+from .base import AbstractImpactSolver, ImpactPeaks, ImpactSolution, Observe, require_count
 from .matrix_exponential import augmented_exponential
 
 _SDIRK_GAMMA = 1.0 - 2.0**-0.5
@@ -187,6 +189,27 @@ class LinearContactSystem(eqx.Module):
         )
 
 
+def _embedding(live: np.ndarray, flat0: Float[Array, " m"], unflatten: Callable[[Array], PyTree]):
+    """``y -> unflatten(flat0 with y at the indices live)``, built from slices and a
+    concatenation (static runs of ``live``) rather than a scatter, so that XLA folds the
+    unread entries away inside the step loop."""
+    runs, start = [], 0
+    for index in range(1, live.size + 1):
+        if index == live.size or live[index] != live[index - 1] + 1:
+            runs.append((int(live[start]), int(live[index - 1]) + 1, start))
+            start = index
+
+    def full(y):
+        pieces, position = [], 0
+        for first, end, offset in runs:
+            pieces += [flat0[position:first], y[offset : offset + end - first]]
+            position = end
+        pieces.append(flat0[position:])
+        return unflatten(jnp.concatenate([piece.astype(y.dtype) for piece in pieces]))
+
+    return full
+
+
 class ExponentialDIRKSolver(AbstractImpactSolver):
     """The exponential SDIRK2 scheme (module docstring) with ``num_steps`` fixed steps of
     ``step_s`` [s].
@@ -200,13 +223,31 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
     stage's own count: its forces enter the step's end only through the second stage's
     solve and the weight ``b1``, so an unconverged remainder there costs less accuracy
     than one in the second stage (benchmarks/RESULTS.md, throughput).
+
+    ``num_steps`` must be a multiple of ``save_every``, so that the samples and the
+    peaks cover the same steps; every count is at least 1.
     """
 
+    scheme: ClassVar[str] = "exponential SDIRK2, fixed step"
     step_s: float = eqx.field(static=True, default=5.0e-5)
     num_steps: int = eqx.field(static=True, default=800)
     save_every: int = eqx.field(static=True, default=2)
     newton_iterations: int = eqx.field(static=True, default=2)
     first_stage_newton_iterations: int | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        require_positive("ExponentialDIRKSolver step_s [s]", self.step_s, "the default is 5e-5")
+        require_count("ExponentialDIRKSolver num_steps", self.num_steps)
+        require_count("ExponentialDIRKSolver save_every", self.save_every)
+        if self.num_steps % self.save_every != 0:
+            raise InputError(
+                f"ExponentialDIRKSolver num_steps {self.num_steps} is not a multiple of save_every "
+                f"{self.save_every}: the last {self.num_steps % self.save_every} steps would be neither sampled "
+                "nor in the sampled peaks; choose num_steps a multiple of save_every"
+            )
+        require_count("ExponentialDIRKSolver newton_iterations", self.newton_iterations)
+        if self.first_stage_newton_iterations is not None:
+            require_count("ExponentialDIRKSolver first_stage_newton_iterations", self.first_stage_newton_iterations)
 
     @property
     def horizon_s(self) -> float:
@@ -300,7 +341,9 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         elementwise work runs along contiguous rows."""
         from_state, first_gains, carried_gains, second_gains, from_forces = operators
         n, k = system.impulse_matrix.shape
-        first_iterations = self.first_stage_newton_iterations or self.newton_iterations
+        first_iterations = (
+            self.newton_iterations if self.first_stage_newton_iterations is None else self.first_stage_newton_iterations
+        )
         stages = [
             functools.partial(self._stage_forces, iterations=count)
             for count in (first_iterations, self.newton_iterations)
@@ -390,15 +433,15 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         (y, _, maxima), _ = jax.lax.scan(one_step, (y0, no_force, lowest), None, length=self.num_steps, unroll=2)
         return y, maxima
 
-    def solve(self, model, y0, observe):
-        """:meth:`integrate` on a contact model's pytree state. Contact forces are those
-        at each step's end (the scheme is stiffly accurate). The energy accumulators are
-        not integrated (they are not linear in the state): ``final_state`` carries NaN
-        there rather than a wrong number."""
+    def _reduced(self, model, y0: PyTree) -> tuple[LinearContactSystem, np.ndarray, Callable[[Array], PyTree]]:
+        """The model's linear system without its energy accumulators, the flat indices
+        it keeps, and the map from a reduced flat state back to the model's pytree.
+
+        The accumulators' rows of A and B are zero (their rates are quadratic) and no
+        rate reads them, so they are left out of the propagated map: smaller
+        propagators, the same numbers. They keep ``y0``'s value in what ``observe``
+        sees."""
         system, unflatten = LinearContactSystem.from_model(model, y0)
-        # The accumulators' rows of A and B are zero (their rates are quadratic) and no
-        # rate reads them, so they are left out of the propagated map: smaller
-        # propagators, the same numbers. They stay at y0's value in what observe sees.
         flat0 = ravel_pytree(y0)[0]
         unmarked = jax.tree.map(lambda leaf: np.zeros(np.shape(leaf)), y0)
         marked = eqx.tree_at(model.energy_accumulators, unmarked, replace_fn=np.ones_like)
@@ -414,11 +457,57 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
             ),
         )
 
-        def full(y):
-            return unflatten(flat0.at[live].set(y))
+        return system, live, _embedding(live, flat0, unflatten)
 
+    @staticmethod
+    def _without_accumulators(model, state: PyTree) -> PyTree:
+        """``state`` with NaN in the energy accumulators, which this solver does not
+        integrate: no wrong number where a caller reads them."""
+        not_integrated = jax.tree.map(lambda leaf: jnp.full_like(leaf, jnp.nan), model.energy_accumulators(state))
+        return eqx.tree_at(model.energy_accumulators, state, not_integrated)
+
+    def solve(self, model, y0: PyTree, observe: Observe) -> ImpactSolution:
+        """:meth:`integrate` on a contact model's pytree state. Contact forces are those
+        at each step's end (the scheme is stiffly accurate). The energy accumulators are
+        not integrated (they are not linear in the state): ``final_state`` carries NaN
+        there rather than a wrong number."""
+        system, live, full = self._reduced(model, y0)
+        flat0 = ravel_pytree(y0)[0]
         final, samples, _ = self.integrate(system, flat0[live], lambda y, forces: observe(full(y), forces))
-        final_state = full(final)
-        not_integrated = jax.tree.map(lambda leaf: jnp.full_like(leaf, jnp.nan), model.energy_accumulators(final_state))
-        final_state = eqx.tree_at(model.energy_accumulators, final_state, not_integrated)
-        return ImpactSolution(final_state=final_state, samples=samples, succeeded=jnp.all(jnp.isfinite(final)))
+        return ImpactSolution(
+            final_state=self._without_accumulators(model, full(final)),
+            samples=samples,
+            succeeded=jnp.all(jnp.isfinite(final)),
+        )
+
+    def peaks(self, model, y0: PyTree, observe: Observe) -> ImpactPeaks:
+        """:meth:`integrate_maxima` on a contact model's pytree state: the maxima over
+        every step's end (energy accumulators as in :meth:`solve`)."""
+        system, live, full = self._reduced(model, y0)
+        flat0 = ravel_pytree(y0)[0]
+        final, maxima = self.integrate_maxima(system, flat0[live], lambda y, forces: observe(full(y), forces))
+        return ImpactPeaks(
+            final_state=self._without_accumulators(model, full(final)),
+            maxima=maxima,
+            succeeded=jnp.all(jnp.isfinite(final)),
+        )
+
+    def batch_peaks(self, model, y0: PyTree, observe: Observe) -> ImpactPeaks:
+        """:meth:`peaks` of a batch sharing ``model`` (leading batch axis), run as one
+        batch of flat states with the cases on the last axis (:meth:`integrate_maxima`):
+        every elementwise operation of a step then runs along contiguous memory, and
+        the matrices are applied to the whole batch at once."""
+        one = jax.tree.map(lambda leaf: leaf[0], y0)
+        system, live, _ = self._reduced(model, one)
+        # One embedding for the whole batch, so the accumulators read NaN in what
+        # observe sees (each case's own initial value is not carried).
+        flat_one, unflatten = ravel_pytree(one)
+        dead = np.setdiff1d(np.arange(flat_one.shape[0]), live)
+        full = _embedding(live, flat_one.at[dead].set(jnp.nan), unflatten)
+        flat = jax.vmap(lambda y: ravel_pytree(y)[0][live], out_axes=-1)(y0)
+        final, maxima = self.integrate_maxima(system, flat, lambda y, forces: observe(full(y), forces))
+        return ImpactPeaks(
+            final_state=jax.vmap(lambda y: self._without_accumulators(model, full(y)), in_axes=-1)(final),
+            maxima=maxima,
+            succeeded=jnp.all(jnp.isfinite(final), axis=0),
+        )

@@ -1,0 +1,125 @@
+"""The impact-solver contract (helmetopt.solvers.base): settings refused at construction,
+records that rebuild their solver, and the batch layout that must not change a number."""
+
+import dataclasses
+import json
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import helmetopt as ho
+from helmetopt._validate import InputError
+from helmetopt.scenarios.drop import PAD_PIECE_DROP_SETTINGS, REPORTING_DROP_SETTINGS, TRAINING_DROP_SETTINGS
+from helmetopt.scenarios.drop_fast import DROP_BATCH_SOLVER, drop_peaks_batch, drop_peaks_fixed_step
+from helmetopt.scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER
+from helmetopt.solvers import SOLVERS, AbstractImpactSolver, ExponentialDIRKSolver, ImpactorSolver, solver_from_record
+
+
+@pytest.mark.parametrize(
+    "settings,needle",
+    [
+        ({"num_steps": 801, "save_every": 2}, "not a multiple of save_every"),
+        ({"num_steps": 10, "save_every": 4}, "the last 2 steps"),
+        ({"newton_iterations": 0}, "newton_iterations must be a whole number >= 1"),
+        ({"first_stage_newton_iterations": 0}, "first_stage_newton_iterations must be a whole number >= 1"),
+        ({"step_s": 0.0}, "step_s [s] must be > 0"),
+        ({"step_s": -5e-5}, "step_s [s] must be > 0"),
+        ({"step_s": math.nan}, "step_s [s] must be finite"),
+        ({"num_steps": 0, "save_every": 1}, "num_steps must be a whole number >= 1"),
+        ({"save_every": 0}, "save_every must be a whole number >= 1"),
+        ({"newton_iterations": True}, "newton_iterations must be a whole number"),
+    ],
+)
+def test_fixed_step_solver_refuses_inconsistent_settings(settings, needle):
+    with pytest.raises(InputError, match="ExponentialDIRKSolver") as error:
+        ExponentialDIRKSolver(**settings)
+    assert needle in str(error.value)
+
+
+def test_a_fractional_step_count_is_refused():
+    # Under the suite's runtime type checks (beartype) the annotation refuses it first.
+    with pytest.raises((InputError, TypeError), match="num_steps"):
+        ExponentialDIRKSolver(num_steps=800.0)
+
+
+@pytest.mark.parametrize(
+    "settings,needle",
+    [
+        ({"rtol": 0.0}, "rtol must be > 0"),
+        ({"atol": -1e-10}, "atol must be > 0"),
+        ({"duration_s": 0.0}, "duration_s [s] must be > 0"),
+        ({"num_samples": 0}, "num_samples must be a whole number >= 1"),
+        ({"first_sample_s": -1e-3}, "first_sample_s [s] must be >= 0"),
+        ({"first_sample_s": 0.04, "duration_s": 0.03}, "is past duration_s"),
+        ({"initial_step_s": 0.0}, "initial_step_s [s] must be > 0"),
+        ({"max_steps": 0}, "max_steps must be a whole number >= 1"),
+    ],
+)
+def test_adaptive_solver_refuses_inconsistent_settings(settings, needle):
+    with pytest.raises(InputError, match="ImpactorSolver") as error:
+        ImpactorSolver(**settings)
+    assert needle in str(error.value)
+
+
+def _final_solver_classes(cls):
+    for sub in cls.__subclasses__():
+        if not sub.__abstractmethods__:
+            yield sub
+        yield from _final_solver_classes(sub)
+
+
+def test_every_final_solver_can_be_rebuilt_from_a_record():
+    assert set(_final_solver_classes(AbstractImpactSolver)) == set(SOLVERS.values())
+
+
+@pytest.mark.parametrize(
+    "solver",
+    [
+        BATCH_SOLVER,
+        REPORTING_SOLVER,
+        DROP_BATCH_SOLVER,
+        ExponentialDIRKSolver(step_s=2.5e-5, num_steps=12, save_every=3, newton_iterations=3),
+        ImpactorSolver(),
+        ImpactorSolver(duration_s=0.05, num_samples=11, first_sample_s=0.01, rtol=1e-9, atol=1e-12, max_steps=99),
+        REPORTING_DROP_SETTINGS.solver(),
+        TRAINING_DROP_SETTINGS.solver(),
+        PAD_PIECE_DROP_SETTINGS.solver(),
+    ],
+    ids=lambda solver: type(solver).__name__,
+)
+def test_a_solver_record_round_trips_every_setting_through_json(solver):
+    record = json.loads(json.dumps(solver.record()))
+    rebuilt = solver_from_record(record)
+    assert type(rebuilt) is type(solver)
+    for field in dataclasses.fields(solver):
+        assert getattr(rebuilt, field.name) == getattr(solver, field.name), field.name
+    assert record["name"] == type(solver).__name__ and record["scheme"] == solver.scheme
+    assert record["step_s"] == (solver.step_s if isinstance(solver, ExponentialDIRKSolver) else None)
+
+
+def test_a_record_naming_no_solver_or_missing_a_setting_is_refused():
+    with pytest.raises(InputError, match="unknown solver 'Euler'"):
+        solver_from_record({"name": "Euler"})
+    record = BATCH_SOLVER.record()
+    del record["save_every"]
+    with pytest.raises(InputError, match="lacks save_every"):
+        solver_from_record(record)
+
+
+def test_the_fixed_step_batch_layout_gives_each_drop_its_own_peaks():
+    # batch_peaks puts the drops on the last axis of one state array; each drop's peaks
+    # must be those of its own solve (peaks), to rounding. 40 steps keep it cheap.
+    head = ho.THIM.anterior_posterior()
+    drop = ho.DropImpact(head, ho.FluidDamper.constant_force(head.total_mass_kg, 0.04))
+    solver = ExponentialDIRKSolver(step_s=5e-5, num_steps=40, save_every=2, newton_iterations=1)
+    speeds = jnp.asarray([4.0, 9.3, 6.1])
+    batch = eqx.filter_jit(drop_peaks_batch)(drop, speeds, solver)
+    one_by_one = [eqx.filter_jit(drop_peaks_fixed_step)(drop, speed, solver) for speed in speeds]
+    for name in ("max_relative_displacement_m", "peak_force_N", "stroke_used_m"):
+        expected = [float(getattr(peaks, name)) for peaks in one_by_one]
+        np.testing.assert_allclose(np.asarray(getattr(batch, name)), expected, rtol=1e-12, err_msg=name)
+    # Different speeds, different peaks: the layout cannot hide a mix-up of the drops.
+    assert len(set(np.asarray(batch.peak_force_N).tolist())) == 3
