@@ -10,6 +10,8 @@ same metric code as the fixed-step solver.
   worst peak-metric error is at most a target.
 """
 
+from typing import ClassVar
+
 import diffrax
 import equinox as eqx
 import jax
@@ -25,6 +27,7 @@ class TabulatedSolver(AbstractImpactSolver):
     as the solution, observed like :class:`helmetopt.solvers.ImpactorSolver` observes
     its own (forces from the contact law at each state)."""
 
+    scheme: ClassVar[str] = "tabulated states (a baseline's)"
     states: Float[Array, "t n"]
     grid: ExponentialDIRKSolver = eqx.field(static=True)
 
@@ -49,6 +52,7 @@ class Kvaerno5Solver(AbstractImpactSolver):
     """Diffrax Kvaerno5 with a PID controller at ``rtol`` (atol = ``atol_over_rtol * rtol``),
     output on ``grid``'s sample times, from t = 0 to ``grid.horizon_s``."""
 
+    scheme: ClassVar[str] = "Kvaerno5, adaptive"
     grid: ExponentialDIRKSolver = eqx.field(static=True)
     rtol: float = eqx.field(static=True)
     atol_over_rtol: float = eqx.field(static=True, default=1e-2)

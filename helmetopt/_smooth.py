@@ -21,7 +21,7 @@ def smooth_max_pair(a: ArrayLike, b: ArrayLike, width: ArrayLike) -> Float[Array
     return 0.5 * (a + b + jnp.sqrt((a - b) ** 2 + jnp.asarray(width) ** 2))
 
 
-def smooth_max(values: Float[Array, " n"], sharpness: float = 200.0) -> Float[Array, ""]:
+def smooth_max(values: Float[Array, " n"], sharpness: float | Float[Array, ""] = 200.0) -> Float[Array, ""]:
     """Differentiable upper aggregate of ``values`` (log-mean-exp), never above the max.
 
     The temperature is ``max|values| / sharpness``, so the result is within about

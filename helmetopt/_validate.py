@@ -5,27 +5,33 @@ config loading). Inside ``jit`` the values are tracers and the checks are skippe
 validation belongs where a person typed the number.
 """
 
+from collections.abc import Sequence
+
 import jax
 import numpy as np
 from jaxtyping import ArrayLike
 
 from ._errors import InputError
 
+Numbers = ArrayLike | Sequence[float]
+"""What the checks (and the constructors that convert with ``np.asarray``) take: an
+array, a number, or a list or tuple of numbers, as TOML and JSON give them."""
 
-def _concrete(value: ArrayLike) -> np.ndarray | None:
+
+def _concrete(value: Numbers) -> np.ndarray | None:
     if isinstance(value, jax.core.Tracer):
         return None
     return np.asarray(value, dtype=float)
 
 
-def require_finite(name: str, value: ArrayLike) -> None:
+def require_finite(name: str, value: Numbers) -> None:
     """Raise :class:`InputError` if any entry of ``value`` is NaN or infinite."""
     array = _concrete(value)
     if array is not None and not np.all(np.isfinite(array)):
         raise InputError(f"{name} must be finite, got {_show(array)}")
 
 
-def require_positive(name: str, value: ArrayLike, hint: str = "") -> None:
+def require_positive(name: str, value: Numbers, hint: str = "") -> None:
     """Raise :class:`InputError` unless every entry is finite and > 0."""
     require_finite(name, value)
     array = _concrete(value)
@@ -33,7 +39,7 @@ def require_positive(name: str, value: ArrayLike, hint: str = "") -> None:
         raise InputError(f"{name} must be > 0, got {_show(array)}" + (f"; {hint}" if hint else ""))
 
 
-def require_nonnegative(name: str, value: ArrayLike, hint: str = "") -> None:
+def require_nonnegative(name: str, value: Numbers, hint: str = "") -> None:
     """Raise :class:`InputError` unless every entry is finite and >= 0."""
     require_finite(name, value)
     array = _concrete(value)
@@ -41,7 +47,7 @@ def require_nonnegative(name: str, value: ArrayLike, hint: str = "") -> None:
         raise InputError(f"{name} must be >= 0, got {_show(array)}" + (f"; {hint}" if hint else ""))
 
 
-def require_greater(name: str, value: ArrayLike, bound: float, hint: str = "") -> None:
+def require_greater(name: str, value: Numbers, bound: float, hint: str = "") -> None:
     """Raise :class:`InputError` unless every entry is finite and > ``bound``."""
     require_finite(name, value)
     array = _concrete(value)

@@ -12,6 +12,18 @@ import pytest  # noqa: E402
 import helmetopt  # noqa: E402, F401  (float64 on before any test builds arrays)
 
 
+@pytest.fixture
+def unchecked_types():
+    """The test runs without the suite's runtime type checks (pyproject's
+    ``--jaxtyping-packages``): for tests of the one-line errors a caller gets for a wrong
+    shape or type, which an annotation would otherwise refuse first."""
+    import jaxtyping
+
+    jaxtyping.config.update("jaxtyping_disable", True)
+    yield
+    jaxtyping.config.update("jaxtyping_disable", False)
+
+
 def _share_compilations_between_workers() -> None:
     """One XLA compilation cache for the whole run, in a temporary folder that the
     pytest-xdist workers of this run share (they have one ``PYTEST_XDIST_TESTRUNUID``):

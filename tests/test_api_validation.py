@@ -31,7 +31,7 @@ T = np.arange(200) * 1e-4
         (lambda: ho.KnotOrifice.from_areas([0.0, 0.5, 1.0], [2e-5, 1e-5]), r"got \[2\] areas for \[3\] fractions"),
     ],
 )
-def test_bad_arguments_are_one_line_value_errors(call, message):
+def test_bad_arguments_are_one_line_value_errors(call, message, unchecked_types):
     with pytest.raises(ValueError, match=message) as error:
         call()
     assert "\n" not in str(error.value)

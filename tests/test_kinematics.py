@@ -144,7 +144,7 @@ def test_smooth_hic_rejects_a_sharpness_that_is_not_a_power_of_two():
         smooth_head_injury_criterion(time_s, accel_g, sharpness=1000)
 
 
-def test_bad_records_are_input_errors_not_zero():
+def test_bad_records_are_input_errors_not_zero(unchecked_types):
     time_s, accel_g = half_sine()
     cases = [
         ((time_s, accel_g, 0.0), r"HIC window_s \[s\] must be > 0"),

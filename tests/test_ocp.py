@@ -119,7 +119,7 @@ def test_augmented_lagrangian_finds_an_active_bound_and_its_multipliers():
     assert float(result.max_violation) < 1e-9
 
 
-def test_bad_input_is_rejected_with_one_line_errors():
+def test_bad_input_is_rejected_with_one_line_errors(unchecked_types):
     with pytest.raises(InputError, match="impact speed"):
         ImpactCase(HEAD, -1.0, 0.05)
     with pytest.raises(InputError, match="stroke"):

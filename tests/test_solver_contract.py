@@ -66,7 +66,8 @@ def test_adaptive_solver_refuses_inconsistent_settings(settings, needle):
 
 def _final_solver_classes(cls):
     for sub in cls.__subclasses__():
-        if not sub.__abstractmethods__:
+        # helmetopt's own: the benchmarks' baselines subclass the contract too.
+        if not sub.__abstractmethods__ and sub.__module__.startswith("helmetopt."):
             yield sub
         yield from _final_solver_classes(sub)
 

@@ -13,6 +13,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from .._atomic import atomic_path
+from .._validate import Numbers
 
 DPI = 120
 
@@ -148,7 +149,7 @@ def metric_label(key: str) -> str:
 
 
 def _bar_panels(
-    path: Path, labels: list[str], series: dict[str, dict[str, np.ndarray]], metrics: list[str], title: str
+    path: Path, labels: list[str], series: dict[str, dict[str, Numbers]], metrics: list[str], title: str
 ) -> None:
     """One panel per metric key, a group of bars per label, one bar per series (in a
     colour each); ticks turned so that long labels do not overlap."""
@@ -179,7 +180,7 @@ def plot_metrics(path: Path, labels: list[str], before: dict, after: dict) -> No
 
 
 def plot_location_bars(
-    path: Path, location_labels: list[str], series: dict[str, dict[str, np.ndarray]], metrics: list[str], title: str
+    path: Path, location_labels: list[str], series: dict[str, dict[str, Numbers]], metrics: list[str], title: str
 ) -> None:
     """Per-location bars of each labelled helmet or design: ``series[name][metric]``
     holds one value per location (``location_labels``), one panel per metric key."""
@@ -227,7 +228,7 @@ def plot_drop(
 
 
 def plot_ocp_force(
-    path: Path, time_s: np.ndarray, force_N: np.ndarray, constant_force_N: float, stopping_time_s: float, title: str
+    path: Path, time_s: Numbers, force_N: Numbers, constant_force_N: float, stopping_time_s: float, title: str
 ) -> None:
     """The optimal force [kN], held constant over each interval between ``time_s``
     [s] (one edge more than forces), against time [ms], next to the constant force

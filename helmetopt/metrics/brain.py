@@ -10,6 +10,8 @@ before integrating (:data:`DAMAGE_J211_SIGNS`). Data in another frame must be tu
 into J211 first; e.g. a frame with x forward, y left, z up is J211 with y and z negated.
 """
 
+from collections.abc import Sequence
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -40,7 +42,7 @@ BRIC_WEIBULL_SCALE = {"AIS1+": 0.120, "AIS2+": 0.602}
 
 def brain_injury_criterion(
     angular_velocity_rad_s: Float[ArrayLike, "t 3"],
-    critical_rad_s: tuple[float, float, float] = BRIC_CRITICAL_ANGULAR_VELOCITY_RAD_S,
+    critical_rad_s: Sequence[float] = BRIC_CRITICAL_ANGULAR_VELOCITY_RAD_S,
 ) -> Float[Array, ""]:
     """BrIC = ``sqrt(sum_i (max_t |w_i| / w_iC)^2)`` (Takhounts et al. 2013), dimensionless.
 

@@ -209,7 +209,7 @@ def severity_index(time_s: Float[ArrayLike, " t"], accel_g: Float[ArrayLike, " t
     return jnp.trapezoid(jnp.abs(accel) ** 2.5, time)
 
 
-def resultant(vectors: Float[ArrayLike, "t 3"]) -> Float[Array, " t"]:
+def resultant(vectors: Float[ArrayLike, "*t 3"]) -> Float[Array, "*t"]:
     """Euclidean norm of each row (J211 x, y, z components; any orthonormal axes give the
     same); its gradient is 0 (not NaN) at a zero vector. ``vectors`` is [3] or [..., 3]."""
     shape = jnp.shape(vectors)

@@ -13,7 +13,7 @@ their coefficients were not found in any source available here.
 """
 
 import abc
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import equinox as eqx
 import jax
@@ -181,13 +181,14 @@ CM_HIC15 = 208.0
 
 
 def combined_metric(
-    peak_angular_accel_rad_s2: Float[ArrayLike, " n"],
-    peak_angular_velocity_rad_s: Float[ArrayLike, " n"],
-    hic15: Float[ArrayLike, " n"],
+    peak_angular_accel_rad_s2: Float[ArrayLike, "*n"] | Sequence[float],
+    peak_angular_velocity_rad_s: Float[ArrayLike, "*n"] | Sequence[float],
+    hic15: Float[ArrayLike, "*n"] | Sequence[float],
 ) -> Float[Array, ""]:
     """Combined Metric (paper eq. 8): mean over tests of ``alpha/4127 + omega/38.0 + HIC15/208``.
 
-    The paper averages over its 24 NFL linear-impactor tests; any number of tests works.
+    The paper averages over its 24 NFL linear-impactor tests; any number of tests works,
+    one test's scalars included (the design batch maps it over its tests).
     """
     per_test = (
         jnp.asarray(peak_angular_accel_rad_s2, dtype=float) / CM_ANGULAR_ACCEL_RAD_S2

@@ -220,7 +220,8 @@ class ForceOCP(eqx.Module):
             states=states,
             free_time_s=final_time_s + self.free_response_s * jnp.arange(1, self.free_samples + 1) / self.free_samples,
             free_states=free,
-            final_time_s=final_time_s,
+            # The CasADi reference passes a float; the field is an array like every other.
+            final_time_s=jnp.asarray(final_time_s, dtype=float),
             objective_m=jnp.max(jnp.abs(self._objective_samples(case, states, free))),
             max_relative_displacement_m=jnp.max(jnp.abs(jax.vmap(head.relative_displacement_m)(everything))),
             max_spring_deflection_m=jnp.max(jnp.abs(jax.vmap(head.spring_deflection_m)(everything))),
@@ -230,7 +231,7 @@ class ForceOCP(eqx.Module):
             max_violation=max_violation,
             converged=max_violation < self.converged_violation,
             brain_momentum_fraction=brain_momentum,
-            final_time_collapsed=collapsed,
+            final_time_collapsed=jnp.asarray(collapsed),
             force_spike=spike,
             degenerate=collapsed | spike | left,
         )

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from .._validate import InputError, require_positive
+from .._validate import InputError, Numbers, require_positive
 from ..models.pads.fluid import FluidDamper
 from ..models.pads.orifice import KnotOrifice
 
@@ -47,12 +47,12 @@ class DamperDesign(eqx.Module):
     @classmethod
     def from_knot_areas(
         cls,
-        knot_fractions: ArrayLike,
-        knot_areas_m2: ArrayLike,
-        hydraulic_constant_N_s2_m2: ArrayLike,
-        stroke_m: ArrayLike,
+        knot_fractions: Numbers,
+        knot_areas_m2: Numbers,
+        hydraulic_constant_N_s2_m2: Numbers,
+        stroke_m: Numbers,
         stroke_bounds_m: tuple[float, float],
-        region_index: ArrayLike,
+        region_index: Numbers,
     ) -> "DamperDesign":
         """Design through given knot areas [m^2] ([R, N], strictly decreasing along N),
         k_h ``[R]`` and strokes ``[L]`` [m] strictly inside the bounds (or equal to them both)."""

@@ -84,7 +84,7 @@ class EnergyPartition(eqx.Module):
     residual: Float[Array, ""]
 
 
-def energy_partition(head: THIM, states: Float[Array, "n+1 5"], force_N: Float[Array, " n"]) -> EnergyPartition:
+def energy_partition(head: THIM, states: Float[Array, "m 5"], force_N: Float[Array, " m-1"]) -> EnergyPartition:
     """Exact partition for ZOH forces: the work of a held force over an interval is the
     force times the skull's travel; dissipation closes the balance."""
     initial = head.mechanical_energy_J(states[0])

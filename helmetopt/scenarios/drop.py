@@ -218,8 +218,10 @@ class DropImpact(eqx.Module):
         """The pad's force [N] with its bottoming out (:meth:`contact_force_N`)."""
         return self.contact_force_N(strokes_m[0], rates_m_s[0])[None]
 
-    def energy_accumulators(self, y) -> tuple[Float[ArrayLike, ""], Float[ArrayLike, ""]]:
-        """The pad's work and the brain's dissipation [J]."""
+    def energy_accumulators(self, y) -> tuple:
+        """The pad's work and the brain's dissipation [J]. (Its leaves are not
+        annotated as arrays: the solvers call it on marker trees, and ``eqx.tree_at``
+        on wrapped leaves.)"""
         return y[1], y[2]
 
     def initial_state(self, speed_m_s: ArrayLike):

@@ -161,9 +161,11 @@ class LinearImpactor(eqx.Module):
         shell = self.shell.force_N(strokes_m[2], rates_m_s[2])
         return jnp.stack([pad, mask, shell, self.neck.moment_N_m(strokes_m[3], rates_m_s[3])])
 
-    def energy_accumulators(self, y: ImpactorState) -> tuple[Float[ArrayLike, ""], ...]:
+    def energy_accumulators(self, y: ImpactorState) -> tuple:
         """The running energies [J]: integrals of nonlinear powers, which a solver of the
-        linear part (:class:`~helmetopt.solvers.ExponentialDIRKSolver`) does not integrate."""
+        linear part (:class:`~helmetopt.solvers.ExponentialDIRKSolver`) does not integrate.
+        (Not annotated as arrays: the solvers call it on marker trees, and
+        ``eqx.tree_at`` on wrapped leaves.)"""
         return y.contact_work_J, y.neck_dissipated_J, y.brain_dissipated_J
 
     def _forces(self, y: ImpactorState) -> Float[Array, " 4"]:

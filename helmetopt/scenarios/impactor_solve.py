@@ -7,6 +7,7 @@ The solver is kept apart from the physics: :func:`simulate_impact` takes any
 """
 
 import equinox as eqx
+import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..solvers import AbstractImpactSolver, ImpactorSolver
@@ -20,7 +21,7 @@ class ImpactTrajectory(eqx.Module):
     the pad's push on the head (>= 0).
     """
 
-    time_s: Float[Array, " t"]
+    time_s: Float[Array | np.ndarray, " t"]
     stroke_m: Float[Array, " t"]
     contact_force_N: Float[Array, " t"]
     pad_force_N: Float[Array, " t"]

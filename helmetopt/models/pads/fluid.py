@@ -69,7 +69,7 @@ class FluidDamper(AbstractPad):
         orifice = ConstantForceOrifice.for_head(head_mass_kg, hydraulic_constant_N_s2_m2, max_stroke_m)
         return cls(orifice, max_stroke_m, hydraulic_constant_N_s2_m2)
 
-    def area_m2(self, stroke_m: ArrayLike) -> Float[Array, ""]:
+    def area_m2(self, stroke_m: ArrayLike) -> Float[Array, "*n"]:
         """Orifice area [m^2] at this stroke [m]."""
         return self.orifice.area_m2(stroke_m, self.max_stroke_m)
 

@@ -13,7 +13,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ..._smooth import smooth_max_pair
-from ..._validate import InputError, require_positive
+from ..._validate import InputError, Numbers, require_positive
 from ..fields import parameter
 
 
@@ -21,7 +21,7 @@ class AbstractOrifice(eqx.Module):
     """Orifice area as a function of stroke; positive everywhere."""
 
     @abc.abstractmethod
-    def area_m2(self, stroke_m: ArrayLike, max_stroke_m: ArrayLike) -> Float[Array, ""]:
+    def area_m2(self, stroke_m: ArrayLike, max_stroke_m: ArrayLike) -> Float[Array, "*n"]:
         """Orifice area [m^2] at stroke [m] for a damper of stroke ``max_stroke_m`` [m]."""
 
 
@@ -78,7 +78,7 @@ class ConstantForceOrifice(AbstractOrifice):
         return self.full_area_m2 * jnp.sqrt(gap * (1.0 / zero_stroke))
 
 
-def _monotone_cubic(x_knots: Float[Array, " n"], y_knots: Float[Array, " n"], x: ArrayLike) -> Float[Array, ""]:
+def _monotone_cubic(x_knots: Float[Array, " n"], y_knots: Float[Array, " n"], x: ArrayLike) -> Float[Array, "*m"]:
     """Fritsch-Carlson monotone cubic Hermite interpolation (C1), constant outside."""
     secants = jnp.diff(y_knots) / jnp.diff(x_knots)
     # Harmonic-mean slopes keep the interpolant monotone; every secant here is strictly
@@ -124,7 +124,7 @@ class KnotOrifice(AbstractOrifice):
             )
 
     @classmethod
-    def from_areas(cls, knot_fractions: ArrayLike, areas_m2: ArrayLike) -> "KnotOrifice":
+    def from_areas(cls, knot_fractions: Numbers, areas_m2: Numbers) -> "KnotOrifice":
         """Schedule through given knot areas [m^2] (strictly decreasing, positive)."""
         areas = np.asarray(areas_m2, dtype=float)
         fractions_shape = np.shape(knot_fractions)
