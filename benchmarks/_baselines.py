@@ -44,6 +44,7 @@ class TabulatedSolver(AbstractImpactSolver):
         return ImpactSolution(
             final_state=jax.tree.map(lambda leaf: leaf[-1], states),
             samples=jax.vmap(observed)(states),
+            maxima=jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), jax.vmap(observed)(states)),
             succeeded=jnp.all(jnp.isfinite(self.states)),
         )
 
@@ -81,6 +82,7 @@ class Kvaerno5Solver(AbstractImpactSolver):
         return ImpactSolution(
             final_state=jax.tree.map(lambda leaf: leaf[-1], solution.ys),
             samples=jax.vmap(observed)(solution.ys),
+            maxima=jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), jax.vmap(observed)(solution.ys)),
             succeeded=solution.result == diffrax.RESULTS.successful,
         )
 

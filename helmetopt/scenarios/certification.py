@@ -34,9 +34,9 @@ from ..constants import STANDARD_GRAVITY_M_S2
 from ..metrics.kinematics import head_injury_criteria, severity_index
 from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad
-from ..solvers import ExponentialDIRKSolver
+from ..solvers import AbstractImpactSolver
 from .drop import DropImpact
-from .drop_fast import DROP_BATCH_SOLVER, head_on_pad_system
+from .drop_fast import DROP_BATCH_SOLVER
 
 INCH_M = 0.0254
 CERTIFICATION_DROP_HEIGHTS_M = tuple(h * INCH_M for h in (24.0, 36.0, 48.0, 60.0))
@@ -67,18 +67,18 @@ class DropMetrics(eqx.Module):
 
 
 def certification_drop(
-    head: AbstractHead, pad: AbstractPad, speed_m_s, solver: ExponentialDIRKSolver = CERTIFICATION_SOLVER
+    head: AbstractHead, pad: AbstractPad, speed_m_s, solver: AbstractImpactSolver = CERTIFICATION_SOLVER
 ) -> DropMetrics:
     """One drop of ``head`` at ``speed_m_s`` [m/s] onto ``pad`` (backed by a rigid anvil):
     the head-CG deceleration ``F / M`` [g] on the solver's samples scores it (SI over the
     whole record; peaks over every step)."""
     drop = DropImpact(head, pad)
-    system = head_on_pad_system(head, drop.contact_force_N)
 
     def observe(y, forces):
-        return {"force_N": forces[0], "stroke_m": head.skull_position_m(y)}
+        return {"force_N": forces[0], "stroke_m": head.skull_position_m(y[0])}
 
-    final, samples, maxima = solver.integrate(system, head.initial_state(speed_m_s), observe)
+    solution = solver.solve(drop, drop.initial_state(speed_m_s), observe)
+    samples, maxima = solution.samples, solution.maxima
     accel_g = samples["force_N"] / (head.total_mass_kg * STANDARD_GRAVITY_M_S2)
     time_s = solver.sample_times_s()
     hic, _ = head_injury_criteria(time_s, accel_g, 0.015)
@@ -92,7 +92,7 @@ def certification_drop(
         peak_force_N=peak_force,
         stroke_used_m=stroke_used,
         bottomed_out=drop.bottomed_out(stroke_used),
-        solver_succeeded=jnp.all(jnp.isfinite(final)),
+        solver_succeeded=solution.succeeded,
     )
 
 

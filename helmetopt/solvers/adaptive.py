@@ -88,9 +88,11 @@ class ImpactorSolver(AbstractAdaptiveImpactSolver):
         def observed(y):
             return observe(y, model.contact_forces_N(model.contact_strokes_m(y), model.contact_rates_m_s(y)))
 
+        samples = jax.vmap(observed)(states)
         return ImpactSolution(
             final_state=jax.tree.map(lambda leaf: leaf[-1], states),
-            samples=jax.vmap(observed)(states),
+            samples=samples,
+            maxima=jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), samples),
             succeeded=solution.result == diffrax.RESULTS.successful,
         )
 

@@ -34,7 +34,6 @@ from collections.abc import Callable
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, PyTree
 
@@ -43,11 +42,13 @@ from .._validate import InputError
 
 class ImpactSolution(eqx.Module):
     """One integration: the state at the horizon, the observations at
-    :meth:`AbstractImpactSolver.sample_times_s` (leading axis: time) and whether the
-    solver succeeded."""
+    :meth:`AbstractImpactSolver.sample_times_s` (leading axis: time), each observed
+    scalar's maximum over the solver's resolution (every step for a fixed-step solver,
+    the samples for an adaptive one) and whether the solver succeeded."""
 
     final_state: PyTree
     samples: PyTree
+    maxima: PyTree
     succeeded: Bool[Array, "*batch"]
 
 
@@ -102,11 +103,10 @@ class AbstractImpactSolver(eqx.Module):
     def peaks(self, model, y0: PyTree, observe: Observe) -> ImpactPeaks:
         """The maximum of each scalar of ``observe`` over the integration.
 
-        This default takes it over :meth:`solve`'s samples; a solver that sees every
-        step overrides it to keep the full step resolution."""
+        This default is :meth:`solve`'s ``maxima``; a solver that can keep them without
+        storing the steps overrides it."""
         solution = self.solve(model, y0, observe)
-        maxima = jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), solution.samples)
-        return ImpactPeaks(final_state=solution.final_state, maxima=maxima, succeeded=solution.succeeded)
+        return ImpactPeaks(final_state=solution.final_state, maxima=solution.maxima, succeeded=solution.succeeded)
 
     def batch_peaks(self, model, y0: PyTree, observe: Observe) -> ImpactPeaks:
         """:meth:`peaks` of a batch of initial states sharing ``model`` (every leaf of

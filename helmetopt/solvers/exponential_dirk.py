@@ -467,16 +467,17 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         return eqx.tree_at(model.energy_accumulators, state, not_integrated)
 
     def solve(self, model, y0: PyTree, observe: Observe) -> ImpactSolution:
-        """:meth:`integrate` on a contact model's pytree state. Contact forces are those
-        at each step's end (the scheme is stiffly accurate). The energy accumulators are
+        """:meth:`integrate` on a contact model's pytree state, the maxima over every
+        step. Contact forces are those at each step's end (the scheme is stiffly accurate). The energy accumulators are
         not integrated (they are not linear in the state): ``final_state`` carries NaN
         there rather than a wrong number."""
         system, live, full = self._reduced(model, y0)
         flat0 = ravel_pytree(y0)[0]
-        final, samples, _ = self.integrate(system, flat0[live], lambda y, forces: observe(full(y), forces))
+        final, samples, block_maxima = self.integrate(system, flat0[live], lambda y, forces: observe(full(y), forces))
         return ImpactSolution(
             final_state=self._without_accumulators(model, full(final)),
             samples=samples,
+            maxima=jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), block_maxima),
             succeeded=jnp.all(jnp.isfinite(final)),
         )
 
