@@ -91,7 +91,7 @@ def test_unknown_parameter_name_is_rejected(records):
 
 
 @pytest.mark.slow
-def test_a_drop_record_is_not_taken_for_its_arrays(records):
+def test_a_drop_record_is_not_taken_for_its_arrays(records, unchecked_types):
     with pytest.raises(InputError, match="takes ForceSamples, got DropRecord"):
         fit_pad(foam(START), records, ["plateau_stress_Pa"])
 

@@ -191,7 +191,7 @@ def strain_features(
     )
 
 
-def extrapolation_warning(max_abs_feature_z: float, where: str) -> str:
+def extrapolation_warning(max_abs_feature_z: float | Float[ArrayLike, ""], where: str) -> str:
     """The one line a report prints when strains of ``where`` were estimated outside the
     network's training spread (:data:`OUT_OF_DISTRIBUTION_Z`)."""
     return (
@@ -274,8 +274,8 @@ class KTHStrainNetwork(eqx.Module):
     Load the shipped weights with :meth:`shipped`.
     """
 
-    kernels: tuple[Float[Array, "i o"], ...]
-    biases: tuple[Float[Array, " o"], ...]
+    kernels: tuple[Float[Array, "_ _"], ...]  # each layer its own [in, out]: sizes differ, so unnamed
+    biases: tuple[Float[Array, " _"], ...]
     feature_mean: Float[Array, " 160"]
     feature_std: Float[Array, " 160"]
     log_mps_mean: Float[Array, " 4124"]

@@ -188,7 +188,7 @@ class HeadRotation(eqx.Module):
     """A test's head rotation in SAE J211 head axes (x forward, y right, z down), on the
     solver's sample times: the record the strain network and DAMAGE are fed."""
 
-    time_s: Float[Array, " t"]
+    time_s: Float[Array | np.ndarray, " t"]  # the fixed-step solver keeps its grid NumPy
     angular_velocity_rad_s: Float[Array, "t 3"]
     angular_accel_rad_s2: Float[Array, "t 3"]
 
