@@ -4,9 +4,11 @@ optimiser's step.
 Run: ``python benchmarks/bench_strain.py`` (writes benchmarks/out/bench_strain.json).
 
 1. Forward: the 24-test matrix with the liquid helmet under the batch solver, compiled
-   twice: returning every metric, and returning every metric but the strain network's
-   (XLA drops the network and its features when nothing reads them). The ratio is what
-   MPS95 adds to the matrix's evaluation (issue target: <= 1.20).
+   three times: returning every metric (the optimiser's metrics: exact and smooth
+   strain), every metric but the smooth strain (what a report reads: MPS95, CSDM15 and
+   their validity), and every metric but the strain network's (XLA drops the network
+   and its features when nothing reads them). The ratios are what MPS95 adds to the
+   matrix's evaluation (issue target: <= 1.20).
 2. Step: the optimisation step's program (:func:`helmetopt.optimize.loop._merit_fields`,
    value and gradient of the augmented Lagrangian with the metrics as auxiliaries) on the
    default design, with the objective ``{damage = 1}`` and ``{damage = 1, mps95 = 1}``
@@ -32,6 +34,7 @@ from helmetopt.scenarios.matrix import BATCH_SOLVER, MatrixMetrics, evaluate_mat
 ROUNDS = 3
 STRAIN_FIELDS = ("mps95", "csdm15", "smooth_mps95", "smooth_csdm15", "strain_max_abs_feature_z")
 STRAIN_FIELDS += ("strain_out_of_distribution",)
+SMOOTH_STRAIN_FIELDS = ("smooth_mps95", "smooth_csdm15")
 
 
 def forward_calls():
@@ -45,7 +48,12 @@ def forward_calls():
             lambda p: {name: getattr(evaluate_matrix(matrix, p, BATCH_SOLVER), name) for name in names}
         )
 
-    return {"with_strain": (call_for(every), pads), "without_strain": (call_for(without), pads)}
+    reported = tuple(name for name in every if name not in SMOOTH_STRAIN_FIELDS)
+    return {
+        "with_strain": (call_for(every), pads),
+        "with_exact_strain": (call_for(reported), pads),
+        "without_strain": (call_for(without), pads),
+    }
 
 
 def step_calls():
@@ -89,6 +97,7 @@ def main():
             "warm_call_s_per_round": forward,
             "best_warm_call_s": best_forward,
             "ratio_with_to_without_strain": best_forward["with_strain"] / best_forward["without_strain"],
+            "ratio_with_exact_to_without_strain": best_forward["with_exact_strain"] / best_forward["without_strain"],
             "target_ratio": 1.20,
         },
         "step": {
@@ -101,6 +110,7 @@ def main():
     }
     path = write("bench_strain", payload)
     print(path)
+    print(f"forward with the exact strain only: {best_forward['with_exact_strain'] * 1e3:.1f} ms")
     print(
         f"forward: {best_forward['without_strain'] * 1e3:.1f} ms without strain, "
         f"{best_forward['with_strain'] * 1e3:.1f} ms with: "
