@@ -71,7 +71,7 @@ def main_check() -> dict:
     verdict = _verdict(helmets, held_out)
     result = {"run_s": run_s, "matrix": helmets, "held_out": held_out, "verdict": verdict, "optimize": run}
     (OUT / "default_design.json").write_text(json.dumps(result, indent=2) + "\n")
-    (OUT / "default_design.md").write_text(_markdown(helmets, held_out, verdict, run_s))
+    (OUT / "default_design.md").write_text(_markdown(helmets, held_out, verdict, run_s, run))
     return result
 
 
@@ -98,7 +98,28 @@ def _verdict(helmets: dict, held_out: dict) -> dict:
     return verdict
 
 
-def _markdown(helmets: dict, held_out: dict, verdict: dict, run_s: float) -> str:
+def _certification_and_strain(run: dict) -> list[str]:
+    """The run's drop-certification verdict and MPS95 of the design and its start (from
+    optimize's own summary)."""
+    lines = []
+    for row in run["constraints"]:
+        if "drops" in row:
+            failed = [d["drop"] for d in row["drops"] if not d["passed"]]
+            verdict = "every drop passes" if not failed else f"FAILS on {', '.join(failed)}"
+            lines.append(
+                f"Drop certification ({row['name']}): {len(row['drops'])} drops (heads x locations x speeds), "
+                f"worst {row['value']:.1f} against the limit {row['limit']:g} ({row['worst_drop']}): {verdict}."
+            )
+    final, closed = run.get("score_final", {}), run.get("score_closed_form", {})
+    if "mean_mps95" in final:
+        lines.append(
+            f"Mean MPS95 (KTH-trained network) over the 24 tests: optimised {final['mean_mps95']:.4f}, "
+            f"closed form {closed['mean_mps95']:.4f}."
+        )
+    return lines
+
+
+def _markdown(helmets: dict, held_out: dict, verdict: dict, run_s: float, run: dict | None = None) -> str:
     risks = list(helmets["optimised"]["expected_concussions"])
     head = "| helmet | CM | mean DAMAGE | mean peak alpha [rad/s^2] | mean HIC15 | " + " | ".join(
         f"E {r}" for r in risks
@@ -133,6 +154,8 @@ def _markdown(helmets: dict, held_out: dict, verdict: dict, run_s: float) -> str
             *(f"{s['expected_concussions_per_1000_impacts'][r]:.2f}" for r in risks),
         ]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if run is not None:
+        lines += ["", *_certification_and_strain(run)]
     lines += ["", "Does the optimised design beat every other row?", ""]
     lines += [f"- {key}: {value}" for key, value in verdict.items()]
     return "\n".join(lines) + "\n"
@@ -145,7 +168,7 @@ def report_only() -> dict:
     result["verdict"] = _verdict(result["matrix"], result["held_out"])
     (OUT / "default_design.json").write_text(json.dumps(result, indent=2) + "\n")
     (OUT / "default_design.md").write_text(
-        _markdown(result["matrix"], result["held_out"], result["verdict"], result["run_s"])
+        _markdown(result["matrix"], result["held_out"], result["verdict"], result["run_s"], result["optimize"])
     )
     return result
 
