@@ -123,6 +123,8 @@ def test_head_registry_builds_the_published_heads_and_names_the_choices():
 
     lateral = build_head("thim-lr")
     assert (float(lateral.skull_mass_kg), float(lateral.brain_mass_kg)) == (0.25, 4.09)  # paper, after Willinger
+    front = build_head("thim-ap")
+    assert (float(front.skull_mass_kg), float(front.brain_mass_kg)) == (0.45, 4.09)  # paper, after Willinger
     assert float(build_head("rigid").total_mass_kg) == 4.54  # Hybrid III 50th head
     assert float(build_head("rigid", 5.0).total_mass_kg) == 5.0
     with pytest.raises(InputError, match="unknown head 'gorilla'; choose one of: rigid, thim-ap, thim-lr"):

@@ -272,7 +272,7 @@ def build_head(name: str, rigid_mass_kg: ArrayLike | None = None) -> AbstractHea
     """The head model called ``name`` (a key of :data:`HEADS`); ``rigid_mass_kg`` [kg]
     sets the rigid head's mass (default the Hybrid III's) and is refused for THIM, whose
     masses are the published ones."""
-    if name not in HEADS:
+    if name not in _HEAD_BUILDERS:
         raise InputError(f"unknown head {name!r}; choose one of: {', '.join(HEADS)}")
     if name == "rigid":
         return RigidHead(HYBRID_III_HEAD_MASS_KG if rigid_mass_kg is None else rigid_mass_kg)
@@ -280,4 +280,15 @@ def build_head(name: str, rigid_mass_kg: ArrayLike | None = None) -> AbstractHea
         raise InputError(
             f"a head mass ({rigid_mass_kg} kg) applies to the rigid head only; THIM uses its published masses"
         )
-    return THIM.anterior_posterior() if name == "thim-ap" else THIM.lateral()
+    return _HEAD_BUILDERS[name]()
+
+
+_HEAD_BUILDERS: dict[str, Callable[[], AbstractHead]] = {
+    "rigid": RigidHead,
+    "thim-ap": THIM.anterior_posterior,
+    "thim-lr": THIM.lateral,
+}
+"""Head name -> builder, one per key of :data:`HEADS`: a name is built by its own entry,
+never by a fallback."""
+if tuple(_HEAD_BUILDERS) != tuple(HEADS):
+    raise ImportError(f"head builders {tuple(_HEAD_BUILDERS)} and HEADS {tuple(HEADS)} must name the same heads")

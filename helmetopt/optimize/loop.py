@@ -48,7 +48,7 @@ import optax
 from jaxtyping import Array
 
 from .._programs import stored_jit
-from .._validate import InputError
+from .._validate import InputError, require_choice
 from .auglag import inequality_penalty, updated_multipliers
 from .batches import AbstractImpactBatch
 from .checkpoint import PHASES, OptimizationInterrupted, load_checkpoint, save_checkpoint  # noqa: F401
@@ -89,10 +89,12 @@ class OptimizerSettings:
         learning rate is an array in its state (:meth:`learning_rate_at`, set by the loop
         before each step), so a run with another rate, warmup or iteration count reuses
         the compiled step, here and in the persistent compilation cache."""
-        return _LBFGS if phase == "lbfgs" else _ADAM
+        require_choice("optimizer phase", phase, PHASES)
+        return {"adam": _ADAM, "lbfgs": _LBFGS}[phase]
 
     def iterations(self, phase: str) -> int:
-        return self.adam_iterations if phase == "adam" else self.lbfgs_iterations
+        require_choice("optimizer phase", phase, PHASES)
+        return {"adam": self.adam_iterations, "lbfgs": self.lbfgs_iterations}[phase]
 
     def learning_rate_at(self, iteration: int, schedule_iterations: int) -> float:
         """Adam's rate at ``iteration`` (0-based, within the phase): warmup from

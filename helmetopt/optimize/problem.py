@@ -49,6 +49,8 @@ def build_batch(config) -> AbstractImpactBatch:
         if r.samples:
             matrix = with_random_impacts(matrix, r.samples, r.seed, r.distribution())
         return MatrixBatch(matrix, config.objective.risk_function)
+    if s.kind != "drop":
+        raise InputError(f"unknown [scenario] kind {s.kind!r}; choose one of: drop, matrix")
     return DropBatch(scenario_head(s), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
 
 
