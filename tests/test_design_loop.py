@@ -213,7 +213,7 @@ def test_a_batch_declares_the_metrics_it_evaluates(kind):
     import equinox as eqx
     import jax
 
-    from helmetopt.optimize.objectives import TERM_METRICS
+    from helmetopt.optimize.objectives import TERM_METRICS, term_metric
     from helmetopt.optimize.problem import build_batch, design_head_mass_kg, initial_design
 
     config = config_from_dict({"scenario": {"kind": kind, "head": "rigid"}} if kind == "drop" else {})
@@ -225,4 +225,6 @@ def test_a_batch_declares_the_metrics_it_evaluates(kind):
     readable = {"drop": {"peak_force", "hic15", "relative_displacement"}, "matrix": set(TERM_METRICS) - {"peak_force"}}[
         kind
     ]
-    assert {term for term, metric in TERM_METRICS.items() if metric in batch.metric_names} == readable
+    assert {term for term in TERM_METRICS if term_metric(term, batch.metric_names)} == readable
+    # A smooth_ metric is a smooth stand-in, never an exact one under a smooth name.
+    assert term_metric("hic15", batch.metric_names) == {"drop": "hic15", "matrix": "smooth_hic15"}[kind]

@@ -56,9 +56,10 @@ class AbstractImpactBatch(eqx.Module):
 class DropBatch(AbstractImpactBatch):
     """A head dropped at each speed onto the pad of one location (rigid wall behind).
 
-    Metrics: ``peak_force_N`` and its smooth stand-in ``smooth_peak_force_N``,
-    ``hic15`` (also as ``smooth_hic15``), ``max_relative_displacement_m`` and ``smooth_...`` (THIM), ``stroke_used_m``,
-    ``bottomed_out``, ``solver_succeeded``. ``peak_sharpness`` sets the smooth peak's temperature (see
+    Metrics: ``peak_force_N`` and its smooth stand-in ``smooth_peak_force_N``, ``hic15``
+    (exact; the ``hic15`` objective term trains on it), ``max_relative_displacement_m``
+    and ``smooth_...`` (THIM), ``stroke_used_m``, ``bottomed_out``, ``solver_succeeded``.
+    ``peak_sharpness`` sets the smooth peak's temperature (see
     :func:`~helmetopt._smooth.smooth_max`); ``num_samples``, ``rtol`` and ``atol`` are the
     drop simulation's (see :class:`~helmetopt.scenarios.drop.DropImpact`).
     """
@@ -129,8 +130,6 @@ _DROP_METRICS = {
     "peak_force_N": lambda summary, trajectory, sharpness: summary.peak_force_N,
     "smooth_peak_force_N": lambda summary, trajectory, sharpness: smooth_max(trajectory.force_N, sharpness),
     "hic15": lambda summary, trajectory, sharpness: summary.hic15,
-    # The exact HIC over samples is already differentiable almost everywhere.
-    "smooth_hic15": lambda summary, trajectory, sharpness: summary.hic15,
     "max_relative_displacement_m": lambda summary, trajectory, sharpness: summary.max_relative_displacement_m,
     "smooth_max_relative_displacement_m": (
         lambda summary, trajectory, sharpness: summary.smooth_max_relative_displacement_m

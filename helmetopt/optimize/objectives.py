@@ -23,18 +23,29 @@ from .._validate import InputError, require_choice
 from .batches import AbstractImpactBatch
 from .parameters import DamperDesign
 
-TERM_METRICS: dict[str, str] = {
-    "relative_displacement": "smooth_max_relative_displacement_m",
-    "damage": "smooth_damage",
-    "angular_acceleration": "smooth_peak_angular_accel_rad_s2",
-    "hic15": "smooth_hic15",
-    "peak_force": "smooth_peak_force_N",
-    "expected_concussions": "smooth_concussion_risk",
-    "combined_metric": "smooth_combined_metric",
-    "mps95": "smooth_mps95",
-    "csdm15": "smooth_csdm15",
+TERM_METRICS: dict[str, tuple[str, ...]] = {
+    "relative_displacement": ("smooth_max_relative_displacement_m",),
+    "damage": ("smooth_damage",),
+    "angular_acceleration": ("smooth_peak_angular_accel_rad_s2",),
+    # The exact HIC over samples (a max over windows of a smooth integral) is
+    # differentiable almost everywhere: a batch with no smoothed HIC (the drop) trains on it.
+    "hic15": ("smooth_hic15", "hic15"),
+    "peak_force": ("smooth_peak_force_N",),
+    "expected_concussions": ("smooth_concussion_risk",),
+    "combined_metric": ("smooth_combined_metric",),
+    "mps95": ("smooth_mps95",),
+    "csdm15": ("smooth_csdm15",),
 }
-"""Objective term name -> the smooth per-test metric of the batch it reads."""
+"""Objective term name -> the per-test metrics of a batch it can read, in order of
+preference: the smooth stand-in first; the term reads the first one the batch computes
+(:func:`term_metric`)."""
+
+
+def term_metric(term: str, metric_names: tuple[str, ...]) -> str | None:
+    """The metric objective term ``term`` reads from a batch computing ``metric_names``,
+    or None if the batch computes none of them."""
+    return next((name for name in TERM_METRICS[term] if name in metric_names), None)
+
 
 DESIGN_TERMS: dict[str, Callable[[DamperDesign, AbstractImpactBatch], Float[Array, " t"]]] = {
     "stroke": lambda design, batch: design.max_stroke_m()[batch.location_index],
@@ -51,7 +62,7 @@ def _term_per_test(name: str, metrics: dict, design: DamperDesign, batch: Abstra
     checked that ``metrics`` holds it)."""
     if name in DESIGN_TERMS:
         return DESIGN_TERMS[name](design, batch)
-    return metrics[TERM_METRICS[name]]
+    return metrics[term_metric(name, batch.metric_names)]
 
 
 @functools.partial(stored_jit, "evaluate-design")
@@ -185,11 +196,9 @@ class DesignObjective(eqx.Module):
         """:class:`InputError` naming the first term that needs a metric ``batch`` does not
         compute (from its :attr:`~AbstractImpactBatch.metric_names`, before anything is traced)."""
         for name in self.names:
-            needed = TERM_METRICS.get(name)
-            if needed is not None and needed not in batch.metric_names:
-                raise InputError(
-                    f"objective term {name!r} needs metric {needed!r}, which this scenario does not compute"
-                )
+            if name in TERM_METRICS and term_metric(name, batch.metric_names) is None:
+                needed = " or ".join(repr(metric) for metric in TERM_METRICS[name])
+                raise InputError(f"objective term {name!r} needs metric {needed}, which this scenario does not compute")
 
     def per_test(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, "k t"]:
         """Each term's per-test quantity."""

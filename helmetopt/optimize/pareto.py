@@ -41,7 +41,7 @@ def exact_metric(term: str) -> str:
     """The reported (exact) per-test metric behind objective term ``term``."""
     if term in _DESIGN_Y:
         return _DESIGN_Y[term]
-    return TERM_METRICS[term].removeprefix("smooth_")
+    return TERM_METRICS[term][0].removeprefix("smooth_")
 
 
 def point_config(config, x: str, value: float, y: str):
