@@ -22,7 +22,7 @@ from helmetopt.solvers import AbstractImpactSolver, ExponentialDIRKSolver, Impac
 
 class TabulatedSolver(AbstractImpactSolver):
     """Not a solver: returns the given flat states (one row per sample time of ``grid``)
-    as the solution, observed like :class:`helmetopt.solvers.ImpactorSolver` observes
+    as the solution, observed like :class:`helmetopt.solvers.Tsit5Solver` observes
     its own (forces from the contact law at each state)."""
 
     states: Float[Array, "t n"]

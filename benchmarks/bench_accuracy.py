@@ -23,18 +23,18 @@ import helmetopt  # noqa: F401
 from helmetopt.scenarios.helmets import HELMETS, helmet_pads
 from helmetopt.scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER, evaluate_matrix, load_test_matrix
 from helmetopt.scenarios.sweep import HISTOGRAM_RANGES
-from helmetopt.solvers import ImpactorSolver
+from helmetopt.solvers import Tsit5Solver
 
 METRICS = tuple(HISTOGRAM_RANGES)
 TIGHT = {"rtol": 1e-10, "atol": 1e-13, "max_steps": 400_000}
-DENSE_REFERENCE = ImpactorSolver(num_samples=12001, **TIGHT)
+DENSE_REFERENCE = Tsit5Solver(num_samples=12001, **TIGHT)
 SOLVERS = {"batch_solver": BATCH_SOLVER, "reporting_solver": REPORTING_SOLVER}
 
 
-def same_grid_reference(solver) -> ImpactorSolver:
+def same_grid_reference(solver) -> Tsit5Solver:
     """The tight reference output at ``solver``'s sample times."""
     times = solver.sample_times_s()
-    return ImpactorSolver(duration_s=float(times[-1]), first_sample_s=float(times[0]), num_samples=times.size, **TIGHT)
+    return Tsit5Solver(duration_s=float(times[-1]), first_sample_s=float(times[0]), num_samples=times.size, **TIGHT)
 
 
 def worst_errors(metrics, reference) -> dict:

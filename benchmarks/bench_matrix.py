@@ -18,7 +18,7 @@ benchmarks/out/bench_matrix_<N>dev.json, or bench_matrix_quick_<N>dev.json with
   rounds: each method's loop, then the best of ``ROUND_CALLS`` forwards), so that a
   shared machine's slow spells hit every side; the JSON keeps every round and its ratio
   against the round's fastest scipy method.
-- naive Diffrax: ``ImpactorSolver()`` (Tsit5, PID, rtol 1e-7), vmapped, with metrics;
+- naive Diffrax: ``Tsit5Solver()`` (Tsit5, PID, rtol 1e-7), vmapped, with metrics;
   and Diffrax Kvaerno5 + PID (``_baselines.Kvaerno5Solver``) at its matched tolerance.
 - fixed: ``BATCH_SOLVER`` (helmetopt's default, exponential DIRK, 50 us steps), vmapped,
   with metrics;
@@ -50,7 +50,7 @@ from _baselines import Kvaerno5Solver, TabulatedSolver, scipy_ladder
 from _common import RTOL_LADDER, SCIPY_METHODS, best_time_s, first_call_s, ladder_result, worst_relative_error, write
 from bench_accuracy import METRICS, same_grid_reference
 from helmetopt.scenarios.helmets import helmet_pads
-from helmetopt.solvers import ImpactorSolver, LinearContactSystem
+from helmetopt.solvers import Tsit5Solver, LinearContactSystem
 from helmetopt.scenarios.matrix import (
     BATCH_SOLVER,
     REPORTING_SOLVER,
@@ -188,7 +188,7 @@ def main() -> None:
     }
     solvers = [("fixed", BATCH_SOLVER), ("diffrax_kvaerno5", Kvaerno5Solver(BATCH_SOLVER, kvaerno["rtol"]))]
     if not args.quick:
-        solvers += [("fixed_reporting", REPORTING_SOLVER), ("diffrax", ImpactorSolver())]
+        solvers += [("fixed_reporting", REPORTING_SOLVER), ("diffrax", Tsit5Solver())]
     forwards = {}
     for name, solver in solvers:
         # Kvaerno5's forward was compiled (and its first call timed) by its ladder.

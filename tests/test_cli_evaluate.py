@@ -204,11 +204,11 @@ def test_design_file_with_a_conventional_helmet(capsys, tmp_path):
 
 def test_solver_record_names_fixed_step_and_adaptive_solvers():
     from helmetopt.scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER
-    from helmetopt.solvers import ImpactorSolver, solver_record
+    from helmetopt.solvers import Tsit5Solver, solver_record
 
     assert solver_record(BATCH_SOLVER)["step_s"] == 5e-5 and solver_record(REPORTING_SOLVER)["step_s"] == 1.25e-5
-    adaptive = solver_record(ImpactorSolver(rtol=1e-10))
-    assert adaptive["name"] == "ImpactorSolver (Tsit5, adaptive)" and adaptive["step_s"] is None
+    adaptive = solver_record(Tsit5Solver(rtol=1e-10))
+    assert adaptive["name"] == "Tsit5Solver (Tsit5, adaptive)" and adaptive["step_s"] is None
     assert adaptive["rtol"] == 1e-10
 
 

@@ -11,9 +11,9 @@ from helmetopt.models.neck import HybridIIIHeadNeck, NeckBendingLaw, PlanarNeck,
 from helmetopt.models.pads import FoamPad
 from helmetopt.scenarios.impactor import ImpactorRig, LinearImpactor
 from helmetopt.scenarios.impactor_solve import simulate_impact
-from helmetopt.solvers import ImpactorSolver
+from helmetopt.solvers import Tsit5Solver
 
-TIGHT = ImpactorSolver(rtol=1e-10, atol=1e-13, num_samples=301, max_steps=200_000)
+TIGHT = Tsit5Solver(rtol=1e-10, atol=1e-13, num_samples=301, max_steps=200_000)
 RAM_KG, SHELL_KG, CARRIAGE_KG, SPEED, INERTIA = 14.2, 0.5, 17.7, 9.3, 0.022
 HYBRID_III = HybridIIIHeadNeck.from_toml()
 
@@ -96,9 +96,9 @@ def test_centric_impact_rotates_the_head_only_through_the_oc_lever():
     below the CG: not at all with the OC at the CG, and top-away-from-the-ram (theta
     > 0, the neck's shear force pulls the OC towards the ram) with it below."""
     at_cg = make_impactor(free_joint_neck(0.0), eccentricity=0.0)
-    trajectory = eqx.filter_jit(simulate_impact)(at_cg, SPEED, ImpactorSolver(num_samples=101))
+    trajectory = eqx.filter_jit(simulate_impact)(at_cg, SPEED, Tsit5Solver(num_samples=101))
     assert float(jnp.max(jnp.abs(trajectory.angular_velocity_rad_s))) == 0.0
     below = make_impactor(eccentricity=0.0)
-    trajectory = eqx.filter_jit(simulate_impact)(below, SPEED, ImpactorSolver(num_samples=101))
+    trajectory = eqx.filter_jit(simulate_impact)(below, SPEED, Tsit5Solver(num_samples=101))
     omega = trajectory.angular_velocity_rad_s
     assert float(jnp.max(omega)) > 5.0 and float(jnp.max(omega)) > 10 * float(jnp.max(-omega))

@@ -11,8 +11,8 @@ from helmetopt._validate import InputError
 from helmetopt.metrics.risk import RISK_FUNCTIONS, combined_metric
 from helmetopt.scenarios import (
     HELMETS,
-    ImpactorSolver,
     MatrixMetrics,
+    Tsit5Solver,
     evaluate_matrix,
     evaluate_test,
     helmet_pads,
@@ -69,7 +69,7 @@ def test_unbatched_pad_is_rejected(matrix):
 # solver's error. The neck's unloading switch (a steep but smooth change of the bending
 # moment as the rotation reverses) makes that show at 5e-10 relative at rtol 1e-9, so
 # the comparison runs at rtol 1e-10, where it stays inside the 1e-10 it demands.
-EQUALITY_SOLVER = ImpactorSolver(rtol=1e-10, atol=1e-13, max_steps=65536)
+EQUALITY_SOLVER = Tsit5Solver(rtol=1e-10, atol=1e-13, max_steps=65536)
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +122,7 @@ def test_gradient_through_one_test_matches_finite_differences(matrix):
     adaptive solver's error (~rtol * HIC / h) well below the check."""
     pads = helmet_pads("foam", matrix)
     index = 17  # F at 9.3 m/s
-    tight = ImpactorSolver(rtol=1e-11, atol=1e-14, max_steps=100_000)
+    tight = Tsit5Solver(rtol=1e-11, atol=1e-14, max_steps=100_000)
 
     def objective(log_stress):
         pad = eqx.tree_at(lambda p: p.plateau_stress_Pa, pad_for_test(pads, index), jnp.exp(log_stress))

@@ -1,6 +1,6 @@
 """Impact scenarios: a head, a pad and a test condition."""
 
-from ..solvers import ImpactorSolver
+from ..solvers import Tsit5Solver
 from .drop import DropImpact, DropSummary, DropTrajectory, summarise
 from .drop_fast import DROP_BATCH_SOLVER, DropPeaks, drop_peaks_batch, drop_peaks_fixed_step
 from .helmets import CONVENTIONAL_HELMETS, HELMETS, helmet_pads, single_pad

@@ -2,14 +2,14 @@
 
 The solver is kept apart from the physics: :func:`simulate_impact` takes any
 :class:`~helmetopt.solvers.AbstractImpactSolver`, the adaptive Tsit5 reference
-(:class:`~helmetopt.solvers.ImpactorSolver`) or the fixed-step exponential DIRK
+(:class:`~helmetopt.solvers.Tsit5Solver`) or the fixed-step exponential DIRK
 (:class:`~helmetopt.solvers.ExponentialDIRKSolver`, the batch path).
 """
 
 import equinox as eqx
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from ..solvers import AbstractImpactSolver, ImpactorSolver
+from ..solvers import AbstractImpactSolver, Tsit5Solver
 from .impactor import ImpactorState, LinearImpactor
 
 
@@ -34,7 +34,7 @@ class ImpactTrajectory(eqx.Module):
 
 
 def simulate_impact(
-    impactor: LinearImpactor, speed_m_s: ArrayLike, solver: AbstractImpactSolver = ImpactorSolver()
+    impactor: LinearImpactor, speed_m_s: ArrayLike, solver: AbstractImpactSolver = Tsit5Solver()
 ) -> ImpactTrajectory:
     """Integrate one impact at ram speed ``speed_m_s`` [m/s] over the solver's horizon."""
     y0 = impactor.initial_state(speed_m_s)

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from .base import AbstractImpactSolver, ImpactSolution
 
 
-class ImpactorSolver(AbstractImpactSolver):
+class Tsit5Solver(AbstractImpactSolver):
     """Integration settings: horizon [s], output samples, tolerances, step budget.
 
     Outputs are ``num_samples`` uniform samples from ``first_sample_s`` [s] to the

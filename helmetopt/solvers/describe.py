@@ -8,7 +8,7 @@ def solver_record(solver) -> dict:
 
     Fixed-step solvers (:class:`~helmetopt.solvers.ExponentialDIRKSolver`) give their
     step [s], step count and simulated horizon [s]; adaptive ones (the Tsit5 reference
-    :class:`~helmetopt.solvers.ImpactorSolver`, the drop scenario's
+    :class:`~helmetopt.solvers.Tsit5Solver`, the drop scenario's
     :class:`~helmetopt.scenarios.drop.DropImpact`) give ``step_s`` null and their
     relative and absolute tolerances.
     """
