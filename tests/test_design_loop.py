@@ -150,7 +150,7 @@ def test_ctrl_c_saves_the_last_completed_iteration_and_a_resume_repeats_the_run(
     checkpoint = tmp_path / "checkpoint.npz"
     with pytest.raises(OptimizationInterrupted) as stop:
         _run(problem, checkpoint=checkpoint, fingerprint="abc", progress=_ctrl_c_after_five)
-    assert stop.value.iteration == 5 and stop.value.checkpoint == checkpoint
+    assert stop.value.iteration == 5 and stop.value.checkpoint == checkpoint and stop.value.phase == "optimising"
     lines = []
     resumed = _run(problem, checkpoint=checkpoint, fingerprint="abc", progress=lines.append)
     assert lines[0].startswith("resumed") and "iteration 5;" in lines[0]  # not the periodic save at 3

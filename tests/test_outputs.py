@@ -163,7 +163,7 @@ def test_os_errors_interrupts_and_broken_pipes_become_one_line_and_an_exit_code(
     err = _one_line_error(capsys, _command(interrupted), code=130)
     assert err == (
         f"helmetopt: error: interrupted at iteration 7; checkpoint saved in {tmp_path / 'checkpoint.npz'}; "
-        "re-run the same command to resume\n"
+        f"re-run the same command to resume from {tmp_path / 'checkpoint.npz'}\n"
     )
 
     def ctrl_c(args):
@@ -177,6 +177,80 @@ def test_os_errors_interrupts_and_broken_pipes_become_one_line_and_an_exit_code(
     with pytest.raises(SystemExit) as exit_:
         _command(closed_pipe)()
     assert exit_.value.code == 141 and capsys.readouterr().err == ""
+
+
+def _interrupted_optimize(capsys, out: Path, *flags) -> str:
+    """The error line ``helmetopt optimize --out OUT`` ends with after a Ctrl-C (exit
+    130), after its progress lines."""
+    with pytest.raises(SystemExit) as exit_:
+        main(["optimize", "--out", str(out), *flags])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 130 and "Traceback" not in err, err
+    last = err.splitlines()[-1]
+    assert last.startswith("helmetopt: error: interrupted "), err
+    return last
+
+
+def test_ctrl_c_in_every_phase_of_optimize_says_where_the_state_is_and_how_to_continue(tmp_path, capsys, monkeypatch):
+    """Ctrl-C raised from each phase of ``optimize`` (building the problem, scoring the
+    designs after the loop, writing the design, after it): the line names the
+    checkpoint or the design file and the command that continues the run. (Iterating
+    is the loop's own test: test_design_loop.py.)"""
+    from helmetopt.cli import optimize as command
+    from helmetopt.optimize import study
+
+    def ctrl_c(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    out = tmp_path / "out"
+    checkpoint = out / "checkpoint.npz"
+    monkeypatch.setattr(study, "build_problem", ctrl_c)
+    err = _interrupted_optimize(capsys, out)
+    assert "before the first iteration" in err and "re-run the same command to start" in err
+    out.mkdir(exist_ok=True)
+    checkpoint.write_bytes(b"an earlier run's")
+    assert f"re-run the same command to resume from {checkpoint}" in _interrupted_optimize(capsys, out)
+    checkpoint.unlink()
+
+    problem = SimpleNamespace(design=None, spec=None, objective=None, batch=None, constraints=None)
+    monkeypatch.setattr(study, "build_problem", lambda config, start: problem)
+    monkeypatch.setattr(study, "optimize", lambda *args: SimpleNamespace(iterations=12))
+    monkeypatch.setattr(study, "_scored", ctrl_c)
+    err = _interrupted_optimize(capsys, out)
+    assert (
+        f"scoring the designs after 12 iterations; re-run the same command to score them: it resumes from {checkpoint}"
+        in err
+    )
+    (tmp_path / "keep_none.toml").write_text("[output]\ncheckpoint = false\n")
+    err = _interrupted_optimize(capsys, tmp_path / "b", "--config", str(tmp_path / "keep_none.toml"))
+    assert "no checkpoint was kept ([output] checkpoint = false), so re-running the same command starts again" in err
+
+    finished = SimpleNamespace(
+        problem=SimpleNamespace(batch=SimpleNamespace(location_names=("drop",)), closed_form=None),
+        result=SimpleNamespace(design=None, iterations=12, history=[]),
+        summary={},
+        feasible=True,
+    )
+    monkeypatch.setattr(command, "run_study", lambda *args: finished)
+    monkeypatch.setattr(command, "design_record", lambda *args: {})
+    written = []
+
+    def write_design(path, *rest):
+        if written:  # the design file is written; Ctrl-C comes during the next file
+            raise KeyboardInterrupt
+        if stop_writing:
+            raise KeyboardInterrupt
+        written.append(path)
+
+    monkeypatch.setattr(command, "write_design", write_design)
+    stop_writing = True
+    err = _interrupted_optimize(capsys, out)
+    assert f"writing the results to {out}" in err and "to write them: it resumes from" in err
+    stop_writing = False
+    err = _interrupted_optimize(capsys, out)
+    design = out / "design.json"
+    assert f"after writing the design to {design}" in err
+    assert f"helmetopt evaluate --design {design}, or re-run the same command to redo them" in err
 
 
 CLOSED_PIPE_WRITER = textwrap.dedent(

@@ -15,6 +15,7 @@ import math
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from .._errors import InputError, OptimizationInterrupted
 
@@ -187,13 +188,10 @@ def _run_command(args) -> int:
         except InputError as error:
             fail(str(error))
         except OptimizationInterrupted as stop:
-            where = (
-                f"checkpoint saved in {stop.checkpoint}; re-run the same command to resume"
-                if stop.checkpoint is not None
-                else "no checkpoint was kept ([output] checkpoint = false)"
-            )
-            fail(f"interrupted at iteration {stop.iteration}; {where}", EXIT_INTERRUPTED)
+            fail(interrupted_text(stop), EXIT_INTERRUPTED)
         except KeyboardInterrupt:
+            if _INTERRUPTED:
+                fail(interrupted_text(_INTERRUPTED[-1]), EXIT_INTERRUPTED)
             fail("interrupted; the files it wrote are whole (each is written whole or not at all)", EXIT_INTERRUPTED)
         except BrokenPipeError:
             _silence_stdout()
@@ -202,6 +200,50 @@ def _run_command(args) -> int:
             fail(_os_error_text(error))
         finally:
             _HELD.pop()
+            _INTERRUPTED.clear()
+
+
+_INTERRUPTED: list[OptimizationInterrupted] = []
+
+
+def on_interrupt(stop: OptimizationInterrupted) -> None:
+    """From now on (to the end of the command), a plain Ctrl-C is reported as ``stop``:
+    for a command's phases after its optimisation (writing, plotting), whose
+    checkpoint and result the loop can no longer name."""
+    _INTERRUPTED[:] = [stop]
+
+
+def interrupted_text(stop: OptimizationInterrupted) -> str:
+    """One line for an optimisation stopped by Ctrl-C: where it stopped, where its
+    checkpoint or result is, and the command that continues it."""
+    checkpoint, result = stop.checkpoint, stop.result
+
+    def again(what: str = "") -> str:
+        if checkpoint is None:
+            return "no checkpoint was kept ([output] checkpoint = false), so re-running the same command starts again"
+        if stop.phase in ("setup", "optimising"):
+            return f"re-run the same command to resume from {checkpoint}"
+        # The loop has finished and saved its last state there.
+        return f"re-run the same command {what}: it resumes from {checkpoint} and runs no more iterations"
+
+    if stop.phase == "setup":
+        if checkpoint is not None and not Path(checkpoint).exists():
+            return "interrupted before the first iteration (building the problem); re-run the same command to start"
+        return f"interrupted before the first iteration (building the problem); {again()}"
+    if stop.phase == "optimising":
+        where = f"checkpoint saved in {checkpoint}" if checkpoint is not None else "nothing was saved"
+        return f"interrupted at iteration {stop.iteration}; {where}; {again()}"
+    if stop.phase == "scoring":
+        return f"interrupted while scoring the designs after {stop.iteration} iterations; {again('to score them')}"
+    if stop.phase == "writing":
+        return (
+            f"interrupted while writing the results to {result} (each file is whole or absent); "
+            f"{again('to write them')}"
+        )
+    return (
+        f"interrupted after writing the design to {result}, before the plots and report; "
+        f"score it with helmetopt evaluate --design {result}, or {again('to redo them')}"
+    )
 
 
 def _os_error_text(error: OSError) -> str:

@@ -7,6 +7,7 @@ from pathlib import Path
 import equinox as eqx
 import numpy as np
 
+from .._errors import OptimizationInterrupted
 from ..io.config import SCENARIO_KEYS, load_config
 from ..io.design import read_design
 from ..io.results import design_record, write_design, write_history, write_orifice_schedule
@@ -15,7 +16,7 @@ from ..optimize.batches import DropBatch
 from ..optimize.study import SolverFailure, run_study
 from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
 from . import _progress
-from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
+from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, on_interrupt, positive_float
 
 
 def register(commands) -> None:
@@ -93,7 +94,9 @@ def run(args) -> int:
     problem, result, summary = study.problem, study.result, study.summary
     names = problem.batch.location_names
     design_file = out / ("design.json" if study.feasible else "design_infeasible.json")
+    on_interrupt(OptimizationInterrupted(result.iterations, checkpoint, "writing", out))
     write_design(design_file, design_record(result.design, names), summary, config.as_dict())
+    on_interrupt(OptimizationInterrupted(result.iterations, checkpoint, "written", design_file))
     write_design(out / "closed_form.json", design_record(problem.closed_form, names), {}, config.as_dict())
     write_history(out / "history.csv", result.history)
     if study.feasible:

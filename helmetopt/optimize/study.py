@@ -20,6 +20,7 @@ from ..scenarios.scoring import score_helmet
 from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
 from ..solvers import solver_record
 from .batches import MatrixBatch
+from .checkpoint import OptimizationInterrupted
 from .constraints import worst_violation
 from .loop import OptimizationResult, design_metrics, optimize
 from .objectives import evaluate_design
@@ -110,9 +111,14 @@ def run_study(
 ) -> DesignStudy:
     """Optimise the design ``config`` (:class:`helmetopt.io.config.Config`) describes
     and score it; ``start`` as in :func:`~helmetopt.optimize.problem.build_problem`.
-    Raises :class:`SolverFailure` if the reporting solver fails on the result."""
+    Raises :class:`SolverFailure` if the reporting solver fails on the result. Ctrl-C
+    raises :class:`~helmetopt.optimize.checkpoint.OptimizationInterrupted` naming the
+    phase it stopped (building the problem, iterating, scoring)."""
     progress("optimize: scoring the starting design (the first run compiles the step; later runs load it)")
-    problem = build_problem(config, start)
+    try:
+        problem = build_problem(config, start)
+    except KeyboardInterrupt:
+        raise OptimizationInterrupted(None, checkpoint, "setup") from None
     result = optimize(
         problem.design,
         problem.spec,
@@ -124,6 +130,14 @@ def run_study(
         progress,
         problem.constraints,
     )
+    try:
+        return _scored(problem, result, config, progress)
+    except KeyboardInterrupt:
+        raise OptimizationInterrupted(result.iterations, checkpoint, "scoring") from None
+
+
+def _scored(problem: DesignProblem, result: OptimizationResult, config, progress) -> DesignStudy:
+    """The study of ``result``: every design scored by the reporting solver."""
     progress("scoring the start, optimised and closed-form designs with the reporting solver")
     batch, objective = problem.batch, problem.objective
     trained = {
