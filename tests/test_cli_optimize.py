@@ -459,3 +459,26 @@ def test_objective_terms_and_report_rows_name_a_quantity_alike_and_name_their_so
     for label in ("mean DAMAGE", "combined metric"):  # one name, in both blocks
         assert any(line.strip().startswith(label) for line in lines[objective + 1 : report])
         assert any(line.strip().startswith(label) for line in lines[report + 1 :])
+
+
+def test_the_held_out_table_names_every_risk_function_whole():
+    """One row per risk function, each row's label different (no name cut to a shared
+    prefix), the numbers in one column."""
+    from helmetopt.cli.optimize import _render_validation
+    from helmetopt.metrics.risk import RISK_FUNCTIONS
+
+    def design(offset):
+        return {
+            "metrics": {"damage": {"mean": 0.1 + offset}, "mps95": {"mean": 0.2 + offset}},
+            "expected_concussions_per_1000_impacts": {name: i + offset for i, name in enumerate(RISK_FUNCTIONS)},
+        }
+
+    lines = _render_validation(
+        {"validation": {"samples": 8, "seed": 2, "designs": {"final": design(0.0), "closed_form": design(0.5)}}}
+    )
+    rows = lines[1:]
+    assert len(rows) == 2 + len(RISK_FUNCTIONS)
+    labels = [row.rsplit(maxsplit=2)[0].strip() for row in rows]
+    assert len(set(labels)) == len(labels)
+    assert labels[2:] == [f"concussions/1000 {name}" for name in RISK_FUNCTIONS]
+    assert len({len(row) for row in rows}) == 1  # the columns line up
