@@ -1,5 +1,6 @@
 """Concussion risk functions, expected concussions and the Combined Metric."""
 
+import jax
 import numpy as np
 import pytest
 
@@ -22,10 +23,20 @@ def test_combined_metric_is_the_mean_over_tests():
     assert float(cm) == pytest.approx((1.0 + 2.0) / 2, rel=1e-15)
 
 
-def test_rowson_2012_is_even_odds_at_12531_over_0002():
+def test_rowson_2012_is_a_logistic_about_its_even_odds_point():
+    """P = 1/(1 + exp(-(b0 + b1 x))) with the published b0 = -12.531, b1 = 0.002 s^2/rad:
+    even odds at x50 = -b0/b1, odd symmetry P(x50 + d) + P(x50 - d) = 1, and slope b1/4
+    at x50 (the logistic's derivative at z = 0 is 1/4)."""
     risk = RISK_FUNCTIONS["rowson2012_rotational"]
-    assert float(risk.probability({"peak_angular_accel_rad_s2": 12.531 / 0.002})) == pytest.approx(0.5, abs=1e-12)
-    assert 12.531 / 0.002 == pytest.approx(6266, abs=1)
+
+    def probability(alpha_rad_s2):
+        return risk.probability({"peak_angular_accel_rad_s2": alpha_rad_s2})
+
+    x50 = 12.531 / 0.002
+    assert float(probability(x50)) == pytest.approx(0.5, abs=1e-12)
+    d = np.array([100.0, 1000.0, 3000.0])
+    np.testing.assert_allclose(np.asarray(probability(x50 + d)) + np.asarray(probability(x50 - d)), 1.0, atol=1e-12)
+    assert float(jax.grad(probability)(x50)) == pytest.approx(0.002 / 4, rel=1e-10)
 
 
 # Hand values: 1 / (1 + exp(-z)) with z worked out from the published coefficients.
