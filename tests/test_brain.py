@@ -154,11 +154,15 @@ def test_damage_of_a_combined_x_z_pulse_follows_the_reference_implementation():
     ours = float(damage(time_s, alpha))
     reference = _independent_damage(time_s, pulse, duration_s, REFERENCE_SIGNS)
     assert ours == pytest.approx(reference, rel=1e-5)
-    assert ours == pytest.approx(0.4431, abs=1e-4)
-    # Keeping z as it is (helmetopt before it followed the reference) gives ~11 % more:
-    # the sign convention is not a detail for combined x/z input.
+    # Keeping z as it is puts x and z in phase, where the coupling kxz softens the x-z
+    # block: v^T K v / |v|^2 is (kxx + kzz)/2 for v = (1, 1) and 2 kxz more for (1, -1).
+    # So the in-phase response is larger, by between the impulsive (pulse much shorter
+    # than the period, |x| ~ 1/sqrt(k)) and the quasi-static (|x| ~ 1/k) estimates of
+    # that stiffness ratio: the sign convention is not a detail for combined x/z input.
     unnegated = _independent_damage(time_s, pulse, duration_s, np.ones(3))
-    assert unnegated / reference - 1 == pytest.approx(0.106, abs=0.005)
+    k = _published_stiffness_per_s2()
+    ratio = 1 + 4 * -k[0, 2] / (k[0, 0] + k[2, 2] - 2 * -k[0, 2])  # 1 + 4 kxz / (kxx + kzz)
+    assert np.sqrt(ratio) < unnegated / reference < ratio
     assert float(DamageModel()(time_s, alpha * REFERENCE_SIGNS)) == pytest.approx(unnegated, rel=1e-5)
     assert DAMAGE_J211_SIGNS == tuple(REFERENCE_SIGNS)
 

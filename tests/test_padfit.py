@@ -14,7 +14,7 @@ from helmetopt.io.drop_csv import read_drop_csv, reconstruct_drop
 from helmetopt.models.head import RigidHead
 from helmetopt.models.pads import FoamPad
 from helmetopt.optimize.fit_uncertainty import fit_uncertainty
-from helmetopt.optimize.pad_fit import fit_pad
+from helmetopt.optimize.pad_fit import fit_pad, force_error
 from helmetopt.scenarios.drop import STANDARD_GRAVITY_M_S2, DropImpact
 
 TRUE = {"plateau_stress_Pa": 4.0e5, "yield_fraction": 0.05, "densification_ratio": 4.0, "return_fraction": 0.2}
@@ -47,11 +47,14 @@ def records(tmp_path_factory):
         )
         out.append(reconstruct_drop(*read_drop_csv(path), impact_speed_m_s=speed))
         CSV_PATHS.append(path)
+        SIMULATED_MAX_STROKE_M.append(float(jnp.max(trajectory.stroke_m)))
     return out
 
 
 CSV_PATHS = []
 """The records' CSV files, as the fixture wrote them (for the command-line test)."""
+SIMULATED_MAX_STROKE_M = []
+"""The simulated (noise-free) maximum stroke [m] of each record's drop."""
 
 
 @pytest.fixture(scope="module")
@@ -62,15 +65,16 @@ def fit(records):
 
 @pytest.mark.slow
 def test_reconstructed_stroke_matches_the_simulated_one(records):
-    # Double integration of the filtered, noisy deceleration: the stroke at peak force
-    # within 2% of the pad's travel (noise integrates to a random walk, filter lag is 0).
+    # Double integration of the filtered, noisy deceleration against the simulation the
+    # record came from: its maximum stroke within 2% (noise integrates to a random walk,
+    # the zero-phase filter adds no lag).
     record = records[-1]
-    assert float(jnp.max(record.stroke_m)) == pytest.approx(0.0334, rel=0.03)
+    assert float(jnp.max(record.stroke_m)) == pytest.approx(SIMULATED_MAX_STROKE_M[-1], rel=0.02)
     assert float(record.stroke_rate_m_s[0]) == pytest.approx(5.5, rel=1e-12)
 
 
 @pytest.mark.slow
-def test_fit_recovers_known_parameters_from_noisy_drops(fit):
+def test_fit_recovers_known_parameters_from_noisy_drops(fit, records):
     recovered = {name: float(value) for name, value in fit.values.items()}
     # Plateau and onset shape every sample; the unloading branch is short and noisy;
     # densification shows only in the last millimetres of the 5.5 m/s drop.
@@ -80,7 +84,10 @@ def test_fit_recovers_known_parameters_from_noisy_drops(fit):
     # The starting guess was off by 30-60%: the fit moved every parameter towards the truth.
     for name, true in TRUE.items():
         assert abs(recovered[name] - true) < 0.5 * abs(START[name] - true), name
-    assert float(fit.loss) < 0.01
+    # A least-squares optimum does no worse than any point, the true parameters included
+    # (whose loss on these records is the noise's and the reconstructed stroke's error).
+    truth = force_error(foam(TRUE), [record.force_samples() for record in records])
+    assert float(fit.loss) <= float(truth)
 
 
 @pytest.mark.slow
