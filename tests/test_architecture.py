@@ -161,6 +161,22 @@ def layer_violations(edges: dict[str, set[str]]) -> list[str]:
     ]
 
 
+def test_cli_commands_share_code_only_through_private_modules():
+    """A command module (``cli/evaluate.py``) is not a library for another: what two
+    commands share lives below the CLI or in a private ``cli/_*.py`` module. Only the
+    dispatcher (``main``) and the command reference (``reference``, which reads
+    main's parser) import the commands."""
+    dispatchers = {"helmetopt.cli.main", "helmetopt.cli.reference"}
+    shared = {
+        f"{source} -> {target}"
+        for source, targets in import_edges(module_names()).items()
+        if source.startswith("helmetopt.cli.") and source not in dispatchers
+        for target in targets
+        if target.startswith("helmetopt.cli.") and not target.rpartition(".")[2].startswith("_")
+    }
+    assert shared == set()
+
+
 def test_every_component_has_a_floor():
     for name in module_names():
         floor(name)

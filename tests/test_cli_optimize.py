@@ -9,9 +9,9 @@ from png_file import is_png
 from readme_examples import run_commands
 
 from helmetopt.cli.main import main
-from helmetopt.cli.optimize import force_stroke_drop
 from helmetopt.io.design import read_design
 from helmetopt.io.lsdyna import parse_keyword_text
+from helmetopt.optimize.batches import force_stroke_drop
 
 # Same problem as tests/design_problem.py, so the compiled step is shared.
 CONFIG = """

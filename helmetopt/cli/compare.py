@@ -3,7 +3,7 @@ matrix (or a user's ``--matrix``), simulated as ``helmetopt evaluate`` simulates
 
 from . import _progress
 from ._common import emit, fail, plot_folder
-from .evaluate import (
+from ._matrix import (
     LOCATION_METRICS,
     add_matrix_argument,
     evaluate_helmet,
@@ -42,7 +42,7 @@ def register(commands) -> None:
         nargs="+",
         metavar="DESIGN",
         help="a design.json, a fit.json of fit-pad (its fitted pad law over the matrix), or a built-in helmet "
-        "(foam, cone, air, beam, liquid); differences are against the first, 100 (entry - first) / |first| %: "
+        "(foam, cone, air, beam, liquid); differences are against the first, 100 (entry - first) / |first| %%: "
         "positive (shown as 'higher') where the entry is higher",
     )
     add_matrix_argument(parser)

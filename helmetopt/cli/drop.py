@@ -2,8 +2,9 @@
 saved design at one of its locations)."""
 
 from ..constants import HEADS
-from . import _cache, _progress
-from ._common import EXIT_SOLVER_FAILURE, emit, fail, plot_folder, positive_float
+from . import _progress
+from ._common import emit, fail, plot_folder, positive_float
+from ._drops import design_file_pad, head_parameters, simulate_drop
 
 PADS = {
     "liquid": "fluid damper with the paper's constant-force orifice schedule",
@@ -14,8 +15,6 @@ PADS = {
 }
 
 PLOT_FILE = "drop.png"
-HISTORIES = ("time_s", "force_N", "head_accel_g", "stroke_m", "relative_displacement_m")
-"""The drop's time histories that ``--plot`` draws (fields of ``DropTrajectory``)."""
 
 
 def register(commands) -> None:
@@ -109,30 +108,6 @@ def _head(args, design_metadata: dict | None):
     return build_head(name, mass), name, {"model": name, "source": source, "reason": why}
 
 
-def head_parameters(head) -> dict:
-    """The parameters used, with units in their names, so a result can be reproduced."""
-    from ..models.head import RigidHead
-
-    if isinstance(head, RigidHead):
-        return {"skull_mass_kg": head.mass_kg, "brain_mass_kg": 0.0}
-    return {
-        "skull_mass_kg": head.skull_mass_kg,
-        "brain_mass_kg": head.brain_mass_kg,
-        "k1_N_m": head.k1_N_m,
-        "c1_N_s_m": head.c1_N_s_m,
-        "c2_N_s_m": head.c2_N_s_m,
-    }
-
-
-def _drop_summary(sim, speed_m_s) -> dict:
-    """The drop's summary fields and, under ``history``, its :data:`HISTORIES` (one
-    function, so that repeat calls share a compile)."""
-    from ..scenarios.drop import summarise
-
-    trajectory = sim.simulate(speed_m_s)
-    return {**_cache.fields(summarise(trajectory)), "history": {name: getattr(trajectory, name) for name in HISTORIES}}
-
-
 def _design_pad(args, design):
     """The fluid damper of ``--design`` (read: ``design``) at ``--location``, and that
     location's name."""
@@ -142,27 +117,6 @@ def _design_pad(args, design):
     if args.pad != "liquid":
         fail(f"--design describes a fluid damper: use it with --pad liquid (the default), not {args.pad!r}")
     return design_file_pad(design, args.location)
-
-
-def design_pad(design_file, location: str | None):
-    """The fluid damper of a saved design at ``location`` (its only location if None),
-    and that location's name: the pad ``drop --design`` drops onto."""
-    from ..io.design import read_design
-
-    return design_file_pad(read_design(design_file), location)
-
-
-def design_file_pad(design, location: str | None):
-    """:func:`design_pad` of an already read :class:`~helmetopt.io.design.DesignFile`."""
-    from ..scenarios.matrix import pad_for_test
-
-    design_file = design.source
-    names = design.location_names
-    location = location if location is not None else (names[0] if len(names) == 1 else None)
-    if location is None:
-        fail(f"design {str(design_file)!r} has locations {', '.join(names)}; choose one with --location")
-    rows = design.location_rows([location])
-    return pad_for_test(design.design.pads(rows), 0), location
 
 
 def _pad(args, head, design):
@@ -185,27 +139,6 @@ def _pad(args, head, design):
             fail("--area applies to the conventional pads; the liquid damper's force is set by its orifice")
         return FluidDamper.constant_force(head.total_mass_kg, args.stroke), None
     return single_pad(args.pad, DROP_PIECE_AREA_M2 if args.area is None else args.area, args.stroke), None
-
-
-def simulate_drop(head, pad, speed_m_s: float, compiles: str):
-    """``head`` dropped at ``speed_m_s`` [m/s] onto ``pad``: the summary fields and
-    ``history`` of :func:`_drop_summary`, from the one compiled program every caller
-    shares (``compiles`` names it for the progress line). A solver failure or a head
-    that never stops exits 3."""
-    import jax.numpy as jnp
-
-    from ..scenarios.drop import DropImpact
-
-    with _progress.phase(f"drop: simulating {speed_m_s:g} m/s", compiles=compiles):
-        simulate = _cache.cached_jit("drop", _drop_summary)
-        # The speed as an array: one compiled program serves every speed.
-        summary = simulate(DropImpact(head, pad), jnp.asarray(speed_m_s, dtype=float))
-        succeeded, ended = bool(summary.solver_succeeded), bool(summary.impact_ended)
-    if not succeeded:
-        fail("the ODE solver failed (step limit reached); no result was produced", EXIT_SOLVER_FAILURE)
-    if not ended:
-        fail("the head did not stop within the 1 s horizon; no result was produced", EXIT_SOLVER_FAILURE)
-    return summary
 
 
 def run(args) -> int:

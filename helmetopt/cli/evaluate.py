@@ -5,11 +5,10 @@ import sys
 
 from ..constants import HELMETS
 from . import _cache, _progress
-from ._common import EXIT_SOLVER_FAILURE, emit, fail, plot_folder
+from ._common import emit, fail, plot_folder
+from ._matrix import add_matrix_argument, evaluate_helmet, expected_concussions, labels, plot_locations
 
 PLOT_FILE = "evaluate.png"
-LOCATION_METRICS = ("mps95", "damage", "peak_angular_accel_rad_s2", "hic15")
-"""Metrics of the per-location bar plot (``evaluate --plot``, ``compare --plot``)."""
 
 
 def helmet_name(text: str) -> str:
@@ -79,97 +78,6 @@ def register(commands) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
-
-
-def add_matrix_argument(parser) -> None:
-    """``--matrix FILE.toml``: a user's own test matrix, read by
-    :func:`helmetopt.scenarios.matrix.load_test_matrix` (shared by evaluate and compare)."""
-    parser.add_argument(
-        "--matrix",
-        metavar="FILE.toml",
-        help="own speeds, locations or geometry, in the layout of helmetopt/data/nfl_test_matrix.toml "
-        "(default: that file's 24 tests)",
-    )
-
-
-def _helmet_metrics(matrix, helmet: str, solver) -> dict:
-    """The matrix's per-test metrics by name for a built-in helmet's pads."""
-    from ..scenarios.helmets import helmet_pads
-    from ..scenarios.matrix import evaluate_matrix
-
-    return _cache.fields(evaluate_matrix(matrix, helmet_pads(helmet, matrix), solver))
-
-
-def _fitted_metrics(matrix, technology: str, values: dict, solver) -> dict:
-    """The matrix's per-test metrics by name for a fitted pad law (values as arrays, so
-    that one program serves every fit of a technology)."""
-    from ..scenarios.helmets import fitted_helmet_pads
-    from ..scenarios.matrix import evaluate_matrix
-
-    return _cache.fields(evaluate_matrix(matrix, fitted_helmet_pads(technology, values, matrix), solver))
-
-
-def _design_metrics(design, matrix):
-    """A fluid-damper design's per-test metrics (attributes named as MatrixMetrics'
-    fields), from the program that scores an optimisation's designs (the same
-    reporting batch), so that ``optimize`` and ``evaluate --design`` share one compile."""
-    import types
-
-    from ..optimize.batches import MatrixBatch
-    from ..optimize.objectives import evaluate_design
-    from ..scenarios.matrix import MatrixMetrics
-
-    metrics = evaluate_design(design, MatrixBatch(matrix).for_reporting())
-    return types.SimpleNamespace(**{name: metrics[name] for name in MatrixMetrics.__dataclass_fields__})
-
-
-def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
-    """``(matrix, metrics, score)`` of helmet ``helmet`` (a built-in name or a fit.json of
-    fit-pad; or, with ``design_file``, of that fluid-damper design) over ``matrix`` (a
-    TestMatrix; default the built-in 24 tests), simulated by the reporting solver. Exits
-    with the solver-failure code if any test fails."""
-    import jax.numpy as jnp
-    import numpy as np
-
-    from ..io.design import read_design
-    from ..io.pad_fit_file import read_pad_fit
-    from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
-    from ..scenarios.scoring import score_helmet
-
-    matrix = load_test_matrix() if matrix is None else matrix
-    label = helmet if design_file is None else design_file
-    design = None if design_file is None else read_design(design_file).design_for(matrix.location_names)
-    fitted = read_pad_fit(helmet) if design_file is None and helmet not in HELMETS else None
-    if fitted is not None:
-        label = fitted.label()
-    with _progress.phase(
-        f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix", compiles="evaluate-matrix"
-    ):
-        if fitted is not None:
-            values = {name: jnp.asarray(value) for name, value in fitted.values.items()}
-            metrics = _cache.cached_jit("evaluate-fitted", _fitted_metrics)(
-                matrix, fitted.technology, values, REPORTING_SOLVER
-            )
-        elif design is None:  # a built-in helmet's pads are built inside the program: no eager compiles
-            metrics = _cache.cached_jit("evaluate-helmet", _helmet_metrics)(matrix, helmet, REPORTING_SOLVER)
-        else:
-            metrics = _design_metrics(design, matrix)
-        succeeded = np.asarray(metrics.solver_succeeded)
-    if not bool(np.all(succeeded)):
-        failed = [label for label, ok in zip(matrix.test_labels(), succeeded) if not ok]
-        fail(f"the ODE solver failed for {', '.join(failed)}; no result was produced", EXIT_SOLVER_FAILURE)
-    return matrix, metrics, score_helmet(metrics)
-
-
-def expected_concussions(score) -> dict:
-    """Risk function -> expected concussions over the tests, its 95 % band and source."""
-    from ..metrics.risk import RISK_FUNCTIONS
-
-    expected = {}
-    for name, value in score.expected_concussions.items():
-        band = None if value.lower is None else [value.lower, value.upper]
-        expected[name] = {"expected": value.expected, "ci95": band, "source": RISK_FUNCTIONS[name].source}
-    return expected
 
 
 def run(args) -> int:
@@ -293,46 +201,6 @@ def _plot(path, args, matrix, metrics):
         _progress.say(f"evaluate: plot reference {i}/{len(against)} {helmet}")
         results[name] = evaluate_helmet(helmet, matrix=matrix)[1]
     return plot_locations(path, matrix, results)
-
-
-def labels(names: list[str]) -> list[str]:
-    """The entries as given, a repeated one numbered (``beam``, ``beam (2)``)."""
-    numbered = []
-    for name in names:
-        count = sum(1 for given in names[: len(numbered)] if given == name)
-        numbered.append(name if count == 0 else f"{name} ({count + 1})")
-    return numbered
-
-
-def location_means(matrix, metrics) -> dict:
-    """Each :data:`LOCATION_METRICS` metric averaged over the speeds of each location (one
-    value per location, in ``matrix.location_names`` order)."""
-    import numpy as np
-
-    index = np.asarray(matrix.location_index)
-    return {
-        metric: np.array(
-            [np.mean(np.asarray(getattr(metrics, metric))[index == k]) for k in range(len(matrix.location_names))]
-        )
-        for metric in LOCATION_METRICS
-    }
-
-
-def plot_locations(path, matrix, results: dict):
-    """Per-location bars of each entry's metrics (``results``: label -> MatrixMetrics)
-    at ``path``, its folder created if need be; returns ``path``."""
-    import numpy as np
-
-    from ..io.plots import plot_location_bars
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    ticks = [f"{name} ({region})" for name, region in zip(matrix.location_names, matrix.location_regions)]
-    speeds = ", ".join(f"{v:g}" for v in np.unique(np.asarray(matrix.speed_m_s)))
-    series = {label: location_means(matrix, metrics) for label, metrics in results.items()}
-    plot_location_bars(
-        path, ticks, series, list(LOCATION_METRICS), f"Mean over the speeds of each location ({speeds} m/s)"
-    )
-    return path
 
 
 def _render(p: dict) -> str:

@@ -126,7 +126,7 @@ def _run_drop(args, offset: int) -> int:
         termination_time_s,
     )
     from ..models.head import build_head
-    from .drop import design_pad, simulate_drop
+    from ._drops import design_pad, simulate_drop
 
     prediction = args.output.with_name(args.output.stem + PREDICTION_SUFFIX)
     _check_output(prediction, args.design, args.force, "prediction file")

@@ -5,7 +5,7 @@ import time
 
 from . import _progress
 from ._common import EXIT_SOLVER_FAILURE, LazyChoices, emit, fail, plot_folder, positive_float, stdout_to_stderr
-from .drop import head_parameters
+from ._drops import head_parameters
 
 _OCP = "helmetopt.optimize.ocp_variants"
 

@@ -11,10 +11,9 @@ from .._errors import OptimizationInterrupted
 from ..io.config import SCENARIO_KEYS, load_config
 from ..io.design import read_design
 from ..io.results import design_record, write_design, write_history, write_orifice_schedule
-from ..models.head import HEADS, THIM
-from ..optimize.batches import DropBatch
+from ..models.head import HEADS
+from ..optimize.batches import DropBatch, force_stroke_drop
 from ..optimize.study import SolverFailure, run_study
-from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
 from . import _progress
 from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, on_interrupt, positive_float
 
@@ -169,27 +168,6 @@ def _plots(out: Path, problem, result, summary: dict, config) -> None:
     plot_history(out / "objective_history.png", result.history)
     labels = [f"{loc} {v:g}" for loc, v in zip(summary["tests"]["location"], summary["tests"]["speed_m_s"])]
     plot_metrics(out / "metrics.png", labels, summary["metrics_initial"], summary["metrics_final"])
-
-
-def force_stroke_drop(batch, scenario) -> tuple[DropBatch, str]:
-    """The drop behind force_stroke.png and the head it uses, in words: the drop
-    scenario itself, or for the matrix the THIM A-P head (0.45 + 4.09 = 4.54 kg, the
-    mass the matrix's designs are sized for) at the matrix's speeds. The matrix's own
-    impacts are not a head on a wall: their force-stroke curve mixes in the rig."""
-    drop = (
-        batch
-        if isinstance(batch, DropBatch)
-        else DropBatch(THIM.anterior_posterior(), np.unique(np.asarray(batch.speed_m_s)))
-    )
-    head = drop.head
-    sizing = "" if isinstance(batch, DropBatch) else f", the {scenario.kind} design's sizing head"
-    if isinstance(head, THIM):
-        skull = float(head.skull_mass_kg)
-        side = {AP_SKULL_MASS_KG: "A-P ", LR_SKULL_MASS_KG: "L-R "}.get(skull, "")
-        return drop, (
-            f"THIM {side}head ({skull:g} + {float(head.brain_mass_kg):g} = {float(head.total_mass_kg):.3g} kg{sizing})"
-        )
-    return drop, f"rigid head ({float(head.total_mass_kg):.3g} kg{sizing})"
 
 
 TERM_LABELS = {

@@ -27,7 +27,7 @@ def _flag(action: argparse.Action) -> str:
 
 def _help(action: argparse.Action) -> str:
     text = (action.help or "").replace("%(choices)s", ", ".join(map(str, action.choices or ())))
-    text = text.replace("%(default)s", str(action.default))
+    text = text.replace("%(default)s", str(action.default)).replace("%%", "%")
     if action.choices and not all(str(choice) in text for choice in action.choices):
         text = f"{text} ({', '.join(map(str, action.choices))})"
     return text.replace("|", "\\|")

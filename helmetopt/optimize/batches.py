@@ -9,13 +9,14 @@ import abc
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float, Int
 
 from .._smooth import smooth_max
 from .._validate import InputError, require_choice, require_positive
-from ..constants import PAPER_SPEEDS_M_S
+from ..constants import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG, PAPER_SPEEDS_M_S
 from ..metrics.risk import RISK_FUNCTIONS, combined_metric
-from ..models.head import AbstractHead
+from ..models.head import THIM, AbstractHead
 from ..models.pads.base import AbstractPad
 from ..scenarios.drop import TRAINING_DROP_SETTINGS, DropImpact, DropTrajectory, summarise
 from ..scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER, MatrixMetrics, MatrixSolver, TestMatrix, evaluate_matrix
@@ -216,3 +217,24 @@ _MATRIX_ALIASES = {"peak_force_N": "peak_contact_force_N"}
 
 _MATRIX_SCORE_PREFIXES = ("", "smooth_")
 """The per-test Combined Metric and concussion risk, from the exact and the smooth peaks."""
+
+
+def force_stroke_drop(batch, scenario) -> tuple[DropBatch, str]:
+    """The drop behind force_stroke.png and the head it uses, in words: the drop
+    scenario itself, or for the matrix the THIM A-P head (0.45 + 4.09 = 4.54 kg, the
+    mass the matrix's designs are sized for) at the matrix's speeds. The matrix's own
+    impacts are not a head on a wall: their force-stroke curve mixes in the rig."""
+    drop = (
+        batch
+        if isinstance(batch, DropBatch)
+        else DropBatch(THIM.anterior_posterior(), np.unique(np.asarray(batch.speed_m_s)))
+    )
+    head = drop.head
+    sizing = "" if isinstance(batch, DropBatch) else f", the {scenario.kind} design's sizing head"
+    if isinstance(head, THIM):
+        skull = float(head.skull_mass_kg)
+        side = {AP_SKULL_MASS_KG: "A-P ", LR_SKULL_MASS_KG: "L-R "}.get(skull, "")
+        return drop, (
+            f"THIM {side}head ({skull:g} + {float(head.brain_mass_kg):g} = {float(head.total_mass_kg):.3g} kg{sizing})"
+        )
+    return drop, f"rigid head ({float(head.total_mass_kg):.3g} kg{sizing})"
