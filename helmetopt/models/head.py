@@ -168,10 +168,9 @@ class THIM(AbstractHead):
 
     State ``[x_s, x_b, x_1, v_s, v_b]`` in [m, m, m, m/s, m/s]. Masses are the paper's
     (citing Willinger et al.); k1, c1, c2 are NOT published: the defaults are calibrated,
-    not the paper's. They were fitted (Adam on log-parameters through the exact ZOH
+    not the paper's. They are CALIBRATED (Adam on log-parameters through the exact ZOH
     step) so that F = M v0^2/(2D) held until the head stops reproduces the paper's
-    energy partition over its 6 cases (force 96.24 %, brain dampers 3.42 %, residual
-    0.34 %, means; fitted means within 0.02 points, sds 1.59/1.35/0.24 vs 1.90/1.67/0.23).
+    energy partition over its 6 cases (targets and fit: docs/model.md section 2).
     """
 
     skull_mass_kg: Float[Array, ""] = parameter()

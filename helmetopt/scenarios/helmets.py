@@ -21,10 +21,9 @@ from ..models.pads.base import replace_parameters
 from .matrix import TestMatrix
 
 # Stress-law parameters per technology. ASSUMED orders of magnitude for helmet liners,
-# then CALIBRATED to the drop-test findings above; none is the paper's.
-# Drop-test result (experiments/nfl_summary.py, fig. 7): peak over constant-force level at 3.2 /
-# 4.2 / 5.5 m/s: foam 2.2/1.9/2.7, cone 2.5/2.2/3.2, beam 2.5/2.4/3.2, air 3.6 at all
-# three (highest), none bottoming out.
+# then CALIBRATED to the paper's drop-test findings (the ranking of peak force over the
+# constant-force level, air highest, none bottoming out; the calibrated figures are in
+# docs/model.md section 4); none is the paper's.
 FOAM_PLATEAU_STRESS_PA = 4.0e5
 CONE_PLATEAU_STRESS_PA = 4.5e5
 BEAM_PLATEAU_STRESS_PA = 4.2e5

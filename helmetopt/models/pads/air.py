@@ -33,8 +33,8 @@ class AirDamper(AbstractPad):
     (the polytropic law is reversible and counts no air lost through the vent) and the
     vent term is 0 (``v+``). Both ASSUMED: a real chamber loses air and heat while
     loaded and draws air back through the vent as it re-extends, both of which would
-    lower the return; here all of the loss is the vent's work on the way in.
-    (5 kg pad drop, 3.2/4.2/5.5 m/s: restitution 0.35/0.30/0.26.)
+    lower the return; here all of the loss is the vent's work on the way in. (The
+    restitution it gives in the pad drop: docs/model.md section 4.)
     """
 
     area_m2: Float[Array, ""] = parameter()

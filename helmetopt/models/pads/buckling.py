@@ -27,7 +27,8 @@ class AbstractBucklingPad(AbstractPad):
     ``return_fraction = 0.3`` is ASSUMED for cones and beams alike: no unloading curve
     is published (docs/model.md section 4); thin-walled elastomer cells and columns
     recover their shape, but the post-buckled walls unload along a much lower path than
-    they buckled on. Prior range 0.2-0.5. (5 kg pad drop: restitution 0.548.)
+    they buckled on. Prior range 0.2-0.5. (The restitution it gives in the pad drop:
+    docs/model.md section 4.)
     """
 
     area_m2: eqx.AbstractVar[Float[Array, ""]]

@@ -27,8 +27,8 @@ class FoamPad(AbstractPad):
     than ``r`` of the work put in. ``return_fraction = 0.2`` is ASSUMED, not measured:
     no unloading curve of the paper's liner is published, and crushable liner foams
     return little (EPS keeps most of its crush; vinyl nitrile and EPP are viscoelastic
-    and recover partly, along a wide hysteresis loop). Prior range 0.1-0.4.
-    (5 kg pad drop, 3.2-5.5 m/s: restitution 0.42-0.43.)
+    and recover partly, along a wide hysteresis loop). Prior range 0.1-0.4. (The
+    restitution it gives in the pad drop: docs/model.md section 4.)
     """
 
     area_m2: Float[Array, ""] = parameter()
