@@ -195,7 +195,7 @@ def test_drop_design_errors_name_the_fix(capsys, tmp_path, args, needle):
     assert needle in err and len(err.strip().splitlines()) == 1
 
 
-def test_the_head_a_design_was_optimised_on_is_read_from_its_config():
+def test_the_head_a_design_was_optimised_on_is_read_from_its_config(capsys):
     from helmetopt.cli.drop import design_head
 
     drop = {"kind": "drop", "head": "thim-lr", "rigid_mass_kg": 4.54}
@@ -205,6 +205,10 @@ def test_the_head_a_design_was_optimised_on_is_read_from_its_config():
     head, mass, why = design_head({"config": {"scenario": {"kind": "matrix", "head": "thim-ap"}}})
     assert (head, mass) == ("thim-ap", None) and "matrix design's sizing head" in why
     assert design_head({})[0] == "rigid" and "records no scenario" in design_head({})[2]
+    for scenario, named in (({"kind": "drop", "head": "gorilla"}, "head 'gorilla'"), ({"kind": "sled"}, "kind 'sled'")):
+        with pytest.raises(SystemExit) as exit_:  # refused, not replaced by the rigid head
+            design_head({"config": {"scenario": scenario}})
+        assert exit_.value.code == 2 and named in capsys.readouterr().err
 
 
 @pytest.mark.slow

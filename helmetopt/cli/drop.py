@@ -75,16 +75,20 @@ def design_head(metadata: dict) -> tuple[str, float | None, str]:
     """``(head, rigid mass [kg] or None, why)``: the head a design was optimised on, from
     the configuration its file records (``metadata["config"]``): a drop design's
     ``[scenario] head`` (and mass), a matrix design's sizing head, THIM A-P (the head
-    ``optimize`` draws its force_stroke.png with); the rigid head when none is recorded."""
+    ``optimize`` draws its force_stroke.png with); the rigid head when none is recorded.
+    A recorded scenario kind or head that is not known is refused (exit 2), never
+    replaced by a default."""
     config = metadata.get("config")
     scenario = config.get("scenario") if isinstance(config, dict) else None
-    if not isinstance(scenario, dict) or scenario.get("kind") not in ("drop", "matrix"):
+    if not isinstance(scenario, dict):
         return "rigid", None, "the design records no scenario; the default rigid head"
+    if scenario.get("kind") not in ("drop", "matrix"):
+        fail(f"the design records [scenario] kind {scenario.get('kind')!r}, not drop or matrix; give --head")
     if scenario["kind"] == "matrix":
         return "thim-ap", None, "the matrix design's sizing head (give --head thim-lr for a side impact)"
     head = scenario.get("head")
     if head not in HEADS:
-        return "rigid", None, f"the design's [scenario] head {head!r} is unknown; the default rigid head"
+        fail(f"the design records [scenario] head {head!r}, not one of {', '.join(HEADS)}; give --head")
     mass = scenario.get("rigid_mass_kg") if head == "rigid" else None
     return head, mass, "the head the drop design was optimised on"
 
