@@ -221,6 +221,8 @@ def test_ctrl_c_in_every_phase_of_optimize_says_where_the_state_is_and_how_to_co
         f"scoring the designs after 12 iterations; re-run the same command to score them: it resumes from {checkpoint}"
         in err
     )
+    err = _interrupted_optimize(capsys, out, "--no-resume")  # which would discard the checkpoint again
+    assert f"re-run the same command without --no-resume to score them: it resumes from {checkpoint}" in err
     (tmp_path / "keep_none.toml").write_text("[output]\ncheckpoint = false\n")
     err = _interrupted_optimize(capsys, tmp_path / "b", "--config", str(tmp_path / "keep_none.toml"))
     assert "no checkpoint was kept ([output] checkpoint = false), so re-running the same command starts again" in err

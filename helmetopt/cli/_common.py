@@ -188,10 +188,10 @@ def _run_command(args) -> int:
         except InputError as error:
             fail(str(error))
         except OptimizationInterrupted as stop:
-            fail(interrupted_text(stop), EXIT_INTERRUPTED)
+            fail(_resume_without_no_resume(interrupted_text(stop), args), EXIT_INTERRUPTED)
         except KeyboardInterrupt:
             if _INTERRUPTED:
-                fail(interrupted_text(_INTERRUPTED[-1]), EXIT_INTERRUPTED)
+                fail(_resume_without_no_resume(interrupted_text(_INTERRUPTED[-1]), args), EXIT_INTERRUPTED)
             fail("interrupted; the files it wrote are whole (each is written whole or not at all)", EXIT_INTERRUPTED)
         except BrokenPipeError:
             _silence_stdout()
@@ -211,6 +211,13 @@ def on_interrupt(stop: OptimizationInterrupted) -> None:
     for a command's phases after its optimisation (writing, plotting), whose
     checkpoint and result the loop can no longer name."""
     _INTERRUPTED[:] = [stop]
+
+
+def _resume_without_no_resume(text: str, args) -> str:
+    """A command run with ``--no-resume`` would discard its checkpoint again."""
+    if getattr(args, "no_resume", False):
+        return text.replace("re-run the same command", "re-run the same command without --no-resume")
+    return text
 
 
 def interrupted_text(stop: OptimizationInterrupted) -> str:
