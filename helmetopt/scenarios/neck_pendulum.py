@@ -113,7 +113,8 @@ class PendulumResponse(eqx.Module):
 def simulate_pendulum(head_neck: HybridIIIHeadNeck, test: PendulumTest) -> PendulumResponse:
     """Integrate the test (Tsit5, rtol 1e-8) and sample every 0.1 ms."""
     m, inertia = head_neck.head_mass_kg, head_neck.head_inertia_kg_m2
-    lead = 1.0 if test.mode == "flexion" else -1.0
+    require_choice("neck-certification mode", test.mode, MODES)
+    lead = {"flexion": 1.0, "extension": -1.0}[test.mode]
     sign = lead  # the test bends the neck in its own direction: phi = lead * theta
     r_ant, r_sup = head_neck.oc_behind_cg_m, head_neck.oc_below_cg_m
     k_s, c_s = head_neck.shear_stiffness_N_m, head_neck.shear_damping_N_s_m
