@@ -228,3 +228,17 @@ def test_a_batch_declares_the_metrics_it_evaluates(kind):
     assert {term for term in TERM_METRICS if term_metric(term, batch.metric_names)} == readable
     # A smooth_ metric is a smooth stand-in, never an exact one under a smooth name.
     assert term_metric("hic15", batch.metric_names) == {"drop": "hic15", "matrix": "smooth_hic15"}[kind]
+
+
+def test_an_unknown_scenario_kind_is_refused_not_taken_for_the_drop_or_the_matrix():
+    """The scenario registries (the batch, the sizing head) refuse a kind they do not
+    build, as the config does, for callers that build a problem without the config."""
+    from types import SimpleNamespace
+
+    from helmetopt.optimize.problem import build_batch, design_head_mass_kg
+
+    sled = SimpleNamespace(kind="sled")
+    with pytest.raises(InputError, match="unknown \\[scenario\\] kind 'sled'; choose one of: drop, matrix"):
+        build_batch(SimpleNamespace(scenario=sled, robust=None))
+    with pytest.raises(InputError, match="unknown \\[scenario\\] kind 'sled'"):
+        design_head_mass_kg(sled)

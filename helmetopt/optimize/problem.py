@@ -57,7 +57,10 @@ def build_batch(config) -> AbstractImpactBatch:
 def design_head_mass_kg(scenario) -> float:
     """Mass [kg] the starting schedules are sized for: the drop head, or the Hybrid III
     head on the matrix (as the paper's liquid helmet)."""
-    return float(scenario_head(scenario).total_mass_kg) if scenario.kind == "drop" else HYBRID_III_HEAD_MASS_KG
+    sizing = {"drop": lambda: float(scenario_head(scenario).total_mass_kg), "matrix": lambda: HYBRID_III_HEAD_MASS_KG}
+    if scenario.kind not in sizing:
+        raise InputError(f"unknown [scenario] kind {scenario.kind!r}; choose one of: {', '.join(sizing)}")
+    return sizing[scenario.kind]()
 
 
 def near_constant_areas(design_config, head_mass_kg: float, stroke_m: float, fractions: np.ndarray) -> np.ndarray:
