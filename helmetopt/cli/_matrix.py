@@ -1,6 +1,8 @@
 """What ``helmetopt evaluate`` and ``helmetopt compare`` share: the ``--matrix`` option,
 a helmet or design simulated over the test matrix, its expected concussions, and the
-per-location bar plot (private to the command line)."""
+per-location bar plot, the strain summary (private to the command line)."""
+
+import sys
 
 from ..constants import HELMETS
 from . import _cache, _progress
@@ -139,3 +141,26 @@ def plot_locations(path, matrix, results: dict):
         path, ticks, series, list(LOCATION_METRICS), f"Mean over the speeds of each location ({speeds} m/s)"
     )
     return path
+
+
+def strain_summary(metrics) -> dict:
+    """Mean MPS95 and CSDM15 over the tests (the KTH-trained network) and how many tests'
+    records lie outside its training spread."""
+    import numpy as np
+
+    flags = np.asarray(metrics.strain_out_of_distribution)
+    return {
+        "mean_mps95": float(np.mean(np.asarray(metrics.mps95))),
+        "mean_csdm15": float(np.mean(np.asarray(metrics.csdm15))),
+        "strain_out_of_distribution_tests": int(flags.sum()),
+        "strain_max_abs_feature_z": float(np.max(np.asarray(metrics.strain_max_abs_feature_z))),
+    }
+
+
+def warn_strain_extrapolation(summary: dict, label: str) -> None:
+    """One stderr line when some tests' strains extrapolate the network."""
+    if summary["strain_out_of_distribution_tests"]:
+        from ..metrics.strain import extrapolation_warning
+
+        where = f"{summary['strain_out_of_distribution_tests']}/{summary['num_tests']} tests of {label}"
+        print(extrapolation_warning(summary["strain_max_abs_feature_z"], where), file=sys.stderr)

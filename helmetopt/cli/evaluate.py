@@ -1,12 +1,19 @@
 """``helmetopt evaluate``: one helmet over the 24-test NFL linear-impactor matrix."""
 
 import argparse
-import sys
 
 from ..constants import HELMETS
 from . import _cache, _progress
 from ._common import emit, fail, plot_folder
-from ._matrix import add_matrix_argument, evaluate_helmet, expected_concussions, labels, plot_locations
+from ._matrix import (
+    add_matrix_argument,
+    evaluate_helmet,
+    expected_concussions,
+    labels,
+    plot_locations,
+    strain_summary,
+    warn_strain_extrapolation,
+)
 
 PLOT_FILE = "evaluate.png"
 
@@ -135,29 +142,6 @@ def run(args) -> int:
         payload["kinematics_files"] = write_kinematics(kinematics_folder, args.helmet, args.design, matrix)
     emit(payload, args.json, _render)
     return 0
-
-
-def strain_summary(metrics) -> dict:
-    """Mean MPS95 and CSDM15 over the tests (the KTH-trained network) and how many tests'
-    records lie outside its training spread."""
-    import numpy as np
-
-    flags = np.asarray(metrics.strain_out_of_distribution)
-    return {
-        "mean_mps95": float(np.mean(np.asarray(metrics.mps95))),
-        "mean_csdm15": float(np.mean(np.asarray(metrics.csdm15))),
-        "strain_out_of_distribution_tests": int(flags.sum()),
-        "strain_max_abs_feature_z": float(np.max(np.asarray(metrics.strain_max_abs_feature_z))),
-    }
-
-
-def warn_strain_extrapolation(summary: dict, label: str) -> None:
-    """One stderr line when some tests' strains extrapolate the network."""
-    if summary["strain_out_of_distribution_tests"]:
-        from ..metrics.strain import extrapolation_warning
-
-        where = f"{summary['strain_out_of_distribution_tests']}/{summary['num_tests']} tests of {label}"
-        print(extrapolation_warning(summary["strain_max_abs_feature_z"], where), file=sys.stderr)
 
 
 def _kinematics_fields(matrix, pads, solver) -> dict:
