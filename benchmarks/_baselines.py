@@ -10,6 +10,8 @@ same metric code as the fixed-step solver.
   worst peak-metric error is at most a target.
 """
 
+from typing import ClassVar
+
 import diffrax
 import equinox as eqx
 import jax
@@ -25,6 +27,7 @@ class TabulatedSolver(AbstractImpactSolver):
     as the solution, observed like :class:`helmetopt.solvers.Tsit5Solver` observes
     its own (forces from the contact law at each state)."""
 
+    scheme: ClassVar[str] = "tabulated states (a baseline's)"
     states: Float[Array, "t n"]
     grid: ExponentialDIRKSolver = eqx.field(static=True)
 
@@ -41,6 +44,7 @@ class TabulatedSolver(AbstractImpactSolver):
         return ImpactSolution(
             final_state=jax.tree.map(lambda leaf: leaf[-1], states),
             samples=jax.vmap(observed)(states),
+            maxima=jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), jax.vmap(observed)(states)),
             succeeded=jnp.all(jnp.isfinite(self.states)),
         )
 
@@ -49,6 +53,7 @@ class Kvaerno5Solver(AbstractImpactSolver):
     """Diffrax Kvaerno5 with a PID controller at ``rtol`` (atol = ``atol_over_rtol * rtol``),
     output on ``grid``'s sample times, from t = 0 to ``grid.horizon_s``."""
 
+    scheme: ClassVar[str] = "Kvaerno5, adaptive"
     grid: ExponentialDIRKSolver = eqx.field(static=True)
     rtol: float = eqx.field(static=True)
     atol_over_rtol: float = eqx.field(static=True, default=1e-2)
@@ -77,6 +82,7 @@ class Kvaerno5Solver(AbstractImpactSolver):
         return ImpactSolution(
             final_state=jax.tree.map(lambda leaf: leaf[-1], solution.ys),
             samples=jax.vmap(observed)(solution.ys),
+            maxima=jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), jax.vmap(observed)(solution.ys)),
             succeeded=solution.result == diffrax.RESULTS.successful,
         )
 
