@@ -166,7 +166,7 @@ def run(args) -> int:
         "speed_m_s": args.speed,
         "max_stroke_m": stroke_m,
         "peak_force_N": summary.peak_force_N,
-        "constant_force_N": head.total_mass_kg * args.speed**2 / (2 * stroke_m),
+        "constant_force_N": float(head.total_mass_kg * args.speed**2 / (2 * stroke_m)),
         "peak_accel_g": summary.peak_accel_g,
         "stroke_used_m": summary.stroke_used_m,
         "duration_s": summary.duration_s,
