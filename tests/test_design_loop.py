@@ -150,7 +150,7 @@ def test_ctrl_c_saves_the_last_completed_iteration_and_a_resume_repeats_the_run(
     checkpoint = tmp_path / "checkpoint.npz"
     with pytest.raises(OptimizationInterrupted) as stop:
         _run(problem, checkpoint=checkpoint, fingerprint="abc", progress=_ctrl_c_after_five)
-    assert stop.value.iteration == 5 and stop.value.checkpoint == checkpoint
+    assert stop.value.iteration == 5 and stop.value.checkpoint == checkpoint and stop.value.phase == "optimising"
     lines = []
     resumed = _run(problem, checkpoint=checkpoint, fingerprint="abc", progress=lines.append)
     assert lines[0].startswith("resumed") and "iteration 5;" in lines[0]  # not the periodic save at 3
@@ -213,7 +213,7 @@ def test_a_batch_declares_the_metrics_it_evaluates(kind):
     import equinox as eqx
     import jax
 
-    from helmetopt.optimize.objectives import TERM_METRICS
+    from helmetopt.optimize.objectives import TERM_METRICS, term_metric
     from helmetopt.optimize.problem import build_batch, design_head_mass_kg, initial_design
 
     config = config_from_dict({"scenario": {"kind": kind, "head": "rigid"}} if kind == "drop" else {})
@@ -225,4 +225,20 @@ def test_a_batch_declares_the_metrics_it_evaluates(kind):
     readable = {"drop": {"peak_force", "hic15", "relative_displacement"}, "matrix": set(TERM_METRICS) - {"peak_force"}}[
         kind
     ]
-    assert {term for term, metric in TERM_METRICS.items() if metric in batch.metric_names} == readable
+    assert {term for term in TERM_METRICS if term_metric(term, batch.metric_names)} == readable
+    # A smooth_ metric is a smooth stand-in, never an exact one under a smooth name.
+    assert term_metric("hic15", batch.metric_names) == {"drop": "hic15", "matrix": "smooth_hic15"}[kind]
+
+
+def test_an_unknown_scenario_kind_is_refused_not_taken_for_the_drop_or_the_matrix():
+    """The scenario registries (the batch, the sizing head) refuse a kind they do not
+    build, as the config does, for callers that build a problem without the config."""
+    from types import SimpleNamespace
+
+    from helmetopt.optimize.problem import build_batch, design_head_mass_kg
+
+    sled = SimpleNamespace(kind="sled")
+    with pytest.raises(InputError, match="unknown \\[scenario\\] kind 'sled'; choose one of: drop, matrix"):
+        build_batch(SimpleNamespace(scenario=sled, robust=None))
+    with pytest.raises(InputError, match="unknown \\[scenario\\] kind 'sled'"):
+        design_head_mass_kg(sled)

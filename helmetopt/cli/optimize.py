@@ -8,15 +8,15 @@ from pathlib import Path
 import equinox as eqx
 import numpy as np
 
+from .._errors import OptimizationInterrupted
 from ..io.config import SCENARIO_KEYS, load_config
 from ..io.design import read_design
 from ..io.results import design_record, write_design, write_history, write_orifice_schedule
-from ..models.head import HEADS, THIM
-from ..optimize.batches import DropBatch
+from ..models.head import HEADS
+from ..optimize.batches import DropBatch, force_stroke_drop
 from ..optimize.study import SolverFailure, run_study
-from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
 from . import _progress
-from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
+from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, on_interrupt, positive_float
 
 
 def register(commands) -> None:
@@ -94,7 +94,9 @@ def run(args) -> int:
     problem, result, summary = study.problem, study.result, study.summary
     names = problem.batch.location_names
     design_file = out / ("design.json" if study.feasible else "design_infeasible.json")
+    on_interrupt(OptimizationInterrupted(result.iterations, checkpoint, "writing", out))
     write_design(design_file, design_record(result.design, names), summary, config.as_dict())
+    on_interrupt(OptimizationInterrupted(result.iterations, checkpoint, "written", design_file))
     write_design(out / "closed_form.json", design_record(problem.closed_form, names), {}, config.as_dict())
     write_history(out / "history.csv", result.history)
     if study.feasible:
@@ -173,27 +175,6 @@ def _plots(out: Path, problem, result, summary: dict, config) -> None:
     plot_history(out / "objective_history.png", result.history)
     labels = [f"{loc} {v:g}" for loc, v in zip(summary["tests"]["location"], summary["tests"]["speed_m_s"])]
     plot_metrics(out / "metrics.png", labels, summary["metrics_initial"], summary["metrics_final"])
-
-
-def force_stroke_drop(batch, scenario) -> tuple[DropBatch, str]:
-    """The drop behind force_stroke.png and the head it uses, in words: the drop
-    scenario itself, or for the matrix the THIM A-P head (0.45 + 4.09 = 4.54 kg, the
-    mass the matrix's designs are sized for) at the matrix's speeds. The matrix's own
-    impacts are not a head on a wall: their force-stroke curve mixes in the rig."""
-    drop = (
-        batch
-        if isinstance(batch, DropBatch)
-        else DropBatch(THIM.anterior_posterior(), np.unique(np.asarray(batch.speed_m_s)))
-    )
-    head = drop.head
-    sizing = "" if isinstance(batch, DropBatch) else f", the {scenario.kind} design's sizing head"
-    if isinstance(head, THIM):
-        skull = float(head.skull_mass_kg)
-        side = {AP_SKULL_MASS_KG: "A-P ", LR_SKULL_MASS_KG: "L-R "}.get(skull, "")
-        return drop, (
-            f"THIM {side}head ({skull:g} + {float(head.brain_mass_kg):g} = {float(head.total_mass_kg):.3g} kg{sizing})"
-        )
-    return drop, f"rigid head ({float(head.total_mass_kg):.3g} kg{sizing})"
 
 
 TERM_LABELS = {
@@ -305,14 +286,17 @@ def _render_validation(p: dict) -> list[str]:
         return []
     v = p["validation"]
     final, closed = v["designs"]["final"], v["designs"]["closed_form"]
+    risks = final["expected_concussions_per_1000_impacts"]
+    # Whole names, so that no two rows read alike (the risk functions share prefixes).
+    width = max([29, *(len(f"concussions/1000 {name}") for name in risks)])
     lines = [
         f"  held out ({v['samples']} random impacts, seed {v['seed']}):  optimised  closed form",
-        f"    mean DAMAGE                   {final['metrics']['damage']['mean']:9.4f}  "
+        f"    {'mean DAMAGE':<{width}} {final['metrics']['damage']['mean']:9.4f}  "
         f"{closed['metrics']['damage']['mean']:11.4f}",
-        f"    mean MPS95                    {final['metrics']['mps95']['mean']:9.4f}  "
+        f"    {'mean MPS95':<{width}} {final['metrics']['mps95']['mean']:9.4f}  "
         f"{closed['metrics']['mps95']['mean']:11.4f}",
     ]
-    for name, value in final["expected_concussions_per_1000_impacts"].items():
+    for name, value in risks.items():
         other = closed["expected_concussions_per_1000_impacts"][name]
-        lines.append(f"    concussions/1000 {name[:12]:<12} {value:9.3f}  {other:11.3f}")
+        lines.append(f"    {'concussions/1000 ' + name:<{width}} {value:9.3f}  {other:11.3f}")
     return lines

@@ -46,13 +46,18 @@ def build_batch(settings: StudySettings) -> AbstractImpactBatch:
         if r.samples:
             matrix = with_random_impacts(matrix, r.samples, r.seed, r.distribution())
         return MatrixBatch(matrix, settings.objective.risk_function)
+    if s.kind != "drop":
+        raise InputError(f"unknown [scenario] kind {s.kind!r}; choose one of: drop, matrix")
     return DropBatch(s.head_model(), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
 
 
 def design_head_mass_kg(scenario: ScenarioSettings) -> float:
     """Mass [kg] the starting schedules are sized for: the drop head, or the Hybrid III
     head on the matrix (as the paper's liquid helmet)."""
-    return float(scenario.head_model().total_mass_kg) if scenario.kind == "drop" else HYBRID_III_HEAD_MASS_KG
+    sizing = {"drop": lambda: float(scenario.head_model().total_mass_kg), "matrix": lambda: HYBRID_III_HEAD_MASS_KG}
+    if scenario.kind not in sizing:
+        raise InputError(f"unknown [scenario] kind {scenario.kind!r}; choose one of: {', '.join(sizing)}")
+    return sizing[scenario.kind]()
 
 
 def near_constant_areas(

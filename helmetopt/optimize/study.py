@@ -19,6 +19,7 @@ import numpy as np
 from ..scenarios.scoring import score_helmet
 from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
 from .batches import MatrixBatch
+from .checkpoint import OptimizationInterrupted
 from .constraints import worst_violation
 from .loop import OptimizationResult, design_metrics, optimize
 from .objectives import evaluate_design
@@ -111,9 +112,14 @@ def run_study(
 ) -> DesignStudy:
     """Optimise the design ``settings`` describe and score it; ``start`` as in
     :func:`~helmetopt.optimize.problem.build_problem`. Raises :class:`SolverFailure`
-    if the reporting solver fails on the result."""
+    if the reporting solver fails on the result. Ctrl-C raises
+    :class:`~helmetopt.optimize.checkpoint.OptimizationInterrupted` naming the phase
+    it stopped (building the problem, iterating, scoring)."""
     progress("optimize: scoring the starting design (the first run compiles the step; later runs load it)")
-    problem = build_problem(settings, start)
+    try:
+        problem = build_problem(settings, start)
+    except KeyboardInterrupt:
+        raise OptimizationInterrupted(None, checkpoint, "setup") from None
     result = optimize(
         problem.design,
         problem.spec,
@@ -125,6 +131,14 @@ def run_study(
         progress,
         problem.constraints,
     )
+    try:
+        return _scored(problem, result, settings, progress)
+    except KeyboardInterrupt:
+        raise OptimizationInterrupted(result.iterations, checkpoint, "scoring") from None
+
+
+def _scored(problem: DesignProblem, result: OptimizationResult, settings: StudySettings, progress) -> DesignStudy:
+    """The study of ``result``: every design scored by the reporting solver."""
     progress("scoring the start, optimised and closed-form designs with the reporting solver")
     batch, objective = problem.batch, problem.objective
     trained = {

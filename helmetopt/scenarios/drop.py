@@ -27,7 +27,7 @@ from ..constants import STANDARD_GRAVITY_M_S2  # noqa: F401  (re-exported)
 from ..metrics.kinematics import hic15, hic36
 from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad, BottomingContact, pad_bottomed_out
-from ..solvers import AbstractAdaptiveImpactSolver, ImpactorSolver
+from ..solvers import AbstractAdaptiveImpactSolver, Tsit5Solver
 
 DROP_HORIZON_S = 1.0
 """The longest an impact phase may run [s] before the drop reports that the head never
@@ -43,11 +43,11 @@ class DropSolverSettings(NamedTuple):
     atol: float
     max_steps: int = 65536
 
-    def solver(self) -> ImpactorSolver:
+    def solver(self) -> Tsit5Solver:
         """The adaptive solver of these settings for :class:`DropImpact`: horizon
         :data:`DROP_HORIZON_S`, its segments started from diffrax's own first-step
         estimate."""
-        return ImpactorSolver(
+        return Tsit5Solver(
             duration_s=DROP_HORIZON_S,
             num_samples=self.num_samples,
             rtol=self.rtol,
