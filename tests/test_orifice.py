@@ -17,7 +17,7 @@ from helmetopt.models.pads import default_knot_fractions
 )
 @pytest.mark.slow
 def test_any_knot_parameters_give_positive_monotone_schedule_with_floor(raw, log_floor):
-    orifice = ho.KnotOrifice(default_knot_fractions(6), raw, log_floor)
+    orifice = ho.KnotOrifice(default_knot_fractions(6), np.asarray(raw), np.asarray(log_floor))
     fractions = np.linspace(-0.1, 1.1, 241)
     areas = np.asarray(orifice.area_m2(fractions * 0.04, 0.04))
     assert np.all(areas > 0)

@@ -139,7 +139,7 @@ def _run_drop(args, offset: int) -> int:
     mass_kg = float(head.mass_kg)
     element_kg = node_mass_kg(location, mass_kg)
     summary = simulate_drop(head, pad, args.drop, "drop-rigid-liquid")
-    termination_s = termination_time_s(summary.duration_s)
+    termination_s = termination_time_s(float(summary.duration_s))
     deck = drop_deck_text(location, args.drop, mass_kg, termination_s, args.units, offset)
     write_text_atomic(args.output, deck)
     write_text_atomic(prediction, prediction_csv_text(summary.history))

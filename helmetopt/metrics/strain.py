@@ -259,7 +259,8 @@ def csdm15(element_mps: Float[Array, "*b e"], smooth: bool = False) -> Float[Arr
     :data:`SMOOTH_CSDM_WIDTH` in place of the step, for gradients."""
     if smooth:
         return jnp.mean(smooth_step(element_mps - CSDM_THRESHOLD, SMOOTH_CSDM_WIDTH), axis=-1)
-    return jnp.mean(element_mps > CSDM_THRESHOLD, axis=-1)
+    # As a float of the strains' own precision: the mean of a boolean is float32 in JAX.
+    return jnp.mean((element_mps > CSDM_THRESHOLD).astype(element_mps.dtype), axis=-1)
 
 
 class StrainEstimate(eqx.Module):

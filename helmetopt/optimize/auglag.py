@@ -34,7 +34,7 @@ def inequality_penalty(
 
 
 def updated_multipliers(
-    residuals: Float[Array, " q"], multipliers: Float[Array, " q"], penalty: Float[ArrayLike, ""]
+    residuals: Float[ArrayLike, " q"], multipliers: Float[ArrayLike, " q"], penalty: Float[ArrayLike, ""]
 ) -> Float[Array, " q"]:
     """First-order multiplier update for ``g <= 0`` (N&W sec. 17.4): ``max(0, mu + rho g)``."""
     return jnp.maximum(multipliers + penalty * residuals, 0.0)

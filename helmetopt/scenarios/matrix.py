@@ -211,7 +211,7 @@ class HeadKinematics(eqx.Module):
     about the location's rotation axis (:func:`head_rotation_j211`, the strain
     network's record). Leading axes batch the tests."""
 
-    time_s: Float[Array, "*n t"]
+    time_s: Float[Array | np.ndarray, "*n t"]  # the fixed-step solver keeps its grid NumPy
     linear_accel_g: Float[Array, "*n t 3"]
     angular_velocity_rad_s: Float[Array, "*n t 3"]
     angular_accel_rad_s2: Float[Array, "*n t 3"]
