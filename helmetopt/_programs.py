@@ -224,6 +224,11 @@ def _write(path: Path, data: bytes) -> None:
             raise
 
 
+def write_file(path: Path, data: bytes) -> None:
+    """:func:`_write` for the command line's other kept files (its folder private)."""
+    _write(path, data)
+
+
 def remove_stale_temporaries(folder: Path, older_than_s: float = 600.0) -> None:
     """Remove the temporary files of :func:`_write` that a killed run left in ``folder``
     (older than ``older_than_s`` [s]: a younger one may be a concurrent run's)."""

@@ -242,6 +242,7 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
         )
     for name, value in evaluated["expected_concussions"].items():
         assert final["expected_concussions"][name] == pytest.approx(value["expected"], rel=1e-9), name
+    _check_report_of_every_protocol(summary, evaluated, capsys)
     _check_orifice_schedule_csv(out)  # eight locations
     assert summary["training_set"] == {"nfl_tests": 24, "random_impacts": 0, "seed": None}
     held_out = summary["validation"]
@@ -272,6 +273,43 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
     (compared,) = map(json.loads, run_commands("helmetopt compare results/design.json air", capsys))
     assert compared["designs"] == ["results/design.json", "air"]
     assert compared["summary"]["results/design.json"]["combined_metric"] == evaluated["combined_metric"]
+    assert list(compared["certification"]) == ["results/design.json"]  # the design's; air is no damper
+    assert compared["certification"]["results/design.json"]["drops"] == evaluated["certification"]["drops"]
+
+
+def _check_report_of_every_protocol(summary: dict, evaluated: dict, capsys) -> None:
+    """The conventional helmets' columns are ``evaluate --helmet X``'s numbers (same
+    program, so to round-off); ``evaluate --design`` of the written design gives the
+    run's certification drops (the protocol its recorded config names) and, side by
+    side, the run's closed-form start and the same helmets."""
+    helmets = summary["conventional_helmets"]
+    assert list(helmets) == ["foam", "cone", "air", "beam"]
+    for helmet, column in helmets.items():
+        assert main(["evaluate", "--helmet", helmet, "--json"]) == 0
+        alone = json.loads(capsys.readouterr().out)
+        assert column["combined_metric"] == pytest.approx(alone["combined_metric"], rel=1e-12), helmet
+        assert column["mean_mps95"] == pytest.approx(alone["mean_mps95"], rel=1e-12), helmet
+        mean_damage = np.mean([row["damage"] for row in alone["tests"]])
+        assert column["mean_damage"] == pytest.approx(mean_damage, rel=1e-12), helmet
+        for name, value in alone["expected_concussions"].items():
+            assert column["expected_concussions"][name] == pytest.approx(value["expected"], rel=1e-12), name
+    side = evaluated["side_by_side"]
+    assert list(side) == ["design", "closed form", "foam", "cone", "air", "beam"]
+    assert side["closed form"]["combined_metric"] == pytest.approx(
+        summary["score_closed_form"]["combined_metric"], rel=1e-9
+    )
+    assert side["beam"] == helmets["beam"]
+    (row,) = [r for r in summary["constraints"] if r["name"] == "drop_certification_severity_index"]
+    mine = summary["certification"]["final"]
+    assert [d["value"] for d in row["drops"]] == [d["severity_index"] for d in mine["drops"]]
+    assert mine["passed"] == row["feasible"] and len(mine["locations"]) == 8
+    theirs = evaluated["certification"]
+    assert "recorded config" in theirs["protocol"]["source"] and theirs["protocol"] == mine["protocol"] | {
+        "source": theirs["protocol"]["source"]
+    }
+    np.testing.assert_allclose(
+        [d["severity_index"] for d in theirs["drops"]], [d["severity_index"] for d in mine["drops"]], rtol=1e-9
+    )
 
 
 @pytest.mark.slow
@@ -293,6 +331,17 @@ def test_the_readme_s_main_job_writes_its_results(tmp_path, monkeypatch, capfd):
     assert "design     results/design.json" in printed
     # Drop certification is part of the main job: 2 heads x 8 locations x 4 speeds, all passed.
     assert "64 drops (heads x locations x speeds): every drop passes" in printed
+    # The report of every protocol: the certification table, PASS at every location for
+    # the design and its closed-form start, and the conventional helmets beside them.
+    lines = printed.splitlines()
+    table = next(i for i, line in enumerate(lines) if line.startswith("  drop certification (Gadd SI <= 1200"))
+    rows = [lines[table + 2 + k].split() for k in range(8)]
+    assert [row[0] for row in rows] == ["A", "AP", "B", "C", "D", "F", "R", "UT"]
+    assert all(row[2] == row[4] == "PASS" and float(row[1]) <= 1200 for row in rows)
+    assert lines[table + 10].split() == ["every", "drop", "all", "64", "PASS", "all", "64", "PASS"]
+    header = next(line for line in lines if "optimised" in line and "foam" in line)
+    assert header.split() == ["optimised", "closed", "form", "foam", "cone", "air", "beam"]
+    assert "% from the start; sum of the weighted terms, each scaled by its start value" in printed
 
 
 @pytest.mark.slow
@@ -304,7 +353,7 @@ def test_a_design_that_cannot_pass_drop_certification_is_exit_4_naming_the_worst
     config = tmp_path / "strict.toml"
     config.write_text(
         "[constraints]\ncertification_severity_index_max = 100.0\n[robust]\nvalidation_samples = 0\n"
-        "[output]\ncheckpoint = false\nplots = false\n"
+        "[output]\ncheckpoint = false\nplots = false\ncompare_helmets = false\n"
     )
     out = tmp_path / "strict"
     with pytest.raises(SystemExit) as stop:
@@ -431,7 +480,7 @@ def test_objective_terms_and_report_rows_name_a_quantity_alike_and_name_their_so
     assert objective_term_label("expected_concussions", "mean", "r") == "mean concussion risk per test (r)"
     terms = ["damage", "combined_metric"]
     score = {"combined_metric": 0.6, "mean_damage": 0.479, "mean_peak_angular_accel_rad_s2": 4e3, "mean_hic15": 60.0}
-    score["expected_concussions"] = {"r": 1.0}
+    score |= {"mean_mps95": 0.3, "expected_concussions": {"r": 1.0}}
     training = {"name": "ExponentialDIRKSolver", "step_s": 5e-5}
     payload = {
         "iterations": 2,
@@ -459,3 +508,106 @@ def test_objective_terms_and_report_rows_name_a_quantity_alike_and_name_their_so
     for label in ("mean DAMAGE", "combined metric"):  # one name, in both blocks
         assert any(line.strip().startswith(label) for line in lines[objective + 1 : report])
         assert any(line.strip().startswith(label) for line in lines[report + 1 :])
+
+
+def _drops_report(severity_indices: list[float], limit: float = 1200.0) -> dict:
+    """A certification report of two locations, two speeds, one head (as
+    :func:`helmetopt.cli._report.certification_report` writes one)."""
+    where = [(loc, v) for loc in ("A", "B") for v in (3.46, 5.47)]
+    drops = [
+        {"drop": f"{loc} @ {v:.2f} m/s, rigid", "head": "rigid", "location": loc, "speed_m_s": v}
+        | {"severity_index": si, "peak_linear_accel_g": si / 10, "passed": si <= limit}
+        for (loc, v), si in zip(where, severity_indices)
+    ]
+    locations = []
+    for loc in ("A", "B"):
+        mine = [d for d in drops if d["location"] == loc]
+        worst = max(mine, key=lambda d: d["severity_index"])
+        locations.append(
+            {"location": loc, "max_severity_index": worst["severity_index"], "worst_drop": worst["drop"]}
+            | {"max_peak_linear_accel_g": worst["peak_linear_accel_g"], "passed": all(d["passed"] for d in mine)}
+        )
+    protocol = {"source": "the standard protocol", "heads": ["rigid"], "speeds_m_s": [3.46, 5.47]}
+    protocol |= {"severity_index_limit": limit, "peak_accel_limit_g": None}
+    return {"protocol": protocol, "solver": {"name": "ExponentialDIRKSolver", "step_s": 5e-5}} | {
+        "passed": all(d["passed"] for d in drops),
+        "locations": locations,
+        "drops": drops,
+    }
+
+
+def test_the_report_shows_the_objective_against_its_start_the_helmets_and_the_certification():
+    """The issue's ``7 -> 6.747`` gets its scale (-3.6 % of the start, each term over
+    its start value); the NFL table has a column per conventional helmet; the
+    certification table gives each location's largest Severity Index over its drops,
+    PASS where every drop is within the limit and FAIL where one is not, and counts the
+    failed drops (on a stand-in summary: a compiled run is the slow tests' job)."""
+    from helmetopt.cli.optimize import _change_percent, _render
+
+    assert _change_percent(6.747, 7.0) == pytest.approx(-3.614, abs=1e-3) and _change_percent(1.0, 0.0) is None
+    score = {"combined_metric": 0.6, "mean_damage": 0.479, "mean_peak_angular_accel_rad_s2": 4e3, "mean_hic15": 60.0}
+    score |= {"mean_mps95": 0.3, "expected_concussions": {"r": 1.0}}
+    helmet = score | {"combined_metric": 0.9}
+    solver = {"name": "ExponentialDIRKSolver", "step_s": 5e-5}
+    payload = {
+        "iterations": 2,
+        "stop_reason": "iterations",
+        "objective_initial": 7.0,
+        "objective_final": 6.747,
+        "objective_change_percent": _change_percent(6.747, 7.0),
+        "objective_terms": [],
+        "objective_term_labels": [],
+        "objective_terms_initial": [],
+        "objective_terms_final": [],
+        "objective_solver": solver,
+        "solver": solver,
+        "tests": {"speed_m_s": [5.5] * 24, "location": ["A"] * 24},
+        "training_set": {"nfl_tests": 24, "random_impacts": 0},
+        "score_final": score,
+        "score_closed_form": score,
+        "conventional_helmets": {name: helmet for name in ("foam", "cone", "air", "beam")},
+        "certification": {"final": _drops_report([300, 900, 200, 1300]), "closed_form": _drops_report([1, 2, 3, 4])},
+        "constraints": [],
+        "design_file": "design.json",
+    }
+    text = _render(payload)
+    assert "objective  7 -> 6.747  (-3.6 % from the start; sum of the weighted terms, each scaled by its start" in text
+    lines = text.splitlines()
+    header = next(line for line in lines if "optimised" in line and "closed form" in line)
+    assert header.split()[-4:] == ["foam", "cone", "air", "beam"]
+    combined = next(line for line in lines if line.strip().startswith("combined metric"))
+    assert combined.split()[-6:] == ["0.6", "0.6", "0.9", "0.9", "0.9", "0.9"]
+    table = lines.index(next(line for line in lines if line.startswith("  drop certification (Gadd SI <= 1200")))
+    assert lines[table + 2].split() == ["A", "900", "PASS", "2", "PASS"]  # worst of 300 and 900; of 1 and 2
+    assert lines[table + 3].split() == ["B", "1300", "FAIL", "4", "PASS"]
+    assert lines[table + 4].split() == ["every", "drop", "1/4", "FAIL", "all", "4", "PASS"]
+
+
+def test_the_conventional_helmets_scores_are_kept_per_matrix_in_the_cache_folder(tmp_path, monkeypatch):
+    """With the cache on, the four helmets' scores are computed once per matrix and read
+    back after (same numbers, JSON being exact for floats); another matrix is computed
+    afresh; with the cache off nothing is kept (a stand-in scorer: the real one is the
+    slow tests' job)."""
+    import equinox as eqx
+
+    from helmetopt.cli import _cache, _report
+    from helmetopt.scenarios.matrix import load_test_matrix
+
+    calls = []
+
+    def scorer(matrix):
+        calls.append(matrix)
+        return {"foam": {"combined_metric": 1 / 3 + float(matrix.speed_m_s[0]), "expected_concussions": {"r": 0.1}}}
+
+    monkeypatch.setattr(_report, "score_conventional_helmets", scorer)
+    matrix = load_test_matrix()
+    faster = eqx.tree_at(lambda m: m.speed_m_s, matrix, matrix.speed_m_s + 1.0)
+    monkeypatch.setattr(_cache, "_active", None)
+    assert _report.kept_path(matrix) is None and _report.conventional_scores(matrix) == scorer(matrix)
+    calls.clear()
+    monkeypatch.setattr(_cache, "_active", tmp_path)
+    first = _report.conventional_scores(matrix)
+    assert _report.conventional_scores(matrix) == first and len(calls) == 1
+    assert _report.kept_path(matrix).parent == tmp_path / _report.KEPT_FOLDER
+    assert _report.conventional_scores(faster) == scorer(faster) != first and len(calls) == 3
+    assert _report.kept_path(faster) != _report.kept_path(matrix)

@@ -195,6 +195,11 @@ def active() -> bool:
     return _active is not None
 
 
+def active_folder() -> Path | None:
+    """The folder the persistent cache uses in this process (None: off)."""
+    return _active
+
+
 def compiled_before(key: str) -> bool:
     """Whether a run that compiles ``key`` (a name of what is compiled) finished with the
     cache on, for this helmetopt and JAX: a cache miss is then unlikely."""

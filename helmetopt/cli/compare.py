@@ -46,6 +46,11 @@ def register(commands) -> None:
         "positive (shown as 'higher') where the entry is higher",
     )
     add_matrix_argument(parser)
+    parser.add_argument(
+        "--helmets",
+        action="store_true",
+        help="also compare with each conventional helmet (foam, cone, air, beam) not listed",
+    )
     parser.add_argument("--plot", metavar="DIR", help=f"write {PLOT_FILE} (per-location bars of each entry) here")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
@@ -91,14 +96,19 @@ def summarise(metrics, score) -> dict:
 def run(args) -> int:
     import numpy as np
 
+    from ..scenarios.helmets import CONVENTIONAL_HELMETS
     from ..scenarios.matrix import load_test_matrix
+    from ._report import design_certification
 
-    if len(args.designs) < 2:
+    given = list(args.designs)
+    if args.helmets:
+        given += [helmet for helmet in CONVENTIONAL_HELMETS if helmet not in given]
+    if len(given) < 2:
         fail("give at least two designs or helmets to compare")
-    entries = [_entry(name) for name in args.designs]
+    entries = [_entry(name) for name in given]
     matrix = load_test_matrix(args.matrix)
     folder = plot_folder(args.plot, (PLOT_FILE,))
-    names = labels(args.designs)
+    names = labels(given)
     results = []
     for i, ((helmet, design), name) in enumerate(zip(entries, names), start=1):
         _progress.say(f"compare: {i}/{len(entries)} {name}")
@@ -140,6 +150,11 @@ def run(args) -> int:
         "difference_definition": "100 (entry - reference) / |reference|: positive where the entry is higher",
         "direction": directions,
         "tests": tests,
+        "certification": {
+            name: design_certification(design, "compare")
+            for name, (_, design) in zip(names, entries)
+            if design is not None
+        },
         "plot_file": None,
     }
     if folder is not None:
@@ -189,4 +204,15 @@ def _render(p: dict) -> str:
             for name in names[1:]
         )
         lines.append(f"    {risk:28}{values}{diffs}")
-    return "\n".join(lines)
+    return "\n".join(lines + _certification_lines(p.get("certification") or {}))
+
+
+def _certification_lines(reports: dict[str, dict]) -> list[str]:
+    """One certification table per protocol and location set, a column per design."""
+    from ._report import certification_rows
+
+    groups: dict[str, dict] = {}
+    for name, report in reports.items():
+        key = repr((report["protocol"], [row["location"] for row in report["locations"]]))
+        groups.setdefault(key, {})[name] = report
+    return [line for group in groups.values() for line in certification_rows(group)]

@@ -77,8 +77,36 @@ def register(commands) -> None:
         "alphax_rad_s2..; SAE J211 head axes): exactly the record the brain-strain network was fed, readable by "
         "helmetopt metrics --csv and by an FE brain model",
     )
+    parser.add_argument(
+        "--no-helmets",
+        action="store_true",
+        help="with --design: leave the closed-form start and the conventional helmets out of the side-by-side "
+        "table (each is one more simulation of the matrix; a machine's first run compiles each)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
+
+
+def design_report(design_file: str, metrics, matrix, command: str, helmets: bool = True) -> dict:
+    """The other protocols of a design file's report: its drop certification (``certification``)
+    and, with ``helmets``, its headline score beside its closed-form start's and the
+    conventional helmets' on ``matrix`` (``side_by_side``: label -> score)."""
+    from ..io.design import read_design
+    from ..optimize.study import headline_score
+    from . import _report
+
+    out = {"certification": _report.design_certification(design_file, command), "side_by_side": None}
+    if helmets:
+        record = read_design(design_file)
+        closed = _report.closed_form_design(record.metadata, matrix.location_names)
+        with _progress.phase(f"{command}: simulating the closed-form start on the {matrix.num_tests}-test matrix"):
+            closed_metrics = _design_metrics(closed, matrix)
+        out["side_by_side"] = {
+            "design": headline_score(vars(metrics)),
+            "closed form": headline_score(vars(closed_metrics)),
+            **_report.conventional_scores(matrix),
+        }
+    return out
 
 
 def add_matrix_argument(parser) -> None:
@@ -143,7 +171,9 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
     if fitted is not None:
         label = fitted.label()
     with _progress.phase(
-        f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix", compiles="evaluate-matrix"
+        f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix",
+        # One program per pad law: a stamp per helmet, so that a helmet not compiled yet says so.
+        compiles=f"evaluate-matrix-{'design' if design is not None else fitted.technology if fitted else helmet}",
     ):
         if fitted is not None:
             values = {name: jnp.asarray(value) for name, value in fitted.values.items()}
@@ -221,6 +251,8 @@ def run(args) -> int:
         "kinematics_files": None,
     }
     warn_strain_extrapolation(payload, args.design or args.helmet)
+    if args.design is not None:
+        payload |= design_report(args.design, metrics, matrix, "evaluate", not args.no_helmets)
     if folder is not None:
         payload["plot_file"] = str(_plot(folder / PLOT_FILE, args, matrix, metrics))
     if kinematics_folder is not None:
@@ -363,7 +395,21 @@ def _render(p: dict) -> str:
     for name, e in p["expected_concussions"].items():
         band = "no CI published" if e["ci95"] is None else f"95% CI {e['ci95'][0]:.3f} - {e['ci95'][1]:.3f}"
         lines.append(f"  {name:28s} {e['expected']:.3f}  ({band})")
+    lines += render_design_report(p)
     return "\n".join(lines)
+
+
+def render_design_report(p: dict) -> list[str]:
+    """The side-by-side table and the certification table of :func:`design_report`."""
+    from . import _report
+
+    lines = []
+    if p.get("side_by_side"):
+        lines.append(f"side by side on the {p['num_tests']} tests (reporting solver, {_solver_text(p['solver'])}):")
+        lines += _report.score_rows(p["side_by_side"])
+    if p.get("certification"):
+        lines += _report.certification_rows({"design": p["certification"]})
+    return lines
 
 
 def _solver_text(record: dict) -> str:

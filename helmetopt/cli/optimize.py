@@ -14,7 +14,7 @@ from ..models.head import HEADS, THIM
 from ..optimize.batches import DropBatch
 from ..optimize.study import SolverFailure, run_study
 from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
-from . import _progress
+from . import _progress, _report
 from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
 
 
@@ -108,10 +108,13 @@ def run(args) -> int:
         **summary,
         "objective_aggregate": config.objective.aggregate,
         "objective_term_labels": labels,
+        "objective_change_percent": _change_percent(summary["objective_final"], summary["objective_initial"]),
         "matrix_file": matrix_file,
         "design_file": str(design_file),
         "output_dir": str(out),
     }
+    if config.scenario.kind == "matrix":
+        payload |= _protocols(problem, result, config, matrix_file)
     emit(payload, args.json, _render)
     if not study.feasible:
         worst = summary["worst_violation"]
@@ -122,6 +125,36 @@ def run(args) -> int:
             EXIT_INFEASIBLE,
         )
     return 0
+
+
+def _change_percent(final: float, initial: float) -> float | None:
+    return None if initial == 0 else 100.0 * (final - initial) / abs(initial)
+
+
+def _protocols(problem, result, config, matrix_file) -> dict:
+    """The other protocols' report: the optimised and closed-form designs' drop
+    certification (the run's protocol, or the standard one where the run has none) and,
+    with ``[output] compare_helmets``, the conventional helmets on the same matrix."""
+    from ..scenarios.certification import DropCertification
+    from ..scenarios.matrix import load_test_matrix
+
+    certification = problem.constraints.certification
+    source = "the run's constraint ([constraints] certification_*)"
+    if certification is None:
+        certification, source = DropCertification.standard(), f"{_report.STANDARD_PROTOCOL}, not a constraint here"
+    names = problem.batch.location_names
+    drops = certification.num_drops(len(names))
+    _progress.say(f"drop certification of the optimised and closed-form designs ({drops} drops each)")
+    out = {
+        "certification": {
+            label: _report.certification_report(certification, design, names, source)
+            for label, design in (("final", result.design), ("closed_form", problem.closed_form))
+        },
+        "conventional_helmets": None,
+    }
+    if config.output.compare_helmets:
+        out["conventional_helmets"] = _report.conventional_scores(load_test_matrix(matrix_file))
+    return out
 
 
 def _constraint_value(row: dict) -> str:
@@ -223,8 +256,8 @@ def _render(p: dict) -> str:
     return "\n".join(
         [
             f"optimize: {p['iterations']} iterations ({p['stop_reason']})",
-            f"  objective  {p['objective_initial']:.6g} -> {p['objective_final']:.6g}  (sum of the weighted terms, "
-            "each over its start's value)",
+            f"  objective  {p['objective_initial']:.6g} -> {p['objective_final']:.6g}  ({_change_text(p)}sum of the "
+            "weighted terms, each scaled by its start value)",
             f"  objective terms: smooth surrogates (smooth peaks) over the {len(p['tests']['speed_m_s'])} "
             f"training impacts, by the training solver ({_solver_words(p['objective_solver'])}):",
             *(
@@ -235,6 +268,7 @@ def _render(p: dict) -> str:
             ),
             *_render_scores(p),
             *_render_constraints(p["constraints"]),
+            *_render_certification(p),
             *_render_validation(p),
             f"  metrics (exact, not smoothed) by the reporting solver, {_solver_words(p['solver'])}",
             f"  design     {p['design_file']}",
@@ -242,21 +276,9 @@ def _render(p: dict) -> str:
     )
 
 
-def _score_rows(scores: dict[str, dict]) -> list[str]:
-    """Headline measures, one column per labelled score."""
-    labels = list(scores)
-    lines = ["    " + " " * 34 + "".join(f"{label:>13}" for label in labels)]
-    keys = {objective_term_label("combined_metric", "mean"): "combined_metric"}
-    keys[objective_term_label("damage", "mean")] = "mean_damage"
-    keys[objective_term_label("mps95", "mean")] = "mean_mps95"
-    keys[objective_term_label("angular_acceleration", "mean")] = "mean_peak_angular_accel_rad_s2"
-    keys[objective_term_label("hic15", "mean")] = "mean_hic15"
-    for text, key in keys.items():
-        lines.append(f"    {text:<34}" + "".join(f"{scores[label][key]:13.5g}" for label in labels))
-    for name in scores[labels[0]]["expected_concussions"]:
-        values = "".join(f"{scores[label]['expected_concussions'][name]:13.4g}" for label in labels)
-        lines.append(f"    {'E ' + name:<34}" + values)
-    return lines
+def _change_text(p: dict) -> str:
+    change = p.get("objective_change_percent")
+    return "" if change is None else f"{change:+.1f} % from the start; "
 
 
 def _render_scores(p: dict) -> list[str]:
@@ -265,11 +287,12 @@ def _render_scores(p: dict) -> list[str]:
     tests = p["training_set"]["nfl_tests"]
     where = "NFL tests" if p.get("matrix_file") is None else f"tests of {p['matrix_file']}"
     lines = [f"  the {tests} {where} (exact metrics, by the reporting solver, {_solver_words(p['solver'])}):"]
-    lines += _score_rows({"optimised": p["score_final"], "closed form": p["score_closed_form"]})
+    columns = {"optimised": p["score_final"], "closed form": p["score_closed_form"]}
+    lines += _report.score_rows(columns | (p.get("conventional_helmets") or {}))
     if "score_training_set" in p:
         lines.append(f"  training set (the tests and {p['training_set']['random_impacts']} random impacts):")
         training = p["score_training_set"]
-        lines += _score_rows({"optimised": training["final"], "closed form": training["closed_form"]})
+        lines += _report.score_rows({"optimised": training["final"], "closed form": training["closed_form"]})
     return lines
 
 
@@ -291,6 +314,13 @@ def _render_constraints(rows: list[dict]) -> list[str]:
             verdict = "every drop passes" if not failed else f"FAILS on {len(failed)}: {', '.join(failed)}"
             lines.append(f"      {len(row['drops'])} drops (heads x locations x speeds): {verdict}")
     return lines
+
+
+def _render_certification(p: dict) -> list[str]:
+    if "certification" not in p:
+        return []
+    reports = p["certification"]
+    return _report.certification_rows({"optimised": reports["final"], "closed form": reports["closed_form"]})
 
 
 def _render_validation(p: dict) -> list[str]:

@@ -220,10 +220,13 @@ class RobustConfig:
 @dataclasses.dataclass(frozen=True)
 class OutputConfig:
     """``checkpoint``: save and resume ``checkpoint.npz`` in the output directory;
-    ``plots``: write the PNG figures."""
+    ``plots``: write the PNG figures; ``compare_helmets``: report the conventional
+    helmets (foam, cone, air, beam) beside the design on the matrix (each compiles its
+    program on a machine's first run, about 35 s, then loads it)."""
 
     checkpoint: bool = True
     plots: bool = True
+    compare_helmets: bool = True
 
 
 @dataclasses.dataclass(frozen=True)
