@@ -117,8 +117,23 @@ def test_plot_draws_per_location_means_of_the_reported_tests(beam_run):
 def test_plot_labels_name_the_metric_with_its_unit():
     from helmetopt.io.plots import metric_label
 
-    assert metric_label("peak_angular_accel_rad_s2") == "peak angular accel. [rad/s$^2$]"
+    assert metric_label("peak_angular_accel_rad_s2") == "peak alpha [rad/s$^2$]"  # the reports' name
     assert metric_label("hic15") == "HIC15 [-]" and metric_label("new_metric") == "new metric"
+
+
+def test_plots_name_each_quantity_as_the_objective_and_the_report_do():
+    """One name per quantity: each objective term's report name (``mean DAMAGE``'s
+    ``DAMAGE``) opens the axis label of the metric it aggregates."""
+    from helmetopt.cli.optimize import TERM_LABELS
+    from helmetopt.io.plots import metric_label
+
+    metric_of = {"damage": "damage", "hic15": "hic15", "angular_acceleration": "peak_angular_accel_rad_s2"}
+    metric_of |= {"peak_force": "peak_force_N", "relative_displacement": "max_relative_displacement_m"}
+    metric_of |= {"mps95": "mps95", "csdm15": "csdm15", "combined_metric": "combined_metric"}
+    metric_of |= {"expected_concussions": "concussion_risk", "stroke": "stroke_used_m"}
+    for term, metric in metric_of.items():
+        name = TERM_LABELS[term].split(" [")[0].replace("stroke", "stroke used")
+        assert metric_label(metric).startswith(name), (term, metric_label(metric))
 
 
 def test_against_without_plot_is_refused(capsys):
@@ -366,7 +381,7 @@ def test_compare_says_in_words_which_entry_is_lower():
 
     assert [direction(v) for v in (3.9, -0.1, 0.0, None)] == ["higher", "lower", "equal", None]
     keys = ("combined_metric", "mean_damage", "mean_peak_angular_accel_rad_s2", "mean_peak_angular_velocity_rad_s")
-    keys += ("mean_hic15", "mean_peak_linear_accel_g")
+    keys += ("mean_hic15", "mean_peak_linear_accel_g", "mean_mps95", "mean_csdm15")
     design = dict.fromkeys(keys, 1.0) | {"combined_metric": 0.512, "expected_concussions": {"r": 2.0}}
     air = dict.fromkeys(keys, 1.0) | {"combined_metric": 0.532, "expected_concussions": {"r": 1.5}}
     diff = {key: difference_percent(air[key], design[key]) for key in keys}

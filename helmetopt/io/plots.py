@@ -119,7 +119,7 @@ def plot_history(path: Path, history: list[dict]) -> None:
     fig = Figure(figsize=(6, 4))
     ax = fig.subplots()
     ax.semilogy([row["iteration"] for row in history], [row["objective"] for row in history])
-    ax.set(xlabel="iteration", ylabel="objective J", title="Objective history")
+    ax.set(xlabel="iteration", ylabel="objective (terms over their start values)", title="Objective history")
     fig.tight_layout()
     save_figure(fig, path)
 
@@ -129,17 +129,18 @@ METRIC_LABELS = {
     "hic15": "HIC15 [-]",
     "max_relative_displacement_m": "max brain-skull disp. [m]",
     "damage": "DAMAGE [-]",
-    "peak_angular_accel_rad_s2": "peak angular accel. [rad/s$^2$]",
-    "peak_angular_velocity_rad_s": "peak angular vel. [rad/s]",
-    "peak_linear_accel_g": "peak linear accel. [g]",
+    "peak_angular_accel_rad_s2": "peak alpha [rad/s$^2$]",
+    "peak_angular_velocity_rad_s": "peak omega [rad/s]",
+    "peak_linear_accel_g": "peak accel [g]",
     "bric": "BrIC [-]",
     "mps95": "MPS95 (KTH network) [-]",
     "csdm15": "CSDM15 (KTH network) [-]",
     "combined_metric": "combined metric [-]",
-    "concussion_risk": "concussion risk [-]",
+    "concussion_risk": "concussion risk per test [-]",
     "stroke_used_m": "stroke used [m]",
 }
-"""Axis labels, with units, of the per-test metrics by key."""
+"""Axis labels, with units, of the per-test metrics by key: the names the text reports
+give the same quantities (``helmetopt.cli.optimize.TERM_LABELS``, compare's rows)."""
 
 
 def metric_label(key: str) -> str:
