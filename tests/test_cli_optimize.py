@@ -468,6 +468,22 @@ def test_optimize_refuses_what_its_scenario_would_ignore(tmp_path, capsys, text,
     assert exit_.value.code == 2 and message in err and err.count("\n") == 1
 
 
+STAND_IN_SCORE = {"combined_metric": 0.6, "mean_damage": 0.479, "mean_peak_angular_accel_rad_s2": 4e3}
+STAND_IN_SCORE |= {"mean_hic15": 60.0, "mean_mps95": 0.3, "expected_concussions": {"r": 1.0}}
+
+
+def _stand_in_summary(**entries) -> dict:
+    """A matrix run's summary as optimize's ``_render`` reads it, with ``entries``."""
+    training = {"name": "ExponentialDIRKSolver", "step_s": 5e-5}
+    summary = {"iterations": 2, "stop_reason": "iterations", "objective_solver": training}
+    summary |= {"objective_terms": [], "objective_term_labels": []}
+    summary |= {"objective_terms_initial": [], "objective_terms_final": []}
+    summary |= {"solver": training | {"step_s": 1.25e-5}, "tests": {"speed_m_s": [5.5] * 24, "location": ["A"] * 24}}
+    summary |= {"training_set": {"nfl_tests": 24, "random_impacts": 0}, "constraints": []}
+    summary |= {"score_final": STAND_IN_SCORE, "score_closed_form": STAND_IN_SCORE, "design_file": "design.json"}
+    return summary | entries
+
+
 def test_objective_terms_and_report_rows_name_a_quantity_alike_and_name_their_solvers():
     """``damage 0.469`` against ``mean DAMAGE 0.479`` (the issue): the objective's rows now
     use the report's names, and each block names its solver (the objective's smooth
@@ -479,27 +495,14 @@ def test_objective_terms_and_report_rows_name_a_quantity_alike_and_name_their_so
     assert objective_term_label("hic15", "worst") == "worst HIC15"
     assert objective_term_label("expected_concussions", "mean", "r") == "mean concussion risk per test (r)"
     terms = ["damage", "combined_metric"]
-    score = {"combined_metric": 0.6, "mean_damage": 0.479, "mean_peak_angular_accel_rad_s2": 4e3, "mean_hic15": 60.0}
-    score |= {"mean_mps95": 0.3, "expected_concussions": {"r": 1.0}}
-    training = {"name": "ExponentialDIRKSolver", "step_s": 5e-5}
-    payload = {
-        "iterations": 2,
-        "stop_reason": "iterations",
-        "objective_initial": 5.0,
-        "objective_final": 4.9,
-        "objective_terms": terms,
-        "objective_term_labels": [objective_term_label(term, "mean") for term in terms],
-        "objective_terms_initial": [0.47, 0.61],
-        "objective_terms_final": [0.469, 0.6],
-        "objective_solver": training,
-        "solver": training | {"step_s": 1.25e-5},
-        "tests": {"speed_m_s": [5.5] * 24, "location": ["A"] * 24},
-        "training_set": {"nfl_tests": 24, "random_impacts": 0},
-        "score_final": score,
-        "score_closed_form": score,
-        "constraints": [],
-        "design_file": "design.json",
-    }
+    payload = _stand_in_summary(
+        objective_initial=5.0,
+        objective_final=4.9,
+        objective_terms=terms,
+        objective_term_labels=[objective_term_label(term, "mean") for term in terms],
+        objective_terms_initial=[0.47, 0.61],
+        objective_terms_final=[0.469, 0.6],
+    )
     lines = _render(payload).splitlines()
     objective = next(i for i, line in enumerate(lines) if "objective terms" in line)
     report = next(i for i, line in enumerate(lines) if "the 24 NFL tests" in line)
@@ -545,31 +548,14 @@ def test_the_report_shows_the_objective_against_its_start_the_helmets_and_the_ce
     from helmetopt.cli.optimize import _change_percent, _render
 
     assert _change_percent(6.747, 7.0) == pytest.approx(-3.614, abs=1e-3) and _change_percent(1.0, 0.0) is None
-    score = {"combined_metric": 0.6, "mean_damage": 0.479, "mean_peak_angular_accel_rad_s2": 4e3, "mean_hic15": 60.0}
-    score |= {"mean_mps95": 0.3, "expected_concussions": {"r": 1.0}}
-    helmet = score | {"combined_metric": 0.9}
-    solver = {"name": "ExponentialDIRKSolver", "step_s": 5e-5}
-    payload = {
-        "iterations": 2,
-        "stop_reason": "iterations",
-        "objective_initial": 7.0,
-        "objective_final": 6.747,
-        "objective_change_percent": _change_percent(6.747, 7.0),
-        "objective_terms": [],
-        "objective_term_labels": [],
-        "objective_terms_initial": [],
-        "objective_terms_final": [],
-        "objective_solver": solver,
-        "solver": solver,
-        "tests": {"speed_m_s": [5.5] * 24, "location": ["A"] * 24},
-        "training_set": {"nfl_tests": 24, "random_impacts": 0},
-        "score_final": score,
-        "score_closed_form": score,
-        "conventional_helmets": {name: helmet for name in ("foam", "cone", "air", "beam")},
-        "certification": {"final": _drops_report([300, 900, 200, 1300]), "closed_form": _drops_report([1, 2, 3, 4])},
-        "constraints": [],
-        "design_file": "design.json",
-    }
+    helmet = STAND_IN_SCORE | {"combined_metric": 0.9}
+    payload = _stand_in_summary(
+        objective_initial=7.0,
+        objective_final=6.747,
+        objective_change_percent=_change_percent(6.747, 7.0),
+        conventional_helmets={name: helmet for name in ("foam", "cone", "air", "beam")},
+        certification={"final": _drops_report([300, 900, 200, 1300]), "closed_form": _drops_report([1, 2, 3, 4])},
+    )
     text = _render(payload)
     assert "objective  7 -> 6.747  (-3.6 % from the start; sum of the weighted terms, each scaled by its start" in text
     lines = text.splitlines()
