@@ -597,3 +597,21 @@ def test_the_conventional_helmets_scores_are_kept_per_matrix_in_the_cache_folder
     assert _report.kept_path(matrix).parent == tmp_path / _report.KEPT_FOLDER
     assert _report.conventional_scores(faster) == scorer(faster) != first and len(calls) == 3
     assert _report.kept_path(faster) != _report.kept_path(matrix)
+
+
+def test_compare_puts_designs_of_one_protocol_in_one_certification_table():
+    """compare's certification: one table per protocol and location set, a column per
+    design; a design certified by another protocol gets a table of its own."""
+    from helmetopt.cli.compare import _certification_lines
+
+    one, two = _drops_report([300, 900, 200, 1300]), _drops_report([1, 2, 3, 4])
+    lines = _certification_lines({"a.json": one, "b.json": two})
+    assert sum(line.startswith("  drop certification") for line in lines) == 1
+    assert lines[1].split()[-2:] == ["a.json", "b.json"] and lines[3].split() == ["B", "1300", "FAIL", "4", "PASS"]
+    strict = _drops_report([1, 2, 3, 4], limit=3.0)
+    lines = _certification_lines({"a.json": one, "strict.json": strict})
+    assert [line.split("(")[1].split(";")[0] for line in lines if line.startswith("  drop cert")] == [
+        "Gadd SI <= 1200",
+        "Gadd SI <= 3",
+    ]
+    assert lines[-1].split() == ["every", "drop", "1/4", "FAIL"]
