@@ -270,6 +270,11 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
     # this design's compiled program.
     (readable,) = run_commands("helmetopt evaluate --helmet liquid --design", capsys)
     assert f"combined metric (paper eq. 8): {evaluated['combined_metric']:.3f}" in readable
+    side = next(line for line in readable.splitlines() if line.startswith("side by side on the 24 tests"))
+    header = readable.splitlines()[readable.splitlines().index(side) + 1]
+    assert header.split() == ["design", "closed", "form", "foam", "cone", "air", "beam"]
+    verdict = "all 64 PASS" if evaluated["certification"]["passed"] else "FAIL"
+    assert next(line for line in readable.splitlines() if line.strip().startswith("every drop")).endswith(verdict)
     (compared,) = map(json.loads, run_commands("helmetopt compare results/design.json air", capsys))
     assert compared["designs"] == ["results/design.json", "air"]
     assert compared["summary"]["results/design.json"]["combined_metric"] == evaluated["combined_metric"]
