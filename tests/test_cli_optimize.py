@@ -553,6 +553,17 @@ def test_the_report_shows_the_objective_against_its_start_the_helmets_and_the_ce
     from helmetopt.cli.optimize import _change_percent, _render
 
     assert _change_percent(6.747, 7.0) == pytest.approx(-3.614, abs=1e-3) and _change_percent(1.0, 0.0) is None
+    small = _render(_stand_in_summary(objective_initial=7.0, objective_final=6.99838, objective_change_percent=-0.0231))
+    assert "(-0.023 % from the start;" in small  # two iterations of the default run: not "-0.0 %"
+    held = {"metrics": {"damage": {"mean": 0.42}, "mps95": {"mean": 0.21}}}
+    held_out = {"samples": 40, "seed": 2, "solver": {"name": "Tsit5", "step_s": None}}
+    held_out["designs"] = {
+        "final": held | {"expected_concussions_per_1000_impacts": {"rowson_duma2013_linear": 0.875}},
+        "closed_form": held | {"expected_concussions_per_1000_impacts": {"rowson_duma2013_linear": 0.877}},
+    }
+    rows = _render(_stand_in_summary(objective_initial=7.0, objective_final=7.0, validation=held_out)).splitlines()
+    assert any(row.startswith("  held out (40 random impacts, seed 2) by the sweep's solver, Tsit5") for row in rows)
+    assert "    E rowson_duma2013_linear per 1000" in rows[-3] and rows[-3].split()[-2:] == ["0.875", "0.877"]
     helmet = STAND_IN_SCORE | {"combined_metric": 0.9}
     payload = _stand_in_summary(
         objective_initial=7.0,

@@ -285,7 +285,10 @@ def _render(p: dict) -> str:
 
 def _change_text(p: dict) -> str:
     change = p.get("objective_change_percent")
-    return "" if change is None else f"{change:+.1f} % from the start; "
+    if change is None:
+        return ""
+    size = f"{change:+.1f}" if abs(change) >= 0.95 or change == 0 else f"{change:+.2g}"  # never "-0.0 %"
+    return f"{size} % from the start; "
 
 
 def _render_scores(p: dict) -> list[str]:
@@ -334,15 +337,16 @@ def _render_validation(p: dict) -> list[str]:
     if "validation" not in p:
         return []
     v = p["validation"]
-    final, closed = v["designs"]["final"], v["designs"]["closed_form"]
+    designs = {"optimised": v["designs"]["final"], "closed form": v["designs"]["closed_form"]}
+    rows = {objective_term_label(name, "mean"): name for name in ("damage", "mps95")}
     lines = [
-        f"  held out ({v['samples']} random impacts, seed {v['seed']}):  optimised  closed form",
-        f"    mean DAMAGE                   {final['metrics']['damage']['mean']:9.4f}  "
-        f"{closed['metrics']['damage']['mean']:11.4f}",
-        f"    mean MPS95                    {final['metrics']['mps95']['mean']:9.4f}  "
-        f"{closed['metrics']['mps95']['mean']:11.4f}",
+        f"  held out ({v['samples']} random impacts, seed {v['seed']}) by the sweep's solver, "
+        f"{_solver_words(v['solver'])}:",
+        "    " + " " * 34 + "".join(f"{label:>13}" for label in designs),
     ]
-    for name, value in final["expected_concussions_per_1000_impacts"].items():
-        other = closed["expected_concussions_per_1000_impacts"][name]
-        lines.append(f"    concussions/1000 {name[:12]:<12} {value:9.3f}  {other:11.3f}")
+    for text, name in rows.items():
+        lines.append(f"    {text:<34}" + "".join(f"{d['metrics'][name]['mean']:13.5g}" for d in designs.values()))
+    for name in designs["optimised"]["expected_concussions_per_1000_impacts"]:
+        values = "".join(f"{d['expected_concussions_per_1000_impacts'][name]:13.4g}" for d in designs.values())
+        lines.append(f"    {'E ' + name + ' per 1000':<34}" + values)
     return lines
