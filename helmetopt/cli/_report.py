@@ -155,20 +155,19 @@ def recorded_protocol(metadata: dict):
     return DropCertification.standard(), STANDARD_PROTOCOL
 
 
-def closed_form_design(metadata: dict, location_names):
+def closed_form_design(metadata: dict, matrix):
     """The closed-form start (paper eq. 7 at the knots, one schedule for every location)
     that ``optimize`` writes as closed_form.json, for a design file's recorded config
-    (the built-in one if it has none)."""
+    (the built-in one if it has none), on ``matrix``'s locations."""
     import dataclasses
-    import types
 
-    from ..io.config import Config
+    from ..io.config import load_config
+    from ..optimize.batches import MatrixBatch
     from ..optimize.problem import design_head_mass_kg, initial_design
 
-    config = recorded_config(metadata) or Config()
+    config = recorded_config(metadata) or load_config(None)
     d = dataclasses.replace(config.design, initial="closed_form", per_region=False)
-    batch = types.SimpleNamespace(location_names=tuple(location_names))  # all initial_design reads of a batch
-    return initial_design(dataclasses.replace(config, design=d), batch, design_head_mass_kg(config.scenario))
+    return initial_design(d, MatrixBatch(matrix), design_head_mass_kg(config.scenario))
 
 
 def certification_report(certification, design, location_names, source: str = STANDARD_PROTOCOL) -> dict:

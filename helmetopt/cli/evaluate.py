@@ -98,7 +98,7 @@ def design_report(design_file: str, metrics, matrix, command: str, helmets: bool
     out = {"certification": _report.design_certification(design_file, command), "side_by_side": None}
     if helmets:
         record = read_design(design_file)
-        closed = _report.closed_form_design(record.metadata, matrix.location_names)
+        closed = _report.closed_form_design(record.metadata, matrix)
         with _progress.phase(f"{command}: simulating the closed-form start on the {matrix.num_tests}-test matrix"):
             closed_metrics = _design_metrics(closed, matrix)
         out["side_by_side"] = {
@@ -206,10 +206,9 @@ def run(args) -> int:
     import numpy as np
 
     from .._validate import require_choice
-    from ..io.lock import check_output_folder
     from ..scenarios.helmets import HELMET_MASS_KG
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
-    from ..solvers import solver_record
+    from ._lock import check_output_folder
 
     matrix = load_test_matrix(args.matrix)
     names = matrix.location_names
@@ -238,7 +237,7 @@ def run(args) -> int:
         "matrix_file": args.matrix,
         "num_tests": matrix.num_tests,
         "helmet_mass_kg": HELMET_MASS_KG.get(args.helmet) if args.design is None else None,
-        "solver": solver_record(REPORTING_SOLVER),
+        "solver": REPORTING_SOLVER.record(),
         "tests": rows,
         "combined_metric": score.combined_metric,
         **strain_summary(metrics),

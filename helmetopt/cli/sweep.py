@@ -125,7 +125,6 @@ def run(args) -> int:
     from ..scenarios.matrix import load_test_matrix
     from ..scenarios.sampling import ImpactDistribution
     from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
-    from ..solvers import solver_record
 
     chunk = args.chunk if args.chunk is not None else default_chunk(args.samples, jax.process_count())
 
@@ -169,7 +168,7 @@ def run(args) -> int:
             "max_speed_m_s": args.max_speed,
             "locations": "uniform over " + ", ".join(matrix.location_names),
         },
-        "solver": solver_record(SWEEP_SOLVER),
+        "solver": SWEEP_SOLVER.record(),
         "processes": jax.process_count(),
         **stats.summary(),
         "peak_memory_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -214,7 +213,7 @@ def _run_local_processes(args) -> int:
         )
     if args.design is not None and args.helmet != "liquid":
         fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
-    from ..io.lock import check_output_folder
+    from ._lock import check_output_folder
 
     check_output_folder(args.out, ("sweep_summary.json", "sweep_histograms.png"))
     return run_local_processes(_child_arguments(args), args.processes)

@@ -188,7 +188,7 @@ class HeadRotation(eqx.Module):
     """A test's head rotation in SAE J211 head axes (x forward, y right, z down), on the
     solver's sample times: the record the strain network and DAMAGE are fed."""
 
-    time_s: Float[Array, " t"]
+    time_s: Float[Array | np.ndarray, " t"]  # the fixed-step solver keeps its grid NumPy
     angular_velocity_rad_s: Float[Array, "t 3"]
     angular_accel_rad_s2: Float[Array, "t 3"]
 
@@ -263,8 +263,7 @@ def score_impact(
     damage_displacement = resultant(damage_model.displacement(step, rotation.angular_accel_rad_s2))
     network = KTHStrainNetwork.shipped()
     record = (rotation.time_s, rotation.angular_velocity_rad_s, rotation.angular_accel_rad_s2)
-    strain = network(*record)
-    smooth_strain = network(*record, sharpness=SMOOTH_SHARPNESS)
+    strain, smooth_strain = network.exact_and_smooth(*record, sharpness=SMOOTH_SHARPNESS)
     relative = jnp.abs(trajectory.relative_displacement_m)
     beta = damage_model.displacement_to_damage
     stroke_used = jnp.max(trajectory.stroke_m)
