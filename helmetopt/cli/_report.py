@@ -176,7 +176,6 @@ def certification_report(certification, design, location_names, source: str = ST
     the speeds and heads; JSON-ready."""
     from ..optimize.constraints import certification_metrics
     from ..scenarios.certification import CERTIFICATION_SOLVER
-    from ..solvers import solver_record
 
     drops = certification_metrics(certification, design)
     ratios = np.max(np.stack([np.asarray(r) for r in certification.margins(drops).values()]), axis=0)
@@ -219,7 +218,7 @@ def certification_report(certification, design, location_names, source: str = ST
             "severity_index_limit": None if limit is None else float(limit),
             "peak_accel_limit_g": None if accel_limit is None else float(accel_limit),
         },
-        "solver": solver_record(CERTIFICATION_SOLVER),
+        "solver": CERTIFICATION_SOLVER.record(),
         "passed": all(row["passed"] for row in rows),
         "locations": locations,
         "drops": rows,
