@@ -188,7 +188,7 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
     if not bool(np.all(succeeded)):
         failed = [label for label, ok in zip(matrix.test_labels(), succeeded) if not ok]
         fail(f"the ODE solver failed for {', '.join(failed)}; no result was produced", EXIT_SOLVER_FAILURE)
-    return matrix, metrics, score_helmet(metrics)
+    return matrix, metrics, score_helmet(vars(metrics))  # a namespace of the fields: score_helmet takes their dict
 
 
 def expected_concussions(score) -> dict:
