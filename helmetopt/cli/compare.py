@@ -93,7 +93,7 @@ def summarise(metrics, score) -> dict:
     return {
         "combined_metric": float(score.combined_metric),
         **{key: float(np.mean(getattr(metrics, metric))) for key, (metric, _) in MEAN_METRICS.items()},
-        "expected_concussions": {name: e["expected"] for name, e in expected_concussions(score).items()},
+        "expected_concussions": {name: float(e["expected"]) for name, e in expected_concussions(score).items()},
     }
 
 
