@@ -123,6 +123,8 @@ def test_head_registry_builds_the_published_heads_and_names_the_choices():
 
     lateral = build_head("thim-lr")
     assert (float(lateral.skull_mass_kg), float(lateral.brain_mass_kg)) == (0.25, 4.09)  # paper, after Willinger
+    front = build_head("thim-ap")
+    assert (float(front.skull_mass_kg), float(front.brain_mass_kg)) == (0.45, 4.09)  # paper, after Willinger
     assert float(build_head("rigid").total_mass_kg) == 4.54  # Hybrid III 50th head
     assert float(build_head("rigid", 5.0).total_mass_kg) == 5.0
     with pytest.raises(InputError, match="unknown head 'gorilla'; choose one of: rigid, thim-ap, thim-lr"):
@@ -193,7 +195,7 @@ def test_drop_design_errors_name_the_fix(capsys, tmp_path, args, needle):
     assert needle in err and len(err.strip().splitlines()) == 1
 
 
-def test_the_head_a_design_was_optimised_on_is_read_from_its_config():
+def test_the_head_a_design_was_optimised_on_is_read_from_its_config(capsys):
     from helmetopt.cli.drop import design_head
 
     drop = {"kind": "drop", "head": "thim-lr", "rigid_mass_kg": 4.54}
@@ -203,6 +205,10 @@ def test_the_head_a_design_was_optimised_on_is_read_from_its_config():
     head, mass, why = design_head({"config": {"scenario": {"kind": "matrix", "head": "thim-ap"}}})
     assert (head, mass) == ("thim-ap", None) and "matrix design's sizing head" in why
     assert design_head({})[0] == "rigid" and "records no scenario" in design_head({})[2]
+    for scenario, named in (({"kind": "drop", "head": "gorilla"}, "head 'gorilla'"), ({"kind": "sled"}, "kind 'sled'")):
+        with pytest.raises(SystemExit) as exit_:  # refused, not replaced by the rigid head
+            design_head({"config": {"scenario": scenario}})
+        assert exit_.value.code == 2 and named in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -9,9 +9,9 @@ from png_file import is_png
 from readme_examples import run_commands
 
 from helmetopt.cli.main import main
-from helmetopt.cli.optimize import force_stroke_drop
 from helmetopt.io.design import read_design
 from helmetopt.io.lsdyna import parse_keyword_text
+from helmetopt.optimize.batches import force_stroke_drop
 from helmetopt.scenarios.drop import TRAINING_DROP_SETTINGS
 from helmetopt.solvers import solver_from_record
 
@@ -559,15 +559,6 @@ def test_the_report_shows_the_objective_against_its_start_the_helmets_and_the_ce
     assert _change_percent(6.747, 7.0) == pytest.approx(-3.614, abs=1e-3) and _change_percent(1.0, 0.0) is None
     small = _render(_stand_in_summary(objective_initial=7.0, objective_final=6.99838, objective_change_percent=-0.0231))
     assert "(-0.023 % from the start;" in small  # two iterations of the default run: not "-0.0 %"
-    held = {"metrics": {"damage": {"mean": 0.42}, "mps95": {"mean": 0.21}}}
-    held_out = {"samples": 40, "seed": 2, "solver": {"name": "Tsit5", "step_s": None}}
-    held_out["designs"] = {
-        "final": held | {"expected_concussions_per_1000_impacts": {"rowson_duma2013_linear": 0.875}},
-        "closed_form": held | {"expected_concussions_per_1000_impacts": {"rowson_duma2013_linear": 0.877}},
-    }
-    rows = _render(_stand_in_summary(objective_initial=7.0, objective_final=7.0, validation=held_out)).splitlines()
-    assert any(row.startswith("  held out (40 random impacts, seed 2) by the sweep's solver, Tsit5") for row in rows)
-    assert "    E rowson_duma2013_linear per 1000" in rows[-3] and rows[-3].split()[-2:] == ["0.875", "0.877"]
     helmet = STAND_IN_SCORE | {"combined_metric": 0.9}
     payload = _stand_in_summary(
         objective_initial=7.0,
@@ -635,3 +626,26 @@ def test_compare_puts_designs_of_one_protocol_in_one_certification_table():
         "Gadd SI <= 3",
     ]
     assert lines[-1].split() == ["every", "drop", "1/4", "FAIL"]
+
+
+def test_the_held_out_table_names_every_risk_function_whole():
+    """One row per risk function, each row's label different (no name cut to a shared
+    prefix), the numbers in one column."""
+    from helmetopt.cli.optimize import _render_validation
+    from helmetopt.metrics.risk import RISK_FUNCTIONS
+
+    def design(offset):
+        return {
+            "metrics": {"damage": {"mean": 0.1 + offset}, "mps95": {"mean": 0.2 + offset}},
+            "expected_concussions_per_1000_impacts": {name: i + offset for i, name in enumerate(RISK_FUNCTIONS)},
+        }
+
+    lines = _render_validation(
+        {"validation": {"samples": 8, "seed": 2, "designs": {"final": design(0.0), "closed_form": design(0.5)}}}
+    )
+    rows = lines[1:]
+    assert len(rows) == 2 + len(RISK_FUNCTIONS)
+    labels = [row.rsplit(maxsplit=2)[0].strip() for row in rows]
+    assert len(set(labels)) == len(labels)
+    assert labels[2:] == [f"concussions/1000 {name}" for name in RISK_FUNCTIONS]
+    assert len({len(row) for row in rows}) == 1  # the columns line up

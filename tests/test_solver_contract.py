@@ -15,7 +15,7 @@ from helmetopt._validate import InputError
 from helmetopt.scenarios.drop import PAD_PIECE_DROP_SETTINGS, REPORTING_DROP_SETTINGS, TRAINING_DROP_SETTINGS
 from helmetopt.scenarios.drop_fast import DROP_BATCH_SOLVER, drop_peaks_batch, drop_peaks_fixed_step
 from helmetopt.scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER
-from helmetopt.solvers import SOLVERS, AbstractImpactSolver, ExponentialDIRKSolver, ImpactorSolver, solver_from_record
+from helmetopt.solvers import SOLVERS, AbstractImpactSolver, ExponentialDIRKSolver, Tsit5Solver, solver_from_record
 
 
 @pytest.mark.parametrize(
@@ -59,8 +59,8 @@ def test_a_fractional_step_count_is_refused():
     ],
 )
 def test_adaptive_solver_refuses_inconsistent_settings(settings, needle):
-    with pytest.raises(InputError, match="ImpactorSolver") as error:
-        ImpactorSolver(**settings)
+    with pytest.raises(InputError, match="Tsit5Solver") as error:
+        Tsit5Solver(**settings)
     assert needle in str(error.value)
 
 
@@ -83,8 +83,8 @@ def test_every_final_solver_can_be_rebuilt_from_a_record():
         REPORTING_SOLVER,
         DROP_BATCH_SOLVER,
         ExponentialDIRKSolver(step_s=2.5e-5, num_steps=12, save_every=3, newton_iterations=3),
-        ImpactorSolver(),
-        ImpactorSolver(duration_s=0.05, num_samples=11, first_sample_s=0.01, rtol=1e-9, atol=1e-12, max_steps=99),
+        Tsit5Solver(),
+        Tsit5Solver(duration_s=0.05, num_samples=11, first_sample_s=0.01, rtol=1e-9, atol=1e-12, max_steps=99),
         REPORTING_DROP_SETTINGS.solver(),
         TRAINING_DROP_SETTINGS.solver(),
         PAD_PIECE_DROP_SETTINGS.solver(),

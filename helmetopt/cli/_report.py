@@ -13,10 +13,34 @@ KEPT_FOLDER = "helmetopt-results"
 STANDARD_PROTOCOL = "the standard protocol (DropCertification.standard())"
 
 
+TERM_LABELS = {
+    "damage": "DAMAGE",
+    "mps95": "MPS95",
+    "csdm15": "CSDM15",
+    "hic15": "HIC15",
+    "combined_metric": "combined metric",
+    "angular_acceleration": "peak alpha [rad/s^2]",
+    "relative_displacement": "max brain-skull disp. [m]",
+    "peak_force": "peak force [N]",
+    "expected_concussions": "concussion risk per test",
+    "stroke": "stroke [m]",
+}
+"""Objective term -> the quantity's name in the report, so that a term and the report
+row of the same quantity read alike (``mean DAMAGE`` in both)."""
+
+
+def objective_term_label(term: str, aggregate: str, risk_function: str = "") -> str:
+    """``mean DAMAGE``, ``worst HIC15``; the mean Combined Metric is the report's
+    ``combined metric`` (paper eq. 8 is that mean); the concussion term names its risk
+    function (the report's ``E <risk function>`` rows sum that risk over the tests)."""
+    if term == "combined_metric" and aggregate == "mean":
+        return TERM_LABELS[term]
+    label = f"{aggregate} {TERM_LABELS.get(term, term)}"
+    return f"{label} ({risk_function})" if term == "expected_concussions" and risk_function else label
+
+
 def score_labels() -> dict[str, str]:
     """Score key -> its row name, the objective term's (``mean DAMAGE`` in both)."""
-    from .optimize import objective_term_label
-
     return {
         objective_term_label("combined_metric", "mean"): "combined_metric",
         objective_term_label("damage", "mean"): "mean_damage",
@@ -73,7 +97,7 @@ def score_conventional_helmets(matrix) -> dict[str, dict]:
     """:func:`conventional_scores` computed afresh."""
     from ..optimize.study import headline_score
     from ..scenarios.helmets import CONVENTIONAL_HELMETS
-    from .evaluate import evaluate_helmet
+    from ._matrix import evaluate_helmet
 
     return {helmet: headline_score(vars(evaluate_helmet(helmet, matrix=matrix)[1])) for helmet in CONVENTIONAL_HELMETS}
 

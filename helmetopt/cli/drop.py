@@ -2,8 +2,9 @@
 saved design at one of its locations)."""
 
 from ..constants import HEADS
-from . import _cache, _progress
-from ._common import EXIT_SOLVER_FAILURE, emit, fail, plot_folder, positive_float
+from . import _progress
+from ._common import emit, fail, plot_folder, positive_float
+from ._drops import design_file_pad, head_parameters, simulate_drop
 
 PADS = {
     "liquid": "fluid damper with the paper's constant-force orifice schedule",
@@ -14,8 +15,6 @@ PADS = {
 }
 
 PLOT_FILE = "drop.png"
-HISTORIES = ("time_s", "force_N", "head_accel_g", "stroke_m", "relative_displacement_m")
-"""The drop's time histories that ``--plot`` draws (fields of ``DropTrajectory``)."""
 
 
 def register(commands) -> None:
@@ -76,16 +75,20 @@ def design_head(metadata: dict) -> tuple[str, float | None, str]:
     """``(head, rigid mass [kg] or None, why)``: the head a design was optimised on, from
     the configuration its file records (``metadata["config"]``): a drop design's
     ``[scenario] head`` (and mass), a matrix design's sizing head, THIM A-P (the head
-    ``optimize`` draws its force_stroke.png with); the rigid head when none is recorded."""
+    ``optimize`` draws its force_stroke.png with); the rigid head when none is recorded.
+    A recorded scenario kind or head that is not known is refused (exit 2), never
+    replaced by a default."""
     config = metadata.get("config")
     scenario = config.get("scenario") if isinstance(config, dict) else None
-    if not isinstance(scenario, dict) or scenario.get("kind") not in ("drop", "matrix"):
+    if not isinstance(scenario, dict):
         return "rigid", None, "the design records no scenario; the default rigid head"
+    if scenario.get("kind") not in ("drop", "matrix"):
+        fail(f"the design records [scenario] kind {scenario.get('kind')!r}, not drop or matrix; give --head")
     if scenario["kind"] == "matrix":
         return "thim-ap", None, "the matrix design's sizing head (give --head thim-lr for a side impact)"
     head = scenario.get("head")
     if head not in HEADS:
-        return "rigid", None, f"the design's [scenario] head {head!r} is unknown; the default rigid head"
+        fail(f"the design records [scenario] head {head!r}, not one of {', '.join(HEADS)}; give --head")
     mass = scenario.get("rigid_mass_kg") if head == "rigid" else None
     return head, mass, "the head the drop design was optimised on"
 
@@ -109,30 +112,6 @@ def _head(args, design_metadata: dict | None):
     return build_head(name, mass), name, {"model": name, "source": source, "reason": why}
 
 
-def head_parameters(head) -> dict:
-    """The parameters used, with units in their names, so a result can be reproduced."""
-    from ..models.head import RigidHead
-
-    if isinstance(head, RigidHead):
-        return {"skull_mass_kg": head.mass_kg, "brain_mass_kg": 0.0}
-    return {
-        "skull_mass_kg": head.skull_mass_kg,
-        "brain_mass_kg": head.brain_mass_kg,
-        "k1_N_m": head.k1_N_m,
-        "c1_N_s_m": head.c1_N_s_m,
-        "c2_N_s_m": head.c2_N_s_m,
-    }
-
-
-def _drop_summary(sim, speed_m_s) -> dict:
-    """The drop's summary fields and, under ``history``, its :data:`HISTORIES` (one
-    function, so that repeat calls share a compile)."""
-    from ..scenarios.drop import summarise
-
-    trajectory = sim.simulate(speed_m_s)
-    return {**_cache.fields(summarise(trajectory)), "history": {name: getattr(trajectory, name) for name in HISTORIES}}
-
-
 def _design_pad(args, design):
     """The fluid damper of ``--design`` (read: ``design``) at ``--location``, and that
     location's name."""
@@ -142,27 +121,6 @@ def _design_pad(args, design):
     if args.pad != "liquid":
         fail(f"--design describes a fluid damper: use it with --pad liquid (the default), not {args.pad!r}")
     return design_file_pad(design, args.location)
-
-
-def design_pad(design_file, location: str | None):
-    """The fluid damper of a saved design at ``location`` (its only location if None),
-    and that location's name: the pad ``drop --design`` drops onto."""
-    from ..io.design import read_design
-
-    return design_file_pad(read_design(design_file), location)
-
-
-def design_file_pad(design, location: str | None):
-    """:func:`design_pad` of an already read :class:`~helmetopt.io.design.DesignFile`."""
-    from ..scenarios.matrix import pad_for_test
-
-    design_file = design.source
-    names = design.location_names
-    location = location if location is not None else (names[0] if len(names) == 1 else None)
-    if location is None:
-        fail(f"design {str(design_file)!r} has locations {', '.join(names)}; choose one with --location")
-    rows = design.location_rows([location])
-    return pad_for_test(design.design.pads(rows), 0), location
 
 
 def _pad(args, head, design):
@@ -187,27 +145,6 @@ def _pad(args, head, design):
     return single_pad(args.pad, DROP_PIECE_AREA_M2 if args.area is None else args.area, args.stroke), None
 
 
-def simulate_drop(head, pad, speed_m_s: float, compiles: str):
-    """``head`` dropped at ``speed_m_s`` [m/s] onto ``pad``: the summary fields and
-    ``history`` of :func:`_drop_summary`, from the one compiled program every caller
-    shares (``compiles`` names it for the progress line). A solver failure or a head
-    that never stops exits 3."""
-    import jax.numpy as jnp
-
-    from ..scenarios.drop import DropImpact
-
-    with _progress.phase(f"drop: simulating {speed_m_s:g} m/s", compiles=compiles):
-        simulate = _cache.cached_jit("drop", _drop_summary)
-        # The speed as an array: one compiled program serves every speed.
-        summary = simulate(DropImpact(head, pad), jnp.asarray(speed_m_s, dtype=float))
-        succeeded, ended = bool(summary.solver_succeeded), bool(summary.impact_ended)
-    if not succeeded:
-        fail("the ODE solver failed (step limit reached); no result was produced", EXIT_SOLVER_FAILURE)
-    if not ended:
-        fail("the head did not stop within the 1 s horizon; no result was produced", EXIT_SOLVER_FAILURE)
-    return summary
-
-
 def run(args) -> int:
     from ..io.design import read_design
     from ..models.head import RigidHead
@@ -229,7 +166,7 @@ def run(args) -> int:
         "speed_m_s": args.speed,
         "max_stroke_m": stroke_m,
         "peak_force_N": summary.peak_force_N,
-        "constant_force_N": head.total_mass_kg * args.speed**2 / (2 * stroke_m),
+        "constant_force_N": float(head.total_mass_kg * args.speed**2 / (2 * stroke_m)),
         "peak_accel_g": summary.peak_accel_g,
         "stroke_used_m": summary.stroke_used_m,
         "duration_s": summary.duration_s,

@@ -8,15 +8,16 @@ from pathlib import Path
 import equinox as eqx
 import numpy as np
 
+from .._errors import OptimizationInterrupted
 from ..io.config import SCENARIO_KEYS, load_config
 from ..io.design import read_design
 from ..io.results import design_record, write_design, write_history, write_orifice_schedule
-from ..models.head import HEADS, THIM
-from ..optimize.batches import DropBatch
+from ..models.head import HEADS
+from ..optimize.batches import DropBatch, force_stroke_drop
 from ..optimize.study import SolverFailure, run_study
-from ..scenarios.matrix import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG
 from . import _progress, _report
-from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
+from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, on_interrupt, positive_float
+from ._report import TERM_LABELS, objective_term_label  # noqa: F401  (TERM_LABELS: the names, public here)
 
 
 def register(commands) -> None:
@@ -94,7 +95,9 @@ def run(args) -> int:
     problem, result, summary = study.problem, study.result, study.summary
     names = problem.batch.location_names
     design_file = out / ("design.json" if study.feasible else "design_infeasible.json")
+    on_interrupt(OptimizationInterrupted(result.iterations, checkpoint, "writing", out))
     write_design(design_file, design_record(result.design, names), summary, config.as_dict())
+    on_interrupt(OptimizationInterrupted(result.iterations, checkpoint, "written", design_file))
     write_design(out / "closed_form.json", design_record(problem.closed_form, names), {}, config.as_dict())
     write_history(out / "history.csv", result.history)
     if study.feasible:
@@ -208,53 +211,6 @@ def _plots(out: Path, problem, result, summary: dict, config) -> None:
     plot_metrics(out / "metrics.png", labels, summary["metrics_initial"], summary["metrics_final"])
 
 
-def force_stroke_drop(batch, scenario) -> tuple[DropBatch, str]:
-    """The drop behind force_stroke.png and the head it uses, in words: the drop
-    scenario itself, or for the matrix the THIM A-P head (0.45 + 4.09 = 4.54 kg, the
-    mass the matrix's designs are sized for) at the matrix's speeds. The matrix's own
-    impacts are not a head on a wall: their force-stroke curve mixes in the rig."""
-    drop = (
-        batch
-        if isinstance(batch, DropBatch)
-        else DropBatch(THIM.anterior_posterior(), np.unique(np.asarray(batch.speed_m_s)))
-    )
-    head = drop.head
-    sizing = "" if isinstance(batch, DropBatch) else f", the {scenario.kind} design's sizing head"
-    if isinstance(head, THIM):
-        skull = float(head.skull_mass_kg)
-        side = {AP_SKULL_MASS_KG: "A-P ", LR_SKULL_MASS_KG: "L-R "}.get(skull, "")
-        return drop, (
-            f"THIM {side}head ({skull:g} + {float(head.brain_mass_kg):g} = {float(head.total_mass_kg):.3g} kg{sizing})"
-        )
-    return drop, f"rigid head ({float(head.total_mass_kg):.3g} kg{sizing})"
-
-
-TERM_LABELS = {
-    "damage": "DAMAGE",
-    "mps95": "MPS95",
-    "csdm15": "CSDM15",
-    "hic15": "HIC15",
-    "combined_metric": "combined metric",
-    "angular_acceleration": "peak alpha [rad/s^2]",
-    "relative_displacement": "max brain-skull disp. [m]",
-    "peak_force": "peak force [N]",
-    "expected_concussions": "concussion risk per test",
-    "stroke": "stroke [m]",
-}
-"""Objective term -> the quantity's name in the report, so that a term and the report
-row of the same quantity read alike (``mean DAMAGE`` in both)."""
-
-
-def objective_term_label(term: str, aggregate: str, risk_function: str = "") -> str:
-    """``mean DAMAGE``, ``worst HIC15``; the mean Combined Metric is the report's
-    ``combined metric`` (paper eq. 8 is that mean); the concussion term names its risk
-    function (the report's ``E <risk function>`` rows sum that risk over the tests)."""
-    if term == "combined_metric" and aggregate == "mean":
-        return TERM_LABELS[term]
-    label = f"{aggregate} {TERM_LABELS.get(term, term)}"
-    return f"{label} ({risk_function})" if term == "expected_concussions" and risk_function else label
-
-
 def _solver_words(record: dict) -> str:
     return record["name"] + (f", {1e6 * record['step_s']:g} us steps" if record["step_s"] else "")
 
@@ -337,16 +293,18 @@ def _render_validation(p: dict) -> list[str]:
     if "validation" not in p:
         return []
     v = p["validation"]
-    designs = {"optimised": v["designs"]["final"], "closed form": v["designs"]["closed_form"]}
-    rows = {objective_term_label(name, "mean"): name for name in ("damage", "mps95")}
+    final, closed = v["designs"]["final"], v["designs"]["closed_form"]
+    risks = final["expected_concussions_per_1000_impacts"]
+    # Whole names, so that no two rows read alike (the risk functions share prefixes).
+    width = max([29, *(len(f"concussions/1000 {name}") for name in risks)])
     lines = [
-        f"  held out ({v['samples']} random impacts, seed {v['seed']}) by the sweep's solver, "
-        f"{_solver_words(v['solver'])}:",
-        "    " + " " * 34 + "".join(f"{label:>13}" for label in designs),
+        f"  held out ({v['samples']} random impacts, seed {v['seed']}):  optimised  closed form",
+        f"    {'mean DAMAGE':<{width}} {final['metrics']['damage']['mean']:9.4f}  "
+        f"{closed['metrics']['damage']['mean']:11.4f}",
+        f"    {'mean MPS95':<{width}} {final['metrics']['mps95']['mean']:9.4f}  "
+        f"{closed['metrics']['mps95']['mean']:11.4f}",
     ]
-    for text, name in rows.items():
-        lines.append(f"    {text:<34}" + "".join(f"{d['metrics'][name]['mean']:13.5g}" for d in designs.values()))
-    for name in designs["optimised"]["expected_concussions_per_1000_impacts"]:
-        values = "".join(f"{d['expected_concussions_per_1000_impacts'][name]:13.4g}" for d in designs.values())
-        lines.append(f"    {'E ' + name + ' per 1000':<34}" + values)
+    for name, value in risks.items():
+        other = closed["expected_concussions_per_1000_impacts"][name]
+        lines.append(f"    {'concussions/1000 ' + name:<{width}} {value:9.3f}  {other:11.3f}")
     return lines

@@ -168,10 +168,9 @@ class THIM(AbstractHead):
 
     State ``[x_s, x_b, x_1, v_s, v_b]`` in [m, m, m, m/s, m/s]. Masses are the paper's
     (citing Willinger et al.); k1, c1, c2 are NOT published: the defaults are calibrated,
-    not the paper's. They were fitted (Adam on log-parameters through the exact ZOH
+    not the paper's. They are CALIBRATED (Adam on log-parameters through the exact ZOH
     step) so that F = M v0^2/(2D) held until the head stops reproduces the paper's
-    energy partition over its 6 cases (force 96.24 %, brain dampers 3.42 %, residual
-    0.34 %, means; fitted means within 0.02 points, sds 1.59/1.35/0.24 vs 1.90/1.67/0.23).
+    energy partition over its 6 cases (targets and fit: docs/model.md section 2).
     """
 
     skull_mass_kg: Float[Array, ""] = parameter()
@@ -272,7 +271,7 @@ def build_head(name: str, rigid_mass_kg: ArrayLike | None = None) -> AbstractHea
     """The head model called ``name`` (a key of :data:`HEADS`); ``rigid_mass_kg`` [kg]
     sets the rigid head's mass (default the Hybrid III's) and is refused for THIM, whose
     masses are the published ones."""
-    if name not in HEADS:
+    if name not in _HEAD_BUILDERS:
         raise InputError(f"unknown head {name!r}; choose one of: {', '.join(HEADS)}")
     if name == "rigid":
         return RigidHead(HYBRID_III_HEAD_MASS_KG if rigid_mass_kg is None else rigid_mass_kg)
@@ -280,4 +279,15 @@ def build_head(name: str, rigid_mass_kg: ArrayLike | None = None) -> AbstractHea
         raise InputError(
             f"a head mass ({rigid_mass_kg} kg) applies to the rigid head only; THIM uses its published masses"
         )
-    return THIM.anterior_posterior() if name == "thim-ap" else THIM.lateral()
+    return _HEAD_BUILDERS[name]()
+
+
+_HEAD_BUILDERS: dict[str, Callable[[], AbstractHead]] = {
+    "rigid": RigidHead,
+    "thim-ap": THIM.anterior_posterior,
+    "thim-lr": THIM.lateral,
+}
+"""Head name -> builder, one per key of :data:`HEADS`: a name is built by its own entry,
+never by a fallback."""
+if tuple(_HEAD_BUILDERS) != tuple(HEADS):
+    raise ImportError(f"head builders {tuple(_HEAD_BUILDERS)} and HEADS {tuple(HEADS)} must name the same heads")

@@ -9,13 +9,14 @@ import abc
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float, Int
 
 from .._smooth import smooth_max
 from .._validate import InputError, require_choice, require_positive
-from ..constants import PAPER_SPEEDS_M_S
+from ..constants import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG, PAPER_SPEEDS_M_S
 from ..metrics.risk import RISK_FUNCTIONS, combined_metric
-from ..models.head import AbstractHead
+from ..models.head import THIM, AbstractHead
 from ..models.pads.base import AbstractPad
 from ..scenarios.drop import TRAINING_DROP_SETTINGS, DropImpact, DropTrajectory, summarise
 from ..scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER, MatrixMetrics, MatrixSolver, TestMatrix, evaluate_matrix
@@ -54,9 +55,10 @@ class AbstractImpactBatch(eqx.Module):
 class DropBatch(AbstractImpactBatch):
     """A head dropped at each speed onto the pad of one location (rigid wall behind).
 
-    Metrics: ``peak_force_N`` and its smooth stand-in ``smooth_peak_force_N``,
-    ``hic15`` (also as ``smooth_hic15``), ``max_relative_displacement_m`` and ``smooth_...`` (THIM), ``stroke_used_m``,
-    ``bottomed_out``, ``solver_succeeded``. ``peak_sharpness`` sets the smooth peak's temperature (see
+    Metrics: ``peak_force_N`` and its smooth stand-in ``smooth_peak_force_N``, ``hic15``
+    (exact; the ``hic15`` objective term trains on it), ``max_relative_displacement_m``
+    and ``smooth_...`` (THIM), ``stroke_used_m``, ``bottomed_out``, ``solver_succeeded``.
+    ``peak_sharpness`` sets the smooth peak's temperature (see
     :func:`~helmetopt._smooth.smooth_max`); ``num_samples``, ``rtol`` and ``atol`` are the
     drop simulation's (see :class:`~helmetopt.scenarios.drop.DropImpact`; ``solver`` is
     the adaptive solver they and the training step limit make).
@@ -119,8 +121,6 @@ _DROP_METRICS = {
     "peak_force_N": lambda summary, trajectory, sharpness: summary.peak_force_N,
     "smooth_peak_force_N": lambda summary, trajectory, sharpness: smooth_max(trajectory.force_N, sharpness),
     "hic15": lambda summary, trajectory, sharpness: summary.hic15,
-    # The exact HIC over samples is already differentiable almost everywhere.
-    "smooth_hic15": lambda summary, trajectory, sharpness: summary.hic15,
     "max_relative_displacement_m": lambda summary, trajectory, sharpness: summary.max_relative_displacement_m,
     "smooth_max_relative_displacement_m": (
         lambda summary, trajectory, sharpness: summary.smooth_max_relative_displacement_m
@@ -204,3 +204,24 @@ _MATRIX_ALIASES = {"peak_force_N": "peak_contact_force_N"}
 
 _MATRIX_SCORE_PREFIXES = ("", "smooth_")
 """The per-test Combined Metric and concussion risk, from the exact and the smooth peaks."""
+
+
+def force_stroke_drop(batch, scenario) -> tuple[DropBatch, str]:
+    """The drop behind force_stroke.png and the head it uses, in words: the drop
+    scenario itself, or for the matrix the THIM A-P head (0.45 + 4.09 = 4.54 kg, the
+    mass the matrix's designs are sized for) at the matrix's speeds. The matrix's own
+    impacts are not a head on a wall: their force-stroke curve mixes in the rig."""
+    drop = (
+        batch
+        if isinstance(batch, DropBatch)
+        else DropBatch(THIM.anterior_posterior(), np.unique(np.asarray(batch.speed_m_s)))
+    )
+    head = drop.head
+    sizing = "" if isinstance(batch, DropBatch) else f", the {scenario.kind} design's sizing head"
+    if isinstance(head, THIM):
+        skull = float(head.skull_mass_kg)
+        side = {AP_SKULL_MASS_KG: "A-P ", LR_SKULL_MASS_KG: "L-R "}.get(skull, "")
+        return drop, (
+            f"THIM {side}head ({skull:g} + {float(head.brain_mass_kg):g} = {float(head.total_mass_kg):.3g} kg{sizing})"
+        )
+    return drop, f"rigid head ({float(head.total_mass_kg):.3g} kg{sizing})"

@@ -7,7 +7,7 @@ step (the batched while-loop masks the finished ones). Every force law is C1, so
 controller takes no kink-induced steps. The default tolerances (rtol 1e-7, atol 1e-10 on
 m, m/s, J) hold energy and momentum to ~1e-6 relative; tests tighten them to check the
 model itself. A scenario whose span depends on the solution (the drop, which stops when
-the head does) solves segments ending at events instead (:meth:`ImpactorSolver.solve_segment`).
+the head does) solves segments ending at events instead (:meth:`Tsit5Solver.solve_segment`).
 """
 
 from typing import ClassVar
@@ -27,7 +27,7 @@ EVENT_ROOT_FINDER = optx.Newton(rtol=1e-10, atol=1e-12)
 solver's own error, so an event's time carries no error of its own."""
 
 
-class ImpactorSolver(AbstractAdaptiveImpactSolver):
+class Tsit5Solver(AbstractAdaptiveImpactSolver):
     """Tsit5 with a PID controller: the output grid, tolerances, step budget and first
     step.
 
@@ -49,19 +49,19 @@ class ImpactorSolver(AbstractAdaptiveImpactSolver):
     max_steps: int = eqx.field(static=True, default=16384)
 
     def __check_init__(self):
-        require_positive("ImpactorSolver duration_s [s]", self.duration_s)
-        require_count("ImpactorSolver num_samples", self.num_samples)
-        require_nonnegative("ImpactorSolver first_sample_s [s]", self.first_sample_s)
+        require_positive("Tsit5Solver duration_s [s]", self.duration_s)
+        require_count("Tsit5Solver num_samples", self.num_samples)
+        require_nonnegative("Tsit5Solver first_sample_s [s]", self.first_sample_s)
         if self.first_sample_s > self.duration_s:
             raise InputError(
-                f"ImpactorSolver first_sample_s {self.first_sample_s!r} s is past duration_s {self.duration_s!r} s; "
+                f"Tsit5Solver first_sample_s {self.first_sample_s!r} s is past duration_s {self.duration_s!r} s; "
                 "sample inside the horizon"
             )
-        require_positive("ImpactorSolver rtol", self.rtol, "1e-7 is the default")
-        require_positive("ImpactorSolver atol", self.atol, "1e-10 is the default")
+        require_positive("Tsit5Solver rtol", self.rtol, "1e-7 is the default")
+        require_positive("Tsit5Solver atol", self.atol, "1e-10 is the default")
         if self.initial_step_s is not None:
-            require_positive("ImpactorSolver initial_step_s [s]", self.initial_step_s, "or None for diffrax's estimate")
-        require_count("ImpactorSolver max_steps", self.max_steps)
+            require_positive("Tsit5Solver initial_step_s [s]", self.initial_step_s, "or None for diffrax's estimate")
+        require_count("Tsit5Solver max_steps", self.max_steps)
 
     def sample_times_s(self) -> Float[Array, " t"]:
         return jnp.linspace(self.first_sample_s, self.duration_s, self.num_samples)

@@ -4,11 +4,11 @@
 import dataclasses
 
 from .._validate import InputError, require_choice
-from .adaptive import ImpactorSolver
+from .adaptive import Tsit5Solver
 from .base import AbstractImpactSolver
 from .exponential_dirk import ExponentialDIRKSolver
 
-SOLVERS = {cls.__name__: cls for cls in (ExponentialDIRKSolver, ImpactorSolver)}
+SOLVERS = {cls.__name__: cls for cls in (ExponentialDIRKSolver, Tsit5Solver)}
 """The final solver classes, by the ``name`` their records carry."""
 
 
