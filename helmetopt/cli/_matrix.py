@@ -74,7 +74,9 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
     if fitted is not None:
         label = fitted.label()
     with _progress.phase(
-        f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix", compiles="evaluate-matrix"
+        f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix",
+        # One program per pad law: a stamp per helmet, so that a helmet not compiled yet says so.
+        compiles=f"evaluate-matrix-{'design' if design is not None else fitted.technology if fitted else helmet}",
     ):
         if fitted is not None:
             values = {name: jnp.asarray(value) for name, value in fitted.values.items()}

@@ -176,10 +176,13 @@ class RobustSettings:
 @dataclasses.dataclass(frozen=True)
 class OutputSettings:
     """``checkpoint``: save and resume ``checkpoint.npz`` in the output directory;
-    ``plots``: write the PNG figures."""
+    ``plots``: write the PNG figures; ``compare_helmets``: report the conventional
+    helmets (foam, cone, air, beam) beside the design on the matrix (each compiles its
+    program on a machine's first run, about 35 s, then its scores are kept)."""
 
     checkpoint: bool = True
     plots: bool = True
+    compare_helmets: bool = True
 
 
 RESUMABLE_KEYS = ("adam_iterations", "lbfgs_iterations", "log_every", "checkpoint_every")
