@@ -110,7 +110,11 @@ def test_streaming_statistics_match_one_batch_with_padding():
         assert summary["metrics"][name]["sd"] == pytest.approx(joined.std(), rel=1e-9)
         assert summary["metrics"][name]["max"] == joined.max()
         width = summary["metrics"][name]["percentile_resolution"]
-        assert abs(summary["metrics"][name]["p50"] - np.median(joined)) <= 2 * width
+        # The histogram's p50 lies between the two middle order statistics, to a bin width
+        # each side (sparse metrics such as MPS95 over 60 impacts leave gaps between them).
+        ranked = np.sort(joined)
+        lower, upper = ranked[(ranked.size - 1) // 2], ranked[ranked.size // 2]
+        assert lower - 2 * width <= summary["metrics"][name]["p50"] <= upper + 2 * width, name
 
 
 @pytest.mark.slow
