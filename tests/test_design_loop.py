@@ -233,12 +233,14 @@ def test_a_batch_declares_the_metrics_it_evaluates(kind):
 def test_an_unknown_scenario_kind_is_refused_not_taken_for_the_drop_or_the_matrix():
     """The scenario registries (the batch, the sizing head) refuse a kind they do not
     build, as the config does, for callers that build a problem without the config."""
-    from types import SimpleNamespace
+    import dataclasses
 
     from helmetopt.optimize.problem import build_batch, design_head_mass_kg
+    from helmetopt.optimize.settings import StudySettings
 
-    sled = SimpleNamespace(kind="sled")
+    settings = StudySettings()
+    sled = dataclasses.replace(settings.scenario, kind="sled")  # settings built in Python, not by the config
     with pytest.raises(InputError, match="unknown \\[scenario\\] kind 'sled'; choose one of: drop, matrix"):
-        build_batch(SimpleNamespace(scenario=sled, robust=None))
+        build_batch(dataclasses.replace(settings, scenario=sled))
     with pytest.raises(InputError, match="unknown \\[scenario\\] kind 'sled'"):
         design_head_mass_kg(sled)
