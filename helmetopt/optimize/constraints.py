@@ -116,9 +116,7 @@ class DesignConstraints(eqx.Module):
         """The drop-certification constraints' names, one per limit of the protocol."""
         if self.certification is None:
             return []
-        limits = {"severity_index": self.certification.severity_index_limit}
-        limits["peak_linear_accel_g"] = self.certification.peak_accel_limit_g
-        return [f"drop_certification_{name}" for name, limit in limits.items() if limit is not None]
+        return [f"drop_certification_{name}" for name in self.certification.limits()]
 
     def layout(self, num_tests: int, num_regions: int, num_locations: int = 0) -> dict[str, slice]:
         """Constraint name -> its slice of :meth:`residuals` (``num_locations``: the
@@ -193,13 +191,11 @@ class DesignConstraints(eqx.Module):
         drops = certification_metrics(self.certification, design)
         names = location_names or tuple(f"location {i}" for i in range(design.num_locations))
         labels = self.certification.labels(names)
-        limits = {"severity_index": self.certification.severity_index_limit}
-        limits["peak_linear_accel_g"] = self.certification.peak_accel_limit_g
         rows = []
-        for name, ratio in self.certification.margins(drops).items():
+        for name, limit in self.certification.limits().items():
             values = np.asarray(getattr(drops, name))
             worst = int(np.argmax(values))
-            limit = float(limits[name])
+            limit = float(limit)
             row = _row(
                 f"drop_certification_{name}",
                 float(values[worst]),

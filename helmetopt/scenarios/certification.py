@@ -172,11 +172,11 @@ class DropCertification(eqx.Module):
         per_head = [certification_drops(head, pads, speeds) for head in self.heads]
         return jax.tree.map(lambda *leaves: jnp.concatenate(leaves), *per_head)
 
+    def limits(self) -> dict[str, Float[Array, ""]]:
+        """The metric each set limit bounds (a :class:`DropMetrics` field) -> the limit."""
+        limits = {"severity_index": self.severity_index_limit, "peak_linear_accel_g": self.peak_accel_limit_g}
+        return {name: limit for name, limit in limits.items() if limit is not None}
+
     def margins(self, metrics: DropMetrics) -> dict[str, Float[Array, " d"]]:
         """Limit name -> each drop's value over its limit (<= 1 passes)."""
-        ratios = {}
-        if self.severity_index_limit is not None:
-            ratios["severity_index"] = metrics.severity_index / self.severity_index_limit
-        if self.peak_accel_limit_g is not None:
-            ratios["peak_linear_accel_g"] = metrics.peak_linear_accel_g / self.peak_accel_limit_g
-        return ratios
+        return {name: getattr(metrics, name) / limit for name, limit in self.limits().items()}
