@@ -2,7 +2,6 @@
 and stroke (config reference: :mod:`helmetopt.io.config`)."""
 
 import dataclasses
-import sys
 from pathlib import Path
 
 import equinox as eqx
@@ -17,6 +16,7 @@ from ..optimize.batches import DropBatch, force_stroke_drop
 from ..optimize.study import SolverFailure, run_study
 from . import _progress, _report
 from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, on_interrupt, positive_float
+from ._matrix import warn_strain_extrapolation
 from ._report import TERM_LABELS, objective_term_label  # noqa: F401  (TERM_LABELS: the names, public here)
 
 
@@ -117,12 +117,14 @@ def run(args) -> int:
         "design_file": str(design_file),
         "output_dir": str(out),
     }
-    flagged = (payload.get("score_final") or {}).get("strain_out_of_distribution_tests", 0)
-    if flagged:
-        from ..metrics.strain import extrapolation_warning
-
-        z = max(payload["metrics_final"]["strain_max_abs_feature_z"])
-        print(extrapolation_warning(z, f"{flagged} NFL tests of the optimised design"), file=sys.stderr)
+    if payload.get("score_final"):  # the matrix: its NFL tests come first in the metrics
+        nfl = payload["training_set"]["nfl_tests"]
+        strain = {
+            "strain_out_of_distribution_tests": payload["score_final"]["strain_out_of_distribution_tests"],
+            "strain_max_abs_feature_z": max(payload["metrics_final"]["strain_max_abs_feature_z"][:nfl]),
+            "num_tests": nfl,
+        }
+        warn_strain_extrapolation(strain, "the optimised design")
     if config.scenario.kind == "matrix":
         payload |= _protocols(problem, result, config, matrix_file)
     emit(payload, args.json, _render)
