@@ -1,0 +1,407 @@
+"""The NFL linear impactor in three dimensions (docs/model.md section 16).
+
+Bodies (world frame: the rig's, ``x`` along the ram's travel and the table; the head's
+own axes x forward, y left, z up):
+
+- the ram, a point mass on its line ``u`` (its rail takes every other load);
+- the helmet shell, a rigid body (:class:`~helmetopt.models.rigid_body.RigidBody`);
+- the head: THIM's skull and brain masses, each translating in 3-D, and the head's
+  rotation (orientation, body-frame angular velocity, the head's inertia tensor about
+  its CG). Points struck through the liner or the facemask ride on the skull
+  (``x_s + R r``), the occipital condyles on the brain, the head's bulk
+  (``x_b + R r_oc``), the planar model's split in 3-D. THIM's coupling (k1, c1, c2) acts
+  on the brain's offset from the skull in head axes, the same in every direction
+  (its 3-D generalisation, ASSUMED isotropic);
+- the carriage, a rigid body that slides along ``u`` on the table (the rail holds the
+  rest; every direction free in a free-flight check).
+
+Joints and contacts: the ram's cap and the shell meet through the ram-cap law on a
+shell-fixed contact sphere tangent to the ram face at the struck point (the contact
+follows the shell as it turns); the facemask path is the same law from the ram face to a
+head-fixed sphere; the liner's elements join head and shell
+(:class:`~helmetopt.models.liner.LinerElements`); the neck
+(:class:`~helmetopt.models.neck3d.OccipitalJoint`) joins the head at the OC to the
+carriage. Every two-point law is written in one body's axes and that body takes the
+pair's couple (:func:`~helmetopt.models.rigid_body.pair_couple_N_m`), so linear and
+angular momentum are conserved by the internal forces and the laws' powers close the
+energy balance. Gravity is left out, as in the planar model.
+
+The model meets the solver contract's adaptive part (``vector_field`` and
+``energy_accumulators``; its ``contact_*`` methods give the ram cap's, the facemask's
+and every liner element's stroke, rate and normal force for observation): it is
+integrated by :class:`~helmetopt.solvers.Tsit5Solver`, not by the fixed-step solver,
+whose matrices assume dynamics linear in the state.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from ..models.fields import parameter
+from ..models.head import THIM
+from ..models.liner import LinerElements
+from ..models.lossy_spring import LossySpring
+from ..models.neck3d import OccipitalJoint
+from ..models.rigid_body import (
+    RigidBody,
+    RigidBodyState,
+    RotationState,
+    TranslationState,
+    at_rest,
+    pair_couple_N_m,
+    point_position_m,
+    point_velocity_m_s,
+    quaternion_conjugate,
+    quaternion_product,
+    rotation_matrix,
+    rotation_rate,
+    rotational_energy_J,
+    spin_momentum,
+    translation_rate,
+)
+
+
+class Impactor3DState(eqx.Module):
+    """ODE state: the ram along its line [m, m/s], THIM's skull and brain, THIM's
+    Maxwell node (offset from the skull in head axes [m]), the head's rotation, the
+    shell and the carriage, and running energies [J]."""
+
+    ram_position_m: Float[Array, ""]
+    ram_velocity_m_s: Float[Array, ""]
+    skull: TranslationState
+    brain: TranslationState
+    maxwell_node_m: Float[Array, " 3"]
+    head_rotation: RotationState
+    shell: RigidBodyState
+    carriage: RigidBodyState
+    contact_work_J: Float[Array, ""]
+    neck_dissipated_J: Float[Array, ""]
+    brain_dissipated_J: Float[Array, ""]
+
+
+class ImpactGeometry(eqx.Module):
+    """Where and how the ram strikes: its travel ``direction`` in head axes (unit), the
+    struck point on the shell's outer surface [m] from the head CG (head axes), the
+    contact sphere's radius [m] and the head's mounted orientation (quaternion, head
+    axes to world, mapping ``direction`` to world x)."""
+
+    direction: Float[Array, " 3"] = parameter()
+    strike_point_m: Float[Array, " 3"] = parameter()
+    contact_radius_m: Float[Array, ""] = parameter()
+    mount_orientation: Float[Array, " 4"] = parameter()
+
+
+class Impactor3D(eqx.Module):
+    """One impact in 3-D (module docstring). ``head`` gives THIM's masses and coupling,
+    ``head_inertia_kg_m2`` the head's inertia tensor about its CG (head axes);
+    ``oc_point_m`` the OC from the head CG (head axes); ``shell_cg_m`` the shell's CG
+    from the head CG at fit (head axes; the shell's axes are the head's at fit);
+    ``carriage_free_translation`` (3, world) and ``carriage_free_rotation`` (0 or 1)
+    say which of the carriage's motions its rail allows."""
+
+    ram_mass_kg: Float[Array, ""] = parameter()
+    head: THIM
+    head_inertia_kg_m2: Float[Array, "3 3"] = parameter()
+    oc_point_m: Float[Array, " 3"] = parameter()
+    neck: OccipitalJoint
+    shell: RigidBody
+    shell_cg_m: Float[Array, " 3"] = parameter()
+    liner: LinerElements
+    carriage: RigidBody
+    ram_cap: LossySpring
+    facemask: LossySpring
+    facemask_fraction: Float[Array, ""] = parameter()
+    geometry: ImpactGeometry
+    carriage_free_translation: Float[Array, " 3"] = parameter((1.0, 0.0, 0.0))
+    carriage_free_rotation: Float[Array, ""] = parameter(0.0)
+
+    # --- geometry at fit (head axes) -------------------------------------------------
+    @property
+    def _ram_axis(self) -> Float[Array, " 3"]:
+        return jnp.asarray([1.0, 0.0, 0.0])
+
+    def _shell_contact_centre_body_m(self):
+        g = self.geometry
+        return g.strike_point_m + g.contact_radius_m * g.direction - self.shell_cg_m
+
+    def _head_contact_centre_body_m(self):
+        g = self.geometry
+        return g.strike_point_m + g.contact_radius_m * g.direction
+
+    def initial_state(self, speed_m_s: ArrayLike, ram_gap_m: ArrayLike = 0.0) -> Impactor3DState:
+        """At rest at first contact, the ram at ``speed_m_s`` [m/s] along world x,
+        ``ram_gap_m`` [m] short of the shell (0: touching)."""
+        speed = jnp.asarray(speed_m_s, dtype=float)
+        q0 = self.geometry.mount_orientation
+        r0 = rotation_matrix(q0)
+        zero3, zero = jnp.zeros(3), jnp.zeros_like(speed)
+        return Impactor3DState(
+            ram_position_m=zero - jnp.asarray(ram_gap_m, dtype=float),
+            ram_velocity_m_s=speed,
+            skull=TranslationState(zero3, zero3),
+            brain=TranslationState(zero3, zero3),
+            maxwell_node_m=zero3,
+            head_rotation=RotationState(q0, zero3),
+            shell=at_rest(r0 @ self.shell_cg_m, q0),
+            carriage=at_rest(r0 @ self.oc_point_m),
+            contact_work_J=zero,
+            neck_dissipated_J=zero,
+            brain_dissipated_J=zero,
+        )
+
+    # --- the laws --------------------------------------------------------------------
+    def _ram_contacts(self, y: Impactor3DState):
+        """Strokes [m], rates [m/s] of the ram cap (ram face vs shell sphere) and the
+        facemask path (ram face vs head sphere)."""
+        u = self._ram_axis
+        g = self.geometry
+        face = u @ (rotation_matrix(g.mount_orientation) @ g.strike_point_m) + y.ram_position_m
+        shell_centre = point_position_m(y.shell.translation, y.shell.rotation, self._shell_contact_centre_body_m())
+        shell_rate = point_velocity_m_s(y.shell.translation, y.shell.rotation, self._shell_contact_centre_body_m())
+        head_centre = point_position_m(y.skull, y.head_rotation, self._head_contact_centre_body_m())
+        head_rate = point_velocity_m_s(y.skull, y.head_rotation, self._head_contact_centre_body_m())
+        rho = g.contact_radius_m
+        strokes = jnp.stack([face - (u @ shell_centre - rho), face - (u @ head_centre - rho)])
+        rates = jnp.stack([y.ram_velocity_m_s - u @ shell_rate, y.ram_velocity_m_s - u @ head_rate])
+        return strokes, rates
+
+    def _liner_kinematics(self, y: Impactor3DState):
+        """Per element: head point minus shell point (world) and, in shell axes, that
+        deflection and its rate."""
+        liner = self.liner
+        shell_points = liner.head_points_m - self.shell_cg_m
+        rot_s = rotation_matrix(y.shell.rotation.orientation)
+
+        def one(head_point, shell_point):
+            p_h = point_position_m(y.skull, y.head_rotation, head_point)
+            v_h = point_velocity_m_s(y.skull, y.head_rotation, head_point)
+            p_s = point_position_m(y.shell.translation, y.shell.rotation, shell_point)
+            v_s = point_velocity_m_s(y.shell.translation, y.shell.rotation, shell_point)
+            d_world = p_h - p_s
+            omega_world = rot_s @ y.shell.rotation.angular_velocity_rad_s
+            rate = rot_s.T @ (v_h - v_s - jnp.cross(omega_world, d_world))
+            return d_world, rot_s.T @ d_world, rate
+
+        return jax.vmap(one)(liner.head_points_m, shell_points)
+
+    def _thim(self, y: Impactor3DState):
+        """Brain offset (world), its head-axes offset and rate, and the coupling's force
+        on the brain in head axes."""
+        rot_h = rotation_matrix(y.head_rotation.orientation)
+        offset_world = y.brain.position_m - y.skull.position_m
+        offset = rot_h.T @ offset_world
+        rate = rot_h.T @ (y.brain.velocity_m_s - y.skull.velocity_m_s) - jnp.cross(
+            y.head_rotation.angular_velocity_rad_s, offset
+        )
+        force = -self.head.k1_N_m * y.maxwell_node_m - self.head.c2_N_s_m * rate
+        return offset_world, offset, rate, force
+
+    def _base_orientation(self, y: Impactor3DState):
+        return quaternion_product(y.carriage.rotation.orientation, self.geometry.mount_orientation)
+
+    def _neck(self, y: Impactor3DState):
+        """The OC spring's deflection (world), its base-axes deflection and rate; the
+        relative rotation and its head-axes angular velocity."""
+        q_base = self._base_orientation(y)
+        rot_b = rotation_matrix(q_base)
+        p_oc = point_position_m(y.brain, y.head_rotation, self.oc_point_m)
+        v_oc = point_velocity_m_s(y.brain, y.head_rotation, self.oc_point_m)
+        anchor, anchor_rate = y.carriage.translation.position_m, y.carriage.translation.velocity_m_s
+        d_world = p_oc - anchor
+        omega_c_world = rotation_matrix(y.carriage.rotation.orientation) @ y.carriage.rotation.angular_velocity_rad_s
+        rate = rot_b.T @ (v_oc - anchor_rate - jnp.cross(omega_c_world, d_world))
+        relative = quaternion_product(quaternion_conjugate(q_base), y.head_rotation.orientation)
+        omega_base_in_head = rotation_matrix(relative).T @ (rot_b.T @ omega_c_world)
+        omega_rel = y.head_rotation.angular_velocity_rad_s - omega_base_in_head
+        return d_world, rot_b.T @ d_world, rate, relative, omega_rel, rot_b
+
+    def _loads(self, y: Impactor3DState) -> dict:
+        """Every force and torque on every body, and every power (one pass)."""
+        u = self._ram_axis
+        f = self.facemask_fraction
+        rot_h = rotation_matrix(y.head_rotation.orientation)
+        rot_s = rotation_matrix(y.shell.rotation.orientation)
+
+        # Ram cap and facemask path, along the ram's line.
+        strokes, rates = self._ram_contacts(y)
+        cap = (1.0 - f) * self.ram_cap.force_N(strokes[0], rates[0])
+        mask = f * self.facemask.force_N(strokes[1], rates[1])
+        ram_force = -(cap + mask)
+        shell_force = cap * u
+        shell_torque = jnp.cross(rot_s @ self._shell_contact_centre_body_m(), cap * u)
+        skull_force = mask * u
+        head_torque = jnp.cross(rot_h @ self._head_contact_centre_body_m(), mask * u)
+        contact_power = cap * rates[0] + mask * rates[1]
+
+        # Liner.
+        d_world, d_shell, d_rate = self._liner_kinematics(y)
+        f_shell_axes, liner_power, liner_strokes, liner_normal = self.liner.forces(d_shell, d_rate)
+        f_world = f_shell_axes @ rot_s.T
+        head_arms = self.liner.head_points_m @ rot_h.T
+        shell_arms = (self.liner.head_points_m - self.shell_cg_m) @ rot_s.T
+        skull_force = skull_force + jnp.sum(f_world, axis=0)
+        head_torque = head_torque + jnp.sum(jnp.cross(head_arms, f_world), axis=0)
+        shell_force = shell_force - jnp.sum(f_world, axis=0)
+        shell_torque = shell_torque + jnp.sum(
+            jnp.cross(shell_arms, -f_world) + jax.vmap(pair_couple_N_m)(d_world, f_world), axis=0
+        )
+        contact_power = contact_power + jnp.sum(liner_power)
+
+        # THIM between skull and brain (law in head axes: the head takes the couple).
+        offset_world, _, thim_rate, thim_force = self._thim(y)
+        brain_force_world = rot_h @ thim_force
+        skull_force = skull_force - brain_force_world
+        head_torque = head_torque + pair_couple_N_m(offset_world, brain_force_world)
+        head = self.head
+        brain_power = head.k1_N_m**2 * (y.maxwell_node_m @ y.maxwell_node_m) / head.c1_N_s_m + head.c2_N_s_m * (
+            thim_rate @ thim_rate
+        )
+        node_rate = thim_rate - (head.k1_N_m / head.c1_N_s_m) * y.maxwell_node_m
+
+        # Neck: OC spring (law in base axes: the carriage takes the couple) and bending.
+        n_world, n_base, n_rate, relative, omega_rel, rot_b = self._neck(y)
+        neck_force = -(rot_b @ self.neck.translational_force_N(n_base, n_rate))
+        bending_torque, angles, angle_rates = self.neck.bending_torque_N_m(relative, omega_rel)
+        bending_world = rot_h @ bending_torque
+        head_torque = head_torque + jnp.cross(rot_h @ self.oc_point_m, neck_force) + bending_world
+        carriage_force = -neck_force
+        carriage_torque = pair_couple_N_m(n_world, neck_force) - bending_world
+        neck_power = n_rate @ (self.neck.translational_damping_N_s_m * n_rate) + self.neck.bending_dissipation_W(
+            angles, angle_rates
+        )
+        return {
+            "ram_force_N": ram_force,
+            "skull_force_N": skull_force,
+            "brain_force_N": brain_force_world + neck_force,
+            "head_torque_N_m": head_torque,
+            "shell_force_N": shell_force,
+            "shell_torque_N_m": shell_torque,
+            "carriage_force_N": carriage_force,
+            "carriage_torque_N_m": carriage_torque,
+            "node_rate_m_s": node_rate,
+            "contact_power_W": contact_power,
+            "neck_power_W": neck_power,
+            "brain_power_W": brain_power,
+            "cap_force_N": cap,
+            "mask_force_N": mask,
+            "liner_strokes_m": liner_strokes,
+            "liner_normal_N": liner_normal,
+            "neck_angles_rad": angles,
+        }
+
+    def rate(self, y: Impactor3DState, loads: dict) -> Impactor3DState:
+        """Time derivative under the loads of :meth:`_loads`."""
+        head = self.head
+        rot_h = rotation_matrix(y.head_rotation.orientation)
+        carriage = self.carriage.rate(y.carriage, loads["carriage_force_N"], loads["carriage_torque_N_m"])
+        carriage = RigidBodyState(
+            TranslationState(
+                carriage.translation.position_m, self.carriage_free_translation * carriage.translation.velocity_m_s
+            ),
+            RotationState(
+                carriage.rotation.orientation, self.carriage_free_rotation * carriage.rotation.angular_velocity_rad_s
+            ),
+        )
+        return Impactor3DState(
+            ram_position_m=y.ram_velocity_m_s,
+            ram_velocity_m_s=loads["ram_force_N"] / self.ram_mass_kg,
+            skull=translation_rate(head.skull_mass_kg, y.skull, loads["skull_force_N"]),
+            brain=translation_rate(head.brain_mass_kg, y.brain, loads["brain_force_N"]),
+            maxwell_node_m=loads["node_rate_m_s"],
+            head_rotation=rotation_rate(self.head_inertia_kg_m2, y.head_rotation, rot_h.T @ loads["head_torque_N_m"]),
+            shell=self.shell.rate(y.shell, loads["shell_force_N"], loads["shell_torque_N_m"]),
+            carriage=carriage,
+            contact_work_J=loads["contact_power_W"],
+            neck_dissipated_J=loads["neck_power_W"],
+            brain_dissipated_J=loads["brain_power_W"],
+        )
+
+    def vector_field(self, t, y: Impactor3DState, args) -> Impactor3DState:
+        """Time derivative of the state."""
+        return self.rate(y, self._loads(y))
+
+    def energy_accumulators(self, y: Impactor3DState) -> tuple:
+        return y.contact_work_J, y.neck_dissipated_J, y.brain_dissipated_J
+
+    # --- the solver contract's observation part ----------------------------------------
+    def contact_strokes_m(self, y: Impactor3DState) -> Float[Array, " k"]:
+        """Ram cap, facemask path, then every liner element's stroke [m]."""
+        strokes, _ = self._ram_contacts(y)
+        _, d_shell, _ = self._liner_kinematics(y)
+        return jnp.concatenate([strokes, jnp.sum(self.liner.normals * d_shell, axis=-1)])
+
+    def contact_rates_m_s(self, y: Impactor3DState) -> Float[Array, " k"]:
+        """Rates [m/s] of :meth:`contact_strokes_m`."""
+        _, rates = self._ram_contacts(y)
+        _, _, d_rate = self._liner_kinematics(y)
+        return jnp.concatenate([rates, jnp.sum(self.liner.normals * d_rate, axis=-1)])
+
+    def contact_forces_N(self, strokes_m: Float[Array, " k"], rates_m_s: Float[Array, " k"]) -> Float[Array, " k"]:
+        """Normal forces [N] of :meth:`contact_strokes_m`'s contacts, each of its own
+        stroke and rate (the liner's shear is not among them)."""
+        f = self.facemask_fraction
+        cap = (1.0 - f) * self.ram_cap.force_N(strokes_m[0], rates_m_s[0])
+        mask = f * self.facemask.force_N(strokes_m[1], rates_m_s[1])
+        n = self.liner.num_elements
+        zero = jnp.zeros((n, 3))
+        deflection = zero.at[:].set(strokes_m[2:, None] * self.liner.normals)
+        rate = zero.at[:].set(rates_m_s[2:, None] * self.liner.normals)
+        _, _, _, normal = self.liner.forces(deflection, rate)
+        return jnp.concatenate([jnp.stack([cap, mask]), normal])
+
+    # --- outputs ---------------------------------------------------------------------
+    def head_kinematics_head_axes(self, y: Impactor3DState):
+        """Head-CG linear acceleration [m/s^2], angular velocity [rad/s] and angular
+        acceleration [rad/s^2], in head axes (x forward, y left, z up)."""
+        loads = self._loads(y)
+        rot_h = rotation_matrix(y.head_rotation.orientation)
+        accel = (loads["skull_force_N"] + loads["brain_force_N"]) / self.head.total_mass_kg
+        rotation = rotation_rate(self.head_inertia_kg_m2, y.head_rotation, rot_h.T @ loads["head_torque_N_m"])
+        return rot_h.T @ accel, y.head_rotation.angular_velocity_rad_s, rotation.angular_velocity_rad_s
+
+    # --- conserved quantities ----------------------------------------------------------
+    def _translations(self, y: Impactor3DState):
+        head = self.head
+        return (
+            (head.skull_mass_kg, y.skull),
+            (head.brain_mass_kg, y.brain),
+            (self.shell.mass_kg, y.shell.translation),
+            (self.carriage.mass_kg, y.carriage.translation),
+        )
+
+    def momentum_kg_m_s(self, y: Impactor3DState) -> Float[Array, " 3"]:
+        """Linear momentum [kg m/s], the ram's along its line included."""
+        total = sum(m * t.velocity_m_s for m, t in self._translations(y))
+        return total + self.ram_mass_kg * y.ram_velocity_m_s * self._ram_axis
+
+    def angular_momentum_kg_m2_s(self, y: Impactor3DState) -> Float[Array, " 3"]:
+        """Angular momentum about the world origin [kg m^2/s], without the ram (on its
+        rail, the ram takes moments from the rail, which a free-flight check leaves out
+        by keeping it clear of the shell)."""
+        total = sum(m * jnp.cross(t.position_m, t.velocity_m_s) for m, t in self._translations(y))
+        return (
+            total
+            + spin_momentum(self.head_inertia_kg_m2, y.head_rotation)
+            + spin_momentum(self.shell.inertia_kg_m2, y.shell.rotation)
+            + spin_momentum(self.carriage.inertia_kg_m2, y.carriage.rotation)
+        )
+
+    def mechanical_energy_J(self, y: Impactor3DState) -> Float[Array, ""]:
+        """Kinetic energy of every body plus the energy stored in THIM's spring and the
+        neck [J]. With the contact work and the neck's and brain's dissipation it stays
+        at its initial value."""
+        kinetic = sum(0.5 * m * t.velocity_m_s @ t.velocity_m_s for m, t in self._translations(y))
+        kinetic = kinetic + 0.5 * self.ram_mass_kg * y.ram_velocity_m_s**2
+        kinetic = kinetic + rotational_energy_J(self.head_inertia_kg_m2, y.head_rotation)
+        kinetic = kinetic + rotational_energy_J(self.shell.inertia_kg_m2, y.shell.rotation)
+        kinetic = kinetic + rotational_energy_J(self.carriage.inertia_kg_m2, y.carriage.rotation)
+        _, n_base, _, relative, _, _ = self._neck(y)
+        neck = 0.5 * n_base @ (self.neck.translational_stiffness_N_m * n_base)
+        neck = neck + self.neck.bending_energy_J(self.neck.bending_rad(relative))
+        thim = 0.5 * self.head.k1_N_m * y.maxwell_node_m @ y.maxwell_node_m
+        return kinetic + neck + thim
+
+    def energy_balance_J(self, y: Impactor3DState) -> Float[Array, ""]:
+        """Mechanical energy plus contact work and dissipation [J]: constant in time."""
+        return self.mechanical_energy_J(y) + y.contact_work_J + y.neck_dissipated_J + y.brain_dissipated_J

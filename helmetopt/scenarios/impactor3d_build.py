@@ -1,0 +1,238 @@
+"""Building 3-D impacts: the NFL tests, and the planar model's reduction (docs/model.md section 16).
+
+Values and provenance: ``helmetopt/data/nfl_impactor3d.toml`` (bodies, liner, strike
+geometry), ``helmetopt/data/nfl_test_matrix.toml`` (speeds, strokes, eccentricities,
+facemask shares, the ram and the shell and facemask laws) and
+``helmetopt/data/hybrid3_neck.toml`` (the neck).
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ..constants import AP_SKULL_MASS_KG, BRAIN_MASS_KG, HYBRID_III_HEAD_MASS_KG, LR_SKULL_MASS_KG
+from ..data_files import read_toml
+from ..models.head import THIM
+from ..models.liner import LinerElements, ellipsoid_points
+from ..models.neck import NeckBendingLaw
+from ..models.neck3d import OccipitalJoint
+from ..models.pads.base import AbstractPad
+from ..models.pads.fluid import FluidDamper
+from ..models.rigid_body import RigidBody, quaternion_from_matrix
+from .helmets import HELMET_MASS_KG, single_pad
+from .impactor3d import ImpactGeometry, Impactor3D
+from .matrix import TestMatrix
+
+DATA_FILE = "nfl_impactor3d.toml"
+
+
+def load_impactor3d_data(path=None) -> dict:
+    """The 3-D impactor's data tables (default: the built-in file)."""
+    return read_toml(path, DATA_FILE, "3-D impactor file", "omit it to use the built-in one")
+
+
+def mount_orientation(direction: np.ndarray) -> Float[Array, " 4"]:
+    """The head's orientation on the rig (head axes to world) that sends the ram's
+    travel ``direction`` (head axes) to world x, keeping the head's up axis as near
+    world up as that allows (ASSUMED: no roll about the impact line)."""
+    d = np.asarray(direction, dtype=float)
+    d = d / np.linalg.norm(d)
+    up = np.array([0.0, 0.0, 1.0]) - d[2] * d
+    if np.linalg.norm(up) < 1e-9:  # a vertical impact: keep the head's x in the plane
+        up = np.array([1.0, 0.0, 0.0]) - d[0] * d
+    up = up / np.linalg.norm(up)
+    side = np.cross(up, d)
+    return quaternion_from_matrix(np.stack([d, side, up]))
+
+
+def strike_point(
+    direction: np.ndarray, line_point_m: np.ndarray, semi_axes_m: np.ndarray, centre_m: np.ndarray
+) -> np.ndarray:
+    """Where the line through ``line_point_m`` along ``direction`` (head axes) enters the
+    ellipsoid (semi-axes, centre [m] from the head CG): the struck point [m]."""
+    d = np.asarray(direction, float) / np.linalg.norm(direction)
+    p = np.asarray(line_point_m, float) - np.asarray(centre_m, float)
+    a = np.asarray(semi_axes_m, float)
+    qa, qb, qc = np.sum((d / a) ** 2), 2 * np.sum(d * p / a**2), np.sum((p / a) ** 2) - 1.0
+    disc = qb * qb - 4 * qa * qc
+    if disc <= 0:
+        raise ValueError(f"impact line {line_point_m} along {direction} misses the shell")
+    return np.asarray(centre_m, float) + p + d * (-qb - np.sqrt(disc)) / (2 * qa)
+
+
+def ram_direction(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
+    """Ram travel in head axes: azimuth as the planar table (0 strikes the front moving
+    rearward, 90 the left side), elevation the travel's angle above the head's
+    horizontal plane (> 0: upwards)."""
+    a, e = np.radians(azimuth_deg), np.radians(elevation_deg)
+    return np.array([-np.cos(a) * np.cos(e), -np.sin(a) * np.cos(e), np.sin(e)])
+
+
+def _law(table) -> NeckBendingLaw:
+    return NeckBendingLaw(**{key: float(value) for key, value in table.items()})
+
+
+def occipital_joint(matrix: TestMatrix, data: dict) -> OccipitalJoint:
+    neck = data["neck"]
+    return OccipitalJoint(
+        matrix.head_neck, _law(neck["torsion"]), neck["axial_stiffness_N_m"], neck["axial_damping_N_s_m"]
+    )
+
+
+def head_inertia(data: dict) -> np.ndarray:
+    return np.asarray(data["head"]["inertia_kg_m2"], dtype=float)
+
+
+def _thim(direction: np.ndarray) -> THIM:
+    lateral = float(direction[1] ** 2 / max(1e-12, 1.0 - direction[2] ** 2))
+    return THIM((1.0 - lateral) * AP_SKULL_MASS_KG + lateral * LR_SKULL_MASS_KG, BRAIN_MASS_KG)
+
+
+def planar_reduction(matrix: TestMatrix, index: int, pad: AbstractPad, data: dict | None = None) -> Impactor3D:
+    """The 3-D model set up as the planar model of test ``index`` (a location in the
+    mid-sagittal plane): the planar struck-shell mass as the shell body, its CG, the
+    ram contact and one liner element (``pad``, no shear) on the impact line, the OC
+    ``L`` straight below the CG, the head's pitch inertia the planar one. What remains
+    different is the physics the planar model leaves out: large rotations and the
+    motion out of the line (second order here)."""
+    data = load_impactor3d_data() if data is None else data
+    azimuth = float(np.degrees(matrix.impact_azimuth_rad[index]))
+    direction = ram_direction(azimuth, 0.0)
+    if abs(direction[1]) > 1e-9:
+        raise ValueError("the planar reduction needs an impact in the mid-sagittal plane")
+    e = float(matrix.eccentricity_m[index])
+    hn = matrix.head_neck
+    inertia = head_inertia(data).copy()
+    inertia[1, 1] = float(hn.head_inertia_kg_m2)
+    # Shell CG, struck point and liner element at the impact line's foot below the CG,
+    # where the planar model's lever e is exact at every angle to first order.
+    point = np.array([0.0, 0.0, -e])
+    element = point
+    liner = LinerElements(
+        head_points_m=element[None, :],
+        normals=-direction[None, :],
+        pads=jax.tree.map(lambda leaf: jnp.asarray(leaf)[None] if eqx.is_array(leaf) else leaf, pad),
+        shear_stiffness_N_m=0.0,
+        shear_damping_N_s_m=0.0,
+    )
+    return Impactor3D(
+        ram_mass_kg=matrix.rig.ram_mass_kg,
+        head=_thim(direction),
+        head_inertia_kg_m2=inertia,
+        oc_point_m=np.array([0.0, 0.0, -float(hn.oc_below_cg_m)]),
+        neck=occipital_joint(matrix, data),
+        shell=RigidBody(matrix.rig.shell_mass_kg, np.eye(3) * 1e-3),
+        shell_cg_m=point,
+        liner=liner,
+        carriage=RigidBody(matrix.rig.carriage_mass_kg, np.eye(3)),
+        ram_cap=matrix.shell,
+        facemask=matrix.facemask,
+        facemask_fraction=matrix.facemask_fraction[index],
+        geometry=ImpactGeometry(direction, point, 0.1, mount_orientation(direction)),
+    )
+
+
+def liner_layout(data: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Element points [m] from the head CG and outward normals (head axes) on the head
+    ellipsoid, from the data file's (azimuth, elevation) list."""
+    liner = data["liner"]
+    angles = np.radians(np.asarray(liner["element_azimuth_elevation_deg"], dtype=float))
+    az, el = angles[:, 0], angles[:, 1]
+    rays = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
+    points, normals = ellipsoid_points(
+        jnp.asarray(data["head"]["surface_semi_axes_m"], dtype=float),
+        jnp.asarray(data["head"]["surface_centre_m"], dtype=float),
+        jnp.asarray(rays),
+    )
+    return np.asarray(points), np.asarray(normals)
+
+
+def location_directions(matrix: TestMatrix, data: dict) -> np.ndarray:
+    """Ram travel per location (head axes), from the planar azimuth and the 3-D
+    table's elevation."""
+    rows = {row["name"]: row for row in data["location"]}
+    azimuths = np.degrees(np.asarray(matrix.impact_azimuth_rad))
+    per_location = {}
+    for i, name in enumerate(matrix.location_names):
+        first = int(np.flatnonzero(np.asarray(matrix.location_index) == i)[0])
+        per_location[name] = ram_direction(azimuths[first], float(rows[name]["elevation_deg"]))
+    return np.stack([per_location[name] for name in matrix.location_names])
+
+
+def element_strokes(matrix: TestMatrix, data: dict) -> np.ndarray:
+    """Each element's stroke [m]: that of the location struck nearest to it (the
+    location whose ram travel points most nearly into the element), so a location's
+    stroke carries over to the elements of its region."""
+    _, normals = liner_layout(data)
+    directions = location_directions(matrix, data)
+    nearest = np.argmax(normals @ (-directions).T, axis=1)
+    first = [int(np.flatnonzero(np.asarray(matrix.location_index) == i)[0]) for i in range(len(directions))]
+    return np.asarray(matrix.max_stroke_m)[np.asarray(first)][nearest]
+
+
+def element_pads(helmet: str, matrix: TestMatrix, data: dict) -> AbstractPad:
+    """The liner's normal laws for ``helmet``: each conventional pad over the element's
+    area at its stroke; for the liquid helmet, each element the paper's constant-force
+    damper designed for the head mass's share ``A_e / A_engaged`` (the planar model's
+    engaged area), so that the elements under one strike together make the planar
+    closed-form damper."""
+    area = float(data["liner"]["element_area_m2"])
+    strokes = jnp.asarray(element_strokes(matrix, data))
+    if helmet == "liquid":
+        design_mass = HYBRID_III_HEAD_MASS_KG * area / float(matrix.engaged_area_m2)
+        return jax.vmap(lambda d: FluidDamper.constant_force(design_mass, d))(strokes)
+    return jax.vmap(lambda d: single_pad(helmet, area, d))(strokes)
+
+
+def shell_body(helmet: str, data: dict) -> tuple[RigidBody, np.ndarray]:
+    """The helmet as a rigid body (mass from the paper's table) and its CG [m] from the
+    head CG (head axes)."""
+    shell = data["shell"]
+    head_mass = HYBRID_III_HEAD_MASS_KG
+    mass = HELMET_MASS_KG[helmet]
+    # Funk et al. 2018: the helmeted head's CG lies this far from the bare head's, so
+    # the helmet's own CG lies (M + m) / m times as far.
+    cg = np.asarray(shell["helmeted_cg_shift_m"], dtype=float) * (head_mass + mass) / mass
+    about_head_cg = float(shell["inertia_ratio_minus_one"]) * head_inertia(data)
+    inertia = about_head_cg - mass * (np.dot(cg, cg) * np.eye(3) - np.outer(cg, cg))
+    return RigidBody(mass, inertia), cg
+
+
+def impactor3d_for_test(matrix: TestMatrix, index: int, helmet: str, data: dict | None = None) -> Impactor3D:
+    """Test ``index`` (location-major, as the planar matrix) with ``helmet``'s liner."""
+    data = load_impactor3d_data() if data is None else data
+    location = int(matrix.location_index[index])
+    direction = location_directions(matrix, data)[location]
+    row = {r["name"]: r for r in data["location"]}[matrix.location_names[location]]
+    outer = np.asarray(data["head"]["surface_semi_axes_m"], float) + float(data["shell"]["liner_and_shell_m"])
+    offset = float(matrix.eccentricity_m[index]) * np.asarray(row["offset_direction"], float)
+    point = strike_point(direction, offset, outer, np.asarray(data["head"]["surface_centre_m"], float))
+    points, normals = liner_layout(data)
+    shell, cg = shell_body(helmet, data)
+    hn = matrix.head_neck
+    liner = data["liner"]
+    return Impactor3D(
+        ram_mass_kg=matrix.rig.ram_mass_kg,
+        head=_thim(direction),
+        head_inertia_kg_m2=head_inertia(data),
+        oc_point_m=np.array([-float(hn.oc_behind_cg_m), 0.0, -float(hn.oc_below_cg_m)]),
+        neck=occipital_joint(matrix, data),
+        shell=shell,
+        shell_cg_m=cg,
+        liner=LinerElements(
+            points,
+            normals,
+            element_pads(helmet, matrix, data),
+            liner["shear_stiffness_N_m"],
+            liner["shear_damping_N_s_m"],
+        ),
+        carriage=RigidBody(matrix.rig.carriage_mass_kg, np.asarray(data["carriage"]["inertia_kg_m2"], float)),
+        ram_cap=matrix.shell,
+        facemask=matrix.facemask,
+        facemask_fraction=matrix.facemask_fraction[index],
+        geometry=ImpactGeometry(
+            direction, point, float(data["shell"]["contact_radius_m"]), mount_orientation(direction)
+        ),
+    )
