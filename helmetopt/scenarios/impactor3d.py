@@ -113,8 +113,8 @@ class Impactor3D(eqx.Module):
     facemask: LossySpring
     facemask_fraction: Float[Array, ""] = parameter()
     geometry: ImpactGeometry
-    carriage_free_translation: Float[Array, " 3"] = parameter((1.0, 0.0, 0.0))
-    carriage_free_rotation: Float[Array, ""] = parameter(0.0)
+    carriage_free_translation: Float[Array, " 3"] = parameter()
+    carriage_free_rotation: Float[Array, ""] = parameter()
 
     # --- geometry at fit (head axes) -------------------------------------------------
     @property

@@ -26,6 +26,8 @@ from .impactor3d import ImpactGeometry, Impactor3D
 from .matrix import TestMatrix
 
 DATA_FILE = "nfl_impactor3d.toml"
+ON_THE_RAIL = {"carriage_free_translation": np.array([1.0, 0.0, 0.0]), "carriage_free_rotation": 0.0}
+"""The table's rail: the carriage slides along the impact line (world x) and does not turn."""
 
 
 def load_impactor3d_data(path=None) -> dict:
@@ -131,6 +133,7 @@ def planar_reduction(matrix: TestMatrix, index: int, pad: AbstractPad, data: dic
         facemask=matrix.facemask,
         facemask_fraction=matrix.facemask_fraction[index],
         geometry=ImpactGeometry(direction, point, 0.1, mount_orientation(direction)),
+        **ON_THE_RAIL,
     )
 
 
@@ -235,4 +238,5 @@ def impactor3d_for_test(matrix: TestMatrix, index: int, helmet: str, data: dict 
         geometry=ImpactGeometry(
             direction, point, float(data["shell"]["contact_radius_m"]), mount_orientation(direction)
         ),
+        **ON_THE_RAIL,
     )

@@ -1,0 +1,351 @@
+"""The 3-D impactor (docs/model.md section 16): conservation, the planar reduction,
+gradients, and the rigid-body dynamics against MuJoCo.
+
+Compiles are shared: one jitted solve of the 25-element model serves the free-flight
+and the rig checks, one of the planar reduction serves the reduction and the gradient.
+"""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from helmetopt.models.neck import HybridIIIHeadNeck, NeckBendingLaw, SagittalNeck
+from helmetopt.models.neck3d import OccipitalJoint
+from helmetopt.models.rigid_body import (
+    RigidBody,
+    RigidBodyState,
+    RotationState,
+    TranslationState,
+    point_position_m,
+    point_velocity_m_s,
+    rotation_matrix,
+)
+from helmetopt.scenarios.helmets import helmet_pads
+from helmetopt.scenarios.impactor3d_build import impactor3d_for_test, load_impactor3d_data, planar_reduction
+from helmetopt.scenarios.impactor_solve import simulate_impact
+from helmetopt.scenarios.matrix import impactor_for_test, load_test_matrix, pad_for_test
+from helmetopt.solvers import Tsit5Solver
+
+TIGHT = Tsit5Solver(duration_s=0.012, num_samples=61, rtol=1e-8, atol=1e-11, max_steps=60000)
+"""rtol 1e-8 holds energy and momentum to ~1e-8 relative here, 100x inside the checks."""
+
+
+def _observe(model):
+    def observe(y, forces):
+        accel, omega, alpha = model.head_kinematics_head_axes(y)
+        return {
+            "energy_J": model.energy_balance_J(y),
+            "momentum": model.momentum_kg_m_s(y),
+            "angular_momentum": model.angular_momentum_kg_m2_s(y),
+            "accel": accel,
+            "omega": omega,
+            "alpha": alpha,
+            "delta": jnp.linalg.norm(y.brain.position_m - y.skull.position_m),
+            "dissipated_J": y.neck_dissipated_J + y.brain_dissipated_J,
+        }
+
+    return observe
+
+
+@eqx.filter_jit
+def _solve(model, y0):
+    return TIGHT.solve(model, y0, _observe(model))
+
+
+@pytest.fixture(scope="module")
+def matrix():
+    return load_test_matrix()
+
+
+@pytest.fixture(scope="module")
+def oblique(matrix):
+    """Location D (rear oblique, shell) at 9.3 m/s with the foam liner: the 25-element model."""
+    index = matrix.location_names.index("D") * 3 + 2
+    return impactor3d_for_test(matrix, index, "foam", load_impactor3d_data()), matrix.speed_m_s[index]
+
+
+def _relative_drift(history, scale):
+    history = np.asarray(history)
+    return np.max(np.abs(history - history[0])) / scale
+
+
+@pytest.mark.slow
+def test_free_flight_conserves_momentum_angular_momentum_and_energy(oblique):
+    """No rail, no ram: the carriage free in every direction, the ram 1 m clear; the head
+    spinning and the shell thrown onto it, so the liner, THIM and the neck all act. Only
+    internal forces: linear and angular momentum about the world origin are constant,
+    and mechanical energy plus the laws' work and dissipation is constant."""
+    model, _ = oblique
+    model = eqx.tree_at(
+        lambda m: (m.carriage_free_translation, m.carriage_free_rotation), model, (jnp.ones(3), jnp.asarray(1.0))
+    )
+    y0 = model.initial_state(jnp.asarray(0.0), ram_gap_m=1.0)  # arrays as in the rig test: one compile
+    y0 = eqx.tree_at(
+        lambda y: (y.head_rotation.angular_velocity_rad_s, y.shell.translation.velocity_m_s, y.carriage),
+        y0,
+        (
+            jnp.asarray([12.0, -20.0, 30.0]),
+            jnp.asarray([3.0, -1.5, 1.0]),
+            RigidBodyState(
+                TranslationState(y0.carriage.translation.position_m, jnp.asarray([0.4, 0.2, -0.3])),
+                RotationState(y0.carriage.rotation.orientation, jnp.asarray([1.0, -2.0, 0.5])),
+            ),
+        ),
+    )
+    solution = _solve(model, y0)
+    assert bool(solution.succeeded)
+    s = solution.samples
+    assert np.max(np.asarray(s["dissipated_J"])) > 1e-3 * float(s["energy_J"][0])  # the laws did act
+    momentum_scale = np.linalg.norm(np.asarray(s["momentum"][0]))
+    assert _relative_drift(s["momentum"], momentum_scale) <= 1e-6
+    angular_scale = np.linalg.norm(np.asarray(s["angular_momentum"][0]))
+    assert _relative_drift(s["angular_momentum"], angular_scale) <= 1e-6
+    assert _relative_drift(s["energy_J"], float(s["energy_J"][0])) <= 1e-6
+
+
+@pytest.mark.slow
+def test_rig_conserves_momentum_along_the_rail_and_closes_the_energy_balance(oblique):
+    """The NFL test D at 9.3 m/s: the rails of ram and carriage take loads across the
+    impact line only, so momentum along it is the ram's initial one, and the energy
+    balance closes; the oblique strike turns the head about more than one axis."""
+    model, speed = oblique
+    solution = _solve(model, model.initial_state(speed))
+    assert bool(solution.succeeded)
+    s = solution.samples
+    initial_momentum = float(model.ram_mass_kg * speed)
+    assert _relative_drift(np.asarray(s["momentum"])[:, 0], initial_momentum) <= 1e-6
+    assert _relative_drift(s["energy_J"], float(s["energy_J"][0])) <= 1e-6
+    omega = np.abs(np.asarray(s["omega"])).max(axis=0)
+    assert np.sort(omega)[-2] > 0.1 * omega.max()
+
+
+@pytest.fixture(scope="module")
+def reduction(matrix):
+    index = matrix.location_names.index("F") * 3  # front, in the mid-sagittal plane, 5.5 m/s
+    pad = pad_for_test(helmet_pads("foam", matrix), index)
+    return matrix, index, pad, planar_reduction(matrix, index, pad)
+
+
+@pytest.mark.slow
+def test_reduces_to_the_planar_model(reduction):
+    """Shell bonded to the line (its CG, the ram contact and a single liner element on
+    the impact line, no shear), a frontal impact: the first 12 ms (rotations below
+    0.05 rad, where the planar model's small-angle levers hold) give the planar
+    model's peaks within 1 %. (Over 30 ms at 9.3 m/s the head turns by ~0.7 rad and
+    the 3-D model's peak rotation speed falls 7-15 % below the planar one's:
+    docs/model.md section 16.)"""
+    matrix, index, pad, model = reduction
+    speed = matrix.speed_m_s[index]
+    planar = simulate_impact(impactor_for_test(matrix, index, pad), speed, TIGHT)
+    s = _solve(model, model.initial_state(speed)).samples
+    pairs = {
+        "linear acceleration": (planar.head_accel_m_s2, np.linalg.norm(np.asarray(s["accel"]), axis=1)),
+        "angular velocity": (planar.angular_velocity_rad_s, np.asarray(s["omega"])[:, 1]),
+        "angular acceleration": (planar.angular_accel_rad_s2, np.asarray(s["alpha"])[:, 1]),
+        "brain-skull displacement": (planar.relative_displacement_m, s["delta"]),
+    }
+    for name, (flat, spatial) in pairs.items():
+        peak_planar, peak_3d = np.max(np.abs(np.asarray(flat))), np.max(np.abs(np.asarray(spatial)))
+        assert abs(peak_3d / peak_planar - 1.0) <= 0.01, (name, peak_planar, peak_3d)
+    # Out of the mid-sagittal plane nothing moves.
+    assert np.max(np.abs(np.asarray(s["omega"])[:, [0, 2]])) < 1e-9
+
+
+@pytest.mark.slow
+def test_gradient_matches_central_differences(reduction):
+    """d(head pitch rate and brain offset at 12 ms)/d(ram-cap stiffness, head pitch inertia)
+    by reverse-mode autodiff through the adaptive solve equals central differences."""
+    matrix, index, _, model = reduction
+    speed = matrix.speed_m_s[index]
+
+    def objective(scales):
+        scaled = eqx.tree_at(
+            lambda m: (m.ram_cap.stiffness_N_m, m.head_inertia_kg_m2),
+            model,
+            (model.ram_cap.stiffness_N_m * scales[0], model.head_inertia_kg_m2 * scales[1]),
+        )
+        final = _solve(scaled, scaled.initial_state(speed)).final_state
+        return final.head_rotation.angular_velocity_rad_s[1] + 1e3 * jnp.sum(
+            (final.brain.position_m - final.skull.position_m) ** 2
+        )
+
+    at = jnp.ones(2)
+    gradient = np.asarray(jax.grad(objective)(at))
+    step = 1e-3  # truncation ~1e-6 relative; the solver's noise over 2 steps ~1e-5
+    for k in range(2):
+        e = jnp.zeros(2).at[k].set(step)
+        central = (float(objective(at + e)) - float(objective(at - e))) / (2 * step)
+        assert gradient[k] == pytest.approx(central, rel=1e-3)
+
+
+# --- MuJoCo: the same bodies and joints under the same prescribed forces --------------
+
+HEAD_INERTIA = np.array([[0.016, 0.0, 0.0006], [0.0, 0.022, 0.0], [0.0006, 0.0, 0.017]])
+SHELL_INERTIA = np.array([[0.020, 0.002, -0.001], [0.002, 0.026, 0.0015], [-0.001, 0.0015, 0.018]])
+OC_FROM_CG = np.array([-0.01, 0.0, -0.065])
+FORCE_POINT = np.array([0.09, 0.03, -0.04])  # where the force history acts on the head (head axes)
+SHELL_POINT = np.array([0.05, -0.08, 0.06])
+BEND_K, SHEAR_K, AXIAL_K = 40.0, 5.0e4, 2.0e5
+PULSE_S, DURATION_S = 0.01, 0.03
+
+
+def _head_force(t):
+    """A 3 kN half-sine over 10 ms along a fixed oblique direction [N]."""
+    direction = np.array([-0.8, 0.36, 0.48])
+    return 3000.0 * np.sin(np.pi * min(t, PULSE_S) / PULSE_S) * (t < PULSE_S) * direction
+
+
+def _shell_load(t):
+    """Force [N] at SHELL_POINT and torque [N m] on the shell, world axes."""
+    force = 200.0 * np.array([np.sin(300 * t), np.cos(170 * t), 0.5])
+    torque = np.array([2.0 * np.cos(90 * t), -1.5, 1.0 * np.sin(250 * t)])
+    return force, torque
+
+
+def _linear_joint():
+    law = NeckBendingLaw(BEND_K, 0.0, 0.0, 1.0)
+    neck = eqx.tree_at(
+        lambda hn: (hn.sagittal, hn.lateral, hn.shear_stiffness_N_m, hn.shear_damping_N_s_m),
+        HybridIIIHeadNeck.from_toml(),
+        (SagittalNeck(law, law), law, jnp.asarray(SHEAR_K), jnp.asarray(0.0)),
+    )
+    return OccipitalJoint(neck, law, AXIAL_K, 0.0)
+
+
+def _helmetopt_histories(times):
+    """The same system assembled from helmetopt's rigid-body and joint pieces."""
+    joint = _linear_joint()
+    head, shell = RigidBody(4.54, HEAD_INERTIA), RigidBody(2.0, SHELL_INERTIA)
+
+    def field(t, y, args):
+        carriage_x, carriage_v, head_state, shell_state = y
+        rot = rotation_matrix(head_state.rotation.orientation)
+        oc = point_position_m(head_state.translation, head_state.rotation, jnp.asarray(OC_FROM_CG))
+        oc_rate = point_velocity_m_s(head_state.translation, head_state.rotation, jnp.asarray(OC_FROM_CG))
+        anchor = jnp.asarray(OC_FROM_CG) + jnp.stack([carriage_x, 0.0, 0.0])
+        neck_force = -joint.translational_force_N(oc - anchor, oc_rate - jnp.stack([carriage_v, 0.0, 0.0]))
+        bending, _, _ = joint.bending_torque_N_m(
+            head_state.rotation.orientation, head_state.rotation.angular_velocity_rad_s
+        )
+        applied = _pulse(t)
+        torque = jnp.cross(rot @ OC_FROM_CG, neck_force) + jnp.cross(rot @ FORCE_POINT, applied) + rot @ bending
+        shell_force, shell_torque = _shell_pulse(t)
+        shell_rot = rotation_matrix(shell_state.rotation.orientation)
+        return (
+            carriage_v,
+            -neck_force[0] / 17.7,
+            head.rate(head_state, neck_force + applied, torque),
+            shell.rate(shell_state, shell_force, shell_torque + jnp.cross(shell_rot @ SHELL_POINT, shell_force)),
+        )
+
+    def _pulse(t):
+        direction = jnp.asarray([-0.8, 0.36, 0.48])
+        phase = jnp.minimum(t, PULSE_S) / PULSE_S
+        return 3000.0 * jnp.sin(jnp.pi * phase) * (t < PULSE_S) * direction
+
+    def _shell_pulse(t):
+        force = 200.0 * jnp.stack([jnp.sin(300 * t), jnp.cos(170 * t), 0.5])
+        torque = jnp.stack([2.0 * jnp.cos(90 * t), -1.5, 1.0 * jnp.sin(250 * t)])
+        return force, torque
+
+    zero = jnp.zeros(3)
+    y0 = (
+        jnp.zeros(()),
+        jnp.zeros(()),
+        RigidBodyState(TranslationState(zero, zero), RotationState(jnp.asarray([1.0, 0, 0, 0]), zero)),
+        RigidBodyState(
+            TranslationState(zero, zero), RotationState(jnp.asarray([1.0, 0, 0, 0]), jnp.asarray([20.0, -35.0, 50.0]))
+        ),
+    )
+    solution = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        diffrax.Tsit5(),
+        0.0,
+        DURATION_S,
+        1e-6,
+        y0,
+        saveat=diffrax.SaveAt(ts=jnp.asarray(times)),
+        stepsize_controller=diffrax.PIDController(rtol=1e-10, atol=1e-12, jump_ts=jnp.asarray([PULSE_S])),
+        max_steps=100000,
+    )
+    _, _, head_states, shell_states = solution.ys
+    return np.asarray(head_states.rotation.angular_velocity_rad_s), np.asarray(
+        shell_states.rotation.angular_velocity_rad_s
+    )
+
+
+def _full_inertia(tensor):
+    return f"{tensor[0, 0]} {tensor[1, 1]} {tensor[2, 2]} {tensor[0, 1]} {tensor[0, 2]} {tensor[1, 2]}"
+
+
+def _mujoco_histories(times, step_s=1e-5):
+    mujoco = pytest.importorskip("mujoco")
+    cg = -OC_FROM_CG
+    xml = f"""
+<mujoco>
+  <option timestep="{step_s}" gravity="0 0 0" integrator="RK4"/>
+  <worldbody>
+    <body name="carriage">
+      <joint name="rail" type="slide" axis="1 0 0"/>
+      <inertial pos="0 0 0" mass="17.7" diaginertia="1 1 1"/>
+      <body name="head">
+        <joint type="slide" axis="1 0 0" stiffness="{SHEAR_K}"/>
+        <joint type="slide" axis="0 1 0" stiffness="{SHEAR_K}"/>
+        <joint type="slide" axis="0 0 1" stiffness="{AXIAL_K}"/>
+        <joint name="oc" type="ball" stiffness="{BEND_K}"/>
+        <inertial pos="{cg[0]} {cg[1]} {cg[2]}" mass="4.54" fullinertia="{_full_inertia(HEAD_INERTIA)}"/>
+      </body>
+    </body>
+    <body name="shell" pos="1 0 0">
+      <freejoint name="free"/>
+      <inertial pos="0 0 0" mass="2.0" fullinertia="{_full_inertia(SHELL_INERTIA)}"/>
+    </body>
+  </worldbody>
+</mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    head_id, shell_id = model.body("head").id, model.body("shell").id
+    oc_dof, free_dof = model.joint("oc").dofadr[0], model.joint("free").dofadr[0]
+    data.qvel[free_dof + 3 : free_dof + 6] = [20.0, -35.0, 50.0]
+    head_omega, shell_omega = [], []
+    samples = iter(times)
+    next_time = next(samples)
+    while True:
+        if data.time >= next_time - 0.5 * step_s:
+            head_omega.append(data.qvel[oc_dof : oc_dof + 3].copy())
+            shell_omega.append(data.qvel[free_dof + 3 : free_dof + 6].copy())
+            next_time = next(samples, None)
+            if next_time is None:
+                break
+        middle = data.time + 0.5 * step_s  # loads held over a step: take them at its middle
+        mujoco.mj_kinematics(model, data)
+        head_rot = data.xmat[head_id].reshape(3, 3)
+        force = _head_force(middle)
+        arm = head_rot @ FORCE_POINT  # FORCE_POINT is from the CG, where xfrc_applied acts
+        data.xfrc_applied[head_id] = np.concatenate([force, np.cross(arm, force)])
+        shell_rot = data.xmat[shell_id].reshape(3, 3)
+        shell_force, shell_torque = _shell_load(middle)
+        data.xfrc_applied[shell_id] = np.concatenate(
+            [shell_force, shell_torque + np.cross(shell_rot @ SHELL_POINT, shell_force)]
+        )
+        mujoco.mj_step(model, data)
+    return np.asarray(head_omega), np.asarray(shell_omega)
+
+
+@pytest.mark.slow
+def test_rigid_body_dynamics_agree_with_mujoco():
+    """Head on the OC joint (linear isotropic bending spring, shear and axial springs) on
+    the sliding carriage, struck by an oblique 3 kN half-sine at an off-centre point, and
+    a free shell with a full inertia tensor tumbling under a force and a torque history:
+    body-frame angular velocity histories from helmetopt's bodies and joint and from
+    MuJoCo agree within 0.5 % of their peaks."""
+    times = np.linspace(0.0, DURATION_S, 61)
+    head_mj, shell_mj = _mujoco_histories(times)
+    head, shell = _helmetopt_histories(times)
+    for ours, theirs in ((head, head_mj), (shell, shell_mj)):
+        peak = np.max(np.linalg.norm(theirs, axis=1))
+        assert np.max(np.abs(ours - theirs)) <= 0.005 * peak
+    assert np.max(np.linalg.norm(head, axis=1)) > 10.0  # the head did turn
