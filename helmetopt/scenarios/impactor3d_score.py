@@ -1,0 +1,88 @@
+"""The 3-D impactor's outputs in SAE J211 head axes and their metrics (docs/model.md section 16).
+
+J211 head axes: x forward, y right, z down; the model's head axes are x forward, y
+left, z up (:data:`~helmetopt.scenarios.matrix.MATRIX_TO_J211_SIGNS`). The record is
+the head CG's linear acceleration and the head's angular velocity and acceleration, all
+three axes, as a Hybrid III's nine-accelerometer array reports them, fed to the same
+metrics as the planar matrix: HIC15 on the resultant, BrIC and DAMAGE on the three
+axes, MPS95 and CSDM15 from the KTH-trained network.
+"""
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from ..constants import STANDARD_GRAVITY_M_S2
+from ..metrics.brain import DamageModel, brain_injury_criterion
+from ..metrics.kinematics import head_injury_criteria, resultant
+from ..metrics.strain import KTHStrainNetwork
+from ..solvers import AbstractImpactSolver, Tsit5Solver
+from .impactor3d import Impactor3D
+from .matrix import MATRIX_TO_J211_SIGNS, HeadKinematics
+
+SOLVER_3D = Tsit5Solver(duration_s=0.03, num_samples=301, rtol=1e-6, atol=1e-9)
+"""30 ms sampled at 10 kHz (the J211 minimum for head acceleration); rtol 1e-6 holds the
+energy balance to ~1e-8 relative in the NFL tests."""
+
+
+def simulate_impact3d(
+    model: Impactor3D, speed_m_s: ArrayLike, solver: AbstractImpactSolver = SOLVER_3D
+) -> tuple[HeadKinematics, dict]:
+    """The impact's head kinematics in J211 axes, and the peak of each liner element's
+    stroke [m] and normal force [N] and the ram cap's force [N]."""
+    signs = jnp.asarray(MATRIX_TO_J211_SIGNS)
+
+    def observe(y, forces):
+        accel, omega, alpha = model.head_kinematics_head_axes(y)
+        return {
+            "linear_accel_g": signs * accel / STANDARD_GRAVITY_M_S2,
+            "angular_velocity_rad_s": signs * omega,
+            "angular_accel_rad_s2": signs * alpha,
+            "element_stroke_m": model.contact_strokes_m(y)[2:],
+            "element_force_N": forces[2:],
+            "ram_cap_force_N": forces[0],
+        }
+
+    solution = solver.solve(model, model.initial_state(speed_m_s), observe)
+    s = solution.samples
+    kinematics = HeadKinematics(
+        time_s=solver.sample_times_s(),
+        linear_accel_g=s["linear_accel_g"],
+        angular_velocity_rad_s=s["angular_velocity_rad_s"],
+        angular_accel_rad_s2=s["angular_accel_rad_s2"],
+    )
+    peaks = {key: jnp.max(s[key], axis=0) for key in ("element_stroke_m", "element_force_N", "ram_cap_force_N")}
+    peaks["succeeded"] = solution.succeeded
+    return kinematics, peaks
+
+
+def score_kinematics3d(kinematics: HeadKinematics) -> dict[str, Float[Array, ""]]:
+    """HIC15, peak resultant linear acceleration [g], peak resultant angular velocity
+    [rad/s] and acceleration [rad/s^2], BrIC, DAMAGE, MPS95 and CSDM15 of one record."""
+    time = kinematics.time_s
+    accel = resultant(kinematics.linear_accel_g)
+    hic, _ = head_injury_criteria(time, accel, 0.015)
+    damage_model = DamageModel()
+    step = time[1] - time[0]
+    displacement = resultant(damage_model.displacement(step, kinematics.angular_accel_rad_s2))
+    strain = KTHStrainNetwork.shipped()(time, kinematics.angular_velocity_rad_s, kinematics.angular_accel_rad_s2)
+    return {
+        "hic15": hic,
+        "peak_linear_accel_g": jnp.max(accel),
+        "peak_angular_velocity_rad_s": jnp.max(resultant(kinematics.angular_velocity_rad_s)),
+        "peak_angular_accel_rad_s2": jnp.max(resultant(kinematics.angular_accel_rad_s2)),
+        "bric": brain_injury_criterion(kinematics.angular_velocity_rad_s),
+        "damage": damage_model.displacement_to_damage * jnp.max(displacement),
+        "mps95": strain.mps95,
+        "csdm15": strain.csdm15,
+    }
+
+
+def evaluate_impacts3d(models: Impactor3D, speeds_m_s: Float[Array, " n"], solver=SOLVER_3D) -> dict:
+    """Metrics of a batch of impacts (``models``' array leaves lead with the batch)."""
+
+    def one(model, speed):
+        kinematics, peaks = simulate_impact3d(model, speed, solver)
+        return score_kinematics3d(kinematics) | peaks
+
+    return jax.vmap(one)(models, speeds_m_s)
