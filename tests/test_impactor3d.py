@@ -349,3 +349,22 @@ def test_rigid_body_dynamics_agree_with_mujoco():
         peak = np.max(np.linalg.norm(theirs, axis=1))
         assert np.max(np.abs(ours - theirs)) <= 0.005 * peak
     assert np.max(np.linalg.norm(head, axis=1)) > 10.0  # the head did turn
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["flexion", "extension"])
+def test_neck_certification_passes_on_the_3d_joint(mode, matrix):
+    """The 572.33 pendulum on the 3-D head and OC joint (3-D OC spring with its ASSUMED
+    axial stiffness, the head's inertia tensor): every corridor quantity inside its
+    bounds, and within a few per cent of the planar test's values."""
+    from helmetopt.scenarios.impactor3d_build import head_inertia, occipital_joint
+    from helmetopt.scenarios.neck_pendulum import certification_report, load_pendulum_test
+    from helmetopt.scenarios.neck_pendulum3d import certification_report3d
+
+    data = load_impactor3d_data()
+    test = load_pendulum_test(mode)
+    spatial = certification_report3d(occipital_joint(matrix, data), head_inertia(data), test)
+    assert spatial["inside_corridor"], spatial["checks"]
+    planar = certification_report(matrix.head_neck, test)["measured"]
+    for key in ("peak_rotation_deg", "peak_moment_N_m"):
+        assert spatial["measured"][key] == pytest.approx(planar[key], rel=0.05)

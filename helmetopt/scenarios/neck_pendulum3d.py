@@ -1,0 +1,112 @@
+"""The neck certification test (49 CFR 572.33) on the 3-D OC joint (docs/model.md section 16.2).
+
+The planar test of :mod:`helmetopt.scenarios.neck_pendulum` with the 3-D bodies: the
+head a rigid body (the 3-D impactor's inertia tensor, the Hybrid III mass) on the
+:class:`~helmetopt.models.neck3d.OccipitalJoint`, whose base is the pendulum. In the
+pendulum's (translating, non-rotating) frame the head feels ``m A(t)`` along the travel
+at its CG: forward (+x, head axes) when the face leads (flexion), rearward when the back
+of the head leads (extension). The OC is held by the joint's 3-D spring (shear along x
+and y, axial along z, where the planar test holds it rigidly). The reported rotation is
+the flexion component of the relative rotation vector, signed in the test's own
+direction, and the OC moment its generalised moment.
+"""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .._validate import require_choice
+from ..models.neck3d import OccipitalJoint
+from ..models.rigid_body import (
+    RigidBody,
+    RigidBodyState,
+    at_rest,
+    point_position_m,
+    point_velocity_m_s,
+    rotation_matrix,
+)
+from .neck_pendulum import (
+    HORIZON_S,
+    MODES,
+    NUM_SAMPLES,
+    PendulumResponse,
+    PendulumTest,
+    _peak_and_return,
+    pulse_inside_corridor,
+)
+
+
+def simulate_pendulum3d(
+    joint: OccipitalJoint, inertia_kg_m2: Float[Array, "3 3"], test: PendulumTest
+) -> PendulumResponse:
+    """Integrate the test (Tsit5, rtol 1e-8) and sample every 0.1 ms."""
+    require_choice("neck-certification mode", test.mode, MODES)
+    lead = {"flexion": 1.0, "extension": -1.0}[test.mode]
+    hn = joint.head_neck
+    head = RigidBody(hn.head_mass_kg, inertia_kg_m2)
+    oc = jnp.stack([-hn.oc_behind_cg_m, 0.0, -hn.oc_below_cg_m])
+    travel = jnp.asarray([lead, 0.0, 0.0])
+
+    def loads(y: RigidBodyState):
+        rot = rotation_matrix(y.rotation.orientation)
+        deflection = point_position_m(y.translation, y.rotation, oc) - oc
+        rate = point_velocity_m_s(y.translation, y.rotation, oc)
+        spring = -joint.translational_force_N(deflection, rate)
+        torque, angles, rates = joint.bending_torque_N_m(y.rotation.orientation, y.rotation.angular_velocity_rad_s)
+        return spring, torque, angles, rates, rot
+
+    def field(t, y, args):
+        spring, torque, _, _, rot = loads(y)
+        inertial = head.mass_kg * test.deceleration_m_s2(t) * travel
+        return head.rate(y, spring + inertial, jnp.cross(rot @ oc, spring) + rot @ torque)
+
+    times = jnp.linspace(0.0, HORIZON_S, NUM_SAMPLES)
+    solution = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        diffrax.Tsit5(),
+        t0=0.0,
+        t1=HORIZON_S,
+        dt0=1e-5,
+        y0=at_rest(),
+        stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-10, jump_ts=jnp.asarray(test.pulse_time_s)),
+        saveat=diffrax.SaveAt(ts=times),
+        max_steps=100_000,
+        throw=False,
+    )
+
+    def observe(y):
+        spring, _, angles, rates, _ = loads(y)
+        moment = joint.generalised_moments_N_m(angles, rates)[1]
+        return lead * angles[1], lead * moment, -lead * spring[0]
+
+    rotation, moment, shear = jax.vmap(observe)(solution.ys)
+    return PendulumResponse(
+        time_s=times,
+        rotation_rad=rotation,
+        oc_moment_N_m=moment,
+        shear_force_N=shear,
+        load_cell_moment_N_m=moment + hn.load_cell_to_oc_m * shear,
+        succeeded=solution.result == diffrax.RESULTS.successful,
+    )
+
+
+def certification_report3d(joint: OccipitalJoint, inertia_kg_m2, test: PendulumTest) -> dict:
+    """Simulate ``test`` on the 3-D joint; each corridor quantity with its bounds."""
+    response = eqx.filter_jit(simulate_pendulum3d)(joint, jnp.asarray(inertia_kg_m2, dtype=float), test)
+    time = np.asarray(response.time_s)
+    rotation, rotation_time, rotation_zero = _peak_and_return(time, np.degrees(np.asarray(response.rotation_rad)))
+    moment, moment_time, moment_zero = _peak_and_return(time, np.asarray(response.oc_moment_N_m))
+    measured = {
+        "peak_rotation_deg": rotation,
+        "peak_rotation_time_ms": rotation_time,
+        "rotation_zero_time_ms": rotation_zero,
+        "peak_moment_N_m": moment,
+        "peak_moment_time_ms": moment_time,
+        "moment_zero_time_ms": moment_zero,
+    }
+    checks = {key: test.corridor[key][0] <= value <= test.corridor[key][1] for key, value in measured.items()}
+    inside = all(checks.values()) and pulse_inside_corridor(test) and bool(response.succeeded)
+    return {"mode": test.mode, "measured": measured, "checks": checks, "inside_corridor": bool(inside)}
