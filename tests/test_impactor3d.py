@@ -80,9 +80,9 @@ def test_free_flight_conserves_momentum_angular_momentum_and_energy(oblique):
     and mechanical energy plus the laws' work and dissipation is constant."""
     model, _ = oblique
     model = eqx.tree_at(
-        lambda m: (m.carriage_free_translation, m.carriage_free_rotation), model, (jnp.ones(3), jnp.asarray(1.0))
+        lambda m: (m.carriage_free_translation, m.carriage_free_rotation), model, (jnp.ones(3), jnp.ones(()))
     )
-    y0 = model.initial_state(jnp.asarray(0.0), ram_gap_m=1.0)  # arrays as in the rig test: one compile
+    y0 = model.initial_state(jnp.zeros(()), ram_gap_m=1.0)  # strong-typed arrays as in the rig test: one compile
     y0 = eqx.tree_at(
         lambda y: (y.head_rotation.angular_velocity_rad_s, y.shell.translation.velocity_m_s, y.carriage),
         y0,
@@ -122,6 +122,26 @@ def test_rig_conserves_momentum_along_the_rail_and_closes_the_energy_balance(obl
     assert np.sort(omega)[-2] > 0.1 * omega.max()
 
 
+def _with_inert_elements(model, count):
+    """``model``'s one-element liner widened to ``count`` elements by copies that carry
+    exactly nothing (no area, an end stop 1 m away, no shear): the same physics in the
+    pytree layout of the 25-element model, so the reduction shares its compiled solve."""
+    liner = model.liner
+
+    def widen(leaf):
+        return jnp.concatenate([leaf, jnp.repeat(leaf, count - 1, axis=0)])
+
+    pads = jax.tree.map(widen, liner.pads)
+    pads = eqx.tree_at(
+        lambda p: (p.area_m2, p.max_stroke_m), pads, (pads.area_m2.at[1:].set(0.0), pads.max_stroke_m.at[1:].set(1.0))
+    )
+    return eqx.tree_at(
+        lambda m: (m.liner.head_points_m, m.liner.normals, m.liner.pads),
+        model,
+        (widen(liner.head_points_m), widen(liner.normals), pads),
+    )
+
+
 @pytest.fixture(scope="module")
 def reduction(matrix):
     index = matrix.location_names.index("F") * 3  # front, in the mid-sagittal plane, 5.5 m/s
@@ -140,6 +160,7 @@ def test_reduces_to_the_planar_model(reduction):
     matrix, index, pad, model = reduction
     speed = matrix.speed_m_s[index]
     planar = simulate_impact(impactor_for_test(matrix, index, pad), speed, TIGHT)
+    model = _with_inert_elements(model, 25)
     s = _solve(model, model.initial_state(speed)).samples
     pairs = {
         "linear acceleration": (planar.head_accel_m_s2, np.linalg.norm(np.asarray(s["accel"]), axis=1)),
@@ -157,7 +178,9 @@ def test_reduces_to_the_planar_model(reduction):
 @pytest.mark.slow
 def test_gradient_matches_central_differences(reduction):
     """d(head pitch rate and brain offset at 12 ms)/d(ram-cap stiffness, head pitch inertia)
-    by reverse-mode autodiff through the adaptive solve equals central differences."""
+    by autodiff through the adaptive Tsit5 solve (forward mode: a third of reverse
+    mode's compile; reverse mode through :class:`Tsit5Solver` gave the same digits,
+    docs/model.md section 16.5) equals central differences of the same program."""
     matrix, index, _, model = reduction
     speed = matrix.speed_m_s[index]
 
@@ -167,17 +190,31 @@ def test_gradient_matches_central_differences(reduction):
             model,
             (model.ram_cap.stiffness_N_m * scales[0], model.head_inertia_kg_m2 * scales[1]),
         )
-        final = _solve(scaled, scaled.initial_state(speed)).final_state
-        return final.head_rotation.angular_velocity_rad_s[1] + 1e3 * jnp.sum(
+        solution = diffrax.diffeqsolve(
+            diffrax.ODETerm(scaled.vector_field),
+            diffrax.Tsit5(),
+            0.0,
+            TIGHT.duration_s,
+            TIGHT.initial_step_s,
+            scaled.initial_state(speed),
+            stepsize_controller=diffrax.PIDController(rtol=TIGHT.rtol, atol=TIGHT.atol),
+            saveat=diffrax.SaveAt(t1=True),
+            max_steps=TIGHT.max_steps,
+            adjoint=diffrax.ForwardMode(),
+        )
+        final = jax.tree.map(lambda leaf: leaf[-1], solution.ys)
+        value = final.head_rotation.angular_velocity_rad_s[1] + 1e3 * jnp.sum(
             (final.brain.position_m - final.skull.position_m) ** 2
         )
+        return value, value
 
+    gradient_and_value = jax.jit(jax.jacfwd(objective, has_aux=True))
     at = jnp.ones(2)
-    gradient = np.asarray(jax.grad(objective)(at))
+    gradient = np.asarray(gradient_and_value(at)[0])
     step = 1e-3  # truncation ~1e-6 relative; the solver's noise over 2 steps ~1e-5
     for k in range(2):
         e = jnp.zeros(2).at[k].set(step)
-        central = (float(objective(at + e)) - float(objective(at - e))) / (2 * step)
+        central = (float(gradient_and_value(at + e)[1]) - float(gradient_and_value(at - e)[1])) / (2 * step)
         assert gradient[k] == pytest.approx(central, rel=1e-3)
 
 

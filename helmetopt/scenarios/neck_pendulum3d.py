@@ -16,7 +16,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import ArrayLike, Float
 
 from .._validate import require_choice
 from ..models.neck3d import OccipitalJoint
@@ -40,15 +40,23 @@ from .neck_pendulum import (
 
 
 def simulate_pendulum3d(
-    joint: OccipitalJoint, inertia_kg_m2: Float[Array, "3 3"], test: PendulumTest
+    joint: OccipitalJoint, inertia_kg_m2: Float[ArrayLike, "3 3"], test: PendulumTest
 ) -> PendulumResponse:
-    """Integrate the test (Tsit5, rtol 1e-8) and sample every 0.1 ms."""
+    """Integrate the test (Tsit5, rtol 1e-8) and sample every 0.1 ms. Both modes run
+    one compiled program: the mode's direction and pulse enter as arrays."""
     require_choice("neck-certification mode", test.mode, MODES)
-    lead = {"flexion": 1.0, "extension": -1.0}[test.mode]
+    lead = jnp.asarray({"flexion": 1.0, "extension": -1.0}[test.mode])
+    knots = (jnp.asarray(test.pulse_time_s), jnp.asarray(test.pulse_m_s2))
+    return _simulate(joint, jnp.asarray(inertia_kg_m2, dtype=float), lead, knots)
+
+
+@eqx.filter_jit
+def _simulate(joint: OccipitalJoint, inertia_kg_m2, lead, knots) -> PendulumResponse:
+    knot_time_s, knot_m_s2 = knots
     hn = joint.head_neck
     head = RigidBody(hn.head_mass_kg, inertia_kg_m2)
     oc = jnp.stack([-hn.oc_behind_cg_m, 0.0, -hn.oc_below_cg_m])
-    travel = jnp.asarray([lead, 0.0, 0.0])
+    travel = jnp.stack([lead, 0.0, 0.0])
 
     def loads(y: RigidBodyState):
         rot = rotation_matrix(y.rotation.orientation)
@@ -60,7 +68,7 @@ def simulate_pendulum3d(
 
     def field(t, y, args):
         spring, torque, _, _, rot = loads(y)
-        inertial = head.mass_kg * test.deceleration_m_s2(t) * travel
+        inertial = head.mass_kg * jnp.interp(t, knot_time_s, knot_m_s2, right=0.0) * travel
         return head.rate(y, spring + inertial, jnp.cross(rot @ oc, spring) + rot @ torque)
 
     times = jnp.linspace(0.0, HORIZON_S, NUM_SAMPLES)
@@ -71,7 +79,7 @@ def simulate_pendulum3d(
         t1=HORIZON_S,
         dt0=1e-5,
         y0=at_rest(),
-        stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-10, jump_ts=jnp.asarray(test.pulse_time_s)),
+        stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-10, jump_ts=knot_time_s),
         saveat=diffrax.SaveAt(ts=times),
         max_steps=100_000,
         throw=False,
@@ -95,7 +103,7 @@ def simulate_pendulum3d(
 
 def certification_report3d(joint: OccipitalJoint, inertia_kg_m2, test: PendulumTest) -> dict:
     """Simulate ``test`` on the 3-D joint; each corridor quantity with its bounds."""
-    response = eqx.filter_jit(simulate_pendulum3d)(joint, jnp.asarray(inertia_kg_m2, dtype=float), test)
+    response = simulate_pendulum3d(joint, inertia_kg_m2, test)
     time = np.asarray(response.time_s)
     rotation, rotation_time, rotation_zero = _peak_and_return(time, np.degrees(np.asarray(response.rotation_rad)))
     moment, moment_time, moment_zero = _peak_and_return(time, np.asarray(response.oc_moment_N_m))
