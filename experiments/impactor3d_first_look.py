@@ -1,7 +1,8 @@
-"""First look at the 3-D impactor (docs/model.md section 16): the five helmets at 9.3 m/s.
+"""First look at the 3-D impactor (docs/model.md section 16): the five helmets over the 24 tests.
 
-Peak angular velocity over 30 ms and MPS95 (KTH-trained estimate) per location, the liquid
-helmet against the mean of the four conventional ones. Nothing is tuned: every value is
+Every metric of every test; at 9.3 m/s, peak angular velocity over 30 ms, MPS95
+(KTH-trained estimate), DAMAGE and HIC15 per location, the liquid helmet against the mean
+of the four conventional ones. Nothing is tuned: every value is
 the data files' (ASSUMED values at their nominal, not sampled over their priors).
 Writes experiments/out/impactor3d_first_look.json.
 """
@@ -23,10 +24,16 @@ from helmetopt.scenarios.matrix import load_test_matrix
 def main():
     matrix = load_test_matrix()
     data = load_impactor3d_data()
-    tests = [i * 3 + 2 for i in range(len(matrix.location_names))]  # 9.3 m/s
-    speeds = matrix.speed_m_s[jnp.asarray(tests)]
+    tests = list(range(matrix.num_tests))  # all 24, one vmapped call per helmet
+    speeds = matrix.speed_m_s
+    at_93 = [i * 3 + 2 for i in range(len(matrix.location_names))]
     evaluate = jax.jit(evaluate_impacts3d)
-    out = {"locations": list(matrix.location_names), "speed_m_s": 9.3, "helmets": {}}
+    out = {
+        "locations": list(matrix.location_names),
+        "tests": matrix.test_labels(),
+        "compared_at_m_s": 9.3,
+        "helmets": {},
+    }
     for helmet in HELMETS:
         start = time.perf_counter()
         models = [impactor3d_for_test(matrix, i, helmet, data) for i in tests]
@@ -44,9 +51,9 @@ def main():
         print(helmet, f"{row['seconds']:.0f} s", flush=True)
     conventional = ("foam", "cone", "air", "beam")
     for key in ("peak_angular_velocity_rad_s", "mps95", "damage", "hic15"):
-        liquid = np.asarray(out["helmets"]["liquid"][key])
-        others = np.mean([out["helmets"][h][key] for h in conventional], axis=0)
-        shell = [matrix.location_regions[i] == "shell" for i in range(len(tests))]
+        liquid = np.asarray(out["helmets"]["liquid"][key])[at_93]
+        others = np.mean([np.asarray(out["helmets"][h][key])[at_93] for h in conventional], axis=0)
+        shell = [region == "shell" for region in matrix.location_regions]
         out[f"liquid_vs_conventional_{key}_percent"] = {
             "by_location": (100 * (liquid / others - 1)).tolist(),
             "mean_all": float(100 * np.mean(liquid / others - 1)),

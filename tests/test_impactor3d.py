@@ -405,3 +405,35 @@ def test_neck_certification_passes_on_the_3d_joint(mode, matrix):
     planar = certification_report(matrix.head_neck, test)["measured"]
     for key in ("peak_rotation_deg", "peak_moment_N_m"):
         assert spatial["measured"][key] == pytest.approx(planar[key], rel=0.05)
+
+
+@pytest.mark.parametrize("helmet", ["liquid", "foam"])
+def test_per_location_pads_carry_over_to_their_elements(helmet, matrix):
+    """Each element's normal law is its region's planar pad scaled to the element's share
+    of the engaged liner: at every stroke and rate, share x the location's pad force
+    (no solve: a law-level check, so design files' per-location dampers carry over)."""
+    from helmetopt.models.pads import FluidDamper
+    from helmetopt.scenarios.impactor3d_build import element_share, liner_pads_from_tests, nearest_location
+
+    data = load_impactor3d_data()
+    per_test = helmet_pads(helmet, matrix)
+    elements = liner_pads_from_tests(per_test, matrix, data)
+    region = nearest_location(matrix, data)
+    assert set(region.tolist()) == {matrix.location_names.index(name) for name in ("C", "D", "F", "R")}
+    share = element_share(matrix, data)
+    strokes, rates = np.linspace(0.0, 0.03, 7), np.linspace(0.5, 9.0, 7)
+    for k in range(len(region)):
+        location_pad = pad_for_test(per_test, int(region[k]) * 3)
+        element_pad = pad_for_test(elements, k)
+        assert float(element_pad.max_stroke_m) == float(location_pad.max_stroke_m)
+        ours = jax.vmap(element_pad.force_N)(strokes, rates)
+        theirs = share * jax.vmap(location_pad.force_N)(strokes, rates)
+        np.testing.assert_allclose(np.asarray(ours), np.asarray(theirs), rtol=1e-12)
+    if helmet == "liquid":  # the closed form for the head mass's share: M v^2 / (2 D) x share
+        pad = pad_for_test(elements, 0)
+        assert isinstance(pad, FluidDamper)
+        speed, stroke = 6.0, 0.01
+        remaining = float(pad.max_stroke_m) - stroke
+        expected = share * 4.54 * speed**2 / (2 * float(pad.max_stroke_m))
+        velocity = speed * np.sqrt(remaining / float(pad.max_stroke_m))  # on the design path
+        assert float(pad.force_N(stroke, velocity)) == pytest.approx(expected, rel=0.01)

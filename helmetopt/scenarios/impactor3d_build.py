@@ -21,7 +21,7 @@ from ..models.neck3d import OccipitalJoint
 from ..models.pads.base import AbstractPad
 from ..models.pads.fluid import FluidDamper
 from ..models.rigid_body import RigidBody, quaternion_from_matrix
-from .helmets import HELMET_MASS_KG, single_pad
+from .helmets import HELMET_MASS_KG, helmet_pads
 from .impactor3d import ImpactGeometry, Impactor3D
 from .matrix import TestMatrix
 
@@ -164,29 +164,52 @@ def location_directions(matrix: TestMatrix, data: dict) -> np.ndarray:
     return np.stack([per_location[name] for name in matrix.location_names])
 
 
-def element_strokes(matrix: TestMatrix, data: dict) -> np.ndarray:
-    """Each element's stroke [m]: that of the location struck nearest to it (the
-    location whose ram travel points most nearly into the element), so a location's
-    stroke carries over to the elements of its region."""
+def nearest_location(matrix: TestMatrix, data: dict) -> np.ndarray:
+    """Per element, the shell location struck nearest to it (whose ram travel points
+    most nearly into the element, the helmet taken as symmetric about its mid-sagittal
+    plane, so right-side elements take their mirror's location): the region an element
+    belongs to. The liner lies under the shell, so only shell locations (R, C, D, F)
+    have regions; facemask strikes reach it through the shell."""
     _, normals = liner_layout(data)
-    directions = location_directions(matrix, data)
-    nearest = np.argmax(normals @ (-directions).T, axis=1)
-    first = [int(np.flatnonzero(np.asarray(matrix.location_index) == i)[0]) for i in range(len(directions))]
-    return np.asarray(matrix.max_stroke_m)[np.asarray(first)][nearest]
+    mirrored = normals * np.array([1.0, 0.0, 1.0]) + np.abs(normals) * np.array([0.0, 1.0, 0.0])
+    alignment = mirrored @ (-location_directions(matrix, data)).T
+    shell = np.asarray([region == "shell" for region in matrix.location_regions])
+    return np.argmax(np.where(shell, alignment, -np.inf), axis=1)
+
+
+def element_share(matrix: TestMatrix, data: dict) -> float:
+    """``A_e / A_engaged``: an element's share of the planar model's engaged liner."""
+    return float(data["liner"]["element_area_m2"]) / float(matrix.engaged_area_m2)
+
+
+def liner_pads_from_tests(pads: AbstractPad, matrix: TestMatrix, data: dict) -> AbstractPad:
+    """Per-test pads (leading axis n_tests: :func:`~helmetopt.scenarios.helmets.helmet_pads`'s
+    or a design file's dampers) onto the liner's elements: each element takes the pad
+    of its region's location (:func:`nearest_location`, that location's first test) as
+    its share ``A_e / A_engaged`` of the planar engaged liner, a fluid damper by its
+    hydraulic constant (same orifice schedule and stroke), any other pad by its area.
+    A per-location design thus carries over to the elements of its region, and the
+    elements under one strike together make the planar model's pad."""
+    first_test = np.asarray(
+        [int(np.flatnonzero(np.asarray(matrix.location_index) == i)[0]) for i in range(len(matrix.location_names))]
+    )
+    rows = jnp.asarray(first_test[nearest_location(matrix, data)])
+    elements = jax.tree.map(lambda leaf: leaf[rows] if eqx.is_array(leaf) else leaf, pads)
+    share = element_share(matrix, data)
+    if isinstance(elements, FluidDamper):
+        return eqx.tree_at(
+            lambda p: p.hydraulic_constant_N_s2_m2, elements, elements.hydraulic_constant_N_s2_m2 * share
+        )
+    return eqx.tree_at(lambda p: p.area_m2, elements, elements.area_m2 * share)
 
 
 def element_pads(helmet: str, matrix: TestMatrix, data: dict) -> AbstractPad:
-    """The liner's normal laws for ``helmet``: each conventional pad over the element's
-    area at its stroke; for the liquid helmet, each element the paper's constant-force
-    damper designed for the head mass's share ``A_e / A_engaged`` (the planar model's
-    engaged area), so that the elements under one strike together make the planar
-    closed-form damper."""
-    area = float(data["liner"]["element_area_m2"])
-    strokes = jnp.asarray(element_strokes(matrix, data))
-    if helmet == "liquid":
-        design_mass = HYBRID_III_HEAD_MASS_KG * area / float(matrix.engaged_area_m2)
-        return jax.vmap(lambda d: FluidDamper.constant_force(design_mass, d))(strokes)
-    return jax.vmap(lambda d: single_pad(helmet, area, d))(strokes)
+    """The liner's normal laws for ``helmet``: its per-test pads
+    (:func:`~helmetopt.scenarios.helmets.helmet_pads`) by :func:`liner_pads_from_tests`:
+    each conventional pad over the element's area at its region's stroke, and for the
+    liquid helmet the paper's constant-force damper at a share of the hydraulic
+    constant, i.e. designed for the head mass times ``A_e / A_engaged``."""
+    return liner_pads_from_tests(helmet_pads(helmet, matrix), matrix, data)
 
 
 def shell_body(helmet: str, data: dict) -> tuple[RigidBody, np.ndarray]:
