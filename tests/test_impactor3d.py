@@ -437,3 +437,21 @@ def test_per_location_pads_carry_over_to_their_elements(helmet, matrix):
         expected = share * 4.54 * speed**2 / (2 * float(pad.max_stroke_m))
         velocity = speed * np.sqrt(remaining / float(pad.max_stroke_m))  # on the design path
         assert float(pad.force_N(stroke, velocity)) == pytest.approx(expected, rel=0.01)
+
+
+@pytest.mark.slow
+def test_j211_scoring_matches_the_planar_scoring_on_a_planar_record(reduction):
+    """The 3-D model's scorer (HIC15 on the resultant, BrIC and DAMAGE on three axes,
+    the KTH network's MPS95) fed the planar model's record in J211 axes gives the
+    planar scorer's numbers: one set of metrics for both models."""
+    from helmetopt.scenarios.impactor3d_score import score_kinematics3d
+    from helmetopt.scenarios.matrix import head_kinematics_j211, score_impact
+
+    matrix, index, pad, _ = reduction
+    impactor = impactor_for_test(matrix, index, pad)
+    trajectory = simulate_impact(impactor, matrix.speed_m_s[index], TIGHT)
+    planar = score_impact(trajectory, matrix.rotation_axis[index], impactor)
+    spatial = score_kinematics3d(head_kinematics_j211(trajectory, matrix, index))
+    for key in ("hic15", "bric", "damage", "mps95", "csdm15", "peak_angular_velocity_rad_s"):
+        assert float(spatial[key]) == pytest.approx(float(getattr(planar, key)), rel=1e-9, abs=1e-12), key
+    assert float(spatial["peak_linear_accel_g"]) == pytest.approx(float(planar.peak_linear_accel_g), rel=1e-9)

@@ -56,9 +56,29 @@ def simulate_impact3d(
     return kinematics, peaks
 
 
+NOISE_FLOOR = 1e-6
+"""A rotation channel whose peak is below this share of the record's largest channel is
+numerical zero (the off-plane axes of a symmetric impact carry ~1e-12 rad/s of round-off):
+set to 0 before the strain network, whose features count each channel's local extrema,
+so that round-off cannot add peaks (without it a symmetric test's MPS95 moved by up to
+half with the batch it was solved in)."""
+
+
+def _without_round_off(channels: Float[Array, "t 3"]) -> Float[Array, "t 3"]:
+    peaks = jnp.max(jnp.abs(channels), axis=0)
+    return channels * jax.lax.stop_gradient(peaks > NOISE_FLOOR * jnp.max(peaks))
+
+
 def score_kinematics3d(kinematics: HeadKinematics) -> dict[str, Float[Array, ""]]:
     """HIC15, peak resultant linear acceleration [g], peak resultant angular velocity
-    [rad/s] and acceleration [rad/s^2], BrIC, DAMAGE, MPS95 and CSDM15 of one record."""
+    [rad/s] and acceleration [rad/s^2], BrIC, DAMAGE, MPS95 and CSDM15 of one record
+    (rotation channels below :data:`NOISE_FLOOR` set to zero first)."""
+    kinematics = HeadKinematics(
+        time_s=kinematics.time_s,
+        linear_accel_g=kinematics.linear_accel_g,
+        angular_velocity_rad_s=_without_round_off(kinematics.angular_velocity_rad_s),
+        angular_accel_rad_s2=_without_round_off(kinematics.angular_accel_rad_s2),
+    )
     time = kinematics.time_s
     accel = resultant(kinematics.linear_accel_g)
     hic, _ = head_injury_criteria(time, accel, 0.015)
