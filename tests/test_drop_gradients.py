@@ -26,7 +26,10 @@ def _knot_damper():
 
 
 def _max_relative_displacement(pad):
-    return ho.DropImpact(ho.THIM.anterior_posterior(), pad).simulate(SPEED_M_S).max_relative_displacement_m
+    # The rebound after the stop does not reach the peak displacement: not solved, so
+    # the gradient's program holds two segments instead of three.
+    drop = ho.DropImpact(ho.THIM.anterior_posterior(), pad, solve_rebound=False)
+    return drop.simulate(SPEED_M_S).max_relative_displacement_m
 
 
 @pytest.fixture(scope="module")
