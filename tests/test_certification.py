@@ -104,12 +104,9 @@ def test_certification_residual_gradients_match_central_differences():
 
 def test_certification_is_on_by_default_for_the_matrix_and_refused_for_a_drop():
     matrix = config_from_dict({})
-    protocol = matrix.constraints.certification("matrix")
+    protocol = matrix.certification()
     assert protocol.head_names == ("rigid", "thim-ap") and float(protocol.severity_index_limit) == 1200.0
-    assert (
-        config_from_dict({"constraints": {"certification_severity_index_max": 0}}).constraints.build().certification
-        is None
-    )
+    assert config_from_dict({"constraints": {"certification_severity_index_max": 0}}).certification() is None
     with pytest.raises(Exception, match="applies to the matrix scenario only"):
         config_from_dict({"scenario": {"kind": "drop"}, "constraints": {"certification_heads": ["rigid"]}})
     with pytest.raises(Exception, match=r"certification_heads\[1\]"):

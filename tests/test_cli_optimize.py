@@ -308,7 +308,7 @@ def _check_report_of_every_protocol(summary: dict, evaluated: dict, capsys) -> N
         summary["score_closed_form"]["combined_metric"], rel=1e-9
     )
     assert side["beam"] == helmets["beam"]
-    (row,) = [r for r in summary["constraints"] if r["name"] == "drop_certification_severity_index"]
+    (row,) = [r for r in summary["constraints"] if r["name"] == "certification.severity_index"]
     mine = summary["certification"]["final"]
     assert [d["value"] for d in row["drops"]] == [d["severity_index"] for d in mine["drops"]]
     assert mine["passed"] == row["feasible"] and len(mine["locations"]) == 8
@@ -370,11 +370,11 @@ def test_a_design_that_cannot_pass_drop_certification_is_exit_4_naming_the_worst
     assert stop.value.code == 4
     captured = capsys.readouterr()
     summary = json.loads(captured.out)
-    (row,) = [r for r in summary["constraints"] if r["name"] == "drop_certification_severity_index"]
+    (row,) = [r for r in summary["constraints"] if r["name"] == "certification.severity_index"]
     assert not row["feasible"] and row["value"] > 100.0 and len(row["drops"]) == 64
     worst = max(row["drops"], key=lambda drop: drop["value"])
     assert row["worst_drop"] == worst["drop"] and worst["drop"].split(", ")[0].endswith("5.47 m/s")
-    assert "no feasible design" in captured.err and "drop_certification_severity_index" in captured.err
+    assert "no feasible design" in captured.err and "certification.severity_index" in captured.err
     assert worst["drop"] in captured.err
     assert (out / "design_infeasible.json").exists() and not (out / "design.json").exists()
 

@@ -24,6 +24,8 @@ TERM_LABELS = {
     "peak_force": "peak force [N]",
     "expected_concussions": "concussion risk per test",
     "stroke": "stroke [m]",
+    "severity_index": "Gadd SI",
+    "peak_linear_accel": "peak linear accel. [g]",
 }
 """Objective term -> the quantity's name in the report, so that a term and the report
 row of the same quantity read alike (``mean DAMAGE`` in both)."""
@@ -32,7 +34,14 @@ row of the same quantity read alike (``mean DAMAGE`` in both)."""
 def objective_term_label(term: str, aggregate: str, risk_function: str = "") -> str:
     """``mean DAMAGE``, ``worst HIC15``; the mean Combined Metric is the report's
     ``combined metric`` (paper eq. 8 is that mean); the concussion term names its risk
-    function (the report's ``E <risk function>`` rows sum that risk over the tests)."""
+    function (the report's ``E <risk function>`` rows sum that risk over the tests). A
+    term on a named scenario (``certification.severity_index``) is labelled
+    ``certification: mean Gadd SI``."""
+    scenario, dot, plain = term.rpartition(".")
+    if dot:
+        # The exposure weights are the main scenario's: a named one's terms are means.
+        mine = "mean" if aggregate == "exposure" else aggregate
+        return f"{scenario}: {objective_term_label(plain, mine, risk_function)}"
     if term == "combined_metric" and aggregate == "mean":
         return TERM_LABELS[term]
     label = f"{aggregate} {TERM_LABELS.get(term, term)}"
@@ -160,6 +169,9 @@ def _applicable(recorded: dict) -> dict:
     if scenario.get("head", "rigid") != "rigid":
         scenario.pop("rigid_mass_kg", None)
     table["scenario"] = scenario
+    if "certification" in (table.get("scenarios") or {}):  # its heads and speeds replace these
+        for key in ("certification_heads", "certification_speeds_m_s"):
+            table.get("constraints", {}).pop(key, None)
     if kind != "matrix":
         for section, keys in MATRIX_ONLY.items():
             values = table.get(section, {})
@@ -173,7 +185,7 @@ def recorded_protocol(metadata: dict):
     from ..scenarios.certification import DropCertification
 
     config = recorded_config(metadata)
-    protocol = None if config is None else config.constraints.certification("matrix")
+    protocol = None if config is None else config.certification()
     if protocol is not None:
         return protocol, "the protocol of the design's recorded config ([constraints] certification_*)"
     return DropCertification.standard(), STANDARD_PROTOCOL

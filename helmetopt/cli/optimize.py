@@ -150,8 +150,8 @@ def _protocols(problem, result, config, matrix_file) -> dict:
     from ..scenarios.certification import DropCertification
     from ..scenarios.matrix import load_test_matrix
 
-    certification = problem.constraints.certification
-    source = "the run's constraint ([constraints] certification_*)"
+    certification = config.certification()
+    source = "the run's constraint ([constraints] certification_* or a drop_certification scenario's limits)"
     if certification is None:
         certification, source = DropCertification.standard(), f"{_report.STANDARD_PROTOCOL}, not a constraint here"
     names = problem.batch.location_names
@@ -172,7 +172,7 @@ def _protocols(problem, result, config, matrix_file) -> dict:
 def _constraint_value(row: dict) -> str:
     if row["kind"] == "bounds":
         return str(row["value"])
-    where = f" (worst: {row['worst_drop']})" if "worst_drop" in row else ""
+    where = f" (worst: {row['worst_row']})" if "worst_row" in row else ""
     return f"{row['value']:.6g} {row['unit']}".strip() + where
 
 

@@ -19,9 +19,18 @@ from .._plausibility import implausible_config
 from .._validate import InputError
 from ..metrics.risk import RISK_FUNCTIONS
 from ..models.head import HEADS
+from ..optimize.constraints import LIMIT_KEYS
 from ..optimize.objectives import AGGREGATIONS, TERMS, Exposure
 from ..optimize.parameters import TRAINABLE_GROUPS
-from ..optimize.settings import DesignSettings, StudySettings
+from ..optimize.scenario_set import split_name
+from ..optimize.settings import (
+    DEFAULT_CERTIFICATION,
+    MAIN_SCENARIO_NAMES,
+    NAMED_SCENARIO_KEYS,
+    DesignSettings,
+    NamedScenarioSettings,
+    StudySettings,
+)
 from ..scenarios.settings import ScenarioSettings
 
 SCENARIOS = ("drop", "matrix")
@@ -38,7 +47,7 @@ CERTIFICATION_KEYS = (
     "certification_heads",
     "certification_speeds_m_s",
 )
-MATRIX_ONLY = {"robust": None, "objective": ("risk_function",), "constraints": CERTIFICATION_KEYS}
+MATRIX_ONLY = {"robust": None, "scenarios": None, "objective": ("risk_function",), "constraints": CERTIFICATION_KEYS}
 """Keys only the matrix scenario reads, by section (None: the whole section)."""
 INITIAL_SCHEDULES = ("near_constant", "closed_form")
 
@@ -169,8 +178,9 @@ def validate(config: StudySettings) -> StudySettings:
     for group in d.train:
         _choice("[design] train", group, TRAINABLE_GROUPS)
     _require(len(o.terms) > 0, "[objective] terms", "is empty; give at least one, e.g. {relative_displacement = 1.0}")
+    _validate_named_scenarios(config)
     for name, weight in o.terms.items():
-        _choice("[objective] terms", name, TERMS)
+        _choice("[objective] terms", split_name(name)[1], TERMS)
         _require(weight >= 0, f"[objective] terms.{name}", f"weight must be >= 0, got {weight}")
     _choice("[objective] aggregate", o.aggregate, AGGREGATIONS)
     _choice("[objective] risk_function", o.risk_function, RISK_FUNCTIONS)
@@ -245,6 +255,137 @@ def validate(config: StudySettings) -> StudySettings:
     return config
 
 
+def _known_scenario(key: str, scenario: str | None, config: StudySettings) -> None:
+    """A term's or limit's scenario prefix must name a scenario of ``config``."""
+    names = (config.main_scenario, *config.named_scenarios())
+    if scenario is not None and scenario not in names:
+        raise InputError(
+            f"config {key} names scenario {scenario!r}, which is not defined; the scenarios are: {', '.join(names)} "
+            f"(define it in a [scenarios.{scenario}] table)"
+        )
+
+
+def _validate_named_scenarios(config: StudySettings) -> None:
+    """The ``[scenarios.<name>]`` tables' values, and the scenario each term and limit names."""
+    r = config.robust
+    for name, n in config.scenarios.items():
+        key = f"[scenarios.{name}]"
+        _require(name.isidentifier(), key, "needs a name of letters, digits and _ (not starting with a digit)")
+        _require(name != config.main_scenario, key, "is the main scenario's name ([scenario]); choose another")
+        _choice(f"{key} kind", n.kind, NAMED_SCENARIO_KEYS)
+        _require(len(n.heads) > 0, f"{key} heads", 'needs at least one head, e.g. ["rigid"]')
+        for i, head in enumerate(n.heads):
+            _choice(f"{key} heads[{i}]", head, HEADS)
+        _require(
+            len(n.speeds_m_s) > 0 and min(n.speeds_m_s) > 0,
+            f"{key} speeds_m_s",
+            f"must be speeds > 0 [m/s], got {list(n.speeds_m_s)}",
+        )
+        _require(n.samples >= 1, f"{key} samples", f"must be >= 1, got {n.samples}")
+        _require(
+            n.kind != "random_impacts" or n.seed != r.validation_seed,
+            f"{key} seed",
+            f"= {n.seed} equals [robust] validation_seed: the held-out set must be drawn with another seed",
+        )
+        for field in ("median_speed_m_s", "log_speed_sd", "min_speed_m_s", "max_speed_m_s"):
+            _require(getattr(n, field) > 0, f"{key} {field}", f"must be > 0, got {getattr(n, field)}")
+        _require(
+            n.min_speed_m_s < n.max_speed_m_s,
+            f"{key} min_speed_m_s",
+            f"= {n.min_speed_m_s} must be below max_speed_m_s = {n.max_speed_m_s} [m/s]",
+        )
+    c = config.constraints
+    certification = config.named_scenarios().get(DEFAULT_CERTIFICATION)
+    _require(
+        certification is None
+        or certification.kind == "drop_certification"
+        or not (c.certification_severity_index_max or c.certification_peak_accel_max_g),
+        f"[scenarios.{DEFAULT_CERTIFICATION}] kind",
+        "must be drop_certification while [constraints] certification_severity_index_max or "
+        "certification_peak_accel_max_g is set (set them to 0, or name the scenario otherwise)",
+    )
+    for name in config.objective.terms:
+        _known_scenario(f"[objective] terms.{name}", split_name(name)[0], config)
+    for key, value in config.constraints.scenario_limits.items():
+        scenario, limit = split_name(key)
+        _known_scenario(f'[constraints] "{key}"', scenario, config)
+        _choice(f'[constraints] "{key}" limit', limit, LIMIT_KEYS)
+        _require(value >= 0, f'[constraints] "{key}"', f"must be >= 0 (0: off), got {value}")
+
+
+def _main_prefixed(key: str, values: dict, main: str | None) -> dict:
+    """``values`` (a table of terms or limits) with keys prefixed by the main scenario's
+    name ``main`` written plain; one given both ways is refused."""
+    out = {}
+    for name, value in values.items():
+        scenario, plain = split_name(name)
+        if scenario == main:
+            _require(plain not in values, f'{key} "{name}"', f"is {plain} of the main scenario, given twice")
+            name = plain
+        out[name] = value
+    return out
+
+
+def _scenario_prefixed(table: dict) -> dict:
+    """``table`` with the scenario-prefixed keys sorted out: a term or limit prefixed with
+    the main scenario's name is its plain one; a limit prefixed with another's goes to
+    ``[constraints] scenario_limits``. One given twice is refused."""
+    scenario = table.get("scenario", {})
+    kind = scenario.get("kind", "matrix") if isinstance(scenario, dict) else None
+    main = MAIN_SCENARIO_NAMES.get(kind) if isinstance(kind, str) else None
+    table = dict(table)
+    objective = table.get("objective")
+    if isinstance(objective, dict) and isinstance(objective.get("terms"), dict):
+        table["objective"] = objective | {"terms": _main_prefixed("[objective] terms", objective["terms"], main)}
+    constraints = table.get("constraints")
+    if isinstance(constraints, dict):
+        constraints = _main_prefixed("[constraints]", constraints, main)
+        limits = dict(constraints.get("scenario_limits") or {})
+        for key in [k for k in constraints if "." in k]:
+            name, plain = split_name(key)
+            legacy = f"certification_{plain}"
+            _require(
+                name != DEFAULT_CERTIFICATION or legacy not in constraints,
+                f'[constraints] "{key}"',
+                f"sets what {legacy} sets; give one of them",
+            )
+            limits[key] = constraints.pop(key)
+        table["constraints"] = constraints | ({"scenario_limits": limits} if limits else {})
+        named = table.get("scenarios")
+        for key in ("certification_heads", "certification_speeds_m_s"):
+            _require(
+                not (isinstance(named, dict) and DEFAULT_CERTIFICATION in named and key in constraints),
+                f"[constraints] {key}",
+                f"does not apply with a [scenarios.{DEFAULT_CERTIFICATION}] table; give heads and speeds_m_s there",
+            )
+    return table
+
+
+def _named_scenario_settings(table, folder: Path | None) -> dict[str, NamedScenarioSettings]:
+    """The ``[scenarios.<name>]`` tables; a key the scenario's kind does not read is refused."""
+    if not isinstance(table, dict):
+        raise InputError(f"config [scenarios] must hold tables, e.g. [scenarios.certification], got {table!r}")
+    named = {}
+    for name, values in table.items():
+        if not isinstance(values, dict) or not isinstance(values.get("kind"), str):
+            raise InputError(
+                f"config [scenarios.{name}] needs a kind, one of: {', '.join(NAMED_SCENARIO_KEYS)}, got {values!r}"
+            )
+        scenario = NamedScenarioSettings(**_section_values(NamedScenarioSettings, f"scenarios.{name}", values))
+        _choice(f"[scenarios.{name}] kind", scenario.kind, NAMED_SCENARIO_KEYS)
+        reads = NAMED_SCENARIO_KEYS[scenario.kind]
+        for key in values:
+            _require(
+                key in reads,
+                f"[scenarios.{name}] {key}",
+                f'does not apply to kind = "{scenario.kind}"; it reads: {", ".join(reads)}',
+            )
+        if scenario.matrix and folder is not None and not Path(scenario.matrix).is_absolute():
+            scenario = dataclasses.replace(scenario, matrix=str(folder / scenario.matrix))
+        named[name] = scenario
+    return named
+
+
 def design_energy_force_N(scenario: ScenarioSettings, design: DesignSettings) -> float:
     """The least peak force [N] that stops the drop scenario's head from its fastest
     speed within the largest stroke: ``m v^2 / (2 D_max)``, met only by a constant force."""
@@ -293,10 +434,13 @@ def config_from_dict(table: dict, folder: Path | None = None) -> StudySettings:
         if name not in SECTIONS:
             raise InputError(f"unknown config section [{name}]; allowed: {', '.join(SECTIONS)}")
     defaults = StudySettings()
+    table = _scenario_prefixed(table)
     sections = {
         name: dataclasses.replace(getattr(defaults, name), **_section_values(cls, name, table.get(name, {})))
         for name, cls in SECTIONS.items()
+        if name != "scenarios"
     }
+    sections["scenarios"] = _named_scenario_settings(table.get("scenarios", {}), folder)
     matrix = sections["scenario"].matrix
     if matrix and folder is not None and not Path(matrix).is_absolute():
         sections["scenario"] = dataclasses.replace(sections["scenario"], matrix=str(folder / matrix))

@@ -36,6 +36,13 @@ class AbstractImpactBatch(eqx.Module):
     def evaluate(self, pads: AbstractPad) -> dict[str, Float[Array, " t"]]:
         """Per-test metrics for pads stacked along a leading test axis [T]."""
 
+    def evaluate_design(self, design) -> dict[str, Array]:
+        """:meth:`evaluate` of a :class:`~helmetopt.optimize.parameters.DamperDesign`'s
+        pads at the tests' locations (what the optimisation step calls; a batch that
+        scores more than its tests, :class:`~helmetopt.optimize.scenario_set.ScenarioBatch`,
+        adds those)."""
+        return self.evaluate(design.pads(self.location_index))
+
     @property
     @abc.abstractmethod
     def metric_names(self) -> tuple[str, ...]:

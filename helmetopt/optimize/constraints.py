@@ -9,10 +9,11 @@ penalty weight suits them all (docs/model.md section 14):
   ``peak_force_ceiling_N``: ``g_t = F_t / ceiling - 1 + solver_margin``;
 - ``mps95``: the brain strain (MPS95, the KTH-trained network) of each test at most
   ``mps95_ceiling`` (matrix scenarios only): ``g_t = MPS95_t / ceiling - 1 + solver_margin``;
-- ``drop_certification_<limit>``: every drop of the drop-certification protocol
-  (:class:`~helmetopt.scenarios.certification.DropCertification`: each head at each speed
-  onto each location's damper) within the protocol's Severity Index (and, if set,
-  peak-acceleration) limit: ``g_d = value_d / limit - 1 + solver_margin``; the drops are
+- ``<scenario>.<ceiling>`` (:class:`ScenarioCeiling`): a ceiling on every row of a named
+  scenario (:mod:`helmetopt.optimize.scenario_set`), e.g. ``certification.severity_index``:
+  every drop of the drop-certification protocol (each head at each speed onto each
+  location's damper) within the Severity Index limit, or ``random.hic15`` on a set of
+  random impacts: ``g_r = value_r / limit - 1 + solver_margin``; the scenario is
   simulated from the design itself, beside the batch;
 - ``min_orifice_area``: the smallest orifice area of each region's schedule (its floor,
   the last knot: the schedule never rises) at least ``min_orifice_area_m2``:
@@ -40,12 +41,30 @@ from jaxtyping import Array, Float
 from .._validate import InputError
 from ..scenarios.certification import DropCertification
 from .parameters import DamperDesign
+from .scenario_set import CertificationScenario, ScenarioSet, reported_scenario_metrics
 
-CEILING_METRICS = {"hic15": "hic15", "peak_force": "peak_force_N", "mps95": "mps95"}
-"""Ceiling constraint name -> the exact per-test metric it bounds (every batch has HIC15
-and the peak force; MPS95 needs head rotation, so only the matrix has it)."""
+CEILING_METRICS = {
+    "hic15": "hic15",
+    "peak_force": "peak_force_N",
+    "mps95": "mps95",
+    "severity_index": "severity_index",
+    "peak_accel": "peak_linear_accel_g",
+}
+"""Ceiling constraint name -> the exact per-row metric it bounds (every batch has HIC15
+and the peak force; MPS95 needs head rotation, so only the matrix has it; the Severity
+Index and the peak acceleration are drop certification's)."""
 
-CEILING_UNITS = {"hic15": "", "peak_force": "N", "mps95": ""}
+CEILING_UNITS = {"hic15": "", "peak_force": "N", "mps95": "", "severity_index": "", "peak_accel": "g"}
+
+LIMIT_KEYS = {
+    "hic15_max": "hic15",
+    "peak_force_max_N": "peak_force",
+    "mps95_max": "mps95",
+    "severity_index_max": "severity_index",
+    "peak_accel_max_g": "peak_accel",
+}
+"""``[constraints]`` key (``hic15_max``, or ``<scenario>.severity_index_max`` on a named
+scenario) -> the ceiling it sets."""
 
 ACTIVE_TOLERANCE = 0.01
 """A constraint is reported active when its value is within this fraction of its limit
@@ -57,21 +76,48 @@ def _optional_limit(value) -> Float[Array, ""] | None:
     return None if value is None else jnp.asarray(value, dtype=float)
 
 
+class ScenarioCeiling(eqx.Module):
+    """A ceiling ``limit`` on the metric of ``ceiling`` (a key of :data:`CEILING_METRICS`)
+    in every one of the ``rows`` rows of the named ``scenario``; its row name is
+    ``<scenario>.<ceiling>``."""
+
+    scenario: str = eqx.field(static=True)
+    ceiling: str = eqx.field(static=True)
+    rows: int = eqx.field(static=True)
+    limit: Float[Array, ""] = eqx.field(converter=_optional_limit)
+
+    def __check_init__(self):
+        if self.ceiling not in CEILING_METRICS:
+            raise InputError(f"constraint {self.name!r}: choose a ceiling of {', '.join(CEILING_METRICS)}")
+        if not (math.isfinite(float(self.limit)) and float(self.limit) > 0):
+            raise InputError(f"constraint {self.name} must be a finite number > 0 (or absent), got {float(self.limit)}")
+
+    @property
+    def name(self) -> str:
+        return f"{self.scenario}.{self.ceiling}"
+
+    @property
+    def metric(self) -> str:
+        """The metric's key in a scenario batch's metrics."""
+        return f"{self.scenario}.{CEILING_METRICS[self.ceiling]}"
+
+
 class DesignConstraints(eqx.Module):
     """Limits of a design study; ``None`` switches a constraint off.
 
     ``hic15_ceiling`` [-], ``peak_force_ceiling_N`` [N] and ``mps95_ceiling`` [strain]
     bound every test;
-    ``min_orifice_area_m2`` [m^2] bounds every region's smallest orifice area. The
-    limits are arrays, so that a study that moves one (a Pareto front) reuses the
-    compiled step; which constraints are on is part of the structure.
+    ``min_orifice_area_m2`` [m^2] bounds every region's smallest orifice area;
+    ``scenario_ceilings`` bound named scenarios' rows (drop certification's Severity
+    Index, by default). The limits are arrays, so that a study that moves one (a Pareto
+    front) reuses the compiled step; which constraints are on is part of the structure.
     """
 
     hic15_ceiling: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
     peak_force_ceiling_N: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
     min_orifice_area_m2: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
     mps95_ceiling: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
-    certification: DropCertification | None = None
+    scenario_ceilings: tuple[ScenarioCeiling, ...] = ()
     solver_margin: float = eqx.field(static=True, default=0.005)
 
     def __check_init__(self):
@@ -89,7 +135,7 @@ class DesignConstraints(eqx.Module):
 
     @property
     def is_empty(self) -> bool:
-        return not self.ceilings() and self.min_orifice_area_m2 is None and self.certification is None
+        return not self.ceilings() and self.min_orifice_area_m2 is None and not self.scenario_ceilings
 
     def require_computable(self, metric_names: tuple[str, ...]) -> None:
         """:class:`InputError` naming the first ceiling on a metric the scenario lacks."""
@@ -99,6 +145,14 @@ class DesignConstraints(eqx.Module):
                     f"constraint {name!r} needs metric {CEILING_METRICS[name]!r}, which this scenario does not "
                     "compute (MPS95 needs head rotation: use the matrix scenario)"
                 )
+        for ceiling in self.scenario_ceilings:
+            if ceiling.metric not in metric_names:
+                prefix = ceiling.scenario + "."
+                mine = [key for key, name in LIMIT_KEYS.items() if prefix + CEILING_METRICS[name] in metric_names]
+                raise InputError(
+                    f"constraint {ceiling.name!r} needs metric {ceiling.metric!r}, which scenario "
+                    f"{ceiling.scenario!r} does not compute; its limits: {', '.join(mine) or 'none'}"
+                )
 
     def residuals(self, metrics: dict, design: DamperDesign) -> Float[Array, " c"]:
         """Every residual, in the order of :meth:`layout` (empty without constraints)."""
@@ -107,25 +161,19 @@ class DesignConstraints(eqx.Module):
         ]
         if self.min_orifice_area_m2 is not None:
             parts.append(1.0 - design.knot_areas_m2()[:, -1] / self.min_orifice_area_m2)
-        if self.certification is not None:
-            drops = self.certification.evaluate(design.pads, design.num_locations)
-            parts += [ratio - 1.0 + self.solver_margin for ratio in self.certification.margins(drops).values()]
+        parts += [
+            metrics[ceiling.metric] / ceiling.limit - 1.0 + self.solver_margin for ceiling in self.scenario_ceilings
+        ]
         return jnp.concatenate(parts) if parts else jnp.zeros(0)
 
-    def certification_names(self) -> list[str]:
-        """The drop-certification constraints' names, one per limit of the protocol."""
-        if self.certification is None:
-            return []
-        return [f"drop_certification_{name}" for name in self.certification.limits()]
-
     def layout(self, num_tests: int, num_regions: int, num_locations: int = 0) -> dict[str, slice]:
-        """Constraint name -> its slice of :meth:`residuals` (``num_locations``: the
-        design's, for the drop-certification rows)."""
+        """Constraint name -> its slice of :meth:`residuals` (``num_locations`` is unused:
+        each scenario ceiling knows its rows)."""
         sizes = {name: num_tests for name in self.ceilings()}
         if self.min_orifice_area_m2 is not None:
             sizes["min_orifice_area"] = num_regions
-        for name in self.certification_names():
-            sizes[name] = self.certification.num_drops(num_locations)
+        for ceiling in self.scenario_ceilings:
+            sizes[ceiling.name] = ceiling.rows
         layout, start = {}, 0
         for name, size in sizes.items():
             layout[name] = slice(start, start + size)
@@ -141,14 +189,17 @@ class DesignConstraints(eqx.Module):
         design: DamperDesign,
         multipliers: np.ndarray | None = None,
         location_names: tuple[str, ...] | None = None,
+        scenarios: ScenarioSet | None = None,
     ) -> list[dict]:
         """One row per constraint: the worst value over its tests or regions, the
         limit, feasibility (``value`` within the limit, without the solver margin) and
         whether it is active; with ``multipliers`` (the optimiser's, one per residual),
         their largest and the index of the binding test or region. ``metrics`` are the
-        reported (exact) ones; the stroke bounds come first. A drop-certification row
-        lists every drop (``drops``: label, value, limit, passed; labels from
-        ``location_names``)."""
+        reported (exact) ones; the stroke bounds come first. A named scenario's row
+        (``scenarios``: the problem's, simulated here by their reporting solvers) names
+        its ``scenario`` and its worst row (``worst_row``, labels from
+        ``location_names``); a drop-certification row lists every drop too
+        (``drops``: label, value, limit, passed; ``worst_drop``)."""
         rows = [self._stroke_row(design)]
         num_tests = int(np.asarray(metrics[CEILING_METRICS["hic15"]]).shape[0])
         layout = self.layout(num_tests, design.num_regions, design.num_locations)
@@ -167,7 +218,7 @@ class DesignConstraints(eqx.Module):
                     layout[name],
                 )
             )
-        rows += self._certification_rows(design, multipliers, layout, location_names)
+        rows += self._scenario_rows(design, multipliers, layout, location_names, scenarios)
         if self.min_orifice_area_m2 is not None:
             floors = np.asarray(design.knot_areas_m2()[:, -1])
             worst = int(np.argmin(floors))
@@ -185,32 +236,28 @@ class DesignConstraints(eqx.Module):
             )
         return rows
 
-    def _certification_rows(self, design, multipliers, layout, location_names) -> list[dict]:
-        if self.certification is None:
+    def _scenario_rows(self, design, multipliers, layout, location_names, scenarios) -> list[dict]:
+        if not self.scenario_ceilings:
             return []
-        drops = certification_metrics(self.certification, design)
+        if scenarios is None:
+            raise InputError("constraints on named scenarios need the scenarios to report them (scenarios=...)")
+        metrics = reported_scenario_metrics(scenarios, design)
         names = location_names or tuple(f"location {i}" for i in range(design.num_locations))
-        labels = self.certification.labels(names)
         rows = []
-        for name, limit in self.certification.limits().items():
-            values = np.asarray(getattr(drops, name))
+        for ceiling in self.scenario_ceilings:
+            scenario = scenarios.scenarios[ceiling.scenario]
+            labels = scenario.labels(names)
+            values, limit = np.asarray(metrics[ceiling.metric]), float(ceiling.limit)
             worst = int(np.argmax(values))
-            limit = float(limit)
-            row = _row(
-                f"drop_certification_{name}",
-                float(values[worst]),
-                limit,
-                "max",
-                "",
-                worst,
-                multipliers,
-                layout[f"drop_certification_{name}"],
-            )
-            row["worst_drop"] = labels[worst]
-            row["drops"] = [
-                {"drop": label, "value": float(v), "limit": limit, "passed": bool(v <= limit)}
-                for label, v in zip(labels, values)
-            ]
+            unit = CEILING_UNITS[ceiling.ceiling]
+            row = _row(ceiling.name, float(values[worst]), limit, "max", unit, worst, multipliers, layout[ceiling.name])
+            row |= {"scenario": ceiling.scenario, "worst_row": labels[worst]}
+            if isinstance(scenario, CertificationScenario):
+                row["worst_drop"] = labels[worst]
+                row["drops"] = [
+                    {"drop": label, "value": float(v), "limit": limit, "passed": bool(v <= limit)}
+                    for label, v in zip(labels, values)
+                ]
             rows.append(row)
         return rows
 

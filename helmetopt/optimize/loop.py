@@ -137,7 +137,7 @@ def step_trace_count() -> int:
 def _merit(trainable, frozen, objective, constraints, multipliers, penalty, batch):
     """Augmented Lagrangian, with the objective, the residuals and the metrics as auxiliaries."""
     design = eqx.combine(trainable, frozen)
-    metrics = batch.evaluate(design.pads(batch.location_index))
+    metrics = batch.evaluate_design(design)
     value = objective.value(metrics, design, batch)
     residuals = constraints.residuals(metrics, design)
     return value + inequality_penalty(residuals, multipliers, penalty), (value, residuals, metrics)

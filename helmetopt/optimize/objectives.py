@@ -22,6 +22,7 @@ from .._smooth import smooth_max
 from .._validate import InputError, require_choice
 from .batches import AbstractImpactBatch
 from .parameters import DamperDesign
+from .scenario_set import scenario_metric_names, scenario_names, split_name, with_prefix
 
 TERM_METRICS: dict[str, tuple[str, ...]] = {
     "relative_displacement": ("smooth_max_relative_displacement_m",),
@@ -35,6 +36,10 @@ TERM_METRICS: dict[str, tuple[str, ...]] = {
     "combined_metric": ("smooth_combined_metric",),
     "mps95": ("smooth_mps95",),
     "csdm15": ("smooth_csdm15",),
+    # Drop certification's (helmetopt.scenarios.certification): the Severity Index is an
+    # integral of the pulse, smooth in the design; the peak has a smooth stand-in there.
+    "severity_index": ("severity_index",),
+    "peak_linear_accel": ("smooth_peak_linear_accel_g", "peak_linear_accel_g"),
 }
 """Objective term name -> the per-test metrics of a batch it can read, in order of
 preference: the smooth stand-in first; the term reads the first one the batch computes
@@ -51,18 +56,19 @@ DESIGN_TERMS: dict[str, Callable[[DamperDesign, AbstractImpactBatch], Float[Arra
     "stroke": lambda design, batch: design.max_stroke_m()[batch.location_index],
 }
 """Objective terms read from the design, not from the batch's metrics: ``stroke`` (helmet
-thickness) is the stroke D [m] of the location each test hits."""
+thickness) is the stroke D [m] of the location each test hits (main scenario only)."""
 
 TERMS = (*TERM_METRICS, *DESIGN_TERMS)
 """Every objective term."""
 
 
 def _term_per_test(name: str, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, " t"]:
-    """The term's per-test quantity (:meth:`DesignObjective.require_computable` has
-    checked that ``metrics`` holds it)."""
-    if name in DESIGN_TERMS:
-        return DESIGN_TERMS[name](design, batch)
-    return metrics[term_metric(name, batch.metric_names)]
+    """The term's quantity per row of its scenario (:meth:`DesignObjective.require_computable`
+    has checked that ``metrics`` holds it)."""
+    scenario, term = split_name(name)
+    if term in DESIGN_TERMS:
+        return DESIGN_TERMS[term](design, batch)
+    return metrics[with_prefix(scenario, term_metric(term, scenario_metric_names(batch, scenario)))]
 
 
 @functools.partial(stored_jit, "evaluate-design")
@@ -165,6 +171,12 @@ class DesignObjective(eqx.Module):
 
     ``test_weights`` [T] weigh the tests (``aggregation.test_weights(batch)``; uniform
     but for :class:`Exposure`). ``scales`` [K] come from :meth:`calibrated`.
+
+    A term's name is a term of :data:`TERMS` (on the main scenario) or
+    ``<scenario>.<term>``, on a named scenario of a
+    :class:`~helmetopt.optimize.scenario_set.ScenarioBatch`; those are aggregated
+    over their own rows, each counted once (the exposure weights are the main
+    scenario's tests').
     """
 
     names: tuple[str, ...] = eqx.field(static=True)
@@ -181,7 +193,7 @@ class DesignObjective(eqx.Module):
         scales=None,
     ):
         for name in weights:
-            require_choice("objective term", name, TERMS)
+            require_choice("objective term", split_name(name)[1], TERMS)
         if not isinstance(aggregation, AbstractAggregation):
             raise InputError(
                 f"aggregation must be one of {', '.join(f'{c.__name__}()' for c in AGGREGATIONS.values())} "
@@ -199,25 +211,47 @@ class DesignObjective(eqx.Module):
         """:class:`InputError` naming the first term that needs a metric ``batch`` does not
         compute (from its :attr:`~AbstractImpactBatch.metric_names`, before anything is traced)."""
         for name in self.names:
-            if name in TERM_METRICS and term_metric(name, batch.metric_names) is None:
-                needed = " or ".join(repr(metric) for metric in TERM_METRICS[name])
-                raise InputError(f"objective term {name!r} needs metric {needed}, which this scenario does not compute")
+            scenario, term = split_name(name)
+            if scenario is not None and scenario not in scenario_names(batch):
+                raise InputError(
+                    f"objective term {name!r} names scenario {scenario!r}, which this study does not have; "
+                    f"its named scenarios: {', '.join(scenario_names(batch)) or 'none'}"
+                )
+            if scenario is not None and term in DESIGN_TERMS:
+                raise InputError(f"objective term {name!r} reads the design, not a scenario: write {term!r}")
+            metric_names = scenario_metric_names(batch, scenario)
+            if term in TERM_METRICS and term_metric(term, metric_names) is None:
+                needed = " or ".join(repr(metric) for metric in TERM_METRICS[term])
+                where = "this scenario" if scenario is None else f"scenario {scenario!r}"
+                computable = [t for t in TERM_METRICS if term_metric(t, metric_names) is not None]
+                raise InputError(
+                    f"objective term {name!r} needs metric {needed}, which {where} does not compute; "
+                    f"its terms: {', '.join(computable)}"
+                )
 
-    def per_test(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, "k t"]:
-        """Each term's per-test quantity."""
+    def per_test(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> list[Float[Array, " t"]]:
+        """Each term's quantity per row of its scenario."""
         self.require_computable(batch)  # for callers that skipped build_problem's check
-        return jnp.stack([_term_per_test(name, metrics, design, batch) for name in self.names])
+        return [_term_per_test(name, metrics, design, batch) for name in self.names]
 
     def aggregated(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, " k"]:
-        """Each term aggregated over the tests, unscaled (in the metric's own units)."""
-        return self.aggregation(self.per_test(metrics, design, batch), self.test_weights)
+        """Each term aggregated over its scenario's rows, unscaled (in the metric's own units)."""
+        values = self.per_test(metrics, design, batch)
+        if all(split_name(name)[0] is None for name in self.names):  # one scenario: one aggregation
+            return self.aggregation(jnp.stack(values), self.test_weights)
+        return jnp.stack(
+            [
+                self.aggregation(row[None], self.test_weights if split_name(name)[0] is None else jnp.ones_like(row))[0]
+                for name, row in zip(self.names, values)
+            ]
+        )
 
     def value(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, ""]:
         """J from already evaluated metrics."""
         return jnp.sum(self.weights * self.aggregated(metrics, design, batch) / self.scales)
 
     def __call__(self, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, ""]:
-        return self.value(batch.evaluate(design.pads(batch.location_index)), design, batch)
+        return self.value(batch.evaluate_design(design), design, batch)
 
     def calibrated(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> "DesignObjective":
         """This objective with each term scaled by its value at ``design``, whose per-test

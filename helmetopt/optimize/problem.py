@@ -9,15 +9,24 @@ import numpy as np
 from .._validate import InputError
 from ..models.head import HYBRID_III_HEAD_MASS_KG
 from ..models.pads.orifice import ConstantForceOrifice, default_knot_fractions, sampled_area_m2
+from ..scenarios.certification import DropCertification
 from ..scenarios.matrix import load_test_matrix
-from ..scenarios.sampling import with_random_impacts
+from ..scenarios.sampling import sample_impacts, with_random_impacts
 from ..scenarios.settings import ScenarioSettings
 from .batches import AbstractImpactBatch, DropBatch, MatrixBatch
-from .constraints import DesignConstraints
+from .constraints import LIMIT_KEYS, DesignConstraints, ScenarioCeiling
 from .loop import design_metrics
 from .objectives import DesignObjective
 from .parameters import DamperDesign, trainable_filter
-from .settings import DesignSettings, StudySettings
+from .scenario_set import (
+    AbstractScenario,
+    CertificationScenario,
+    ImpactScenario,
+    ScenarioBatch,
+    ScenarioSet,
+    split_name,
+)
+from .settings import NAMED_SCENARIO_KEYS, DesignSettings, NamedScenarioSettings, StudySettings
 
 STOP_SPEED_RATIO = 1.0e-3
 """The drop scenario ends the impact at this fraction of v0 (DropImpact's default)."""
@@ -26,7 +35,11 @@ STOP_SPEED_RATIO = 1.0e-3
 @dataclasses.dataclass(frozen=True)
 class DesignProblem:
     """Everything :func:`~helmetopt.optimize.loop.optimize` needs, and the paper's
-    closed-form design (eq. 7 on the same knots and strokes) as the reference."""
+    closed-form design (eq. 7 on the same knots and strokes) as the reference.
+
+    ``batch`` is the main scenario; ``scenarios`` the named ones that an objective term
+    or a constraint reads (drop certification by default). The optimiser evaluates
+    them together: pass :attr:`training_batch` to ``optimize``."""
 
     batch: AbstractImpactBatch
     design: DamperDesign
@@ -34,6 +47,12 @@ class DesignProblem:
     objective: DesignObjective
     constraints: DesignConstraints
     closed_form: DamperDesign
+    scenarios: ScenarioSet = ScenarioSet()
+
+    @property
+    def training_batch(self) -> AbstractImpactBatch:
+        """The batch the optimiser evaluates: the main one with the named scenarios."""
+        return ScenarioBatch(self.batch, self.scenarios) if self.scenarios.scenarios else self.batch
 
 
 def build_batch(settings: StudySettings) -> AbstractImpactBatch:
@@ -49,6 +68,48 @@ def build_batch(settings: StudySettings) -> AbstractImpactBatch:
     if s.kind != "drop":
         raise InputError(f"unknown [scenario] kind {s.kind!r}; choose one of: drop, matrix")
     return DropBatch(s.head_model(), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
+
+
+def named_scenario(name: str, named: NamedScenarioSettings, batch: AbstractImpactBatch, settings) -> AbstractScenario:
+    """The scenario ``[scenarios.<name>]`` describes, on the main ``batch``'s locations."""
+    risk = settings.objective.risk_function
+    if named.kind == "drop_certification":
+        return CertificationScenario(DropCertification.standard(named.heads, named.speeds_m_s))
+    if named.kind == "random_impacts":
+        impacts = sample_impacts(batch.matrix, named.samples, named.seed, named.distribution())
+        return ImpactScenario(MatrixBatch(impacts, risk))
+    if named.kind != "matrix":
+        kinds = ", ".join(NAMED_SCENARIO_KEYS)
+        raise InputError(f"config [scenarios.{name}] kind = {named.kind!r}; choose one of: {kinds}")
+    other = MatrixBatch(load_test_matrix(named.matrix or None), risk)
+    if other.location_names != batch.location_names:
+        raise InputError(
+            f"config [scenarios.{name}] matrix has locations {', '.join(other.location_names)}; the design's are "
+            f"{', '.join(batch.location_names)} (the main matrix's): give a matrix on the same locations"
+        )
+    return ImpactScenario(other)
+
+
+def build_scenarios(settings: StudySettings, batch: AbstractImpactBatch) -> ScenarioSet:
+    """The named scenarios that an objective term or a set limit reads (only those are
+    simulated), in the order of :meth:`~helmetopt.optimize.settings.StudySettings.named_scenarios`."""
+    named = settings.named_scenarios()
+    used = set(settings.scenario_limits()) | {split_name(term)[0] for term in settings.objective.terms}
+    for name in sorted(used - set(named) - {None}):
+        raise InputError(
+            f"config names scenario {name!r}, which is not defined; the scenarios are: "
+            f"{', '.join((settings.main_scenario, *named))} (define it in a [scenarios.{name}] table)"
+        )
+    return ScenarioSet({name: named_scenario(name, s, batch, settings) for name, s in named.items() if name in used})
+
+
+def scenario_ceilings(settings: StudySettings, scenarios: ScenarioSet, num_locations: int) -> tuple:
+    """The set limits of the named scenarios, as ceilings on their rows."""
+    return tuple(
+        ScenarioCeiling(name, LIMIT_KEYS[key], scenarios.scenarios[name].num_rows(num_locations), limit)
+        for name, limits in settings.scenario_limits().items()
+        for key, limit in limits.items()
+    )
 
 
 def design_head_mass_kg(scenario: ScenarioSettings) -> float:
@@ -129,14 +190,17 @@ def build_problem(
     spec = trainable_filter(design, d.train)
     o = settings.objective
     aggregation = o.aggregation()
+    scenarios = build_scenarios(settings, batch)
+    training = ScenarioBatch(batch, scenarios) if scenarios.scenarios else batch
     objective = DesignObjective(o.terms, aggregation.test_weights(batch), aggregation)
-    objective.require_computable(batch)  # before the slow trace below
-    constraints = settings.constraints.build(settings.scenario.kind)
-    constraints.require_computable(batch.metric_names)
+    objective.require_computable(training)  # before the slow trace below
+    constraints = settings.constraints.build(scenario_ceilings(settings, scenarios, design.num_locations))
+    constraints.require_computable(training.metric_names)
     # The optimisation step's own compiled evaluation, so that calibrating compiles
     # nothing the first iteration does not reuse.
-    objective = objective.calibrated(design_metrics(design, spec, objective, constraints, batch), design, batch)
+    metrics = design_metrics(design, spec, objective, constraints, training)
+    objective = objective.calibrated(metrics, design, training)
     closed_form = initial_design(
         dataclasses.replace(d, initial="closed_form", per_region=False), batch, design_head_mass_kg(settings.scenario)
     )
-    return DesignProblem(batch, design, spec, objective, constraints, closed_form)
+    return DesignProblem(batch, design, spec, objective, constraints, closed_form, scenarios)

@@ -3,7 +3,7 @@
 :func:`~helmetopt.optimize.study.run_study` consume them.
 
 Each is plain data with its defaults; :mod:`helmetopt.io.config` parses a TOML file's
-sections (``[scenario]``, ``[design]``, ``[objective]``, ``[constraints]``,
+sections (``[scenario]``, ``[scenarios.<name>]``, ``[design]``, ``[objective]``, ``[constraints]``,
 ``[robust]``, ``[optimizer]``, ``[output]``) into them and checks every value, so
 settings built here by hand are checked only as far as the code that reads them checks.
 """
@@ -22,7 +22,7 @@ from ..scenarios.certification import (
 )
 from ..scenarios.sampling import ImpactDistribution
 from ..scenarios.settings import ScenarioSettings
-from .constraints import DesignConstraints
+from .constraints import LIMIT_KEYS, DesignConstraints
 from .loop import OptimizerSettings
 from .objectives import AGGREGATIONS, AbstractAggregation
 
@@ -120,33 +120,76 @@ class ConstraintSettings:
     certification_heads: tuple[str, ...] = CERTIFICATION_HEADS
     certification_speeds_m_s: tuple[float, ...] = CERTIFICATION_SPEEDS_M_S
     solver_margin: float = DesignConstraints.solver_margin
+    scenario_limits: dict[str, float] = dataclasses.field(default_factory=dict)
+    """``<scenario>.<key>`` -> limit, a ceiling on a named scenario's rows (``key`` one of
+    :data:`~helmetopt.optimize.constraints.LIMIT_KEYS`; 0: off): the TOML's quoted keys,
+    ``"certification.severity_index_max" = 1200``."""
 
-    def certification(self, scenario_kind: str) -> DropCertification | None:
-        """The drop-certification protocol these keys give (the matrix scenario only: a
-        drop study is a certification drop already)."""
-        if scenario_kind != "matrix" or not (
-            self.certification_severity_index_max or self.certification_peak_accel_max_g
-        ):
-            return None
-        return DropCertification.standard(
-            self.certification_heads,
-            self.certification_speeds_m_s,
-            severity_index_limit=self.certification_severity_index_max or None,
-            peak_accel_limit_g=self.certification_peak_accel_max_g or None,
-        )
-
-    def build(self, scenario_kind: str = "matrix") -> DesignConstraints:
+    def build(self, scenario_ceilings: tuple = ()) -> DesignConstraints:
+        """The constraints, with the named scenarios' ``scenario_ceilings`` (they need
+        the scenarios' rows: :func:`~helmetopt.optimize.problem.scenario_ceilings`)."""
         return DesignConstraints(
+            scenario_ceilings=scenario_ceilings,
             hic15_ceiling=self.hic15_max or None,
             peak_force_ceiling_N=self.peak_force_max_N or None,
             min_orifice_area_m2=self.min_orifice_area_mm2 * 1e-6 or None,
             mps95_ceiling=self.mps95_max or None,
-            certification=self.certification(scenario_kind),
             solver_margin=self.solver_margin,
         )
 
 
 _DISTRIBUTION = ImpactDistribution()
+
+
+def _distribution(settings) -> ImpactDistribution:
+    """The impact distribution of settings with the four distribution keys."""
+    s = settings
+    return ImpactDistribution(s.median_speed_m_s, s.log_speed_sd, s.min_speed_m_s, s.max_speed_m_s)
+
+
+NAMED_SCENARIO_KEYS = {
+    "matrix": ("kind", "matrix"),
+    "drop_certification": ("kind", "heads", "speeds_m_s"),
+    "random_impacts": ("kind", "samples", "seed", "median_speed_m_s", "log_speed_sd", "min_speed_m_s", "max_speed_m_s"),
+}
+"""Named scenario kind -> the ``[scenarios.<name>]`` keys it reads (others are refused)."""
+MAIN_SCENARIO_NAMES = {"matrix": "nfl", "drop": "drop"}
+"""``[scenario] kind`` -> the main scenario's name (its terms and limits may be written
+plain or with this prefix)."""
+DEFAULT_CERTIFICATION = "certification"
+"""The name of the drop certification that ``[constraints] certification_*`` set."""
+
+
+@dataclasses.dataclass(frozen=True)
+class NamedScenarioSettings:
+    """One ``[scenarios.<name>]`` table: a protocol scored beside the main scenario
+    (matrix studies only). ``drop_certification``: each of ``heads`` dropped at each of
+    ``speeds_m_s`` [m/s] onto every location's damper (its pass limits are
+    ``[constraints] "<name>.severity_index_max"`` and ``"<name>.peak_accel_max_g"``).
+    ``random_impacts``: ``samples`` impacts drawn with ``seed`` over the main matrix's
+    locations, speeds log-normal with ``median_speed_m_s`` and ``log_speed_sd`` truncated
+    to ``[min_speed_m_s, max_speed_m_s]`` (:mod:`helmetopt.scenarios.sampling`).
+    ``matrix``: the test-matrix file ``matrix`` (the built-in NFL matrix if empty), with
+    the main matrix's locations. Each kind reads only its keys
+    (:data:`NAMED_SCENARIO_KEYS`)."""
+
+    kind: str = "drop_certification"
+    matrix: str = ""
+    heads: tuple[str, ...] = CERTIFICATION_HEADS
+    speeds_m_s: tuple[float, ...] = CERTIFICATION_SPEEDS_M_S
+    samples: int = 64
+    seed: int = 3
+    median_speed_m_s: float = _DISTRIBUTION.median_speed_m_s
+    log_speed_sd: float = _DISTRIBUTION.log_speed_sd
+    min_speed_m_s: float = _DISTRIBUTION.min_speed_m_s
+    max_speed_m_s: float = _DISTRIBUTION.max_speed_m_s
+
+    def distribution(self) -> ImpactDistribution:
+        return _distribution(self)
+
+    def as_table(self) -> dict:
+        """The keys its kind reads, as a TOML table gives them."""
+        return {key: getattr(self, key) for key in NAMED_SCENARIO_KEYS.get(self.kind, ("kind",))}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,7 +213,7 @@ class RobustSettings:
     max_speed_m_s: float = _DISTRIBUTION.max_speed_m_s
 
     def distribution(self) -> ImpactDistribution:
-        return ImpactDistribution(self.median_speed_m_s, self.log_speed_sd, self.min_speed_m_s, self.max_speed_m_s)
+        return _distribution(self)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,6 +238,7 @@ class StudySettings:
     """Everything a design study reads, by section."""
 
     scenario: ScenarioSettings = ScenarioSettings()
+    scenarios: dict[str, NamedScenarioSettings] = dataclasses.field(default_factory=dict)
     design: DesignSettings = DesignSettings()
     objective: ObjectiveSettings = ObjectiveSettings()
     constraints: ConstraintSettings = ConstraintSettings()
@@ -203,7 +247,57 @@ class StudySettings:
     output: OutputSettings = OutputSettings()
 
     def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        table = dataclasses.asdict(self)
+        table["scenarios"] = {name: scenario.as_table() for name, scenario in self.scenarios.items()}
+        return table
+
+    @property
+    def main_scenario(self) -> str:
+        """The main scenario's name (``nfl`` for the matrix, ``drop``)."""
+        return MAIN_SCENARIO_NAMES.get(self.scenario.kind, self.scenario.kind)
+
+    def named_scenarios(self) -> dict[str, NamedScenarioSettings]:
+        """Every named scenario beside the main one: ``[scenarios.<name>]``, and for the
+        matrix the drop certification of ``[constraints] certification_heads`` and
+        ``certification_speeds_m_s`` named :data:`DEFAULT_CERTIFICATION` unless a
+        ``[scenarios.certification]`` table replaces it."""
+        c = self.constraints
+        named = {}
+        if self.scenario.kind == "matrix":
+            named[DEFAULT_CERTIFICATION] = NamedScenarioSettings(
+                "drop_certification", heads=c.certification_heads, speeds_m_s=c.certification_speeds_m_s
+            )
+        return named | dict(self.scenarios)
+
+    def scenario_limits(self) -> dict[str, dict[str, float]]:
+        """Named scenario -> its set limits (``LIMIT_KEYS`` key -> limit, none 0): the
+        quoted ``[constraints]`` keys, and ``certification_severity_index_max`` and
+        ``certification_peak_accel_max_g`` as the default certification's."""
+        c = self.constraints
+        flat = {}
+        if DEFAULT_CERTIFICATION in self.named_scenarios():
+            flat[f"{DEFAULT_CERTIFICATION}.severity_index_max"] = c.certification_severity_index_max
+            flat[f"{DEFAULT_CERTIFICATION}.peak_accel_max_g"] = c.certification_peak_accel_max_g
+        limits: dict[str, dict[str, float]] = {}
+        for key, value in (flat | c.scenario_limits).items():
+            scenario, _, limit = key.partition(".")
+            if value and limit in LIMIT_KEYS:
+                limits.setdefault(scenario, {})[limit] = value
+        return limits
+
+    def certification(self) -> DropCertification | None:
+        """The drop certification the constraints hold the design to, with their limits:
+        the first drop-certification scenario given a Severity Index or peak-acceleration
+        limit (None if none is)."""
+        limits = self.scenario_limits()
+        for name, scenario in self.named_scenarios().items():
+            mine = limits.get(name, {})
+            si, accel = mine.get("severity_index_max"), mine.get("peak_accel_max_g")
+            if scenario.kind == "drop_certification" and (si or accel):
+                return DropCertification.standard(
+                    scenario.heads, scenario.speeds_m_s, severity_index_limit=si, peak_accel_limit_g=accel
+                )
+        return None
 
     def fingerprint(self) -> str:
         """Hash of everything that changes the path of the optimisation: not the output
@@ -213,6 +307,11 @@ class StudySettings:
         names and values, not the class names, so the same settings keep their
         fingerprint however the classes are named."""
         relevant = {k: v for k, v in self.as_dict().items() if k != "output"}
+        # A study without named scenarios keeps the fingerprint it had before they existed.
+        if not relevant["scenarios"]:
+            del relevant["scenarios"]
+        if not relevant["constraints"]["scenario_limits"]:
+            del relevant["constraints"]["scenario_limits"]
         relevant["optimizer"] = {k: v for k, v in relevant["optimizer"].items() if k not in RESUMABLE_KEYS}
         # The starting design's and the test matrix's contents, not only their file names.
         for key, path in (("init_sha256", self.design.init), ("matrix_sha256", self.scenario.matrix)):

@@ -25,6 +25,7 @@ from .loop import OptimizationResult, design_metrics, optimize
 from .objectives import evaluate_design
 from .parameters import DamperDesign
 from .problem import DesignProblem, build_problem
+from .scenario_set import split_name
 from .settings import RobustSettings, StudySettings
 
 REPORTED_METRICS = (
@@ -124,7 +125,7 @@ def run_study(
         problem.design,
         problem.spec,
         problem.objective,
-        problem.batch,
+        problem.training_batch,
         settings.optimizer,
         checkpoint,
         settings.fingerprint(),
@@ -140,13 +141,13 @@ def run_study(
 def _scored(problem: DesignProblem, result: OptimizationResult, settings: StudySettings, progress) -> DesignStudy:
     """The study of ``result``: every design scored by the reporting solver."""
     progress("scoring the start, optimised and closed-form designs with the reporting solver")
-    batch, objective = problem.batch, problem.objective
+    batch, objective = problem.training_batch, problem.objective
     trained = {
         label: design_metrics(design, problem.spec, objective, problem.constraints, batch)
         for label, design in (("initial", problem.design), ("final", result.design))
     }
-    report = batch.for_reporting()
-    if report is batch:
+    report = problem.batch.for_reporting()
+    if report is problem.batch:
         # The training solver is the reporting one (the drop): the step's compiled
         # evaluation gives the reported metrics, instead of compiling a forward pass.
         closed_form = design_metrics(problem.closed_form, problem.spec, objective, problem.constraints, batch)
@@ -157,13 +158,14 @@ def _scored(problem: DesignProblem, result: OptimizationResult, settings: StudyS
     if not bool(np.all(reported["final"]["solver_succeeded"])):
         raise SolverFailure("the ODE solver failed on the optimised design; no design was written")
     constraint_rows = problem.constraints.report(
-        reported["final"], result.design, result.multipliers, problem.batch.location_names
+        reported["final"], result.design, result.multipliers, problem.batch.location_names, problem.scenarios
     )
     violation = worst_violation(constraint_rows)
     summary = {
         "objective_initial": float(objective.value(trained["initial"], problem.design, batch)),
         "objective_final": float(objective.value(trained["final"], result.design, batch)),
         "objective_terms": list(objective.names),
+        "objective_term_scenarios": [split_name(name)[0] or settings.main_scenario for name in objective.names],
         "objective_terms_initial": np.asarray(objective.aggregated(trained["initial"], problem.design, batch)).tolist(),
         "objective_terms_final": np.asarray(objective.aggregated(trained["final"], result.design, batch)).tolist(),
         "objective_solver": batch.solver.record(),
@@ -185,7 +187,7 @@ def _scored(problem: DesignProblem, result: OptimizationResult, settings: StudyS
             "solver_margin": problem.constraints.solver_margin,
         },
     }
-    if isinstance(batch, MatrixBatch):
+    if isinstance(problem.batch, MatrixBatch):
         summary |= _matrix_scores(problem, result, reported, settings, progress)
     return DesignStudy(problem, result, summary)
 

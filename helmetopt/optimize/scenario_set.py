@@ -1,0 +1,199 @@
+"""Named scenarios scored together: the main batch and the other protocols a design
+faces (drop certification, random impacts, another test matrix), each scored from the
+design itself.
+
+The main scenario is the study's batch (:mod:`helmetopt.optimize.batches`); its metrics
+keep their plain names (``hic15``). Every other scenario's metrics are named
+``<scenario>.<metric>`` (``certification.severity_index``), so that one flat metrics
+dict carries all of them, and an objective term or a constraint names the scenario it
+reads by that prefix (:func:`split_name`). :class:`ScenarioBatch` evaluates the main
+batch and the others in one call, inside the optimisation step's compiled program, so
+that a protocol both an objective term and a constraint read is simulated once.
+"""
+
+import abc
+from typing import ClassVar
+
+import equinox as eqx
+import numpy as np
+from jaxtyping import Array
+
+from ..models.pads.base import AbstractPad
+from ..scenarios.certification import DropCertification, DropMetrics
+from .batches import AbstractImpactBatch
+from .parameters import DamperDesign
+
+
+def split_name(name: str) -> tuple[str | None, str]:
+    """``"certification.severity_index"`` -> ``("certification", "severity_index")``; a
+    plain name (the main scenario's) -> ``(None, name)``."""
+    scenario, dot, rest = name.partition(".")
+    return (scenario, rest) if dot else (None, name)
+
+
+class AbstractScenario(eqx.Module):
+    """A protocol that scores a design's dampers: ``evaluate(design)`` gives each metric
+    per row (test or drop), for the design's locations."""
+
+    kind: ClassVar[str]
+
+    @abc.abstractmethod
+    def evaluate(self, design: DamperDesign) -> dict[str, Array]:
+        """Each metric, one value per row."""
+
+    @property
+    @abc.abstractmethod
+    def metric_names(self) -> tuple[str, ...]:
+        """The keys of :meth:`evaluate`, known without simulating anything."""
+
+    @abc.abstractmethod
+    def num_rows(self, num_locations: int) -> int:
+        """How many rows :meth:`evaluate` gives for a design of ``num_locations``."""
+
+    @abc.abstractmethod
+    def labels(self, location_names: tuple[str, ...]) -> list[str]:
+        """One label per row, in order (``"A @ 5.47 m/s, rigid"``)."""
+
+    @abc.abstractmethod
+    def for_reporting(self) -> "AbstractScenario":
+        """The same rows simulated as reported numbers are."""
+
+
+class ImpactScenario(AbstractScenario):
+    """A batch of impacts on the design's locations (another test matrix, random
+    impacts drawn over the main matrix's locations): its tests are scored as the main
+    batch's are."""
+
+    kind: ClassVar[str] = "impacts"
+    batch: AbstractImpactBatch
+
+    def evaluate(self, design):
+        return self.batch.evaluate_design(design)
+
+    @property
+    def metric_names(self):
+        return self.batch.metric_names
+
+    def num_rows(self, num_locations):
+        return self.batch.num_tests
+
+    def labels(self, location_names):
+        index, speeds = np.asarray(self.batch.location_index), np.asarray(self.batch.speed_m_s)
+        return [f"{location_names[i]} @ {v:.2f} m/s" for i, v in zip(index, speeds)]
+
+    def for_reporting(self):
+        return ImpactScenario(self.batch.for_reporting())
+
+
+class CertificationScenario(AbstractScenario):
+    """Drop certification (:class:`~helmetopt.scenarios.certification.DropCertification`:
+    each head at each speed onto each location's damper, rows ordered head, location,
+    speed). Its metrics are :class:`~helmetopt.scenarios.certification.DropMetrics`'
+    fields; its pass limits are constraints on them (``severity_index_max``), not part
+    of the scenario, so the protocol's own limits are not read here."""
+
+    kind: ClassVar[str] = "drop_certification"
+    protocol: DropCertification
+
+    def evaluate(self, design):
+        drops = self.protocol.evaluate(design.pads, design.num_locations)
+        return {name: getattr(drops, name) for name in self.metric_names}
+
+    @property
+    def metric_names(self):
+        return tuple(DropMetrics.__dataclass_fields__)
+
+    def num_rows(self, num_locations):
+        return self.protocol.num_drops(num_locations)
+
+    def labels(self, location_names):
+        return self.protocol.labels(location_names)
+
+    def for_reporting(self):
+        return self  # one fixed-step solver, the certification's own
+
+
+class ScenarioSet(eqx.Module):
+    """Named scenarios beside the main batch (name -> scenario; names are identifiers)."""
+
+    scenarios: dict[str, AbstractScenario] = eqx.field(default_factory=dict)
+
+    def evaluate(self, design: DamperDesign) -> dict[str, Array]:
+        """Every scenario's metrics, named ``<scenario>.<metric>``."""
+        return {
+            f"{name}.{metric}": values
+            for name, scenario in self.scenarios.items()
+            for metric, values in scenario.evaluate(design).items()
+        }
+
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        scenarios = self.scenarios.items()
+        return tuple(f"{name}.{metric}" for name, scenario in scenarios for metric in scenario.metric_names)
+
+    def for_reporting(self) -> "ScenarioSet":
+        return ScenarioSet({name: scenario.for_reporting() for name, scenario in self.scenarios.items()})
+
+
+@eqx.filter_jit
+def reported_scenario_metrics(scenarios: ScenarioSet, design: DamperDesign) -> dict[str, Array]:
+    """:meth:`ScenarioSet.evaluate` of the reporting solvers, compiled once per set."""
+    return scenarios.for_reporting().evaluate(design)
+
+
+class ScenarioBatch(AbstractImpactBatch):
+    """The main batch and the other named scenarios, as the optimiser evaluates them:
+    every property is the main batch's (its tests are the rows of the plain-named
+    metrics), and :meth:`evaluate_design` adds the others' ``<scenario>.<metric>``."""
+
+    main: AbstractImpactBatch
+    others: ScenarioSet
+
+    @property
+    def location_index(self):
+        return self.main.location_index
+
+    @property
+    def speed_m_s(self):
+        return self.main.speed_m_s
+
+    @property
+    def location_names(self):
+        return self.main.location_names
+
+    @property
+    def solver(self):
+        return self.main.solver
+
+    def evaluate(self, pads: AbstractPad) -> dict[str, Array]:
+        return self.main.evaluate(pads)
+
+    def evaluate_design(self, design: DamperDesign) -> dict[str, Array]:
+        return self.main.evaluate_design(design) | self.others.evaluate(design)
+
+    @property
+    def metric_names(self):
+        return (*self.main.metric_names, *self.others.metric_names)
+
+    def for_reporting(self):
+        return ScenarioBatch(self.main.for_reporting(), self.others.for_reporting())
+
+    def rows(self, scenario: str | None, design: DamperDesign) -> int:
+        """How many rows the metrics of ``scenario`` (None: the main one) have."""
+        if scenario is None:
+            return self.num_tests
+        return self.others.scenarios[scenario].num_rows(design.num_locations)
+
+
+def scenario_metric_names(batch: AbstractImpactBatch, scenario: str | None) -> tuple[str, ...]:
+    """The metric names of ``scenario`` (None: the main one) in ``batch``, unprefixed."""
+    return tuple(metric for prefix, metric in map(split_name, batch.metric_names) if prefix == scenario)
+
+
+def scenario_names(batch: AbstractImpactBatch) -> tuple[str, ...]:
+    """The named scenarios beside ``batch``'s main one (none for a plain batch)."""
+    return tuple(batch.others.scenarios) if isinstance(batch, ScenarioBatch) else ()
+
+
+def with_prefix(scenario: str | None, name: str) -> str:
+    return name if scenario is None else f"{scenario}.{name}"
