@@ -41,7 +41,7 @@ def step_arguments(problem, settings) -> tuple:
         problem.objective,
         problem.constraints,
         *merit_inputs(state.multipliers, state.penalty),
-        problem.batch,
+        problem.training_batch,
         settings.optimizer(state.phase),
     )
 

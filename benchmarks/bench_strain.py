@@ -61,7 +61,7 @@ def step_calls():
     config = StudySettings(objective=objective, robust=robust)
     problem = build_problem(config)
     trainable, frozen = eqx.partition(problem.design, problem.spec)
-    batch, design = problem.batch, problem.design
+    batch, design = problem.training_batch, problem.design
     count = problem.constraints.count(batch.num_tests, design.num_regions, design.num_locations)
     multipliers, penalty = loop.merit_inputs(np.zeros(count), 1.0)
     metrics = loop.design_metrics(design, problem.spec, problem.objective, problem.constraints, batch)

@@ -42,7 +42,7 @@ def main() -> None:
         problem.design,
         problem.spec,
         problem.objective,
-        problem.batch,
+        problem.training_batch,
         config.optimizer,
         progress=lambda line: print(line, file=sys.stderr),
     )

@@ -64,7 +64,9 @@ def score(pads, matrix) -> dict:
 def run_design(table: dict, log=_log):
     config = config_from_dict(table)
     problem = build_problem(config)
-    result = optimize(problem.design, problem.spec, problem.objective, problem.batch, config.optimizer, progress=log)
+    result = optimize(
+        problem.design, problem.spec, problem.objective, problem.training_batch, config.optimizer, progress=log
+    )
     return problem, result
 
 

@@ -12,8 +12,9 @@ from helmetopt.constants import STANDARD_GRAVITY_M_S2
 from helmetopt.io.config import config_from_dict
 from helmetopt.models.head import HYBRID_III_HEAD_MASS_KG, build_head
 from helmetopt.models.pads import FluidDamper
-from helmetopt.optimize.constraints import DesignConstraints
+from helmetopt.optimize.constraints import DesignConstraints, ScenarioCeiling
 from helmetopt.optimize.parameters import DamperDesign
+from helmetopt.optimize.scenario_set import CertificationScenario, ScenarioSet
 from helmetopt.scenarios.certification import (
     CERTIFICATION_SPEEDS_M_S,
     SEVERITY_INDEX_LIMIT,
@@ -85,11 +86,24 @@ def test_certification_residual_gradients_match_central_differences():
     its one Newton iteration per stage by the implicit function theorem, the derivative of
     the converged stage, not of the unconverged iterate, so the two differ by the
     iteration's remainder: 2.6e-4 relative when measured; 1e-3 allowed."""
-    protocol = DropCertification.standard(("rigid",), (CERTIFICATION_SPEEDS_M_S[-1],), severity_index_limit=150.0)
-    constraints = DesignConstraints(certification=protocol)
+    scenarios = ScenarioSet(
+        {
+            "certification": CertificationScenario(
+                DropCertification.standard(("rigid",), (CERTIFICATION_SPEEDS_M_S[-1],))
+            )
+        }
+    )
     design = _design()
-    value = eqx.filter_jit(lambda d: jnp.sum(constraints.residuals({}, d) ** 2))
-    gradient = eqx.filter_jit(eqx.filter_grad(lambda d: jnp.sum(constraints.residuals({}, d) ** 2)))(design)
+    rows = scenarios.scenarios["certification"].num_rows(design.num_locations)
+    constraints = DesignConstraints(
+        scenario_ceilings=(ScenarioCeiling("certification", "severity_index", rows, 150.0),)
+    )
+
+    def squares(d):
+        return jnp.sum(constraints.residuals(scenarios.evaluate(d), d) ** 2)
+
+    value = eqx.filter_jit(squares)
+    gradient = eqx.filter_jit(eqx.filter_grad(squares))(design)
     h = 1e-5
     for field, index in (("raw_log_area_steps", (0, 3)), ("stroke_logit", (1,))):
 

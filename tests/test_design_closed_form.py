@@ -21,7 +21,7 @@ def test_optimiser_recovers_the_constant_force_schedule():
     problem = build_problem(config)
     start = constant_force_errors(problem.design, problem.batch)
     assert min(start["peak_ratio"]) > 5  # the near-constant start is far from the optimum
-    result = optimize(problem.design, problem.spec, problem.objective, problem.batch, config.optimizer)
+    result = optimize(problem.design, problem.spec, problem.objective, problem.training_batch, config.optimizer)
     errors = constant_force_errors(result.design, problem.batch)
     assert max(errors["flatness"]) < 0.03  # flat within 3% over 10-90% of the stroke
     np.testing.assert_allclose(errors["peak_ratio"], 1.0, atol=0.02)  # M v0^2 / (2D) within 2%
