@@ -153,6 +153,11 @@ def test_gradients_through_three_scenarios_match_central_differences(three_scena
     assert list(problem.scenarios.scenarios) == ["certification", "random"]
     assert isinstance(problem.scenarios.scenarios["certification"], CertificationScenario)
     assert isinstance(problem.scenarios.scenarios["random"], ImpactScenario)
+    # The random impacts join the matrix's call: its two rows after the one NFL test are
+    # the scenario's own draw.
+    joined = problem.training_batch.joined.matrix
+    assert problem.training_batch.joined_rows == (("random", 1, 3),)
+    np.testing.assert_array_equal(joined.speed_m_s[1:], problem.scenarios.scenarios["random"].batch.speed_m_s)
     constraints = problem.constraints
     layout = constraints.layout(1, 1)
     assert {name: s.stop - s.start for name, s in layout.items()} == {

@@ -1,9 +1,9 @@
 """Optimisation: the damper design optimiser (``helmetopt optimize``) and the force
 optimal-control problem on THIM.
 
-Design: reparameterised damper designs, batches of impacts, weighted objectives and the
-jitted Adam/L-BFGS loop. Optimal control: exact ZOH transcription, augmented-Lagrangian
-JAX solver; ``casadi_ref.solve_casadi`` (the IPOPT reference) needs the ``[casadi]``
+Design: reparameterised damper designs, batches of impacts, named scenarios scored beside
+them, weighted objectives and the jitted Adam/L-BFGS loop. Optimal control: exact ZOH
+transcription, augmented-Lagrangian JAX solver; ``casadi_ref.solve_casadi`` (the IPOPT reference) needs the ``[casadi]``
 extra and is imported from :mod:`helmetopt.optimize.casadi_ref` directly.
 """
 
@@ -15,9 +15,11 @@ from .ocp import ForceOCP, ImpactCase, OCPSolution, paper_cases
 from .ocp_variants import FORMULATIONS, OBJECTIVES, Delta, Elastic, Paper, WellPosed
 from .parameters import DamperDesign, trainable_filter
 from .problem import DesignProblem, build_problem
+from .scenario_set import AbstractScenario, CertificationScenario, ImpactScenario, ScenarioBatch, ScenarioSet
 from .settings import (
     ConstraintSettings,
     DesignSettings,
+    NamedScenarioSettings,
     ObjectiveSettings,
     OutputSettings,
     RobustSettings,

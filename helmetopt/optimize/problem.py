@@ -48,11 +48,13 @@ class DesignProblem:
     constraints: DesignConstraints
     closed_form: DamperDesign
     scenarios: ScenarioSet = ScenarioSet()
+    training: AbstractImpactBatch | None = None
 
     @property
     def training_batch(self) -> AbstractImpactBatch:
-        """The batch the optimiser evaluates: the main one with the named scenarios."""
-        return ScenarioBatch(self.batch, self.scenarios) if self.scenarios.scenarios else self.batch
+        """The batch the optimiser evaluates: the main one with the named scenarios
+        (:func:`training_batch`)."""
+        return self.batch if self.training is None else self.training
 
 
 def build_batch(settings: StudySettings) -> AbstractImpactBatch:
@@ -70,9 +72,9 @@ def build_batch(settings: StudySettings) -> AbstractImpactBatch:
     return DropBatch(s.head_model(), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
 
 
-def named_scenario(name: str, named: NamedScenarioSettings, batch: AbstractImpactBatch, settings) -> AbstractScenario:
-    """The scenario ``[scenarios.<name>]`` describes, on the main ``batch``'s locations."""
-    risk = settings.objective.risk_function
+def named_scenario(name: str, named: NamedScenarioSettings, batch: AbstractImpactBatch, risk: str) -> AbstractScenario:
+    """The scenario ``[scenarios.<name>]`` describes, on the main ``batch``'s locations
+    (``risk``: the risk function of its concussion terms)."""
     if named.kind == "drop_certification":
         return CertificationScenario(DropCertification.standard(named.heads, named.speeds_m_s))
     if named.kind == "random_impacts":
@@ -100,7 +102,24 @@ def build_scenarios(settings: StudySettings, batch: AbstractImpactBatch) -> Scen
             f"config names scenario {name!r}, which is not defined; the scenarios are: "
             f"{', '.join((settings.main_scenario, *named))} (define it in a [scenarios.{name}] table)"
         )
-    return ScenarioSet({name: named_scenario(name, s, batch, settings) for name, s in named.items() if name in used})
+    risk = settings.objective.risk_function
+    return ScenarioSet({name: named_scenario(name, s, batch, risk) for name, s in named.items() if name in used})
+
+
+def training_batch(settings: StudySettings, batch: AbstractImpactBatch, scenarios: ScenarioSet) -> AbstractImpactBatch:
+    """``batch`` with ``scenarios`` beside it (``batch`` itself without any): random
+    impacts over the main matrix's locations join its call (the same draw as
+    :func:`named_scenario`'s: impacts ``0 .. samples - 1`` of the seed), the others run
+    apart."""
+    if not scenarios.scenarios:
+        return batch
+    joined, rows = batch, []
+    for name, named in settings.named_scenarios().items():
+        if name in scenarios.scenarios and named.kind == "random_impacts":
+            matrix = with_random_impacts(joined.matrix, named.samples, named.seed, named.distribution())
+            rows.append((name, joined.num_tests, matrix.num_tests))
+            joined = MatrixBatch(matrix, batch.risk_function, batch.solver)
+    return ScenarioBatch(batch, scenarios, joined if rows else None, tuple(rows))
 
 
 def scenario_ceilings(settings: StudySettings, scenarios: ScenarioSet, num_locations: int) -> tuple:
@@ -191,7 +210,7 @@ def build_problem(
     o = settings.objective
     aggregation = o.aggregation()
     scenarios = build_scenarios(settings, batch)
-    training = ScenarioBatch(batch, scenarios) if scenarios.scenarios else batch
+    training = training_batch(settings, batch, scenarios)
     objective = DesignObjective(o.terms, aggregation.test_weights(batch), aggregation)
     objective.require_computable(training)  # before the slow trace below
     constraints = settings.constraints.build(scenario_ceilings(settings, scenarios, design.num_locations))
@@ -203,4 +222,4 @@ def build_problem(
     closed_form = initial_design(
         dataclasses.replace(d, initial="closed_form", per_region=False), batch, design_head_mass_kg(settings.scenario)
     )
-    return DesignProblem(batch, design, spec, objective, constraints, closed_form, scenarios)
+    return DesignProblem(batch, design, spec, objective, constraints, closed_form, scenarios, training)

@@ -144,10 +144,17 @@ def reported_scenario_metrics(scenarios: ScenarioSet, design: DamperDesign) -> d
 class ScenarioBatch(AbstractImpactBatch):
     """The main batch and the other named scenarios, as the optimiser evaluates them:
     every property is the main batch's (its tests are the rows of the plain-named
-    metrics), and :meth:`evaluate_design` adds the others' ``<scenario>.<metric>``."""
+    metrics), and :meth:`evaluate_design` adds the others' ``<scenario>.<metric>``.
+
+    ``joined``: the main batch's tests followed by those of the scenarios
+    ``joined_rows`` names (``(name, first row, end row)``), simulated in one call, so
+    that a scenario of the main matrix's rig (random impacts over its locations) adds
+    rows to the compiled matrix, not a second matrix program; None: each apart."""
 
     main: AbstractImpactBatch
     others: ScenarioSet
+    joined: AbstractImpactBatch | None = None
+    joined_rows: tuple[tuple[str, int, int], ...] = eqx.field(static=True, default=())
 
     @property
     def location_index(self):
@@ -169,7 +176,15 @@ class ScenarioBatch(AbstractImpactBatch):
         return self.main.evaluate(pads)
 
     def evaluate_design(self, design: DamperDesign) -> dict[str, Array]:
-        return self.main.evaluate_design(design) | self.others.evaluate(design)
+        if self.joined is None:
+            return self.main.evaluate_design(design) | self.others.evaluate(design)
+        joined = self.joined.evaluate_design(design)
+        metrics = {metric: values[: self.num_tests] for metric, values in joined.items()}
+        for name, start, end in self.joined_rows:
+            metrics |= {f"{name}.{metric}": values[start:end] for metric, values in joined.items()}
+        apart = {name for name, _, _ in self.joined_rows}
+        rest = ScenarioSet({name: s for name, s in self.others.scenarios.items() if name not in apart})
+        return metrics | rest.evaluate(design)
 
     @property
     def metric_names(self):
@@ -177,12 +192,6 @@ class ScenarioBatch(AbstractImpactBatch):
 
     def for_reporting(self):
         return ScenarioBatch(self.main.for_reporting(), self.others.for_reporting())
-
-    def rows(self, scenario: str | None, design: DamperDesign) -> int:
-        """How many rows the metrics of ``scenario`` (None: the main one) have."""
-        if scenario is None:
-            return self.num_tests
-        return self.others.scenarios[scenario].num_rows(design.num_locations)
 
 
 def scenario_metric_names(batch: AbstractImpactBatch, scenario: str | None) -> tuple[str, ...]:

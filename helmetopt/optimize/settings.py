@@ -141,10 +141,17 @@ class ConstraintSettings:
 _DISTRIBUTION = ImpactDistribution()
 
 
-def _distribution(settings) -> ImpactDistribution:
-    """The impact distribution of settings with the four distribution keys."""
-    s = settings
-    return ImpactDistribution(s.median_speed_m_s, s.log_speed_sd, s.min_speed_m_s, s.max_speed_m_s)
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class _ImpactDistributionKeys:
+    """The four keys of a random-impact distribution (:class:`ImpactDistribution`)."""
+
+    median_speed_m_s: float = _DISTRIBUTION.median_speed_m_s
+    log_speed_sd: float = _DISTRIBUTION.log_speed_sd
+    min_speed_m_s: float = _DISTRIBUTION.min_speed_m_s
+    max_speed_m_s: float = _DISTRIBUTION.max_speed_m_s
+
+    def distribution(self) -> ImpactDistribution:
+        return ImpactDistribution(self.median_speed_m_s, self.log_speed_sd, self.min_speed_m_s, self.max_speed_m_s)
 
 
 NAMED_SCENARIO_KEYS = {
@@ -161,7 +168,7 @@ DEFAULT_CERTIFICATION = "certification"
 
 
 @dataclasses.dataclass(frozen=True)
-class NamedScenarioSettings:
+class NamedScenarioSettings(_ImpactDistributionKeys):
     """One ``[scenarios.<name>]`` table: a protocol scored beside the main scenario
     (matrix studies only). ``drop_certification``: each of ``heads`` dropped at each of
     ``speeds_m_s`` [m/s] onto every location's damper (its pass limits are
@@ -179,13 +186,6 @@ class NamedScenarioSettings:
     speeds_m_s: tuple[float, ...] = CERTIFICATION_SPEEDS_M_S
     samples: int = 64
     seed: int = 3
-    median_speed_m_s: float = _DISTRIBUTION.median_speed_m_s
-    log_speed_sd: float = _DISTRIBUTION.log_speed_sd
-    min_speed_m_s: float = _DISTRIBUTION.min_speed_m_s
-    max_speed_m_s: float = _DISTRIBUTION.max_speed_m_s
-
-    def distribution(self) -> ImpactDistribution:
-        return _distribution(self)
 
     def as_table(self) -> dict:
         """The keys its kind reads, as a TOML table gives them."""
@@ -193,7 +193,7 @@ class NamedScenarioSettings:
 
 
 @dataclasses.dataclass(frozen=True)
-class RobustSettings:
+class RobustSettings(_ImpactDistributionKeys):
     """Impacts beyond the 24 tests (matrix scenario only). ``samples`` random impacts,
     drawn with ``seed`` from the sweep's distribution (log-normal speed with
     ``median_speed_m_s`` and ``log_speed_sd``, truncated to ``[min_speed_m_s,
@@ -207,13 +207,6 @@ class RobustSettings:
     seed: int = 1
     validation_samples: int = 1200
     validation_seed: int = 2
-    median_speed_m_s: float = _DISTRIBUTION.median_speed_m_s
-    log_speed_sd: float = _DISTRIBUTION.log_speed_sd
-    min_speed_m_s: float = _DISTRIBUTION.min_speed_m_s
-    max_speed_m_s: float = _DISTRIBUTION.max_speed_m_s
-
-    def distribution(self) -> ImpactDistribution:
-        return _distribution(self)
 
 
 @dataclasses.dataclass(frozen=True)
