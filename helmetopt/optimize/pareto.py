@@ -27,9 +27,9 @@ from .study import DesignStudy, run_study
 PARETO_X = ("stroke", "hic15", "peak_force")
 """What a front can hold fixed (stroke) or bound (the ceilings)."""
 
-PARETO_Y = TERMS
+PARETO_Y = tuple(term for term in TERMS if term != "severity_index")
 """Objective terms a front can minimise: a metric's, or the stroke (the thinnest damper
-under each ceiling)."""
+under each ceiling); on the main scenario, so not drop certification's Severity Index."""
 
 _DESIGN_Y = {"stroke": "stroke_m"}
 """A design term's reported name (the stroke D of the location each test hits [m])."""
