@@ -1,12 +1,17 @@
 """TOML configuration of ``helmetopt optimize``: parsing and checking only.
 
-Sections ``[scenario]``, ``[design]``, ``[objective]``, ``[constraints]``, ``[robust]``,
-``[optimizer]``, ``[output]``, each parsed into the settings type of the layer that reads
-it (:class:`~helmetopt.scenarios.settings.ScenarioSettings`, the others in
+Sections ``[scenario]``, ``[scenarios.<name>]``, ``[design]``, ``[objective]``,
+``[constraints]``, ``[robust]``, ``[optimizer]``, ``[output]``, each parsed into the
+settings type of the layer that reads it (:class:`~helmetopt.scenarios.settings.ScenarioSettings`, the others in
 :mod:`helmetopt.optimize.settings`, which gives every key's meaning and default), together a
 :class:`~helmetopt.optimize.settings.StudySettings`; a missing key takes the default. Any
 bad entry (unknown key, wrong type, D_min > D_max, non-positive area, unknown objective)
 raises a one-line :class:`~helmetopt._validate.InputError` that names the key.
+
+Named scenarios: an objective term ``"<scenario>.<term>"`` or a ``[constraints]`` key
+``"<scenario>.<limit>"`` reads the scenario of that name (a ``[scenarios.<name>]`` table,
+or the default ``certification``); prefixed with the main scenario's name (``nfl``) it is
+the plain one (:func:`_scenario_prefixed`).
 """
 
 import dataclasses

@@ -39,9 +39,8 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._validate import InputError
-from ..scenarios.certification import DropCertification
 from .parameters import DamperDesign
-from .scenario_set import CertificationScenario, ScenarioSet, reported_scenario_metrics
+from .scenario_set import CertificationScenario, ScenarioSet, certification_metrics  # noqa: F401  (public here)
 
 CEILING_METRICS = {
     "hic15": "hic15",
@@ -241,13 +240,15 @@ class DesignConstraints(eqx.Module):
             return []
         if scenarios is None:
             raise InputError("constraints on named scenarios need the scenarios to report them (scenarios=...)")
-        metrics = reported_scenario_metrics(scenarios, design)
         names = location_names or tuple(f"location {i}" for i in range(design.num_locations))
+        bounded = dict.fromkeys(ceiling.scenario for ceiling in self.scenario_ceilings)
+        metrics = {name: scenarios.scenarios[name].reported(design) for name in bounded}  # each simulated once
         rows = []
         for ceiling in self.scenario_ceilings:
             scenario = scenarios.scenarios[ceiling.scenario]
             labels = scenario.labels(names)
-            values, limit = np.asarray(metrics[ceiling.metric]), float(ceiling.limit)
+            values = np.asarray(metrics[ceiling.scenario][CEILING_METRICS[ceiling.ceiling]])
+            limit = float(ceiling.limit)
             worst = int(np.argmax(values))
             unit = CEILING_UNITS[ceiling.ceiling]
             row = _row(ceiling.name, float(values[worst]), limit, "max", unit, worst, multipliers, layout[ceiling.name])
@@ -278,12 +279,6 @@ class DesignConstraints(eqx.Module):
             "active_locations": np.flatnonzero(at_bound).tolist() if high > low else [],
             "enforced_by": "reparameterisation (sigmoid between the bounds)",
         }
-
-
-@eqx.filter_jit
-def certification_metrics(certification: DropCertification, design: DamperDesign):
-    """Every certification drop of ``design`` (:meth:`DropCertification.evaluate`)."""
-    return certification.evaluate(design.pads, design.num_locations)
 
 
 def _row(name, value, limit, kind, unit, worst, multipliers, where: slice) -> dict:

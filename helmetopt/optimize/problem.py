@@ -72,11 +72,16 @@ def build_batch(settings: StudySettings) -> AbstractImpactBatch:
     return DropBatch(s.head_model(), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
 
 
-def named_scenario(name: str, named: NamedScenarioSettings, batch: AbstractImpactBatch, risk: str) -> AbstractScenario:
+def named_scenario(
+    name: str, named: NamedScenarioSettings, batch: AbstractImpactBatch, risk: str, limits: dict[str, float]
+) -> AbstractScenario:
     """The scenario ``[scenarios.<name>]`` describes, on the main ``batch``'s locations
-    (``risk``: the risk function of its concussion terms)."""
+    (``risk``: the risk function of its concussion terms; ``limits``: its set limits, by
+    ``[constraints]`` key)."""
     if named.kind == "drop_certification":
-        return CertificationScenario(DropCertification.standard(named.heads, named.speeds_m_s))
+        si, accel = limits.get("severity_index_max"), limits.get("peak_accel_max_g")
+        own = {"severity_index_limit": si, "peak_accel_limit_g": accel} if si or accel else {}
+        return CertificationScenario(DropCertification.standard(named.heads, named.speeds_m_s, **own))
     if named.kind == "random_impacts":
         impacts = sample_impacts(batch.matrix, named.samples, named.seed, named.distribution())
         return ImpactScenario(MatrixBatch(impacts, risk))
@@ -102,8 +107,10 @@ def build_scenarios(settings: StudySettings, batch: AbstractImpactBatch) -> Scen
             f"config names scenario {name!r}, which is not defined; the scenarios are: "
             f"{', '.join((settings.main_scenario, *named))} (define it in a [scenarios.{name}] table)"
         )
-    risk = settings.objective.risk_function
-    return ScenarioSet({name: named_scenario(name, s, batch, risk) for name, s in named.items() if name in used})
+    risk, limits = settings.objective.risk_function, settings.scenario_limits()
+    return ScenarioSet(
+        {name: named_scenario(name, s, batch, risk, limits.get(name, {})) for name, s in named.items() if name in used}
+    )
 
 
 def training_batch(settings: StudySettings, batch: AbstractImpactBatch, scenarios: ScenarioSet) -> AbstractImpactBatch:

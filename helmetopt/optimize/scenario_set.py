@@ -58,6 +58,23 @@ class AbstractScenario(eqx.Module):
     def for_reporting(self) -> "AbstractScenario":
         """The same rows simulated as reported numbers are."""
 
+    @abc.abstractmethod
+    def reported(self, design: DamperDesign) -> dict[str, Array]:
+        """:meth:`evaluate` as reports give it: :meth:`for_reporting`'s, compiled once
+        per scenario's shapes."""
+
+
+@eqx.filter_jit
+def _evaluated(scenario: AbstractScenario, design: DamperDesign) -> dict[str, Array]:
+    return scenario.evaluate(design)
+
+
+@eqx.filter_jit
+def certification_metrics(certification: DropCertification, design: DamperDesign) -> DropMetrics:
+    """Every certification drop of ``design`` (:meth:`DropCertification.evaluate`): the one
+    compiled program of the constraint report and the certification report."""
+    return certification.evaluate(design.pads, design.num_locations)
+
 
 class ImpactScenario(AbstractScenario):
     """A batch of impacts on the design's locations (another test matrix, random
@@ -84,13 +101,18 @@ class ImpactScenario(AbstractScenario):
     def for_reporting(self):
         return ImpactScenario(self.batch.for_reporting())
 
+    def reported(self, design):
+        return _evaluated(self.for_reporting(), design)
+
 
 class CertificationScenario(AbstractScenario):
     """Drop certification (:class:`~helmetopt.scenarios.certification.DropCertification`:
     each head at each speed onto each location's damper, rows ordered head, location,
     speed). Its metrics are :class:`~helmetopt.scenarios.certification.DropMetrics`'
-    fields; its pass limits are constraints on them (``severity_index_max``), not part
-    of the scenario, so the protocol's own limits are not read here."""
+    fields. Its pass limits are constraints on them (``severity_index_max``): the
+    protocol's own limits are not read here (they are the constraints', so that its
+    report shares :func:`certification_metrics`' program with the certification
+    report's protocol)."""
 
     kind: ClassVar[str] = "drop_certification"
     protocol: DropCertification
@@ -111,6 +133,10 @@ class CertificationScenario(AbstractScenario):
 
     def for_reporting(self):
         return self  # one fixed-step solver, the certification's own
+
+    def reported(self, design):
+        drops = certification_metrics(self.protocol, design)
+        return {name: getattr(drops, name) for name in self.metric_names}
 
 
 class ScenarioSet(eqx.Module):
@@ -133,12 +159,6 @@ class ScenarioSet(eqx.Module):
 
     def for_reporting(self) -> "ScenarioSet":
         return ScenarioSet({name: scenario.for_reporting() for name, scenario in self.scenarios.items()})
-
-
-@eqx.filter_jit
-def reported_scenario_metrics(scenarios: ScenarioSet, design: DamperDesign) -> dict[str, Array]:
-    """:meth:`ScenarioSet.evaluate` of the reporting solvers, compiled once per set."""
-    return scenarios.for_reporting().evaluate(design)
 
 
 class ScenarioBatch(AbstractImpactBatch):
