@@ -224,7 +224,7 @@ def _render(p: dict) -> str:
             f"  objective  {p['objective_initial']:.6g} -> {p['objective_final']:.6g}  ({_change_text(p)}sum of the "
             "weighted terms, each scaled by its start value)",
             f"  objective terms: smooth surrogates (smooth peaks) over the {len(p['tests']['speed_m_s'])} "
-            f"training impacts, by the training solver ({_solver_words(p['objective_solver'])}):",
+            f"training impacts{_named_terms_text(p)}, by the training solver ({_solver_words(p['objective_solver'])}):",
             *(
                 f"    {label:32s} {a:.6g} -> {b:.6g}"
                 for label, a, b in zip(
@@ -239,6 +239,12 @@ def _render(p: dict) -> str:
             f"  design     {p['design_file']}",
         ]
     )
+
+
+def _named_terms_text(p: dict) -> str:
+    """Where the objective has terms on named scenarios, that they average their own rows."""
+    named = sorted({name.partition(".")[0] for name in p.get("objective_terms", []) if "." in name})
+    return f" (those of {', '.join(named)}: over its own rows)" if named else ""
 
 
 def _change_text(p: dict) -> str:
