@@ -229,7 +229,7 @@ class DesignObjective(eqx.Module):
                     f"its terms: {', '.join(computable)}"
                 )
 
-    def per_test(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> list[Float[Array, " t"]]:
+    def per_test(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> list[Array]:
         """Each term's quantity per row of its scenario."""
         self.require_computable(batch)  # for callers that skipped build_problem's check
         return [_term_per_test(name, metrics, design, batch) for name in self.names]

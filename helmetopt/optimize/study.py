@@ -20,7 +20,7 @@ from ..scenarios.scoring import score_helmet
 from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
 from .batches import MatrixBatch
 from .checkpoint import OptimizationInterrupted
-from .constraints import worst_violation
+from .constraints import CEILING_METRICS, worst_violation
 from .loop import OptimizationResult, design_metrics, optimize
 from .objectives import evaluate_design
 from .parameters import DamperDesign
@@ -160,6 +160,8 @@ def _scored(problem: DesignProblem, result: OptimizationResult, settings: StudyS
     constraint_rows = problem.constraints.report(
         reported["final"], result.design, result.multipliers, problem.batch.location_names, problem.scenarios
     )
+    for row in constraint_rows:  # the main scenario's ceilings; the design's own limits read no scenario
+        row.setdefault("scenario", settings.main_scenario if row["name"] in CEILING_METRICS else None)
     violation = worst_violation(constraint_rows)
     summary = {
         "objective_initial": float(objective.value(trained["initial"], problem.design, batch)),
