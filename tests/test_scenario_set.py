@@ -14,7 +14,7 @@ from user_matrix import user_matrix
 
 from helmetopt._validate import InputError
 from helmetopt.cli import main
-from helmetopt.cli._report import recorded_config, recorded_protocol
+from helmetopt.cli._report import objective_term_label, recorded_config, recorded_protocol
 from helmetopt.io.config import config_from_dict
 from helmetopt.optimize.loop import evaluate_merit, merit_inputs
 from helmetopt.optimize.problem import build_problem
@@ -80,6 +80,12 @@ def test_a_bad_scenario_name_or_key_is_one_line_naming_it(table, names):
         config_from_dict(table)
     message = str(error.value)
     assert "\n" not in message and all(name in message for name in names), message
+
+
+def test_a_named_scenario_s_term_is_labelled_with_its_scenario():
+    assert objective_term_label("certification.severity_index", "mean") == "certification: mean Gadd SI"
+    assert objective_term_label("random.hic15", "exposure") == "random: mean HIC15"  # exposure: the main's
+    assert objective_term_label("hic15", "worst") == "worst HIC15"
 
 
 def test_a_metric_the_scenario_lacks_is_exit_2_naming_the_scenario_s_terms(tmp_path, capsys):
