@@ -12,7 +12,6 @@ that a protocol both an objective term and a constraint read is simulated once.
 """
 
 import abc
-from typing import ClassVar
 
 import equinox as eqx
 import numpy as np
@@ -34,8 +33,6 @@ def split_name(name: str) -> tuple[str | None, str]:
 class AbstractScenario(eqx.Module):
     """A protocol that scores a design's dampers: ``evaluate(design)`` gives each metric
     per row (test or drop), for the design's locations."""
-
-    kind: ClassVar[str]
 
     @abc.abstractmethod
     def evaluate(self, design: DamperDesign) -> dict[str, Array]:
@@ -81,7 +78,6 @@ class ImpactScenario(AbstractScenario):
     impacts drawn over the main matrix's locations): its tests are scored as the main
     batch's are."""
 
-    kind: ClassVar[str] = "impacts"
     batch: AbstractImpactBatch
 
     def evaluate(self, design):
@@ -114,7 +110,6 @@ class CertificationScenario(AbstractScenario):
     report shares :func:`certification_metrics`' program with the certification
     report's protocol)."""
 
-    kind: ClassVar[str] = "drop_certification"
     protocol: DropCertification
 
     def evaluate(self, design):
