@@ -48,6 +48,7 @@ def test_the_default_keys_are_the_default_named_scenarios():
     assert default.scenario_limits() == {"certification": {"severity_index_max": 1200.0}}
     assert explicit.scenario_limits() == default.scenario_limits()
     assert list(explicit.objective.terms.items()) == list(default.objective.terms.items())
+    assert config_from_dict({"constraints": {"nfl.hic15_max": 300.0}}).constraints.hic15_max == 300.0
     (mine,), (theirs,) = default.named_scenarios().values(), explicit.named_scenarios().values()
     assert mine == theirs
     a, b = default.certification(), explicit.certification()
@@ -73,6 +74,8 @@ def test_the_default_keys_are_the_default_named_scenarios():
         ({"constraints": {"certification_heads": ["rigid"]}, "scenarios": {"certification": {"kind": "matrix"}}}, ()),
         ({"constraints": {"certification_severity_index_max": 1000.0, "certification.severity_index_max": 900}}, ()),
         ({"objective": {"terms": {"hic15": 1.0, "nfl.hic15": 1.0}}}, ("given twice",)),
+        ({"scenario": {"kind": "drop"}, "scenarios": {"c": {"kind": "drop_certification"}}}, ("matrix scenario only",)),
+        ({"scenario": {"kind": "drop"}, "constraints": {"certification.severity_index_max": 1.0}}, ("drop",)),
     ],
 )
 def test_a_bad_scenario_name_or_key_is_one_line_naming_it(table, names):
