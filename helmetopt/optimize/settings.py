@@ -307,7 +307,10 @@ class StudySettings:
             del relevant["constraints"]["scenario_limits"]
         relevant["optimizer"] = {k: v for k, v in relevant["optimizer"].items() if k not in RESUMABLE_KEYS}
         # The starting design's and the test matrix's contents, not only their file names.
-        for key, path in (("init_sha256", self.design.init), ("matrix_sha256", self.scenario.matrix)):
+        files = {"init_sha256": self.design.init, "matrix_sha256": self.scenario.matrix}
+        named = self.scenarios.items()
+        files |= {f"scenarios.{name}.matrix_sha256": s.matrix for name, s in named if s.kind == "matrix"}
+        for key, path in files.items():
             if path:
                 try:
                     relevant[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
