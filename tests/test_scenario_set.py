@@ -236,3 +236,17 @@ def test_the_same_problem_written_two_ways_has_the_same_values(three_scenarios):
     np.testing.assert_allclose(np.asarray(b.residuals), np.asarray(a.residuals), rtol=1e-12)
     for x, y in zip(jax.tree.leaves(a.grad), jax.tree.leaves(b.grad)):
         np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=1e-12, atol=1e-15)
+
+
+def test_a_matrix_scenario_on_other_locations_is_refused_naming_both(tmp_path):
+    """A named matrix scores the design's dampers by location, so it must have the main
+    matrix's locations (refused before anything is traced)."""
+    table = {
+        "scenario": {"matrix": str(user_matrix(tmp_path, locations=("C", "F")))},
+        "scenarios": {"nfl_full": {"kind": "matrix"}},
+        "objective": {"terms": {"hic15": 1.0, "nfl_full.hic15": 1.0}},
+    }
+    with pytest.raises(
+        InputError, match=r"\[scenarios.nfl_full\] matrix has locations A, AP, B, .*the design's are C, F"
+    ):
+        build_problem(config_from_dict(table))
