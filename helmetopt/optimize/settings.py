@@ -72,7 +72,9 @@ section 14 gives the measured trade-offs)."""
 
 @dataclasses.dataclass(frozen=True)
 class ObjectiveSettings:
-    """``terms``: objective name -> weight. ``aggregate``: mean, worst (smooth max with
+    """``terms``: objective name -> weight; ``"<scenario>.<term>"`` reads a named
+    scenario (:class:`NamedScenarioSettings`), a plain term (or one prefixed with
+    :attr:`StudySettings.main_scenario`) the main one. ``aggregate``: mean, worst (smooth max with
     ``worst_case_sharpness``) or exposure (mean weighted by ``location_weights`` [one per
     location] times ``speed_weights`` [one per distinct speed, increasing]).
     ``risk_function``: the risk curve of ``expected_concussions`` (matrix only)."""
