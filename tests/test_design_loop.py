@@ -222,9 +222,10 @@ def test_a_batch_declares_the_metrics_it_evaluates(kind):
     shapes = eqx.filter_eval_shape(batch.evaluate, design.pads(batch.location_index))
     assert sorted(shapes) == sorted(batch.metric_names)
     assert all(leaf.shape == (batch.num_tests,) for leaf in jax.tree.leaves(shapes))
-    readable = {"drop": {"peak_force", "hic15", "relative_displacement"}, "matrix": set(TERM_METRICS) - {"peak_force"}}[
-        kind
-    ]
+    readable = {
+        "drop": {"peak_force", "hic15", "relative_displacement"},
+        "matrix": set(TERM_METRICS) - {"peak_force", "severity_index"},
+    }[kind]
     assert {term for term in TERM_METRICS if term_metric(term, batch.metric_names)} == readable
     # A smooth_ metric is a smooth stand-in, never an exact one under a smooth name.
     assert term_metric("hic15", batch.metric_names) == {"drop": "hic15", "matrix": "smooth_hic15"}[kind]

@@ -212,7 +212,7 @@ def test_ctrl_c_in_every_phase_of_optimize_says_where_the_state_is_and_how_to_co
     assert f"re-run the same command to resume from {checkpoint}" in _interrupted_optimize(capsys, out)
     checkpoint.unlink()
 
-    problem = SimpleNamespace(design=None, spec=None, objective=None, batch=None, constraints=None)
+    problem = SimpleNamespace(design=None, spec=None, objective=None, batch=None, training_batch=None, constraints=None)
     monkeypatch.setattr(study, "build_problem", lambda config, start: problem)
     monkeypatch.setattr(study, "optimize", lambda *args: SimpleNamespace(iterations=12))
     monkeypatch.setattr(study, "_scored", ctrl_c)
