@@ -109,6 +109,38 @@ class PendulumResponse(eqx.Module):
     load_cell_moment_N_m: jax.Array
     succeeded: jax.Array
 
+    @classmethod
+    def from_solve(cls, times, rotation_rad, oc_moment_N_m, shear_force_N, load_cell_to_oc_m, solution):
+        """The response of a solve (:func:`solve_pendulum`) from its histories; the load
+        cell's moment follows from the OC moment and the shear."""
+        return cls(
+            time_s=times,
+            rotation_rad=rotation_rad,
+            oc_moment_N_m=oc_moment_N_m,
+            shear_force_N=shear_force_N,
+            load_cell_moment_N_m=oc_moment_N_m + load_cell_to_oc_m * shear_force_N,
+            succeeded=solution.result == diffrax.RESULTS.successful,
+        )
+
+
+def solve_pendulum(field, y0, pulse_knots_s) -> tuple[jax.Array, diffrax.Solution]:
+    """The output times and the solve of one pendulum model (its ``field(t, y, args)``
+    from ``y0``) over the horizon: Tsit5, rtol 1e-8, steps ending at the pulse's knots."""
+    times = jnp.linspace(0.0, HORIZON_S, NUM_SAMPLES)
+    solution = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        diffrax.Tsit5(),
+        t0=0.0,
+        t1=HORIZON_S,
+        dt0=1e-5,
+        y0=y0,
+        stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-10, jump_ts=pulse_knots_s),
+        saveat=diffrax.SaveAt(ts=times),
+        max_steps=100_000,
+        throw=False,
+    )
+    return times, solution
+
 
 def simulate_pendulum(head_neck: HybridIIIHeadNeck, test: PendulumTest) -> PendulumResponse:
     """Integrate the test (Tsit5, rtol 1e-8) and sample every 0.1 ms."""
@@ -133,30 +165,11 @@ def simulate_pendulum(head_neck: HybridIIIHeadNeck, test: PendulumTest) -> Pendu
         second = jnp.linalg.solve(mass, jnp.stack([rhs_u, rhs_theta]))
         return jnp.stack([du, dtheta, second[0], second[1]])
 
-    times = jnp.linspace(0.0, HORIZON_S, NUM_SAMPLES)
-    solution = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        diffrax.Tsit5(),
-        t0=0.0,
-        t1=HORIZON_S,
-        dt0=1e-5,
-        y0=jnp.zeros(4),
-        stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-10, jump_ts=jnp.asarray(test.pulse_time_s)),
-        saveat=diffrax.SaveAt(ts=times),
-        max_steps=100_000,
-        throw=False,
-    )
+    times, solution = solve_pendulum(field, jnp.zeros(4), jnp.asarray(test.pulse_time_s))
     u, theta, du, dtheta = solution.ys.T
     moment = oc_moment(theta, dtheta)
     shear = k_s * u + c_s * du
-    return PendulumResponse(
-        time_s=times,
-        rotation_rad=theta,
-        oc_moment_N_m=moment,
-        shear_force_N=shear,
-        load_cell_moment_N_m=moment + head_neck.load_cell_to_oc_m * shear,
-        succeeded=solution.result == diffrax.RESULTS.successful,
-    )
+    return PendulumResponse.from_solve(times, theta, moment, shear, head_neck.load_cell_to_oc_m, solution)
 
 
 def _peak_and_return(time_s: np.ndarray, signal: np.ndarray) -> tuple[float, float, float]:
@@ -168,9 +181,9 @@ def _peak_and_return(time_s: np.ndarray, signal: np.ndarray) -> tuple[float, flo
     return float(np.abs(signal[peak])), float(time_s[peak] * 1e3), float(zero * 1e3)
 
 
-def certification_report(head_neck: HybridIIIHeadNeck, test: PendulumTest) -> dict:
-    """Simulate ``test`` and compare each corridor quantity with its bounds."""
-    response = eqx.filter_jit(simulate_pendulum)(head_neck, test)
+def corridor_measurements(test: PendulumTest, response: PendulumResponse) -> tuple[dict, dict]:
+    """Each 572.33 corridor quantity of ``response`` (times in ms, degrees, N m) and
+    whether it lies inside its bounds."""
     time = np.asarray(response.time_s)
     rotation, rotation_time, rotation_zero = _peak_and_return(time, np.degrees(np.asarray(response.rotation_rad)))
     moment, moment_time, moment_zero = _peak_and_return(time, np.asarray(response.oc_moment_N_m))
@@ -183,6 +196,15 @@ def certification_report(head_neck: HybridIIIHeadNeck, test: PendulumTest) -> di
         "moment_zero_time_ms": moment_zero,
     }
     checks = {key: test.corridor[key][0] <= value <= test.corridor[key][1] for key, value in measured.items()}
+    return measured, checks
+
+
+def certification_report(head_neck: HybridIIIHeadNeck, test: PendulumTest) -> dict:
+    """Simulate ``test`` and compare each corridor quantity with its bounds."""
+    response = eqx.filter_jit(simulate_pendulum)(head_neck, test)
+    measured, checks = corridor_measurements(test, response)
+    rotation, rotation_time, rotation_zero = (measured[k] for k in CORRIDOR_KEYS[:3])
+    moment, moment_time, moment_zero = (measured[k] for k in CORRIDOR_KEYS[3:])
     return {
         "mode": test.mode,
         "pendulum_speed_m_s": test.speed_m_s,

@@ -11,11 +11,9 @@ the flexion component of the relative rotation vector, signed in the test's own
 direction, and the OC moment its generalised moment.
 """
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from .._validate import require_choice
@@ -29,13 +27,12 @@ from ..models.rigid_body import (
     rotation_matrix,
 )
 from .neck_pendulum import (
-    HORIZON_S,
     MODES,
-    NUM_SAMPLES,
     PendulumResponse,
     PendulumTest,
-    _peak_and_return,
+    corridor_measurements,
     pulse_inside_corridor,
+    solve_pendulum,
 )
 
 
@@ -71,19 +68,7 @@ def _simulate(joint: OccipitalJoint, inertia_kg_m2, lead, knots) -> PendulumResp
         inertial = head.mass_kg * jnp.interp(t, knot_time_s, knot_m_s2, right=0.0) * travel
         return head.rate(y, spring + inertial, jnp.cross(rot @ oc, spring) + rot @ torque)
 
-    times = jnp.linspace(0.0, HORIZON_S, NUM_SAMPLES)
-    solution = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        diffrax.Tsit5(),
-        t0=0.0,
-        t1=HORIZON_S,
-        dt0=1e-5,
-        y0=at_rest(),
-        stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-10, jump_ts=knot_time_s),
-        saveat=diffrax.SaveAt(ts=times),
-        max_steps=100_000,
-        throw=False,
-    )
+    times, solution = solve_pendulum(field, at_rest(), knot_time_s)
 
     def observe(y):
         spring, _, angles, rates, _ = loads(y)
@@ -91,30 +76,12 @@ def _simulate(joint: OccipitalJoint, inertia_kg_m2, lead, knots) -> PendulumResp
         return lead * angles[1], lead * moment, -lead * spring[0]
 
     rotation, moment, shear = jax.vmap(observe)(solution.ys)
-    return PendulumResponse(
-        time_s=times,
-        rotation_rad=rotation,
-        oc_moment_N_m=moment,
-        shear_force_N=shear,
-        load_cell_moment_N_m=moment + hn.load_cell_to_oc_m * shear,
-        succeeded=solution.result == diffrax.RESULTS.successful,
-    )
+    return PendulumResponse.from_solve(times, rotation, moment, shear, hn.load_cell_to_oc_m, solution)
 
 
 def certification_report3d(joint: OccipitalJoint, inertia_kg_m2, test: PendulumTest) -> dict:
     """Simulate ``test`` on the 3-D joint; each corridor quantity with its bounds."""
     response = simulate_pendulum3d(joint, inertia_kg_m2, test)
-    time = np.asarray(response.time_s)
-    rotation, rotation_time, rotation_zero = _peak_and_return(time, np.degrees(np.asarray(response.rotation_rad)))
-    moment, moment_time, moment_zero = _peak_and_return(time, np.asarray(response.oc_moment_N_m))
-    measured = {
-        "peak_rotation_deg": rotation,
-        "peak_rotation_time_ms": rotation_time,
-        "rotation_zero_time_ms": rotation_zero,
-        "peak_moment_N_m": moment,
-        "peak_moment_time_ms": moment_time,
-        "moment_zero_time_ms": moment_zero,
-    }
-    checks = {key: test.corridor[key][0] <= value <= test.corridor[key][1] for key, value in measured.items()}
+    measured, checks = corridor_measurements(test, response)
     inside = all(checks.values()) and pulse_inside_corridor(test) and bool(response.succeeded)
     return {"mode": test.mode, "measured": measured, "checks": checks, "inside_corridor": bool(inside)}
