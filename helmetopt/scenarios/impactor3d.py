@@ -343,10 +343,9 @@ class Impactor3D(eqx.Module):
         f = self.facemask_fraction
         cap = (1.0 - f) * self.ram_cap.force_N(strokes_m[0], rates_m_s[0])
         mask = f * self.facemask.force_N(strokes_m[1], rates_m_s[1])
-        n = self.liner.num_elements
-        zero = jnp.zeros((n, 3))
-        deflection = zero.at[:].set(strokes_m[2:, None] * self.liner.normals)
-        rate = zero.at[:].set(rates_m_s[2:, None] * self.liner.normals)
+        # Along each element's axis only: the normal law reads the stroke alone.
+        deflection = strokes_m[2:, None] * self.liner.normals
+        rate = rates_m_s[2:, None] * self.liner.normals
         _, _, _, normal = self.liner.forces(deflection, rate)
         return jnp.concatenate([jnp.stack([cap, mask]), normal])
 
