@@ -1,8 +1,10 @@
 """The 3-D impactor (docs/model.md section 16): conservation, the planar reduction,
 gradients, and the rigid-body dynamics against MuJoCo.
 
-Compiles are shared: one jitted solve of the 25-element model serves the free-flight
-and the rig checks, one of the planar reduction serves the reduction and the gradient.
+Compiles are shared: one jitted program (a solve of the 25-element model and its
+forward-mode derivative along one parameter direction) serves free flight, the rig, the
+planar reduction (its liner widened to 25 elements that carry nothing) and the gradient
+check; the scorers are compiled, not run op by op.
 """
 
 import diffrax
@@ -50,9 +52,48 @@ def _observe(model):
     return observe
 
 
+def _samples(model, y0):
+    """The observed samples of one solve (forward-mode adjoint, so that ``jax.jvp`` goes
+    through it)."""
+    solution = diffrax.diffeqsolve(
+        diffrax.ODETerm(model.vector_field),
+        diffrax.Tsit5(),
+        0.0,
+        TIGHT.duration_s,
+        TIGHT.initial_step_s,
+        y0,
+        stepsize_controller=diffrax.PIDController(rtol=TIGHT.rtol, atol=TIGHT.atol),
+        saveat=diffrax.SaveAt(ts=TIGHT.sample_times_s()),
+        max_steps=TIGHT.max_steps,
+        adjoint=diffrax.ForwardMode(),
+        throw=False,
+    )
+    observe = _observe(model)
+    samples = jax.vmap(
+        lambda y: observe(y, model.contact_forces_N(model.contact_strokes_m(y), model.contact_rates_m_s(y)))
+    )(solution.ys)
+    return samples | {"succeeded": solution.result == diffrax.RESULTS.successful}
+
+
 @eqx.filter_jit
+def _solve_with_tangent(model, y0, tangent):
+    """The one compiled program of this file's 3-D checks: the samples of a solve and
+    their derivative along ``tangent`` (a direction in the model's parameters, a
+    pytree of ``model``'s float leaves; zeros where only the forward is wanted). Free
+    flight, the rig, the planar reduction and the gradient share it (same pytree
+    layout: the reduction's liner is widened to 25 elements)."""
+    parameters, static = eqx.partition(model, eqx.is_inexact_array)
+    return jax.jvp(lambda p: _samples(eqx.combine(p, static), y0), (parameters,), (tangent,))
+
+
+def _no_tangent(model):
+    return jax.tree.map(jnp.zeros_like, eqx.filter(model, eqx.is_inexact_array))
+
+
 def _solve(model, y0):
-    return TIGHT.solve(model, y0, _observe(model))
+    """The forward samples (the shared program with a zero tangent)."""
+    samples, _ = _solve_with_tangent(model, y0, _no_tangent(model))
+    return samples
 
 
 @pytest.fixture(scope="module")
@@ -95,9 +136,8 @@ def test_free_flight_conserves_momentum_angular_momentum_and_energy(oblique):
             ),
         ),
     )
-    solution = _solve(model, y0)
-    assert bool(solution.succeeded)
-    s = solution.samples
+    s = _solve(model, y0)
+    assert bool(s["succeeded"])
     assert np.max(np.asarray(s["dissipated_J"])) > 1e-3 * float(s["energy_J"][0])  # the laws did act
     momentum_scale = np.linalg.norm(np.asarray(s["momentum"][0]))
     assert _relative_drift(s["momentum"], momentum_scale) <= 1e-6
@@ -112,9 +152,8 @@ def test_rig_conserves_momentum_along_the_rail_and_closes_the_energy_balance(obl
     impact line only, so momentum along it is the ram's initial one, and the energy
     balance closes; the oblique strike turns the head about more than one axis."""
     model, speed = oblique
-    solution = _solve(model, model.initial_state(speed))
-    assert bool(solution.succeeded)
-    s = solution.samples
+    s = _solve(model, model.initial_state(speed))
+    assert bool(s["succeeded"])
     initial_momentum = float(model.ram_mass_kg * speed)
     assert _relative_drift(np.asarray(s["momentum"])[:, 0], initial_momentum) <= 1e-6
     assert _relative_drift(s["energy_J"], float(s["energy_J"][0])) <= 1e-6
@@ -161,7 +200,8 @@ def test_reduces_to_the_planar_model(reduction):
     speed = matrix.speed_m_s[index]
     planar = simulate_impact(impactor_for_test(matrix, index, pad), speed, TIGHT)
     model = _with_inert_elements(model, 25)
-    s = _solve(model, model.initial_state(speed)).samples
+    s = _solve(model, model.initial_state(speed))
+    assert bool(s["succeeded"])
     pairs = {
         "linear acceleration": (planar.head_accel_m_s2, np.linalg.norm(np.asarray(s["accel"]), axis=1)),
         "angular velocity": (planar.angular_velocity_rad_s, np.asarray(s["omega"])[:, 1]),
@@ -177,45 +217,33 @@ def test_reduces_to_the_planar_model(reduction):
 
 @pytest.mark.slow
 def test_gradient_matches_central_differences(reduction):
-    """d(head pitch rate and brain offset at 12 ms)/d(ram-cap stiffness, head pitch inertia)
-    by autodiff through the adaptive Tsit5 solve (forward mode: a third of reverse
-    mode's compile; reverse mode through :class:`Tsit5Solver` gave the same digits,
-    docs/model.md section 16.5) equals central differences of the same program."""
+    """The derivative of (head pitch rate + 1e3 x brain offset^2 at 12 ms) along one
+    direction in the parameters (ram-cap stiffness and head pitch inertia scaled
+    together), by forward-mode autodiff through the adaptive Tsit5 solve in the same
+    program as the forward (reverse mode through :class:`Tsit5Solver` gave the same
+    digits, docs/model.md section 16.5), equals central differences of that program."""
     matrix, index, _, model = reduction
+    model = _with_inert_elements(model, 25)
     speed = matrix.speed_m_s[index]
+    stiffness, inertia = model.ram_cap.stiffness_N_m, model.head_inertia_kg_m2
 
-    def objective(scales):
-        scaled = eqx.tree_at(
-            lambda m: (m.ram_cap.stiffness_N_m, m.head_inertia_kg_m2),
-            model,
-            (model.ram_cap.stiffness_N_m * scales[0], model.head_inertia_kg_m2 * scales[1]),
+    def scaled(scale):
+        return eqx.tree_at(
+            lambda m: (m.ram_cap.stiffness_N_m, m.head_inertia_kg_m2), model, (stiffness * scale, inertia * scale)
         )
-        solution = diffrax.diffeqsolve(
-            diffrax.ODETerm(scaled.vector_field),
-            diffrax.Tsit5(),
-            0.0,
-            TIGHT.duration_s,
-            TIGHT.initial_step_s,
-            scaled.initial_state(speed),
-            stepsize_controller=diffrax.PIDController(rtol=TIGHT.rtol, atol=TIGHT.atol),
-            saveat=diffrax.SaveAt(t1=True),
-            max_steps=TIGHT.max_steps,
-            adjoint=diffrax.ForwardMode(),
-        )
-        final = jax.tree.map(lambda leaf: leaf[-1], solution.ys)
-        value = final.head_rotation.angular_velocity_rad_s[1] + 1e3 * jnp.sum(
-            (final.brain.position_m - final.skull.position_m) ** 2
-        )
-        return value, value
 
-    gradient_and_value = jax.jit(jax.jacfwd(objective, has_aux=True))
-    at = jnp.ones(2)
-    gradient = np.asarray(gradient_and_value(at)[0])
+    def objective(samples):
+        return samples["omega"][-1, 1] + 1e3 * samples["delta"][-1] ** 2
+
+    direction = eqx.tree_at(
+        lambda m: (m.ram_cap.stiffness_N_m, m.head_inertia_kg_m2), _no_tangent(model), (stiffness, inertia)
+    )
+    samples, tangent = _solve_with_tangent(model, model.initial_state(speed), direction)
+    derivative = float(objective(tangent))
     step = 1e-3  # truncation ~1e-6 relative; the solver's noise over 2 steps ~1e-5
-    for k in range(2):
-        e = jnp.zeros(2).at[k].set(step)
-        central = (float(gradient_and_value(at + e)[1]) - float(gradient_and_value(at - e)[1])) / (2 * step)
-        assert gradient[k] == pytest.approx(central, rel=1e-3)
+    plus, minus = (float(objective(_solve(scaled(1.0 + h), model.initial_state(speed)))) for h in (step, -step))
+    assert abs(derivative) > 1e-3 * abs(float(objective(samples)))  # the direction does move the objective
+    assert derivative == pytest.approx((plus - minus) / (2 * step), rel=1e-3)
 
 
 # --- MuJoCo: the same bodies and joints under the same prescribed forces --------------
@@ -450,8 +478,10 @@ def test_j211_scoring_matches_the_planar_scoring_on_a_planar_record(reduction):
     matrix, index, pad, _ = reduction
     impactor = impactor_for_test(matrix, index, pad)
     trajectory = simulate_impact(impactor, matrix.speed_m_s[index], TIGHT)
-    planar = score_impact(trajectory, matrix.rotation_axis[index], impactor)
-    spatial = score_kinematics3d(head_kinematics_j211(trajectory, matrix, index))
+    planar = eqx.filter_jit(score_impact)(
+        trajectory, matrix.rotation_axis[index], impactor
+    )  # compiled: faster than op by op
+    spatial = jax.jit(score_kinematics3d)(head_kinematics_j211(trajectory, matrix, index))
     for key in ("hic15", "bric", "damage", "mps95", "csdm15", "peak_angular_velocity_rad_s"):
         assert float(spatial[key]) == pytest.approx(float(getattr(planar, key)), rel=1e-9, abs=1e-12), key
     assert float(spatial["peak_linear_accel_g"]) == pytest.approx(float(planar.peak_linear_accel_g), rel=1e-9)
