@@ -23,6 +23,51 @@ def add_matrix_argument(parser) -> None:
     )
 
 
+def add_model_argument(parser) -> None:
+    """``--model planar|3d``: which impactor model simulates the matrix (shared by
+    evaluate and compare; :mod:`helmetopt.scenarios.impact_models`)."""
+    from ..scenarios.impact_models import IMPACT_MODELS
+
+    parser.add_argument(
+        "--model",
+        choices=IMPACT_MODELS,
+        default=IMPACT_MODELS[0],
+        help="impactor model: planar (the fast screening model, default) or 3d (rigid head, neck, shell and "
+        "carriage, a liner of pad elements; docs/model.md section 16; about a minute per helmet to compile)",
+    )
+
+
+def models3d(helmet: str, design_file: str | None, matrix):
+    """The matrix's tests as one batched 3-D model: ``helmet``'s liner, or a fluid-damper
+    design's dampers on the liner elements of their regions (its per-location pads mapped
+    by :func:`~helmetopt.scenarios.impactor3d_build.liner_pads_from_tests`)."""
+    from ..io.design import read_design
+    from ..scenarios.impactor3d_build import impactors3d_for_matrix
+
+    if design_file is None:
+        return impactors3d_for_matrix(matrix, helmet)
+    design = read_design(design_file).design_for(matrix.location_names)
+    return impactors3d_for_matrix(matrix, "liquid", design.pads(matrix.location_index))
+
+
+def _metrics3d(models, speeds, solver) -> dict:
+    """The 3-D model's per-test metrics by name (MatrixMetrics' fields) and, under
+    ``kinematics``, the scored J211 records (one program for evaluate and its export)."""
+    from ..scenarios.impactor3d_score import score_impacts3d
+
+    metrics, kinematics = score_impacts3d(models, speeds, solver)
+    return _cache.fields(metrics) | {"kinematics": _cache.fields(kinematics)}
+
+
+def metrics3d(helmet: str, design_file: str | None, matrix):
+    """:func:`_metrics3d` of the matrix's tests (:func:`models3d`), compiled once per helmet."""
+    from ..scenarios.impactor3d_score import SOLVER_3D
+
+    return _cache.cached_jit("evaluate-3d", _metrics3d)(
+        models3d(helmet, design_file, matrix), matrix.speed_m_s, SOLVER_3D
+    )
+
+
 def _helmet_metrics(matrix, helmet: str, solver) -> dict:
     """The matrix's per-test metrics by name for a built-in helmet's pads."""
     from ..scenarios.helmets import helmet_pads
@@ -54,18 +99,18 @@ def _design_metrics(design, matrix):
     return types.SimpleNamespace(**{name: metrics[name] for name in MatrixMetrics.__dataclass_fields__})
 
 
-def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
+def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, model: str = "planar"):
     """``(matrix, metrics, score)`` of helmet ``helmet`` (a built-in name or a fit.json of
     fit-pad; or, with ``design_file``, of that fluid-damper design) over ``matrix`` (a
-    TestMatrix; default the built-in 24 tests), simulated by the reporting solver. Exits
-    with the solver-failure code if any test fails."""
+    TestMatrix; default the built-in 24 tests), simulated by impactor model ``model``
+    (planar: the reporting solver; 3d: :data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D`).
+    Exits with the solver-failure code if any test fails."""
     import jax.numpy as jnp
     import numpy as np
 
     from ..io.design import read_design
     from ..io.pad_fit_file import read_pad_fit
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
-    from ..scenarios.scoring import score_helmet
 
     matrix = load_test_matrix() if matrix is None else matrix
     label = helmet if design_file is None else design_file
@@ -73,6 +118,16 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
     fitted = read_pad_fit(helmet) if design_file is None and helmet not in HELMETS else None
     if fitted is not None:
         label = fitted.label()
+    if model == "3d":
+        if fitted is not None:
+            fail(f"--model 3d takes a built-in helmet or a --design file, not the fit {helmet!r}: use --model planar")
+        with _progress.phase(
+            f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix (3-D model)",
+            compiles=f"evaluate-matrix3d-{'design' if design is not None else helmet}",
+        ):
+            metrics = metrics3d(helmet, design_file, matrix)
+            succeeded = np.asarray(metrics.solver_succeeded)
+        return _checked(matrix, metrics, succeeded)
     with _progress.phase(
         f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix",
         # One program per pad law: a stamp per helmet, so that a helmet not compiled yet says so.
@@ -88,6 +143,15 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
         else:
             metrics = _design_metrics(design, matrix)
         succeeded = np.asarray(metrics.solver_succeeded)
+    return _checked(matrix, metrics, succeeded)
+
+
+def _checked(matrix, metrics, succeeded):
+    """``(matrix, metrics, score)``, or the solver-failure exit naming the failed tests."""
+    import numpy as np
+
+    from ..scenarios.scoring import score_helmet
+
     if not bool(np.all(succeeded)):
         failed = [label for label, ok in zip(matrix.test_labels(), succeeded) if not ok]
         fail(f"the ODE solver failed for {', '.join(failed)}; no result was produced", EXIT_SOLVER_FAILURE)

@@ -6,6 +6,7 @@ from ._common import emit, fail, plot_folder
 from ._matrix import (
     LOCATION_METRICS,
     add_matrix_argument,
+    add_model_argument,
     evaluate_helmet,
     expected_concussions,
     labels,
@@ -50,6 +51,7 @@ def register(commands) -> None:
         "positive (shown as 'higher') where the entry is higher",
     )
     add_matrix_argument(parser)
+    add_model_argument(parser)
     parser.add_argument(
         "--helmets",
         action="store_true",
@@ -116,7 +118,7 @@ def run(args) -> int:
     results = []
     for i, ((helmet, design), name) in enumerate(zip(entries, names), start=1):
         _progress.say(f"compare: {i}/{len(entries)} {name}")
-        results.append(evaluate_helmet(helmet, design, matrix))
+        results.append(evaluate_helmet(helmet, design, matrix, args.model))
     summaries = {name: summarise(metrics, score) for name, (_, metrics, score) in zip(names, results)}
     reference = summaries[names[0]]
     differences = {}
@@ -148,6 +150,7 @@ def run(args) -> int:
         "designs": names,
         "reference": names[0],
         "matrix_file": args.matrix,
+        "model": args.model,
         "num_tests": matrix.num_tests,
         "summary": summaries,
         "difference_percent": differences,

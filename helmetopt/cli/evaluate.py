@@ -7,6 +7,7 @@ from . import _cache, _progress
 from ._common import emit, fail, plot_folder
 from ._matrix import (
     add_matrix_argument,
+    add_model_argument,
     evaluate_helmet,
     expected_concussions,
     labels,
@@ -16,6 +17,12 @@ from ._matrix import (
 )
 
 PLOT_FILE = "evaluate.png"
+MODEL_NOTES = {
+    "planar": "planar reduced-order model of the NFL linear-impactor test; assumed geometry calibrated "
+    "towards the paper's CM normalisers (docs/model.md section 5.2)",
+    "3d": "3-D model of the NFL linear-impactor test (rigid head, shell, carriage; OC joint; liner of pad "
+    "elements); ASSUMED values at their nominal, nothing tuned (docs/model.md section 16)",
+}
 
 
 def helmet_name(text: str) -> str:
@@ -63,6 +70,7 @@ def register(commands) -> None:
     )
     parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
     add_matrix_argument(parser)
+    add_model_argument(parser)
     parser.add_argument(
         "--location", action="append", help="print only these locations (repeatable); scores use every test"
     )
@@ -121,6 +129,7 @@ def run(args) -> int:
 
     from .._validate import require_choice
     from ..scenarios.helmets import HELMET_MASS_KG
+    from ..scenarios.impactor3d_score import SOLVER_3D
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
     from ._lock import check_output_folder
 
@@ -134,7 +143,7 @@ def run(args) -> int:
         fail("--against names the helmets of the plot; give --plot DIR too")
     folder = plot_folder(args.plot, (PLOT_FILE,))
     kinematics_folder = None if args.kinematics is None else check_output_folder(args.kinematics, (), "--kinematics")
-    matrix, metrics, score = evaluate_helmet(args.helmet, args.design, matrix)
+    matrix, metrics, score = evaluate_helmet(args.helmet, args.design, matrix, args.model)
     shown = set(args.location or matrix.location_names)
     rows = [
         {
@@ -151,25 +160,25 @@ def run(args) -> int:
         "matrix_file": args.matrix,
         "num_tests": matrix.num_tests,
         "helmet_mass_kg": HELMET_MASS_KG.get(args.helmet) if args.design is None else None,
-        "solver": REPORTING_SOLVER.record(),
+        "model": args.model,
+        "solver": (REPORTING_SOLVER if args.model == "planar" else SOLVER_3D).record(),
         "tests": rows,
         "combined_metric": score.combined_metric,
         **strain_summary(metrics),
         "expected_concussions": expected_concussions(score),
-        "note": (
-            "planar reduced-order model of the NFL linear-impactor test; assumed geometry calibrated "
-            "towards the paper's CM normalisers (docs/model.md section 5.2)"
-        ),
+        "note": MODEL_NOTES[args.model],
         "plot_file": None,
         "kinematics_files": None,
     }
     warn_strain_extrapolation(payload, args.design or args.helmet)
     if args.design is not None:
-        payload |= design_report(args.design, metrics, matrix, "evaluate", not args.no_helmets)
+        # The side-by-side table is the planar model's (its closed-form start and helmets).
+        helmets = not args.no_helmets and args.model == "planar"
+        payload |= design_report(args.design, metrics, matrix, "evaluate", helmets)
     if folder is not None:
         payload["plot_file"] = str(_plot(folder / PLOT_FILE, args, matrix, metrics))
     if kinematics_folder is not None:
-        payload["kinematics_files"] = write_kinematics(kinematics_folder, args.helmet, args.design, matrix)
+        payload["kinematics_files"] = write_kinematics(kinematics_folder, args.helmet, args.design, matrix, args.model)
     emit(payload, args.json, _render)
     return 0
 
@@ -180,20 +189,30 @@ def _kinematics_fields(matrix, pads, solver) -> dict:
     return _cache.fields(matrix_kinematics(matrix, pads, solver))
 
 
-def write_kinematics(folder, helmet: str, design_file: str | None, matrix) -> list[str]:
+def write_kinematics(folder, helmet: str, design_file: str | None, matrix, model: str = "planar") -> list[str]:
     """Each test's J211 head kinematics, the strain network's record, as one CSV per
-    test in ``folder``; returns the paths written."""
+    test in ``folder`` (by impactor model ``model``: the 3-D model's on all three axes);
+    returns the paths written."""
     from ..io.design import read_design
     from ..io.kinematics_csv import kinematics_file_name, write_kinematics_csv
     from ..scenarios.helmets import helmet_pads
     from ..scenarios.matrix import REPORTING_SOLVER
 
-    if design_file is None:
-        pads = helmet_pads(helmet, matrix)
+    if model == "3d":
+        import types
+
+        from ._matrix import metrics3d
+
+        # The scoring's program, run again (compiled already): the export is the scored record.
+        with _progress.phase(f"evaluate: 3-D head kinematics of the {matrix.num_tests} tests"):
+            records = types.SimpleNamespace(**metrics3d(helmet, design_file, matrix).kinematics)
     else:
-        pads = read_design(design_file).design_for(matrix.location_names).pads(matrix.location_index)
-    with _progress.phase(f"evaluate: head kinematics of the {matrix.num_tests} tests"):
-        records = _cache.cached_jit("matrix-kinematics", _kinematics_fields)(matrix, pads, REPORTING_SOLVER)
+        if design_file is None:
+            pads = helmet_pads(helmet, matrix)
+        else:
+            pads = read_design(design_file).design_for(matrix.location_names).pads(matrix.location_index)
+        with _progress.phase(f"evaluate: head kinematics of the {matrix.num_tests} tests"):
+            records = _cache.cached_jit("matrix-kinematics", _kinematics_fields)(matrix, pads, REPORTING_SOLVER)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for i, (location, speed) in enumerate(zip(matrix.location_index.tolist(), matrix.speed_m_s.tolist())):
@@ -213,7 +232,7 @@ def _plot(path, args, matrix, metrics):
     results = {names[0]: metrics}
     for i, (name, helmet) in enumerate(zip(names[1:], against), start=1):
         _progress.say(f"evaluate: plot reference {i}/{len(against)} {helmet}")
-        results[name] = evaluate_helmet(helmet, matrix=matrix)[1]
+        results[name] = evaluate_helmet(helmet, matrix=matrix, model=args.model)[1]
     return plot_locations(path, matrix, results)
 
 
@@ -222,7 +241,8 @@ def _render(p: dict) -> str:
         f"{'loc':>4} {'v [m/s]':>7} {'a [g]':>7} {'HIC15':>7} {'alpha [rad/s2]':>14} "
         f"{'omega [rad/s]':>13} {'BrIC':>6} {'DAMAGE':>7} {'MPS95':>7} {'dTHIM [mm]':>10}"
     )
-    lines = [f"evaluate: {p['helmet']} helmet" + (f" (design {p['design_file']})" if p["design_file"] else ""), header]
+    title = f"evaluate: {p['helmet']} helmet" + (f" (design {p['design_file']})" if p["design_file"] else "")
+    lines = [title + ("" if p["model"] == "planar" else f", {p['model']} model"), header]
     for r in p["tests"]:
         lines.append(
             f"{r['location']:>4} {r['speed_m_s']:7.1f} {r['peak_linear_accel_g']:7.1f} {r['hic15']:7.1f} "

@@ -226,8 +226,12 @@ def shell_body(helmet: str, data: dict) -> tuple[RigidBody, np.ndarray]:
     return RigidBody(mass, inertia), cg
 
 
-def impactor3d_for_test(matrix: TestMatrix, index: int, helmet: str, data: dict | None = None) -> Impactor3D:
-    """Test ``index`` (location-major, as the planar matrix) with ``helmet``'s liner."""
+def impactor3d_for_test(
+    matrix: TestMatrix, index: int, helmet: str, data: dict | None = None, liner_pads: AbstractPad | None = None
+) -> Impactor3D:
+    """Test ``index`` (location-major, as the planar matrix) with ``helmet``'s shell and
+    liner; ``liner_pads`` (one per element, :func:`liner_pads_from_tests`) replaces the
+    liner's normal laws (a design file's dampers)."""
     data = load_impactor3d_data() if data is None else data
     location = int(matrix.location_index[index])
     direction = location_directions(matrix, data)[location]
@@ -250,7 +254,7 @@ def impactor3d_for_test(matrix: TestMatrix, index: int, helmet: str, data: dict 
         liner=LinerElements(
             points,
             normals,
-            element_pads(helmet, matrix, data),
+            element_pads(helmet, matrix, data) if liner_pads is None else liner_pads,
             liner["shear_stiffness_N_m"],
             liner["shear_damping_N_s_m"],
         ),
@@ -263,3 +267,17 @@ def impactor3d_for_test(matrix: TestMatrix, index: int, helmet: str, data: dict 
         ),
         **ON_THE_RAIL,
     )
+
+
+def impactors3d_for_matrix(
+    matrix: TestMatrix, helmet: str, pads: AbstractPad | None = None, data: dict | None = None
+) -> Impactor3D:
+    """Every test of ``matrix`` as one batched :class:`Impactor3D` (array leaves lead
+    with the test), with ``helmet``'s shell and, with ``pads`` (per test, as the planar
+    matrix takes them: :func:`~helmetopt.scenarios.helmets.helmet_pads` or a design
+    file's dampers), those pads on the liner (:func:`liner_pads_from_tests`; default
+    ``helmet``'s). The geometry is NumPy: build outside a trace (``pads`` may be traced)."""
+    data = load_impactor3d_data() if data is None else data
+    elements = None if pads is None else liner_pads_from_tests(pads, matrix, data)
+    models = [impactor3d_for_test(matrix, i, helmet, data, elements) for i in range(matrix.num_tests)]
+    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *models)

@@ -12,13 +12,15 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from .._smooth import smooth_max
 from ..constants import STANDARD_GRAVITY_M_S2
 from ..metrics.brain import DamageModel, brain_injury_criterion
 from ..metrics.kinematics import head_injury_criteria, resultant
-from ..metrics.strain import KTHStrainNetwork
+from ..metrics.strain import SMOOTH_SHARPNESS, KTHStrainNetwork
+from ..models.pads.base import pad_bottomed_out
 from ..solvers import AbstractImpactSolver, Tsit5Solver
 from .impactor3d import Impactor3D
-from .matrix import MATRIX_TO_J211_SIGNS, HeadKinematics
+from .matrix import MATRIX_TO_J211_SIGNS, HeadKinematics, MatrixMetrics
 
 SOLVER_3D = Tsit5Solver(duration_s=0.03, num_samples=301, rtol=1e-6, atol=1e-9)
 """30 ms sampled at 10 kHz (the J211 minimum for head acceleration); rtol 1e-6 holds the
@@ -41,6 +43,7 @@ def simulate_impact3d(
             "element_stroke_m": model.contact_strokes_m(y)[2:],
             "element_force_N": forces[2:],
             "ram_cap_force_N": forces[0],
+            "relative_displacement_m": jnp.linalg.norm(y.brain.position_m - y.skull.position_m),
         }
 
     solution = solver.solve(model, model.initial_state(speed_m_s), observe)
@@ -51,7 +54,9 @@ def simulate_impact3d(
         angular_velocity_rad_s=s["angular_velocity_rad_s"],
         angular_accel_rad_s2=s["angular_accel_rad_s2"],
     )
-    peaks = {key: jnp.max(s[key], axis=0) for key in ("element_stroke_m", "element_force_N", "ram_cap_force_N")}
+    keys = ("element_stroke_m", "element_force_N", "ram_cap_force_N", "relative_displacement_m")
+    peaks = {key: jnp.max(s[key], axis=0) for key in keys}
+    peaks["smooth_relative_displacement_m"] = smooth_max(s["relative_displacement_m"])
     peaks["succeeded"] = solution.succeeded
     return kinematics, peaks
 
@@ -72,7 +77,10 @@ def _without_round_off(channels: Float[Array, "t 3"]) -> Float[Array, "t 3"]:
 def score_kinematics3d(kinematics: HeadKinematics) -> dict[str, Float[Array, ""]]:
     """HIC15, peak resultant linear acceleration [g], peak resultant angular velocity
     [rad/s] and acceleration [rad/s^2], BrIC, DAMAGE, MPS95 and CSDM15 of one record
-    (rotation channels below :data:`NOISE_FLOOR` set to zero first)."""
+    (rotation channels below :data:`NOISE_FLOOR` set to zero first), the strain
+    network's extrapolation flag, and the ``smooth_*`` stand-ins of the planar
+    :class:`~helmetopt.scenarios.matrix.MatrixMetrics` (the same aggregates, on the
+    resultants)."""
     kinematics = HeadKinematics(
         time_s=kinematics.time_s,
         linear_accel_g=kinematics.linear_accel_g,
@@ -81,21 +89,67 @@ def score_kinematics3d(kinematics: HeadKinematics) -> dict[str, Float[Array, ""]
     )
     time = kinematics.time_s
     accel = resultant(kinematics.linear_accel_g)
-    hic, _ = head_injury_criteria(time, accel, 0.015)
+    alpha = resultant(kinematics.angular_accel_rad_s2)
+    hic, smooth_hic = head_injury_criteria(time, accel, 0.015)
     damage_model = DamageModel()
     step = time[1] - time[0]
     displacement = resultant(damage_model.displacement(step, kinematics.angular_accel_rad_s2))
-    strain = KTHStrainNetwork.shipped()(time, kinematics.angular_velocity_rad_s, kinematics.angular_accel_rad_s2)
+    strain, smooth_strain = KTHStrainNetwork.shipped().exact_and_smooth(
+        time, kinematics.angular_velocity_rad_s, kinematics.angular_accel_rad_s2, sharpness=SMOOTH_SHARPNESS
+    )
+    beta = damage_model.displacement_to_damage
     return {
         "hic15": hic,
         "peak_linear_accel_g": jnp.max(accel),
         "peak_angular_velocity_rad_s": jnp.max(resultant(kinematics.angular_velocity_rad_s)),
-        "peak_angular_accel_rad_s2": jnp.max(resultant(kinematics.angular_accel_rad_s2)),
+        "peak_angular_accel_rad_s2": jnp.max(alpha),
         "bric": brain_injury_criterion(kinematics.angular_velocity_rad_s),
-        "damage": damage_model.displacement_to_damage * jnp.max(displacement),
+        "damage": beta * jnp.max(displacement),
         "mps95": strain.mps95,
         "csdm15": strain.csdm15,
+        "smooth_hic15": smooth_hic,
+        "smooth_peak_angular_accel_rad_s2": smooth_max(alpha),
+        "smooth_damage": beta * smooth_max(displacement),
+        "smooth_mps95": smooth_strain.mps95,
+        "smooth_csdm15": smooth_strain.csdm15,
+        "strain_max_abs_feature_z": strain.max_abs_feature_z,
+        "strain_out_of_distribution": strain.out_of_distribution,
     }
+
+
+def score_impact3d(
+    model: Impactor3D, speed_m_s: ArrayLike, solver: AbstractImpactSolver = SOLVER_3D
+) -> tuple[MatrixMetrics, HeadKinematics]:
+    """One 3-D impact scored as the planar model scores one
+    (:func:`~helmetopt.scenarios.matrix.score_impact`): the same
+    :class:`~helmetopt.scenarios.matrix.MatrixMetrics`, the contract both impactor
+    models meet (:mod:`helmetopt.scenarios.impact_models`). Linear acceleration is the
+    resultant, rotation the three J211 axes; ``max_relative_displacement_m`` is THIM's
+    brain-skull offset's length; ``stroke_used_m`` the largest liner element's stroke
+    and ``bottomed_out`` whether any element went past its pad's stroke by more than
+    the end stop's onset width (the planar rule, element by element);
+    ``peak_contact_force_N`` the ram cap's peak force. Also returns the scored record
+    (J211 head axes), which ``evaluate --kinematics`` exports."""
+    kinematics, peaks = simulate_impact3d(model, speed_m_s, solver)
+    scores = score_kinematics3d(kinematics)
+    onset = model.liner.bottoming.onset_width_m
+    metrics = MatrixMetrics(
+        **scores,
+        max_relative_displacement_m=peaks["relative_displacement_m"],
+        smooth_max_relative_displacement_m=peaks["smooth_relative_displacement_m"],
+        peak_contact_force_N=peaks["ram_cap_force_N"],
+        stroke_used_m=jnp.max(peaks["element_stroke_m"]),
+        bottomed_out=jnp.any(pad_bottomed_out(peaks["element_stroke_m"], model.liner.pads.max_stroke_m, onset)),
+        solver_succeeded=peaks["succeeded"],
+    )
+    return metrics, kinematics
+
+
+def score_impacts3d(
+    models: Impactor3D, speeds_m_s: Float[Array, " n"], solver=SOLVER_3D
+) -> tuple[MatrixMetrics, HeadKinematics]:
+    """:func:`score_impact3d` over a batch (``models``' array leaves lead with the batch)."""
+    return jax.vmap(lambda model, speed: score_impact3d(model, speed, solver))(models, speeds_m_s)
 
 
 def evaluate_impacts3d(models: Impactor3D, speeds_m_s: Float[Array, " n"], solver=SOLVER_3D) -> dict:
