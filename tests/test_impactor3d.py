@@ -69,9 +69,17 @@ def _samples(model, y0):
         throw=False,
     )
     observe = _observe(model)
-    samples = jax.vmap(
-        lambda y: observe(y, model.contact_forces_N(model.contact_strokes_m(y), model.contact_rates_m_s(y)))
-    )(solution.ys)
+
+    def observed(y):
+        # Only the gradient check's two quantities carry tangents: the other
+        # observations (each a pass through the model's loads) would double the compile.
+        samples = jax.lax.stop_gradient(observe(y, None))
+        return samples | {
+            "omega_tangent": y.head_rotation.angular_velocity_rad_s,
+            "delta_tangent": jnp.linalg.norm(y.brain.position_m - y.skull.position_m),
+        }
+
+    samples = jax.vmap(observed)(solution.ys)
     return samples | {"succeeded": solution.result == diffrax.RESULTS.successful}
 
 
@@ -233,13 +241,14 @@ def test_gradient_matches_central_differences(reduction):
         )
 
     def objective(samples):
-        return samples["omega"][-1, 1] + 1e3 * samples["delta"][-1] ** 2
+        return samples["omega_tangent"][-1, 1] + 1e3 * samples["delta_tangent"][-1] ** 2
 
     direction = eqx.tree_at(
         lambda m: (m.ram_cap.stiffness_N_m, m.head_inertia_kg_m2), _no_tangent(model), (stiffness, inertia)
     )
     samples, tangent = _solve_with_tangent(model, model.initial_state(speed), direction)
-    derivative = float(objective(tangent))
+    delta, rate = samples["delta_tangent"][-1], tangent["delta_tangent"][-1]
+    derivative = float(tangent["omega_tangent"][-1, 1] + 2e3 * delta * rate)
     step = 1e-3  # truncation ~1e-6 relative; the solver's noise over 2 steps ~1e-5
     plus, minus = (float(objective(_solve(scaled(1.0 + h), model.initial_state(speed)))) for h in (step, -step))
     assert abs(derivative) > 1e-3 * abs(float(objective(samples)))  # the direction does move the objective
@@ -485,3 +494,13 @@ def test_j211_scoring_matches_the_planar_scoring_on_a_planar_record(reduction):
     for key in ("hic15", "bric", "damage", "mps95", "csdm15", "peak_angular_velocity_rad_s"):
         assert float(spatial[key]) == pytest.approx(float(getattr(planar, key)), rel=1e-9, abs=1e-12), key
     assert float(spatial["peak_linear_accel_g"]) == pytest.approx(float(planar.peak_linear_accel_g), rel=1e-9)
+
+
+def test_impact_models_name_the_two_models_behind_one_contract(matrix):
+    """``evaluate_tests`` knows the planar and the 3-D model and refuses any other name
+    (the two models' agreement is the planar reduction above)."""
+    from helmetopt.scenarios.impact_models import IMPACT_MODELS, evaluate_tests
+
+    assert IMPACT_MODELS == ("planar", "3d")
+    with pytest.raises(ValueError, match="choose one of planar, 3d"):
+        evaluate_tests("2d", matrix, helmet_pads("foam", matrix), "foam")
