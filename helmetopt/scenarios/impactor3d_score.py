@@ -43,7 +43,8 @@ def simulate_impact3d(
             "element_stroke_m": model.contact_strokes_m(y)[2:],
             "element_force_N": forces[2:],
             "ram_cap_force_N": forces[0],
-            "relative_displacement_m": jnp.linalg.norm(y.brain.position_m - y.skull.position_m),
+            # resultant: its gradient is 0, not NaN, at the zero offset of first contact
+            "relative_displacement_m": resultant(y.brain.position_m - y.skull.position_m),
         }
 
     solution = solver.solve(model, model.initial_state(speed_m_s), observe)
