@@ -287,13 +287,16 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
 
 
 def _check_report_of_every_protocol(summary: dict, evaluated: dict, capsys) -> None:
-    """The conventional helmets' columns are ``evaluate --helmet X``'s numbers (same
-    program, so to round-off); ``evaluate --design`` of the written design gives the
+    """The conventional helmets' columns are ``evaluate --helmet X``'s numbers (one program
+    for the four, a pad choice whose forces are each helmet's own: tests/test_pads.py;
+    checked here against ``evaluate --helmet air``, the program the README's ``compare``
+    below compiles anyway); ``evaluate --design`` of the written design gives the
     run's certification drops (the protocol its recorded config names) and, side by
     side, the run's closed-form start and the same helmets."""
     helmets = summary["conventional_helmets"]
     assert list(helmets) == ["foam", "cone", "air", "beam"]
-    for helmet, column in helmets.items():
+    assert len({column["combined_metric"] for column in helmets.values()}) == 4  # four helmets, not one four times
+    for helmet, column in {"air": helmets["air"]}.items():
         assert main(["evaluate", "--helmet", helmet, "--json"]) == 0
         alone = json.loads(capsys.readouterr().out)
         assert column["combined_metric"] == pytest.approx(alone["combined_metric"], rel=1e-12), helmet

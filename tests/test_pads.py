@@ -191,3 +191,31 @@ def test_bottomed_out_rule_at_its_boundary_on_the_drop_and_matrix_paths():
         assert bool(model.bottomed_out(jnp.asarray(np.nextafter(boundary, 1.0))))
     halfway = jnp.asarray(STROKE + 0.5 * onset_width)
     assert bool(drop.bottomed_out(halfway)) and not bool(impactor.bottomed_out(halfway))
+
+
+def test_a_pad_choice_is_each_option_under_vmap_and_one_structure_for_every_choice():
+    """PadChoice (several helmets in one compiled program) gives option k's force and
+    stroke to round-off (XLA may fuse a branch differently from the pad alone; near full
+    stroke the densification power u^6 scales an ulp of u six-fold, hence 1e-13), with
+    the choice batched as the matrix batches it, and its pytree structure does not
+    depend on the choice (so one program serves all)."""
+    from helmetopt.models.pads import PadChoice
+
+    options = tuple(PADS[name] for name in ("foam", "cone", "air", "beam", "liquid"))
+    rates = jnp.linspace(-2.0, 9.0, STROKES.size)
+    structures = set()
+    for k, option in enumerate(options):
+        choice = PadChoice(options, k)
+        structures.add(jax.tree.structure(choice))
+        batched = jax.vmap(lambda c, s, r: c.force_N(s, r), in_axes=(None, 0, 0))
+
+        def with_batched_index(s, r, k=k):
+            return PadChoice(options, k + 0 * jnp.asarray(s > 0, dtype=int)).force_N(s, r)
+
+        expected = jax.vmap(option.force_N)(STROKES, rates)
+        np.testing.assert_allclose(batched(choice, STROKES, rates), expected, rtol=1e-13, atol=0)
+        np.testing.assert_allclose(jax.vmap(with_batched_index)(STROKES, rates), expected, rtol=1e-13, atol=0)
+        assert float(choice.max_stroke_m) == float(option.max_stroke_m)
+    assert len(structures) == 1
+    with pytest.raises(ValueError, match="at least one"):
+        PadChoice((), 0)

@@ -31,6 +31,15 @@ def _helmet_metrics(matrix, helmet: str, solver) -> dict:
     return _cache.fields(evaluate_matrix(matrix, helmet_pads(helmet, matrix), solver))
 
 
+def _helmet_choice_metrics(matrix, helmets: tuple[str, ...], choice, solver) -> dict:
+    """The matrix's per-test metrics by name for helmet ``helmets[choice]``, every helmet of
+    ``helmets`` in one program (:func:`helmetopt.scenarios.helmets.helmet_choice_pads`)."""
+    from ..scenarios.helmets import helmet_choice_pads
+    from ..scenarios.matrix import evaluate_matrix
+
+    return _cache.fields(evaluate_matrix(matrix, helmet_choice_pads(helmets, choice, matrix), solver))
+
+
 def _fitted_metrics(matrix, technology: str, values: dict, solver) -> dict:
     """The matrix's per-test metrics by name for a fitted pad law (values as arrays, so
     that one program serves every fit of a technology)."""
@@ -60,7 +69,6 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
     TestMatrix; default the built-in 24 tests), simulated by the reporting solver. Exits
     with the solver-failure code if any test fails."""
     import jax.numpy as jnp
-    import numpy as np
 
     from ..io.design import read_design
     from ..io.pad_fit_file import read_pad_fit
@@ -87,11 +95,39 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
             metrics = _cache.cached_jit("evaluate-helmet", _helmet_metrics)(matrix, helmet, REPORTING_SOLVER)
         else:
             metrics = _design_metrics(design, matrix)
-        succeeded = np.asarray(metrics.solver_succeeded)
+    _require_success(matrix, metrics)
+    return matrix, metrics, score_helmet(vars(metrics))  # a namespace of the fields: score its mapping
+
+
+def evaluate_helmets(helmets: tuple[str, ...], matrix) -> dict:
+    """Helmet -> the matrix's per-test metrics (a namespace) for each built-in helmet of
+    ``helmets``, all from one compiled program (a pad choice: one compile where a
+    program per helmet costs one each), simulated by the reporting solver; the same
+    numbers as :func:`evaluate_helmet` gives each to round-off. Exits with the
+    solver-failure code if any test fails."""
+    import jax.numpy as jnp
+
+    from ..scenarios.matrix import REPORTING_SOLVER
+
+    program = _cache.cached_jit("evaluate-helmet-choice", _helmet_choice_metrics)
+    out = {}
+    with _progress.phase(
+        f"simulating {', '.join(helmets)} on the {matrix.num_tests}-test matrix",
+        compiles=f"evaluate-matrix-choice-{'-'.join(helmets)}",
+    ):
+        for choice, helmet in enumerate(helmets):
+            out[helmet] = program(matrix, tuple(helmets), jnp.asarray(choice), REPORTING_SOLVER)
+            _require_success(matrix, out[helmet])
+    return out
+
+
+def _require_success(matrix, metrics) -> None:
+    import numpy as np
+
+    succeeded = np.asarray(metrics.solver_succeeded)
     if not bool(np.all(succeeded)):
         failed = [label for label, ok in zip(matrix.test_labels(), succeeded) if not ok]
         fail(f"the ODE solver failed for {', '.join(failed)}; no result was produced", EXIT_SOLVER_FAILURE)
-    return matrix, metrics, score_helmet(vars(metrics))  # a namespace of the fields: score its mapping
 
 
 def expected_concussions(score) -> dict:

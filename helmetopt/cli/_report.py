@@ -106,9 +106,10 @@ def score_conventional_helmets(matrix) -> dict[str, dict]:
     """:func:`conventional_scores` computed afresh."""
     from ..optimize.study import headline_score
     from ..scenarios.helmets import CONVENTIONAL_HELMETS
-    from ._matrix import evaluate_helmet
+    from ._matrix import evaluate_helmets
 
-    return {helmet: headline_score(vars(evaluate_helmet(helmet, matrix=matrix)[1])) for helmet in CONVENTIONAL_HELMETS}
+    metrics = evaluate_helmets(CONVENTIONAL_HELMETS, matrix)
+    return {helmet: headline_score(vars(metrics[helmet])) for helmet in CONVENTIONAL_HELMETS}
 
 
 def kept_path(matrix):

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from .._validate import require_choice
 from ..constants import HELMETS
 from ..models.head import HYBRID_III_HEAD_MASS_KG
-from ..models.pads import AbstractPad, AirDamper, BucklingBeam, BucklingCone, FluidDamper, FoamPad
+from ..models.pads import AbstractPad, AirDamper, BucklingBeam, BucklingCone, FluidDamper, FoamPad, PadChoice
 from ..models.pads.base import replace_parameters
 from .matrix import TestMatrix
 
@@ -79,6 +79,14 @@ def helmet_pads(name: str, matrix: TestMatrix) -> AbstractPad:
     require_choice("helmet", name, HELMETS)
     areas = jnp.full(matrix.num_tests, matrix.engaged_area_m2)
     return jax.vmap(PAD_BUILDERS[name])(areas, matrix.max_stroke_m)
+
+
+def helmet_choice_pads(names: tuple[str, ...], choice, matrix: TestMatrix) -> PadChoice:
+    """The pads of helmet ``names[choice]`` as :func:`helmet_pads` builds them, in a
+    :class:`~helmetopt.models.pads.PadChoice` of every helmet in ``names``: ``choice``
+    (an integer array) picks the helmet, so one compiled program scores them all."""
+    options = tuple(helmet_pads(name, matrix) for name in names)
+    return PadChoice(options, jnp.full(matrix.num_tests, choice, dtype=int))
 
 
 def fitted_helmet_pads(technology: str, values: Mapping, matrix: TestMatrix) -> AbstractPad:
