@@ -5,11 +5,13 @@ may pass a TOML file of the same layout. Models and scenarios take the parsed ta
 (plain dicts) and never open a file themselves.
 """
 
-import tomllib
 from importlib import resources
 from pathlib import Path
 
-from ._validate import InputError
+from . import _schema
+
+MAX_DATA_BYTES = 2**20
+"""Largest user data file (a test matrix, a neck) read [bytes]; the built-in matrix is 7 kB."""
 
 
 def builtin_text(name: str) -> str:
@@ -18,11 +20,9 @@ def builtin_text(name: str) -> str:
 
 
 def parse_toml(text: str, what: str) -> dict:
-    """The tables of TOML ``text``; ``what`` names its source in the error."""
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(f"{what} is not valid TOML: {error}") from None
+    """The tables of TOML ``text``; ``what`` names its source in the error. Its nesting
+    and digit runs are bounded before it is parsed (:func:`helmetopt._schema.check_structure`)."""
+    return _schema.parse_toml(text, what)
 
 
 def read_toml(path: str | Path | None, builtin: str, what: str, hint: str) -> dict:
@@ -31,8 +31,4 @@ def read_toml(path: str | Path | None, builtin: str, what: str, hint: str) -> di
     ``hint`` tells the user what to do if it is missing."""
     if path is None:
         return parse_toml(builtin_text(builtin), f"built-in {builtin}")
-    try:
-        text = Path(path).read_text()
-    except FileNotFoundError:
-        raise InputError(f"{what} {str(path)!r} not found; {hint}") from None
-    return parse_toml(text, f"{what} {str(path)!r}")
+    return _schema.load_toml(path, what, MAX_DATA_BYTES, hint)

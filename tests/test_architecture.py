@@ -23,6 +23,7 @@ FLOORS = {
     "helmetopt._validate": 0,
     "helmetopt._errors": 0,
     "helmetopt._plausibility": 0,
+    "helmetopt._schema": 0,
     "helmetopt._smooth": 0,
     "helmetopt._atomic": 0,
     "helmetopt._x64": 0,

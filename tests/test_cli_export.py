@@ -28,19 +28,19 @@ def _write(tmp_path, **changes):
 @pytest.mark.parametrize(
     "changes, fragment",
     [
-        ({"k_h": float("nan")}, "k_h [N s^2 m^2] must be finite"),
-        ({"k_h": 0.0}, "k_h [N s^2 m^2] must be > 0"),
-        ({"k_h": -1e-6}, "k_h [N s^2 m^2] must be > 0"),
-        ({"k_h": float("inf")}, "k_h [N s^2 m^2] must be finite"),
-        ({"k_h": True}, "k_h must be numbers, got true"),
-        ({"max_stroke_m": float("nan")}, "max_stroke_m [m] must be finite"),
-        ({"max_stroke_m": -0.04}, "max_stroke_m [m] must be > 0"),
-        ({"knot_stroke_m": [0.0, None, 0.02, 0.04]}, "knot_stroke_m must be numbers, got null"),
+        ({"k_h": float("nan")}, "k_h must be finite, got nan"),
+        ({"k_h": 0.0}, "k_h = 0 is outside [1e-13, 10] N s^2 m^2 (physical:"),
+        ({"k_h": -1e-6}, "k_h = -1e-06 is outside [1e-13, 10] N s^2 m^2"),
+        ({"k_h": float("inf")}, "k_h must be finite, got inf"),
+        ({"k_h": True}, "k_h must be a number, got true"),
+        ({"max_stroke_m": float("nan")}, "max_stroke_m must be finite, got nan"),
+        ({"max_stroke_m": -0.04}, "max_stroke_m = -0.04 is outside [0.002, 0.15] m"),
+        ({"knot_stroke_m": [0.0, None, 0.02, 0.04]}, "knot_stroke_m[1] must be a number, got null"),
         ({"area_m2": [[4e-5, 3e-5], [2e-5]]}, "ragged"),
-        ({"area_m2": ["a", 3e-5, 2e-5, 1e-6]}, 'area_m2 must be numbers, got "a"'),
-        ({"area_m2": [4e-5, float("nan"), 2e-5, 1e-6]}, "area_m2 [m^2] must be finite"),
+        ({"area_m2": ["a", 3e-5, 2e-5, 1e-6]}, 'area_m2[0] must be a number, got "a"'),
+        ({"area_m2": [4e-5, float("nan"), 2e-5, 1e-6]}, "area_m2[1] must be finite, got nan"),
         ({"k_h": [1e-6, 2e-6, 3e-6]}, "k_h has shape [3]; give one value or 8"),  # no location names
-        ({"piston_area_m2": "big"}, 'piston_area_m2 must be numbers, got "big"'),
+        ({"piston_area_m2": "big"}, 'piston_area_m2 must be a number, got "big"'),
     ],
 )
 def test_invalid_designs_are_refused_as_evaluate_refuses_them(tmp_path, capsys, changes, fragment):
@@ -86,7 +86,7 @@ def test_output_path_problems_are_one_line_errors(tmp_path, capsys):
     directory = tmp_path / "dir.json"
     directory.mkdir()
     err = exit_2_one_line(capsys, ["export-lsdyna", str(directory), "-o", str(tmp_path / "d.k")])
-    assert f"cannot read design file {str(directory)!r}" in err
+    assert f"design file {str(directory)!r} is a folder" in err
 
 
 def test_json_names_the_deck_its_units_and_the_ids_the_deck_holds(tmp_path, capsys):

@@ -162,20 +162,20 @@ def test_starting_design_checks_the_new_bounds(tmp_path):
         ),
         (
             json.dumps({"knot_stroke_m": [0, "x"], "area_m2": [1e-5, 1e-6], "k_h": 1e-6, "max_stroke_m": 0.04}),
-            "must be numbers",
+            r"knot_stroke_m\[1\] must be a number",
         ),
         # Implausible values (found by experiments/fuzz_cli.py: they were computed, exit 0).
         (
             json.dumps({"knot_stroke_m": [0, 20, 40], "area_m2": [1e-5, 5e-6, 1e-6], "k_h": 1e-6, "max_stroke_m": 40}),
-            "design max_stroke_m = 40: 40 m is not a plausible helmet pad stroke",
+            r"max_stroke_m = 40 is outside \[0.002, 0.15\] m .*did you mean 0.04 m \(40 mm\)",
         ),
         (
             json.dumps({"knot_stroke_m": [0, 0.04], "area_m2": [1e-5, 1e-6], "k_h": 1e300, "max_stroke_m": 0.04}),
-            "design k_h = 1e.300: .* is not a plausible fluid-damper hydraulic constant",
+            r"k_h = 1e\+300 is outside \[1e-13, 10\] N s\^2 m\^2 \(physical: ",
         ),
         (
             json.dumps({"knot_stroke_m": [0, 0.04], "area_m2": [2.0, 1.0], "k_h": 1e-6, "max_stroke_m": 0.04}),
-            "design area_m2 = 1: 1 m.2 is not a plausible damper orifice area",
+            r"area_m2\[0\] = 2 is outside \[1e-09, 0.001\] m\^2",
         ),
     ],
 )
@@ -219,5 +219,5 @@ def test_design_pads_takes_a_callers_numpy_arrays_but_no_booleans():
     twin = {**record, "knot_stroke_m": [0.0, 0.01, 0.02, 0.04], "k_h": 1.7e-6, "region_index": [0]}
     json_pads = design_pads(json.loads(json.dumps(twin)), matrix)
     _assert_same_pads(json_pads, design_pads(record, matrix))
-    with pytest.raises(InputError, match="k_h must be numbers"):
+    with pytest.raises(InputError, match="k_h must be a number, got true"):
         design_pads({**record, "k_h": np.bool_(True)}, matrix)

@@ -28,10 +28,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._plausibility import implausible
+from .._schema import Bound, Field, Table, check_table, load_json
 from .._validate import InputError, require_finite, require_positive
 from ..models.pads import FluidDamper
 from ..models.pads.fluid import DEFAULT_PISTON_AREA_M2
 from ..optimize.parameters import DamperDesign
+from ..optimize.settings import DesignSettings
 from ..scenarios.matrix import TestMatrix, load_test_matrix
 
 REQUIRED_KEYS = ("knot_stroke_m", "area_m2", "k_h", "max_stroke_m")
@@ -40,6 +42,75 @@ DESIGN_KEYS = (*REQUIRED_KEYS, "format", "location_names", "region_index", "stro
 DESIGN_FORMAT = "helmetopt-design/1"
 SHARED_LOCATION = "all"
 """Name of the single location of a design that applies to every location."""
+MAX_LOCATIONS = 256
+"""Most locations of a design (numeric: the NFL matrix has 8; each adds a stroke)."""
+MAX_DESIGN_BYTES = 16 * 2**20
+"""Largest design file [bytes] read (an optimisation's design.json is ~50 kB)."""
+PISTON_AREA = Bound(
+    1e-5, 0.1, "m^2", "physical", "a damper piston of 3.6 mm to 360 mm bore; a helmet's is 40 mm (1.26e-3 m^2)"
+)
+_STROKE = Bound.plausible("stroke_m")
+_CONFIG_DESIGN = Table(
+    "design",
+    tuple(
+        Field(f.name, "float", bound=_STROKE, slips="stroke_m")
+        if f.name in ("min_stroke_m", "max_stroke_m")
+        else Field(f.name, "any")
+        for f in dataclasses.fields(DesignSettings)
+    ),
+    extra=True,
+)
+DESIGN_SCHEMA = Table(
+    "design",
+    (
+        Field(
+            "max_stroke_m",
+            "array",
+            "stroke: one value, one per location or a mapping location -> value",
+            _STROKE,
+            required=True,
+            slips="stroke_m",
+        ),
+        Field(
+            "k_h",
+            "array",
+            "hydraulic constant: one value, one per location or a mapping location -> value",
+            Bound.plausible("hydraulic_constant_N_s2_m2"),
+            required=True,
+        ),
+        Field(
+            "area_m2",
+            "array",
+            "orifice area at each knot, the shape of knot_stroke_m, strictly decreasing",
+            Bound.plausible("orifice_area_m2"),
+            required=True,
+            slips="orifice_area_m2",
+        ),
+        Field(
+            "knot_stroke_m",
+            "array",
+            "knot strokes: one list for every location, one per location, or a mapping location -> list",
+            Bound(0.0, _STROKE.high, "m", "physical", "a knot lies on the stroke, at most the largest helmet stroke"),
+            required=True,
+        ),
+        Field("format", "str", "file format", choices=(DESIGN_FORMAT,)),
+        Field("location_names", "identifier", "the locations the lists follow", many=(1, MAX_LOCATIONS)),
+        Field(
+            "region_index",
+            "int",
+            "each location's region (0, 1, ...)",
+            Bound(0, MAX_LOCATIONS - 1, "", "numeric", "one region per location at most"),
+            many=(1, MAX_LOCATIONS),
+        ),
+        Field("stroke_bounds_m", "float", "[D_min, D_max] of the run that wrote it", _STROKE, many=(2, 2)),
+        Field("piston_area_m2", "float", "piston area, for the LS-DYNA export", PISTON_AREA),
+    ),
+    (Table("config", (), (_CONFIG_DESIGN,), extra=True),),
+    extra=True,
+    doc="every other key (objective, metrics, solver, software) is kept as metadata",
+)
+"""The design file's keys, types and ranges (the metadata keys are free, but a near-miss
+of a design key is refused as a typo)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,14 +208,9 @@ class DesignFile:
 
 def read_design(path: str | Path) -> DesignFile:
     """The design in a design file; a one-line :class:`InputError` if the file is
-    missing, is not JSON, lacks a required key or describes no valid damper."""
-    try:
-        record = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"design file {str(path)!r} not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise InputError(f"cannot read design file {str(path)!r}: {error}".replace("\n", " ")) from None
-    return design_from_record(record, str(path))
+    missing, is not a regular file of at most :data:`MAX_DESIGN_BYTES`, is not JSON,
+    breaks :data:`DESIGN_SCHEMA` or describes no valid damper."""
+    return design_from_record(load_json(path, "design file", MAX_DESIGN_BYTES), str(path))
 
 
 def design_from_record(record, source: str = "design") -> DesignFile:
@@ -158,6 +224,7 @@ def design_from_record(record, source: str = "design") -> DesignFile:
         raise InputError(
             f"design file {source!r} has format {record['format']!r}; this helmetopt reads {DESIGN_FORMAT!r}"
         )
+    check_table(record, DESIGN_SCHEMA, f"design file {source!r}", json_style=True)
     names = _location_names(record)
     knots = _schedule("knot_stroke_m", record["knot_stroke_m"], names)
     areas = _schedule("area_m2", record["area_m2"], names)
@@ -187,10 +254,9 @@ def design_from_record(record, source: str = "design") -> DesignFile:
             raise InputError(
                 f"design locations {names[first[r]]} and {names[i]} share region {r} but differ in area_m2 or k_h"
             )
+    bounds = _stroke_bounds(record, strokes)
     try:
-        design = DamperDesign.from_knot_areas(
-            fractions[0], areas[first], k_h[first], strokes, _stroke_bounds(record, strokes), regions
-        )
+        design = DamperDesign.from_knot_areas(fractions[0], areas[first], k_h[first], strokes, bounds, regions)
     except (InputError, ValueError) as error:
         raise InputError(f"design area_m2: {error}") from None
     _require_plausible("area_m2", areas, "orifice_area_m2")
@@ -310,14 +376,25 @@ def _regions(value, num_locations: int) -> np.ndarray:
 
 def _stroke_bounds(record: dict, strokes: np.ndarray) -> tuple[float, float]:
     """The design's stroke bounds [m]: the file's ``stroke_bounds_m``, else those of its
-    configuration echo, when they hold every stroke (strictly inside, or equal to both);
-    else bounds around the strokes. They shape only a continued optimisation."""
-    config = (record.get("config") or {}).get("design", {}) if isinstance(record.get("config"), dict) else {}
-    for bounds in (record.get("stroke_bounds_m"), (config.get("min_stroke_m"), config.get("max_stroke_m"))):
-        try:
-            low, high = (float(b) for b in bounds)
-        except (TypeError, ValueError):
-            continue
+    configuration echo, when they hold every stroke strictly inside (or equal to both);
+    else bounds around the strokes. They shape only a continued optimisation. Bounds
+    that exclude a stroke, or a ``stroke_bounds_m`` that differs from the echo's, are
+    refused with both values (types and ranges are :data:`DESIGN_SCHEMA`'s)."""
+    echo = record.get("config", {}).get("design", {})
+    given = {"stroke_bounds_m": record.get("stroke_bounds_m")}
+    if "min_stroke_m" in echo and "max_stroke_m" in echo:
+        given["config.design min_stroke_m, max_stroke_m"] = [echo["min_stroke_m"], echo["max_stroke_m"]]
+    given = {name: [float(b) for b in bounds] for name, bounds in given.items() if bounds is not None}
+    if len(given) == 2 and len({tuple(b) for b in given.values()}) == 2:
+        (a, first), (b, second) = given.items()
+        raise InputError(f"design {a} = {first} contradicts {b} = {second}; give one pair of stroke bounds [m]")
+    for name, (low, high) in given.items():
+        outside = strokes[(strokes < low) | (strokes > high)]
+        if low > high or outside.size:
+            shown = f"max_stroke_m = {outside[0]:g}" if outside.size else "its lower bound above its upper"
+            raise InputError(
+                f"design {name} = [{low:g}, {high:g}] contradicts {shown} [m]: the bounds must hold every stroke"
+            )
         if 0 < low == high and np.all(strokes == low) or 0 < low < high and np.all((low < strokes) & (strokes < high)):
             return low, high
     low, high = float(strokes.min()), float(strokes.max())

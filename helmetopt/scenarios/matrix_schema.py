@@ -2,114 +2,161 @@
 checked before it is read: a user's own speeds, locations or geometry fail on the first
 bad entry with one line naming it, its file and the fix, instead of deep in a simulation.
 
-Every key is required except a location's ``description``; numbers must be finite,
-speeds, masses, stiffnesses, areas and strokes positive (and plausible for a helmet
-test), shares in [0, 1], and location names distinct.
+:data:`MATRIX_SCHEMA` gives every key, its unit and its range with the reason; every
+key is required except a location's ``description``; location names are identifiers
+(:data:`helmetopt._schema.IDENTIFIER`) and distinct, and a rotation axis is not zero.
 """
 
 import dataclasses
 import math
 
 from .._errors import InputError
-from .._plausibility import implausible
+from .._schema import Bound, Field, Table, check_table
 from ..models.lossy_spring import LossySpring
-from .impactor import ImpactorRig
 
-_SPRING_KEYS = tuple(field.name for field in dataclasses.fields(LossySpring))
-SECTIONS = {
-    "rig": tuple(field.name for field in dataclasses.fields(ImpactorRig)),
-    "shell": _SPRING_KEYS,
-    "facemask": _SPRING_KEYS,
-    "pads": ("engaged_area_m2",),
-    "geometry": ("eccentricity_scale",),
-}
-"""Table -> its keys (all required)."""
-LOCATION_KEYS = (
-    "name",
-    "region",
-    "azimuth_deg",
-    "base_eccentricity_m",
-    "max_stroke_m",
-    "facemask_fraction",
-    "rotation_axis",
-)
-"""Keys every ``[[location]]`` needs; ``description`` may be added."""
 REGIONS = ("shell", "facemask")
-TOP_LEVEL = ("speeds_m_s", *SECTIONS, "location")
-_SHARES = {"return_fraction", "facemask_fraction"}
-_FREE_SIGN = {"azimuth_deg", "base_eccentricity_m"}
+MAX_SPEEDS = 32
+MAX_LOCATIONS = 64
+"""Most speeds and locations of a matrix (numeric: the NFL matrix has 3 x 8; the batch
+of tests is their product, each a simulation)."""
+
+_SHARE = Bound(0.0, 1.0, "[-]", "physical", "a share of a load or of an area")
+_STIFFNESS = Bound(
+    1e3,
+    1e8,
+    "N/m",
+    "physical",
+    "helmet shells, ram caps and facemasks are 1e4-1e6 N/m; 1e8 N/m is a steel bar, and stiffer springs only "
+    "shorten the solver's steps",
+)
+_SPRING = tuple(
+    Field(
+        f.name,
+        "float",
+        bound=_SHARE if f.name == "return_fraction" else _STIFFNESS,
+        required=True,
+    )
+    for f in dataclasses.fields(LossySpring)
+)
+MATRIX_SCHEMA = Table(
+    "test matrix",
+    (
+        Field(
+            "speeds_m_s",
+            "float",
+            "ram speeds",
+            Bound.plausible("speed_m_s"),
+            required=True,
+            many=(1, MAX_SPEEDS),
+            slips="speed_m_s",
+        ),
+    ),
+    (
+        Table(
+            "rig",
+            (
+                Field(
+                    "ram_mass_kg",
+                    "float",
+                    bound=Bound(
+                        1.0, 100.0, "kg", "physical", "linear-impactor rams are 13-16 kg, pendulums up to 40 kg"
+                    ),
+                    required=True,
+                ),
+                Field(
+                    "shell_mass_kg",
+                    "float",
+                    bound=Bound(0.01, 5.0, "kg", "physical", "a whole football helmet is 1.5-2.5 kg"),
+                    required=True,
+                ),
+                Field(
+                    "carriage_mass_kg",
+                    "float",
+                    bound=Bound(1.0, 200.0, "kg", "physical", "sliding carriages with headform and neck are 10-30 kg"),
+                    required=True,
+                ),
+            ),
+            required=True,
+        ),
+        Table("shell", _SPRING, required=True),
+        Table("facemask", _SPRING, required=True),
+        Table(
+            "pads",
+            (Field("engaged_area_m2", "float", bound=Bound.plausible("pad_area_m2"), required=True),),
+            required=True,
+        ),
+        Table(
+            "geometry",
+            (
+                Field(
+                    "eccentricity_scale",
+                    "float",
+                    bound=Bound(
+                        0.0, 5.0, "[-]", "physical", "a factor on assumed moment arms (calibrated 1.09)", low_open=True
+                    ),
+                    required=True,
+                ),
+            ),
+            required=True,
+        ),
+        Table(
+            "location",
+            (
+                Field("name", "identifier", "a distinct name", required=True),
+                Field("region", "str", choices=REGIONS, required=True),
+                Field(
+                    "azimuth_deg",
+                    "float",
+                    "ram direction in the head's horizontal plane",
+                    Bound(-360.0, 360.0, "deg", "physical", "one turn either way"),
+                    required=True,
+                ),
+                Field(
+                    "base_eccentricity_m",
+                    "float",
+                    "moment arm of the impact line below the head CG",
+                    Bound(
+                        -0.15,
+                        0.15,
+                        "m",
+                        "physical",
+                        "a head is about 0.2 m across; a line further from its CG misses it",
+                    ),
+                    required=True,
+                ),
+                Field("max_stroke_m", "float", bound=Bound.plausible("stroke_m"), required=True, slips="stroke_m"),
+                Field("facemask_fraction", "float", bound=_SHARE, required=True),
+                Field(
+                    "rotation_axis",
+                    "float",
+                    "axis of the induced rotation, head frame",
+                    Bound(-1e3, 1e3, "[-]", "numeric", "a direction; it is normalised"),
+                    required=True,
+                    many=(3, 3),
+                ),
+                Field("description", "str"),
+            ),
+            required=True,
+            many=(1, MAX_LOCATIONS),
+        ),
+    ),
+)
+"""Every key of a test-matrix file, with its unit and range."""
 
 
 def check_matrix_tables(data: dict, where: str) -> None:
     """Raise :class:`InputError` at the first entry of the parsed tables ``data`` that
-    breaks the layout; ``where`` names the file in the message."""
-
-    def fail(entry: str, problem: str) -> None:
-        raise InputError(f"{where}: {entry} {problem}; follow the layout of helmetopt/data/nfl_test_matrix.toml")
-
-    _known("", data, TOP_LEVEL, (), fail)
-    speeds = data["speeds_m_s"]
-    if not isinstance(speeds, list) or not speeds:
-        fail("speeds_m_s", f"must be a non-empty list of speeds [m/s], got {speeds!r}")
-    for speed in speeds:
-        _number("speeds_m_s", speed, fail, positive=True, quantity="speed_m_s")
-    for section, keys in SECTIONS.items():
-        table = data[section]
-        if not isinstance(table, dict):
-            fail(f"[{section}]", f"must be a table, got {table!r}")
-        _known(f"[{section}] ", table, keys, (), fail)
-        for key in keys:
-            _number(f"[{section}] {key}", table[key], fail, positive=key not in _SHARES, share=key in _SHARES)
-    locations = data["location"]
-    if not isinstance(locations, list) or not locations:
-        fail("[[location]]", "must be one or more location tables")
+    breaks :data:`MATRIX_SCHEMA`, a zero rotation axis or a repeated location name;
+    ``where`` names the file in the message."""
+    layout = "; follow the layout of helmetopt/data/nfl_test_matrix.toml"
+    try:
+        check_table(data, MATRIX_SCHEMA, where)
+    except InputError as error:
+        raise InputError(f"{error}{layout}") from None
     names = []
-    for i, location in enumerate(locations, start=1):
-        label = f"[[location]] {i}"
-        if not isinstance(location, dict):
-            fail(label, f"must be a table, got {location!r}")
-        if isinstance(location.get("name"), str):
-            label += f" ({location['name']})"
-        _known(f"{label} ", location, LOCATION_KEYS, ("description",), fail)
-        _location(label, location, fail)
+    for i, location in enumerate(data["location"], start=1):
+        if math.hypot(*location["rotation_axis"]) == 0:
+            raise InputError(f"{where}: [[location]] {i} ({location['name']}) rotation_axis must not be zero{layout}")
         names.append(location["name"])
     if len(set(names)) < len(names):
-        fail("[[location]] name", f"must differ between locations, got {names}")
-
-
-def _known(prefix: str, table: dict, required: tuple, optional: tuple, fail) -> None:
-    unknown = [key for key in table if key not in (*required, *optional)]
-    if unknown:
-        fail(f"{prefix}key {unknown[0]!r}", f"is unknown (keys: {', '.join(required + optional)})")
-    missing = [key for key in required if key not in table]
-    if missing:
-        name = missing[0]
-        fail(f"[{name}]" if not prefix and name in SECTIONS else f"{prefix}key {name!r}", "is missing")
-
-
-def _location(label: str, location: dict, fail) -> None:
-    if not isinstance(location["name"], str) or not location["name"]:
-        fail(f"{label} name", f"must be a non-empty string, got {location['name']!r}")
-    if location["region"] not in REGIONS:
-        fail(f"{label} region", f"must be one of {', '.join(REGIONS)}, got {location['region']!r}")
-    for key in ("azimuth_deg", "base_eccentricity_m", "max_stroke_m", "facemask_fraction"):
-        quantity = "stroke_m" if key == "max_stroke_m" else None
-        _number(f"{label} {key}", location[key], fail, key not in _FREE_SIGN, key in _SHARES, quantity)
-    axis = location["rotation_axis"]
-    if not isinstance(axis, list) or len(axis) != 3:
-        fail(f"{label} rotation_axis", f"must be 3 numbers (x, y, z in the head frame), got {axis!r}")
-    for component in axis:
-        _number(f"{label} rotation_axis", component, fail)
-    if math.hypot(*axis) == 0:
-        fail(f"{label} rotation_axis", "must not be zero")
-
-
-def _number(entry: str, value, fail, positive=False, share=False, quantity=None) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        fail(entry, f"must be a finite number, got {value!r}")
-    if share and not 0 <= value <= 1:
-        fail(entry, f"is a share and must lie in [0, 1], got {value!r}")
-    if positive and not share and value <= 0:
-        fail(entry, f"must be > 0, got {value!r}")
-    if quantity is not None and (message := implausible(quantity, value)) is not None:
-        fail(entry, message)
+        raise InputError(f"{where}: [[location]] name must differ between locations, got {names}{layout}")
