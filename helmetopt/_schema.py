@@ -77,7 +77,7 @@ class Bound:
         if self.off is not None and value == self.off:
             return True
         above = value > self.low if self.low_open else value >= self.low
-        return above and value <= self.high
+        return bool(above and value <= self.high)
 
     def text(self) -> str:
         """``[0.002, 0.15] m`` (``(0, 1]`` when ``low`` is excluded)."""

@@ -108,7 +108,7 @@ def _records(args) -> list:
     import numpy as np
 
     from ..constants import STANDARD_GRAVITY_M_S2
-    from ..io.drop_csv import read_drop_csv, reconstruct_drop
+    from ..io.drop_csv import read_drop_csv, reconstruct_drop, require_sample_interval
 
     speeds = args.speed * len(args.csv) if len(args.speed) == 1 else args.speed
     if len(speeds) != len(args.csv):
@@ -116,8 +116,9 @@ def _records(args) -> list:
     accel_scale = ACCEL_UNITS[args.accel_unit] or STANDARD_GRAVITY_M_S2
     records = []
     for path, speed in zip(args.csv, speeds):
-        time, accel, force = read_drop_csv(path, args.columns)
+        time, accel, force = read_drop_csv(path, args.columns, _progress.say)
         time = np.asarray(time) * TIME_UNITS[args.time_unit]
+        require_sample_interval(path, time)
         accel = np.asarray(accel) * accel_scale
         record = reconstruct_drop(time, accel, force, impact_speed_m_s=speed)
         _require_plausible_drop(path, args, accel, np.asarray(force), float(np.max(record.stroke_m)))

@@ -20,11 +20,15 @@ outside the network's training spread is flagged, in the JSON and on stderr.
 """
 
 import sys
+from contextlib import nullcontext
 
 from ..constants import J211_CLASSES
+from . import _progress
 from ._common import emit
 
 ANGULAR_VELOCITY_CFC = 60
+LONG_RECORD = 100_000
+"""Samples from which the metrics' computation reports its duration on stderr."""
 
 
 def register(commands) -> None:
@@ -105,7 +109,13 @@ def measure(signal, cfc_class: int | None) -> dict:
 def run(args) -> int:
     from ..io.signals import read_signal_csv
 
-    metrics = measure(read_signal_csv(args.csv), args.cfc)
+    signal = read_signal_csv(args.csv, _progress.say)
+    with (
+        _progress.phase(f"metrics of {signal.time_s.size:,} samples")
+        if signal.time_s.size > LONG_RECORD
+        else nullcontext()
+    ):
+        metrics = measure(signal, args.cfc)
     if metrics.get("strain_out_of_distribution"):
         from ..metrics.strain import extrapolation_warning
 

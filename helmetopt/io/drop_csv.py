@@ -16,18 +16,30 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._schema import Bound
 from .._validate import InputError, require_positive
 from ..metrics.filters import butterworth_lowpass
 from ..metrics.sampling import uniform_sample_interval_s
 from ..optimize.pad_fit import ForceSamples
-from .csv_table import column_values, missing_columns, read_rows
+from .csv_table import CsvColumn, missing_columns, read_table
 
 COLUMNS = ("time_s", "accel_m_s2", "force_N")
 PAPER_CUTOFF_HZ = 300.0
 PAPER_FILTER_ORDER = 4
-PLAUSIBLE_MAGNITUDE = 1e9
-"""Largest magnitude taken in any column (s, m/s^2, N): beyond any drop test, short of
-where filtering and integrating overflow."""
+_MAGNITUDE = "beyond any drop test, short of where filtering and integrating overflow"
+COLUMN_BOUNDS = {
+    "time_s": Bound(-1e4, 1e4, "s", "numeric", _MAGNITUDE),
+    "accel_m_s2": Bound(-1e9, 1e9, "m/s^2", "physical", _MAGNITUDE),
+    "force_N": Bound(-1e9, 1e9, "N", "physical", _MAGNITUDE),
+}
+"""Each column's bound."""
+SAMPLE_INTERVAL = Bound(
+    1e-7,
+    1e-3,
+    "s",
+    "physical",
+    "drop tests are sampled at 10 kHz (the paper) to 10 MHz; the 300 Hz filter needs over 600 Hz",
+)
 
 
 class DropRecord(eqx.Module):
@@ -52,19 +64,26 @@ class DropRecord(eqx.Module):
         )
 
 
-def read_drop_csv(path: str | Path, columns: dict[str, str] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def read_drop_csv(
+    path: str | Path, columns: dict[str, str] | None = None, progress=None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The three columns of a drop-test CSV; one-line :class:`InputError` on bad input.
     ``columns`` maps a name of :data:`COLUMNS` to the file's header for it (e.g.
-    ``{"time_s": "t"}``); the values are read as they are, in the units the names say."""
-    header, rows = read_rows(path, "drop-test file")
+    ``{"time_s": "t"}``); the values are read as they are, in the units the names say,
+    each within :data:`COLUMN_BOUNDS` (the sample interval, once the times are in
+    seconds: :func:`require_sample_interval`). ``progress(line)`` hears about a large file."""
     wanted = [(columns or {}).get(name, name) for name in COLUMNS]
-    missing = missing_columns(header, wanted)
-    if missing:
-        raise InputError(
-            f"{path}: missing column(s) {', '.join(missing)}; required: {', '.join(wanted)} "
-            f"(the file has {', '.join(header) or 'no header'})"
-        )
-    values = column_values(path, header, rows, wanted, _implausible)
+
+    def select(header):
+        missing = missing_columns(header, wanted)
+        if missing:
+            raise InputError(
+                f"{path}: missing column(s) {', '.join(missing)}; required: {', '.join(wanted)} "
+                f"(the file has {', '.join(header) or 'no header'})"
+            )
+        return [CsvColumn(given, COLUMN_BOUNDS[name]) for name, given in zip(COLUMNS, wanted)]
+
+    values = read_table(path, "drop-test file", select, progress).values
     if values.shape[0] < 8:
         raise InputError(
             f"{path}: only {values.shape[0]} rows; a drop record needs many samples (the paper used 10 kHz)"
@@ -72,12 +91,15 @@ def read_drop_csv(path: str | Path, columns: dict[str, str] | None = None) -> tu
     return values[:, 0], values[:, 1], values[:, 2]
 
 
-def _implausible(column: str, value: float) -> str | None:
-    return (
-        None
-        if abs(value) <= PLAUSIBLE_MAGNITUDE
-        else f"is beyond {PLAUSIBLE_MAGNITUDE:g} in magnitude; check the units"
-    )
+def require_sample_interval(path, time_s: np.ndarray) -> None:
+    """:class:`InputError` unless the mean step of ``time_s`` [s] is in :data:`SAMPLE_INTERVAL`."""
+    time_s = np.asarray(time_s)
+    interval_s = (time_s[-1] - time_s[0]) / (time_s.size - 1)
+    if not SAMPLE_INTERVAL.holds(interval_s):
+        raise InputError(
+            f"{path}: sample interval {interval_s:.6g} s is outside {SAMPLE_INTERVAL.text()} "
+            f"({SAMPLE_INTERVAL.basis}: {SAMPLE_INTERVAL.why}); give the times' unit with --time-unit"
+        )
 
 
 def reconstruct_drop(
