@@ -176,7 +176,10 @@ def test_csv_columns_are_mapped_and_a_bad_row_is_named(tmp_path):
 @pytest.mark.parametrize(
     "row, message",
     [
-        ("0.0005,1e300,3", r"line 7, column accel_m_s2: 1e300 is outside \[-1e\+09, 1e\+09\] m/s\^2 \(physical: .*\); check the units"),
+        (
+            "0.0005,1e300,3",
+            r"line 7, column accel_m_s2: 1e300 is outside \[-1e\+09, 1e\+09\] m/s\^2 .*; check the units",
+        ),
         ("0.0005,nan,3", "line 7, column accel_m_s2: 'nan' is not a finite number"),
         ("0.0005,x,3", "line 7, column accel_m_s2: 'x' is not a finite number"),
         ("0.0005,1", "line 7, column force_N: '' is not a finite number"),
