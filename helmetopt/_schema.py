@@ -48,6 +48,18 @@ IDENTIFIER = re.compile(r"[A-Za-z0-9_-]+")
 cell, a file name): letters, digits, ``_`` and ``-`` only."""
 
 
+def require_identifier(what: str, name) -> str:
+    """``name`` if it is an :data:`IDENTIFIER`, else :class:`InputError` naming ``what``:
+    the writers of keyword decks, CSV files and file names refuse what they cannot
+    represent rather than escape it."""
+    if not isinstance(name, str) or not IDENTIFIER.fullmatch(name):
+        raise InputError(
+            f"{what} {_show(name)} must be a name of letters, digits, '_' and '-' only "
+            "(it is written into keyword decks, CSV files and file names)"
+        )
+    return name
+
+
 @dataclasses.dataclass(frozen=True)
 class Bound:
     """``low <= value <= high`` in ``unit``; ``basis`` is ``"physical"`` (no helmet test
@@ -141,11 +153,8 @@ class Field:
         if kind in ("str", "identifier"):
             if not isinstance(value, str):
                 raise InputError(f"{entry} must be a string, got {_show(value)}")
-            if kind == "identifier" and not IDENTIFIER.fullmatch(value):
-                raise InputError(
-                    f"{entry} {_show(value)} must be a name of letters, digits, '_' and '-' only "
-                    "(it is written into keyword decks, CSV files and file names)"
-                )
+            if kind == "identifier":
+                require_identifier(entry, value)
             if self.choices and value not in self.choices:
                 raise InputError(
                     f"{entry} is {_show(value)}; choose one of: {', '.join(self.choices)}{_near(value, self.choices)}"
@@ -194,8 +203,8 @@ def _array(value, entry: str, bound, slips: str, depth: int) -> None:
             raise InputError(f"{entry} nests too deep: give a number, a list, or one list per location")
         items = value.items() if isinstance(value, dict) else enumerate(value)
         for key, item in items:
-            if isinstance(key, str) and not IDENTIFIER.fullmatch(key):
-                raise InputError(f"{entry} location {_show(key)} must be a name of letters, digits, '_' and '-' only")
+            if isinstance(key, str):
+                require_identifier(f"{entry} location", key)
             _array(item, f"{entry}[{key if isinstance(key, int) else repr(key)}]", bound, slips, depth + 1)
         return
     _number(value, entry, float, bound, slips)

@@ -12,14 +12,16 @@ from pathlib import Path
 import numpy as np
 
 from .._atomic import write_text_atomic
+from .._schema import require_identifier
 from .signals import ANGULAR_ACCEL_COLUMNS, ANGULAR_VELOCITY_COLUMNS, LINEAR_ACCEL_COLUMNS, TIME_COLUMN
 
 KINEMATICS_COLUMNS = (TIME_COLUMN, *LINEAR_ACCEL_COLUMNS, *ANGULAR_VELOCITY_COLUMNS, *ANGULAR_ACCEL_COLUMNS)
 
 
 def kinematics_file_name(location: str, speed_m_s: float) -> str:
-    """``{location}_{speed:g}.csv``."""
-    return f"{location}_{speed_m_s:g}.csv"
+    """``{location}_{speed:g}.csv``; a location that is not an identifier (a ``/`` or
+    ``..`` in it) is refused."""
+    return f"{require_identifier('kinematics CSV: location name', location)}_{speed_m_s:g}.csv"
 
 
 def write_kinematics_csv(path: str | Path, kinematics, index: int | None = None) -> None:

@@ -24,6 +24,7 @@ import dataclasses
 
 import numpy as np
 
+from .._schema import require_identifier
 from .._validate import InputError, require_choice
 from ..models.pads.orifice import KnotOrifice, sampled_area_m2
 
@@ -98,7 +99,7 @@ def _short(value, width: int = 10) -> str:
     else:
         text = next((t for t in (repr(float(value)), f"{value:.6g}") if float(t) == value), repr(float(value)))
     if len(text) >= width or not (isinstance(value, (int, np.integer)) or float(text) == value):
-        raise ValueError(f"{value!r} does not fit a {width}-character LS-DYNA field exactly")
+        raise InputError(f"{value!r} does not fit a {width}-character LS-DYNA field exactly")
     return text.rjust(width)
 
 
@@ -129,7 +130,7 @@ def _long(value) -> str:
         return _short(value, LONG_FIELD)
     value = float(value)
     if not np.isfinite(value):
-        raise ValueError(f"{value!r} is not a number LS-DYNA can read")
+        raise InputError(f"{value!r} is not a number LS-DYNA can read")
     return _real_text(value).rjust(LONG_FIELD)
 
 
@@ -187,7 +188,17 @@ def beam_mass_kg(location: dict) -> float:
 
 def damper_lines(u: UnitSystem, location: dict, number: int) -> list[str]:
     """The ``*PART``, ``*SECTION_BEAM``, ``*MAT_070`` and ``*DEFINE_CURVE`` of one
-    design.json location, all with ID ``number``."""
+    design.json location, all with ID ``number``. The location's name goes into a
+    comment and the part's title: one that is not an identifier (a newline and a
+    keyword card in it) is refused, and so is a value no field can hold (not finite)."""
+    name = require_identifier("LS-DYNA deck: location name", location["name"])
+    try:
+        return _damper_lines(u, location, number)
+    except InputError as error:
+        raise InputError(f"LS-DYNA deck, location {name}: {error}") from None
+
+
+def _damper_lines(u: UnitSystem, location: dict, number: int) -> list[str]:
     deflection_m, area_m2 = schedule_curve(location)
     stroke = float(u.distance(location["max_stroke_m"]))
     piston = float(u.area(location["piston_area_m2"]))

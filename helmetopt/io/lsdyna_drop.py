@@ -46,6 +46,7 @@ import io
 
 import numpy as np
 
+from .._schema import require_identifier
 from .._validate import InputError, require_choice, require_positive
 from .lsdyna import UNIT_SYSTEMS, beam_mass_kg, card, check_id_offset, damper_lines
 
@@ -121,6 +122,7 @@ def drop_deck_text(
     the damper of this design.json location, run to ``termination_s`` [s], in the
     chosen unit system, with IDs above ``id_offset``."""
     require_choice("unit system", units, UNIT_SYSTEMS)
+    require_identifier("LS-DYNA deck: location name", location["name"])
     require_positive("drop speed [m/s]", speed_m_s)
     require_positive("mass [kg]", mass_kg)
     require_positive("termination time [s]", termination_s)
@@ -185,6 +187,10 @@ def prediction_csv_text(history: dict) -> str:
     """helmetopt's prediction of the drop as CSV: the :data:`PREDICTION_COLUMNS` of a
     drop's time histories (SI), each value written so that it reads back exactly."""
     columns = [np.asarray(history[name], dtype=float) for name in PREDICTION_COLUMNS]
+    for name, column in zip(PREDICTION_COLUMNS, columns):
+        if not np.all(np.isfinite(column)):
+            row = int(np.argmax(~np.isfinite(column)))
+            raise InputError(f"prediction CSV: {name} is {column[row]} at row {row}; the simulation failed")
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(PREDICTION_COLUMNS)
