@@ -94,8 +94,12 @@ class Bound:
     def text(self) -> str:
         """``[0.002, 0.15] m`` (``(0, 1]`` when ``low`` is excluded)."""
         unit = f" {self.unit}" if self.unit and self.unit != "[-]" else ""
-        off = f", or {self.off:g} for off" if self.off is not None else ""
-        return f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}]{unit}{off}"
+        off = f", or {self.off:g} (off or automatic)" if self.off is not None else ""
+        return f"{'(' if self.low_open else '['}{_num(self.low)}, {_num(self.high)}]{unit}{off}"
+
+
+def _num(value) -> str:
+    return str(value) if isinstance(value, int) else f"{value:g}"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,7 +182,10 @@ class Field:
 
     def describe(self) -> str:
         """The field's type and range, as the configuration reference lists them."""
-        shape = f"list ({self.many[0]}-{self.many[1]}) of " if self.many else ""
+        shape = ""
+        if self.many:
+            least, most = self.many
+            shape = f"list of {least} " if least == most else f"list ({least}-{most}) of "
         words = {"float": "number", "int": "integer", "table": "table of numbers", "array": "numbers"}.get(
             self.kind, self.kind
         )
@@ -299,6 +306,26 @@ def _check(data, table: Table, label: str, json_style: bool = False) -> None:
         for i, item in enumerate(value, start=1):
             name = item.get("name") if isinstance(item, dict) else None
             _check(item, sub, f"{entry} {i}{f' ({name})' if isinstance(name, str) else ''} ", json_style)
+
+
+def reference_rows(table: Table, json_style: bool = False) -> list[str]:
+    """Markdown rows ``| key | type and range (basis: why) |`` of every field of
+    ``table`` and its nested tables with a range, a list size or choices: the
+    reference tables of docs/configuration.md are these rows."""
+    rows = ["| key | type and range (basis: why) |", "| --- | --- |"]
+
+    def walk(t: Table, prefix: str) -> None:
+        for field in t.fields:
+            if field.bound is not None or field.many is not None or field.choices:
+                rows.append(f"| `{prefix}{field.name}` | {field.describe()} |")
+        for sub in t.tables:
+            if json_style:
+                walk(sub, f"{prefix}{sub.name}.")
+            else:
+                walk(sub, f"[[{sub.name}]] " if sub.many else f"[{sub.name}] ")
+
+    walk(table, "")
+    return rows
 
 
 def near(name: str, allowed) -> str:
