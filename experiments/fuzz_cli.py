@@ -458,6 +458,7 @@ def cases(work: Path, rng):
     for path, what in ((work / "nothing.toml", "missing"), (work, "a directory")):
         yield "TOML config", what, "cli", ["optimize", "--config", str(path), "--out", str(work / "opt")], True, ()
     yield from output_cases(work)
+    yield from schema_cases(work)
     for name, call in api_cases().items():
         # NaN in, NaN out is HIC's contract (a failed simulation gives a NaN, never a 0).
         yield "API", name, "api", call, "nan" if "NaN" in name and name.startswith("hic15") else True, ()
@@ -580,7 +581,310 @@ def output_cases(work: Path):
     )
 
 
-def run() -> dict:
+# --- issue 28: one schema per input file ----------------------------------------------------
+# Each generator is a class of the issue: the structure of a file, the range of every field of
+# every schema (walked from the schemas themselves), contradictory fields, runs that can do
+# nothing, and text that would reach another format. Every case must be refused (exit 2, one line).
+
+
+def _matrix_text() -> str:
+    from helmetopt.data_files import builtin_text
+
+    return builtin_text("nfl_test_matrix.toml")
+
+
+def _config_argv(path: Path, work: Path) -> list[str]:
+    return ["optimize", "--config", str(path), "--iterations", "0", "--out", str(work / "opt28"), "--json"]
+
+
+def structure_cases(work: Path):
+    """Files whose shape, not their values, is hostile."""
+    deep_json, long_int = "[" * 100_000 + "]" * 100_000, "1" * 5001
+    designs = {
+        "config.design null": json.dumps({**VALID_DESIGN, "config": {"design": None}}),
+        "config.design a list": json.dumps({**VALID_DESIGN, "config": {"design": [0.03, 0.04]}}),
+        "config.design a string": json.dumps({**VALID_DESIGN, "config": {"design": "x"}}),
+        "config null": json.dumps({**VALID_DESIGN, "config": None}),
+        "nested 100,000 deep": deep_json,
+        "a key nested 100,000 deep": json.dumps(VALID_DESIGN)[:-1] + ', "x": ' + deep_json + "}",
+        "a 5,001-digit integer": json.dumps(VALID_DESIGN)[:-1] + ', "k_h": ' + long_int + "}",
+        "a 5,001-digit metadata integer": json.dumps(VALID_DESIGN)[:-1] + ', "iterations": ' + long_int + "}",
+    }
+    for name, text in designs.items():
+        path = work / f"s28_{len(name)}_{abs(hash(name)) % 10**6}.json"
+        path.write_text(text)
+        for command in (
+            ["export-lsdyna", str(path), "-o", str(work / "s28.k")],
+            ["drop", "--speed", "5", "--design", str(path)],
+        ):
+            yield "structure", f"{command[0]}: design {name}", "cli", command, True, (path,)
+    for command in (
+        ["export-lsdyna", "/dev/zero", "-o", str(work / "s28.k")],
+        ["drop", "--speed", "5", "--design", "/dev/zero"],
+    ):
+        yield "structure", f"{command[0]}: design /dev/zero", "cli", command, True, ()
+    configs = {
+        "arrays nested 3,000 deep": "[design]\ntrain = " + "[" * 3000 + "]" * 3000 + "\n",
+        "inline tables nested 3,000 deep": "[objective]\nterms = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n",
+        "a 5,001-digit integer": f"[design]\nnum_knots = {long_int}\n",
+        "init = /dev/zero": '[design]\ninit = "/dev/zero"\n',
+        "init = a folder": f'[design]\ninit = "{work}"\n',
+        "matrix = /dev/zero": '[scenario]\nmatrix = "/dev/zero"\n',
+        "a section that is a value": "design = 3\n",
+        "an array of tables for a section": "[[design]]\nnum_knots = 8\n",
+    }
+    for index, (name, text) in enumerate(configs.items()):
+        path = work / f"s28_config{index}.toml"
+        path.write_text(text)
+        yield "structure", f"config {name}", "cli", _config_argv(path, work), True, (path,)
+    matrices = {
+        "arrays nested 3,000 deep": "speeds_m_s = " + "[" * 3000 + "]" * 3000 + "\n",
+        "a 5,001-digit speed": f"speeds_m_s = [{long_int}]\n",
+        "location a table": _matrix_text().replace("[[location]]", "[location]", 1),
+    }
+    for index, (name, text) in enumerate(matrices.items()):
+        path = work / f"s28_matrix{index}.toml"
+        path.write_text(text)
+        argv = ["evaluate", "--helmet", "foam", "--matrix", str(path), "--json"]
+        yield "structure", f"matrix {name}", "cli", argv, True, (path,)
+    yield "structure", "metrics CSV /dev/zero", "cli", ["metrics", "--csv", "/dev/zero"], True, ()
+    yield "structure", "matrix /dev/zero", "cli", ["evaluate", "--helmet", "foam", "--matrix", "/dev/zero"], True, ()
+
+
+def _hostile(field):
+    """(label, value) below, above and of the wrong type for a schema field."""
+    if field.kind == "any":
+        return
+    yield "wrong type", 1.5 if field.kind in ("str", "identifier") else "x"
+    bound = field.bound
+    if bound is None:
+        return
+    integer = field.kind == "int"
+    below = bound.low if bound.low_open else (bound.low - 1 if integer else bound.low - max(abs(bound.low), 1e-30) / 2)
+    above = bound.high + 1 if integer else bound.high * 2 + 1
+    for label, value in (("below", below), ("above", above)):
+        if bound.off is None or value != bound.off:
+            yield label, value
+
+
+def _placed(field, value):
+    if field.kind == "table" and not isinstance(value, str):
+        return {field.choices[0] if field.choices else "x": value}
+    if field.many is not None:
+        return [value] * max(field.many[0], 1)
+    return value
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, str):
+        return json.dumps(value)
+    return repr(value)
+
+
+def range_cases(work: Path):
+    """Every field of the configuration, matrix and design schemas, below, above and of
+    the wrong type, through the command that reads the file."""
+    import tomllib
+
+    from helmetopt.io.config_schema import CONFIG_SCHEMA
+    from helmetopt.io.design import DESIGN_SCHEMA
+    from helmetopt.scenarios.matrix_schema import MATRIX_SCHEMA
+
+    for section in CONFIG_SCHEMA.tables:
+        for field in section.fields:
+            for label, value in _hostile(field):
+                path = work / f"r28_{section.name}_{field.name}_{label.replace(' ', '_')}.toml"
+                path.write_text(f"[{section.name}]\n{field.name} = {_toml_value(_placed(field, value))}\n")
+                yield (
+                    "ranges",
+                    f"config [{section.name}] {field.name} {label}",
+                    "cli",
+                    _config_argv(path, work),
+                    True,
+                    (path,),
+                )
+    matrix = tomllib.loads(_matrix_text())
+
+    def matrix_fields(table, path=()):
+        for field in table.fields:
+            yield path, field
+        for sub in table.tables:
+            yield from matrix_fields(sub, (*path, sub.name))
+
+    for path, field in matrix_fields(MATRIX_SCHEMA):
+        for label, value in _hostile(field):
+            data = json.loads(json.dumps(matrix))
+            target = data
+            for name in path:
+                target = target[name][0] if isinstance(target[name], list) else target[name]
+            target[field.name] = _placed(field, value)
+            file = work / f"r28_matrix_{'_'.join(path)}_{field.name}_{label.replace(' ', '_')}.toml"
+            file.write_text(_toml_document(data))
+            argv = ["evaluate", "--helmet", "foam", "--matrix", str(file), "--json"]
+            yield "ranges", f"matrix {' '.join(path)} {field.name} {label}", "cli", argv, True, (file,)
+    for field in DESIGN_SCHEMA.fields:
+        for label, value in _hostile(field):
+            record = dict(VALID_DESIGN)
+            placed = _placed(field, value)
+            record[field.name] = [placed, placed] if field.name in ("knot_stroke_m", "area_m2") else placed
+            file = work / f"r28_design_{field.name}_{label.replace(' ', '_')}.json"
+            file.write_text(json.dumps(record))
+            argv = ["export-lsdyna", str(file), "-o", str(work / "r28.k"), "--force"]
+            yield "ranges", f"design {field.name} {label}", "cli", argv, True, (file,)
+    record = work / "r28_record.csv"
+    record.write_text(HEADER + _record_rows(step_s=1e-12))
+    yield (
+        "ranges",
+        "metrics CSV sampled every 1e-12 s",
+        "cli",
+        ["metrics", "--csv", str(record), "--json"],
+        True,
+        (record,),
+    )
+    record = work / "r28_record_slow.csv"
+    record.write_text(HEADER + _record_rows(step_s=0.01))
+    yield (
+        "ranges",
+        "metrics CSV sampled every 10 ms",
+        "cli",
+        ["metrics", "--csv", str(record), "--json"],
+        True,
+        (record,),
+    )
+
+
+def _toml_document(data: dict) -> str:
+    """A TOML text of a test matrix's tables: plain keys, then tables, then arrays of tables."""
+
+    def tables(value):
+        return isinstance(value, list) and bool(value) and isinstance(value[0], dict)
+
+    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict) and not tables(v)]
+    for key, value in data.items():
+        for item in [value] if isinstance(value, dict) else value if tables(value) else []:
+            lines.append(f"[[{key}]]" if tables(value) else f"[{key}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in item.items()]
+    return "\n".join(lines) + "\n"
+
+
+def contradiction_cases(work: Path):
+    """Two fields that cannot both hold."""
+    designs = {
+        "stroke_bounds_m [0.039, 1e308] vs max_stroke_m 0.04": {**VALID_DESIGN, "stroke_bounds_m": [0.039, 1e308]},
+        "stroke_bounds_m [0.041, 0.05] vs max_stroke_m 0.04": {**VALID_DESIGN, "stroke_bounds_m": [0.041, 0.05]},
+        "stroke_bounds_m reversed": {**VALID_DESIGN, "stroke_bounds_m": [0.05, 0.03]},
+        "stroke_bounds_m vs config echo": {
+            **VALID_DESIGN,
+            "stroke_bounds_m": [0.03, 0.045],
+            "config": {"design": {"min_stroke_m": 0.035, "max_stroke_m": 0.04}},
+        },
+        "config echo excludes the stroke": {
+            **VALID_DESIGN,
+            "config": {"design": {"min_stroke_m": 0.05, "max_stroke_m": 0.06}},
+        },
+        "a shared region with two k_h": {
+            **VALID_DESIGN,
+            "location_names": ["a", "b"],
+            "max_stroke_m": 0.04,
+            "k_h": [1.7e-6, 2e-6],
+            "region_index": [0, 0],
+        },
+        "knots past max_stroke_m": {**VALID_DESIGN, "knot_stroke_m": [0.0, 0.01, 0.02, 0.05]},
+    }
+    for index, (name, record) in enumerate(designs.items()):
+        path = work / f"c28_design{index}.json"
+        path.write_text(json.dumps(record))
+        for argv in (
+            ["export-lsdyna", str(path), "-o", str(work / "c28.k"), "--force"],
+            ["drop", "--speed", "5", "--design", str(path), "--json"],
+        ):
+            yield "contradictions", f"{argv[0]}: {name}", "cli", argv, True, (path,)
+    configs = {
+        "min_stroke_m above max_stroke_m": "[design]\nmin_stroke_m = 0.05\nmax_stroke_m = 0.04\n",
+        "initial_stroke_m outside the bounds": "[design]\ninitial_stroke_m = 0.06\n",
+        "robust min_speed above max_speed": "[robust]\nmin_speed_m_s = 9.0\nmax_speed_m_s = 4.0\n",
+        "validation_seed equals seed": "[robust]\nsamples = 8\nseed = 3\nvalidation_seed = 3\n",
+        "drop keys on the matrix scenario": '[scenario]\nkind = "matrix"\nspeeds_m_s = [5.0]\n',
+        "rigid mass on a THIM head": '[scenario]\nkind = "drop"\nhead = "thim-ap"\nrigid_mass_kg = 5.0\n',
+        "exposure weights of the wrong length": '[objective]\naggregate = "exposure"\nspeed_weights = [1.0]\n'
+        '[scenario]\nkind = "drop"\n',
+    }
+    for index, (name, text) in enumerate(configs.items()):
+        path = work / f"c28_config{index}.toml"
+        path.write_text(text)
+        yield "contradictions", f"config {name}", "cli", _config_argv(path, work), True, (path,)
+    path = work / "c28_matrix.toml"
+    path.write_text(_matrix_text().replace('name = "AP"', 'name = "A"'))
+    argv = ["evaluate", "--helmet", "foam", "--matrix", str(path), "--json"]
+    yield "contradictions", "matrix with a repeated location name", "cli", argv, True, (path,)
+
+
+def no_op_cases(work: Path):
+    """Runs that cannot change anything."""
+    configs = {
+        "terms = {hic15 = 0.0}": "[objective]\nterms = {hic15 = 0.0}\n",
+        "every default term weighted 0": "[objective]\nterms = {expected_concussions = 0.0, damage = 0.0, "
+        "combined_metric = 0.0, hic15 = 0.0}\n",
+        "train = []": "[design]\ntrain = []\n",
+        "only a fixed stroke trained": '[design]\ntrain = ["stroke"]\nmin_stroke_m = 0.04\nmax_stroke_m = 0.04\n',
+        "exposure location weights all 0": '[objective]\naggregate = "exposure"\n'
+        f"location_weights = {[0.0] * 8}\nspeed_weights = [1.0, 1.0, 1.0]\n",
+        "empty terms": "[objective]\nterms = {}\n",
+    }
+    for index, (name, text) in enumerate(configs.items()):
+        path = work / f"n28_config{index}.toml"
+        path.write_text(text)
+        yield "no-op runs", f"optimize {name}", "cli", _config_argv(path, work), True, (path,)
+        if index < 3:
+            argv = ["pareto", "--config", str(path), "--iterations", "1", "--out", str(work / "par28")]
+            yield "no-op runs", f"pareto {name}", "cli", argv, True, (path,)
+
+
+def injection_cases(work: Path):
+    """Names that would carry text into a keyword deck, a CSV or a path."""
+    names = {
+        "newline and *INCLUDE": "A\n*INCLUDE\nevil.k",
+        "a keyword at the start": "*END",
+        "a comma": "A,B",
+        "a quote": 'A"B',
+        "a path": "../../x",
+        "a space": "left side",
+        "a dollar (comment)": "$x",
+        "non-ASCII": "Stirné",
+        "empty": "",
+    }
+    for index, (label, name) in enumerate(names.items()):
+        design = work / f"i28_design{index}.json"
+        design.write_text(json.dumps({**VALID_DESIGN, "location_names": [name]}))
+        for argv in (
+            ["export-lsdyna", str(design), "-o", str(work / f"i28_{index}.k"), "--force"],
+            ["export-lsdyna", str(design), "--drop", "5", "-o", str(work / f"i28d_{index}.k"), "--force"],
+        ):
+            yield (
+                "text injection",
+                f"design name {label}: {' '.join(argv[:1] + argv[2:3])}",
+                "cli",
+                argv,
+                True,
+                (design,),
+            )
+        matrix = work / f"i28_matrix{index}.toml"
+        matrix.write_text(_matrix_text().replace('name = "A"', f"name = {json.dumps(name)}", 1))
+        argv = ["evaluate", "--helmet", "foam", "--matrix", str(matrix), "--json"]
+        yield "text injection", f"matrix name {label}", "cli", argv, True, (matrix,)
+
+
+def schema_cases(work: Path):
+    """Every class of issue 28 that a schema answers."""
+    for generator in (structure_cases, range_cases, contradiction_cases, no_op_cases, injection_cases):
+        yield from generator(work)
+
+
+def run(groups: set[str] | None = None) -> dict:
     rng = np.random.default_rng(18)
     signal.signal(signal.SIGALRM, _alarm)
     results = []
@@ -594,6 +898,8 @@ def run() -> dict:
 
             with hold_output_folder(work / "held"):  # the "folder in use" of output_cases
                 for group, name, kind, payload, refuse, keep in cases(work, rng):
+                    if groups is not None and group not in groups:
+                        continue
                     begun = time.perf_counter()
                     if kind == "api":
                         outcome, detail = run_api(payload, refuse)
@@ -639,8 +945,17 @@ def run() -> dict:
     }
 
 
+SCHEMA_GROUPS = {"structure", "ranges", "contradictions", "no-op runs", "text injection"}
+
 if __name__ == "__main__":
-    report = run()
+    import sys
+
+    # ``--schema``: only issue 28's schema classes (a few minutes), into fuzz_cli_schema.json.
+    only = SCHEMA_GROUPS if "--schema" in sys.argv[1:] else None
+    report = run(only)
+    if only is not None:
+        OUT = OUT.with_name("fuzz_cli_schema.json")
+        report["command"] += " --schema"
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(report, indent=1))
     print(json.dumps({"totals": report["totals"], "by_group": report["by_group"]}, indent=1))

@@ -291,14 +291,29 @@ def test_a_user_matrix_gives_the_built_in_numbers_for_its_tests(beam_json, user_
 @pytest.mark.parametrize(
     "edit,fragments",
     [
-        (lambda t: t.replace("speeds_m_s = [9.3]", "speeds_m_s = [9.3, 0.0]"), ["speeds_m_s must be > 0, got 0.0"]),
-        (lambda t: t.replace("speeds_m_s = [9.3]", "speeds_m_s = [33]"), ["speeds_m_s 33 m/s is not a plausible"]),
-        (lambda t: t.replace("ram_mass_kg", "ram_kg"), ["[rig] key 'ram_kg' is unknown (keys: ram_mass_kg"]),
-        (lambda t: t.replace("max_stroke_m = 0.040", "#"), ["[[location]] 1 (C) key 'max_stroke_m' is missing"]),
-        (lambda t: t.replace("max_stroke_m = 0.040", "max_stroke_m = 40"), ["(C) max_stroke_m 40 m is not"]),
-        (lambda t: t.replace('region = "shell"', 'region = "visor"', 1), ["region must be one of shell, facemask"]),
+        (
+            lambda t: t.replace("speeds_m_s = [9.3]", "speeds_m_s = [9.3, 0.0]"),
+            ["speeds_m_s[1] = 0 is outside [0.1, 20] m/s"],
+        ),
+        (
+            lambda t: t.replace("speeds_m_s = [9.3]", "speeds_m_s = [33]"),
+            ["speeds_m_s[0] = 33 is outside [0.1, 20] m/s (physical:"],
+        ),
+        (lambda t: t.replace("ram_mass_kg", "ram_kg"), ["[rig] key 'ram_kg' is unknown; did you mean 'ram_mass_kg'?"]),
+        (lambda t: t.replace("max_stroke_m = 0.040", "#"), ["[[location]] 1 (C) max_stroke_m is missing"]),
+        (
+            lambda t: t.replace("max_stroke_m = 0.040", "max_stroke_m = 40"),
+            ["(C) max_stroke_m = 40 is outside [0.002, 0.15] m"],
+        ),
+        (
+            lambda t: t.replace('region = "shell"', 'region = "visor"', 1),
+            ['region is "visor"; choose one of: shell, facemask'],
+        ),
         (lambda t: t.replace('name = "F"', 'name = "C"'), ["name must differ between locations"]),
-        (lambda t: t.replace("return_fraction = 0.5", "return_fraction = 1.5"), ["[shell] return_fraction is a share"]),
+        (
+            lambda t: t.replace("return_fraction = 0.5", "return_fraction = 1.5"),
+            ["[shell] return_fraction = 1.5 is outside [0, 1]"],
+        ),
         (lambda t: t + "\nspeed = 3\n", ["key 'speed' is unknown"]),
         (lambda t: t.replace("[9.3]", "[9.3"), ["is not valid TOML"]),
     ],
