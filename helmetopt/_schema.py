@@ -305,7 +305,8 @@ def _check(data, table: Table, label: str, json_style: bool = False) -> None:
             raise InputError(f"{entry} must be {least} to {most} tables, got {count}")
         for i, item in enumerate(value, start=1):
             name = item.get("name") if isinstance(item, dict) else None
-            _check(item, sub, f"{entry} {i}{f' ({name})' if isinstance(name, str) else ''} ", json_style)
+            shown = f" ({name})" if isinstance(name, str) and IDENTIFIER.fullmatch(name) else ""
+            _check(item, sub, f"{entry} {i}{shown} ", json_style)
 
 
 def reference_rows(table: Table, json_style: bool = False) -> list[str]:

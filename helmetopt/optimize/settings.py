@@ -185,6 +185,10 @@ class OutputSettings:
     compare_helmets: bool = True
 
 
+MAX_HASHED_BYTES = 64 * 2**20
+"""Largest starting-design or matrix file whose contents the fingerprint hashes [bytes]
+(the readers refuse larger ones)."""
+
 RESUMABLE_KEYS = ("adam_iterations", "lbfgs_iterations", "log_every", "checkpoint_every")
 """``[optimizer]`` keys that a resumed run may change: they say how far to run and how
 often to report, not where the run goes."""
@@ -217,8 +221,10 @@ class StudySettings:
         # The starting design's and the test matrix's contents, not only their file names.
         for key, path in (("init_sha256", self.design.init), ("matrix_sha256", self.scenario.matrix)):
             if path:
+                # Only a regular file of a bounded size is hashed: "/dev/zero" would never end.
                 try:
-                    relevant[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
-                except OSError:
+                    readable = Path(path).is_file() and Path(path).stat().st_size <= MAX_HASHED_BYTES
+                    relevant[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest() if readable else None
+                except (OSError, ValueError):
                     relevant[key] = None
         return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
