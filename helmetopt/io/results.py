@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .._atomic import atomic_open, write_text_atomic
+from .._schema import require_identifier
 from ..models.pads.fluid import DEFAULT_PISTON_AREA_M2
 from ..optimize.parameters import DamperDesign
 from .design import DESIGN_FORMAT, read_design
@@ -111,7 +112,10 @@ def orifice_schedule_rows(
 
 def write_orifice_schedule(path: Path, design: DamperDesign, location_names: tuple[str, ...]) -> None:
     """orifice_schedule.csv: ``location,stroke_mm,orifice_area_mm2`` (see
-    :func:`orifice_schedule_rows`), areas to 12 significant digits."""
+    :func:`orifice_schedule_rows`), areas to 12 significant digits; a location name
+    that is not an identifier is refused before the file is opened."""
+    for name in location_names:
+        require_identifier("orifice_schedule.csv: location name", name)
     with atomic_open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["location", "stroke_mm", "orifice_area_mm2"])
