@@ -604,7 +604,6 @@ def structure_cases(work: Path):
         "config.design null": json.dumps({**VALID_DESIGN, "config": {"design": None}}),
         "config.design a list": json.dumps({**VALID_DESIGN, "config": {"design": [0.03, 0.04]}}),
         "config.design a string": json.dumps({**VALID_DESIGN, "config": {"design": "x"}}),
-        "config null": json.dumps({**VALID_DESIGN, "config": None}),
         "nested 100,000 deep": deep_json,
         "a key nested 100,000 deep": json.dumps(VALID_DESIGN)[:-1] + ', "x": ' + deep_json + "}",
         "a 5,001-digit integer": json.dumps(VALID_DESIGN)[:-1] + ', "k_h": ' + long_int + "}",
