@@ -10,15 +10,18 @@ calibrated ones; its parameters that were not fitted keep the built-in values.
 """
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 
 from .._plausibility import implausible
+from .._schema import load_json
 from .._validate import InputError
 from ..models.pads.base import AbstractPad, replace_parameters
 from ..scenarios.helmets import CONVENTIONAL_HELMETS, single_pad
 
+MAX_FIT_BYTES = 2**20
+"""Largest fit record read [bytes] (fit-pad writes about 2 kB): a regular file, its
+nesting and digit runs bounded before parsing (:func:`helmetopt._schema.load_json`)."""
 FIT_FORMAT = "helmetopt-pad-fit/1"
 """The ``format`` key ``fit-pad`` writes (a fit record without one is read too)."""
 
@@ -50,8 +53,8 @@ def is_pad_fit_file(path: str | Path) -> bool:
     """Whether ``path`` is a readable JSON file holding a fit record (keys ``pad`` and
     ``fitted``), as opposed to a design file or anything else."""
     try:
-        record = json.loads(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, ValueError):
+        record = load_json(path, "pad-fit file", MAX_FIT_BYTES)
+    except InputError:
         return False
     return isinstance(record, dict) and "fitted" in record and "pad" in record
 
@@ -60,12 +63,7 @@ def read_pad_fit(path: str | Path) -> FittedPad:
     """The fitted pad in a ``fit.json``; a one-line :class:`InputError` naming the file
     and the entry when it is missing, not JSON, or not a fit of a known pad."""
     where = f"pad-fit file {str(path)!r}"
-    try:
-        record = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"{where} not found") from None
-    except (OSError, UnicodeDecodeError, ValueError) as error:
-        raise InputError(f"cannot read {where}: {error}".replace("\n", " ")) from None
+    record = load_json(path, "pad-fit file", MAX_FIT_BYTES)
     if not isinstance(record, dict) or not isinstance(record.get("fitted"), dict):
         raise InputError(f"{where} must hold a fit-pad JSON object with 'pad' and 'fitted' (fit-pad --out writes one)")
     if record.get("format", FIT_FORMAT) != FIT_FORMAT:
