@@ -248,6 +248,9 @@ class Table:
     many: tuple[int, int] | None = None
     extra: bool = False
     doc: str = ""
+    each: "Table | None" = None
+    """A table of named tables, each of this layout (``[scenarios.<name>]``): then
+    ``fields`` and ``tables`` are empty and any name is taken."""
 
     def keys(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.fields) + tuple(t.name for t in self.tables)
@@ -268,6 +271,13 @@ def check_table(data, table: Table, where: str, label: str = "", json_style: boo
 
 
 def _check(data, table: Table, label: str, json_style: bool = False) -> None:
+    if table.each is not None:
+        if not isinstance(data, dict):
+            raise InputError(f"{label.rstrip('. ')} must hold tables, got {_show(data)}")
+        for name, item in data.items():
+            inner = f"{label.rstrip('. ')}.{name}" if json_style else f"[{label.strip(' []')}.{name}]"
+            _check(item, table.each, f"{inner}." if json_style else f"{inner} ", json_style)
+        return
     if not isinstance(data, dict):
         raise InputError(
             f"{label.rstrip('. ') or 'the file'} must be a table of keys {', '.join(table.keys())}, got {_show(data)}"
@@ -316,6 +326,8 @@ def reference_rows(table: Table, json_style: bool = False) -> list[str]:
     rows = ["| key | type and range (basis: why) |", "| --- | --- |"]
 
     def walk(t: Table, prefix: str) -> None:
+        if t.each is not None:
+            walk(t.each, f"[{prefix.strip(' []')}.<name>] ")
         for field in t.fields:
             if field.bound is not None or field.many is not None or field.choices:
                 rows.append(f"| `{prefix}{field.name}` | {field.describe()} |")

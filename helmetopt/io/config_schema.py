@@ -16,7 +16,6 @@ import typing
 from .._schema import Bound, Field, Table, check_table, regular_file
 from .._schema import reference_rows as schema_reference_rows
 from .._validate import InputError
-from ..optimize.objectives import TERMS
 from ..optimize.parameters import TRAINABLE_GROUPS
 from ..optimize.settings import StudySettings
 from .design import MAX_DESIGN_BYTES
@@ -134,12 +133,16 @@ LIST_SIZES = {
     "location_weights": (0, 256),
     "speed_weights": (0, MAX_SPEEDS),
 }
-_CHOICES = {("design", "train"): TRAINABLE_GROUPS, ("objective", "terms"): tuple(TERMS)}
+_CHOICES = {("design", "train"): TRAINABLE_GROUPS}
+"""Choices the schema checks; the others (heads, terms, which may name a scenario,
+aggregations) are checked with the settings, where their lists live."""
+_BY_NAME = {name: bound for (section, name), bound in BOUNDS.items() if section in ("robust", "scenario")}
 
 
 def _field(section: str, name: str, hint) -> Field:
-    """The :class:`Field` of ``[section] name``, whose settings type is ``hint``."""
-    bound = BOUNDS.get((section, name))
+    """The :class:`Field` of ``[section] name``, whose settings type is ``hint``; a key
+    of a named scenario takes the range of the key of that name elsewhere."""
+    bound = BOUNDS.get((section, name), _BY_NAME.get(name) if section == "scenarios" else None)
     if (section, name) in OFF and bound is not None:
         bound = dataclasses.replace(bound, off=0.0)
     many = None
@@ -152,6 +155,8 @@ def _field(section: str, name: str, hint) -> Field:
 
 
 def _section(section: str, cls) -> Table:
+    if typing.get_origin(cls) is dict:  # named tables, e.g. [scenarios.<name>]
+        return Table(section, each=_section(section, typing.get_args(cls)[1]))
     hints = typing.get_type_hints(cls)
     return Table(section, tuple(_field(section, f.name, hints[f.name]) for f in dataclasses.fields(cls)))
 
