@@ -54,10 +54,10 @@ def test_settings_built_in_python_pass_the_config_checks():
         ({"optimizer": {"adam_iterations": "ten"}}, "adam_iterations"),
         ({"scenario": {"speeds_m_s": [5.5, -1.0]}}, "speeds_m_s"),
         # Found by experiments/fuzz_cli.py: a knot count of 1e20 passed and overflowed later.
-        ({"design": {"num_knots": 10**20}}, "num_knots must be in 3..64"),
-        ({"scenario": {"num_samples": 10**9}}, "num_samples must be in 64..100000"),
-        ({"optimizer": {"adam_iterations": 10**12}}, "adam_iterations must be in 0..10000000"),
-        ({"design": {"hydraulic_constant_N_s2_m2": 1e300}}, "not a plausible fluid-damper hydraulic constant"),
+        ({"design": {"num_knots": 10**20}}, "num_knots = 1e+20 is outside [3, 64]"),
+        ({"scenario": {"num_samples": 10**9}}, "num_samples = 1e+09 is outside [64, 100000]"),
+        ({"optimizer": {"adam_iterations": 10**12}}, "adam_iterations = 1e+12 is outside [0, 10000000]"),
+        ({"design": {"hydraulic_constant_N_s2_m2": 1e300}}, "hydraulic_constant_N_s2_m2 = 1e+300 is outside"),
     ],
 )
 def test_bad_entries_give_one_line_errors_naming_the_key(table, key):

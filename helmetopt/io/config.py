@@ -11,11 +11,11 @@ raises a one-line :class:`~helmetopt._validate.InputError` that names the key.
 
 import dataclasses
 import math
-import tomllib
 import typing
 from pathlib import Path
 
 from .._plausibility import implausible_config
+from .._schema import load_toml
 from .._validate import InputError
 from ..metrics.risk import RISK_FUNCTIONS
 from ..models.head import HEADS
@@ -23,6 +23,7 @@ from ..optimize.objectives import AGGREGATIONS, TERMS, Exposure
 from ..optimize.parameters import TRAINABLE_GROUPS
 from ..optimize.settings import DesignSettings, StudySettings
 from ..scenarios.settings import ScenarioSettings
+from .config_schema import check_config_table, refuse_no_op
 
 SCENARIOS = ("drop", "matrix")
 SCENARIO_KEYS = {
@@ -292,6 +293,7 @@ def config_from_dict(table: dict, folder: Path | None = None) -> StudySettings:
     for name in table:
         if name not in SECTIONS:
             raise InputError(f"unknown config section [{name}]; allowed: {', '.join(SECTIONS)}")
+    check_config_table(table)
     defaults = StudySettings()
     sections = {
         name: dataclasses.replace(getattr(defaults, name), **_section_values(cls, name, table.get(name, {})))
@@ -302,6 +304,7 @@ def config_from_dict(table: dict, folder: Path | None = None) -> StudySettings:
         sections["scenario"] = dataclasses.replace(sections["scenario"], matrix=str(folder / matrix))
     config = validate(StudySettings(**sections))
     refuse_inapplicable(table, config)
+    refuse_no_op(config)
     return config
 
 
@@ -309,13 +312,5 @@ def load_config(path: Path | None) -> StudySettings:
     """The settings in the TOML file at ``path``, or the built-in default."""
     if path is None:
         return validate(StudySettings())
-    try:
-        table = tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"config file {path} not found") from None
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(f"config file {path} is not valid TOML: {error}") from None
-    except (OSError, UnicodeDecodeError) as error:
-        reason = "not UTF-8 text" if isinstance(error, UnicodeDecodeError) else error.strerror
-        raise InputError(f"cannot read config file {path}: {reason}") from None
+    table = load_toml(path, "config file")
     return config_from_dict(table, Path(path).parent)
