@@ -639,7 +639,7 @@ def structure_cases(work: Path):
     matrices = {
         "arrays nested 3,000 deep": "speeds_m_s = " + "[" * 3000 + "]" * 3000 + "\n",
         "a 5,001-digit speed": f"speeds_m_s = [{long_int}]\n",
-        "location a table": _matrix_text().replace("[[location]]", "[location]", 1),
+        "location a number": "location = 3\n" + _matrix_text().split("[[location]]")[0],
     }
     for index, (name, text) in enumerate(matrices.items()):
         path = work / f"s28_matrix{index}.toml"

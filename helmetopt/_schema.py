@@ -279,9 +279,9 @@ def _check(data, table: Table, label: str, json_style: bool = False) -> None:
             _check(item, table.each, f"{inner}." if json_style else f"{inner} ", json_style)
         return
     if not isinstance(data, dict):
-        raise InputError(
-            f"{label.rstrip('. ') or 'the file'} must be a table of keys {', '.join(table.keys())}, got {_show(data)}"
-        )
+        keys = table.keys()
+        shown = ", ".join(keys[:6]) + (", ..." if len(keys) > 6 else "")
+        raise InputError(f"{label.rstrip('. ') or 'the file'} must be a table (keys {shown}), got {_show(data)}")
     known = table.keys()
     for key in data:
         if key in known:

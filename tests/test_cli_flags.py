@@ -38,5 +38,8 @@ def test_unreadable_config_exits_2_naming_the_file(tmp_path, capsys, kind):
     with pytest.raises(SystemExit) as exit_:
         main(["optimize", "--config", str(config), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
-    assert exit_.value.code == 2 and err.count("\n") == 1 and f"cannot read config file {config}" in err
+    named = (
+        f"config file {str(config)!r} is a folder" if kind == "folder" else f"cannot read config file {str(config)!r}"
+    )
+    assert exit_.value.code == 2 and err.count("\n") == 1 and named in err
     assert not (tmp_path / "out").exists()

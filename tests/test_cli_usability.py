@@ -82,15 +82,15 @@ def test_the_defaults_are_plausible_and_a_config_stroke_in_mm_is_not(tmp_path):
     assert implausible("pad_area_m2", DROP_PIECE_AREA_M2) is None
     path = tmp_path / "mm.toml"
     path.write_text("[design]\nmin_stroke_m = 30\nmax_stroke_m = 40\n")
-    with pytest.raises(InputError, match=r"\[design\] min_stroke_m = 30: .*did you mean 0.03 m \(30 mm\)\?"):
+    with pytest.raises(InputError, match=r"\[design\] min_stroke_m = 30 is outside .*did you mean 0.03 m \(30 mm\)\?"):
         load_config(path)
 
 
 @pytest.mark.parametrize(
     "line, message",
     [
-        ("log_speed_sd = 1e300", r"\[robust\] log_speed_sd = 1e\+300: .*not a plausible log-speed standard deviation"),
-        ("max_speed_m_s = 110", r"\[robust\] max_speed_m_s = 110: .*not a plausible head impact speed"),
+        ("log_speed_sd = 1e300", r"\[robust\] log_speed_sd = 1e\+300 is outside \[1e-06, 5\] \(physical: "),
+        ("max_speed_m_s = 110", r"\[robust\] max_speed_m_s = 110 is outside \[0.1, 20\] m/s \(physical: "),
     ],
 )
 def test_implausible_robust_distribution_is_refused(tmp_path, line, message):
