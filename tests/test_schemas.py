@@ -17,6 +17,7 @@ from helmetopt._errors import InputError
 from helmetopt._schema import MAX_DEPTH, MAX_DIGITS, Bound, Field, check_structure, parse_json, parse_toml
 from helmetopt.data_files import builtin_text
 from helmetopt.io import drop_csv, signals
+from helmetopt.io.config import config_from_dict
 from helmetopt.io.config_schema import (
     CONFIG_SCHEMA,
     check_config_table,
@@ -124,7 +125,7 @@ def test_every_matrix_field_is_typed_and_bounded(path, field, label, value):
 def test_every_config_field_is_typed_and_bounded(path, field, label, value):
     table = {path[1]: {field.name: put(field, value)}}
     with pytest.raises(InputError) as error:
-        check_config_table(table)
+        config_from_dict(table)
     assert_one_line_naming(error.value, f"[{path[1]}] {field.name}")
 
 
@@ -189,6 +190,10 @@ def test_cli_refuses_one_field_of_each_file(tmp_path, capsys):
     )
     err = exit_2_one_line(capsys, ["evaluate", "--helmet", "foam", "--matrix", str(matrix)])
     assert "base_eccentricity_m = 1e+06 is outside" in err
+    config = tmp_path / "c.toml"
+    config.write_text("[robust]\nseed = -1\n")
+    err = exit_2_one_line(capsys, ["optimize", "--config", str(config), "--out", str(tmp_path / "o")])
+    assert "[robust] seed = -1 is outside [0, 4294967295]" in err
     record = tmp_path / "r.csv"
     record.write_text(_signal_rows(step_s=1e-12))
     assert "sample interval 1e-12 s" in exit_2_one_line(capsys, ["metrics", "--csv", str(record)])
@@ -287,6 +292,13 @@ def test_stroke_bounds_that_contradict_the_stroke_name_both_values():
 def test_runs_that_can_do_nothing_are_refused(settings, fragment):
     with pytest.raises(InputError, match=fragment):
         refuse_no_op(settings)
+
+
+def test_the_config_reader_refuses_a_run_that_does_nothing():
+    with pytest.raises(InputError, match=r"terms = \{'hic15': 0.0\} are all weighted 0"):
+        config_from_dict({"objective": {"terms": {"hic15": 0.0}}})
+    with pytest.raises(InputError, match="train is empty"):
+        config_from_dict({"design": {"train": []}})
 
 
 def test_the_default_run_does_something():
