@@ -91,3 +91,28 @@ def test_both_record_readers_share_one_reader_and_its_errors(tmp_path):
         read_drop_csv(drop)
     with pytest.raises(InputError, match="drop-test file '.*absent.csv' not found; give the path of a CSV file"):
         read_drop_csv(tmp_path / "absent.csv")
+
+
+def test_a_large_record_is_read_in_chunks_with_its_size_time_and_progress(tmp_path, monkeypatch):
+    """Chunks of 7 rows (so that chunk edges fall inside the record, with a blank line
+    and a bad row past them) give the same arrays as one chunk; a file over the large
+    size says its size and expected time up front, then its progress, then its time."""
+    from helmetopt.io import csv_table
+
+    rows = [f"{i * 1e-4!r},{float(np.sin(i))!r},{i % 5},{-i}" for i in range(50)]
+    path = write(tmp_path, [HEADER, *rows[:20], "", *rows[20:]])
+    whole = read_signal_csv(path)
+    monkeypatch.setattr(csv_table, "CHUNK_ROWS", 7)
+    monkeypatch.setattr(csv_table, "LARGE_BYTES", 0)
+    monkeypatch.setattr(csv_table, "PROGRESS_EVERY_S", 0.0)
+    lines = []
+    chunked = read_signal_csv(path, lines.append)
+    np.testing.assert_array_equal(chunked.time_s, whole.time_s)
+    np.testing.assert_array_equal(chunked.linear_accel_g, whole.linear_accel_g)
+    assert whole.time_s.size == 50
+    assert lines[0].startswith(f"reading {path}: 0 MiB, expect about 0 s"), lines
+    assert any(line.startswith(f"reading {path}: ") and "%, line" in line for line in lines[1:-1]), lines
+    assert lines[-1].startswith(f"read {path} in ")
+    bad = write(tmp_path, [HEADER, *rows[:30], "0.003,x,1,1", *rows[31:]], "bad.csv")
+    with pytest.raises(InputError, match="line 32, column ax_g: 'x' is not a finite number"):
+        read_signal_csv(bad)
