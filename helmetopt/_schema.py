@@ -43,9 +43,11 @@ digits; ``int`` refuses over 4300, and a run of 100 already parses to a value no
 range here admits)."""
 MAX_TEXT_BYTES = 16 * 2**20
 """Largest JSON or TOML input file [bytes] (a design.json of an optimisation is ~50 kB)."""
-IDENTIFIER = re.compile(r"[A-Za-z0-9_-]+")
+MAX_NAME = 32
+IDENTIFIER = re.compile(r"[A-Za-z0-9_-]{1,%d}" % MAX_NAME)
 """Names that reach another format (a keyword deck's title and comment lines, a CSV
-cell, a file name): letters, digits, ``_`` and ``-`` only."""
+cell, a file name): 1 to :data:`MAX_NAME` letters, digits, ``_`` and ``-``, so that a
+deck's lines stay within LS-DYNA's 80 columns."""
 
 
 def require_identifier(what: str, name) -> str:
@@ -54,7 +56,7 @@ def require_identifier(what: str, name) -> str:
     represent rather than escape it."""
     if not isinstance(name, str) or not IDENTIFIER.fullmatch(name):
         raise InputError(
-            f"{what} {_show(name)} must be a name of letters, digits, '_' and '-' only "
+            f"{what} {_show(name)} must be a name of 1 to {MAX_NAME} letters, digits, '_' and '-' "
             "(it is written into keyword decks, CSV files and file names)"
         )
     return name

@@ -308,7 +308,7 @@ def test_the_default_run_does_something():
 # --- text into other formats ----------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", ["A\n*INCLUDE", "a b", "../x", "", "é"])
+@pytest.mark.parametrize("name", ["A\n*INCLUDE", "a b", "../x", "", "é", "x" * 33])
 def test_names_that_reach_other_formats_are_identifiers(name):
     with pytest.raises(InputError, match="letters, digits"):
         design_from_record({**DESIGN, "location_names": [name]}, "d.json")
@@ -319,6 +319,12 @@ def test_names_that_reach_other_formats_are_identifiers(name):
     location = design_from_record(DESIGN).locations()[0]
     with pytest.raises(InputError, match="letters, digits"):
         keyword_text([{**location, "name": name}])
+
+
+def test_deck_lines_stay_within_80_columns_with_the_longest_name():
+    location = {**design_from_record(DESIGN).locations()[0], "name": "x" * 32}
+    named = [line for line in keyword_text([location]).splitlines() if "x" * 32 in line]
+    assert len(named) == 2 and max(len(line) for line in named) <= 80, named  # the comment and the part title
 
 
 def test_deck_and_csv_writers_refuse_values_they_cannot_represent():
