@@ -226,15 +226,17 @@ def test_structure_limits_leave_strings_and_real_files_alone():
     check_structure(json.dumps({"x": [[[1.2345678901234567e-300]]], "s": "{" * 99}), "f", "json")
 
 
-def test_only_regular_files_of_bounded_size_are_read(tmp_path):
+def test_only_regular_files_of_bounded_size_are_read(tmp_path, capsys):
     with pytest.raises(InputError, match="not a regular file"):
         read_design("/dev/zero")
     with pytest.raises(InputError, match="is a folder"):
         read_design(tmp_path)
-    with pytest.raises(InputError, match=r"\[design\] init design file '/dev/zero' is not a regular file"):
-        check_config_table({"design": {"init": "/dev/zero"}})
     with pytest.raises(InputError, match="not a regular file"):
         signals.read_signal_csv("/dev/zero")
+    config = tmp_path / "c.toml"
+    config.write_text('[design]\ninit = "/dev/zero"\n')
+    argv = ["optimize", "--config", str(config), "--out", str(tmp_path / "o")]
+    assert "design file '/dev/zero' is not a regular file" in exit_2_one_line(capsys, argv)
 
 
 @pytest.mark.parametrize("echo", [None, [], "x"])

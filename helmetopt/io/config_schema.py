@@ -13,12 +13,11 @@ turned into :class:`~helmetopt.optimize.settings.StudySettings`, whose own check
 import dataclasses
 import typing
 
-from .._schema import Bound, Field, Table, check_table, regular_file
+from .._schema import Bound, Field, Table, check_table
 from .._schema import reference_rows as schema_reference_rows
 from .._validate import InputError
 from ..optimize.parameters import TRAINABLE_GROUPS
 from ..optimize.settings import StudySettings
-from .design import MAX_DESIGN_BYTES
 
 MAX_SPEEDS = 32
 MAX_RANDOM_IMPACTS = 10**6
@@ -169,11 +168,10 @@ CONFIG_SCHEMA = Table(
 
 def check_config_table(table, where: str = "config") -> None:
     """:class:`InputError` at the first entry of a parsed configuration that breaks
-    :data:`CONFIG_SCHEMA`, or a ``[design] init`` that is not a regular design-sized file."""
+    :data:`CONFIG_SCHEMA`. (``[design] init`` and ``[scenario] matrix`` name files that
+    their readers take only when regular and of bounded size; a recorded configuration
+    whose files have moved is still read.)"""
     check_table(table, CONFIG_SCHEMA, where)
-    init = table.get("design", {}).get("init")
-    if init:
-        regular_file(init, f"{where}: [design] init design file", MAX_DESIGN_BYTES)
 
 
 def refuse_no_op(config: StudySettings) -> None:
