@@ -226,7 +226,8 @@ def _number(value, entry: str, kind, bound: Bound | None, slips: str = "") -> No
     if isinstance(value, float) and not math.isfinite(value):
         raise InputError(f"{entry} must be finite, got {value!r}")
     if bound is not None and not bound.holds(value):
-        message = f"{entry} = {value:g} is outside {bound.text()} ({bound.basis}: {bound.why})"
+        shown = str(value) if isinstance(value, int) and abs(value) < 10**15 else f"{value:g}"
+        message = f"{entry} = {shown} is outside {bound.text()} ({bound.basis}: {bound.why})"
         if slips:
             r = RANGES[slips]
             for unit, factor in r.slips:

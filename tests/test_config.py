@@ -55,8 +55,8 @@ def test_settings_built_in_python_pass_the_config_checks():
         ({"scenario": {"speeds_m_s": [5.5, -1.0]}}, "speeds_m_s"),
         # Found by experiments/fuzz_cli.py: a knot count of 1e20 passed and overflowed later.
         ({"design": {"num_knots": 10**20}}, "num_knots = 1e+20 is outside [3, 64]"),
-        ({"scenario": {"num_samples": 10**9}}, "num_samples = 1e+09 is outside [64, 100000]"),
-        ({"optimizer": {"adam_iterations": 10**12}}, "adam_iterations = 1e+12 is outside [0, 10000000]"),
+        ({"scenario": {"num_samples": 10**9}}, "num_samples = 1000000000 is outside [64, 100000]"),
+        ({"optimizer": {"adam_iterations": 10**12}}, "adam_iterations = 1000000000000 is outside [0, 10000000]"),
         ({"design": {"hydraulic_constant_N_s2_m2": 1e300}}, "hydraulic_constant_N_s2_m2 = 1e+300 is outside"),
     ],
 )

@@ -346,7 +346,9 @@ def _scenario_prefixed(table: dict) -> dict:
     constraints = table.get("constraints")
     if isinstance(constraints, dict):
         constraints = _main_prefixed("[constraints]", constraints, main)
-        limits = dict(constraints.get("scenario_limits") or {})
+        limits = constraints.get("scenario_limits") or {}
+        _require(isinstance(limits, dict), "[constraints] scenario_limits", f"must be a table, got {limits!r}")
+        limits = dict(limits)
         for key in [k for k in constraints if "." in k]:
             name, plain = split_name(key)
             legacy = f"certification_{plain}"
@@ -439,9 +441,9 @@ def config_from_dict(table: dict, folder: Path | None = None) -> StudySettings:
     for name in table:
         if name not in SECTIONS:
             raise InputError(f"unknown config section [{name}]; allowed: {', '.join(SECTIONS)}")
-    check_config_table(table)
     defaults = StudySettings()
     table = _scenario_prefixed(table)
+    check_config_table(table)  # scenario-prefixed keys sorted out first
     sections = {
         name: dataclasses.replace(getattr(defaults, name), **_section_values(cls, name, table.get(name, {})))
         for name, cls in SECTIONS.items()

@@ -79,6 +79,9 @@ BOUNDS: dict[tuple[str, str], Bound] = {
     ),
     ("constraints", "certification_peak_accel_max_g"): Bound(0.0, 1e4, "g", "physical", "standards set 150-300 g"),
     ("constraints", "certification_speeds_m_s"): _SPEED,
+    ("constraints", "scenario_limits"): Bound(
+        0.0, 1e6, "[-]", "physical", "a limit of the metric its key names, in that metric's unit (0: off)"
+    ),
     ("constraints", "solver_margin"): Bound(0.0, 0.49, "[-]", "numeric", "a relative margin below one half"),
     ("robust", "samples"): Bound(0, MAX_RANDOM_IMPACTS, "", "numeric", "each is a simulation per iteration"),
     ("robust", "seed"): _SEED,
@@ -128,6 +131,7 @@ LIST_SIZES = {
     "speeds_m_s": (1, MAX_SPEEDS),
     "certification_speeds_m_s": (1, MAX_SPEEDS),
     "certification_heads": (1, 8),
+    "heads": (1, 8),
     "train": (0, len(TRAINABLE_GROUPS)),
     "location_weights": (0, 256),
     "speed_weights": (0, MAX_SPEEDS),
