@@ -694,10 +694,12 @@ def range_cases(work: Path):
     from helmetopt.scenarios.matrix_schema import MATRIX_SCHEMA
 
     for section in CONFIG_SCHEMA.tables:
-        for field in section.fields:
+        # A table of named tables ([scenarios.<name>]) is walked through one named "x".
+        header = f"[{section.name}.x]" if section.each is not None else f"[{section.name}]"
+        for field in (section.each or section).fields:
             for label, value in _hostile(field):
                 path = work / f"r28_{section.name}_{field.name}_{label.replace(' ', '_')}.toml"
-                path.write_text(f"[{section.name}]\n{field.name} = {_toml_value(_placed(field, value))}\n")
+                path.write_text(f"{header}\n{field.name} = {_toml_value(_placed(field, value))}\n")
                 yield (
                     "ranges",
                     f"config [{section.name}] {field.name} {label}",
@@ -809,6 +811,9 @@ def contradiction_cases(work: Path):
         "validation_seed equals seed": "[robust]\nsamples = 8\nseed = 3\nvalidation_seed = 3\n",
         "drop keys on the matrix scenario": '[scenario]\nkind = "matrix"\nspeeds_m_s = [5.0]\n',
         "rigid mass on a THIM head": '[scenario]\nkind = "drop"\nhead = "thim-ap"\nrigid_mass_kg = 5.0\n',
+        "a named scenario's min_speed above its max_speed": '[scenarios.x]\nkind = "random_impacts"\n'
+        "min_speed_m_s = 9.0\nmax_speed_m_s = 4.0\n",
+        "a term of an undefined scenario": "[objective]\nterms = {\"nowhere.hic15\" = 1.0}\n",
         "exposure weights of the wrong length": '[objective]\naggregate = "exposure"\nspeed_weights = [1.0]\n'
         '[scenario]\nkind = "drop"\n',
     }
