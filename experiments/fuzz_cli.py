@@ -813,7 +813,7 @@ def contradiction_cases(work: Path):
         "rigid mass on a THIM head": '[scenario]\nkind = "drop"\nhead = "thim-ap"\nrigid_mass_kg = 5.0\n',
         "a named scenario's min_speed above its max_speed": '[scenarios.x]\nkind = "random_impacts"\n'
         "min_speed_m_s = 9.0\nmax_speed_m_s = 4.0\n",
-        "a term of an undefined scenario": "[objective]\nterms = {\"nowhere.hic15\" = 1.0}\n",
+        "a term of an undefined scenario": '[objective]\nterms = {"nowhere.hic15" = 1.0}\n',
         "exposure weights of the wrong length": '[objective]\naggregate = "exposure"\nspeed_weights = [1.0]\n'
         '[scenario]\nkind = "drop"\n',
     }
