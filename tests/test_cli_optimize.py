@@ -311,6 +311,9 @@ def _check_report_of_every_protocol(summary: dict, evaluated: dict, capsys) -> N
         summary["score_closed_form"]["combined_metric"], rel=1e-9
     )
     assert side["beam"] == helmets["beam"]
+    # The held-out set the run scored, as recorded (the run's own check against sweep --design is above).
+    assert evaluated["held_out"]["designs"] == summary["validation"]["designs"]
+    assert "sweep --design FILE --samples 40 --seed 2 --chunk 24" in evaluated["held_out"]["source"]
     (row,) = [r for r in summary["constraints"] if r["name"] == "certification.severity_index"]
     mine = summary["certification"]["final"]
     assert [d["value"] for d in row["drops"]] == [d["severity_index"] for d in mine["drops"]]

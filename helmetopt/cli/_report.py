@@ -309,3 +309,37 @@ def certification_rows(reports: dict[str, dict]) -> list[str]:
         cells.append(f"all {total} PASS" if not failed else f"{failed}/{total} FAIL")
     lines.append(f"    {'every drop':<37}" + "".join(f"{cell:>{width}}" for cell in cells))
     return lines
+
+
+def held_out_rows(validation: dict, design_label: str) -> list[str]:
+    """The held-out table of an optimisation's ``validation`` record (its random impacts
+    scored for the design, labelled ``design_label``, and its closed-form start)."""
+    final, closed = validation["designs"]["final"], validation["designs"]["closed_form"]
+    risks = final["expected_concussions_per_1000_impacts"]
+    # Whole names, so that no two rows read alike (the risk functions share prefixes).
+    width = max([29, *(len(f"concussions/1000 {name}") for name in risks)])
+    heading = f"held out ({validation['samples']} random impacts, seed {validation['seed']}):"
+    lines = [
+        f"  {heading:<{width + 4}} {design_label:>9}  closed form",
+        f"    {'mean DAMAGE':<{width}} {final['metrics']['damage']['mean']:9.4f}  "
+        f"{closed['metrics']['damage']['mean']:11.4f}",
+        f"    {'mean MPS95':<{width}} {final['metrics']['mps95']['mean']:9.4f}  "
+        f"{closed['metrics']['mps95']['mean']:11.4f}",
+    ]
+    for name, value in risks.items():
+        other = closed["expected_concussions_per_1000_impacts"][name]
+        lines.append(f"    {'concussions/1000 ' + name:<{width}} {value:9.3f}  {other:11.3f}")
+    return lines
+
+
+def recorded_held_out(metadata: dict) -> dict | None:
+    """The held-out set a design file's optimisation scored (its ``validation`` record,
+    with how to reproduce it), or None when the run had none."""
+    validation = metadata.get("validation")
+    if not isinstance(validation, dict) or not isinstance(validation.get("designs"), dict):
+        return None
+    command = (
+        f"helmetopt sweep --design FILE --samples {validation['samples']} --seed {validation['seed']} "
+        f"--chunk {validation['chunk']}"
+    )
+    return validation | {"source": f"recorded by the optimize run that wrote the design; `{command}` recomputes it"}

@@ -94,7 +94,8 @@ def register(commands) -> None:
 
 
 def design_report(design_file: str, metrics, matrix, command: str, helmets: bool = True) -> dict:
-    """The other protocols of a design file's report: its drop certification (``certification``)
+    """The other protocols of a design file's report: its drop certification (``certification``),
+    the held-out set its optimisation scored (``held_out``, as recorded; None without one)
     and, with ``helmets``, its headline score beside its closed-form start's and the
     conventional helmets' on ``matrix`` (``side_by_side``: label -> score)."""
     from ..io.design import read_design
@@ -102,9 +103,13 @@ def design_report(design_file: str, metrics, matrix, command: str, helmets: bool
     from . import _report
     from ._matrix import _design_metrics
 
-    out = {"certification": _report.design_certification(design_file, command), "side_by_side": None}
+    record = read_design(design_file)
+    out = {
+        "certification": _report.design_certification(design_file, command),
+        "side_by_side": None,
+        "held_out": _report.recorded_held_out(record.metadata),
+    }
     if helmets:
-        record = read_design(design_file)
         closed = _report.closed_form_design(record.metadata, matrix)
         with _progress.phase(f"{command}: simulating the closed-form start on the {matrix.num_tests}-test matrix"):
             closed_metrics = _design_metrics(closed, matrix)
@@ -250,7 +255,7 @@ def _render(p: dict) -> str:
 
 
 def render_design_report(p: dict) -> list[str]:
-    """The side-by-side table and the certification table of :func:`design_report`."""
+    """The side-by-side, certification and held-out tables of :func:`design_report`."""
     from . import _report
 
     lines = []
@@ -259,6 +264,9 @@ def render_design_report(p: dict) -> list[str]:
         lines += _report.score_rows(p["side_by_side"])
     if p.get("certification"):
         lines += _report.certification_rows({"design": p["certification"]})
+    if p.get("held_out"):
+        lines += [line[2:] for line in _report.held_out_rows(p["held_out"], "design")]
+        lines.append(f"  ({p['held_out']['source']})")
     return lines
 
 

@@ -300,19 +300,4 @@ def _render_certification(p: dict) -> list[str]:
 def _render_validation(p: dict) -> list[str]:
     if "validation" not in p:
         return []
-    v = p["validation"]
-    final, closed = v["designs"]["final"], v["designs"]["closed_form"]
-    risks = final["expected_concussions_per_1000_impacts"]
-    # Whole names, so that no two rows read alike (the risk functions share prefixes).
-    width = max([29, *(len(f"concussions/1000 {name}") for name in risks)])
-    lines = [
-        f"  held out ({v['samples']} random impacts, seed {v['seed']}):  optimised  closed form",
-        f"    {'mean DAMAGE':<{width}} {final['metrics']['damage']['mean']:9.4f}  "
-        f"{closed['metrics']['damage']['mean']:11.4f}",
-        f"    {'mean MPS95':<{width}} {final['metrics']['mps95']['mean']:9.4f}  "
-        f"{closed['metrics']['mps95']['mean']:11.4f}",
-    ]
-    for name, value in risks.items():
-        other = closed["expected_concussions_per_1000_impacts"][name]
-        lines.append(f"    {'concussions/1000 ' + name:<{width}} {value:9.3f}  {other:11.3f}")
-    return lines
+    return _report.held_out_rows(p["validation"], "optimised")
