@@ -34,7 +34,7 @@ def test_settings_built_in_python_pass_the_config_checks():
     settings = closed_form_settings(knots=10, iterations=600, num_samples=256)
     assert validate(settings) is settings
     assert settings.scenario.kind == "drop" and settings.design.min_stroke_m == settings.design.max_stroke_m
-    with pytest.raises(InputError, match=r"\[design\] num_knots must be in 3..64"):
+    with pytest.raises(InputError, match=r"\[design\] num_knots = 2 is outside \[3, 64\]"):
         validate(closed_form_settings(knots=2, iterations=1))
 
 

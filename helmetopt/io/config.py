@@ -37,7 +37,7 @@ from ..optimize.settings import (
     StudySettings,
 )
 from ..scenarios.settings import ScenarioSettings
-from .config_schema import check_config_table, refuse_no_op
+from .config_schema import check_config_table, check_settings, refuse_no_op
 
 SCENARIOS = ("drop", "matrix")
 SCENARIO_KEYS = {
@@ -56,14 +56,6 @@ CERTIFICATION_KEYS = (
 MATRIX_ONLY = {"robust": None, "scenarios": None, "objective": ("risk_function",), "constraints": CERTIFICATION_KEYS}
 """Keys only the matrix scenario reads, by section (None: the whole section)."""
 INITIAL_SCHEDULES = ("near_constant", "closed_form")
-
-MAX_KNOTS = 64
-"""Most knots of an orifice schedule: far more than a smooth monotone schedule needs,
-and each adds a trained parameter per region."""
-MAX_SAMPLES = 100_000
-"""Most output samples of an adaptive drop (memory grows with them)."""
-MAX_ITERATIONS = 10**7
-"""Most optimiser iterations (days of compute at the default problem size)."""
 
 
 def _coerce(key: str, value, kind):
@@ -116,8 +108,10 @@ def _choice(key: str, value, allowed) -> None:
 
 
 def validate(config: StudySettings) -> StudySettings:
-    """Check ranges and choices; return ``config`` unchanged if all is well."""
-    s, d, o, p = config.scenario, config.design, config.objective, config.optimizer
+    """Check ranges (:func:`~helmetopt.io.config_schema.check_settings`, the schema's),
+    choices and the relations between keys; return ``config`` unchanged if all is well."""
+    check_settings(config)
+    s, d, o = config.scenario, config.design, config.objective
     _choice("[scenario] kind", s.kind, SCENARIOS)
     _choice("[scenario] head", s.head, HEADS)
     for i, head in enumerate(config.constraints.certification_heads):
@@ -127,47 +121,17 @@ def validate(config: StudySettings) -> StudySettings:
         "[constraints] certification_heads",
         'needs at least one head, e.g. ["rigid"] (switch certification off with certification_severity_index_max = 0)',
     )
-    for i, speed in enumerate(config.constraints.certification_speeds_m_s):
-        _require(speed > 0, f"[constraints] certification_speeds_m_s[{i}]", f"must be > 0 m/s, got {speed}")
     _require(
         len(config.constraints.certification_speeds_m_s) > 0,
         "[constraints] certification_speeds_m_s",
         "needs at least one speed [m/s]",
     )
-    for key in ("rigid_mass_kg", "rtol", "atol", "peak_sharpness"):
-        _require(getattr(s, key) > 0, f"[scenario] {key}", f"must be > 0, got {getattr(s, key)}")
     _require(
         len(s.speeds_m_s) > 0 and min(s.speeds_m_s) > 0,
         "[scenario] speeds_m_s",
         f"must be speeds > 0 [m/s], got {list(s.speeds_m_s)}",
     )
-    _require(
-        64 <= s.num_samples <= MAX_SAMPLES,
-        "[scenario] num_samples",
-        f"must be in 64..{MAX_SAMPLES}, got {s.num_samples}",
-    )
-    _require(3 <= d.num_knots <= MAX_KNOTS, "[design] num_knots", f"must be in 3..{MAX_KNOTS}, got {d.num_knots}")
     _choice("[design] initial", d.initial, INITIAL_SCHEDULES)
-    _require(
-        d.initial_area_m2 >= 0,
-        "[design] initial_area_m2",
-        f"must be an area > 0 [m^2] (or 0 for automatic), got {d.initial_area_m2}",
-    )
-    _require(
-        0 < d.floor_fraction < 1, "[design] floor_fraction", f"must be an area ratio in (0, 1), got {d.floor_fraction}"
-    )
-    _require(
-        0 < d.initial_stop_fraction <= 1,
-        "[design] initial_stop_fraction",
-        f"must be in (0, 1], got {d.initial_stop_fraction}",
-    )
-    _require(d.taper > 0, "[design] taper", f"must be > 0 (areas strictly decrease), got {d.taper}")
-    _require(
-        d.hydraulic_constant_N_s2_m2 > 0,
-        "[design] hydraulic_constant_N_s2_m2",
-        f"must be > 0, got {d.hydraulic_constant_N_s2_m2}",
-    )
-    _require(d.min_stroke_m > 0, "[design] min_stroke_m", f"must be > 0 [m], got {d.min_stroke_m}")
     for key, message in implausible_config(config):  # unit slips, e.g. a stroke in mm
         _require(False, key, message)
     _require(
@@ -185,14 +149,10 @@ def validate(config: StudySettings) -> StudySettings:
         _choice("[design] train", group, TRAINABLE_GROUPS)
     _require(len(o.terms) > 0, "[objective] terms", "is empty; give at least one, e.g. {relative_displacement = 1.0}")
     _validate_named_scenarios(config)
-    for name, weight in o.terms.items():
+    for name in o.terms:
         _choice("[objective] terms", split_name(name)[1], TERMS)
-        _require(weight >= 0, f"[objective] terms.{name}", f"weight must be >= 0, got {weight}")
     _choice("[objective] aggregate", o.aggregate, AGGREGATIONS)
     _choice("[objective] risk_function", o.risk_function, RISK_FUNCTIONS)
-    _require(
-        o.worst_case_sharpness > 0, "[objective] worst_case_sharpness", f"must be > 0, got {o.worst_case_sharpness}"
-    )
     if isinstance(o.aggregation(), Exposure) and not s.matrix:  # a matrix file's speeds: checked on its batch
         speeds = len(set(s.speeds_m_s))
         _require(
@@ -200,19 +160,7 @@ def validate(config: StudySettings) -> StudySettings:
             "[objective] speed_weights",
             f"needs one weight per distinct speed ({speeds}), got {len(o.speed_weights)}",
         )
-    for key in ("location_weights", "speed_weights"):
-        _require(all(w >= 0 for w in getattr(o, key)), f"[objective] {key}", "weights must be >= 0")
     c, r = config.constraints, config.robust
-    for key in (
-        "hic15_max",
-        "peak_force_max_N",
-        "min_orifice_area_mm2",
-        "mps95_max",
-        "certification_severity_index_max",
-        "certification_peak_accel_max_g",
-    ):
-        _require(getattr(c, key) >= 0, f"[constraints] {key}", f"must be >= 0 (0: off), got {getattr(c, key)}")
-    _require(0 <= c.solver_margin < 0.5, "[constraints] solver_margin", f"must be in [0, 0.5), got {c.solver_margin}")
     if s.kind == "drop" and c.peak_force_max_N:
         # A force F stops a mass m from v within D only if F D >= m v^2 / 2, whatever the damper.
         needed = design_energy_force_N(s, d)
@@ -223,8 +171,6 @@ def validate(config: StudySettings) -> StudySettings:
             f"max_stroke_m = {d.max_stroke_m:g} m: any damper needs at least m v^2 / (2 D) = {needed:.4g} N; "
             "raise the ceiling or the stroke",
         )
-    for key in ("samples", "validation_samples"):
-        _require(getattr(r, key) >= 0, f"[robust] {key}", f"must be >= 0, got {getattr(r, key)}")
     _require(
         s.kind == "matrix" or r.samples == 0,
         "[robust] samples",
@@ -235,29 +181,11 @@ def validate(config: StudySettings) -> StudySettings:
         "[robust] validation_seed",
         f"= {r.validation_seed} equals seed: the held-out set must be drawn with another seed",
     )
-    for key in ("median_speed_m_s", "log_speed_sd", "min_speed_m_s", "max_speed_m_s"):
-        _require(getattr(r, key) > 0, f"[robust] {key}", f"must be > 0, got {getattr(r, key)}")
     _require(
         r.min_speed_m_s < r.max_speed_m_s,
         "[robust] min_speed_m_s",
         f"= {r.min_speed_m_s} must be below max_speed_m_s = {r.max_speed_m_s} [m/s]",
     )
-    for key in ("adam_iterations", "lbfgs_iterations", "warmup_iterations"):
-        value = getattr(p, key)
-        _require(0 <= value <= MAX_ITERATIONS, f"[optimizer] {key}", f"must be in 0..{MAX_ITERATIONS}, got {value}")
-    for key in (
-        "learning_rate",
-        "final_learning_fraction",
-        "tolerance",
-        "patience",
-        "log_every",
-        "checkpoint_every",
-        "constraint_penalty",
-        "max_penalty",
-        "multiplier_every",
-    ):
-        _require(getattr(p, key) > 0, f"[optimizer] {key}", f"must be > 0, got {getattr(p, key)}")
-    _require(p.penalty_growth >= 1, "[optimizer] penalty_growth", f"must be >= 1, got {p.penalty_growth}")
     return config
 
 

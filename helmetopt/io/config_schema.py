@@ -178,6 +178,21 @@ def check_config_table(table, where: str = "config") -> None:
     check_table(table, CONFIG_SCHEMA, where)
 
 
+def check_settings(config: StudySettings) -> None:
+    """Every value of ``config`` (settings from a file or built in Python) against
+    :data:`CONFIG_SCHEMA`: the one place the ranges are checked, whichever way the
+    settings were made. Raise :class:`InputError` naming ``[section] key``."""
+    for table in CONFIG_SCHEMA.tables:
+        section = getattr(config, table.name)
+        if table.each is not None:  # named tables ([scenarios.<name>]): each one's own fields
+            for name, item in section.items():
+                for field in table.each.fields:
+                    field.check(getattr(item, field.name), f"[{table.name}.{name}] {field.name}")
+            continue
+        for field in table.fields:
+            field.check(getattr(section, field.name), f"[{table.name}] {field.name}")
+
+
 def refuse_no_op(config: StudySettings) -> None:
     """:class:`InputError` with the reason if the run could change nothing: every
     objective weight 0, nothing to train, or an exposure aggregation whose location or
