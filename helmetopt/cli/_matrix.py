@@ -76,6 +76,15 @@ def _helmet_metrics(matrix, helmet: str, solver) -> dict:
     return _cache.fields(evaluate_matrix(matrix, helmet_pads(helmet, matrix), solver))
 
 
+def _helmet_choice_metrics(matrix, helmets: tuple[str, ...], choice, solver) -> dict:
+    """The matrix's per-test metrics by name for helmet ``helmets[choice]``, every helmet of
+    ``helmets`` in one program (:func:`helmetopt.scenarios.helmets.helmet_choice_pads`)."""
+    from ..scenarios.helmets import helmet_choice_pads
+    from ..scenarios.matrix import evaluate_matrix
+
+    return _cache.fields(evaluate_matrix(matrix, helmet_choice_pads(helmets, choice, matrix), solver))
+
+
 def _fitted_metrics(matrix, technology: str, values: dict, solver) -> dict:
     """The matrix's per-test metrics by name for a fitted pad law (values as arrays, so
     that one program serves every fit of a technology)."""
@@ -106,11 +115,11 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
     (planar: the reporting solver; 3d: :data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D`).
     Exits with the solver-failure code if any test fails."""
     import jax.numpy as jnp
-    import numpy as np
 
     from ..io.design import read_design
     from ..io.pad_fit_file import read_pad_fit
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
+    from ..scenarios.scoring import score_helmet
 
     matrix = load_test_matrix() if matrix is None else matrix
     label = helmet if design_file is None else design_file
@@ -126,8 +135,8 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
             compiles=f"evaluate-matrix3d-{'design' if design is not None else helmet}",
         ):
             metrics = metrics3d(helmet, design_file, matrix)
-            succeeded = np.asarray(metrics.solver_succeeded)
-        return _checked(matrix, metrics, succeeded)
+        _require_success(matrix, metrics)
+        return matrix, metrics, score_helmet(vars(metrics))
     with _progress.phase(
         f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix",
         # One program per pad law: a stamp per helmet, so that a helmet not compiled yet says so.
@@ -142,20 +151,39 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
             metrics = _cache.cached_jit("evaluate-helmet", _helmet_metrics)(matrix, helmet, REPORTING_SOLVER)
         else:
             metrics = _design_metrics(design, matrix)
-        succeeded = np.asarray(metrics.solver_succeeded)
-    return _checked(matrix, metrics, succeeded)
+    _require_success(matrix, metrics)
+    return matrix, metrics, score_helmet(vars(metrics))  # a namespace of the fields: score its mapping
 
 
-def _checked(matrix, metrics, succeeded):
-    """``(matrix, metrics, score)``, or the solver-failure exit naming the failed tests."""
+def evaluate_helmets(helmets: tuple[str, ...], matrix) -> dict:
+    """Helmet -> the matrix's per-test metrics (a namespace) for each built-in helmet of
+    ``helmets``, all from one compiled program (a pad choice: one compile where a
+    program per helmet costs one each), simulated by the reporting solver; the same
+    numbers as :func:`evaluate_helmet` gives each to round-off. Exits with the
+    solver-failure code if any test fails."""
+    import jax.numpy as jnp
+
+    from ..scenarios.matrix import REPORTING_SOLVER
+
+    program = _cache.cached_jit("evaluate-helmet-choice", _helmet_choice_metrics)
+    out = {}
+    with _progress.phase(
+        f"simulating {', '.join(helmets)} on the {matrix.num_tests}-test matrix",
+        compiles=f"evaluate-matrix-choice-{'-'.join(helmets)}",
+    ):
+        for choice, helmet in enumerate(helmets):
+            out[helmet] = program(matrix, tuple(helmets), jnp.asarray(choice), REPORTING_SOLVER)
+            _require_success(matrix, out[helmet])
+    return out
+
+
+def _require_success(matrix, metrics) -> None:
     import numpy as np
 
-    from ..scenarios.scoring import score_helmet
-
+    succeeded = np.asarray(metrics.solver_succeeded)
     if not bool(np.all(succeeded)):
         failed = [label for label, ok in zip(matrix.test_labels(), succeeded) if not ok]
         fail(f"the ODE solver failed for {', '.join(failed)}; no result was produced", EXIT_SOLVER_FAILURE)
-    return matrix, metrics, score_helmet(vars(metrics))  # a namespace of the fields: score its mapping
 
 
 def expected_concussions(score) -> dict:
