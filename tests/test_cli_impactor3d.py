@@ -54,3 +54,12 @@ def test_evaluate_and_compare_run_the_3d_model(tmp_path):
     compared = json.loads(out)
     assert compared["model"] == "3d"
     assert compared["summary"]["foam"]["mean_hic15"] == pytest.approx(row["hic15"], rel=1e-12)
+
+
+def test_the_3d_model_refuses_a_location_it_has_no_geometry_for(tmp_path):
+    """A user matrix's own location name has no 3-D strike point: one line, exit 2."""
+    path = user_matrix(tmp_path, locations=("F",), edit=lambda text: text.replace('name = "F"', 'name = "Q"'))
+    with pytest.raises(SystemExit) as raised, contextlib.redirect_stderr(io.StringIO()) as err:
+        main(["evaluate", "--helmet", "foam", "--model", "3d", "--matrix", str(path)])
+    assert raised.value.code == 2
+    assert "location 'Q' has no 3-D strike geometry" in err.getvalue() and "Traceback" not in err.getvalue()

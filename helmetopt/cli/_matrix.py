@@ -42,8 +42,15 @@ def models3d(helmet: str, design_file: str | None, matrix):
     design's dampers on the liner elements of their regions (its per-location pads mapped
     by :func:`~helmetopt.scenarios.impactor3d_build.liner_pads_from_tests`)."""
     from ..io.design import read_design
-    from ..scenarios.impactor3d_build import impactors3d_for_matrix
+    from ..scenarios.impactor3d_build import impactors3d_for_matrix, load_impactor3d_data
 
+    known = [row["name"] for row in load_impactor3d_data()["location"]]
+    unknown = [name for name in matrix.location_names if name not in known]
+    if unknown:
+        fail(
+            f"--model 3d: location {unknown[0]!r} has no 3-D strike geometry (known: {', '.join(known)}); "
+            "use those names or --model planar"
+        )
     if design_file is None:
         return impactors3d_for_matrix(matrix, helmet)
     design = read_design(design_file).design_for(matrix.location_names)
