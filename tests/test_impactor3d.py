@@ -28,7 +28,7 @@ from helmetopt.models.rigid_body import (
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.impactor3d_build import impactor3d_for_test, load_impactor3d_data, planar_reduction
 from helmetopt.scenarios.impactor_solve import simulate_impact
-from helmetopt.scenarios.matrix import impactor_for_test, load_test_matrix, pad_for_test
+from helmetopt.scenarios.matrix import HeadKinematics, impactor_for_test, load_test_matrix, pad_for_test
 from helmetopt.solvers import Tsit5Solver
 
 TIGHT = Tsit5Solver(duration_s=0.012, num_samples=61, rtol=1e-8, atol=1e-11, max_steps=60000)
@@ -480,20 +480,43 @@ def test_per_location_pads_carry_over_to_their_elements(helmet, matrix):
 def test_j211_scoring_matches_the_planar_scoring_on_a_planar_record(reduction):
     """The 3-D model's scorer (HIC15 on the resultant, BrIC and DAMAGE on three axes,
     the KTH network's MPS95) fed the planar model's record in J211 axes gives the
-    planar scorer's numbers: one set of metrics for both models."""
+    planar scorer's numbers: one set of metrics for both models. Its smooth stand-ins
+    (the optimiser's path) have finite derivatives equal to central differences along
+    a scaling of the rotation record, which starts at rest (a norm at that zero made
+    every gradient through the strain network NaN)."""
     from helmetopt.scenarios.impactor3d_score import score_kinematics3d
     from helmetopt.scenarios.matrix import head_kinematics_j211, score_impact
 
     matrix, index, pad, _ = reduction
     impactor = impactor_for_test(matrix, index, pad)
     trajectory = simulate_impact(impactor, matrix.speed_m_s[index], TIGHT)
-    planar = eqx.filter_jit(score_impact)(
-        trajectory, matrix.rotation_axis[index], impactor
-    )  # compiled: faster than op by op
-    spatial = jax.jit(score_kinematics3d)(head_kinematics_j211(trajectory, matrix, index))
+    planar = eqx.filter_jit(score_impact)(trajectory, matrix.rotation_axis[index], impactor)  # faster than eager
+    record = head_kinematics_j211(trajectory, matrix, index)
+
+    @jax.jit
+    def scored(scale, tangent):
+        def score(s):
+            return score_kinematics3d(
+                HeadKinematics(
+                    record.time_s,
+                    record.linear_accel_g,
+                    s * record.angular_velocity_rad_s,
+                    s * record.angular_accel_rad_s2,
+                )
+            )
+
+        return jax.jvp(score, (scale,), (tangent,))
+
+    spatial, rates = scored(1.0, 1.0)
     for key in ("hic15", "bric", "damage", "mps95", "csdm15", "peak_angular_velocity_rad_s"):
         assert float(spatial[key]) == pytest.approx(float(getattr(planar, key)), rel=1e-9, abs=1e-12), key
     assert float(spatial["peak_linear_accel_g"]) == pytest.approx(float(planar.peak_linear_accel_g), rel=1e-9)
+    step = 1e-6  # smooth aggregates: truncation ~ step^2; round-off ~1e-16 / step = 1e-10
+    plus, minus = scored(1.0 + step, 0.0)[0], scored(1.0 - step, 0.0)[0]
+    for key in ("smooth_mps95", "smooth_damage", "smooth_peak_angular_accel_rad_s2"):
+        central = (float(plus[key]) - float(minus[key])) / (2 * step)
+        assert np.isfinite(float(rates[key])) and abs(central) > 0, key
+        assert float(rates[key]) == pytest.approx(central, rel=1e-4), key
 
 
 def test_impact_models_name_the_two_models_behind_one_contract(matrix):

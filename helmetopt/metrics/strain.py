@@ -32,6 +32,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from .._smooth import smooth_max, smooth_step
 from .._validate import InputError
+from .kinematics import resultant
 
 NUM_FEATURES = 160
 """Features of one record (docs/model.md section 11.1)."""
@@ -148,10 +149,9 @@ def _record_parts(time_s, angular_velocity_rad_s, angular_accel_rad_s2):
             f"strain features need time [t >= 10], angular velocity and acceleration [t, 3]; got shapes "
             f"{tuple(time.shape)}, {tuple(omega.shape)}, {tuple(alpha.shape)}"
         )
-    channels = jnp.concatenate(
-        [omega, alpha, jnp.linalg.norm(omega, axis=1, keepdims=True), jnp.linalg.norm(alpha, axis=1, keepdims=True)],
-        axis=1,
-    )
+    # resultant, not jnp.linalg.norm: its gradient is 0, not NaN, at the zero rotation of
+    # first contact (with norm every gradient through the network was NaN).
+    channels = jnp.concatenate([omega, alpha, resultant(omega)[:, None], resultant(alpha)[:, None]], axis=1)
     interval = jnp.diff(time)[:, None]
     derivative = jnp.concatenate([jnp.zeros_like(channels[:1]), jnp.diff(channels, axis=0) / interval], axis=0)
     y1, y2, y3 = _exponential_averages(derivative, _sample_rate_hz(time))
