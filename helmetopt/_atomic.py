@@ -10,6 +10,7 @@ destination is left as it was.
 import contextlib
 import errno
 import os
+import re
 import secrets
 import stat
 from collections.abc import Iterator
@@ -55,6 +56,27 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     with atomic_open(path, "w", encoding="utf-8") as handle:
         handle.write(text)
+
+
+TEMPORARY_NAME = re.compile(r"\..+\.[0-9a-f]{8}\.tmp(\.[^.]+)?")
+"""The names :func:`atomic_path` gives its temporary files (``.checkpoint.1a2b3c4d.tmp.npz``)."""
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Remove from ``folder`` the temporary files of :func:`atomic_path` that a killed
+    process left (SIGKILL, power loss: no handler ran); returns them. Only for a folder
+    no other process writes in now (an output folder this process holds)."""
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        if TEMPORARY_NAME.fullmatch(entry.name) and entry.is_file(follow_symlinks=False):
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+    return removed
 
 
 def _require_regular_or_absent(path: Path) -> None:

@@ -22,6 +22,7 @@ FLOORS = {
     "helmetopt.constants": 0,
     "helmetopt._validate": 0,
     "helmetopt._errors": 0,
+    "helmetopt._interrupt": 0,
     "helmetopt._plausibility": 0,
     "helmetopt._smooth": 0,
     "helmetopt._atomic": 0,

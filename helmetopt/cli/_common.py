@@ -122,15 +122,34 @@ def fail(message: str, code: int = EXIT_BAD_INPUT) -> None:
     raise SystemExit(code)
 
 
-def hold_out(folder, outputs=(), flag: str = "--out"):
+def refuse_invalid(metrics, labels, what: str, **rules) -> None:
+    """Exit 3 with one line if ``metrics`` (name -> per-test values, tests named by
+    ``labels``) break a rule of :func:`helmetopt.scenarios.result_checks.result_problems`
+    (``rules`` go to it): no command reports a number its solver did not really produce."""
+    from ..scenarios.result_checks import problems_text, result_problems
+
+    problems = result_problems(metrics, labels, **rules)
+    if problems:
+        fail(problems_text(problems, what), EXIT_SOLVER_FAILURE)
+
+
+def hold_out(folder, outputs=(), flag: str = "--out", kept=()):
     """Hold the output ``folder`` for the rest of the command (:func:`run_command`
     releases it), after checking it and the ``outputs`` it will hold up front; a folder
-    in use by another run stops the command with exit 2. Returns the folder's Path."""
+    in use by another run stops the command with exit 2. The previous run's ``outputs``
+    (except ``kept``, such as a checkpoint) move to ``previous/`` and ``run.json``
+    records this run (:mod:`helmetopt.cli._runs`). Returns the folder's Path."""
     from ._lock import hold_output_folder
+    from ._runs import RunRecord
 
     if not _HELD:
         raise RuntimeError("hold_out works inside run_command")
-    return _HELD[-1].enter_context(hold_output_folder(folder, outputs, flag))
+    created = not Path(folder).exists()
+    held = _HELD[-1].enter_context(hold_output_folder(folder, outputs, flag))
+    record = RunRecord(held, outputs, kept, created)
+    record.start()
+    _RUNS.append(record)
+    return held
 
 
 def plot_folder(folder: str | None, outputs: tuple[str, ...]):
@@ -179,28 +198,72 @@ def _exit_now(code: int) -> None:
 
 
 def _run_command(args) -> int:
+    from ._runs import forget_warnings
+
+    forget_warnings()
     with contextlib.ExitStack() as held:
         _HELD.append(held)
+        runs = len(_RUNS)
+        try:
+            code = _run_reported(args)
+        except SystemExit as stop:
+            _finish_runs(runs, stop.code if isinstance(stop.code, int) else 1)
+            raise
+        except BaseException:
+            _finish_runs(runs, 1)
+            raise
+        finally:
+            _HELD.pop()
+            _INTERRUPTED.clear()
+        _finish_runs(runs, code)
+        return code
+
+
+_RUNS: list = []
+"""The run records (:class:`~helmetopt.cli._runs.RunRecord`) of the folders the running
+commands hold."""
+
+
+def _finish_runs(first: int, code: int) -> None:
+    while len(_RUNS) > first:
+        _RUNS.pop().finish(code)
+
+
+def _run_reported(args) -> int:
+    """``args.run(args)``, every way it can end but success a SystemExit with its line."""
+    from .. import _interrupt
+
+    try:
         try:
             code = args.run(args) or 0
             sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+            _interrupt.check()  # a Ctrl-C that a callback swallowed still ends the run as one
             return code
         except InputError as error:
             fail(str(error))
         except OptimizationInterrupted as stop:
             fail(_resume_without_no_resume(interrupted_text(stop), args), EXIT_INTERRUPTED)
         except KeyboardInterrupt:
-            if _INTERRUPTED:
-                fail(_resume_without_no_resume(interrupted_text(_INTERRUPTED[-1]), args), EXIT_INTERRUPTED)
-            fail("interrupted; the files it wrote are whole (each is written whole or not at all)", EXIT_INTERRUPTED)
+            _interrupted(args)
         except BrokenPipeError:
             _silence_stdout()
             raise SystemExit(EXIT_BROKEN_PIPE) from None
         except OSError as error:
             fail(_os_error_text(error))
-        finally:
-            _HELD.pop()
-            _INTERRUPTED.clear()
+        except Exception:
+            # A Ctrl-C raised inside a C extension's import or an XLA callback comes back
+            # as that library's error (ImportError, XlaRuntimeError): still a Ctrl-C.
+            if _interrupt.pending():
+                _interrupted(args)
+            raise
+    finally:
+        _interrupt.clear()
+
+
+def _interrupted(args) -> None:
+    if _INTERRUPTED:
+        fail(_resume_without_no_resume(interrupted_text(_INTERRUPTED[-1]), args), EXIT_INTERRUPTED)
+    fail("interrupted; the files it wrote are whole (each is written whole or not at all)", EXIT_INTERRUPTED)
 
 
 _INTERRUPTED: list[OptimizationInterrupted] = []

@@ -3,7 +3,7 @@ share: a saved design's damper, the one compiled drop simulation, and a head's
 parameters as the JSON outputs record them (private to the command line)."""
 
 from . import _cache, _progress
-from ._common import EXIT_SOLVER_FAILURE, fail
+from ._common import EXIT_SOLVER_FAILURE, fail, refuse_invalid
 
 HISTORIES = ("time_s", "force_N", "head_accel_g", "stroke_m", "relative_displacement_m")
 """The drop's time histories that ``--plot`` draws (fields of ``DropTrajectory``)."""
@@ -36,7 +36,7 @@ def _drop_summary(sim, speed_m_s) -> dict:
 def design_pad(design_file, location: str | None):
     """The fluid damper of a saved design at ``location`` (its only location if None),
     and that location's name: the pad ``drop --design`` drops onto."""
-    from ..io.design import read_design
+    from ._runs import read_checked_design as read_design
 
     return design_file_pad(read_design(design_file), location)
 
@@ -72,4 +72,16 @@ def simulate_drop(head, pad, speed_m_s: float, compiles: str):
         fail("the ODE solver failed (step limit reached); no result was produced", EXIT_SOLVER_FAILURE)
     if not ended:
         fail("the head did not stop within the 1 s horizon; no result was produced", EXIT_SOLVER_FAILURE)
+    refuse_invalid(
+        {name: value for name, value in vars(summary).items() if name != "history"},
+        [f"the drop at {speed_m_s:g} m/s"],
+        "the drop",
+        max_stroke_m=pad.max_stroke_m,
+        impact_energy_J=summary.initial_energy_J,
+        may_be_nan=REBOUND_FIELDS,
+    )
     return summary
+
+
+REBOUND_FIELDS = ("rebound_speed_m_s", "restitution", "rebound_end_s")
+"""Unknown (NaN) by contract when the rebound solve fails: reported as n/a, not refused."""

@@ -6,7 +6,7 @@ import sys
 
 from ..constants import HELMETS
 from . import _cache, _progress
-from ._common import EXIT_SOLVER_FAILURE, fail
+from ._common import refuse_invalid
 
 LOCATION_METRICS = ("mps95", "damage", "peak_angular_accel_rad_s2", "hic15")
 """Metrics of the per-location bar plot (``evaluate --plot``, ``compare --plot``)."""
@@ -60,12 +60,11 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
     TestMatrix; default the built-in 24 tests), simulated by the reporting solver. Exits
     with the solver-failure code if any test fails."""
     import jax.numpy as jnp
-    import numpy as np
 
-    from ..io.design import read_design
     from ..io.pad_fit_file import read_pad_fit
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
     from ..scenarios.scoring import score_helmet
+    from ._runs import read_checked_design as read_design
 
     matrix = load_test_matrix() if matrix is None else matrix
     label = helmet if design_file is None else design_file
@@ -87,11 +86,23 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None):
             metrics = _cache.cached_jit("evaluate-helmet", _helmet_metrics)(matrix, helmet, REPORTING_SOLVER)
         else:
             metrics = _design_metrics(design, matrix)
-        succeeded = np.asarray(metrics.solver_succeeded)
-    if not bool(np.all(succeeded)):
-        failed = [label for label, ok in zip(matrix.test_labels(), succeeded) if not ok]
-        fail(f"the ODE solver failed for {', '.join(failed)}; no result was produced", EXIT_SOLVER_FAILURE)
+    check_matrix_result(matrix, vars(metrics), label, design)
     return matrix, metrics, score_helmet(vars(metrics))  # a namespace of the fields: score its mapping
+
+
+def check_matrix_result(matrix, metrics: dict, label: str, design=None) -> None:
+    """Exit 3 unless ``metrics`` of ``label`` over ``matrix`` pass the result checks
+    (:func:`~._common.refuse_invalid`): the stroke of each test is its pad's (the
+    ``design``'s stroke at the test's location, else the matrix's), the energy the
+    ram's kinetic energy."""
+    import numpy as np
+
+    if design is None:
+        strokes = np.asarray(matrix.max_stroke_m)
+    else:
+        strokes = np.asarray(design.max_stroke_m())[np.asarray(matrix.location_index)]
+    energy = 0.5 * float(matrix.rig.ram_mass_kg) * np.asarray(matrix.speed_m_s) ** 2
+    refuse_invalid(metrics, matrix.test_labels(), label, max_stroke_m=strokes, impact_energy_J=energy)
 
 
 def expected_concussions(score) -> dict:

@@ -9,6 +9,7 @@ import sys
 import threading
 import time
 
+from .. import _interrupt
 from . import _cache
 
 _quiet = False
@@ -24,7 +25,9 @@ def enabled() -> bool:
 
 
 def say(line: str) -> None:
-    """One line on stderr, unless quiet."""
+    """One line on stderr, unless quiet; a Ctrl-C pressed before it ends the run here
+    (:func:`helmetopt._interrupt.check`), had a callback swallowed it."""
+    _interrupt.check()
     if not _quiet:
         sys.stderr.write(line + "\n")
         sys.stderr.flush()
@@ -65,7 +68,9 @@ def phase(label: str, compiles: str | None = None):
         else:
             say(f"{text} ...")
     try:
+        _interrupt.check()
         yield
+        _interrupt.check()
     finally:
         stop.set()
         if ticker is not None:

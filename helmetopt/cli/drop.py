@@ -146,8 +146,8 @@ def _pad(args, head, design):
 
 
 def run(args) -> int:
-    from ..io.design import read_design
     from ..models.head import RigidHead
+    from ._runs import read_checked_design as read_design
 
     if args.mass is not None and args.head not in (None, "rigid"):
         fail(f"--mass {args.mass} applies to --head rigid only; THIM uses its published masses")

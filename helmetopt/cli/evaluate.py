@@ -97,10 +97,10 @@ def design_report(design_file: str, metrics, matrix, command: str, helmets: bool
     """The other protocols of a design file's report: its drop certification (``certification``)
     and, with ``helmets``, its headline score beside its closed-form start's and the
     conventional helmets' on ``matrix`` (``side_by_side``: label -> score)."""
-    from ..io.design import read_design
     from ..optimize.study import headline_score
     from . import _report
     from ._matrix import _design_metrics
+    from ._runs import read_checked_design as read_design
 
     out = {"certification": _report.design_certification(design_file, command), "side_by_side": None}
     if helmets:
@@ -183,10 +183,10 @@ def _kinematics_fields(matrix, pads, solver) -> dict:
 def write_kinematics(folder, helmet: str, design_file: str | None, matrix) -> list[str]:
     """Each test's J211 head kinematics, the strain network's record, as one CSV per
     test in ``folder``; returns the paths written."""
-    from ..io.design import read_design
     from ..io.kinematics_csv import kinematics_file_name, write_kinematics_csv
     from ..scenarios.helmets import helmet_pads
     from ..scenarios.matrix import REPORTING_SOLVER
+    from ._runs import read_checked_design as read_design
 
     if design_file is None:
         pads = helmet_pads(helmet, matrix)

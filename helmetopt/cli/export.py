@@ -76,8 +76,8 @@ def _check_output(output: Path, design: Path, force: bool, flag: str = "-o") -> 
 
 def run(args) -> int:
     from .._atomic import write_text_atomic
-    from ..io.design import read_design
     from ..io.lsdyna import UNIT_SYSTEMS, keyword_text
+    from ._runs import read_checked_design as read_design
 
     _check_output(args.output, args.design, args.force)
     offset = _id_offset(args)
@@ -115,7 +115,6 @@ def _run_drop(args, offset: int) -> int:
     """The ``--drop`` deck and its prediction CSV (the drop ``helmetopt drop --design``
     simulates, through the same code)."""
     from .._atomic import write_text_atomic
-    from ..io.design import read_design
     from ..io.lsdyna import UNIT_SYSTEMS, check_id_offset
     from ..io.lsdyna_drop import (
         ID_COUNT,
@@ -127,6 +126,7 @@ def _run_drop(args, offset: int) -> int:
     )
     from ..models.head import build_head
     from ._drops import design_pad, simulate_drop
+    from ._runs import read_checked_design as read_design
 
     prediction = args.output.with_name(args.output.stem + PREDICTION_SUFFIX)
     _check_output(prediction, args.design, args.force, "prediction file")

@@ -8,8 +8,9 @@ import argparse
 import importlib
 import sys
 
+from .. import _interrupt
 from . import _cache, _progress
-from ._common import fail, run_command
+from ._common import EXIT_INTERRUPTED, fail, run_command
 
 COMMANDS = (
     "drop",
@@ -91,8 +92,23 @@ def build_parser(command: str | None = None, everything: bool = False) -> argpar
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    args = build_parser(_chosen_command(argv)).parse_args(argv)
-    _progress.set_quiet(args.quiet)
-    if not (args.no_cache or _cache.disabled_by_environment()):
-        _cache.enable()
+    _interrupt.clear()
+    previous = _interrupt.install()
+    try:
+        return _main(argv)
+    finally:
+        _interrupt.restore(previous)
+
+
+def _main(argv: list[str]) -> int:
+    try:
+        args = build_parser(_chosen_command(argv)).parse_args(argv)
+        _progress.set_quiet(args.quiet)
+        if not (args.no_cache or _cache.disabled_by_environment()):
+            _cache.enable()  # imports JAX: seconds, in which a Ctrl-C may be swallowed (run_command sees it)
+    except (KeyboardInterrupt, ImportError) as error:
+        # A Ctrl-C during a C extension's import (JAX's) surfaces as an ImportError.
+        if isinstance(error, ImportError) and not _interrupt.pending():
+            raise
+        fail("interrupted before the command started; nothing was written", EXIT_INTERRUPTED)
     return run_command(args)

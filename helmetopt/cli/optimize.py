@@ -9,7 +9,6 @@ import numpy as np
 
 from .._errors import OptimizationInterrupted
 from ..io.config import SCENARIO_KEYS, load_config
-from ..io.design import read_design
 from ..io.results import design_record, write_design, write_history, write_orifice_schedule
 from ..models.head import HEADS
 from ..optimize.batches import DropBatch, force_stroke_drop
@@ -18,6 +17,7 @@ from . import _progress, _report
 from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, on_interrupt, positive_float
 from ._matrix import warn_strain_extrapolation
 from ._report import TERM_LABELS, objective_term_label  # noqa: F401  (TERM_LABELS: the names, public here)
+from ._runs import read_checked_design as read_design
 
 
 def register(commands) -> None:
@@ -83,7 +83,8 @@ def run(args) -> int:
     config = _overridden(load_config(args.config), args)
     start = read_design(config.design.init).starting_design if config.design.init else None
     outputs = ("design.json", "design_infeasible.json", "closed_form.json", "history.csv", "orifice_schedule.csv")
-    out = hold_out(args.out, (*outputs, "checkpoint.npz"))
+    plots = ("orifice_schedule.png", "force_stroke.png", "objective_history.png", "metrics.png")
+    out = hold_out(args.out, (*outputs, *plots, "checkpoint.npz"), kept=("checkpoint.npz",))
     checkpoint = out / "checkpoint.npz" if config.output.checkpoint else None
     if checkpoint is not None and args.no_resume and checkpoint.exists():
         checkpoint.unlink()

@@ -11,7 +11,6 @@ import numpy as np
 
 from .._atomic import atomic_open, write_text_atomic
 from ..io.config import load_config
-from ..io.design import read_design
 from ..io.jsonable import to_jsonable
 from ..io.plots import plot_pareto
 from ..io.results import design_record, write_design
@@ -19,6 +18,7 @@ from ..optimize.pareto import PARETO_X, PARETO_Y, X_UNITS, exact_metric, pareto_
 from ..optimize.study import SolverFailure
 from . import _progress
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
+from ._runs import read_checked_design as read_design
 
 X_DISPLAY = {
     "stroke": ("stroke D [mm]", 1e3),

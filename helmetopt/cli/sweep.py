@@ -119,12 +119,12 @@ def run(args) -> int:
     import jax
 
     from .._atomic import write_text_atomic
-    from ..io.design import read_design
     from ..parallel import is_primary_process
     from ..scenarios.helmets import helmet_pads
     from ..scenarios.matrix import load_test_matrix
     from ..scenarios.sampling import ImpactDistribution
     from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
+    from ._runs import read_checked_design as read_design
 
     chunk = args.chunk if args.chunk is not None else default_chunk(args.samples, jax.process_count())
 

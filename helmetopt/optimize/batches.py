@@ -51,6 +51,11 @@ class AbstractImpactBatch(eqx.Module):
     def num_tests(self) -> int:
         return self.speed_m_s.shape[0]
 
+    @abc.abstractmethod
+    def impact_energy_J(self) -> np.ndarray:
+        """Each test's kinetic energy at first contact [J]: the most its pad can absorb
+        (:func:`helmetopt.scenarios.result_checks.result_problems` bounds the stroke by it)."""
+
 
 class DropBatch(AbstractImpactBatch):
     """A head dropped at each speed onto the pad of one location (rigid wall behind).
@@ -116,6 +121,9 @@ class DropBatch(AbstractImpactBatch):
     def for_reporting(self):
         return self  # one adaptive solver, at the configured tolerances
 
+    def impact_energy_J(self):
+        return 0.5 * float(self.head.total_mass_kg) * np.asarray(self.speed_m_s) ** 2
+
 
 _DROP_METRICS = {
     "peak_force_N": lambda summary, trajectory, sharpness: summary.peak_force_N,
@@ -176,6 +184,9 @@ class MatrixBatch(AbstractImpactBatch):
 
     def for_reporting(self):
         return MatrixBatch(self.matrix, self.risk_function, REPORTING_SOLVER)
+
+    def impact_energy_J(self):
+        return 0.5 * float(self.matrix.rig.ram_mass_kg) * np.asarray(self.speed_m_s) ** 2
 
     def evaluate(self, pads):
         metrics = evaluate_matrix(self.matrix, pads, self.solver)

@@ -47,6 +47,7 @@ import numpy as np
 import optax
 from jaxtyping import Array
 
+from .. import _interrupt
 from .._programs import stored_jit
 from .._validate import InputError, require_choice
 from .auglag import inequality_penalty, updated_multipliers
@@ -482,6 +483,7 @@ def optimize(
             optimizer = settings.optimizer(state.phase)
             iterations = settings.iterations(state.phase)
             while state.iteration < iterations and not _converged(state.history, state.phase, settings):
+                _interrupt.check()  # a Ctrl-C that an XLA callback swallowed stops here
                 state = _iterate(state, frozen, objective, constraints, batch, optimizer, settings, start)
                 _report(state, constrained, settings, progress)
                 if checkpoint is not None and state.iteration % settings.checkpoint_every == 0:

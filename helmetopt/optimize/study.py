@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..scenarios.result_checks import problems_text, result_problems
 from ..scenarios.scoring import score_helmet
 from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
 from .batches import MatrixBatch
@@ -154,8 +155,7 @@ def _scored(problem: DesignProblem, result: OptimizationResult, settings: StudyS
     else:
         designs = {"initial": problem.design, "final": result.design, "closed_form": problem.closed_form}
         reported = {label: evaluate_design(design, report) for label, design in designs.items()}
-    if not bool(np.all(reported["final"]["solver_succeeded"])):
-        raise SolverFailure("the ODE solver failed on the optimised design; no design was written")
+    _check_results(problem, result, reported)
     constraint_rows = problem.constraints.report(
         reported["final"], result.design, result.multipliers, problem.batch.location_names
     )
@@ -188,6 +188,21 @@ def _scored(problem: DesignProblem, result: OptimizationResult, settings: StudyS
     if isinstance(batch, MatrixBatch):
         summary |= _matrix_scores(problem, result, reported, settings, progress)
     return DesignStudy(problem, result, summary)
+
+
+def _check_results(problem: DesignProblem, result: OptimizationResult, reported: dict) -> None:
+    """:class:`SolverFailure` if any reported design's metrics break a rule of
+    :func:`~helmetopt.scenarios.result_checks.result_problems`."""
+    batch = problem.batch
+    index = np.asarray(batch.location_index)
+    labels = [f"{batch.location_names[i]} @ {v:g} m/s" for i, v in zip(index, np.asarray(batch.speed_m_s))]
+    designs = {"final": result.design, "initial": problem.design, "closed_form": problem.closed_form}
+    names = {"final": "the optimised design", "initial": "the starting design", "closed_form": "the closed-form design"}
+    for label, metrics in reported.items():
+        strokes = np.asarray(designs[label].max_stroke_m())[index]
+        problems = result_problems(metrics, labels, strokes, batch.impact_energy_J())
+        if problems:
+            raise SolverFailure(problems_text(problems, names[label]))
 
 
 def _matrix_scores(problem, result, reported: dict, settings: StudySettings, progress) -> dict:

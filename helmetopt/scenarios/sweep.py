@@ -20,6 +20,7 @@ from jax.experimental import multihost_utils
 from ..metrics.risk import RISK_FUNCTIONS
 from ..models.pads.base import AbstractPad
 from .matrix import BATCH_SOLVER, TestMatrix, evaluate_matrix
+from .result_checks import problems_text, result_problems
 from .sampling import ImpactDistribution, sample_impacts
 
 HISTOGRAM_RANGES = {
@@ -188,8 +189,10 @@ def run_sweep(
         size = min(chunk_size, num_samples - chunk * chunk_size)
         batch = sample_impacts(matrix, chunk_size, seed, distribution, first=chunk * chunk_size)
         metrics = metrics_for(batch)
-        if not bool(np.all(np.asarray(metrics["solver_succeeded"]))):
-            raise RuntimeError(f"the solver failed in sweep chunk {chunk}; no statistics were produced")
+        valid = {name: np.asarray(value)[:size] for name, value in metrics.items()}
+        labels = [f"impact {chunk * chunk_size + i} of seed {seed}" for i in range(size)]
+        if problems := result_problems(valid, labels):
+            raise RuntimeError(problems_text(problems, f"sweep chunk {chunk}"))
         stats.add(metrics, np.arange(chunk_size) < size)
         if progress:
             elapsed = time.perf_counter() - start

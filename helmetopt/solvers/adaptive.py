@@ -27,6 +27,14 @@ EVENT_ROOT_FINDER = optx.Newton(rtol=1e-10, atol=1e-12)
 solver's own error, so an event's time carries no error of its own."""
 
 
+TOLERANCE_RANGES = {"rtol": (1e-14, 1e-3), "atol": (1e-300, 1e-6)}
+"""The tolerances [-, and m, m/s, J] a solver may be built with, ``low <= value <= high``.
+An rtol under 1e-14 is within ~50 float64 ulps, which no step controller meets (the
+step limit ends the solve); over 1e-3 a peak may move by a percent. An atol over 1e-6
+(1 um, 1 um/s, 1 uJ) lets the controller step over the end stop's 0.2 mm onset and the
+few-mm strokes of an impact: at 1e10 the head passes through a 40 mm damper."""
+
+
 class Tsit5Solver(AbstractAdaptiveImpactSolver):
     """Tsit5 with a PID controller: the output grid, tolerances, step budget and first
     step.
@@ -57,8 +65,15 @@ class Tsit5Solver(AbstractAdaptiveImpactSolver):
                 f"Tsit5Solver first_sample_s {self.first_sample_s!r} s is past duration_s {self.duration_s!r} s; "
                 "sample inside the horizon"
             )
-        require_positive("Tsit5Solver rtol", self.rtol, "1e-7 is the default")
-        require_positive("Tsit5Solver atol", self.atol, "1e-10 is the default")
+        for name, default in (("rtol", "1e-7"), ("atol", "1e-10")):
+            value = getattr(self, name)
+            require_positive(f"Tsit5Solver {name}", value, f"{default} is the default")
+            low, high = TOLERANCE_RANGES[name]
+            if not low <= value <= high:
+                raise InputError(
+                    f"Tsit5Solver {name} = {value:g} is outside the range a solver resolves an impact with, "
+                    f"{low:g} to {high:g} (the default is {default}); see solvers.adaptive.TOLERANCE_RANGES"
+                )
         if self.initial_step_s is not None:
             require_positive("Tsit5Solver initial_step_s [s]", self.initial_step_s, "or None for diffrax's estimate")
         require_count("Tsit5Solver max_steps", self.max_steps)

@@ -1,0 +1,234 @@
+"""Results checked before they are reported, one run per output folder (``run.json``),
+and faults: Ctrl-C that a callback swallows, temporary files a killed run left."""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from scipy import integrate, optimize
+
+from helmetopt._errors import InputError
+from helmetopt.cli._common import EXIT_INFEASIBLE, hold_out, run_command
+from helmetopt.cli._runs import PREVIOUS_FOLDER, RUN_FILE, check_design_file
+from helmetopt.models.pads.base import BottomingContact
+from helmetopt.scenarios.result_checks import end_stop_reach_m, result_problems
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+# --- results checked before they are reported ----------------------------------------
+
+
+@pytest.mark.parametrize("energy_J", [1.0, 111.23, 400.0])
+def test_the_end_stop_reach_bounds_the_penetration_that_the_energy_reaches(energy_J):
+    """All of ``energy_J`` spent on the end stop alone presses it in to the depth where
+    its work equals the energy: the bound is above that depth, and by at most twice the
+    onset width (the force lies between ``k (p - w)`` and ``k p``, so the depth is at least
+    ``sqrt(2 E / k)`` and the bound at most ``2 w`` more)."""
+    contact = BottomingContact()
+    k, w = float(contact.stiffness_N_m), float(contact.onset_width_m)
+
+    def work(p):
+        return integrate.quad(lambda q: k * q**2 / (q + w), 0.0, p)[0]
+
+    depth = optimize.brentq(lambda p: work(p) - energy_J, 0.0, 1.0, xtol=1e-15)
+    reach = float(end_stop_reach_m(energy_J, contact))
+    assert depth <= reach <= depth + 2 * w
+
+
+def _drop_metrics(**changes):
+    metrics = {
+        "stroke_used_m": np.array([0.0399]),
+        "hic15": np.array([350.0]),
+        "solver_succeeded": np.array([True]),
+        "initial_energy_J": np.array([111.23]),
+        "pad_work_J": np.array([111.2]),
+        "brain_dissipated_J": np.array([0.0]),
+        "residual_energy_J": np.array([0.03]),
+        "restitution": np.array([np.nan]),
+    }
+    return metrics | {name: np.atleast_1d(value) for name, value in changes.items()}
+
+
+@pytest.mark.parametrize(
+    "changes, words",
+    [
+        ({}, None),
+        ({"solver_succeeded": False}, "the ODE solver failed"),
+        ({"hic15": np.inf}, "hic15 is not finite"),
+        ({"stroke_used_m": 0.198}, "stroke used 0.198 m is past the pad's 0.04 m"),
+        ({"pad_work_J": -4.2e10}, "the energies do not balance"),
+    ],
+)
+def test_each_rule_refuses_its_absurd_result_and_passes_a_sound_one(changes, words):
+    # A sound 7 m/s drop onto a 40 mm damper; the absurd values are the issue's (atol 1e10).
+    problems = result_problems(_drop_metrics(**changes), ["7 m/s"], 0.04, 111.23, may_be_nan=("restitution",))
+    if words is None:
+        assert problems == []
+    else:
+        assert len(problems) == 1 and problems[0].startswith("7 m/s: ") and words in problems[0], problems
+
+
+def test_a_stroke_just_inside_the_end_stop_s_reach_passes():
+    reach = float(end_stop_reach_m(111.23))
+    inside = result_problems(
+        _drop_metrics(stroke_used_m=0.04 + 0.99 * reach), ["a"], 0.04, 111.23, may_be_nan=("restitution",)
+    )
+    outside = result_problems(
+        _drop_metrics(stroke_used_m=0.04 + 1.01 * reach), ["a"], 0.04, 111.23, may_be_nan=("restitution",)
+    )
+    assert inside == [] and len(outside) == 1
+
+
+@pytest.mark.parametrize("name, value", [("atol", 1e10), ("atol", 1e-5), ("rtol", 1e300), ("rtol", 1e-16)])
+def test_a_solver_with_tolerances_it_cannot_resolve_an_impact_with_is_refused(name, value):
+    from helmetopt.solvers import Tsit5Solver
+
+    with pytest.raises(InputError, match=re.escape(f"Tsit5Solver {name} = {value:g} is outside")):
+        Tsit5Solver(**{name: value})
+
+
+def test_optimize_with_atol_1e10_exits_2_before_simulating(tmp_path, capsys):
+    from helmetopt.cli.main import main
+
+    config = tmp_path / "c.toml"
+    config.write_text('[scenario]\nkind = "drop"\natol = 1e10\n[objective]\nterms = {peak_force = 1.0}\n')
+    with pytest.raises(SystemExit) as exit_:
+        main(["optimize", "--config", str(config), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("helmetopt: error:")]
+    assert exit_.value.code == 2 and len(errors) == 1 and "atol = 1e+10" in errors[0], err
+    assert "Traceback" not in err and not (tmp_path / "o").exists()
+
+
+# --- an output folder holds one run ----------------------------------------------------
+
+
+def _run(folder: Path, writes: dict, code: int = 0, outputs=("design.json", "design_infeasible.json", "history.csv")):
+    """A command holding ``folder`` that writes ``writes`` (name -> text) and ends with
+    exit ``code``; returns the exit code as the command line reports it."""
+
+    def run(args):
+        out = hold_out(folder, (*outputs, "checkpoint.npz"), kept=("checkpoint.npz",))
+        for name, text in writes.items():
+            (out / name).write_text(text)
+        if code:
+            raise SystemExit(code)
+        return 0
+
+    try:
+        return run_command(SimpleNamespace(run=run))
+    except SystemExit as stop:
+        return stop.code
+
+
+def test_an_infeasible_rerun_moves_the_feasible_result_aside_and_says_which_run_wrote_what(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert _run(out, {"design.json": "feasible", "history.csv": "1", "checkpoint.npz": "state"}) == 0
+    first = json.loads((out / RUN_FILE).read_text())
+    assert first["status"] == "succeeded" and first["exit_code"] == 0
+    assert first["files"] == ["design.json", "history.csv", "checkpoint.npz"]
+    assert _run(out, {"design_infeasible.json": "least infeasible", "history.csv": "2"}, EXIT_INFEASIBLE) == 4
+    second = json.loads((out / RUN_FILE).read_text())
+    assert second["status"] == "infeasible" and second["exit_code"] == 4 and "ended" in second
+    assert not (out / "design.json").exists()  # the feasible one is the previous run's
+    assert (out / PREVIOUS_FOLDER / "design.json").read_text() == "feasible"
+    assert (out / PREVIOUS_FOLDER / "history.csv").read_text() == "1"
+    assert json.loads((out / PREVIOUS_FOLDER / RUN_FILE).read_text()) == first
+    assert (out / "checkpoint.npz").read_text() == "state"  # what a resumed run reads stays
+
+    capsys.readouterr()
+    check_design_file(out / "design_infeasible.json")  # this run's file, from a run that did not succeed
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "ended infeasible (exit 4" in err
+    check_design_file(out / PREVIOUS_FOLDER / "design.json")  # the previous run's own record: succeeded
+    assert capsys.readouterr().err == ""
+    (out / "design.json").write_text("copied back")
+    with pytest.raises(InputError, match="was not written by the last run in its folder"):
+        check_design_file(out / "design.json")
+
+
+def test_a_run_refused_in_a_folder_of_its_own_leaves_no_folder(tmp_path):
+    out = tmp_path / "new"
+    assert _run(out, {}, 2) == 2
+    assert not out.exists()
+
+
+def test_stale_temporary_files_of_a_killed_run_are_removed_by_the_next_run(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    stale = [out / ".checkpoint.1a2b3c4d.tmp.npz", out / ".design.0badf00d.tmp.json"]
+    for path in stale:
+        path.write_bytes(b"half written")
+    (out / "notes.txt").write_text("the user's")
+    assert _run(out, {"design.json": "x"}) == 0
+    assert not any(path.exists() for path in stale)
+    assert (out / "notes.txt").read_text() == "the user's"
+    assert "removed 2 temporary files a killed run left" in capsys.readouterr().err
+
+
+def test_a_checkpoint_write_that_fails_leaves_no_temporary_file(tmp_path, monkeypatch):
+    from helmetopt._atomic import atomic_open
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OSError), atomic_open(tmp_path / "checkpoint.npz", "wb") as handle:
+        handle.write(b"12")
+        full()
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- Ctrl-C ----------------------------------------------------------------------------
+
+
+def test_a_ctrl_c_that_a_callback_swallowed_still_ends_the_command_with_130(capsys):
+    """A KeyboardInterrupt raised inside a callback that catches it (as XLA's do) is
+    remembered by the handler, and the command ends as interrupted, not exit 0."""
+    from helmetopt import _interrupt
+
+    def run(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)  # the handler runs here
+        except KeyboardInterrupt:
+            pass  # what a callback's wrapper does with it
+        return 0
+
+    previous = _interrupt.install()
+    try:
+        with pytest.raises(SystemExit) as exit_:
+            run_command(SimpleNamespace(run=run))
+    finally:
+        _interrupt.restore(previous)
+    assert exit_.value.code == 130 and "interrupted" in capsys.readouterr().err
+    assert not _interrupt.pending()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay_s", [1.0, 3.0])
+def test_ctrl_c_soon_after_optimize_starts_ends_it_with_130_and_a_line(tmp_path, delay_s):
+    """SIGINT while JAX imports or XLA compiles (seconds after the start): exit 130 with
+    one line, no traceback, and nothing in the folder but the run's record."""
+    config = tmp_path / "c.toml"
+    config.write_text('[scenario]\nkind = "drop"\n[objective]\nterms = {peak_force = 1.0}\n[output]\nplots = false\n')
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "HELMETOPT_NO_CACHE": "1", "JAX_PLATFORMS": "cpu"}
+    command = [sys.executable, "-m", "helmetopt", "optimize", "--config", str(config), "--out", str(out)]
+    process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay_s)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=300)
+    assert process.returncode == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("helmetopt: error: interrupted"), err
+    if out.exists():
+        assert not (out / "design.json").exists()
+        assert json.loads((out / RUN_FILE).read_text())["status"] == "interrupted"
