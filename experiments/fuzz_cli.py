@@ -458,6 +458,7 @@ def cases(work: Path, rng):
     for path, what in ((work / "nothing.toml", "missing"), (work, "a directory")):
         yield "TOML config", what, "cli", ["optimize", "--config", str(path), "--out", str(work / "opt")], True, ()
     yield from output_cases(work)
+    yield from result_cases(work)
     for name, call in api_cases().items():
         # NaN in, NaN out is HIC's contract (a failed simulation gives a NaN, never a 0).
         yield "API", name, "api", call, "nan" if "NaN" in name and name.startswith("hic15") else True, ()
@@ -580,6 +581,236 @@ def output_cases(work: Path):
     )
 
 
+# --- results, mixed outputs and faults (issue 28 items 2, 5, 6) ---------------------------
+
+SMALL_DROP_CONFIG = """
+[scenario]
+kind = "drop"
+head = "rigid"
+num_samples = 256
+rtol = 1e-9
+atol = 1e-12
+peak_sharpness = 20.0
+[design]
+num_knots = 5
+initial_area_m2 = 6e-5
+taper = 1.0
+floor_fraction = 0.0333333333
+[objective]
+terms = {peak_force = 1.0, stroke = 0.1}
+[optimizer]
+adam_iterations = ITERATIONS
+learning_rate = 0.05
+warmup_iterations = 2
+log_every = 1
+checkpoint_every = 1
+[output]
+plots = false
+"""
+"""The suite's small drop problem (tests/test_cli_optimize.py); ITERATIONS is set per case."""
+
+
+def result_cases(work: Path):
+    """Tolerances no solver resolves an impact with: refused before anything is simulated
+    (issue 28: ``atol = 1e10`` reported HIC15 3.9e23 and a 0.198 m stroke on a 0.04 m damper)."""
+    for key, value in (("atol", "1e10"), ("atol", "1e-3"), ("rtol", "1e300"), ("rtol", "1e-16"), ("rtol", "0.5")):
+        path = work / f"tolerance_{key}_{value}.toml"
+        path.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "1").replace(f"{key} = ", f"{key} = {value}\n#", 1))
+        argv = ["optimize", "--config", str(path), "--out", str(work / "tol"), "--json"]
+        yield "absurd results", f"[scenario] {key} = {value}", "cli", argv, True, (path,)
+
+
+def _helmetopt(argv, work: Path, cache: Path, timeout_s: float = 600, signal_at=None):
+    """``helmetopt argv`` in a subprocess (its own process: a signal reaches it as from a
+    terminal), with the campaign's compilation cache. ``signal_at``: (seconds or a word
+    stderr must show first, signal) to send. Returns (exit code, stderr)."""
+    import subprocess
+    import sys
+
+    env = {**os.environ, "HELMETOPT_CACHE_DIR": str(cache), "HELMETOPT_NO_CACHE": "0", "JAX_PLATFORMS": "cpu"}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "helmetopt", *argv],
+        cwd=work,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    err = ""
+    if signal_at is not None:
+        when, sig = signal_at
+        if isinstance(when, str):
+            while when not in err and process.poll() is None:
+                err += process.stderr.readline()
+        else:
+            time.sleep(when)
+        process.send_signal(sig)
+    try:
+        rest = process.communicate(timeout=timeout_s)[1]
+    except Exception:  # noqa: BLE001  (a run that does not end is what is looked for)
+        process.kill()
+        rest = process.communicate()[1]
+        return "over budget", err + rest
+    return process.returncode, err + rest
+
+
+def _fault_outcome(code, err: str, expected: int, extra_lines: int = 0) -> tuple[str, str]:
+    """The outcome of a run that must end with exit ``expected``, one error line (at most
+    ``extra_lines`` other lines of notice besides the progress), no traceback."""
+    lines = [line for line in err.strip().splitlines() if line.strip()]
+    last = lines[-1] if lines else ""
+    if "Traceback (most recent call last)" in err:
+        return "traceback", last[:300]
+    if code == 0 and expected != 0:
+        return "silently wrong answer", f"exit 0; {last[:200]}"
+    if code != expected:
+        return "messy refusal", f"exit {code}, expected {expected}: {last[:250]}"
+    if "UserWarning" in err or sum(line.startswith("helmetopt: ") for line in lines) > 1 + extra_lines:
+        return "messy refusal", f"exit {code}: more than one line: {err.strip()[-300:]}"
+    return "ok", f"exit {code}: {last[:200]}"
+
+
+def fault_cases(work: Path) -> list[dict]:
+    """Ctrl-C at every moment of ``optimize``, SIGKILL during a checkpoint write, broken
+    cache entries and stale temporary files: each run in a subprocess."""
+    import signal as signals
+
+    cache = work / "fault-cache"
+    config = work / "fault.toml"
+    config.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "400"))
+    rows = []
+
+    def add(case: str, outcome: str, detail: str, begun: float):
+        rows.append(
+            {
+                "group": "faults",
+                "case": case,
+                "outcome": outcome,
+                "detail": detail,
+                "seconds": time.perf_counter() - begun,
+            }
+        )
+
+    begun = time.perf_counter()
+    warm = _helmetopt(["drop", "--speed", "5", "--stroke", "0.04"], work, cache)  # fills the cache
+    add("a drop with an empty cache", *_fault_outcome(*warm, 0), begun)
+    for delay in (0.3, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0, 13.0, 20.0, "adam iter"):
+        begun = time.perf_counter()
+        out = work / f"sigint-{delay}"
+        code, err = _helmetopt(
+            ["optimize", "--config", str(config), "--out", str(out)], work, cache, signal_at=(delay, signals.SIGINT)
+        )
+        outcome, detail = _fault_outcome(code, err, 130)
+        if outcome == "ok" and out.exists():
+            record = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
+            if record.get("status") != "interrupted":
+                outcome, detail = "silently wrong answer", f"run.json says {record.get('status')!r}"
+            elif any(out.glob(".*.tmp*")):
+                outcome, detail = "data lost", f"temporary files left: {[p.name for p in out.glob('.*.tmp*')]}"
+        add(f"optimize, SIGINT at {delay if isinstance(delay, str) else f'{delay:g} s'}", outcome, detail, begun)
+    # The run interrupted in its iterations resumes from its checkpoint (with fewer iterations: it stops at once).
+    begun = time.perf_counter()
+    out = work / "sigint-adam iter"
+    short = work / "fault_short.toml"
+    short.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "400"))
+    code, err = _helmetopt(["optimize", "--config", str(short), "--out", str(out), "--iterations", "3"], work, cache)
+    outcome, detail = _fault_outcome(code, err, 0)
+    if outcome == "ok" and "resumed from" not in err:
+        outcome, detail = "data lost", "the re-run did not resume from the checkpoint"
+    add("optimize, resumed after SIGINT", outcome, detail, begun)
+    # SIGKILL during the iterations (no handler runs), with the temporary file of a checkpoint write planted.
+    begun = time.perf_counter()
+    out = work / "sigkill"
+    _helmetopt(
+        ["optimize", "--config", str(config), "--out", str(out)], work, cache, signal_at=("adam iter", signals.SIGKILL)
+    )
+    (out / ".checkpoint.0123abcd.tmp.npz").write_bytes(b"half a checkpoint")
+    code, err = _helmetopt(["optimize", "--config", str(config), "--out", str(out), "--iterations", "3"], work, cache)
+    outcome, detail = _fault_outcome(code, err, 0, extra_lines=2)  # "taking over", "removed 1 temporary file"
+    if outcome == "ok" and (any(out.glob(".*.tmp*")) or "resumed from" not in err):
+        outcome, detail = "data lost", f"left {[p.name for p in out.glob('.*.tmp*')]}; resumed: {'resumed' in err}"
+    add("optimize after SIGKILL, a checkpoint temporary left", outcome, detail, begun)
+    # Broken cache entries: zero bytes (a full disk), random bytes, a truncated program, a stale program temporary.
+    begun = time.perf_counter()
+    entries = sorted(cache.glob("*-cache"))
+    for i, entry in enumerate(entries):
+        entry.write_bytes(b"" if i % 2 else os.urandom(64))
+        os.utime(entry, (1.0e9, 1.0e9))
+    for program in (cache / "helmetopt-programs").glob("*.jaxexport"):
+        program.write_bytes(program.read_bytes()[:100])
+    stale = cache / "helmetopt-programs" / ".drop-0.jaxexport.abcd1234.tmp"
+    stale.write_bytes(b"junk")
+    os.utime(stale, (1.0e9, 1.0e9))
+    code, err = _helmetopt(["drop", "--speed", "5", "--stroke", "0.04"], work, cache)
+    outcome, detail = _fault_outcome(code, err, 0, extra_lines=1)
+    if outcome == "ok" and stale.exists():
+        outcome, detail = "data lost", "the program store's stale temporary file is still there"
+    add(f"drop with {len(entries)} broken cache entries and a truncated program", outcome, detail, begun)
+    begun = time.perf_counter()
+    code, err = _helmetopt(["drop", "--speed", "5", "--stroke", "0.04"], work, cache)
+    outcome, detail = _fault_outcome(code, err, 0)
+    if outcome == "ok" and "helmetopt: " in err:
+        outcome, detail = "messy refusal", f"the repaired cache still costs a line: {err.strip()[-200:]}"
+    add("drop again: the cache was repaired", outcome, detail, begun)
+    return rows
+
+
+def mixed_output_cases(work: Path) -> list[dict]:
+    """A feasible run, then an infeasible re-run (exit 4) into the same folder: nothing of
+    the first may sit beside the second's files unmarked, and a reader of the folder's
+    designs is told (issue 28: the old design.json stayed beside design_infeasible.json)."""
+    cache = work / "fault-cache"
+    out = work / "mixed"
+    feasible, infeasible = work / "feasible.toml", work / "infeasible.toml"
+    feasible.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "2"))
+    # 1 kN on the head cannot stop 4.54 kg at 5.5 m/s within 40 mm (it needs 1.7 kN).
+    infeasible.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "2") + "[constraints]\npeak_force_max_N = 1000.0\n")
+    rows = []
+
+    def add(case: str, outcome: str, detail: str, begun: float):
+        rows.append(
+            {
+                "group": "mixed outputs",
+                "case": case,
+                "outcome": outcome,
+                "detail": detail,
+                "seconds": time.perf_counter() - begun,
+            }
+        )
+
+    begun = time.perf_counter()
+    code, err = _helmetopt(["optimize", "--config", str(feasible), "--out", str(out)], work, cache)
+    add("a feasible run", *_fault_outcome(code, err, 0), begun)
+    begun = time.perf_counter()
+    code, err = _helmetopt(["optimize", "--config", str(infeasible), "--out", str(out), "--no-resume"], work, cache)
+    outcome, detail = _fault_outcome(code, err, 4)
+    record = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
+    left = [name for name in ("design.json", "orifice_schedule.csv") if (out / name).exists()]
+    if outcome == "ok" and (left or record.get("status") != "infeasible"):
+        outcome, detail = "silently wrong answer", f"beside the infeasible run's files: {left}; run.json: {record}"
+    if outcome == "ok" and not (out / "previous" / "design.json").exists():
+        outcome, detail = "data lost", "the feasible run's design.json is gone, not in previous/"
+    add("an infeasible re-run into the same folder", outcome, detail, begun)
+    for name, expected, lines in (
+        ("design_infeasible.json", 0, 1),  # this run's, from a run that did not succeed: one warning
+        ("previous/design.json", 0, 0),  # the feasible run's, its record beside it
+    ):
+        begun = time.perf_counter()
+        deck = work / f"mixed-{name.replace('/', '-')}.k"
+        code, err = _helmetopt(["export-lsdyna", str(out / name), "-o", str(deck), "--force"], work, cache)
+        outcome, detail = _fault_outcome(code, err, expected, extra_lines=lines)
+        if outcome == "ok" and ("warning" in err) != bool(lines):
+            outcome, detail = "silently wrong answer", f"warning expected: {bool(lines)}; stderr: {err.strip()[-200:]}"
+        add(f"export-lsdyna {name}", outcome, detail, begun)
+    begun = time.perf_counter()
+    (out / "design.json").write_bytes((out / "previous" / "design.json").read_bytes())  # copied back by hand
+    code, err = _helmetopt(
+        ["export-lsdyna", str(out / "design.json"), "-o", str(work / "mixed.k"), "--force"], work, cache
+    )
+    add("export-lsdyna of a design the folder's last run did not write", *_fault_outcome(code, err, 2), begun)
+    return rows
+
+
 def run() -> dict:
     rng = np.random.default_rng(18)
     signal.signal(signal.SIGALRM, _alarm)
@@ -612,6 +843,15 @@ def run() -> dict:
                     )
                     if outcome != "ok":
                         print(f"{outcome:>22} | {group} | {name} | {detail.replace(folder, '<tmp>')[:160]}", flush=True)
+            if os.environ.get("FUZZ_FAULTS", "1") != "0":  # subprocess runs: minutes (FUZZ_FAULTS=0 skips them)
+                for row in [*fault_cases(work), *mixed_output_cases(work)]:
+                    row["detail"] = row["detail"].replace(folder, "<tmp>")
+                    row["seconds"] = round(row["seconds"], 2)
+                    results.append(row)
+                    if row["outcome"] != "ok":
+                        print(
+                            f"{row['outcome']:>22} | {row['group']} | {row['case']} | {row['detail'][:160]}", flush=True
+                        )
         finally:
             os.chdir(old)
     categories = [
