@@ -583,31 +583,19 @@ def output_cases(work: Path):
 
 # --- results, mixed outputs and faults (issue 28 items 2, 5, 6) ---------------------------
 
-SMALL_DROP_CONFIG = """
-[scenario]
+SMALL_DROP_CONFIG = """[scenario]
 kind = "drop"
-head = "rigid"
 num_samples = 256
-rtol = 1e-9
-atol = 1e-12
-peak_sharpness = 20.0
-[design]
-num_knots = 5
-initial_area_m2 = 6e-5
-taper = 1.0
-floor_fraction = 0.0333333333
 [objective]
 terms = {peak_force = 1.0, stroke = 0.1}
 [optimizer]
 adam_iterations = ITERATIONS
-learning_rate = 0.05
-warmup_iterations = 2
 log_every = 1
 checkpoint_every = 1
 [output]
 plots = false
 """
-"""The suite's small drop problem (tests/test_cli_optimize.py); ITERATIONS is set per case."""
+"""A small drop problem (256 samples, the default damper); ITERATIONS is set per case."""
 
 
 def result_cases(work: Path):
@@ -615,7 +603,9 @@ def result_cases(work: Path):
     (issue 28: ``atol = 1e10`` reported HIC15 3.9e23 and a 0.198 m stroke on a 0.04 m damper)."""
     for key, value in (("atol", "1e10"), ("atol", "1e-3"), ("rtol", "1e300"), ("rtol", "1e-16"), ("rtol", "0.5")):
         path = work / f"tolerance_{key}_{value}.toml"
-        path.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "1").replace(f"{key} = ", f"{key} = {value}\n#", 1))
+        path.write_text(
+            SMALL_DROP_CONFIG.replace("ITERATIONS", "1").replace("num_samples", f"{key} = {value}\nnum_samples")
+        )
         argv = ["optimize", "--config", str(path), "--out", str(work / "tol"), "--json"]
         yield "absurd results", f"[scenario] {key} = {value}", "cli", argv, True, (path,)
 
@@ -670,6 +660,10 @@ def _fault_outcome(code, err: str, expected: int, extra_lines: int = 0) -> tuple
     return "ok", f"exit {code}: {last[:200]}"
 
 
+def _row(group: str, case: str, outcome: str, detail: str, begun: float) -> dict:
+    return {"group": group, "case": case, "outcome": outcome, "detail": detail, "seconds": time.perf_counter() - begun}
+
+
 def fault_cases(work: Path) -> list[dict]:
     """Ctrl-C at every moment of ``optimize``, SIGKILL during a checkpoint write, broken
     cache entries and stale temporary files: each run in a subprocess."""
@@ -681,15 +675,7 @@ def fault_cases(work: Path) -> list[dict]:
     rows = []
 
     def add(case: str, outcome: str, detail: str, begun: float):
-        rows.append(
-            {
-                "group": "faults",
-                "case": case,
-                "outcome": outcome,
-                "detail": detail,
-                "seconds": time.perf_counter() - begun,
-            }
-        )
+        rows.append(_row("faults", case, outcome, detail, begun))
 
     begun = time.perf_counter()
     warm = _helmetopt(["drop", "--speed", "5", "--stroke", "0.04"], work, cache)  # fills the cache
@@ -768,15 +754,7 @@ def mixed_output_cases(work: Path) -> list[dict]:
     rows = []
 
     def add(case: str, outcome: str, detail: str, begun: float):
-        rows.append(
-            {
-                "group": "mixed outputs",
-                "case": case,
-                "outcome": outcome,
-                "detail": detail,
-                "seconds": time.perf_counter() - begun,
-            }
-        )
+        rows.append(_row("mixed outputs", case, outcome, detail, begun))
 
     begun = time.perf_counter()
     code, err = _helmetopt(["optimize", "--config", str(feasible), "--out", str(out)], work, cache)

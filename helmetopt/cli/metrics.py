@@ -22,7 +22,7 @@ outside the network's training spread is flagged, in the JSON and on stderr.
 import sys
 
 from ..constants import J211_CLASSES
-from ._common import emit
+from ._common import emit, refuse_invalid
 
 ANGULAR_VELOCITY_CFC = 60
 
@@ -106,6 +106,7 @@ def run(args) -> int:
     from ..io.signals import read_signal_csv
 
     metrics = measure(read_signal_csv(args.csv), args.cfc)
+    refuse_invalid(metrics, [args.csv], f"the record {args.csv}")
     if metrics.get("strain_out_of_distribution"):
         from ..metrics.strain import extrapolation_warning
 
