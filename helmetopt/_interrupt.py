@@ -4,10 +4,14 @@ Python turns SIGINT into a :class:`KeyboardInterrupt` at the next bytecode of th
 thread. While the main thread is inside XLA (compiling, or running a program), that next
 bytecode can be a Python callback XLA makes (a host callback, a compile-time hook): the
 exception is raised there, XLA catches it as a callback's error, and the run carries on
-as if no key had been pressed. So the handler :func:`install` puts in place also records
-the press, and :func:`check`, called at the loop's iterations and at every progress line,
-raises it again where Python code will see it. A second Ctrl-C while the first is still
-pending ends the process at once (exit 130), for a compile that takes minutes.
+as if no key had been pressed. While a module is being imported the exception is worse:
+raised inside a C extension's initialisation (jaxlib's) it becomes an ImportError, or
+leaves the extension half-built and the process crashes (SIGSEGV) moments later. So the
+handler :func:`install` puts in place records the press, raises it only when no import
+is under way, and :func:`check`, called after the command line's imports, at the loop's
+iterations and at every progress line, raises it where Python code will see it. A second
+Ctrl-C while the first is still pending ends the process at once (exit 130), for a
+compile that takes minutes.
 
 Pure Python, no JAX: the command line installs it before importing anything heavy.
 """
@@ -49,7 +53,18 @@ def _handler(signum, frame) -> None:
         sys.stderr.flush()
         os._exit(EXIT_INTERRUPTED)
     _pending = True
-    raise KeyboardInterrupt
+    if not _importing(frame):
+        raise KeyboardInterrupt
+
+
+def _importing(frame) -> bool:
+    """Whether the interrupted code runs inside an import (the import system's frames
+    are on the stack)."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
 
 
 def pending() -> bool:

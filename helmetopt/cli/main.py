@@ -105,7 +105,8 @@ def _main(argv: list[str]) -> int:
         args = build_parser(_chosen_command(argv)).parse_args(argv)
         _progress.set_quiet(args.quiet)
         if not (args.no_cache or _cache.disabled_by_environment()):
-            _cache.enable()  # imports JAX: seconds, in which a Ctrl-C may be swallowed (run_command sees it)
+            _cache.enable()  # imports JAX: seconds, in which a Ctrl-C only is recorded
+        _interrupt.check()
     except (KeyboardInterrupt, ImportError) as error:
         # A Ctrl-C during a C extension's import (JAX's) surfaces as an ImportError.
         if isinstance(error, ImportError) and not _interrupt.pending():
