@@ -232,3 +232,66 @@ def test_ctrl_c_soon_after_optimize_starts_ends_it_with_130_and_a_line(tmp_path,
     if out.exists():
         assert not (out / "design.json").exists()
         assert json.loads((out / RUN_FILE).read_text())["status"] == "interrupted"
+
+
+# --- each command's results pass the checks ---------------------------------------------
+
+ABSURD_DROP = {"stroke_used_m": 0.198, "hic15": 3.9e23, "solver_succeeded": True, "impact_ended": True}
+"""The issue's report of ``[scenario] atol = 1e10`` on a 0.04 m damper."""
+
+
+def _one_exit_3_line(capsys, call) -> str:
+    with pytest.raises(SystemExit) as exit_:
+        call()
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("helmetopt: error:")]
+    assert exit_.value.code == 3 and len(errors) == 1, errors
+    return errors[0]
+
+
+def test_drop_and_export_refuse_a_drop_whose_stroke_the_energy_cannot_reach(capsys, monkeypatch):
+    from helmetopt.cli import _drops
+    from helmetopt.models.head import RigidHead
+    from helmetopt.models.pads.fluid import FluidDamper
+
+    summary = _drop_metrics(**ABSURD_DROP) | {"history": {}}
+    monkeypatch.setattr(_drops._cache, "cached_jit", lambda name, fn: lambda *args: SimpleNamespace(**summary))
+    pad = FluidDamper.constant_force(4.54, 0.04)
+    line = _one_exit_3_line(capsys, lambda: _drops.simulate_drop(RigidHead(4.54), pad, 7.0, "drop-test"))
+    assert line.startswith(
+        "helmetopt: error: the drop gives no valid result: 7 m/s: stroke used 0.198 m is past the pad's 0.04 m"
+    )
+
+
+def test_evaluate_and_compare_refuse_a_matrix_result_past_the_end_stop_s_reach(capsys):
+    from helmetopt.cli._matrix import check_matrix_result
+
+    matrix = SimpleNamespace(
+        max_stroke_m=np.array([0.04, 0.04]),
+        speed_m_s=np.array([5.5, 9.3]),
+        rig=SimpleNamespace(ram_mass_kg=15.5),
+        location_index=np.array([0, 0]),
+        test_labels=lambda: ["A @ 5.5 m/s", "A @ 9.3 m/s"],
+    )
+    sound = {"stroke_used_m": np.array([0.03, 0.0401]), "hic15": np.array([100.0, 300.0])}
+    check_matrix_result(matrix, sound, "liquid")  # 0.1 mm into the end stop at 670 J is within its reach
+    absurd = sound | {"stroke_used_m": np.array([0.03, 0.198])}
+    line = _one_exit_3_line(capsys, lambda: check_matrix_result(matrix, absurd, "liquid"))
+    assert line.startswith("helmetopt: error: liquid gives no valid result: A @ 9.3 m/s: stroke used 0.198 m")
+
+
+def test_optimize_refuses_to_report_a_design_whose_metrics_are_not_finite(unchecked_types):
+    from helmetopt.optimize.study import SolverFailure, _check_results
+
+    design = SimpleNamespace(max_stroke_m=lambda: np.array([0.04]))
+    batch = SimpleNamespace(
+        location_index=np.array([0, 0]),
+        location_names=("drop",),
+        speed_m_s=np.array([5.0, 7.0]),
+        impact_energy_J=lambda: 0.5 * 4.54 * np.array([5.0, 7.0]) ** 2,
+    )
+    problem = SimpleNamespace(batch=batch, design=design, closed_form=design)
+    sound = {"stroke_used_m": np.array([0.03, 0.039]), "peak_force_N": np.array([1.0e3, 2.8e3])}
+    reported = {"initial": sound, "final": sound | {"peak_force_N": np.array([1.0e3, np.nan])}, "closed_form": sound}
+    with pytest.raises(SolverFailure, match="the optimised design gives no valid result: drop @ 7 m/s: peak_force_N"):
+        _check_results(problem, SimpleNamespace(design=design), reported)
+    _check_results(problem, SimpleNamespace(design=design), {label: sound for label in reported})

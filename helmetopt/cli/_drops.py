@@ -74,7 +74,7 @@ def simulate_drop(head, pad, speed_m_s: float, compiles: str):
         fail("the head did not stop within the 1 s horizon; no result was produced", EXIT_SOLVER_FAILURE)
     refuse_invalid(
         {name: value for name, value in vars(summary).items() if name != "history"},
-        [f"the drop at {speed_m_s:g} m/s"],
+        [f"{speed_m_s:g} m/s"],
         "the drop",
         max_stroke_m=pad.max_stroke_m,
         impact_energy_J=summary.initial_energy_J,

@@ -99,7 +99,7 @@ def design_report(design_file: str, metrics, matrix, command: str, helmets: bool
     conventional helmets' on ``matrix`` (``side_by_side``: label -> score)."""
     from ..optimize.study import headline_score
     from . import _report
-    from ._matrix import _design_metrics
+    from ._matrix import _design_metrics, check_matrix_result
     from ._runs import read_checked_design as read_design
 
     out = {"certification": _report.design_certification(design_file, command), "side_by_side": None}
@@ -108,6 +108,7 @@ def design_report(design_file: str, metrics, matrix, command: str, helmets: bool
         closed = _report.closed_form_design(record.metadata, matrix)
         with _progress.phase(f"{command}: simulating the closed-form start on the {matrix.num_tests}-test matrix"):
             closed_metrics = _design_metrics(closed, matrix)
+        check_matrix_result(matrix, vars(closed_metrics), "the closed-form start", closed)
         out["side_by_side"] = {
             "design": headline_score(vars(metrics)),
             "closed form": headline_score(vars(closed_metrics)),
