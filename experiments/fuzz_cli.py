@@ -610,6 +610,10 @@ def result_cases(work: Path):
         yield "absurd results", f"[scenario] {key} = {value}", "cli", argv, True, (path,)
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _helmetopt(argv, work: Path, cache: Path, timeout_s: float = 600, signal_at=None):
     """``helmetopt argv`` in a subprocess (its own process: a signal reaches it as from a
     terminal), with the campaign's compilation cache. ``signal_at``: (seconds or a word
@@ -625,6 +629,9 @@ def _helmetopt(argv, work: Path, cache: Path, timeout_s: float = 600, signal_at=
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
+        # SIGINT as a terminal's Ctrl-C sends it: a campaign started in the background
+        # (``&`` in a script) would hand its children SIGINT ignored.
+        preexec_fn=_default_sigint,
     )
     err = ""
     if signal_at is not None:

@@ -223,7 +223,15 @@ def test_ctrl_c_soon_after_optimize_starts_ends_it_with_130_and_a_line(tmp_path,
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HELMETOPT_NO_CACHE": "1", "JAX_PLATFORMS": "cpu"}
     command = [sys.executable, "-m", "helmetopt", "optimize", "--config", str(config), "--out", str(out)]
-    process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        command,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        # As a terminal's Ctrl-C: a suite run in the background hands its children SIGINT ignored.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     time.sleep(delay_s)
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=300)
