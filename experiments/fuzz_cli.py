@@ -610,8 +610,13 @@ def result_cases(work: Path):
         yield "absurd results", f"[scenario] {key} = {value}", "cli", argv, True, (path,)
 
 
-def _default_sigint() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
+AS_FROM_A_TERMINAL = (
+    "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "sys.argv[0] = 'helmetopt'; runpy.run_module('helmetopt', run_name='__main__')"
+)
+"""``python -m helmetopt`` with SIGINT handled as Python does when started from a terminal:
+a campaign started in the background (``&`` in a script) hands its children SIGINT
+ignored, and a ``preexec_fn`` would fork a process that has JAX's threads."""
 
 
 def _helmetopt(argv, work: Path, cache: Path, timeout_s: float = 600, signal_at=None):
@@ -623,15 +628,12 @@ def _helmetopt(argv, work: Path, cache: Path, timeout_s: float = 600, signal_at=
 
     env = {**os.environ, "HELMETOPT_CACHE_DIR": str(cache), "HELMETOPT_NO_CACHE": "0", "JAX_PLATFORMS": "cpu"}
     process = subprocess.Popen(
-        [sys.executable, "-m", "helmetopt", *argv],
+        [sys.executable, "-c", AS_FROM_A_TERMINAL, *argv],
         cwd=work,
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
-        # SIGINT as a terminal's Ctrl-C sends it: a campaign started in the background
-        # (``&`` in a script) would hand its children SIGINT ignored.
-        preexec_fn=_default_sigint,
     )
     err = ""
     if signal_at is not None:

@@ -222,15 +222,18 @@ def test_ctrl_c_soon_after_optimize_starts_ends_it_with_130_and_a_line(tmp_path,
     config.write_text('[scenario]\nkind = "drop"\n[objective]\nterms = {peak_force = 1.0}\n[output]\nplots = false\n')
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HELMETOPT_NO_CACHE": "1", "JAX_PLATFORMS": "cpu"}
-    command = [sys.executable, "-m", "helmetopt", "optimize", "--config", str(config), "--out", str(out)]
+    # SIGINT handled as from a terminal: a suite run in the background hands its children SIGINT ignored.
+    as_from_a_terminal = (
+        "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "sys.argv[0] = 'helmetopt'; runpy.run_module('helmetopt', run_name='__main__')"
+    )
+    command = [sys.executable, "-c", as_from_a_terminal, "optimize", "--config", str(config), "--out", str(out)]
     process = subprocess.Popen(
         command,
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        # As a terminal's Ctrl-C: a suite run in the background hands its children SIGINT ignored.
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     time.sleep(delay_s)
     process.send_signal(signal.SIGINT)
