@@ -24,12 +24,14 @@ answer.
 import contextlib
 import hashlib
 import io
+import itertools
 import json
 import math
 import os
 import signal
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -673,7 +675,7 @@ def _row(group: str, case: str, outcome: str, detail: str, begun: float) -> dict
     return {"group": group, "case": case, "outcome": outcome, "detail": detail, "seconds": time.perf_counter() - begun}
 
 
-def fault_cases(work: Path) -> list[dict]:
+def fault_cases(work: Path) -> Iterator[dict]:
     """Ctrl-C at every moment of ``optimize``, SIGKILL during a checkpoint write, broken
     cache entries and stale temporary files: each run in a subprocess."""
     import signal as signals
@@ -681,14 +683,9 @@ def fault_cases(work: Path) -> list[dict]:
     cache = work / "fault-cache"
     config = work / "fault.toml"
     config.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "400"))
-    rows = []
-
-    def add(case: str, outcome: str, detail: str, begun: float):
-        rows.append(_row("faults", case, outcome, detail, begun))
-
     begun = time.perf_counter()
     warm = _helmetopt(["drop", "--speed", "5", "--stroke", "0.04"], work, cache)  # fills the cache
-    add("a drop with an empty cache", *_fault_outcome(*warm, 0), begun)
+    yield _row("faults", "a drop with an empty cache", *_fault_outcome(*warm, 0), begun)
     for delay in (0.3, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0, 13.0, 20.0, "adam iter"):
         begun = time.perf_counter()
         out = work / f"sigint-{delay}"
@@ -702,7 +699,13 @@ def fault_cases(work: Path) -> list[dict]:
                 outcome, detail = "silently wrong answer", f"run.json says {record.get('status')!r}"
             elif any(out.glob(".*.tmp*")):
                 outcome, detail = "data lost", f"temporary files left: {[p.name for p in out.glob('.*.tmp*')]}"
-        add(f"optimize, SIGINT at {delay if isinstance(delay, str) else f'{delay:g} s'}", outcome, detail, begun)
+        yield _row(
+            "faults",
+            f"optimize, SIGINT at {delay if isinstance(delay, str) else f'{delay:g} s'}",
+            outcome,
+            detail,
+            begun,
+        )
     # The run interrupted in its iterations resumes from its checkpoint (with fewer iterations: it stops at once).
     begun = time.perf_counter()
     out = work / "sigint-adam iter"
@@ -712,7 +715,7 @@ def fault_cases(work: Path) -> list[dict]:
     outcome, detail = _fault_outcome(code, err, 0)
     if outcome == "ok" and "resumed from" not in err:
         outcome, detail = "data lost", "the re-run did not resume from the checkpoint"
-    add("optimize, resumed after SIGINT", outcome, detail, begun)
+    yield _row("faults", "optimize, resumed after SIGINT", outcome, detail, begun)
     # SIGKILL during the iterations (no handler runs), with the temporary file of a checkpoint write planted.
     begun = time.perf_counter()
     out = work / "sigkill"
@@ -724,7 +727,7 @@ def fault_cases(work: Path) -> list[dict]:
     outcome, detail = _fault_outcome(code, err, 0, extra_lines=2)  # "taking over", "removed 1 temporary file"
     if outcome == "ok" and (any(out.glob(".*.tmp*")) or "resumed from" not in err):
         outcome, detail = "data lost", f"left {[p.name for p in out.glob('.*.tmp*')]}; resumed: {'resumed' in err}"
-    add("optimize after SIGKILL, a checkpoint temporary left", outcome, detail, begun)
+    yield _row("faults", "optimize after SIGKILL, a checkpoint temporary left", outcome, detail, begun)
     # Broken cache entries: zero bytes (a full disk), random bytes, a truncated program, a stale program temporary.
     begun = time.perf_counter()
     entries = sorted(cache.glob("*-cache"))
@@ -740,17 +743,18 @@ def fault_cases(work: Path) -> list[dict]:
     outcome, detail = _fault_outcome(code, err, 0, extra_lines=1)
     if outcome == "ok" and stale.exists():
         outcome, detail = "data lost", "the program store's stale temporary file is still there"
-    add(f"drop with {len(entries)} broken cache entries and a truncated program", outcome, detail, begun)
+    yield _row(
+        "faults", f"drop with {len(entries)} broken cache entries and a truncated program", outcome, detail, begun
+    )
     begun = time.perf_counter()
     code, err = _helmetopt(["drop", "--speed", "5", "--stroke", "0.04"], work, cache)
     outcome, detail = _fault_outcome(code, err, 0)
     if outcome == "ok" and "helmetopt: " in err:
         outcome, detail = "messy refusal", f"the repaired cache still costs a line: {err.strip()[-200:]}"
-    add("drop again: the cache was repaired", outcome, detail, begun)
-    return rows
+    yield _row("faults", "drop again: the cache was repaired", outcome, detail, begun)
 
 
-def mixed_output_cases(work: Path) -> list[dict]:
+def mixed_output_cases(work: Path) -> Iterator[dict]:
     """A feasible run, then an infeasible re-run (exit 4) into the same folder: nothing of
     the first may sit beside the second's files unmarked, and a reader of the folder's
     designs is told (issue 28: the old design.json stayed beside design_infeasible.json)."""
@@ -760,14 +764,9 @@ def mixed_output_cases(work: Path) -> list[dict]:
     feasible.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "2"))
     # 1 kN on the head cannot stop 4.54 kg at 5.5 m/s within 40 mm (it needs 1.7 kN).
     infeasible.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "2") + "[constraints]\npeak_force_max_N = 1000.0\n")
-    rows = []
-
-    def add(case: str, outcome: str, detail: str, begun: float):
-        rows.append(_row("mixed outputs", case, outcome, detail, begun))
-
     begun = time.perf_counter()
     code, err = _helmetopt(["optimize", "--config", str(feasible), "--out", str(out)], work, cache)
-    add("a feasible run", *_fault_outcome(code, err, 0), begun)
+    yield _row("mixed outputs", "a feasible run", *_fault_outcome(code, err, 0), begun)
     begun = time.perf_counter()
     code, err = _helmetopt(["optimize", "--config", str(infeasible), "--out", str(out), "--no-resume"], work, cache)
     outcome, detail = _fault_outcome(code, err, 4)
@@ -777,7 +776,7 @@ def mixed_output_cases(work: Path) -> list[dict]:
         outcome, detail = "silently wrong answer", f"beside the infeasible run's files: {left}; run.json: {record}"
     if outcome == "ok" and not (out / "previous" / "design.json").exists():
         outcome, detail = "data lost", "the feasible run's design.json is gone, not in previous/"
-    add("an infeasible re-run into the same folder", outcome, detail, begun)
+    yield _row("mixed outputs", "an infeasible re-run into the same folder", outcome, detail, begun)
     for name, expected, lines in (
         ("design_infeasible.json", 0, 1),  # this run's, from a run that did not succeed: one warning
         ("previous/design.json", 0, 0),  # the feasible run's, its record beside it
@@ -788,14 +787,20 @@ def mixed_output_cases(work: Path) -> list[dict]:
         outcome, detail = _fault_outcome(code, err, expected, extra_lines=lines)
         if outcome == "ok" and ("warning" in err) != bool(lines):
             outcome, detail = "silently wrong answer", f"warning expected: {bool(lines)}; stderr: {err.strip()[-200:]}"
-        add(f"export-lsdyna {name}", outcome, detail, begun)
+        yield _row("mixed outputs", f"export-lsdyna {name}", outcome, detail, begun)
     begun = time.perf_counter()
+    if not (out / "previous" / "design.json").exists():
+        return
     (out / "design.json").write_bytes((out / "previous" / "design.json").read_bytes())  # copied back by hand
     code, err = _helmetopt(
         ["export-lsdyna", str(out / "design.json"), "-o", str(work / "mixed.k"), "--force"], work, cache
     )
-    add("export-lsdyna of a design the folder's last run did not write", *_fault_outcome(code, err, 2), begun)
-    return rows
+    yield _row(
+        "mixed outputs",
+        "export-lsdyna of a design the folder's last run did not write",
+        *_fault_outcome(code, err, 2),
+        begun,
+    )
 
 
 def run() -> dict:
@@ -831,7 +836,7 @@ def run() -> dict:
                     if outcome != "ok":
                         print(f"{outcome:>22} | {group} | {name} | {detail.replace(folder, '<tmp>')[:160]}", flush=True)
             if os.environ.get("FUZZ_FAULTS", "1") != "0":  # subprocess runs: minutes (FUZZ_FAULTS=0 skips them)
-                for row in [*fault_cases(work), *mixed_output_cases(work)]:
+                for row in itertools.chain(fault_cases(work), mixed_output_cases(work)):
                     row["detail"] = row["detail"].replace(folder, "<tmp>")
                     row["seconds"] = round(row["seconds"], 2)
                     results.append(row)

@@ -156,10 +156,16 @@ def test_an_infeasible_rerun_moves_the_feasible_result_aside_and_says_which_run_
         check_design_file(out / "design.json")
 
 
-def test_a_run_refused_in_a_folder_of_its_own_leaves_no_folder(tmp_path):
+def test_a_run_refused_for_its_input_leaves_the_folder_as_it_was(tmp_path):
     out = tmp_path / "new"
     assert _run(out, {}, 2) == 2
-    assert not out.exists()
+    assert not out.exists()  # a folder of its own goes
+    assert _run(out, {"design.json": "first", "checkpoint.npz": "state"}) == 0
+    assert _run(out, {"design.json": "second"}) == 0
+    before = {path.relative_to(out): path.read_text() for path in out.rglob("*") if path.is_file()}
+    assert before[Path(PREVIOUS_FOLDER) / "design.json"] == "first"
+    assert _run(out, {}, 2) == 2  # e.g. its checkpoint belongs to another configuration
+    assert {path.relative_to(out): path.read_text() for path in out.rglob("*") if path.is_file()} == before
 
 
 def test_stale_temporary_files_of_a_killed_run_are_removed_by_the_next_run(tmp_path, capsys):

@@ -1,12 +1,14 @@
 """One run per output folder, recorded: ``DIR/run.json``.
 
-A command that writes result files into a folder (``optimize``, ``pareto``, ``sweep``,
-``fit-pad``) first moves the previous run's result files into ``DIR/previous/`` (with
-that run's ``run.json``; an older ``previous/`` is removed), so no file of an older run
-sits beside this run's. It writes ``run.json`` with ``"status": "running"`` at the
-start and, however it ends, its status (``succeeded``, ``infeasible``, ``failed``,
-``interrupted``), exit code, end time and the files it wrote. Files that are not results
-stay: the checkpoint a later run resumes from, the folder's lock.
+A command that writes result files into a folder (``optimize``, ``pareto``, ``sweep``)
+first moves the previous run's result files into ``DIR/previous/`` (with that run's
+``run.json``; an older ``previous/`` is removed once this run has done something), so no
+file of an older run sits beside this run's. It writes ``run.json`` with ``"status":
+"running"`` at the start and, however it ends, its status (``succeeded``,
+``infeasible``, ``failed``, ``interrupted``), exit code, end time and the files it
+wrote. A run refused for its input (exit 2) before it wrote a result puts everything
+back, as if it had not run. Files that are not results stay: the checkpoint a later run
+resumes from, the folder's lock.
 
 A reader of a folder's design (``evaluate --design``, ``export-lsdyna``, ...) calls
 :func:`check_design_file`: a file the folder's last run did not write is refused (exit
@@ -51,38 +53,60 @@ class RunRecord:
         aside and write ``run.json`` as running."""
         if stale := remove_stale_temporaries(self.folder):
             sys.stderr.write(f"helmetopt: removed {len(stale)} temporary files a killed run left in {self.folder}\n")
+        for left in self.folder.glob(f".{PREVIOUS_FOLDER}.*.old"):  # a killed run's set-aside previous/
+            shutil.rmtree(left, ignore_errors=True)
         old = _read_record(self.folder / RUN_FILE)
         names = set(self.outputs) | set(old.get("files", []) if isinstance(old.get("files"), list) else [])
-        stale = [
-            self.folder / name
+        self.moved = [
+            name
             for name in sorted(names - set(self.kept))
             if isinstance(name, str) and "/" not in name and (self.folder / name).is_file()
         ]
-        if stale or (self.folder / RUN_FILE).exists():
+        if (self.folder / RUN_FILE).exists():
+            self.moved.append(RUN_FILE)
+        self.older = None
+        if self.moved:
             previous = self.folder / PREVIOUS_FOLDER
-            shutil.rmtree(previous, ignore_errors=True)
-            previous.mkdir(exist_ok=True)
-            for path in [*stale, self.folder / RUN_FILE]:
-                if path.exists():
-                    os.replace(path, previous / path.name)
+            if previous.exists():  # kept until this run is known to have done something
+                self.older = self.folder / f".{PREVIOUS_FOLDER}.{os.getpid()}.old"
+                os.replace(previous, self.older)
+            previous.mkdir()
+            for name in self.moved:
+                os.replace(self.folder / name, previous / name)
         self._write()
 
     def finish(self, code: int) -> None:
-        """Record how the run ended (exit ``code``) and the result files it left."""
-        self.record.update(
-            status=STATUS_BY_EXIT.get(code, "failed"),
-            exit_code=code,
-            ended=_now(),
-            files=[name for name in self.outputs if (self.folder / name).is_file()],
-        )
+        """Record how the run ended (exit ``code``) and the result files it left. A run
+        refused for its input (exit 2) that wrote no result puts the previous run's files
+        and record back: a refused command leaves the folder as it was."""
+        files = [name for name in self.outputs if (self.folder / name).is_file()]
+        if code == 2 and not set(files) - set(self.kept):
+            self._undo()
+            return
+        if self.older is not None:
+            shutil.rmtree(self.older, ignore_errors=True)
+        self.record.update(status=STATUS_BY_EXIT.get(code, "failed"), exit_code=code, ended=_now(), files=files)
         if self.created and not any(p.name not in (RUN_FILE, LOCK_NAME) for p in self.folder.iterdir()):
-            # Refused before it wrote anything, in a folder of its own: the folder goes (the lock's rule).
+            # Stopped before it wrote anything, in a folder of its own: the folder goes (the lock's rule).
             (self.folder / RUN_FILE).unlink(missing_ok=True)
             return
         try:
             self._write()
         except OSError as error:  # a full disk must not hide the run's own exit code
             sys.stderr.write(f"helmetopt: cannot write {self.folder / RUN_FILE}: {error.strerror or error}\n")
+
+    def _undo(self) -> None:
+        previous = self.folder / PREVIOUS_FOLDER
+        try:
+            (self.folder / RUN_FILE).unlink(missing_ok=True)
+            for name in self.moved:
+                os.replace(previous / name, self.folder / name)
+            if self.moved:
+                previous.rmdir()
+            if self.older is not None:
+                os.replace(self.older, previous)
+        except OSError as error:
+            sys.stderr.write(f"helmetopt: cannot put the previous run's files back from {previous}: {error}\n")
 
     def _write(self) -> None:
         write_text_atomic(self.folder / RUN_FILE, json.dumps(self.record, indent=2) + "\n")
@@ -111,7 +135,7 @@ def check_design_file(path) -> None:
     without ``run.json`` (a file copied elsewhere, an older helmetopt) is not checked."""
     path = Path(path)
     record = _read_record(path.parent / RUN_FILE)
-    if not record or path.resolve() in _warned:
+    if not record or not path.is_file() or path.resolve() in _warned:
         return
     who = f"{record.get('command', 'helmetopt')!r}, started {record.get('started')}"
     files = record.get("files")
