@@ -30,6 +30,9 @@ EXIT_BROKEN_PIPE = 141
 """128 + SIGPIPE, as a shell reports a command whose reader went away (``| head``)."""
 
 _HELD: list[contextlib.ExitStack] = []
+COMMAND_LINE: list[str] = []
+"""The arguments of the running ``helmetopt`` (set by :func:`helmetopt.cli.main.main`;
+``sys.argv`` would be the test runner's for a call in process), for ``run.json``."""
 _leave_at_once = False
 
 
@@ -146,7 +149,7 @@ def hold_out(folder, outputs=(), flag: str = "--out", kept=()):
         raise RuntimeError("hold_out works inside run_command")
     created = not Path(folder).exists()
     held = _HELD[-1].enter_context(hold_output_folder(folder, outputs, flag))
-    record = RunRecord(held, outputs, kept, created)
+    record = RunRecord(held, outputs, kept, created, COMMAND_LINE)
     record.start()
     _RUNS.append(record)
     return held

@@ -18,6 +18,7 @@ A reader of a folder's design (``evaluate --design``, ``export-lsdyna``, ...) ca
 import datetime
 import json
 import os
+import shlex
 import shutil
 import sys
 from pathlib import Path
@@ -36,17 +37,15 @@ def _now() -> str:
     return datetime.datetime.now().astimezone().isoformat(timespec="seconds")
 
 
-def _command() -> str:
-    return " ".join(["helmetopt", *sys.argv[1:]]) if sys.argv else "helmetopt"
-
-
 class RunRecord:
     """The ``run.json`` of one command's run in ``folder``, whose result files are
-    ``outputs`` (names in it; ``kept`` of them are not moved aside, e.g. a checkpoint)."""
+    ``outputs`` (names in it; ``kept`` of them are not moved aside, e.g. a checkpoint);
+    ``arguments``: the command line's, after ``helmetopt``."""
 
-    def __init__(self, folder: Path, outputs, kept=(), created: bool = False):
+    def __init__(self, folder: Path, outputs, kept=(), created: bool = False, arguments=()):
         self.folder, self.outputs, self.kept, self.created = folder, tuple(outputs), tuple(kept), created
-        self.record = {"command": _command(), "status": "running", "started": _now(), "pid": os.getpid()}
+        command = shlex.join(["helmetopt", *arguments])
+        self.record = {"command": command, "status": "running", "started": _now(), "pid": os.getpid()}
 
     def start(self) -> None:
         """Remove the temporary files a killed run left, move the previous run's results

@@ -9,7 +9,7 @@ import importlib
 import sys
 
 from .. import _interrupt
-from . import _cache, _progress
+from . import _cache, _common, _progress
 from ._common import EXIT_INTERRUPTED, fail, run_command
 
 COMMANDS = (
@@ -92,6 +92,7 @@ def build_parser(command: str | None = None, everything: bool = False) -> argpar
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    _common.COMMAND_LINE[:] = argv
     _interrupt.clear()
     previous = _interrupt.install()
     try:
