@@ -762,8 +762,9 @@ def mixed_output_cases(work: Path) -> Iterator[dict]:
     out = work / "mixed"
     feasible, infeasible = work / "feasible.toml", work / "infeasible.toml"
     feasible.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "2"))
-    # 1 kN on the head cannot stop 4.54 kg at 5.5 m/s within 40 mm (it needs 1.7 kN).
-    infeasible.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "2") + "[constraints]\npeak_force_max_N = 1000.0\n")
+    # 1 % above the least any damper needs (m v^2 / (2 D) = 4908 N, the THIM A-P head at 9.3 m/s
+    # on 40 mm): accepted, and out of reach in 2 iterations (tests/test_constraints.py's ceiling).
+    infeasible.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "2") + "[constraints]\npeak_force_max_N = 4960.0\n")
     begun = time.perf_counter()
     code, err = _helmetopt(["optimize", "--config", str(feasible), "--out", str(out)], work, cache)
     yield _row("mixed outputs", "a feasible run", *_fault_outcome(code, err, 0), begun)
