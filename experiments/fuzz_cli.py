@@ -623,8 +623,8 @@ ignored, and a ``preexec_fn`` would fork a process that has JAX's threads."""
 
 def _helmetopt(argv, work: Path, cache: Path, timeout_s: float = 600, signal_at=None):
     """``helmetopt argv`` in a subprocess (its own process: a signal reaches it as from a
-    terminal), with the campaign's compilation cache. ``signal_at``: (seconds or a word
-    stderr must show first, signal) to send. Returns (exit code, stderr)."""
+    terminal), with the campaign's compilation cache. ``signal_at``: (seconds, a word
+    stderr must show first, or a file that must exist first; the signal) to send. Returns (exit code, stderr)."""
     import subprocess
     import sys
 
@@ -643,6 +643,9 @@ def _helmetopt(argv, work: Path, cache: Path, timeout_s: float = 600, signal_at=
         if isinstance(when, str):
             while when not in err and process.poll() is None:
                 err += process.stderr.readline()
+        elif isinstance(when, Path):
+            while not when.exists() and process.poll() is None:
+                time.sleep(0.05)
         else:
             time.sleep(when)
         process.send_signal(sig)
@@ -716,18 +719,7 @@ def fault_cases(work: Path) -> Iterator[dict]:
     if outcome == "ok" and "resumed from" not in err:
         outcome, detail = "data lost", "the re-run did not resume from the checkpoint"
     yield _row("faults", "optimize, resumed after SIGINT", outcome, detail, begun)
-    # SIGKILL during the iterations (no handler runs), with the temporary file of a checkpoint write planted.
-    begun = time.perf_counter()
-    out = work / "sigkill"
-    _helmetopt(
-        ["optimize", "--config", str(config), "--out", str(out)], work, cache, signal_at=("adam iter", signals.SIGKILL)
-    )
-    (out / ".checkpoint.0123abcd.tmp.npz").write_bytes(b"half a checkpoint")
-    code, err = _helmetopt(["optimize", "--config", str(config), "--out", str(out), "--iterations", "3"], work, cache)
-    outcome, detail = _fault_outcome(code, err, 0, extra_lines=2)  # "taking over", "removed 1 temporary file"
-    if outcome == "ok" and (any(out.glob(".*.tmp*")) or "resumed from" not in err):
-        outcome, detail = "data lost", f"left {[p.name for p in out.glob('.*.tmp*')]}; resumed: {'resumed' in err}"
-    yield _row("faults", "optimize after SIGKILL, a checkpoint temporary left", outcome, detail, begun)
+    yield from kill_cases(work, cache, config)
     # Broken cache entries: zero bytes (a full disk), random bytes, a truncated program, a stale program temporary.
     begun = time.perf_counter()
     entries = sorted(cache.glob("*-cache"))
@@ -752,6 +744,29 @@ def fault_cases(work: Path) -> Iterator[dict]:
     if outcome == "ok" and "helmetopt: " in err:
         outcome, detail = "messy refusal", f"the repaired cache still costs a line: {err.strip()[-200:]}"
     yield _row("faults", "drop again: the cache was repaired", outcome, detail, begun)
+
+
+def kill_cases(work: Path, cache: Path, config: Path) -> Iterator[dict]:
+    """SIGKILL once a checkpoint is on disk (no handler runs), then the temporary file of
+    a checkpoint write planted: the next run removes it and resumes."""
+    import signal as signals
+
+    # SIGKILL during the iterations (no handler runs), with the temporary file of a checkpoint write planted.
+    begun = time.perf_counter()
+    out = work / "sigkill"
+    _helmetopt(
+        ["optimize", "--config", str(config), "--out", str(out)],
+        work,
+        cache,
+        signal_at=(out / "checkpoint.npz", signals.SIGKILL),
+    )
+    (out / ".checkpoint.0123abcd.tmp.npz").write_bytes(b"half a checkpoint")
+    # 20: past where the killed run's checkpoint is (a few iterations), so the re-run resumes it.
+    code, err = _helmetopt(["optimize", "--config", str(config), "--out", str(out), "--iterations", "20"], work, cache)
+    outcome, detail = _fault_outcome(code, err, 0, extra_lines=2)  # "taking over", "removed 1 temporary file"
+    if outcome == "ok" and (any(out.glob(".*.tmp*")) or "resumed from" not in err):
+        outcome, detail = "data lost", f"left {[p.name for p in out.glob('.*.tmp*')]}; resumed: {'resumed' in err}"
+    yield _row("faults", "optimize after SIGKILL, a checkpoint temporary left", outcome, detail, begun)
 
 
 def mixed_output_cases(work: Path) -> Iterator[dict]:
