@@ -151,8 +151,8 @@ def _protocols(problem, result, config, matrix_file) -> dict:
     from ..scenarios.certification import DropCertification
     from ..scenarios.matrix import load_test_matrix
 
-    certification = problem.constraints.certification
-    source = "the run's constraint ([constraints] certification_*)"
+    certification = config.certification()
+    source = "the run's constraint ([constraints] certification_* or a drop_certification scenario's limits)"
     if certification is None:
         certification, source = DropCertification.standard(), f"{_report.STANDARD_PROTOCOL}, not a constraint here"
     names = problem.batch.location_names
@@ -173,7 +173,7 @@ def _protocols(problem, result, config, matrix_file) -> dict:
 def _constraint_value(row: dict) -> str:
     if row["kind"] == "bounds":
         return str(row["value"])
-    where = f" (worst: {row['worst_drop']})" if "worst_drop" in row else ""
+    where = f" (worst: {row['worst_row']})" if "worst_row" in row else ""
     return f"{row['value']:.6g} {row['unit']}".strip() + where
 
 
@@ -225,7 +225,7 @@ def _render(p: dict) -> str:
             f"  objective  {p['objective_initial']:.6g} -> {p['objective_final']:.6g}  ({_change_text(p)}sum of the "
             "weighted terms, each scaled by its start value)",
             f"  objective terms: smooth surrogates (smooth peaks) over the {len(p['tests']['speed_m_s'])} "
-            f"training impacts, by the training solver ({_solver_words(p['objective_solver'])}):",
+            f"training impacts{_named_terms_text(p)}, by the training solver ({_solver_words(p['objective_solver'])}):",
             *(
                 f"    {label:32s} {a:.6g} -> {b:.6g}"
                 for label, a, b in zip(
@@ -240,6 +240,12 @@ def _render(p: dict) -> str:
             f"  design     {p['design_file']}",
         ]
     )
+
+
+def _named_terms_text(p: dict) -> str:
+    """Where the objective has terms on named scenarios, that they average their own rows."""
+    named = sorted({name.partition(".")[0] for name in p.get("objective_terms", []) if "." in name})
+    return f" (those of {', '.join(named)}: over its own rows)" if named else ""
 
 
 def _change_text(p: dict) -> str:
