@@ -306,7 +306,7 @@ def test_optimize_refuses_to_report_a_design_whose_metrics_are_not_finite(unchec
         speed_m_s=np.array([5.0, 7.0]),
         impact_energy_J=lambda: 0.5 * 4.54 * np.array([5.0, 7.0]) ** 2,
     )
-    problem = SimpleNamespace(batch=batch, design=design, closed_form=design)
+    problem = SimpleNamespace(batch=batch, design=design, closed_form=design, scenarios=SimpleNamespace(scenarios={}))
     sound = {"stroke_used_m": np.array([0.03, 0.039]), "peak_force_N": np.array([1.0e3, 2.8e3])}
     reported = {"initial": sound, "final": sound | {"peak_force_N": np.array([1.0e3, np.nan])}, "closed_form": sound}
     with pytest.raises(SolverFailure, match="the optimised design gives no valid result: drop @ 7 m/s: peak_force_N"):

@@ -208,6 +208,9 @@ class ScenarioBatch(AbstractImpactBatch):
     def for_reporting(self):
         return ScenarioBatch(self.main.for_reporting(), self.others.for_reporting())
 
+    def impact_energy_J(self):
+        return self.main.impact_energy_J()
+
 
 def scenario_metric_names(batch: AbstractImpactBatch, scenario: str | None) -> tuple[str, ...]:
     """The metric names of ``scenario`` (None: the main one) in ``batch``, unprefixed."""

@@ -204,7 +204,17 @@ def _check_results(problem: DesignProblem, result: OptimizationResult, reported:
     names = {"final": "the optimised design", "initial": "the starting design", "closed_form": "the closed-form design"}
     for label, metrics in reported.items():
         strokes = np.asarray(designs[label].max_stroke_m())[index]
-        problems = result_problems(metrics, labels, strokes, batch.impact_energy_J())
+        main = {name: value for name, value in metrics.items() if split_name(name)[0] is None}
+        problems = result_problems(main, labels, strokes, batch.impact_energy_J())
+        for scenario_name, scenario in problem.scenarios.scenarios.items():  # the named ones: their rows
+            rows = {
+                metric: value
+                for name, value in metrics.items()
+                for prefix, metric in [split_name(name)]
+                if prefix == scenario_name
+            }
+            if rows:
+                problems += result_problems(rows, scenario.labels(batch.location_names))
         if problems:
             raise SolverFailure(problems_text(problems, names[label]))
 
