@@ -608,7 +608,7 @@ def result_cases(work: Path):
         path.write_text(
             SMALL_DROP_CONFIG.replace("ITERATIONS", "1").replace("num_samples", f"{key} = {value}\nnum_samples")
         )
-        argv = ["optimize", "--config", str(path), "--out", str(work / "tol"), "--json"]
+        argv = ["optimize", "--config", str(path), "--out", str(work / f"tol-{key}-{value}"), "--json"]
         yield "absurd results", f"[scenario] {key} = {value}", "cli", argv, True, (path,)
 
 
