@@ -16,11 +16,11 @@ the plain one (:func:`_scenario_prefixed`).
 
 import dataclasses
 import math
-import tomllib
 import typing
 from pathlib import Path
 
 from .._plausibility import implausible_config
+from .._schema import load_toml
 from .._validate import InputError
 from ..metrics.risk import RISK_FUNCTIONS
 from ..models.head import HEADS
@@ -37,6 +37,7 @@ from ..optimize.settings import (
     StudySettings,
 )
 from ..scenarios.settings import ScenarioSettings
+from .config_schema import check_config_table, refuse_no_op
 
 SCENARIOS = ("drop", "matrix")
 SCENARIO_KEYS = {
@@ -345,7 +346,9 @@ def _scenario_prefixed(table: dict) -> dict:
     constraints = table.get("constraints")
     if isinstance(constraints, dict):
         constraints = _main_prefixed("[constraints]", constraints, main)
-        limits = dict(constraints.get("scenario_limits") or {})
+        limits = constraints.get("scenario_limits") or {}
+        _require(isinstance(limits, dict), "[constraints] scenario_limits", f"must be a table, got {limits!r}")
+        limits = dict(limits)
         for key in [k for k in constraints if "." in k]:
             name, plain = split_name(key)
             legacy = f"certification_{plain}"
@@ -440,6 +443,7 @@ def config_from_dict(table: dict, folder: Path | None = None) -> StudySettings:
             raise InputError(f"unknown config section [{name}]; allowed: {', '.join(SECTIONS)}")
     defaults = StudySettings()
     table = _scenario_prefixed(table)
+    check_config_table(table)  # scenario-prefixed keys sorted out first
     sections = {
         name: dataclasses.replace(getattr(defaults, name), **_section_values(cls, name, table.get(name, {})))
         for name, cls in SECTIONS.items()
@@ -451,6 +455,7 @@ def config_from_dict(table: dict, folder: Path | None = None) -> StudySettings:
         sections["scenario"] = dataclasses.replace(sections["scenario"], matrix=str(folder / matrix))
     config = validate(StudySettings(**sections))
     refuse_inapplicable(table, config)
+    refuse_no_op(config)
     return config
 
 
@@ -458,13 +463,5 @@ def load_config(path: Path | None) -> StudySettings:
     """The settings in the TOML file at ``path``, or the built-in default."""
     if path is None:
         return validate(StudySettings())
-    try:
-        table = tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"config file {path} not found") from None
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(f"config file {path} is not valid TOML: {error}") from None
-    except (OSError, UnicodeDecodeError) as error:
-        reason = "not UTF-8 text" if isinstance(error, UnicodeDecodeError) else error.strerror
-        raise InputError(f"cannot read config file {path}: {reason}") from None
+    table = load_toml(path, "config file")
     return config_from_dict(table, Path(path).parent)
