@@ -24,12 +24,14 @@ answer.
 import contextlib
 import hashlib
 import io
+import itertools
 import json
 import math
 import os
 import signal
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -458,6 +460,7 @@ def cases(work: Path, rng):
     for path, what in ((work / "nothing.toml", "missing"), (work, "a directory")):
         yield "TOML config", what, "cli", ["optimize", "--config", str(path), "--out", str(work / "opt")], True, ()
     yield from output_cases(work)
+    yield from result_cases(work)
     yield from schema_cases(work)
     for name, call in api_cases().items():
         # NaN in, NaN out is HIC's contract (a failed simulation gives a NaN, never a 0).
@@ -578,6 +581,242 @@ def output_cases(work: Path):
         ["metrics", "--csv", str(work / "record.csv"), "--json"],
         False,
         (work / "record.csv",),
+    )
+
+
+# --- results, mixed outputs and faults (issue 28 items 2, 5, 6) ---------------------------
+
+SMALL_DROP_CONFIG = """[scenario]
+kind = "drop"
+num_samples = 256
+[objective]
+terms = {peak_force = 1.0, stroke = 0.1}
+[optimizer]
+adam_iterations = ITERATIONS
+log_every = 1
+checkpoint_every = 1
+[output]
+plots = false
+"""
+"""A small drop problem (256 samples, the default damper); ITERATIONS is set per case."""
+
+
+def result_cases(work: Path):
+    """Tolerances no solver resolves an impact with: refused before anything is simulated
+    (issue 28: ``atol = 1e10`` reported HIC15 3.9e23 and a 0.198 m stroke on a 0.04 m damper)."""
+    for key, value in (("atol", "1e10"), ("atol", "1e-3"), ("rtol", "1e300"), ("rtol", "1e-16"), ("rtol", "0.5")):
+        path = work / f"tolerance_{key}_{value}.toml"
+        path.write_text(
+            SMALL_DROP_CONFIG.replace("ITERATIONS", "1").replace("num_samples", f"{key} = {value}\nnum_samples")
+        )
+        argv = ["optimize", "--config", str(path), "--out", str(work / f"tol-{key}-{value}"), "--json"]
+        yield "absurd results", f"[scenario] {key} = {value}", "cli", argv, True, (path,)
+
+
+AS_FROM_A_TERMINAL = (
+    "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "sys.argv[0] = 'helmetopt'; runpy.run_module('helmetopt', run_name='__main__')"
+)
+"""``python -m helmetopt`` with SIGINT handled as Python does when started from a terminal:
+a campaign started in the background (``&`` in a script) hands its children SIGINT
+ignored, and a ``preexec_fn`` would fork a process that has JAX's threads."""
+
+
+def _helmetopt(argv, work: Path, cache: Path, timeout_s: float = 600, signal_at=None):
+    """``helmetopt argv`` in a subprocess (its own process: a signal reaches it as from a
+    terminal), with the campaign's compilation cache. ``signal_at``: (seconds, a word
+    stderr must show first, or a file that must exist first; the signal) to send. Returns (exit code, stderr)."""
+    import subprocess
+    import sys
+
+    env = {**os.environ, "HELMETOPT_CACHE_DIR": str(cache), "HELMETOPT_NO_CACHE": "0", "JAX_PLATFORMS": "cpu"}
+    process = subprocess.Popen(
+        [sys.executable, "-c", AS_FROM_A_TERMINAL, *argv],
+        cwd=work,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    err = ""
+    if signal_at is not None:
+        when, sig = signal_at
+        if isinstance(when, str):
+            while when not in err and process.poll() is None:
+                err += process.stderr.readline()
+        elif isinstance(when, Path):
+            while not when.exists() and process.poll() is None:
+                time.sleep(0.05)
+        else:
+            time.sleep(when)
+        process.send_signal(sig)
+    try:
+        rest = process.communicate(timeout=timeout_s)[1]
+    except Exception:  # noqa: BLE001  (a run that does not end is what is looked for)
+        process.kill()
+        rest = process.communicate()[1]
+        return "over budget", err + rest
+    return process.returncode, err + rest
+
+
+def _fault_outcome(code, err: str, expected: int, extra_lines: int = 0) -> tuple[str, str]:
+    """The outcome of a run that must end with exit ``expected``, one error line (at most
+    ``extra_lines`` other lines of notice besides the progress), no traceback."""
+    lines = [line for line in err.strip().splitlines() if line.strip()]
+    last = lines[-1] if lines else ""
+    if "Traceback (most recent call last)" in err:
+        return "traceback", last[:300]
+    if code == 0 and expected != 0:
+        return "silently wrong answer", f"exit 0; {last[:200]}"
+    if code != expected:
+        return "messy refusal", f"exit {code}, expected {expected}: {last[:250]}"
+    if "UserWarning" in err or sum(line.startswith("helmetopt: ") for line in lines) > 1 + extra_lines:
+        return "messy refusal", f"exit {code}: more than one line: {err.strip()[-300:]}"
+    return "ok", f"exit {code}: {last[:200]}"
+
+
+def _row(group: str, case: str, outcome: str, detail: str, begun: float) -> dict:
+    return {"group": group, "case": case, "outcome": outcome, "detail": detail, "seconds": time.perf_counter() - begun}
+
+
+def fault_cases(work: Path) -> Iterator[dict]:
+    """Ctrl-C at every moment of ``optimize``, SIGKILL during a checkpoint write, broken
+    cache entries and stale temporary files: each run in a subprocess."""
+    import signal as signals
+
+    cache = work / "fault-cache"
+    config = work / "fault.toml"
+    config.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "400"))
+    begun = time.perf_counter()
+    warm = _helmetopt(["drop", "--speed", "5", "--stroke", "0.04"], work, cache)  # fills the cache
+    yield _row("faults", "a drop with an empty cache", *_fault_outcome(*warm, 0), begun)
+    for delay in (0.3, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0, 13.0, 20.0, "adam iter"):
+        begun = time.perf_counter()
+        out = work / f"sigint-{delay}"
+        code, err = _helmetopt(
+            ["optimize", "--config", str(config), "--out", str(out)], work, cache, signal_at=(delay, signals.SIGINT)
+        )
+        outcome, detail = _fault_outcome(code, err, 130)
+        if outcome == "ok" and out.exists():
+            record = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
+            if record.get("status") != "interrupted":
+                outcome, detail = "silently wrong answer", f"run.json says {record.get('status')!r}"
+            elif any(out.glob(".*.tmp*")):
+                outcome, detail = "data lost", f"temporary files left: {[p.name for p in out.glob('.*.tmp*')]}"
+        yield _row(
+            "faults",
+            f"optimize, SIGINT at {delay if isinstance(delay, str) else f'{delay:g} s'}",
+            outcome,
+            detail,
+            begun,
+        )
+    # The run interrupted in its iterations resumes from its checkpoint (with fewer iterations: it stops at once).
+    begun = time.perf_counter()
+    out = work / "sigint-adam iter"
+    short = work / "fault_short.toml"
+    short.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "400"))
+    code, err = _helmetopt(["optimize", "--config", str(short), "--out", str(out), "--iterations", "3"], work, cache)
+    outcome, detail = _fault_outcome(code, err, 0)
+    if outcome == "ok" and "resumed from" not in err:
+        outcome, detail = "data lost", "the re-run did not resume from the checkpoint"
+    yield _row("faults", "optimize, resumed after SIGINT", outcome, detail, begun)
+    yield from kill_cases(work, cache, config)
+    # Broken cache entries: zero bytes (a full disk), random bytes, a truncated program, a stale program temporary.
+    begun = time.perf_counter()
+    entries = sorted(cache.glob("*-cache"))
+    for i, entry in enumerate(entries):
+        entry.write_bytes(b"" if i % 2 else os.urandom(64))
+        os.utime(entry, (1.0e9, 1.0e9))
+    for program in (cache / "helmetopt-programs").glob("*.jaxexport"):
+        program.write_bytes(program.read_bytes()[:100])
+    stale = cache / "helmetopt-programs" / ".drop-0.jaxexport.abcd1234.tmp"
+    stale.write_bytes(b"junk")
+    os.utime(stale, (1.0e9, 1.0e9))
+    code, err = _helmetopt(["drop", "--speed", "5", "--stroke", "0.04"], work, cache)
+    outcome, detail = _fault_outcome(code, err, 0, extra_lines=1)
+    if outcome == "ok" and stale.exists():
+        outcome, detail = "data lost", "the program store's stale temporary file is still there"
+    yield _row(
+        "faults", f"drop with {len(entries)} broken cache entries and a truncated program", outcome, detail, begun
+    )
+    begun = time.perf_counter()
+    code, err = _helmetopt(["drop", "--speed", "5", "--stroke", "0.04"], work, cache)
+    outcome, detail = _fault_outcome(code, err, 0)
+    if outcome == "ok" and "helmetopt: " in err:
+        outcome, detail = "messy refusal", f"the repaired cache still costs a line: {err.strip()[-200:]}"
+    yield _row("faults", "drop again: the cache was repaired", outcome, detail, begun)
+
+
+def kill_cases(work: Path, cache: Path, config: Path) -> Iterator[dict]:
+    """SIGKILL once a checkpoint is on disk (no handler runs), then the temporary file of
+    a checkpoint write planted: the next run removes it and resumes."""
+    import signal as signals
+
+    # SIGKILL during the iterations (no handler runs), with the temporary file of a checkpoint write planted.
+    begun = time.perf_counter()
+    out = work / "sigkill"
+    _helmetopt(
+        ["optimize", "--config", str(config), "--out", str(out)],
+        work,
+        cache,
+        signal_at=(out / "checkpoint.npz", signals.SIGKILL),
+    )
+    (out / ".checkpoint.0123abcd.tmp.npz").write_bytes(b"half a checkpoint")
+    # 20: past where the killed run's checkpoint is (a few iterations), so the re-run resumes it.
+    code, err = _helmetopt(["optimize", "--config", str(config), "--out", str(out), "--iterations", "20"], work, cache)
+    outcome, detail = _fault_outcome(code, err, 0, extra_lines=2)  # "taking over", "removed 1 temporary file"
+    if outcome == "ok" and (any(out.glob(".*.tmp*")) or "resumed from" not in err):
+        outcome, detail = "data lost", f"left {[p.name for p in out.glob('.*.tmp*')]}; resumed: {'resumed' in err}"
+    yield _row("faults", "optimize after SIGKILL, a checkpoint temporary left", outcome, detail, begun)
+
+
+def mixed_output_cases(work: Path) -> Iterator[dict]:
+    """A feasible run, then an infeasible re-run (exit 4) into the same folder: nothing of
+    the first may sit beside the second's files unmarked, and a reader of the folder's
+    designs is told (issue 28: the old design.json stayed beside design_infeasible.json)."""
+    cache = work / "fault-cache"
+    out = work / "mixed"
+    feasible, infeasible = work / "feasible.toml", work / "infeasible.toml"
+    feasible.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "2"))
+    # 1 % above the least any damper needs (m v^2 / (2 D) = 4908 N, the THIM A-P head at 9.3 m/s
+    # on 40 mm): accepted, and out of reach in 2 iterations (tests/test_constraints.py's ceiling).
+    infeasible.write_text(SMALL_DROP_CONFIG.replace("ITERATIONS", "2") + "[constraints]\npeak_force_max_N = 4960.0\n")
+    begun = time.perf_counter()
+    code, err = _helmetopt(["optimize", "--config", str(feasible), "--out", str(out)], work, cache)
+    yield _row("mixed outputs", "a feasible run", *_fault_outcome(code, err, 0), begun)
+    begun = time.perf_counter()
+    code, err = _helmetopt(["optimize", "--config", str(infeasible), "--out", str(out), "--no-resume"], work, cache)
+    outcome, detail = _fault_outcome(code, err, 4)
+    record = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
+    left = [name for name in ("design.json", "orifice_schedule.csv") if (out / name).exists()]
+    if outcome == "ok" and (left or record.get("status") != "infeasible"):
+        outcome, detail = "silently wrong answer", f"beside the infeasible run's files: {left}; run.json: {record}"
+    if outcome == "ok" and not (out / "previous" / "design.json").exists():
+        outcome, detail = "data lost", "the feasible run's design.json is gone, not in previous/"
+    yield _row("mixed outputs", "an infeasible re-run into the same folder", outcome, detail, begun)
+    for name, expected, lines in (
+        ("design_infeasible.json", 0, 1),  # this run's, from a run that did not succeed: one warning
+        ("previous/design.json", 0, 0),  # the feasible run's, its record beside it
+    ):
+        begun = time.perf_counter()
+        deck = work / f"mixed-{name.replace('/', '-')}.k"
+        code, err = _helmetopt(["export-lsdyna", str(out / name), "-o", str(deck), "--force"], work, cache)
+        outcome, detail = _fault_outcome(code, err, expected, extra_lines=lines)
+        if outcome == "ok" and ("warning" in err) != bool(lines):
+            outcome, detail = "silently wrong answer", f"warning expected: {bool(lines)}; stderr: {err.strip()[-200:]}"
+        yield _row("mixed outputs", f"export-lsdyna {name}", outcome, detail, begun)
+    begun = time.perf_counter()
+    if not (out / "previous" / "design.json").exists():
+        return
+    (out / "design.json").write_bytes((out / "previous" / "design.json").read_bytes())  # copied back by hand
+    code, err = _helmetopt(
+        ["export-lsdyna", str(out / "design.json"), "-o", str(work / "mixed.k"), "--force"], work, cache
+    )
+    yield _row(
+        "mixed outputs",
+        "export-lsdyna of a design the folder's last run did not write",
+        *_fault_outcome(code, err, 2),
+        begun,
     )
 
 
@@ -922,6 +1161,16 @@ def run(groups: set[str] | None = None) -> dict:
                     )
                     if outcome != "ok":
                         print(f"{outcome:>22} | {group} | {name} | {detail.replace(folder, '<tmp>')[:160]}", flush=True)
+            # Subprocess runs, minutes (FUZZ_FAULTS=0 skips them).
+            if os.environ.get("FUZZ_FAULTS", "1") != "0" and (groups is None or groups & FAULT_GROUPS):
+                for row in itertools.chain(fault_cases(work), mixed_output_cases(work)):
+                    row["detail"] = row["detail"].replace(folder, "<tmp>")
+                    row["seconds"] = round(row["seconds"], 2)
+                    results.append(row)
+                    if row["outcome"] != "ok":
+                        print(
+                            f"{row['outcome']:>22} | {row['group']} | {row['case']} | {row['detail'][:160]}", flush=True
+                        )
         finally:
             os.chdir(old)
     categories = [
@@ -950,6 +1199,7 @@ def run(groups: set[str] | None = None) -> dict:
 
 
 SCHEMA_GROUPS = {"structure", "ranges", "contradictions", "no-op runs", "text injection"}
+FAULT_GROUPS = {"faults", "mixed outputs"}
 
 if __name__ == "__main__":
     import sys

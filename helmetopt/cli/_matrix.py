@@ -6,7 +6,7 @@ import sys
 
 from ..constants import HELMETS
 from . import _cache, _progress
-from ._common import EXIT_SOLVER_FAILURE, fail
+from ._common import fail, refuse_invalid
 
 LOCATION_METRICS = ("mps95", "damage", "peak_angular_accel_rad_s2", "hic15")
 """Metrics of the per-location bar plot (``evaluate --plot``, ``compare --plot``)."""
@@ -41,8 +41,8 @@ def models3d(helmet: str, design_file: str | None, matrix):
     """The matrix's tests as one batched 3-D model: ``helmet``'s liner, or a fluid-damper
     design's dampers on the liner elements of their regions (its per-location pads mapped
     by :func:`~helmetopt.scenarios.impactor3d_build.liner_pads_from_tests`)."""
-    from ..io.design import read_design
     from ..scenarios.impactor3d_build import impactors3d_for_matrix, load_impactor3d_data
+    from ._runs import read_checked_design as read_design
 
     known = [row["name"] for row in load_impactor3d_data()["location"]]
     unknown = [name for name in matrix.location_names if name not in known]
@@ -123,10 +123,10 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
     Exits with the solver-failure code if any test fails."""
     import jax.numpy as jnp
 
-    from ..io.design import read_design
     from ..io.pad_fit_file import read_pad_fit
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
     from ..scenarios.scoring import score_helmet
+    from ._runs import read_checked_design as read_design
 
     matrix = load_test_matrix() if matrix is None else matrix
     label = helmet if design_file is None else design_file
@@ -142,7 +142,7 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
             compiles=f"evaluate-matrix3d-{'design' if design is not None else helmet}",
         ):
             metrics = metrics3d(helmet, design_file, matrix)
-        _require_success(matrix, metrics)
+        check_matrix3d_result(matrix, metrics, label, design)
         return matrix, metrics, score_helmet(vars(metrics))
     with _progress.phase(
         f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix",
@@ -158,7 +158,7 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
             metrics = _cache.cached_jit("evaluate-helmet", _helmet_metrics)(matrix, helmet, REPORTING_SOLVER)
         else:
             metrics = _design_metrics(design, matrix)
-    _require_success(matrix, metrics)
+    check_matrix_result(matrix, vars(metrics), label, design)
     return matrix, metrics, score_helmet(vars(metrics))  # a namespace of the fields: score its mapping
 
 
@@ -180,17 +180,37 @@ def evaluate_helmets(helmets: tuple[str, ...], matrix) -> dict:
     ):
         for choice, helmet in enumerate(helmets):
             out[helmet] = program(matrix, tuple(helmets), jnp.asarray(choice), REPORTING_SOLVER)
-            _require_success(matrix, out[helmet])
+            check_matrix_result(matrix, vars(out[helmet]), helmet)
     return out
 
 
-def _require_success(matrix, metrics) -> None:
+def check_matrix3d_result(matrix, metrics, label: str, design=None) -> None:
+    """:func:`check_matrix_result` for the 3-D model: its ``stroke_used_m`` is the
+    deepest liner element's, whose pad may be another region's, so the stroke rule takes
+    the longest stroke of any location (the design's, else the matrix's)."""
     import numpy as np
 
-    succeeded = np.asarray(metrics.solver_succeeded)
-    if not bool(np.all(succeeded)):
-        failed = [label for label, ok in zip(matrix.test_labels(), succeeded) if not ok]
-        fail(f"the ODE solver failed for {', '.join(failed)}; no result was produced", EXIT_SOLVER_FAILURE)
+    from ..scenarios.matrix import MatrixMetrics
+
+    fields = {name: getattr(metrics, name) for name in MatrixMetrics.__dataclass_fields__}
+    longest = float(np.max(np.asarray(matrix.max_stroke_m if design is None else design.max_stroke_m())))
+    energy = 0.5 * float(matrix.rig.ram_mass_kg) * np.asarray(matrix.speed_m_s) ** 2
+    refuse_invalid(fields, matrix.test_labels(), label, max_stroke_m=longest, impact_energy_J=energy)
+
+
+def check_matrix_result(matrix, metrics: dict, label: str, design=None) -> None:
+    """Exit 3 unless ``metrics`` of ``label`` over ``matrix`` pass the result checks
+    (:func:`~._common.refuse_invalid`): the stroke of each test is its pad's (the
+    ``design``'s stroke at the test's location, else the matrix's), the energy the
+    ram's kinetic energy."""
+    import numpy as np
+
+    if design is None:
+        strokes = np.asarray(matrix.max_stroke_m)
+    else:
+        strokes = np.asarray(design.max_stroke_m())[np.asarray(matrix.location_index)]
+    energy = 0.5 * float(matrix.rig.ram_mass_kg) * np.asarray(matrix.speed_m_s) ** 2
+    refuse_invalid(metrics, matrix.test_labels(), label, max_stroke_m=strokes, impact_energy_J=energy)
 
 
 def expected_concussions(score) -> dict:

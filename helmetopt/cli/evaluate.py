@@ -106,10 +106,10 @@ def design_report(design_file: str, metrics, matrix, command: str, helmets: bool
     the held-out set its optimisation scored (``held_out``, as recorded; None without one)
     and, with ``helmets``, its headline score beside its closed-form start's and the
     conventional helmets' on ``matrix`` (``side_by_side``: label -> score)."""
-    from ..io.design import read_design
     from ..optimize.study import headline_score
     from . import _report
-    from ._matrix import _design_metrics
+    from ._matrix import _design_metrics, check_matrix_result
+    from ._runs import read_checked_design as read_design
 
     record = read_design(design_file)
     out = {
@@ -121,6 +121,7 @@ def design_report(design_file: str, metrics, matrix, command: str, helmets: bool
         closed = _report.closed_form_design(record.metadata, matrix)
         with _progress.phase(f"{command}: simulating the closed-form start on the {matrix.num_tests}-test matrix"):
             closed_metrics = _design_metrics(closed, matrix)
+        check_matrix_result(matrix, vars(closed_metrics), "the closed-form start", closed)
         out["side_by_side"] = {
             "design": headline_score(vars(metrics)),
             "closed form": headline_score(vars(closed_metrics)),
@@ -198,10 +199,10 @@ def write_kinematics(folder, helmet: str, design_file: str | None, matrix, model
     """Each test's J211 head kinematics, the strain network's record, as one CSV per
     test in ``folder`` (by impactor model ``model``: the 3-D model's on all three axes);
     returns the paths written."""
-    from ..io.design import read_design
     from ..io.kinematics_csv import kinematics_file_name, write_kinematics_csv
     from ..scenarios.helmets import helmet_pads
     from ..scenarios.matrix import REPORTING_SOLVER
+    from ._runs import read_checked_design as read_design
 
     if model == "3d":
         import types

@@ -24,7 +24,7 @@ from contextlib import nullcontext
 
 from ..constants import J211_CLASSES
 from . import _progress
-from ._common import emit
+from ._common import emit, refuse_invalid
 
 ANGULAR_VELOCITY_CFC = 60
 LONG_RECORD = 100_000
@@ -116,6 +116,7 @@ def run(args) -> int:
         else nullcontext()
     ):
         metrics = measure(signal, args.cfc)
+    refuse_invalid(metrics, [args.csv], f"the record {args.csv}")
     if metrics.get("strain_out_of_distribution"):
         from ..metrics.strain import extrapolation_warning
 

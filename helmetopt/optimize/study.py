@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..scenarios.result_checks import problems_text, result_problems
 from ..scenarios.scoring import score_helmet
 from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
 from .batches import MatrixBatch
@@ -155,8 +156,7 @@ def _scored(problem: DesignProblem, result: OptimizationResult, settings: StudyS
     else:
         designs = {"initial": problem.design, "final": result.design, "closed_form": problem.closed_form}
         reported = {label: evaluate_design(design, report) for label, design in designs.items()}
-    if not bool(np.all(reported["final"]["solver_succeeded"])):
-        raise SolverFailure("the ODE solver failed on the optimised design; no design was written")
+    _check_results(problem, result, reported)
     constraint_rows = problem.constraints.report(
         reported["final"], result.design, result.multipliers, problem.batch.location_names, problem.scenarios
     )
@@ -192,6 +192,31 @@ def _scored(problem: DesignProblem, result: OptimizationResult, settings: StudyS
     if isinstance(problem.batch, MatrixBatch):
         summary |= _matrix_scores(problem, result, reported, settings, progress)
     return DesignStudy(problem, result, summary)
+
+
+def _check_results(problem: DesignProblem, result: OptimizationResult, reported: dict) -> None:
+    """:class:`SolverFailure` if any reported design's metrics break a rule of
+    :func:`~helmetopt.scenarios.result_checks.result_problems`."""
+    batch = problem.batch
+    index = np.asarray(batch.location_index)
+    labels = [f"{batch.location_names[i]} @ {v:g} m/s" for i, v in zip(index, np.asarray(batch.speed_m_s))]
+    designs = {"final": result.design, "initial": problem.design, "closed_form": problem.closed_form}
+    names = {"final": "the optimised design", "initial": "the starting design", "closed_form": "the closed-form design"}
+    for label, metrics in reported.items():
+        strokes = np.asarray(designs[label].max_stroke_m())[index]
+        main = {name: value for name, value in metrics.items() if split_name(name)[0] is None}
+        problems = result_problems(main, labels, strokes, batch.impact_energy_J())
+        for scenario_name, scenario in problem.scenarios.scenarios.items():  # the named ones: their rows
+            rows = {
+                metric: value
+                for name, value in metrics.items()
+                for prefix, metric in [split_name(name)]
+                if prefix == scenario_name
+            }
+            if rows:
+                problems += result_problems(rows, scenario.labels(batch.location_names))
+        if problems:
+            raise SolverFailure(problems_text(problems, names[label]))
 
 
 def _matrix_scores(problem, result, reported: dict, settings: StudySettings, progress) -> dict:
