@@ -135,6 +135,18 @@ def scipy_loop(problems, horizon_s: float, t_eval=None, method: str = "RK45", rt
     return run_once
 
 
+def round_record(scipy_s: dict[str, float], forward_s: float, forward_name: str) -> dict:
+    """One timing round: each scipy method's loop time [s], the forward's best time [s]
+    (under ``forward_name``), the fastest method and its ratio to the forward."""
+    fastest = min(scipy_s, key=scipy_s.get)
+    return {
+        "scipy_loop_s": scipy_s,
+        forward_name: forward_s,
+        "fastest_scipy": fastest,
+        "ratio_fastest_scipy": scipy_s[fastest] / forward_s,
+    }
+
+
 def matched_rtol(errors_by_rtol: dict[float, float], target_error: float) -> tuple[float, bool]:
     """The loosest rtol of the ladder whose worst error is at most ``target_error``, and
     whether one was; otherwise the tightest rtol tried, flagged unmatched."""

@@ -28,12 +28,11 @@ For equal resources run it on one core (``taskset -c 1``): scipy uses one.
 import argparse
 import time
 
+import _common
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from _common import ATOL_OVER_RTOL, RTOL_LADDER, SCIPY_METHODS, best_time_s, first_call_s, ladder_result, write
-from _common import worst_relative_error as worst_error
 from jax.flatten_util import ravel_pytree
 from scipy.integrate import solve_ivp
 
@@ -94,7 +93,13 @@ def scipy_loop(rhs, thetas, starts, method: str, rtol: float):
                 return np.asarray(rhs(theta_dev, y))
 
             solution = solve_ivp(
-                f, (0.0, SOLVER_3D.duration_s), y0, method=method, rtol=rtol, atol=ATOL_OVER_RTOL * rtol, t_eval=t_eval
+                f,
+                (0.0, SOLVER_3D.duration_s),
+                y0,
+                method=method,
+                rtol=rtol,
+                atol=_common.ATOL_OVER_RTOL * rtol,
+                t_eval=t_eval,
             )
             assert solution.success, solution.message
             calls += solution.nfev
@@ -132,28 +137,28 @@ def main() -> None:
     results = {"tests": len(tests), "helmet": "liquid", "solver": "SOLVER_3D (Tsit5, rtol 1e-6, atol 1e-9)"}
 
     forward = jax.jit(evaluate_impacts3d)
-    results["forward_first_call_s"] = first_call_s(forward, stacked, speeds)
+    results["forward_first_call_s"] = _common.first_call_s(forward, stacked, speeds)
     jax_peaks = peaks(forward(stacked, speeds))
     reference_forward = jax.jit(lambda m, v: evaluate_impacts3d(m, v, REFERENCE))
     reference_metrics = reference_forward(stacked, speeds)
     assert bool(np.all(reference_metrics["succeeded"])), "the reference solve failed"
     reference = peaks(reference_metrics)
-    target = worst_error(jax_peaks, reference)
+    target = _common.worst_relative_error(jax_peaks, reference)
     results["jax_worst_peak_error"] = target
     print(f"JAX forward compile {results['forward_first_call_s']:.1f} s, worst peak error {target:.2e}", flush=True)
 
     rhs, thetas, starts, unravel_state = flat_rhs(models, np.asarray(speeds))
     score = state_scorer(unravel_state)
     chosen = {}
-    for method in SCIPY_METHODS:
+    for method in _common.SCIPY_METHODS:
         errors = {}
-        for rtol in [r for r in RTOL_LADDER if r <= LADDER_START]:
+        for rtol in [r for r in _common.RTOL_LADDER if r <= LADDER_START]:
             wall, calls, states = scipy_loop(rhs, thetas, starts, method, rtol)
-            errors[rtol] = worst_error(peaks(score(stacked, jnp.asarray(states))), reference)
+            errors[rtol] = _common.worst_relative_error(peaks(score(stacked, jnp.asarray(states))), reference)
             print(f"{method} rtol {rtol:.0e}: error {errors[rtol]:.2e}, {wall:.1f} s, {calls} calls", flush=True)
             if errors[rtol] <= target:
                 break
-        chosen[method] = ladder_result(errors, target)
+        chosen[method] = _common.ladder_result(errors, target)
     results["scipy"] = chosen
 
     rounds = []
@@ -163,16 +168,8 @@ def main() -> None:
             wall, calls, _ = scipy_loop(rhs, thetas, starts, method, record["rtol"])
             scipy_s[method] = wall
             record["rhs_calls"] = calls
-        forward_s = best_time_s(forward, stacked, speeds, repeats=5)
-        fastest = min(scipy_s, key=scipy_s.get)
-        rounds.append(
-            {
-                "scipy_loop_s": scipy_s,
-                "jax_forward_s": forward_s,
-                "fastest_scipy": fastest,
-                "ratio_fastest_scipy": scipy_s[fastest] / forward_s,
-            }
-        )
+        forward_s = _common.best_time_s(forward, stacked, speeds, repeats=5)
+        rounds.append(_common.round_record(scipy_s, forward_s, "jax_forward_s"))
         print(rounds[-1], flush=True)
     results["rounds"] = rounds
     results["ratio_fastest_scipy"] = min(r["ratio_fastest_scipy"] for r in rounds)
@@ -185,9 +182,9 @@ def main() -> None:
             return jnp.mean(evaluate_impacts3d(model, speeds)["damage"])
 
         value_and_grad = eqx.filter_jit(eqx.filter_value_and_grad(objective))
-        results["value_and_grad_first_call_s"] = first_call_s(value_and_grad, pad_leaves)
-        results["value_and_grad_s"] = best_time_s(value_and_grad, pad_leaves, repeats=3)
-        results["forward_s_same_window"] = best_time_s(forward, stacked, speeds, repeats=5)
+        results["value_and_grad_first_call_s"] = _common.first_call_s(value_and_grad, pad_leaves)
+        results["value_and_grad_s"] = _common.best_time_s(value_and_grad, pad_leaves, repeats=3)
+        results["forward_s_same_window"] = _common.best_time_s(forward, stacked, speeds, repeats=5)
         results["value_and_grad_over_forward"] = results["value_and_grad_s"] / results["forward_s_same_window"]
         print({k: results[k] for k in results if k.startswith("value") or k.endswith("window")}, flush=True)
 
@@ -196,7 +193,7 @@ def main() -> None:
         "value_and_grad_over_forward_le_5": results.get("value_and_grad_over_forward", float("nan")) <= 5,
         "step_compile_le_20_s": results.get("value_and_grad_first_call_s", float("nan")) <= 20,
     }
-    path = write(f"bench_impactor3d{'_quick' if args.quick else ''}", results)
+    path = _common.write(f"bench_impactor3d{'_quick' if args.quick else ''}", results)
     print(path, flush=True)
 
 

@@ -47,7 +47,16 @@ from jax.flatten_util import ravel_pytree
 
 import helmetopt  # noqa: F401
 from _baselines import Kvaerno5Solver, TabulatedSolver, scipy_ladder
-from _common import RTOL_LADDER, SCIPY_METHODS, best_time_s, first_call_s, ladder_result, worst_relative_error, write
+from _common import (
+    RTOL_LADDER,
+    SCIPY_METHODS,
+    best_time_s,
+    first_call_s,
+    ladder_result,
+    round_record,
+    worst_relative_error,
+    write,
+)
 from bench_accuracy import METRICS, same_grid_reference
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.solvers import Tsit5Solver, LinearContactSystem
@@ -140,16 +149,8 @@ def interleaved_rounds(loops: dict, forward, pads, rounds: int, calls: int) -> l
     for _ in range(rounds):
         scipy_s = {method: loop()[0] for method, loop in loops.items()}
         forward_s = best_time_s(forward, pads, repeats=calls)
-        fastest = min(scipy_s, key=scipy_s.get)
-        results.append(
-            {
-                "scipy_loop_s": scipy_s,
-                "fixed_forward_s": forward_s,
-                "fastest_scipy": fastest,
-                "ratio_fastest_scipy": scipy_s[fastest] / forward_s,
-                "ratio_rk45": scipy_s["RK45"] / forward_s,
-            }
-        )
+        record = round_record(scipy_s, forward_s, "fixed_forward_s")
+        results.append(record | {"ratio_rk45": scipy_s["RK45"] / forward_s})
         print(results[-1], flush=True)
     return results
 

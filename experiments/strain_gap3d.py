@@ -349,13 +349,21 @@ def main(argv=None):
     parser.add_argument("--draws", type=int, default=200, help="prior draws for the band (0: decomposition only)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--name", default="strain_gap3d", help="output file stem in experiments/out")
+    parser.add_argument(
+        "--decomposition-from", type=Path, help="a previous run's JSON: take its decomposition instead of rerunning it"
+    )
     args = parser.parse_args(argv)
     matrix = load_test_matrix()
     data = load_impactor3d_data()
     regions = [matrix.location_regions[int(matrix.location_index[i])] for i in tests_at_speed(matrix)]
     shell = np.asarray([region == "shell" for region in regions])
     result = {"locations": list(matrix.location_names), "speed_m_s": SPEED_M_S, "paper_mps95_percent": PAPER_MPS95}
-    result["decomposition"] = decomposition(matrix, data, shell)
+    if args.decomposition_from is not None:
+        previous = json.loads(args.decomposition_from.read_text())
+        result["decomposition"] = previous["decomposition"]
+        result["decomposition_from"] = str(args.decomposition_from)
+    else:
+        result["decomposition"] = decomposition(matrix, data, shell)
     if args.draws > 0:
         result["band"] = band(matrix, data, shell, args.draws, args.seed)
     OUT.mkdir(exist_ok=True)
