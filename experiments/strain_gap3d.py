@@ -299,6 +299,24 @@ def band(matrix, data: dict, shell: np.ndarray, draws: int, seed: int) -> dict:
     }
 
 
+def rank_correlations(band_result: dict) -> dict:
+    """Spearman rank correlation of each drawn value with each measure's gap (all and
+    shell locations): what moves the band."""
+    from scipy.stats import spearmanr
+
+    drawn = band_result["drawn_values"]
+    samples = band_result["samples"]
+    table = {}
+    for name in drawn[0]:
+        values = [d[name] for d in drawn]
+        table[name] = {
+            f"{key}/{group}": float(spearmanr(values, [s[key][group] for s in samples]).statistic)
+            for key in KEYS
+            for group in ("all", "shell")
+        }
+    return table
+
+
 def markdown(result: dict) -> str:
     names = {"mps95": "MPS95", "damage": "DAMAGE", "peak_angular_velocity_rad_s": "peak omega"}
     lines = [
@@ -341,6 +359,16 @@ def markdown(result: dict) -> str:
                     f"| {names[key]} | {group} | {nominal[key][group]:+.1f} % | {s['median']:+.1f} % | "
                     f"{s['p5']:+.1f} to {s['p95']:+.1f} % | {s['min']:+.1f} to {s['max']:+.1f} % | {inside} |"
                 )
+        columns = [f"{key}/{group}" for key in KEYS for group in ("all", "shell")]
+        lines += [
+            "",
+            "## What moves the band (Spearman rank correlation of the drawn value with the gap)",
+            "",
+            "| ASSUMED value | " + " | ".join(f"{names[c.split('/')[0]]} {c.split('/')[1]}" for c in columns) + " |",
+            "|---|" + "---|" * len(columns),
+        ]
+        for name, row in rank_correlations(b).items():
+            lines.append(f"| {name} | " + " | ".join(f"{row[c]:+.2f}" for c in columns) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -352,7 +380,13 @@ def main(argv=None):
     parser.add_argument(
         "--decomposition-from", type=Path, help="a previous run's JSON: take its decomposition instead of rerunning it"
     )
+    parser.add_argument("--render", type=Path, help="only write the markdown of this run's JSON")
     args = parser.parse_args(argv)
+    if args.render is not None:
+        result = json.loads(args.render.read_text())
+        args.render.with_suffix(".md").write_text(markdown(result))
+        print(markdown(result))
+        return
     matrix = load_test_matrix()
     data = load_impactor3d_data()
     regions = [matrix.location_regions[int(matrix.location_index[i])] for i in tests_at_speed(matrix)]
