@@ -30,8 +30,9 @@ helmet is lower; the paper's MPS95: -27.6 % all, -35.7 % shell, from FE). Two pa
    the 3-D model has no calibration of its own. Median and 5th-95th percentiles.
 
 Nothing is tuned to the paper. Writes experiments/out/strain_gap3d.json and .md.
-Run: python experiments/strain_gap3d.py [--draws N] (about 1.5 s per draw on a busy
-2-core host after ~6 min of compiles).
+Run: python experiments/strain_gap3d.py [--draws N] [--decomposition-from JSON] (on the
+busy shared 2-core host: the decomposition ~14 min, nearly all of it 15 compiles; the
+band ~6 min of compiles, then 2-5 s a draw).
 """
 
 import argparse
