@@ -42,30 +42,28 @@ def _moving_state(model):
     return eqx.tree_at(lambda s: s.head_rotation, y, spin)
 
 
-def test_locked_shell_turns_with_the_head_and_keeps_angular_momentum(setup):
-    _, _, model = setup
+def test_mechanism_switches_do_what_they_say(setup):
+    matrix, data, model = setup
+    # Shell rotation off: the shell's own rotation state is ignored (a different one
+    # changes no load), it gets no rotation rate, and the total angular momentum about
+    # the origin (the shell's spin on the head's inertia) is constant under the
+    # internal loads in free flight: the shell's torque went to the head.
     free = eqx.tree_at(
         lambda m: (m.carriage_free_translation, m.carriage_free_rotation), model, (jnp.ones(3), jnp.asarray(1.0))
     )
     locked = strain_gap3d.locked(free)
     y = _moving_state(locked)
-    # The shell's own rotation state is ignored: a different one changes no load.
     turned = eqx.tree_at(lambda s: s.shell.rotation.angular_velocity_rad_s, y, jnp.array([50.0, 0.0, 0.0]))
+    loads, loads_turned = locked._loads(y), locked._loads(turned)
     for key in ("head_torque_N_m", "skull_force_N", "liner_normal_N"):
-        np.testing.assert_allclose(locked._loads(turned)[key], locked._loads(y)[key], rtol=1e-12, atol=1e-12)
-    rate = locked.vector_field(0.0, y, None)
+        np.testing.assert_allclose(loads_turned[key], loads[key], rtol=1e-12, atol=1e-12)
+    assert float(jnp.max(jnp.abs(loads["liner_normal_N"]))) > 10.0  # the liner is loaded
+    rate = locked.rate(y, loads)
     assert float(jnp.max(jnp.abs(rate.shell.rotation.angular_velocity_rad_s))) == 0.0
-    assert float(jnp.max(jnp.abs(locked._loads(y)["liner_normal_N"]))) > 10.0  # the liner is loaded
-    # Total angular momentum about the origin (the shell's spin on the head's inertia)
-    # is constant under the internal loads: the shell's torque went to the head.
     momentum, change = jax.jvp(locked.angular_momentum_kg_m2_s, (y,), (rate,))
-    torque_scale = float(jnp.linalg.norm(locked._loads(y)["head_torque_N_m"]))
-    assert float(jnp.linalg.norm(change)) <= 1e-9 * torque_scale
+    assert float(jnp.linalg.norm(change)) <= 1e-9 * float(jnp.linalg.norm(loads["head_torque_N_m"]))
     assert float(jnp.linalg.norm(momentum)) > 0.1
-
-
-def test_one_element_lies_on_the_impact_line(setup):
-    matrix, data, model = setup
+    # Multi-element engagement off: one element on the impact line, its axis along it.
     single = strain_gap3d.one_element(model, matrix, TEST, "liquid", data)
     g = model.geometry
     arm = np.asarray(single.liner.head_points_m[0] - g.strike_point_m)
@@ -73,6 +71,7 @@ def test_one_element_lies_on_the_impact_line(setup):
     np.testing.assert_allclose(np.cross(arm, np.asarray(g.direction)), 0.0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(single.liner.normals[0]), -np.asarray(g.direction), atol=1e-12)
     assert float(np.dot(arm, np.asarray(g.direction))) > 0.0  # inside the shell, along the travel
+    # Liner shear off.
     sheared = strain_gap3d.without_shear(model)
     assert float(jnp.max(sheared.liner.shear_stiffness_N_m)) == 0.0
     assert float(jnp.max(sheared.liner.shear_damping_N_s_m)) == 0.0
