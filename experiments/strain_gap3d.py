@@ -23,7 +23,7 @@ helmet is lower; the paper's MPS95: -27.6 % all, -35.7 % shell, from FE). Two pa
    - large rotations: not separable (every use of an orientation goes through R(q);
      a small-angle twin would be a second model), so not switched: the peak head
      rotation is reported instead.
-2. Band: ``--draws`` draws (uniform, log-uniform for ranges over a decade) of every
+2. Band: ``--draws`` draws (uniform; log-uniform for the wide ranges) of every
    ASSUMED value of helmetopt/data/nfl_impactor3d.toml within its documented prior
    (:func:`draw_data`); the planar matrix's values (ram, shell and facemask laws,
    eccentricities, facemask shares) stay at their calibrated nominal. No recalibration:
