@@ -32,3 +32,8 @@ HELMETS = ("foam", "cone", "air", "beam", "liquid")
 """The helmets by name, in the paper's order (the CLI's ``--helmet``);
 :data:`helmetopt.scenarios.helmets.PAD_BUILDERS` builds their pads. Here, not in the
 scenarios, so that the command line can check a name without importing JAX."""
+
+IMPACT_MODELS = ("planar", "3d")
+"""The impactor models by name, as ``--model`` takes them (the first is the default;
+:mod:`helmetopt.scenarios.impact_models` evaluates them). Here, so that the command
+line lists them without importing JAX."""

@@ -26,7 +26,7 @@ def add_matrix_argument(parser) -> None:
 def add_model_argument(parser) -> None:
     """``--model planar|3d``: which impactor model simulates the matrix (shared by
     evaluate and compare; :mod:`helmetopt.scenarios.impact_models`)."""
-    from ..scenarios.impact_models import IMPACT_MODELS
+    from ..constants import IMPACT_MODELS
 
     parser.add_argument(
         "--model",

@@ -16,13 +16,11 @@ test (tests/test_impactor3d.py) ties them: the 3-D model, set up as the planar o
 gives its peaks within 1 %.
 """
 
+from ..constants import IMPACT_MODELS
 from ..models.pads.base import AbstractPad
 from .impactor3d_build import impactors3d_for_matrix
 from .impactor3d_score import SOLVER_3D, score_impacts3d
 from .matrix import BATCH_SOLVER, MatrixMetrics, TestMatrix, evaluate_matrix
-
-IMPACT_MODELS = ("planar", "3d")
-"""The models' names, as ``--model`` takes them (the first is the default)."""
 
 
 def evaluate_tests(model: str, matrix: TestMatrix, pads: AbstractPad, helmet: str, solver=None) -> MatrixMetrics:
