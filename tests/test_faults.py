@@ -285,7 +285,7 @@ def test_evaluate_and_compare_refuse_a_matrix_result_past_the_end_stop_s_reach(c
     matrix = SimpleNamespace(
         max_stroke_m=np.array([0.04, 0.04]),
         speed_m_s=np.array([5.5, 9.3]),
-        rig=SimpleNamespace(ram_mass_kg=15.5),
+        impact_energy_J=lambda: 0.5 * 15.5 * np.array([5.5, 9.3]) ** 2,  # a 15.5 kg ram
         location_index=np.array([0, 0]),
         test_labels=lambda: ["A @ 5.5 m/s", "A @ 9.3 m/s"],
     )

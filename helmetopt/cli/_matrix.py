@@ -194,8 +194,7 @@ def check_matrix3d_result(matrix, metrics, label: str, design=None) -> None:
 
     fields = {name: getattr(metrics, name) for name in MatrixMetrics.__dataclass_fields__}
     longest = float(np.max(np.asarray(matrix.max_stroke_m if design is None else design.max_stroke_m())))
-    energy = 0.5 * float(matrix.rig.ram_mass_kg) * np.asarray(matrix.speed_m_s) ** 2
-    refuse_invalid(fields, matrix.test_labels(), label, max_stroke_m=longest, impact_energy_J=energy)
+    refuse_invalid(fields, matrix.test_labels(), label, max_stroke_m=longest, impact_energy_J=matrix.impact_energy_J())
 
 
 def check_matrix_result(matrix, metrics: dict, label: str, design=None) -> None:
@@ -209,8 +208,7 @@ def check_matrix_result(matrix, metrics: dict, label: str, design=None) -> None:
         strokes = np.asarray(matrix.max_stroke_m)
     else:
         strokes = np.asarray(design.max_stroke_m())[np.asarray(matrix.location_index)]
-    energy = 0.5 * float(matrix.rig.ram_mass_kg) * np.asarray(matrix.speed_m_s) ** 2
-    refuse_invalid(metrics, matrix.test_labels(), label, max_stroke_m=strokes, impact_energy_J=energy)
+    refuse_invalid(metrics, matrix.test_labels(), label, max_stroke_m=strokes, impact_energy_J=matrix.impact_energy_J())
 
 
 def expected_concussions(score) -> dict:

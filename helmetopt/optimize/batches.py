@@ -193,7 +193,7 @@ class MatrixBatch(AbstractImpactBatch):
         return MatrixBatch(self.matrix, self.risk_function, REPORTING_SOLVER)
 
     def impact_energy_J(self):
-        return 0.5 * float(self.matrix.rig.ram_mass_kg) * np.asarray(self.speed_m_s) ** 2
+        return self.matrix.impact_energy_J()
 
     def evaluate(self, pads):
         metrics = evaluate_matrix(self.matrix, pads, self.solver)

@@ -74,6 +74,11 @@ class TestMatrix(eqx.Module):
         speeds = np.asarray(self.speed_m_s)
         return [f"{self.location_names[i]} @ {v:g} m/s" for i, v in zip(np.asarray(self.location_index), speeds)]
 
+    def impact_energy_J(self) -> np.ndarray:
+        """Each test's ram kinetic energy at first contact [J]: the most the test can put
+        into a pad (:mod:`helmetopt.scenarios.result_checks` bounds the stroke by it)."""
+        return 0.5 * float(self.rig.ram_mass_kg) * np.asarray(self.speed_m_s) ** 2
+
 
 DEFAULT_MATRIX_FILE = "nfl_test_matrix.toml"
 
