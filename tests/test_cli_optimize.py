@@ -598,7 +598,7 @@ def test_the_conventional_helmets_scores_are_kept_per_matrix_in_the_cache_folder
 
     calls = []
 
-    def scorer(matrix):
+    def scorer(matrix, model="planar"):
         calls.append(matrix)
         return {"foam": {"combined_metric": 1 / 3 + float(matrix.speed_m_s[0]), "expected_concussions": {"r": 0.1}}}
 

@@ -23,38 +23,67 @@ def add_matrix_argument(parser) -> None:
     )
 
 
-def add_model_argument(parser) -> None:
+def add_model_argument(parser, default: str = "planar") -> None:
     """``--model planar|3d``: which impactor model simulates the matrix (shared by
-    evaluate and compare; :mod:`helmetopt.scenarios.impact_models`)."""
+    evaluate, compare and optimize; :mod:`helmetopt.scenarios.impact_models`). Its value
+    is None when not given, so that a command can take the model from elsewhere (a
+    design file's record, a config); ``default`` says in the help where."""
     from ..constants import IMPACT_MODELS
 
     parser.add_argument(
         "--model",
         choices=IMPACT_MODELS,
-        default=IMPACT_MODELS[0],
-        help="impactor model: planar (the fast screening model, default) or 3d (rigid head, neck, shell and "
-        "carriage, a liner of pad elements; docs/model.md section 16; about a minute per helmet to compile)",
+        default=None,
+        help=f"impactor model: planar (the fast screening model) or 3d (rigid head, neck, shell and "
+        f"carriage, a liner of pad elements; docs/model.md section 16; about a minute per helmet to compile); "
+        f"default: {default}",
     )
 
 
 def models3d(helmet: str, design_file: str | None, matrix):
     """The matrix's tests as one batched 3-D model: ``helmet``'s liner, or a fluid-damper
-    design's dampers on the liner elements of their regions (its per-location pads mapped
-    by :func:`~helmetopt.scenarios.impactor3d_build.liner_pads_from_tests`)."""
-    from ..scenarios.impactor3d_build import impactors3d_for_matrix, load_impactor3d_data
+    design's dampers on the liner elements of their regions in the liquid helmet's shell
+    (:class:`~helmetopt.scenarios.impact_models.Matrix3DModel`, as the optimiser scores
+    a design). A location without 3-D geometry exits 2."""
+    from ..scenarios.impact_models import DESIGN_SHELL, Matrix3DModel
     from ._runs import read_checked_design as read_design
 
-    known = [row["name"] for row in load_impactor3d_data()["location"]]
-    unknown = [name for name in matrix.location_names if name not in known]
-    if unknown:
-        fail(
-            f"--model 3d: location {unknown[0]!r} has no 3-D strike geometry (known: {', '.join(known)}); "
-            "use those names or --model planar"
-        )
     if design_file is None:
-        return impactors3d_for_matrix(matrix, helmet)
+        return Matrix3DModel.build(matrix, helmet).models
     design = read_design(design_file).design_for(matrix.location_names)
-    return impactors3d_for_matrix(matrix, "liquid", design.pads(matrix.location_index))
+    return Matrix3DModel.build(matrix, DESIGN_SHELL).with_pads(design.pads(matrix.location_index))
+
+
+def design_model(design_file: str) -> str | None:
+    """The impactor model a design file was optimised on (its recorded config's
+    ``[scenario] model``; None where it records none, as files written before the 3-D
+    model); an unknown name exits 2."""
+    from ..constants import IMPACT_MODELS
+    from ._runs import read_checked_design as read_design
+
+    config = read_design(design_file).metadata.get("config")
+    scenario = config.get("scenario") if isinstance(config, dict) else None
+    model = scenario.get("model") if isinstance(scenario, dict) else None
+    if model is not None and model not in IMPACT_MODELS:
+        fail(f"design {design_file!r} records [scenario] model = {model!r}; choose one of: {', '.join(IMPACT_MODELS)}")
+    return model
+
+
+def resolved_model(given: str | None, design_file: str | None, command: str) -> tuple[str, str]:
+    """``(model, source)``: ``--model`` if given, else the model ``design_file`` was
+    optimised on (:func:`design_model`), else planar; ``source`` says which, and a line on
+    stderr says so where a design's record decides or disagrees."""
+    from ..constants import IMPACT_MODELS
+
+    recorded = None if design_file is None else design_model(design_file)
+    if given is None:
+        if recorded is None:
+            return IMPACT_MODELS[0], "default"
+        _progress.say(f"{command}: {design_file} was optimised on the {recorded} model: scoring it on that model")
+        return recorded, "design file"
+    if recorded is not None and recorded != given:
+        _progress.say(f"{command}: {design_file} was optimised on the {recorded} model; scoring it on {given}")
+    return given, "--model"
 
 
 def _metrics3d(models, speeds, solver) -> dict:

@@ -73,15 +73,16 @@ def score_rows(scores: dict[str, dict]) -> list[str]:
     return lines
 
 
-def conventional_scores(matrix) -> dict[str, dict]:
+def conventional_scores(matrix, model: str = "planar") -> dict[str, dict]:
     """Helmet -> headline score of each conventional helmet (foam, cone, air, beam) on
     ``matrix``, by :func:`helmetopt.cli.evaluate.evaluate_helmet` (the reporting
-    solver). With the cache on, the numbers are kept in its folder after the first run
+    solver) on impactor model ``model`` (the 3-D model: a program per helmet). With the
+    cache on, the numbers are kept in its folder after the first run
     (:func:`kept_path`): they depend on the matrix and the code only, and four loaded
     programs still cost ~40 s of simulation on a busy two-core machine."""
     import json
 
-    path = kept_path(matrix)
+    path = kept_path(matrix, model)
     if path is not None:
         from .. import _programs
 
@@ -94,7 +95,7 @@ def conventional_scores(matrix) -> dict[str, dict]:
             if isinstance(scores, dict):
                 _progress.say(f"conventional helmets: their scores on this matrix, kept from an earlier run ({path})")
                 return scores
-    scores = score_conventional_helmets(matrix)
+    scores = score_conventional_helmets(matrix, model)
     if path is not None:
         from .. import _programs
 
@@ -102,21 +103,24 @@ def conventional_scores(matrix) -> dict[str, dict]:
     return scores
 
 
-def score_conventional_helmets(matrix) -> dict[str, dict]:
+def score_conventional_helmets(matrix, model: str = "planar") -> dict[str, dict]:
     """:func:`conventional_scores` computed afresh."""
     from ..optimize.study import headline_score
     from ..scenarios.helmets import CONVENTIONAL_HELMETS
-    from ._matrix import evaluate_helmets
+    from ._matrix import evaluate_helmet, evaluate_helmets
 
-    metrics = evaluate_helmets(CONVENTIONAL_HELMETS, matrix)
+    if model == "planar":
+        metrics = evaluate_helmets(CONVENTIONAL_HELMETS, matrix)
+    else:
+        metrics = {helmet: evaluate_helmet(helmet, matrix=matrix, model=model)[1] for helmet in CONVENTIONAL_HELMETS}
     return {helmet: headline_score(vars(metrics[helmet])) for helmet in CONVENTIONAL_HELMETS}
 
 
-def kept_path(matrix):
-    """Where the conventional helmets' scores on ``matrix`` are kept: in the cache's
-    folder (None when it is off), named by the key of a stored program (helmetopt's code
-    and data, the libraries' versions, the matrix's and solver's structure and shapes)
-    and a hash of the matrix's values."""
+def kept_path(matrix, model: str = "planar"):
+    """Where the conventional helmets' scores on ``matrix`` by impactor model ``model``
+    are kept: in the cache's folder (None when it is off), named by the key of a stored
+    program (helmetopt's code and data, the libraries' versions, the matrix's and
+    solver's structure and shapes) and a hash of the matrix's values."""
     folder = _cache.active_folder()
     if folder is None:
         return None
@@ -126,11 +130,14 @@ def kept_path(matrix):
     import jax
 
     from .. import _programs
+    from ..scenarios.impactor3d_score import SOLVER_3D
     from ..scenarios.matrix import REPORTING_SOLVER
 
-    dynamic, static = eqx.partition((matrix, REPORTING_SOLVER), eqx.is_array)
+    solver = REPORTING_SOLVER if model == "planar" else SOLVER_3D
+    dynamic, static = eqx.partition((matrix, solver), eqx.is_array)
     leaves, treedef = jax.tree.flatten(dynamic)
-    key = _programs.program_key("conventional-helmets", treedef, static, leaves)
+    name = "conventional-helmets" if model == "planar" else f"conventional-helmets-{model}"
+    key = _programs.program_key(name, treedef, static, leaves)
     if key is None:
         return None
     values = hashlib.sha256(b"".join(np.asarray(leaf).tobytes() for leaf in leaves)).hexdigest()[:16]
@@ -342,4 +349,7 @@ def recorded_held_out(metadata: dict) -> dict | None:
         f"helmetopt sweep --design FILE --samples {validation['samples']} --seed {validation['seed']} "
         f"--chunk {validation['chunk']}"
     )
+    if validation.get("model", "planar") != "planar":  # helmetopt sweep simulates the planar model only
+        recorded = f"recorded by the optimize run that wrote the design, on the {validation['model']} model"
+        return validation | {"source": recorded}
     return validation | {"source": f"recorded by the optimize run that wrote the design; `{command}` recomputes it"}

@@ -1,6 +1,7 @@
 """``helmetopt compare``: designs (or built-in helmets) side by side on the 24-test
 matrix (or a user's ``--matrix``), simulated as ``helmetopt evaluate`` simulates them."""
 
+from ..constants import IMPACT_MODELS
 from . import _progress
 from ._common import emit, fail, plot_folder
 from ._matrix import (
@@ -118,7 +119,7 @@ def run(args) -> int:
     results = []
     for i, ((helmet, design), name) in enumerate(zip(entries, names), start=1):
         _progress.say(f"compare: {i}/{len(entries)} {name}")
-        results.append(evaluate_helmet(helmet, design, matrix, args.model))
+        results.append(evaluate_helmet(helmet, design, matrix, args.model or IMPACT_MODELS[0]))
     summaries = {name: summarise(metrics, score) for name, (_, metrics, score) in zip(names, results)}
     reference = summaries[names[0]]
     differences = {}
@@ -150,7 +151,7 @@ def run(args) -> int:
         "designs": names,
         "reference": names[0],
         "matrix_file": args.matrix,
-        "model": args.model,
+        "model": args.model or IMPACT_MODELS[0],
         "num_tests": matrix.num_tests,
         "summary": summaries,
         "difference_percent": differences,

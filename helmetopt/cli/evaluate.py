@@ -12,6 +12,7 @@ from ._matrix import (
     expected_concussions,
     labels,
     plot_locations,
+    resolved_model,
     strain_summary,
     warn_strain_extrapolation,
 )
@@ -70,7 +71,7 @@ def register(commands) -> None:
     )
     parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
     add_matrix_argument(parser)
-    add_model_argument(parser)
+    add_model_argument(parser, "the model a --design file was optimised on, else planar")
     parser.add_argument(
         "--location", action="append", help="print only these locations (repeatable); scores use every test"
     )
@@ -149,6 +150,7 @@ def run(args) -> int:
         fail("--against names the helmets of the plot; give --plot DIR too")
     folder = plot_folder(args.plot, (PLOT_FILE,))
     kinematics_folder = None if args.kinematics is None else check_output_folder(args.kinematics, (), "--kinematics")
+    args.model, model_source = resolved_model(args.model, args.design, "evaluate")
     matrix, metrics, score = evaluate_helmet(args.helmet, args.design, matrix, args.model)
     shown = set(args.location or matrix.location_names)
     rows = [
@@ -167,6 +169,7 @@ def run(args) -> int:
         "num_tests": matrix.num_tests,
         "helmet_mass_kg": HELMET_MASS_KG.get(args.helmet) if args.design is None else None,
         "model": args.model,
+        "model_source": model_source,
         "solver": (REPORTING_SOLVER if args.model == "planar" else SOLVER_3D).record(),
         "tests": rows,
         "combined_metric": score.combined_metric,

@@ -15,7 +15,7 @@ from ..optimize.batches import DropBatch, force_stroke_drop
 from ..optimize.study import SolverFailure, run_study
 from . import _progress, _report
 from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, on_interrupt, positive_float
-from ._matrix import warn_strain_extrapolation
+from ._matrix import add_model_argument, warn_strain_extrapolation
 from ._report import TERM_LABELS, objective_term_label  # noqa: F401  (TERM_LABELS: the names, public here)
 from ._runs import read_checked_design as read_design
 
@@ -33,6 +33,7 @@ def register(commands) -> None:
         "file's folder); matrix scenario only. A [scenario] key the chosen kind does not read (such as "
         "speeds_m_s with the matrix) is refused, not ignored",
     )
+    add_model_argument(parser, "[scenario] model, else planar; recorded in the design file for evaluate --design")
     parser.add_argument(
         "--iterations",
         type=int,
@@ -53,7 +54,7 @@ def _overridden(config, args):
     """The configuration with the command-line overrides applied; one that the
     scenario would ignore exits 2."""
     kind = config.scenario.kind
-    for flag, value in (("--head", args.head), ("--matrix", args.matrix)):
+    for flag, value in (("--head", args.head), ("--matrix", args.matrix), ("--model", args.model)):
         if value is not None and flag.lstrip("-") not in SCENARIO_KEYS[kind]:
             fail(
                 f'{flag} {value} does not apply to [scenario] kind = "{kind}"; '
@@ -63,6 +64,8 @@ def _overridden(config, args):
         config = dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, matrix=args.matrix))
     if args.head:
         config = dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, head=args.head))
+    if args.model is not None:
+        config = dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, model=args.model))
     if args.iterations is not None:
         if args.iterations < 0:
             fail(f"--iterations must be >= 0, got {args.iterations}")
@@ -166,7 +169,7 @@ def _protocols(problem, result, config, matrix_file) -> dict:
         "conventional_helmets": None,
     }
     if config.output.compare_helmets:
-        out["conventional_helmets"] = _report.conventional_scores(load_test_matrix(matrix_file))
+        out["conventional_helmets"] = _report.conventional_scores(load_test_matrix(matrix_file), config.scenario.model)
     return out
 
 

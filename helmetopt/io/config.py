@@ -22,6 +22,7 @@ from pathlib import Path
 from .._plausibility import implausible_config
 from .._schema import load_toml
 from .._validate import InputError
+from ..constants import IMPACT_MODELS
 from ..metrics.risk import RISK_FUNCTIONS
 from ..models.head import HEADS
 from ..optimize.constraints import LIMIT_KEYS
@@ -42,7 +43,7 @@ from .config_schema import check_config_table, check_settings, refuse_no_op
 SCENARIOS = ("drop", "matrix")
 SCENARIO_KEYS = {
     "drop": ("kind", "head", "rigid_mass_kg", "speeds_m_s", "num_samples", "rtol", "atol", "peak_sharpness"),
-    "matrix": ("kind", "matrix"),
+    "matrix": ("kind", "matrix", "model"),
 }
 """Scenario kind -> the ``[scenario]`` keys it reads; a config that gives another is
 refused, never ignored (the matrix reads its speeds, heads and solver from its file and
@@ -171,6 +172,12 @@ def validate(config: StudySettings) -> StudySettings:
             f"max_stroke_m = {d.max_stroke_m:g} m: any damper needs at least m v^2 / (2 D) = {needed:.4g} N; "
             "raise the ceiling or the stroke",
         )
+    _require(
+        s.kind == "matrix" or s.model == IMPACT_MODELS[0],
+        "[scenario] model",
+        f"= {s.model!r} needs the matrix scenario (the 3-D model simulates the NFL impactor, not a drop); "
+        f'use model = {IMPACT_MODELS[0]!r} or kind = "matrix"',
+    )
     _require(
         s.kind == "matrix" or r.samples == 0,
         "[robust] samples",

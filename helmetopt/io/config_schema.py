@@ -16,6 +16,7 @@ import typing
 from .._schema import Bound, Field, Table, check_table
 from .._schema import reference_rows as schema_reference_rows
 from .._validate import InputError
+from ..constants import IMPACT_MODELS
 from ..optimize.parameters import TRAINABLE_GROUPS
 from ..optimize.settings import StudySettings
 
@@ -136,7 +137,7 @@ LIST_SIZES = {
     "location_weights": (0, 256),
     "speed_weights": (0, MAX_SPEEDS),
 }
-_CHOICES = {("design", "train"): TRAINABLE_GROUPS}
+_CHOICES = {("design", "train"): TRAINABLE_GROUPS, ("scenario", "model"): IMPACT_MODELS}
 """Choices the schema checks; the others (heads, terms, which may name a scenario,
 aggregations) are checked with the settings, where their lists live."""
 _BY_NAME = {name: bound for (section, name), bound in BOUNDS.items() if section in ("robust", "scenario")}

@@ -14,12 +14,13 @@ from jaxtyping import Array, Float, Int
 
 from .._smooth import smooth_max
 from .._validate import InputError, require_choice, require_positive
-from ..constants import AP_SKULL_MASS_KG, LR_SKULL_MASS_KG, PAPER_SPEEDS_M_S
+from ..constants import AP_SKULL_MASS_KG, IMPACT_MODELS, LR_SKULL_MASS_KG, PAPER_SPEEDS_M_S
 from ..metrics.risk import RISK_FUNCTIONS, combined_metric
 from ..models.head import THIM, AbstractHead
 from ..models.pads.base import AbstractPad
 from ..scenarios.drop import TRAINING_DROP_SETTINGS, DropImpact, DropTrajectory, summarise
-from ..scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER, MatrixMetrics, MatrixSolver, TestMatrix, evaluate_matrix
+from ..scenarios.impact_models import AbstractMatrixModel, matrix_model
+from ..scenarios.matrix import MatrixMetrics, MatrixSolver, TestMatrix
 from ..solvers import AbstractImpactSolver
 
 
@@ -57,6 +58,11 @@ class AbstractImpactBatch(eqx.Module):
     @property
     def num_tests(self) -> int:
         return self.speed_m_s.shape[0]
+
+    def stroke_limits_m(self, max_stroke_m) -> np.ndarray:
+        """The stroke [m] each test's ``stroke_used_m`` may reach, for a design of these
+        per-location strokes ``max_stroke_m`` (the result checks': the test's location's)."""
+        return np.asarray(max_stroke_m)[np.asarray(self.location_index)]
 
     @abc.abstractmethod
     def impact_energy_J(self) -> np.ndarray:
@@ -154,28 +160,49 @@ def _drop_metrics(trajectory: DropTrajectory, peak_sharpness: Float[Array, ""]) 
 
 
 class MatrixBatch(AbstractImpactBatch):
-    """The NFL linear-impactor matrix (24 tests; :mod:`helmetopt.scenarios.matrix`).
+    """The NFL linear-impactor matrix (24 tests; :mod:`helmetopt.scenarios.matrix`),
+    simulated by the impactor model ``model`` (:data:`~helmetopt.constants.IMPACT_MODELS`:
+    the planar screening model, or the 3-D model with the design's dampers on the liner
+    elements of their regions in the liquid helmet's shell;
+    :mod:`helmetopt.scenarios.impact_models`).
 
     Metrics: every :class:`~helmetopt.scenarios.matrix.MatrixMetrics` field, plus per
     test the Combined Metric term ``alpha/4127 + omega/38 + HIC15/208`` (paper eq. 8; its
     mean over the tests is CM) and the concussion risk under ``risk_function`` (a key of
     :data:`~helmetopt.metrics.risk.RISK_FUNCTIONS`), each exact and ``smooth_`` (built
-    from the smooth peaks, for gradients). ``solver``: the matrix's integrator
-    (:data:`~helmetopt.scenarios.matrix.BATCH_SOLVER` for optimisation;
-    :meth:`for_reporting` swaps in ``REPORTING_SOLVER``, which ``helmetopt evaluate`` uses).
+    from the smooth peaks, for gradients). ``solver``: the matrix's integrator (None: the
+    model's training solver, :data:`~helmetopt.scenarios.matrix.BATCH_SOLVER` for the
+    planar model, whose :meth:`for_reporting` swaps in ``REPORTING_SOLVER``, which
+    ``helmetopt evaluate`` uses; the 3-D model trains and reports with one solver,
+    :data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D` by default).
     """
 
     matrix: TestMatrix
     risk_function: str = eqx.field(static=True)
     solver: MatrixSolver
+    impactor: AbstractMatrixModel
 
     def __init__(
-        self, matrix: TestMatrix, risk_function: str = "rowson2012_rotational", solver: MatrixSolver = BATCH_SOLVER
+        self,
+        matrix: TestMatrix,
+        risk_function: str = "rowson2012_rotational",
+        solver: MatrixSolver | None = None,
+        model: str | AbstractMatrixModel = IMPACT_MODELS[0],
     ):
         require_choice("risk function", risk_function, RISK_FUNCTIONS)
         self.matrix = matrix
         self.risk_function = risk_function
-        self.solver = solver
+        self.impactor = model if isinstance(model, AbstractMatrixModel) else matrix_model(model, matrix)
+        self.solver = self.impactor.training_solver if solver is None else solver
+
+    @property
+    def model(self) -> str:
+        """The impactor model's name."""
+        return self.impactor.name
+
+    def on(self, matrix: TestMatrix) -> "MatrixBatch":
+        """The same model, risk function and solver on another matrix (random impacts)."""
+        return MatrixBatch(matrix, self.risk_function, self.solver, self.model)
 
     @property
     def location_index(self):
@@ -190,13 +217,23 @@ class MatrixBatch(AbstractImpactBatch):
         return self.matrix.location_names
 
     def for_reporting(self):
-        return MatrixBatch(self.matrix, self.risk_function, REPORTING_SOLVER)
+        reporting = self.impactor.reporting_solver(self.solver)
+        if reporting is self.solver:
+            return self
+        return MatrixBatch(self.matrix, self.risk_function, reporting, self.impactor)
 
     def impact_energy_J(self):
         return self.matrix.impact_energy_J()
 
+    def stroke_limits_m(self, max_stroke_m):
+        if self.model == "planar":
+            return super().stroke_limits_m(max_stroke_m)
+        # The 3-D model's stroke is the deepest liner element's, whose pad may be
+        # another region's: the longest stroke of any location.
+        return np.full(self.num_tests, float(np.max(np.asarray(max_stroke_m))))
+
     def evaluate(self, pads):
-        metrics = evaluate_matrix(self.matrix, pads, self.solver)
+        metrics = self.impactor.evaluate(self.matrix, pads, self.solver)
         exact = {name: getattr(metrics, name) for name in MatrixMetrics.__dataclass_fields__}
         exact |= {alias: getattr(metrics, name) for alias, name in _MATRIX_ALIASES.items()}
         smooth = exact | {

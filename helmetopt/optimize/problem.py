@@ -66,17 +66,17 @@ def build_batch(settings: StudySettings) -> AbstractImpactBatch:
         matrix = load_test_matrix(s.matrix or None)
         if r.samples:
             matrix = with_random_impacts(matrix, r.samples, r.seed, r.distribution())
-        return MatrixBatch(matrix, settings.objective.risk_function)
+        return MatrixBatch(matrix, settings.objective.risk_function, model=s.model)
     if s.kind != "drop":
         raise InputError(f"unknown [scenario] kind {s.kind!r}; choose one of: drop, matrix")
     return DropBatch(s.head_model(), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
 
 
 def named_scenario(
-    name: str, named: NamedScenarioSettings, batch: AbstractImpactBatch, risk: str, limits: dict[str, float]
+    name: str, named: NamedScenarioSettings, batch: AbstractImpactBatch, limits: dict[str, float]
 ) -> AbstractScenario:
     """The scenario ``[scenarios.<name>]`` describes, on the main ``batch``'s locations
-    (``risk``: the risk function of its concussion terms; ``limits``: its set limits, by
+    (impacts by its model, solver and risk function; ``limits``: its set limits, by
     ``[constraints]`` key)."""
     if named.kind == "drop_certification":
         si, accel = limits.get("severity_index_max"), limits.get("peak_accel_max_g")
@@ -84,11 +84,11 @@ def named_scenario(
         return CertificationScenario(DropCertification.standard(named.heads, named.speeds_m_s, **own))
     if named.kind == "random_impacts":
         impacts = sample_impacts(batch.matrix, named.samples, named.seed, named.distribution())
-        return ImpactScenario(MatrixBatch(impacts, risk))
+        return ImpactScenario(batch.on(impacts))
     if named.kind != "matrix":
         kinds = ", ".join(NAMED_SCENARIO_KEYS)
         raise InputError(f"config [scenarios.{name}] kind = {named.kind!r}; choose one of: {kinds}")
-    other = MatrixBatch(load_test_matrix(named.matrix or None), risk)
+    other = batch.on(load_test_matrix(named.matrix or None))
     if other.location_names != batch.location_names:
         raise InputError(
             f"config [scenarios.{name}] matrix has locations {', '.join(other.location_names)}; the design's are "
@@ -107,9 +107,9 @@ def build_scenarios(settings: StudySettings, batch: AbstractImpactBatch) -> Scen
             f"config names scenario {name!r}, which is not defined; the scenarios are: "
             f"{', '.join((settings.main_scenario, *named))} (define it in a [scenarios.{name}] table)"
         )
-    risk, limits = settings.objective.risk_function, settings.scenario_limits()
+    limits = settings.scenario_limits()
     return ScenarioSet(
-        {name: named_scenario(name, s, batch, risk, limits.get(name, {})) for name, s in named.items() if name in used}
+        {name: named_scenario(name, s, batch, limits.get(name, {})) for name, s in named.items() if name in used}
     )
 
 
@@ -125,7 +125,7 @@ def training_batch(settings: StudySettings, batch: AbstractImpactBatch, scenario
         if name in scenarios.scenarios and named.kind == "random_impacts":
             matrix = with_random_impacts(joined.matrix, named.samples, named.seed, named.distribution())
             rows.append((name, joined.num_tests, matrix.num_tests))
-            joined = MatrixBatch(matrix, batch.risk_function, batch.solver)
+            joined = batch.on(matrix)
     return ScenarioBatch(batch, scenarios, joined if rows else None, tuple(rows))
 
 

@@ -13,6 +13,7 @@ import hashlib
 import json
 from pathlib import Path
 
+from ..constants import IMPACT_MODELS
 from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2
 from ..scenarios.certification import (
     CERTIFICATION_HEADS,
@@ -311,6 +312,9 @@ class StudySettings:
             del relevant["scenarios"]
         if not relevant["constraints"]["scenario_limits"]:
             del relevant["constraints"]["scenario_limits"]
+        # A planar study keeps the fingerprint it had before the 3-D model existed.
+        if relevant["scenario"].get("model") == IMPACT_MODELS[0]:
+            del relevant["scenario"]["model"]
         relevant["optimizer"] = {k: v for k, v in relevant["optimizer"].items() if k not in RESUMABLE_KEYS}
         # The starting design's and the test matrix's contents, not only their file names.
         files = {"init_sha256": self.design.init, "matrix_sha256": self.scenario.matrix}

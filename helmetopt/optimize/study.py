@@ -96,14 +96,24 @@ def _rows(metrics: dict, rows: slice) -> dict:
 def held_out_summary(design: DamperDesign, problem: DesignProblem, robust: RobustSettings) -> dict:
     """The sweep statistics of ``design`` on ``[robust] validation_samples`` random
     impacts, in chunks the size of the training batch, by the compiled function of
-    ``helmetopt sweep --design`` (the sweep's solver and metrics)."""
+    ``helmetopt sweep --design`` (the sweep's solver and metrics), or on the 3-D model by
+    its reporting evaluation (:func:`validation_solver`)."""
     r = robust
     batch = problem.batch
-    metrics_for = sweep_metrics_for(lambda matrix: design.pads(matrix.location_index))
+    if batch.model == "planar":
+        metrics_for = sweep_metrics_for(lambda matrix: design.pads(matrix.location_index))
+    else:  # the model it was optimised on; chunks of the batch's size, so one program
+        metrics_for = lambda matrix: evaluate_design(design, batch.on(matrix).for_reporting())  # noqa: E731
     stats = run_sweep(
         batch.matrix, metrics_for, r.validation_samples, batch.num_tests, r.validation_seed, r.distribution(), False
     )
     return stats.summary()
+
+
+def validation_solver(batch: MatrixBatch):
+    """The solver of the held-out check: the sweep's on the planar model, the batch's
+    own on the 3-D model (which the sweep does not simulate)."""
+    return SWEEP_SOLVER if batch.model == "planar" else batch.for_reporting().solver
 
 
 def run_study(
@@ -203,7 +213,7 @@ def _check_results(problem: DesignProblem, result: OptimizationResult, reported:
     designs = {"final": result.design, "initial": problem.design, "closed_form": problem.closed_form}
     names = {"final": "the optimised design", "initial": "the starting design", "closed_form": "the closed-form design"}
     for label, metrics in reported.items():
-        strokes = np.asarray(designs[label].max_stroke_m())[index]
+        strokes = batch.stroke_limits_m(designs[label].max_stroke_m())
         main = {name: value for name, value in metrics.items() if split_name(name)[0] is None}
         problems = result_problems(main, labels, strokes, batch.impact_energy_J())
         for scenario_name, scenario in problem.scenarios.scenarios.items():  # the named ones: their rows
@@ -238,7 +248,8 @@ def _matrix_scores(problem, result, reported: dict, settings: StudySettings, pro
             "samples": r.validation_samples,
             "seed": r.validation_seed,
             "chunk": problem.batch.num_tests,
-            "solver": SWEEP_SOLVER.record(),
+            "solver": validation_solver(problem.batch).record(),
+            "model": problem.batch.model,
             "designs": {label: held_out_summary(design, problem, r) for label, design in designs.items()},
         }
     return out

@@ -14,22 +14,131 @@ the same metrics in the same units (the ``smooth_*`` stand-ins included), which
 :func:`~helmetopt.scenarios.scoring.score_helmet` scores alike. The planar reduction
 test (tests/test_impactor3d.py) ties them: the 3-D model, set up as the planar one,
 gives its peaks within 1 %.
+
+:func:`matrix_model` builds a model for a matrix once (the 3-D model's geometry is
+NumPy, made on the host), so that its :meth:`~AbstractMatrixModel.evaluate` can run
+inside a trace with traced pads (the optimiser's step: ``MatrixBatch``).
 """
 
+import abc
+from typing import ClassVar
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int
+
+from .._validate import InputError
 from ..constants import IMPACT_MODELS
 from ..models.pads.base import AbstractPad
-from .impactor3d_build import impactors3d_for_matrix
+from ..solvers import AbstractImpactSolver
+from .impactor3d import Impactor3D
+from .impactor3d_build import element_rows, impactors3d_for_matrix, load_impactor3d_data, pads_on_elements
 from .impactor3d_score import SOLVER_3D, score_impacts3d
-from .matrix import BATCH_SOLVER, MatrixMetrics, TestMatrix, evaluate_matrix
+from .matrix import BATCH_SOLVER, REPORTING_SOLVER, MatrixMetrics, TestMatrix, evaluate_matrix
+
+DESIGN_SHELL = "liquid"
+"""The shell a fluid-damper design is simulated in by the 3-D model (the paper's liquid
+helmet: its mass from the paper's table), wherever a design file or the optimiser
+scores one."""
+
+
+class AbstractMatrixModel(eqx.Module):
+    """An impactor model prepared for one test matrix: :meth:`evaluate` gives every
+    test's :class:`MatrixMetrics` for per-test pads, which may be traced."""
+
+    name: ClassVar[str]
+    training_solver: ClassVar[AbstractImpactSolver]
+    """The solver the optimiser trains with by default."""
+
+    @abc.abstractmethod
+    def evaluate(self, matrix: TestMatrix, pads: AbstractPad, solver: AbstractImpactSolver) -> MatrixMetrics:
+        """Every test of ``matrix`` (the one the model was prepared for) with ``pads``."""
+
+    @abc.abstractmethod
+    def reporting_solver(self, solver: AbstractImpactSolver) -> AbstractImpactSolver:
+        """The solver that reported numbers (``helmetopt evaluate``) use, for a model
+        trained with ``solver``."""
+
+
+class PlanarMatrixModel(AbstractMatrixModel):
+    """The planar model (:func:`~helmetopt.scenarios.matrix.evaluate_matrix`): trains on
+    the fixed-step batch solver, reports with the reporting solver."""
+
+    name: ClassVar[str] = "planar"
+    training_solver: ClassVar[AbstractImpactSolver] = BATCH_SOLVER
+
+    def evaluate(self, matrix, pads, solver):
+        return evaluate_matrix(matrix, pads, solver)
+
+    def reporting_solver(self, solver):
+        return REPORTING_SOLVER
+
+
+class Matrix3DModel(AbstractMatrixModel):
+    """The 3-D model of every test of a matrix, built once: ``models`` (one
+    :class:`~helmetopt.scenarios.impactor3d.Impactor3D` per test, array leaves leading
+    with the test) in the shell ``helmet``; :meth:`evaluate` puts the per-test pads on
+    the liner elements (element ``e`` takes the pad of test ``element_rows[e]`` at
+    ``element_share`` of it: :func:`~helmetopt.scenarios.impactor3d_build.liner_pads_from_tests`).
+    Trains and reports with one solver (:data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D`
+    by default): it is adaptive, so there is no cheaper training grid to cover."""
+
+    name: ClassVar[str] = "3d"
+    training_solver: ClassVar[AbstractImpactSolver] = SOLVER_3D
+    models: Impactor3D
+    element_rows: Int[Array, " e"]
+    element_share: Float[Array, ""]
+
+    @classmethod
+    def build(cls, matrix: TestMatrix, helmet: str = DESIGN_SHELL) -> "Matrix3DModel":
+        """The model of ``matrix``'s tests in ``helmet``'s shell; :class:`InputError` if
+        a location has no 3-D strike geometry (the 3-D impactor file's locations)."""
+        data = load_impactor3d_data()
+        known = [row["name"] for row in data["location"]]
+        unknown = [name for name in matrix.location_names if name not in known]
+        if unknown:
+            raise InputError(
+                f"location {unknown[0]!r} has no 3-D strike geometry (known: {', '.join(known)}); "
+                "use those names or the planar model (--model planar)"
+            )
+        rows, share = element_rows(matrix, data)
+        return cls(impactors3d_for_matrix(matrix, helmet, data=data), jnp.asarray(rows), jnp.asarray(share))
+
+    def with_pads(self, pads: AbstractPad) -> Impactor3D:
+        """``models`` with the per-test ``pads`` on the liner elements (every test's liner alike)."""
+        elements = pads_on_elements(pads, self.element_rows, self.element_share)
+        num_tests = jax.tree.leaves(self.models)[0].shape[0]  # every leaf leads with the test
+        batched = jax.tree.map(
+            lambda leaf: jnp.broadcast_to(leaf, (num_tests, *leaf.shape)) if eqx.is_array(leaf) else leaf, elements
+        )
+        return eqx.tree_at(lambda m: m.liner.pads, self.models, batched)
+
+    def evaluate(self, matrix, pads, solver):
+        return score_impacts3d(self.with_pads(pads), matrix.speed_m_s, solver)[0]
+
+    def reporting_solver(self, solver):
+        return solver
+
+
+MATRIX_MODELS = {model.name: model for model in (PlanarMatrixModel, Matrix3DModel)}
+"""The models by name (:data:`IMPACT_MODELS`' order)."""
+assert tuple(MATRIX_MODELS) == IMPACT_MODELS
+
+
+def matrix_model(model: str, matrix: TestMatrix, helmet: str = DESIGN_SHELL) -> AbstractMatrixModel:
+    """Impactor model ``model`` (:data:`IMPACT_MODELS`) prepared for ``matrix``;
+    ``helmet`` names the 3-D model's shell. Build outside a trace."""
+    if model == "planar":
+        return PlanarMatrixModel()
+    if model == "3d":
+        return Matrix3DModel.build(matrix, helmet)
+    raise ValueError(f"impactor model {model!r}: choose one of {', '.join(IMPACT_MODELS)}")
 
 
 def evaluate_tests(model: str, matrix: TestMatrix, pads: AbstractPad, helmet: str, solver=None) -> MatrixMetrics:
     """Every test of ``matrix`` with ``pads`` by impactor model ``model``
     (:data:`IMPACT_MODELS`); ``helmet`` names the shell (the 3-D model's shell body: its
     mass from the paper's table). ``solver``: the model's own default if None."""
-    if model == "planar":
-        return evaluate_matrix(matrix, pads, BATCH_SOLVER if solver is None else solver)
-    if model == "3d":
-        models = impactors3d_for_matrix(matrix, helmet, pads)
-        return score_impacts3d(models, matrix.speed_m_s, SOLVER_3D if solver is None else solver)[0]
-    raise ValueError(f"impactor model {model!r}: choose one of {', '.join(IMPACT_MODELS)}")
+    prepared = matrix_model(model, matrix, helmet)
+    return prepared.evaluate(matrix, pads, prepared.training_solver if solver is None else solver)

@@ -190,12 +190,22 @@ def liner_pads_from_tests(pads: AbstractPad, matrix: TestMatrix, data: dict) -> 
     hydraulic constant (same orifice schedule and stroke), any other pad by its area.
     A per-location design thus carries over to the elements of its region, and the
     elements under one strike together make the planar model's pad."""
+    return pads_on_elements(pads, *element_rows(matrix, data))
+
+
+def element_rows(matrix: TestMatrix, data: dict) -> tuple[np.ndarray, float]:
+    """The host half of :func:`liner_pads_from_tests`: per element, the test (row of the
+    per-test pads) whose pad it takes, and its share ``A_e / A_engaged``."""
     first_test = np.asarray(
         [int(np.flatnonzero(np.asarray(matrix.location_index) == i)[0]) for i in range(len(matrix.location_names))]
     )
-    rows = jnp.asarray(first_test[nearest_location(matrix, data)])
-    elements = jax.tree.map(lambda leaf: leaf[rows] if eqx.is_array(leaf) else leaf, pads)
-    share = element_share(matrix, data)
+    return first_test[nearest_location(matrix, data)], element_share(matrix, data)
+
+
+def pads_on_elements(pads: AbstractPad, rows, share) -> AbstractPad:
+    """The traced half of :func:`liner_pads_from_tests`: per-test ``pads`` (they may be
+    traced) taken at ``rows`` and scaled by ``share`` (:func:`element_rows`)."""
+    elements = jax.tree.map(lambda leaf: leaf[jnp.asarray(rows)] if eqx.is_array(leaf) else leaf, pads)
     if isinstance(elements, FluidDamper):
         return eqx.tree_at(
             lambda p: p.hydraulic_constant_N_s2_m2, elements, elements.hydraulic_constant_N_s2_m2 * share

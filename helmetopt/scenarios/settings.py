@@ -6,7 +6,7 @@ values; the design problem (:mod:`helmetopt.optimize.problem`) builds its batch 
 
 import dataclasses
 
-from ..constants import PAPER_SPEEDS_M_S
+from ..constants import IMPACT_MODELS, PAPER_SPEEDS_M_S
 from ..models.head import HYBRID_III_HEAD_MASS_KG, AbstractHead, build_head
 from .drop import TRAINING_DROP_SETTINGS
 
@@ -21,10 +21,13 @@ class ScenarioSettings:
     backed by a rigid wall; ``num_samples``, ``rtol``, ``atol`` go to its solver;
     ``peak_sharpness`` is the smooth peak force's sharpness. A key of the other kind is
     refused (:data:`helmetopt.io.config.SCENARIO_KEYS`): the matrix's speeds are its
-    file's."""
+    file's. ``model`` (matrix only): the impactor model that simulates the matrix,
+    ``planar`` (the fast screening model) or ``3d`` (docs/model.md section 16;
+    :mod:`helmetopt.scenarios.impact_models`); ``optimize --model`` sets it."""
 
     kind: str = "matrix"
     matrix: str = ""
+    model: str = IMPACT_MODELS[0]
     head: str = "thim-ap"
     rigid_mass_kg: float = HYBRID_III_HEAD_MASS_KG
     speeds_m_s: tuple[float, ...] = PAPER_SPEEDS_M_S

@@ -1,0 +1,126 @@
+"""The default design study on the 3-D impactor model (issue 30, item 7): ``helmetopt
+optimize --model 3d`` with the built-in objective, constraints and starting design (the
+closed form), which reports the optimised design, its closed-form start and the
+conventional helmets, all simulated by the 3-D model (docs/model.md section 16.8).
+
+Differences from experiments/default_design.py (the planar study), each for time:
+``[robust] validation_samples`` (default 1200) is ``--validation`` (default 24, one
+chunk of the batch's size: every held-out impact is a 3-D simulation), and ``--iterations``
+Adam iterations (default 50, the built-in's). The run checkpoints every 10 iterations
+in experiments/out/default_run3d/ and resumes from there when run again.
+
+Writes experiments/out/default_design3d.md and default_design3d.json. Run:
+python experiments/default_design3d.py [--iterations N] [--validation M]
+(``--report-only`` rewrites the tables from default_design3d.json).
+"""
+
+import argparse
+import contextlib
+import csv
+import io
+import json
+import sys
+import time
+from pathlib import Path
+
+from helmetopt.cli.main import main
+
+OUT = Path(__file__).parent / "out"
+RUN = OUT / "default_run3d"
+MEASURES = {
+    "combined_metric": ("CM", ".3f"),
+    "mean_mps95": ("mean MPS95", ".4f"),
+    "mean_damage": ("mean DAMAGE", ".4f"),
+    "mean_peak_angular_accel_rad_s2": ("mean peak alpha [rad/s^2]", ".0f"),
+    "mean_peak_angular_velocity_rad_s": ("mean peak omega [rad/s]", ".2f"),
+    "mean_hic15": ("mean HIC15", ".1f"),
+}
+
+
+def _optimize(iterations: int, validation: int) -> tuple[dict, float]:
+    """``helmetopt optimize --model 3d`` in this process: its JSON summary, its wall time [s]."""
+    RUN.mkdir(parents=True, exist_ok=True)
+    config = RUN.parent / "default_design3d.toml"
+    config.write_text(f'[scenario]\nmodel = "3d"\n\n[robust]\nvalidation_samples = {validation}\n')
+    stdout = io.StringIO()
+    start = time.perf_counter()
+    with contextlib.redirect_stdout(stdout):
+        code = main(["optimize", "--config", str(config), "--out", str(RUN), "--iterations", str(iterations), "--json"])
+    if code:
+        raise SystemExit(f"helmetopt optimize exited {code}")
+    return json.loads(stdout.getvalue()), time.perf_counter() - start
+
+
+def _iteration_times_s() -> list[float]:
+    """Seconds per iteration from history.csv (its ``time_s`` column is cumulative)."""
+    with open(RUN / "history.csv", newline="") as handle:
+        times = [float(row["time_s"]) for row in csv.DictReader(handle)]
+    return [b - a for a, b in zip(times, times[1:])]
+
+
+def _markdown(result: dict) -> str:
+    run = result["optimize"]
+    rows = {"optimised": run["score_final"], "closed form (start)": run["score_closed_form"]}
+    rows |= run.get("conventional_helmets") or {}
+    lines = [
+        "# Default design on the 3-D impactor model",
+        "",
+        f"`helmetopt optimize --model 3d` (built-in objective and constraints, {run['iterations']} Adam iterations, "
+        f"stop: {run['stop_reason']}) took {result['run_s']:.0f} s on this host, "
+        f"{result['median_iteration_s']:.1f} s per iteration (median; the first {result['first_iteration_s']:.0f} s, "
+        "compile included). Every figure is the 3-D model's (SOLVER_3D: Tsit5, rtol 1e-6, 30 ms at 10 kHz), "
+        "on the 24-test matrix.",
+        "",
+        "| helmet | " + " | ".join(label for label, _ in MEASURES.values()) + " |",
+        "|---|" + "---|" * len(MEASURES),
+    ]
+    for name, score in rows.items():
+        lines.append(f"| {name} | " + " | ".join(f"{score[k]:{fmt}}" for k, (_, fmt) in MEASURES.items()) + " |")
+    lines += ["", f"Objective {run['objective_initial']:.5g} -> {run['objective_final']:.5g}:"]
+    lines += [
+        f"- {label}: {a:.5g} -> {b:.5g}"
+        for label, a, b in zip(run["objective_term_labels"], run["objective_terms_initial"], run["objective_terms_final"])
+    ]
+    if run.get("validation"):
+        v = run["validation"]
+        final, closed = v["designs"]["final"], v["designs"]["closed_form"]
+        lines += [
+            "",
+            f"Held out ({v['samples']} random impacts, seed {v['seed']}, 3-D model): mean DAMAGE optimised "
+            f"{final['metrics']['damage']['mean']:.4f}, closed form {closed['metrics']['damage']['mean']:.4f}; "
+            f"mean MPS95 {final['metrics']['mps95']['mean']:.4f} and {closed['metrics']['mps95']['mean']:.4f}.",
+        ]
+    feasible = "every constraint holds" if run["constraints_feasible"] else "INFEASIBLE"
+    lines += ["", f"Constraints: {feasible}."]
+    return "\n".join(lines) + "\n"
+
+
+def run_study(iterations: int, validation: int) -> dict:
+    run, run_s = _optimize(iterations, validation)
+    steps = _iteration_times_s()
+    history = list(csv.DictReader(open(RUN / "history.csv", newline="")))
+    result = {
+        "run_s": run_s,
+        "first_iteration_s": float(history[0]["time_s"]) if history else float("nan"),
+        "median_iteration_s": sorted(steps)[len(steps) // 2] if steps else float("nan"),
+        "optimize": run,
+    }
+    (OUT / "default_design3d.json").write_text(json.dumps(result, indent=2) + "\n")
+    (OUT / "default_design3d.md").write_text(_markdown(result))
+    return result
+
+
+def report_only() -> dict:
+    result = json.loads((OUT / "default_design3d.json").read_text())
+    (OUT / "default_design3d.md").write_text(_markdown(result))
+    return result
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--iterations", type=int, default=50)
+    parser.add_argument("--validation", type=int, default=24)
+    parser.add_argument("--report-only", action="store_true")
+    args = parser.parse_args()
+    outcome = report_only() if args.report_only else run_study(args.iterations, args.validation)
+    sys.stdout.write((OUT / "default_design3d.md").read_text())

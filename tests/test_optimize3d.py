@@ -1,0 +1,256 @@
+"""The optimiser on the 3-D impactor model (docs/model.md section 16.8): ``MatrixBatch``
+with ``model = "3d"`` behind the batch contract, the ``[scenario] model`` setting and
+``optimize --model``, and the planar path left as it was.
+
+The 3-D step compiles slowly (minutes on a busy two-core host), so the slow tests share
+one module fixture: one oblique test (location C at 7.4 m/s), a 15 ms record at 10 kHz
+and a four-knot design, whose value-and-gradient program serves the gradient check and
+the optimisation step alike (the loop's own compiled evaluation)."""
+
+import contextlib
+import dataclasses
+import io
+import json
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from user_matrix import user_matrix
+
+from helmetopt.cli import main
+from helmetopt.io.config import config_from_dict
+from helmetopt.models.head import HYBRID_III_HEAD_MASS_KG
+from helmetopt.optimize.batches import MatrixBatch
+from helmetopt.optimize.constraints import DesignConstraints
+from helmetopt.optimize.loop import OptimizerSettings, design_metrics, evaluate_merit, merit_inputs, optimize
+from helmetopt.optimize.objectives import DesignObjective, Mean
+from helmetopt.optimize.parameters import trainable_filter
+from helmetopt.optimize.problem import initial_design
+from helmetopt.optimize.settings import DEFAULT_OBJECTIVE_TERMS, DesignSettings, StudySettings
+from helmetopt.scenarios.impact_models import Matrix3DModel
+from helmetopt.scenarios.impactor3d_score import SOLVER_3D
+from helmetopt.scenarios.matrix import BATCH_SOLVER, MatrixMetrics, evaluate_matrix, load_test_matrix
+from helmetopt.solvers import Tsit5Solver
+
+SHORT = Tsit5Solver(duration_s=0.015, num_samples=151, rtol=1e-6, atol=1e-9)
+"""SOLVER_3D's tolerances over the first 15 ms (the peaks of a 7.4 m/s strike lie inside)."""
+
+
+def _run(*argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(argv))
+        except SystemExit as stop:
+            code = stop.code
+    return code, out.getvalue(), err.getvalue()
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem3D:
+    batch: MatrixBatch
+    design: object
+    spec: object
+    objective: DesignObjective
+    constraints: DesignConstraints
+
+    def merit(self, design):
+        """The loop's compiled evaluation at ``design`` (no constraints: merit = objective)."""
+        trainable, frozen = eqx.partition(design, self.spec)
+        multipliers, penalty = merit_inputs(np.zeros(0), 1.0)
+        return evaluate_merit(trainable, frozen, self.objective, self.constraints, multipliers, penalty, self.batch)
+
+
+@pytest.fixture(scope="module")
+def problem3d(tmp_path_factory):
+    matrix = load_test_matrix(user_matrix(tmp_path_factory.mktemp("matrix3d"), speeds="[7.4]", locations=("C",)))
+    batch = MatrixBatch(matrix, solver=SHORT, model="3d")
+    design = initial_design(DesignSettings(num_knots=4), batch, HYBRID_III_HEAD_MASS_KG)
+    spec = trainable_filter(design, DesignSettings().train)
+    objective = DesignObjective(DEFAULT_OBJECTIVE_TERMS, Mean().test_weights(batch), Mean())
+    constraints = DesignConstraints()
+    metrics = design_metrics(design, spec, objective, constraints, batch)
+    return Problem3D(batch, design, spec, objective.calibrated(metrics, design, batch), constraints)
+
+
+@pytest.mark.slow
+def test_the_3d_objective_gradient_matches_central_differences(problem3d, record_property):
+    """The derivative of the default objective (expected concussions, DAMAGE, CM, HIC15,
+    each from its smooth stand-in) along the steepest-descent direction in the trainable
+    parameters (orifice knots, area scale, stroke), by reverse mode through the adaptive
+    Tsit5 solve of the 3-D model, equals the central difference of the same compiled
+    program. Tolerance 1 %: the truncation error at h = 1e-2 is ~h^2 = 1e-4 relative,
+    and the adaptive step controller makes J piecewise smooth, its jumps at rtol = 1e-6
+    amplified by 1/(2h) = 50 in the quotient (~1e-4 of J); measured agreement: see
+    docs/model.md section 16.8."""
+    p = problem3d
+    start = p.merit(p.design)
+    grad = start.grad
+    norm = float(jnp.sqrt(sum(jnp.sum(g**2) for g in jax.tree.leaves(grad))))
+    assert np.isfinite(norm) and norm > 0
+    direction = jax.tree.map(lambda g: g / norm, grad)
+    step = 1e-2
+
+    def moved(h):
+        trainable, frozen = eqx.partition(p.design, p.spec)
+        trainable = jax.tree.map(lambda x, d: x + h * d, trainable, direction)
+        return float(p.merit(eqx.combine(trainable, frozen)).objective)
+
+    central = (moved(step) - moved(-step)) / (2 * step)
+    record_property("gradient_norm", norm)
+    record_property("central_difference", central)
+    assert central == pytest.approx(norm, rel=1e-2)  # d/dh J(x + h g/|g|) = |g|
+
+
+@pytest.mark.slow
+def test_an_optimisation_step_on_the_3d_model_lowers_the_objective(problem3d, record_property):
+    """Adam steps of the optimiser's loop (constant rate 0.01) on the 3-D batch: the
+    objective after the first step is below the start's (calibrated to the sum of the
+    weights, 7), and the returned design is no worse than that."""
+    p = problem3d
+    settings = OptimizerSettings(
+        adam_iterations=2, learning_rate=0.01, warmup_iterations=0, final_learning_fraction=1.0
+    )
+    result = optimize(p.design, p.spec, p.objective, p.batch, settings, constraints=p.constraints)
+    objectives = [row["objective"] for row in result.history]
+    record_property("objectives", objectives)
+    assert objectives[0] == pytest.approx(sum(DEFAULT_OBJECTIVE_TERMS.values()), rel=1e-9)
+    assert objectives[1] < objectives[0]
+    assert float(p.merit(result.design).objective) <= objectives[1]
+
+
+def test_the_3d_batch_reports_with_its_training_solver_and_takes_the_longest_stroke(problem3d_cheap):
+    """The 3-D batch trains and reports by one solver (SOLVER_3D by default; no planar
+    reporting solver to swap in), names its model, carries it to other matrices (random
+    impacts), and bounds each test's stroke by the longest location's (the deepest
+    liner element may be another region's); the planar batch swaps in its reporting
+    solver and bounds each test by its own location's stroke."""
+    matrix, batch = problem3d_cheap
+    assert batch.model == "3d" and batch.solver is SOLVER_3D and batch.for_reporting() is batch
+    assert batch.on(matrix).model == "3d"
+    strokes = np.array([0.030, 0.045])
+    assert batch.stroke_limits_m(strokes).tolist() == [0.045] * matrix.num_tests
+    planar = MatrixBatch(matrix)
+    assert planar.model == "planar" and planar.solver is BATCH_SOLVER
+    assert planar.for_reporting().solver is not BATCH_SOLVER and planar.for_reporting().model == "planar"
+    assert planar.stroke_limits_m(strokes).tolist() == strokes[np.asarray(matrix.location_index)].tolist()
+
+
+@pytest.fixture(scope="module")
+def problem3d_cheap(tmp_path_factory):
+    """A two-location matrix and its 3-D batch, built and never simulated (no compile)."""
+    matrix = load_test_matrix(user_matrix(tmp_path_factory.mktemp("cheap3d"), locations=("C", "F")))
+    return matrix, MatrixBatch(matrix, model="3d")
+
+
+def test_the_planar_fingerprint_is_the_one_before_the_model_setting(monkeypatch):
+    """A planar study's fingerprint hashes what it hashed before ``[scenario] model``
+    existed (so its checkpoints resume): the same as with the key taken out of the
+    settings; a 3-D study's differs."""
+    from helmetopt.optimize import settings as settings_module
+
+    planar = StudySettings()
+    three_d = config_from_dict({"scenario": {"model": "3d"}})
+    fingerprints = planar.fingerprint(), three_d.fingerprint()
+    as_dict = settings_module.StudySettings.as_dict
+
+    def without_model(self):
+        table = as_dict(self)
+        del table["scenario"]["model"]
+        return table
+
+    monkeypatch.setattr(settings_module.StudySettings, "as_dict", without_model)
+    assert planar.fingerprint() == fingerprints[0]
+    assert fingerprints[1] != fingerprints[0]
+
+
+@pytest.mark.slow
+def test_the_planar_batch_evaluates_as_before(problem3d_cheap):
+    """The planar batch's metrics are, bitwise, :func:`evaluate_matrix`'s on the batch
+    solver (the planar path behind the model contract computes what it computed; one
+    program for both)."""
+    matrix, _ = problem3d_cheap
+    from helmetopt.scenarios.helmets import helmet_pads
+
+    both = eqx.filter_jit(lambda b, p: (b.evaluate(p), evaluate_matrix(b.matrix, p, BATCH_SOLVER)))
+    batch, direct = both(MatrixBatch(matrix), helmet_pads("liquid", matrix))
+    for name in MatrixMetrics.__dataclass_fields__:
+        assert np.array_equal(np.asarray(batch[name]), np.asarray(getattr(direct, name))), name
+
+
+def test_the_model_setting_is_checked():
+    """``[scenario] model``: an unknown name is refused naming the valid ones; the drop
+    scenario has no 3-D model (refused in a file and in settings made in Python)."""
+    from helmetopt._validate import InputError
+    from helmetopt.io.config import validate
+    from helmetopt.scenarios.settings import ScenarioSettings
+
+    with pytest.raises(InputError, match=r"\[scenario\] model .*2d.*choose one of: planar, 3d"):
+        config_from_dict({"scenario": {"model": "2d"}})
+    with pytest.raises(InputError, match=r"\[scenario\] model = '3d' needs the matrix scenario"):
+        config_from_dict({"scenario": {"kind": "drop", "model": "3d"}})
+    with pytest.raises(InputError, match=r"\[scenario\] model does not apply to kind = \"drop\""):
+        config_from_dict({"scenario": {"kind": "drop", "model": "planar"}})
+    with pytest.raises(InputError, match=r"\[scenario\] model = '3d' needs the matrix scenario"):
+        validate(StudySettings(scenario=ScenarioSettings(kind="drop", model="3d")))
+    assert config_from_dict({"scenario": {"model": "3d"}}).scenario.model == "3d"
+
+
+def test_optimize_refuses_what_the_3d_path_cannot_do(tmp_path):
+    """``optimize --model``: with a drop study, or on a matrix location without 3-D
+    strike geometry, one line and exit 2, before anything compiles."""
+    drop = tmp_path / "drop.toml"
+    drop.write_text('[scenario]\nkind = "drop"\n')
+    code, _, err = _run("optimize", "--config", str(drop), "--model", "3d", "--out", str(tmp_path / "a"))
+    assert code == 2 and '--model 3d does not apply to [scenario] kind = "drop"' in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    path = user_matrix(tmp_path, locations=("F",), edit=lambda text: text.replace('name = "F"', 'name = "Q"'))
+    code, _, err = _run("optimize", "--matrix", str(path), "--model", "3d", "--out", str(tmp_path / "b"))
+    assert code == 2 and "location 'Q' has no 3-D strike geometry" in err and "Traceback" not in err
+
+
+def test_evaluate_scores_a_design_on_the_model_it_was_optimised_on(tmp_path):
+    """``evaluate --design`` takes the model from the design file's recorded config, and
+    says so; ``--model`` overrides it (saying so where they differ); a file without a
+    record is planar."""
+    from helmetopt.cli import _progress
+    from helmetopt.cli._matrix import resolved_model
+    from helmetopt.io.results import design_record, write_design
+
+    matrix = load_test_matrix()
+    design = initial_design(DesignSettings(), MatrixBatch(matrix), HYBRID_III_HEAD_MASS_KG)
+    recorded, bare = tmp_path / "design.json", tmp_path / "bare.json"
+    write_design(
+        recorded,
+        design_record(design, matrix.location_names),
+        {},
+        config_from_dict({"scenario": {"model": "3d"}}).as_dict(),
+    )
+    write_design(bare, design_record(design, matrix.location_names), {}, {})
+    assert json.loads(recorded.read_text())["config"]["scenario"]["model"] == "3d"
+    lines = []
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(pytest.MonkeyPatch.context()).setattr(_progress, "say", lines.append)
+        assert resolved_model(None, str(recorded), "evaluate") == ("3d", "design file")
+        assert resolved_model("planar", str(recorded), "evaluate") == ("planar", "--model")
+        assert resolved_model(None, str(bare), "evaluate") == ("planar", "default")
+        assert resolved_model(None, None, "evaluate") == ("planar", "default")
+    assert len(lines) == 2 and "optimised on the 3d model" in lines[0] and "scoring it on planar" in lines[1]
+
+
+def test_the_3d_model_builds_once_and_takes_traced_pads(problem3d_cheap):
+    """:class:`Matrix3DModel` puts per-test pads on the liner inside a trace (the
+    optimiser's step), element by element as the host-side mapping does."""
+    from helmetopt.scenarios.helmets import helmet_pads
+    from helmetopt.scenarios.impactor3d_build import liner_pads_from_tests, load_impactor3d_data
+
+    matrix, batch = problem3d_cheap
+    pads = helmet_pads("liquid", matrix)
+    model = batch.impactor
+    assert isinstance(model, Matrix3DModel)
+    traced = jax.jit(lambda p: model.with_pads(p).liner.pads.hydraulic_constant_N_s2_m2)(pads)
+    host = liner_pads_from_tests(pads, matrix, load_impactor3d_data()).hydraulic_constant_N_s2_m2
+    assert traced.shape == (matrix.num_tests, *host.shape)
+    assert np.array_equal(np.asarray(traced), np.broadcast_to(np.asarray(host), traced.shape))
