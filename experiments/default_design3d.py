@@ -23,18 +23,15 @@ import sys
 import time
 from pathlib import Path
 
+from helmetopt.cli.compare import MEAN_METRICS
 from helmetopt.cli.main import main
 
 OUT = Path(__file__).parent / "out"
 RUN = OUT / "default_run3d"
-MEASURES = {
-    "combined_metric": ("CM", ".3f"),
-    "mean_mps95": ("mean MPS95", ".4f"),
-    "mean_damage": ("mean DAMAGE", ".4f"),
-    "mean_peak_angular_accel_rad_s2": ("mean peak alpha [rad/s^2]", ".0f"),
-    "mean_peak_angular_velocity_rad_s": ("mean peak omega [rad/s]", ".2f"),
-    "mean_hic15": ("mean HIC15", ".1f"),
-}
+SHOWN = ("mean_mps95", "mean_damage", "mean_peak_angular_accel_rad_s2", "mean_peak_angular_velocity_rad_s")
+SHOWN += ("mean_hic15",)
+MEASURES = {"combined_metric": "CM", **{key: MEAN_METRICS[key][1] for key in SHOWN}}
+"""Headline score key -> its column (compare's labels)."""
 
 
 def _optimize(iterations: int, validation: int) -> tuple[dict, float]:
@@ -71,16 +68,14 @@ def _markdown(result: dict) -> str:
         "compile included). Every figure is the 3-D model's (SOLVER_3D: Tsit5, rtol 1e-6, 30 ms at 10 kHz), "
         "on the 24-test matrix.",
         "",
-        "| helmet | " + " | ".join(label for label, _ in MEASURES.values()) + " |",
+        "| helmet | " + " | ".join(MEASURES.values()) + " |",
         "|---|" + "---|" * len(MEASURES),
     ]
     for name, score in rows.items():
-        lines.append(f"| {name} | " + " | ".join(f"{score[k]:{fmt}}" for k, (_, fmt) in MEASURES.items()) + " |")
+        lines.append(f"| {name} | " + " | ".join(f"{score[key]:.5g}" for key in MEASURES) + " |")
     lines += ["", f"Objective {run['objective_initial']:.5g} -> {run['objective_final']:.5g}:"]
-    lines += [
-        f"- {label}: {a:.5g} -> {b:.5g}"
-        for label, a, b in zip(run["objective_term_labels"], run["objective_terms_initial"], run["objective_terms_final"])
-    ]
+    terms = zip(run["objective_term_labels"], run["objective_terms_initial"], run["objective_terms_final"])
+    lines += [f"- {label}: {a:.5g} -> {b:.5g}" for label, a, b in terms]
     if run.get("validation"):
         v = run["validation"]
         final, closed = v["designs"]["final"], v["designs"]["closed_form"]
