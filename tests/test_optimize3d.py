@@ -1,4 +1,4 @@
-"""The optimiser on the 3-D impactor model (docs/model.md section 16.8): ``MatrixBatch``
+"""The optimiser on the 3-D impactor model (docs/model.md section 16.9): ``MatrixBatch``
 with ``model = "3d"`` behind the batch contract, the ``[scenario] model`` setting and
 ``optimize --model``, and the planar path left as it was.
 
@@ -30,6 +30,7 @@ from helmetopt.optimize.parameters import trainable_filter
 from helmetopt.optimize.problem import initial_design
 from helmetopt.optimize.settings import DEFAULT_OBJECTIVE_TERMS, DesignSettings, StudySettings
 from helmetopt.scenarios.impact_models import Matrix3DModel
+from helmetopt.scenarios.impactor3d_build import pads_on_elements
 from helmetopt.scenarios.impactor3d_score import SOLVER_3D
 from helmetopt.scenarios.matrix import BATCH_SOLVER, MatrixMetrics, evaluate_matrix, load_test_matrix
 from helmetopt.solvers import Tsit5Solver
@@ -76,15 +77,15 @@ def problem3d(tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_the_3d_objective_gradient_matches_central_differences(problem3d, record_property):
+def test_the_3d_objective_gradient_matches_central_differences(problem3d):
     """The derivative of the default objective (expected concussions, DAMAGE, CM, HIC15,
     each from its smooth stand-in) along the steepest-descent direction in the trainable
     parameters (orifice knots, area scale, stroke), by reverse mode through the adaptive
     Tsit5 solve of the 3-D model, equals the central difference of the same compiled
-    program. Tolerance 1 %: the truncation error at h = 1e-2 is ~h^2 = 1e-4 relative,
+    program. Tolerance 1e-3 relative: the truncation error at h = 1e-2 is ~h^2 = 1e-4,
     and the adaptive step controller makes J piecewise smooth, its jumps at rtol = 1e-6
-    amplified by 1/(2h) = 50 in the quotient (~1e-4 of J); measured agreement: see
-    docs/model.md section 16.8."""
+    amplified by 1/(2h) = 50 in the quotient (up to ~1e-4 of J); measured: 2.8e-5
+    (docs/model.md section 16.9)."""
     p = problem3d
     start = p.merit(p.design)
     grad = start.grad
@@ -99,13 +100,11 @@ def test_the_3d_objective_gradient_matches_central_differences(problem3d, record
         return float(p.merit(eqx.combine(trainable, frozen)).objective)
 
     central = (moved(step) - moved(-step)) / (2 * step)
-    record_property("gradient_norm", norm)
-    record_property("central_difference", central)
-    assert central == pytest.approx(norm, rel=1e-2)  # d/dh J(x + h g/|g|) = |g|
+    assert central == pytest.approx(norm, rel=1e-3)  # d/dh J(x + h g/|g|) = |g|
 
 
 @pytest.mark.slow
-def test_an_optimisation_step_on_the_3d_model_lowers_the_objective(problem3d, record_property):
+def test_an_optimisation_step_on_the_3d_model_lowers_the_objective(problem3d):
     """Adam steps of the optimiser's loop (constant rate 0.01) on the 3-D batch: the
     objective after the first step is below the start's (calibrated to the sum of the
     weights, 7), and the returned design is no worse than that."""
@@ -115,7 +114,6 @@ def test_an_optimisation_step_on_the_3d_model_lowers_the_objective(problem3d, re
     )
     result = optimize(p.design, p.spec, p.objective, p.batch, settings, constraints=p.constraints)
     objectives = [row["objective"] for row in result.history]
-    record_property("objectives", objectives)
     assert objectives[0] == pytest.approx(sum(DEFAULT_OBJECTIVE_TERMS.values()), rel=1e-9)
     assert objectives[1] < objectives[0]
     assert float(p.merit(result.design).objective) <= objectives[1]
@@ -254,3 +252,31 @@ def test_the_3d_model_builds_once_and_takes_traced_pads(problem3d_cheap):
     host = liner_pads_from_tests(pads, matrix, load_impactor3d_data()).hydraulic_constant_N_s2_m2
     assert traced.shape == (matrix.num_tests, *host.shape)
     assert np.array_equal(np.asarray(traced), np.broadcast_to(np.asarray(host), traced.shape))
+
+
+def test_random_impacts_missing_a_location_take_one_pad_per_location(problem3d_cheap):
+    """Random impacts over the matrix's locations (a held-out chunk) may miss one: the 3-D
+    batch built on them (``on``) keeps the main matrix's ram directions and liner regions,
+    refuses per-test pads, and puts a design's pad per location on the elements, the same
+    pads as the per-test mapping gives on the full matrix."""
+    from helmetopt.scenarios.sampling import take_tests
+
+    matrix, batch = problem3d_cheap
+    only_f = take_tests(matrix, np.flatnonzero(np.asarray(matrix.location_index) == 1))
+    chunk = batch.on(only_f)
+    assert not chunk.impactor.every_location and batch.impactor.every_location
+    assert np.array_equal(
+        np.asarray(chunk.impactor.models.geometry.direction), np.asarray(batch.impactor.models.geometry.direction)[1:]
+    )
+    design = initial_design(dataclasses.replace(DesignSettings(), per_region=True), batch, HYBRID_III_HEAD_MASS_KG)
+    design = eqx.tree_at(lambda d: d.log_full_area_m2, design, design.log_full_area_m2 + jnp.log(jnp.array([1.0, 2.0])))
+    with pytest.raises(ValueError, match="need a test at every location"):
+        chunk.impactor.with_pads(design.pads(only_f.location_index))
+    per_test = batch.impactor.with_pads(design.pads(matrix.location_index)).liner.pads
+    per_location = chunk.impactor._with_elements(
+        pads_on_elements(
+            design.pads(jnp.arange(2)), np.asarray(chunk.impactor.element_locations), batch.impactor.element_share
+        )
+    ).liner.pads
+    for a, b in zip(jax.tree.leaves(per_test), jax.tree.leaves(per_location)):
+        assert np.array_equal(np.asarray(a)[: only_f.num_tests], np.asarray(b))

@@ -19,7 +19,7 @@ from ..metrics.risk import RISK_FUNCTIONS, combined_metric
 from ..models.head import THIM, AbstractHead
 from ..models.pads.base import AbstractPad
 from ..scenarios.drop import TRAINING_DROP_SETTINGS, DropImpact, DropTrajectory, summarise
-from ..scenarios.impact_models import AbstractMatrixModel, matrix_model
+from ..scenarios.impact_models import AbstractMatrixModel, Matrix3DModel, matrix_model
 from ..scenarios.matrix import MatrixMetrics, MatrixSolver, TestMatrix
 from ..solvers import AbstractImpactSolver
 
@@ -202,7 +202,7 @@ class MatrixBatch(AbstractImpactBatch):
 
     def on(self, matrix: TestMatrix) -> "MatrixBatch":
         """The same model, risk function and solver on another matrix (random impacts)."""
-        return MatrixBatch(matrix, self.risk_function, self.solver, self.model)
+        return MatrixBatch(matrix, self.risk_function, self.solver, self.impactor.on(matrix, self.matrix))
 
     @property
     def location_index(self):
@@ -233,7 +233,17 @@ class MatrixBatch(AbstractImpactBatch):
         return np.full(self.num_tests, float(np.max(np.asarray(max_stroke_m))))
 
     def evaluate(self, pads):
-        metrics = self.impactor.evaluate(self.matrix, pads, self.solver)
+        return self._scored(self.impactor.evaluate(self.matrix, pads, self.solver))
+
+    def evaluate_design(self, design):
+        impactor = self.impactor
+        if isinstance(impactor, Matrix3DModel) and not impactor.every_location:  # random impacts: pads per location
+            pads = design.pads(jnp.arange(len(self.location_names)))
+            return self._scored(impactor.evaluate_locations(self.matrix, pads, self.solver))
+        return super().evaluate_design(design)
+
+    def _scored(self, metrics: MatrixMetrics) -> dict[str, Array]:
+        """The metrics by name, with the Combined Metric and risk terms (class docstring)."""
         exact = {name: getattr(metrics, name) for name in MatrixMetrics.__dataclass_fields__}
         exact |= {alias: getattr(metrics, name) for alias, name in _MATRIX_ALIASES.items()}
         smooth = exact | {

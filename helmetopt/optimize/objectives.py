@@ -76,7 +76,7 @@ def evaluate_design(design: DamperDesign, batch: AbstractImpactBatch) -> dict[st
     """Per-test metrics of ``design`` on ``batch`` (compiled once per batch shape): the
     reported scores of a study and of ``helmetopt evaluate --design``, one program for
     both (its traced program kept where the command line keeps programs)."""
-    return batch.evaluate(design.pads(batch.location_index))
+    return batch.evaluate_design(design)
 
 
 class AbstractAggregation(eqx.Module):

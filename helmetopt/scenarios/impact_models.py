@@ -26,6 +26,7 @@ from typing import ClassVar
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float, Int
 
 from .._validate import InputError
@@ -33,7 +34,14 @@ from ..constants import IMPACT_MODELS
 from ..models.pads.base import AbstractPad
 from ..solvers import AbstractImpactSolver
 from .impactor3d import Impactor3D
-from .impactor3d_build import element_rows, impactors3d_for_matrix, load_impactor3d_data, pads_on_elements
+from .impactor3d_build import (
+    element_share,
+    first_tests,
+    impactors3d_for_matrix,
+    load_impactor3d_data,
+    nearest_location,
+    pads_on_elements,
+)
 from .impactor3d_score import SOLVER_3D, score_impacts3d
 from .matrix import BATCH_SOLVER, REPORTING_SOLVER, MatrixMetrics, TestMatrix, evaluate_matrix
 
@@ -56,6 +64,11 @@ class AbstractMatrixModel(eqx.Module):
         """Every test of ``matrix`` (the one the model was prepared for) with ``pads``."""
 
     @abc.abstractmethod
+    def on(self, matrix: TestMatrix, layout: TestMatrix) -> "AbstractMatrixModel":
+        """The model prepared for ``matrix``, impacts on the locations of ``layout`` (the
+        matrix this model was prepared for): random impacts over its locations."""
+
+    @abc.abstractmethod
     def reporting_solver(self, solver: AbstractImpactSolver) -> AbstractImpactSolver:
         """The solver that reported numbers (``helmetopt evaluate``) use, for a model
         trained with ``solver``."""
@@ -74,40 +87,71 @@ class PlanarMatrixModel(AbstractMatrixModel):
     def reporting_solver(self, solver):
         return REPORTING_SOLVER
 
+    def on(self, matrix, layout):
+        return self
+
 
 class Matrix3DModel(AbstractMatrixModel):
     """The 3-D model of every test of a matrix, built once: ``models`` (one
     :class:`~helmetopt.scenarios.impactor3d.Impactor3D` per test, array leaves leading
-    with the test) in the shell ``helmet``; :meth:`evaluate` puts the per-test pads on
-    the liner elements (element ``e`` takes the pad of test ``element_rows[e]`` at
-    ``element_share`` of it: :func:`~helmetopt.scenarios.impactor3d_build.liner_pads_from_tests`).
-    Trains and reports with one solver (:data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D`
-    by default): it is adaptive, so there is no cheaper training grid to cover."""
+    with the test) in the shell ``helmet``. :meth:`evaluate` puts per-test pads on the
+    liner elements (element ``e`` takes the pad of test ``element_rows[e]``, the first
+    test of its region's location, at ``element_share`` of it:
+    :func:`~helmetopt.scenarios.impactor3d_build.liner_pads_from_tests`);
+    :meth:`evaluate_locations` takes one pad per location instead (element ``e`` that of
+    location ``element_locations[e]``), for tests that miss some locations (random
+    impacts). Trains and reports with one solver
+    (:data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D` by default): it is
+    adaptive, so there is no cheaper training grid to cover."""
 
     name: ClassVar[str] = "3d"
     training_solver: ClassVar[AbstractImpactSolver] = SOLVER_3D
     models: Impactor3D
     element_rows: Int[Array, " e"]
     element_share: Float[Array, ""]
+    element_locations: tuple[int, ...] = eqx.field(static=True)
+    every_location: bool = eqx.field(static=True)
+    """Whether every location has a test (else only :meth:`evaluate_locations` applies)."""
+    helmet: str = eqx.field(static=True)
 
     @classmethod
-    def build(cls, matrix: TestMatrix, helmet: str = DESIGN_SHELL) -> "Matrix3DModel":
-        """The model of ``matrix``'s tests in ``helmet``'s shell; :class:`InputError` if
-        a location has no 3-D strike geometry (the 3-D impactor file's locations)."""
+    def build(cls, matrix: TestMatrix, helmet: str = DESIGN_SHELL, layout: TestMatrix | None = None) -> "Matrix3DModel":
+        """The model of ``matrix``'s tests in ``helmet``'s shell, each location's ram
+        direction and liner region from ``layout``'s tests (default ``matrix``; random
+        impacts over a matrix's locations take that matrix); :class:`InputError` if a
+        location has no 3-D strike geometry (the 3-D impactor file's locations)."""
+        layout = matrix if layout is None else layout
         data = load_impactor3d_data()
         known = [row["name"] for row in data["location"]]
-        unknown = [name for name in matrix.location_names if name not in known]
+        unknown = [name for name in layout.location_names if name not in known]
         if unknown:
             raise InputError(
                 f"location {unknown[0]!r} has no 3-D strike geometry (known: {', '.join(known)}); "
                 "use those names or the planar model (--model planar)"
             )
-        rows, share = element_rows(matrix, data)
-        return cls(impactors3d_for_matrix(matrix, helmet, data=data), jnp.asarray(rows), jnp.asarray(share))
+        locations = nearest_location(layout, data)
+        first = first_tests(matrix)
+        return cls(
+            impactors3d_for_matrix(matrix, helmet, data=data, layout=layout),
+            jnp.asarray(np.maximum(first, 0)[locations]),
+            jnp.asarray(element_share(layout, data)),
+            tuple(int(i) for i in locations),
+            bool(np.all(first >= 0)),
+            helmet,
+        )
+
+    def on(self, matrix: TestMatrix, layout: TestMatrix) -> "Matrix3DModel":
+        """The model of another matrix's tests on the same locations (``layout``: the
+        matrix this one was built for), in the same shell."""
+        return Matrix3DModel.build(matrix, self.helmet, layout)
 
     def with_pads(self, pads: AbstractPad) -> Impactor3D:
         """``models`` with the per-test ``pads`` on the liner elements (every test's liner alike)."""
-        elements = pads_on_elements(pads, self.element_rows, self.element_share)
+        if not self.every_location:
+            raise InputError("per-test pads need a test at every location: give one pad per location")
+        return self._with_elements(pads_on_elements(pads, self.element_rows, self.element_share))
+
+    def _with_elements(self, elements: AbstractPad) -> Impactor3D:
         num_tests = jax.tree.leaves(self.models)[0].shape[0]  # every leaf leads with the test
         batched = jax.tree.map(
             lambda leaf: jnp.broadcast_to(leaf, (num_tests, *leaf.shape)) if eqx.is_array(leaf) else leaf, elements
@@ -116,6 +160,13 @@ class Matrix3DModel(AbstractMatrixModel):
 
     def evaluate(self, matrix, pads, solver):
         return score_impacts3d(self.with_pads(pads), matrix.speed_m_s, solver)[0]
+
+    def evaluate_locations(
+        self, matrix: TestMatrix, location_pads: AbstractPad, solver: AbstractImpactSolver
+    ) -> MatrixMetrics:
+        """Every test of ``matrix`` with one pad per location (leading axis: the locations)."""
+        elements = pads_on_elements(location_pads, np.asarray(self.element_locations), self.element_share)
+        return score_impacts3d(self._with_elements(elements), matrix.speed_m_s, solver)[0]
 
     def reporting_solver(self, solver):
         return solver

@@ -196,10 +196,19 @@ def liner_pads_from_tests(pads: AbstractPad, matrix: TestMatrix, data: dict) -> 
 def element_rows(matrix: TestMatrix, data: dict) -> tuple[np.ndarray, float]:
     """The host half of :func:`liner_pads_from_tests`: per element, the test (row of the
     per-test pads) whose pad it takes, and its share ``A_e / A_engaged``."""
-    first_test = np.asarray(
-        [int(np.flatnonzero(np.asarray(matrix.location_index) == i)[0]) for i in range(len(matrix.location_names))]
+    first = first_tests(matrix)
+    if np.any(first < 0):
+        missing = [name for name, row in zip(matrix.location_names, first) if row < 0]
+        raise ValueError(f"per-test pads need a test at every location; none at {', '.join(missing)}")
+    return first[nearest_location(matrix, data)], element_share(matrix, data)
+
+
+def first_tests(matrix: TestMatrix) -> np.ndarray:
+    """Each location's first test in ``matrix`` (-1 where it has none: random impacts)."""
+    index = np.asarray(matrix.location_index)
+    return np.asarray(
+        [int(np.argmax(index == i)) if np.any(index == i) else -1 for i in range(len(matrix.location_names))]
     )
-    return first_test[nearest_location(matrix, data)], element_share(matrix, data)
 
 
 def pads_on_elements(pads: AbstractPad, rows, share) -> AbstractPad:
@@ -237,14 +246,21 @@ def shell_body(helmet: str, data: dict) -> tuple[RigidBody, np.ndarray]:
 
 
 def impactor3d_for_test(
-    matrix: TestMatrix, index: int, helmet: str, data: dict | None = None, liner_pads: AbstractPad | None = None
+    matrix: TestMatrix,
+    index: int,
+    helmet: str,
+    data: dict | None = None,
+    liner_pads: AbstractPad | None = None,
+    layout: TestMatrix | None = None,
 ) -> Impactor3D:
     """Test ``index`` (location-major, as the planar matrix) with ``helmet``'s shell and
     liner; ``liner_pads`` (one per element, :func:`liner_pads_from_tests`) replaces the
-    liner's normal laws (a design file's dampers)."""
+    liner's normal laws (a design file's dampers). ``layout``: the matrix whose tests give
+    each location's ram direction (default ``matrix``; random impacts over a matrix's
+    locations, which may miss some, take that matrix)."""
     data = load_impactor3d_data() if data is None else data
     location = int(matrix.location_index[index])
-    direction = location_directions(matrix, data)[location]
+    direction = location_directions(matrix if layout is None else layout, data)[location]
     row = {r["name"]: r for r in data["location"]}[matrix.location_names[location]]
     outer = np.asarray(data["head"]["surface_semi_axes_m"], float) + float(data["shell"]["liner_and_shell_m"])
     offset = float(matrix.eccentricity_m[index]) * np.asarray(row["offset_direction"], float)
@@ -264,7 +280,7 @@ def impactor3d_for_test(
         liner=LinerElements(
             points,
             normals,
-            element_pads(helmet, matrix, data) if liner_pads is None else liner_pads,
+            element_pads(helmet, matrix if layout is None else layout, data) if liner_pads is None else liner_pads,
             liner["shear_stiffness_N_m"],
             liner["shear_damping_N_s_m"],
         ),
@@ -280,14 +296,21 @@ def impactor3d_for_test(
 
 
 def impactors3d_for_matrix(
-    matrix: TestMatrix, helmet: str, pads: AbstractPad | None = None, data: dict | None = None
+    matrix: TestMatrix,
+    helmet: str,
+    pads: AbstractPad | None = None,
+    data: dict | None = None,
+    layout: TestMatrix | None = None,
 ) -> Impactor3D:
     """Every test of ``matrix`` as one batched :class:`Impactor3D` (array leaves lead
     with the test), with ``helmet``'s shell and, with ``pads`` (per test, as the planar
     matrix takes them: :func:`~helmetopt.scenarios.helmets.helmet_pads` or a design
     file's dampers), those pads on the liner (:func:`liner_pads_from_tests`; default
-    ``helmet``'s). The geometry is NumPy: build outside a trace (``pads`` may be traced)."""
+    ``helmet``'s; without ``pads``, ``layout`` gives the locations' ram directions, as in
+    :func:`impactor3d_for_test`). The geometry is NumPy: build outside a trace (``pads``
+    may be traced)."""
     data = load_impactor3d_data() if data is None else data
     elements = None if pads is None else liner_pads_from_tests(pads, matrix, data)
-    models = [impactor3d_for_test(matrix, i, helmet, data, elements) for i in range(matrix.num_tests)]
+    layout = matrix if layout is None else layout
+    models = [impactor3d_for_test(matrix, i, helmet, data, elements, layout) for i in range(matrix.num_tests)]
     return jax.tree.map(lambda *leaves: jnp.stack(leaves), *models)
