@@ -28,6 +28,8 @@ from helmetopt.cli.main import main
 
 OUT = Path(__file__).parent / "out"
 RUN = OUT / "default_run3d"
+"""The run's folder (``--tag T``: default_run3d_T, and the report's files likewise)."""
+REPORT = "default_design3d"
 SHOWN = ("mean_mps95", "mean_damage", "mean_peak_angular_accel_rad_s2", "mean_peak_angular_velocity_rad_s")
 SHOWN += ("mean_hic15",)
 MEASURES = {"combined_metric": "CM", **{key: MEAN_METRICS[key][1] for key in SHOWN}}
@@ -37,7 +39,7 @@ MEASURES = {"combined_metric": "CM", **{key: MEAN_METRICS[key][1] for key in SHO
 def _optimize(iterations: int, validation: int) -> tuple[dict, float]:
     """``helmetopt optimize --model 3d`` in this process: its JSON summary, its wall time [s]."""
     RUN.mkdir(parents=True, exist_ok=True)
-    config = RUN.parent / "default_design3d.toml"
+    config = RUN.parent / f"{REPORT}.toml"
     config.write_text(f'[scenario]\nmodel = "3d"\n\n[robust]\nvalidation_samples = {validation}\n')
     stdout = io.StringIO()
     start = time.perf_counter()
@@ -63,10 +65,10 @@ def _markdown(result: dict) -> str:
         "# Default design on the 3-D impactor model",
         "",
         f"`helmetopt optimize --model 3d` (built-in objective and constraints, {run['iterations']} Adam iterations, "
-        f"stop: {run['stop_reason']}) took {result['run_s']:.0f} s on this host, "
-        f"{result['median_iteration_s']:.1f} s per iteration (median; the first {result['first_iteration_s']:.0f} s, "
-        "compile included). Every figure is the 3-D model's (SOLVER_3D: Tsit5, rtol 1e-6, 30 ms at 10 kHz), "
-        "on the 24-test matrix.",
+        f"stop: {run['stop_reason']}): {result['loop_s']:.0f} s in the loop on this host, "
+        f"{result['median_iteration_s']:.1f} s per iteration (median; the first {result['first_iteration_s']:.0f} s), "
+        f"{result['run_s']:.0f} s for the last command in all (a resumed run: its setup and scoring). Every figure is "
+        "the 3-D model's (SOLVER_3D: Tsit5, rtol 1e-6, 30 ms at 10 kHz), on the 24-test matrix.",
         "",
         "| helmet | " + " | ".join(MEASURES.values()) + " |",
         "|---|" + "---|" * len(MEASURES),
@@ -98,16 +100,17 @@ def run_study(iterations: int, validation: int) -> dict:
         "run_s": run_s,
         "first_iteration_s": float(history[0]["time_s"]) if history else float("nan"),
         "median_iteration_s": sorted(steps)[len(steps) // 2] if steps else float("nan"),
+        "loop_s": float(history[-1]["time_s"]) if history else float("nan"),
         "optimize": run,
     }
-    (OUT / "default_design3d.json").write_text(json.dumps(result, indent=2) + "\n")
-    (OUT / "default_design3d.md").write_text(_markdown(result))
+    (OUT / f"{REPORT}.json").write_text(json.dumps(result, indent=2) + "\n")
+    (OUT / f"{REPORT}.md").write_text(_markdown(result))
     return result
 
 
 def report_only() -> dict:
-    result = json.loads((OUT / "default_design3d.json").read_text())
-    (OUT / "default_design3d.md").write_text(_markdown(result))
+    result = json.loads((OUT / f"{REPORT}.json").read_text())
+    (OUT / f"{REPORT}.md").write_text(_markdown(result))
     return result
 
 
@@ -116,6 +119,9 @@ if __name__ == "__main__":
     parser.add_argument("--iterations", type=int, default=50)
     parser.add_argument("--validation", type=int, default=24)
     parser.add_argument("--report-only", action="store_true")
+    parser.add_argument("--tag", default="", help="name the run's folder and report default_run3d_TAG, ...")
     args = parser.parse_args()
+    if args.tag:
+        RUN, REPORT = OUT / f"default_run3d_{args.tag}", f"default_design3d_{args.tag}"
     outcome = report_only() if args.report_only else run_study(args.iterations, args.validation)
-    sys.stdout.write((OUT / "default_design3d.md").read_text())
+    sys.stdout.write((OUT / f"{REPORT}.md").read_text())
