@@ -67,7 +67,8 @@ def _markdown(result: dict) -> str:
         f"`helmetopt optimize --model 3d` (built-in objective and constraints, {run['iterations']} Adam iterations, "
         f"stop: {run['stop_reason']}): {result['loop_s']:.0f} s in the loop on this host, "
         f"{result['median_iteration_s']:.1f} s per iteration (median; the first {result['first_iteration_s']:.0f} s), "
-        f"{result['run_s']:.0f} s for the last command in all (a resumed run: its setup and scoring). Every figure is "
+        f"{result['run_s']:.0f} s for the last optimize command in all (setup, compile, scoring; a resumed run's "
+        "iterations are in the loop's time). Every figure is "
         "the 3-D model's (SOLVER_3D: Tsit5, rtol 1e-6, 30 ms at 10 kHz), on the 24-test matrix.",
         "",
         "| helmet | " + " | ".join(MEASURES.values()) + " |",
