@@ -46,6 +46,7 @@ class TabulatedSolver(AbstractImpactSolver):
             samples=jax.vmap(observed)(states),
             maxima=jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), jax.vmap(observed)(states)),
             succeeded=jnp.all(jnp.isfinite(self.states)),
+            newton_residual=jnp.zeros(()),  # tabulated: no Newton iterations here
         )
 
 
@@ -84,6 +85,7 @@ class Kvaerno5Solver(AbstractImpactSolver):
             samples=jax.vmap(observed)(solution.ys),
             maxima=jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), jax.vmap(observed)(solution.ys)),
             succeeded=solution.result == diffrax.RESULTS.successful,
+            newton_residual=jnp.zeros(()),  # its Newton iterations are under its error control
         )
 
 

@@ -46,7 +46,9 @@ def per_drop_vmap(drop, speeds_m_s):
             head_on_pad_system(head, drop.contact_force_N), head.initial_state(speed), peak_observations(head)
         )
         relative, spring, force, stroke = (jnp.max(leaf) for leaf in maxima)
-        return DropPeaks(relative, spring, force, stroke, drop.bottomed_out(stroke), jnp.all(jnp.isfinite(final)))
+        succeeded = jnp.all(jnp.isfinite(final))
+        # The previous path did not measure its Newton residual.
+        return DropPeaks(relative, spring, force, stroke, drop.bottomed_out(stroke), succeeded, jnp.nan)
 
     return map_batch(one, speeds_m_s, PREVIOUS_CHUNK)
 

@@ -29,6 +29,7 @@ import json
 import math
 import os
 import signal
+import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -747,6 +748,76 @@ def fault_cases(work: Path) -> Iterator[dict]:
     yield _row("faults", "drop again: the cache was repaired", outcome, detail, begun)
 
 
+def early_sigint_cases(work: Path) -> Iterator[dict]:
+    """Ctrl-C in the first moments of ``python -m helmetopt drop``, measured from the
+    package's import (``-X importtime``'s line for it): before that line the process is
+    Python's own start-up. SIGINT at its default disposition whatever the campaign's
+    (``posix_spawn``'s ``setsigdef``, the real ``-m`` entry rather than a wrapper)."""
+    import signal as signals
+
+    for delay_s in (0.0, 0.005, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0):
+        begun, delay = time.perf_counter(), delay_s
+        read, write = os.pipe()
+        command = [sys.executable, "-X", "importtime", "-m", "helmetopt", "drop", "--speed", "5", "--stroke", "0.04"]
+        env = {**os.environ, "HELMETOPT_NO_CACHE": "1", "JAX_PLATFORMS": "cpu"}
+        devnull = (os.POSIX_SPAWN_OPEN, 1, os.devnull, os.O_WRONLY, 0)
+        pid = os.posix_spawn(
+            sys.executable, command, env, file_actions=[(os.POSIX_SPAWN_DUP2, write, 2), devnull],
+            setsigdef=(signals.SIGINT,),
+        )  # fmt: skip
+        os.close(write)
+        err, imported = b"", None
+        with os.fdopen(read, "rb", buffering=0) as stream:
+            os.set_blocking(read, False)
+            while True:
+                try:
+                    chunk = stream.read(65536)
+                except BlockingIOError:
+                    chunk = None
+                if chunk == b"":
+                    break
+                err += chunk or b""
+                if imported is None and b"| helmetopt\n" in err:
+                    imported = time.perf_counter()
+                if imported is not None and delay is not None and time.perf_counter() >= imported + delay:
+                    os.kill(pid, signals.SIGINT)
+                    delay = None
+                time.sleep(0.001)
+        code = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+        text = "\n".join(line for line in err.decode().splitlines() if not line.startswith("import time:"))
+        case = f"drop, SIGINT {delay_s:g} s after the package's import"
+        yield _row("faults", case, *_fault_outcome(code, text, 130), begun)
+
+
+def unconverged_cases(work: Path) -> Iterator[dict]:
+    """A fixed-step solve whose Newton iterations stop short (one iteration at 4x the
+    default step on a 9.3 m/s stop, peaks 1 % off): the commands' result gate refuses it
+    (exit 3, one line), where it used to report the numbers. No command takes a solver's
+    iteration count, so the solve is the library's and the gate the commands' own."""
+    import equinox as eqx
+
+    import helmetopt as ho
+    from helmetopt.cli._common import refuse_invalid
+    from helmetopt.scenarios import drop_peaks_fixed_step
+    from helmetopt.solvers import ExponentialDIRKSolver
+
+    head = ho.THIM.lateral()
+    drop = ho.DropImpact(head, ho.FluidDamper.constant_force(head.total_mass_kg, 0.04))
+    for iterations, expected in ((1, 3), (8, 0)):
+        begun = time.perf_counter()
+        solver = ExponentialDIRKSolver(2.0e-4, 175, 1, newton_iterations=iterations)
+        peaks = eqx.filter_jit(drop_peaks_fixed_step)(drop, 9.3, solver)
+        err, code = io.StringIO(), 0
+        with contextlib.redirect_stderr(err):
+            try:
+                energy_J = 0.5 * head.total_mass_kg * 9.3**2
+                refuse_invalid(vars(peaks), ["9.3 m/s"], "the drop", max_stroke_m=0.04, impact_energy_J=energy_J)
+            except SystemExit as stop:
+                code = stop.code
+        case = f"a drop solved with {iterations} Newton iteration(s) at 200 us"
+        yield _row("absurd results", case, *_fault_outcome(code, err.getvalue(), expected), begun)
+
+
 def kill_cases(work: Path, cache: Path, config: Path) -> Iterator[dict]:
     """SIGKILL once a checkpoint is on disk (no handler runs), then the temporary file of
     a checkpoint write planted: the next run removes it and resumes."""
@@ -1163,7 +1234,9 @@ def run(groups: set[str] | None = None) -> dict:
                         print(f"{outcome:>22} | {group} | {name} | {detail.replace(folder, '<tmp>')[:160]}", flush=True)
             # Subprocess runs, minutes (FUZZ_FAULTS=0 skips them).
             if os.environ.get("FUZZ_FAULTS", "1") != "0" and (groups is None or groups & FAULT_GROUPS):
-                for row in itertools.chain(fault_cases(work), mixed_output_cases(work)):
+                generators = (fault_cases, mixed_output_cases) if "--new-faults" not in sys.argv[1:] else ()
+                generators += (early_sigint_cases, unconverged_cases)
+                for row in itertools.chain.from_iterable(generator(work) for generator in generators):
                     row["detail"] = row["detail"].replace(folder, "<tmp>")
                     row["seconds"] = round(row["seconds"], 2)
                     results.append(row)
@@ -1205,11 +1278,14 @@ if __name__ == "__main__":
     import sys
 
     # ``--schema``: only issue 28's schema classes (a few minutes), into fuzz_cli_schema.json.
-    only = SCHEMA_GROUPS if "--schema" in sys.argv[1:] else None
+    # ``--new-faults``: the faults and absurd results classes without the long optimize
+    # runs of fault_cases and mixed_output_cases, into fuzz_cli_new_faults.json.
+    flag = next((flag for flag in ("--schema", "--new-faults") if flag in sys.argv[1:]), None)
+    only = {"--schema": SCHEMA_GROUPS, "--new-faults": {"faults", "absurd results"}, None: None}[flag]
     report = run(only)
-    if only is not None:
-        OUT = OUT.with_name("fuzz_cli_schema.json")
-        report["command"] += " --schema"
+    if flag is not None:
+        OUT = OUT.with_name(f"fuzz_cli_{flag[2:].replace('-', '_')}.json")
+        report["command"] += f" {flag}"
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(report, indent=1))
     print(json.dumps({"totals": report["totals"], "by_group": report["by_group"]}, indent=1))

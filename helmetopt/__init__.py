@@ -4,8 +4,10 @@ Importing the package switches JAX to float64 (see ``helmetopt/_x64.py``). The n
 below are loaded on first use, so that the command line starts without importing JAX.
 """
 
-from . import _x64  # noqa: F401  (must run before any array is created)
+from . import _interrupt, _x64  # noqa: F401  (_x64 must run before any array is created)
 from ._errors import InputError
+
+_interrupt.install_at_start()  # the command line's Ctrl-C from its first line (exit 130)
 
 _LAZY = {
     "HYBRID_III_HEAD_MASS_KG": "models",

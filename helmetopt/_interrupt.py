@@ -13,7 +13,11 @@ iterations and at every progress line, raises it where Python code will see it. 
 Ctrl-C while the first is still pending ends the process at once (exit 130), for a
 compile that takes minutes.
 
-Pure Python, no JAX: the command line installs it before importing anything heavy.
+Pure Python, no JAX: the command line installs it before importing anything heavy,
+and before that, from the package's first line, a handler that only records the press
+(:func:`install_at_start`). What Python does before that line (its own start-up and
+``site``, some 10-100 ms) is Python's: a Ctrl-C there ends the process as it ends any
+Python program.
 """
 
 import os
@@ -26,13 +30,40 @@ EXIT_INTERRUPTED = 130
 _pending = False
 
 
+def install_at_start() -> None:
+    """At the command line's first line (the package's import, when this process is
+    the ``helmetopt`` command): until :func:`install`, Ctrl-C is only recorded, never
+    raised, so that it cannot end the start-up's imports with a traceback; the command
+    then reports it (exit 130, one line). A library import installs nothing."""
+    if _is_command_line() and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        try:
+            signal.signal(signal.SIGINT, _record)
+        except ValueError:  # not the main thread
+            pass
+
+
+def _is_command_line() -> bool:
+    """Whether this process runs the command line: ``python -m helmetopt`` (whose
+    package is imported while ``sys.argv[0]`` is ``-m``) or the console script."""
+    program = sys.argv[0] if sys.argv else ""
+    if program == "-m":
+        given = sys.orig_argv
+        return any(word == "-m" and given[i + 1 : i + 2] == ["helmetopt"] for i, word in enumerate(given))
+    return os.path.basename(program).split(".")[0].removesuffix("-script") == "helmetopt"
+
+
+def pressed_at_start() -> bool:
+    """Whether Ctrl-C was pressed while only :func:`install_at_start`'s handler was in place."""
+    return _pending and signal.getsignal(signal.SIGINT) is _record
+
+
 def install():
     """From now on, Ctrl-C raises :class:`KeyboardInterrupt` as Python's own handler
     does, and is remembered until :func:`clear`. Returns the handler it replaced (for
-    :func:`restore`). Only where Python's own handler is in place, on the main thread: a
-    process started with SIGINT ignored (a background job of a script, ``nohup``) keeps
-    ignoring it, as every program does."""
-    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+    :func:`restore`). Only where Python's own handler (or :func:`install_at_start`'s) is
+    in place, on the main thread: a process started with SIGINT ignored (a background
+    job of a script, ``nohup``) keeps ignoring it, as every program does."""
+    if signal.getsignal(signal.SIGINT) not in (signal.default_int_handler, _record):
         return None
     try:
         return signal.signal(signal.SIGINT, _handler)
@@ -46,13 +77,17 @@ def restore(previous) -> None:
         signal.signal(signal.SIGINT, previous)
 
 
-def _handler(signum, frame) -> None:
+def _record(signum, frame) -> None:
     global _pending
     if _pending:
         sys.stderr.write("helmetopt: interrupted twice; stopped at once (files are whole or absent)\n")
         sys.stderr.flush()
         os._exit(EXIT_INTERRUPTED)
     _pending = True
+
+
+def _handler(signum, frame) -> None:
+    _record(signum, frame)
     if not _importing(frame):
         raise KeyboardInterrupt
 

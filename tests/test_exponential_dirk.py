@@ -107,3 +107,46 @@ def test_gradient_through_fixed_step_solver_matches_finite_differences():
     fd = float(value(plus, converged) - value(minus, converged)) / (2 * step)
     assert float(gradient.hydraulic_constant_N_s2_m2) == pytest.approx(fd, rel=1.5e-4)
     assert float(value_default) == pytest.approx(float(value(pad, converged)), rel=1e-5)
+
+
+# --- Newton convergence (docs/model.md section 9; result_checks.NEWTON_RESIDUAL_LIMIT) ----
+
+
+def _lateral_drop_peaks(speeds_m_s, solver):
+    from helmetopt.scenarios import drop_peaks_batch
+
+    head = ho.THIM.lateral()
+    drop = ho.DropImpact(head, ho.FluidDamper.constant_force(head.total_mass_kg, 0.04))
+    return eqx.filter_jit(drop_peaks_batch)(drop, jnp.asarray(speeds_m_s), solver)
+
+
+@pytest.mark.slow
+def test_the_default_batch_drops_pass_the_newton_check_with_margin():
+    # The lateral THIM (the stiffer head) on 40 mm at up to 10 m/s, one iteration per
+    # stage: the hardest of the default drops (benchmarks/RESULTS.md, Newton convergence).
+    from helmetopt.scenarios import DROP_BATCH_SOLVER
+    from helmetopt.scenarios.result_checks import NEWTON_RESIDUAL_LIMIT
+
+    peaks = _lateral_drop_peaks(np.linspace(3.0, 10.0, 8), DROP_BATCH_SOLVER)
+    residual = np.asarray(peaks.newton_residual)
+    assert np.all(residual > 0.0)  # measured: one iteration leaves a remainder
+    assert np.all(residual < NEWTON_RESIDUAL_LIMIT / 5)
+
+
+@pytest.mark.slow
+def test_an_unconverged_solve_is_flagged_and_its_answer_is_off_against_the_converged_one():
+    """One Newton iteration at 4x the default step on a 9.3 m/s stop: the residual
+    flags it, and its peaks are off by far more than the step's own 0.1 % against the
+    same step converged (eight iterations), whose residual passes."""
+    from helmetopt.scenarios.result_checks import NEWTON_RESIDUAL_LIMIT, result_problems
+
+    step_s, steps = 2.0e-4, 175
+    short = _lateral_drop_peaks([9.3], ExponentialDIRKSolver(step_s, steps, 1, newton_iterations=1))
+    converged = _lateral_drop_peaks([9.3], ExponentialDIRKSolver(step_s, steps, 1, newton_iterations=8))
+    assert float(short.newton_residual[0]) > 10 * NEWTON_RESIDUAL_LIMIT
+    assert float(converged.newton_residual[0]) < 1e-6 * NEWTON_RESIDUAL_LIMIT
+    error = float(short.max_relative_displacement_m[0]) / float(converged.max_relative_displacement_m[0]) - 1
+    assert abs(error) > 5e-3
+    problems = result_problems({"newton_residual": np.asarray(short.newton_residual)}, ["9.3 m/s"])
+    assert len(problems) == 1 and "Newton iterations did not converge" in problems[0]
+    assert result_problems({"newton_residual": np.asarray(converged.newton_residual)}, ["9.3 m/s"]) == []

@@ -54,6 +54,7 @@ def _drop_metrics(**changes):
         "brain_dissipated_J": np.array([0.0]),
         "residual_energy_J": np.array([0.03]),
         "restitution": np.array([np.nan]),
+        "newton_residual": np.array([1e-5]),
     }
     return metrics | {name: np.atleast_1d(value) for name, value in changes.items()}
 
@@ -66,6 +67,7 @@ def _drop_metrics(**changes):
         ({"hic15": np.inf}, "hic15 is not finite"),
         ({"stroke_used_m": 0.198}, "stroke used 0.198 m is past the pad's 0.04 m"),
         ({"pad_work_J": -4.2e10}, "the energies do not balance"),
+        ({"newton_residual": 0.5}, "the solver's Newton iterations did not converge"),
     ],
 )
 def test_each_rule_refuses_its_absurd_result_and_passes_a_sound_one(changes, words):
@@ -251,6 +253,76 @@ def test_ctrl_c_soon_after_optimize_starts_ends_it_with_130_and_a_line(tmp_path,
         assert json.loads((out / RUN_FILE).read_text())["status"] == "interrupted"
 
 
+PACKAGE_IMPORTED = b"| helmetopt\n"
+"""``python -X importtime``'s line for the package's import: its first line (the
+start-up handler) has run. Before it the process is Python's own start-up and ``site``."""
+
+
+def _start_drop_to_interrupt():
+    """``python -m helmetopt drop`` with SIGINT at its default disposition (a suite run
+    in the background hands its children SIGINT ignored, which Python keeps), stderr on
+    a pipe, stdout discarded. Returns the pid and stderr's read end."""
+    read, write = os.pipe()
+    command = [sys.executable, "-X", "importtime", "-m", "helmetopt", "drop", "--speed", "5", "--stroke", "0.04"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "HELMETOPT_NO_CACHE": "1", "JAX_PLATFORMS": "cpu"}
+    pid = os.posix_spawn(
+        sys.executable,
+        command,
+        env,
+        file_actions=[(os.POSIX_SPAWN_DUP2, write, 2), (os.POSIX_SPAWN_OPEN, 1, os.devnull, os.O_WRONLY, 0)],
+        setsigdef=(signal.SIGINT,),
+    )
+    os.close(write)
+    os.set_blocking(read, False)
+    return pid, read
+
+
+@pytest.mark.slow
+def test_ctrl_c_at_any_moment_of_the_start_up_ends_the_command_with_130_and_one_line():
+    """SIGINT from the package's first line to a few seconds in (imports, JAX's, the
+    cache): exit 130 and one line, never a traceback. All drops run at once; each is
+    signalled its delay after its package import, read off ``-X importtime``."""
+    delays_s = [0.0, 0.01, 0.05, 0.1, 0.3, 1.0, 3.0]
+    runs = [dict(zip(("pid", "fd"), _start_drop_to_interrupt()), delay=delay, err=b"") for delay in delays_s]
+    deadline = time.monotonic() + 300
+    while any("code" not in run for run in runs) and time.monotonic() < deadline:
+        for run in (run for run in runs if "code" not in run):
+            try:
+                while chunk := os.read(run["fd"], 65536):
+                    run["err"] += chunk
+            except BlockingIOError:
+                chunk = None
+            if "imported" not in run and PACKAGE_IMPORTED in run["err"]:
+                run["imported"] = time.monotonic()
+            if "imported" in run and "sent" not in run and time.monotonic() >= run["imported"] + run["delay"]:
+                os.kill(run["pid"], signal.SIGINT)
+                run["sent"] = True
+            if chunk == b"":  # stderr closed: the process is ending
+                run["code"] = os.waitstatus_to_exitcode(os.waitpid(run["pid"], 0)[1])
+                os.close(run["fd"])
+        time.sleep(0.002)
+    for run in runs:
+        assert "code" in run, f"no exit within 300 s of SIGINT at {run['delay']} s"
+        lines = [line for line in run["err"].decode().splitlines() if not line.startswith("import time:")]
+        assert run.get("sent") and run["code"] == 130, (run["delay"], run["code"], lines)
+        assert len(lines) == 1 and lines[0].startswith("helmetopt: error: interrupted"), (run["delay"], lines)
+
+
+def test_only_the_command_line_installs_the_start_up_handler(monkeypatch):
+    from helmetopt import _interrupt
+
+    for argv, orig, expected in [
+        (["-m"], ["python", "-m", "helmetopt", "drop"], True),
+        (["-m"], ["python", "-m", "pytest"], False),
+        (["/venv/bin/helmetopt", "drop"], None, True),
+        (["/venv/bin/pytest"], None, False),
+        (["-c"], ["python", "-c", "import helmetopt"], False),
+    ]:
+        monkeypatch.setattr(sys, "argv", argv)
+        monkeypatch.setattr(sys, "orig_argv", orig or argv)
+        assert _interrupt._is_command_line() is expected, argv
+
+
 # --- each command's results pass the checks ---------------------------------------------
 
 ABSURD_DROP = {"stroke_used_m": 0.198, "hic15": 3.9e23, "solver_succeeded": True, "impact_ended": True}
@@ -294,6 +366,26 @@ def test_evaluate_and_compare_refuse_a_matrix_result_past_the_end_stop_s_reach(c
     absurd = sound | {"stroke_used_m": np.array([0.03, 0.198])}
     line = _one_exit_3_line(capsys, lambda: check_matrix_result(matrix, absurd, "liquid"))
     assert line.startswith("helmetopt: error: liquid gives no valid result: A @ 9.3 m/s: stroke used 0.198 m")
+    unconverged = sound | {"newton_residual": np.array([1e-5, 0.3])}
+    line = _one_exit_3_line(capsys, lambda: check_matrix_result(matrix, unconverged, "liquid"))
+    assert "A @ 9.3 m/s: the solver's Newton iterations did not converge" in line
+
+
+def test_every_command_s_result_carries_the_newton_residual_its_check_reads():
+    """The fields the result checks see (evaluate, compare, optimize's report, the
+    certification drops, sweep) include the solver's Newton residual."""
+    from helmetopt.scenarios.certification import DropMetrics
+    from helmetopt.scenarios.drop_fast import DropPeaks
+    from helmetopt.scenarios.matrix import MatrixMetrics
+    from helmetopt.scenarios.sweep import SWEEP_FIELDS
+
+    for fields in (
+        MatrixMetrics.__dataclass_fields__,
+        DropMetrics.__dataclass_fields__,
+        DropPeaks.__dataclass_fields__,
+    ):
+        assert "newton_residual" in fields
+    assert "newton_residual" in SWEEP_FIELDS
 
 
 def test_optimize_refuses_to_report_a_design_whose_metrics_are_not_finite(unchecked_types):

@@ -93,16 +93,20 @@ def build_parser(command: str | None = None, everything: bool = False) -> argpar
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     _common.COMMAND_LINE[:] = argv
-    _interrupt.clear()
+    if not _interrupt.pressed_at_start():  # a press since the package's import is reported below
+        _interrupt.clear()
     previous = _interrupt.install()
     try:
         return _main(argv)
+    except KeyboardInterrupt:  # between run_command's own handling and here
+        fail("interrupted; the files it wrote are whole (each is written whole or not at all)", EXIT_INTERRUPTED)
     finally:
         _interrupt.restore(previous)
 
 
 def _main(argv: list[str]) -> int:
     try:
+        _interrupt.check()  # pressed during the start-up's imports
         args = build_parser(_chosen_command(argv)).parse_args(argv)
         _progress.set_quiet(args.quiet)
         if not (args.no_cache or _cache.disabled_by_environment()):

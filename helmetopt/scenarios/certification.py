@@ -64,6 +64,7 @@ class DropMetrics(eqx.Module):
     stroke_used_m: Float[Array, "*n"]
     bottomed_out: Bool[Array, "*n"]
     solver_succeeded: Bool[Array, "*n"]
+    newton_residual: Float[Array, "*n"]
 
 
 def certification_drop(
@@ -93,6 +94,7 @@ def certification_drop(
         stroke_used_m=stroke_used,
         bottomed_out=drop.bottomed_out(stroke_used),
         solver_succeeded=solution.succeeded,
+        newton_residual=solution.newton_residual,
     )
 
 

@@ -34,7 +34,8 @@ width) in L2; 1,024 to 8,192 differ little (benchmarks/RESULTS.md, throughput)."
 
 
 class DropPeaks(eqx.Module):
-    """Peak results of one drop (scalars; a leading axis for a batch)."""
+    """Peak results of one drop (scalars; a leading axis for a batch); the solver's
+    success and Newton residual (:class:`~helmetopt.solvers.ImpactSolution`)."""
 
     max_relative_displacement_m: Float[Array, "*n"]
     max_spring_deflection_m: Float[Array, "*n"]
@@ -42,6 +43,7 @@ class DropPeaks(eqx.Module):
     stroke_used_m: Float[Array, "*n"]
     bottomed_out: Bool[Array, "*n"]
     solver_succeeded: Bool[Array, "*n"]
+    newton_residual: Float[Array, "*n"]
 
 
 def head_on_pad_system(head: AbstractHead, contact_force_N: Callable[[Array, Array], Array]) -> LinearContactSystem:
@@ -82,6 +84,7 @@ def _drop_peaks(drop: DropImpact, peaks: ImpactPeaks) -> DropPeaks:
         stroke_used_m=stroke,
         bottomed_out=drop.bottomed_out(stroke),
         solver_succeeded=peaks.succeeded,
+        newton_residual=peaks.newton_residual,
     )
 
 

@@ -59,6 +59,7 @@ def simulate_impact3d(
     peaks = {key: jnp.max(s[key], axis=0) for key in keys}
     peaks["smooth_relative_displacement_m"] = smooth_max(s["relative_displacement_m"])
     peaks["succeeded"] = solution.succeeded
+    peaks["newton_residual"] = solution.newton_residual
     return kinematics, peaks
 
 
@@ -142,6 +143,7 @@ def score_impact3d(
         stroke_used_m=jnp.max(peaks["element_stroke_m"]),
         bottomed_out=jnp.any(pad_bottomed_out(peaks["element_stroke_m"], model.liner.pads.max_stroke_m, onset)),
         solver_succeeded=peaks["succeeded"],
+        newton_residual=peaks["newton_residual"],
     )
     return metrics, kinematics
 

@@ -32,6 +32,7 @@ class ImpactTrajectory(eqx.Module):
     initial_state: ImpactorState
     final_state: ImpactorState
     solver_succeeded: Bool[Array, ""]
+    newton_residual: Float[Array, ""]
 
 
 def simulate_impact(
@@ -57,5 +58,6 @@ def simulate_impact(
         initial_state=y0,
         final_state=solution.final_state,
         solver_succeeded=solution.succeeded,
+        newton_residual=solution.newton_residual,
         **solution.samples,
     )

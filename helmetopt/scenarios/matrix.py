@@ -187,6 +187,7 @@ class MatrixMetrics(eqx.Module):
     stroke_used_m: Float[Array, "*n"]
     bottomed_out: Bool[Array, "*n"]
     solver_succeeded: Bool[Array, "*n"]
+    newton_residual: Float[Array, "*n"]
 
 
 class HeadRotation(eqx.Module):
@@ -295,6 +296,7 @@ def score_impact(
         stroke_used_m=stroke_used,
         bottomed_out=impactor.bottomed_out(stroke_used),
         solver_succeeded=trajectory.solver_succeeded,
+        newton_residual=trajectory.newton_residual,
     )
 
 

@@ -17,7 +17,11 @@ The rules, each a physical or numerical truth (not a tuned threshold):
   in by all of the impact's energy (:func:`end_stop_reach_m`): past that, energy was
   created, so the solution is wrong whatever the solver said;
 - where the energies are integrated (the adaptive drop), they balance to
-  :data:`ENERGY_BALANCE_TOLERANCE` of the impact's energy.
+  :data:`ENERGY_BALANCE_TOLERANCE` of the impact's energy;
+- where the solver iterates its stages to convergence (the fixed-step exponential DIRK,
+  ``newton_residual``), the unconverged remainder is at most
+  :data:`NEWTON_RESIDUAL_LIMIT`: past it, the result is that of a solve that stopped
+  short, however finite it looks.
 """
 
 from collections.abc import Mapping, Sequence
@@ -31,6 +35,16 @@ ENERGY_BALANCE_TOLERANCE = 0.01
 """Largest ``|initial - (pad + brain + residual)| / initial`` energy [-] of a reported
 drop: the default tolerances hold it to ~1e-6 (docs/model.md section 9), so 1 % is
 three orders of magnitude of margin, and far below an error that changes a metric."""
+
+
+NEWTON_RESIDUAL_LIMIT = 1e-2
+"""Largest Newton residual [-] of a reported run (``newton_residual`` of
+:class:`~helmetopt.solvers.ImpactSolution`): the impulse of the end stages' unconverged
+force remainder over the contacts' impulse, which bounds to first order the relative
+error that iterations stopped short put into the velocity change the contacts impose.
+The default step's own error is 1e-3 of the peak metrics, so the limit lets the
+iterations add at most ten times that; a solve in Newton's convergent regime stays far
+below it (docs/model.md section 9, Newton convergence)."""
 
 
 def end_stop_reach_m(energy_J: ArrayLike, contact: BottomingContact = BottomingContact()) -> np.ndarray:
@@ -59,7 +73,8 @@ def result_problems(
     ``max_stroke_m`` and ``impact_energy_J`` [m, J] (per test, or one for all) enable
     the stroke rule, which reads ``stroke_used_m``; the energy balance is checked where
     ``metrics`` has ``initial_energy_J``, ``pad_work_J``, ``brain_dissipated_J`` and
-    ``residual_energy_J``. ``may_be_nan`` names metrics that may be NaN by contract."""
+    ``residual_energy_J``, the Newton convergence where it has ``newton_residual``.
+    ``may_be_nan`` names metrics that may be NaN by contract."""
     labels = list(labels)
     n = len(labels)
 
@@ -92,6 +107,14 @@ def result_problems(
             problems.append(
                 f"{labels[i]}: the energies do not balance (initial {initial[i]:.4g} J, pad {pad[i]:.4g} J, "
                 f"brain {brain[i]:.4g} J, residual {residual[i]:.4g} J)"
+            )
+    if "newton_residual" in metrics:
+        residual = per_test(metrics["newton_residual"]).astype(float)
+        for i in np.flatnonzero(residual > NEWTON_RESIDUAL_LIMIT):
+            problems.append(
+                f"{labels[i]}: the solver's Newton iterations did not converge (unconverged impulse "
+                f"{residual[i]:.2g} of the contact impulse, limit {NEWTON_RESIDUAL_LIMIT:g}; raise the solver's "
+                "newton_iterations or shorten its step_s)"
             )
     return problems
 

@@ -44,7 +44,7 @@ SWEEP_FIELDS = tuple(
     sorted(
         set(HISTOGRAM_RANGES)
         | {name for function in RISK_FUNCTIONS.values() for name in function.inputs}
-        | {"bottomed_out", "solver_succeeded"}
+        | {"bottomed_out", "solver_succeeded", "newton_residual"}
     )
 )
 """The metrics a sweep keeps; the rest (smooth stand-ins for objectives) is never

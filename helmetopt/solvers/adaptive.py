@@ -109,6 +109,7 @@ class Tsit5Solver(AbstractAdaptiveImpactSolver):
             samples=samples,
             maxima=jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), samples),
             succeeded=solution.result == diffrax.RESULTS.successful,
+            newton_residual=jnp.zeros(()),  # explicit: no Newton iterations
         )
 
     def solve_segment(self, model, y0, t0_s, t1_s, stop=None):

@@ -44,22 +44,29 @@ class ImpactSolution(eqx.Module):
     """One integration: the state at the horizon, the observations at
     :meth:`AbstractImpactSolver.sample_times_s` (leading axis: time), each observed
     scalar's maximum over the solver's resolution (every step for a fixed-step solver,
-    the samples for an adaptive one) and whether the solver succeeded."""
+    the samples for an adaptive one), whether the solver succeeded and its Newton
+    residual [-]: the largest last Newton update of an implicit stage's contact forces
+    over the run, relative to the run's largest contact force (0 for a solver with no
+    Newton iterations; the result checks refuse a run whose residual shows the stages
+    unconverged, :mod:`helmetopt.scenarios.result_checks`)."""
 
     final_state: PyTree
     samples: PyTree
     maxima: PyTree
     succeeded: Bool[Array, "*batch"]
+    newton_residual: Float[Array, "*batch"]
 
 
 class ImpactPeaks(eqx.Module):
     """One integration's peaks: the state at the horizon, the maximum of each observed
     scalar over the solver's resolution (:meth:`AbstractImpactSolver.peaks`) and whether
-    the solver succeeded. For a batch every leaf leads with the batch axis."""
+    the solver succeeded, and its Newton residual (as :class:`ImpactSolution`'s). For a
+    batch every leaf leads with the batch axis."""
 
     final_state: PyTree
     maxima: PyTree
     succeeded: Bool[Array, "*batch"]
+    newton_residual: Float[Array, "*batch"]
 
 
 Observe = Callable[[PyTree, Float[Array, " k"]], PyTree]
@@ -106,7 +113,12 @@ class AbstractImpactSolver(eqx.Module):
         This default is :meth:`solve`'s ``maxima``; a solver that can keep them without
         storing the steps overrides it."""
         solution = self.solve(model, y0, observe)
-        return ImpactPeaks(final_state=solution.final_state, maxima=solution.maxima, succeeded=solution.succeeded)
+        return ImpactPeaks(
+            final_state=solution.final_state,
+            maxima=solution.maxima,
+            succeeded=solution.succeeded,
+            newton_residual=solution.newton_residual,
+        )
 
     def batch_peaks(self, model, y0: PyTree, observe: Observe) -> ImpactPeaks:
         """:meth:`peaks` of a batch of initial states sharing ``model`` (every leaf of

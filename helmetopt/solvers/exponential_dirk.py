@@ -210,6 +210,22 @@ def _embedding(live: np.ndarray, flat0: Float[Array, " m"], unflatten: Callable[
     return full
 
 
+def _accumulate(newton: tuple[Array, Array], correction_N: Array, forces_N: Array) -> tuple[Array, Array]:
+    """The running sums over the steps of each contact's end-stage Newton correction and
+    of its |force| [N] (contacts on the first axis), with one step's added."""
+    remainder, force = newton
+    return remainder + correction_N, force + jnp.abs(forces_N)
+
+
+def _newton_residual(remainder_N: Array, force_N: Array) -> Array:
+    """The run's Newton residual [-]: the impulse of the end stages' unconverged remainder
+    (Newton's estimate of their force errors) relative to the contacts' impulse, both
+    summed over the contacts and steps (0 without contact). Per case: contacts on the
+    first axis, a batch's cases on the last."""
+    total = jnp.sum(force_N, axis=0)
+    return jnp.sum(remainder_N, axis=0) / jnp.maximum(total, jnp.finfo(total.dtype).tiny)
+
+
 class ExponentialDIRKSolver(AbstractImpactSolver):
     """The exponential SDIRK2 scheme (module docstring) with ``num_steps`` fixed steps of
     ``step_s`` [s].
@@ -265,10 +281,19 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         return (steps + 1.0) * self.step_s
 
     def _stage_forces(
-        self, system: LinearContactSystem, strokes_m, rates_m_s, stroke_gain, rate_gain, guess_N, iterations: int
+        self,
+        system: LinearContactSystem,
+        strokes_m,
+        rates_m_s,
+        stroke_gain,
+        rate_gain,
+        guess_N,
+        iterations: int,
+        measured: bool,
     ):
         """Solve ``F = f(s0 + P_s F, w0 + P_w F)`` for one stage's K contact forces [N]
-        with ``iterations`` Newton steps.
+        with ``iterations`` Newton steps; returns the forces and, if ``measured``, the
+        equation's residual ``|F - f(...)|`` [N] at them (no derivative; else None).
 
         ``strokes_m``, ``rates_m_s`` are the stage's strokes and rates without its own
         forces, ``stroke_gain`` and ``rate_gain`` (``P_s``, ``P_w``, K x K) their response
@@ -294,7 +319,16 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
             # At the root the derivative of the Jacobian drops out (it multiplies a zero
             # residual), so the solve holds it constant: no second derivatives in reverse.
             jacobian = jnp.eye(forces.shape[0]) - by_stroke[:, None] * stroke_gain - by_rate[:, None] * rate_gain
-            return forces - _solve_held(jacobian, forces - model)
+            return forces - _solve_held(jacobian, forces - model), (by_stroke, jacobian)
+
+        def correction(forces, by_stroke, jacobian):
+            # The update one more Newton step would make, with the last step's Jacobian:
+            # Newton's estimate of the returned forces' error. The bare residual would
+            # overstate it by the Jacobian, huge where the damper is stiff (at the stop,
+            # on the end stop), and the last update measures the previous iterate.
+            rates = rates_m_s + _fused_matvec(rate_gain, forces)
+            model = system.contact_forces_N(strokes, rates) + by_stroke * _fused_matvec(stroke_gain, forces - guess)
+            return jnp.abs(_solve_held(jacobian, forces - model))
 
         # Started from the latest forces known, two iterations are converged
         # far below the step's error (docs/model.md section 9). The residual is concave
@@ -303,10 +337,13 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         # (zero force and slope) is sent back to zero force in one step.
         forces = guess
         for _ in range(iterations - 1):
-            forces = jax.lax.stop_gradient(newton_step(forces))
+            forces = jax.lax.stop_gradient(newton_step(forces)[0])
         # The last step from the (gradient-free) near-converged root carries the
         # implicit-function-theorem derivative, so reverse mode skips the earlier ones.
-        return newton_step(forces)
+        final, (by_stroke, jacobian) = newton_step(forces)
+        if not measured:
+            return final, None
+        return final, jax.lax.stop_gradient(correction(final, by_stroke, jacobian))
 
     def _step_operators(self, system: LinearContactSystem) -> tuple[Array, Array, Array, Array, Array]:
         """The step's matrices, formed once per solve: the products of ``y`` with the
@@ -334,7 +371,8 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
 
     def _step(self, system: LinearContactSystem, operators, y, forces_N):
         """One step from ``y``, where the contact forces are ``forces_N`` [N]: the next
-        state and both stages' contact forces [N].
+        state, both stages' contact forces [N] and the residual of the end stage's
+        equation at its forces [N].
 
         ``y`` is one state ``[n]`` or a batch ``[n, N]`` of N cases sharing the system,
         the batch on the last axis (the forces then ``[K, N]``), so that each stage's
@@ -344,9 +382,13 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         first_iterations = (
             self.newton_iterations if self.first_stage_newton_iterations is None else self.first_stage_newton_iterations
         )
+        # Only the end stage's residual is measured (docs/model.md section 9, Newton
+        # convergence): its forces are the step's result (stiffly accurate), while the
+        # first stage's remainder reaches the step's end through the end stage's
+        # implicit solve, which absorbs most of it.
         stages = [
-            functools.partial(self._stage_forces, iterations=count)
-            for count in (first_iterations, self.newton_iterations)
+            functools.partial(self._stage_forces, iterations=count, measured=measured)
+            for count, measured in ((first_iterations, False), (self.newton_iterations, True))
         ]
         if y.ndim == 2:
             stages = [jax.vmap(stage, in_axes=(None, -1, -1, None, None, -1), out_axes=-1) for stage in stages]
@@ -356,16 +398,16 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         # Each stage's Newton iterations start from the latest forces known, those
         # gamma h before it (the step's start for the first stage, the first stage for
         # the end): closer in time than the previous step's same stage, a step before.
-        first = first_stage_forces(
+        first, _ = first_stage_forces(
             system, first_contacts[:k], first_contacts[k:], first_gains[:k], first_gains[k:], forces_N
         )
         end_contacts = end_contacts + carried_gains @ first
-        second = second_stage_forces(
+        second, residual = second_stage_forces(
             system, end_contacts[:k], end_contacts[k:], second_gains[:k], second_gains[k:], first
         )
         # Stiffly accurate: the second stage is the step's end, so its forces are the
         # contact forces at the next state.
-        return from_y[:n] + from_forces @ jnp.concatenate([first, second]), (first, second)
+        return from_y[:n] + from_forces @ jnp.concatenate([first, second]), (first, second), residual
 
     def integrate(
         self,
@@ -380,12 +422,16 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         (times :meth:`sample_times_s`), and the maximum of each observed scalar over every
         step of each block, so that peaks keep the full step resolution.
         """
+        return self._integrate(system, y0, observe)[:3]
+
+    def _integrate(self, system: LinearContactSystem, y0, observe):
+        """:meth:`integrate`, and the run's Newton residual (:func:`_newton_residual`)."""
         operators = self._step_operators(system)
 
         def one_step(carry, _):
-            y, forces = carry
-            y_next, (_, end_forces) = self._step(system, operators, y, forces)
-            return (y_next, end_forces), (y_next, end_forces)
+            y, forces, newton = carry
+            y_next, (_, end_forces), residual = self._step(system, operators, y, forces)
+            return (y_next, end_forces, _accumulate(newton, residual, end_forces)), (y_next, end_forces)
 
         # One scan over every step, observed afterwards: a scan of blocks around an
         # unrolled scan of steps hands XLA the step body (the bulk of the program) once
@@ -393,13 +439,15 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         # runs the observation once per step instead of vectorised over all steps.
         blocks = self.num_steps // self.save_every
         no_force = jnp.zeros(system.impulse_matrix.shape[1], dtype=y0.dtype)
-        (y, _), (ys, forces) = jax.lax.scan(one_step, (y0, no_force), None, length=blocks * self.save_every)
+        (y, _, newton), (ys, forces) = jax.lax.scan(
+            one_step, (y0, no_force, (no_force, no_force)), None, length=blocks * self.save_every
+        )
         observed = jax.tree.map(
             lambda leaf: leaf.reshape(blocks, self.save_every, *leaf.shape[1:]), jax.vmap(observe)(ys, forces)
         )
         samples = jax.tree.map(lambda leaf: leaf[:, 0], observed)
         block_maxima = jax.tree.map(lambda leaf: jnp.max(leaf, axis=1), observed)
-        return y, samples, block_maxima
+        return y, samples, block_maxima, _newton_residual(*newton)
 
     def integrate_maxima(
         self,
@@ -416,6 +464,10 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         where :meth:`integrate` writes every step's state and forces out and reads them
         back. Returns the final state and the maxima.
         """
+        return self._integrate_maxima(system, y0, observe)[:2]
+
+    def _integrate_maxima(self, system: LinearContactSystem, y0, observe):
+        """:meth:`integrate_maxima`, and the Newton residual of each case (:func:`_newton_residual`)."""
         operators = self._step_operators(system)
         watch = observe if y0.ndim == 1 else jax.vmap(observe, in_axes=-1)
         no_force = jnp.zeros((system.impulse_matrix.shape[1], *y0.shape[1:]), dtype=y0.dtype)
@@ -423,15 +475,18 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         lowest = jax.tree.map(lambda leaf: jnp.full(leaf.shape, -jnp.inf, leaf.dtype), shapes)
 
         def one_step(carry, _):
-            y, forces, maxima = carry
-            y_next, (_, end_forces) = self._step(system, operators, y, forces)
-            return (y_next, end_forces, jax.tree.map(jnp.maximum, maxima, watch(y_next, end_forces))), None
+            y, forces, maxima, newton = carry
+            y_next, (_, end_forces), residual = self._step(system, operators, y, forces)
+            maxima = jax.tree.map(jnp.maximum, maxima, watch(y_next, end_forces))
+            return (y_next, end_forces, maxima, _accumulate(newton, residual, end_forces)), None
 
         # Two steps per loop iteration run faster on the batched drop, whose step is
         # small, at the price of tracing and compiling the step twice
         # (benchmarks/RESULTS.md, throughput).
-        (y, _, maxima), _ = jax.lax.scan(one_step, (y0, no_force, lowest), None, length=self.num_steps, unroll=2)
-        return y, maxima
+        (y, _, maxima, newton), _ = jax.lax.scan(
+            one_step, (y0, no_force, lowest, (no_force, no_force)), None, length=self.num_steps, unroll=2
+        )
+        return y, maxima, _newton_residual(*newton)
 
     def _reduced(self, model, y0: PyTree) -> tuple[LinearContactSystem, np.ndarray, Callable[[Array], PyTree]]:
         """The model's linear system without its energy accumulators, the flat indices
@@ -473,12 +528,15 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         there rather than a wrong number."""
         system, live, full = self._reduced(model, y0)
         flat0 = ravel_pytree(y0)[0]
-        final, samples, block_maxima = self.integrate(system, flat0[live], lambda y, forces: observe(full(y), forces))
+        final, samples, block_maxima, residual = self._integrate(
+            system, flat0[live], lambda y, forces: observe(full(y), forces)
+        )
         return ImpactSolution(
             final_state=self._without_accumulators(model, full(final)),
             samples=samples,
             maxima=jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), block_maxima),
             succeeded=jnp.all(jnp.isfinite(final)),
+            newton_residual=residual,
         )
 
     def peaks(self, model, y0: PyTree, observe: Observe) -> ImpactPeaks:
@@ -486,11 +544,14 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         every step's end (energy accumulators as in :meth:`solve`)."""
         system, live, full = self._reduced(model, y0)
         flat0 = ravel_pytree(y0)[0]
-        final, maxima = self.integrate_maxima(system, flat0[live], lambda y, forces: observe(full(y), forces))
+        final, maxima, residual = self._integrate_maxima(
+            system, flat0[live], lambda y, forces: observe(full(y), forces)
+        )
         return ImpactPeaks(
             final_state=self._without_accumulators(model, full(final)),
             maxima=maxima,
             succeeded=jnp.all(jnp.isfinite(final)),
+            newton_residual=residual,
         )
 
     def batch_peaks(self, model, y0: PyTree, observe: Observe) -> ImpactPeaks:
@@ -506,9 +567,10 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
         dead = np.setdiff1d(np.arange(flat_one.shape[0]), live)
         full = _embedding(live, flat_one.at[dead].set(jnp.nan), unflatten)
         flat = jax.vmap(lambda y: ravel_pytree(y)[0][live], out_axes=-1)(y0)
-        final, maxima = self.integrate_maxima(system, flat, lambda y, forces: observe(full(y), forces))
+        final, maxima, residual = self._integrate_maxima(system, flat, lambda y, forces: observe(full(y), forces))
         return ImpactPeaks(
             final_state=jax.vmap(lambda y: self._without_accumulators(model, full(y)), in_axes=-1)(final),
             maxima=maxima,
             succeeded=jnp.all(jnp.isfinite(final), axis=0),
+            newton_residual=residual,
         )
