@@ -85,3 +85,17 @@ def simulate_drop(head, pad, speed_m_s: float, compiles: str):
 
 REBOUND_FIELDS = ("rebound_speed_m_s", "restitution", "rebound_end_s")
 """Unknown (NaN) by contract when the rebound solve fails: reported as n/a, not refused."""
+
+
+def pick_damper(liner, damper: str | None) -> str:
+    """``damper`` of a liner design (checked: an unknown id names the valid ones), or its
+    only damper when None; more than one and none given exits 2."""
+    if damper is None:
+        if len(liner.damper_ids) != 1:
+            shown = ", ".join(liner.damper_ids)
+            fail(
+                f"liner design {liner.source!r} has {len(liner.damper_ids)} dampers; choose one with --damper ({shown})"
+            )
+        damper = liner.damper_ids[0]
+    liner.damper_index(damper)
+    return damper

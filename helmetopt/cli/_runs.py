@@ -166,3 +166,12 @@ def read_checked_design(path):
 
     check_design_file(path)
     return read_design(path)
+
+
+def read_checked_any_design(path):
+    """:func:`helmetopt.io.liner_design.read_any_design` of ``path`` after
+    :func:`check_design_file`: a liner design or a per-location design, as the file is."""
+    from ..io.liner_design import read_any_design
+
+    check_design_file(path)
+    return read_any_design(path)

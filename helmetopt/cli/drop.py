@@ -1,10 +1,10 @@
-"""``helmetopt drop``: one head dropped onto one pad (a built-in pad, or the damper of a
-saved design at one of its locations)."""
+"""``helmetopt drop``: one head dropped onto one pad (a built-in pad, the damper of a
+saved design at one of its locations, or one damper of a liner design)."""
 
 from ..constants import HEADS
 from . import _progress
 from ._common import emit, fail, plot_folder, positive_float
-from ._drops import design_file_pad, head_parameters, simulate_drop
+from ._drops import design_file_pad, head_parameters, pick_damper, simulate_drop
 
 PADS = {
     "liquid": "fluid damper with the paper's constant-force orifice schedule",
@@ -53,6 +53,12 @@ def register(commands) -> None:
     )
     parser.add_argument("--location", help="the design's location to drop onto (needed when it has several)")
     parser.add_argument(
+        "--damper",
+        metavar="ID",
+        help="drop onto this damper of a liner design (a per-location design is mapped onto the default liner "
+        "first); the default head is then a rigid mass of one damper's share of the head",
+    )
+    parser.add_argument(
         "--plot", metavar="DIR", help=f"write {PLOT_FILE} (force, deceleration, brain-skull motion, force-stroke) here"
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -93,13 +99,21 @@ def design_head(metadata: dict) -> tuple[str, float | None, str]:
     return head, mass, "the head the drop design was optimised on"
 
 
-def _head(args, design_metadata: dict | None):
+def _head(args, design_metadata: dict | None, liner_damper: bool = False):
     """The head model, its name, and the record of how it was chosen (the JSON's
     ``head`` entry adds its parameters)."""
     from ..models.head import build_head
 
     if args.head is not None:
         name, mass, source, why = args.head, None, "--head", "given with --head"
+    elif liner_damper:
+        from ..io.liner_design import damper_share_mass_kg
+
+        name, mass, source = "rigid", damper_share_mass_kg(), "damper"
+        why = (
+            f"one damper's share of the Hybrid III head ({mass:.4g} kg: A_e / A_engaged of 4.54 kg), the mass "
+            "its region's schedule is sized for"
+        )
     elif design_metadata is not None:
         name, mass, why = design_head(design_metadata)
         source = "design"
@@ -121,6 +135,36 @@ def _design_pad(args, design):
     if args.pad != "liquid":
         fail(f"--design describes a fluid damper: use it with --pad liquid (the default), not {args.pad!r}")
     return design_file_pad(design, args.location)
+
+
+def _liner(args, design):
+    """The liner design whose damper ``drop`` falls onto (``design`` mapped when it is a
+    per-location one and ``--damper`` is given), or None for a per-location drop."""
+    from ..io.liner_design import LinerDesignFile, as_liner
+
+    if design is None:
+        if args.damper is not None:
+            fail(f"--damper {args.damper} picks a damper of a liner design; give --design LINER.json")
+        return None
+    if not isinstance(design, LinerDesignFile) and args.damper is None:
+        return None
+    if args.location is not None:
+        fail(
+            f"--location {args.location}: give --damper ID for a liner design's dampers "
+            "(a per-location design takes --location without --damper)"
+        )
+    return as_liner(design)
+
+
+def _damper_pad(args, liner):
+    """The fluid damper of ``--damper`` of a liner design, and its id."""
+    for flag, value in (("--stroke", args.stroke), ("--area", args.area)):
+        if value is not None:
+            fail(f"{flag} {value:g} does not apply with --design: the design sets the damper")
+    if args.pad != "liquid":
+        fail(f"--design describes a fluid damper: use it with --pad liquid (the default), not {args.pad!r}")
+    damper = pick_damper(liner, args.damper)
+    return liner.damper_pad(damper), damper
 
 
 def _pad(args, head, design):
@@ -147,13 +191,19 @@ def _pad(args, head, design):
 
 def run(args) -> int:
     from ..models.head import RigidHead
-    from ._runs import read_checked_design as read_design
+    from ._runs import read_checked_any_design
 
     if args.mass is not None and args.head not in (None, "rigid"):
         fail(f"--mass {args.mass} applies to --head rigid only; THIM uses its published masses")
-    design = None if args.design is None else read_design(args.design)
-    head, head_name, head_choice = _head(args, None if design is None else design.metadata)
-    pad, location = _pad(args, head, design)
+    design = None if args.design is None else read_checked_any_design(args.design)
+    liner = _liner(args, design)
+    head, head_name, head_choice = _head(args, None if design is None else design.metadata, liner is not None)
+    if liner is not None:
+        pad, damper = _damper_pad(args, liner)
+        location = None
+    else:
+        pad, location = _pad(args, head, design)
+        damper = None
     folder = plot_folder(args.plot, (PLOT_FILE,))
     # After every check, so that bad input stays one line.
     _progress.say(f"drop: head {head_name} ({float(head.total_mass_kg):.3g} kg): {head_choice['reason']}")
@@ -187,7 +237,7 @@ def run(args) -> int:
         },
         "head": {**head_parameters(head), **head_choice},
         "pad": {"model": pad_model, **_pad_parameters(pad)},
-        "design": None if args.design is None else {"file": args.design, "location": location},
+        "design": None if args.design is None else _design_entry(args.design, location, liner, damper),
         "plot_file": None,
     }
     if folder is not None:
@@ -219,6 +269,23 @@ def _plot(folder, history: dict, p: dict, rigid: bool):
     return path
 
 
+def _design_entry(file: str, location, liner, damper) -> dict:
+    """The JSON's ``design``: the file and the location, or the damper, its region and
+    where it sits (head axes, from the head CG)."""
+    if liner is None:
+        return {"file": file, "location": location}
+    entry = next(row for row in liner.dampers() if row["id"] == damper)
+    return {
+        "file": file,
+        "location": None,
+        "damper": damper,
+        "region": entry["region"],
+        "position_m": entry["position_m"],
+        "axis": entry["axis"],
+        "mapped_from_per_location_design": bool(liner.mapped_from),
+    }
+
+
 def _pad_parameters(pad) -> dict:
     """The pad's scalar parameters by field name (units in the names)."""
     return {name: value for name, value in vars(pad).items() if hasattr(value, "shape") and value.shape == ()}
@@ -227,6 +294,8 @@ def _pad_parameters(pad) -> dict:
 def _pad_words(p: dict) -> str:
     if p["design"] is None:
         return f"{p['pad']['model']} pad"
+    if p["design"].get("damper") is not None:
+        return f"damper {p['design']['damper']} (region {p['design']['region']}) of {p['design']['file']}"
     return f"design {p['design']['file']} at location {p['design']['location']}"
 
 

@@ -1,6 +1,7 @@
 """``helmetopt export-lsdyna``: a design.json as a self-contained LS-DYNA include of
-MAT_070 discrete-beam parts and their orifice curves, or (``--drop SPEED``) a complete
-deck of one damper's drop test beside helmetopt's prediction of that drop."""
+MAT_070 discrete-beam parts and their orifice curves (a liner design: every damper at its
+position, :mod:`helmetopt.io.lsdyna_liner`), or (``--drop SPEED``) a complete deck of one
+damper's drop test beside helmetopt's prediction of that drop."""
 
 from pathlib import Path
 
@@ -42,6 +43,19 @@ def register(commands) -> None:
         "--location", metavar="L", help="with --drop: the design's location (needed when it has several)"
     )
     parser.add_argument(
+        "--damper",
+        metavar="ID",
+        help="with --drop: this damper of a liner design (a per-location design is mapped onto the default liner "
+        "first); the default --mass is then one damper's share of the head",
+    )
+    parser.add_argument(
+        "--damper-length",
+        metavar="M",
+        type=positive_float("--damper-length", "m", "stroke_m"),
+        help="a liner design's dampers: beam length [m] from the head point along the axis to the shell node "
+        "(default: the 3-D model's liner and shell thickness, 0.045, ASSUMED in nfl_impactor3d.toml)",
+    )
+    parser.add_argument(
         "--mass",
         metavar="KG",
         type=positive_float("--mass", "kg", "mass_kg"),
@@ -76,17 +90,24 @@ def _check_output(output: Path, design: Path, force: bool, flag: str = "-o") -> 
 
 def run(args) -> int:
     from .._atomic import write_text_atomic
+    from ..io.liner_design import LinerDesignFile
     from ..io.lsdyna import UNIT_SYSTEMS, keyword_text
-    from ._runs import read_checked_design as read_design
+    from ._runs import read_checked_any_design
 
     _check_output(args.output, args.design, args.force)
     offset = _id_offset(args)
+    design = read_checked_any_design(args.design)
+    liner = isinstance(design, LinerDesignFile)
+    if args.damper_length is not None and (not liner or args.drop is not None):
+        fail(f"--damper-length {args.damper_length:g} applies to a liner design's include (no --drop)")
     if args.drop is not None:
-        return _run_drop(args, offset)
-    for flag, value in (("--location", args.location), ("--mass", args.mass)):
+        return _run_drop(args, offset, design)
+    for flag, value in (("--location", args.location), ("--mass", args.mass), ("--damper", args.damper)):
         if value is not None:
             fail(f"{flag} {value} applies to a drop deck only; add --drop SPEED")
-    locations = read_design(args.design).locations()
+    if liner:
+        return _run_liner(args, offset, design)
+    locations = design.locations()
     write_text_atomic(args.output, keyword_text(locations, args.units, offset))
     payload = {
         **_common_payload(args, UNIT_SYSTEMS),
@@ -111,7 +132,64 @@ def _common_payload(args, unit_systems) -> dict:
     }
 
 
-def _run_drop(args, offset: int) -> int:
+def _run_liner(args, offset: int, liner) -> int:
+    """A liner design's include: every damper at its position (:mod:`helmetopt.io.lsdyna_liner`)."""
+    from .._atomic import write_text_atomic
+    from ..io.lsdyna import UNIT_SYSTEMS
+    from ..io.lsdyna_liner import LinerIds, liner_keyword_text
+    from ..scenarios.impactor3d_build import load_impactor3d_data
+
+    length = args.damper_length
+    if length is None:
+        length = float(load_impactor3d_data()["shell"]["liner_and_shell_m"])
+    write_text_atomic(args.output, liner_keyword_text(liner, length, args.units, offset))
+    ids = LinerIds(offset, len(liner.damper_ids), len(liner.region_names))
+    dampers = liner.dampers()
+    payload = {
+        **_common_payload(args, UNIT_SYSTEMS),
+        "damper_length_m": length,
+        "first_id": offset + 1,
+        "last_id": offset + ids.count,
+        # Per region one section, material and curve; per damper a part, a beam and 3 nodes.
+        "regions": [
+            {"name": name, "secid": ids.region(r), "mid": ids.region(r), "lcid": ids.region(r)}
+            for r, name in enumerate(liner.region_names)
+        ],
+        "dampers": [
+            {
+                "id": row["id"],
+                "region": row["region"],
+                "pid": ids.damper(k),
+                "eid": ids.damper(k),
+                "nodes": ids.nodes(k),
+            }
+            for k, row in enumerate(dampers)
+        ],
+    }
+    emit(payload, args.json, _render_liner)
+    return 0
+
+
+def _drop_target(args, design):
+    """``(pad, location, name, default mass [kg] or None)`` of the drop deck: a liner
+    design's ``--damper`` (a per-location design mapped when ``--damper`` is given), or
+    a per-location design's ``--location``."""
+    from ..io.liner_design import LinerDesignFile, as_liner, damper_share_mass_kg
+    from ._drops import design_file_pad, pick_damper
+
+    if isinstance(design, LinerDesignFile) or args.damper is not None:
+        if args.location is not None:
+            fail(f"--location {args.location}: a liner design's dampers are picked with --damper ID")
+        liner = as_liner(design)
+        damper = pick_damper(liner, args.damper)
+        return liner.damper_pad(damper), liner.damper_location(damper), damper, damper_share_mass_kg()
+    pad, name = design_file_pad(design, args.location)
+    # The row that serves ``name`` (a one-location design serves every name).
+    location = {**design.locations()[int(design.location_rows([name])[0])], "name": name}
+    return pad, location, name, None
+
+
+def _run_drop(args, offset: int, design) -> int:
     """The ``--drop`` deck and its prediction CSV (the drop ``helmetopt drop --design``
     simulates, through the same code)."""
     from .._atomic import write_text_atomic
@@ -125,17 +203,13 @@ def _run_drop(args, offset: int) -> int:
         termination_time_s,
     )
     from ..models.head import build_head
-    from ._drops import design_pad, simulate_drop
-    from ._runs import read_checked_design as read_design
+    from ._drops import simulate_drop
 
     prediction = args.output.with_name(args.output.stem + PREDICTION_SUFFIX)
     _check_output(prediction, args.design, args.force, "prediction file")
     check_id_offset(offset, ID_COUNT)  # before the simulation: bad IDs fail at once
-    pad, name = design_pad(args.design, args.location)
-    design = read_design(args.design)
-    # The row that serves ``name`` (a one-location design serves every name).
-    location = {**design.locations()[int(design.location_rows([name])[0])], "name": name}
-    head = build_head("rigid", args.mass)
+    pad, location, name, default_mass = _drop_target(args, design)
+    head = build_head("rigid", args.mass if args.mass is not None else default_mass)
     mass_kg = float(head.mass_kg)
     element_kg = node_mass_kg(location, mass_kg)
     summary = simulate_drop(head, pad, args.drop, "drop-rigid-liquid")
@@ -147,7 +221,8 @@ def _run_drop(args, offset: int) -> int:
     payload = {
         **_common_payload(args, UNIT_SYSTEMS),
         "prediction_file": str(prediction),
-        "location": name,
+        "location": None if default_mass is not None else name,
+        "damper": name if default_mass is not None else None,
         "speed_m_s": args.drop,
         "mass_kg": mass_kg,
         "mass_element_kg": element_kg,
@@ -168,9 +243,17 @@ def _render(p: dict) -> str:
     return f"wrote {p['output_file']} ({count} damper(s), IDs {p['first_id']}..{p['last_id']}, units {p['units']})"
 
 
+def _render_liner(p: dict) -> str:
+    return (
+        f"wrote {p['output_file']} ({len(p['dampers'])} dampers in {len(p['regions'])} region(s), "
+        f"IDs {p['first_id']}..{p['last_id']}, units {p['units']})"
+    )
+
+
 def _render_drop(p: dict) -> str:
     return (
-        f"wrote {p['output_file']} ({p['mass_kg']:g} kg at {p['speed_m_s']:g} m/s onto damper {p['location']}, "
+        f"wrote {p['output_file']} ({p['mass_kg']:g} kg at {p['speed_m_s']:g} m/s onto damper "
+        f"{p['location'] or p['damper']}, "
         f"to {p['termination_s'] * 1e3:.2f} ms, units {p['units']}) and {p['prediction_file']} "
         f"(predicted peak force {p['peak_force_N']:.1f} N, stroke used {p['stroke_used_m'] * 1e3:.2f} mm"
         f"{', BOTTOMED OUT: the deck has no bottoming contact' if p['bottomed_out'] else ''})"

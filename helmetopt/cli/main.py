@@ -21,6 +21,7 @@ COMMANDS = (
     "optimize",
     "pareto",
     "export",
+    "liner",
     "sweep",
     "neck",
     "fit_pad",

@@ -40,6 +40,8 @@ REQUIRED_KEYS = ("knot_stroke_m", "area_m2", "k_h", "max_stroke_m")
 DESIGN_KEYS = (*REQUIRED_KEYS, "format", "location_names", "region_index", "stroke_bounds_m", "piston_area_m2")
 """Keys that describe the design; the rest of a design file is metadata."""
 DESIGN_FORMAT = "helmetopt-design/1"
+LINER_FORMAT = "helmetopt-design/2"
+"""The liner design's format (:mod:`helmetopt.io.liner_design`): dampers at positions."""
 SHARED_LOCATION = "all"
 """Name of the single location of a design that applies to every location."""
 MAX_LOCATIONS = 256
@@ -217,6 +219,11 @@ def design_from_record(record, source: str = "design") -> DesignFile:
     """A :class:`DesignFile` from a design file's parsed JSON object."""
     if not isinstance(record, dict):
         raise InputError(f"design file {source!r} must hold a JSON object with keys {', '.join(REQUIRED_KEYS)}")
+    if record.get("format") == LINER_FORMAT:
+        raise InputError(
+            f"design file {source!r} is a liner design ({LINER_FORMAT}), which this command does not take yet: "
+            "use it with 'helmetopt drop --damper ID' or 'helmetopt export-lsdyna', or give a per-location design"
+        )
     missing = [key for key in REQUIRED_KEYS if key not in record]
     if missing:
         raise InputError(f"design file {source!r} lacks {', '.join(missing)}; it needs {', '.join(REQUIRED_KEYS)}")

@@ -199,16 +199,32 @@ def damper_lines(u: UnitSystem, location: dict, number: int) -> list[str]:
 
 
 def _damper_lines(u: UnitSystem, location: dict, number: int) -> list[str]:
+    stroke = float(u.distance(location["max_stroke_m"]))
+    return [
+        f"$ location {location['name']}: stroke {stroke!r}, region {location.get('region', 0)}",
+        *part_lines(f"helmetopt damper {location['name']}", number, number),
+        *material_lines(u, location, number),
+    ]
+
+
+def part_lines(title: str, pid: int, secid_mid: int) -> list[str]:
+    """A ``*PART`` of ID ``pid`` whose section and material are ``secid_mid``."""
+    return [
+        "*PART",
+        title[:70],
+        "$#     PID     SECID       MID     EOSID      HGID      GRAV    ADPOPT      TMID",
+        card([pid, secid_mid, secid_mid, 0, 0, 0, 0, 0]),
+    ]
+
+
+def material_lines(u: UnitSystem, location: dict, number: int) -> list[str]:
+    """The ``*SECTION_BEAM``, ``*MAT_070`` and ``*DEFINE_CURVE`` of one design.json
+    location (or liner region), all with ID ``number``."""
     deflection_m, area_m2 = schedule_curve(location)
     stroke = float(u.distance(location["max_stroke_m"]))
     piston = float(u.area(location["piston_area_m2"]))
     density = float(u.density(OIL_DENSITY_KG_M3))
     lines = [
-        f"$ location {location['name']}: stroke {stroke!r}, region {location.get('region', 0)}",
-        "*PART",
-        f"helmetopt damper {location['name']}"[:70],
-        "$#     PID     SECID       MID     EOSID      HGID      GRAV    ADPOPT      TMID",
-        card([number, number, number, 0, 0, 0, 0, 0]),
         "*SECTION_BEAM+",
         "$#             SECID              ELFORM                SHRF             QR/IRID"
         "                 CST               SCOOR",
