@@ -21,6 +21,7 @@ theme:
 nav:
   - Home: index.md
   - Tutorial: tutorial.md
+  - Liner design tutorial: liner.md
   - User guide:
       - Heads, pads, drops and metrics: concepts.md
       - The NFL linear-impactor test: impactor.md

@@ -317,7 +317,7 @@ def _check(data, table: Table, label: str, json_style: bool = False) -> None:
             count = len(value) if isinstance(value, list) else _show(value)
             raise InputError(f"{entry} must be {least} to {most} tables, got {count}")
         for i, item in enumerate(value, start=1):
-            name = item.get("name") if isinstance(item, dict) else None
+            name = item.get("name", item.get("id")) if isinstance(item, dict) else None
             shown = f" ({name})" if isinstance(name, str) and IDENTIFIER.fullmatch(name) else ""
             _check(item, sub, f"{entry} {i}{shown} ", json_style)
 

@@ -46,16 +46,25 @@ def _assert_same_leaves(a, b, rtol=1e-12):
         np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=rtol, atol=0)
 
 
-def _per_location_file(path, regions=None, strokes=None, seed=0):
+def _per_location_file(path, regions=None, strokes=None, seed=0, closed_form=False, knots=6):
     """A per-location design file on the NFL matrix's eight locations: each its own
-    region (or ``regions``), random schedules and k_h, strokes inside [35, 40] mm."""
+    region (or ``regions``), random schedules and k_h, strokes inside [35, 40] mm; with
+    ``closed_form``, each location's schedule eq. 7 for the Hybrid III head at its stroke
+    (a damper that stops the head short of bottoming out)."""
     rng = np.random.default_rng(seed)
     regions = np.arange(8) if regions is None else np.asarray(regions)
     count = int(regions.max()) + 1
-    fractions = default_knot_fractions(6)
-    areas = np.sort(rng.uniform(2e-6, 2e-4, size=(count, 6)), axis=1)[:, ::-1]
+    fractions = default_knot_fractions(knots)
+    areas = np.sort(rng.uniform(2e-6, 2e-4, size=(count, knots)), axis=1)[:, ::-1]
     k_h = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 * rng.uniform(0.8, 1.2, size=count)
     strokes = rng.uniform(0.036, 0.039, 8) if strokes is None else np.asarray(strokes)
+    if closed_form:
+        areas = np.asarray(
+            [
+                sampled_area_m2(ConstantForceOrifice.for_head(HYBRID_III_HEAD_MASS_KG, k, d), fractions * d, d)
+                for k, d in zip(k_h, strokes)
+            ]
+        )
     design = DamperDesign.from_knot_areas(fractions, areas, k_h, strokes, (0.035, 0.040), regions)
     write_design(path, design_record(design, load_test_matrix().location_names), {}, {})
     return path
@@ -71,6 +80,7 @@ def data():
     return load_impactor3d_data()
 
 
+@pytest.mark.slow
 def test_a_per_location_design_gives_each_element_the_pad_the_3d_model_gave_it(tmp_path, matrix, data):
     """The old file, read as today (per-test pads onto the elements by
     liner_pads_from_tests), and the file mapped onto a liner give every element the same
@@ -123,6 +133,7 @@ def test_locations_sharing_a_schedule_and_a_stroke_become_one_region(tmp_path, m
     )
 
 
+@pytest.mark.slow
 def test_the_default_liner_is_eq7_for_each_region_s_stroke(matrix, data):
     """Each element's damper has its region's shell-location stroke and the liner's
     share of k_h, as today's 3-D liquid helmet's; its knot areas are eq. 7's exactly,
@@ -242,7 +253,8 @@ def test_a_mapped_damper_drops_as_its_location_s_damper_at_its_share_of_the_mass
     """A rigid mass M A_e/A_engaged on a damper of k_h A_e/A_engaged decelerates as M on
     the location's damper (F/m is unchanged): ``drop --damper`` of the mapped liner, at
     its default mass, gives ``drop --location``'s peak acceleration, stroke and duration."""
-    path = _per_location_file(tmp_path / "design.json")
+    # 8 knots, as the default liner's: the drop program the guide's liner drops compile.
+    path = _per_location_file(tmp_path / "design.json", closed_form=True, knots=8)
     liner = read_liner_design(path)
     damper = liner.damper_ids[int(np.argmax(np.asarray(liner.liner.damper_region) == 1))]
     region = liner.damper_region(damper)
@@ -254,6 +266,7 @@ def test_a_mapped_damper_drops_as_its_location_s_damper_at_its_share_of_the_mass
     assert by_damper["design"]["region"] == region and by_damper["head"]["source"] == "damper"
     share = element_share(load_test_matrix(), load_impactor3d_data())
     assert by_damper["head"]["skull_mass_kg"] == pytest.approx(HYBRID_III_HEAD_MASS_KG * share, rel=1e-12)
+    assert not by_location["bottomed_out"]  # the end stop does not scale with the mass
     for key in ("peak_accel_g", "stroke_used_m", "duration_s"):
         assert by_damper[key] == pytest.approx(by_location[key], rel=1e-6), key
     assert by_damper["peak_force_N"] == pytest.approx(share * by_location["peak_force_N"], rel=1e-6)
@@ -271,3 +284,14 @@ def test_liner_design_command_writes_the_default_or_maps_a_design(tmp_path, caps
     capsys.readouterr()
     mapped = copy.deepcopy(json.loads((tmp_path / "mapped.json").read_text()))
     assert mapped["mapped_from"] == str(old)
+
+
+def test_a_liner_starts_a_run_with_its_bounds_and_keeps_its_dampers(matrix, data):
+    """The optimiser's start from a liner: the same dampers under the run's stroke
+    bounds; bounds that exclude a stroke are refused with both."""
+    liner = default_liner_design(matrix, data)
+    start = liner.starting_liner((0.034, 0.041))
+    _assert_same_leaves(liner.liner.pads(), start.pads(), rtol=1e-12)
+    assert float(start.regions.min_stroke_m) == 0.034 and float(start.regions.max_stroke_bound_m) == 0.041
+    with pytest.raises(InputError, match="strictly inside the bounds"):
+        liner.starting_liner((0.036, 0.041))

@@ -33,16 +33,10 @@ def _drop_summary(sim, speed_m_s) -> dict:
     return {**_cache.fields(summarise(trajectory)), "history": {name: getattr(trajectory, name) for name in HISTORIES}}
 
 
-def design_pad(design_file, location: str | None):
-    """The fluid damper of a saved design at ``location`` (its only location if None),
-    and that location's name: the pad ``drop --design`` drops onto."""
-    from ._runs import read_checked_design as read_design
-
-    return design_file_pad(read_design(design_file), location)
-
-
 def design_file_pad(design, location: str | None):
-    """:func:`design_pad` of an already read :class:`~helmetopt.io.design.DesignFile`."""
+    """The fluid damper of a saved design (a read :class:`~helmetopt.io.design.DesignFile`)
+    at ``location`` (its only location if None), and that location's name: the pad
+    ``drop --design`` drops onto."""
     from ..scenarios.matrix import pad_for_test
 
     design_file = design.source

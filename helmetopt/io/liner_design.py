@@ -1,6 +1,6 @@
 """The liner design file (format ``helmetopt-design/2``): the helmet as a set of fluid
 dampers at positions on the head, each in a region that sets its schedule and stroke
-(docs/model.md section 16.8; docs/liner.md walks through one).
+(docs/model.md section 16.9; docs/liner.md walks through one).
 
 Keys (JSON; SI units, head axes of SAE J211 from the head CG: x forward, y left, z up):
 
@@ -16,7 +16,7 @@ Keys (JSON; SI units, head axes of SAE J211 from the head CG: x forward, y left,
   name), ``position_m`` (its head point [m]) and ``axis`` (its unit outward axis, the
   direction it strokes in; ``position_m . axis > 0``);
 - optional: ``layout`` (where the positions come from: a source, or ASSUMED and why),
-  ``stroke_bounds_m`` ([D_min, D_max] [m] an optimisation keeps the strokes in). Every
+  ``stroke_bounds_m`` (``[D_min, D_max]`` [m] an optimisation keeps the strokes in). Every
   other key is kept as :attr:`LinerDesignFile.metadata`; a near-miss of a key, and any
   unknown key of a region or a damper, is refused with the nearest name.
 
@@ -167,7 +167,8 @@ class LinerDesignFile:
     its dampers' ids and regions' names (in the order of the design's arrays), each
     region's piston area [m^2], the layout's provenance, the file's other keys, and the
     file it came from (``source``; ``mapped_from``: the per-location design it was mapped
-    from, if any)."""
+    from, if any). An optimised liner is written as ``dataclasses.replace(file,
+    liner=trained)`` through :func:`liner_text`."""
 
     liner: LinerDesign
     damper_ids: tuple[str, ...]
@@ -177,6 +178,23 @@ class LinerDesignFile:
     metadata: dict = dataclasses.field(default_factory=dict)
     source: str = ""
     mapped_from: str = ""
+
+    def starting_liner(self, stroke_bounds_m: tuple[float, float]) -> LinerDesign:
+        """This liner with the stroke bounds [m] of a new run (its strokes strictly
+        inside them, or equal to both): the start of an optimisation of the liner."""
+        design = self.liner.regions
+        try:
+            regions = DamperDesign.from_knot_areas(
+                np.asarray(design.knot_fractions),
+                np.asarray(design.knot_areas_m2()),
+                np.asarray(design.hydraulic_constant_N_s2_m2()),
+                np.asarray(design.max_stroke_m()),
+                stroke_bounds_m,
+                np.arange(design.num_regions),
+            )
+        except (InputError, ValueError) as error:
+            raise InputError(f"starting liner {self.source!r}: {error}") from None
+        return dataclasses.replace(self.liner, regions=regions)
 
     def damper_index(self, damper_id: str) -> int:
         """The position of damper ``damper_id``; a one-line :class:`InputError` naming
@@ -447,7 +465,7 @@ def liner_from_design_file(design_file: DesignFile, matrix=None, data=None) -> L
         damper_ids(data),
         tuple(name for name, _ in named),
         tuple(piston_area_for(k) for k in k_h),
-        DEFAULT_LAYOUT + "; mapped from a per-location design (docs/model.md section 16.8)",
+        DEFAULT_LAYOUT + "; mapped from a per-location design (docs/model.md section 16.9)",
         {},
         design_file.source,
         design_file.source,

@@ -1,5 +1,5 @@
 """A helmet liner of fluid dampers at positions on the head: the design that every impact
-of the 3-D model loads (docs/model.md section 16.8).
+of the 3-D model loads (docs/model.md section 16.9).
 
 A :class:`LinerDesign` is the helmet, not one test's damper: ``n`` dampers, each at a
 head-fixed point with its axis (the outward surface normal), each belonging to one of
@@ -64,7 +64,7 @@ class LinerDesign(eqx.Module):
         axes: Numbers,
     ) -> "LinerDesign":
         """A liner through given region knot areas [m^2] ([R, N], strictly decreasing),
-        k_h [R] [N s^2 m^2] and strokes [R] [m] (strictly inside ``stroke_bounds_m``, or
+        k_h ``[R]`` [N s^2 m^2] and strokes ``[R]`` [m] (strictly inside ``stroke_bounds_m``, or
         equal to both), and the dampers' regions, positions [m] and unit axes."""
         strokes = np.atleast_1d(np.asarray(stroke_m, dtype=float))
         regions = DamperDesign.from_knot_areas(

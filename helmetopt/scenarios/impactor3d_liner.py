@@ -1,4 +1,4 @@
-"""The NFL tests on the 3-D model with a given liner (docs/model.md section 16.8): the
+"""The NFL tests on the 3-D model with a given liner (docs/model.md section 16.9): the
 liner of a liner design (:class:`~helmetopt.optimize.liner_design.LinerDesign`), its
 dampers at their own positions, in place of the data file's layout."""
 
