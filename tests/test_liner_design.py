@@ -4,18 +4,21 @@ trip gives back the design; a per-location design maps onto the liner with the p
 bad files are refused with one line; ``drop --damper`` drops one damper."""
 
 import copy
+import functools
 import json
 
 import jax
 import numpy as np
 import pytest
 from cli_errors import exit_2_one_line
+from test_schemas import _cases, put
 
 from helmetopt import InputError
 from helmetopt.cli import main
 from helmetopt.constants import HYBRID_III_HEAD_MASS_KG
 from helmetopt.io.design import read_design
 from helmetopt.io.liner_design import (
+    LINER_SCHEMA,
     default_liner_design,
     liner_from_record,
     liner_text,
@@ -164,8 +167,28 @@ def test_the_default_liner_is_eq7_for_each_region_s_stroke(matrix, data):
     _assert_same_leaves(pads, liner_from_record(json.loads(liner_text(liner))).liner.pads())
 
 
+@functools.cache
+def _default_text():
+    return liner_text(default_liner_design())
+
+
 def _record():
-    return json.loads(liner_text(default_liner_design()))
+    return json.loads(_default_text())
+
+
+@pytest.mark.parametrize("path, field, label, value", _cases(LINER_SCHEMA))
+def test_every_liner_field_is_typed_and_bounded(path, field, label, value):
+    """A value below its range, above it, and of the wrong type, in every field of the
+    schema (of the first region and damper): refused with one line naming the field."""
+    record = _record()
+    target = record
+    for name in path[1:]:
+        target = target.setdefault(name, {})
+        target = target[0] if isinstance(target, list) else target
+    target[field.name] = put(field, value)
+    with pytest.raises(InputError) as error:
+        liner_from_record(record, "liner.json")
+    assert field.name in str(error.value) and "\n" not in str(error.value), str(error.value)
 
 
 def _set(path, value):

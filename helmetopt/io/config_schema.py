@@ -228,11 +228,13 @@ def reference_rows() -> list[str]:
 
 
 def reference_markdown() -> str:
-    """The range tables of docs/configuration.md: the configuration, the test matrix and
-    the design file (``python -m helmetopt.io.config_schema`` prints them)."""
+    """The range tables of docs/configuration.md: the configuration, the test matrix, the
+    design file and the liner design file (``python -m helmetopt.io.config_schema``
+    prints them)."""
     from ..scenarios.matrix_schema import MATRIX_SCHEMA
     from . import drop_csv, signals
     from .design import DESIGN_SCHEMA
+    from .liner_design import LINER_SCHEMA
 
     csv_rows = ["| column | range (basis: why) |", "| --- | --- |"]
     for what, columns, interval in (
@@ -246,6 +248,7 @@ def reference_markdown() -> str:
         ("Configuration (`--config FILE.toml`)", reference_rows()),
         ("Test matrix (`--matrix FILE.toml`)", schema_reference_rows(MATRIX_SCHEMA)),
         ("Design file (`--design FILE.json`)", schema_reference_rows(DESIGN_SCHEMA, json_style=True)),
+        ("Liner design file (`--design LINER.json`)", schema_reference_rows(LINER_SCHEMA, json_style=True)),
         ("CSV records (`metrics --csv`, `fit-pad`)", csv_rows),
     ]
     return "\n\n".join(f"### {title}\n\n" + "\n".join(rows) for title, rows in parts) + "\n"

@@ -9,6 +9,7 @@ extra and is imported from :mod:`helmetopt.optimize.casadi_ref` directly.
 
 from .auglag import AugmentedLagrangian, ConstrainedResult
 from .batches import AbstractImpactBatch, DropBatch, MatrixBatch
+from .liner_design import LinerDesign
 from .loop import OptimizationResult, OptimizerSettings, objective_gradient, optimize, step_trace_count
 from .objectives import DesignObjective, evaluate_design
 from .ocp import ForceOCP, ImpactCase, OCPSolution, paper_cases
