@@ -11,6 +11,7 @@ import jax
 import numpy as np
 import pytest
 from cli_errors import exit_2_one_line
+from test_design_file import _assert_same_pads as _assert_same_leaves
 from test_schemas import _cases, put
 
 from helmetopt import InputError
@@ -39,14 +40,6 @@ from helmetopt.scenarios.impactor3d_build import (
 )
 from helmetopt.scenarios.impactor3d_liner import impactors3d_for_liner, liner_shear
 from helmetopt.scenarios.matrix import load_test_matrix
-
-
-def _assert_same_leaves(a, b, rtol=1e-12):
-    leaves_a, tree_a = jax.tree.flatten(a)
-    leaves_b, tree_b = jax.tree.flatten(b)
-    assert tree_a == tree_b
-    for x, y in zip(leaves_a, leaves_b):
-        np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=rtol, atol=0)
 
 
 def _per_location_file(path, regions=None, strokes=None, seed=0, closed_form=False, knots=6):
