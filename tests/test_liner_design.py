@@ -13,6 +13,7 @@ import pytest
 from cli_errors import exit_2_one_line
 from test_design_file import _assert_same_pads as _assert_same_leaves
 from test_schemas import _cases, put
+from user_matrix import user_matrix
 
 from helmetopt import InputError
 from helmetopt.cli import main
@@ -21,6 +22,7 @@ from helmetopt.io.design import read_design
 from helmetopt.io.liner_design import (
     LINER_SCHEMA,
     default_liner_design,
+    liner_from_design_file,
     liner_from_record,
     liner_text,
     read_liner_design,
@@ -103,12 +105,16 @@ def test_a_per_location_design_gives_each_element_the_pad_the_3d_model_gave_it(t
 
 
 @pytest.mark.slow
-def test_the_3d_model_takes_the_liner_design_directly(tmp_path, matrix, data):
-    """Every 3-D test built from the mapped liner design's elements is the model the
-    per-location file gives today, leaf for leaf to 1e-12 (no solve)."""
+def test_the_3d_model_takes_the_liner_design_directly(tmp_path, data):
+    """Every 3-D test built from a mapped liner design's elements is the model the
+    per-location file gives today, leaf for leaf to 1e-12 (no solve; a user's matrix of
+    two locations at one speed, so that the rule maps onto its own regions)."""
+    matrix = load_test_matrix(user_matrix(tmp_path, locations=("AP", "C", "F")))
     path = _per_location_file(tmp_path / "design.json", seed=1)
-    per_test = read_design(path).design_for(matrix.location_names).pads(matrix.location_index)
-    liner = read_liner_design(path)
+    old = read_design(path)
+    per_test = old.design_for(matrix.location_names).pads(matrix.location_index)
+    liner = liner_from_design_file(old, matrix, data)
+    assert liner.region_names == ("C", "F")  # the facemask location AP reaches the liner through the shell
     _assert_same_leaves(
         impactors3d_for_matrix(matrix, "liquid", per_test, data),
         impactors3d_for_liner(matrix, liner.liner.elements(*liner_shear(data)), "liquid", data),
