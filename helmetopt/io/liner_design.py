@@ -16,9 +16,10 @@ Keys (JSON; SI units, head axes of SAE J211 from the head CG: x forward, y left,
   name), ``position_m`` (its head point [m]) and ``axis`` (its unit outward axis, the
   direction it strokes in; ``position_m . axis > 0``);
 - optional: ``layout`` (where the positions come from: a source, or ASSUMED and why),
-  ``stroke_bounds_m`` (``[D_min, D_max]`` [m] an optimisation keeps the strokes in). Every
-  other key is kept as :attr:`LinerDesignFile.metadata`; a near-miss of a key, and any
-  unknown key of a region or a damper, is refused with the nearest name.
+  ``mapped_from`` (the per-location design it was mapped from), ``stroke_bounds_m``
+  (``[D_min, D_max]`` [m] an optimisation keeps the strokes in). Every other key is
+  kept as :attr:`LinerDesignFile.metadata`; a near-miss of a key, and any unknown key
+  of a region or a damper, is refused with the nearest name.
 
 :func:`read_liner_design` also reads a per-location design (``helmetopt-design/1``,
 :mod:`helmetopt.io.design`) by :func:`liner_from_design_file`: it maps the design onto
@@ -85,6 +86,7 @@ LINER_SCHEMA = Table(
     (
         Field("format", "str", "file format", choices=(LINER_FORMAT,), required=True),
         Field("layout", "str", "where the damper positions come from (a source, or ASSUMED and why)"),
+        Field("mapped_from", "str", "the per-location design this liner was mapped from, if any"),
         Field("stroke_bounds_m", "float", "[D_min, D_max] an optimisation keeps the strokes in", _STROKE, many=(2, 2)),
     ),
     (
@@ -393,7 +395,6 @@ def liner_from_record(record, source: str = "liner design") -> LinerDesignFile:
         raise InputError(f"{where}: {error}") from None
     pistons = tuple(float(region.get("piston_area_m2", piston_area_for(k))) for region, k in zip(regions, k_h))
     metadata = {key: value for key, value in record.items() if key not in LINER_SCHEMA.keys() or key == "config"}
-    metadata.pop("mapped_from", None)
     return LinerDesignFile(
         liner, ids, names, pistons, record.get("layout", ""), metadata, source, record.get("mapped_from", "")
     )
