@@ -37,7 +37,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .._schema import Bound, Field, Table, check_table, load_json, near
+from .._schema import MAX_NAME, Bound, Field, Table, check_table, load_json, near
 from .._validate import InputError
 from ..constants import HYBRID_III_HEAD_MASS_KG
 from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2, DISCHARGE_COEFFICIENT, OIL_DENSITY_KG_M3
@@ -341,6 +341,37 @@ def liner_from_record(record, source: str = "liner design") -> LinerDesignFile:
     if unused:
         raise InputError(f"{where}: region {unused[0]!r} has no damper; give it dampers or remove it")
     strokes = np.asarray([region["max_stroke_m"] for region in regions], dtype=float)
+    fractions = _knot_fractions(where, regions, strokes)
+    positions = np.asarray([damper["position_m"] for damper in dampers], dtype=float)
+    axes = np.asarray([damper["axis"] for damper in dampers], dtype=float)
+    _check_axes(where, dampers, positions, axes)
+    areas = np.asarray([region["area_m2"] for region in regions], dtype=float)
+    k_h = np.asarray([region["k_h"] for region in regions], dtype=float)
+    _require_plausible("area_m2", areas, "orifice_area_m2")
+    bounds = _stroke_bounds(record, strokes)
+    try:
+        liner = LinerDesign.from_regions(
+            fractions,
+            areas,
+            k_h,
+            strokes,
+            bounds,
+            [names.index(damper["region"]) for damper in dampers],
+            positions,
+            axes / np.linalg.norm(axes, axis=1, keepdims=True),
+        )
+    except (InputError, ValueError) as error:
+        raise InputError(f"{where}: {error}") from None
+    pistons = tuple(float(region.get("piston_area_m2", piston_area_for(k))) for region, k in zip(regions, k_h))
+    metadata = {key: value for key, value in record.items() if key not in LINER_SCHEMA.keys() or key == "config"}
+    return LinerDesignFile(
+        liner, ids, names, pistons, record.get("layout", ""), metadata, source, record.get("mapped_from", "")
+    )
+
+
+def _knot_fractions(where: str, regions: list[dict], strokes: np.ndarray) -> np.ndarray:
+    """The knots' fractions of the stroke, the same for every region (a
+    :class:`DamperDesign` has one set), each from 0 increasing to at most 1."""
     fractions = []
     for region, stroke in zip(regions, strokes):
         knots, areas = (np.asarray(region[key], dtype=float) for key in ("knot_stroke_m", "area_m2"))
@@ -361,10 +392,14 @@ def liner_from_record(record, source: str = "liner design") -> LinerDesignFile:
     ):
         raise InputError(
             f"{where}: every region's knot_stroke_m must sit at the same fractions of its max_stroke_m "
-            f"(region {names[0]}: {np.round(fractions[0], 6).tolist()})"
+            f"(region {regions[0]['name']}: {np.round(fractions[0], 6).tolist()})"
         )
-    positions = np.asarray([damper["position_m"] for damper in dampers], dtype=float)
-    axes = np.asarray([damper["axis"] for damper in dampers], dtype=float)
+    return fractions[0]
+
+
+def _check_axes(where: str, dampers: list[dict], positions: np.ndarray, axes: np.ndarray) -> None:
+    """Each damper's axis a unit vector (within :data:`AXIS_TOLERANCE`) pointing out of
+    the head from its position."""
     for damper, position, axis in zip(dampers, positions, axes):
         length = float(np.linalg.norm(axis))
         if abs(length - 1.0) > AXIS_TOLERANCE:
@@ -376,28 +411,6 @@ def liner_from_record(record, source: str = "liner design") -> LinerDesignFile:
                 f"{where}: damper {damper['id']} axis {damper['axis']} points into the head from its position "
                 f"{damper['position_m']} m; give the outward normal (position_m . axis > 0)"
             )
-    areas = np.asarray([region["area_m2"] for region in regions], dtype=float)
-    k_h = np.asarray([region["k_h"] for region in regions], dtype=float)
-    _require_plausible("area_m2", areas, "orifice_area_m2")
-    bounds = _stroke_bounds(record, strokes)
-    try:
-        liner = LinerDesign.from_regions(
-            fractions[0],
-            areas,
-            k_h,
-            strokes,
-            bounds,
-            [names.index(damper["region"]) for damper in dampers],
-            positions,
-            axes / np.linalg.norm(axes, axis=1, keepdims=True),
-        )
-    except (InputError, ValueError) as error:
-        raise InputError(f"{where}: {error}") from None
-    pistons = tuple(float(region.get("piston_area_m2", piston_area_for(k))) for region, k in zip(regions, k_h))
-    metadata = {key: value for key, value in record.items() if key not in LINER_SCHEMA.keys() or key == "config"}
-    return LinerDesignFile(
-        liner, ids, names, pistons, record.get("layout", ""), metadata, source, record.get("mapped_from", "")
-    )
 
 
 def damper_ids(data: dict) -> tuple[str, ...]:
@@ -405,8 +418,8 @@ def damper_ids(data: dict) -> tuple[str, ...]:
     element at azimuth 25 deg to the left of forward, elevation 5 deg (``R``: to the
     right, ``M``: in the mid-sagittal plane, azimuth 0 forward or 180 rearward)."""
     angles = np.asarray(data["liner"]["element_azimuth_elevation_deg"], dtype=float)
-    side = {True: "M", False: ""}
-    return tuple(f"{side[az % 180 == 0] or ('L' if az > 0 else 'R')}{abs(az):03.0f}_{el:02.0f}" for az, el in angles)
+    sides = ["M" if az % 180 == 0 else "L" if az > 0 else "R" for az in angles[:, 0]]
+    return tuple(f"{side}{abs(az):03.0f}_{el:02.0f}" for side, (az, el) in zip(sides, angles))
 
 
 def _layout_groups(matrix, data, stroke_m: np.ndarray, region_index: np.ndarray):
@@ -429,7 +442,12 @@ def _layout_groups(matrix, data, stroke_m: np.ndarray, region_index: np.ndarray)
         element_region.append(group)
     order = np.argsort(firsts, kind="stable")  # regions in the matrix's location order
     rank = np.argsort(order)
-    named = [("-".join(sorted(names[g], key=matrix.location_names.index)), firsts[g]) for g in order]
+    joined = ["-".join(sorted(names[g], key=matrix.location_names.index)) for g in order]
+    # A name too long for an identifier (a matrix of many shell locations) is numbered.
+    named = [
+        (name if len(name) <= MAX_NAME else f"region{r + 1}", firsts[g])
+        for r, (name, g) in enumerate(zip(joined, order))
+    ]
     return named, rank[np.asarray(element_region)]
 
 
