@@ -49,7 +49,9 @@ def register(commands) -> None:
         help="loaded area of a conventional pad [m^2] (default: the drop-test piece, 3.6e-3)",
     )
     parser.add_argument(
-        "--design", metavar="DESIGN.json", help="drop onto this saved design's damper (its stroke and schedule)"
+        "--design",
+        metavar="DESIGN.json",
+        help="drop onto this saved design's damper (its stroke and schedule), or a liner design's (with --damper)",
     )
     parser.add_argument("--location", help="the design's location to drop onto (needed when it has several)")
     parser.add_argument(

@@ -13,7 +13,12 @@ PREDICTION_SUFFIX = "_prediction.csv"
 
 def register(commands) -> None:
     parser = commands.add_parser("export-lsdyna", help="write a design as an LS-DYNA keyword file (MAT_070)")
-    parser.add_argument("design", type=Path, help="design.json written by 'helmetopt optimize'")
+    parser.add_argument(
+        "design",
+        type=Path,
+        help="design.json written by 'helmetopt optimize', or a liner design ('helmetopt liner-design'): all its "
+        "dampers at their positions",
+    )
     parser.add_argument("-o", "--output", type=Path, required=True, help="keyword file to write, e.g. damper.k")
     parser.add_argument(
         "--units",
