@@ -7,7 +7,9 @@ import copy
 import functools
 import json
 
+import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from cli_errors import exit_2_one_line
@@ -317,3 +319,22 @@ def test_a_liner_starts_a_run_with_its_bounds_and_keeps_its_dampers(matrix, data
     assert float(start.regions.min_stroke_m) == 0.034 and float(start.regions.max_stroke_bound_m) == 0.041
     with pytest.raises(InputError, match="strictly inside the bounds"):
         liner.starting_liner((0.036, 0.041))
+
+
+@pytest.mark.slow
+def test_the_3d_tests_are_built_from_a_traced_liner(tmp_path, data):
+    """The optimiser's path: the 3-D tests built inside a trace of the liner's region
+    parameters, so that gradients reach each region's k_h through its dampers (here
+    d/d log k_h of the summed element k_h: each region's k_h times its damper count)."""
+    matrix = load_test_matrix(user_matrix(tmp_path, locations=("F",)))
+    liner = default_liner_design(load_test_matrix(), data).liner
+
+    def total_k_h(log_k_h):
+        trained = eqx.tree_at(lambda d: d.regions.log_hydraulic_constant, liner, log_k_h)
+        models = impactors3d_for_liner(matrix, trained.elements(*liner_shear(data)), "liquid", data)
+        return jnp.sum(models.liner.pads.hydraulic_constant_N_s2_m2)
+
+    gradient = jax.grad(total_k_h)(liner.regions.log_hydraulic_constant)
+    counts = np.bincount(np.asarray(liner.damper_region), minlength=liner.num_regions)
+    expected = matrix.num_tests * counts * np.asarray(liner.regions.hydraulic_constant_N_s2_m2())
+    np.testing.assert_allclose(gradient, expected, rtol=1e-12)
