@@ -33,16 +33,10 @@ def _drop_summary(sim, speed_m_s) -> dict:
     return {**_cache.fields(summarise(trajectory)), "history": {name: getattr(trajectory, name) for name in HISTORIES}}
 
 
-def design_pad(design_file, location: str | None):
-    """The fluid damper of a saved design at ``location`` (its only location if None),
-    and that location's name: the pad ``drop --design`` drops onto."""
-    from ._runs import read_checked_design as read_design
-
-    return design_file_pad(read_design(design_file), location)
-
-
 def design_file_pad(design, location: str | None):
-    """:func:`design_pad` of an already read :class:`~helmetopt.io.design.DesignFile`."""
+    """The fluid damper of a saved design (a read :class:`~helmetopt.io.design.DesignFile`)
+    at ``location`` (its only location if None), and that location's name: the pad
+    ``drop --design`` drops onto."""
     from ..scenarios.matrix import pad_for_test
 
     design_file = design.source
@@ -85,3 +79,17 @@ def simulate_drop(head, pad, speed_m_s: float, compiles: str):
 
 REBOUND_FIELDS = ("rebound_speed_m_s", "restitution", "rebound_end_s")
 """Unknown (NaN) by contract when the rebound solve fails: reported as n/a, not refused."""
+
+
+def pick_damper(liner, damper: str | None) -> str:
+    """``damper`` of a liner design (checked: an unknown id names the valid ones), or its
+    only damper when None; more than one and none given exits 2."""
+    if damper is None:
+        if len(liner.damper_ids) != 1:
+            shown = ", ".join(liner.damper_ids)
+            fail(
+                f"liner design {liner.source!r} has {len(liner.damper_ids)} dampers; choose one with --damper ({shown})"
+            )
+        damper = liner.damper_ids[0]
+    liner.damper_index(damper)
+    return damper
