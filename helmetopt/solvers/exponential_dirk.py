@@ -242,6 +242,10 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
 
     ``num_steps`` must be a multiple of ``save_every``, so that the samples and the
     peaks cover the same steps; every count is at least 1.
+
+    The iteration count is fixed, so each solve reports how far its iterations stopped
+    from the root, ``newton_residual`` (:func:`_newton_residual`; the result checks
+    refuse a run above ``helmetopt.scenarios.result_checks.NEWTON_RESIDUAL_LIMIT``).
     """
 
     scheme: ClassVar[str] = "exponential SDIRK2, fixed step"
@@ -293,7 +297,8 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
     ):
         """Solve ``F = f(s0 + P_s F, w0 + P_w F)`` for one stage's K contact forces [N]
         with ``iterations`` Newton steps; returns the forces and, if ``measured``, the
-        equation's residual ``|F - f(...)|`` [N] at them (no derivative; else None).
+        size of the correction one more Newton step would make to them [N] (Newton's
+        estimate of their error; no derivative; else None).
 
         ``strokes_m``, ``rates_m_s`` are the stage's strokes and rates without its own
         forces, ``stroke_gain`` and ``rate_gain`` (``P_s``, ``P_w``, K x K) their response
@@ -371,8 +376,8 @@ class ExponentialDIRKSolver(AbstractImpactSolver):
 
     def _step(self, system: LinearContactSystem, operators, y, forces_N):
         """One step from ``y``, where the contact forces are ``forces_N`` [N]: the next
-        state, both stages' contact forces [N] and the residual of the end stage's
-        equation at its forces [N].
+        state, both stages' contact forces [N] and the Newton correction still due to
+        the end stage's forces [N] (:meth:`_stage_forces`).
 
         ``y`` is one state ``[n]`` or a batch ``[n, N]`` of N cases sharing the system,
         the batch on the last axis (the forces then ``[K, N]``), so that each stage's
