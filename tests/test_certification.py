@@ -21,6 +21,7 @@ from helmetopt.scenarios.certification import (
     DropCertification,
     certification_drops,
 )
+from helmetopt.scenarios.result_checks import NEWTON_RESIDUAL_LIMIT
 
 STROKE_M = 0.04
 
@@ -76,6 +77,8 @@ def test_every_drop_is_labelled_and_the_closed_form_design_passes():
     # Faster drops are harder; the same damper on the thinner location (36 mm) is harder still.
     si = np.asarray(drops.severity_index).reshape(2, 2, 4)
     assert np.all(np.diff(si, axis=2) > 0) and np.all(si[:, 0] > si[:, 1])
+    # Its one Newton iteration per stage converges with margin (the result checks' limit).
+    assert np.all(np.asarray(drops.newton_residual) < NEWTON_RESIDUAL_LIMIT / 5)
 
 
 @pytest.mark.slow

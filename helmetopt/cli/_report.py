@@ -213,10 +213,13 @@ def certification_report(certification, design, location_names, source: str = ST
     the speeds and heads; JSON-ready."""
     from ..optimize.constraints import certification_metrics
     from ..scenarios.certification import CERTIFICATION_SOLVER
+    from ..scenarios.result_checks import NEWTON_RESIDUAL_LIMIT
 
     drops = certification_metrics(certification, design)
     ratios = np.max(np.stack([np.asarray(r) for r in certification.margins(drops).values()]), axis=0)
-    passed = (ratios <= 1.0) & np.asarray(drops.solver_succeeded)
+    # A drop passes only on a solve that succeeded and converged (the result checks' rules).
+    solved = np.asarray(drops.solver_succeeded) & (np.asarray(drops.newton_residual) <= NEWTON_RESIDUAL_LIMIT)
+    passed = (ratios <= 1.0) & solved
     si, accel = np.asarray(drops.severity_index), np.asarray(drops.peak_linear_accel_g)
     speeds = certification.speeds_m_s.tolist()
     where = [(head, loc, speed) for head in certification.head_names for loc in location_names for speed in speeds]
