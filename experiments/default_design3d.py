@@ -1,7 +1,7 @@
 """The default design study on the 3-D impactor model (issue 30, item 7): ``helmetopt
 optimize --model 3d`` with the built-in objective, constraints and starting design (the
 closed form), which reports the optimised design, its closed-form start and the
-conventional helmets, all simulated by the 3-D model (docs/model.md section 16.9).
+conventional helmets, all simulated by the 3-D model (docs/model.md section 16.10).
 
 Differences from experiments/default_design.py (the planar study), each for time:
 ``[robust] validation_samples`` (default 1200) is ``--validation`` (default 24, one

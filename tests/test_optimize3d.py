@@ -1,4 +1,4 @@
-"""The optimiser on the 3-D impactor model (docs/model.md section 16.9): ``MatrixBatch``
+"""The optimiser on the 3-D impactor model (docs/model.md section 16.10): ``MatrixBatch``
 with ``model = "3d"`` behind the batch contract, the ``[scenario] model`` setting and
 ``optimize --model``, and the planar path left as it was.
 
@@ -85,7 +85,7 @@ def test_the_3d_objective_gradient_matches_central_differences(problem3d):
     program. Tolerance 1e-3 relative: the truncation error at h = 1e-2 is ~h^2 = 1e-4,
     and the adaptive step controller makes J piecewise smooth, its jumps at rtol = 1e-6
     amplified by 1/(2h) = 50 in the quotient (up to ~1e-4 of J); measured: 2.8e-5
-    (docs/model.md section 16.9)."""
+    (docs/model.md section 16.10)."""
     p = problem3d
     start = p.merit(p.design)
     grad = start.grad
