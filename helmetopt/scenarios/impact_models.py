@@ -106,13 +106,13 @@ class Matrix3DModel(AbstractMatrixModel):
 
     name: ClassVar[str] = "3d"
     training_solver: ClassVar[AbstractImpactSolver] = SOLVER_3D
+    helmet: str = eqx.field(static=True)
     models: Impactor3D
+    element_locations: tuple[int, ...] = eqx.field(static=True)
     element_rows: Int[Array, " e"]
     element_share: Float[Array, ""]
-    element_locations: tuple[int, ...] = eqx.field(static=True)
     every_location: bool = eqx.field(static=True)
     """Whether every location has a test (else only :meth:`evaluate_locations` applies)."""
-    helmet: str = eqx.field(static=True)
 
     @classmethod
     def build(cls, matrix: TestMatrix, helmet: str = DESIGN_SHELL, layout: TestMatrix | None = None) -> "Matrix3DModel":
@@ -132,12 +132,12 @@ class Matrix3DModel(AbstractMatrixModel):
         locations = nearest_location(layout, data)
         first = first_tests(matrix)
         return cls(
-            impactors3d_for_matrix(matrix, helmet, data=data, layout=layout),
-            jnp.asarray(np.maximum(first, 0)[locations]),
-            jnp.asarray(element_share(layout, data)),
-            tuple(int(i) for i in locations),
-            bool(np.all(first >= 0)),
-            helmet,
+            helmet=helmet,
+            models=impactors3d_for_matrix(matrix, helmet, data=data, layout=layout),
+            element_locations=tuple(int(i) for i in locations),
+            element_rows=jnp.asarray(np.maximum(first, 0)[locations]),
+            element_share=jnp.asarray(element_share(layout, data)),
+            every_location=bool(np.all(first >= 0)),
         )
 
     def on(self, matrix: TestMatrix, layout: TestMatrix) -> "Matrix3DModel":
