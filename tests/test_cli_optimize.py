@@ -289,8 +289,8 @@ def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, ca
 def _check_report_of_every_protocol(summary: dict, evaluated: dict, capsys) -> None:
     """The conventional helmets' columns are ``evaluate --helmet X``'s numbers (one program
     for the four, a pad choice whose forces are each helmet's own: tests/test_pads.py;
-    checked here against ``evaluate --helmet air``, the program the README's ``compare``
-    below compiles anyway); ``evaluate --design`` of the written design gives the
+    checked here against ``evaluate --helmet air``, which the README's ``compare`` below
+    runs too); ``evaluate --design`` of the written design gives the
     run's certification drops (the protocol its recorded config names) and, side by
     side, the run's closed-form start and the same helmets."""
     helmets = summary["conventional_helmets"]
