@@ -1,7 +1,10 @@
-"""Sharded evaluation over two (emulated) devices equals the single-device result.
+"""Sharded evaluation over two (emulated) devices equals the unsplit evaluation.
 
 The device count is fixed when JAX starts, so the check runs in a fresh interpreter
-with ``XLA_FLAGS=--xla_force_host_platform_device_count=2``.
+with ``XLA_FLAGS=--xla_force_host_platform_device_count=2``; the unsplit evaluation runs
+in the same interpreter on one of its devices, with the batch sharding switched off
+(:func:`helmetopt.parallel.batch_sharding` giving none), so one interpreter start and
+one import serve both.
 """
 
 import json
@@ -19,25 +22,33 @@ SCRIPT = textwrap.dedent(
     import json, sys
     import equinox as eqx, jax, jax.flatten_util, numpy as np
     import helmetopt
+    from helmetopt import parallel
     from helmetopt.scenarios.helmets import helmet_pads
     from helmetopt.scenarios.matrix import evaluate_matrix, load_test_matrix
 
     matrix = load_test_matrix()
     pads = helmet_pads("liquid", matrix)
-    # The metrics and the objective's gradient from one compiled program.
+
     def objective(p):
         metrics = evaluate_matrix(matrix, p)
         return metrics.smooth_damage.mean(), metrics
 
-    (_, metrics), gradient = eqx.filter_jit(eqx.filter_value_and_grad(objective, has_aux=True))(pads)
-    print(json.dumps({
-        "gradient": np.asarray(jax.flatten_util.ravel_pytree(eqx.filter(gradient, eqx.is_array))[0]).tolist(),
-        "devices": jax.device_count(),
-        "output_devices": len(metrics.hic15.sharding.device_set),
-        "hic15": np.asarray(metrics.hic15).tolist(),
-        "damage": np.asarray(metrics.damage).tolist(),
-        "max_relative_displacement_m": np.asarray(metrics.max_relative_displacement_m).tolist(),
-    }))
+    def evaluated():
+        # The metrics and the objective's gradient from one compiled program.
+        (_, metrics), gradient = eqx.filter_jit(eqx.filter_value_and_grad(objective, has_aux=True))(pads)
+        return {
+            "gradient": np.asarray(jax.flatten_util.ravel_pytree(eqx.filter(gradient, eqx.is_array))[0]).tolist(),
+            "output_devices": len(metrics.hic15.sharding.device_set),
+            "hic15": np.asarray(metrics.hic15).tolist(),
+            "damage": np.asarray(metrics.damage).tolist(),
+            "max_relative_displacement_m": np.asarray(metrics.max_relative_displacement_m).tolist(),
+        }
+
+    sharded = evaluated()
+    # The same program unsplit: no batch sharding, and no trace kept from the split one.
+    parallel.batch_sharding = lambda: None
+    jax.clear_caches()
+    print(json.dumps({"devices": jax.device_count(), "sharded": sharded, "single": evaluated()}))
     """
 )
 
@@ -51,10 +62,12 @@ def _run(device_count: int) -> dict:
 
 
 @pytest.mark.slow
+@pytest.mark.long
 def test_two_device_sharding_matches_one_device():
-    single, sharded = _run(1), _run(2)
-    assert single["devices"] == 1 and sharded["devices"] == 2
-    assert sharded["output_devices"] == 2  # the work really was split
+    run = _run(2)
+    single, sharded = run["single"], run["sharded"]
+    assert run["devices"] == 2
+    assert sharded["output_devices"] == 2 and single["output_devices"] == 1  # the work really was split, then not
     # Same arithmetic, but XLA may vectorise a differently shaped batch differently:
     # round-off, amplified over 1200 stiff steps, reaches ~2e-11.
     for key in ["hic15", "damage", "max_relative_displacement_m"]:
