@@ -78,17 +78,11 @@ def pytest_xdist_make_scheduler(config, log):
 
 
 def pytest_collection_modifyitems(config, items):
-    """Work units (:func:`_work_unit`) holding a ``long`` test first, then those with the
-    most slow tests. pytest-xdist (``--dist loadfile --no-loadscope-reorder``,
-    pyproject.toml) hands them out in this order, so the long files start first and the
-    quick ones fill in at the end (longest first); its default order, by number of
-    tests, sends the files of one long optimisation last, and one worker then runs them
-    while the other idles. A file of one long test (a 600-iteration optimisation, two
-    subprocess compiles) counts one slow test: without ``long`` it was handed out among
-    the last, with the same effect."""
-    units = [_work_unit(item.path) for item in items]
-    long = collections.Counter(unit for unit, item in zip(units, items) if item.get_closest_marker("long"))
-    slow = collections.Counter(unit for unit, item in zip(units, items) if item.get_closest_marker("slow"))
-    collected = {unit: i for i, unit in enumerate(dict.fromkeys(units))}
-    order = {id(item): (-long[unit], -slow[unit], collected[unit]) for unit, item in zip(units, items)}
-    items.sort(key=lambda item: order[id(item)])
+    """Work units (:func:`_work_unit`) with the most slow tests first. pytest-xdist
+    (``--dist loadfile --no-loadscope-reorder``, pyproject.toml) hands them out in this order, so
+    the long files start first and the quick ones fill in at the end (longest first);
+    its default order, by number of tests, sends the files of one long optimisation
+    last, and one worker then runs them while the other idles."""
+    slow = collections.Counter(_work_unit(item.path) for item in items if item.get_closest_marker("slow"))
+    collected = {unit: i for i, unit in enumerate(dict.fromkeys(_work_unit(item.path) for item in items))}
+    items.sort(key=lambda item: (-slow[_work_unit(item.path)], collected[_work_unit(item.path)]))

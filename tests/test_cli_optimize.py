@@ -212,7 +212,6 @@ plots = false
 
 
 @pytest.mark.slow
-@pytest.mark.long
 def test_matrix_optimize_reports_what_evaluate_gives_for_its_design(tmp_path, capsys, monkeypatch):
     """One number per quantity: optimize's final metrics are those of evaluate --design
     on the design.json it writes (same solver), and both name that solver; its

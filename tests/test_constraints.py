@@ -91,7 +91,6 @@ def test_ceiling_below_the_energy_bound_is_refused_before_any_work(tmp_path, cap
 
 
 @pytest.mark.slow
-@pytest.mark.long
 def test_thinnest_damper_under_a_force_ceiling_approaches_the_energy_bound(tmp_path, capsys):
     """Minimising the stroke under a peak-force ceiling F: the optimum is a constant
     force F at the fastest speed, D* = M v^2 / (2 F). The optimiser must end feasible

@@ -16,7 +16,6 @@ from helmetopt.optimize.problem import build_problem
 
 
 @pytest.mark.slow
-@pytest.mark.long
 def test_optimiser_recovers_the_constant_force_schedule():
     config = closed_form_settings(knots=10, iterations=600, num_samples=256)
     problem = build_problem(config)
