@@ -62,7 +62,6 @@ def _run(device_count: int) -> dict:
 
 
 @pytest.mark.slow
-@pytest.mark.long
 def test_two_device_sharding_matches_one_device():
     run = _run(2)
     single, sharded = run["single"], run["sharded"]
