@@ -10,8 +10,17 @@ which of its figures each plot stands next to (by content), not a copy of them.
 Strain: MPS95 (and CSDM15) from the KTH-trained network (helmetopt.metrics.strain),
 beside DAMAGE and THIM's displacement; fig12 and fig14 show MPS95 and DAMAGE.
 Run: python experiments/nfl_summary.py   (about three minutes on two cores)
+
+``--model 3d``: the same helmets, table and correlations on the 3-D impactor
+(helmetopt.scenarios.impactor3d, docs/model.md section 16; ``SOLVER_3D``, every value
+at its nominal, nothing tuned), written with a ``_3d`` suffix (nfl_summary_3d.md,
+nfl_results_3d.json, fig10-fig14 ``*_3d.png``); the drop test (fig07, fig08, the drop
+rows) is the pads' own, the same in both models, so it is left to the planar run.
+Run: python experiments/nfl_summary.py --model 3d   (five compiles of ~1-2 min each on
+a busy host)
 """
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -61,8 +70,25 @@ def evaluate_all(matrix):
     """Per helmet: its MatrixMetrics and the same as a dict of numpy arrays."""
     evaluate = eqx.filter_jit(evaluate_matrix)
     metrics = {name: evaluate(matrix, helmet_pads(name, matrix)) for name in HELMETS}
-    arrays = {name: {k: np.asarray(v) for k, v in vars(m).items()} for name, m in metrics.items()}
-    return metrics, arrays
+    return metrics, _as_arrays(metrics)
+
+
+def _as_arrays(metrics):
+    return {name: {k: np.asarray(v) for k, v in vars(m).items()} for name, m in metrics.items()}
+
+
+def evaluate_all3d(matrix):
+    """:func:`evaluate_all` by the 3-D impactor (each helmet's shell and liner, its
+    per-test pads on the liner's elements), and each helmet's scored J211 records."""
+    from helmetopt.scenarios.impactor3d_build import impactors3d_for_matrix
+    from helmetopt.scenarios.impactor3d_score import SOLVER_3D, score_impacts3d
+
+    evaluate = eqx.filter_jit(score_impacts3d)
+    metrics, kinematics = {}, {}
+    for name in HELMETS:
+        _log(f"3-D model: {name}")
+        metrics[name], kinematics[name] = evaluate(impactors3d_for_matrix(matrix, name), matrix.speed_m_s, SOLVER_3D)
+    return metrics, _as_arrays(metrics), kinematics
 
 
 def fig02_locations(matrix):
@@ -132,6 +158,25 @@ def fig10_time_histories(matrix):
     fig.savefig(OUT / "fig10_time_histories.png", dpi=120), plt.close(fig)
 
 
+def fig10_time_histories3d(matrix, kinematics):
+    """fig10's test (F at 9.3 m/s) from the 3-D model's scored records: resultant
+    linear acceleration and angular velocity, and the angular velocity's J211 axes."""
+    index = matrix.location_names.index("F") * 3 + 2
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    for name in HELMETS:
+        k = kinematics[name]
+        t = 1e3 * np.asarray(k.time_s)[index]
+        axes[0].plot(t, np.linalg.norm(np.asarray(k.linear_accel_g)[index], axis=-1), label=name)
+        omega = np.asarray(k.angular_velocity_rad_s)[index]
+        axes[1].plot(t, np.linalg.norm(omega, axis=-1), label=name)
+        axes[2].plot(t, omega[:, 1], label=name)
+    labels = ["resultant head CG acceleration [g]", "resultant angular velocity [rad/s]", "J211 y omega [rad/s]"]
+    for ax, label in zip(axes, labels):
+        ax.set_xlabel("time [ms]"), ax.set_ylabel(label)
+    axes[0].legend(), fig.suptitle("Front (F) at 9.3 m/s, 3-D model")
+    fig.savefig(OUT / "fig10_time_histories_3d.png", dpi=120), plt.close(fig)
+
+
 def _bars(ax, results, matrix, key, scale=1.0):
     width = 0.16
     x = np.arange(len(matrix.location_names))
@@ -140,13 +185,13 @@ def _bars(ax, results, matrix, key, scale=1.0):
     ax.set_xticks(x, matrix.location_names)
 
 
-def fig11_12_by_location(results, matrix):
+def fig11_12_by_location(results, matrix, suffix=""):
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     for ax, key in zip(axes, KINEMATIC):
         _bars(ax, results, matrix, key)
         ax.set_title(f"{key} at 9.3 m/s")
     axes[0].legend()
-    fig.savefig(OUT / "fig11_kinematics_by_location.png", dpi=120), plt.close(fig)
+    fig.savefig(OUT / f"fig11_kinematics_by_location{suffix}.png", dpi=120), plt.close(fig)
     fig, axes = plt.subplots(1, 3, figsize=(16, 4))
     _bars(axes[0], results, matrix, "mps95")
     _bars(axes[1], results, matrix, "damage")
@@ -155,10 +200,10 @@ def fig11_12_by_location(results, matrix):
     axes[1].set_title("DAMAGE (MPS predictor) at 9.3 m/s", fontsize=9)
     axes[2].set_title("THIM max displacement [mm] at 9.3 m/s", fontsize=9)
     axes[0].legend()
-    fig.savefig(OUT / "fig12_strain_proxies_by_location.png", dpi=120), plt.close(fig)
+    fig.savefig(OUT / f"fig12_strain_proxies_by_location{suffix}.png", dpi=120), plt.close(fig)
 
 
-def fig13_expected(scores):
+def fig13_expected(scores, suffix=""):
     fig, ax = plt.subplots(figsize=(12, 4))
     width = 0.16
     x = np.arange(len(RISK_FUNCTIONS))
@@ -167,7 +212,7 @@ def fig13_expected(scores):
         ax.bar(x + (k - 2) * width, values, width, label=name)
     ax.set_xticks(x, list(RISK_FUNCTIONS), rotation=20, fontsize=7), ax.set_ylabel("expected concussions / 24 tests")
     ax.legend(), fig.tight_layout()
-    fig.savefig(OUT / "fig13_expected_concussions.png", dpi=120), plt.close(fig)
+    fig.savefig(OUT / f"fig13_expected_concussions{suffix}.png", dpi=120), plt.close(fig)
 
 
 def correlations(results):
@@ -175,13 +220,13 @@ def correlations(results):
     return {p: {k: float(np.corrcoef(stacked[k], stacked[p])[0, 1]) for k in KINEMATIC} for p in PROXIES}, stacked
 
 
-def fig14_correlations(stacked, corr):
+def fig14_correlations(stacked, corr, suffix=""):
     fig, axes = plt.subplots(2, 3, figsize=(14, 8), constrained_layout=True)
     for row, (proxy, label) in zip(axes, (("mps95", "MPS95"), ("damage", "DAMAGE"))):
         for ax, key in zip(row, KINEMATIC):
             ax.scatter(stacked[key], stacked[proxy], s=8)
             ax.set_xlabel(key), ax.set_ylabel(label), ax.set_title(f"r = {corr[proxy][key]:.2f}")
-    fig.savefig(OUT / "fig14_metric_correlations.png", dpi=120), plt.close(fig)
+    fig.savefig(OUT / f"fig14_metric_correlations{suffix}.png", dpi=120), plt.close(fig)
 
 
 def reduction_at_top_speed(results, matrix, key, locations):
@@ -246,22 +291,41 @@ def out_of_distribution_line(results) -> str:
     )
 
 
-def summary_markdown(results, scores, matrix, drop_peaks, corr, restitution) -> str:
+PLANAR_INTRO = """\
+Our numbers come from a planar reduced-order model (helmetopt.scenarios.impactor) with
+assumed, calibrated geometry; the paper's from LS-DYNA FE helmets and the KTH brain model.
+MPS95 and CSDM15 here are the KTH-trained strain network's estimate (Zhan et al. 2021,
+helmetopt.metrics.strain) of the paper's measure, fed the planar model's rotation in SAE J211
+head axes, 30 ms from first contact at 10 kHz (the BATCH_SOLVER's record; conventions and how
+MPS95 moves under others: experiments/out/strain_conventions.md); DAMAGE (Gabler et al. 2019,
+an MPS predictor) and THIM's brain-skull displacement are reported beside them. Reduction =
+1 - liquid / mean of the four conventional helmets, per location at 9.3 m/s, mean +- sd over
+locations."""
+
+INTRO_3D = """\
+Our numbers come from the 3-D impactor (helmetopt.scenarios.impactor3d, docs/model.md
+section 16: head, neck, shell, carriage and ram as rigid bodies, a liner of 25 pad elements;
+every assumed value at its nominal, nothing tuned; adaptive Tsit5, SOLVER_3D); the paper's
+from LS-DYNA FE helmets and the KTH brain model. MPS95 and CSDM15 are the KTH-trained
+network's estimate from the 3-D record's three rotation axes (SAE J211 head axes, 30 ms at
+10 kHz); DAMAGE on the three axes; THIM's displacement is the length of its 3-D brain-skull
+offset; HIC15 on the resultant acceleration, alpha and omega the resultants' peaks.
+Reduction = 1 - liquid / mean of the four conventional helmets, per location at 9.3 m/s,
+mean +- sd over locations. The drop-test rows are the pads' own (the planar run's
+nfl_summary.md)."""
+
+
+def summary_markdown(results, scores, matrix, drop_peaks, corr, restitution, model="planar") -> str:
+    """The summary table; ``drop_peaks`` and ``restitution`` None leave out the drop rows."""
     all_red = {k: reduction_at_top_speed(results, matrix, k, matrix.location_names) for k in PROXIES}
     shell_red = {k: reduction_at_top_speed(results, matrix, k, SHELL) for k in PROXIES}
     cm = {n: float(scores[n].combined_metric) for n in HELMETS}
+    title = "# NFL linear-impactor test: helmetopt vs the paper" + ("" if model == "planar" else " (3-D model)")
+    intro = PLANAR_INTRO if model == "planar" else INTRO_3D
     lines = [
-        "# NFL linear-impactor test: helmetopt vs the paper",
+        title,
         "",
-        "Our numbers come from a planar reduced-order model (helmetopt.scenarios.impactor) with",
-        "assumed, calibrated geometry; the paper's from LS-DYNA FE helmets and the KTH brain model.",
-        "MPS95 and CSDM15 here are the KTH-trained strain network's estimate (Zhan et al. 2021,",
-        "helmetopt.metrics.strain) of the paper's measure, fed the planar model's rotation in SAE J211",
-        "head axes, 30 ms from first contact at 10 kHz (the BATCH_SOLVER's record; conventions and how",
-        "MPS95 moves under others: experiments/out/strain_conventions.md); DAMAGE (Gabler et al. 2019,",
-        "an MPS predictor) and THIM's brain-skull displacement are reported beside them. Reduction =",
-        "1 - liquid / mean of the four conventional helmets, per location at 9.3 m/s, mean +- sd over",
-        "locations. " + out_of_distribution_line(results),
+        intro + " " + out_of_distribution_line(results),
         "",
         "| quantity | paper | helmetopt |",
         "|---|---|---|",
@@ -295,16 +359,19 @@ def summary_markdown(results, scores, matrix, drop_peaks, corr, restitution) -> 
             + " > ".join(f"{k} {corr[p][k]:.2f}" for k in order)
             + " |"
         )
-    lines.append(
-        "| drop test: peak / constant-force level at 3.2, 4.2, 5.5 m/s | all well above 1, air highest | "
-        + "; ".join(f"{n} " + "/".join(f"{v:.2f}" for v in drop_peaks[n]) for n in HELMETS)
-        + " |"
-    )
-    lines.append(
-        "| drop test: coefficient of restitution at 3.2, 4.2, 5.5 m/s | not reported | "
-        + "; ".join(f"{n} " + "/".join(f"{v:.2f}" for v in restitution[n]) for n in HELMETS)
-        + " |"
-    )
+    if drop_peaks is not None:
+        lines.append(
+            "| drop test: peak / constant-force level at 3.2, 4.2, 5.5 m/s | all well above 1, air highest | "
+            + "; ".join(f"{n} " + "/".join(f"{v:.2f}" for v in drop_peaks[n]) for n in HELMETS)
+            + " |"
+        )
+        lines.append(
+            "| drop test: coefficient of restitution at 3.2, 4.2, 5.5 m/s | not reported | "
+            + "; ".join(f"{n} " + "/".join(f"{v:.2f}" for v in restitution[n]) for n in HELMETS)
+            + " |"
+        )
+    if model != "planar":
+        return "\n".join(lines) + "\n"
     lines += ["", "## Why ours differ", "", WHY_OURS_DIFFER]
     return "\n".join(lines) + "\n"
 
@@ -313,28 +380,42 @@ def _log(message: str) -> None:
     print(f"[nfl_summary] {message}", file=sys.stderr, flush=True)
 
 
-def main():
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", choices=("planar", "3d"), default="planar", help="impactor model")
+    args = parser.parse_args(argv)
     OUT.mkdir(exist_ok=True)
     matrix = load_test_matrix()
+    suffix = "" if args.model == "planar" else "_3d"
     _log("evaluating five helmets over the 24 tests (compiles each pad law on the first run)")
-    metrics, results = evaluate_all(matrix)
+    if args.model == "planar":
+        metrics, results = evaluate_all(matrix)
+    else:
+        metrics, results, kinematics = evaluate_all3d(matrix)
     scores = {name: score_helmet(m) for name, m in metrics.items()}
-    fig02_locations(matrix)
-    _log("pad drop tests (peaks and restitution)")
-    drop_peaks = fig07_08_drop()
-    restitution = pad_drop_restitution()
-    _log("time histories (adaptive solver)")
-    fig10_time_histories(matrix)
-    fig11_12_by_location(results, matrix)
-    fig13_expected(scores)
+    drop_peaks = restitution = None
+    if args.model == "planar":
+        fig02_locations(matrix)
+        _log("pad drop tests (peaks and restitution)")
+        drop_peaks = fig07_08_drop()
+        restitution = pad_drop_restitution()
+        _log("time histories (adaptive solver)")
+        fig10_time_histories(matrix)
+    else:
+        fig10_time_histories3d(matrix, kinematics)
+    fig11_12_by_location(results, matrix, suffix)
+    fig13_expected(scores, suffix)
     corr, stacked = correlations(results)
-    fig14_correlations(stacked, corr)
-    (OUT / "nfl_summary.md").write_text(summary_markdown(results, scores, matrix, drop_peaks, corr, restitution))
+    fig14_correlations(stacked, corr, suffix)
+    summary = OUT / f"nfl_summary{suffix}.md"
+    summary.write_text(summary_markdown(results, scores, matrix, drop_peaks, corr, restitution, args.model))
     dump = {n: {k: v.tolist() for k, v in r.items()} for n, r in results.items()}
     dump["combined_metric"] = {n: float(scores[n].combined_metric) for n in HELMETS}
-    dump["drop_restitution"] = {n: list(v) for n, v in restitution.items()}
-    (OUT / "nfl_results.json").write_text(json.dumps(dump))
-    print((OUT / "nfl_summary.md").read_text())
+    if restitution is not None:
+        dump["drop_restitution"] = {n: list(v) for n, v in restitution.items()}
+    dump["correlation"] = corr
+    (OUT / f"nfl_results{suffix}.json").write_text(json.dumps(dump))
+    print(summary.read_text())
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from ._common import (
     stdout_to_stderr,
 )
 from ._launch import run_local_processes
+from ._matrix import add_model_argument
 
 MAX_SAMPLES = 10**9
 """Most impacts ``--samples`` and ``--chunk`` take (a run of days on one device)."""
@@ -56,15 +57,17 @@ def _process_count(text: str) -> int:
 MAX_LOCAL_PROCESSES = 64
 """Most processes ``--processes`` starts on one host."""
 
-DEFAULT_CHUNK = 4096
-"""Impacts per compiled batch when ``--chunk`` is not given (benchmarks/RESULTS.md)."""
+DEFAULT_CHUNK = {"planar": 4096, "3d": 64}
+"""Impacts per compiled batch when ``--chunk`` is not given, per ``--model``
+(benchmarks/RESULTS.md; the 3-D model's adaptive lanes step together until the chunk's
+slowest impact ends, and keep more per impact)."""
 
 
-def default_chunk(samples: int, processes: int) -> int:
+def default_chunk(samples: int, processes: int, model: str = "planar") -> int:
     """``--chunk`` when not given: :data:`DEFAULT_CHUNK`, or less so that each of
     ``processes`` gets at least one chunk of the ``samples`` impacts (the impacts do not
     depend on the chunk: only the speed does)."""
-    return max(1, min(DEFAULT_CHUNK, -(-samples // processes)))
+    return max(1, min(DEFAULT_CHUNK[model], -(-samples // processes)))
 
 
 def register(commands) -> None:
@@ -75,9 +78,10 @@ def register(commands) -> None:
     parser.add_argument(
         "--chunk",
         type=_positive_int,
-        help="impacts per compiled batch (memory bound; speed only, not the result; default 4096, or less so that "
-        "every process gets a chunk)",
+        help="impacts per compiled batch (memory bound; speed only, not the result; default 4096, 64 with --model "
+        "3d, or less so that every process gets a chunk)",
     )
+    add_model_argument(parser)
     parser.add_argument("--seed", type=_seed, default=0, help="random seed (0 .. 2^32 - 1)")
     parser.add_argument(
         "--median-speed", type=positive_float("median speed", "m/s", "speed_m_s"), default=6.5, help="[m/s]"
@@ -120,13 +124,11 @@ def run(args) -> int:
 
     from .._atomic import write_text_atomic
     from ..parallel import is_primary_process
-    from ..scenarios.helmets import helmet_pads
     from ..scenarios.matrix import load_test_matrix
     from ..scenarios.sampling import ImpactDistribution
-    from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
     from ._runs import read_checked_design as read_design
 
-    chunk = args.chunk if args.chunk is not None else default_chunk(args.samples, jax.process_count())
+    chunk = args.chunk if args.chunk is not None else default_chunk(args.samples, jax.process_count(), args.model)
 
     distribution = ImpactDistribution(args.median_speed, args.speed_log_sd, args.min_speed, args.max_speed)
     matrix = load_test_matrix()
@@ -135,22 +137,11 @@ def run(args) -> int:
     design = None if args.design is None else read_design(args.design)
     primary = is_primary_process()
     out = hold_out(args.out, ("sweep_summary.json", "sweep_histograms.png")) if primary else Path(args.out)
-
-    def pads_for(batch):
-        return helmet_pads(args.helmet, batch) if design is None else design.pads(batch)
-
+    sweep = _sweep3d if args.model == "3d" else _sweep_planar
     # Gloo announces its connections on the C stdout: keep stdout for the result.
     with stdout_to_stderr() if args.distributed else contextlib.nullcontext():
         try:
-            stats = run_sweep(
-                matrix,
-                sweep_metrics_for(pads_for),
-                args.samples,
-                chunk,
-                args.seed,
-                distribution,
-                _progress.enabled() and primary,
-            )
+            stats, described, solver = sweep(args, matrix, design, chunk, distribution, _progress.enabled() and primary)
         except RuntimeError as error:
             fail(str(error), EXIT_SOLVER_FAILURE)
     if not primary:
@@ -158,17 +149,11 @@ def run(args) -> int:
     summary = {
         "helmet": args.helmet,
         "design_file": args.design,
+        "model": args.model,
         "seed": args.seed,
         "chunk": chunk,
-        "distribution": {
-            "note": "ASSUMED distribution, not fitted to on-field data",
-            "median_speed_m_s": args.median_speed,
-            "log_speed_sd": args.speed_log_sd,
-            "min_speed_m_s": args.min_speed,
-            "max_speed_m_s": args.max_speed,
-            "locations": "uniform over " + ", ".join(matrix.location_names),
-        },
-        "solver": SWEEP_SOLVER.record(),
+        "distribution": described,
+        "solver": solver.record(),
         "processes": jax.process_count(),
         **stats.summary(),
         "peak_memory_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -186,9 +171,47 @@ def run(args) -> int:
     return 0
 
 
+def _sweep_planar(args, matrix, design, chunk: int, distribution, progress: bool):
+    """The planar sweep: statistics, the distribution's record and the solver."""
+    from ..scenarios.helmets import helmet_pads
+    from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
+
+    def pads_for(batch):
+        return helmet_pads(args.helmet, batch) if design is None else design.pads(batch)
+
+    stats = run_sweep(matrix, sweep_metrics_for(pads_for), args.samples, chunk, args.seed, distribution, progress)
+    described = {
+        "note": "ASSUMED distribution, not fitted to on-field data",
+        "median_speed_m_s": args.median_speed,
+        "log_speed_sd": args.speed_log_sd,
+        "min_speed_m_s": args.min_speed,
+        "max_speed_m_s": args.max_speed,
+        "locations": "uniform over " + ", ".join(matrix.location_names),
+    }
+    return stats, described, SWEEP_SOLVER
+
+
+def _sweep3d(args, matrix, design, chunk: int, distribution, progress: bool):
+    """The 3-D sweep (random strikes on the shell, docs/model.md section 16.9): the
+    helmet's shell and liner, or the design's dampers on the liner elements of their
+    regions; statistics, the distribution's record and the solver."""
+    from ..scenarios import impactor3d_score
+    from ..scenarios.sampling3d import Impact3DDistribution
+    from ..scenarios.sweep3d import helmet_impactor3d, run_sweep3d, sweep_metrics3d_for
+
+    pads = None if design is None else design.pads(matrix)
+    solver = impactor3d_score.SOLVER_3D
+    drawn = Impact3DDistribution(distribution)
+    metrics_for = sweep_metrics3d_for(helmet_impactor3d(matrix, args.helmet, pads), solver)
+    if progress:
+        _progress.say("sweep: the 3-D model compiles on its first chunk (a minute or two)")
+    stats = run_sweep3d(metrics_for, args.samples, chunk, args.seed, drawn, progress)
+    return stats, drawn.record(), solver
+
+
 def _child_arguments(args) -> list[str]:
     """The command line of one process of ``args``'s run (``--processes`` left out)."""
-    words = ["sweep", "--distributed", "--samples", str(args.samples), "--helmet", args.helmet]
+    words = ["sweep", "--distributed", "--samples", str(args.samples), "--helmet", args.helmet, "--model", args.model]
     words += ["--chunk", str(args.chunk), "--seed", str(args.seed), "--out", args.out]
     words += ["--median-speed", repr(args.median_speed), "--speed-log-sd", repr(args.speed_log_sd)]
     words += ["--min-speed", repr(args.min_speed), "--max-speed", repr(args.max_speed)]
@@ -203,7 +226,7 @@ def _run_local_processes(args) -> int:
     if args.distributed:
         fail("--processes starts its own distributed run: leave out --distributed")
     if args.chunk is None:
-        args.chunk = default_chunk(args.samples, args.processes)
+        args.chunk = default_chunk(args.samples, args.processes, args.model)
     chunks = -(-args.samples // args.chunk)
     if chunks < args.processes:
         fail(
@@ -243,7 +266,8 @@ def _plot_histograms(stats, path: Path, samples: int) -> None:
 
 def _render(s: dict) -> str:
     bottomed = 100 * s["bottomed_out_fraction"]
-    lines = [f"sweep: {s['samples']} impacts, helmet {s['helmet']}, bottomed out {bottomed:.2f} %"]
+    model = "" if s["model"] == "planar" else f" ({s['model']} model)"
+    lines = [f"sweep: {s['samples']} impacts, helmet {s['helmet']}{model}, bottomed out {bottomed:.2f} %"]
     extrapolated = 100 * s["strain_out_of_distribution_fraction"]
     lines.append(f"  MPS95/CSDM15 (KTH-trained network) outside its training spread on {extrapolated:.2f} % of impacts")
     lines.append(f"  {'metric':<30} {'mean':>10} {'sd':>10} {'p5':>10} {'p50':>10} {'p95':>10} {'max':>10}")
@@ -255,6 +279,8 @@ def _render(s: dict) -> str:
     lines.append("  expected concussions per 1000 impacts:")
     for name, value in s["expected_concussions_per_1000_impacts"].items():
         lines.append(f"    {name:<32} {value:.4g}")
-    lines.append(f"  solver {s['solver']['name']}, {1e6 * s['solver']['step_s']:g} us steps")
+    step = s["solver"]["step_s"]
+    steps = f"{1e6 * step:g} us steps" if step is not None else f"adaptive, rtol {s['solver'].get('rtol')}"
+    lines.append(f"  solver {s['solver']['name']}, {steps}")
     lines.append(f"  peak memory {s['peak_memory_MiB']:.0f} MiB; summary in {s['summary_file']}")
     return "\n".join(lines)

@@ -39,14 +39,20 @@ def mount_orientation(direction: np.ndarray) -> Float[Array, " 4"]:
     """The head's orientation on the rig (head axes to world) that sends the ram's
     travel ``direction`` (head axes) to world x, keeping the head's up axis as near
     world up as that allows (ASSUMED: no roll about the impact line)."""
-    d = np.asarray(direction, dtype=float)
-    d = d / np.linalg.norm(d)
-    up = np.array([0.0, 0.0, 1.0]) - d[2] * d
-    if np.linalg.norm(up) < 1e-9:  # a vertical impact: keep the head's x in the plane
-        up = np.array([1.0, 0.0, 0.0]) - d[0] * d
-    up = up / np.linalg.norm(up)
+    return mount_orientations(np.asarray(direction, dtype=float)[None])[0]
+
+
+def mount_orientations(directions: np.ndarray) -> Float[Array, "n 4"]:
+    """:func:`mount_orientation` of each row of ``directions`` (n x 3, head axes)."""
+    d = np.asarray(directions, dtype=float)
+    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    up = np.array([0.0, 0.0, 1.0]) - d[:, 2:] * d
+    # a vertical impact: keep the head's x in the plane
+    vertical = np.linalg.norm(up, axis=-1, keepdims=True) < 1e-9
+    up = np.where(vertical, np.array([1.0, 0.0, 0.0]) - d[:, :1] * d, up)
+    up = up / np.linalg.norm(up, axis=-1, keepdims=True)
     side = np.cross(up, d)
-    return quaternion_from_matrix(np.stack([d, side, up]))
+    return jax.vmap(quaternion_from_matrix)(jnp.asarray(np.stack([d, side, up], axis=1)))
 
 
 def strike_point(
@@ -87,9 +93,16 @@ def head_inertia(data: dict) -> np.ndarray:
     return np.asarray(data["head"]["inertia_kg_m2"], dtype=float)
 
 
+def skull_mass_kg(direction: np.ndarray) -> np.ndarray:
+    """THIM's skull mass [kg] for a ram travel ``direction`` (head axes; rows): the
+    A-P and L-R masses mixed by the travel's lateral share in the horizontal plane."""
+    d = np.asarray(direction, dtype=float)
+    lateral = d[..., 1] ** 2 / np.maximum(1e-12, 1.0 - d[..., 2] ** 2)
+    return (1.0 - lateral) * AP_SKULL_MASS_KG + lateral * LR_SKULL_MASS_KG
+
+
 def _thim(direction: np.ndarray) -> THIM:
-    lateral = float(direction[1] ** 2 / max(1e-12, 1.0 - direction[2] ** 2))
-    return THIM((1.0 - lateral) * AP_SKULL_MASS_KG + lateral * LR_SKULL_MASS_KG, BRAIN_MASS_KG)
+    return THIM(float(skull_mass_kg(direction)), BRAIN_MASS_KG)
 
 
 def planar_reduction(matrix: TestMatrix, index: int, pad: AbstractPad, data: dict | None = None) -> Impactor3D:
@@ -239,6 +252,23 @@ def impactor3d_for_test(
     outer = np.asarray(data["head"]["surface_semi_axes_m"], float) + float(data["shell"]["liner_and_shell_m"])
     offset = float(matrix.eccentricity_m[index]) * np.asarray(row["offset_direction"], float)
     point = strike_point(direction, offset, outer, np.asarray(data["head"]["surface_centre_m"], float))
+    return impactor3d_for_strike(matrix, helmet, direction, point, matrix.facemask_fraction[index], data, liner_pads)
+
+
+def impactor3d_for_strike(
+    matrix: TestMatrix,
+    helmet: str,
+    direction: np.ndarray,
+    point_m: np.ndarray,
+    facemask_fraction,
+    data: dict | None = None,
+    liner_pads: AbstractPad | None = None,
+) -> Impactor3D:
+    """A strike of the ram travelling along ``direction`` (head axes) onto the shell's
+    outer surface at ``point_m`` [m] from the head CG, ``facemask_fraction`` of its
+    footprint on the mask, with ``helmet``'s shell and liner (``liner_pads`` as in
+    :func:`impactor3d_for_test`); the rig (ram, carriage, neck, laws) is ``matrix``'s."""
+    data = load_impactor3d_data() if data is None else data
     points, normals = liner_layout(data)
     shell, cg = shell_body(helmet, data)
     hn = matrix.head_neck
@@ -261,9 +291,9 @@ def impactor3d_for_test(
         carriage=RigidBody(matrix.rig.carriage_mass_kg, np.asarray(data["carriage"]["inertia_kg_m2"], float)),
         ram_cap=matrix.shell,
         facemask=matrix.facemask,
-        facemask_fraction=matrix.facemask_fraction[index],
+        facemask_fraction=facemask_fraction,
         geometry=ImpactGeometry(
-            direction, point, float(data["shell"]["contact_radius_m"]), mount_orientation(direction)
+            direction, point_m, float(data["shell"]["contact_radius_m"]), mount_orientation(direction)
         ),
         **ON_THE_RAIL,
     )

@@ -85,6 +85,48 @@ def _draw_block(seed, first, cumulative_weights, median_speed_m_s, log_speed_sd,
     return chosen, speeds
 
 
+def check_impact_range(seed: int, first: int, num_samples: int) -> None:
+    """Refuse a seed or impact indices the keys cannot hold (:data:`MAX_IMPACTS`)."""
+    if not 0 <= seed < 2**32:
+        raise InputError(f"seed must be in 0..{2**32 - 1}, got {seed}")
+    if not (0 <= first and first + num_samples <= MAX_IMPACTS):
+        raise InputError(f"impacts {first}..{first + num_samples - 1} are outside 0..{MAX_IMPACTS - 1}")
+
+
+def by_blocks(draw_block, seed: int, first: int, num_samples: int, *parameters) -> tuple[np.ndarray, ...]:
+    """Each output of ``draw_block(seed, block_first, *parameters)`` (impacts
+    ``block_first .. block_first + DRAW_BLOCK - 1``, one leading row each) for impacts
+    ``first .. first + num_samples - 1``: whole blocks from the block that holds impact
+    ``first`` (one compiled shape), cut to the request. Indices past 2^32 - 1 wrap in a
+    block's tail, which is cut off."""
+    start = first - first % DRAW_BLOCK
+    blocks = [
+        draw_block(np.uint32(seed), np.uint32(at), *parameters) for at in range(start, first + num_samples, DRAW_BLOCK)
+    ]
+    return tuple(
+        np.concatenate([np.asarray(block[k]) for block in blocks])[first - start :][:num_samples]
+        for k in range(len(blocks[0]))
+    )
+
+
+def speed_parameters(distribution: ImpactDistribution) -> tuple:
+    """The speed law's parameters as :func:`_draw_block` takes them."""
+    return (
+        np.float64(distribution.median_speed_m_s),
+        np.float64(distribution.log_speed_sd),
+        np.log(distribution.min_speed_m_s / distribution.median_speed_m_s) / distribution.log_speed_sd,
+        np.log(distribution.max_speed_m_s / distribution.median_speed_m_s) / distribution.log_speed_sd,
+    )
+
+
+def draw_speeds(num_samples: int, seed: int, distribution: ImpactDistribution, first: int = 0) -> np.ndarray:
+    """The speeds [m/s] of impacts ``first .. first + num_samples - 1`` of ``seed``: the
+    same as :func:`sample_impacts` draws for them, whatever the location weights."""
+    check_impact_range(seed, first, num_samples)
+    _, speeds = by_blocks(_draw_block, seed, first, num_samples, np.ones(1), *speed_parameters(distribution))
+    return speeds
+
+
 def _draw(
     matrix: TestMatrix, num_samples: int, seed: int, distribution: ImpactDistribution, first: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -96,25 +138,10 @@ def _draw(
         raise InputError(
             f"give {locations} location weights (one per {', '.join(matrix.location_names)}), got {weights.size}"
         )
-    if not 0 <= seed < 2**32:
-        raise InputError(f"seed must be in 0..{2**32 - 1}, got {seed}")
-    if not (0 <= first and first + num_samples <= MAX_IMPACTS):
-        raise InputError(f"impacts {first}..{first + num_samples - 1} are outside 0..{MAX_IMPACTS - 1}")
-    parameters = (
-        np.cumsum(weights) / weights.sum(),
-        np.float64(distribution.median_speed_m_s),
-        np.float64(distribution.log_speed_sd),
-        np.log(distribution.min_speed_m_s / distribution.median_speed_m_s) / distribution.log_speed_sd,
-        np.log(distribution.max_speed_m_s / distribution.median_speed_m_s) / distribution.log_speed_sd,
+    check_impact_range(seed, first, num_samples)
+    chosen, speeds = by_blocks(
+        _draw_block, seed, first, num_samples, np.cumsum(weights) / weights.sum(), *speed_parameters(distribution)
     )
-    # Whole blocks from the block that holds impact ``first``; indices past 2^32 - 1 wrap
-    # in a block's tail, which is cut off.
-    start = first - first % DRAW_BLOCK
-    blocks = [
-        _draw_block(np.uint32(seed), np.uint32(at), *parameters) for at in range(start, first + num_samples, DRAW_BLOCK)
-    ]
-    chosen = np.concatenate([np.asarray(c) for c, _ in blocks])[first - start :][:num_samples]
-    speeds = np.concatenate([np.asarray(v) for _, v in blocks])[first - start :][:num_samples]
     return _first_row_of_each_location(matrix)[chosen], speeds
 
 

@@ -172,12 +172,33 @@ def run_sweep(
 ) -> StreamingStatistics:
     """Statistics of ``metrics_for(batch)`` (per-impact metrics with at least
     :data:`SWEEP_FIELDS`, e.g. :func:`sweep_metrics_for`) over ``num_samples`` random
-    impacts.
+    impacts of ``matrix``'s locations (:func:`sample_impacts`), by :func:`sweep_chunks`."""
 
-    Impact ``i`` is impact ``i`` of ``seed`` (:func:`sample_impacts`), whatever the chunk
-    size and the number of processes, so those change the speed only (and a mean by the
-    order of its floating-point sums: ulps). Chunks are shared round-robin among
-    processes.
+    def draw(count: int, first: int) -> TestMatrix:
+        return sample_impacts(matrix, count, seed, distribution, first)
+
+    return sweep_chunks(draw, metrics_for, num_samples, chunk_size, seed, progress)
+
+
+def sweep_chunks(
+    draw: Callable[[int, int], object],
+    metrics_for: Callable[[object], dict],
+    num_samples: int,
+    chunk_size: int,
+    seed: int,
+    progress: bool = True,
+) -> StreamingStatistics:
+    """Statistics of ``metrics_for(draw(chunk_size, first))`` over impacts
+    ``0 .. num_samples - 1``, one chunk at a time: ``draw(count, first)`` gives impacts
+    ``first .. first + count - 1`` of ``seed`` (a batch ``metrics_for`` takes; the
+    planar :func:`sample_impacts` or the 3-D sampler), ``metrics_for`` their per-impact
+    metrics (at least :data:`SWEEP_FIELDS`). Every chunk has ``chunk_size`` impacts, the
+    last one's tail drawn past ``num_samples`` and masked out, so one compiled function
+    serves them all; each chunk's metrics pass the result checks before they count.
+
+    Impact ``i`` is impact ``i`` of ``seed``, whatever the chunk size and the number of
+    processes, so those change the speed only (and a mean by the order of its
+    floating-point sums: ulps). Chunks are shared round-robin among processes.
     """
     stats = StreamingStatistics()
     chunks = -(-num_samples // chunk_size)
@@ -187,8 +208,7 @@ def run_sweep(
     start = time.perf_counter()
     for done, chunk in enumerate(mine, start=1):
         size = min(chunk_size, num_samples - chunk * chunk_size)
-        batch = sample_impacts(matrix, chunk_size, seed, distribution, first=chunk * chunk_size)
-        metrics = metrics_for(batch)
+        metrics = metrics_for(draw(chunk_size, chunk * chunk_size))
         valid = {name: np.asarray(value)[:size] for name, value in metrics.items()}
         labels = [f"impact {chunk * chunk_size + i} of seed {seed}" for i in range(size)]
         if problems := result_problems(valid, labels):
