@@ -25,6 +25,7 @@ SEED, SAMPLES, CHUNK = 7, 3, 2
 the fixture, the memory test and the command line)."""
 
 
+@pytest.mark.slow
 def test_3d_impacts_depend_on_their_seed_and_index_alone():
     """Impacts 0..299 drawn at once and in chunks of 128 (the last running past them)
     are the same impacts; their speeds are the planar sampler's impacts 0..299; another
@@ -82,6 +83,7 @@ def _stand_in_metrics(impacts) -> dict:
     return {**metrics, "bottomed_out": speed > 9.0, "solver_succeeded": np.ones(speed.shape, dtype=bool)}
 
 
+@pytest.mark.slow
 def test_the_3d_chunk_changes_nothing_but_the_speed():
     """The 3-D sweep's draw in chunks of 2 (seven chunks, the last padded) and of 5 gives
     the same statistics (1e-12: the order of the sums); another seed others."""

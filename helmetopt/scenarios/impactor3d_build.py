@@ -98,7 +98,7 @@ def skull_mass_kg(direction: np.ndarray) -> np.ndarray:
     A-P and L-R masses mixed by the travel's lateral share in the horizontal plane."""
     d = np.asarray(direction, dtype=float)
     lateral = d[..., 1] ** 2 / np.maximum(1e-12, 1.0 - d[..., 2] ** 2)
-    return (1.0 - lateral) * AP_SKULL_MASS_KG + lateral * LR_SKULL_MASS_KG
+    return np.asarray((1.0 - lateral) * AP_SKULL_MASS_KG + lateral * LR_SKULL_MASS_KG)
 
 
 def _thim(direction: np.ndarray) -> THIM:
