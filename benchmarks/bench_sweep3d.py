@@ -39,7 +39,12 @@ def _sweep(samples: int, chunk: int, out: Path) -> dict:
         raise RuntimeError(f"sweep of {samples} impacts exited {result.returncode}")
     summary = json.loads(result.stdout)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    print(f"[bench_sweep3d] {samples} impacts: {wall:.1f} s wall, {cpu:.1f} s CPU", file=sys.stderr, flush=True)
+    print(
+        f"[bench_sweep3d] {samples} impacts: {wall:.1f} s wall, {cpu:.1f} s CPU, "
+        f"peak {summary['peak_memory_MiB']:.0f} MiB",
+        file=sys.stderr,
+        flush=True,
+    )
     return {
         "samples": samples,
         "chunk": chunk,
