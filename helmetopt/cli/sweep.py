@@ -204,7 +204,7 @@ def _sweep3d(args, matrix, design, chunk: int, distribution, progress: bool):
     drawn = Impact3DDistribution(distribution)
     metrics_for = sweep_metrics3d_for(helmet_impactor3d(matrix, args.helmet, pads), solver)
     if progress:
-        _progress.say("sweep: the 3-D model compiles on its first chunk (a minute or two)")
+        _progress.say("sweep: the first chunk compiles the 3-D model unless the compilation cache holds it (minutes)")
     stats = run_sweep3d(metrics_for, args.samples, chunk, args.seed, drawn, progress)
     return stats, drawn.record(), solver
 
