@@ -8,7 +8,7 @@ summary's peak resident memory. The rate is the difference of two runs,
 ``(N2 - N1) / (t2 - t1)``, so start-up, cache load and the first chunk cancel; per core
 it is impacts per CPU second. The 10^6 estimate is the rate's extrapolation.
 
-Writes benchmarks/out/bench_sweep3d.json. Run:
+Writes benchmarks/out/bench_sweep3d.json (or ``--json-name``). Run:
 ``python benchmarks/bench_sweep3d.py [--samples 1000 10000] [--chunk 64]``.
 """
 
@@ -61,6 +61,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, nargs="+", default=[1000, 10000])
     parser.add_argument("--chunk", type=int, default=64)
+    parser.add_argument("--json-name", default="bench_sweep3d.json", help="output file in benchmarks/out")
     args = parser.parse_args()
     host = machine()
     with tempfile.TemporaryDirectory() as folder:
@@ -79,7 +80,7 @@ def main() -> None:
         "peak_memory_growth_MiB": last["peak_memory_MiB"] - first["peak_memory_MiB"],
     }
     OUT.mkdir(exist_ok=True)
-    (OUT / "bench_sweep3d.json").write_text(json.dumps(result, indent=2))
+    (OUT / args.json_name).write_text(json.dumps(result, indent=2))
     print(json.dumps({k: v for k, v in result.items() if k not in ("machine", "runs")}, indent=2))
 
 
