@@ -1,4 +1,4 @@
-"""Monte Carlo sweep of the 3-D impactor (docs/model.md section 16.9): random strikes lie
+"""Monte Carlo sweep of the 3-D impactor (docs/model.md section 16.10): random strikes lie
 on the shell within their cone, an impact depends on its seed and index alone, the
 chunked sweep equals the impacts solved one by one, its memory does not grow with the
 chunks, and ``helmetopt sweep --model 3d`` reports the library's statistics."""

@@ -192,7 +192,7 @@ def _sweep_planar(args, matrix, design, chunk: int, distribution, progress: bool
 
 
 def _sweep3d(args, matrix, design, chunk: int, distribution, progress: bool):
-    """The 3-D sweep (random strikes on the shell, docs/model.md section 16.9): the
+    """The 3-D sweep (random strikes on the shell, docs/model.md section 16.10): the
     helmet's shell and liner, or the design's dampers on the liner elements of their
     regions; statistics, the distribution's record and the solver."""
     from ..scenarios import impactor3d_score

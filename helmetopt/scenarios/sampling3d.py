@@ -1,4 +1,4 @@
-"""Random 3-D impacts for Monte Carlo sweeps of the 3-D impactor (docs/model.md section 16.9).
+"""Random 3-D impacts for Monte Carlo sweeps of the 3-D impactor (docs/model.md section 16.10).
 
 Impact ``i`` of a seed: its speed is the planar sampler's impact ``i``
 (:func:`~helmetopt.scenarios.sampling.draw_speeds`: the same key, the same truncated
@@ -44,7 +44,7 @@ class Impact3DDistribution:
     locations strike at -17 to -25 deg, the crown at 90; the face opening is not cut
     out). Travel: within ``max_obliquity_deg`` of the inward surface normal (default
     30 deg: the eight NFL locations' lines lie 14.5-26.6 deg off the normal at their
-    strike points). docs/model.md section 16.9.
+    strike points). docs/model.md section 16.10.
     """
 
     speeds: ImpactDistribution = field(default_factory=ImpactDistribution)
@@ -65,7 +65,7 @@ class Impact3DDistribution:
         """The distribution for a sweep's JSON output."""
         s = self.speeds
         return {
-            "note": "ASSUMED distribution, not fitted to on-field data (docs/model.md section 16.9)",
+            "note": "ASSUMED distribution, not fitted to on-field data (docs/model.md section 16.10)",
             "median_speed_m_s": s.median_speed_m_s,
             "log_speed_sd": s.log_speed_sd,
             "min_speed_m_s": s.min_speed_m_s,
