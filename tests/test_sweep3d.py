@@ -41,6 +41,7 @@ def test_3d_impacts_depend_on_their_seed_and_index_alone():
     assert not np.any(np.asarray(other.strike_point_m) == np.asarray(whole.strike_point_m))
 
 
+@pytest.mark.slow
 def test_3d_strikes_lie_on_the_shell_within_their_cone():
     """20,000 strikes: every point on the shell's outer ellipsoid, every travel a unit
     vector into it within 30 deg of the normal that the mounted head sends along world
