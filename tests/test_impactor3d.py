@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from helmetopt.metrics.kinematics import resultant
 from helmetopt.models.neck import HybridIIIHeadNeck, NeckBendingLaw, SagittalNeck
 from helmetopt.models.neck3d import OccipitalJoint
 from helmetopt.models.rigid_body import (
@@ -27,9 +28,10 @@ from helmetopt.models.rigid_body import (
 )
 from helmetopt.scenarios.helmets import helmet_pads
 from helmetopt.scenarios.impactor3d_build import impactor3d_for_test, load_impactor3d_data, planar_reduction
+from helmetopt.scenarios.impactor3d_score import FIXED_STEP_SOLVER_3D
 from helmetopt.scenarios.impactor_solve import simulate_impact
 from helmetopt.scenarios.matrix import HeadKinematics, impactor_for_test, load_test_matrix, pad_for_test
-from helmetopt.solvers import Tsit5Solver
+from helmetopt.solvers import FixedStepRK4Solver, Tsit5Solver
 
 TIGHT = Tsit5Solver(duration_s=0.012, num_samples=61, rtol=1e-8, atol=1e-11, max_steps=60000)
 """rtol 1e-8 holds energy and momentum to ~1e-8 relative here, 100x inside the checks."""
@@ -253,6 +255,84 @@ def test_gradient_matches_central_differences(reduction):
     plus, minus = (float(objective(_solve(scaled(1.0 + h), model.initial_state(speed)))) for h in (step, -step))
     assert abs(derivative) > 1e-3 * abs(float(objective(samples)))  # the direction does move the objective
     assert derivative == pytest.approx((plus - minus) / (2 * step), rel=1e-3)
+
+
+# --- the fixed-step RK4 solver on the 3-D model ---------------------------------------
+
+RK4_TIGHT = FixedStepRK4Solver(
+    duration_s=TIGHT.duration_s,
+    num_samples=TIGHT.num_samples,
+    steps_per_sample=round(TIGHT.duration_s / (TIGHT.num_samples - 1) / FIXED_STEP_SOLVER_3D.step_s),
+)
+"""``FIXED_STEP_SOLVER_3D``'s step on ``TIGHT``'s sample grid, so that the two solvers' samples pair up."""
+RK4_PEAK_TOLERANCE = 4.6e-5
+"""The adaptive solver's worst peak error on the 24 tests (rtol 1e-6, benchmarks/RESULTS.md):
+the fixed step may not be less accurate than the default it replaced."""
+
+
+@eqx.filter_jit
+def _rk4_samples(model, y0):
+    solution = RK4_TIGHT.solve(model, y0, _observe(model))
+    return solution.samples | {"succeeded": solution.succeeded}
+
+
+def _peak_norms(samples):
+    return {key: np.max(np.linalg.norm(np.asarray(samples[key]), axis=1)) for key in ("accel", "omega", "alpha")}
+
+
+@pytest.mark.slow
+def test_rk4_matches_the_tight_adaptive_solve_and_closes_the_energy_balance(oblique):
+    """The NFL test D at 9.3 m/s under :class:`FixedStepRK4Solver` at
+    ``FIXED_STEP_SOLVER_3D``'s step: the peaks of linear acceleration, angular velocity and acceleration agree with
+    the rtol 1e-8 Tsit5 solve within :data:`RK4_PEAK_TOLERANCE`, and the fixed-step
+    solve, which integrates the energy accumulators, holds momentum along the rail and
+    the energy balance within 1e-6 as the adaptive check does."""
+    model, speed = oblique
+    y0 = model.initial_state(speed)
+    reference, s = _solve(model, y0), _rk4_samples(model, y0)
+    assert bool(s["succeeded"])
+    np.testing.assert_allclose(RK4_TIGHT.sample_times_s(), np.asarray(TIGHT.sample_times_s()), rtol=1e-12)
+    ours, theirs = _peak_norms(s), _peak_norms(reference)
+    for key in ours:
+        assert abs(ours[key] / theirs[key] - 1.0) <= RK4_PEAK_TOLERANCE, (key, ours[key], theirs[key])
+    initial_momentum = float(model.ram_mass_kg * speed)
+    assert _relative_drift(np.asarray(s["momentum"])[:, 0], initial_momentum) <= 1e-6
+    assert _relative_drift(s["energy_J"], float(s["energy_J"][0])) <= 1e-6
+
+
+@pytest.mark.slow
+def test_rk4_reverse_mode_gradient_matches_central_differences(oblique):
+    """Reverse mode through the checkpointed scans of :class:`FixedStepRK4Solver` (the
+    optimiser's path) on test D at 9.3 m/s: the derivative of (head pitch rate + 1e3 x
+    brain offset^2 at 12 ms) with respect to a scaling of the liner's pad areas equals
+    central differences of the forward solve. The fixed-step map has no step-size
+    control to add noise, so the match is tight."""
+    model, speed = oblique
+    y0 = model.initial_state(speed)
+    area = model.liner.pads.area_m2
+
+    def scaled(scale):
+        return eqx.tree_at(lambda m: m.liner.pads.area_m2, model, area * scale)
+
+    def objective(samples):
+        return samples["omega"][-1, 1] + 1e3 * samples["delta"][-1] ** 2
+
+    def observe_two(y, forces):
+        # resultant: its gradient is 0, not NaN, at the zero offset of first contact
+        return {
+            "omega": y.head_rotation.angular_velocity_rad_s,
+            "delta": resultant(y.brain.position_m - y.skull.position_m),
+        }
+
+    def solved_objective(scale):
+        return objective(RK4_TIGHT.solve(scaled(scale), y0, observe_two).samples)
+
+    gradient = float(jax.jit(jax.grad(solved_objective))(1.0))
+    step = 1e-4  # truncation ~ step^2 of a smooth map; round-off ~1e-16 / step
+    plus, minus = (float(objective(_rk4_samples(scaled(1.0 + h), y0))) for h in (step, -step))
+    central = (plus - minus) / (2 * step)
+    assert abs(central) > 1e-3 * abs(float(objective(_rk4_samples(model, y0))))  # the scaling moves it
+    assert gradient == pytest.approx(central, rel=1e-5)
 
 
 # --- MuJoCo: the same bodies and joints under the same prescribed forces --------------

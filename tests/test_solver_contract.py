@@ -15,7 +15,14 @@ from helmetopt._validate import InputError
 from helmetopt.scenarios.drop import PAD_PIECE_DROP_SETTINGS, REPORTING_DROP_SETTINGS, TRAINING_DROP_SETTINGS
 from helmetopt.scenarios.drop_fast import DROP_BATCH_SOLVER, drop_peaks_batch, drop_peaks_fixed_step
 from helmetopt.scenarios.matrix import BATCH_SOLVER, REPORTING_SOLVER
-from helmetopt.solvers import SOLVERS, AbstractImpactSolver, ExponentialDIRKSolver, Tsit5Solver, solver_from_record
+from helmetopt.solvers import (
+    SOLVERS,
+    AbstractImpactSolver,
+    ExponentialDIRKSolver,
+    FixedStepRK4Solver,
+    Tsit5Solver,
+    solver_from_record,
+)
 
 
 @pytest.mark.parametrize(
@@ -46,21 +53,24 @@ def test_a_fractional_step_count_is_refused():
 
 
 @pytest.mark.parametrize(
-    "settings,needle",
+    "cls,settings,needle",
     [
-        ({"rtol": 0.0}, "rtol must be > 0"),
-        ({"atol": -1e-10}, "atol must be > 0"),
-        ({"duration_s": 0.0}, "duration_s [s] must be > 0"),
-        ({"num_samples": 0}, "num_samples must be a whole number >= 1"),
-        ({"first_sample_s": -1e-3}, "first_sample_s [s] must be >= 0"),
-        ({"first_sample_s": 0.04, "duration_s": 0.03}, "is past duration_s"),
-        ({"initial_step_s": 0.0}, "initial_step_s [s] must be > 0"),
-        ({"max_steps": 0}, "max_steps must be a whole number >= 1"),
+        (Tsit5Solver, {"rtol": 0.0}, "rtol must be > 0"),
+        (Tsit5Solver, {"atol": -1e-10}, "atol must be > 0"),
+        (Tsit5Solver, {"duration_s": 0.0}, "duration_s [s] must be > 0"),
+        (Tsit5Solver, {"num_samples": 0}, "num_samples must be a whole number >= 1"),
+        (Tsit5Solver, {"first_sample_s": -1e-3}, "first_sample_s [s] must be >= 0"),
+        (Tsit5Solver, {"first_sample_s": 0.04, "duration_s": 0.03}, "is past duration_s"),
+        (Tsit5Solver, {"initial_step_s": 0.0}, "initial_step_s [s] must be > 0"),
+        (Tsit5Solver, {"max_steps": 0}, "max_steps must be a whole number >= 1"),
+        (FixedStepRK4Solver, {"duration_s": 0.0}, "duration_s [s] must be > 0"),
+        (FixedStepRK4Solver, {"num_samples": 1}, "num_samples must be a whole number >= 2"),
+        (FixedStepRK4Solver, {"steps_per_sample": 0}, "steps_per_sample must be a whole number >= 1"),
     ],
 )
-def test_adaptive_solver_refuses_inconsistent_settings(settings, needle):
-    with pytest.raises(InputError, match="Tsit5Solver") as error:
-        Tsit5Solver(**settings)
+def test_sampling_solvers_refuse_inconsistent_settings(cls, settings, needle):
+    with pytest.raises(InputError, match=cls.__name__) as error:
+        cls(**settings)
     assert needle in str(error.value)
 
 
@@ -83,6 +93,8 @@ def test_every_final_solver_can_be_rebuilt_from_a_record():
         REPORTING_SOLVER,
         DROP_BATCH_SOLVER,
         ExponentialDIRKSolver(step_s=2.5e-5, num_steps=12, save_every=3, newton_iterations=3),
+        FixedStepRK4Solver(),
+        FixedStepRK4Solver(duration_s=0.012, num_samples=61, steps_per_sample=7),
         Tsit5Solver(),
         Tsit5Solver(duration_s=0.05, num_samples=11, first_sample_s=0.01, rtol=1e-9, atol=1e-12, max_steps=99),
         REPORTING_DROP_SETTINGS.solver(),
@@ -98,7 +110,7 @@ def test_a_solver_record_round_trips_every_setting_through_json(solver):
     for field in dataclasses.fields(solver):
         assert getattr(rebuilt, field.name) == getattr(solver, field.name), field.name
     assert record["name"] == type(solver).__name__ and record["scheme"] == solver.scheme
-    assert record["step_s"] == (solver.step_s if isinstance(solver, ExponentialDIRKSolver) else None)
+    assert record["step_s"] == (None if isinstance(solver, Tsit5Solver) else solver.step_s)
 
 
 def test_a_record_naming_no_solver_or_missing_a_setting_is_refused():

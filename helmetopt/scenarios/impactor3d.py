@@ -353,11 +353,17 @@ class Impactor3D(eqx.Module):
     def head_kinematics_head_axes(self, y: Impactor3DState):
         """Head-CG linear acceleration [m/s^2], angular velocity [rad/s] and angular
         acceleration [rad/s^2], in head axes (x forward, y left, z up)."""
-        loads = self._loads(y)
+        return self.head_kinematics_from_rate(y, self.vector_field(0.0, y, None))
+
+    def head_kinematics_from_rate(self, y: Impactor3DState, rate: Impactor3DState):
+        """:meth:`head_kinematics_head_axes` from the state and its time derivative
+        ``rate`` (:meth:`vector_field`): the head CG's acceleration is THIM's masses'
+        ``(m_s a_s + m_b a_b) / M``, the angular acceleration the rate of ``omega``."""
+        head = self.head
         rot_h = rotation_matrix(y.head_rotation.orientation)
-        accel = (loads["skull_force_N"] + loads["brain_force_N"]) / self.head.total_mass_kg
-        rotation = rotation_rate(self.head_inertia_kg_m2, y.head_rotation, rot_h.T @ loads["head_torque_N_m"])
-        return rot_h.T @ accel, y.head_rotation.angular_velocity_rad_s, rotation.angular_velocity_rad_s
+        momentum_rate = head.skull_mass_kg * rate.skull.velocity_m_s + head.brain_mass_kg * rate.brain.velocity_m_s
+        accel = momentum_rate / head.total_mass_kg
+        return rot_h.T @ accel, y.head_rotation.angular_velocity_rad_s, rate.head_rotation.angular_velocity_rad_s
 
     # --- conserved quantities ----------------------------------------------------------
     def _translations(self, y: Impactor3DState):

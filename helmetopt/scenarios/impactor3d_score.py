@@ -18,13 +18,19 @@ from ..metrics.brain import DamageModel, brain_injury_criterion
 from ..metrics.kinematics import head_injury_criteria, resultant
 from ..metrics.strain import SMOOTH_SHARPNESS, KTHStrainNetwork
 from ..models.pads.base import pad_bottomed_out
-from ..solvers import AbstractImpactSolver, Tsit5Solver
+from ..solvers import AbstractImpactSolver, FixedStepRK4Solver, Tsit5Solver
 from .impactor3d import Impactor3D
 from .matrix import MATRIX_TO_J211_SIGNS, HeadKinematics, MatrixMetrics
 
 SOLVER_3D = Tsit5Solver(duration_s=0.03, num_samples=301, rtol=1e-6, atol=1e-9)
 """30 ms sampled at 10 kHz (the J211 minimum for head acceleration); rtol 1e-6 holds the
 energy balance to ~1e-8 relative in the NFL tests."""
+FIXED_STEP_SOLVER_3D = FixedStepRK4Solver(duration_s=0.03, num_samples=301, steps_per_sample=16)
+"""The same samples by classical RK4 at 6.25 us steps, the longest step whose worst peak
+error on the 24 tests (peak linear and angular acceleration, angular velocity, HIC15,
+DAMAGE, MPS95 against Tsit5 at rtol 1e-10) is within :data:`SOLVER_3D`'s (convergence
+study: benchmarks/RESULTS.md, 3-D impactor). A fixed trip count: no lane of a vmapped
+batch waits on another, and reverse mode is a checkpointed scan."""
 
 
 def simulate_impact3d(
@@ -34,8 +40,8 @@ def simulate_impact3d(
     stroke [m] and normal force [N] and the ram cap's force [N]."""
     signs = jnp.asarray(MATRIX_TO_J211_SIGNS)
 
-    def observe(y, forces):
-        accel, omega, alpha = model.head_kinematics_head_axes(y)
+    def observe(y, rate, forces):
+        accel, omega, alpha = model.head_kinematics_from_rate(y, rate)
         return {
             "linear_accel_g": signs * accel / STANDARD_GRAVITY_M_S2,
             "angular_velocity_rad_s": signs * omega,
@@ -47,7 +53,7 @@ def simulate_impact3d(
             "relative_displacement_m": resultant(y.brain.position_m - y.skull.position_m),
         }
 
-    solution = solver.solve(model, model.initial_state(speed_m_s), observe)
+    solution = solver.solve_with_rates(model, model.initial_state(speed_m_s), observe)
     s = solution.samples
     kinematics = HeadKinematics(
         time_s=solver.sample_times_s(),

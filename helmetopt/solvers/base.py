@@ -64,6 +64,9 @@ class ImpactPeaks(eqx.Module):
 
 Observe = Callable[[PyTree, Float[Array, " k"]], PyTree]
 """``observe(y, forces_N)``: a pytree of scalars of a state and the K contact forces there."""
+ObserveWithRate = Callable[[PyTree, PyTree, Float[Array, " k"]], PyTree]
+"""``observe(y, dy_dt, forces_N)``: a pytree of scalars of a state, its time derivative
+(the model's ``vector_field`` there) and the K contact forces there."""
 
 
 def require_count(name: str, value: int, minimum: int = 1) -> None:
@@ -99,6 +102,14 @@ class AbstractImpactSolver(eqx.Module):
         is a JSON scalar."""
         settings = {field.name: getattr(self, field.name) for field in dataclasses.fields(self)}
         return {"name": type(self).__name__, "scheme": self.scheme, "step_s": settings.get("step_s"), **settings}
+
+    def solve_with_rates(self, model, y0: PyTree, observe: ObserveWithRate) -> ImpactSolution:
+        """:meth:`solve` with ``observe(y, dy_dt, forces_N)`` given the state's time
+        derivative too (accelerations are rates of the state). This default evaluates
+        ``model.vector_field`` at each observed state; a solver that holds the
+        derivative at the samples overrides it, so that the observation does not trace
+        and compile the right-hand side a second time."""
+        return self.solve(model, y0, lambda y, forces: observe(y, model.vector_field(0.0, y, None), forces))
 
     def peaks(self, model, y0: PyTree, observe: Observe) -> ImpactPeaks:
         """The maximum of each scalar of ``observe`` over the integration.

@@ -7,8 +7,9 @@ from .._validate import InputError, require_choice
 from .adaptive import Tsit5Solver
 from .base import AbstractImpactSolver
 from .exponential_dirk import ExponentialDIRKSolver
+from .runge_kutta4 import FixedStepRK4Solver
 
-SOLVERS = {cls.__name__: cls for cls in (ExponentialDIRKSolver, Tsit5Solver)}
+SOLVERS = {cls.__name__: cls for cls in (ExponentialDIRKSolver, FixedStepRK4Solver, Tsit5Solver)}
 """The final solver classes, by the ``name`` their records carry."""
 
 
