@@ -1,13 +1,16 @@
 """3-D impactor (issue 30 item 8): the 24-test forward in JAX against scipy at matched accuracy.
 
-Run: ``python benchmarks/bench_impactor3d.py [--quick]`` (writes
+Run: ``python benchmarks/bench_impactor3d.py [--quick] [--solver rk4]`` (writes
 benchmarks/out/bench_impactor3d.json, or bench_impactor3d_quick.json; ``--quick``: the
-8 tests at 9.3 m/s instead of 24, one timing round, no value+grad).
+8 tests at 9.3 m/s instead of 24, one timing round, no value+grad; ``--solver rk4``:
+the JAX side runs ``FIXED_STEP_SOLVER_3D`` instead of ``SOLVER_3D``, and the JSON's
+name ends in ``_rk4``).
 
 - The model: the 3-D impactor with the liquid helmet's liner
   (``impactor3d_for_test``), every test of the NFL matrix.
 - JAX: ``evaluate_impacts3d`` (``SOLVER_3D``: Tsit5 + PID, rtol 1e-6, 301 samples over
-  30 ms), vmapped over the tests and jitted, warm, metrics included.
+  30 ms; or ``FIXED_STEP_SOLVER_3D``: RK4 at 6.25 us, the same samples), vmapped over
+  the tests and jitted, warm, metrics included.
 - Accuracy: the worst relative error over the tests of the peak metrics
   (:data:`PEAKS`) against a Tsit5 reference at rtol 1e-10, scored by the same code on
   the same sample times; first for the JAX solver, then for each scipy method at each
@@ -21,7 +24,11 @@ benchmarks/out/bench_impactor3d.json, or bench_impactor3d_quick.json; ``--quick`
   differences. Timed on trajectories only (no metrics), which flatters them again.
 - Value+grad: ``jax.value_and_grad`` of the mean DAMAGE over the tests with respect to
   the liner's pad parameters (every float leaf of the liquid dampers), warm, over the
-  warm forward; its first call (trace + compile) is the optimiser step's compile time.
+  warm forward; its first call (trace + compile) is the optimiser step's compile time,
+  split into lowering and XLA's compile (wall and this process's CPU seconds: on a busy
+  host the wall time is several times the CPU time). The gradient is checked finite,
+  and its component along one leaf (every element's hydraulic constant, scaled
+  together) against central differences of the forward.
 For equal resources run it on one core (``taskset -c 1``): scipy uses one.
 """
 
@@ -39,7 +46,12 @@ from scipy.integrate import solve_ivp
 import helmetopt  # noqa: F401
 from helmetopt.constants import STANDARD_GRAVITY_M_S2
 from helmetopt.scenarios.impactor3d_build import impactor3d_for_test, load_impactor3d_data
-from helmetopt.scenarios.impactor3d_score import SOLVER_3D, evaluate_impacts3d, score_kinematics3d
+from helmetopt.scenarios.impactor3d_score import (
+    FIXED_STEP_SOLVER_3D,
+    SOLVER_3D,
+    evaluate_impacts3d,
+    score_kinematics3d,
+)
 from helmetopt.scenarios.matrix import MATRIX_TO_J211_SIGNS, HeadKinematics, load_test_matrix
 from helmetopt.solvers import Tsit5Solver
 
@@ -127,16 +139,35 @@ def peaks(metrics) -> dict:
     return {key: np.asarray(metrics[key]) for key in PEAKS}
 
 
+def split_compile(function, *args) -> tuple[dict, object]:
+    """Lowering and compile times of ``jax.jit(function)`` [s, wall and CPU], and the
+    compiled program."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    lowered = jax.jit(function).lower(*args)
+    lowered_wall, lowered_cpu = time.perf_counter(), time.process_time()
+    compiled = lowered.compile()
+    times = {
+        "lower_wall_s": lowered_wall - wall,
+        "lower_cpu_s": lowered_cpu - cpu,
+        "compile_wall_s": time.perf_counter() - lowered_wall,
+        "compile_cpu_s": time.process_time() - lowered_cpu,
+        "stablehlo_lines": lowered.as_text().count("\n"),
+    }
+    return times, compiled
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true", help="8 tests, one round, no value+grad")
+    parser.add_argument("--solver", choices=("tsit5", "rk4"), default="tsit5", help="the JAX side's solver")
     args = parser.parse_args()
+    solver = FIXED_STEP_SOLVER_3D if args.solver == "rk4" else SOLVER_3D
     matrix = load_test_matrix()
     tests = [i for i in range(matrix.num_tests) if not args.quick or np.isclose(matrix.speed_m_s[i], 9.3)]
     models, stacked, speeds = stacked_models(tests)
-    results = {"tests": len(tests), "helmet": "liquid", "solver": "SOLVER_3D (Tsit5, rtol 1e-6, atol 1e-9)"}
+    results = {"tests": len(tests), "helmet": "liquid", "solver": solver.record()}
 
-    forward = jax.jit(evaluate_impacts3d)
+    forward = jax.jit(lambda m, v: evaluate_impacts3d(m, v, solver))
     results["forward_first_call_s"] = _common.first_call_s(forward, stacked, speeds)
     jax_peaks = peaks(forward(stacked, speeds))
     reference_forward = jax.jit(lambda m, v: evaluate_impacts3d(m, v, REFERENCE))
@@ -175,15 +206,41 @@ def main() -> None:
     results["ratio_fastest_scipy"] = min(r["ratio_fastest_scipy"] for r in rounds)
 
     if not args.quick:
-        pad_leaves = stacked.liner.pads
+        pad_leaves, pad_static = eqx.partition(stacked.liner.pads, eqx.is_inexact_array)
 
         def objective(pad_values):
-            model = eqx.tree_at(lambda m: m.liner.pads, stacked, pad_values)
-            return jnp.mean(evaluate_impacts3d(model, speeds)["damage"])
+            pads = eqx.combine(pad_values, pad_static)
+            model = eqx.tree_at(lambda m: m.liner.pads, stacked, pads)
+            return jnp.mean(evaluate_impacts3d(model, speeds, solver)["damage"])
 
-        value_and_grad = eqx.filter_jit(eqx.filter_value_and_grad(objective))
-        results["value_and_grad_first_call_s"] = _common.first_call_s(value_and_grad, pad_leaves)
+        start = time.perf_counter()
+        split, value_and_grad = split_compile(jax.value_and_grad(objective), pad_leaves)
+        value, gradient = jax.block_until_ready(value_and_grad(pad_leaves))
+        results["value_and_grad_first_call_s"] = time.perf_counter() - start
+        results["value_and_grad_compile"] = split
         results["value_and_grad_s"] = _common.best_time_s(value_and_grad, pad_leaves, repeats=3)
+        flat_gradient = np.concatenate([np.ravel(leaf) for leaf in jax.tree.leaves(gradient)])
+        results["gradient_finite"] = bool(np.all(np.isfinite(flat_gradient)))
+        # One leaf, along itself: d objective / d scale of every hydraulic constant.
+        leaf = pad_leaves.hydraulic_constant_N_s2_m2
+        along = float(jnp.sum(gradient.hydraulic_constant_N_s2_m2 * leaf))
+
+        def value_at(scale):
+            # The warm forward's program (same shapes): no compile of its own.
+            pads = eqx.tree_at(lambda p: p.hydraulic_constant_N_s2_m2, stacked.liner.pads, leaf * scale)
+            return float(jnp.mean(forward(eqx.tree_at(lambda m: m.liner.pads, stacked, pads), speeds)["damage"]))
+
+        step = 1e-3
+        plus, minus = value_at(1 + step), value_at(1 - step)
+        central = (plus - minus) / (2 * step)
+        results["gradient_check"] = {
+            "leaf": "hydraulic_constant_N_s2_m2 (all elements scaled together)",
+            "objective": float(value),
+            "autodiff": along,
+            "central_difference": central,
+            "fd_step": step,
+            "relative_difference": abs(along - central) / max(abs(central), 1e-300),
+        }
         results["forward_s_same_window"] = _common.best_time_s(forward, stacked, speeds, repeats=5)
         results["value_and_grad_over_forward"] = results["value_and_grad_s"] / results["forward_s_same_window"]
         print({k: results[k] for k in results if k.startswith("value") or k.endswith("window")}, flush=True)
@@ -193,7 +250,8 @@ def main() -> None:
         "value_and_grad_over_forward_le_5": results.get("value_and_grad_over_forward", float("nan")) <= 5,
         "step_compile_le_20_s": results.get("value_and_grad_first_call_s", float("nan")) <= 20,
     }
-    path = _common.write(f"bench_impactor3d{'_quick' if args.quick else ''}", results)
+    suffix = ("_quick" if args.quick else "") + ("_rk4" if args.solver == "rk4" else "")
+    path = _common.write(f"bench_impactor3d{suffix}", results)
     print(path, flush=True)
 
 
