@@ -136,3 +136,34 @@ def test_the_fixed_step_batch_layout_gives_each_drop_its_own_peaks():
         np.testing.assert_allclose(np.asarray(getattr(batch, name)), expected, rtol=1e-12, err_msg=name)
     # Different speeds, different peaks: the layout cannot hide a mix-up of the drops.
     assert len(set(np.asarray(batch.peak_force_N).tolist())) == 3
+
+
+class _Oscillator:
+    """``x'' = -x``: the smallest contact model (no contacts), exact solution ``cos t``."""
+
+    def vector_field(self, t, y, args):
+        return {"x": y["v"], "v": -y["x"]}
+
+    def contact_strokes_m(self, y):
+        return jnp.zeros(1)
+
+    contact_rates_m_s = contact_strokes_m
+
+    def contact_forces_N(self, strokes_m, rates_m_s):
+        return jnp.zeros(1)
+
+
+def test_rk4_is_fourth_order_and_hands_the_observation_the_carried_derivative():
+    # One period of x'' = -x from x = 1: halving the step divides the error by 2^4 (to
+    # within 10 %), and the derivative solve_with_rates hands over is the vector field's
+    # at the sampled state (a = -x exactly, not a difference of states).
+    errors = []
+    for steps in (10, 20):
+        solver = FixedStepRK4Solver(duration_s=2 * np.pi, num_samples=11, steps_per_sample=steps)
+        solution = solver.solve_with_rates(
+            _Oscillator(), {"x": jnp.asarray(1.0), "v": jnp.asarray(0.0)}, lambda y, rate, forces: {"a": rate["v"], **y}
+        )
+        assert bool(solution.succeeded)
+        errors.append(float(jnp.max(jnp.abs(solution.samples["x"] - np.cos(solver.sample_times_s())))))
+        np.testing.assert_allclose(np.asarray(solution.samples["a"]), -np.asarray(solution.samples["x"]), rtol=1e-15)
+    assert errors[0] / errors[1] == pytest.approx(16.0, rel=0.1)

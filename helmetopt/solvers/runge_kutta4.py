@@ -137,6 +137,7 @@ class FixedStepRK4Solver(AbstractImpactSolver):
             samples=samples,
             maxima=jax.tree.map(lambda leaf: jnp.max(leaf, axis=0), samples),
             succeeded=jnp.all(jnp.isfinite(final)),
+            newton_residual=jnp.zeros(()),  # explicit: no Newton iterations
         )
 
     def solve(self, model, y0, observe):
