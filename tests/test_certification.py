@@ -128,3 +128,40 @@ def test_certification_is_on_by_default_for_the_matrix_and_refused_for_a_drop():
         config_from_dict({"scenario": {"kind": "drop"}, "constraints": {"certification_heads": ["rigid"]}})
     with pytest.raises(Exception, match=r"certification_heads\[1\]"):
         config_from_dict({"constraints": {"certification_heads": ["rigid", "thim-xx"]}})
+
+
+@pytest.mark.slow
+def test_a_bottoming_drop_as_reported_passes_the_result_checks_within_its_newton_bound():
+    """A 20 mm damper under the side THIM at 10 m/s bottoms out. Solved as a report solves
+    it (the scenario's reporting protocol), no result check refuses it (so a design that
+    bottoms is reported infeasible, not refused as a solver failure), and every peak is
+    within its measured ``newton_residual`` of eight iterations' (the first-order bound the
+    measure states on the velocity change, hence on the peak force and stroke). The Severity
+    Index and HIC15 weight the end stop's spike, where the remainder sits, more than the
+    impulse does: they are held to twice the step's own error (1e-3), which is what the
+    limit allows the iterations to add at most. Measured: residual 1.1e-3, SI 1.0e-3 off,
+    HIC15 4.5e-4, peak force and stroke 8e-6 and less; one iteration reads 6.7e-2 there, its
+    SI 1.0e-2 off (docs/model.md section 9, Newton convergence)."""
+    from helmetopt.scenarios.result_checks import result_problems
+    from helmetopt.solvers import ExponentialDIRKSolver
+
+    scenario = CertificationScenario(DropCertification.standard(("thim-lr",), (10.0,))).for_reporting()
+    solver, head = scenario.protocol.solver, scenario.protocol.heads[0]
+    converged = ExponentialDIRKSolver(solver.step_s, solver.num_steps, solver.save_every, newton_iterations=8)
+    pads = jax.vmap(lambda stroke: FluidDamper.constant_force(head.total_mass_kg, stroke))(jnp.array([0.02]))
+    speeds = scenario.protocol.speeds_m_s
+    reported, reference = (eqx.filter_jit(certification_drops)(head, pads, speeds, s) for s in (solver, converged))
+    assert bool(reported.bottomed_out[0])
+    metrics = {name: np.asarray(getattr(reported, name)) for name in reported.__dataclass_fields__}
+    energy_J = 0.5 * float(head.total_mass_kg) * 10.0**2
+    assert result_problems(metrics, ["10 m/s"], max_stroke_m=0.02, impact_energy_J=energy_J) == []
+    residual = float(reported.newton_residual[0])
+    assert 0.0 < residual < NEWTON_RESIDUAL_LIMIT / 5
+    for name, bound in (
+        ("peak_force_N", residual),
+        ("stroke_used_m", residual),
+        ("severity_index", 2e-3),
+        ("hic15", 2e-3),
+    ):
+        error = abs(float(getattr(reported, name)[0]) / float(getattr(reference, name)[0]) - 1)
+        assert error <= bound, name

@@ -66,10 +66,16 @@ def _evaluated(scenario: AbstractScenario, design: DamperDesign) -> dict[str, Ar
     return scenario.evaluate(design)
 
 
-@eqx.filter_jit
 def certification_metrics(certification: DropCertification, design: DamperDesign) -> DropMetrics:
-    """Every certification drop of ``design`` (:meth:`DropCertification.evaluate`): the one
-    compiled program of the constraint report and the certification report."""
+    """Every certification drop of ``design`` (:meth:`DropCertification.evaluate`) on the
+    reports' solver (:meth:`DropCertification.for_reporting`): the one compiled program
+    of the constraint report and the certification report (a protocol is swapped to
+    that solver before the compiled call, so both reach it with the same structure)."""
+    return _certification_metrics(certification.for_reporting(), design)
+
+
+@eqx.filter_jit
+def _certification_metrics(certification: DropCertification, design: DamperDesign) -> DropMetrics:
     return certification.evaluate(design.pads, design.num_locations)
 
 
@@ -127,7 +133,7 @@ class CertificationScenario(AbstractScenario):
         return self.protocol.labels(location_names)
 
     def for_reporting(self):
-        return self  # one fixed-step solver, the certification's own
+        return CertificationScenario(self.protocol.for_reporting())
 
     def reported(self, design):
         drops = certification_metrics(self.protocol, design)

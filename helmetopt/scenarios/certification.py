@@ -21,6 +21,7 @@ own damper, with each head of ``heads`` (rigid Hybrid III and THIM by default), 
 same dampers that the NFL matrix scores must also stop a plain drop.
 """
 
+import dataclasses
 import math
 
 import equinox as eqx
@@ -36,7 +37,7 @@ from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad
 from ..solvers import AbstractImpactSolver
 from .drop import DropImpact
-from .drop_fast import DROP_BATCH_SOLVER
+from .drop_fast import DROP_BATCH_SOLVER, DROP_REPORTING_SOLVER
 
 INCH_M = 0.0254
 CERTIFICATION_DROP_HEIGHTS_M = tuple(h * INCH_M for h in (24.0, 36.0, 48.0, 60.0))
@@ -48,9 +49,18 @@ SEVERITY_INDEX_LIMIT = 1200.0
 CERTIFICATION_HEADS = ("rigid", "thim-ap")
 """Heads each location is certified with: the rigid Hybrid III head (the standard's head
 form is rigid) and THIM A-P (the head the NFL matrix's frontal tests use)."""
-CERTIFICATION_SOLVER = DROP_BATCH_SOLVER
-"""35 ms in 50 us steps, observed at 10 kHz: a fluid damper of stroke D stops a drop at v
-in ~2D/v (23 ms for 40 mm at 3.46 m/s)."""
+CERTIFICATION_SOLVER = DROP_REPORTING_SOLVER
+"""The solver of reported certification drops (:meth:`DropCertification.for_reporting`):
+35 ms in 50 us steps, observed at 10 kHz (a fluid damper of stroke D stops a drop at v in
+~2D/v, 23 ms for 40 mm at 3.46 m/s), two Newton iterations per stage, so that a design
+that bottoms out passes the result checks' Newton limit and is reported infeasible,
+not refused as a solver failure (docs/model.md section 9, Newton convergence)."""
+CERTIFICATION_TRAINING_SOLVER = DROP_BATCH_SOLVER
+"""The solver of certification drops under optimisation (:class:`DropCertification`'s
+default): :data:`CERTIFICATION_SOLVER` with one Newton iteration per stage, ~1.1x
+cheaper; where a drop bottoms out its Severity Index is ~1 % off the converged one (its
+Newton residual then reads above the limit), where it does not its peaks are within
+1.3e-5."""
 
 
 class DropMetrics(eqx.Module):
@@ -118,7 +128,9 @@ def _optional_limit(value) -> Float[Array, ""] | None:
 class DropCertification(eqx.Module):
     """The protocol: each of ``heads`` dropped at each of ``speeds_m_s`` onto each of a
     design's locations; pass limits on the Severity Index and, optionally, the peak
-    acceleration [g] (``None``: no limit). Drops are ordered head, location, speed."""
+    acceleration [g] (``None``: no limit). Drops are ordered head, location, speed.
+    ``solver`` integrates them: the optimiser's one-iteration solver by default,
+    :meth:`for_reporting` the reports' (:data:`CERTIFICATION_SOLVER`)."""
 
     heads: tuple[AbstractHead, ...]
     head_names: tuple[str, ...] = eqx.field(static=True)
@@ -126,6 +138,7 @@ class DropCertification(eqx.Module):
     # Arrays, not static: a study that moves a limit reuses the compiled step.
     severity_index_limit: Float[Array, ""] | None = eqx.field(default=SEVERITY_INDEX_LIMIT, converter=_optional_limit)
     peak_accel_limit_g: Float[Array, ""] | None = eqx.field(default=None, converter=_optional_limit)
+    solver: AbstractImpactSolver = CERTIFICATION_TRAINING_SOLVER
 
     def __check_init__(self):
         if len(self.heads) != len(self.head_names) or not self.heads:
@@ -149,6 +162,10 @@ class DropCertification(eqx.Module):
 
         return cls(tuple(build_head(name) for name in head_names), tuple(head_names), speeds_m_s, **limits)
 
+    def for_reporting(self) -> "DropCertification":
+        """The same protocol solved as reported drops are (:data:`CERTIFICATION_SOLVER`)."""
+        return dataclasses.replace(self, solver=CERTIFICATION_SOLVER)
+
     def location_index(self, num_locations: int) -> Array:
         """The design location of every drop of one head (location-major over speeds)."""
         return jnp.repeat(jnp.arange(num_locations), self.speeds_m_s.shape[0])
@@ -171,7 +188,7 @@ class DropCertification(eqx.Module):
         index = self.location_index(num_locations)
         speeds = jnp.tile(self.speeds_m_s, num_locations)
         pads = pads_for(index)
-        per_head = [certification_drops(head, pads, speeds) for head in self.heads]
+        per_head = [certification_drops(head, pads, speeds, self.solver) for head in self.heads]
         return jax.tree.map(lambda *leaves: jnp.concatenate(leaves), *per_head)
 
     def limits(self) -> dict[str, Float[Array, ""]]:

@@ -25,7 +25,18 @@ DROP_BATCH_SOLVER = ExponentialDIRKSolver(step_s=5.0e-5, num_steps=700, save_eve
 20 ms free response of :class:`DropImpact`. Peaks are over every step. One Newton
 iteration per stage: from the latest forces known, the one contact's iterate is within
 1.3e-5 (relative) of the converged peaks on both THIM heads at 3-10 m/s, well inside the
-step's own error (~1e-4 against a tight reference; benchmarks/RESULTS.md, throughput)."""
+step's own error (~1e-4 against a tight reference; benchmarks/RESULTS.md, throughput).
+For peaks that are optimised over, not reported: on a drop that bottoms out (20 mm at
+8-10 m/s) its Newton residual reads up to 7e-2, above the result checks' limit: its peaks
+are within 7e-4 of the converged ones, but the Severity Index of the same drop is 1 % off
+(:data:`DROP_REPORTING_SOLVER`)."""
+DROP_REPORTING_SOLVER = ExponentialDIRKSolver(step_s=5.0e-5, num_steps=700, save_every=2, newton_iterations=2)
+""":data:`DROP_BATCH_SOLVER` with two Newton iterations per stage, for drops whose numbers
+are reported (and so pass the result checks): on both THIM heads at 3-10 m/s, 20 and 40
+mm, bottoming included, its Newton residual is at most 1.1e-3 (9x under the limit) and
+its peaks are within 1.2e-5 of eight iterations' (the bottoming drop's Severity Index
+1e-3), for 1.12-1.14x the one-iteration solver's time on a batch of drops (docs/model.md
+section 9, Newton convergence)."""
 DROP_CHUNK = 4096
 """Drops evaluated together per device (:func:`helmetopt.parallel.map_batch`). The drop
 shares one head, so the solver's matrices are the same for the whole chunk, and a chunk
