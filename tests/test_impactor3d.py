@@ -14,7 +14,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from helmetopt.metrics.kinematics import resultant
 from helmetopt.models.neck import HybridIIIHeadNeck, NeckBendingLaw, SagittalNeck
 from helmetopt.models.neck3d import OccipitalJoint
 from helmetopt.models.rigid_body import (
@@ -298,41 +297,6 @@ def test_rk4_matches_the_tight_adaptive_solve_and_closes_the_energy_balance(obli
     initial_momentum = float(model.ram_mass_kg * speed)
     assert _relative_drift(np.asarray(s["momentum"])[:, 0], initial_momentum) <= 1e-6
     assert _relative_drift(s["energy_J"], float(s["energy_J"][0])) <= 1e-6
-
-
-@pytest.mark.slow
-def test_rk4_reverse_mode_gradient_matches_central_differences(oblique):
-    """Reverse mode through the checkpointed scans of :class:`FixedStepRK4Solver` (the
-    optimiser's path) on test D at 9.3 m/s: the derivative of (head pitch rate + 1e3 x
-    brain offset^2 at 12 ms) with respect to a scaling of the liner's pad areas equals
-    central differences of the forward solve. The fixed-step map has no step-size
-    control to add noise, so the match is tight."""
-    model, speed = oblique
-    y0 = model.initial_state(speed)
-    area = model.liner.pads.area_m2
-
-    def scaled(scale):
-        return eqx.tree_at(lambda m: m.liner.pads.area_m2, model, area * scale)
-
-    def objective(samples):
-        return samples["omega"][-1, 1] + 1e3 * samples["delta"][-1] ** 2
-
-    def observe_two(y, forces):
-        # resultant: its gradient is 0, not NaN, at the zero offset of first contact
-        return {
-            "omega": y.head_rotation.angular_velocity_rad_s,
-            "delta": resultant(y.brain.position_m - y.skull.position_m),
-        }
-
-    def solved_objective(scale):
-        return objective(RK4_TIGHT.solve(scaled(scale), y0, observe_two).samples)
-
-    gradient = float(jax.jit(jax.grad(solved_objective))(1.0))
-    step = 1e-4  # truncation ~ step^2 of a smooth map; round-off ~1e-16 / step
-    plus, minus = (float(objective(_rk4_samples(scaled(1.0 + h), y0))) for h in (step, -step))
-    central = (plus - minus) / (2 * step)
-    assert abs(central) > 1e-3 * abs(float(objective(_rk4_samples(model, y0))))  # the scaling moves it
-    assert gradient == pytest.approx(central, rel=1e-5)
 
 
 # --- MuJoCo: the same bodies and joints under the same prescribed forces --------------

@@ -33,10 +33,14 @@ from helmetopt.scenarios.impact_models import Matrix3DModel
 from helmetopt.scenarios.impactor3d_build import pads_on_elements
 from helmetopt.scenarios.impactor3d_score import SOLVER_3D
 from helmetopt.scenarios.matrix import BATCH_SOLVER, MatrixMetrics, evaluate_matrix, load_test_matrix
-from helmetopt.solvers import Tsit5Solver
+from helmetopt.solvers import FixedStepRK4Solver
 
-SHORT = Tsit5Solver(duration_s=0.015, num_samples=151, rtol=1e-6, atol=1e-9)
-"""SOLVER_3D's tolerances over the first 15 ms (the peaks of a 7.4 m/s strike lie inside)."""
+SHORT = FixedStepRK4Solver(duration_s=0.015, num_samples=151, steps_per_sample=4)
+"""The fixed-step 3-D solver (the one whose reverse mode matches central differences on
+the 24 tests, docs/model.md section 16.8) over the first 15 ms (the peaks of a 7.4 m/s
+strike lie inside) at 25 us steps: four times FIXED_STEP_SOLVER_3D's, well inside RK4's
+stability limit for the liner's end stop (|h w| < 2.8 at w ~ 1e4 rad/s), so the
+compiled step is small; a gradient check holds for the discrete map at any stable step."""
 
 
 def _run(*argv):
@@ -80,12 +84,11 @@ def problem3d(tmp_path_factory):
 def test_the_3d_objective_gradient_matches_central_differences(problem3d):
     """The derivative of the default objective (expected concussions, DAMAGE, CM, HIC15,
     each from its smooth stand-in) along the steepest-descent direction in the trainable
-    parameters (orifice knots, area scale, stroke), by reverse mode through the adaptive
-    Tsit5 solve of the 3-D model, equals the central difference of the same compiled
-    program. Tolerance 1e-3 relative: the truncation error at h = 1e-2 is ~h^2 = 1e-4,
-    and the adaptive step controller makes J piecewise smooth, its jumps at rtol = 1e-6
-    amplified by 1/(2h) = 50 in the quotient (up to ~1e-4 of J); measured: 2.8e-5
-    (docs/model.md section 16.11)."""
+    parameters (orifice knots, area scale, stroke), by reverse mode through the
+    fixed-step RK4 solve of the 3-D model, equals the central difference of the same
+    compiled program. Tolerance 1e-3 relative: the truncation error of the central
+    quotient at h = 1e-2 is ~h^2 = 1e-4 of a map with O(1) curvature, and the fixed step
+    adds no step-control jumps (docs/model.md section 16.11)."""
     p = problem3d
     start = p.merit(p.design)
     grad = start.grad
