@@ -1,6 +1,7 @@
 """Results checked before they are reported, one run per output folder (``run.json``),
 and faults: Ctrl-C that a callback swallows, temporary files a killed run left."""
 
+import functools
 import json
 import os
 import re
@@ -19,6 +20,7 @@ from helmetopt._errors import InputError
 from helmetopt.cli._common import EXIT_INFEASIBLE, hold_out, run_command
 from helmetopt.cli._runs import PREVIOUS_FOLDER, RUN_FILE, check_design_file
 from helmetopt.models.pads.base import BottomingContact
+from helmetopt.optimize.batches import AbstractImpactBatch
 from helmetopt.scenarios.result_checks import end_stop_reach_m, result_problems
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -398,6 +400,7 @@ def test_optimize_refuses_to_report_a_design_whose_metrics_are_not_finite(unchec
         speed_m_s=np.array([5.0, 7.0]),
         impact_energy_J=lambda: 0.5 * 4.54 * np.array([5.0, 7.0]) ** 2,
     )
+    batch.stroke_limits_m = functools.partial(AbstractImpactBatch.stroke_limits_m, batch)  # the batches' own rule
     problem = SimpleNamespace(batch=batch, design=design, closed_form=design, scenarios=SimpleNamespace(scenarios={}))
     sound = {"stroke_used_m": np.array([0.03, 0.039]), "peak_force_N": np.array([1.0e3, 2.8e3])}
     reported = {"initial": sound, "final": sound | {"peak_force_N": np.array([1.0e3, np.nan])}, "closed_form": sound}
