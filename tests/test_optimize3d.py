@@ -3,9 +3,10 @@ with ``model = "3d"`` behind the batch contract, the ``[scenario] model`` settin
 ``optimize --model``, and the planar path left as it was.
 
 The 3-D step compiles slowly (minutes on a busy two-core host), so the slow tests share
-one module fixture: one oblique test (location C at 7.4 m/s), a 15 ms record at 10 kHz
-and a four-knot design, whose value-and-gradient program serves the gradient check and
-the optimisation step alike (the loop's own compiled evaluation)."""
+one module fixture: one oblique test (location C at 7.4 m/s) on the 3-D model's default
+training solver (the whole 30 ms record at 10 kHz) and a four-knot design, whose
+value-and-gradient program serves the gradient check and the optimisation step alike
+(the loop's own compiled evaluation)."""
 
 import contextlib
 import dataclasses
@@ -31,16 +32,8 @@ from helmetopt.optimize.problem import initial_design
 from helmetopt.optimize.settings import DEFAULT_OBJECTIVE_TERMS, DesignSettings, StudySettings
 from helmetopt.scenarios.impact_models import Matrix3DModel
 from helmetopt.scenarios.impactor3d_build import pads_on_elements
-from helmetopt.scenarios.impactor3d_score import SOLVER_3D
+from helmetopt.scenarios.impactor3d_score import TRAINING_SOLVER_3D
 from helmetopt.scenarios.matrix import BATCH_SOLVER, MatrixMetrics, evaluate_matrix, load_test_matrix
-from helmetopt.solvers import FixedStepRK4Solver
-
-SHORT = FixedStepRK4Solver(duration_s=0.015, num_samples=151, steps_per_sample=4)
-"""The fixed-step 3-D solver (the one whose reverse mode matches central differences on
-the 24 tests, docs/model.md section 16.8) over the first 15 ms (the peaks of a 7.4 m/s
-strike lie inside) at 25 us steps: four times FIXED_STEP_SOLVER_3D's, well inside RK4's
-stability limit for the liner's end stop (|h w| < 2.8 at w ~ 1e4 rad/s), so the
-compiled step is small; a gradient check holds for the discrete map at any stable step."""
 
 
 def _run(*argv):
@@ -71,7 +64,7 @@ class Problem3D:
 @pytest.fixture(scope="module")
 def problem3d(tmp_path_factory):
     matrix = load_test_matrix(user_matrix(tmp_path_factory.mktemp("matrix3d"), speeds="[7.4]", locations=("C",)))
-    batch = MatrixBatch(matrix, solver=SHORT, model="3d")
+    batch = MatrixBatch(matrix, model="3d")  # its default (training) solver
     design = initial_design(DesignSettings(num_knots=4), batch, HYBRID_III_HEAD_MASS_KG)
     spec = trainable_filter(design, DesignSettings().train)
     objective = DesignObjective(DEFAULT_OBJECTIVE_TERMS, Mean().test_weights(batch), Mean())
@@ -84,18 +77,20 @@ def problem3d(tmp_path_factory):
 def test_the_3d_objective_gradient_matches_central_differences(problem3d):
     """The derivative of the default objective (expected concussions, DAMAGE, CM, HIC15,
     each from its smooth stand-in) along the steepest-descent direction in the trainable
-    parameters (orifice knots, area scale, stroke), by reverse mode through the
-    fixed-step RK4 solve of the 3-D model, equals the central difference of the same
-    compiled program. Tolerance 1e-3 relative: the truncation error of the central
-    quotient at h = 1e-2 is ~h^2 = 1e-4 of a map with O(1) curvature, and the fixed step
-    adds no step-control jumps (docs/model.md section 16.11)."""
+    parameters (orifice knots, area scale, stroke), by reverse mode through the 3-D
+    model's default training solver, equals the central difference of the same compiled
+    program. The record's last milliseconds hold the liner's end-stop transient, through
+    which the adaptive ``SOLVER_3D``'s gradient is biased (docs/model.md section 16.8).
+    Tolerance 1e-3 relative: the truncation error of the central quotient at h = 1e-3 is
+    ~h^2 = 1e-6 of a map with O(1) curvature, its round-off ~1e-12, and a fixed step adds
+    no step-control jumps."""
     p = problem3d
     start = p.merit(p.design)
     grad = start.grad
     norm = float(jnp.sqrt(sum(jnp.sum(g**2) for g in jax.tree.leaves(grad))))
     assert np.isfinite(norm) and norm > 0
     direction = jax.tree.map(lambda g: g / norm, grad)
-    step = 1e-2
+    step = 1e-3
 
     def moved(h):
         trainable, frozen = eqx.partition(p.design, p.spec)
@@ -123,13 +118,13 @@ def test_an_optimisation_step_on_the_3d_model_lowers_the_objective(problem3d):
 
 
 def test_the_3d_batch_reports_with_its_training_solver_and_takes_the_longest_stroke(problem3d_cheap):
-    """The 3-D batch trains and reports by one solver (SOLVER_3D by default; no planar
+    """The 3-D batch trains and reports by one solver (TRAINING_SOLVER_3D by default; no planar
     reporting solver to swap in), names its model, carries it to other matrices (random
     impacts), and bounds each test's stroke by the longest location's (the deepest
     liner element may be another region's); the planar batch swaps in its reporting
     solver and bounds each test by its own location's stroke."""
     matrix, batch = problem3d_cheap
-    assert batch.model == "3d" and batch.solver is SOLVER_3D and batch.for_reporting() is batch
+    assert batch.model == "3d" and batch.solver is TRAINING_SOLVER_3D and batch.for_reporting() is batch
     assert batch.on(matrix).model == "3d"
     strokes = np.array([0.030, 0.045])
     assert batch.stroke_limits_m(strokes).tolist() == [0.045] * matrix.num_tests

@@ -174,7 +174,7 @@ class MatrixBatch(AbstractImpactBatch):
     model's training solver, :data:`~helmetopt.scenarios.matrix.BATCH_SOLVER` for the
     planar model, whose :meth:`for_reporting` swaps in ``REPORTING_SOLVER``, which
     ``helmetopt evaluate`` uses; the 3-D model trains and reports with one solver,
-    :data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D` by default).
+    :data:`~helmetopt.scenarios.impactor3d_score.TRAINING_SOLVER_3D` by default).
     """
 
     matrix: TestMatrix

@@ -5,7 +5,8 @@ Two models simulate the NFL linear-impactor matrix:
 - ``"planar"``: the reduced-order planar model (docs/model.md sections 2-5), a fast
   screening model (fixed-step solver, the optimiser's default);
 - ``"3d"``: the 3-D model of rigid bodies and a liner of pad elements
-  (:mod:`helmetopt.scenarios.impactor3d`, adaptive Tsit5).
+  (:mod:`helmetopt.scenarios.impactor3d`; adaptive Tsit5 forward, fixed-step RK4 in
+  the optimiser: ``TRAINING_SOLVER_3D``).
 
 The contract: a model maps a test matrix and its per-test pads (leading axis
 ``n_tests``, as :func:`~helmetopt.scenarios.helmets.helmet_pads` or a design file
@@ -42,7 +43,7 @@ from .impactor3d_build import (
     nearest_location,
     pads_on_elements,
 )
-from .impactor3d_score import SOLVER_3D, score_impacts3d
+from .impactor3d_score import TRAINING_SOLVER_3D, score_impacts3d
 from .matrix import BATCH_SOLVER, REPORTING_SOLVER, MatrixMetrics, TestMatrix, evaluate_matrix
 
 DESIGN_SHELL = "liquid"
@@ -101,11 +102,13 @@ class Matrix3DModel(AbstractMatrixModel):
     :meth:`evaluate_locations` takes one pad per location instead (element ``e`` that of
     location ``element_locations[e]``), for tests that miss some locations (random
     impacts). Trains and reports with one solver
-    (:data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D` by default): it is
-    adaptive, so there is no cheaper training grid to cover."""
+    (:data:`~helmetopt.scenarios.impactor3d_score.TRAINING_SOLVER_3D` by default, the
+    fixed-step RK4 whose gradient matches central differences; the adaptive
+    ``SOLVER_3D``'s does not through the liner's end stop): as accurate as the
+    adaptive forward, so there is no cheaper training grid to cover."""
 
     name: ClassVar[str] = "3d"
-    training_solver: ClassVar[AbstractImpactSolver] = SOLVER_3D
+    training_solver: ClassVar[AbstractImpactSolver] = TRAINING_SOLVER_3D
     helmet: str = eqx.field(static=True)
     models: Impactor3D
     element_locations: tuple[int, ...] = eqx.field(static=True)

@@ -31,6 +31,13 @@ error on the 24 tests (peak linear and angular acceleration, angular velocity, H
 DAMAGE, MPS95 against Tsit5 at rtol 1e-10) is within :data:`SOLVER_3D`'s (convergence
 study: benchmarks/RESULTS.md, 3-D impactor). A fixed trip count: no lane of a vmapped
 batch waits on another, and reverse mode is a checkpointed scan."""
+TRAINING_SOLVER_3D = FIXED_STEP_SOLVER_3D
+"""The solver the optimiser differentiates on the 3-D model (``Matrix3DModel.training_solver``
+reads it: the one place that choice is made). Not :data:`SOLVER_3D`: the derivative of an
+adaptive solve holds the steps its controller chose for the state fixed, and through the
+liner's end stop those steps do not resolve the state's sensitivity (forward and reverse
+mode alike), so its gradient is biased unless rtol is near 1e-8; the fixed step's gradient
+is the exact derivative of a map as accurate as :data:`SOLVER_3D` (docs/model.md 16.8)."""
 
 
 def simulate_impact3d(
