@@ -37,3 +37,8 @@ IMPACT_MODELS = ("planar", "3d")
 """The impactor models by name, as ``--model`` takes them (the first is the default;
 :mod:`helmetopt.scenarios.impact_models` evaluates them). Here, so that the command
 line lists them without importing JAX."""
+
+TRAINING_SOLVERS_3D = ("rk4", "tsit5")
+"""The solvers the optimiser may differentiate the 3-D model with, as ``[scenario]
+solver_3d`` names them (the first is the default;
+:data:`helmetopt.scenarios.impactor3d_score.TRAINING_SOLVERS_3D` builds them)."""

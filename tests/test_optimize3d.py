@@ -194,6 +194,28 @@ def test_the_model_setting_is_checked():
     assert config_from_dict({"scenario": {"model": "3d"}}).scenario.model == "3d"
 
 
+def test_the_3d_training_solver_setting_picks_the_batch_solver(tmp_path):
+    """``[scenario] solver_3d`` picks the solver a 3-D study's batch differentiates (the
+    default is the batch's own default, ``TRAINING_SOLVER_3D``); an unknown name, or the
+    key on the planar model (where it would do nothing), is refused naming the fix; a
+    3-D study's fingerprint depends on it, a planar one's does not carry it."""
+    from helmetopt._validate import InputError
+    from helmetopt.optimize.problem import build_batch
+    from helmetopt.scenarios.impactor3d_score import TRAINING_SOLVERS_3D
+
+    path = str(user_matrix(tmp_path, locations=("C",)))
+    chosen = config_from_dict({"scenario": {"model": "3d", "solver_3d": "tsit5", "matrix": path}})
+    assert build_batch(chosen).solver is TRAINING_SOLVERS_3D["tsit5"]
+    assert StudySettings().scenario.solver_3d == "rk4" and TRAINING_SOLVERS_3D["rk4"] is TRAINING_SOLVER_3D
+    assert TRAINING_SOLVERS_3D["tsit5"].rtol <= 1e-8  # the rtol whose gradient converged (docs/model.md 16.8)
+    with pytest.raises(InputError, match=r"\[scenario\] solver_3d .*euler.*choose one of: rk4, tsit5"):
+        config_from_dict({"scenario": {"model": "3d", "solver_3d": "euler"}})
+    with pytest.raises(InputError, match=r"solver_3d = 'tsit5' applies to the 3-D model only"):
+        config_from_dict({"scenario": {"solver_3d": "tsit5"}})
+    assert chosen.fingerprint() != config_from_dict({"scenario": {"model": "3d", "matrix": path}}).fingerprint()
+    assert config_from_dict({"scenario": {"solver_3d": "rk4"}}).fingerprint() == StudySettings().fingerprint()
+
+
 def test_optimize_refuses_what_the_3d_path_cannot_do(tmp_path):
     """``optimize --model``: with a drop study, or on a matrix location without 3-D
     strike geometry, one line and exit 2, before anything compiles."""

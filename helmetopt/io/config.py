@@ -22,7 +22,7 @@ from pathlib import Path
 from .._plausibility import implausible_config
 from .._schema import load_toml
 from .._validate import InputError
-from ..constants import IMPACT_MODELS
+from ..constants import IMPACT_MODELS, TRAINING_SOLVERS_3D
 from ..metrics.risk import RISK_FUNCTIONS
 from ..models.head import HEADS
 from ..optimize.constraints import LIMIT_KEYS
@@ -43,7 +43,7 @@ from .config_schema import check_config_table, check_settings, refuse_no_op
 SCENARIOS = ("drop", "matrix")
 SCENARIO_KEYS = {
     "drop": ("kind", "head", "rigid_mass_kg", "speeds_m_s", "num_samples", "rtol", "atol", "peak_sharpness"),
-    "matrix": ("kind", "matrix", "model"),
+    "matrix": ("kind", "matrix", "model", "solver_3d"),
 }
 """Scenario kind -> the ``[scenario]`` keys it reads; a config that gives another is
 refused, never ignored (the matrix reads its speeds, heads and solver from its file and
@@ -177,6 +177,11 @@ def validate(config: StudySettings) -> StudySettings:
         "[scenario] model",
         f"= {s.model!r} needs the matrix scenario (the 3-D model simulates the NFL impactor, not a drop); "
         f'use model = {IMPACT_MODELS[0]!r} or kind = "matrix"',
+    )
+    _require(
+        s.model == "3d" or s.solver_3d == TRAINING_SOLVERS_3D[0],
+        "[scenario] solver_3d",
+        f'= {s.solver_3d!r} applies to the 3-D model only; set model = "3d" or remove the key',
     )
     _require(
         s.kind == "matrix" or r.samples == 0,

@@ -16,7 +16,7 @@ import typing
 from .._schema import Bound, Field, Table, check_table
 from .._schema import reference_rows as schema_reference_rows
 from .._validate import InputError
-from ..constants import IMPACT_MODELS
+from ..constants import IMPACT_MODELS, TRAINING_SOLVERS_3D
 from ..optimize.parameters import TRAINABLE_GROUPS
 from ..optimize.settings import StudySettings
 
@@ -137,7 +137,11 @@ LIST_SIZES = {
     "location_weights": (0, 256),
     "speed_weights": (0, MAX_SPEEDS),
 }
-_CHOICES = {("design", "train"): TRAINABLE_GROUPS, ("scenario", "model"): IMPACT_MODELS}
+_CHOICES = {
+    ("design", "train"): TRAINABLE_GROUPS,
+    ("scenario", "model"): IMPACT_MODELS,
+    ("scenario", "solver_3d"): TRAINING_SOLVERS_3D,
+}
 """Choices the schema checks; the others (heads, terms, which may name a scenario,
 aggregations) are checked with the settings, where their lists live."""
 _BY_NAME = {name: bound for (section, name), bound in BOUNDS.items() if section in ("robust", "scenario")}

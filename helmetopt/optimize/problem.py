@@ -10,6 +10,7 @@ from .._validate import InputError
 from ..models.head import HYBRID_III_HEAD_MASS_KG
 from ..models.pads.orifice import ConstantForceOrifice, default_knot_fractions, sampled_area_m2
 from ..scenarios.certification import DropCertification
+from ..scenarios.impactor3d_score import TRAINING_SOLVERS_3D
 from ..scenarios.matrix import load_test_matrix
 from ..scenarios.sampling import sample_impacts, with_random_impacts
 from ..scenarios.settings import ScenarioSettings
@@ -66,7 +67,8 @@ def build_batch(settings: StudySettings) -> AbstractImpactBatch:
         matrix = load_test_matrix(s.matrix or None)
         if r.samples:
             matrix = with_random_impacts(matrix, r.samples, r.seed, r.distribution())
-        return MatrixBatch(matrix, settings.objective.risk_function, model=s.model)
+        solver = TRAINING_SOLVERS_3D[s.solver_3d] if s.model == "3d" else None
+        return MatrixBatch(matrix, settings.objective.risk_function, solver, model=s.model)
     if s.kind != "drop":
         raise InputError(f"unknown [scenario] kind {s.kind!r}; choose one of: drop, matrix")
     return DropBatch(s.head_model(), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)

@@ -313,8 +313,9 @@ class StudySettings:
         if not relevant["constraints"]["scenario_limits"]:
             del relevant["constraints"]["scenario_limits"]
         # A planar study keeps the fingerprint it had before the 3-D model existed.
-        if relevant["scenario"].get("model") == IMPACT_MODELS[0]:
-            del relevant["scenario"]["model"]
+        if relevant["scenario"].get("model", IMPACT_MODELS[0]) == IMPACT_MODELS[0]:
+            relevant["scenario"].pop("model", None)
+            relevant["scenario"].pop("solver_3d", None)
         relevant["optimizer"] = {k: v for k, v in relevant["optimizer"].items() if k not in RESUMABLE_KEYS}
         # The starting design's and the test matrix's contents, not only their file names.
         files = {"init_sha256": self.design.init, "matrix_sha256": self.scenario.matrix}

@@ -14,6 +14,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .._smooth import smooth_max
 from ..constants import STANDARD_GRAVITY_M_S2
+from ..constants import TRAINING_SOLVERS_3D as TRAINING_SOLVER_NAMES_3D
 from ..metrics.brain import DamageModel, brain_injury_criterion
 from ..metrics.kinematics import head_injury_criteria, resultant
 from ..metrics.strain import SMOOTH_SHARPNESS, KTHStrainNetwork
@@ -31,13 +32,20 @@ error on the 24 tests (peak linear and angular acceleration, angular velocity, H
 DAMAGE, MPS95 against Tsit5 at rtol 1e-10) is within :data:`SOLVER_3D`'s (convergence
 study: benchmarks/RESULTS.md, 3-D impactor). A fixed trip count: no lane of a vmapped
 batch waits on another, and reverse mode is a checkpointed scan."""
-TRAINING_SOLVER_3D = FIXED_STEP_SOLVER_3D
-"""The solver the optimiser differentiates on the 3-D model (``Matrix3DModel.training_solver``
-reads it: the one place that choice is made). Not :data:`SOLVER_3D`: the derivative of an
-adaptive solve holds the steps its controller chose for the state fixed, and through the
-liner's end stop those steps do not resolve the state's sensitivity (forward and reverse
-mode alike), so its gradient is biased unless rtol is near 1e-8; the fixed step's gradient
-is the exact derivative of a map as accurate as :data:`SOLVER_3D` (docs/model.md 16.8)."""
+TRAINING_SOLVERS_3D = {
+    "rk4": FIXED_STEP_SOLVER_3D,
+    "tsit5": Tsit5Solver(duration_s=0.03, num_samples=301, rtol=1e-8, atol=1e-11),
+}
+"""The solvers the optimiser may differentiate the 3-D model with (``[scenario] solver_3d``;
+names: :data:`~helmetopt.constants.TRAINING_SOLVERS_3D`). Not :data:`SOLVER_3D`: the
+derivative of an adaptive solve holds the steps its controller chose for the state fixed,
+and through the liner's end stop those steps do not resolve the state's sensitivity
+(forward and reverse mode alike), so its gradient is biased unless rtol is near 1e-8
+(``"tsit5"``: the faster step once compiled). ``"rk4"``, the default, is right by
+construction: its gradient is the exact derivative of a map as accurate as
+:data:`SOLVER_3D` (docs/model.md section 16.8)."""
+TRAINING_SOLVER_3D = TRAINING_SOLVERS_3D[TRAINING_SOLVER_NAMES_3D[0]]
+"""The default of :data:`TRAINING_SOLVERS_3D` (``Matrix3DModel.training_solver``)."""
 
 
 def simulate_impact3d(

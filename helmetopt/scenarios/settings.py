@@ -6,7 +6,7 @@ values; the design problem (:mod:`helmetopt.optimize.problem`) builds its batch 
 
 import dataclasses
 
-from ..constants import IMPACT_MODELS, PAPER_SPEEDS_M_S
+from ..constants import IMPACT_MODELS, PAPER_SPEEDS_M_S, TRAINING_SOLVERS_3D
 from ..models.head import HYBRID_III_HEAD_MASS_KG, AbstractHead, build_head
 from .drop import TRAINING_DROP_SETTINGS
 
@@ -23,11 +23,15 @@ class ScenarioSettings:
     refused (:data:`helmetopt.io.config.SCENARIO_KEYS`): the matrix's speeds are its
     file's. ``model`` (matrix only): the impactor model that simulates the matrix,
     ``planar`` (the fast screening model) or ``3d`` (docs/model.md section 16;
-    :mod:`helmetopt.scenarios.impact_models`); ``optimize --model`` sets it."""
+    :mod:`helmetopt.scenarios.impact_models`); ``optimize --model`` sets it.
+    ``solver_3d`` (the 3-D model only): the solver the optimiser differentiates it with,
+    ``rk4`` (fixed step, 6.25 us) or ``tsit5`` (adaptive, rtol 1e-8;
+    :data:`~helmetopt.scenarios.impactor3d_score.TRAINING_SOLVERS_3D`)."""
 
     kind: str = "matrix"
     matrix: str = ""
     model: str = IMPACT_MODELS[0]
+    solver_3d: str = TRAINING_SOLVERS_3D[0]
     head: str = "thim-ap"
     rigid_mass_kg: float = HYBRID_III_HEAD_MASS_KG
     speeds_m_s: tuple[float, ...] = PAPER_SPEEDS_M_S
