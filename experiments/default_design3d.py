@@ -57,6 +57,13 @@ def _iteration_times_s() -> list[float]:
     return [b - a for a, b in zip(times, times[1:])]
 
 
+def _solver_text(record: dict) -> str:
+    """The training solver in words, from its record (the summary's ``objective_solver``)."""
+    if record.get("step_s"):
+        return f"{record['scheme']}, {1e6 * record['step_s']:g} us"
+    return f"{record['scheme']}, rtol {record['rtol']:g}"
+
+
 def _markdown(result: dict) -> str:
     run = result["optimize"]
     rows = {"optimised": run["score_final"], "closed form (start)": run["score_closed_form"]}
@@ -69,7 +76,8 @@ def _markdown(result: dict) -> str:
         f"{result['median_iteration_s']:.1f} s per iteration (median; the first {result['first_iteration_s']:.0f} s), "
         f"{result['run_s']:.0f} s for the last optimize command in all (setup, compile, scoring; a resumed run's "
         "iterations are in the loop's time). Every figure is "
-        "the 3-D model's (SOLVER_3D: Tsit5, rtol 1e-6, 30 ms at 10 kHz), on the 24-test matrix.",
+        f"the 3-D model's (trained and scored by {_solver_text(run['objective_solver'])}, 30 ms at 10 kHz), "
+        "on the 24-test matrix.",
         "",
         "| helmet | " + " | ".join(MEASURES.values()) + " |",
         "|---|" + "---|" * len(MEASURES),
