@@ -118,7 +118,7 @@ def test_a_key_the_scenario_does_not_read_is_refused_not_ignored(table, refused)
     if "reads:" in message:  # the keys that do apply, named
         assert message.endswith(
             {
-                "matrix": "reads: kind, matrix, model",
+                "matrix": "reads: kind, matrix, model, solver_3d",
                 "drop": "reads: kind, head, rigid_mass_kg, speeds_m_s, num_samples, rtol, atol, peak_sharpness",
             }[kind]
         )
