@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from directional import steepest_slopes
 from user_matrix import user_matrix
 
 from helmetopt.cli import main
@@ -90,19 +91,7 @@ def test_the_3d_objective_gradient_matches_central_differences(problem3d):
     quotient at h = 1e-2 is ~h^2 = 1e-4 of a map with O(1) curvature, and the fixed step
     adds no step-control jumps (docs/model.md section 16.11)."""
     p = problem3d
-    start = p.merit(p.design)
-    grad = start.grad
-    norm = float(jnp.sqrt(sum(jnp.sum(g**2) for g in jax.tree.leaves(grad))))
-    assert np.isfinite(norm) and norm > 0
-    direction = jax.tree.map(lambda g: g / norm, grad)
-    step = 1e-2
-
-    def moved(h):
-        trainable, frozen = eqx.partition(p.design, p.spec)
-        trainable = jax.tree.map(lambda x, d: x + h * d, trainable, direction)
-        return float(p.merit(eqx.combine(trainable, frozen)).objective)
-
-    central = (moved(step) - moved(-step)) / (2 * step)
+    norm, central = steepest_slopes(p.merit, p.design, p.spec)
     assert central == pytest.approx(norm, rel=1e-3)  # d/dh J(x + h g/|g|) = |g|
 
 

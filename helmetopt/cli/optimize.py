@@ -8,7 +8,7 @@ import equinox as eqx
 import numpy as np
 
 from .._errors import OptimizationInterrupted
-from ..io.config import SCENARIO_KEYS, load_config
+from ..io.config import LINER_MODEL, SCENARIO_KEYS, load_config
 from ..io.results import design_record, write_design, write_history, write_orifice_schedule
 from ..models.head import HEADS
 from ..optimize.batches import DropBatch, force_stroke_drop
@@ -17,6 +17,7 @@ from . import _progress, _report
 from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out, on_interrupt, positive_float
 from ._matrix import add_model_argument, warn_strain_extrapolation
 from ._report import TERM_LABELS, objective_term_label  # noqa: F401  (TERM_LABELS: the names, public here)
+from ._runs import read_checked_any_design
 from ._runs import read_checked_design as read_design
 
 
@@ -40,7 +41,18 @@ def register(commands) -> None:
         help="override [optimizer] adam_iterations; more than a checkpoint in --out has run extends it",
     )
     parser.add_argument(
-        "--init", type=Path, metavar="DESIGN.json", help="start from a saved design (overrides [design] init)"
+        "--init",
+        type=Path,
+        metavar="DESIGN.json",
+        help="start from a saved design (overrides [design] init); a liner design (helmetopt-design/2) makes the "
+        "run a liner's (--liner)",
+    )
+    parser.add_argument(
+        "--liner",
+        action="store_true",
+        help="optimise one helmet, a liner of dampers at positions on the head, over every test of the 3-D model "
+        "(sets [design] liner = true; start: the default liner, or --init's, a per-location design mapped onto it; "
+        "docs/liner.md)",
     )
     parser.add_argument(
         "--stroke", type=positive_float("stroke", "m", "stroke_m"), help="fix the stroke D [m] (both bounds)"
@@ -72,6 +84,14 @@ def _overridden(config, args):
         config = dataclasses.replace(
             config, optimizer=dataclasses.replace(config.optimizer, adam_iterations=args.iterations)
         )
+    if args.stroke and config.design.liner:
+        fail(
+            f"--stroke {args.stroke:g} fixes one stroke for every location; a liner's regions have their own: "
+            'freeze them with [design] train = ["schedule", "area_scale"], or bound them with [design] '
+            "min_stroke_m/max_stroke_m"
+        )
+    if args.model is not None and config.design.liner and args.model != LINER_MODEL:
+        fail(f"--model {args.model}: a liner is optimised on the 3-D model; give --model {LINER_MODEL} or leave it out")
     if args.stroke:
         design = dataclasses.replace(
             config.design, min_stroke_m=args.stroke, max_stroke_m=args.stroke, initial_stroke_m=args.stroke
@@ -82,9 +102,30 @@ def _overridden(config, args):
     return config
 
 
+def _start(config, init):
+    """The starting design (``start`` of :func:`~helmetopt.optimize.study.run_study`, None:
+    the configured one), and for a liner study the liner design file it comes from (the
+    default liner; the ``--init`` or ``[design] init`` liner; a per-location one mapped
+    onto the default layout, docs/liner.md) and its regions' names (else None, None).
+    ``init``: the ``--init`` file as read, if any."""
+    from ..io.liner_design import as_liner, default_liner_design
+
+    path = config.design.init
+    if not config.design.liner:
+        return (read_design(path).starting_design if path else None), None, None
+    if not path:
+        liner = default_liner_design()
+        return None, liner, liner.region_names
+    liner = as_liner(init if init is not None else read_checked_any_design(path))
+    return (lambda names, bounds: liner.starting_liner(bounds)), liner, liner.region_names
+
+
 def run(args) -> int:
-    config = _overridden(load_config(args.config), args)
-    start = read_design(config.design.init).starting_design if config.design.init else None
+    from ..io.liner_design import LinerDesignFile
+
+    init = read_checked_any_design(args.init) if args.init is not None else None
+    config = _overridden(load_config(args.config, args.liner or isinstance(init, LinerDesignFile)), args)
+    start, liner_file, region_names = _start(config, init)
     outputs = ("design.json", "design_infeasible.json", "closed_form.json", "history.csv", "orifice_schedule.csv")
     plots = ("orifice_schedule.png", "force_stroke.png", "objective_history.png", "metrics.png")
     out = hold_out(args.out, (*outputs, *plots, "checkpoint.npz"), kept=("checkpoint.npz",))
@@ -93,16 +134,16 @@ def run(args) -> int:
         checkpoint.unlink()
     progress = _progress.say
     try:
-        study = run_study(config, start, checkpoint, progress)
+        study = run_study(config, start, checkpoint, progress, region_names)
     except (FloatingPointError, SolverFailure) as error:
         fail(str(error), EXIT_SOLVER_FAILURE)
     problem, result, summary = study.problem, study.result, study.summary
-    names = problem.batch.location_names
+    names = problem.design_names
     design_file = out / ("design.json" if study.feasible else "design_infeasible.json")
     on_interrupt(OptimizationInterrupted(result.iterations, checkpoint, "writing", out))
-    write_design(design_file, design_record(result.design, names), summary, config.as_dict())
+    write_design(design_file, _record(result.design, names, liner_file), summary, config.as_dict())
     on_interrupt(OptimizationInterrupted(result.iterations, checkpoint, "written", design_file))
-    write_design(out / "closed_form.json", design_record(problem.closed_form, names), {}, config.as_dict())
+    write_design(out / "closed_form.json", _record(problem.closed_form, names, liner_file), {}, config.as_dict())
     write_history(out / "history.csv", result.history)
     if study.feasible:
         write_orifice_schedule(out / "orifice_schedule.csv", result.design, names)
@@ -143,6 +184,16 @@ def run(args) -> int:
     return 0
 
 
+def _record(design, names, liner_file) -> dict:
+    """The design's keys of its file: a per-location design's (:func:`design_record`), or
+    a liner's (``helmetopt-design/2``: ``liner_file``'s dampers and regions with
+    ``design``'s schedules and strokes)."""
+    if liner_file is None:
+        return design_record(design, names)
+    written = dataclasses.replace(liner_file, liner=design, metadata={})
+    return written.record() | ({"optimised_from": liner_file.source} if liner_file.source else {})
+
+
 def _change_percent(final: float, initial: float) -> float | None:
     return None if initial == 0 else 100.0 * (final - initial) / abs(initial)
 
@@ -158,12 +209,12 @@ def _protocols(problem, result, config, matrix_file) -> dict:
     source = "the run's constraint ([constraints] certification_* or a drop_certification scenario's limits)"
     if certification is None:
         certification, source = DropCertification.standard(), f"{_report.STANDARD_PROTOCOL}, not a constraint here"
-    names = problem.batch.location_names
+    names = problem.design_names
     drops = certification.num_drops(len(names))
     _progress.say(f"drop certification of the optimised and closed-form designs ({drops} drops each)")
     out = {
         "certification": {
-            label: _report.certification_report(certification, design, names, source)
+            label: _report.certification_report(certification, problem.drop_dampers(design), names, source)
             for label, design in (("final", result.design), ("closed_form", problem.closed_form))
         },
         "conventional_helmets": None,
@@ -196,7 +247,7 @@ def _plots(out: Path, problem, result, summary: dict, config) -> None:
     schedules = {}
     for label, design in designs.items():
         schedules[label] = {}
-        for i, name in enumerate(batch.location_names):
+        for i, name in enumerate(problem.design_names):
             stroke = np.linspace(0.0, float(design.max_stroke_m()[i]), 200)
             schedules[label][name] = (stroke, np.asarray(design.location_area_m2(i, stroke)))
     plot_location_schedules(out / "orifice_schedule.png", schedules["optimised"], schedules["start"])
@@ -204,12 +255,14 @@ def _plots(out: Path, problem, result, summary: dict, config) -> None:
     trajectories = eqx.filter_jit(drop.trajectories)
     traces = {}
     for label, design in designs.items():
-        run = trajectories(design.pads(np.zeros(drop.num_tests, dtype=int)))
+        run = trajectories(problem.drop_dampers(design).pads(np.zeros(drop.num_tests, dtype=int)))
         traces[label] = {}
         for t, speed in enumerate(np.asarray(drop.speed_m_s)):
             impact = np.asarray(run.time_s[t]) <= float(run.impact_duration_s[t])
             traces[label][f"{speed:g} m/s"] = (np.asarray(run.stroke_m[t])[impact], np.asarray(run.force_N[t])[impact])
-    where = "the damper" if isinstance(batch, DropBatch) else f"location {batch.location_names[0]}'s damper"
+    where = "the damper" if isinstance(batch, DropBatch) else f"location {problem.design_names[0]}'s damper"
+    if problem.names:
+        where = f"region {problem.design_names[0]}'s damper carrying its share of the head"
     title = f"Force vs stroke, {head}\ndropped onto {where} (solid: optimised, dashed: start)"
     plot_force_stroke_designs(out / "force_stroke.png", traces["optimised"], traces["start"], title)
     plot_history(out / "objective_history.png", result.history)

@@ -20,12 +20,13 @@ import typing
 from pathlib import Path
 
 from .._plausibility import implausible_config
-from .._schema import load_toml
+from .._schema import load_json, load_toml
 from .._validate import InputError
 from ..constants import IMPACT_MODELS
 from ..metrics.risk import RISK_FUNCTIONS
 from ..models.head import HEADS
 from ..optimize.constraints import LIMIT_KEYS
+from ..optimize.liner_design import DEFAULT_STROKE_BOUNDS_M
 from ..optimize.objectives import AGGREGATIONS, TERMS, Exposure
 from ..optimize.parameters import TRAINABLE_GROUPS
 from ..optimize.scenario_set import split_name
@@ -39,6 +40,7 @@ from ..optimize.settings import (
 )
 from ..scenarios.settings import ScenarioSettings
 from .config_schema import check_config_table, check_settings, refuse_no_op
+from .design import MAX_DESIGN_BYTES
 
 SCENARIOS = ("drop", "matrix")
 SCENARIO_KEYS = {
@@ -57,6 +59,20 @@ CERTIFICATION_KEYS = (
 MATRIX_ONLY = {"robust": None, "scenarios": None, "objective": ("risk_function",), "constraints": CERTIFICATION_KEYS}
 """Keys only the matrix scenario reads, by section (None: the whole section)."""
 INITIAL_SCHEDULES = ("near_constant", "closed_form")
+LINER_MODEL = "3d"
+"""The impactor model a liner is optimised on: only the 3-D model has damper positions."""
+PER_LOCATION_START_KEYS = (
+    "initial",
+    "initial_area_m2",
+    "initial_stop_fraction",
+    "taper",
+    "floor_fraction",
+    "hydraulic_constant_N_s2_m2",
+    "initial_stroke_m",
+    "per_region",
+)
+"""``[design]`` keys that build a per-location start, which a liner does not read (its
+start is the default liner or ``init``'s)."""
 
 
 def _coerce(key: str, value, kind):
@@ -177,6 +193,12 @@ def validate(config: StudySettings) -> StudySettings:
         "[scenario] model",
         f"= {s.model!r} needs the matrix scenario (the 3-D model simulates the NFL impactor, not a drop); "
         f'use model = {IMPACT_MODELS[0]!r} or kind = "matrix"',
+    )
+    _require(
+        not d.liner or (s.kind == "matrix" and s.model == LINER_MODEL),
+        "[design] liner",
+        f'= true needs the matrix scenario on the 3-D model (kind = "matrix", model = "{LINER_MODEL}"), got '
+        f"kind = {s.kind!r}, model = {s.model!r}",
     )
     _require(
         s.kind == "matrix" or r.samples == 0,
@@ -370,14 +392,64 @@ def refuse_inapplicable(table: dict, config: StudySettings) -> None:
                     )
 
 
-def config_from_dict(table: dict, folder: Path | None = None) -> StudySettings:
+def _is_liner_file(path: str) -> bool:
+    """Whether ``[design] init`` names a liner design (a file that cannot be read is
+    left to the design reader, which says why)."""
+    from .liner_design import is_liner_record
+
+    try:
+        return is_liner_record(load_json(path, "design file", MAX_DESIGN_BYTES))
+    except InputError:
+        return False
+
+
+def _liner_table(table: dict, liner: bool) -> dict:
+    """``table`` for a liner study (``[design] liner = true``, ``liner``: the command
+    line's ``--liner``, or ``[design] init`` naming a liner design): the 3-D model unless
+    ``[scenario] model`` says otherwise (refused then), the default liner's stroke bounds
+    unless ``[design]`` sets one, and a per-location start's keys refused."""
+    design = table.get("design", {})
+    if not isinstance(design, dict):
+        return table
+    init = design.get("init")
+    liner = liner or design.get("liner") is True or (isinstance(init, str) and bool(init) and _is_liner_file(init))
+    if not liner:
+        return table
+    for key in PER_LOCATION_START_KEYS:
+        _require(
+            key not in design,
+            f"[design] {key}",
+            "does not apply to a liner (its start is the default liner, or [design] init / --init LINER.json): "
+            "remove it",
+        )
+    scenario = dict(table.get("scenario", {})) if isinstance(table.get("scenario", {}), dict) else {}
+    _require(
+        scenario.get("kind", "matrix") == "matrix",
+        "[scenario] kind",
+        f'= {scenario.get("kind")!r}: a liner is optimised on the NFL matrix (kind = "matrix")',
+    )
+    _require(
+        scenario.get("model", LINER_MODEL) == LINER_MODEL,
+        "[scenario] model",
+        f"= {scenario.get('model')!r}: a liner is optimised on the 3-D model (its dampers have positions); "
+        f'give model = "{LINER_MODEL}" or leave it out',
+    )
+    design = {"liner": True, **design}
+    if "min_stroke_m" not in design and "max_stroke_m" not in design:
+        design |= dict(zip(("min_stroke_m", "max_stroke_m"), DEFAULT_STROKE_BOUNDS_M))
+    return table | {"scenario": scenario | {"model": LINER_MODEL}, "design": design}
+
+
+def config_from_dict(table: dict, folder: Path | None = None, liner: bool = False) -> StudySettings:
     """Validated :class:`StudySettings` from a parsed TOML table (missing keys: defaults);
-    ``[scenario] matrix``, when relative, is taken from ``folder`` (the config file's)."""
+    ``[scenario] matrix``, when relative, is taken from ``folder`` (the config file's).
+    ``liner``: optimise a liner whatever the table says (``optimize --liner``, or an
+    ``--init`` that is a liner design; :func:`_liner_table`)."""
     for name in table:
         if name not in SECTIONS:
             raise InputError(f"unknown config section [{name}]; allowed: {', '.join(SECTIONS)}")
     defaults = StudySettings()
-    table = _scenario_prefixed(table)
+    table = _liner_table(_scenario_prefixed(table), liner)
     check_config_table(table)  # scenario-prefixed keys sorted out first
     sections = {
         name: dataclasses.replace(getattr(defaults, name), **_section_values(cls, name, table.get(name, {})))
@@ -394,9 +466,10 @@ def config_from_dict(table: dict, folder: Path | None = None) -> StudySettings:
     return config
 
 
-def load_config(path: Path | None) -> StudySettings:
-    """The settings in the TOML file at ``path``, or the built-in default."""
+def load_config(path: Path | None, liner: bool = False) -> StudySettings:
+    """The settings in the TOML file at ``path``, or the built-in default; ``liner``:
+    a liner study (:func:`config_from_dict`)."""
     if path is None:
-        return validate(StudySettings())
+        return config_from_dict({}, None, liner) if liner else validate(StudySettings())
     table = load_toml(path, "config file")
-    return config_from_dict(table, Path(path).parent)
+    return config_from_dict(table, Path(path).parent, liner)

@@ -37,16 +37,14 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .._schema import MAX_NAME, Bound, Field, Table, check_table, load_json, near
+from .._schema import Bound, Field, Table, check_table, load_json, near
 from .._validate import InputError
 from ..constants import HYBRID_III_HEAD_MASS_KG
-from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2, DISCHARGE_COEFFICIENT, OIL_DENSITY_KG_M3
-from ..models.pads.orifice import default_knot_fractions
-from ..optimize.liner_design import LinerDesign
+from ..models.pads.fluid import DISCHARGE_COEFFICIENT, OIL_DENSITY_KG_M3
+from ..optimize.liner_design import DEFAULT_STROKE_BOUNDS_M, LinerDesign, closed_form_liner, layout_groups
 from ..optimize.parameters import DamperDesign
-from ..optimize.problem import closed_form_areas
 from ..optimize.settings import DesignSettings
-from ..scenarios.impactor3d_build import element_share, liner_layout, load_impactor3d_data, nearest_location
+from ..scenarios.impactor3d_build import element_share, liner_layout, load_impactor3d_data
 from ..scenarios.matrix import load_test_matrix, pad_for_test
 from .design import (
     _CONFIG_DESIGN,
@@ -69,10 +67,6 @@ MAX_KNOTS = 64
 """Most knots of a schedule (numeric: the optimiser's default is 8)."""
 AXIS_TOLERANCE = 1e-6
 """How far from 1 an axis's length may be (numeric: six written digits)."""
-DEFAULT_STROKE_BOUNDS_M = (0.030, 0.045)
-"""Stroke bounds [m] of the default liner: ASSUMED, the published 35-40 mm widened by
-5 mm on each side so that its strokes (35-40 mm) lie strictly inside; a run's
-``[design]`` bounds replace them."""
 DEFAULT_LAYOUT = (
     "helmetopt/data/nfl_impactor3d.toml [liner]: 25 elements, ASSUMED (as many as the paper's dampers; their "
     "positions on its helmet are not published); regions: the shell location struck nearest each element"
@@ -422,35 +416,6 @@ def damper_ids(data: dict) -> tuple[str, ...]:
     return tuple(f"{side}{abs(az):03.0f}_{el:02.0f}" for side, (az, el) in zip(sides, angles))
 
 
-def _layout_groups(matrix, data, stroke_m: np.ndarray, region_index: np.ndarray):
-    """The regions of a liner on the data file's layout from a per-location design: each
-    element joins the location :func:`nearest_location` gives it; elements whose
-    locations share a schedule (``region_index``) and a stroke form one region, named
-    after its locations (``C-D``). Returns the regions' (name, first location) and each
-    element's region."""
-    nearest = nearest_location(matrix, data)
-    keys, names, firsts, element_region = [], [], [], []
-    for location in nearest:
-        key = (int(region_index[location]), float(stroke_m[location]))
-        if key not in keys:
-            keys.append(key)
-            names.append([])
-            firsts.append(int(location))
-        group = keys.index(key)
-        if matrix.location_names[location] not in names[group]:
-            names[group].append(matrix.location_names[location])
-        element_region.append(group)
-    order = np.argsort(firsts, kind="stable")  # regions in the matrix's location order
-    rank = np.argsort(order)
-    joined = ["-".join(sorted(names[g], key=matrix.location_names.index)) for g in order]
-    # A name too long for an identifier (a matrix of many shell locations) is numbered.
-    named = [
-        (name if len(name) <= MAX_NAME else f"region{r + 1}", firsts[g])
-        for r, (name, g) in enumerate(zip(joined, order))
-    ]
-    return named, rank[np.asarray(element_region)]
-
-
 def liner_from_design_file(design_file: DesignFile, matrix=None, data=None) -> LinerDesignFile:
     """A per-location design as a liner on the data file's layout, by the rule of
     :func:`~helmetopt.scenarios.impactor3d_build.liner_pads_from_tests`: each element
@@ -463,7 +428,7 @@ def liner_from_design_file(design_file: DesignFile, matrix=None, data=None) -> L
     data = load_impactor3d_data() if data is None else data
     old = design_file.design_for(matrix.location_names)
     strokes = np.asarray(old.max_stroke_m())
-    named, element_region = _layout_groups(matrix, data, strokes, np.asarray(old.region_index))
+    named, element_region = layout_groups(matrix, data, strokes, np.asarray(old.region_index))
     locations = jnp.asarray([first for _, first in named])
     schedule = old.region_index[locations]
     regions = DamperDesign(
@@ -492,37 +457,20 @@ def liner_from_design_file(design_file: DesignFile, matrix=None, data=None) -> L
 
 
 def default_liner_design(matrix=None, data=None) -> LinerDesignFile:
-    """The default helmet: a damper at each element of the data file's layout (ASSUMED:
-    :data:`DEFAULT_LAYOUT`), in the region of the shell location struck nearest it, with
-    that location's stroke (``nfl_test_matrix.toml``) and the closed-form schedule of
-    paper eq. 7 for it sampled at the optimiser's default knots: a constant force on a
-    rigid head of the element's share ``A_e / A_engaged`` of the Hybrid III head's mass,
-    at that share of the default hydraulic constant (so its areas are the planar
-    liquid helmet's)."""
-    matrix = load_test_matrix() if matrix is None else matrix
+    """The default helmet (:func:`~helmetopt.optimize.liner_design.closed_form_liner`): a
+    damper at each element of the data file's layout (ASSUMED: :data:`DEFAULT_LAYOUT`),
+    in the region of the shell location struck nearest it, with that location's stroke
+    (``nfl_test_matrix.toml``) and the closed-form schedule of paper eq. 7 for it sampled
+    at the optimiser's default knots: a constant force on a rigid head of the element's
+    share ``A_e / A_engaged`` of the Hybrid III head's mass, at that share of the default
+    hydraulic constant (so its areas are the planar liquid helmet's)."""
     data = load_impactor3d_data() if data is None else data
-    first_test = [
-        int(np.flatnonzero(np.asarray(matrix.location_index) == i)[0]) for i in range(len(matrix.location_names))
-    ]
-    strokes = np.asarray(matrix.max_stroke_m)[first_test]
-    named, element_region = _layout_groups(matrix, data, strokes, np.arange(len(strokes)))
-    share = element_share(matrix, data)
-    k_h = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 * share
-    settings = DesignSettings(hydraulic_constant_N_s2_m2=k_h)
-    fractions = default_knot_fractions(settings.num_knots)
-    region_strokes = strokes[[first for _, first in named]]
-    areas = np.asarray(
-        [closed_form_areas(settings, HYBRID_III_HEAD_MASS_KG * share, d, fractions) for d in region_strokes]
-    )
-    points, normals = liner_layout(data)
-    liner = LinerDesign.from_regions(
-        fractions, areas, k_h, region_strokes, DEFAULT_STROKE_BOUNDS_M, element_region, points, normals
-    )
+    liner, names = closed_form_liner(matrix, data, DEFAULT_STROKE_BOUNDS_M, DesignSettings().num_knots)
     return LinerDesignFile(
         liner,
         damper_ids(data),
-        tuple(name for name, _ in named),
-        tuple(piston_area_for(k_h) for _ in named),
+        names,
+        tuple(piston_area_for(k) for k in np.asarray(liner.hydraulic_constant_N_s2_m2())),
         DEFAULT_LAYOUT,
         {"schedule": "closed form (paper eq. 7) for each region's stroke, sampled at the default knots"},
         "default liner",

@@ -20,8 +20,10 @@ from ..models.head import THIM, AbstractHead
 from ..models.pads.base import AbstractPad
 from ..scenarios.drop import TRAINING_DROP_SETTINGS, DropImpact, DropTrajectory, summarise
 from ..scenarios.impact_models import AbstractMatrixModel, Matrix3DModel, matrix_model
+from ..scenarios.impactor3d_liner import Liner3DModel
 from ..scenarios.matrix import MatrixMetrics, MatrixSolver, TestMatrix
 from ..solvers import AbstractImpactSolver
+from .liner_design import LinerDesign
 
 
 class AbstractImpactBatch(eqx.Module):
@@ -164,7 +166,10 @@ class MatrixBatch(AbstractImpactBatch):
     simulated by the impactor model ``model`` (:data:`~helmetopt.constants.IMPACT_MODELS`:
     the planar screening model, or the 3-D model with the design's dampers on the liner
     elements of their regions in the liquid helmet's shell;
-    :mod:`helmetopt.scenarios.impact_models`).
+    :mod:`helmetopt.scenarios.impact_models`), or a liner's 3-D model
+    (:class:`~helmetopt.scenarios.impactor3d_liner.Liner3DModel`), which scores a
+    :class:`~helmetopt.optimize.liner_design.LinerDesign`: its dampers on every row's
+    liner (:meth:`evaluate_design`).
 
     Metrics: every :class:`~helmetopt.scenarios.matrix.MatrixMetrics` field, plus per
     test the Combined Metric term ``alpha/4127 + omega/38 + HIC15/208`` (paper eq. 8; its
@@ -237,6 +242,13 @@ class MatrixBatch(AbstractImpactBatch):
 
     def evaluate_design(self, design):
         impactor = self.impactor
+        if isinstance(impactor, Liner3DModel) != isinstance(design, LinerDesign):
+            raise InputError(
+                "a liner design is scored by a liner's batch (MatrixBatch with a Liner3DModel, as build_problem "
+                "makes it for [design] liner = true), a per-location design by a per-test one"
+            )
+        if isinstance(design, LinerDesign):  # every row loads whichever of the liner's dampers it presses
+            return self._scored(impactor.evaluate_dampers(self.matrix, design.pads(), self.solver))
         if isinstance(impactor, Matrix3DModel) and not impactor.every_location:  # random impacts: pads per location
             pads = design.pads(jnp.arange(len(self.location_names)))
             return self._scored(impactor.evaluate_locations(self.matrix, pads, self.solver))

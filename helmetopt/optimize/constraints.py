@@ -39,7 +39,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._validate import InputError
-from .parameters import DamperDesign
+from .liner_design import Design
 from .scenario_set import CertificationScenario, ScenarioSet, certification_metrics  # noqa: F401  (public here)
 
 CEILING_METRICS = {
@@ -153,7 +153,7 @@ class DesignConstraints(eqx.Module):
                     f"{ceiling.scenario!r} does not compute; its limits: {', '.join(mine) or 'none'}"
                 )
 
-    def residuals(self, metrics: dict, design: DamperDesign) -> Float[Array, " c"]:
+    def residuals(self, metrics: dict, design: Design) -> Float[Array, " c"]:
         """Every residual, in the order of :meth:`layout` (empty without constraints)."""
         parts = [
             metrics[CEILING_METRICS[name]] / limit - 1.0 + self.solver_margin for name, limit in self.ceilings().items()
@@ -185,7 +185,7 @@ class DesignConstraints(eqx.Module):
     def report(
         self,
         metrics: dict,
-        design: DamperDesign,
+        design: Design,
         multipliers: np.ndarray | None = None,
         location_names: tuple[str, ...] | None = None,
         scenarios: ScenarioSet | None = None,
@@ -263,7 +263,7 @@ class DesignConstraints(eqx.Module):
         return rows
 
     @staticmethod
-    def _stroke_row(design: DamperDesign) -> dict:
+    def _stroke_row(design: Design) -> dict:
         stroke = np.asarray(design.max_stroke_m())
         low, high = float(design.min_stroke_m), float(design.max_stroke_bound_m)
         span = max(high - low, 1e-12)

@@ -54,8 +54,8 @@ from .auglag import inequality_penalty, updated_multipliers
 from .batches import AbstractImpactBatch
 from .checkpoint import PHASES, OptimizationInterrupted, load_checkpoint, save_checkpoint  # noqa: F401
 from .constraints import DesignConstraints
+from .liner_design import Design
 from .objectives import DesignObjective
-from .parameters import DamperDesign
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,7 +153,7 @@ class MeritEvaluation(eqx.Module):
     objective: Array
     residuals: Array
     metrics: dict[str, Array]
-    grad: DamperDesign
+    grad: Design
 
 
 @functools.partial(stored_jit, "evaluate-merit")
@@ -187,7 +187,7 @@ def merit_inputs(multipliers, penalty) -> tuple[Array, Array]:
 
 
 def design_metrics(
-    design: DamperDesign, spec: DamperDesign, objective, constraints: DesignConstraints, batch: AbstractImpactBatch
+    design: Design, spec: Design, objective, constraints: DesignConstraints, batch: AbstractImpactBatch
 ) -> dict[str, Array]:
     """The batch's per-test metrics of ``design``, from the optimisation step's own compiled
     evaluation (its gradient is computed and dropped: cheaper than compiling a forward pass
@@ -203,7 +203,7 @@ class StepResult(eqx.Module):
     parameters it started from the objective, the constraint residuals and the norm of
     the augmented Lagrangian's gradient."""
 
-    trainable: DamperDesign
+    trainable: Design
     opt_state: optax.OptState
     objective: Array
     residuals: Array
@@ -249,9 +249,9 @@ class LoopState:
 
     phase: str
     iteration: int
-    trainable: DamperDesign
+    trainable: Design
     opt_state: optax.OptState
-    best_trainable: DamperDesign
+    best_trainable: Design
     best_value: float
     history: list[dict]
     schedule_iterations: int
@@ -269,7 +269,7 @@ class OptimizationResult:
     penalty of the augmented Lagrangian (empty without constraints) and the best
     design's worst residual (``max_violation``, ``<= 0`` when feasible)."""
 
-    design: DamperDesign
+    design: Design
     history: list[dict]
     iterations: int
     objective_initial: float
@@ -441,8 +441,8 @@ def _report(state: LoopState, constrained: bool, settings: OptimizerSettings, pr
 
 
 def optimize(
-    design: DamperDesign,
-    spec: DamperDesign,
+    design: Design,
+    spec: Design,
     objective: DesignObjective,
     batch: AbstractImpactBatch,
     settings: OptimizerSettings,
@@ -513,7 +513,7 @@ def optimize(
     )
 
 
-def objective_gradient(design: DamperDesign, spec: DamperDesign, objective, batch) -> DamperDesign:
+def objective_gradient(design: Design, spec: Design, objective, batch) -> Design:
     """Gradient of the objective with respect to the trainable leaves (None elsewhere),
     from the optimisation step's compiled evaluation without constraints."""
     trainable, frozen = eqx.partition(design, spec)

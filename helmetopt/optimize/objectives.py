@@ -21,7 +21,7 @@ from .._programs import stored_jit
 from .._smooth import smooth_max
 from .._validate import InputError, require_choice
 from .batches import AbstractImpactBatch
-from .parameters import DamperDesign
+from .liner_design import Design, LinerDesign
 from .scenario_set import scenario_metric_names, scenario_names, split_name, with_prefix
 
 TERM_METRICS: dict[str, tuple[str, ...]] = {
@@ -52,17 +52,24 @@ def term_metric(term: str, metric_names: tuple[str, ...]) -> str | None:
     return next((name for name in TERM_METRICS[term] if name in metric_names), None)
 
 
-DESIGN_TERMS: dict[str, Callable[[DamperDesign, AbstractImpactBatch], Float[Array, " t"]]] = {
-    "stroke": lambda design, batch: design.max_stroke_m()[batch.location_index],
+def _stroke_per_test(design, batch: AbstractImpactBatch) -> Float[Array, " t"]:
+    if isinstance(design, LinerDesign):  # one helmet: every test sees the same liner
+        return jnp.full(batch.location_index.shape, jnp.mean(design.damper_stroke_m()))
+    return design.max_stroke_m()[batch.location_index]
+
+
+DESIGN_TERMS: dict[str, Callable[[Design, AbstractImpactBatch], Float[Array, " t"]]] = {
+    "stroke": _stroke_per_test,
 }
 """Objective terms read from the design, not from the batch's metrics: ``stroke`` (helmet
-thickness) is the stroke D [m] of the location each test hits (main scenario only)."""
+thickness) is the stroke D [m] of the location each test hits (main scenario only); for
+a liner, its dampers' mean stroke, the same for every test."""
 
 TERMS = (*TERM_METRICS, *DESIGN_TERMS)
 """Every objective term."""
 
 
-def _term_per_test(name: str, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, " t"]:
+def _term_per_test(name: str, metrics: dict, design: Design, batch: AbstractImpactBatch) -> Float[Array, " t"]:
     """The term's quantity per row of its scenario (:meth:`DesignObjective.require_computable`
     has checked that ``metrics`` holds it)."""
     scenario, term = split_name(name)
@@ -72,7 +79,7 @@ def _term_per_test(name: str, metrics: dict, design: DamperDesign, batch: Abstra
 
 
 @functools.partial(stored_jit, "evaluate-design")
-def evaluate_design(design: DamperDesign, batch: AbstractImpactBatch) -> dict[str, Float[Array, " t"]]:
+def evaluate_design(design: Design, batch: AbstractImpactBatch) -> dict[str, Float[Array, " t"]]:
     """Per-test metrics of ``design`` on ``batch`` (compiled once per batch shape): the
     reported scores of a study and of ``helmetopt evaluate --design``, one program for
     both (its traced program kept where the command line keeps programs)."""
@@ -229,12 +236,12 @@ class DesignObjective(eqx.Module):
                     f"its terms: {', '.join(computable)}"
                 )
 
-    def per_test(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> list[Array]:
+    def per_test(self, metrics: dict, design: Design, batch: AbstractImpactBatch) -> list[Array]:
         """Each term's quantity per row of its scenario."""
         self.require_computable(batch)  # for callers that skipped build_problem's check
         return [_term_per_test(name, metrics, design, batch) for name in self.names]
 
-    def aggregated(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, " k"]:
+    def aggregated(self, metrics: dict, design: Design, batch: AbstractImpactBatch) -> Float[Array, " k"]:
         """Each term aggregated over its scenario's rows, unscaled (in the metric's own units)."""
         values = self.per_test(metrics, design, batch)
         if all(split_name(name)[0] is None for name in self.names):  # one scenario: one aggregation
@@ -246,14 +253,14 @@ class DesignObjective(eqx.Module):
             ]
         )
 
-    def value(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, ""]:
+    def value(self, metrics: dict, design: Design, batch: AbstractImpactBatch) -> Float[Array, ""]:
         """J from already evaluated metrics."""
         return jnp.sum(self.weights * self.aggregated(metrics, design, batch) / self.scales)
 
-    def __call__(self, design: DamperDesign, batch: AbstractImpactBatch) -> Float[Array, ""]:
+    def __call__(self, design: Design, batch: AbstractImpactBatch) -> Float[Array, ""]:
         return self.value(batch.evaluate_design(design), design, batch)
 
-    def calibrated(self, metrics: dict, design: DamperDesign, batch: AbstractImpactBatch) -> "DesignObjective":
+    def calibrated(self, metrics: dict, design: Design, batch: AbstractImpactBatch) -> "DesignObjective":
         """This objective with each term scaled by its value at ``design``, whose per-test
         ``metrics`` on ``batch`` are given (e.g. :func:`~helmetopt.optimize.loop.design_metrics`)."""
         terms = self.aggregated(metrics, design, batch)

@@ -8,13 +8,23 @@ import numpy as np
 
 from .._validate import InputError
 from ..models.head import HYBRID_III_HEAD_MASS_KG
-from ..models.pads.orifice import ConstantForceOrifice, default_knot_fractions, sampled_area_m2
+from ..models.pads.orifice import default_knot_fractions
 from ..scenarios.certification import DropCertification
-from ..scenarios.matrix import load_test_matrix
+from ..scenarios.impact_models import DESIGN_SHELL
+from ..scenarios.impactor3d_liner import Liner3DModel, liner_shear, with_strikes3d
+from ..scenarios.matrix import TestMatrix, load_test_matrix
 from ..scenarios.sampling import sample_impacts, with_random_impacts
+from ..scenarios.sampling3d import Impact3DDistribution, sample_impacts3d
 from ..scenarios.settings import ScenarioSettings
 from .batches import AbstractImpactBatch, DropBatch, MatrixBatch
 from .constraints import LIMIT_KEYS, DesignConstraints, ScenarioCeiling
+from .liner_design import (
+    LinerDesign,
+    closed_form_knot_areas,
+    closed_form_liner,
+    drop_design,
+    liner_trainable_filter,
+)
 from .loop import design_metrics
 from .objectives import DesignObjective
 from .parameters import DamperDesign, trainable_filter
@@ -37,18 +47,41 @@ class DesignProblem:
     """Everything :func:`~helmetopt.optimize.loop.optimize` needs, and the paper's
     closed-form design (eq. 7 on the same knots and strokes) as the reference.
 
+    A liner study (``[design] liner``) has :class:`~helmetopt.optimize.liner_design.LinerDesign`
+    designs (``design``, ``spec``, ``closed_form``: the default liner) and ``names``, its
+    regions' names (a per-location study's are the batch's locations: :attr:`design_names`).
+
     ``batch`` is the main scenario; ``scenarios`` the named ones that an objective term
     or a constraint reads (drop certification by default). The optimiser evaluates
     them together: pass :attr:`training_batch` to ``optimize``."""
 
     batch: AbstractImpactBatch
-    design: DamperDesign
-    spec: DamperDesign
+    design: DamperDesign | LinerDesign
+    spec: DamperDesign | LinerDesign
     objective: DesignObjective
     constraints: DesignConstraints
-    closed_form: DamperDesign
+    closed_form: DamperDesign | LinerDesign
     scenarios: ScenarioSet = ScenarioSet()
     training: AbstractImpactBatch | None = None
+    names: tuple[str, ...] = ()
+
+    @property
+    def design_names(self) -> tuple[str, ...]:
+        """The names of the design's locations: a liner's regions, else the batch's locations."""
+        return self.names or self.batch.location_names
+
+    def drop_dampers(self, design: DamperDesign | LinerDesign) -> DamperDesign:
+        """The dampers a drop (certification, the force-stroke plot) falls onto, one per
+        :attr:`design_names`: a per-location design's own, a liner's regions each carrying
+        its dampers' share of the head (:func:`~helmetopt.optimize.liner_design.drop_design`)."""
+        return drop_design(design, liner_share(self.batch))
+
+
+def liner_share(batch: AbstractImpactBatch):
+    """What one damper of a liner batch's liner carries of the head (``A_e / A_engaged``;
+    :class:`~helmetopt.scenarios.impactor3d_liner.Liner3DModel`), None for another batch."""
+    impactor = getattr(batch, "impactor", None)
+    return impactor.share if isinstance(impactor, Liner3DModel) else None
 
     @property
     def training_batch(self) -> AbstractImpactBatch:
@@ -57,13 +90,28 @@ class DesignProblem:
         return self.batch if self.training is None else self.training
 
 
-def build_batch(settings: StudySettings) -> AbstractImpactBatch:
+def liner_batch(settings: StudySettings, matrix: TestMatrix, liner: LinerDesign) -> MatrixBatch:
+    """The tests of ``matrix`` on the 3-D model with ``liner``'s dampers (its geometry;
+    the pads are the design's, put on when it is scored), followed by ``[robust] samples``
+    random 3-D strikes of ``[robust] seed`` (:func:`~helmetopt.scenarios.sampling3d.sample_impacts3d`:
+    speeds from ``[robust]``'s distribution, points and travels by its ASSUMED draw)."""
+    r = settings.robust
+    strikes = sample_impacts3d(r.samples, r.seed, Impact3DDistribution(r.distribution())) if r.samples else None
+    rows = matrix if strikes is None else with_strikes3d(matrix, strikes)
+    model = Liner3DModel.build(rows, liner.elements(*liner_shear()), DESIGN_SHELL, matrix, strikes)
+    return MatrixBatch(rows, settings.objective.risk_function, model=model)
+
+
+def build_batch(settings: StudySettings, liner: LinerDesign | None = None) -> AbstractImpactBatch:
     """The drop batch, or the test matrix (the built-in 24 tests, or the file ``[scenario]
     matrix`` names; followed by ``[robust] samples`` random impacts) the ``[scenario]``
-    section names."""
+    section names; with ``liner`` (a liner study), the matrix with that liner
+    (:func:`liner_batch`)."""
     s, r = settings.scenario, settings.robust
     if s.kind == "matrix":
         matrix = load_test_matrix(s.matrix or None)
+        if liner is not None:
+            return liner_batch(settings, matrix, liner)
         if r.samples:
             matrix = with_random_impacts(matrix, r.samples, r.seed, r.distribution())
         return MatrixBatch(matrix, settings.objective.risk_function, model=s.model)
@@ -81,7 +129,8 @@ def named_scenario(
     if named.kind == "drop_certification":
         si, accel = limits.get("severity_index_max"), limits.get("peak_accel_max_g")
         own = {"severity_index_limit": si, "peak_accel_limit_g": accel} if si or accel else {}
-        return CertificationScenario(DropCertification.standard(named.heads, named.speeds_m_s, **own))
+        protocol = DropCertification.standard(named.heads, named.speeds_m_s, **own)
+        return CertificationScenario(protocol, liner_share(batch))  # a liner: each region's damper, its share
     if named.kind == "random_impacts":
         impacts = sample_impacts(batch.matrix, named.samples, named.seed, named.distribution())
         return ImpactScenario(batch.on(impacts))
@@ -168,8 +217,7 @@ def closed_form_areas(
     design_settings: DesignSettings, head_mass_kg: float, stroke_m: float, fractions: np.ndarray
 ) -> np.ndarray:
     """Paper eq. 7 (constant force on a rigid head of this mass) sampled at the knots."""
-    orifice = ConstantForceOrifice.for_head(head_mass_kg, design_settings.hydraulic_constant_N_s2_m2, stroke_m)
-    return np.asarray(sampled_area_m2(orifice, np.asarray(fractions) * stroke_m, stroke_m))
+    return closed_form_knot_areas(head_mass_kg, design_settings.hydraulic_constant_N_s2_m2, stroke_m, fractions)
 
 
 INITIAL_AREAS = {"near_constant": near_constant_areas, "closed_form": closed_form_areas}
@@ -193,27 +241,57 @@ def initial_design(d: DesignSettings, batch: AbstractImpactBatch, head_mass_kg: 
     )
 
 
+def _liner_start(settings: StudySettings, start, region_names) -> tuple[LinerDesign, tuple[str, ...]]:
+    """A liner study's starting liner and its regions' names: ``start``'s, else the
+    default liner (:func:`~helmetopt.optimize.liner_design.closed_form_liner`) in the
+    run's stroke bounds."""
+    d = settings.design
+    bounds = (d.min_stroke_m, d.max_stroke_m)
+    if start is None:
+        return closed_form_liner(None, None, bounds, d.num_knots)
+    liner = start(load_test_matrix(settings.scenario.matrix or None).location_names, bounds)
+    if not isinstance(liner, LinerDesign):
+        raise InputError("a liner study ([design] liner = true) starts from a liner: start must return a LinerDesign")
+    return liner, tuple(region_names or (f"region{r + 1}" for r in range(liner.num_regions)))
+
+
 def build_problem(
-    settings: StudySettings, start: Callable[[tuple[str, ...], tuple[float, float]], DamperDesign] | None = None
+    settings: StudySettings,
+    start: Callable[[tuple[str, ...], tuple[float, float]], DamperDesign | LinerDesign] | None = None,
+    region_names: tuple[str, ...] | None = None,
 ) -> DesignProblem:
     """Batch, starting design, trainable filter and initial-value-scaled objective.
 
     ``start(location_names, stroke_bounds_m)`` gives the starting design instead of the
     configured one; it is required when the settings name a design file (``[design]
     init``): ``start = read_design(path).starting_design`` (:mod:`helmetopt.io.design`).
+    A liner study (``[design] liner``) starts from the default liner, or from the
+    :class:`~helmetopt.optimize.liner_design.LinerDesign` that ``start`` returns
+    (``LinerDesignFile.starting_liner``, :mod:`helmetopt.io.liner_design`), whose regions
+    ``region_names`` names; its closed-form reference is the default liner.
     """
-    batch = build_batch(settings)
     d = settings.design
-    if start is not None:
-        design = start(batch.location_names, (d.min_stroke_m, d.max_stroke_m))
-    elif d.init:
-        raise InputError(
-            f"config [design] init = {d.init!r} names a starting design: pass "
-            "start=helmetopt.io.design.read_design(path).starting_design to build_problem"
-        )
+    names = ()
+    if d.liner:
+        if start is None and d.init:
+            raise InputError(
+                f"config [design] init = {d.init!r} names a starting liner: pass "
+                "start=helmetopt.io.liner_design.read_liner_design(path).starting_liner to build_problem"
+            )
+        design, names = _liner_start(settings, start, region_names)
+        batch = build_batch(settings, design)
     else:
-        design = initial_design(d, batch, design_head_mass_kg(settings.scenario))
-    spec = trainable_filter(design, d.train)
+        batch = build_batch(settings)
+        if start is not None:
+            design = start(batch.location_names, (d.min_stroke_m, d.max_stroke_m))
+        elif d.init:
+            raise InputError(
+                f"config [design] init = {d.init!r} names a starting design: pass "
+                "start=helmetopt.io.design.read_design(path).starting_design to build_problem"
+            )
+        else:
+            design = initial_design(d, batch, design_head_mass_kg(settings.scenario))
+    spec = liner_trainable_filter(design, d.train) if d.liner else trainable_filter(design, d.train)
     o = settings.objective
     aggregation = o.aggregation()
     scenarios = build_scenarios(settings, batch)
@@ -226,7 +304,12 @@ def build_problem(
     # nothing the first iteration does not reuse.
     metrics = design_metrics(design, spec, objective, constraints, training)
     objective = objective.calibrated(metrics, design, training)
-    closed_form = initial_design(
-        dataclasses.replace(d, initial="closed_form", per_region=False), batch, design_head_mass_kg(settings.scenario)
-    )
-    return DesignProblem(batch, design, spec, objective, constraints, closed_form, scenarios, training)
+    if d.liner:
+        closed_form = closed_form_liner(None, None, (d.min_stroke_m, d.max_stroke_m), d.num_knots)[0]
+    else:
+        closed_form = initial_design(
+            dataclasses.replace(d, initial="closed_form", per_region=False),
+            batch,
+            design_head_mass_kg(settings.scenario),
+        )
+    return DesignProblem(batch, design, spec, objective, constraints, closed_form, scenarios, training, names)

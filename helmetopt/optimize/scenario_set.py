@@ -20,6 +20,7 @@ from jaxtyping import Array
 from ..models.pads.base import AbstractPad
 from ..scenarios.certification import DropCertification, DropMetrics
 from .batches import AbstractImpactBatch
+from .liner_design import Design, drop_design
 from .parameters import DamperDesign
 
 
@@ -35,7 +36,7 @@ class AbstractScenario(eqx.Module):
     per row (test or drop), for the design's locations."""
 
     @abc.abstractmethod
-    def evaluate(self, design: DamperDesign) -> dict[str, Array]:
+    def evaluate(self, design: Design) -> dict[str, Array]:
         """Each metric, one value per row."""
 
     @property
@@ -56,13 +57,13 @@ class AbstractScenario(eqx.Module):
         """The same rows simulated as reported numbers are."""
 
     @abc.abstractmethod
-    def reported(self, design: DamperDesign) -> dict[str, Array]:
+    def reported(self, design: Design) -> dict[str, Array]:
         """:meth:`evaluate` as reports give it: :meth:`for_reporting`'s, compiled once
         per scenario's shapes."""
 
 
 @eqx.filter_jit
-def _evaluated(scenario: AbstractScenario, design: DamperDesign) -> dict[str, Array]:
+def _evaluated(scenario: AbstractScenario, design: Design) -> dict[str, Array]:
     return scenario.evaluate(design)
 
 
@@ -114,12 +115,17 @@ class CertificationScenario(AbstractScenario):
     fields. Its pass limits are constraints on them (``severity_index_max``): the
     protocol's own limits are not read here (they are the constraints', so that its
     report shares :func:`certification_metrics`' program with the certification
-    report's protocol)."""
+    report's protocol). ``share``: for a liner design, what each damper carries of the
+    head (``A_e / A_engaged``): its rows are each region's damper carrying that share
+    (:meth:`~helmetopt.optimize.liner_design.LinerDesign.drop_dampers`); None for a
+    per-location design."""
 
     protocol: DropCertification
+    share: Array | None = None
 
     def evaluate(self, design):
-        drops = self.protocol.evaluate(design.pads, design.num_locations)
+        dampers = drop_design(design, self.share)
+        drops = self.protocol.evaluate(dampers.pads, dampers.num_locations)
         return {name: getattr(drops, name) for name in self.metric_names}
 
     @property
@@ -133,10 +139,10 @@ class CertificationScenario(AbstractScenario):
         return self.protocol.labels(location_names)
 
     def for_reporting(self):
-        return CertificationScenario(self.protocol.for_reporting())
+        return CertificationScenario(self.protocol.for_reporting(), self.share)
 
     def reported(self, design):
-        drops = certification_metrics(self.protocol, design)
+        drops = certification_metrics(self.protocol, drop_design(design, self.share))
         return {name: getattr(drops, name) for name in self.metric_names}
 
 
@@ -145,7 +151,7 @@ class ScenarioSet(eqx.Module):
 
     scenarios: dict[str, AbstractScenario] = eqx.field(default_factory=dict)
 
-    def evaluate(self, design: DamperDesign) -> dict[str, Array]:
+    def evaluate(self, design: Design) -> dict[str, Array]:
         """Every scenario's metrics, named ``<scenario>.<metric>``."""
         return {
             f"{name}.{metric}": values
@@ -196,7 +202,7 @@ class ScenarioBatch(AbstractImpactBatch):
     def evaluate(self, pads: AbstractPad) -> dict[str, Array]:
         return self.main.evaluate(pads)
 
-    def evaluate_design(self, design: DamperDesign) -> dict[str, Array]:
+    def evaluate_design(self, design: Design) -> dict[str, Array]:
         if self.joined is None:
             return self.main.evaluate_design(design) | self.others.evaluate(design)
         joined = self.joined.evaluate_design(design)

@@ -44,6 +44,15 @@ class DesignSettings:
     ``initial_area_m2``, ``initial_stop_fraction``, ``taper``, ``floor_fraction``,
     ``hydraulic_constant_N_s2_m2``, ``initial_stroke_m`` and ``per_region``, and its
     strokes must lie inside the bounds. ``helmetopt optimize --init FILE`` sets it.
+    ``liner``: optimise one helmet, a liner of dampers at positions on the head
+    (:class:`~helmetopt.optimize.liner_design.LinerDesign`; matrix scenario, 3-D model
+    only): every region's schedule and stroke over every test, each test loading the
+    dampers its geometry presses; the start is the default liner
+    (:func:`~helmetopt.optimize.liner_design.closed_form_liner` on ``num_knots`` knots)
+    or ``init``'s liner (a per-location design maps onto the default layout), and its
+    stroke bounds default to the default liner's, 30-45 mm
+    (docs/model.md section 16.9). ``helmetopt optimize --liner`` sets it, and so does an
+    ``init`` that is a liner design.
     """
 
     num_knots: int = 8
@@ -59,6 +68,7 @@ class DesignSettings:
     per_region: bool = False
     train: tuple[str, ...] = ("schedule", "area_scale", "stroke")
     init: str = ""
+    liner: bool = False
 
 
 DEFAULT_OBJECTIVE_TERMS = {"expected_concussions": 1.0, "damage": 4.0, "combined_metric": 1.0, "hic15": 1.0}
@@ -312,6 +322,9 @@ class StudySettings:
             del relevant["scenarios"]
         if not relevant["constraints"]["scenario_limits"]:
             del relevant["constraints"]["scenario_limits"]
+        # A per-location study keeps the fingerprint it had before liner designs existed.
+        if not relevant["design"]["liner"]:
+            del relevant["design"]["liner"]
         # A planar study keeps the fingerprint it had before the 3-D model existed.
         if relevant["scenario"].get("model") == IMPACT_MODELS[0]:
             del relevant["scenario"]["model"]

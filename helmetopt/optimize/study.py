@@ -16,15 +16,18 @@ from pathlib import Path
 
 import numpy as np
 
+from ..scenarios.impactor3d_liner import liner_impactor3d, liner_shear
 from ..scenarios.result_checks import problems_text, result_problems
+from ..scenarios.sampling3d import Impact3DDistribution
 from ..scenarios.scoring import score_helmet
 from ..scenarios.sweep import SWEEP_SOLVER, run_sweep, sweep_metrics_for
+from ..scenarios.sweep3d import run_sweep3d, sweep_metrics3d_for
 from .batches import MatrixBatch
 from .checkpoint import OptimizationInterrupted
 from .constraints import CEILING_METRICS, worst_violation
+from .liner_design import Design, LinerDesign
 from .loop import OptimizationResult, design_metrics, optimize
 from .objectives import evaluate_design
-from .parameters import DamperDesign
 from .problem import DesignProblem, build_problem
 from .scenario_set import split_name
 from .settings import RobustSettings, StudySettings
@@ -93,13 +96,15 @@ def _rows(metrics: dict, rows: slice) -> dict:
     return {name: np.asarray(values)[rows] for name, values in metrics.items()}
 
 
-def held_out_summary(design: DamperDesign, problem: DesignProblem, robust: RobustSettings) -> dict:
+def held_out_summary(design: Design, problem: DesignProblem, robust: RobustSettings) -> dict:
     """The sweep statistics of ``design`` on ``[robust] validation_samples`` random
     impacts, in chunks the size of the training batch, by the compiled function of
     ``helmetopt sweep --design`` (the sweep's solver and metrics), or on the 3-D model by
     its reporting evaluation (:func:`validation_solver`)."""
     r = robust
     batch = problem.batch
+    if isinstance(design, LinerDesign):  # the liner's own 3-D sweep: random strikes anywhere on the shell
+        return liner_held_out(design, batch, r).summary()
     if batch.model == "planar":
         metrics_for = sweep_metrics_for(lambda matrix: design.pads(matrix.location_index))
     else:  # the model it was optimised on; chunks of the batch's size, so one program
@@ -108,6 +113,19 @@ def held_out_summary(design: DamperDesign, problem: DesignProblem, robust: Robus
         batch.matrix, metrics_for, r.validation_samples, batch.num_tests, r.validation_seed, r.distribution(), False
     )
     return stats.summary()
+
+
+def liner_held_out(liner: LinerDesign, batch: MatrixBatch, robust: RobustSettings):
+    """The 3-D sweep (:func:`~helmetopt.scenarios.sweep3d.run_sweep3d`) of ``liner`` on
+    ``[robust] validation_samples`` random 3-D strikes of ``validation_seed`` (speeds
+    from ``[robust]``'s distribution), in chunks the size of the training batch, by the
+    batch's reporting solver: the held-out check of a liner study, and of
+    ``helmetopt sweep --design`` of its design file with the same samples, seed and chunk."""
+    r = robust
+    model = liner_impactor3d(batch.matrix, liner.elements(*liner_shear()), batch.impactor.helmet)
+    metrics_for = sweep_metrics3d_for(model, batch.for_reporting().solver)
+    distribution = Impact3DDistribution(r.distribution())
+    return run_sweep3d(metrics_for, r.validation_samples, batch.num_tests, r.validation_seed, distribution, False)
 
 
 def validation_solver(batch: MatrixBatch):
@@ -121,15 +139,17 @@ def run_study(
     start: Callable | None = None,
     checkpoint: Path | None = None,
     progress: Callable[[str], None] = lambda line: None,
+    region_names: tuple[str, ...] | None = None,
 ) -> DesignStudy:
-    """Optimise the design ``settings`` describe and score it; ``start`` as in
-    :func:`~helmetopt.optimize.problem.build_problem`. Raises :class:`SolverFailure`
-    if the reporting solver fails on the result. Ctrl-C raises
+    """Optimise the design ``settings`` describe and score it; ``start`` and
+    ``region_names`` (a starting liner's) as in
+    :func:`~helmetopt.optimize.problem.build_problem`. Raises :class:`SolverFailure` if
+    the reporting solver fails on the result. Ctrl-C raises
     :class:`~helmetopt.optimize.checkpoint.OptimizationInterrupted` naming the phase
     it stopped (building the problem, iterating, scoring)."""
     progress("optimize: scoring the starting design (the first run compiles the step; later runs load it)")
     try:
-        problem = build_problem(settings, start)
+        problem = build_problem(settings, start, region_names)
     except KeyboardInterrupt:
         raise OptimizationInterrupted(None, checkpoint, "setup") from None
     result = optimize(
@@ -168,7 +188,7 @@ def _scored(problem: DesignProblem, result: OptimizationResult, settings: StudyS
         reported = {label: evaluate_design(design, report) for label, design in designs.items()}
     _check_results(problem, result, reported)
     constraint_rows = problem.constraints.report(
-        reported["final"], result.design, result.multipliers, problem.batch.location_names, problem.scenarios
+        reported["final"], result.design, result.multipliers, problem.design_names, problem.scenarios
     )
     for row in constraint_rows:  # the main scenario's ceilings; the design's own limits read no scenario
         row.setdefault("scenario", settings.main_scenario if row["name"] in CEILING_METRICS else None)
@@ -250,6 +270,9 @@ def _matrix_scores(problem, result, reported: dict, settings: StudySettings, pro
             "chunk": problem.batch.num_tests,
             "solver": validation_solver(problem.batch).record(),
             "model": problem.batch.model,
+            "impacts": "random 3-D strikes on the shell (helmetopt.scenarios.sampling3d)"
+            if isinstance(problem.design, LinerDesign)
+            else "random impacts at the matrix's locations (helmetopt.scenarios.sampling)",
             "designs": {label: held_out_summary(design, problem, r) for label, design in designs.items()},
         }
     return out

@@ -1,0 +1,169 @@
+"""Optimising one helmet, a liner (docs/model.md section 16.9, docs/liner.md): the liner
+batch scores a :class:`LinerDesign` on the 3-D model with its dampers on every test's
+liner; gradients through the shared dampers match central differences; an Adam step
+lowers the objective; the written liner design reads back and restarts a run bitwise;
+the configuration and the command line refuse what a liner cannot do with one line.
+
+The slow tests share one module fixture: two oblique tests (C and F at 7.4 m/s), a
+15 ms record at 25 us RK4 steps (the fixed-step solve whose reverse mode matches central
+differences, as tests/test_optimize3d.py), the default liner on four knots."""
+
+import json
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from cli_errors import exit_2_one_line
+from directional import steepest_slopes
+from test_optimize3d import SHORT, Problem3D  # its short fixed-step 3-D solve (15 ms, 25 us steps)
+from user_matrix import user_matrix
+
+from helmetopt import InputError
+from helmetopt.cli.optimize import _record
+from helmetopt.io.config import config_from_dict
+from helmetopt.io.liner_design import default_liner_design, liner_text, read_any_design
+from helmetopt.io.results import write_design
+from helmetopt.optimize.constraints import DesignConstraints
+from helmetopt.optimize.liner_design import DEFAULT_STROKE_BOUNDS_M, closed_form_liner, liner_trainable_filter
+from helmetopt.optimize.loop import OptimizerSettings, design_metrics, optimize
+from helmetopt.optimize.objectives import DesignObjective, Mean
+from helmetopt.optimize.problem import liner_batch
+from helmetopt.optimize.settings import DEFAULT_OBJECTIVE_TERMS, DesignSettings, StudySettings
+from helmetopt.scenarios.impactor3d_liner import Liner3DModel
+from helmetopt.scenarios.matrix import load_test_matrix
+
+
+@pytest.fixture(scope="module")
+def liner_problem(tmp_path_factory):
+    matrix = load_test_matrix(user_matrix(tmp_path_factory.mktemp("liner"), speeds="[7.4]", locations=("C", "F")))
+    liner, _ = closed_form_liner(num_knots=4)
+    batch = eqx.tree_at(lambda b: b.solver, liner_batch(StudySettings(), matrix, liner), SHORT)
+    spec = liner_trainable_filter(liner, DesignSettings().train)
+    objective = DesignObjective(DEFAULT_OBJECTIVE_TERMS, Mean().test_weights(batch), Mean())
+    metrics = design_metrics(liner, spec, objective, DesignConstraints(), batch)
+    return Problem3D(batch, liner, spec, objective.calibrated(metrics, liner, batch), DesignConstraints())
+
+
+@pytest.mark.slow
+def test_the_liner_gradient_through_shared_dampers_matches_central_differences(liner_problem):
+    """The default objective's derivative along the steepest-descent direction of the
+    liner's region parameters (schedules, area scales, strokes; each moves every damper of
+    its region, and each test loads dampers of several regions) by reverse mode through
+    the fixed-step RK4 solve equals the central difference of the same compiled program
+    (1e-3 relative: the quotient's truncation at h = 1e-2 is ~h^2). Regions of both
+    tests' engaged dampers carry gradient: at least two regions have a non-zero one, and
+    the geometry and damper map have none (frozen)."""
+    p = liner_problem
+    grad = p.merit(p.design).grad
+    assert grad.positions_m is None and grad.axes is None and grad.damper_region is None
+    per_region = np.abs(np.asarray(grad.regions.raw_log_area_steps)).sum(axis=1)
+    assert np.sum(per_region > 1e-6 * per_region.max()) >= 2, per_region
+    norm, central = steepest_slopes(p.merit, p.design, p.spec)
+    assert central == pytest.approx(norm, rel=1e-3)  # d/dh J(x + h g/|g|) = |g|
+
+
+@pytest.mark.slow
+def test_an_adam_step_lowers_the_liner_objective(liner_problem):
+    """Two Adam steps of the loop (rate 0.01) on the liner: the start is calibrated to the
+    sum of the weights, the first step lowers the objective, the geometry never moves."""
+    p = liner_problem
+    settings = OptimizerSettings(
+        adam_iterations=2, learning_rate=0.01, warmup_iterations=0, final_learning_fraction=1.0
+    )
+    result = optimize(p.design, p.spec, p.objective, p.batch, settings)
+    objectives = [row["objective"] for row in result.history]
+    assert objectives[0] == pytest.approx(sum(DEFAULT_OBJECTIVE_TERMS.values()), rel=1e-9)
+    assert objectives[1] < objectives[0]
+    for name in ("positions_m", "axes", "damper_region"):
+        assert np.array_equal(np.asarray(getattr(result.design, name)), np.asarray(getattr(p.design, name)))
+
+
+def test_a_written_liner_reads_back_and_restarts_bitwise(tmp_path):
+    """``optimize``'s liner design.json (the start file's dampers with a trained liner,
+    the summary and the config beside them) reads back as a liner design with the same
+    dampers and regions, and ``--init`` of it starts the next run from the same physical
+    design (areas, k_h, strokes to 1e-13 relative: the file holds knot strokes and areas,
+    not the raw parameters), and from then on from the same parameters, bitwise."""
+    start = default_liner_design()
+    config = config_from_dict({"design": {"liner": True}})
+    bounds = (config.design.min_stroke_m, config.design.max_stroke_m)
+    liner = start.starting_liner(bounds)
+    # A trained-looking liner: every region's schedule, scale and stroke moved differently.
+    r = liner.num_regions
+    liner = eqx.tree_at(
+        lambda d: (d.regions.raw_log_area_steps, d.regions.log_full_area_m2, d.regions.stroke_logit),
+        liner,
+        (
+            liner.regions.raw_log_area_steps + 0.1 * jnp.arange(r)[:, None] / 3,
+            liner.regions.log_full_area_m2 - 0.07 * jnp.arange(r) / 7,
+            liner.regions.stroke_logit + jnp.linspace(-0.3, 0.4, r),
+        ),
+    )
+    path = tmp_path / "design.json"
+    write_design(path, _record(liner, start.region_names, start), {"objective_final": 1.5}, config.as_dict())
+    read = read_any_design(path)
+    assert read.damper_ids == start.damper_ids and read.region_names == start.region_names
+    assert json.loads(path.read_text())["format"] == "helmetopt-design/2"
+    restarted = read.starting_liner(bounds)
+    for name, written, back in zip(
+        ("areas", "k_h", "stroke"),
+        (liner.knot_areas_m2(), liner.hydraulic_constant_N_s2_m2(), liner.max_stroke_m()),
+        (restarted.knot_areas_m2(), restarted.hydraulic_constant_N_s2_m2(), restarted.max_stroke_m()),
+    ):
+        np.testing.assert_allclose(np.asarray(back), np.asarray(written), rtol=1e-13, atol=0, err_msg=name)
+    # The file holds knot strokes and areas, not the raw parameters, so the first trip
+    # is exact to round-off; from then on it is a fixed point: a resumed run's start is
+    # the design it read, bitwise.
+    again = tmp_path / "again.json"
+    write_design(again, _record(restarted, read.region_names, read), {}, config.as_dict())
+    for a, b in zip(jax.tree.leaves(read_any_design(again).starting_liner(bounds)), jax.tree.leaves(restarted)):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_a_liner_study_is_configured_on_the_3d_model_with_the_liner_s_bounds(tmp_path):
+    """``[design] liner = true`` (or a liner ``[design] init``) runs the 3-D model with
+    the default liner's stroke bounds unless the config sets its own; a per-location
+    start's keys, the planar model and the drop scenario are refused with one line; a
+    per-location study's fingerprint is the one it had before the key existed."""
+    liner = config_from_dict({"design": {"liner": True}})
+    assert liner.scenario.model == "3d" and (liner.design.min_stroke_m, liner.design.max_stroke_m) == (
+        DEFAULT_STROKE_BOUNDS_M
+    )
+    own = config_from_dict({"design": {"liner": True, "min_stroke_m": 0.032, "max_stroke_m": 0.041}})
+    assert (own.design.min_stroke_m, own.design.max_stroke_m) == (0.032, 0.041)
+    (tmp_path / "liner.json").write_text(liner_text(default_liner_design()))
+    assert config_from_dict({"design": {"init": str(tmp_path / "liner.json")}}).design.liner
+    for table, fragment in (
+        ({"design": {"liner": True, "initial_stroke_m": 0.037}}, "[design] initial_stroke_m does not apply"),
+        ({"design": {"liner": True}, "scenario": {"model": "planar"}}, "a liner is optimised on the 3-D model"),
+        ({"design": {"liner": True}, "scenario": {"kind": "drop"}}, "a liner is optimised on the NFL matrix"),
+    ):
+        with pytest.raises(InputError) as error:
+            config_from_dict(table)
+        assert fragment in str(error.value) and "\n" not in str(error.value)
+    assert StudySettings().fingerprint() == config_from_dict({}).fingerprint()
+    assert liner.fingerprint() != config_from_dict({"scenario": {"model": "3d"}}).fingerprint()
+
+
+def test_optimize_refuses_what_a_liner_cannot_take(tmp_path, capsys):
+    """``optimize --liner`` with a fixed stroke for every location, or on the planar
+    model: one line, exit 2, before anything compiles; a liner batch refuses a
+    per-location design and the reverse (the scoring paths never mix)."""
+    line = exit_2_one_line(capsys, ["optimize", "--liner", "--stroke", "0.038", "--out", str(tmp_path / "a")])
+    assert "a liner's regions have their own" in line
+    line = exit_2_one_line(capsys, ["optimize", "--liner", "--model", "planar", "--out", str(tmp_path / "b")])
+    assert "a liner is optimised on the 3-D model" in line
+    matrix = load_test_matrix(user_matrix(tmp_path, locations=("C",)))
+    liner, _ = closed_form_liner(num_knots=4)
+    batch = liner_batch(StudySettings(), matrix, liner)
+    assert isinstance(batch.impactor, Liner3DModel) and batch.model == "3d"
+    from helmetopt.optimize.batches import MatrixBatch
+    from helmetopt.optimize.problem import initial_design
+
+    per_location = initial_design(DesignSettings(), MatrixBatch(matrix), 4.54)
+    with pytest.raises(InputError, match="a liner design is scored by a liner's batch"):
+        batch.evaluate_design(per_location)
+    with pytest.raises(InputError, match="a liner design is scored by a liner's batch"):
+        MatrixBatch(matrix, model="3d").evaluate_design(liner)
