@@ -167,3 +167,28 @@ def test_optimize_refuses_what_a_liner_cannot_take(tmp_path, capsys):
         batch.evaluate_design(per_location)
     with pytest.raises(InputError, match="a liner design is scored by a liner's batch"):
         MatrixBatch(matrix, model="3d").evaluate_design(liner)
+
+
+def test_a_mapped_liner_is_certified_on_its_per_location_design_s_dampers(tmp_path):
+    """A liner's drop certification drops each region's damper carrying its share of the
+    head (k_h / share, docs/model.md section 16.9): for a per-location design mapped onto
+    the liner (k_h x share per damper) those are the per-location design's own dampers,
+    region by region (schedule, k_h and stroke to 1e-12), so both are certified alike."""
+    from test_liner_design import _per_location_file
+
+    from helmetopt.io.design import read_design
+    from helmetopt.io.liner_design import liner_from_design_file
+    from helmetopt.scenarios.impactor3d_build import element_share, load_impactor3d_data
+    from helmetopt.scenarios.matrix import pad_for_test
+
+    matrix = load_test_matrix()
+    design_file = read_design(_per_location_file(tmp_path / "design.json", regions=[0, 0, 1, 1, 2, 2, 3, 3]))
+    mapped = liner_from_design_file(design_file)
+    dropped = mapped.liner.drop_dampers(element_share(matrix, load_impactor3d_data()))
+    region_pads = dropped.pads(jnp.arange(mapped.liner.num_regions))
+    assert mapped.liner.num_regions >= 2
+    for r, name in enumerate(mapped.region_names):
+        first = matrix.location_names.index(name.split("-")[0])
+        own = pad_for_test(design_file.design.pads(jnp.asarray([first])), 0)
+        for a, b in zip(jax.tree.leaves(pad_for_test(region_pads, r)), jax.tree.leaves(own)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=0, err_msg=name)

@@ -76,18 +76,18 @@ class DesignProblem:
         its dampers' share of the head (:func:`~helmetopt.optimize.liner_design.drop_design`)."""
         return drop_design(design, liner_share(self.batch))
 
+    @property
+    def training_batch(self) -> AbstractImpactBatch:
+        """The batch the optimiser evaluates: the main one with the named scenarios
+        (:func:`training_batch`)."""
+        return self.batch if self.training is None else self.training
+
 
 def liner_share(batch: AbstractImpactBatch):
     """What one damper of a liner batch's liner carries of the head (``A_e / A_engaged``;
     :class:`~helmetopt.scenarios.impactor3d_liner.Liner3DModel`), None for another batch."""
     impactor = getattr(batch, "impactor", None)
     return impactor.share if isinstance(impactor, Liner3DModel) else None
-
-    @property
-    def training_batch(self) -> AbstractImpactBatch:
-        """The batch the optimiser evaluates: the main one with the named scenarios
-        (:func:`training_batch`)."""
-        return self.batch if self.training is None else self.training
 
 
 def liner_batch(settings: StudySettings, matrix: TestMatrix, liner: LinerDesign) -> MatrixBatch:
