@@ -26,7 +26,12 @@ from helmetopt.io.config import config_from_dict
 from helmetopt.io.liner_design import default_liner_design, liner_text, read_any_design
 from helmetopt.io.results import write_design
 from helmetopt.optimize.constraints import DesignConstraints
-from helmetopt.optimize.liner_design import DEFAULT_STROKE_BOUNDS_M, closed_form_liner, liner_trainable_filter
+from helmetopt.optimize.liner_design import (
+    DEFAULT_STROKE_BOUNDS_M,
+    closed_form_liner,
+    closed_form_regions,
+    liner_trainable_filter,
+)
 from helmetopt.optimize.loop import OptimizerSettings, design_metrics, optimize
 from helmetopt.optimize.objectives import DesignObjective, Mean
 from helmetopt.optimize.problem import liner_batch
@@ -126,7 +131,8 @@ def test_a_liner_study_is_configured_on_the_3d_model_with_the_liner_s_bounds(tmp
     """``[design] liner = true`` (or a liner ``[design] init``) runs the 3-D model with
     the default liner's stroke bounds unless the config sets its own; a per-location
     start's keys, the planar model and the drop scenario are refused with one line; a
-    per-location study's fingerprint is the one it had before the key existed."""
+    per-location study's fingerprint is the one it had before the key existed; the default
+    start's closed-form reference (eq. 7 for each region's stroke) is the default liner."""
     liner = config_from_dict({"design": {"liner": True}})
     assert liner.scenario.model == "3d" and (liner.design.min_stroke_m, liner.design.max_stroke_m) == (
         DEFAULT_STROKE_BOUNDS_M
@@ -144,6 +150,11 @@ def test_a_liner_study_is_configured_on_the_3d_model_with_the_liner_s_bounds(tmp
             config_from_dict(table)
         assert fragment in str(error.value) and "\n" not in str(error.value)
     assert StudySettings().fingerprint() == config_from_dict({}).fingerprint()
+    # The default start's closed-form reference (eq. 7 per region) is the default liner.
+    default, _ = closed_form_liner()
+    reference = closed_form_regions(default, 0.4, DesignSettings().num_knots)
+    for a, b in zip(jax.tree.leaves(reference), jax.tree.leaves(default)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-14)
     assert liner.fingerprint() != config_from_dict({"scenario": {"model": "3d"}}).fingerprint()
 
 
@@ -192,3 +203,20 @@ def test_a_mapped_liner_is_certified_on_its_per_location_design_s_dampers(tmp_pa
         own = pad_for_test(design_file.design.pads(jnp.asarray([first])), 0)
         for a, b in zip(jax.tree.leaves(pad_for_test(region_pads, r)), jax.tree.leaves(own)):
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=0, err_msg=name)
+
+
+def test_a_pareto_front_of_a_liner_warm_starts_its_regions_and_keeps_its_geometry():
+    """A front over the stroke moves a liner's region strokes inside each point's bounds
+    (onto them, for one fixed stroke) and nothing else: the dampers' positions, axes,
+    regions and the schedules' areas stay as they were."""
+    from helmetopt.optimize.pareto import _rebounded, _warm_start_from
+
+    liner, _ = closed_form_liner()
+    fixed = _rebounded(None, liner=True)(("C",), (0.038, 0.038))
+    assert np.asarray(fixed.max_stroke_m()).tolist() == [0.038] * liner.num_regions
+    moved = _warm_start_from(liner)(("C",), (0.036, 0.039))
+    strokes = np.asarray(moved.max_stroke_m())
+    assert np.all((strokes > 0.036) & (strokes < 0.039)) and np.ptp(strokes) > 0
+    for name in ("positions_m", "axes", "damper_region"):
+        assert np.array_equal(np.asarray(getattr(moved, name)), np.asarray(getattr(liner, name)))
+    np.testing.assert_allclose(np.asarray(moved.knot_areas_m2()), np.asarray(liner.knot_areas_m2()), rtol=1e-12)

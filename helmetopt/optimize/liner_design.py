@@ -198,6 +198,22 @@ def closed_form_knot_areas(head_mass_kg: float, k_h: float, stroke_m: float, fra
     return np.asarray(sampled_area_m2(orifice, np.asarray(fractions) * stroke_m, stroke_m))
 
 
+def closed_form_regions(liner: LinerDesign, share: float, num_knots: int) -> LinerDesign:
+    """``liner`` (its geometry, regions, strokes, k_h and stroke bounds) with every
+    region's schedule the closed form of paper eq. 7 for its stroke on ``num_knots``
+    knots: a constant force on a rigid head of ``share`` (``A_e / A_engaged``) of the
+    Hybrid III head's mass at the region's k_h. A liner study's closed-form reference
+    (for the default liner, the default liner itself)."""
+    fractions = default_knot_fractions(num_knots)
+    strokes = np.asarray(liner.region_stroke_m())
+    k_h = np.asarray(liner.hydraulic_constant_N_s2_m2())
+    mass = HYBRID_III_HEAD_MASS_KG * float(share)
+    areas = np.asarray([closed_form_knot_areas(mass, k, d, fractions) for k, d in zip(k_h, strokes)])
+    bounds = (float(liner.min_stroke_m), float(liner.max_stroke_bound_m))
+    regions = DamperDesign.from_knot_areas(fractions, areas, k_h, strokes, bounds, np.arange(liner.num_regions))
+    return eqx.tree_at(lambda d: d.regions, liner, regions)
+
+
 def layout_groups(matrix: TestMatrix, data: dict, stroke_m: np.ndarray, region_index: np.ndarray):
     """The regions of a liner on the data file's layout from per-location strokes and
     schedules: each element joins the location :func:`nearest_location` gives it;

@@ -17,9 +17,11 @@ point's figures come from the reporting solver, as in :mod:`helmetopt.optimize.s
 import dataclasses
 from collections.abc import Callable
 
+import equinox as eqx
 import numpy as np
 
 from .._validate import InputError, require_choice
+from .liner_design import DEFAULT_STROKE_BOUNDS_M, LinerDesign, closed_form_liner
 from .objectives import DESIGN_TERMS, TERM_METRICS, TERMS
 from .settings import StudySettings
 from .study import DesignStudy, run_study
@@ -66,8 +68,12 @@ def point_settings(settings: StudySettings, x: str, value: float, y: str) -> Stu
     return dataclasses.replace(settings, **changes)
 
 
-def _rebounded(start: Callable | None) -> Callable | None:
-    """``start`` with its strokes moved inside each point's bounds (:func:`_warm_start`)."""
+def _rebounded(start: Callable | None, liner: bool = False) -> Callable | None:
+    """``start`` with its strokes moved inside each point's bounds (:func:`_warm_start`);
+    a liner study without one starts from the default liner so moved (its strokes
+    differ, so a point of one fixed stroke cannot start from it as it is)."""
+    if start is None and liner:
+        start = lambda names, bounds: closed_form_liner(None, None, DEFAULT_STROKE_BOUNDS_M)[0]  # noqa: E731
     if start is None:
         return None
 
@@ -85,6 +91,10 @@ def _warm_start(previous: DesignStudy) -> Callable:
 def _warm_start_from(design) -> Callable:
     """``design`` as the next start, its strokes moved inside the new bounds (onto
     them, for a fixed stroke)."""
+
+    if isinstance(design, LinerDesign):  # its regions moved; the geometry as it is
+        regions = _warm_start_from(design.regions)
+        return lambda names, bounds: eqx.tree_at(lambda d: d.regions, design, regions(names, bounds))
 
     def start(names, bounds):
         low, high = bounds
@@ -151,17 +161,21 @@ def pareto_front(
     values: list[float],
     progress: Callable[[str], None] = lambda line: None,
     start: Callable | None = None,
+    region_names: tuple[str, ...] | None = None,
 ) -> tuple[list[dict], list[DesignStudy]]:
     """The front's points at ``values`` of ``x`` (in the order given: from the loosest
-    to the tightest warm-starts best), and each point's study. ``start`` gives the
-    first point's design as in :func:`~helmetopt.optimize.problem.build_problem`."""
+    to the tightest warm-starts best), and each point's study. ``start`` (and a liner's
+    ``region_names``) give the first point's design as in
+    :func:`~helmetopt.optimize.problem.build_problem`."""
     if len(values) < 2:
         raise InputError(f"a Pareto front needs at least 2 points, got {len(values)}")
+    if settings.design.liner and start is None and region_names is None:
+        region_names = closed_form_liner()[1]  # the default liner's, which the first point starts from
     points, studies, previous = [], [], None
     for i, value in enumerate(values):
         progress(f"pareto point {i + 1}/{len(values)}: {x} = {value:g} {X_UNITS[x]}".rstrip())
-        begin = _warm_start(previous) if previous is not None else _rebounded(start)
-        study = run_study(point_settings(settings, x, value, y), begin, None, progress)
+        begin = _warm_start(previous) if previous is not None else _rebounded(start, settings.design.liner)
+        study = run_study(point_settings(settings, x, value, y), begin, None, progress, region_names)
         points.append(pareto_point(study, x, value, y))
         studies.append(study)
         previous = study

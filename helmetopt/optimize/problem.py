@@ -22,6 +22,7 @@ from .liner_design import (
     LinerDesign,
     closed_form_knot_areas,
     closed_form_liner,
+    closed_form_regions,
     drop_design,
     liner_trainable_filter,
 )
@@ -170,8 +171,12 @@ def training_batch(settings: StudySettings, batch: AbstractImpactBatch, scenario
     if not scenarios.scenarios:
         return batch
     joined, rows = batch, []
+    impactor = getattr(batch, "impactor", None)
+    # A liner batch's random 3-D strikes are its last rows: rows joined after them would
+    # be rebuilt as location strikes, so its other random impacts run apart.
+    strikes = isinstance(impactor, Liner3DModel) and impactor.first_strike < batch.num_tests
     for name, named in settings.named_scenarios().items():
-        if name in scenarios.scenarios and named.kind == "random_impacts":
+        if name in scenarios.scenarios and named.kind == "random_impacts" and not strikes:
             matrix = with_random_impacts(joined.matrix, named.samples, named.seed, named.distribution())
             rows.append((name, joined.num_tests, matrix.num_tests))
             joined = batch.on(matrix)
@@ -268,7 +273,9 @@ def build_problem(
     A liner study (``[design] liner``) starts from the default liner, or from the
     :class:`~helmetopt.optimize.liner_design.LinerDesign` that ``start`` returns
     (``LinerDesignFile.starting_liner``, :mod:`helmetopt.io.liner_design`), whose regions
-    ``region_names`` names; its closed-form reference is the default liner.
+    ``region_names`` names; its closed-form reference is eq. 7 for each of the start's
+    regions (:func:`~helmetopt.optimize.liner_design.closed_form_regions`: the default
+    liner, for the default start).
     """
     d = settings.design
     names = ()
@@ -304,8 +311,8 @@ def build_problem(
     # nothing the first iteration does not reuse.
     metrics = design_metrics(design, spec, objective, constraints, training)
     objective = objective.calibrated(metrics, design, training)
-    if d.liner:
-        closed_form = closed_form_liner(None, None, (d.min_stroke_m, d.max_stroke_m), d.num_knots)[0]
+    if d.liner:  # eq. 7 for each of the start's regions (the default liner, for the default start)
+        closed_form = closed_form_regions(design, float(liner_share(batch)), d.num_knots)
     else:
         closed_form = initial_design(
             dataclasses.replace(d, initial="closed_form", per_region=False),

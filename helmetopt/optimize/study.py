@@ -244,7 +244,7 @@ def _check_results(problem: DesignProblem, result: OptimizationResult, reported:
                 if prefix == scenario_name
             }
             if rows:
-                problems += result_problems(rows, scenario.labels(batch.location_names))
+                problems += result_problems(rows, scenario.labels(problem.design_names))
         if problems:
             raise SolverFailure(problems_text(problems, names[label]))
 
