@@ -145,6 +145,7 @@ def test_a_liner_study_is_configured_on_the_3d_model_with_the_liner_s_bounds(tmp
         ({"design": {"liner": True, "initial_stroke_m": 0.037}}, "[design] initial_stroke_m does not apply"),
         ({"design": {"liner": True}, "scenario": {"model": "planar"}}, "a liner is optimised on the 3-D model"),
         ({"design": {"liner": True}, "scenario": {"kind": "drop"}}, "a liner is optimised on the NFL matrix"),
+        ({"design": {"liner": False, "init": str(tmp_path / "liner.json")}}, "= false, but the run starts"),
     ):
         with pytest.raises(InputError) as error:
             config_from_dict(table)

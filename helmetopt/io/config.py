@@ -412,8 +412,14 @@ def _liner_table(table: dict, liner: bool) -> dict:
     if not isinstance(design, dict):
         return table
     init = design.get("init")
-    liner = liner or design.get("liner") is True or (isinstance(init, str) and bool(init) and _is_liner_file(init))
-    if not liner:
+    implied = liner or (isinstance(init, str) and bool(init) and _is_liner_file(init))
+    _require(
+        not (implied and design.get("liner") is False),
+        "[design] liner",
+        "= false, but the run starts from a liner design (--init / [design] init) or asks for one (--liner): "
+        "remove the key or give a per-location design",
+    )
+    if not (implied or design.get("liner") is True):
         return table
     for key in PER_LOCATION_START_KEYS:
         _require(
