@@ -213,7 +213,7 @@ def test_ctrl_c_in_every_phase_of_optimize_says_where_the_state_is_and_how_to_co
     checkpoint.unlink()
 
     problem = SimpleNamespace(design=None, spec=None, objective=None, batch=None, training_batch=None, constraints=None)
-    monkeypatch.setattr(study, "build_problem", lambda config, start: problem)
+    monkeypatch.setattr(study, "build_problem", lambda config, start, region_names=None: problem)
     monkeypatch.setattr(study, "optimize", lambda *args: SimpleNamespace(iterations=12))
     monkeypatch.setattr(study, "_scored", ctrl_c)
     err = _interrupted_optimize(capsys, out)
@@ -228,7 +228,9 @@ def test_ctrl_c_in_every_phase_of_optimize_says_where_the_state_is_and_how_to_co
     assert "no checkpoint was kept ([output] checkpoint = false), so re-running the same command starts again" in err
 
     finished = SimpleNamespace(
-        problem=SimpleNamespace(batch=SimpleNamespace(location_names=("drop",)), closed_form=None),
+        problem=SimpleNamespace(
+            batch=SimpleNamespace(location_names=("drop",)), design_names=("drop",), closed_form=None
+        ),
         result=SimpleNamespace(design=None, iterations=12, history=[]),
         summary={},
         feasible=True,
