@@ -221,3 +221,47 @@ def test_a_pareto_front_of_a_liner_warm_starts_its_regions_and_keeps_its_geometr
     for name in ("positions_m", "axes", "damper_region"):
         assert np.array_equal(np.asarray(getattr(moved, name)), np.asarray(getattr(liner, name)))
     np.testing.assert_allclose(np.asarray(moved.knot_areas_m2()), np.asarray(liner.knot_areas_m2()), rtol=1e-12)
+
+
+def test_optimize_init_starts_the_run_from_the_liner_or_the_mapped_design(tmp_path, monkeypatch):
+    """``optimize --init LINER.json`` makes the run a liner's and starts it from that
+    liner, bitwise, with its region names; ``--liner --init DESIGN.json`` (a per-location
+    design) starts from its mapping onto the default layout (docs/liner.md section 3); no
+    ``--init`` starts from the default liner. (The study itself is stood in for.)"""
+    from test_liner_design import _per_location_file
+
+    from helmetopt.cli import optimize as command
+    from helmetopt.cli.main import main
+    from helmetopt.io.design import read_design
+    from helmetopt.io.liner_design import liner_from_design_file
+
+    seen = {}
+
+    def stand_in(config, start, checkpoint, progress, region_names):
+        seen.update(config=config, start=start, names=region_names)
+        raise KeyboardInterrupt  # stop before anything is simulated
+
+    monkeypatch.setattr(command, "run_study", stand_in)
+    liner_file = tmp_path / "liner.json"
+    liner_file.write_text(liner_text(default_liner_design()))
+    per_location = _per_location_file(tmp_path / "design.json")
+    bounds = DEFAULT_STROKE_BOUNDS_M
+    for argv, expected in (
+        (["--init", str(liner_file)], read_any_design(liner_file).starting_liner(bounds)),
+        (
+            ["--liner", "--init", str(per_location)],
+            liner_from_design_file(read_design(per_location)).starting_liner(bounds),
+        ),
+        (["--liner"], None),
+    ):
+        seen.clear()
+        with pytest.raises(SystemExit):
+            main(["optimize", *argv, "--out", str(tmp_path / "out")])
+        assert seen["config"].design.liner and seen["config"].scenario.model == "3d"
+        assert seen["names"] == ("C", "D", "F", "R")  # each shell location its own region, in all three
+        if expected is None:
+            assert seen["start"] is None  # build_problem's default liner
+            continue
+        started = seen["start"](("A",), bounds)
+        for a, b in zip(jax.tree.leaves(started), jax.tree.leaves(expected)):
+            assert np.array_equal(np.asarray(a), np.asarray(b))
