@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from directional import steepest_slopes
 from user_matrix import user_matrix
 
 from helmetopt.cli import main
@@ -34,6 +35,16 @@ from helmetopt.scenarios.impact_models import Matrix3DModel
 from helmetopt.scenarios.impactor3d_build import pads_on_elements
 from helmetopt.scenarios.impactor3d_score import TRAINING_SOLVER_3D
 from helmetopt.scenarios.matrix import BATCH_SOLVER, MatrixMetrics, evaluate_matrix, load_test_matrix
+from helmetopt.solvers import FixedStepRK4Solver
+
+SHORT = FixedStepRK4Solver(duration_s=0.015, num_samples=151, steps_per_sample=4)
+"""A short fixed-step 3-D solve for tests whose compile must stay small (tests/test_optimize_liner.py):
+the first 15 ms (the peaks of a 7.4 m/s strike lie inside) at 25 us steps, four times
+FIXED_STEP_SOLVER_3D's, well inside RK4's stability limit for the liner's end stop
+(|h w| < 2.8 at w ~ 1e4 rad/s); a gradient check holds for the discrete map at any stable
+step. The gradient test below runs the default training solver over the whole record
+instead: the end-stop transient, where the adaptive solver's gradient goes wrong, comes
+after 15 ms."""
 
 
 def _run(*argv):
@@ -85,19 +96,7 @@ def test_the_3d_objective_gradient_matches_central_differences(problem3d):
     ~h^2 = 1e-6 of a map with O(1) curvature, its round-off ~1e-12, and a fixed step adds
     no step-control jumps."""
     p = problem3d
-    start = p.merit(p.design)
-    grad = start.grad
-    norm = float(jnp.sqrt(sum(jnp.sum(g**2) for g in jax.tree.leaves(grad))))
-    assert np.isfinite(norm) and norm > 0
-    direction = jax.tree.map(lambda g: g / norm, grad)
-    step = 1e-3
-
-    def moved(h):
-        trainable, frozen = eqx.partition(p.design, p.spec)
-        trainable = jax.tree.map(lambda x, d: x + h * d, trainable, direction)
-        return float(p.merit(eqx.combine(trainable, frozen)).objective)
-
-    central = (moved(step) - moved(-step)) / (2 * step)
+    norm, central = steepest_slopes(p.merit, p.design, p.spec, step=1e-3)
     assert central == pytest.approx(norm, rel=1e-3)  # d/dh J(x + h g/|g|) = |g|
 
 
