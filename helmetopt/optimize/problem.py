@@ -12,6 +12,7 @@ from ..models.pads.orifice import default_knot_fractions
 from ..scenarios.certification import DropCertification
 from ..scenarios.impact_models import DESIGN_SHELL
 from ..scenarios.impactor3d_liner import Liner3DModel, liner_shear, with_strikes3d
+from ..scenarios.impactor3d_score import TRAINING_SOLVERS_3D
 from ..scenarios.matrix import TestMatrix, load_test_matrix
 from ..scenarios.sampling import sample_impacts, with_random_impacts
 from ..scenarios.sampling3d import Impact3DDistribution, sample_impacts3d
@@ -100,7 +101,7 @@ def liner_batch(settings: StudySettings, matrix: TestMatrix, liner: LinerDesign)
     strikes = sample_impacts3d(r.samples, r.seed, Impact3DDistribution(r.distribution())) if r.samples else None
     rows = matrix if strikes is None else with_strikes3d(matrix, strikes)
     model = Liner3DModel.build(rows, liner.elements(*liner_shear()), DESIGN_SHELL, matrix, strikes)
-    return MatrixBatch(rows, settings.objective.risk_function, model=model)
+    return MatrixBatch(rows, settings.objective.risk_function, TRAINING_SOLVERS_3D[settings.scenario.solver_3d], model)
 
 
 def build_batch(settings: StudySettings, liner: LinerDesign | None = None) -> AbstractImpactBatch:
@@ -115,7 +116,8 @@ def build_batch(settings: StudySettings, liner: LinerDesign | None = None) -> Ab
             return liner_batch(settings, matrix, liner)
         if r.samples:
             matrix = with_random_impacts(matrix, r.samples, r.seed, r.distribution())
-        return MatrixBatch(matrix, settings.objective.risk_function, model=s.model)
+        solver = TRAINING_SOLVERS_3D[s.solver_3d] if s.model == "3d" else None
+        return MatrixBatch(matrix, settings.objective.risk_function, solver, model=s.model)
     if s.kind != "drop":
         raise InputError(f"unknown [scenario] kind {s.kind!r}; choose one of: drop, matrix")
     return DropBatch(s.head_model(), s.speeds_m_s, s.num_samples, s.rtol, s.atol, s.peak_sharpness)
