@@ -41,28 +41,72 @@ def add_model_argument(parser, elsewhere: str | None = None) -> None:
     )
 
 
+def read_any_design(design_file: str):
+    """A design file as it is: a liner design (:class:`~helmetopt.io.liner_design.LinerDesignFile`)
+    or a per-location design (:class:`~helmetopt.io.design.DesignFile`), checked against its
+    folder's run (:func:`~._runs.check_design_file`)."""
+    from ._runs import read_checked_any_design
+
+    return read_checked_any_design(design_file)
+
+
+def is_liner(design) -> bool:
+    """Whether a design read by :func:`read_any_design` is a liner design."""
+    from ..io.liner_design import LinerDesignFile
+
+    return isinstance(design, LinerDesignFile)
+
+
 def models3d(helmet: str, design_file: str | None, matrix):
-    """The matrix's tests as one batched 3-D model: ``helmet``'s liner, or a fluid-damper
-    design's dampers on the liner elements of their regions in the liquid helmet's shell
-    (:class:`~helmetopt.scenarios.impact_models.Matrix3DModel`, as the optimiser scores
-    a design). A location without 3-D geometry exits 2."""
-    from ..scenarios.impact_models import DESIGN_SHELL, Matrix3DModel
-    from ._runs import read_checked_design as read_design
+    """The matrix's tests as one batched 3-D model: ``helmet``'s liner, a liner design's
+    dampers at their own positions (:func:`liner_models3d`), or a per-location design's
+    dampers on the liner elements of their regions (:func:`design_models3d`). A location
+    without 3-D geometry exits 2."""
+    from ..scenarios.impact_models import Matrix3DModel
 
     if design_file is None:
         return Matrix3DModel.build(matrix, helmet).models
-    design = read_design(design_file).design_for(matrix.location_names)
+    design = read_any_design(design_file)
+    if is_liner(design):
+        return liner_models3d(design, matrix)
+    return design_models3d(design.design_for(matrix.location_names), matrix)
+
+
+def design_models3d(design, matrix):
+    """A per-location design's (a :class:`~helmetopt.optimize.parameters.DamperDesign` on
+    ``matrix``'s locations) dampers on the liner elements of their regions in the liquid
+    helmet's shell (:class:`~helmetopt.scenarios.impact_models.Matrix3DModel`, as the
+    optimiser scores a design); a location without 3-D geometry exits 2."""
+    from ..scenarios.impact_models import DESIGN_SHELL, Matrix3DModel
+
     return Matrix3DModel.build(matrix, DESIGN_SHELL).with_pads(design.pads(matrix.location_index))
+
+
+def liner_models3d(liner, matrix):
+    """Every test of ``matrix`` with a liner design's dampers (a
+    :class:`~helmetopt.io.liner_design.LinerDesignFile`) at their positions, in the liquid
+    helmet's shell (:func:`~helmetopt.scenarios.impactor3d_liner.impactors3d_for_liner`).
+    A mapped per-location design gives the model of :func:`design_models3d`, leaf for leaf."""
+    from ..scenarios.impact_models import DESIGN_SHELL, require_3d_geometry
+    from ..scenarios.impactor3d_build import load_impactor3d_data
+    from ..scenarios.impactor3d_liner import impactors3d_for_liner, liner_shear
+
+    data = load_impactor3d_data()
+    require_3d_geometry(matrix, data, "(a liner design is scored on the 3-D model only)")
+    return impactors3d_for_liner(matrix, liner.liner.elements(*liner_shear(data)), DESIGN_SHELL, data)
 
 
 def design_model(design_file: str) -> str | None:
     """The impactor model a design file was optimised on (its recorded config's
     ``[scenario] model``; None where it records none, as files written before the 3-D
-    model); an unknown name exits 2."""
+    model; a liner design: ``3d``, the only model that simulates one); an unknown name
+    exits 2."""
     from ..constants import IMPACT_MODELS
-    from ._runs import read_checked_design as read_design
 
-    config = read_design(design_file).metadata.get("config")
+    design = read_any_design(design_file)
+    if is_liner(design):
+        return "3d"
+    config = design.metadata.get("config")
     scenario = config.get("scenario") if isinstance(config, dict) else None
     model = scenario.get("model") if isinstance(scenario, dict) else None
     if model is not None and model not in IMPACT_MODELS:
@@ -77,6 +121,13 @@ def resolved_model(given: str | None, design_file: str | None, command: str) -> 
     from ..constants import IMPACT_MODELS
 
     recorded = None if design_file is None else design_model(design_file)
+    if design_file is not None and is_liner(read_any_design(design_file)):
+        if given not in (None, "3d"):
+            fail(
+                f"{design_file} is a liner design, which only the 3-D model simulates: leave out --model {given} "
+                "(or give --model 3d)"
+            )
+        return "3d", "liner design"
     if given is None:
         if recorded is None:
             return IMPACT_MODELS[0], "default"
@@ -88,21 +139,28 @@ def resolved_model(given: str | None, design_file: str | None, command: str) -> 
 
 
 def _metrics3d(models, speeds, solver) -> dict:
-    """The 3-D model's per-test metrics by name (MatrixMetrics' fields) and, under
-    ``kinematics``, the scored J211 records (one program for evaluate and its export)."""
-    from ..scenarios.impactor3d_score import score_impacts3d
+    """The 3-D model's per-test metrics by name (MatrixMetrics' fields), under
+    ``kinematics`` the scored J211 records (one program for evaluate and its export) and
+    under ``element_stroke_m`` [tests, elements] each liner element's peak stroke [m]."""
+    from ..scenarios.impactor3d_score import score_impacts3d_elements
 
-    metrics, kinematics = score_impacts3d(models, speeds, solver)
-    return _cache.fields(metrics) | {"kinematics": _cache.fields(kinematics)}
+    metrics, kinematics, strokes = score_impacts3d_elements(models, speeds, solver)
+    return _cache.fields(metrics) | {"kinematics": _cache.fields(kinematics), "element_stroke_m": strokes}
 
 
 def metrics3d(helmet: str, design_file: str | None, matrix):
     """:func:`_metrics3d` of the matrix's tests (:func:`models3d`), compiled once per helmet."""
+    return run_models3d(models3d(helmet, design_file, matrix), matrix)
+
+
+def run_models3d(models, matrix):
+    """:func:`_metrics3d` of ``models`` (every test of ``matrix``, batched) by
+    :data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D`: one compiled program for
+    every fluid-damper liner of a size (a liner design, a mapped per-location design,
+    their closed-form starts)."""
     from ..scenarios.impactor3d_score import SOLVER_3D
 
-    return _cache.cached_jit("evaluate-3d", _metrics3d)(
-        models3d(helmet, design_file, matrix), matrix.speed_m_s, SOLVER_3D
-    )
+    return _cache.cached_jit("evaluate-3d", _metrics3d)(models, matrix.speed_m_s, SOLVER_3D)
 
 
 def _helmet_metrics(matrix, helmet: str, solver) -> dict:
@@ -162,7 +220,13 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
 
     matrix = load_test_matrix() if matrix is None else matrix
     label = helmet if design_file is None else design_file
-    design = None if design_file is None else read_design(design_file).design_for(matrix.location_names)
+    read = None if design_file is None else read_any_design(design_file)
+    if read is not None and is_liner(read):
+        if model != "3d":
+            fail(f"{design_file} is a liner design, which only the 3-D model simulates: give --model 3d")
+        design = read.liner.regions  # its strokes bound the result checks
+    else:
+        design = None if read is None else read_design(design_file).design_for(matrix.location_names)
     fitted = read_pad_fit(helmet) if design_file is None and helmet not in HELMETS else None
     if fitted is not None:
         label = fitted.label()

@@ -274,9 +274,13 @@ def certification_report(certification, design, location_names, source: str = ST
 
 def design_certification(design_file: str, command: str) -> dict:
     """:func:`certification_report` of a design file, with the protocol its recorded
-    config names (or the standard one)."""
+    config names (or the standard one); a liner design's by :func:`liner_certification`."""
     from ..io.design import read_design
+    from ..io.liner_design import LinerDesignFile, read_any_design
 
+    liner = read_any_design(design_file)
+    if isinstance(liner, LinerDesignFile):
+        return liner_certification(liner, command)
     record = read_design(design_file)
     certification, source = recorded_protocol(record.metadata)
     drops = certification.num_drops(len(record.location_names))
@@ -356,3 +360,22 @@ def recorded_held_out(metadata: dict) -> dict | None:
         recorded = f"recorded by the optimize run that wrote the design, on the {validation['model']} model"
         return validation | {"source": recorded}
     return validation | {"source": f"recorded by the optimize run that wrote the design; `{command}` recomputes it"}
+
+
+def liner_certification(liner, command: str) -> dict:
+    """:func:`certification_report` of a liner design (a
+    :class:`~helmetopt.io.liner_design.LinerDesignFile`), one row per region: each
+    region's damper carrying its share ``A_e / A_engaged`` of each protocol head, as
+    ``drop --damper`` drops it (:meth:`~helmetopt.optimize.liner_design.LinerDesign.whole_head_regions`:
+    the region's damper at k_h / share under the whole head, the same accelerations);
+    the protocol the liner's recorded config names, or the standard one."""
+    from ..io.liner_design import damper_share
+
+    certification, source = recorded_protocol(liner.metadata)
+    share = damper_share()
+    drops = certification.num_drops(len(liner.region_names))
+    with _progress.phase(f"{command}: drop certification of {liner.source}'s regions ({drops} drops)"):
+        report = certification_report(certification, liner.liner.whole_head_regions(share), liner.region_names, source)
+    return report | {
+        "dampers": f"each region's damper carrying its share A_e / A_engaged = {share:.4g} of the head (rows: regions)"
+    }

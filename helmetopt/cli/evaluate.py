@@ -18,6 +18,12 @@ from ._matrix import (
 )
 
 PLOT_FILE = "evaluate.png"
+LINER_PLOT_FILES = ("liner.png", "liner_schedules.png")
+"""What ``--plot`` writes besides :data:`PLOT_FILE` for a liner design: its dampers on
+the head (by region, by stroke used) and each region's orifice schedule."""
+ENGAGED_STROKE_M = 1e-4
+"""A damper counts as stroked in the text report past this stroke [m] (numeric: 0.25 %
+of a 40 mm stroke, far above the round-off of a damper the ram never loads)."""
 MODEL_NOTES = {
     "planar": "planar reduced-order model of the NFL linear-impactor test; assumed geometry calibrated "
     "towards the paper's CM normalisers (docs/model.md section 5.2)",
@@ -69,14 +75,22 @@ def register(commands) -> None:
         help=f"helmet technology: {', '.join(HELMETS)}; or a fit.json of fit-pad (its fitted pad law over the "
         "matrix's engaged area and strokes)",
     )
-    parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
+    parser.add_argument(
+        "--design",
+        help="design.json of a fluid damper, or a liner design (helmetopt liner-design; the 3-D model); with "
+        "--helmet liquid",
+    )
     add_matrix_argument(parser)
     add_model_argument(parser, "the model a --design file was optimised on, else planar")
     parser.add_argument(
         "--location", action="append", help="print only these locations (repeatable); scores use every test"
     )
     parser.add_argument(
-        "--plot", metavar="DIR", help=f"write {PLOT_FILE} (per-location bars against the --against helmets) here"
+        "--plot",
+        metavar="DIR",
+        help=f"write {PLOT_FILE} (per-location bars against the --against helmets) here; for a liner design also "
+        f"{' and '.join(LINER_PLOT_FILES)} (its dampers on the head by region and by stroke used, each region's "
+        "orifice schedule against its closed form)",
     )
     parser.add_argument(
         "--against",
@@ -102,33 +116,92 @@ def register(commands) -> None:
     parser.set_defaults(run=run)
 
 
-def design_report(design_file: str, metrics, matrix, command: str, helmets: bool = True) -> dict:
+def design_report(design_file: str, metrics, matrix, command: str, helmets: bool = True, model: str = "planar") -> dict:
     """The other protocols of a design file's report: its drop certification (``certification``),
     the held-out set its optimisation scored (``held_out``, as recorded; None without one)
     and, with ``helmets``, its headline score beside its closed-form start's and the
-    conventional helmets' on ``matrix`` (``side_by_side``: label -> score)."""
+    conventional helmets' on ``matrix`` by impactor model ``model`` (``side_by_side``:
+    label -> score). A liner design's closed-form start is
+    :func:`~helmetopt.io.liner_design.closed_form_liner` (its dampers, regions and
+    strokes, eq. 7 schedules), its certification each region's damper's
+    (:func:`~helmetopt.cli._report.liner_certification`)."""
     from ..optimize.study import headline_score
     from . import _report
-    from ._matrix import _design_metrics, check_matrix_result
-    from ._runs import read_checked_design as read_design
+    from ._matrix import is_liner, read_any_design
 
-    record = read_design(design_file)
+    record = read_any_design(design_file)
     out = {
         "certification": _report.design_certification(design_file, command),
         "side_by_side": None,
         "held_out": _report.recorded_held_out(record.metadata),
     }
     if helmets:
-        closed = _report.closed_form_design(record.metadata, matrix)
         with _progress.phase(f"{command}: simulating the closed-form start on the {matrix.num_tests}-test matrix"):
-            closed_metrics = _design_metrics(closed, matrix)
-        check_matrix_result(matrix, vars(closed_metrics), "the closed-form start", closed)
+            closed_metrics = closed_form_metrics(record, matrix, model)
         out["side_by_side"] = {
             "design": headline_score(vars(metrics)),
             "closed form": headline_score(vars(closed_metrics)),
-            **_report.conventional_scores(matrix),
+            **_report.conventional_scores(matrix, model),
         }
+        if is_liner(record):
+            out["side_by_side_note"] = "closed form: the liner's dampers, regions and strokes with eq. 7 schedules"
     return out
+
+
+def closed_form_metrics(record, matrix, model: str):
+    """The per-test metrics (a namespace) of a design's closed-form start on ``matrix`` by
+    impactor model ``model``: a liner design's :func:`~helmetopt.io.liner_design.closed_form_liner`,
+    a per-location design's :func:`~helmetopt.cli._report.closed_form_design` (on the 3-D
+    model, on the liner as the design is); exits 3 if a test fails its result checks."""
+    from ..io.liner_design import closed_form_liner
+    from . import _report
+    from ._matrix import (
+        _design_metrics,
+        check_matrix3d_result,
+        check_matrix_result,
+        design_models3d,
+        is_liner,
+        liner_models3d,
+        run_models3d,
+    )
+
+    label = "the closed-form start"
+    if is_liner(record):
+        closed = closed_form_liner(record)
+        metrics = run_models3d(liner_models3d(closed, matrix), matrix)
+        check_matrix3d_result(matrix, metrics, label, closed.liner.regions)
+        return metrics
+    closed = _report.closed_form_design(record.metadata, matrix)
+    if model == "3d":
+        metrics = run_models3d(design_models3d(closed, matrix), matrix)
+        check_matrix3d_result(matrix, metrics, label, closed)
+        return metrics
+    metrics = _design_metrics(closed, matrix)
+    check_matrix_result(matrix, vars(metrics), label, closed)
+    return metrics
+
+
+def liner_dampers(liner, metrics, matrix) -> list[dict]:
+    """Per damper of a liner design: its id, region, the largest stroke [m] it used over
+    the tests, that over its stroke, and the test where it did (``evaluate``'s
+    ``dampers``; the stroke view of ``liner.png``)."""
+    import numpy as np
+
+    # [tests, dampers]; a damper never pressed peaks at its start, 0 (less by round-off)
+    strokes = np.maximum(np.asarray(metrics.element_stroke_m), 0.0)
+    worst = np.argmax(strokes, axis=0)
+    limit = np.asarray(liner.liner.region_stroke_m())[np.asarray(liner.liner.damper_region)]
+    labels = matrix.test_labels()
+    return [
+        {
+            "id": row["id"],
+            "region": row["region"],
+            "peak_stroke_m": float(strokes[worst[k], k]),
+            "stroke_fraction": float(strokes[worst[k], k] / limit[k]),
+            "worst_test": labels[int(worst[k])],
+        }
+        for k, row in enumerate(liner.dampers())
+    ]
 
 
 def run(args) -> int:
@@ -148,7 +221,13 @@ def run(args) -> int:
         fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
     if args.against is not None and args.plot is None:
         fail("--against names the helmets of the plot; give --plot DIR too")
-    folder = plot_folder(args.plot, (PLOT_FILE,))
+    liner = None
+    if args.design is not None:
+        from ._matrix import is_liner, read_any_design
+
+        read = read_any_design(args.design)
+        liner = read if is_liner(read) else None
+    folder = plot_folder(args.plot, (PLOT_FILE, *(LINER_PLOT_FILES if liner is not None else ())))
     kinematics_folder = None if args.kinematics is None else check_output_folder(args.kinematics, (), "--kinematics")
     args.model, model_source = resolved_model(args.model, args.design, "evaluate")
     matrix, metrics, score = evaluate_helmet(args.helmet, args.design, matrix, args.model)
@@ -179,13 +258,15 @@ def run(args) -> int:
         "plot_file": None,
         "kinematics_files": None,
     }
+    if liner is not None:
+        payload["dampers"] = liner_dampers(liner, metrics, matrix)
     warn_strain_extrapolation(payload, args.design or args.helmet)
     if args.design is not None:
-        # The side-by-side table is the planar model's (its closed-form start and helmets).
-        helmets = not args.no_helmets and args.model == "planar"
-        payload |= design_report(args.design, metrics, matrix, "evaluate", helmets)
+        payload |= design_report(args.design, metrics, matrix, "evaluate", not args.no_helmets, args.model)
     if folder is not None:
         payload["plot_file"] = str(_plot(folder / PLOT_FILE, args, matrix, metrics))
+        if liner is not None:
+            payload["liner_plot_files"] = plot_liner_design(folder, liner, payload["dampers"])
     if kinematics_folder is not None:
         payload["kinematics_files"] = write_kinematics(kinematics_folder, args.helmet, args.design, matrix, args.model)
     emit(payload, args.json, _render)
@@ -245,6 +326,34 @@ def _plot(path, args, matrix, metrics):
     return plot_locations(path, matrix, results)
 
 
+def plot_liner_design(folder, liner, dampers: list[dict]) -> list[str]:
+    """:data:`LINER_PLOT_FILES` of a liner design in ``folder``: its dampers on the head
+    coloured by region and by the fraction of its stroke used (``dampers``:
+    :func:`liner_dampers`), and each region's orifice schedule (solid) against its
+    closed form (dashed, :func:`~helmetopt.io.liner_design.closed_form_liner`). Returns
+    the paths written."""
+    import numpy as np
+
+    from ..io.liner_design import closed_form_liner
+    from ..io.plots import plot_liner, plot_location_schedules
+
+    folder.mkdir(parents=True, exist_ok=True)
+    positions, regions = liner.liner.positions_m, liner.liner.damper_region
+    fractions = [row["stroke_fraction"] for row in dampers]
+    title = f"{liner.source}: {len(liner.damper_ids)} dampers in {len(liner.region_names)} region(s)"
+    paths = [folder / name for name in LINER_PLOT_FILES]
+    plot_liner(paths[0], positions, regions, list(liner.region_names), fractions, title)
+    curves = {}
+    for label, design in (("design", liner.liner.regions), ("closed form", closed_form_liner(liner).liner.regions)):
+        curves[label] = {}
+        for r, name in enumerate(liner.region_names):
+            stroke = np.linspace(0.0, float(design.max_stroke_m()[r]), 200)
+            curves[label][name] = (stroke, np.asarray(design.location_area_m2(r, stroke)))
+    title = "Orifice schedule per region (solid: the liner, dashed: its closed form, eq. 7)"
+    plot_location_schedules(paths[1], curves["design"], curves["closed form"], title, "closed form")
+    return [str(path) for path in paths]
+
+
 def _render(p: dict) -> str:
     header = (
         f"{'loc':>4} {'v [m/s]':>7} {'a [g]':>7} {'HIC15':>7} {'alpha [rad/s2]':>14} "
@@ -274,6 +383,15 @@ def _render(p: dict) -> str:
     for name, e in p["expected_concussions"].items():
         band = "no CI published" if e["ci95"] is None else f"95% CI {e['ci95'][0]:.3f} - {e['ci95'][1]:.3f}"
         lines.append(f"  {name:28s} {e['expected']:.3f}  ({band})")
+    if p.get("dampers"):
+        fullest = max(p["dampers"], key=lambda row: row["stroke_fraction"])
+        used = sum(row["peak_stroke_m"] > ENGAGED_STROKE_M for row in p["dampers"])
+        lines.append(
+            f"liner: {used}/{len(p['dampers'])} dampers stroked over {ENGAGED_STROKE_M * 1e3:g} mm in the tests; "
+            f"the most, {fullest['id']} "
+            f"(region {fullest['region']}): {fullest['peak_stroke_m'] * 1e3:.2f} mm, "
+            f"{100 * fullest['stroke_fraction']:.0f} % of its stroke, in {fullest['worst_test']}"
+        )
     lines += render_design_report(p)
     return "\n".join(lines)
 
@@ -286,8 +404,12 @@ def render_design_report(p: dict) -> list[str]:
     if p.get("side_by_side"):
         lines.append(f"side by side on the {p['num_tests']} tests (reporting solver, {_solver_text(p['solver'])}):")
         lines += _report.score_rows(p["side_by_side"])
+    if p.get("side_by_side_note"):
+        lines.append(f"  ({p['side_by_side_note']})")
     if p.get("certification"):
         lines += _report.certification_rows({"design": p["certification"]})
+        if p["certification"].get("dampers"):
+            lines.append(f"  ({p['certification']['dampers']})")
     if p.get("held_out"):
         lines += [line[2:] for line in _report.held_out_rows(p["held_out"], "design")]
         lines.append(f"  ({p['held_out']['source']})")

@@ -507,13 +507,9 @@ def default_liner_design(matrix=None, data=None) -> LinerDesignFile:
     strokes = np.asarray(matrix.max_stroke_m)[first_test]
     named, element_region = _layout_groups(matrix, data, strokes, np.arange(len(strokes)))
     share = element_share(matrix, data)
-    k_h = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 * share
-    settings = DesignSettings(hydraulic_constant_N_s2_m2=k_h)
-    fractions = default_knot_fractions(settings.num_knots)
+    fractions = default_knot_fractions(DesignSettings().num_knots)
     region_strokes = strokes[[first for _, first in named]]
-    areas = np.asarray(
-        [closed_form_areas(settings, HYBRID_III_HEAD_MASS_KG * share, d, fractions) for d in region_strokes]
-    )
+    areas, k_h = _closed_form_regions(fractions, region_strokes, share)
     points, normals = liner_layout(data)
     liner = LinerDesign.from_regions(
         fractions, areas, k_h, region_strokes, DEFAULT_STROKE_BOUNDS_M, element_region, points, normals
@@ -524,15 +520,63 @@ def default_liner_design(matrix=None, data=None) -> LinerDesignFile:
         tuple(name for name, _ in named),
         tuple(piston_area_for(k_h) for _ in named),
         DEFAULT_LAYOUT,
-        {"schedule": "closed form (paper eq. 7) for each region's stroke, sampled at the default knots"},
+        {"schedule": CLOSED_FORM_SCHEDULE},
         "default liner",
     )
+
+
+CLOSED_FORM_SCHEDULE = "closed form (paper eq. 7) for each region's stroke, sampled at the default knots"
+
+
+def _closed_form_regions(fractions: np.ndarray, strokes_m: np.ndarray, share: float) -> tuple[np.ndarray, float]:
+    """Knot areas [R, N] [m^2] of paper eq. 7 for each region's stroke (a constant force
+    on a rigid head of the damper's share of the Hybrid III head's mass) at knot
+    ``fractions``, and their hydraulic constant [N s^2 m^2] (that share of the default)."""
+    k_h = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 * share
+    settings = DesignSettings(hydraulic_constant_N_s2_m2=k_h)
+    mass = HYBRID_III_HEAD_MASS_KG * share
+    return np.asarray([closed_form_areas(settings, mass, d, fractions) for d in strokes_m]), k_h
+
+
+def closed_form_liner(liner: LinerDesignFile, matrix=None, data=None) -> LinerDesignFile:
+    """The closed-form start of a liner (``evaluate --design``'s side-by-side column):
+    the same dampers, regions and strokes, each region's schedule paper eq. 7 for its
+    stroke at the liner's own knots (so that one compiled 3-D program scores both),
+    sized as :func:`default_liner_design` sizes its regions (the damper's share of the
+    head, that share of the default k_h). The default liner is its own closed form."""
+    design = liner.liner.regions
+    fractions = np.asarray(design.knot_fractions)
+    strokes = np.asarray(design.max_stroke_m())
+    areas, k_h = _closed_form_regions(fractions, strokes, damper_share(data, matrix))
+    regions = DamperDesign.from_knot_areas(
+        fractions,
+        areas,
+        np.full(strokes.shape, k_h),
+        strokes,
+        (float(design.min_stroke_m), float(design.max_stroke_bound_m)),
+        np.arange(design.num_regions),
+    )
+    return dataclasses.replace(
+        liner,
+        liner=dataclasses.replace(liner.liner, regions=regions),
+        piston_area_m2=tuple(piston_area_for(k_h) for _ in liner.region_names),
+        metadata={"schedule": CLOSED_FORM_SCHEDULE},
+        source=f"closed form of {liner.source}",
+        mapped_from="",
+    )
+
+
+def damper_share(data: dict | None = None, matrix=None) -> float:
+    """``A_e / A_engaged``: the share of the head one damper of the default layout is
+    sized for (an element's area over the planar model's engaged liner, on the NFL
+    matrix by default)."""
+    matrix = load_test_matrix() if matrix is None else matrix
+    data = load_impactor3d_data() if data is None else data
+    return element_share(matrix, data)
 
 
 def damper_share_mass_kg(data: dict | None = None, matrix=None) -> float:
     """The head mass [kg] one damper of the default layout is sized for: the Hybrid III
     head's times the element's share ``A_e / A_engaged`` of the planar engaged liner
     (the default drop mass of ``helmetopt drop --damper``)."""
-    matrix = load_test_matrix() if matrix is None else matrix
-    data = load_impactor3d_data() if data is None else data
-    return HYBRID_III_HEAD_MASS_KG * element_share(matrix, data)
+    return HYBRID_III_HEAD_MASS_KG * damper_share(data, matrix)

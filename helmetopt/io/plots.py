@@ -53,11 +53,16 @@ def plot_force_stroke(
 
 
 def plot_location_schedules(
-    path: Path, optimised: dict[str, tuple[np.ndarray, np.ndarray]], start: dict[str, tuple[np.ndarray, np.ndarray]]
+    path: Path,
+    optimised: dict[str, tuple[np.ndarray, np.ndarray]],
+    start: dict[str, tuple[np.ndarray, np.ndarray]],
+    title: str = "Orifice schedule per location (solid: optimised, dashed: start)",
+    start_label: str = "start",
 ) -> None:
     """Orifice area [mm^2] vs stroke [mm] of every location (one colour each) for the
     optimised design (solid) and the starting design (dashed; one grey curve if the
-    start is the same at every location), from (stroke m, area m^2) curves."""
+    start is the same at every location), from (stroke m, area m^2) curves; a liner
+    design's regions take the locations' place (``evaluate --design LINER.json --plot``)."""
     fig = Figure(figsize=(7, 4.5))
     ax = fig.subplots()
     colours = [f"C{i % 10}" for i in range(len(optimised))]
@@ -72,14 +77,14 @@ def plot_location_schedules(
             linestyle="--",
             linewidth=1.0,
             color="grey" if shared else colour,
-            label="start" if shared else f"{name} start",
+            label=start_label if shared else f"{name} {start_label}",
         )
         if shared:
             break
     ax.set(
         xlabel="stroke s [mm]",
         ylabel="orifice area A_o [mm^2]",
-        title="Orifice schedule per location (solid: optimised, dashed: start)",
+        title=title,
     )
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
@@ -332,5 +337,55 @@ def plot_pad_fit(path: Path, traces: list[tuple], pad: str) -> None:
     by_stroke.set(xlabel="stroke [mm]", ylabel="force [N]", title=f"{pad} pad: force vs stroke")
     by_time.set(xlabel="time from contact [ms]", ylabel="force [N]", title="force vs time")
     by_stroke.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def plot_liner(
+    path: Path,
+    positions_m: Numbers,
+    region_of_damper: Numbers,
+    region_names: list[str],
+    stroke_fraction: Numbers,
+    title: str,
+) -> None:
+    """A liner's dampers on the head, twice: coloured by region (top row) and by the
+    largest fraction of its stroke a damper used over the tests (bottom row; above 1 it
+    bottomed out). Each row has a top view (x forward, y left, head axes [mm]) and a map
+    of every damper's azimuth (from forward, positive to the left) and elevation [deg]
+    from the head CG, on which no damper hides another."""
+    points = np.asarray(positions_m, dtype=float)
+    regions = np.asarray(region_of_damper, dtype=int)
+    fraction = np.asarray(stroke_fraction, dtype=float)
+    azimuth = np.degrees(np.arctan2(points[:, 1], points[:, 0]))
+    elevation = np.degrees(np.arctan2(points[:, 2], np.hypot(points[:, 0], points[:, 1])))
+    fig = Figure(figsize=(11, 8))
+    axes = fig.subplots(2, 2, gridspec_kw={"width_ratios": [1, 1.6]})
+    views = (
+        (1e3 * points[:, 1], 1e3 * points[:, 0], "y (left) [mm]", "x (forward) [mm]", "top view"),
+        (azimuth, elevation, "azimuth, + to the left [deg]", "elevation [deg]", "azimuth-elevation map"),
+    )
+    colours = np.asarray([f"C{r % 10}" for r in regions])
+    scale = max(1.0, float(np.max(fraction))) if fraction.size else 1.0
+    for column, (u, v, u_label, v_label, name) in enumerate(views):
+        top, bottom = axes[0, column], axes[1, column]
+        for r, region in enumerate(region_names):
+            mine = regions == r
+            top.scatter(u[mine], v[mine], c=colours[mine], s=60, label=region, edgecolors="k", linewidths=0.5)
+        shown = bottom.scatter(
+            u, v, c=fraction, cmap="viridis", vmin=0.0, vmax=scale, s=60, edgecolors="k", linewidths=0.5
+        )
+        for ax, what in ((top, "by region"), (bottom, "by the largest fraction of its stroke used")):
+            ax.set(xlabel=u_label, ylabel=v_label)
+            ax.set_title(f"{name}, {what}", fontsize=9)
+            ax.grid(alpha=0.3)
+        if column == 0:
+            for ax in (top, bottom):
+                ax.set_aspect("equal")
+                ax.invert_xaxis()  # looking down on the head: its left on the plot's left
+        else:
+            top.legend(fontsize=7, title="region", title_fontsize=7, loc="best")
+            fig.colorbar(shown, ax=bottom, label="stroke used / stroke [-]")
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     save_figure(fig, path)

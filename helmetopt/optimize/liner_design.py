@@ -104,3 +104,15 @@ class LinerDesign(eqx.Module):
         normal law the damper (:meth:`pads`), its shear law ``k_t``, ``c_t`` [N/m,
         N s/m] (one value, or one per damper)."""
         return LinerElements(self.positions_m, self.axes, self.pads(), shear_stiffness_N_m, shear_damping_N_s_m)
+
+    def whole_head_regions(self, share: float) -> DamperDesign:
+        """Each region's damper scaled to the whole head: its schedule and stroke, its k_h
+        over ``share`` (the share ``A_e / A_engaged`` of the head one damper carries). A
+        drop of a head on it is the drop of that share of the head on the region's damper
+        with every mass and force scaled by ``share`` (the same accelerations; the end stop
+        is the drop's own), so a liner's certification drops are those of this design
+        (``evaluate --design LINER.json``), and a liner mapped from a per-location design
+        certifies as that design's damper at each region's location."""
+        return eqx.tree_at(
+            lambda d: d.log_hydraulic_constant, self.regions, self.regions.log_hydraulic_constant - jnp.log(share)
+        )

@@ -91,6 +91,17 @@ class PlanarMatrixModel(AbstractMatrixModel):
         return self
 
 
+def require_3d_geometry(matrix: TestMatrix, data: dict, instead: str = "or the planar model (--model planar)") -> None:
+    """:class:`InputError` if a location of ``matrix`` has no 3-D strike geometry (the 3-D
+    impactor file's locations); ``instead`` completes the line's advice."""
+    known = [row["name"] for row in data["location"]]
+    unknown = [name for name in matrix.location_names if name not in known]
+    if unknown:
+        raise InputError(
+            f"location {unknown[0]!r} has no 3-D strike geometry (known: {', '.join(known)}); use those names {instead}"
+        )
+
+
 class Matrix3DModel(AbstractMatrixModel):
     """The 3-D model of every test of a matrix, built once: ``models`` (one
     :class:`~helmetopt.scenarios.impactor3d.Impactor3D` per test, array leaves leading
@@ -122,13 +133,7 @@ class Matrix3DModel(AbstractMatrixModel):
         location has no 3-D strike geometry (the 3-D impactor file's locations)."""
         layout = matrix if layout is None else layout
         data = load_impactor3d_data()
-        known = [row["name"] for row in data["location"]]
-        unknown = [name for name in layout.location_names if name not in known]
-        if unknown:
-            raise InputError(
-                f"location {unknown[0]!r} has no 3-D strike geometry (known: {', '.join(known)}); "
-                "use those names or the planar model (--model planar)"
-            )
+        require_3d_geometry(layout, data)
         locations = nearest_location(layout, data)
         first = first_tests(matrix)
         return cls(

@@ -138,6 +138,15 @@ def score_impact3d(
     the end stop's onset width (the planar rule, element by element);
     ``peak_contact_force_N`` the ram cap's peak force. Also returns the scored record
     (J211 head axes), which ``evaluate --kinematics`` exports."""
+    metrics, kinematics, _ = score_impact3d_elements(model, speed_m_s, solver)
+    return metrics, kinematics
+
+
+def score_impact3d_elements(
+    model: Impactor3D, speed_m_s: ArrayLike, solver: AbstractImpactSolver = SOLVER_3D
+) -> tuple[MatrixMetrics, HeadKinematics, Float[Array, " e"]]:
+    """:func:`score_impact3d` and each liner element's peak stroke [m] (the stroke a
+    liner design's dampers use: ``evaluate --design LINER.json --plot``)."""
     kinematics, peaks = simulate_impact3d(model, speed_m_s, solver)
     scores = score_kinematics3d(kinematics)
     onset = model.liner.bottoming.onset_width_m
@@ -151,7 +160,7 @@ def score_impact3d(
         solver_succeeded=peaks["succeeded"],
         newton_residual=peaks["newton_residual"],
     )
-    return metrics, kinematics
+    return metrics, kinematics, peaks["element_stroke_m"]
 
 
 def score_impacts3d(
@@ -159,6 +168,13 @@ def score_impacts3d(
 ) -> tuple[MatrixMetrics, HeadKinematics]:
     """:func:`score_impact3d` over a batch (``models``' array leaves lead with the batch)."""
     return jax.vmap(lambda model, speed: score_impact3d(model, speed, solver))(models, speeds_m_s)
+
+
+def score_impacts3d_elements(
+    models: Impactor3D, speeds_m_s: Float[Array, " n"], solver=SOLVER_3D
+) -> tuple[MatrixMetrics, HeadKinematics, Float[Array, "n e"]]:
+    """:func:`score_impact3d_elements` over a batch (``models``' array leaves lead with the batch)."""
+    return jax.vmap(lambda model, speed: score_impact3d_elements(model, speed, solver))(models, speeds_m_s)
 
 
 def evaluate_impacts3d(models: Impactor3D, speeds_m_s: Float[Array, " n"], solver=SOLVER_3D) -> dict:
