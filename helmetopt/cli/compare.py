@@ -46,12 +46,16 @@ def register(commands) -> None:
         "designs",
         nargs="+",
         metavar="DESIGN",
-        help="a design.json, a fit.json of fit-pad (its fitted pad law over the matrix), or a built-in helmet "
-        "(foam, cone, air, beam, liquid); differences are against the first, 100 (entry - first) / |first| %%: "
-        "positive (shown as 'higher') where the entry is higher",
+        help="a design.json, a liner design (helmetopt liner-design; the 3-D model), a fit.json of fit-pad (its "
+        "fitted pad law over the matrix), or a built-in helmet (foam, cone, air, beam, liquid); differences are "
+        "against the first, 100 (entry - first) / |first| %%: positive (shown as 'higher') where the entry is higher",
     )
     add_matrix_argument(parser)
-    add_model_argument(parser)
+    add_model_argument(
+        parser,
+        "the model the design files were optimised on (a liner design: 3d; a per-location design among liner "
+        "designs is mapped onto the liner), else planar",
+    )
     parser.add_argument(
         "--helmets",
         action="store_true",
@@ -88,6 +92,45 @@ def _entry(name: str) -> tuple[str, str | None]:
     return (name, None) if is_pad_fit_file(name) else ("liquid", name)
 
 
+def compare_model(given: str | None, designs: list[str]) -> tuple[str, str]:
+    """``(model, source)`` of a comparison of these design files: ``--model`` if given
+    (a liner design refuses the planar model), else the one model their records name
+    (:func:`~._matrix.design_model`; a liner design: 3d), else planar. A liner design
+    puts every entry on the 3-D model: a per-location design optimised on the planar
+    model is then scored on the liner as ``evaluate --model 3d`` scores it (its damper on
+    the elements of its regions, docs/liner.md), with a line on stderr. Design files
+    recorded on different models without a liner design exit 2 naming two of them."""
+    from ._matrix import design_model, is_liner, read_any_design, resolved_model
+
+    liners = [name for name in designs if is_liner(read_any_design(name))]
+    if given is not None or not designs:
+        for name in designs:  # the liner's refusal of the planar model, the records' notes
+            resolved_model(given, name, "compare")
+        return (given or "planar"), ("--model" if given else "default")
+    recorded = {name: design_model(name) for name in designs}
+    if liners:
+        for name, model in recorded.items():
+            if model == "planar":
+                _progress.say(
+                    f"compare: {name} was optimised on the planar model: scoring it on the 3-D model with "
+                    f"the liner designs ({liners[0]}), its damper on the liner elements of its regions"
+                )
+        return "3d", "liner design"
+    models = {model for model in recorded.values() if model is not None}
+    if len(models) > 1:
+        first = next(name for name, model in recorded.items() if model == "planar")
+        other = next(name for name, model in recorded.items() if model not in (None, "planar"))
+        fail(
+            f"{first} was optimised on the planar model and {other} on the {recorded[other]} model: give --model "
+            "planar or --model 3d to score every entry on one"
+        )
+    if models:
+        (model,) = models
+        _progress.say(f"compare: the design files were optimised on the {model} model: scoring every entry on it")
+        return model, "design files"
+    return "planar", "default"
+
+
 def summarise(metrics, score) -> dict:
     """The headline numbers of one helmet over the matrix."""
     import numpy as np
@@ -112,6 +155,7 @@ def run(args) -> int:
     if len(given) < 2:
         fail("give at least two designs or helmets to compare")
     entries = [_entry(name) for name in given]
+    args.model, model_source = compare_model(args.model, [design for _, design in entries if design is not None])
     matrix = load_test_matrix(args.matrix)
     folder = plot_folder(args.plot, (PLOT_FILE,))
     names = labels(given)
@@ -151,6 +195,7 @@ def run(args) -> int:
         "reference": names[0],
         "matrix_file": args.matrix,
         "model": args.model,
+        "model_source": model_source,
         "num_tests": matrix.num_tests,
         "summary": summaries,
         "difference_percent": differences,
@@ -196,8 +241,9 @@ def _render(p: dict) -> str:
     width = max(14, *(len(name) for name in names))
     headers = [f"{name} vs {reference}" for name in names[1:]]
     diff_width = max(16, *(len(header) for header in headers)) if headers else 16
+    model = "" if p["model"] == "planar" else f", {p['model']} model"
     lines = [
-        f"compare: {', '.join(names)} on the {_matrix_text(p)} (differences against {reference}, "
+        f"compare: {', '.join(names)} on the {_matrix_text(p)}{model} (differences against {reference}, "
         f"in % of {reference}'s value)",
         f"  {'':30}"
         + "".join(f" {name:>{width}}" for name in names)

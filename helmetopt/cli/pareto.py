@@ -18,6 +18,7 @@ from ..optimize.pareto import PARETO_X, PARETO_Y, X_UNITS, exact_metric, pareto_
 from ..optimize.study import SolverFailure
 from . import _progress
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
+from ._matrix import is_liner, read_any_design
 from ._runs import read_checked_design as read_design
 
 X_DISPLAY = {
@@ -80,6 +81,11 @@ def _configured(config, args):
 def run(args) -> int:
     config = _configured(load_config(args.config), args)
     values = _values(args, config)
+    if config.design.init and is_liner(read_any_design(config.design.init)):
+        fail(
+            f"--init {config.design.init} is a liner design: pareto optimises a per-location design at each point "
+            "and has no liner front yet; give a per-location design (evaluate, compare and sweep take the liner)"
+        )
     start = read_design(config.design.init).starting_design if config.design.init else None
     names = [f"design_point_{i}.json" for i in range(len(values))]
     out = hold_out(args.out, ("pareto.json", "pareto.csv", "pareto.png", *names))

@@ -74,14 +74,18 @@ def register(commands) -> None:
     parser = commands.add_parser("sweep", help="Monte Carlo over random impact speeds and locations")
     parser.add_argument("--samples", type=_positive_int, required=True, help="number of random impacts")
     parser.add_argument("--helmet", choices=HELMETS, default="liquid", help="helmet technology")
-    parser.add_argument("--design", help="design.json of a fluid damper (with --helmet liquid)")
+    parser.add_argument(
+        "--design",
+        help="design.json of a fluid damper, or a liner design (helmetopt liner-design; the 3-D model); with "
+        "--helmet liquid",
+    )
     parser.add_argument(
         "--chunk",
         type=_positive_int,
         help="impacts per compiled batch (memory bound; speed only, not the result; default 4096, 64 with --model "
         "3d, or less so that every process gets a chunk)",
     )
-    add_model_argument(parser)
+    add_model_argument(parser, "the model a --design file was optimised on (a liner design: 3d), else planar")
     parser.add_argument("--seed", type=_seed, default=0, help="random seed (0 .. 2^32 - 1)")
     parser.add_argument(
         "--median-speed", type=positive_float("median speed", "m/s", "speed_m_s"), default=6.5, help="[m/s]"
@@ -112,7 +116,17 @@ def register(commands) -> None:
     parser.set_defaults(run=run)
 
 
+def _resolve_model(args) -> None:
+    """``--model`` when not given: the model the ``--design`` file was optimised on (a
+    liner design: 3d, the only model that simulates one, which refuses ``--model
+    planar``), else planar (:func:`~._matrix.resolved_model`, as ``evaluate`` takes it)."""
+    from ._matrix import resolved_model
+
+    args.model, args.model_source = resolved_model(args.model, args.design, "sweep")
+
+
 def run(args) -> int:
+    _resolve_model(args)
     if args.processes is not None:
         return _run_local_processes(args)
     if args.distributed:
@@ -126,7 +140,7 @@ def run(args) -> int:
     from ..parallel import is_primary_process
     from ..scenarios.matrix import load_test_matrix
     from ..scenarios.sampling import ImpactDistribution
-    from ._runs import read_checked_design as read_design
+    from ._matrix import is_liner, read_any_design
 
     chunk = args.chunk if args.chunk is not None else default_chunk(args.samples, jax.process_count(), args.model)
 
@@ -134,7 +148,11 @@ def run(args) -> int:
     matrix = load_test_matrix()
     if args.design is not None and args.helmet != "liquid":
         fail(f"--design describes a fluid damper: use it with --helmet liquid, not {args.helmet!r}")
-    design = None if args.design is None else read_design(args.design)
+    design = None if args.design is None else read_any_design(args.design)
+    if design is not None and not is_liner(design):
+        from ._runs import read_checked_design
+
+        design = read_checked_design(args.design)  # its own reader's errors, as before
     primary = is_primary_process()
     out = hold_out(args.out, ("sweep_summary.json", "sweep_histograms.png")) if primary else Path(args.out)
     sweep = _sweep3d if args.model == "3d" else _sweep_planar
@@ -150,6 +168,7 @@ def run(args) -> int:
         "helmet": args.helmet,
         "design_file": args.design,
         "model": args.model,
+        "model_source": args.model_source,
         "seed": args.seed,
         "chunk": chunk,
         "distribution": described,
@@ -196,13 +215,18 @@ def _sweep3d(args, matrix, design, chunk: int, distribution, progress: bool):
     helmet's shell and liner, or the design's dampers on the liner elements of their
     regions; statistics, the distribution's record and the solver."""
     from ..scenarios import impactor3d_score
+    from ..scenarios.impactor3d_liner import liner_shear
     from ..scenarios.sampling3d import Impact3DDistribution
-    from ..scenarios.sweep3d import helmet_impactor3d, run_sweep3d, sweep_metrics3d_for
+    from ..scenarios.sweep3d import helmet_impactor3d, liner_impactor3d, run_sweep3d, sweep_metrics3d_for
+    from ._matrix import is_liner
 
-    pads = None if design is None else design.pads(matrix)
     solver = impactor3d_score.SOLVER_3D
     drawn = Impact3DDistribution(distribution)
-    metrics_for = sweep_metrics3d_for(helmet_impactor3d(matrix, args.helmet, pads), solver)
+    if design is not None and is_liner(design):
+        model = liner_impactor3d(matrix, design.liner.elements(*liner_shear()))
+    else:
+        model = helmet_impactor3d(matrix, args.helmet, None if design is None else design.pads(matrix))
+    metrics_for = sweep_metrics3d_for(model, solver)
     if progress:
         _progress.say("sweep: the first chunk compiles the 3-D model unless the compilation cache holds it (minutes)")
     stats = run_sweep3d(metrics_for, args.samples, chunk, args.seed, drawn, progress)

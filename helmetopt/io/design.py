@@ -222,7 +222,7 @@ def design_from_record(record, source: str = "design") -> DesignFile:
     if record.get("format") == LINER_FORMAT:
         raise InputError(
             f"design file {source!r} is a liner design ({LINER_FORMAT}), which this command does not take yet: "
-            "use it with 'helmetopt drop --damper ID' or 'helmetopt export-lsdyna', or give a per-location design"
+            "evaluate, compare, sweep, 'drop --damper ID' and export-lsdyna take one; here give a per-location design"
         )
     missing = [key for key in REQUIRED_KEYS if key not in record]
     if missing:

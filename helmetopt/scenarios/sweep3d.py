@@ -15,6 +15,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
+from ..models.liner import LinerElements
 from ..models.pads.base import AbstractPad
 from ..solvers import AbstractImpactSolver
 from . import impactor3d_score
@@ -37,6 +38,16 @@ def helmet_impactor3d(
     return impactor3d_for_strike(
         matrix, helmet, np.array([-1.0, 0.0, 0.0]), np.array([0.14, 0.0, 0.0]), 0.0, data, liner_pads
     )
+
+
+def liner_impactor3d(
+    matrix: TestMatrix, liner: LinerElements, helmet: str = "liquid", data: dict | None = None
+) -> Impactor3D:
+    """:func:`helmet_impactor3d` with ``liner`` (a liner design's dampers at their own
+    positions: :meth:`~helmetopt.optimize.liner_design.LinerDesign.elements`) between
+    head and shell, in ``helmet``'s shell body (the liquid helmet's, where a design is
+    scored)."""
+    return eqx.tree_at(lambda m: m.liner, helmet_impactor3d(matrix, helmet, None, data), liner)
 
 
 def struck(model: Impactor3D, impacts: RandomImpacts3D) -> Impactor3D:
