@@ -86,6 +86,11 @@ RUN_ELSEWHERE = {
     "helmetopt export-lsdyna run1/design.json -o drop.k": "test_lsdyna_drop.py::test_the_readme_s_drop_deck_runs",
     "helmetopt drop --damper": "test_lsdyna_liner.py::test_the_guide_s_liner_drops_run",
     "helmetopt export-lsdyna liner.json -o drop_L090.k": ("test_lsdyna_liner.py::test_the_guide_s_liner_drops_run"),
+    "helmetopt evaluate --helmet liquid --design liner.json": "test_liner_commands.py::evaluated",
+    "helmetopt compare liner.json": "test_liner_commands.py::evaluated",
+    "helmetopt sweep --design liner.json": (
+        "test_liner_commands.py::test_sweep_takes_a_liner_whose_chunk_changes_nothing_but_the_speed"
+    ),
     "helmetopt fit-pad": "test_padfit.py::test_fit_pad_cli_writes_the_fit_its_errors_and_a_plot",
     "helmetopt sweep --samples 100000 --helmet liquid": (
         "test_sweep.py::test_two_processes_merge_to_the_single_process_statistics"

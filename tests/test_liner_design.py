@@ -252,10 +252,12 @@ def test_bad_liner_files_are_refused_with_one_line(change, fragment):
     assert fragment in message and "\n" not in message, message
 
 
-def test_per_location_commands_refuse_a_liner_design_saying_what_takes_it(tmp_path, capsys):
+def test_per_location_readers_refuse_a_liner_design_saying_what_takes_it(tmp_path):
     (tmp_path / "liner.json").write_text(liner_text(default_liner_design()))
-    line = exit_2_one_line(capsys, ["evaluate", "--helmet", "liquid", "--design", str(tmp_path / "liner.json")])
-    assert "is a liner design" in line and "drop --damper" in line
+    with pytest.raises(InputError) as error:
+        read_design(tmp_path / "liner.json")
+    line = str(error.value)
+    assert "is a liner design" in line and "evaluate, compare, sweep" in line and "\n" not in line
 
 
 def test_drop_refuses_an_unknown_damper_naming_the_valid_ones(tmp_path, capsys):

@@ -41,6 +41,9 @@ def add_model_argument(parser, elsewhere: str | None = None) -> None:
     )
 
 
+LINER_3D_ONLY = "(a liner design is scored on the 3-D model only)"
+
+
 def read_any_design(design_file: str):
     """A design file as it is: a liner design (:class:`~helmetopt.io.liner_design.LinerDesignFile`)
     or a per-location design (:class:`~helmetopt.io.design.DesignFile`), checked against its
@@ -92,7 +95,7 @@ def liner_models3d(liner, matrix):
     from ..scenarios.impactor3d_liner import impactors3d_for_liner, liner_shear
 
     data = load_impactor3d_data()
-    require_3d_geometry(matrix, data, "(a liner design is scored on the 3-D model only)")
+    require_3d_geometry(matrix, data, LINER_3D_ONLY)
     return impactors3d_for_liner(matrix, liner.liner.elements(*liner_shear(data)), DESIGN_SHELL, data)
 
 
@@ -225,6 +228,11 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
         if model != "3d":
             fail(f"{design_file} is a liner design, which only the 3-D model simulates: give --model 3d")
         design = read.liner.regions  # its strokes bound the result checks
+        from ..scenarios.impact_models import require_3d_geometry
+        from ..scenarios.impactor3d_build import load_impactor3d_data
+
+        # Before the simulation's progress line: a refusal is one line.
+        require_3d_geometry(matrix, load_impactor3d_data(), LINER_3D_ONLY)
     else:
         design = None if read is None else read_design(design_file).design_for(matrix.location_names)
     fitted = read_pad_fit(helmet) if design_file is None and helmet not in HELMETS else None

@@ -268,7 +268,11 @@ def run(args) -> int:
         if liner is not None:
             payload["liner_plot_files"] = plot_liner_design(folder, liner, payload["dampers"])
     if kinematics_folder is not None:
-        payload["kinematics_files"] = write_kinematics(kinematics_folder, args.helmet, args.design, matrix, args.model)
+        # The 3-D scoring's program returns the records it scored: the export is that record.
+        scored = metrics.kinematics if args.model == "3d" else None
+        payload["kinematics_files"] = write_kinematics(
+            kinematics_folder, args.helmet, args.design, matrix, args.model, scored
+        )
     emit(payload, args.json, _render)
     return 0
 
@@ -279,10 +283,13 @@ def _kinematics_fields(matrix, pads, solver) -> dict:
     return _cache.fields(matrix_kinematics(matrix, pads, solver))
 
 
-def write_kinematics(folder, helmet: str, design_file: str | None, matrix, model: str = "planar") -> list[str]:
+def write_kinematics(
+    folder, helmet: str, design_file: str | None, matrix, model: str = "planar", scored: dict | None = None
+) -> list[str]:
     """Each test's J211 head kinematics, the strain network's record, as one CSV per
-    test in ``folder`` (by impactor model ``model``: the 3-D model's on all three axes);
-    returns the paths written."""
+    test in ``folder`` (by impactor model ``model``: the 3-D model's on all three axes;
+    ``scored``: the 3-D records already scored, by name, else simulated again); returns
+    the paths written."""
     from ..io.kinematics_csv import kinematics_file_name, write_kinematics_csv
     from ..scenarios.helmets import helmet_pads
     from ..scenarios.matrix import REPORTING_SOLVER
@@ -293,9 +300,10 @@ def write_kinematics(folder, helmet: str, design_file: str | None, matrix, model
 
         from ._matrix import metrics3d
 
-        # The scoring's program, run again (compiled already): the export is the scored record.
-        with _progress.phase(f"evaluate: 3-D head kinematics of the {matrix.num_tests} tests"):
-            records = types.SimpleNamespace(**metrics3d(helmet, design_file, matrix).kinematics)
+        if scored is None:  # the scoring's program, run again (compiled already)
+            with _progress.phase(f"evaluate: 3-D head kinematics of the {matrix.num_tests} tests"):
+                scored = metrics3d(helmet, design_file, matrix).kinematics
+        records = types.SimpleNamespace(**scored)
     else:
         if design_file is None:
             pads = helmet_pads(helmet, matrix)
