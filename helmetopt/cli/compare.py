@@ -241,7 +241,7 @@ def _render(p: dict) -> str:
     width = max(14, *(len(name) for name in names))
     headers = [f"{name} vs {reference}" for name in names[1:]]
     diff_width = max(16, *(len(header) for header in headers)) if headers else 16
-    model = "" if p["model"] == "planar" else f", {p['model']} model"
+    model = "" if p.get("model", "planar") == "planar" else f", {p['model']} model"
     lines = [
         f"compare: {', '.join(names)} on the {_matrix_text(p)}{model} (differences against {reference}, "
         f"in % of {reference}'s value)",
