@@ -26,7 +26,7 @@ from helmetopt.constants import HYBRID_III_HEAD_MASS_KG
 from helmetopt.io.config import config_from_dict
 from helmetopt.io.design import read_design
 from helmetopt.io.liner_design import (
-    closed_form_liner,
+    closed_form_start,
     damper_share,
     default_liner_design,
     liner_from_design_file,
@@ -248,11 +248,11 @@ def test_sweep_takes_a_liner_whose_chunk_changes_nothing_but_the_speed(files, mo
     assert guide["metrics"]["hic15"]["sd"] > 0  # not one value for every impact
 
 
-def test_closed_form_liner_and_whole_head_regions():
+def test_the_default_liner_is_its_own_closed_form_start():
     """The default liner is its own closed form (1e-12); a liner mapped from a design
     scaled to the whole head gives back the design's k_h (1e-12)."""
     liner = default_liner_design()
-    closed = closed_form_liner(liner)
+    closed = closed_form_start(liner)
     np.testing.assert_allclose(closed.liner.regions.knot_areas_m2(), liner.liner.regions.knot_areas_m2(), rtol=1e-12)
     np.testing.assert_allclose(
         closed.liner.regions.hydraulic_constant_N_s2_m2(), liner.liner.regions.hydraulic_constant_N_s2_m2(), rtol=1e-12
@@ -260,10 +260,10 @@ def test_closed_form_liner_and_whole_head_regions():
     assert closed.damper_ids == liner.damper_ids and closed.region_names == liner.region_names
 
 
-def test_whole_head_regions_give_back_the_mapped_design_s_damper(tmp_path):
+def test_drop_dampers_give_back_the_mapped_design_s_damper(tmp_path):
     design = read_design(_shared_design(tmp_path / "design.json"))
     mapped = liner_from_design_file(design)
-    whole = mapped.liner.whole_head_regions(damper_share())
+    whole = mapped.liner.drop_dampers(damper_share())
     np.testing.assert_allclose(
         whole.hydraulic_constant_N_s2_m2(), K_H_FACTOR * DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2, rtol=1e-12
     )

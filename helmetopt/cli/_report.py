@@ -366,7 +366,7 @@ def liner_certification(liner, command: str) -> dict:
     """:func:`certification_report` of a liner design (a
     :class:`~helmetopt.io.liner_design.LinerDesignFile`), one row per region: each
     region's damper carrying its share ``A_e / A_engaged`` of each protocol head, as
-    ``drop --damper`` drops it (:meth:`~helmetopt.optimize.liner_design.LinerDesign.whole_head_regions`:
+    ``drop --damper`` drops it (:meth:`~helmetopt.optimize.liner_design.LinerDesign.drop_dampers`:
     the region's damper at k_h / share under the whole head, the same accelerations);
     the protocol the liner's recorded config names, or the standard one."""
     from ..io.liner_design import damper_share
@@ -375,7 +375,7 @@ def liner_certification(liner, command: str) -> dict:
     share = damper_share()
     drops = certification.num_drops(len(liner.region_names))
     with _progress.phase(f"{command}: drop certification of {liner.source}'s regions ({drops} drops)"):
-        report = certification_report(certification, liner.liner.whole_head_regions(share), liner.region_names, source)
+        report = certification_report(certification, liner.liner.drop_dampers(share), liner.region_names, source)
     return report | {
         "dampers": f"each region's damper carrying its share A_e / A_engaged = {share:.4g} of the head (rows: regions)"
     }

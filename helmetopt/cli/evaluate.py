@@ -122,7 +122,7 @@ def design_report(design_file: str, metrics, matrix, command: str, helmets: bool
     and, with ``helmets``, its headline score beside its closed-form start's and the
     conventional helmets' on ``matrix`` by impactor model ``model`` (``side_by_side``:
     label -> score). A liner design's closed-form start is
-    :func:`~helmetopt.io.liner_design.closed_form_liner` (its dampers, regions and
+    :func:`~helmetopt.io.liner_design.closed_form_start` (its dampers, regions and
     strokes, eq. 7 schedules), its certification each region's damper's
     (:func:`~helmetopt.cli._report.liner_certification`)."""
     from ..optimize.study import headline_score
@@ -150,10 +150,10 @@ def design_report(design_file: str, metrics, matrix, command: str, helmets: bool
 
 def closed_form_metrics(record, matrix, model: str):
     """The per-test metrics (a namespace) of a design's closed-form start on ``matrix`` by
-    impactor model ``model``: a liner design's :func:`~helmetopt.io.liner_design.closed_form_liner`,
+    impactor model ``model``: a liner design's :func:`~helmetopt.io.liner_design.closed_form_start`,
     a per-location design's :func:`~helmetopt.cli._report.closed_form_design` (on the 3-D
     model, on the liner as the design is); exits 3 if a test fails its result checks."""
-    from ..io.liner_design import closed_form_liner
+    from ..io.liner_design import closed_form_start
     from . import _report
     from ._matrix import (
         _design_metrics,
@@ -167,7 +167,7 @@ def closed_form_metrics(record, matrix, model: str):
 
     label = "the closed-form start"
     if is_liner(record):
-        closed = closed_form_liner(record)
+        closed = closed_form_start(record)
         metrics = run_models3d(liner_models3d(closed, matrix), matrix)
         check_matrix3d_result(matrix, metrics, label, closed.liner.regions)
         return metrics
@@ -338,11 +338,11 @@ def plot_liner_design(folder, liner, dampers: list[dict]) -> list[str]:
     """:data:`LINER_PLOT_FILES` of a liner design in ``folder``: its dampers on the head
     coloured by region and by the fraction of its stroke used (``dampers``:
     :func:`liner_dampers`), and each region's orifice schedule (solid) against its
-    closed form (dashed, :func:`~helmetopt.io.liner_design.closed_form_liner`). Returns
+    closed form (dashed, :func:`~helmetopt.io.liner_design.closed_form_start`). Returns
     the paths written."""
     import numpy as np
 
-    from ..io.liner_design import closed_form_liner
+    from ..io.liner_design import closed_form_start
     from ..io.plots import plot_liner, plot_location_schedules
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -352,7 +352,7 @@ def plot_liner_design(folder, liner, dampers: list[dict]) -> list[str]:
     paths = [folder / name for name in LINER_PLOT_FILES]
     plot_liner(paths[0], positions, regions, list(liner.region_names), fractions, title)
     curves = {}
-    for label, design in (("design", liner.liner.regions), ("closed form", closed_form_liner(liner).liner.regions)):
+    for label, design in (("design", liner.liner.regions), ("closed form", closed_form_start(liner).liner.regions)):
         curves[label] = {}
         for r, name in enumerate(liner.region_names):
             stroke = np.linspace(0.0, float(design.max_stroke_m()[r]), 200)

@@ -215,9 +215,9 @@ def _sweep3d(args, matrix, design, chunk: int, distribution, progress: bool):
     helmet's shell and liner, or the design's dampers on the liner elements of their
     regions; statistics, the distribution's record and the solver."""
     from ..scenarios import impactor3d_score
-    from ..scenarios.impactor3d_liner import liner_shear
+    from ..scenarios.impactor3d_liner import liner_impactor3d, liner_shear
     from ..scenarios.sampling3d import Impact3DDistribution
-    from ..scenarios.sweep3d import helmet_impactor3d, liner_impactor3d, run_sweep3d, sweep_metrics3d_for
+    from ..scenarios.sweep3d import helmet_impactor3d, run_sweep3d, sweep_metrics3d_for
     from ._matrix import is_liner
 
     solver = impactor3d_score.SOLVER_3D

@@ -37,16 +37,20 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .._schema import MAX_NAME, Bound, Field, Table, check_table, load_json, near
+from .._schema import Bound, Field, Table, check_table, load_json, near
 from .._validate import InputError
 from ..constants import HYBRID_III_HEAD_MASS_KG
-from ..models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2, DISCHARGE_COEFFICIENT, OIL_DENSITY_KG_M3
-from ..models.pads.orifice import default_knot_fractions
-from ..optimize.liner_design import LinerDesign
+from ..models.pads.fluid import DISCHARGE_COEFFICIENT, OIL_DENSITY_KG_M3
+from ..optimize.liner_design import (
+    DEFAULT_STROKE_BOUNDS_M,
+    LinerDesign,
+    closed_form_liner,
+    closed_form_regions,
+    layout_groups,
+)
 from ..optimize.parameters import DamperDesign
-from ..optimize.problem import closed_form_areas
 from ..optimize.settings import DesignSettings
-from ..scenarios.impactor3d_build import element_share, liner_layout, load_impactor3d_data, nearest_location
+from ..scenarios.impactor3d_build import element_share, liner_layout, load_impactor3d_data
 from ..scenarios.matrix import load_test_matrix, pad_for_test
 from .design import (
     _CONFIG_DESIGN,
@@ -69,10 +73,6 @@ MAX_KNOTS = 64
 """Most knots of a schedule (numeric: the optimiser's default is 8)."""
 AXIS_TOLERANCE = 1e-6
 """How far from 1 an axis's length may be (numeric: six written digits)."""
-DEFAULT_STROKE_BOUNDS_M = (0.030, 0.045)
-"""Stroke bounds [m] of the default liner: ASSUMED, the published 35-40 mm widened by
-5 mm on each side so that its strokes (35-40 mm) lie strictly inside; a run's
-``[design]`` bounds replace them."""
 DEFAULT_LAYOUT = (
     "helmetopt/data/nfl_impactor3d.toml [liner]: 25 elements, ASSUMED (as many as the paper's dampers; their "
     "positions on its helmet are not published); regions: the shell location struck nearest each element"
@@ -422,35 +422,6 @@ def damper_ids(data: dict) -> tuple[str, ...]:
     return tuple(f"{side}{abs(az):03.0f}_{el:02.0f}" for side, (az, el) in zip(sides, angles))
 
 
-def _layout_groups(matrix, data, stroke_m: np.ndarray, region_index: np.ndarray):
-    """The regions of a liner on the data file's layout from a per-location design: each
-    element joins the location :func:`nearest_location` gives it; elements whose
-    locations share a schedule (``region_index``) and a stroke form one region, named
-    after its locations (``C-D``). Returns the regions' (name, first location) and each
-    element's region."""
-    nearest = nearest_location(matrix, data)
-    keys, names, firsts, element_region = [], [], [], []
-    for location in nearest:
-        key = (int(region_index[location]), float(stroke_m[location]))
-        if key not in keys:
-            keys.append(key)
-            names.append([])
-            firsts.append(int(location))
-        group = keys.index(key)
-        if matrix.location_names[location] not in names[group]:
-            names[group].append(matrix.location_names[location])
-        element_region.append(group)
-    order = np.argsort(firsts, kind="stable")  # regions in the matrix's location order
-    rank = np.argsort(order)
-    joined = ["-".join(sorted(names[g], key=matrix.location_names.index)) for g in order]
-    # A name too long for an identifier (a matrix of many shell locations) is numbered.
-    named = [
-        (name if len(name) <= MAX_NAME else f"region{r + 1}", firsts[g])
-        for r, (name, g) in enumerate(zip(joined, order))
-    ]
-    return named, rank[np.asarray(element_region)]
-
-
 def liner_from_design_file(design_file: DesignFile, matrix=None, data=None) -> LinerDesignFile:
     """A per-location design as a liner on the data file's layout, by the rule of
     :func:`~helmetopt.scenarios.impactor3d_build.liner_pads_from_tests`: each element
@@ -463,7 +434,7 @@ def liner_from_design_file(design_file: DesignFile, matrix=None, data=None) -> L
     data = load_impactor3d_data() if data is None else data
     old = design_file.design_for(matrix.location_names)
     strokes = np.asarray(old.max_stroke_m())
-    named, element_region = _layout_groups(matrix, data, strokes, np.asarray(old.region_index))
+    named, element_region = layout_groups(matrix, data, strokes, np.asarray(old.region_index))
     locations = jnp.asarray([first for _, first in named])
     schedule = old.region_index[locations]
     regions = DamperDesign(
@@ -492,77 +463,23 @@ def liner_from_design_file(design_file: DesignFile, matrix=None, data=None) -> L
 
 
 def default_liner_design(matrix=None, data=None) -> LinerDesignFile:
-    """The default helmet: a damper at each element of the data file's layout (ASSUMED:
-    :data:`DEFAULT_LAYOUT`), in the region of the shell location struck nearest it, with
-    that location's stroke (``nfl_test_matrix.toml``) and the closed-form schedule of
-    paper eq. 7 for it sampled at the optimiser's default knots: a constant force on a
-    rigid head of the element's share ``A_e / A_engaged`` of the Hybrid III head's mass,
-    at that share of the default hydraulic constant (so its areas are the planar
-    liquid helmet's)."""
-    matrix = load_test_matrix() if matrix is None else matrix
+    """The default helmet (:func:`~helmetopt.optimize.liner_design.closed_form_liner`): a
+    damper at each element of the data file's layout (ASSUMED: :data:`DEFAULT_LAYOUT`),
+    in the region of the shell location struck nearest it, with that location's stroke
+    (``nfl_test_matrix.toml``) and the closed-form schedule of paper eq. 7 for it sampled
+    at the optimiser's default knots: a constant force on a rigid head of the element's
+    share ``A_e / A_engaged`` of the Hybrid III head's mass, at that share of the default
+    hydraulic constant (so its areas are the planar liquid helmet's)."""
     data = load_impactor3d_data() if data is None else data
-    first_test = [
-        int(np.flatnonzero(np.asarray(matrix.location_index) == i)[0]) for i in range(len(matrix.location_names))
-    ]
-    strokes = np.asarray(matrix.max_stroke_m)[first_test]
-    named, element_region = _layout_groups(matrix, data, strokes, np.arange(len(strokes)))
-    share = element_share(matrix, data)
-    fractions = default_knot_fractions(DesignSettings().num_knots)
-    region_strokes = strokes[[first for _, first in named]]
-    areas, k_h = _closed_form_regions(fractions, region_strokes, share)
-    points, normals = liner_layout(data)
-    liner = LinerDesign.from_regions(
-        fractions, areas, k_h, region_strokes, DEFAULT_STROKE_BOUNDS_M, element_region, points, normals
-    )
+    liner, names = closed_form_liner(matrix, data, DEFAULT_STROKE_BOUNDS_M, DesignSettings().num_knots)
     return LinerDesignFile(
         liner,
         damper_ids(data),
-        tuple(name for name, _ in named),
-        tuple(piston_area_for(k_h) for _ in named),
+        names,
+        tuple(piston_area_for(k) for k in np.asarray(liner.hydraulic_constant_N_s2_m2())),
         DEFAULT_LAYOUT,
-        {"schedule": CLOSED_FORM_SCHEDULE},
+        {"schedule": "closed form (paper eq. 7) for each region's stroke, sampled at the default knots"},
         "default liner",
-    )
-
-
-CLOSED_FORM_SCHEDULE = "closed form (paper eq. 7) for each region's stroke, sampled at the default knots"
-
-
-def _closed_form_regions(fractions: np.ndarray, strokes_m: np.ndarray, share: float) -> tuple[np.ndarray, float]:
-    """Knot areas [R, N] [m^2] of paper eq. 7 for each region's stroke (a constant force
-    on a rigid head of the damper's share of the Hybrid III head's mass) at knot
-    ``fractions``, and their hydraulic constant [N s^2 m^2] (that share of the default)."""
-    k_h = DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 * share
-    settings = DesignSettings(hydraulic_constant_N_s2_m2=k_h)
-    mass = HYBRID_III_HEAD_MASS_KG * share
-    return np.asarray([closed_form_areas(settings, mass, d, fractions) for d in strokes_m]), k_h
-
-
-def closed_form_liner(liner: LinerDesignFile, matrix=None, data=None) -> LinerDesignFile:
-    """The closed-form start of a liner (``evaluate --design``'s side-by-side column):
-    the same dampers, regions and strokes, each region's schedule paper eq. 7 for its
-    stroke at the liner's own knots (so that one compiled 3-D program scores both),
-    sized as :func:`default_liner_design` sizes its regions (the damper's share of the
-    head, that share of the default k_h). The default liner is its own closed form."""
-    design = liner.liner.regions
-    fractions = np.asarray(design.knot_fractions)
-    strokes = np.asarray(design.max_stroke_m())
-    areas, k_h = _closed_form_regions(fractions, strokes, damper_share(data, matrix))
-    regions = DamperDesign.from_knot_areas(
-        fractions,
-        areas,
-        np.full(strokes.shape, k_h),
-        strokes,
-        (float(design.min_stroke_m), float(design.max_stroke_bound_m)),
-        np.arange(design.num_regions),
-    )
-    return dataclasses.replace(
-        liner,
-        liner=dataclasses.replace(liner.liner, regions=regions),
-        piston_area_m2=tuple(piston_area_for(k_h) for _ in liner.region_names),
-        metadata={"schedule": CLOSED_FORM_SCHEDULE},
-        source=f"closed form of {liner.source}",
-        mapped_from="",
     )
 
 
@@ -580,3 +497,23 @@ def damper_share_mass_kg(data: dict | None = None, matrix=None) -> float:
     head's times the element's share ``A_e / A_engaged`` of the planar engaged liner
     (the default drop mass of ``helmetopt drop --damper``)."""
     return HYBRID_III_HEAD_MASS_KG * damper_share(data, matrix)
+
+
+CLOSED_FORM_SCHEDULE = "closed form (paper eq. 7) for each region's stroke, sampled at the default knots"
+
+
+def closed_form_start(liner: LinerDesignFile) -> LinerDesignFile:
+    """The closed-form start of a liner design (``evaluate --design``'s side-by-side
+    column): the same dampers, regions, strokes and k_h, each region's schedule paper
+    eq. 7 for its stroke on as many knots
+    (:func:`~helmetopt.optimize.liner_design.closed_form_regions`: one compiled 3-D
+    program scores both), sized for the damper's share of the head. The default liner is
+    its own closed form."""
+    regions = closed_form_regions(liner.liner, damper_share(), int(liner.liner.regions.knot_fractions.shape[0]))
+    return dataclasses.replace(
+        liner,
+        liner=regions,
+        metadata={"schedule": CLOSED_FORM_SCHEDULE},
+        source=f"closed form of {liner.source}",
+        mapped_from="",
+    )
