@@ -81,10 +81,12 @@ def _configured(config, args):
 def run(args) -> int:
     config = _configured(load_config(args.config), args)
     values = _values(args, config)
-    if config.design.init and is_liner(read_any_design(config.design.init)):
+    liner_init = bool(config.design.init) and is_liner(read_any_design(config.design.init))
+    if liner_init or config.design.liner:
+        what = f"--init {config.design.init} is a liner design" if liner_init else "[design] liner = true"
         fail(
-            f"--init {config.design.init} is a liner design: pareto optimises a per-location design at each point "
-            "and has no liner front yet; give a per-location design (evaluate, compare and sweep take the liner)"
+            f"{what}: pareto writes a per-location design at each point and has no liner front yet; give a "
+            "per-location design (optimize --liner optimises a liner; evaluate, compare and sweep take one)"
         )
     start = read_design(config.design.init).starting_design if config.design.init else None
     names = [f"design_point_{i}.json" for i in range(len(values))]
