@@ -41,7 +41,13 @@ from .._schema import Bound, Field, Table, check_table, load_json, near
 from .._validate import InputError
 from ..constants import HYBRID_III_HEAD_MASS_KG
 from ..models.pads.fluid import DISCHARGE_COEFFICIENT, OIL_DENSITY_KG_M3
-from ..optimize.liner_design import DEFAULT_STROKE_BOUNDS_M, LinerDesign, closed_form_liner, layout_groups
+from ..optimize.liner_design import (
+    DEFAULT_STROKE_BOUNDS_M,
+    LinerDesign,
+    closed_form_liner,
+    closed_form_regions,
+    layout_groups,
+)
 from ..optimize.parameters import DamperDesign
 from ..optimize.settings import DesignSettings
 from ..scenarios.impactor3d_build import element_share, liner_layout, load_impactor3d_data
@@ -477,10 +483,37 @@ def default_liner_design(matrix=None, data=None) -> LinerDesignFile:
     )
 
 
+def damper_share(data: dict | None = None, matrix=None) -> float:
+    """``A_e / A_engaged``: the share of the head one damper of the default layout is
+    sized for (an element's area over the planar model's engaged liner, on the NFL
+    matrix by default)."""
+    matrix = load_test_matrix() if matrix is None else matrix
+    data = load_impactor3d_data() if data is None else data
+    return element_share(matrix, data)
+
+
 def damper_share_mass_kg(data: dict | None = None, matrix=None) -> float:
     """The head mass [kg] one damper of the default layout is sized for: the Hybrid III
     head's times the element's share ``A_e / A_engaged`` of the planar engaged liner
     (the default drop mass of ``helmetopt drop --damper``)."""
-    matrix = load_test_matrix() if matrix is None else matrix
-    data = load_impactor3d_data() if data is None else data
-    return HYBRID_III_HEAD_MASS_KG * element_share(matrix, data)
+    return HYBRID_III_HEAD_MASS_KG * damper_share(data, matrix)
+
+
+CLOSED_FORM_SCHEDULE = "closed form (paper eq. 7) for each region's stroke, sampled at the default knots"
+
+
+def closed_form_start(liner: LinerDesignFile) -> LinerDesignFile:
+    """The closed-form start of a liner design (``evaluate --design``'s side-by-side
+    column): the same dampers, regions, strokes and k_h, each region's schedule paper
+    eq. 7 for its stroke on as many knots
+    (:func:`~helmetopt.optimize.liner_design.closed_form_regions`: one compiled 3-D
+    program scores both), sized for the damper's share of the head. The default liner is
+    its own closed form."""
+    regions = closed_form_regions(liner.liner, damper_share(), int(liner.liner.regions.knot_fractions.shape[0]))
+    return dataclasses.replace(
+        liner,
+        liner=regions,
+        metadata={"schedule": CLOSED_FORM_SCHEDULE},
+        source=f"closed form of {liner.source}",
+        mapped_from="",
+    )
