@@ -283,9 +283,10 @@ def test_the_liner_plots_are_png_files(tmp_path):
 
 
 def test_what_a_liner_cannot_do_is_refused_with_one_line(tmp_path, capsys):
-    """A liner on the planar model (evaluate, compare, sweep), a liner on a location
-    without 3-D geometry, a pareto front from a liner, and a compare of designs recorded
-    on different models without --model: exit 2, one line saying what to do."""
+    """A liner on the planar model (evaluate, compare, sweep, pareto), a liner on a
+    location without 3-D geometry, a pareto front from a liner file with a misspelt key
+    (the schema's nearest name), and a compare of designs recorded on different models
+    without --model: exit 2, one line saying what to do."""
     liner = tmp_path / "liner.json"
     liner.write_text(liner_text(default_liner_design()))
     planar = _shared_design(tmp_path / "planar.json", config_from_dict({"scenario": {"model": "planar"}}).as_dict())
@@ -299,8 +300,16 @@ def test_what_a_liner_cannot_do_is_refused_with_one_line(tmp_path, capsys):
     matrix = user_matrix(tmp_path, locations=("F",), edit=lambda text: text.replace('name = "F"', 'name = "Q"'))
     line = exit_2_one_line(capsys, [*evaluate, "--matrix", str(matrix)])
     assert "location 'Q' has no 3-D strike geometry" in line and "3-D model only" in line
-    line = exit_2_one_line(capsys, ["pareto", "--init", str(liner), "--out", str(tmp_path / "p")])
-    assert "is a liner design" in line and "give a per-location design" in line
+    pareto = ["pareto", "--out", str(tmp_path / "p")]
+    for start in (["--liner"], ["--init", str(liner)]):
+        line = exit_2_one_line(capsys, [*pareto, *start, "--model", "planar"])
+        assert "a liner is optimised on the 3-D model; give --model 3d" in line
+    misspelt = json.loads(liner.read_text())
+    misspelt["dampers"][0]["axiz"] = misspelt["dampers"][0].pop("axis")
+    (tmp_path / "misspelt.json").write_text(json.dumps(misspelt))
+    line = exit_2_one_line(capsys, [*pareto, "--init", str(tmp_path / "misspelt.json")])
+    assert "key 'axiz' is unknown; did you mean 'axis'?" in line
+    assert not (tmp_path / "p").exists()  # refused before it held the folder
     line = exit_2_one_line(capsys, ["compare", str(planar), str(three_d)])
     assert "optimised on the planar model" in line and "give --model planar or --model 3d" in line
 

@@ -9,6 +9,7 @@ The slow tests share one module fixture: two oblique tests (C and F at 7.4 m/s),
 differences, as tests/test_optimize3d.py), the default liner on four knots."""
 
 import json
+from pathlib import Path
 
 import equinox as eqx
 import jax
@@ -21,7 +22,7 @@ from test_optimize3d import SHORT, Problem3D  # its short fixed-step 3-D solve (
 from user_matrix import user_matrix
 
 from helmetopt import InputError
-from helmetopt.cli.optimize import _record
+from helmetopt.cli._studies import study_record
 from helmetopt.io.config import config_from_dict
 from helmetopt.io.liner_design import default_liner_design, liner_text, read_any_design
 from helmetopt.io.results import write_design
@@ -32,8 +33,9 @@ from helmetopt.optimize.liner_design import (
     closed_form_regions,
     liner_trainable_filter,
 )
-from helmetopt.optimize.loop import OptimizerSettings, design_metrics, optimize
+from helmetopt.optimize.loop import OptimizerSettings, design_metrics, optimize, step_trace_count
 from helmetopt.optimize.objectives import DesignObjective, Mean
+from helmetopt.optimize.pareto import pareto_front
 from helmetopt.optimize.problem import liner_batch
 from helmetopt.optimize.settings import DEFAULT_OBJECTIVE_TERMS, DesignSettings, StudySettings
 from helmetopt.scenarios.impactor3d_liner import Liner3DModel
@@ -107,7 +109,7 @@ def test_a_written_liner_reads_back_and_restarts_bitwise(tmp_path):
         ),
     )
     path = tmp_path / "design.json"
-    write_design(path, _record(liner, start.region_names, start), {"objective_final": 1.5}, config.as_dict())
+    write_design(path, study_record(liner, start.region_names, start), {"objective_final": 1.5}, config.as_dict())
     read = read_any_design(path)
     assert read.damper_ids == start.damper_ids and read.region_names == start.region_names
     assert json.loads(path.read_text())["format"] == "helmetopt-design/2"
@@ -122,7 +124,7 @@ def test_a_written_liner_reads_back_and_restarts_bitwise(tmp_path):
     # is exact to round-off; from then on it is a fixed point: a resumed run's start is
     # the design it read, bitwise.
     again = tmp_path / "again.json"
-    write_design(again, _record(restarted, read.region_names, read), {}, config.as_dict())
+    write_design(again, study_record(restarted, read.region_names, read), {}, config.as_dict())
     for a, b in zip(jax.tree.leaves(read_any_design(again).starting_liner(bounds)), jax.tree.leaves(restarted)):
         assert np.array_equal(np.asarray(a), np.asarray(b))
 
@@ -265,3 +267,63 @@ def test_optimize_init_starts_the_run_from_the_liner_or_the_mapped_design(tmp_pa
         started = seen["start"](("A",), bounds)
         for a, b in zip(jax.tree.leaves(started), jax.tree.leaves(expected)):
             assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+@pytest.mark.slow
+def test_a_pareto_front_of_a_liner_writes_liner_designs_that_evaluate_scores_as_the_front(tmp_path, monkeypatch):
+    """``pareto --liner`` over two fixed strokes (one test, F at 7.4 m/s; one Adam
+    iteration a point; SHORT trains, reports and, for ``evaluate``, scores): each point's
+    file is a liner design with the default liner's dampers and regions that reads back to
+    the point's optimised design (areas, k_h, strokes to 1e-12: the file holds knot
+    strokes and areas; the geometry exactly), every region at the point's stroke;
+    ``evaluate --design`` of it gives the front's expected concussions, combined metric and
+    mean MPS95 (1e-9: the same solver and steps in another program, batched another way);
+    ``export-lsdyna`` writes every damper of it; both points run one compiled step.
+    (~55 s on a two-core host: the study's 3-D step and evaluate's 3-D program compile once
+    each, neither shared with another test's.)"""
+    from test_liner_commands import _run
+
+    from helmetopt.cli import evaluate, pareto
+    from helmetopt.scenarios import impactor3d_score
+
+    monkeypatch.setitem(impactor3d_score.TRAINING_SOLVERS_3D, "rk4", SHORT)
+    monkeypatch.setattr(impactor3d_score, "SOLVER_3D", SHORT)
+    # The file's other protocols (drop certification, closed form) are evaluate's own, tested there.
+    monkeypatch.setattr(evaluate, "design_report", lambda *args: {})
+    fronts = []
+    monkeypatch.setattr(pareto, "pareto_front", lambda *a: fronts.append(pareto_front(*a)) or fronts[-1])
+    matrix = user_matrix(tmp_path, speeds="[7.4]", locations=("F",))
+    config = tmp_path / "front.toml"
+    config.write_text("[constraints]\ncertification_severity_index_max = 0  # no drops: the front's numbers alone\n")
+    words = ["pareto", "--liner", "--config", config, "--matrix", matrix, "--points", 2, "--iterations", 1]
+    before = step_trace_count()
+    code, out, err = _run(*words, "--from", 0.040, "--to", 0.036, "--out", tmp_path / "front", "--json")
+    assert code == 0, err
+    assert step_trace_count() - before <= 1  # the warm-started liner keeps its structure: one step for both
+    front = json.loads(out)
+    assert front["solver"] == SHORT.record() and len(front["points"]) == 2
+    ((points, studies),) = fronts
+    default = default_liner_design()
+    for i, (point, study) in enumerate(zip(front["points"], studies)):
+        assert point["design_file"] == str(tmp_path / "front" / f"design_point_{i}.json")
+        assert json.loads(Path(point["design_file"]).read_text())["format"] == "helmetopt-design/2"
+        read, trained = read_any_design(point["design_file"]), study.result.design
+        assert read.damper_ids == default.damper_ids and read.region_names == default.region_names
+        assert point["max_stroke_m"] == [point["x"]] * read.liner.num_regions
+        for name in ("knot_areas_m2", "hydraulic_constant_N_s2_m2", "max_stroke_m"):
+            written, back = getattr(trained, name)(), getattr(read.liner, name)()
+            np.testing.assert_allclose(np.asarray(back), np.asarray(written), rtol=1e-12, atol=0, err_msg=name)
+        for name in ("positions_m", "axes", "damper_region"):
+            assert np.array_equal(np.asarray(getattr(read.liner, name)), np.asarray(getattr(trained, name)))
+        code, out, err = _run("evaluate", "--helmet", "liquid", "--design", point["design_file"], "--matrix", matrix,
+                              "--json", "--no-helmets")  # fmt: skip
+        assert code == 0, err
+        scored = json.loads(out)
+        assert scored["model"] == "3d" and scored["solver"] == SHORT.record()
+        expected = scored["expected_concussions"]["rowson2012_rotational"]["expected"]
+        assert point["y_expected_concussions"] == pytest.approx(expected, rel=1e-9)
+        assert point["score"]["combined_metric"] == pytest.approx(scored["combined_metric"], rel=1e-9)
+        assert point["score"]["mean_mps95"] == pytest.approx(scored["tests"][0]["mps95"], rel=1e-9)
+    code, out, err = _run("export-lsdyna", front["points"][1]["design_file"], "-o", tmp_path / "liner.k", "--json")
+    assert code == 0, err
+    assert len(json.loads(out)["dampers"]) == len(default.damper_ids)

@@ -1,15 +1,14 @@
 """``helmetopt optimize``: gradient-based design of the fluid damper's orifice schedule
 and stroke (config reference: :mod:`helmetopt.io.config`)."""
 
-import dataclasses
 from pathlib import Path
 
 import equinox as eqx
 import numpy as np
 
 from .._errors import OptimizationInterrupted
-from ..io.config import LINER_MODEL, SCENARIO_KEYS, load_config
-from ..io.results import design_record, write_design, write_history, write_orifice_schedule
+from ..io.config import load_config
+from ..io.results import write_design, write_history, write_orifice_schedule
 from ..models.head import HEADS
 from ..optimize.batches import DropBatch, force_stroke_drop
 from ..optimize.study import SolverFailure, run_study
@@ -18,7 +17,7 @@ from ._common import EXIT_INFEASIBLE, EXIT_SOLVER_FAILURE, emit, fail, hold_out,
 from ._matrix import add_model_argument, warn_strain_extrapolation
 from ._report import TERM_LABELS, objective_term_label  # noqa: F401  (TERM_LABELS: the names, public here)
 from ._runs import read_checked_any_design
-from ._runs import read_checked_design as read_design
+from ._studies import overridden, study_record, study_start
 
 
 def register(commands) -> None:
@@ -62,70 +61,12 @@ def register(commands) -> None:
     parser.set_defaults(run=run)
 
 
-def _overridden(config, args):
-    """The configuration with the command-line overrides applied; one that the
-    scenario would ignore exits 2."""
-    kind = config.scenario.kind
-    for flag, value in (("--head", args.head), ("--matrix", args.matrix), ("--model", args.model)):
-        if value is not None and flag.lstrip("-") not in SCENARIO_KEYS[kind]:
-            fail(
-                f'{flag} {value} does not apply to [scenario] kind = "{kind}"; '
-                f"the {kind} scenario reads: {', '.join(SCENARIO_KEYS[kind])}"
-            )
-    if args.matrix is not None:
-        config = dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, matrix=args.matrix))
-    if args.head:
-        config = dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, head=args.head))
-    if args.model is not None:
-        config = dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, model=args.model))
-    if args.iterations is not None:
-        if args.iterations < 0:
-            fail(f"--iterations must be >= 0, got {args.iterations}")
-        config = dataclasses.replace(
-            config, optimizer=dataclasses.replace(config.optimizer, adam_iterations=args.iterations)
-        )
-    if args.stroke and config.design.liner:
-        fail(
-            f"--stroke {args.stroke:g} fixes one stroke for every location; a liner's regions have their own: "
-            'freeze them with [design] train = ["schedule", "area_scale"], or bound them with [design] '
-            "min_stroke_m/max_stroke_m"
-        )
-    if args.model is not None and config.design.liner and args.model != LINER_MODEL:
-        fail(f"--model {args.model}: a liner is optimised on the 3-D model; give --model {LINER_MODEL} or leave it out")
-    if args.stroke:
-        design = dataclasses.replace(
-            config.design, min_stroke_m=args.stroke, max_stroke_m=args.stroke, initial_stroke_m=args.stroke
-        )
-        config = dataclasses.replace(config, design=design)
-    if args.init is not None:
-        config = dataclasses.replace(config, design=dataclasses.replace(config.design, init=str(args.init)))
-    return config
-
-
-def _start(config, init):
-    """The starting design (``start`` of :func:`~helmetopt.optimize.study.run_study`, None:
-    the configured one), and for a liner study the liner design file it comes from (the
-    default liner; the ``--init`` or ``[design] init`` liner; a per-location one mapped
-    onto the default layout, docs/liner.md) and its regions' names (else None, None).
-    ``init``: the ``--init`` file as read, if any."""
-    from ..io.liner_design import as_liner, default_liner_design
-
-    path = config.design.init
-    if not config.design.liner:
-        return (read_design(path).starting_design if path else None), None, None
-    if not path:
-        liner = default_liner_design()
-        return None, liner, liner.region_names
-    liner = as_liner(init if init is not None else read_checked_any_design(path))
-    return (lambda names, bounds: liner.starting_liner(bounds)), liner, liner.region_names
-
-
 def run(args) -> int:
     from ..io.liner_design import LinerDesignFile
 
     init = read_checked_any_design(args.init) if args.init is not None else None
-    config = _overridden(load_config(args.config, args.liner or isinstance(init, LinerDesignFile)), args)
-    start, liner_file, region_names = _start(config, init)
+    config = overridden(load_config(args.config, args.liner or isinstance(init, LinerDesignFile)), args)
+    start, liner_file, region_names = study_start(config, init)
     outputs = ("design.json", "design_infeasible.json", "closed_form.json", "history.csv", "orifice_schedule.csv")
     plots = ("orifice_schedule.png", "force_stroke.png", "objective_history.png", "metrics.png")
     out = hold_out(args.out, (*outputs, *plots, "checkpoint.npz"), kept=("checkpoint.npz",))
@@ -141,9 +82,9 @@ def run(args) -> int:
     names = problem.design_names
     design_file = out / ("design.json" if study.feasible else "design_infeasible.json")
     on_interrupt(OptimizationInterrupted(result.iterations, checkpoint, "writing", out))
-    write_design(design_file, _record(result.design, names, liner_file), summary, config.as_dict())
+    write_design(design_file, study_record(result.design, names, liner_file), summary, config.as_dict())
     on_interrupt(OptimizationInterrupted(result.iterations, checkpoint, "written", design_file))
-    write_design(out / "closed_form.json", _record(problem.closed_form, names, liner_file), {}, config.as_dict())
+    write_design(out / "closed_form.json", study_record(problem.closed_form, names, liner_file), {}, config.as_dict())
     write_history(out / "history.csv", result.history)
     if study.feasible:
         write_orifice_schedule(out / "orifice_schedule.csv", result.design, names)
@@ -182,16 +123,6 @@ def run(args) -> int:
             EXIT_INFEASIBLE,
         )
     return 0
-
-
-def _record(design, names, liner_file) -> dict:
-    """The design's keys of its file: a per-location design's (:func:`design_record`), or
-    a liner's (``helmetopt-design/2``: ``liner_file``'s dampers and regions with
-    ``design``'s schedules and strokes)."""
-    if liner_file is None:
-        return design_record(design, names)
-    written = dataclasses.replace(liner_file, liner=design, metadata={})
-    return written.record() | ({"optimised_from": liner_file.source} if liner_file.source else {})
 
 
 def _change_percent(final: float, initial: float) -> float | None:

@@ -1,9 +1,10 @@
 """``helmetopt pareto``: a Pareto front of one objective term against the stroke or a
 ceiling (:mod:`helmetopt.optimize.pareto`), written as JSON, CSV, PNG and one design
-file per point."""
+file per point: a per-location design, or with ``--liner`` (``[design] liner = true``,
+``--init LINER.json``) a liner design (``helmetopt-design/2``) written as ``optimize``
+writes its own."""
 
 import csv
-import dataclasses
 import json
 from pathlib import Path
 
@@ -13,13 +14,14 @@ from .._atomic import atomic_open, write_text_atomic
 from ..io.config import load_config
 from ..io.jsonable import to_jsonable
 from ..io.plots import plot_pareto
-from ..io.results import design_record, write_design
-from ..optimize.pareto import PARETO_X, PARETO_Y, X_UNITS, exact_metric, pareto_front
+from ..io.results import write_design
+from ..optimize.pareto import PARETO_X, PARETO_Y, X_UNITS, exact_metric, pareto_front, point_settings
 from ..optimize.study import SolverFailure
 from . import _progress
 from ._common import EXIT_SOLVER_FAILURE, emit, fail, hold_out, positive_float
-from ._matrix import is_liner, read_any_design
-from ._runs import read_checked_design as read_design
+from ._matrix import add_model_argument, is_liner
+from ._runs import read_checked_any_design
+from ._studies import overridden, study_record, study_start
 
 X_DISPLAY = {
     "stroke": ("stroke D [mm]", 1e3),
@@ -43,7 +45,23 @@ def register(commands) -> None:
     )
     parser.add_argument("--to", dest="stop", type=positive_float("--to", "[m or N or -]"), help="tightest x")
     parser.add_argument("--iterations", type=int, help="Adam iterations per point (default: [optimizer])")
-    parser.add_argument("--init", type=Path, metavar="DESIGN.json", help="start the first point from a design")
+    parser.add_argument(
+        "--init",
+        type=Path,
+        metavar="DESIGN.json",
+        help="start the first point from a design; a liner design (helmetopt-design/2) makes the front a liner's "
+        "(--liner)",
+    )
+    parser.add_argument(
+        "--liner",
+        action="store_true",
+        help="a front of one helmet, a liner of dampers at positions on the head, on the 3-D model (sets [design] "
+        "liner = true; each point written as a liner design; start: as optimize --liner; docs/liner.md)",
+    )
+    parser.add_argument(
+        "--matrix", metavar="FILE.toml", help="the test matrix (overrides [scenario] matrix); matrix scenario only"
+    )
+    add_model_argument(parser, "[scenario] model, else planar (a liner: 3d)")
     parser.add_argument("--out", type=Path, default=Path("results/pareto"), help="output directory")
     parser.add_argument("--json", action="store_true", help="print one JSON summary object")
     parser.set_defaults(run=run)
@@ -66,40 +84,26 @@ def _values(args, config) -> list[float]:
     return np.linspace(start, stop, args.points).tolist()
 
 
-def _configured(config, args):
-    if args.iterations is not None:
-        if args.iterations < 1:
-            fail(f"--iterations must be >= 1, got {args.iterations}")
-        config = dataclasses.replace(
-            config, optimizer=dataclasses.replace(config.optimizer, adam_iterations=args.iterations)
-        )
-    if args.init is not None:
-        config = dataclasses.replace(config, design=dataclasses.replace(config.design, init=str(args.init)))
-    return config
-
-
 def run(args) -> int:
-    config = _configured(load_config(args.config), args)
+    if args.iterations is not None and args.iterations < 1:
+        fail(f"--iterations must be >= 1, got {args.iterations}")
+    init = read_checked_any_design(args.init) if args.init is not None else None
+    config = overridden(load_config(args.config, args.liner or is_liner(init)), args)
     values = _values(args, config)
-    liner_init = bool(config.design.init) and is_liner(read_any_design(config.design.init))
-    if liner_init or config.design.liner:
-        what = f"--init {config.design.init} is a liner design" if liner_init else "[design] liner = true"
-        fail(
-            f"{what}: pareto writes a per-location design at each point and has no liner front yet; give a "
-            "per-location design (optimize --liner optimises a liner; evaluate, compare and sweep take one)"
-        )
-    start = read_design(config.design.init).starting_design if config.design.init else None
+    point_settings(config, args.x, values[0], args.y)  # a front that cannot move is refused before it runs
+    start, liner_file, region_names = study_start(config, init)
     names = [f"design_point_{i}.json" for i in range(len(values))]
     out = hold_out(args.out, ("pareto.json", "pareto.csv", "pareto.png", *names))
     progress = _progress.say
     try:
-        points, studies = pareto_front(config, args.x, args.y, values, progress, start)
+        points, studies = pareto_front(config, args.x, args.y, values, progress, start, region_names)
     except (FloatingPointError, SolverFailure) as error:
         fail(str(error), EXIT_SOLVER_FAILURE)
-    for name, point, study in zip(names, points, studies):
+    for name, point, study, value in zip(names, points, studies, values):
         path = out / name
-        record = design_record(study.result.design, study.problem.batch.location_names)
-        write_design(path, record, study.summary, config.as_dict())
+        record = study_record(study.result.design, study.problem.design_names, liner_file)
+        # The point's own settings: its stroke bounds are the file's (a reader refuses two pairs)
+        write_design(path, record, study.summary, point_settings(config, args.x, value, args.y).as_dict())
         point["design_file"] = str(path)
     x_label, x_scale = X_DISPLAY[args.x]
     y_label = f"mean {exact_metric(args.y)} per impact"
