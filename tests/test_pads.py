@@ -152,11 +152,17 @@ def test_air_column_shorter_than_stroke_is_rejected():
 @pytest.fixture(scope="module")
 def drop_peaks():
     """Peak force over the constant-force level, per helmet pad and drop speed."""
-    # The pad drop's own compiled summary at pad_drop_restitution's 256 samples, which
-    # tests/test_pad_rebound.py compiles for the cone on the same worker (conftest).
+    from helmetopt.models.pads import PadChoice
+
+    # The pad drop's own compiled summary at pad_drop_restitution's 256 samples, the four
+    # pieces as one PadChoice (one compile instead of four; each option's force to
+    # round-off, test_a_pad_choice_is_each_option... below), far inside the margins
+    # checked here (a factor 1.5; air's lead over the next pad is percents).
+    names = ("foam", "cone", "air", "beam")
+    options = tuple(drop_pad(name) for name in names)
     peaks = {}
-    for name in ["foam", "cone", "air", "beam"]:
-        pad = drop_pad(name)
+    for k, name in enumerate(names):
+        pad = PadChoice(options, k)
         peaks[name] = [
             float(simulate_pad_drop(pad, v, num_samples=256).peak_force_N) / constant_force_level_N(v)
             for v in DROP_SPEEDS_M_S
