@@ -78,3 +78,35 @@ def test_stroke_given_in_millimetres_is_refused(tmp_path, capsys):
         main(["pareto", "--x", "stroke", "--from", "45", "--to", "30", "--out", str(tmp_path)])
     assert stop.value.code == 2
     assert "metres" in capsys.readouterr().err
+
+
+def test_a_front_whose_y_cannot_move_is_refused_before_it_runs(tmp_path, capsys):
+    """``--x stroke --y stroke``: exit 2, one line, before the first point (no folder)."""
+    from cli_errors import exit_2_one_line
+
+    line = exit_2_one_line(capsys, ["pareto", "--x", "stroke", "--y", "stroke", "--out", str(tmp_path / "p")])
+    assert "needs --x hic15 or peak_force" in line and not (tmp_path / "p").exists()
+
+
+def test_a_stroke_point_s_file_echoes_the_point_s_bounds(tmp_path):
+    """A stroke point's design holds its stroke bounds (D, D); the file echoes the point's
+    settings, whose bounds are the same, so it reads back (the front's own settings, with
+    other bounds, are refused beside them: a reader takes one pair)."""
+    import numpy as np
+
+    from helmetopt import InputError
+    from helmetopt.io.config import config_from_dict
+    from helmetopt.io.design import read_design
+    from helmetopt.io.results import design_record, write_design
+    from helmetopt.optimize.parameters import DamperDesign
+    from helmetopt.optimize.pareto import point_settings
+
+    config = config_from_dict({})
+    fractions, areas = np.linspace(0.0, 1.0, 4), np.linspace(3e-4, 1e-5, 4)[None]
+    design = DamperDesign.from_knot_areas(fractions, areas, [1.76e-6], [0.036], (0.036, 0.036), [0])
+    path = tmp_path / "design_point_0.json"
+    write_design(path, design_record(design, ("F",)), {}, point_settings(config, "stroke", 0.036, "mps95").as_dict())
+    assert read_design(path).design.max_stroke_m().tolist() == [0.036]
+    write_design(path, design_record(design, ("F",)), {}, config.as_dict())
+    with pytest.raises(InputError, match="give one pair of stroke bounds"):
+        read_design(path)
