@@ -39,7 +39,7 @@ from helmetopt.optimize.pareto import pareto_front
 from helmetopt.optimize.problem import liner_batch
 from helmetopt.optimize.settings import DEFAULT_OBJECTIVE_TERMS, DesignSettings, StudySettings
 from helmetopt.scenarios.impactor3d_liner import Liner3DModel
-from helmetopt.scenarios.matrix import load_test_matrix
+from helmetopt.scenarios.matrix import HeadKinematics, load_test_matrix
 
 
 @pytest.fixture(scope="module")
@@ -269,18 +269,48 @@ def test_optimize_init_starts_the_run_from_the_liner_or_the_mapped_design(tmp_pa
             assert np.array_equal(np.asarray(a), np.asarray(b))
 
 
+def _stand_in_simulation(model, speed_m_s, solver):
+    """The 3-D simulation's record from the struck liner with no ODE, so that a front
+    compiles no 3-D step (the simulation of a liner is tested above): each element's
+    force at 10 mm and 0.4 of the speed from its own pad, weighted by how far its normal
+    points forward, drives a 10 ms half-sine head pulse whose metrics (HIC15, BrIC,
+    DAMAGE, MPS95, ...) are computed as for a simulated record. Two scorings agree only
+    if they put the same pads on the same elements."""
+    arrays, static = eqx.partition(model.liner.pads, eqx.is_array)
+    force = jax.vmap(lambda leaves: eqx.combine(leaves, static).force_N(0.01, 0.4 * speed_m_s))(arrays)
+    weight = jnp.exp(2.0 * jnp.asarray(model.liner.normals)[:, 0])
+    total = jnp.sum(weight * force) / jnp.sum(weight)  # [N]
+    time_s = solver.sample_times_s()
+    phase = jnp.clip(jnp.asarray(time_s) / 0.01, 0.0, 1.0)
+    direction = jnp.array([1.0, 0.3, 0.1])
+    accel_g = total / (4.5 * 9.81) * jnp.sin(jnp.pi * phase)[:, None] * direction
+    omega = 0.2 * total / 4.5 * (1.0 - jnp.cos(jnp.pi * phase))[:, None] * direction
+    alpha = 0.2 * total / 4.5 * jnp.pi / 0.01 * (jnp.sin(jnp.pi * phase) * (phase < 1.0))[:, None] * direction
+    kinematics = HeadKinematics(time_s, accel_g, omega, alpha)
+    stroke = 0.5 * model.liner.pads.max_stroke_m * weight / jnp.max(weight)
+    peaks = {
+        "element_stroke_m": stroke,
+        "element_force_N": weight * force,
+        "ram_cap_force_N": total,
+        "relative_displacement_m": 1e-5 * total / 4.5,
+        "smooth_relative_displacement_m": 1e-5 * total / 4.5,
+        "succeeded": jnp.asarray(True),
+        "newton_residual": jnp.asarray(0.0),
+    }
+    return kinematics, peaks
+
+
 @pytest.mark.slow
 def test_a_pareto_front_of_a_liner_writes_liner_designs_that_evaluate_scores_as_the_front(tmp_path, monkeypatch):
     """``pareto --liner`` over two fixed strokes (one test, F at 7.4 m/s; one Adam
-    iteration a point; SHORT trains, reports and, for ``evaluate``, scores): each point's
-    file is a liner design with the default liner's dampers and regions that reads back to
-    the point's optimised design (areas, k_h, strokes to 1e-12: the file holds knot
-    strokes and areas; the geometry exactly), every region at the point's stroke;
-    ``evaluate --design`` of it gives the front's expected concussions, combined metric and
-    mean MPS95 (1e-9: the same solver and steps in another program, batched another way);
-    ``export-lsdyna`` writes every damper of it; both points run one compiled step.
-    (~55 s on a two-core host: the study's 3-D step and evaluate's 3-D program compile once
-    each, neither shared with another test's.)"""
+    iterations a point; the simulation a stand-in, :func:`_stand_in_simulation`, for the
+    study and for ``evaluate`` alike): each point's file is a liner design with the
+    default liner's dampers and regions that reads back to the point's optimised design
+    (areas, k_h, strokes to 1e-12: the file holds knot strokes and areas; the geometry
+    exactly), every region at the point's stroke; ``evaluate --design`` of it gives the
+    front's expected concussions, combined metric and mean MPS95 (1e-9: the same record
+    scored by another program, batched another way); ``export-lsdyna`` writes every
+    damper of it; both points run one compiled step."""
     from test_liner_commands import _run
 
     from helmetopt.cli import evaluate, pareto
@@ -288,14 +318,18 @@ def test_a_pareto_front_of_a_liner_writes_liner_designs_that_evaluate_scores_as_
 
     monkeypatch.setitem(impactor3d_score.TRAINING_SOLVERS_3D, "rk4", SHORT)
     monkeypatch.setattr(impactor3d_score, "SOLVER_3D", SHORT)
+    monkeypatch.setattr(impactor3d_score, "simulate_impact3d", _stand_in_simulation)
     # The file's other protocols (drop certification, closed form) are evaluate's own, tested there.
     monkeypatch.setattr(evaluate, "design_report", lambda *args: {})
     fronts = []
     monkeypatch.setattr(pareto, "pareto_front", lambda *a: fronts.append(pareto_front(*a)) or fronts[-1])
     matrix = user_matrix(tmp_path, speeds="[7.4]", locations=("F",))
     config = tmp_path / "front.toml"
-    config.write_text("[constraints]\ncertification_severity_index_max = 0  # no drops: the front's numbers alone\n")
-    words = ["pareto", "--liner", "--config", config, "--matrix", matrix, "--points", 2, "--iterations", 1]
+    config.write_text(
+        "[constraints]\ncertification_severity_index_max = 0  # no drops: the front's numbers alone\n"
+        "[optimizer]\nwarmup_iterations = 0  # the second iterate moves, and is the best one\n"
+    )
+    words = ["pareto", "--liner", "--config", config, "--matrix", matrix, "--points", 2, "--iterations", 2]
     before = step_trace_count()
     code, out, err = _run(*words, "--from", 0.040, "--to", 0.036, "--out", tmp_path / "front", "--json")
     assert code == 0, err
@@ -308,6 +342,7 @@ def test_a_pareto_front_of_a_liner_writes_liner_designs_that_evaluate_scores_as_
         assert point["design_file"] == str(tmp_path / "front" / f"design_point_{i}.json")
         assert json.loads(Path(point["design_file"]).read_text())["format"] == "helmetopt-design/2"
         read, trained = read_any_design(point["design_file"]), study.result.design
+        assert study.result.objective_final < study.result.objective_initial  # optimised: not the start
         assert read.damper_ids == default.damper_ids and read.region_names == default.region_names
         assert point["max_stroke_m"] == [point["x"]] * read.liner.num_regions
         for name in ("knot_areas_m2", "hydraulic_constant_N_s2_m2", "max_stroke_m"):
