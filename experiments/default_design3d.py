@@ -32,6 +32,7 @@ from pathlib import Path
 
 from helmetopt.cli.compare import MEAN_METRICS
 from helmetopt.cli.main import main
+from helmetopt.constants import TRAINING_SOLVERS_3D
 
 OUT = Path(__file__).parent / "out"
 RUN = OUT / "default_run3d"
@@ -48,6 +49,8 @@ SATURATION_FRACTION = 0.99
 fraction of the tests (experiments/default_design.py's rule): it cannot rank helmets."""
 LINER = False
 """``--liner``: the default liner study (module docstring)."""
+SOLVER_3D = None
+"""``--solver-3d``: the config's ``[scenario] solver_3d`` (None: the built-in default)."""
 
 
 def _optimize(iterations: int, validation: int) -> tuple[dict, float]:
@@ -56,7 +59,9 @@ def _optimize(iterations: int, validation: int) -> tuple[dict, float]:
     RUN.mkdir(parents=True, exist_ok=True)
     config = RUN.parent / f"{REPORT}.toml"
     design = "[design]\nliner = true\n\n" if LINER else ""
-    config.write_text(f'[scenario]\nmodel = "3d"\n\n{design}[robust]\nvalidation_samples = {validation}\n')
+    solver = f'solver_3d = "{SOLVER_3D}"\n' if SOLVER_3D else ""
+    scenario = f'[scenario]\nmodel = "3d"\n{solver}\n'
+    config.write_text(f"{scenario}{design}[robust]\nvalidation_samples = {validation}\n")
     stdout = io.StringIO()
     start = time.perf_counter()
     with contextlib.redirect_stdout(stdout):
@@ -177,7 +182,9 @@ if __name__ == "__main__":
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("--tag", default="", help="name the run's folder and report default_run3d_TAG, ...")
     parser.add_argument("--liner", action="store_true", help="the default liner study (module docstring)")
+    parser.add_argument("--solver-3d", choices=TRAINING_SOLVERS_3D, help="the training solver (the built-in default)")
     args = parser.parse_args()
+    SOLVER_3D = args.solver_3d
     if args.liner:
         LINER, RUN, REPORT = True, OUT / "default_run_liner", "default_liner"
     if args.tag:

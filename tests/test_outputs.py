@@ -236,7 +236,7 @@ def test_ctrl_c_in_every_phase_of_optimize_says_where_the_state_is_and_how_to_co
         feasible=True,
     )
     monkeypatch.setattr(command, "run_study", lambda *args: finished)
-    monkeypatch.setattr(command, "design_record", lambda *args: {})
+    monkeypatch.setattr(command, "study_record", lambda *args: {})
     written = []
 
     def write_design(path, *rest):
