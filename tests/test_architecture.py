@@ -10,6 +10,7 @@ import ast
 import os
 import subprocess
 import sys
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -292,13 +293,17 @@ def test_the_checks_catch_an_upward_import_and_a_cycle(tmp_path):
 # forks one child per helmetopt module; each child imports that module first, so its
 # import sees the package exactly as a fresh `python -c "import helmetopt.x.y"` would:
 # nothing of helmetopt loaded, x64 not yet switched on, third-party modules unchanged by
-# us. A child costs helmetopt's own import only (~0.3-0.8 s) instead of jax's 1.3 s, so
-# the ~70 modules take well under a minute on two cores. No JAX backend exists in the
-# parent (importing jax creates none), so the forks copy no runtime threads.
+# us. The parent loads the third-party submodules that helmetopt's modules import too
+# (matplotlib's figure alone takes ~0.8 s), so a child costs helmetopt's own import only.
+# No JAX backend exists in the parent (importing jax creates none), so the forks copy no
+# runtime threads.
 _FORK_SERVER = r"""
 import importlib, os, sys, traceback
 import numpy, jax, jax.numpy, equinox, diffrax, optimistix, optax, jaxtyping, matplotlib
+import matplotlib.figure, mpl_toolkits.mplot3d, jax.scipy.linalg, jax.experimental.multihost_utils, tomllib
 assert not [m for m in sys.modules if m == "helmetopt" or m.startswith("helmetopt.")]
+import compileall
+compileall.compile_dir("helmetopt", quiet=1)  # into sys.pycache_prefix: no child compiles a source
 names = sys.argv[1:]
 failed = []
 running = {}
@@ -328,14 +333,19 @@ print("FAILED:" + ",".join(failed))
 
 def _standalone_import_failures(names: list[str], pythonpath: Path) -> tuple[list[str], str]:
     env = dict(os.environ, PYTHONPATH=str(pythonpath), JAX_PLATFORMS="cpu")
-    result = subprocess.run(
-        [sys.executable, "-c", _FORK_SERVER, *names],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=240,
-        cwd=pythonpath,
-    )
+    # Bytecode in a private folder (compiled once by the parent): the children import
+    # alike, without compiling the modules' sources over and over.
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    with tempfile.TemporaryDirectory(prefix="helmetopt-pyc-") as bytecode:
+        env["PYTHONPYCACHEPREFIX"] = bytecode
+        result = subprocess.run(
+            [sys.executable, "-c", _FORK_SERVER, *names],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=240,
+            cwd=pythonpath,
+        )
     assert result.returncode == 0, result.stderr
     line = result.stdout.strip().splitlines()[-1]
     assert line.startswith("FAILED:"), result.stdout

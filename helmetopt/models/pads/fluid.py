@@ -1,6 +1,5 @@
 """The fluid (hydraulic) damper of the paper (eqs. 6-7; LS-DYNA MAT_070)."""
 
-import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..._smooth import positive_part_squared
@@ -22,10 +21,12 @@ def hydraulic_constant_from_geometry(
     piston_area_m2: ArrayLike,
     density_kg_m3: ArrayLike = OIL_DENSITY_KG_M3,
     discharge_coefficient: ArrayLike = DISCHARGE_COEFFICIENT,
-) -> Float[Array, ""]:
+) -> Float[ArrayLike, ""]:
     """``k_h = rho A_p^3 / (2 C_d^2)`` [N s^2 m^2] for incompressible orifice flow
-    (our derivation; docs/model.md section 3), so that ``F = k_h (v / A_o)^2``."""
-    return density_kg_m3 * jnp.asarray(piston_area_m2) ** 3 / (2.0 * discharge_coefficient**2)
+    (our derivation; docs/model.md section 3), so that ``F = k_h (v / A_o)^2``. Plain
+    arithmetic, so that floats give a float (the module's default, computed at import
+    without starting JAX) and arrays an array."""
+    return density_kg_m3 * piston_area_m2**3 / (2.0 * discharge_coefficient**2)
 
 
 DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 = float(hydraulic_constant_from_geometry(DEFAULT_PISTON_AREA_M2))
