@@ -18,7 +18,7 @@ from helmetopt.scenarios.matrix import load_test_matrix
 from helmetopt.scenarios.sampling import ImpactDistribution, draw_speeds
 from helmetopt.scenarios.sampling3d import Impact3DDistribution, outer_surface, sample_impacts3d
 from helmetopt.scenarios.sweep import HISTOGRAM_RANGES, SWEEP_FIELDS
-from helmetopt.scenarios.sweep3d import helmet_impactor3d, run_sweep3d, sweep_metrics3d_for
+from helmetopt.scenarios.sweep3d import helmet_impactor3d, run_sweep3d, struck, sweep_metrics3d_for
 
 SEED, SAMPLES, CHUNK = 7, 3, 2
 """The simulated sweep: two chunks, the second padded (one compiled program, shared by
@@ -109,18 +109,27 @@ def liquid_sweep():
 def test_the_3d_sweep_equals_its_impacts_solved_one_by_one(liquid_sweep):
     """Three impacts swept in chunks of 2 (the second padded, vmapped, the strike put
     into one model of the helmet) against each built by the 3-D builder on its own
-    (``impactor3d_for_strike``: its own THIM and mounted orientation) and solved alone:
-    count, bottomed-out count, mean, min and max of every metric to 1e-9."""
+    (``impactor3d_for_strike``: its own THIM and mounted orientation) and solved in a
+    chunk of its own (the impact twice, on its own model: the sweep's compiled program,
+    so no second 3-D program compiles; impacts 0 and 1 shared a chunk in the sweep, so
+    lanes that leaked into each other would show): count, bottomed-out count, mean, min
+    and max of every metric to 1e-9. The builder's strike (travel, struck point, mount,
+    skull mass, no facemask) is the sampler's (1e-12), so the program's own strike of
+    the built model (:func:`struck`) changes nothing of it."""
     matrix, _, stats = liquid_sweep
     impacts = sample_impacts3d(SAMPLES, SEED, Impact3DDistribution())
-    score = jax.jit(impactor3d_score.score_impact3d)
     alone = []
     for i in range(SAMPLES):
         model = impactor3d_for_strike(
             matrix, "liquid", np.asarray(impacts.direction[i]), np.asarray(impacts.strike_point_m[i]), 0.0
         )
-        metrics, _ = score(model, impacts.speed_m_s[i])
-        alone.append({name: float(getattr(metrics, name)) for name in SWEEP_FIELDS})
+        twice = jax.tree.map(lambda leaf: leaf[np.array([i] * CHUNK)], impacts)
+        for built, put in zip(
+            jax.tree.leaves(model), jax.tree.leaves(struck(model, jax.tree.map(lambda a: a[i], impacts)))
+        ):
+            np.testing.assert_allclose(np.asarray(put), np.asarray(built), rtol=1e-12, atol=1e-15)
+        metrics = sweep_metrics3d_for(model)(twice)
+        alone.append({name: float(np.asarray(metrics[name])[0]) for name in SWEEP_FIELDS})
     assert all(a["solver_succeeded"] for a in alone)
     assert stats.count == SAMPLES and stats.bottomed_out == sum(a["bottomed_out"] for a in alone)
     for name in HISTOGRAM_RANGES:
