@@ -42,6 +42,16 @@ def _moving_state(model):
     return eqx.tree_at(lambda s: s.head_rotation, y, spin)
 
 
+@eqx.filter_jit
+def _evaluated(model, y, turned):
+    """The loads at ``y`` and at ``turned``, the rate at ``y`` and the angular momentum
+    with its rate of change along it: one compiled program (op by op, the right-hand
+    side compiles some hundreds of small programs)."""
+    loads = model._loads(y)
+    rate = model.rate(y, loads)
+    return loads, model._loads(turned), rate, jax.jvp(model.angular_momentum_kg_m2_s, (y,), (rate,))
+
+
 def test_mechanism_switches_do_what_they_say(setup):
     matrix, data, model = setup
     # Shell rotation off: the shell's own rotation state is ignored (a different one
@@ -54,13 +64,11 @@ def test_mechanism_switches_do_what_they_say(setup):
     locked = strain_gap3d.locked(free)
     y = _moving_state(locked)
     turned = eqx.tree_at(lambda s: s.shell.rotation.angular_velocity_rad_s, y, jnp.array([50.0, 0.0, 0.0]))
-    loads, loads_turned = locked._loads(y), locked._loads(turned)
+    loads, loads_turned, rate, (momentum, change) = _evaluated(locked, y, turned)
     for key in ("head_torque_N_m", "skull_force_N", "liner_normal_N"):
         np.testing.assert_allclose(loads_turned[key], loads[key], rtol=1e-12, atol=1e-12)
     assert float(jnp.max(jnp.abs(loads["liner_normal_N"]))) > 10.0  # the liner is loaded
-    rate = locked.rate(y, loads)
     assert float(jnp.max(jnp.abs(rate.shell.rotation.angular_velocity_rad_s))) == 0.0
-    momentum, change = jax.jvp(locked.angular_momentum_kg_m2_s, (y,), (rate,))
     assert float(jnp.linalg.norm(change)) <= 1e-9 * float(jnp.linalg.norm(loads["head_torque_N_m"]))
     assert float(jnp.linalg.norm(momentum)) > 0.1
     # Multi-element engagement off: one element on the impact line, its axis along it.

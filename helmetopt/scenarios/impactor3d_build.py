@@ -52,7 +52,12 @@ def mount_orientations(directions: np.ndarray) -> Float[Array, "n 4"]:
     up = np.where(vertical, np.array([1.0, 0.0, 0.0]) - d[:, :1] * d, up)
     up = up / np.linalg.norm(up, axis=-1, keepdims=True)
     side = np.cross(up, d)
-    return jax.vmap(quaternion_from_matrix)(jnp.asarray(np.stack([d, side, up], axis=1)))
+    return _quaternions_from_matrices(jnp.asarray(np.stack([d, side, up], axis=1)))
+
+
+_quaternions_from_matrices = jax.jit(jax.vmap(quaternion_from_matrix))
+"""One compiled program per batch size: op by op, the vmapped Shepperd method compiles
+some twenty-five small programs for each new batch size (every chunk of a sweep's draw)."""
 
 
 def strike_point(
