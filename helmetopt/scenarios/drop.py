@@ -27,7 +27,7 @@ from ..constants import STANDARD_GRAVITY_M_S2  # noqa: F401  (re-exported)
 from ..metrics.kinematics import hic15, hic36
 from ..models.head import AbstractHead
 from ..models.pads.base import AbstractPad, BottomingContact, pad_bottomed_out
-from ..solvers import AbstractAdaptiveImpactSolver, Tsit5Solver
+from ..solvers import AbstractAdaptiveImpactSolver, ImpactSegment, Tsit5Solver
 
 DROP_HORIZON_S = 1.0
 """The longest an impact phase may run [s] before the drop reports that the head never
@@ -115,7 +115,9 @@ class DropTrajectory(eqx.Module):
     rebound_end_s: Float[Array, ""]
 
 
-def _refined_peak_magnitude(signal_at, time_s: Float[Array, " t"], samples: Float[Array, " t"]) -> Float[Array, ""]:
+def _refined_peak_magnitude(
+    signal_at, frozen_signal_at, time_s: Float[Array, " t"], samples: Float[Array, " t"]
+) -> Float[Array, ""]:
     """max_t |signal(t)|, refined from the best sample by two Newton steps on d/dt = 0.
 
     The sample grid moves with the impact duration, so a plain max over samples would
@@ -124,20 +126,43 @@ def _refined_peak_magnitude(signal_at, time_s: Float[Array, " t"], samples: Floa
     the max is the signal's own derivative at a fixed peak time, so the refined time is
     held constant under differentiation. A peak at the end of the window keeps its
     time's dependence on the parameters, as it should.
+
+    No derivative ever flows through the Newton steps, so they run on
+    ``frozen_signal_at``, the same signal of a solution held constant
+    (``lax.stop_gradient``): an outer derivative then traces none of them. Each step's
+    slope and curvature come from one nested forward-mode pass (the signal maps a time
+    to a number).
     """
     magnitude = jnp.abs(samples)
     index = jnp.argmax(magnitude)
-    rate = jax.grad(signal_at)
-    curvature = jax.grad(rate)
-    lower = time_s[jnp.maximum(index - 1, 0)]
-    upper = time_s[jnp.minimum(index + 1, time_s.shape[0] - 1)]
-    peak_time = time_s[index]
+    grid = jax.lax.stop_gradient(time_s)
+
+    def slope_and_curvature(t):
+        def slope(u):
+            return jax.jvp(frozen_signal_at, (u,), (jnp.ones_like(u),))[1]
+
+        return jax.jvp(slope, (t,), (jnp.ones_like(t),))
+
+    lower = grid[jnp.maximum(index - 1, 0)]
+    upper = grid[jnp.minimum(index + 1, grid.shape[0] - 1)]
+    peak_time = grid[index]
     for _ in range(2):
-        step = rate(peak_time) / jnp.where(curvature(peak_time) == 0, 1.0, curvature(peak_time))
-        peak_time = jnp.clip(peak_time - step, lower, upper)
+        rate, curvature = slope_and_curvature(peak_time)
+        peak_time = jnp.clip(peak_time - rate / jnp.where(curvature == 0, 1.0, curvature), lower, upper)
     interior = (index > 0) & (index < time_s.shape[0] - 1)
-    peak_time = jnp.where(interior, jax.lax.stop_gradient(peak_time), time_s[index])
+    peak_time = jnp.where(interior, peak_time, time_s[index])
     return jnp.abs(signal_at(peak_time))
+
+
+def _joined_state_at(impact: ImpactSegment, free: ImpactSegment, end_s: Float[Array, ""]):
+    """The state at a time [s] of the impact segment up to ``end_s``, of the free response after it."""
+
+    def state_at(t):
+        during = impact.state_at(jnp.minimum(t, end_s))
+        after = free.state_at(jnp.maximum(t, end_s))
+        return jax.tree.map(lambda a, b: jnp.where(t <= end_s, a, b), during, after)
+
+    return state_at
 
 
 def _skull_acceleration_m_s2(head: AbstractHead, state, force_N) -> Float[Array, ""]:
@@ -267,14 +292,20 @@ class DropImpact(eqx.Module):
 
         time = jnp.linspace(self.solver.first_sample_s, t_end_impact + self.free_response_s, self.solver.num_samples)
 
-        def state_at(t):
-            during = impact.state_at(jnp.minimum(t, t_end_impact))
-            after = free.state_at(jnp.maximum(t, t_end_impact))
-            return jax.tree.map(lambda a, b: jnp.where(t <= t_end_impact, a, b), during, after)
+        state_at = _joined_state_at(impact, free, t_end_impact)
 
         head_states = jax.vmap(lambda t: state_at(t)[0])(time)
         relative = jax.vmap(head.relative_displacement_m)(head_states)
-        peak_relative = _refined_peak_magnitude(lambda t: head.relative_displacement_m(state_at(t)[0]), time, relative)
+        frozen = jax.tree.map(
+            lambda leaf: jax.lax.stop_gradient(leaf) if eqx.is_array(leaf) else leaf, (impact, free, t_end_impact)
+        )
+        frozen_state_at = _joined_state_at(*frozen)
+        peak_relative = _refined_peak_magnitude(
+            lambda t: head.relative_displacement_m(state_at(t)[0]),
+            lambda t: head.relative_displacement_m(frozen_state_at(t)[0]),
+            time,
+            relative,
+        )
         force = jax.vmap(self._pad_force_N)(head_states)
         skull_velocity = jax.vmap(head.skull_velocity_m_s)(head_states)
         skull_decel = jax.vmap(lambda s, f: -_skull_acceleration_m_s2(head, s, f))(head_states, force)
