@@ -9,6 +9,39 @@ os.environ.setdefault("HELMETOPT_NO_CACHE", "1")
 
 import pytest  # noqa: E402
 
+
+def _load_libraries_from_their_bytecode() -> None:
+    """Import the libraries helmetopt uses before helmetopt itself. jaxtyping's import
+    hook (pyproject's ``--jaxtyping-packages``) renames the bytecode cache's files while
+    it runs a helmetopt module, so a library first imported from inside one misses its
+    ``.pyc`` and is compiled from source, in every worker (~5 CPU-s each). Loaded here
+    first, they come from their bytecode; beartype's checker code loads on first use, so
+    one checked function is decorated as the hook decorates helmetopt's."""
+    import beartype
+    import diffrax  # noqa: F401
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+    import jaxtyping
+    import lineax  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+    import mpl_toolkits.mplot3d  # noqa: F401
+    import optax  # noqa: F401
+    import optimistix  # noqa: F401
+
+    checker = beartype.beartype(conf=beartype.BeartypeConf(is_pep484_tower=True))
+
+    class Sample(eqx.Module):
+        value: jaxtyping.Float[jax.Array, " n"]
+
+    def sample(x: jaxtyping.Float[jax.Array, " n"], y: float = 1.0) -> Sample:
+        return Sample(x * y)
+
+    jaxtyping.jaxtyped(typechecker=checker)(sample)(jnp.ones(2))
+
+
+_load_libraries_from_their_bytecode()
+
 import helmetopt  # noqa: E402, F401  (float64 on before any test builds arrays)
 
 
