@@ -14,6 +14,8 @@ import contextlib
 import io
 import json
 
+import equinox as eqx
+import jax
 import numpy as np
 import pytest
 from cli_errors import exit_2_one_line
@@ -188,18 +190,22 @@ def test_compare_of_liners_runs_the_3d_model_and_reports_evaluate_s_numbers(eval
     assert compared["certification"]["liner.json"]["locations"][0]["location"] == "F"
 
 
+@eqx.filter_jit
+def _damper_forces_N(pads):
+    """Each damper's force [N] at 10 mm and 3 m/s (one compiled program: op by op, the
+    vmapped force law compiles some thirty small ones)."""
+    arrays, static = eqx.partition(pads, eqx.is_array)
+    return jax.vmap(lambda leaves: eqx.combine(leaves, static).force_N(0.01, 3.0))(arrays)
+
+
 def _stand_in_sweep(model, solver=None):
     """The sweep's per-chunk metrics from the struck liner model, with no simulation (the
     3-D sweep's simulation of a helmet is tested in test_sweep3d): each impact's
     alignment with the damper whose axis its travel meets most squarely, that damper's
     force at 10 mm and 3 m/s (its schedule and k_h) and its stroke. Two helmets give the
     same numbers only if their liners hold the same dampers."""
-    import equinox as eqx
-    import jax
-
     axes = np.asarray(model.liner.normals)
-    arrays, static = eqx.partition(model.liner.pads, eqx.is_array)
-    force = np.asarray(jax.vmap(lambda leaves: eqx.combine(leaves, static).force_N(0.01, 3.0))(arrays))
+    force = np.asarray(_damper_forces_N(model.liner.pads))
     stroke = np.asarray(model.liner.pads.max_stroke_m)
 
     def metrics_for(impacts):
