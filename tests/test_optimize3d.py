@@ -3,10 +3,10 @@ with ``model = "3d"`` behind the batch contract, the ``[scenario] model`` settin
 ``optimize --model``, and the planar path left as it was.
 
 The 3-D step compiles slowly (minutes on a busy two-core host), so the slow tests share
-one module fixture: one oblique test (location C at 7.4 m/s) on the 3-D model's default
-training solver (the whole 30 ms record at 10 kHz) and a four-knot design, whose
-value-and-gradient program serves the gradient check and the optimisation step alike
-(the loop's own compiled evaluation)."""
+one module fixture: one oblique test (location C at 7.4 m/s) on the 3-D model's training
+solve over the whole 30 ms record at 10 kHz (WHOLE: at a quarter of its steps) and a
+four-knot design, whose value-and-gradient program serves the gradient check and the
+optimisation step alike (the loop's own compiled evaluation)."""
 
 import contextlib
 import dataclasses
@@ -46,6 +46,14 @@ step. The gradient test below runs the default training solver over the whole re
 instead: the end-stop transient, where the adaptive solver's gradient goes wrong, comes
 after 15 ms."""
 
+WHOLE = FixedStepRK4Solver(duration_s=0.03, num_samples=301, steps_per_sample=4)
+"""The default training solver's record (TRAINING_SOLVER_3D: 30 ms, 301 samples; the
+liner's end-stop transient in its last milliseconds) at :data:`SHORT`'s 25 us step, a
+quarter of its steps: inside RK4's stability limit as :data:`SHORT` is, and reverse mode
+is the exact derivative of the discrete map at any stable step, so the gradient check
+and the Adam step hold as on the default at a quarter of the run time (the scan's trip
+count; the compiled program is as large)."""
+
 
 def _run(*argv):
     out, err = io.StringIO(), io.StringIO()
@@ -75,7 +83,7 @@ class Problem3D:
 @pytest.fixture(scope="module")
 def problem3d(tmp_path_factory):
     matrix = load_test_matrix(user_matrix(tmp_path_factory.mktemp("matrix3d"), speeds="[7.4]", locations=("C",)))
-    batch = MatrixBatch(matrix, model="3d")  # its default (training) solver
+    batch = eqx.tree_at(lambda b: b.solver, MatrixBatch(matrix, model="3d"), WHOLE)
     design = initial_design(DesignSettings(num_knots=4), batch, HYBRID_III_HEAD_MASS_KG)
     spec = trainable_filter(design, DesignSettings().train)
     objective = DesignObjective(DEFAULT_OBJECTIVE_TERMS, Mean().test_weights(batch), Mean())
@@ -89,8 +97,9 @@ def test_the_3d_objective_gradient_matches_central_differences(problem3d):
     """The derivative of the default objective (expected concussions, DAMAGE, CM, HIC15,
     each from its smooth stand-in) along the steepest-descent direction in the trainable
     parameters (orifice knots, area scale, stroke), by reverse mode through the 3-D
-    model's default training solver, equals the central difference of the same compiled
-    program. The record's last milliseconds hold the liner's end-stop transient, through
+    model's fixed-step RK4 training solve of the whole record (:data:`WHOLE`), equals the
+    central difference of the same compiled program. The record's last milliseconds hold
+    the liner's end-stop transient, through
     which the adaptive ``SOLVER_3D``'s gradient is biased (docs/model.md section 16.8).
     Tolerance 1e-3 relative: the truncation error of the central quotient at h = 1e-3 is
     ~h^2 = 1e-6 of a map with O(1) curvature, its round-off ~1e-12, and a fixed step adds
