@@ -83,10 +83,11 @@ SHARED_COMPILES = (
     )
     | dict.fromkeys(("test_pads.py", "test_pad_rebound.py"), "the pad-piece drops")
     | dict.fromkeys(("test_constraints.py", "test_pareto.py"), "the thinnest damper under a force ceiling")
+    | dict.fromkeys(("test_liner_design.py", "test_lsdyna_liner.py"), "the liner's 8-knot damper drop")
 )
 """Test files that compile the same program (tests/design_problem.py's step, whose
 tracing alone takes tens of seconds; scenarios.pad_drop's drops; tests/ceiling_problem.py's
-step), by file name: one pytest-xdist worker runs each
+step; a liner damper's ``drop``), by file name: one pytest-xdist worker runs each
 group, so the program is traced and compiled once. The run's shared XLA cache
 (above) saves only XLA's part of a compile, not tracing."""
 
