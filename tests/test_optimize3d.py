@@ -34,7 +34,7 @@ from helmetopt.optimize.settings import DEFAULT_OBJECTIVE_TERMS, DesignSettings,
 from helmetopt.scenarios.impact_models import Matrix3DModel
 from helmetopt.scenarios.impactor3d_build import pads_on_elements
 from helmetopt.scenarios.impactor3d_score import TRAINING_SOLVER_3D
-from helmetopt.scenarios.matrix import BATCH_SOLVER, MatrixMetrics, evaluate_matrix, load_test_matrix
+from helmetopt.scenarios.matrix import BATCH_SOLVER, MatrixMetrics, load_test_matrix
 from helmetopt.solvers import FixedStepRK4Solver
 
 SHORT = FixedStepRK4Solver(duration_s=0.015, num_samples=151, steps_per_sample=4)
@@ -170,18 +170,35 @@ def test_the_planar_fingerprint_is_the_one_before_the_model_setting(monkeypatch)
     assert fingerprints[1] != fingerprints[0]
 
 
-@pytest.mark.slow
-def test_the_planar_batch_evaluates_as_before(problem3d_cheap):
+def test_the_planar_batch_evaluates_as_before(problem3d_cheap, monkeypatch):
     """The planar batch's metrics are, bitwise, :func:`evaluate_matrix`'s on the batch
-    solver (the planar path behind the model contract computes what it computed; one
-    program for both)."""
-    matrix, _ = problem3d_cheap
+    solver (the planar path behind the model contract computes what it computed): the
+    batch hands its matrix, the pads and ``BATCH_SOLVER`` to ``evaluate_matrix``, as
+    they are, and returns every field it got back unchanged (checked with a stand-in
+    that records its arguments and returns arbitrary metrics, so that the claim holds
+    for any pads, and nothing is simulated: evaluate_matrix itself is tested in
+    tests/test_matrix.py)."""
+    from helmetopt.scenarios import impact_models
     from helmetopt.scenarios.helmets import helmet_pads
 
-    both = eqx.filter_jit(lambda b, p: (b.evaluate(p), evaluate_matrix(b.matrix, p, BATCH_SOLVER)))
-    batch, direct = both(MatrixBatch(matrix), helmet_pads("liquid", matrix))
+    matrix, _ = problem3d_cheap
+    rng = np.random.default_rng(3)
+    returned = MatrixMetrics(
+        **{
+            name: jnp.asarray(rng.uniform(0.5, 2.0, matrix.num_tests) > 1.0)
+            if name in ("strain_out_of_distribution", "bottomed_out", "solver_succeeded")
+            else jnp.asarray(rng.uniform(0.5, 2.0, matrix.num_tests))
+            for name in MatrixMetrics.__dataclass_fields__
+        }
+    )
+    calls = []
+    monkeypatch.setattr(impact_models, "evaluate_matrix", lambda *args: calls.append(args) or returned)
+    batch, pads = MatrixBatch(matrix), helmet_pads("liquid", matrix)
+    metrics = batch.evaluate(pads)
+    ((given_matrix, given_pads, solver),) = calls
+    assert given_matrix is batch.matrix and given_pads is pads and solver is BATCH_SOLVER
     for name in MatrixMetrics.__dataclass_fields__:
-        assert np.array_equal(np.asarray(batch[name]), np.asarray(getattr(direct, name))), name
+        assert np.array_equal(np.asarray(metrics[name]), np.asarray(getattr(returned, name))), name
 
 
 def test_the_model_setting_is_checked():
