@@ -435,14 +435,18 @@ def liner_from_design_file(design_file: DesignFile, matrix=None, data=None) -> L
     old = design_file.design_for(matrix.location_names)
     strokes = np.asarray(old.max_stroke_m())
     named, element_region = layout_groups(matrix, data, strokes, np.asarray(old.region_index))
-    locations = jnp.asarray([first for _, first in named])
-    schedule = old.region_index[locations]
+    # The gathers on the host (NumPy: exact, as jnp's; op by op, jnp compiles a small
+    # program for each).
+    locations = np.asarray([first for _, first in named])
+    schedule = np.asarray(old.region_index)[locations]
     regions = DamperDesign(
         knot_fractions=old.knot_fractions,
-        raw_log_area_steps=old.raw_log_area_steps[schedule],
-        log_full_area_m2=old.log_full_area_m2[schedule],
-        log_hydraulic_constant=old.log_hydraulic_constant[schedule] + np.log(element_share(matrix, data)),
-        stroke_logit=old.stroke_logit[locations],
+        raw_log_area_steps=jnp.asarray(np.asarray(old.raw_log_area_steps)[schedule]),
+        log_full_area_m2=jnp.asarray(np.asarray(old.log_full_area_m2)[schedule]),
+        log_hydraulic_constant=jnp.asarray(
+            np.asarray(old.log_hydraulic_constant)[schedule] + np.log(element_share(matrix, data))
+        ),
+        stroke_logit=jnp.asarray(np.asarray(old.stroke_logit)[locations]),
         min_stroke_m=old.min_stroke_m,
         max_stroke_bound_m=old.max_stroke_bound_m,
         region_index=jnp.arange(len(named)),
