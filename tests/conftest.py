@@ -46,7 +46,8 @@ _share_compilations_between_workers()
 
 SHARED_COMPILES = (
     dict.fromkeys(
-        ("test_design_loop.py", "test_design_gradients.py", "test_cli_optimize.py"), "the small drop design problem"
+        ("test_design_loop.py", "test_design_gradients.py", "test_cli_optimize.py", "test_design_closed_form.py"),
+        "the small drop design problem",
     )
     | dict.fromkeys(("test_pads.py", "test_pad_rebound.py"), "the pad-piece drops")
     | dict.fromkeys(("test_constraints.py", "test_pareto.py"), "the thinnest damper under a force ceiling")

@@ -58,7 +58,7 @@ SIZES = {
 }
 """Command -> size flag -> the value a test runs it with: two chunks of 24 impacts (two
 processes need two chunks; 24, the matrix's tests, is the chunk of the held-out
-validation in ``tests/test_cli_optimize.py``, so the guide's design sweep reuses its
+validation in ``tests/test_cli_optimize_matrix.py``, so the guide's design sweep reuses its
 program), two
 Adam iterations, and a pad fit of no steps (it stays at its start and reports its
 standard errors; the fit's steps compile programs no other test shares, and
@@ -66,21 +66,21 @@ standard errors; the fit's steps compile programs no other test shares, and
 
 
 RUN_ELSEWHERE = {
-    "helmetopt optimize": "test_cli_optimize.py::test_the_readme_s_main_job_writes_its_results",
+    "helmetopt optimize": "test_cli_optimize_matrix.py::test_the_readme_s_main_job_writes_its_results",
     "helmetopt optimize --config my.toml": (
-        "test_cli_optimize.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
+        "test_cli_optimize_matrix.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
     ),
     "helmetopt drop --head thim-ap": "test_cli_drop.py::test_the_readme_s_thim_drops_run",
     "helmetopt drop --design": "test_cli_drop.py::test_the_readme_s_design_drop_runs",
     "helmetopt drop --pad foam": "test_pad_rebound.py::test_the_readme_s_foam_drop_runs",
     "helmetopt compare results/design.json air": (
-        "test_cli_optimize.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
+        "test_cli_optimize_matrix.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
     ),
     "helmetopt compare foam air --matrix": "test_cli_evaluate.py::test_the_readme_s_evaluations_run",
     "helmetopt evaluate --helmet beam": "test_cli_evaluate.py::test_the_readme_s_evaluations_run",
     "helmetopt evaluate --helmet liquid": "test_cli_evaluate.py::test_the_readme_s_evaluations_run",
     "helmetopt evaluate --helmet liquid --design": (
-        "test_cli_optimize.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
+        "test_cli_optimize_matrix.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
     ),
     "helmetopt ocp --direction ap --speed 7.4": "test_ocp.py::test_the_readme_s_jax_ocps_run",
     "helmetopt export-lsdyna run1/design.json -o drop.k": "test_lsdyna_drop.py::test_the_readme_s_drop_deck_runs",
@@ -99,7 +99,7 @@ RUN_ELSEWHERE = {
         "test_sweep.py::test_two_processes_merge_to_the_single_process_statistics"
     ),
     "helmetopt sweep --samples 1000000 --design": (
-        "test_cli_optimize.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
+        "test_cli_optimize_matrix.py::test_matrix_optimize_reports_what_evaluate_gives_for_its_design"
     ),
 }
 """Command prefix -> the test (``file::function``) that runs those commands with

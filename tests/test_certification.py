@@ -105,8 +105,11 @@ def test_certification_residual_gradients_match_central_differences():
     def squares(d):
         return jnp.sum(constraints.residuals(scenarios.evaluate(d), d) ** 2)
 
-    value = eqx.filter_jit(squares)
-    gradient = eqx.filter_jit(eqx.filter_grad(squares))(design)
+    # One compiled program for the gradient and the differences (its gradient is dropped
+    # at the shifted designs: cheaper than compiling a forward pass of its own).
+    value_and_grad = eqx.filter_jit(eqx.filter_value_and_grad(squares))
+    value = lambda d: value_and_grad(d)[0]  # noqa: E731
+    gradient = value_and_grad(design)[1]
     h = 1e-5
     for field, index in (("raw_log_area_steps", (0, 3)), ("stroke_logit", (1,))):
 
