@@ -303,7 +303,8 @@ import numpy, jax, jax.numpy, equinox, diffrax, optimistix, optax, jaxtyping, ma
 import matplotlib.figure, mpl_toolkits.mplot3d, jax.scipy.linalg, jax.experimental.multihost_utils, tomllib
 assert not [m for m in sys.modules if m == "helmetopt" or m.startswith("helmetopt.")]
 import compileall
-compileall.compile_dir("helmetopt", quiet=1)  # into sys.pycache_prefix: no child compiles a source
+sys.pycache_prefix = os.environ["HELMETOPT_TEST_BYTECODE"]  # after the libraries, which keep their own
+compileall.compile_dir("helmetopt", quiet=1)  # so that no child compiles a source
 names = sys.argv[1:]
 failed = []
 running = {}
@@ -335,9 +336,8 @@ def _standalone_import_failures(names: list[str], pythonpath: Path) -> tuple[lis
     env = dict(os.environ, PYTHONPATH=str(pythonpath), JAX_PLATFORMS="cpu")
     # Bytecode in a private folder (compiled once by the parent): the children import
     # alike, without compiling the modules' sources over and over.
-    env.pop("PYTHONDONTWRITEBYTECODE", None)
     with tempfile.TemporaryDirectory(prefix="helmetopt-pyc-") as bytecode:
-        env["PYTHONPYCACHEPREFIX"] = bytecode
+        env["HELMETOPT_TEST_BYTECODE"] = bytecode
         result = subprocess.run(
             [sys.executable, "-c", _FORK_SERVER, *names],
             capture_output=True,
