@@ -48,14 +48,23 @@ SHARED_COMPILES = (
     dict.fromkeys(
         ("test_design_loop.py", "test_design_gradients.py", "test_cli_optimize.py"), "the small drop design problem"
     )
-    | dict.fromkeys(("test_pads.py", "test_pad_rebound.py"), "the pad-piece drops")
+    | dict.fromkeys(
+        ("test_pads.py", "test_pad_rebound.py", "test_cli_drop.py", "test_lsdyna_drop.py"),
+        "the pad-piece drops and helmetopt drop's drops",
+    )
     | dict.fromkeys(("test_constraints.py", "test_pareto.py"), "the thinnest damper under a force ceiling")
+    | dict.fromkeys(
+        ("test_exponential_dirk.py", "test_drop_fast.py", "test_energy_balance.py", "test_drop_closed_form.py"),
+        "tests/reference_drops.py's drops",
+    )
 )
 """Test files that compile the same program (tests/design_problem.py's step, whose
-tracing alone takes tens of seconds; scenarios.pad_drop's drops; tests/ceiling_problem.py's
-step), by file name: one pytest-xdist worker runs each
-group, so the program is traced and compiled once. The run's shared XLA cache
-(above) saves only XLA's part of a compile, not tracing."""
+tracing alone takes tens of seconds; scenarios.pad_drop's drops and cli._drops' drop of a
+head onto any built-in pad or a four-knot design damper; tests/ceiling_problem.py's step;
+tests/reference_drops.py's drops),
+by file name: one pytest-xdist worker runs each group, so the program is traced and
+compiled once. The run's shared XLA cache (above) saves only XLA's part of a compile, not
+tracing."""
 
 
 def _work_unit(path) -> str:

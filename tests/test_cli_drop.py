@@ -140,7 +140,7 @@ def _two_location_design(tmp_path, strokes_m=(0.035, 0.040), names=("front", "si
     written to ``tmp_path/design.json``."""
     from helmetopt.models.pads.fluid import DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2 as K_H
 
-    fractions = [0.0, 0.5, 0.9]
+    fractions = [0.0, 0.25, 0.5, 0.9]  # four knots, as tests/test_lsdyna_drop.py's design: one compiled drop
     area_0 = (2 * max(strokes_m) * K_H / 4.54) ** 0.5
     record = {
         "location_names": list(names),

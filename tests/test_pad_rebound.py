@@ -26,12 +26,13 @@ from scipy.integrate import quad
 
 import helmetopt  # noqa: F401
 from helmetopt.cli import main
+from helmetopt.cli._drops import _drop_summary, built_in_pad_choice, simulate_drop
 from helmetopt.models.head import THIM, RigidHead
 from helmetopt.models.lossy_spring import LossySpring
 from helmetopt.models.pads import AbstractPad, FluidDamper
 from helmetopt.models.pads.crush import UNLOADING_RATE_WIDTH_M_S
 from helmetopt.scenarios.drop import REPORTING_DROP_SETTINGS, DropImpact, summarise
-from helmetopt.scenarios.pad_drop import DROP_SPEEDS_M_S, drop_pad, pad_drop_restitution, simulate_pad_drop
+from helmetopt.scenarios.pad_drop import DROP_SPEEDS_M_S, drop_pad_choice, pad_drop_restitution, simulate_pad_drop
 
 SAMPLES_256 = REPORTING_DROP_SETTINGS._replace(num_samples=256).solver()
 """The drop's default solver with 256 samples: the rebound needs no finer grid."""
@@ -74,9 +75,10 @@ def predicted_restitution_squared(r, speed_m_s, width_m_s=UNLOADING_RATE_WIDTH_M
 @pytest.mark.slow
 def test_rigid_mass_on_fluid_damper_does_not_rebound():
     # F = 0 for v <= 0: nothing pushes the mass back, so it never leaves the damper.
-    # The pad drop's liquid piece (a 5 kg mass on 35 mm): the compile of the test below.
+    # The pad drop's liquid piece (a 5 kg mass on 35 mm), as pad_drop_restitution drops
+    # it: the compile of the test below and of tests/test_pads.py's drops.
     for speed in (3.2, 5.5):
-        summary = simulate_pad_drop(drop_pad("liquid"), speed, num_samples=256)
+        summary = simulate_pad_drop(drop_pad_choice("liquid"), speed, num_samples=256)
         assert bool(summary.solver_succeeded) and bool(summary.impact_ended)
         assert not bool(summary.bottomed_out)
         assert float(summary.restitution) < 1e-6
@@ -88,8 +90,11 @@ def test_thim_on_fluid_damper_rebounds_only_with_energy_left_in_the_head():
     # The damper only dissipates; what pushes the head back is the energy its
     # brain-skull coupling still holds, so the rebound's kinetic energy cannot exceed
     # the head's mechanical energy at the end of the free response (before separation).
+    # ``helmetopt drop``'s compiled THIM drop (tests/test_cli_drop.py's THIM drops; one
+    # worker runs both files, conftest.SHARED_COMPILES).
     head, speed = THIM.anterior_posterior(), 5.5
-    summary = drop(head, FluidDamper.constant_force(head.total_mass_kg, 0.035), speed)
+    pad = FluidDamper.constant_force(head.total_mass_kg, 0.035)
+    summary = simulate_drop(head, pad, speed, "drop-thim-ap-liquid")
     e = float(summary.restitution)
     rebound_energy = 0.5 * float(head.total_mass_kg) * (e * speed) ** 2
     assert 0.0 < e < 1.0
@@ -97,14 +102,16 @@ def test_thim_on_fluid_damper_rebounds_only_with_energy_left_in_the_head():
     assert rebound_energy <= float(summary.residual_energy_J) * (1 + 1e-6)
     # Without its rebound solve (the optimiser's drops) the drop is the same up to the
     # stop and through the free response, and says it has no rebound.
-    pad = FluidDamper.constant_force(head.total_mass_kg, 0.035)
-    alone = _drop(DropImpact(head, pad, solver=SAMPLES_256, solve_rebound=False), jnp.asarray(speed))
+    impact = DropImpact(head, built_in_pad_choice(pad), solve_rebound=False)
+    alone = eqx.filter_jit(_drop_summary)(impact, jnp.asarray(speed))
     rebound = {"rebound_speed_m_s", "restitution", "separated", "rebound_end_s"}
     for name, value in vars(summary).items():
-        if name not in rebound:
-            np.testing.assert_allclose(getattr(alone, name), value, rtol=1e-12, atol=0, err_msg=name)
-    assert np.isnan([alone.restitution, alone.rebound_speed_m_s, alone.rebound_end_s]).all()
-    assert not bool(alone.separated)
+        if name not in rebound | {"history"}:
+            np.testing.assert_allclose(alone[name], value, rtol=1e-12, atol=0, err_msg=name)
+    for name, value in summary.history.items():
+        np.testing.assert_allclose(alone["history"][name], value, rtol=1e-12, atol=0, err_msg=name)
+    assert np.isnan([alone["restitution"], alone["rebound_speed_m_s"], alone["rebound_end_s"]]).all()
+    assert not bool(alone["separated"])
 
 
 @pytest.mark.slow

@@ -14,7 +14,7 @@ from helmetopt.models.pads import AirDamper, BucklingBeam, BucklingCone, FluidDa
 from helmetopt.models.pads.crush import CONTACT_ONSET_M
 from helmetopt.scenarios.drop import DropImpact
 from helmetopt.scenarios.matrix import impactor_for_test, load_test_matrix
-from helmetopt.scenarios.pad_drop import DROP_SPEEDS_M_S, constant_force_level_N, drop_pad, simulate_pad_drop
+from helmetopt.scenarios.pad_drop import DROP_SPEEDS_M_S, constant_force_level_N, drop_pad_choice, simulate_pad_drop
 
 AREA, STROKE = 3.6e-3, 0.035
 PADS = {
@@ -31,21 +31,28 @@ STROKES = jnp.linspace(-0.01, STROKE, 401)
 RATES = jnp.array([-3.0, -0.5, 0.0, 0.5, 3.0, 9.0])
 
 
-def force_grid(pad):
-    return jax.vmap(lambda s: jax.vmap(lambda v: pad.force_N(s, v))(RATES))(STROKES)
+def _pad_force(pad, stroke_m, rate_m_s):
+    return pad.force_N(stroke_m, rate_m_s)
+
+
+# Compiled once per pad law, the pad an argument (run eagerly, each of a law's dozens of
+# operations compiles on its own, for every test and parameter again).
+force = jax.jit(_pad_force)
+slope = jax.jit(jax.grad(_pad_force, argnums=1))
+force_grid = jax.jit(lambda pad: jax.vmap(lambda s: jax.vmap(lambda v: pad.force_N(s, v))(RATES))(STROKES))
 
 
 @pytest.mark.parametrize("name", list(PADS))
 def test_zero_force_at_zero_stroke_and_rate(name):
-    assert float(PADS[name].force_N(0.0, 0.0)) == 0.0
+    assert float(force(PADS[name], 0.0, 0.0)) == 0.0
 
 
 @pytest.mark.parametrize("name", CRUSHABLE)
 def test_crushable_pads_carry_no_load_without_contact_at_any_rate(name):
     pad = PADS[name]
     for rate in RATES:
-        assert float(pad.force_N(0.0, rate)) == 0.0
-        assert float(pad.force_N(-1e-3, rate)) == 0.0
+        assert float(force(pad, 0.0, float(rate))) == 0.0
+        assert float(force(pad, -1e-3, float(rate))) == 0.0
 
 
 @pytest.mark.parametrize("name", list(PADS))
@@ -71,12 +78,13 @@ def test_cone_buckling_peak_then_softening_to_the_plateau():
 @pytest.mark.parametrize("name", CRUSHABLE)
 def test_unloading_returns_less_force_than_loading(name):
     pad = PADS[name]
-    loading, unloading = pad.force_N(0.5 * STROKE, 1.0), pad.force_N(0.5 * STROKE, -1.0)
+    loading, unloading = force(pad, 0.5 * STROKE, 1.0), force(pad, 0.5 * STROKE, -1.0)
     assert 0.0 < float(unloading) < float(loading)
 
 
-def _c1_onset_defects(force, onset_m: float) -> list[str]:
-    """What keeps ``force(s)`` from being C1 through first contact at ``s = 0``, judged
+def _c1_onset_defects(force, slope, onset_m: float) -> list[str]:
+    """What keeps ``force(s)`` (its autodiff derivative: ``slope(s)``) from being C1
+    through first contact at ``s = 0``, judged
     by finite differences on both sides and against the autodiff slope.
 
     Left of 0 there is no contact: force and slope are exactly 0. Right of it the onset
@@ -90,7 +98,6 @@ def _c1_onset_defects(force, onset_m: float) -> list[str]:
     with step ``1e-3 |s|``, whose truncation error ``(1e-3 s)^2 |F'''| / (6 |F'|)`` is
     ~1e-6 relative for these laws (measured up to 2e-6, at s = 10 w): checked at 1e-5.
     """
-    slope = jax.grad(force)
     defects = []
     for s in (-onset_m, -0.1 * onset_m, -1e-3 * onset_m, 0.0):
         if float(force(s)) != 0.0 or float(slope(s)) != 0.0:
@@ -118,21 +125,25 @@ def _c1_onset_defects(force, onset_m: float) -> list[str]:
 @pytest.mark.parametrize("rate", [0.0, 3.0])
 @pytest.mark.parametrize("name", ["foam", "cone", "beam", "air"])
 def test_force_is_c1_through_contact_onset(name, rate):
-    force = jax.jit(lambda s: PADS[name].force_N(s, rate))
-    assert _c1_onset_defects(force, CONTACT_ONSET_M) == []
+    pad = PADS[name]
+    defects = _c1_onset_defects(lambda s: force(pad, s, rate), lambda s: slope(pad, s, rate), CONTACT_ONSET_M)
+    assert defects == []
 
 
 def test_the_c1_check_rejects_a_kink_at_contact():
     # The foam law behind a linear (C0) onset: slope 1e4 N/m from the first touch.
     foam = PADS["foam"]
-    kinked = jax.jit(lambda s: foam.force_N(s, 0.0) + 1e4 * jnp.maximum(s, 0.0))
-    defects = _c1_onset_defects(kinked, CONTACT_ONSET_M)
+
+    def kinked(s):
+        return foam.force_N(s, 0.0) + 1e4 * jnp.maximum(s, 0.0)
+
+    defects = _c1_onset_defects(jax.jit(kinked), jax.jit(jax.grad(kinked)), CONTACT_ONSET_M)
     assert any("does not settle" in defect for defect in defects), defects
 
 
 def test_foam_rate_dependence_stiffens_faster_crush():
     pad = PADS["foam"]
-    assert float(pad.force_N(0.01, 8.0)) > float(pad.force_N(0.01, 1.0)) > 0.0
+    assert float(force(pad, 0.01, 8.0)) > float(force(pad, 0.01, 1.0)) > 0.0
 
 
 def test_air_gas_spring_matches_polytropic_law_when_not_moving():
@@ -141,7 +152,7 @@ def test_air_gas_spring_matches_polytropic_law_when_not_moving():
     column = float(pad.column_ratio) * STROKE
     closed = (s - 2e-4 * s / (s + 2e-4)) / column  # the C1 contact onset's shift
     expected = AREA * 101325.0 * ((1 - closed) ** -1.4 - 1)
-    assert float(pad.force_N(s, 0.0)) == pytest.approx(expected, rel=1e-9)
+    assert float(force(pad, s, 0.0)) == pytest.approx(expected, rel=1e-9)
 
 
 def test_air_column_shorter_than_stroke_is_rejected():
@@ -152,17 +163,15 @@ def test_air_column_shorter_than_stroke_is_rejected():
 @pytest.fixture(scope="module")
 def drop_peaks():
     """Peak force over the constant-force level, per helmet pad and drop speed."""
-    from helmetopt.models.pads import PadChoice
-
-    # The pad drop's own compiled summary at pad_drop_restitution's 256 samples, the four
-    # pieces as one PadChoice (one compile instead of four; each option's force to
-    # round-off, test_a_pad_choice_is_each_option... below), far inside the margins
-    # checked here (a factor 1.5; air's lead over the next pad is percents).
-    names = ("foam", "cone", "air", "beam")
-    options = tuple(drop_pad(name) for name in names)
+    # The pad drop's own compiled summary at pad_drop_restitution's 256 samples, each
+    # piece as its option of pad_drop_restitution's PadChoice of every helmet's piece
+    # (one compile for all, shared with tests/test_pad_rebound.py's pad drops; each
+    # option's force to round-off, test_a_pad_choice_is_each_option... below), far
+    # inside the margins checked here (a factor 1.5; air's lead over the next pad is
+    # percents).
     peaks = {}
-    for k, name in enumerate(names):
-        pad = PadChoice(options, k)
+    for name in ("foam", "cone", "air", "beam"):
+        pad = drop_pad_choice(name)
         peaks[name] = [
             float(simulate_pad_drop(pad, v, num_samples=256).peak_force_N) / constant_force_level_N(v)
             for v in DROP_SPEEDS_M_S

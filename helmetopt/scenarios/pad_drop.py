@@ -8,8 +8,9 @@ from collections.abc import Sequence
 import equinox as eqx
 import jax.numpy as jnp
 
+from .._validate import require_choice
 from ..models.head import RigidHead
-from ..models.pads import FluidDamper
+from ..models.pads import FluidDamper, PadChoice
 from .drop import PAD_PIECE_DROP_SETTINGS, DropImpact, DropSummary, summarise
 from .helmets import HELMETS, single_pad
 
@@ -29,6 +30,15 @@ def drop_pad(name: str):
     if name == "liquid":
         return FluidDamper.constant_force(DROP_MASS_KG, DROP_PIECE_STROKE_M)
     return single_pad(name, DROP_PIECE_AREA_M2, DROP_PIECE_STROKE_M)
+
+
+def drop_pad_choice(name: str) -> PadChoice:
+    """The drop-test piece of helmet ``name`` (:func:`drop_pad`) as its option in a
+    :class:`~helmetopt.models.pads.PadChoice` of every helmet's piece: one structure
+    for every helmet, so one compiled pad drop serves them all (each option's force to
+    round-off)."""
+    require_choice("helmet", name, HELMETS)
+    return PadChoice(tuple(drop_pad(helmet) for helmet in HELMETS), HELMETS.index(name))
 
 
 def constant_force_level_N(speed_m_s: float) -> float:
@@ -67,7 +77,7 @@ def pad_drop_restitution(
     """
     result = {}
     for name in names:
-        pad = drop_pad(name)
+        pad = drop_pad_choice(name)  # one compiled drop for every helmet
         values = []
         for speed in speeds_m_s:
             summary = simulate_pad_drop(pad, speed, num_samples=256)
