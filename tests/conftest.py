@@ -49,7 +49,7 @@ SHARED_COMPILES = (
         ("test_design_loop.py", "test_design_gradients.py", "test_cli_optimize.py"), "the small drop design problem"
     )
     | dict.fromkeys(
-        ("test_pads.py", "test_pad_rebound.py", "test_cli_drop.py", "test_lsdyna_drop.py"),
+        ("test_pads.py", "test_pad_rebound.py", "test_cli_drop.py", "test_lsdyna_drop.py", "test_padfit.py"),
         "the pad-piece drops and helmetopt drop's drops",
     )
     | dict.fromkeys(("test_constraints.py", "test_pareto.py"), "the thinnest damper under a force ceiling")

@@ -1,9 +1,8 @@
 """Rigid head on the paper's constant-force fluid damper: F = M v0^2 / (2D) (eq. 7)."""
 
-import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 import pytest
+from reference_drops import simulate as _simulate
 
 import helmetopt as ho
 from helmetopt.scenarios.drop import REPORTING_DROP_SETTINGS
@@ -12,13 +11,8 @@ STROKE_M = 0.040
 MASS_KG = ho.HYBRID_III_HEAD_MASS_KG
 
 
-_simulate = eqx.filter_jit(lambda impact, speed_m_s: impact.simulate(speed_m_s))
-"""One compile for every speed and pad here: the speed is an array (a Python float would be
-a static argument, compiled once per value) and the pad an argument."""
-
-
 def _drop(pad, speed_m_s):
-    return _simulate(ho.DropImpact(ho.RigidHead(MASS_KG), pad), jnp.asarray(speed_m_s, dtype=float))
+    return _simulate(ho.DropImpact(ho.RigidHead(MASS_KG), pad), speed_m_s)
 
 
 @pytest.fixture(scope="module")
@@ -72,11 +66,11 @@ def test_undersized_orifice_schedule_bottoms_out_without_nan():
 def test_a_drop_past_its_step_limit_reports_a_solver_failure():
     """The step limit (lower for the optimiser's drops, TRAINING_DROP_SETTINGS) ends a
     solve that needs more steps as a failure, not as a truncated result: this drop takes
-    176 steps to stop the head (docs/model.md section 9)."""
+    176 steps to stop the head (docs/model.md section 9). The limited drop has no rebound
+    solve (its own compile, two solves instead of three): ``solver_succeeded`` is the
+    impact's and the free response's, never the rebound's."""
     pad = ho.FluidDamper.constant_force(MASS_KG, STROKE_M)
-    limited = _simulate(
-        ho.DropImpact(ho.RigidHead(MASS_KG), pad, solver=REPORTING_DROP_SETTINGS._replace(max_steps=64).solver()),
-        jnp.asarray(7.4),
-    )
+    solver = REPORTING_DROP_SETTINGS._replace(max_steps=64).solver()
+    limited = _simulate(ho.DropImpact(ho.RigidHead(MASS_KG), pad, solver=solver, solve_rebound=False), 7.4)
     assert not bool(limited.solver_succeeded)
     assert bool(_drop(pad, 7.4).solver_succeeded)

@@ -4,13 +4,11 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from reference_drops import TIGHT_DROP_SOLVER, simulate
 
 import helmetopt as ho
 from helmetopt.scenarios import DROP_BATCH_SOLVER, drop_peaks_batch, drop_peaks_fixed_step
-from helmetopt.scenarios.drop import REPORTING_DROP_SETTINGS
 from helmetopt.solvers import ExponentialDIRKSolver
-
-TIGHT_DROP_SOLVER = REPORTING_DROP_SETTINGS._replace(rtol=1e-10, atol=1e-13).solver()
 
 
 @pytest.mark.slow
@@ -23,7 +21,7 @@ def test_drop_peaks_converge_at_least_at_second_order_to_the_tight_adaptive_drop
     speed_m_s = 9.3
     head = ho.THIM.lateral()
     drop = ho.DropImpact(head, ho.FluidDamper.constant_force(head.total_mass_kg, 0.04), solver=TIGHT_DROP_SOLVER)
-    reference = eqx.filter_jit(drop.simulate)(speed_m_s)
+    reference = simulate(drop, speed_m_s)  # tests/test_exponential_dirk.py's reference
     window_s = float(reference.time_s[-1])  # the same window: the brain-skull offset creeps
     spring_errors = []
     for step_s in [5.0e-5, 2.5e-5]:  # the batch default (and its Newton iterations), and half of it

@@ -1,9 +1,8 @@
 """Energy balance of THIM drops: KE0 = pad work + c1/c2 dissipation + residual energy."""
 
-import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 import pytest
+from reference_drops import TIGHT_DROP_SOLVER, simulate
 
 import helmetopt as ho
 
@@ -13,8 +12,10 @@ import helmetopt as ho
 @pytest.mark.parametrize("speed_m_s", [5.5, 9.3])
 def test_energy_is_conserved(head, speed_m_s):
     pad = ho.FluidDamper.constant_force(head.total_mass_kg, 0.035)
-    # The speed as an array: both speeds (and both heads) share one compiled drop.
-    t = eqx.filter_jit(ho.DropImpact(head, pad).simulate)(jnp.asarray(speed_m_s))
+    # The speed as an array: both speeds (and both heads) share one compiled drop, the
+    # tight reference drop of tests/test_exponential_dirk.py and tests/test_drop_fast.py
+    # (rtol 1e-10: the balance checked below is 1e-6).
+    t = simulate(ho.DropImpact(head, pad, solver=TIGHT_DROP_SOLVER), speed_m_s)
     initial = 0.5 * float(head.total_mass_kg) * speed_m_s**2
     # The pad work integrated alongside the state is the work the pad's force does on
     # the skull, the area under the sampled force-stroke curve: so the balance below is
@@ -34,9 +35,8 @@ def test_energy_is_conserved(head, speed_m_s):
 def test_centre_of_mass_stops_when_pad_work_equals_kinetic_energy_for_rigid_head():
     head = ho.RigidHead(4.54)
     pad = ho.FluidDamper.constant_force(4.54, 0.04)
-    # The drop of tests/test_drop_closed_form.py, written the same way (the speed an
-    # array): the run's shared XLA cache then serves its compilation.
-    t = eqx.filter_jit(lambda impact, speed_m_s: impact.simulate(speed_m_s))(ho.DropImpact(head, pad), jnp.asarray(7.4))
+    # The compiled drop of tests/test_drop_closed_form.py.
+    t = simulate(ho.DropImpact(head, pad), 7.4)
     assert float(t.brain_dissipated_J) == 0.0
     assert float(t.pad_work_J + t.residual_energy_J) == pytest.approx(float(t.initial_energy_J), rel=1e-6)
     assert float(t.residual_energy_J) < 1e-5 * float(t.initial_energy_J)

@@ -5,9 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from jax.scipy.linalg import expm as _expm
+from reference_drops import TIGHT_DROP_SOLVER, simulate
 
 import helmetopt as ho
-from helmetopt.scenarios.drop import REPORTING_DROP_SETTINGS
 from helmetopt.scenarios.drop_fast import head_on_pad_system
 from helmetopt.solvers import ExponentialDIRKSolver
 
@@ -71,9 +71,10 @@ def _fixed_step_peaks(drop, speed_m_s):
 def test_closed_form_damper_peaks_match_tight_adaptive_reference(speed_m_s):
     head = ho.THIM.anterior_posterior()
     pad = ho.FluidDamper.constant_force(head.total_mass_kg, 0.04)
-    drop = ho.DropImpact(head, pad, solver=REPORTING_DROP_SETTINGS._replace(rtol=1e-10, atol=1e-13).solver())
-    # The speed as an array: both speeds share each compiled program.
-    reference = eqx.filter_jit(drop.simulate)(jnp.asarray(speed_m_s))
+    drop = ho.DropImpact(head, pad, solver=TIGHT_DROP_SOLVER)
+    # The speed as an array: both speeds (and tests/test_drop_fast.py's and
+    # tests/test_energy_balance.py's THIM drops) share each compiled program.
+    reference = simulate(drop, speed_m_s)
     displacement, force = _fixed_step_peaks(drop, jnp.asarray(speed_m_s))
     assert float(displacement) == pytest.approx(float(reference.max_relative_displacement_m), rel=2e-3)
     assert float(force) == pytest.approx(float(jnp.max(reference.force_N)), rel=2e-3)
