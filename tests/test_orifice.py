@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 import helmetopt as ho
 from helmetopt.models.pads import default_knot_fractions
+from helmetopt.models.pads.orifice import sampled_area_m2
 
 
 @settings(max_examples=40, deadline=None)
@@ -19,7 +20,8 @@ from helmetopt.models.pads import default_knot_fractions
 def test_any_knot_parameters_give_positive_monotone_schedule_with_floor(raw, log_floor):
     orifice = ho.KnotOrifice(default_knot_fractions(6), np.asarray(raw), np.asarray(log_floor))
     fractions = np.linspace(-0.1, 1.1, 241)
-    areas = np.asarray(orifice.area_m2(fractions * 0.04, 0.04))
+    # In one compiled call (the same program for every example), not op by op.
+    areas = np.asarray(sampled_area_m2(orifice, fractions * 0.04, 0.04))
     assert np.all(areas > 0)
     assert np.all(np.diff(areas) <= 1e-12 * areas[:-1])
     assert areas.min() == pytest.approx(np.exp(log_floor), rel=1e-9)

@@ -234,16 +234,16 @@ def _write(out: str, payload: dict, records, pad) -> dict:
     import json
     from pathlib import Path
 
-    import jax
     import numpy as np
 
     from ..io.plots import plot_pad_fit
+    from ..optimize.pad_fit import model_force_N
 
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     traces = []
     for record in records:
-        model = record.filtered(jax.vmap(pad.force_N)(record.stroke_m, record.stroke_rate_m_s))
+        model = model_force_N(pad, record)  # compiled once, not op by op
         traces.append(
             (np.asarray(record.time_s), np.asarray(record.stroke_m), np.asarray(record.force_N), np.asarray(model))
         )

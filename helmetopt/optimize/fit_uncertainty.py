@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .pad_fit import ForceSamples, PadFit, _with
+from .pad_fit import ForceSamples, PadFit, _with, model_force_N
 
 UNIDENTIFIABLE_CORRELATION = 0.95
 """Pairs correlated beyond this are reported as nearly unidentifiable from the data."""
@@ -51,9 +51,21 @@ class FitUncertainty(eqx.Module):
 def _residuals(pad, records: Sequence[ForceSamples]):
     parts = []
     for record in records:
-        model = record.filtered(jax.vmap(pad.force_N)(record.stroke_m, record.stroke_rate_m_s))
+        model = model_force_N(pad, record)
         parts.append((model - record.force_N) / jnp.sqrt(jnp.sum(record.force_N**2)))
     return jnp.concatenate(parts)
+
+
+def _log_residuals(log_values, pad, names, records):
+    return _residuals(_with(pad, names, log_values), records)
+
+
+@eqx.filter_jit
+def _residuals_and_jacobian(log_values, pad, names, records):
+    """The residuals and their Jacobian in the log-parameters: one program per pad law
+    and record shapes (the pad and records are arguments, not constants)."""
+    residuals = _log_residuals(log_values, pad, names, records)
+    return residuals, jax.jacfwd(_log_residuals)(log_values, pad, names, records)
 
 
 def fit_uncertainty(fit: PadFit, records: Sequence[ForceSamples]) -> FitUncertainty:
@@ -61,9 +73,8 @@ def fit_uncertainty(fit: PadFit, records: Sequence[ForceSamples]) -> FitUncertai
     the records it was fitted to."""
     names = tuple(fit.values)
     log_values = jnp.log(jnp.stack([fit.values[name] for name in names]))
-    residual = jax.jit(lambda x: _residuals(_with(fit.pad, names, x), records))
-    r = np.asarray(residual(log_values))
-    jacobian = np.asarray(jax.jit(jax.jacfwd(lambda x: _residuals(_with(fit.pad, names, x), records)))(log_values))
+    residuals, jacobian = _residuals_and_jacobian(log_values, fit.pad, names, list(records))
+    r, jacobian = np.asarray(residuals), np.asarray(jacobian)
     samples, k = jacobian.shape
     independent = np.mean([min(1.0, 2.0 * rec.cutoff_hz / float(rec.sample_rate_hz)) for rec in records])
     variance = float(r @ r) / max(samples - k, 1)

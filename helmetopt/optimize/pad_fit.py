@@ -55,14 +55,50 @@ def _with(pad: AbstractPad, names: Sequence[str], log_values: Float[Array, " k"]
     return replace_parameters(pad, dict(zip(names, jnp.exp(log_values))))
 
 
+@eqx.filter_jit
+def model_force_N(pad: AbstractPad, record) -> Float[Array, " t"]:
+    """The pad's force [N] at a test's stroke and stroke rate, through the test's own
+    low-pass (``record``: :class:`ForceSamples`, or a record with the same fields and
+    ``filtered``)."""
+    return record.filtered(jax.vmap(pad.force_N)(record.stroke_m, record.stroke_rate_m_s))
+
+
+@eqx.filter_jit
 def force_error(pad: AbstractPad, records: Sequence[ForceSamples]) -> Float[Array, ""]:
-    """``sum (filter(F_model) - F)^2 / sum F^2`` over every sample of every test."""
+    """``sum (filter(F_model) - F)^2 / sum F^2`` over every sample of every test (one
+    compiled program per pad law and record shapes)."""
     squared, scale = 0.0, 0.0
     for record in records:
-        model = record.filtered(jax.vmap(pad.force_N)(record.stroke_m, record.stroke_rate_m_s))
+        model = model_force_N(pad, record)
         squared = squared + jnp.sum((model - record.force_N) ** 2)
         scale = scale + jnp.sum(record.force_N**2)
     return squared / scale
+
+
+# The fit's programs take the pad and the records as arguments (closed over, they would be
+# constants of a program compiled afresh by every fit), so that fits of one pad law to
+# records of the same shapes share their compiles.
+
+
+def _loss(log_values, pad, names, records):
+    return force_error(_with(pad, names, log_values), records)
+
+
+@eqx.filter_jit
+def _adam_step(x, state, pad, names, records, learning_rate):
+    _, grad = jax.value_and_grad(_loss)(x, pad, names, records)
+    updates, state = optax.adam(learning_rate).update(grad, state, x)
+    return optax.apply_updates(x, updates), state
+
+
+@eqx.filter_jit
+def _lbfgs_step(x, state, pad, names, records):
+    def loss(log_values):
+        return _loss(log_values, pad, names, records)
+
+    value, grad = optax.value_and_grad_from_state(loss)(x, state=state)
+    updates, state = optax.lbfgs().update(grad, state, x, value=value, grad=grad, value_fn=loss)
+    return optax.apply_updates(x, updates), state
 
 
 def fit_pad(
@@ -85,33 +121,15 @@ def fit_pad(
         if not hasattr(pad, name):
             raise InputError(f"{type(pad).__name__} has no parameter {name!r}")
     names = tuple(parameters)
+    records = list(records)
     x0 = jnp.log(jnp.stack([jnp.asarray(getattr(pad, name), dtype=float) for name in names]))
-    loss = jax.jit(lambda x: force_error(_with(pad, names, x), records))
-    value_and_grad = jax.jit(jax.value_and_grad(loss))
 
-    adam = optax.adam(learning_rate)
-
-    @jax.jit
-    def adam_step(x, state):
-        _, grad = value_and_grad(x)
-        updates, state = adam.update(grad, state, x)
-        return optax.apply_updates(x, updates), state
-
-    x, state = x0, adam.init(x0)
+    x, state = x0, optax.adam(learning_rate).init(x0)
     for _ in range(adam_steps):
-        x, state = adam_step(x, state)
+        x, state = _adam_step(x, state, pad, names, records, learning_rate)
 
-    lbfgs = optax.lbfgs()
-    lbfgs_value_and_grad = optax.value_and_grad_from_state(loss)
-
-    @jax.jit
-    def lbfgs_step(x, state):
-        value, grad = lbfgs_value_and_grad(x, state=state)
-        updates, state = lbfgs.update(grad, state, x, value=value, grad=grad, value_fn=loss)
-        return optax.apply_updates(x, updates), state
-
-    state = lbfgs.init(x)
+    state = optax.lbfgs().init(x)
     for _ in range(lbfgs_steps):
-        x, state = lbfgs_step(x, state)
+        x, state = _lbfgs_step(x, state, pad, names, records)
     fitted = _with(pad, names, x)
-    return PadFit(fitted, {name: jnp.exp(value) for name, value in zip(names, x)}, loss(x))
+    return PadFit(fitted, {name: jnp.exp(value) for name, value in zip(names, x)}, force_error(fitted, records))
