@@ -1,7 +1,6 @@
 """Pad fitting from drop-test CSV: synthetic records from known parameters plus noise,
 written to CSV, read back, filtered and integrated as in the paper, then fitted."""
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -10,18 +9,20 @@ from readme_examples import run_commands
 
 import helmetopt  # noqa: F401
 from helmetopt._validate import InputError
+from helmetopt.cli._drops import simulate_drop
 from helmetopt.io.drop_csv import read_drop_csv, reconstruct_drop
 from helmetopt.models.head import RigidHead
 from helmetopt.models.pads import FoamPad
 from helmetopt.optimize.fit_uncertainty import fit_uncertainty
 from helmetopt.optimize.pad_fit import fit_pad, force_error
-from helmetopt.scenarios.drop import REPORTING_DROP_SETTINGS, STANDARD_GRAVITY_M_S2, DropImpact
+from helmetopt.scenarios.drop import STANDARD_GRAVITY_M_S2
 
 TRUE = {"plateau_stress_Pa": 4.0e5, "yield_fraction": 0.05, "densification_ratio": 4.0, "return_fraction": 0.2}
 START = {"plateau_stress_Pa": 5.5e5, "yield_fraction": 0.08, "densification_ratio": 2.5, "return_fraction": 0.35}
 SPEEDS = (3.2, 4.2, 5.5)
 NOISE = 0.01  # Gaussian noise, 1% of each signal's peak
-DROP_SOLVER = REPORTING_DROP_SETTINGS._replace(num_samples=400, rtol=1e-8, atol=1e-11).solver()
+LOGGED_EVERY = 5
+"""The records keep every 5th of the drop's 2048 samples: about 10 kHz, the paper's rate."""
 
 
 def foam(values):
@@ -32,14 +33,14 @@ def foam(values):
 @pytest.fixture(scope="module")
 def records(tmp_path_factory):
     rng = np.random.default_rng(0)
-    impact = DropImpact(RigidHead(5.0), foam(TRUE), free_response_s=0.01, solver=DROP_SOLVER)
-    simulate = eqx.filter_jit(lambda model, v: model.simulate(v))
     out = []
     for speed in SPEEDS:
-        trajectory = simulate(impact, jnp.asarray(speed))
-        time = np.asarray(trajectory.time_s)
-        accel = np.asarray(trajectory.head_accel_g) * STANDARD_GRAVITY_M_S2
-        force = np.asarray(trajectory.force_N)
+        # helmetopt drop's drop of the 5 kg mass onto the foam (its compiled drop of every
+        # built-in pad law, which this file's SHARED_COMPILES unit shares).
+        history = simulate_drop(RigidHead(5.0), foam(TRUE), speed, "drop-rigid-foam").history
+        time = np.asarray(history["time_s"])[::LOGGED_EVERY]
+        accel = np.asarray(history["head_accel_g"])[::LOGGED_EVERY] * STANDARD_GRAVITY_M_S2
+        force = np.asarray(history["force_N"])[::LOGGED_EVERY]
         accel = accel + NOISE * accel.max() * rng.standard_normal(accel.shape)
         force = force + NOISE * force.max() * rng.standard_normal(force.shape)
         path = tmp_path_factory.mktemp("drop") / f"drop_{speed}.csv"
@@ -48,7 +49,7 @@ def records(tmp_path_factory):
         )
         out.append(reconstruct_drop(*read_drop_csv(path), impact_speed_m_s=speed))
         CSV_PATHS.append(path)
-        SIMULATED_MAX_STROKE_M.append(float(jnp.max(trajectory.stroke_m)))
+        SIMULATED_MAX_STROKE_M.append(float(np.max(history["stroke_m"])))
     return out
 
 
