@@ -79,7 +79,8 @@ _share_compilations_between_workers()
 
 SHARED_COMPILES = (
     dict.fromkeys(
-        ("test_design_loop.py", "test_design_gradients.py", "test_cli_optimize.py"), "the small drop design problem"
+        ("test_design_loop.py", "test_design_gradients.py", "test_cli_optimize.py", "test_design_closed_form.py"),
+        "the small drop design problem",
     )
     | dict.fromkeys(
         ("test_pads.py", "test_pad_rebound.py", "test_cli_drop.py", "test_lsdyna_drop.py", "test_padfit.py"),
