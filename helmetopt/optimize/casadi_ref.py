@@ -47,6 +47,7 @@ def solve_casadi(problem: ForceOCP, case: ImpactCase, ipopt_options: dict | None
     """Solve one (unbatched) case with IPOPT from the constant-force guess."""
     ca = _casadi()
     head = case.head
+    problem = problem.linear_objective(head)  # one compiled _numeric_inputs and _summarise for every objective
     n = problem.num_intervals
     speed, stroke = float(case.speed_m_s), float(case.stroke_m)
     force_scale, time_scale = float(case.constant_force_N), float(case.stopping_time_s)

@@ -20,7 +20,15 @@ from .._validate import InputError, require_positive
 from ..constants import PAPER_SPEEDS_M_S
 from ..models.head import THIM
 from .auglag import AugmentedLagrangian
-from .ocp_variants import FORMULATIONS, OBJECTIVES, AbstractFormulation, AbstractOCPObjective, Elastic, WellPosed
+from .ocp_variants import (
+    FORMULATIONS,
+    OBJECTIVES,
+    AbstractFormulation,
+    AbstractOCPObjective,
+    Elastic,
+    LinearObjective,
+    WellPosed,
+)
 from .zoh import EnergyPartition, constant_force_N, energy_partition, free_response_map, simulate_zoh
 
 PAPER_STROKES_M = (0.05, 0.03)
@@ -198,8 +206,16 @@ class ForceOCP(eqx.Module):
         return self.summarise(case, *self._unpack(case, result.z))
 
     def solve_batch(self, cases: ImpactCase) -> OCPSolution:
-        """Solve cases stacked on a leading axis in one vmapped, jitted call."""
-        return _solve_batch(self, cases)
+        """Solve cases stacked on a leading axis in one vmapped, jitted call. The
+        objective enters as its linear row on each case's state (:meth:`linear_objective`),
+        so every objective runs the same compiled program."""
+        return _solve_batch(jax.vmap(self.linear_objective)(cases.head), cases)
+
+    def linear_objective(self, head: THIM) -> "ForceOCP":
+        """This problem with its objective as the :class:`~.ocp_variants.LinearObjective`
+        it is on ``head``'s states: the same numbers, with the objective as data."""
+        row = head.linear_row(lambda state: self.objective.measure_m(head, state))
+        return eqx.tree_at(lambda problem: problem.objective, self, LinearObjective(row))
 
     def summarise(self, case: ImpactCase, force_N, final_time_s) -> OCPSolution:
         """Every reported quantity of a force history (shared with the CasADi reference)."""
@@ -244,5 +260,6 @@ def _require_variant(what: str, value, kind: type, registry: dict) -> None:
 
 
 @eqx.filter_jit
-def _solve_batch(problem: ForceOCP, cases: ImpactCase) -> OCPSolution:
-    return jax.vmap(problem.solve)(cases)
+def _solve_batch(problems: ForceOCP, cases: ImpactCase) -> OCPSolution:
+    """``problems``: one per case (only the objective's row differs)."""
+    return eqx.filter_vmap(lambda problem, case: problem.solve(case))(problems, cases)

@@ -48,6 +48,20 @@ class Elastic(AbstractOCPObjective):
         return head.spring_deflection_m(state)
 
 
+class LinearObjective(AbstractOCPObjective):
+    """An objective given by its coefficients ``row`` [m per state unit] on the head's
+    state, ``row @ state`` (:meth:`THIM.linear_row` of :class:`Delta`'s or
+    :class:`Elastic`'s quantity): array data, not a class, so that one compiled solver
+    serves every objective (:meth:`~helmetopt.optimize.ocp.ForceOCP.solve_batch`).
+    ``row`` leads with the cases of a batch outside a vmap."""
+
+    name: ClassVar[str] = "linear"
+    row: Float[Array, "*cases 5"]
+
+    def measure_m(self, head, state):
+        return self.row @ state
+
+
 class AbstractFormulation(eqx.Module):
     """How the impact ends and where the objective's max is taken."""
 
