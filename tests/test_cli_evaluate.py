@@ -260,14 +260,22 @@ def test_compare_rejects_an_entry_that_is_neither_file_nor_helmet(capsys):
     assert_one_line_error(code, err, "'no_such_design.json' is neither a design file, a fit.json nor a built-in helmet")
 
 
+USER_SPEEDS_M_S = (9.3, 7.4, 5.5)
+LOCATIONS = ("A", "AP", "B", "C", "D", "F", "R", "UT")
+USER_TESTS = [(location, speed) for location in LOCATIONS for speed in USER_SPEEDS_M_S]
+
+
 @pytest.fixture(scope="module")
 def user_matrix_run(tmp_path_factory):
-    """``evaluate --helmet beam --matrix FILE --json`` on the built-in file cut to C and F
-    at 9.3 m/s: the file and the JSON."""
+    """``evaluate --helmet beam --matrix FILE --json`` on the built-in file with its
+    speeds in the user's order (:data:`USER_SPEEDS_M_S`): the file and the JSON. Its
+    24 tests and eight locations are the built-in's shapes and names, so the program
+    is ``beam_run``'s (a cut matrix compiles one of its own: the subsets of
+    tests/user_matrix.py are read by optimize's, the liners' and the 3-D tests)."""
     import contextlib
     import io
 
-    path = user_matrix(tmp_path_factory.mktemp("user_matrix"))
+    path = user_matrix(tmp_path_factory.mktemp("user_matrix"), speeds=str(list(USER_SPEEDS_M_S)), locations=LOCATIONS)
     buffer = io.StringIO()
     with contextlib.redirect_stdout(buffer):
         assert main(["evaluate", "--helmet", "beam", "--matrix", str(path), "--json"]) == 0
@@ -279,8 +287,8 @@ def test_a_user_matrix_gives_the_built_in_numbers_for_its_tests(beam_json, user_
     from helmetopt.cli.evaluate import ROW_METRICS
 
     path, payload = user_matrix_run
-    assert payload["matrix_file"] == str(path) and payload["num_tests"] == 2
-    assert [(r["location"], r["speed_m_s"]) for r in payload["tests"]] == [("C", 9.3), ("F", 9.3)]
+    assert payload["matrix_file"] == str(path) and payload["num_tests"] == 24
+    assert [(r["location"], r["speed_m_s"]) for r in payload["tests"]] == USER_TESTS
     built_in = {(r["location"], r["speed_m_s"]): r for r in beam_json["tests"]}
     for row in payload["tests"]:
         reference = built_in[(row["location"], row["speed_m_s"])]
@@ -330,8 +338,9 @@ def test_compare_on_a_user_matrix_reports_evaluate_s_numbers_for_it(user_matrix_
     code, out, _ = run_cli(capsys, "compare", "beam", "beam", "--matrix", str(path), "--json")
     assert code == 0
     compared = json.loads(out)
-    assert compared["matrix_file"] == str(path) and compared["num_tests"] == 2
-    assert [row["test"] for row in compared["tests"]] == ["C @ 9.3 m/s", "F @ 9.3 m/s"]
+    assert compared["matrix_file"] == str(path) and compared["num_tests"] == 24
+    labels = [f"{location} @ {speed:g} m/s" for location, speed in USER_TESTS]
+    assert [row["test"] for row in compared["tests"]] == labels
     for row, reference in zip(compared["tests"], evaluated["tests"]):
         for metric in ("damage", "hic15", "peak_angular_accel_rad_s2"):
             assert row["beam"][metric] == row["beam (2)"][metric] == reference[metric]
@@ -341,7 +350,7 @@ def test_compare_on_a_user_matrix_reports_evaluate_s_numbers_for_it(user_matrix_
     for risk, value in summary["expected_concussions"].items():
         assert value == evaluated["expected_concussions"][risk]["expected"]
     code, text, _ = run_cli(capsys, "compare", "beam", "beam", "--matrix", str(path))
-    assert code == 0 and f"on the 2-test matrix {path}" in text and "over the 2 tests" in text
+    assert code == 0 and f"on the 24-test matrix {path}" in text and "over the 24 tests" in text
 
 
 @pytest.mark.slow

@@ -5,6 +5,11 @@ with ``XLA_FLAGS=--xla_force_host_platform_device_count=2``; the unsplit evaluat
 in the same interpreter on one of its devices, with the batch sharding switched off
 (:func:`helmetopt.parallel.batch_sharding` giving none), so one interpreter start and
 one import serve both.
+
+The impacts run on the fixed-step RK4 solver, not the default exponential DIRK: the
+split is :func:`helmetopt.parallel.map_batch`'s whatever the solver, and the explicit
+method's program (no Newton solves, no Jacobians to transpose) compiles in about half
+the time, twice over here (split, then unsplit).
 """
 
 import json
@@ -25,12 +30,14 @@ SCRIPT = textwrap.dedent(
     from helmetopt import parallel
     from helmetopt.scenarios.helmets import helmet_pads
     from helmetopt.scenarios.matrix import evaluate_matrix, load_test_matrix
+    from helmetopt.solvers import FixedStepRK4Solver
 
     matrix = load_test_matrix()
     pads = helmet_pads("liquid", matrix)
+    solver = FixedStepRK4Solver(duration_s=0.03, num_samples=301, steps_per_sample=16)
 
     def objective(p):
-        metrics = evaluate_matrix(matrix, p)
+        metrics = evaluate_matrix(matrix, p, solver)
         return metrics.smooth_damage.mean(), metrics
 
     def evaluated():
@@ -68,12 +75,14 @@ def test_two_device_sharding_matches_one_device():
     assert run["devices"] == 2
     assert sharded["output_devices"] == 2 and single["output_devices"] == 1  # the work really was split, then not
     # Same arithmetic, but XLA may vectorise a differently shaped batch differently:
-    # round-off, amplified over 1200 stiff steps, reaches ~2e-11.
+    # round-off, amplified over 4800 steps, reaches ~7e-14 (with the DIRK's 1200 stiff
+    # Newton steps, 2e-11).
     for key in ["hic15", "damage", "max_relative_displacement_m"]:
         np.testing.assert_allclose(sharded[key], single[key], rtol=1e-9)
     # The design objective's gradient too (reverse mode through the split batch). The
-    # round-off above reaches it through stiff, nearly singular Newton Jacobians (seen:
-    # 5e-8); 1e-6 is still far inside the 1e-5 at which gradients meet finite differences.
+    # round-off above reaches its smallest entries amplified (seen: 3e-9; through the
+    # DIRK's stiff, nearly singular Newton Jacobians, 5e-8); 1e-6 is still far inside the
+    # 1e-5 at which gradients meet finite differences.
     np.testing.assert_allclose(
         sharded["gradient"], single["gradient"], rtol=1e-6, atol=1e-12 * np.max(np.abs(single["gradient"]))
     )
