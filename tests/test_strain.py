@@ -172,8 +172,13 @@ def test_mps95_gradient_through_an_impactor_run_matches_central_differences():
         result = evaluate_test(matrix, index, pad, BATCH_SOLVER)
         return result.smooth_mps95, result.mps95
 
-    value_and_slope = jax.jit(jax.value_and_grad(lambda x: metrics(x)[0]))
-    exact = jax.jit(lambda x: metrics(x)[1])
+    # One program for the slope and the exact values (its unused reverse pass at the
+    # differences costs less than compiling the forward run on its own).
+    value_and_slope = jax.jit(jax.value_and_grad(metrics, has_aux=True))
+
+    def exact(x):
+        return value_and_slope(x)[0][1]
+
     for point in (-0.3, 0.0, 0.3):
         _, slope = value_and_slope(point)
         h = 1e-4
