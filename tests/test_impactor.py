@@ -19,10 +19,11 @@ HYBRID_III = HybridIIIHeadNeck.from_toml()
 
 
 def free_joint_neck(oc_lever_m: float) -> HybridIIIHeadNeck:
-    """The Hybrid III head-neck with no bending resistance and the OC at this lever."""
+    """The Hybrid III head-neck with no bending resistance and the OC at this lever (a
+    strong float64 like the file's, so that every impactor here runs one compiled solve)."""
     free = NeckBendingLaw(0.0, 0.0, 0.0, 1.0)
     neck = eqx.tree_at(lambda h: (h.sagittal, h.lateral), HYBRID_III, (SagittalNeck(free, free), free))
-    return eqx.tree_at(lambda h: h.oc_below_cg_m, neck, jnp.asarray(oc_lever_m))
+    return eqx.tree_at(lambda h: h.oc_below_cg_m, neck, jnp.asarray(oc_lever_m, dtype=float))
 
 
 def make_impactor(head_neck=HYBRID_III, eccentricity=0.04, facemask_fraction=0.5, flexion_sign=-1.0):
@@ -94,11 +95,13 @@ def test_angular_impulse_equals_moments_of_the_contact_and_neck_impulses(oc_leve
 def test_centric_impact_rotates_the_head_only_through_the_oc_lever():
     """With the line through the CG, the head turns only because the neck holds it
     below the CG: not at all with the OC at the CG, and top-away-from-the-ram (theta
-    > 0, the neck's shear force pulls the OC towards the ram) with it below."""
+    > 0, the neck's shear force pulls the OC towards the ram) with it below. On the
+    tight solver of the other tests, whose compiled solve this shares (the zero is exact
+    at any tolerance: no moment acts at all)."""
     at_cg = make_impactor(free_joint_neck(0.0), eccentricity=0.0)
-    trajectory = eqx.filter_jit(simulate_impact)(at_cg, SPEED, Tsit5Solver(num_samples=101))
+    trajectory = eqx.filter_jit(simulate_impact)(at_cg, SPEED, TIGHT)
     assert float(jnp.max(jnp.abs(trajectory.angular_velocity_rad_s))) == 0.0
     below = make_impactor(eccentricity=0.0)
-    trajectory = eqx.filter_jit(simulate_impact)(below, SPEED, Tsit5Solver(num_samples=101))
+    trajectory = eqx.filter_jit(simulate_impact)(below, SPEED, TIGHT)
     omega = trajectory.angular_velocity_rad_s
     assert float(jnp.max(omega)) > 5.0 and float(jnp.max(omega)) > 10 * float(jnp.max(-omega))
