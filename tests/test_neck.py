@@ -53,7 +53,8 @@ def test_load_cell_moment_carries_the_shear_force_over_the_published_lever(repor
 
 @pytest.mark.slow
 def test_a_neck_outside_the_corridor_fails_the_check():
-    stiff = eqx.tree_at(lambda h: h.sagittal.flexion.stiffness_N_m_rad, HEAD_NECK, jnp.asarray(200.0))
+    # A strong float64 like the file's: the flexion report's compiled solve serves it.
+    stiff = eqx.tree_at(lambda h: h.sagittal.flexion.stiffness_N_m_rad, HEAD_NECK, jnp.asarray(200.0, dtype=float))
     report = certification_report(stiff, load_pendulum_test("flexion"))
     assert not report["inside_corridor"]
     # A neck 14x stiffer at small angles turns the head round early: the timing fails.
