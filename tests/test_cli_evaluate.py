@@ -33,7 +33,7 @@ def beam_run(tmp_path_factory):
     """``evaluate --helmet beam --json --plot DIR --against beam --kinematics DIR/kinematics``:
     the JSON, the plot folder and what the command handed to
     :func:`helmetopt.io.plots.plot_location_bars` (which still draws). ``--against beam``
-    reuses the compiled program (one for the four conventional helmets)."""
+    reuses the compiled program (one for the five built-in helmets)."""
     import contextlib
     import io
     from unittest import mock
@@ -357,9 +357,8 @@ def test_compare_on_a_user_matrix_reports_evaluate_s_numbers_for_it(user_matrix_
 def test_the_readme_s_evaluations_run(beam_run, capsys, tmp_path, monkeypatch):
     """The README's evaluations and its comparison on a user's matrix, ``my_matrix.toml``
     the built-in file with the user's own speeds (same shape, so the same programs):
-    beam's on ``beam_run``'s program, which scores every conventional helmet; liquid's,
-    drawn against the four conventional helmets, compiles liquid's alone; foam against
-    air on the user's file reuses the conventional one."""
+    beam's, liquid's (drawn against the four conventional helmets) and foam against air
+    on the user's file, all on ``beam_run``'s program, which scores every built-in helmet."""
     from helmetopt.data_files import builtin_text
 
     monkeypatch.chdir(tmp_path)

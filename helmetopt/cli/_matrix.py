@@ -166,15 +166,6 @@ def run_models3d(models, matrix):
     return _cache.cached_jit("evaluate-3d", _metrics3d)(models, matrix.speed_m_s, SOLVER_3D)
 
 
-def _helmet_metrics(matrix, helmet: str, solver) -> dict:
-    """The matrix's per-test metrics by name for a built-in helmet's pads (the liquid
-    damper; the conventional helmets share :func:`_helmet_choice_metrics`)."""
-    from ..scenarios.helmets import helmet_pads
-    from ..scenarios.matrix import evaluate_matrix
-
-    return _cache.fields(evaluate_matrix(matrix, helmet_pads(helmet, matrix), solver))
-
-
 def _helmet_choice_metrics(matrix, helmets: tuple[str, ...], choice, solver) -> dict:
     """The matrix's per-test metrics by name for helmet ``helmets[choice]``, every helmet of
     ``helmets`` in one program (:func:`helmetopt.scenarios.helmets.helmet_choice_pads`)."""
@@ -216,7 +207,6 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
     import jax.numpy as jnp
 
     from ..io.pad_fit_file import read_pad_fit
-    from ..scenarios.helmets import CONVENTIONAL_HELMETS
     from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
     from ..scenarios.scoring import score_helmet
     from ._runs import read_checked_design as read_design
@@ -248,12 +238,12 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
             metrics = metrics3d(helmet, design_file, matrix)
         check_matrix3d_result(matrix, metrics, label, design)
         return matrix, metrics, score_helmet(vars(metrics))
-    conventional = design is None and fitted is None and helmet in CONVENTIONAL_HELMETS
+    built_in = design is None and fitted is None
     with _progress.phase(
         f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix",
         # A stamp per program, so that a helmet not compiled yet says so.
-        compiles=CONVENTIONAL_STAMP
-        if conventional
+        compiles=BUILT_IN_STAMP
+        if built_in
         else f"evaluate-matrix-{'design' if design is not None else fitted.technology if fitted else helmet}",
     ):
         if fitted is not None:
@@ -261,46 +251,43 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
             metrics = _cache.cached_jit("evaluate-fitted", _fitted_metrics)(
                 matrix, fitted.technology, values, REPORTING_SOLVER
             )
-        elif conventional:  # the program of all four (evaluate_helmets'), compiled once for any of them
-            metrics = _conventional_metrics(matrix, helmet)
-        elif design is None:  # a built-in helmet's pads are built inside the program: no eager compiles
-            metrics = _cache.cached_jit("evaluate-helmet", _helmet_metrics)(matrix, helmet, REPORTING_SOLVER)
+        elif built_in:  # the program of all five (evaluate_helmets'), compiled once for any of them
+            metrics = _built_in_metrics(matrix, helmet)
         else:
             metrics = _design_metrics(design, matrix)
     check_matrix_result(matrix, vars(metrics), label, design)
     return matrix, metrics, score_helmet(vars(metrics))  # a namespace of the fields: score its mapping
 
 
-CONVENTIONAL_STAMP = "evaluate-matrix-conventional"
-"""The compile stamp (:func:`helmetopt.cli._progress.phase`) of :func:`_conventional_metrics`'
-program, one for the four helmets."""
+BUILT_IN_STAMP = "evaluate-matrix-built-in"
+"""The compile stamp (:func:`helmetopt.cli._progress.phase`) of :func:`_built_in_metrics`'
+program, one for the five helmets."""
 
 
-def _conventional_metrics(matrix, helmet: str):
-    """The matrix's per-test metrics (a namespace) of conventional helmet ``helmet``, by
-    the reporting solver, from the one program of every conventional helmet (a pad
-    choice of :data:`~helmetopt.scenarios.helmets.CONVENTIONAL_HELMETS`): ``evaluate``,
-    ``compare``, the plots' reference helmets and optimize's report all score any of the
-    four with one compile, where a program per helmet costs one each."""
+def _built_in_metrics(matrix, helmet: str):
+    """The matrix's per-test metrics (a namespace) of built-in helmet ``helmet``, by the
+    reporting solver, from the one program of every built-in helmet (a pad choice of
+    :data:`~helmetopt.constants.HELMETS`): ``evaluate``, ``compare``, the plots'
+    reference helmets and optimize's report all score any of the five with one
+    compile, where a program per helmet costs one each (the choice computes every
+    option's pad force per step, a small part of a step's work)."""
     import jax.numpy as jnp
 
-    from ..scenarios.helmets import CONVENTIONAL_HELMETS
     from ..scenarios.matrix import REPORTING_SOLVER
 
     program = _cache.cached_jit("evaluate-helmet-choice", _helmet_choice_metrics)
-    choice = jnp.asarray(CONVENTIONAL_HELMETS.index(helmet))
-    return program(matrix, CONVENTIONAL_HELMETS, choice, REPORTING_SOLVER)
+    return program(matrix, HELMETS, jnp.asarray(HELMETS.index(helmet)), REPORTING_SOLVER)
 
 
 def evaluate_helmets(helmets: tuple[str, ...], matrix) -> dict:
-    """Helmet -> the matrix's per-test metrics (a namespace) for each conventional helmet
-    of ``helmets``, simulated by the reporting solver from their one compiled program
-    (:func:`_conventional_metrics`, which :func:`evaluate_helmet` uses too: the same
+    """Helmet -> the matrix's per-test metrics (a namespace) for each built-in helmet of
+    ``helmets``, simulated by the reporting solver from their one compiled program
+    (:func:`_built_in_metrics`, which :func:`evaluate_helmet` uses too: the same
     numbers). Exits with the solver-failure code if any test fails."""
     out = {}
-    with _progress.phase(f"simulating {', '.join(helmets)} on the {matrix.num_tests}-test matrix", CONVENTIONAL_STAMP):
+    with _progress.phase(f"simulating {', '.join(helmets)} on the {matrix.num_tests}-test matrix", BUILT_IN_STAMP):
         for helmet in helmets:
-            out[helmet] = _conventional_metrics(matrix, helmet)
+            out[helmet] = _built_in_metrics(matrix, helmet)
             check_matrix_result(matrix, vars(out[helmet]), helmet)
     return out
 
