@@ -368,16 +368,8 @@ class KTHStrainNetwork(eqx.Module):
     ) -> StrainEstimate:
         """The estimate of one record (J211 axes; see :func:`strain_features`);
         ``sharpness`` selects the smooth variant (smooth maxima and CSDM)."""
-        return _estimate(self, time_s, angular_velocity_rad_s, angular_accel_rad_s2, sharpness)
-
-
-@eqx.filter_jit
-def _estimate(network: KTHStrainNetwork, time_s, angular_velocity_rad_s, angular_accel_rad_s2, sharpness):
-    """:meth:`KTHStrainNetwork.__call__` as one program: a record scored at the host
-    (``helmetopt metrics``) compiles it once instead of each array operation on its own
-    (inside a traced function it is inlined); its checks are of shapes only."""
-    features = strain_features(time_s, angular_velocity_rad_s, angular_accel_rad_s2, sharpness)
-    return network.estimate_from_features(features, smooth=sharpness is not None)
+        features = strain_features(time_s, angular_velocity_rad_s, angular_accel_rad_s2, sharpness)
+        return self.estimate_from_features(features, smooth=sharpness is not None)
 
 
 @functools.cache
