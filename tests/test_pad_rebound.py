@@ -26,13 +26,19 @@ from scipy.integrate import quad
 
 import helmetopt  # noqa: F401
 from helmetopt.cli import main
-from helmetopt.cli._drops import _drop_summary, built_in_pad_choice, simulate_drop
+from helmetopt.cli._drops import _drop_summary, simulate_drop
 from helmetopt.models.head import THIM, RigidHead
 from helmetopt.models.lossy_spring import LossySpring
 from helmetopt.models.pads import AbstractPad, FluidDamper
 from helmetopt.models.pads.crush import UNLOADING_RATE_WIDTH_M_S
 from helmetopt.scenarios.drop import REPORTING_DROP_SETTINGS, DropImpact, summarise
-from helmetopt.scenarios.pad_drop import DROP_SPEEDS_M_S, drop_pad_choice, pad_drop_restitution, simulate_pad_drop
+from helmetopt.scenarios.pad_drop import (
+    DROP_SPEEDS_M_S,
+    built_in_pad_choice,
+    drop_pad_choice,
+    pad_drop_restitution,
+    simulate_pad_drop,
+)
 
 SAMPLES_256 = REPORTING_DROP_SETTINGS._replace(num_samples=256).solver()
 """The drop's default solver with 256 samples: the rebound needs no finer grid."""

@@ -48,28 +48,6 @@ def design_file_pad(design, location: str | None):
     return pad_for_test(design.design.pads(rows), 0), location
 
 
-def built_in_pad_choice(pad):
-    """``pad`` as the option of its kind in a :class:`~helmetopt.models.pads.PadChoice`
-    of every built-in pad law (:data:`~helmetopt.scenarios.helmets.PAD_BUILDERS`: the
-    conventional pads and the constant-force damper, on the drop-test piece), so that
-    one compiled drop serves every built-in pad and fitted pad of a head, each at its
-    own parameters (the other options only fill their slots). A pad of no built-in
-    kind's structure (a design's knot damper) is returned as it is."""
-    import jax
-
-    from ..models.pads import PadChoice
-    from ..scenarios.helmets import PAD_BUILDERS
-    from ..scenarios.pad_drop import DROP_PIECE_AREA_M2, DROP_PIECE_STROKE_M
-
-    options = [build(DROP_PIECE_AREA_M2, DROP_PIECE_STROKE_M) for build in PAD_BUILDERS.values()]
-    structure = jax.tree.structure(pad)
-    for k, option in enumerate(options):
-        if jax.tree.structure(option) == structure:
-            options[k] = pad
-            return PadChoice(tuple(options), k)
-    return pad
-
-
 def simulate_drop(head, pad, speed_m_s: float, compiles: str):
     """``head`` dropped at ``speed_m_s`` [m/s] onto ``pad``: the summary fields and
     ``history`` of :func:`_drop_summary`, from the one compiled program every caller
@@ -78,10 +56,12 @@ def simulate_drop(head, pad, speed_m_s: float, compiles: str):
     import jax.numpy as jnp
 
     from ..scenarios.drop import DropImpact
+    from ..scenarios.pad_drop import built_in_pad_choice
 
     with _progress.phase(f"drop: simulating {speed_m_s:g} m/s", compiles=compiles):
         simulate = _cache.cached_jit("drop", _drop_summary)
-        # The speed as an array: one compiled program serves every speed.
+        # The speed as an array and the pad as its option of every built-in pad law: one
+        # compiled program serves every speed and every built-in or fitted pad.
         summary = simulate(DropImpact(head, built_in_pad_choice(pad)), jnp.asarray(speed_m_s, dtype=float))
         succeeded, ended = bool(summary.solver_succeeded), bool(summary.impact_ended)
     if not succeeded:

@@ -56,16 +56,18 @@ def _residuals(pad, records: Sequence[ForceSamples]):
     return jnp.concatenate(parts)
 
 
-def _log_residuals(log_values, pad, names, records):
-    return _residuals(_with(pad, names, log_values), records)
-
-
 @eqx.filter_jit
 def _residuals_and_jacobian(log_values, pad, names, records):
-    """The residuals and their Jacobian in the log-parameters: one program per pad law
-    and record shapes (the pad and records are arguments, not constants)."""
-    residuals = _log_residuals(log_values, pad, names, records)
-    return residuals, jax.jacfwd(_log_residuals)(log_values, pad, names, records)
+    """The residuals and their Jacobian in the log-parameters, from one forward-mode
+    pass: one program per pad law and record shapes (the pad and records are
+    arguments, not constants)."""
+
+    def residuals(x):
+        r = _residuals(_with(pad, names, x), records)
+        return r, r
+
+    jacobian, r = jax.jacfwd(residuals, has_aux=True)(log_values)
+    return r, jacobian
 
 
 def fit_uncertainty(fit: PadFit, records: Sequence[ForceSamples]) -> FitUncertainty:

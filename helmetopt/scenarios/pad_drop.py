@@ -6,11 +6,11 @@
 from collections.abc import Sequence
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
-from .._validate import require_choice
 from ..models.head import RigidHead
-from ..models.pads import FluidDamper, PadChoice
+from ..models.pads import AbstractPad, FluidDamper, PadChoice
 from .drop import PAD_PIECE_DROP_SETTINGS, DropImpact, DropSummary, summarise
 from .helmets import HELMETS, single_pad
 
@@ -32,13 +32,26 @@ def drop_pad(name: str):
     return single_pad(name, DROP_PIECE_AREA_M2, DROP_PIECE_STROKE_M)
 
 
+def built_in_pad_choice(pad: AbstractPad) -> AbstractPad:
+    """``pad`` as the option of its kind in a :class:`~helmetopt.models.pads.PadChoice`
+    of every helmet's drop-test piece (:func:`drop_pad`), so that one compiled drop
+    serves every built-in and fitted pad, each at its own parameters (the other options
+    only fill their slots; each option's force is computed, the chosen one returned). A
+    pad of no helmet's structure (a design's knot damper) is returned as it is."""
+    options = [drop_pad(name) for name in HELMETS]
+    structure = jax.tree.structure(pad)
+    for k, option in enumerate(options):
+        if jax.tree.structure(option) == structure:
+            options[k] = pad
+            return PadChoice(tuple(options), k)
+    return pad
+
+
 def drop_pad_choice(name: str) -> PadChoice:
-    """The drop-test piece of helmet ``name`` (:func:`drop_pad`) as its option in a
-    :class:`~helmetopt.models.pads.PadChoice` of every helmet's piece: one structure
-    for every helmet, so one compiled pad drop serves them all (each option's force to
-    round-off)."""
-    require_choice("helmet", name, HELMETS)
-    return PadChoice(tuple(drop_pad(helmet) for helmet in HELMETS), HELMETS.index(name))
+    """The drop-test piece of helmet ``name`` (:func:`drop_pad`) as its option in
+    :func:`built_in_pad_choice`: one structure for every helmet, so one compiled pad
+    drop serves them all."""
+    return built_in_pad_choice(drop_pad(name))
 
 
 def constant_force_level_N(speed_m_s: float) -> float:
