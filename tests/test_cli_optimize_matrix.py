@@ -1,7 +1,8 @@
 """``helmetopt optimize`` of the matrix study end to end, in process: the README's
 matrix run against ``evaluate``/``sweep``/``compare`` of its design, the README's main
 job, and a design that cannot pass certification; the three share the built-in
-default's compiled step (its own work unit: tests/conftest.py runs a file's tests on one worker)."""
+default's compiled step (one work unit with tests/test_cli_evaluate.py, tests/conftest.py
+SHARED_COMPILES: the built-in helmets' program)."""
 
 import json
 from pathlib import Path

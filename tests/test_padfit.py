@@ -1,6 +1,7 @@
 """Pad fitting from drop-test CSV: synthetic records from known parameters plus noise,
 written to CSV, read back, filtered and integrated as in the paper, then fitted."""
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -336,17 +337,34 @@ def test_drop_onto_a_fit_file_drops_onto_its_fitted_pad(tmp_path, capsys):
 def test_a_fit_file_is_a_helmet_for_compare_and_evaluate(tmp_path, capsys):
     """``compare fit.json foam`` and ``evaluate --helmet fit.json`` on a one-test matrix:
     a fit holding the built-in foam's stress law is the foam helmet (equal numbers,
-    direction 'equal'); evaluate gives compare's numbers for it."""
+    direction 'equal'); evaluate gives compare's numbers for it, and a fit of other
+    values other numbers. The fit is its technology's option of the built-in helmets'
+    pad choice, so one compiled program scores both: the same PyTree, shapes and dtypes,
+    the fitted values in that option only."""
     import json
 
+    import jax
     from user_matrix import user_matrix
 
     from helmetopt.cli import main
-    from helmetopt.scenarios.helmets import single_pad
+    from helmetopt.constants import HELMETS
+    from helmetopt.scenarios.helmets import fitted_helmet_choice_pads, helmet_choice_pads, single_pad
+    from helmetopt.scenarios.matrix import load_test_matrix
 
     built_in = single_pad("foam", 3.6e-3, 0.035)
     fit = _fit_file(tmp_path, {name: float(getattr(built_in, name)) for name in TRUE})
     matrix = user_matrix(tmp_path, locations=("C",))
+    nfl = load_test_matrix()
+    choice = helmet_choice_pads(HELMETS, HELMETS.index("foam"), nfl)
+    fitted_choice = fitted_helmet_choice_pads(HELMETS, "foam", {"plateau_stress_Pa": 5.0e5}, nfl)
+    assert jax.tree.structure(fitted_choice) == jax.tree.structure(choice)
+    assert list(map(jax.typeof, jax.tree.leaves(fitted_choice))) == list(map(jax.typeof, jax.tree.leaves(choice)))
+    foam_option = HELMETS.index("foam")
+    np.testing.assert_array_equal(fitted_choice.options[foam_option].plateau_stress_Pa, np.full(nfl.num_tests, 5.0e5))
+    np.testing.assert_array_equal(fitted_choice.index, choice.index)
+    unchanged = eqx.tree_at(lambda c: c.options[foam_option].plateau_stress_Pa, fitted_choice, replace_fn=lambda _: 0)
+    expected = eqx.tree_at(lambda c: c.options[foam_option].plateau_stress_Pa, choice, replace_fn=lambda _: 0)
+    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(unchanged), jax.tree.leaves(expected)))
     assert main(["compare", str(fit), "foam", "--matrix", str(matrix), "--json"]) == 0
     compared = json.loads(capsys.readouterr().out)
     fitted, foam = compared["summary"][str(fit)], compared["summary"]["foam"]
@@ -356,3 +374,7 @@ def test_a_fit_file_is_a_helmet_for_compare_and_evaluate(tmp_path, capsys):
     assert main(["evaluate", "--helmet", str(fit), "--matrix", str(matrix), "--json"]) == 0
     evaluated = json.loads(capsys.readouterr().out)
     assert evaluated["combined_metric"] == fitted["combined_metric"] and evaluated["helmet_mass_kg"] is None
+    stiffer = _fit_file(tmp_path, {"plateau_stress_Pa": 1.5 * float(built_in.plateau_stress_Pa)}, name="stiffer.json")
+    assert main(["evaluate", "--helmet", str(stiffer), "--matrix", str(matrix), "--json"]) == 0
+    other = json.loads(capsys.readouterr().out)["tests"][0]["peak_linear_accel_g"]
+    assert abs(other / evaluated["tests"][0]["peak_linear_accel_g"] - 1) > 0.01  # the fit's values, not foam's

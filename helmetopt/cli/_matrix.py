@@ -166,22 +166,16 @@ def run_models3d(models, matrix):
     return _cache.cached_jit("evaluate-3d", _metrics3d)(models, matrix.speed_m_s, SOLVER_3D)
 
 
-def _helmet_choice_metrics(matrix, helmets: tuple[str, ...], choice, solver) -> dict:
-    """The matrix's per-test metrics by name for helmet ``helmets[choice]``, every helmet of
-    ``helmets`` in one program (:func:`helmetopt.scenarios.helmets.helmet_choice_pads`)."""
-    from ..scenarios.helmets import helmet_choice_pads
-    from ..scenarios.matrix import evaluate_matrix
+def _helmet_choice_metrics(matrix, pads, solver) -> dict:
+    """The matrix's per-test metrics by name for a pad choice of helmets (the pads as
+    data: :func:`helmetopt.scenarios.helmets.helmet_choice_pads`, or
+    :func:`~helmetopt.scenarios.helmets.fitted_helmet_choice_pads` for a fit), so that one
+    program scores every built-in helmet and every fit of their technologies; under
+    ``kinematics`` the J211 records it scored (``evaluate --kinematics`` writes them)."""
+    from ..scenarios.matrix import evaluate_matrix_records
 
-    return _cache.fields(evaluate_matrix(matrix, helmet_choice_pads(helmets, choice, matrix), solver))
-
-
-def _fitted_metrics(matrix, technology: str, values: dict, solver) -> dict:
-    """The matrix's per-test metrics by name for a fitted pad law (values as arrays, so
-    that one program serves every fit of a technology)."""
-    from ..scenarios.helmets import fitted_helmet_pads
-    from ..scenarios.matrix import evaluate_matrix
-
-    return _cache.fields(evaluate_matrix(matrix, fitted_helmet_pads(technology, values, matrix), solver))
+    metrics, kinematics = evaluate_matrix_records(matrix, pads, solver)
+    return _cache.fields(metrics) | {"kinematics": _cache.fields(kinematics)}
 
 
 def _design_metrics(design, matrix):
@@ -207,7 +201,8 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
     import jax.numpy as jnp
 
     from ..io.pad_fit_file import read_pad_fit
-    from ..scenarios.matrix import REPORTING_SOLVER, load_test_matrix
+    from ..scenarios.helmets import fitted_helmet_choice_pads
+    from ..scenarios.matrix import load_test_matrix
     from ..scenarios.scoring import score_helmet
     from ._runs import read_checked_design as read_design
 
@@ -242,15 +237,11 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
     with _progress.phase(
         f"evaluate: simulating {label} on the {matrix.num_tests}-test matrix",
         # A stamp per program, so that a helmet not compiled yet says so.
-        compiles=BUILT_IN_STAMP
-        if built_in
-        else f"evaluate-matrix-{'design' if design is not None else fitted.technology if fitted else helmet}",
+        compiles="evaluate-matrix-design" if design is not None else BUILT_IN_STAMP,
     ):
-        if fitted is not None:
+        if fitted is not None:  # the built-in helmets' program, the fit in its technology's option
             values = {name: jnp.asarray(value) for name, value in fitted.values.items()}
-            metrics = _cache.cached_jit("evaluate-fitted", _fitted_metrics)(
-                matrix, fitted.technology, values, REPORTING_SOLVER
-            )
+            metrics = _helmet_choice(matrix, fitted_helmet_choice_pads(HELMETS, fitted.technology, values, matrix))
         elif built_in:  # the program of all five (evaluate_helmets'), compiled once for any of them
             metrics = _built_in_metrics(matrix, helmet)
         else:
@@ -260,23 +251,30 @@ def evaluate_helmet(helmet: str, design_file: str | None = None, matrix=None, mo
 
 
 BUILT_IN_STAMP = "evaluate-matrix-built-in"
-"""The compile stamp (:func:`helmetopt.cli._progress.phase`) of :func:`_built_in_metrics`'
-program, one for the five helmets."""
+"""The compile stamp (:func:`helmetopt.cli._progress.phase`) of :func:`_helmet_choice`'s
+program, one for the five helmets and the fits."""
 
 
 def _built_in_metrics(matrix, helmet: str):
     """The matrix's per-test metrics (a namespace) of built-in helmet ``helmet``, by the
     reporting solver, from the one program of every built-in helmet (a pad choice of
-    :data:`~helmetopt.constants.HELMETS`): ``evaluate``, ``compare``, the plots'
-    reference helmets and optimize's report all score any of the five with one
-    compile, where a program per helmet costs one each (the choice computes every
-    option's pad force per step, a small part of a step's work)."""
+    :data:`~helmetopt.constants.HELMETS`, :func:`_helmet_choice`): ``evaluate``,
+    ``compare``, the plots' reference helmets and optimize's report all score any of the
+    five with one compile, where a program per helmet costs one each (the choice
+    computes every option's pad force per step, a small part of a step's work)."""
     import jax.numpy as jnp
 
+    from ..scenarios.helmets import helmet_choice_pads
+
+    return _helmet_choice(matrix, helmet_choice_pads(HELMETS, jnp.asarray(HELMETS.index(helmet)), matrix))
+
+
+def _helmet_choice(matrix, pads):
+    """:func:`_helmet_choice_metrics` of a pad choice of :data:`~helmetopt.constants.HELMETS`
+    by the reporting solver: one compiled program for the built-in helmets and the fits."""
     from ..scenarios.matrix import REPORTING_SOLVER
 
-    program = _cache.cached_jit("evaluate-helmet-choice", _helmet_choice_metrics)
-    return program(matrix, HELMETS, jnp.asarray(HELMETS.index(helmet)), REPORTING_SOLVER)
+    return _cache.cached_jit("evaluate-helmet-choice", _helmet_choice_metrics)(matrix, pads, REPORTING_SOLVER)
 
 
 def evaluate_helmets(helmets: tuple[str, ...], matrix) -> dict:
@@ -312,11 +310,14 @@ def check_matrix_result(matrix, metrics: dict, label: str, design=None) -> None:
     ram's kinetic energy."""
     import numpy as np
 
+    from ..scenarios.matrix import MatrixMetrics
+
     if design is None:
         strokes = np.asarray(matrix.max_stroke_m)
     else:
         strokes = np.asarray(design.max_stroke_m())[np.asarray(matrix.location_index)]
-    refuse_invalid(metrics, matrix.test_labels(), label, max_stroke_m=strokes, impact_energy_J=matrix.impact_energy_J())
+    fields = {name: metrics[name] for name in MatrixMetrics.__dataclass_fields__}  # not the records beside them
+    refuse_invalid(fields, matrix.test_labels(), label, max_stroke_m=strokes, impact_energy_J=matrix.impact_energy_J())
 
 
 def expected_concussions(score) -> dict:

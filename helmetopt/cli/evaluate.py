@@ -268,8 +268,9 @@ def run(args) -> int:
         if liner is not None:
             payload["liner_plot_files"] = plot_liner_design(folder, liner, payload["dampers"])
     if kinematics_folder is not None:
-        # The 3-D scoring's program returns the records it scored: the export is that record.
-        scored = metrics.kinematics if args.model == "3d" else None
+        # The 3-D scoring's program and the built-in helmets' (fits too) return the records
+        # they scored: the export is that record.
+        scored = getattr(metrics, "kinematics", None)
         payload["kinematics_files"] = write_kinematics(
             kinematics_folder, args.helmet, args.design, matrix, args.model, scored
         )
@@ -288,22 +289,23 @@ def write_kinematics(
 ) -> list[str]:
     """Each test's J211 head kinematics, the strain network's record, as one CSV per
     test in ``folder`` (by impactor model ``model``: the 3-D model's on all three axes;
-    ``scored``: the 3-D records already scored, by name, else simulated again); returns
+    ``scored``: the records already scored, by name, else simulated again); returns
     the paths written."""
+    import types
+
     from ..io.kinematics_csv import kinematics_file_name, write_kinematics_csv
     from ..scenarios.helmets import helmet_pads
     from ..scenarios.matrix import REPORTING_SOLVER
     from ._runs import read_checked_design as read_design
 
-    if model == "3d":
-        import types
-
+    if scored is not None:
+        records = types.SimpleNamespace(**scored)
+    elif model == "3d":
         from ._matrix import metrics3d
 
-        if scored is None:  # the scoring's program, run again (compiled already)
-            with _progress.phase(f"evaluate: 3-D head kinematics of the {matrix.num_tests} tests"):
-                scored = metrics3d(helmet, design_file, matrix).kinematics
-        records = types.SimpleNamespace(**scored)
+        with _progress.phase(f"evaluate: 3-D head kinematics of the {matrix.num_tests} tests"):
+            # the scoring's program, run again (compiled already)
+            records = types.SimpleNamespace(**metrics3d(helmet, design_file, matrix).kinematics)
     else:
         if design_file is None:
             pads = helmet_pads(helmet, matrix)

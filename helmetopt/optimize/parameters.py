@@ -120,8 +120,18 @@ class DamperDesign(eqx.Module):
 
     def location_area_m2(self, location: int, stroke_m: Float[ArrayLike, " s"]) -> Float[Array, " s"]:
         """Orifice area [m^2] of one location's damper at each stroke [m], in one compiled
-        call (for sampling outside a trace: plots, CSVs)."""
-        return _location_area_m2(self, jnp.asarray(location), jnp.asarray(stroke_m, dtype=float))
+        call (for sampling outside a trace: plots, CSVs). The strokes go in padded to
+        :data:`AREA_SAMPLES` (or the next power of two above), so that the plots' and the
+        CSV's samplings of any stroke share one program."""
+        stroke = np.asarray(stroke_m, dtype=float)
+        padded = np.zeros(max(AREA_SAMPLES, 1 << max(stroke.size - 1, 0).bit_length()))  # 0: a valid stroke
+        padded[: stroke.size] = stroke
+        return _location_area_m2(self, jnp.asarray(location), jnp.asarray(padded))[: stroke.size]
+
+
+AREA_SAMPLES = 256
+"""The strokes :meth:`DamperDesign.location_area_m2` samples in one call (more: the next
+power of two): the plots' 200 and an orifice-schedule CSV's 0.25 mm grid of a helmet stroke."""
 
 
 @eqx.filter_jit

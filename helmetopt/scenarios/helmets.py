@@ -10,6 +10,7 @@ liner area. The liquid helmet is the paper's closed-form constant-force damper
 
 from collections.abc import Callable, Mapping
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -87,6 +88,22 @@ def helmet_choice_pads(names: tuple[str, ...], choice, matrix: TestMatrix) -> Pa
     (an integer array) picks the helmet, so one compiled program scores them all."""
     options = tuple(helmet_pads(name, matrix) for name in names)
     return PadChoice(options, jnp.full(matrix.num_tests, choice, dtype=int))
+
+
+def fitted_helmet_choice_pads(
+    names: tuple[str, ...], technology: str, values: Mapping, matrix: TestMatrix
+) -> PadChoice:
+    """:func:`helmet_choice_pads` of ``names`` choosing ``technology``, whose option holds
+    the fitted pads (:func:`fitted_helmet_pads`) in place of the calibrated ones: the same
+    PyTree structure, shapes and dtypes as the built-in choice, so a program compiled for
+    the built-in helmets scores any fit of their technologies without a compile."""
+    require_choice("helmet", technology, CONVENTIONAL_HELMETS)
+    k = names.index(technology)
+    return eqx.tree_at(
+        lambda choice: choice.options[k],
+        helmet_choice_pads(names, k, matrix),
+        fitted_helmet_pads(technology, values, matrix),
+    )
 
 
 def fitted_helmet_pads(technology: str, values: Mapping, matrix: TestMatrix) -> AbstractPad:

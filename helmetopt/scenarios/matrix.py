@@ -252,6 +252,24 @@ def matrix_kinematics(matrix: TestMatrix, pads: AbstractPad, solver: MatrixSolve
     return map_batch(one, (jnp.arange(matrix.num_tests), pad_arrays), MATRIX_CHUNK)
 
 
+def evaluate_matrix_records(
+    matrix: TestMatrix, pads: AbstractPad, solver: MatrixSolver = BATCH_SOLVER
+) -> tuple[MatrixMetrics, HeadKinematics]:
+    """:func:`evaluate_matrix`'s metrics and :func:`matrix_kinematics`' records of every
+    test from one simulation of each (the records the metrics scored)."""
+    _require_batched(matrix, pads)
+    pad_arrays, pad_static = eqx.partition(pads, eqx.is_array)
+
+    def one(inputs):
+        index, pad_leaves = inputs
+        impactor = impactor_for_test(matrix, index, eqx.combine(pad_leaves, pad_static))
+        trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
+        metrics = score_impact(trajectory, matrix.rotation_axis[index], impactor)
+        return metrics, head_kinematics_j211(trajectory, matrix, index)
+
+    return map_batch(one, (jnp.arange(matrix.num_tests), pad_arrays), MATRIX_CHUNK)
+
+
 def score_impact(
     trajectory: ImpactTrajectory, rotation_axis: Float[Array, " 3"], impactor: LinearImpactor
 ) -> MatrixMetrics:
@@ -357,6 +375,7 @@ __all__ = [
     "MatrixMetrics",
     "TestMatrix",
     "evaluate_matrix",
+    "evaluate_matrix_records",
     "evaluate_test",
     "head_kinematics_j211",
     "head_rotation_j211",
