@@ -56,7 +56,12 @@ def brain_injury_criterion(
     if np.shape(critical_rad_s) != (3,):
         raise InputError(f"critical_rad_s must give 3 critical angular velocities [rad/s], got {critical_rad_s!r}")
     require_positive("BrIC critical angular velocities critical_rad_s [rad/s]", critical_rad_s)
-    return resultant(jnp.max(jnp.abs(omega), axis=0) / jnp.asarray(critical_rad_s))
+    return _bric(omega, jnp.asarray(critical_rad_s, dtype=float))
+
+
+@jax.jit
+def _bric(omega, critical_rad_s):
+    return resultant(jnp.max(jnp.abs(omega), axis=0) / critical_rad_s)
 
 
 def bric_risk(bric: Float[ArrayLike, "*n"], level: str = "AIS2+") -> Float[Array, "*n"]:
@@ -146,19 +151,7 @@ class DamageModel(eqx.Module):
         alpha = jnp.asarray(angular_accel_rad_s2, dtype=float)
         if alpha.ndim != 2 or alpha.shape[1] != 3:
             raise InputError(f"angular_accel_rad_s2 must have shape [t, 3], got {alpha.shape}")
-        alpha = alpha * jnp.asarray(DAMAGE_J211_SIGNS)
-        transition, hold, ramp = self.step_matrices(sample_interval_s)
-        # One product per sample, [Phi, G0 - G1, G1] @ [z, alpha_k, alpha_k+1]: a scan
-        # step costs a kernel launch per product, which dominates at 6 states.
-        step_matrix = jnp.concatenate([transition, hold - ramp, ramp], axis=1)
-
-        def step(state, inputs):
-            now, later = inputs
-            state = step_matrix @ jnp.concatenate([state, now, later])
-            return state, state[:3]
-
-        _, later_displacements = jax.lax.scan(step, jnp.zeros(6), (alpha[:-1], alpha[1:]))
-        return jnp.concatenate([jnp.zeros((1, 3)), later_displacements])
+        return _damage_displacement(_damage_step_matrix(self, jnp.asarray(sample_interval_s, dtype=float)), alpha)
 
     def __call__(
         self, time_s: Float[ArrayLike, " t"], angular_accel_rad_s2: Float[ArrayLike, "t 3"]
@@ -176,8 +169,37 @@ class DamageModel(eqx.Module):
                 f"DAMAGE needs time_s [t] and angular_accel_rad_s2 [t, 3] of one length, got shapes {list(shape_t)} "
                 f"and {list(shape_a)}"
             )
-        delta = self.displacement(uniform_sample_interval_s(time_s), angular_accel_rad_s2)
-        return self.displacement_to_damage * jnp.max(resultant(delta))
+        step_matrix = _damage_step_matrix(self, uniform_sample_interval_s(time_s))
+        return _peak_damage(self.displacement_to_damage, step_matrix, jnp.asarray(angular_accel_rad_s2, dtype=float))
+
+
+@eqx.filter_jit
+def _damage_step_matrix(model: DamageModel, sample_interval_s) -> Float[Array, "6 12"]:
+    """``[Phi, G0 - G1, G1]`` of :meth:`DamageModel.step_matrices`, so that a step is one
+    product with ``[z, alpha_k, alpha_k+1]`` (a scan step costs a kernel launch per
+    product, which dominates at 6 states). Its own program: the same for every record
+    length."""
+    transition, hold, ramp = model.step_matrices(sample_interval_s)
+    return jnp.concatenate([transition, hold - ramp, ramp], axis=1)
+
+
+@jax.jit
+def _damage_displacement(step_matrix, alpha) -> Float[Array, "t 3"]:
+    """``delta`` of a checked J211 record, from :func:`_damage_step_matrix`."""
+    alpha = alpha * jnp.asarray(DAMAGE_J211_SIGNS)
+
+    def step(state, inputs):
+        now, later = inputs
+        state = step_matrix @ jnp.concatenate([state, now, later])
+        return state, state[:3]
+
+    _, later_displacements = jax.lax.scan(step, jnp.zeros(6), (alpha[:-1], alpha[1:]))
+    return jnp.concatenate([jnp.zeros((1, 3)), later_displacements])
+
+
+@jax.jit
+def _peak_damage(displacement_to_damage, step_matrix, alpha) -> Float[Array, ""]:
+    return displacement_to_damage * jnp.max(resultant(_damage_displacement(step_matrix, alpha)))
 
 
 def damage(time_s: Float[ArrayLike, " t"], angular_accel_rad_s2: Float[ArrayLike, "t 3"]) -> Float[Array, ""]:

@@ -6,6 +6,9 @@ y right, z down). HIC and the peaks use resultants, which no change of axes alte
 :func:`angular_acceleration` keeps the axes of its input.
 """
 
+import dataclasses
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -25,10 +28,9 @@ def _uniform_step_s(times: np.ndarray) -> float | None:
     return float(mean) if np.max(np.abs(steps - mean)) <= 1e-9 * mean else None
 
 
-def _window_roots_scan(
-    time_s: Float[ArrayLike, " t"], accel_g: Float[ArrayLike, " t"], window_s: float, reduce, initial
-):
-    """Fold ``reduce(carry, roots)`` over blocks of index lags.
+def _window_roots_scan(time_s: Float[ArrayLike, " t"], accel_g: Float[ArrayLike, " t"], window_s: float, fold):
+    """Fold ``fold(carry, roots)`` over blocks of index lags, from ``fold.initial()``,
+    and return ``fold.finish(carry, accel_g)``.
 
     ``roots[j, i] = HIC_w^(2/5) = max(I(t_i+l) - I(t_i), 0) (t_i+l - t_i)^-0.6`` for the
     window that starts at sample ``i`` and spans ``l`` samples (the j-th lag of the
@@ -36,42 +38,68 @@ def _window_roots_scan(
     the cumulative trapezoid of ``accel_g``. ``HIC_w = duration mean^2.5 = dI^2.5
     duration^-1.5``, so its 2/5-th power needs no divide or square root per window, and
     on a uniform grid (concrete times) each lag's ``duration^-0.6`` is a constant.
+    ``fold`` is a frozen dataclass, so the whole search is one compiled program per
+    record length and fold.
     """
     _check_record(time_s, accel_g, window_s)
     concrete = not isinstance(time_s, jax.core.Tracer)
     times = np.asarray(time_s, dtype=float) if concrete else None
-    time_s = jnp.asarray(time_s, dtype=float)
-    accel_g = jnp.asarray(accel_g, dtype=float)
-    n = time_s.shape[0]
-    integral = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (accel_g[1:] + accel_g[:-1]) * jnp.diff(time_s))])
+    n = jnp.shape(time_s)[0]
     # Lags past the window are never searched when the spacing is known.
     max_lag = int(min(n - 1, np.ceil(window_s / np.diff(times).min()) + 1)) if concrete else n - 1
     block = min(LAG_BLOCK, max_lag)
     blocks = -(-max_lag // block)
     lags = np.arange(1, blocks * block + 1).reshape(blocks, block)
     step_s = _uniform_step_s(times) if concrete else None
+    lag_scale = None
     if step_s is not None:
         # duration^-0.6 of every lag, indexed by lag (0 for lag 0 and past the window).
         duration = np.arange(1, max_lag + 1) * step_s
         lag_scale = np.zeros(blocks * block + 1)
         lag_scale[1 : max_lag + 1] = np.where(duration <= window_s * (1 + 1e-12), duration**-0.6, 0.0)
+    return _fold_window_roots(
+        jnp.asarray(time_s, dtype=float), jnp.asarray(accel_g, dtype=float), window_s, lags, lag_scale, fold
+    )
+
+
+@functools.partial(jax.jit, static_argnames="fold")
+def _fold_window_roots(time_s, accel_g, window_s, lags, lag_scale, fold):
+    """:func:`_window_roots_scan`'s fold, given its lag blocks and (on a uniform grid) the
+    ``duration^-0.6`` of each lag (``lag_scale``; ``None`` computes it per window)."""
+    n = time_s.shape[0]
+    integral = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (accel_g[1:] + accel_g[:-1]) * jnp.diff(time_s))])
     index = jnp.arange(n)
 
     def at_lags(carry, lag):
         later = index[None, :] + lag[:, None]
         inside = later < n
         later = jnp.minimum(later, n - 1)
-        if step_s is not None:
-            scale = jnp.where(inside, jnp.asarray(lag_scale)[lag][:, None], 0.0)
+        if lag_scale is not None:
+            scale = jnp.where(inside, lag_scale[lag][:, None], 0.0)
         else:
             duration = time_s[later] - time_s[None, :]
             valid = inside & (duration <= window_s * (1 + 1e-12)) & (duration > 0)
             scale = jnp.where(valid, jnp.where(valid, duration, 1.0) ** -0.6, 0.0)
         roots = jnp.maximum(integral[later] - integral[None, :], 0.0) * scale
-        return reduce(carry, roots), None
+        return fold(carry, roots), None
 
-    carry, _ = jax.lax.scan(at_lags, initial, jnp.asarray(lags))
-    return carry
+    carry, _ = jax.lax.scan(at_lags, fold.initial(), lags)
+    return fold.finish(carry, accel_g)
+
+
+@dataclasses.dataclass(frozen=True)
+class _WindowMaximum:
+    """The fold of :func:`head_injury_criterion`: the largest root, then HIC."""
+
+    def initial(self):
+        return jnp.zeros(())
+
+    def __call__(self, best, roots):
+        return jnp.maximum(best, jnp.max(roots))
+
+    def finish(self, root, accel_g):
+        # The windows' max(., 0) would turn a NaN record into HIC 0; a NaN record has no HIC.
+        return jnp.where(jnp.all(jnp.isfinite(accel_g)), root**2.5, jnp.nan)
 
 
 def head_injury_criterion(
@@ -85,11 +113,7 @@ def head_injury_criterion(
     the integral is a cumulative trapezoid and every sample pair inside the window is
     searched, O(N W) (docs/model.md section 6). Differentiable almost everywhere.
     """
-    root = _window_roots_scan(
-        time_s, accel_g, window_s, lambda best, roots: jnp.maximum(best, jnp.max(roots)), jnp.zeros(())
-    )
-    # The windows' max(., 0) would turn a NaN record into HIC 0; a NaN record has no HIC.
-    return jnp.where(jnp.all(jnp.isfinite(jnp.asarray(accel_g))), root**2.5, jnp.nan)
+    return _window_roots_scan(time_s, accel_g, window_s, _WindowMaximum())
 
 
 def _check_record(time_s, accel_g, window_s) -> None:
@@ -135,6 +159,34 @@ def _ratio_power(sharpness: int):
     return power
 
 
+@dataclasses.dataclass(frozen=True)
+class _OnlinePNorm:
+    """The fold of :func:`head_injury_criteria`: the running maximum of the windows'
+    roots and the sum of ``(root / maximum)^(2.5 p)``, rescaled when the maximum rises."""
+
+    sharpness: int
+
+    def initial(self):
+        return jnp.zeros(()), jnp.zeros(())
+
+    def __call__(self, carry, roots):
+        power = _ratio_power(self.sharpness)
+        # Ratios below the floor contribute < 1e-200 each; the floor keeps every power a
+        # normal float (subnormals run ~100x slower on x86) and the JVP's divide finite.
+        floor = 10.0 ** (-200.0 / (2.5 * self.sharpness))
+        peak, total = carry
+        raised = jnp.maximum(peak, jnp.max(roots))
+        # The scales cancel in the result, so they stay out of the gradient.
+        scale = jax.lax.stop_gradient(jnp.maximum(raised, 1e-30))
+        rescale = power(jnp.maximum(jax.lax.stop_gradient(jnp.maximum(peak, 1e-30)) / scale, floor))
+        total = total * rescale + jnp.sum(power(jnp.maximum(roots * (1.0 / scale), floor)))
+        return raised, total
+
+    def finish(self, carry, accel_g):
+        peak, total = carry
+        return peak**2.5, jax.lax.stop_gradient(jnp.maximum(peak, 1e-30)) ** 2.5 * total ** (1.0 / self.sharpness)
+
+
 def head_injury_criteria(
     time_s: Float[ArrayLike, " t"],
     accel_g: Float[ArrayLike, " t"],
@@ -150,22 +202,7 @@ def head_injury_criteria(
     """
     if sharpness < 2 or 2 ** int(np.log2(sharpness)) != sharpness:
         raise InputError(f"smooth HIC sharpness must be a power of two >= 2 (e.g. 1024), got {sharpness}")
-    power = _ratio_power(sharpness)
-    # Ratios below the floor contribute < 1e-200 each; the floor keeps every power a
-    # normal float (subnormals run ~100x slower on x86) and the JVP's divide finite.
-    floor = 10.0 ** (-200.0 / (2.5 * sharpness))
-
-    def add(carry, roots):
-        peak, total = carry
-        raised = jnp.maximum(peak, jnp.max(roots))
-        # The scales cancel in the result, so they stay out of the gradient.
-        scale = jax.lax.stop_gradient(jnp.maximum(raised, 1e-30))
-        rescale = power(jnp.maximum(jax.lax.stop_gradient(jnp.maximum(peak, 1e-30)) / scale, floor))
-        total = total * rescale + jnp.sum(power(jnp.maximum(roots * (1.0 / scale), floor)))
-        return raised, total
-
-    peak, total = _window_roots_scan(time_s, accel_g, window_s, add, (jnp.zeros(()), jnp.zeros(())))
-    return peak**2.5, jax.lax.stop_gradient(jnp.maximum(peak, 1e-30)) ** 2.5 * total ** (1.0 / sharpness)
+    return _window_roots_scan(time_s, accel_g, window_s, _OnlinePNorm(sharpness))
 
 
 def smooth_head_injury_criterion(
@@ -206,7 +243,12 @@ def severity_index(time_s: Float[ArrayLike, " t"], accel_g: Float[ArrayLike, " t
     accel = jnp.asarray(accel_g, dtype=float)
     if time.ndim != 1 or accel.shape != time.shape or time.shape[0] < 2:
         raise InputError(f"severity_index needs matching 1-D time and acceleration, got {time.shape}, {accel.shape}")
-    return jnp.trapezoid(jnp.abs(accel) ** 2.5, time)
+    return _severity_integral(time, accel)
+
+
+@jax.jit
+def _severity_integral(time_s, accel_g):
+    return jnp.trapezoid(jnp.abs(accel_g) ** 2.5, time_s)
 
 
 def resultant(vectors: Float[ArrayLike, "*t 3"]) -> Float[Array, "*t"]:
@@ -215,7 +257,12 @@ def resultant(vectors: Float[ArrayLike, "*t 3"]) -> Float[Array, "*t"]:
     shape = jnp.shape(vectors)
     if len(shape) == 0 or shape[-1] != 3:
         raise InputError(f"resultant needs x, y, z on the last axis ([3] or [t, 3]), got shape {list(shape)}")
-    squared = jnp.sum(jnp.asarray(vectors, dtype=float) ** 2, axis=-1)
+    return _norms(jnp.asarray(vectors, dtype=float))
+
+
+@jax.jit
+def _norms(vectors):
+    squared = jnp.sum(vectors**2, axis=-1)
     nonzero = squared > 0
     return jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, squared, 1.0)), 0.0)
 
@@ -225,7 +272,12 @@ def peak_resultant(vectors: Float[ArrayLike, "t 3"]) -> Float[Array, ""]:
     shape = jnp.shape(vectors)
     if len(shape) != 2 or shape[1] != 3 or shape[0] < 1:
         raise InputError(f"peak_resultant needs [t >= 1, 3] vectors (x, y, z per sample), got shape {list(shape)}")
-    return jnp.max(resultant(vectors))
+    return _peak_norm(jnp.asarray(vectors, dtype=float))
+
+
+@jax.jit
+def _peak_norm(vectors):
+    return jnp.max(_norms(vectors))
 
 
 def angular_acceleration(
@@ -243,6 +295,11 @@ def angular_acceleration(
     omega = jnp.asarray(angular_velocity_rad_s, dtype=float)
     if time_s.shape[0] < 2:
         raise InputError(f"angular_acceleration needs at least 2 samples, got {time_s.shape[0]}")
+    return _central_differences(time_s, omega)
+
+
+@jax.jit
+def _central_differences(time_s, omega):
     index = jnp.arange(time_s.shape[0])
     # Clamping the neighbours at the ends turns the central formula into the one-sided one.
     lower = jnp.maximum(index - 1, 0)
