@@ -92,11 +92,16 @@ SHARED_COMPILES = (
         "tests/reference_drops.py's drops",
     )
     | dict.fromkeys(("test_liner_design.py", "test_lsdyna_liner.py"), "the liner's 8-knot damper drop")
+    | dict.fromkeys(
+        ("test_liner_commands.py", "test_sweep3d.py", "test_cli_impactor3d.py"),
+        "the two-row 3-D evaluate program of an 8-knot design",
+    )
 )
 """Test files that compile the same program (tests/design_problem.py's step, whose
 tracing alone takes tens of seconds; scenarios.pad_drop's drops and cli._drops' drop of a
 head onto any built-in pad or a four-knot design damper; tests/ceiling_problem.py's step;
-tests/reference_drops.py's drops; a liner damper's ``drop``),
+tests/reference_drops.py's drops; a liner damper's ``drop``; scenarios.impactor3d_score's
+scored_fields3d of two rows: evaluate --model 3d and a 3-D sweep's chunks),
 by file name: one pytest-xdist worker runs each group, so the program is traced and
 compiled once. The run's shared XLA cache (above) saves only XLA's part of a compile, not
 tracing."""

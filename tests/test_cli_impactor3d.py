@@ -1,4 +1,4 @@
-"""``evaluate --model 3d`` and ``compare --model 3d`` on a one-test user matrix: the 3-D
+"""``evaluate --model 3d`` and ``compare --model 3d`` on a two-test user matrix: the 3-D
 model behind the commands (docs/model.md section 16.7)."""
 
 import contextlib
@@ -8,6 +8,7 @@ import json
 
 import numpy as np
 import pytest
+from test_liner_commands import _shared_design
 from user_matrix import user_matrix
 
 from helmetopt.cli import main
@@ -22,38 +23,47 @@ def _run(*argv):
 
 @pytest.mark.slow
 def test_evaluate_and_compare_run_the_3d_model(tmp_path):
-    """Test F (front, in the mid-sagittal plane) at 9.3 m/s with the foam liner: one JSON
-    object with every metric, the bottomed-out and strain flags; the J211 export is the
-    record that was scored (its peak resultant rotation speed is the row's) and, the
-    strike being symmetric, turns the head about the J211 y axis only; compare on the
-    same program reports evaluate's numbers."""
-    path = user_matrix(tmp_path, locations=("F",))
+    """Test F (front, in the mid-sagittal plane) at 9.3 and 7.4 m/s with a per-location
+    design's dampers on the liner (tests/test_liner_commands.py's eq. 7 design, 38 mm,
+    8 knots: the two-row program that file and tests/test_sweep3d.py's chunks compile,
+    tests/conftest.py SHARED_COMPILES): one JSON object with every metric, the
+    bottomed-out and strain flags; each J211 export is the record that was scored (its
+    peak resultant rotation speed is the row's) and, the strike being symmetric, turns
+    the head about the J211 y axis only; compare on the same program reports evaluate's
+    numbers."""
+    path = user_matrix(tmp_path, speeds="[9.3, 7.4]", locations=("F",))
+    design = _shared_design(tmp_path / "design.json")
     folder = tmp_path / "kinematics"
     code, out, err = _run(
-        "evaluate", "--helmet", "foam", "--model", "3d", "--matrix", str(path), "--json", "--kinematics", str(folder)
-    )
+        "evaluate", "--helmet", "liquid", "--design", str(design), "--model", "3d", "--matrix", str(path), "--json",
+        "--kinematics", str(folder), "--no-helmets",
+    )  # fmt: skip
     assert code == 0
     payload = json.loads(out)
     assert "3-D" in err  # progress on stderr
-    assert payload["model"] == "3d" and payload["num_tests"] == 1 and payload["solver"]["name"] == "Tsit5Solver"
-    (row,) = payload["tests"]
-    for key in ("hic15", "bric", "damage", "mps95", "peak_angular_velocity_rad_s"):
-        assert np.isfinite(row[key]) and row[key] > 0, key
-    assert 0.0 <= row["csdm15"] <= 1.0
-    assert isinstance(row["bottomed_out"], bool) and isinstance(row["strain_out_of_distribution"], bool)
-    assert row["bottomed_out"] == (row["stroke_used_m"] > 0.040)  # F's 40 mm liner; the stop's onset is ~1 mm
+    assert payload["model"] == "3d" and payload["num_tests"] == 2 and payload["solver"]["name"] == "Tsit5Solver"
+    rows = payload["tests"]
+    assert len(rows) == len(payload["kinematics_files"]) == 2
+    for row, kinematics_file in zip(rows, payload["kinematics_files"]):
+        for key in ("hic15", "bric", "damage", "mps95", "peak_angular_velocity_rad_s"):
+            assert np.isfinite(row[key]) and row[key] > 0, key
+        assert 0.0 <= row["csdm15"] <= 1.0
+        assert isinstance(row["bottomed_out"], bool) and isinstance(row["strain_out_of_distribution"], bool)
+        assert row["bottomed_out"] == (row["stroke_used_m"] > 0.038)  # the design's 38 mm; the stop's onset ~1 mm
+        with open(kinematics_file, newline="") as handle:
+            table = np.array([[float(v) for v in r.values()] for r in csv.DictReader(handle)])
+        omega = table[:, 4:7]
+        assert np.max(np.linalg.norm(omega, axis=1)) == pytest.approx(row["peak_angular_velocity_rad_s"], rel=1e-6)
+        assert np.max(np.abs(omega[:, [0, 2]])) < 1e-6 * np.max(np.abs(omega[:, 1]))
+    assert rows[0]["hic15"] > rows[1]["hic15"]  # the faster strike is the harder one
     assert set(payload["expected_concussions"]) and payload["combined_metric"] > 0
-    with open(payload["kinematics_files"][0], newline="") as handle:
-        table = np.array([[float(v) for v in r.values()] for r in csv.DictReader(handle)])
-    omega = table[:, 4:7]
-    assert np.max(np.linalg.norm(omega, axis=1)) == pytest.approx(row["peak_angular_velocity_rad_s"], rel=1e-6)
-    assert np.max(np.abs(omega[:, [0, 2]])) < 1e-6 * np.max(np.abs(omega[:, 1]))
 
-    code, out, _ = _run("compare", "foam", "foam", "--model", "3d", "--matrix", str(path), "--json")
+    code, out, _ = _run("compare", str(design), str(design), "--model", "3d", "--matrix", str(path), "--json")
     assert code == 0
     compared = json.loads(out)
     assert compared["model"] == "3d"
-    assert compared["summary"]["foam"]["mean_hic15"] == pytest.approx(row["hic15"], rel=1e-12)
+    mean_hic15 = np.mean([row["hic15"] for row in rows])
+    assert compared["summary"][compared["designs"][0]]["mean_hic15"] == pytest.approx(mean_hic15, rel=1e-12)
 
 
 def test_the_3d_model_refuses_a_location_it_has_no_geometry_for(tmp_path):

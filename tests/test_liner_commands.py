@@ -6,9 +6,11 @@ chunk changes nothing, the plots are PNG files, and what cannot be done is refus
 one line.
 
 The 3-D programs compile slowly (~35 s each on a busy two-core host), so the slow tests
-share two module fixtures: one evaluate program (a one-test matrix, F at 9.3 m/s: the
-liner, the mapped design on the 3-D model, the closed-form start and compare all run it)
-and one sweep program."""
+share one module fixture: one evaluate program (a two-test matrix, F at 9.3 and 7.4 m/s:
+the liner, the mapped design on the 3-D model, the closed-form start and compare all run
+it; the program of tests/test_sweep3d.py's two-impact chunks of this file's design and of
+tests/test_cli_impactor3d.py, tests/conftest.py SHARED_COMPILES); the sweep's simulation
+is a stand-in."""
 
 import contextlib
 import io
@@ -62,7 +64,8 @@ def _run(*argv) -> tuple[int, str, str]:
 def _shared_design(path, config=None):
     """A per-location design of one location, F (it applies to every location): eq. 7 for
     the Hybrid III head at a 38 mm stroke and 1.1 times the default k_h, at the default
-    liner's 8 knots (so that every liner here compiles one 3-D program)."""
+    liner's 8 knots (so that every liner here, tests/test_sweep3d.py's sweep and
+    tests/test_cli_impactor3d.py compile one 3-D program)."""
     fractions = default_knot_fractions(8)
     k_h, stroke = K_H_FACTOR * DEFAULT_HYDRAULIC_CONSTANT_N_S2_M2, 0.038
     orifice = ConstantForceOrifice.for_head(HYBRID_III_HEAD_MASS_KG, k_h, stroke)
@@ -72,17 +75,17 @@ def _shared_design(path, config=None):
     return path
 
 
-"""The liner tutorial's commands (docs/liner.md) run here, in its folder, on a one-test
-matrix (``--matrix``: the example's size) and stand-ins where the tests say so."""
+"""The liner tutorial's commands (docs/liner.md) run here, in its folder, on a two-test
+matrix (``--matrix``) and stand-ins where the tests say so."""
 
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     """The tutorial's folder: ``run1/design.json`` (a per-location design), ``liner.json``
-    (it mapped onto the liner, on the one-test matrix, as ``evaluate --model 3d`` puts
-    the design on the liner there) and the matrix, F at 9.3 m/s."""
+    (it mapped onto the liner, on the two-test matrix, as ``evaluate --model 3d`` puts
+    the design on the liner there) and the matrix, F at 9.3 and 7.4 m/s."""
     folder = tmp_path_factory.mktemp("liner_commands")
-    matrix_file = user_matrix(folder, locations=("F",))
+    matrix_file = user_matrix(folder, speeds="[9.3, 7.4]", locations=("F",))
     (folder / "run1").mkdir()
     design = _shared_design(folder / "run1" / "design.json")
     mapped = liner_from_design_file(read_design(design), load_test_matrix(matrix_file))
@@ -105,7 +108,7 @@ def _guide_runs(commands: list[list[str]], *extra) -> list[dict]:
 def evaluated(files):
     """The tutorial's ``evaluate --design liner.json --json --plot plots --kinematics
     kinematics`` and ``compare liner.json run1/design.json --json``, and ``evaluate
-    --design run1/design.json --model 3d``, on one compiled program. The conventional
+    --design run1/design.json --model 3d``, on one compiled program (two tests). The conventional
     helmets' 3-D columns and bars are left out (four more 3-D programs, minutes): the
     side-by-side table keeps the closed-form start."""
     from helmetopt.cli import _report, evaluate
@@ -127,13 +130,16 @@ def evaluated(files):
 
 @pytest.mark.slow
 def test_a_liner_mapped_from_a_design_scores_as_the_design_on_the_3d_model(evaluated):
-    """Every per-test metric, the combined metric and every expected concussion count of
-    the mapped liner equal those of the per-location design on the 3-D model (1e-9: the
-    same model, k_h scaled in another order); the liner's model is recorded as its own."""
+    """Every per-test metric of both tests, the combined metric and every expected
+    concussion count of the mapped liner equal those of the per-location design on the
+    3-D model (1e-9: the same model, k_h scaled in another order); the liner's model is
+    recorded as its own."""
     liner, design = evaluated["liner"], evaluated["design"]
     assert liner["model"] == design["model"] == "3d" and liner["model_source"] == "liner design"
-    for key in ROW_KEYS:
-        assert liner["tests"][0][key] == pytest.approx(design["tests"][0][key], rel=1e-9), key
+    assert len(liner["tests"]) == len(design["tests"]) == 2
+    for mine, theirs in zip(liner["tests"], design["tests"]):
+        for key in ROW_KEYS:
+            assert mine[key] == pytest.approx(theirs[key], rel=1e-9), key
     assert liner["combined_metric"] == pytest.approx(design["combined_metric"], rel=1e-9)
     for name, value in design["expected_concussions"].items():
         assert liner["expected_concussions"][name]["expected"] == pytest.approx(value["expected"], rel=1e-9), name
@@ -141,9 +147,10 @@ def test_a_liner_mapped_from_a_design_scores_as_the_design_on_the_3d_model(evalu
 
 @pytest.mark.slow
 def test_the_liner_report_holds_its_dampers_kinematics_and_closed_form(evaluated, files):
-    """The deepest damper's peak stroke is the test's stroke used (the 3-D metric is the
-    deepest element's); the front strike loads front dampers and not the rear one; the
-    J211 export's peak rotation speed is the row's; the closed-form start (eq. 7 at the
+    """The deepest damper's peak stroke (each damper's over the tests) is the largest
+    stroke used of the tests (the 3-D metric is the deepest element's); the front strike
+    loads front dampers and not the rear one; the J211 export's peak rotation speed is
+    the row's; the closed-form start (eq. 7 at the
     share of the default k_h) is the same force law as this design's eq. 7 at 1.1 times
     it, so both score alike (1e-5: round-off through the adaptive steps, rtol 1e-6)."""
     import csv
@@ -152,7 +159,8 @@ def test_the_liner_report_holds_its_dampers_kinematics_and_closed_form(evaluated
     row = liner["tests"][0]
     dampers = {entry["id"]: entry for entry in liner["dampers"]}
     assert len(dampers) == 25
-    assert max(entry["peak_stroke_m"] for entry in dampers.values()) == pytest.approx(row["stroke_used_m"], rel=1e-12)
+    deepest = max(test["stroke_used_m"] for test in liner["tests"])
+    assert max(entry["peak_stroke_m"] for entry in dampers.values()) == pytest.approx(deepest, rel=1e-12)
     assert dampers["M000_25"]["stroke_fraction"] > 0.3 and dampers["M180_25"]["peak_stroke_m"] == 0.0
     assert all(0.0 <= entry["stroke_fraction"] <= 1.2 for entry in dampers.values())
     with open(files["folder"] / liner["kinematics_files"][0], newline="") as handle:

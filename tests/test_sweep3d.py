@@ -1,7 +1,12 @@
 """Monte Carlo sweep of the 3-D impactor (docs/model.md section 16.10): random strikes lie
 on the shell within their cone, an impact depends on its seed and index alone, the
 chunked sweep equals the impacts solved one by one, its memory does not grow with the
-chunks, and ``helmetopt sweep --model 3d`` reports the library's statistics."""
+chunks, and ``helmetopt sweep --model 3d`` reports the library's statistics.
+
+The simulated sweep is of tests/test_liner_commands.py's per-location design (eq. 7, 38 mm,
+8 knots) on the liquid helmet's shell in chunks of two: the program of that file's and
+tests/test_cli_impactor3d.py's two-test ``evaluate --model 3d`` (one compile for the three
+files, tests/conftest.py SHARED_COMPILES)."""
 
 import json
 from pathlib import Path
@@ -9,11 +14,13 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+from test_liner_commands import _shared_design
 
 from helmetopt.cli import main
+from helmetopt.io.design import read_design
 from helmetopt.models.rigid_body import rotation_matrix
 from helmetopt.scenarios import impactor3d_score
-from helmetopt.scenarios.impactor3d_build import impactor3d_for_strike, load_impactor3d_data
+from helmetopt.scenarios.impactor3d_build import impactor3d_for_strike, liner_pads_from_tests, load_impactor3d_data
 from helmetopt.scenarios.matrix import load_test_matrix
 from helmetopt.scenarios.sampling import ImpactDistribution, draw_speeds
 from helmetopt.scenarios.sampling3d import Impact3DDistribution, outer_surface, sample_impacts3d
@@ -98,31 +105,37 @@ def test_the_3d_chunk_changes_nothing_but_the_speed():
 
 
 @pytest.fixture(scope="module")
-def liquid_sweep():
+def design_sweep(tmp_path_factory):
+    """The design's sweep (module docstring): the NFL matrix, the design file, its
+    per-test pads, the compiled chunk metrics and the sweep's statistics."""
     matrix = load_test_matrix()
-    metrics_for = sweep_metrics3d_for(helmet_impactor3d(matrix, "liquid"))
+    design_file = _shared_design(tmp_path_factory.mktemp("sweep3d") / "design.json")
+    pads = read_design(design_file).pads(matrix)
+    metrics_for = sweep_metrics3d_for(helmet_impactor3d(matrix, "liquid", pads))
     stats = run_sweep3d(metrics_for, SAMPLES, CHUNK, seed=SEED, progress=False)
-    return matrix, metrics_for, stats
+    return matrix, design_file, pads, metrics_for, stats
 
 
 @pytest.mark.slow
-def test_the_3d_sweep_equals_its_impacts_solved_one_by_one(liquid_sweep):
+def test_the_3d_sweep_equals_its_impacts_solved_one_by_one(design_sweep):
     """Three impacts swept in chunks of 2 (the second padded, vmapped, the strike put
     into one model of the helmet) against each built by the 3-D builder on its own
-    (``impactor3d_for_strike``: its own THIM and mounted orientation) and solved in a
+    (``impactor3d_for_strike``: its own THIM and mounted orientation, the design's
+    dampers on the liner elements of their regions) and solved in a
     chunk of its own (the impact twice, on its own model: the sweep's compiled program,
     so no second 3-D program compiles; impacts 0 and 1 shared a chunk in the sweep, so
     lanes that leaked into each other would show): count, bottomed-out count, mean, min
     and max of every metric to 1e-9. The builder's strike (travel, struck point, mount,
     skull mass, no facemask) is the sampler's (1e-12), so the program's own strike of
     the built model (:func:`struck`) changes nothing of it."""
-    matrix, _, stats = liquid_sweep
+    matrix, _, pads, _, stats = design_sweep
     impacts = sample_impacts3d(SAMPLES, SEED, Impact3DDistribution())
+    data = load_impactor3d_data()
+    liner_pads = liner_pads_from_tests(pads, matrix, data)
     alone = []
     for i in range(SAMPLES):
-        model = impactor3d_for_strike(
-            matrix, "liquid", np.asarray(impacts.direction[i]), np.asarray(impacts.strike_point_m[i]), 0.0
-        )
+        direction, point = np.asarray(impacts.direction[i]), np.asarray(impacts.strike_point_m[i])
+        model = impactor3d_for_strike(matrix, "liquid", direction, point, 0.0, data, liner_pads)
         twice = jax.tree.map(lambda leaf: leaf[np.array([i] * CHUNK)], impacts)
         for built, put in zip(
             jax.tree.leaves(model), jax.tree.leaves(struck(model, jax.tree.map(lambda a: a[i], impacts)))
@@ -148,11 +161,11 @@ def _resident_MiB() -> float:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/statm").exists(), reason="reads the resident set from /proc")
-def test_the_3d_sweeps_memory_does_not_grow_with_its_chunks(liquid_sweep):
+def test_the_3d_sweeps_memory_does_not_grow_with_its_chunks(design_sweep):
     """Six chunks of the compiled sweep (12 impacts): the resident memory after the
     sixth is within 16 MiB of that after the second (a chunk's trajectories are freed,
     nothing compiles again; a second compile of the program alone takes far more)."""
-    _, metrics_for, _ = liquid_sweep
+    _, _, _, metrics_for, _ = design_sweep
     resident = []
 
     def measured(impacts):
@@ -167,11 +180,13 @@ def test_the_3d_sweeps_memory_does_not_grow_with_its_chunks(liquid_sweep):
 
 
 @pytest.mark.slow
-def test_sweep_cli_model_3d_reports_the_library_statistics(liquid_sweep, tmp_path, capsys):
-    _, _, stats = liquid_sweep
+def test_sweep_cli_model_3d_reports_the_library_statistics(design_sweep, tmp_path, capsys):
+    """``sweep --model 3d --design FILE``: the library's sweep of the design's dampers
+    in the liquid helmet's shell, its summary printed and saved (1e-12)."""
+    _, design_file, _, _, stats = design_sweep
     out = tmp_path / "sweep3d"
     args = ["sweep", "--model", "3d", "--samples", str(SAMPLES), "--chunk", str(CHUNK), "--seed", str(SEED)]
-    assert main([*args, "--helmet", "liquid", "--out", str(out), "--json"]) == 0
+    assert main([*args, "--helmet", "liquid", "--design", str(design_file), "--out", str(out), "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
     saved = json.loads((out / "sweep_summary.json").read_text())
     assert printed["model"] == saved["model"] == "3d" and printed["samples"] == SAMPLES

@@ -141,29 +141,24 @@ def resolved_model(given: str | None, design_file: str | None, command: str) -> 
     return given, "--model"
 
 
-def _metrics3d(models, speeds, solver) -> dict:
-    """The 3-D model's per-test metrics by name (MatrixMetrics' fields), under
-    ``kinematics`` the scored J211 records (one program for evaluate and its export) and
-    under ``element_stroke_m`` [tests, elements] each liner element's peak stroke [m]."""
-    from ..scenarios.impactor3d_score import score_impacts3d_elements
-
-    metrics, kinematics, strokes = score_impacts3d_elements(models, speeds, solver)
-    return _cache.fields(metrics) | {"kinematics": _cache.fields(kinematics), "element_stroke_m": strokes}
-
-
 def metrics3d(helmet: str, design_file: str | None, matrix):
-    """:func:`_metrics3d` of the matrix's tests (:func:`models3d`), compiled once per helmet."""
+    """:func:`run_models3d` of the matrix's tests (:func:`models3d`), compiled once per helmet."""
     return run_models3d(models3d(helmet, design_file, matrix), matrix)
 
 
 def run_models3d(models, matrix):
-    """:func:`_metrics3d` of ``models`` (every test of ``matrix``, batched) by
-    :data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D`: one compiled program for
-    every fluid-damper liner of a size (a liner design, a mapped per-location design,
-    their closed-form starts)."""
-    from ..scenarios.impactor3d_score import SOLVER_3D
+    """The 3-D model's per-test metrics of ``models`` (every test of ``matrix``, batched)
+    by :data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D` as attributes named as
+    MatrixMetrics' fields, with ``kinematics`` (the scored J211 records: one program for
+    evaluate and its export) and ``element_stroke_m`` [tests, elements] (each liner
+    element's peak stroke [m]): :func:`~helmetopt.scenarios.impactor3d_score.scored_fields3d`,
+    one compiled program for every fluid-damper liner of a size (a liner design, a mapped
+    per-location design, their closed-form starts) and a 3-D sweep's chunks of that size."""
+    import types
 
-    return _cache.cached_jit("evaluate-3d", _metrics3d)(models, matrix.speed_m_s, SOLVER_3D)
+    from ..scenarios.impactor3d_score import SOLVER_3D, scored_fields3d
+
+    return types.SimpleNamespace(**scored_fields3d(models, matrix.speed_m_s, SOLVER_3D))
 
 
 def _helmet_choice_metrics(matrix, helmets: tuple[str, ...], choice, solver) -> dict:

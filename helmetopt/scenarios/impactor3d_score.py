@@ -8,10 +8,15 @@ metrics as the planar matrix: HIC15 on the resultant, BrIC and DAMAGE on the thr
 axes, MPS95 and CSDM15 from the KTH-trained network.
 """
 
+import dataclasses
+
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .._programs import stored_jit
 from .._smooth import smooth_max
 from ..constants import STANDARD_GRAVITY_M_S2
 from ..constants import TRAINING_SOLVERS_3D as TRAINING_SOLVER_NAMES_3D
@@ -190,6 +195,32 @@ def score_impacts3d_elements(
 ) -> tuple[MatrixMetrics, HeadKinematics, Float[Array, "n e"]]:
     """:func:`score_impact3d_elements` over a batch (``models``' array leaves lead with the batch)."""
     return jax.vmap(lambda model, speed: score_impact3d_elements(model, speed, solver))(models, speeds_m_s)
+
+
+def _fields(module) -> dict:
+    return {field.name: getattr(module, field.name) for field in dataclasses.fields(module)}
+
+
+def _scored_fields3d(models: Impactor3D, speeds_m_s: Float[Array, " n"], solver: AbstractImpactSolver) -> dict:
+    metrics, kinematics, strokes = score_impacts3d_elements(models, speeds_m_s, solver)
+    return _fields(metrics) | {"kinematics": _fields(kinematics), "element_stroke_m": strokes}
+
+
+_scored_program3d = stored_jit("evaluate-3d", _scored_fields3d)
+
+
+def scored_fields3d(models: Impactor3D, speeds_m_s: ArrayLike, solver: AbstractImpactSolver = SOLVER_3D) -> dict:
+    """:func:`score_impacts3d_elements` of a batch (``models``' array leaves lead with
+    the batch) as plain containers: every :class:`MatrixMetrics` field by name, under
+    ``kinematics`` the scored J211 records' fields and under ``element_stroke_m``
+    [batch, elements] each liner element's peak stroke [m]. One compiled program
+    (:func:`~helmetopt._programs.stored_jit`) for every batch of a size, structure and
+    solver: ``helmetopt evaluate --model 3d`` (its tests, its export and liner plot)
+    and a 3-D sweep's chunks (:func:`~helmetopt.scenarios.sweep3d.sweep_metrics3d_for`)
+    run the same one. Eager only: the leaves go to the host first, so that weakly and
+    strongly typed leaves of equal values give one program."""
+    on_host = jax.tree.map(lambda leaf: np.asarray(leaf) if eqx.is_array(leaf) else leaf, models)
+    return _scored_program3d(on_host, np.asarray(speeds_m_s, dtype=float), solver)
 
 
 def evaluate_impacts3d(models: Impactor3D, speeds_m_s: Float[Array, " n"], solver=SOLVER_3D) -> dict:

@@ -61,15 +61,16 @@ def struck(model: Impactor3D, impacts: RandomImpacts3D) -> Impactor3D:
     )
 
 
-def _sweep_metrics3d(model: Impactor3D, impacts: RandomImpacts3D, solver: AbstractImpactSolver) -> dict:
-    def one(impact: RandomImpacts3D) -> dict:
-        metrics, _ = impactor3d_score.score_impact3d(struck(model, impact), impact.speed_m_s, solver)
-        return {name: getattr(metrics, name) for name in SWEEP_FIELDS}
+def chunk_models3d(model: Impactor3D, impacts: RandomImpacts3D) -> Impactor3D:
+    """``model`` once per impact of the chunk ``impacts`` (array leaves leading with the
+    impact), each with its impact's strike (:func:`struck`): the batch that
+    :func:`~helmetopt.scenarios.impactor3d_score.scored_fields3d` scores. Built on the host."""
+    count = int(np.shape(impacts.speed_m_s)[0])
 
-    return jax.vmap(one)(impacts)
+    def batched(leaf):
+        return np.broadcast_to(np.asarray(leaf), (count, *np.shape(leaf))) if eqx.is_array(leaf) else leaf
 
-
-_evaluate3d = eqx.filter_jit(_sweep_metrics3d)
+    return struck(jax.tree.map(batched, model), impacts)
 
 
 def sweep_metrics3d_for(
@@ -77,10 +78,17 @@ def sweep_metrics3d_for(
 ) -> Callable[[RandomImpacts3D], dict]:
     """The sweep's per-impact metrics (:data:`SWEEP_FIELDS`) of a chunk of random 3-D
     impacts on ``model`` (:func:`helmet_impactor3d`), solved by ``solver`` (default
-    :data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D` as it is when called); one
-    compiled function for every chunk of a size."""
+    :data:`~helmetopt.scenarios.impactor3d_score.SOLVER_3D` as it is when called): the
+    chunk's models (:func:`chunk_models3d`) scored by ``evaluate --model 3d``'s program
+    (:func:`~helmetopt.scenarios.impactor3d_score.scored_fields3d`), one compiled
+    program for every chunk of a size."""
     solver = impactor3d_score.SOLVER_3D if solver is None else solver
-    return lambda impacts: _evaluate3d(model, impacts, solver)
+
+    def metrics_for(impacts: RandomImpacts3D) -> dict:
+        scored = impactor3d_score.scored_fields3d(chunk_models3d(model, impacts), impacts.speed_m_s, solver)
+        return {name: scored[name] for name in SWEEP_FIELDS}
+
+    return metrics_for
 
 
 def run_sweep3d(
