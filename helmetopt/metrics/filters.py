@@ -55,7 +55,10 @@ class LowPassBiquad(eqx.Module):
         return filtered
 
 
+@eqx.filter_jit
 def _zero_phase(signal: Float[Array, " t *k"], sections: list[LowPassBiquad]) -> Float[Array, " t *k"]:
+    """Every section forward, then every section backward: one program per record shape
+    and section count (called on measured records outside any trace)."""
     for section in sections:
         signal = section.run(signal)
     for section in sections:

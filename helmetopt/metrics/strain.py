@@ -149,6 +149,12 @@ def _record_parts(time_s, angular_velocity_rad_s, angular_accel_rad_s2):
             f"strain features need time [t >= 10], angular velocity and acceleration [t, 3]; got shapes "
             f"{tuple(time.shape)}, {tuple(omega.shape)}, {tuple(alpha.shape)}"
         )
+    return _record_parts_of(time, omega, alpha)
+
+
+@jax.jit
+def _record_parts_of(time, omega, alpha):
+    """:func:`_record_parts` of a checked record: one program per record length."""
     # resultant, not jnp.linalg.norm: its gradient is 0, not NaN, at the zero rotation of
     # first contact (with norm every gradient through the network was NaN).
     channels = jnp.concatenate([omega, alpha, resultant(omega)[:, None], resultant(alpha)[:, None]], axis=1)
@@ -159,6 +165,7 @@ def _record_parts(time_s, angular_velocity_rad_s, angular_accel_rad_s2):
     return (channels, y1, y2, y3), integrals, _peak_features(channels)
 
 
+@functools.partial(jax.jit, static_argnames="sharpness")
 def _assemble(parts, sharpness: float | None) -> Float[Array, " 160"]:
     """The feature vector from :func:`_record_parts`, with exact or smooth extrema."""
     (channels, y1, y2, y3), integrals, peaks = parts
@@ -335,8 +342,10 @@ class KTHStrainNetwork(eqx.Module):
         output = hidden @ self.kernels[-1] + self.biases[-1]
         return jnp.exp(output * self.log_mps_std + self.log_mps_mean)
 
+    @eqx.filter_jit
     def estimate_from_features(self, features: Float[Array, " 160"], smooth: bool = False) -> StrainEstimate:
-        """MPS95, CSDM15 and the validity check from one record's features."""
+        """MPS95, CSDM15 and the validity check from one record's features (one program
+        for every record: the features have one shape)."""
         element = self.element_mps(features)
         worst_z = jnp.max(jnp.abs(self.feature_z(features)))
         return StrainEstimate(
