@@ -92,11 +92,13 @@ SHARED_COMPILES = (
         "tests/reference_drops.py's drops",
     )
     | dict.fromkeys(("test_liner_design.py", "test_lsdyna_liner.py"), "the liner's 8-knot damper drop")
+    | dict.fromkeys(("test_matrix.py", "test_strain.py", "test_sharding.py"), "tests/matrix_program.py's batch")
 )
 """Test files that compile the same program (tests/design_problem.py's step, whose
 tracing alone takes tens of seconds; scenarios.pad_drop's drops and cli._drops' drop of a
 head onto any built-in pad or a four-knot design damper; tests/ceiling_problem.py's step;
-tests/reference_drops.py's drops; a liner damper's ``drop``),
+tests/reference_drops.py's drops; a liner damper's ``drop``; tests/matrix_program.py's
+foam matrix with its gradient),
 by file name: one pytest-xdist worker runs each group, so the program is traced and
 compiled once. The run's shared XLA cache (above) saves only XLA's part of a compile, not
 tracing."""

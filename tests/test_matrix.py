@@ -3,6 +3,7 @@
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import matrix_program
 import numpy as np
 import pytest
 
@@ -12,7 +13,6 @@ from helmetopt.metrics.risk import RISK_FUNCTIONS, combined_metric
 from helmetopt.scenarios import (
     HELMETS,
     MatrixMetrics,
-    Tsit5Solver,
     evaluate_matrix,
     evaluate_test,
     helmet_pads,
@@ -64,25 +64,22 @@ def test_unbatched_pad_is_rejected(matrix):
         evaluate_matrix(matrix, one)
 
 
-# Batched and single-test code round differently (~1e-16). An adaptive step accepted in
-# one and rejected in the other turns that into a difference of the order of the
-# solver's error. The neck's unloading switch (a steep but smooth change of the bending
-# moment as the rotation reverses) makes that show at 5e-10 relative at rtol 1e-9, so
-# the comparison runs at rtol 1e-10, where it stays inside the 1e-10 it demands.
-EQUALITY_SOLVER = Tsit5Solver(rtol=1e-10, atol=1e-13, max_steps=65536)
-
-
 @pytest.fixture(scope="module")
-def foam(matrix):
-    return eqx.filter_jit(evaluate_matrix)(matrix, helmet_pads("foam", matrix), EQUALITY_SOLVER)
+def foam():
+    """Every test's metrics with the foam helmet (tests/matrix_program.py's program)."""
+    (_, metrics), _ = matrix_program.evaluated()
+    return metrics
 
 
 @pytest.mark.slow
 def test_vmapped_matrix_matches_a_loop_over_tests(matrix, foam):
+    """The batch's metrics are each test's own, run alone. On fixed steps both take the
+    same steps; batched and single-test code round differently (~1e-16), which the
+    neck's unloading switch and the peak searches amplify: measured 1.2e-13 at worst."""
     pads = helmet_pads("foam", matrix)
     single = eqx.filter_jit(evaluate_test)
     for i in range(matrix.num_tests):
-        expected = single(matrix, jnp.asarray(i), pad_for_test(pads, i), EQUALITY_SOLVER)
+        expected = single(matrix, jnp.asarray(i), pad_for_test(pads, i), matrix_program.SOLVER)
         for name in MatrixMetrics.__dataclass_fields__:
             np.testing.assert_allclose(
                 getattr(foam, name)[i], getattr(expected, name), rtol=1e-10, atol=1e-12, err_msg=name
@@ -115,28 +112,20 @@ def test_metrics_rise_with_impact_speed_at_every_location(foam):
 
 
 @pytest.mark.slow
-def test_gradient_through_one_test_matches_finite_differences(matrix):
-    """d HIC15 / d log(plateau stress), reverse mode vs central differences. Exact HIC:
-    the smooth versions hold their temperature out of the gradient (by design), so their
-    gradient is not exactly the derivative of their value. Tight tolerances keep the
-    adaptive solver's error (~rtol * HIC / h) well below the check."""
-    pads = helmet_pads("foam", matrix)
-    index = 17  # F at 9.3 m/s
-    tight = Tsit5Solver(rtol=1e-11, atol=1e-14, max_steps=100_000)
-
-    def objective(log_stress):
-        pad = eqx.tree_at(lambda p: p.plateau_stress_Pa, pad_for_test(pads, index), jnp.exp(log_stress))
-        return evaluate_test(matrix, index, pad, tight).hic15
-
-    x = jnp.log(pad_for_test(pads, index).plateau_stress_Pa)
-    value_and_grad = jax.jit(jax.value_and_grad(objective))  # one compile for both sides
-    grad = value_and_grad(x)[1]
+def test_gradient_through_one_test_matches_finite_differences():
+    """d HIC15 / d log(plateau stress) of test 17 (F at 9.3 m/s), reverse mode through
+    the batch against central differences. Exact HIC: the smooth versions hold their
+    temperature out of the gradient (by design), so their gradient is not exactly the
+    derivative of their value. On fixed steps reverse mode is the exact derivative of
+    the discrete map, so the two differ by the differences' own error alone."""
+    assert matrix_program.HIC_ROW == 17
+    slope = matrix_program.log_stress_slope(0.0, "hic15")
     # h = 1e-4: HIC15 bends sharply within 1e-3 of this stress (central differences at
     # h = 3e-3, 1e-3, 3e-4, 1e-4 gave 86.53, 86.56, 86.93, 86.99 against the gradient's
-    # 86.99); at 1e-4 the solver's noise is ~rtol HIC / (h dHIC) ~ 2e-5 relative.
-    h = 1e-4
-    central = (value_and_grad(x + h)[0] - value_and_grad(x - h)[0]) / (2 * h)
-    assert float(grad) == pytest.approx(float(central), rel=5e-4)
+    # 86.99, on the adaptive solver at rtol 1e-11); here 86.9871 against 86.9871, 1.2e-7
+    # apart.
+    central = matrix_program.central_difference(0.0, "hic15", 1e-4)
+    assert slope == pytest.approx(central, rel=5e-4)
 
 
 @pytest.mark.slow

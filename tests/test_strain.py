@@ -4,9 +4,9 @@ through an impactor run against central finite differences."""
 
 from pathlib import Path
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
+import matrix_program
 import numpy as np
 import pytest
 from scipy.signal import find_peaks
@@ -153,35 +153,15 @@ def test_estimator_vmaps_and_jits(examples, network):
 
 @pytest.mark.slow
 def test_mps95_gradient_through_an_impactor_run_matches_central_differences():
-    """d MPS95 / d log k_h of the liquid damper at location C, 9.3 m/s: the smooth
-    estimator's autodiff gradient against central differences (h = 1e-4, where the
-    peak counts do not change) of the exact estimator. The smooth maxima sit within
-    0.03 % of the exact ones and the ranked peaks and counts are the same in both; the
-    slopes agreed to 0.5 % when measured (docs/model.md section 5.4); 3 % allowed."""
-    from helmetopt.models.pads import FluidDamper
-    from helmetopt.scenarios.matrix import BATCH_SOLVER, evaluate_test, load_test_matrix
-
-    matrix = load_test_matrix()
-    index = matrix.location_names.index("C") * 3 + 2
-    base = FluidDamper.constant_force(4.54, matrix.max_stroke_m[index])
-
-    def metrics(log_scale):
-        pad = eqx.tree_at(
-            lambda p: p.hydraulic_constant_N_s2_m2, base, base.hydraulic_constant_N_s2_m2 * jnp.exp(log_scale)
-        )
-        result = evaluate_test(matrix, index, pad, BATCH_SOLVER)
-        return result.smooth_mps95, result.mps95
-
-    # One program for the slope and the exact values (its unused reverse pass at the
-    # differences costs less than compiling the forward run on its own).
-    value_and_slope = jax.jit(jax.value_and_grad(metrics, has_aux=True))
-
-    def exact(x):
-        return value_and_slope(x)[0][1]
-
+    """d MPS95 / d log(plateau stress) of the foam pad at location F, 9.3 m/s, at log
+    offsets -0.3, 0, 0.3: the smooth estimator's autodiff gradient, reverse mode
+    through the 24-test batch (tests/matrix_program.py's program, which test_matrix
+    runs), against central differences (h = 1e-4, where the peak counts do not change)
+    of the exact estimator. The smooth maxima sit within 0.03 % of the exact ones and
+    the ranked peaks and counts are the same in both; the slopes agreed to 1.2 % when
+    measured (docs/model.md section 5.4); 3 % allowed."""
     for point in (-0.3, 0.0, 0.3):
-        _, slope = value_and_slope(point)
-        h = 1e-4
-        numeric = (float(exact(point + h)) - float(exact(point - h))) / (2 * h)
-        assert abs(numeric) > 5e-3  # the strain does depend on the damper here
-        assert float(slope) == pytest.approx(numeric, rel=0.03)
+        slope = matrix_program.log_stress_slope(point, "smooth_mps95")
+        numeric = matrix_program.central_difference(point, "mps95", 1e-4)
+        assert abs(numeric) > 5e-3  # the strain does depend on the pad here
+        assert slope == pytest.approx(numeric, rel=0.03)
