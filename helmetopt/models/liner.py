@@ -59,7 +59,7 @@ class LinerElements(eqx.Module):
     pads: AbstractPad
     shear_stiffness_N_m: Float[Array, "*n"] = parameter()
     shear_damping_N_s_m: Float[Array, "*n"] = parameter()
-    bottoming: BottomingContact = BottomingContact()
+    bottoming: BottomingContact = eqx.field(default_factory=BottomingContact)
 
     @property
     def num_elements(self) -> int:

@@ -192,7 +192,7 @@ class DropImpact(eqx.Module):
 
     head: AbstractHead
     pad: AbstractPad
-    bottoming: BottomingContact = BottomingContact()
+    bottoming: BottomingContact = eqx.field(default_factory=BottomingContact)
     free_response_s: float = eqx.field(static=True, default=0.02)
     stop_speed_fraction: float = eqx.field(static=True, default=1e-3)
     solver: AbstractAdaptiveImpactSolver = REPORTING_DROP_SETTINGS.solver()

@@ -91,7 +91,7 @@ class LinearImpactor(eqx.Module):
     facemask: LossySpring
     eccentricity_m: Float[Array, ""]
     facemask_fraction: Float[Array, ""]
-    bottoming: BottomingContact = BottomingContact()
+    bottoming: BottomingContact = eqx.field(default_factory=BottomingContact)
 
     def initial_state(self, speed_m_s: ArrayLike) -> ImpactorState:
         """Everything at rest at first contact except the ram, at ``speed_m_s`` [m/s]."""

@@ -47,13 +47,15 @@ iterations add at most ten times that; a solve in Newton's convergent regime sta
 below it (docs/model.md section 9, Newton convergence)."""
 
 
-def end_stop_reach_m(energy_J: ArrayLike, contact: BottomingContact = BottomingContact()) -> np.ndarray:
-    """The deepest the end stop ``contact`` can be pressed in [m] by ``energy_J`` [J].
+def end_stop_reach_m(energy_J: ArrayLike, contact: BottomingContact | None = None) -> np.ndarray:
+    """The deepest the end stop ``contact`` (``None``: the default one) can be pressed in
+    [m] by ``energy_J`` [J].
 
     Its force ``k p^2 / (p + w)`` is at least ``k (p - w)``, so pressing it in by ``p``
     takes at least ``k (p^2 / 2 - w p)`` of work; with all of the impact's energy at most
     spent there, ``p <= w + sqrt(w^2 + 2 E / k)``. (The pad's own force only lowers it.)
     """
+    contact = BottomingContact() if contact is None else contact
     k, w = float(contact.stiffness_N_m), float(contact.onset_width_m)
     energy = np.maximum(np.asarray(energy_J, dtype=float), 0.0)
     return np.asarray(w + np.sqrt(w**2 + 2.0 * energy / k))
@@ -64,7 +66,7 @@ def result_problems(
     labels: Sequence[str],
     max_stroke_m: ArrayLike | None = None,
     impact_energy_J: ArrayLike | None = None,
-    contact: BottomingContact = BottomingContact(),
+    contact: BottomingContact | None = None,
     may_be_nan: Sequence[str] = (),
 ) -> list[str]:
     """What makes ``metrics`` (name -> one value per test, in the order of ``labels``)
@@ -74,7 +76,8 @@ def result_problems(
     the stroke rule, which reads ``stroke_used_m``; the energy balance is checked where
     ``metrics`` has ``initial_energy_J``, ``pad_work_J``, ``brain_dissipated_J`` and
     ``residual_energy_J``, the Newton convergence where it has ``newton_residual``.
-    ``may_be_nan`` names metrics that may be NaN by contract."""
+    ``may_be_nan`` names metrics that may be NaN by contract; ``contact`` is the end stop
+    (``None``: the default :class:`~helmetopt.models.BottomingContact`)."""
     labels = list(labels)
     n = len(labels)
 
