@@ -9,7 +9,10 @@ raised inside a C extension's initialisation (jaxlib's) it becomes an ImportErro
 leaves the extension half-built and the process crashes (SIGSEGV) moments later. So the
 handler :func:`install` puts in place records the press, raises it only when no import
 is under way, and :func:`check`, called after the command line's imports, at the loop's
-iterations and at every progress line, raises it where Python code will see it. A second
+iterations and at every progress line, raises it where Python code will see it. Where
+Python itself swallows the exception (a garbage-collector callback, such as jaxlib's, or a
+``__del__``: "Exception ignored in ..." and a traceback on stderr), the handler's
+:func:`sys.unraisablehook` keeps quiet about it, since the press stays pending. A second
 Ctrl-C while the first is still pending ends the process at once (exit 130), for a
 compile that takes minutes.
 
@@ -66,15 +69,35 @@ def install():
     if signal.getsignal(signal.SIGINT) not in (signal.default_int_handler, _record):
         return None
     try:
-        return signal.signal(signal.SIGINT, _handler)
+        previous = signal.signal(signal.SIGINT, _handler)
     except ValueError:  # not the main thread (a library caller's worker): Python's own handler stays
         return None
+    if sys.unraisablehook is not _quiet_about_pending_interrupts:
+        global _unraisablehook
+        _unraisablehook = sys.unraisablehook
+        sys.unraisablehook = _quiet_about_pending_interrupts
+    return previous
+
+
+_unraisablehook = sys.unraisablehook
+
+
+def _quiet_about_pending_interrupts(unraisable) -> None:
+    """``sys.unraisablehook``: an interrupt that Python swallowed where it cannot raise
+    (a gc callback, ``__del__``) is still pending and surfaces at the next :func:`check`,
+    so it prints nothing; anything else goes to the hook that was in place."""
+    if isinstance(unraisable.exc_value, KeyboardInterrupt) and _pending:
+        return
+    _unraisablehook(unraisable)
 
 
 def restore(previous) -> None:
-    """Put back the handler :func:`install` replaced (None: it replaced none)."""
+    """Put back the handler :func:`install` replaced (None: it replaced none), and the
+    unraisable-exception hook."""
     if previous is not None:
         signal.signal(signal.SIGINT, previous)
+        if sys.unraisablehook is _quiet_about_pending_interrupts:
+            sys.unraisablehook = _unraisablehook
 
 
 def _record(signum, frame) -> None:

@@ -223,6 +223,42 @@ def test_a_ctrl_c_that_a_callback_swallowed_still_ends_the_command_with_130(caps
     assert not _interrupt.pending()
 
 
+def test_a_ctrl_c_that_python_swallows_in_a_finaliser_prints_nothing_and_stays_pending(monkeypatch):
+    """SIGINT inside code that Python runs where it cannot raise (a gc callback such as
+    jaxlib's, a ``__del__``): Python would print "Exception ignored" and a traceback. The
+    handler's hook keeps quiet about the interrupt, which stays pending for the command's
+    next check; any other unraisable error still reaches the hook that was in place."""
+    from helmetopt import _interrupt
+
+    reached = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda unraisable: reached.append(type(unraisable.exc_value)))
+
+    class InterruptedFinaliser:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)  # the handler raises here, inside __del__
+
+    class FailingFinaliser:
+        def __del__(self):
+            raise ValueError("not an interrupt")
+
+    previous = _interrupt.install()
+    try:
+        finaliser = InterruptedFinaliser()
+        del finaliser
+        assert _interrupt.pending() and reached == []
+        with pytest.raises(KeyboardInterrupt):
+            _interrupt.check()
+        _interrupt.clear()
+        finaliser = FailingFinaliser()
+        del finaliser
+        assert reached == [ValueError]
+    finally:
+        _interrupt.clear()
+        _interrupt.restore(previous)
+    assert sys.unraisablehook is not _interrupt._quiet_about_pending_interrupts
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("delay_s", [1.0, 3.0])
 def test_ctrl_c_soon_after_optimize_starts_ends_it_with_130_and_a_line(tmp_path, delay_s):

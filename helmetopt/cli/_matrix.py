@@ -311,7 +311,8 @@ def check_matrix_result(matrix, metrics: dict, label: str, design=None) -> None:
         strokes = np.asarray(matrix.max_stroke_m)
     else:
         strokes = np.asarray(design.max_stroke_m())[np.asarray(matrix.location_index)]
-    fields = {name: metrics[name] for name in MatrixMetrics.__dataclass_fields__}  # not the records beside them
+    # The metric fields, not the records beside them.
+    fields = {name: value for name, value in metrics.items() if name in MatrixMetrics.__dataclass_fields__}
     refuse_invalid(fields, matrix.test_labels(), label, max_stroke_m=strokes, impact_energy_J=matrix.impact_energy_J())
 
 
