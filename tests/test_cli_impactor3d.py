@@ -73,3 +73,25 @@ def test_the_3d_model_refuses_a_location_it_has_no_geometry_for(tmp_path):
         main(["evaluate", "--helmet", "foam", "--model", "3d", "--matrix", str(path)])
     assert raised.value.code == 2
     assert "location 'Q' has no 3-D strike geometry" in err.getvalue() and "Traceback" not in err.getvalue()
+
+
+def test_a_helmet_without_a_design_is_its_own_liner_on_every_test(tmp_path):
+    """``evaluate --helmet foam --model 3d``'s batched model (no design file) is every
+    test's own 3-D model of that helmet (its shell and its liner, built as
+    tests/test_impactor3d.py simulates them), stacked along the test axis, leaf for leaf:
+    a built model, no solve (the scoring program is the design's, checked above)."""
+    import jax
+
+    from helmetopt.cli._matrix import models3d
+    from helmetopt.scenarios.impactor3d_build import impactor3d_for_test, load_impactor3d_data
+    from helmetopt.scenarios.matrix import load_test_matrix
+
+    matrix = load_test_matrix(user_matrix(tmp_path, speeds="[9.3, 7.4]", locations=("F", "C")))
+    batched = models3d("foam", None, matrix)
+    data = load_impactor3d_data()
+    for i in range(matrix.num_tests):
+        one = impactor3d_for_test(matrix, i, "foam", data)
+        row = jax.tree.map(lambda leaf: leaf[i], batched)
+        assert jax.tree.structure(row) == jax.tree.structure(one)
+        for ours, theirs in zip(jax.tree.leaves(row), jax.tree.leaves(one)):
+            np.testing.assert_array_equal(np.asarray(ours), np.asarray(theirs))
