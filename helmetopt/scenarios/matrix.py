@@ -241,15 +241,12 @@ def head_kinematics_j211(trajectory: ImpactTrajectory, matrix: TestMatrix, index
 def matrix_kinematics(matrix: TestMatrix, pads: AbstractPad, solver: MatrixSolver = BATCH_SOLVER) -> HeadKinematics:
     """Every test's :class:`HeadKinematics` (leading axis n_tests), ``pads`` batched as
     for :func:`evaluate_matrix`."""
-    _require_batched(matrix, pads)
-    pad_arrays, pad_static = eqx.partition(pads, eqx.is_array)
 
-    def one(inputs):
-        index, pad_leaves = inputs
-        impactor = impactor_for_test(matrix, index, eqx.combine(pad_leaves, pad_static))
+    def one(index, pad):
+        impactor = impactor_for_test(matrix, index, pad)
         return head_kinematics_j211(simulate_impact(impactor, matrix.speed_m_s[index], solver), matrix, index)
 
-    return map_batch(one, (jnp.arange(matrix.num_tests), pad_arrays), MATRIX_CHUNK)
+    return _map_tests(matrix, pads, one)
 
 
 def evaluate_matrix_records(
@@ -257,17 +254,14 @@ def evaluate_matrix_records(
 ) -> tuple[MatrixMetrics, HeadKinematics]:
     """:func:`evaluate_matrix`'s metrics and :func:`matrix_kinematics`' records of every
     test from one simulation of each (the records the metrics scored)."""
-    _require_batched(matrix, pads)
-    pad_arrays, pad_static = eqx.partition(pads, eqx.is_array)
 
-    def one(inputs):
-        index, pad_leaves = inputs
-        impactor = impactor_for_test(matrix, index, eqx.combine(pad_leaves, pad_static))
+    def one(index, pad):
+        impactor = impactor_for_test(matrix, index, pad)
         trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
         metrics = score_impact(trajectory, matrix.rotation_axis[index], impactor)
         return metrics, head_kinematics_j211(trajectory, matrix, index)
 
-    return map_batch(one, (jnp.arange(matrix.num_tests), pad_arrays), MATRIX_CHUNK)
+    return _map_tests(matrix, pads, one)
 
 
 def score_impact(
@@ -354,12 +348,19 @@ def evaluate_matrix(matrix: TestMatrix, pads: AbstractPad, solver: MatrixSolver 
     """All tests in one batched call; ``pads`` has a leading axis of n_tests on every
     array leaf (test i uses pad i). Jit-able and differentiable in the pads' leaves;
     chunked, and split over all devices when there are several."""
+    return _map_tests(matrix, pads, lambda index, pad: evaluate_test(matrix, index, pad, solver))
+
+
+def _map_tests(matrix: TestMatrix, pads: AbstractPad, per_test):
+    """``per_test(index, pad)`` of every test of ``matrix``, test i with pad i of the
+    batched ``pads``: chunked, and split over all devices when there are several
+    (:func:`~helmetopt.parallel.map_batch`)."""
     _require_batched(matrix, pads)
     pad_arrays, pad_static = eqx.partition(pads, eqx.is_array)
 
     def one(inputs):
         index, pad_leaves = inputs
-        return evaluate_test(matrix, index, eqx.combine(pad_leaves, pad_static), solver)
+        return per_test(index, eqx.combine(pad_leaves, pad_static))
 
     return map_batch(one, (jnp.arange(matrix.num_tests), pad_arrays), MATRIX_CHUNK)
 
