@@ -1,10 +1,11 @@
 """helmetopt: a differentiable JAX optimizer for helmet energy absorbers.
 
-Importing the package switches JAX to float64 (see ``helmetopt/_x64.py``). The names
+Importing the package switches JAX to float64 (see ``helmetopt/_x64.py``) and picks
+XLA's CPU code generator (``helmetopt/_xla_flags.py``). The names
 below are loaded on first use, so that the command line starts without importing JAX.
 """
 
-from . import _interrupt, _x64  # noqa: F401  (_x64 must run before any array is created)
+from . import _interrupt, _x64, _xla_flags  # noqa: F401  (both must run before any array is created)
 from ._errors import InputError
 
 _interrupt.install_at_start()  # the command line's Ctrl-C from its first line (exit 130)

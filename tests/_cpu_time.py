@@ -6,7 +6,9 @@ on a shared host wall time measures the other jobs too; XLA compiles on threads 
 test's own process, so ``RUSAGE_SELF`` counts them; a test's subprocesses count once
 they end (``RUSAGE_CHILDREN``). Under pytest-xdist each worker measures its own tests and
 the controller prints nothing; with ``HELMETOPT_CPU_TIME_DIR`` set, every process also
-writes its figures to ``cpu-<worker>.json`` there (for a whole ``-n auto`` run). With
+writes its figures to ``cpu-<worker>.json`` there (for a whole ``-n auto`` run): rows of
+node id, phase, CPU seconds and wall seconds (a phase whose wall time is well above its
+CPU time waits: on a sleep, a timeout or the other worker). With
 ``-n 0``, setting ``PYTEST_XDIST_TESTRUNUID`` to a fresh value gives the process the
 run's shared XLA cache (tests/conftest.py) as a worker of the suite has it.
 """
@@ -15,11 +17,13 @@ import collections
 import json
 import os
 import resource
+import time
 from pathlib import Path
 
 import pytest
 
 _phases: dict[tuple[str, str], float] = {}
+_walls: dict[tuple[str, str], float] = {}
 
 
 def _cpu_s() -> float:
@@ -32,23 +36,26 @@ def _cpu_s() -> float:
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_setup(item):
-    start = _cpu_s()
+    start, wall = _cpu_s(), time.perf_counter()
     yield
     _phases[(item.nodeid, "setup")] = _cpu_s() - start
+    _walls[(item.nodeid, "setup")] = time.perf_counter() - wall
 
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_call(item):
-    start = _cpu_s()
+    start, wall = _cpu_s(), time.perf_counter()
     yield
     _phases[(item.nodeid, "call")] = _cpu_s() - start
+    _walls[(item.nodeid, "call")] = time.perf_counter() - wall
 
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_teardown(item):
-    start = _cpu_s()
+    start, wall = _cpu_s(), time.perf_counter()
     yield
     _phases[(item.nodeid, "teardown")] = _cpu_s() - start
+    _walls[(item.nodeid, "teardown")] = time.perf_counter() - wall
 
 
 def pytest_terminal_summary(terminalreporter):
@@ -72,5 +79,5 @@ def pytest_sessionfinish(session):
     folder = os.environ.get("HELMETOPT_CPU_TIME_DIR")
     if folder and _phases:
         worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
-        rows = [[nodeid, phase, seconds] for (nodeid, phase), seconds in _phases.items()]
+        rows = [[nodeid, phase, seconds, _walls[(nodeid, phase)]] for (nodeid, phase), seconds in _phases.items()]
         (Path(folder) / f"cpu-{worker}.json").write_text(json.dumps({"process_s": _cpu_s(), "phases": rows}))

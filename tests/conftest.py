@@ -9,6 +9,11 @@ os.environ.setdefault("HELMETOPT_NO_CACHE", "1")
 
 import pytest  # noqa: E402
 
+# First, before anything starts JAX's backend: the package's import sets the XLA flags
+# and float64 that its users get (helmetopt/_xla_flags.py, helmetopt/_x64.py). It imports
+# no library itself, so the bytecode loading below still applies.
+import helmetopt  # noqa: E402, F401
+
 
 def _load_libraries_from_their_bytecode() -> None:
     """Import the libraries helmetopt uses before helmetopt itself. jaxtyping's import
@@ -41,8 +46,6 @@ def _load_libraries_from_their_bytecode() -> None:
 
 
 _load_libraries_from_their_bytecode()
-
-import helmetopt  # noqa: E402, F401  (float64 on before any test builds arrays)
 
 
 @pytest.fixture

@@ -29,6 +29,7 @@ FLOORS = {
     "helmetopt._smooth": 0,
     "helmetopt._atomic": 0,
     "helmetopt._x64": 0,
+    "helmetopt._xla_flags": 0,
     "helmetopt._programs": 0,
     "helmetopt.parallel": 0,
     "helmetopt.data_files": 0,
