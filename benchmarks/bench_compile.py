@@ -1,6 +1,7 @@
 """Compile time of the optimisation step, split into tracing + lowering and XLA compile.
 
-Run: ``python benchmarks/bench_compile.py`` (writes benchmarks/out/bench_compile.json).
+Run: ``python benchmarks/bench_compile.py [NAME]`` (writes benchmarks/out/NAME.json,
+default ``bench_compile``; benchmarks/bench_xla_emitters.py runs it under two XLA flags).
 The step is :func:`helmetopt.optimize.loop._step` on the problem of the default config
 (:func:`helmetopt.optimize.problem.build_problem` of ``load_config(None)``: the 24-test
 matrix): :func:`~helmetopt.optimize.loop.evaluate_merit` (the augmented Lagrangian's
@@ -17,6 +18,8 @@ cache is not used here (JAX's default: off); a second ``lower`` of the same argu
 shows how much of the tracing Equinox's own cache saves within one process.
 """
 
+import os
+import sys
 import time
 
 import equinox as eqx
@@ -77,10 +80,12 @@ def main() -> None:
         "stablehlo_lines": text.count("\n"),
         "num_tests": problem.batch.num_tests,
         "objective": float(result.objective),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
     }
     for key, value in payload.items():
         print(f"{key:28} {value}")
-    print(f"wrote {write('bench_compile', payload)}")
+    name = sys.argv[1] if len(sys.argv) > 1 else "bench_compile"
+    print(f"wrote {write(name, payload)}")
 
 
 if __name__ == "__main__":
