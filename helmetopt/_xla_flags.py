@@ -2,10 +2,10 @@
 
 helmetopt's programs are long scans over small state vectors (a drop, an impactor test, a
 3-D impact), whose compiled code is hundreds to thousands of small fused kernels. XLA's
-MLIR fusion emitters, its CPU default, take about twice as long to compile such kernels
-as its earlier LLVM emitters, and the code they give runs no faster on these programs
-(benchmarks/RESULTS.md, "XLA's CPU fusion emitters"): the optimiser's planar step
-compiles in about half the time, the 3-D step in two thirds, at the same run time. So
+MLIR fusion emitters, its CPU default, take 1.4 to 1.9 times as long to compile such
+kernels as its earlier LLVM emitters, and the code they give runs no faster on these
+programs (benchmarks/RESULTS.md, "XLA's CPU fusion emitters"): the optimiser's planar
+step and a 3-D step compile in 53-70 % and 65 % of the time, at the same run time. So
 the package asks for the earlier emitters (``--xla_cpu_use_fusion_emitters=false``)
 unless the user's ``XLA_FLAGS`` already names that flag; it has no effect on GPUs, nor
 in a process whose JAX backend started before helmetopt was imported.

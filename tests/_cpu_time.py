@@ -14,6 +14,7 @@ run's shared XLA cache (tests/conftest.py) as a worker of the suite has it.
 """
 
 import collections
+import contextlib
 import json
 import os
 import resource
@@ -34,28 +35,31 @@ def _cpu_s() -> float:
     return mine.ru_utime + mine.ru_stime + children.ru_utime + children.ru_stime
 
 
-@pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_setup(item):
+@contextlib.contextmanager
+def _measured(nodeid: str, phase: str):
+    """Records the CPU and wall seconds of the block as ``phase`` of test ``nodeid``."""
     start, wall = _cpu_s(), time.perf_counter()
     yield
-    _phases[(item.nodeid, "setup")] = _cpu_s() - start
-    _walls[(item.nodeid, "setup")] = time.perf_counter() - wall
+    _phases[(nodeid, phase)] = _cpu_s() - start
+    _walls[(nodeid, phase)] = time.perf_counter() - wall
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_setup(item):
+    with _measured(item.nodeid, "setup"):
+        yield
 
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_call(item):
-    start, wall = _cpu_s(), time.perf_counter()
-    yield
-    _phases[(item.nodeid, "call")] = _cpu_s() - start
-    _walls[(item.nodeid, "call")] = time.perf_counter() - wall
+    with _measured(item.nodeid, "call"):
+        yield
 
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_teardown(item):
-    start, wall = _cpu_s(), time.perf_counter()
-    yield
-    _phases[(item.nodeid, "teardown")] = _cpu_s() - start
-    _walls[(item.nodeid, "teardown")] = time.perf_counter() - wall
+    with _measured(item.nodeid, "teardown"):
+        yield
 
 
 def pytest_terminal_summary(terminalreporter):

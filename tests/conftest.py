@@ -16,7 +16,8 @@ import helmetopt  # noqa: E402, F401
 
 
 def _load_libraries_from_their_bytecode() -> None:
-    """Import the libraries helmetopt uses before helmetopt itself. jaxtyping's import
+    """Import the libraries helmetopt uses before any helmetopt module that uses them
+    (the package's ``__init__`` imports none). jaxtyping's import
     hook (pyproject's ``--jaxtyping-packages``) renames the bytecode cache's files while
     it runs a helmetopt module, so a library first imported from inside one misses its
     ``.pyc`` and is compiled from source, in every worker (~5 CPU-s each). Loaded here
