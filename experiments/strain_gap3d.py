@@ -83,11 +83,11 @@ class ShellRotationLocked(Impactor3D):
     def _slaved(self, y):
         return eqx.tree_at(lambda s: s.shell.rotation, y, y.head_rotation)
 
-    def _ram_contacts(self, y):
-        return super()._ram_contacts(self._slaved(y))
+    def _ram_contacts(self, y, rotations=None):
+        return super()._ram_contacts(self._slaved(y), rotations)
 
-    def _liner_kinematics(self, y):
-        return super()._liner_kinematics(self._slaved(y))
+    def _liner_kinematics(self, y, rotations=None):
+        return super()._liner_kinematics(self._slaved(y), rotations)
 
     def _loads(self, y):
         loads = dict(super()._loads(self._slaved(y)))

@@ -190,19 +190,39 @@ def spin_momentum(inertia_kg_m2: Float[Array, "3 3"], rotation: RotationState) -
     return rotation_matrix(rotation.orientation) @ inertia_kg_m2 @ rotation.angular_velocity_rad_s
 
 
+def world_point_m(
+    translation: TranslationState, matrix: Float[Array, "3 3"], point_body_m: Float[Array, " 3"]
+) -> Float[Array, " 3"]:
+    """World position [m] of a body-fixed point given in body axes from the reference,
+    the body's rotation matrix ``matrix`` (body to world) already at hand."""
+    return translation.position_m + matrix @ point_body_m
+
+
+def world_point_velocity_m_s(
+    translation: TranslationState,
+    matrix: Float[Array, "3 3"],
+    angular_velocity_rad_s: Float[Array, " 3"],
+    point_body_m: Float[Array, " 3"],
+) -> Float[Array, " 3"]:
+    """World velocity [m/s] of that point, ``v + R (omega x r)``, with ``omega`` in body
+    axes and ``R`` = ``matrix`` already at hand."""
+    return translation.velocity_m_s + matrix @ jnp.cross(angular_velocity_rad_s, point_body_m)
+
+
 def point_position_m(
     translation: TranslationState, rotation: RotationState, point_body_m: Float[Array, " 3"]
 ) -> Float[Array, " 3"]:
     """World position [m] of a body-fixed point given in body axes from the reference."""
-    return translation.position_m + rotation_matrix(rotation.orientation) @ point_body_m
+    return world_point_m(translation, rotation_matrix(rotation.orientation), point_body_m)
 
 
 def point_velocity_m_s(
     translation: TranslationState, rotation: RotationState, point_body_m: Float[Array, " 3"]
 ) -> Float[Array, " 3"]:
     """World velocity [m/s] of that point: ``v + R (omega x r)``."""
-    omega = rotation.angular_velocity_rad_s
-    return translation.velocity_m_s + rotation_matrix(rotation.orientation) @ jnp.cross(omega, point_body_m)
+    return world_point_velocity_m_s(
+        translation, rotation_matrix(rotation.orientation), rotation.angular_velocity_rad_s, point_body_m
+    )
 
 
 def at_rest(position_m: ArrayLike = (0.0, 0.0, 0.0), orientation: ArrayLike = (1.0, 0.0, 0.0, 0.0)) -> RigidBodyState:

@@ -50,8 +50,6 @@ from ..models.rigid_body import (
     TranslationState,
     at_rest,
     pair_couple_N_m,
-    point_position_m,
-    point_velocity_m_s,
     quaternion_conjugate,
     quaternion_product,
     rotation_matrix,
@@ -59,6 +57,8 @@ from ..models.rigid_body import (
     rotational_energy_J,
     spin_momentum,
     translation_rate,
+    world_point_m,
+    world_point_velocity_m_s,
 )
 
 
@@ -78,6 +78,19 @@ class Impactor3DState(eqx.Module):
     contact_work_J: Float[Array, ""]
     neck_dissipated_J: Float[Array, ""]
     brain_dissipated_J: Float[Array, ""]
+
+
+class BodyRotations(eqx.Module):
+    """The rotation matrices (body to world) of one state's head, shell, carriage and
+    neck base, and the base's orientation: each computed once per evaluation of the laws
+    and handed to every law that needs it (the 3-D model's laws read each 3 to 6 times;
+    computed per use, they were 40 % of its traced program)."""
+
+    head: Float[Array, "3 3"]
+    shell: Float[Array, "3 3"]
+    carriage: Float[Array, "3 3"]
+    base: Float[Array, "3 3"]
+    base_orientation: Float[Array, " 4"]
 
 
 class ImpactGeometry(eqx.Module):
@@ -151,33 +164,49 @@ class Impactor3D(eqx.Module):
         )
 
     # --- the laws --------------------------------------------------------------------
-    def _ram_contacts(self, y: Impactor3DState):
+    def _rotations(self, y: Impactor3DState) -> BodyRotations:
+        base = self._base_orientation(y)
+        return BodyRotations(
+            head=rotation_matrix(y.head_rotation.orientation),
+            shell=rotation_matrix(y.shell.rotation.orientation),
+            carriage=rotation_matrix(y.carriage.rotation.orientation),
+            base=rotation_matrix(base),
+            base_orientation=base,
+        )
+
+    def _ram_contacts(self, y: Impactor3DState, rotations: BodyRotations | None = None):
         """Strokes [m], rates [m/s] of the ram cap (ram face vs shell sphere) and the
-        facemask path (ram face vs head sphere)."""
+        facemask path (ram face vs head sphere); ``rotations``: :meth:`_rotations` of
+        ``y``, if the caller has them."""
+        r = self._rotations(y) if rotations is None else rotations
         u = self._ram_axis
         g = self.geometry
         face = u @ (rotation_matrix(g.mount_orientation) @ g.strike_point_m) + y.ram_position_m
-        shell_centre = point_position_m(y.shell.translation, y.shell.rotation, self._shell_contact_centre_body_m())
-        shell_rate = point_velocity_m_s(y.shell.translation, y.shell.rotation, self._shell_contact_centre_body_m())
-        head_centre = point_position_m(y.skull, y.head_rotation, self._head_contact_centre_body_m())
-        head_rate = point_velocity_m_s(y.skull, y.head_rotation, self._head_contact_centre_body_m())
+        shell_point, head_point = self._shell_contact_centre_body_m(), self._head_contact_centre_body_m()
+        shell_omega, head_omega = y.shell.rotation.angular_velocity_rad_s, y.head_rotation.angular_velocity_rad_s
+        shell_centre = world_point_m(y.shell.translation, r.shell, shell_point)
+        shell_rate = world_point_velocity_m_s(y.shell.translation, r.shell, shell_omega, shell_point)
+        head_centre = world_point_m(y.skull, r.head, head_point)
+        head_rate = world_point_velocity_m_s(y.skull, r.head, head_omega, head_point)
         rho = g.contact_radius_m
         strokes = jnp.stack([face - (u @ shell_centre - rho), face - (u @ head_centre - rho)])
         rates = jnp.stack([y.ram_velocity_m_s - u @ shell_rate, y.ram_velocity_m_s - u @ head_rate])
         return strokes, rates
 
-    def _liner_kinematics(self, y: Impactor3DState):
+    def _liner_kinematics(self, y: Impactor3DState, rotations: BodyRotations | None = None):
         """Per element: head point minus shell point (world) and, in shell axes, that
-        deflection and its rate."""
+        deflection and its rate (``rotations`` as :meth:`_ram_contacts`)."""
+        r = self._rotations(y) if rotations is None else rotations
         liner = self.liner
         shell_points = liner.head_points_m - self.shell_cg_m
-        rot_s = rotation_matrix(y.shell.rotation.orientation)
+        rot_s = r.shell
+        head_omega, shell_omega = y.head_rotation.angular_velocity_rad_s, y.shell.rotation.angular_velocity_rad_s
 
         def one(head_point, shell_point):
-            p_h = point_position_m(y.skull, y.head_rotation, head_point)
-            v_h = point_velocity_m_s(y.skull, y.head_rotation, head_point)
-            p_s = point_position_m(y.shell.translation, y.shell.rotation, shell_point)
-            v_s = point_velocity_m_s(y.shell.translation, y.shell.rotation, shell_point)
+            p_h = world_point_m(y.skull, r.head, head_point)
+            v_h = world_point_velocity_m_s(y.skull, r.head, head_omega, head_point)
+            p_s = world_point_m(y.shell.translation, rot_s, shell_point)
+            v_s = world_point_velocity_m_s(y.shell.translation, rot_s, shell_omega, shell_point)
             d_world = p_h - p_s
             omega_world = rot_s @ y.shell.rotation.angular_velocity_rad_s
             rate = rot_s.T @ (v_h - v_s - jnp.cross(omega_world, d_world))
@@ -185,10 +214,10 @@ class Impactor3D(eqx.Module):
 
         return jax.vmap(one)(liner.head_points_m, shell_points)
 
-    def _thim(self, y: Impactor3DState):
+    def _thim(self, y: Impactor3DState, rotations: BodyRotations | None = None):
         """Brain offset (world), its head-axes offset and rate, and the coupling's force
-        on the brain in head axes."""
-        rot_h = rotation_matrix(y.head_rotation.orientation)
+        on the brain in head axes (``rotations`` as :meth:`_ram_contacts`)."""
+        rot_h = rotation_matrix(y.head_rotation.orientation) if rotations is None else rotations.head
         offset_world = y.brain.position_m - y.skull.position_m
         offset = rot_h.T @ offset_world
         rate = rot_h.T @ (y.brain.velocity_m_s - y.skull.velocity_m_s) - jnp.cross(
@@ -200,16 +229,17 @@ class Impactor3D(eqx.Module):
     def _base_orientation(self, y: Impactor3DState):
         return quaternion_product(y.carriage.rotation.orientation, self.geometry.mount_orientation)
 
-    def _neck(self, y: Impactor3DState):
+    def _neck(self, y: Impactor3DState, rotations: BodyRotations | None = None):
         """The OC spring's deflection (world), its base-axes deflection and rate; the
-        relative rotation and its head-axes angular velocity."""
-        q_base = self._base_orientation(y)
-        rot_b = rotation_matrix(q_base)
-        p_oc = point_position_m(y.brain, y.head_rotation, self.oc_point_m)
-        v_oc = point_velocity_m_s(y.brain, y.head_rotation, self.oc_point_m)
+        relative rotation and its head-axes angular velocity (``rotations`` as
+        :meth:`_ram_contacts`)."""
+        r = self._rotations(y) if rotations is None else rotations
+        q_base, rot_b = r.base_orientation, r.base
+        p_oc = world_point_m(y.brain, r.head, self.oc_point_m)
+        v_oc = world_point_velocity_m_s(y.brain, r.head, y.head_rotation.angular_velocity_rad_s, self.oc_point_m)
         anchor, anchor_rate = y.carriage.translation.position_m, y.carriage.translation.velocity_m_s
         d_world = p_oc - anchor
-        omega_c_world = rotation_matrix(y.carriage.rotation.orientation) @ y.carriage.rotation.angular_velocity_rad_s
+        omega_c_world = r.carriage @ y.carriage.rotation.angular_velocity_rad_s
         rate = rot_b.T @ (v_oc - anchor_rate - jnp.cross(omega_c_world, d_world))
         relative = quaternion_product(quaternion_conjugate(q_base), y.head_rotation.orientation)
         omega_base_in_head = rotation_matrix(relative).T @ (rot_b.T @ omega_c_world)
@@ -220,11 +250,11 @@ class Impactor3D(eqx.Module):
         """Every force and torque on every body, and every power (one pass)."""
         u = self._ram_axis
         f = self.facemask_fraction
-        rot_h = rotation_matrix(y.head_rotation.orientation)
-        rot_s = rotation_matrix(y.shell.rotation.orientation)
+        rotations = self._rotations(y)
+        rot_h, rot_s = rotations.head, rotations.shell
 
         # Ram cap and facemask path, along the ram's line.
-        strokes, rates = self._ram_contacts(y)
+        strokes, rates = self._ram_contacts(y, rotations)
         cap = (1.0 - f) * self.ram_cap.force_N(strokes[0], rates[0])
         mask = f * self.facemask.force_N(strokes[1], rates[1])
         ram_force = -(cap + mask)
@@ -235,7 +265,7 @@ class Impactor3D(eqx.Module):
         contact_power = cap * rates[0] + mask * rates[1]
 
         # Liner.
-        d_world, d_shell, d_rate = self._liner_kinematics(y)
+        d_world, d_shell, d_rate = self._liner_kinematics(y, rotations)
         f_shell_axes, liner_power, liner_strokes, liner_normal = self.liner.forces(d_shell, d_rate)
         f_world = f_shell_axes @ rot_s.T
         head_arms = self.liner.head_points_m @ rot_h.T
@@ -249,7 +279,7 @@ class Impactor3D(eqx.Module):
         contact_power = contact_power + jnp.sum(liner_power)
 
         # THIM between skull and brain (law in head axes: the head takes the couple).
-        offset_world, _, thim_rate, thim_force = self._thim(y)
+        offset_world, _, thim_rate, thim_force = self._thim(y, rotations)
         brain_force_world = rot_h @ thim_force
         skull_force = skull_force - brain_force_world
         head_torque = head_torque + pair_couple_N_m(offset_world, brain_force_world)
@@ -260,7 +290,7 @@ class Impactor3D(eqx.Module):
         node_rate = thim_rate - (head.k1_N_m / head.c1_N_s_m) * y.maxwell_node_m
 
         # Neck: OC spring (law in base axes: the carriage takes the couple) and bending.
-        n_world, n_base, n_rate, relative, omega_rel, rot_b = self._neck(y)
+        n_world, n_base, n_rate, relative, omega_rel, rot_b = self._neck(y, rotations)
         neck_force = -(rot_b @ self.neck.translational_force_N(n_base, n_rate))
         bending_torque, angles, angle_rates = self.neck.bending_torque_N_m(relative, omega_rel)
         bending_world = rot_h @ bending_torque
