@@ -165,6 +165,7 @@ class Impactor3D(eqx.Module):
 
     # --- the laws --------------------------------------------------------------------
     def _rotations(self, y: Impactor3DState) -> BodyRotations:
+        """The rotation matrices of ``y``'s bodies, for the laws of one evaluation."""
         base = self._base_orientation(y)
         return BodyRotations(
             head=rotation_matrix(y.head_rotation.orientation),
