@@ -285,15 +285,23 @@ def evaluate_helmets(helmets: tuple[str, ...], matrix) -> dict:
     return out
 
 
+def _metric_names() -> list[str]:
+    """:class:`~helmetopt.scenarios.matrix.MatrixMetrics`' fields, the metrics the result
+    checks read (a scoring's output may carry records beside them)."""
+    import dataclasses
+
+    from ..scenarios.matrix import MatrixMetrics
+
+    return [field.name for field in dataclasses.fields(MatrixMetrics)]
+
+
 def check_matrix3d_result(matrix, metrics, label: str, design=None) -> None:
     """:func:`check_matrix_result` for the 3-D model: its ``stroke_used_m`` is the
     deepest liner element's, whose pad may be another region's, so the stroke rule takes
     the longest stroke of any location (the design's, else the matrix's)."""
     import numpy as np
 
-    from ..scenarios.matrix import MatrixMetrics
-
-    fields = {name: getattr(metrics, name) for name in MatrixMetrics.__dataclass_fields__}
+    fields = {name: getattr(metrics, name) for name in _metric_names()}
     longest = float(np.max(np.asarray(matrix.max_stroke_m if design is None else design.max_stroke_m())))
     refuse_invalid(fields, matrix.test_labels(), label, max_stroke_m=longest, impact_energy_J=matrix.impact_energy_J())
 
@@ -305,14 +313,13 @@ def check_matrix_result(matrix, metrics: dict, label: str, design=None) -> None:
     ram's kinetic energy."""
     import numpy as np
 
-    from ..scenarios.matrix import MatrixMetrics
-
     if design is None:
         strokes = np.asarray(matrix.max_stroke_m)
     else:
         strokes = np.asarray(design.max_stroke_m())[np.asarray(matrix.location_index)]
     # The metric fields, not the records beside them.
-    fields = {name: value for name, value in metrics.items() if name in MatrixMetrics.__dataclass_fields__}
+    names = _metric_names()
+    fields = {name: value for name, value in metrics.items() if name in names}
     refuse_invalid(fields, matrix.test_labels(), label, max_stroke_m=strokes, impact_energy_J=matrix.impact_energy_J())
 
 

@@ -243,8 +243,8 @@ def matrix_kinematics(matrix: TestMatrix, pads: AbstractPad, solver: MatrixSolve
     for :func:`evaluate_matrix`."""
 
     def one(index, pad):
-        impactor = impactor_for_test(matrix, index, pad)
-        return head_kinematics_j211(simulate_impact(impactor, matrix.speed_m_s[index], solver), matrix, index)
+        _, trajectory = _simulated_test(matrix, index, pad, solver)
+        return head_kinematics_j211(trajectory, matrix, index)
 
     return _map_tests(matrix, pads, one)
 
@@ -256,8 +256,7 @@ def evaluate_matrix_records(
     test from one simulation of each (the records the metrics scored)."""
 
     def one(index, pad):
-        impactor = impactor_for_test(matrix, index, pad)
-        trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
+        impactor, trajectory = _simulated_test(matrix, index, pad, solver)
         metrics = score_impact(trajectory, matrix.rotation_axis[index], impactor)
         return metrics, head_kinematics_j211(trajectory, matrix, index)
 
@@ -330,9 +329,14 @@ def impactor_for_test(matrix: TestMatrix, index, pad: AbstractPad) -> LinearImpa
 
 def evaluate_test(matrix: TestMatrix, index, pad: AbstractPad, solver: MatrixSolver = BATCH_SOLVER) -> MatrixMetrics:
     """Simulate and score test ``index`` with one (unbatched) pad."""
-    impactor = impactor_for_test(matrix, index, pad)
-    trajectory = simulate_impact(impactor, matrix.speed_m_s[index], solver)
+    impactor, trajectory = _simulated_test(matrix, index, pad, solver)
     return score_impact(trajectory, matrix.rotation_axis[index], impactor)
+
+
+def _simulated_test(matrix: TestMatrix, index, pad: AbstractPad, solver: MatrixSolver):
+    """Test ``index``'s impactor with ``pad`` and its simulated trajectory."""
+    impactor = impactor_for_test(matrix, index, pad)
+    return impactor, simulate_impact(impactor, matrix.speed_m_s[index], solver)
 
 
 def _require_batched(matrix: TestMatrix, pads: AbstractPad) -> None:
