@@ -79,21 +79,31 @@ class ConstantForceOrifice(AbstractOrifice):
 
 
 def _monotone_cubic(x_knots: Float[Array, " n"], y_knots: Float[Array, " n"], x: ArrayLike) -> Float[Array, "*m"]:
-    """Fritsch-Carlson monotone cubic Hermite interpolation (C1), constant outside."""
+    """Fritsch-Carlson monotone cubic Hermite interpolation (C1), constant outside.
+
+    The segment is found by counting the interior knots at or below ``x`` (a search
+    loop, ``jnp.searchsorted``'s default, would put a loop inside every solver stage
+    that calls this) and read with clipped takes (no negative-index handling):
+    benchmarks/RESULTS.md, "The orifice interpolant"."""
     secants = jnp.diff(y_knots) / jnp.diff(x_knots)
     # Harmonic-mean slopes keep the interpolant monotone; every secant here is strictly
     # negative by construction, so the harmonic mean never divides by zero.
     interior = 2.0 / (1.0 / secants[:-1] + 1.0 / secants[1:])
     slopes = jnp.concatenate([secants[:1], interior, secants[-1:]])
     x = jnp.clip(jnp.asarray(x), x_knots[0], x_knots[-1])
-    i = jnp.clip(jnp.searchsorted(x_knots, x, side="right") - 1, 0, x_knots.shape[0] - 2)
-    h = x_knots[i + 1] - x_knots[i]
-    t = (x - x_knots[i]) / h
+    i = jnp.sum(x[..., None] >= x_knots[1:-1], axis=-1)
+
+    def at(values, index):
+        return jnp.take(values, index, mode="clip")
+
+    start = at(x_knots, i)
+    h = at(x_knots, i + 1) - start
+    t = (x - start) / h
     h00 = (1 + 2 * t) * (1 - t) ** 2
     h10 = t * (1 - t) ** 2
     h01 = t**2 * (3 - 2 * t)
     h11 = t**2 * (t - 1)
-    return h00 * y_knots[i] + h10 * h * slopes[i] + h01 * y_knots[i + 1] + h11 * h * slopes[i + 1]
+    return h00 * at(y_knots, i) + h10 * h * at(slopes, i) + h01 * at(y_knots, i + 1) + h11 * h * at(slopes, i + 1)
 
 
 def default_knot_fractions(num_knots: int) -> np.ndarray:
