@@ -35,6 +35,31 @@ def test_knot_schedule_passes_through_given_areas():
     np.testing.assert_allclose(orifice.area_m2(fractions * 0.03, 0.03), areas, rtol=1e-12)
 
 
+def test_between_knots_log_area_is_the_fritsch_carlson_cubic_hermite_spline():
+    """log A(s/D) is the C1 cubic Hermite spline through the knots' log areas whose slopes
+    are the harmonic means of the neighbouring secants (the end secants at the ends):
+    equal to scipy's ``CubicHermiteSpline`` with those slopes, in value and in slope,
+    between knots, exactly at every knot (where the segment changes) and at the ends;
+    constant past them. Round-off only: 1e-12 relative in log A."""
+    import jax
+    from scipy.interpolate import CubicHermiteSpline
+
+    fractions = default_knot_fractions(7)
+    areas = np.array([2e-4, 1.7e-4, 1.1e-4, 8e-5, 3e-5, 1.2e-5, 2e-6])
+    orifice = ho.KnotOrifice.from_areas(fractions, areas)
+    secants = np.diff(np.log(areas)) / np.diff(fractions)
+    slopes = np.concatenate([secants[:1], 2.0 / (1.0 / secants[:-1] + 1.0 / secants[1:]), secants[-1:]])
+    spline = CubicHermiteSpline(fractions, np.log(areas), slopes)
+    inside = np.unique(np.concatenate([np.linspace(0.0, 1.0, 97), fractions]))
+    log_area = np.log(np.asarray(sampled_area_m2(orifice, inside * 0.03, 0.03)))
+    np.testing.assert_allclose(log_area, spline(inside), rtol=1e-12)
+    # The ends are the clamp's kinks (half of each side's slope): interior points only.
+    slope = jax.vmap(jax.grad(lambda f: jnp.log(orifice.area_m2(f * 0.03, 0.03))))(jnp.asarray(inside[1:-1]))
+    np.testing.assert_allclose(np.asarray(slope), spline(inside[1:-1], 1), rtol=1e-9, atol=1e-9 * np.abs(slopes).max())
+    outside = np.asarray(sampled_area_m2(orifice, np.array([-0.2, -0.01, 1.01, 1.5]) * 0.03, 0.03))
+    np.testing.assert_allclose(outside, areas[[0, 0, -1, -1]], rtol=1e-12)
+
+
 @pytest.mark.parametrize("areas", [[1e-4, 1e-4, 5e-5], [1e-4, 0.0, -1e-5], [1e-4, float("nan"), 1e-5]])
 def test_non_physical_knot_areas_are_rejected(areas):
     with pytest.raises(ho.InputError, match="orifice area"):
