@@ -202,6 +202,7 @@ class Impactor3D(eqx.Module):
         shell_points = liner.head_points_m - self.shell_cg_m
         rot_s = r.shell
         head_omega, shell_omega = y.head_rotation.angular_velocity_rad_s, y.shell.rotation.angular_velocity_rad_s
+        omega_world = rot_s @ shell_omega
 
         def one(head_point, shell_point):
             p_h = world_point_m(y.skull, r.head, head_point)
@@ -209,7 +210,6 @@ class Impactor3D(eqx.Module):
             p_s = world_point_m(y.shell.translation, rot_s, shell_point)
             v_s = world_point_velocity_m_s(y.shell.translation, rot_s, shell_omega, shell_point)
             d_world = p_h - p_s
-            omega_world = rot_s @ y.shell.rotation.angular_velocity_rad_s
             rate = rot_s.T @ (v_h - v_s - jnp.cross(omega_world, d_world))
             return d_world, rot_s.T @ d_world, rate
 
