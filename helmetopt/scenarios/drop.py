@@ -68,7 +68,8 @@ speed. The two sets are not interchangeable; docs/model.md section 9 gives the
 difference they make to the metrics. The step limit is lower because the reverse pass
 carries dense-output buffers of ``max_steps`` entries per solve, so the limit, not the
 steps taken, sets the cost of a gradient; docs/model.md section 9 gives the step counts
-it covers."""
+it covers. Within :data:`~helmetopt.solvers.adaptive.FULL_CHECKPOINT_MAX_STEPS`, the
+reverse pass keeps every step's loop state and recomputes none."""
 
 PAD_PIECE_DROP_SETTINGS = DropSolverSettings(num_samples=1024, rtol=1e-7, atol=1e-10)
 """For the pad pieces' drop tests (:mod:`~helmetopt.scenarios.pad_drop`, paper Figs. 7-8),

@@ -27,6 +27,18 @@ EVENT_ROOT_FINDER = optx.Newton(rtol=1e-10, atol=1e-12)
 solver's own error, so an event's time carries no error of its own."""
 
 
+FULL_CHECKPOINT_MAX_STEPS = 4096
+"""A solve whose step limit is at most this keeps every step's loop state for reverse
+mode (diffrax's ``RecursiveCheckpointAdjoint`` with ``checkpoints = max_steps``), so the
+backward pass recomputes no step: the optimiser's training drops
+(:data:`~helmetopt.scenarios.drop.TRAINING_DROP_SETTINGS`) compile and run their value
+and gradient faster, at the same values to round-off (benchmarks/RESULTS.md, "The drop's
+reverse pass"), for ``max_steps`` copies of the loop's carry (a few dozen floats a lane
+and segment). Above it, diffrax's default of ~log2(max_steps) stored states (recomputed
+steps, O(n log n) backward time) bounds the memory instead: a limit of 16,384 with every
+step kept would hold ~1 GB for the 3-D model's 24 tests."""
+
+
 TOLERANCE_RANGES = {"rtol": (1e-14, 1e-3), "atol": (1e-300, 1e-6)}
 """The tolerances [-, and m, m/s, J] a solver may be built with, ``low <= value <= high``.
 An rtol under 1e-14 is within ~50 float64 ulps, which no step controller meets (the
@@ -93,8 +105,14 @@ class Tsit5Solver(AbstractAdaptiveImpactSolver):
             saveat=saveat,
             event=event,
             max_steps=self.max_steps,
+            adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=self._checkpoints()),
             throw=False,
         )
+
+    def _checkpoints(self) -> int | None:
+        """Reverse mode's stored loop states: every step's up to
+        :data:`FULL_CHECKPOINT_MAX_STEPS`, else diffrax's default (None)."""
+        return self.max_steps if self.max_steps <= FULL_CHECKPOINT_MAX_STEPS else None
 
     def solve(self, model, y0, observe):
         solution = self._diffeqsolve(model, y0, 0.0, self.duration_s, diffrax.SaveAt(ts=self.sample_times_s()), None)
