@@ -91,15 +91,7 @@ def study(table: dict) -> dict:
         adaptive.Tsit5Solver._checkpoints = original
     pairs = list(zip(jax.tree.leaves(outputs["default"]), jax.tree.leaves(outputs["every_step"])))
     same_bits = all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in pairs)
-    relative = max(
-        float(
-            np.max(
-                np.abs(np.asarray(a, float) - np.asarray(b, float)) / np.maximum(np.abs(np.asarray(a, float)), 1e-300)
-            )
-        )
-        for a, b in pairs
-        if np.size(a)
-    )
+    relative = max(_relative_difference(np.asarray(a, float), np.asarray(b, float)) for a, b in pairs if np.size(a))
     for variant, record in records.items():
         print(
             f"{variant:10s} trace+lower {record['trace_and_lower_s_rounds']} s  compile {record['compile_s_rounds']} s "

@@ -36,7 +36,7 @@ and gradient faster, at the same values to round-off (benchmarks/RESULTS.md, "Th
 reverse pass"), for ``max_steps`` copies of the loop's carry (a few dozen floats a lane
 and segment). Above it, diffrax's default of ~log2(max_steps) stored states (recomputed
 steps, O(n log n) backward time) bounds the memory instead: a limit of 16,384 with every
-step kept would hold ~1 GB for the 3-D model's 24 tests."""
+step kept would hold an estimated ~1 GB for the 3-D model's 24 tests."""
 
 
 TOLERANCE_RANGES = {"rtol": (1e-14, 1e-3), "atol": (1e-300, 1e-6)}
