@@ -2,7 +2,7 @@
 
 The optimiser differentiates each training drop (``TRAINING_DROP_SETTINGS``: Tsit5 with
 a PID controller, at most 4096 steps per segment) through diffrax's
-``RecursiveCheckpointAdjoint``. Its default keeps ~log2(max_steps) loop states and
+``RecursiveCheckpointAdjoint``. Its default keeps about sqrt(2 max_steps) loop states (90) and
 recomputes the steps between them in the backward pass; ``checkpoints = max_steps``
 keeps every step's (``helmetopt.solvers.adaptive.FULL_CHECKPOINT_MAX_STEPS``). Both are
 timed on a drop study's own optimisation step (``helmetopt.optimize.loop``'s compiled

@@ -34,9 +34,11 @@ backward pass recomputes no step: the optimiser's training drops
 (:data:`~helmetopt.scenarios.drop.TRAINING_DROP_SETTINGS`) compile and run their value
 and gradient faster, at the same values to round-off (benchmarks/RESULTS.md, "The drop's
 reverse pass"), for ``max_steps`` copies of the loop's carry (a few dozen floats a lane
-and segment). Above it, diffrax's default of ~log2(max_steps) stored states (recomputed
-steps, O(n log n) backward time) bounds the memory instead: a limit of 16,384 with every
-step kept would hold an estimated ~1 GB for the 3-D model's 24 tests."""
+and segment); with as many checkpoints as steps, equinox's checkpointed loop also skips
+its checkpoint-placement logic. Above it, diffrax's default (about sqrt(2 max_steps)
+checkpoints, 90 for 4096 steps, the steps between them recomputed) bounds the memory
+instead: a limit of 16,384 with every step kept would hold an estimated ~1 GB for the
+3-D model's 24 tests."""
 
 
 TOLERANCE_RANGES = {"rtol": (1e-14, 1e-3), "atol": (1e-300, 1e-6)}
