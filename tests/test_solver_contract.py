@@ -6,6 +6,7 @@ import json
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -23,6 +24,7 @@ from helmetopt.solvers import (
     Tsit5Solver,
     solver_from_record,
 )
+from helmetopt.solvers.adaptive import FULL_CHECKPOINT_MAX_STEPS
 
 
 @pytest.mark.parametrize(
@@ -167,3 +169,34 @@ def test_rk4_is_fourth_order_and_hands_the_observation_the_carried_derivative():
         errors.append(float(jnp.max(jnp.abs(solution.samples["x"] - np.cos(solver.sample_times_s())))))
         np.testing.assert_allclose(np.asarray(solution.samples["a"]), -np.asarray(solution.samples["x"]), rtol=1e-15)
     assert errors[0] / errors[1] == pytest.approx(16.0, rel=0.1)
+
+
+class _StiffOscillator(eqx.Module):
+    """``x'' = -k x`` with the stiffness ``k`` [1/s^2] a leaf, so reverse mode reaches it."""
+
+    stiffness: jax.Array
+
+    def vector_field(self, t, y, args):
+        return {"x": y["v"], "v": -self.stiffness * y["x"]}
+
+
+def test_an_adaptive_solve_that_keeps_every_step_differentiates_exactly():
+    """A solve whose step limit is at most ``FULL_CHECKPOINT_MAX_STEPS`` keeps every
+    step's state for reverse mode (a larger limit keeps diffrax's default checkpoints),
+    and its derivative is exact: d x(T) / d k of ``x'' = -k x`` from x = 1 at rest,
+    through :meth:`Tsit5Solver.solve_segment`, is the closed form
+    ``-sin(sqrt(k) T) T / (2 sqrt(k))`` (x = cos(sqrt(k) t)) within 1e-8 relative, about
+    100 times the solve's own error at rtol 1e-10 over ~2.5 periods. (The recomputing
+    default is checked the same way wherever a gradient goes through a longer limit, e.g.
+    tests/test_drop_gradients.py's drops; benchmarks/bench_drop_adjoint.py compares the two.)"""
+    assert Tsit5Solver(max_steps=2 * FULL_CHECKPOINT_MAX_STEPS)._checkpoints() is None
+    solver = Tsit5Solver(rtol=1e-10, atol=1e-12, max_steps=FULL_CHECKPOINT_MAX_STEPS)
+    assert solver._checkpoints() == FULL_CHECKPOINT_MAX_STEPS
+    stiffness, end_s = 4.0, 8.0
+
+    def final_x(k):
+        at_rest = {"x": jnp.asarray(1.0), "v": jnp.asarray(0.0)}
+        return solver.solve_segment(_StiffOscillator(k), at_rest, 0.0, end_s).final_state["x"]
+
+    exact = -math.sin(math.sqrt(stiffness) * end_s) * end_s / (2 * math.sqrt(stiffness))
+    assert float(jax.jit(jax.grad(final_x))(jnp.asarray(stiffness))) == pytest.approx(exact, rel=1e-8)
