@@ -29,15 +29,15 @@ from helmetopt.solvers import adaptive
 
 STUDIES = {
     "built-in drop scenario": {"scenario": {"kind": "drop"}, "objective": {"terms": {"peak_force": 1.0, "hic15": 1.0}}},
-    "rigid head, 256 samples (the suite's design problem)": {
+    "rigid head, 256 samples (shaped like the suite's design problem)": {
         "scenario": {"kind": "drop", "head": "rigid", "num_samples": 256, "rtol": 1e-9, "atol": 1e-12},
         "design": {"num_knots": 10},
         "objective": {"terms": {"peak_force": 1.0, "stroke": 0.1}, "aggregate": "worst"},
     },
 }
 """Two drop studies: the built-in drop scenario (THIM A-P head, 1024 samples) with a
-peak-force and HIC15 objective, and tests/design_problem.py's (a rigid head, 256
-samples, tighter tolerances)."""
+peak-force and HIC15 objective, and one shaped like tests/design_problem.py's (a rigid
+head, 256 samples, tighter tolerances, 10 knots, the worst peak force and the stroke)."""
 
 TOLERANCE = 1e-12
 """Largest relative difference allowed between the variants' values and gradient leaves:
