@@ -43,8 +43,10 @@ TOLERANCE = 1e-12
 """Largest relative difference allowed between the variants' values and gradient leaves:
 the recomputed steps of the default may round differently in their own fusions."""
 
-KEPT = {"default": lambda solver: None, "every_step": adaptive.Tsit5Solver._checkpoints}
-"""The variants: the reverse pass's stored loop states, by the solver."""
+KEPT = {"default": lambda solver: None, "every_step": lambda solver: solver.max_steps}
+"""The variants: the reverse pass's stored loop states, by the solver (``None``: diffrax's
+default), stated outright rather than read off the library's rule, so that a change of the
+rule cannot relabel them."""
 
 
 def _compiled(variant: str, args):

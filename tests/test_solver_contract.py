@@ -187,8 +187,8 @@ def test_an_adaptive_solve_that_keeps_every_step_differentiates_exactly():
     through :meth:`Tsit5Solver.solve_segment`, is the closed form
     ``-sin(sqrt(k) T) T / (2 sqrt(k))`` (x = cos(sqrt(k) t)) within 1e-8 relative, about
     100 times the solve's own error at rtol 1e-10 over ~2.5 periods. (The recomputing
-    default is checked the same way wherever a gradient goes through a longer limit, e.g.
-    tests/test_drop_gradients.py's drops; benchmarks/bench_drop_adjoint.py compares the two.)"""
+    default is checked against central differences where a gradient goes through a longer
+    limit: tests/test_drop_gradients.py's drops; benchmarks/bench_drop_adjoint.py compares the two.)"""
     assert Tsit5Solver(max_steps=2 * FULL_CHECKPOINT_MAX_STEPS)._checkpoints() is None
     solver = Tsit5Solver(rtol=1e-10, atol=1e-12, max_steps=FULL_CHECKPOINT_MAX_STEPS)
     assert solver._checkpoints() == FULL_CHECKPOINT_MAX_STEPS
