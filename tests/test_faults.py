@@ -262,10 +262,15 @@ def test_a_ctrl_c_that_python_swallows_in_a_finaliser_prints_nothing_and_stays_p
 @pytest.mark.slow
 @pytest.mark.parametrize("delay_s", [1.0, 3.0])
 def test_ctrl_c_soon_after_optimize_starts_ends_it_with_130_and_a_line(tmp_path, delay_s):
-    """SIGINT while JAX imports or XLA compiles (seconds after the start): exit 130 with
-    one line, no traceback, and nothing in the folder but the run's record."""
+    """SIGINT while JAX imports or the step is traced and compiled (seconds after the
+    start): exit 130 with one line, no traceback, and nothing in the folder but the run's
+    record. A small study (a rigid head, 256 samples): a signal that arrives during an XLA
+    compile takes effect when the compile returns, so a short compile keeps the wait short."""
     config = tmp_path / "c.toml"
-    config.write_text('[scenario]\nkind = "drop"\n[objective]\nterms = {peak_force = 1.0}\n[output]\nplots = false\n')
+    config.write_text(
+        '[scenario]\nkind = "drop"\nhead = "rigid"\nnum_samples = 256\n[objective]\nterms = {peak_force = 1.0}\n'
+        "[output]\nplots = false\n"
+    )
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HELMETOPT_NO_CACHE": "1", "JAX_PLATFORMS": "cpu"}
     # SIGINT handled as from a terminal: a suite run in the background hands its children SIGINT ignored.

@@ -107,15 +107,24 @@ def test_thim_on_fluid_damper_rebounds_only_with_energy_left_in_the_head():
     assert float(summary.rebound_end_s) > float(summary.duration_s) + 0.02
     assert rebound_energy <= float(summary.residual_energy_J) * (1 + 1e-6)
     # Without its rebound solve (the optimiser's drops) the drop is the same up to the
-    # stop and through the free response, and says it has no rebound.
+    # stop and through the free response, and says it has no rebound. The same solves in
+    # two programs: XLA may round their shared part differently (it does at the suite's
+    # optimisation level, tests/conftest.py), and the free response's ~1000 steps carry
+    # that round-off (seen: 8e-11 relative in the brain's small relative displacement);
+    # 1e-9 allows it, and nothing a model change could give.
     impact = DropImpact(head, built_in_pad_choice(pad), solve_rebound=False)
     alone = eqx.filter_jit(_drop_summary)(impact, jnp.asarray(speed))
     rebound = {"rebound_speed_m_s", "restitution", "separated", "rebound_end_s"}
+    # An energy [J] is a balance of the impact's energy, so its round-off is relative to that.
+    impact_energy_J = 0.5 * float(head.total_mass_kg) * speed**2
     for name, value in vars(summary).items():
         if name not in rebound | {"history"}:
-            np.testing.assert_allclose(alone[name], value, rtol=1e-12, atol=0, err_msg=name)
+            atol = 1e-12 * impact_energy_J if name.endswith("_J") else 0
+            np.testing.assert_allclose(alone[name], value, rtol=1e-9, atol=atol, err_msg=name)
     for name, value in summary.history.items():
-        np.testing.assert_allclose(alone["history"][name], value, rtol=1e-12, atol=0, err_msg=name)
+        # A sample's round-off is relative to its series' largest value (the force near the stop is small).
+        atol = 1e-12 * np.max(np.abs(value))
+        np.testing.assert_allclose(alone["history"][name], value, rtol=1e-9, atol=atol, err_msg=name)
     assert np.isnan([alone["restitution"], alone["rebound_speed_m_s"], alone["rebound_end_s"]]).all()
     assert not bool(alone["separated"])
 

@@ -49,7 +49,9 @@ SCRIPT = textwrap.dedent(
 
 
 def _run(device_count: int) -> dict:
-    env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={device_count}"}
+    # The suite's other flags too (tests/conftest.py): the same machine code as this process's.
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={device_count}"
+    env = {**os.environ, "XLA_FLAGS": flags.strip()}
     root = Path(__file__).resolve().parents[1]
     env["PYTHONPATH"] = os.pathsep.join([str(root), str(root / "tests"), env.get("PYTHONPATH", "")])
     out = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, check=True)
