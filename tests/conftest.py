@@ -103,7 +103,14 @@ SHARED_COMPILES = (
         "the small drop design problem",
     )
     | dict.fromkeys(
-        ("test_pads.py", "test_pad_rebound.py", "test_cli_drop.py", "test_lsdyna_drop.py", "test_padfit.py"),
+        (
+            "test_pads.py",
+            "test_pad_rebound.py",
+            "test_cli_drop.py",
+            "test_lsdyna_drop.py",
+            "test_padfit.py",
+            "test_xla_flags.py",
+        ),
         "the pad-piece drops and helmetopt drop's drops",
     )
     | dict.fromkeys(("test_constraints.py", "test_pareto.py"), "the thinnest damper under a force ceiling")

@@ -1,5 +1,6 @@
 """``import helmetopt`` picks XLA:CPU's LLVM emitters (helmetopt/_xla_flags.py) unless the
-user's ``XLA_FLAGS`` names that flag, and keeps every other flag the user set."""
+user's ``XLA_FLAGS`` names that flag, and keeps every other flag the user set; the suite's
+own optimisation level (tests/conftest.py) moves a drop's numbers by round-off only."""
 
 import json
 import os
@@ -8,6 +9,8 @@ import sys
 
 import pytest
 from conftest import SUITE_OPTIMIZATION_FLAG
+
+from helmetopt.cli import main
 
 PRINT_FLAGS = "import os, helmetopt; print(os.environ.get('XLA_FLAGS', ''))"
 
@@ -35,30 +38,30 @@ def test_the_package_sets_the_emitter_flag_unless_the_user_named_it(given, expec
     assert _flags_after_import(given) == expected
 
 
-DROP = ["-m", "helmetopt", "drop", "--head", "rigid", "--pad", "liquid", "--stroke", "0.04", "--speed", "5.5"]
+DROP = ["drop", "--head", "rigid", "--pad", "liquid", "--stroke", "0.04", "--speed", "5.5", "--json"]
 """A rigid head onto the constant-force fluid damper at 5.5 m/s: ``helmetopt drop``'s
-adaptive solve, its HIC and its energy balance, as a user runs them."""
+adaptive solve, its HIC and its energy balance, as a user runs them (this worker runs
+tests/test_cli_drop.py too, whose drops share the compiled program: conftest.SHARED_COMPILES)."""
 
 
 @pytest.mark.slow
-def test_the_suite_s_optimisation_level_moves_a_drop_by_round_off_only():
+def test_the_suite_s_optimisation_level_moves_a_drop_by_round_off_only(capsys):
     """The suite compiles at XLA's optimisation level 0 (tests/conftest.py), its users at
-    the default. The same drop at both, in two fresh interpreters at once: every number
-    it reports agrees to 1e-12 relative (seen: 3e-14, in the duration an event ends; the
-    adaptive solve's accepted steps are the same), so the level changes the machine code's
-    round-off, not the model, and the suite's tolerances, set for round-off, hold at both."""
+    the default. The same drop here and in a fresh interpreter at the users' level: every
+    number it reports agrees to 1e-12 relative (seen: 3e-14, in the time the impact's
+    event ends; the adaptive solve accepts the same steps), so the level changes the
+    machine code's round-off, not the model, and the suite's tolerances, set for
+    round-off, hold at both."""
+    assert f"{SUITE_OPTIMIZATION_FLAG}=0" in os.environ["XLA_FLAGS"]
     env = {key: value for key, value in os.environ.items() if key != "XLA_FLAGS"}
-    env["HELMETOPT_NO_CACHE"] = "1"
-    levels = {"suite": f"{SUITE_OPTIMIZATION_FLAG}=0", "users": ""}
-    runs = {
-        name: subprocess.Popen(
-            [sys.executable, *DROP, "--json"], env={**env, "XLA_FLAGS": flags}, stdout=subprocess.PIPE, text=True
-        )
-        for name, flags in levels.items()
-    }
-    reports = {name: json.loads(run.communicate(timeout=300)[0]) for name, run in runs.items()}
-    assert all(run.returncode == 0 for run in runs.values())
-    suite, users = (_numbers(reports[name]) for name in levels)
+    at_users_level = subprocess.Popen(
+        [sys.executable, "-m", "helmetopt", *DROP], env={**env, "HELMETOPT_NO_CACHE": "1"}, stdout=subprocess.PIPE
+    )
+    assert main(DROP) == 0
+    suite = _numbers(json.loads(capsys.readouterr().out))
+    out, _ = at_users_level.communicate(timeout=300)
+    assert at_users_level.returncode == 0
+    users = _numbers(json.loads(out))
     assert suite.keys() == users.keys() and {"peak_force_N", "hic15", "energy_J.residual"} <= suite.keys()
     for name, value in users.items():
         assert suite[name] == pytest.approx(value, rel=1e-12, abs=1e-12 * abs(users["energy_J.initial"])), name
