@@ -7,21 +7,10 @@ from pathlib import Path
 # cache give it a temporary folder).
 os.environ.setdefault("HELMETOPT_NO_CACHE", "1")
 
-SUITE_OPTIMIZATION_FLAG = "--xla_backend_optimization_level"
-"""XLA's CPU backend optimisation level for the suite's programs: 0 (the package's users
-get XLA's default, 3), unless ``XLA_FLAGS`` already names it. Set in the environment, so
-that the suite's subprocesses get it too. The suite compiles hundreds of programs and runs
-most of them a few times: at level 0 their XLA compile takes about half the CPU time, the
-compiled code runs 1.5-2 times slower, the whole suite on 2 cores takes ~18 % less
-(benchmarks/RESULTS.md, "The suite at XLA's optimisation level 0"). The machine code
-differs, not the program: results move by round-off, as between CPUs of different vector
-widths, which every tolerance of the suite must allow anyway;
-tests/test_xla_flags.py checks that a drop's peaks agree across the two levels.
-``XLA_FLAGS=--xla_backend_optimization_level=3 python -m pytest`` runs the suite on the
-users' machine code."""
+# XLA's optimisation level 0 for the suite's programs, before anything starts JAX's backend.
+from xla_level import use_the_suite_level  # noqa: E402
 
-if SUITE_OPTIMIZATION_FLAG not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {SUITE_OPTIMIZATION_FLAG}=0".strip()
+use_the_suite_level()
 
 import pytest  # noqa: E402
 

@@ -109,9 +109,9 @@ def test_thim_on_fluid_damper_rebounds_only_with_energy_left_in_the_head():
     # Without its rebound solve (the optimiser's drops) the drop is the same up to the
     # stop and through the free response, and says it has no rebound. The same solves in
     # two programs: XLA may round their shared part differently (it does at the suite's
-    # optimisation level, tests/conftest.py), and the free response's ~1000 steps carry
+    # optimisation level, tests/xla_level.py), and the free response's ~1000 steps carry
     # that round-off (seen: 8e-11 relative in the brain's small relative displacement);
-    # 1e-9 allows it, and nothing a model change could give.
+    # 1e-9 allows it with a margin of ten.
     impact = DropImpact(head, built_in_pad_choice(pad), solve_rebound=False)
     alone = eqx.filter_jit(_drop_summary)(impact, jnp.asarray(speed))
     rebound = {"rebound_speed_m_s", "restitution", "separated", "rebound_end_s"}

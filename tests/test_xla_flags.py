@@ -1,6 +1,6 @@
 """``import helmetopt`` picks XLA:CPU's LLVM emitters (helmetopt/_xla_flags.py) unless the
 user's ``XLA_FLAGS`` names that flag, and keeps every other flag the user set; the suite's
-own optimisation level (tests/conftest.py) moves a drop's numbers by round-off only."""
+own optimisation level (tests/xla_level.py) moves a drop's numbers by round-off only."""
 
 import json
 import os
@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import SUITE_OPTIMIZATION_FLAG
+from xla_level import at_the_suite_level, without_the_level
 
 from helmetopt.cli import main
 
@@ -45,34 +45,43 @@ tests/test_cli_drop.py too, whose drops share the compiled program: conftest.SHA
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not at_the_suite_level(), reason="the suite runs at another XLA level (XLA_FLAGS names one)")
 def test_the_suite_s_optimisation_level_moves_a_drop_by_round_off_only(capsys):
-    """The suite compiles at XLA's optimisation level 0 (tests/conftest.py), its users at
-    the default. The same drop here and in a fresh interpreter at the users' level: every
-    number it reports agrees to 1e-12 relative (seen: 3e-14, in the time the impact's
-    event ends; the adaptive solve accepts the same steps), so the level changes the
-    machine code's round-off, not the model, and the suite's tolerances, set for
-    round-off, hold at both."""
-    assert f"{SUITE_OPTIMIZATION_FLAG}=0" in os.environ["XLA_FLAGS"]
-    env = {key: value for key, value in os.environ.items() if key != "XLA_FLAGS"}
-    at_users_level = subprocess.Popen(
-        [sys.executable, "-m", "helmetopt", *DROP], env={**env, "HELMETOPT_NO_CACHE": "1"}, stdout=subprocess.PIPE
-    )
-    assert main(DROP) == 0
-    suite = _numbers(json.loads(capsys.readouterr().out))
-    out, _ = at_users_level.communicate(timeout=300)
+    """The suite compiles at XLA's optimisation level 0 (tests/xla_level.py), its users at
+    XLA's default. The same drop here and in a fresh interpreter at the users' level (the
+    other flags kept): each number it reports agrees to 1e-12 relative (seen: 3e-14, in
+    the time the impact's event ends), an energy to 1e-12 of the impact's, and each flag
+    exactly, so the level changes the machine code's round-off on this drop, not the
+    model. (Where round-off is amplified, as in an adaptive design study's gradient, the
+    levels differ more: tests/xla_level.py.)"""
+    env = {**os.environ, "XLA_FLAGS": without_the_level(os.environ["XLA_FLAGS"]), "HELMETOPT_NO_CACHE": "1"}
+    at_users_level = subprocess.Popen([sys.executable, "-m", "helmetopt", *DROP], env=env, stdout=subprocess.PIPE)
+    try:
+        assert main(DROP) == 0
+        suite = _values(json.loads(capsys.readouterr().out))
+        out, _ = at_users_level.communicate(timeout=300)
+    finally:
+        at_users_level.kill()
     assert at_users_level.returncode == 0
-    users = _numbers(json.loads(out))
-    assert suite.keys() == users.keys() and {"peak_force_N", "hic15", "energy_J.residual"} <= suite.keys()
+    users = _values(json.loads(out))
+    assert (
+        suite.keys() == users.keys() and {"peak_force_N", "hic15", "energy_J.residual", "bottomed_out"} <= suite.keys()
+    )
+    impact_energy_J = users["energy_J.initial"]
     for name, value in users.items():
-        assert suite[name] == pytest.approx(value, rel=1e-12, abs=1e-12 * abs(users["energy_J.initial"])), name
+        if isinstance(value, bool):
+            assert suite[name] == value, name
+        else:
+            floor = 1e-12 * impact_energy_J if name.startswith("energy_J.") else 0
+            assert suite[name] == pytest.approx(value, rel=1e-12, abs=floor), name
 
 
-def _numbers(report: dict, prefix: str = "") -> dict[str, float]:
-    """Every float of a ``--json`` report, by its dotted key."""
-    numbers = {}
+def _values(report: dict, prefix: str = "") -> dict[str, float | bool]:
+    """Every float and flag of a ``--json`` report, by its dotted key."""
+    values = {}
     for key, value in report.items():
         if isinstance(value, dict):
-            numbers |= _numbers(value, f"{prefix}{key}.")
-        elif isinstance(value, float):
-            numbers[f"{prefix}{key}"] = value
-    return numbers
+            values |= _values(value, f"{prefix}{key}.")
+        elif isinstance(value, float | bool):
+            values[f"{prefix}{key}"] = value
+    return values
