@@ -6,8 +6,8 @@ from pathlib import Path
 
 # Python's cyclic collector runs every 700 net allocations by default, and JAX's tracing
 # allocates millions of small objects: with 100,000 the suite's processes trace and build
-# their problems in ~15-25 % less CPU time at the same peak memory (benchmarks/RESULTS.md,
-# "The suite at XLA's optimisation level 0"). The older generations keep their ratios.
+# their problems in less CPU time at the same peak memory (benchmarks/RESULTS.md, "The
+# suite at XLA's optimisation level 0"). The older generations keep their ratios.
 gc.set_threshold(100_000, 10, 10)
 
 # In-process CLI calls keep the user's compilation cache out of the suite (tests of the

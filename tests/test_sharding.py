@@ -49,7 +49,7 @@ SCRIPT = textwrap.dedent(
 
 
 def _run(device_count: int) -> dict:
-    # The suite's other flags too (tests/conftest.py): the same machine code as this process's.
+    # The suite's other flags too (tests/xla_level.py): the same machine code as this process's.
     flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={device_count}"
     env = {**os.environ, "XLA_FLAGS": flags.strip()}
     root = Path(__file__).resolve().parents[1]
