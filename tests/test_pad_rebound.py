@@ -116,7 +116,7 @@ def test_thim_on_fluid_damper_rebounds_only_with_energy_left_in_the_head():
     alone = eqx.filter_jit(_drop_summary)(impact, jnp.asarray(speed))
     rebound = {"rebound_speed_m_s", "restitution", "separated", "rebound_end_s"}
     # An energy [J] is a balance of the impact's energy, so its round-off is relative to that.
-    impact_energy_J = 0.5 * float(head.total_mass_kg) * speed**2
+    impact_energy_J = float(summary.initial_energy_J)
     for name, value in vars(summary).items():
         if name not in rebound | {"history"}:
             atol = 1e-12 * impact_energy_J if name.endswith("_J") else 0

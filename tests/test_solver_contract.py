@@ -171,7 +171,7 @@ def test_rk4_is_fourth_order_and_hands_the_observation_the_carried_derivative():
     assert errors[0] / errors[1] == pytest.approx(16.0, rel=0.1)
 
 
-class _StiffOscillator(eqx.Module):
+class _HarmonicOscillator(eqx.Module):
     """``x'' = -k x`` with the stiffness ``k`` [1/s^2] a leaf, so reverse mode reaches it."""
 
     stiffness: jax.Array
@@ -196,7 +196,7 @@ def test_an_adaptive_solve_that_keeps_every_step_differentiates_exactly():
 
     def final_x(k):
         at_rest = {"x": jnp.asarray(1.0), "v": jnp.asarray(0.0)}
-        return solver.solve_segment(_StiffOscillator(k), at_rest, 0.0, end_s).final_state["x"]
+        return solver.solve_segment(_HarmonicOscillator(k), at_rest, 0.0, end_s).final_state["x"]
 
     exact = -math.sin(math.sqrt(stiffness) * end_s) * end_s / (2 * math.sqrt(stiffness))
     assert float(jax.jit(jax.grad(final_x))(jnp.asarray(stiffness))) == pytest.approx(exact, rel=1e-8)
