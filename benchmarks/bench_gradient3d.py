@@ -3,9 +3,12 @@ the compile of the value and gradient, warm forward and value-and-gradient times
 gradient along one direction against central differences.
 
 Run: ``cd benchmarks && taskset -c 1 python bench_gradient3d.py SOLVER [SOLVER ...]``
-(``tsit5:RTOL``: Tsit5 + PID at that rtol, atol 1e-3 rtol; ``rk4:STEPS``: classical RK4
-at STEPS steps a sample; the 24 tests' 301 samples over 30 ms; JSON
-benchmarks/out/bench_gradient3d.json, one entry per solver).
+(``rk4``, ``tsit5``: the optimiser's training solvers, ``TRAINING_SOLVERS_3D``;
+``tsit5:RTOL``: Tsit5 + PID at that rtol, atol 1e-3 rtol, diffrax's default
+checkpoints; ``rk4:STEPS``: classical RK4 at STEPS steps a sample; the 24 tests' 301
+samples over 30 ms; JSON
+benchmarks/out/bench_gradient3d_SOLVERS.json, one entry per solver; the 2026-12-24 run
+wrote bench_gradient3d.json).
 
 - Objective: the mean exact DAMAGE over the 24 tests, liquid liner
   (``evaluate_impacts3d``), as ``bench_impactor3d.py``'s value and gradient: with respect
@@ -17,6 +20,7 @@ benchmarks/out/bench_gradient3d.json, one entry per solver).
   time, not the CPU time); warm forward and value-and-gradient, best of 3.
 """
 
+import resource
 import sys
 import time
 
@@ -26,11 +30,13 @@ import jax
 import jax.numpy as jnp
 from bench_impactor3d import split_compile, stacked_models
 
-from helmetopt.scenarios.impactor3d_score import evaluate_impacts3d
+from helmetopt.scenarios.impactor3d_score import TRAINING_SOLVERS_3D, evaluate_impacts3d
 from helmetopt.solvers import FixedStepRK4Solver, Tsit5Solver
 
 
 def solver_named(name: str):
+    if name in TRAINING_SOLVERS_3D:
+        return TRAINING_SOLVERS_3D[name]
     kind, value = name.split(":")
     if kind == "tsit5":
         rtol = float(value)
@@ -60,6 +66,8 @@ def measure(solver) -> dict:
     record["forward_first_call_cpu_s"] = time.process_time() - cpu
     record["forward_s"] = _common.best_time_s(forward, pad_leaves, repeats=3)
     record["value_and_grad_over_forward"] = record["value_and_grad_s"] / record["forward_s"]
+    # the process's high-water mark so far: one solver a process for a per-solver figure
+    record["peak_resident_MiB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     leaf = pad_leaves.hydraulic_constant_N_s2_m2
 
     def at(scale):
@@ -76,7 +84,8 @@ def main() -> None:
     for name in sys.argv[1:]:
         results[name] = measure(solver_named(name))
         print(name, results[name], flush=True)
-    print(_common.write("bench_gradient3d", {"runs": results}), flush=True)
+    name = "_".join(name.replace(":", "-") for name in sys.argv[1:])
+    print(_common.write(f"bench_gradient3d_{name}", {"runs": results}), flush=True)
 
 
 if __name__ == "__main__":

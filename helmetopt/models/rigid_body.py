@@ -114,6 +114,21 @@ class RigidBodyState(eqx.Module):
     rotation: RotationState
 
 
+def solve_3x3(matrix: Float[Array, "3 3"], rhs: Float[Array, " 3"]) -> Float[Array, " 3"]:
+    """``matrix^-1 rhs`` by the adjugate (Cramer's rule): with rows ``a0, a1, a2`` the
+    inverse's columns are ``a1 x a2, a2 x a0, a0 x a1`` over ``det = a0 . (a1 x a2)``.
+
+    Elementwise arithmetic, so that a vmapped batch of solves fuses with the laws around
+    it; ``jnp.linalg.solve`` makes each a LAPACK call (an LU and two triangular solves
+    per matrix), which took about a fifth of the vmapped 3-D right-hand side's time on
+    the CPU (``benchmarks/bench_inertia_solve.py``). Its relative error is of the order
+    of the condition number times the float64 epsilon: ~1e-15 for an inertia tensor
+    (condition number under ~10 for a head, shell or carriage), tested against LU."""
+    a0, a1, a2 = matrix[0], matrix[1], matrix[2]
+    c0, c1, c2 = jnp.cross(a1, a2), jnp.cross(a2, a0), jnp.cross(a0, a1)
+    return (c0 * rhs[0] + c1 * rhs[1] + c2 * rhs[2]) / (a0 @ c0)
+
+
 def rotation_rate(
     inertia_kg_m2: Float[Array, "3 3"], rotation: RotationState, torque_body_N_m: Float[Array, " 3"]
 ) -> RotationState:
@@ -122,7 +137,7 @@ def rotation_rate(
     gyroscopic = jnp.cross(omega, inertia_kg_m2 @ omega)
     return RotationState(
         orientation=0.5 * quaternion_rate_matrix(rotation.orientation) @ omega,
-        angular_velocity_rad_s=jnp.linalg.solve(inertia_kg_m2, torque_body_N_m - gyroscopic),
+        angular_velocity_rad_s=solve_3x3(inertia_kg_m2, torque_body_N_m - gyroscopic),
     )
 
 

@@ -25,6 +25,7 @@ from ..metrics.kinematics import head_injury_criteria, resultant
 from ..metrics.strain import SMOOTH_SHARPNESS, KTHStrainNetwork
 from ..models.pads.base import pad_bottomed_out
 from ..solvers import AbstractImpactSolver, FixedStepRK4Solver, Tsit5Solver
+from ..solvers.adaptive import FULL_CHECKPOINT_MAX_STEPS
 from .impactor3d import Impactor3D
 from .matrix import MATRIX_TO_J211_SIGNS, HeadKinematics, MatrixMetrics
 
@@ -39,14 +40,16 @@ study: benchmarks/RESULTS.md, 3-D impactor). A fixed trip count: no lane of a vm
 batch waits on another, and reverse mode is a checkpointed scan."""
 TRAINING_SOLVERS_3D = {
     "rk4": FIXED_STEP_SOLVER_3D,
-    "tsit5": Tsit5Solver(duration_s=0.03, num_samples=301, rtol=1e-8, atol=1e-11),
+    "tsit5": Tsit5Solver(duration_s=0.03, num_samples=301, rtol=1e-8, atol=1e-11, max_steps=FULL_CHECKPOINT_MAX_STEPS),
 }
 """The solvers the optimiser may differentiate the 3-D model with (``[scenario] solver_3d``;
 names: :data:`~helmetopt.constants.TRAINING_SOLVERS_3D`). Not :data:`SOLVER_3D`: the
 derivative of an adaptive solve holds the steps its controller chose for the state fixed,
 and through the liner's end stop those steps do not resolve the state's sensitivity
 (forward and reverse mode alike), so its gradient is biased unless rtol is near 1e-8
-(``"tsit5"``: the faster step once compiled). ``"rk4"``, the default, is right by
+(``"tsit5"``: the faster step once compiled; its step limit, several times the steps the
+24 tests take, lets reverse mode keep every step rather than recompute between
+checkpoints, which compiles and runs faster: benchmarks/RESULTS.md). ``"rk4"``, the default, is right by
 construction: its gradient is the exact derivative of a map as accurate as
 :data:`SOLVER_3D` (docs/model.md section 16.8)."""
 TRAINING_SOLVER_3D = TRAINING_SOLVERS_3D[TRAINING_SOLVER_NAMES_3D[0]]
