@@ -34,7 +34,6 @@ whose matrices assume dynamics linear in the state.
 """
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
@@ -195,25 +194,28 @@ class Impactor3D(eqx.Module):
         return strokes, rates
 
     def _liner_kinematics(self, y: Impactor3DState, rotations: BodyRotations | None = None):
-        """Per element: head point minus shell point (world) and, in shell axes, that
-        deflection and its rate (``rotations`` as :meth:`_ram_contacts`)."""
+        """Per element, in shell axes: the head point from the head CG, the head point
+        from the shell CG, the deflection ``d`` (head point minus shell point) and its
+        rate in the shell's frame (``rotations`` as :meth:`_ram_contacts`).
+
+        Written in shell axes once per evaluation, not per element in world axes: with
+        ``Q = R_s^T R_h`` (head axes to shell axes), ``d_k = R_s^T (x_skull - x_shell) +
+        Q r_k - r'_k`` and ``dd_k/dt = R_s^T (v_skull - v_shell) + (Q w_h) x (Q r_k) -
+        w_s x (r'_k + d_k)``, one product with ``Q`` an element (``r_k`` the head
+        point from the head CG, ``r'_k = r_k - c`` the shell point from the shell's CG
+        ``c``, ``w`` the body-axes angular velocities)."""
         r = self._rotations(y) if rotations is None else rotations
-        liner = self.liner
-        shell_points = liner.head_points_m - self.shell_cg_m
-        rot_s = r.shell
-        head_omega, shell_omega = y.head_rotation.angular_velocity_rad_s, y.shell.rotation.angular_velocity_rad_s
-        omega_world = rot_s @ shell_omega
-
-        def one(head_point, shell_point):
-            p_h = world_point_m(y.skull, r.head, head_point)
-            v_h = world_point_velocity_m_s(y.skull, r.head, head_omega, head_point)
-            p_s = world_point_m(y.shell.translation, rot_s, shell_point)
-            v_s = world_point_velocity_m_s(y.shell.translation, rot_s, shell_omega, shell_point)
-            d_world = p_h - p_s
-            rate = rot_s.T @ (v_h - v_s - jnp.cross(omega_world, d_world))
-            return d_world, rot_s.T @ d_world, rate
-
-        return jax.vmap(one)(liner.head_points_m, shell_points)
+        to_shell = r.shell.T
+        head_to_shell = to_shell @ r.head
+        shell_omega = y.shell.rotation.angular_velocity_rad_s
+        head_omega = head_to_shell @ y.head_rotation.angular_velocity_rad_s
+        offset = to_shell @ (y.skull.position_m - y.shell.translation.position_m)
+        offset_rate = to_shell @ (y.skull.velocity_m_s - y.shell.translation.velocity_m_s)
+        head_points = self.liner.head_points_m @ head_to_shell.T
+        from_shell_cg = offset + head_points
+        deflection = from_shell_cg - (self.liner.head_points_m - self.shell_cg_m)
+        rate = offset_rate + jnp.cross(head_omega, head_points) - jnp.cross(shell_omega, from_shell_cg)
+        return head_points, from_shell_cg, deflection, rate
 
     def _thim(self, y: Impactor3DState, rotations: BodyRotations | None = None):
         """Brain offset (world), its head-axes offset and rate, and the coupling's force
@@ -265,18 +267,17 @@ class Impactor3D(eqx.Module):
         head_torque = jnp.cross(rot_h @ self._head_contact_centre_body_m(), mask * u)
         contact_power = cap * rates[0] + mask * rates[1]
 
-        # Liner.
-        d_world, d_shell, d_rate = self._liner_kinematics(y, rotations)
+        # Liner: the sums in shell axes, then rotated once. Each element pushes the head
+        # at its head point and the shell at its shell point; the shell, whose axes hold
+        # the law, also takes the pair's couple -d x f (pair_couple_N_m), so about the
+        # shell's CG its moment is -(r' + d) x f.
+        head_points, from_shell_cg, d_shell, d_rate = self._liner_kinematics(y, rotations)
         f_shell_axes, liner_power, liner_strokes, liner_normal = self.liner.forces(d_shell, d_rate)
-        f_world = f_shell_axes @ rot_s.T
-        head_arms = self.liner.head_points_m @ rot_h.T
-        shell_arms = (self.liner.head_points_m - self.shell_cg_m) @ rot_s.T
-        skull_force = skull_force + jnp.sum(f_world, axis=0)
-        head_torque = head_torque + jnp.sum(jnp.cross(head_arms, f_world), axis=0)
-        shell_force = shell_force - jnp.sum(f_world, axis=0)
-        shell_torque = shell_torque + jnp.sum(
-            jnp.cross(shell_arms, -f_world) + jax.vmap(pair_couple_N_m)(d_world, f_world), axis=0
-        )
+        liner_force = rot_s @ jnp.sum(f_shell_axes, axis=0)
+        skull_force = skull_force + liner_force
+        head_torque = head_torque + rot_s @ jnp.sum(jnp.cross(head_points, f_shell_axes), axis=0)
+        shell_force = shell_force - liner_force
+        shell_torque = shell_torque - rot_s @ jnp.sum(jnp.cross(from_shell_cg, f_shell_axes), axis=0)
         contact_power = contact_power + jnp.sum(liner_power)
 
         # THIM between skull and brain (law in head axes: the head takes the couple).
@@ -359,13 +360,13 @@ class Impactor3D(eqx.Module):
     def contact_strokes_m(self, y: Impactor3DState) -> Float[Array, " k"]:
         """Ram cap, facemask path, then every liner element's stroke [m]."""
         strokes, _ = self._ram_contacts(y)
-        _, d_shell, _ = self._liner_kinematics(y)
+        _, _, d_shell, _ = self._liner_kinematics(y)
         return jnp.concatenate([strokes, jnp.sum(self.liner.normals * d_shell, axis=-1)])
 
     def contact_rates_m_s(self, y: Impactor3DState) -> Float[Array, " k"]:
         """Rates [m/s] of :meth:`contact_strokes_m`."""
         _, rates = self._ram_contacts(y)
-        _, _, d_rate = self._liner_kinematics(y)
+        _, _, _, d_rate = self._liner_kinematics(y)
         return jnp.concatenate([rates, jnp.sum(self.liner.normals * d_rate, axis=-1)])
 
     def contact_forces_N(self, strokes_m: Float[Array, " k"], rates_m_s: Float[Array, " k"]) -> Float[Array, " k"]:
