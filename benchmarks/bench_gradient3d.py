@@ -84,8 +84,8 @@ def main() -> None:
     for name in sys.argv[1:]:
         results[name] = measure(solver_named(name))
         print(name, results[name], flush=True)
-    name = "_".join(name.replace(":", "-") for name in sys.argv[1:])
-    print(_common.write(f"bench_gradient3d_{name}", {"runs": results}), flush=True)
+    label = "_".join(solver.replace(":", "-") for solver in sys.argv[1:])
+    print(_common.write(f"bench_gradient3d_{label}", {"runs": results}), flush=True)
 
 
 if __name__ == "__main__":

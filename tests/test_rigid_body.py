@@ -19,7 +19,7 @@ def test_closed_form_solve_matches_lu_on_the_model_s_inertias_and_random_matrice
     model = impactor3d_for_test(load_test_matrix(), 0, "liquid", load_impactor3d_data())
     rng = np.random.default_rng(0)
     inertias = [model.head_inertia_kg_m2, model.shell.inertia_kg_m2, model.carriage.inertia_kg_m2]
-    # Up to condition 1e3, 100x beyond a body's: the error bound cond * eps stays 1e-13.
+    # Up to condition 1e3, 100x beyond a body's tensor.
     inertias += [_spd(rng, c) * 10.0 ** rng.uniform(-4, 0) for c in (1.0, 3.0, 10.0, 100.0, 1000.0)]
     # and non-symmetric ones, where a row for a column would show
     inertias += [rng.normal(size=(3, 3)) + 3.0 * np.eye(3) for _ in range(3)]
